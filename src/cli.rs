@@ -1,0 +1,91 @@
+//! The command line: one subcommand per job. Each command lives in `commands/` with its own
+//! `Args` (raw clap values) and `run` (validates once, then does the work).
+
+use clap::{Parser, Subcommand};
+
+use crate::commands;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "qavoid",
+    version,
+    about = "Q-learning collision avoidance for a quadrotor: train in the built-in SITL, fly over MAVLink"
+)]
+pub struct Cli {
+    /// More output (-v: each decision; -vv: debug).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    /// Only warnings and errors.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Train the Q-table offline in the built-in simulator (the paper's protocol).
+    Train(commands::train::Args),
+    /// Evaluate a trained Q-table's greedy policy from many random starts.
+    Eval(commands::eval::Args),
+    /// Print a Q-table with each state decoded.
+    Inspect(commands::inspect::Args),
+    /// Run the built-in simulator as a MAVLink autopilot (PX4 or ArduPilot profile).
+    Sitl(commands::sitl::Args),
+    /// Fly the Q-policy on a vehicle (or a SITL) over MAVLink.
+    Fly(commands::fly::Args),
+    /// Train if needed, start the built-in SITL, fly over MAVLink, write the pictures.
+    Demo(commands::demo::Args),
+}
+
+/// Runs the chosen command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Train(a) => commands::train::run(a),
+        Command::Eval(a) => commands::eval::run(a),
+        Command::Inspect(a) => commands::inspect::run(a),
+        Command::Sitl(a) => commands::sitl::run(a),
+        Command::Fly(a) => commands::fly::run(a),
+        Command::Demo(a) => commands::demo::run(a),
+    }
+}
+
+/// Marks an error as the user's input being wrong (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct InputError(pub String);
+
+/// 2 for bad input (config, files, arguments), 1 for a failure while running.
+pub fn exit_code(e: &anyhow::Error) -> i32 {
+    for cause in e.chain() {
+        if cause.is::<InputError>()
+            || cause.is::<qavoid_sitl::config::ConfigError>()
+            || cause.is::<crate::agent::qtable::QTableError>()
+        {
+            return 2;
+        }
+    }
+    1
+}
+
+/// Logging to stderr; `RUST_LOG` overrides the level chosen by -v/-q.
+pub fn init_tracing(verbose: u8, quiet: bool) {
+    let level = if quiet {
+        "warn"
+    } else {
+        match verbose {
+            0 => "info",
+            1 => "debug",
+            _ => "trace",
+        }
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(format!("qavoid={level},qavoid_sitl={level}"))
+    });
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .without_time()
+        .try_init();
+}

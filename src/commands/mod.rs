@@ -1,0 +1,7 @@
+//! One module per subcommand.
+pub mod demo;
+pub mod eval;
+pub mod fly;
+pub mod inspect;
+pub mod sitl;
+pub mod train;
