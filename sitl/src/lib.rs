@@ -4,14 +4,25 @@
 //! # Layout
 //! - [`math`]: vector and angle types (nalgebra, f64, NED) used everywhere.
 //! - [`config`]: TOML loading with errors naming file, field and allowed range; atomic writes.
-//! - [`world`]: obstacles, bounds, spawn region; contact (ground truth for crashes).
+//! - [`world`]: obstacles, bounds, spawn region, seeded generators; contact (crash ground truth).
 //! - [`lidar`]: the body-fixed planar scan (left-positive angles, `Option` ranges).
-//! - [`sim`]: the simulator facade (dynamics + control + estimator + lidar), event-based moves.
+//! - [`dynamics`]: the 6-DOF quadrotor (motors, drag, gravity, ground contact).
+//! - [`control`]: the PX4-like cascade, one file per loop.
+//! - [`estimator`], [`wind`]: truth vs estimate (noise, drift); constant wind and gusts.
+//! - [`sim`]: the simulator facade, event-based moves for the trainer.
+//! - [`autopilot`]: the MAVLink autopilot (PX4 / ArduPilot profiles) serving a [`sim::Sim`].
+//! - [`tlog`]: MAVProxy-format telemetry logs.
 //!
 //! No module here depends on the companion crate; in flight, MAVLink is the only link.
 
+pub mod autopilot;
 pub mod config;
+pub mod control;
+pub mod dynamics;
+pub mod estimator;
 pub mod lidar;
 pub mod math;
 pub mod sim;
+pub mod tlog;
+pub mod wind;
 pub mod world;

@@ -1,0 +1,5 @@
+//! The simulator's integration tests: one binary, one module per area.
+mod autopilot;
+mod flight;
+mod lidar;
+mod world;

@@ -1,0 +1,1 @@
+//! MAVLink link: address string -> connection, codec (messages <-> our types), heartbeat.

@@ -1,0 +1,5 @@
+//! The companion's integration tests: one binary, one module per area.
+mod cli;
+mod fly;
+mod link;
+mod training;
