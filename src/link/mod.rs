@@ -1,1 +1,15 @@
-//! MAVLink link: address string -> connection, codec (messages <-> our types), heartbeat.
+//! MAVLink, the companion's only link to the vehicle.
+//!
+//! - [`address`]: address strings (`udpin:0.0.0.0:14540`, `tcpout:...`, `serial:...`), validated.
+//! - [`lidar`]: OBSTACLE_DISTANCE / DISTANCE_SENSOR -> the left-positive scan (pure).
+//! - [`codec`]: setpoints, commands, modes, stream requests <-> MAVLink messages (pure).
+//! - [`telemetry`]: the latest pose / attitude / mode / armed / lidar with receive times (pure).
+//! - [`connection`]: the tokio side: connect, receive task, 1 Hz HEARTBEAT, tlog tap.
+//! - [`pilot`]: drives the pure `mission` state machine over a connection.
+
+pub mod address;
+pub mod codec;
+pub mod connection;
+pub mod lidar;
+pub mod pilot;
+pub mod telemetry;

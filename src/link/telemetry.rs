@@ -1,0 +1,193 @@
+//! The latest of everything the autopilot said, with receive times (our clock, seconds).
+//! Pure: `on_message(header, msg, now_s)`; the connection task calls it, the pilot reads it.
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::MavHeader;
+use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::math::Vec3;
+
+use super::codec::{self, AUTOPILOT_COMPONENT_ID};
+use super::lidar::ScanAssembler;
+use crate::mission::{AutopilotKind, Inputs, Pose, VehicleStatus};
+
+/// The autopilot's identity, from its first HEARTBEAT.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AutopilotId {
+    pub system: u8,
+    pub component: u8,
+    pub kind: AutopilotKind,
+}
+
+/// Everything the pilot needs, latest first.
+#[derive(Debug, Clone, Default)]
+pub struct Telemetry {
+    /// Only this system's messages count (`None`: the first autopilot heard).
+    pub want_system: Option<u8>,
+    pub autopilot: Option<AutopilotId>,
+    pub status: VehicleStatus,
+    pub custom_mode: u32,
+    pub heartbeat_s: Option<f64>,
+    pub pos_ned_m: Option<Vec3>,
+    pub vel_ned_mps: Option<Vec3>,
+    pub position_s: Option<f64>,
+    pub yaw_rad: Option<f64>,
+    pub attitude_s: Option<f64>,
+    pub lidar: ScanAssembler,
+    /// Messages by id seen since the start (for the stream check).
+    pub counts: std::collections::BTreeMap<u32, u64>,
+    /// The last COMMAND_ACK per command id: (result, when).
+    pub acks: std::collections::BTreeMap<u32, (u32, f64)>,
+    /// The last STATUSTEXT.
+    pub last_text: Option<String>,
+    /// A new lidar message arrived since the pilot last looked (a decision point may be due).
+    pub lidar_dirty: bool,
+    pub scan: Scan,
+}
+
+impl Telemetry {
+    pub fn new(want_system: Option<u8>) -> Self {
+        Self {
+            want_system,
+            ..Self::default()
+        }
+    }
+
+    /// Takes one message. Returns true when it was a lidar message that was accepted.
+    pub fn on_message(&mut self, h: &MavHeader, msg: &MavMessage, now_s: f64) -> bool {
+        if let Some(s) = self.want_system {
+            if h.system_id != u32::from(s) {
+                return false;
+            }
+        }
+        *self.counts.entry(msg_id(msg)).or_default() += 1;
+        match msg {
+            MavMessage::HEARTBEAT(hb) => {
+                let Some(kind) = codec::autopilot_kind(hb.autopilot) else {
+                    return false; // a GCS or another companion
+                };
+                if h.component_id != AUTOPILOT_COMPONENT_ID {
+                    return false;
+                }
+                match self.autopilot {
+                    None => {
+                        let Ok(system) = u8::try_from(h.system_id) else {
+                            return false; // MAVLink 1 ids are u8; nobody flies > 255 here
+                        };
+                        self.autopilot = Some(AutopilotId {
+                            system,
+                            component: h.component_id,
+                            kind,
+                        });
+                        self.want_system = Some(system);
+                    }
+                    Some(a) if u32::from(a.system) != h.system_id => return false,
+                    Some(_) => {}
+                }
+                self.custom_mode = hb.custom_mode;
+                self.status = VehicleStatus {
+                    companion_mode: codec::is_companion_mode(kind, hb.custom_mode),
+                    armed: codec::is_armed(hb),
+                    mode_name: codec::mode_name(kind, hb.custom_mode),
+                };
+                self.heartbeat_s = Some(now_s);
+            }
+            MavMessage::LOCAL_POSITION_NED(p) => {
+                let pos = Vec3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
+                if pos.iter().all(|v| v.is_finite()) {
+                    self.pos_ned_m = Some(pos);
+                    self.vel_ned_mps =
+                        Some(Vec3::new(f64::from(p.vx), f64::from(p.vy), f64::from(p.vz)));
+                    self.position_s = Some(now_s);
+                }
+            }
+            MavMessage::ATTITUDE(a) => {
+                if a.yaw.is_finite() {
+                    self.yaw_rad = Some(f64::from(a.yaw));
+                    self.attitude_s = Some(now_s);
+                }
+            }
+            MavMessage::OBSTACLE_DISTANCE(od) => {
+                let yaw = self.yaw_rad.unwrap_or(0.0);
+                match self.lidar.add_obstacle_distance(od, yaw, now_s) {
+                    Ok(()) => {
+                        self.lidar_dirty = true;
+                        return true;
+                    }
+                    Err(e) => warn_rejected(&self.lidar, &e),
+                }
+            }
+            MavMessage::DISTANCE_SENSOR(ds) => match self.lidar.add_distance_sensor(ds, now_s) {
+                Ok(()) => {
+                    self.lidar_dirty = true;
+                    return true;
+                }
+                Err(e) => warn_rejected(&self.lidar, &e),
+            },
+            MavMessage::COMMAND_ACK(ack) => {
+                self.acks
+                    .insert(ack.command as u32, (ack.result as u32, now_s));
+            }
+            MavMessage::STATUSTEXT(t) => {
+                let bytes: Vec<u8> = t.text.iter().copied().take_while(|&b| b != 0).collect();
+                self.last_text = Some(String::from_utf8_lossy(&bytes).into_owned());
+            }
+            _ => {}
+        }
+        false
+    }
+
+    /// The pose (LOCAL_POSITION_NED + ATTITUDE yaw) and the age of its older half, seconds.
+    pub fn pose(&self, now_s: f64) -> Option<(Pose, f64)> {
+        let (p, tp, y, ty) = (
+            self.pos_ned_m?,
+            self.position_s?,
+            self.yaw_rad?,
+            self.attitude_s?,
+        );
+        Some((
+            Pose {
+                pos_ned_m: p,
+                yaw_rad: y,
+            },
+            now_s - tp.min(ty),
+        ))
+    }
+
+    /// Rebuilds the merged scan (call before [`Self::inputs`]).
+    pub fn refresh_scan(&mut self, now_s: f64) -> bool {
+        self.lidar_dirty = false;
+        let mut s = std::mem::take(&mut self.scan);
+        let ok = self.lidar.scan(now_s, &mut s);
+        self.scan = s;
+        ok
+    }
+
+    /// The mission's view at `now_s` (after [`Self::refresh_scan`]).
+    pub fn inputs(&self, now_s: f64, interrupt: bool) -> Inputs<'_> {
+        let scan_age = self.lidar.age_s(now_s);
+        Inputs {
+            now_s,
+            heartbeat_age_s: self.heartbeat_s.map(|t| now_s - t),
+            vehicle: &self.status,
+            pose: self.pose(now_s),
+            scan: match scan_age {
+                Some(age) if !self.scan.beams.is_empty() => Some((&self.scan, age)),
+                _ => None,
+            },
+            interrupt,
+        }
+    }
+}
+
+fn warn_rejected(asm: &ScanAssembler, e: &super::lidar::LidarReject) {
+    // The first and then every 100th, so a bad sensor cannot flood the terminal.
+    if asm.rejected == 1 || asm.rejected % 100 == 0 {
+        tracing::warn!("lidar message rejected ({} so far): {e}", asm.rejected);
+    }
+}
+
+/// The message id of a message.
+pub fn msg_id(m: &MavMessage) -> u32 {
+    use mavlink::Message;
+    m.message_id()
+}

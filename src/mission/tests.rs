@@ -1,0 +1,526 @@
+//! The mission's rules with a fake clock and a scripted vehicle (no sockets).
+
+use super::*;
+use qavoid_sitl::lidar::Beam;
+
+/// Forward first, then left, then right; 1 m steps, 45° turns (NED yaw: left = -45°).
+struct Scripted;
+
+impl Policy for Scripted {
+    fn propose(&mut self, _scan: &Scan, pose: &Pose) -> Proposal {
+        let mk = |name: &'static str, dyaw_deg: f64| {
+            let yaw = wrap_pi(pose.yaw_rad + dyaw_deg.to_radians());
+            Candidate {
+                action: name,
+                next: Pose {
+                    pos_ned_m: pose.pos_ned_m + Vec3::new(yaw.cos(), yaw.sin(), 0.0),
+                    yaw_rad: yaw,
+                },
+            }
+        };
+        Proposal {
+            state_id: 2233,
+            candidates: vec![mk("forward", 0.0), mk("left", -45.0), mk("right", 45.0)],
+        }
+    }
+}
+
+fn open_scan() -> Scan {
+    Scan {
+        beams: (0..72)
+            .map(|i| Beam {
+                angle_deg: wrap_180(i as f64 * 5.0),
+                range_m: None,
+            })
+            .collect(),
+        max_range_m: 8.0,
+    }
+}
+
+fn cfg(autopilot: AutopilotKind) -> MissionConfig {
+    MissionConfig {
+        autopilot,
+        altitude_m: 2.0,
+        max_decisions: Some(5),
+        max_duration_s: None,
+        arm: true,
+        land_at_end: false,
+        shield: true,
+        collision_distance_m: 1.2,
+        fence: None,
+        reach_pos_m: 0.15,
+        reach_yaw_deg: 5.0,
+        move_timeout_s: 5.0,
+    }
+}
+
+/// A scripted vehicle: flies to setpoints at 4 m/s and 180°/s, obeys commands like the real
+/// autopilots (PX4 OFFBOARD only while streamed; ArduPilot refuses take-off for a while).
+struct Harness {
+    m: Mission,
+    v: VehicleStatus,
+    pose: Pose,
+    scan: Scan,
+    t: f64,
+    hb_t: f64,
+    scan_t: f64,
+    pose_t: f64,
+    /// Telemetry on / off (to provoke the failsafes).
+    heartbeats: bool,
+    lidar: bool,
+    interrupt: bool,
+    /// ArduPilot refuses NAV_TAKEOFF before this time (EKF not ready).
+    takeoff_ready_s: f64,
+    setpoint: Option<Pose>,
+    climbing_to: Option<f64>,
+    landing: bool,
+    log: Vec<(f64, Output)>,
+}
+
+impl Harness {
+    fn new(c: MissionConfig) -> Self {
+        Self {
+            m: Mission::new(c),
+            v: VehicleStatus {
+                companion_mode: false,
+                armed: false,
+                mode_name: "POSCTL".into(),
+            },
+            pose: Pose {
+                pos_ned_m: Vec3::zeros(),
+                yaw_rad: 0.0,
+            },
+            scan: open_scan(),
+            t: 0.0,
+            hb_t: 0.0,
+            scan_t: 0.0,
+            pose_t: 0.0,
+            heartbeats: true,
+            lidar: true,
+            interrupt: false,
+            takeoff_ready_s: 0.0,
+            setpoint: None,
+            climbing_to: None,
+            landing: false,
+            log: Vec::new(),
+        }
+    }
+
+    fn tick(&mut self, dt: f64) {
+        self.t += dt;
+        if self.heartbeats {
+            self.hb_t = self.t;
+        }
+        if self.lidar {
+            self.scan_t = self.t;
+        }
+        self.pose_t = self.t;
+        self.fly(dt);
+        let mut out = Vec::new();
+        let inp = Inputs {
+            now_s: self.t,
+            heartbeat_age_s: Some(self.t - self.hb_t),
+            vehicle: &self.v,
+            pose: Some((self.pose, self.t - self.pose_t)),
+            scan: Some((&self.scan, self.t - self.scan_t)),
+            interrupt: self.interrupt,
+        };
+        self.m.step(&inp, &mut Scripted, &mut out);
+        for o in out {
+            self.apply(&o);
+            self.log.push((self.t, o));
+        }
+    }
+
+    fn run(&mut self, seconds: f64) {
+        let n = (seconds / 0.01).round() as usize;
+        for _ in 0..n {
+            self.tick(0.01);
+        }
+    }
+
+    fn fly(&mut self, dt: f64) {
+        if let Some(alt) = self.climbing_to {
+            let z = (-self.pose.pos_ned_m.z + 2.0 * dt).min(alt);
+            self.pose.pos_ned_m.z = -z;
+        }
+        if self.landing {
+            self.pose.pos_ned_m.z = (self.pose.pos_ned_m.z + 2.0 * dt).min(0.0);
+            if self.pose.pos_ned_m.z >= 0.0 {
+                self.v.armed = false;
+                self.landing = false;
+            }
+            return;
+        }
+        let Some(sp) = self.setpoint.filter(|_| self.v.companion_mode && self.v.armed) else {
+            return;
+        };
+        let d = sp.pos_ned_m - self.pose.pos_ned_m;
+        let step = (4.0 * dt).min(d.norm());
+        if d.norm() > 1e-12 {
+            self.pose.pos_ned_m += d.normalize() * step;
+        }
+        let dy = wrap_pi(sp.yaw_rad - self.pose.yaw_rad);
+        let ystep = std::f64::consts::PI * dt;
+        self.pose.yaw_rad = wrap_pi(self.pose.yaw_rad + dy.clamp(-ystep, ystep));
+    }
+
+    fn apply(&mut self, o: &Output) {
+        let px4 = self.m.config().autopilot == AutopilotKind::Px4;
+        match o {
+            Output::Setpoint(p) => self.setpoint = Some(*p),
+            Output::Command(Command::Arm) => self.v.armed = true,
+            Output::Command(Command::SetCompanionMode) => {
+                // PX4 accepts OFFBOARD only with a setpoint stream.
+                if !px4 || self.setpoint.is_some() {
+                    self.v.companion_mode = true;
+                    self.v.mode_name = if px4 { "OFFBOARD" } else { "GUIDED" }.into();
+                }
+            }
+            Output::Command(Command::Takeoff { altitude_m }) => {
+                if self.t >= self.takeoff_ready_s && self.v.armed {
+                    self.climbing_to = Some(*altitude_m);
+                }
+            }
+            Output::Command(Command::Hold) => {
+                self.v.companion_mode = false;
+                self.v.mode_name = "AUTO.LOITER".into();
+            }
+            Output::Command(Command::Land) => {
+                self.v.companion_mode = false;
+                self.v.mode_name = "LAND".into();
+                self.landing = true;
+                self.climbing_to = None;
+            }
+            Output::Event(_) => {}
+        }
+    }
+
+    fn decisions(&self) -> Vec<&DecisionRecord> {
+        self.log
+            .iter()
+            .filter_map(|(_, o)| match o {
+                Output::Event(Event::Decision(d)) => Some(d.as_ref()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn commands(&self) -> Vec<(f64, Command)> {
+        self.log
+            .iter()
+            .filter_map(|(t, o)| match o {
+                Output::Command(c) => Some((*t, *c)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn outputs_after(&self, t: f64) -> Vec<&Output> {
+        self.log
+            .iter()
+            .filter(|(ts, o)| *ts > t && !matches!(o, Output::Event(_)))
+            .map(|(_, o)| o)
+            .collect()
+    }
+}
+
+#[test]
+fn px4_streams_before_offboard_then_flies_and_holds() {
+    // GIVEN a PX4 on the ground
+    let mut h = Harness::new(cfg(AutopilotKind::Px4));
+    // WHEN the mission runs
+    h.run(30.0);
+    // THEN it armed and switched to OFFBOARD only after streaming setpoints for 1 s
+    let cmds = h.commands();
+    let first_sp = h
+        .log
+        .iter()
+        .find(|(_, o)| matches!(o, Output::Setpoint(_)))
+        .unwrap()
+        .0;
+    let (t_arm, _) = cmds.iter().find(|(_, c)| *c == Command::Arm).unwrap();
+    let (t_off, _) = cmds
+        .iter()
+        .find(|(_, c)| *c == Command::SetCompanionMode)
+        .unwrap();
+    assert!(t_arm - first_sp >= OFFBOARD_PRESTREAM_S - 1e-9);
+    assert!(t_off >= t_arm);
+    // and it made exactly 5 decisions, then handed over to Hold
+    assert_eq!(h.decisions().len(), 5);
+    assert_eq!(cmds.last().unwrap().1, Command::Hold);
+    assert_eq!(
+        h.m.outcome(),
+        Some(&Outcome::Completed {
+            interrupted: false,
+            landed: false
+        })
+    );
+    // and each decision began where the previous pose was reached
+    let d = h.decisions();
+    for w in d.windows(2) {
+        assert!((w[1].pose.pos_ned_m - w[0].next.pos_ned_m).norm() < 0.15);
+    }
+    // (each pose counts as reached 0.15 m early, and the next leg starts there)
+    let d_m = h.m.stats.distance_m;
+    assert!((4.2..=5.1).contains(&d_m), "{d_m}");
+    // and setpoints streamed at >= 10 Hz while flying
+    let sps: Vec<f64> = h
+        .log
+        .iter()
+        .filter(|(_, o)| matches!(o, Output::Setpoint(_)))
+        .map(|(t, _)| *t)
+        .collect();
+    let t_end = cmds.last().unwrap().0;
+    for w in sps.windows(2).filter(|w| w[1] <= t_end) {
+        assert!(w[1] - w[0] <= 0.1 + 1e-9, "gap {w:?}");
+    }
+}
+
+#[test]
+fn ardupilot_retries_takeoff_until_the_ekf_is_ready_and_lands() {
+    // GIVEN an ArduPilot that refuses NAV_TAKEOFF for the first 4 s
+    let mut c = cfg(AutopilotKind::ArduPilot);
+    c.land_at_end = true;
+    let mut h = Harness::new(c);
+    h.v.mode_name = "STABILIZE".into();
+    h.takeoff_ready_s = 4.0;
+    // WHEN the mission runs
+    h.run(40.0);
+    // THEN it set GUIDED, armed, and retried NAV_TAKEOFF about once a second
+    let cmds = h.commands();
+    assert_eq!(cmds[0].1, Command::SetCompanionMode);
+    assert_eq!(cmds[1].1, Command::Arm);
+    let takeoffs = cmds
+        .iter()
+        .filter(|(_, c)| matches!(c, Command::Takeoff { .. }))
+        .count();
+    assert!((4..=7).contains(&takeoffs), "{takeoffs} take-offs");
+    // and it flew 5 decisions and landed
+    assert_eq!(h.decisions().len(), 5);
+    assert_eq!(cmds.last().unwrap().1, Command::Land);
+    assert_eq!(
+        h.m.outcome(),
+        Some(&Outcome::Completed {
+            interrupted: false,
+            landed: true
+        })
+    );
+}
+
+#[test]
+fn stale_lidar_holds_position_until_it_returns() {
+    let mut c = cfg(AutopilotKind::Px4);
+    c.max_decisions = Some(50);
+    let mut h = Harness::new(c);
+    h.run(6.0);
+    assert!(!h.decisions().is_empty());
+    // WHEN the lidar stops
+    h.lidar = false;
+    let t_stop = h.t;
+    h.run(3.0);
+    // THEN within 0.5 s (+ one tick) it holds the current position and decides nothing more
+    let stale_t = h
+        .log
+        .iter()
+        .find(|(_, o)| matches!(o, Output::Event(Event::LidarStale { .. })))
+        .unwrap()
+        .0;
+    assert!(stale_t - t_stop <= LIDAR_STALE_TIMEOUT_S + 0.011);
+    let n_dec = h.decisions().len();
+    let held: Vec<Pose> = h
+        .log
+        .iter()
+        .filter(|(t, _)| *t > stale_t + 1e-9)
+        .filter_map(|(_, o)| match o {
+            Output::Setpoint(p) => Some(*p),
+            _ => None,
+        })
+        .collect();
+    assert!(held.len() > 20, "keeps streaming the hold");
+    assert!(held.windows(2).all(|w| w[0] == w[1]), "the hold does not move");
+    assert_eq!(h.m.phase_name(), "lidar_wait");
+    // WHEN it returns, decisions resume
+    h.lidar = true;
+    h.run(2.0);
+    assert!(h.decisions().len() > n_dec);
+    assert_eq!(h.m.stats.lidar_stale_events, 1);
+}
+
+#[test]
+fn lost_heartbeat_stops_commanding_and_resumes_only_in_offboard_armed() {
+    let mut c = cfg(AutopilotKind::Px4);
+    c.max_decisions = Some(100);
+    let mut h = Harness::new(c.clone());
+    h.run(6.0);
+    // WHEN the heartbeat stops for 5 s
+    h.heartbeats = false;
+    let t_cut = h.t;
+    h.run(5.0);
+    // THEN nothing is sent after 3 s without heartbeat
+    let after = h.outputs_after(t_cut + HEARTBEAT_LOST_TIMEOUT_S + 0.011);
+    assert!(after.is_empty(), "{after:?}");
+    assert_eq!(h.m.stats.link_losses, 1);
+    // WHEN it returns still in OFFBOARD and armed: resume
+    h.heartbeats = true;
+    let n = h.decisions().len();
+    h.run(3.0);
+    assert!(h.decisions().len() > n);
+    assert!(h.m.outcome().is_none());
+
+    // GIVEN another flight WHEN the link returns with the vehicle in Hold (its failsafe)
+    let mut h = Harness::new(c);
+    h.run(6.0);
+    h.heartbeats = false;
+    h.run(4.0);
+    h.v.companion_mode = false;
+    h.v.mode_name = "AUTO.LOITER".into();
+    h.heartbeats = true;
+    let t_back = h.t;
+    h.run(2.0);
+    // THEN it yields and sends nothing
+    assert!(matches!(h.m.outcome(), Some(Outcome::Yielded { reason }) if reason.contains("AUTO.LOITER")));
+    assert!(h.outputs_after(t_back).is_empty());
+}
+
+#[test]
+fn a_mode_change_by_the_pilot_is_yielded_to_at_once() {
+    let mut c = cfg(AutopilotKind::ArduPilot);
+    c.max_decisions = Some(100);
+    let mut h = Harness::new(c);
+    h.run(8.0);
+    assert!(h.m.in_control());
+    // WHEN the pilot switches to LOITER
+    h.v.companion_mode = false;
+    h.v.mode_name = "LOITER".into();
+    let t = h.t;
+    h.run(3.0);
+    // THEN the mission stops at once and never sends GUIDED again
+    assert!(matches!(h.m.outcome(), Some(Outcome::Yielded { reason }) if reason.contains("LOITER")));
+    assert!(h.outputs_after(t).is_empty());
+}
+
+#[test]
+fn the_shield_skips_a_blocked_forward_move_and_can_be_turned_off() {
+    // GIVEN an obstacle 1.0 m dead ahead (nearer than 1.2 m)
+    let blocked = |shield: bool| {
+        let mut c = cfg(AutopilotKind::Px4);
+        c.shield = shield;
+        c.max_decisions = Some(1);
+        let mut h = Harness::new(c);
+        for b in h.scan.beams.iter_mut() {
+            if b.angle_deg.abs() <= 10.0 {
+                b.range_m = Some(1.0);
+            }
+        }
+        h.run(12.0);
+        h
+    };
+    // WHEN the shield is on THEN the table's forward is replaced by a diagonal
+    let h = blocked(true);
+    let d = h.decisions();
+    assert_eq!(d[0].greedy_action, "forward");
+    assert_ne!(d[0].action, "forward");
+    assert!(d[0].shield_override);
+    assert!(h.m.stats.shield_interventions >= 1);
+    // WHEN it is off THEN the table is flown as it is
+    let h = blocked(false);
+    assert_eq!(h.decisions()[0].action, "forward");
+    assert_eq!(h.m.stats.shield_interventions, 0);
+}
+
+#[test]
+fn the_shield_stops_a_move_when_something_appears_ahead() {
+    let mut c = cfg(AutopilotKind::Px4);
+    c.max_decisions = Some(100);
+    let mut h = Harness::new(c);
+    h.run(5.5);
+    // WHEN an obstacle appears 0.8 m ahead in the middle of a move
+    let mut moving = false;
+    for _ in 0..200 {
+        h.tick(0.01);
+        let d = h.decisions();
+        let last = d.last().unwrap();
+        if (h.pose.pos_ned_m - last.next.pos_ned_m).norm() > 0.5 {
+            moving = true;
+            break;
+        }
+    }
+    assert!(moving);
+    for b in h.scan.beams.iter_mut() {
+        b.range_m = if b.angle_deg.abs() <= 10.0 { Some(0.8) } else { None };
+    }
+    let t = h.t;
+    h.tick(0.01);
+    // THEN the next setpoint is a hold where the vehicle is
+    assert!(h
+        .log
+        .iter()
+        .any(|(ts, o)| *ts > t && matches!(o, Output::Event(Event::ShieldStop { .. }))));
+    let hold = h
+        .log
+        .iter()
+        .rev()
+        .find_map(|(_, o)| match o {
+            Output::Setpoint(p) => Some(*p),
+            _ => None,
+        })
+        .unwrap();
+    assert!((hold.pos_ned_m - h.pose.pos_ned_m).norm() < 0.1);
+}
+
+#[test]
+fn no_setpoint_ever_leaves_the_fence() {
+    // GIVEN a fence 2.5 m ahead of the start
+    let mut c = cfg(AutopilotKind::Px4);
+    c.max_decisions = Some(20);
+    c.fence = Some(Fence {
+        north_min_m: -3.0,
+        north_max_m: 2.5,
+        east_min_m: -3.0,
+        east_max_m: 3.0,
+    });
+    let fence = c.fence.unwrap();
+    let mut h = Harness::new(c);
+    h.run(60.0);
+    // THEN every setpoint is inside it and the fence intervened
+    assert_eq!(h.decisions().len(), 20);
+    for (_, o) in &h.log {
+        if let Output::Setpoint(p) = o {
+            assert!(fence.contains(&p.pos_ned_m), "{p:?}");
+        }
+    }
+    assert!(h.m.stats.fence_interventions > 0);
+}
+
+#[test]
+fn ctrl_c_holds_or_lands() {
+    for land in [false, true] {
+        let mut c = cfg(AutopilotKind::Px4);
+        c.max_decisions = None;
+        c.land_at_end = land;
+        let mut h = Harness::new(c);
+        h.run(6.0);
+        h.interrupt = true;
+        h.run(15.0);
+        assert_eq!(
+            h.m.outcome(),
+            Some(&Outcome::Completed {
+                interrupted: true,
+                landed: land
+            })
+        );
+        let last = h.commands().last().unwrap().1;
+        assert_eq!(last, if land { Command::Land } else { Command::Hold });
+    }
+}
+
+#[test]
+fn preflight_fails_clearly_without_lidar() {
+    let mut h = Harness::new(cfg(AutopilotKind::Px4));
+    h.lidar = false;
+    h.scan_t = -100.0;
+    h.run(PREFLIGHT_TIMEOUT_S + 1.0);
+    assert!(matches!(h.m.outcome(), Some(Outcome::Failed { reason }) if reason.contains("no lidar")));
+    assert!(h.commands().is_empty());
+}
