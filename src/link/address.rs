@@ -120,7 +120,10 @@ mod tests {
             let a: Address = given.parse().unwrap();
             assert_eq!(a.to_mavlink_string(), want, "{given}");
         }
-        assert!("udpin:0.0.0.0:14540".parse::<Address>().unwrap().waits_for_peer());
+        assert!("udpin:0.0.0.0:14540"
+            .parse::<Address>()
+            .unwrap()
+            .waits_for_peer());
     }
 
     #[test]

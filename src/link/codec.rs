@@ -210,7 +210,15 @@ pub fn encode_command(c: &Command, kind: AutopilotKind, armed: bool, target: Tar
         (Command::Takeoff { altitude_m }, _) => command_long(
             target,
             MavCmd::MAV_CMD_NAV_TAKEOFF,
-            [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, *altitude_m as f32],
+            [
+                0.0,
+                0.0,
+                0.0,
+                f32::NAN,
+                f32::NAN,
+                f32::NAN,
+                *altitude_m as f32,
+            ],
         ),
         (Command::Hold, Px4) => set_mode(
             target,
@@ -310,9 +318,12 @@ mod tests {
             panic!()
         };
         assert_eq!((c.param2, c.param3), (4.0, 6.0));
-        let MavMessage::COMMAND_LONG(c) =
-            encode_command(&Command::SetCompanionMode, AutopilotKind::ArduPilot, false, t)
-        else {
+        let MavMessage::COMMAND_LONG(c) = encode_command(
+            &Command::SetCompanionMode,
+            AutopilotKind::ArduPilot,
+            false,
+            t,
+        ) else {
             panic!()
         };
         assert_eq!((c.param1, c.param2), (1.0, 4.0));

@@ -1,0 +1,315 @@
+//! The tokio side of the link: connect by address string, a receive task that feeds
+//! [`Telemetry`], a 1 Hz HEARTBEAT task (MAV_TYPE_ONBOARD_CONTROLLER, compid 191), and a tlog
+//! tap recording every packet in and out byte for byte.
+//!
+//! Packets are read raw (so the tlog holds exactly what came in) and parsed here; outgoing
+//! ones are serialised here (so the tlog holds exactly what went out) and sent raw.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{
+    AsyncConnection, AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, Message,
+};
+use tokio::sync::Notify;
+use tokio::task::JoinHandle;
+
+use super::address::Address;
+use super::codec::{self, Target, AUTOPILOT_COMPONENT_ID, COMPANION_COMPONENT_ID};
+use super::telemetry::{AutopilotId, Telemetry};
+use super::tlog::{unix_us_now, TlogWriter};
+
+/// Our HEARTBEAT period, seconds (MAVLink: 1 Hz).
+pub const HEARTBEAT_PERIOD_S: f64 = 1.0;
+/// Wait this long for the autopilot's first HEARTBEAT before giving up, seconds.
+pub const HEARTBEAT_WAIT_TIMEOUT_S: f64 = 30.0;
+/// Wait this long for each requested stream to show up, seconds.
+pub const STREAM_CHECK_TIMEOUT_S: f64 = 5.0;
+
+/// What went wrong on the link.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    #[error("cannot open MAVLink connection {address}: {source} (is the address right, the port free, the device present?)")]
+    Connect {
+        address: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("no autopilot HEARTBEAT on {address} within {timeout_s} s: is the autopilot (or SITL) running and sending to this address? (PX4 SITL sends to udpin:0.0.0.0:14540; ArduPilot SITL listens on tcpout:127.0.0.1:5760)")]
+    NoHeartbeat { address: String, timeout_s: f64 },
+    #[error("cannot send on {address}: {message}")]
+    Send { address: String, message: String },
+    #[error("cannot create tlog {path}: {source}")]
+    Tlog {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Shared state between the tasks and the pilot.
+pub struct Shared {
+    pub telemetry: Mutex<Telemetry>,
+    /// Woken when an accepted lidar message arrives (a decision point may be due).
+    pub lidar_notify: Notify,
+    /// Woken on every message.
+    pub any_notify: Notify,
+    tlog: Mutex<Option<TlogWriter>>,
+    t0: Instant,
+}
+
+impl Shared {
+    /// Seconds since the link opened (the mission's clock).
+    pub fn now_s(&self) -> f64 {
+        self.t0.elapsed().as_secs_f64()
+    }
+
+    /// The telemetry, locked (short critical sections only).
+    pub fn telemetry(&self) -> MutexGuard<'_, Telemetry> {
+        // A poisoned lock means a task panicked while updating telemetry: the data is still
+        // plain values, so keep flying on it rather than crash the companion.
+        self.telemetry.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn tlog_write(&self, bytes: &[u8]) {
+        let mut g = self.tlog.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(w) = g.as_mut() {
+            if let Err(e) = w.write(unix_us_now(), bytes) {
+                tracing::warn!("tlog {}: {e}; not logging any more", w.path().display());
+                *g = None;
+            }
+        }
+    }
+}
+
+/// An open link to one vehicle.
+pub struct Link {
+    conn: Arc<AsyncConnection<MavMessage>>,
+    pub shared: Arc<Shared>,
+    address: String,
+    system_id: u8,
+    seq: AtomicU8,
+    tasks: Vec<JoinHandle<()>>,
+}
+
+impl Link {
+    /// Opens `address`, starts the receive task and (when `tlog` is given) the tlog tap.
+    /// `want_system`: only listen to this autopilot system id (`None`: the first heard).
+    pub async fn open(
+        address: &Address,
+        system_id: u8,
+        want_system: Option<u8>,
+        tlog: Option<&Path>,
+    ) -> Result<Arc<Link>, LinkError> {
+        let addr = address.to_mavlink_string();
+        let conn = mavlink::connect_async::<MavMessage>(&addr)
+            .await
+            .map_err(|source| LinkError::Connect {
+                address: addr.clone(),
+                source,
+            })?;
+        let tlog = match tlog {
+            Some(p) => Some(TlogWriter::create(p).map_err(|source| LinkError::Tlog {
+                path: p.display().to_string(),
+                source,
+            })?),
+            None => None,
+        };
+        let shared = Arc::new(Shared {
+            telemetry: Mutex::new(Telemetry::new(want_system)),
+            lidar_notify: Notify::new(),
+            any_notify: Notify::new(),
+            tlog: Mutex::new(tlog),
+            t0: Instant::now(),
+        });
+        let conn = Arc::new(conn);
+        let mut link = Link {
+            conn: conn.clone(),
+            shared: shared.clone(),
+            address: addr,
+            system_id,
+            seq: AtomicU8::new(0),
+            tasks: Vec::new(),
+        };
+        link.tasks.push(tokio::spawn(receive_task(conn, shared)));
+        Ok(Arc::new(link))
+    }
+
+    pub fn address(&self) -> &str {
+        &self.address
+    }
+
+    /// Serialises `msg` with our header, records it in the tlog, sends it.
+    pub async fn send(&self, msg: &MavMessage) -> Result<(), LinkError> {
+        let header = MavHeader {
+            system_id: u32::from(self.system_id),
+            component_id: COMPANION_COMPONENT_ID,
+            sequence: self.seq.fetch_add(1, Ordering::Relaxed),
+        };
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.serialize_message(header, msg);
+        self.shared.tlog_write(raw.raw_bytes());
+        self.conn
+            .send_raw(&MAVLinkMessageRaw::V2(raw))
+            .await
+            .map(|_| ())
+            .map_err(|e| LinkError::Send {
+                address: self.address.clone(),
+                message: e.to_string(),
+            })
+    }
+
+    /// Starts the 1 Hz HEARTBEAT task. With `udpin` the first ones go nowhere until the
+    /// autopilot has spoken (rust-mavlink has no peer yet); that is expected.
+    pub fn start_heartbeat(self: &Arc<Self>) -> JoinHandle<()> {
+        let me = Arc::downgrade(self);
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(Duration::from_secs_f64(HEARTBEAT_PERIOD_S));
+            loop {
+                tick.tick().await;
+                let Some(link) = me.upgrade() else { return };
+                if let Err(e) = link.send(&codec::companion_heartbeat()).await {
+                    tracing::debug!("heartbeat: {e}");
+                }
+            }
+        })
+    }
+
+    /// Waits for the autopilot's HEARTBEAT, saying so every few seconds.
+    pub async fn wait_autopilot(&self, timeout_s: f64) -> Result<AutopilotId, LinkError> {
+        let deadline = Instant::now() + Duration::from_secs_f64(timeout_s);
+        let mut next_note = Instant::now() + Duration::from_secs(3);
+        loop {
+            if let Some(id) = self.shared.telemetry().autopilot {
+                return Ok(id);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(LinkError::NoHeartbeat {
+                    address: self.address.clone(),
+                    timeout_s,
+                });
+            }
+            if now >= next_note {
+                tracing::info!("waiting for an autopilot HEARTBEAT on {} ...", self.address);
+                next_note = now + Duration::from_secs(5);
+            }
+            let _ = tokio::time::timeout(
+                Duration::from_millis(200),
+                self.shared.any_notify.notified(),
+            )
+            .await;
+        }
+    }
+
+    /// Requests the streams the companion needs (SET_MESSAGE_INTERVAL) and waits until the
+    /// ones it cannot fly without arrive. Returns the names of those still missing.
+    pub async fn request_streams(&self, target: Target) -> Result<Vec<&'static str>, LinkError> {
+        for (id, _, interval_us) in codec::STREAMS {
+            self.send(&codec::set_message_interval(target, id, interval_us))
+                .await?;
+        }
+        let deadline = Instant::now() + Duration::from_secs_f64(STREAM_CHECK_TIMEOUT_S);
+        let mut last_request = Instant::now();
+        loop {
+            let missing = {
+                let t = self.shared.telemetry();
+                let has = |id: u32| t.counts.get(&id).copied().unwrap_or(0) > 0;
+                let mut m = Vec::new();
+                if !has(32) {
+                    m.push("LOCAL_POSITION_NED");
+                }
+                if !has(30) {
+                    m.push("ATTITUDE");
+                }
+                if !has(330) && !has(132) {
+                    m.push("OBSTACLE_DISTANCE or DISTANCE_SENSOR");
+                }
+                m
+            };
+            if missing.is_empty() || Instant::now() >= deadline {
+                return Ok(missing);
+            }
+            if last_request.elapsed() > Duration::from_secs(1) {
+                // A lost request (UDP) is simply asked again.
+                for (id, _, interval_us) in codec::STREAMS {
+                    self.send(&codec::set_message_interval(target, id, interval_us))
+                        .await?;
+                }
+                last_request = Instant::now();
+            }
+            let _ = tokio::time::timeout(
+                Duration::from_millis(100),
+                self.shared.any_notify.notified(),
+            )
+            .await;
+        }
+    }
+
+    /// The autopilot as a command target.
+    pub fn target_of(id: &AutopilotId) -> Target {
+        Target {
+            system: id.system,
+            component: AUTOPILOT_COMPONENT_ID,
+        }
+    }
+
+    /// Flushes the tlog; returns how many records it holds.
+    pub fn flush_tlog(&self) -> Option<u64> {
+        let mut g = self.shared.tlog.lock().unwrap_or_else(|p| p.into_inner());
+        let w = g.as_mut()?;
+        if let Err(e) = w.flush() {
+            tracing::warn!("tlog {}: {e}", w.path().display());
+        }
+        Some(w.records)
+    }
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        for t in &self.tasks {
+            t.abort();
+        }
+        let _ = self.flush_tlog();
+    }
+}
+
+async fn receive_task(conn: Arc<AsyncConnection<MavMessage>>, shared: Arc<Shared>) {
+    let mut errors = 0u64;
+    loop {
+        let raw = match conn.recv_raw().await {
+            Ok(r) => r,
+            Err(e) => {
+                errors += 1;
+                if errors == 1 || errors % 100 == 0 {
+                    tracing::debug!("MAVLink receive error ({errors} so far): {e}");
+                }
+                // A closed TCP stream errors at once: do not spin.
+                tokio::time::sleep(Duration::from_millis(20)).await;
+                continue;
+            }
+        };
+        let bytes = match &raw {
+            MAVLinkMessageRaw::V1(m) => m.raw_bytes(),
+            MAVLinkMessageRaw::V2(m) => m.raw_bytes(),
+        };
+        shared.tlog_write(bytes);
+        let Ok(msg) = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) else {
+            continue;
+        };
+        let header = MavHeader {
+            system_id: raw.system_id(),
+            component_id: raw.component_id(),
+            sequence: raw.sequence(),
+        };
+        let now = shared.now_s();
+        let lidar = shared.telemetry().on_message(&header, &msg, now);
+        if lidar {
+            shared.lidar_notify.notify_one();
+        }
+        shared.any_notify.notify_waiters();
+    }
+}

@@ -304,7 +304,8 @@ impl ScanAssembler {
                     range_m: b.range_m,
                 }),
         );
-        out.beams.sort_by(|a, b| a.angle_deg.total_cmp(&b.angle_deg));
+        out.beams
+            .sort_by(|a, b| a.angle_deg.total_cmp(&b.angle_deg));
         !out.beams.is_empty()
     }
 
@@ -356,7 +357,9 @@ mod tests {
         assert!((right.angle_deg + 92.5).abs() < 1e-9, "{right:?}");
         // and element 0 (cw 2.5°) is just right of the heading
         assert!((v[0].angle_deg + 2.5).abs() < 1e-9);
-        assert!(v.iter().all(|b| b.angle_deg > -180.0 && b.angle_deg <= 180.0));
+        assert!(v
+            .iter()
+            .all(|b| b.angle_deg > -180.0 && b.angle_deg <= 180.0));
     }
 
     #[test]
@@ -514,12 +517,21 @@ mod tests {
             orientation: o,
             ..Default::default()
         };
-        asm.add_distance_sensor(&mk(MavSensorOrientation::MAV_SENSOR_ROTATION_NONE, 300), 0.0)
-            .unwrap();
-        asm.add_distance_sensor(&mk(MavSensorOrientation::MAV_SENSOR_ROTATION_YAW_45, 400), 0.0)
-            .unwrap();
-        asm.add_distance_sensor(&mk(MavSensorOrientation::MAV_SENSOR_ROTATION_YAW_315, 1000), 0.0)
-            .unwrap();
+        asm.add_distance_sensor(
+            &mk(MavSensorOrientation::MAV_SENSOR_ROTATION_NONE, 300),
+            0.0,
+        )
+        .unwrap();
+        asm.add_distance_sensor(
+            &mk(MavSensorOrientation::MAV_SENSOR_ROTATION_YAW_45, 400),
+            0.0,
+        )
+        .unwrap();
+        asm.add_distance_sensor(
+            &mk(MavSensorOrientation::MAV_SENSOR_ROTATION_YAW_315, 1000),
+            0.0,
+        )
+        .unwrap();
         asm.add_distance_sensor(
             &mk(MavSensorOrientation::MAV_SENSOR_ROTATION_PITCH_90, 100),
             0.0,

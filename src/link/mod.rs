@@ -5,6 +5,7 @@
 //! - [`codec`]: setpoints, commands, modes, stream requests <-> MAVLink messages (pure).
 //! - [`telemetry`]: the latest pose / attitude / mode / armed / lidar with receive times (pure).
 //! - [`connection`]: the tokio side: connect, receive task, 1 Hz HEARTBEAT, tlog tap.
+//! - [`tlog`]: MAVProxy-format telemetry logs (write, read back with CRC checks).
 //! - [`pilot`]: drives the pure `mission` state machine over a connection.
 
 pub mod address;
@@ -13,3 +14,4 @@ pub mod connection;
 pub mod lidar;
 pub mod pilot;
 pub mod telemetry;
+pub mod tlog;

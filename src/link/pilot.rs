@@ -1,0 +1,236 @@
+//! The pilot: drives the pure [`Mission`] over a [`Link`]. Event-based: it steps the mission
+//! the moment a lidar message arrives (a decision may be due: that is the sense-to-act path)
+//! and on a 40 Hz tick (so the 20 Hz setpoint stream and the timeouts run without lidar).
+//!
+//! It also records what a user wants after a flight: the decision log (JSON lines), the path
+//! flown and the lidar returns seen (for the picture), and the summary.
+
+use std::future::Future;
+use std::io::Write;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+use qavoid_sitl::math::{Vec2, Vec3};
+
+use super::codec;
+use super::connection::{Link, LinkError};
+use super::telemetry::AutopilotId;
+use crate::mission::{
+    DecisionRecord, Event, Mission, MissionConfig, MissionStats, Outcome, Output, Policy, Pose,
+};
+
+/// How often the pilot steps the mission without lidar, seconds.
+pub const TICK_PERIOD_S: f64 = 0.025;
+/// How often the path is sampled for the picture, seconds.
+const PATH_SAMPLE_S: f64 = 0.1;
+
+/// What a flight produced.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FlightReport {
+    pub outcome: Outcome,
+    pub stats: MissionStats,
+    pub decisions: Vec<DecisionRecord>,
+    /// The path flown (local NED), sampled every 0.1 s.
+    pub path_ned_m: Vec<Vec3>,
+    /// Lidar returns seen at the decisions, in the world (north, east), metres.
+    pub returns_ne_m: Vec<Vec2>,
+    /// Lidar messages refused (invalid fields).
+    pub lidar_rejected: u64,
+    /// tlog records written (in and out).
+    pub tlog_records: Option<u64>,
+    /// Shortest sense-to-act times seen (lidar in -> setpoint out), microseconds: p50 and max.
+    pub sense_to_act_us: Vec<f64>,
+}
+
+/// Flies `mission` over `link` with `policy` until it ends; `shutdown` resolving is Ctrl-C
+/// (the mission then holds or lands, and the logs are flushed).
+pub async fn fly(
+    link: Arc<Link>,
+    id: AutopilotId,
+    cfg: MissionConfig,
+    policy: &mut dyn Policy,
+    decision_log: Option<&Path>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<FlightReport, LinkError> {
+    let target = Link::target_of(&id);
+    let mut log = match decision_log {
+        Some(p) => {
+            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir).map_err(|source| LinkError::Tlog {
+                    path: dir.display().to_string(),
+                    source,
+                })?;
+            }
+            Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(
+                |source| LinkError::Tlog {
+                    path: p.display().to_string(),
+                    source,
+                },
+            )?))
+        }
+        None => None,
+    };
+    let mut mission = Mission::new(cfg);
+    let mut outputs = Vec::with_capacity(16);
+    let mut report = FlightReport {
+        outcome: Outcome::Failed {
+            reason: "not flown".into(),
+        },
+        stats: MissionStats::default(),
+        decisions: Vec::new(),
+        path_ned_m: Vec::new(),
+        returns_ne_m: Vec::new(),
+        lidar_rejected: 0,
+        tlog_records: None,
+        sense_to_act_us: Vec::new(),
+    };
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(TICK_PERIOD_S));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tokio::pin!(shutdown);
+    let mut interrupted = false;
+    let mut last_path_s = f64::NEG_INFINITY;
+    let mut last_mode = String::new();
+    let mut last_armed = None;
+    let shared = link.shared.clone();
+    loop {
+        let mut by_lidar = false;
+        tokio::select! {
+            _ = shared.lidar_notify.notified() => by_lidar = true,
+            _ = tick.tick() => {}
+            _ = &mut shutdown, if !interrupted => interrupted = true,
+        }
+        let t_wake = std::time::Instant::now();
+        let now = shared.now_s();
+        outputs.clear();
+        let armed;
+        {
+            let mut t = shared.telemetry();
+            t.refresh_scan(now);
+            let inp = t.inputs(now, interrupted);
+            mission.step(&inp, policy, &mut outputs);
+            armed = t.status.armed;
+            if t.status.mode_name != last_mode || last_armed != Some(armed) {
+                if t.heartbeat_s.is_some() {
+                    tracing::info!(
+                        "vehicle: mode {}, {}",
+                        t.status.mode_name,
+                        if armed { "armed" } else { "disarmed" }
+                    );
+                }
+                last_mode = t.status.mode_name.clone();
+                last_armed = Some(armed);
+            }
+            if let Some((pose, _)) = t.pose(now) {
+                if now - last_path_s >= PATH_SAMPLE_S && mission.in_control() {
+                    report.path_ned_m.push(pose.pos_ned_m);
+                    last_path_s = now;
+                }
+            }
+            report.lidar_rejected = t.lidar.rejected;
+            // The returns seen at each decision, placed in the world.
+            if outputs
+                .iter()
+                .any(|o| matches!(o, Output::Event(Event::Decision(_))))
+            {
+                if let Some((pose, _)) = t.pose(now) {
+                    push_returns(&t.scan, &pose, &mut report.returns_ne_m);
+                }
+            }
+        }
+        let mut decided = false;
+        for o in &outputs {
+            match o {
+                Output::Setpoint(p) => {
+                    let ms = (now * 1000.0) as u32;
+                    link.send(&codec::position_target(p, ms, target)).await?;
+                    if decided && by_lidar {
+                        report
+                            .sense_to_act_us
+                            .push(t_wake.elapsed().as_secs_f64() * 1e6);
+                    }
+                }
+                Output::Command(c) => {
+                    tracing::debug!("command: {c:?}");
+                    link.send(&codec::encode_command(c, id.kind, armed, target))
+                        .await?;
+                }
+                Output::Event(e) => {
+                    if let Event::Decision(d) = e {
+                        decided = true;
+                        tracing::debug!(
+                            "decision {:>3}: pos ({:6.2}, {:6.2}) yaw {:6.1}° state {:04} {:>7} -> {:<13} nearest {}",
+                            d.decision,
+                            d.pose.pos_ned_m.x,
+                            d.pose.pos_ned_m.y,
+                            d.pose.yaw_rad.to_degrees(),
+                            d.state_id,
+                            d.greedy_action,
+                            d.action,
+                            d.scan
+                                .nearest_m
+                                .map_or("-".to_string(), |r| format!("{r:.2} m"))
+                        );
+                        report.decisions.push((**d).clone());
+                    } else {
+                        say(e);
+                    }
+                    if let Some(w) = log.as_mut() {
+                        write_event(w, now, e);
+                    }
+                }
+            }
+        }
+        if let Some(outcome) = mission.outcome() {
+            report.outcome = outcome.clone();
+            break;
+        }
+    }
+    report.stats = mission.stats.clone();
+    if let Some(mut w) = log {
+        let _ = w.flush();
+    }
+    report.tlog_records = link.flush_tlog();
+    Ok(report)
+}
+
+fn push_returns(scan: &qavoid_sitl::lidar::Scan, pose: &Pose, out: &mut Vec<Vec2>) {
+    for b in &scan.beams {
+        if let Some(r) = b.range_m {
+            // Left-positive body angle -> NED bearing (clockwise from north).
+            let bearing = pose.yaw_rad - b.angle_deg.to_radians();
+            out.push(Vec2::new(
+                pose.pos_ned_m.x + r * bearing.cos(),
+                pose.pos_ned_m.y + r * bearing.sin(),
+            ));
+        }
+    }
+}
+
+fn say(e: &Event) {
+    match e {
+        Event::Phase { phase } => tracing::info!("phase: {phase}"),
+        Event::ShieldStop { nearest_m, angle_deg } => tracing::warn!(
+            "shield: return at {nearest_m:.2} m, {angle_deg:.0}° in the direction of travel: stop and hold"
+        ),
+        Event::FenceStop => tracing::warn!("geofence: a setpoint would have left the fence"),
+        Event::LidarStale { age_s } => tracing::warn!(
+            "no fresh lidar for {age_s:.2} s: holding position until it returns"
+        ),
+        Event::LidarBack => tracing::info!("lidar is back: deciding again"),
+        Event::LinkLost { age_s } => tracing::warn!(
+            "no autopilot HEARTBEAT for {age_s:.1} s: link lost, not commanding"
+        ),
+        Event::LinkBack => tracing::info!("autopilot HEARTBEAT is back"),
+        Event::Warning { message } => tracing::warn!("{message}"),
+        Event::Decision(_) => {}
+    }
+}
+
+fn write_event(w: &mut impl Write, now_s: f64, e: &Event) {
+    let mut v = serde_json::to_value(e).unwrap_or_default();
+    if let Some(obj) = v.as_object_mut() {
+        obj.entry("t_s").or_insert(serde_json::json!(now_s));
+    }
+    let _ = writeln!(w, "{v}");
+}

@@ -99,7 +99,9 @@ pub enum Command {
     /// PX4: OFFBOARD; ArduPilot: GUIDED.
     SetCompanionMode,
     /// ArduPilot NAV_TAKEOFF to this altitude above home, metres.
-    Takeoff { altitude_m: f64 },
+    Takeoff {
+        altitude_m: f64,
+    },
     /// PX4: AUTO.LOITER (ArduPilot holds its last GUIDED target by itself).
     Hold,
     /// PX4: AUTO.LAND; ArduPilot: LAND.
@@ -110,17 +112,28 @@ pub enum Command {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
-    Phase { phase: &'static str },
+    Phase {
+        phase: &'static str,
+    },
     Decision(Box<DecisionRecord>),
     /// The shield stopped a move in progress.
-    ShieldStop { nearest_m: f64, angle_deg: f64 },
+    ShieldStop {
+        nearest_m: f64,
+        angle_deg: f64,
+    },
     /// A setpoint would have left the geofence: the decision was skipped, or a hold clamped.
     FenceStop,
-    LidarStale { age_s: f64 },
+    LidarStale {
+        age_s: f64,
+    },
     LidarBack,
-    LinkLost { age_s: f64 },
+    LinkLost {
+        age_s: f64,
+    },
     LinkBack,
-    Warning { message: String },
+    Warning {
+        message: String,
+    },
 }
 
 /// What the mission asks the driver to do.
@@ -343,7 +356,9 @@ impl Mission {
             if self.phase == Phase::Preflight && now - self.phase_since_s > PREFLIGHT_TIMEOUT_S {
                 self.finish(
                     Outcome::Failed {
-                        reason: format!("no autopilot HEARTBEAT for {PREFLIGHT_TIMEOUT_S} s before take-off"),
+                        reason: format!(
+                            "no autopilot HEARTBEAT for {PREFLIGHT_TIMEOUT_S} s before take-off"
+                        ),
                     },
                     out,
                 );
@@ -360,7 +375,11 @@ impl Mission {
                         reason: format!(
                             "the link came back with the vehicle in {} ({}): not resuming",
                             inp.vehicle.mode_name,
-                            if inp.vehicle.armed { "armed" } else { "disarmed" }
+                            if inp.vehicle.armed {
+                                "armed"
+                            } else {
+                                "disarmed"
+                            }
                         ),
                     },
                     out,
@@ -427,7 +446,9 @@ impl Mission {
     fn enter(&mut self, phase: Phase, now: f64, out: &mut Vec<Output>) {
         self.phase = phase;
         self.phase_since_s = now;
-        out.push(Output::Event(Event::Phase { phase: phase.name() }));
+        out.push(Output::Event(Event::Phase {
+            phase: phase.name(),
+        }));
     }
 
     fn finish(&mut self, outcome: Outcome, out: &mut Vec<Output>) {
@@ -673,7 +694,11 @@ impl Mission {
         out: &mut Vec<Output>,
     ) {
         let proposal = policy.propose(scan, pose);
-        let greedy = proposal.candidates.first().map(|c| c.action).unwrap_or("none");
+        let greedy = proposal
+            .candidates
+            .first()
+            .map(|c| c.action)
+            .unwrap_or("none");
         let mut chosen: Option<&Candidate> = None;
         let mut shield_skipped = 0u32;
         let mut fence_skipped = 0u32;

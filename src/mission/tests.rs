@@ -152,7 +152,10 @@ impl Harness {
             }
             return;
         }
-        let Some(sp) = self.setpoint.filter(|_| self.v.companion_mode && self.v.armed) else {
+        let Some(sp) = self
+            .setpoint
+            .filter(|_| self.v.companion_mode && self.v.armed)
+        else {
             return;
         };
         let d = sp.pos_ned_m - self.pose.pos_ned_m;
@@ -338,7 +341,10 @@ fn stale_lidar_holds_position_until_it_returns() {
         })
         .collect();
     assert!(held.len() > 20, "keeps streaming the hold");
-    assert!(held.windows(2).all(|w| w[0] == w[1]), "the hold does not move");
+    assert!(
+        held.windows(2).all(|w| w[0] == w[1]),
+        "the hold does not move"
+    );
     assert_eq!(h.m.phase_name(), "lidar_wait");
     // WHEN it returns, decisions resume
     h.lidar = true;
@@ -379,7 +385,9 @@ fn lost_heartbeat_stops_commanding_and_resumes_only_in_offboard_armed() {
     let t_back = h.t;
     h.run(2.0);
     // THEN it yields and sends nothing
-    assert!(matches!(h.m.outcome(), Some(Outcome::Yielded { reason }) if reason.contains("AUTO.LOITER")));
+    assert!(
+        matches!(h.m.outcome(), Some(Outcome::Yielded { reason }) if reason.contains("AUTO.LOITER"))
+    );
     assert!(h.outputs_after(t_back).is_empty());
 }
 
@@ -396,7 +404,9 @@ fn a_mode_change_by_the_pilot_is_yielded_to_at_once() {
     let t = h.t;
     h.run(3.0);
     // THEN the mission stops at once and never sends GUIDED again
-    assert!(matches!(h.m.outcome(), Some(Outcome::Yielded { reason }) if reason.contains("LOITER")));
+    assert!(
+        matches!(h.m.outcome(), Some(Outcome::Yielded { reason }) if reason.contains("LOITER"))
+    );
     assert!(h.outputs_after(t).is_empty());
 }
 
@@ -448,7 +458,11 @@ fn the_shield_stops_a_move_when_something_appears_ahead() {
     }
     assert!(moving);
     for b in h.scan.beams.iter_mut() {
-        b.range_m = if b.angle_deg.abs() <= 10.0 { Some(0.8) } else { None };
+        b.range_m = if b.angle_deg.abs() <= 10.0 {
+            Some(0.8)
+        } else {
+            None
+        };
     }
     let t = h.t;
     h.tick(0.01);
@@ -521,6 +535,8 @@ fn preflight_fails_clearly_without_lidar() {
     h.lidar = false;
     h.scan_t = -100.0;
     h.run(PREFLIGHT_TIMEOUT_S + 1.0);
-    assert!(matches!(h.m.outcome(), Some(Outcome::Failed { reason }) if reason.contains("no lidar")));
+    assert!(
+        matches!(h.m.outcome(), Some(Outcome::Failed { reason }) if reason.contains("no lidar"))
+    );
     assert!(h.commands().is_empty());
 }
