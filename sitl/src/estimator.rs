@@ -1,1 +1,180 @@
-//! (being built)
+//! The state estimate the controller (and MAVLink telemetry) sees: truth plus configurable white
+//! noise and slow drift. The paper's future work asks how positioning error changes the learned
+//! behaviour; this is the knob. Default: exact (estimate == truth, no random draws at all).
+//!
+//! The error is resampled once per control period (`dt` passed in), seeded: the same seed gives
+//! the same error sequence. Drift is a random walk (intensity in m/√s) plus a constant rate.
+
+use std::path::Path;
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Check, ConfigError};
+use crate::math::{Quat, Vec3};
+use crate::sim::{BodyState, Estimate};
+
+/// `[estimator]`: error model of the estimate. All zero by default.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// White position noise, std per axis, m.
+    pub pos_noise_std_m: f64,
+    /// White velocity noise, std per axis, m/s.
+    pub vel_noise_std_mps: f64,
+    /// White attitude noise, std per axis of a small rotation, rad.
+    pub att_noise_std_rad: f64,
+    /// White body-rate noise, std per axis, rad/s.
+    pub rate_noise_std_radps: f64,
+    /// Position random walk: the drift's std grows as this times sqrt(t), m/√s per axis.
+    pub pos_drift_rw_m_per_sqrt_s: f64,
+    /// Constant position drift rate, NED, m/s.
+    pub pos_drift_rate_ned_mps: [f64; 3],
+    /// Constant heading drift rate, rad/s.
+    pub yaw_drift_rate_radps: f64,
+}
+
+impl EstimatorConfig {
+    /// True when the estimate is exactly the truth.
+    pub fn is_exact(&self) -> bool {
+        *self == Self::default()
+    }
+
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let c = Check::new(path);
+        c.range("estimator.pos_noise_std_m", self.pos_noise_std_m, 0.0, 10.0)?;
+        c.range(
+            "estimator.vel_noise_std_mps",
+            self.vel_noise_std_mps,
+            0.0,
+            10.0,
+        )?;
+        c.range(
+            "estimator.att_noise_std_rad",
+            self.att_noise_std_rad,
+            0.0,
+            0.5,
+        )?;
+        c.range(
+            "estimator.rate_noise_std_radps",
+            self.rate_noise_std_radps,
+            0.0,
+            5.0,
+        )?;
+        c.range(
+            "estimator.pos_drift_rw_m_per_sqrt_s",
+            self.pos_drift_rw_m_per_sqrt_s,
+            0.0,
+            10.0,
+        )?;
+        for (i, v) in self.pos_drift_rate_ned_mps.iter().enumerate() {
+            c.range(
+                &format!("estimator.pos_drift_rate_ned_mps[{i}]"),
+                *v,
+                -10.0,
+                10.0,
+            )?;
+        }
+        c.range(
+            "estimator.yaw_drift_rate_radps",
+            self.yaw_drift_rate_radps,
+            -1.0,
+            1.0,
+        )
+    }
+}
+
+/// The estimator's error state.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    pub config: EstimatorConfig,
+    exact: bool,
+    rng: ChaCha8Rng,
+    drift_pos_m: Vec3,
+    drift_yaw_rad: f64,
+    noise_pos_m: Vec3,
+    noise_vel_mps: Vec3,
+    noise_att: Quat,
+    noise_rate_radps: Vec3,
+}
+
+impl Estimator {
+    pub fn new(config: EstimatorConfig, rng: ChaCha8Rng) -> Self {
+        Self {
+            exact: config.is_exact(),
+            config,
+            rng,
+            drift_pos_m: Vec3::zeros(),
+            drift_yaw_rad: 0.0,
+            noise_pos_m: Vec3::zeros(),
+            noise_vel_mps: Vec3::zeros(),
+            noise_att: Quat::identity(),
+            noise_rate_radps: Vec3::zeros(),
+        }
+    }
+
+    /// Zeroes the drift (a fresh start, e.g. a new episode); noise continues its sequence.
+    pub fn reset(&mut self) {
+        self.drift_pos_m = Vec3::zeros();
+        self.drift_yaw_rad = 0.0;
+    }
+
+    /// Current position drift (estimate minus truth, without the white noise), m.
+    pub fn drift_pos_m(&self) -> Vec3 {
+        self.drift_pos_m
+    }
+
+    fn gauss3(&mut self, std: f64) -> Vec3 {
+        if std == 0.0 {
+            return Vec3::zeros();
+        }
+        let mut v = Vec3::zeros();
+        for i in 0..3 {
+            let n: f64 = self.rng.sample(StandardNormal);
+            v[i] = n * std;
+        }
+        v
+    }
+
+    /// Advances drift by `dt_s` and draws fresh white noise.
+    pub fn advance(&mut self, dt_s: f64) {
+        if self.exact {
+            return;
+        }
+        let c = self.config.clone();
+        let rw = self.gauss3(c.pos_drift_rw_m_per_sqrt_s * dt_s.sqrt());
+        let rate = Vec3::new(
+            c.pos_drift_rate_ned_mps[0],
+            c.pos_drift_rate_ned_mps[1],
+            c.pos_drift_rate_ned_mps[2],
+        );
+        self.drift_pos_m += rw + rate * dt_s;
+        self.drift_yaw_rad += c.yaw_drift_rate_radps * dt_s;
+        self.noise_pos_m = self.gauss3(c.pos_noise_std_m);
+        self.noise_vel_mps = self.gauss3(c.vel_noise_std_mps);
+        let a = self.gauss3(c.att_noise_std_rad);
+        self.noise_att = Quat::from_scaled_axis(a);
+        self.noise_rate_radps = self.gauss3(c.rate_noise_std_radps);
+    }
+
+    /// The estimate of `truth` under the current error.
+    pub fn apply(&self, truth: &BodyState) -> Estimate {
+        if self.exact {
+            return Estimate {
+                pos_ned_m: truth.pos_ned_m,
+                vel_ned_mps: truth.vel_ned_mps,
+                att: truth.att,
+                rate_frd_radps: truth.rate_frd_radps,
+            };
+        }
+        let yaw = Quat::from_euler_angles(0.0, 0.0, self.drift_yaw_rad);
+        Estimate {
+            pos_ned_m: truth.pos_ned_m + self.drift_pos_m + self.noise_pos_m,
+            vel_ned_mps: truth.vel_ned_mps + self.noise_vel_mps,
+            att: yaw * truth.att * self.noise_att,
+            rate_frd_radps: truth.rate_frd_radps + self.noise_rate_radps,
+        }
+    }
+}

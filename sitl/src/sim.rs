@@ -11,42 +11,104 @@
 //! - `Sim::new(config, world, seed)`, `reset_hover`, `reset_landed`, `set_armed`, `set_setpoint`,
 //!   `step`, `run_for`, `fly_to`, `teleport`, `truth`, `estimate`, `scan`, `in_contact`,
 //!   `crashed`, `on_ground`, `time_s`, `world`.
+//!
+//! Truth and estimate are separate: the controller flies on [`Sim::estimate`] (truth plus the
+//! configured noise and drift), contact and the lidar use [`Sim::truth`]. Everything random is
+//! drawn from streams of one seed, so the same config, seed and calls give a bit-identical run.
+//!
+//! Crash semantics (what a real vehicle does, and what the MAVLink autopilot reports): at the
+//! first physical contact with an obstacle the motors are cut, the vehicle falls to the floor and
+//! stays there disarmed; `set_armed(true)` is ignored until a `reset_*`.
 
+use std::path::Path;
 use std::sync::Arc;
 
-use crate::config::ConfigError;
-use crate::lidar::{LidarConfig, Scan};
-use crate::math::{Quat, Vec3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::{Check, ConfigError};
+use crate::control::{Cascade, ControlConfig, Limits, Target};
+use crate::dynamics::{Quadrotor, VehicleConfig};
+use crate::estimator::{Estimator, EstimatorConfig};
+use crate::lidar::{Lidar, LidarConfig, Scan};
+use crate::math::{wrap_pi, yaw_of, Quat, Vec3};
+use crate::wind::{Wind, WindConfig};
 use crate::world::World;
 
-/// Full simulator configuration (`configs/vehicle/quad.toml`).
+/// Smallest and largest physics step accepted, seconds.
+pub const PHYSICS_DT_RANGE_S: (f64, f64) = (1e-4, 0.02);
+
+/// Full simulator configuration (`configs/vehicle/quad.toml`). Every section and field has a
+/// default (the values of that file), so a file only needs what it changes.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
     /// Physics integration step, seconds (default 0.001; the paper's trainer used 0.01).
     pub physics_dt_s: f64,
     /// Radius of the vehicle's body sphere for contact, metres (default 0.25).
     pub body_radius_m: f64,
     /// The lidar.
-    #[serde(default)]
     pub lidar: LidarConfig,
+    /// The airframe.
+    pub vehicle: VehicleConfig,
+    /// Gains and rates of the control cascade.
+    pub control: ControlConfig,
+    /// Speed and yaw-rate limits.
+    pub limits: Limits,
+    /// Estimate error model (default exact).
+    pub estimator: EstimatorConfig,
+    /// Wind (default none).
+    pub wind: WindConfig,
 }
 
 impl SimConfig {
-    pub fn load(path: &std::path::Path) -> Result<SimConfig, ConfigError> {
+    /// Loads and validates a vehicle/sim config file.
+    pub fn load(path: &Path) -> Result<SimConfig, ConfigError> {
         let c: SimConfig = crate::config::load_toml(path)?;
         c.validate(path)?;
         Ok(c)
     }
-    pub fn validate(&self, path: &std::path::Path) -> Result<(), ConfigError> {
-        let _ = path;
-        todo!("vehicle config validation: sitl dynamics work package")
+
+    /// Checks every field; `path` names the file in errors.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let c = Check::new(path);
+        let (lo, hi) = PHYSICS_DT_RANGE_S;
+        c.require(
+            self.physics_dt_s.is_finite() && self.physics_dt_s >= lo && self.physics_dt_s <= hi,
+            "physics_dt_s",
+            self.physics_dt_s,
+            &format!(
+                "must be in [{lo}, {hi}] s. The paper (Section IV) flew its low-level control at \
+                 0.001 s (recommended) and 0.01 s (still accurate); at 0.1 s the vehicle missed \
+                 its poses, lost stability and fell, so coarser steps are refused rather than \
+                 flown. Use 0.001 for fidelity or 0.01 for fast training"
+            ),
+        )?;
+        c.range("body_radius_m", self.body_radius_m, 0.01, 5.0)?;
+        c.int_range("lidar.beams", self.lidar.beams as u64, 1, 36_000)?;
+        c.range("lidar.range_m", self.lidar.range_m, 0.1, 1000.0)?;
+        c.range("lidar.noise_std_m", self.lidar.noise_std_m, 0.0, 10.0)?;
+        c.range("lidar.dropout_prob", self.lidar.dropout_prob, 0.0, 1.0)?;
+        self.vehicle.validate(path)?;
+        self.control.validate(path, self.physics_dt_s)?;
+        self.limits.validate(path)?;
+        self.estimator.validate(path)?;
+        self.wind.validate(path)
     }
 }
 
 impl Default for SimConfig {
     fn default() -> Self {
-        todo!("defaults of configs/vehicle/quad.toml: sitl dynamics work package")
+        Self {
+            physics_dt_s: 0.001,
+            body_radius_m: 0.25,
+            lidar: LidarConfig::default(),
+            vehicle: VehicleConfig::default(),
+            control: ControlConfig::default(),
+            limits: Limits::default(),
+            estimator: EstimatorConfig::default(),
+            wind: WindConfig::default(),
+        }
     }
 }
 
@@ -113,48 +175,253 @@ pub struct MoveOutcome {
     pub time_s: f64,
 }
 
+/// RNG stream ids: one seed, independent streams per consumer, so enabling noise in one place
+/// does not change the random numbers another sees.
+const STREAM_ESTIMATOR: u64 = 1;
+const STREAM_WIND: u64 = 2;
+const STREAM_LIDAR: u64 = 3;
+
+fn stream(seed: u64, id: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(id);
+    r
+}
+
 /// The simulator.
 pub struct Sim {
-    _world: Arc<World>,
+    config: SimConfig,
+    world: Arc<World>,
+    quad: Quadrotor,
+    cascade: Cascade,
+    estimator: Estimator,
+    wind: Wind,
+    lidar: Lidar,
+    lidar_rng: ChaCha8Rng,
+    scan: Scan,
+    setpoint: Setpoint,
+    armed: bool,
+    crashed: bool,
+    in_contact: bool,
+    contacts: u64,
+    /// Contact is re-evaluated only once the vehicle has moved `contact_margin_m` from
+    /// `contact_ref_m` (the clearance at the last evaluation): exact, and cheap in the open.
+    contact_ref_m: Vec3,
+    contact_margin_m: f64,
+    /// Physics steps since `new` (time never rewinds, so telemetry stays monotonic).
+    steps: u64,
+    /// Physics steps since the last reset/teleport: aligns the control loops' phase.
+    local_steps: u64,
+    est_decim: u64,
+    est_dt_s: f64,
 }
 
 impl Sim {
-    /// A simulator over `world`, seeded (noise, gusts, lidar). Validates `config`.
+    /// A simulator over `world`, seeded (noise, gusts, lidar). Validates `config`. The vehicle
+    /// starts landed and disarmed at the origin, heading north.
     pub fn new(config: SimConfig, world: Arc<World>, seed: u64) -> Result<Sim, ConfigError> {
-        let _ = (config, seed);
-        let _ = world;
-        todo!("sitl dynamics work package")
+        config.validate(Path::new("<sim config>"))?;
+        let dt = config.physics_dt_s;
+        let cascade = Cascade::new(&config.control, &config.limits, &config.vehicle, dt);
+        let est_decim = cascade.fastest_decimation() as u64;
+        let mut sim = Sim {
+            quad: Quadrotor::new(&config.vehicle, dt),
+            cascade,
+            estimator: Estimator::new(config.estimator.clone(), stream(seed, STREAM_ESTIMATOR)),
+            wind: Wind::new(config.wind.clone(), stream(seed, STREAM_WIND)),
+            lidar: Lidar::new(config.lidar.clone()),
+            lidar_rng: stream(seed, STREAM_LIDAR),
+            scan: Scan::default(),
+            setpoint: Setpoint::default(),
+            armed: false,
+            crashed: false,
+            in_contact: false,
+            contacts: 0,
+            contact_ref_m: Vec3::zeros(),
+            contact_margin_m: f64::NEG_INFINITY,
+            steps: 0,
+            local_steps: 0,
+            est_decim,
+            est_dt_s: est_decim as f64 * dt,
+            world,
+            config,
+        };
+        sim.reset_landed(0.0, 0.0, 0.0);
+        Ok(sim)
     }
-    /// Places the vehicle hovering at rest at a pose (armed, motors at hover thrust).
+
+    /// The validated configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    fn reset_common(&mut self) {
+        self.crashed = false;
+        self.contacts = 0;
+        self.in_contact = false;
+        self.contact_margin_m = f64::NEG_INFINITY;
+        self.estimator.reset();
+        self.wind.reset();
+        self.local_steps = 0;
+    }
+
+    /// Places the vehicle hovering at rest at a pose (armed, motors at hover speed, holding
+    /// that pose). Clears a crash.
     pub fn reset_hover(&mut self, pos_ned_m: Vec3, yaw_rad: f64) {
-        let _ = (pos_ned_m, yaw_rad);
-        todo!()
+        self.reset_common();
+        self.quad.place(
+            pos_ned_m,
+            yaw_rad,
+            self.config.vehicle.hover_motor_speed_radps(),
+        );
+        self.armed = true;
+        self.hold_here();
+        self.update_contact();
     }
+
     /// Places the vehicle landed and disarmed on the floor at (north, east), heading `yaw_rad`.
+    /// Clears a crash.
     pub fn reset_landed(&mut self, north_m: f64, east_m: f64, yaw_rad: f64) {
-        let _ = (north_m, east_m, yaw_rad);
-        todo!()
+        self.reset_common();
+        self.quad
+            .place(Vec3::new(north_m, east_m, 0.0), yaw_rad, 0.0);
+        self.armed = false;
+        self.hold_here();
+        self.update_contact();
     }
-    /// Motors on (armed) or off.
+
+    /// Sets the setpoint to hold the current estimated pose, and resets the controllers.
+    fn hold_here(&mut self) {
+        let est = self.estimate();
+        self.set_setpoint(Setpoint {
+            pos_ned_m: Some(est.pos_ned_m),
+            yaw_rad: Some(yaw_of(&est.att)),
+            ..Setpoint::default()
+        });
+        self.cascade.reset();
+    }
+
+    /// Motors on (armed) or off. Arming is ignored while crashed (until a `reset_*`). Arming
+    /// keeps the current setpoint (the one given after the last reset, or holding the reset
+    /// pose); disarming in the air lets the vehicle fall.
     pub fn set_armed(&mut self, armed: bool) {
-        let _ = armed;
-        todo!()
+        if armed && self.crashed {
+            return;
+        }
+        if armed && !self.armed {
+            self.cascade.reset();
+        }
+        self.armed = armed;
     }
+
+    /// Is the vehicle armed (motors running)?
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    /// What to track (see [`Setpoint`]): position (+ optional velocity/acceleration
+    /// feed-forward), else velocity (+ acceleration feed-forward), else acceleration only, else
+    /// hold the current position. Yaw: absolute if given (with the rate as feed-forward), else
+    /// the yaw rate is integrated from the current heading, else the heading is held.
     pub fn set_setpoint(&mut self, sp: Setpoint) {
-        let _ = sp;
-        todo!()
+        let est = self.estimate();
+        let cur_yaw = yaw_of(&est.att);
+        let no_translation =
+            sp.pos_ned_m.is_none() && sp.vel_ned_mps.is_none() && sp.acc_ned_mps2.is_none();
+        let pos = if no_translation {
+            Some(est.pos_ned_m)
+        } else {
+            sp.pos_ned_m
+        };
+        let (yaw_rad, integrate_yaw) = match (sp.yaw_rad, sp.yaw_rate_radps) {
+            (Some(y), _) => (wrap_pi(y), false),
+            (None, Some(_)) => {
+                // Keep integrating from the current setpoint when already in rate mode, so a
+                // stream of identical rate setpoints does not reset the heading each time.
+                if self.cascade.target.integrate_yaw {
+                    (self.cascade.target.yaw_rad, true)
+                } else {
+                    (cur_yaw, true)
+                }
+            }
+            (None, None) => (cur_yaw, false),
+        };
+        let max_rate = self.config.limits.max_yaw_rate_radps();
+        self.cascade.target = Target {
+            pos_ned_m: pos,
+            vel_ned_mps: sp.vel_ned_mps,
+            acc_ned_mps2: sp.acc_ned_mps2,
+            yaw_rad,
+            yaw_rate_radps: sp.yaw_rate_radps.unwrap_or(0.0).clamp(-max_rate, max_rate),
+            integrate_yaw,
+        };
+        self.setpoint = sp;
     }
+
+    /// The last setpoint given (as given, before holds were filled in).
+    pub fn setpoint(&self) -> &Setpoint {
+        &self.setpoint
+    }
+
     /// One physics step (controllers run at their own rates inside).
     pub fn step(&mut self) {
-        todo!()
+        let k = self.local_steps;
+        if k % self.est_decim == 0 {
+            self.estimator.advance(self.est_dt_s);
+            self.wind.advance(self.est_dt_s);
+        }
+        let cmd = if self.armed {
+            if self.cascade.due(k) {
+                let est = self.estimator.apply(&self.quad.state);
+                self.cascade.run(k, &est, self.quad.on_ground())
+            } else {
+                *self.cascade.motor_commands()
+            }
+        } else {
+            [0.0; 4]
+        };
+        self.quad.step(&cmd, self.wind.velocity_ned_mps());
+        self.steps += 1;
+        self.local_steps += 1;
+        self.update_contact();
     }
-    /// Steps for `seconds` of simulated time.
+
+    /// Re-evaluates contact (only when the vehicle may have reached an obstacle) and crashes
+    /// the vehicle on a new contact.
+    fn update_contact(&mut self) {
+        let p = self.quad.state.pos_ned_m;
+        if (p - self.contact_ref_m).norm() < self.contact_margin_m {
+            // Moved less than the clearance at the last check: cannot touch anything yet.
+            self.in_contact = false;
+            return;
+        }
+        let clearance = self.world.distance_to_obstacles(&p) - self.config.body_radius_m;
+        self.contact_ref_m = p;
+        self.contact_margin_m = clearance;
+        let now = clearance <= 0.0;
+        if now && !self.in_contact {
+            self.contacts += 1;
+            self.crash();
+        }
+        self.in_contact = now;
+    }
+
+    fn crash(&mut self) {
+        self.crashed = true;
+        self.armed = false;
+    }
+
+    /// Steps for `seconds` of simulated time (rounded to whole physics steps).
     pub fn run_for(&mut self, seconds: f64) {
-        let _ = seconds;
-        todo!()
+        let n = (seconds / self.config.physics_dt_s).round().max(0.0) as u64;
+        for _ in 0..n {
+            self.step();
+        }
     }
-    /// Event-based move for the trainer: track the pose until reached (tolerance), `timeout_s`
-    /// elapsed, or physical contact.
+
+    /// Event-based move for the trainer: track the pose until reached (`tol`, judged on the
+    /// estimate as a real vehicle would), `timeout_s` elapsed, or physical contact. The vehicle
+    /// must be armed (a disarmed vehicle simply times out); a crashed one returns `Contact` at
+    /// once.
     pub fn fly_to(
         &mut self,
         pos_ned_m: Vec3,
@@ -162,37 +429,151 @@ impl Sim {
         tol: &Tolerance,
         timeout_s: f64,
     ) -> MoveOutcome {
-        let _ = (pos_ned_m, yaw_rad, tol, timeout_s);
-        todo!()
+        if self.crashed {
+            return MoveOutcome {
+                result: MoveResult::Contact,
+                time_s: 0.0,
+            };
+        }
+        self.set_setpoint(Setpoint {
+            pos_ned_m: Some(pos_ned_m),
+            yaw_rad: Some(yaw_rad),
+            ..Setpoint::default()
+        });
+        let dt = self.config.physics_dt_s;
+        let max_steps = (timeout_s / dt).ceil().max(0.0) as u64;
+        let tol_yaw = tol.yaw_deg.to_radians();
+        let contacts0 = self.contacts;
+        let mut n = 0u64;
+        loop {
+            let est = self.estimate();
+            if (est.pos_ned_m - pos_ned_m).norm() <= tol.pos_m
+                && wrap_pi(yaw_of(&est.att) - yaw_rad).abs() <= tol_yaw
+            {
+                return MoveOutcome {
+                    result: MoveResult::Reached,
+                    time_s: n as f64 * dt,
+                };
+            }
+            if n >= max_steps {
+                return MoveOutcome {
+                    result: MoveResult::TimedOut,
+                    time_s: n as f64 * dt,
+                };
+            }
+            self.step();
+            n += 1;
+            if self.contacts > contacts0 {
+                return MoveOutcome {
+                    result: MoveResult::Contact,
+                    time_s: n as f64 * dt,
+                };
+            }
+        }
     }
-    /// Puts the vehicle at a pose, level and at rest (kinematic fidelity: an ideal controller).
+
+    /// Puts the vehicle at a pose, level and at rest, hovering and holding it (kinematic
+    /// fidelity: an ideal controller). The path is not swept: contact is judged at the new
+    /// pose only (a teleport into an obstacle is a crash). Keeps the armed state.
     pub fn teleport(&mut self, pos_ned_m: Vec3, yaw_rad: f64) {
-        let _ = (pos_ned_m, yaw_rad);
-        todo!()
+        let w = if self.armed {
+            self.config.vehicle.hover_motor_speed_radps()
+        } else {
+            0.0
+        };
+        self.quad.place(pos_ned_m, yaw_rad, w);
+        self.local_steps = 0;
+        self.hold_here();
+        self.contact_margin_m = f64::NEG_INFINITY;
+        self.update_contact();
     }
+
+    /// Ground truth.
     pub fn truth(&self) -> &BodyState {
-        todo!()
+        &self.quad.state
     }
+
+    /// What the controller sees: truth plus the configured noise and drift.
     pub fn estimate(&self) -> Estimate {
-        todo!()
+        self.estimator.apply(&self.quad.state)
     }
-    /// A lidar scan from the true pose, at the current time.
+
+    /// A lidar scan from the true pose, at the current time (into a reused buffer).
     pub fn scan(&mut self) -> &Scan {
-        todo!()
+        let s = &self.quad.state;
+        self.lidar.scan_into(
+            &self.world,
+            &s.pos_ned_m,
+            &s.att,
+            &mut self.lidar_rng,
+            &mut self.scan,
+        );
+        &self.scan
     }
+
+    /// Is the body sphere touching an obstacle now?
     pub fn in_contact(&self) -> bool {
-        todo!()
+        self.in_contact
     }
+
+    /// Has the vehicle touched an obstacle since the last reset?
     pub fn crashed(&self) -> bool {
-        todo!()
+        self.crashed
     }
+
+    /// Number of separate contacts (touch-downs on obstacles) since the last reset.
+    pub fn contacts(&self) -> u64 {
+        self.contacts
+    }
+
+    /// Is the vehicle resting on the floor?
     pub fn on_ground(&self) -> bool {
-        todo!()
+        self.quad.on_ground()
     }
+
+    /// Simulated time since [`Sim::new`], seconds (resets do not rewind it).
     pub fn time_s(&self) -> f64 {
-        todo!()
+        self.steps as f64 * self.config.physics_dt_s
     }
+
     pub fn world(&self) -> &World {
-        &self._world
+        &self.world
+    }
+
+    /// Replaces the world (e.g. a new generated forest per episode); contact is re-evaluated.
+    pub fn set_world(&mut self, world: Arc<World>) {
+        self.world = world;
+        self.contact_margin_m = f64::NEG_INFINITY;
+        self.update_contact();
+    }
+
+    /// Actual rotor speeds, rad/s, PX4 quad-X order (1 front-right, 2 rear-left, 3 front-left,
+    /// 4 rear-right).
+    pub fn motor_speeds_radps(&self) -> [f64; 4] {
+        self.quad.motor_radps
+    }
+
+    /// Rotor speeds as a fraction of the maximum, 0..1 (for SERVO_OUTPUT_RAW-style telemetry).
+    pub fn motor_outputs(&self) -> [f64; 4] {
+        let m = self.config.vehicle.max_motor_speed_radps;
+        self.quad.motor_radps.map(|w| w / m)
+    }
+
+    /// Replaces the wind model (gusts restart from calm; the gust RNG stream continues).
+    pub fn set_wind(&mut self, wind: WindConfig) -> Result<(), ConfigError> {
+        wind.validate(Path::new("<set_wind>"))?;
+        self.wind.reconfigure(wind.clone());
+        self.config.wind = wind;
+        Ok(())
+    }
+
+    /// Current wind velocity, NED, m/s.
+    pub fn wind_ned_mps(&self) -> Vec3 {
+        *self.wind.velocity_ned_mps()
+    }
+
+    /// Estimated position drift (estimate minus truth without white noise), m.
+    pub fn estimate_drift_m(&self) -> Vec3 {
+        self.estimator.drift_pos_m()
     }
 }
