@@ -16,6 +16,9 @@ use crate::sim::BodyState;
 /// Standard gravity, m/s².
 pub const GRAVITY_MPS2: f64 = 9.80665;
 
+/// Below this speed, with a zero command, a rotor is stopped, rad/s.
+const MOTOR_STOP_RADPS: f64 = 1.0;
+
 /// Motor positions in units of the arm's projection `a = arm_length / sqrt(2)`, body FRD
 /// (x forward, y right), PX4 quad X order.
 pub(crate) const MOTOR_X: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
@@ -201,7 +204,12 @@ impl Quadrotor {
         let mut f = [0.0; 4];
         for i in 0..4 {
             let cmd = cmd_radps[i].clamp(0.0, self.max_radps);
-            let w = cmd + (self.motor_radps[i] - cmd) * a;
+            let mut w = cmd + (self.motor_radps[i] - cmd) * a;
+            if w < MOTOR_STOP_RADPS && cmd == 0.0 {
+                // A spinning-down rotor stops (bearing friction) instead of decaying forever
+                // towards subnormal floats, which are also slow to compute with.
+                w = 0.0;
+            }
             self.motor_radps[i] = w;
             f[i] = self.kf * w * w;
         }
