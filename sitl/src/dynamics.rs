@@ -250,7 +250,7 @@ impl Quadrotor {
         s.vel_ned_mps += acc * dt;
         s.pos_ned_m += s.vel_ned_mps * dt;
         s.rate_frd_radps += w_dot * dt;
-        s.att = s.att * quat_exp(&(s.rate_frd_radps * dt));
+        s.att *= quat_exp(&(s.rate_frd_radps * dt));
         s.att.renormalize_fast();
 
         // Touch-down: inelastic (no bounce, no sinking); the next step decides whether it rests.

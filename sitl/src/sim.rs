@@ -365,7 +365,7 @@ impl Sim {
     /// One physics step (controllers run at their own rates inside).
     pub fn step(&mut self) {
         let k = self.local_steps;
-        if k % self.est_decim == 0 {
+        if k.is_multiple_of(self.est_decim) {
             self.estimator.advance(self.est_dt_s);
             self.wind.advance(self.est_dt_s);
         }

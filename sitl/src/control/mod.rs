@@ -313,7 +313,7 @@ impl Cascade {
 
     /// Does any loop run at physics step `k`?
     pub fn due(&self, k: u64) -> bool {
-        self.decim.iter().any(|&d| k % d as u64 == 0)
+        self.decim.iter().any(|&d| k.is_multiple_of(d as u64))
     }
 
     /// The last rotor speed commands, rad/s.
@@ -324,7 +324,7 @@ impl Cascade {
     /// Runs the loops due at physics step `k` on the estimate `est`; returns the rotor speed
     /// commands (held from the last rate-loop run when it is not due).
     pub fn run(&mut self, k: u64, est: &Estimate, on_ground: bool) -> [f64; 4] {
-        let due = |i: usize| k % self.decim[i] as u64 == 0;
+        let due = |i: usize| k.is_multiple_of(self.decim[i] as u64);
         if due(0) {
             if self.target.integrate_yaw {
                 self.target.yaw_rad =

@@ -1,0 +1,95 @@
+//! Simulator speed: one physics + control step, a simulated second, event-based 1 m moves, and
+//! the paper's training protocol (600 episodes x 10 moves) in physics fidelity.
+//!
+//! Run: `cargo bench -p qavoid-sitl --bench sim`. Figures are in docs/PERFORMANCE.md.
+
+use std::hint::black_box;
+use std::sync::Arc;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use qavoid_sitl::math::{wrap_pi, Vec3};
+use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
+use qavoid_sitl::world::{Rect, World};
+
+fn world() -> Arc<World> {
+    let r = |h: f64| Rect {
+        north_min_m: -h,
+        north_max_m: h,
+        east_min_m: -h,
+        east_max_m: h,
+    };
+    Arc::new(World {
+        name: "bench".into(),
+        altitude_m: 2.0,
+        bounds: r(1000.0),
+        spawn: r(1.0),
+        obstacles: vec![],
+    })
+}
+
+fn sim(dt: f64) -> Sim {
+    let c = SimConfig {
+        physics_dt_s: dt,
+        ..SimConfig::default()
+    };
+    let mut s = Sim::new(c, world(), 1).expect("default config is valid");
+    s.reset_hover(Vec3::new(0.0, 0.0, -2.0), 0.0);
+    s
+}
+
+/// One episode of the paper's protocol: 10 next-pose moves (forward / diagonal left / right)
+/// from a hover, each flown to the SPEC tolerance.
+fn episode(s: &mut Sim, moves: usize) -> f64 {
+    s.reset_hover(Vec3::new(0.0, 0.0, -2.0), 0.0);
+    let tol = Tolerance::default();
+    let (mut pos, mut yaw, mut t) = (Vec3::new(0.0, 0.0, -2.0), 0.0f64, 0.0);
+    for i in 0..moves {
+        let turn = [0.0, 45.0, -45.0, 45.0, 0.0][i % 5];
+        yaw = wrap_pi(yaw + f64::to_radians(turn));
+        pos += Vec3::new(yaw.cos(), yaw.sin(), 0.0);
+        let o = s.fly_to(pos, yaw, &tol, 5.0);
+        assert_eq!(o.result, MoveResult::Reached, "bench move must be reached");
+        t += o.time_s;
+    }
+    t
+}
+
+fn benches(c: &mut Criterion) {
+    for dt in [0.001, 0.01] {
+        let mut s = sim(dt);
+        c.bench_function(&format!("step (physics + control), dt {dt}"), |b| {
+            b.iter(|| {
+                s.step();
+                black_box(s.truth());
+            })
+        });
+    }
+    let mut s = sim(0.001);
+    c.bench_function("simulated second, dt 0.001 (no lidar)", |b| {
+        b.iter(|| {
+            s.run_for(1.0);
+            black_box(s.truth());
+        })
+    });
+    for dt in [0.001, 0.01] {
+        let mut s = sim(dt);
+        c.bench_function(&format!("fly_to 1 m forward, dt {dt}"), |b| {
+            b.iter(|| {
+                s.reset_hover(Vec3::new(0.0, 0.0, -2.0), 0.0);
+                black_box(s.fly_to(
+                    Vec3::new(1.0, 0.0, -2.0),
+                    0.0,
+                    &Tolerance::default(),
+                    5.0,
+                ))
+            })
+        });
+        let mut s = sim(dt);
+        c.bench_function(&format!("episode of 10 moves, dt {dt}"), |b| {
+            b.iter(|| black_box(episode(&mut s, 10)))
+        });
+    }
+}
+
+criterion_group!(sim_benches, benches);
+criterion_main!(sim_benches);
