@@ -135,7 +135,8 @@ pub struct Quadrotor {
     inertia: Vec3,
     inv_inertia: Vec3,
     kf: f64,
-    km: f64,
+    /// k_m / k_f: yaw torque per newton of rotor thrust, m.
+    yaw_arm_m: f64,
     arm_xy_m: f64,
     drag: Vec3,
     max_radps: f64,
@@ -161,7 +162,7 @@ impl Quadrotor {
             inertia,
             inv_inertia: inertia.map(|j| 1.0 / j),
             kf: v.thrust_coeff_n_per_radps2,
-            km: v.torque_coeff_nm_per_radps2,
+            yaw_arm_m: v.torque_coeff_nm_per_radps2 / v.thrust_coeff_n_per_radps2,
             arm_xy_m: v.arm_length_m / std::f64::consts::SQRT_2,
             drag: Vec3::new(
                 v.linear_drag_n_per_mps[0],
@@ -223,7 +224,7 @@ impl Quadrotor {
         }
         tau.x *= self.arm_xy_m;
         tau.y *= self.arm_xy_m;
-        tau.z = yaw_sum * (self.km / self.kf);
+        tau.z = yaw_sum * self.yaw_arm_m;
 
         let s = &mut self.state;
         let rot = s.att.to_rotation_matrix();
@@ -273,9 +274,16 @@ fn quat_exp(v: &Vec3) -> Quat {
     let (w, s) = if th2 < 0.01 {
         // half angle h = th/2: cos h and sin(h)/th
         let h2 = th2 * 0.25;
+        // Horner form with reciprocal constants: a division costs as much as the rest.
+        const C2: f64 = 1.0 / 2.0;
+        const C4: f64 = 1.0 / 24.0;
+        const C6: f64 = 1.0 / 720.0;
+        const S2: f64 = 1.0 / 6.0;
+        const S4: f64 = 1.0 / 120.0;
+        const S6: f64 = 1.0 / 5040.0;
         (
-            1.0 - h2 / 2.0 + h2 * h2 / 24.0 - h2 * h2 * h2 / 720.0,
-            0.5 * (1.0 - h2 / 6.0 + h2 * h2 / 120.0 - h2 * h2 * h2 / 5040.0),
+            1.0 - h2 * (C2 - h2 * (C4 - h2 * C6)),
+            0.5 * (1.0 - h2 * (S2 - h2 * (S4 - h2 * S6))),
         )
     } else {
         let th = th2.sqrt();

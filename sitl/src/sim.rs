@@ -389,7 +389,8 @@ impl Sim {
     /// the vehicle on a new contact.
     fn update_contact(&mut self) {
         let p = self.quad.state.pos_ned_m;
-        if (p - self.contact_ref_m).norm() < self.contact_margin_m {
+        let m = self.contact_margin_m;
+        if m > 0.0 && (p - self.contact_ref_m).norm_squared() < m * m {
             // Moved less than the clearance at the last check: cannot touch anything yet.
             self.in_contact = false;
             return;
@@ -447,7 +448,8 @@ impl Sim {
         let mut n = 0u64;
         loop {
             let est = self.estimate();
-            if (est.pos_ned_m - pos_ned_m).norm() <= tol.pos_m
+            // Position first: the heading (trigonometry) is only worked out once close.
+            if (est.pos_ned_m - pos_ned_m).norm_squared() <= tol.pos_m * tol.pos_m
                 && wrap_pi(yaw_of(&est.att) - yaw_rad).abs() <= tol_yaw
             {
                 return MoveOutcome {
@@ -575,5 +577,17 @@ impl Sim {
     /// Estimated position drift (estimate minus truth without white noise), m.
     pub fn estimate_drift_m(&self) -> Vec3 {
         self.estimator.drift_pos_m()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sim_can_move_to_another_thread() {
+        // The MAVLink autopilot runs the simulator inside its server task.
+        fn assert_send<T: Send + 'static>() {}
+        assert_send::<Sim>();
     }
 }

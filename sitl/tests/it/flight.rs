@@ -249,6 +249,52 @@ fn the_diagonal_next_pose_move_is_reached() {
 }
 
 #[test]
+fn the_papers_2_m_moves_are_reached_too() {
+    // GIVEN a hovering vehicle and the paper's longer action (L = 2 m)
+    let mut sim = hover_sim();
+    for turn_deg in [0.0, 45.0, -45.0] {
+        let p = sim.truth().pos_ned_m;
+        let yaw1 = wrap_pi(yaw_of(&sim.truth().att) + f64::to_radians(turn_deg));
+        let target = Vec3::new(p.x + 2.0 * yaw1.cos(), p.y + 2.0 * yaw1.sin(), ALT);
+        // WHEN flown as an event-based move
+        let o = sim.fly_to(target, yaw1, &Tolerance::default(), 5.0);
+        // THEN it is reached well within the SPEC timeout
+        assert_eq!(o.result, MoveResult::Reached);
+        assert!(o.time_s < 2.5, "{}", o.time_s);
+    }
+}
+
+#[test]
+fn px4_like_faster_inner_loops_fly_the_same_step_with_the_same_gains() {
+    // GIVEN attitude at 250 Hz and rates at 500 Hz over 1 kHz physics (PX4-like)
+    let mut c = SimConfig::default();
+    c.control.attitude.rate_hz = 250.0;
+    c.control.rate.rate_hz = 500.0;
+    let mut sim = sim_with(c, 1);
+    // WHEN stepping 1 m forward
+    let (overshoot, settled, err) = step_response(&mut sim, 4.0);
+    // THEN it flies it as well as the default 100 Hz cascade
+    assert!(err < 0.05 && overshoot < 0.2, "{err} {overshoot}");
+    assert!(settled.expect("settles") < 2.0);
+}
+
+#[test]
+fn an_acceleration_only_setpoint_is_flown() {
+    // GIVEN a hovering vehicle
+    let mut sim = hover_sim();
+    // WHEN asked for 1 m/s² north and nothing else for one second
+    sim.set_setpoint(Setpoint {
+        acc_ned_mps2: Some(Vec3::new(1.0, 0.0, 0.0)),
+        yaw_rad: Some(0.0),
+        ..Setpoint::default()
+    });
+    sim.run_for(1.0);
+    // THEN it has gained about 1 m/s north (drag and the attitude lag take a little)
+    let v = sim.truth().vel_ned_mps;
+    assert!(v.x > 0.7 && v.x < 1.05 && v.y.abs() < 0.05, "{v}");
+}
+
+#[test]
 fn velocity_and_yaw_rate_setpoints_are_tracked() {
     // GIVEN a hovering vehicle
     let mut sim = hover_sim();
