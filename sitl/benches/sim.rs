@@ -76,12 +76,7 @@ fn benches(c: &mut Criterion) {
         c.bench_function(&format!("fly_to 1 m forward, dt {dt}"), |b| {
             b.iter(|| {
                 s.reset_hover(Vec3::new(0.0, 0.0, -2.0), 0.0);
-                black_box(s.fly_to(
-                    Vec3::new(1.0, 0.0, -2.0),
-                    0.0,
-                    &Tolerance::default(),
-                    5.0,
-                ))
+                black_box(s.fly_to(Vec3::new(1.0, 0.0, -2.0), 0.0, &Tolerance::default(), 5.0))
             })
         });
         let mut s = sim(dt);

@@ -11,6 +11,9 @@
 //! - `Sim::new(config, world, seed)`, `reset_hover`, `reset_landed`, `set_armed`, `set_setpoint`,
 //!   `step`, `run_for`, `fly_to`, `teleport`, `truth`, `estimate`, `scan`, `in_contact`,
 //!   `crashed`, `on_ground`, `time_s`, `world`.
+//! - Added for the autopilot and the trainer: `config`, `armed`, `setpoint`, `contacts`,
+//!   `set_world`, `set_wind`, `wind_ned_mps`, `motor_speeds_radps`, `motor_outputs`,
+//!   `estimate_drift_m`.
 //!
 //! Truth and estimate are separate: the controller flies on [`Sim::estimate`] (truth plus the
 //! configured noise and drift), contact and the lidar use [`Sim::truth`]. Everything random is
@@ -175,6 +178,25 @@ pub struct MoveOutcome {
     pub time_s: f64,
 }
 
+fn finite_pose(p: &Vec3, yaw_rad: f64) -> bool {
+    p.iter().all(|v| v.is_finite()) && yaw_rad.is_finite()
+}
+
+impl Setpoint {
+    /// The same setpoint with every non-finite field unset.
+    pub fn finite_only(self) -> Setpoint {
+        let v = |x: Option<Vec3>| x.filter(|v| v.iter().all(|c| c.is_finite()));
+        let f = |x: Option<f64>| x.filter(|c| c.is_finite());
+        Setpoint {
+            pos_ned_m: v(self.pos_ned_m),
+            vel_ned_mps: v(self.vel_ned_mps),
+            acc_ned_mps2: v(self.acc_ned_mps2),
+            yaw_rad: f(self.yaw_rad),
+            yaw_rate_radps: f(self.yaw_rate_radps),
+        }
+    }
+}
+
 /// RNG stream ids: one seed, independent streams per consumer, so enabling noise in one place
 /// does not change the random numbers another sees.
 const STREAM_ESTIMATOR: u64 = 1;
@@ -267,6 +289,14 @@ impl Sim {
     /// Places the vehicle hovering at rest at a pose (armed, motors at hover speed, holding
     /// that pose). Clears a crash.
     pub fn reset_hover(&mut self, pos_ned_m: Vec3, yaw_rad: f64) {
+        if !finite_pose(&pos_ned_m, yaw_rad) {
+            tracing::warn!(
+                ?pos_ned_m,
+                yaw_rad,
+                "reset_hover to a non-finite pose ignored"
+            );
+            return;
+        }
         self.reset_common();
         self.quad.place(
             pos_ned_m,
@@ -281,6 +311,15 @@ impl Sim {
     /// Places the vehicle landed and disarmed on the floor at (north, east), heading `yaw_rad`.
     /// Clears a crash.
     pub fn reset_landed(&mut self, north_m: f64, east_m: f64, yaw_rad: f64) {
+        if !finite_pose(&Vec3::new(north_m, east_m, 0.0), yaw_rad) {
+            tracing::warn!(
+                north_m,
+                east_m,
+                yaw_rad,
+                "reset_landed to a non-finite pose ignored"
+            );
+            return;
+        }
         self.reset_common();
         self.quad
             .place(Vec3::new(north_m, east_m, 0.0), yaw_rad, 0.0);
@@ -322,7 +361,11 @@ impl Sim {
     /// feed-forward), else velocity (+ acceleration feed-forward), else acceleration only, else
     /// hold the current position. Yaw: absolute if given (with the rate as feed-forward), else
     /// the yaw rate is integrated from the current heading, else the heading is held.
+    ///
+    /// A field with a non-finite component (NaN, infinity) counts as unset: NaN means "ignore"
+    /// on the MAVLink wire, and it must never reach the integrators.
     pub fn set_setpoint(&mut self, sp: Setpoint) {
+        let sp = sp.finite_only();
         let est = self.estimate();
         let cur_yaw = yaw_of(&est.att);
         let no_translation =
@@ -436,6 +479,13 @@ impl Sim {
                 time_s: 0.0,
             };
         }
+        if !finite_pose(&pos_ned_m, yaw_rad) {
+            // Cannot be reached; flying towards it would poison the controller.
+            return MoveOutcome {
+                result: MoveResult::TimedOut,
+                time_s: 0.0,
+            };
+        }
         self.set_setpoint(Setpoint {
             pos_ned_m: Some(pos_ned_m),
             yaw_rad: Some(yaw_rad),
@@ -478,6 +528,10 @@ impl Sim {
     /// fidelity: an ideal controller). The path is not swept: contact is judged at the new
     /// pose only (a teleport into an obstacle is a crash). Keeps the armed state.
     pub fn teleport(&mut self, pos_ned_m: Vec3, yaw_rad: f64) {
+        if !finite_pose(&pos_ned_m, yaw_rad) {
+            tracing::warn!(?pos_ned_m, yaw_rad, "teleport to a non-finite pose ignored");
+            return;
+        }
         let w = if self.armed {
             self.config.vehicle.hover_motor_speed_radps()
         } else {

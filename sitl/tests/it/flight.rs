@@ -346,6 +346,29 @@ fn speed_limits_are_respected() {
     assert!((h - lim.max_horizontal_speed_mps).abs() < 0.1, "{h}");
 }
 
+#[test]
+fn non_finite_inputs_are_ignored_not_flown() {
+    // GIVEN a hovering vehicle
+    let mut sim = hover_sim();
+    // WHEN given NaN setpoint fields, a NaN teleport and a NaN move
+    sim.set_setpoint(Setpoint {
+        pos_ned_m: Some(Vec3::new(f64::NAN, 0.0, ALT)),
+        yaw_rad: Some(f64::INFINITY),
+        ..Setpoint::default()
+    });
+    sim.teleport(Vec3::new(0.0, f64::NAN, ALT), 0.0);
+    let o = sim.fly_to(
+        Vec3::new(0.0, 0.0, f64::NAN),
+        0.0,
+        &Tolerance::default(),
+        1.0,
+    );
+    sim.run_for(2.0);
+    // THEN the move cannot be reached and the vehicle keeps hovering where it was
+    assert_eq!(o.result, MoveResult::TimedOut);
+    assert!((sim.truth().pos_ned_m - Vec3::new(0.0, 0.0, ALT)).norm() < 0.01);
+}
+
 // ---------------------------------------------------------------- the floor
 
 #[test]
