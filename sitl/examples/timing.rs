@@ -20,7 +20,11 @@ fn main() {
         },
         obstacles: vec![],
     });
-    for dt in [0.001, 0.01] {
+    let dts: Vec<f64> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse().unwrap())
+        .collect();
+    for dt in dts {
         let mut sim = Sim::new(
             SimConfig {
                 physics_dt_s: dt,

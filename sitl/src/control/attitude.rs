@@ -120,14 +120,12 @@ impl AttitudeController {
         if mix.w < 0.0 {
             mix = -mix;
         }
-        let ang_w = mix.w.clamp(-1.0, 1.0).acos() * yaw_w;
-        let ang_z = mix.k.clamp(-1.0, 1.0).asin() * yaw_w;
-        let q_yaw = Quat::new_normalize(nalgebra::Quaternion::new(
-            ang_w.cos(),
-            0.0,
-            0.0,
-            ang_z.sin(),
-        ));
+        // q_mix is a pure yaw rotation (w, 0, 0, z) = (cos h, 0, 0, sin h): scale its half
+        // angle h by the weight. PX4 takes acos(w) and asin(z) separately; one atan2 and one
+        // sin_cos give the same rotation with half the trigonometry.
+        let half = mix.k.atan2(mix.w) * yaw_w;
+        let (sh, ch) = half.sin_cos();
+        let q_yaw = Quat::new_unchecked(nalgebra::Quaternion::new(ch, 0.0, 0.0, sh));
         let qd_blend = qd_red * q_yaw;
 
         let qe = q.inverse() * qd_blend;
@@ -184,5 +182,25 @@ mod tests {
         // THEN it yaws positive (clockwise) and does not roll or pitch
         assert!(r.z > 0.0 && r.x.abs() < 1e-9 && r.y.abs() < 1e-9, "{r:?}");
         assert!(yaw_of(&sp.att) > 0.78);
+    }
+
+    #[test]
+    fn yaw_blend_equals_px4s_acos_asin_form() {
+        // GIVEN pure-yaw mixing rotations of many angles and a weight of 0.43
+        let w = 0.43;
+        for deg in [-179.0, -120.0, -45.0, -3.0, 0.0, 2.0, 60.0, 135.0, 179.0] {
+            let m = Quat::from_euler_angles(0.0, 0.0, f64::to_radians(deg));
+            let mut q = *m.quaternion();
+            if q.w < 0.0 {
+                q = -q;
+            }
+            // THEN atan2 + sin_cos gives PX4's cos(w acos(qw)), sin(w asin(qz))
+            let px4 = (
+                (w * q.w.clamp(-1.0, 1.0).acos()).cos(),
+                (w * q.k.clamp(-1.0, 1.0).asin()).sin(),
+            );
+            let half = q.k.atan2(q.w) * w;
+            assert!((half.cos() - px4.0).abs() < 1e-12 && (half.sin() - px4.1).abs() < 1e-12);
+        }
     }
 }
