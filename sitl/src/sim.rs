@@ -72,6 +72,12 @@ impl SimConfig {
         Ok(c)
     }
 
+    /// The config as TOML text (round-trips through [`SimConfig::load`]); recorded next to
+    /// training results so a run can be repeated.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a SimConfig always serialises: plain numbers and arrays")
+    }
+
     /// Checks every field; `path` names the file in errors.
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
         let c = Check::new(path);
@@ -210,6 +216,27 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 }
 
 /// The simulator.
+///
+/// ```
+/// use std::sync::Arc;
+/// use qavoid_sitl::math::Vec3;
+/// use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
+/// use qavoid_sitl::world::{Rect, World};
+///
+/// let area = Rect { north_min_m: -10.0, north_max_m: 10.0, east_min_m: -10.0, east_max_m: 10.0 };
+/// let world = World { name: "open".into(), altitude_m: 2.0, bounds: area, spawn: area,
+///                     obstacles: vec![] };
+/// // The paper's training step: 0.01 s.
+/// let config = SimConfig { physics_dt_s: 0.01, ..SimConfig::default() };
+/// let mut sim = Sim::new(config, Arc::new(world), 42)?;
+/// sim.reset_hover(Vec3::new(0.0, 0.0, -2.0), 0.0);
+/// // The paper's diagonal-right action, in NED (yaw clockwise-positive): 1 m at +45°.
+/// let yaw = 45f64.to_radians();
+/// let moved = sim.fly_to(Vec3::new(yaw.cos(), yaw.sin(), -2.0), yaw, &Tolerance::default(), 5.0);
+/// assert_eq!(moved.result, MoveResult::Reached);
+/// assert!(moved.time_s < 1.5);
+/// # Ok::<(), qavoid_sitl::config::ConfigError>(())
+/// ```
 pub struct Sim {
     config: SimConfig,
     world: Arc<World>,
@@ -637,6 +664,17 @@ impl Sim {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn config_round_trips_through_toml() {
+        let mut c = SimConfig::default();
+        c.physics_dt_s = 0.01;
+        c.wind.constant_ned_mps = [1.0, -2.0, 0.0];
+        let back: SimConfig =
+            crate::config::parse_toml(&c.to_toml(), Path::new("x.toml")).expect("parses");
+        assert_eq!(back, c);
+        back.validate(Path::new("x.toml")).expect("valid");
+    }
 
     #[test]
     fn sim_can_move_to_another_thread() {
