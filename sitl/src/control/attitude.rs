@@ -104,7 +104,7 @@ impl AttitudeController {
         let e_z = q * Vec3::z();
         let e_z_d = qd * Vec3::z();
         // Reduced attitude: rotate the current attitude by the shortest arc e_z -> e_z_d.
-        let qd_red = match Quat::rotation_between(&e_z, &e_z_d) {
+        let qd_red = match shortest_arc(&e_z, &e_z_d) {
             Some(r) => r * q,
             // Exactly opposite: no unique shortest arc, track the full setpoint.
             None => qd,
@@ -147,6 +147,20 @@ impl AttitudeController {
         rate.z = rate.z.clamp(-max_yaw_rate_radps, max_yaw_rate_radps);
         rate
     }
+}
+
+/// The shortest rotation taking unit vector `a` onto unit vector `b`, `None` when they are
+/// opposite. The half-way quaternion (1 + a·b, a×b), normalised, needs no trigonometry
+/// (nalgebra's `rotation_between` goes through acos and sin_cos; this runs every control tick).
+fn shortest_arc(a: &Vec3, b: &Vec3) -> Option<Quat> {
+    let w = 1.0 + a.dot(b);
+    if w < 1e-12 {
+        return None;
+    }
+    let c = a.cross(b);
+    Some(Quat::new_normalize(nalgebra::Quaternion::new(
+        w, c.x, c.y, c.z,
+    )))
 }
 
 #[cfg(test)]
@@ -202,5 +216,24 @@ mod tests {
             let half = q.k.atan2(q.w) * w;
             assert!((half.cos() - px4.0).abs() < 1e-12 && (half.sin() - px4.1).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn shortest_arc_matches_nalgebra() {
+        for (a, b) in [
+            (Vec3::z(), Vec3::new(0.3, -0.2, 0.9).normalize()),
+            (
+                Vec3::new(0.1, 0.2, 0.97).normalize(),
+                Vec3::new(-0.5, 0.1, 0.8).normalize(),
+            ),
+            (Vec3::x(), Vec3::y()),
+            (Vec3::z(), Vec3::z()),
+        ] {
+            let mine = shortest_arc(&a, &b).expect("not opposite");
+            let theirs = Quat::rotation_between(&a, &b).unwrap_or_else(Quat::identity);
+            assert!(mine.angle_to(&theirs) < 1e-9, "{a:?} {b:?}");
+            assert!((mine * a - b).norm() < 1e-12);
+        }
+        assert!(shortest_arc(&Vec3::z(), &-Vec3::z()).is_none());
     }
 }

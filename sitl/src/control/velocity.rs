@@ -63,6 +63,8 @@ impl Default for VelocityGains {
 pub struct VelocityController {
     pub gains: VelocityGains,
     tan_tilt: f64,
+    /// PX4's back-calculation gain 2 / kp per axis (0 when kp is 0).
+    arw_gain: Vec3,
     integral_mps2: Vec3,
     prev_vel: Option<Vec3>,
 }
@@ -76,8 +78,14 @@ pub struct ThrustSetpoint {
 
 impl VelocityController {
     pub fn new(gains: VelocityGains) -> Self {
+        let arw = |kp: f64| if kp > 0.0 { 2.0 / kp } else { 0.0 };
         Self {
             tan_tilt: gains.max_tilt_deg.to_radians().tan(),
+            arw_gain: Vec3::new(
+                arw(gains.kp_horizontal),
+                arw(gains.kp_horizontal),
+                arw(gains.kp_vertical),
+            ),
             gains,
             integral_mps2: Vec3::zeros(),
             prev_vel: None,
@@ -150,8 +158,7 @@ impl VelocityController {
             let acc_achieved = t / mass_kg + Vec3::new(0.0, 0.0, GRAVITY_MPS2);
             let cut = acc_unlimited - acc_achieved;
             for i in 0..3 {
-                let arw = if kp[i] > 0.0 { 2.0 / kp[i] } else { 0.0 };
-                let e = err[i] - arw * cut[i];
+                let e = err[i] - self.arw_gain[i] * cut[i];
                 let lim = g.integrator_limit_mps2;
                 self.integral_mps2[i] = (self.integral_mps2[i] + ki[i] * e * dt_s).clamp(-lim, lim);
             }
