@@ -268,7 +268,7 @@ impl Sim {
     /// A simulator over `world`, seeded (noise, gusts, lidar). Validates `config`. The vehicle
     /// starts landed and disarmed at the origin, heading north.
     pub fn new(config: SimConfig, world: Arc<World>, seed: u64) -> Result<Sim, ConfigError> {
-        config.validate(Path::new("<sim config>"))?;
+        config.validate(Path::new("<config given to Sim::new>"))?;
         let dt = config.physics_dt_s;
         let cascade = Cascade::new(&config.control, &config.limits, &config.vehicle, dt);
         let est_decim = cascade.fastest_decimation() as u64;
