@@ -667,8 +667,10 @@ mod tests {
 
     #[test]
     fn config_round_trips_through_toml() {
-        let mut c = SimConfig::default();
-        c.physics_dt_s = 0.01;
+        let mut c = SimConfig {
+            physics_dt_s: 0.01,
+            ..SimConfig::default()
+        };
         c.wind.constant_ned_mps = [1.0, -2.0, 0.0];
         let back: SimConfig =
             crate::config::parse_toml(&c.to_toml(), Path::new("x.toml")).expect("parses");
