@@ -4,27 +4,23 @@
 //! Run: `cargo bench -p qavoid-sitl --bench sim`. Figures are in docs/PERFORMANCE.md.
 
 use std::hint::black_box;
+use std::path::Path;
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use qavoid_sitl::config::parse_toml;
 use qavoid_sitl::math::{wrap_pi, Vec3};
 use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
-use qavoid_sitl::world::{Rect, World};
+use qavoid_sitl::world::World;
 
 fn world() -> Arc<World> {
-    let r = |h: f64| Rect {
-        north_min_m: -h,
-        north_max_m: h,
-        east_min_m: -h,
-        east_max_m: h,
-    };
-    Arc::new(World {
-        name: "bench".into(),
-        altitude_m: 2.0,
-        bounds: r(1000.0),
-        spawn: r(1.0),
-        obstacles: vec![],
-    })
+    let text = r#"
+        name = "open"
+        altitude_m = 2.0
+        bounds = { north_min_m = -1000.0, north_max_m = 1000.0, east_min_m = -1000.0, east_max_m = 1000.0 }
+        spawn = { north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }
+    "#;
+    Arc::new(parse_toml(text, Path::new("<bench world>")).expect("the bench world parses"))
 }
 
 fn sim(dt: f64) -> Sim {

@@ -5,12 +5,14 @@
 //! Run: `cargo run --release -p qavoid-sitl --example paper_protocol [physics_dt_s]`
 //! (default 0.01, the paper's training step). Doubles as a smoke test of the simulator.
 
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
+use qavoid_sitl::config::parse_toml;
 use qavoid_sitl::math::{wrap_pi, Vec3};
 use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
-use qavoid_sitl::world::{Rect, World};
+use qavoid_sitl::world::World;
 
 fn main() {
     let dt = match std::env::args().nth(1).map(|a| a.parse::<f64>()) {
@@ -21,19 +23,21 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let area = Rect {
-        north_min_m: -100.0,
-        north_max_m: 100.0,
-        east_min_m: -100.0,
-        east_max_m: 100.0,
+    // An open area: this measures flight, not the lidar or the world.
+    let text = r#"
+        name = "open"
+        altitude_m = 2.0
+        bounds = { north_min_m = -100.0, north_max_m = 100.0, east_min_m = -100.0, east_max_m = 100.0 }
+        spawn = { north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }
+    "#;
+    let world: World = match parse_toml(text, Path::new("<open world>")) {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::exit(2);
+        }
     };
-    let world = Arc::new(World {
-        name: "open".into(),
-        altitude_m: 2.0,
-        bounds: area,
-        spawn: area,
-        obstacles: vec![],
-    });
+    let world = Arc::new(world);
     let config = SimConfig {
         physics_dt_s: dt,
         ..SimConfig::default()

@@ -221,11 +221,14 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 /// use std::sync::Arc;
 /// use qavoid_sitl::math::Vec3;
 /// use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
-/// use qavoid_sitl::world::{Rect, World};
+/// use qavoid_sitl::world::World;
 ///
-/// let area = Rect { north_min_m: -10.0, north_max_m: 10.0, east_min_m: -10.0, east_max_m: 10.0 };
-/// let world = World { name: "open".into(), altitude_m: 2.0, bounds: area, spawn: area,
-///                     obstacles: vec![] };
+/// let world: World = qavoid_sitl::config::parse_toml(r#"
+///     name = "open"
+///     altitude_m = 2.0
+///     bounds = { north_min_m = -10.0, north_max_m = 10.0, east_min_m = -10.0, east_max_m = 10.0 }
+///     spawn = { north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }
+/// "#, std::path::Path::new("open.toml"))?;
 /// // The paper's training step: 0.01 s.
 /// let config = SimConfig { physics_dt_s: 0.01, ..SimConfig::default() };
 /// let mut sim = Sim::new(config, Arc::new(world), 42)?;

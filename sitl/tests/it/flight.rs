@@ -9,7 +9,7 @@ use qavoid_sitl::estimator::{Estimator, EstimatorConfig};
 use qavoid_sitl::math::{wrap_pi, yaw_of, Vec3};
 use qavoid_sitl::sim::{MoveResult, Setpoint, Sim, SimConfig, Tolerance};
 use qavoid_sitl::wind::WindConfig;
-use qavoid_sitl::world::{Obstacle, Rect, World};
+use qavoid_sitl::world::{Obstacle, World};
 use rand::SeedableRng;
 
 const ALT: f64 = -2.0;
@@ -18,21 +18,21 @@ fn empty_world() -> Arc<World> {
     world_with(vec![])
 }
 
+/// An open 200 m x 200 m area with `obstacles`. Built from TOML text, the way users write
+/// worlds (and independent of how `World` caches its spatial index).
 fn world_with(obstacles: Vec<Obstacle>) -> Arc<World> {
-    let r = |h: f64| Rect {
-        north_min_m: -h,
-        north_max_m: h,
-        east_min_m: -h,
-        east_max_m: h,
-    };
-    Arc::new(World {
-        name: "test".into(),
-        altitude_m: 2.0,
-        bounds: r(100.0),
-        spawn: r(1.0),
-        obstacles,
-    })
+    let mut w: World = qavoid_sitl::config::parse_toml(OPEN_WORLD, Path::new("<test world>"))
+        .expect("the test world parses");
+    w.obstacles = obstacles;
+    Arc::new(w)
 }
+
+const OPEN_WORLD: &str = r#"
+name = "open"
+altitude_m = 2.0
+bounds = { north_min_m = -100.0, north_max_m = 100.0, east_min_m = -100.0, east_max_m = 100.0 }
+spawn = { north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }
+"#;
 
 fn sim_with(config: SimConfig, seed: u64) -> Sim {
     let mut s = Sim::new(config, empty_world(), seed).expect("test config is valid");
