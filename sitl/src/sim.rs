@@ -94,9 +94,10 @@ impl SimConfig {
             ),
         )?;
         c.range("body_radius_m", self.body_radius_m, 0.01, 5.0)?;
-        c.int_range("lidar.beams", self.lidar.beams as u64, 1, 36_000)?;
-        c.range("lidar.range_m", self.lidar.range_m, 0.1, 1000.0)?;
-        c.range("lidar.noise_std_m", self.lidar.noise_std_m, 0.0, 10.0)?;
+        // The lidar's own ranges, named with their section so the message points at the line.
+        c.int_range("lidar.beams", self.lidar.beams as u64, 1, 3600)?;
+        c.range("lidar.range_m", self.lidar.range_m, 1e-3, 1e4)?;
+        c.range("lidar.noise_std_m", self.lidar.noise_std_m, 0.0, 1e3)?;
         c.range("lidar.dropout_prob", self.lidar.dropout_prob, 0.0, 1.0)?;
         self.vehicle.validate(path)?;
         self.control.validate(path, self.physics_dt_s)?;
