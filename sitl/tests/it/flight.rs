@@ -113,6 +113,73 @@ fn a_tenth_of_a_second_physics_step_is_refused_with_the_papers_reason() {
     );
 }
 
+/// Flies the bare dynamics + cascade (bypassing the config check) at `dt` with every loop at
+/// the physics rate, hovering at 2 m then stepping 1 m north; returns (worst position error over
+/// the last second, lowest altitude, whether it hit the floor).
+fn fly_unchecked(dt: f64, seconds: f64) -> (f64, f64, bool) {
+    use qavoid_sitl::control::{Cascade, ControlConfig, Limits};
+    use qavoid_sitl::dynamics::{Quadrotor, VehicleConfig};
+    use qavoid_sitl::sim::Estimate;
+    let hz = 1.0 / dt;
+    let mut control = ControlConfig::default();
+    control.position.rate_hz = hz;
+    control.velocity.rate_hz = hz;
+    control.attitude.rate_hz = hz;
+    control.rate.rate_hz = hz;
+    let vehicle = VehicleConfig::default();
+    let mut quad = Quadrotor::new(&vehicle, dt);
+    quad.place(
+        Vec3::new(0.0, 0.0, ALT),
+        0.0,
+        vehicle.hover_motor_speed_radps(),
+    );
+    let mut cascade = Cascade::new(&control, &Limits::default(), &vehicle, dt);
+    let target = Vec3::new(1.0, 0.0, ALT);
+    cascade.target.pos_ned_m = Some(target);
+    cascade.target.vel_ned_mps = None;
+    let steps = (seconds / dt).round() as u64;
+    let (mut worst_late, mut lowest, mut hit_floor): (f64, f64, bool) = (0.0, ALT, false);
+    for k in 0..steps {
+        let s = quad.state;
+        let est = Estimate {
+            pos_ned_m: s.pos_ned_m,
+            vel_ned_mps: s.vel_ned_mps,
+            att: s.att,
+            rate_frd_radps: s.rate_frd_radps,
+        };
+        let cmd = cascade.run(k, &est, quad.on_ground());
+        quad.step(&cmd, &Vec3::zeros());
+        let p = quad.state.pos_ned_m;
+        lowest = lowest.max(p.z);
+        hit_floor |= quad.on_ground();
+        if (k + 1) as f64 * dt > seconds - 1.0 {
+            worst_late = worst_late.max((p - target).norm());
+        }
+    }
+    (worst_late, lowest, hit_floor)
+}
+
+#[test]
+fn the_papers_finding_a_tenth_of_a_second_diverges_where_a_hundredth_flies() {
+    // GIVEN the bare cascade forced to run at the paper's three sample times
+    // WHEN each flies the 1 m step for 6 s
+    let fine = fly_unchecked(0.001, 6.0);
+    let good = fly_unchecked(0.01, 6.0);
+    let coarse = fly_unchecked(0.1, 6.0);
+    let coarse_later = fly_unchecked(0.1, 30.0);
+    // THEN 0.001 s and 0.01 s hold the pose within 0.15 m and never touch the floor
+    assert!(fine.0 < 0.15 && !fine.2, "{fine:?}");
+    assert!(good.0 < 0.15 && !good.2, "{good:?}");
+    // AND 0.1 s misses the pose and its oscillation grows (the reason it is refused at load):
+    // the 10 Hz rate loop's discrete gain kp * dt reaches 2, the edge of stability
+    assert!(coarse.0 > 0.15, "{coarse:?}");
+    assert!(
+        coarse_later.0 > coarse.0 * 1.2,
+        "{coarse:?} {coarse_later:?}"
+    );
+    assert!(coarse_later.1 > ALT + 0.1, "it sinks: {coarse_later:?}");
+}
+
 #[test]
 fn a_loop_rate_that_does_not_divide_the_physics_rate_is_refused() {
     // GIVEN a 100 Hz physics rate and a 500 Hz rate loop
