@@ -247,58 +247,93 @@ fn mixed_world(seed: u64) -> World {
     w
 }
 
-#[test]
-fn fast_scan_equals_parry_reference_over_random_poses() {
-    // GIVEN worlds with cylinders, yawed boxes and walls of mixed heights
+/// Scans `w` from random poses (half level, half tilted up to 35 degrees) with the fast path
+/// and the parry reference; returns (beams compared, returns, worst |fast - parry|) and checks
+/// that both agree on hit/miss and that every fast hit point lies on a surface to 1e-9 m.
+fn compare_with_parry(w: &World, poses: usize, seed: u64, tol_m: f64) -> (usize, usize, f64) {
     let lidar = Lidar::new(LidarConfig::default());
     let (mut fast, mut reference) = (Scan::default(), Scan::default());
-    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut compared, mut returns, mut worst) = (0usize, 0usize, 0.0f64);
-    for seed in 0..4 {
-        let w = mixed_world(seed);
-        for pose in 0..60 {
-            // WHEN scanning from random poses, level (half) and tilted up to 35 degrees
-            let pos = Vec3::new(
-                rng.random_range(-13.0..13.0),
-                rng.random_range(-13.0..13.0),
-                -rng.random_range(0.3..4.5),
-            );
-            let (roll, pitch) = if pose % 2 == 0 {
-                (0.0, 0.0)
-            } else {
-                (
-                    rng.random_range(-0.6..0.6),
-                    rng.random_range(-0.6..0.6),
-                )
-            };
-            let att = quat_from_rpy(roll, pitch, rng.random_range(-3.2..3.2));
-            lidar.scan_into(&w, &pos, &att, &mut rng, &mut fast);
-            lidar.scan_parry_into(&w, &pos, &att, &mut reference);
-            // THEN every beam agrees: both miss, or both hit at the same range
-            for (a, b) in fast.beams.iter().zip(&reference.beams) {
-                assert_eq!(a.angle_deg, b.angle_deg);
-                compared += 1;
-                match (a.range_m, b.range_m) {
-                    (None, None) => {}
-                    (Some(x), Some(y)) => {
-                        returns += 1;
-                        worst = worst.max((x - y).abs());
-                        assert!(
-                            (x - y).abs() < 1e-6,
-                            "seed {seed} pose {pose} beam {}: fast {x} parry {y}",
-                            a.angle_deg
-                        );
-                    }
-                    (x, y) => panic!(
-                        "seed {seed} pose {pose} {pos:?} beam {}: fast {x:?} parry {y:?}",
+    for pose in 0..poses {
+        let pos = Vec3::new(
+            rng.random_range(-13.0..13.0),
+            rng.random_range(-13.0..13.0),
+            -rng.random_range(0.3..4.5),
+        );
+        let (roll, pitch) = if pose % 2 == 0 {
+            (0.0, 0.0)
+        } else {
+            (rng.random_range(-0.6..0.6), rng.random_range(-0.6..0.6))
+        };
+        let att = quat_from_rpy(roll, pitch, rng.random_range(-3.2..3.2));
+        lidar.scan_into(w, &pos, &att, &mut rng, &mut fast);
+        lidar.scan_parry_into(w, &pos, &att, &mut reference);
+        for (i, (a, b)) in fast.beams.iter().zip(&reference.beams).enumerate() {
+            assert_eq!(a.angle_deg, b.angle_deg);
+            compared += 1;
+            match (a.range_m, b.range_m) {
+                (None, None) => {}
+                (Some(x), Some(y)) => {
+                    returns += 1;
+                    worst = worst.max((x - y).abs());
+                    assert!(
+                        (x - y).abs() <= tol_m,
+                        "pose {pose} beam {}: fast {x} parry {y}",
                         a.angle_deg
-                    ),
+                    );
+                    if x > 0.0 {
+                        let hit = pos + lidar.beam_dir_ned(i, &att) * x;
+                        let off = w.distance_to_obstacles(&hit).abs().min(hit.z.abs());
+                        assert!(off < 1e-9, "fast hit {hit:?} is {off} m off every surface");
+                    }
                 }
+                (x, y) => panic!(
+                    "pose {pose} {pos:?} beam {}: fast {x:?} parry {y:?}",
+                    a.angle_deg
+                ),
             }
         }
     }
     assert!(returns > compared / 4, "the test must exercise hits: {returns}/{compared}");
-    eprintln!("compared {compared} beams, {returns} returns, worst difference {worst:e} m");
+    (compared, returns, worst)
+}
+
+#[test]
+fn fast_scan_equals_parry_reference_to_1e9_on_boxes_and_floor() {
+    // GIVEN worlds of yawed boxes of mixed heights (parry casts cuboids analytically)
+    for seed in 0..3 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let obstacles = (0..60)
+            .map(|_| Obstacle::Box {
+                north_m: rng.random_range(-14.0..14.0),
+                east_m: rng.random_range(-14.0..14.0),
+                half_length_m: rng.random_range(0.2..2.0),
+                half_width_m: rng.random_range(0.2..1.0),
+                yaw_deg: rng.random_range(-180.0..180.0),
+                height_m: rng.random_range(0.5..4.0),
+            })
+            .collect();
+        let w = world_with(obstacles);
+        // WHEN scanning from random level and tilted poses
+        // THEN every beam agrees with parry to 1e-9 m
+        let (c, r, worst) = compare_with_parry(&w, 60, seed, 1e-9);
+        eprintln!("boxes: {c} beams, {r} returns, worst {worst:e} m");
+    }
+}
+
+#[test]
+fn fast_scan_equals_parry_reference_over_random_poses() {
+    // GIVEN worlds with cylinders, yawed boxes and walls of mixed heights
+    for seed in 0..4 {
+        let w = mixed_world(seed);
+        // WHEN scanning from random level and tilted poses
+        // THEN every beam agrees with parry on hit/miss and to 1e-6 m in range: parry casts
+        // rays on cylinders with GJK, whose hit points lie up to ~2e-8 m off the surface (the
+        // range error grows at grazing angles), while every fast hit lies on a surface to 1e-9
+        let (c, r, worst) = compare_with_parry(&w, 60, 100 + seed, 1e-6);
+        eprintln!("mixed: {c} beams, {r} returns, worst {worst:e} m");
+    }
 }
 
 #[test]

@@ -1,1 +1,504 @@
-//! (being built)
+//! World: contact exactly at the body sphere's surface, parry agreement, TOML round trips,
+//! errors naming file and field, seeded generators, start sampling, the shipped worlds.
+
+use std::path::{Path, PathBuf};
+
+use qavoid_sitl::config::ConfigError;
+use qavoid_sitl::lidar::{Lidar, LidarConfig, Scan};
+use qavoid_sitl::math::{quat_from_rpy, Vec3};
+use qavoid_sitl::world::{CorridorSpec, ForestSpec, Obstacle, Rect, World};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn worlds_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/worlds")
+}
+
+fn area(half_m: f64) -> Rect {
+    Rect {
+        north_min_m: -half_m,
+        north_max_m: half_m,
+        east_min_m: -half_m,
+        east_max_m: half_m,
+    }
+}
+
+/// The spec that produced `configs/worlds/forest.toml` (seed [`FOREST_SEED`]).
+fn forest_spec() -> ForestSpec {
+    ForestSpec {
+        bounds: area(20.0),
+        spawn: area(15.0),
+        altitude_m: 2.0,
+        density_per_100m2: 6.0,
+        radius_min_m: 0.15,
+        radius_max_m: 0.45,
+        min_gap_m: 2.6,
+        height_m: 5.0,
+        walls: true,
+    }
+}
+const FOREST_SEED: u64 = 7;
+
+/// The spec that produced `configs/worlds/corridor.toml` (seed [`CORRIDOR_SEED`]).
+fn corridor_spec() -> CorridorSpec {
+    CorridorSpec {
+        length_m: 40.0,
+        width_m: 8.0,
+        altitude_m: 2.0,
+        density_per_100m2: 4.0,
+        radius_min_m: 0.2,
+        radius_max_m: 0.4,
+        min_gap_m: 2.8,
+        height_m: 4.0,
+    }
+}
+const CORRIDOR_SEED: u64 = 3;
+
+fn one(o: Obstacle) -> World {
+    World::new("one", 2.0, area(20.0), area(5.0), vec![o])
+}
+
+#[test]
+fn contact_starts_exactly_when_the_body_sphere_touches() {
+    let r = 0.25;
+    // GIVEN a 0.5 m tree at the origin
+    let w = one(Obstacle::Cylinder {
+        north_m: 0.0,
+        east_m: 0.0,
+        radius_m: 0.5,
+        height_m: 4.0,
+    });
+    // WHEN the body sphere's centre is 0.75 m away (+- 1 mm) THEN contact only when inside
+    assert!(!w.contact(&Vec3::new(0.751, 0.0, -2.0), r));
+    assert!(w.contact(&Vec3::new(0.749, 0.0, -2.0), r));
+    assert!(!w.contact(&Vec3::new(0.0, -0.7501, -2.0), r));
+    assert!(w.contact(&Vec3::new(0.0, -0.7499, -2.0), r));
+    // AND above the top: 4.25 m up touches, 4.26 m does not
+    assert!(w.contact(&Vec3::new(0.0, 0.0, -4.249), r));
+    assert!(!w.contact(&Vec3::new(0.0, 0.0, -4.251), r));
+
+    // GIVEN a box yawed 30 degrees: along its rotated length axis
+    let w = one(Obstacle::Box {
+        north_m: 1.0,
+        east_m: 1.0,
+        half_length_m: 2.0,
+        half_width_m: 0.5,
+        yaw_deg: 30.0,
+        height_m: 3.0,
+    });
+    let (s, c) = 30f64.to_radians().sin_cos();
+    let along = |d: f64| Vec3::new(1.0 + c * d, 1.0 + s * d, -2.0);
+    assert!(!w.contact(&along(2.251), r));
+    assert!(w.contact(&along(2.249), r));
+
+    // GIVEN a wall: beside it and past its rounded end
+    let w = one(Obstacle::Wall {
+        from: [0.0, 0.0],
+        to: [10.0, 0.0],
+        thickness_m: 0.2,
+        height_m: 4.0,
+    });
+    assert!(!w.contact(&Vec3::new(5.0, 0.351, -2.0), r));
+    assert!(w.contact(&Vec3::new(5.0, 0.349, -2.0), r));
+    assert!(!w.contact(&Vec3::new(10.351, 0.0, -2.0), r));
+    assert!(w.contact(&Vec3::new(10.349, 0.0, -2.0), r));
+}
+
+#[test]
+fn contact_and_distance_agree_with_parry() {
+    // GIVEN a world with every obstacle kind
+    let w = World::load(&worlds_dir().join("paper.toml")).unwrap();
+    let mut extra = w.obstacles.clone();
+    extra.push(Obstacle::Box {
+        north_m: 0.0,
+        east_m: 0.0,
+        half_length_m: 1.0,
+        half_width_m: 0.4,
+        yaw_deg: 20.0,
+        height_m: 1.0,
+    });
+    let w = World::new("mixed", 2.0, w.bounds, w.spawn, extra);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut contacts, mut checked) = (0, 0);
+    for _ in 0..20_000 {
+        // WHEN random points and sphere radii are tested
+        let p = Vec3::new(
+            rng.random_range(-11.0..11.0),
+            rng.random_range(-11.0..11.0),
+            -rng.random_range(0.0..5.0),
+        );
+        let radius = rng.random_range(0.05..1.0);
+        let d = w.distance_to_obstacles(&p);
+        // THEN the analytic distance equals parry's outside (parry reads 0 inside)
+        let dp = w.distance_to_obstacles_parry(&p);
+        assert!((d.max(0.0) - dp).abs() < 1e-9, "{p:?}: {d} vs parry {dp}");
+        // AND away from the exact boundary, contact agrees with parry's ball test
+        if (d - radius).abs() > 1e-6 {
+            checked += 1;
+            let c = w.contact(&p, radius);
+            assert_eq!(c, w.contact_parry(&p, radius), "{p:?} r {radius} d {d}");
+            assert_eq!(c, d <= radius);
+            contacts += usize::from(c);
+        }
+    }
+    assert!(contacts > 500 && contacts < checked - 500, "{contacts}/{checked}");
+}
+
+#[test]
+fn distance_is_exact_far_from_everything_and_infinite_in_an_empty_world() {
+    // GIVEN one tree WHEN asking from 30 m away THEN the exact distance comes back
+    let w = one(Obstacle::Cylinder {
+        north_m: 0.0,
+        east_m: 0.0,
+        radius_m: 0.5,
+        height_m: 4.0,
+    });
+    assert!((w.distance_to_obstacles(&Vec3::new(30.0, 0.0, -2.0)) - 29.5).abs() < 1e-12);
+    // AND inside the tree it is negative
+    assert!((w.distance_to_obstacles(&Vec3::new(0.1, 0.0, -2.0)) + 0.4).abs() < 1e-12);
+    let empty = World::new("empty", 2.0, area(5.0), area(5.0), vec![]);
+    assert_eq!(empty.distance_to_obstacles(&Vec3::zeros()), f64::INFINITY);
+    assert!(!empty.contact(&Vec3::zeros(), 1.0));
+}
+
+#[test]
+fn shipped_worlds_round_trip_through_toml() {
+    for name in ["paper.toml", "forest.toml", "corridor.toml"] {
+        // GIVEN a shipped world WHEN loaded, written and parsed again THEN it is unchanged
+        let path = worlds_dir().join(name);
+        let w = World::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let text = w.to_toml();
+        let back: World = toml::from_str(&text).unwrap();
+        assert_eq!(back, w, "{name}");
+        // AND through a file too
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("w.toml");
+        std::fs::write(&p, &text).unwrap();
+        assert_eq!(World::load(&p).unwrap(), w);
+    }
+}
+
+fn load_text(text: &str) -> Result<World, ConfigError> {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("broken.toml");
+    std::fs::write(&p, text).unwrap();
+    World::load(&p)
+}
+
+const GOOD_HEAD: &str = r#"
+name = "t"
+altitude_m = 2.0
+[bounds]
+north_min_m = -5.0
+north_max_m = 5.0
+east_min_m = -5.0
+east_max_m = 5.0
+[spawn]
+north_min_m = -1.0
+north_max_m = 1.0
+east_min_m = -1.0
+east_max_m = 1.0
+"#;
+
+#[test]
+fn broken_world_files_name_the_file_and_the_field() {
+    // GIVEN an unknown field in an obstacle
+    let e = load_text(&format!(
+        "{GOOD_HEAD}[[obstacles]]\ntype = \"cylinder\"\nnorth_m = 1.0\neast_m = 1.0\nradius_m = 0.5\nheight_m = 4.0\ncolour = \"red\"\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    // THEN the error names the file and the field
+    assert!(e.contains("broken.toml") && e.contains("colour"), "{e}");
+
+    // GIVEN a wrong type
+    let e = load_text(&GOOD_HEAD.replace("altitude_m = 2.0", "altitude_m = \"high\""))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("broken.toml") && e.contains("altitude_m"), "{e}");
+
+    // GIVEN a negative radius
+    let e = load_text(&format!(
+        "{GOOD_HEAD}[[obstacles]]\ntype = \"cylinder\"\nnorth_m = 1.0\neast_m = 1.0\nradius_m = -0.5\nheight_m = 4.0\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("broken.toml") && e.contains("obstacles[0].radius_m") && e.contains("> 0"),
+        "{e}"
+    );
+
+    // GIVEN an unknown obstacle type
+    let e = load_text(&format!("{GOOD_HEAD}[[obstacles]]\ntype = \"tower\"\n"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("broken.toml") && e.contains("tower"), "{e}");
+
+    // GIVEN a spawn region outside the bounds
+    let e = load_text(&GOOD_HEAD.replace("north_max_m = 1.0", "north_max_m = 9.0"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("broken.toml") && e.contains("spawn"), "{e}");
+
+    // GIVEN a missing file THEN the error names it
+    let e = World::load(Path::new("no/such/world.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no/such/world.toml"), "{e}");
+}
+
+#[test]
+fn forest_generator_is_deterministic_and_keeps_its_gaps() {
+    let spec = forest_spec();
+    // GIVEN the same seed twice WHEN generating THEN the worlds are identical
+    let a = World::forest(&spec, 5);
+    assert_eq!(a, World::forest(&spec, 5));
+    // AND another seed gives another world
+    assert_ne!(a.obstacles, World::forest(&spec, 6).obstacles);
+    // AND trees stand inside the bounds with every surface gap >= min_gap_m
+    let trees: Vec<(f64, f64, f64)> = a
+        .obstacles
+        .iter()
+        .filter_map(|o| match o {
+            Obstacle::Cylinder {
+                north_m,
+                east_m,
+                radius_m,
+                ..
+            } => Some((*north_m, *east_m, *radius_m)),
+            _ => None,
+        })
+        .collect();
+    assert!(trees.len() > 60, "{}", trees.len());
+    for (i, t) in trees.iter().enumerate() {
+        assert!(a.bounds.inset(t.2).contains(t.0, t.1));
+        assert!((spec.radius_min_m..=spec.radius_max_m).contains(&t.2));
+        for u in &trees[i + 1..] {
+            let gap = ((t.0 - u.0).powi(2) + (t.1 - u.1).powi(2)).sqrt() - t.2 - u.2;
+            assert!(gap >= spec.min_gap_m - 1e-9, "gap {gap}");
+        }
+    }
+    // AND the boundary walls are there, and the world validates
+    assert_eq!(
+        a.obstacles
+            .iter()
+            .filter(|o| matches!(o, Obstacle::Wall { .. }))
+            .count(),
+        4
+    );
+    a.validate(Path::new("<generated>")).unwrap();
+    spec.validate(Path::new("<spec>")).unwrap();
+    // AND a bad spec is refused naming its field
+    let bad = ForestSpec {
+        radius_max_m: 0.1,
+        ..spec
+    };
+    let e = bad.validate(Path::new("gen.toml")).unwrap_err().to_string();
+    assert!(e.contains("radius_max_m"), "{e}");
+}
+
+#[test]
+fn corridor_generator_is_deterministic_and_walled() {
+    let spec = corridor_spec();
+    let a = World::corridor(&spec, 1);
+    assert_eq!(a, World::corridor(&spec, 1));
+    assert_ne!(a.obstacles, World::corridor(&spec, 2).obstacles);
+    assert_eq!(a.bounds.east_max_m - a.bounds.east_min_m, 8.0);
+    assert!(a.obstacles.len() > 4 + 5);
+    // Starts exist in the corridor's first quarter
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let (p, _) = a.sample_start(&mut rng, 1.2).expect("a start");
+    assert!(p.x <= 10.0 && a.contains(&p));
+}
+
+/// Writes `world` with `header` to `path` when `QAVOID_REGENERATE_WORLDS` is set, else checks
+/// that the file holds exactly this world.
+fn check_generated(path: &Path, header: &str, world: &World) {
+    if std::env::var_os("QAVOID_REGENERATE_WORLDS").is_some() {
+        std::fs::write(path, format!("{header}\n{}", world.to_toml())).unwrap();
+    }
+    let on_disk = World::load(path).unwrap();
+    assert_eq!(
+        &on_disk,
+        world,
+        "{} is not the generator's output: run the world tests with \
+         QAVOID_REGENERATE_WORLDS=1 to rewrite it",
+        path.display()
+    );
+}
+
+#[test]
+fn shipped_forest_and_corridor_are_the_generators_output() {
+    // GIVEN the specs and seeds in this file WHEN generating THEN the shipped files match
+    check_generated(
+        &worlds_dir().join("forest.toml"),
+        "# A dense random forest: World::forest with density 6 per 100 m2, radius 0.15-0.45 m,\n\
+         # minimum surface gap 2.6 m, 5 m high, walled 40 x 40 m area, seed 7 (the spec is in\n\
+         # sitl/tests/it/world.rs, which checks this file is exactly the generator's output).",
+        &World::forest(&forest_spec(), FOREST_SEED),
+    );
+    check_generated(
+        &worlds_dir().join("corridor.toml"),
+        "# A walled corridor 40 m long and 8 m wide with pillars: World::corridor with density 4\n\
+         # per 100 m2, radius 0.2-0.4 m, minimum gap 2.8 m, seed 3 (the spec is in\n\
+         # sitl/tests/it/world.rs, which checks this file is exactly the generator's output).",
+        &World::corridor(&corridor_spec(), CORRIDOR_SEED),
+    );
+}
+
+#[test]
+fn sample_start_is_clear_uniform_seeded_and_gives_up() {
+    let w = World::load(&worlds_dir().join("paper.toml")).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (mut sum_n, mut min_yaw, mut max_yaw) = (0.0, f64::MAX, f64::MIN);
+    for _ in 0..2000 {
+        // WHEN sampling starts with the paper's 1.2 m clearance
+        let (p, yaw) = w.sample_start(&mut rng, 1.2).expect("the paper world has room");
+        // THEN each is in the spawn region at the altitude, clear of obstacles by > 1.2 m
+        assert!(w.spawn.contains(p.x, p.y) && w.contains(&p));
+        assert_eq!(p.z, -w.altitude_m);
+        assert!(w.distance_to_obstacles(&p) > 1.2);
+        assert!((-std::f64::consts::PI..std::f64::consts::PI).contains(&yaw));
+        sum_n += p.x;
+        min_yaw = min_yaw.min(yaw);
+        max_yaw = max_yaw.max(yaw);
+    }
+    // AND they spread over the region and the headings over the circle
+    assert!((sum_n / 2000.0).abs() < 0.5);
+    assert!(min_yaw < -3.0 && max_yaw > 3.0);
+    // AND the same seed gives the same starts
+    let a = w.sample_start(&mut ChaCha8Rng::seed_from_u64(1), 1.2);
+    assert_eq!(a, w.sample_start(&mut ChaCha8Rng::seed_from_u64(1), 1.2));
+    // GIVEN a spawn region filled by an obstacle THEN sampling gives up with None
+    let blocked = World::new(
+        "blocked",
+        2.0,
+        area(10.0),
+        area(1.0),
+        vec![Obstacle::Cylinder {
+            north_m: 0.0,
+            east_m: 0.0,
+            radius_m: 3.0,
+            height_m: 4.0,
+        }],
+    );
+    assert_eq!(blocked.sample_start(&mut rng, 1.2), None);
+}
+
+#[test]
+fn paper_world_is_walled_crowded_in_the_middle_and_passable() {
+    let w = World::load(&worlds_dir().join("paper.toml")).unwrap();
+    // THEN: four boundary walls, obstacles taller than the flight altitude
+    let walls = w
+        .obstacles
+        .iter()
+        .filter(|o| matches!(o, Obstacle::Wall { .. }))
+        .count();
+    assert_eq!(walls, 4);
+    assert!(w.obstacles.iter().all(|o| o.height_m() > w.altitude_m));
+    // AND 10-30 obstacles inside, every gap between them > 2.4 m (twice the collision distance)
+    let inner: Vec<World> = w
+        .obstacles
+        .iter()
+        .filter(|o| !matches!(o, Obstacle::Wall { .. }))
+        .map(|o| World::new("o", 2.0, w.bounds, w.spawn, vec![o.clone()]))
+        .collect();
+    assert!((10..=30).contains(&inner.len()), "{}", inner.len());
+    // Gaps measured by sampling each obstacle's distance field at the other's surface points.
+    let lidar = Lidar::new(LidarConfig {
+        beams: 720,
+        range_m: 30.0,
+        ..Default::default()
+    });
+    let mut scan = Scan::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut min_gap = f64::INFINITY;
+    for (i, a) in inner.iter().enumerate() {
+        // Points on obstacle i's surface: cast from its centre outwards (the sensor is inside,
+        // so cast from far outside inwards instead: from 20 m away in each direction).
+        let c = match &a.obstacles[0] {
+            Obstacle::Cylinder {
+                north_m, east_m, ..
+            }
+            | Obstacle::Box {
+                north_m, east_m, ..
+            } => Vec3::new(*north_m, *east_m, -2.0),
+            Obstacle::Wall { .. } => unreachable!(),
+        };
+        for k in 0..72 {
+            let th = k as f64 * 5f64.to_radians();
+            let from = c + Vec3::new(th.cos(), th.sin(), 0.0) * 20.0;
+            let yaw = (c - from).y.atan2((c - from).x);
+            lidar.scan_into(a, &from, &quat_from_rpy(0.0, 0.0, yaw), &mut rng, &mut scan);
+            let t = scan.beams[0].range_m.expect("aimed at the obstacle");
+            let surf = from + (c - from).normalize() * t;
+            for (j, b) in inner.iter().enumerate() {
+                if i != j {
+                    min_gap = min_gap.min(b.distance_to_obstacles(&surf));
+                }
+            }
+        }
+    }
+    assert!(min_gap > 3.9, "narrowest gap {min_gap} m");
+    // AND the middle is crowded: from most starts an obstacle is within 5.5 m (x1/x2 < 2) and
+    // from many within 3 m (bin 0)
+    let (mut near3, mut near55) = (0, 0);
+    for _ in 0..1000 {
+        let (p, _) = w.sample_start(&mut rng, 1.2).unwrap();
+        let d = w.distance_to_obstacles(&p);
+        near3 += usize::from(d < 3.0);
+        near55 += usize::from(d < 5.5);
+    }
+    assert!(near55 > 950 && near3 > 400, "{near3} / {near55} of 1000 starts near obstacles");
+}
+
+#[test]
+fn paper_world_lets_almost_every_start_survive_ten_moves() {
+    // GIVEN the paper world and the paper's actions (1 m, yaw 0 / +45 / -45 degrees)
+    let w = World::load(&worlds_dir().join("paper.toml")).unwrap();
+    let lidar = Lidar::new(LidarConfig::default());
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut scan = Scan::default();
+    // Collision as in eq. 12: any lidar return closer than 1.2 m.
+    let mut safe = |p: &Vec3, yaw: f64, rng: &mut ChaCha8Rng| {
+        lidar.scan_into(&w, p, &quat_from_rpy(0.0, 0.0, yaw), rng, &mut scan);
+        scan.beams.iter().all(|b| b.range_m.is_none_or(|r| r >= 1.2))
+    };
+    // Depth-first: is there a 10-move sequence without collision?
+    fn search(
+        p: Vec3,
+        yaw: f64,
+        depth: u32,
+        safe: &mut dyn FnMut(&Vec3, f64, &mut ChaCha8Rng) -> bool,
+        rng: &mut ChaCha8Rng,
+    ) -> bool {
+        if depth == 0 {
+            return true;
+        }
+        for turn in [0.0, 45f64.to_radians(), -45f64.to_radians()] {
+            // left positive (SPEC): a left turn decreases the NED yaw
+            let y = yaw - turn;
+            let q = p + Vec3::new(y.cos(), y.sin(), 0.0);
+            if safe(&q, y, rng) && search(q, y, depth - 1, safe, rng) {
+                return true;
+            }
+        }
+        false
+    }
+    let n = 300;
+    let mut survivable = |clearance_m: f64, rng: &mut ChaCha8Rng| {
+        let mut ok = 0;
+        for _ in 0..n {
+            let (p, yaw) = w.sample_start(rng, clearance_m).unwrap();
+            let mut r2 = ChaCha8Rng::seed_from_u64(0);
+            ok += usize::from(search(p, yaw, 10, &mut safe, &mut r2));
+        }
+        ok as f64 / n as f64
+    };
+    // THEN with the SPEC's 1.2 m start clearance >= 97% of starts have one (the rest start
+    // facing an obstacle too close to turn away), and with 2.0 m clearance all but a few
+    let at_1_2 = survivable(1.2, &mut rng);
+    assert!(at_1_2 >= 0.97, "{at_1_2} of starts can survive 10 moves");
+    let at_2_0 = survivable(2.0, &mut rng);
+    assert!(at_2_0 >= 0.995, "{at_2_0} of starts (2 m clearance) can survive 10 moves");
+}
