@@ -94,6 +94,74 @@ impl Default for LidarConfig {
 /// in NED) are scanned as level: over an 8 m beam that is a height error below 1e-11 m.
 pub const LEVEL_EPS: f64 = 1e-12;
 
+/// Below this area of the beam plane's unit square projected on the horizontal (the cosine of
+/// the tilt, ~78 degrees) the obstacle-major scan's bearing-to-beam map is ill-conditioned and
+/// the beam-major scan is used.
+const MIN_PLANE_PROJECTION: f64 = 0.2;
+
+#[inline]
+fn cross2(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[1] - a[1] * b[0]
+}
+
+#[inline]
+fn dot2(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+/// Seen from the horizontal point `p`: the nearest horizontal distance to the piece's
+/// footprint, and the sector of bearings it covers as two unit vectors (lowest bearing, highest
+/// bearing), or `None` when `p` is inside the footprint (every bearing).
+#[inline]
+fn footprint_sector(q: &Prim, p: [f64; 2]) -> (f64, Option<([f64; 2], [f64; 2])>) {
+    let w = [q.c[0] - p[0], q.c[1] - p[1]];
+    let dc = (w[0] * w[0] + w[1] * w[1]).sqrt();
+    if q.is_circle {
+        let r = q.hx;
+        if dc <= r {
+            return (0.0, None);
+        }
+        let u = [w[0] / dc, w[1] / dc];
+        let sh = r / dc;
+        let ch = (1.0 - sh * sh).max(0.0).sqrt();
+        let lo = [ch * u[0] + sh * u[1], -sh * u[0] + ch * u[1]];
+        let hi = [ch * u[0] - sh * u[1], sh * u[0] + ch * u[1]];
+        (dc - r, Some((lo, hi)))
+    } else {
+        // p in the rectangle's frame.
+        let (px, py) = (
+            -(q.cos * w[0] + q.sin * w[1]),
+            -(-q.sin * w[0] + q.cos * w[1]),
+        );
+        let (ox, oy) = (px.abs() - q.hx, py.abs() - q.hy);
+        if ox <= 0.0 && oy <= 0.0 {
+            return (0.0, None);
+        }
+        let near = (ox.max(0.0).powi(2) + oy.max(0.0).powi(2)).sqrt();
+        // The extreme corners, by angle from the direction to the centre (the sensor is outside
+        // the convex footprint, so the sector holds that direction and is under 180 degrees).
+        let u = [w[0] / dc, w[1] / dc];
+        let ax = [q.cos * q.hx, q.sin * q.hx];
+        let ay = [-q.sin * q.hy, q.cos * q.hy];
+        let (mut lo, mut hi) = ((f64::INFINITY, [0.0; 2]), (f64::NEG_INFINITY, [0.0; 2]));
+        for (sx, sy) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+            let v = [w[0] + sx * ax[0] + sy * ay[0], w[1] + sx * ax[1] + sy * ay[1]];
+            let a = cross2(u, v).atan2(dot2(u, v));
+            if a < lo.0 {
+                lo = (a, v);
+            }
+            if a > hi.0 {
+                hi = (a, v);
+            }
+        }
+        let unit = |v: [f64; 2]| {
+            let l = (v[0] * v[0] + v[1] * v[1]).sqrt();
+            [v[0] / l, v[1] / l]
+        };
+        (near, Some((unit(lo.1), unit(hi.1))))
+    }
+}
+
 thread_local! {
     /// Per-thread scratch (best range per beam, candidate pieces) so a scan never allocates
     /// after the first on a thread, while `scan_into` stays `&self` and thread-safe.
@@ -218,65 +286,114 @@ impl Lidar {
         let r = att.to_rotation_matrix();
         let (bx, by) = (r.matrix().column(0).into_owned(), r.matrix().column(1).into_owned());
         let index = world.index();
-        if bx.z.abs() < LEVEL_EPS && by.z.abs() < LEVEL_EPS {
-            self.level(&index, pos, [bx.x, bx.y], [by.x, by.y], best);
+        let level = bx.z.abs() < LEVEL_EPS && by.z.abs() < LEVEL_EPS;
+        if level || cross2([bx.x, bx.y], [by.x, by.y]).abs() >= MIN_PLANE_PROJECTION {
+            self.obstacle_major(&index, pos, &bx, &by, level, best);
         } else {
-            self.tilted(&index, pos, &bx, &by, best, cand);
+            // Tilted past ~78 degrees the fan's projection degenerates: cast beam by beam.
+            self.beam_major(&index, pos, &bx, &by, best, cand);
         }
     }
 
-    /// A level scan, obstacle-major: each piece near the sensor (and at the beam height) fills
-    /// only the beams inside the angular interval its bounding circle subtends.
-    fn level(&self, index: &WorldIndex, pos: &Vec3, x2: [f64; 2], y2: [f64; 2], best: &mut [f64]) {
+    /// Obstacle-major scan: each piece near the sensor fills only the beams inside the angular
+    /// sector its footprint subtends, seen from the sensor. The beam plane's horizontal
+    /// projection is an ellipse around the sensor (a circle when level), so a horizontal
+    /// bearing maps to exactly one beam angle and a sector of bearings to one run of beams;
+    /// a level scan then needs only the 2D cast, a tilted one the 3D cast per beam.
+    fn obstacle_major(
+        &self,
+        index: &WorldIndex,
+        pos: &Vec3,
+        bx: &Vec3,
+        by: &Vec3,
+        level: bool,
+        best: &mut [f64],
+    ) {
         let n = best.len();
         let range = self.config.range_m;
         let h0 = -pos.z;
         let p2 = [pos.x, pos.y];
-        // +1 for an upright vehicle, -1 upside down (the fan is mirrored).
-        let chir = (x2[0] * y2[1] - x2[1] * y2[0]).signum();
-        let psi = x2[1].atan2(x2[0]);
+        let (x2, y2) = ([bx.x, bx.y], [by.x, by.y]);
+        // +1 when the fan turns like an upright vehicle's seen from above, -1 mirrored.
+        let chir = cross2(x2, y2).signum();
         let step = std::f64::consts::TAU / n as f64;
+        if !level {
+            // The floor (z = 0): only a beam pointing down reaches it.
+            for (b, [c, s]) in best.iter_mut().zip(&self.trig) {
+                let dz = c * bx.z - s * by.z;
+                if dz > 0.0 {
+                    *b = b.min((h0 / dz).max(0.0));
+                }
+            }
+        }
+        // The beam angle g whose horizontal projection points along the unit vector w.
+        let g_of = |w: [f64; 2]| {
+            let (cx, cy) = (cross2(x2, w), cross2(y2, w));
+            let lam = cy * dot2(x2, w) - cx * dot2(y2, w);
+            let sg = if lam < 0.0 { -1.0 } else { 1.0 };
+            (sg * cx).atan2(sg * cy)
+        };
         index.any_near(p2, range, |q: &Prim| {
-            if !(h0 >= 0.0 && h0 <= q.height_m) {
+            if level && !(h0 >= 0.0 && h0 <= q.height_m) {
                 return false;
             }
-            let (dn, de) = (q.c[0] - p2[0], q.c[1] - p2[1]);
-            let dc = (dn * dn + de * de).sqrt();
-            let near = dc - q.bound_m;
-            let (k0, k1) = if near <= 0.0 {
-                (0_i64, n as i64 - 1)
-            } else {
-                let g_c = chir * (psi - de.atan2(dn));
-                let half = (q.bound_m / dc).asin();
-                let k0 = ((g_c - half) / step).floor() as i64;
-                let k1 = ((g_c + half) / step).ceil() as i64;
-                if k1 - k0 + 1 >= n as i64 {
-                    (0, n as i64 - 1)
-                } else {
-                    (k0, k1)
+            let (near, sector) = footprint_sector(q, p2);
+            if near >= range {
+                return false;
+            }
+            let (k0, count) = match sector {
+                None => (0, n),
+                Some((w_lo, w_hi)) => {
+                    // Increasing bearing turns the upright fan towards negative g.
+                    let (ga, gb) = if chir > 0.0 {
+                        (g_of(w_hi), g_of(w_lo))
+                    } else {
+                        (g_of(w_lo), g_of(w_hi))
+                    };
+                    let len = (gb - ga).rem_euclid(std::f64::consts::TAU);
+                    // One beam of margin on each side absorbs rounding at the sector's edges.
+                    let k0 = ((ga / step).floor() as i64 - 1).rem_euclid(n as i64) as usize;
+                    (k0, ((len / step).ceil() as usize + 3).min(n))
                 }
             };
-            for k in k0..=k1 {
-                let i = k.rem_euclid(n as i64) as usize;
-                if best[i] <= near {
-                    continue; // something nearer already answers this beam
-                }
-                let [c, s] = self.trig[i];
-                let u = [c * x2[0] - s * y2[0], c * x2[1] - s * y2[1]];
-                if let Some((a, b)) = q.interval2(p2, u) {
-                    let t = a.max(0.0);
-                    if b >= t && t < best[i] {
-                        best[i] = t;
+            let mut i = k0;
+            for _ in 0..count {
+                if best[i] > near {
+                    let [c, s] = self.trig[i];
+                    if level {
+                        let u = [c * x2[0] - s * y2[0], c * x2[1] - s * y2[1]];
+                        if let Some((a, b)) = q.interval2(p2, u) {
+                            let t = a.max(0.0);
+                            if b >= t && t < best[i] {
+                                best[i] = t;
+                            }
+                        }
+                    } else {
+                        let d = Vec3::new(
+                            c * bx.x - s * by.x,
+                            c * bx.y - s * by.y,
+                            c * bx.z - s * by.z,
+                        );
+                        if let Some(t) = q.ray_hit(pos, &d, best[i]) {
+                            if t < best[i] {
+                                best[i] = t;
+                            }
+                        }
                     }
+                }
+                i += 1;
+                if i == n {
+                    i = 0;
                 }
             }
             false
         });
     }
 
-    /// A tilted scan, beam-major: the pieces near the sensor are gathered once, sorted by how
-    /// near they can be, and each beam stops at the first piece that cannot beat its best.
-    fn tilted(
+    /// Beam-major scan for any attitude: the pieces near the sensor are gathered once, sorted
+    /// by how near they can be, and each beam stops at the first piece that cannot beat its
+    /// best.
+    fn beam_major(
         &self,
         index: &WorldIndex,
         pos: &Vec3,

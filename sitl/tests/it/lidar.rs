@@ -247,7 +247,7 @@ fn mixed_world(seed: u64) -> World {
     w
 }
 
-/// Scans `w` from random poses (half level, half tilted up to 35 degrees) with the fast path
+/// Scans `w` from random poses (half level, half tilted up to 35 degrees, some near 90) with the fast path
 /// and the parry reference; returns (beams compared, returns, worst |fast - parry|) and checks
 /// that both agree on hit/miss and that every fast hit point lies on a surface to 1e-9 m.
 fn compare_with_parry(w: &World, poses: usize, seed: u64, tol_m: f64) -> (usize, usize, f64) {
@@ -263,6 +263,9 @@ fn compare_with_parry(w: &World, poses: usize, seed: u64, tol_m: f64) -> (usize,
         );
         let (roll, pitch) = if pose % 2 == 0 {
             (0.0, 0.0)
+        } else if pose % 10 == 5 {
+            // Tilted past 78 degrees: the beam-major caster answers
+            (rng.random_range(-0.3..0.3), rng.random_range(1.4..1.57))
         } else {
             (rng.random_range(-0.6..0.6), rng.random_range(-0.6..0.6))
         };
