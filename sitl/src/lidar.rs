@@ -109,11 +109,17 @@ fn dot2(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
 
+/// A sector of horizontal bearings: unit vectors along its lowest and highest bearing.
+type Sector = ([f64; 2], [f64; 2]);
+
+/// Best range per beam, and the candidate pieces of a beam-major scan.
+type Scratch = (Vec<f64>, Vec<(f64, Prim)>);
+
 /// Seen from the horizontal point `p`: the nearest horizontal distance to the piece's
 /// footprint, and the sector of bearings it covers as two unit vectors (lowest bearing, highest
 /// bearing), or `None` when `p` is inside the footprint (every bearing).
 #[inline]
-fn footprint_sector(q: &Prim, p: [f64; 2]) -> (f64, Option<([f64; 2], [f64; 2])>) {
+fn footprint_sector(q: &Prim, p: [f64; 2]) -> (f64, Option<Sector>) {
     let w = [q.c[0] - p[0], q.c[1] - p[1]];
     let dc = (w[0] * w[0] + w[1] * w[1]).sqrt();
     if q.is_circle {
@@ -145,7 +151,10 @@ fn footprint_sector(q: &Prim, p: [f64; 2]) -> (f64, Option<([f64; 2], [f64; 2])>
         let ay = [-q.sin * q.hy, q.cos * q.hy];
         let (mut lo, mut hi) = ((f64::INFINITY, [0.0; 2]), (f64::NEG_INFINITY, [0.0; 2]));
         for (sx, sy) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
-            let v = [w[0] + sx * ax[0] + sy * ay[0], w[1] + sx * ax[1] + sy * ay[1]];
+            let v = [
+                w[0] + sx * ax[0] + sy * ay[0],
+                w[1] + sx * ax[1] + sy * ay[1],
+            ];
             let a = cross2(u, v).atan2(dot2(u, v));
             if a < lo.0 {
                 lo = (a, v);
@@ -165,7 +174,7 @@ fn footprint_sector(q: &Prim, p: [f64; 2]) -> (f64, Option<([f64; 2], [f64; 2])>
 thread_local! {
     /// Per-thread scratch (best range per beam, candidate pieces) so a scan never allocates
     /// after the first on a thread, while `scan_into` stays `&self` and thread-safe.
-    static SCRATCH: RefCell<(Vec<f64>, Vec<(f64, Prim)>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+    static SCRATCH: RefCell<Scratch> = const { RefCell::new((Vec::new(), Vec::new())) };
 }
 
 /// The lidar: configuration plus precomputed beam directions.
@@ -280,11 +289,15 @@ impl Lidar {
         let range = self.config.range_m;
         best.clear();
         best.resize(n, range);
-        if n == 0 || !(range > 0.0) {
+        // `range > 0` is false for NaN too: such a config returns only misses.
+        if n == 0 || range.is_nan() || range <= 0.0 {
             return;
         }
         let r = att.to_rotation_matrix();
-        let (bx, by) = (r.matrix().column(0).into_owned(), r.matrix().column(1).into_owned());
+        let (bx, by) = (
+            r.matrix().column(0).into_owned(),
+            r.matrix().column(1).into_owned(),
+        );
         let index = world.index();
         let level = bx.z.abs() < LEVEL_EPS && by.z.abs() < LEVEL_EPS;
         if level || cross2([bx.x, bx.y], [by.x, by.y]).abs() >= MIN_PLANE_PROJECTION {

@@ -582,8 +582,7 @@ fn place_cylinders<R: Rng>(
     height_m: f64,
 ) -> Vec<Obstacle> {
     let mut out: Vec<Obstacle> = Vec::with_capacity(count);
-    if count == 0 || !(area.north_min_m <= area.north_max_m && area.east_min_m <= area.east_max_m)
-    {
+    if count == 0 || !(area.north_min_m <= area.north_max_m && area.east_min_m <= area.east_max_m) {
         return out;
     }
     let cell = (2.0 * r_max + gap).max(1e-3);
@@ -737,20 +736,9 @@ impl Prim {
             let oy = -self.sin * w[0] + self.cos * w[1];
             let ux = self.cos * u[0] + self.sin * u[1];
             let uy = -self.sin * u[0] + self.cos * u[1];
-            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-            for (o1, u1, h) in [(ox, ux, self.hx), (oy, uy, self.hy)] {
-                if u1 == 0.0 {
-                    if o1.abs() > h {
-                        return None;
-                    }
-                } else {
-                    let inv = 1.0 / u1;
-                    let (a, b) = ((-h - o1) * inv, (h - o1) * inv);
-                    let (a, b) = if a < b { (a, b) } else { (b, a) };
-                    lo = lo.max(a);
-                    hi = hi.min(b);
-                }
-            }
+            let (lo_x, hi_x) = slab(ox, ux, self.hx)?;
+            let (lo_y, hi_y) = slab(oy, uy, self.hy)?;
+            let (lo, hi) = (lo_x.max(lo_y), hi_x.min(hi_y));
             if lo <= hi {
                 Some((lo, hi))
             } else {
@@ -812,6 +800,22 @@ impl Prim {
     }
 }
 
+/// The interval of `tau` where `|o + tau u| <= h` (one axis of the slab method).
+#[inline(always)]
+fn slab(o: f64, u: f64, h: f64) -> Option<(f64, f64)> {
+    if u == 0.0 {
+        if o.abs() > h {
+            None
+        } else {
+            Some((f64::NEG_INFINITY, f64::INFINITY))
+        }
+    } else {
+        let inv = 1.0 / u;
+        let (a, b) = ((-h - o) * inv, (h - o) * inv);
+        Some((a.min(b), a.max(b)))
+    }
+}
+
 /// Footprint pieces larger than this (bounding radius, metres) are kept in a separate list
 /// that every query checks, instead of in grid cells (long walls, large buildings).
 const BIG_PRIM_M: f64 = 4.0;
@@ -845,7 +849,12 @@ impl WorldIndex {
         for (k, o) in obstacles.iter().enumerate() {
             push_prims(o, k as u32, &mut prims);
         }
-        let mut bbox = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+        let mut bbox = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
         for p in &prims {
             bbox[0] = bbox[0].min(p.c[0] - p.bound_m);
             bbox[1] = bbox[1].max(p.c[0] + p.bound_m);
@@ -855,7 +864,10 @@ impl WorldIndex {
         let (mut small, big): (Vec<Prim>, Vec<Prim>) =
             prims.into_iter().partition(|p| p.bound_m <= BIG_PRIM_M);
         let small_reach_m = small.iter().map(|p| p.bound_m).fold(0.0, f64::max);
-        let (mut cn, mut ce) = ([f64::INFINITY, f64::NEG_INFINITY], [f64::INFINITY, f64::NEG_INFINITY]);
+        let (mut cn, mut ce) = (
+            [f64::INFINITY, f64::NEG_INFINITY],
+            [f64::INFINITY, f64::NEG_INFINITY],
+        );
         for p in &small {
             cn = [cn[0].min(p.c[0]), cn[1].max(p.c[0])];
             ce = [ce[0].min(p.c[1]), ce[1].max(p.c[1])];
@@ -868,7 +880,12 @@ impl WorldIndex {
             let cell = (w * h / small.len() as f64).sqrt().clamp(1.0, 8.0);
             let nx = ((w / cell) as usize + 1).min(1 << 12);
             let ny = ((h / cell) as usize + 1).min(1 << 12);
-            ([cn[0], ce[0]], cell.max(w / nx as f64).max(h / ny as f64), nx, ny)
+            (
+                [cn[0], ce[0]],
+                cell.max(w / nx as f64).max(h / ny as f64),
+                nx,
+                ny,
+            )
         };
         let cell_of = |p: &Prim| -> usize {
             let i = (((p.c[0] - origin[0]) / cell_m) as usize).min(nx - 1);
@@ -1027,7 +1044,13 @@ fn push_prims(o: &Obstacle, k: u32, out: &mut Vec<Prim>) {
             let (vn, ve) = (to[0] - from[0], to[1] - from[1]);
             let len = (vn * vn + ve * ve).sqrt();
             let mid = [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0];
-            out.push(rect(mid, ve.atan2(vn), len / 2.0, thickness_m / 2.0, *height_m));
+            out.push(rect(
+                mid,
+                ve.atan2(vn),
+                len / 2.0,
+                thickness_m / 2.0,
+                *height_m,
+            ));
             out.push(circle(*from, thickness_m / 2.0, *height_m));
             out.push(circle(*to, thickness_m / 2.0, *height_m));
         }

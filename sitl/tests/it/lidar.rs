@@ -34,7 +34,13 @@ fn tree(north_m: f64, east_m: f64, radius_m: f64) -> Obstacle {
 fn scan(world: &World, pos: Vec3, att: Quat) -> Scan {
     let lidar = Lidar::new(LidarConfig::default());
     let mut out = Scan::default();
-    lidar.scan_into(world, &pos, &att, &mut ChaCha8Rng::seed_from_u64(0), &mut out);
+    lidar.scan_into(
+        world,
+        &pos,
+        &att,
+        &mut ChaCha8Rng::seed_from_u64(0),
+        &mut out,
+    );
     out
 }
 
@@ -50,7 +56,11 @@ fn beam(s: &Scan, deg: f64) -> Option<f64> {
 #[test]
 fn beam_angles_are_left_positive_and_wrapped() {
     // GIVEN the default lidar WHEN it scans THEN beam i is at i degrees, wrapped to (-180, 180].
-    let s = scan(&world_with(vec![]), Vec3::new(0.0, 0.0, -2.0), Quat::identity());
+    let s = scan(
+        &world_with(vec![]),
+        Vec3::new(0.0, 0.0, -2.0),
+        Quat::identity(),
+    );
     assert_eq!(s.beams.len(), 360);
     assert_eq!(s.beams[0].angle_deg, 0.0);
     assert_eq!(s.beams[90].angle_deg, 90.0);
@@ -298,7 +308,10 @@ fn compare_with_parry(w: &World, poses: usize, seed: u64, tol_m: f64) -> (usize,
             }
         }
     }
-    assert!(returns > compared / 4, "the test must exercise hits: {returns}/{compared}");
+    assert!(
+        returns > compared / 4,
+        "the test must exercise hits: {returns}/{compared}"
+    );
     (compared, returns, worst)
 }
 
@@ -416,7 +429,13 @@ fn noisy_ranges_are_clamped_to_zero_and_below_max_range() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let (mut zeros, mut beyond) = (0, 0);
     for _ in 0..50 {
-        lidar.scan_into(&w, &Vec3::new(0.0, 0.0, -2.0), &Quat::identity(), &mut rng, &mut out);
+        lidar.scan_into(
+            &w,
+            &Vec3::new(0.0, 0.0, -2.0),
+            &Quat::identity(),
+            &mut rng,
+            &mut out,
+        );
         for b in &out.beams[..30] {
             match b.range_m {
                 // THEN every return is in [0, 8)

@@ -141,7 +141,10 @@ fn contact_and_distance_agree_with_parry() {
             contacts += usize::from(c);
         }
     }
-    assert!(contacts > 500 && contacts < checked - 500, "{contacts}/{checked}");
+    assert!(
+        contacts > 500 && contacts < checked - 500,
+        "{contacts}/{checked}"
+    );
 }
 
 #[test]
@@ -353,7 +356,9 @@ fn sample_start_is_clear_uniform_seeded_and_gives_up() {
     let (mut sum_n, mut min_yaw, mut max_yaw) = (0.0, f64::MAX, f64::MIN);
     for _ in 0..2000 {
         // WHEN sampling starts with the paper's 1.2 m clearance
-        let (p, yaw) = w.sample_start(&mut rng, 1.2).expect("the paper world has room");
+        let (p, yaw) = w
+            .sample_start(&mut rng, 1.2)
+            .expect("the paper world has room");
         // THEN each is in the spawn region at the altitude, clear of obstacles by > 1.2 m
         assert!(w.spawn.contains(p.x, p.y) && w.contains(&p));
         assert_eq!(p.z, -w.altitude_m);
@@ -449,7 +454,10 @@ fn paper_world_is_walled_crowded_in_the_middle_and_passable() {
         near3 += usize::from(d < 3.0);
         near55 += usize::from(d < 5.5);
     }
-    assert!(near55 > 950 && near3 > 400, "{near3} / {near55} of 1000 starts near obstacles");
+    assert!(
+        near55 > 950 && near3 > 400,
+        "{near3} / {near55} of 1000 starts near obstacles"
+    );
 }
 
 #[test]
@@ -462,7 +470,9 @@ fn paper_world_lets_almost_every_start_survive_ten_moves() {
     // Collision as in eq. 12: any lidar return closer than 1.2 m.
     let mut safe = |p: &Vec3, yaw: f64, rng: &mut ChaCha8Rng| {
         lidar.scan_into(&w, p, &quat_from_rpy(0.0, 0.0, yaw), rng, &mut scan);
-        scan.beams.iter().all(|b| b.range_m.is_none_or(|r| r >= 1.2))
+        scan.beams
+            .iter()
+            .all(|b| b.range_m.is_none_or(|r| r >= 1.2))
     };
     // Depth-first: is there a 10-move sequence without collision?
     fn search(
@@ -500,5 +510,8 @@ fn paper_world_lets_almost_every_start_survive_ten_moves() {
     let at_1_2 = survivable(1.2, &mut rng);
     assert!(at_1_2 >= 0.97, "{at_1_2} of starts can survive 10 moves");
     let at_2_0 = survivable(2.0, &mut rng);
-    assert!(at_2_0 >= 0.995, "{at_2_0} of starts (2 m clearance) can survive 10 moves");
+    assert!(
+        at_2_0 >= 0.995,
+        "{at_2_0} of starts (2 m clearance) can survive 10 moves"
+    );
 }
