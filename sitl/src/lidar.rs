@@ -211,12 +211,14 @@ impl Lidar {
         self.trig.len()
     }
 
-    /// Beam `i`'s angle, degrees left of the heading, in (-180, 180].
+    /// Beam `i`'s angle, degrees left of the heading, in (-180, 180]. Panics if
+    /// `i >= self.beams()` (an indexing bug in the caller).
     pub fn beam_angle_deg(&self, i: usize) -> f64 {
         self.angles_deg[i]
     }
 
-    /// Beam `i`'s direction in NED for attitude `att` (body FRD -> NED), a unit vector.
+    /// Beam `i`'s direction in NED for attitude `att` (body FRD -> NED), a unit vector. Panics
+    /// if `i >= self.beams()`.
     pub fn beam_dir_ned(&self, i: usize, att: &Quat) -> Vec3 {
         let [c, s] = self.trig[i];
         att * Vec3::new(c, -s, 0.0)
@@ -298,14 +300,15 @@ impl Lidar {
             r.matrix().column(0).into_owned(),
             r.matrix().column(1).into_owned(),
         );
-        let index = world.index();
         let level = bx.z.abs() < LEVEL_EPS && by.z.abs() < LEVEL_EPS;
-        if level || cross2([bx.x, bx.y], [by.x, by.y]).abs() >= MIN_PLANE_PROJECTION {
-            self.obstacle_major(&index, pos, &bx, &by, level, best);
-        } else {
-            // Tilted past ~78 degrees the fan's projection degenerates: cast beam by beam.
-            self.beam_major(&index, pos, &bx, &by, best, cand);
-        }
+        world.with_index(|index| {
+            if level || cross2([bx.x, bx.y], [by.x, by.y]).abs() >= MIN_PLANE_PROJECTION {
+                self.obstacle_major(index, pos, &bx, &by, level, best);
+            } else {
+                // Tilted past ~78 degrees the fan's projection degenerates: cast beam by beam.
+                self.beam_major(index, pos, &bx, &by, best, cand);
+            }
+        });
     }
 
     /// Obstacle-major scan: each piece near the sensor fills only the beams inside the angular

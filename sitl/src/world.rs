@@ -300,8 +300,22 @@ impl World {
         }
     }
 
+    /// Runs `f` on the index without touching its reference count (scans from many threads
+    /// sharing one world would otherwise contend on it).
+    pub(crate) fn with_index<T>(&self, f: impl FnOnce(&WorldIndex) -> T) -> T {
+        let cached = self
+            .index
+            .0
+            .get_or_init(|| Arc::new(WorldIndex::build(&self.obstacles)));
+        if cached.n_obstacles == self.obstacles.len() {
+            f(cached)
+        } else {
+            f(&WorldIndex::build(&self.obstacles))
+        }
+    }
+
     /// Signed distance (metres) from a point (NED) to the nearest obstacle's surface; negative
-    /// inside. `f64::INFINITY` when the world has no obstacles.
+    /// inside. `f64::INFINITY` when the world has no obstacles, NaN for a non-finite point.
     ///
     /// Exact: the index is searched in growing horizontal radii; an obstacle whose footprint's
     /// bounding circle lies farther than the radius cannot be nearer than the radius.
@@ -309,7 +323,15 @@ impl World {
         if self.obstacles.is_empty() {
             return f64::INFINITY;
         }
-        let idx = self.index();
+        if !(p_ned.x.is_finite() && p_ned.y.is_finite() && p_ned.z.is_finite()) {
+            return f64::NAN;
+        }
+        self.with_index(|idx| self.nearest_distance(idx, p_ned))
+    }
+
+    /// Exact nearest distance over the index, for a finite point: candidates within growing
+    /// radii until the best one lies within the radius searched.
+    fn nearest_distance(&self, idx: &WorldIndex, p_ned: &Vec3) -> f64 {
         let p2 = [p_ned.x, p_ned.y];
         let mut r = idx.cell_m.max(1.0);
         loop {
@@ -330,7 +352,7 @@ impl World {
         }
     }
 
-    /// The reference signed-free distance computed with parry3d (0 inside an obstacle):
+    /// The same distance computed by parry3d, except that it reads 0 inside an obstacle:
     /// slower than [`World::distance_to_obstacles`] and used to prove it right in tests.
     pub fn distance_to_obstacles_parry(&self, p_ned: &Vec3) -> f64 {
         use parry3d::query::PointQuery;
@@ -342,7 +364,8 @@ impl World {
 
     /// Physical contact: does a sphere of `radius_m` at `p_ned` touch any obstacle? This is the
     /// ground truth for "did it crash" (the floor is not an obstacle). Exact, using the index:
-    /// only obstacles whose footprint may lie within `radius_m` are measured.
+    /// only obstacles whose footprint may lie within `radius_m` are measured. A non-finite
+    /// position (diverged simulation) counts as contact.
     pub fn contact(&self, p_ned: &Vec3, radius_m: f64) -> bool {
         self.any_obstacle_within(p_ned, radius_m)
     }
@@ -363,14 +386,20 @@ impl World {
         .unwrap_or(false)
     }
 
-    /// Is some obstacle's surface within `r_m` of `p_ned` (distance <= r_m)?
+    /// Is some obstacle's surface within `r_m` of `p_ned` (distance <= r_m)? A non-finite
+    /// position counts as yes: a vehicle whose state diverged has left the physical world, and
+    /// a start sampler must never accept it.
     fn any_obstacle_within(&self, p_ned: &Vec3, r_m: f64) -> bool {
+        if !(p_ned.x.is_finite() && p_ned.y.is_finite() && p_ned.z.is_finite()) {
+            return true;
+        }
         if self.obstacles.is_empty() {
             return false;
         }
-        let idx = self.index();
-        idx.any_near([p_ned.x, p_ned.y], r_m.max(0.0), |prim| {
-            obstacle_distance(&self.obstacles[prim.obstacle as usize], p_ned) <= r_m
+        self.with_index(|idx| {
+            idx.any_near([p_ned.x, p_ned.y], r_m.max(0.0), |prim| {
+                obstacle_distance(&self.obstacles[prim.obstacle as usize], p_ned) <= r_m
+            })
         })
     }
 
@@ -536,6 +565,28 @@ pub struct CorridorSpec {
     pub min_gap_m: f64,
     /// Height of walls and pillars, metres.
     pub height_m: f64,
+}
+
+impl CorridorSpec {
+    /// Checks every field; `path` names the file in errors.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let c = Check::new(path);
+        c.range("length_m", self.length_m, 4.0, 1e5)?;
+        c.range("width_m", self.width_m, 2.0, 1e4)?;
+        c.range("altitude_m", self.altitude_m, 0.1, 1000.0)?;
+        c.range("density_per_100m2", self.density_per_100m2, 0.0, 1000.0)?;
+        c.positive("radius_min_m", self.radius_min_m)?;
+        c.range("radius_max_m", self.radius_max_m, self.radius_min_m, 1000.0)?;
+        c.non_negative("min_gap_m", self.min_gap_m)?;
+        c.positive("height_m", self.height_m)?;
+        let n = (self.density_per_100m2 * self.length_m * self.width_m / 100.0).round();
+        c.require(
+            n <= MAX_GENERATED_OBSTACLES as f64,
+            "density_per_100m2",
+            self.density_per_100m2,
+            &format!("gives {n} pillars; at most {MAX_GENERATED_OBSTACLES} are generated"),
+        )
+    }
 }
 
 /// The most obstacles a generator places (keeps a typo in a density from eating the machine).

@@ -511,3 +511,14 @@ fn upside_down_scan_is_mirrored() {
     assert!((beam(&s, -90.0).unwrap() - 2.5).abs() < 0.01);
     assert_eq!(beam(&s, 90.0), None);
 }
+
+#[test]
+fn a_diverged_pose_scans_without_panicking() {
+    // GIVEN a NaN position or attitude WHEN scanning THEN no panic, no hang, 360 beams back
+    let w = world_with(vec![tree(5.0, 0.0, 0.5)]);
+    let s = scan(&w, Vec3::new(f64::NAN, 0.0, -2.0), Quat::identity());
+    assert_eq!(s.beams.len(), 360);
+    let q = Quat::new_unchecked(nalgebra::Quaternion::new(f64::NAN, 0.0, 0.0, 0.0));
+    let s = scan(&w, Vec3::new(0.0, 0.0, -2.0), q);
+    assert_eq!(s.beams.len(), 360);
+}

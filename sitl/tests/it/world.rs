@@ -162,6 +162,11 @@ fn distance_is_exact_far_from_everything_and_infinite_in_an_empty_world() {
     let empty = World::new("empty", 2.0, area(5.0), area(5.0), vec![]);
     assert_eq!(empty.distance_to_obstacles(&Vec3::zeros()), f64::INFINITY);
     assert!(!empty.contact(&Vec3::zeros(), 1.0));
+    // AND a diverged (NaN) position is reported, never hangs: NaN distance, contact
+    let nan = Vec3::new(f64::NAN, 0.0, -2.0);
+    assert!(w.distance_to_obstacles(&nan).is_nan());
+    assert!(w.contact(&nan, 0.25));
+    assert!(w.contact(&Vec3::new(f64::INFINITY, 0.0, -2.0), 0.25));
 }
 
 #[test]
@@ -303,6 +308,13 @@ fn forest_generator_is_deterministic_and_keeps_its_gaps() {
 #[test]
 fn corridor_generator_is_deterministic_and_walled() {
     let spec = corridor_spec();
+    spec.validate(Path::new("<spec>")).unwrap();
+    let bad = CorridorSpec {
+        width_m: -1.0,
+        ..spec.clone()
+    };
+    let e = bad.validate(Path::new("gen.toml")).unwrap_err().to_string();
+    assert!(e.contains("gen.toml") && e.contains("width_m"), "{e}");
     let a = World::corridor(&spec, 1);
     assert_eq!(a, World::corridor(&spec, 1));
     assert_ne!(a.obstacles, World::corridor(&spec, 2).obstacles);
