@@ -99,6 +99,10 @@ pub const LEVEL_EPS: f64 = 1e-12;
 /// the beam-major scan is used.
 const MIN_PLANE_PROJECTION: f64 = 0.2;
 
+/// With more pieces in range than this, the obstacle-major scan sorts them by distance and
+/// stops early (sorting costs more than it saves in sparse scenes such as the paper world).
+const SORT_CANDIDATES_ABOVE: usize = 32;
+
 #[inline]
 fn cross2(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[1] - a[1] * b[0]
@@ -303,7 +307,7 @@ impl Lidar {
         let level = bx.z.abs() < LEVEL_EPS && by.z.abs() < LEVEL_EPS;
         world.with_index(|index| {
             if level || cross2([bx.x, bx.y], [by.x, by.y]).abs() >= MIN_PLANE_PROJECTION {
-                self.obstacle_major(index, pos, &bx, &by, level, best);
+                self.obstacle_major(index, pos, &bx, &by, level, best, cand);
             } else {
                 // Tilted past ~78 degrees the fan's projection degenerates: cast beam by beam.
                 self.beam_major(index, pos, &bx, &by, best, cand);
@@ -324,6 +328,7 @@ impl Lidar {
         by: &Vec3,
         level: bool,
         best: &mut [f64],
+        cand: &mut Vec<(f64, Prim)>,
     ) {
         let n = best.len();
         let range = self.config.range_m;
@@ -349,13 +354,33 @@ impl Lidar {
             let sg = if lam < 0.0 { -1.0 } else { 1.0 };
             (sg * cx).atan2(sg * cy)
         };
+        // Gather the pieces in range; in a crowded scene visit them nearest first, so that once
+        // every beam has a return nearer than the next piece can be, the rest are skipped.
+        cand.clear();
         index.any_near(p2, range, |q: &Prim| {
-            if level && !(h0 >= 0.0 && h0 <= q.height_m) {
-                return false;
+            if !level || (h0 >= 0.0 && h0 <= q.height_m) {
+                let (dn, de) = (q.c[0] - p2[0], q.c[1] - p2[1]);
+                cand.push((((dn * dn + de * de).sqrt() - q.bound_m).max(0.0), *q));
+            }
+            false
+        });
+        let sorted = cand.len() > SORT_CANDIDATES_ABOVE;
+        if sorted {
+            cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        }
+        let mut farthest_best = range;
+        for (j, (bound_near, q)) in cand.iter().enumerate() {
+            if sorted {
+                if j % 16 == 0 {
+                    farthest_best = best.iter().copied().fold(0.0, f64::max);
+                }
+                if *bound_near >= farthest_best {
+                    break; // sorted: no later piece can be nearer than any beam's return
+                }
             }
             let (near, sector) = footprint_sector(q, p2);
             if near >= range {
-                return false;
+                continue;
             }
             let (k0, count) = match sector {
                 None => (0, n),
@@ -402,8 +427,7 @@ impl Lidar {
                     i = 0;
                 }
             }
-            false
-        });
+        }
     }
 
     /// Beam-major scan for any attitude: the pieces near the sensor are gathered once, sorted

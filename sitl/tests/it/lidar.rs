@@ -522,3 +522,26 @@ fn a_diverged_pose_scans_without_panicking() {
     let s = scan(&w, Vec3::new(0.0, 0.0, -2.0), q);
     assert_eq!(s.beams.len(), 360);
 }
+
+#[test]
+fn fast_scan_equals_parry_reference_in_a_dense_forest() {
+    // GIVEN a dense forest (0.4 trees per m2: ~80 pieces within range, the nearest-first path)
+    let w = World::forest(
+        &ForestSpec {
+            bounds: area(15.0),
+            spawn: area(10.0),
+            altitude_m: 2.0,
+            density_per_100m2: 40.0,
+            radius_min_m: 0.1,
+            radius_max_m: 0.3,
+            min_gap_m: 0.3,
+            height_m: 4.0,
+            walls: true,
+        },
+        9,
+    );
+    assert!(w.obstacles.len() > 300, "{}", w.obstacles.len());
+    // WHEN scanning from random poses THEN the fast scan equals parry's
+    let (c, r, worst) = compare_with_parry(&w, 40, 7, 1e-6);
+    eprintln!("dense: {c} beams, {r} returns, worst {worst:e} m");
+}
