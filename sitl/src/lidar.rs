@@ -307,7 +307,7 @@ impl Lidar {
         let level = bx.z.abs() < LEVEL_EPS && by.z.abs() < LEVEL_EPS;
         world.with_index(|index| {
             if level || cross2([bx.x, bx.y], [by.x, by.y]).abs() >= MIN_PLANE_PROJECTION {
-                self.obstacle_major(index, pos, &bx, &by, level, best, cand);
+                self.obstacle_major(index, pos, [&bx, &by], level, best, cand);
             } else {
                 // Tilted past ~78 degrees the fan's projection degenerates: cast beam by beam.
                 self.beam_major(index, pos, &bx, &by, best, cand);
@@ -324,8 +324,7 @@ impl Lidar {
         &self,
         index: &WorldIndex,
         pos: &Vec3,
-        bx: &Vec3,
-        by: &Vec3,
+        [bx, by]: [&Vec3; 2],
         level: bool,
         best: &mut [f64],
         cand: &mut Vec<(f64, Prim)>,
