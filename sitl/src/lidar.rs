@@ -117,7 +117,7 @@ fn dot2(a: [f64; 2], b: [f64; 2]) -> f64 {
 type Sector = ([f64; 2], [f64; 2]);
 
 /// Best range per beam, and the candidate pieces of a beam-major scan.
-type Scratch = (Vec<f64>, Vec<(f64, Prim)>);
+type Scratch = (Vec<f64>, Vec<(f64, u32)>);
 
 /// Seen from the horizontal point `p`: the nearest horizontal distance to the piece's
 /// footprint, and the sector of bearings it covers as two unit vectors (lowest bearing, highest
@@ -289,7 +289,7 @@ impl Lidar {
         pos: &Vec3,
         att: &Quat,
         best: &mut Vec<f64>,
-        cand: &mut Vec<(f64, Prim)>,
+        cand: &mut Vec<(f64, u32)>,
     ) {
         let n = self.beams();
         let range = self.config.range_m;
@@ -327,7 +327,7 @@ impl Lidar {
         [bx, by]: [&Vec3; 2],
         level: bool,
         best: &mut [f64],
-        cand: &mut Vec<(f64, Prim)>,
+        cand: &mut Vec<(f64, u32)>,
     ) {
         let n = best.len();
         let range = self.config.range_m;
@@ -353,13 +353,30 @@ impl Lidar {
             let sg = if lam < 0.0 { -1.0 } else { 1.0 };
             (sg * cx).atan2(sg * cy)
         };
+        // The run of beams (first index, count) that a sector of bearings covers.
+        let sector_run = |sector: Option<Sector>| match sector {
+            None => (0, n),
+            Some((w_lo, w_hi)) => {
+                // Increasing bearing turns the upright fan towards negative g.
+                let (ga, gb) = if chir > 0.0 {
+                    (g_of(w_hi), g_of(w_lo))
+                } else {
+                    (g_of(w_lo), g_of(w_hi))
+                };
+                let len = (gb - ga).rem_euclid(std::f64::consts::TAU);
+                // One beam of margin on each side absorbs rounding at the sector's edges.
+                let k0 = ((ga / step).floor() as i64 - 1).rem_euclid(n as i64) as usize;
+                (k0, ((len / step).ceil() as usize + 3).min(n))
+            }
+        };
+        let psi = x2[1].atan2(x2[0]);
         // Gather the pieces in range; in a crowded scene visit them nearest first, so that once
         // every beam has a return nearer than the next piece can be, the rest are skipped.
         cand.clear();
-        index.any_near(p2, range, |q: &Prim| {
+        index.any_near_indexed(p2, range, |k, q: &Prim| {
             if !level || (h0 >= 0.0 && h0 <= q.height_m) {
                 let (dn, de) = (q.c[0] - p2[0], q.c[1] - p2[1]);
-                cand.push((((dn * dn + de * de).sqrt() - q.bound_m).max(0.0), *q));
+                cand.push((((dn * dn + de * de).sqrt() - q.bound_m).max(0.0), k));
             }
             false
         });
@@ -368,34 +385,47 @@ impl Lidar {
             cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         }
         let mut farthest_best = range;
-        for (j, (bound_near, q)) in cand.iter().enumerate() {
+        for (j, &(bound_near, k)) in cand.iter().enumerate() {
+            let q = index.prim(k);
             if sorted {
                 if j % 16 == 0 {
                     farthest_best = best.iter().copied().fold(0.0, f64::max);
                 }
-                if *bound_near >= farthest_best {
+                if bound_near >= farthest_best {
                     break; // sorted: no later piece can be nearer than any beam's return
                 }
             }
-            let (near, sector) = footprint_sector(q, p2);
+            // Level, a circle: one atan2 for the centre's beam and a bound on the half-width,
+            // tan(asin x) = x / sqrt(1 - x^2) >= asin x (a beam or two more, never fewer).
+            let circle_run = if level && q.is_circle {
+                let (dn, de) = (q.c[0] - p2[0], q.c[1] - p2[1]);
+                let dc = (dn * dn + de * de).sqrt();
+                let x = q.hx / dc;
+                if x < 0.9 {
+                    let g_c = chir * (psi - de.atan2(dn));
+                    let half = x / (1.0 - x * x).sqrt();
+                    let k0 = (((g_c - half) / step).floor() as i64 - 1).rem_euclid(n as i64);
+                    Some((
+                        dc - q.hx,
+                        k0 as usize,
+                        ((2.0 * half / step).ceil() as usize + 3).min(n),
+                    ))
+                } else {
+                    None
+                }
+            } else {
+                None
+            };
+            let (near, k0, count) = if let Some(run) = circle_run {
+                run
+            } else {
+                let (near, sector) = footprint_sector(q, p2);
+                let (k0, count) = sector_run(sector);
+                (near, k0, count)
+            };
             if near >= range {
                 continue;
             }
-            let (k0, count) = match sector {
-                None => (0, n),
-                Some((w_lo, w_hi)) => {
-                    // Increasing bearing turns the upright fan towards negative g.
-                    let (ga, gb) = if chir > 0.0 {
-                        (g_of(w_hi), g_of(w_lo))
-                    } else {
-                        (g_of(w_lo), g_of(w_hi))
-                    };
-                    let len = (gb - ga).rem_euclid(std::f64::consts::TAU);
-                    // One beam of margin on each side absorbs rounding at the sector's edges.
-                    let k0 = ((ga / step).floor() as i64 - 1).rem_euclid(n as i64) as usize;
-                    (k0, ((len / step).ceil() as usize + 3).min(n))
-                }
-            };
             let mut i = k0;
             for _ in 0..count {
                 if best[i] > near {
@@ -439,16 +469,16 @@ impl Lidar {
         bx: &Vec3,
         by: &Vec3,
         best: &mut [f64],
-        cand: &mut Vec<(f64, Prim)>,
+        cand: &mut Vec<(f64, u32)>,
     ) {
         let range = self.config.range_m;
         let h0 = -pos.z;
         let p2 = [pos.x, pos.y];
         cand.clear();
-        index.any_near(p2, range, |q: &Prim| {
+        index.any_near_indexed(p2, range, |k, q: &Prim| {
             let (dn, de) = (q.c[0] - p2[0], q.c[1] - p2[1]);
             let near = ((dn * dn + de * de).sqrt() - q.bound_m).max(0.0);
-            cand.push((near, *q));
+            cand.push((near, k));
             false
         });
         // Stable: equal `near` keep the index's (deterministic) order.
@@ -465,10 +495,11 @@ impl Lidar {
                 }
             }
             let sh = (d.x * d.x + d.y * d.y).sqrt();
-            for (near, q) in cand.iter() {
+            for &(near, k) in cand.iter() {
+                let q = index.prim(k);
                 // A piece whose footprint starts farther (horizontally) than the best hit's
                 // horizontal reach cannot be hit first; the list is sorted by `near`.
-                if *near > t_best * sh + 1e-9 {
+                if near > t_best * sh + 1e-9 {
                     break;
                 }
                 if let Some(t) = q.ray_hit(pos, &d, t_best) {

@@ -989,6 +989,23 @@ impl WorldIndex {
     /// each once, until `f` returns true; returns whether it did.
     #[inline]
     pub fn any_near(&self, p: [f64; 2], r: f64, mut f: impl FnMut(&Prim) -> bool) -> bool {
+        self.any_near_indexed(p, r, |_, q| f(q))
+    }
+
+    /// The piece at position `k` (as passed by [`WorldIndex::any_near_indexed`]).
+    #[inline]
+    pub fn prim(&self, k: u32) -> &Prim {
+        &self.prims[k as usize]
+    }
+
+    /// [`WorldIndex::any_near`], also passing each piece's position in the index.
+    #[inline]
+    pub fn any_near_indexed(
+        &self,
+        p: [f64; 2],
+        r: f64,
+        mut f: impl FnMut(u32, &Prim) -> bool,
+    ) -> bool {
         let near = |q: &Prim| {
             let (dn, de) = (q.c[0] - p[0], q.c[1] - p[1]);
             let lim = r + q.bound_m;
@@ -1021,16 +1038,16 @@ impl WorldIndex {
                 for i in i0..=i1 {
                     let a = self.cell_start[i * self.ny + j0] as usize;
                     let b = self.cell_start[i * self.ny + j1 + 1] as usize;
-                    for q in &self.prims[a..b] {
-                        if near(q) && f(q) {
+                    for (k, q) in self.prims[a..b].iter().enumerate() {
+                        if near(q) && f((a + k) as u32, q) {
                             return true;
                         }
                     }
                 }
             }
         }
-        for q in &self.prims[self.n_small..] {
-            if near(q) && f(q) {
+        for (k, q) in self.prims[self.n_small..].iter().enumerate() {
+            if near(q) && f((self.n_small + k) as u32, q) {
                 return true;
             }
         }
