@@ -518,6 +518,18 @@ impl Lidar {
         let (p_drop, sigma) = (self.config.dropout_prob, self.config.noise_std_m);
         out.max_range_m = range;
         out.beams.clear();
+        if p_drop <= 0.0 && sigma <= 0.0 {
+            // The training case: exact ranges; `extend` over zipped slices skips per-push checks.
+            out.beams.extend(
+                best.iter()
+                    .zip(&self.angles_deg)
+                    .map(|(&t, &angle_deg)| Beam {
+                        angle_deg,
+                        range_m: (t < range).then_some(t),
+                    }),
+            );
+            return;
+        }
         out.beams.reserve(best.len());
         for (i, &t) in best.iter().enumerate() {
             let mut r = if t < range { Some(t) } else { None };
