@@ -31,6 +31,7 @@ pub struct Rect {
 }
 
 impl Rect {
+    /// Is the point inside or on the edge?
     pub fn contains(&self, north_m: f64, east_m: f64) -> bool {
         north_m >= self.north_min_m
             && north_m <= self.north_max_m
@@ -992,7 +993,8 @@ impl WorldIndex {
         self.any_near_indexed(p, r, |_, q| f(q))
     }
 
-    /// The piece at position `k` (as passed by [`WorldIndex::any_near_indexed`]).
+    /// The piece at position `k` (as passed by [`WorldIndex::any_near_indexed`]); panics for a
+    /// `k` that did not come from there (a caller bug).
     #[inline]
     pub fn prim(&self, k: u32) -> &Prim {
         &self.prims[k as usize]
