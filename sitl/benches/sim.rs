@@ -11,7 +11,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use qavoid_sitl::config::parse_toml;
 use qavoid_sitl::math::{wrap_pi, Vec3};
 use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
-use qavoid_sitl::world::World;
+use qavoid_sitl::world::{Obstacle, World};
 
 fn world() -> Arc<World> {
     let text = r#"
@@ -21,6 +21,25 @@ fn world() -> Arc<World> {
         spawn = { north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }
     "#;
     Arc::new(parse_toml(text, Path::new("<bench world>")).expect("the bench world parses"))
+}
+
+/// The open world with `n` poles on rings 2-7.5 m around the origin (all within lidar range,
+/// none within reach of the hovering vehicle).
+fn ring_world(n: usize) -> Arc<World> {
+    let mut w = (*world()).clone();
+    w.obstacles = (0..n)
+        .map(|i| {
+            let a = i as f64 * 2.399_963; // golden angle: spread evenly
+            let r = 2.0 + 5.5 * (i as f64 + 0.5) / n as f64;
+            Obstacle::Cylinder {
+                north_m: r * a.cos(),
+                east_m: r * a.sin(),
+                radius_m: 0.1,
+                height_m: 5.0,
+            }
+        })
+        .collect();
+    Arc::new(w)
 }
 
 fn sim(dt: f64) -> Sim {
@@ -67,6 +86,22 @@ fn benches(c: &mut Criterion) {
             black_box(s.truth());
         })
     });
+    for n in [10, 100] {
+        let mut s = Sim::new(SimConfig::default(), ring_world(n), 1).expect("valid");
+        s.reset_hover(Vec3::new(0.0, 0.0, -2.0), 0.0);
+        c.bench_function(
+            &format!("simulated second, dt 0.001, lidar at 10 Hz, {n} poles"),
+            |b| {
+                b.iter(|| {
+                    for _ in 0..10 {
+                        s.run_for(0.1);
+                        black_box(s.scan());
+                    }
+                    assert!(!s.crashed(), "the bench vehicle must keep hovering");
+                })
+            },
+        );
+    }
     for dt in [0.001, 0.01] {
         let mut s = sim(dt);
         c.bench_function(&format!("fly_to 1 m forward, dt {dt}"), |b| {

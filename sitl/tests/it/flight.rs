@@ -534,6 +534,36 @@ fn contact_is_exact_at_the_body_radius() {
     assert!(sim.in_contact() && sim.crashed());
 }
 
+#[test]
+fn the_scan_is_taken_at_the_true_pose_even_when_the_estimate_drifts() {
+    // GIVEN the pole 3 m north (radius 0.3) and an estimate that has drifted 0.5 m
+    let mut c = SimConfig::default();
+    c.estimator.pos_drift_rate_ned_mps = [0.05, 0.0, 0.0];
+    let mut sim = Sim::new(c, pole_world(), 1).unwrap();
+    sim.reset_hover(Vec3::new(0.0, 0.0, ALT), 0.0);
+    sim.run_for(10.0);
+    let truth_n = sim.truth().pos_ned_m.x;
+    assert!((sim.estimate().pos_ned_m.x - truth_n - 0.5).abs() < 0.01);
+    // WHEN scanning
+    let scan = sim.scan();
+    // THEN the forward beam sees the pole from where the vehicle truly is (±1 cm)
+    let fwd = scan
+        .beams
+        .iter()
+        .find(|b| b.angle_deg == 0.0)
+        .expect("a beam straight ahead");
+    let r = fwd.range_m.expect("the pole is in range");
+    assert!(
+        (r - (3.0 - 0.3 - truth_n)).abs() < 0.01,
+        "{r} vs truth at {truth_n}"
+    );
+    // AND the beam behind sees nothing
+    assert!(scan
+        .beams
+        .iter()
+        .all(|b| b.angle_deg.abs() < 90.0 || b.range_m.is_none()));
+}
+
 // ---------------------------------------------------------------- estimate
 
 #[test]
