@@ -352,11 +352,8 @@ impl Cascade {
                 self.mass_kg,
                 self.max_total_thrust_n,
             );
-            let yaw_ff = if self.target.integrate_yaw || self.target.yaw_rate_radps != 0.0 {
-                self.target.yaw_rate_radps
-            } else {
-                0.0
-            };
+            // Yaw rate: the commanded rate in yaw-rate mode, the feed-forward with a yaw.
+            let yaw_ff = self.target.yaw_rate_radps;
             self.att_sp =
                 AttitudeSetpoint::from_thrust(&t.thrust_ned_n, self.target.yaw_rad, yaw_ff);
         }
