@@ -264,7 +264,12 @@ impl PaperConfig {
             t.epsilon_min,
             &format!("must be <= training.epsilon0 ({})", t.epsilon0),
         )?;
-        c.range("training.start_clearance_m", t.start_clearance_m, 0.0, 100.0)?;
+        c.range(
+            "training.start_clearance_m",
+            t.start_clearance_m,
+            0.0,
+            100.0,
+        )?;
 
         let p = &self.perception;
         c.range("perception.fov_deg", p.fov_deg, 1.0, 180.0)?;
@@ -355,20 +360,30 @@ mod tests {
     fn out_of_range_values_name_file_field_and_range() {
         for (text, field) in [
             ("[training]\nalpha = 1.5", "training.alpha"),
-            ("[training]\nepsilon_min = 0.5\nepsilon0 = 0.1", "training.epsilon_min"),
+            (
+                "[training]\nepsilon_min = 0.5\nepsilon0 = 0.1",
+                "training.epsilon_min",
+            ),
             ("[reward]\nd_collision_m = -1.0", "reward.d_collision_m"),
             ("[perception]\nbins_m = [5.5, 3.0]", "perception.bins_m[1]"),
-            ("[perception]\nzone_outer_deg = 20.0", "perception.zone_outer_deg"),
+            (
+                "[perception]\nzone_outer_deg = 20.0",
+                "perception.zone_outer_deg",
+            ),
             ("[sim]\nphysics_dt_s = 0.5", "sim.physics_dt_s"),
         ] {
-            let e = parse(&format!("world = \"w.toml\"\n{text}")).unwrap_err().to_string();
+            let e = parse(&format!("world = \"w.toml\"\n{text}"))
+                .unwrap_err()
+                .to_string();
             assert!(e.contains("cfg.toml") && e.contains(field), "{text}: {e}");
         }
     }
 
     #[test]
     fn unknown_field_is_refused() {
-        let e = parse("world = \"w\"\n[training]\nalfa = 0.5").unwrap_err().to_string();
+        let e = parse("world = \"w\"\n[training]\nalfa = 0.5")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("alfa"), "{e}");
     }
 
@@ -383,5 +398,19 @@ mod tests {
             c.world_path(Path::new("paper.toml")),
             PathBuf::from("worlds/paper.toml")
         );
+    }
+}
+
+#[cfg(test)]
+mod file_tests {
+    use super::*;
+
+    #[test]
+    fn configs_paper_toml_is_exactly_the_spec_defaults() {
+        // GIVEN the shipped config WHEN loaded THEN it equals the built-in defaults, so the
+        // comments in it and the code cannot drift apart
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper.toml");
+        let c = PaperConfig::load(&p).unwrap();
+        assert_eq!(c, PaperConfig::with_world("worlds/paper.toml"));
     }
 }

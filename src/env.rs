@@ -1,1 +1,356 @@
-//! (being built)
+//! The RL environment over the in-process simulator, Gymnasium style: [`Env::reset`]`(seed)` and
+//! [`Env::step`]`(action) -> (state, reward, terminated, truncated, info)`.
+//!
+//! The simulator knows nothing of RL; this layer adds the observation (perception), the reward
+//! and termination on top. Two fidelities (`[sim] fidelity`):
+//! - `physics`: the 6-DOF vehicle and its cascade fly each next pose, event-based (Section IV):
+//!   the agent decides again when the pose is reached within the tolerances, or after the
+//!   timeout, or when the vehicle touches an obstacle;
+//! - `kinematic`: the vehicle is placed at the next pose (an ideal low-level controller); the
+//!   straight path there is swept for physical contact.
+//!
+//! The paper's collision (eq. 12, from the lidar at the decision point) and physical contact (the
+//! body sphere touching an obstacle: ground truth) are reported apart in [`StepInfo`]. Either
+//! ends the episode with the collision reward: a vehicle that touched something is lost even if
+//! the lidar rule did not fire (thin obstacles between beams, a tilted scan plane).
+
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use qavoid_sitl::config::ConfigError;
+use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::math::{yaw_of, Vec3};
+use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
+use qavoid_sitl::world::World;
+
+use crate::agent::Action;
+use crate::config::{Fidelity, PaperConfig};
+use crate::perception::{BeamLayout, State};
+use crate::reward::{self, RewardTerms, RewardTracker};
+
+/// The environment could not be built or reset.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// No valid start pose could be found in the spawn region.
+    #[error(
+        "world `{world}`: no collision-free start with clearance > {clearance_m} m found in \
+         the spawn region after {attempts} attempts (spawn region too crowded or outside the \
+         obstacles' gaps?)"
+    )]
+    NoStart {
+        world: String,
+        clearance_m: f64,
+        attempts: u32,
+    },
+}
+
+/// What happened in one step, beyond the reward.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct StepInfo {
+    /// Eq. 12 fired at the new pose (the paper's collision).
+    pub collision: bool,
+    /// The body sphere touched an obstacle during the move (ground truth).
+    pub contact: bool,
+    /// How the move ended (`None` in kinematic fidelity: always reached).
+    #[serde(skip)]
+    pub move_result: Option<MoveResult>,
+    /// Simulated time the move took, seconds (0 in kinematic fidelity).
+    pub move_time_s: f64,
+    /// The reward's terms.
+    pub terms: RewardTerms,
+    /// The pose after the move (NED; yaw NED, radians).
+    #[serde(skip)]
+    pub pos_ned_m: Vec3,
+    pub yaw_rad: f64,
+    /// The nearest return of the new scan, metres.
+    pub min_range_m: Option<f64>,
+}
+
+/// The result of [`Env::step`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    pub state: State,
+    pub reward: f64,
+    /// The episode ended in a collision or contact (no bootstrap).
+    pub terminated: bool,
+    /// The episode hit the step limit (bootstrap from `state`).
+    pub truncated: bool,
+    pub info: StepInfo,
+}
+
+/// Attempts at drawing a start before giving up.
+const START_ATTEMPTS: u32 = 10_000;
+
+/// The environment.
+pub struct Env {
+    cfg: PaperConfig,
+    sim: Sim,
+    world: Arc<World>,
+    body_radius_m: f64,
+    tolerance: Tolerance,
+    scan: Scan,
+    layout: BeamLayout,
+    tracker: RewardTracker,
+    rng: ChaCha8Rng,
+    max_steps: u32,
+    steps: u32,
+    pos_ned_m: Vec3,
+    yaw_rad: f64,
+    state: State,
+}
+
+impl Env {
+    /// An environment flying `world` with `sim` (its physics step and lidar noise are replaced by
+    /// the config's `[sim]` values), seeded for the simulator's own noise.
+    pub fn new(
+        cfg: &PaperConfig,
+        sim: SimConfig,
+        world: Arc<World>,
+        seed: u64,
+    ) -> Result<Env, EnvError> {
+        let sim_cfg = env_sim_config(cfg, sim);
+        let body_radius_m = sim_cfg.body_radius_m;
+        let sim = Sim::new(sim_cfg, world.clone(), seed)?;
+        Ok(Env {
+            tolerance: Tolerance {
+                pos_m: cfg.sim.tolerance_pos_m,
+                yaw_deg: cfg.sim.tolerance_yaw_deg,
+            },
+            cfg: cfg.clone(),
+            sim,
+            world,
+            body_radius_m,
+            scan: Scan::default(),
+            layout: BeamLayout::default(),
+            tracker: RewardTracker::default(),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            max_steps: cfg.training.max_steps,
+            steps: 0,
+            pos_ned_m: Vec3::zeros(),
+            yaw_rad: 0.0,
+            state: State::from_index(0).expect("0 < State::COUNT"),
+        })
+    }
+
+    /// Decisions per episode before truncation (default: the config's `max_steps`).
+    pub fn set_max_steps(&mut self, n: u32) {
+        self.max_steps = n.max(1);
+    }
+
+    /// The current state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+    /// The current pose (NED, NED yaw).
+    pub fn pose(&self) -> (Vec3, f64) {
+        (self.pos_ned_m, self.yaw_rad)
+    }
+    /// The last scan.
+    pub fn scan(&self) -> &Scan {
+        &self.scan
+    }
+    pub fn world(&self) -> &Arc<World> {
+        &self.world
+    }
+    /// Simulated time, seconds.
+    pub fn time_s(&self) -> f64 {
+        self.sim.time_s()
+    }
+
+    /// A new episode from a random collision-free start in the spawn region (random heading),
+    /// drawn from `seed`. A start whose first scan already triggers eq. 12 is redrawn.
+    pub fn reset(&mut self, seed: u64) -> Result<State, EnvError> {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        let clearance = self.cfg.training.start_clearance_m;
+        for _ in 0..START_ATTEMPTS {
+            let Some((pos, yaw)) = sample_start(&self.world, &mut self.rng, clearance) else {
+                continue;
+            };
+            self.sim.reset_hover(pos, yaw);
+            self.pos_ned_m = pos;
+            self.yaw_rad = yaw;
+            self.refresh_scan();
+            if reward::is_collision(&self.scan, &self.cfg.reward) {
+                continue;
+            }
+            self.steps = 0;
+            self.tracker
+                .reset(reward::view_sum(&self.scan, &self.layout));
+            self.state = self.layout.state(&self.scan, &self.cfg.perception);
+            return Ok(self.state);
+        }
+        Err(EnvError::NoStart {
+            world: self.world.name.clone(),
+            clearance_m: clearance,
+            attempts: START_ATTEMPTS,
+        })
+    }
+
+    /// Takes an action: flies (or places) the vehicle to its next pose, perceives, rewards.
+    pub fn step(&mut self, a: Action) -> Step {
+        let from = Vec3::new(self.pos_ned_m.x, self.pos_ned_m.y, -self.world.altitude_m);
+        let (target, yaw_t) = a.next_pose(from, self.yaw_rad, &self.cfg.actions);
+        let (contact, move_result, move_time_s) = match self.cfg.sim.fidelity {
+            Fidelity::Physics => {
+                let o =
+                    self.sim
+                        .fly_to(target, yaw_t, &self.tolerance, self.cfg.sim.move_timeout_s);
+                let t = self.sim.truth();
+                self.pos_ned_m = t.pos_ned_m;
+                self.yaw_rad = yaw_of(&t.att);
+                (
+                    o.result == MoveResult::Contact || self.sim.in_contact(),
+                    Some(o.result),
+                    o.time_s,
+                )
+            }
+            Fidelity::Kinematic => {
+                let contact = swept_contact(&self.world, &from, &target, self.body_radius_m);
+                self.sim.teleport(target, yaw_t);
+                self.pos_ned_m = target;
+                self.yaw_rad = yaw_t;
+                (contact, None, 0.0)
+            }
+        };
+        self.refresh_scan();
+        let collision = reward::is_collision(&self.scan, &self.cfg.reward);
+        let terminated = collision || contact;
+        let d_t = reward::view_sum(&self.scan, &self.layout);
+        let terms = self.tracker.step(a, d_t, terminated, &self.cfg.reward);
+        self.steps += 1;
+        self.state = self.layout.state(&self.scan, &self.cfg.perception);
+        Step {
+            state: self.state,
+            reward: terms.total,
+            terminated,
+            truncated: !terminated && self.steps >= self.max_steps,
+            info: StepInfo {
+                collision,
+                contact,
+                move_result,
+                move_time_s,
+                terms,
+                pos_ned_m: self.pos_ned_m,
+                yaw_rad: self.yaw_rad,
+                min_range_m: reward::min_range(&self.scan),
+            },
+        }
+    }
+
+    fn refresh_scan(&mut self) {
+        self.scan.clone_from(self.sim.scan());
+        if !self.layout.matches(&self.scan) {
+            self.layout = BeamLayout::new(&self.scan, &self.cfg.perception, self.cfg.reward.w2);
+        }
+    }
+}
+
+/// The simulator config the environment runs: `sim` with the training physics step and lidar
+/// noise of `cfg`.
+pub fn env_sim_config(cfg: &PaperConfig, mut sim: SimConfig) -> SimConfig {
+    sim.physics_dt_s = cfg.sim.physics_dt_s;
+    sim.lidar.noise_std_m = cfg.sim.lidar_noise_std_m;
+    sim.lidar.dropout_prob = cfg.sim.lidar_dropout_prob;
+    sim
+}
+
+/// A well-spread seed for item `i` (an episode, a start) of a run seeded `seed` (SplitMix64), so
+/// that neighbouring items and neighbouring seeds share no structure.
+pub fn mix_seed(seed: u64, i: u64) -> u64 {
+    let mut z = seed
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(i)
+        .wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A start pose: uniform in the spawn region at the world's altitude, clearance > `clearance_m`
+/// from every obstacle, uniform heading. `None` if this draw was not clear.
+fn sample_start<R: Rng>(world: &World, rng: &mut R, clearance_m: f64) -> Option<(Vec3, f64)> {
+    let s = &world.spawn;
+    let p = Vec3::new(
+        rng.random_range(s.north_min_m..=s.north_max_m),
+        rng.random_range(s.east_min_m..=s.east_max_m),
+        -world.altitude_m,
+    );
+    let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+    (world.distance_to_obstacles(&p) > clearance_m).then_some((p, yaw))
+}
+
+/// Does a sphere of `radius_m` touch an obstacle anywhere on the straight path `a -> b`? Exact
+/// enough: samples every 5 cm, and skips the samples when the start is clear by more than the
+/// path length (nothing can be reached).
+pub fn swept_contact(world: &World, a: &Vec3, b: &Vec3, radius_m: f64) -> bool {
+    let len = (b - a).norm();
+    let d0 = world.distance_to_obstacles(a);
+    if d0 <= radius_m {
+        return true;
+    }
+    if d0 > len + radius_m {
+        return false;
+    }
+    let n = (len / 0.05).ceil().max(1.0) as usize;
+    (1..=n).any(|i| world.contact(&(a + (b - a) * (i as f64 / n as f64)), radius_m))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use qavoid_sitl::world::{Obstacle, Rect};
+
+    fn world_with_wall() -> World {
+        let r = Rect {
+            north_min_m: -10.0,
+            north_max_m: 10.0,
+            east_min_m: -10.0,
+            east_max_m: 10.0,
+        };
+        World {
+            name: "wall".into(),
+            altitude_m: 2.0,
+            bounds: r,
+            spawn: r,
+            obstacles: vec![Obstacle::Wall {
+                from: [1.0, -5.0],
+                to: [1.0, 5.0],
+                thickness_m: 0.1,
+                height_m: 5.0,
+            }],
+        }
+    }
+
+    #[test]
+    fn swept_contact_sees_a_thin_wall_crossed_between_the_ends() {
+        // GIVEN a 10 cm wall at north 1 m WHEN moving 2 m north from the origin through it
+        let w = world_with_wall();
+        let a = Vec3::new(0.0, 0.0, -2.0);
+        // THEN the ends are both clear but the path touches
+        assert!(!w.contact(&Vec3::new(2.0, 0.0, -2.0), 0.25));
+        assert!(swept_contact(&w, &a, &Vec3::new(2.0, 0.0, -2.0), 0.25));
+        // and a path alongside it does not
+        assert!(!swept_contact(&w, &a, &Vec3::new(0.0, 2.0, -2.0), 0.25));
+    }
+
+    #[test]
+    fn starts_are_in_the_spawn_region_at_altitude_and_clear() {
+        let w = world_with_wall();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut n = 0;
+        for _ in 0..500 {
+            if let Some((p, yaw)) = sample_start(&w, &mut rng, 1.2) {
+                n += 1;
+                assert!(w.spawn.contains(p.x, p.y));
+                assert_eq!(p.z, -2.0);
+                assert!(w.distance_to_obstacles(&p) > 1.2);
+                assert!(yaw.abs() <= std::f64::consts::PI);
+            }
+        }
+        assert!(n > 300, "{n}");
+    }
+}

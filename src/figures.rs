@@ -1,1 +1,535 @@
-//! (being built)
+//! The paper's figures, as PNG and SVG (plotters; text with the bundled DejaVu Sans):
+//! - Fig. 8 [`training_curves`]: episode reward and steps per episode, with moving averages;
+//! - Fig. 9 [`qtable_heatmap`]: the 144 x 3 Q-table, state_ids labelled, visit counts in cells;
+//! - Fig. 10 [`world_map`]: the world, obstacles, spawn region, trajectories, collisions marked
+//!   (reused by `qavoid fly` for its after-flight picture, with lidar points).
+//!
+//! Each function takes the `.png` path and writes the `.svg` beside it; both atomically.
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use qavoid_sitl::world::{Obstacle, World};
+
+use crate::agent::{Action, QTable};
+use crate::perception::State;
+use crate::train::EpisodeLog;
+
+/// A figure could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write figure {path}: {message}")]
+pub struct FigureError {
+    pub path: String,
+    pub message: String,
+}
+
+/// A flown path over the world map.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trajectory {
+    /// Horizontal positions, `[north_m, east_m]`, first = start.
+    pub points_ne_m: Vec<[f64; 2]>,
+    /// Ended by the paper's collision rule.
+    pub collision: bool,
+    /// Ended in physical contact.
+    pub contact: bool,
+    pub label: String,
+}
+
+const FONT: &str = "sans-serif";
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // The bundled font is a valid TrueType file; if registration failed, text would be
+        // missing from figures but nothing else would break.
+        let _ = plotters::style::register_font(
+            FONT,
+            FontStyle::Normal,
+            include_bytes!("../assets/fonts/DejaVuSans.ttf"),
+        );
+    });
+}
+
+type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
+
+/// Draws with `draw` into `png` and into the `.svg` beside it, atomically.
+fn render(
+    png: &Path,
+    size: (u32, u32),
+    draw_png: impl Fn(&DrawingArea<BitMapBackend, Shift>) -> DrawResult<()>,
+    draw_svg: impl Fn(&DrawingArea<SVGBackend, Shift>) -> DrawResult<()>,
+) -> Result<(), FigureError> {
+    register_font();
+    let err = |p: &Path, e: &dyn std::fmt::Display| FigureError {
+        path: p.display().to_string(),
+        message: e.to_string(),
+    };
+    let dir = png
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| err(png, &e))?;
+    let stem = png
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "figure".into());
+    // PNG: drawn into a temporary .png in the same directory, then renamed.
+    let tmp = dir.join(format!(".{stem}.tmp{}.png", std::process::id()));
+    {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        draw_png(&root).map_err(|e| err(png, &e))?;
+        root.present().map_err(|e| err(png, &e))?;
+    }
+    std::fs::rename(&tmp, png).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        err(png, &e)
+    })?;
+    let svg_path = png.with_extension("svg");
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        draw_svg(&root).map_err(|e| err(&svg_path, &e))?;
+        root.present().map_err(|e| err(&svg_path, &e))?;
+    }
+    qavoid_sitl::config::write_atomic(&svg_path, svg.as_bytes()).map_err(|e| err(&svg_path, &e))
+}
+
+/// Trailing moving average over `w` values.
+pub fn moving_average(xs: &[f64], w: usize) -> Vec<f64> {
+    let w = w.max(1);
+    let mut out = Vec::with_capacity(xs.len());
+    let mut sum = 0.0;
+    for i in 0..xs.len() {
+        sum += xs[i];
+        if i >= w {
+            sum -= xs[i - w];
+        }
+        out.push(sum / (i + 1).min(w) as f64);
+    }
+    out
+}
+
+const MA_WINDOW: usize = 20;
+
+/// Fig. 8: episode reward (top) and steps per episode (bottom), each with a 20-episode moving
+/// average; episodes that ended in a collision are marked on the steps panel.
+pub fn training_curves(png: &Path, log: &[EpisodeLog], title: &str) -> Result<(), FigureError> {
+    let rewards: Vec<f64> = log.iter().map(|e| e.reward).collect();
+    let steps: Vec<f64> = log.iter().map(|e| e.steps as f64).collect();
+    let ra = moving_average(&rewards, MA_WINDOW);
+    let sa = moving_average(&steps, MA_WINDOW);
+    let n = log.len().max(1) as f64;
+    let rmin = rewards.iter().copied().fold(0.0, f64::min);
+    let rmax = rewards.iter().copied().fold(1.0, f64::max);
+    let smax = steps.iter().copied().fold(1.0, f64::max);
+    macro_rules! draw {
+        ($root:expr) => {{
+            let root = $root;
+            root.fill(&WHITE)?;
+            let root = root.titled(
+                &format!("Fig. 8 - training: {title}"),
+                (FONT, 22).into_font(),
+            )?;
+            let (top, bottom) = root.split_vertically((50).percent());
+            let mut c = ChartBuilder::on(&top)
+                .margin(12)
+                .x_label_area_size(36)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0f64..n, (rmin - 2.0)..(rmax + 1.0))?;
+            c.configure_mesh()
+                .x_desc("episode")
+                .y_desc("episode reward")
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 16))
+                .draw()?;
+            c.draw_series(LineSeries::new(
+                rewards.iter().enumerate().map(|(i, r)| (i as f64, *r)),
+                RGBColor(150, 180, 230).stroke_width(1),
+            ))?
+            .label("episode reward")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(150, 180, 230)));
+            c.draw_series(LineSeries::new(
+                ra.iter().enumerate().map(|(i, r)| (i as f64, *r)),
+                BLUE.stroke_width(3),
+            ))?
+            .label(format!("moving average ({MA_WINDOW})"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(3)));
+            c.configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .label_font((FONT, 14))
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
+            let mut c = ChartBuilder::on(&bottom)
+                .margin(12)
+                .x_label_area_size(36)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0f64..n, 0f64..(smax + 1.0))?;
+            c.configure_mesh()
+                .x_desc("episode")
+                .y_desc("steps per episode")
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 16))
+                .draw()?;
+            c.draw_series(LineSeries::new(
+                steps.iter().enumerate().map(|(i, r)| (i as f64, *r)),
+                RGBColor(150, 210, 150).stroke_width(1),
+            ))?
+            .label("steps")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(150, 210, 150)));
+            c.draw_series(LineSeries::new(
+                sa.iter().enumerate().map(|(i, r)| (i as f64, *r)),
+                RGBColor(0, 120, 0).stroke_width(3),
+            ))?
+            .label(format!("moving average ({MA_WINDOW})"))
+            .legend(|(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 20, y)],
+                    RGBColor(0, 120, 0).stroke_width(3),
+                )
+            });
+            c.draw_series(
+                log.iter()
+                    .filter(|e| e.collided || e.contact)
+                    .map(|e| Cross::new((e.episode as f64, e.steps as f64), 3, RED)),
+            )?
+            .label("ended in a collision")
+            .legend(|(x, y)| Cross::new((x + 10, y), 3, RED));
+            c.configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .label_font((FONT, 14))
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
+            Ok(())
+        }};
+    }
+    render(png, (1200, 800), |r| draw!(r), |r| draw!(r))
+}
+
+/// A diverging colour for a Q value: red for negative (scaled by `neg`), green for positive
+/// (scaled by `pos`), white at 0.
+fn q_colour(q: f64, pos: f64, neg: f64) -> RGBColor {
+    let mix = |t: f64, c: (f64, f64, f64)| {
+        let t = t.clamp(0.0, 1.0);
+        RGBColor(
+            (255.0 + (c.0 - 255.0) * t) as u8,
+            (255.0 + (c.1 - 255.0) * t) as u8,
+            (255.0 + (c.2 - 255.0) * t) as u8,
+        )
+    };
+    if q >= 0.0 {
+        mix(q / pos.max(1e-9), (30.0, 150.0, 60.0))
+    } else {
+        // sqrt: a -100 collision value would otherwise wash out every small negative value
+        mix((-q / neg.max(1e-9)).sqrt(), (210.0, 40.0, 40.0))
+    }
+}
+
+/// Fig. 9: the Q-table as a heatmap, 144 states (four columns of 36, each row labelled with its
+/// state_id) x 3 actions; each cell shows Q and the visit count; the greedy action (flight
+/// tie-break) is outlined; never-visited pairs are grey.
+pub fn qtable_heatmap(png: &Path, table: &QTable, title: &str) -> Result<(), FigureError> {
+    let all: Vec<f64> = (0..State::COUNT)
+        .flat_map(|i| *table.row(State::from_index(i).expect("i < 144")))
+        .collect();
+    let pos = all.iter().copied().fold(0.0, f64::max);
+    let neg = -all.iter().copied().fold(0.0, f64::min);
+    let (label_w, cell_w, row_h, top, left) = (62i32, 92i32, 24i32, 92i32, 20i32);
+    let group_w = label_w + 3 * cell_w + 16;
+    let width = (left * 2 + 4 * group_w) as u32;
+    let height = (top + 36 * row_h + 40) as u32;
+    macro_rules! draw {
+        ($root:expr) => {{
+            let root = $root;
+            root.fill(&WHITE)?;
+            root.draw(&Text::new(
+                format!("Fig. 9 - Q-table after training ({title})"),
+                (left, 10),
+                (FONT, 22).into_font(),
+            ))?;
+            root.draw(&Text::new(
+                format!(
+                    "cell: Q value (visits). green = positive (max {pos:.2}), red = negative \
+                     (min {:.1}, sqrt scale), grey = never visited; outlined = greedy action",
+                    -neg
+                ),
+                (left, 40),
+                (FONT, 14).into_font(),
+            ))?;
+            for g in 0..4i32 {
+                let x0 = left + g * group_w;
+                root.draw(&Text::new("state", (x0, top - 24), (FONT, 14).into_font()))?;
+                for a in Action::ALL {
+                    let x = x0 + label_w + a.index() as i32 * cell_w;
+                    root.draw(&Text::new(
+                        a.name(),
+                        (x + 20, top - 24),
+                        (FONT, 14).into_font(),
+                    ))?;
+                }
+                for r in 0..36i32 {
+                    let i = (g * 36 + r) as usize;
+                    let s = State::from_index(i).expect("i < 144");
+                    let y = top + r * row_h;
+                    root.draw(&Text::new(
+                        format!("{:04}", s.id()),
+                        (x0 + 6, y + 5),
+                        (FONT, 14).into_font(),
+                    ))?;
+                    let greedy = table.greedy(s);
+                    for a in Action::ALL {
+                        let x = x0 + label_w + a.index() as i32 * cell_w;
+                        let q = table.q(s, a);
+                        let v = table.visits(s)[a.index()];
+                        let fill = if v == 0 {
+                            RGBColor(215, 215, 215)
+                        } else {
+                            q_colour(q, pos, neg)
+                        };
+                        root.draw(&Rectangle::new(
+                            [(x, y), (x + cell_w - 2, y + row_h - 2)],
+                            fill.filled(),
+                        ))?;
+                        if v > 0 && a == greedy {
+                            root.draw(&Rectangle::new(
+                                [(x, y), (x + cell_w - 2, y + row_h - 2)],
+                                BLACK.stroke_width(2),
+                            ))?;
+                        }
+                        let text = if v == 0 {
+                            "-".to_string()
+                        } else {
+                            format!("{q:.2} ({v})")
+                        };
+                        root.draw(&Text::new(text, (x + 4, y + 5), (FONT, 12).into_font()))?;
+                    }
+                }
+            }
+            Ok(())
+        }};
+    }
+    render(png, (width, height), |r| draw!(r), |r| draw!(r))
+}
+
+/// The outline of an obstacle at flight height, as `(east, north)` points (plot x, y).
+fn obstacle_outline(o: &Obstacle) -> Vec<(f64, f64)> {
+    match o {
+        Obstacle::Cylinder {
+            north_m,
+            east_m,
+            radius_m,
+            ..
+        } => (0..40)
+            .map(|k| {
+                let t = k as f64 / 40.0 * std::f64::consts::TAU;
+                (east_m + radius_m * t.sin(), north_m + radius_m * t.cos())
+            })
+            .collect(),
+        Obstacle::Box {
+            north_m,
+            east_m,
+            half_length_m,
+            half_width_m,
+            yaw_deg,
+            ..
+        } => {
+            let (s, c) = yaw_deg.to_radians().sin_cos();
+            [(1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0)]
+                .iter()
+                .map(|(a, b)| {
+                    let (x, y) = (a * half_length_m, b * half_width_m);
+                    // box frame x along yaw (clockwise from north): north = c x - s y,
+                    // east = s x + c y
+                    (east_m + s * x + c * y, north_m + c * x - s * y)
+                })
+                .collect()
+        }
+        Obstacle::Wall {
+            from,
+            to,
+            thickness_m,
+            ..
+        } => {
+            let (dn, de) = (to[0] - from[0], to[1] - from[1]);
+            let len = (dn * dn + de * de).sqrt().max(1e-9);
+            let (pn, pe) = (-de / len * thickness_m / 2.0, dn / len * thickness_m / 2.0);
+            vec![
+                (from[1] + pe, from[0] + pn),
+                (to[1] + pe, to[0] + pn),
+                (to[1] - pe, to[0] - pn),
+                (from[1] - pe, from[0] - pn),
+            ]
+        }
+    }
+}
+
+const TRAJ_COLOURS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(188, 189, 34),
+];
+
+/// Fig. 10: the world seen from above (north up, east right) with its obstacles, bounds and
+/// spawn region, `trajectories` (start: circle; end: red X for the paper's collision, black
+/// square for physical contact, triangle for a completed flight) and optional lidar returns
+/// (`[north_m, east_m]` points).
+pub fn world_map(
+    png: &Path,
+    world: &World,
+    trajectories: &[Trajectory],
+    lidar_points_ne_m: &[[f64; 2]],
+    title: &str,
+) -> Result<(), FigureError> {
+    let b = world.bounds;
+    let pad = 1.0;
+    let (e0, e1, n0, n1) = (
+        b.east_min_m - pad,
+        b.east_max_m + pad,
+        b.north_min_m - pad,
+        b.north_max_m + pad,
+    );
+    // Equal scale on both axes: size the plot area to the world's aspect ratio.
+    let plot_w = 900.0;
+    let plot_h = (plot_w * (n1 - n0) / (e1 - e0)).clamp(300.0, 1400.0);
+    let size = (plot_w as u32 + 300, plot_h as u32 + 110);
+    let sp = world.spawn;
+    macro_rules! draw {
+        ($root:expr) => {{
+            let root = $root;
+            root.fill(&WHITE)?;
+            let root = root.titled(&format!("Fig. 10 - {title}"), (FONT, 20).into_font())?;
+            let mut c = ChartBuilder::on(&root)
+                .margin(10)
+                .margin_right(240)
+                .x_label_area_size(40)
+                .y_label_area_size(50)
+                .build_cartesian_2d(e0..e1, n0..n1)?;
+            c.configure_mesh()
+                .x_desc("east (m)")
+                .y_desc("north (m)")
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 16))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()?;
+            c.draw_series(std::iter::once(Rectangle::new(
+                [
+                    (sp.east_min_m, sp.north_min_m),
+                    (sp.east_max_m, sp.north_max_m),
+                ],
+                RGBColor(255, 235, 150).mix(0.5).filled(),
+            )))?
+            .label("spawn region")
+            .legend(|(x, y)| {
+                Rectangle::new(
+                    [(x, y - 5), (x + 20, y + 5)],
+                    RGBColor(255, 235, 150).filled(),
+                )
+            });
+            c.draw_series(std::iter::once(Rectangle::new(
+                [(b.east_min_m, b.north_min_m), (b.east_max_m, b.north_max_m)],
+                BLACK.stroke_width(1),
+            )))?;
+            c.draw_series(
+                world
+                    .obstacles
+                    .iter()
+                    .map(|o| Polygon::new(obstacle_outline(o), RGBColor(90, 90, 90).filled())),
+            )?
+            .label("obstacle")
+            .legend(|(x, y)| {
+                Rectangle::new([(x, y - 5), (x + 20, y + 5)], RGBColor(90, 90, 90).filled())
+            });
+            if !lidar_points_ne_m.is_empty() {
+                c.draw_series(
+                    lidar_points_ne_m
+                        .iter()
+                        .map(|p| Circle::new((p[1], p[0]), 2, RGBColor(230, 0, 0).filled())),
+                )?
+                .label("lidar returns")
+                .legend(|(x, y)| Circle::new((x + 10, y), 2, RGBColor(230, 0, 0).filled()));
+            }
+            for (k, t) in trajectories.iter().enumerate() {
+                let col = TRAJ_COLOURS[k % TRAJ_COLOURS.len()];
+                let pts: Vec<(f64, f64)> = t.points_ne_m.iter().map(|p| (p[1], p[0])).collect();
+                let end = if t.collision {
+                    "collision"
+                } else if t.contact {
+                    "contact"
+                } else {
+                    "ok"
+                };
+                c.draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))?
+                    .label(format!("{} ({end})", t.label))
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
+                    });
+                if let (Some(first), Some(last)) = (pts.first(), pts.last()) {
+                    c.draw_series(std::iter::once(Circle::new(*first, 5, col.filled())))?;
+                    if t.collision {
+                        c.draw_series(std::iter::once(Cross::new(*last, 8, RED.stroke_width(3))))?;
+                    } else if t.contact {
+                        c.draw_series(std::iter::once(Rectangle::new(
+                            [*last, *last],
+                            BLACK.stroke_width(6),
+                        )))?;
+                    } else {
+                        c.draw_series(std::iter::once(TriangleMarker::new(
+                            *last,
+                            7,
+                            col.filled(),
+                        )))?;
+                    }
+                }
+            }
+            c.configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .margin(5)
+                .legend_area_size(25)
+                .label_font((FONT, 13))
+                .background_style(WHITE)
+                .border_style(BLACK)
+                .draw()?;
+            // The legend sits right of the plot (margin_right); explain the markers there too.
+            let x = size.0 as i32 - 230;
+            let y = size.1 as i32 - 100;
+            for (i, line) in [
+                "circle: start",
+                "triangle: flight completed",
+                "red X: collision (eq. 12)",
+                "black dot: physical contact",
+            ]
+            .iter()
+            .enumerate()
+            {
+                root.draw(&Text::new(
+                    *line,
+                    (x, y + 18 * i as i32),
+                    (FONT, 13).into_font(),
+                ))?;
+            }
+            Ok(())
+        }};
+    }
+    render(png, size, |r| draw!(r), |r| draw!(r))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn moving_average_is_trailing() {
+        assert_eq!(
+            moving_average(&[1.0, 3.0, 5.0, 7.0], 2),
+            vec![1.0, 2.0, 4.0, 6.0]
+        );
+    }
+}

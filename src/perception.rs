@@ -253,7 +253,10 @@ mod tests {
             })
             .collect();
         for &(g, d) in returns {
-            let b = beams.iter_mut().find(|b| b.angle_deg == g).expect("a sector centre");
+            let b = beams
+                .iter_mut()
+                .find(|b| b.angle_deg == g)
+                .expect("a sector centre");
             b.range_m = Some(d);
         }
         Scan {
@@ -295,7 +298,14 @@ mod tests {
     #[test]
     fn distance_bins_follow_eq4_borders() {
         // GIVEN one return on the left at the bin borders THEN [0,3) -> 0, [3,5.5) -> 1, >= 5.5 -> 2
-        for (d, x) in [(1.0, 0), (2.999, 0), (3.0, 1), (5.499, 1), (5.5, 2), (7.9, 2)] {
+        for (d, x) in [
+            (1.0, 0),
+            (2.999, 0),
+            (3.0, 1),
+            (5.499, 1),
+            (5.5, 2),
+            (7.9, 2),
+        ] {
             let s = st(&sim_scan(&[(10.0, d)]));
             assert_eq!((s.x1, s.x2), (x, 2), "d = {d}");
         }
@@ -341,7 +351,12 @@ mod tests {
 
     #[test]
     fn nearest_return_decides_each_side_separately() {
-        let s = st(&sim_scan(&[(5.0, 6.0), (60.0, 2.5), (-40.0, 4.0), (-10.0, 7.0)]));
+        let s = st(&sim_scan(&[
+            (5.0, 6.0),
+            (60.0, 2.5),
+            (-40.0, 4.0),
+            (-10.0, 7.0),
+        ]));
         assert_eq!((s.x1, s.x2), (0, 1));
         // x3: -40° in h4 and -10° in h3 -> both (2); x4: 5° in h1, 60° in no zone -> inner (0)
         assert_eq!(s.id(), 120);

@@ -103,7 +103,13 @@ impl RewardTracker {
 
     /// The reward of taking `a`, which led to a scan with view sum `d_t` and collision flag
     /// `collision` (eq. 12, or a physical contact the caller counts as one).
-    pub fn step(&mut self, a: Action, d_t: f64, collision: bool, cfg: &RewardConfig) -> RewardTerms {
+    pub fn step(
+        &mut self,
+        a: Action,
+        d_t: f64,
+        collision: bool,
+        cfg: &RewardConfig,
+    ) -> RewardTerms {
         let delta = self.prev_view - d_t;
         let mut t = RewardTerms {
             r1: r1(a, cfg),
@@ -191,7 +197,9 @@ mod tests {
         let p = PerceptionConfig::default();
         let empty = scan(&[]);
         let l = BeamLayout::new(&empty, &p, W2::Cos);
-        let all_clear: f64 = (-75..=75).map(|g: i32| 8.0 * (g as f64).to_radians().cos()).sum();
+        let all_clear: f64 = (-75..=75)
+            .map(|g: i32| 8.0 * (g as f64).to_radians().cos())
+            .sum();
         assert!((view_sum(&empty, &l) - all_clear).abs() < 1e-9);
         // GIVEN a return of 2 m dead ahead and one behind (outside the view)
         let s = scan(&[(0, 2.0), (180, 1.0)]);
@@ -205,11 +213,11 @@ mod tests {
     fn collision_uses_all_beams_and_the_threshold() {
         assert!(!is_collision(&scan(&[]), &cfg()));
         assert!(is_collision(&scan(&[(180, 1.19)]), &cfg()), "behind counts");
-        assert!(!is_collision(&scan(&[(90, 1.2)]), &cfg()), "1.2 is not < 1.2");
-        let w = RewardConfig {
-            w_t: 0.5,
-            ..cfg()
-        };
+        assert!(
+            !is_collision(&scan(&[(90, 1.2)]), &cfg()),
+            "1.2 is not < 1.2"
+        );
+        let w = RewardConfig { w_t: 0.5, ..cfg() };
         assert!(is_collision(&scan(&[(90, 2.0)]), &w));
         assert_eq!(min_range(&scan(&[(3, 4.0), (7, 2.5)])), Some(2.5));
     }
@@ -243,6 +251,10 @@ mod tests {
         let r: Vec<f64> = (0..5).map(|_| t.step(Left, 0.0, false, &c).r4).collect();
         assert_eq!(r, vec![0.0, 0.0, 0.0, -0.8, -0.8]);
         t.reset(0.0);
-        assert_eq!(t.step(Left, 0.0, false, &c).r4, 0.0, "reset forgets history");
+        assert_eq!(
+            t.step(Left, 0.0, false, &c).r4,
+            0.0,
+            "reset forgets history"
+        );
     }
 }

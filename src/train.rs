@@ -1,1 +1,436 @@
-//! (being built)
+//! Offline training (the paper's protocol): episodes of ε-greedy Q-learning in the environment,
+//! one seed or many in parallel, and the run directory they leave behind (`qtable.json`,
+//! `training.csv`, `summary.json`, Figs. 8-10).
+//!
+//! Reproducible: every random stream derives from the seed (start poses per episode, the agent's
+//! exploration and tie-breaking, the simulator's noise), so the same seed gives the same table,
+//! bit for bit, whatever the thread count.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use qavoid_sitl::config::{write_atomic, ConfigError};
+use qavoid_sitl::sim::SimConfig;
+use qavoid_sitl::world::World;
+
+use crate::agent::qtable::{QTable, QTableError, TableMeta};
+use crate::agent::QLearner;
+use crate::config::PaperConfig;
+use crate::env::{env_sim_config, mix_seed, Env, EnvError};
+use crate::eval::{evaluate, EvalOptions, EvalReport};
+use crate::figures::{self, FigureError};
+use crate::perception::State;
+
+/// What to train.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// The validated config.
+    pub config: PaperConfig,
+    /// The vehicle / simulator config (its physics step and lidar noise are replaced by the
+    /// config's `[sim]` values).
+    pub sim: SimConfig,
+    pub world: Arc<World>,
+    /// The world file as given (recorded in the table).
+    pub world_path: String,
+    pub seed: u64,
+    /// Override the config's episode count.
+    pub episodes: Option<u32>,
+    /// Set to stop after the current episode (Ctrl-C); the table so far is kept.
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+/// One line of `training.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct EpisodeLog {
+    pub episode: u32,
+    /// Sum of the episode's rewards.
+    pub reward: f64,
+    /// Decisions taken.
+    pub steps: u32,
+    /// ε used in this episode.
+    pub epsilon: f64,
+    /// Ended by the paper's collision rule.
+    pub collided: bool,
+    /// Physical contact happened.
+    pub contact: bool,
+}
+
+/// The result of [`train`].
+#[derive(Debug, Clone)]
+pub struct TrainReport {
+    pub table: QTable,
+    pub log: Vec<EpisodeLog>,
+    pub interrupted: bool,
+    /// Agent decisions taken.
+    pub agent_steps: u64,
+    /// Simulated time flown, seconds.
+    pub sim_time_s: f64,
+    /// Wall-clock time of the episode loop, seconds (measured, for reports only).
+    pub wall_s: f64,
+    /// (state, action) pairs that crashed at least once.
+    pub collided_pairs: usize,
+}
+
+/// Trains one seed. `on_episode` sees every finished episode (progress display).
+pub fn train(
+    opts: &TrainOptions,
+    on_episode: &mut dyn FnMut(&EpisodeLog),
+) -> Result<TrainReport, EnvError> {
+    let cfg = &opts.config;
+    let episodes = opts.episodes.unwrap_or(cfg.training.episodes);
+    let sim = env_sim_config(cfg, opts.sim.clone());
+    let mut env = Env::new(
+        cfg,
+        sim.clone(),
+        opts.world.clone(),
+        mix_seed(opts.seed, u64::MAX),
+    )?;
+    let meta = TableMeta {
+        config: cfg.clone(),
+        seed: opts.seed,
+        world_name: opts.world.name.clone(),
+        world_path: opts.world_path.clone(),
+        world: (*opts.world).clone(),
+        sim,
+        episodes: 0,
+        interrupted: false,
+    };
+    let mut agent = QLearner::new(
+        QTable::new(meta),
+        &cfg.training,
+        mix_seed(opts.seed, u64::MAX - 1),
+    );
+    let mut log = Vec::with_capacity(episodes as usize);
+    let mut agent_steps = 0u64;
+    let t0 = Instant::now();
+    let sim_t0 = env.time_s();
+    let mut interrupted = false;
+    for ep in 0..episodes {
+        if opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+        {
+            interrupted = true;
+            break;
+        }
+        let epsilon = agent.epsilon();
+        let mut s = env.reset(mix_seed(opts.seed, ep as u64))?;
+        let mut e = EpisodeLog {
+            episode: ep,
+            reward: 0.0,
+            steps: 0,
+            epsilon,
+            collided: false,
+            contact: false,
+        };
+        loop {
+            let a = agent.select(s);
+            let st = env.step(a);
+            agent.update(s, a, st.reward, st.state, st.terminated);
+            e.reward += st.reward;
+            e.steps += 1;
+            if st.terminated {
+                agent.record_collision(s, a);
+                e.collided = st.info.collision;
+                e.contact = st.info.contact;
+                break;
+            }
+            if st.truncated {
+                break;
+            }
+            s = st.state;
+        }
+        agent_steps += e.steps as u64;
+        agent.end_episode();
+        on_episode(&e);
+        log.push(e);
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    let collided_pairs = agent.collided_pairs();
+    let mut table = agent.table;
+    table.meta.episodes = log.len() as u32;
+    table.meta.interrupted = interrupted;
+    Ok(TrainReport {
+        table,
+        log,
+        interrupted,
+        agent_steps,
+        sim_time_s: env.time_s() - sim_t0,
+        wall_s,
+        collided_pairs,
+    })
+}
+
+/// A training run could not be completed or written.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Write(#[from] ConfigError),
+    #[error(transparent)]
+    Table(#[from] QTableError),
+    #[error(transparent)]
+    Figure(#[from] FigureError),
+}
+
+/// `summary.json` of one seed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunSummary {
+    pub seed: u64,
+    pub world: String,
+    pub episodes: u32,
+    pub interrupted: bool,
+    pub agent_steps: u64,
+    pub wall_s: f64,
+    pub agent_steps_per_s: f64,
+    pub sim_time_s: f64,
+    /// Episodes ended by the paper's collision rule while training.
+    pub training_collisions: u32,
+    pub training_contacts: u32,
+    /// Mean episode reward and steps over the last 50 episodes (convergence, Fig. 8).
+    pub last50_mean_reward: f64,
+    pub last50_mean_steps: f64,
+    /// States with at least one visited action, and visited (state, action) pairs.
+    pub visited_states: usize,
+    pub visited_pairs: usize,
+    pub collided_pairs: usize,
+    /// The greedy policy's evaluation after training (if asked).
+    pub eval: Option<EvalReport>,
+}
+
+impl RunSummary {
+    fn of(r: &TrainReport, eval: Option<EvalReport>) -> Self {
+        let n = r.log.len();
+        let tail = &r.log[n.saturating_sub(50)..];
+        let m = tail.len().max(1) as f64;
+        let mut visited_states = 0;
+        let mut visited_pairs = 0;
+        for i in 0..State::COUNT {
+            let v = r
+                .table
+                .visits(State::from_index(i).expect("i < State::COUNT"));
+            visited_states += v.iter().any(|x| *x > 0) as usize;
+            visited_pairs += v.iter().filter(|x| **x > 0).count();
+        }
+        RunSummary {
+            seed: r.table.meta.seed,
+            world: r.table.meta.world_name.clone(),
+            episodes: n as u32,
+            interrupted: r.interrupted,
+            agent_steps: r.agent_steps,
+            wall_s: r.wall_s,
+            agent_steps_per_s: r.agent_steps as f64 / r.wall_s.max(1e-9),
+            sim_time_s: r.sim_time_s,
+            training_collisions: r.log.iter().filter(|e| e.collided).count() as u32,
+            training_contacts: r.log.iter().filter(|e| e.contact).count() as u32,
+            last50_mean_reward: tail.iter().map(|e| e.reward).sum::<f64>() / m,
+            last50_mean_steps: tail.iter().map(|e| e.steps as f64).sum::<f64>() / m,
+            visited_states,
+            visited_pairs,
+            collided_pairs: r.collided_pairs,
+            eval,
+        }
+    }
+}
+
+/// `training.csv`: episode,reward,steps,epsilon,collided,contact.
+pub fn training_csv(log: &[EpisodeLog]) -> String {
+    let mut s = String::from("episode,reward,steps,epsilon,collided,contact\n");
+    for e in log {
+        s.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            e.episode, e.reward, e.steps, e.epsilon, e.collided as u8, e.contact as u8
+        ));
+    }
+    s
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, v: &T) -> Result<(), ConfigError> {
+    let text = serde_json::to_string_pretty(v).expect("summaries serialise: numbers and strings");
+    write_atomic(path, (text + "\n").as_bytes())
+}
+
+/// Trains one seed and writes its run directory: `qtable.json`, `training.csv`,
+/// `summary.json`, `training.{png,svg}` (Fig. 8), `qtable.{png,svg}` (Fig. 9) and, when `eval`
+/// is given, evaluates and writes `trajectories.{png,svg}` (Fig. 10). The table is written even
+/// if training was interrupted.
+pub fn run_seed(
+    opts: &TrainOptions,
+    dir: &Path,
+    eval: Option<&EvalOptions>,
+    on_episode: &mut dyn FnMut(&EpisodeLog),
+) -> Result<RunSummary, RunError> {
+    let report = train(opts, on_episode)?;
+    report.table.save(&dir.join("qtable.json"))?;
+    write_atomic(
+        &dir.join("training.csv"),
+        training_csv(&report.log).as_bytes(),
+    )?;
+    let title = format!(
+        "seed {}, {} episodes, {}",
+        opts.seed,
+        report.log.len(),
+        opts.world.name
+    );
+    figures::training_curves(&dir.join("training.png"), &report.log, &title)?;
+    figures::qtable_heatmap(&dir.join("qtable.png"), &report.table, &title)?;
+    let ev = match eval {
+        Some(e) if !report.interrupted => {
+            let r = evaluate(&report.table, Some(opts.world.clone()), e)?;
+            figures::world_map(
+                &dir.join("trajectories.png"),
+                &opts.world,
+                &r.trajectories,
+                &[],
+                &format!(
+                    "greedy policy, seed {}: {:.1}% of {} starts survive {} decisions",
+                    opts.seed,
+                    100.0 * r.success_rate,
+                    r.starts,
+                    r.steps
+                ),
+            )?;
+            Some(r)
+        }
+        _ => None,
+    };
+    let summary = RunSummary::of(&report, ev);
+    write_json(&dir.join("summary.json"), &summary)?;
+    Ok(summary)
+}
+
+/// Mean, standard deviation (sample, n - 1), min and max.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Stats {
+    pub mean: f64,
+    pub std: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Stats {
+    pub fn of(xs: &[f64]) -> Stats {
+        let n = xs.len().max(1) as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let var = if xs.len() > 1 {
+            xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+        } else {
+            0.0
+        };
+        Stats {
+            mean,
+            std: var.sqrt(),
+            min: xs.iter().copied().fold(f64::INFINITY, f64::min),
+            max: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
+/// `summary.json` of a multi-seed run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SeedsSummary {
+    pub seeds: Vec<u64>,
+    pub eval_starts: u32,
+    pub eval_steps: u32,
+    /// Evaluated greedy success rate over the seeds (interrupted seeds left out).
+    pub success_rate: Option<Stats>,
+    pub wall_s: f64,
+    pub runs: Vec<RunSummary>,
+}
+
+/// Trains `seeds` in parallel on `threads` threads, each into `dir/seed-N/`, then writes
+/// `dir/summary.json` with the spread of the evaluated success rate.
+pub fn run_seeds(
+    opts: &TrainOptions,
+    seeds: &[u64],
+    dir: &Path,
+    eval: &EvalOptions,
+    threads: usize,
+    on_episode: &(dyn Fn(u64, &EpisodeLog) + Sync),
+) -> Result<SeedsSummary, RunError> {
+    let t0 = Instant::now();
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<(usize, Result<RunSummary, RunError>)>> = Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, seeds.len().max(1)) {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let Some(&seed) = seeds.get(k) else { break };
+                let o = TrainOptions {
+                    seed,
+                    ..opts.clone()
+                };
+                let r = run_seed(&o, &seed_dir(dir, seed), Some(eval), &mut |e| {
+                    on_episode(seed, e)
+                });
+                let failed = r.is_err();
+                results
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .push((k, r));
+                if failed {
+                    break;
+                }
+            });
+        }
+    });
+    let mut results = results.into_inner().unwrap_or_else(|p| p.into_inner());
+    results.sort_by_key(|(k, _)| *k);
+    let mut runs = Vec::new();
+    for (_, r) in results {
+        runs.push(r?);
+    }
+    let rates: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.eval.as_ref().map(|e| e.success_rate))
+        .collect();
+    let s = SeedsSummary {
+        seeds: runs.iter().map(|r| r.seed).collect(),
+        eval_starts: eval.starts,
+        eval_steps: eval.steps,
+        success_rate: (!rates.is_empty()).then(|| Stats::of(&rates)),
+        wall_s: t0.elapsed().as_secs_f64(),
+        runs,
+    };
+    write_json(&dir.join("summary.json"), &s)?;
+    Ok(s)
+}
+
+/// `dir/seed-N`.
+pub fn seed_dir(dir: &Path, seed: u64) -> PathBuf {
+    dir.join(format!("seed-{seed}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_of_a_known_sample() {
+        let s = Stats::of(&[0.9, 1.0, 0.95]);
+        assert!((s.mean - 0.95).abs() < 1e-12);
+        assert!((s.std - 0.05).abs() < 1e-12);
+        assert_eq!((s.min, s.max), (0.9, 1.0));
+        assert_eq!(Stats::of(&[0.5]).std, 0.0);
+    }
+
+    #[test]
+    fn csv_has_the_issue_columns() {
+        let e = EpisodeLog {
+            episode: 3,
+            reward: -1.5,
+            steps: 10,
+            epsilon: 0.5,
+            collided: true,
+            contact: false,
+        };
+        assert_eq!(
+            training_csv(&[e]),
+            "episode,reward,steps,epsilon,collided,contact\n3,-1.5,10,0.5,1,0\n"
+        );
+    }
+}

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use qavoid_sitl::world::World;
 
-use crate::agent::{ActionConfig, Action};
+use crate::agent::{Action, ActionConfig};
 use crate::config::PaperConfig;
 use crate::perception::{PerceptionConfig, State};
 
@@ -76,6 +76,8 @@ pub struct TableMeta {
     pub world_path: String,
     /// The world itself, as trained on.
     pub world: World,
+    /// The simulator config the environment ran (physics step and lidar noise applied).
+    pub sim: qavoid_sitl::sim::SimConfig,
     /// Episodes actually trained (fewer than configured if interrupted).
     pub episodes: u32,
     /// Training was stopped early (Ctrl-C).
@@ -260,7 +262,11 @@ impl QTable {
         if f.rows.len() != State::COUNT {
             return Err(invalid(
                 path,
-                format!("has {} rows, expected {} (144 x 3)", f.rows.len(), State::COUNT),
+                format!(
+                    "has {} rows, expected {} (144 x 3)",
+                    f.rows.len(),
+                    State::COUNT
+                ),
             ));
         }
         let mut q = vec![[0.0; 3]; State::COUNT];
@@ -333,6 +339,7 @@ pub(crate) mod tests {
                 spawn: r,
                 obstacles: vec![],
             },
+            sim: qavoid_sitl::sim::SimConfig::default(),
             episodes: 3,
             interrupted: false,
         }
@@ -371,15 +378,19 @@ pub(crate) mod tests {
     }
 
     fn err_of(text: &str) -> String {
-        QTable::from_json(text, Path::new("bad.json")).unwrap_err().to_string()
+        QTable::from_json(text, Path::new("bad.json"))
+            .unwrap_err()
+            .to_string()
     }
 
     #[test]
     fn bad_files_are_errors_naming_the_file_and_the_problem() {
         let good = table().to_json();
         assert!(err_of("{").contains("bad.json"));
-        assert!(err_of(&good.replace("\"format_version\": 1", "\"format_version\": 9"))
-            .contains("format_version"));
+        assert!(
+            err_of(&good.replace("\"format_version\": 1", "\"format_version\": 9"))
+                .contains("format_version")
+        );
         // a non-finite value (serde_json writes NaN as null)
         let v = good.replacen("0.30000000000000004", "null", 1);
         assert!(err_of(&v).contains("not a finite number"), "{}", err_of(&v));
@@ -402,15 +413,22 @@ pub(crate) mod tests {
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("q.json");
         table().save(&p).unwrap();
-        let mut other = PerceptionConfig::default();
-        other.bins_m = [2.0, 4.0];
+        let other = PerceptionConfig {
+            bins_m: [2.0, 4.0],
+            ..PerceptionConfig::default()
+        };
         let e = QTable::load_expecting(&p, &StateSpace::new(&other, &ActionConfig::default()))
             .unwrap_err()
             .to_string();
         assert!(e.contains("different state space"), "{e}");
         let same = StateSpace::new(&PerceptionConfig::default(), &ActionConfig::default());
         assert!(QTable::load_expecting(&p, &same).is_ok());
-        let e = QTable::load(&d.path().join("missing.json")).unwrap_err().to_string();
-        assert!(e.contains("missing.json") && e.contains("cannot read"), "{e}");
+        let e = QTable::load(&d.path().join("missing.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("missing.json") && e.contains("cannot read"),
+            "{e}"
+        );
     }
 }

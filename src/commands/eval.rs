@@ -1,10 +1,86 @@
-//! `qavoid eval`.
+//! `qavoid eval`: the greedy policy of a trained table from many random starts; success rate,
+//! collisions, contacts, by region; writes the Fig. 10 picture.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use qavoid_sitl::world::World;
+
+use crate::agent::QTable;
+use crate::commands::train::FidelityArg;
+use crate::eval::{evaluate, EvalOptions, EVAL_SEED};
+use crate::figures;
 
 /// Arguments of `qavoid eval`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// The table (qtable.json).
+    #[arg(long, value_name = "FILE")]
+    pub qtable: PathBuf,
+    /// Evaluate in another world (default: the world recorded in the table).
+    #[arg(long, value_name = "FILE")]
+    pub world: Option<PathBuf>,
+    /// Random valid starts.
+    #[arg(long, default_value_t = 1000, value_name = "N")]
+    pub starts: u32,
+    /// Decisions per start (10 = the paper's episode; 100 for long flights).
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    pub steps: u32,
+    /// Seed of the starts.
+    #[arg(long, default_value_t = EVAL_SEED)]
+    pub seed: u64,
+    /// Override the fidelity the table was trained in.
+    #[arg(long, value_enum)]
+    pub fidelity: Option<FidelityArg>,
+    /// Print one JSON object on stdout instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Where to write the Fig. 10 picture (default: beside the table, eval-<steps>.png).
+    #[arg(long, value_name = "FILE")]
+    pub figure: Option<PathBuf>,
+}
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let _ = args;
-    anyhow::bail!("`qavoid eval` is not built yet")
+    if args.starts == 0 || args.steps == 0 {
+        return Err(
+            crate::cli::InputError("--starts and --steps must be at least 1".into()).into(),
+        );
+    }
+    let table = QTable::load(&args.qtable)?;
+    let world = match &args.world {
+        Some(w) => Some(Arc::new(World::load(w)?)),
+        None => None,
+    };
+    let opts = EvalOptions {
+        starts: args.starts,
+        steps: args.steps,
+        seed: args.seed,
+        keep_trajectories: 8,
+        fidelity: args.fidelity.map(Into::into),
+    };
+    let report = evaluate(&table, world.clone(), &opts)?;
+    let fig = args.figure.clone().unwrap_or_else(|| {
+        args.qtable
+            .with_file_name(format!("eval-{}.png", args.steps))
+    });
+    let w = world.unwrap_or_else(|| Arc::new(table.meta.world.clone()));
+    figures::world_map(
+        &fig,
+        &w,
+        &report.trajectories,
+        &[],
+        &format!(
+            "greedy policy: {:.1}% of {} starts survive {} decisions",
+            100.0 * report.success_rate,
+            report.starts,
+            report.steps
+        ),
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", report.text());
+        println!("wrote {}", fig.display());
+    }
+    Ok(())
 }

@@ -1,10 +1,84 @@
-//! `qavoid inspect`.
+//! `qavoid inspect`: a Q-table file in words: where it came from, then every state decoded
+//! (x1..x4, state_id), its Q values, visits and greedy action.
+
+use std::path::PathBuf;
+
+use crate::agent::{Action, QTable};
+use crate::perception::State;
 
 /// Arguments of `qavoid inspect`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// The table (qtable.json).
+    #[arg(long, value_name = "FILE")]
+    pub qtable: PathBuf,
+}
+
+/// The table as text.
+pub fn render(t: &QTable) -> String {
+    let m = &t.meta;
+    let mut s = format!(
+        "Q-table: world `{}` ({}), seed {}, {} episodes{}, {:?} fidelity, L = {} m, turn = {}°\n\
+         x1/x2: nearest return left/right: 0 < {} m, 1 < {} m, 2 farther or none; x3/x4: zones \
+         right/left: 0 inner, 1 outer, 2 both, 3 none\n\n",
+        m.world_name,
+        m.world_path,
+        m.seed,
+        m.episodes,
+        if m.interrupted { " (interrupted)" } else { "" },
+        m.config.sim.fidelity,
+        m.config.actions.step_m,
+        m.config.actions.turn_deg,
+        m.config.perception.bins_m[0],
+        m.config.perception.bins_m[1],
+    );
+    s.push_str(
+        "state  x1 x2 x3 x4 |  Q forward     Q left    Q right | visits F/L/R     | greedy\n",
+    );
+    let mut visited = 0;
+    for i in 0..State::COUNT {
+        let st = State::from_index(i).expect("i < State::COUNT");
+        let q = t.row(st);
+        let v = t.visits(st);
+        let any = v.iter().any(|x| *x > 0);
+        visited += any as usize;
+        s.push_str(&format!(
+            "{:04}    {}  {}  {}  {} | {:>10.3} {:>10.3} {:>10.3} | {:>5} {:>5} {:>5} | {}\n",
+            st.id(),
+            st.x1,
+            st.x2,
+            st.x3,
+            st.x4,
+            q[0],
+            q[1],
+            q[2],
+            v[0],
+            v[1],
+            v[2],
+            if any {
+                t.greedy(st).name()
+            } else {
+                "(never visited)"
+            }
+        ));
+    }
+    let counts = Action::ALL.map(|a| {
+        (0..State::COUNT)
+            .filter(|&i| {
+                let st = State::from_index(i).expect("i < State::COUNT");
+                t.visits(st).iter().any(|x| *x > 0) && t.greedy(st) == a
+            })
+            .count()
+    });
+    s.push_str(&format!(
+        "\n{visited} of 144 states visited; greedy: forward {}, left {}, right {}\n",
+        counts[0], counts[1], counts[2]
+    ));
+    s
+}
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let _ = args;
-    anyhow::bail!("`qavoid inspect` is not built yet")
+    let t = QTable::load(&args.qtable)?;
+    print!("{}", render(&t));
+    Ok(())
 }

@@ -1,10 +1,326 @@
-//! `qavoid train`.
+//! `qavoid train`: the paper's offline training, one seed or many in parallel, into a run
+//! directory (table, CSV, summary, figures). Ctrl-C stops after the current episode and keeps
+//! the table trained so far.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
+
+use anyhow::Context;
+use qavoid_sitl::sim::SimConfig;
+use qavoid_sitl::world::World;
+
+use crate::cli::InputError;
+use crate::config::{Fidelity, PaperConfig};
+use crate::eval::EvalOptions;
+use crate::train::{run_seed, run_seeds, seed_dir, EpisodeLog, TrainOptions};
 
 /// Arguments of `qavoid train`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// The training config (e.g. configs/paper.toml); it names its world.
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// Train in another world file instead of the config's.
+    #[arg(long, value_name = "FILE")]
+    pub world: Option<PathBuf>,
+    /// Seed (with --seeds K: the first of K consecutive seeds).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Train K independent seeds in parallel, each into DIR/seed-N/.
+    #[arg(long, value_name = "K")]
+    pub seeds: Option<u32>,
+    /// Episodes (default: the config's, 600 in the paper).
+    #[arg(long, value_name = "N")]
+    pub episodes: Option<u32>,
+    /// Output directory (default runs/<UTC timestamp>/).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Override the config's fidelity.
+    #[arg(long, value_enum)]
+    pub fidelity: Option<FidelityArg>,
+    /// Turn on Section V's forbid_collided_actions.
+    #[arg(long)]
+    pub forbid_collided_actions: bool,
+    /// Random starts of the evaluation after training (0: no evaluation).
+    #[arg(long, default_value_t = 1000, value_name = "N")]
+    pub eval_starts: u32,
+    /// Parallel training threads for --seeds (default: the cores).
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
+}
+
+/// `--fidelity` values.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FidelityArg {
+    Physics,
+    Kinematic,
+}
+
+impl From<FidelityArg> for Fidelity {
+    fn from(f: FidelityArg) -> Self {
+        match f {
+            FidelityArg::Physics => Fidelity::Physics,
+            FidelityArg::Kinematic => Fidelity::Kinematic,
+        }
+    }
+}
+
+/// `runs/<UTC timestamp>` (YYYYmmdd-HHMMSS), from the wall clock.
+pub fn default_run_dir() -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    PathBuf::from("runs").join(utc_stamp(secs))
+}
+
+/// `YYYYmmdd-HHMMSS` of a Unix time (civil-from-days, proleptic Gregorian).
+pub fn utc_stamp(unix_s: u64) -> String {
+    let days = (unix_s / 86_400) as i64;
+    let rem = unix_s % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + (m <= 2) as i64;
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+/// Sets `stop` on Ctrl-C (a second Ctrl-C exits at once with 130). A small tokio runtime on its
+/// own thread waits for the signal, so the training loop itself stays free of tokio.
+pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    std::thread::spawn(move || {
+        let Ok(rt) = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+        else {
+            return;
+        };
+        rt.block_on(async move {
+            while tokio::signal::ctrl_c().await.is_ok() {
+                if s.swap(true, Ordering::SeqCst) {
+                    eprintln!("second Ctrl-C: exiting now");
+                    std::process::exit(130);
+                }
+                eprintln!("Ctrl-C: stopping after the current episode (again to exit now)");
+            }
+        });
+    });
+    stop
+}
+
+/// Loads the config, world and vehicle for training, applying the command-line overrides.
+pub fn load_inputs(
+    config: &std::path::Path,
+    world: Option<&std::path::Path>,
+) -> anyhow::Result<(PaperConfig, Arc<World>, String, SimConfig)> {
+    let cfg = PaperConfig::load(config)?;
+    let world_path = match world {
+        Some(w) => w.to_path_buf(),
+        None => cfg.world_path(config),
+    };
+    let w = World::load(&world_path).with_context(|| {
+        format!(
+            "loading the world named by {} (field `world`, relative to the config file's \
+             directory)",
+            config.display()
+        )
+    })?;
+    let sim = match cfg.vehicle_path(config) {
+        Some(v) => SimConfig::load(&v)?,
+        None => SimConfig::default(),
+    };
+    Ok((cfg, Arc::new(w), world_path.display().to_string(), sim))
+}
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let _ = args;
-    anyhow::bail!("`qavoid train` is not built yet")
+    let (mut cfg, world, world_path, sim) = load_inputs(&args.config, args.world.as_deref())?;
+    if let Some(f) = args.fidelity {
+        cfg.sim.fidelity = f.into();
+    }
+    if args.forbid_collided_actions {
+        cfg.training.forbid_collided_actions = true;
+    }
+    if args.episodes == Some(0) {
+        return Err(InputError("--episodes must be at least 1".into()).into());
+    }
+    if args.seeds == Some(0) {
+        return Err(InputError("--seeds must be at least 1".into()).into());
+    }
+    let episodes = args.episodes.unwrap_or(cfg.training.episodes);
+    let dir = args.out.clone().unwrap_or_else(default_run_dir);
+    let stop = stop_on_ctrl_c();
+    let opts = TrainOptions {
+        config: cfg,
+        sim,
+        world,
+        world_path,
+        seed: args.seed,
+        episodes: Some(episodes),
+        stop: Some(stop.clone()),
+    };
+    let eval = (args.eval_starts > 0).then(|| EvalOptions {
+        starts: args.eval_starts,
+        ..EvalOptions::default()
+    });
+    let k = args.seeds.unwrap_or(1);
+    let total = episodes as u64 * k as u64;
+    let progress = Progress::new(total, k > 1);
+    eprintln!(
+        "training {} seed(s) from {} for {episodes} episodes in `{}` ({:?} fidelity) into {}",
+        k,
+        args.seed,
+        opts.world.name,
+        opts.config.sim.fidelity,
+        dir.display()
+    );
+    if k == 1 {
+        let s = run_seed(&opts, &dir, eval.as_ref(), &mut |e| {
+            progress.episode(args.seed, e)
+        })?;
+        progress.finish();
+        println!(
+            "seed {}: {} episodes in {:.2} s ({:.0} agent steps/s), {} training collisions{}",
+            s.seed,
+            s.episodes,
+            s.wall_s,
+            s.agent_steps_per_s,
+            s.training_collisions,
+            if s.interrupted { " (interrupted)" } else { "" }
+        );
+        if let Some(e) = &s.eval {
+            print!("{}", e.text());
+        }
+    } else {
+        let seeds: Vec<u64> = (0..k as u64).map(|i| args.seed + i).collect();
+        let threads = args
+            .jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let ev = eval.unwrap_or(EvalOptions {
+            starts: 0,
+            ..EvalOptions::default()
+        });
+        let s = run_seeds(&opts, &seeds, &dir, &ev, threads, &|seed, e| {
+            progress.episode(seed, e)
+        })?;
+        progress.finish();
+        for r in &s.runs {
+            println!(
+                "seed {:>3}: {:.2} s, success {}{}",
+                r.seed,
+                r.wall_s,
+                r.eval
+                    .as_ref()
+                    .map_or("-".into(), |e| format!("{:.1}%", 100.0 * e.success_rate)),
+                if r.interrupted { " (interrupted)" } else { "" }
+            );
+            let _ = seed_dir(&dir, r.seed);
+        }
+        if let Some(st) = s.success_rate {
+            println!(
+                "success over {} seeds ({} starts x {} decisions): mean {:.1}%, std {:.1}, min \
+                 {:.1}%, max {:.1}%",
+                s.runs.len(),
+                s.eval_starts,
+                s.eval_steps,
+                100.0 * st.mean,
+                100.0 * st.std,
+                100.0 * st.min,
+                100.0 * st.max
+            );
+        }
+    }
+    if stop.load(Ordering::SeqCst) {
+        eprintln!("interrupted: the tables trained so far are saved");
+    }
+    println!("wrote {}", dir.display());
+    Ok(())
+}
+
+/// Progress: a bar on a terminal, plain lines every 100 episodes otherwise.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    collisions: AtomicU32,
+    recent: Mutex<std::collections::VecDeque<f64>>,
+}
+
+impl Progress {
+    fn new(total: u64, multi: bool) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new(total);
+            let style = indicatif::ProgressStyle::with_template(if multi {
+                "{bar:40} {pos}/{len} episodes (all seeds) {msg} [{elapsed}]"
+            } else {
+                "{bar:40} episode {pos}/{len} {msg} [{elapsed}]"
+            })
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+            b.set_style(style);
+            b
+        });
+        Self {
+            bar,
+            collisions: AtomicU32::new(0),
+            recent: Mutex::new(Default::default()),
+        }
+    }
+
+    fn episode(&self, seed: u64, e: &EpisodeLog) {
+        let c = self
+            .collisions
+            .fetch_add((e.collided || e.contact) as u32, Ordering::Relaxed)
+            + (e.collided || e.contact) as u32;
+        let ma = {
+            let mut r = self.recent.lock().unwrap_or_else(|p| p.into_inner());
+            r.push_back(e.reward);
+            if r.len() > 20 {
+                r.pop_front();
+            }
+            r.iter().sum::<f64>() / r.len() as f64
+        };
+        let msg = format!("ε {:.3} reward(avg 20) {ma:+.2} collisions {c}", e.epsilon);
+        match &self.bar {
+            Some(b) => {
+                b.inc(1);
+                if e.episode.is_multiple_of(10) {
+                    b.set_message(msg);
+                }
+            }
+            None => {
+                if (e.episode + 1).is_multiple_of(100) {
+                    eprintln!("seed {seed} episode {}: {msg}", e.episode + 1);
+                }
+            }
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_stamp_of_known_times() {
+        assert_eq!(utc_stamp(0), "19700101-000000");
+        assert_eq!(utc_stamp(951_782_400), "20000229-000000");
+        assert_eq!(utc_stamp(1_797_163_199), "20261213-115959");
+    }
 }
