@@ -9,10 +9,13 @@ use std::sync::Arc;
 
 use qavoid_sitl::world::World;
 
-use crate::agent::QTable;
-use crate::config::Fidelity;
+use qavoid_sitl::sim::SimConfig;
+
+use crate::agent::{Action, QTable};
+use crate::config::{Fidelity, PaperConfig};
 use crate::env::{mix_seed, Env, EnvError};
 use crate::figures::Trajectory;
+use crate::perception::State;
 
 /// How to evaluate.
 #[derive(Debug, Clone, PartialEq)]
@@ -93,11 +96,29 @@ pub fn evaluate(
     opts: &EvalOptions,
 ) -> Result<EvalReport, EnvError> {
     let world = world.unwrap_or_else(|| Arc::new(table.meta.world.clone()));
-    let mut cfg = table.meta.config.clone();
+    evaluate_policy(
+        &table.meta.config,
+        table.meta.sim.clone(),
+        world,
+        opts,
+        &mut |s| table.greedy(s),
+    )
+}
+
+/// Evaluates any policy (a table's greedy one, a random baseline...) in the environment of
+/// `cfg` and `sim`.
+pub fn evaluate_policy(
+    cfg: &PaperConfig,
+    sim: SimConfig,
+    world: Arc<World>,
+    opts: &EvalOptions,
+    policy: &mut dyn FnMut(State) -> Action,
+) -> Result<EvalReport, EnvError> {
+    let mut cfg = cfg.clone();
     if let Some(f) = opts.fidelity {
         cfg.sim.fidelity = f;
     }
-    let mut env = Env::new(&cfg, table.meta.sim.clone(), world.clone(), opts.seed)?;
+    let mut env = Env::new(&cfg, sim, world.clone(), opts.seed)?;
     env.set_max_steps(opts.steps);
     let sp = world.spawn;
     let cell = |n: f64, e: f64| {
@@ -117,7 +138,7 @@ pub fn evaluate(
         let (mut collided, mut touched) = (false, false);
         loop {
             let (before, _) = env.pose();
-            let st = env.step(table.greedy(s));
+            let st = env.step(policy(s));
             let p = st.info.pos_ned_m;
             path += ((p.x - before.x).powi(2) + (p.y - before.y).powi(2)).sqrt();
             pts.push([p.x, p.y]);

@@ -1,1 +1,154 @@
-//! (being built)
+//! The `train`, `eval` and `inspect` commands, run as the built binary.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn qavoid(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the qavoid binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn train_refuses_a_bad_config_with_exit_2_naming_file_and_field() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("bad.toml");
+    std::fs::write(
+        &p,
+        "world = \"worlds/paper.toml\"\n[training]\nalpha = 1.5\n",
+    )
+    .unwrap();
+    let o = qavoid(&["train", "--config", p.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("bad.toml") && e.contains("training.alpha") && e.contains("[0, 1]"),
+        "{e}"
+    );
+    // a missing world file is also bad input
+    std::fs::write(&p, "world = \"nowhere.toml\"\n").unwrap();
+    let o = qavoid(&["train", "--config", p.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nowhere.toml"));
+    // a missing config file too
+    let o = qavoid(&["train", "--config", "no/such/config.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn eval_and_inspect_refuse_a_bad_table_with_exit_2() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("q.json");
+    std::fs::write(&p, "{\"format\": \"qavoid-qtable\", \"format_version\": 7}").unwrap();
+    for cmd in ["eval", "inspect"] {
+        let o = qavoid(&[cmd, "--qtable", p.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains("q.json") && e.contains("format_version"), "{e}");
+    }
+}
+
+fn json_of(o: &Output) -> serde_json::Value {
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(out.trim().lines().count(), 1, "one JSON object: {out}");
+    serde_json::from_str(out.trim()).unwrap()
+}
+
+#[test]
+fn train_then_eval_then_inspect_the_paper_config() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    // GIVEN a short kinematic training of configs/paper.toml from the repository root
+    let o = qavoid(&[
+        "train",
+        "--config",
+        "configs/paper.toml",
+        "--episodes",
+        "60",
+        "--fidelity",
+        "kinematic",
+        "--eval-starts",
+        "40",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "qtable.json",
+        "training.csv",
+        "summary.json",
+        "training.png",
+        "qtable.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let csv = std::fs::read_to_string(out.join("training.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 61);
+    let q = out.join("qtable.json");
+    // WHEN evaluated with --json THEN one object with the promised fields
+    let o = qavoid(&[
+        "eval",
+        "--qtable",
+        q.to_str().unwrap(),
+        "--starts",
+        "30",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json_of(&o);
+    assert_eq!(j["starts"], 30);
+    for k in [
+        "success_rate",
+        "collisions",
+        "contacts",
+        "mean_steps",
+        "mean_path_m",
+    ] {
+        assert!(j[k].is_number(), "{k}: {j}");
+    }
+    assert!(Path::new(&out.join("eval-10.png")).is_file());
+    // AND inspect prints all 144 states decoded
+    let o = qavoid(&["inspect", "--qtable", q.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("2233    2  2  3  3"), "{text}");
+    assert!(text.contains("0000    0  0  0  0"));
+    assert!(text.contains("of 144 states visited"));
+}
+
+#[test]
+fn train_several_seeds_writes_each_and_the_spread() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("multi");
+    let o = qavoid(&[
+        "train",
+        "--config",
+        "configs/paper.toml",
+        "--episodes",
+        "30",
+        "--fidelity",
+        "kinematic",
+        "--seed",
+        "4",
+        "--seeds",
+        "2",
+        "--eval-starts",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("seed-4/qtable.json").is_file());
+    assert!(out.join("seed-5/qtable.json").is_file());
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for k in ["mean", "std", "min", "max"] {
+        assert!(s["success_rate"][k].is_number(), "{k}: {s}");
+    }
+}
