@@ -16,7 +16,7 @@
 
 use std::sync::Arc;
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use qavoid_sitl::config::ConfigError;
@@ -167,7 +167,7 @@ impl Env {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         let clearance = self.cfg.training.start_clearance_m;
         for _ in 0..START_ATTEMPTS {
-            let Some((pos, yaw)) = sample_start(&self.world, &mut self.rng, clearance) else {
+            let Some((pos, yaw)) = self.world.sample_start(&mut self.rng, clearance) else {
                 continue;
             };
             self.sim.reset_hover(pos, yaw);
@@ -270,19 +270,6 @@ pub fn mix_seed(seed: u64, i: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// A start pose: uniform in the spawn region at the world's altitude, clearance > `clearance_m`
-/// from every obstacle, uniform heading. `None` if this draw was not clear.
-fn sample_start<R: Rng>(world: &World, rng: &mut R, clearance_m: f64) -> Option<(Vec3, f64)> {
-    let s = &world.spawn;
-    let p = Vec3::new(
-        rng.random_range(s.north_min_m..=s.north_max_m),
-        rng.random_range(s.east_min_m..=s.east_max_m),
-        -world.altitude_m,
-    );
-    let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-    (world.distance_to_obstacles(&p) > clearance_m).then_some((p, yaw))
-}
-
 /// Does a sphere of `radius_m` touch an obstacle anywhere on the straight path `a -> b`? Exact
 /// enough: samples every 5 cm, and skips the samples when the start is clear by more than the
 /// path length (nothing can be reached).
@@ -311,18 +298,18 @@ mod tests {
             east_min_m: -10.0,
             east_max_m: 10.0,
         };
-        World {
-            name: "wall".into(),
-            altitude_m: 2.0,
-            bounds: r,
-            spawn: r,
-            obstacles: vec![Obstacle::Wall {
+        World::new(
+            "wall",
+            2.0,
+            r,
+            r,
+            vec![Obstacle::Wall {
                 from: [1.0, -5.0],
                 to: [1.0, 5.0],
                 thickness_m: 0.1,
                 height_m: 5.0,
             }],
-        }
+        )
     }
 
     #[test]
@@ -335,22 +322,5 @@ mod tests {
         assert!(swept_contact(&w, &a, &Vec3::new(2.0, 0.0, -2.0), 0.25));
         // and a path alongside it does not
         assert!(!swept_contact(&w, &a, &Vec3::new(0.0, 2.0, -2.0), 0.25));
-    }
-
-    #[test]
-    fn starts_are_in_the_spawn_region_at_altitude_and_clear() {
-        let w = world_with_wall();
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let mut n = 0;
-        for _ in 0..500 {
-            if let Some((p, yaw)) = sample_start(&w, &mut rng, 1.2) {
-                n += 1;
-                assert!(w.spawn.contains(p.x, p.y));
-                assert_eq!(p.z, -2.0);
-                assert!(w.distance_to_obstacles(&p) > 1.2);
-                assert!(yaw.abs() <= std::f64::consts::PI);
-            }
-        }
-        assert!(n > 300, "{n}");
     }
 }

@@ -419,6 +419,8 @@ pub fn world_map(
             c.configure_mesh()
                 .x_desc("east (m)")
                 .y_desc("north (m)")
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .y_label_formatter(&|y| format!("{y:.0}"))
                 .label_style((FONT, 14))
                 .axis_desc_style((FONT, 16))
                 .light_line_style(RGBColor(235, 235, 235))
@@ -493,31 +495,54 @@ pub fn world_map(
                     }
                 }
             }
-            c.configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .margin(5)
-                .legend_area_size(25)
-                .label_font((FONT, 13))
-                .background_style(WHITE)
-                .border_style(BLACK)
-                .draw()?;
-            // The legend sits right of the plot (margin_right); explain the markers there too.
-            let x = size.0 as i32 - 230;
-            let y = size.1 as i32 - 100;
-            for (i, line) in [
+            // The legend sits right of the plot (in margin_right), never over the world.
+            let x = size.0 as i32 - 225;
+            let mut y = 60;
+            let font = (FONT, 13).into_font();
+            let swatch = |c: RGBColor| Rectangle::new([(x, y - 6), (x + 20, y + 6)], c.filled());
+            root.draw(&swatch(RGBColor(255, 235, 150)))?;
+            root.draw(&Text::new("spawn region", (x + 28, y - 7), font.clone()))?;
+            y += 20;
+            root.draw(&Rectangle::new(
+                [(x, y - 6), (x + 20, y + 6)],
+                RGBColor(90, 90, 90).filled(),
+            ))?;
+            root.draw(&Text::new("obstacle", (x + 28, y - 7), font.clone()))?;
+            y += 20;
+            if !lidar_points_ne_m.is_empty() {
+                root.draw(&Circle::new((x + 10, y), 3, RGBColor(230, 0, 0).filled()))?;
+                root.draw(&Text::new("lidar returns", (x + 28, y - 7), font.clone()))?;
+                y += 20;
+            }
+            for (k, t) in trajectories.iter().enumerate().take(24) {
+                let col = TRAJ_COLOURS[k % TRAJ_COLOURS.len()];
+                let end = if t.collision {
+                    "collision"
+                } else if t.contact {
+                    "contact"
+                } else {
+                    "ok"
+                };
+                root.draw(&PathElement::new(
+                    vec![(x, y), (x + 20, y)],
+                    col.stroke_width(3),
+                ))?;
+                root.draw(&Text::new(
+                    format!("{} ({end})", t.label),
+                    (x + 28, y - 7),
+                    font.clone(),
+                ))?;
+                y += 20;
+            }
+            y += 10;
+            for line in [
                 "circle: start",
                 "triangle: flight completed",
                 "red X: collision (eq. 12)",
                 "black dot: physical contact",
-            ]
-            .iter()
-            .enumerate()
-            {
-                root.draw(&Text::new(
-                    *line,
-                    (x, y + 18 * i as i32),
-                    (FONT, 13).into_font(),
-                ))?;
+            ] {
+                root.draw(&Text::new(line, (x, y), font.clone()))?;
+                y += 18;
             }
             Ok(())
         }};
@@ -599,17 +624,17 @@ mod render_tests {
             east_min_m: -15.0,
             east_max_m: 15.0,
         };
-        let w = World {
-            name: "fig".into(),
-            altitude_m: 2.0,
-            bounds: r,
-            spawn: Rect {
+        let w = World::new(
+            "fig",
+            2.0,
+            r,
+            Rect {
                 north_min_m: -4.0,
                 north_max_m: 4.0,
                 east_min_m: -6.0,
                 east_max_m: 6.0,
             },
-            obstacles: vec![
+            vec![
                 Obstacle::Cylinder {
                     north_m: 2.0,
                     east_m: 3.0,
@@ -631,7 +656,7 @@ mod render_tests {
                     height_m: 5.0,
                 },
             ],
-        };
+        );
         let trajs = vec![
             Trajectory {
                 points_ne_m: vec![[0.0, 0.0], [1.0, 0.0], [1.7, 0.7], [2.4, 1.4]],
