@@ -41,6 +41,47 @@ pub struct TrainOptions {
     pub stop: Option<Arc<AtomicBool>>,
 }
 
+impl TrainOptions {
+    /// Options from a config file (and optionally another world file), as `qavoid train` and
+    /// `qavoid demo` build them: the config's world is resolved against the config file's
+    /// directory, its vehicle file likewise (or the simulator's defaults).
+    pub fn from_files(
+        config_path: &Path,
+        world_path: Option<&Path>,
+        seed: u64,
+    ) -> Result<TrainOptions, ConfigError> {
+        let config = PaperConfig::load(config_path)?;
+        let wp = match world_path {
+            Some(w) => w.to_path_buf(),
+            None => config.world_path(config_path),
+        };
+        let world = World::load(&wp).map_err(|e| match e {
+            ConfigError::Read { path, source } => ConfigError::Read {
+                path: PathBuf::from(format!(
+                    "{} (the world named by `world` in {}, relative to its directory)",
+                    path.display(),
+                    config_path.display()
+                )),
+                source,
+            },
+            other => other,
+        })?;
+        let sim = match config.vehicle_path(config_path) {
+            Some(v) => SimConfig::load(&v)?,
+            None => SimConfig::default(),
+        };
+        Ok(TrainOptions {
+            config,
+            sim,
+            world: Arc::new(world),
+            world_path: wp.display().to_string(),
+            seed,
+            episodes: None,
+            stop: None,
+        })
+    }
+}
+
 /// One line of `training.csv`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct EpisodeLog {
@@ -102,7 +143,7 @@ pub fn train(
         &cfg.training,
         mix_seed(opts.seed, u64::MAX - 1),
     );
-    let mut log = Vec::with_capacity(episodes as usize);
+    let mut log = Vec::with_capacity((episodes as usize).min(1 << 16));
     let mut agent_steps = 0u64;
     let t0 = Instant::now();
     let sim_t0 = env.time_s();

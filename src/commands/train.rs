@@ -7,12 +7,8 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 
-use anyhow::Context;
-use qavoid_sitl::sim::SimConfig;
-use qavoid_sitl::world::World;
-
 use crate::cli::InputError;
-use crate::config::{Fidelity, PaperConfig};
+use crate::config::Fidelity;
 use crate::eval::EvalOptions;
 use crate::train::{run_seed, run_seeds, seed_dir, EpisodeLog, TrainOptions};
 
@@ -122,37 +118,13 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
     stop
 }
 
-/// Loads the config, world and vehicle for training, applying the command-line overrides.
-pub fn load_inputs(
-    config: &std::path::Path,
-    world: Option<&std::path::Path>,
-) -> anyhow::Result<(PaperConfig, Arc<World>, String, SimConfig)> {
-    let cfg = PaperConfig::load(config)?;
-    let world_path = match world {
-        Some(w) => w.to_path_buf(),
-        None => cfg.world_path(config),
-    };
-    let w = World::load(&world_path).with_context(|| {
-        format!(
-            "loading the world named by {} (field `world`, relative to the config file's \
-             directory)",
-            config.display()
-        )
-    })?;
-    let sim = match cfg.vehicle_path(config) {
-        Some(v) => SimConfig::load(&v)?,
-        None => SimConfig::default(),
-    };
-    Ok((cfg, Arc::new(w), world_path.display().to_string(), sim))
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (mut cfg, world, world_path, sim) = load_inputs(&args.config, args.world.as_deref())?;
+    let mut opts = TrainOptions::from_files(&args.config, args.world.as_deref(), args.seed)?;
     if let Some(f) = args.fidelity {
-        cfg.sim.fidelity = f.into();
+        opts.config.sim.fidelity = f.into();
     }
     if args.forbid_collided_actions {
-        cfg.training.forbid_collided_actions = true;
+        opts.config.training.forbid_collided_actions = true;
     }
     if args.episodes == Some(0) {
         return Err(InputError("--episodes must be at least 1".into()).into());
@@ -160,18 +132,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.seeds == Some(0) {
         return Err(InputError("--seeds must be at least 1".into()).into());
     }
-    let episodes = args.episodes.unwrap_or(cfg.training.episodes);
+    let episodes = args.episodes.unwrap_or(opts.config.training.episodes);
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
     let stop = stop_on_ctrl_c();
-    let opts = TrainOptions {
-        config: cfg,
-        sim,
-        world,
-        world_path,
-        seed: args.seed,
-        episodes: Some(episodes),
-        stop: Some(stop.clone()),
-    };
+    opts.episodes = Some(episodes);
+    opts.stop = Some(stop.clone());
     let eval = (args.eval_starts > 0).then(|| EvalOptions {
         starts: args.eval_starts,
         ..EvalOptions::default()

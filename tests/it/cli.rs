@@ -152,3 +152,44 @@ fn train_several_seeds_writes_each_and_the_spread() {
         assert!(s["success_rate"][k].is_number(), "{k}: {s}");
     }
 }
+
+#[test]
+fn ctrl_c_stops_training_cleanly_and_keeps_the_table() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    // GIVEN a training far too long to finish
+    let child = Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args([
+            "train",
+            "--config",
+            "configs/paper.toml",
+            "--fidelity",
+            "kinematic",
+            "--episodes",
+            "100000000",
+            "--eval-starts",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // WHEN it gets SIGINT (Ctrl-C)
+    let k = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(k.success());
+    let o = child.wait_with_output().unwrap();
+    // THEN it exits cleanly, and the table trained so far is on disk, marked interrupted
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = qavoid::agent::QTable::load(&out.join("qtable.json")).unwrap();
+    assert!(t.meta.interrupted);
+    assert!(t.meta.episodes > 0 && t.meta.episodes < 100_000_000);
+    let csv = std::fs::read_to_string(out.join("training.csv")).unwrap();
+    assert_eq!(csv.lines().count() as u32, t.meta.episodes + 1);
+}
