@@ -6,9 +6,11 @@ use std::sync::Arc;
 
 use qavoid_sitl::world::World;
 
-use crate::agent::QTable;
+use rand::{Rng, SeedableRng};
+
+use crate::agent::{Action, QTable};
 use crate::commands::train::FidelityArg;
-use crate::eval::{evaluate, EvalOptions, EVAL_SEED};
+use crate::eval::{evaluate, evaluate_policy, EvalOptions, EVAL_SEED};
 use crate::figures;
 
 /// Arguments of `qavoid eval`.
@@ -32,12 +34,24 @@ pub struct Args {
     /// Override the fidelity the table was trained in.
     #[arg(long, value_enum)]
     pub fidelity: Option<FidelityArg>,
+    /// The policy to fly: the table's greedy one, or a baseline in the table's environment
+    /// (`random`: uniform over the three actions, seeded; `forward`: always forward).
+    #[arg(long, value_enum, default_value = "greedy")]
+    pub policy: PolicyArg,
     /// Print one JSON object on stdout instead of text.
     #[arg(long)]
     pub json: bool,
     /// Where to write the Fig. 10 picture (default: beside the table, eval-<steps>.png).
     #[arg(long, value_name = "FILE")]
     pub figure: Option<PathBuf>,
+}
+
+/// `--policy` values.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PolicyArg {
+    Greedy,
+    Random,
+    Forward,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -58,7 +72,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         keep_trajectories: 8,
         fidelity: args.fidelity.map(Into::into),
     };
-    let report = evaluate(&table, world.clone(), &opts)?;
+    let report = match args.policy {
+        PolicyArg::Greedy => evaluate(&table, world.clone(), &opts)?,
+        PolicyArg::Random | PolicyArg::Forward => {
+            let w = world
+                .clone()
+                .unwrap_or_else(|| Arc::new(table.meta.world.clone()));
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
+            let random = args.policy == PolicyArg::Random;
+            evaluate_policy(
+                &table.meta.config,
+                table.meta.sim.clone(),
+                w,
+                &opts,
+                &mut |_| {
+                    if random {
+                        Action::ALL[rng.random_range(0..3)]
+                    } else {
+                        Action::Forward
+                    }
+                },
+            )?
+        }
+    };
     let fig = args.figure.clone().unwrap_or_else(|| {
         args.qtable
             .with_file_name(format!("eval-{}.png", args.steps))
@@ -70,7 +106,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &report.trajectories,
         &[],
         &format!(
-            "greedy policy: {:.1}% of {} starts survive {} decisions",
+            "{} policy: {:.1}% of {} starts survive {} decisions",
+            format!("{:?}", args.policy).to_lowercase(),
             100.0 * report.success_rate,
             report.starts,
             report.steps
