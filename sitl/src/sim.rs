@@ -11,6 +11,9 @@
 //! - `Sim::new(config, world, seed)`, `reset_hover`, `reset_landed`, `set_armed`, `set_setpoint`,
 //!   `step`, `run_for`, `fly_to`, `teleport`, `truth`, `estimate`, `scan`, `in_contact`,
 //!   `crashed`, `on_ground`, `time_s`, `world`.
+//! - Added for the autopilot and the trainer: `config`, `armed`, `setpoint`, `contacts`,
+//!   `set_world`, `set_wind`, `wind_ned_mps`, `motor_speeds_radps`, `motor_outputs`,
+//!   `estimate_drift_m`.
 //!
 //! Truth and estimate are separate: the controller flies on [`Sim::estimate`] (truth plus the
 //! configured noise and drift), contact and the lidar use [`Sim::truth`]. Everything random is
@@ -67,6 +70,12 @@ impl SimConfig {
         let c: SimConfig = crate::config::load_toml(path)?;
         c.validate(path)?;
         Ok(c)
+    }
+
+    /// The config as TOML text (round-trips through [`SimConfig::load`]); recorded next to
+    /// training results so a run can be repeated.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a SimConfig always serialises: plain numbers and arrays")
     }
 
     /// Checks every field; `path` names the file in errors.
@@ -175,6 +184,25 @@ pub struct MoveOutcome {
     pub time_s: f64,
 }
 
+fn finite_pose(p: &Vec3, yaw_rad: f64) -> bool {
+    p.iter().all(|v| v.is_finite()) && yaw_rad.is_finite()
+}
+
+impl Setpoint {
+    /// The same setpoint with every non-finite field unset.
+    pub fn finite_only(self) -> Setpoint {
+        let v = |x: Option<Vec3>| x.filter(|v| v.iter().all(|c| c.is_finite()));
+        let f = |x: Option<f64>| x.filter(|c| c.is_finite());
+        Setpoint {
+            pos_ned_m: v(self.pos_ned_m),
+            vel_ned_mps: v(self.vel_ned_mps),
+            acc_ned_mps2: v(self.acc_ned_mps2),
+            yaw_rad: f(self.yaw_rad),
+            yaw_rate_radps: f(self.yaw_rate_radps),
+        }
+    }
+}
+
 /// RNG stream ids: one seed, independent streams per consumer, so enabling noise in one place
 /// does not change the random numbers another sees.
 const STREAM_ESTIMATOR: u64 = 1;
@@ -188,6 +216,30 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 }
 
 /// The simulator.
+///
+/// ```
+/// use std::sync::Arc;
+/// use qavoid_sitl::math::Vec3;
+/// use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
+/// use qavoid_sitl::world::World;
+///
+/// let world: World = qavoid_sitl::config::parse_toml(r#"
+///     name = "open"
+///     altitude_m = 2.0
+///     bounds = { north_min_m = -10.0, north_max_m = 10.0, east_min_m = -10.0, east_max_m = 10.0 }
+///     spawn = { north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }
+/// "#, std::path::Path::new("open.toml"))?;
+/// // The paper's training step: 0.01 s.
+/// let config = SimConfig { physics_dt_s: 0.01, ..SimConfig::default() };
+/// let mut sim = Sim::new(config, Arc::new(world), 42)?;
+/// sim.reset_hover(Vec3::new(0.0, 0.0, -2.0), 0.0);
+/// // The paper's diagonal-right action, in NED (yaw clockwise-positive): 1 m at +45°.
+/// let yaw = 45f64.to_radians();
+/// let moved = sim.fly_to(Vec3::new(yaw.cos(), yaw.sin(), -2.0), yaw, &Tolerance::default(), 5.0);
+/// assert_eq!(moved.result, MoveResult::Reached);
+/// assert!(moved.time_s < 1.5);
+/// # Ok::<(), qavoid_sitl::config::ConfigError>(())
+/// ```
 pub struct Sim {
     config: SimConfig,
     world: Arc<World>,
@@ -219,7 +271,7 @@ impl Sim {
     /// A simulator over `world`, seeded (noise, gusts, lidar). Validates `config`. The vehicle
     /// starts landed and disarmed at the origin, heading north.
     pub fn new(config: SimConfig, world: Arc<World>, seed: u64) -> Result<Sim, ConfigError> {
-        config.validate(Path::new("<sim config>"))?;
+        config.validate(Path::new("<config given to Sim::new>"))?;
         let dt = config.physics_dt_s;
         let cascade = Cascade::new(&config.control, &config.limits, &config.vehicle, dt);
         let est_decim = cascade.fastest_decimation() as u64;
@@ -267,6 +319,14 @@ impl Sim {
     /// Places the vehicle hovering at rest at a pose (armed, motors at hover speed, holding
     /// that pose). Clears a crash.
     pub fn reset_hover(&mut self, pos_ned_m: Vec3, yaw_rad: f64) {
+        if !finite_pose(&pos_ned_m, yaw_rad) {
+            tracing::warn!(
+                ?pos_ned_m,
+                yaw_rad,
+                "reset_hover to a non-finite pose ignored"
+            );
+            return;
+        }
         self.reset_common();
         self.quad.place(
             pos_ned_m,
@@ -281,6 +341,15 @@ impl Sim {
     /// Places the vehicle landed and disarmed on the floor at (north, east), heading `yaw_rad`.
     /// Clears a crash.
     pub fn reset_landed(&mut self, north_m: f64, east_m: f64, yaw_rad: f64) {
+        if !finite_pose(&Vec3::new(north_m, east_m, 0.0), yaw_rad) {
+            tracing::warn!(
+                north_m,
+                east_m,
+                yaw_rad,
+                "reset_landed to a non-finite pose ignored"
+            );
+            return;
+        }
         self.reset_common();
         self.quad
             .place(Vec3::new(north_m, east_m, 0.0), yaw_rad, 0.0);
@@ -322,7 +391,11 @@ impl Sim {
     /// feed-forward), else velocity (+ acceleration feed-forward), else acceleration only, else
     /// hold the current position. Yaw: absolute if given (with the rate as feed-forward), else
     /// the yaw rate is integrated from the current heading, else the heading is held.
+    ///
+    /// A field with a non-finite component (NaN, infinity) counts as unset: NaN means "ignore"
+    /// on the MAVLink wire, and it must never reach the integrators.
     pub fn set_setpoint(&mut self, sp: Setpoint) {
+        let sp = sp.finite_only();
         let est = self.estimate();
         let cur_yaw = yaw_of(&est.att);
         let no_translation =
@@ -365,7 +438,7 @@ impl Sim {
     /// One physics step (controllers run at their own rates inside).
     pub fn step(&mut self) {
         let k = self.local_steps;
-        if k % self.est_decim == 0 {
+        if k.is_multiple_of(self.est_decim) {
             self.estimator.advance(self.est_dt_s);
             self.wind.advance(self.est_dt_s);
         }
@@ -389,7 +462,8 @@ impl Sim {
     /// the vehicle on a new contact.
     fn update_contact(&mut self) {
         let p = self.quad.state.pos_ned_m;
-        if (p - self.contact_ref_m).norm() < self.contact_margin_m {
+        let m = self.contact_margin_m;
+        if m > 0.0 && (p - self.contact_ref_m).norm_squared() < m * m {
             // Moved less than the clearance at the last check: cannot touch anything yet.
             self.in_contact = false;
             return;
@@ -435,6 +509,13 @@ impl Sim {
                 time_s: 0.0,
             };
         }
+        if !finite_pose(&pos_ned_m, yaw_rad) {
+            // Cannot be reached; flying towards it would poison the controller.
+            return MoveOutcome {
+                result: MoveResult::TimedOut,
+                time_s: 0.0,
+            };
+        }
         self.set_setpoint(Setpoint {
             pos_ned_m: Some(pos_ned_m),
             yaw_rad: Some(yaw_rad),
@@ -447,7 +528,8 @@ impl Sim {
         let mut n = 0u64;
         loop {
             let est = self.estimate();
-            if (est.pos_ned_m - pos_ned_m).norm() <= tol.pos_m
+            // Position first: the heading (trigonometry) is only worked out once close.
+            if (est.pos_ned_m - pos_ned_m).norm_squared() <= tol.pos_m * tol.pos_m
                 && wrap_pi(yaw_of(&est.att) - yaw_rad).abs() <= tol_yaw
             {
                 return MoveOutcome {
@@ -476,6 +558,10 @@ impl Sim {
     /// fidelity: an ideal controller). The path is not swept: contact is judged at the new
     /// pose only (a teleport into an obstacle is a crash). Keeps the armed state.
     pub fn teleport(&mut self, pos_ned_m: Vec3, yaw_rad: f64) {
+        if !finite_pose(&pos_ned_m, yaw_rad) {
+            tracing::warn!(?pos_ned_m, yaw_rad, "teleport to a non-finite pose ignored");
+            return;
+        }
         let w = if self.armed {
             self.config.vehicle.hover_motor_speed_radps()
         } else {
@@ -575,5 +661,30 @@ impl Sim {
     /// Estimated position drift (estimate minus truth without white noise), m.
     pub fn estimate_drift_m(&self) -> Vec3 {
         self.estimator.drift_pos_m()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_round_trips_through_toml() {
+        let mut c = SimConfig {
+            physics_dt_s: 0.01,
+            ..SimConfig::default()
+        };
+        c.wind.constant_ned_mps = [1.0, -2.0, 0.0];
+        let back: SimConfig =
+            crate::config::parse_toml(&c.to_toml(), Path::new("x.toml")).expect("parses");
+        assert_eq!(back, c);
+        back.validate(Path::new("x.toml")).expect("valid");
+    }
+
+    #[test]
+    fn sim_can_move_to_another_thread() {
+        // The MAVLink autopilot runs the simulator inside its server task.
+        fn assert_send<T: Send + 'static>() {}
+        assert_send::<Sim>();
     }
 }
