@@ -131,11 +131,13 @@ fn random_baseline(world: Arc<World>, opts: &EvalOptions) -> f64 {
 
 #[test]
 fn a_short_training_learns_to_beat_a_random_policy() {
-    for (world, min_learned, min_margin) in [
+    // (world, minimum learned success, learned must beat random by this factor in success and
+    // in failures)
+    for (world, min_learned, factor) in [
         // GIVEN the paper protocol (kinematic: fast) in the paper world with doubled gaps
-        (spaced_paper_world(2.0), 0.85, 0.3),
+        (spaced_paper_world(2.0), 0.9, 2.0),
         // and in the reconstructed paper world itself, where the coarse state tops out low
-        (paper_world(), 0.08, 0.05),
+        (paper_world(), 0.08, 3.0),
     ] {
         let mut o = options(Fidelity::Kinematic, 3, 600);
         o.world = world.clone();
@@ -149,7 +151,8 @@ fn a_short_training_learns_to_beat_a_random_policy() {
         let random = random_baseline(world.clone(), &opts);
         // THEN the learned policy survives clearly more often
         assert!(
-            learned >= min_learned && learned > random + min_margin,
+            learned >= min_learned
+                && (learned > factor * random || (1.0 - learned) * factor < 1.0 - random),
             "{}: learned {learned:.3} vs random {random:.3}",
             world.name
         );
