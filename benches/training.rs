@@ -11,7 +11,6 @@ use std::time::Instant;
 
 use qavoid::config::{Fidelity, PaperConfig, W2};
 use qavoid::perception::{BeamLayout, PerceptionConfig};
-use qavoid::reward;
 use qavoid::train::{train, TrainOptions};
 use qavoid_sitl::lidar::{Beam, Scan};
 use qavoid_sitl::sim::SimConfig;
@@ -78,15 +77,14 @@ fn perception_and_reward() {
     let t0 = Instant::now();
     let mut acc = 0usize;
     for _ in 0..n {
-        let s = layout.state(std::hint::black_box(&scan), &cfg);
-        let d = reward::view_sum(&scan, &layout);
-        let c = reward::is_collision(&scan, &rc);
-        acc += s.index() + (d > 0.0) as usize + c as usize;
+        let o = layout.observe(std::hint::black_box(&scan), &cfg);
+        let c = o.min_range_m.is_some_and(|d| rc.w_t * d < rc.d_collision_m);
+        acc += o.state.index() + (o.view_sum > 0.0) as usize + c as usize;
     }
     let per = t0.elapsed().as_secs_f64() / n as f64;
     std::hint::black_box(acc);
     println!(
-        "perception + view sum + collision on 360 beams: {:.0} ns per agent step",
+        "perception (state + D_t + nearest return, one pass) on 360 beams: {:.0} ns per agent step",
         per * 1e9
     );
 }

@@ -26,9 +26,16 @@ use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
 use qavoid_sitl::world::World;
 
 use crate::agent::Action;
+use crate::config::RewardConfig;
 use crate::config::{Fidelity, PaperConfig};
-use crate::perception::{BeamLayout, State};
-use crate::reward::{self, RewardTerms, RewardTracker};
+use crate::perception::{BeamLayout, Observation, State};
+use crate::reward::{RewardTerms, RewardTracker};
+
+/// Eq. 12 from the nearest return: `w_t * d < d_collision` (the same rule as
+/// [`crate::reward::is_collision`], on the value [`BeamLayout::observe`] already found).
+fn collides(min_range_m: Option<f64>, cfg: &RewardConfig) -> bool {
+    min_range_m.is_some_and(|d| cfg.w_t * d < cfg.d_collision_m)
+}
 
 /// The environment could not be built or reset.
 #[derive(Debug, thiserror::Error)]
@@ -173,14 +180,13 @@ impl Env {
             self.sim.reset_hover(pos, yaw);
             self.pos_ned_m = pos;
             self.yaw_rad = yaw;
-            self.refresh_scan();
-            if reward::is_collision(&self.scan, &self.cfg.reward) {
+            let o = self.observe();
+            if collides(o.min_range_m, &self.cfg.reward) {
                 continue;
             }
             self.steps = 0;
-            self.tracker
-                .reset(reward::view_sum(&self.scan, &self.layout));
-            self.state = self.layout.state(&self.scan, &self.cfg.perception);
+            self.tracker.reset(o.view_sum);
+            self.state = o.state;
             return Ok(self.state);
         }
         Err(EnvError::NoStart {
@@ -216,13 +222,14 @@ impl Env {
                 (contact, None, 0.0)
             }
         };
-        self.refresh_scan();
-        let collision = reward::is_collision(&self.scan, &self.cfg.reward);
+        let o = self.observe();
+        let collision = collides(o.min_range_m, &self.cfg.reward);
         let terminated = collision || contact;
-        let d_t = reward::view_sum(&self.scan, &self.layout);
-        let terms = self.tracker.step(a, d_t, terminated, &self.cfg.reward);
+        let terms = self
+            .tracker
+            .step(a, o.view_sum, terminated, &self.cfg.reward);
         self.steps += 1;
-        self.state = self.layout.state(&self.scan, &self.cfg.perception);
+        self.state = o.state;
         Step {
             state: self.state,
             reward: terms.total,
@@ -236,16 +243,19 @@ impl Env {
                 terms,
                 pos_ned_m: self.pos_ned_m,
                 yaw_rad: self.yaw_rad,
-                min_range_m: reward::min_range(&self.scan),
+                min_range_m: o.min_range_m,
             },
         }
     }
 
-    fn refresh_scan(&mut self) {
+    /// Scans at the current pose and perceives (one pass; the layout is rebuilt only if the
+    /// beam set changed).
+    fn observe(&mut self) -> Observation {
         self.scan.clone_from(self.sim.scan());
         if !self.layout.matches(&self.scan) {
             self.layout = BeamLayout::new(&self.scan, &self.cfg.perception, self.cfg.reward.w2);
         }
+        self.layout.observe(&self.scan, &self.cfg.perception)
     }
 }
 

@@ -163,6 +163,18 @@ pub struct BeamLayout {
     masks: Vec<u8>,
     /// `w2(g)` for beams in the field of view, 0 outside.
     pub w2: Vec<f64>,
+    /// Indices of the beams in the field of view (the only ones the state and D_t read).
+    fov: Vec<u32>,
+}
+
+/// Everything the environment needs from one scan, from one pass over it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    pub state: State,
+    /// `D_t` of eq. 8 (see [`crate::reward::view_sum`]).
+    pub view_sum: f64,
+    /// The nearest return over all beams (eq. 12 reads it), metres.
+    pub min_range_m: Option<f64>,
 }
 
 impl BeamLayout {
@@ -183,10 +195,44 @@ impl BeamLayout {
                 }
             })
             .collect();
+        let fov = angles_deg
+            .iter()
+            .enumerate()
+            .filter(|(_, g)| g.abs() <= cfg.fov_deg)
+            .map(|(i, _)| i as u32)
+            .collect();
         Self {
             angles_deg,
             masks,
             w2,
+            fov,
+        }
+    }
+
+    /// The state, `D_t` and the nearest return of `scan` (which must match this layout) in one
+    /// pass: the hot path of training, written without branches on the data.
+    pub fn observe(&self, scan: &Scan, cfg: &PerceptionConfig) -> Observation {
+        debug_assert!(self.matches(scan));
+        let max = scan.max_range_m;
+        let beams = &scan.beams;
+        let min_all = beams
+            .iter()
+            .map(|b| b.range_m.unwrap_or(f64::INFINITY))
+            .fold(f64::INFINITY, f64::min);
+        let (mut min_l, mut min_r, mut zones, mut sum) = (f64::INFINITY, f64::INFINITY, 0u8, 0.0);
+        for &i in &self.fov {
+            let i = i as usize;
+            let d = beams[i].range_m.unwrap_or(f64::INFINITY);
+            let m = self.masks[i];
+            sum += self.w2[i] * d.min(max);
+            min_l = if m & LEFT != 0 { min_l.min(d) } else { min_l };
+            min_r = if m & RIGHT != 0 { min_r.min(d) } else { min_r };
+            zones |= m & 0u8.wrapping_sub(d.is_finite() as u8);
+        }
+        Observation {
+            state: state_from(min_l, min_r, zones, cfg),
+            view_sum: sum,
+            min_range_m: min_all.is_finite().then_some(min_all),
         }
     }
 
@@ -271,6 +317,10 @@ mod tests {
         // The precomputed path must agree with the direct one on every scan tested here.
         let layout = BeamLayout::new(scan, &cfg, crate::config::W2::Cos);
         assert_eq!(layout.state(scan, &cfg), s);
+        let o = layout.observe(scan, &cfg);
+        assert_eq!(o.state, s);
+        assert!((o.view_sum - crate::reward::view_sum(scan, &layout)).abs() < 1e-9);
+        assert_eq!(o.min_range_m, crate::reward::min_range(scan));
         s
     }
 
