@@ -45,8 +45,8 @@ pub enum EnvError {
     /// No valid start pose could be found in the spawn region.
     #[error(
         "world `{world}`: no collision-free start with clearance > {clearance_m} m found in \
-         the spawn region after {attempts} attempts (spawn region too crowded or outside the \
-         obstacles' gaps?)"
+         the spawn region after up to {attempts} random draws (is the spawn region covered by \
+         obstacles? lower training.start_clearance_m or move `spawn`)"
     )]
     NoStart {
         world: String,
@@ -89,8 +89,10 @@ pub struct Step {
     pub info: StepInfo,
 }
 
-/// Attempts at drawing a start before giving up.
-const START_ATTEMPTS: u32 = 10_000;
+/// Draws of a start whose first scan must not already trigger eq. 12, before giving up.
+const START_ATTEMPTS: u32 = 1_000;
+/// Times `World::sample_start` (itself many tries) may find nothing clear before giving up.
+const START_MISSES: u32 = 3;
 
 /// The environment.
 pub struct Env {
@@ -173,8 +175,15 @@ impl Env {
     pub fn reset(&mut self, seed: u64) -> Result<State, EnvError> {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         let clearance = self.cfg.training.start_clearance_m;
+        let mut misses = 0;
+        let mut draws = 0;
         for _ in 0..START_ATTEMPTS {
+            draws += 1;
             let Some((pos, yaw)) = self.world.sample_start(&mut self.rng, clearance) else {
+                misses += 1;
+                if misses >= START_MISSES {
+                    break;
+                }
                 continue;
             };
             self.sim.reset_hover(pos, yaw);
@@ -192,7 +201,7 @@ impl Env {
         Err(EnvError::NoStart {
             world: self.world.name.clone(),
             clearance_m: clearance,
-            attempts: START_ATTEMPTS,
+            attempts: draws * qavoid_sitl::world::SAMPLE_START_MAX_TRIES as u32,
         })
     }
 

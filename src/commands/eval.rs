@@ -9,7 +9,7 @@ use qavoid_sitl::world::World;
 use rand::{Rng, SeedableRng};
 
 use crate::agent::{Action, QTable};
-use crate::commands::train::FidelityArg;
+use crate::commands::train::{classify_env_error, FidelityArg};
 use crate::eval::{evaluate, evaluate_policy, EvalOptions, EVAL_SEED};
 use crate::figures;
 
@@ -73,7 +73,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         fidelity: args.fidelity.map(Into::into),
     };
     let report = match args.policy {
-        PolicyArg::Greedy => evaluate(&table, world.clone(), &opts)?,
+        PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
         PolicyArg::Random | PolicyArg::Forward => {
             let w = world
                 .clone()
@@ -92,7 +92,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         Action::Forward
                     }
                 },
-            )?
+            )
+            .map_err(classify_env_error)?
         }
     };
     let fig = args.figure.clone().unwrap_or_else(|| {

@@ -63,6 +63,22 @@ impl From<FidelityArg> for Fidelity {
     }
 }
 
+/// An impossible start region is the user's input being wrong (exit code 2); anything else is
+/// a failure while running.
+pub fn classify_env_error(e: crate::env::EnvError) -> anyhow::Error {
+    match e {
+        crate::env::EnvError::NoStart { .. } => InputError(e.to_string()).into(),
+        other => other.into(),
+    }
+}
+
+fn classify_run_error(e: crate::train::RunError) -> anyhow::Error {
+    match e {
+        crate::train::RunError::Env(e) => classify_env_error(e),
+        other => other.into(),
+    }
+}
+
 /// `runs/<UTC timestamp>` (YYYYmmdd-HHMMSS), from the wall clock.
 pub fn default_run_dir() -> PathBuf {
     let secs = std::time::SystemTime::now()
@@ -155,7 +171,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if k == 1 {
         let s = run_seed(&opts, &dir, eval.as_ref(), &mut |e| {
             progress.episode(args.seed, e)
-        })?;
+        })
+        .map_err(classify_run_error)?;
         progress.finish();
         println!(
             "seed {}: {} episodes in {:.2} s ({:.0} agent steps/s), {} training collisions{}",
@@ -180,7 +197,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
         let s = run_seeds(&opts, &seeds, &dir, &ev, threads, &|seed, e| {
             progress.episode(seed, e)
-        })?;
+        })
+        .map_err(classify_run_error)?;
         progress.finish();
         for r in &s.runs {
             println!(

@@ -193,3 +193,32 @@ fn ctrl_c_stops_training_cleanly_and_keeps_the_table() {
     let csv = std::fs::read_to_string(out.join("training.csv")).unwrap();
     assert_eq!(csv.lines().count() as u32, t.meta.episodes + 1);
 }
+
+#[test]
+fn a_world_without_room_to_start_is_bad_input() {
+    // GIVEN a world whose spawn region is filled by one big obstacle
+    let d = tempfile::tempdir().unwrap();
+    let w = d.path().join("full.toml");
+    std::fs::write(
+        &w,
+        "name = \"full\"\naltitude_m = 2.0\n[bounds]\nnorth_min_m = -5.0\nnorth_max_m = 5.0\n\
+         east_min_m = -5.0\neast_max_m = 5.0\n[spawn]\nnorth_min_m = -1.0\nnorth_max_m = 1.0\n\
+         east_min_m = -1.0\neast_max_m = 1.0\n[[obstacles]]\ntype = \"cylinder\"\nnorth_m = 0.0\n\
+         east_m = 0.0\nradius_m = 3.0\nheight_m = 5.0\n",
+    )
+    .unwrap();
+    let o = qavoid(&[
+        "train",
+        "--config",
+        "configs/paper.toml",
+        "--world",
+        w.to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--out",
+        d.path().join("run").to_str().unwrap(),
+    ]);
+    // THEN exit 2 with a message naming the world and the clearance
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("full") && stderr(&o).contains("clearance"));
+}
