@@ -11,7 +11,9 @@ use qavoid_sitl::world::World;
 
 use qavoid_sitl::sim::SimConfig;
 
-use crate::agent::{Action, QTable};
+use qavoid_sitl::math::Vec3;
+
+use crate::agent::{Action, ActionConfig, QTable};
 use crate::config::{Fidelity, PaperConfig};
 use crate::env::{mix_seed, Env, EnvError};
 use crate::figures::Trajectory;
@@ -101,7 +103,7 @@ pub fn evaluate(
         table.meta.sim.clone(),
         world,
         opts,
-        &mut |s| table.greedy(s),
+        &mut |s, _| table.greedy(s),
     )
 }
 
@@ -112,7 +114,7 @@ pub fn evaluate_policy(
     sim: SimConfig,
     world: Arc<World>,
     opts: &EvalOptions,
-    policy: &mut dyn FnMut(State) -> Action,
+    policy: &mut dyn FnMut(State, &Env) -> Action,
 ) -> Result<EvalReport, EnvError> {
     let mut cfg = cfg.clone();
     if let Some(f) = opts.fidelity {
@@ -138,7 +140,8 @@ pub fn evaluate_policy(
         let (mut collided, mut touched) = (false, false);
         loop {
             let (before, _) = env.pose();
-            let st = env.step(policy(s));
+            let a = policy(s, &env);
+            let st = env.step(a);
             let p = st.info.pos_ned_m;
             path += ((p.x - before.x).powi(2) + (p.y - before.y).powi(2)).sqrt();
             pts.push([p.x, p.y]);
@@ -213,6 +216,50 @@ pub fn evaluate_policy(
         regions,
         trajectories,
     })
+}
+
+/// An upper-bound baseline, not a learnable policy: it sees the true map. From the pose, it
+/// searches `depth` decisions ahead with the same next-pose geometry and takes the first action
+/// of the longest run of poses that all keep more than `clearance_m` from every obstacle
+/// (the map distance standing in for eq. 12's nearest lidar return); ties forward first.
+pub fn lookahead_action(
+    world: &World,
+    cfg: &ActionConfig,
+    pos_ned_m: Vec3,
+    yaw_rad: f64,
+    depth: u32,
+    clearance_m: f64,
+) -> Action {
+    fn survive(w: &World, c: &ActionConfig, p: Vec3, yaw: f64, depth: u32, clear: f64) -> u32 {
+        if depth == 0 {
+            return 0;
+        }
+        let mut best = 0;
+        for a in Action::ALL {
+            let (q, y) = a.next_pose(p, yaw, c);
+            if w.distance_to_obstacles(&q) > clear {
+                best = best.max(1 + survive(w, c, q, y, depth - 1, clear));
+                if best == depth {
+                    break;
+                }
+            }
+        }
+        best
+    }
+    let p = Vec3::new(pos_ned_m.x, pos_ned_m.y, -world.altitude_m);
+    let mut pick = (Action::Forward, 0);
+    for a in Action::ALL {
+        let (q, y) = a.next_pose(p, yaw_rad, cfg);
+        let n = if world.distance_to_obstacles(&q) > clearance_m {
+            1 + survive(world, cfg, q, y, depth.saturating_sub(1), clearance_m)
+        } else {
+            0
+        };
+        if n > pick.1 {
+            pick = (a, n);
+        }
+    }
+    pick.0
 }
 
 impl EvalReport {

@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 
 use crate::agent::{Action, QTable};
 use crate::commands::train::{classify_env_error, FidelityArg};
-use crate::eval::{evaluate, evaluate_policy, EvalOptions, EVAL_SEED};
+use crate::eval::{evaluate, evaluate_policy, lookahead_action, EvalOptions, EVAL_SEED};
 use crate::figures;
 
 /// Arguments of `qavoid eval`.
@@ -35,7 +35,8 @@ pub struct Args {
     #[arg(long, value_enum)]
     pub fidelity: Option<FidelityArg>,
     /// The policy to fly: the table's greedy one, or a baseline in the table's environment
-    /// (`random`: uniform over the three actions, seeded; `forward`: always forward).
+    /// (`random`: uniform over the three actions, seeded; `forward`: always forward;
+    /// `lookahead`: an upper bound that sees the true map and searches 5 decisions ahead).
     #[arg(long, value_enum, default_value = "greedy")]
     pub policy: PolicyArg,
     /// Print one JSON object on stdout instead of text.
@@ -52,6 +53,7 @@ pub enum PolicyArg {
     Greedy,
     Random,
     Forward,
+    Lookahead,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -74,23 +76,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let report = match args.policy {
         PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
-        PolicyArg::Random | PolicyArg::Forward => {
+        PolicyArg::Random | PolicyArg::Forward | PolicyArg::Lookahead => {
             let w = world
                 .clone()
                 .unwrap_or_else(|| Arc::new(table.meta.world.clone()));
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
-            let random = args.policy == PolicyArg::Random;
+            let policy = args.policy;
+            let actions = table.meta.config.actions.clone();
+            // a small margin over d_collision: the map distance is to the surface at flight
+            // height, the lidar's nearest return can be a little shorter when the body tilts
+            let clearance = table.meta.config.reward.d_collision_m + 0.05;
             evaluate_policy(
                 &table.meta.config,
                 table.meta.sim.clone(),
                 w,
                 &opts,
-                &mut |_| {
-                    if random {
-                        Action::ALL[rng.random_range(0..3)]
-                    } else {
-                        Action::Forward
+                &mut |_, env| match policy {
+                    PolicyArg::Random => Action::ALL[rng.random_range(0..3)],
+                    PolicyArg::Lookahead => {
+                        let (p, yaw) = env.pose();
+                        lookahead_action(env.world(), &actions, p, yaw, 5, clearance)
                     }
+                    _ => Action::Forward,
                 },
             )
             .map_err(classify_env_error)?

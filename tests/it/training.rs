@@ -122,7 +122,7 @@ fn random_baseline(world: Arc<World>, opts: &EvalOptions) -> f64 {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
     let mut cfg = paper_config();
     cfg.sim.fidelity = Fidelity::Kinematic;
-    evaluate_policy(&cfg, SimConfig::default(), world, opts, &mut |_| {
+    evaluate_policy(&cfg, SimConfig::default(), world, opts, &mut |_, _| {
         Action::ALL[rng.random_range(0..3)]
     })
     .unwrap()
