@@ -142,6 +142,7 @@ pub fn evaluate_policy(
             let (before, _) = env.pose();
             let a = policy(s, &env);
             let st = env.step(a);
+            tracing::debug!(start = i, state = %s, action = %a, next = %st.state, "decision");
             let p = st.info.pos_ned_m;
             path += ((p.x - before.x).powi(2) + (p.y - before.y).powi(2)).sqrt();
             pts.push([p.x, p.y]);

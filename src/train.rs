@@ -170,6 +170,16 @@ pub fn train(
         loop {
             let a = agent.select(s);
             let st = env.step(a);
+            tracing::debug!(
+                episode = ep,
+                state = %s,
+                action = %a,
+                reward = st.reward,
+                next = %st.state,
+                collision = st.info.collision,
+                contact = st.info.contact,
+                "decision"
+            );
             agent.update(s, a, st.reward, st.state, st.terminated);
             e.reward += st.reward;
             e.steps += 1;
