@@ -12,7 +12,7 @@ use qavoid::config::{Fidelity, PaperConfig};
 use qavoid::env::Env;
 use qavoid::eval::{evaluate, evaluate_policy, EvalOptions};
 use qavoid::train::{run_seed, run_seeds, train, TrainOptions};
-use qavoid_sitl::sim::SimConfig;
+use qavoid_sitl::sim::{MoveResult, SimConfig};
 use qavoid_sitl::world::{Obstacle, Rect, World};
 
 pub fn repo() -> PathBuf {
@@ -230,6 +230,7 @@ fn physics_steps_fly_the_vehicle_and_report_collision_and_contact_apart() {
     let o = options(Fidelity::Physics, 1, 1);
     let mut env = Env::new(&o.config, SimConfig::default(), o.world.clone(), 1).unwrap();
     let mut flown = 0;
+    let mut reached = 0;
     let mut moved = 0.0;
     for ep in 0..20 {
         env.reset(ep).unwrap();
@@ -239,6 +240,7 @@ fn physics_steps_fly_the_vehicle_and_report_collision_and_contact_apart() {
             let p1 = st.info.pos_ned_m;
             moved += ((p1.x - p0.x).powi(2) + (p1.y - p0.y).powi(2)).sqrt();
             flown += 1;
+            reached += (st.info.move_result == Some(MoveResult::Reached)) as u32;
             assert!(st.info.move_time_s > 0.0, "physics moves take time");
             // altitude held within the tolerance band
             assert!((p1.z + o.world.altitude_m).abs() < 0.5, "{p1:?}");
@@ -250,7 +252,53 @@ fn physics_steps_fly_the_vehicle_and_report_collision_and_contact_apart() {
             }
         }
     }
-    // every forward move is about L = 1 m
+    // every forward move is about L = 1 m (reached within the 0.15 m tolerance: a bit less)
     let mean = moved / flown as f64;
     assert!((mean - 1.0).abs() < 0.2, "mean move {mean}");
+    assert!(
+        reached * 10 >= flown * 9,
+        "{reached} of {flown} moves reached"
+    );
+}
+
+#[test]
+fn evaluation_accounts_for_every_start() {
+    let r = train(&options(Fidelity::Kinematic, 2, 200), &mut |_| {}).unwrap();
+    let e = evaluate(
+        &r.table,
+        None,
+        &EvalOptions {
+            starts: 200,
+            ..EvalOptions::default()
+        },
+    )
+    .unwrap();
+    // GIVEN 200 starts THEN successes + failures = 200, the regions hold all starts, and the
+    // rates agree with the counts
+    assert_eq!(e.starts, 200);
+    assert!(e.successes + e.collisions.max(e.contacts) <= 200);
+    assert_eq!(e.regions.len(), 9);
+    assert_eq!(e.regions.iter().map(|g| g.starts).sum::<u32>(), 200);
+    assert_eq!(
+        e.regions.iter().map(|g| g.successes).sum::<u32>(),
+        e.successes
+    );
+    assert!((e.success_rate - e.successes as f64 / 200.0).abs() < 1e-12);
+    assert!(e.mean_steps <= 10.0 && e.mean_steps >= 0.0);
+    assert_eq!(e.trajectories.len(), 8);
+    // a different evaluation seed draws other starts
+    let f = evaluate(
+        &r.table,
+        None,
+        &EvalOptions {
+            starts: 200,
+            seed: 5,
+            ..EvalOptions::default()
+        },
+    )
+    .unwrap();
+    assert_ne!(
+        e.trajectories[0].points_ne_m[0],
+        f.trajectories[0].points_ne_m[0]
+    );
 }
