@@ -213,6 +213,112 @@ pub fn training_curves(png: &Path, log: &[EpisodeLog], title: &str) -> Result<()
     render(png, (1200, 800), |r| draw!(r), |r| draw!(r))
 }
 
+/// Fig. 8 over several seeds: each seed's 20-episode moving average of the episode reward (top)
+/// and of the steps (bottom), thin, and their mean over seeds, bold.
+pub fn seeds_curves(
+    png: &Path,
+    logs: &[(u64, Vec<EpisodeLog>)],
+    title: &str,
+) -> Result<(), FigureError> {
+    let ma: Vec<(u64, Vec<f64>, Vec<f64>)> = logs
+        .iter()
+        .map(|(seed, l)| {
+            let r: Vec<f64> = l.iter().map(|e| e.reward).collect();
+            let s: Vec<f64> = l.iter().map(|e| e.steps as f64).collect();
+            (
+                *seed,
+                moving_average(&r, MA_WINDOW),
+                moving_average(&s, MA_WINDOW),
+            )
+        })
+        .collect();
+    let n = ma.iter().map(|m| m.1.len()).max().unwrap_or(1).max(1);
+    let mean = |k: usize, pick: &dyn Fn(&(u64, Vec<f64>, Vec<f64>)) -> &Vec<f64>| {
+        let v: Vec<f64> = ma.iter().filter_map(|m| pick(m).get(k).copied()).collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    let mean_r: Vec<f64> = (0..n).map(|k| mean(k, &|m| &m.1)).collect();
+    let mean_s: Vec<f64> = (0..n).map(|k| mean(k, &|m| &m.2)).collect();
+    let smax = ma
+        .iter()
+        .flat_map(|m| m.2.iter().copied())
+        .fold(1.0, f64::max);
+    macro_rules! draw {
+        ($root:expr) => {{
+            let root = $root;
+            root.fill(&WHITE)?;
+            let root = root.titled(
+                &format!("Fig. 8 over seeds - training: {title}"),
+                (FONT, 22).into_font(),
+            )?;
+            let (top, bottom) = root.split_vertically((50).percent());
+            for (area, series, mean, ylo, yhi, ydesc, col) in [
+                (
+                    &top,
+                    1usize,
+                    &mean_r,
+                    -101.0,
+                    5.0,
+                    "episode reward (moving average 20)",
+                    BLUE,
+                ),
+                (
+                    &bottom,
+                    2usize,
+                    &mean_s,
+                    0.0,
+                    smax + 1.0,
+                    "steps per episode (moving average 20)",
+                    RGBColor(0, 120, 0),
+                ),
+            ] {
+                let mut c = ChartBuilder::on(area)
+                    .margin(12)
+                    .x_label_area_size(36)
+                    .y_label_area_size(60)
+                    .build_cartesian_2d(0f64..n as f64, ylo..yhi)?;
+                c.configure_mesh()
+                    .x_desc("episode")
+                    .y_desc(ydesc)
+                    .x_label_formatter(&|x| format!("{x:.0}"))
+                    .y_label_formatter(&|y| format!("{y:.0}"))
+                    .label_style((FONT, 14))
+                    .axis_desc_style((FONT, 15))
+                    .draw()?;
+                for m in &ma {
+                    let v = if series == 1 { &m.1 } else { &m.2 };
+                    c.draw_series(LineSeries::new(
+                        v.iter().enumerate().map(|(i, y)| (i as f64, *y)),
+                        col.mix(0.25).stroke_width(1),
+                    ))?;
+                }
+                c.draw_series(LineSeries::new(
+                    mean.iter().enumerate().map(|(i, y)| (i as f64, *y)),
+                    col.stroke_width(3),
+                ))?
+                .label(format!("mean of {} seeds", ma.len()))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3))
+                });
+                c.draw_series(std::iter::once(PathElement::new(
+                    vec![(0.0, ylo), (0.0, ylo)],
+                    col.mix(0.25),
+                )))?
+                .label("one seed")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.mix(0.25)));
+                c.configure_series_labels()
+                    .position(SeriesLabelPosition::LowerRight)
+                    .label_font((FONT, 14))
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .draw()?;
+            }
+            Ok(())
+        }};
+    }
+    render(png, (1200, 800), |r| draw!(r), |r| draw!(r))
+}
+
 /// A diverging colour for a Q value: red for negative (scaled by `neg`), green for positive
 /// (scaled by `pos`), white at 0.
 fn q_colour(q: f64, pos: f64, neg: f64) -> RGBColor {

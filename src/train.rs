@@ -315,6 +315,16 @@ pub fn run_seed(
     eval: Option<&EvalOptions>,
     on_episode: &mut dyn FnMut(&EpisodeLog),
 ) -> Result<RunSummary, RunError> {
+    run_seed_with_log(opts, dir, eval, on_episode).map(|(s, _)| s)
+}
+
+/// [`run_seed`], also returning the episode log.
+fn run_seed_with_log(
+    opts: &TrainOptions,
+    dir: &Path,
+    eval: Option<&EvalOptions>,
+    on_episode: &mut dyn FnMut(&EpisodeLog),
+) -> Result<(RunSummary, Vec<EpisodeLog>), RunError> {
     let report = train(opts, on_episode)?;
     report.table.save(&dir.join("qtable.json"))?;
     write_atomic(
@@ -351,7 +361,7 @@ pub fn run_seed(
     };
     let summary = RunSummary::of(&report, ev);
     write_json(&dir.join("summary.json"), &summary)?;
-    Ok(summary)
+    Ok((summary, report.log))
 }
 
 /// Mean, standard deviation (sample, n - 1), min and max.
@@ -385,6 +395,7 @@ impl Stats {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SeedsSummary {
     pub seeds: Vec<u64>,
+    /// Evaluation starts and decisions per start (0 when not evaluated).
     pub eval_starts: u32,
     pub eval_steps: u32,
     /// Evaluated greedy success rate over the seeds (interrupted seeds left out).
@@ -394,18 +405,20 @@ pub struct SeedsSummary {
 }
 
 /// Trains `seeds` in parallel on `threads` threads, each into `dir/seed-N/`, then writes
-/// `dir/summary.json` with the spread of the evaluated success rate.
+/// `dir/summary.json` with the spread of the evaluated success rate (when `eval` is given) and
+/// `dir/training-seeds.{png,svg}` (Fig. 8 for every seed at once).
 pub fn run_seeds(
     opts: &TrainOptions,
     seeds: &[u64],
     dir: &Path,
-    eval: &EvalOptions,
+    eval: Option<&EvalOptions>,
     threads: usize,
     on_episode: &(dyn Fn(u64, &EpisodeLog) + Sync),
 ) -> Result<SeedsSummary, RunError> {
     let t0 = Instant::now();
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<(usize, Result<RunSummary, RunError>)>> = Mutex::new(Vec::new());
+    type SeedResult = Result<(RunSummary, Vec<EpisodeLog>), RunError>;
+    let results: Mutex<Vec<(usize, SeedResult)>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..threads.clamp(1, seeds.len().max(1)) {
             scope.spawn(|| loop {
@@ -415,9 +428,8 @@ pub fn run_seeds(
                     seed,
                     ..opts.clone()
                 };
-                let r = run_seed(&o, &seed_dir(dir, seed), Some(eval), &mut |e| {
-                    on_episode(seed, e)
-                });
+                let r =
+                    run_seed_with_log(&o, &seed_dir(dir, seed), eval, &mut |e| on_episode(seed, e));
                 let failed = r.is_err();
                 results
                     .lock()
@@ -432,17 +444,25 @@ pub fn run_seeds(
     let mut results = results.into_inner().unwrap_or_else(|p| p.into_inner());
     results.sort_by_key(|(k, _)| *k);
     let mut runs = Vec::new();
+    let mut logs = Vec::new();
     for (_, r) in results {
-        runs.push(r?);
+        let (s, log) = r?;
+        logs.push((s.seed, log));
+        runs.push(s);
     }
+    figures::seeds_curves(
+        &dir.join("training-seeds.png"),
+        &logs,
+        &format!("{} seeds, {}", logs.len(), opts.world.name),
+    )?;
     let rates: Vec<f64> = runs
         .iter()
         .filter_map(|r| r.eval.as_ref().map(|e| e.success_rate))
         .collect();
     let s = SeedsSummary {
         seeds: runs.iter().map(|r| r.seed).collect(),
-        eval_starts: eval.starts,
-        eval_steps: eval.steps,
+        eval_starts: eval.map_or(0, |e| e.starts),
+        eval_steps: eval.map_or(0, |e| e.steps),
         success_rate: (!rates.is_empty()).then(|| Stats::of(&rates)),
         wall_s: t0.elapsed().as_secs_f64(),
         runs,

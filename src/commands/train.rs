@@ -191,11 +191,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let threads = args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        let ev = eval.unwrap_or(EvalOptions {
-            starts: 0,
-            ..EvalOptions::default()
-        });
-        let s = run_seeds(&opts, &seeds, &dir, &ev, threads, &|seed, e| {
+        let s = run_seeds(&opts, &seeds, &dir, eval.as_ref(), threads, &|seed, e| {
             progress.episode(seed, e)
         })
         .map_err(classify_run_error)?;

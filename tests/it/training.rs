@@ -208,11 +208,12 @@ fn seeds_train_in_parallel_into_their_own_directories() {
         starts: 50,
         ..EvalOptions::default()
     };
-    let s = run_seeds(&o, &[20, 21, 22], d.path(), &ev, 2, &|_, _| {}).unwrap();
+    let s = run_seeds(&o, &[20, 21, 22], d.path(), Some(&ev), 2, &|_, _| {}).unwrap();
     assert_eq!(s.seeds, vec![20, 21, 22]);
     for seed in [20, 21, 22] {
         assert_run_dir(&d.path().join(format!("seed-{seed}")));
     }
+    assert!(d.path().join("training-seeds.png").is_file());
     let st = s.success_rate.unwrap();
     assert!(st.min <= st.mean && st.mean <= st.max);
     let j: serde_json::Value =
