@@ -233,12 +233,16 @@ pub fn seeds_curves(
         })
         .collect();
     let n = ma.iter().map(|m| m.1.len()).max().unwrap_or(1).max(1);
-    let mean = |k: usize, pick: &dyn Fn(&(u64, Vec<f64>, Vec<f64>)) -> &Vec<f64>| {
-        let v: Vec<f64> = ma.iter().filter_map(|m| pick(m).get(k).copied()).collect();
+    // Mean over the seeds that have episode k (all do unless one was interrupted).
+    let mean = |k: usize, steps: bool| {
+        let v: Vec<f64> = ma
+            .iter()
+            .filter_map(|m| if steps { &m.2 } else { &m.1 }.get(k).copied())
+            .collect();
         v.iter().sum::<f64>() / v.len().max(1) as f64
     };
-    let mean_r: Vec<f64> = (0..n).map(|k| mean(k, &|m| &m.1)).collect();
-    let mean_s: Vec<f64> = (0..n).map(|k| mean(k, &|m| &m.2)).collect();
+    let mean_r: Vec<f64> = (0..n).map(|k| mean(k, false)).collect();
+    let mean_s: Vec<f64> = (0..n).map(|k| mean(k, true)).collect();
     let smax = ma
         .iter()
         .flat_map(|m| m.2.iter().copied())
