@@ -110,10 +110,13 @@ pub fn utc_stamp(unix_s: u64) -> String {
 }
 
 /// Sets `stop` on Ctrl-C (a second Ctrl-C exits at once with 130). A small tokio runtime on its
-/// own thread waits for the signal, so the training loop itself stays free of tokio.
+/// own thread waits for the signal, so the training loop itself stays free of tokio. Returns
+/// once the handler is registered (or after a second if it could not be), so a Ctrl-C right
+/// after start is never lost.
 pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<()>();
     std::thread::spawn(move || {
         let Ok(rt) = tokio::runtime::Builder::new_current_thread()
             .enable_all()
@@ -122,7 +125,21 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
             return;
         };
         rt.block_on(async move {
-            while tokio::signal::ctrl_c().await.is_ok() {
+            #[cfg(unix)]
+            let mut sig =
+                match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()) {
+                    Ok(sig) => sig,
+                    Err(_) => return,
+                };
+            let _ = ready_tx.send(());
+            loop {
+                #[cfg(unix)]
+                let got = sig.recv().await.is_some();
+                #[cfg(not(unix))]
+                let got = tokio::signal::ctrl_c().await.is_ok();
+                if !got {
+                    return;
+                }
                 if s.swap(true, Ordering::SeqCst) {
                     eprintln!("second Ctrl-C: exiting now");
                     std::process::exit(130);
@@ -131,6 +148,7 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
             }
         });
     });
+    let _ = ready_rx.recv_timeout(std::time::Duration::from_secs(1));
     stop
 }
 

@@ -158,7 +158,7 @@ fn ctrl_c_stops_training_cleanly_and_keeps_the_table() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("run");
     // GIVEN a training far too long to finish
-    let child = Command::new(env!("CARGO_BIN_EXE_qavoid"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_qavoid"))
         .args([
             "train",
             "--config",
@@ -177,16 +177,27 @@ fn ctrl_c_stops_training_cleanly_and_keeps_the_table() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // (the "training ..." line comes after the Ctrl-C handler is registered)
+    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    while std::io::BufRead::read_line(&mut err, &mut line).unwrap() > 0
+        && !line.contains("training")
+    {
+        line.clear();
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
     // WHEN it gets SIGINT (Ctrl-C)
     let k = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
         .unwrap();
     assert!(k.success());
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
     let o = child.wait_with_output().unwrap();
     // THEN it exits cleanly, and the table trained so far is on disk, marked interrupted
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(o.status.success(), "{rest}");
+    assert!(rest.contains("Ctrl-C"), "{rest}");
     let t = qavoid::agent::QTable::load(&out.join("qtable.json")).unwrap();
     assert!(t.meta.interrupted);
     assert!(t.meta.episodes > 0 && t.meta.episodes < 100_000_000);
