@@ -303,3 +303,34 @@ fn evaluation_accounts_for_every_start() {
         f.trajectories[0].points_ne_m[0]
     );
 }
+
+#[test]
+fn the_map_aware_lookahead_bounds_the_learned_policy_from_above() {
+    // GIVEN the paper world and a table trained there
+    let r = train(&options(Fidelity::Kinematic, 4, 600), &mut |_| {}).unwrap();
+    let opts = EvalOptions {
+        starts: 200,
+        ..EvalOptions::default()
+    };
+    let learned = evaluate(&r.table, None, &opts).unwrap().success_rate;
+    // WHEN a planner that sees the true map flies the same starts
+    let cfg = r.table.meta.config.clone();
+    let actions = cfg.actions.clone();
+    let bound = evaluate_policy(
+        &cfg,
+        SimConfig::default(),
+        paper_world(),
+        &opts,
+        &mut |_, env| {
+            let (p, yaw) = env.pose();
+            qavoid::eval::lookahead_action(env.world(), &actions, p, yaw, 5, 1.25)
+        },
+    )
+    .unwrap()
+    .success_rate;
+    // THEN it survives far more often: the starts are savable, the state is what limits
+    assert!(
+        bound > 0.85 && bound > learned + 0.2,
+        "bound {bound} vs learned {learned}"
+    );
+}
