@@ -143,7 +143,8 @@ async fn start(rt_tasks: &mut Vec<tokio::task::JoinHandle<()>>) -> (Arc<UdpSocke
     };
     let l2 = link.clone();
     rt_tasks.push(tokio::spawn(async move {
-        let _ = qavoid::link::pilot::fly(l2, id, cfg, &mut Stay, None, std::future::pending()).await;
+        let _ =
+            qavoid::link::pilot::fly(l2, id, cfg, &mut Stay, None, std::future::pending()).await;
     }));
     // Keep heartbeats and pose flowing in the background (2 Hz / 50 Hz).
     let p2 = peer.clone();
@@ -167,7 +168,13 @@ async fn start(rt_tasks: &mut Vec<tokio::task::JoinHandle<()>>) -> (Arc<UdpSocke
 }
 
 /// Sends one scan and waits for the next SET_POSITION_TARGET_LOCAL_NED.
-async fn one_sample(peer: &UdpSocket, to: SocketAddr, seq: &mut u8, k: u64, buf: &mut [u8]) -> Duration {
+async fn one_sample(
+    peer: &UdpSocket,
+    to: SocketAddr,
+    seq: &mut u8,
+    k: u64,
+    buf: &mut [u8],
+) -> Duration {
     let pkt = enc(seq, &scan_msg(k));
     let t = Instant::now();
     peer.send_to(&pkt, to).await.unwrap();

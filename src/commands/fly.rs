@@ -1,10 +1,427 @@
-//! `qavoid fly`.
+//! `qavoid fly`: the companion. Connects to PX4 / ArduPilot (or a SITL) over MAVLink, takes
+//! off, flies the Q-policy with the safety rules of `mission`, then holds or lands.
+//!
+//! Raw clap values ([`Args`]) are validated once into a [`FlyPlan`]; [`fly_plan`] is the async
+//! body that `qavoid demo` and the tests call too.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::cli::InputError;
+use crate::link::address::Address;
+use crate::link::connection::{Link, HEARTBEAT_WAIT_TIMEOUT_S};
+use crate::link::pilot::{self, FlightReport};
+use crate::mission::qpolicy::{FlightSettings, QPolicy};
+use crate::mission::{AutopilotKind, Fence, MissionConfig, Outcome, Policy};
 
 /// Arguments of `qavoid fly`.
-#[derive(clap::Args, Debug)]
-pub struct Args {}
+#[derive(clap::Args, Debug, Clone)]
+pub struct Args {
+    /// MAVLink address: udpin:0.0.0.0:14540 (PX4 SITL), udpout:HOST:PORT,
+    /// tcpout:127.0.0.1:5760 (ArduPilot SITL), serial:/dev/ttyACM0:921600.
+    #[arg(long, default_value = "udpin:0.0.0.0:14540")]
+    pub connect: String,
+    /// The trained Q-table (from `qavoid train`).
+    #[arg(long)]
+    pub qtable: PathBuf,
+    /// Flight settings (collision distance, reach tolerances, move timeout) from this paper
+    /// config; default: the config the table was trained with. Perception and action geometry
+    /// always come from the table, so flight sees exactly what training saw.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Take-off altitude above the local origin, metres.
+    #[arg(long, default_value_t = 2.0)]
+    pub altitude: f64,
+    /// Stop after this many decisions.
+    #[arg(long, conflicts_with = "duration")]
+    pub steps: Option<u32>,
+    /// Stop after this many seconds in the avoidance loop.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Only listen to this autopilot system id (default: the first autopilot heard).
+    #[arg(long)]
+    pub target_system: Option<u8>,
+    /// Record every MAVLink packet in and out (MAVProxy .tlog format).
+    #[arg(long)]
+    pub tlog: Option<PathBuf>,
+    /// Decision log (JSON lines).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Do not arm: wait for the pilot to arm the vehicle.
+    #[arg(long)]
+    pub no_arm: bool,
+    /// Land at the end (default: hold).
+    #[arg(long)]
+    pub land_at_end: bool,
+    /// Geofence N_MIN,N_MAX,E_MIN,E_MAX in local NED metres (default: the world's bounds when
+    /// --world is given, else none).
+    #[arg(long, value_delimiter = ',', num_args = 4)]
+    pub fence: Option<Vec<f64>>,
+    /// Turn the safety shield off (research runs only).
+    #[arg(long)]
+    pub no_shield: bool,
+    /// The world file, for the geofence and to draw its obstacles in the picture.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Where to draw the flight (PNG). Default: next to --log, else flight.png.
+    #[arg(long)]
+    pub picture: Option<PathBuf>,
+}
+
+/// A validated flight plan.
+#[derive(Debug, Clone)]
+pub struct FlyPlan {
+    pub address: Address,
+    pub qtable: PathBuf,
+    pub target_system: Option<u8>,
+    pub tlog: Option<PathBuf>,
+    pub log: Option<PathBuf>,
+    pub picture: Option<PathBuf>,
+    pub world: Option<qavoid_sitl::world::World>,
+    /// The mission, with `autopilot` filled in once the HEARTBEAT says which one it is.
+    pub mission: MissionConfig,
+}
+
+impl Args {
+    /// Validates everything (and loads the table) before anything is opened.
+    pub fn plan(&self) -> anyhow::Result<(FlyPlan, QPolicy)> {
+        let address: Address = self
+            .connect
+            .parse()
+            .map_err(|e: crate::link::address::AddressError| InputError(e.to_string()))?;
+        if !(self.altitude.is_finite() && self.altitude > 0.3 && self.altitude < 120.0) {
+            return Err(InputError(format!(
+                "--altitude {} m: must be in (0.3, 120) m",
+                self.altitude
+            ))
+            .into());
+        }
+        if let Some(d) = self.duration {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(InputError(format!("--duration {d} s: must be > 0")).into());
+            }
+        }
+        if self.steps == Some(0) {
+            return Err(InputError("--steps 0: must be at least 1".into()).into());
+        }
+        let world = match &self.world {
+            Some(p) => Some(qavoid_sitl::world::World::load(p)?),
+            None => None,
+        };
+        let fence = match (&self.fence, &world) {
+            (Some(v), _) => {
+                let f = Fence {
+                    north_min_m: v[0],
+                    north_max_m: v[1],
+                    east_min_m: v[2],
+                    east_max_m: v[3],
+                };
+                if !(v.iter().all(|x| x.is_finite())
+                    && f.north_min_m < f.north_max_m
+                    && f.east_min_m < f.east_max_m)
+                {
+                    return Err(InputError(format!(
+                        "--fence {v:?}: expected N_MIN,N_MAX,E_MIN,E_MAX with N_MIN < N_MAX and E_MIN < E_MAX"
+                    ))
+                    .into());
+                }
+                Some(f)
+            }
+            (None, Some(w)) => Some(Fence {
+                north_min_m: w.bounds.north_min_m,
+                north_max_m: w.bounds.north_max_m,
+                east_min_m: w.bounds.east_min_m,
+                east_max_m: w.bounds.east_max_m,
+            }),
+            (None, None) => None,
+        };
+        let policy = QPolicy::load(&self.qtable)?;
+        let settings = match &self.config {
+            Some(p) => FlightSettings::load(p)?,
+            None => FlightSettings::of(policy.config()),
+        };
+        let plan = FlyPlan {
+            address,
+            qtable: self.qtable.clone(),
+            target_system: self.target_system,
+            tlog: self.tlog.clone(),
+            log: self.log.clone(),
+            picture: self.picture.clone().or_else(|| {
+                Some(
+                    self.log
+                        .as_ref()
+                        .map(|l| l.with_extension("png"))
+                        .unwrap_or_else(|| PathBuf::from("flight.png")),
+                )
+            }),
+            world,
+            mission: MissionConfig {
+                autopilot: AutopilotKind::Px4,
+                altitude_m: self.altitude,
+                max_decisions: if self.duration.is_some() {
+                    None
+                } else {
+                    Some(self.steps.unwrap_or(50))
+                },
+                max_duration_s: self.duration,
+                arm: !self.no_arm,
+                land_at_end: self.land_at_end,
+                shield: !self.no_shield,
+                collision_distance_m: settings.collision_distance_m,
+                fence,
+                reach_pos_m: settings.reach_pos_m,
+                reach_yaw_deg: settings.reach_yaw_deg,
+                move_timeout_s: settings.move_timeout_s,
+            },
+        };
+        Ok((plan, policy))
+    }
+}
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let _ = args;
-    anyhow::bail!("`qavoid fly` is not built yet")
+    let (plan, mut policy) = args.plan()?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    let report = rt.block_on(async {
+        let ctrl_c = async {
+            if tokio::signal::ctrl_c().await.is_err() {
+                // No signal handler (unusual): never interrupt.
+                std::future::pending::<()>().await;
+            }
+        };
+        fly_plan(&plan, &mut policy, ctrl_c).await
+    })?;
+    print_summary(&report, &plan);
+    if let Some(p) = &plan.picture {
+        match draw_flight(p, &report, plan.world.as_ref()) {
+            Ok(()) => println!("picture: {}", p.display()),
+            Err(e) => eprintln!("warning: could not draw {}: {e:#}", p.display()),
+        }
+    }
+    match &report.outcome {
+        Outcome::Failed { reason } => anyhow::bail!("flight failed: {reason}"),
+        _ => Ok(()),
+    }
+}
+
+/// Connects, identifies the autopilot, requests streams, and flies the plan.
+pub async fn fly_plan(
+    plan: &FlyPlan,
+    policy: &mut dyn Policy,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<FlightReport> {
+    let link = Link::open(
+        &plan.address,
+        plan.target_system.unwrap_or(1),
+        plan.target_system,
+        plan.tlog.as_deref(),
+    )
+    .await?;
+    let hb = link.start_heartbeat();
+    tracing::info!(
+        "waiting for an autopilot HEARTBEAT on {} ...",
+        link.address()
+    );
+    let id = link.wait_autopilot(HEARTBEAT_WAIT_TIMEOUT_S).await?;
+    let (mode, armed) = {
+        let t = link.shared.telemetry();
+        (t.status.mode_name.clone(), t.status.armed)
+    };
+    tracing::info!(
+        "connected to {} (system {}, component {}) on {}: mode {mode}, {}",
+        match id.kind {
+            AutopilotKind::Px4 => "PX4",
+            AutopilotKind::ArduPilot => "ArduPilot",
+        },
+        id.system,
+        id.component,
+        link.address(),
+        if armed { "armed" } else { "disarmed" }
+    );
+    let missing = link.request_streams(Link::target_of(&id)).await?;
+    if !missing.is_empty() {
+        tracing::warn!(
+            "these streams did not arrive within 5 s: {} (the pre-flight check waits for them)",
+            missing.join(", ")
+        );
+    }
+    let mut mission = plan.mission.clone();
+    mission.autopilot = id.kind;
+    let report = pilot::fly(
+        link.clone(),
+        id,
+        mission,
+        policy,
+        plan.log.as_deref(),
+        shutdown,
+    )
+    .await?;
+    hb.abort();
+    Ok(report)
+}
+
+/// The end-of-flight summary on stdout.
+pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
+    let outcome = match &r.outcome {
+        Outcome::Completed {
+            interrupted,
+            landed,
+        } => format!(
+            "completed{}, {}",
+            if *interrupted { " (interrupted)" } else { "" },
+            if *landed { "landed" } else { "holding" }
+        ),
+        Outcome::Yielded { reason } => format!("yielded: {reason}"),
+        Outcome::Failed { reason } => format!("failed: {reason}"),
+    };
+    println!("flight {outcome}");
+    println!(
+        "  decisions {}, distance flown {:.1} m, shield interventions {}, geofence interventions {}",
+        r.stats.decisions, r.stats.distance_m, r.stats.shield_interventions, r.stats.fence_interventions
+    );
+    println!(
+        "  lidar stale {} times, link lost {} times, move timeouts {}, lidar messages rejected {}",
+        r.stats.lidar_stale_events, r.stats.link_losses, r.stats.move_timeouts, r.lidar_rejected
+    );
+    if let Some(w) = &plan.world {
+        let contacts = r.path_ned_m.iter().filter(|p| w.contact(p, 0.25)).count();
+        println!("  collisions (path samples touching the world's obstacles): {contacts}");
+    }
+    if let Some(p) = &plan.log {
+        println!("  decision log: {}", p.display());
+    }
+    if let (Some(p), Some(n)) = (&plan.tlog, r.tlog_records) {
+        println!("  tlog: {} ({n} packets)", p.display());
+    }
+}
+
+/// Draws the path flown, the lidar returns seen at the decisions and (with a world) its
+/// obstacles, north up.
+pub fn draw_flight(
+    path: &Path,
+    r: &FlightReport,
+    world: Option<&qavoid_sitl::world::World>,
+) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    register_font();
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    // Extent: the world's bounds, else what was seen, with a margin.
+    let (mut n0, mut n1, mut e0, mut e1) = match world {
+        Some(w) => (
+            w.bounds.north_min_m,
+            w.bounds.north_max_m,
+            w.bounds.east_min_m,
+            w.bounds.east_max_m,
+        ),
+        None => (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+    };
+    for (n, e) in r
+        .path_ned_m
+        .iter()
+        .map(|p| (p.x, p.y))
+        .chain(r.returns_ne_m.iter().map(|p| (p.x, p.y)))
+    {
+        n0 = n0.min(n);
+        n1 = n1.max(n);
+        e0 = e0.min(e);
+        e1 = e1.max(e);
+    }
+    if !n0.is_finite() {
+        (n0, n1, e0, e1) = (-5.0, 5.0, -5.0, 5.0);
+    }
+    let pad = 1.0;
+    let root = BitMapBackend::new(path, (900, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "flight: {} decisions, {:.0} m, {} shield interventions",
+                r.stats.decisions, r.stats.distance_m, r.stats.shield_interventions
+            ),
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d((e0 - pad)..(e1 + pad), (n0 - pad)..(n1 + pad))?;
+    chart
+        .configure_mesh()
+        .x_desc("east (m)")
+        .y_desc("north (m)")
+        .draw()?;
+    if let Some(w) = world {
+        // Obstacles as filled dots sampled over their footprint (exact for any shape).
+        let step = 0.1;
+        let mut pts = Vec::new();
+        // One metre past the bounds: boundary walls stand on them.
+        let mut n = w.bounds.north_min_m - 1.0;
+        while n <= w.bounds.north_max_m + 1.0 {
+            let mut e = w.bounds.east_min_m - 1.0;
+            while e <= w.bounds.east_max_m + 1.0 {
+                let p = qavoid_sitl::math::Vec3::new(n, e, -w.altitude_m);
+                if w.distance_to_obstacles(&p) <= 0.0 {
+                    pts.push((e, n));
+                }
+                e += step;
+            }
+            n += step;
+        }
+        chart.draw_series(pts.into_iter().map(|p| {
+            Rectangle::new(
+                [p, (p.0 + step, p.1 + step)],
+                RGBColor(120, 120, 120).filled(),
+            )
+        }))?;
+    }
+    chart
+        .draw_series(
+            r.returns_ne_m
+                .iter()
+                .map(|p| Circle::new((p.y, p.x), 1, RGBColor(220, 90, 40).filled())),
+        )?
+        .label("lidar returns")
+        .legend(|(x, y)| Circle::new((x, y), 3, RGBColor(220, 90, 40).filled()));
+    chart
+        .draw_series(LineSeries::new(
+            r.path_ned_m.iter().map(|p| (p.y, p.x)),
+            ShapeStyle::from(&BLUE).stroke_width(2),
+        ))?
+        .label("path flown")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart.draw_series(
+        r.decisions
+            .iter()
+            .filter(|d| d.shield_override)
+            .map(|d| Cross::new((d.pose.pos_ned_m.y, d.pose.pos_ned_m.x), 5, RED)),
+    )?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// The bundled font, registered once (plotters' ab_glyph text has no system fonts).
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
+        );
+    });
 }

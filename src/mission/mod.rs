@@ -19,6 +19,7 @@
 //! - geofence: no setpoint outside it, ever (decisions leaving it are skipped, holds clamped);
 //! - interrupt (Ctrl-C): hold, or land when asked.
 
+pub mod qpolicy;
 pub mod record;
 
 use qavoid_sitl::lidar::Scan;

@@ -448,3 +448,86 @@ async fn no_setpoint_leaves_the_fence_and_ctrl_c_holds() {
     tokio::time::sleep(Duration::from_millis(200)).await;
     assert_eq!(ap.vehicle().custom_mode, fake::PX4_LOITER);
 }
+
+#[test]
+fn fly_refuses_a_bad_address_with_exit_code_2() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args([
+            "fly",
+            "--connect",
+            "udp-in:0.0.0.0",
+            "--qtable",
+            "nothing.json",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad MAVLink address `udp-in:0.0.0.0`"),
+        "{err}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_fly_command_flies_a_trained_table_and_writes_its_outputs() {
+    // GIVEN a table trained with the library and a PX4-like peer
+    let dir = tempfile::tempdir().unwrap();
+    let table = dir.path().join("qtable.json");
+    let opts = qavoid::train::TrainOptions::from_files(
+        std::path::Path::new("configs/paper.toml"),
+        None,
+        3,
+    )
+    .unwrap();
+    qavoid::train::train(&opts, &mut |_| {})
+        .unwrap()
+        .table
+        .save(&table)
+        .unwrap();
+    let mut c = FakeConfig::new(Profile::Px4);
+    c.obstacles = forest();
+    c.wall_m = 12.0;
+    let ap = FakeAutopilot::start(c).await;
+    // WHEN `qavoid fly` runs as a process
+    let (log, tlog, png) = (
+        dir.path().join("d.jsonl"),
+        dir.path().join("f.tlog"),
+        dir.path().join("f.png"),
+    );
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_qavoid"));
+    cmd.arg("fly")
+        .args(["--connect", &ap.companion_address()])
+        .arg("--qtable")
+        .arg(&table)
+        .args(["--steps", "8", "--land-at-end", "-v"])
+        .arg("--log")
+        .arg(&log)
+        .arg("--tlog")
+        .arg(&tlog)
+        .arg("--picture")
+        .arg(&png);
+    let out = tokio::task::spawn_blocking(move || cmd.output().unwrap())
+        .await
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // THEN it exits 0 with a summary, one log line per decision, a readable tlog and a picture
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("flight completed, landed"), "{stdout}");
+    assert!(stdout.contains("decisions 8"), "{stdout}");
+    assert!(stderr.contains("connected to PX4"), "{stderr}");
+    assert!(stderr.contains("decision   1"), "{stderr}");
+    let lines = std::fs::read_to_string(&log).unwrap();
+    let decisions: Vec<serde_json::Value> = lines
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .filter(|v: &serde_json::Value| v["event"] == "decision")
+        .collect();
+    assert_eq!(decisions.len(), 8);
+    assert!(decisions[0]["state_id"].as_u64().is_some());
+    assert!(decisions[0]["next"]["pos_ned_m"].is_array());
+    assert!(!qavoid::link::tlog::read_tlog(&tlog).unwrap().is_empty());
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    assert_eq!(ap.hooks.contacts.load(Ordering::SeqCst), 0);
+}

@@ -532,3 +532,40 @@ async fn a_bad_address_is_a_clear_error() {
     };
     assert!(e.contains("/dev/does-not-exist-qavoid"), "{e}");
 }
+
+#[test]
+fn an_obstacle_on_the_left_over_mavlink_is_seen_in_x1_and_x4() {
+    use mavlink::dialects::ardupilotmega::{MavFrame, OBSTACLE_DISTANCE_DATA};
+    use qavoid::perception::{state_of, PerceptionConfig};
+    // GIVEN our SITL's OBSTACLE_DISTANCE layout with a return 2 m away at 330° clockwise
+    // (= 30° to the LEFT: element 65, centre 327.5°)
+    let mut m = OBSTACLE_DISTANCE_DATA {
+        time_usec: 1,
+        distances: [801; 72],
+        min_distance: 10,
+        max_distance: 800,
+        increment: 5,
+        increment_f: 5.0,
+        angle_offset: 2.5,
+        frame: MavFrame::MAV_FRAME_BODY_FRD,
+        ..Default::default()
+    };
+    m.distances[65] = 200;
+    let mut asm = qavoid::link::lidar::ScanAssembler::new();
+    asm.add_obstacle_distance(&m, 0.0, 0.0).unwrap();
+    let mut scan = qavoid_sitl::lidar::Scan::default();
+    assert!(asm.scan(0.0, &mut scan));
+    // WHEN perception (the training code) reads it
+    let s = state_of(&scan, &PerceptionConfig::default());
+    // THEN the left area is near (x1 = 0), the right free (x2 = 2), the left outer zone h2
+    // holds it (x4 = 1) and the right side sees nothing (x3 = 3)
+    assert_eq!((s.x1, s.x2, s.x3, s.x4), (0, 2, 3, 1), "{s:?}");
+    // and mirrored to 30° right (element 6, centre 32.5° clockwise) it flips sides
+    m.distances[65] = 801;
+    m.distances[6] = 200;
+    m.time_usec = 2;
+    asm.add_obstacle_distance(&m, 0.0, 0.1).unwrap();
+    assert!(asm.scan(0.1, &mut scan));
+    let s = state_of(&scan, &PerceptionConfig::default());
+    assert_eq!((s.x1, s.x2, s.x3, s.x4), (2, 0, 1, 3), "{s:?}");
+}
