@@ -211,7 +211,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// Connects, identifies the autopilot, requests streams, and flies the plan.
 pub async fn fly_plan(
     plan: &FlyPlan,
-    policy: &mut dyn Policy,
+    policy: &mut (dyn Policy + Send),
     shutdown: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<FlightReport> {
     let link = Link::open(

@@ -49,7 +49,7 @@ pub async fn fly(
     link: Arc<Link>,
     id: AutopilotId,
     cfg: MissionConfig,
-    policy: &mut dyn Policy,
+    policy: &mut (dyn Policy + Send),
     decision_log: Option<&Path>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<FlightReport, LinkError> {
