@@ -13,7 +13,7 @@ use qavoid::env::Env;
 use qavoid::eval::{evaluate, evaluate_policy, EvalOptions};
 use qavoid::train::{run_seed, run_seeds, train, TrainOptions};
 use qavoid_sitl::sim::{MoveResult, SimConfig};
-use qavoid_sitl::world::{Obstacle, Rect, World};
+use qavoid_sitl::world::World;
 
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -27,66 +27,9 @@ fn paper_world() -> Arc<World> {
     Arc::new(World::load(&repo().join("configs/worlds/paper.toml")).unwrap())
 }
 
-/// The paper world with every coordinate scaled by `f` (obstacle sizes kept): `f = 2` doubles
-/// the gaps between obstacles (3 m -> about 6 m) so the paper's coarse state can thread them.
-pub fn spaced_paper_world(f: f64) -> Arc<World> {
-    let w = paper_world();
-    let sc = |r: &Rect| Rect {
-        north_min_m: r.north_min_m * f,
-        north_max_m: r.north_max_m * f,
-        east_min_m: r.east_min_m * f,
-        east_max_m: r.east_max_m * f,
-    };
-    let obstacles = w
-        .obstacles
-        .iter()
-        .map(|o| match o.clone() {
-            Obstacle::Cylinder {
-                north_m,
-                east_m,
-                radius_m,
-                height_m,
-            } => Obstacle::Cylinder {
-                north_m: north_m * f,
-                east_m: east_m * f,
-                radius_m,
-                height_m,
-            },
-            Obstacle::Box {
-                north_m,
-                east_m,
-                half_length_m,
-                half_width_m,
-                yaw_deg,
-                height_m,
-            } => Obstacle::Box {
-                north_m: north_m * f,
-                east_m: east_m * f,
-                half_length_m,
-                half_width_m,
-                yaw_deg,
-                height_m,
-            },
-            Obstacle::Wall {
-                from,
-                to,
-                thickness_m,
-                height_m,
-            } => Obstacle::Wall {
-                from: [from[0] * f, from[1] * f],
-                to: [to[0] * f, to[1] * f],
-                thickness_m,
-                height_m,
-            },
-        })
-        .collect();
-    Arc::new(World::new(
-        format!("paper-x{f}"),
-        w.altitude_m,
-        sc(&w.bounds),
-        sc(&w.spawn),
-        obstacles,
-    ))
+/// The crowded variant (`paper-crowded.toml`, ~4 m gaps): the layout `paper.toml` scales by 1.6.
+fn crowded_world() -> Arc<World> {
+    Arc::new(World::load(&repo().join("configs/worlds/paper-crowded.toml")).unwrap())
 }
 
 fn options(fidelity: Fidelity, seed: u64, episodes: u32) -> TrainOptions {
@@ -134,10 +77,10 @@ fn a_short_training_learns_to_beat_a_random_policy() {
     // (world, minimum learned success, learned must beat random by this factor in success and
     // in failures)
     for (world, min_learned, factor) in [
-        // GIVEN the paper protocol (kinematic: fast) in the paper world with doubled gaps
-        (spaced_paper_world(2.0), 0.9, 2.0),
-        // and in the reconstructed paper world itself, where the coarse state tops out low
-        (paper_world(), 0.08, 3.0),
+        // GIVEN the paper protocol (kinematic: fast) in the paper world
+        (paper_world(), 0.85, 2.0),
+        // and in its crowded variant, where the coarse state tops out low
+        (crowded_world(), 0.08, 3.0),
     ] {
         let mut o = options(Fidelity::Kinematic, 3, 600);
         o.world = world.clone();
@@ -306,8 +249,10 @@ fn evaluation_accounts_for_every_start() {
 
 #[test]
 fn the_map_aware_lookahead_bounds_the_learned_policy_from_above() {
-    // GIVEN the paper world and a table trained there
-    let r = train(&options(Fidelity::Kinematic, 4, 600), &mut |_| {}).unwrap();
+    // GIVEN the crowded paper world and a table trained there
+    let mut o = options(Fidelity::Kinematic, 4, 600);
+    o.world = crowded_world();
+    let r = train(&o, &mut |_| {}).unwrap();
     let opts = EvalOptions {
         starts: 200,
         ..EvalOptions::default()
@@ -319,7 +264,7 @@ fn the_map_aware_lookahead_bounds_the_learned_policy_from_above() {
     let bound = evaluate_policy(
         &cfg,
         SimConfig::default(),
-        paper_world(),
+        crowded_world(),
         &opts,
         &mut |_, env| {
             let (p, yaw) = env.pose();

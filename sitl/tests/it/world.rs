@@ -107,7 +107,7 @@ fn contact_starts_exactly_when_the_body_sphere_touches() {
 #[test]
 fn contact_and_distance_agree_with_parry() {
     // GIVEN a world with every obstacle kind
-    let w = World::load(&worlds_dir().join("paper.toml")).unwrap();
+    let w = World::load(&worlds_dir().join("paper-crowded.toml")).unwrap();
     let mut extra = w.obstacles.clone();
     extra.push(Obstacle::Box {
         north_m: 0.0,
@@ -171,7 +171,12 @@ fn distance_is_exact_far_from_everything_and_infinite_in_an_empty_world() {
 
 #[test]
 fn shipped_worlds_round_trip_through_toml() {
-    for name in ["paper.toml", "forest.toml", "corridor.toml"] {
+    for name in [
+        "paper.toml",
+        "paper-crowded.toml",
+        "forest.toml",
+        "corridor.toml",
+    ] {
         // GIVEN a shipped world WHEN loaded, written and parsed again THEN it is unchanged
         let path = worlds_dir().join(name);
         let w = World::load(&path).unwrap_or_else(|e| panic!("{e}"));
@@ -404,7 +409,7 @@ fn sample_start_is_clear_uniform_seeded_and_gives_up() {
 
 #[test]
 fn paper_world_is_walled_crowded_in_the_middle_and_passable() {
-    let w = World::load(&worlds_dir().join("paper.toml")).unwrap();
+    let w = World::load(&worlds_dir().join("paper-crowded.toml")).unwrap();
     // THEN: four boundary walls, obstacles taller than the flight altitude
     let walls = w
         .obstacles
@@ -475,7 +480,7 @@ fn paper_world_is_walled_crowded_in_the_middle_and_passable() {
 #[test]
 fn paper_world_lets_almost_every_start_survive_ten_moves() {
     // GIVEN the paper world and the paper's actions (1 m, yaw 0 / +45 / -45 degrees)
-    let w = World::load(&worlds_dir().join("paper.toml")).unwrap();
+    let w = World::load(&worlds_dir().join("paper-crowded.toml")).unwrap();
     let lidar = Lidar::new(LidarConfig::default());
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut scan = Scan::default();
@@ -526,4 +531,75 @@ fn paper_world_lets_almost_every_start_survive_ten_moves() {
         at_2_0 >= 0.995,
         "{at_2_0} of starts (2 m clearance) can survive 10 moves"
     );
+}
+
+#[test]
+fn paper_world_is_the_crowded_layout_scaled_by_1_6() {
+    // GIVEN the two paper worlds
+    let crowded = World::load(&worlds_dir().join("paper-crowded.toml")).unwrap();
+    let paper = World::load(&worlds_dir().join("paper.toml")).unwrap();
+    let s = 1.6;
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    // THEN bounds and spawn are scaled
+    for (a, b) in [(crowded.bounds, paper.bounds), (crowded.spawn, paper.spawn)] {
+        assert!(close(a.north_min_m * s, b.north_min_m) && close(a.east_max_m * s, b.east_max_m));
+    }
+    assert_eq!(crowded.altitude_m, paper.altitude_m);
+    // AND every obstacle keeps its kind and size with its centre scaled (walls stay on the bounds)
+    assert_eq!(crowded.obstacles.len(), paper.obstacles.len());
+    for (a, b) in crowded.obstacles.iter().zip(&paper.obstacles) {
+        match (a, b) {
+            (
+                Obstacle::Cylinder {
+                    north_m: n1,
+                    east_m: e1,
+                    radius_m: r1,
+                    height_m: h1,
+                },
+                Obstacle::Cylinder {
+                    north_m: n2,
+                    east_m: e2,
+                    radius_m: r2,
+                    height_m: h2,
+                },
+            ) => assert!(close(n1 * s, *n2) && close(e1 * s, *e2) && r1 == r2 && h1 == h2),
+            (
+                Obstacle::Box {
+                    north_m: n1,
+                    east_m: e1,
+                    half_length_m: l1,
+                    half_width_m: w1,
+                    yaw_deg: y1,
+                    height_m: h1,
+                },
+                Obstacle::Box {
+                    north_m: n2,
+                    east_m: e2,
+                    half_length_m: l2,
+                    half_width_m: w2,
+                    yaw_deg: y2,
+                    height_m: h2,
+                },
+            ) => assert!(
+                close(n1 * s, *n2) && close(e1 * s, *e2) && (l1, w1, y1, h1) == (l2, w2, y2, h2)
+            ),
+            (
+                Obstacle::Wall {
+                    thickness_m: t1, ..
+                },
+                Obstacle::Wall {
+                    thickness_m: t2,
+                    from,
+                    to,
+                    ..
+                },
+            ) => {
+                assert_eq!(t1, t2);
+                for v in from.iter().chain(to) {
+                    assert!(close(v.abs(), paper.bounds.north_max_m + t2 / 2.0), "{v}");
+                }
+            }
+            _ => panic!("obstacle kinds differ: {a:?} vs {b:?}"),
+        }
+    }
 }
