@@ -12,6 +12,9 @@
 //! - [`sim`]: the simulator facade, event-based moves for the trainer.
 //! - [`autopilot`]: the MAVLink autopilot (PX4 / ArduPilot profiles) serving a [`sim::Sim`].
 //! - [`tlog`]: MAVProxy-format telemetry logs.
+//! - [`signing`]: MAVLink 2 signing keys, a signer and a verifier on raw frames (time as an argument).
+//! - [`netem`]: a loopback UDP link impairment proxy (loss, delay, jitter, duplication,
+//!   reordering, cut) for tests and for users testing their own setup.
 //!
 //! No module here depends on the companion crate; in flight, MAVLink is the only link.
 
@@ -22,6 +25,8 @@ pub mod dynamics;
 pub mod estimator;
 pub mod lidar;
 pub mod math;
+pub mod netem;
+pub mod signing;
 pub mod sim;
 pub mod tlog;
 pub mod wind;
