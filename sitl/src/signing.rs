@@ -716,7 +716,10 @@ mod tests {
         let mut lax = Verifier::new(&key(), true);
         assert_eq!(lax.verify_raw(&raw, NOW_US), Ok(Accepted::Unsigned));
         // AND a MAVLink 1 frame is unsigned by nature
-        assert_eq!(strict.verify(&[0xFE, 0, 0, 1, 1, 0, 0, 0], NOW_US), Err(Rejected::Unsigned));
+        assert_eq!(
+            strict.verify(&[0xFE, 0, 0, 1, 1, 0, 0, 0], NOW_US),
+            Err(Rejected::Unsigned)
+        );
     }
 
     #[test]
@@ -806,7 +809,10 @@ mod tests {
         );
         // AND Debug never shows the bytes
         let shown = format!("{k3:?}");
-        assert!(shown.contains("redacted") && !shown.contains("44, 242"), "{shown}");
+        assert!(
+            shown.contains("redacted") && !shown.contains("44, 242"),
+            "{shown}"
+        );
     }
 
     #[test]
@@ -822,7 +828,10 @@ mod tests {
         // GIVEN a missing file THEN "cannot read", naming it
         let p = dir.path().join("missing.key");
         let e = SigningKey::from_file(&p).unwrap_err().to_string();
-        assert!(e.contains("missing.key") && e.contains("cannot read"), "{e}");
+        assert!(
+            e.contains("missing.key") && e.contains("cannot read"),
+            "{e}"
+        );
         // GIVEN a big file THEN too large
         let p = dir.path().join("big.key");
         std::fs::write(&p, vec![b'a'; 10_000]).unwrap();

@@ -2,4 +2,5 @@
 mod autopilot;
 mod flight;
 mod lidar;
+mod netem;
 mod world;
