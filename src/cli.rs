@@ -36,6 +36,9 @@ pub enum Command {
     Fly(commands::fly::Args),
     /// Train if needed, start the built-in SITL, fly over MAVLink, write the pictures.
     Demo(commands::demo::Args),
+    /// Relay UDP between two endpoints through a bad link (loss, delay, jitter, duplication,
+    /// reordering), for testing a setup; prints the counters at Ctrl-C.
+    Proxy(commands::proxy::Args),
 }
 
 /// Runs the chosen command.
@@ -47,6 +50,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sitl(a) => commands::sitl::run(a),
         Command::Fly(a) => commands::fly::run(a),
         Command::Demo(a) => commands::demo::run(a),
+        Command::Proxy(a) => commands::proxy::run(a),
     }
 }
 

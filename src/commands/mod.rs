@@ -3,5 +3,6 @@ pub mod demo;
 pub mod eval;
 pub mod fly;
 pub mod inspect;
+pub mod proxy;
 pub mod sitl;
 pub mod train;

@@ -2,4 +2,5 @@
 mod cli;
 mod fly;
 mod link;
+mod proxy;
 mod training;
