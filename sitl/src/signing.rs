@@ -813,6 +813,16 @@ mod tests {
             shown.contains("redacted") && !shown.contains("44, 242"),
             "{shown}"
         );
+        // AND neither does the Debug of a signer or verifier holding it
+        for shown in [
+            format!("{:?}", Signer::new(&k3, 0)),
+            format!("{:?}", Verifier::new(&k3, false)),
+        ] {
+            assert!(
+                !shown.contains("44, 242") && shown.contains("redacted"),
+                "{shown}"
+            );
+        }
     }
 
     #[test]
