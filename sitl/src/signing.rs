@@ -780,6 +780,33 @@ mod tests {
         ));
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+
+        #[test]
+        fn random_bytes_never_panic_and_are_never_accepted_as_signed(
+            mut bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..300),
+            now_us in proptest::prelude::any::<u64>(),
+            shape_as_signed_v2 in proptest::prelude::any::<bool>(),
+        ) {
+            // Half the cases look like signed v2 frames with a consistent length, so the
+            // checks past the header are reached too.
+            if shape_as_signed_v2 && bytes.len() >= 25 {
+                bytes[0] = 0xFD;
+                bytes[1] = bytes[1].min((bytes.len() - 25) as u8);
+                bytes[2] &= 0x01;
+            }
+            // GIVEN arbitrary bytes and an arbitrary clock WHEN verified THEN no panic, and no
+            // forged "signed" acceptance (a 48-bit signature cannot be guessed in 2000 tries)
+            let mut verifier = Verifier::new(&key(), true);
+            let r = verifier.verify(&bytes, now_us);
+            proptest::prop_assert!(!matches!(r, Ok(Accepted::Signed { .. })), "{r:?}");
+            // AND signing them as a frame either works or says why, never panics
+            let mut signer = Signer::new(&key(), 0);
+            let _ = signer.sign_frame(&bytes, 0, now_us);
+        }
+    }
+
     #[test]
     fn key_files_raw_hex_and_passphrase() {
         let dir = tempfile::tempdir().unwrap();

@@ -3,4 +3,5 @@ mod autopilot;
 mod flight;
 mod lidar;
 mod netem;
+mod signing;
 mod world;
