@@ -538,6 +538,24 @@ impl LinkProxy {
         }
     }
 
+    /// Runs the proxy on the current tokio runtime until [`RunningProxy::stop`] (or until the
+    /// returned value is dropped): the form tests use.
+    pub fn spawn(self) -> RunningProxy {
+        let local_addr = self.local_addr();
+        let handle = self.handle();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(self.run(async {
+            // Either a stop request or the sender dropped: both end the relay.
+            let _ = stopped.await;
+        }));
+        RunningProxy {
+            local_addr,
+            handle,
+            stop,
+            task,
+        }
+    }
+
     /// Relays until `shutdown` completes, then returns the counters. Datagrams still delayed
     /// at shutdown are discarded.
     pub async fn run(self, shutdown: impl Future<Output = ()>) -> ProxyStats {
@@ -595,6 +613,25 @@ impl LinkProxy {
             release(&mut ba, now, &shared, &listen, peer_a).await;
         }
         ProxyHandle { shared }.stats()
+    }
+}
+
+/// A proxy running on a tokio task (from [`LinkProxy::spawn`]).
+#[derive(Debug)]
+pub struct RunningProxy {
+    /// Where side A sends to.
+    pub local_addr: SocketAddr,
+    pub handle: ProxyHandle,
+    stop: tokio::sync::oneshot::Sender<()>,
+    task: tokio::task::JoinHandle<ProxyStats>,
+}
+
+impl RunningProxy {
+    /// Stops the relay and returns its final counters (the last snapshot if the task failed).
+    pub async fn stop(self) -> ProxyStats {
+        let _ = self.stop.send(());
+        let fallback = self.handle.stats();
+        self.task.await.unwrap_or(fallback)
     }
 }
 

@@ -5,11 +5,9 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use qavoid_sitl::netem::{
-    Direction, Fate, Impairment, JitterDist, LinkModel, LinkProxy, ProxyConfig, ProxyHandle,
-    ProxyStats,
+    Direction, Fate, Impairment, JitterDist, LinkModel, LinkProxy, ProxyConfig, RunningProxy,
 };
 use tokio::net::UdpSocket;
-use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 use tokio::time::{timeout, Instant};
 
@@ -17,35 +15,8 @@ fn lo() -> SocketAddr {
     "127.0.0.1:0".parse().unwrap()
 }
 
-/// A running proxy: its address, its handle, and a way to stop it and get the counters.
-struct Running {
-    addr: SocketAddr,
-    handle: ProxyHandle,
-    stop: oneshot::Sender<()>,
-    task: JoinHandle<ProxyStats>,
-}
-
-impl Running {
-    async fn stop(self) -> ProxyStats {
-        let _ = self.stop.send(());
-        self.task.await.unwrap()
-    }
-}
-
-async fn start(cfg: ProxyConfig) -> Running {
-    let proxy = LinkProxy::bind(cfg).await.unwrap();
-    let addr = proxy.local_addr();
-    let handle = proxy.handle();
-    let (stop, rx) = oneshot::channel::<()>();
-    let task = tokio::spawn(proxy.run(async {
-        let _ = rx.await;
-    }));
-    Running {
-        addr,
-        handle,
-        stop,
-        task,
-    }
+async fn start(cfg: ProxyConfig) -> RunningProxy {
+    LinkProxy::bind(cfg).await.unwrap().spawn()
 }
 
 /// Side B that records (sequence number, arrival) of every datagram until `idle` passes with
@@ -96,7 +67,7 @@ async fn thirty_percent_loss_drops_about_thirty_percent_and_exactly_what_the_see
     let t0 = Instant::now();
     let rec = tokio::spawn(record(b, t0, Duration::from_millis(500)));
     // WHEN 2000 datagrams pass
-    let _a = send_numbered(p.addr, 2000, Duration::ZERO, t0).await;
+    let _a = send_numbered(p.local_addr, 2000, Duration::ZERO, t0).await;
     let got = rec.await.unwrap();
     let stats = p.stop().await;
     // THEN all reached the proxy, 30% ± 5 sigma (sigma ≈ 20) were lost
@@ -129,7 +100,7 @@ async fn delay_and_jitter_stay_within_bounds_and_keep_order() {
     let t0 = Instant::now();
     let rec = tokio::spawn(record(b, t0, Duration::from_millis(500)));
     // WHEN 100 datagrams are sent 5 ms apart
-    let _a = send_numbered(p.addr, 100, Duration::from_millis(5), t0).await;
+    let _a = send_numbered(p.local_addr, 100, Duration::from_millis(5), t0).await;
     let got = rec.await.unwrap();
     p.stop().await;
     // THEN all arrive, in order (jitter alone does not reorder)
@@ -164,7 +135,7 @@ async fn duplicates_are_delivered_and_counted() {
     let t0 = Instant::now();
     let rec = tokio::spawn(record(b, t0, Duration::from_millis(400)));
     // WHEN 500 datagrams pass
-    let _a = send_numbered(p.addr, 500, Duration::ZERO, t0).await;
+    let _a = send_numbered(p.local_addr, 500, Duration::ZERO, t0).await;
     let got = rec.await.unwrap();
     let stats = p.stop().await;
     // THEN every one arrived, about 100 twice, and the counter says how many
@@ -189,7 +160,7 @@ async fn reordered_datagrams_are_overtaken() {
     let t0 = Instant::now();
     let rec = tokio::spawn(record(b, t0, Duration::from_millis(400)));
     // WHEN 300 datagrams are sent 1 ms apart
-    let _a = send_numbered(p.addr, 300, Duration::from_millis(1), t0).await;
+    let _a = send_numbered(p.local_addr, 300, Duration::from_millis(1), t0).await;
     let got = rec.await.unwrap();
     let stats = p.stop().await;
     // THEN all arrive, some after a later one (inversions), as many held as counted
@@ -241,12 +212,12 @@ async fn replies_go_back_to_the_last_sender() {
     let wait = Duration::from_secs(2);
     // WHEN one client pings THEN it gets its echo
     assert_eq!(
-        ping(&a1, p.addr, b"one", wait).await.as_deref(),
+        ping(&a1, p.local_addr, b"one", wait).await.as_deref(),
         Some(&b"one"[..])
     );
     // WHEN another client pings THEN the reply goes to it (the last A peer)
     assert_eq!(
-        ping(&a2, p.addr, b"two", wait).await.as_deref(),
+        ping(&a2, p.local_addr, b"two", wait).await.as_deref(),
         Some(&b"two"[..])
     );
     let stats = p.stop().await;
@@ -261,12 +232,8 @@ async fn stray_datagrams_on_the_upstream_side_are_ignored() {
     let (b, echo) = echo_server().await;
     let proxy = LinkProxy::bind(ProxyConfig::new(lo(), b)).await.unwrap();
     let up = proxy.upstream_addr().unwrap();
-    let addr = proxy.local_addr();
-    let handle = proxy.handle();
-    let (stop, rx) = oneshot::channel::<()>();
-    let task = tokio::spawn(proxy.run(async {
-        let _ = rx.await;
-    }));
+    let p = proxy.spawn();
+    let addr = p.local_addr;
     let a = UdpSocket::bind(lo()).await.unwrap();
     assert!(ping(&a, addr, b"hi", Duration::from_secs(2))
         .await
@@ -279,9 +246,8 @@ async fn stray_datagrams_on_the_upstream_side_are_ignored() {
     assert!(timeout(Duration::from_millis(300), a.recv_from(&mut buf))
         .await
         .is_err());
-    assert_eq!(handle.stats().stray, 1);
-    let _ = stop.send(());
-    let stats = task.await.unwrap();
+    assert_eq!(p.handle.stats().stray, 1);
+    let stats = p.stop().await;
     assert_eq!(stats.b_to_a.forwarded, 1, "{stats}");
     echo.abort();
 }
@@ -293,27 +259,27 @@ async fn a_cut_stops_all_traffic_and_restoring_it_resumes() {
     let p = start(ProxyConfig::new(lo(), b)).await;
     let a = UdpSocket::bind(lo()).await.unwrap();
     let wait = Duration::from_millis(300);
-    assert!(ping(&a, p.addr, b"before", Duration::from_secs(2))
+    assert!(ping(&a, p.local_addr, b"before", Duration::from_secs(2))
         .await
         .is_some());
     // WHEN the link is cut THEN nothing comes back, and the drops are counted
     p.handle.cut(true);
     assert!(p.handle.is_cut(Direction::AToB) && p.handle.is_cut(Direction::BToA));
     for _ in 0..3 {
-        assert_eq!(ping(&a, p.addr, b"during", wait).await, None);
+        assert_eq!(ping(&a, p.local_addr, b"during", wait).await, None);
     }
     assert_eq!(p.handle.stats().a_to_b.dropped_cut, 3);
     // WHEN it is restored THEN echoes come back again
     p.handle.cut(false);
     assert_eq!(
-        ping(&a, p.addr, b"after", Duration::from_secs(2))
+        ping(&a, p.local_addr, b"after", Duration::from_secs(2))
             .await
             .as_deref(),
         Some(&b"after"[..])
     );
     // WHEN only B->A is cut THEN A's datagrams still reach B but no reply returns
     p.handle.cut_direction(Direction::BToA, true);
-    assert_eq!(ping(&a, p.addr, b"one-way", wait).await, None);
+    assert_eq!(ping(&a, p.local_addr, b"one-way", wait).await, None);
     let stats = p.stop().await;
     assert_eq!(stats.a_to_b.forwarded, 3, "{stats}");
     assert_eq!(stats.b_to_a.dropped_cut, 1, "{stats}");
@@ -328,7 +294,7 @@ async fn a_cut_also_drops_datagrams_already_in_flight() {
     cfg.a_to_b.delay_ms = 300.0;
     let p = start(cfg).await;
     let a = UdpSocket::bind(lo()).await.unwrap();
-    a.send_to(b"late", p.addr).await.unwrap();
+    a.send_to(b"late", p.local_addr).await.unwrap();
     tokio::time::sleep(Duration::from_millis(50)).await;
     // WHEN the link is cut before it is due
     p.handle.cut(true);
@@ -352,7 +318,7 @@ async fn the_delay_queue_is_bounded() {
     let t0 = Instant::now();
     let rec = tokio::spawn(record(b, t0, Duration::from_millis(1200)));
     // WHEN 50 datagrams arrive at once
-    let _a = send_numbered(p.addr, 50, Duration::ZERO, t0).await;
+    let _a = send_numbered(p.local_addr, 50, Duration::ZERO, t0).await;
     let got = rec.await.unwrap();
     let stats = p.stop().await;
     // THEN the first 10 are delivered and 40 dropped as queue-full

@@ -31,13 +31,8 @@ async fn signed_connection_through_a_duplicating_link_verifies_once_per_frame() 
         ..Impairment::default()
     };
     cfg.seed = 3;
-    let proxy = LinkProxy::bind(cfg).await.unwrap();
-    let proxy_addr = proxy.local_addr();
-    let handle = proxy.handle();
-    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(proxy.run(async {
-        let _ = rx.await;
-    }));
+    let proxy = LinkProxy::bind(cfg).await.unwrap().spawn();
+    let proxy_addr = proxy.local_addr;
     // AND side A: a rust-mavlink connection signing with link id 5
     let mut conn = mavlink::connect_async::<MavMessage>(&format!("udpout:{proxy_addr}"))
         .await
@@ -67,7 +62,7 @@ async fn signed_connection_through_a_duplicating_link_verifies_once_per_frame() 
         }
     }
     let c = verifier.counts();
-    let dup = handle.stats().a_to_b.duplicated;
+    let dup = proxy.handle.stats().a_to_b.duplicated;
     assert_eq!(c.accepted_signed, 100, "{c:?}");
     assert_eq!(c.replayed, dup, "{c:?}");
     assert!(dup > 0);
@@ -95,6 +90,5 @@ async fn signed_connection_through_a_duplicating_link_verifies_once_per_frame() 
         got.sequence, 9,
         "the unsigned frame (sequence 0) was not delivered"
     );
-    let _ = stop.send(());
-    task.await.unwrap();
+    proxy.stop().await;
 }
