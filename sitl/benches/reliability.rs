@@ -86,6 +86,7 @@ fn impairment_model(c: &mut Criterion) {
         duplicate: 0.01,
         reorder: 0.05,
         reorder_hold_ms: 30.0,
+        in_order: true,
     };
     let mut m = LinkModel::new(imp, 1);
     c.bench_function("netem decide (all impairments on)", |b| {

@@ -81,6 +81,11 @@ pub struct Impairment {
     pub reorder: f64,
     /// Extra hold of a reordered datagram, ms.
     pub reorder_hold_ms: f64,
+    /// `true` (default): jitter alone never reorders; a datagram leaves no earlier than the
+    /// one that arrived before it, as on a radio link's queue. Under jitter much larger than
+    /// the gap between datagrams, latencies then skew towards `delay + jitter`. `false`: each
+    /// datagram's delay is independent and jitter reorders (like Linux netem).
+    pub in_order: bool,
 }
 
 impl Default for Impairment {
@@ -94,6 +99,7 @@ impl Default for Impairment {
             duplicate: 0.0,
             reorder: 0.0,
             reorder_hold_ms: 30.0,
+            in_order: true,
         }
     }
 }
@@ -407,6 +413,7 @@ struct Pending {
 struct DelayLine {
     dir: Direction,
     model: LinkModel,
+    in_order: bool,
     queue: BinaryHeap<Reverse<Pending>>,
     cap: usize,
     /// Non-reordered copies leave in arrival order (a link's queue does not reorder by jitter
@@ -420,6 +427,7 @@ impl DelayLine {
         Self {
             dir,
             model: LinkModel::new(imp, seed),
+            in_order: imp.in_order,
             queue: BinaryHeap::new(),
             cap,
             last_in_order_due: None,
@@ -452,7 +460,7 @@ impl DelayLine {
             let mut due = now + copy.delay;
             if copy.reordered {
                 inc(&c.reordered);
-            } else {
+            } else if self.in_order {
                 if let Some(last) = self.last_in_order_due {
                     due = due.max(last);
                 }
@@ -680,6 +688,7 @@ mod tests {
             duplicate: 0.1,
             reorder: 0.1,
             reorder_hold_ms: 40.0,
+            in_order: true,
         };
         // WHEN run twice with one seed, once with another
         // THEN the first two agree and the third differs
@@ -767,6 +776,46 @@ mod tests {
         // THEN about 2000 and 1000 (± 5 sigma)
         assert!((1_790..=2_210).contains(&dups), "dups {dups}");
         assert!((846..=1_154).contains(&reordered), "reordered {reordered}");
+    }
+
+    /// Sequence numbers in the order a delay line releases them, all admitted at one instant.
+    fn release_order(imp: Impairment, n: u64) -> Vec<u64> {
+        let shared = Shared::default();
+        let mut line = DelayLine::new(Direction::AToB, imp, 9, 10_000);
+        let t0 = Instant::now();
+        for i in 0..n {
+            // One datagram per millisecond of arrival time.
+            line.admit(&i.to_le_bytes(), t0 + Duration::from_millis(i), &shared);
+        }
+        line.pop_due(t0 + Duration::from_secs(60))
+            .iter()
+            .map(|b| u64::from_le_bytes(b[..8].try_into().unwrap()))
+            .collect()
+    }
+
+    #[test]
+    fn jitter_keeps_order_unless_told_otherwise() {
+        // GIVEN 50 ± 50 ms jitter on datagrams 1 ms apart
+        let imp = Impairment {
+            delay_ms: 50.0,
+            jitter_ms: 50.0,
+            ..Impairment::default()
+        };
+        // WHEN released in order (the default) THEN they leave as they came
+        let kept = release_order(imp, 200);
+        assert_eq!(kept, (0..200).collect::<Vec<_>>());
+        // WHEN delays are independent THEN jitter reorders them, and none is lost
+        let free = release_order(
+            Impairment {
+                in_order: false,
+                ..imp
+            },
+            200,
+        );
+        assert_ne!(free, kept);
+        let mut sorted = free.clone();
+        sorted.sort();
+        assert_eq!(sorted, kept);
     }
 
     #[test]

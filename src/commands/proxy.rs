@@ -64,6 +64,10 @@ pub struct Args {
     /// How long a reordered datagram is held back, ms (0..=10000).
     #[arg(long, default_value_t = 30.0)]
     pub reorder_hold_ms: f64,
+    /// Let jitter reorder datagrams (independent delays, like Linux netem); by default a
+    /// datagram never leaves before the one that arrived before it.
+    #[arg(long)]
+    pub jitter_reorders: bool,
     /// Which directions are impaired.
     #[arg(long, value_enum, default_value_t = Which::Both)]
     pub direction: Which,
@@ -95,6 +99,7 @@ impl Args {
             duplicate: self.duplicate,
             reorder: self.reorder,
             reorder_hold_ms: self.reorder_hold_ms,
+            in_order: !self.jitter_reorders,
         };
         let mut cfg = ProxyConfig::new(self.listen, self.forward);
         cfg.seed = self.seed;
