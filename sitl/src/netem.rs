@@ -13,6 +13,24 @@
 //!
 //! Bounded everywhere: each direction holds at most [`ProxyConfig::queue_cap`] delayed
 //! datagrams; a datagram arriving to a full queue is dropped and counted.
+//!
+//! In a test (the companion sends to `proxy.local_addr`, the SITL listens on 14540):
+//!
+//! ```no_run
+//! # async fn f() -> Result<(), qavoid_sitl::netem::NetemError> {
+//! use qavoid_sitl::netem::{Impairment, LinkProxy, ProxyConfig};
+//! let lossy = Impairment { loss: 0.2, delay_ms: 100.0, jitter_ms: 100.0, ..Default::default() };
+//! let cfg = ProxyConfig::new(([127, 0, 0, 1], 0).into(), ([127, 0, 0, 1], 14540).into())
+//!     .with_both(lossy);
+//! let proxy = LinkProxy::bind(cfg).await?.spawn();
+//! // ... fly through proxy.local_addr, then cut the link for 3 s:
+//! proxy.handle.cut(true);
+//! tokio::time::sleep(std::time::Duration::from_secs(3)).await;
+//! proxy.handle.cut(false);
+//! let stats = proxy.stop().await;
+//! assert!(stats.a_to_b.dropped_cut <= stats.a_to_b.received);
+//! # Ok(()) }
+//! ```
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
