@@ -2,4 +2,6 @@
 mod autopilot;
 mod flight;
 mod lidar;
+mod netem;
+mod signing;
 mod world;
