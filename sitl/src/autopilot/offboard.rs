@@ -1,0 +1,388 @@
+//! Offboard / guided setpoints: how SET_POSITION_TARGET_LOCAL_NED is read per profile (frames,
+//! `type_mask` bits, rejections) and the stream-rate rule that gates OFFBOARD entry and detects
+//! loss. Pure: times are arguments (seconds of the *wall* clock, see the speedup rule in
+//! `docs/SITL.md`).
+
+use std::collections::VecDeque;
+
+use mavlink::dialects::ardupilotmega::{MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA};
+
+use super::Profile;
+use crate::math::Vec3;
+use crate::sim::Setpoint;
+
+/// Why a setpoint was dropped (the real firmware drops these silently; we count and report).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SetpointReject {
+    /// A frame this profile does not honour.
+    Frame(u8),
+    /// FORCE_SET (type_mask bit 9): force setpoints are not supported.
+    Force,
+    /// A used field is NaN or infinite.
+    NonFinite,
+    /// Nothing usable: every position, velocity and acceleration bit says ignore.
+    Empty,
+}
+
+impl std::fmt::Display for SetpointReject {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SetpointReject::Frame(fr) => write!(f, "frame {fr} not supported"),
+            SetpointReject::Force => write!(f, "force setpoints not supported"),
+            SetpointReject::NonFinite => write!(f, "non-finite value in a used field"),
+            SetpointReject::Empty => write!(f, "type_mask ignores every field"),
+        }
+    }
+}
+
+/// A setpoint read from the wire, in the local NED frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParsedSetpoint {
+    pub setpoint: Setpoint,
+    /// True when only velocity / acceleration are commanded (ArduPilot times these out).
+    pub velocity_only: bool,
+}
+
+/// Where the vehicle is when a setpoint arrives (for offset and body frames).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub pos_ned_m: Vec3,
+    pub yaw_rad: f64,
+}
+
+const POS_BITS: u16 = 0b111;
+const VEL_BITS: u16 = 0b111 << 3;
+const ACC_BITS: u16 = 0b111 << 6;
+const FORCE_BIT: u16 = 1 << 9;
+const YAW_BIT: u16 = 1 << 10;
+const YAW_RATE_BIT: u16 = 1 << 11;
+
+/// The three components selected by `bits` (one per axis, bit set = ignore), `None` if all three
+/// are ignored. An ignored axis among used ones takes `fill`'s value for that axis.
+fn pick(mask: u16, bits: u16, v: [f32; 3], fill: Vec3) -> Result<Option<Vec3>, SetpointReject> {
+    let shift = bits.trailing_zeros();
+    let used: [bool; 3] = std::array::from_fn(|i| mask & (1 << (shift + i as u32)) == 0);
+    if !used.iter().any(|u| *u) {
+        return Ok(None);
+    }
+    let mut out = fill;
+    for i in 0..3 {
+        if used[i] {
+            if !v[i].is_finite() {
+                return Err(SetpointReject::NonFinite);
+            }
+            out[i] = v[i] as f64;
+        }
+    }
+    Ok(Some(out))
+}
+
+fn rotate_yaw(v: Vec3, yaw_rad: f64) -> Vec3 {
+    let (s, c) = yaw_rad.sin_cos();
+    Vec3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
+}
+
+/// Reads a SET_POSITION_TARGET_LOCAL_NED as `profile` would.
+///
+/// - PX4: frame 1 (LOCAL_NED) with any of position / velocity / acceleration; frame 8
+///   (BODY_NED) velocity and acceleration only, rotated by the current yaw (position forced
+///   unused); every other frame dropped.
+/// - ArduPilot: frames 1 (relative to the EKF origin = home), 7 (LOCAL_OFFSET_NED: position
+///   relative to the vehicle), 8 (BODY_NED: velocity rotated by yaw, position relative to the
+///   vehicle and rotated) and 9 (BODY_OFFSET_NED: as 8).
+///
+/// Both: FORCE_SET rejected, a non-finite used field rejected; yaw (bit 10) and yaw rate (bit
+/// 11) honoured. An ignored position axis among used ones is held at the vehicle's current value.
+#[allow(deprecated)] // MAV_FRAME_BODY_NED / BODY_OFFSET_NED: deprecated in the spec, still flown.
+pub fn parse_setpoint(
+    profile: Profile,
+    m: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+    pose: &Pose,
+) -> Result<ParsedSetpoint, SetpointReject> {
+    let mask = m.type_mask.bits();
+    let frame = m.coordinate_frame;
+    let (body, offset) = match (profile, frame) {
+        (_, MavFrame::MAV_FRAME_LOCAL_NED) => (false, false),
+        (Profile::Px4, MavFrame::MAV_FRAME_BODY_NED) => (true, false),
+        (Profile::ArduPilot, MavFrame::MAV_FRAME_LOCAL_OFFSET_NED) => (false, true),
+        (Profile::ArduPilot, MavFrame::MAV_FRAME_BODY_NED | MavFrame::MAV_FRAME_BODY_OFFSET_NED) => {
+            (true, true)
+        }
+        (_, other) => return Err(SetpointReject::Frame(other as u8)),
+    };
+    if mask & FORCE_BIT != 0 {
+        return Err(SetpointReject::Force);
+    }
+    // PX4 BODY_NED: position is never used.
+    let pos_mask = if profile == Profile::Px4 && body {
+        mask | POS_BITS
+    } else {
+        mask
+    };
+    let pos_fill = if offset { Vec3::zeros() } else { pose.pos_ned_m };
+    let mut pos = pick(pos_mask, POS_BITS, [m.x, m.y, m.z], pos_fill)?;
+    let mut vel = pick(mask, VEL_BITS, [m.vx, m.vy, m.vz], Vec3::zeros())?;
+    let mut acc = pick(mask, ACC_BITS, [m.afx, m.afy, m.afz], Vec3::zeros())?;
+    if body {
+        pos = pos.map(|p| rotate_yaw(p, pose.yaw_rad));
+        vel = vel.map(|v| rotate_yaw(v, pose.yaw_rad));
+        acc = acc.map(|a| rotate_yaw(a, pose.yaw_rad));
+    }
+    if offset {
+        pos = pos.map(|p| p + pose.pos_ned_m);
+    }
+    let yaw_rad = if mask & YAW_BIT == 0 {
+        if !m.yaw.is_finite() {
+            return Err(SetpointReject::NonFinite);
+        }
+        Some(m.yaw as f64)
+    } else {
+        None
+    };
+    let yaw_rate_radps = if mask & YAW_RATE_BIT == 0 {
+        if !m.yaw_rate.is_finite() {
+            return Err(SetpointReject::NonFinite);
+        }
+        Some(m.yaw_rate as f64)
+    } else {
+        None
+    };
+    if pos.is_none() && vel.is_none() && acc.is_none() {
+        return Err(SetpointReject::Empty);
+    }
+    Ok(ParsedSetpoint {
+        setpoint: Setpoint {
+            pos_ned_m: pos,
+            vel_ned_mps: vel,
+            acc_ned_mps2: acc,
+            yaw_rad,
+            yaw_rate_radps,
+        },
+        velocity_only: pos.is_none(),
+    })
+}
+
+/// Builds the type mask for a setpoint (used by tests and peers that speak our types).
+pub fn type_mask_for(sp: &Setpoint) -> PositionTargetTypemask {
+    let mut bits = 0u16;
+    if sp.pos_ned_m.is_none() {
+        bits |= POS_BITS;
+    }
+    if sp.vel_ned_mps.is_none() {
+        bits |= VEL_BITS;
+    }
+    if sp.acc_ned_mps2.is_none() {
+        bits |= ACC_BITS;
+    }
+    if sp.yaw_rad.is_none() {
+        bits |= YAW_BIT;
+    }
+    if sp.yaw_rate_radps.is_none() {
+        bits |= YAW_RATE_BIT;
+    }
+    PositionTargetTypemask::from_bits_retain(bits)
+}
+
+/// The offboard stream monitor: remembers when setpoints arrived (wall seconds) and answers
+/// "has the stream been above 2 Hz for the priming window?" and "is it lost?".
+///
+/// Rule (PX4: "a stream of setpoints > 2 Hz before the switch"): OFFBOARD may be entered when
+/// setpoints have arrived for at least `prime_s` with no gap longer than `MAX_GAP_S`, the last
+/// one no older than `MAX_GAP_S`.
+#[derive(Debug, Clone)]
+pub struct StreamMonitor {
+    arrivals_s: VecDeque<f64>,
+    /// Start of the current unbroken run (no gap > MAX_GAP_S), wall seconds.
+    run_start_s: Option<f64>,
+    prime_s: f64,
+}
+
+impl StreamMonitor {
+    /// 2 Hz: a longer gap breaks the run.
+    pub const MAX_GAP_S: f64 = 0.5;
+
+    pub fn new(prime_s: f64) -> Self {
+        Self {
+            arrivals_s: VecDeque::with_capacity(64),
+            run_start_s: None,
+            prime_s,
+        }
+    }
+
+    /// A setpoint was accepted at `now_s`.
+    pub fn record(&mut self, now_s: f64) {
+        match self.last_s() {
+            Some(last) if now_s - last <= Self::MAX_GAP_S => {}
+            _ => self.run_start_s = Some(now_s),
+        }
+        self.arrivals_s.push_back(now_s);
+        while self.arrivals_s.len() > 64 {
+            self.arrivals_s.pop_front();
+        }
+    }
+
+    pub fn last_s(&self) -> Option<f64> {
+        self.arrivals_s.back().copied()
+    }
+
+    /// Whether OFFBOARD may be entered at `now_s`.
+    pub fn primed(&self, now_s: f64) -> bool {
+        match (self.run_start_s, self.last_s()) {
+            (Some(start), Some(last)) => {
+                now_s - last <= Self::MAX_GAP_S && last - start >= self.prime_s - 1e-9
+            }
+            _ => false,
+        }
+    }
+
+    /// Whether the stream counts as lost at `now_s` after `timeout_s` without a setpoint.
+    pub fn lost(&self, now_s: f64, timeout_s: f64) -> bool {
+        match self.last_s() {
+            Some(last) => now_s - last > timeout_s,
+            None => true,
+        }
+    }
+
+    /// Setpoints received in the last second (for diagnostics).
+    pub fn rate_hz(&self, now_s: f64) -> f64 {
+        self.arrivals_s
+            .iter()
+            .filter(|t| now_s - **t <= 1.0 && **t <= now_s)
+            .count() as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::MavFrame;
+
+    fn msg(frame: MavFrame, mask: u16, xyz: [f32; 3], v: [f32; 3], yaw: f32) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
+        SET_POSITION_TARGET_LOCAL_NED_DATA {
+            x: xyz[0],
+            y: xyz[1],
+            z: xyz[2],
+            vx: v[0],
+            vy: v[1],
+            vz: v[2],
+            yaw,
+            type_mask: PositionTargetTypemask::from_bits_retain(mask),
+            coordinate_frame: frame,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }
+    }
+
+    const POSE: Pose = Pose {
+        pos_ned_m: Vec3::new(1.0, 2.0, -3.0),
+        yaw_rad: std::f64::consts::FRAC_PI_2,
+    };
+
+    #[test]
+    fn mavsdk_position_setpoint_is_position_and_yaw() {
+        // GIVEN MAVSDK's set_position_ned: frame 1, type_mask 0x09F8
+        let m = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8, [5.0, 0.0, -2.0], [0.0; 3], 0.5);
+        // WHEN PX4 reads it
+        let p = parse_setpoint(Profile::Px4, &m, &POSE).unwrap();
+        // THEN position and yaw, nothing else
+        assert_eq!(p.setpoint.pos_ned_m, Some(Vec3::new(5.0, 0.0, -2.0)));
+        assert_eq!(p.setpoint.vel_ned_mps, None);
+        assert_eq!(p.setpoint.yaw_rad, Some(0.5));
+        assert_eq!(p.setpoint.yaw_rate_radps, None);
+        assert!(!p.velocity_only);
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn px4_body_ned_uses_velocity_only_rotated_by_yaw() {
+        // GIVEN a body-frame setpoint with a position and a forward velocity, vehicle facing east
+        let m = msg(MavFrame::MAV_FRAME_BODY_NED, 0x0DC0, [9.0, 9.0, 9.0], [1.0, 0.0, 0.0], 0.0);
+        let p = parse_setpoint(Profile::Px4, &m, &POSE).unwrap();
+        // THEN the position is forced unused and forward becomes east
+        assert_eq!(p.setpoint.pos_ned_m, None);
+        let v = p.setpoint.vel_ned_mps.unwrap();
+        assert!((v - Vec3::new(0.0, 1.0, 0.0)).norm() < 1e-9, "{v:?}");
+        assert!(p.velocity_only);
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn px4_drops_offset_frames_ardupilot_honours_them() {
+        let m = msg(MavFrame::MAV_FRAME_BODY_OFFSET_NED, 0x0DF8, [1.0, 0.0, 0.0], [0.0; 3], 0.0);
+        assert_eq!(parse_setpoint(Profile::Px4, &m, &POSE), Err(SetpointReject::Frame(9)));
+        // ArduPilot: 1 m forward of a vehicle facing east at (1, 2) = (1, 3)
+        let p = parse_setpoint(Profile::ArduPilot, &m, &POSE).unwrap();
+        let pos = p.setpoint.pos_ned_m.unwrap();
+        assert!((pos - Vec3::new(1.0, 3.0, -3.0)).norm() < 1e-9, "{pos:?}");
+        let m7 = msg(MavFrame::MAV_FRAME_LOCAL_OFFSET_NED, 0x0DF8, [1.0, 0.0, 0.0], [0.0; 3], 0.0);
+        assert_eq!(parse_setpoint(Profile::Px4, &m7, &POSE), Err(SetpointReject::Frame(7)));
+        let pos7 = parse_setpoint(Profile::ArduPilot, &m7, &POSE).unwrap().setpoint.pos_ned_m.unwrap();
+        assert!((pos7 - Vec3::new(2.0, 2.0, -3.0)).norm() < 1e-9);
+        let m12 = msg(MavFrame::MAV_FRAME_BODY_FRD, 0x0DF8, [1.0, 0.0, 0.0], [0.0; 3], 0.0);
+        assert!(parse_setpoint(Profile::ArduPilot, &m12, &POSE).is_err());
+    }
+
+    #[test]
+    fn force_nan_and_empty_are_rejected() {
+        let f = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8 | FORCE_BIT, [1.0; 3], [0.0; 3], 0.0);
+        assert_eq!(parse_setpoint(Profile::Px4, &f, &POSE), Err(SetpointReject::Force));
+        let n = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8, [f32::NAN, 0.0, -1.0], [0.0; 3], 0.0);
+        assert_eq!(parse_setpoint(Profile::Px4, &n, &POSE), Err(SetpointReject::NonFinite));
+        let y = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8, [0.0, 0.0, -1.0], [0.0; 3], f32::INFINITY);
+        assert_eq!(parse_setpoint(Profile::Px4, &y, &POSE), Err(SetpointReject::NonFinite));
+        // A NaN in an *ignored* field is fine (MAVSDK sends NaN for unused fields).
+        let ok = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8, [0.0, 0.0, -1.0], [f32::NAN; 3], 0.0);
+        assert!(parse_setpoint(Profile::Px4, &ok, &POSE).is_ok());
+        let e = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x0FFF & !FORCE_BIT, [0.0; 3], [0.0; 3], 0.0);
+        assert_eq!(parse_setpoint(Profile::Px4, &e, &POSE), Err(SetpointReject::Empty));
+    }
+
+    #[test]
+    fn partial_position_holds_the_other_axes() {
+        // x, y used; z ignored -> current altitude held
+        let m = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x0DFC, [5.0, 6.0, 99.0], [0.0; 3], 0.0);
+        let p = parse_setpoint(Profile::Px4, &m, &POSE).unwrap();
+        assert_eq!(p.setpoint.pos_ned_m, Some(Vec3::new(5.0, 6.0, -3.0)));
+    }
+
+    #[test]
+    fn type_mask_round_trips() {
+        let sp = Setpoint {
+            pos_ned_m: Some(Vec3::new(1.0, 2.0, -3.0)),
+            yaw_rad: Some(0.0),
+            ..Default::default()
+        };
+        assert_eq!(type_mask_for(&sp).bits(), 0x09F8);
+    }
+
+    #[test]
+    fn stream_primes_after_a_second_above_2hz() {
+        // GIVEN a 20 Hz stream starting at t = 10 s
+        let mut s = StreamMonitor::new(1.0);
+        assert!(!s.primed(10.0));
+        for k in 0..=10 {
+            s.record(10.0 + 0.05 * k as f64);
+        }
+        // THEN half a second in it is not primed
+        assert!(!s.primed(10.5));
+        for k in 11..=20 {
+            s.record(10.0 + 0.05 * k as f64);
+        }
+        // AND after a second it is
+        assert!(s.primed(11.0));
+        // AND a stream that stops is neither primed nor alive after the gap
+        assert!(!s.primed(11.6));
+        assert!(s.lost(12.1, 1.0));
+        assert!(!s.lost(11.9, 1.0));
+    }
+
+    #[test]
+    fn a_1hz_stream_never_primes() {
+        let mut s = StreamMonitor::new(1.0);
+        for k in 0..10 {
+            s.record(k as f64);
+            assert!(!s.primed(k as f64), "primed at {k}");
+        }
+    }
+}

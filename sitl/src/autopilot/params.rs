@@ -1,0 +1,356 @@
+//! The parameter protocol's data: a small, real subset of PX4 / ArduPilot parameters that the
+//! autopilot logic actually reads, with their wire encoding. Pure (no I/O, no time).
+//!
+//! PX4 encodes integer parameters *bytewise* in PARAM_VALUE's float field (the int's bits), as
+//! MAVSDK and QGroundControl expect from a PX4 (AUTOPILOT_VERSION advertises
+//! PARAM_ENCODE_BYTEWISE); ArduPilot casts them (C cast, PARAM_ENCODE_C_CAST).
+
+use mavlink::dialects::ardupilotmega::MavParamType;
+
+use super::Profile;
+
+/// How a parameter is typed on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParamKind {
+    Float,
+    Int,
+}
+
+impl ParamKind {
+    pub fn mav_type(self) -> MavParamType {
+        match self {
+            ParamKind::Float => MavParamType::MAV_PARAM_TYPE_REAL32,
+            ParamKind::Int => MavParamType::MAV_PARAM_TYPE_INT32,
+        }
+    }
+}
+
+/// One parameter: name (<= 16 chars), value, allowed range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Param {
+    pub name: &'static str,
+    pub value: f64,
+    pub kind: ParamKind,
+    pub min: f64,
+    pub max: f64,
+}
+
+/// Why a PARAM_SET was not applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("unknown parameter `{0}`")]
+    Unknown(String),
+    #[error("parameter `{name}` = {value} is outside [{min}, {max}]")]
+    OutOfRange {
+        name: String,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+}
+
+/// The names the logic reads, per profile (PX4 name, ArduPilot name). ArduPilot stores some in
+/// centimetres; [`Params`] converts so the logic always reads SI units.
+pub mod names {
+    pub const PX4_TAKEOFF_ALT: &str = "MIS_TAKEOFF_ALT";
+    pub const PX4_OF_LOSS_T: &str = "COM_OF_LOSS_T";
+    pub const PX4_OBL_ACT: &str = "COM_OBL_RC_ACT";
+    pub const PX4_XY_VEL_MAX: &str = "MPC_XY_VEL_MAX";
+    pub const PX4_XY_CRUISE: &str = "MPC_XY_CRUISE";
+    pub const PX4_Z_VEL_UP: &str = "MPC_Z_VEL_MAX_UP";
+    pub const PX4_TKO_SPEED: &str = "MPC_TKO_SPEED";
+    pub const PX4_LAND_SPEED: &str = "MPC_LAND_SPEED";
+    pub const PX4_RTL_ALT: &str = "RTL_RETURN_ALT";
+    pub const PX4_DISARM_PRFLT: &str = "COM_DISARM_PRFLT";
+    pub const PX4_DISARM_LAND: &str = "COM_DISARM_LAND";
+    pub const AP_WPNAV_SPEED: &str = "WPNAV_SPEED";
+    pub const AP_WPNAV_SPEED_UP: &str = "WPNAV_SPEED_UP";
+    pub const AP_LAND_SPEED: &str = "LAND_SPEED";
+    pub const AP_RTL_ALT: &str = "RTL_ALT";
+    pub const AP_DISARM_DELAY: &str = "DISARM_DELAY";
+    pub const AP_GUID_TIMEOUT: &str = "GUID_TIMEOUT";
+    pub const AP_PILOT_TKOFF_ALT: &str = "PILOT_TKOFF_ALT";
+    pub const AP_PILOT_SPEED_UP: &str = "PILOT_SPEED_UP";
+    /// Our own (real ArduPilot has no such parameter; its EKF takes ~40 s of simulated time).
+    pub const AP_SIM_EKF_READY: &str = "SIM_EKF_READY_S";
+    pub const SYSID: &str = "MAV_SYS_ID";
+    pub const AP_SYSID: &str = "SYSID_THISMAV";
+}
+
+/// The session's parameter table (PARAM_SET persists until the server stops).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    profile: Profile,
+    list: Vec<Param>,
+}
+
+fn p(name: &'static str, value: f64, kind: ParamKind, min: f64, max: f64) -> Param {
+    Param {
+        name,
+        value,
+        kind,
+        min,
+        max,
+    }
+}
+
+impl Params {
+    /// The defaults for a profile (the values of the real firmware unless the doc says why not).
+    pub fn defaults(profile: Profile) -> Params {
+        use names::*;
+        use ParamKind::{Float, Int};
+        let list = match profile {
+            Profile::Px4 => vec![
+                p(SYSID, 1.0, Int, 1.0, 1.0),
+                p(PX4_TAKEOFF_ALT, 2.5, Float, 0.5, 100.0),
+                p(PX4_OF_LOSS_T, 1.0, Float, 0.0, 60.0),
+                p(PX4_OBL_ACT, 0.0, Int, 0.0, 7.0),
+                p(PX4_XY_VEL_MAX, 12.0, Float, 0.5, 20.0),
+                p(PX4_XY_CRUISE, 5.0, Float, 0.5, 20.0),
+                p(PX4_Z_VEL_UP, 3.0, Float, 0.5, 8.0),
+                p(PX4_TKO_SPEED, 1.5, Float, 0.1, 5.0),
+                p(PX4_LAND_SPEED, 0.7, Float, 0.1, 3.0),
+                p(PX4_RTL_ALT, 30.0, Float, 0.0, 150.0),
+                p(PX4_DISARM_PRFLT, 10.0, Float, -1.0, 20.0),
+                p(PX4_DISARM_LAND, 2.0, Float, -1.0, 20.0),
+            ],
+            Profile::ArduPilot => vec![
+                p(AP_SYSID, 1.0, Int, 1.0, 1.0),
+                p(AP_WPNAV_SPEED, 1000.0, Float, 10.0, 2000.0),
+                p(AP_WPNAV_SPEED_UP, 250.0, Float, 10.0, 1000.0),
+                p(AP_PILOT_SPEED_UP, 250.0, Float, 50.0, 500.0),
+                p(AP_LAND_SPEED, 50.0, Float, 30.0, 200.0),
+                p(AP_RTL_ALT, 1500.0, Float, 0.0, 8000.0),
+                p(AP_DISARM_DELAY, 10.0, Int, 0.0, 127.0),
+                p(AP_GUID_TIMEOUT, 3.0, Float, 0.1, 5.0),
+                p(AP_PILOT_TKOFF_ALT, 0.0, Float, 0.0, 1000.0),
+                p(AP_SIM_EKF_READY, 5.0, Float, 0.0, 120.0),
+            ],
+        };
+        Params { profile, list }
+    }
+
+    pub fn profile(&self) -> Profile {
+        self.profile
+    }
+
+    pub fn len(&self) -> usize {
+        self.list.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.list.is_empty()
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = &Param> {
+        self.list.iter()
+    }
+
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.list.iter().position(|p| p.name == name)
+    }
+
+    pub fn by_index(&self, i: usize) -> Option<&Param> {
+        self.list.get(i)
+    }
+
+    /// The value of a parameter by name (`None` if this profile has no such parameter).
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.list.iter().find(|p| p.name == name).map(|p| p.value)
+    }
+
+    /// A parameter the logic needs; `default` guards a table that lacks it (never for built-in
+    /// tables, which the unit tests check).
+    fn need(&self, name: &str, default: f64) -> f64 {
+        self.get(name).unwrap_or(default)
+    }
+
+    /// Sets a parameter (range-checked; ints are rounded). Returns its index.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<usize, ParamError> {
+        let i = self
+            .index_of(name)
+            .ok_or_else(|| ParamError::Unknown(name.to_string()))?;
+        let p = &mut self.list[i];
+        let v = match p.kind {
+            ParamKind::Int => value.round(),
+            ParamKind::Float => value,
+        };
+        if !(v.is_finite() && v >= p.min && v <= p.max) {
+            return Err(ParamError::OutOfRange {
+                name: name.to_string(),
+                value,
+                min: p.min,
+                max: p.max,
+            });
+        }
+        p.value = v;
+        Ok(i)
+    }
+
+    /// The float that goes into PARAM_VALUE.param_value for parameter `p`.
+    pub fn encode(&self, p: &Param) -> f32 {
+        match (p.kind, self.profile) {
+            (ParamKind::Float, _) => p.value as f32,
+            (ParamKind::Int, Profile::Px4) => f32::from_bits((p.value as i32) as u32),
+            (ParamKind::Int, Profile::ArduPilot) => p.value as f32,
+        }
+    }
+
+    /// The value a PARAM_SET carries, decoded by the parameter's own kind.
+    pub fn decode(&self, name: &str, wire: f32) -> Option<f64> {
+        let p = self.list.iter().find(|p| p.name == name)?;
+        Some(match (p.kind, self.profile) {
+            (ParamKind::Float, _) => wire as f64,
+            (ParamKind::Int, Profile::Px4) => wire.to_bits() as i32 as f64,
+            (ParamKind::Int, Profile::ArduPilot) => wire as f64,
+        })
+    }
+
+    // --- What the logic reads, in SI units, whatever the profile. ---
+
+    /// Take-off altitude above home when the command gives none, metres.
+    pub fn takeoff_alt_m(&self) -> f64 {
+        match self.profile {
+            Profile::Px4 => self.need(names::PX4_TAKEOFF_ALT, 2.5),
+            Profile::ArduPilot => {
+                let a = self.need(names::AP_PILOT_TKOFF_ALT, 0.0) / 100.0;
+                if a > 0.0 {
+                    a
+                } else {
+                    1.0
+                }
+            }
+        }
+    }
+    /// Offboard / guided stream loss timeout (PX4 COM_OF_LOSS_T), seconds.
+    pub fn offboard_loss_s(&self) -> f64 {
+        self.need(names::PX4_OF_LOSS_T, 1.0)
+    }
+    /// PX4 COM_OBL_RC_ACT: what to do when the offboard stream is lost.
+    pub fn offboard_loss_action(&self) -> i64 {
+        self.need(names::PX4_OBL_ACT, 0.0) as i64
+    }
+    /// ArduPilot GUIDED velocity / acceleration target timeout, seconds.
+    pub fn guided_timeout_s(&self) -> f64 {
+        self.need(names::AP_GUID_TIMEOUT, 3.0)
+    }
+    /// Maximum horizontal speed accepted in a velocity setpoint, m/s.
+    pub fn xy_vel_max_mps(&self) -> f64 {
+        match self.profile {
+            Profile::Px4 => self.need(names::PX4_XY_VEL_MAX, 12.0),
+            Profile::ArduPilot => self.need(names::AP_WPNAV_SPEED, 1000.0) / 100.0,
+        }
+    }
+    /// Horizontal cruise speed of autonomous legs (RTL), m/s.
+    pub fn cruise_mps(&self) -> f64 {
+        match self.profile {
+            Profile::Px4 => self.need(names::PX4_XY_CRUISE, 5.0),
+            Profile::ArduPilot => self.need(names::AP_WPNAV_SPEED, 1000.0) / 100.0,
+        }
+    }
+    /// Climb speed of a take-off, m/s.
+    pub fn takeoff_speed_mps(&self) -> f64 {
+        match self.profile {
+            Profile::Px4 => self.need(names::PX4_TKO_SPEED, 1.5),
+            Profile::ArduPilot => self.need(names::AP_PILOT_SPEED_UP, 250.0) / 100.0,
+        }
+    }
+    /// Climb speed of autonomous legs, m/s.
+    pub fn climb_speed_mps(&self) -> f64 {
+        match self.profile {
+            Profile::Px4 => self.need(names::PX4_Z_VEL_UP, 3.0),
+            Profile::ArduPilot => self.need(names::AP_WPNAV_SPEED_UP, 250.0) / 100.0,
+        }
+    }
+    /// Final descent speed of a landing, m/s.
+    pub fn land_speed_mps(&self) -> f64 {
+        match self.profile {
+            Profile::Px4 => self.need(names::PX4_LAND_SPEED, 0.7),
+            Profile::ArduPilot => self.need(names::AP_LAND_SPEED, 50.0) / 100.0,
+        }
+    }
+    /// RTL return altitude above home, metres.
+    pub fn rtl_alt_m(&self) -> f64 {
+        match self.profile {
+            Profile::Px4 => self.need(names::PX4_RTL_ALT, 30.0),
+            Profile::ArduPilot => self.need(names::AP_RTL_ALT, 1500.0) / 100.0,
+        }
+    }
+    /// Disarm when armed but not taken off for this long, seconds (`None` = never).
+    pub fn disarm_preflight_s(&self) -> Option<f64> {
+        let v = match self.profile {
+            Profile::Px4 => self.need(names::PX4_DISARM_PRFLT, 10.0),
+            Profile::ArduPilot => self.need(names::AP_DISARM_DELAY, 10.0),
+        };
+        (v > 0.0).then_some(v)
+    }
+    /// Disarm this long after touching down, seconds (`None` = never).
+    pub fn disarm_land_s(&self) -> Option<f64> {
+        let v = match self.profile {
+            Profile::Px4 => self.need(names::PX4_DISARM_LAND, 2.0),
+            // ArduPilot disarms right after the land detector fires (about a second).
+            Profile::ArduPilot => 1.0,
+        };
+        (v > 0.0).then_some(v)
+    }
+    /// How long the estimator takes to have an absolute horizontal position, simulated seconds.
+    pub fn ekf_ready_s(&self, px4_default_s: f64) -> f64 {
+        match self.profile {
+            Profile::Px4 => px4_default_s,
+            Profile::ArduPilot => self.need(names::AP_SIM_EKF_READY, 5.0),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn px4_int_params_are_bytewise_and_round_trip() {
+        // GIVEN the PX4 table
+        let mut ps = Params::defaults(Profile::Px4);
+        // WHEN COM_OBL_RC_ACT is set to 4 from its wire form
+        let wire = f32::from_bits(4u32);
+        let v = ps.decode(names::PX4_OBL_ACT, wire).unwrap();
+        ps.set(names::PX4_OBL_ACT, v).unwrap();
+        // THEN it reads back 4 and encodes as the same bits
+        assert_eq!(ps.offboard_loss_action(), 4);
+        let i = ps.index_of(names::PX4_OBL_ACT).unwrap();
+        assert_eq!(ps.encode(ps.by_index(i).unwrap()).to_bits(), 4);
+    }
+
+    #[test]
+    fn ardupilot_ints_are_cast_and_units_converted() {
+        let ps = Params::defaults(Profile::ArduPilot);
+        let i = ps.index_of(names::AP_DISARM_DELAY).unwrap();
+        assert_eq!(ps.encode(ps.by_index(i).unwrap()), 10.0);
+        assert!((ps.land_speed_mps() - 0.5).abs() < 1e-12);
+        assert!((ps.rtl_alt_m() - 15.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn out_of_range_and_unknown_are_refused() {
+        let mut ps = Params::defaults(Profile::Px4);
+        assert!(matches!(
+            ps.set(names::PX4_TAKEOFF_ALT, -3.0),
+            Err(ParamError::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            ps.set(names::PX4_TAKEOFF_ALT, f64::NAN),
+            Err(ParamError::OutOfRange { .. })
+        ));
+        assert!(matches!(ps.set("NOPE", 1.0), Err(ParamError::Unknown(_))));
+        assert_eq!(ps.takeoff_alt_m(), 2.5);
+    }
+
+    #[test]
+    fn every_name_fits_the_16_char_field() {
+        for prof in [Profile::Px4, Profile::ArduPilot] {
+            for p in Params::defaults(prof).iter() {
+                assert!(p.name.len() <= 16, "{}", p.name);
+                assert!(p.value >= p.min && p.value <= p.max, "{}", p.name);
+            }
+        }
+    }
+}
