@@ -9,10 +9,16 @@
 //!
 //! Nothing here but `server` touches tokio or sockets.
 
+pub mod codec;
+pub mod commands;
 pub mod flight;
 pub mod modes;
 pub mod offboard;
 pub mod params;
+pub mod streams;
+
+/// The MAVLink dialect used on every link (ardupilotmega includes all common messages).
+pub use mavlink::dialects::ardupilotmega as mav;
 
 /// Which firmware the autopilot imitates on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
