@@ -231,7 +231,10 @@ mod tests {
         }
         let bytes = std::fs::read(&p).unwrap();
         assert_eq!(&bytes[..8], &1_000_000u64.to_be_bytes());
-        let recs: Vec<_> = TlogReader::open(&p).unwrap().collect::<Result<_, _>>().unwrap();
+        let recs: Vec<_> = TlogReader::open(&p)
+            .unwrap()
+            .collect::<Result<_, _>>()
+            .unwrap();
         assert_eq!(recs.len(), 2);
         assert_eq!(recs[0].packet, a);
         assert_eq!(recs[1].timestamp_us, 2_000_001);

@@ -244,7 +244,9 @@ pub fn distance_sensors(scan: &Scan, time_boot_ms: u32) -> Vec<DISTANCE_SENSOR_D
         time_boot_ms,
         min_distance: MIN_DISTANCE_CM,
         max_distance: max_cm,
-        current_distance: r.map_or(max_cm + 1, |r| ((r * 100.0).round().max(1.0) as u16).min(max_cm)),
+        current_distance: r.map_or(max_cm + 1, |r| {
+            ((r * 100.0).round().max(1.0) as u16).min(max_cm)
+        }),
         mavtype: MavDistanceSensor::MAV_DISTANCE_SENSOR_LASER,
         id,
         orientation: o,
@@ -254,8 +256,14 @@ pub fn distance_sensors(scan: &Scan, time_boot_ms: u32) -> Vec<DISTANCE_SENSOR_D
         quaternion: [0.0; 4],
         signal_quality: 0,
     };
-    let mut out: Vec<_> = (0..8).map(|k| one(10 + k as u8, orient[k], nearest[k])).collect();
-    out.push(one(18, MavSensorOrientation::MAV_SENSOR_ROTATION_PITCH_90, None));
+    let mut out: Vec<_> = (0..8)
+        .map(|k| one(10 + k as u8, orient[k], nearest[k]))
+        .collect();
+    out.push(one(
+        18,
+        MavSensorOrientation::MAV_SENSOR_ROTATION_PITCH_90,
+        None,
+    ));
     out
 }
 
@@ -311,11 +319,20 @@ mod tests {
         let beams = (0..360)
             .map(|i| {
                 let a = crate::math::wrap_180(i as f64);
-                let r = hits.iter().find(|(ang, _)| (crate::math::wrap_180(*ang - a)).abs() < 0.5).map(|h| h.1);
-                Beam { angle_deg: a, range_m: r }
+                let r = hits
+                    .iter()
+                    .find(|(ang, _)| (crate::math::wrap_180(*ang - a)).abs() < 0.5)
+                    .map(|h| h.1);
+                Beam {
+                    angle_deg: a,
+                    range_m: r,
+                }
             })
             .collect();
-        Scan { beams, max_range_m: 8.0 }
+        Scan {
+            beams,
+            max_range_m: 8.0,
+        }
     }
 
     #[test]
@@ -343,9 +360,18 @@ mod tests {
         assert_eq!(od.distances[0], 1);
         // 36 beams of 10°: every other sector has no beam at all -> UINT16_MAX
         let beams = (0..36)
-            .map(|i| Beam { angle_deg: crate::math::wrap_180(i as f64 * 10.0), range_m: None })
+            .map(|i| Beam {
+                angle_deg: crate::math::wrap_180(i as f64 * 10.0),
+                range_m: None,
+            })
             .collect();
-        let od = obstacle_distance(&Scan { beams, max_range_m: 8.0 }, 0);
+        let od = obstacle_distance(
+            &Scan {
+                beams,
+                max_range_m: 8.0,
+            },
+            0,
+        );
         assert_eq!(od.distances[0], 801);
         assert_eq!(od.distances[1], u16::MAX);
     }
@@ -356,7 +382,10 @@ mod tests {
         let ds = distance_sensors(&scan_with(&[(90.0, 2.0)]), 0);
         assert_eq!(ds.len(), 9);
         assert_eq!(ds[6].current_distance, 200);
-        assert_eq!(ds[6].orientation, MavSensorOrientation::MAV_SENSOR_ROTATION_YAW_270);
+        assert_eq!(
+            ds[6].orientation,
+            MavSensorOrientation::MAV_SENSOR_ROTATION_YAW_270
+        );
         assert_eq!(ds[2].current_distance, 801);
     }
 
@@ -364,13 +393,22 @@ mod tests {
     fn framer_decodes_encoded_packets_and_skips_garbage() {
         let mut enc = Encoder::new();
         let mut bytes = vec![0x00, 0x13, 0x37];
-        enc.encode(&statustext(mav::MavSeverity::MAV_SEVERITY_INFO, "hello"), &mut bytes);
+        enc.encode(
+            &statustext(mav::MavSeverity::MAV_SEVERITY_INFO, "hello"),
+            &mut bytes,
+        );
         let mut corrupt = Vec::new();
-        enc.encode(&statustext(mav::MavSeverity::MAV_SEVERITY_INFO, "bad"), &mut corrupt);
+        enc.encode(
+            &statustext(mav::MavSeverity::MAV_SEVERITY_INFO, "bad"),
+            &mut corrupt,
+        );
         let n = corrupt.len();
         corrupt[n - 1] ^= 0xFF;
         bytes.extend_from_slice(&corrupt);
-        enc.encode(&statustext(mav::MavSeverity::MAV_SEVERITY_INFO, "world"), &mut bytes);
+        enc.encode(
+            &statustext(mav::MavSeverity::MAV_SEVERITY_INFO, "world"),
+            &mut bytes,
+        );
         let mut f = Framer::new();
         // fed in two pieces, like TCP
         let (a, b) = bytes.split_at(10);
@@ -381,7 +419,9 @@ mod tests {
         let p2 = f.next_packet().unwrap();
         assert!(f.next_packet().is_none());
         let text = |p: &Incoming| match &p.message {
-            Some(MavMessage::STATUSTEXT(s)) => s.text.to_str().unwrap().trim_end_matches('\0').to_string(),
+            Some(MavMessage::STATUSTEXT(s)) => {
+                s.text.to_str().unwrap().trim_end_matches('\0').to_string()
+            }
             other => panic!("{other:?}"),
         };
         assert_eq!(text(&p1), "hello");
@@ -404,7 +444,11 @@ mod tests {
 
     #[test]
     fn geo_offset_moves_north_and_up() {
-        let o = GeoPoint { lat_deg: 47.0, lon_deg: 8.0, alt_m: 500.0 };
+        let o = GeoPoint {
+            lat_deg: 47.0,
+            lon_deg: 8.0,
+            alt_m: 500.0,
+        };
         let (lat, lon, alt) = o.offset(&Vec3::new(111.32, 0.0, -10.0));
         assert!((lat - 47.001).abs() < 1e-5, "{lat}");
         assert_eq!(lon, 8.0);

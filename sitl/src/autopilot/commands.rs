@@ -12,9 +12,14 @@ pub const FORCE_ARM_MAGIC: f32 = 21196.0;
 pub enum Request {
     Flight(FlightCommand),
     /// SET_MESSAGE_INTERVAL: message id, interval µs (-1 off, 0 default).
-    SetMessageInterval { msg_id: u32, interval_us: f32 },
+    SetMessageInterval {
+        msg_id: u32,
+        interval_us: f32,
+    },
     /// REQUEST_MESSAGE (and the older REQUEST_AUTOPILOT_CAPABILITIES): send it once.
-    RequestMessage { msg_id: u32 },
+    RequestMessage {
+        msg_id: u32,
+    },
     /// Not supported here: ACK UNSUPPORTED.
     Unsupported,
 }
@@ -98,15 +103,30 @@ mod tests {
 
     #[test]
     fn arm_disarm_and_force() {
-        let arm = long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
-        assert_eq!(decode_long(&arm), Request::Flight(FlightCommand::Arm { force: false }));
-        let kill = long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
-        assert_eq!(decode_long(&kill), Request::Flight(FlightCommand::Disarm { force: true }));
+        let arm = long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(
+            decode_long(&arm),
+            Request::Flight(FlightCommand::Arm { force: false })
+        );
+        let kill = long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [0.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(
+            decode_long(&kill),
+            Request::Flight(FlightCommand::Disarm { force: true })
+        );
     }
 
     #[test]
     fn takeoff_keeps_nan_and_int_folds_z() {
-        let t = long(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN]);
+        let t = long(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
+        );
         match decode_long(&t) {
             Request::Flight(FlightCommand::Takeoff { param7 }) => assert!(param7.is_nan()),
             other => panic!("{other:?}"),
@@ -116,14 +136,20 @@ mod tests {
             z: 5.0,
             ..Default::default()
         };
-        assert_eq!(decode_int(&i), Request::Flight(FlightCommand::Takeoff { param7: 5.0 }));
+        assert_eq!(
+            decode_int(&i),
+            Request::Flight(FlightCommand::Takeoff { param7: 5.0 })
+        );
     }
 
     #[test]
     fn unknown_is_unsupported() {
         let c = long(MavCmd::MAV_CMD_NAV_GUIDED_ENABLE, [1.0; 7]);
         assert_eq!(decode_long(&c), Request::Unsupported);
-        let r = long(MavCmd::MAV_CMD_REQUEST_MESSAGE, [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let r = long(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
         assert_eq!(decode_long(&r), Request::RequestMessage { msg_id: 242 });
     }
 }

@@ -9,7 +9,9 @@
 //! whatever the *vehicle* does by itself (climb and descent speeds, EKF warm-up, disarm after
 //! landing, telemetry rates) runs on simulated time.
 
-use mavlink::dialects::ardupilotmega::{MavLandedState, MavModeFlag, MavResult, MavSeverity, MavState};
+use mavlink::dialects::ardupilotmega::{
+    MavLandedState, MavModeFlag, MavResult, MavSeverity, MavState,
+};
 
 use super::modes::{Mode, ModeDecodeError};
 use super::offboard::{parse_setpoint, ParsedSetpoint, Pose, SetpointReject, StreamMonitor};
@@ -59,17 +61,29 @@ pub struct Actuation {
 /// A flight command decoded from COMMAND_LONG / COMMAND_INT / SET_MODE.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum FlightCommand {
-    Arm { force: bool },
-    Disarm { force: bool },
+    Arm {
+        force: bool,
+    },
+    Disarm {
+        force: bool,
+    },
     /// NAV_TAKEOFF param 7 as sent (PX4: AMSL metres; ArduPilot: metres above home); NaN =
     /// "use the default" (MIS_TAKEOFF_ALT).
-    Takeoff { param7: f32 },
+    Takeoff {
+        param7: f32,
+    },
     Land,
     ReturnToLaunch,
     /// DO_SET_MODE p1, p2, p3.
-    SetMode { base: f32, custom: f32, sub: f32 },
+    SetMode {
+        base: f32,
+        custom: f32,
+        sub: f32,
+    },
     /// SET_MODE message: packed custom mode.
-    SetModePacked { custom_mode: u32 },
+    SetModePacked {
+        custom_mode: u32,
+    },
     /// PREFLIGHT_REBOOT_SHUTDOWN p1 = 1: restart on the spawn pose (only when disarmed).
     Reboot,
 }
@@ -150,6 +164,8 @@ pub struct FlightLogic {
     took_off: bool,
     touched_down_sim_s: Option<f64>,
     boot_sim_s: f64,
+    /// Home: where the vehicle booted, updated on every arming (as PX4 and ArduPilot do).
+    home_ned_m: Vec3,
     last_sim_s: Option<f64>,
     last_reject_notice_wall_s: f64,
     notices: Vec<Notice>,
@@ -193,6 +209,7 @@ impl FlightLogic {
             took_off: false,
             touched_down_sim_s: None,
             boot_sim_s,
+            home_ned_m: v.pos_ned_m,
             last_sim_s: None,
             last_reject_notice_wall_s: f64::NEG_INFINITY,
             notices: Vec::new(),
@@ -222,6 +239,10 @@ impl FlightLogic {
     }
     pub fn failsafe(&self) -> bool {
         self.failsafe
+    }
+    /// The home point (local NED): RTL returns here; HOME_POSITION reports it.
+    pub fn home_ned_m(&self) -> Vec3 {
+        self.home_ned_m
     }
 
     /// The estimator has an absolute horizontal position (GPS healthy, EKF POS_HORIZ_ABS).
@@ -268,9 +289,9 @@ impl FlightLogic {
     pub fn landed_state(&self, v: &VehicleView) -> MavLandedState {
         match self.guidance {
             _ if !self.armed => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
-            Guidance::Climb { then_return: false, .. } if self.is_taking_off() => {
-                MavLandedState::MAV_LANDED_STATE_TAKEOFF
-            }
+            Guidance::Climb {
+                then_return: false, ..
+            } if self.is_taking_off() => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
             Guidance::Descend { .. } if !v.on_ground => MavLandedState::MAV_LANDED_STATE_LANDING,
             _ if v.on_ground => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
             _ => MavLandedState::MAV_LANDED_STATE_IN_AIR,
@@ -279,7 +300,13 @@ impl FlightLogic {
 
     fn is_taking_off(&self) -> bool {
         matches!(self.mode, Mode::Takeoff | Mode::Guided)
-            && matches!(self.guidance, Guidance::Climb { then_return: false, .. })
+            && matches!(
+                self.guidance,
+                Guidance::Climb {
+                    then_return: false,
+                    ..
+                }
+            )
     }
 
     fn set_mode(&mut self, mode: Mode, v: &VehicleView) {
@@ -365,7 +392,10 @@ impl FlightLogic {
         if Self::needs_position(mode) && !self.ekf_ready(clock) {
             self.notices.push(notice(
                 MavSeverity::MAV_SEVERITY_WARNING,
-                format!("Mode change to {} failed: requires position", mode.name(self.profile)),
+                format!(
+                    "Mode change to {} failed: requires position",
+                    mode.name(self.profile)
+                ),
             ));
             return MavResult::MAV_RESULT_DENIED;
         }
@@ -408,6 +438,7 @@ impl FlightLogic {
             return MavResult::MAV_RESULT_DENIED;
         }
         self.armed = true;
+        self.home_ned_m = v.pos_ned_m;
         self.armed_at_wall_s = Some(clock.wall_s);
         self.took_off = false;
         self.touched_down_sim_s = None;
@@ -649,7 +680,9 @@ impl FlightLogic {
         if !self.took_off && !climbing && v.on_ground {
             let wants_up = matches!(self.guidance, Guidance::External { sp, .. }
                 if self.profile == Profile::Px4 && Self::external_lifts(&sp, v));
-            if let (Some(limit), Some(at)) = (self.params.disarm_preflight_s(), self.armed_at_wall_s) {
+            if let (Some(limit), Some(at)) =
+                (self.params.disarm_preflight_s(), self.armed_at_wall_s)
+            {
                 if !wants_up && clock.wall_s - at > limit {
                     self.disarm(": not taken off");
                     return idle;
@@ -675,7 +708,9 @@ impl FlightLogic {
         }
         // Offboard loss (waits for the client: wall clock).
         if self.mode == Mode::Offboard
-            && self.stream.lost(clock.wall_s, self.params.offboard_loss_s())
+            && self
+                .stream
+                .lost(clock.wall_s, self.params.offboard_loss_s())
         {
             self.offboard_loss(v);
             if !self.armed {
@@ -696,7 +731,8 @@ impl FlightLogic {
 
     fn external_lifts(sp: &ParsedSetpoint, v: &VehicleView) -> bool {
         let s = &sp.setpoint;
-        s.pos_ned_m.is_some_and(|p| -p.z > IDLE_ALT_M && p.z < v.pos_ned_m.z - 0.05)
+        s.pos_ned_m
+            .is_some_and(|p| -p.z > IDLE_ALT_M && p.z < v.pos_ned_m.z - 0.05)
             || s.vel_ned_mps.is_some_and(|vel| vel.z < -0.05)
             || s.acc_ned_mps2.is_some_and(|a| a.z < -0.05)
     }
@@ -709,9 +745,9 @@ impl FlightLogic {
                 self.profile == Profile::Px4 && Self::external_lifts(&ext, v)
             }
             Guidance::Return { .. } => true,
-            Guidance::Hold { .. } | Guidance::Descend { .. } => {
-                sp.pos_ned_m.is_some_and(|p| -p.z > IDLE_ALT_M && p.z < v.pos_ned_m.z - 0.05)
-            }
+            Guidance::Hold { .. } | Guidance::Descend { .. } => sp
+                .pos_ned_m
+                .is_some_and(|p| -p.z > IDLE_ALT_M && p.z < v.pos_ned_m.z - 0.05),
         }
     }
 
@@ -750,14 +786,12 @@ impl FlightLogic {
                     if then_return {
                         self.guidance = Guidance::Return {
                             sp: pos,
-                            goal: [0.0, 0.0],
+                            goal: [self.home_ned_m.x, self.home_ned_m.y],
                             yaw,
                         };
                     } else {
-                        self.notices.push(notice(
-                            MavSeverity::MAV_SEVERITY_INFO,
-                            "Takeoff complete",
-                        ));
+                        self.notices
+                            .push(notice(MavSeverity::MAV_SEVERITY_INFO, "Takeoff complete"));
                         self.guidance = Guidance::Hold { pos, yaw };
                         if self.mode == Mode::Takeoff {
                             self.mode = Mode::Hold;
@@ -778,7 +812,11 @@ impl FlightLogic {
                     vel_ned_mps: Some(Vec3::new(
                         0.0,
                         0.0,
-                        if climbing { -speed.copysign(z_sp - z_goal) } else { 0.0 },
+                        if climbing {
+                            -speed.copysign(z_sp - z_goal)
+                        } else {
+                            0.0
+                        },
                     )),
                     yaw_rad: Some(yaw),
                     ..Default::default()
@@ -793,7 +831,8 @@ impl FlightLogic {
                     let d = to.normalize() * step;
                     Vec3::new(sp.x + d.x, sp.y + d.y, sp.z)
                 };
-                let horiz = nalgebra::Vector2::new(goal[0] - v.pos_ned_m.x, goal[1] - v.pos_ned_m.y);
+                let horiz =
+                    nalgebra::Vector2::new(goal[0] - v.pos_ned_m.x, goal[1] - v.pos_ned_m.y);
                 if next.x == goal[0] && next.y == goal[1] && horiz.norm() < RTL_ARRIVED_M {
                     self.guidance = Guidance::Descend {
                         xy: goal,
@@ -880,7 +919,9 @@ fn boot_mode_after_land(profile: Profile) -> Mode {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::dialects::ardupilotmega::{MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA};
+    use mavlink::dialects::ardupilotmega::{
+        MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    };
 
     fn ground() -> VehicleView {
         VehicleView {
@@ -902,10 +943,20 @@ mod tests {
         Clock { sim_s, wall_s }
     }
     fn px4() -> FlightLogic {
-        FlightLogic::new(Params::defaults(Profile::Px4), FlightSettings::default(), 0.0, &ground())
+        FlightLogic::new(
+            Params::defaults(Profile::Px4),
+            FlightSettings::default(),
+            0.0,
+            &ground(),
+        )
     }
     fn ap() -> FlightLogic {
-        FlightLogic::new(Params::defaults(Profile::ArduPilot), FlightSettings::default(), 0.0, &ground())
+        FlightLogic::new(
+            Params::defaults(Profile::ArduPilot),
+            FlightSettings::default(),
+            0.0,
+            &ground(),
+        )
     }
     fn sp(x: f32, y: f32, z: f32) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
         SET_POSITION_TARGET_LOCAL_NED_DATA {
@@ -917,14 +968,31 @@ mod tests {
             ..Default::default()
         }
     }
-    const OFFBOARD: FlightCommand = FlightCommand::SetMode { base: 1.0, custom: 6.0, sub: 0.0 };
+    const OFFBOARD: FlightCommand = FlightCommand::SetMode {
+        base: 1.0,
+        custom: 6.0,
+        sub: 0.0,
+    };
 
     #[test]
     fn px4_arming_waits_for_the_estimator_and_ground() {
         let mut f = px4();
-        assert_eq!(f.command(FlightCommand::Arm { force: false }, at(0.5, 0.5), &ground()), MavResult::MAV_RESULT_DENIED);
-        assert_eq!(f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &air(-5.0)), MavResult::MAV_RESULT_DENIED);
-        assert_eq!(f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground()), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(
+            f.command(FlightCommand::Arm { force: false }, at(0.5, 0.5), &ground()),
+            MavResult::MAV_RESULT_DENIED
+        );
+        assert_eq!(
+            f.command(
+                FlightCommand::Arm { force: false },
+                at(2.0, 2.0),
+                &air(-5.0)
+            ),
+            MavResult::MAV_RESULT_DENIED
+        );
+        assert_eq!(
+            f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground()),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
         assert!(f.armed());
         assert_eq!(f.heartbeat().1.bits(), 129);
     }
@@ -933,9 +1001,23 @@ mod tests {
     fn disarm_in_air_needs_force() {
         let mut f = px4();
         f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        assert_eq!(f.command(FlightCommand::Disarm { force: false }, at(3.0, 3.0), &air(-3.0)), MavResult::MAV_RESULT_DENIED);
+        assert_eq!(
+            f.command(
+                FlightCommand::Disarm { force: false },
+                at(3.0, 3.0),
+                &air(-3.0)
+            ),
+            MavResult::MAV_RESULT_DENIED
+        );
         assert!(f.armed());
-        assert_eq!(f.command(FlightCommand::Disarm { force: true }, at(3.0, 3.0), &air(-3.0)), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(
+            f.command(
+                FlightCommand::Disarm { force: true },
+                at(3.0, 3.0),
+                &air(-3.0)
+            ),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
         assert!(!f.armed());
     }
 
@@ -946,7 +1028,11 @@ mod tests {
         f.params.set("MIS_TAKEOFF_ALT", 4.0).unwrap();
         f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
         // WHEN NAV_TAKEOFF comes with NaN altitude (as MAVSDK sends it)
-        let r = f.command(FlightCommand::Takeoff { param7: f32::NAN }, at(2.0, 2.0), &ground());
+        let r = f.command(
+            FlightCommand::Takeoff { param7: f32::NAN },
+            at(2.0, 2.0),
+            &ground(),
+        );
         assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
         assert_eq!(f.mode(), Mode::Takeoff);
         // THEN the ramp climbs towards 4 m, motors on
@@ -966,12 +1052,19 @@ mod tests {
     fn offboard_is_refused_without_a_stream_and_accepted_after() {
         let mut f = px4();
         f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        assert_eq!(f.command(OFFBOARD, at(2.0, 2.0), &ground()), MavResult::MAV_RESULT_DENIED);
+        assert_eq!(
+            f.command(OFFBOARD, at(2.0, 2.0), &ground()),
+            MavResult::MAV_RESULT_DENIED
+        );
         for k in 0..=24 {
             let t = 2.0 + 0.05 * k as f64;
-            f.setpoint(&sp(0.0, 0.0, -2.0), at(t, t), &ground()).unwrap();
+            f.setpoint(&sp(0.0, 0.0, -2.0), at(t, t), &ground())
+                .unwrap();
         }
-        assert_eq!(f.command(OFFBOARD, at(3.2, 3.2), &ground()), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(
+            f.command(OFFBOARD, at(3.2, 3.2), &ground()),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
         let a = f.update(at(3.21, 3.21), &ground());
         assert!(a.motors_on, "a setpoint above ground lifts off in OFFBOARD");
         assert_eq!(a.setpoint.pos_ned_m, Some(Vec3::new(0.0, 0.0, -2.0)));
@@ -984,7 +1077,8 @@ mod tests {
         f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
         for k in 0..=24 {
             let t = 2.0 + 0.05 * k as f64;
-            f.setpoint(&sp(0.0, 0.0, -2.0), at(t, t), &ground()).unwrap();
+            f.setpoint(&sp(0.0, 0.0, -2.0), at(t, t), &ground())
+                .unwrap();
         }
         f.command(OFFBOARD, at(3.2, 3.2), &ground());
         // Much simulated time passes (speedup), little wall time: no failsafe.
@@ -995,14 +1089,18 @@ mod tests {
         assert_eq!(f.mode(), Mode::Land);
         assert!(f.failsafe());
         assert_eq!(f.heartbeat().2, MavState::MAV_STATE_CRITICAL);
-        assert!(f.take_notices().iter().any(|n| n.text.contains("offboard signal lost")));
+        assert!(f
+            .take_notices()
+            .iter()
+            .any(|n| n.text.contains("offboard signal lost")));
     }
 
     #[test]
     fn setpoints_do_not_act_outside_offboard() {
         let mut f = px4();
         f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        f.setpoint(&sp(9.0, 9.0, -9.0), at(2.0, 2.0), &ground()).unwrap();
+        f.setpoint(&sp(9.0, 9.0, -9.0), at(2.0, 2.0), &ground())
+            .unwrap();
         let a = f.update(at(2.01, 2.01), &ground());
         assert!(!a.motors_on);
     }
@@ -1012,17 +1110,60 @@ mod tests {
         // GIVEN ArduPilot with a 5 s EKF warm-up, armed in GUIDED at t = 1 s... GUIDED needs
         // position, so it is refused first
         let mut f = ap();
-        assert_eq!(f.command(FlightCommand::SetMode { base: 1.0, custom: 4.0, sub: 0.0 }, at(1.0, 1.0), &ground()), MavResult::MAV_RESULT_DENIED);
-        assert_eq!(f.command(FlightCommand::Arm { force: false }, at(1.0, 1.0), &ground()), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(
+            f.command(
+                FlightCommand::SetMode {
+                    base: 1.0,
+                    custom: 4.0,
+                    sub: 0.0
+                },
+                at(1.0, 1.0),
+                &ground()
+            ),
+            MavResult::MAV_RESULT_DENIED
+        );
+        assert_eq!(
+            f.command(FlightCommand::Arm { force: false }, at(1.0, 1.0), &ground()),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
         // WHEN take-off is asked in STABILIZE: FAILED
-        assert_eq!(f.command(FlightCommand::Takeoff { param7: 3.0 }, at(1.5, 1.5), &ground()), MavResult::MAV_RESULT_FAILED);
+        assert_eq!(
+            f.command(
+                FlightCommand::Takeoff { param7: 3.0 },
+                at(1.5, 1.5),
+                &ground()
+            ),
+            MavResult::MAV_RESULT_FAILED
+        );
         // AND after 10 s of wall time without taking off it disarms
         f.update(at(11.5, 11.5), &ground());
         assert!(!f.armed());
         // WHEN the EKF is ready, GUIDED + arm + take-off works
-        assert_eq!(f.command(FlightCommand::SetMode { base: 1.0, custom: 4.0, sub: 0.0 }, at(12.0, 12.0), &ground()), MavResult::MAV_RESULT_ACCEPTED);
-        f.command(FlightCommand::Arm { force: false }, at(12.0, 12.0), &ground());
-        assert_eq!(f.command(FlightCommand::Takeoff { param7: 3.0 }, at(12.0, 12.0), &ground()), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(
+            f.command(
+                FlightCommand::SetMode {
+                    base: 1.0,
+                    custom: 4.0,
+                    sub: 0.0
+                },
+                at(12.0, 12.0),
+                &ground()
+            ),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        f.command(
+            FlightCommand::Arm { force: false },
+            at(12.0, 12.0),
+            &ground(),
+        );
+        assert_eq!(
+            f.command(
+                FlightCommand::Takeoff { param7: 3.0 },
+                at(12.0, 12.0),
+                &ground()
+            ),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
         assert_eq!(f.heartbeat().0, 4);
     }
 
@@ -1030,7 +1171,15 @@ mod tests {
     fn ardupilot_velocity_target_times_out_after_3s() {
         let mut f = ap();
         let c = at(6.0, 6.0);
-        f.command(FlightCommand::SetMode { base: 1.0, custom: 4.0, sub: 0.0 }, c, &ground());
+        f.command(
+            FlightCommand::SetMode {
+                base: 1.0,
+                custom: 4.0,
+                sub: 0.0,
+            },
+            c,
+            &ground(),
+        );
         f.command(FlightCommand::Arm { force: false }, c, &ground());
         f.command(FlightCommand::Takeoff { param7: 3.0 }, c, &ground());
         for k in 1..=300 {
@@ -1053,15 +1202,25 @@ mod tests {
     fn collision_disarms_counts_and_says_so() {
         let mut f = px4();
         f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        f.command(FlightCommand::Takeoff { param7: f32::NAN }, at(2.0, 2.0), &ground());
+        f.command(
+            FlightCommand::Takeoff { param7: f32::NAN },
+            at(2.0, 2.0),
+            &ground(),
+        );
         let mut v = air(-2.0);
         v.crashed = true;
         let a = f.update(at(4.0, 4.0), &v);
         assert!(!a.motors_on && !f.armed() && f.crashed());
         assert_eq!(f.counters.collisions, 1);
-        assert!(f.take_notices().iter().any(|n| n.text.starts_with("Collision")));
+        assert!(f
+            .take_notices()
+            .iter()
+            .any(|n| n.text.starts_with("Collision")));
         // A crashed vehicle cannot be armed until rebooted.
-        assert_eq!(f.command(FlightCommand::Arm { force: false }, at(5.0, 5.0), &ground()), MavResult::MAV_RESULT_DENIED);
+        assert_eq!(
+            f.command(FlightCommand::Arm { force: false }, at(5.0, 5.0), &ground()),
+            MavResult::MAV_RESULT_DENIED
+        );
         f.update(at(6.0, 6.0), &v);
         assert_eq!(f.counters.collisions, 1, "counted once");
     }
@@ -1070,10 +1229,17 @@ mod tests {
     fn land_disarms_after_touchdown_in_sim_time() {
         let mut f = px4();
         f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        f.command(FlightCommand::Takeoff { param7: f32::NAN }, at(2.0, 2.0), &ground());
+        f.command(
+            FlightCommand::Takeoff { param7: f32::NAN },
+            at(2.0, 2.0),
+            &ground(),
+        );
         f.update(at(3.0, 3.0), &air(-2.5));
         f.command(FlightCommand::Land, at(3.0, 3.0), &air(-2.5));
-        assert_eq!(f.landed_state(&air(-2.0)), MavLandedState::MAV_LANDED_STATE_LANDING);
+        assert_eq!(
+            f.landed_state(&air(-2.0)),
+            MavLandedState::MAV_LANDED_STATE_LANDING
+        );
         f.update(at(10.0, 10.0), &ground());
         assert!(f.armed());
         f.update(at(12.1, 10.1), &ground());

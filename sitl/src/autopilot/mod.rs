@@ -7,15 +7,65 @@
 //! - [`flight`]: arming, modes, take-off / land / RTL, failsafes, collisions (pure, clocks as
 //!   arguments).
 //!
-//! Nothing here but `server` touches tokio or sockets.
+//! - [`streams`]: which telemetry is due when, on simulated time (pure).
+//! - [`commands`]: COMMAND_LONG / COMMAND_INT -> requests (pure).
+//! - [`codec`]: framing, packets, OBSTACLE_DISTANCE / DISTANCE_SENSOR from a scan, geodesy.
+//! - [`config`]: profile files (`configs/autopilot/*.toml`) and [`ServerConfig`].
+//! - [`vehicle`]: what the server needs of the simulator ([`vehicle::Vehicle`]).
+//! - [`server`]: the tokio I/O: sockets, the stepping loop, shutdown.
+//!
+//! Nothing here but `server` touches tokio or sockets. Behaviour, ports and the time rule:
+//! `docs/SITL.md`.
 
 pub mod codec;
 pub mod commands;
+pub mod config;
 pub mod flight;
 pub mod modes;
 pub mod offboard;
 pub mod params;
+pub mod server;
 pub mod streams;
+pub mod vehicle;
+
+pub use codec::GeoPoint;
+pub use config::{Behaviour, ServerConfig, Spawn, UdpLinkConfig};
+pub use server::{Endpoints, LinkEndpoint, RunStats, Server};
+
+use std::future::Future;
+use std::sync::Arc;
+
+use crate::sim::SimConfig;
+use crate::world::World;
+
+/// Why the autopilot could not start or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum AutopilotError {
+    #[error("cannot bind {addr}: {source} (is another SITL running on this instance? try --instance N or a port flag)")]
+    Bind {
+        addr: std::net::SocketAddr,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    #[error(transparent)]
+    Tlog(#[from] crate::tlog::TlogError),
+    #[error("spawn pose (north {north_m} m, east {east_m} m) is inside or touching an obstacle: choose another with --spawn")]
+    SpawnBlocked { north_m: f64, east_m: f64 },
+    #[error("MAVLink 2 signing is not implemented yet: leave the signing key unset")]
+    SigningNotImplemented,
+}
+
+/// Binds and serves until `shutdown` completes (the library form of `qavoid sitl`).
+pub async fn run(
+    config: ServerConfig,
+    world: Arc<World>,
+    sim: SimConfig,
+    shutdown: impl Future<Output = ()>,
+) -> Result<RunStats, AutopilotError> {
+    Server::bind(config, world, sim).await?.run(shutdown).await
+}
 
 /// The MAVLink dialect used on every link (ardupilotmega includes all common messages).
 pub use mavlink::dialects::ardupilotmega as mav;

@@ -80,9 +80,7 @@ impl Mode {
             Profile::Px4 => match self {
                 Mode::Manual => custom_mode(MAIN_MANUAL, 0),
                 Mode::Position => custom_mode(MAIN_POSCTL, 0),
-                Mode::Hold | Mode::Brake | Mode::Guided => {
-                    custom_mode(MAIN_AUTO, SUB_AUTO_LOITER)
-                }
+                Mode::Hold | Mode::Brake | Mode::Guided => custom_mode(MAIN_AUTO, SUB_AUTO_LOITER),
                 Mode::Takeoff => custom_mode(MAIN_AUTO, SUB_AUTO_TAKEOFF),
                 Mode::Land => custom_mode(MAIN_AUTO, SUB_AUTO_LAND),
                 Mode::Rtl => custom_mode(MAIN_AUTO, SUB_AUTO_RTL),

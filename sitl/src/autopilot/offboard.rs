@@ -5,7 +5,9 @@
 
 use std::collections::VecDeque;
 
-use mavlink::dialects::ardupilotmega::{MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA};
+use mavlink::dialects::ardupilotmega::{
+    MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
 
 use super::Profile;
 use crate::math::Vec3;
@@ -105,9 +107,10 @@ pub fn parse_setpoint(
         (_, MavFrame::MAV_FRAME_LOCAL_NED) => (false, false),
         (Profile::Px4, MavFrame::MAV_FRAME_BODY_NED) => (true, false),
         (Profile::ArduPilot, MavFrame::MAV_FRAME_LOCAL_OFFSET_NED) => (false, true),
-        (Profile::ArduPilot, MavFrame::MAV_FRAME_BODY_NED | MavFrame::MAV_FRAME_BODY_OFFSET_NED) => {
-            (true, true)
-        }
+        (
+            Profile::ArduPilot,
+            MavFrame::MAV_FRAME_BODY_NED | MavFrame::MAV_FRAME_BODY_OFFSET_NED,
+        ) => (true, true),
         (_, other) => return Err(SetpointReject::Frame(other as u8)),
     };
     if mask & FORCE_BIT != 0 {
@@ -119,7 +122,11 @@ pub fn parse_setpoint(
     } else {
         mask
     };
-    let pos_fill = if offset { Vec3::zeros() } else { pose.pos_ned_m };
+    let pos_fill = if offset {
+        Vec3::zeros()
+    } else {
+        pose.pos_ned_m
+    };
     let mut pos = pick(pos_mask, POS_BITS, [m.x, m.y, m.z], pos_fill)?;
     let mut vel = pick(mask, VEL_BITS, [m.vx, m.vy, m.vz], Vec3::zeros())?;
     let mut acc = pick(mask, ACC_BITS, [m.afx, m.afy, m.afz], Vec3::zeros())?;
@@ -257,7 +264,13 @@ mod tests {
     use super::*;
     use mavlink::dialects::ardupilotmega::MavFrame;
 
-    fn msg(frame: MavFrame, mask: u16, xyz: [f32; 3], v: [f32; 3], yaw: f32) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
+    fn msg(
+        frame: MavFrame,
+        mask: u16,
+        xyz: [f32; 3],
+        v: [f32; 3],
+        yaw: f32,
+    ) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
         SET_POSITION_TARGET_LOCAL_NED_DATA {
             x: xyz[0],
             y: xyz[1],
@@ -282,7 +295,13 @@ mod tests {
     #[test]
     fn mavsdk_position_setpoint_is_position_and_yaw() {
         // GIVEN MAVSDK's set_position_ned: frame 1, type_mask 0x09F8
-        let m = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8, [5.0, 0.0, -2.0], [0.0; 3], 0.5);
+        let m = msg(
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            0x09F8,
+            [5.0, 0.0, -2.0],
+            [0.0; 3],
+            0.5,
+        );
         // WHEN PX4 reads it
         let p = parse_setpoint(Profile::Px4, &m, &POSE).unwrap();
         // THEN position and yaw, nothing else
@@ -297,7 +316,13 @@ mod tests {
     #[allow(deprecated)]
     fn px4_body_ned_uses_velocity_only_rotated_by_yaw() {
         // GIVEN a body-frame setpoint with a position and a forward velocity, vehicle facing east
-        let m = msg(MavFrame::MAV_FRAME_BODY_NED, 0x0DC0, [9.0, 9.0, 9.0], [1.0, 0.0, 0.0], 0.0);
+        let m = msg(
+            MavFrame::MAV_FRAME_BODY_NED,
+            0x0DC0,
+            [9.0, 9.0, 9.0],
+            [1.0, 0.0, 0.0],
+            0.0,
+        );
         let p = parse_setpoint(Profile::Px4, &m, &POSE).unwrap();
         // THEN the position is forced unused and forward becomes east
         assert_eq!(p.setpoint.pos_ned_m, None);
@@ -309,39 +334,115 @@ mod tests {
     #[test]
     #[allow(deprecated)]
     fn px4_drops_offset_frames_ardupilot_honours_them() {
-        let m = msg(MavFrame::MAV_FRAME_BODY_OFFSET_NED, 0x0DF8, [1.0, 0.0, 0.0], [0.0; 3], 0.0);
-        assert_eq!(parse_setpoint(Profile::Px4, &m, &POSE), Err(SetpointReject::Frame(9)));
+        let m = msg(
+            MavFrame::MAV_FRAME_BODY_OFFSET_NED,
+            0x0DF8,
+            [1.0, 0.0, 0.0],
+            [0.0; 3],
+            0.0,
+        );
+        assert_eq!(
+            parse_setpoint(Profile::Px4, &m, &POSE),
+            Err(SetpointReject::Frame(9))
+        );
         // ArduPilot: 1 m forward of a vehicle facing east at (1, 2) = (1, 3)
         let p = parse_setpoint(Profile::ArduPilot, &m, &POSE).unwrap();
         let pos = p.setpoint.pos_ned_m.unwrap();
         assert!((pos - Vec3::new(1.0, 3.0, -3.0)).norm() < 1e-9, "{pos:?}");
-        let m7 = msg(MavFrame::MAV_FRAME_LOCAL_OFFSET_NED, 0x0DF8, [1.0, 0.0, 0.0], [0.0; 3], 0.0);
-        assert_eq!(parse_setpoint(Profile::Px4, &m7, &POSE), Err(SetpointReject::Frame(7)));
-        let pos7 = parse_setpoint(Profile::ArduPilot, &m7, &POSE).unwrap().setpoint.pos_ned_m.unwrap();
+        let m7 = msg(
+            MavFrame::MAV_FRAME_LOCAL_OFFSET_NED,
+            0x0DF8,
+            [1.0, 0.0, 0.0],
+            [0.0; 3],
+            0.0,
+        );
+        assert_eq!(
+            parse_setpoint(Profile::Px4, &m7, &POSE),
+            Err(SetpointReject::Frame(7))
+        );
+        let pos7 = parse_setpoint(Profile::ArduPilot, &m7, &POSE)
+            .unwrap()
+            .setpoint
+            .pos_ned_m
+            .unwrap();
         assert!((pos7 - Vec3::new(2.0, 2.0, -3.0)).norm() < 1e-9);
-        let m12 = msg(MavFrame::MAV_FRAME_BODY_FRD, 0x0DF8, [1.0, 0.0, 0.0], [0.0; 3], 0.0);
+        let m12 = msg(
+            MavFrame::MAV_FRAME_BODY_FRD,
+            0x0DF8,
+            [1.0, 0.0, 0.0],
+            [0.0; 3],
+            0.0,
+        );
         assert!(parse_setpoint(Profile::ArduPilot, &m12, &POSE).is_err());
     }
 
     #[test]
     fn force_nan_and_empty_are_rejected() {
-        let f = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8 | FORCE_BIT, [1.0; 3], [0.0; 3], 0.0);
-        assert_eq!(parse_setpoint(Profile::Px4, &f, &POSE), Err(SetpointReject::Force));
-        let n = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8, [f32::NAN, 0.0, -1.0], [0.0; 3], 0.0);
-        assert_eq!(parse_setpoint(Profile::Px4, &n, &POSE), Err(SetpointReject::NonFinite));
-        let y = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8, [0.0, 0.0, -1.0], [0.0; 3], f32::INFINITY);
-        assert_eq!(parse_setpoint(Profile::Px4, &y, &POSE), Err(SetpointReject::NonFinite));
+        let f = msg(
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            0x09F8 | FORCE_BIT,
+            [1.0; 3],
+            [0.0; 3],
+            0.0,
+        );
+        assert_eq!(
+            parse_setpoint(Profile::Px4, &f, &POSE),
+            Err(SetpointReject::Force)
+        );
+        let n = msg(
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            0x09F8,
+            [f32::NAN, 0.0, -1.0],
+            [0.0; 3],
+            0.0,
+        );
+        assert_eq!(
+            parse_setpoint(Profile::Px4, &n, &POSE),
+            Err(SetpointReject::NonFinite)
+        );
+        let y = msg(
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            0x09F8,
+            [0.0, 0.0, -1.0],
+            [0.0; 3],
+            f32::INFINITY,
+        );
+        assert_eq!(
+            parse_setpoint(Profile::Px4, &y, &POSE),
+            Err(SetpointReject::NonFinite)
+        );
         // A NaN in an *ignored* field is fine (MAVSDK sends NaN for unused fields).
-        let ok = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x09F8, [0.0, 0.0, -1.0], [f32::NAN; 3], 0.0);
+        let ok = msg(
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            0x09F8,
+            [0.0, 0.0, -1.0],
+            [f32::NAN; 3],
+            0.0,
+        );
         assert!(parse_setpoint(Profile::Px4, &ok, &POSE).is_ok());
-        let e = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x0FFF & !FORCE_BIT, [0.0; 3], [0.0; 3], 0.0);
-        assert_eq!(parse_setpoint(Profile::Px4, &e, &POSE), Err(SetpointReject::Empty));
+        let e = msg(
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            0x0FFF & !FORCE_BIT,
+            [0.0; 3],
+            [0.0; 3],
+            0.0,
+        );
+        assert_eq!(
+            parse_setpoint(Profile::Px4, &e, &POSE),
+            Err(SetpointReject::Empty)
+        );
     }
 
     #[test]
     fn partial_position_holds_the_other_axes() {
         // x, y used; z ignored -> current altitude held
-        let m = msg(MavFrame::MAV_FRAME_LOCAL_NED, 0x0DFC, [5.0, 6.0, 99.0], [0.0; 3], 0.0);
+        let m = msg(
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            0x0DFC,
+            [5.0, 6.0, 99.0],
+            [0.0; 3],
+            0.0,
+        );
         let p = parse_setpoint(Profile::Px4, &m, &POSE).unwrap();
         assert_eq!(p.setpoint.pos_ned_m, Some(Vec3::new(5.0, 6.0, -3.0)));
     }

@@ -211,7 +211,10 @@ mod tests {
         // GIVEN ArduPilot-like defaults: nothing but what is asked
         let mut t = StreamTable::new(&[(Stream::Attitude, 10.0)], &[Stream::ObstacleDistance]);
         // WHEN GLOBAL_POSITION_INT is asked at 5 Hz
-        assert_eq!(t.set_interval(33, 200_000.0, 1.0), Ok(Stream::GlobalPositionInt));
+        assert_eq!(
+            t.set_interval(33, 200_000.0, 1.0),
+            Ok(Stream::GlobalPositionInt)
+        );
         assert_eq!(t.interval_s(Stream::GlobalPositionInt), Some(0.2));
         // THEN -1 disables, 0 restores the default
         t.set_interval(30, -1.0, 1.0).unwrap();
@@ -219,8 +222,14 @@ mod tests {
         t.set_interval(30, 0.0, 1.0).unwrap();
         assert_eq!(t.interval_s(Stream::Attitude), Some(0.1));
         // AND unknown or unavailable messages are refused
-        assert_eq!(t.set_interval(9999, 1e5, 1.0), Err(IntervalError::NotStreamable));
-        assert_eq!(t.set_interval(330, 1e5, 1.0), Err(IntervalError::NotStreamable));
+        assert_eq!(
+            t.set_interval(9999, 1e5, 1.0),
+            Err(IntervalError::NotStreamable)
+        );
+        assert_eq!(
+            t.set_interval(330, 1e5, 1.0),
+            Err(IntervalError::NotStreamable)
+        );
     }
 
     #[test]
