@@ -1,10 +1,262 @@
-//! `qavoid sitl`.
+//! `qavoid sitl`: the built-in simulator served as a MAVLink autopilot (PX4 or ArduPilot
+//! profile) until Ctrl-C. Behaviour, ports and the speedup rule: docs/SITL.md.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::Context;
+use qavoid_sitl::autopilot::{GeoPoint, Profile, Server, ServerConfig, Spawn, UdpLinkConfig};
+use qavoid_sitl::sim::SimConfig;
+use qavoid_sitl::world::{Rect, World};
+
+use crate::cli::InputError;
 
 /// Arguments of `qavoid sitl`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// World file (default: configs/worlds/paper.toml if present, else an empty walled world).
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Vehicle / simulator file (default: the built-in quadrotor).
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// Which firmware to imitate on the wire.
+    #[arg(long, default_value = "px4")]
+    pub profile: Profile,
+    /// A profile file replacing the built-in one (configs/autopilot/<profile>.toml).
+    #[arg(long)]
+    pub profile_file: Option<PathBuf>,
+    /// Simulated seconds per wall second (every simulated rate and timeout scales; link checks
+    /// stay on the wall clock, see docs/SITL.md).
+    #[arg(long, default_value_t = 1.0)]
+    pub speedup: f64,
+    /// Instance N: ports shift like the real SITLs (px4: +N, ardupilot: +10N).
+    #[arg(long, default_value_t = 0)]
+    pub instance: u16,
+    /// Seed of the simulator's noise and gusts.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write every packet sent and received to this MAVProxy-format tlog.
+    #[arg(long)]
+    pub tlog: Option<PathBuf>,
+    /// Start pose on the floor: NORTH,EAST[,YAW_DEG] (default: the free spot nearest the centre
+    /// of the world's spawn region).
+    #[arg(long, value_name = "N,E[,YAW]")]
+    pub spawn: Option<String>,
+    /// Geodetic position of the local origin: LAT,LON,ALT_M.
+    #[arg(long, value_name = "LAT,LON,ALT")]
+    pub home: Option<String>,
+    /// px4: bind address of the offboard link (default 127.0.0.1:14580+N).
+    #[arg(long)]
+    pub offboard_bind: Option<SocketAddr>,
+    /// px4: where the offboard link sends (default 127.0.0.1:14540+N).
+    #[arg(long)]
+    pub offboard_send: Option<SocketAddr>,
+    /// px4: bind address of the GCS link (default 127.0.0.1:18570+N).
+    #[arg(long)]
+    pub gcs_bind: Option<SocketAddr>,
+    /// px4: where the GCS link sends (default 127.0.0.1:14550+N).
+    #[arg(long)]
+    pub gcs_send: Option<SocketAddr>,
+    /// No GCS link.
+    #[arg(long)]
+    pub no_gcs: bool,
+    /// ardupilot: TCP server address (default 127.0.0.1:5760+10N); px4: add one.
+    #[arg(long)]
+    pub tcp: Option<SocketAddr>,
+    /// An extra UDP link sending to this address (like MAVProxy's --out).
+    #[arg(long)]
+    pub udp_out: Vec<SocketAddr>,
+}
+
+fn parse_floats(s: &str, what: &str, n_min: usize, n_max: usize) -> anyhow::Result<Vec<f64>> {
+    let v: Result<Vec<f64>, _> = s.split(',').map(|x| x.trim().parse::<f64>()).collect();
+    match v {
+        Ok(v) if (n_min..=n_max).contains(&v.len()) && v.iter().all(|x| x.is_finite()) => Ok(v),
+        _ => Err(InputError(format!(
+            "--{what} `{s}`: expected {n_min} to {n_max} comma-separated numbers"
+        ))
+        .into()),
+    }
+}
+
+/// An empty walled 40 m x 40 m world, when there is no world file.
+fn walled_world() -> World {
+    use qavoid_sitl::world::Obstacle::Wall;
+    let h = 20.0;
+    let wall = |a: [f64; 2], b: [f64; 2]| Wall {
+        from: a,
+        to: b,
+        thickness_m: 0.5,
+        height_m: 10.0,
+    };
+    World {
+        name: "empty-walled".into(),
+        altitude_m: 2.5,
+        bounds: Rect {
+            north_min_m: -h,
+            north_max_m: h,
+            east_min_m: -h,
+            east_max_m: h,
+        },
+        spawn: Rect {
+            north_min_m: -2.0,
+            north_max_m: 2.0,
+            east_min_m: -2.0,
+            east_max_m: 2.0,
+        },
+        obstacles: vec![
+            wall([-h, -h], [-h, h]),
+            wall([h, -h], [h, h]),
+            wall([-h, -h], [h, -h]),
+            wall([-h, h], [h, h]),
+        ],
+    }
+}
+
+/// Validates the arguments once into a server config, world and vehicle config.
+pub fn resolve(args: &Args) -> anyhow::Result<(ServerConfig, Arc<World>, SimConfig, String)> {
+    let (world, world_name) = match &args.world {
+        Some(p) => (World::load(p)?, p.display().to_string()),
+        None => {
+            let p = Path::new("configs/worlds/paper.toml");
+            if p.exists() {
+                (World::load(p)?, p.display().to_string())
+            } else {
+                (walled_world(), "built-in empty walled world".to_string())
+            }
+        }
+    };
+    let sim = match &args.vehicle {
+        Some(p) => SimConfig::load(p)?,
+        None => SimConfig::default(),
+    };
+    let mut cfg = match &args.profile_file {
+        Some(p) => {
+            let c = ServerConfig::from_file(p, args.instance)?;
+            if c.profile != args.profile {
+                return Err(InputError(format!(
+                    "{}: profile = {} but --profile {}",
+                    p.display(),
+                    c.profile,
+                    args.profile
+                ))
+                .into());
+            }
+            c
+        }
+        None => ServerConfig::new(args.profile, args.instance),
+    };
+    cfg.speedup = args.speedup;
+    cfg.seed = args.seed;
+    cfg.tlog = args.tlog.clone();
+    if let Some(s) = &args.spawn {
+        let v = parse_floats(s, "spawn", 2, 3)?;
+        cfg.spawn = Some(Spawn {
+            north_m: v[0],
+            east_m: v[1],
+            yaw_deg: v.get(2).copied().unwrap_or(0.0),
+        });
+    }
+    if let Some(h) = &args.home {
+        let v = parse_floats(h, "home", 3, 3)?;
+        cfg.home = GeoPoint {
+            lat_deg: v[0],
+            lon_deg: v[1],
+            alt_m: v[2],
+        };
+    }
+    let link = |cfg: &mut ServerConfig, name: &str| {
+        cfg.udp_links.iter().position(|l| l.name == name)
+    };
+    for (name, bind, send) in [
+        ("offboard", args.offboard_bind, args.offboard_send),
+        ("gcs", args.gcs_bind, args.gcs_send),
+    ] {
+        if bind.is_none() && send.is_none() {
+            continue;
+        }
+        let i = match link(&mut cfg, name) {
+            Some(i) => i,
+            None => {
+                cfg.udp_links.push(UdpLinkConfig {
+                    name: name.into(),
+                    bind: "127.0.0.1:0".parse().expect("a literal socket address"),
+                    send_to: None,
+                });
+                cfg.udp_links.len() - 1
+            }
+        };
+        if let Some(b) = bind {
+            cfg.udp_links[i].bind = b;
+        }
+        if let Some(s) = send {
+            cfg.udp_links[i].send_to = Some(s);
+        }
+    }
+    if args.no_gcs {
+        cfg.udp_links.retain(|l| l.name != "gcs");
+    }
+    if let Some(t) = args.tcp {
+        cfg.tcp_listen = Some(t);
+    }
+    for (k, to) in args.udp_out.iter().enumerate() {
+        cfg.udp_links.push(UdpLinkConfig {
+            name: format!("out{k}"),
+            bind: "127.0.0.1:0".parse().expect("a literal socket address"),
+            send_to: Some(*to),
+        });
+    }
+    cfg.validate()?;
+    Ok((cfg, Arc::new(world), sim, world_name))
+}
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let _ = args;
-    anyhow::bail!("`qavoid sitl` is not built yet")
+    let (cfg, world, sim, world_name) = resolve(&args)?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    rt.block_on(async move {
+        let profile = cfg.profile;
+        let speedup = cfg.speedup;
+        let tlog = cfg.tlog.clone();
+        let server = Server::bind(cfg, world, sim).await.map_err(|e| match e {
+            qavoid_sitl::autopilot::AutopilotError::Config(c) => anyhow::Error::new(c),
+            qavoid_sitl::autopilot::AutopilotError::SpawnBlocked { .. } => {
+                anyhow::Error::new(InputError(e.to_string()))
+            }
+            other => anyhow::Error::new(other),
+        })?;
+        let s = server.spawn();
+        println!(
+            "qavoid sitl: {profile} profile, world {world_name}, speedup {speedup}x, spawn N {:.2} E {:.2} yaw {:.0}°",
+            s.north_m, s.east_m, s.yaw_deg
+        );
+        print!("{}", server.endpoints());
+        if let Some(t) = &tlog {
+            println!("  tlog      {}", t.display());
+        }
+        println!("Ctrl-C to stop.");
+        let stats = server
+            .run(async {
+                // If the signal handler cannot be installed, run until killed.
+                if tokio::signal::ctrl_c().await.is_err() {
+                    std::future::pending::<()>().await;
+                }
+            })
+            .await?;
+        println!(
+            "stopped: {:.1} s simulated in {:.1} s ({:.1}x), {} packets out, {} in ({} bad), {} collisions",
+            stats.sim_time_s,
+            stats.wall_time_s,
+            stats.achieved_speedup,
+            stats.packets_sent,
+            stats.packets_received,
+            stats.bad_packets,
+            stats.collisions
+        );
+        Ok(())
+    })
 }
