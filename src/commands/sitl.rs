@@ -8,7 +8,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use qavoid_sitl::autopilot::{GeoPoint, Profile, Server, ServerConfig, Spawn, UdpLinkConfig};
 use qavoid_sitl::sim::SimConfig;
-use qavoid_sitl::world::{Rect, World};
+use qavoid_sitl::world::World;
 
 use crate::cli::InputError;
 
@@ -82,37 +82,42 @@ fn parse_floats(s: &str, what: &str, n_min: usize, n_max: usize) -> anyhow::Resu
 }
 
 /// An empty walled 40 m x 40 m world, when there is no world file.
-fn walled_world() -> World {
-    use qavoid_sitl::world::Obstacle::Wall;
-    let h = 20.0;
-    let wall = |a: [f64; 2], b: [f64; 2]| Wall {
-        from: a,
-        to: b,
-        thickness_m: 0.5,
-        height_m: 10.0,
-    };
-    World {
-        name: "empty-walled".into(),
-        altitude_m: 2.5,
-        bounds: Rect {
-            north_min_m: -h,
-            north_max_m: h,
-            east_min_m: -h,
-            east_max_m: h,
-        },
-        spawn: Rect {
-            north_min_m: -2.0,
-            north_max_m: 2.0,
-            east_min_m: -2.0,
-            east_max_m: 2.0,
-        },
-        obstacles: vec![
-            wall([-h, -h], [-h, h]),
-            wall([h, -h], [h, h]),
-            wall([-h, -h], [h, -h]),
-            wall([-h, h], [h, h]),
-        ],
-    }
+const WALLED_WORLD: &str = r#"
+name = "empty-walled"
+altitude_m = 2.5
+bounds = { north_min_m = -20.0, north_max_m = 20.0, east_min_m = -20.0, east_max_m = 20.0 }
+spawn = { north_min_m = -2.0, north_max_m = 2.0, east_min_m = -2.0, east_max_m = 2.0 }
+[[obstacles]]
+type = "wall"
+from = [-20.25, -20.25]
+to = [-20.25, 20.25]
+thickness_m = 0.5
+height_m = 10.0
+[[obstacles]]
+type = "wall"
+from = [-20.25, 20.25]
+to = [20.25, 20.25]
+thickness_m = 0.5
+height_m = 10.0
+[[obstacles]]
+type = "wall"
+from = [20.25, 20.25]
+to = [20.25, -20.25]
+thickness_m = 0.5
+height_m = 10.0
+[[obstacles]]
+type = "wall"
+from = [20.25, -20.25]
+to = [-20.25, -20.25]
+thickness_m = 0.5
+height_m = 10.0
+"#;
+
+fn walled_world() -> anyhow::Result<World> {
+    let p = Path::new("<built-in empty walled world>");
+    let w: World = qavoid_sitl::config::parse_toml(WALLED_WORLD, p)?;
+    w.validate(p)?;
+    Ok(w)
 }
 
 /// Validates the arguments once into a server config, world and vehicle config.
@@ -124,7 +129,7 @@ pub fn resolve(args: &Args) -> anyhow::Result<(ServerConfig, Arc<World>, SimConf
             if p.exists() {
                 (World::load(p)?, p.display().to_string())
             } else {
-                (walled_world(), "built-in empty walled world".to_string())
+                (walled_world()?, "built-in empty walled world".to_string())
             }
         }
     };

@@ -40,7 +40,7 @@ free_port() {
 # start_sitl NAME PORT SPEEDUP [extra args]: the SITL sends its offboard link to 127.0.0.1:PORT.
 start_sitl() {
   local name=$1 port=$2 speedup=$3; shift 3
-  "$BIN" sitl --profile px4 --no-gcs --offboard-bind 127.0.0.1:0 --offboard-send "127.0.0.1:$port" \
+  "$BIN" sitl --profile px4 --world tests/peers/open.toml --no-gcs --offboard-bind 127.0.0.1:0 --offboard-send "127.0.0.1:$port" \
     --speedup "$speedup" "$@" >"$WORK/$name.log" 2>&1 &
   SITL_PID=$!
   for _ in $(seq 50); do

@@ -652,8 +652,9 @@ impl FlightLogic {
             self.counters.collisions += 1;
             self.notices.push(notice(
                 MavSeverity::MAV_SEVERITY_CRITICAL,
+                // <= 50 characters: the STATUSTEXT field.
                 format!(
-                    "Collision: crashed at N {:.2} E {:.2} alt {:.2} m, motors stopped",
+                    "Collision: crashed at N {:.1} E {:.1} alt {:.1} m",
                     v.pos_ned_m.x, v.pos_ned_m.y, -v.pos_ned_m.z
                 ),
             ));
