@@ -1147,3 +1147,92 @@ async fn bind_errors_name_the_address() {
     assert!(e.to_string().contains(&addr.to_string()), "{e}");
     let _ = Arc::new(());
 }
+
+// ---------------------------------------------------------------------------------------------
+// The real simulator behind the server.
+
+/// A 30 x 30 m walled world with one tree of radius 0.5 m at (north, east).
+fn tree_world(north_m: f64, east_m: f64) -> Arc<qavoid_sitl::world::World> {
+    let text = format!(
+        r#"
+name = "tree"
+altitude_m = 2.5
+bounds = {{ north_min_m = -15.0, north_max_m = 15.0, east_min_m = -15.0, east_max_m = 15.0 }}
+spawn = {{ north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }}
+[[obstacles]]
+type = "cylinder"
+north_m = {north_m}
+east_m = {east_m}
+radius_m = 0.5
+height_m = 6.0
+[[obstacles]]
+type = "wall"
+from = [-15.25, -15.25]
+to = [-15.25, 15.25]
+thickness_m = 0.5
+height_m = 6.0
+"#
+    );
+    let p = std::path::Path::new("tree.toml");
+    let w: qavoid_sitl::world::World = qavoid_sitl::config::parse_toml(&text, p).unwrap();
+    w.validate(p).unwrap();
+    Arc::new(w)
+}
+
+async fn sim_server(world: Arc<qavoid_sitl::world::World>, speedup: f64) -> (Running, Client) {
+    let sock = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let mut cfg = ServerConfig::loopback_udp(Profile::Px4, sock.local_addr().unwrap());
+    cfg.speedup = speedup;
+    cfg.spawn = Some(Spawn { north_m: 0.0, east_m: 0.0, yaw_deg: 0.0 });
+    let server = Server::bind(cfg, world, qavoid_sitl::sim::SimConfig::default()).await.unwrap();
+    let addr = server.endpoints().local("offboard").unwrap();
+    let running = start(server).await;
+    (running, Client { sock, server: addr, enc: Encoder::new(), framer: Framer::new(), seen: Vec::new() })
+}
+
+#[tokio::test]
+async fn sim_obstacle_on_the_left_is_at_its_range_in_the_270_sectors() {
+    // GIVEN the real sim and lidar, a tree of radius 0.5 m centred 3.5 m west (left) of the
+    // north-facing vehicle
+    let (srv, mut c) = sim_server(tree_world(0.0, -3.5), 2.0).await;
+    let od = c.until("OBSTACLE_DISTANCE", Duration::from_secs(3), |m| match m {
+        MavMessage::OBSTACLE_DISTANCE(o) => Some(o.clone()),
+        _ => None,
+    })
+    .await;
+    // THEN the nearest return is 3.0 m away in sector 53 or 54 (clockwise 265-275°)
+    let (imin, dmin) = od.distances.iter().enumerate().min_by_key(|(_, d)| **d).unwrap();
+    assert!((53..=54).contains(&imin), "nearest in sector {imin}: {:?}", &od.distances[50..58]);
+    assert!((295..=305).contains(dmin), "{dmin} cm");
+    // AND the right (90° clockwise, sector 18) and the front see nothing but maybe the far wall
+    assert_eq!(od.distances[18], od.max_distance + 1);
+    srv.stop().await;
+}
+
+#[tokio::test]
+async fn sim_px4_takeoff_offboard_flight_and_collision() {
+    // GIVEN the real sim with a tree 6 m north, at 5x
+    let (srv, mut c) = sim_server(tree_world(6.0, 0.0), 5.0).await;
+    takeoff_px4(&mut c).await;
+    // WHEN it streams a setpoint 3 m north and enters OFFBOARD
+    c.stream(3.0, 0.0, -2.5, 1.2).await;
+    assert_eq!(c.command(MavCmd::MAV_CMD_DO_SET_MODE, p(1.0, 6.0, 0.0)).await, MavResult::MAV_RESULT_ACCEPTED);
+    // THEN LOCAL_POSITION_NED (the estimate) converges there
+    let mut reached = false;
+    for _ in 0..60 {
+        c.stream(3.0, 0.0, -2.5, 0.1).await;
+        c.drain();
+        let pos = c.position().await;
+        if (pos.x - 3.0).abs() < 0.2 && pos.y.abs() < 0.2 && (pos.z + 2.5).abs() < 0.2 {
+            reached = true;
+            break;
+        }
+    }
+    assert!(reached, "did not converge on (3, 0, -2.5)");
+    // WHEN it is sent through the tree
+    c.stream(9.0, 0.0, -2.5, 2.0).await;
+    // THEN the crash is reported and counted
+    c.wait_text("Collision", Duration::from_secs(3)).await;
+    let stats = srv.stop().await;
+    assert_eq!(stats.collisions, 1, "{stats:?}");
+}
