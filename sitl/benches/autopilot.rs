@@ -87,10 +87,15 @@ fn cpu_s() -> f64 {
 fn run(speedup: f64, wall: Duration) -> (RunStats, f64, u64) {
     let w: World = qavoid_sitl::config::parse_toml(WORLD, std::path::Path::new("bench")).unwrap();
     let sink = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sink.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+    sink.set_read_timeout(Some(Duration::from_millis(50)))
+        .unwrap();
     let mut cfg = ServerConfig::loopback_udp(Profile::Px4, sink.local_addr().unwrap());
     cfg.speedup = speedup;
-    cfg.spawn = Some(Spawn { north_m: 0.0, east_m: 0.0, yaw_deg: 0.0 });
+    cfg.spawn = Some(Spawn {
+        north_m: 0.0,
+        east_m: 0.0,
+        yaw_deg: 0.0,
+    });
     cfg.behaviour.distance_sensor = true;
     cfg.stream_rates_hz.insert("DISTANCE_SENSOR".into(), 10.0);
     cfg.stream_rates_hz.insert("HOME_POSITION".into(), 1.0);
@@ -132,10 +137,15 @@ fn run(speedup: f64, wall: Duration) -> (RunStats, f64, u64) {
             }
         })
     };
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     let cpu0 = cpu_s();
     let stats = rt.block_on(async {
-        let server = Server::bind(cfg, Arc::new(w), SimConfig::default()).await.unwrap();
+        let server = Server::bind(cfg, Arc::new(w), SimConfig::default())
+            .await
+            .unwrap();
         server.run(tokio::time::sleep(wall)).await.unwrap()
     });
     let cpu = cpu_s() - cpu0;

@@ -172,9 +172,8 @@ pub fn resolve(args: &Args) -> anyhow::Result<(ServerConfig, Arc<World>, SimConf
             alt_m: v[2],
         };
     }
-    let link = |cfg: &mut ServerConfig, name: &str| {
-        cfg.udp_links.iter().position(|l| l.name == name)
-    };
+    let link =
+        |cfg: &mut ServerConfig, name: &str| cfg.udp_links.iter().position(|l| l.name == name);
     for (name, bind, send) in [
         ("offboard", args.offboard_bind, args.offboard_send),
         ("gcs", args.gcs_bind, args.gcs_send),
