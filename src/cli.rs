@@ -31,7 +31,7 @@ pub enum Command {
     /// Print a Q-table with each state decoded.
     Inspect(commands::inspect::Args),
     /// Run the built-in simulator as a MAVLink autopilot (PX4 or ArduPilot profile).
-    Sitl(commands::sitl::Args),
+    Sitl(Box<commands::sitl::Args>),
     /// Fly the Q-policy on a vehicle (or a SITL) over MAVLink.
     Fly(commands::fly::Args),
     /// Train if needed, start the built-in SITL, fly over MAVLink, write the pictures.
@@ -44,7 +44,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => commands::train::run(a),
         Command::Eval(a) => commands::eval::run(a),
         Command::Inspect(a) => commands::inspect::run(a),
-        Command::Sitl(a) => commands::sitl::run(a),
+        Command::Sitl(a) => commands::sitl::run(*a),
         Command::Fly(a) => commands::fly::run(a),
         Command::Demo(a) => commands::demo::run(a),
     }

@@ -569,10 +569,9 @@ impl Server {
                     return;
                 };
                 self.tcp_clients[k].framer.push(&bytes);
-                loop {
-                    let Some(k) = self.tcp_clients.iter().position(|c| c.id == id) else {
-                        break;
-                    };
+                // The client is looked up again per packet: handling one may not remove it, but
+                // the borrow of `tcp_clients` must end before `on_packet` takes `self`.
+                while let Some(k) = self.tcp_clients.iter().position(|c| c.id == id) {
                     let c = &mut self.tcp_clients[k];
                     let before = c.framer.bad_packets;
                     let p = c.framer.next_packet();
@@ -620,7 +619,9 @@ impl Server {
             && (target_component == 0 || target_component == codec::COMPONENT_ID)
     }
 
-    #[allow(deprecated)] // SET_MODE and REQUEST_DATA_STREAM: superseded, still sent by pymavlink / MAVProxy.
+    // SET_MODE and REQUEST_DATA_STREAM: superseded, still sent by pymavlink / MAVProxy. Each arm
+    // reads "which message", then "is it addressed to us": kept as two steps on purpose.
+    #[allow(deprecated, clippy::collapsible_match)]
     fn on_packet(&mut self, link: LinkId, p: Incoming, wall_s: f64) {
         self.stats.packets_received += 1;
         self.tlog_write(&p.packet);
