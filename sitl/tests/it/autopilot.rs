@@ -1272,3 +1272,108 @@ async fn sim_px4_takeoff_offboard_flight_and_collision() {
     let stats = srv.stop().await;
     assert_eq!(stats.collisions, 1, "{stats:?}");
 }
+
+#[tokio::test]
+#[allow(deprecated)] // MAV_FRAME_BODY_OFFSET_NED: deprecated in the spec, flown by ArduPilot users
+async fn sim_ardupilot_guided_takeoff_by_command_int_and_body_offset_setpoint() {
+    // GIVEN the ardupilot profile on a UDP link over the real sim, EKF ready after 1 s simulated
+    let sock = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let mut cfg = ServerConfig::loopback_udp(Profile::ArduPilot, sock.local_addr().unwrap());
+    cfg.speedup = 4.0;
+    cfg.spawn = Some(Spawn {
+        north_m: 0.0,
+        east_m: 0.0,
+        yaw_deg: 90.0,
+    });
+    cfg.params.insert("SIM_EKF_READY_S".into(), 1.0);
+    let server = Server::bind(
+        cfg,
+        tree_world(-8.0, -8.0),
+        qavoid_sitl::sim::SimConfig::default(),
+    )
+    .await
+    .unwrap();
+    let addr = server.endpoints().local("offboard").unwrap();
+    let srv = start(server).await;
+    let mut c = Client {
+        sock,
+        server: addr,
+        enc: Encoder::new(),
+        framer: Framer::new(),
+        seen: Vec::new(),
+    };
+    c.heartbeat().await;
+    assert_eq!(
+        c.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p(32.0, 50_000.0, 0.0))
+            .await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    c.position().await;
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    assert_eq!(
+        c.command(MavCmd::MAV_CMD_DO_SET_MODE, p(1.0, 4.0, 0.0))
+            .await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(
+        c.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, p(1.0, 0.0, 0.0))
+            .await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    // WHEN take-off comes as COMMAND_INT (z = 2 m)
+    c.send(&MavMessage::COMMAND_INT(mav::COMMAND_INT_DATA {
+        command: MavCmd::MAV_CMD_NAV_TAKEOFF,
+        z: 2.0,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }))
+    .await;
+    let r = c
+        .until(
+            "ACK of COMMAND_INT",
+            Duration::from_millis(500),
+            |m| match m {
+                MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_NAV_TAKEOFF => {
+                    Some(a.result)
+                }
+                _ => None,
+            },
+        )
+        .await;
+    assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
+    c.until("2 m", Duration::from_secs(5), |m| match m {
+        MavMessage::LOCAL_POSITION_NED(p) if (p.z + 2.0).abs() < 0.15 => Some(()),
+        _ => None,
+    })
+    .await;
+    // AND a BODY_OFFSET_NED setpoint says "3 m forward" to a vehicle facing east
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    c.drain();
+    let here = c.position().await;
+    c.send(&Client::setpoint(
+        3.0,
+        0.0,
+        0.0,
+        mav::MavFrame::MAV_FRAME_BODY_OFFSET_NED,
+        0x0DF8,
+    ))
+    .await;
+    // THEN it flies 3 m east and holds there (a position target does not time out)
+    c.until("3 m east", Duration::from_secs(8), |m| match m {
+        MavMessage::LOCAL_POSITION_NED(p)
+            if (p.y - here.y - 3.0).abs() < 0.2 && (p.x - here.x).abs() < 0.2 =>
+        {
+            Some(())
+        }
+        _ => None,
+    })
+    .await;
+    let h = c.heartbeat().await;
+    assert_eq!(
+        (h.custom_mode, h.base_mode.bits() & 128),
+        (4, 128),
+        "GUIDED, armed"
+    );
+    srv.stop().await;
+}
