@@ -92,9 +92,9 @@ fi
 echo "mavlogdump.py: $(wc -l <"$WORK/dump.txt") messages, no BAD_DATA"
 run_peer tlog 120 tests/peers/check_tlog.py "$WORK/flight.tlog"
 
-say "MAVSDK flight (real time: MAVSDK's own 3 s timeouts run on the wall clock)"
+say "MAVSDK flight (speedup 3: modest, MAVSDK keeps its own 3 s wall-clock timeouts)"
 port=$(free_port)
-start_sitl mavsdk "$port" 1
+start_sitl mavsdk "$port" 3
 run_peer mavsdk 300 tests/peers/mavsdk_flight.py --port "$port"
 stop_sitl mavsdk
 
