@@ -39,7 +39,16 @@ def main():
                 return m
         fail(f"timed out after {timeout} s waiting for {types}")
 
-    def command(cmd, *params, timeout=0.5):
+    def drain():
+        # Read the backlog, so a reply is not queued behind old telemetry (this script is slower
+        # at parsing than the SITL at sending, and it ignores telemetry while it streams).
+        while conn.recv_match(blocking=False) is not None:
+            pass
+
+    def command(cmd, *params, timeout=1.0):
+        # MAVSDK's rule is an ACK within 0.5 s (the Rust tests hold the SITL to it); a Python
+        # reader on a loaded machine gets 1 s.
+        drain()
         p = list(params) + [0.0] * (7 - len(params))
         conn.mav.command_long_send(1, 1, cmd, 0, *p)
         ack = recv("COMMAND_ACK", timeout, lambda m: m.command == cmd)
@@ -81,6 +90,7 @@ def main():
     while time.time() < t_end:
         setpoint()
         time.sleep(0.05)
+        drain()
     setpoint()
     if command(M.MAV_CMD_DO_SET_MODE, 129, 6, 0) != M.MAV_RESULT_ACCEPTED:
         fail("OFFBOARD refused after streaming")
