@@ -160,6 +160,8 @@ pub struct Server {
     last_home: Vec3,
     boot_wall: Option<Instant>,
     last_heartbeat_wall_s: f64,
+    /// What the controller tracks now (POSITION_TARGET_LOCAL_NED reports it).
+    target: crate::sim::Setpoint,
 }
 
 fn bind_err(addr: SocketAddr) -> impl FnOnce(std::io::Error) -> AutopilotError {
@@ -271,6 +273,7 @@ impl Server {
             due: Vec::with_capacity(Stream::ALL.len()),
             boot_wall: None,
             last_heartbeat_wall_s: f64::NEG_INFINITY,
+            target: crate::sim::Setpoint::default(),
         })
     }
 
@@ -404,6 +407,7 @@ impl Server {
         if act.motors_on {
             self.vehicle.set_setpoint(act.setpoint);
         }
+        self.target = act.setpoint;
         let home = self.logic.home_ned_m();
         if home != self.last_home {
             self.last_home = home;
@@ -1102,7 +1106,28 @@ impl Server {
                     airspeed_variance: 0.0,
                 })]
             }
-            Stream::PositionTargetLocalNed => Vec::new(),
+            Stream::PositionTargetLocalNed => {
+                let sp = self.target;
+                let f = |v: Option<Vec3>, i: usize| v.map_or(f32::NAN, |v| v[i] as f32);
+                vec![MavMessage::POSITION_TARGET_LOCAL_NED(
+                    mav::POSITION_TARGET_LOCAL_NED_DATA {
+                        time_boot_ms: t_ms,
+                        x: f(sp.pos_ned_m, 0),
+                        y: f(sp.pos_ned_m, 1),
+                        z: f(sp.pos_ned_m, 2),
+                        vx: f(sp.vel_ned_mps, 0),
+                        vy: f(sp.vel_ned_mps, 1),
+                        vz: f(sp.vel_ned_mps, 2),
+                        afx: f(sp.acc_ned_mps2, 0),
+                        afy: f(sp.acc_ned_mps2, 1),
+                        afz: f(sp.acc_ned_mps2, 2),
+                        yaw: sp.yaw_rad.map_or(f32::NAN, |y| y as f32),
+                        yaw_rate: sp.yaw_rate_radps.map_or(f32::NAN, |y| y as f32),
+                        type_mask: super::offboard::type_mask_for(&sp),
+                        coordinate_frame: mav::MavFrame::MAV_FRAME_LOCAL_NED,
+                    },
+                )]
+            }
         }
     }
 }
@@ -1152,8 +1177,6 @@ fn stream_table(cfg: &ServerConfig) -> StreamTable {
         // PX4 has no EKF_STATUS_REPORT (it is ArduPilot's).
         unavailable.push(Stream::EkfStatusReport);
     }
-    // POSITION_TARGET_LOCAL_NED feedback is not modelled yet.
-    unavailable.push(Stream::PositionTargetLocalNed);
     StreamTable::new(&rates, &unavailable)
 }
 
