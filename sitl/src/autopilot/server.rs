@@ -1243,8 +1243,19 @@ async fn udp_reader(
                         break;
                     }
                 }
-                // ICMP port-unreachable from a peer that went away: keep serving.
-                Err(_) => continue,
+                // ICMP port-unreachable / reset from a peer that went away: keep serving.
+                Err(e) if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::ConnectionRefused
+                        | std::io::ErrorKind::ConnectionReset
+                        | std::io::ErrorKind::Interrupted
+                        | std::io::ErrorKind::WouldBlock
+                ) => continue,
+                // Anything else will not go away: stop reading this link rather than spin.
+                Err(e) => {
+                    tracing::warn!("link {link}: receive failed ({e}); no longer reading it");
+                    break;
+                }
             }
         }
     }
