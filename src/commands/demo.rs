@@ -1,10 +1,164 @@
-//! `qavoid demo`.
+//! `qavoid demo`: the whole product in one command, with no set-up. Trains on the paper world
+//! if `runs/demo/` has no table (seconds), starts the built-in SITL in-process (PX4 profile,
+//! free loopback UDP port, sped up), flies the companion against it over real UDP MAVLink for
+//! a few dozen decisions, and writes the figures and logs to `runs/demo/`.
 
-/// Arguments of `qavoid demo`.
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::agent::QTable;
+use crate::commands::fly::{draw_flight, fly_plan, print_summary, FlyPlan};
+use crate::link::address::Address;
+use crate::mission::qpolicy::{FlightSettings, QPolicy};
+use crate::mission::{AutopilotKind, Fence, MissionConfig, Outcome};
+use crate::train::{train, TrainOptions};
+use qavoid_sitl::autopilot::{Profile, Server, ServerConfig, UdpLinkConfig};
+
+/// Arguments of `qavoid demo` (all optional: `qavoid demo` alone does everything).
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Where the table, figures and logs go.
+    #[arg(long, default_value = "runs/demo")]
+    pub out: PathBuf,
+    /// The paper config to train with (its world is the demo's world).
+    #[arg(long, default_value = "configs/paper.toml")]
+    pub config: PathBuf,
+    /// Decisions to fly.
+    #[arg(long, default_value_t = 40)]
+    pub decisions: u32,
+    /// Autopilot profile of the built-in SITL: px4 or ardupilot.
+    #[arg(long, default_value = "px4")]
+    pub profile: Profile,
+    /// Simulated seconds per wall second.
+    #[arg(long, default_value_t = 4.0)]
+    pub speedup: f64,
+    /// Train again even if a table is present.
+    #[arg(long)]
+    pub retrain: bool,
+    /// Training seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let _ = args;
-    anyhow::bail!("`qavoid demo` is not built yet")
+    let t0 = std::time::Instant::now();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let opts = TrainOptions::from_files(&args.config, None, args.seed)?;
+    let table_path = args.out.join("qtable.json");
+    let table = if table_path.exists() && !args.retrain {
+        println!("using the trained table {}", table_path.display());
+        QTable::load(&table_path)?
+    } else {
+        train_table(&opts, &table_path, &args.out)?
+    };
+    let world = opts.world.clone();
+    let settings = FlightSettings::of(&opts.config);
+    let mut policy = QPolicy::new(table);
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    let (report, stats, plan) = rt.block_on(async {
+        let mut cfg = ServerConfig::new(args.profile, 0);
+        cfg.udp_links = vec![UdpLinkConfig {
+            name: "offboard".into(),
+            bind: "127.0.0.1:0".parse().expect("a literal socket address"),
+            send_to: None,
+        }];
+        cfg.tcp_listen = None;
+        cfg.speedup = args.speedup;
+        cfg.seed = args.seed;
+        let server = Server::bind(cfg, world.clone(), opts.sim.clone()).await?;
+        let port = server
+            .endpoints()
+            .local("offboard")
+            .context("the SITL bound no UDP link")?
+            .port();
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let sitl = tokio::spawn(server.run(async {
+            let _ = stop_rx.await;
+        }));
+        println!(
+            "built-in SITL ({} profile, x{} speed) on udp 127.0.0.1:{port}; flying {} decisions over MAVLink",
+            args.profile, args.speedup, args.decisions
+        );
+        let b = world.bounds;
+        let plan = FlyPlan {
+            address: format!("udpout:127.0.0.1:{port}")
+                .parse::<Address>()
+                .expect("a well-formed loopback address"),
+            qtable: table_path.clone(),
+            target_system: None,
+            tlog: Some(args.out.join("flight.tlog")),
+            log: Some(args.out.join("decisions.jsonl")),
+            picture: Some(args.out.join("flight.png")),
+            world: Some((*world).clone()),
+            mission: MissionConfig {
+                autopilot: AutopilotKind::Px4,
+                altitude_m: world.altitude_m,
+                max_decisions: Some(args.decisions),
+                max_duration_s: None,
+                arm: true,
+                land_at_end: true,
+                shield: true,
+                collision_distance_m: settings.collision_distance_m,
+                fence: Some(Fence {
+                    north_min_m: b.north_min_m,
+                    north_max_m: b.north_max_m,
+                    east_min_m: b.east_min_m,
+                    east_max_m: b.east_max_m,
+                }),
+                reach_pos_m: settings.reach_pos_m,
+                reach_yaw_deg: settings.reach_yaw_deg,
+                move_timeout_s: settings.move_timeout_s,
+            },
+        };
+        let ctrl_c = async {
+            if tokio::signal::ctrl_c().await.is_err() {
+                std::future::pending::<()>().await;
+            }
+        };
+        let report = fly_plan(&plan, &mut policy, ctrl_c).await;
+        let _ = stop_tx.send(());
+        let stats = sitl.await.context("the SITL task panicked")??;
+        anyhow::Ok((report?, stats, plan))
+    })?;
+    print_summary(&report, &plan);
+    println!(
+        "  SITL: {:.1} s simulated in {:.1} s, physical contacts {}",
+        stats.sim_time_s, stats.wall_time_s, stats.collisions
+    );
+    let png = args.out.join("flight.png");
+    draw_flight(&png, &report, plan.world.as_ref())?;
+    println!("  picture: {}", png.display());
+    println!(
+        "demo done in {:.1} s; everything is in {}",
+        t0.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    match &report.outcome {
+        Outcome::Failed { reason } => anyhow::bail!("demo flight failed: {reason}"),
+        _ => Ok(()),
+    }
+}
+
+fn train_table(opts: &TrainOptions, table_path: &Path, out: &Path) -> anyhow::Result<QTable> {
+    println!(
+        "training on {} ({} episodes of {} steps)...",
+        opts.world_path, opts.config.training.episodes, opts.config.training.max_steps
+    );
+    let r = train(opts, &mut |_| {})?;
+    r.table.save(table_path)?;
+    let _ = crate::figures::training_curves(&out.join("training.png"), &r.log, "demo training");
+    let _ = crate::figures::qtable_heatmap(&out.join("qtable.png"), &r.table, "demo Q-table");
+    println!(
+        "trained in {:.1} s: {} decisions, table {}",
+        r.wall_s,
+        r.agent_steps,
+        table_path.display()
+    );
+    Ok(r.table)
 }

@@ -79,7 +79,7 @@ pub fn mission(kind: AutopilotKind, decisions: u32) -> MissionConfig {
 pub async fn fly_against(
     ap: &FakeAutopilot,
     cfg: MissionConfig,
-    policy: &mut dyn Policy,
+    policy: &mut (dyn Policy + Send),
     tlog: Option<&std::path::Path>,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> FlightReport {
@@ -530,4 +530,169 @@ async fn the_fly_command_flies_a_trained_table_and_writes_its_outputs() {
     assert!(!qavoid::link::tlog::read_tlog(&tlog).unwrap().is_empty());
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);
     assert_eq!(ap.hooks.contacts.load(Ordering::SeqCst), 0);
+}
+/// Against the built-in SITL (`qavoid_sitl::autopilot`), full fidelity: a table trained in the
+/// test with the library's own trainer, the paper world, the PX4 and ArduPilot profiles.
+mod sitl {
+    use super::*;
+    use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
+    use qavoid::train::{train, TrainOptions};
+    use qavoid_sitl::autopilot::{
+        Profile as ApProfile, RunStats, Server, ServerConfig, UdpLinkConfig,
+    };
+
+    /// A table trained on the paper world (the demo's recipe: seed 1, Table I).
+    fn trained() -> (TrainOptions, QPolicy) {
+        let opts =
+            TrainOptions::from_files(std::path::Path::new("configs/paper.toml"), None, 1).unwrap();
+        let r = train(&opts, &mut |_| {}).unwrap();
+        (opts, QPolicy::new(r.table))
+    }
+
+    async fn serve(
+        profile: ApProfile,
+        opts: &TrainOptions,
+    ) -> (
+        String,
+        tokio::sync::oneshot::Sender<()>,
+        tokio::task::JoinHandle<RunStats>,
+    ) {
+        let mut cfg = ServerConfig::new(profile, 0);
+        let tcp = profile == ApProfile::ArduPilot;
+        if tcp {
+            cfg.udp_links.clear();
+            cfg.tcp_listen = Some("127.0.0.1:0".parse().unwrap());
+        } else {
+            cfg.udp_links = vec![UdpLinkConfig {
+                name: "offboard".into(),
+                bind: "127.0.0.1:0".parse().unwrap(),
+                send_to: None,
+            }];
+            cfg.tcp_listen = None;
+        }
+        cfg.speedup = 4.0;
+        let server = Server::bind(cfg, opts.world.clone(), opts.sim.clone())
+            .await
+            .unwrap();
+        let ep = server.endpoints();
+        let l = ep
+            .links
+            .iter()
+            .find(|l| l.transport == if tcp { "tcp" } else { "udp" })
+            .unwrap();
+        let addr = format!("{}:{}", if tcp { "tcpout" } else { "udpout" }, l.local);
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let h = tokio::spawn(async move {
+            server
+                .run(async {
+                    let _ = rx.await;
+                })
+                .await
+                .unwrap()
+        });
+        (addr, tx, h)
+    }
+
+    fn paper_mission(kind: AutopilotKind, opts: &TrainOptions, decisions: u32) -> MissionConfig {
+        let s = FlightSettings::of(&opts.config);
+        let b = opts.world.bounds;
+        MissionConfig {
+            autopilot: kind,
+            altitude_m: opts.world.altitude_m,
+            max_decisions: Some(decisions),
+            max_duration_s: None,
+            arm: true,
+            land_at_end: true,
+            shield: true,
+            collision_distance_m: s.collision_distance_m,
+            fence: Some(Fence {
+                north_min_m: b.north_min_m,
+                north_max_m: b.north_max_m,
+                east_min_m: b.east_min_m,
+                east_max_m: b.east_max_m,
+            }),
+            reach_pos_m: s.reach_pos_m,
+            reach_yaw_deg: s.reach_yaw_deg,
+            move_timeout_s: s.move_timeout_s,
+        }
+    }
+
+    async fn fly_sitl(
+        profile: ApProfile,
+        decisions: u32,
+        tlog: Option<&std::path::Path>,
+    ) -> (FlightReport, RunStats) {
+        let (opts, mut policy) = trained();
+        let (addr, stop, sitl) = serve(profile, &opts).await;
+        let address: Address = addr.parse().unwrap();
+        let link = Link::open(&address, 1, None, tlog).await.unwrap();
+        let hb = link.start_heartbeat();
+        let id = link.wait_autopilot(10.0).await.unwrap();
+        let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
+        assert!(missing.is_empty(), "{missing:?}");
+        let kind = if profile == ApProfile::Px4 {
+            AutopilotKind::Px4
+        } else {
+            AutopilotKind::ArduPilot
+        };
+        assert_eq!(id.kind, kind);
+        let r = fly(
+            link.clone(),
+            id,
+            paper_mission(kind, &opts, decisions),
+            &mut policy,
+            None,
+            std::future::pending(),
+        )
+        .await
+        .unwrap();
+        hb.abort();
+        let _ = stop.send(());
+        (r, sitl.await.unwrap())
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn px4_profile_fifty_decisions_in_the_paper_world_without_contact() {
+        let dir = tempfile::tempdir().unwrap();
+        let tlog = dir.path().join("px4.tlog");
+        // GIVEN a trained table and the built-in SITL (PX4 profile) over loopback UDP
+        // WHEN the companion takes off, flies 50 decisions and lands
+        let (r, stats) = fly_sitl(ApProfile::Px4, 50, Some(&tlog)).await;
+        // THEN it completed and landed, with no physical contact in the simulator
+        assert_eq!(
+            r.outcome,
+            Outcome::Completed {
+                interrupted: false,
+                landed: true
+            },
+            "{:?}",
+            r.stats
+        );
+        assert_eq!(r.stats.decisions, 50);
+        assert_eq!(stats.collisions, 0, "{stats:?}");
+        assert!(r.stats.distance_m > 25.0, "{}", r.stats.distance_m);
+        assert!(stats.setpoints_accepted > 100);
+        // and the companion's tlog reads back with every CRC good
+        let recs = qavoid::link::tlog::read_tlog(&tlog).unwrap();
+        assert!(recs.iter().any(|x| x.component_id == 191 && x.msg_id == 84));
+        assert!(recs.iter().any(|x| x.component_id == 1 && x.msg_id == 330));
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn ardupilot_profile_fifty_decisions_over_tcp_without_contact() {
+        // GIVEN the ArduPilot profile: TCP, streams on request, NAV_TAKEOFF refused until the
+        // EKF is ready, lidar as eight DISTANCE_SENSOR sectors
+        let (r, stats) = fly_sitl(ApProfile::ArduPilot, 50, None).await;
+        assert_eq!(
+            r.outcome,
+            Outcome::Completed {
+                interrupted: false,
+                landed: true
+            },
+            "{:?}",
+            r.stats
+        );
+        assert_eq!(r.stats.decisions, 50);
+        assert_eq!(stats.collisions, 0, "{stats:?}");
+    }
 }
