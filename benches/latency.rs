@@ -12,6 +12,9 @@
 //! - `flight_cpu`: 10 Hz lidar, 50 Hz pose for 10 s: CPU time of the process (companion and the
 //!   tiny peer together, an upper bound for the companion) and resident memory.
 //!
+//! The companion runs on its own thread with a current-thread runtime, as `qavoid fly` does;
+//! the peer on the bench's thread.
+//!
 //! Run: `cargo bench --bench latency`.
 
 use std::net::SocketAddr;
@@ -106,15 +109,49 @@ fn scan_msg(us: u64) -> MavMessage {
     })
 }
 
-/// Starts the companion flying against a peer socket; returns the peer socket and its
-/// companion's address once the companion is in the avoidance loop.
-async fn start(rt_tasks: &mut Vec<tokio::task::JoinHandle<()>>) -> (Arc<UdpSocket>, SocketAddr) {
+/// Starts the companion flying against a peer socket, in its own thread with a
+/// current-thread runtime (as `qavoid fly` runs: receive, decide and send on one thread, no
+/// cross-thread wake-ups); returns the peer socket and the companion's address.
+async fn start(
+    rt_tasks: &mut Vec<tokio::task::JoinHandle<()>>,
+) -> (Arc<UdpSocket>, SocketAddr, tokio::sync::oneshot::Sender<()>) {
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let peer = Arc::new(UdpSocket::bind("127.0.0.1:0").await.unwrap());
     let addr: Address = format!("udpout:{}", peer.local_addr().unwrap())
         .parse()
         .unwrap();
-    let link = Link::open(&addr, 1, None, None).await.unwrap();
-    rt_tasks.push(link.start_heartbeat());
+    std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            let link = Link::open(&addr, 1, None, None).await.unwrap();
+            let _hb = link.start_heartbeat();
+            let id = link.wait_autopilot(30.0).await.unwrap();
+            let cfg = MissionConfig {
+                autopilot: AutopilotKind::Px4,
+                altitude_m: 2.0,
+                max_decisions: None,
+                max_duration_s: None,
+                arm: true,
+                land_at_end: false,
+                shield: true,
+                collision_distance_m: 1.2,
+                fence: None,
+                reach_pos_m: 0.15,
+                reach_yaw_deg: 5.0,
+                move_timeout_s: 5.0,
+            };
+            let mut policy = Stay;
+            let flight =
+                qavoid::link::pilot::fly(link, id, cfg, &mut policy, None, std::future::pending());
+            tokio::select! {
+                _ = flight => {}
+                _ = stop_rx => {}
+            }
+        });
+    });
     // Learn the companion's address from its first heartbeat.
     let mut buf = vec![0u8; 2048];
     let (_, companion) = peer.recv_from(&mut buf).await.unwrap();
@@ -126,26 +163,6 @@ async fn start(rt_tasks: &mut Vec<tokio::task::JoinHandle<()>>) -> (Arc<UdpSocke
     {
         peer.send_to(&enc(&mut seq, &m), companion).await.unwrap();
     }
-    let id = link.wait_autopilot(5.0).await.unwrap();
-    let cfg = MissionConfig {
-        autopilot: AutopilotKind::Px4,
-        altitude_m: 2.0,
-        max_decisions: None,
-        max_duration_s: None,
-        arm: true,
-        land_at_end: false,
-        shield: true,
-        collision_distance_m: 1.2,
-        fence: None,
-        reach_pos_m: 0.15,
-        reach_yaw_deg: 5.0,
-        move_timeout_s: 5.0,
-    };
-    let l2 = link.clone();
-    rt_tasks.push(tokio::spawn(async move {
-        let _ =
-            qavoid::link::pilot::fly(l2, id, cfg, &mut Stay, None, std::future::pending()).await;
-    }));
     // Keep heartbeats and pose flowing in the background (2 Hz / 50 Hz).
     let p2 = peer.clone();
     rt_tasks.push(tokio::spawn(async move {
@@ -156,7 +173,7 @@ async fn start(rt_tasks: &mut Vec<tokio::task::JoinHandle<()>>) -> (Arc<UdpSocke
             tick.tick().await;
             n += 1;
             let ms = t0.elapsed().as_millis() as u32;
-            if n % 25 == 0 {
+            if n.is_multiple_of(25) {
                 let _ = p2.send_to(&enc(&mut seq, &heartbeat()), companion).await;
             }
             for m in pose_msgs(ms) {
@@ -164,7 +181,7 @@ async fn start(rt_tasks: &mut Vec<tokio::task::JoinHandle<()>>) -> (Arc<UdpSocke
             }
         }
     }));
-    (peer, companion)
+    (peer, companion, stop_tx)
 }
 
 /// Sends one scan and waits for the next SET_POSITION_TARGET_LOCAL_NED.
@@ -194,13 +211,12 @@ fn drain(peer: &UdpSocket, buf: &mut [u8]) {
 }
 
 fn sense_to_act(c: &mut Criterion) {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .unwrap();
     let mut tasks = Vec::new();
-    let (peer, to) = rt.block_on(start(&mut tasks));
+    let (peer, to, stop) = rt.block_on(start(&mut tasks));
     let mut buf = vec![0u8; 2048];
     let mut seq = 200u8;
     let mut k = 1_000_000u64;
@@ -245,6 +261,7 @@ fn sense_to_act(c: &mut Criterion) {
             })
         })
     });
+    let _ = stop.send(());
     for t in tasks {
         t.abort();
     }
@@ -269,13 +286,12 @@ fn rss_mb() -> f64 {
 }
 
 fn flight_cpu(_c: &mut Criterion) {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .unwrap();
     let mut tasks = Vec::new();
-    let (peer, to) = rt.block_on(start(&mut tasks));
+    let (peer, to, stop) = rt.block_on(start(&mut tasks));
     let seconds = 10.0;
     let (cpu0, wall0) = (proc_cpu_s(), Instant::now());
     rt.block_on(async {
@@ -297,6 +313,7 @@ fn flight_cpu(_c: &mut Criterion) {
         100.0 * cpu / wall,
         rss_mb()
     );
+    let _ = stop.send(());
     for t in tasks {
         t.abort();
     }

@@ -181,8 +181,9 @@ impl Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (plan, mut policy) = args.plan()?;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    // One thread: receiving, deciding and sending are microseconds of work each; on one thread
+    // a scan's wake-up reaches the pilot without crossing threads (benches/latency.rs).
+    let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;

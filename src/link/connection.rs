@@ -284,7 +284,7 @@ async fn receive_task(conn: Arc<AsyncConnection<MavMessage>>, shared: Arc<Shared
             Ok(r) => r,
             Err(e) => {
                 errors += 1;
-                if errors == 1 || errors % 100 == 0 {
+                if errors == 1 || errors.is_multiple_of(100) {
                     tracing::debug!("MAVLink receive error ({errors} so far): {e}");
                 }
                 // A closed TCP stream errors at once: do not spin.

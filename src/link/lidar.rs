@@ -449,7 +449,7 @@ mod tests {
         m.min_distance = 0;
         assert!(asm.add_obstacle_distance(&m, 0.0, 0.0).is_err());
         let mut m = sitl_msg(1);
-        m.frame = MavFrame::MAV_FRAME_BODY_OFFSET_NED;
+        m.frame = MavFrame::MAV_FRAME_LOCAL_ENU;
         assert!(asm.add_obstacle_distance(&m, 0.0, 0.0).is_err());
         assert_eq!(asm.rejected, 9);
         assert_eq!(asm.accepted, 0);

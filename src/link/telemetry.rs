@@ -100,11 +100,9 @@ impl Telemetry {
                     self.position_s = Some(now_s);
                 }
             }
-            MavMessage::ATTITUDE(a) => {
-                if a.yaw.is_finite() {
-                    self.yaw_rad = Some(f64::from(a.yaw));
-                    self.attitude_s = Some(now_s);
-                }
+            MavMessage::ATTITUDE(a) if a.yaw.is_finite() => {
+                self.yaw_rad = Some(f64::from(a.yaw));
+                self.attitude_s = Some(now_s);
             }
             MavMessage::OBSTACLE_DISTANCE(od) => {
                 let yaw = self.yaw_rad.unwrap_or(0.0);
@@ -181,7 +179,7 @@ impl Telemetry {
 
 fn warn_rejected(asm: &ScanAssembler, e: &super::lidar::LidarReject) {
     // The first and then every 100th, so a bad sensor cannot flood the terminal.
-    if asm.rejected == 1 || asm.rejected % 100 == 0 {
+    if asm.rejected == 1 || asm.rejected.is_multiple_of(100) {
         tracing::warn!("lidar message rejected ({} so far): {e}", asm.rejected);
     }
 }

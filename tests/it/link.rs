@@ -334,8 +334,8 @@ pub mod fake {
             let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
             let s = (cfg.speed_mps * dt).min(n);
             if n > 1e-9 {
-                for k in 0..3 {
-                    v.pos[k] += d[k] / n * s;
+                for (p, dk) in v.pos.iter_mut().zip(d) {
+                    *p += dk / n * s;
                 }
             }
             let mut dy = yaw - v.yaw;
@@ -358,7 +358,7 @@ pub mod fake {
     fn telemetry(cfg: &FakeConfig, hooks: &Hooks, n: u64, now: f64, out: &mut Vec<MavMessage>) {
         let v = hooks.state.lock().unwrap().clone();
         let ms = (now * 1000.0) as u32;
-        if n % 20 == 0 {
+        if n.is_multiple_of(20) {
             let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
             if v.armed {
                 base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
@@ -382,7 +382,7 @@ pub mod fake {
         if !v.streams {
             return;
         }
-        if n % 3 == 0 {
+        if n.is_multiple_of(3) {
             out.push(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                 time_boot_ms: ms,
                 x: v.pos[0] as f32,
@@ -396,7 +396,7 @@ pub mod fake {
                 ..Default::default()
             }));
         }
-        if n % 10 == 0 && !hooks.lidar_off.load(Ordering::SeqCst) {
+        if n.is_multiple_of(10) && !hooks.lidar_off.load(Ordering::SeqCst) {
             let p = (v.pos[0], v.pos[1]);
             match cfg.profile {
                 Profile::Px4 => {
