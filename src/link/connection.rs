@@ -20,7 +20,8 @@ use tokio::task::JoinHandle;
 use super::address::Address;
 use super::codec::{self, Target, AUTOPILOT_COMPONENT_ID, COMPANION_COMPONENT_ID};
 use super::telemetry::{AutopilotId, Telemetry};
-use super::tlog::{unix_us_now, TlogWriter};
+use super::tlog::unix_us_now;
+use qavoid_sitl::tlog::TlogWriter;
 
 /// Our HEARTBEAT period, seconds (MAVLink: 1 Hz).
 pub const HEARTBEAT_PERIOD_S: f64 = 1.0;
@@ -44,6 +45,12 @@ pub enum LinkError {
     Send { address: String, message: String },
     #[error("cannot create tlog {path}: {source}")]
     Tlog {
+        path: String,
+        #[source]
+        source: qavoid_sitl::tlog::TlogError,
+    },
+    #[error("cannot create the decision log {path}: {source}")]
+    DecisionLog {
         path: String,
         #[source]
         source: std::io::Error,
@@ -77,7 +84,7 @@ impl Shared {
     fn tlog_write(&self, bytes: &[u8]) {
         let mut g = self.tlog.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(w) = g.as_mut() {
-            if let Err(e) = w.write(unix_us_now(), bytes) {
+            if let Err(e) = w.write_packet(unix_us_now(), bytes) {
                 tracing::warn!("tlog {}: {e}; not logging any more", w.path().display());
                 *g = None;
             }
@@ -112,10 +119,16 @@ impl Link {
                 source,
             })?;
         let tlog = match tlog {
-            Some(p) => Some(TlogWriter::create(p).map_err(|source| LinkError::Tlog {
-                path: p.display().to_string(),
-                source,
-            })?),
+            Some(p) => {
+                if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    // A failure here surfaces as the create error just below.
+                    let _ = std::fs::create_dir_all(dir);
+                }
+                Some(TlogWriter::create(p).map_err(|source| LinkError::Tlog {
+                    path: p.display().to_string(),
+                    source,
+                })?)
+            }
             None => None,
         };
         let shared = Arc::new(Shared {
@@ -264,7 +277,7 @@ impl Link {
         if let Err(e) = w.flush() {
             tracing::warn!("tlog {}: {e}", w.path().display());
         }
-        Some(w.records)
+        Some(w.records())
     }
 }
 

@@ -57,13 +57,13 @@ pub async fn fly(
     let mut log = match decision_log {
         Some(p) => {
             if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir).map_err(|source| LinkError::Tlog {
+                std::fs::create_dir_all(dir).map_err(|source| LinkError::DecisionLog {
                     path: dir.display().to_string(),
                     source,
                 })?;
             }
             Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(
-                |source| LinkError::Tlog {
+                |source| LinkError::DecisionLog {
                     path: p.display().to_string(),
                     source,
                 },

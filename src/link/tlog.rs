@@ -1,46 +1,12 @@
 //! MAVProxy's telemetry log: each record is an 8-byte big-endian timestamp (µs since the Unix
 //! epoch) followed by the raw MAVLink packet. pymavlink's `mavlogdump.py` and MAVExplorer read
-//! it. The writer buffers and is flushed at the end of a flight (and on Ctrl-C).
+//! it. The writer is the simulator crate's (`qavoid_sitl::tlog::TlogWriter`, shared with
+//! `qavoid sitl --tlog`); this module adds the companion's wall-clock stamp and a reader that
+//! checks every packet's framing and CRC, used by the tests.
 
 use std::fs::File;
-use std::io::{BufWriter, Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
-
-/// A tlog being written.
-pub struct TlogWriter {
-    path: PathBuf,
-    out: BufWriter<File>,
-    pub records: u64,
-}
-
-impl TlogWriter {
-    pub fn create(path: &Path) -> std::io::Result<Self> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)?;
-        }
-        Ok(Self {
-            path: path.to_path_buf(),
-            out: BufWriter::new(File::create(path)?),
-            records: 0,
-        })
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    /// Appends one packet stamped `unix_us`.
-    pub fn write(&mut self, unix_us: u64, packet: &[u8]) -> std::io::Result<()> {
-        self.out.write_all(&unix_us.to_be_bytes())?;
-        self.out.write_all(packet)?;
-        self.records += 1;
-        Ok(())
-    }
-
-    pub fn flush(&mut self) -> std::io::Result<()> {
-        self.out.flush()
-    }
-}
 
 /// The wall clock in µs since the epoch, for tlog stamps (the only use of wall time: logs).
 pub fn unix_us_now() -> u64 {
