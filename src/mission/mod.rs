@@ -31,8 +31,10 @@ pub use record::{DecisionRecord, ScanSummary};
 pub const LIDAR_STALE_TIMEOUT_S: f64 = 0.5;
 /// No autopilot HEARTBEAT for this long: the link is lost, stop commanding, seconds (MAVSDK: 3 s).
 pub const HEARTBEAT_LOST_TIMEOUT_S: f64 = 3.0;
-/// PX4 needs a setpoint stream for about a second before OFFBOARD is accepted, seconds.
-pub const OFFBOARD_PRESTREAM_S: f64 = 1.0;
+/// PX4 needs a setpoint stream for about a second before OFFBOARD is accepted, seconds. We
+/// stream half a second longer so the first request is not refused at the edge (the SITL, like
+/// PX4, counts from the first setpoint it *received*, which is later than the first sent).
+pub const OFFBOARD_PRESTREAM_S: f64 = 1.5;
 /// Resend an unanswered mode / arm / take-off / land command after this long, seconds.
 pub const COMMAND_RETRY_S: f64 = 1.0;
 /// Setpoint stream period: 20 Hz, as MAVSDK (PX4 needs >= 2 Hz, the issue >= 10 Hz), seconds.
