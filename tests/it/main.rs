@@ -1,6 +1,7 @@
 //! The companion's integration tests: one binary, one module per area.
 mod cli;
 mod fly;
+mod fly_sitl;
 mod link;
 mod proxy;
 mod training;

@@ -1,0 +1,390 @@
+//! Every safety rule of `docs/FLYING.md`, provoked against the REAL built-in SITL (PX4 profile,
+//! 4x speed, in-process on free loopback ports) instead of the scripted peer of `fly.rs`.
+//!
+//! The SITL gets two UDP links: `offboard` for the companion and `gcs` for a second MAVLink
+//! client (a ground station or the pilot). The SITL's streams are global (SET_MESSAGE_INTERVAL
+//! from any link changes what every link receives) and replies go back on the link a request
+//! came from, so the second client can stop the lidar or change the mode without touching
+//! the companion's link. Client-facing timeouts (offboard loss, the companion's own) run on
+//! the wall clock at any speedup (`docs/SITL.md`), so the waits below are wall-clock.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use qavoid::link::address::Address;
+use qavoid::link::codec;
+use qavoid::link::connection::Link;
+use qavoid::link::pilot::{fly, FlightReport};
+use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
+use qavoid::mission::{AutopilotKind, Command, Fence, MissionConfig, Outcome};
+use qavoid::train::{train, TrainOptions};
+use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, UdpLinkConfig};
+use qavoid_sitl::netem::{Impairment, LinkProxy, ProxyConfig};
+
+/// The SITL's speed: as `qavoid demo`.
+const SPEEDUP: f64 = 4.0;
+/// OBSTACLE_DISTANCE's message id.
+const OBSTACLE_DISTANCE: u32 = 330;
+/// MAV_CMD_SET_MESSAGE_INTERVAL.
+const SET_MESSAGE_INTERVAL: u32 = 511;
+
+/// A table trained on the paper world (the demo's recipe: seed 1, Table I).
+fn trained() -> (TrainOptions, QPolicy) {
+    let opts =
+        TrainOptions::from_files(std::path::Path::new("configs/paper.toml"), None, 1).unwrap();
+    let r = train(&opts, &mut |_| {}).unwrap();
+    (opts, QPolicy::new(r.table))
+}
+
+/// The built-in SITL running on this runtime.
+struct Sitl {
+    offboard: SocketAddr,
+    gcs: SocketAddr,
+    stop: tokio::sync::oneshot::Sender<()>,
+    task: tokio::task::JoinHandle<RunStats>,
+}
+
+impl Sitl {
+    async fn start(opts: &TrainOptions) -> Sitl {
+        let mut cfg = ServerConfig::new(Profile::Px4, 0);
+        let link = |name: &str| UdpLinkConfig {
+            name: name.into(),
+            bind: "127.0.0.1:0".parse().unwrap(),
+            send_to: None,
+        };
+        cfg.udp_links = vec![link("offboard"), link("gcs")];
+        cfg.tcp_listen = None;
+        cfg.speedup = SPEEDUP;
+        let server = Server::bind(cfg, opts.world.clone(), opts.sim.clone())
+            .await
+            .unwrap();
+        let ep = server.endpoints();
+        let (offboard, gcs) = (ep.local("offboard").unwrap(), ep.local("gcs").unwrap());
+        let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(async move {
+            server
+                .run(async {
+                    let _ = rx.await;
+                })
+                .await
+                .unwrap()
+        });
+        Sitl {
+            offboard,
+            gcs,
+            stop,
+            task,
+        }
+    }
+
+    async fn finish(self) -> RunStats {
+        let _ = self.stop.send(());
+        self.task.await.unwrap()
+    }
+}
+
+/// A MAVLink client on `to` (udpout), heard by the autopilot: the companion (system 1) or the
+/// ground station / pilot (system 255).
+async fn client(to: SocketAddr, system_id: u8) -> (Arc<Link>, tokio::task::JoinHandle<()>) {
+    let addr: Address = format!("udpout:{to}").parse().unwrap();
+    let link = Link::open(&addr, system_id, None, None).await.unwrap();
+    let hb = link.start_heartbeat();
+    link.wait_autopilot(10.0).await.unwrap();
+    (link, hb)
+}
+
+fn paper_mission(opts: &TrainOptions, decisions: u32) -> MissionConfig {
+    let s = FlightSettings::of(&opts.config);
+    let b = opts.world.bounds;
+    MissionConfig {
+        autopilot: AutopilotKind::Px4,
+        altitude_m: opts.world.altitude_m,
+        max_decisions: Some(decisions),
+        max_duration_s: None,
+        arm: true,
+        land_at_end: false,
+        shield: true,
+        collision_distance_m: s.collision_distance_m,
+        fence: Some(Fence {
+            north_min_m: b.north_min_m,
+            north_max_m: b.north_max_m,
+            east_min_m: b.east_min_m,
+            east_max_m: b.east_max_m,
+        }),
+        reach_pos_m: s.reach_pos_m,
+        reach_yaw_deg: s.reach_yaw_deg,
+        move_timeout_s: s.move_timeout_s,
+    }
+}
+
+/// Connects the companion on `to`, requests its streams and flies `cfg` with the trained table.
+async fn companion_flight(
+    to: SocketAddr,
+    cfg: MissionConfig,
+    mut policy: QPolicy,
+) -> (Arc<Link>, tokio::task::JoinHandle<FlightReport>) {
+    let (link, hb) = client(to, 1).await;
+    let id = link.shared.telemetry().autopilot.unwrap();
+    let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
+    assert!(missing.is_empty(), "{missing:?}");
+    let l = link.clone();
+    let flight = tokio::spawn(async move {
+        let r = fly(l, id, cfg, &mut policy, None, std::future::pending())
+            .await
+            .unwrap();
+        hb.abort();
+        r
+    });
+    (link, flight)
+}
+
+/// What the ground station sees: the mode name, and how many OBSTACLE_DISTANCE it received.
+fn gcs_view(gcs: &Link) -> (String, u64) {
+    let t = gcs.shared.telemetry();
+    (
+        t.status.mode_name.clone(),
+        t.counts.get(&OBSTACLE_DISTANCE).copied().unwrap_or(0),
+    )
+}
+
+/// Waits (wall clock, at most `timeout`) until the ground station has seen the vehicle in
+/// OFFBOARD, armed, for `hold` without a break: the companion has control and is flying.
+async fn wait_companion_in_control(gcs: &Link, hold: Duration, timeout: Duration) {
+    let deadline = Instant::now() + timeout;
+    let mut since: Option<Instant> = None;
+    loop {
+        let ok = {
+            let t = gcs.shared.telemetry();
+            t.status.companion_mode && t.status.armed
+        };
+        since = if ok {
+            since.or(Some(Instant::now()))
+        } else {
+            None
+        };
+        if since.is_some_and(|s| s.elapsed() >= hold) {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the companion never took control: mode {:?}",
+            gcs_view(gcs).0
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// Sends `msg` from the ground station until the autopilot ACKs `command` (UDP may lose it),
+/// returning the result code.
+async fn command_acked(
+    gcs: &Link,
+    msg: &qavoid_sitl::autopilot::mav::MavMessage,
+    command: u32,
+) -> u32 {
+    let asked = gcs.shared.now_s();
+    for _ in 0..10 {
+        gcs.send(msg).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        if let Some((result, at_s)) = gcs.shared.telemetry().acks.get(&command).copied() {
+            if at_s >= asked {
+                return result;
+            }
+        }
+    }
+    panic!("no COMMAND_ACK for command {command}");
+}
+
+fn target() -> codec::Target {
+    codec::Target {
+        system: 1,
+        component: 1,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sitl_stopped_lidar_holds_without_deciding_then_resumes() {
+    // GIVEN the companion flying the trained table in the paper world, and a ground station
+    let (opts, policy) = trained();
+    let sitl = Sitl::start(&opts).await;
+    let (gcs, gcs_hb) = client(sitl.gcs, 255).await;
+    let (link, flight) = companion_flight(sitl.offboard, paper_mission(&opts, 30), policy).await;
+    wait_companion_in_control(&gcs, Duration::from_secs(2), Duration::from_secs(20)).await;
+    // WHEN the ground station stops OBSTACLE_DISTANCE (SET_MESSAGE_INTERVAL 330, -1) for 2.5 s
+    let off = codec::set_message_interval(target(), OBSTACLE_DISTANCE, -1.0);
+    assert_eq!(command_acked(&gcs, &off, SET_MESSAGE_INTERVAL).await, 0);
+    let stopped_s = link.shared.now_s();
+    // (the stale timeout is 0.5 s; at 4x the vehicle has 3 s of simulated time to stop)
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let (_, scans0) = gcs_view(&gcs);
+    let p0 = gcs.shared.telemetry().pos_ned_m.unwrap();
+    let held_from_s = link.shared.now_s();
+    tokio::time::sleep(Duration::from_millis(1700)).await;
+    let held_to_s = link.shared.now_s();
+    let p1 = gcs.shared.telemetry().pos_ned_m.unwrap();
+    let (mode_stale, scans1) = gcs_view(&gcs);
+    let on = codec::set_message_interval(target(), OBSTACLE_DISTANCE, 100_000.0);
+    assert_eq!(command_acked(&gcs, &on, SET_MESSAGE_INTERVAL).await, 0);
+    let r = tokio::time::timeout(Duration::from_secs(40), flight)
+        .await
+        .expect("the flight finished after the lidar came back")
+        .unwrap();
+    gcs_hb.abort();
+    let stats = sitl.finish().await;
+    // THEN the lidar really stopped, and the vehicle held still in OFFBOARD (the hold is
+    // streamed), with no decision taken while it was stale
+    assert_eq!(scans0, scans1, "OBSTACLE_DISTANCE kept arriving");
+    assert_eq!(mode_stale, "OFFBOARD");
+    let moved_m = (p1 - p0).xy().norm();
+    assert!(moved_m < 0.3, "moved {moved_m:.2} m without lidar");
+    let stale: Vec<_> = r
+        .decisions
+        .iter()
+        .filter(|d| d.t_s > stopped_s + 0.6 && d.t_s < held_to_s)
+        .map(|d| d.decision)
+        .collect();
+    assert!(
+        stale.is_empty(),
+        "decisions {stale:?} while stale ({held_from_s:.1}..{held_to_s:.1} s)"
+    );
+    assert!(r.stats.lidar_stale_events >= 1, "{:?}", r.stats);
+    // and once it was back the flight resumed and completed, without contact
+    assert_eq!(
+        r.outcome,
+        Outcome::Completed {
+            interrupted: false,
+            landed: false
+        },
+        "{:?}",
+        r.stats
+    );
+    assert_eq!(r.stats.decisions, 30);
+    assert!(r.decisions.iter().any(|d| d.t_s > held_to_s));
+    assert_eq!(stats.collisions, 0, "{stats:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sitl_pilot_switching_to_hold_is_yielded_to_at_once() {
+    // GIVEN the companion in control of the SITL, and the pilot's ground station
+    let (opts, policy) = trained();
+    let sitl = Sitl::start(&opts).await;
+    let (gcs, gcs_hb) = client(sitl.gcs, 255).await;
+    let (_link, flight) = companion_flight(sitl.offboard, paper_mission(&opts, 200), policy).await;
+    wait_companion_in_control(&gcs, Duration::from_secs(2), Duration::from_secs(20)).await;
+    // WHEN the pilot switches to AUTO.LOITER (DO_SET_MODE p1 = 1|128, p2 = 4 AUTO, p3 = 3)
+    let hold = codec::encode_command(&Command::Hold, AutopilotKind::Px4, true, target());
+    let sent = Instant::now();
+    assert_eq!(command_acked(&gcs, &hold, 176).await, 0);
+    let r = tokio::time::timeout(Duration::from_secs(5), flight)
+        .await
+        .expect("the companion yielded")
+        .unwrap();
+    let yielded_after = sent.elapsed();
+    // (the SITL counts setpoints accepted only in OFFBOARD: any the companion still sent
+    // would try to take the vehicle back, and it never asks for OFFBOARD again)
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let (mode_later, _) = gcs_view(&gcs);
+    gcs_hb.abort();
+    let stats = sitl.finish().await;
+    // THEN the companion stopped at once, said why, and the vehicle stayed in the pilot's mode
+    assert!(
+        matches!(&r.outcome, Outcome::Yielded { reason } if reason.contains("someone else")),
+        "{:?}",
+        r.outcome
+    );
+    assert!(
+        yielded_after < Duration::from_millis(1500),
+        "yielded {yielded_after:?} after the mode change"
+    );
+    assert!(r.stats.decisions < 200);
+    assert_eq!(mode_later, "AUTO.LOITER");
+    assert_eq!(stats.collisions, 0, "{stats:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sitl_cut_link_trips_the_offboard_failsafe_and_the_companion_does_not_resume() {
+    // GIVEN the companion in control of the SITL through a proxy on its link
+    let (opts, policy) = trained();
+    let sitl = Sitl::start(&opts).await;
+    let (gcs, gcs_hb) = client(sitl.gcs, 255).await;
+    let proxy = LinkProxy::bind(ProxyConfig::new(
+        "127.0.0.1:0".parse().unwrap(),
+        sitl.offboard,
+    ))
+    .await
+    .unwrap()
+    .spawn();
+    let (_link, flight) =
+        companion_flight(proxy.local_addr, paper_mission(&opts, 200), policy).await;
+    wait_companion_in_control(&gcs, Duration::from_secs(2), Duration::from_secs(20)).await;
+    // WHEN the link is cut both ways for 4 s (COM_OF_LOSS_T = 1 s; the companion's own
+    // HEARTBEAT timeout is 3 s), then restored
+    proxy.handle.cut(true);
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let (mode_cut, _) = gcs_view(&gcs);
+    proxy.handle.cut(false);
+    let r = tokio::time::timeout(Duration::from_secs(5), flight)
+        .await
+        .expect("the companion gave up once the link was back")
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let (mode_later, _) = gcs_view(&gcs);
+    let dropped = proxy.handle.stats().a_to_b.dropped_cut;
+    gcs_hb.abort();
+    proxy.stop().await;
+    let stats = sitl.finish().await;
+    // THEN the SITL's own failsafe left OFFBOARD while the link was down
+    assert!(dropped > 0);
+    assert_ne!(mode_cut, "OFFBOARD");
+    assert!(stats.failsafes >= 1, "{stats:?}");
+    // and the companion saw the link lost, then yielded instead of taking the vehicle back
+    assert_eq!(r.stats.link_losses, 1, "{:?}", r.stats);
+    assert!(
+        matches!(&r.outcome, Outcome::Yielded { .. }),
+        "{:?}",
+        r.outcome
+    );
+    assert_eq!(mode_later, mode_cut, "the mode stayed the failsafe's");
+    assert_eq!(stats.collisions, 0, "{stats:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sitl_fifty_decisions_through_loss_and_jitter_without_contact() {
+    // GIVEN the companion's link through a proxy losing 20 % of the datagrams each way and
+    // delaying each by 100 ms +- 100 ms (uniform jitter, in order as on a radio queue)
+    let (opts, policy) = trained();
+    let sitl = Sitl::start(&opts).await;
+    let imp = Impairment {
+        loss: 0.2,
+        delay_ms: 100.0,
+        jitter_ms: 100.0,
+        ..Impairment::default()
+    };
+    let mut pc = ProxyConfig::new("127.0.0.1:0".parse().unwrap(), sitl.offboard).with_both(imp);
+    pc.seed = 7;
+    let proxy = LinkProxy::bind(pc).await.unwrap().spawn();
+    // WHEN it flies 50 decisions
+    let (_link, flight) =
+        companion_flight(proxy.local_addr, paper_mission(&opts, 50), policy).await;
+    let r = tokio::time::timeout(Duration::from_secs(60), flight)
+        .await
+        .expect("the flight finished")
+        .unwrap();
+    let ps = proxy.handle.stats();
+    proxy.stop().await;
+    let stats = sitl.finish().await;
+    // THEN it completed with no physical contact, and the link really was that bad
+    assert_eq!(
+        r.outcome,
+        Outcome::Completed {
+            interrupted: false,
+            landed: false
+        },
+        "{:?}",
+        r.stats
+    );
+    assert_eq!(r.stats.decisions, 50);
+    assert_eq!(stats.collisions, 0, "{stats:?}");
+    let lost = ps.a_to_b.dropped_loss as f64 / ps.a_to_b.received.max(1) as f64;
+    assert!((0.1..0.3).contains(&lost), "{ps:?}");
+}
