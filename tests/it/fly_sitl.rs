@@ -14,13 +14,19 @@ use std::time::{Duration, Instant};
 
 use qavoid::link::address::Address;
 use qavoid::link::codec;
-use qavoid::link::connection::Link;
+use qavoid::link::connection::{Link, LinkError};
 use qavoid::link::pilot::{fly, FlightReport};
 use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
-use qavoid::mission::{AutopilotKind, Command, Fence, MissionConfig, Outcome};
+use qavoid::mission::{
+    AutopilotKind, Candidate, Command, Fence, MissionConfig, Outcome, Policy, Pose, Proposal,
+};
 use qavoid::train::{train, TrainOptions};
-use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, UdpLinkConfig};
+use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, Spawn, UdpLinkConfig};
+use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::math::Vec3;
 use qavoid_sitl::netem::{Impairment, LinkProxy, ProxyConfig};
+use qavoid_sitl::sim::SimConfig;
+use qavoid_sitl::world::{Obstacle, Rect, World};
 
 /// The SITL's speed: as `qavoid demo`.
 const SPEEDUP: f64 = 4.0;
@@ -47,6 +53,11 @@ struct Sitl {
 
 impl Sitl {
     async fn start(opts: &TrainOptions) -> Sitl {
+        Sitl::start_in(opts.world.clone(), opts.sim.clone(), None).await
+    }
+
+    /// The SITL in `world`, at `spawn` (`None`: the world's default spawn).
+    async fn start_in(world: Arc<World>, sim: SimConfig, spawn: Option<Spawn>) -> Sitl {
         let mut cfg = ServerConfig::new(Profile::Px4, 0);
         let link = |name: &str| UdpLinkConfig {
             name: name.into(),
@@ -56,9 +67,8 @@ impl Sitl {
         cfg.udp_links = vec![link("offboard"), link("gcs")];
         cfg.tcp_listen = None;
         cfg.speedup = SPEEDUP;
-        let server = Server::bind(cfg, opts.world.clone(), opts.sim.clone())
-            .await
-            .unwrap();
+        cfg.spawn = spawn;
+        let server = Server::bind(cfg, world, sim).await.unwrap();
         let ep = server.endpoints();
         let (offboard, gcs) = (ep.local("offboard").unwrap(), ep.local("gcs").unwrap());
         let (stop, rx) = tokio::sync::oneshot::channel::<()>();
@@ -122,17 +132,30 @@ fn paper_mission(opts: &TrainOptions, decisions: u32) -> MissionConfig {
 async fn companion_flight(
     to: SocketAddr,
     cfg: MissionConfig,
-    mut policy: QPolicy,
+    policy: QPolicy,
 ) -> (Arc<Link>, tokio::task::JoinHandle<FlightReport>) {
+    let (link, flight) = companion_flight_with(to, cfg, policy).await;
+    let flight = tokio::spawn(async move { flight.await.unwrap().unwrap() });
+    (link, flight)
+}
+
+/// As [`companion_flight`] with any policy, handing back how `fly` ended (a crash may end it
+/// with an error).
+async fn companion_flight_with<P: Policy + Send + 'static>(
+    to: SocketAddr,
+    cfg: MissionConfig,
+    mut policy: P,
+) -> (
+    Arc<Link>,
+    tokio::task::JoinHandle<Result<FlightReport, LinkError>>,
+) {
     let (link, hb) = client(to, 1).await;
     let id = link.shared.telemetry().autopilot.unwrap();
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
     let l = link.clone();
     let flight = tokio::spawn(async move {
-        let r = fly(l, id, cfg, &mut policy, None, std::future::pending())
-            .await
-            .unwrap();
+        let r = fly(l, id, cfg, &mut policy, None, std::future::pending()).await;
         hb.abort();
         r
     });
@@ -387,4 +410,168 @@ async fn sitl_fifty_decisions_through_loss_and_jitter_without_contact() {
     assert_eq!(stats.collisions, 0, "{stats:?}");
     let lost = ps.a_to_b.dropped_loss as f64 / ps.a_to_b.received.max(1) as f64;
     assert!((0.1..0.3).contains(&lost), "{ps:?}");
+}
+
+/// A policy that only ever proposes the move 1 m straight ahead (its one candidate): only the
+/// shield can keep it off an obstacle.
+struct ForwardOnly;
+
+impl Policy for ForwardOnly {
+    fn propose(&mut self, _scan: &Scan, pose: &Pose) -> Proposal {
+        let yaw = pose.yaw_rad;
+        Proposal {
+            state_id: 0,
+            candidates: vec![Candidate {
+                action: "forward",
+                next: Pose {
+                    pos_ned_m: pose.pos_ned_m + Vec3::new(yaw.cos(), yaw.sin(), 0.0),
+                    yaw_rad: yaw,
+                },
+            }],
+        }
+    }
+}
+
+/// The wall's near (south) face, north of the spawn, metres.
+const WALL_FACE_N_M: f64 = 6.0;
+/// The wall's thickness, metres.
+const WALL_THICKNESS_M: f64 = 0.4;
+
+/// An open 100 m x 100 m area without boundary walls, and one wall 20 m wide across the way
+/// 6 m straight ahead of the spawn pose (the origin, facing north).
+fn wall_ahead() -> (Arc<World>, Spawn) {
+    let bounds = Rect {
+        north_min_m: -50.0,
+        north_max_m: 50.0,
+        east_min_m: -50.0,
+        east_max_m: 50.0,
+    };
+    let spawn_area = Rect {
+        north_min_m: -1.0,
+        north_max_m: 1.0,
+        east_min_m: -1.0,
+        east_max_m: 1.0,
+    };
+    let n = WALL_FACE_N_M + WALL_THICKNESS_M / 2.0;
+    let wall = Obstacle::Wall {
+        from: [n, -10.0],
+        to: [n, 10.0],
+        thickness_m: WALL_THICKNESS_M,
+        height_m: 6.0,
+    };
+    let world = World::new("wall-ahead", 2.0, bounds, spawn_area, vec![wall]);
+    let spawn = Spawn {
+        north_m: 0.0,
+        east_m: 0.0,
+        yaw_deg: 0.0,
+    };
+    (Arc::new(world), spawn)
+}
+
+/// The paper's flight settings (Table I: 1.2 m collision distance), `decisions` long, in the
+/// wall world with its whole 100 m area as the fence (never in the way here).
+fn wall_mission(world: &World, decisions: u32, shield: bool) -> MissionConfig {
+    let opts =
+        TrainOptions::from_files(std::path::Path::new("configs/paper.toml"), None, 1).unwrap();
+    let s = FlightSettings::of(&opts.config);
+    let b = world.bounds;
+    MissionConfig {
+        autopilot: AutopilotKind::Px4,
+        altitude_m: world.altitude_m,
+        max_decisions: Some(decisions),
+        max_duration_s: None,
+        arm: true,
+        land_at_end: false,
+        shield,
+        collision_distance_m: s.collision_distance_m,
+        fence: Some(Fence {
+            north_min_m: b.north_min_m,
+            north_max_m: b.north_max_m,
+            east_min_m: b.east_min_m,
+            east_max_m: b.east_max_m,
+        }),
+        reach_pos_m: s.reach_pos_m,
+        reach_yaw_deg: s.reach_yaw_deg,
+        move_timeout_s: s.move_timeout_s,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sitl_shield_on_stops_a_forward_only_policy_short_of_the_obstacle() {
+    // GIVEN the SITL with a wide wall 6 m straight ahead of its spawn pose, and a policy that
+    // only ever proposes 1 m forward
+    let (world, spawn) = wall_ahead();
+    let sitl = Sitl::start_in(world.clone(), SimConfig::default(), Some(spawn)).await;
+    // WHEN the companion flies 10 decisions with the shield on
+    let (link, flight) =
+        companion_flight_with(sitl.offboard, wall_mission(&world, 10, true), ForwardOnly).await;
+    let r = tokio::time::timeout(Duration::from_secs(15), flight)
+        .await
+        .expect("the flight finished")
+        .unwrap()
+        .expect("the flight ended with a report");
+    let last = link.shared.telemetry().pos_ned_m.unwrap();
+    let stats = sitl.finish().await;
+    // THEN it flew them all without contact, the shield stepped in, and the vehicle ended
+    // short of the wall
+    assert_eq!(
+        r.outcome,
+        Outcome::Completed {
+            interrupted: false,
+            landed: false
+        },
+        "{:?}",
+        r.stats
+    );
+    assert_eq!(r.stats.decisions, 10);
+    assert_eq!(stats.collisions, 0, "{stats:?}");
+    assert!(r.stats.shield_interventions >= 1, "{:?}", r.stats);
+    assert!(r.decisions.iter().any(|d| d.shield_override));
+    let reached_n_m = r
+        .path_ned_m
+        .iter()
+        .map(|p| p.x)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        reached_n_m > 3.0,
+        "it never went forward: {reached_n_m:.2} m"
+    );
+    assert!(
+        last.x < WALL_FACE_N_M - 0.5 && reached_n_m < WALL_FACE_N_M - 0.5,
+        "ended at N {:.2} m (furthest {reached_n_m:.2} m), wall face at {WALL_FACE_N_M} m",
+        last.x
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sitl_shield_off_lets_the_forward_only_policy_hit_the_obstacle() {
+    // GIVEN the same wall 6 m ahead, the same forward-only policy, and a fence far away
+    let (world, spawn) = wall_ahead();
+    let sitl = Sitl::start_in(world.clone(), SimConfig::default(), Some(spawn)).await;
+    // WHEN the companion flies 10 decisions with the shield off
+    let (link, flight) =
+        companion_flight_with(sitl.offboard, wall_mission(&world, 10, false), ForwardOnly).await;
+    let ended = tokio::time::timeout(Duration::from_secs(15), flight)
+        .await
+        .expect("the flight ended after the crash, without hanging")
+        .unwrap();
+    let last = link.shared.telemetry().pos_ned_m.unwrap();
+    let stats = sitl.finish().await;
+    // THEN the SITL crashed the vehicle into the wall, and the companion did not fly on as if
+    // nothing happened (an error, or a report that stopped short of its 10 decisions)
+    assert!(stats.collisions >= 1, "{stats:?}");
+    assert!(
+        last.x > WALL_FACE_N_M - 1.0,
+        "crashed at N {:.2} m, wall face at {WALL_FACE_N_M} m",
+        last.x
+    );
+    if let Ok(r) = &ended {
+        assert_eq!(r.stats.shield_interventions, 0, "{:?}", r.stats);
+        assert!(
+            !matches!(r.outcome, Outcome::Completed { .. }),
+            "{:?} {:?}",
+            r.outcome,
+            r.stats
+        );
+    }
 }
