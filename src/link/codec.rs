@@ -19,45 +19,9 @@ pub const AUTOPILOT_COMPONENT_ID: u8 = 1;
 /// ax, ay, az and yaw rate ignored). PX4 and ArduPilot both take it in GUIDED/OFFBOARD.
 pub const POSITION_YAW_TYPE_MASK: u16 = 0x09F8;
 
-/// PX4 main modes / AUTO sub-modes (`custom_mode = main << 16 | sub << 24`).
-pub mod px4 {
-    pub const MAIN_MANUAL: u32 = 1;
-    pub const MAIN_ALTCTL: u32 = 2;
-    pub const MAIN_POSCTL: u32 = 3;
-    pub const MAIN_AUTO: u32 = 4;
-    pub const MAIN_ACRO: u32 = 5;
-    pub const MAIN_OFFBOARD: u32 = 6;
-    pub const MAIN_STABILIZED: u32 = 7;
-    pub const SUB_AUTO_READY: u32 = 1;
-    pub const SUB_AUTO_TAKEOFF: u32 = 2;
-    pub const SUB_AUTO_LOITER: u32 = 3;
-    pub const SUB_AUTO_MISSION: u32 = 4;
-    pub const SUB_AUTO_RTL: u32 = 5;
-    pub const SUB_AUTO_LAND: u32 = 6;
-
-    pub fn custom_mode(main: u32, sub: u32) -> u32 {
-        (main << 16) | (sub << 24)
-    }
-    pub fn main_of(custom_mode: u32) -> u32 {
-        (custom_mode >> 16) & 0xFF
-    }
-    pub fn sub_of(custom_mode: u32) -> u32 {
-        (custom_mode >> 24) & 0xFF
-    }
-}
-
-/// ArduCopter mode numbers (`custom_mode`).
-pub mod ardupilot {
-    pub const STABILIZE: u32 = 0;
-    pub const ALT_HOLD: u32 = 2;
-    pub const AUTO: u32 = 3;
-    pub const GUIDED: u32 = 4;
-    pub const LOITER: u32 = 5;
-    pub const RTL: u32 = 6;
-    pub const LAND: u32 = 9;
-    pub const POSHOLD: u32 = 16;
-    pub const BRAKE: u32 = 17;
-}
+/// The mode numbers are wire facts shared with the built-in SITL: one table for both sides.
+/// PX4 main modes / AUTO sub-modes (`custom_mode = main << 16 | sub << 24`) and ArduCopter's.
+pub use qavoid_sitl::autopilot::modes::{copter as ardupilot, px4};
 
 /// The autopilot from a HEARTBEAT's `autopilot` field; `None` for anything else (a GCS,
 /// another companion).

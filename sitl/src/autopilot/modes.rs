@@ -48,6 +48,14 @@ pub mod px4 {
     pub const fn custom_mode(main: u32, sub: u32) -> u32 {
         (main << 16) | (sub << 24)
     }
+    /// The main mode of a HEARTBEAT `custom_mode`.
+    pub const fn main_of(custom_mode: u32) -> u32 {
+        (custom_mode >> 16) & 0xFF
+    }
+    /// The AUTO sub-mode of a HEARTBEAT `custom_mode`.
+    pub const fn sub_of(custom_mode: u32) -> u32 {
+        (custom_mode >> 24) & 0xFF
+    }
 }
 
 /// ArduCopter mode numbers (`mode.h`).
