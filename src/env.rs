@@ -89,6 +89,18 @@ pub struct Step {
     pub info: StepInfo,
 }
 
+/// What a [`MoveWatch`] calls: `(time_s, true scan, estimated pose) -> stop and hold here?`
+pub type MoveLook<'a> = dyn FnMut(f64, &Scan, (Vec3, f64)) -> bool + 'a;
+
+/// A look at the vehicle during a physics move (see [`Env::step_to`]): what a companion does
+/// at its lidar rate while a setpoint is being flown.
+pub struct MoveWatch<'a> {
+    /// How often, seconds of simulated time (rounded to whole physics steps, at least one).
+    pub period_s: f64,
+    /// `(time_s, true scan, estimated pose (NED, NED yaw)) -> stop and hold here?`
+    pub on_sample: &'a mut MoveLook<'a>,
+}
+
 /// Draws of a start whose first scan must not already trigger eq. 12, before giving up.
 const START_ATTEMPTS: u32 = 1_000;
 /// Times `World::sample_start` (itself many tries) may find nothing clear before giving up.
@@ -205,22 +217,66 @@ impl Env {
         })
     }
 
-    /// Takes an action: flies (or places) the vehicle to its next pose, perceives, rewards.
+    /// The pose the agent knows: the simulator's estimate in physics fidelity (truth plus the
+    /// estimator's noise and drift; exactly the truth with the default exact estimator), the
+    /// truth in kinematic fidelity (a teleport has no estimator). NED, NED yaw.
+    pub fn estimate_pose(&self) -> (Vec3, f64) {
+        match self.cfg.sim.fidelity {
+            Fidelity::Physics => {
+                let e = self.sim.estimate();
+                (e.pos_ned_m, yaw_of(&e.att))
+            }
+            Fidelity::Kinematic => (self.pos_ned_m, self.yaw_rad),
+        }
+    }
+
+    /// Takes an action: flies (or places) the vehicle to its next pose, computed from the
+    /// pose the agent knows ([`Env::estimate_pose`]), perceives, rewards.
     pub fn step(&mut self, a: Action) -> Step {
+        let (p, yaw) = self.estimate_pose();
+        let from = Vec3::new(p.x, p.y, -self.world.altitude_m);
+        let (target, yaw_t) = a.next_pose(from, yaw, &self.cfg.actions);
+        self.step_to(target, yaw_t, a, None)
+    }
+
+    /// Flies (or places) the vehicle to `target` / `yaw_t` (NED; in the estimate's frame: the
+    /// controller tracks its estimate, so with a drifting estimate the truth ends elsewhere),
+    /// then perceives and rewards as [`Env::step`]; `a` is the action the reward sees.
+    ///
+    /// `watch` (physics fidelity only; ignored in kinematic, where a move takes no time) is
+    /// called every `period_s` of simulated time during the move with the time, the true scan
+    /// and the estimated pose; when it returns `true` the vehicle stops and holds where its
+    /// estimate is then (with the target's yaw) until that is reached or the move timeout
+    /// passes, as the flight shield's stop does.
+    pub fn step_to(
+        &mut self,
+        target: Vec3,
+        yaw_t: f64,
+        a: Action,
+        watch: Option<MoveWatch>,
+    ) -> Step {
         let from = Vec3::new(self.pos_ned_m.x, self.pos_ned_m.y, -self.world.altitude_m);
-        let (target, yaw_t) = a.next_pose(from, self.yaw_rad, &self.cfg.actions);
         let (contact, move_result, move_time_s) = match self.cfg.sim.fidelity {
             Fidelity::Physics => {
-                let o =
-                    self.sim
-                        .fly_to(target, yaw_t, &self.tolerance, self.cfg.sim.move_timeout_s);
+                let (result, time_s) = match watch {
+                    None => {
+                        let o = self.sim.fly_to(
+                            target,
+                            yaw_t,
+                            &self.tolerance,
+                            self.cfg.sim.move_timeout_s,
+                        );
+                        (o.result, o.time_s)
+                    }
+                    Some(w) => self.fly_watched(target, yaw_t, w),
+                };
                 let t = self.sim.truth();
                 self.pos_ned_m = t.pos_ned_m;
                 self.yaw_rad = yaw_of(&t.att);
                 (
-                    o.result == MoveResult::Contact || self.sim.in_contact(),
-                    Some(o.result),
-                    o.time_s,
+                    result == MoveResult::Contact || self.sim.in_contact(),
+                    Some(result),
+                    time_s,
                 )
             }
             Fidelity::Kinematic => {
@@ -254,6 +310,35 @@ impl Env {
                 yaw_rad: self.yaw_rad,
                 min_range_m: o.min_range_m,
             },
+        }
+    }
+
+    /// [`Sim::fly_to`] in slices of `w.period_s`, looking between slices (see [`Env::step_to`]).
+    fn fly_watched(&mut self, target: Vec3, yaw_t: f64, w: MoveWatch) -> (MoveResult, f64) {
+        let dt = self.sim.config().physics_dt_s;
+        let timeout_s = self.cfg.sim.move_timeout_s;
+        // Whole physics steps per slice; half a step less than the slice so that `fly_to`'s
+        // `ceil` cannot round it up by one.
+        let slice_steps = (w.period_s / dt).round().max(1.0);
+        let slice_s = slice_steps * dt - 0.5 * dt;
+        let mut elapsed_s = 0.0;
+        loop {
+            let left_s = timeout_s - elapsed_s;
+            let o = self
+                .sim
+                .fly_to(target, yaw_t, &self.tolerance, slice_s.min(left_s));
+            elapsed_s += o.time_s;
+            if o.result != MoveResult::TimedOut || left_s <= slice_s || o.time_s <= 0.0 {
+                return (o.result, elapsed_s);
+            }
+            let (p, yaw) = self.estimate_pose();
+            let now_s = self.sim.time_s();
+            let scan = self.sim.scan();
+            if (w.on_sample)(now_s, scan, (p, yaw)) {
+                let hold = Vec3::new(p.x, p.y, -self.world.altitude_m);
+                let o = self.sim.fly_to(hold, yaw_t, &self.tolerance, timeout_s);
+                return (o.result, elapsed_s + o.time_s);
+            }
         }
     }
 

@@ -13,10 +13,15 @@ use qavoid_sitl::sim::SimConfig;
 
 use qavoid_sitl::math::Vec3;
 
+use qavoid_sitl::lidar::Scan;
+
 use crate::agent::{Action, ActionConfig, QTable};
 use crate::config::{Fidelity, PaperConfig};
-use crate::env::{mix_seed, Env, EnvError};
+use crate::env::{mix_seed, Env, EnvError, MoveWatch, Step};
+use crate::faults::{LidarFaults, SensorFaults, LIDAR_PERIOD_S};
 use crate::figures::Trajectory;
+use crate::mission::qpolicy::QPolicy;
+use crate::mission::{shield_blocked, turn_in_place, Policy, Pose};
 use crate::perception::State;
 
 /// How to evaluate.
@@ -82,6 +87,12 @@ pub struct EvalReport {
     pub mean_path_m: f64,
     /// Moves that ended by timeout rather than reaching the pose (physics fidelity).
     pub move_timeouts: u64,
+    /// The companion's safety shield was on ([`crate::mission::shield_blocked`]).
+    pub shield: bool,
+    /// Decisions where the shield skipped the policy's move, plus moves it stopped.
+    pub shield_interventions: u64,
+    /// The sensor faults flown with.
+    pub faults: SensorFaults,
     pub regions: Vec<RegionReport>,
     /// The first trajectories, for the picture.
     #[serde(skip)]
@@ -122,101 +133,281 @@ pub fn evaluate_policy(
     }
     let mut env = Env::new(&cfg, sim, world.clone(), opts.seed)?;
     env.set_max_steps(opts.steps);
-    let sp = world.spawn;
-    let cell = |n: f64, e: f64| {
-        let r = ((n - sp.north_min_m) / (sp.north_max_m - sp.north_min_m) * GRID as f64) as usize;
-        let c = ((e - sp.east_min_m) / (sp.east_max_m - sp.east_min_m) * GRID as f64) as usize;
-        (r.min(GRID - 1), c.min(GRID - 1))
-    };
-    let mut region_counts = [[(0u32, 0u32); GRID]; GRID];
-    let (mut successes, mut collisions, mut contacts, mut timeouts) = (0, 0, 0, 0u64);
-    let (mut sum_steps, mut sum_path) = (0u64, 0.0);
-    let mut trajectories = Vec::new();
+    let mut tally = Tally::new(&world, opts);
     for i in 0..opts.starts {
         let mut s = env.reset(mix_seed(opts.seed, i as u64))?;
-        let (start, _) = env.pose();
-        let mut pts = vec![[start.x, start.y]];
-        let (mut survived, mut path) = (0u32, 0.0);
-        let (mut collided, mut touched) = (false, false);
+        let mut run = tally.begin(&env);
         loop {
-            let (before, _) = env.pose();
             let a = policy(s, &env);
             let st = env.step(a);
             tracing::debug!(start = i, state = %s, action = %a, next = %st.state, "decision");
-            let p = st.info.pos_ned_m;
-            path += ((p.x - before.x).powi(2) + (p.y - before.y).powi(2)).sqrt();
-            pts.push([p.x, p.y]);
-            if st.info.move_result == Some(qavoid_sitl::sim::MoveResult::TimedOut) {
-                timeouts += 1;
-            }
-            if st.terminated {
-                collided = st.info.collision;
-                touched = st.info.contact;
-                break;
-            }
-            survived += 1;
-            if st.truncated {
+            if run.record(&st) {
                 break;
             }
             s = st.state;
         }
-        let ok = !collided && !touched;
-        successes += ok as u32;
-        collisions += collided as u32;
-        contacts += touched as u32;
-        sum_steps += survived as u64;
-        sum_path += path;
-        let (r, c) = cell(start.x, start.y);
-        region_counts[r][c].0 += 1;
-        region_counts[r][c].1 += ok as u32;
-        if trajectories.len() < opts.keep_trajectories {
-            trajectories.push(Trajectory {
-                points_ne_m: pts,
-                collision: collided,
-                contact: touched,
+        tally.end(run, i);
+    }
+    Ok(tally.report(&world, cfg.sim.fidelity, opts))
+}
+
+/// Salt of the per-start seeds of the lidar faults (apart from the starts' own seeds).
+const FAULT_SEED_SALT: u64 = 0xFA17_5EED_0000_0001;
+
+/// Evaluates `table`'s greedy policy as the companion flies it, under sensor `faults`, with
+/// the safety shield on or off. The agent decides on the faulty scan (perception as in
+/// flight, [`crate::perception::state_of`] through [`QPolicy`]) from its estimated pose; the shield is the
+/// flight's own rule ([`shield_blocked`]: moves skipped at a decision, best first; all
+/// blocked: [`turn_in_place`]; in physics fidelity also a stop during a move, looked at every
+/// [`LIDAR_PERIOD_S`]) on the same faulty scan. The world judges on the truth: eq. 12 on the
+/// true scan at each decision, contact on the true body.
+///
+/// With no faults and the shield off this is exactly [`evaluate`] (same starts, same moves).
+pub fn evaluate_faulted(
+    table: &QTable,
+    world: Option<Arc<World>>,
+    opts: &EvalOptions,
+    faults: &SensorFaults,
+    shield: bool,
+) -> Result<EvalReport, EnvError> {
+    let world = world.unwrap_or_else(|| Arc::new(table.meta.world.clone()));
+    let mut cfg = table.meta.config.clone();
+    if let Some(f) = opts.fidelity {
+        cfg.sim.fidelity = f;
+    }
+    let mut sim = table.meta.sim.clone();
+    sim.estimator.pos_drift_speed_mps = faults.drift_mps;
+    let mut env = Env::new(&cfg, sim, world.clone(), opts.seed)?;
+    env.set_max_steps(opts.steps);
+    let mut policy = QPolicy::new(table.clone());
+    let mut lidar = LidarFaults::new(faults, opts.seed);
+    let d_col = cfg.reward.d_collision_m;
+    let alt = world.altitude_m;
+    let watch = cfg.sim.fidelity == Fidelity::Physics && (shield || faults.needs_move_captures());
+    let mut tally = Tally::new(&world, opts);
+    let mut interventions = 0u64;
+    for i in 0..opts.starts {
+        env.reset(mix_seed(opts.seed, i as u64))?;
+        lidar.reset(mix_seed(opts.seed ^ FAULT_SEED_SALT, i as u64));
+        let mut view = lidar.at_decision(env.scan(), env.time_s()).clone();
+        let mut run = tally.begin(&env);
+        loop {
+            let (p, yaw_rad) = env.estimate_pose();
+            let pose = Pose {
+                pos_ned_m: Vec3::new(p.x, p.y, -alt),
+                yaw_rad,
+            };
+            let proposal = policy.propose(&view, &pose);
+            let mut chosen = proposal.candidates.first();
+            if shield {
+                chosen = proposal
+                    .candidates
+                    .iter()
+                    .find(|c| shield_blocked(&view, &pose, &c.next, d_col).is_none());
+                if chosen.map(|c| c.action) != proposal.candidates.first().map(|c| c.action) {
+                    interventions += 1;
+                }
+            }
+            let (a, next) = match chosen {
+                Some(c) => (
+                    Action::ALL
+                        .into_iter()
+                        .find(|a| a.name() == c.action)
+                        .unwrap_or(Action::Forward),
+                    c.next,
+                ),
+                // The reward sees a left turn; the move is the flight's turn in place.
+                None => (Action::Left, turn_in_place(&pose)),
+            };
+            let st = if watch {
+                let lidar = &mut lidar;
+                let interventions = &mut interventions;
+                let mut on_sample = |t_s: f64, truth: &Scan, (p, yaw_rad): (Vec3, f64)| {
+                    let seen = lidar.during_move(truth, t_s);
+                    let now = Pose {
+                        pos_ned_m: Vec3::new(p.x, p.y, -alt),
+                        yaw_rad,
+                    };
+                    let stop = shield && shield_blocked(seen, &now, &next, d_col).is_some();
+                    *interventions += stop as u64;
+                    stop
+                };
+                env.step_to(
+                    next.pos_ned_m,
+                    next.yaw_rad,
+                    a,
+                    Some(MoveWatch {
+                        period_s: LIDAR_PERIOD_S,
+                        on_sample: &mut on_sample,
+                    }),
+                )
+            } else {
+                env.step_to(next.pos_ned_m, next.yaw_rad, a, None)
+            };
+            tracing::debug!(start = i, state = proposal.state_id, action = %a, "decision");
+            if run.record(&st) {
+                break;
+            }
+            view.clone_from(lidar.at_decision(env.scan(), env.time_s()));
+        }
+        tally.end(run, i);
+    }
+    let mut report = tally.report(&world, cfg.sim.fidelity, opts);
+    report.shield = shield;
+    report.shield_interventions = interventions;
+    report.faults = faults.clone();
+    Ok(report)
+}
+
+/// One start in progress.
+struct Run {
+    start: Vec3,
+    pts: Vec<[f64; 2]>,
+    survived: u32,
+    path_m: f64,
+    collided: bool,
+    touched: bool,
+    timeouts: u64,
+    last: Vec3,
+}
+
+impl Run {
+    /// Records a step; `true` when the start is over.
+    fn record(&mut self, st: &Step) -> bool {
+        let p = st.info.pos_ned_m;
+        self.path_m += ((p.x - self.last.x).powi(2) + (p.y - self.last.y).powi(2)).sqrt();
+        self.last = p;
+        self.pts.push([p.x, p.y]);
+        if st.info.move_result == Some(qavoid_sitl::sim::MoveResult::TimedOut) {
+            self.timeouts += 1;
+        }
+        if st.terminated {
+            self.collided = st.info.collision;
+            self.touched = st.info.contact;
+            return true;
+        }
+        self.survived += 1;
+        st.truncated
+    }
+}
+
+/// Counts over all starts, then the report.
+struct Tally {
+    spawn: qavoid_sitl::world::Rect,
+    keep: usize,
+    region_counts: [[(u32, u32); GRID]; GRID],
+    successes: u32,
+    collisions: u32,
+    contacts: u32,
+    timeouts: u64,
+    sum_steps: u64,
+    sum_path: f64,
+    trajectories: Vec<Trajectory>,
+}
+
+impl Tally {
+    fn new(world: &World, opts: &EvalOptions) -> Self {
+        Self {
+            spawn: world.spawn,
+            keep: opts.keep_trajectories,
+            region_counts: [[(0, 0); GRID]; GRID],
+            successes: 0,
+            collisions: 0,
+            contacts: 0,
+            timeouts: 0,
+            sum_steps: 0,
+            sum_path: 0.0,
+            trajectories: Vec::new(),
+        }
+    }
+
+    fn begin(&self, env: &Env) -> Run {
+        let (start, _) = env.pose();
+        Run {
+            start,
+            pts: vec![[start.x, start.y]],
+            survived: 0,
+            path_m: 0.0,
+            collided: false,
+            touched: false,
+            timeouts: 0,
+            last: start,
+        }
+    }
+
+    fn end(&mut self, run: Run, i: u32) {
+        let sp = self.spawn;
+        let cell = |n: f64, e: f64| {
+            let r =
+                ((n - sp.north_min_m) / (sp.north_max_m - sp.north_min_m) * GRID as f64) as usize;
+            let c = ((e - sp.east_min_m) / (sp.east_max_m - sp.east_min_m) * GRID as f64) as usize;
+            (r.min(GRID - 1), c.min(GRID - 1))
+        };
+        let ok = !run.collided && !run.touched;
+        self.successes += ok as u32;
+        self.collisions += run.collided as u32;
+        self.contacts += run.touched as u32;
+        self.timeouts += run.timeouts;
+        self.sum_steps += run.survived as u64;
+        self.sum_path += run.path_m;
+        let (r, c) = cell(run.start.x, run.start.y);
+        self.region_counts[r][c].0 += 1;
+        self.region_counts[r][c].1 += ok as u32;
+        if self.trajectories.len() < self.keep {
+            self.trajectories.push(Trajectory {
+                points_ne_m: run.pts,
+                collision: run.collided,
+                contact: run.touched,
                 label: format!("start {i}"),
             });
         }
     }
-    let n = opts.starts.max(1) as f64;
-    let mut regions = Vec::new();
-    for (r, row) in region_counts.iter().enumerate() {
-        for (c, &(k, ok)) in row.iter().enumerate() {
-            let nr = (sp.north_max_m - sp.north_min_m) / GRID as f64;
-            let ec = (sp.east_max_m - sp.east_min_m) / GRID as f64;
-            regions.push(RegionReport {
-                row: r,
-                col: c,
-                north_m: [
-                    sp.north_min_m + nr * r as f64,
-                    sp.north_min_m + nr * (r + 1) as f64,
-                ],
-                east_m: [
-                    sp.east_min_m + ec * c as f64,
-                    sp.east_min_m + ec * (c + 1) as f64,
-                ],
-                starts: k,
-                successes: ok,
-                success_rate: if k > 0 { ok as f64 / k as f64 } else { 0.0 },
-            });
+
+    fn report(self, world: &World, fidelity: Fidelity, opts: &EvalOptions) -> EvalReport {
+        let sp = self.spawn;
+        let n = opts.starts.max(1) as f64;
+        let mut regions = Vec::new();
+        for (r, row) in self.region_counts.iter().enumerate() {
+            for (c, &(k, ok)) in row.iter().enumerate() {
+                let nr = (sp.north_max_m - sp.north_min_m) / GRID as f64;
+                let ec = (sp.east_max_m - sp.east_min_m) / GRID as f64;
+                regions.push(RegionReport {
+                    row: r,
+                    col: c,
+                    north_m: [
+                        sp.north_min_m + nr * r as f64,
+                        sp.north_min_m + nr * (r + 1) as f64,
+                    ],
+                    east_m: [
+                        sp.east_min_m + ec * c as f64,
+                        sp.east_min_m + ec * (c + 1) as f64,
+                    ],
+                    starts: k,
+                    successes: ok,
+                    success_rate: if k > 0 { ok as f64 / k as f64 } else { 0.0 },
+                });
+            }
+        }
+        EvalReport {
+            world: world.name.clone(),
+            fidelity,
+            seed: opts.seed,
+            starts: opts.starts,
+            steps: opts.steps,
+            successes: self.successes,
+            success_rate: self.successes as f64 / n,
+            collisions: self.collisions,
+            contacts: self.contacts,
+            mean_steps: self.sum_steps as f64 / n,
+            mean_path_m: self.sum_path / n,
+            move_timeouts: self.timeouts,
+            shield: false,
+            shield_interventions: 0,
+            faults: SensorFaults::default(),
+            regions,
+            trajectories: self.trajectories,
         }
     }
-    Ok(EvalReport {
-        world: world.name.clone(),
-        fidelity: cfg.sim.fidelity,
-        seed: opts.seed,
-        starts: opts.starts,
-        steps: opts.steps,
-        successes,
-        success_rate: successes as f64 / n,
-        collisions,
-        contacts,
-        mean_steps: sum_steps as f64 / n,
-        mean_path_m: sum_path / n,
-        move_timeouts: timeouts,
-        regions,
-        trajectories,
-    })
 }
 
 /// An upper-bound baseline, not a learnable policy: it sees the true map. From the pose, it
@@ -285,6 +476,14 @@ impl EvalReport {
             self.mean_path_m,
             self.move_timeouts
         );
+        if self.shield || self.faults.any() {
+            s.push_str(&format!(
+                "  shield {} ({} interventions), sensor faults: {}\n",
+                if self.shield { "on" } else { "off" },
+                self.shield_interventions,
+                self.faults.describe()
+            ));
+        }
         for r in (0..GRID).rev() {
             s.push_str("   ");
             for c in 0..GRID {

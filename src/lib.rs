@@ -9,6 +9,7 @@
 //! - [`agent`]: actions (next poses), the Q-table and its file format, Q-learning.
 //! - [`env`]: reset/step over the in-process simulator, for training and evaluation.
 //! - [`train`], [`eval`], [`figures`]: episode loops, seeds, metrics, the paper's figures.
+//! - [`faults`]: sensor faults (lidar noise, dropout, stale, frozen; drift) for `qavoid eval`.
 //! - [`link`]: MAVLink address strings, connection, codec (OBSTACLE_DISTANCE -> scan), heartbeat.
 //! - [`mission`]: take-off -> avoid -> hold/land, failsafes with named timeouts.
 
@@ -18,6 +19,7 @@ pub mod commands;
 pub mod config;
 pub mod env;
 pub mod eval;
+pub mod faults;
 pub mod figures;
 pub mod link;
 pub mod mission;

@@ -34,7 +34,17 @@ pub struct EstimatorConfig {
     pub pos_drift_rate_ned_mps: [f64; 3],
     /// Constant heading drift rate, rad/s.
     pub yaw_drift_rate_radps: f64,
+    /// Horizontal position drift at this constant speed, m/s, in a direction that itself
+    /// random-walks ([`DRIFT_HEADING_RW_RAD_PER_SQRT_S`]) from a uniformly drawn start: the
+    /// estimate walks away from the truth like a slowly wandering odometry error. Default 0.
+    pub pos_drift_speed_mps: f64,
 }
+
+/// How fast the direction of [`EstimatorConfig::pos_drift_speed_mps`] wanders: its standard
+/// deviation grows as this times sqrt(t), rad/√s. 0.5 rad/√s turns it by about 30° in a second
+/// and leaves it roughly straight over one move, so the error grows nearly linearly over a few
+/// seconds and wanders over a flight.
+pub const DRIFT_HEADING_RW_RAD_PER_SQRT_S: f64 = 0.5;
 
 impl EstimatorConfig {
     /// True when the estimate is exactly the truth.
@@ -82,6 +92,12 @@ impl EstimatorConfig {
             self.yaw_drift_rate_radps,
             -1.0,
             1.0,
+        )?;
+        c.range(
+            "estimator.pos_drift_speed_mps",
+            self.pos_drift_speed_mps,
+            0.0,
+            10.0,
         )
     }
 }
@@ -94,6 +110,8 @@ pub struct Estimator {
     rng: ChaCha8Rng,
     drift_pos_m: Vec3,
     drift_yaw_rad: f64,
+    /// Direction of the constant-speed drift (NED, from north), drawn at its first use.
+    drift_heading_rad: Option<f64>,
     noise_pos_m: Vec3,
     noise_vel_mps: Vec3,
     noise_att: Quat,
@@ -108,6 +126,7 @@ impl Estimator {
             rng,
             drift_pos_m: Vec3::zeros(),
             drift_yaw_rad: 0.0,
+            drift_heading_rad: None,
             noise_pos_m: Vec3::zeros(),
             noise_vel_mps: Vec3::zeros(),
             noise_att: Quat::identity(),
@@ -119,6 +138,7 @@ impl Estimator {
     pub fn reset(&mut self) {
         self.drift_pos_m = Vec3::zeros();
         self.drift_yaw_rad = 0.0;
+        self.drift_heading_rad = None;
     }
 
     /// Current position drift (estimate minus truth, without the white noise), m.
@@ -152,6 +172,16 @@ impl Estimator {
         );
         self.drift_pos_m += rw + rate * dt_s;
         self.drift_yaw_rad += c.yaw_drift_rate_radps * dt_s;
+        if c.pos_drift_speed_mps > 0.0 {
+            let rng = &mut self.rng;
+            let h = *self
+                .drift_heading_rad
+                .get_or_insert_with(|| rng.random::<f64>() * std::f64::consts::TAU);
+            let step = c.pos_drift_speed_mps * dt_s;
+            self.drift_pos_m += Vec3::new(step * h.cos(), step * h.sin(), 0.0);
+            let z: f64 = self.rng.sample(StandardNormal);
+            self.drift_heading_rad = Some(h + DRIFT_HEADING_RW_RAD_PER_SQRT_S * dt_s.sqrt() * z);
+        }
         self.noise_pos_m = self.gauss3(c.pos_noise_std_m);
         self.noise_vel_mps = self.gauss3(c.vel_noise_std_mps);
         let a = self.gauss3(c.att_noise_std_rad);

@@ -532,21 +532,63 @@ impl Lidar {
         }
         out.beams.reserve(best.len());
         for (i, &t) in best.iter().enumerate() {
-            let mut r = if t < range { Some(t) } else { None };
-            if p_drop > 0.0 && rng.random::<f64>() < p_drop {
-                r = None;
-            }
-            if sigma > 0.0 {
-                if let Some(x) = r {
-                    let z: f64 = StandardNormal.sample(rng);
-                    let x = x + sigma * z;
-                    r = if x >= range { None } else { Some(x.max(0.0)) };
-                }
-            }
+            let exact = (t < range).then_some(t);
+            let r = match read_beam(exact, range, p_drop, sigma, rng) {
+                BeamReading::Return(x) => Some(x),
+                // The simulator's own dropout has always read as "nothing in range" (training
+                // tables were made that way); perception treats both alike (no return).
+                BeamReading::Nothing | BeamReading::Dropped => None,
+            };
             out.beams.push(Beam {
                 angle_deg: self.angles_deg[i],
                 range_m: r,
             });
         }
+    }
+}
+
+/// What one beam reads through the sensor's faults (see [`read_beam`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BeamReading {
+    /// A return at this range, metres (in `[0, range_m)`).
+    Return(f64),
+    /// Nothing within range.
+    Nothing,
+    /// The beam dropped out: no data at all. The simulator's scan reports it as nothing in
+    /// range; a fault model that must tell "unknown" from "free" (MAVLink's UINT16_MAX) can.
+    Dropped,
+}
+
+/// One beam through dropout and noise: the single model of both, used by [`Lidar::scan_into`]
+/// and by the companion's evaluation faults, so training and evaluation corrupt ranges alike.
+///
+/// `exact_m` is the geometric range (`None`: nothing within `range_m`). First the beam drops
+/// out with probability `dropout_prob` (one uniform draw when `dropout_prob > 0`, for every
+/// beam); then a remaining return gets Gaussian noise of `noise_std_m` (one normal draw when
+/// `noise_std_m > 0`). A noisy range below 0 reads 0; one at or beyond `range_m` reads
+/// nothing, as a real sensor reports nothing past its maximum range. Noise never turns a miss
+/// into a return.
+pub fn read_beam<R: rand::Rng + ?Sized>(
+    exact_m: Option<f64>,
+    range_m: f64,
+    dropout_prob: f64,
+    noise_std_m: f64,
+    rng: &mut R,
+) -> BeamReading {
+    if dropout_prob > 0.0 && rng.random::<f64>() < dropout_prob {
+        return BeamReading::Dropped;
+    }
+    match exact_m {
+        None => BeamReading::Nothing,
+        Some(x) if noise_std_m > 0.0 => {
+            let z: f64 = StandardNormal.sample(rng);
+            let x = x + noise_std_m * z;
+            if x >= range_m {
+                BeamReading::Nothing
+            } else {
+                BeamReading::Return(x.max(0.0))
+            }
+        }
+        Some(x) => BeamReading::Return(x),
     }
 }

@@ -8,9 +8,14 @@ use qavoid_sitl::world::World;
 
 use rand::{Rng, SeedableRng};
 
+mod sweep;
+
 use crate::agent::{Action, QTable};
 use crate::commands::train::{classify_env_error, FidelityArg};
-use crate::eval::{evaluate, evaluate_policy, lookahead_action, EvalOptions, EVAL_SEED};
+use crate::eval::{
+    evaluate, evaluate_faulted, evaluate_policy, lookahead_action, EvalOptions, EVAL_SEED,
+};
+use crate::faults::SensorFaults;
 use crate::figures;
 
 /// Arguments of `qavoid eval`.
@@ -45,6 +50,56 @@ pub struct Args {
     /// Where to write the Fig. 10 picture (default: beside the table, eval-<steps>.png).
     #[arg(long, value_name = "FILE")]
     pub figure: Option<PathBuf>,
+    /// Sensor fault: Gaussian noise on every lidar return, standard deviation in metres
+    /// (0..=10), the simulator's own noise model.
+    #[arg(long = "lidar-noise-m", default_value_t = 0.0, value_name = "SIGMA_M")]
+    pub lidar_noise_m: f64,
+    /// Sensor fault: probability (0..=1) that a beam is unknown (left out of the scan, as a
+    /// UINT16_MAX sector on the MAVLink path).
+    #[arg(long = "lidar-dropout", default_value_t = 0.0, value_name = "P")]
+    pub lidar_dropout: f64,
+    /// Sensor fault: the scan used at each decision is N decisions old (0..=1000).
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub stale_decisions: u32,
+    /// Sensor fault: the scan in use is the newest one at least S seconds of simulated time
+    /// old (0..=60; physics fidelity; the lidar runs at 10 Hz during moves).
+    #[arg(long = "stale-s", default_value_t = 0.0, value_name = "S")]
+    pub stale_s: f64,
+    /// Sensor fault: from decision N on (0 = the start), the scan stops updating.
+    #[arg(long, value_name = "N")]
+    pub frozen_after: Option<u32>,
+    /// Sensor fault: the position estimate the agent and the controller use walks away from
+    /// the truth at D m/s (0..=10), in a randomly wandering direction (physics fidelity).
+    #[arg(long = "drift-mps", default_value_t = 0.0, value_name = "D")]
+    pub drift_mps: f64,
+    /// The companion's safety shield (the flight's own rule): off (the paper), or on.
+    #[arg(long, value_enum, default_value = "off")]
+    pub shield: OnOff,
+    /// Run the sensor-fault sweep instead (each fault at a few levels, shield off and on) over
+    /// --qtable and any more tables given here; prints a Markdown table (or JSON with --json).
+    #[arg(long, num_args = 0.., value_name = "MORE_QTABLES")]
+    pub fault_sweep: Option<Vec<PathBuf>>,
+}
+
+/// `--shield` values.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnOff {
+    On,
+    Off,
+}
+
+impl Args {
+    /// The sensor faults asked for on the command line.
+    pub fn faults(&self) -> SensorFaults {
+        SensorFaults {
+            lidar_noise_std_m: self.lidar_noise_m,
+            lidar_dropout_prob: self.lidar_dropout,
+            stale_decisions: self.stale_decisions,
+            stale_s: self.stale_s,
+            frozen_after: self.frozen_after,
+            drift_mps: self.drift_mps,
+        }
+    }
 }
 
 /// `--policy` values.
@@ -74,7 +129,40 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         keep_trajectories: 8,
         fidelity: args.fidelity.map(Into::into),
     };
+    let fidelity = opts.fidelity.unwrap_or(table.meta.config.sim.fidelity);
+    let faults = args.faults();
+    faults
+        .validate(fidelity)
+        .map_err(|e| crate::cli::InputError(e.to_string()))?;
+    let shield = args.shield == OnOff::On;
+    if let Some(more) = &args.fault_sweep {
+        if faults.any() || shield || args.policy != PolicyArg::Greedy {
+            return Err(crate::cli::InputError(
+                "--fault-sweep sets the faults and the shield itself and flies the greedy \
+                 policy: drop the fault flags, --shield and --policy"
+                    .into(),
+            )
+            .into());
+        }
+        let mut tables = vec![(args.qtable.clone(), table)];
+        for p in more {
+            tables.push((p.clone(), QTable::load(p)?));
+        }
+        return sweep::run(&tables, world, &opts, args.json);
+    }
+    if args.policy != PolicyArg::Greedy && (faults.any() || shield) {
+        return Err(crate::cli::InputError(format!(
+            "--policy {}: sensor faults and --shield apply to the greedy policy only (the \
+             baselines have no sensor to fault); drop them or use --policy greedy",
+            format!("{:?}", args.policy).to_lowercase()
+        ))
+        .into());
+    }
     let report = match args.policy {
+        PolicyArg::Greedy if faults.any() || shield => {
+            evaluate_faulted(&table, world.clone(), &opts, &faults, shield)
+                .map_err(classify_env_error)?
+        }
         PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
         PolicyArg::Random | PolicyArg::Forward | PolicyArg::Lookahead => {
             let w = world

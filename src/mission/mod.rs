@@ -290,6 +290,47 @@ pub struct Mission {
     pub stats: MissionStats,
 }
 
+/// The direction of travel from `pose` to `target` in the body frame (left positive,
+/// degrees), `None` for a turn in place.
+pub fn travel_deg(pose: &Pose, target: &Pose) -> Option<f64> {
+    let d = target.pos_ned_m - pose.pos_ned_m;
+    if d.xy().norm() < IN_PLACE_M {
+        return None;
+    }
+    let bearing_ned = d.y.atan2(d.x);
+    // NED yaw grows clockwise; left-positive body angle = -(bearing - yaw).
+    Some(wrap_180(-(bearing_ned - pose.yaw_rad).to_degrees()))
+}
+
+/// The shield's rule, the one function flight and `qavoid eval` both use: the nearest return
+/// `(range_m, angle_deg)` nearer than `collision_distance_m` within [`SHIELD_CONE_HALF_DEG`] of
+/// the direction of travel from `pose` to `target`, or `None` when the way is clear (or the
+/// move is a turn in place). Beams with no return (nothing in range, or unknown and so left
+/// out of the scan) never block: the shield trusts only what the lidar saw.
+pub fn shield_blocked(
+    scan: &Scan,
+    pose: &Pose,
+    target: &Pose,
+    collision_distance_m: f64,
+) -> Option<(f64, f64)> {
+    let travel = travel_deg(pose, target)?;
+    scan.beams
+        .iter()
+        .filter(|b| wrap_180(b.angle_deg - travel).abs() <= SHIELD_CONE_HALF_DEG)
+        .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
+        .filter(|(r, _)| *r < collision_distance_m)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+}
+
+/// What the shield flies when every proposed move is blocked: a 90° turn left in place, so
+/// the view changes.
+pub fn turn_in_place(pose: &Pose) -> Pose {
+    Pose {
+        pos_ned_m: pose.pos_ned_m,
+        yaw_rad: wrap_pi(pose.yaw_rad - std::f64::consts::FRAC_PI_2),
+    }
+}
+
 fn command_slot(c: &Command) -> usize {
     match c {
         Command::Arm => 0,
@@ -606,26 +647,9 @@ impl Mission {
             && wrap_pi(pose.yaw_rad - t.yaw_rad).abs().to_degrees() < self.cfg.reach_yaw_deg
     }
 
-    /// The nearest return within the shield cone around `travel_deg` (body, left positive).
-    fn blocked(&self, scan: &Scan, travel_deg: f64) -> Option<(f64, f64)> {
-        scan.beams
-            .iter()
-            .filter(|b| wrap_180(b.angle_deg - travel_deg).abs() <= SHIELD_CONE_HALF_DEG)
-            .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
-            .filter(|(r, _)| *r < self.cfg.collision_distance_m)
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-    }
-
-    /// The direction of travel from `pose` to `target` in the body frame (left positive,
-    /// degrees), `None` for a turn in place.
-    fn travel_deg(pose: &Pose, target: &Pose) -> Option<f64> {
-        let d = target.pos_ned_m - pose.pos_ned_m;
-        if d.xy().norm() < IN_PLACE_M {
-            return None;
-        }
-        let bearing_ned = d.y.atan2(d.x);
-        // NED yaw grows clockwise; left-positive body angle = -(bearing - yaw).
-        Some(wrap_180(-(bearing_ned - pose.yaw_rad).to_degrees()))
+    /// The nearest return within the shield cone on the way from `pose` to `target`.
+    fn blocked(&self, scan: &Scan, pose: &Pose, target: &Pose) -> Option<(f64, f64)> {
+        shield_blocked(scan, pose, target, self.cfg.collision_distance_m)
     }
 
     fn avoid(&mut self, inp: &Inputs, policy: &mut dyn Policy, out: &mut Vec<Output>) {
@@ -647,22 +671,20 @@ impl Mission {
         let target = self.target.unwrap_or(pose);
         // The shield, during a move.
         if self.cfg.shield {
-            if let Some(travel) = Self::travel_deg(&pose, &target) {
-                if let Some((nearest_m, angle_deg)) = self.blocked(scan, travel) {
-                    self.stats.shield_interventions += 1;
-                    out.push(Output::Event(Event::ShieldStop {
-                        nearest_m,
-                        angle_deg,
-                    }));
-                    let hold = Pose {
-                        pos_ned_m: pose.pos_ned_m,
-                        yaw_rad: target.yaw_rad,
-                    };
-                    self.set_target(hold, now);
-                    // Decide again once stopped: the hold counts as a reached pose.
-                    self.stream(now, out);
-                    return;
-                }
+            if let Some((nearest_m, angle_deg)) = self.blocked(scan, &pose, &target) {
+                self.stats.shield_interventions += 1;
+                out.push(Output::Event(Event::ShieldStop {
+                    nearest_m,
+                    angle_deg,
+                }));
+                let hold = Pose {
+                    pos_ned_m: pose.pos_ned_m,
+                    yaw_rad: target.yaw_rad,
+                };
+                self.set_target(hold, now);
+                // Decide again once stopped: the hold counts as a reached pose.
+                self.stream(now, out);
+                return;
             }
         }
         let reached = self.reached(&pose, &target);
@@ -712,13 +734,9 @@ impl Mission {
                     continue;
                 }
             }
-            if self.cfg.shield {
-                if let Some(travel) = Self::travel_deg(pose, &c.next) {
-                    if self.blocked(scan, travel).is_some() {
-                        shield_skipped += 1;
-                        continue;
-                    }
-                }
+            if self.cfg.shield && self.blocked(scan, pose, &c.next).is_some() {
+                shield_skipped += 1;
+                continue;
             }
             chosen = Some(c);
             break;
@@ -726,13 +744,7 @@ impl Mission {
         let (action, next) = match chosen {
             Some(c) => (c.action, c.next),
             // Every move is blocked: turn in place (90° left) so the view changes.
-            None => (
-                "turn_in_place",
-                Pose {
-                    pos_ned_m: pose.pos_ned_m,
-                    yaw_rad: wrap_pi(pose.yaw_rad - std::f64::consts::FRAC_PI_2),
-                },
-            ),
+            None => ("turn_in_place", turn_in_place(pose)),
         };
         if shield_skipped > 0 {
             self.stats.shield_interventions += 1;
