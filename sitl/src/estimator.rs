@@ -208,3 +208,71 @@ impl Estimator {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn drifting(speed_mps: f64, seed: u64) -> Estimator {
+        Estimator::new(
+            EstimatorConfig {
+                pos_drift_speed_mps: speed_mps,
+                ..EstimatorConfig::default()
+            },
+            ChaCha8Rng::seed_from_u64(seed),
+        )
+    }
+
+    #[test]
+    fn drift_walks_away_at_the_given_speed_in_a_wandering_direction() {
+        // GIVEN a 0.2 m/s drift WHEN 3 s pass in 10 ms periods
+        let mut e = drifting(0.2, 5);
+        let (mut path_m, mut last) = (0.0, Vec3::zeros());
+        let mut headings = Vec::new();
+        for _ in 0..300 {
+            e.advance(0.01);
+            let d = e.drift_pos_m();
+            let step = d - last;
+            path_m += step.norm();
+            headings.push(step.y.atan2(step.x));
+            last = d;
+        }
+        // THEN the estimate moved exactly 0.2 m/s x 3 s along its path, horizontally
+        assert!((path_m - 0.6).abs() < 1e-9, "path {path_m}");
+        assert_eq!(last.z, 0.0);
+        // and got at most that far from the truth, but most of it (the direction wanders
+        // slowly)
+        let away = last.norm();
+        assert!(away <= 0.6 + 1e-12 && away > 0.3, "away {away}");
+        // and the direction did wander
+        let turned = headings
+            .windows(2)
+            .map(|w| wrap_pi_(w[1] - w[0]).abs())
+            .sum::<f64>();
+        assert!(turned > 0.1, "turned {turned}");
+    }
+
+    fn wrap_pi_(a: f64) -> f64 {
+        crate::math::wrap_pi(a)
+    }
+
+    #[test]
+    fn drift_is_seeded_and_restarts_from_zero_at_reset() {
+        let run = |seed| {
+            let mut e = drifting(0.5, seed);
+            for _ in 0..100 {
+                e.advance(0.01);
+            }
+            e.drift_pos_m()
+        };
+        assert_eq!(run(1), run(1));
+        assert_ne!(run(1), run(2));
+        let mut e = drifting(0.5, 1);
+        e.advance(0.01);
+        e.reset();
+        assert_eq!(e.drift_pos_m(), Vec3::zeros());
+        // zero speed: the estimate stays exact
+        assert!(EstimatorConfig::default().is_exact());
+    }
+}

@@ -47,7 +47,7 @@ pub fn levels() -> Vec<Level> {
             },
         );
     }
-    for p in [0.1, 0.3, 0.5] {
+    for p in [0.1, 0.3, 0.5, 0.9] {
         add(
             "dropout",
             format!("{:.0}%", 100.0 * p),
@@ -114,6 +114,8 @@ pub struct Cell {
     pub collisions_per_1000: f64,
     /// Shield interventions per start.
     pub interventions_per_start: f64,
+    /// Moves that ended by the move timeout instead of reaching their pose, per start.
+    pub move_timeouts_per_start: f64,
 }
 
 /// One row of the sweep.
@@ -146,6 +148,8 @@ fn cell(reports: &[&EvalReport], shield: bool) -> Cell {
             .iter()
             .map(|r| r.shield_interventions as f64)
             .sum::<f64>()
+            / starts,
+        move_timeouts_per_start: reports.iter().map(|r| r.move_timeouts as f64).sum::<f64>()
             / starts,
     }
 }
@@ -261,9 +265,10 @@ pub fn run(
     );
     println!(
         "| fault | level | success, shield off | success, shield on | contacts / 1000 starts, \
-         off | on | eq. 12 (true scan) / 1000, off | on | shield interventions / start |"
+         off | on | eq. 12 (true scan) / 1000, off | on | shield interventions / start | \
+         move timeouts / start, off |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     let pct = |c: &Cell| {
         if tables.len() > 1 {
             format!(
@@ -276,7 +281,7 @@ pub fn run(
     };
     for r in &rows {
         println!(
-            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} |",
+            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} |",
             r.fault,
             r.level,
             pct(&r.off),
@@ -285,7 +290,8 @@ pub fn run(
             r.on.contacts_per_1000,
             r.off.collisions_per_1000,
             r.on.collisions_per_1000,
-            r.on.interventions_per_start
+            r.on.interventions_per_start,
+            r.off.move_timeouts_per_start
         );
     }
     println!(

@@ -1,0 +1,247 @@
+//! Sensor faults in `qavoid eval`: the evaluation loop the companion's shield is measured with,
+//! and the command line.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::{Arc, OnceLock};
+
+use qavoid::agent::QTable;
+use qavoid::config::{Fidelity, PaperConfig};
+use qavoid::eval::{evaluate, evaluate_faulted, EvalOptions, EvalReport};
+use qavoid::faults::SensorFaults;
+use qavoid::train::{train, TrainOptions};
+use qavoid_sitl::sim::SimConfig;
+use qavoid_sitl::world::World;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A table trained with the paper's defaults (physics, 600 episodes, seed 1) in the paper
+/// world, trained once per test binary and saved (for the CLI tests) under the target's
+/// temporary directory.
+fn paper_table() -> (&'static QTable, &'static Path) {
+    static T: OnceLock<(QTable, PathBuf)> = OnceLock::new();
+    let (t, p) = T.get_or_init(|| {
+        let config = PaperConfig::load(&repo().join("configs/paper.toml")).unwrap();
+        assert_eq!(config.sim.fidelity, Fidelity::Physics);
+        let world = Arc::new(World::load(&repo().join("configs/worlds/paper.toml")).unwrap());
+        let r = train(
+            &TrainOptions {
+                config,
+                sim: SimConfig::default(),
+                world,
+                world_path: "configs/worlds/paper.toml".into(),
+                seed: 1,
+                episodes: None,
+                stop: None,
+            },
+            &mut |_| {},
+        )
+        .unwrap();
+        let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("faults-paper-seed-1");
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("qtable.json");
+        r.table.save(&p).unwrap();
+        (r.table, p)
+    });
+    (t, p)
+}
+
+fn opts(starts: u32) -> EvalOptions {
+    EvalOptions {
+        starts,
+        keep_trajectories: 0,
+        ..EvalOptions::default()
+    }
+}
+
+/// The parts of a report that say what happened (not how it is labelled).
+fn outcome(r: &EvalReport) -> (u32, u32, u32, f64, f64, u64) {
+    (
+        r.successes,
+        r.collisions,
+        r.contacts,
+        r.mean_steps,
+        r.mean_path_m,
+        r.move_timeouts,
+    )
+}
+
+#[test]
+fn no_faults_and_no_shield_is_exactly_the_plain_evaluation() {
+    // GIVEN a paper table WHEN evaluated by the faulted loop with nothing faulty and the shield
+    // off, and by the plain evaluation
+    let (t, _) = paper_table();
+    let plain = evaluate(t, None, &opts(200)).unwrap();
+    let f = evaluate_faulted(t, None, &opts(200), &SensorFaults::default(), false).unwrap();
+    // THEN they flew the same starts the same way
+    assert_eq!(outcome(&plain), outcome(&f));
+    assert_eq!(f.shield_interventions, 0);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_faulty_evaluation_and_another_seed_another() {
+    // GIVEN every lidar fault and a drift at once
+    let (t, _) = paper_table();
+    let faults = SensorFaults {
+        lidar_noise_std_m: 0.3,
+        lidar_dropout_prob: 0.2,
+        drift_mps: 0.2,
+        ..SensorFaults::default()
+    };
+    // WHEN evaluated twice with one seed and once with another
+    let a = evaluate_faulted(t, None, &opts(60), &faults, true).unwrap();
+    let b = evaluate_faulted(t, None, &opts(60), &faults, true).unwrap();
+    let c = evaluate_faulted(
+        t,
+        None,
+        &EvalOptions {
+            seed: 7,
+            ..opts(60)
+        },
+        &faults,
+        true,
+    )
+    .unwrap();
+    // THEN the first two agree to the bit and the third does not
+    assert_eq!(outcome(&a), outcome(&b));
+    assert_eq!(a.shield_interventions, b.shield_interventions);
+    assert_ne!(
+        (outcome(&a), a.shield_interventions),
+        (outcome(&c), c.shield_interventions)
+    );
+}
+
+#[test]
+fn a_frozen_lidar_costs_successes() {
+    // GIVEN a lidar frozen at the start's scan WHEN evaluated THEN fewer starts succeed than
+    // with a live lidar: the agent keeps deciding on what it saw at the start
+    let (t, _) = paper_table();
+    let live = evaluate(t, None, &opts(300)).unwrap();
+    let frozen = SensorFaults {
+        frozen_after: Some(0),
+        ..SensorFaults::default()
+    };
+    let f = evaluate_faulted(t, None, &opts(300), &frozen, false).unwrap();
+    assert!(
+        f.success_rate + 0.05 < live.success_rate,
+        "frozen {} vs live {}",
+        f.success_rate,
+        live.success_rate
+    );
+}
+
+fn qavoid(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the qavoid binary runs")
+}
+
+fn json_of(o: &Output) -> serde_json::Value {
+    let out = String::from_utf8_lossy(&o.stdout);
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"))
+}
+
+#[test]
+fn out_of_range_fault_values_exit_2_naming_the_flag() {
+    let (_, p) = paper_table();
+    let q = p.to_str().unwrap();
+    let fig = tempfile::tempdir().unwrap();
+    let fig = fig.path().join("f.png");
+    let fig = fig.to_str().unwrap();
+    for (flag, value) in [
+        ("--lidar-noise-m", "11"),
+        ("--lidar-noise-m", "NaN"),
+        ("--lidar-dropout", "1.5"),
+        ("--lidar-dropout", "-0.1"),
+        ("--stale-decisions", "1001"),
+        ("--stale-s", "61"),
+        ("--drift-mps", "-1"),
+        ("--drift-mps", "inf"),
+    ] {
+        // GIVEN a value out of its range WHEN eval runs
+        let o = qavoid(&[
+            "eval",
+            "--qtable",
+            q,
+            "--starts",
+            "1",
+            "--figure",
+            fig,
+            &format!("{flag}={value}"),
+        ]);
+        // THEN it refuses with exit code 2 and names the flag
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}: {e}");
+        assert!(e.contains(flag), "{flag} {value}: {e}");
+    }
+    // a delay in seconds cannot be modelled where moves take no time
+    let o = qavoid(&[
+        "eval",
+        "--qtable",
+        q,
+        "--starts",
+        "1",
+        "--figure",
+        fig,
+        "--fidelity",
+        "kinematic",
+        "--stale-s",
+        "1",
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("--stale-s") && e.contains("physics"), "{e}");
+    // faults apply to the greedy policy only
+    let o = qavoid(&[
+        "eval", "--qtable", q, "--figure", fig, "--policy", "forward", "--shield", "on",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--policy"));
+}
+
+#[test]
+fn the_shield_cuts_physical_contacts_under_a_strong_drift() {
+    // GIVEN the estimate drifting away from the truth at 0.5 m/s
+    let (_, p) = paper_table();
+    let dir = tempfile::tempdir().unwrap();
+    let fig = dir.path().join("f.png");
+    let run = |shield: &str| {
+        let o = qavoid(&[
+            "eval",
+            "--qtable",
+            p.to_str().unwrap(),
+            "--starts",
+            "300",
+            "--drift-mps",
+            "0.5",
+            "--shield",
+            shield,
+            "--json",
+            "--figure",
+            fig.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        json_of(&o)
+    };
+    // WHEN evaluated with the shield off and on
+    let off = run("off");
+    let on = run("on");
+    let contacts = |j: &serde_json::Value| j["contacts"].as_u64().unwrap();
+    // THEN without it the vehicle touches obstacles, and with it far less often (it stops
+    // moves whose way ahead shows a return within the collision distance)
+    assert!(contacts(&off) >= 10, "off: {off}");
+    assert!(contacts(&on) * 3 <= contacts(&off), "on {on} vs off {off}");
+    assert!(on["shield_interventions"].as_u64().unwrap() > 0);
+    assert_eq!(off["shield_interventions"].as_u64(), Some(0));
+    assert_eq!(on["shield"], true);
+    assert_eq!(on["faults"]["drift_mps"], 0.5);
+}
