@@ -18,6 +18,7 @@
 //! Run: `cargo bench --bench latency`.
 
 use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -26,6 +27,7 @@ use mavlink::dialects::ardupilotmega::*;
 use mavlink::{MavHeader, MavlinkReader};
 use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
+use qavoid::link::pilot::FlightReport;
 use qavoid::mission::{AutopilotKind, Candidate, MissionConfig, Policy, Pose, Proposal};
 use qavoid_sitl::lidar::Scan;
 use tokio::net::UdpSocket;
@@ -63,9 +65,13 @@ fn enc(seq: &mut u8, m: &MavMessage) -> Vec<u8> {
     b
 }
 
-fn heartbeat() -> MavMessage {
+/// PX4's OFFBOARD (main mode 6) and AUTO_LOITER (main 4, sub 3) in HEARTBEAT.custom_mode.
+const PX4_OFFBOARD: u32 = 6 << 16;
+const PX4_HOLD: u32 = (4 << 16) | (3 << 24);
+
+fn heartbeat(custom_mode: u32) -> MavMessage {
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 6 << 16,
+        custom_mode,
         mavtype: MavType::MAV_TYPE_QUADROTOR,
         autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
         base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -109,13 +115,47 @@ fn scan_msg(us: u64) -> MavMessage {
     })
 }
 
+/// The companion flying against the bench's peer socket.
+struct Flight {
+    peer: Arc<UdpSocket>,
+    companion: SocketAddr,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    /// The custom mode the peer's HEARTBEAT reports.
+    mode: Arc<AtomicU32>,
+    report: std::sync::mpsc::Receiver<FlightReport>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl Flight {
+    /// Ends the flight as Ctrl-C does (the peer then reports Hold, as PX4 would after the
+    /// companion's Hold command) and returns the companion's own report.
+    async fn finish(mut self) -> Option<FlightReport> {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        self.mode.store(PX4_HOLD, Ordering::Relaxed);
+        // The peer's tasks run on this runtime: wait without blocking it.
+        let mut report = None;
+        for _ in 0..300 {
+            if let Ok(r) = self.report.try_recv() {
+                report = Some(r);
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        for t in self.tasks {
+            t.abort();
+        }
+        report
+    }
+}
+
 /// Starts the companion flying against a peer socket, in its own thread with a
 /// current-thread runtime (as `qavoid fly` runs: receive, decide and send on one thread, no
-/// cross-thread wake-ups); returns the peer socket and the companion's address.
-async fn start(
-    rt_tasks: &mut Vec<tokio::task::JoinHandle<()>>,
-) -> (Arc<UdpSocket>, SocketAddr, tokio::sync::oneshot::Sender<()>) {
+/// cross-thread wake-ups).
+async fn start() -> Flight {
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let (report_tx, report_rx) = std::sync::mpsc::channel::<FlightReport>();
     let peer = Arc::new(UdpSocket::bind("127.0.0.1:0").await.unwrap());
     let addr: Address = format!("udpout:{}", peer.local_addr().unwrap())
         .parse()
@@ -144,20 +184,22 @@ async fn start(
                 move_timeout_s: 5.0,
             };
             let mut policy = Stay;
-            let flight =
-                qavoid::link::pilot::fly(link, id, cfg, &mut policy, None, std::future::pending());
-            tokio::select! {
-                _ = flight => {}
-                _ = stop_rx => {}
+            let stopped = async {
+                let _ = stop_rx.await;
+            };
+            if let Ok(r) = qavoid::link::pilot::fly(link, id, cfg, &mut policy, None, stopped).await
+            {
+                let _ = report_tx.send(r);
             }
         });
     });
     // Learn the companion's address from its first heartbeat.
     let mut buf = vec![0u8; 2048];
     let (_, companion) = peer.recv_from(&mut buf).await.unwrap();
+    let mode = Arc::new(AtomicU32::new(PX4_OFFBOARD));
     let mut seq = 0u8;
     let t0 = Instant::now();
-    for m in std::iter::once(heartbeat())
+    for m in std::iter::once(heartbeat(PX4_OFFBOARD))
         .chain(pose_msgs(0))
         .chain(std::iter::once(scan_msg(0)))
     {
@@ -165,7 +207,8 @@ async fn start(
     }
     // Keep heartbeats and pose flowing in the background (2 Hz / 50 Hz).
     let p2 = peer.clone();
-    rt_tasks.push(tokio::spawn(async move {
+    let m2 = mode.clone();
+    let tasks = vec![tokio::spawn(async move {
         let mut seq = 100u8;
         let mut tick = tokio::time::interval(Duration::from_millis(20));
         let mut n = 0u64;
@@ -174,14 +217,28 @@ async fn start(
             n += 1;
             let ms = t0.elapsed().as_millis() as u32;
             if n.is_multiple_of(25) {
-                let _ = p2.send_to(&enc(&mut seq, &heartbeat()), companion).await;
+                let hb = heartbeat(m2.load(Ordering::Relaxed));
+                let _ = p2.send_to(&enc(&mut seq, &hb), companion).await;
             }
             for m in pose_msgs(ms) {
                 let _ = p2.send_to(&enc(&mut seq, &m), companion).await;
             }
         }
-    }));
-    (peer, companion, stop_tx)
+    })];
+    Flight {
+        peer,
+        companion,
+        stop: Some(stop_tx),
+        mode,
+        report: report_rx,
+        tasks,
+    }
+}
+
+fn quantiles_us(v: &mut [f64]) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let q = |q: f64| v[((v.len() as f64 - 1.0) * q).round() as usize];
+    (q(0.5), q(0.99), q(1.0))
 }
 
 /// Sends one scan and waits for the next SET_POSITION_TARGET_LOCAL_NED.
@@ -215,8 +272,8 @@ fn sense_to_act(c: &mut Criterion) {
         .enable_all()
         .build()
         .unwrap();
-    let mut tasks = Vec::new();
-    let (peer, to, stop) = rt.block_on(start(&mut tasks));
+    let flight = rt.block_on(start());
+    let (peer, to) = (flight.peer.clone(), flight.companion);
     let mut buf = vec![0u8; 2048];
     let mut seq = 200u8;
     let mut k = 1_000_000u64;
@@ -235,19 +292,20 @@ fn sense_to_act(c: &mut Criterion) {
             tokio::time::sleep(Duration::from_millis(2)).await;
             drain(&peer, &mut buf);
             k += 10_000;
-            samples.push(one_sample(&peer, to, &mut seq, k, &mut buf).await);
+            samples.push(
+                one_sample(&peer, to, &mut seq, k, &mut buf)
+                    .await
+                    .as_secs_f64()
+                    * 1e6,
+            );
         }
     });
-    samples.sort();
-    let us = |q: f64| samples[((samples.len() as f64 - 1.0) * q) as usize].as_secs_f64() * 1e6;
+    let (p50, p99, max) = quantiles_us(&mut samples);
     println!(
-        "sense_to_act over loopback UDP: p50 {:.1} us, p99 {:.1} us, max {:.1} us ({} samples)",
-        us(0.5),
-        us(0.99),
-        us(1.0),
+        "round trip over loopback UDP (peer sends a scan -> peer has the setpoint): p50 {p50:.1} us, p99 {p99:.1} us, max {max:.1} us ({} samples)",
         samples.len()
     );
-    c.bench_function("sense_to_act_udp", |b| {
+    c.bench_function("sense_to_act_udp_round_trip", |b| {
         b.iter_custom(|iters| {
             rt.block_on(async {
                 let mut total = Duration::ZERO;
@@ -261,9 +319,15 @@ fn sense_to_act(c: &mut Criterion) {
             })
         })
     });
-    let _ = stop.send(());
-    for t in tasks {
-        t.abort();
+    match rt.block_on(flight.finish()) {
+        Some(mut r) if !r.sense_to_act_us.is_empty() => {
+            let (p50, p99, max) = quantiles_us(&mut r.sense_to_act_us);
+            println!(
+                "sense_to_act in the companion (lidar frame read -> setpoint handed to the socket): p50 {p50:.1} us, p99 {p99:.1} us, max {max:.1} us ({} decisions)",
+                r.sense_to_act_us.len()
+            );
+        }
+        _ => println!("sense_to_act in the companion: no report (the flight did not end)"),
     }
 }
 
@@ -290,8 +354,8 @@ fn flight_cpu(_c: &mut Criterion) {
         .enable_all()
         .build()
         .unwrap();
-    let mut tasks = Vec::new();
-    let (peer, to, stop) = rt.block_on(start(&mut tasks));
+    let flight = rt.block_on(start());
+    let (peer, to) = (flight.peer.clone(), flight.companion);
     let seconds = 10.0;
     let (cpu0, wall0) = (proc_cpu_s(), Instant::now());
     rt.block_on(async {
@@ -313,10 +377,7 @@ fn flight_cpu(_c: &mut Criterion) {
         100.0 * cpu / wall,
         rss_mb()
     );
-    let _ = stop.send(());
-    for t in tasks {
-        t.abort();
-    }
+    let _ = rt.block_on(flight.finish());
 }
 
 criterion_group! {

@@ -288,6 +288,16 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
         "  lidar stale {} times, link lost {} times, move timeouts {}, lidar messages rejected {}",
         r.stats.lidar_stale_events, r.stats.link_losses, r.stats.move_timeouts, r.lidar_rejected
     );
+    if let (Some(p50), Some(p99), Some(max)) = (
+        r.sense_to_act_quantile_us(0.5),
+        r.sense_to_act_quantile_us(0.99),
+        r.sense_to_act_quantile_us(1.0),
+    ) {
+        println!(
+            "  sense-to-act (lidar read -> setpoint sent, {} decisions): p50 {p50:.0} µs, p99 {p99:.0} µs, max {max:.0} µs",
+            r.sense_to_act_us.len()
+        );
+    }
     if let Some(w) = &plan.world {
         let contacts = r.path_ned_m.iter().filter(|p| w.contact(p, 0.25)).count();
         println!("  collisions (path samples touching the world's obstacles): {contacts}");

@@ -305,6 +305,8 @@ async fn receive_task(conn: Arc<AsyncConnection<MavMessage>>, shared: Arc<Shared
                 continue;
             }
         };
+        // The instant the frame was read off the socket: where sense-to-act starts.
+        let rx_s = shared.now_s();
         let bytes = match &raw {
             MAVLinkMessageRaw::V1(m) => m.raw_bytes(),
             MAVLinkMessageRaw::V2(m) => m.raw_bytes(),
@@ -318,8 +320,14 @@ async fn receive_task(conn: Arc<AsyncConnection<MavMessage>>, shared: Arc<Shared
             component_id: raw.component_id(),
             sequence: raw.sequence(),
         };
-        let now = shared.now_s();
-        let lidar = shared.telemetry().on_message(&header, &msg, now);
+        let lidar = {
+            let mut t = shared.telemetry();
+            let lidar = t.on_message(&header, &msg, rx_s);
+            if lidar {
+                t.lidar_rx_s = Some(rx_s);
+            }
+            lidar
+        };
         if lidar {
             shared.lidar_notify.notify_one();
         }

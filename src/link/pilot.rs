@@ -39,7 +39,8 @@ pub struct FlightReport {
     pub lidar_rejected: u64,
     /// tlog records written (in and out).
     pub tlog_records: Option<u64>,
-    /// Shortest sense-to-act times seen (lidar in -> setpoint out), microseconds: p50 and max.
+    /// Sense-to-act time of each decision a lidar message triggered, microseconds: from the
+    /// lidar frame read off the link to the setpoint it caused handed to the socket.
     pub sense_to_act_us: Vec<f64>,
 }
 
@@ -100,12 +101,13 @@ pub async fn fly(
             _ = tick.tick() => {}
             _ = &mut shutdown, if !interrupted => interrupted = true,
         }
-        let t_wake = std::time::Instant::now();
         let now = shared.now_s();
         outputs.clear();
         let armed;
+        let lidar_rx_s;
         {
             let mut t = shared.telemetry();
+            lidar_rx_s = t.lidar_rx_s;
             t.refresh_scan(now);
             let inp = t.inputs(now, interrupted);
             mission.step(&inp, policy, &mut outputs);
@@ -138,16 +140,21 @@ pub async fn fly(
                 }
             }
         }
-        let mut decided = false;
+        // Setpoints and commands go on the wire first: logging a decision is not on the
+        // sense-to-act path.
+        let decided = outputs
+            .iter()
+            .any(|o| matches!(o, Output::Event(Event::Decision(_))));
+        let mut timed = false;
         for o in &outputs {
             match o {
                 Output::Setpoint(p) => {
                     let ms = (now * 1000.0) as u32;
                     link.send(&codec::position_target(p, ms, target)).await?;
-                    if decided && by_lidar {
-                        report
-                            .sense_to_act_us
-                            .push(t_wake.elapsed().as_secs_f64() * 1e6);
+                    if let (true, true, false, Some(rx_s)) = (decided, by_lidar, timed, lidar_rx_s)
+                    {
+                        report.sense_to_act_us.push((shared.now_s() - rx_s) * 1e6);
+                        timed = true;
                     }
                 }
                 Output::Command(c) => {
@@ -155,30 +162,31 @@ pub async fn fly(
                     link.send(&codec::encode_command(c, id.kind, armed, target))
                         .await?;
                 }
-                Output::Event(e) => {
-                    if let Event::Decision(d) = e {
-                        decided = true;
-                        tracing::debug!(
-                            "decision {:>3}: pos ({:6.2}, {:6.2}) yaw {:6.1}° state {:04} {:>7} -> {:<13} nearest {}",
-                            d.decision,
-                            d.pose.pos_ned_m.x,
-                            d.pose.pos_ned_m.y,
-                            d.pose.yaw_rad.to_degrees(),
-                            d.state_id,
-                            d.greedy_action,
-                            d.action,
-                            d.scan
-                                .nearest_m
-                                .map_or("-".to_string(), |r| format!("{r:.2} m"))
-                        );
-                        report.decisions.push((**d).clone());
-                    } else {
-                        say(e);
-                    }
-                    if let Some(w) = log.as_mut() {
-                        write_event(w, now, e);
-                    }
-                }
+                Output::Event(_) => {}
+            }
+        }
+        for o in &outputs {
+            let Output::Event(e) = o else { continue };
+            if let Event::Decision(d) = e {
+                tracing::debug!(
+                    "decision {:>3}: pos ({:6.2}, {:6.2}) yaw {:6.1}° state {:04} {:>7} -> {:<13} nearest {}",
+                    d.decision,
+                    d.pose.pos_ned_m.x,
+                    d.pose.pos_ned_m.y,
+                    d.pose.yaw_rad.to_degrees(),
+                    d.state_id,
+                    d.greedy_action,
+                    d.action,
+                    d.scan
+                        .nearest_m
+                        .map_or("-".to_string(), |r| format!("{r:.2} m"))
+                );
+                report.decisions.push((**d).clone());
+            } else {
+                say(e);
+            }
+            if let Some(w) = log.as_mut() {
+                write_event(w, now, e);
             }
         }
         if let Some(outcome) = mission.outcome() {
@@ -192,6 +200,20 @@ pub async fn fly(
     }
     report.tlog_records = link.flush_tlog();
     Ok(report)
+}
+
+impl FlightReport {
+    /// The `q` quantile (0..=1) of the sense-to-act times, microseconds (`None`: no
+    /// lidar-triggered decision was made).
+    pub fn sense_to_act_quantile_us(&self, q: f64) -> Option<f64> {
+        let mut v = self.sense_to_act_us.clone();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let i = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+        Some(v[i])
+    }
 }
 
 fn push_returns(scan: &qavoid_sitl::lidar::Scan, pose: &Pose, out: &mut Vec<Vec2>) {

@@ -41,6 +41,9 @@ pub struct Telemetry {
     pub last_text: Option<String>,
     /// A new lidar message arrived since the pilot last looked (a decision point may be due).
     pub lidar_dirty: bool,
+    /// When the newest accepted lidar message was read off the link (the mission's clock,
+    /// seconds): where the sense-to-act time of the decision it triggers starts.
+    pub lidar_rx_s: Option<f64>,
     pub scan: Scan,
 }
 

@@ -140,6 +140,18 @@ async fn px4_takes_off_flies_decisions_without_contact_and_lands() {
     let v = ap.vehicle();
     assert!(!v.armed && v.pos[2] >= -1e-6, "{v:?}");
     assert!(r.stats.distance_m > 20.0, "{}", r.stats.distance_m);
+    // and the decisions lidar triggered were timed (read -> setpoint sent), at most one each
+    assert!(!r.sense_to_act_us.is_empty());
+    assert!(r.sense_to_act_us.len() <= 30, "{}", r.sense_to_act_us.len());
+    assert!(r
+        .sense_to_act_us
+        .iter()
+        .all(|us| us.is_finite() && *us > 0.0 && *us < 1e6));
+    let (p50, max) = (
+        r.sense_to_act_quantile_us(0.5).unwrap(),
+        r.sense_to_act_quantile_us(1.0).unwrap(),
+    );
+    assert!(p50 <= max);
     // and the tlog reads back, every packet's CRC good
     let recs = qavoid::link::tlog::read_tlog(&tlog).unwrap();
     assert_eq!(Some(recs.len() as u64), r.tlog_records);
@@ -516,6 +528,10 @@ async fn the_fly_command_flies_a_trained_table_and_writes_its_outputs() {
     assert!(out.status.success(), "{stdout}\n{stderr}");
     assert!(stdout.contains("flight completed, landed"), "{stdout}");
     assert!(stdout.contains("decisions 8"), "{stdout}");
+    assert!(
+        stdout.contains("sense-to-act (lidar read -> setpoint sent"),
+        "{stdout}"
+    );
     assert!(stderr.contains("connected to PX4"), "{stderr}");
     assert!(stderr.contains("decision   1"), "{stderr}");
     let lines = std::fs::read_to_string(&log).unwrap();
