@@ -1,5 +1,6 @@
 //! The simulator's integration tests: one binary, one module per area.
 mod autopilot;
+mod clients;
 mod flight;
 mod lidar;
 mod netem;
