@@ -454,6 +454,13 @@ impl Sim {
             [0.0; 4]
         };
         self.quad.step(&cmd, self.wind.velocity_ned_mps());
+        if self.crashed {
+            // The wreck slides down the obstacle it hit; wind and a tilted fall would
+            // otherwise carry it into (or through) the obstacle.
+            let s = &mut self.quad.state;
+            s.vel_ned_mps.x = 0.0;
+            s.vel_ned_mps.y = 0.0;
+        }
         self.steps += 1;
         self.local_steps += 1;
         self.update_contact();
@@ -480,9 +487,15 @@ impl Sim {
         self.in_contact = now;
     }
 
+    /// A crash stops the body at the obstacle it hit: no rebound, no sliding on, no passing
+    /// through. The wreck keeps only its vertical fall (see [`Self::step`]).
     fn crash(&mut self) {
         self.crashed = true;
         self.armed = false;
+        let s = &mut self.quad.state;
+        s.vel_ned_mps.x = 0.0;
+        s.vel_ned_mps.y = 0.0;
+        s.rate_frd_radps = Vec3::zeros();
     }
 
     /// Steps for `seconds` of simulated time (rounded to whole physics steps).

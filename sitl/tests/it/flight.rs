@@ -503,9 +503,17 @@ fn flying_into_a_pole_ends_the_move_with_contact_and_crashes() {
     let gap = (sim.truth().pos_ned_m.xy() - nalgebra::Vector2::new(3.0, 0.0)).norm() - 0.3;
     assert!(gap <= 0.25 && gap > 0.2, "{gap}");
     assert!(sim.crashed() && !sim.armed() && sim.contacts() >= 1);
-    // AND the vehicle falls to the floor and stays there disarmed, arming refused
+    // AND the vehicle falls to the floor where it hit, on this side of the pole (it neither
+    // carries on through it nor drifts away), and stays there disarmed, arming refused
+    let hit = sim.truth().pos_ned_m;
     sim.run_for(3.0);
     assert!(sim.on_ground());
+    let rest = sim.truth().pos_ned_m;
+    assert!(
+        (rest.xy() - hit.xy()).norm() < 0.01,
+        "hit at {hit:?}, rests at {rest:?}"
+    );
+    assert!(rest.x < 3.0 - 0.3, "{rest:?}");
     sim.set_armed(true);
     sim.run_for(1.0);
     assert!(!sim.armed() && sim.on_ground());
