@@ -47,6 +47,18 @@ pub enum TlogError {
     },
     #[error("tlog {path}: truncated record at byte {offset}")]
     Truncated { path: PathBuf, offset: u64 },
+    #[error("tlog {path}: the packet at byte {offset} (message {msg_id}) fails its CRC")]
+    BadCrc {
+        path: PathBuf,
+        offset: u64,
+        msg_id: u32,
+    },
+    #[error("tlog {path}: the packet at byte {offset} is message {msg_id}, which the ardupilotmega dialect does not know (its CRC cannot be checked)")]
+    UnknownMessage {
+        path: PathBuf,
+        offset: u64,
+        msg_id: u32,
+    },
 }
 
 /// Appends records to a tlog file.
@@ -116,7 +128,83 @@ pub struct TlogRecord {
     pub packet: Vec<u8>,
 }
 
-/// Reads records from a tlog file in order.
+impl TlogRecord {
+    /// MAVLink 2 header length (MAVLink 1: 6).
+    fn header_len(&self) -> usize {
+        if self.packet[0] == STX_V2 {
+            10
+        } else {
+            6
+        }
+    }
+
+    /// The message id.
+    pub fn msg_id(&self) -> u32 {
+        let p = &self.packet;
+        if p[0] == STX_V2 {
+            u32::from(p[7]) | u32::from(p[8]) << 8 | u32::from(p[9]) << 16
+        } else {
+            u32::from(p[5])
+        }
+    }
+
+    /// The sender's system id.
+    pub fn system_id(&self) -> u8 {
+        self.packet[if self.packet[0] == STX_V2 { 5 } else { 3 }]
+    }
+
+    /// The sender's component id.
+    pub fn component_id(&self) -> u8 {
+        self.packet[if self.packet[0] == STX_V2 { 6 } else { 4 }]
+    }
+
+    /// Whether the packet's CRC is right for its message (`None`: a message id the
+    /// ardupilotmega dialect does not know, so its CRC_EXTRA is unknown).
+    pub fn crc_ok(&self) -> Option<bool> {
+        use mavlink::Message;
+        let id = self.msg_id();
+        // The dialect answers 0 for ids it does not know; no known message has extra 0 in use.
+        let extra = crate::autopilot::mav::MavMessage::extra_crc(id);
+        if extra == 0 {
+            return None;
+        }
+        let end = self.header_len() + self.packet[1] as usize;
+        let want = u16::from_le_bytes([self.packet[end], self.packet[end + 1]]);
+        Some(mavlink::calculate_crc(&self.packet[1..end], extra) == want)
+    }
+}
+
+/// Reads a whole tlog and checks every packet's framing and CRC (MAVLink 1 and 2): what a
+/// test or a log tool wants before trusting a flight's record.
+pub fn read_checked(path: &Path) -> Result<Vec<TlogRecord>, TlogError> {
+    let mut out = Vec::new();
+    let mut offset = 0u64;
+    for r in TlogReader::open(path)? {
+        let r = r?;
+        let at = offset + 8;
+        offset += 8 + r.packet.len() as u64;
+        match r.crc_ok() {
+            Some(true) => out.push(r),
+            Some(false) => {
+                return Err(TlogError::BadCrc {
+                    path: path.to_path_buf(),
+                    offset: at,
+                    msg_id: r.msg_id(),
+                })
+            }
+            None => {
+                return Err(TlogError::UnknownMessage {
+                    path: path.to_path_buf(),
+                    offset: at,
+                    msg_id: r.msg_id(),
+                })
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Reads records from a tlog file in order (framing only; [`read_checked`] also checks CRCs).
 pub struct TlogReader {
     path: PathBuf,
     input: BufReader<File>,
@@ -239,6 +327,33 @@ mod tests {
         assert_eq!(recs[0].packet, a);
         assert_eq!(recs[1].timestamp_us, 2_000_001);
         assert_eq!(recs[1].packet, b);
+    }
+
+    #[test]
+    fn read_checked_accepts_real_packets_and_names_a_bad_crc() {
+        use crate::autopilot::codec::Encoder;
+        use crate::autopilot::mav::{MavMessage, HEARTBEAT_DATA};
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("crc.tlog");
+        let mut pkt = Vec::new();
+        Encoder::new().encode(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()), &mut pkt);
+        {
+            let mut w = TlogWriter::create(&p).unwrap();
+            w.write_packet(1, &pkt).unwrap();
+            w.write_packet(2, &pkt).unwrap();
+            w.flush().unwrap();
+        }
+        let recs = read_checked(&p).unwrap();
+        assert_eq!(recs.len(), 2);
+        assert_eq!((recs[0].msg_id(), recs[0].system_id()), (0, 1));
+        // One payload byte of the second record flipped: its CRC fails, named by offset.
+        let mut bytes = std::fs::read(&p).unwrap();
+        let second = 8 + pkt.len() + 8;
+        bytes[second + 10] ^= 0x40;
+        std::fs::write(&p, &bytes).unwrap();
+        let e = read_checked(&p).unwrap_err();
+        assert!(matches!(e, TlogError::BadCrc { msg_id: 0, .. }), "{e}");
+        assert!(e.to_string().contains(&format!("byte {second}")), "{e}");
     }
 
     #[test]

@@ -496,11 +496,17 @@ async fn connects_detects_the_autopilot_sends_heartbeats_and_gets_streams() {
     hb.abort();
     // and the tlog reads back with no bad packet, both directions present
     let n = link.flush_tlog().unwrap();
-    let recs = qavoid::link::tlog::read_tlog(&tlog).unwrap();
+    let recs = qavoid_sitl::tlog::read_checked(&tlog).unwrap();
     assert_eq!(recs.len() as u64, n);
-    assert!(recs.iter().any(|r| r.component_id == 191 && r.msg_id == 0));
-    assert!(recs.iter().any(|r| r.component_id == 1 && r.msg_id == 132));
-    assert!(recs.windows(2).all(|w| w[0].unix_us <= w[1].unix_us));
+    assert!(recs
+        .iter()
+        .any(|r| r.component_id() == 191 && r.msg_id() == 0));
+    assert!(recs
+        .iter()
+        .any(|r| r.component_id() == 1 && r.msg_id() == 132));
+    assert!(recs
+        .windows(2)
+        .all(|w| w[0].timestamp_us <= w[1].timestamp_us));
 }
 
 #[tokio::test]
