@@ -182,8 +182,11 @@ pub struct ServerConfig {
     pub params: BTreeMap<String, f64>,
     /// Wall-clock tick of the server loop, seconds (each tick runs speedup x tick of physics).
     pub tick_s: f64,
-    /// MAVLink 2 signing key (a later issue: signing is not implemented yet; must be `None`).
-    pub signing_key: Option<[u8; 32]>,
+    /// MAVLink 2 signing key: with one, everything sent is signed and every frame received must
+    /// carry a good signature (unsigned, badly signed, replayed and stale frames are ignored and
+    /// counted in [`crate::autopilot::RunStats::signing`]). `None`: unsigned, as MAVSDK needs.
+    /// `SigningKey`'s `Debug` never shows the key, so neither does this config's.
+    pub signing_key: Option<crate::signing::SigningKey>,
 }
 
 /// Zurich airfield-ish: a plausible default, like PX4 SITL's default home.

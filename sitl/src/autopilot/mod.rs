@@ -30,7 +30,7 @@ pub mod vehicle;
 
 pub use codec::GeoPoint;
 pub use config::{Behaviour, ServerConfig, Spawn, UdpLinkConfig};
-pub use server::{Endpoints, LinkEndpoint, RunStats, Server};
+pub use server::{addressed_to_us, Addressed, Endpoints, LinkEndpoint, RunStats, Server};
 
 use std::future::Future;
 use std::sync::Arc;
@@ -53,8 +53,6 @@ pub enum AutopilotError {
     Tlog(#[from] crate::tlog::TlogError),
     #[error("spawn pose (north {north_m} m, east {east_m} m) is inside or touching an obstacle: choose another with --spawn")]
     SpawnBlocked { north_m: f64, east_m: f64 },
-    #[error("MAVLink 2 signing is not implemented yet: leave the signing key unset")]
-    SigningNotImplemented,
 }
 
 /// Binds and serves until `shutdown` completes (the library form of `qavoid sitl`).

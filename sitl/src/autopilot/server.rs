@@ -3,6 +3,12 @@
 //! runs `speedup x tick` of physics) and inbound packets. Socket readers are small tasks that
 //! forward bytes over a channel and also `select!` on shutdown (mini-redis style). Sends never
 //! block the loop: UDP `try_send_to`, TCP through a bounded per-client channel to a writer task.
+//!
+//! Who may command (docs/RELIABILITY.md, "Who may command"): with a signing key every frame sent
+//! is signed (one [`Signer`] per link, its own link id) and every frame received goes through
+//! one [`Verifier`] before anything acts on it; rejected frames are counted by reason and
+//! logged (rate-limited, never the key). Commands, SET_MODE and setpoints are obeyed only when
+//! addressed to us ([`addressed_to_us`]); the rest is ignored and counted.
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -15,6 +21,8 @@ use tokio::sync::{mpsc, watch};
 use tokio::task::JoinSet;
 use tokio::time::{Instant, MissedTickBehavior};
 
+use mavlink::Message;
+
 use super::codec::{self, Encoder, Framer, Incoming};
 use super::commands::{self, Request};
 use super::config::{ServerConfig, Spawn};
@@ -24,6 +32,7 @@ use super::streams::{Stream, StreamTable};
 use super::vehicle::{SimVehicle, Vehicle};
 use super::{AutopilotError, Profile};
 use crate::math::{yaw_of, Vec3};
+use crate::signing::{unix_now_us, Signer, Verifier, VerifyCounts};
 use crate::sim::{Sim, SimConfig};
 use crate::tlog::TlogWriter;
 use crate::world::World;
@@ -101,13 +110,75 @@ pub struct RunStats {
     pub setpoints_rejected: u64,
     pub scans: u64,
     pub tlog_records: u64,
+    /// Frames the signature check accepted and rejected, by reason (all zero without a key).
+    /// Rejected frames are never acted on.
+    pub signing: VerifyCounts,
+    /// Commands, SET_MODE, setpoints and parameter requests addressed to another system or
+    /// component: ignored.
+    pub misaddressed: u64,
+}
+
+/// How often a rejected frame is logged: the first, then every this many (a flood of forged
+/// frames cannot flood the log).
+const REJECT_LOG_EVERY: u64 = 100;
+
+/// What kind of request a target check is for (the rules differ, as on the real autopilots).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Addressed {
+    /// COMMAND_LONG / COMMAND_INT with this command.
+    Command(mav::MavCmd),
+    /// SET_MODE (it has no target component).
+    SetMode,
+    /// SET_POSITION_TARGET_LOCAL_NED.
+    Setpoint,
+    /// PARAM_* and REQUEST_DATA_STREAM requests.
+    Request,
+}
+
+/// Whether a request with these target ids is for us (system [`codec::SYSTEM_ID`], component
+/// [`codec::COMPONENT_ID`]); `target_component` 0 means every component.
+///
+/// PX4 (mavlink_receiver.cpp `evaluate_target_ok`) obeys a command only when target_system is
+/// its own id, except REQUEST_AUTOPILOT_CAPABILITIES and REQUEST_PROTOCOL_VERSION, which may be
+/// broadcast (target_system 0, any component); its commander likewise ignores SET_MODE and
+/// setpoints for another system. ArduPilot's routing treats target_system 0 as a broadcast that
+/// every vehicle processes. Parameter and stream requests accept 0 on both (ground stations
+/// broadcast them).
+// The two broadcast commands are superseded by REQUEST_MESSAGE; old clients still send them.
+#[allow(deprecated)]
+pub fn addressed_to_us(
+    profile: Profile,
+    kind: Addressed,
+    target_system: u8,
+    target_component: u8,
+) -> bool {
+    let ours_or_broadcast = target_system == 0 || target_system == codec::SYSTEM_ID;
+    let component_ok = target_component == 0 || target_component == codec::COMPONENT_ID;
+    match (profile, kind) {
+        (
+            Profile::Px4,
+            Addressed::Command(
+                mav::MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+                | mav::MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION,
+            ),
+        ) => ours_or_broadcast,
+        (Profile::Px4, Addressed::Command(_) | Addressed::Setpoint) => {
+            target_system == codec::SYSTEM_ID && component_ok
+        }
+        (Profile::Px4, Addressed::SetMode) => target_system == codec::SYSTEM_ID,
+        (_, Addressed::SetMode) => ours_or_broadcast,
+        _ => ours_or_broadcast && component_ok,
+    }
 }
 
 struct UdpLink {
     socket: Arc<UdpSocket>,
-    /// The last peer that talked to us, else the configured send address.
+    /// The last peer that talked to us, else the configured send address. With a signing key,
+    /// only a peer whose frame passed the signature check (a forger cannot steal the telemetry).
     remote: Option<SocketAddr>,
     enc: Encoder,
+    /// Signs what this link sends (with a key).
+    signer: Option<Signer>,
 }
 
 struct TcpClient {
@@ -115,6 +186,7 @@ struct TcpClient {
     tx: mpsc::Sender<Vec<u8>>,
     framer: Framer,
     enc: Encoder,
+    signer: Option<Signer>,
 }
 
 /// Which link a packet came from / a reply goes to.
@@ -162,6 +234,8 @@ pub struct Server {
     last_heartbeat_wall_s: f64,
     /// What the controller tracks now (POSITION_TARGET_LOCAL_NED reports it).
     target: crate::sim::Setpoint,
+    /// Checks every received frame (with a key).
+    verifier: Option<Verifier>,
 }
 
 fn bind_err(addr: SocketAddr) -> impl FnOnce(std::io::Error) -> AutopilotError {
@@ -202,8 +276,11 @@ impl Server {
         spawn: Spawn,
     ) -> Result<Server, AutopilotError> {
         cfg.validate()?;
-        if cfg.signing_key.is_some() {
-            return Err(AutopilotError::SigningNotImplemented);
+        if let Some(k) = &cfg.signing_key {
+            tracing::info!(
+                "MAVLink 2 signing on (key fingerprint {}): unsigned and badly signed frames are ignored",
+                k.fingerprint()
+            );
         }
         vehicle.reset_landed(spawn.north_m, spawn.east_m, spawn.yaw_deg.to_radians());
         let mut udp = Vec::new();
@@ -217,10 +294,13 @@ impl Server {
                 local,
                 remote: l.send_to,
             });
+            // Link ids 0.. for the UDP links in order; TCP clients take the ids after them.
+            let link_id = udp.len() as u8;
             udp.push(UdpLink {
                 socket: Arc::new(s),
                 remote: l.send_to,
                 enc: Encoder::new(),
+                signer: cfg.signing_key.as_ref().map(|k| Signer::new(k, link_id)),
             });
         }
         let tcp = match cfg.tcp_listen {
@@ -255,7 +335,6 @@ impl Server {
             .unwrap_or(0);
         Ok(Server {
             last_home: logic.home_ned_m(),
-            cfg,
             vehicle,
             logic,
             streams,
@@ -274,6 +353,8 @@ impl Server {
             boot_wall: None,
             last_heartbeat_wall_s: f64::NEG_INFINITY,
             target: crate::sim::Setpoint::default(),
+            verifier: cfg.signing_key.as_ref().map(|k| Verifier::new(k, false)),
+            cfg,
         })
     }
 
@@ -360,6 +441,9 @@ impl Server {
         self.stats.failsafes = c.failsafes;
         self.stats.setpoints_accepted = c.setpoints_accepted;
         self.stats.setpoints_rejected = c.setpoints_rejected;
+        if let Some(v) = &self.verifier {
+            self.stats.signing = v.counts();
+        }
         if let Some(t) = self.tlog.as_mut() {
             t.flush()?;
             self.stats.tlog_records = t.records();
@@ -462,6 +546,11 @@ impl Server {
         let mut buf = std::mem::take(&mut self.scratch);
         buf.clear();
         l.enc.encode(msg, &mut buf);
+        if !sign_in_place(l.signer.as_mut(), &mut buf, msg.message_id()) {
+            self.stats.send_drops += 1;
+            self.scratch = buf;
+            return;
+        }
         match l.socket.try_send_to(&buf, to) {
             Ok(_) => self.stats.packets_sent += 1,
             Err(_) => self.stats.send_drops += 1,
@@ -473,6 +562,10 @@ impl Server {
         let c = &mut self.tcp_clients[k];
         let mut buf = Vec::with_capacity(64);
         c.enc.encode(msg, &mut buf);
+        if !sign_in_place(c.signer.as_mut(), &mut buf, msg.message_id()) {
+            self.stats.send_drops += 1;
+            return;
+        }
         match c.tx.try_send(buf) {
             Ok(()) => self.stats.packets_sent += 1,
             Err(_) => self.stats.send_drops += 1,
@@ -498,15 +591,21 @@ impl Server {
 
     fn reply_raw_ack(&mut self, link: LinkId, command: u16, result: MavResult) {
         let mut buf = Vec::with_capacity(16);
-        let write = |enc: &mut Encoder, buf: &mut Vec<u8>| {
+        let write = |enc: &mut Encoder, signer: Option<&mut Signer>, buf: &mut Vec<u8>| {
             buf.clear();
-            enc.encode_ack_raw(command, result as u8, buf)
+            enc.encode_ack_raw(command, result as u8, buf);
+            // COMMAND_ACK is message 77; a frame the signer refuses is not sent.
+            if !sign_in_place(signer, buf, 77) {
+                buf.clear();
+            }
         };
         match link {
             LinkId::Udp(i) => {
                 let l = &mut self.udp[i];
-                write(&mut l.enc, &mut buf);
-                if let Some(to) = l.remote {
+                write(&mut l.enc, l.signer.as_mut(), &mut buf);
+                if buf.is_empty() {
+                    self.stats.send_drops += 1;
+                } else if let Some(to) = l.remote {
                     match l.socket.try_send_to(&buf, to) {
                         Ok(_) => self.stats.packets_sent += 1,
                         Err(_) => self.stats.send_drops += 1,
@@ -515,7 +614,11 @@ impl Server {
             }
             LinkId::Tcp(id) => {
                 if let Some(c) = self.tcp_clients.iter_mut().find(|c| c.id == id) {
-                    write(&mut c.enc, &mut buf);
+                    write(&mut c.enc, c.signer.as_mut(), &mut buf);
+                    if buf.is_empty() {
+                        self.stats.send_drops += 1;
+                        return;
+                    }
                     match c.tx.try_send(buf.clone()) {
                         Ok(()) => self.stats.packets_sent += 1,
                         Err(_) => self.stats.send_drops += 1,
@@ -559,11 +662,17 @@ impl Server {
         let _ = (in_tx, stop_rx, tasks);
         match inb {
             Inbound::Udp { link, from, bytes } => {
-                self.udp[link].remote = Some(from);
+                if self.verifier.is_none() {
+                    self.udp[link].remote = Some(from);
+                }
                 let mut framer = Framer::new();
                 framer.push(&bytes);
                 while let Some(p) = framer.next_packet() {
-                    self.on_packet(LinkId::Udp(link), p, wall_s);
+                    if self.admit(&p) {
+                        // Replies go to whoever sent the last frame we accept.
+                        self.udp[link].remote = Some(from);
+                        self.on_packet(LinkId::Udp(link), p, wall_s);
+                    }
                 }
                 framer.clear_partial();
                 self.stats.bad_packets += framer.bad_packets;
@@ -581,7 +690,11 @@ impl Server {
                     let p = c.framer.next_packet();
                     self.stats.bad_packets += c.framer.bad_packets - before;
                     match p {
-                        Some(p) => self.on_packet(LinkId::Tcp(id), p, wall_s),
+                        Some(p) => {
+                            if self.admit(&p) {
+                                self.on_packet(LinkId::Tcp(id), p, wall_s);
+                            }
+                        }
                         None => break,
                     }
                 }
@@ -606,11 +719,19 @@ impl Server {
         let (tx, rx) = mpsc::channel::<Vec<u8>>(TCP_QUEUE);
         tasks.spawn(tcp_reader(id, rd, in_tx.clone(), stop_rx.clone()));
         tasks.spawn(tcp_writer(wr, rx, stop_rx.clone()));
+        // Link ids after the UDP links' (wrapping: a stream is (system, component, link id), so
+        // a reused id only matters to a verifier that sees two such clients of one sender).
+        let link_id = (self.udp.len() as u64).wrapping_add(id) as u8;
         self.tcp_clients.push(TcpClient {
             id,
             tx,
             framer: Framer::new(),
             enc: Encoder::new(),
+            signer: self
+                .cfg
+                .signing_key
+                .as_ref()
+                .map(|k| Signer::new(k, link_id)),
         });
         // Greet the new client at once (ArduPilot's heartbeat is what clients wait for).
         let hb = self.heartbeat();
@@ -618,9 +739,45 @@ impl Server {
         self.send_tcp(k, &hb);
     }
 
-    fn for_us(target_system: u8, target_component: u8) -> bool {
-        (target_system == 0 || target_system == codec::SYSTEM_ID)
-            && (target_component == 0 || target_component == codec::COMPONENT_ID)
+    /// With a key: whether the frame's signature is good (a rejected frame is counted by the
+    /// verifier, logged now and then, written to the tlog, and never acted on). Without: true.
+    fn admit(&mut self, p: &Incoming) -> bool {
+        let Some(v) = self.verifier.as_mut() else {
+            return true;
+        };
+        match v.verify(&p.packet, unix_now_us()) {
+            Ok(_) => true,
+            Err(why) => {
+                let c = v.counts();
+                let rejected = c.unsigned + c.bad_signature + c.replayed + c.stale + c.malformed;
+                if rejected == 1 || rejected.is_multiple_of(REJECT_LOG_EVERY) {
+                    tracing::warn!(
+                        "ignored a frame from system {} component {} (message {}): {why} ({rejected} rejected so far: {} unsigned, {} bad signature, {} replayed, {} stale, {} malformed)",
+                        p.system_id, p.component_id, p.msg_id,
+                        c.unsigned, c.bad_signature, c.replayed, c.stale, c.malformed
+                    );
+                }
+                self.tlog_write(&p.packet);
+                false
+            }
+        }
+    }
+
+    /// Whether a request is for us ([`addressed_to_us`]); counts the ones that are not.
+    fn for_us(&mut self, kind: Addressed, target_system: u8, target_component: u8) -> bool {
+        let ok = addressed_to_us(self.cfg.profile, kind, target_system, target_component);
+        if !ok {
+            self.stats.misaddressed += 1;
+            if self.stats.misaddressed == 1
+                || self.stats.misaddressed.is_multiple_of(REJECT_LOG_EVERY)
+            {
+                tracing::info!(
+                    "ignored {kind:?} addressed to system {target_system} component {target_component} ({} so far)",
+                    self.stats.misaddressed
+                );
+            }
+        }
+        ok
     }
 
     // SET_MODE and REQUEST_DATA_STREAM: superseded, still sent by pymavlink / MAVProxy. Each arm
@@ -640,25 +797,33 @@ impl Server {
         let clock = self.clock(wall_s);
         match msg {
             MavMessage::COMMAND_LONG(c) => {
-                if Self::for_us(c.target_system, c.target_component) {
+                if self.for_us(
+                    Addressed::Command(c.command),
+                    c.target_system,
+                    c.target_component,
+                ) {
                     let r = commands::decode_long(&c);
                     self.on_command(link, c.command, r, wall_s);
                 }
             }
             MavMessage::COMMAND_INT(c) => {
-                if Self::for_us(c.target_system, c.target_component) {
+                if self.for_us(
+                    Addressed::Command(c.command),
+                    c.target_system,
+                    c.target_component,
+                ) {
                     let r = commands::decode_int(&c);
                     self.on_command(link, c.command, r, wall_s);
                 }
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => {
-                if Self::for_us(s.target_system, s.target_component) {
+                if self.for_us(Addressed::Setpoint, s.target_system, s.target_component) {
                     let view = view_of(self.vehicle.as_ref());
                     let _ = self.logic.setpoint(&s, clock, &view);
                 }
             }
             MavMessage::SET_MODE(s) => {
-                if s.target_system == 0 || s.target_system == codec::SYSTEM_ID {
+                if self.for_us(Addressed::SetMode, s.target_system, 0) {
                     let view = view_of(self.vehicle.as_ref());
                     let r = self.logic.command(
                         FlightCommand::SetModePacked {
@@ -674,7 +839,7 @@ impl Server {
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(r) => {
-                if Self::for_us(r.target_system, r.target_component) {
+                if self.for_us(Addressed::Request, r.target_system, r.target_component) {
                     for i in 0..self.logic.params.len() {
                         let m = self.param_value(i);
                         self.reply(link, &m);
@@ -682,7 +847,7 @@ impl Server {
                 }
             }
             MavMessage::PARAM_REQUEST_READ(r) => {
-                if Self::for_us(r.target_system, r.target_component) {
+                if self.for_us(Addressed::Request, r.target_system, r.target_component) {
                     let idx = if r.param_index >= 0 {
                         Some(r.param_index as usize).filter(|i| *i < self.logic.params.len())
                     } else {
@@ -695,7 +860,7 @@ impl Server {
                 }
             }
             MavMessage::PARAM_SET(s) => {
-                if Self::for_us(s.target_system, s.target_component) {
+                if self.for_us(Addressed::Request, s.target_system, s.target_component) {
                     let name = param_name(&s.param_id);
                     if let Some(v) = self.logic.params.decode(&name, s.param_value) {
                         let res = self.logic.params.set(&name, v);
@@ -727,7 +892,7 @@ impl Server {
                 }
             }
             MavMessage::REQUEST_DATA_STREAM(r) => {
-                if r.target_system == 0 || r.target_system == codec::SYSTEM_ID {
+                if self.for_us(Addressed::Request, r.target_system, r.target_component) {
                     self.request_data_stream(
                         r.req_stream_id as u8,
                         r.req_message_rate,
@@ -1132,6 +1297,25 @@ impl Server {
     }
 }
 
+/// Signs the unsigned frame in `buf` in place when the link has a signer (`msg_id` gives the
+/// CRC's extra byte). False when it cannot be signed (then it must not be sent: a signed link
+/// never sends unsigned frames); frames from our own encoder always can.
+fn sign_in_place(signer: Option<&mut Signer>, buf: &mut Vec<u8>, msg_id: u32) -> bool {
+    let Some(s) = signer else {
+        return true;
+    };
+    match s.sign_frame(buf, MavMessage::extra_crc(msg_id), unix_now_us()) {
+        Ok(signed) => {
+            *buf = signed;
+            true
+        }
+        Err(e) => {
+            tracing::warn!("cannot sign outgoing message {msg_id}: {e}; not sent");
+            false
+        }
+    }
+}
+
 fn ack(command: mav::MavCmd, result: MavResult) -> MavMessage {
     MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA {
         command,
@@ -1305,4 +1489,38 @@ async fn tcp_writer(
         }
     }
     let _ = wr.shutdown().await;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mav::MavCmd;
+
+    #[test]
+    #[allow(deprecated)]
+    fn px4_obeys_only_its_own_system_and_ardupilot_also_broadcasts() {
+        let arm = Addressed::Command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+        let caps = Addressed::Command(MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES);
+        for p in [Profile::Px4, Profile::ArduPilot] {
+            // GIVEN either profile: our system and component (or all components) are obeyed
+            assert!(addressed_to_us(p, arm, 1, 1));
+            assert!(addressed_to_us(p, arm, 1, 0));
+            assert!(addressed_to_us(p, Addressed::Setpoint, 1, 0));
+            assert!(addressed_to_us(p, Addressed::SetMode, 1, 0));
+            // AND another system or another component never is
+            for kind in [arm, Addressed::Setpoint, Addressed::Request] {
+                assert!(!addressed_to_us(p, kind, 2, 1), "{p} {kind:?}");
+                assert!(!addressed_to_us(p, kind, 1, 2), "{p} {kind:?}");
+            }
+            assert!(!addressed_to_us(p, Addressed::SetMode, 7, 0));
+            // AND broadcast capability requests and parameter requests are answered
+            assert!(addressed_to_us(p, caps, 0, 0));
+            assert!(addressed_to_us(p, Addressed::Request, 0, 0));
+        }
+        // THEN broadcast commands, modes and setpoints: PX4 ignores them, ArduPilot obeys
+        for kind in [arm, Addressed::Setpoint, Addressed::SetMode] {
+            assert!(!addressed_to_us(Profile::Px4, kind, 0, 0), "{kind:?}");
+            assert!(addressed_to_us(Profile::ArduPilot, kind, 0, 0), "{kind:?}");
+        }
+    }
 }
