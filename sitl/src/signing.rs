@@ -426,7 +426,7 @@ pub enum Rejected {
 }
 
 /// How many frames the verifier accepted and rejected, by reason (for the SITL's counters).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct VerifyCounts {
     pub accepted_signed: u64,
     pub accepted_unsigned: u64,

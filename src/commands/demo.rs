@@ -39,12 +39,20 @@ pub struct Args {
     /// Training seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Sign the demo's MAVLink link both ways with this key file (32 raw bytes, 64 hex
+    /// characters, or a passphrase): the SITL and the companion each ignore unsigned frames.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let signing_key = match &args.signing_key {
+        Some(p) => Some(crate::commands::sitl::load_signing_key(p)?),
+        None => None,
+    };
     let opts = TrainOptions::from_files(&args.config, None, args.seed)?;
     let table_path = args.out.join("qtable.json");
     let table = if table_path.exists() && !args.retrain {
@@ -71,6 +79,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.tcp_listen = None;
         cfg.speedup = args.speedup;
         cfg.seed = args.seed;
+        cfg.signing_key = signing_key.clone();
         let server = Server::bind(cfg, world.clone(), opts.sim.clone()).await?;
         let port = server
             .endpoints()
@@ -96,6 +105,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             log: Some(args.out.join("decisions.jsonl")),
             picture: Some(args.out.join("flight.png")),
             world: Some((*world).clone()),
+            signing_key,
             mission: MissionConfig {
                 autopilot: AutopilotKind::Px4,
                 altitude_m: world.altitude_m,

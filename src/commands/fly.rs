@@ -67,6 +67,11 @@ pub struct Args {
     /// Where to draw the flight (PNG). Default: next to --log, else flight.png.
     #[arg(long)]
     pub picture: Option<PathBuf>,
+    /// MAVLink 2 signing key file (32 raw bytes, 64 hex characters, or a passphrase hashed
+    /// with SHA-256 as MAVProxy's `signing setup` does): sign everything sent and ignore
+    /// telemetry without a good signature. The autopilot must hold the same key.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<PathBuf>,
 }
 
 /// A validated flight plan.
@@ -79,6 +84,8 @@ pub struct FlyPlan {
     pub log: Option<PathBuf>,
     pub picture: Option<PathBuf>,
     pub world: Option<qavoid_sitl::world::World>,
+    /// Sign what we send and accept only signed telemetry (`None`: unsigned).
+    pub signing_key: Option<qavoid_sitl::signing::SigningKey>,
     /// The mission, with `autopilot` filled in once the HEARTBEAT says which one it is.
     pub mission: MissionConfig,
 }
@@ -136,6 +143,10 @@ impl Args {
             }),
             (None, None) => None,
         };
+        let signing_key = match &self.signing_key {
+            Some(p) => Some(crate::commands::sitl::load_signing_key(p)?),
+            None => None,
+        };
         let policy = QPolicy::load(&self.qtable)?;
         let settings = match &self.config {
             Some(p) => FlightSettings::load(p)?,
@@ -156,6 +167,7 @@ impl Args {
                 )
             }),
             world,
+            signing_key,
             mission: MissionConfig {
                 autopilot: AutopilotKind::Px4,
                 altitude_m: self.altitude,
@@ -215,13 +227,20 @@ pub async fn fly_plan(
     policy: &mut (dyn Policy + Send),
     shutdown: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<FlightReport> {
-    let link = Link::open(
+    let link = Link::open_signed(
         &plan.address,
         plan.target_system.unwrap_or(1),
         plan.target_system,
         plan.tlog.as_deref(),
+        plan.signing_key.as_ref(),
     )
     .await?;
+    if let Some(k) = &plan.signing_key {
+        tracing::info!(
+            "MAVLink 2 signing on (key fingerprint {}): unsigned or badly signed telemetry is ignored",
+            k.fingerprint()
+        );
+    }
     let hb = link.start_heartbeat();
     tracing::info!(
         "waiting for an autopilot HEARTBEAT on {} ...",
@@ -288,6 +307,16 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
         "  lidar stale {} times, link lost {} times, move timeouts {}, lidar messages rejected {}",
         r.stats.lidar_stale_events, r.stats.link_losses, r.stats.move_timeouts, r.lidar_rejected
     );
+    match &r.signing {
+        Some(c) => println!(
+            "  signed link: {} frames verified; ignored {} unsigned, {} bad signature, {} replayed, {} stale, {} malformed; {} from other systems/components",
+            c.accepted_signed, c.unsigned, c.bad_signature, c.replayed, c.stale, c.malformed, r.ignored_foreign
+        ),
+        None => println!(
+            "  unsigned link: {} messages from other systems/components ignored",
+            r.ignored_foreign
+        ),
+    }
     if let Some(w) = &plan.world {
         let contacts = r.path_ned_m.iter().filter(|p| w.contact(p, 0.25)).count();
         println!("  collisions (path samples touching the world's obstacles): {contacts}");

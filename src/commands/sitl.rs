@@ -68,6 +68,18 @@ pub struct Args {
     /// An extra UDP link sending to this address (like MAVProxy's --out).
     #[arg(long)]
     pub udp_out: Vec<SocketAddr>,
+    /// MAVLink 2 signing key file (32 raw bytes, 64 hex characters, or a passphrase hashed
+    /// with SHA-256 as MAVProxy's `signing setup` does): sign everything sent and ignore every
+    /// frame without a good signature. MAVSDK cannot sign: leave it off for MAVSDK clients.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<PathBuf>,
+}
+
+/// Reads a `--signing-key` file; an unusable file is the user's input error (exit code 2, the
+/// message names the file and never holds the key).
+pub fn load_signing_key(path: &Path) -> anyhow::Result<qavoid_sitl::signing::SigningKey> {
+    qavoid_sitl::signing::SigningKey::from_file(path)
+        .map_err(|e| InputError(format!("--signing-key: {e}")).into())
 }
 
 fn parse_floats(s: &str, what: &str, n_min: usize, n_max: usize) -> anyhow::Result<Vec<f64>> {
@@ -155,6 +167,9 @@ pub fn resolve(args: &Args) -> anyhow::Result<(ServerConfig, Arc<World>, SimConf
     };
     cfg.speedup = args.speedup;
     cfg.seed = args.seed;
+    if let Some(p) = &args.signing_key {
+        cfg.signing_key = Some(load_signing_key(p)?);
+    }
     cfg.tlog = args.tlog.clone();
     if let Some(s) = &args.spawn {
         let v = parse_floats(s, "spawn", 2, 3)?;
@@ -226,6 +241,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let profile = cfg.profile;
         let speedup = cfg.speedup;
         let tlog = cfg.tlog.clone();
+        let signing = cfg.signing_key.as_ref().map(|k| k.fingerprint());
         let server = Server::bind(cfg, world, sim).await.map_err(|e| match e {
             qavoid_sitl::autopilot::AutopilotError::Config(c) => anyhow::Error::new(c),
             qavoid_sitl::autopilot::AutopilotError::SpawnBlocked { .. } => {
@@ -241,6 +257,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print!("{}", server.endpoints());
         if let Some(t) = &tlog {
             println!("  tlog      {}", t.display());
+        }
+        if let Some(k) = &signing {
+            println!(
+                "  signing   MAVLink 2, key fingerprint {k}: unsigned or badly signed frames are ignored"
+            );
         }
         println!("Ctrl-C to stop.");
         let stats = server
@@ -261,6 +282,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             stats.bad_packets,
             stats.collisions
         );
+        if signing.is_some() || stats.misaddressed > 0 {
+            let c = stats.signing;
+            println!(
+                "  ignored: {} unsigned, {} bad signature, {} replayed, {} stale, {} malformed, {} addressed to another system/component",
+                c.unsigned, c.bad_signature, c.replayed, c.stale, c.malformed, stats.misaddressed
+            );
+        }
         Ok(())
     })
 }

@@ -4,6 +4,12 @@
 //!
 //! Packets are read raw (so the tlog holds exactly what came in) and parsed here; outgoing
 //! ones are serialised here (so the tlog holds exactly what went out) and sent raw.
+//!
+//! With a signing key ([`Link::open_signed`]) every frame sent is signed (link id
+//! [`COMPANION_LINK_ID`]) and every frame received must pass our [`Verifier`] before
+//! [`Telemetry`] sees it: unsigned, badly signed, replayed and stale telemetry is ignored and
+//! counted ([`Link::signing_counts`]). rust-mavlink's own signing is left off so the tlog still
+//! records what was rejected and the rules stay the ones `qavoid_sitl::signing` tests.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -21,6 +27,7 @@ use super::address::Address;
 use super::codec::{self, Target, AUTOPILOT_COMPONENT_ID, COMPANION_COMPONENT_ID};
 use super::telemetry::{AutopilotId, Telemetry};
 use super::tlog::unix_us_now;
+use qavoid_sitl::signing::{unix_now_us, Signer, SigningKey, Verifier, VerifyCounts};
 use qavoid_sitl::tlog::TlogWriter;
 
 /// Our HEARTBEAT period, seconds (MAVLink: 1 Hz).
@@ -29,6 +36,10 @@ pub const HEARTBEAT_PERIOD_S: f64 = 1.0;
 pub const HEARTBEAT_WAIT_TIMEOUT_S: f64 = 30.0;
 /// Wait this long for each requested stream to show up, seconds.
 pub const STREAM_CHECK_TIMEOUT_S: f64 = 5.0;
+/// The link id in our signatures (one link per companion process).
+pub const COMPANION_LINK_ID: u8 = 0;
+/// A rejected frame is logged the first time and then every this many times.
+const REJECT_LOG_EVERY: u64 = 100;
 
 /// What went wrong on the link.
 #[derive(Debug, thiserror::Error)]
@@ -65,6 +76,8 @@ pub struct Shared {
     /// Woken on every message.
     pub any_notify: Notify,
     tlog: Mutex<Option<TlogWriter>>,
+    /// Checks received frames (with a key).
+    verifier: Mutex<Option<Verifier>>,
     t0: Instant,
 }
 
@@ -79,6 +92,35 @@ impl Shared {
         // A poisoned lock means a task panicked while updating telemetry: the data is still
         // plain values, so keep flying on it rather than crash the companion.
         self.telemetry.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// As [`Link::signing_counts`].
+    pub fn signing_counts(&self) -> Option<VerifyCounts> {
+        let g = self.verifier.lock().unwrap_or_else(|p| p.into_inner());
+        g.as_ref().map(Verifier::counts)
+    }
+
+    /// With a key: whether `frame` carries a good signature (a rejection is counted and
+    /// logged now and then, never with the key). Without: true.
+    fn admit(&self, frame: &[u8], sys: u32, comp: u8, msg_id: u32) -> bool {
+        let mut g = self.verifier.lock().unwrap_or_else(|p| p.into_inner());
+        let Some(v) = g.as_mut() else {
+            return true;
+        };
+        match v.verify(frame, unix_now_us()) {
+            Ok(_) => true,
+            Err(why) => {
+                let c = v.counts();
+                let n = c.unsigned + c.bad_signature + c.replayed + c.stale + c.malformed;
+                if n == 1 || n.is_multiple_of(REJECT_LOG_EVERY) {
+                    tracing::warn!(
+                        "ignored a frame from system {sys} component {comp} (message {msg_id}): {why} ({n} rejected so far: {} unsigned, {} bad signature, {} replayed, {} stale)",
+                        c.unsigned, c.bad_signature, c.replayed, c.stale
+                    );
+                }
+                false
+            }
+        }
     }
 
     fn tlog_write(&self, bytes: &[u8]) {
@@ -99,6 +141,8 @@ pub struct Link {
     address: String,
     system_id: u8,
     seq: AtomicU8,
+    /// Signs what we send (with a key).
+    signer: Mutex<Option<Signer>>,
     tasks: Vec<JoinHandle<()>>,
 }
 
@@ -110,6 +154,18 @@ impl Link {
         system_id: u8,
         want_system: Option<u8>,
         tlog: Option<&Path>,
+    ) -> Result<Arc<Link>, LinkError> {
+        Link::open_signed(address, system_id, want_system, tlog, None).await
+    }
+
+    /// As [`Link::open`]; with `signing` every frame sent is signed and only frames with a good
+    /// signature reach the telemetry.
+    pub async fn open_signed(
+        address: &Address,
+        system_id: u8,
+        want_system: Option<u8>,
+        tlog: Option<&Path>,
+        signing: Option<&SigningKey>,
     ) -> Result<Arc<Link>, LinkError> {
         let addr = address.to_mavlink_string();
         let conn = mavlink::connect_async::<MavMessage>(&addr)
@@ -136,6 +192,7 @@ impl Link {
             lidar_notify: Notify::new(),
             any_notify: Notify::new(),
             tlog: Mutex::new(tlog),
+            verifier: Mutex::new(signing.map(|k| Verifier::new(k, false))),
             t0: Instant::now(),
         });
         let conn = Arc::new(conn);
@@ -145,6 +202,7 @@ impl Link {
             address: addr,
             system_id,
             seq: AtomicU8::new(0),
+            signer: Mutex::new(signing.map(|k| Signer::new(k, COMPANION_LINK_ID))),
             tasks: Vec::new(),
         };
         link.tasks.push(tokio::spawn(receive_task(conn, shared)));
@@ -163,7 +221,16 @@ impl Link {
             sequence: self.seq.fetch_add(1, Ordering::Relaxed),
         };
         let mut raw = MAVLinkV2MessageRaw::new();
-        raw.serialize_message(header, msg);
+        {
+            let mut signer = self.signer.lock().unwrap_or_else(|p| p.into_inner());
+            match signer.as_mut() {
+                Some(s) => {
+                    raw.serialize_message_for_signing(header, msg);
+                    s.sign_raw(&mut raw, unix_now_us());
+                }
+                None => raw.serialize_message(header, msg),
+            }
+        }
         self.shared.tlog_write(raw.raw_bytes());
         self.conn
             .send_raw(&MAVLinkMessageRaw::V2(raw))
@@ -270,6 +337,12 @@ impl Link {
         }
     }
 
+    /// What the signature check accepted and rejected so far, by reason (`None`: unsigned
+    /// link).
+    pub fn signing_counts(&self) -> Option<VerifyCounts> {
+        self.shared.signing_counts()
+    }
+
     /// Flushes the tlog; returns how many records it holds.
     pub fn flush_tlog(&self) -> Option<u64> {
         let mut g = self.shared.tlog.lock().unwrap_or_else(|p| p.into_inner());
@@ -310,6 +383,9 @@ async fn receive_task(conn: Arc<AsyncConnection<MavMessage>>, shared: Arc<Shared
             MAVLinkMessageRaw::V2(m) => m.raw_bytes(),
         };
         shared.tlog_write(bytes);
+        if !shared.admit(bytes, raw.system_id(), raw.component_id(), raw.message_id()) {
+            continue;
+        }
         let Ok(msg) = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) else {
             continue;
         };

@@ -39,6 +39,12 @@ pub struct FlightReport {
     pub lidar_rejected: u64,
     /// tlog records written (in and out).
     pub tlog_records: Option<u64>,
+    /// Signed link: frames the signature check accepted and rejected, by reason (rejected
+    /// telemetry was ignored). `None`: unsigned link.
+    pub signing: Option<qavoid_sitl::signing::VerifyCounts>,
+    /// Messages ignored because they did not come from the autopilot (another system or
+    /// component).
+    pub ignored_foreign: u64,
     /// Shortest sense-to-act times seen (lidar in -> setpoint out), microseconds: p50 and max.
     pub sense_to_act_us: Vec<f64>,
 }
@@ -83,6 +89,8 @@ pub async fn fly(
         returns_ne_m: Vec::new(),
         lidar_rejected: 0,
         tlog_records: None,
+        signing: None,
+        ignored_foreign: 0,
         sense_to_act_us: Vec::new(),
     };
     let mut tick = tokio::time::interval(Duration::from_secs_f64(TICK_PERIOD_S));
@@ -128,6 +136,7 @@ pub async fn fly(
                 }
             }
             report.lidar_rejected = t.lidar.rejected;
+            report.ignored_foreign = t.ignored_foreign;
             // The returns seen at each decision, placed in the world.
             if outputs
                 .iter()
@@ -191,6 +200,7 @@ pub async fn fly(
         let _ = w.flush();
     }
     report.tlog_records = link.flush_tlog();
+    report.signing = link.signing_counts();
     Ok(report)
 }
 

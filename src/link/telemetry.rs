@@ -1,5 +1,12 @@
 //! The latest of everything the autopilot said, with receive times (our clock, seconds).
 //! Pure: `on_message(header, msg, now_s)`; the connection task calls it, the pilot reads it.
+//!
+//! Source filtering: only the autopilot counts — the system of the first autopilot HEARTBEAT
+//! from component 1 (or the `--target-system` one), and only its component 1
+//! ([`AUTOPILOT_COMPONENT_ID`]). Before that HEARTBEAT only HEARTBEATs are looked at. Anything
+//! else (another system, another component of the vehicle, a rogue on the link) is ignored and
+//! counted in [`Telemetry::ignored_foreign`]. On an unsigned link this cannot stop a sender
+//! that spoofs the autopilot's own ids; signing can (docs/RELIABILITY.md).
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
@@ -41,6 +48,9 @@ pub struct Telemetry {
     pub last_text: Option<String>,
     /// A new lidar message arrived since the pilot last looked (a decision point may be due).
     pub lidar_dirty: bool,
+    /// Messages ignored because they did not come from the autopilot (another system or
+    /// component, or anything but a HEARTBEAT before the autopilot was identified).
+    pub ignored_foreign: u64,
     pub scan: Scan,
 }
 
@@ -54,10 +64,9 @@ impl Telemetry {
 
     /// Takes one message. Returns true when it was a lidar message that was accepted.
     pub fn on_message(&mut self, h: &MavHeader, msg: &MavMessage, now_s: f64) -> bool {
-        if let Some(s) = self.want_system {
-            if h.system_id != u32::from(s) {
-                return false;
-            }
+        if !self.from_autopilot(h, msg) {
+            self.ignored_foreign += 1;
+            return false;
         }
         *self.counts.entry(msg_id(msg)).or_default() += 1;
         match msg {
@@ -132,6 +141,20 @@ impl Telemetry {
             _ => {}
         }
         false
+    }
+
+    /// Whether a message may count: from the wanted system's component 1, and (before the
+    /// autopilot is known) only a HEARTBEAT, which then identifies it.
+    fn from_autopilot(&self, h: &MavHeader, msg: &MavMessage) -> bool {
+        if let Some(s) = self.want_system {
+            if h.system_id != u32::from(s) {
+                return false;
+            }
+        }
+        if h.component_id != AUTOPILOT_COMPONENT_ID {
+            return false;
+        }
+        self.autopilot.is_some() || matches!(msg, MavMessage::HEARTBEAT(_))
     }
 
     /// The pose (LOCAL_POSITION_NED + ATTITUDE yaw) and the age of its older half, seconds.
