@@ -48,8 +48,8 @@ pub struct Telemetry {
     pub last_text: Option<String>,
     /// A new lidar message arrived since the pilot last looked (a decision point may be due).
     pub lidar_dirty: bool,
-    /// Messages ignored because they did not come from the autopilot (another system or
-    /// component, or anything but a HEARTBEAT before the autopilot was identified).
+    /// Messages ignored because they came from another system or component than the
+    /// autopilot's.
     pub ignored_foreign: u64,
     pub scan: Scan,
 }
@@ -64,9 +64,13 @@ impl Telemetry {
 
     /// Takes one message. Returns true when it was a lidar message that was accepted.
     pub fn on_message(&mut self, h: &MavHeader, msg: &MavMessage, now_s: f64) -> bool {
-        if !self.from_autopilot(h, msg) {
-            self.ignored_foreign += 1;
-            return false;
+        match self.source(h, msg) {
+            Source::Autopilot => {}
+            Source::Foreign => {
+                self.ignored_foreign += 1;
+                return false;
+            }
+            Source::NotYetIdentified => return false,
         }
         *self.counts.entry(msg_id(msg)).or_default() += 1;
         match msg {
@@ -143,18 +147,23 @@ impl Telemetry {
         false
     }
 
-    /// Whether a message may count: from the wanted system's component 1, and (before the
-    /// autopilot is known) only a HEARTBEAT, which then identifies it.
-    fn from_autopilot(&self, h: &MavHeader, msg: &MavMessage) -> bool {
+    /// Who sent a message: the autopilot (the wanted system's component 1), someone else, or
+    /// possibly the autopilot before its HEARTBEAT identified it (then only the HEARTBEAT is
+    /// looked at; the rest waits, uncounted, for the system to be known).
+    fn source(&self, h: &MavHeader, msg: &MavMessage) -> Source {
+        if h.component_id != AUTOPILOT_COMPONENT_ID {
+            return Source::Foreign;
+        }
         if let Some(s) = self.want_system {
             if h.system_id != u32::from(s) {
-                return false;
+                return Source::Foreign;
             }
         }
-        if h.component_id != AUTOPILOT_COMPONENT_ID {
-            return false;
+        if self.autopilot.is_some() || matches!(msg, MavMessage::HEARTBEAT(_)) {
+            Source::Autopilot
+        } else {
+            Source::NotYetIdentified
         }
-        self.autopilot.is_some() || matches!(msg, MavMessage::HEARTBEAT(_))
     }
 
     /// The pose (LOCAL_POSITION_NED + ATTITUDE yaw) and the age of its older half, seconds.
@@ -198,6 +207,13 @@ impl Telemetry {
             interrupt,
         }
     }
+}
+
+/// Who sent a message, as [`Telemetry::on_message`] judges it.
+enum Source {
+    Autopilot,
+    Foreign,
+    NotYetIdentified,
 }
 
 fn warn_rejected(asm: &ScanAssembler, e: &super::lidar::LidarReject) {

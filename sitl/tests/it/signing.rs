@@ -101,8 +101,8 @@ mod sitl {
     use std::sync::Arc;
     use std::time::Duration;
 
-    use mavlink::dialects::ardupilotmega as mav;
     use mav::{MavCmd, MavMessage, MavResult};
+    use mavlink::dialects::ardupilotmega as mav;
     use mavlink::{MAVLinkV2MessageRaw, MavHeader};
     use qavoid_sitl::autopilot::codec::Framer;
     use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, Spawn};
@@ -392,8 +392,14 @@ height_m = 6.0
         attack(&mut unsigned).await;
         attack(&mut wrong).await;
         // THEN neither gets an answer (not even telemetry: replies only go to verified peers)
-        assert!(unsigned.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM).await.is_none());
-        assert!(wrong.until(Duration::from_millis(300), |_, _| Some(())).await.is_none());
+        assert!(unsigned
+            .ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)
+            .await
+            .is_none());
+        assert!(wrong
+            .until(Duration::from_millis(300), |_, _| Some(()))
+            .await
+            .is_none());
         // AND the vehicle stays disarmed in its mode
         good.drain();
         assert_eq!(good.heartbeat().await, (mode_before, false));
@@ -427,7 +433,10 @@ height_m = 6.0
         // THEN the vehicle stays disarmed
         tokio::time::sleep(Duration::from_millis(200)).await;
         good.drain();
-        assert!(!good.heartbeat().await.1, "a replayed or stale ARM was obeyed");
+        assert!(
+            !good.heartbeat().await.1,
+            "a replayed or stale ARM was obeyed"
+        );
 
         // AND every rejection is counted by its reason, the key holder's frames all accepted
         let stats = srv.stop().await;
@@ -463,7 +472,10 @@ height_m = 6.0
         rogue.send(&setpoint(1, 5)).await;
         rogue.send(&setpoint(2, 0)).await;
         // THEN no ACK, the vehicle stays disarmed in its mode
-        assert!(rogue.ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM).await.is_none());
+        assert!(rogue
+            .ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)
+            .await
+            .is_none());
         rogue.drain();
         assert_eq!(rogue.heartbeat().await, (mode_before, false));
         // AND the same requests addressed to system 1 are obeyed (the path works)
@@ -480,6 +492,10 @@ height_m = 6.0
         let stats = srv.stop().await;
         assert_eq!(stats.misaddressed, 8, "{stats:?}");
         assert_eq!(stats.setpoints_accepted, 1, "{stats:?}");
-        assert_eq!(stats.signing, Default::default(), "unsigned: no signature checks");
+        assert_eq!(
+            stats.signing,
+            Default::default(),
+            "unsigned: no signature checks"
+        );
     }
 }
