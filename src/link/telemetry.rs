@@ -1,5 +1,12 @@
 //! The latest of everything the autopilot said, with receive times (our clock, seconds).
 //! Pure: `on_message(header, msg, now_s)`; the connection task calls it, the pilot reads it.
+//!
+//! Source filtering: only the autopilot counts — the system of the first autopilot HEARTBEAT
+//! from component 1 (or the `--target-system` one), and only its component 1
+//! ([`AUTOPILOT_COMPONENT_ID`]). Before that HEARTBEAT only HEARTBEATs are looked at. Anything
+//! else (another system, another component of the vehicle, a rogue on the link) is ignored and
+//! counted in [`Telemetry::ignored_foreign`]. On an unsigned link this cannot stop a sender
+//! that spoofs the autopilot's own ids; signing can (docs/RELIABILITY.md).
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
@@ -44,6 +51,9 @@ pub struct Telemetry {
     /// When the newest accepted lidar message was read off the link (the mission's clock,
     /// seconds): where the sense-to-act time of the decision it triggers starts.
     pub lidar_rx_s: Option<f64>,
+    /// Messages ignored because they came from another system or component than the
+    /// autopilot's.
+    pub ignored_foreign: u64,
     pub scan: Scan,
 }
 
@@ -57,10 +67,13 @@ impl Telemetry {
 
     /// Takes one message. Returns true when it was a lidar message that was accepted.
     pub fn on_message(&mut self, h: &MavHeader, msg: &MavMessage, now_s: f64) -> bool {
-        if let Some(s) = self.want_system {
-            if h.system_id != u32::from(s) {
+        match self.source(h, msg) {
+            Source::Autopilot => {}
+            Source::Foreign => {
+                self.ignored_foreign += 1;
                 return false;
             }
+            Source::NotYetIdentified => return false,
         }
         *self.counts.entry(msg_id(msg)).or_default() += 1;
         match msg {
@@ -137,6 +150,25 @@ impl Telemetry {
         false
     }
 
+    /// Who sent a message: the autopilot (the wanted system's component 1), someone else, or
+    /// possibly the autopilot before its HEARTBEAT identified it (then only the HEARTBEAT is
+    /// looked at; the rest waits, uncounted, for the system to be known).
+    fn source(&self, h: &MavHeader, msg: &MavMessage) -> Source {
+        if h.component_id != AUTOPILOT_COMPONENT_ID {
+            return Source::Foreign;
+        }
+        if let Some(s) = self.want_system {
+            if h.system_id != u32::from(s) {
+                return Source::Foreign;
+            }
+        }
+        if self.autopilot.is_some() || matches!(msg, MavMessage::HEARTBEAT(_)) {
+            Source::Autopilot
+        } else {
+            Source::NotYetIdentified
+        }
+    }
+
     /// The pose (LOCAL_POSITION_NED + ATTITUDE yaw) and the age of its older half, seconds.
     pub fn pose(&self, now_s: f64) -> Option<(Pose, f64)> {
         let (p, tp, y, ty) = (
@@ -178,6 +210,13 @@ impl Telemetry {
             interrupt,
         }
     }
+}
+
+/// Who sent a message, as [`Telemetry::on_message`] judges it.
+enum Source {
+    Autopilot,
+    Foreign,
+    NotYetIdentified,
 }
 
 fn warn_rejected(asm: &ScanAssembler, e: &super::lidar::LidarReject) {
