@@ -228,3 +228,72 @@ pub fn msg_id(m: &MavMessage) -> u32 {
     use mavlink::Message;
     m.message_id()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega as mav;
+
+    fn h(system_id: u32, component_id: u8) -> MavHeader {
+        MavHeader {
+            system_id,
+            component_id,
+            sequence: 0,
+        }
+    }
+
+    fn px4_heartbeat() -> MavMessage {
+        MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+            autopilot: mav::MavAutopilot::MAV_AUTOPILOT_PX4,
+            mavtype: mav::MavType::MAV_TYPE_QUADROTOR,
+            ..Default::default()
+        })
+    }
+
+    fn position(x: f32) -> MavMessage {
+        MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
+            x,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn only_the_autopilots_system_and_component_are_listened_to() {
+        // GIVEN telemetry that has not heard an autopilot yet
+        let mut t = Telemetry::new(None);
+        // WHEN a position arrives before any HEARTBEAT, and a GCS-like component 190 speaks
+        t.on_message(&h(1, 1), &position(5.0), 0.0);
+        t.on_message(&h(255, 190), &px4_heartbeat(), 0.0);
+        // THEN neither is taken; only the other component counts as foreign
+        assert_eq!(t.pos_ned_m, None);
+        assert_eq!(t.autopilot, None);
+        assert_eq!(t.ignored_foreign, 1);
+        // WHEN system 1's autopilot (component 1) sends its HEARTBEAT and a position
+        t.on_message(&h(1, 1), &px4_heartbeat(), 0.1);
+        t.on_message(&h(1, 1), &position(1.0), 0.1);
+        // THEN it is the autopilot and its position is taken
+        assert_eq!(t.autopilot.map(|a| a.system), Some(1));
+        assert_eq!(t.pos_ned_m.map(|p| p.x), Some(1.0));
+        // WHEN system 2 and component 2 of system 1 send positions and heartbeats
+        t.on_message(&h(2, 1), &position(9.0), 0.2);
+        t.on_message(&h(1, 2), &position(9.0), 0.2);
+        t.on_message(&h(2, 1), &px4_heartbeat(), 0.2);
+        // THEN nothing changes and all three are counted
+        assert_eq!(t.pos_ned_m.map(|p| p.x), Some(1.0));
+        assert_eq!(t.autopilot.map(|a| a.system), Some(1));
+        assert_eq!(t.ignored_foreign, 4);
+    }
+
+    #[test]
+    fn a_target_system_ignores_an_earlier_autopilot_of_another_system() {
+        // GIVEN --target-system 3 and an autopilot HEARTBEAT from system 1 first
+        let mut t = Telemetry::new(Some(3));
+        t.on_message(&h(1, 1), &px4_heartbeat(), 0.0);
+        assert_eq!(t.autopilot, None);
+        // WHEN system 3 speaks
+        t.on_message(&h(3, 1), &px4_heartbeat(), 0.1);
+        // THEN it is the one listened to
+        assert_eq!(t.autopilot.map(|a| a.system), Some(3));
+        assert_eq!(t.ignored_foreign, 1);
+    }
+}

@@ -168,7 +168,8 @@ impl Autopilot {
 async fn companion(ap: &Autopilot, key: Option<&SigningKey>) -> Arc<Link> {
     let addr: Address = format!("udpout:{}", ap.addr).parse().unwrap();
     let link = Link::open_signed(&addr, 1, None, None, key).await.unwrap();
-    let _ = link.start_heartbeat();
+    // Detached: the task holds only a weak reference and ends with the link.
+    drop(link.start_heartbeat());
     link.wait_autopilot(5.0).await.unwrap();
     let deadline = tokio::time::Instant::now() + Duration::from_secs(3);
     loop {
