@@ -51,6 +51,9 @@ pub struct Telemetry {
     /// Messages ignored because they came from another system or component than the
     /// autopilot's.
     pub ignored_foreign: u64,
+    /// When the newest accepted lidar message was read off the link (the mission's clock,
+    /// seconds): where the sense-to-act time of the decision it triggers starts.
+    pub lidar_rx_s: Option<f64>,
     pub scan: Scan,
 }
 
