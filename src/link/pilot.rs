@@ -39,7 +39,14 @@ pub struct FlightReport {
     pub lidar_rejected: u64,
     /// tlog records written (in and out).
     pub tlog_records: Option<u64>,
-    /// Shortest sense-to-act times seen (lidar in -> setpoint out), microseconds: p50 and max.
+    /// Signed link: frames the signature check accepted and rejected, by reason (rejected
+    /// telemetry was ignored). `None`: unsigned link.
+    pub signing: Option<qavoid_sitl::signing::VerifyCounts>,
+    /// Messages ignored because they did not come from the autopilot (another system or
+    /// component).
+    pub ignored_foreign: u64,
+    /// Sense-to-act time of each decision a lidar message triggered, microseconds: from the
+    /// lidar frame read off the link to the setpoint it caused handed to the socket.
     pub sense_to_act_us: Vec<f64>,
 }
 
@@ -83,6 +90,8 @@ pub async fn fly(
         returns_ne_m: Vec::new(),
         lidar_rejected: 0,
         tlog_records: None,
+        signing: None,
+        ignored_foreign: 0,
         sense_to_act_us: Vec::new(),
     };
     let mut tick = tokio::time::interval(Duration::from_secs_f64(TICK_PERIOD_S));
@@ -100,12 +109,13 @@ pub async fn fly(
             _ = tick.tick() => {}
             _ = &mut shutdown, if !interrupted => interrupted = true,
         }
-        let t_wake = std::time::Instant::now();
         let now = shared.now_s();
         outputs.clear();
         let armed;
+        let lidar_rx_s;
         {
             let mut t = shared.telemetry();
+            lidar_rx_s = t.lidar_rx_s;
             t.refresh_scan(now);
             let inp = t.inputs(now, interrupted);
             mission.step(&inp, policy, &mut outputs);
@@ -128,6 +138,7 @@ pub async fn fly(
                 }
             }
             report.lidar_rejected = t.lidar.rejected;
+            report.ignored_foreign = t.ignored_foreign;
             // The returns seen at each decision, placed in the world.
             if outputs
                 .iter()
@@ -138,16 +149,21 @@ pub async fn fly(
                 }
             }
         }
-        let mut decided = false;
+        // Setpoints and commands go on the wire first: logging a decision is not on the
+        // sense-to-act path.
+        let decided = outputs
+            .iter()
+            .any(|o| matches!(o, Output::Event(Event::Decision(_))));
+        let mut timed = false;
         for o in &outputs {
             match o {
                 Output::Setpoint(p) => {
                     let ms = (now * 1000.0) as u32;
                     link.send(&codec::position_target(p, ms, target)).await?;
-                    if decided && by_lidar {
-                        report
-                            .sense_to_act_us
-                            .push(t_wake.elapsed().as_secs_f64() * 1e6);
+                    if let (true, true, false, Some(rx_s)) = (decided, by_lidar, timed, lidar_rx_s)
+                    {
+                        report.sense_to_act_us.push((shared.now_s() - rx_s) * 1e6);
+                        timed = true;
                     }
                 }
                 Output::Command(c) => {
@@ -155,30 +171,31 @@ pub async fn fly(
                     link.send(&codec::encode_command(c, id.kind, armed, target))
                         .await?;
                 }
-                Output::Event(e) => {
-                    if let Event::Decision(d) = e {
-                        decided = true;
-                        tracing::debug!(
-                            "decision {:>3}: pos ({:6.2}, {:6.2}) yaw {:6.1}° state {:04} {:>7} -> {:<13} nearest {}",
-                            d.decision,
-                            d.pose.pos_ned_m.x,
-                            d.pose.pos_ned_m.y,
-                            d.pose.yaw_rad.to_degrees(),
-                            d.state_id,
-                            d.greedy_action,
-                            d.action,
-                            d.scan
-                                .nearest_m
-                                .map_or("-".to_string(), |r| format!("{r:.2} m"))
-                        );
-                        report.decisions.push((**d).clone());
-                    } else {
-                        say(e);
-                    }
-                    if let Some(w) = log.as_mut() {
-                        write_event(w, now, e);
-                    }
-                }
+                Output::Event(_) => {}
+            }
+        }
+        for o in &outputs {
+            let Output::Event(e) = o else { continue };
+            if let Event::Decision(d) = e {
+                tracing::debug!(
+                    "decision {:>3}: pos ({:6.2}, {:6.2}) yaw {:6.1}° state {:04} {:>7} -> {:<13} nearest {}",
+                    d.decision,
+                    d.pose.pos_ned_m.x,
+                    d.pose.pos_ned_m.y,
+                    d.pose.yaw_rad.to_degrees(),
+                    d.state_id,
+                    d.greedy_action,
+                    d.action,
+                    d.scan
+                        .nearest_m
+                        .map_or("-".to_string(), |r| format!("{r:.2} m"))
+                );
+                report.decisions.push((**d).clone());
+            } else {
+                say(e);
+            }
+            if let Some(w) = log.as_mut() {
+                write_event(w, now, e);
             }
         }
         if let Some(outcome) = mission.outcome() {
@@ -191,7 +208,22 @@ pub async fn fly(
         let _ = w.flush();
     }
     report.tlog_records = link.flush_tlog();
+    report.signing = link.signing_counts();
     Ok(report)
+}
+
+impl FlightReport {
+    /// The `q` quantile (0..=1) of the sense-to-act times, microseconds (`None`: no
+    /// lidar-triggered decision was made).
+    pub fn sense_to_act_quantile_us(&self, q: f64) -> Option<f64> {
+        let mut v = self.sense_to_act_us.clone();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let i = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+        Some(v[i])
+    }
 }
 
 fn push_returns(scan: &qavoid_sitl::lidar::Scan, pose: &Pose, out: &mut Vec<Vec2>) {
