@@ -209,6 +209,8 @@ pub fn evaluate_faulted(
                 }
             }
             let (a, next) = match chosen {
+                // QPolicy names its candidates with `Action::name`, so the name is always
+                // found; the reward is all the action is used for here.
                 Some(c) => (
                     Action::ALL
                         .into_iter()

@@ -32,6 +32,9 @@ use crate::config::Fidelity;
 /// PX4 streams it, `configs/autopilot/px4.toml`: 10 Hz), seconds.
 pub const LIDAR_PERIOD_S: f64 = 0.1;
 
+/// Salt of the draws for scans during moves (apart from the decisions' draws).
+const MOVE_SEED_SALT: u64 = 0x4D0F_E5CA_0000_0001;
+
 /// The faults of one evaluation. All off by default.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct SensorFaults {
@@ -198,7 +201,11 @@ struct Capture {
 #[derive(Debug, Clone)]
 pub struct LidarFaults {
     cfg: SensorFaults,
+    /// Draws for the scans at decisions.
     rng: ChaCha8Rng,
+    /// Draws for the scans during moves, apart, so that looking during moves (the shield)
+    /// leaves the decisions' noise as it is: shield off and on are compared on the same draws.
+    move_rng: ChaCha8Rng,
     /// Oldest first; only what a stale view can still need is kept.
     captures: VecDeque<Capture>,
     /// Decisions captured so far in this start.
@@ -211,6 +218,7 @@ impl LidarFaults {
         Self {
             cfg: cfg.clone(),
             rng: ChaCha8Rng::seed_from_u64(seed),
+            move_rng: ChaCha8Rng::seed_from_u64(seed ^ MOVE_SEED_SALT),
             captures: VecDeque::new(),
             decisions: 0,
             frozen: None,
@@ -221,6 +229,7 @@ impl LidarFaults {
     /// start's faults do not depend on the ones before it).
     pub fn reset(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.move_rng = ChaCha8Rng::seed_from_u64(seed ^ MOVE_SEED_SALT);
         self.captures.clear();
         self.decisions = 0;
         self.frozen = None;
@@ -248,7 +257,11 @@ impl LidarFaults {
     /// The noise and dropout of one capture: one [`read_beam`] per beam; a dropped beam is
     /// left out (unknown).
     pub fn corrupt(&mut self, truth: &Scan) -> Scan {
-        let (p, sigma) = (self.cfg.lidar_dropout_prob, self.cfg.lidar_noise_std_m);
+        Self::corrupt_with(&self.cfg, &mut self.rng, truth)
+    }
+
+    fn corrupt_with(cfg: &SensorFaults, rng: &mut ChaCha8Rng, truth: &Scan) -> Scan {
+        let (p, sigma) = (cfg.lidar_dropout_prob, cfg.lidar_noise_std_m);
         if p <= 0.0 && sigma <= 0.0 {
             return truth.clone();
         }
@@ -258,7 +271,7 @@ impl LidarFaults {
             .iter()
             .filter_map(|b| {
                 let exact = b.range_m.filter(|r| r.is_finite() && *r < max);
-                match read_beam(exact, max, p, sigma, &mut self.rng) {
+                match read_beam(exact, max, p, sigma, rng) {
                     BeamReading::Return(x) => Some(Beam {
                         angle_deg: b.angle_deg,
                         range_m: Some(x),
@@ -285,7 +298,8 @@ impl LidarFaults {
                 self.frozen = Some(s.clone());
                 s
             }
-            _ => self.corrupt(truth),
+            _ if at_decision => self.corrupt(truth),
+            _ => Self::corrupt_with(&self.cfg, &mut self.move_rng, truth),
         };
         self.captures.push_back(Capture {
             t_s,

@@ -170,10 +170,15 @@ pub fn run(
     let fidelity = opts
         .fidelity
         .unwrap_or(tables[0].1.meta.config.sim.fidelity);
-    for l in &levels {
-        l.faults
-            .validate(fidelity)
-            .map_err(|e| crate::cli::InputError(format!("--fault-sweep: {e}")))?;
+    // Kinematic moves take no time: the levels in seconds or m/s cannot be flown there.
+    let (levels, skipped): (Vec<Level>, Vec<Level>) = levels
+        .into_iter()
+        .partition(|l| l.faults.validate(fidelity).is_ok());
+    for l in &skipped {
+        eprintln!(
+            "--fault-sweep: skipping {} {} ({:?} fidelity cannot model it)",
+            l.fault, l.level, fidelity
+        );
     }
     let jobs: Vec<(usize, usize, bool)> = (0..tables.len())
         .flat_map(|t| (0..levels.len()).flat_map(move |l| [(t, l, false), (t, l, true)]))
