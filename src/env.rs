@@ -427,4 +427,43 @@ mod tests {
         // and a path alongside it does not
         assert!(!swept_contact(&w, &a, &Vec3::new(0.0, 2.0, -2.0), 0.25));
     }
+
+    #[test]
+    fn with_a_drifting_estimate_the_agent_plans_from_it_and_the_truth_walks_away() {
+        // GIVEN physics fidelity, an open world and an estimate drifting at 0.15 m/s
+        let r = Rect {
+            north_min_m: -20.0,
+            north_max_m: 20.0,
+            east_min_m: -20.0,
+            east_max_m: 20.0,
+        };
+        let world = Arc::new(World::new("open", 2.0, r, r, vec![]));
+        let cfg = PaperConfig::with_world("open.toml");
+        assert_eq!(cfg.sim.fidelity, Fidelity::Physics);
+        let mut sim = SimConfig::default();
+        sim.estimator.pos_drift_speed_mps = 0.15;
+        let mut env = Env::new(&cfg, sim, world, 3).unwrap();
+        env.reset(3).unwrap();
+        let t0 = env.time_s();
+        // WHEN three forward moves are flown
+        for _ in 0..3 {
+            let (p, yaw) = env.estimate_pose();
+            let st = env.step(Action::Forward);
+            // THEN each move was planned from the estimate: the estimate ends at its next
+            // pose (within the reach tolerance), while the step reports the truth
+            let (q, _) = Action::Forward.next_pose(p, yaw, &cfg.actions);
+            let (e, _) = env.estimate_pose();
+            assert!((e - q).xy().norm() < cfg.sim.tolerance_pos_m + 1e-9);
+            assert_eq!(st.info.pos_ned_m, env.pose().0);
+            assert!(!st.terminated);
+        }
+        // and the truth has walked away from the estimate, at most 0.15 m/s for the time flown
+        let dt = env.time_s() - t0;
+        let gap = (env.estimate_pose().0 - env.pose().0).xy().norm();
+        assert!(dt > 1.0, "moves take time: {dt} s");
+        assert!(
+            gap > 0.1 * 0.15 * dt && gap <= 0.15 * dt + 1e-9,
+            "gap {gap} m in {dt} s"
+        );
+    }
 }
