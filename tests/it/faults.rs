@@ -245,3 +245,60 @@ fn the_shield_cuts_physical_contacts_under_a_strong_drift() {
     assert_eq!(on["shield"], true);
     assert_eq!(on["faults"]["drift_mps"], 0.5);
 }
+
+#[test]
+fn the_fault_sweep_flies_every_fault_with_the_shield_off_and_on() {
+    // GIVEN a table given twice (so the spread over tables must be nil)
+    let (_, p) = paper_table();
+    let q = p.to_str().unwrap();
+    let sweep = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--qtable",
+            q,
+            "--fault-sweep",
+            q,
+            "--starts",
+            "4",
+            "--steps",
+            "3",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let o = qavoid(&args);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        json_of(&o)
+    };
+    // WHEN the sweep runs in physics fidelity
+    let j = sweep(&[]);
+    let rows = j["rows"].as_array().unwrap();
+    // THEN every fault kind is there, each level with the shield off and on
+    let kinds: std::collections::BTreeSet<&str> =
+        rows.iter().map(|r| r["fault"].as_str().unwrap()).collect();
+    assert_eq!(
+        kinds.into_iter().collect::<Vec<_>>(),
+        ["drift", "dropout", "frozen", "noise", "none", "stale"]
+    );
+    assert_eq!(rows.len(), 18);
+    assert_eq!(j["evaluations"], 2 * 2 * 18);
+    for r in rows {
+        assert_eq!(r["off"]["shield"], false);
+        assert_eq!(r["on"]["shield"], true);
+        assert_eq!(r["off"]["interventions_per_start"], 0.0);
+        for c in [&r["off"], &r["on"]] {
+            assert_eq!(c["success_min_pct"], c["success_max_pct"], "{r}");
+        }
+    }
+    // and in kinematic fidelity the levels in seconds and m/s are left out, not failed
+    let k = sweep(&["--fidelity", "kinematic"]);
+    assert_eq!(k["rows"].as_array().unwrap().len(), 18 - 2 - 3);
+    // and the sweep sets the faults itself
+    let o = qavoid(&["eval", "--qtable", q, "--fault-sweep", "--drift-mps", "0.1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--fault-sweep"));
+}
