@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 /// A configuration file could not be used: which file, which field, and what to do.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read {path}: {source}")]
+    /// The file could not be read (missing, a directory, no permission, too large, not text).
+    #[error("cannot read {path}: {source}{hint}", hint = read_hint(source))]
     Read {
         path: PathBuf,
         #[source]
@@ -27,7 +27,7 @@ pub enum ConfigError {
         allowed: String,
     },
     /// The file could not be written.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {source}{hint}", hint = write_hint(source))]
     Write {
         path: PathBuf,
         #[source]
@@ -60,12 +60,87 @@ impl ConfigError {
     }
 }
 
-/// Reads and parses a TOML file into `T` (no validation: call the type's `validate`).
-pub fn load_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+/// The largest text file any loader reads, bytes. Config, world and Q-table files are
+/// kilobytes to a few megabytes; the limit keeps a wrong path (a disk image, `/dev/zero`) from
+/// eating the memory of a companion computer.
+pub const MAX_INPUT_BYTES: u64 = 64 * 1024 * 1024;
+
+/// What to do about a read error, appended to its message.
+fn read_hint(e: &std::io::Error) -> &'static str {
+    use std::io::ErrorKind as K;
+    match e.kind() {
+        K::NotFound => " (check the path; relative paths are from the working directory)",
+        K::PermissionDenied => " (check the file's permissions)",
+        K::IsADirectory => " (give the path of a file inside it)",
+        K::InvalidData => " (a text file is expected: is this the right file?)",
+        K::FileTooLarge => " (is this the right file?)",
+        _ => "",
+    }
+}
+
+/// What to do about a write error, appended to its message.
+fn write_hint(e: &std::io::Error) -> &'static str {
+    use std::io::ErrorKind as K;
+    match e.kind() {
+        K::NotFound => " (check that the directory exists)",
+        K::PermissionDenied | K::ReadOnlyFilesystem => {
+            " (check the directory's permissions, or choose another output path)"
+        }
+        K::IsADirectory => " (a directory is in the way: give a file path)",
+        K::NotADirectory => " (a file is in the way of the directory: choose another path)",
+        K::StorageFull => " (the disk is full)",
+        _ => "",
+    }
+}
+
+/// Reads a whole text file: it must be a regular file (not a directory or a device), at most
+/// [`MAX_INPUT_BYTES`], and UTF-8. Every problem is a [`ConfigError::Read`] naming the file.
+pub fn read_text(path: &Path) -> Result<String, ConfigError> {
+    use std::io::Read;
+    let err = |source| ConfigError::Read {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let meta = std::fs::metadata(path).map_err(err)?;
+    if meta.is_dir() {
+        return Err(err(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory, not a file",
+        )));
+    }
+    if meta.len() > MAX_INPUT_BYTES {
+        return Err(err(too_large(meta.len())));
+    }
+    let file = std::fs::File::open(path).map_err(err)?;
+    // `take` as well as the size check: devices and pipes report a length of 0.
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    file.take(MAX_INPUT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(err)?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
+        return Err(err(too_large(bytes.len() as u64)));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!(
+                "not UTF-8 text (invalid byte at offset {})",
+                e.utf8_error().valid_up_to()
+            ),
+        ))
+    })
+}
+
+fn too_large(len: u64) -> std::io::Error {
+    std::io::Error::new(
+        std::io::ErrorKind::FileTooLarge,
+        format!("{len} bytes or more; the limit is {MAX_INPUT_BYTES} bytes"),
+    )
+}
+
+/// Reads and parses a TOML file into `T` (no validation: call the type's `validate`).
+pub fn load_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
+    let text = read_text(path)?;
     parse_toml(&text, path)
 }
 
@@ -80,28 +155,107 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(
     })
 }
 
-/// Writes `contents` to `path` atomically: a temporary file in the same directory, then rename,
-/// so a crash never leaves a half-written file behind.
+/// Writes `contents` to `path` atomically: a temporary file in the same directory, synced to
+/// disk, then renamed over `path`. A crash, a Ctrl-C or an error never leaves a half-written
+/// file at `path`, and never replaces a good file there with a bad one; on an error the
+/// temporary file is removed.
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), ConfigError> {
+    write_atomic_with(path, |tmp| std::fs::write(tmp, contents))
+}
+
+/// [`write_atomic`] for writers that want a path (a PNG encoder, a plotting backend): `write`
+/// writes the whole file at the temporary path it is given; it is then synced and renamed over
+/// `path`. A `write` error becomes a [`ConfigError::Write`] naming `path`.
+pub fn write_atomic_with<E: std::fmt::Display>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), ConfigError> {
     let err = |source| ConfigError::Write {
         path: path.to_path_buf(),
         source,
     };
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    if path.is_dir() {
+        return Err(err(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory",
+        )));
+    }
+    let dir = parent_dir(path);
     std::fs::create_dir_all(dir).map_err(err)?;
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{file_name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, contents).map_err(err)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
+    let tmp = temp_path(path);
+    let result = write(&tmp)
+        .map_err(|e| std::io::Error::other(e.to_string()))
+        .and_then(|()| std::fs::File::open(&tmp)?.sync_all())
+        .and_then(|()| std::fs::rename(&tmp, path));
+    result.map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
         err(e)
     })
+}
+
+/// The directory a file path lives in (`.` for a bare file name).
+fn parent_dir(path: &Path) -> &Path {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
+/// A temporary name beside `path`, unique per process and call (two threads writing the same
+/// file never share one); it keeps the extension, so encoders that look at it still work.
+fn temp_path(path: &Path) -> PathBuf {
+    static N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let stem = path
+        .file_stem()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let ext = path
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    parent_dir(path).join(format!(".{stem}.tmp{}-{n}{ext}", std::process::id()))
+}
+
+/// Checks, before any work is done, that a file can be written at `path`: it is not a
+/// directory, and its directory exists (or can be created) and accepts new files (a probe file
+/// is created and removed). Commands call this for every output path first, so a bad path is
+/// refused in milliseconds, not after a long training run or a flight.
+pub fn check_output_file(path: &Path) -> Result<(), ConfigError> {
+    let err = |source| ConfigError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    if path.is_dir() {
+        return Err(err(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory",
+        )));
+    }
+    probe_dir(parent_dir(path)).map_err(err)
+}
+
+/// Checks that `dir` is (or can be created as) a directory that accepts new files.
+pub fn check_output_dir(dir: &Path) -> Result<(), ConfigError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(ConfigError::Write {
+            path: dir.to_path_buf(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::NotADirectory,
+                "is a file, not a directory",
+            ),
+        });
+    }
+    probe_dir(dir).map_err(|source| ConfigError::Write {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+fn probe_dir(dir: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let probe = temp_path(&dir.join("probe"));
+    std::fs::File::create(&probe)?;
+    std::fs::remove_file(&probe)
 }
 
 /// Range checks that produce [`ConfigError::Invalid`] naming the field. `path` is the file the
@@ -213,5 +367,107 @@ mod tests {
         assert_eq!(std::fs::read(&p).unwrap(), b"{}");
         let n = std::fs::read_dir(p.parent().unwrap()).unwrap().count();
         assert_eq!(n, 1);
+    }
+
+    /// Is the process able to read a file whose permissions are 000? (root is)
+    pub(crate) fn permissions_are_enforced(dir: &Path) -> bool {
+        use std::os::unix::fs::PermissionsExt;
+        let p = dir.join(".perm-probe");
+        std::fs::write(&p, b"x").unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o000)).unwrap();
+        let enforced = std::fs::read(&p).is_err();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+        std::fs::remove_file(&p).unwrap();
+        enforced
+    }
+
+    #[test]
+    fn unreadable_paths_name_the_file_and_say_what_to_do() {
+        let d = tempfile::tempdir().unwrap();
+        // GIVEN a missing file, a directory, a file too large, a binary file
+        let missing = d.path().join("missing.toml");
+        let e = read_text(&missing).unwrap_err().to_string();
+        assert!(e.contains("missing.toml") && e.contains("check the path"), "{e}");
+        let e = load_toml::<T>(d.path()).unwrap_err().to_string();
+        assert!(e.contains("is a directory") && e.contains("file inside"), "{e}");
+        let big = d.path().join("big.toml");
+        std::fs::File::create(&big)
+            .unwrap()
+            .set_len(MAX_INPUT_BYTES + 1)
+            .unwrap();
+        let e = read_text(&big).unwrap_err().to_string();
+        assert!(e.contains("big.toml") && e.contains("limit"), "{e}");
+        let bin = d.path().join("bin.toml");
+        std::fs::write(&bin, [b'a', b'=', 0xff, 0xfe, 0x00]).unwrap();
+        let e = load_toml::<T>(&bin).unwrap_err().to_string();
+        assert!(e.contains("bin.toml") && e.contains("not UTF-8"), "{e}");
+        // AND a file without read permission (root reads anything: then only say so)
+        if permissions_are_enforced(d.path()) {
+            use std::os::unix::fs::PermissionsExt;
+            let p = d.path().join("secret.toml");
+            std::fs::write(&p, "a = 1.0").unwrap();
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o000)).unwrap();
+            let e = read_text(&p).unwrap_err().to_string();
+            assert!(e.contains("secret.toml") && e.contains("permission"), "{e}");
+        } else {
+            eprintln!("note: running as root, permission-denied reads are not testable here");
+        }
+    }
+
+    #[test]
+    fn a_failed_atomic_write_keeps_the_old_file_and_leaves_no_temp() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("table.json");
+        write_atomic(&p, b"good").unwrap();
+        // WHEN a writer fails half-way through
+        let r = write_atomic_with(&p, |tmp| {
+            std::fs::write(tmp, b"half")?;
+            Err::<(), _>(std::io::Error::other("disk on fire"))
+        });
+        // THEN the error names the file, the old contents stay, no temporary is left
+        let e = r.unwrap_err().to_string();
+        assert!(e.contains("table.json") && e.contains("disk on fire"), "{e}");
+        assert_eq!(std::fs::read(&p).unwrap(), b"good");
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn output_paths_that_cannot_be_written_are_refused_up_front() {
+        let d = tempfile::tempdir().unwrap();
+        // an existing directory in place of the file
+        let e = write_atomic(d.path(), b"x").unwrap_err().to_string();
+        assert!(e.contains("is a directory"), "{e}");
+        assert!(check_output_file(d.path()).is_err());
+        // a file in place of the directory
+        let f = d.path().join("file");
+        std::fs::write(&f, b"x").unwrap();
+        let e = write_atomic(&f.join("out.json"), b"x")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("out.json") || e.contains("file"), "{e}");
+        let e = check_output_file(&f.join("out.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("file"), "{e}");
+        let e = check_output_dir(&f).unwrap_err().to_string();
+        assert!(e.contains("not a directory"), "{e}");
+        // a missing directory is created; the probe leaves nothing behind
+        let sub = d.path().join("new/dir");
+        check_output_file(&sub.join("q.json")).unwrap();
+        check_output_dir(&sub).unwrap();
+        assert_eq!(std::fs::read_dir(&sub).unwrap().count(), 0);
+        // a read-only directory (not testable as root)
+        if permissions_are_enforced(d.path()) {
+            use std::os::unix::fs::PermissionsExt;
+            let ro = d.path().join("ro");
+            std::fs::create_dir(&ro).unwrap();
+            std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o500)).unwrap();
+            let e = check_output_file(&ro.join("q.json")).unwrap_err().to_string();
+            assert!(e.contains("permissions"), "{e}");
+            assert!(write_atomic(&ro.join("q.json"), b"x").is_err());
+            std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o700)).unwrap();
+        } else {
+            eprintln!("note: running as root, read-only directories are not testable here");
+        }
     }
 }

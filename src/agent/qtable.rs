@@ -22,8 +22,29 @@ pub const FORMAT_VERSION: u32 = 1;
 /// A Q-table file could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum QTableError {
+    /// The file was read but is not a usable table: `message` says what is wrong and what to do.
     #[error("{path}: {message}")]
     Invalid { path: String, message: String },
+    /// The file could not be read or written (the error names the path and says what to do).
+    #[error("Q-table {0}")]
+    Io(#[from] qavoid_sitl::config::ConfigError),
+}
+
+/// What to do about a file that is not a table we can use.
+const REMEDY: &str = "train a new table with `qavoid train`, or restore this one from a copy";
+
+/// A JSON error in words: where, and whether the file looks cut short or damaged.
+fn json_problem(e: &serde_json::Error) -> String {
+    use serde_json::error::Category;
+    match e.classify() {
+        Category::Eof => format!(
+            "the file ends early ({e}): it is truncated (an interrupted copy?); {REMEDY}"
+        ),
+        Category::Syntax => format!("not valid JSON ({e}): the file is corrupted; {REMEDY}"),
+        Category::Data | Category::Io => {
+            format!("not a valid Q-table ({e}): the file is corrupted or edited; {REMEDY}")
+        }
+    }
 }
 
 fn invalid(path: &Path, message: impl Into<String>) -> QTableError {
@@ -187,17 +208,19 @@ impl QTable {
             + "\n"
     }
 
-    /// Writes the file atomically (temp file + rename).
+    /// Writes the file atomically (temp file, synced, then renamed): an existing table at
+    /// `path` is replaced whole or not at all, never left half-written.
     pub fn save(&self, path: &Path) -> Result<(), QTableError> {
-        qavoid_sitl::config::write_atomic(path, self.to_json().as_bytes())
-            .map_err(|e| invalid(path, e.to_string()))
+        Ok(qavoid_sitl::config::write_atomic(
+            path,
+            self.to_json().as_bytes(),
+        )?)
     }
 
     /// Reads and checks a file: format, version, state space (against the config it records),
     /// shape 144 x 3, finite values.
     pub fn load(path: &Path) -> Result<QTable, QTableError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| invalid(path, format!("cannot read: {e}")))?;
+        let text = qavoid_sitl::config::read_text(path)?;
         Self::from_json(&text, path)
     }
 
@@ -223,47 +246,66 @@ impl QTable {
     pub fn from_json(text: &str, path: &Path) -> Result<QTable, QTableError> {
         // The header first, so that a file of another version gets a version error rather than
         // a field error.
-        #[derive(serde::Deserialize)]
-        struct Header {
-            format: Option<String>,
-            format_version: Option<u32>,
-        }
-        let h: Header = serde_json::from_str(text)
-            .map_err(|e| invalid(path, format!("not a Q-table JSON file: {e}")))?;
-        if h.format.as_deref() != Some(FORMAT) {
+        let h: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| invalid(path, json_problem(&e)))?;
+        let Some(h) = h.as_object() else {
             return Err(invalid(
                 path,
-                format!("`format` is {:?}, expected {FORMAT:?}", h.format),
+                format!("not a Q-table: the file is JSON but not an object; {REMEDY}"),
             ));
-        }
-        if h.format_version != Some(FORMAT_VERSION) {
+        };
+        let format = h.get("format");
+        if format.and_then(|v| v.as_str()) != Some(FORMAT) {
             return Err(invalid(
                 path,
                 format!(
-                    "`format_version` is {:?}; this qavoid reads version {FORMAT_VERSION}",
-                    h.format_version
+                    "`format` is {}, expected {FORMAT:?}: not a qavoid Q-table file",
+                    format.map_or("missing".to_string(), |v| v.to_string())
                 ),
             ));
         }
-        let f: File = serde_json::from_str(text)
-            .map_err(|e| invalid(path, format!("malformed Q-table: {e}")))?;
-        let expected = StateSpace::new(&f.meta.config.perception, &f.meta.config.actions);
-        if f.state_space != expected {
+        let version = h.get("format_version");
+        if version.and_then(|v| v.as_u64()) != Some(FORMAT_VERSION as u64) {
             return Err(invalid(
                 path,
-                "`state_space` does not match the config recorded in `meta.config` \
-                 (edited by hand?)",
+                format!(
+                    "`format_version` is {}; this qavoid reads version {FORMAT_VERSION} \
+                     (a table written by another qavoid version: train it again with this one)",
+                    version.map_or("missing".to_string(), |v| v.to_string())
+                ),
             ));
         }
+        let f: File = serde_json::from_str(text).map_err(|e| invalid(path, json_problem(&e)))?;
         f.meta
             .config
             .validate(path)
-            .map_err(|e| invalid(path, format!("recorded config: {e}")))?;
+            .map_err(|e| invalid(path, format!("recorded config (`meta.config`): {e}")))?;
+        let expected = StateSpace::new(&f.meta.config.perception, &f.meta.config.actions);
+        if let Some(field) = state_space_difference(&f.state_space, &expected) {
+            return Err(invalid(
+                path,
+                format!(
+                    "`state_space.{field}` does not match the config recorded in `meta.config` \
+                     (this qavoid defines {} states x {} actions from it; edited by hand?); \
+                     {REMEDY}",
+                    expected.states,
+                    expected.actions.len()
+                ),
+            ));
+        }
+        f.meta
+            .world
+            .validate(path)
+            .map_err(|e| invalid(path, format!("recorded world (`meta.world`): {e}")))?;
+        f.meta
+            .sim
+            .validate(path)
+            .map_err(|e| invalid(path, format!("recorded simulator (`meta.sim`): {e}")))?;
         if f.rows.len() != State::COUNT {
             return Err(invalid(
                 path,
                 format!(
-                    "has {} rows, expected {} (144 x 3)",
+                    "has {} rows, expected {} (a table is 144 states x 3 actions); {REMEDY}",
                     f.rows.len(),
                     State::COUNT
                 ),
@@ -288,7 +330,8 @@ impl QTable {
                 return Err(invalid(
                     path,
                     format!(
-                        "row {i} (state {s}): {} q values and {} visit counts, expected 3 each",
+                        "row {i} (state {s}): {} q values and {} visit counts, expected 3 each \
+                         (a table is 144 states x 3 actions)",
                         r.q.len(),
                         r.visits.len()
                     ),
@@ -300,7 +343,10 @@ impl QTable {
                     _ => {
                         return Err(invalid(
                             path,
-                            format!("row {i} (state {s}): q[{k}] is not a finite number"),
+                            format!(
+                                "row {i} (state {s}): q[{k}] is not a finite number \
+                                 (NaN or infinite); {REMEDY}"
+                            ),
                         ))
                     }
                 }
@@ -312,6 +358,23 @@ impl QTable {
             visits,
             meta: f.meta,
         })
+    }
+}
+
+/// The first field in which two state spaces differ (`None`: equal).
+fn state_space_difference(got: &StateSpace, want: &StateSpace) -> Option<&'static str> {
+    if got.states != want.states {
+        Some("states")
+    } else if got.state_id != want.state_id {
+        Some("state_id")
+    } else if got.actions != want.actions {
+        Some("actions")
+    } else if got.perception != want.perception {
+        Some("perception")
+    } else if got.action_geometry != want.action_geometry {
+        Some("action_geometry")
+    } else {
+        None
     }
 }
 
@@ -424,5 +487,226 @@ pub(crate) mod tests {
             e.contains("missing.json") && e.contains("cannot read"),
             "{e}"
         );
+    }
+
+    /// Every problem a bad table file has must come back as an error naming the file.
+    fn assert_refused(text: &str, what: &str, needle: &str) {
+        match QTable::from_json(text, Path::new("bad.json")) {
+            Ok(_) => panic!("{what}: accepted"),
+            Err(e) => {
+                let e = e.to_string();
+                assert!(e.starts_with("bad.json: "), "{what}: {e}");
+                assert!(e.contains(needle), "{what}: expected {needle:?} in: {e}");
+            }
+        }
+    }
+
+    fn edited(good: &str, edit: impl FnOnce(&mut serde_json::Value)) -> String {
+        let mut j: serde_json::Value = serde_json::from_str(good).unwrap();
+        edit(&mut j);
+        j.to_string()
+    }
+
+    #[test]
+    fn a_truncated_table_is_refused_at_every_length() {
+        // GIVEN a good table cut short anywhere before its closing brace
+        let good = table().to_json();
+        let end = good.rfind('}').unwrap();
+        let mut cuts: Vec<usize> = (0..end).step_by(97).collect();
+        cuts.extend([1, end - 1, end]);
+        for cut in cuts {
+            if !good.is_char_boundary(cut) {
+                continue;
+            }
+            // THEN it is refused as truncated (or not JSON at all when nothing is left)
+            let needle = if good[..cut].trim().is_empty() {
+                "ends early"
+            } else {
+                "truncated"
+            };
+            assert_refused(&good[..cut], &format!("cut at {cut}"), needle);
+        }
+    }
+
+    #[test]
+    fn a_corrupted_table_never_panics_and_never_loads_bad_values() {
+        // GIVEN a good table with one byte changed at 400 seeded positions, to 4 kinds of
+        // garbage
+        use rand::{Rng, SeedableRng};
+        let good = table().to_json().into_bytes();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let mut refused = 0;
+        for n in 0..400 {
+            let mut b = good.clone();
+            let at = rng.random_range(0..b.len());
+            b[at] = [b'x', b'9', b'"', b'{'][n % 4];
+            let text = String::from_utf8(b).unwrap();
+            // THEN it is refused naming the file, or (a digit changed into a digit) loads as a
+            // valid table: finite values, the state space its config defines
+            match QTable::from_json(&text, Path::new("bad.json")) {
+                Err(e) => {
+                    refused += 1;
+                    assert!(e.to_string().starts_with("bad.json: "), "{e}");
+                }
+                Ok(t) => {
+                    for i in 0..State::COUNT {
+                        let s = State::from_index(i).unwrap();
+                        assert!(t.row(s).iter().all(|v| v.is_finite()));
+                    }
+                    assert!(t.meta.config.validate(Path::new("x")).is_ok());
+                    assert!(t.meta.world.validate(Path::new("x")).is_ok());
+                }
+            }
+        }
+        assert!(refused > 200, "only {refused} of 400 refused");
+    }
+
+    #[test]
+    fn a_table_of_another_format_or_version_is_refused_naming_the_field() {
+        let good = table().to_json();
+        for (what, edit, needle) in [
+            ("version 2", serde_json::json!(2), "`format_version` is 2"),
+            ("version 0", serde_json::json!(0), "`format_version` is 0"),
+            ("version \"1\"", serde_json::json!("1"), "reads version 1"),
+            ("version -1", serde_json::json!(-1), "`format_version` is -1"),
+        ] {
+            let t = edited(&good, |j| j["format_version"] = edit);
+            assert_refused(&t, what, needle);
+        }
+        let t = edited(&good, |j| {
+            j.as_object_mut().unwrap().remove("format_version");
+        });
+        assert_refused(&t, "no version", "`format_version` is missing");
+        let t = edited(&good, |j| j["format"] = "qavoid-world".into());
+        assert_refused(&t, "another format", "not a qavoid Q-table");
+        assert_refused("[1, 2, 3]", "an array", "not an object");
+        assert_refused("name = \"paper\"\n", "a TOML file", "not valid JSON");
+        let t = edited(&good, |j| j["colour"] = "blue".into());
+        assert_refused(&t, "an unknown field", "colour");
+    }
+
+    #[test]
+    fn a_table_of_another_shape_is_refused() {
+        let good = table().to_json();
+        // 143 x 3 and 145 x 3
+        let t = edited(&good, |j| {
+            j["rows"].as_array_mut().unwrap().pop();
+        });
+        assert_refused(&t, "143 x 3", "has 143 rows, expected 144");
+        let t = edited(&good, |j| {
+            let r = j["rows"][0].clone();
+            j["rows"].as_array_mut().unwrap().push(r);
+        });
+        assert_refused(&t, "145 x 3", "has 145 rows");
+        // 144 x 4 and 144 x 2: every row, or just one
+        let t = edited(&good, |j| {
+            for r in j["rows"].as_array_mut().unwrap() {
+                r["q"].as_array_mut().unwrap().push(0.0.into());
+                r["visits"].as_array_mut().unwrap().push(0.into());
+            }
+        });
+        assert_refused(&t, "144 x 4", "row 0 (state 0000): 4 q values");
+        let t = edited(&good, |j| {
+            j["rows"][77]["q"].as_array_mut().unwrap().pop();
+        });
+        assert_refused(&t, "one row of 2", "row 77");
+        let t = edited(&good, |j| {
+            j["rows"][5]["visits"].as_array_mut().unwrap().push(1.into());
+        });
+        assert_refused(&t, "4 visit counts", "4 visit counts");
+        // rows swapped, a state id changed, no rows at all
+        let t = edited(&good, |j| j["rows"].as_array_mut().unwrap().swap(3, 4));
+        assert_refused(&t, "rows swapped", "row 3");
+        let t = edited(&good, |j| j["rows"][9]["state_id"] = 9999.into());
+        assert_refused(&t, "state id", "state_id 9999");
+        let t = edited(&good, |j| j["rows"] = serde_json::json!([]));
+        assert_refused(&t, "no rows", "has 0 rows");
+        // a state space that claims 143 states or 4 actions
+        let t = edited(&good, |j| j["state_space"]["states"] = 143.into());
+        assert_refused(&t, "states = 143", "`state_space.states`");
+        let t = edited(&good, |j| {
+            j["state_space"]["actions"]
+                .as_array_mut()
+                .unwrap()
+                .push("up".into())
+        });
+        assert_refused(&t, "4 actions", "`state_space.actions`");
+    }
+
+    #[test]
+    fn non_finite_and_mistyped_values_are_refused() {
+        let good = table().to_json();
+        // NaN is written by JSON libraries as null, infinity as an overflowing literal or a
+        // bare word
+        let row = good.find("0.30000000000000004").unwrap();
+        for (bad, needle) in [
+            ("null", "not a finite number"),
+            ("1e999", "number out of range"),
+            ("-1e999", "number out of range"),
+            ("NaN", "not valid JSON"),
+            ("Infinity", "not valid JSON"),
+            ("\"0.3\"", "not a valid Q-table"),
+        ] {
+            let t = format!("{}{bad}{}", &good[..row], &good[row + 19..]);
+            assert_refused(&t, bad, needle);
+        }
+        // a negative or fractional visit count
+        let t = edited(&good, |j| j["rows"][2]["visits"][0] = (-1).into());
+        assert_refused(&t, "visits -1", "not a valid Q-table");
+        let t = edited(&good, |j| j["rows"][2]["visits"][0] = 0.5.into());
+        assert_refused(&t, "visits 0.5", "not a valid Q-table");
+    }
+
+    #[test]
+    fn a_recorded_config_world_or_simulator_out_of_range_is_refused() {
+        let good = table().to_json();
+        let t = edited(&good, |j| j["meta"]["config"]["training"]["alpha"] = 7.into());
+        assert_refused(&t, "alpha", "training.alpha");
+        let t = edited(&good, |j| j["meta"]["world"]["altitude_m"] = (-2.0).into());
+        assert_refused(&t, "world altitude", "`meta.world`");
+        let t = edited(&good, |j| j["meta"]["sim"]["physics_dt_s"] = 0.5.into());
+        assert_refused(&t, "physics step", "`meta.sim`");
+        // bins changed in both places alike are a valid other state space, caught only by
+        // `load_expecting` (tested above); changed in one place they are refused
+        let t = edited(&good, |j| {
+            j["state_space"]["perception"]["bins_m"][0] = 2.0.into()
+        });
+        assert_refused(&t, "bins", "`state_space.perception`");
+    }
+
+    #[test]
+    fn unreadable_table_paths_name_the_file() {
+        let d = tempfile::tempdir().unwrap();
+        let e = QTable::load(d.path()).unwrap_err().to_string();
+        assert!(e.contains("is a directory"), "{e}");
+        let p = d.path().join("bin.json");
+        std::fs::write(&p, [0x7b, 0xff, 0x00, 0x7d]).unwrap();
+        let e = QTable::load(&p).unwrap_err().to_string();
+        assert!(e.contains("bin.json") && e.contains("not UTF-8"), "{e}");
+    }
+
+    #[test]
+    fn a_failing_save_keeps_the_good_table() {
+        // GIVEN a good table on disk
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("q.json");
+        table().save(&p).unwrap();
+        let before = std::fs::read(&p).unwrap();
+        // WHEN a save to a path under that file fails (a file is in the way of the directory)
+        let e = QTable::new(meta())
+            .save(&p.join("nested.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nested.json"), "{e}");
+        // AND a save is interrupted half-way (the writer fails after writing part)
+        let r = qavoid_sitl::config::write_atomic_with(&p, |tmp| {
+            std::fs::write(tmp, &before[..before.len() / 2])?;
+            Err::<(), _>(std::io::Error::other("interrupted"))
+        });
+        assert!(r.is_err());
+        // THEN the good table is still there, whole, and nothing else is left beside it
+        assert_eq!(std::fs::read(&p).unwrap(), before);
+        assert!(QTable::load(&p).is_ok());
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
     }
 }
