@@ -312,13 +312,13 @@ impl PaperConfig {
             c.range(f, v, -1e6, 1e6)?;
         }
         c.range("reward.d_collision_m", r.d_collision_m, 0.0, 100.0)?;
-        c.positive("reward.w_t", r.w_t)?;
+        c.positive_max("reward.w_t", r.w_t, 1e3)?;
 
         let s = &self.sim;
         c.range("sim.physics_dt_s", s.physics_dt_s, 1e-5, 0.1)?;
-        c.positive("sim.tolerance_pos_m", s.tolerance_pos_m)?;
+        c.positive_max("sim.tolerance_pos_m", s.tolerance_pos_m, 100.0)?;
         c.range("sim.tolerance_yaw_deg", s.tolerance_yaw_deg, 0.0, 180.0)?;
-        c.positive("sim.move_timeout_s", s.move_timeout_s)?;
+        c.positive_max("sim.move_timeout_s", s.move_timeout_s, 3600.0)?;
         c.range("sim.lidar_noise_std_m", s.lidar_noise_std_m, 0.0, 10.0)?;
         c.range("sim.lidar_dropout_prob", s.lidar_dropout_prob, 0.0, 1.0)?;
         Ok(())

@@ -296,6 +296,16 @@ impl<'a> Check<'a> {
         }
     }
 
+    /// `0 < v <= hi` and finite (a size: zero is meaningless, and a bound keeps a typo such as
+    /// `1e30` from being taken literally).
+    pub fn positive_max(&self, field: &str, v: f64, hi: f64) -> Result<(), ConfigError> {
+        if v.is_finite() && v > 0.0 && v <= hi {
+            Ok(())
+        } else {
+            Err(self.invalid(field, v, format!("must be a finite number > 0 and <= {hi}")))
+        }
+    }
+
     /// `v >= 0` and finite.
     pub fn non_negative(&self, field: &str, v: f64) -> Result<(), ConfigError> {
         if v.is_finite() && v >= 0.0 {
@@ -387,9 +397,15 @@ mod tests {
         // GIVEN a missing file, a directory, a file too large, a binary file
         let missing = d.path().join("missing.toml");
         let e = read_text(&missing).unwrap_err().to_string();
-        assert!(e.contains("missing.toml") && e.contains("check the path"), "{e}");
+        assert!(
+            e.contains("missing.toml") && e.contains("check the path"),
+            "{e}"
+        );
         let e = load_toml::<T>(d.path()).unwrap_err().to_string();
-        assert!(e.contains("is a directory") && e.contains("file inside"), "{e}");
+        assert!(
+            e.contains("is a directory") && e.contains("file inside"),
+            "{e}"
+        );
         let big = d.path().join("big.toml");
         std::fs::File::create(&big)
             .unwrap()
@@ -426,7 +442,10 @@ mod tests {
         });
         // THEN the error names the file, the old contents stay, no temporary is left
         let e = r.unwrap_err().to_string();
-        assert!(e.contains("table.json") && e.contains("disk on fire"), "{e}");
+        assert!(
+            e.contains("table.json") && e.contains("disk on fire"),
+            "{e}"
+        );
         assert_eq!(std::fs::read(&p).unwrap(), b"good");
         assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
     }
@@ -462,7 +481,9 @@ mod tests {
             let ro = d.path().join("ro");
             std::fs::create_dir(&ro).unwrap();
             std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o500)).unwrap();
-            let e = check_output_file(&ro.join("q.json")).unwrap_err().to_string();
+            let e = check_output_file(&ro.join("q.json"))
+                .unwrap_err()
+                .to_string();
             assert!(e.contains("permissions"), "{e}");
             assert!(write_atomic(&ro.join("q.json"), b"x").is_err());
             std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o700)).unwrap();

@@ -84,13 +84,17 @@ impl VehicleConfig {
             c.range(&format!("vehicle.inertia_kgm2[{i}]"), *j, 1e-5, 100.0)?;
         }
         c.range("vehicle.arm_length_m", self.arm_length_m, 0.02, 5.0)?;
-        c.positive(
+        // Generous bounds around real airframes (a 1.5 kg quad: 7e-6 and 1.1e-7); they refuse a
+        // typo's thousand-fold error rather than fly it.
+        c.positive_max(
             "vehicle.thrust_coeff_n_per_radps2",
             self.thrust_coeff_n_per_radps2,
+            1.0,
         )?;
-        c.positive(
+        c.positive_max(
             "vehicle.torque_coeff_nm_per_radps2",
             self.torque_coeff_nm_per_radps2,
+            1.0,
         )?;
         c.range(
             "vehicle.motor_time_constant_s",
@@ -98,7 +102,11 @@ impl VehicleConfig {
             1e-4,
             1.0,
         )?;
-        c.positive("vehicle.max_motor_speed_radps", self.max_motor_speed_radps)?;
+        c.positive_max(
+            "vehicle.max_motor_speed_radps",
+            self.max_motor_speed_radps,
+            1e5,
+        )?;
         for (i, d) in self.linear_drag_n_per_mps.iter().enumerate() {
             c.range(
                 &format!("vehicle.linear_drag_n_per_mps[{i}]"),

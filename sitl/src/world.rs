@@ -62,8 +62,16 @@ impl Rect {
 }
 
 /// One obstacle. All stand on the floor and rise to `height_m`.
+///
+/// Read through [`ObstacleFile`] so that an error names the field (an internally tagged enum
+/// buffers its table, and serde's error would then only point at `[[obstacles]]`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(
+    tag = "type",
+    rename_all = "snake_case",
+    deny_unknown_fields,
+    try_from = "ObstacleFile"
+)]
 pub enum Obstacle {
     /// A vertical cylinder (a tree, a pole).
     Cylinder {
@@ -91,6 +99,100 @@ pub enum Obstacle {
         thickness_m: f64,
         height_m: f64,
     },
+}
+
+/// The `type` of an obstacle in a world file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum ObstacleKind {
+    Cylinder,
+    Box,
+    Wall,
+}
+
+/// An obstacle as written in a file: every field optional, so that a mistyped value is
+/// reported on its own line, and the fields a `type` needs are checked by name when the
+/// [`Obstacle`] is built from it.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObstacleFile {
+    #[serde(rename = "type")]
+    kind: ObstacleKind,
+    north_m: Option<f64>,
+    east_m: Option<f64>,
+    radius_m: Option<f64>,
+    half_length_m: Option<f64>,
+    half_width_m: Option<f64>,
+    yaw_deg: Option<f64>,
+    from: Option<[f64; 2]>,
+    to: Option<[f64; 2]>,
+    thickness_m: Option<f64>,
+    height_m: Option<f64>,
+}
+
+impl TryFrom<ObstacleFile> for Obstacle {
+    type Error = String;
+
+    fn try_from(f: ObstacleFile) -> Result<Obstacle, String> {
+        let (name, fields): (&str, &[&str]) = match f.kind {
+            ObstacleKind::Cylinder => ("cylinder", &["north_m", "east_m", "radius_m", "height_m"]),
+            ObstacleKind::Box => (
+                "box",
+                &[
+                    "north_m",
+                    "east_m",
+                    "half_length_m",
+                    "half_width_m",
+                    "yaw_deg",
+                    "height_m",
+                ],
+            ),
+            ObstacleKind::Wall => ("wall", &["from", "to", "thickness_m", "height_m"]),
+        };
+        let given = [
+            ("north_m", f.north_m.is_some()),
+            ("east_m", f.east_m.is_some()),
+            ("radius_m", f.radius_m.is_some()),
+            ("half_length_m", f.half_length_m.is_some()),
+            ("half_width_m", f.half_width_m.is_some()),
+            ("yaw_deg", f.yaw_deg.is_some()),
+            ("from", f.from.is_some()),
+            ("to", f.to.is_some()),
+            ("thickness_m", f.thickness_m.is_some()),
+            ("height_m", f.height_m.is_some()),
+        ];
+        if let Some((extra, _)) = given.iter().find(|(k, g)| *g && !fields.contains(k)) {
+            return Err(format!(
+                "unknown field `{extra}` for a {name} obstacle; its fields are {}",
+                fields.join(", ")
+            ));
+        }
+        fn need<T>(v: Option<T>, field: &str, name: &str) -> Result<T, String> {
+            v.ok_or_else(|| format!("missing field `{field}`: a {name} obstacle needs it"))
+        }
+        Ok(match f.kind {
+            ObstacleKind::Cylinder => Obstacle::Cylinder {
+                north_m: need(f.north_m, "north_m", name)?,
+                east_m: need(f.east_m, "east_m", name)?,
+                radius_m: need(f.radius_m, "radius_m", name)?,
+                height_m: need(f.height_m, "height_m", name)?,
+            },
+            ObstacleKind::Box => Obstacle::Box {
+                north_m: need(f.north_m, "north_m", name)?,
+                east_m: need(f.east_m, "east_m", name)?,
+                half_length_m: need(f.half_length_m, "half_length_m", name)?,
+                half_width_m: need(f.half_width_m, "half_width_m", name)?,
+                yaw_deg: f.yaw_deg.unwrap_or(0.0),
+                height_m: need(f.height_m, "height_m", name)?,
+            },
+            ObstacleKind::Wall => Obstacle::Wall {
+                from: need(f.from, "from", name)?,
+                to: need(f.to, "to", name)?,
+                thickness_m: need(f.thickness_m, "thickness_m", name)?,
+                height_m: need(f.height_m, "height_m", name)?,
+            },
+        })
+    }
 }
 
 impl Obstacle {
@@ -238,10 +340,10 @@ impl World {
                     radius_m,
                     height_m,
                 } => {
-                    c.range(&f("north_m"), *north_m, -1e5, 1e5)?;
-                    c.range(&f("east_m"), *east_m, -1e5, 1e5)?;
-                    c.positive(&f("radius_m"), *radius_m)?;
-                    c.positive(&f("height_m"), *height_m)?;
+                    c.range(&f("north_m"), *north_m, -MAX_COORD_M, MAX_COORD_M)?;
+                    c.range(&f("east_m"), *east_m, -MAX_COORD_M, MAX_COORD_M)?;
+                    c.positive_max(&f("radius_m"), *radius_m, MAX_COORD_M)?;
+                    c.positive_max(&f("height_m"), *height_m, MAX_HEIGHT_M)?;
                 }
                 Obstacle::Box {
                     north_m,
@@ -251,12 +353,12 @@ impl World {
                     yaw_deg,
                     height_m,
                 } => {
-                    c.range(&f("north_m"), *north_m, -1e5, 1e5)?;
-                    c.range(&f("east_m"), *east_m, -1e5, 1e5)?;
-                    c.positive(&f("half_length_m"), *half_length_m)?;
-                    c.positive(&f("half_width_m"), *half_width_m)?;
+                    c.range(&f("north_m"), *north_m, -MAX_COORD_M, MAX_COORD_M)?;
+                    c.range(&f("east_m"), *east_m, -MAX_COORD_M, MAX_COORD_M)?;
+                    c.positive_max(&f("half_length_m"), *half_length_m, MAX_COORD_M)?;
+                    c.positive_max(&f("half_width_m"), *half_width_m, MAX_COORD_M)?;
                     c.range(&f("yaw_deg"), *yaw_deg, -360.0, 360.0)?;
-                    c.positive(&f("height_m"), *height_m)?;
+                    c.positive_max(&f("height_m"), *height_m, MAX_HEIGHT_M)?;
                 }
                 Obstacle::Wall {
                     from,
@@ -265,7 +367,12 @@ impl World {
                     height_m,
                 } => {
                     for (k, v) in from.iter().chain(to.iter()).enumerate() {
-                        c.range(&f(if k < 2 { "from" } else { "to" }), *v, -1e5, 1e5)?;
+                        c.range(
+                            &f(if k < 2 { "from" } else { "to" }),
+                            *v,
+                            -MAX_COORD_M,
+                            MAX_COORD_M,
+                        )?;
                     }
                     c.require(
                         from != to,
@@ -273,8 +380,8 @@ impl World {
                         format!("{to:?}"),
                         "must differ from `from`",
                     )?;
-                    c.positive(&f("thickness_m"), *thickness_m)?;
-                    c.positive(&f("height_m"), *height_m)?;
+                    c.positive_max(&f("thickness_m"), *thickness_m, MAX_COORD_M)?;
+                    c.positive_max(&f("height_m"), *height_m, MAX_HEIGHT_M)?;
                 }
             }
         }
@@ -601,7 +708,22 @@ fn forest_count(spec: &ForestSpec) -> usize {
     (spec.density_per_100m2 * a / 100.0).round().max(0.0) as usize
 }
 
+/// The largest coordinate (and extent) a world may use, metres: 100 km, far beyond any flight
+/// area, small enough that a typo (`1e30`) is refused rather than flown.
+pub const MAX_COORD_M: f64 = 1e5;
+
+/// The tallest obstacle, metres.
+pub const MAX_HEIGHT_M: f64 = 1e4;
+
 fn check_rect(c: &Check, name: &str, r: &Rect) -> Result<(), ConfigError> {
+    for (f, v) in [
+        ("north_min_m", r.north_min_m),
+        ("north_max_m", r.north_max_m),
+        ("east_min_m", r.east_min_m),
+        ("east_max_m", r.east_max_m),
+    ] {
+        c.range(&format!("{name}.{f}"), v, -MAX_COORD_M, MAX_COORD_M)?;
+    }
     c.require(
         r.north_min_m.is_finite() && r.north_max_m.is_finite() && r.north_min_m < r.north_max_m,
         &format!("{name}.north_min_m"),

@@ -37,9 +37,9 @@ const REMEDY: &str = "train a new table with `qavoid train`, or restore this one
 fn json_problem(e: &serde_json::Error) -> String {
     use serde_json::error::Category;
     match e.classify() {
-        Category::Eof => format!(
-            "the file ends early ({e}): it is truncated (an interrupted copy?); {REMEDY}"
-        ),
+        Category::Eof => {
+            format!("the file ends early ({e}): it is truncated (an interrupted copy?); {REMEDY}")
+        }
         Category::Syntax => format!("not valid JSON ({e}): the file is corrupted; {REMEDY}"),
         Category::Data | Category::Io => {
             format!("not a valid Q-table ({e}): the file is corrupted or edited; {REMEDY}")
@@ -568,7 +568,11 @@ pub(crate) mod tests {
             ("version 2", serde_json::json!(2), "`format_version` is 2"),
             ("version 0", serde_json::json!(0), "`format_version` is 0"),
             ("version \"1\"", serde_json::json!("1"), "reads version 1"),
-            ("version -1", serde_json::json!(-1), "`format_version` is -1"),
+            (
+                "version -1",
+                serde_json::json!(-1),
+                "`format_version` is -1",
+            ),
         ] {
             let t = edited(&good, |j| j["format_version"] = edit);
             assert_refused(&t, what, needle);
@@ -611,7 +615,10 @@ pub(crate) mod tests {
         });
         assert_refused(&t, "one row of 2", "row 77");
         let t = edited(&good, |j| {
-            j["rows"][5]["visits"].as_array_mut().unwrap().push(1.into());
+            j["rows"][5]["visits"]
+                .as_array_mut()
+                .unwrap()
+                .push(1.into());
         });
         assert_refused(&t, "4 visit counts", "4 visit counts");
         // rows swapped, a state id changed, no rows at all
@@ -660,7 +667,9 @@ pub(crate) mod tests {
     #[test]
     fn a_recorded_config_world_or_simulator_out_of_range_is_refused() {
         let good = table().to_json();
-        let t = edited(&good, |j| j["meta"]["config"]["training"]["alpha"] = 7.into());
+        let t = edited(&good, |j| {
+            j["meta"]["config"]["training"]["alpha"] = 7.into()
+        });
         assert_refused(&t, "alpha", "training.alpha");
         let t = edited(&good, |j| j["meta"]["world"]["altitude_m"] = (-2.0).into());
         assert_refused(&t, "world altitude", "`meta.world`");

@@ -1,5 +1,6 @@
 //! The companion's integration tests: one binary, one module per area.
 mod cli;
+mod files;
 mod fly;
 mod fly_sitl;
 mod link;
