@@ -72,6 +72,23 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
     1
 }
 
+/// The error and its causes on one line, `: `-separated, leaving out a cause whose text the
+/// message already contains (most of our errors quote their source: "cannot read FILE: No such
+/// file" would otherwise end in the OS message twice).
+pub fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
 /// Logging to stderr; `RUST_LOG` overrides the level chosen by -v/-q.
 pub fn init_tracing(verbose: u8, quiet: bool) {
     let level = if quiet {

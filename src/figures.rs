@@ -66,26 +66,14 @@ fn render(
         path: p.display().to_string(),
         message: e.to_string(),
     };
-    let dir = png
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| err(png, &e))?;
-    let stem = png
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "figure".into());
     // PNG: drawn into a temporary .png in the same directory, then renamed.
-    let tmp = dir.join(format!(".{stem}.tmp{}.png", std::process::id()));
-    {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        draw_png(&root).map_err(|e| err(png, &e))?;
-        root.present().map_err(|e| err(png, &e))?;
-    }
-    std::fs::rename(&tmp, png).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        err(png, &e)
-    })?;
+    qavoid_sitl::config::write_atomic_with(png, |tmp| -> DrawResult<()> {
+        let root = BitMapBackend::new(tmp, size).into_drawing_area();
+        draw_png(&root)?;
+        root.present()?;
+        Ok(())
+    })
+    .map_err(|e| err(png, &e))?;
     let svg_path = png.with_extension("svg");
     let mut svg = String::new();
     {

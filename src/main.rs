@@ -7,7 +7,7 @@ fn main() {
     let cli = qavoid::cli::Cli::parse();
     qavoid::cli::init_tracing(cli.verbose, cli.quiet);
     if let Err(e) = qavoid::cli::run(cli) {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", qavoid::cli::error_text(&e));
         std::process::exit(qavoid::cli::exit_code(&e));
     }
 }

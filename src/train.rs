@@ -472,6 +472,43 @@ pub fn run_seeds(
 }
 
 /// `dir/seed-N`.
+/// The files [`run_seed`] writes into its directory.
+pub const RUN_FILES: &[&str] = &[
+    "qtable.json",
+    "training.csv",
+    "summary.json",
+    "training.png",
+    "training.svg",
+    "qtable.png",
+    "qtable.svg",
+    "trajectories.png",
+    "trajectories.svg",
+];
+
+/// Checks, before any training, that every file a run will write can be written: `dir` (and
+/// with several `seeds`, each `dir/seed-N/`) is or can become a writable directory, and no
+/// output name is taken by a directory. A bad `--out` is refused in milliseconds instead of
+/// after the training it would have thrown away.
+pub fn check_run_dir(dir: &Path, seeds: &[u64]) -> Result<(), ConfigError> {
+    use qavoid_sitl::config::{check_output_dir, check_output_file};
+    check_output_dir(dir)?;
+    let seed_dirs: Vec<PathBuf> = if seeds.len() > 1 {
+        for f in ["summary.json", "training-seeds.png", "training-seeds.svg"] {
+            check_output_file(&dir.join(f))?;
+        }
+        seeds.iter().map(|s| seed_dir(dir, *s)).collect()
+    } else {
+        vec![dir.to_path_buf()]
+    };
+    for d in seed_dirs {
+        check_output_dir(&d)?;
+        for f in RUN_FILES {
+            check_output_file(&d.join(f))?;
+        }
+    }
+    Ok(())
+}
+
 pub fn seed_dir(dir: &Path, seed: u64) -> PathBuf {
     dir.join(format!("seed-{seed}"))
 }

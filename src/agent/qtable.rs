@@ -26,7 +26,7 @@ pub enum QTableError {
     #[error("{path}: {message}")]
     Invalid { path: String, message: String },
     /// The file could not be read or written (the error names the path and says what to do).
-    #[error("Q-table {0}")]
+    #[error(transparent)]
     Io(#[from] qavoid_sitl::config::ConfigError),
 }
 

@@ -67,6 +67,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(w) => Some(Arc::new(World::load(w)?)),
         None => None,
     };
+    let fig = args.figure.clone().unwrap_or_else(|| {
+        args.qtable
+            .with_file_name(format!("eval-{}.png", args.steps))
+    });
+    // Before the evaluation: a figure path that cannot be written is bad input.
+    qavoid_sitl::config::check_output_file(&fig)?;
+    qavoid_sitl::config::check_output_file(&fig.with_extension("svg"))?;
     let opts = EvalOptions {
         starts: args.starts,
         steps: args.steps,
@@ -103,10 +110,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map_err(classify_env_error)?
         }
     };
-    let fig = args.figure.clone().unwrap_or_else(|| {
-        args.qtable
-            .with_file_name(format!("eval-{}.png", args.steps))
-    });
     let w = world.unwrap_or_else(|| Arc::new(table.meta.world.clone()));
     figures::world_map(
         &fig,

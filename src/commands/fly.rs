@@ -137,6 +137,10 @@ impl Args {
             (None, None) => None,
         };
         let policy = QPolicy::load(&self.qtable)?;
+        // Output paths are checked before connecting: a bad one is refused on the ground.
+        for p in [&self.tlog, &self.log, &self.picture].into_iter().flatten() {
+            qavoid_sitl::config::check_output_file(p)?;
+        }
         let settings = match &self.config {
             Some(p) => FlightSettings::load(p)?,
             None => FlightSettings::of(policy.config()),
@@ -301,17 +305,23 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
 }
 
 /// Draws the path flown, the lidar returns seen at the decisions and (with a world) its
-/// obstacles, north up.
+/// obstacles, north up; atomically (a temporary file renamed over `path`).
 pub fn draw_flight(
+    path: &Path,
+    r: &FlightReport,
+    world: Option<&qavoid_sitl::world::World>,
+) -> anyhow::Result<()> {
+    qavoid_sitl::config::write_atomic_with(path, |tmp| draw_flight_into(tmp, r, world))?;
+    Ok(())
+}
+
+fn draw_flight_into(
     path: &Path,
     r: &FlightReport,
     world: Option<&qavoid_sitl::world::World>,
 ) -> anyhow::Result<()> {
     use plotters::prelude::*;
     register_font();
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)?;
-    }
     // Extent: the world's bounds, else what was seen, with a margin.
     let (mut n0, mut n1, mut e0, mut e1) = match world {
         Some(w) => (

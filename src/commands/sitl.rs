@@ -155,6 +155,9 @@ pub fn resolve(args: &Args) -> anyhow::Result<(ServerConfig, Arc<World>, SimConf
     };
     cfg.speedup = args.speedup;
     cfg.seed = args.seed;
+    if let Some(t) = &args.tlog {
+        qavoid_sitl::config::check_output_file(t)?;
+    }
     cfg.tlog = args.tlog.clone();
     if let Some(s) = &args.spawn {
         let v = parse_floats(s, "spawn", 2, 3)?;

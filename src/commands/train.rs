@@ -168,6 +168,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let episodes = args.episodes.unwrap_or(opts.config.training.episodes);
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
+    let k = args.seeds.unwrap_or(1);
+    let seeds: Vec<u64> = (0..k as u64).map(|i| args.seed + i).collect();
+    crate::train::check_run_dir(&dir, &seeds)?;
     let stop = stop_on_ctrl_c();
     opts.episodes = Some(episodes);
     opts.stop = Some(stop.clone());
@@ -175,7 +178,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         starts: args.eval_starts,
         ..EvalOptions::default()
     });
-    let k = args.seeds.unwrap_or(1);
     let total = episodes as u64 * k as u64;
     let progress = Progress::new(total, k > 1);
     eprintln!(
@@ -205,7 +207,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             print!("{}", e.text());
         }
     } else {
-        let seeds: Vec<u64> = (0..k as u64).map(|i| args.seed + i).collect();
         let threads = args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));

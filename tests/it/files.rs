@@ -319,3 +319,314 @@ fn assert_bad_input(o: &Output, what: &str, needles: &[&str]) {
         assert!(e.contains(n), "{what}: expected {n:?} in: {e}");
     }
 }
+
+/// A good table (the paper config and world, a few values set) saved as `dir/name`.
+fn good_table(dir: &Path, name: &str) -> PathBuf {
+    use qavoid::agent::qtable::TableMeta;
+    use qavoid::agent::{Action, QTable};
+    use qavoid::perception::State;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let config = PaperConfig::load(&root.join("configs/paper.toml")).unwrap();
+    let world = World::load(&root.join("configs/worlds/paper.toml")).unwrap();
+    let sim = SimConfig {
+        physics_dt_s: config.sim.physics_dt_s,
+        ..SimConfig::default()
+    };
+    let mut t = QTable::new(TableMeta {
+        config,
+        seed: 1,
+        world_name: world.name.clone(),
+        world_path: "configs/worlds/paper.toml".into(),
+        world,
+        sim,
+        episodes: 1,
+        interrupted: false,
+    });
+    t.set(State::from_index(5).unwrap(), Action::Left, 0.75);
+    let p = dir.join(name);
+    t.save(&p).unwrap();
+    p
+}
+
+fn json_edit(p: &Path, edit: impl FnOnce(&mut serde_json::Value)) -> String {
+    let mut j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+    edit(&mut j);
+    j.to_string()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn bad_q_tables_exit_2_naming_the_file_from_every_command_that_reads_one() {
+    let d = tempfile::tempdir().unwrap();
+    let good = good_table(d.path(), "good.json");
+    let text = std::fs::read_to_string(&good).unwrap();
+    // GIVEN a table truncated, corrupted, of another version, 143 x 3, 144 x 4, with a NaN; a
+    // directory and a missing path
+    let mut corrupted = text.clone().into_bytes();
+    corrupted[text.find("\"rows\"").unwrap() + 30] = b'}';
+    let cases: Vec<(&str, Option<String>, &str)> = vec![
+        (
+            "truncated.json",
+            Some(text[..text.len() / 2].to_string()),
+            "truncated",
+        ),
+        (
+            "corrupted.json",
+            Some(String::from_utf8(corrupted).unwrap()),
+            "corrupted",
+        ),
+        (
+            "version.json",
+            Some(json_edit(&good, |j| j["format_version"] = 2.into())),
+            "format_version",
+        ),
+        (
+            "143x3.json",
+            Some(json_edit(&good, |j| {
+                j["rows"].as_array_mut().unwrap().pop();
+            })),
+            "143 rows",
+        ),
+        (
+            "144x4.json",
+            Some(json_edit(&good, |j| {
+                for r in j["rows"].as_array_mut().unwrap() {
+                    r["q"].as_array_mut().unwrap().push(0.0.into());
+                }
+            })),
+            "4 q values",
+        ),
+        (
+            "nan.json",
+            Some(json_edit(&good, |j| {
+                j["rows"][5]["q"][1] = serde_json::Value::Null
+            })),
+            "not a finite number",
+        ),
+        ("missing.json", None, "check the path"),
+    ];
+    let mut paths = Vec::new();
+    for (name, text, needle) in &cases {
+        let p = d.path().join(name);
+        if let Some(t) = text {
+            std::fs::write(&p, t).unwrap();
+        }
+        paths.push((p, *needle));
+    }
+    let sub = d.path().join("a-directory");
+    std::fs::create_dir(&sub).unwrap();
+    paths.push((sub, "is a directory"));
+    // WHEN inspect reads each THEN exit 2, the file and the problem named
+    for (p, needle) in &paths {
+        let o = qavoid(&["inspect", "--qtable", s(p)]);
+        let name = p.file_name().unwrap().to_str().unwrap();
+        assert_bad_input(&o, &format!("inspect {name}"), &[name, needle]);
+    }
+    // AND eval and fly (before connecting to anything) too
+    for (p, needle) in [&paths[0], &paths[3], &paths[5]] {
+        let name = p.file_name().unwrap().to_str().unwrap();
+        let o = qavoid(&["eval", "--qtable", s(p), "--starts", "1"]);
+        assert_bad_input(&o, &format!("eval {name}"), &[name, needle]);
+        let o = qavoid(&["fly", "--qtable", s(p), "--connect", "udpout:127.0.0.1:9"]);
+        assert_bad_input(&o, &format!("fly {name}"), &[name, needle]);
+    }
+    // AND the good table works, so the failures above are the files' fault
+    let o = qavoid(&["inspect", "--qtable", s(&good)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn bad_toml_files_exit_2_naming_file_and_field_from_every_command_that_reads_one() {
+    let d = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let write = |name: &str, shipped: &str, from: &str, to: &str| {
+        let text = std::fs::read_to_string(root.join(shipped)).unwrap();
+        assert!(text.contains(from), "{shipped} has no {from:?}");
+        let p = d.path().join(name);
+        std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+        p
+    };
+    // training config: an unknown field and a wrong type
+    let cfg = write(
+        "unknown.toml",
+        "configs/paper.toml",
+        "alpha = 0.5",
+        "alpha = 0.5\nalfa = 0.5",
+    );
+    let o = qavoid(&["train", "--config", s(&cfg)]);
+    assert_bad_input(&o, "train unknown field", &["unknown.toml", "alfa"]);
+    let cfg = write(
+        "type.toml",
+        "configs/paper.toml",
+        "gamma = 0.95",
+        "gamma = \"high\"",
+    );
+    let o = qavoid(&["train", "--config", s(&cfg)]);
+    assert_bad_input(&o, "train wrong type", &["type.toml", "gamma"]);
+    // world, vehicle and autopilot profile files given to the SITL
+    let w = write(
+        "world.toml",
+        "configs/worlds/paper.toml",
+        "altitude_m = ",
+        "altitude_m = \"up\"\nold_altitude_m = ",
+    );
+    let o = qavoid(&["sitl", "--world", s(&w)]);
+    assert_bad_input(&o, "sitl world", &["world.toml", "altitude_m"]);
+    let v = write(
+        "quad.toml",
+        "configs/vehicle/quad.toml",
+        "mass_kg = 1.5",
+        "mass_kg = 1500.0",
+    );
+    let o = qavoid(&["sitl", "--vehicle", s(&v)]);
+    assert_bad_input(
+        &o,
+        "sitl vehicle",
+        &["quad.toml", "vehicle.mass_kg", "[0.05, 100]"],
+    );
+    let a = write(
+        "px4.toml",
+        "configs/autopilot/px4.toml",
+        "[behaviour]",
+        "[behaviour]\nwarp_drive = true",
+    );
+    let o = qavoid(&["sitl", "--profile-file", s(&a)]);
+    assert_bad_input(&o, "sitl profile", &["px4.toml", "warp_drive"]);
+    // a world for eval and fly that is missing, or a directory
+    let table = good_table(d.path(), "q.json");
+    let o = qavoid(&[
+        "eval",
+        "--qtable",
+        s(&table),
+        "--world",
+        "no/such/world.toml",
+    ]);
+    assert_bad_input(&o, "eval world", &["no/such/world.toml", "check the path"]);
+    let o = qavoid(&["fly", "--qtable", s(&table), "--world", s(d.path())]);
+    assert_bad_input(&o, "fly world", &["is a directory"]);
+    let o = qavoid(&["fly", "--qtable", s(&table), "--config", s(&cfg)]);
+    assert_bad_input(&o, "fly config", &["type.toml", "gamma"]);
+}
+
+/// Names of the entries in `dir`, sorted.
+fn listing(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn output_paths_that_cannot_be_written_exit_2_before_any_work_and_clobber_nothing() {
+    let d = tempfile::tempdir().unwrap();
+    let a_file = d.path().join("a-file");
+    std::fs::write(&a_file, b"keep").unwrap();
+    let t0 = std::time::Instant::now();
+    // GIVEN `train --out` naming a file, or a file under a file
+    let o = qavoid(&[
+        "train",
+        "--config",
+        "configs/paper.toml",
+        "--out",
+        s(&a_file),
+    ]);
+    assert_bad_input(&o, "train --out file", &["a-file", "not a directory"]);
+    let under = a_file.join("run");
+    let o = qavoid(&[
+        "train",
+        "--config",
+        "configs/paper.toml",
+        "--out",
+        s(&under),
+    ]);
+    assert_bad_input(&o, "train --out under a file", &["a-file"]);
+    // GIVEN a run directory with a good table, where another output's name is a directory
+    let run = d.path().join("run");
+    std::fs::create_dir(&run).unwrap();
+    let table = good_table(&run, "qtable.json");
+    let before = std::fs::read(&table).unwrap();
+    std::fs::create_dir(run.join("summary.json")).unwrap();
+    let o = qavoid(&["train", "--config", "configs/paper.toml", "--out", s(&run)]);
+    assert_bad_input(
+        &o,
+        "train summary.json taken",
+        &["summary.json", "is a directory"],
+    );
+    // AND a failing config
+    let o = qavoid(&["train", "--config", "no/such.toml", "--out", s(&run)]);
+    assert_bad_input(&o, "train bad config", &["no/such.toml"]);
+    // THEN the good table is untouched and nothing was left beside it
+    assert_eq!(std::fs::read(&table).unwrap(), before);
+    assert_eq!(listing(&run), ["qtable.json", "summary.json"]);
+    // GIVEN eval, fly, sitl and demo outputs that are directories or under a file
+    let o = qavoid(&["eval", "--qtable", s(&table), "--figure", s(d.path())]);
+    assert_bad_input(&o, "eval --figure dir", &["is a directory"]);
+    let o = qavoid(&["fly", "--qtable", s(&table), "--log", s(d.path())]);
+    assert_bad_input(&o, "fly --log dir", &["is a directory"]);
+    let o = qavoid(&[
+        "fly",
+        "--qtable",
+        s(&table),
+        "--tlog",
+        s(&a_file.join("f.tlog")),
+    ]);
+    assert_bad_input(&o, "fly --tlog under a file", &["f.tlog"]);
+    let o = qavoid(&["fly", "--qtable", s(&table), "--picture", s(&run)]);
+    assert_bad_input(&o, "fly --picture dir", &["is a directory"]);
+    let o = qavoid(&["sitl", "--tlog", s(d.path())]);
+    assert_bad_input(&o, "sitl --tlog dir", &["is a directory"]);
+    let o = qavoid(&["demo", "--out", s(&a_file)]);
+    assert_bad_input(&o, "demo --out file", &["a-file", "not a directory"]);
+    // THEN the file in the way is untouched, and all of it took no training, flight or wait
+    assert_eq!(std::fs::read(&a_file).unwrap(), b"keep");
+    assert_eq!(std::fs::read(&table).unwrap(), before);
+    assert!(t0.elapsed().as_secs() < 20, "{:?}", t0.elapsed());
+    // AND a read-only directory is refused the same way (root writes anywhere: then say so)
+    if permissions_are_enforced(d.path()) {
+        use std::os::unix::fs::PermissionsExt;
+        let ro = d.path().join("ro");
+        std::fs::create_dir(&ro).unwrap();
+        std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o500)).unwrap();
+        let out = ro.join("run");
+        let o = qavoid(&["train", "--config", "configs/paper.toml", "--out", s(&out)]);
+        assert_bad_input(&o, "train --out read-only", &["ro", "permission"]);
+        std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o700)).unwrap();
+    } else {
+        eprintln!("note: running as root, a read-only output directory is not testable here");
+    }
+}
+
+/// Can this process be refused a read? (root is never refused.)
+fn permissions_are_enforced(dir: &Path) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    let p = dir.join(".perm-probe");
+    std::fs::write(&p, b"x").unwrap();
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o000)).unwrap();
+    let enforced = std::fs::read(&p).is_err();
+    std::fs::remove_file(&p).unwrap();
+    enforced
+}
+
+#[test]
+fn an_error_chain_is_printed_once_without_repeating_its_causes() {
+    // GIVEN an error whose message already quotes its source, under a context
+    let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+    let e = anyhow::Error::new(qavoid_sitl::config::ConfigError::Read {
+        path: "q.json".into(),
+        source: io,
+    })
+    .context("loading the table");
+    // THEN each piece appears once
+    let t = qavoid::cli::error_text(&e);
+    assert_eq!(t.matches("No such file").count(), 1, "{t}");
+    assert!(
+        t.starts_with("loading the table: cannot read q.json: No such file"),
+        "{t}"
+    );
+}
