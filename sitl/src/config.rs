@@ -491,4 +491,12 @@ mod tests {
             eprintln!("note: running as root, read-only directories are not testable here");
         }
     }
+
+    #[test]
+    fn deeply_nested_toml_is_an_error_not_a_stack_overflow() {
+        // GIVEN 100 000 nested arrays (a fuzzer's favourite) THEN a parse error naming the file
+        let text = format!("a = {}{}", "[".repeat(100_000), "]".repeat(100_000));
+        let e = parse_toml::<T>(&text, Path::new("deep.toml")).unwrap_err();
+        assert!(e.to_string().contains("deep.toml"), "{e}");
+    }
 }
