@@ -630,3 +630,43 @@ fn an_error_chain_is_printed_once_without_repeating_its_causes() {
         "{t}"
     );
 }
+
+#[test]
+fn truncated_or_garbled_tlogs_are_errors_naming_the_file_never_panics() {
+    use qavoid_sitl::tlog::{read_checked, STX_V1, STX_V2};
+    use rand::{Rng, SeedableRng};
+    // GIVEN 300 seeded files of tlog-shaped records (timestamps, start bytes, lengths, flags
+    // and payloads at random), cut at a random length
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("flight.tlog");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+    let mut errors = 0;
+    for _ in 0..300 {
+        let mut bytes = Vec::new();
+        for _ in 0..rng.random_range(0..6) {
+            bytes.extend(rng.random::<u64>().to_be_bytes());
+            bytes.push([STX_V1, STX_V2, STX_V2, rng.random()][rng.random_range(0..4)]);
+            let len: u8 = rng.random();
+            bytes.push(len);
+            bytes.push(rng.random_range(0..2));
+            bytes.extend((0..len as usize + 24).map(|_| rng.random::<u8>()));
+        }
+        let cut = rng.random_range(0..=bytes.len());
+        bytes.truncate(cut);
+        std::fs::write(&p, &bytes).unwrap();
+        // WHEN read with CRC checks THEN records or an error naming the file, never a panic
+        if let Err(e) = read_checked(&p) {
+            errors += 1;
+            assert!(e.to_string().contains("flight.tlog"), "{e}");
+        }
+    }
+    assert!(
+        errors > 250,
+        "only {errors} of 300 garbled files were errors"
+    );
+    // AND a missing file or a directory
+    for bad in [d.path().join("none.tlog"), d.path().to_path_buf()] {
+        let e = read_checked(&bad).unwrap_err().to_string();
+        assert!(e.contains(bad.to_str().unwrap()), "{e}");
+    }
+}
