@@ -67,7 +67,18 @@ impl TrainOptions {
             other => other,
         })?;
         let sim = match config.vehicle_path(config_path) {
-            Some(v) => SimConfig::load(&v)?,
+            Some(v) => SimConfig::load(&v).map_err(|e| match e {
+                ConfigError::Read { path, source } => ConfigError::Read {
+                    path: PathBuf::from(format!(
+                        "{} (the vehicle file named by `vehicle` in {}, relative to its \
+                         directory)",
+                        path.display(),
+                        config_path.display()
+                    )),
+                    source,
+                },
+                other => other,
+            })?,
             None => SimConfig::default(),
         };
         Ok(TrainOptions {

@@ -69,7 +69,7 @@ pub const MAX_INPUT_BYTES: u64 = 64 * 1024 * 1024;
 fn read_hint(e: &std::io::Error) -> &'static str {
     use std::io::ErrorKind as K;
     match e.kind() {
-        K::NotFound => " (check the path; relative paths are from the working directory)",
+        K::NotFound => " (check the path)",
         K::PermissionDenied => " (check the file's permissions)",
         K::IsADirectory => " (give the path of a file inside it)",
         K::InvalidData => " (a text file is expected: is this the right file?)",

@@ -467,6 +467,29 @@ fn bad_toml_files_exit_2_naming_file_and_field_from_every_command_that_reads_one
     );
     let o = qavoid(&["train", "--config", s(&cfg)]);
     assert_bad_input(&o, "train wrong type", &["type.toml", "gamma"]);
+    // a vehicle file named by the config that is not there
+    let cfg_v = write(
+        "vehicle.toml",
+        "configs/paper.toml",
+        "# vehicle = \"vehicle/quad.toml\"",
+        "vehicle = \"no-such-quad.toml\"",
+    );
+    let o = qavoid(&[
+        "train",
+        "--config",
+        s(&cfg_v),
+        "--world",
+        "configs/worlds/paper.toml",
+    ]);
+    assert_bad_input(
+        &o,
+        "train vehicle",
+        &[
+            "no-such-quad.toml",
+            "named by `vehicle` in",
+            "check the path",
+        ],
+    );
     // world, vehicle and autopilot profile files given to the SITL
     let w = write(
         "world.toml",
@@ -669,4 +692,47 @@ fn truncated_or_garbled_tlogs_are_errors_naming_the_file_never_panics() {
         let e = read_checked(&bad).unwrap_err().to_string();
         assert!(e.contains(bad.to_str().unwrap()), "{e}");
     }
+}
+
+#[test]
+fn a_training_killed_mid_run_leaves_the_good_table_whole() {
+    // GIVEN a run directory holding a good table, and a training into it far too long to end
+    let d = tempfile::tempdir().unwrap();
+    let table = good_table(d.path(), "qtable.json");
+    let before = std::fs::read(&table).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args([
+            "train",
+            "--config",
+            "configs/paper.toml",
+            "--fidelity",
+            "kinematic",
+        ])
+        .args([
+            "--episodes",
+            "100000000",
+            "--eval-starts",
+            "0",
+            "--out",
+            s(d.path()),
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    while std::io::BufRead::read_line(&mut err, &mut line).unwrap() > 0
+        && !line.contains("training")
+    {
+        line.clear();
+    }
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    // WHEN it is killed (no chance to clean up: a crash, a power cut of the process)
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // THEN the old table is there byte for byte, and no partial file was left beside it
+    assert_eq!(std::fs::read(&table).unwrap(), before);
+    assert_eq!(listing(d.path()), ["qtable.json"]);
 }
