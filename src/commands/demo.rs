@@ -48,7 +48,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let table_path = args.out.join("qtable.json");
     let table = if table_path.exists() && !args.retrain {
         println!("using the trained table {}", table_path.display());
-        QTable::load(&table_path)?
+        QTable::load(&table_path).context(
+            "the demo's table cannot be used: run `qavoid demo --retrain` to train a new one",
+        )?
     } else {
         train_table(&opts, &table_path, &args.out)?
     };

@@ -434,6 +434,12 @@ fn bad_q_tables_exit_2_naming_the_file_from_every_command_that_reads_one() {
         let o = qavoid(&["fly", "--qtable", s(p), "--connect", "udpout:127.0.0.1:9"]);
         assert_bad_input(&o, &format!("fly {name}"), &[name, needle]);
     }
+    // AND demo, finding a broken table where it keeps its own, says how to replace it
+    let demo = d.path().join("demo");
+    std::fs::create_dir(&demo).unwrap();
+    std::fs::write(demo.join("qtable.json"), &text[..100]).unwrap();
+    let o = qavoid(&["demo", "--out", s(&demo)]);
+    assert_bad_input(&o, "demo", &["qtable.json", "truncated", "--retrain"]);
     // AND the good table works, so the failures above are the files' fault
     let o = qavoid(&["inspect", "--qtable", s(&good)]);
     assert!(o.status.success(), "{}", stderr(&o));
