@@ -603,3 +603,42 @@ fn paper_world_is_the_crowded_layout_scaled_by_1_6() {
         }
     }
 }
+
+#[test]
+fn an_obstacle_with_a_field_of_another_type_or_without_one_it_needs_names_it() {
+    // GIVEN a cylinder given a wall's `from`
+    let e = load_text(&format!(
+        "{GOOD_HEAD}[[obstacles]]\ntype = \"cylinder\"\nnorth_m = 1.0\neast_m = 1.0\nradius_m = 0.5\nheight_m = 4.0\nfrom = [0.0, 0.0]\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    // THEN the error names the file, the field, the type and the fields it has
+    assert!(
+        e.contains("broken.toml") && e.contains("`from`") && e.contains("cylinder"),
+        "{e}"
+    );
+    assert!(e.contains("radius_m"), "{e}");
+    // GIVEN a wall without `to`
+    let e = load_text(&format!(
+        "{GOOD_HEAD}[[obstacles]]\ntype = \"wall\"\nfrom = [0.0, 0.0]\nthickness_m = 0.2\nheight_m = 4.0\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("missing field `to`") && e.contains("wall"),
+        "{e}"
+    );
+    // GIVEN a mistyped radius THEN the error points at its own line
+    let e = load_text(&format!(
+        "{GOOD_HEAD}[[obstacles]]\ntype = \"cylinder\"\nnorth_m = 1.0\neast_m = 1.0\nradius_m = \"big\"\nheight_m = 4.0\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("radius_m = \"big\""), "{e}");
+    // AND a box may leave out its yaw (0°)
+    let w = load_text(&format!(
+        "{GOOD_HEAD}[[obstacles]]\ntype = \"box\"\nnorth_m = 3.0\neast_m = 3.0\nhalf_length_m = 0.5\nhalf_width_m = 0.5\nheight_m = 4.0\n"
+    ))
+    .unwrap();
+    assert!(matches!(w.obstacles[0], Obstacle::Box { yaw_deg, .. } if yaw_deg == 0.0));
+}
