@@ -217,8 +217,8 @@ fn temp_path(path: &Path) -> PathBuf {
 }
 
 /// Checks, before any work is done, that a file can be written at `path`: it is not a
-/// directory, and its directory exists (or can be created) and accepts new files (a probe file
-/// is created and removed). Commands call this for every output path first, so a bad path is
+/// directory, and its directory accepts new files, or can be created (a probe file is created
+/// and removed in the nearest directory that exists; nothing else is created). Commands call this for every output path first, so a bad path is
 /// refused in milliseconds, not after a long training run or a flight.
 pub fn check_output_file(path: &Path) -> Result<(), ConfigError> {
     let err = |source| ConfigError::Write {
@@ -234,7 +234,8 @@ pub fn check_output_file(path: &Path) -> Result<(), ConfigError> {
     probe_dir(parent_dir(path)).map_err(err)
 }
 
-/// Checks that `dir` is (or can be created as) a directory that accepts new files.
+/// Checks that `dir` is (or can be created as) a directory that accepts new files, without
+/// creating it.
 pub fn check_output_dir(dir: &Path) -> Result<(), ConfigError> {
     if dir.exists() && !dir.is_dir() {
         return Err(ConfigError::Write {
@@ -251,9 +252,24 @@ pub fn check_output_dir(dir: &Path) -> Result<(), ConfigError> {
     })
 }
 
+/// Can files be created in `dir`, or in the directory that creating `dir` would start from?
+/// Nothing is left behind: a missing `dir` is not created (its nearest existing ancestor is
+/// probed instead), and the probe file is removed.
 fn probe_dir(dir: &Path) -> std::io::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    let probe = temp_path(&dir.join("probe"));
+    let mut existing = dir;
+    while !existing.as_os_str().is_empty() && !existing.exists() {
+        existing = existing.parent().unwrap_or(Path::new(""));
+    }
+    if existing.as_os_str().is_empty() {
+        existing = Path::new(".");
+    }
+    if !existing.is_dir() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::NotADirectory,
+            format!("{} is a file, not a directory", existing.display()),
+        ));
+    }
+    let probe = temp_path(&existing.join("probe"));
     std::fs::File::create(&probe)?;
     std::fs::remove_file(&probe)
 }
@@ -470,11 +486,11 @@ mod tests {
         assert!(e.contains("file"), "{e}");
         let e = check_output_dir(&f).unwrap_err().to_string();
         assert!(e.contains("not a directory"), "{e}");
-        // a missing directory is created; the probe leaves nothing behind
+        // a missing directory is fine (writing creates it); checking creates nothing
         let sub = d.path().join("new/dir");
         check_output_file(&sub.join("q.json")).unwrap();
         check_output_dir(&sub).unwrap();
-        assert_eq!(std::fs::read_dir(&sub).unwrap().count(), 0);
+        assert!(!d.path().join("new").exists());
         // a read-only directory (not testable as root)
         if permissions_are_enforced(d.path()) {
             use std::os::unix::fs::PermissionsExt;

@@ -44,6 +44,8 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     qavoid_sitl::config::check_output_dir(&args.out)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let opts = TrainOptions::from_files(&args.config, None, args.seed)?;
     let table_path = args.out.join("qtable.json");
     let table = if table_path.exists() && !args.retrain {
