@@ -529,6 +529,36 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_run_directory_is_checked_file_by_file_and_seed_by_seed_creating_nothing() {
+        let d = tempfile::tempdir().unwrap();
+        // GIVEN a fresh directory THEN one seed or several may be written there, and checking
+        // creates nothing
+        let out = d.path().join("run");
+        check_run_dir(&out, &[1]).unwrap();
+        check_run_dir(&out, &[1, 2, 3]).unwrap();
+        assert!(!out.exists());
+        // GIVEN seed 2's directory taken by a file THEN refused naming it
+        std::fs::create_dir(&out).unwrap();
+        std::fs::write(out.join("seed-2"), b"x").unwrap();
+        let e = check_run_dir(&out, &[1, 2]).unwrap_err().to_string();
+        assert!(e.contains("seed-2") && e.contains("not a directory"), "{e}");
+        // GIVEN one output of a single-seed run taken by a directory THEN refused naming it
+        std::fs::create_dir(out.join("qtable.png")).unwrap();
+        let e = check_run_dir(&out, &[1]).unwrap_err().to_string();
+        assert!(
+            e.contains("qtable.png") && e.contains("is a directory"),
+            "{e}"
+        );
+        // AND nothing was created or removed on the way
+        let mut names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["qtable.png", "seed-2"]);
+    }
+
+    #[test]
     fn stats_of_a_known_sample() {
         let s = Stats::of(&[0.9, 1.0, 0.95]);
         assert!((s.mean - 0.95).abs() < 1e-12);

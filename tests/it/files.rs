@@ -290,6 +290,7 @@ fn every_shipped_config_loads_and_refuses_each_kind_of_bad_value_naming_the_fiel
             }
         }
     }
+    eprintln!("{checked} mutations of {} files", files.len());
     assert!(
         failures.is_empty(),
         "{} of {checked} mutations failed:\n{}",
