@@ -429,6 +429,11 @@ mod tests {
             .unwrap();
         let e = read_text(&big).unwrap_err().to_string();
         assert!(e.contains("big.toml") && e.contains("limit"), "{e}");
+        // (an endless device reports length 0: the read itself stops at the limit)
+        if Path::new("/dev/zero").exists() {
+            let e = read_text(Path::new("/dev/zero")).unwrap_err().to_string();
+            assert!(e.contains("/dev/zero") && e.contains("limit"), "{e}");
+        }
         let bin = d.path().join("bin.toml");
         std::fs::write(&bin, [b'a', b'=', 0xff, 0xfe, 0x00]).unwrap();
         let e = load_toml::<T>(&bin).unwrap_err().to_string();
