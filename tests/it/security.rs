@@ -189,6 +189,18 @@ async fn companion(ap: &Autopilot, key: Option<&SigningKey>) -> Arc<Link> {
     link
 }
 
+/// Waits (up to 5 s of wall time: a loaded machine may be slow, never wrong) until `cond`.
+async fn eventually(what: &str, mut cond: impl FnMut() -> bool) {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
+    while !cond() {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "timed out waiting for {what}"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
 /// The companion's view now: (north, east) and the nearest lidar return, metres.
 fn view(link: &Link) -> ((f64, f64), Option<f64>) {
     let mut t = link.shared.telemetry();
@@ -225,7 +237,14 @@ async fn a_signed_companion_ignores_unsigned_and_wrongly_signed_telemetry_from_a
             rogue.send_to(&f, ap.companion()).await.unwrap();
         }
     }
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    eventually(
+        "the 15 rogue frames and 8 of the autopilot's counted",
+        || {
+            link.signing_counts()
+                .is_some_and(|c| c.unsigned + c.bad_signature >= 15 && c.accepted_signed >= 8)
+        },
+    )
+    .await;
     // THEN the companion still sees itself at rest with nothing ahead
     assert_eq!(view(&link), ((0.0, 0.0), None));
     // AND each rejection is counted by its reason, the autopilot's frames all accepted
@@ -272,7 +291,10 @@ async fn on_an_unsigned_link_the_companion_listens_only_to_the_autopilots_system
             rogue.send_to(&f, ap.companion()).await.unwrap();
         }
     }
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    eventually("the 15 rogue frames counted", || {
+        link.shared.telemetry().ignored_foreign >= 15
+    })
+    .await;
     // THEN the scan and the pose are unchanged, and all 15 are counted as foreign
     assert_eq!(view(&link), ((0.0, 0.0), None));
     assert_eq!(link.shared.telemetry().ignored_foreign, 15);
@@ -281,12 +303,10 @@ async fn on_an_unsigned_link_the_companion_listens_only_to_the_autopilots_system
     // autopilot's own system and component is believed: only signing keeps it out
     let f = s.frame(1, 1, &obstacle_distance(Some(0.5)));
     rogue.send_to(&f, ap.companion()).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(30)).await;
-    let nearest = view(&link).1;
-    assert!(
-        nearest.is_some_and(|r| (r - 0.5).abs() < 0.05),
-        "{nearest:?}"
-    );
+    eventually("the spoofed wall believed", || {
+        view(&link).1.is_some_and(|r| (r - 0.5).abs() < 0.05)
+    })
+    .await;
 }
 
 /// The built-in PX4 SITL at 4x with a signing key, on a free loopback port: (address, stop,
