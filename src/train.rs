@@ -67,7 +67,18 @@ impl TrainOptions {
             other => other,
         })?;
         let sim = match config.vehicle_path(config_path) {
-            Some(v) => SimConfig::load(&v)?,
+            Some(v) => SimConfig::load(&v).map_err(|e| match e {
+                ConfigError::Read { path, source } => ConfigError::Read {
+                    path: PathBuf::from(format!(
+                        "{} (the vehicle file named by `vehicle` in {}, relative to its \
+                         directory)",
+                        path.display(),
+                        config_path.display()
+                    )),
+                    source,
+                },
+                other => other,
+            })?,
             None => SimConfig::default(),
         };
         Ok(TrainOptions {
@@ -472,6 +483,43 @@ pub fn run_seeds(
 }
 
 /// `dir/seed-N`.
+/// The files [`run_seed`] writes into its directory.
+pub const RUN_FILES: &[&str] = &[
+    "qtable.json",
+    "training.csv",
+    "summary.json",
+    "training.png",
+    "training.svg",
+    "qtable.png",
+    "qtable.svg",
+    "trajectories.png",
+    "trajectories.svg",
+];
+
+/// Checks, before any training, that every file a run will write can be written: `dir` (and
+/// with several `seeds`, each `dir/seed-N/`) is or can become a writable directory, and no
+/// output name is taken by a directory. A bad `--out` is refused in milliseconds instead of
+/// after the training it would have thrown away.
+pub fn check_run_dir(dir: &Path, seeds: &[u64]) -> Result<(), ConfigError> {
+    use qavoid_sitl::config::{check_output_dir, check_output_file};
+    check_output_dir(dir)?;
+    let seed_dirs: Vec<PathBuf> = if seeds.len() > 1 {
+        for f in ["summary.json", "training-seeds.png", "training-seeds.svg"] {
+            check_output_file(&dir.join(f))?;
+        }
+        seeds.iter().map(|s| seed_dir(dir, *s)).collect()
+    } else {
+        vec![dir.to_path_buf()]
+    };
+    for d in seed_dirs {
+        check_output_dir(&d)?;
+        for f in RUN_FILES {
+            check_output_file(&d.join(f))?;
+        }
+    }
+    Ok(())
+}
+
 pub fn seed_dir(dir: &Path, seed: u64) -> PathBuf {
     dir.join(format!("seed-{seed}"))
 }
@@ -479,6 +527,36 @@ pub fn seed_dir(dir: &Path, seed: u64) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_run_directory_is_checked_file_by_file_and_seed_by_seed_creating_nothing() {
+        let d = tempfile::tempdir().unwrap();
+        // GIVEN a fresh directory THEN one seed or several may be written there, and checking
+        // creates nothing
+        let out = d.path().join("run");
+        check_run_dir(&out, &[1]).unwrap();
+        check_run_dir(&out, &[1, 2, 3]).unwrap();
+        assert!(!out.exists());
+        // GIVEN seed 2's directory taken by a file THEN refused naming it
+        std::fs::create_dir(&out).unwrap();
+        std::fs::write(out.join("seed-2"), b"x").unwrap();
+        let e = check_run_dir(&out, &[1, 2]).unwrap_err().to_string();
+        assert!(e.contains("seed-2") && e.contains("not a directory"), "{e}");
+        // GIVEN one output of a single-seed run taken by a directory THEN refused naming it
+        std::fs::create_dir(out.join("qtable.png")).unwrap();
+        let e = check_run_dir(&out, &[1]).unwrap_err().to_string();
+        assert!(
+            e.contains("qtable.png") && e.contains("is a directory"),
+            "{e}"
+        );
+        // AND nothing was created or removed on the way
+        let mut names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["qtable.png", "seed-2"]);
+    }
 
     #[test]
     fn stats_of_a_known_sample() {

@@ -47,6 +47,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
+    qavoid_sitl::config::check_output_dir(&args.out)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let signing_key = match &args.signing_key {
@@ -57,7 +58,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let table_path = args.out.join("qtable.json");
     let table = if table_path.exists() && !args.retrain {
         println!("using the trained table {}", table_path.display());
-        QTable::load(&table_path)?
+        QTable::load(&table_path).context(
+            "the demo's table cannot be used: run `qavoid demo --retrain` to train a new one",
+        )?
     } else {
         train_table(&opts, &table_path, &args.out)?
     };
