@@ -13,7 +13,7 @@ use crate::link::address::Address;
 use crate::mission::qpolicy::{FlightSettings, QPolicy};
 use crate::mission::{AutopilotKind, Fence, MissionConfig, Outcome};
 use crate::train::{train, TrainOptions};
-use qavoid_sitl::autopilot::{Profile, Server, ServerConfig, UdpLinkConfig};
+use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, UdpLinkConfig};
 
 /// Arguments of `qavoid demo` (all optional: `qavoid demo` alone does everything).
 #[derive(clap::Args, Debug)]
@@ -67,78 +67,110 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let world = opts.world.clone();
     let settings = FlightSettings::of(&opts.config);
     let mut policy = QPolicy::new(table);
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    // The SITL on a thread of its own and the companion on this one, each on a current-thread
+    // runtime: the companion runs as `qavoid fly` does (receive, decide and send on one
+    // thread), and its sense-to-act figure is not the SITL's scheduling.
+    let mut cfg = ServerConfig::new(args.profile, 0);
+    cfg.udp_links = vec![UdpLinkConfig {
+        name: "offboard".into(),
+        bind: "127.0.0.1:0".parse().expect("a literal socket address"),
+        send_to: None,
+    }];
+    cfg.tcp_listen = None;
+    cfg.speedup = args.speedup;
+    cfg.seed = args.seed;
+    cfg.signing_key = signing_key.clone();
+    let (port_tx, port_rx) = std::sync::mpsc::channel::<anyhow::Result<u16>>();
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let (sitl_world, sitl_sim) = (world.clone(), opts.sim.clone());
+    let sitl = std::thread::Builder::new()
+        .name("sitl".into())
+        .spawn(move || -> anyhow::Result<RunStats> {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .context("cannot start the SITL's async runtime")?;
+            rt.block_on(async move {
+                let server = match Server::bind(cfg, sitl_world, sitl_sim).await {
+                    Ok(s) => s,
+                    Err(e) => {
+                        let _ = port_tx.send(Err(e.into()));
+                        return Ok(RunStats::default());
+                    }
+                };
+                let port = server.endpoints().local("offboard").map(|a| a.port());
+                let _ = port_tx.send(Ok(port.unwrap_or(0)));
+                Ok(server
+                    .run(async {
+                        let _ = stop_rx.await;
+                    })
+                    .await?)
+            })
+        })
+        .context("cannot start the SITL thread")?;
+    let port = match port_rx.recv() {
+        Ok(Ok(p)) if p != 0 => p,
+        Ok(Ok(_)) => anyhow::bail!("the SITL bound no UDP link"),
+        Ok(Err(e)) => return Err(e.context("cannot start the built-in SITL")),
+        Err(_) => match sitl.join() {
+            Ok(Err(e)) => return Err(e.context("cannot start the built-in SITL")),
+            _ => anyhow::bail!("the SITL thread ended before it was ready"),
+        },
+    };
+    println!(
+        "built-in SITL ({} profile, x{} speed) on udp 127.0.0.1:{port}; flying {} decisions over MAVLink",
+        args.profile, args.speedup, args.decisions
+    );
+    let b = world.bounds;
+    let plan = FlyPlan {
+        address: format!("udpout:127.0.0.1:{port}")
+            .parse::<Address>()
+            .expect("a well-formed loopback address"),
+        qtable: table_path.clone(),
+        target_system: None,
+        tlog: Some(args.out.join("flight.tlog")),
+        log: Some(args.out.join("decisions.jsonl")),
+        picture: Some(args.out.join("flight.png")),
+        world: Some((*world).clone()),
+        signing_key,
+        mission: MissionConfig {
+            autopilot: AutopilotKind::Px4,
+            altitude_m: world.altitude_m,
+            max_decisions: Some(args.decisions),
+            max_duration_s: None,
+            arm: true,
+            land_at_end: true,
+            shield: true,
+            collision_distance_m: settings.collision_distance_m,
+            fence: Some(Fence {
+                north_min_m: b.north_min_m,
+                north_max_m: b.north_max_m,
+                east_min_m: b.east_min_m,
+                east_max_m: b.east_max_m,
+            }),
+            reach_pos_m: settings.reach_pos_m,
+            reach_yaw_deg: settings.reach_yaw_deg,
+            move_timeout_s: settings.move_timeout_s,
+        },
+    };
+    let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    let (report, stats, plan) = rt.block_on(async {
-        let mut cfg = ServerConfig::new(args.profile, 0);
-        cfg.udp_links = vec![UdpLinkConfig {
-            name: "offboard".into(),
-            bind: "127.0.0.1:0".parse().expect("a literal socket address"),
-            send_to: None,
-        }];
-        cfg.tcp_listen = None;
-        cfg.speedup = args.speedup;
-        cfg.seed = args.seed;
-        cfg.signing_key = signing_key.clone();
-        let server = Server::bind(cfg, world.clone(), opts.sim.clone()).await?;
-        let port = server
-            .endpoints()
-            .local("offboard")
-            .context("the SITL bound no UDP link")?
-            .port();
-        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-        let sitl = tokio::spawn(server.run(async {
-            let _ = stop_rx.await;
-        }));
-        println!(
-            "built-in SITL ({} profile, x{} speed) on udp 127.0.0.1:{port}; flying {} decisions over MAVLink",
-            args.profile, args.speedup, args.decisions
-        );
-        let b = world.bounds;
-        let plan = FlyPlan {
-            address: format!("udpout:127.0.0.1:{port}")
-                .parse::<Address>()
-                .expect("a well-formed loopback address"),
-            qtable: table_path.clone(),
-            target_system: None,
-            tlog: Some(args.out.join("flight.tlog")),
-            log: Some(args.out.join("decisions.jsonl")),
-            picture: Some(args.out.join("flight.png")),
-            world: Some((*world).clone()),
-            signing_key,
-            mission: MissionConfig {
-                autopilot: AutopilotKind::Px4,
-                altitude_m: world.altitude_m,
-                max_decisions: Some(args.decisions),
-                max_duration_s: None,
-                arm: true,
-                land_at_end: true,
-                shield: true,
-                collision_distance_m: settings.collision_distance_m,
-                fence: Some(Fence {
-                    north_min_m: b.north_min_m,
-                    north_max_m: b.north_max_m,
-                    east_min_m: b.east_min_m,
-                    east_max_m: b.east_max_m,
-                }),
-                reach_pos_m: settings.reach_pos_m,
-                reach_yaw_deg: settings.reach_yaw_deg,
-                move_timeout_s: settings.move_timeout_s,
-            },
-        };
+    let report = rt.block_on(async {
         let ctrl_c = async {
             if tokio::signal::ctrl_c().await.is_err() {
                 std::future::pending::<()>().await;
             }
         };
-        let report = fly_plan(&plan, &mut policy, ctrl_c).await;
-        let _ = stop_tx.send(());
-        let stats = sitl.await.context("the SITL task panicked")??;
-        anyhow::Ok((report?, stats, plan))
-    })?;
+        fly_plan(&plan, &mut policy, ctrl_c).await
+    });
+    let _ = stop_tx.send(());
+    let stats = match sitl.join() {
+        Ok(r) => r.context("the built-in SITL failed")?,
+        Err(_) => anyhow::bail!("the SITL thread panicked"),
+    };
+    let report = report?;
     print_summary(&report, &plan);
     println!(
         "  SITL: {:.1} s simulated in {:.1} s, physical contacts {}",
