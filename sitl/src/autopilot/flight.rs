@@ -179,6 +179,11 @@ fn notice(severity: MavSeverity, text: impl Into<String>) -> Notice {
     }
 }
 
+/// Largest take-off altitude above home a NAV_TAKEOFF may ask for, metres. Beyond it (or at
+/// ±infinity) the command is refused with the vehicle untouched: 1e9 m is garbage, not a goal.
+/// (A finite PX4 altitude *below* home is not garbage: PX4 flies its minimum instead.)
+pub const MAX_TAKEOFF_ALT_M: f64 = 1000.0;
+
 /// Within this of the take-off altitude counts as reached, metres.
 const TAKEOFF_REACHED_M: f64 = 0.15;
 /// Horizontal distance to home at which RTL starts descending, metres.
@@ -478,6 +483,20 @@ impl FlightLogic {
                 "Takeoff denied: disarmed",
             ));
             return MavResult::MAV_RESULT_DENIED;
+        }
+        let rel_m = match self.profile {
+            Profile::Px4 => param7 as f64 - self.settings.home_alt_m,
+            Profile::ArduPilot => param7 as f64,
+        };
+        if param7.is_infinite() || (param7.is_finite() && rel_m.abs() > MAX_TAKEOFF_ALT_M) {
+            self.notices.push(notice(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!("Takeoff denied: altitude {param7} out of range"),
+            ));
+            return match self.profile {
+                Profile::Px4 => MavResult::MAV_RESULT_DENIED,
+                Profile::ArduPilot => MavResult::MAV_RESULT_FAILED,
+            };
         }
         match self.profile {
             Profile::Px4 => {

@@ -24,7 +24,23 @@ pub enum SetpointReject {
     NonFinite,
     /// Nothing usable: every position, velocity and acceleration bit says ignore.
     Empty,
+    /// A used field is finite but absurd (beyond the `MAX_SETPOINT_*` limits): garbage or a
+    /// unit error, never something to fly to.
+    OutOfRange,
 }
+
+/// Largest |component| of a position setpoint (after offset frames are applied), metres:
+/// 100 km, the spawn-pose limit of the server config. A 1e30 m target is garbage, not a goal.
+pub const MAX_SETPOINT_POS_M: f64 = 1e5;
+/// Largest |component| of a velocity setpoint, m/s (no multirotor here flies faster).
+pub const MAX_SETPOINT_VEL_MPS: f64 = 100.0;
+/// Largest |component| of an acceleration setpoint, m/s² (about 10 g).
+pub const MAX_SETPOINT_ACC_MPS2: f64 = 100.0;
+/// Largest |yaw| of a setpoint, radians: 16 turns either way, so both the [-π, π] and the
+/// [0, 2π] conventions and an unwrapped heading pass, while 1e30 (whose sine is noise) does not.
+pub const MAX_SETPOINT_YAW_RAD: f64 = 100.0;
+/// Largest |yaw rate| of a setpoint, rad/s.
+pub const MAX_SETPOINT_YAW_RATE_RADPS: f64 = 50.0;
 
 impl std::fmt::Display for SetpointReject {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -33,6 +49,7 @@ impl std::fmt::Display for SetpointReject {
             SetpointReject::Force => write!(f, "force setpoints not supported"),
             SetpointReject::NonFinite => write!(f, "non-finite value in a used field"),
             SetpointReject::Empty => write!(f, "type_mask ignores every field"),
+            SetpointReject::OutOfRange => write!(f, "a used field is out of range"),
         }
     }
 }
@@ -93,8 +110,10 @@ fn rotate_yaw(v: Vec3, yaw_rad: f64) -> Vec3 {
 ///   relative to the vehicle), 8 (BODY_NED: velocity rotated by yaw, position relative to the
 ///   vehicle and rotated) and 9 (BODY_OFFSET_NED: as 8).
 ///
-/// Both: FORCE_SET rejected, a non-finite used field rejected; yaw (bit 10) and yaw rate (bit
-/// 11) honoured. An ignored position axis among used ones is held at the vehicle's current value.
+/// Both: FORCE_SET rejected, a non-finite used field rejected, a finite but absurd one (beyond
+/// the `MAX_SETPOINT_*` limits) rejected; yaw (bit 10) and yaw rate (bit 11) honoured. An
+/// ignored position axis among used ones is held at the vehicle's current value. A rejected
+/// setpoint is a pure `Err`: the caller's state is untouched.
 #[allow(deprecated)] // MAV_FRAME_BODY_NED / BODY_OFFSET_NED: deprecated in the spec, still flown.
 pub fn parse_setpoint(
     profile: Profile,
@@ -138,9 +157,20 @@ pub fn parse_setpoint(
     if offset {
         pos = pos.map(|p| p + pose.pos_ned_m);
     }
+    let within = |v: Option<Vec3>, max: f64| v.is_none_or(|v| v.iter().all(|c| c.abs() <= max));
+    if !(within(pos, MAX_SETPOINT_POS_M)
+        && within(vel, MAX_SETPOINT_VEL_MPS)
+        && within(acc, MAX_SETPOINT_ACC_MPS2))
+    {
+        // Also catches a non-finite vehicle pose leaking in through an offset frame.
+        return Err(SetpointReject::OutOfRange);
+    }
     let yaw_rad = if mask & YAW_BIT == 0 {
         if !m.yaw.is_finite() {
             return Err(SetpointReject::NonFinite);
+        }
+        if f64::from(m.yaw).abs() > MAX_SETPOINT_YAW_RAD {
+            return Err(SetpointReject::OutOfRange);
         }
         Some(m.yaw as f64)
     } else {
@@ -149,6 +179,9 @@ pub fn parse_setpoint(
     let yaw_rate_radps = if mask & YAW_RATE_BIT == 0 {
         if !m.yaw_rate.is_finite() {
             return Err(SetpointReject::NonFinite);
+        }
+        if f64::from(m.yaw_rate).abs() > MAX_SETPOINT_YAW_RATE_RADPS {
+            return Err(SetpointReject::OutOfRange);
         }
         Some(m.yaw_rate as f64)
     } else {

@@ -3,5 +3,6 @@ mod autopilot;
 mod flight;
 mod lidar;
 mod netem;
+mod robustness;
 mod signing;
 mod world;
