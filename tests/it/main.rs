@@ -4,4 +4,5 @@ mod fly;
 mod fly_sitl;
 mod link;
 mod proxy;
+mod robustness;
 mod training;
