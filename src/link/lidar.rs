@@ -679,8 +679,8 @@ mod tests {
         } else {
             f64::from(m.increment)
         };
-        let north = frame_yaw_offset_deg(m.frame, 0.0).is_ok()
-            && m.frame != MavFrame::MAV_FRAME_BODY_FRD;
+        let north =
+            frame_yaw_offset_deg(m.frame, 0.0).is_ok() && m.frame != MavFrame::MAV_FRAME_BODY_FRD;
         inc.is_finite()
             && inc > 0.0
             && inc <= 360.0

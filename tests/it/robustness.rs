@@ -168,7 +168,10 @@ async fn random_and_garbled_datagrams_never_stop_the_companion_from_accepting_a_
         let t = link.shared.telemetry();
         assert!(t.pos_ned_m.is_none_or(|p| p.iter().all(|c| c.is_finite())));
         assert!(t.yaw_rad.is_none_or(f64::is_finite));
-        assert!(t.lidar.rejected >= 1, "absurd OBSTACLE_DISTANCE frames were counted");
+        assert!(
+            t.lidar.rejected >= 1,
+            "absurd OBSTACLE_DISTANCE frames were counted"
+        );
     }
     // and good frames right after are accepted within a second
     let accepted_before = link.shared.telemetry().lidar.accepted;
@@ -176,7 +179,9 @@ async fn random_and_garbled_datagrams_never_stop_the_companion_from_accepting_a_
     let mut t_us = 1_000_000_000u64;
     loop {
         t_us += 100_000;
-        ap.send_to(&frame(3, &heartbeat()), companion).await.unwrap();
+        ap.send_to(&frame(3, &heartbeat()), companion)
+            .await
+            .unwrap();
         ap.send_to(&frame(4, &good_obstacle_distance(t_us)), companion)
             .await
             .unwrap();

@@ -96,10 +96,16 @@ fn logic_in(profile: Profile, state: State) -> (FlightLogic, f64, VehicleView) {
     match (state, profile) {
         (State::Disarmed, _) => {}
         (State::Armed, _) => {
-            assert_eq!(f.command(arm, at(t), &ground()), MavResult::MAV_RESULT_ACCEPTED);
+            assert_eq!(
+                f.command(arm, at(t), &ground()),
+                MavResult::MAV_RESULT_ACCEPTED
+            );
         }
         (State::Flying, Profile::Px4) => {
-            assert_eq!(f.command(arm, at(t), &ground()), MavResult::MAV_RESULT_ACCEPTED);
+            assert_eq!(
+                f.command(arm, at(t), &ground()),
+                MavResult::MAV_RESULT_ACCEPTED
+            );
             for _ in 0..25 {
                 t += 0.05;
                 f.setpoint(&position_sp(1.0, -2.0, -2.5), at(t), &ground())
@@ -127,7 +133,10 @@ fn logic_in(profile: Profile, state: State) -> (FlightLogic, f64, VehicleView) {
                 f.command(guided, at(t), &ground()),
                 MavResult::MAV_RESULT_ACCEPTED
             );
-            assert_eq!(f.command(arm, at(t), &ground()), MavResult::MAV_RESULT_ACCEPTED);
+            assert_eq!(
+                f.command(arm, at(t), &ground()),
+                MavResult::MAV_RESULT_ACCEPTED
+            );
             let takeoff = FlightCommand::Takeoff { param7: 2.5 };
             assert_eq!(
                 f.command(takeoff, at(t), &ground()),
@@ -153,12 +162,16 @@ fn hovering_if(state: State) -> VehicleView {
 /// Every value an actuation carries is finite and within the setpoint limits.
 fn assert_sane(a: &Actuation) -> Result<(), TestCaseError> {
     let s = &a.setpoint;
-    for v in [s.pos_ned_m, s.vel_ned_mps, s.acc_ned_mps2].into_iter().flatten() {
+    for v in [s.pos_ned_m, s.vel_ned_mps, s.acc_ned_mps2]
+        .into_iter()
+        .flatten()
+    {
         prop_assert!(v.iter().all(|c| c.is_finite()), "{:?}", a);
     }
     if let Some(p) = s.pos_ned_m {
         prop_assert!(
-            p.iter().all(|c| c.abs() <= MAX_SETPOINT_POS_M.max(MAX_TAKEOFF_ALT_M) + 10.0),
+            p.iter()
+                .all(|c| c.abs() <= MAX_SETPOINT_POS_M.max(MAX_TAKEOFF_ALT_M) + 10.0),
             "{:?}",
             a
         );
@@ -518,7 +531,10 @@ fn absurd_setpoints_are_rejected_counted_and_the_vehicle_holds() {
         let cases = [
             (position_sp(1e30, 0.0, -2.0), SetpointReject::OutOfRange),
             (position_sp(0.0, -1e6, -2.0), SetpointReject::OutOfRange),
-            (position_sp(f32::INFINITY, 0.0, -2.0), SetpointReject::NonFinite),
+            (
+                position_sp(f32::INFINITY, 0.0, -2.0),
+                SetpointReject::NonFinite,
+            ),
             (yaw_nan, SetpointReject::NonFinite),
             (yaw_huge, SetpointReject::OutOfRange),
             (vel_huge, SetpointReject::OutOfRange),
@@ -559,12 +575,22 @@ fn absurd_commands_get_a_failure_ack_and_change_nothing() {
             confirmation: 0,
         })
     };
-    let takeoff = |alt| long(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alt]);
+    let takeoff = |alt| {
+        long(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alt],
+        )
+    };
     let arm_nan = long(
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
         [f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
-    let mode = |p1, p2| long(MavCmd::MAV_CMD_DO_SET_MODE, [p1, p2, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let mode = |p1, p2| {
+        long(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [p1, p2, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+    };
     for profile in [Profile::Px4, Profile::ArduPilot] {
         for state in [State::Armed, State::Flying] {
             let (f0, t, v) = logic_in(profile, state);
@@ -585,7 +611,10 @@ fn absurd_commands_get_a_failure_ack_and_change_nothing() {
                 // WHEN the absurd command arrives THEN a failure result, the state unchanged
                 let r = f.command(fc, at(t + 0.01), &v);
                 assert!(
-                    matches!(r, MavResult::MAV_RESULT_DENIED | MavResult::MAV_RESULT_FAILED),
+                    matches!(
+                        r,
+                        MavResult::MAV_RESULT_DENIED | MavResult::MAV_RESULT_FAILED
+                    ),
                     "{profile} {state:?} {c:?}: {r:?}"
                 );
                 f.take_notices();
@@ -769,7 +798,9 @@ async fn random_and_garbled_datagrams_are_counted_and_the_sitl_keeps_answering()
         framer.push(&rx[..n]);
         while let Some(p) = framer.next_packet() {
             match p.message {
-                Some(MavMessage::COMMAND_ACK(a)) if a.command == MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                Some(MavMessage::COMMAND_ACK(a))
+                    if a.command == MavCmd::MAV_CMD_REQUEST_MESSAGE =>
+                {
                     assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
                     acked = true;
                 }
