@@ -437,7 +437,7 @@ fn frame(system_id: u8, msg: &MavMessage) -> Vec<u8> {
     raw.raw_bytes().to_vec()
 }
 
-/// A good PX4 HEARTBEAT and a good OBSTACLE_DISTANCE (our SITL's layout, one return at 2 m).
+/// Good PX4 HEARTBEATs and OBSTACLE_DISTANCEs (our SITL's layout, one return at 2 m).
 fn good_autopilot_frames(system_id: u8) -> Vec<u8> {
     let hb = MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
         custom_mode: 0,
@@ -460,8 +460,11 @@ fn good_autopilot_frames(system_id: u8) -> Vec<u8> {
         frame: MavFrame::MAV_FRAME_BODY_FRD,
         ..Default::default()
     });
-    let mut out = frame(system_id, &hb);
+    // Three pairs: the companion ignores lidar until a HEARTBEAT identified the autopilot, and
+    // a partial frame at the end of garbage may hold the first pair.
+    let mut out = Vec::new();
     for _ in 0..3 {
+        out.extend_from_slice(&frame(system_id, &hb));
         out.extend_from_slice(&frame(system_id, &od));
     }
     out

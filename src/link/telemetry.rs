@@ -1,5 +1,12 @@
 //! The latest of everything the autopilot said, with receive times (our clock, seconds).
 //! Pure: `on_message(header, msg, now_s)`; the connection task calls it, the pilot reads it.
+//!
+//! Source filtering: only the autopilot counts — the system of the first autopilot HEARTBEAT
+//! from component 1 (or the `--target-system` one), and only its component 1
+//! ([`AUTOPILOT_COMPONENT_ID`]). Before that HEARTBEAT only HEARTBEATs are looked at. Anything
+//! else (another system, another component of the vehicle, a rogue on the link) is ignored and
+//! counted in [`Telemetry::ignored_foreign`]. On an unsigned link this cannot stop a sender
+//! that spoofs the autopilot's own ids; signing can (docs/RELIABILITY.md).
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
@@ -41,6 +48,12 @@ pub struct Telemetry {
     pub last_text: Option<String>,
     /// A new lidar message arrived since the pilot last looked (a decision point may be due).
     pub lidar_dirty: bool,
+    /// Messages ignored because they came from another system or component than the
+    /// autopilot's.
+    pub ignored_foreign: u64,
+    /// When the newest accepted lidar message was read off the link (the mission's clock,
+    /// seconds): where the sense-to-act time of the decision it triggers starts.
+    pub lidar_rx_s: Option<f64>,
     pub scan: Scan,
 }
 
@@ -54,10 +67,13 @@ impl Telemetry {
 
     /// Takes one message. Returns true when it was a lidar message that was accepted.
     pub fn on_message(&mut self, h: &MavHeader, msg: &MavMessage, now_s: f64) -> bool {
-        if let Some(s) = self.want_system {
-            if h.system_id != u32::from(s) {
+        match self.source(h, msg) {
+            Source::Autopilot => {}
+            Source::Foreign => {
+                self.ignored_foreign += 1;
                 return false;
             }
+            Source::NotYetIdentified => return false,
         }
         *self.counts.entry(msg_id(msg)).or_default() += 1;
         match msg {
@@ -134,6 +150,25 @@ impl Telemetry {
         false
     }
 
+    /// Who sent a message: the autopilot (the wanted system's component 1), someone else, or
+    /// possibly the autopilot before its HEARTBEAT identified it (then only the HEARTBEAT is
+    /// looked at; the rest waits, uncounted, for the system to be known).
+    fn source(&self, h: &MavHeader, msg: &MavMessage) -> Source {
+        if h.component_id != AUTOPILOT_COMPONENT_ID {
+            return Source::Foreign;
+        }
+        if let Some(s) = self.want_system {
+            if h.system_id != u32::from(s) {
+                return Source::Foreign;
+            }
+        }
+        if self.autopilot.is_some() || matches!(msg, MavMessage::HEARTBEAT(_)) {
+            Source::Autopilot
+        } else {
+            Source::NotYetIdentified
+        }
+    }
+
     /// The pose (LOCAL_POSITION_NED + ATTITUDE yaw) and the age of its older half, seconds.
     pub fn pose(&self, now_s: f64) -> Option<(Pose, f64)> {
         let (p, tp, y, ty) = (
@@ -177,6 +212,13 @@ impl Telemetry {
     }
 }
 
+/// Who sent a message, as [`Telemetry::on_message`] judges it.
+enum Source {
+    Autopilot,
+    Foreign,
+    NotYetIdentified,
+}
+
 fn warn_rejected(asm: &ScanAssembler, e: &super::lidar::LidarReject) {
     // The first and then every 100th, so a bad sensor cannot flood the terminal.
     if asm.rejected == 1 || asm.rejected.is_multiple_of(100) {
@@ -188,4 +230,73 @@ fn warn_rejected(asm: &ScanAssembler, e: &super::lidar::LidarReject) {
 pub fn msg_id(m: &MavMessage) -> u32 {
     use mavlink::Message;
     m.message_id()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega as mav;
+
+    fn h(system_id: u32, component_id: u8) -> MavHeader {
+        MavHeader {
+            system_id,
+            component_id,
+            sequence: 0,
+        }
+    }
+
+    fn px4_heartbeat() -> MavMessage {
+        MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+            autopilot: mav::MavAutopilot::MAV_AUTOPILOT_PX4,
+            mavtype: mav::MavType::MAV_TYPE_QUADROTOR,
+            ..Default::default()
+        })
+    }
+
+    fn position(x: f32) -> MavMessage {
+        MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
+            x,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn only_the_autopilots_system_and_component_are_listened_to() {
+        // GIVEN telemetry that has not heard an autopilot yet
+        let mut t = Telemetry::new(None);
+        // WHEN a position arrives before any HEARTBEAT, and a GCS-like component 190 speaks
+        t.on_message(&h(1, 1), &position(5.0), 0.0);
+        t.on_message(&h(255, 190), &px4_heartbeat(), 0.0);
+        // THEN neither is taken; only the other component counts as foreign
+        assert_eq!(t.pos_ned_m, None);
+        assert_eq!(t.autopilot, None);
+        assert_eq!(t.ignored_foreign, 1);
+        // WHEN system 1's autopilot (component 1) sends its HEARTBEAT and a position
+        t.on_message(&h(1, 1), &px4_heartbeat(), 0.1);
+        t.on_message(&h(1, 1), &position(1.0), 0.1);
+        // THEN it is the autopilot and its position is taken
+        assert_eq!(t.autopilot.map(|a| a.system), Some(1));
+        assert_eq!(t.pos_ned_m.map(|p| p.x), Some(1.0));
+        // WHEN system 2 and component 2 of system 1 send positions and heartbeats
+        t.on_message(&h(2, 1), &position(9.0), 0.2);
+        t.on_message(&h(1, 2), &position(9.0), 0.2);
+        t.on_message(&h(2, 1), &px4_heartbeat(), 0.2);
+        // THEN nothing changes and all three are counted
+        assert_eq!(t.pos_ned_m.map(|p| p.x), Some(1.0));
+        assert_eq!(t.autopilot.map(|a| a.system), Some(1));
+        assert_eq!(t.ignored_foreign, 4);
+    }
+
+    #[test]
+    fn a_target_system_ignores_an_earlier_autopilot_of_another_system() {
+        // GIVEN --target-system 3 and an autopilot HEARTBEAT from system 1 first
+        let mut t = Telemetry::new(Some(3));
+        t.on_message(&h(1, 1), &px4_heartbeat(), 0.0);
+        assert_eq!(t.autopilot, None);
+        // WHEN system 3 speaks
+        t.on_message(&h(3, 1), &px4_heartbeat(), 0.1);
+        // THEN it is the one listened to
+        assert_eq!(t.autopilot.map(|a| a.system), Some(3));
+        assert_eq!(t.ignored_foreign, 1);
+    }
 }

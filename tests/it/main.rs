@@ -1,8 +1,10 @@
 //! The companion's integration tests: one binary, one module per area.
 mod cli;
+mod files;
 mod fly;
 mod fly_sitl;
 mod link;
 mod proxy;
 mod robustness;
+mod security;
 mod training;
