@@ -139,7 +139,9 @@ async fn random_and_garbled_datagrams_never_stop_the_companion_from_accepting_a_
         .expect("the companion's first HEARTBEAT")
         .unwrap();
     // and the autopilot identified (the companion ignores lidar from an unidentified one)
-    ap.send_to(&frame(0, &heartbeat()), companion).await.unwrap();
+    ap.send_to(&frame(0, &heartbeat()), companion)
+        .await
+        .unwrap();
     // WHEN 400 bad datagrams arrive (seeded), and an empty and a maximal one
     let real = vec![
         frame(0, &heartbeat()),
