@@ -6,5 +6,6 @@ mod fly;
 mod fly_sitl;
 mod link;
 mod proxy;
+mod robustness;
 mod security;
 mod training;

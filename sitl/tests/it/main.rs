@@ -4,5 +4,6 @@ mod clients;
 mod flight;
 mod lidar;
 mod netem;
+mod robustness;
 mod signing;
 mod world;
