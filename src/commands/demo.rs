@@ -11,7 +11,7 @@ use crate::agent::QTable;
 use crate::commands::fly::{draw_flight, fly_plan, print_summary, FlyPlan};
 use crate::link::address::Address;
 use crate::mission::qpolicy::{FlightSettings, QPolicy};
-use crate::mission::{AutopilotKind, Fence, MissionConfig, Outcome};
+use crate::mission::Outcome;
 use crate::train::{train, TrainOptions};
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, UdpLinkConfig};
 
@@ -121,7 +121,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "built-in SITL ({} profile, x{} speed) on udp 127.0.0.1:{port}; flying {} decisions over MAVLink",
         args.profile, args.speedup, args.decisions
     );
-    let b = world.bounds;
     let plan = FlyPlan {
         address: format!("udpout:127.0.0.1:{port}")
             .parse::<Address>()
@@ -133,25 +132,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         picture: Some(args.out.join("flight.png")),
         world: Some((*world).clone()),
         signing_key,
-        mission: MissionConfig {
-            autopilot: AutopilotKind::Px4,
-            altitude_m: world.altitude_m,
-            max_decisions: Some(args.decisions),
-            max_duration_s: None,
-            arm: true,
-            land_at_end: true,
-            shield: true,
-            collision_distance_m: settings.collision_distance_m,
-            fence: Some(Fence {
-                north_min_m: b.north_min_m,
-                north_max_m: b.north_max_m,
-                east_min_m: b.east_min_m,
-                east_max_m: b.east_max_m,
-            }),
-            reach_pos_m: settings.reach_pos_m,
-            reach_yaw_deg: settings.reach_yaw_deg,
-            move_timeout_s: settings.move_timeout_s,
-        },
+        mission: settings.mission_in(&world, Some(args.decisions)),
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -135,12 +135,7 @@ impl Args {
                 }
                 Some(f)
             }
-            (None, Some(w)) => Some(Fence {
-                north_min_m: w.bounds.north_min_m,
-                north_max_m: w.bounds.north_max_m,
-                east_min_m: w.bounds.east_min_m,
-                east_max_m: w.bounds.east_max_m,
-            }),
+            (None, Some(w)) => Some(Fence::of_bounds(&w.bounds)),
             (None, None) => None,
         };
         let signing_key = match &self.signing_key {

@@ -9,7 +9,9 @@ use std::path::Path;
 use qavoid_sitl::config::ConfigError;
 use qavoid_sitl::lidar::Scan;
 
-use super::{Candidate, Policy, Pose, Proposal};
+use qavoid_sitl::world::World;
+
+use super::{AutopilotKind, Candidate, Fence, MissionConfig, Policy, Pose, Proposal};
 use crate::agent::{Action, ActionConfig, QTable, QTableError};
 use crate::config::{PaperConfig, PerceptionConfig};
 use crate::perception::state_of;
@@ -36,6 +38,26 @@ impl FlightSettings {
 
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         Ok(Self::of(&PaperConfig::load(path)?))
+    }
+
+    /// The mission of flying `world` with these settings, as the demo does: take off to the
+    /// world's altitude, `max_decisions` decisions with the shield on inside the world's bounds,
+    /// then land. The autopilot kind is a placeholder until the HEARTBEAT says which it is.
+    pub fn mission_in(&self, world: &World, max_decisions: Option<u32>) -> MissionConfig {
+        MissionConfig {
+            autopilot: AutopilotKind::Px4,
+            altitude_m: world.altitude_m,
+            max_decisions,
+            max_duration_s: None,
+            arm: true,
+            land_at_end: true,
+            shield: true,
+            collision_distance_m: self.collision_distance_m,
+            fence: Some(Fence::of_bounds(&world.bounds)),
+            reach_pos_m: self.reach_pos_m,
+            reach_yaw_deg: self.reach_yaw_deg,
+            move_timeout_s: self.move_timeout_s,
+        }
     }
 }
 

@@ -610,26 +610,9 @@ mod sitl {
     }
 
     fn paper_mission(kind: AutopilotKind, opts: &TrainOptions, decisions: u32) -> MissionConfig {
-        let s = FlightSettings::of(&opts.config);
-        let b = opts.world.bounds;
         MissionConfig {
             autopilot: kind,
-            altitude_m: opts.world.altitude_m,
-            max_decisions: Some(decisions),
-            max_duration_s: None,
-            arm: true,
-            land_at_end: true,
-            shield: true,
-            collision_distance_m: s.collision_distance_m,
-            fence: Some(Fence {
-                north_min_m: b.north_min_m,
-                north_max_m: b.north_max_m,
-                east_min_m: b.east_min_m,
-                east_max_m: b.east_max_m,
-            }),
-            reach_pos_m: s.reach_pos_m,
-            reach_yaw_deg: s.reach_yaw_deg,
-            move_timeout_s: s.move_timeout_s,
+            ..FlightSettings::of(&opts.config).mission_in(&opts.world, Some(decisions))
         }
     }
 

@@ -18,7 +18,7 @@ use qavoid::link::connection::{Link, LinkError};
 use qavoid::link::pilot::{fly, FlightReport};
 use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
 use qavoid::mission::{
-    AutopilotKind, Candidate, Command, Fence, MissionConfig, Outcome, Policy, Pose, Proposal,
+    AutopilotKind, Candidate, Command, MissionConfig, Outcome, Policy, Pose, Proposal,
 };
 use qavoid::train::{train, TrainOptions};
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, Spawn, UdpLinkConfig};
@@ -105,26 +105,9 @@ async fn client(to: SocketAddr, system_id: u8) -> (Arc<Link>, tokio::task::JoinH
 }
 
 fn paper_mission(opts: &TrainOptions, decisions: u32) -> MissionConfig {
-    let s = FlightSettings::of(&opts.config);
-    let b = opts.world.bounds;
     MissionConfig {
-        autopilot: AutopilotKind::Px4,
-        altitude_m: opts.world.altitude_m,
-        max_decisions: Some(decisions),
-        max_duration_s: None,
-        arm: true,
         land_at_end: false,
-        shield: true,
-        collision_distance_m: s.collision_distance_m,
-        fence: Some(Fence {
-            north_min_m: b.north_min_m,
-            north_max_m: b.north_max_m,
-            east_min_m: b.east_min_m,
-            east_max_m: b.east_max_m,
-        }),
-        reach_pos_m: s.reach_pos_m,
-        reach_yaw_deg: s.reach_yaw_deg,
-        move_timeout_s: s.move_timeout_s,
+        ..FlightSettings::of(&opts.config).mission_in(&opts.world, Some(decisions))
     }
 }
 
@@ -473,26 +456,10 @@ fn wall_ahead() -> (Arc<World>, Spawn) {
 fn wall_mission(world: &World, decisions: u32, shield: bool) -> MissionConfig {
     let opts =
         TrainOptions::from_files(std::path::Path::new("configs/paper.toml"), None, 1).unwrap();
-    let s = FlightSettings::of(&opts.config);
-    let b = world.bounds;
     MissionConfig {
-        autopilot: AutopilotKind::Px4,
-        altitude_m: world.altitude_m,
-        max_decisions: Some(decisions),
-        max_duration_s: None,
-        arm: true,
         land_at_end: false,
         shield,
-        collision_distance_m: s.collision_distance_m,
-        fence: Some(Fence {
-            north_min_m: b.north_min_m,
-            north_max_m: b.north_max_m,
-            east_min_m: b.east_min_m,
-            east_max_m: b.east_max_m,
-        }),
-        reach_pos_m: s.reach_pos_m,
-        reach_yaw_deg: s.reach_yaw_deg,
-        move_timeout_s: s.move_timeout_s,
+        ..FlightSettings::of(&opts.config).mission_in(world, Some(decisions))
     }
 }
 

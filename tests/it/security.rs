@@ -14,7 +14,7 @@ use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
 use qavoid::link::pilot::fly;
 use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
-use qavoid::mission::{AutopilotKind, Fence, MissionConfig, Outcome};
+use qavoid::mission::Outcome;
 use qavoid::train::{train, TrainOptions};
 use qavoid_sitl::autopilot::codec::Framer;
 use qavoid_sitl::autopilot::{Profile, Server, ServerConfig, UdpLinkConfig};
@@ -360,27 +360,7 @@ async fn a_signed_companion_flies_a_signed_sitl_with_zero_rejections() {
     let id = link.wait_autopilot(10.0).await.unwrap();
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
-    let s = FlightSettings::of(&opts.config);
-    let b = opts.world.bounds;
-    let cfg = MissionConfig {
-        autopilot: AutopilotKind::Px4,
-        altitude_m: opts.world.altitude_m,
-        max_decisions: Some(5),
-        max_duration_s: None,
-        arm: true,
-        land_at_end: true,
-        shield: true,
-        collision_distance_m: s.collision_distance_m,
-        fence: Some(Fence {
-            north_min_m: b.north_min_m,
-            north_max_m: b.north_max_m,
-            east_min_m: b.east_min_m,
-            east_max_m: b.east_max_m,
-        }),
-        reach_pos_m: s.reach_pos_m,
-        reach_yaw_deg: s.reach_yaw_deg,
-        move_timeout_s: s.move_timeout_s,
-    };
+    let cfg = FlightSettings::of(&opts.config).mission_in(&opts.world, Some(5));
     let report = tokio::time::timeout(
         Duration::from_secs(90),
         fly(
