@@ -178,6 +178,7 @@ async fn start() -> Flight {
                 land_at_end: false,
                 shield: true,
                 collision_distance_m: 1.2,
+                shield_distance_m: 1.2,
                 fence: None,
                 reach_pos_m: 0.15,
                 reach_yaw_deg: 5.0,

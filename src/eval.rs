@@ -89,6 +89,8 @@ pub struct EvalReport {
     pub move_timeouts: u64,
     /// The companion's safety shield was on ([`crate::mission::shield_blocked`]).
     pub shield: bool,
+    /// The shield's threshold when it was on, metres (the collision distance unless asked).
+    pub shield_distance_m: Option<f64>,
     /// Decisions where the shield skipped the policy's move, plus moves it stopped.
     pub shield_interventions: u64,
     /// The sensor faults flown with.
@@ -163,6 +165,8 @@ const FAULT_SEED_SALT: u64 = 0xFA17_5EED_0000_0001;
 /// true scan at each decision, contact on the true body.
 ///
 /// With no faults and the shield off this is exactly [`evaluate`] (same starts, same moves).
+/// The shield's threshold is the table's collision distance ([`evaluate_shielded`] takes
+/// another).
 pub fn evaluate_faulted(
     table: &QTable,
     world: Option<Arc<World>>,
@@ -170,6 +174,24 @@ pub fn evaluate_faulted(
     faults: &SensorFaults,
     shield: bool,
 ) -> Result<EvalReport, EnvError> {
+    let d_col = table.meta.config.reward.d_collision_m;
+    evaluate_shielded(table, world, opts, faults, shield.then_some(d_col))
+}
+
+/// [`evaluate_faulted`] with the shield's threshold a choice: `shield_distance_m` is `None`
+/// for the shield off, else the distance below which a return ahead blocks a move (flight's
+/// [`crate::mission::MissionConfig::shield_distance_m`]). Eq. 12 keeps the table's collision
+/// distance whatever the shield uses. Starts and fault draws do not depend on it, so two
+/// thresholds are compared on the same starts.
+pub fn evaluate_shielded(
+    table: &QTable,
+    world: Option<Arc<World>>,
+    opts: &EvalOptions,
+    faults: &SensorFaults,
+    shield_distance_m: Option<f64>,
+) -> Result<EvalReport, EnvError> {
+    let shield = shield_distance_m.is_some();
+    let d_shield = shield_distance_m.unwrap_or(table.meta.config.reward.d_collision_m);
     let world = world.unwrap_or_else(|| Arc::new(table.meta.world.clone()));
     let mut cfg = table.meta.config.clone();
     if let Some(f) = opts.fidelity {
@@ -181,7 +203,6 @@ pub fn evaluate_faulted(
     env.set_max_steps(opts.steps);
     let mut policy = QPolicy::new(table.clone());
     let mut lidar = LidarFaults::new(faults, opts.seed);
-    let d_col = cfg.reward.d_collision_m;
     let alt = world.altitude_m;
     let watch = cfg.sim.fidelity == Fidelity::Physics && (shield || faults.needs_move_captures());
     let mut tally = Tally::new(&world, opts);
@@ -203,7 +224,7 @@ pub fn evaluate_faulted(
                 chosen = proposal
                     .candidates
                     .iter()
-                    .find(|c| shield_blocked(&view, &pose, &c.next, d_col).is_none());
+                    .find(|c| shield_blocked(&view, &pose, &c.next, d_shield).is_none());
                 if chosen.map(|c| c.action) != proposal.candidates.first().map(|c| c.action) {
                     interventions += 1;
                 }
@@ -230,7 +251,7 @@ pub fn evaluate_faulted(
                         pos_ned_m: Vec3::new(p.x, p.y, -alt),
                         yaw_rad,
                     };
-                    let stop = shield && shield_blocked(seen, &now, &next, d_col).is_some();
+                    let stop = shield && shield_blocked(seen, &now, &next, d_shield).is_some();
                     *interventions += stop as u64;
                     stop
                 };
@@ -256,6 +277,7 @@ pub fn evaluate_faulted(
     }
     let mut report = tally.report(&world, cfg.sim.fidelity, opts);
     report.shield = shield;
+    report.shield_distance_m = shield_distance_m;
     report.shield_interventions = interventions;
     report.faults = faults.clone();
     Ok(report)
@@ -404,6 +426,7 @@ impl Tally {
             mean_path_m: self.sum_path / n,
             move_timeouts: self.timeouts,
             shield: false,
+            shield_distance_m: None,
             shield_interventions: 0,
             faults: SensorFaults::default(),
             regions,
@@ -481,7 +504,11 @@ impl EvalReport {
         if self.shield || self.faults.any() {
             s.push_str(&format!(
                 "  shield {} ({} interventions), sensor faults: {}\n",
-                if self.shield { "on" } else { "off" },
+                match self.shield_distance_m {
+                    Some(m) if self.shield => format!("on at {m} m"),
+                    _ if self.shield => "on".to_string(),
+                    _ => "off".to_string(),
+                },
                 self.shield_interventions,
                 self.faults.describe()
             ));

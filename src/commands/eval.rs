@@ -13,7 +13,7 @@ mod sweep;
 use crate::agent::{Action, QTable};
 use crate::commands::train::{classify_env_error, FidelityArg};
 use crate::eval::{
-    evaluate, evaluate_faulted, evaluate_policy, lookahead_action, EvalOptions, EVAL_SEED,
+    evaluate, evaluate_policy, evaluate_shielded, lookahead_action, EvalOptions, EVAL_SEED,
 };
 use crate::faults::SensorFaults;
 use crate::figures;
@@ -75,6 +75,11 @@ pub struct Args {
     /// The companion's safety shield (the flight's own rule): off (the paper), or on.
     #[arg(long, value_enum, default_value = "off")]
     pub shield: OnOff,
+    /// The shield's threshold (with --shield on): a return nearer than this within 30° of the
+    /// way ahead blocks the move, metres (default: the table's collision distance, 1.2; must
+    /// be below the lidar's range). Eq. 12 still judges at the collision distance.
+    #[arg(long, value_name = "M")]
+    pub shield_distance_m: Option<f64>,
     /// Run the sensor-fault sweep instead (each fault at a few levels, shield off and on) over
     /// --qtable and any more tables given here; prints a Markdown table (or JSON with --json).
     #[arg(long, num_args = 0.., value_name = "MORE_QTABLES")]
@@ -142,6 +147,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .validate(fidelity)
         .map_err(|e| crate::cli::InputError(e.to_string()))?;
     let shield = args.shield == OnOff::On;
+    if let Some(m) = args.shield_distance_m {
+        if !shield {
+            return Err(crate::cli::InputError(format!(
+                "--shield-distance-m {m}: the shield is off; add --shield on (or drop the flag)"
+            ))
+            .into());
+        }
+        crate::mission::check_shield_distance_m(
+            "--shield-distance-m",
+            m,
+            table.meta.sim.lidar.range_m,
+        )
+        .map_err(crate::cli::InputError)?;
+    }
     if let Some(more) = &args.fault_sweep {
         if faults.any() || shield || args.policy != PolicyArg::Greedy {
             return Err(crate::cli::InputError(
@@ -167,8 +186,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let report = match args.policy {
         PolicyArg::Greedy if faults.any() || shield => {
-            evaluate_faulted(&table, world.clone(), &opts, &faults, shield)
-                .map_err(classify_env_error)?
+            let d_shield = args
+                .shield_distance_m
+                .unwrap_or(table.meta.config.reward.d_collision_m);
+            evaluate_shielded(
+                &table,
+                world.clone(),
+                &opts,
+                &faults,
+                shield.then_some(d_shield),
+            )
+            .map_err(classify_env_error)?
         }
         PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
         PolicyArg::Random | PolicyArg::Forward | PolicyArg::Lookahead => {

@@ -61,6 +61,11 @@ pub struct Args {
     /// Turn the safety shield off (research runs only).
     #[arg(long)]
     pub no_shield: bool,
+    /// The shield's threshold: a return nearer than this within 30° of the way ahead blocks
+    /// the move, metres (default: the paper's collision distance, 1.2; must be below the
+    /// lidar's range). Eq. 12's collision distance is unchanged.
+    #[arg(long, value_name = "M")]
+    pub shield_distance_m: Option<f64>,
     /// The world file, for the geofence and to draw its obstacles in the picture.
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -147,10 +152,20 @@ impl Args {
         for p in [&self.tlog, &self.log, &self.picture].into_iter().flatten() {
             qavoid_sitl::config::check_output_file(p)?;
         }
-        let settings = match &self.config {
+        let mut settings = match &self.config {
             Some(p) => FlightSettings::load(p)?,
             None => FlightSettings::of(policy.config()),
         };
+        if let Some(m) = self.shield_distance_m {
+            // The lidar the table was trained with: the only range known before the link is up.
+            crate::mission::check_shield_distance_m(
+                "--shield-distance-m",
+                m,
+                policy.table.meta.sim.lidar.range_m,
+            )
+            .map_err(InputError)?;
+            settings.shield_distance_m = m;
+        }
         let plan = FlyPlan {
             address,
             qtable: self.qtable.clone(),
@@ -180,6 +195,7 @@ impl Args {
                 land_at_end: self.land_at_end,
                 shield: !self.no_shield,
                 collision_distance_m: settings.collision_distance_m,
+                shield_distance_m: settings.shield_distance_m,
                 fence,
                 reach_pos_m: settings.reach_pos_m,
                 reach_yaw_deg: settings.reach_yaw_deg,

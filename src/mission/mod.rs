@@ -13,8 +13,8 @@
 //!   returns, resume only if still in OFFBOARD/GUIDED and armed, otherwise yield;
 //! - someone else changed the mode away from OFFBOARD/GUIDED (or disarmed): yield at once,
 //!   never fight the pilot;
-//! - shield: a return nearer than `collision_distance_m` within [`SHIELD_CONE_HALF_DEG`] of the
-//!   direction of travel: stop and hold; at the next decision, actions whose direction is
+//! - shield: a return nearer than `shield_distance_m` (default: the paper's collision distance)
+//!   within [`SHIELD_CONE_HALF_DEG`] of the direction of travel: stop and hold; at the next decision, actions whose direction is
 //!   blocked are skipped (all blocked: turn in place);
 //! - geofence: no setpoint outside it, ever (decisions leaving it are skipped, holds clamped);
 //! - interrupt (Ctrl-C): hold, or land when asked.
@@ -232,6 +232,10 @@ pub struct MissionConfig {
     pub shield: bool,
     /// The paper's collision distance, metres (1.2).
     pub collision_distance_m: f64,
+    /// The shield's threshold, metres: a return nearer than this ahead blocks a move. The
+    /// paper's collision distance by default; larger keeps a margin (docs/RESULTS.md, "Shield
+    /// threshold"). Only the shield reads it; eq. 12 stays at `collision_distance_m`.
+    pub shield_distance_m: f64,
     pub fence: Option<Fence>,
     /// A pose counts as reached within this, metres / degrees (0.15 m, 5°).
     pub reach_pos_m: f64,
@@ -313,7 +317,8 @@ pub fn travel_deg(pose: &Pose, target: &Pose) -> Option<f64> {
 }
 
 /// The shield's rule, the one function flight and `qavoid eval` both use: the nearest return
-/// `(range_m, angle_deg)` nearer than `collision_distance_m` within [`SHIELD_CONE_HALF_DEG`] of
+/// `(range_m, angle_deg)` nearer than `collision_distance_m` (the shield's threshold,
+/// [`MissionConfig::shield_distance_m`] in flight) within [`SHIELD_CONE_HALF_DEG`] of
 /// the direction of travel from `pose` to `target`, or `None` when the way is clear (or the
 /// move is a turn in place). Beams with no return (nothing in range, or unknown and so left
 /// out of the scan) never block: the shield trusts only what the lidar saw.
@@ -330,6 +335,25 @@ pub fn shield_blocked(
         .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
         .filter(|(r, _)| *r < collision_distance_m)
         .min_by(|a, b| a.0.total_cmp(&b.0))
+}
+
+/// Checks a shield threshold given on the command line as `flag`: finite, above 0 and below
+/// the lidar's range `lidar_range_m` (at or past the range every return ahead would block,
+/// so the shield would stop at anything the lidar sees). The error names the flag.
+pub fn check_shield_distance_m(
+    flag: &str,
+    shield_distance_m: f64,
+    lidar_range_m: f64,
+) -> Result<(), String> {
+    if shield_distance_m.is_finite() && shield_distance_m > 0.0 && shield_distance_m < lidar_range_m
+    {
+        Ok(())
+    } else {
+        Err(format!(
+            "{flag} {shield_distance_m} m: must be a finite distance in (0, {lidar_range_m}) m \
+             (above 0 and below the lidar's range)"
+        ))
+    }
 }
 
 /// What the shield flies when every proposed move is blocked: a 90° turn left in place, so
@@ -659,7 +683,7 @@ impl Mission {
 
     /// The nearest return within the shield cone on the way from `pose` to `target`.
     fn blocked(&self, scan: &Scan, pose: &Pose, target: &Pose) -> Option<(f64, f64)> {
-        shield_blocked(scan, pose, target, self.cfg.collision_distance_m)
+        shield_blocked(scan, pose, target, self.cfg.shield_distance_m)
     }
 
     fn avoid(&mut self, inp: &Inputs, policy: &mut dyn Policy, out: &mut Vec<Output>) {

@@ -19,8 +19,11 @@ use crate::perception::state_of;
 /// The flight-side settings of a paper config.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlightSettings {
-    /// The paper's collision distance (the shield's threshold), metres.
+    /// The paper's collision distance, metres.
     pub collision_distance_m: f64,
+    /// The shield's threshold, metres (the collision distance unless the user asks otherwise:
+    /// `qavoid fly --shield-distance-m`).
+    pub shield_distance_m: f64,
     pub reach_pos_m: f64,
     pub reach_yaw_deg: f64,
     pub move_timeout_s: f64,
@@ -30,6 +33,7 @@ impl FlightSettings {
     pub fn of(c: &PaperConfig) -> Self {
         Self {
             collision_distance_m: c.reward.d_collision_m,
+            shield_distance_m: c.reward.d_collision_m,
             reach_pos_m: c.sim.tolerance_pos_m,
             reach_yaw_deg: c.sim.tolerance_yaw_deg,
             move_timeout_s: c.sim.move_timeout_s,
@@ -53,6 +57,7 @@ impl FlightSettings {
             land_at_end: true,
             shield: true,
             collision_distance_m: self.collision_distance_m,
+            shield_distance_m: self.shield_distance_m,
             fence: Some(Fence::of_bounds(&world.bounds)),
             reach_pos_m: self.reach_pos_m,
             reach_yaw_deg: self.reach_yaw_deg,

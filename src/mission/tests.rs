@@ -47,6 +47,7 @@ fn cfg(autopilot: AutopilotKind) -> MissionConfig {
         land_at_end: false,
         shield: true,
         collision_distance_m: 1.2,
+        shield_distance_m: 1.2,
         fence: None,
         reach_pos_m: 0.15,
         reach_yaw_deg: 5.0,
@@ -437,6 +438,63 @@ fn the_shield_skips_a_blocked_forward_move_and_can_be_turned_off() {
     let h = blocked(false);
     assert_eq!(h.decisions()[0].action, "forward");
     assert_eq!(h.m.stats.shield_interventions, 0);
+}
+
+#[test]
+fn the_shield_threshold_is_the_missions_shield_distance_not_the_collision_distance() {
+    // GIVEN an obstacle 1.4 m dead ahead: farther than the paper's 1.2 m collision distance
+    let decide = |shield_distance_m: f64| {
+        let mut c = cfg(AutopilotKind::Px4);
+        c.shield_distance_m = shield_distance_m;
+        c.max_decisions = Some(1);
+        let mut h = Harness::new(c);
+        for b in h.scan.beams.iter_mut() {
+            if b.angle_deg.abs() <= 10.0 {
+                b.range_m = Some(1.4);
+            }
+        }
+        h.run(12.0);
+        h
+    };
+    // WHEN the shield's threshold is 1.5 m THEN forward is skipped
+    let h = decide(1.5);
+    let d = h.decisions();
+    assert_eq!(d[0].greedy_action, "forward");
+    assert_ne!(d[0].action, "forward");
+    assert!(d[0].shield_override);
+    assert_eq!(h.m.stats.shield_interventions, 1);
+    // WHEN it is the collision distance, 1.2 m THEN forward is flown
+    let h = decide(1.2);
+    assert_eq!(h.decisions()[0].action, "forward");
+    assert_eq!(h.m.stats.shield_interventions, 0);
+}
+
+#[test]
+fn shield_blocked_compares_against_the_threshold_it_is_given() {
+    // GIVEN a return 1.4 m ahead and a forward move
+    let mut scan = open_scan();
+    scan.beams[0].range_m = Some(1.4);
+    let pose = Pose {
+        pos_ned_m: Vec3::zeros(),
+        yaw_rad: 0.0,
+    };
+    let ahead = Pose {
+        pos_ned_m: Vec3::new(1.0, 0.0, 0.0),
+        yaw_rad: 0.0,
+    };
+    // WHEN / THEN it blocks at 1.5 m, not at 1.2 m (nor at exactly 1.4 m: strictly nearer)
+    assert_eq!(shield_blocked(&scan, &pose, &ahead, 1.5), Some((1.4, 0.0)));
+    assert_eq!(shield_blocked(&scan, &pose, &ahead, 1.2), None);
+    assert_eq!(shield_blocked(&scan, &pose, &ahead, 1.4), None);
+}
+
+#[test]
+fn a_shield_distance_must_be_finite_positive_and_inside_the_lidar_range() {
+    for bad in [0.0, -1.0, 8.0, 9.0, f64::NAN, f64::INFINITY] {
+        let e = check_shield_distance_m("--shield-distance-m", bad, 8.0).unwrap_err();
+        assert!(e.contains("--shield-distance-m"), "{e}");
+    }
+    assert!(check_shield_distance_m("--shield-distance-m", 1.5, 8.0).is_ok());
 }
 
 #[test]

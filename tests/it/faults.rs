@@ -7,7 +7,7 @@ use std::sync::{Arc, OnceLock};
 
 use qavoid::agent::QTable;
 use qavoid::config::{Fidelity, PaperConfig};
-use qavoid::eval::{evaluate, evaluate_faulted, EvalOptions, EvalReport};
+use qavoid::eval::{evaluate, evaluate_faulted, evaluate_shielded, EvalOptions, EvalReport};
 use qavoid::faults::SensorFaults;
 use qavoid::train::{train, TrainOptions};
 use qavoid_sitl::sim::SimConfig;
@@ -201,6 +201,74 @@ fn out_of_range_fault_values_exit_2_naming_the_flag() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--policy"));
+}
+
+#[test]
+fn a_bad_shield_distance_exits_2_naming_the_flag() {
+    let (_, p) = paper_table();
+    let q = p.to_str().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let fig = dir.path().join("f.png");
+    let fig = fig.to_str().unwrap();
+    // GIVEN a threshold that is not a distance inside the 8 m lidar range, with the shield on
+    for value in ["0", "-1", "8", "20", "NaN", "inf"] {
+        // WHEN eval runs
+        let o = qavoid(&[
+            "eval",
+            "--qtable",
+            q,
+            "--starts",
+            "1",
+            "--figure",
+            fig,
+            "--shield",
+            "on",
+            &format!("--shield-distance-m={value}"),
+        ]);
+        // THEN it refuses with exit code 2 and names the flag
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{value}: {e}");
+        assert!(e.contains("--shield-distance-m"), "{value}: {e}");
+    }
+    // GIVEN a good threshold but the shield off WHEN eval runs THEN it says to turn it on
+    let o = qavoid(&[
+        "eval",
+        "--qtable",
+        q,
+        "--starts",
+        "1",
+        "--figure",
+        fig,
+        "--shield-distance-m",
+        "1.5",
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("--shield-distance-m") && e.contains("--shield on"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_larger_shield_distance_intervenes_more_on_the_same_starts() {
+    // GIVEN a paper table and no faults, the same 200 starts
+    let (t, _) = paper_table();
+    let none = SensorFaults::default();
+    // WHEN the shield is on at the collision distance and at 2 m
+    let at_col = evaluate_faulted(t, None, &opts(200), &none, true).unwrap();
+    let at_1_2 = evaluate_shielded(t, None, &opts(200), &none, Some(1.2)).unwrap();
+    let at_2_0 = evaluate_shielded(t, None, &opts(200), &none, Some(2.0)).unwrap();
+    // THEN 1.2 m is the default, flown exactly, and 2 m steps in more often
+    assert_eq!(outcome(&at_col), outcome(&at_1_2));
+    assert_eq!(at_col.shield_interventions, at_1_2.shield_interventions);
+    assert_eq!(at_2_0.shield_distance_m, Some(2.0));
+    assert!(
+        at_2_0.shield_interventions > at_1_2.shield_interventions,
+        "2.0 m: {}, 1.2 m: {}",
+        at_2_0.shield_interventions,
+        at_1_2.shield_interventions
+    );
 }
 
 #[test]

@@ -68,6 +68,7 @@ pub fn mission(kind: AutopilotKind, decisions: u32) -> MissionConfig {
         land_at_end: true,
         shield: true,
         collision_distance_m: 1.2,
+        shield_distance_m: 1.2,
         fence: None,
         reach_pos_m: 0.15,
         reach_yaw_deg: 5.0,
