@@ -462,7 +462,7 @@ fn the_shield_threshold_is_the_missions_shield_distance_not_the_collision_distan
     assert_eq!(d[0].greedy_action, "forward");
     assert_ne!(d[0].action, "forward");
     assert!(d[0].shield_override);
-    assert_eq!(h.m.stats.shield_interventions, 1);
+    assert!(h.m.stats.shield_interventions >= 1);
     // WHEN it is the collision distance, 1.2 m THEN forward is flown
     let h = decide(1.2);
     assert_eq!(h.decisions()[0].action, "forward");

@@ -251,6 +251,28 @@ fn a_bad_shield_distance_exits_2_naming_the_flag() {
 }
 
 #[test]
+fn fly_refuses_a_bad_shield_distance_before_connecting() {
+    // GIVEN a threshold past the table's 8 m lidar range WHEN fly plans the flight
+    let (_, p) = paper_table();
+    let o = qavoid(&[
+        "fly",
+        "--connect",
+        "udpout:127.0.0.1:9",
+        "--qtable",
+        p.to_str().unwrap(),
+        "--shield-distance-m",
+        "9",
+    ]);
+    // THEN it refuses on the ground with exit code 2, naming the flag
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("--shield-distance-m") && e.contains("lidar"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_larger_shield_distance_intervenes_more_on_the_same_starts() {
     // GIVEN a paper table and no faults, the same 200 starts
     let (t, _) = paper_table();
