@@ -286,6 +286,17 @@ pub async fn fly_plan(
     }
     let mut mission = plan.mission.clone();
     mission.autopilot = id.kind;
+    if mission.shield {
+        tracing::info!(
+            "shield on: a return nearer than {} m within {}° of the way ahead blocks a move \
+             (collision distance {} m)",
+            mission.shield_distance_m,
+            crate::mission::SHIELD_CONE_HALF_DEG,
+            mission.collision_distance_m
+        );
+    } else {
+        tracing::warn!("shield off (--no-shield)");
+    }
     let report = pilot::fly(
         link.clone(),
         id,

@@ -14,8 +14,8 @@
 //! - someone else changed the mode away from OFFBOARD/GUIDED (or disarmed): yield at once,
 //!   never fight the pilot;
 //! - shield: a return nearer than `shield_distance_m` (default: the paper's collision distance)
-//!   within [`SHIELD_CONE_HALF_DEG`] of the direction of travel: stop and hold; at the next decision, actions whose direction is
-//!   blocked are skipped (all blocked: turn in place);
+//!   within [`SHIELD_CONE_HALF_DEG`] of the direction of travel: stop and hold; at the next
+//!   decision, actions whose direction is blocked are skipped (all blocked: turn in place);
 //! - geofence: no setpoint outside it, ever (decisions leaving it are skipped, holds clamped);
 //! - interrupt (Ctrl-C): hold, or land when asked.
 
