@@ -4,7 +4,6 @@
 //! speed, falls when the motors stop, one cylinder obstacle seen by an analytic lidar) so the
 //! protocol is tested apart from the dynamics; `sim_*` tests fly the real simulator.
 
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -12,14 +11,16 @@ use mav::{MavCmd, MavMessage, MavResult};
 use mavlink::dialects::ardupilotmega as mav;
 use qavoid_sitl::autopilot::codec::{Encoder, Framer, Incoming};
 use qavoid_sitl::autopilot::vehicle::Vehicle;
-use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, Spawn};
+use qavoid_sitl::autopilot::{Profile, Server, ServerConfig};
 use qavoid_sitl::lidar::{Beam, Scan};
 use qavoid_sitl::math::{quat_from_rpy, Vec3};
 use qavoid_sitl::sim::{Estimate, Setpoint};
 use tokio::net::{TcpStream, UdpSocket};
-use tokio::sync::oneshot;
-use tokio::task::JoinHandle;
 use tokio::time::{timeout, Instant};
+
+use crate::support::{
+    command_long, sim_server, spawn_facing, start, world_from_toml, Client, Running,
+};
 
 // ---------------------------------------------------------------------------------------------
 // A kinematic stand-in vehicle.
@@ -164,205 +165,6 @@ impl Vehicle for Point {
     }
 }
 
-// ---------------------------------------------------------------------------------------------
-// A test client.
-
-struct Running {
-    stop: Option<oneshot::Sender<()>>,
-    task: JoinHandle<Result<RunStats, qavoid_sitl::autopilot::AutopilotError>>,
-}
-
-impl Running {
-    async fn stop(mut self) -> RunStats {
-        if let Some(s) = self.stop.take() {
-            let _ = s.send(());
-        }
-        timeout(Duration::from_secs(5), self.task)
-            .await
-            .expect("server stops within 5 s")
-            .expect("server task did not panic")
-            .expect("server ran without error")
-    }
-}
-
-async fn start(server: Server) -> Running {
-    let (tx, rx) = oneshot::channel::<()>();
-    let task = tokio::spawn(server.run(async move {
-        let _ = rx.await;
-    }));
-    Running {
-        stop: Some(tx),
-        task,
-    }
-}
-
-struct Client {
-    sock: UdpSocket,
-    server: SocketAddr,
-    enc: Encoder,
-    framer: Framer,
-    /// Packets received, in order (every one, for later assertions).
-    seen: Vec<Incoming>,
-}
-
-impl Client {
-    async fn send(&mut self, m: &MavMessage) {
-        let mut buf = Vec::new();
-        self.enc.encode(m, &mut buf);
-        self.sock.send_to(&buf, self.server).await.unwrap();
-    }
-
-    async fn send_raw(&mut self, bytes: &[u8]) {
-        self.sock.send_to(bytes, self.server).await.unwrap();
-    }
-
-    /// Receives until `f` returns Some for a decoded message, or `wait` passes (panics).
-    async fn until<T>(
-        &mut self,
-        what: &str,
-        wait: Duration,
-        mut f: impl FnMut(&MavMessage) -> Option<T>,
-    ) -> T {
-        self.until_packet(what, wait, |p| p.message.as_ref().and_then(&mut f))
-            .await
-    }
-
-    /// Receives until `f` returns Some for a packet (decodable or not), or `wait` passes.
-    async fn until_packet<T>(
-        &mut self,
-        what: &str,
-        wait: Duration,
-        mut f: impl FnMut(&Incoming) -> Option<T>,
-    ) -> T {
-        let deadline = Instant::now() + wait;
-        let mut buf = vec![0u8; 65536];
-        loop {
-            while let Some(p) = self.framer.next_packet() {
-                let r = f(&p);
-                self.seen.push(p);
-                if let Some(r) = r {
-                    return r;
-                }
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            match timeout(left, self.sock.recv_from(&mut buf)).await {
-                Ok(Ok((n, _))) => self.framer.push(&buf[..n]),
-                Ok(Err(e)) => panic!("recv: {e}"),
-                Err(_) => panic!("timed out after {wait:?} waiting for {what}"),
-            }
-        }
-    }
-
-    async fn command(&mut self, cmd: MavCmd, p: [f32; 7]) -> MavResult {
-        self.send(&MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
-            command: cmd,
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            target_system: 1,
-            target_component: 1,
-            confirmation: 0,
-        }))
-        .await;
-        // MAVSDK's rule: the ACK within 0.5 s.
-        self.until("COMMAND_ACK", Duration::from_millis(500), |m| match m {
-            MavMessage::COMMAND_ACK(a) if a.command == cmd => Some(a.result),
-            _ => None,
-        })
-        .await
-    }
-
-    async fn heartbeat(&mut self) -> mav::HEARTBEAT_DATA {
-        self.until("HEARTBEAT", Duration::from_secs(3), |m| match m {
-            MavMessage::HEARTBEAT(h) => Some(h.clone()),
-            _ => None,
-        })
-        .await
-    }
-
-    async fn position(&mut self) -> mav::LOCAL_POSITION_NED_DATA {
-        self.until("LOCAL_POSITION_NED", Duration::from_secs(2), |m| match m {
-            MavMessage::LOCAL_POSITION_NED(p) => Some(p.clone()),
-            _ => None,
-        })
-        .await
-    }
-
-    async fn wait_text(&mut self, needle: &str, wait: Duration) -> String {
-        let needle = needle.to_string();
-        self.until(
-            &format!("STATUSTEXT containing {needle:?}"),
-            wait,
-            |m| match m {
-                MavMessage::STATUSTEXT(s) => {
-                    let t = s
-                        .text
-                        .to_str()
-                        .unwrap_or("")
-                        .trim_end_matches('\0')
-                        .to_string();
-                    t.contains(&needle).then_some(t)
-                }
-                _ => None,
-            },
-        )
-        .await
-    }
-
-    fn setpoint(x: f32, y: f32, z: f32, frame: mav::MavFrame, mask: u16) -> MavMessage {
-        MavMessage::SET_POSITION_TARGET_LOCAL_NED(mav::SET_POSITION_TARGET_LOCAL_NED_DATA {
-            x,
-            y,
-            z,
-            vx: f32::NAN,
-            vy: f32::NAN,
-            vz: f32::NAN,
-            afx: f32::NAN,
-            afy: f32::NAN,
-            afz: f32::NAN,
-            yaw: 0.0,
-            yaw_rate: f32::NAN,
-            type_mask: mav::PositionTargetTypemask::from_bits_retain(mask),
-            target_system: 1,
-            target_component: 1,
-            coordinate_frame: frame,
-            ..Default::default()
-        })
-    }
-
-    /// Forgets everything received so far (the next message is fresh).
-    fn drain(&mut self) {
-        let mut buf = vec![0u8; 65536];
-        while self.sock.try_recv_from(&mut buf).is_ok() {}
-        self.framer = Framer::new();
-    }
-
-    /// Streams a position setpoint at 20 Hz (wall) for `secs`.
-    async fn stream(&mut self, x: f32, y: f32, z: f32, secs: f64) {
-        let n = (secs * 20.0).ceil() as usize;
-        for _ in 0..n {
-            self.send(&Self::setpoint(
-                x,
-                y,
-                z,
-                mav::MavFrame::MAV_FRAME_LOCAL_NED,
-                0x09F8,
-            ))
-            .await;
-            tokio::time::sleep(Duration::from_millis(50)).await;
-            // drain whatever arrived so the socket buffer never overflows
-            let mut buf = vec![0u8; 65536];
-            while let Ok((k, _)) = self.sock.try_recv_from(&mut buf) {
-                self.framer.push(&buf[..k]);
-            }
-        }
-    }
-}
-
 const NAN7: [f32; 7] = [f32::NAN; 7];
 
 fn p(p1: f32, p2: f32, p3: f32) -> [f32; 7] {
@@ -380,23 +182,11 @@ async fn point_server(
     let mut cfg = ServerConfig::loopback_udp(profile, me);
     cfg.speedup = 5.0;
     tweak(&mut cfg);
-    let spawn = Spawn {
-        north_m: 0.0,
-        east_m: 0.0,
-        yaw_deg: 0.0,
-    };
-    let server = Server::bind_with_vehicle(cfg, Box::new(Point::new(cylinder)), spawn)
+    let server = Server::bind_with_vehicle(cfg, Box::new(Point::new(cylinder)), spawn_facing(0.0))
         .await
         .unwrap();
-    let addr = server.endpoints().local("offboard").unwrap();
     let running = start(server).await;
-    let client = Client {
-        sock,
-        server: addr,
-        enc: Encoder::new(),
-        framer: Framer::new(),
-        seen: Vec::new(),
-    };
+    let client = Client::new(sock, running.offboard());
     (running, client)
 }
 
@@ -944,11 +734,7 @@ async fn ardupilot_over_tcp_streams_only_on_request_and_guards_takeoff() {
     cfg.tcp_listen = Some("127.0.0.1:0".parse().unwrap());
     cfg.speedup = 2.0;
     cfg.params.insert("SIM_EKF_READY_S".into(), 4.0);
-    let spawn = Spawn {
-        north_m: 0.0,
-        east_m: 0.0,
-        yaw_deg: 0.0,
-    };
+    let spawn = spawn_facing(0.0);
     let server = Server::bind_with_vehicle(cfg, Box::new(Point::new(None)), spawn)
         .await
         .unwrap();
@@ -1111,22 +897,7 @@ impl TcpClient {
     async fn command(&mut self, s: &mut TcpStream, cmd: MavCmd, p: [f32; 7]) -> MavResult {
         use tokio::io::AsyncWriteExt;
         let mut buf = Vec::new();
-        self.enc.encode(
-            &MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
-                command: cmd,
-                param1: p[0],
-                param2: p[1],
-                param3: p[2],
-                param4: p[3],
-                param5: p[4],
-                param6: p[5],
-                param7: p[6],
-                target_system: 1,
-                target_component: 1,
-                confirmation: 0,
-            }),
-            &mut buf,
-        );
+        self.enc.encode(&command_long(cmd, p, 1, 1), &mut buf);
         s.write_all(&buf).await.unwrap();
         self.until(s, "COMMAND_ACK", Duration::from_millis(500), |m| match m {
             MavMessage::COMMAND_ACK(a) if a.command == cmd => Some(a.result),
@@ -1142,11 +913,7 @@ async fn bind_errors_name_the_address() {
     let addr = busy.local_addr().unwrap();
     let mut cfg = ServerConfig::loopback_udp(Profile::Px4, addr);
     cfg.udp_links[0].bind = addr;
-    let spawn = Spawn {
-        north_m: 0.0,
-        east_m: 0.0,
-        yaw_deg: 0.0,
-    };
+    let spawn = spawn_facing(0.0);
     let e = Server::bind_with_vehicle(cfg, Box::new(Point::new(None)), spawn)
         .await
         .err()
@@ -1180,43 +947,19 @@ thickness_m = 0.5
 height_m = 6.0
 "#
     );
-    let p = std::path::Path::new("tree.toml");
-    let w: qavoid_sitl::world::World = qavoid_sitl::config::parse_toml(&text, p).unwrap();
-    w.validate(p).unwrap();
-    Arc::new(w)
+    world_from_toml("tree.toml", &text)
 }
 
-async fn sim_server(world: Arc<qavoid_sitl::world::World>, speedup: f64) -> (Running, Client) {
-    let sock = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    let mut cfg = ServerConfig::loopback_udp(Profile::Px4, sock.local_addr().unwrap());
-    cfg.speedup = speedup;
-    cfg.spawn = Some(Spawn {
-        north_m: 0.0,
-        east_m: 0.0,
-        yaw_deg: 0.0,
-    });
-    let server = Server::bind(cfg, world, qavoid_sitl::sim::SimConfig::default())
-        .await
-        .unwrap();
-    let addr = server.endpoints().local("offboard").unwrap();
-    let running = start(server).await;
-    (
-        running,
-        Client {
-            sock,
-            server: addr,
-            enc: Encoder::new(),
-            framer: Framer::new(),
-            seen: Vec::new(),
-        },
-    )
+/// The PX4 profile over the real simulator in `world` at `speedup`.
+async fn px4_sim(world: Arc<qavoid_sitl::world::World>, speedup: f64) -> (Running, Client) {
+    sim_server(Profile::Px4, world, |cfg| cfg.speedup = speedup).await
 }
 
 #[tokio::test]
 async fn sim_obstacle_on_the_left_is_at_its_range_in_the_270_sectors() {
     // GIVEN the real sim and lidar, a tree of radius 0.5 m centred 3.5 m west (left) of the
     // north-facing vehicle
-    let (srv, mut c) = sim_server(tree_world(0.0, -3.5), 2.0).await;
+    let (srv, mut c) = px4_sim(tree_world(0.0, -3.5), 2.0).await;
     let od = c
         .until("OBSTACLE_DISTANCE", Duration::from_secs(3), |m| match m {
             MavMessage::OBSTACLE_DISTANCE(o) => Some(o.clone()),
@@ -1244,7 +987,7 @@ async fn sim_obstacle_on_the_left_is_at_its_range_in_the_270_sectors() {
 #[tokio::test]
 async fn sim_px4_takeoff_offboard_flight_and_collision() {
     // GIVEN the real sim with a tree 6 m north, at 5x
-    let (srv, mut c) = sim_server(tree_world(6.0, 0.0), 5.0).await;
+    let (srv, mut c) = px4_sim(tree_world(6.0, 0.0), 5.0).await;
     takeoff_px4(&mut c).await;
     // WHEN it streams a setpoint 3 m north and enters OFFBOARD
     c.stream(3.0, 0.0, -2.5, 1.2).await;
@@ -1277,31 +1020,12 @@ async fn sim_px4_takeoff_offboard_flight_and_collision() {
 #[allow(deprecated)] // MAV_FRAME_BODY_OFFSET_NED: deprecated in the spec, flown by ArduPilot users
 async fn sim_ardupilot_guided_takeoff_by_command_int_and_body_offset_setpoint() {
     // GIVEN the ardupilot profile on a UDP link over the real sim, EKF ready after 1 s simulated
-    let sock = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    let mut cfg = ServerConfig::loopback_udp(Profile::ArduPilot, sock.local_addr().unwrap());
-    cfg.speedup = 4.0;
-    cfg.spawn = Some(Spawn {
-        north_m: 0.0,
-        east_m: 0.0,
-        yaw_deg: 90.0,
-    });
-    cfg.params.insert("SIM_EKF_READY_S".into(), 1.0);
-    let server = Server::bind(
-        cfg,
-        tree_world(-8.0, -8.0),
-        qavoid_sitl::sim::SimConfig::default(),
-    )
-    .await
-    .unwrap();
-    let addr = server.endpoints().local("offboard").unwrap();
-    let srv = start(server).await;
-    let mut c = Client {
-        sock,
-        server: addr,
-        enc: Encoder::new(),
-        framer: Framer::new(),
-        seen: Vec::new(),
-    };
+    let (srv, mut c) = sim_server(Profile::ArduPilot, tree_world(-8.0, -8.0), |cfg| {
+        cfg.speedup = 4.0;
+        cfg.spawn = Some(spawn_facing(90.0));
+        cfg.params.insert("SIM_EKF_READY_S".into(), 1.0);
+    })
+    .await;
     c.heartbeat().await;
     assert_eq!(
         c.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p(32.0, 50_000.0, 0.0))

@@ -6,4 +6,5 @@ mod lidar;
 mod netem;
 mod robustness;
 mod signing;
+mod support;
 mod world;
