@@ -105,12 +105,13 @@ mod sitl {
     use mavlink::dialects::ardupilotmega as mav;
     use mavlink::{MAVLinkV2MessageRaw, MavHeader};
     use qavoid_sitl::autopilot::codec::Framer;
-    use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, Spawn};
+    use qavoid_sitl::autopilot::{Profile, Server, ServerConfig};
     use qavoid_sitl::signing::{unix_now_us, Accepted, Signer, SigningKey, Verifier};
     use qavoid_sitl::world::World;
     use tokio::net::UdpSocket;
-    use tokio::sync::oneshot;
     use tokio::time::{timeout, Instant};
+
+    use crate::support::{self, setpoint_to, spawn_facing, world_from_toml, Running};
 
     /// PX4 AUTO.LOITER ("Hold"): main mode 4, sub mode 3.
     const PX4_HOLD: u32 = (4 << 16) | (3 << 24);
@@ -134,26 +135,7 @@ to = [-15.25, 15.25]
 thickness_m = 0.5
 height_m = 6.0
 "#;
-        let p = std::path::Path::new("empty.toml");
-        let w: World = qavoid_sitl::config::parse_toml(text, p).unwrap();
-        w.validate(p).unwrap();
-        Arc::new(w)
-    }
-
-    struct Running {
-        addr: SocketAddr,
-        stop: oneshot::Sender<()>,
-        task: tokio::task::JoinHandle<RunStats>,
-    }
-
-    impl Running {
-        async fn stop(self) -> RunStats {
-            let _ = self.stop.send(());
-            timeout(Duration::from_secs(5), self.task)
-                .await
-                .expect("the server stops within 5 s")
-                .unwrap()
-        }
+        world_from_toml("empty.toml", text)
     }
 
     /// The PX4-profile SITL over the real simulator at 5x on one free UDP port, answering
@@ -167,26 +149,12 @@ height_m = 6.0
         }];
         cfg.tcp_listen = None;
         cfg.speedup = 5.0;
-        cfg.spawn = Some(Spawn {
-            north_m: 0.0,
-            east_m: 0.0,
-            yaw_deg: 0.0,
-        });
+        cfg.spawn = Some(spawn_facing(0.0));
         cfg.signing_key = key;
         let server = Server::bind(cfg, empty_world(), Default::default())
             .await
             .unwrap();
-        let addr = server.endpoints().local("offboard").unwrap();
-        let (stop, rx) = oneshot::channel::<()>();
-        let task = tokio::spawn(async move {
-            server
-                .run(async {
-                    let _ = rx.await;
-                })
-                .await
-                .unwrap()
-        });
-        Running { addr, stop, task }
+        support::start(server).await
     }
 
     /// A raw MAVLink client: sends unsigned or signed (with its own signer) frames, records the
@@ -327,24 +295,13 @@ height_m = 6.0
     }
 
     fn setpoint(target_system: u8, target_component: u8) -> MavMessage {
-        MavMessage::SET_POSITION_TARGET_LOCAL_NED(mav::SET_POSITION_TARGET_LOCAL_NED_DATA {
-            x: 3.0,
-            y: 0.0,
-            z: -2.5,
-            vx: f32::NAN,
-            vy: f32::NAN,
-            vz: f32::NAN,
-            afx: f32::NAN,
-            afy: f32::NAN,
-            afz: f32::NAN,
-            yaw: 0.0,
-            yaw_rate: f32::NAN,
-            type_mask: mav::PositionTargetTypemask::from_bits_retain(0x09F8),
+        setpoint_to(
+            (3.0, 0.0, -2.5),
+            mav::MavFrame::MAV_FRAME_LOCAL_NED,
+            0x09F8,
             target_system,
             target_component,
-            coordinate_frame: mav::MavFrame::MAV_FRAME_LOCAL_NED,
-            ..Default::default()
-        })
+        )
     }
 
     /// The unsigned and wrongly keyed rogue's attempts: arm, a mode change, setpoints.
@@ -360,7 +317,7 @@ height_m = 6.0
     async fn a_signed_sitl_signs_everything_and_obeys_only_frames_signed_with_its_key() {
         // GIVEN a signed SITL and a client holding the key (it registers with a heartbeat)
         let srv = start(Some(key())).await;
-        let mut good = Client::new(srv.addr, 255, Some(&key())).await;
+        let mut good = Client::new(srv.offboard(), 255, Some(&key())).await;
         good.send(&hello()).await;
         // THEN everything it sends verifies with the key
         let mut verifier = Verifier::new(&key(), false);
@@ -386,9 +343,9 @@ height_m = 6.0
 
         // WHEN an unsigned rogue and one signing with another key try to arm, change the mode
         // and stream setpoints (5 frames each, all addressed to the SITL)
-        let mut unsigned = Client::new(srv.addr, 255, None).await;
+        let mut unsigned = Client::new(srv.offboard(), 255, None).await;
         let other_key = SigningKey::from_passphrase("not the key");
-        let mut wrong = Client::new(srv.addr, 255, Some(&other_key)).await;
+        let mut wrong = Client::new(srv.offboard(), 255, Some(&other_key)).await;
         attack(&mut unsigned).await;
         attack(&mut wrong).await;
         // THEN neither gets an answer (not even telemetry: replies only go to verified peers)
@@ -454,7 +411,7 @@ height_m = 6.0
     async fn an_unsigned_sitl_ignores_commands_modes_and_setpoints_for_another_system() {
         // GIVEN an unsigned SITL (EKF ready) and a rogue client with system id 42
         let srv = start(None).await;
-        let mut rogue = Client::new(srv.addr, 42, None).await;
+        let mut rogue = Client::new(srv.offboard(), 42, None).await;
         rogue.send(&hello()).await;
         tokio::time::sleep(Duration::from_millis(400)).await;
         rogue.drain();
