@@ -11,10 +11,11 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use crate::support::{sim_server, world_from_toml};
 use mav::{MavCmd, MavFrame, MavMessage, MavResult, PositionTargetTypemask};
 use mavlink::dialects::ardupilotmega as mav;
 use proptest::prelude::*;
-use qavoid_sitl::autopilot::codec::{Encoder, Framer};
+use qavoid_sitl::autopilot::codec::Encoder;
 use qavoid_sitl::autopilot::commands::{decode_int, decode_long, Request};
 use qavoid_sitl::autopilot::flight::{
     Actuation, Clock, FlightCommand, FlightLogic, FlightSettings, VehicleView, MAX_TAKEOFF_ALT_M,
@@ -22,12 +23,10 @@ use qavoid_sitl::autopilot::flight::{
 use qavoid_sitl::autopilot::offboard::{SetpointReject, MAX_SETPOINT_POS_M};
 use qavoid_sitl::autopilot::params::Params;
 use qavoid_sitl::autopilot::streams::{Stream, StreamTable};
-use qavoid_sitl::autopilot::{Profile, Server, ServerConfig, Spawn};
+use qavoid_sitl::autopilot::Profile;
 use qavoid_sitl::math::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tokio::net::UdpSocket;
-use tokio::time::{timeout, Instant};
 
 // ---------------------------------------------------------------------------------------------
 // Vehicle states to throw bad input at.
@@ -662,10 +661,7 @@ bounds = { north_min_m = -15.0, north_max_m = 15.0, east_min_m = -15.0, east_max
 spawn = { north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }
 obstacles = []
 "#;
-    let p = std::path::Path::new("open.toml");
-    let w: qavoid_sitl::world::World = qavoid_sitl::config::parse_toml(text, p).unwrap();
-    w.validate(p).unwrap();
-    Arc::new(w)
+    world_from_toml("open.toml", text)
 }
 
 /// Real frames a client sends, to garble.
@@ -741,86 +737,52 @@ fn bad_datagram(rng: &mut ChaCha8Rng, frames: &[Vec<u8>]) -> Vec<u8> {
 #[tokio::test]
 async fn random_and_garbled_datagrams_are_counted_and_the_sitl_keeps_answering() {
     // GIVEN a running PX4-profile SITL on loopback
-    let sock = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    let mut cfg = ServerConfig::loopback_udp(Profile::Px4, sock.local_addr().unwrap());
-    cfg.spawn = Some(Spawn {
-        north_m: 0.0,
-        east_m: 0.0,
-        yaw_deg: 0.0,
-    });
-    let server = Server::bind(cfg, open_world(), qavoid_sitl::sim::SimConfig::default())
-        .await
-        .unwrap();
-    let addr = server.endpoints().local("offboard").unwrap();
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(server.run(async move {
-        let _ = stop_rx.await;
-    }));
+    let (srv, mut c) = sim_server(Profile::Px4, open_world(), |_| {}).await;
     // WHEN 400 bad datagrams arrive (seeded: random bytes, truncated and garbled real frames
     // including force-arm and take-off commands)
     let frames = real_frames();
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     for k in 0..400 {
         let d = bad_datagram(&mut rng, &frames);
-        sock.send_to(&d, addr).await.unwrap();
+        c.send_raw(&d).await;
         if k % 50 == 0 {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
     }
     // an empty datagram and a maximal one too
-    sock.send_to(&[], addr).await.unwrap();
-    sock.send_to(&vec![0xFD; 65_000], addr).await.unwrap();
+    c.send_raw(&[]).await;
+    c.send_raw(&vec![0xFD; 65_000]).await;
     // THEN it still answers a command at once
-    let mut enc = Encoder::new();
-    let mut buf = Vec::new();
-    enc.encode(
-        &MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
-            command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            param1: 0.0, // HEARTBEAT
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        }),
-        &mut buf,
-    );
-    sock.send_to(&buf, addr).await.unwrap();
-    let mut framer = Framer::new();
-    let mut rx = vec![0u8; 65_536];
-    let deadline = Instant::now() + Duration::from_secs(3);
-    let mut acked = false;
+    c.send(&MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        param1: 0.0, // HEARTBEAT
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }))
+    .await;
     let mut armed_seen = false;
-    while !acked {
-        let left = deadline.saturating_duration_since(Instant::now());
-        let (n, _) = timeout(left, sock.recv_from(&mut rx))
-            .await
-            .expect("the SITL answers within 3 s after the barrage")
-            .unwrap();
-        framer.push(&rx[..n]);
-        while let Some(p) = framer.next_packet() {
-            match p.message {
-                Some(MavMessage::COMMAND_ACK(a))
-                    if a.command == MavCmd::MAV_CMD_REQUEST_MESSAGE =>
-                {
-                    assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
-                    acked = true;
-                }
-                Some(MavMessage::HEARTBEAT(h)) => {
-                    armed_seen |= h
-                        .base_mode
-                        .contains(mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-                }
-                _ => {}
+    c.until(
+        "the SITL's answer within 3 s after the barrage",
+        Duration::from_secs(3),
+        |m| match m {
+            MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+                Some(())
             }
-        }
-    }
+            MavMessage::HEARTBEAT(h) => {
+                armed_seen |= h
+                    .base_mode
+                    .contains(mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                None
+            }
+            _ => None,
+        },
+    )
+    .await;
     // and no garbled arm command armed it
     assert!(!armed_seen, "a garbled frame armed the vehicle");
-    let _ = stop_tx.send(());
-    let stats = timeout(Duration::from_secs(5), task)
-        .await
-        .expect("the server stops within 5 s")
-        .expect("the server task did not panic")
-        .expect("the server ran without error");
+    let stats = srv.stop().await;
     // and the bad bytes were counted, the good command received
     assert!(stats.bad_packets >= 300, "{stats:?}");
     assert!(stats.commands >= 1, "{stats:?}");
