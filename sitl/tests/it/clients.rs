@@ -20,6 +20,8 @@ use tokio::io::AsyncReadExt;
 use tokio::net::{TcpStream, UdpSocket};
 use tokio::time::{timeout, Instant};
 
+use crate::support::start;
+
 /// Simulated milliseconds measured per client (after one second of settling).
 const WINDOW_MS: u32 = 10_000;
 const SETTLE_MS: u32 = 1_000;
@@ -205,16 +207,13 @@ async fn ten_clients_get_every_stream_within_five_percent_of_its_rate() {
     let server = Server::bind(cfg, Arc::new(world), qavoid_sitl::sim::SimConfig::default())
         .await
         .unwrap();
-    let ep = server.endpoints();
+    let srv = start(server).await;
+    let ep = &srv.endpoints;
     let (offboard, gcs, tcp) = (
         ep.local("offboard").unwrap(),
         ep.local("gcs").unwrap(),
         ep.local("tcp").unwrap(),
     );
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let run = tokio::spawn(server.run(async move {
-        let _ = stop_rx.await;
-    }));
 
     // WHEN the companion arms and takes off over its link, a ground station watches over its
     // own, and eight observers watch over TCP, all at once
@@ -228,12 +227,7 @@ async fn ten_clients_get_every_stream_within_five_percent_of_its_rate() {
     while let Some(r) = clients.join_next().await {
         views.push(r.expect("a client panicked"));
     }
-    let _ = stop_tx.send(());
-    let stats = timeout(Duration::from_secs(5), run)
-        .await
-        .expect("server stops within 5 s")
-        .unwrap()
-        .unwrap();
+    let stats = srv.stop().await;
 
     // THEN every client got every stream at its simulated rate, within 5 % (or one message)
     assert_eq!(views.len(), 10);
