@@ -20,13 +20,15 @@ use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
 use qavoid::mission::{
     AutopilotKind, Candidate, Command, MissionConfig, Outcome, Policy, Pose, Proposal,
 };
-use qavoid::train::{train, TrainOptions};
-use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, Spawn, UdpLinkConfig};
+use qavoid::train::TrainOptions;
+use qavoid_sitl::autopilot::{Profile, RunStats, Server, Spawn};
 use qavoid_sitl::lidar::Scan;
 use qavoid_sitl::math::Vec3;
 use qavoid_sitl::netem::{Impairment, LinkProxy, ProxyConfig};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::{Obstacle, Rect, World};
+
+use crate::support::{loopback_config, open_link, start, trained, Running};
 
 /// The SITL's speed: as `qavoid demo`.
 const SPEEDUP: f64 = 4.0;
@@ -35,20 +37,11 @@ const OBSTACLE_DISTANCE: u32 = 330;
 /// MAV_CMD_SET_MESSAGE_INTERVAL.
 const SET_MESSAGE_INTERVAL: u32 = 511;
 
-/// A table trained on the paper world (the demo's recipe: seed 1, Table I).
-fn trained() -> (TrainOptions, QPolicy) {
-    let opts =
-        TrainOptions::from_files(std::path::Path::new("configs/paper.toml"), None, 1).unwrap();
-    let r = train(&opts, &mut |_| {}).unwrap();
-    (opts, QPolicy::new(r.table))
-}
-
-/// The built-in SITL running on this runtime.
+/// The built-in SITL running on this runtime, with its companion and ground-station links.
 struct Sitl {
     offboard: SocketAddr,
     gcs: SocketAddr,
-    stop: tokio::sync::oneshot::Sender<()>,
-    task: tokio::task::JoinHandle<RunStats>,
+    running: Running,
 }
 
 impl Sitl {
@@ -58,39 +51,19 @@ impl Sitl {
 
     /// The SITL in `world`, at `spawn` (`None`: the world's default spawn).
     async fn start_in(world: Arc<World>, sim: SimConfig, spawn: Option<Spawn>) -> Sitl {
-        let mut cfg = ServerConfig::new(Profile::Px4, 0);
-        let link = |name: &str| UdpLinkConfig {
-            name: name.into(),
-            bind: "127.0.0.1:0".parse().unwrap(),
-            send_to: None,
-        };
-        cfg.udp_links = vec![link("offboard"), link("gcs")];
-        cfg.tcp_listen = None;
-        cfg.speedup = SPEEDUP;
+        let mut cfg = loopback_config(Profile::Px4, &["offboard", "gcs"], SPEEDUP);
         cfg.spawn = spawn;
         let server = Server::bind(cfg, world, sim).await.unwrap();
-        let ep = server.endpoints();
-        let (offboard, gcs) = (ep.local("offboard").unwrap(), ep.local("gcs").unwrap());
-        let (stop, rx) = tokio::sync::oneshot::channel::<()>();
-        let task = tokio::spawn(async move {
-            server
-                .run(async {
-                    let _ = rx.await;
-                })
-                .await
-                .unwrap()
-        });
+        let running = start(server);
         Sitl {
-            offboard,
-            gcs,
-            stop,
-            task,
+            offboard: running.local("offboard"),
+            gcs: running.local("gcs"),
+            running,
         }
     }
 
     async fn finish(self) -> RunStats {
-        let _ = self.stop.send(());
-        self.task.await.unwrap()
+        self.running.stop().await
     }
 }
 
@@ -98,9 +71,7 @@ impl Sitl {
 /// ground station / pilot (system 255).
 async fn client(to: SocketAddr, system_id: u8) -> (Arc<Link>, tokio::task::JoinHandle<()>) {
     let addr: Address = format!("udpout:{to}").parse().unwrap();
-    let link = Link::open(&addr, system_id, None, None).await.unwrap();
-    let hb = link.start_heartbeat();
-    link.wait_autopilot(10.0).await.unwrap();
+    let (link, hb, _) = open_link(&addr, system_id, None, None, 10.0).await;
     (link, hb)
 }
 

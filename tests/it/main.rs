@@ -8,4 +8,5 @@ mod link;
 mod proxy;
 mod robustness;
 mod security;
+mod support;
 mod training;
