@@ -15,6 +15,7 @@ use qavoid_sitl::lidar::Scan;
 use qavoid_sitl::math::{wrap_180, wrap_pi, Vec3};
 
 use super::link::fake::{self, FakeAutopilot, FakeConfig, Profile};
+use crate::support::open_link;
 
 /// A reactive stand-in for the Q-table: forward while it is clear, else the clearer diagonal.
 pub struct Clearance {
@@ -84,9 +85,7 @@ pub async fn fly_against(
     shutdown: impl std::future::Future<Output = ()>,
 ) -> FlightReport {
     let addr: Address = ap.companion_address().parse().unwrap();
-    let link = Link::open(&addr, 1, None, tlog).await.unwrap();
-    let hb = link.start_heartbeat();
-    let id = link.wait_autopilot(5.0).await.unwrap();
+    let (link, hb, id) = open_link(&addr, 1, tlog, None, 5.0).await;
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
     let r = fly(link.clone(), id, cfg, policy, None, shutdown)
@@ -278,9 +277,7 @@ async fn a_cut_link_stops_commanding_and_does_not_resume_after_the_failsafe() {
     let ap = FakeAutopilot::start(FakeConfig::new(Profile::Px4)).await;
     let relay = Relay::start(ap.addr).await;
     let addr: Address = format!("udpout:{}", relay.addr).parse().unwrap();
-    let link = Link::open(&addr, 1, None, None).await.unwrap();
-    let hb = link.start_heartbeat();
-    let id = link.wait_autopilot(5.0).await.unwrap();
+    let (link, hb, id) = open_link(&addr, 1, None, None, 5.0).await;
     link.request_streams(Link::target_of(&id)).await.unwrap();
     let hooks = ap.hooks.clone();
     let cut = relay.cut.clone();
@@ -555,7 +552,7 @@ mod sitl {
     use qavoid::train::TrainOptions;
     use qavoid_sitl::autopilot::{Profile as ApProfile, RunStats, Server};
 
-    use crate::support::{loopback_config, open_link, start, trained, Running};
+    use crate::support::{loopback_config, start, trained, Running};
 
     /// The SITL in `opts`' world at 4x: PX4 on one UDP link, ArduPilot on a TCP listener
     /// (as its SITL); the companion's address string and the running server.

@@ -13,14 +13,16 @@ use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
 use qavoid::link::pilot::fly;
-use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
+use qavoid::mission::qpolicy::FlightSettings;
 use qavoid::mission::Outcome;
-use qavoid::train::{train, TrainOptions};
+use qavoid::train::TrainOptions;
 use qavoid_sitl::autopilot::codec::Framer;
-use qavoid_sitl::autopilot::{Profile, Server, ServerConfig, UdpLinkConfig};
+use qavoid_sitl::autopilot::{Profile, Server};
 use qavoid_sitl::lidar::{Beam, Scan};
 use qavoid_sitl::signing::{unix_now_us, Accepted, Signer, SigningKey, Verifier};
 use tokio::net::UdpSocket;
+
+use crate::support::{loopback_config, open_link, start, trained, Running};
 
 fn key() -> SigningKey {
     SigningKey::from_passphrase("qavoid companion test key")
@@ -167,10 +169,9 @@ impl Autopilot {
 /// The companion connected to `ap` (optionally signing), once it has a pose and a scan.
 async fn companion(ap: &Autopilot, key: Option<&SigningKey>) -> Arc<Link> {
     let addr: Address = format!("udpout:{}", ap.addr).parse().unwrap();
-    let link = Link::open_signed(&addr, 1, None, None, key).await.unwrap();
+    let (link, hb, _) = open_link(&addr, 1, None, key, 5.0).await;
     // Detached: the task holds only a weak reference and ends with the link.
-    drop(link.start_heartbeat());
-    link.wait_autopilot(5.0).await.unwrap();
+    drop(hb);
     let deadline = tokio::time::Instant::now() + Duration::from_secs(3);
     loop {
         {
@@ -309,55 +310,26 @@ async fn on_an_unsigned_link_the_companion_listens_only_to_the_autopilots_system
     .await;
 }
 
-/// The built-in PX4 SITL at 4x with a signing key, on a free loopback port: (address, stop,
-/// its task).
-async fn signed_sitl(
-    opts: &TrainOptions,
-    key: SigningKey,
-) -> (
-    SocketAddr,
-    tokio::sync::oneshot::Sender<()>,
-    tokio::task::JoinHandle<qavoid_sitl::autopilot::RunStats>,
-) {
-    let mut cfg = ServerConfig::new(Profile::Px4, 0);
-    cfg.udp_links = vec![UdpLinkConfig {
-        name: "offboard".into(),
-        bind: "127.0.0.1:0".parse().unwrap(),
-        send_to: None,
-    }];
-    cfg.tcp_listen = None;
-    cfg.speedup = 4.0;
+/// The built-in PX4 SITL at 4x with a signing key, on a free loopback port: (address, the
+/// running server).
+async fn signed_sitl(opts: &TrainOptions, key: SigningKey) -> (SocketAddr, Running) {
+    let mut cfg = loopback_config(Profile::Px4, &["offboard"], 4.0);
     cfg.signing_key = Some(key);
     let server = Server::bind(cfg, opts.world.clone(), opts.sim.clone())
         .await
         .unwrap();
-    let addr = server.endpoints().local("offboard").unwrap();
-    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(async move {
-        server
-            .run(async {
-                let _ = rx.await;
-            })
-            .await
-            .unwrap()
-    });
-    (addr, stop, task)
+    let running = start(server);
+    (running.local("offboard"), running)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_signed_companion_flies_a_signed_sitl_with_zero_rejections() {
     // GIVEN the paper world's table and the signed SITL
-    let opts =
-        TrainOptions::from_files(std::path::Path::new("configs/paper.toml"), None, 1).unwrap();
-    let mut policy = QPolicy::new(train(&opts, &mut |_| {}).unwrap().table);
-    let (addr, stop, sitl) = signed_sitl(&opts, key()).await;
+    let (opts, mut policy) = trained();
+    let (addr, sitl) = signed_sitl(&opts, key()).await;
     // WHEN the companion, with the same key, takes off, flies 5 decisions and lands
     let address: Address = format!("udpout:{addr}").parse().unwrap();
-    let link = Link::open_signed(&address, 1, None, None, Some(&key()))
-        .await
-        .unwrap();
-    let hb = link.start_heartbeat();
-    let id = link.wait_autopilot(10.0).await.unwrap();
+    let (link, hb, id) = open_link(&address, 1, None, Some(&key()), 10.0).await;
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
     let cfg = FlightSettings::of(&opts.config).mission_in(&opts.world, Some(5));
@@ -376,8 +348,7 @@ async fn a_signed_companion_flies_a_signed_sitl_with_zero_rejections() {
     .expect("the flight ends within 90 s")
     .unwrap();
     hb.abort();
-    let _ = stop.send(());
-    let stats = sitl.await.unwrap();
+    let stats = sitl.stop().await;
     // THEN it completes and lands
     assert_eq!(
         report.outcome,
