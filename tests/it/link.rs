@@ -406,17 +406,9 @@ pub mod fake {
                         let cw = (2.5 + 5.0 * i as f64).to_radians();
                         *x = ray_range(cfg, p, v.yaw + cw, 8.0).map_or(801, |r| (r * 100.0) as u16);
                     }
-                    out.push(MavMessage::OBSTACLE_DISTANCE(OBSTACLE_DISTANCE_DATA {
-                        time_usec: (now * 1e6) as u64,
-                        distances: d,
-                        min_distance: 10,
-                        max_distance: 800,
-                        increment: 5,
-                        increment_f: 5.0,
-                        angle_offset: 2.5,
-                        frame: MavFrame::MAV_FRAME_BODY_FRD,
-                        ..Default::default()
-                    }));
+                    out.push(MavMessage::OBSTACLE_DISTANCE(
+                        crate::support::sitl_obstacle_distance((now * 1e6) as u64, d),
+                    ));
                 }
                 Profile::ArduPilot => {
                     // One message per 45° sector: the nearest return inside it.
@@ -472,9 +464,7 @@ async fn connects_detects_the_autopilot_sends_heartbeats_and_gets_streams() {
     let tlog = dir.path().join("flight.tlog");
     let addr: Address = ap.companion_address().parse().unwrap();
     // WHEN the companion connects
-    let link = Link::open(&addr, 1, None, Some(&tlog)).await.unwrap();
-    let hb = link.start_heartbeat();
-    let id = link.wait_autopilot(5.0).await.unwrap();
+    let (link, hb, id) = crate::support::open_link(&addr, 1, Some(&tlog), None, 5.0).await;
     // THEN it detects ArduPilot and its streams arrive once requested
     assert_eq!(id.kind, qavoid::mission::AutopilotKind::ArduPilot);
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
@@ -541,21 +531,10 @@ async fn a_bad_address_is_a_clear_error() {
 
 #[test]
 fn an_obstacle_on_the_left_over_mavlink_is_seen_in_x1_and_x4() {
-    use mavlink::dialects::ardupilotmega::{MavFrame, OBSTACLE_DISTANCE_DATA};
     use qavoid::perception::{state_of, PerceptionConfig};
     // GIVEN our SITL's OBSTACLE_DISTANCE layout with a return 2 m away at 330° clockwise
     // (= 30° to the LEFT: element 65, centre 327.5°)
-    let mut m = OBSTACLE_DISTANCE_DATA {
-        time_usec: 1,
-        distances: [801; 72],
-        min_distance: 10,
-        max_distance: 800,
-        increment: 5,
-        increment_f: 5.0,
-        angle_offset: 2.5,
-        frame: MavFrame::MAV_FRAME_BODY_FRD,
-        ..Default::default()
-    };
+    let mut m = crate::support::sitl_obstacle_distance(1, [801; 72]);
     m.distances[65] = 200;
     let mut asm = qavoid::link::lidar::ScanAssembler::new();
     asm.add_obstacle_distance(&m, 0.0, 0.0).unwrap();

@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
-    self as mav, MavAutopilot, MavFrame, MavMessage, MavModeFlag, MavState, MavType,
+    self as mav, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
 };
 use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 use qavoid::link::address::Address;
@@ -15,6 +15,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tokio::net::UdpSocket;
 use tokio::time::{timeout, Instant};
+
+use crate::support::sitl_obstacle_distance;
 
 fn frame(seq: u8, msg: &MavMessage) -> Vec<u8> {
     let mut raw = MAVLinkV2MessageRaw::new();
@@ -44,17 +46,7 @@ fn heartbeat() -> MavMessage {
 fn good_obstacle_distance(time_usec: u64) -> MavMessage {
     let mut distances = [801u16; 72];
     distances[0] = 200;
-    MavMessage::OBSTACLE_DISTANCE(mav::OBSTACLE_DISTANCE_DATA {
-        time_usec,
-        distances,
-        min_distance: 10,
-        max_distance: 800,
-        increment: 5,
-        increment_f: 5.0,
-        angle_offset: 2.5,
-        frame: MavFrame::MAV_FRAME_BODY_FRD,
-        ..Default::default()
-    })
+    MavMessage::OBSTACLE_DISTANCE(sitl_obstacle_distance(time_usec, distances))
 }
 
 /// CRC-valid frames whose fields are garbage: the converter and telemetry must refuse them.
