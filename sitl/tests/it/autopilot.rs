@@ -19,7 +19,7 @@ use tokio::net::{TcpStream, UdpSocket};
 use tokio::time::{timeout, Instant};
 
 use crate::support::{
-    command_long, sim_server, spawn_facing, start, world_from_toml, Client, Running,
+    command_long, sim_server, spawn_facing, square_world, start, Client, Running, WEST_WALL,
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -927,27 +927,16 @@ async fn bind_errors_name_the_address() {
 
 /// A 30 x 30 m walled world with one tree of radius 0.5 m at (north, east).
 fn tree_world(north_m: f64, east_m: f64) -> Arc<qavoid_sitl::world::World> {
-    let text = format!(
+    let tree = format!(
         r#"
-name = "tree"
-altitude_m = 2.5
-bounds = {{ north_min_m = -15.0, north_max_m = 15.0, east_min_m = -15.0, east_max_m = 15.0 }}
-spawn = {{ north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }}
 [[obstacles]]
 type = "cylinder"
 north_m = {north_m}
 east_m = {east_m}
 radius_m = 0.5
-height_m = 6.0
-[[obstacles]]
-type = "wall"
-from = [-15.25, -15.25]
-to = [-15.25, 15.25]
-thickness_m = 0.5
-height_m = 6.0
-"#
+height_m = 6.0"#
     );
-    world_from_toml("tree.toml", &text)
+    square_world("tree", &format!("{tree}{WEST_WALL}"))
 }
 
 /// The PX4 profile over the real simulator in `world` at `speedup`.

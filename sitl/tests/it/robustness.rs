@@ -11,7 +11,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::support::{sim_server, world_from_toml};
+use crate::support::{command_long_data, sim_server, square_world};
 use mav::{MavCmd, MavFrame, MavMessage, MavResult, PositionTargetTypemask};
 use mavlink::dialects::ardupilotmega as mav;
 use proptest::prelude::*;
@@ -321,21 +321,8 @@ fn params7() -> impl Strategy<Value = [f32; 7]> {
 
 fn any_command() -> impl Strategy<Value = Incoming> {
     prop_oneof![
-        (prop::sample::select(COMMANDS.to_vec()), params7()).prop_map(|(command, p)| {
-            Incoming::Long(mav::COMMAND_LONG_DATA {
-                param1: p[0],
-                param2: p[1],
-                param3: p[2],
-                param4: p[3],
-                param5: p[4],
-                param6: p[5],
-                param7: p[6],
-                command,
-                target_system: 1,
-                target_component: 1,
-                confirmation: 0,
-            })
-        }),
+        (prop::sample::select(COMMANDS.to_vec()), params7())
+            .prop_map(|(command, p)| { Incoming::Long(command_long_data(command, p, 1, 1)) }),
         (
             prop::sample::select(COMMANDS.to_vec()),
             params7(),
@@ -559,21 +546,7 @@ fn absurd_setpoints_are_rejected_counted_and_the_vehicle_holds() {
 
 #[test]
 fn absurd_commands_get_a_failure_ack_and_change_nothing() {
-    let long = |command, p: [f32; 7]| {
-        Incoming::Long(mav::COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            command,
-            target_system: 1,
-            target_component: 1,
-            confirmation: 0,
-        })
-    };
+    let long = |command, p: [f32; 7]| Incoming::Long(command_long_data(command, p, 1, 1));
     let takeoff = |alt| {
         long(
             MavCmd::MAV_CMD_NAV_TAKEOFF,
@@ -654,14 +627,7 @@ fn absurd_commands_get_a_failure_ack_and_change_nothing() {
 
 /// A 30 x 30 m world with nothing in it but its bounds.
 fn open_world() -> Arc<qavoid_sitl::world::World> {
-    let text = r#"
-name = "open"
-altitude_m = 2.5
-bounds = { north_min_m = -15.0, north_max_m = 15.0, east_min_m = -15.0, east_max_m = 15.0 }
-spawn = { north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }
-obstacles = []
-"#;
-    world_from_toml("open.toml", text)
+    square_world("open", "obstacles = []")
 }
 
 /// Real frames a client sends, to garble.

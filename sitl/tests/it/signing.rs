@@ -111,7 +111,7 @@ mod sitl {
     use tokio::net::UdpSocket;
     use tokio::time::{timeout, Instant};
 
-    use crate::support::{self, setpoint_to, spawn_facing, world_from_toml, Running};
+    use crate::support::{self, setpoint_to, spawn_facing, square_world, Running, WEST_WALL};
 
     /// PX4 AUTO.LOITER ("Hold"): main mode 4, sub mode 3.
     const PX4_HOLD: u32 = (4 << 16) | (3 << 24);
@@ -123,19 +123,7 @@ mod sitl {
     }
 
     fn empty_world() -> Arc<World> {
-        let text = r#"
-name = "empty"
-altitude_m = 2.5
-bounds = { north_min_m = -15.0, north_max_m = 15.0, east_min_m = -15.0, east_max_m = 15.0 }
-spawn = { north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }
-[[obstacles]]
-type = "wall"
-from = [-15.25, -15.25]
-to = [-15.25, 15.25]
-thickness_m = 0.5
-height_m = 6.0
-"#;
-        world_from_toml("empty.toml", text)
+        square_world("empty", WEST_WALL)
     }
 
     /// The PX4-profile SITL over the real simulator at 5x on one free UDP port, answering

@@ -96,6 +96,30 @@ pub async fn sim_server(
     (running, client)
 }
 
+/// A wall 0.5 m thick and 6 m high just outside [`square_world`]'s west edge, as TOML.
+pub const WEST_WALL: &str = r#"
+[[obstacles]]
+type = "wall"
+from = [-15.25, -15.25]
+to = [-15.25, 15.25]
+thickness_m = 0.5
+height_m = 6.0
+"#;
+
+/// A 30 x 30 m world named `name` (flown at 2.5 m, spawning within 1 m of the origin) with
+/// `obstacles` (TOML: `[[obstacles]]` tables, or `obstacles = []`).
+pub fn square_world(name: &str, obstacles: &str) -> Arc<World> {
+    let text = format!(
+        r#"
+name = "{name}"
+altitude_m = 2.5
+bounds = {{ north_min_m = -15.0, north_max_m = 15.0, east_min_m = -15.0, east_max_m = 15.0 }}
+spawn = {{ north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }}
+{obstacles}"#
+    );
+    world_from_toml(&format!("{name}.toml"), &text)
+}
+
 /// A world parsed from TOML `text` (named `file` in errors) and validated.
 pub fn world_from_toml(file: &str, text: &str) -> Arc<World> {
     let p = std::path::Path::new(file);
@@ -114,8 +138,18 @@ pub fn command_long(
     target_system: u8,
     target_component: u8,
 ) -> MavMessage {
-    MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
-        command: cmd,
+    MavMessage::COMMAND_LONG(command_long_data(cmd, p, target_system, target_component))
+}
+
+/// [`command_long`]'s payload, for the pure handlers that take it unwrapped.
+pub fn command_long_data(
+    command: MavCmd,
+    p: [f32; 7],
+    target_system: u8,
+    target_component: u8,
+) -> mav::COMMAND_LONG_DATA {
+    mav::COMMAND_LONG_DATA {
+        command,
         param1: p[0],
         param2: p[1],
         param3: p[2],
@@ -126,7 +160,7 @@ pub fn command_long(
         target_system,
         target_component,
         confirmation: 0,
-    })
+    }
 }
 
 /// A SET_POSITION_TARGET_LOCAL_NED to (x, y, z) in `frame`, yaw 0, the rest NaN, `mask` as the
