@@ -3,17 +3,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-fn qavoid(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_qavoid"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the qavoid binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use crate::support::{qavoid, read_stderr_until, stderr};
 
 #[test]
 fn train_refuses_a_bad_config_with_exit_2_naming_file_and_field() {
@@ -178,13 +168,7 @@ fn ctrl_c_stops_training_cleanly_and_keeps_the_table() {
         .spawn()
         .unwrap();
     // (the "training ..." line comes after the Ctrl-C handler is registered)
-    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    while std::io::BufRead::read_line(&mut err, &mut line).unwrap() > 0
-        && !line.contains("training")
-    {
-        line.clear();
-    }
+    let mut err = read_stderr_until(&mut child, "training");
     std::thread::sleep(std::time::Duration::from_millis(300));
     // WHEN it gets SIGINT (Ctrl-C)
     let k = Command::new("kill")

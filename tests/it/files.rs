@@ -12,6 +12,8 @@ use qavoid_sitl::autopilot::config::ProfileFile;
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
 
+use crate::support::{qavoid, read_stderr_until, stderr};
+
 /// The kinds of TOML file in `configs/`, by directory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Kind {
@@ -297,18 +299,6 @@ fn every_shipped_config_loads_and_refuses_each_kind_of_bad_value_naming_the_fiel
         failures.len(),
         failures.join("\n")
     );
-}
-
-fn qavoid(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_qavoid"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the qavoid binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// The command exited with 2, without a panic, and its error names every needle.
@@ -728,13 +718,7 @@ fn a_training_killed_mid_run_leaves_the_good_table_whole() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    while std::io::BufRead::read_line(&mut err, &mut line).unwrap() > 0
-        && !line.contains("training")
-    {
-        line.clear();
-    }
+    let _err = read_stderr_until(&mut child, "training");
     std::thread::sleep(std::time::Duration::from_millis(200));
     // WHEN it is killed (no chance to clean up: a crash, a power cut of the process)
     child.kill().unwrap();

@@ -22,7 +22,7 @@ use qavoid_sitl::lidar::{Beam, Scan};
 use qavoid_sitl::signing::{unix_now_us, Accepted, Signer, SigningKey, Verifier};
 use tokio::net::UdpSocket;
 
-use crate::support::{loopback_config, open_link, start, trained, Running};
+use crate::support::{loopback_config, open_link, qavoid, start, trained, Running};
 
 fn key() -> SigningKey {
     SigningKey::from_passphrase("qavoid companion test key")
@@ -376,14 +376,6 @@ async fn a_signed_companion_flies_a_signed_sitl_with_zero_rejections() {
     assert!(s.accepted_signed > 20, "{s:?}");
     assert_eq!(stats.misaddressed, 0);
     assert_eq!(report.ignored_foreign, 0);
-}
-
-fn qavoid(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_qavoid"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the qavoid binary runs")
 }
 
 #[test]

@@ -123,3 +123,31 @@ pub fn sitl_obstacle_distance(
         ..Default::default()
     }
 }
+
+/// Runs the built `qavoid` binary with `args` from the crate root (where `configs/` is).
+pub fn qavoid(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the qavoid binary runs")
+}
+
+/// A finished command's stderr as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Reads `child`'s piped stderr up to the first line containing `needle` (or its end), and
+/// hands back the reader: the rest of the output stays readable and the pipe stays open.
+pub fn read_stderr_until(
+    child: &mut std::process::Child,
+    needle: &str,
+) -> std::io::BufReader<std::process::ChildStderr> {
+    let mut err = std::io::BufReader::new(child.stderr.take().expect("stderr is piped"));
+    let mut line = String::new();
+    while std::io::BufRead::read_line(&mut err, &mut line).unwrap() > 0 && !line.contains(needle) {
+        line.clear();
+    }
+    err
+}
