@@ -15,6 +15,7 @@ use qavoid_sitl::lidar::Scan;
 use qavoid_sitl::math::{wrap_180, wrap_pi, Vec3};
 
 use super::link::fake::{self, FakeAutopilot, FakeConfig, Profile};
+use crate::support::open_link;
 
 /// A reactive stand-in for the Q-table: forward while it is clear, else the clearer diagonal.
 pub struct Clearance {
@@ -85,9 +86,7 @@ pub async fn fly_against(
     shutdown: impl std::future::Future<Output = ()>,
 ) -> FlightReport {
     let addr: Address = ap.companion_address().parse().unwrap();
-    let link = Link::open(&addr, 1, None, tlog).await.unwrap();
-    let hb = link.start_heartbeat();
-    let id = link.wait_autopilot(5.0).await.unwrap();
+    let (link, hb, id) = open_link(&addr, 1, tlog, None, 5.0).await;
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
     let r = fly(link.clone(), id, cfg, policy, None, shutdown)
@@ -279,9 +278,7 @@ async fn a_cut_link_stops_commanding_and_does_not_resume_after_the_failsafe() {
     let ap = FakeAutopilot::start(FakeConfig::new(Profile::Px4)).await;
     let relay = Relay::start(ap.addr).await;
     let addr: Address = format!("udpout:{}", relay.addr).parse().unwrap();
-    let link = Link::open(&addr, 1, None, None).await.unwrap();
-    let hb = link.start_heartbeat();
-    let id = link.wait_autopilot(5.0).await.unwrap();
+    let (link, hb, id) = open_link(&addr, 1, None, None, 5.0).await;
     link.request_streams(Link::target_of(&id)).await.unwrap();
     let hooks = ap.hooks.clone();
     let cut = relay.cut.clone();
@@ -552,62 +549,33 @@ async fn the_fly_command_flies_a_trained_table_and_writes_its_outputs() {
 /// test with the library's own trainer, the paper world, the PX4 and ArduPilot profiles.
 mod sitl {
     use super::*;
-    use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
-    use qavoid::train::{train, TrainOptions};
-    use qavoid_sitl::autopilot::{
-        Profile as ApProfile, RunStats, Server, ServerConfig, UdpLinkConfig,
-    };
+    use qavoid::mission::qpolicy::FlightSettings;
+    use qavoid::train::TrainOptions;
+    use qavoid_sitl::autopilot::{Profile as ApProfile, RunStats, Server};
 
-    /// A table trained on the paper world (the demo's recipe: seed 1, Table I).
-    fn trained() -> (TrainOptions, QPolicy) {
-        let opts =
-            TrainOptions::from_files(std::path::Path::new("configs/paper.toml"), None, 1).unwrap();
-        let r = train(&opts, &mut |_| {}).unwrap();
-        (opts, QPolicy::new(r.table))
-    }
+    use crate::support::{loopback_config, start, trained, Running};
 
-    async fn serve(
-        profile: ApProfile,
-        opts: &TrainOptions,
-    ) -> (
-        String,
-        tokio::sync::oneshot::Sender<()>,
-        tokio::task::JoinHandle<RunStats>,
-    ) {
-        let mut cfg = ServerConfig::new(profile, 0);
+    /// The SITL in `opts`' world at 4x: PX4 on one UDP link, ArduPilot on a TCP listener
+    /// (as its SITL); the companion's address string and the running server.
+    async fn serve(profile: ApProfile, opts: &TrainOptions) -> (String, Running) {
         let tcp = profile == ApProfile::ArduPilot;
+        let links: &[&str] = if tcp { &[] } else { &["offboard"] };
+        let mut cfg = loopback_config(profile, links, 4.0);
         if tcp {
-            cfg.udp_links.clear();
             cfg.tcp_listen = Some("127.0.0.1:0".parse().unwrap());
-        } else {
-            cfg.udp_links = vec![UdpLinkConfig {
-                name: "offboard".into(),
-                bind: "127.0.0.1:0".parse().unwrap(),
-                send_to: None,
-            }];
-            cfg.tcp_listen = None;
         }
-        cfg.speedup = 4.0;
         let server = Server::bind(cfg, opts.world.clone(), opts.sim.clone())
             .await
             .unwrap();
-        let ep = server.endpoints();
-        let l = ep
+        let running = start(server);
+        let l = running
+            .endpoints
             .links
             .iter()
             .find(|l| l.transport == if tcp { "tcp" } else { "udp" })
             .unwrap();
         let addr = format!("{}:{}", if tcp { "tcpout" } else { "udpout" }, l.local);
-        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-        let h = tokio::spawn(async move {
-            server
-                .run(async {
-                    let _ = rx.await;
-                })
-                .await
-                .unwrap()
-        });
-        (addr, tx, h)
+        (addr, running)
     }
 
     fn paper_mission(kind: AutopilotKind, opts: &TrainOptions, decisions: u32) -> MissionConfig {
@@ -623,11 +591,9 @@ mod sitl {
         tlog: Option<&std::path::Path>,
     ) -> (FlightReport, RunStats) {
         let (opts, mut policy) = trained();
-        let (addr, stop, sitl) = serve(profile, &opts).await;
+        let (addr, sitl) = serve(profile, &opts).await;
         let address: Address = addr.parse().unwrap();
-        let link = Link::open(&address, 1, None, tlog).await.unwrap();
-        let hb = link.start_heartbeat();
-        let id = link.wait_autopilot(10.0).await.unwrap();
+        let (link, hb, id) = open_link(&address, 1, tlog, None, 10.0).await;
         let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
         assert!(missing.is_empty(), "{missing:?}");
         let kind = if profile == ApProfile::Px4 {
@@ -647,8 +613,7 @@ mod sitl {
         .await
         .unwrap();
         hb.abort();
-        let _ = stop.send(());
-        (r, sitl.await.unwrap())
+        (r, sitl.stop().await)
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
