@@ -18,7 +18,7 @@ use qavoid::link::connection::{Link, LinkError};
 use qavoid::link::pilot::{fly, FlightReport};
 use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
 use qavoid::mission::{
-    AutopilotKind, Candidate, Command, MissionConfig, Outcome, Policy, Pose, Proposal,
+    AutopilotKind, Candidate, Command, Fence, MissionConfig, Outcome, Policy, Pose, Proposal,
 };
 use qavoid::train::TrainOptions;
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, Spawn};
@@ -512,4 +512,82 @@ async fn sitl_shield_off_lets_the_forward_only_policy_hit_the_obstacle() {
             r.stats
         );
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sitl_geofence_keeps_every_setpoint_inside_where_the_shield_is_off() {
+    // GIVEN the SITL with the wall 6 m ahead, a fence whose north edge is 3 m ahead of the
+    // spawn, the shield OFF and a policy that only ever proposes 1 m forward (it would fly
+    // into the wall, as the test above shows)
+    let (world, spawn) = wall_ahead();
+    let sitl = Sitl::start_in(world.clone(), SimConfig::default(), Some(spawn)).await;
+    let fence = Fence {
+        north_min_m: spawn.north_m - 5.0,
+        north_max_m: spawn.north_m + 3.0,
+        east_min_m: spawn.east_m - 5.0,
+        east_max_m: spawn.east_m + 5.0,
+    };
+    let cfg = MissionConfig {
+        fence: Some(fence),
+        ..wall_mission(&world, 8, false)
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let tlog = dir.path().join("fence.tlog");
+    // WHEN the companion flies 8 decisions, recording everything it sends
+    let addr: Address = format!("udpout:{}", sitl.offboard).parse().unwrap();
+    let (link, hb, id) = open_link(&addr, 1, Some(&tlog), None, 10.0).await;
+    let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
+    assert!(missing.is_empty(), "{missing:?}");
+    let r = tokio::time::timeout(
+        Duration::from_secs(30),
+        fly(
+            link.clone(),
+            id,
+            cfg,
+            &mut ForwardOnly,
+            None,
+            std::future::pending(),
+        ),
+    )
+    .await
+    .expect("the flight finished")
+    .expect("the flight ended with a report");
+    hb.abort();
+    drop(link);
+    let stats = sitl.finish().await;
+    // THEN it flew its decisions, the fence stepped in, nothing was touched
+    assert_eq!(r.stats.decisions, 8, "{:?}", r.outcome);
+    assert!(r.stats.fence_interventions >= 1, "{:?}", r.stats);
+    assert!(r.decisions.iter().any(|d| d.fence_override));
+    assert_eq!(stats.collisions, 0, "{stats:?}");
+    // AND every position setpoint the companion put on the wire is inside the fence
+    let mut setpoints = 0;
+    for rec in qavoid_sitl::tlog::read_checked(&tlog).unwrap() {
+        if rec.msg_id() != 84 || rec.component_id() != 191 {
+            continue;
+        }
+        let mut rd = mavlink::MavlinkReader::new(&rec.packet[..]);
+        let (_, m) = rd
+            .read_any_message::<mavlink::dialects::ardupilotmega::MavMessage>()
+            .unwrap();
+        let mavlink::dialects::ardupilotmega::MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) = m
+        else {
+            panic!("message 84 that is not a setpoint")
+        };
+        setpoints += 1;
+        let p = Vec3::new(f64::from(sp.x), f64::from(sp.y), f64::from(sp.z));
+        assert!(fence.contains(&p), "setpoint {p:?} outside {fence:?}");
+    }
+    assert!(setpoints > 50, "{setpoints} setpoints");
+    // AND the vehicle went forward as far as the fence lets it, and no further
+    let furthest_n_m = r
+        .path_ned_m
+        .iter()
+        .map(|p| p.x)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        furthest_n_m > fence.north_max_m - 1.0 && furthest_n_m < fence.north_max_m + 0.3,
+        "furthest north {furthest_n_m:.2} m, fence edge {} m",
+        fence.north_max_m
+    );
 }
