@@ -8,7 +8,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use qavoid_sitl::autopilot::{GeoPoint, Profile, Server, ServerConfig, Spawn, UdpLinkConfig};
 use qavoid_sitl::sim::SimConfig;
-use qavoid_sitl::world::World;
+use qavoid_sitl::world::{Obstacle, Rect, World};
 
 use crate::cli::InputError;
 
@@ -94,41 +94,22 @@ fn parse_floats(s: &str, what: &str, n_min: usize, n_max: usize) -> anyhow::Resu
 }
 
 /// An empty walled 40 m x 40 m world, when there is no world file.
-const WALLED_WORLD: &str = r#"
-name = "empty-walled"
-altitude_m = 2.5
-bounds = { north_min_m = -20.0, north_max_m = 20.0, east_min_m = -20.0, east_max_m = 20.0 }
-spawn = { north_min_m = -2.0, north_max_m = 2.0, east_min_m = -2.0, east_max_m = 2.0 }
-[[obstacles]]
-type = "wall"
-from = [-20.25, -20.25]
-to = [-20.25, 20.25]
-thickness_m = 0.5
-height_m = 10.0
-[[obstacles]]
-type = "wall"
-from = [-20.25, 20.25]
-to = [20.25, 20.25]
-thickness_m = 0.5
-height_m = 10.0
-[[obstacles]]
-type = "wall"
-from = [20.25, 20.25]
-to = [20.25, -20.25]
-thickness_m = 0.5
-height_m = 10.0
-[[obstacles]]
-type = "wall"
-from = [20.25, -20.25]
-to = [-20.25, -20.25]
-thickness_m = 0.5
-height_m = 10.0
-"#;
-
 fn walled_world() -> anyhow::Result<World> {
-    let p = Path::new("<built-in empty walled world>");
-    let w: World = qavoid_sitl::config::parse_toml(WALLED_WORLD, p)?;
-    w.validate(p)?;
+    let bounds = Rect {
+        north_min_m: -20.0,
+        north_max_m: 20.0,
+        east_min_m: -20.0,
+        east_max_m: 20.0,
+    };
+    let spawn = Rect {
+        north_min_m: -2.0,
+        north_max_m: 2.0,
+        east_min_m: -2.0,
+        east_max_m: 2.0,
+    };
+    let walls = Obstacle::boundary_walls(&bounds, 0.5, 10.0);
+    let w = World::new("empty-walled", 2.5, bounds, spawn, walls);
+    w.validate(Path::new("<built-in empty walled world>"))?;
     Ok(w)
 }
 

@@ -26,7 +26,6 @@ use tokio::task::JoinHandle;
 use super::address::Address;
 use super::codec::{self, Target, AUTOPILOT_COMPONENT_ID, COMPANION_COMPONENT_ID};
 use super::telemetry::{AutopilotId, Telemetry};
-use super::tlog::unix_us_now;
 use qavoid_sitl::signing::{unix_now_us, Signer, SigningKey, Verifier, VerifyCounts};
 use qavoid_sitl::tlog::TlogWriter;
 
@@ -126,7 +125,7 @@ impl Shared {
     fn tlog_write(&self, bytes: &[u8]) {
         let mut g = self.tlog.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(w) = g.as_mut() {
-            if let Err(e) = w.write_packet(unix_us_now(), bytes) {
+            if let Err(e) = w.write_packet(unix_now_us(), bytes) {
                 tracing::warn!("tlog {}: {e}; not logging any more", w.path().display());
                 *g = None;
             }

@@ -5,7 +5,8 @@
 //! - [`codec`]: setpoints, commands, modes, stream requests <-> MAVLink messages (pure).
 //! - [`telemetry`]: the latest pose / attitude / mode / armed / lidar with receive times (pure).
 //! - [`connection`]: the tokio side: connect, receive task, 1 Hz HEARTBEAT, tlog tap.
-//! - [`tlog`]: MAVProxy-format telemetry logs (write, read back with CRC checks).
+//! - tlogs (MAVProxy format) are written and read back by `qavoid_sitl::tlog`, stamped with
+//!   `qavoid_sitl::signing::unix_now_us`.
 //! - [`pilot`]: drives the pure `mission` state machine over a connection.
 
 pub mod address;
@@ -14,4 +15,3 @@ pub mod connection;
 pub mod lidar;
 pub mod pilot;
 pub mod telemetry;
-pub mod tlog;

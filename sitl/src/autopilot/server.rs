@@ -13,7 +13,6 @@
 use std::future::Future;
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream, UdpSocket};
@@ -329,10 +328,7 @@ impl Server {
         let view = view_of(vehicle.as_ref());
         let logic = FlightLogic::new(params, settings, vehicle.time_s(), &view);
         let streams = stream_table(&cfg);
-        let tlog_epoch_us = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.as_micros() as u64)
-            .unwrap_or(0);
+        let tlog_epoch_us = crate::signing::unix_now_us();
         Ok(Server {
             last_home: logic.home_ned_m(),
             vehicle,
