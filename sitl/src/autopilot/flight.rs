@@ -3,7 +3,7 @@
 //! ([`Clock`]: simulated and wall seconds) and says what the motors and the controller should do
 //! ([`Actuation`]) plus STATUSTEXT notices. The server (`server.rs`) owns the I/O and the `Sim`.
 //!
-//! The time rule (docs/SITL.md): whatever waits for the *client* (offboard stream priming and
+//! The time rule (docs/SITL.md): whatever waits for the *client* (offboard setpoint freshness and
 //! loss, ArduPilot's velocity-target timeout, the auto-disarm that waits for a take-off command)
 //! runs on the wall clock, so a client streaming at 20 Hz of its own clock flies at any speedup;
 //! whatever the *vehicle* does by itself (climb and descent speeds, EKF warm-up, disarm after
@@ -100,8 +100,6 @@ pub struct Notice {
 pub struct FlightSettings {
     /// Home altitude AMSL, metres (PX4's NAV_TAKEOFF altitude is AMSL).
     pub home_alt_m: f64,
-    /// How long setpoints must stream before OFFBOARD is allowed, wall seconds.
-    pub offboard_prime_s: f64,
     /// PX4's estimator warm-up, simulated seconds (ArduPilot's is the SIM_EKF_READY_S param).
     pub px4_ekf_ready_s: f64,
 }
@@ -110,7 +108,6 @@ impl Default for FlightSettings {
     fn default() -> Self {
         Self {
             home_alt_m: 0.0,
-            offboard_prime_s: 1.0,
             px4_ekf_ready_s: 1.0,
         }
     }
@@ -158,7 +155,7 @@ pub struct FlightLogic {
     failsafe: bool,
     guidance: Guidance,
     stream: StreamMonitor,
-    /// The last accepted setpoint, whatever the mode (PX4 primes on it).
+    /// The last accepted setpoint, whatever the mode (OFFBOARD starts from it).
     last_setpoint: Option<ParsedSetpoint>,
     armed_at_wall_s: Option<f64>,
     took_off: bool,
@@ -208,7 +205,7 @@ impl FlightLogic {
                 pos: v.pos_ned_m,
                 yaw: v.yaw_rad,
             },
-            stream: StreamMonitor::new(settings.offboard_prime_s),
+            stream: StreamMonitor::new(),
             last_setpoint: None,
             armed_at_wall_s: None,
             took_off: false,
@@ -405,7 +402,12 @@ impl FlightLogic {
             return MavResult::MAV_RESULT_DENIED;
         }
         match mode {
-            Mode::Offboard if !self.stream.primed(clock.wall_s) => {
+            // PX4 offboardCheck.cpp: one setpoint younger than COM_OF_LOSS_T is enough.
+            Mode::Offboard
+                if !self
+                    .stream
+                    .fresh(clock.wall_s, self.params.offboard_loss_s()) =>
+            {
                 self.notices.push(notice(
                     MavSeverity::MAV_SEVERITY_WARNING,
                     "Switching to Offboard is currently not available: no setpoint stream",

@@ -322,7 +322,6 @@ impl Server {
         let params = cfg.param_table();
         let settings = FlightSettings {
             home_alt_m: cfg.home.alt_m,
-            offboard_prime_s: cfg.behaviour.offboard_prime_s,
             px4_ekf_ready_s: cfg.behaviour.ekf_ready_s,
         };
         let view = view_of(vehicle.as_ref());
