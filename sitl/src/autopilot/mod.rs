@@ -4,6 +4,8 @@
 //! - [`modes`]: flight modes and their PX4 / ArduCopter encodings (pure).
 //! - [`params`]: the parameter subset the logic reads, with its wire encoding (pure).
 //! - [`offboard`]: SET_POSITION_TARGET_LOCAL_NED rules and the setpoint-stream monitor (pure).
+//! - [`mission_items`], [`mission_protocol`], [`mission_exec`]: mission items and their checks,
+//!   the mission microservice per profile, the AUTO mission sequencer (pure).
 //! - [`flight`]: arming, modes, take-off / land / RTL, failsafes, collisions (pure, clocks as
 //!   arguments).
 //!
@@ -21,6 +23,9 @@ pub mod codec;
 pub mod commands;
 pub mod config;
 pub mod flight;
+pub mod mission_exec;
+pub mod mission_items;
+pub mod mission_protocol;
 pub mod modes;
 pub mod offboard;
 pub mod params;

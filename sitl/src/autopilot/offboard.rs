@@ -261,7 +261,8 @@ impl StreamMonitor {
     /// Whether OFFBOARD may be entered at `now_s`: a setpoint arrived less than
     /// `loss_timeout_s` (COM_OF_LOSS_T) ago (PX4 `offboardCheck.cpp`, `data_is_recent`).
     pub fn fresh(&self, now_s: f64, loss_timeout_s: f64) -> bool {
-        self.last_s().is_some_and(|last| now_s < last + loss_timeout_s)
+        self.last_s()
+            .is_some_and(|last| now_s < last + loss_timeout_s)
     }
 
     /// Whether the stream counts as lost at `now_s` after `timeout_s` without a setpoint.
