@@ -27,6 +27,7 @@ use super::commands::{self, Request};
 use super::config::{ServerConfig, Spawn};
 use super::flight::{Clock, FlightCommand, FlightLogic, FlightSettings, VehicleView};
 use super::mav::{self, MavMessage, MavResult};
+use super::mission_protocol::MissionProtocol;
 use super::streams::{Stream, StreamTable};
 use super::vehicle::{SimVehicle, Vehicle};
 use super::{AutopilotError, Profile};
@@ -38,6 +39,9 @@ use crate::world::World;
 
 /// The flight logic runs at this simulated rate (the sim's own cascade runs inside `step`).
 const CONTROL_DT_S: f64 = 0.01;
+
+#[path = "server_mission.rs"]
+mod mission;
 /// At most this much wall time of backlog is caught up; beyond, the sim runs slower than asked
 /// (reported in [`RunStats::achieved_speedup`]) instead of spiralling.
 const MAX_BACKLOG_WALL_S: f64 = 0.1;
@@ -235,6 +239,10 @@ pub struct Server {
     target: crate::sim::Setpoint,
     /// Checks every received frame (with a key).
     verifier: Option<Verifier>,
+    /// The stored missions and the transfer in progress (`server_mission.rs`).
+    mission: MissionProtocol,
+    /// The link of the mission transfer in progress (re-requests go there).
+    mission_link: Option<LinkId>,
 }
 
 fn bind_err(addr: SocketAddr) -> impl FnOnce(std::io::Error) -> AutopilotError {
@@ -328,7 +336,11 @@ impl Server {
         let logic = FlightLogic::new(params, settings, vehicle.time_s(), &view);
         let streams = stream_table(&cfg);
         let tlog_epoch_us = crate::signing::unix_now_us();
+        let mut mission = MissionProtocol::new(cfg.profile);
+        mission.set_home(&cfg.home, logic.home_ned_m());
         Ok(Server {
+            mission,
+            mission_link: None,
             last_home: logic.home_ned_m(),
             vehicle,
             logic,
@@ -402,6 +414,7 @@ impl Server {
                         owed_sim_s = cap;
                     }
                     owed_sim_s = self.advance(owed_sim_s, wall_s);
+                    self.mission_tick(wall_s);
                     if let Err(e) = self.flush_notices(wall_s) {
                         break Err(e);
                     }
@@ -490,6 +503,7 @@ impl Server {
         let home = self.logic.home_ned_m();
         if home != self.last_home {
             self.last_home = home;
+            self.mission_home_moved();
             let m = self.home_position();
             self.broadcast(&m);
         }
@@ -790,6 +804,12 @@ impl Server {
             return;
         };
         let clock = self.clock(wall_s);
+        if let Some((ts, tc)) = mission::mission_target(&msg) {
+            if self.for_us(Addressed::Request, ts, tc) {
+                self.on_mission(link, p.system_id, p.component_id, &msg, wall_s);
+            }
+            return;
+        }
         match msg {
             MavMessage::COMMAND_LONG(c) => {
                 if self.for_us(

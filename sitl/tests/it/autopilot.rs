@@ -540,7 +540,8 @@ async fn offboard_needs_a_fresh_setpoint_flies_and_falls_back_on_loss() {
     .await;
     let stats = srv.stop().await;
     assert_eq!(stats.failsafes, 1);
-    assert!(stats.setpoints_accepted >= 40);
+    // the stale one, the fresh one, then 1 s at 20 Hz
+    assert_eq!(stats.setpoints_accepted, 2 + 20);
 }
 
 #[tokio::test]
