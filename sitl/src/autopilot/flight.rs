@@ -86,6 +86,8 @@ pub enum FlightCommand {
     },
     /// PREFLIGHT_REBOOT_SHUTDOWN p1 = 1: restart on the spawn pose (only when disarmed).
     Reboot,
+    /// MAV_CMD_MISSION_START: switch to AUTO.MISSION / AUTO and fly the stored mission.
+    MissionStart,
 }
 
 /// A STATUSTEXT the server should send.
@@ -270,7 +272,10 @@ impl FlightLogic {
             // ArduCopter always reports stabilize + manual input; guided for autonomous modes.
             base |= MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
-            if matches!(self.mode, Mode::Guided | Mode::Rtl | Mode::Land) {
+            if matches!(
+                self.mode,
+                Mode::Guided | Mode::Rtl | Mode::Land | Mode::Mission
+            ) {
                 base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
             }
         }
@@ -325,7 +330,13 @@ impl FlightLogic {
             yaw: v.yaw_rad,
         };
         self.guidance = match mode {
-            Mode::Manual | Mode::Position | Mode::Hold | Mode::Brake | Mode::Guided => hold,
+            // Mission: the server's sequencer sets each leg (`fly_mission_leg`).
+            Mode::Manual
+            | Mode::Position
+            | Mode::Hold
+            | Mode::Brake
+            | Mode::Guided
+            | Mode::Mission => hold,
             Mode::Takeoff => self.climb_to(v, self.params.takeoff_alt_m(), false),
             Mode::Land => Guidance::Descend {
                 xy: [v.pos_ned_m.x, v.pos_ned_m.y],
@@ -363,6 +374,7 @@ impl FlightLogic {
                 | Mode::Hold
                 | Mode::Brake
                 | Mode::Guided
+                | Mode::Mission
                 | Mode::Rtl
                 | Mode::Takeoff
                 | Mode::Offboard
@@ -581,6 +593,7 @@ impl FlightLogic {
             FlightCommand::Takeoff { param7 } => self.takeoff(param7, clock, v),
             FlightCommand::Land => self.request_mode(Ok(Mode::Land), clock, v),
             FlightCommand::ReturnToLaunch => self.request_mode(Ok(Mode::Rtl), clock, v),
+            FlightCommand::MissionStart => self.request_mode(Ok(Mode::Mission), clock, v),
             FlightCommand::SetMode { base, custom, sub } => {
                 let m = Mode::from_set_mode(self.profile, base, custom, sub);
                 self.request_mode(m, clock, v)
@@ -636,6 +649,43 @@ impl FlightLogic {
             };
         }
         Ok(())
+    }
+
+    /// AUTO.MISSION / AUTO: fly `leg` of the mission (the sequencer in `mission_exec.rs` says
+    /// which; call it when the leg changes). Ignored in other modes, disarmed or crashed.
+    pub fn fly_mission_leg(&mut self, leg: super::mission_exec::Leg, v: &VehicleView) {
+        use super::mission_exec::Leg;
+        if self.mode != Mode::Mission || !self.armed || self.crashed {
+            return;
+        }
+        let yaw = v.yaw_rad;
+        self.guidance = match leg {
+            Leg::Takeoff { xy_ned_m, down_m } => Guidance::Climb {
+                xy: xy_ned_m,
+                z_sp: v.pos_ned_m.z,
+                z_goal: down_m,
+                yaw,
+                then_return: false,
+            },
+            // The position controller limits the horizontal speed (MPC_XY_VEL_MAX).
+            Leg::GoTo { pos_ned_m } => Guidance::Hold {
+                pos: pos_ned_m,
+                yaw,
+            },
+            Leg::Land { xy_ned_m } => Guidance::Descend {
+                xy: xy_ned_m,
+                z_sp: v.pos_ned_m.z,
+                yaw,
+            },
+            Leg::ReturnToLaunch => {
+                let alt = self.params.rtl_alt_m().max(-v.pos_ned_m.z);
+                self.climb_to(v, alt, true)
+            }
+            Leg::Hold => Guidance::Hold {
+                pos: v.pos_ned_m,
+                yaw,
+            },
+        };
     }
 
     fn offboard_loss(&mut self, v: &VehicleView) {
@@ -717,7 +767,10 @@ impl FlightLogic {
             if let Some(limit) = self.params.disarm_land_s() {
                 if clock.sim_s - since >= limit {
                     self.disarm(": landed");
-                    if matches!(self.mode, Mode::Land | Mode::Rtl | Mode::Takeoff) {
+                    if matches!(
+                        self.mode,
+                        Mode::Land | Mode::Rtl | Mode::Takeoff | Mode::Mission
+                    ) {
                         self.mode = boot_mode_after_land(self.profile);
                         self.guidance = Guidance::Hold {
                             pos: v.pos_ned_m,

@@ -243,6 +243,8 @@ pub struct Server {
     mission: MissionProtocol,
     /// The link of the mission transfer in progress (re-requests go there).
     mission_link: Option<LinkId>,
+    /// The mission being flown in AUTO (`server_mission.rs`).
+    mission_run: Option<mission::MissionRun>,
 }
 
 fn bind_err(addr: SocketAddr) -> impl FnOnce(std::io::Error) -> AutopilotError {
@@ -341,6 +343,7 @@ impl Server {
         Ok(Server {
             mission,
             mission_link: None,
+            mission_run: None,
             last_home: logic.home_ned_m(),
             vehicle,
             logic,
@@ -492,6 +495,7 @@ impl Server {
     }
 
     fn control(&mut self, wall_s: f64) {
+        self.mission_control();
         let clock = self.clock(wall_s);
         let view = view_of(self.vehicle.as_ref());
         let act = self.logic.update(clock, &view);
@@ -999,6 +1003,7 @@ impl Server {
                 }
                 None => MavResult::MAV_RESULT_DENIED,
             },
+            Request::SetMissionCurrent { seq } => self.set_mission_current(seq, &mut follow_up),
             Request::Unsupported => MavResult::MAV_RESULT_UNSUPPORTED,
         };
         self.reply(link, &ack(cmd, result));

@@ -3,9 +3,11 @@
 //! (replies on the asking link; re-requests and timeouts on the link of the transfer). A child
 //! of `server.rs` so that file only carries the hooks.
 
-use super::super::mav::MavMessage;
-use super::super::mission_protocol::Peer;
-use super::{LinkId, Server};
+use super::super::mav::{MavMessage, MavResult, MissionState};
+use super::super::mission_exec::{ExecView, Leg, MissionExec};
+use super::super::mission_protocol::{MissionProtocol, Peer};
+use super::super::modes::Mode;
+use super::{view_of, LinkId, Server};
 
 /// Whether `msg` belongs to the mission microservice, and to whom it is addressed.
 #[allow(deprecated)] // MISSION_ITEM / MISSION_REQUEST / MISSION_SET_CURRENT: legacy, answered.
@@ -65,5 +67,82 @@ impl Server {
     pub(super) fn mission_home_moved(&mut self) {
         let home = self.logic.home_ned_m();
         self.mission.set_home(&self.cfg.home, home);
+    }
+}
+
+/// The mission being flown: the sequencer, the stored mission's revision it flies, the leg the
+/// flight logic was last given.
+pub(super) struct MissionRun {
+    exec: MissionExec,
+    revision: u64,
+    leg: Option<Leg>,
+}
+
+impl Server {
+    /// Before each control step in AUTO.MISSION / AUTO (armed): steps the sequencer, hands a
+    /// new leg to the flight logic, sends MISSION_ITEM_REACHED for each reached item and
+    /// MISSION_CURRENT when the current item changes.
+    pub(super) fn mission_control(&mut self) {
+        if self.logic.mode() != Mode::Mission || !self.logic.armed() {
+            self.mission_run = None;
+            return;
+        }
+        let revision = self.mission.revision();
+        if self
+            .mission_run
+            .as_ref()
+            .is_none_or(|r| r.revision != revision)
+        {
+            self.mission_run = Some(MissionRun {
+                exec: MissionExec::new(self.cfg.profile, self.mission.current_seq()),
+                revision,
+                leg: None,
+            });
+        }
+        let items = self.mission.mission();
+        let view = view_of(self.vehicle.as_ref());
+        let ev = ExecView {
+            pos_ned_m: view.pos_ned_m,
+            on_ground: view.on_ground,
+        };
+        let home = self.logic.home_ned_m();
+        let now_s = self.vehicle.time_s();
+        let run = self.mission_run.as_mut().expect("set above");
+        let step = run.exec.step(&items, &self.cfg.home, home, &ev, now_s);
+        let new_leg = (run.leg != Some(step.leg)).then_some(step.leg);
+        run.leg = Some(step.leg);
+        if let Some(leg) = new_leg {
+            self.logic.fly_mission_leg(leg, &view);
+        }
+        for seq in step.reached {
+            self.broadcast(&MissionProtocol::item_reached(seq));
+        }
+        if step.current_seq != self.mission.current_seq()
+            && self.mission.set_current(step.current_seq)
+        {
+            let m = self
+                .mission
+                .mission_current(MissionState::MISSION_STATE_ACTIVE);
+            self.broadcast(&m);
+        }
+    }
+
+    /// MAV_CMD_DO_SET_MISSION_CURRENT: ACCEPTED (and MISSION_CURRENT) when `seq` is in the
+    /// mission; the AUTO run restarts there.
+    pub(super) fn set_mission_current(
+        &mut self,
+        seq: u16,
+        follow_up: &mut Vec<MavMessage>,
+    ) -> MavResult {
+        if self.mission.set_current(seq) {
+            self.mission_run = None;
+            follow_up.push(
+                self.mission
+                    .mission_current(MissionState::MISSION_STATE_NOT_STARTED),
+            );
+            MavResult::MAV_RESULT_ACCEPTED
+        } else {
+            MavResult::MAV_RESULT_DENIED
+        }
     }
 }

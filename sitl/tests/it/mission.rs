@@ -1,6 +1,6 @@
 //! The mission microservice over real loopback MAVLink against the running server: upload,
 //! download back identical, clear, set current, per profile; and an upload that completes
-//! through the impairment proxy at 20% loss and 100 ms jitter (the re-requests complete it).
+//! through the impairment proxy at 20% loss and 100 ms jitter (delay 100 ± 100 ms) (the re-requests complete it).
 
 use std::net::SocketAddr;
 use std::time::Duration;
@@ -227,7 +227,7 @@ async fn ardupilot_download_returns_home_as_item_zero() {
 
 #[tokio::test]
 async fn upload_completes_through_20_percent_loss_and_100ms_jitter() {
-    // GIVEN the server behind the impairment proxy both ways: 20% loss, 50 ± 50 ms delay
+    // GIVEN the server behind the impairment proxy both ways: 20% loss, 100 ± 100 ms delay
     let probe = UdpSocket::bind("127.0.0.1:0").await.unwrap();
     let proxy_addr: SocketAddr = probe.local_addr().unwrap();
     drop(probe);
@@ -240,8 +240,8 @@ async fn upload_completes_through_20_percent_loss_and_100ms_jitter() {
     let srv = support::start(s).await;
     let imp = Impairment {
         loss: 0.2,
-        delay_ms: 50.0,
-        jitter_ms: 50.0,
+        delay_ms: 100.0,
+        jitter_ms: 100.0,
         ..Impairment::default()
     };
     let mut pcfg = ProxyConfig::new(proxy_addr, srv.offboard()).with_both(imp);
@@ -262,4 +262,91 @@ async fn upload_completes_through_20_percent_loss_and_100ms_jitter() {
         "{stats}"
     );
     srv.stop().await;
+}
+
+#[tokio::test]
+async fn px4_auto_mission_takes_off_reaches_three_waypoints_and_lands() {
+    // GIVEN the real simulator (speedup 5) and take-off, three waypoints, land uploaded
+    let (srv, mut c) = support::sim_server(
+        Profile::Px4,
+        support::square_world("mission-flight", "obstacles = []"),
+        |cfg| cfg.speedup = 5.0,
+    )
+    .await;
+    let mut items = waypoints();
+    let takeoff = MissionItem {
+        command: mav::MavCmd::MAV_CMD_NAV_TAKEOFF,
+        x: 0,
+        y: 0,
+        ..items[0]
+    };
+    let land = MissionItem {
+        command: mav::MavCmd::MAV_CMD_NAV_LAND,
+        x: 0,
+        y: 0,
+        z: 0.0,
+        ..items[0]
+    };
+    items.insert(0, takeoff);
+    items.push(land);
+    assert_eq!(
+        upload(&mut c, &items, Duration::from_secs(10)).await,
+        MavMissionResult::MAV_MISSION_ACCEPTED
+    );
+    c.until("PREARM healthy", Duration::from_secs(5), |m| match m {
+        MavMessage::SYS_STATUS(s) if s.onboard_control_sensors_health.bits() & 0x1000_0000 != 0 => {
+            Some(())
+        }
+        _ => None,
+    })
+    .await;
+    // WHEN armed and MISSION_START is sent
+    let p = |a: f32| [a, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    assert_eq!(
+        c.command(mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, p(1.0))
+            .await,
+        mav::MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(
+        c.command(mav::MavCmd::MAV_CMD_MISSION_START, p(0.0)).await,
+        mav::MavResult::MAV_RESULT_ACCEPTED
+    );
+    // THEN every item is reached in order, each waypoint within its 0.5 m radius
+    let targets = [(5.0, 0.0), (5.0, 5.0), (0.0, 5.0)];
+    let mut reached = Vec::new();
+    while reached.len() < items.len() {
+        let seq = c
+            .until(
+                "MISSION_ITEM_REACHED",
+                Duration::from_secs(30),
+                |m| match m {
+                    MavMessage::MISSION_ITEM_REACHED(r) => Some(r.seq),
+                    _ => None,
+                },
+            )
+            .await;
+        if (1..=3).contains(&seq) {
+            let (n, e) = targets[usize::from(seq) - 1];
+            let at = c.position().await;
+            let d = (f64::from(at.x) - n).hypot(f64::from(at.y) - e);
+            assert!(d < 1.0, "item {seq} reached {d:.2} m from ({n}, {e})");
+            assert!((at.z + 3.0).abs() < 0.8, "item {seq} at altitude {}", -at.z);
+        }
+        reached.push(seq);
+    }
+    assert_eq!(reached, (0..items.len() as u16).collect::<Vec<_>>());
+    // AND it lands and disarms
+    c.until(
+        "disarmed on the ground",
+        Duration::from_secs(20),
+        |m| match m {
+            MavMessage::HEARTBEAT(h) if h.base_mode.bits() & 128 == 0 => Some(()),
+            _ => None,
+        },
+    )
+    .await;
+    let pos = c.position().await;
+    assert!(pos.z.abs() < 0.3, "on the ground: {pos:?}");
+    let stats = srv.stop().await;
+    assert_eq!(stats.collisions, 0);
 }
