@@ -27,12 +27,9 @@ use std::path::{Path, PathBuf};
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, Message};
 use sha2::{Digest, Sha256};
 
-/// MAVLink 2 start byte.
-const STX_V2: u8 = 0xFD;
-/// MAVLink 1 start byte (v1 frames cannot be signed).
-const STX_V1: u8 = 0xFE;
-/// Incompatibility flag: the frame carries a signature.
-const IFLAG_SIGNED: u8 = 0x01;
+// MAVLink 1 frames (STX_V1) cannot be signed.
+use crate::contract::wire::{IFLAG_SIGNED, STX_V1, STX_V2};
+
 /// Start byte + 9 header bytes.
 const V2_HEADER_LEN: usize = 10;
 const CHECKSUM_LEN: usize = 2;

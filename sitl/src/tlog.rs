@@ -9,26 +9,9 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
-/// MAVLink 1 start byte.
-pub const STX_V1: u8 = 0xFE;
-/// MAVLink 2 start byte.
-pub const STX_V2: u8 = 0xFD;
-/// MAVLink 2 incompatibility flag: the packet carries a 13-byte signature.
-const IFLAG_SIGNED: u8 = 0x01;
-
-/// The total length of the packet starting at `buf[0]`, if `buf` holds enough of its header to
-/// tell (`None`: need more bytes, or `buf[0]` is not a start byte).
-pub fn packet_len(buf: &[u8]) -> Option<usize> {
-    match *buf.first()? {
-        STX_V1 => Some(6 + *buf.get(1)? as usize + 2),
-        STX_V2 => {
-            let payload = *buf.get(1)? as usize;
-            let signed = *buf.get(2)? & IFLAG_SIGNED != 0;
-            Some(10 + payload + 2 + if signed { 13 } else { 0 })
-        }
-        _ => None,
-    }
-}
+use crate::contract::wire::packet_len;
+// Old path, kept until the companion imports the contract.
+pub use crate::contract::wire::{STX_V1, STX_V2};
 
 /// A tlog error: which file, what happened.
 #[derive(Debug, thiserror::Error)]
@@ -124,7 +107,7 @@ impl Drop for TlogWriter {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TlogRecord {
     pub timestamp_us: u64,
-    /// The raw packet (parse with `mavlink::MavlinkReader` or [`crate::autopilot::codec`]).
+    /// The raw packet (parse with `mavlink::MavlinkReader`).
     pub packet: Vec<u8>,
 }
 
@@ -164,7 +147,7 @@ impl TlogRecord {
         use mavlink::Message;
         let id = self.msg_id();
         // The dialect answers 0 for ids it does not know; no known message has extra 0 in use.
-        let extra = crate::autopilot::mav::MavMessage::extra_crc(id);
+        let extra = crate::contract::mav::MavMessage::extra_crc(id);
         if extra == 0 {
             return None;
         }
@@ -296,15 +279,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn packet_len_v1_v2_signed() {
-        assert_eq!(packet_len(&[STX_V1, 9]), Some(17));
-        assert_eq!(packet_len(&[STX_V2, 9, 0]), Some(21));
-        assert_eq!(packet_len(&[STX_V2, 9, 1]), Some(34));
-        assert_eq!(packet_len(&[STX_V2, 9]), None);
-        assert_eq!(packet_len(&[0x00, 9, 0]), None);
-    }
-
-    #[test]
     fn write_then_read_round_trips() {
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("t.tlog");
@@ -331,12 +305,18 @@ mod tests {
 
     #[test]
     fn read_checked_accepts_real_packets_and_names_a_bad_crc() {
-        use crate::autopilot::codec::Encoder;
-        use crate::autopilot::mav::{MavMessage, HEARTBEAT_DATA};
+        use crate::contract::mav::{MavMessage, HEARTBEAT_DATA};
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("crc.tlog");
-        let mut pkt = Vec::new();
-        Encoder::new().encode(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()), &mut pkt);
+        // A real MAVLink 2 packet from system 1, component 1, as the autopilot sends.
+        let header = mavlink::MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+        raw.serialize_message(header, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        let pkt = raw.raw_bytes().to_vec();
         {
             let mut w = TlogWriter::create(&p).unwrap();
             w.write_packet(1, &pkt).unwrap();

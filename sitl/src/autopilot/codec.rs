@@ -4,13 +4,13 @@
 
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkReader, Message};
 
-use super::mav::{
+use crate::contract::mav::{
     self, MavDistanceSensor, MavFrame, MavMessage, MavSensorOrientation, DISTANCE_SENSOR_DATA,
     OBSTACLE_DISTANCE_DATA,
 };
 use crate::lidar::Scan;
 use crate::math::Vec3;
-use crate::tlog::packet_len;
+use crate::contract::wire::packet_len;
 
 /// Our system and component ids (MAVSDK takes armed state and mode from compid 1 only).
 pub const SYSTEM_ID: u8 = 1;

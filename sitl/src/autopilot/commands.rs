@@ -2,7 +2,7 @@
 //! COMMAND_ACK; the ones not listed here are UNSUPPORTED. Pure.
 
 use super::flight::FlightCommand;
-use super::mav::{MavCmd, COMMAND_INT_DATA, COMMAND_LONG_DATA};
+use crate::contract::mav::{MavCmd, COMMAND_INT_DATA, COMMAND_LONG_DATA};
 
 /// The magic param2 of COMPONENT_ARM_DISARM that forces (dis)arming.
 pub const FORCE_ARM_MAGIC: f32 = 21196.0;

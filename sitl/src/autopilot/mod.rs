@@ -65,8 +65,8 @@ pub async fn run(
     Server::bind(config, world, sim).await?.run(shutdown).await
 }
 
-/// The MAVLink dialect used on every link (ardupilotmega includes all common messages).
-pub use mavlink::dialects::ardupilotmega as mav;
+/// The MAVLink dialect used on every link (it lives in the contract: [`crate::contract::wire`]).
+pub use crate::contract::wire::mav;
 
 /// Which firmware the autopilot imitates on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]

@@ -26,7 +26,7 @@ use super::codec::{self, Encoder, Framer, Incoming};
 use super::commands::{self, Request};
 use super::config::{ServerConfig, Spawn};
 use super::flight::{Clock, FlightCommand, FlightLogic, FlightSettings, VehicleView};
-use super::mav::{self, MavMessage, MavResult};
+use crate::contract::mav::{self, MavMessage, MavResult};
 use super::streams::{Stream, StreamTable};
 use super::vehicle::{SimVehicle, Vehicle};
 use super::{AutopilotError, Profile};

@@ -1,0 +1,40 @@
+//! The MAVLink wire itself: the dialect every link speaks and the frame layout facts (start
+//! bytes, how long a packet is) that the framer, the tlog and the signer all read. Pure.
+
+/// The MAVLink dialect used on every link (ardupilotmega includes all common messages).
+pub use mavlink::dialects::ardupilotmega as mav;
+
+/// MAVLink 1 start byte.
+pub const STX_V1: u8 = 0xFE;
+/// MAVLink 2 start byte.
+pub const STX_V2: u8 = 0xFD;
+/// MAVLink 2 incompatibility flag: the packet carries a 13-byte signature.
+pub const IFLAG_SIGNED: u8 = 0x01;
+
+/// The total length of the packet starting at `buf[0]`, if `buf` holds enough of its header to
+/// tell (`None`: need more bytes, or `buf[0]` is not a start byte).
+pub fn packet_len(buf: &[u8]) -> Option<usize> {
+    match *buf.first()? {
+        STX_V1 => Some(6 + *buf.get(1)? as usize + 2),
+        STX_V2 => {
+            let payload = *buf.get(1)? as usize;
+            let signed = *buf.get(2)? & IFLAG_SIGNED != 0;
+            Some(10 + payload + 2 + if signed { 13 } else { 0 })
+        }
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn packet_len_v1_v2_signed() {
+        assert_eq!(packet_len(&[STX_V1, 9]), Some(17));
+        assert_eq!(packet_len(&[STX_V2, 9, 0]), Some(21));
+        assert_eq!(packet_len(&[STX_V2, 9, 1]), Some(34));
+        assert_eq!(packet_len(&[STX_V2, 9]), None);
+        assert_eq!(packet_len(&[0x00, 9, 0]), None);
+    }
+}
