@@ -11,7 +11,7 @@ use std::path::Path;
 
 use crate::config::{Check, ConfigError};
 use crate::math::{Quat, Vec3};
-use crate::sim::BodyState;
+use crate::state::BodyState;
 
 /// Standard gravity, m/s².
 pub const GRAVITY_MPS2: f64 = 9.80665;

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{Check, ConfigError};
 use crate::math::{Quat, Vec3};
-use crate::sim::{BodyState, Estimate};
+use crate::state::{BodyState, Estimate};
 
 /// `[estimator]`: error model of the estimate. All zero by default.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]

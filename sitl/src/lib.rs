@@ -29,6 +29,7 @@ pub mod math;
 pub mod netem;
 pub mod signing;
 pub mod sim;
+pub mod state;
 pub mod tlog;
 pub mod wind;
 pub mod world;

@@ -38,6 +38,9 @@ use crate::math::{wrap_pi, yaw_of, Quat, Vec3};
 use crate::wind::{Wind, WindConfig};
 use crate::world::World;
 
+/// The state types the parts share live in [`crate::state`]; the facade's API names them here.
+pub use crate::state::{BodyState, Estimate, Setpoint};
+
 /// Smallest and largest physics step accepted, seconds.
 pub const PHYSICS_DT_RANGE_S: (f64, f64) = (1e-4, 0.02);
 
@@ -122,37 +125,6 @@ impl Default for SimConfig {
     }
 }
 
-/// What the controller is asked to track. Unset fields are `None` (NaN only in the MAVLink
-/// codec). Position with optional velocity/acceleration feed-forward; or velocity only.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Setpoint {
-    pub pos_ned_m: Option<Vec3>,
-    pub vel_ned_mps: Option<Vec3>,
-    pub acc_ned_mps2: Option<Vec3>,
-    pub yaw_rad: Option<f64>,
-    pub yaw_rate_radps: Option<f64>,
-}
-
-/// Ground-truth rigid-body state.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BodyState {
-    pub pos_ned_m: Vec3,
-    pub vel_ned_mps: Vec3,
-    /// Body FRD -> NED.
-    pub att: Quat,
-    /// Body rates, FRD, rad/s.
-    pub rate_frd_radps: Vec3,
-}
-
-/// What the controller (and the MAVLink telemetry) sees: truth plus configured noise and drift.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Estimate {
-    pub pos_ned_m: Vec3,
-    pub vel_ned_mps: Vec3,
-    pub att: Quat,
-    pub rate_frd_radps: Vec3,
-}
-
 /// When a next pose counts as reached (SPEC: 0.15 m and 5°).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tolerance {
@@ -187,21 +159,6 @@ pub struct MoveOutcome {
 
 fn finite_pose(p: &Vec3, yaw_rad: f64) -> bool {
     p.iter().all(|v| v.is_finite()) && yaw_rad.is_finite()
-}
-
-impl Setpoint {
-    /// The same setpoint with every non-finite field unset.
-    pub fn finite_only(self) -> Setpoint {
-        let v = |x: Option<Vec3>| x.filter(|v| v.iter().all(|c| c.is_finite()));
-        let f = |x: Option<f64>| x.filter(|c| c.is_finite());
-        Setpoint {
-            pos_ned_m: v(self.pos_ned_m),
-            vel_ned_mps: v(self.vel_ned_mps),
-            acc_ned_mps2: v(self.acc_ned_mps2),
-            yaw_rad: f(self.yaw_rad),
-            yaw_rate_radps: f(self.yaw_rate_radps),
-        }
-    }
 }
 
 /// RNG stream ids: one seed, independent streams per consumer, so enabling noise in one place

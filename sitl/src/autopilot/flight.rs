@@ -18,7 +18,7 @@ use super::offboard::{parse_setpoint, ParsedSetpoint, Pose, SetpointReject, Stre
 use super::params::Params;
 use super::Profile;
 use crate::math::Vec3;
-use crate::sim::Setpoint;
+use crate::state::Setpoint;
 
 /// Both clocks, seconds since the server started.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

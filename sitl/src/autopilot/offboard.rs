@@ -11,7 +11,7 @@ use mavlink::dialects::ardupilotmega::{
 
 use super::Profile;
 use crate::math::Vec3;
-use crate::sim::Setpoint;
+use crate::state::Setpoint;
 
 /// Why a setpoint was dropped (the real firmware drops these silently; we count and report).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -232,7 +232,7 @@ pub struct Server {
     boot_wall: Option<Instant>,
     last_heartbeat_wall_s: f64,
     /// What the controller tracks now (POSITION_TARGET_LOCAL_NED reports it).
-    target: crate::sim::Setpoint,
+    target: crate::state::Setpoint,
     /// Checks every received frame (with a key).
     verifier: Option<Verifier>,
 }
@@ -348,7 +348,7 @@ impl Server {
             due: Vec::with_capacity(Stream::ALL.len()),
             boot_wall: None,
             last_heartbeat_wall_s: f64::NEG_INFINITY,
-            target: crate::sim::Setpoint::default(),
+            target: crate::state::Setpoint::default(),
             verifier: cfg.signing_key.as_ref().map(|k| Verifier::new(k, false)),
             cfg,
         })

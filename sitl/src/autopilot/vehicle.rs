@@ -3,7 +3,8 @@
 //! touching the protocol layer.
 
 use crate::lidar::Scan;
-use crate::sim::{Estimate, Setpoint, Sim};
+use crate::sim::Sim;
+use crate::state::{Estimate, Setpoint};
 
 pub trait Vehicle: Send {
     /// Landed, disarmed, at rest on the floor at (north, east), heading `yaw_rad`.

@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::Limits;
+use super::limits::Limits;
 use crate::math::Vec3;
 
 /// `[control.position]`: position error (m) -> velocity setpoint (m/s).
