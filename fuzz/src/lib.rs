@@ -26,8 +26,8 @@ use qavoid_sitl::autopilot::offboard::MAX_SETPOINT_POS_M;
 use qavoid_sitl::autopilot::params::Params;
 use qavoid_sitl::autopilot::streams::{Stream, StreamTable};
 use qavoid_sitl::autopilot::Profile;
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::scan::Scan;
+use qavoid_sitl::contract::geometry::Vec3;
 
 /// Reads little-endian pieces off the front of the fuzzer's bytes; runs dry into zeros.
 struct Bytes<'a>(&'a [u8]);
@@ -601,7 +601,7 @@ pub fn file_parse(data: &[u8]) {
         assert!(e.to_string().contains("fuzz-q.json"), "{e}");
     }
     let c = Path::new("fuzz-config.toml");
-    match qavoid_sitl::config::parse_toml::<qavoid::config::PaperConfig>(&text, c) {
+    match qavoid_sitl::contract::config::parse_toml::<qavoid::config::PaperConfig>(&text, c) {
         Ok(cfg) => {
             if let Err(e) = cfg.validate(c) {
                 assert!(e.to_string().contains("fuzz-config.toml"), "{e}");
@@ -610,7 +610,7 @@ pub fn file_parse(data: &[u8]) {
         Err(e) => assert!(e.to_string().contains("fuzz-config.toml"), "{e}"),
     }
     let w = Path::new("fuzz-world.toml");
-    match qavoid_sitl::config::parse_toml::<qavoid_sitl::world::World>(&text, w) {
+    match qavoid_sitl::contract::config::parse_toml::<qavoid_sitl::world::World>(&text, w) {
         Ok(world) => {
             if let Err(e) = world.validate(w) {
                 assert!(e.to_string().contains("fuzz-world.toml"), "{e}");

@@ -85,7 +85,8 @@ fn cpu_s() -> f64 {
 /// Runs the server at `speedup` for `wall` seconds; returns its stats, the process CPU seconds
 /// used and the packets the client received.
 fn run(speedup: f64, wall: Duration) -> (RunStats, f64, u64) {
-    let w: World = qavoid_sitl::config::parse_toml(WORLD, std::path::Path::new("bench")).unwrap();
+    let w: World =
+        qavoid_sitl::contract::config::parse_toml(WORLD, std::path::Path::new("bench")).unwrap();
     let sink = UdpSocket::bind("127.0.0.1:0").unwrap();
     sink.set_read_timeout(Some(Duration::from_millis(50)))
         .unwrap();

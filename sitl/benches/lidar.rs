@@ -8,8 +8,9 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use qavoid_sitl::lidar::{Lidar, LidarConfig, Scan};
-use qavoid_sitl::math::{quat_from_rpy, Quat, Vec3};
+use qavoid_sitl::contract::geometry::{quat_from_rpy, Quat, Vec3};
+use qavoid_sitl::contract::scan::Scan;
+use qavoid_sitl::lidar::{Lidar, LidarConfig};
 use qavoid_sitl::world::{ForestSpec, Rect, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

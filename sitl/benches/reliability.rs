@@ -11,8 +11,8 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use mavlink::dialects::ardupilotmega::{MavMessage, OBSTACLE_DISTANCE_DATA};
 use mavlink::MavHeader;
+use qavoid_sitl::contract::signing::{Signer, SigningKey, Verifier};
 use qavoid_sitl::netem::{Impairment, JitterDist, LinkModel, LinkProxy, ProxyConfig};
-use qavoid_sitl::signing::{Signer, SigningKey, Verifier};
 
 /// 2026-01-01T00:00:00Z, µs.
 const NOW_US: u64 = 1_767_225_600 * 1_000_000;

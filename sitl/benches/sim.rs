@@ -8,8 +8,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use qavoid_sitl::config::parse_toml;
-use qavoid_sitl::math::{wrap_pi, Vec3};
+use qavoid_sitl::contract::config::parse_toml;
+use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
 use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
 use qavoid_sitl::world::{Obstacle, World};
 

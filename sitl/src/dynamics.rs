@@ -9,8 +9,8 @@
 
 use std::path::Path;
 
-use crate::config::{Check, ConfigError};
-use crate::math::{Quat, Vec3};
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::geometry::{Quat, Vec3};
 use crate::state::BodyState;
 
 /// Standard gravity, m/s².
@@ -247,7 +247,7 @@ impl Quadrotor {
             s.vel_ned_mps = Vec3::zeros();
             s.rate_frd_radps = Vec3::zeros();
             s.pos_ned_m.z = 0.0;
-            let yaw = crate::math::yaw_of(&s.att);
+            let yaw = crate::contract::geometry::yaw_of(&s.att);
             s.att = Quat::from_euler_angles(0.0, 0.0, yaw);
             return;
         }
@@ -332,7 +332,7 @@ mod tests {
         }
         // THEN it has not moved (torques cancel, thrust equals weight)
         assert!((q.state.pos_ned_m - Vec3::new(0.0, 0.0, -2.0)).norm() < 1e-9);
-        assert!((crate::math::yaw_of(&q.state.att) - 0.3).abs() < 1e-9);
+        assert!((crate::contract::geometry::yaw_of(&q.state.att) - 0.3).abs() < 1e-9);
     }
 
     #[test]

@@ -12,8 +12,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Check, ConfigError};
-use crate::math::{Quat, Vec3};
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::geometry::{Quat, Vec3};
 use crate::state::{BodyState, Estimate};
 
 /// `[estimator]`: error model of the estimate. All zero by default.
@@ -254,7 +254,7 @@ mod tests {
     }
 
     fn wrap_pi_(a: f64) -> f64 {
-        crate::math::wrap_pi(a)
+        crate::contract::geometry::wrap_pi(a)
     }
 
     #[test]

@@ -19,8 +19,8 @@
 //! No module here depends on the companion crate; in flight, MAVLink is the only link.
 
 pub mod autopilot;
-pub mod contract;
 pub mod config;
+pub mod contract;
 pub mod control;
 pub mod dynamics;
 pub mod estimator;

@@ -19,29 +19,13 @@
 use std::cell::RefCell;
 use std::path::Path;
 
-use rand_distr::{Distribution, StandardNormal};
-
-use crate::config::{Check, ConfigError};
-use crate::math::{Quat, Vec3};
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::geometry::{Quat, Vec3};
 use crate::world::{Prim, World, WorldIndex};
 
-/// One beam of a scan.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Beam {
-    /// Angle from the heading, degrees, left positive, in (-180, 180].
-    pub angle_deg: f64,
-    /// Range to the first return, metres; `None` when nothing is within range (or dropped out).
-    pub range_m: Option<f64>,
-}
-
-/// A planar scan: beams in increasing index order (for the simulator: beam `i` at `i * 360/n`
-/// degrees left of the heading, wrapped to (-180, 180]).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Scan {
-    pub beams: Vec<Beam>,
-    /// Maximum range of the sensor, metres (a return is always < this).
-    pub max_range_m: f64,
-}
+// Old path, kept until the companion imports the contract.
+// (lidar uses these names too: when the re-export goes, make it a plain `use`.)
+pub use crate::contract::scan::{read_beam, Beam, BeamReading, Scan};
 
 /// Lidar parameters (part of the vehicle / sim config).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -201,7 +185,7 @@ impl Lidar {
             let g_deg = i as f64 * 360.0 / n as f64;
             let (s, c) = g_deg.to_radians().sin_cos();
             trig.push([c, s]);
-            angles_deg.push(crate::math::wrap_180(g_deg));
+            angles_deg.push(crate::contract::geometry::wrap_180(g_deg));
         }
         Self {
             config,
@@ -544,51 +528,5 @@ impl Lidar {
                 range_m: r,
             });
         }
-    }
-}
-
-/// What one beam reads through the sensor's faults (see [`read_beam`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum BeamReading {
-    /// A return at this range, metres (in `[0, range_m)`).
-    Return(f64),
-    /// Nothing within range.
-    Nothing,
-    /// The beam dropped out: no data at all. The simulator's scan reports it as nothing in
-    /// range; a fault model that must tell "unknown" from "free" (MAVLink's UINT16_MAX) can.
-    Dropped,
-}
-
-/// One beam through dropout and noise: the single model of both, used by [`Lidar::scan_into`]
-/// and by the companion's evaluation faults, so training and evaluation corrupt ranges alike.
-///
-/// `exact_m` is the geometric range (`None`: nothing within `range_m`). First the beam drops
-/// out with probability `dropout_prob` (one uniform draw when `dropout_prob > 0`, for every
-/// beam); then a remaining return gets Gaussian noise of `noise_std_m` (one normal draw when
-/// `noise_std_m > 0`). A noisy range below 0 reads 0; one at or beyond `range_m` reads
-/// nothing, as a real sensor reports nothing past its maximum range. Noise never turns a miss
-/// into a return.
-pub fn read_beam<R: rand::Rng + ?Sized>(
-    exact_m: Option<f64>,
-    range_m: f64,
-    dropout_prob: f64,
-    noise_std_m: f64,
-    rng: &mut R,
-) -> BeamReading {
-    if dropout_prob > 0.0 && rng.random::<f64>() < dropout_prob {
-        return BeamReading::Dropped;
-    }
-    match exact_m {
-        None => BeamReading::Nothing,
-        Some(x) if noise_std_m > 0.0 => {
-            let z: f64 = StandardNormal.sample(rng);
-            let x = x + noise_std_m * z;
-            if x >= range_m {
-                BeamReading::Nothing
-            } else {
-                BeamReading::Return(x.max(0.0))
-            }
-        }
-        Some(x) => BeamReading::Return(x),
     }
 }

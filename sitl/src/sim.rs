@@ -29,12 +29,13 @@ use std::sync::Arc;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::{Check, ConfigError};
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::geometry::{wrap_pi, yaw_of, Vec3};
+use crate::contract::scan::Scan;
 use crate::control::{Cascade, ControlConfig, Limits, Target};
 use crate::dynamics::{Quadrotor, VehicleConfig};
 use crate::estimator::{Estimator, EstimatorConfig};
-use crate::lidar::{Lidar, LidarConfig, Scan};
-use crate::math::{wrap_pi, yaw_of, Quat, Vec3};
+use crate::lidar::{Lidar, LidarConfig};
 use crate::wind::{Wind, WindConfig};
 use crate::world::World;
 
@@ -70,7 +71,7 @@ pub struct SimConfig {
 impl SimConfig {
     /// Loads and validates a vehicle/sim config file.
     pub fn load(path: &Path) -> Result<SimConfig, ConfigError> {
-        let c: SimConfig = crate::config::load_toml(path)?;
+        let c: SimConfig = crate::contract::config::load_toml(path)?;
         c.validate(path)?;
         Ok(c)
     }
@@ -177,11 +178,11 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 ///
 /// ```
 /// use std::sync::Arc;
-/// use qavoid_sitl::math::Vec3;
+/// use qavoid_sitl::contract::geometry::Vec3;
 /// use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
 /// use qavoid_sitl::world::World;
 ///
-/// let world: World = qavoid_sitl::config::parse_toml(r#"
+/// let world: World = qavoid_sitl::contract::config::parse_toml(r#"
 ///     name = "open"
 ///     altitude_m = 2.0
 ///     bounds = { north_min_m = -10.0, north_max_m = 10.0, east_min_m = -10.0, east_max_m = 10.0 }
@@ -196,7 +197,7 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 /// let moved = sim.fly_to(Vec3::new(yaw.cos(), yaw.sin(), -2.0), yaw, &Tolerance::default(), 5.0);
 /// assert_eq!(moved.result, MoveResult::Reached);
 /// assert!(moved.time_s < 1.5);
-/// # Ok::<(), qavoid_sitl::config::ConfigError>(())
+/// # Ok::<(), qavoid_sitl::contract::config::ConfigError>(())
 /// ```
 pub struct Sim {
     config: SimConfig,
@@ -647,7 +648,7 @@ mod tests {
         };
         c.wind.constant_ned_mps = [1.0, -2.0, 0.0];
         let back: SimConfig =
-            crate::config::parse_toml(&c.to_toml(), Path::new("x.toml")).expect("parses");
+            crate::contract::config::parse_toml(&c.to_toml(), Path::new("x.toml")).expect("parses");
         assert_eq!(back, c);
         back.validate(Path::new("x.toml")).expect("valid");
     }

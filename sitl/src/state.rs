@@ -3,7 +3,7 @@
 //! They sit below the `sim` facade so that dynamics, estimator and control, which `sim` is built
 //! from, never import the facade. Plain data, no I/O.
 
-use crate::math::{Quat, Vec3};
+use crate::contract::geometry::{Quat, Vec3};
 
 /// What the controller is asked to track. Unset fields are `None` (NaN only in the MAVLink
 /// codec). Position with optional velocity/acceleration feed-forward; or velocity only.

@@ -9,8 +9,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Check, ConfigError};
-use crate::math::Vec3;
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::geometry::Vec3;
 
 /// `[wind]`: constant wind plus gusts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

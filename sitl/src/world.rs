@@ -17,8 +17,8 @@ use parry3d::math::{Isometry, Point, Vector};
 use parry3d::shape::{Compound, SharedShape};
 use rand::{Rng, SeedableRng};
 
-use crate::config::{Check, ConfigError};
-use crate::math::Vec3;
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::geometry::Vec3;
 
 /// A rectangle in the horizontal plane, metres.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -303,7 +303,7 @@ impl World {
 
     /// Loads and validates a world file.
     pub fn load(path: &Path) -> Result<World, ConfigError> {
-        let w: World = crate::config::load_toml(path)?;
+        let w: World = crate::contract::config::load_toml(path)?;
         w.validate(path)?;
         Ok(w)
     }

@@ -4,12 +4,12 @@
 
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkReader, Message};
 
+use crate::contract::geometry::Vec3;
 use crate::contract::mav::{
     self, MavDistanceSensor, MavFrame, MavMessage, MavSensorOrientation, DISTANCE_SENSOR_DATA,
     OBSTACLE_DISTANCE_DATA,
 };
-use crate::lidar::Scan;
-use crate::math::Vec3;
+use crate::contract::scan::Scan;
 use crate::contract::wire::packet_len;
 
 /// Our system and component ids (MAVSDK takes armed state and mode from compid 1 only).
@@ -312,16 +312,16 @@ pub fn statustext(severity: mav::MavSeverity, text: &str) -> MavMessage {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lidar::Beam;
+    use crate::contract::scan::Beam;
 
     fn scan_with(hits: &[(f64, f64)]) -> Scan {
         // 360 one-degree beams, left-positive, wrapped to (-180, 180]
         let beams = (0..360)
             .map(|i| {
-                let a = crate::math::wrap_180(i as f64);
+                let a = crate::contract::geometry::wrap_180(i as f64);
                 let r = hits
                     .iter()
-                    .find(|(ang, _)| (crate::math::wrap_180(*ang - a)).abs() < 0.5)
+                    .find(|(ang, _)| (crate::contract::geometry::wrap_180(*ang - a)).abs() < 0.5)
                     .map(|h| h.1);
                 Beam {
                     angle_deg: a,
@@ -361,7 +361,7 @@ mod tests {
         // 36 beams of 10°: every other sector has no beam at all -> UINT16_MAX
         let beams = (0..36)
             .map(|i| Beam {
-                angle_deg: crate::math::wrap_180(i as f64 * 10.0),
+                angle_deg: crate::contract::geometry::wrap_180(i as f64 * 10.0),
                 range_m: None,
             })
             .collect();

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use super::codec::GeoPoint;
 use super::params::Params;
 use super::streams::Stream;
-use super::Profile;
-use crate::config::{Check, ConfigError};
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::Profile;
 
 /// The built-in profile files (the same text as in `configs/autopilot/`).
 const PX4_TOML: &str = include_str!("../../../configs/autopilot/px4.toml");
@@ -79,13 +79,13 @@ impl ProfileFile {
             Profile::Px4 => (PX4_TOML, "configs/autopilot/px4.toml"),
             Profile::ArduPilot => (ARDUPILOT_TOML, "configs/autopilot/ardupilot.toml"),
         };
-        let f: ProfileFile = crate::config::parse_toml(text, Path::new(name))
+        let f: ProfileFile = crate::contract::config::parse_toml(text, Path::new(name))
             .expect("the built-in profile files parse (unit-tested)");
         f
     }
 
     pub fn load(path: &Path) -> Result<ProfileFile, ConfigError> {
-        let f: ProfileFile = crate::config::load_toml(path)?;
+        let f: ProfileFile = crate::contract::config::load_toml(path)?;
         f.validate(path)?;
         Ok(f)
     }
@@ -186,7 +186,7 @@ pub struct ServerConfig {
     /// carry a good signature (unsigned, badly signed, replayed and stale frames are ignored and
     /// counted in [`crate::autopilot::RunStats::signing`]). `None`: unsigned, as MAVSDK needs.
     /// `SigningKey`'s `Debug` never shows the key, so neither does this config's.
-    pub signing_key: Option<crate::signing::SigningKey>,
+    pub signing_key: Option<crate::contract::signing::SigningKey>,
 }
 
 /// Zurich airfield-ish: a plausible default, like PX4 SITL's default home.

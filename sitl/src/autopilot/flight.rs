@@ -13,11 +13,11 @@ use mavlink::dialects::ardupilotmega::{
     MavLandedState, MavModeFlag, MavResult, MavSeverity, MavState,
 };
 
-use super::modes::{Mode, ModeDecodeError};
 use super::offboard::{parse_setpoint, ParsedSetpoint, Pose, SetpointReject, StreamMonitor};
 use super::params::Params;
-use super::Profile;
-use crate::math::Vec3;
+use crate::contract::geometry::Vec3;
+use crate::contract::modes::{Mode, ModeDecodeError};
+use crate::contract::Profile;
 use crate::state::Setpoint;
 
 /// Both clocks, seconds since the server started.

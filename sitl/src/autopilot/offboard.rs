@@ -9,8 +9,8 @@ use mavlink::dialects::ardupilotmega::{
     MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 
-use super::Profile;
-use crate::math::Vec3;
+use crate::contract::geometry::Vec3;
+use crate::contract::Profile;
 use crate::state::Setpoint;
 
 /// Why a setpoint was dropped (the real firmware drops these silently; we count and report).

@@ -7,7 +7,7 @@
 
 use mavlink::dialects::ardupilotmega::MavParamType;
 
-use super::Profile;
+use crate::contract::Profile;
 
 /// How a parameter is typed on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -25,15 +25,16 @@ use mavlink::Message;
 use super::codec::{self, Encoder, Framer, Incoming};
 use super::commands::{self, Request};
 use super::config::{ServerConfig, Spawn};
+use super::error::AutopilotError;
 use super::flight::{Clock, FlightCommand, FlightLogic, FlightSettings, VehicleView};
-use crate::contract::mav::{self, MavMessage, MavResult};
 use super::streams::{Stream, StreamTable};
 use super::vehicle::{SimVehicle, Vehicle};
-use super::{AutopilotError, Profile};
-use crate::math::{yaw_of, Vec3};
-use crate::signing::{unix_now_us, Signer, Verifier, VerifyCounts};
+use crate::contract::geometry::{yaw_of, Vec3};
+use crate::contract::mav::{self, MavMessage, MavResult};
+use crate::contract::signing::{unix_now_us, Signer, Verifier, VerifyCounts};
+use crate::contract::tlog::TlogWriter;
+use crate::contract::Profile;
 use crate::sim::{Sim, SimConfig};
-use crate::tlog::TlogWriter;
 use crate::world::World;
 
 /// The flight logic runs at this simulated rate (the sim's own cascade runs inside `step`).
@@ -328,7 +329,7 @@ impl Server {
         let view = view_of(vehicle.as_ref());
         let logic = FlightLogic::new(params, settings, vehicle.time_s(), &view);
         let streams = stream_table(&cfg);
-        let tlog_epoch_us = crate::signing::unix_now_us();
+        let tlog_epoch_us = crate::contract::signing::unix_now_us();
         Ok(Server {
             last_home: logic.home_ned_m(),
             vehicle,

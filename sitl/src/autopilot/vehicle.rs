@@ -2,7 +2,7 @@
 //! trait lets a benchmark or a test stand in a cheaper model (say, a kinematic point) without
 //! touching the protocol layer.
 
-use crate::lidar::Scan;
+use crate::contract::scan::Scan;
 use crate::sim::Sim;
 use crate::state::{Estimate, Setpoint};
 

@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::math::{Mat3, Quat, Vec3};
+use crate::contract::geometry::{Mat3, Quat, Vec3};
 
 /// `[control.attitude]`: attitude error (rad) -> body-rate setpoint (rad/s).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -166,7 +166,7 @@ fn shortest_arc(a: &Vec3, b: &Vec3) -> Option<Quat> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::{quat_from_rpy, yaw_of};
+    use crate::contract::geometry::{quat_from_rpy, yaw_of};
 
     #[test]
     fn vertical_thrust_gives_level_attitude_with_yaw() {

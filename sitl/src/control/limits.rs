@@ -5,8 +5,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Check, ConfigError};
-use crate::math::Vec3;
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::geometry::Vec3;
 
 /// `[limits]`: what the vehicle may be asked to do (PX4 `MPC_XY_VEL_MAX`, `MPC_Z_VEL_MAX_*`,
 /// `MPC_YAWRAUTO_MAX`).

@@ -5,8 +5,8 @@
 //! upright), then collective thrust (shifted, as PX4's airmode does, to make room for them),
 //! then yaw, which is scaled down to whatever headroom is left.
 
+use crate::contract::geometry::Vec3;
 use crate::dynamics::{VehicleConfig, MOTOR_X, MOTOR_Y, MOTOR_YAW};
-use crate::math::Vec3;
 
 /// The mixer for one airframe.
 #[derive(Debug, Clone)]

@@ -20,9 +20,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Check, ConfigError};
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::geometry::{wrap_pi, Vec3};
 use crate::dynamics::VehicleConfig;
-use crate::math::{wrap_pi, Vec3};
 use crate::state::Estimate;
 
 use attitude::{AttitudeController, AttitudeGains, AttitudeSetpoint};

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::limits::Limits;
-use crate::math::Vec3;
+use crate::contract::geometry::Vec3;
 
 /// `[control.position]`: position error (m) -> velocity setpoint (m/s).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

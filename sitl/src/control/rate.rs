@@ -7,7 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::math::Vec3;
+use crate::contract::geometry::Vec3;
 
 /// `[control.rate]`: body-rate error (rad/s) -> angular acceleration (rad/s²) -> torque (N m).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -8,8 +8,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::contract::geometry::Vec3;
 use crate::dynamics::GRAVITY_MPS2;
-use crate::math::Vec3;
 
 /// `[control.velocity]`: velocity error (m/s) -> acceleration setpoint (m/s²) -> thrust (N).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -12,8 +12,8 @@ use mavlink::dialects::ardupilotmega as mav;
 use qavoid_sitl::autopilot::codec::{Encoder, Framer, Incoming};
 use qavoid_sitl::autopilot::vehicle::Vehicle;
 use qavoid_sitl::autopilot::{Profile, Server, ServerConfig};
-use qavoid_sitl::lidar::{Beam, Scan};
-use qavoid_sitl::math::{quat_from_rpy, Vec3};
+use qavoid_sitl::contract::geometry::{quat_from_rpy, Vec3};
+use qavoid_sitl::contract::scan::{Beam, Scan};
 use qavoid_sitl::sim::{Estimate, Setpoint};
 use tokio::net::{TcpStream, UdpSocket};
 use tokio::time::{timeout, Instant};
@@ -131,7 +131,7 @@ impl Vehicle for Point {
         // 360 one-degree beams, left positive, against the cylinder (analytic).
         let mut beams = Vec::with_capacity(360);
         for i in 0..360 {
-            let a = qavoid_sitl::math::wrap_180(i as f64);
+            let a = qavoid_sitl::contract::geometry::wrap_180(i as f64);
             // direction in NED: heading yaw, left positive = counter-clockwise = -a in NED yaw
             let dir_yaw = self.yaw - a.to_radians();
             let (s, c) = dir_yaw.sin_cos();
@@ -711,7 +711,7 @@ async fn tlog_holds_every_packet_readable_back() {
     let mut framer = Framer::new();
     let mut n = 0u64;
     let mut last_ts = 0;
-    for r in qavoid_sitl::tlog::TlogReader::open(&path).unwrap() {
+    for r in qavoid_sitl::contract::tlog::TlogReader::open(&path).unwrap() {
         let r = r.unwrap();
         assert!(r.timestamp_us >= last_ts, "timestamps in order");
         last_ts = r.timestamp_us;

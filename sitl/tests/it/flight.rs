@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use qavoid_sitl::contract::geometry::{wrap_pi, yaw_of, Vec3};
 use qavoid_sitl::estimator::{Estimator, EstimatorConfig};
-use qavoid_sitl::math::{wrap_pi, yaw_of, Vec3};
 use qavoid_sitl::sim::{MoveResult, Setpoint, Sim, SimConfig, Tolerance};
 use qavoid_sitl::wind::WindConfig;
 use qavoid_sitl::world::{Obstacle, World};
@@ -21,8 +21,9 @@ fn empty_world() -> Arc<World> {
 /// An open 200 m x 200 m area with `obstacles`. Built from TOML text, the way users write
 /// worlds (and independent of how `World` caches its spatial index).
 fn world_with(obstacles: Vec<Obstacle>) -> Arc<World> {
-    let mut w: World = qavoid_sitl::config::parse_toml(OPEN_WORLD, Path::new("<test world>"))
-        .expect("the test world parses");
+    let mut w: World =
+        qavoid_sitl::contract::config::parse_toml(OPEN_WORLD, Path::new("<test world>"))
+            .expect("the test world parses");
     w.obstacles = obstacles;
     Arc::new(w)
 }
@@ -63,7 +64,7 @@ fn repo_file(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)
 }
 
-fn load_text(text: &str) -> Result<SimConfig, qavoid_sitl::config::ConfigError> {
+fn load_text(text: &str) -> Result<SimConfig, qavoid_sitl::contract::config::ConfigError> {
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("quad.toml");
     std::fs::write(&p, text).unwrap();

@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
-use qavoid_sitl::lidar::{Lidar, LidarConfig, Scan};
-use qavoid_sitl::math::{quat_from_rpy, Quat, Vec3};
+use qavoid_sitl::contract::geometry::{quat_from_rpy, Quat, Vec3};
+use qavoid_sitl::contract::scan::Scan;
+use qavoid_sitl::lidar::{Lidar, LidarConfig};
 use qavoid_sitl::world::{ForestSpec, Obstacle, Rect, World};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

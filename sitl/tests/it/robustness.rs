@@ -24,7 +24,7 @@ use qavoid_sitl::autopilot::offboard::{SetpointReject, MAX_SETPOINT_POS_M};
 use qavoid_sitl::autopilot::params::Params;
 use qavoid_sitl::autopilot::streams::{Stream, StreamTable};
 use qavoid_sitl::autopilot::Profile;
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::geometry::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

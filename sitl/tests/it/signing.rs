@@ -7,8 +7,10 @@ use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{MavMessage, HEARTBEAT_DATA};
 use mavlink::{AsyncMavConnection, MAVLinkV2MessageRaw, MavHeader};
+use qavoid_sitl::contract::signing::{
+    unix_now_us, Accepted, Rejected, Signer, SigningKey, Verifier,
+};
 use qavoid_sitl::netem::{Impairment, LinkProxy, ProxyConfig};
-use qavoid_sitl::signing::{unix_now_us, Accepted, Rejected, Signer, SigningKey, Verifier};
 use tokio::net::UdpSocket;
 use tokio::time::timeout;
 
@@ -106,7 +108,7 @@ mod sitl {
     use mavlink::{MAVLinkV2MessageRaw, MavHeader};
     use qavoid_sitl::autopilot::codec::Framer;
     use qavoid_sitl::autopilot::{Profile, Server, ServerConfig};
-    use qavoid_sitl::signing::{unix_now_us, Accepted, Signer, SigningKey, Verifier};
+    use qavoid_sitl::contract::signing::{unix_now_us, Accepted, Signer, SigningKey, Verifier};
     use qavoid_sitl::world::World;
     use tokio::net::UdpSocket;
     use tokio::time::{timeout, Instant};

@@ -123,7 +123,7 @@ spawn = {{ north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m 
 /// A world parsed from TOML `text` (named `file` in errors) and validated.
 pub fn world_from_toml(file: &str, text: &str) -> Arc<World> {
     let p = std::path::Path::new(file);
-    let w: World = qavoid_sitl::config::parse_toml(text, p).unwrap();
+    let w: World = qavoid_sitl::contract::config::parse_toml(text, p).unwrap();
     w.validate(p).unwrap();
     Arc::new(w)
 }

@@ -3,9 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use qavoid_sitl::config::ConfigError;
-use qavoid_sitl::lidar::{Lidar, LidarConfig, Scan};
-use qavoid_sitl::math::{quat_from_rpy, Vec3};
+use qavoid_sitl::contract::config::ConfigError;
+use qavoid_sitl::contract::geometry::{quat_from_rpy, Vec3};
+use qavoid_sitl::contract::scan::Scan;
+use qavoid_sitl::lidar::{Lidar, LidarConfig};
 use qavoid_sitl::world::{CorridorSpec, ForestSpec, Obstacle, Rect, World};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -1,7 +1,7 @@
 //! Flight modes and their wire encodings: PX4's `main << 16 | sub << 24` custom mode and
 //! ArduCopter's mode numbers. Pure: no I/O, no time.
 
-use super::Profile;
+use super::profile::Profile;
 
 /// The modes this autopilot flies. One set for both profiles; each profile names (encodes) only
 /// the ones it has.
