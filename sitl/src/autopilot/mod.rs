@@ -13,9 +13,12 @@
 //! - [`codec`]: framing, packets, OBSTACLE_DISTANCE / DISTANCE_SENSOR from a scan, geodesy.
 //! - [`config`]: profile files (`configs/autopilot/*.toml`) and [`ServerConfig`].
 //! - [`vehicle`]: what the server needs of the simulator ([`vehicle::Vehicle`]).
-//! - [`server`]: the tokio I/O: sockets, the stepping loop, shutdown.
+//! - [`telemetry`]: every message sent, built from a snapshot of logic and vehicle (pure).
+//! - `dispatch`: what each received packet means (signature, addressing, message) and its reply.
+//! - `transport`: the UDP links and TCP clients, reader and writer tasks, the tlog, signing.
+//! - [`server`]: the loop: binds, steps the vehicle in simulated time, sends what is due, stops.
 //!
-//! Nothing here but `server` touches tokio or sockets. Behaviour, ports and the time rule:
+//! Nothing here but `server` and `transport` touch tokio or sockets. Behaviour, ports and the time rule:
 //! `docs/SITL.md`.
 
 pub mod codec;
@@ -23,20 +26,24 @@ pub mod commands;
 // Old path, kept until the companion imports the contract.
 pub use crate::contract::modes;
 pub mod config;
+mod dispatch;
 pub mod error;
 pub mod flight;
 pub mod offboard;
 pub mod params;
 pub mod server;
 pub mod streams;
+pub mod telemetry;
+mod transport;
 pub mod vehicle;
 
 /// Which firmware the autopilot imitates: defined in the contract (the companion's link reads it).
 pub use crate::contract::profile::Profile;
 pub use codec::GeoPoint;
 pub use config::{Behaviour, ServerConfig, Spawn, UdpLinkConfig};
+pub use dispatch::{addressed_to_us, Addressed};
 pub use error::AutopilotError;
-pub use server::{addressed_to_us, Addressed, Endpoints, LinkEndpoint, RunStats, Server};
+pub use server::{Endpoints, LinkEndpoint, RunStats, Server};
 
 use std::future::Future;
 use std::sync::Arc;

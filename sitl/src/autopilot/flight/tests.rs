@@ -1,0 +1,330 @@
+//! The flight logic's unit tests: arming, modes, take-off / land / RTL, failsafes and
+//! collisions, driven with hand-made vehicle views and clocks.
+
+use super::*;
+use mavlink::dialects::ardupilotmega::{
+    MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+
+fn ground() -> VehicleView {
+    VehicleView {
+        pos_ned_m: Vec3::new(0.0, 0.0, 0.0),
+        vel_ned_mps: Vec3::zeros(),
+        yaw_rad: 0.0,
+        on_ground: true,
+        crashed: false,
+    }
+}
+fn air(z: f64) -> VehicleView {
+    VehicleView {
+        pos_ned_m: Vec3::new(0.0, 0.0, z),
+        on_ground: false,
+        ..ground()
+    }
+}
+fn at(sim_s: f64, wall_s: f64) -> Clock {
+    Clock { sim_s, wall_s }
+}
+fn px4() -> FlightLogic {
+    FlightLogic::new(
+        Params::defaults(Profile::Px4),
+        FlightSettings::default(),
+        0.0,
+        &ground(),
+    )
+}
+fn ap() -> FlightLogic {
+    FlightLogic::new(
+        Params::defaults(Profile::ArduPilot),
+        FlightSettings::default(),
+        0.0,
+        &ground(),
+    )
+}
+fn sp(x: f32, y: f32, z: f32) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
+    SET_POSITION_TARGET_LOCAL_NED_DATA {
+        x,
+        y,
+        z,
+        type_mask: PositionTargetTypemask::from_bits_retain(0x09F8),
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    }
+}
+const OFFBOARD: FlightCommand = FlightCommand::SetMode {
+    base: 1.0,
+    custom: 6.0,
+    sub: 0.0,
+};
+
+#[test]
+fn px4_arming_waits_for_the_estimator_and_ground() {
+    let mut f = px4();
+    assert_eq!(
+        f.command(FlightCommand::Arm { force: false }, at(0.5, 0.5), &ground()),
+        MavResult::MAV_RESULT_DENIED
+    );
+    assert_eq!(
+        f.command(
+            FlightCommand::Arm { force: false },
+            at(2.0, 2.0),
+            &air(-5.0)
+        ),
+        MavResult::MAV_RESULT_DENIED
+    );
+    assert_eq!(
+        f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground()),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert!(f.armed());
+    assert_eq!(f.heartbeat().1.bits(), 129);
+}
+
+#[test]
+fn disarm_in_air_needs_force() {
+    let mut f = px4();
+    f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
+    assert_eq!(
+        f.command(
+            FlightCommand::Disarm { force: false },
+            at(3.0, 3.0),
+            &air(-3.0)
+        ),
+        MavResult::MAV_RESULT_DENIED
+    );
+    assert!(f.armed());
+    assert_eq!(
+        f.command(
+            FlightCommand::Disarm { force: true },
+            at(3.0, 3.0),
+            &air(-3.0)
+        ),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert!(!f.armed());
+}
+
+#[test]
+fn px4_takeoff_nan_uses_mis_takeoff_alt_and_ends_in_hold() {
+    // GIVEN an armed PX4 with MIS_TAKEOFF_ALT = 4
+    let mut f = px4();
+    f.params.set("MIS_TAKEOFF_ALT", 4.0).unwrap();
+    f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
+    // WHEN NAV_TAKEOFF comes with NaN altitude (as MAVSDK sends it)
+    let r = f.command(
+        FlightCommand::Takeoff { param7: f32::NAN },
+        at(2.0, 2.0),
+        &ground(),
+    );
+    assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(f.mode(), Mode::Takeoff);
+    // THEN the ramp climbs towards 4 m, motors on
+    let mut z_sp = 0.0;
+    for k in 1..=500 {
+        let a = f.update(at(2.0 + 0.01 * k as f64, 2.0 + 0.01 * k as f64), &ground());
+        z_sp = a.setpoint.pos_ned_m.unwrap().z;
+        assert!(a.motors_on);
+    }
+    assert!((z_sp + 4.0).abs() < 1e-9, "{z_sp}");
+    // AND reaching it switches to Hold
+    f.update(at(8.0, 8.0), &air(-4.0));
+    assert_eq!(f.mode(), Mode::Hold);
+}
+
+#[test]
+fn offboard_is_refused_without_a_stream_and_accepted_after() {
+    let mut f = px4();
+    f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
+    assert_eq!(
+        f.command(OFFBOARD, at(2.0, 2.0), &ground()),
+        MavResult::MAV_RESULT_DENIED
+    );
+    for k in 0..=24 {
+        let t = 2.0 + 0.05 * k as f64;
+        f.setpoint(&sp(0.0, 0.0, -2.0), at(t, t), &ground())
+            .unwrap();
+    }
+    assert_eq!(
+        f.command(OFFBOARD, at(3.2, 3.2), &ground()),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    let a = f.update(at(3.21, 3.21), &ground());
+    assert!(a.motors_on, "a setpoint above ground lifts off in OFFBOARD");
+    assert_eq!(a.setpoint.pos_ned_m, Some(Vec3::new(0.0, 0.0, -2.0)));
+}
+
+#[test]
+fn offboard_loss_falls_back_per_com_obl_rc_act_on_the_wall_clock() {
+    let mut f = px4();
+    f.params.set("COM_OBL_RC_ACT", 4.0).unwrap(); // Land
+    f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
+    for k in 0..=24 {
+        let t = 2.0 + 0.05 * k as f64;
+        f.setpoint(&sp(0.0, 0.0, -2.0), at(t, t), &ground())
+            .unwrap();
+    }
+    f.command(OFFBOARD, at(3.2, 3.2), &ground());
+    // Much simulated time passes (speedup), little wall time: no failsafe.
+    f.update(at(50.0, 3.9), &air(-2.0));
+    assert_eq!(f.mode(), Mode::Offboard);
+    // 1 s of wall time without setpoints: Land, failsafe flagged, STATUSTEXT.
+    f.update(at(51.0, 4.3), &air(-2.0));
+    assert_eq!(f.mode(), Mode::Land);
+    assert!(f.failsafe());
+    assert_eq!(f.heartbeat().2, MavState::MAV_STATE_CRITICAL);
+    assert!(f
+        .take_notices()
+        .iter()
+        .any(|n| n.text.contains("offboard signal lost")));
+}
+
+#[test]
+fn setpoints_do_not_act_outside_offboard() {
+    let mut f = px4();
+    f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
+    f.setpoint(&sp(9.0, 9.0, -9.0), at(2.0, 2.0), &ground())
+        .unwrap();
+    let a = f.update(at(2.01, 2.01), &ground());
+    assert!(!a.motors_on);
+}
+
+#[test]
+fn ardupilot_takeoff_refused_before_ekf_ready_and_disarms_if_idle() {
+    // GIVEN ArduPilot with a 5 s EKF warm-up, armed in GUIDED at t = 1 s... GUIDED needs
+    // position, so it is refused first
+    let mut f = ap();
+    assert_eq!(
+        f.command(
+            FlightCommand::SetMode {
+                base: 1.0,
+                custom: 4.0,
+                sub: 0.0
+            },
+            at(1.0, 1.0),
+            &ground()
+        ),
+        MavResult::MAV_RESULT_DENIED
+    );
+    assert_eq!(
+        f.command(FlightCommand::Arm { force: false }, at(1.0, 1.0), &ground()),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    // WHEN take-off is asked in STABILIZE: FAILED
+    assert_eq!(
+        f.command(
+            FlightCommand::Takeoff { param7: 3.0 },
+            at(1.5, 1.5),
+            &ground()
+        ),
+        MavResult::MAV_RESULT_FAILED
+    );
+    // AND after 10 s of wall time without taking off it disarms
+    f.update(at(11.5, 11.5), &ground());
+    assert!(!f.armed());
+    // WHEN the EKF is ready, GUIDED + arm + take-off works
+    assert_eq!(
+        f.command(
+            FlightCommand::SetMode {
+                base: 1.0,
+                custom: 4.0,
+                sub: 0.0
+            },
+            at(12.0, 12.0),
+            &ground()
+        ),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    f.command(
+        FlightCommand::Arm { force: false },
+        at(12.0, 12.0),
+        &ground(),
+    );
+    assert_eq!(
+        f.command(
+            FlightCommand::Takeoff { param7: 3.0 },
+            at(12.0, 12.0),
+            &ground()
+        ),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(f.heartbeat().0, 4);
+}
+
+#[test]
+fn ardupilot_velocity_target_times_out_after_3s() {
+    let mut f = ap();
+    let c = at(6.0, 6.0);
+    f.command(
+        FlightCommand::SetMode {
+            base: 1.0,
+            custom: 4.0,
+            sub: 0.0,
+        },
+        c,
+        &ground(),
+    );
+    f.command(FlightCommand::Arm { force: false }, c, &ground());
+    f.command(FlightCommand::Takeoff { param7: 3.0 }, c, &ground());
+    for k in 1..=300 {
+        let t = 6.0 + 0.01 * k as f64;
+        f.update(at(t, t), &air(-3.0));
+    }
+    assert!(!f.is_taking_off(), "take-off complete");
+    let mut vel = sp(0.0, 0.0, 0.0);
+    vel.type_mask = PositionTargetTypemask::from_bits_retain(0x0DC7);
+    vel.vx = 1.0;
+    f.setpoint(&vel, at(9.0, 9.0), &air(-3.0)).unwrap();
+    let a = f.update(at(9.1, 9.1), &air(-3.0));
+    assert_eq!(a.setpoint.vel_ned_mps, Some(Vec3::new(1.0, 0.0, 0.0)));
+    let b = f.update(at(12.2, 12.2), &air(-3.0));
+    assert_eq!(b.setpoint.vel_ned_mps, None, "stopped: holding position");
+    assert!(b.setpoint.pos_ned_m.is_some());
+}
+
+#[test]
+fn collision_disarms_counts_and_says_so() {
+    let mut f = px4();
+    f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
+    f.command(
+        FlightCommand::Takeoff { param7: f32::NAN },
+        at(2.0, 2.0),
+        &ground(),
+    );
+    let mut v = air(-2.0);
+    v.crashed = true;
+    let a = f.update(at(4.0, 4.0), &v);
+    assert!(!a.motors_on && !f.armed() && f.crashed());
+    assert_eq!(f.counters.collisions, 1);
+    assert!(f
+        .take_notices()
+        .iter()
+        .any(|n| n.text.starts_with("Collision")));
+    // A crashed vehicle cannot be armed until rebooted.
+    assert_eq!(
+        f.command(FlightCommand::Arm { force: false }, at(5.0, 5.0), &ground()),
+        MavResult::MAV_RESULT_DENIED
+    );
+    f.update(at(6.0, 6.0), &v);
+    assert_eq!(f.counters.collisions, 1, "counted once");
+}
+
+#[test]
+fn land_disarms_after_touchdown_in_sim_time() {
+    let mut f = px4();
+    f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
+    f.command(
+        FlightCommand::Takeoff { param7: f32::NAN },
+        at(2.0, 2.0),
+        &ground(),
+    );
+    f.update(at(3.0, 3.0), &air(-2.5));
+    f.command(FlightCommand::Land, at(3.0, 3.0), &air(-2.5));
+    assert_eq!(
+        f.landed_state(&air(-2.0)),
+        MavLandedState::MAV_LANDED_STATE_LANDING
+    );
+    f.update(at(10.0, 10.0), &ground());
+    assert!(f.armed());
+    f.update(at(12.1, 10.1), &ground());
+    assert!(!f.armed());
+}
