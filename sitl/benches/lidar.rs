@@ -11,7 +11,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use qavoid_sitl::contract::geometry::{quat_from_rpy, Quat, Vec3};
 use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::lidar::{Lidar, LidarConfig};
-use qavoid_sitl::world::{ForestSpec, Rect, World};
+use qavoid_sitl::world::{CylinderField, ForestSpec, Rect, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -31,12 +31,14 @@ fn growing_forest(n: usize) -> World {
         &ForestSpec {
             bounds: square(half),
             spawn: square(half.min(3.0)),
-            altitude_m: 2.0,
-            density_per_100m2: 10.0,
-            radius_min_m: 0.2,
-            radius_max_m: 0.5,
-            min_gap_m: 0.5,
-            height_m: 5.0,
+            field: CylinderField {
+                altitude_m: 2.0,
+                density_per_100m2: 10.0,
+                radius_min_m: 0.2,
+                radius_max_m: 0.5,
+                min_gap_m: 0.5,
+                height_m: 5.0,
+            },
             walls: false,
         },
         1,
@@ -49,12 +51,14 @@ fn crowding_forest(n: usize) -> World {
         &ForestSpec {
             bounds: square(50.0),
             spawn: square(3.0),
-            altitude_m: 2.0,
-            density_per_100m2: n as f64 / 100.0,
-            radius_min_m: 0.1,
-            radius_max_m: 0.2,
-            min_gap_m: 0.1,
-            height_m: 5.0,
+            field: CylinderField {
+                altitude_m: 2.0,
+                density_per_100m2: n as f64 / 100.0,
+                radius_min_m: 0.1,
+                radius_max_m: 0.2,
+                min_gap_m: 0.1,
+                height_m: 5.0,
+            },
             walls: false,
         },
         1,

@@ -6,7 +6,7 @@ use std::path::Path;
 use qavoid_sitl::contract::geometry::{quat_from_rpy, Quat, Vec3};
 use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::lidar::{Lidar, LidarConfig};
-use qavoid_sitl::world::{ForestSpec, Obstacle, Rect, World};
+use qavoid_sitl::world::{CylinderField, ForestSpec, Obstacle, Rect, World};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -219,12 +219,14 @@ fn mixed_world(seed: u64) -> World {
     let spec = ForestSpec {
         bounds: area(15.0),
         spawn: area(10.0),
-        altitude_m: 2.0,
-        density_per_100m2: 6.0,
-        radius_min_m: 0.2,
-        radius_max_m: 0.8,
-        min_gap_m: 0.5,
-        height_m: 4.0,
+        field: CylinderField {
+            altitude_m: 2.0,
+            density_per_100m2: 6.0,
+            radius_min_m: 0.2,
+            radius_max_m: 0.8,
+            min_gap_m: 0.5,
+            height_m: 4.0,
+        },
         walls: true,
     };
     let mut w = World::forest(&spec, seed);
@@ -531,12 +533,14 @@ fn fast_scan_equals_parry_reference_in_a_dense_forest() {
         &ForestSpec {
             bounds: area(15.0),
             spawn: area(10.0),
-            altitude_m: 2.0,
-            density_per_100m2: 40.0,
-            radius_min_m: 0.1,
-            radius_max_m: 0.3,
-            min_gap_m: 0.3,
-            height_m: 4.0,
+            field: CylinderField {
+                altitude_m: 2.0,
+                density_per_100m2: 40.0,
+                radius_min_m: 0.1,
+                radius_max_m: 0.3,
+                min_gap_m: 0.3,
+                height_m: 4.0,
+            },
             walls: true,
         },
         9,

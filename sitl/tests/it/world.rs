@@ -7,7 +7,7 @@ use qavoid_sitl::contract::config::ConfigError;
 use qavoid_sitl::contract::geometry::{quat_from_rpy, Vec3};
 use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::lidar::{Lidar, LidarConfig};
-use qavoid_sitl::world::{CorridorSpec, ForestSpec, Obstacle, Rect, World};
+use qavoid_sitl::world::{CorridorSpec, CylinderField, ForestSpec, Obstacle, Rect, World};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -29,12 +29,14 @@ fn forest_spec() -> ForestSpec {
     ForestSpec {
         bounds: area(20.0),
         spawn: area(15.0),
-        altitude_m: 2.0,
-        density_per_100m2: 6.0,
-        radius_min_m: 0.15,
-        radius_max_m: 0.45,
-        min_gap_m: 2.6,
-        height_m: 5.0,
+        field: CylinderField {
+            altitude_m: 2.0,
+            density_per_100m2: 6.0,
+            radius_min_m: 0.15,
+            radius_max_m: 0.45,
+            min_gap_m: 2.6,
+            height_m: 5.0,
+        },
         walls: true,
     }
 }
@@ -45,12 +47,14 @@ fn corridor_spec() -> CorridorSpec {
     CorridorSpec {
         length_m: 40.0,
         width_m: 8.0,
-        altitude_m: 2.0,
-        density_per_100m2: 4.0,
-        radius_min_m: 0.2,
-        radius_max_m: 0.4,
-        min_gap_m: 2.8,
-        height_m: 4.0,
+        field: CylinderField {
+            altitude_m: 2.0,
+            density_per_100m2: 4.0,
+            radius_min_m: 0.2,
+            radius_max_m: 0.4,
+            min_gap_m: 2.8,
+            height_m: 4.0,
+        },
     }
 }
 const CORRIDOR_SEED: u64 = 3;
@@ -286,10 +290,10 @@ fn forest_generator_is_deterministic_and_keeps_its_gaps() {
     assert!(trees.len() > 60, "{}", trees.len());
     for (i, t) in trees.iter().enumerate() {
         assert!(a.bounds.inset(t.2).contains(t.0, t.1));
-        assert!((spec.radius_min_m..=spec.radius_max_m).contains(&t.2));
+        assert!((spec.field.radius_min_m..=spec.field.radius_max_m).contains(&t.2));
         for u in &trees[i + 1..] {
             let gap = ((t.0 - u.0).powi(2) + (t.1 - u.1).powi(2)).sqrt() - t.2 - u.2;
-            assert!(gap >= spec.min_gap_m - 1e-9, "gap {gap}");
+            assert!(gap >= spec.field.min_gap_m - 1e-9, "gap {gap}");
         }
     }
     // AND the boundary walls are there, and the world validates
@@ -304,7 +308,10 @@ fn forest_generator_is_deterministic_and_keeps_its_gaps() {
     spec.validate(Path::new("<spec>")).unwrap();
     // AND a bad spec is refused naming its field
     let bad = ForestSpec {
-        radius_max_m: 0.1,
+        field: CylinderField {
+            radius_max_m: 0.1,
+            ..spec.field.clone()
+        },
         ..spec
     };
     let e = bad.validate(Path::new("gen.toml")).unwrap_err().to_string();
@@ -642,4 +649,51 @@ fn an_obstacle_with_a_field_of_another_type_or_without_one_it_needs_names_it() {
     ))
     .unwrap();
     assert!(matches!(w.obstacles[0], Obstacle::Box { yaw_deg, .. } if yaw_deg == 0.0));
+}
+
+#[test]
+fn generator_specs_read_their_flat_toml_and_refuse_unknown_fields() {
+    use qavoid_sitl::contract::config::parse_toml;
+    // GIVEN the generator specs as flat TOML (the cylinder field's keys at the top level)
+    let forest = r#"
+        altitude_m = 2.0
+        density_per_100m2 = 6.0
+        radius_min_m = 0.15
+        radius_max_m = 0.45
+        min_gap_m = 2.6
+        height_m = 5
+        walls = true
+        bounds = { north_min_m = -20.0, north_max_m = 20.0, east_min_m = -20.0, east_max_m = 20.0 }
+        spawn = { north_min_m = -15.0, north_max_m = 15.0, east_min_m = -15.0, east_max_m = 15.0 }
+    "#;
+    let corridor = r#"
+        length_m = 40.0
+        width_m = 8.0
+        altitude_m = 2.0
+        density_per_100m2 = 4.0
+        radius_min_m = 0.2
+        radius_max_m = 0.4
+        min_gap_m = 2.8
+        height_m = 4.0
+    "#;
+    // WHEN parsed THEN they are the specs of the shipped worlds (an integer height included)
+    let f: ForestSpec = parse_toml(forest, Path::new("forest-gen.toml")).unwrap();
+    assert_eq!(f, forest_spec());
+    let c: CorridorSpec = parse_toml(corridor, Path::new("corridor-gen.toml")).unwrap();
+    assert_eq!(c, corridor_spec());
+    // AND writing one back reads back the same
+    let again: ForestSpec =
+        parse_toml(&toml::to_string(&f).unwrap(), Path::new("again.toml")).unwrap();
+    assert_eq!(again, f);
+    // AND an unknown key or a missing one is refused, naming the file and the key
+    let typo = forest.replace("min_gap_m", "min_gap");
+    let e = parse_toml::<ForestSpec>(&typo, Path::new("typo.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("typo.toml") && e.contains("min_gap"), "{e}");
+    let extra = format!("{corridor}\nwalls = true\n");
+    let e = parse_toml::<CorridorSpec>(&extra, Path::new("extra.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("extra.toml") && e.contains("walls"), "{e}");
 }
