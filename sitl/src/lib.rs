@@ -24,6 +24,8 @@ pub mod contract;
 pub mod control;
 pub mod dynamics;
 pub mod estimator;
+#[cfg(feature = "fixtures")]
+pub mod fixtures;
 pub mod lidar;
 pub mod math;
 pub mod netem;

@@ -25,7 +25,8 @@ use qavoid_sitl::autopilot::params::Params;
 use qavoid_sitl::autopilot::streams::{Stream, StreamTable};
 use qavoid_sitl::autopilot::Profile;
 use qavoid_sitl::contract::geometry::Vec3;
-use rand::{Rng, SeedableRng};
+use qavoid_sitl::fixtures::bad_datagram;
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 // ---------------------------------------------------------------------------------------------
@@ -661,45 +662,6 @@ fn real_frames() -> Vec<Vec<u8>> {
         .collect()
 }
 
-/// Bad datagram `k` of a seeded barrage: random bytes, a truncated real frame, a real frame
-/// with a few bytes flipped, or several of those glued together.
-fn bad_datagram(rng: &mut ChaCha8Rng, frames: &[Vec<u8>]) -> Vec<u8> {
-    let pick = |rng: &mut ChaCha8Rng| frames[rng.random_range(0..frames.len())].clone();
-    match rng.random_range(0..4) {
-        0 => {
-            let n = rng.random_range(0..300);
-            (0..n).map(|_| rng.random()).collect()
-        }
-        1 => {
-            let mut f = pick(rng);
-            let keep = rng.random_range(0..f.len());
-            f.truncate(keep);
-            f
-        }
-        2 => {
-            let mut f = pick(rng);
-            // Always flip a byte after the start marker so the CRC (or the header) breaks.
-            let i = rng.random_range(1..f.len());
-            f[i] ^= rng.random_range(1..=255u8);
-            for _ in 0..rng.random_range(0..3) {
-                let j = rng.random_range(0..f.len());
-                f[j] = rng.random();
-            }
-            f
-        }
-        _ => {
-            let mut out = Vec::new();
-            for _ in 0..rng.random_range(2..5) {
-                let mut f = pick(rng);
-                let keep = rng.random_range(1..f.len());
-                f.truncate(keep);
-                out.extend_from_slice(&f);
-            }
-            out
-        }
-    }
-}
-
 #[tokio::test]
 async fn random_and_garbled_datagrams_are_counted_and_the_sitl_keeps_answering() {
     // GIVEN a running PX4-profile SITL on loopback
@@ -709,7 +671,7 @@ async fn random_and_garbled_datagrams_are_counted_and_the_sitl_keeps_answering()
     let frames = real_frames();
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     for k in 0..400 {
-        let d = bad_datagram(&mut rng, &frames);
+        let d = bad_datagram(&mut rng, &frames, &[]);
         c.send_raw(&d).await;
         if k % 50 == 0 {
             tokio::time::sleep(Duration::from_millis(5)).await;

@@ -105,10 +105,11 @@ mod sitl {
 
     use mav::{MavCmd, MavMessage, MavResult};
     use mavlink::dialects::ardupilotmega as mav;
-    use mavlink::{MAVLinkV2MessageRaw, MavHeader};
+    use mavlink::MavHeader;
     use qavoid_sitl::autopilot::codec::Framer;
     use qavoid_sitl::autopilot::{Profile, Server, ServerConfig};
     use qavoid_sitl::contract::signing::{unix_now_us, Accepted, Signer, SigningKey, Verifier};
+    use qavoid_sitl::fixtures::FrameSender;
     use qavoid_sitl::world::World;
     use tokio::net::UdpSocket;
     use tokio::time::{timeout, Instant};
@@ -153,8 +154,7 @@ mod sitl {
         sock: UdpSocket,
         to: SocketAddr,
         system_id: u8,
-        seq: u8,
-        signer: Option<Signer>,
+        sender: FrameSender,
         framer: Framer,
     }
 
@@ -164,32 +164,14 @@ mod sitl {
                 sock: UdpSocket::bind("127.0.0.1:0").await.unwrap(),
                 to,
                 system_id,
-                seq: 0,
-                signer: key.map(|k| Signer::new(k, 7)),
+                sender: FrameSender::new(key, 7),
                 framer: Framer::new(),
             }
         }
 
         /// The frame for `m` (signed when the client has a key).
         fn frame(&mut self, m: &MavMessage) -> Vec<u8> {
-            let header = MavHeader {
-                system_id: self.system_id.into(),
-                component_id: 190,
-                sequence: self.seq,
-            };
-            self.seq = self.seq.wrapping_add(1);
-            match self.signer.as_mut() {
-                Some(s) => {
-                    let mut out = Vec::new();
-                    s.encode(header, m, unix_now_us(), &mut out);
-                    out
-                }
-                None => {
-                    let mut raw = MAVLinkV2MessageRaw::new();
-                    raw.serialize_message(header, m);
-                    raw.raw_bytes().to_vec()
-                }
-            }
+            self.sender.frame(self.system_id, 190, m)
         }
 
         async fn send(&mut self, m: &MavMessage) -> Vec<u8> {

@@ -96,37 +96,9 @@ pub async fn sim_server(
     (running, client)
 }
 
-/// A wall 0.5 m thick and 6 m high just outside [`square_world`]'s west edge, as TOML.
-pub const WEST_WALL: &str = r#"
-[[obstacles]]
-type = "wall"
-from = [-15.25, -15.25]
-to = [-15.25, 15.25]
-thickness_m = 0.5
-height_m = 6.0
-"#;
-
-/// A 30 x 30 m world named `name` (flown at 2.5 m, spawning within 1 m of the origin) with
-/// `obstacles` (TOML: `[[obstacles]]` tables, or `obstacles = []`).
-pub fn square_world(name: &str, obstacles: &str) -> Arc<World> {
-    let text = format!(
-        r#"
-name = "{name}"
-altitude_m = 2.5
-bounds = {{ north_min_m = -15.0, north_max_m = 15.0, east_min_m = -15.0, east_max_m = 15.0 }}
-spawn = {{ north_min_m = -1.0, north_max_m = 1.0, east_min_m = -1.0, east_max_m = 1.0 }}
-{obstacles}"#
-    );
-    world_from_toml(&format!("{name}.toml"), &text)
-}
-
-/// A world parsed from TOML `text` (named `file` in errors) and validated.
-pub fn world_from_toml(file: &str, text: &str) -> Arc<World> {
-    let p = std::path::Path::new(file);
-    let w: World = qavoid_sitl::contract::config::parse_toml(text, p).unwrap();
-    w.validate(p).unwrap();
-    Arc::new(w)
-}
+// The square test world and its west wall are the crate's fixtures (shared with the fuzz crate
+// and the companion's tests).
+pub use qavoid_sitl::fixtures::{square_world, WEST_WALL};
 
 // ---------------------------------------------------------------------------------------------
 // Frames tests send.
