@@ -14,7 +14,7 @@ use mavlink::dialects::ardupilotmega::{
     self as mav, MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavState,
     MavType, PositionTargetTypemask,
 };
-use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkReader, MavlinkVersion, Message};
+use mavlink::{MavHeader, MavlinkReader, MavlinkVersion, Message};
 use qavoid::link::lidar::{obstacle_distance_beams, ScanAssembler, UNKNOWN_CM};
 use qavoid::link::telemetry::Telemetry;
 use qavoid_sitl::autopilot::codec::Framer;
@@ -424,17 +424,9 @@ pub fn sitl_setpoint_and_command(data: &[u8]) {
 // ---------------------------------------------------------------------------------------------
 // mavlink_frame_parse
 
+/// A MAVLink 2 frame from `system_id`, component 1 (the simulator crate's fixture).
 fn frame(system_id: u8, msg: &MavMessage) -> Vec<u8> {
-    let mut raw = MAVLinkV2MessageRaw::new();
-    raw.serialize_message(
-        MavHeader {
-            system_id: system_id.into(),
-            component_id: 1,
-            sequence: 0,
-        },
-        msg,
-    );
-    raw.raw_bytes().to_vec()
+    qavoid_sitl::fixtures::frame(system_id, 1, 0, msg)
 }
 
 /// Good PX4 HEARTBEATs and OBSTACLE_DISTANCEs (our SITL's layout, one return at 2 m).

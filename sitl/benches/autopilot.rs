@@ -19,7 +19,6 @@ use qavoid_sitl::autopilot::codec::Encoder;
 use qavoid_sitl::autopilot::mav::{MavCmd, MavMessage, COMMAND_LONG_DATA};
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, Spawn};
 use qavoid_sitl::sim::SimConfig;
-use qavoid_sitl::world::World;
 
 const WORLD: &str = r#"
 name = "bench"
@@ -85,8 +84,7 @@ fn cpu_s() -> f64 {
 /// Runs the server at `speedup` for `wall` seconds; returns its stats, the process CPU seconds
 /// used and the packets the client received.
 fn run(speedup: f64, wall: Duration) -> (RunStats, f64, u64) {
-    let w: World =
-        qavoid_sitl::contract::config::parse_toml(WORLD, std::path::Path::new("bench")).unwrap();
+    let w = qavoid_sitl::fixtures::world_from_toml("bench", WORLD);
     let sink = UdpSocket::bind("127.0.0.1:0").unwrap();
     sink.set_read_timeout(Some(Duration::from_millis(50)))
         .unwrap();
@@ -144,9 +142,7 @@ fn run(speedup: f64, wall: Duration) -> (RunStats, f64, u64) {
         .unwrap();
     let cpu0 = cpu_s();
     let stats = rt.block_on(async {
-        let server = Server::bind(cfg, Arc::new(w), SimConfig::default())
-            .await
-            .unwrap();
+        let server = Server::bind(cfg, w, SimConfig::default()).await.unwrap();
         server.run(tokio::time::sleep(wall)).await.unwrap()
     });
     let cpu = cpu_s() - cpu0;
