@@ -2,36 +2,56 @@
 //! 360° lidar, and a MAVLink autopilot that serves it like a PX4 or ArduPilot SITL.
 //!
 //! # Layout
-//! - [`math`]: vector and angle types (nalgebra, f64, NED) used everywhere.
-//! - [`config`]: TOML loading with errors naming file, field and allowed range; atomic writes.
-//! - [`world`]: obstacles, bounds, spawn region, seeded generators; contact (crash ground truth).
-//! - [`lidar`]: the body-fixed planar scan (left-positive angles, `Option` ranges).
+//! The contract first, then the simulator in the data flow's order (the companion's state,
+//! policy and safety sit on the other side of the wire):
+//! ... setpoint -> autopilot -> cascade -> dynamics -> world -> scan -> (the wire) ...
+//!
+//! - [`contract`]: what the companion and the simulator share, naming no simulator part:
+//!   geometry aliases and angle wrapping, the scan ([`contract::Scan`], [`contract::Beam`]),
+//!   the MAVLink dialect and frame facts, the PX4/ArduPilot profile and mode tables, signing,
+//!   the tlog format, TOML/file-IO helpers.
+//! - [`state`]: the setpoint the controller tracks, the true body state and the estimate: the
+//!   plain data the parts below hand each other.
+//! - [`autopilot`]: the MAVLink autopilot (PX4 / ArduPilot profiles): takes setpoints and
+//!   commands off the wire, flies a [`sim::Sim`], sends telemetry and the scan back.
+//! - [`control`]: the PX4-like cascade, one file per loop, flying on the estimate.
 //! - [`dynamics`]: the 6-DOF quadrotor (motors, drag, gravity, ground contact).
-//! - [`control`]: the PX4-like cascade, one file per loop.
 //! - [`estimator`], [`wind`]: truth vs estimate (noise, drift); constant wind and gusts.
-//! - [`sim`]: the simulator facade, event-based moves for the trainer.
-//! - [`autopilot`]: the MAVLink autopilot (PX4 / ArduPilot profiles) serving a [`sim::Sim`].
-//! - [`tlog`]: MAVProxy-format telemetry logs.
-//! - [`signing`]: MAVLink 2 signing keys, a signer and a verifier on raw frames (time as an argument).
+//! - [`world`]: obstacles, bounds, spawn region, seeded generators; contact (crash ground truth).
+//! - [`lidar`]: the body-fixed planar scan cast against the world (left-positive angles,
+//!   `Option` ranges), filling the contract's scan.
+//! - [`sim`]: the simulator facade over state, control, dynamics, estimator, wind, world and
+//!   lidar; event-based moves for the trainer. None of its parts imports it.
 //! - [`netem`]: a loopback UDP link impairment proxy (loss, delay, jitter, duplication,
 //!   reordering, cut) for tests and for users testing their own setup.
+//! - `fixtures` (feature `fixtures`): frame builders, bad datagrams and test worlds for tests,
+//!   benches and fuzzing.
+//! - `math`, `config`, `tlog`, `signing`, `lidar::{Scan, Beam, read_beam}` and
+//!   `autopilot::modes`: old paths of contract modules, re-exported until the companion imports
+//!   the contract.
 //!
 //! No module here depends on the companion crate; in flight, MAVLink is the only link.
+//! `scripts/check-imports --crate sitl` checks that the files import each other without
+//! circles and that no part imports the facade built on it.
+
+pub mod contract;
 
 pub mod autopilot;
-pub mod config;
-pub mod contract;
 pub mod control;
 pub mod dynamics;
 pub mod estimator;
-#[cfg(feature = "fixtures")]
-pub mod fixtures;
 pub mod lidar;
-pub mod math;
 pub mod netem;
-pub mod signing;
 pub mod sim;
 pub mod state;
-pub mod tlog;
 pub mod wind;
 pub mod world;
+
+#[cfg(feature = "fixtures")]
+pub mod fixtures;
+
+// Old paths, kept until the companion imports the contract.
+pub mod config;
+pub mod math;
+pub mod signing;
+pub mod tlog;
