@@ -19,10 +19,10 @@ use crate::agent::{Action, ActionConfig, QTable};
 use crate::config::{Fidelity, PaperConfig};
 use crate::env::{mix_seed, Env, EnvError, MoveWatch, Step};
 use crate::faults::{LidarFaults, SensorFaults, LIDAR_PERIOD_S};
-use crate::figures::Trajectory;
 use crate::mission::qpolicy::QPolicy;
 use crate::mission::{shield_blocked, turn_in_place, Policy, Pose};
 use crate::perception::State;
+use crate::record::Trajectory;
 
 /// How to evaluate.
 #[derive(Debug, Clone, PartialEq)]

@@ -15,7 +15,7 @@ use qavoid_sitl::world::{Obstacle, World};
 
 use crate::agent::{Action, QTable};
 use crate::perception::State;
-use crate::train::EpisodeLog;
+use crate::record::{EpisodeLog, Trajectory};
 
 /// A figure could not be drawn or written.
 #[derive(Debug, thiserror::Error)]
@@ -23,18 +23,6 @@ use crate::train::EpisodeLog;
 pub struct FigureError {
     pub path: String,
     pub message: String,
-}
-
-/// A flown path over the world map.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Trajectory {
-    /// Horizontal positions, `[north_m, east_m]`, first = start.
-    pub points_ne_m: Vec<[f64; 2]>,
-    /// Ended by the paper's collision rule.
-    pub collision: bool,
-    /// Ended in physical contact.
-    pub contact: bool,
-    pub label: String,
 }
 
 const FONT: &str = "sans-serif";

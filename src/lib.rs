@@ -24,5 +24,6 @@ pub mod figures;
 pub mod link;
 pub mod mission;
 pub mod perception;
+pub mod record;
 pub mod reward;
 pub mod train;

@@ -22,6 +22,7 @@ use crate::env::{env_sim_config, mix_seed, Env, EnvError};
 use crate::eval::{evaluate, EvalOptions, EvalReport};
 use crate::figures::{self, FigureError};
 use crate::perception::State;
+use crate::record::EpisodeLog;
 
 /// What to train.
 #[derive(Debug, Clone)]
@@ -91,22 +92,6 @@ impl TrainOptions {
             stop: None,
         })
     }
-}
-
-/// One line of `training.csv`.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct EpisodeLog {
-    pub episode: u32,
-    /// Sum of the episode's rewards.
-    pub reward: f64,
-    /// Decisions taken.
-    pub steps: u32,
-    /// ε used in this episode.
-    pub epsilon: f64,
-    /// Ended by the paper's collision rule.
-    pub collided: bool,
-    /// Physical contact happened.
-    pub contact: bool,
 }
 
 /// The result of [`train`].

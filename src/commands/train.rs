@@ -10,7 +10,8 @@ use std::sync::{Arc, Mutex};
 use crate::cli::InputError;
 use crate::config::Fidelity;
 use crate::eval::EvalOptions;
-use crate::train::{run_seed, run_seeds, seed_dir, EpisodeLog, TrainOptions};
+use crate::record::EpisodeLog;
+use crate::train::{run_seed, run_seeds, seed_dir, TrainOptions};
 
 /// Arguments of `qavoid train`.
 #[derive(clap::Args, Debug)]
