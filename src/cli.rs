@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 
 use crate::commands;
+use crate::commands::common::InputError;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -53,11 +54,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Proxy(a) => commands::proxy::run(a),
     }
 }
-
-/// Marks an error as the user's input being wrong (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct InputError(pub String);
 
 /// 2 for bad input (config, files, arguments), 1 for a failure while running.
 pub fn exit_code(e: &anyhow::Error) -> i32 {

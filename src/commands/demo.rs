@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::agent::QTable;
-use crate::commands::fly::{draw_flight, fly_plan, print_summary, FlyPlan};
+use super::common::{ctrl_c, load_signing_key};
+use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
 use crate::link::address::Address;
 use crate::mission::qpolicy::{FlightSettings, QPolicy};
 use crate::mission::Outcome;
@@ -51,7 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let signing_key = match &args.signing_key {
-        Some(p) => Some(crate::commands::sitl::load_signing_key(p)?),
+        Some(p) => Some(load_signing_key(p)?),
         None => None,
     };
     let opts = TrainOptions::from_files(&args.config, None, args.seed)?;
@@ -139,12 +140,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .build()
         .context("cannot start the async runtime")?;
     let report = rt.block_on(async {
-        let ctrl_c = async {
-            if tokio::signal::ctrl_c().await.is_err() {
-                std::future::pending::<()>().await;
-            }
-        };
-        fly_plan(&plan, &mut policy, ctrl_c).await
+        fly_plan(&plan, &mut policy, ctrl_c()).await
     });
     let _ = stop_tx.send(());
     let stats = match sitl.join() {

@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 mod sweep;
 
 use crate::agent::{Action, QTable};
-use crate::commands::train::{classify_env_error, FidelityArg};
+use super::common::{classify_env_error, FidelityArg, InputError};
 use crate::eval::{
     evaluate, evaluate_policy, evaluate_shielded, lookahead_action, EvalOptions, EVAL_SEED,
 };
@@ -119,7 +119,7 @@ pub enum PolicyArg {
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.starts == 0 || args.steps == 0 {
         return Err(
-            crate::cli::InputError("--starts and --steps must be at least 1".into()).into(),
+            InputError("--starts and --steps must be at least 1".into()).into(),
         );
     }
     let table = QTable::load(&args.qtable)?;
@@ -145,11 +145,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let faults = args.faults();
     faults
         .validate(fidelity)
-        .map_err(|e| crate::cli::InputError(e.to_string()))?;
+        .map_err(|e| InputError(e.to_string()))?;
     let shield = args.shield == OnOff::On;
     if let Some(m) = args.shield_distance_m {
         if !shield {
-            return Err(crate::cli::InputError(format!(
+            return Err(InputError(format!(
                 "--shield-distance-m {m}: the shield is off; add --shield on (or drop the flag)"
             ))
             .into());
@@ -159,11 +159,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             m,
             table.meta.sim.lidar.range_m,
         )
-        .map_err(crate::cli::InputError)?;
+        .map_err(InputError)?;
     }
     if let Some(more) = &args.fault_sweep {
         if faults.any() || shield || args.policy != PolicyArg::Greedy {
-            return Err(crate::cli::InputError(
+            return Err(InputError(
                 "--fault-sweep sets the faults and the shield itself and flies the greedy \
                  policy: drop the fault flags, --shield and --policy"
                     .into(),
@@ -177,7 +177,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return sweep::run(&tables, world, &opts, args.json);
     }
     if args.policy != PolicyArg::Greedy && (faults.any() || shield) {
-        return Err(crate::cli::InputError(format!(
+        return Err(InputError(format!(
             "--policy {}: sensor faults and --shield apply to the greedy policy only (the \
              baselines have no sensor to fault); drop them or use --policy greedy",
             format!("{:?}", args.policy).to_lowercase()

@@ -1,6 +1,9 @@
-//! One module per subcommand.
+//! One module per subcommand, plus what they share (`common`, `flight`): no command module
+//! imports another.
+pub mod common;
 pub mod demo;
 pub mod eval;
+pub mod flight;
 pub mod fly;
 pub mod inspect;
 pub mod proxy;

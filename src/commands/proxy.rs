@@ -7,7 +7,7 @@ use std::net::SocketAddr;
 use anyhow::Context;
 use qavoid_sitl::netem::{Impairment, JitterDist, LinkProxy, NetemError, ProxyConfig};
 
-use crate::cli::InputError;
+use super::common::{ctrl_c, InputError};
 
 /// Which way the impairments apply.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -155,12 +155,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             cfg.forward
         );
         let stats = proxy
-            .run(async {
-                // If the signal handler cannot be installed, run until killed.
-                if tokio::signal::ctrl_c().await.is_err() {
-                    std::future::pending::<()>().await;
-                }
-            })
+            .run(ctrl_c())
             .await;
         println!("{stats}");
         anyhow::Ok(())

@@ -10,7 +10,7 @@ use qavoid_sitl::autopilot::{GeoPoint, Profile, Server, ServerConfig, Spawn, Udp
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::{Obstacle, Rect, World};
 
-use crate::cli::InputError;
+use super::common::{ctrl_c, load_signing_key, InputError};
 
 /// Arguments of `qavoid sitl`.
 #[derive(clap::Args, Debug)]
@@ -73,13 +73,6 @@ pub struct Args {
     /// frame without a good signature. MAVSDK cannot sign: leave it off for MAVSDK clients.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
-}
-
-/// Reads a `--signing-key` file; an unusable file is the user's input error (exit code 2, the
-/// message names the file and never holds the key).
-pub fn load_signing_key(path: &Path) -> anyhow::Result<qavoid_sitl::signing::SigningKey> {
-    qavoid_sitl::signing::SigningKey::from_file(path)
-        .map_err(|e| InputError(format!("--signing-key: {e}")).into())
 }
 
 fn parse_floats(s: &str, what: &str, n_min: usize, n_max: usize) -> anyhow::Result<Vec<f64>> {
@@ -249,12 +242,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         println!("Ctrl-C to stop.");
         let stats = server
-            .run(async {
-                // If the signal handler cannot be installed, run until killed.
-                if tokio::signal::ctrl_c().await.is_err() {
-                    std::future::pending::<()>().await;
-                }
-            })
+            .run(ctrl_c())
             .await?;
         println!(
             "stopped: {:.1} s simulated in {:.1} s ({:.1}x), {} packets out, {} in ({} bad), {} collisions",

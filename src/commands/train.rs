@@ -7,8 +7,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 
-use crate::cli::InputError;
-use crate::config::Fidelity;
+use super::common::{classify_env_error, FidelityArg, InputError};
 use crate::eval::EvalOptions;
 use crate::record::EpisodeLog;
 use crate::train::{run_seed, run_seeds, seed_dir, TrainOptions};
@@ -46,31 +45,6 @@ pub struct Args {
     /// Parallel training threads for --seeds (default: the cores).
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
-}
-
-/// `--fidelity` values.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum FidelityArg {
-    Physics,
-    Kinematic,
-}
-
-impl From<FidelityArg> for Fidelity {
-    fn from(f: FidelityArg) -> Self {
-        match f {
-            FidelityArg::Physics => Fidelity::Physics,
-            FidelityArg::Kinematic => Fidelity::Kinematic,
-        }
-    }
-}
-
-/// An impossible start region is the user's input being wrong (exit code 2); anything else is
-/// a failure while running.
-pub fn classify_env_error(e: crate::env::EnvError) -> anyhow::Error {
-    match e {
-        crate::env::EnvError::NoStart { .. } => InputError(e.to_string()).into(),
-        other => other.into(),
-    }
 }
 
 fn classify_run_error(e: crate::train::RunError) -> anyhow::Error {

@@ -9,7 +9,7 @@ use std::time::Instant;
 use qavoid_sitl::world::World;
 
 use crate::agent::QTable;
-use crate::commands::train::classify_env_error;
+use crate::commands::common::classify_env_error;
 use crate::eval::{evaluate_faulted, EvalOptions, EvalReport};
 use crate::faults::SensorFaults;
 

@@ -1,0 +1,288 @@
+//! One flight over MAVLink, shared by `qavoid fly` and `qavoid demo`: the validated plan
+//! ([`FlyPlan`]), the async body that connects and flies it ([`fly_plan`]), the end-of-flight
+//! summary and the picture of the flight.
+
+use std::path::{Path, PathBuf};
+
+use crate::link::address::Address;
+use crate::link::connection::{Link, HEARTBEAT_WAIT_TIMEOUT_S};
+use crate::link::pilot::{self, FlightReport};
+use crate::mission::{AutopilotKind, MissionConfig, Outcome, Policy};
+
+/// A validated flight plan.
+#[derive(Debug, Clone)]
+pub struct FlyPlan {
+    pub address: Address,
+    pub qtable: PathBuf,
+    pub target_system: Option<u8>,
+    pub tlog: Option<PathBuf>,
+    pub log: Option<PathBuf>,
+    pub picture: Option<PathBuf>,
+    pub world: Option<qavoid_sitl::world::World>,
+    /// Sign what we send and accept only signed telemetry (`None`: unsigned).
+    pub signing_key: Option<qavoid_sitl::signing::SigningKey>,
+    /// The mission, with `autopilot` filled in once the HEARTBEAT says which one it is.
+    pub mission: MissionConfig,
+}
+
+/// Connects, identifies the autopilot, requests streams, and flies the plan.
+pub async fn fly_plan(
+    plan: &FlyPlan,
+    policy: &mut (dyn Policy + Send),
+    shutdown: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<FlightReport> {
+    let link = Link::open_signed(
+        &plan.address,
+        plan.target_system.unwrap_or(1),
+        plan.target_system,
+        plan.tlog.as_deref(),
+        plan.signing_key.as_ref(),
+    )
+    .await?;
+    if let Some(k) = &plan.signing_key {
+        tracing::info!(
+            "MAVLink 2 signing on (key fingerprint {}): unsigned or badly signed telemetry is ignored",
+            k.fingerprint()
+        );
+    }
+    let hb = link.start_heartbeat();
+    tracing::info!(
+        "waiting for an autopilot HEARTBEAT on {} ...",
+        link.address()
+    );
+    let id = link.wait_autopilot(HEARTBEAT_WAIT_TIMEOUT_S).await?;
+    let (mode, armed) = {
+        let t = link.shared.telemetry();
+        (t.status.mode_name.clone(), t.status.armed)
+    };
+    tracing::info!(
+        "connected to {} (system {}, component {}) on {}: mode {mode}, {}",
+        match id.kind {
+            AutopilotKind::Px4 => "PX4",
+            AutopilotKind::ArduPilot => "ArduPilot",
+        },
+        id.system,
+        id.component,
+        link.address(),
+        if armed { "armed" } else { "disarmed" }
+    );
+    let missing = link.request_streams(Link::target_of(&id)).await?;
+    if !missing.is_empty() {
+        tracing::warn!(
+            "these streams did not arrive within 5 s: {} (the pre-flight check waits for them)",
+            missing.join(", ")
+        );
+    }
+    let mut mission = plan.mission.clone();
+    mission.autopilot = id.kind;
+    if mission.shield {
+        tracing::info!(
+            "shield on: a return nearer than {} m within {}° of the way ahead blocks a move \
+             (collision distance {} m)",
+            mission.shield_distance_m,
+            crate::mission::SHIELD_CONE_HALF_DEG,
+            mission.collision_distance_m
+        );
+    } else {
+        tracing::warn!("shield off (--no-shield)");
+    }
+    let report = pilot::fly(
+        link.clone(),
+        id,
+        mission,
+        policy,
+        plan.log.as_deref(),
+        shutdown,
+    )
+    .await?;
+    hb.abort();
+    Ok(report)
+}
+
+/// The end-of-flight summary on stdout.
+pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
+    let outcome = match &r.outcome {
+        Outcome::Completed {
+            interrupted,
+            landed,
+        } => format!(
+            "completed{}, {}",
+            if *interrupted { " (interrupted)" } else { "" },
+            if *landed { "landed" } else { "holding" }
+        ),
+        Outcome::Yielded { reason } => format!("yielded: {reason}"),
+        Outcome::Failed { reason } => format!("failed: {reason}"),
+    };
+    println!("flight {outcome}");
+    println!(
+        "  decisions {}, distance flown {:.1} m, shield interventions {}, geofence interventions {}",
+        r.stats.decisions, r.stats.distance_m, r.stats.shield_interventions, r.stats.fence_interventions
+    );
+    println!(
+        "  lidar stale {} times, link lost {} times, move timeouts {}, lidar messages rejected {}",
+        r.stats.lidar_stale_events, r.stats.link_losses, r.stats.move_timeouts, r.lidar_rejected
+    );
+    match &r.signing {
+        Some(c) => println!(
+            "  signed link: {} frames verified; ignored {} unsigned, {} bad signature, {} replayed, {} stale, {} malformed; {} from other systems/components",
+            c.accepted_signed, c.unsigned, c.bad_signature, c.replayed, c.stale, c.malformed, r.ignored_foreign
+        ),
+        None => println!(
+            "  unsigned link: {} messages from other systems/components ignored",
+            r.ignored_foreign
+        ),
+    }
+    if let (Some(p50), Some(p99), Some(max)) = (
+        r.sense_to_act_quantile_us(0.5),
+        r.sense_to_act_quantile_us(0.99),
+        r.sense_to_act_quantile_us(1.0),
+    ) {
+        println!(
+            "  sense-to-act (lidar read -> setpoint sent, {} decisions): p50 {p50:.0} µs, p99 {p99:.0} µs, max {max:.0} µs",
+            r.sense_to_act_us.len()
+        );
+    }
+    if let Some(w) = &plan.world {
+        let contacts = r.path_ned_m.iter().filter(|p| w.contact(p, 0.25)).count();
+        println!("  collisions (path samples touching the world's obstacles): {contacts}");
+    }
+    if let Some(p) = &plan.log {
+        println!("  decision log: {}", p.display());
+    }
+    if let (Some(p), Some(n)) = (&plan.tlog, r.tlog_records) {
+        println!("  tlog: {} ({n} packets)", p.display());
+    }
+}
+
+/// Draws the path flown, the lidar returns seen at the decisions and (with a world) its
+/// obstacles, north up; atomically (a temporary file renamed over `path`).
+pub fn draw_flight(
+    path: &Path,
+    r: &FlightReport,
+    world: Option<&qavoid_sitl::world::World>,
+) -> anyhow::Result<()> {
+    qavoid_sitl::config::write_atomic_with(path, |tmp| draw_flight_into(tmp, r, world))?;
+    Ok(())
+}
+
+fn draw_flight_into(
+    path: &Path,
+    r: &FlightReport,
+    world: Option<&qavoid_sitl::world::World>,
+) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    register_font();
+    // Extent: the world's bounds, else what was seen, with a margin.
+    let (mut n0, mut n1, mut e0, mut e1) = match world {
+        Some(w) => (
+            w.bounds.north_min_m,
+            w.bounds.north_max_m,
+            w.bounds.east_min_m,
+            w.bounds.east_max_m,
+        ),
+        None => (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+    };
+    for (n, e) in r
+        .path_ned_m
+        .iter()
+        .map(|p| (p.x, p.y))
+        .chain(r.returns_ne_m.iter().map(|p| (p.x, p.y)))
+    {
+        n0 = n0.min(n);
+        n1 = n1.max(n);
+        e0 = e0.min(e);
+        e1 = e1.max(e);
+    }
+    if !n0.is_finite() {
+        (n0, n1, e0, e1) = (-5.0, 5.0, -5.0, 5.0);
+    }
+    let pad = 1.0;
+    let root = BitMapBackend::new(path, (900, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "flight: {} decisions, {:.0} m, {} shield interventions",
+                r.stats.decisions, r.stats.distance_m, r.stats.shield_interventions
+            ),
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d((e0 - pad)..(e1 + pad), (n0 - pad)..(n1 + pad))?;
+    chart
+        .configure_mesh()
+        .x_desc("east (m)")
+        .y_desc("north (m)")
+        .draw()?;
+    if let Some(w) = world {
+        // Obstacles as filled dots sampled over their footprint (exact for any shape).
+        let step = 0.1;
+        let mut pts = Vec::new();
+        // One metre past the bounds: boundary walls stand on them.
+        let mut n = w.bounds.north_min_m - 1.0;
+        while n <= w.bounds.north_max_m + 1.0 {
+            let mut e = w.bounds.east_min_m - 1.0;
+            while e <= w.bounds.east_max_m + 1.0 {
+                let p = qavoid_sitl::math::Vec3::new(n, e, -w.altitude_m);
+                if w.distance_to_obstacles(&p) <= 0.0 {
+                    pts.push((e, n));
+                }
+                e += step;
+            }
+            n += step;
+        }
+        chart.draw_series(pts.into_iter().map(|p| {
+            Rectangle::new(
+                [p, (p.0 + step, p.1 + step)],
+                RGBColor(120, 120, 120).filled(),
+            )
+        }))?;
+    }
+    chart
+        .draw_series(
+            r.returns_ne_m
+                .iter()
+                .map(|p| Circle::new((p.y, p.x), 1, RGBColor(220, 90, 40).filled())),
+        )?
+        .label("lidar returns")
+        .legend(|(x, y)| Circle::new((x, y), 3, RGBColor(220, 90, 40).filled()));
+    chart
+        .draw_series(LineSeries::new(
+            r.path_ned_m.iter().map(|p| (p.y, p.x)),
+            ShapeStyle::from(&BLUE).stroke_width(2),
+        ))?
+        .label("path flown")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart.draw_series(
+        r.decisions
+            .iter()
+            .filter(|d| d.shield_override)
+            .map(|d| Cross::new((d.pose.pos_ned_m.y, d.pose.pos_ned_m.x), 5, RED)),
+    )?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// The bundled font, registered once (plotters' ab_glyph text has no system fonts).
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
+        );
+    });
+}
