@@ -25,10 +25,14 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use mavlink::dialects::ardupilotmega::*;
 use mavlink::{MavHeader, MavlinkReader};
+use qavoid::agent::policy::{Candidate, Policy, Proposal};
+use qavoid::agent::Action;
+use qavoid::fixtures::{mission_config, sitl_obstacle_distance};
 use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
 use qavoid::link::pilot::FlightReport;
-use qavoid::mission::{AutopilotKind, Candidate, MissionConfig, Policy, Pose, Proposal};
+use qavoid::mission::{AutopilotKind, MissionConfig};
+use qavoid::pose::Pose;
 use qavoid_sitl::lidar::Scan;
 use tokio::net::UdpSocket;
 
@@ -46,7 +50,7 @@ impl Policy for Stay {
         Proposal {
             state_id: if nearest < 3.0 { 0 } else { 2233 },
             candidates: vec![Candidate {
-                action: "forward",
+                action: Action::Forward,
                 next: *pose,
             }],
         }
@@ -102,17 +106,7 @@ fn scan_msg(us: u64) -> MavMessage {
             *x = 250 + i as u16;
         }
     }
-    MavMessage::OBSTACLE_DISTANCE(OBSTACLE_DISTANCE_DATA {
-        time_usec: us,
-        distances: d,
-        min_distance: 10,
-        max_distance: 800,
-        increment: 5,
-        increment_f: 5.0,
-        angle_offset: 2.5,
-        frame: MavFrame::MAV_FRAME_BODY_FRD,
-        ..Default::default()
-    })
+    MavMessage::OBSTACLE_DISTANCE(sitl_obstacle_distance(us, d))
 }
 
 /// The companion flying against the bench's peer socket.
@@ -170,19 +164,8 @@ async fn start() -> Flight {
             let _hb = link.start_heartbeat();
             let id = link.wait_autopilot(30.0).await.unwrap();
             let cfg = MissionConfig {
-                autopilot: AutopilotKind::Px4,
-                altitude_m: 2.0,
                 max_decisions: None,
-                max_duration_s: None,
-                arm: true,
-                land_at_end: false,
-                shield: true,
-                collision_distance_m: 1.2,
-                shield_distance_m: 1.2,
-                fence: None,
-                reach_pos_m: 0.15,
-                reach_yaw_deg: 5.0,
-                move_timeout_s: 5.0,
+                ..mission_config(AutopilotKind::Px4)
             };
             let mut policy = Stay;
             let stopped = async {

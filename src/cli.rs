@@ -60,7 +60,7 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
     for cause in e.chain() {
         if cause.is::<InputError>()
             || cause.is::<qavoid_sitl::config::ConfigError>()
-            || cause.is::<crate::agent::qtable::QTableError>()
+            || cause.is::<qavoid::agent::qtable::QTableError>()
         {
             return 2;
         }
@@ -105,4 +105,27 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
         .with_target(false)
         .without_time()
         .try_init();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_error_chain_is_printed_once_without_repeating_its_causes() {
+        // GIVEN an error whose message already quotes its source, under a context
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let e = anyhow::Error::new(qavoid_sitl::config::ConfigError::Read {
+            path: "q.json".into(),
+            source: io,
+        })
+        .context("loading the table");
+        // THEN each piece appears once
+        let t = error_text(&e);
+        assert_eq!(t.matches("No such file").count(), 1, "{t}");
+        assert!(
+            t.starts_with("loading the table: cannot read q.json: No such file"),
+            "{t}"
+        );
+    }
 }

@@ -15,14 +15,15 @@ use qavoid_sitl::math::Vec3;
 
 use qavoid_sitl::lidar::Scan;
 
+use crate::agent::policy::{Policy, QPolicy};
 use crate::agent::{Action, ActionConfig, QTable};
 use crate::config::{Fidelity, PaperConfig};
 use crate::env::{mix_seed, Env, EnvError, MoveWatch, Step};
 use crate::faults::{LidarFaults, SensorFaults, LIDAR_PERIOD_S};
-use crate::mission::qpolicy::QPolicy;
-use crate::mission::{shield_blocked, turn_in_place, Policy, Pose};
 use crate::perception::State;
+use crate::pose::Pose;
 use crate::record::Trajectory;
+use crate::safety::{choose, Decision, SafetyRules};
 
 /// How to evaluate.
 #[derive(Debug, Clone, PartialEq)]
@@ -87,7 +88,7 @@ pub struct EvalReport {
     pub mean_path_m: f64,
     /// Moves that ended by timeout rather than reaching the pose (physics fidelity).
     pub move_timeouts: u64,
-    /// The companion's safety shield was on ([`crate::mission::shield_blocked`]).
+    /// The companion's safety shield was on ([`crate::safety::shield_blocked`]).
     pub shield: bool,
     /// The shield's threshold when it was on, metres (the collision distance unless asked).
     pub shield_distance_m: Option<f64>,
@@ -99,6 +100,25 @@ pub struct EvalReport {
     /// The first trajectories, for the picture.
     #[serde(skip)]
     pub trajectories: Vec<Trajectory>,
+    /// The decisions of the same first starts as flown by [`evaluate_shielded`] (empty for
+    /// the other evaluations): what the policy saw and what the decision rule chose, so that
+    /// flight's rule can be checked against them decision by decision.
+    #[serde(skip)]
+    pub decisions: Vec<EvalDecision>,
+}
+
+/// One decision of an evaluation as the companion would take it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalDecision {
+    /// Which start (0, 1, ...).
+    pub start: u32,
+    /// The scan the policy and the shield saw (with the sensor faults).
+    pub scan: Scan,
+    /// The estimated pose the decision was taken from.
+    pub pose: Pose,
+    /// eq. 6 state_id of the proposal.
+    pub state_id: u32,
+    pub decision: Decision,
 }
 
 /// Grid size of the per-region breakdown.
@@ -158,10 +178,10 @@ const FAULT_SEED_SALT: u64 = 0xFA17_5EED_0000_0001;
 
 /// Evaluates `table`'s greedy policy as the companion flies it, under sensor `faults`, with
 /// the safety shield on or off. The agent decides on the faulty scan (perception as in
-/// flight, [`crate::perception::state_of`] through [`QPolicy`]) from its estimated pose; the shield is the
-/// flight's own rule ([`shield_blocked`]: moves skipped at a decision, best first; all
-/// blocked: [`turn_in_place`]; in physics fidelity also a stop during a move, looked at every
-/// [`LIDAR_PERIOD_S`]) on the same faulty scan. The world judges on the truth: eq. 12 on the
+/// flight, [`crate::perception::state_of`] through [`QPolicy`]) from its estimated pose; the
+/// move is the flight's own decision rule ([`choose`]: moves the shield blocks are skipped,
+/// best first; all blocked: [`crate::safety::turn_in_place`]; in physics fidelity also a stop
+/// during a move, looked at every [`LIDAR_PERIOD_S`]) on the same faulty scan. The world judges on the truth: eq. 12 on the
 /// true scan at each decision, contact on the true body.
 ///
 /// With no faults and the shield off this is exactly [`evaluate`] (same starts, same moves).
@@ -191,7 +211,11 @@ pub fn evaluate_shielded(
     shield_distance_m: Option<f64>,
 ) -> Result<EvalReport, EnvError> {
     let shield = shield_distance_m.is_some();
-    let d_shield = shield_distance_m.unwrap_or(table.meta.config.reward.d_collision_m);
+    // No fence: the world's bounds are left to eq. 12 and contact, as in training.
+    let rules = SafetyRules {
+        shield_distance_m,
+        fence: None,
+    };
     let world = world.unwrap_or_else(|| Arc::new(table.meta.world.clone()));
     let mut cfg = table.meta.config.clone();
     if let Some(f) = opts.fidelity {
@@ -207,6 +231,7 @@ pub fn evaluate_shielded(
     let watch = cfg.sim.fidelity == Fidelity::Physics && (shield || faults.needs_move_captures());
     let mut tally = Tally::new(&world, opts);
     let mut interventions = 0u64;
+    let mut decisions = Vec::new();
     for i in 0..opts.starts {
         env.reset(mix_seed(opts.seed, i as u64))?;
         lidar.reset(mix_seed(opts.seed ^ FAULT_SEED_SALT, i as u64));
@@ -219,29 +244,20 @@ pub fn evaluate_shielded(
                 yaw_rad,
             };
             let proposal = policy.propose(&view, &pose);
-            let mut chosen = proposal.candidates.first();
-            if shield {
-                chosen = proposal
-                    .candidates
-                    .iter()
-                    .find(|c| shield_blocked(&view, &pose, &c.next, d_shield).is_none());
-                if chosen.map(|c| c.action) != proposal.candidates.first().map(|c| c.action) {
-                    interventions += 1;
-                }
+            // The flight's own decision rule, on the faulty scan.
+            let d = choose(&proposal, &view, &pose, &rules);
+            if (i as usize) < opts.keep_trajectories {
+                decisions.push(EvalDecision {
+                    start: i,
+                    scan: view.clone(),
+                    pose,
+                    state_id: proposal.state_id,
+                    decision: d,
+                });
             }
-            let (a, next) = match chosen {
-                // QPolicy names its candidates with `Action::name`, so the name is always
-                // found; the reward is all the action is used for here.
-                Some(c) => (
-                    Action::ALL
-                        .into_iter()
-                        .find(|a| a.name() == c.action)
-                        .unwrap_or(Action::Forward),
-                    c.next,
-                ),
-                // The reward sees a left turn; the move is the flight's turn in place.
-                None => (Action::Left, turn_in_place(&pose)),
-            };
+            interventions += d.shield_override() as u64;
+            // The reward sees a left turn for the turn in place (the move is the flight's).
+            let (a, next) = (d.action.unwrap_or(Action::Left), d.next);
             let st = if watch {
                 let lidar = &mut lidar;
                 let interventions = &mut interventions;
@@ -251,7 +267,7 @@ pub fn evaluate_shielded(
                         pos_ned_m: Vec3::new(p.x, p.y, -alt),
                         yaw_rad,
                     };
-                    let stop = shield && shield_blocked(seen, &now, &next, d_shield).is_some();
+                    let stop = rules.stop_during_move(seen, &now, &next).is_some();
                     *interventions += stop as u64;
                     stop
                 };
@@ -280,6 +296,7 @@ pub fn evaluate_shielded(
     report.shield_distance_m = shield_distance_m;
     report.shield_interventions = interventions;
     report.faults = faults.clone();
+    report.decisions = decisions;
     Ok(report)
 }
 
@@ -431,6 +448,7 @@ impl Tally {
             faults: SensorFaults::default(),
             regions,
             trajectories: self.trajectories,
+            decisions: Vec::new(),
         }
     }
 }

@@ -2,28 +2,45 @@
 //! MAVLink; and trains that table offline in the built-in simulator (`qavoid-sitl`).
 //!
 //! # Layout
-//! - [`cli`], [`commands`]: the command line, one module per subcommand.
+//! In the order the data flows in flight (scan -> state -> policy -> safety -> setpoint ->
+//! autopilot; the simulator's side, autopilot -> cascade -> dynamics -> world -> scan, is
+//! `qavoid-sitl`'s):
+//! - [`link`]: MAVLink in and out. Address strings, the connection (tokio's clock), the
+//!   codec, OBSTACLE_DISTANCE / DISTANCE_SENSOR -> the merged scan, the telemetry, and the
+//!   pilot loop that feeds the mission what the link saw and sends what it answers.
+//! - [`perception`]: the scan -> the paper's state (x1..x4, state_id).
+//! - [`agent`]: the policy ([`agent::policy`]: `Policy`, `QPolicy`, `Proposal`), the actions
+//!   (next poses), the Q-table and its file format, Q-learning.
+//! - [`safety`]: the shield, the geofence, and the ONE decision rule ([`safety::choose`]) that
+//!   picks the move to fly from the policy's proposal, in flight and in evaluation alike.
+//! - [`mission`]: the setpoints and commands of a flight: take-off -> avoid -> hold/land,
+//!   failsafes as named timeouts; pure (it takes `now`), driven by `link::pilot`.
+//! - [`pose`]: the pose type all of the above share.
+//!
+//! Offline, over the in-process simulator:
 //! - [`config`]: the paper's settings (`configs/paper.toml`), validated once.
-//! - [`perception`]: lidar scan -> the paper's state (x1..x4, state_id).
 //! - [`reward`]: r1..r4 and the collision rule (eqs. 7-12), pure.
-//! - [`agent`]: actions (next poses), the Q-table and its file format, Q-learning.
-//! - [`env`]: reset/step over the in-process simulator, for training and evaluation.
-//! - [`train`], [`eval`], [`figures`]: episode loops, seeds, metrics, the paper's figures.
+//! - [`env`]: reset/step over the simulator, for training and evaluation.
+//! - [`train`] -> [`eval`] -> [`record`] <- [`figures`]: episode loops and seeds, evaluation
+//!   (flying `safety::choose`), the plain records they leave, the paper's figures.
 //! - [`faults`]: sensor faults (lidar noise, dropout, stale, frozen; drift) for `qavoid eval`.
-//! - [`link`]: MAVLink address strings, connection, codec (OBSTACLE_DISTANCE -> scan), heartbeat.
-//! - [`mission`]: take-off -> avoid -> hold/land, failsafes with named timeouts.
+//!
+//! The command line (`cli`, one module per subcommand in `commands`) is the binary's, not the
+//! library's. `fixtures` (hidden) holds what the tests and benches build.
 
 pub mod agent;
-pub mod cli;
-pub mod commands;
 pub mod config;
 pub mod env;
 pub mod eval;
 pub mod faults;
 pub mod figures;
+#[doc(hidden)]
+pub mod fixtures;
 pub mod link;
 pub mod mission;
 pub mod perception;
+pub mod pose;
 pub mod record;
 pub mod reward;
+pub mod safety;
 pub mod train;

@@ -7,13 +7,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use crate::agent::QTable;
 use super::common::{ctrl_c, load_signing_key};
 use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
-use crate::link::address::Address;
-use crate::mission::qpolicy::{FlightSettings, QPolicy};
-use crate::mission::Outcome;
-use crate::train::{train, TrainOptions};
+use qavoid::agent::policy::QPolicy;
+use qavoid::agent::QTable;
+use qavoid::link::address::Address;
+use qavoid::mission::settings::FlightSettings;
+use qavoid::mission::Outcome;
+use qavoid::train::{train, TrainOptions};
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, UdpLinkConfig};
 
 /// Arguments of `qavoid demo` (all optional: `qavoid demo` alone does everything).
@@ -126,7 +127,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         address: format!("udpout:127.0.0.1:{port}")
             .parse::<Address>()
             .expect("a well-formed loopback address"),
-        qtable: table_path.clone(),
         target_system: None,
         tlog: Some(args.out.join("flight.tlog")),
         log: Some(args.out.join("decisions.jsonl")),
@@ -139,9 +139,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    let report = rt.block_on(async {
-        fly_plan(&plan, &mut policy, ctrl_c()).await
-    });
+    let report = rt.block_on(async { fly_plan(&plan, &mut policy, ctrl_c()).await });
     let _ = stop_tx.send(());
     let stats = match sitl.join() {
         Ok(r) => r.context("the built-in SITL failed")?,
@@ -174,8 +172,8 @@ fn train_table(opts: &TrainOptions, table_path: &Path, out: &Path) -> anyhow::Re
     );
     let r = train(opts, &mut |_| {})?;
     r.table.save(table_path)?;
-    let _ = crate::figures::training_curves(&out.join("training.png"), &r.log, "demo training");
-    let _ = crate::figures::qtable_heatmap(&out.join("qtable.png"), &r.table, "demo Q-table");
+    let _ = qavoid::figures::training_curves(&out.join("training.png"), &r.log, "demo training");
+    let _ = qavoid::figures::qtable_heatmap(&out.join("qtable.png"), &r.table, "demo Q-table");
     println!(
         "trained in {:.1} s: {} decisions, table {}",
         r.wall_s,

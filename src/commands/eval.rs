@@ -10,13 +10,13 @@ use rand::{Rng, SeedableRng};
 
 mod sweep;
 
-use crate::agent::{Action, QTable};
 use super::common::{classify_env_error, FidelityArg, InputError};
-use crate::eval::{
+use qavoid::agent::{Action, QTable};
+use qavoid::eval::{
     evaluate, evaluate_policy, evaluate_shielded, lookahead_action, EvalOptions, EVAL_SEED,
 };
-use crate::faults::SensorFaults;
-use crate::figures;
+use qavoid::faults::SensorFaults;
+use qavoid::figures;
 
 /// Arguments of `qavoid eval`.
 #[derive(clap::Args, Debug)]
@@ -118,9 +118,7 @@ pub enum PolicyArg {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.starts == 0 || args.steps == 0 {
-        return Err(
-            InputError("--starts and --steps must be at least 1".into()).into(),
-        );
+        return Err(InputError("--starts and --steps must be at least 1".into()).into());
     }
     let table = QTable::load(&args.qtable)?;
     let world = match &args.world {
@@ -154,7 +152,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ))
             .into());
         }
-        crate::mission::check_shield_distance_m(
+        qavoid::safety::check_shield_distance_m(
             "--shield-distance-m",
             m,
             table.meta.sim.lidar.range_m,

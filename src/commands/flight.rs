@@ -4,16 +4,16 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::link::address::Address;
-use crate::link::connection::{Link, HEARTBEAT_WAIT_TIMEOUT_S};
-use crate::link::pilot::{self, FlightReport};
-use crate::mission::{AutopilotKind, MissionConfig, Outcome, Policy};
+use qavoid::agent::policy::Policy;
+use qavoid::link::address::Address;
+use qavoid::link::connection::{Link, HEARTBEAT_WAIT_TIMEOUT_S};
+use qavoid::link::pilot::{self, FlightReport};
+use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
 
 /// A validated flight plan.
 #[derive(Debug, Clone)]
 pub struct FlyPlan {
     pub address: Address,
-    pub qtable: PathBuf,
     pub target_system: Option<u8>,
     pub tlog: Option<PathBuf>,
     pub log: Option<PathBuf>,
@@ -80,7 +80,7 @@ pub async fn fly_plan(
             "shield on: a return nearer than {} m within {}° of the way ahead blocks a move \
              (collision distance {} m)",
             mission.shield_distance_m,
-            crate::mission::SHIELD_CONE_HALF_DEG,
+            qavoid::safety::SHIELD_CONE_HALF_DEG,
             mission.collision_distance_m
         );
     } else {

@@ -10,9 +10,11 @@ use anyhow::Context;
 
 use super::common::{ctrl_c, load_signing_key, InputError};
 use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
-use crate::link::address::Address;
-use crate::mission::qpolicy::{FlightSettings, QPolicy};
-use crate::mission::{AutopilotKind, Fence, MissionConfig, Outcome, Policy};
+use qavoid::agent::policy::QPolicy;
+use qavoid::link::address::Address;
+use qavoid::mission::settings::FlightSettings;
+use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::safety::Fence;
 
 /// Arguments of `qavoid fly`.
 #[derive(clap::Args, Debug, Clone)]
@@ -84,7 +86,7 @@ impl Args {
         let address: Address = self
             .connect
             .parse()
-            .map_err(|e: crate::link::address::AddressError| InputError(e.to_string()))?;
+            .map_err(|e: qavoid::link::address::AddressError| InputError(e.to_string()))?;
         if !(self.altitude.is_finite() && self.altitude > 0.3 && self.altitude < 120.0) {
             return Err(InputError(format!(
                 "--altitude {} m: must be in (0.3, 120) m",
@@ -141,7 +143,7 @@ impl Args {
         };
         if let Some(m) = self.shield_distance_m {
             // The lidar the table was trained with: the only range known before the link is up.
-            crate::mission::check_shield_distance_m(
+            qavoid::safety::check_shield_distance_m(
                 "--shield-distance-m",
                 m,
                 policy.table.meta.sim.lidar.range_m,
@@ -151,7 +153,6 @@ impl Args {
         }
         let plan = FlyPlan {
             address,
-            qtable: self.qtable.clone(),
             target_system: self.target_system,
             tlog: self.tlog.clone(),
             log: self.log.clone(),
@@ -197,9 +198,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    let report = rt.block_on(async {
-        fly_plan(&plan, &mut policy, ctrl_c()).await
-    })?;
+    let report = rt.block_on(async { fly_plan(&plan, &mut policy, ctrl_c()).await })?;
     print_summary(&report, &plan);
     if let Some(p) = &plan.picture {
         match draw_flight(p, &report, plan.world.as_ref()) {

@@ -3,8 +3,8 @@
 
 use std::path::PathBuf;
 
-use crate::agent::{Action, QTable};
-use crate::perception::State;
+use qavoid::agent::{Action, QTable};
+use qavoid::perception::State;
 
 /// Arguments of `qavoid inspect`.
 #[derive(clap::Args, Debug)]

@@ -8,9 +8,9 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 
 use super::common::{classify_env_error, FidelityArg, InputError};
-use crate::eval::EvalOptions;
-use crate::record::EpisodeLog;
-use crate::train::{run_seed, run_seeds, seed_dir, TrainOptions};
+use qavoid::eval::EvalOptions;
+use qavoid::record::EpisodeLog;
+use qavoid::train::{run_seed, run_seeds, seed_dir, TrainOptions};
 
 /// Arguments of `qavoid train`.
 #[derive(clap::Args, Debug)]
@@ -47,9 +47,9 @@ pub struct Args {
     pub jobs: Option<usize>,
 }
 
-fn classify_run_error(e: crate::train::RunError) -> anyhow::Error {
+fn classify_run_error(e: qavoid::train::RunError) -> anyhow::Error {
     match e {
-        crate::train::RunError::Env(e) => classify_env_error(e),
+        qavoid::train::RunError::Env(e) => classify_env_error(e),
         other => other.into(),
     }
 }
@@ -145,7 +145,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
     let k = args.seeds.unwrap_or(1);
     let seeds: Vec<u64> = (0..k as u64).map(|i| args.seed + i).collect();
-    crate::train::check_run_dir(&dir, &seeds)?;
+    qavoid::train::check_run_dir(&dir, &seeds)?;
     let stop = stop_on_ctrl_c();
     opts.episodes = Some(episodes);
     opts.stop = Some(stop.clone());

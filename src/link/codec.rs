@@ -6,7 +6,8 @@ use mavlink::dialects::ardupilotmega::{
     PositionTargetTypemask, COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 
-use crate::mission::{AutopilotKind, Command, Pose};
+use crate::mission::{AutopilotKind, Command};
+use crate::pose::Pose;
 
 /// Our component id: MAV_COMP_ID_ONBOARD_COMPUTER.
 pub const COMPANION_COMPONENT_ID: u8 = 191;

@@ -16,9 +16,11 @@ use qavoid_sitl::math::{Vec2, Vec3};
 use super::codec;
 use super::connection::{Link, LinkError};
 use super::telemetry::AutopilotId;
+use crate::agent::policy::Policy;
 use crate::mission::{
-    DecisionRecord, Event, Mission, MissionConfig, MissionStats, Outcome, Output, Policy, Pose,
+    DecisionRecord, Event, Mission, MissionConfig, MissionStats, Outcome, Output,
 };
+use crate::pose::Pose;
 
 /// How often the pilot steps the mission without lidar, seconds.
 pub const TICK_PERIOD_S: f64 = 0.025;

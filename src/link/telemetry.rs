@@ -15,7 +15,8 @@ use qavoid_sitl::math::Vec3;
 
 use super::codec::{self, AUTOPILOT_COMPONENT_ID};
 use super::lidar::ScanAssembler;
-use crate::mission::{AutopilotKind, Inputs, Pose, VehicleStatus};
+use crate::mission::{AutopilotKind, Inputs, VehicleStatus};
+use crate::pose::Pose;
 
 /// The autopilot's identity, from its first HEARTBEAT.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

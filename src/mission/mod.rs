@@ -3,8 +3,8 @@
 //!
 //! Pure: no tokio, no sockets, no clock. The driver (`link::pilot`) calls [`Mission::step`]
 //! with what the link saw ([`Inputs`], with `now_s`) and sends what comes out ([`Output`]).
-//! The policy is a trait ([`Policy`]) so that these rules are tested with scripted telemetry
-//! and a fake clock, and flown with the Q-table.
+//! The policy is a trait ([`Policy`], in `agent::policy`) so that these rules are tested with
+//! scripted telemetry and a fake clock, and flown with the Q-table.
 //!
 //! Safety rules (each has a test in `tests`):
 //! - no fresh lidar for [`LIDAR_STALE_TIMEOUT_S`]: stop advancing, hold the current position
@@ -14,16 +14,21 @@
 //! - someone else changed the mode away from OFFBOARD/GUIDED (or disarmed): yield at once,
 //!   never fight the pilot;
 //! - shield: a return nearer than `shield_distance_m` (default: the paper's collision distance)
-//!   within [`SHIELD_CONE_HALF_DEG`] of the direction of travel: stop and hold; at the next
-//!   decision, actions whose direction is blocked are skipped (all blocked: turn in place);
+//!   within [`crate::safety::SHIELD_CONE_HALF_DEG`] of the direction of travel: stop and hold;
+//!   at the next decision, actions whose direction is blocked are skipped (all blocked: turn in
+//!   place) — the one decision rule, [`crate::safety::choose`], that evaluation flies too;
 //! - geofence: no setpoint outside it, ever (decisions leaving it are skipped, holds clamped);
 //! - interrupt (Ctrl-C): hold, or land when asked.
 
-pub mod qpolicy;
 pub mod record;
+pub mod settings;
 
 use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::{wrap_180, wrap_pi, Vec3};
+use qavoid_sitl::math::{wrap_pi, Vec3};
+
+use crate::agent::policy::Policy;
+use crate::pose::Pose;
+use crate::safety::{choose, Fence, SafetyRules};
 
 pub use record::{DecisionRecord, ScanSummary};
 
@@ -51,17 +56,6 @@ pub const AIRBORNE_M: f64 = 0.3;
 pub const END_CONFIRM_TIMEOUT_S: f64 = 5.0;
 /// Give up waiting for touchdown (disarm) after landing starts, seconds.
 pub const LAND_TIMEOUT_S: f64 = 60.0;
-/// The shield looks this far either side of the direction of travel, degrees.
-pub const SHIELD_CONE_HALF_DEG: f64 = 30.0;
-/// A target nearer than this is a turn in place (no direction of travel), metres.
-const IN_PLACE_M: f64 = 0.05;
-
-/// A pose: position in local NED, yaw in NED (from north, clockwise), radians.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Pose {
-    pub pos_ned_m: Vec3,
-    pub yaw_rad: f64,
-}
 
 /// Which autopilot is on the other end (from its HEARTBEAT).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -159,63 +153,6 @@ pub enum Outcome {
     Failed { reason: String },
 }
 
-/// A rectangle the setpoints must stay in (local NED), metres.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Fence {
-    pub north_min_m: f64,
-    pub north_max_m: f64,
-    pub east_min_m: f64,
-    pub east_max_m: f64,
-}
-
-impl Fence {
-    /// The fence of a world's bounds (what `qavoid fly --world` and the demo fly inside).
-    pub fn of_bounds(b: &qavoid_sitl::world::Rect) -> Fence {
-        Fence {
-            north_min_m: b.north_min_m,
-            north_max_m: b.north_max_m,
-            east_min_m: b.east_min_m,
-            east_max_m: b.east_max_m,
-        }
-    }
-
-    pub fn contains(&self, p: &Vec3) -> bool {
-        p.x >= self.north_min_m
-            && p.x <= self.north_max_m
-            && p.y >= self.east_min_m
-            && p.y <= self.east_max_m
-    }
-    pub fn clamp(&self, p: &Vec3) -> Vec3 {
-        Vec3::new(
-            p.x.clamp(self.north_min_m, self.north_max_m),
-            p.y.clamp(self.east_min_m, self.east_max_m),
-            p.z,
-        )
-    }
-}
-
-/// One move the policy proposes.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Candidate {
-    /// "forward", "left", "right" (or the policy's own name).
-    pub action: &'static str,
-    pub next: Pose,
-}
-
-/// The policy's answer for one decision: the state it saw and its moves, best first.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Proposal {
-    /// eq. 6 state_id.
-    pub state_id: u32,
-    /// Best first; the mission takes the first one the shield and the fence allow.
-    pub candidates: Vec<Candidate>,
-}
-
-/// Decides a move from a scan and a pose (the Q-table, in flight).
-pub trait Policy {
-    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal;
-}
-
 /// The mission's settings (validated by the command before).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MissionConfig {
@@ -242,6 +179,16 @@ pub struct MissionConfig {
     pub reach_yaw_deg: f64,
     /// Decide again after this long even if the pose is not reached, seconds (5).
     pub move_timeout_s: f64,
+}
+
+impl MissionConfig {
+    /// The safety rules this mission decides under (the shield only when it is on).
+    pub fn safety_rules(&self) -> SafetyRules {
+        SafetyRules {
+            shield_distance_m: self.shield.then_some(self.shield_distance_m),
+            fence: self.fence,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -302,67 +249,6 @@ pub struct Mission {
     avoid_since_s: f64,
     last_pos: Option<Vec3>,
     pub stats: MissionStats,
-}
-
-/// The direction of travel from `pose` to `target` in the body frame (left positive,
-/// degrees), `None` for a turn in place.
-pub fn travel_deg(pose: &Pose, target: &Pose) -> Option<f64> {
-    let d = target.pos_ned_m - pose.pos_ned_m;
-    if d.xy().norm() < IN_PLACE_M {
-        return None;
-    }
-    let bearing_ned = d.y.atan2(d.x);
-    // NED yaw grows clockwise; left-positive body angle = -(bearing - yaw).
-    Some(wrap_180(-(bearing_ned - pose.yaw_rad).to_degrees()))
-}
-
-/// The shield's rule, the one function flight and `qavoid eval` both use: the nearest return
-/// `(range_m, angle_deg)` nearer than `collision_distance_m` (the shield's threshold,
-/// [`MissionConfig::shield_distance_m`] in flight) within [`SHIELD_CONE_HALF_DEG`] of
-/// the direction of travel from `pose` to `target`, or `None` when the way is clear (or the
-/// move is a turn in place). Beams with no return (nothing in range, or unknown and so left
-/// out of the scan) never block: the shield trusts only what the lidar saw.
-pub fn shield_blocked(
-    scan: &Scan,
-    pose: &Pose,
-    target: &Pose,
-    collision_distance_m: f64,
-) -> Option<(f64, f64)> {
-    let travel = travel_deg(pose, target)?;
-    scan.beams
-        .iter()
-        .filter(|b| wrap_180(b.angle_deg - travel).abs() <= SHIELD_CONE_HALF_DEG)
-        .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
-        .filter(|(r, _)| *r < collision_distance_m)
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-}
-
-/// Checks a shield threshold given on the command line as `flag`: finite, above 0 and below
-/// the lidar's range `lidar_range_m` (at or past the range every return ahead would block,
-/// so the shield would stop at anything the lidar sees). The error names the flag.
-pub fn check_shield_distance_m(
-    flag: &str,
-    shield_distance_m: f64,
-    lidar_range_m: f64,
-) -> Result<(), String> {
-    if shield_distance_m.is_finite() && shield_distance_m > 0.0 && shield_distance_m < lidar_range_m
-    {
-        Ok(())
-    } else {
-        Err(format!(
-            "{flag} {shield_distance_m} m: must be a finite distance in (0, {lidar_range_m}) m \
-             (above 0 and below the lidar's range)"
-        ))
-    }
-}
-
-/// What the shield flies when every proposed move is blocked: a 90° turn left in place, so
-/// the view changes.
-pub fn turn_in_place(pose: &Pose) -> Pose {
-    Pose {
-        pos_ned_m: pose.pos_ned_m,
-        yaw_rad: wrap_pi(pose.yaw_rad - std::f64::consts::FRAC_PI_2),
-    }
 }
 
 fn command_slot(c: &Command) -> usize {
@@ -681,11 +567,6 @@ impl Mission {
             && wrap_pi(pose.yaw_rad - t.yaw_rad).abs().to_degrees() < self.cfg.reach_yaw_deg
     }
 
-    /// The nearest return within the shield cone on the way from `pose` to `target`.
-    fn blocked(&self, scan: &Scan, pose: &Pose, target: &Pose) -> Option<(f64, f64)> {
-        shield_blocked(scan, pose, target, self.cfg.shield_distance_m)
-    }
-
     fn avoid(&mut self, inp: &Inputs, policy: &mut dyn Policy, out: &mut Vec<Output>) {
         let now = inp.now_s;
         let Some((pose, _)) = inp.pose else {
@@ -704,22 +585,24 @@ impl Mission {
         let (scan, _) = inp.scan.expect("lidar_fresh checked it is Some");
         let target = self.target.unwrap_or(pose);
         // The shield, during a move.
-        if self.cfg.shield {
-            if let Some((nearest_m, angle_deg)) = self.blocked(scan, &pose, &target) {
-                self.stats.shield_interventions += 1;
-                out.push(Output::Event(Event::ShieldStop {
-                    nearest_m,
-                    angle_deg,
-                }));
-                let hold = Pose {
-                    pos_ned_m: pose.pos_ned_m,
-                    yaw_rad: target.yaw_rad,
-                };
-                self.set_target(hold, now);
-                // Decide again once stopped: the hold counts as a reached pose.
-                self.stream(now, out);
-                return;
-            }
+        if let Some((nearest_m, angle_deg)) = self
+            .cfg
+            .safety_rules()
+            .stop_during_move(scan, &pose, &target)
+        {
+            self.stats.shield_interventions += 1;
+            out.push(Output::Event(Event::ShieldStop {
+                nearest_m,
+                angle_deg,
+            }));
+            let hold = Pose {
+                pos_ned_m: pose.pos_ned_m,
+                yaw_rad: target.yaw_rad,
+            };
+            self.set_target(hold, now);
+            // Decide again once stopped: the hold counts as a reached pose.
+            self.stream(now, out);
+            return;
         }
         let reached = self.reached(&pose, &target);
         let timed_out = now - self.target_since_s > self.cfg.move_timeout_s;
@@ -753,37 +636,11 @@ impl Mission {
         out: &mut Vec<Output>,
     ) {
         let proposal = policy.propose(scan, pose);
-        let greedy = proposal
-            .candidates
-            .first()
-            .map(|c| c.action)
-            .unwrap_or("none");
-        let mut chosen: Option<&Candidate> = None;
-        let mut shield_skipped = 0u32;
-        let mut fence_skipped = 0u32;
-        for c in &proposal.candidates {
-            if let Some(f) = self.cfg.fence {
-                if !f.contains(&c.next.pos_ned_m) {
-                    fence_skipped += 1;
-                    continue;
-                }
-            }
-            if self.cfg.shield && self.blocked(scan, pose, &c.next).is_some() {
-                shield_skipped += 1;
-                continue;
-            }
-            chosen = Some(c);
-            break;
-        }
-        let (action, next) = match chosen {
-            Some(c) => (c.action, c.next),
-            // Every move is blocked: turn in place (90° left) so the view changes.
-            None => ("turn_in_place", turn_in_place(pose)),
-        };
-        if shield_skipped > 0 {
+        let d = choose(&proposal, scan, pose, &self.cfg.safety_rules());
+        if d.shield_override() {
             self.stats.shield_interventions += 1;
         }
-        if fence_skipped > 0 {
+        if d.fence_override() {
             self.stats.fence_interventions += 1;
         }
         self.stats.decisions += 1;
@@ -793,15 +650,15 @@ impl Mission {
             pose: *pose,
             scan: ScanSummary::of(scan),
             state_id: proposal.state_id,
-            greedy_action: greedy,
-            action,
-            next,
-            shield_override: shield_skipped > 0,
-            fence_override: fence_skipped > 0,
+            greedy_action: d.greedy_name(),
+            action: d.action_name(),
+            next: d.next,
+            shield_override: d.shield_override(),
+            fence_override: d.fence_override(),
             shield_interventions: self.stats.shield_interventions,
         };
         out.push(Output::Event(Event::Decision(Box::new(rec))));
-        self.set_target(next, now);
+        self.set_target(d.next, now);
     }
 
     fn lidar_wait(&mut self, inp: &Inputs, out: &mut Vec<Output>) {

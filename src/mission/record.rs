@@ -3,7 +3,7 @@
 
 use qavoid_sitl::lidar::Scan;
 
-use super::Pose;
+use crate::pose::Pose;
 
 /// What the scan looked like at a decision, in a few numbers.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

@@ -1,59 +1,8 @@
 //! The mission's rules with a fake clock and a scripted vehicle (no sockets).
 
 use super::*;
-use qavoid_sitl::lidar::Beam;
-
-/// Forward first, then left, then right; 1 m steps, 45° turns (NED yaw: left = -45°).
-struct Scripted;
-
-impl Policy for Scripted {
-    fn propose(&mut self, _scan: &Scan, pose: &Pose) -> Proposal {
-        let mk = |name: &'static str, dyaw_deg: f64| {
-            let yaw = wrap_pi(pose.yaw_rad + dyaw_deg.to_radians());
-            Candidate {
-                action: name,
-                next: Pose {
-                    pos_ned_m: pose.pos_ned_m + Vec3::new(yaw.cos(), yaw.sin(), 0.0),
-                    yaw_rad: yaw,
-                },
-            }
-        };
-        Proposal {
-            state_id: 2233,
-            candidates: vec![mk("forward", 0.0), mk("left", -45.0), mk("right", 45.0)],
-        }
-    }
-}
-
-fn open_scan() -> Scan {
-    Scan {
-        beams: (0..72)
-            .map(|i| Beam {
-                angle_deg: wrap_180(i as f64 * 5.0),
-                range_m: None,
-            })
-            .collect(),
-        max_range_m: 8.0,
-    }
-}
-
-fn cfg(autopilot: AutopilotKind) -> MissionConfig {
-    MissionConfig {
-        autopilot,
-        altitude_m: 2.0,
-        max_decisions: Some(5),
-        max_duration_s: None,
-        arm: true,
-        land_at_end: false,
-        shield: true,
-        collision_distance_m: 1.2,
-        shield_distance_m: 1.2,
-        fence: None,
-        reach_pos_m: 0.15,
-        reach_yaw_deg: 5.0,
-        move_timeout_s: 5.0,
-    }
-}
+use crate::fixtures::{mission_config as cfg, open_scan, Scripted};
+use crate::safety::{check_shield_distance_m, shield_blocked, Fence};
 
 /// A scripted vehicle: flies to setpoints at 4 m/s and 180°/s, obeys commands like the real
 /// autopilots (PX4 OFFBOARD only while streamed; ArduPilot refuses take-off for a while).
@@ -126,7 +75,7 @@ impl Harness {
             scan: Some((&self.scan, self.t - self.scan_t)),
             interrupt: self.interrupt,
         };
-        self.m.step(&inp, &mut Scripted, &mut out);
+        self.m.step(&inp, &mut Scripted::default(), &mut out);
         for o in out {
             self.apply(&o);
             self.log.push((self.t, o));

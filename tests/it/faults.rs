@@ -5,10 +5,14 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::{Arc, OnceLock};
 
+use qavoid::agent::policy::QPolicy;
 use qavoid::agent::QTable;
 use qavoid::config::{Fidelity, PaperConfig};
 use qavoid::eval::{evaluate, evaluate_faulted, evaluate_shielded, EvalOptions, EvalReport};
 use qavoid::faults::SensorFaults;
+use qavoid::fixtures::decide_once;
+use qavoid::mission::settings::FlightSettings;
+use qavoid::mission::MissionConfig;
 use qavoid::train::{train, TrainOptions};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
@@ -291,6 +295,51 @@ fn a_larger_shield_distance_intervenes_more_on_the_same_starts() {
         at_2_0.shield_interventions,
         at_1_2.shield_interventions
     );
+}
+
+#[test]
+fn evaluation_and_the_mission_take_the_same_decisions_on_the_same_starts() {
+    // GIVEN a paper table evaluated from 40 starts under lidar noise and dropout with the
+    // shield on at 3 m (so that it steps in), every decision kept
+    let (t, _) = paper_table();
+    let faults = SensorFaults {
+        lidar_noise_std_m: 0.05,
+        lidar_dropout_prob: 0.1,
+        ..SensorFaults::default()
+    };
+    let o = EvalOptions {
+        starts: 40,
+        keep_trajectories: 40,
+        ..EvalOptions::default()
+    };
+    let r = evaluate_shielded(t, None, &o, &faults, Some(3.0)).unwrap();
+    let starts: std::collections::BTreeSet<u32> = r.decisions.iter().map(|e| e.start).collect();
+    assert_eq!(
+        starts,
+        (0..40).collect(),
+        "every start's decisions are kept"
+    );
+    // WHEN the mission logic, with the same table and the shield at 3 m (no fence: evaluation
+    // has none), decides at each of those poses on each of those (faulty) scans
+    let cfg = MissionConfig {
+        shield_distance_m: 3.0,
+        fence: None,
+        ..FlightSettings::of(&t.meta.config).mission_in(&t.meta.world, None)
+    };
+    let mut policy = QPolicy::new(t.clone());
+    let mut overrides = 0;
+    for e in &r.decisions {
+        let d = decide_once(&cfg, &mut policy, &e.scan, &e.pose).expect("the mission decides");
+        // THEN each decision is the evaluation's: state, greedy move, move flown, override
+        let at = format!("start {} at {:?}", e.start, e.pose);
+        assert_eq!(d.state_id, e.state_id, "{at}");
+        assert_eq!(d.greedy_action, e.decision.greedy_name(), "{at}");
+        assert_eq!(d.action, e.decision.action_name(), "{at}");
+        assert_eq!(d.next, e.decision.next, "{at}");
+        assert_eq!(d.shield_override, e.decision.shield_override(), "{at}");
+        overrides += d.shield_override as u32;
+    }
+    assert!(overrides > 0, "the shield stepped in at least once");
 }
 
 #[test]

@@ -634,21 +634,17 @@ fn permissions_are_enforced(dir: &Path) -> bool {
 }
 
 #[test]
-fn an_error_chain_is_printed_once_without_repeating_its_causes() {
-    // GIVEN an error whose message already quotes its source, under a context
-    let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
-    let e = anyhow::Error::new(qavoid_sitl::config::ConfigError::Read {
-        path: "q.json".into(),
-        source: io,
-    })
-    .context("loading the table");
-    // THEN each piece appears once
-    let t = qavoid::cli::error_text(&e);
-    assert_eq!(t.matches("No such file").count(), 1, "{t}");
-    assert!(
-        t.starts_with("loading the table: cannot read q.json: No such file"),
-        "{t}"
-    );
+fn a_missing_file_is_named_once_with_its_cause_once() {
+    // GIVEN a table path that does not exist
+    let d = tempfile::tempdir().unwrap();
+    let q = d.path().join("q.json");
+    // WHEN the binary is asked to read it
+    let o = qavoid(&["inspect", "--qtable", q.to_str().unwrap()]);
+    // THEN it exits 2 with one line naming the file, the OS's reason appearing once
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.starts_with("error: ") && e.contains("q.json"), "{e}");
+    assert_eq!(e.matches("No such file").count(), 1, "{e}");
 }
 
 #[test]

@@ -5,14 +5,17 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
+use qavoid::agent::policy::{Policy, Proposal};
+use qavoid::agent::Action;
+use qavoid::fixtures::{mission_config, step};
 use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
 use qavoid::link::pilot::{fly, FlightReport};
-use qavoid::mission::{
-    AutopilotKind, Candidate, Fence, MissionConfig, Outcome, Policy, Pose, Proposal,
-};
+use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::pose::Pose;
+use qavoid::safety::Fence;
 use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::{wrap_180, wrap_pi, Vec3};
+use qavoid_sitl::math::{wrap_180, Vec3};
 
 use super::link::fake::{self, FakeAutopilot, FakeConfig, Profile};
 use crate::support::open_link;
@@ -32,18 +35,9 @@ fn clear_in(scan: &Scan, dir_deg: f64) -> f64 {
 
 impl Policy for Clearance {
     fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
-        // NED yaw grows clockwise: a left turn is -45°.
-        let mk = |name: &'static str, left_deg: f64| {
-            let yaw = wrap_pi(pose.yaw_rad - left_deg.to_radians());
-            Candidate {
-                action: name,
-                next: Pose {
-                    pos_ned_m: pose.pos_ned_m + Vec3::new(yaw.cos(), yaw.sin(), 0.0),
-                    yaw_rad: yaw,
-                },
-            }
-        };
-        let mut c = vec![mk("forward", 0.0), mk("left", 45.0), mk("right", -45.0)];
+        let mut c = [Action::Forward, Action::Left, Action::Right]
+            .map(|a| step(pose, a))
+            .to_vec();
         if !self.always_forward && clear_in(scan, 0.0) < 3.0 {
             let (l, r) = (clear_in(scan, 45.0), clear_in(scan, -45.0));
             c = if l >= r {
@@ -61,19 +55,9 @@ impl Policy for Clearance {
 
 pub fn mission(kind: AutopilotKind, decisions: u32) -> MissionConfig {
     MissionConfig {
-        autopilot: kind,
-        altitude_m: 2.0,
         max_decisions: Some(decisions),
-        max_duration_s: None,
-        arm: true,
         land_at_end: true,
-        shield: true,
-        collision_distance_m: 1.2,
-        shield_distance_m: 1.2,
-        fence: None,
-        reach_pos_m: 0.15,
-        reach_yaw_deg: 5.0,
-        move_timeout_s: 5.0,
+        ..mission_config(kind)
     }
 }
 
@@ -549,7 +533,7 @@ async fn the_fly_command_flies_a_trained_table_and_writes_its_outputs() {
 /// test with the library's own trainer, the paper world, the PX4 and ArduPilot profiles.
 mod sitl {
     use super::*;
-    use qavoid::mission::qpolicy::FlightSettings;
+    use qavoid::mission::settings::FlightSettings;
     use qavoid::train::TrainOptions;
     use qavoid_sitl::autopilot::{Profile as ApProfile, RunStats, Server};
 

@@ -12,14 +12,17 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use qavoid::agent::policy::{Policy, Proposal, QPolicy};
+use qavoid::agent::Action;
+use qavoid::fixtures::step;
 use qavoid::link::address::Address;
 use qavoid::link::codec;
 use qavoid::link::connection::{Link, LinkError};
 use qavoid::link::pilot::{fly, FlightReport};
-use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
-use qavoid::mission::{
-    AutopilotKind, Candidate, Command, Fence, MissionConfig, Outcome, Policy, Pose, Proposal,
-};
+use qavoid::mission::settings::FlightSettings;
+use qavoid::mission::{AutopilotKind, Command, MissionConfig, Outcome};
+use qavoid::pose::Pose;
+use qavoid::safety::Fence;
 use qavoid::train::TrainOptions;
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, Spawn};
 use qavoid_sitl::lidar::Scan;
@@ -372,16 +375,9 @@ struct ForwardOnly;
 
 impl Policy for ForwardOnly {
     fn propose(&mut self, _scan: &Scan, pose: &Pose) -> Proposal {
-        let yaw = pose.yaw_rad;
         Proposal {
             state_id: 0,
-            candidates: vec![Candidate {
-                action: "forward",
-                next: Pose {
-                    pos_ned_m: pose.pos_ned_m + Vec3::new(yaw.cos(), yaw.sin(), 0.0),
-                    yaw_rad: yaw,
-                },
-            }],
+            candidates: vec![step(pose, Action::Forward)],
         }
     }
 }

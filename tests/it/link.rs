@@ -407,7 +407,7 @@ pub mod fake {
                         *x = ray_range(cfg, p, v.yaw + cw, 8.0).map_or(801, |r| (r * 100.0) as u16);
                     }
                     out.push(MavMessage::OBSTACLE_DISTANCE(
-                        crate::support::sitl_obstacle_distance((now * 1e6) as u64, d),
+                        qavoid::fixtures::sitl_obstacle_distance((now * 1e6) as u64, d),
                     ));
                 }
                 Profile::ArduPilot => {
@@ -534,7 +534,7 @@ fn an_obstacle_on_the_left_over_mavlink_is_seen_in_x1_and_x4() {
     use qavoid::perception::{state_of, PerceptionConfig};
     // GIVEN our SITL's OBSTACLE_DISTANCE layout with a return 2 m away at 330° clockwise
     // (= 30° to the LEFT: element 65, centre 327.5°)
-    let mut m = crate::support::sitl_obstacle_distance(1, [801; 72]);
+    let mut m = qavoid::fixtures::sitl_obstacle_distance(1, [801; 72]);
     m.distances[65] = 200;
     let mut asm = qavoid::link::lidar::ScanAssembler::new();
     asm.add_obstacle_distance(&m, 0.0, 0.0).unwrap();

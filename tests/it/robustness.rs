@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use tokio::net::UdpSocket;
 use tokio::time::{timeout, Instant};
 
-use crate::support::sitl_obstacle_distance;
+use qavoid::fixtures::sitl_obstacle_distance;
 
 fn frame(seq: u8, msg: &MavMessage) -> Vec<u8> {
     let mut raw = MAVLinkV2MessageRaw::new();

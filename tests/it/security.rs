@@ -13,7 +13,7 @@ use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
 use qavoid::link::pilot::fly;
-use qavoid::mission::qpolicy::FlightSettings;
+use qavoid::mission::settings::FlightSettings;
 use qavoid::mission::Outcome;
 use qavoid::train::TrainOptions;
 use qavoid_sitl::autopilot::codec::Framer;

@@ -10,10 +10,10 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
+use qavoid::agent::policy::QPolicy;
 use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
 use qavoid::link::telemetry::AutopilotId;
-use qavoid::mission::qpolicy::QPolicy;
 use qavoid::train::{train, TrainOptions};
 use qavoid_sitl::autopilot::{
     AutopilotError, Endpoints, Profile, RunStats, Server, ServerConfig, UdpLinkConfig,
@@ -103,25 +103,6 @@ pub async fn open_link(
     let hb = link.start_heartbeat();
     let id = link.wait_autopilot(wait_s).await.unwrap();
     (link, hb, id)
-}
-
-/// OBSTACLE_DISTANCE in our SITL's layout (PX4's): 72 sectors of 5° clockwise from the
-/// heading, centres from 2.5°, in cm from 10 to 800 with 801 meaning "free", body FRD.
-pub fn sitl_obstacle_distance(
-    time_usec: u64,
-    distances: [u16; 72],
-) -> mavlink::dialects::ardupilotmega::OBSTACLE_DISTANCE_DATA {
-    mavlink::dialects::ardupilotmega::OBSTACLE_DISTANCE_DATA {
-        time_usec,
-        distances,
-        min_distance: 10,
-        max_distance: 800,
-        increment: 5,
-        increment_f: 5.0,
-        angle_offset: 2.5,
-        frame: mavlink::dialects::ardupilotmega::MavFrame::MAV_FRAME_BODY_FRD,
-        ..Default::default()
-    }
 }
 
 /// Runs the built `qavoid` binary with `args` from the crate root (where `configs/` is).

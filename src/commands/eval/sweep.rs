@@ -8,10 +8,10 @@ use std::time::Instant;
 
 use qavoid_sitl::world::World;
 
-use crate::agent::QTable;
 use crate::commands::common::classify_env_error;
-use crate::eval::{evaluate_faulted, EvalOptions, EvalReport};
-use crate::faults::SensorFaults;
+use qavoid::agent::QTable;
+use qavoid::eval::{evaluate_faulted, EvalOptions, EvalReport};
+use qavoid::faults::SensorFaults;
 
 /// One fault level of the sweep.
 #[derive(Debug, Clone)]

@@ -1,69 +1,38 @@
-//! The Q-table as a flight [`Policy`]: the only touch point between flying and the learning
-//! code. Perception and action geometry come from the table's own training config (the SAME
-//! perception as training, whatever `configs/paper.toml` says today); the flight settings
-//! (collision distance, reach tolerances, move timeout) from the config file when one is given,
-//! else from the table too.
+//! The policy step of the data flow (scan -> state -> **policy** -> safety -> setpoint): the
+//! [`Policy`] trait flight and evaluation decide through, its answer ([`Proposal`]: moves best
+//! first, each a [`Candidate`]) and the Q-table as a policy ([`QPolicy`]). Perception and
+//! action geometry come from the table's own training config (the SAME perception as
+//! training, whatever `configs/paper.toml` says today). Which candidate is flown is the safety
+//! rule's choice (`safety::choose`), not the policy's.
 
 use std::path::Path;
 
-use qavoid_sitl::config::ConfigError;
 use qavoid_sitl::lidar::Scan;
 
-use qavoid_sitl::world::World;
-
-use super::{AutopilotKind, Candidate, Fence, MissionConfig, Policy, Pose, Proposal};
 use crate::agent::{Action, ActionConfig, QTable, QTableError};
 use crate::config::{PaperConfig, PerceptionConfig};
 use crate::perception::state_of;
+use crate::pose::Pose;
 
-/// The flight-side settings of a paper config.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FlightSettings {
-    /// The paper's collision distance, metres.
-    pub collision_distance_m: f64,
-    /// The shield's threshold, metres (the collision distance unless the user asks otherwise:
-    /// `qavoid fly --shield-distance-m`).
-    pub shield_distance_m: f64,
-    pub reach_pos_m: f64,
-    pub reach_yaw_deg: f64,
-    pub move_timeout_s: f64,
+/// One move the policy proposes: one of the paper's actions and the pose it leads to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    pub action: Action,
+    pub next: Pose,
 }
 
-impl FlightSettings {
-    pub fn of(c: &PaperConfig) -> Self {
-        Self {
-            collision_distance_m: c.reward.d_collision_m,
-            shield_distance_m: c.reward.d_collision_m,
-            reach_pos_m: c.sim.tolerance_pos_m,
-            reach_yaw_deg: c.sim.tolerance_yaw_deg,
-            move_timeout_s: c.sim.move_timeout_s,
-        }
-    }
+/// The policy's answer for one decision: the state it saw and its moves, best first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Proposal {
+    /// eq. 6 state_id.
+    pub state_id: u32,
+    /// Best first; the mission takes the first one the shield and the fence allow.
+    pub candidates: Vec<Candidate>,
+}
 
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        Ok(Self::of(&PaperConfig::load(path)?))
-    }
-
-    /// The mission of flying `world` with these settings, as the demo does: take off to the
-    /// world's altitude, `max_decisions` decisions with the shield on inside the world's bounds,
-    /// then land. The autopilot kind is a placeholder until the HEARTBEAT says which it is.
-    pub fn mission_in(&self, world: &World, max_decisions: Option<u32>) -> MissionConfig {
-        MissionConfig {
-            autopilot: AutopilotKind::Px4,
-            altitude_m: world.altitude_m,
-            max_decisions,
-            max_duration_s: None,
-            arm: true,
-            land_at_end: true,
-            shield: true,
-            collision_distance_m: self.collision_distance_m,
-            shield_distance_m: self.shield_distance_m,
-            fence: Some(Fence::of_bounds(&world.bounds)),
-            reach_pos_m: self.reach_pos_m,
-            reach_yaw_deg: self.reach_yaw_deg,
-            move_timeout_s: self.move_timeout_s,
-        }
-    }
+/// Decides a move from a scan and a pose (the Q-table, in flight).
+pub trait Policy {
+    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal;
 }
 
 /// The greedy Q-policy (forward first on ties), with the other actions as fallbacks in
@@ -120,7 +89,7 @@ impl Policy for QPolicy {
                 .map(|a| {
                     let (pos, yaw) = a.next_pose(pose.pos_ned_m, pose.yaw_rad, &self.actions);
                     Candidate {
-                        action: a.name(),
+                        action: *a,
                         next: Pose {
                             pos_ned_m: pos,
                             yaw_rad: yaw,
