@@ -14,14 +14,17 @@
 use std::path::Path;
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{
     AsyncConnection, AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, Message,
 };
 use tokio::sync::Notify;
+// Tokio's clock, not std's: the mission's timeouts (stale lidar, lost link) then run on a
+// clock a test can pause and advance (`#[tokio::test(start_paused = true)]`).
 use tokio::task::JoinHandle;
+use tokio::time::Instant;
 
 use super::address::Address;
 use super::codec::{self, Target, AUTOPILOT_COMPONENT_ID, COMPANION_COMPONENT_ID};

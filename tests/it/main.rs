@@ -9,4 +9,5 @@ mod proxy;
 mod robustness;
 mod security;
 mod support;
+mod timeouts;
 mod training;
