@@ -172,6 +172,28 @@ fn since(t0: Instant, at: Option<Instant>) -> f64 {
         .as_secs_f64()
 }
 
+/// The one time the event `name` was logged, checked to be after `timeout_s` from `last_s`
+/// (when the peer last sent what stopped) and within one pilot tick of it.
+fn noticed_once(events: &[serde_json::Value], name: &str, last_s: f64, timeout_s: f64) -> f64 {
+    let at = times_of(events, name);
+    assert_eq!(at.len(), 1, "{name}: {at:?}");
+    let late_s = at[0] - last_s;
+    assert!(
+        late_s > timeout_s && late_s <= timeout_s + TICK_PERIOD_S + 1e-6,
+        "{name} {late_s} s after the peer last sent (timeout {timeout_s} s)"
+    );
+    at[0]
+}
+
+/// The flight ended as Ctrl-C ends it: completed, interrupted, holding.
+fn ended_by_ctrl_c(r: &FlightReport) {
+    let held = Outcome::Completed {
+        interrupted: true,
+        landed: false,
+    };
+    assert_eq!(r.outcome, held);
+}
+
 #[tokio::test(start_paused = true)]
 async fn stale_lidar_is_noticed_within_one_tick_of_its_timeout_and_the_flight_resumes() {
     // GIVEN a flight in the avoidance loop
@@ -188,13 +210,7 @@ async fn stale_lidar_is_noticed_within_one_tick_of_its_timeout_and_the_flight_re
     .await;
     // THEN the companion held once, noticing it after the timeout and within one pilot tick
     let last_lidar_s = since(t0, stopped_at);
-    let stale = times_of(&events, "lidar_stale");
-    assert_eq!(stale.len(), 1, "{stale:?}");
-    let late_s = stale[0] - last_lidar_s;
-    assert!(
-        late_s > LIDAR_STALE_TIMEOUT_S && late_s <= LIDAR_STALE_TIMEOUT_S + TICK_PERIOD_S + 1e-6,
-        "noticed {late_s} s after the last lidar frame"
-    );
+    noticed_once(&events, "lidar_stale", last_lidar_s, LIDAR_STALE_TIMEOUT_S);
     assert_eq!(r.stats.lidar_stale_events, 1);
     // and when the lidar came back it decided again, before the end
     let back = times_of(&events, "lidar_back");
@@ -204,13 +220,7 @@ async fn stale_lidar_is_noticed_within_one_tick_of_its_timeout_and_the_flight_re
         .filter(|t| *t > back[0])
         .count();
     assert!(decided_after > 0, "no decision after the lidar came back");
-    assert_eq!(
-        r.outcome,
-        Outcome::Completed {
-            interrupted: true,
-            landed: false
-        }
-    );
+    ended_by_ctrl_c(&r);
 }
 
 #[tokio::test(start_paused = true)]
@@ -229,29 +239,21 @@ async fn a_lost_link_is_noticed_within_one_tick_of_its_timeout_and_commanding_re
     .await;
     // THEN the link was lost once, noticed after the timeout and within one pilot tick of it
     let last_heartbeat_s = since(t0, cut_after);
-    let lost = times_of(&events, "link_lost");
-    assert_eq!(lost.len(), 1, "{lost:?}");
-    let late_s = lost[0] - last_heartbeat_s;
-    assert!(
-        late_s > HEARTBEAT_LOST_TIMEOUT_S
-            && late_s <= HEARTBEAT_LOST_TIMEOUT_S + TICK_PERIOD_S + 1e-6,
-        "noticed {late_s} s after the last HEARTBEAT"
+    let lost = noticed_once(
+        &events,
+        "link_lost",
+        last_heartbeat_s,
+        HEARTBEAT_LOST_TIMEOUT_S,
     );
     assert_eq!(r.stats.link_losses, 1);
     // and while it was lost nothing was decided; once back, it commanded and decided again
     let back = times_of(&events, "link_back");
     assert_eq!(back.len(), 1, "{back:?}");
     let decisions = times_of(&events, "decision");
-    assert!(decisions.iter().all(|t| *t <= lost[0] || *t > back[0]));
+    assert!(decisions.iter().all(|t| *t <= lost || *t > back[0]));
     assert!(
         decisions.iter().any(|t| *t > back[0]),
         "no decision after the link came back"
     );
-    assert_eq!(
-        r.outcome,
-        Outcome::Completed {
-            interrupted: true,
-            landed: false
-        }
-    );
+    ended_by_ctrl_c(&r);
 }

@@ -3,19 +3,9 @@
 
 use super::*;
 
-/// Our SITL's layout: 72 x 5°, centres 2.5 + 5i clockwise, body FRD, 8 m range.
+/// Our SITL's layout: 72 x 5°, centres 2.5 + 5i clockwise, body FRD, 8 m range, all free.
 fn sitl_msg(time_usec: u64) -> OBSTACLE_DISTANCE_DATA {
-    OBSTACLE_DISTANCE_DATA {
-        time_usec,
-        distances: [801; 72],
-        min_distance: 10,
-        max_distance: 800,
-        increment: 5,
-        increment_f: 5.0,
-        angle_offset: 2.5,
-        frame: MavFrame::MAV_FRAME_BODY_FRD,
-        ..Default::default()
-    }
+    crate::fixtures::sitl_obstacle_distance(time_usec, [801; 72])
 }
 
 fn beams(m: &OBSTACLE_DISTANCE_DATA, yaw_rad: f64) -> Vec<SectorBeam> {
