@@ -10,13 +10,13 @@ use rand::{Rng, SeedableRng};
 
 mod sweep;
 
-use crate::agent::{Action, QTable};
-use crate::commands::train::{classify_env_error, FidelityArg};
-use crate::eval::{
+use super::common::{classify_env_error, FidelityArg, InputError};
+use qavoid::agent::{Action, QTable};
+use qavoid::eval::{
     evaluate, evaluate_policy, evaluate_shielded, lookahead_action, EvalOptions, EVAL_SEED,
 };
-use crate::faults::SensorFaults;
-use crate::figures;
+use qavoid::faults::SensorFaults;
+use qavoid::figures;
 
 /// Arguments of `qavoid eval`.
 #[derive(clap::Args, Debug)]
@@ -118,9 +118,7 @@ pub enum PolicyArg {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.starts == 0 || args.steps == 0 {
-        return Err(
-            crate::cli::InputError("--starts and --steps must be at least 1".into()).into(),
-        );
+        return Err(InputError("--starts and --steps must be at least 1".into()).into());
     }
     let table = QTable::load(&args.qtable)?;
     let world = match &args.world {
@@ -145,25 +143,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let faults = args.faults();
     faults
         .validate(fidelity)
-        .map_err(|e| crate::cli::InputError(e.to_string()))?;
+        .map_err(|e| InputError(e.to_string()))?;
     let shield = args.shield == OnOff::On;
     if let Some(m) = args.shield_distance_m {
         if !shield {
-            return Err(crate::cli::InputError(format!(
+            return Err(InputError(format!(
                 "--shield-distance-m {m}: the shield is off; add --shield on (or drop the flag)"
             ))
             .into());
         }
-        crate::mission::check_shield_distance_m(
+        qavoid::safety::check_shield_distance_m(
             "--shield-distance-m",
             m,
             table.meta.sim.lidar.range_m,
         )
-        .map_err(crate::cli::InputError)?;
+        .map_err(InputError)?;
     }
     if let Some(more) = &args.fault_sweep {
         if faults.any() || shield || args.policy != PolicyArg::Greedy {
-            return Err(crate::cli::InputError(
+            return Err(InputError(
                 "--fault-sweep sets the faults and the shield itself and flies the greedy \
                  policy: drop the fault flags, --shield and --policy"
                     .into(),
@@ -177,7 +175,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return sweep::run(&tables, world, &opts, args.json);
     }
     if args.policy != PolicyArg::Greedy && (faults.any() || shield) {
-        return Err(crate::cli::InputError(format!(
+        return Err(InputError(format!(
             "--policy {}: sensor faults and --shield apply to the greedy policy only (the \
              baselines have no sensor to fault); drop them or use --policy greedy",
             format!("{:?}", args.policy).to_lowercase()
