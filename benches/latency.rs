@@ -33,7 +33,7 @@ use qavoid::link::connection::Link;
 use qavoid::link::pilot::FlightReport;
 use qavoid::mission::{AutopilotKind, MissionConfig};
 use qavoid::pose::Pose;
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::scan::Scan;
 use tokio::net::UdpSocket;
 
 /// Proposes staying where it is: every step is a decision point.

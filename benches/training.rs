@@ -12,7 +12,7 @@ use std::time::Instant;
 use qavoid::config::{Fidelity, PaperConfig, W2};
 use qavoid::perception::{BeamLayout, PerceptionConfig};
 use qavoid::train::{train, TrainOptions};
-use qavoid_sitl::lidar::{Beam, Scan};
+use qavoid_sitl::contract::scan::{Beam, Scan};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
 
@@ -66,7 +66,7 @@ fn perception_and_reward() {
     let scan = Scan {
         beams: (0..360)
             .map(|i| Beam {
-                angle_deg: qavoid_sitl::math::wrap_180(i as f64),
+                angle_deg: qavoid_sitl::contract::geometry::wrap_180(i as f64),
                 range_m: (i % 3 != 0).then_some(1.5 + (i % 50) as f64 / 10.0),
             })
             .collect(),

@@ -59,7 +59,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 pub fn exit_code(e: &anyhow::Error) -> i32 {
     for cause in e.chain() {
         if cause.is::<InputError>()
-            || cause.is::<qavoid_sitl::config::ConfigError>()
+            || cause.is::<qavoid_sitl::contract::config::ConfigError>()
             || cause.is::<qavoid::agent::qtable::QTableError>()
         {
             return 2;
@@ -115,7 +115,7 @@ mod tests {
     fn an_error_chain_is_printed_once_without_repeating_its_causes() {
         // GIVEN an error whose message already quotes its source, under a context
         let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
-        let e = anyhow::Error::new(qavoid_sitl::config::ConfigError::Read {
+        let e = anyhow::Error::new(qavoid_sitl::contract::config::ConfigError::Read {
             path: "q.json".into(),
             source: io,
         })

@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-use qavoid_sitl::config::{Check, ConfigError};
+use qavoid_sitl::contract::config::{Check, ConfigError};
 
 /// The whole configuration of a training / evaluation run.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -232,7 +232,7 @@ impl PaperConfig {
 
     /// Loads and validates a config file.
     pub fn load(path: &Path) -> Result<PaperConfig, ConfigError> {
-        let c: PaperConfig = qavoid_sitl::config::load_toml(path)?;
+        let c: PaperConfig = qavoid_sitl::contract::config::load_toml(path)?;
         c.validate(path)?;
         Ok(c)
     }
@@ -341,7 +341,7 @@ mod tests {
 
     fn parse(text: &str) -> Result<PaperConfig, ConfigError> {
         let p = Path::new("cfg.toml");
-        let c: PaperConfig = qavoid_sitl::config::parse_toml(text, p)?;
+        let c: PaperConfig = qavoid_sitl::contract::config::parse_toml(text, p)?;
         c.validate(p)?;
         Ok(c)
     }

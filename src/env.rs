@@ -19,9 +19,9 @@ use std::sync::Arc;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use qavoid_sitl::config::ConfigError;
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::{yaw_of, Vec3};
+use qavoid_sitl::contract::config::ConfigError;
+use qavoid_sitl::contract::geometry::{yaw_of, Vec3};
+use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
 use qavoid_sitl::world::World;
 

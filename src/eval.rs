@@ -11,9 +11,9 @@ use qavoid_sitl::world::World;
 
 use qavoid_sitl::sim::SimConfig;
 
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::geometry::Vec3;
 
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::scan::Scan;
 
 use crate::agent::policy::{Policy, QPolicy};
 use crate::agent::{Action, ActionConfig, QTable};

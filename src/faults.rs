@@ -2,7 +2,7 @@
 //! position estimate misbehaves, while the world judges collisions on the truth.
 //!
 //! - **noise** and **dropout** go through the simulator's own beam model
-//!   ([`qavoid_sitl::lidar::read_beam`], the one training's `lidar_noise_std_m` /
+//!   ([`qavoid_sitl::contract::scan::read_beam`], the one training's `lidar_noise_std_m` /
 //!   `lidar_dropout_prob` use), applied to the true scan once per capture. A dropped beam is
 //!   *unknown*: it is left out of the scan, exactly as the MAVLink path does with a UINT16_MAX
 //!   sector (`link::lidar`), and perception ([`crate::perception::state_of`]) and the shield
@@ -24,7 +24,7 @@ use std::collections::VecDeque;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use qavoid_sitl::lidar::{read_beam, Beam, BeamReading, Scan};
+use qavoid_sitl::contract::scan::{read_beam, Beam, BeamReading, Scan};
 
 use crate::config::Fidelity;
 
@@ -363,7 +363,7 @@ mod tests {
         Scan {
             beams: (0..360)
                 .map(|i| Beam {
-                    angle_deg: qavoid_sitl::math::wrap_180(i as f64),
+                    angle_deg: qavoid_sitl::contract::geometry::wrap_180(i as f64),
                     range_m,
                 })
                 .collect(),

@@ -55,7 +55,7 @@ fn render(
         message: e.to_string(),
     };
     // PNG: drawn into a temporary .png in the same directory, then renamed.
-    qavoid_sitl::config::write_atomic_with(png, |tmp| -> DrawResult<()> {
+    qavoid_sitl::contract::config::write_atomic_with(png, |tmp| -> DrawResult<()> {
         let root = BitMapBackend::new(tmp, size).into_drawing_area();
         draw_png(&root)?;
         root.present()?;
@@ -69,7 +69,8 @@ fn render(
         draw_svg(&root).map_err(|e| err(&svg_path, &e))?;
         root.present().map_err(|e| err(&svg_path, &e))?;
     }
-    qavoid_sitl::config::write_atomic(&svg_path, svg.as_bytes()).map_err(|e| err(&svg_path, &e))
+    qavoid_sitl::contract::config::write_atomic(&svg_path, svg.as_bytes())
+        .map_err(|e| err(&svg_path, &e))
 }
 
 /// Trailing moving average over `w` values.

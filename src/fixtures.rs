@@ -7,8 +7,8 @@
 //! Pure helpers: no clock, no sockets, no randomness.
 
 use mavlink::dialects::ardupilotmega::{MavFrame, OBSTACLE_DISTANCE_DATA};
-use qavoid_sitl::lidar::{Beam, Scan};
-use qavoid_sitl::math::{wrap_180, wrap_pi, Vec3};
+use qavoid_sitl::contract::geometry::{wrap_180, wrap_pi, Vec3};
+use qavoid_sitl::contract::scan::{Beam, Scan};
 
 use crate::agent::policy::{Candidate, Policy, Proposal};
 use crate::agent::Action;

@@ -12,7 +12,7 @@
 //!
 //! Pure code: no I/O, no time, no randomness.
 
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::scan::Scan;
 
 pub use crate::config::PerceptionConfig;
 
@@ -270,13 +270,13 @@ impl BeamLayout {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use qavoid_sitl::lidar::Beam;
+    use qavoid_sitl::contract::scan::Beam;
 
     /// The simulator's layout: 360 beams at i degrees, wrapped to (-180, 180].
     fn sim_scan(returns: &[(f64, f64)]) -> Scan {
         let mut beams: Vec<Beam> = (0..360)
             .map(|i| Beam {
-                angle_deg: qavoid_sitl::math::wrap_180(i as f64),
+                angle_deg: qavoid_sitl::contract::geometry::wrap_180(i as f64),
                 range_m: None,
             })
             .collect();
@@ -294,7 +294,7 @@ mod tests {
     fn sector_scan(returns: &[(f64, f64)]) -> Scan {
         let mut beams: Vec<Beam> = (0..72)
             .map(|i| Beam {
-                angle_deg: qavoid_sitl::math::wrap_180(2.5 + 5.0 * i as f64),
+                angle_deg: qavoid_sitl::contract::geometry::wrap_180(2.5 + 5.0 * i as f64),
                 range_m: None,
             })
             .collect();

@@ -1,7 +1,7 @@
 //! The vehicle's pose as the companion sees and commands it: the one pose type the link,
 //! the policy, the safety rules and the mission share (it names no simulator part).
 
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::geometry::Vec3;
 
 /// A pose: position in local NED, yaw in NED (from north, clockwise), radians.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]

@@ -5,9 +5,9 @@
 //! [`RewardTracker`] holds what the reward needs from the past: `D_{t-1}` and the last three
 //! actions of the episode.
 
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::scan::Scan;
 
-use crate::agent::Action;
+use crate::agent::actions::Action;
 use crate::config::RewardConfig;
 use crate::perception::BeamLayout;
 
@@ -134,7 +134,7 @@ impl RewardTracker {
 mod tests {
     use super::*;
     use crate::config::{PerceptionConfig, W2};
-    use qavoid_sitl::lidar::Beam;
+    use qavoid_sitl::contract::scan::Beam;
     use Action::*;
 
     fn cfg() -> RewardConfig {
@@ -144,7 +144,7 @@ mod tests {
     fn scan(returns: &[(usize, f64)]) -> Scan {
         let mut beams: Vec<Beam> = (0..360)
             .map(|i| Beam {
-                angle_deg: qavoid_sitl::math::wrap_180(i as f64),
+                angle_deg: qavoid_sitl::contract::geometry::wrap_180(i as f64),
                 range_m: None,
             })
             .collect();

@@ -5,8 +5,8 @@
 //!
 //! Pure: no clock, no I/O; the scan and pose come in as arguments.
 
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::{wrap_180, wrap_pi, Vec3};
+use qavoid_sitl::contract::geometry::{wrap_180, wrap_pi, Vec3};
+use qavoid_sitl::contract::scan::Scan;
 
 use crate::agent::policy::Proposal;
 use crate::agent::Action;

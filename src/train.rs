@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use qavoid_sitl::config::{write_atomic, ConfigError};
+use qavoid_sitl::contract::config::{write_atomic, ConfigError};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
 
@@ -486,7 +486,7 @@ pub const RUN_FILES: &[&str] = &[
 /// output name is taken by a directory. A bad `--out` is refused in milliseconds instead of
 /// after the training it would have thrown away.
 pub fn check_run_dir(dir: &Path, seeds: &[u64]) -> Result<(), ConfigError> {
-    use qavoid_sitl::config::{check_output_dir, check_output_file};
+    use qavoid_sitl::contract::config::{check_output_dir, check_output_file};
     check_output_dir(dir)?;
     let seed_dirs: Vec<PathBuf> = if seeds.len() > 1 {
         for f in ["summary.json", "training-seeds.png", "training-seeds.svg"] {

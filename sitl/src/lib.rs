@@ -26,9 +26,6 @@
 //!   reordering, cut) for tests and for users testing their own setup.
 //! - `fixtures` (feature `fixtures`): frame builders, bad datagrams and test worlds for tests,
 //!   benches and fuzzing.
-//! - `math`, `config`, `tlog`, `signing`, `lidar::{Scan, Beam, read_beam}` and
-//!   `autopilot::modes`: old paths of contract modules, re-exported until the companion imports
-//!   the contract.
 //!
 //! No module here depends on the companion crate; in flight, MAVLink is the only link.
 //! `scripts/check-imports --crate sitl` checks that the files import each other without
@@ -49,9 +46,3 @@ pub mod world;
 
 #[cfg(feature = "fixtures")]
 pub mod fixtures;
-
-// Old paths, kept until the companion imports the contract.
-pub mod config;
-pub mod math;
-pub mod signing;
-pub mod tlog;

@@ -23,9 +23,7 @@ use crate::contract::config::{Check, ConfigError};
 use crate::contract::geometry::{Quat, Vec3};
 use crate::world::{Prim, World, WorldIndex};
 
-// Old path, kept until the companion imports the contract.
-// (lidar uses these names too: when the re-export goes, make it a plain `use`.)
-pub use crate::contract::scan::{read_beam, Beam, BeamReading, Scan};
+use crate::contract::scan::{read_beam, Beam, BeamReading, Scan};
 
 /// Lidar parameters (part of the vehicle / sim config).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

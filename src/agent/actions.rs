@@ -3,7 +3,7 @@
 //! The paper counts turns **left positive**; the world is local NED, where yaw is positive
 //! clockwise (towards east). [`ned_yaw_delta`] is the one place that converts between them.
 
-use qavoid_sitl::math::{wrap_pi, Vec3};
+use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
 
 pub use crate::config::ActionConfig;
 

@@ -7,9 +7,10 @@
 
 use std::path::Path;
 
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::scan::Scan;
 
-use crate::agent::{Action, ActionConfig, QTable, QTableError};
+use crate::agent::actions::{Action, ActionConfig};
+use crate::agent::qtable::{QTable, QTableError};
 use crate::config::{PaperConfig, PerceptionConfig};
 use crate::perception::state_of;
 use crate::pose::Pose;

@@ -5,8 +5,8 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::agent::actions::Action;
 use crate::agent::qtable::QTable;
-use crate::agent::Action;
 use crate::config::TrainingConfig;
 use crate::perception::State;
 

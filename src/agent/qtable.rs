@@ -10,7 +10,7 @@ use std::path::Path;
 
 use qavoid_sitl::world::World;
 
-use crate::agent::{Action, ActionConfig};
+use crate::agent::actions::{Action, ActionConfig};
 use crate::config::PaperConfig;
 use crate::perception::{PerceptionConfig, State};
 
@@ -27,7 +27,7 @@ pub enum QTableError {
     Invalid { path: String, message: String },
     /// The file could not be read or written (the error names the path and says what to do).
     #[error(transparent)]
-    Io(#[from] qavoid_sitl::config::ConfigError),
+    Io(#[from] qavoid_sitl::contract::config::ConfigError),
 }
 
 /// What to do about a file that is not a table we can use.
@@ -211,7 +211,7 @@ impl QTable {
     /// Writes the file atomically (temp file, synced, then renamed): an existing table at
     /// `path` is replaced whole or not at all, never left half-written.
     pub fn save(&self, path: &Path) -> Result<(), QTableError> {
-        Ok(qavoid_sitl::config::write_atomic(
+        Ok(qavoid_sitl::contract::config::write_atomic(
             path,
             self.to_json().as_bytes(),
         )?)
@@ -220,7 +220,7 @@ impl QTable {
     /// Reads and checks a file: format, version, state space (against the config it records),
     /// shape 144 x 3, finite values.
     pub fn load(path: &Path) -> Result<QTable, QTableError> {
-        let text = qavoid_sitl::config::read_text(path)?;
+        let text = qavoid_sitl::contract::config::read_text(path)?;
         Self::from_json(&text, path)
     }
 
@@ -708,7 +708,7 @@ pub(crate) mod tests {
             .to_string();
         assert!(e.contains("nested.json"), "{e}");
         // AND a save is interrupted half-way (the writer fails after writing part)
-        let r = qavoid_sitl::config::write_atomic_with(&p, |tmp| {
+        let r = qavoid_sitl::contract::config::write_atomic_with(&p, |tmp| {
             std::fs::write(tmp, &before[..before.len() / 2])?;
             Err::<(), _>(std::io::Error::other("interrupted"))
         });

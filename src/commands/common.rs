@@ -38,8 +38,8 @@ pub fn classify_env_error(e: qavoid::env::EnvError) -> anyhow::Error {
 
 /// Reads a `--signing-key` file; an unusable file is the user's input error (exit code 2, the
 /// message names the file and never holds the key).
-pub fn load_signing_key(path: &Path) -> anyhow::Result<qavoid_sitl::signing::SigningKey> {
-    qavoid_sitl::signing::SigningKey::from_file(path)
+pub fn load_signing_key(path: &Path) -> anyhow::Result<qavoid_sitl::contract::signing::SigningKey> {
+    qavoid_sitl::contract::signing::SigningKey::from_file(path)
         .map_err(|e| InputError(format!("--signing-key: {e}")).into())
 }
 

@@ -49,7 +49,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
-    qavoid_sitl::config::check_output_dir(&args.out)?;
+    qavoid_sitl::contract::config::check_output_dir(&args.out)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let signing_key = match &args.signing_key {

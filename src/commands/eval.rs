@@ -130,8 +130,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .with_file_name(format!("eval-{}.png", args.steps))
     });
     // Before the evaluation: a figure path that cannot be written is bad input.
-    qavoid_sitl::config::check_output_file(&fig)?;
-    qavoid_sitl::config::check_output_file(&fig.with_extension("svg"))?;
+    qavoid_sitl::contract::config::check_output_file(&fig)?;
+    qavoid_sitl::contract::config::check_output_file(&fig.with_extension("svg"))?;
     let opts = EvalOptions {
         starts: args.starts,
         steps: args.steps,

@@ -20,7 +20,7 @@ pub struct FlyPlan {
     pub picture: Option<PathBuf>,
     pub world: Option<qavoid_sitl::world::World>,
     /// Sign what we send and accept only signed telemetry (`None`: unsigned).
-    pub signing_key: Option<qavoid_sitl::signing::SigningKey>,
+    pub signing_key: Option<qavoid_sitl::contract::signing::SigningKey>,
     /// The mission, with `autopilot` filled in once the HEARTBEAT says which one it is.
     pub mission: MissionConfig,
 }
@@ -161,7 +161,7 @@ pub fn draw_flight(
     r: &FlightReport,
     world: Option<&qavoid_sitl::world::World>,
 ) -> anyhow::Result<()> {
-    qavoid_sitl::config::write_atomic_with(path, |tmp| draw_flight_into(tmp, r, world))?;
+    qavoid_sitl::contract::config::write_atomic_with(path, |tmp| draw_flight_into(tmp, r, world))?;
     Ok(())
 }
 
@@ -230,7 +230,7 @@ fn draw_flight_into(
         while n <= w.bounds.north_max_m + 1.0 {
             let mut e = w.bounds.east_min_m - 1.0;
             while e <= w.bounds.east_max_m + 1.0 {
-                let p = qavoid_sitl::math::Vec3::new(n, e, -w.altitude_m);
+                let p = qavoid_sitl::contract::geometry::Vec3::new(n, e, -w.altitude_m);
                 if w.distance_to_obstacles(&p) <= 0.0 {
                     pts.push((e, n));
                 }

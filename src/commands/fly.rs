@@ -135,7 +135,7 @@ impl Args {
         let policy = QPolicy::load(&self.qtable)?;
         // Output paths are checked before connecting: a bad one is refused on the ground.
         for p in [&self.tlog, &self.log, &self.picture].into_iter().flatten() {
-            qavoid_sitl::config::check_output_file(p)?;
+            qavoid_sitl::contract::config::check_output_file(p)?;
         }
         let mut settings = match &self.config {
             Some(p) => FlightSettings::load(p)?,

@@ -142,7 +142,7 @@ pub fn resolve(args: &Args) -> anyhow::Result<(ServerConfig, Arc<World>, SimConf
     cfg.speedup = args.speedup;
     cfg.seed = args.seed;
     if let Some(t) = &args.tlog {
-        qavoid_sitl::config::check_output_file(t)?;
+        qavoid_sitl::contract::config::check_output_file(t)?;
     }
     if let Some(p) = &args.signing_key {
         cfg.signing_key = Some(load_signing_key(p)?);

@@ -22,7 +22,7 @@ pub const POSITION_YAW_TYPE_MASK: u16 = 0x09F8;
 
 /// The mode numbers are wire facts shared with the built-in SITL: one table for both sides.
 /// PX4 main modes / AUTO sub-modes (`custom_mode = main << 16 | sub << 24`) and ArduCopter's.
-pub use qavoid_sitl::autopilot::modes::{copter as ardupilot, px4};
+pub use qavoid_sitl::contract::modes::{copter as ardupilot, px4};
 
 /// The autopilot from a HEARTBEAT's `autopilot` field; `None` for anything else (a GCS,
 /// another companion).
@@ -223,7 +223,7 @@ pub const STREAMS: [(u32, &str, f32); 4] = [
 #[cfg(test)]
 mod tests {
     use super::*;
-    use qavoid_sitl::math::Vec3;
+    use qavoid_sitl::contract::geometry::Vec3;
 
     #[test]
     fn px4_modes_round_trip() {

@@ -9,7 +9,7 @@
 //! [`COMPANION_LINK_ID`]) and every frame received must pass our [`Verifier`] before
 //! [`Telemetry`] sees it: unsigned, badly signed, replayed and stale telemetry is ignored and
 //! counted ([`Link::signing_counts`]). rust-mavlink's own signing is left off so the tlog still
-//! records what was rejected and the rules stay the ones `qavoid_sitl::signing` tests.
+//! records what was rejected and the rules stay the ones `qavoid_sitl::contract::signing` tests.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -29,8 +29,8 @@ use tokio::time::Instant;
 use super::address::Address;
 use super::codec::{self, Target, AUTOPILOT_COMPONENT_ID, COMPANION_COMPONENT_ID};
 use super::telemetry::{AutopilotId, Telemetry};
-use qavoid_sitl::signing::{unix_now_us, Signer, SigningKey, Verifier, VerifyCounts};
-use qavoid_sitl::tlog::TlogWriter;
+use qavoid_sitl::contract::signing::{unix_now_us, Signer, SigningKey, Verifier, VerifyCounts};
+use qavoid_sitl::contract::tlog::TlogWriter;
 
 /// Our HEARTBEAT period, seconds (MAVLink: 1 Hz).
 pub const HEARTBEAT_PERIOD_S: f64 = 1.0;
@@ -60,7 +60,7 @@ pub enum LinkError {
     Tlog {
         path: String,
         #[source]
-        source: qavoid_sitl::tlog::TlogError,
+        source: qavoid_sitl::contract::tlog::TlogError,
     },
     #[error("cannot create the decision log {path}: {source}")]
     DecisionLog {

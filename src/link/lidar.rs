@@ -34,8 +34,8 @@
 use mavlink::dialects::ardupilotmega::{
     MavFrame, MavSensorOrientation, DISTANCE_SENSOR_DATA, OBSTACLE_DISTANCE_DATA,
 };
-use qavoid_sitl::lidar::{Beam, Scan};
-use qavoid_sitl::math::wrap_180;
+use qavoid_sitl::contract::geometry::wrap_180;
+use qavoid_sitl::contract::scan::{Beam, Scan};
 
 /// OBSTACLE_DISTANCE / DISTANCE_SENSOR: "unknown, no data" (MAVLink spec).
 pub const UNKNOWN_CM: u16 = u16::MAX;

@@ -5,8 +5,8 @@
 //! - [`codec`]: setpoints, commands, modes, stream requests <-> MAVLink messages (pure).
 //! - [`telemetry`]: the latest pose / attitude / mode / armed / lidar with receive times (pure).
 //! - [`connection`]: the tokio side: connect, receive task, 1 Hz HEARTBEAT, tlog tap.
-//! - tlogs (MAVProxy format) are written and read back by `qavoid_sitl::tlog`, stamped with
-//!   `qavoid_sitl::signing::unix_now_us`.
+//! - tlogs (MAVProxy format) are written and read back by `qavoid_sitl::contract::tlog`, stamped with
+//!   `qavoid_sitl::contract::signing::unix_now_us`.
 //! - [`pilot`]: drives the pure `mission` state machine over a connection.
 
 pub mod address;

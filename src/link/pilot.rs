@@ -11,7 +11,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
-use qavoid_sitl::math::{Vec2, Vec3};
+use qavoid_sitl::contract::geometry::{Vec2, Vec3};
 
 use super::codec;
 use super::connection::{Link, LinkError};
@@ -43,7 +43,7 @@ pub struct FlightReport {
     pub tlog_records: Option<u64>,
     /// Signed link: frames the signature check accepted and rejected, by reason (rejected
     /// telemetry was ignored). `None`: unsigned link.
-    pub signing: Option<qavoid_sitl::signing::VerifyCounts>,
+    pub signing: Option<qavoid_sitl::contract::signing::VerifyCounts>,
     /// Messages ignored because they did not come from the autopilot (another system or
     /// component).
     pub ignored_foreign: u64,
@@ -228,7 +228,7 @@ impl FlightReport {
     }
 }
 
-fn push_returns(scan: &qavoid_sitl::lidar::Scan, pose: &Pose, out: &mut Vec<Vec2>) {
+fn push_returns(scan: &qavoid_sitl::contract::scan::Scan, pose: &Pose, out: &mut Vec<Vec2>) {
     for b in &scan.beams {
         if let Some(r) = b.range_m {
             // Left-positive body angle -> NED bearing (clockwise from north).

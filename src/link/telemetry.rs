@@ -10,8 +10,8 @@
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::geometry::Vec3;
+use qavoid_sitl::contract::scan::Scan;
 
 use super::codec::{self, AUTOPILOT_COMPONENT_ID};
 use super::lidar::ScanAssembler;

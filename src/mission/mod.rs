@@ -20,16 +20,18 @@
 //! - geofence: no setpoint outside it, ever (decisions leaving it are skipped, holds clamped);
 //! - interrupt (Ctrl-C): hold, or land when asked.
 
+pub mod config;
 pub mod record;
 pub mod settings;
 
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::{wrap_pi, Vec3};
+use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
+use qavoid_sitl::contract::scan::Scan;
 
 use crate::agent::policy::Policy;
 use crate::pose::Pose;
-use crate::safety::{choose, Fence, SafetyRules};
+use crate::safety::choose;
 
+pub use config::{AutopilotKind, MissionConfig};
 pub use record::{DecisionRecord, ScanSummary};
 
 /// No lidar message for this long: stop advancing and hold, seconds (PX4: 0.5 s).
@@ -56,13 +58,6 @@ pub const AIRBORNE_M: f64 = 0.3;
 pub const END_CONFIRM_TIMEOUT_S: f64 = 5.0;
 /// Give up waiting for touchdown (disarm) after landing starts, seconds.
 pub const LAND_TIMEOUT_S: f64 = 60.0;
-
-/// Which autopilot is on the other end (from its HEARTBEAT).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-pub enum AutopilotKind {
-    Px4,
-    ArduPilot,
-}
 
 /// What the autopilot's last HEARTBEAT said.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -151,44 +146,6 @@ pub enum Outcome {
     Yielded { reason: String },
     /// Could not start or continue (no lidar, take-off refused, ...).
     Failed { reason: String },
-}
-
-/// The mission's settings (validated by the command before).
-#[derive(Debug, Clone, PartialEq)]
-pub struct MissionConfig {
-    pub autopilot: AutopilotKind,
-    /// Take-off altitude above the local origin, metres.
-    pub altitude_m: f64,
-    /// Stop after this many decisions.
-    pub max_decisions: Option<u32>,
-    /// Stop after this long in the avoidance loop, seconds.
-    pub max_duration_s: Option<f64>,
-    /// Arm the vehicle (false: wait for the pilot to arm it).
-    pub arm: bool,
-    pub land_at_end: bool,
-    pub shield: bool,
-    /// The paper's collision distance, metres (1.2).
-    pub collision_distance_m: f64,
-    /// The shield's threshold, metres: a return nearer than this ahead blocks a move. The
-    /// paper's collision distance by default; larger keeps a margin (docs/RESULTS.md, "Shield
-    /// threshold"). Only the shield reads it; eq. 12 stays at `collision_distance_m`.
-    pub shield_distance_m: f64,
-    pub fence: Option<Fence>,
-    /// A pose counts as reached within this, metres / degrees (0.15 m, 5°).
-    pub reach_pos_m: f64,
-    pub reach_yaw_deg: f64,
-    /// Decide again after this long even if the pose is not reached, seconds (5).
-    pub move_timeout_s: f64,
-}
-
-impl MissionConfig {
-    /// The safety rules this mission decides under (the shield only when it is on).
-    pub fn safety_rules(&self) -> SafetyRules {
-        SafetyRules {
-            shield_distance_m: self.shield.then_some(self.shield_distance_m),
-            fence: self.fence,
-        }
-    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,7 +1,7 @@
 //! The decision log's records: one JSON line per decision (time, pose, scan summary, state_id,
 //! action, next pose, shield interventions). Plain data, serde.
 
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::scan::Scan;
 
 use crate::pose::Pose;
 

@@ -3,10 +3,10 @@
 
 use std::path::Path;
 
-use qavoid_sitl::config::ConfigError;
+use qavoid_sitl::contract::config::ConfigError;
 use qavoid_sitl::world::World;
 
-use super::{AutopilotKind, MissionConfig};
+use super::config::{AutopilotKind, MissionConfig};
 use crate::config::PaperConfig;
 use crate::safety::Fence;
 

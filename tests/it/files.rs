@@ -649,7 +649,8 @@ fn a_missing_file_is_named_once_with_its_cause_once() {
 
 #[test]
 fn truncated_or_garbled_tlogs_are_errors_naming_the_file_never_panics() {
-    use qavoid_sitl::tlog::{read_checked, STX_V1, STX_V2};
+    use qavoid_sitl::contract::tlog::read_checked;
+    use qavoid_sitl::contract::wire::{STX_V1, STX_V2};
     use rand::{Rng, SeedableRng};
     // GIVEN 300 seeded files of tlog-shaped records (timestamps, start bytes, lengths, flags
     // and payloads at random), cut at a random length

@@ -14,8 +14,8 @@ use qavoid::link::pilot::{fly, FlightReport};
 use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
 use qavoid::pose::Pose;
 use qavoid::safety::Fence;
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::{wrap_180, Vec3};
+use qavoid_sitl::contract::geometry::{wrap_180, Vec3};
+use qavoid_sitl::contract::scan::Scan;
 
 use super::link::fake::{self, FakeAutopilot, FakeConfig, Profile};
 use crate::support::open_link;
@@ -137,7 +137,7 @@ async fn px4_takes_off_flies_decisions_without_contact_and_lands() {
     );
     assert!(p50 <= max);
     // and the tlog reads back, every packet's CRC good
-    let recs = qavoid_sitl::tlog::read_checked(&tlog).unwrap();
+    let recs = qavoid_sitl::contract::tlog::read_checked(&tlog).unwrap();
     assert_eq!(Some(recs.len() as u64), r.tlog_records);
     assert!(recs.iter().filter(|r| r.msg_id() == 84).count() > 100);
     assert!(recs.iter().any(|r| r.msg_id() == 330));
@@ -525,7 +525,9 @@ async fn the_fly_command_flies_a_trained_table_and_writes_its_outputs() {
     assert_eq!(decisions.len(), 8);
     assert!(decisions[0]["state_id"].as_u64().is_some());
     assert!(decisions[0]["next"]["pos_ned_m"].is_array());
-    assert!(!qavoid_sitl::tlog::read_checked(&tlog).unwrap().is_empty());
+    assert!(!qavoid_sitl::contract::tlog::read_checked(&tlog)
+        .unwrap()
+        .is_empty());
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);
     assert_eq!(ap.hooks.contacts.load(Ordering::SeqCst), 0);
 }
@@ -622,7 +624,7 @@ mod sitl {
         assert!(r.stats.distance_m > 25.0, "{}", r.stats.distance_m);
         assert!(stats.setpoints_accepted > 100);
         // and the companion's tlog reads back with every CRC good
-        let recs = qavoid_sitl::tlog::read_checked(&tlog).unwrap();
+        let recs = qavoid_sitl::contract::tlog::read_checked(&tlog).unwrap();
         assert!(recs
             .iter()
             .any(|x| x.component_id() == 191 && x.msg_id() == 84));

@@ -25,8 +25,8 @@ use qavoid::pose::Pose;
 use qavoid::safety::Fence;
 use qavoid::train::TrainOptions;
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, Spawn};
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::geometry::Vec3;
+use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::netem::{Impairment, LinkProxy, ProxyConfig};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::{Obstacle, Rect, World};
@@ -558,7 +558,7 @@ async fn sitl_geofence_keeps_every_setpoint_inside_where_the_shield_is_off() {
     assert_eq!(stats.collisions, 0, "{stats:?}");
     // AND every position setpoint the companion put on the wire is inside the fence
     let mut setpoints = 0;
-    for rec in qavoid_sitl::tlog::read_checked(&tlog).unwrap() {
+    for rec in qavoid_sitl::contract::tlog::read_checked(&tlog).unwrap() {
         if rec.msg_id() != 84 || rec.component_id() != 191 {
             continue;
         }

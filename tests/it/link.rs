@@ -486,7 +486,7 @@ async fn connects_detects_the_autopilot_sends_heartbeats_and_gets_streams() {
     hb.abort();
     // and the tlog reads back with no bad packet, both directions present
     let n = link.flush_tlog().unwrap();
-    let recs = qavoid_sitl::tlog::read_checked(&tlog).unwrap();
+    let recs = qavoid_sitl::contract::tlog::read_checked(&tlog).unwrap();
     assert_eq!(recs.len() as u64, n);
     assert!(recs
         .iter()
@@ -538,7 +538,7 @@ fn an_obstacle_on_the_left_over_mavlink_is_seen_in_x1_and_x4() {
     m.distances[65] = 200;
     let mut asm = qavoid::link::lidar::ScanAssembler::new();
     asm.add_obstacle_distance(&m, 0.0, 0.0).unwrap();
-    let mut scan = qavoid_sitl::lidar::Scan::default();
+    let mut scan = qavoid_sitl::contract::scan::Scan::default();
     assert!(asm.scan(0.0, &mut scan));
     // WHEN perception (the training code) reads it
     let s = state_of(&scan, &PerceptionConfig::default());

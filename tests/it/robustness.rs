@@ -11,12 +11,13 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tokio::net::UdpSocket;
 use tokio::time::{timeout, Instant};
 
 use qavoid::fixtures::sitl_obstacle_distance;
+use qavoid_sitl::fixtures::bad_datagram;
 
 fn frame(seq: u8, msg: &MavMessage) -> Vec<u8> {
     let mut raw = MAVLinkV2MessageRaw::new();
@@ -79,41 +80,6 @@ fn absurd_frames() -> Vec<Vec<u8>> {
         .chain([nan_pos, nan_yaw])
         .map(|m| frame(0, &m))
         .collect()
-}
-
-/// One bad datagram: random bytes, a truncated or garbled real frame, a CRC-valid frame with
-/// absurd fields, or a few of those glued together.
-fn bad_datagram(rng: &mut ChaCha8Rng, real: &[Vec<u8>], absurd: &[Vec<u8>]) -> Vec<u8> {
-    let pick = |rng: &mut ChaCha8Rng| real[rng.random_range(0..real.len())].clone();
-    match rng.random_range(0..5) {
-        0 => {
-            let n = rng.random_range(0..300);
-            (0..n).map(|_| rng.random()).collect()
-        }
-        1 => {
-            let mut f = pick(rng);
-            let keep = rng.random_range(0..f.len());
-            f.truncate(keep);
-            f
-        }
-        2 => {
-            let mut f = pick(rng);
-            let i = rng.random_range(1..f.len());
-            f[i] ^= rng.random_range(1..=255u8);
-            f
-        }
-        3 => absurd[rng.random_range(0..absurd.len())].clone(),
-        _ => {
-            let mut out = Vec::new();
-            for _ in 0..rng.random_range(2..5) {
-                let mut f = pick(rng);
-                let keep = rng.random_range(1..f.len());
-                f.truncate(keep);
-                out.extend_from_slice(&f);
-            }
-            out
-        }
-    }
 }
 
 #[tokio::test]

@@ -9,7 +9,6 @@ use std::time::Duration;
 
 use mav::MavMessage;
 use mavlink::dialects::ardupilotmega as mav;
-use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
 use qavoid::link::pilot::fly;
@@ -18,8 +17,9 @@ use qavoid::mission::Outcome;
 use qavoid::train::TrainOptions;
 use qavoid_sitl::autopilot::codec::Framer;
 use qavoid_sitl::autopilot::{Profile, Server};
-use qavoid_sitl::lidar::{Beam, Scan};
-use qavoid_sitl::signing::{unix_now_us, Accepted, Signer, SigningKey, Verifier};
+use qavoid_sitl::contract::scan::{Beam, Scan};
+use qavoid_sitl::contract::signing::{unix_now_us, Accepted, SigningKey, Verifier};
+use qavoid_sitl::fixtures::FrameSender;
 use tokio::net::UdpSocket;
 
 use crate::support::{loopback_config, open_link, qavoid, start, trained, Running};
@@ -32,7 +32,7 @@ fn key() -> SigningKey {
 fn scan_ahead(range_m: Option<f64>) -> Scan {
     let beams = (0..360)
         .map(|i| {
-            let a = qavoid_sitl::math::wrap_180(i as f64);
+            let a = qavoid_sitl::contract::geometry::wrap_180(i as f64);
             Beam {
                 angle_deg: a,
                 range_m: if a.abs() <= 10.0 { range_m } else { None },
@@ -61,42 +61,6 @@ fn position(north_m: f32, east_m: f32) -> MavMessage {
     })
 }
 
-/// Frames as `(system, component)` would send them, signed when `signer` is given.
-struct Sender {
-    seq: u8,
-    signer: Option<Signer>,
-}
-
-impl Sender {
-    fn new(key: Option<&SigningKey>) -> Self {
-        Sender {
-            seq: 0,
-            signer: key.map(|k| Signer::new(k, 0)),
-        }
-    }
-
-    fn frame(&mut self, system_id: u8, component_id: u8, m: &MavMessage) -> Vec<u8> {
-        let header = MavHeader {
-            system_id: system_id.into(),
-            component_id,
-            sequence: self.seq,
-        };
-        self.seq = self.seq.wrapping_add(1);
-        match self.signer.as_mut() {
-            Some(s) => {
-                let mut out = Vec::new();
-                s.encode(header, m, unix_now_us(), &mut out);
-                out
-            }
-            None => {
-                let mut raw = MAVLinkV2MessageRaw::new();
-                raw.serialize_message(header, m);
-                raw.raw_bytes().to_vec()
-            }
-        }
-    }
-}
-
 /// A scripted PX4 (system 1, component 1) at rest at (0, 0, -2 m) with a clear lidar: 20 Hz
 /// HEARTBEAT, LOCAL_POSITION_NED, ATTITUDE and OBSTACLE_DISTANCE to whoever talked to it last,
 /// signed with `key` if given. Keeps every frame the companion sent.
@@ -121,7 +85,7 @@ impl Autopilot {
         let received = Arc::new(Mutex::new(Vec::new()));
         let (c, r) = (companion.clone(), received.clone());
         let task = tokio::spawn(async move {
-            let mut out = Sender::new(key.as_ref());
+            let mut out = FrameSender::new(key.as_ref(), 0);
             let mut tick = tokio::time::interval(Duration::from_millis(50));
             let mut buf = vec![0u8; 65536];
             loop {
@@ -227,8 +191,8 @@ async fn a_signed_companion_ignores_unsigned_and_wrongly_signed_telemetry_from_a
     // 0.5 m ahead), 5 unsigned LOCAL_POSITION_NED (10 m away) and 5 OBSTACLE_DISTANCE signed
     // with another key, into the companion's socket
     let rogue = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    let mut unsigned = Sender::new(None);
-    let mut wrong = Sender::new(Some(&SigningKey::from_passphrase("not the key")));
+    let mut unsigned = FrameSender::new(None, 0);
+    let mut wrong = FrameSender::new(Some(&SigningKey::from_passphrase("not the key")), 0);
     for _ in 0..5 {
         for f in [
             unsigned.frame(1, 1, &obstacle_distance(Some(0.5))),
@@ -282,7 +246,7 @@ async fn on_an_unsigned_link_the_companion_listens_only_to_the_autopilots_system
     // WHEN a rogue sends OBSTACLE_DISTANCE (a wall 0.5 m ahead) as component 2 of system 1 and
     // as system 42, and LOCAL_POSITION_NED as system 42 (5 each)
     let rogue = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    let mut s = Sender::new(None);
+    let mut s = FrameSender::new(None, 0);
     for _ in 0..5 {
         for f in [
             s.frame(1, 2, &obstacle_distance(Some(0.5))),

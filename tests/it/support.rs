@@ -18,7 +18,7 @@ use qavoid::train::{train, TrainOptions};
 use qavoid_sitl::autopilot::{
     AutopilotError, Endpoints, Profile, RunStats, Server, ServerConfig, UdpLinkConfig,
 };
-use qavoid_sitl::signing::SigningKey;
+use qavoid_sitl::contract::signing::SigningKey;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 

@@ -23,8 +23,6 @@
 
 pub mod codec;
 pub mod commands;
-// Old path, kept until the companion imports the contract.
-pub use crate::contract::modes;
 pub mod config;
 mod dispatch;
 pub mod error;

@@ -9,9 +9,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
-use crate::contract::wire::packet_len;
-// Old path, kept until the companion imports the contract.
-pub use crate::contract::wire::{STX_V1, STX_V2};
+use crate::contract::wire::{packet_len, STX_V2};
 
 /// A tlog error: which file, what happened.
 #[derive(Debug, thiserror::Error)]
@@ -277,6 +275,7 @@ fn read_full<R: Read>(r: &mut R, buf: &mut [u8]) -> std::io::Result<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::contract::wire::STX_V1;
 
     #[test]
     fn write_then_read_round_trips() {

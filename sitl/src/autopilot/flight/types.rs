@@ -16,7 +16,7 @@ use crate::state::Setpoint;
 pub struct Clock {
     /// Simulated time.
     pub sim_s: f64,
-    /// Wall-clock time (tokio's clock: paused in tests).
+    /// Wall-clock time (tokio's clock, so a test may pause it; the companion's link tests do).
     pub wall_s: f64,
 }
 
