@@ -50,6 +50,11 @@ STREAM_HZ = 4.0
 RATE_WINDOW_S = 4.0
 # A message id no autopilot streams (a dialect's unknown id): SET_MESSAGE_INTERVAL must say no.
 BOGUS_MSG_ID = 60000
+# Messages an autopilot sends on events (or on its own schedule, like ArduPilot's TIMESYNC
+# requests), not as telemetry streams: whether one falls into a short window depends on timing,
+# so the windows leave them out; TIMESYNC is recorded once for the whole run instead.
+EVENT_MESSAGES = {"HEARTBEAT", "STATUSTEXT", "PARAM_VALUE", "TIMESYNC", "COMMAND_ACK",
+                  "GPS_GLOBAL_ORIGIN", "HOME_POSITION"}
 # Parameters the probe never changes (a new system id would cut the link).
 NO_SET = {"SYSID_THISMAV", "MAV_SYS_ID"}
 EKF_POS_HORIZ_ABS = 16
@@ -113,7 +118,7 @@ class Probe:
         self.last_gcs_hb = 0.0
         self.sim_ms = None          # the autopilot's own clock (max time_boot_ms seen)
         self.hb = None
-        self.hb_states = []         # distinct (custom_mode, system_status, armed) in order
+        self.modes = []             # distinct custom_mode values in order
         self.landed_states = []
         self.latest = {}
         self.counts = None          # per-type counts while a window is open
@@ -155,10 +160,8 @@ class Probe:
         if t == "HEARTBEAT" and m.type != M.MAV_TYPE_GCS:
             self.hb = m
             self.last_hb_wall = now
-            st = (m.custom_mode, enum_name("MAV_STATE", m.system_status).replace("MAV_STATE_", ""),
-                  bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED))
-            if not self.hb_states or self.hb_states[-1] != st:
-                self.hb_states.append(st)
+            if not self.modes or self.modes[-1] != m.custom_mode:
+                self.modes.append(m.custom_mode)
         elif t == "EXTENDED_SYS_STATE":
             ls = enum_name("MAV_LANDED_STATE", m.landed_state).replace("MAV_LANDED_STATE_", "")
             if not self.landed_states or self.landed_states[-1] != ls:
@@ -174,6 +177,8 @@ class Probe:
             self.ds_max_seen[m.id] = max(self.ds_max_seen.get(m.id, 0), m.current_distance)
         elif t == "STATUSTEXT":
             self.texts.append(m.text)
+        elif t == "TIMESYNC" and m.tc1 == 0:
+            self.obs["timesync.autopilot_asks"] = True
         return m
 
     def wait(self, types, timeout, cond=lambda m: True):
@@ -266,16 +271,22 @@ class Probe:
             except Gone:
                 fail(f"the autopilot stopped sending HEARTBEAT (exited?) in {phase.__name__}")
             self.meta.setdefault("phase_wall_s", []).append(round(time.time() - t0, 1))
+        self.obs.setdefault("timesync.autopilot_asks", False)
         self.obs["sources"] = ",".join(f"{s}/{c}" for s, c in sorted(self.sources))
 
     def boot(self):
         """What a client sees before it asks for anything, and the answers before the EKF is
         ready (the vehicle has just booted)."""
         self.record_heartbeat("boot")
+        # The boot mode is left out: ArduCopter boots STABILIZE and its RC initialisation moves
+        # it to the mode-switch position a moment later, so it depends on when we connected
+        # (the mode is compared once the EKF is ready, "ready.heartbeat").
+        del self.obs["boot.heartbeat.base_mode"], self.obs["boot.heartbeat.custom_mode"]
         self.counts = {}
         self.wait("NEVER", 0.5)
         for t in self.counts:
-            self.obs[f"boot.unsolicited.{t}"] = True
+            if t not in EVENT_MESSAGES:
+                self.obs[f"boot.unsolicited.{t}"] = True
         self.counts = None
         self.record_cmd("pre_ekf.disarm_when_disarmed", M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
         self.record_cmd("pre_ekf.takeoff_disarmed", M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, NAN, 0, 0, 3)
@@ -319,7 +330,7 @@ class Probe:
             key = f"streams.rate.{t}"
             if t in STREAMS:
                 self.obs[key] = self.rate_class(n / span_s)
-            else:
+            elif t not in EVENT_MESSAGES:
                 self.obs[f"streams.unrequested.{t}"] = True
         for t in STREAMS:
             self.obs.setdefault(f"streams.rate.{t}", "none")
@@ -461,7 +472,7 @@ class Probe:
             "MAV_MISSION_RESULT", ack.type)
 
     def flight(self):
-        self.hb_states = [self.hb_states[-1]] if self.hb_states else []
+        self.modes = self.modes[-1:]
         self.landed_states = []
         if self.record_cmd("ready.arm", M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != M.MAV_RESULT_ACCEPTED:
             fail(f"arming refused after the EKF was ready; texts: {self.texts[-5:]}")
@@ -494,11 +505,14 @@ class Probe:
             self.obs["land.skipped_fell"] = True
         else:
             self.record_cmd("air.land", M.MAV_CMD_NAV_LAND)
+            self.sim_wait(1.5, 3)
+            self.record_heartbeat("landing")
             down = self.wait_armed(False, 60)
             self.obs["land.disarmed"] = down is not None
             self.record_heartbeat("landed")
-        self.obs["flight.heartbeat_states"] = " > ".join(
-            f"{c}/{s}/{'armed' if a else 'disarmed'}" for c, s, a in self.hb_states)
+        # Modes only: the system_status of each phase is in its heartbeat record, and the
+        # moment between touchdown and disarm is too short to be seen every time.
+        self.obs["flight.modes"] = " > ".join(str(c) for c in self.modes)
         self.obs["flight.landed_states"] = " > ".join(self.landed_states) or "none"
 
     def nan_setpoint(self):

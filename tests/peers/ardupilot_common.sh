@@ -1,0 +1,123 @@
+# Shared by the drivers that run real ArduCopter SITL (ardupilot_fly.sh, fidelity.sh): sourced,
+# never run. Finds ArduPilot beside the clone (../shared/ardupilot/, relative to the repository
+# root) or skips loudly, makes the Python peer ready (.venv/, like run.sh), finds or builds
+# qavoid (QAVOID_BIN overrides target/debug/qavoid), picks an ArduPilot instance whose ports are
+# free, and starts / stops the children. Every child is killed on exit, also on failure.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/../.."
+NAME=${NAME:-ardupilot peers}
+AP_DIR=../shared/ardupilot
+VENV=.venv
+PY="$VENV/bin/python"
+WORK=$(mktemp -d)
+AP_PID=""
+SITL_PID=""
+
+say() { echo "== $NAME: $*"; }
+fail() { echo "$NAME: FAILED: $*" >&2; exit 1; }
+stop_child() { # stop_child PID: TERM, then KILL after 5 s
+  local pid=$1
+  [ -n "$pid" ] || return 0
+  kill -0 "$pid" 2>/dev/null || return 0
+  kill -TERM "$pid" 2>/dev/null || true
+  for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+  kill -KILL "$pid" 2>/dev/null || true
+  wait "$pid" 2>/dev/null || true
+}
+cleanup() {
+  stop_child "$AP_PID"
+  if [ -n "$SITL_PID" ] && kill -0 "$SITL_PID" 2>/dev/null; then kill -INT "$SITL_PID" 2>/dev/null || true; fi
+  stop_child "$SITL_PID"
+  if [ -n "${KEEP_DIR:-}" ]; then mkdir -p "$KEEP_DIR" && cp -r "$WORK"/. "$KEEP_DIR"/; fi
+  rm -rf "$WORK"
+}
+trap cleanup EXIT
+
+if [ ! -x "$AP_DIR/run-arducopter" ]; then
+  echo "$NAME: SKIPPED: no ArduCopter SITL at $AP_DIR/run-arducopter (the shared folder beside the clone); nothing was tested"
+  exit 0
+fi
+command -v python3 >/dev/null || fail "python3 not found: install Python 3.11 or newer"
+if [ ! -x "$PY" ]; then
+  say "creating $VENV"
+  python3 -m venv "$VENV" || fail "python3 -m venv failed (Debian/Ubuntu: apt install python3-venv)"
+fi
+"$PY" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || fail "$PY is older than Python 3.11 (tomllib needed)"
+if ! "$PY" -c "import pymavlink" 2>/dev/null; then
+  say "installing pymavlink into $VENV"
+  timeout 600 "$VENV/bin/pip" install --quiet --disable-pip-version-check pymavlink \
+    || fail "pip install pymavlink failed (is the package registry reachable?)"
+fi
+if [ -n "${QAVOID_BIN:-}" ]; then
+  BIN=$QAVOID_BIN
+  [ -x "$BIN" ] || fail "QAVOID_BIN=$BIN is not an executable"
+else
+  BIN=target/debug/qavoid
+  say "building qavoid"
+  timeout 1800 cargo build --quiet --bin qavoid || fail "cargo build --bin qavoid failed"
+fi
+
+free_tcp_port() {
+  "$PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
+}
+
+# An ArduPilot instance N whose TCP 5760+10N, 5762+10N, 5763+10N and UDP 5501+10N are all free on
+# every interface (ArduPilot binds 0.0.0.0). Starts at a random N so parallel runs rarely meet.
+free_instance() {
+  "$PY" - <<'PY'
+import random, socket
+def free(port, kind):
+    s = socket.socket(socket.AF_INET, kind)
+    try:
+        s.bind(("0.0.0.0", port)); return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+start = random.randrange(3, 60)
+for k in range(57):
+    n = 3 + (start - 3 + k) % 57
+    tcp = [5760 + 10 * n, 5762 + 10 * n, 5763 + 10 * n]
+    if all(free(p, socket.SOCK_STREAM) for p in tcp) and free(5501 + 10 * n, socket.SOCK_DGRAM):
+        print(n); break
+PY
+}
+
+listening() { # listening PORT: is a TCP server listening on PORT (any interface)?
+  "$PY" - "$1" <<'PY'
+import sys
+port = int(sys.argv[1])
+for path in ("/proc/net/tcp", "/proc/net/tcp6"):
+    try:
+        rows = open(path).read().splitlines()[1:]
+    except OSError:
+        continue
+    for r in rows:
+        f = r.split()
+        if f[3] == "0A" and int(f[1].split(":")[1], 16) == port:
+            sys.exit(0)
+sys.exit(1)
+PY
+}
+
+# start_arducopter: real ArduCopter at speed-up 10 with its posts; sets AP_INST, AP_PORT, AP_PID.
+start_arducopter() {
+  AP_INST=$(free_instance)
+  [ -n "$AP_INST" ] || fail "no free ArduPilot instance (ports 5790-6360 all taken)"
+  AP_PORT=$((5760 + 10 * AP_INST))
+  mkdir -p "$WORK/arducopter"
+  "$AP_DIR/run-arducopter" -I "$AP_INST" -s 10 -p posts -d "$WORK/arducopter" >"$WORK/arducopter.log" 2>&1 &
+  AP_PID=$!
+  for _ in $(seq 100); do
+    listening "$AP_PORT" && { say "ArduCopter instance $AP_INST on tcp 127.0.0.1:$AP_PORT (pid $AP_PID)"; return 0; }
+    kill -0 "$AP_PID" 2>/dev/null || { tail -20 "$WORK/arducopter.log" >&2; fail "ArduCopter exited at start"; }
+    sleep 0.1
+  done
+  tail -20 "$WORK/arducopter.log" >&2
+  fail "ArduCopter did not listen on tcp $AP_PORT within 10 s"
+}
+
+stop_arducopter() {
+  stop_child "$AP_PID"
+  AP_PID=""
+}
