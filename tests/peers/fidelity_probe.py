@@ -55,8 +55,11 @@ BOGUS_MSG_ID = 60000
 # so the windows leave them out; TIMESYNC is recorded once for the whole run instead.
 EVENT_MESSAGES = {"HEARTBEAT", "STATUSTEXT", "PARAM_VALUE", "TIMESYNC", "COMMAND_ACK",
                   "GPS_GLOBAL_ORIGIN", "HOME_POSITION"}
-# Parameters the probe never changes (a new system id would cut the link).
-NO_SET = {"SYSID_THISMAV", "MAV_SYS_ID"}
+# Parameters the probe never changes (a new system id would cut the link; ArduPilot 4.7 applies
+# MAV_SYSID at once).
+NO_SET = {"SYSID_THISMAV", "MAV_SYS_ID", "MAV_SYSID"}
+# Read on every autopilot besides the ones our SITL lists: ArduPilot 4.7 renamed SYSID_THISMAV.
+EXTRA_PARAMS = ["MAV_SYSID"]
 EKF_POS_HORIZ_ABS = 16
 NAN = float("nan")
 MASK_POS = 0x0DF8        # position only (velocity, acceleration, yaw, yaw rate ignored)
@@ -95,7 +98,7 @@ def wrap_deg(a):
 
 
 class Gone(Exception):
-    """The autopilot stopped sending HEARTBEAT for 5 s (it exited or crashed)."""
+    """The autopilot closed the link or sent no HEARTBEAT for 5 s (it exited or crashed)."""
 
 
 class Probe:
@@ -114,6 +117,13 @@ class Probe:
                 time.sleep(0.1)
         if self.conn is None:
             fail(f"could not connect to {connect} within 10 s")
+
+        def gone():
+            raise Gone()
+        # pymavlink would print and reconnect on every read of a closed TCP link: a closed link
+        # means the autopilot is gone.
+        if hasattr(self.conn, "handle_eof"):
+            self.conn.handle_eof = self.conn.handle_disconnect = gone
         self.sysid = None
         self.last_gcs_hb = 0.0
         self.sim_ms = None          # the autopilot's own clock (max time_boot_ms seen)
@@ -360,7 +370,7 @@ class Probe:
         """PARAM_REQUEST_READ / PARAM_SET of each parameter our SITL models: exists, type,
         default, the echo of a set, the read-back; every set is undone."""
         self.meta["param_names"] = names
-        for name in names:
+        for name in list(dict.fromkeys(names + EXTRA_PARAMS)):
             v = self.read_param(name)
             key = f"param.{name}"
             if v is None:
