@@ -40,15 +40,10 @@ def main():
     nearest_at = None
     ids, orients, ds_air = set(), set(), 0
     armed_seen, last_armed = False, None
-    while True:
-        m = log.recv_msg()
-        if m is None:
-            break
+    for m in iter(log.recv_msg, None):
         t = m.get_type()
-        if t == "BAD_DATA":
-            bad += 1
-            continue
-        if m.get_srcComponent() != 1:
+        bad += t == "BAD_DATA"
+        if t == "BAD_DATA" or m.get_srcComponent() != 1:
             continue
         if t == "LOCAL_POSITION_NED":
             z0 = m.z if z0 is None else z0

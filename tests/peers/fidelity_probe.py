@@ -106,17 +106,14 @@ class Probe:
         self.obs = {}
         self.meta = {}
         self.t_end = time.time() + wall_limit_s
-        self.conn = None
-        for _ in range(100):
-            try:
-                self.conn = mavutil.mavlink_connection(
-                    connect, source_system=245, source_component=190, dialect="ardupilotmega",
-                    autoreconnect=False)
-                break
-            except OSError:
-                time.sleep(0.1)
-        if self.conn is None:
-            fail(f"could not connect to {connect} within 10 s")
+        # pymavlink retries a TCP connect itself: 20 tries 0.5 s apart (the autopilot may still
+        # be starting), then gives up with the socket's error.
+        try:
+            self.conn = mavutil.mavlink_connection(
+                connect, source_system=245, source_component=190, dialect="ardupilotmega",
+                autoreconnect=False, retries=20, reconnect_delay=0.5)
+        except OSError as e:
+            fail(f"could not connect to {connect} within 10 s ({e}): is the autopilot running?")
 
         def gone():
             raise Gone()
@@ -636,11 +633,24 @@ class Probe:
             0, self.sysid, 1, M.MAV_FRAME_LOCAL_NED, MASK_POS_YAW, *hold, 0, 0, 0, 0, 0, 0, 0, 0))
 
 
+def load_record(path):
+    """A record written by `observe`, or a clear failure naming the file."""
+    try:
+        with open(path) as f:
+            record = json.load(f)
+        record["observations"], record["meta"]  # noqa: B018 (both must be there)
+        return record
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        fail(f"{path}: not a fidelity probe record ({type(e).__name__}: {e}); "
+             "write one with `fidelity_probe.py observe`")
+
+
 def observe(args):
     names = []
     if args.params_from:
-        with open(args.params_from) as f:
-            names = json.load(f)["meta"]["param_names"]
+        names = load_record(args.params_from)["meta"].get("param_names")
+        if not isinstance(names, list):
+            fail(f"{args.params_from}: meta.param_names missing: observe our SITL first")
     probe = Probe(args.connect, args.limit)
     if not args.params_from:
         names = list_params(probe)
@@ -674,10 +684,17 @@ def list_params(probe):
 
 def load_known(path):
     import tomllib
-    with open(path, "rb") as f:
-        data = tomllib.load(f)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        fail(f"{path}: cannot read the known differences ({e})")
     known = data.get("difference", [])
+    if not isinstance(known, list):
+        fail(f"{path}: 'difference' must be an array of tables ([[difference]])")
     for i, k in enumerate(known):
+        if not isinstance(k, dict):
+            fail(f"{path}: [[difference]] #{i + 1} is not a table")
         for field in ("key", "status", "reason"):
             if not isinstance(k.get(field), str) or not k[field].strip():
                 fail(f"{path}: [[difference]] #{i + 1} needs a non-empty string '{field}'")
@@ -688,10 +705,8 @@ def load_known(path):
 
 
 def diff(args):
-    with open(args.reference) as f:
-        ref = json.load(f)["observations"]
-    with open(args.candidate) as f:
-        cand = json.load(f)["observations"]
+    ref = load_record(args.reference)["observations"]
+    cand = load_record(args.candidate)["observations"]
     known = load_known(args.known)
     used = [0] * len(known)
     lines, new = [], []
