@@ -71,7 +71,8 @@ def main():
 
     print(f"ardupilot flight: {decisions} decisions, path flown {path_m:.1f} m (airborne, "
           f"horizontal), highest {max_up_m:.2f} m, last height {up_m:.2f} m")
-    near = "none" if nearest_cm is None else f"{nearest_cm / 100:.2f} m (sensor id {nearest_at[0]}, orientation {nearest_at[1]})"
+    near = "none" if nearest_cm is None else (
+        f"{nearest_cm / 100:.2f} m (sensor id {nearest_at[0]}, orientation {nearest_at[1]})")
     print(f"ardupilot flight: {ds_air} DISTANCE_SENSOR readings in the air from ids "
           f"{sorted(ids)}; nearest {near}; collision distance {args.collision_m} m")
     problems = []
@@ -94,7 +95,8 @@ def main():
     if up_m > 0.3:
         problems.append(f"ended {up_m:.2f} m above the take-off point: not landed")
     if not armed_seen or last_armed is not False:
-        problems.append(f"armed seen {armed_seen}, last HEARTBEAT armed {last_armed}: want disarmed")
+        problems.append(f"armed seen {armed_seen}, last HEARTBEAT armed {last_armed}: "
+                        "want disarmed")
     if problems:
         for p in problems:
             print(f"ardupilot flight: FAIL: {p}", file=sys.stderr)

@@ -38,7 +38,8 @@ COPTER_MODES = {
     "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "POSHOLD": 16, "BRAKE": 17,
     "SMART_RTL": 21,
 }
-# Messages a client asks for, the rate it asks (Hz), and the rate window (simulated seconds).
+# Messages a client asks for (name: message id), all at STREAM_HZ; their rates are measured over
+# RATE_WINDOW_S seconds of the autopilot's own time.
 STREAMS = {
     "SYS_STATUS": 1, "EXTENDED_SYS_STATE": 245, "GPS_RAW_INT": 24, "ATTITUDE": 30,
     "ATTITUDE_QUATERNION": 31, "LOCAL_POSITION_NED": 32, "GLOBAL_POSITION_INT": 33,
@@ -378,7 +379,8 @@ class Probe:
             self.obs[f"{key}.default"] = round(v.param_value, 4)
             if name in NO_SET:
                 continue
-            new = v.param_value + 1.0 if v.param_value == int(v.param_value) else v.param_value * 1.5
+            old = v.param_value
+            new = old + 1.0 if old == int(old) else old * 1.5
             echo = self.set_param(name, new, v.param_type)
             self.obs[f"{key}.set_echo"] = "none" if echo is None else (
                 "new_value" if abs(echo.param_value - new) < 1e-3 else "other_value")
@@ -638,7 +640,8 @@ def load_record(path):
     try:
         with open(path) as f:
             record = json.load(f)
-        record["observations"], record["meta"]  # noqa: B018 (both must be there)
+        if not isinstance(record["observations"], dict) or not isinstance(record["meta"], dict):
+            raise TypeError("observations and meta must be objects")
         return record
     except (OSError, ValueError, KeyError, TypeError) as e:
         fail(f"{path}: not a fidelity probe record ({type(e).__name__}: {e}); "
