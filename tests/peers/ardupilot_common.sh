@@ -54,7 +54,9 @@ if [ -n "${QAVOID_BIN:-}" ]; then
 else
   BIN=target/debug/qavoid
   say "building qavoid"
-  timeout 1800 cargo build --quiet --bin qavoid || fail "cargo build --bin qavoid failed"
+  rc=0; timeout 1800 cargo build --quiet --bin qavoid || rc=$?
+  [ "$rc" -ne 124 ] || fail "cargo build --bin qavoid did not finish within 30 min (a loaded machine? build first, or set QAVOID_BIN)"
+  [ "$rc" -eq 0 ] || fail "cargo build --bin qavoid failed (exit $rc, messages above)"
 fi
 
 free_tcp_port() {
