@@ -15,7 +15,7 @@ use qavoid_sitl::world::{Obstacle, World};
 
 use crate::agent::{Action, QTable};
 use crate::perception::State;
-use crate::train::EpisodeLog;
+use crate::record::{EpisodeLog, Trajectory};
 
 /// A figure could not be drawn or written.
 #[derive(Debug, thiserror::Error)]
@@ -23,18 +23,6 @@ use crate::train::EpisodeLog;
 pub struct FigureError {
     pub path: String,
     pub message: String,
-}
-
-/// A flown path over the world map.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Trajectory {
-    /// Horizontal positions, `[north_m, east_m]`, first = start.
-    pub points_ne_m: Vec<[f64; 2]>,
-    /// Ended by the paper's collision rule.
-    pub collision: bool,
-    /// Ended in physical contact.
-    pub contact: bool,
-    pub label: String,
 }
 
 const FONT: &str = "sans-serif";
@@ -67,7 +55,7 @@ fn render(
         message: e.to_string(),
     };
     // PNG: drawn into a temporary .png in the same directory, then renamed.
-    qavoid_sitl::config::write_atomic_with(png, |tmp| -> DrawResult<()> {
+    qavoid_sitl::contract::config::write_atomic_with(png, |tmp| -> DrawResult<()> {
         let root = BitMapBackend::new(tmp, size).into_drawing_area();
         draw_png(&root)?;
         root.present()?;
@@ -81,7 +69,8 @@ fn render(
         draw_svg(&root).map_err(|e| err(&svg_path, &e))?;
         root.present().map_err(|e| err(&svg_path, &e))?;
     }
-    qavoid_sitl::config::write_atomic(&svg_path, svg.as_bytes()).map_err(|e| err(&svg_path, &e))
+    qavoid_sitl::contract::config::write_atomic(&svg_path, svg.as_bytes())
+        .map_err(|e| err(&svg_path, &e))
 }
 
 /// Trailing moving average over `w` values.

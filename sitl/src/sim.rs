@@ -29,14 +29,18 @@ use std::sync::Arc;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::{Check, ConfigError};
+use crate::contract::config::{Check, ConfigError};
+use crate::contract::geometry::{wrap_pi, yaw_of, Vec3};
+use crate::contract::scan::Scan;
 use crate::control::{Cascade, ControlConfig, Limits, Target};
 use crate::dynamics::{Quadrotor, VehicleConfig};
 use crate::estimator::{Estimator, EstimatorConfig};
-use crate::lidar::{Lidar, LidarConfig, Scan};
-use crate::math::{wrap_pi, yaw_of, Quat, Vec3};
+use crate::lidar::{Lidar, LidarConfig};
 use crate::wind::{Wind, WindConfig};
 use crate::world::World;
+
+/// The state types the parts share live in [`crate::state`]; the facade's API names them here.
+pub use crate::state::{BodyState, Estimate, Setpoint};
 
 /// Smallest and largest physics step accepted, seconds.
 pub const PHYSICS_DT_RANGE_S: (f64, f64) = (1e-4, 0.02);
@@ -67,7 +71,7 @@ pub struct SimConfig {
 impl SimConfig {
     /// Loads and validates a vehicle/sim config file.
     pub fn load(path: &Path) -> Result<SimConfig, ConfigError> {
-        let c: SimConfig = crate::config::load_toml(path)?;
+        let c: SimConfig = crate::contract::config::load_toml(path)?;
         c.validate(path)?;
         Ok(c)
     }
@@ -122,37 +126,6 @@ impl Default for SimConfig {
     }
 }
 
-/// What the controller is asked to track. Unset fields are `None` (NaN only in the MAVLink
-/// codec). Position with optional velocity/acceleration feed-forward; or velocity only.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Setpoint {
-    pub pos_ned_m: Option<Vec3>,
-    pub vel_ned_mps: Option<Vec3>,
-    pub acc_ned_mps2: Option<Vec3>,
-    pub yaw_rad: Option<f64>,
-    pub yaw_rate_radps: Option<f64>,
-}
-
-/// Ground-truth rigid-body state.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BodyState {
-    pub pos_ned_m: Vec3,
-    pub vel_ned_mps: Vec3,
-    /// Body FRD -> NED.
-    pub att: Quat,
-    /// Body rates, FRD, rad/s.
-    pub rate_frd_radps: Vec3,
-}
-
-/// What the controller (and the MAVLink telemetry) sees: truth plus configured noise and drift.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Estimate {
-    pub pos_ned_m: Vec3,
-    pub vel_ned_mps: Vec3,
-    pub att: Quat,
-    pub rate_frd_radps: Vec3,
-}
-
 /// When a next pose counts as reached (SPEC: 0.15 m and 5°).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tolerance {
@@ -189,21 +162,6 @@ fn finite_pose(p: &Vec3, yaw_rad: f64) -> bool {
     p.iter().all(|v| v.is_finite()) && yaw_rad.is_finite()
 }
 
-impl Setpoint {
-    /// The same setpoint with every non-finite field unset.
-    pub fn finite_only(self) -> Setpoint {
-        let v = |x: Option<Vec3>| x.filter(|v| v.iter().all(|c| c.is_finite()));
-        let f = |x: Option<f64>| x.filter(|c| c.is_finite());
-        Setpoint {
-            pos_ned_m: v(self.pos_ned_m),
-            vel_ned_mps: v(self.vel_ned_mps),
-            acc_ned_mps2: v(self.acc_ned_mps2),
-            yaw_rad: f(self.yaw_rad),
-            yaw_rate_radps: f(self.yaw_rate_radps),
-        }
-    }
-}
-
 /// RNG stream ids: one seed, independent streams per consumer, so enabling noise in one place
 /// does not change the random numbers another sees.
 const STREAM_ESTIMATOR: u64 = 1;
@@ -220,11 +178,11 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 ///
 /// ```
 /// use std::sync::Arc;
-/// use qavoid_sitl::math::Vec3;
+/// use qavoid_sitl::contract::geometry::Vec3;
 /// use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
 /// use qavoid_sitl::world::World;
 ///
-/// let world: World = qavoid_sitl::config::parse_toml(r#"
+/// let world: World = qavoid_sitl::contract::config::parse_toml(r#"
 ///     name = "open"
 ///     altitude_m = 2.0
 ///     bounds = { north_min_m = -10.0, north_max_m = 10.0, east_min_m = -10.0, east_max_m = 10.0 }
@@ -239,7 +197,7 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 /// let moved = sim.fly_to(Vec3::new(yaw.cos(), yaw.sin(), -2.0), yaw, &Tolerance::default(), 5.0);
 /// assert_eq!(moved.result, MoveResult::Reached);
 /// assert!(moved.time_s < 1.5);
-/// # Ok::<(), qavoid_sitl::config::ConfigError>(())
+/// # Ok::<(), qavoid_sitl::contract::config::ConfigError>(())
 /// ```
 pub struct Sim {
     config: SimConfig,
@@ -690,7 +648,7 @@ mod tests {
         };
         c.wind.constant_ned_mps = [1.0, -2.0, 0.0];
         let back: SimConfig =
-            crate::config::parse_toml(&c.to_toml(), Path::new("x.toml")).expect("parses");
+            crate::contract::config::parse_toml(&c.to_toml(), Path::new("x.toml")).expect("parses");
         assert_eq!(back, c);
         back.validate(Path::new("x.toml")).expect("valid");
     }

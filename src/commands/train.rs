@@ -7,10 +7,10 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 
-use crate::cli::InputError;
-use crate::config::Fidelity;
-use crate::eval::EvalOptions;
-use crate::train::{run_seed, run_seeds, seed_dir, EpisodeLog, TrainOptions};
+use super::common::{classify_env_error, FidelityArg, InputError};
+use qavoid::eval::EvalOptions;
+use qavoid::record::EpisodeLog;
+use qavoid::train::{run_seed, run_seeds, seed_dir, TrainOptions};
 
 /// Arguments of `qavoid train`.
 #[derive(clap::Args, Debug)]
@@ -47,34 +47,9 @@ pub struct Args {
     pub jobs: Option<usize>,
 }
 
-/// `--fidelity` values.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum FidelityArg {
-    Physics,
-    Kinematic,
-}
-
-impl From<FidelityArg> for Fidelity {
-    fn from(f: FidelityArg) -> Self {
-        match f {
-            FidelityArg::Physics => Fidelity::Physics,
-            FidelityArg::Kinematic => Fidelity::Kinematic,
-        }
-    }
-}
-
-/// An impossible start region is the user's input being wrong (exit code 2); anything else is
-/// a failure while running.
-pub fn classify_env_error(e: crate::env::EnvError) -> anyhow::Error {
+fn classify_run_error(e: qavoid::train::RunError) -> anyhow::Error {
     match e {
-        crate::env::EnvError::NoStart { .. } => InputError(e.to_string()).into(),
-        other => other.into(),
-    }
-}
-
-fn classify_run_error(e: crate::train::RunError) -> anyhow::Error {
-    match e {
-        crate::train::RunError::Env(e) => classify_env_error(e),
+        qavoid::train::RunError::Env(e) => classify_env_error(e),
         other => other.into(),
     }
 }
@@ -170,7 +145,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
     let k = args.seeds.unwrap_or(1);
     let seeds: Vec<u64> = (0..k as u64).map(|i| args.seed + i).collect();
-    crate::train::check_run_dir(&dir, &seeds)?;
+    qavoid::train::check_run_dir(&dir, &seeds)?;
     let stop = stop_on_ctrl_c();
     opts.episodes = Some(episodes);
     opts.stop = Some(stop.clone());

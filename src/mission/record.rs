@@ -1,9 +1,9 @@
 //! The decision log's records: one JSON line per decision (time, pose, scan summary, state_id,
 //! action, next pose, shield interventions). Plain data, serde.
 
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::scan::Scan;
 
-use super::Pose;
+use crate::pose::Pose;
 
 /// What the scan looked like at a decision, in a few numbers.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

@@ -12,18 +12,21 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use qavoid::agent::policy::{Policy, Proposal, QPolicy};
+use qavoid::agent::Action;
+use qavoid::fixtures::step;
 use qavoid::link::address::Address;
 use qavoid::link::codec;
 use qavoid::link::connection::{Link, LinkError};
 use qavoid::link::pilot::{fly, FlightReport};
-use qavoid::mission::qpolicy::{FlightSettings, QPolicy};
-use qavoid::mission::{
-    AutopilotKind, Candidate, Command, Fence, MissionConfig, Outcome, Policy, Pose, Proposal,
-};
+use qavoid::mission::settings::FlightSettings;
+use qavoid::mission::{AutopilotKind, Command, MissionConfig, Outcome};
+use qavoid::pose::Pose;
+use qavoid::safety::Fence;
 use qavoid::train::TrainOptions;
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, Spawn};
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::geometry::Vec3;
+use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::netem::{Impairment, LinkProxy, ProxyConfig};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::{Obstacle, Rect, World};
@@ -372,16 +375,9 @@ struct ForwardOnly;
 
 impl Policy for ForwardOnly {
     fn propose(&mut self, _scan: &Scan, pose: &Pose) -> Proposal {
-        let yaw = pose.yaw_rad;
         Proposal {
             state_id: 0,
-            candidates: vec![Candidate {
-                action: "forward",
-                next: Pose {
-                    pos_ned_m: pose.pos_ned_m + Vec3::new(yaw.cos(), yaw.sin(), 0.0),
-                    yaw_rad: yaw,
-                },
-            }],
+            candidates: vec![step(pose, Action::Forward)],
         }
     }
 }
@@ -562,7 +558,7 @@ async fn sitl_geofence_keeps_every_setpoint_inside_where_the_shield_is_off() {
     assert_eq!(stats.collisions, 0, "{stats:?}");
     // AND every position setpoint the companion put on the wire is inside the fence
     let mut setpoints = 0;
-    for rec in qavoid_sitl::tlog::read_checked(&tlog).unwrap() {
+    for rec in qavoid_sitl::contract::tlog::read_checked(&tlog).unwrap() {
         if rec.msg_id() != 84 || rec.component_id() != 191 {
             continue;
         }

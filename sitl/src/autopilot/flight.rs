@@ -13,137 +13,21 @@ use mavlink::dialects::ardupilotmega::{
     MavLandedState, MavModeFlag, MavResult, MavSeverity, MavState,
 };
 
-use super::modes::{Mode, ModeDecodeError};
-use super::offboard::{parse_setpoint, ParsedSetpoint, Pose, SetpointReject, StreamMonitor};
+use super::offboard::{parse_setpoint, ParsedSetpoint, SetpointReject, StreamMonitor};
+use super::mission_exec::Leg;
 use super::params::Params;
-use super::Profile;
-use crate::math::Vec3;
-use crate::sim::Setpoint;
+use crate::contract::geometry::Vec3;
+use crate::contract::modes::{Mode, ModeDecodeError};
+use crate::contract::Profile;
+use crate::state::Setpoint;
 
-/// Both clocks, seconds since the server started.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Clock {
-    /// Simulated time.
-    pub sim_s: f64,
-    /// Wall-clock time (tokio's clock: paused in tests).
-    pub wall_s: f64,
-}
-
-/// What the logic knows of the vehicle: the *estimate* (what a real autopilot has), plus the
-/// sim's ground-contact and crash flags (a real one has a land detector and a crash detector).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct VehicleView {
-    pub pos_ned_m: Vec3,
-    pub vel_ned_mps: Vec3,
-    pub yaw_rad: f64,
-    pub on_ground: bool,
-    pub crashed: bool,
-}
-
-impl VehicleView {
-    fn pose(&self) -> Pose {
-        Pose {
-            pos_ned_m: self.pos_ned_m,
-            yaw_rad: self.yaw_rad,
-        }
-    }
-}
-
-/// What the sim should do this control step.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Actuation {
-    /// Motors spinning. False when disarmed, crashed, or armed but idling on the ground.
-    pub motors_on: bool,
-    /// What the controller tracks (meaningful when `motors_on`).
-    pub setpoint: Setpoint,
-}
-
-/// A flight command decoded from COMMAND_LONG / COMMAND_INT / SET_MODE.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum FlightCommand {
-    Arm {
-        force: bool,
-    },
-    Disarm {
-        force: bool,
-    },
-    /// NAV_TAKEOFF param 7 as sent (PX4: AMSL metres; ArduPilot: metres above home); NaN =
-    /// "use the default" (MIS_TAKEOFF_ALT).
-    Takeoff {
-        param7: f32,
-    },
-    Land,
-    ReturnToLaunch,
-    /// DO_SET_MODE p1, p2, p3.
-    SetMode {
-        base: f32,
-        custom: f32,
-        sub: f32,
-    },
-    /// SET_MODE message: packed custom mode.
-    SetModePacked {
-        custom_mode: u32,
-    },
-    /// PREFLIGHT_REBOOT_SHUTDOWN p1 = 1: restart on the spawn pose (only when disarmed).
-    Reboot,
-    /// MAV_CMD_MISSION_START: switch to AUTO.MISSION / AUTO and fly the stored mission.
-    MissionStart,
-}
-
-/// A STATUSTEXT the server should send.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Notice {
-    pub severity: MavSeverity,
-    pub text: String,
-}
-
-/// Settings of the logic that are not MAVLink parameters (from the profile file).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FlightSettings {
-    /// Home altitude AMSL, metres (PX4's NAV_TAKEOFF altitude is AMSL).
-    pub home_alt_m: f64,
-    /// PX4's estimator warm-up, simulated seconds (ArduPilot's is the SIM_EKF_READY_S param).
-    pub px4_ekf_ready_s: f64,
-}
-
-impl Default for FlightSettings {
-    fn default() -> Self {
-        Self {
-            home_alt_m: 0.0,
-            px4_ekf_ready_s: 1.0,
-        }
-    }
-}
-
-/// What the vehicle is tracking.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Guidance {
-    /// Hold a point (on the ground: idle).
-    Hold { pos: Vec3, yaw: f64 },
-    /// Climb from `z_sp` towards `z_goal` at a ramp, above (x, y).
-    Climb {
-        xy: [f64; 2],
-        z_sp: f64,
-        z_goal: f64,
-        yaw: f64,
-        then_return: bool,
-    },
-    /// Fly horizontally to `goal` at a ramp, then land (RTL's return leg).
-    Return { sp: Vec3, goal: [f64; 2], yaw: f64 },
-    /// Descend to the ground at the landing speed.
-    Descend { xy: [f64; 2], z_sp: f64, yaw: f64 },
-    /// A client's setpoint (OFFBOARD / GUIDED), accepted at `at_wall_s`.
-    External { sp: ParsedSetpoint, at_wall_s: f64 },
-}
-
-/// Counters the server adds to its run statistics.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct FlightCounters {
-    pub setpoints_accepted: u64,
-    pub setpoints_rejected: u64,
-    pub collisions: u64,
-    pub failsafes: u64,
-}
+mod guidance;
+mod types;
+pub use types::{
+    boot_mode, Actuation, Clock, FlightCommand, FlightCounters, FlightSettings, Notice, VehicleView,
+};
+use guidance::{external_lifts, Guidance};
+use types::{boot_mode_after_land, notice};
 
 /// The autopilot's state machine.
 #[derive(Debug, Clone)]
@@ -171,13 +55,6 @@ pub struct FlightLogic {
     pub counters: FlightCounters,
 }
 
-fn notice(severity: MavSeverity, text: impl Into<String>) -> Notice {
-    Notice {
-        severity,
-        text: text.into(),
-    }
-}
-
 /// Largest take-off altitude above home a NAV_TAKEOFF may ask for, metres. Beyond it (or at
 /// ±infinity) the command is refused with the vehicle untouched: 1e9 m is garbage, not a goal.
 /// (A finite PX4 altitude *below* home is not garbage: PX4 flies its minimum instead.)
@@ -187,8 +64,6 @@ pub const MAX_TAKEOFF_ALT_M: f64 = 1000.0;
 const TAKEOFF_REACHED_M: f64 = 0.15;
 /// Horizontal distance to home at which RTL starts descending, metres.
 const RTL_ARRIVED_M: f64 = 0.3;
-/// Below this altitude a hold / setpoint target on the ground means "stay idle", metres.
-const IDLE_ALT_M: f64 = 0.2;
 
 impl FlightLogic {
     /// A freshly booted autopilot (disarmed, in the profile's boot mode) at simulated time
@@ -337,7 +212,7 @@ impl FlightLogic {
             | Mode::Brake
             | Mode::Guided
             | Mode::Mission => hold,
-            Mode::Takeoff => self.climb_to(v, self.params.takeoff_alt_m(), false),
+            Mode::Takeoff => Guidance::climb_to(v, self.params.takeoff_alt_m(), false),
             Mode::Land => Guidance::Descend {
                 xy: [v.pos_ned_m.x, v.pos_ned_m.y],
                 z_sp: v.pos_ned_m.z,
@@ -345,7 +220,7 @@ impl FlightLogic {
             },
             Mode::Rtl => {
                 let alt = self.params.rtl_alt_m().max(-v.pos_ned_m.z);
-                self.climb_to(v, alt, true)
+                Guidance::climb_to(v, alt, true)
             }
             Mode::Offboard => match self.last_setpoint {
                 Some(sp) => Guidance::External {
@@ -355,16 +230,6 @@ impl FlightLogic {
                 None => hold,
             },
         };
-    }
-
-    fn climb_to(&self, v: &VehicleView, alt_m: f64, then_return: bool) -> Guidance {
-        Guidance::Climb {
-            xy: [v.pos_ned_m.x, v.pos_ned_m.y],
-            z_sp: v.pos_ned_m.z,
-            z_goal: -alt_m,
-            yaw: v.yaw_rad,
-            then_return,
-        }
     }
 
     fn needs_position(mode: Mode) -> bool {
@@ -534,7 +399,7 @@ impl FlightLogic {
                 };
                 self.mode = Mode::Takeoff;
                 self.failsafe = false;
-                self.guidance = self.climb_to(v, alt, false);
+                self.guidance = Guidance::climb_to(v, alt, false);
                 self.notices
                     .push(notice(MavSeverity::MAV_SEVERITY_INFO, "Takeoff"));
                 MavResult::MAV_RESULT_ACCEPTED
@@ -563,7 +428,7 @@ impl FlightLogic {
                 } else {
                     self.params.takeoff_alt_m()
                 };
-                self.guidance = self.climb_to(v, alt, false);
+                self.guidance = Guidance::climb_to(v, alt, false);
                 self.notices
                     .push(notice(MavSeverity::MAV_SEVERITY_INFO, "Takeoff started"));
                 MavResult::MAV_RESULT_ACCEPTED
@@ -653,39 +518,10 @@ impl FlightLogic {
 
     /// AUTO.MISSION / AUTO: fly `leg` of the mission (the sequencer in `mission_exec.rs` says
     /// which; call it when the leg changes). Ignored in other modes, disarmed or crashed.
-    pub fn fly_mission_leg(&mut self, leg: super::mission_exec::Leg, v: &VehicleView) {
-        use super::mission_exec::Leg;
-        if self.mode != Mode::Mission || !self.armed || self.crashed {
-            return;
+    pub fn fly_mission_leg(&mut self, leg: Leg, v: &VehicleView) {
+        if self.mode == Mode::Mission && self.armed && !self.crashed {
+            self.guidance = Guidance::for_leg(leg, v, self.params.rtl_alt_m());
         }
-        let yaw = v.yaw_rad;
-        self.guidance = match leg {
-            Leg::Takeoff { xy_ned_m, down_m } => Guidance::Climb {
-                xy: xy_ned_m,
-                z_sp: v.pos_ned_m.z,
-                z_goal: down_m,
-                yaw,
-                then_return: false,
-            },
-            // The position controller limits the horizontal speed (MPC_XY_VEL_MAX).
-            Leg::GoTo { pos_ned_m } => Guidance::Hold {
-                pos: pos_ned_m,
-                yaw,
-            },
-            Leg::Land { xy_ned_m } => Guidance::Descend {
-                xy: xy_ned_m,
-                z_sp: v.pos_ned_m.z,
-                yaw,
-            },
-            Leg::ReturnToLaunch => {
-                let alt = self.params.rtl_alt_m().max(-v.pos_ned_m.z);
-                self.climb_to(v, alt, true)
-            }
-            Leg::Hold => Guidance::Hold {
-                pos: v.pos_ned_m,
-                yaw,
-            },
-        };
     }
 
     fn offboard_loss(&mut self, v: &VehicleView) {
@@ -751,7 +587,7 @@ impl FlightLogic {
         let climbing = matches!(self.guidance, Guidance::Climb { .. });
         if !self.took_off && !climbing && v.on_ground {
             let wants_up = matches!(self.guidance, Guidance::External { sp, .. }
-                if self.profile == Profile::Px4 && Self::external_lifts(&sp, v));
+                if self.profile == Profile::Px4 && external_lifts(&sp, v));
             if let (Some(limit), Some(at)) =
                 (self.params.disarm_preflight_s(), self.armed_at_wall_s)
             {
@@ -795,35 +631,13 @@ impl FlightLogic {
 
         let act = self.guide(dt, clock, v);
         // Armed on the ground with nothing asking to lift: spool idle (motors stopped here).
-        if v.on_ground && !self.lifting(&act.setpoint, v) {
+        if v.on_ground && !self.guidance.lifting(self.profile, &act.setpoint, v) {
             return Actuation {
                 motors_on: false,
                 ..act
             };
         }
         act
-    }
-
-    fn external_lifts(sp: &ParsedSetpoint, v: &VehicleView) -> bool {
-        let s = &sp.setpoint;
-        s.pos_ned_m
-            .is_some_and(|p| -p.z > IDLE_ALT_M && p.z < v.pos_ned_m.z - 0.05)
-            || s.vel_ned_mps.is_some_and(|vel| vel.z < -0.05)
-            || s.acc_ned_mps2.is_some_and(|a| a.z < -0.05)
-    }
-
-    fn lifting(&self, sp: &Setpoint, v: &VehicleView) -> bool {
-        match self.guidance {
-            Guidance::Climb { .. } => true,
-            Guidance::External { sp: ext, .. } => {
-                // ArduPilot GUIDED does not take off on a setpoint: NAV_TAKEOFF first.
-                self.profile == Profile::Px4 && Self::external_lifts(&ext, v)
-            }
-            Guidance::Return { .. } => true,
-            Guidance::Hold { .. } | Guidance::Descend { .. } => sp
-                .pos_ned_m
-                .is_some_and(|p| -p.z > IDLE_ALT_M && p.z < v.pos_ned_m.z - 0.05),
-        }
     }
 
     fn guide(&mut self, dt: f64, clock: Clock, v: &VehicleView) -> Actuation {
@@ -973,351 +787,5 @@ impl FlightLogic {
     }
 }
 
-/// The mode each firmware boots in: PX4 Hold (no RC: QGroundControl shows "Hold"), ArduCopter
-/// STABILIZE.
-pub fn boot_mode(profile: Profile) -> Mode {
-    match profile {
-        Profile::Px4 => Mode::Hold,
-        Profile::ArduPilot => Mode::Manual,
-    }
-}
-
-/// The mode after an automatic landing disarms: PX4 stays in its land mode family (Hold);
-/// ArduPilot stays in LAND.
-fn boot_mode_after_land(profile: Profile) -> Mode {
-    match profile {
-        Profile::Px4 => Mode::Hold,
-        Profile::ArduPilot => Mode::Land,
-    }
-}
-
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use mavlink::dialects::ardupilotmega::{
-        MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
-    };
-
-    fn ground() -> VehicleView {
-        VehicleView {
-            pos_ned_m: Vec3::new(0.0, 0.0, 0.0),
-            vel_ned_mps: Vec3::zeros(),
-            yaw_rad: 0.0,
-            on_ground: true,
-            crashed: false,
-        }
-    }
-    fn air(z: f64) -> VehicleView {
-        VehicleView {
-            pos_ned_m: Vec3::new(0.0, 0.0, z),
-            on_ground: false,
-            ..ground()
-        }
-    }
-    fn at(sim_s: f64, wall_s: f64) -> Clock {
-        Clock { sim_s, wall_s }
-    }
-    fn px4() -> FlightLogic {
-        FlightLogic::new(
-            Params::defaults(Profile::Px4),
-            FlightSettings::default(),
-            0.0,
-            &ground(),
-        )
-    }
-    fn ap() -> FlightLogic {
-        FlightLogic::new(
-            Params::defaults(Profile::ArduPilot),
-            FlightSettings::default(),
-            0.0,
-            &ground(),
-        )
-    }
-    fn sp(x: f32, y: f32, z: f32) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
-        SET_POSITION_TARGET_LOCAL_NED_DATA {
-            x,
-            y,
-            z,
-            type_mask: PositionTargetTypemask::from_bits_retain(0x09F8),
-            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-            ..Default::default()
-        }
-    }
-    const OFFBOARD: FlightCommand = FlightCommand::SetMode {
-        base: 1.0,
-        custom: 6.0,
-        sub: 0.0,
-    };
-
-    #[test]
-    fn px4_arming_waits_for_the_estimator_and_ground() {
-        let mut f = px4();
-        assert_eq!(
-            f.command(FlightCommand::Arm { force: false }, at(0.5, 0.5), &ground()),
-            MavResult::MAV_RESULT_DENIED
-        );
-        assert_eq!(
-            f.command(
-                FlightCommand::Arm { force: false },
-                at(2.0, 2.0),
-                &air(-5.0)
-            ),
-            MavResult::MAV_RESULT_DENIED
-        );
-        assert_eq!(
-            f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground()),
-            MavResult::MAV_RESULT_ACCEPTED
-        );
-        assert!(f.armed());
-        assert_eq!(f.heartbeat().1.bits(), 129);
-    }
-
-    #[test]
-    fn disarm_in_air_needs_force() {
-        let mut f = px4();
-        f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        assert_eq!(
-            f.command(
-                FlightCommand::Disarm { force: false },
-                at(3.0, 3.0),
-                &air(-3.0)
-            ),
-            MavResult::MAV_RESULT_DENIED
-        );
-        assert!(f.armed());
-        assert_eq!(
-            f.command(
-                FlightCommand::Disarm { force: true },
-                at(3.0, 3.0),
-                &air(-3.0)
-            ),
-            MavResult::MAV_RESULT_ACCEPTED
-        );
-        assert!(!f.armed());
-    }
-
-    #[test]
-    fn px4_takeoff_nan_uses_mis_takeoff_alt_and_ends_in_hold() {
-        // GIVEN an armed PX4 with MIS_TAKEOFF_ALT = 4
-        let mut f = px4();
-        f.params.set("MIS_TAKEOFF_ALT", 4.0).unwrap();
-        f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        // WHEN NAV_TAKEOFF comes with NaN altitude (as MAVSDK sends it)
-        let r = f.command(
-            FlightCommand::Takeoff { param7: f32::NAN },
-            at(2.0, 2.0),
-            &ground(),
-        );
-        assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
-        assert_eq!(f.mode(), Mode::Takeoff);
-        // THEN the ramp climbs towards 4 m, motors on
-        let mut z_sp = 0.0;
-        for k in 1..=500 {
-            let a = f.update(at(2.0 + 0.01 * k as f64, 2.0 + 0.01 * k as f64), &ground());
-            z_sp = a.setpoint.pos_ned_m.unwrap().z;
-            assert!(a.motors_on);
-        }
-        assert!((z_sp + 4.0).abs() < 1e-9, "{z_sp}");
-        // AND reaching it switches to Hold
-        f.update(at(8.0, 8.0), &air(-4.0));
-        assert_eq!(f.mode(), Mode::Hold);
-    }
-
-    #[test]
-    fn offboard_is_refused_without_a_stream_and_accepted_after() {
-        let mut f = px4();
-        f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        assert_eq!(
-            f.command(OFFBOARD, at(2.0, 2.0), &ground()),
-            MavResult::MAV_RESULT_DENIED
-        );
-        for k in 0..=24 {
-            let t = 2.0 + 0.05 * k as f64;
-            f.setpoint(&sp(0.0, 0.0, -2.0), at(t, t), &ground())
-                .unwrap();
-        }
-        assert_eq!(
-            f.command(OFFBOARD, at(3.2, 3.2), &ground()),
-            MavResult::MAV_RESULT_ACCEPTED
-        );
-        let a = f.update(at(3.21, 3.21), &ground());
-        assert!(a.motors_on, "a setpoint above ground lifts off in OFFBOARD");
-        assert_eq!(a.setpoint.pos_ned_m, Some(Vec3::new(0.0, 0.0, -2.0)));
-    }
-
-    #[test]
-    fn offboard_loss_falls_back_per_com_obl_rc_act_on_the_wall_clock() {
-        let mut f = px4();
-        f.params.set("COM_OBL_RC_ACT", 4.0).unwrap(); // Land
-        f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        for k in 0..=24 {
-            let t = 2.0 + 0.05 * k as f64;
-            f.setpoint(&sp(0.0, 0.0, -2.0), at(t, t), &ground())
-                .unwrap();
-        }
-        f.command(OFFBOARD, at(3.2, 3.2), &ground());
-        // Much simulated time passes (speedup), little wall time: no failsafe.
-        f.update(at(50.0, 3.9), &air(-2.0));
-        assert_eq!(f.mode(), Mode::Offboard);
-        // 1 s of wall time without setpoints: Land, failsafe flagged, STATUSTEXT.
-        f.update(at(51.0, 4.3), &air(-2.0));
-        assert_eq!(f.mode(), Mode::Land);
-        assert!(f.failsafe());
-        assert_eq!(f.heartbeat().2, MavState::MAV_STATE_CRITICAL);
-        assert!(f
-            .take_notices()
-            .iter()
-            .any(|n| n.text.contains("offboard signal lost")));
-    }
-
-    #[test]
-    fn setpoints_do_not_act_outside_offboard() {
-        let mut f = px4();
-        f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        f.setpoint(&sp(9.0, 9.0, -9.0), at(2.0, 2.0), &ground())
-            .unwrap();
-        let a = f.update(at(2.01, 2.01), &ground());
-        assert!(!a.motors_on);
-    }
-
-    #[test]
-    fn ardupilot_takeoff_refused_before_ekf_ready_and_disarms_if_idle() {
-        // GIVEN ArduPilot with a 5 s EKF warm-up, armed in GUIDED at t = 1 s... GUIDED needs
-        // position, so it is refused first
-        let mut f = ap();
-        assert_eq!(
-            f.command(
-                FlightCommand::SetMode {
-                    base: 1.0,
-                    custom: 4.0,
-                    sub: 0.0
-                },
-                at(1.0, 1.0),
-                &ground()
-            ),
-            MavResult::MAV_RESULT_DENIED
-        );
-        assert_eq!(
-            f.command(FlightCommand::Arm { force: false }, at(1.0, 1.0), &ground()),
-            MavResult::MAV_RESULT_ACCEPTED
-        );
-        // WHEN take-off is asked in STABILIZE: FAILED
-        assert_eq!(
-            f.command(
-                FlightCommand::Takeoff { param7: 3.0 },
-                at(1.5, 1.5),
-                &ground()
-            ),
-            MavResult::MAV_RESULT_FAILED
-        );
-        // AND after 10 s of wall time without taking off it disarms
-        f.update(at(11.5, 11.5), &ground());
-        assert!(!f.armed());
-        // WHEN the EKF is ready, GUIDED + arm + take-off works
-        assert_eq!(
-            f.command(
-                FlightCommand::SetMode {
-                    base: 1.0,
-                    custom: 4.0,
-                    sub: 0.0
-                },
-                at(12.0, 12.0),
-                &ground()
-            ),
-            MavResult::MAV_RESULT_ACCEPTED
-        );
-        f.command(
-            FlightCommand::Arm { force: false },
-            at(12.0, 12.0),
-            &ground(),
-        );
-        assert_eq!(
-            f.command(
-                FlightCommand::Takeoff { param7: 3.0 },
-                at(12.0, 12.0),
-                &ground()
-            ),
-            MavResult::MAV_RESULT_ACCEPTED
-        );
-        assert_eq!(f.heartbeat().0, 4);
-    }
-
-    #[test]
-    fn ardupilot_velocity_target_times_out_after_3s() {
-        let mut f = ap();
-        let c = at(6.0, 6.0);
-        f.command(
-            FlightCommand::SetMode {
-                base: 1.0,
-                custom: 4.0,
-                sub: 0.0,
-            },
-            c,
-            &ground(),
-        );
-        f.command(FlightCommand::Arm { force: false }, c, &ground());
-        f.command(FlightCommand::Takeoff { param7: 3.0 }, c, &ground());
-        for k in 1..=300 {
-            let t = 6.0 + 0.01 * k as f64;
-            f.update(at(t, t), &air(-3.0));
-        }
-        assert!(!f.is_taking_off(), "take-off complete");
-        let mut vel = sp(0.0, 0.0, 0.0);
-        vel.type_mask = PositionTargetTypemask::from_bits_retain(0x0DC7);
-        vel.vx = 1.0;
-        f.setpoint(&vel, at(9.0, 9.0), &air(-3.0)).unwrap();
-        let a = f.update(at(9.1, 9.1), &air(-3.0));
-        assert_eq!(a.setpoint.vel_ned_mps, Some(Vec3::new(1.0, 0.0, 0.0)));
-        let b = f.update(at(12.2, 12.2), &air(-3.0));
-        assert_eq!(b.setpoint.vel_ned_mps, None, "stopped: holding position");
-        assert!(b.setpoint.pos_ned_m.is_some());
-    }
-
-    #[test]
-    fn collision_disarms_counts_and_says_so() {
-        let mut f = px4();
-        f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        f.command(
-            FlightCommand::Takeoff { param7: f32::NAN },
-            at(2.0, 2.0),
-            &ground(),
-        );
-        let mut v = air(-2.0);
-        v.crashed = true;
-        let a = f.update(at(4.0, 4.0), &v);
-        assert!(!a.motors_on && !f.armed() && f.crashed());
-        assert_eq!(f.counters.collisions, 1);
-        assert!(f
-            .take_notices()
-            .iter()
-            .any(|n| n.text.starts_with("Collision")));
-        // A crashed vehicle cannot be armed until rebooted.
-        assert_eq!(
-            f.command(FlightCommand::Arm { force: false }, at(5.0, 5.0), &ground()),
-            MavResult::MAV_RESULT_DENIED
-        );
-        f.update(at(6.0, 6.0), &v);
-        assert_eq!(f.counters.collisions, 1, "counted once");
-    }
-
-    #[test]
-    fn land_disarms_after_touchdown_in_sim_time() {
-        let mut f = px4();
-        f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
-        f.command(
-            FlightCommand::Takeoff { param7: f32::NAN },
-            at(2.0, 2.0),
-            &ground(),
-        );
-        f.update(at(3.0, 3.0), &air(-2.5));
-        f.command(FlightCommand::Land, at(3.0, 3.0), &air(-2.5));
-        assert_eq!(
-            f.landed_state(&air(-2.0)),
-            MavLandedState::MAV_LANDED_STATE_LANDING
-        );
-        f.update(at(10.0, 10.0), &ground());
-        assert!(f.armed());
-        f.update(at(12.1, 10.1), &ground());
-        assert!(!f.armed());
-    }
-}
+mod tests;

@@ -21,8 +21,8 @@
 
 use super::codec::GeoPoint;
 use super::mission_items::{Flown, MissionItem};
-use super::Profile;
-use crate::math::Vec3;
+use crate::contract::Profile;
+use crate::contract::geometry::Vec3;
 
 /// Acceptance radius when an item's param2 is 0 / NaN, metres (ArduPilot WPNAV_RADIUS 2 m;
 /// PX4 NAV_ACC_RAD, which its multicopter missions cap near this).
@@ -228,11 +228,21 @@ impl MissionExec {
     }
 }
 
+/// The mission being flown (the server keeps one while in AUTO): the sequencer, the stored
+/// mission's revision it flies (a new upload restarts it), the leg the flight logic was last
+/// given (a leg is handed over only when it changes).
+#[derive(Debug, Clone)]
+pub struct MissionRun {
+    pub exec: MissionExec,
+    pub revision: u64,
+    pub leg: Option<Leg>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::autopilot::codec::deg_e7;
-    use crate::autopilot::mav::{MavCmd, MavFrame};
+    use crate::contract::mav::{MavCmd, MavFrame};
 
     const ORIGIN: GeoPoint = GeoPoint {
         lat_deg: 47.397742,

@@ -1,7 +1,8 @@
 //! The MAVLink autopilot: the built-in simulator served like a PX4 or ArduPilot SITL.
 //!
 //! # Layout
-//! - [`modes`]: flight modes and their PX4 / ArduCopter encodings (pure).
+//! - flight modes and their PX4 / ArduCopter encodings, the dialect ([`mav`]) and [`Profile`]
+//!   are the contract's ([`crate::contract`]).
 //! - [`params`]: the parameter subset the logic reads, with its wire encoding (pure).
 //! - [`offboard`]: SET_POSITION_TARGET_LOCAL_NED rules and the setpoint-stream monitor (pure).
 //! - [`mission_items`], [`mission_protocol`], [`mission_exec`]: mission items and their checks,
@@ -14,51 +15,47 @@
 //! - [`codec`]: framing, packets, OBSTACLE_DISTANCE / DISTANCE_SENSOR from a scan, geodesy.
 //! - [`config`]: profile files (`configs/autopilot/*.toml`) and [`ServerConfig`].
 //! - [`vehicle`]: what the server needs of the simulator ([`vehicle::Vehicle`]).
-//! - [`server`]: the tokio I/O: sockets, the stepping loop, shutdown.
+//! - [`telemetry`]: every message sent, built from a snapshot of logic and vehicle (pure).
+//! - `dispatch`: what each received packet means (signature, addressing, message) and its reply.
+//! - `mission_link`: the server's side of the mission microservice (routes mission messages,
+//!   re-requests on the transfer's link, the AUTO run handed to the flight logic).
+//! - `transport`: the UDP links and TCP clients, reader and writer tasks, the tlog, signing.
+//! - [`server`]: the loop: binds, steps the vehicle in simulated time, sends what is due, stops.
 //!
-//! Nothing here but `server` touches tokio or sockets. Behaviour, ports and the time rule:
+//! Nothing here but `server` and `transport` touch tokio or sockets. Behaviour, ports and the time rule:
 //! `docs/SITL.md`.
 
 pub mod codec;
 pub mod commands;
 pub mod config;
+mod dispatch;
+pub mod error;
 pub mod flight;
+mod mission_link;
 pub mod mission_exec;
 pub mod mission_items;
 pub mod mission_protocol;
-pub mod modes;
 pub mod offboard;
 pub mod params;
 pub mod server;
 pub mod streams;
+pub mod telemetry;
+mod transport;
 pub mod vehicle;
 
+/// Which firmware the autopilot imitates: defined in the contract (the companion's link reads it).
+pub use crate::contract::profile::Profile;
 pub use codec::GeoPoint;
 pub use config::{Behaviour, ServerConfig, Spawn, UdpLinkConfig};
-pub use server::{addressed_to_us, Addressed, Endpoints, LinkEndpoint, RunStats, Server};
+pub use dispatch::{addressed_to_us, Addressed};
+pub use error::AutopilotError;
+pub use server::{Endpoints, LinkEndpoint, RunStats, Server};
 
 use std::future::Future;
 use std::sync::Arc;
 
 use crate::sim::SimConfig;
 use crate::world::World;
-
-/// Why the autopilot could not start or stopped.
-#[derive(Debug, thiserror::Error)]
-pub enum AutopilotError {
-    #[error("cannot bind {addr}: {source} (is another SITL running on this instance? try --instance N or a port flag)")]
-    Bind {
-        addr: std::net::SocketAddr,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error(transparent)]
-    Config(#[from] crate::config::ConfigError),
-    #[error(transparent)]
-    Tlog(#[from] crate::tlog::TlogError),
-    #[error("spawn pose (north {north_m} m, east {east_m} m) is inside or touching an obstacle: choose another with --spawn")]
-    SpawnBlocked { north_m: f64, east_m: f64 },
-}
 
 /// Binds and serves until `shutdown` completes (the library form of `qavoid sitl`).
 pub async fn run(
@@ -70,36 +67,5 @@ pub async fn run(
     Server::bind(config, world, sim).await?.run(shutdown).await
 }
 
-/// The MAVLink dialect used on every link (ardupilotmega includes all common messages).
-pub use mavlink::dialects::ardupilotmega as mav;
-
-/// Which firmware the autopilot imitates on the wire.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Profile {
-    /// PX4: UDP links like its SITL, OFFBOARD mode, bytewise parameters, OBSTACLE_DISTANCE.
-    Px4,
-    /// ArduCopter: TCP like its SITL's SERIAL0, GUIDED mode, streams only on request.
-    #[serde(rename = "ardupilot")]
-    ArduPilot,
-}
-
-impl std::str::FromStr for Profile {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s.to_ascii_lowercase().as_str() {
-            "px4" => Ok(Profile::Px4),
-            "ardupilot" | "arducopter" | "apm" => Ok(Profile::ArduPilot),
-            other => Err(format!("unknown profile `{other}`: use px4 or ardupilot")),
-        }
-    }
-}
-
-impl std::fmt::Display for Profile {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Profile::Px4 => "px4",
-            Profile::ArduPilot => "ardupilot",
-        })
-    }
-}
+/// The MAVLink dialect used on every link (it lives in the contract: [`crate::contract::wire`]).
+pub use crate::contract::wire::mav;

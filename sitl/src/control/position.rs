@@ -6,8 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::Limits;
-use crate::math::Vec3;
+use super::limits::Limits;
+use crate::contract::geometry::Vec3;
 
 /// `[control.position]`: position error (m) -> velocity setpoint (m/s).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

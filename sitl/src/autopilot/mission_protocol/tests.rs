@@ -6,7 +6,7 @@
 #![allow(deprecated)]
 
 use super::*;
-use crate::autopilot::mav::{
+use crate::contract::mav::{
     MavCmd, MavFrame, MISSION_CLEAR_ALL_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_LIST_DATA,
 };
 use proptest::prelude::*;
@@ -256,7 +256,7 @@ fn clear_all_count_zero_set_current_and_unsupported_types() {
     let rev = p.revision();
     // MISSION_SET_CURRENT in range: MISSION_CURRENT with it; out of range: refused
     let set = |seq| {
-        MavMessage::MISSION_SET_CURRENT(crate::autopilot::mav::MISSION_SET_CURRENT_DATA {
+        MavMessage::MISSION_SET_CURRENT(crate::contract::mav::MISSION_SET_CURRENT_DATA {
             seq,
             target_system: 1,
             target_component: 1,

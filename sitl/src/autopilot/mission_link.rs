@@ -1,13 +1,15 @@
 //! The server's side of the mission microservice: routes the mission messages of a link to the
-//! pure [`super::super::mission_protocol::MissionProtocol`] and sends back what it answers
-//! (replies on the asking link; re-requests and timeouts on the link of the transfer). A child
-//! of `server.rs` so that file only carries the hooks.
+//! pure [`MissionProtocol`] and sends back what it answers (replies on the asking link;
+//! re-requests and timeouts on the link of the transfer), and flies the stored mission in AUTO
+//! (the [`MissionExec`] sequencer's legs handed to the flight logic). A sibling of `dispatch`
+//! (which routes mission messages here) so `server.rs` only carries the hooks.
 
-use super::super::mav::{MavMessage, MavResult, MissionState};
-use super::super::mission_exec::{ExecView, Leg, MissionExec};
-use super::super::mission_protocol::{MissionProtocol, Peer};
-use super::super::modes::Mode;
-use super::{view_of, LinkId, Server};
+use super::mission_exec::{ExecView, MissionExec, MissionRun};
+use super::mission_protocol::{MissionProtocol, Peer};
+use super::server::{view_of, Server};
+use super::transport::LinkId;
+use crate::contract::mav::{MavMessage, MavResult, MissionState};
+use crate::contract::modes::Mode;
 
 /// Whether `msg` belongs to the mission microservice, and to whom it is addressed.
 #[allow(deprecated)] // MISSION_ITEM / MISSION_REQUEST / MISSION_SET_CURRENT: legacy, answered.
@@ -68,14 +70,6 @@ impl Server {
         let home = self.logic.home_ned_m();
         self.mission.set_home(&self.cfg.home, home);
     }
-}
-
-/// The mission being flown: the sequencer, the stored mission's revision it flies, the leg the
-/// flight logic was last given.
-pub(super) struct MissionRun {
-    exec: MissionExec,
-    revision: u64,
-    leg: Option<Leg>,
 }
 
 impl Server {
