@@ -13,8 +13,8 @@ use mavlink::dialects::ardupilotmega::{
     MavLandedState, MavModeFlag, MavResult, MavSeverity, MavState,
 };
 
-use super::offboard::{parse_setpoint, ParsedSetpoint, SetpointReject, StreamMonitor};
 use super::mission_exec::Leg;
+use super::offboard::{parse_setpoint, ParsedSetpoint, SetpointReject, StreamMonitor};
 use super::params::Params;
 use crate::contract::geometry::Vec3;
 use crate::contract::modes::{Mode, ModeDecodeError};
@@ -23,10 +23,10 @@ use crate::state::Setpoint;
 
 mod guidance;
 mod types;
+use guidance::{external_lifts, Guidance};
 pub use types::{
     boot_mode, Actuation, Clock, FlightCommand, FlightCounters, FlightSettings, Notice, VehicleView,
 };
-use guidance::{external_lifts, Guidance};
 use types::{boot_mode_after_land, notice};
 
 /// The autopilot's state machine.

@@ -21,8 +21,8 @@
 
 use super::codec::GeoPoint;
 use super::mission_items::{Flown, MissionItem};
-use crate::contract::Profile;
 use crate::contract::geometry::Vec3;
+use crate::contract::Profile;
 
 /// Acceptance radius when an item's param2 is 0 / NaN, metres (ArduPilot WPNAV_RADIUS 2 m;
 /// PX4 NAV_ACC_RAD, which its multicopter missions cap near this).

@@ -16,10 +16,10 @@
 #![allow(deprecated)]
 
 use super::codec::GeoPoint;
+use crate::contract::geometry::Vec3;
 use crate::contract::mav::{
     MavCmd, MavFrame, MavMissionResult, MavMissionType, MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA,
 };
-use crate::contract::geometry::Vec3;
 
 /// One stored item, in its wire form (so a download returns exactly what was uploaded).
 /// Equality is bitwise on the floats: a NaN param (MAVSDK's "unused") equals itself, so "the

@@ -18,14 +18,14 @@
 #![allow(deprecated)]
 
 use super::codec::{statustext, GeoPoint};
+use super::mission_items::MissionItem;
+use crate::contract::geometry::Vec3;
 use crate::contract::mav::{
     MavMessage, MavMissionResult, MavMissionType, MavSeverity, MissionState, MISSION_ACK_DATA,
     MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MISSION_REQUEST_DATA,
     MISSION_REQUEST_INT_DATA,
 };
-use super::mission_items::MissionItem;
 use crate::contract::Profile;
-use crate::contract::geometry::Vec3;
 
 /// Largest list accepted (MISSION_COUNT above it: MAV_MISSION_NO_SPACE).
 pub const MAX_ITEMS: u16 = 1000;

@@ -25,7 +25,8 @@ fn waypoints() -> Vec<MissionItem> {
     [(5.0, 0.0), (5.0, 5.0), (0.0, 5.0)]
         .iter()
         .map(|(n, e)| {
-            let (lat, lon, _) = home.offset(&qavoid_sitl::contract::geometry::Vec3::new(*n, *e, 0.0));
+            let (lat, lon, _) =
+                home.offset(&qavoid_sitl::contract::geometry::Vec3::new(*n, *e, 0.0));
             MissionItem {
                 command: mav::MavCmd::MAV_CMD_NAV_WAYPOINT,
                 frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,

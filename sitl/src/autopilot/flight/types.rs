@@ -4,7 +4,6 @@
 
 use mavlink::dialects::ardupilotmega::MavSeverity;
 
-use crate::autopilot::offboard::ParsedSetpoint;
 use crate::autopilot::offboard::Pose;
 use crate::contract::geometry::Vec3;
 use crate::contract::modes::Mode;
