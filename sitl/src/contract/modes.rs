@@ -254,7 +254,9 @@ mod tests {
         assert_eq!(Mode::Land.custom_mode(Profile::ArduPilot), 9);
         assert_eq!(Mode::Brake.custom_mode(Profile::ArduPilot), 17);
         assert_eq!(Mode::from_copter(6), Ok(Mode::Rtl));
-        assert_eq!(Mode::from_copter(3), Err(ModeDecodeError::NotAvailable));
+        // AUTO flies the stored mission; ALT_HOLD is not flown here.
+        assert_eq!(Mode::from_copter(3), Ok(Mode::Mission));
+        assert_eq!(Mode::from_copter(2), Err(ModeDecodeError::NotAvailable));
         assert_eq!(Mode::from_copter(99), Err(ModeDecodeError::Unknown));
     }
 
