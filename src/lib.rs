@@ -12,11 +12,16 @@
 //! - [`faults`]: sensor faults (lidar noise, dropout, stale, frozen; drift) for `qavoid eval`.
 //! - [`link`]: MAVLink address strings, connection, codec (OBSTACLE_DISTANCE -> scan), heartbeat.
 //! - [`mission`]: take-off -> avoid -> hold/land, failsafes with named timeouts.
+//! - [`design`]: the state / action / sensor design study (issue 11): designs, their tables,
+//!   the decision rule that flies them, long-flight training.
+//! - [`sweep`]: grids of designs x seeds, trained and evaluated on a suite, sharded, merged.
+//! - [`suite`]: generalization suites (worlds never trained on, budgets) and their evaluation.
 
 pub mod agent;
 pub mod cli;
 pub mod commands;
 pub mod config;
+pub mod design;
 pub mod env;
 pub mod eval;
 pub mod faults;
@@ -25,4 +30,6 @@ pub mod link;
 pub mod mission;
 pub mod perception;
 pub mod reward;
+pub mod suite;
+pub mod sweep;
 pub mod train;
