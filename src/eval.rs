@@ -446,7 +446,8 @@ pub fn lookahead_action(
     clearance_m: f64,
 ) -> Action {
     let moves = crate::design::ActionDesign::paper(cfg);
-    let col = crate::suite::eval::lookahead_col(world, &moves, pos_ned_m, yaw_rad, depth, clearance_m);
+    let col =
+        crate::suite::eval::lookahead_col(world, &moves, pos_ned_m, yaw_rad, depth, clearance_m);
     Action::from_index(col).unwrap_or(Action::Forward)
 }
 

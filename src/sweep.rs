@@ -101,7 +101,10 @@ impl From<&SuiteRow> for ResultRow {
 /// Sets `path` (dotted) in `root` to `v`, creating tables on the way.
 fn set_path(root: &mut toml::Table, path: &str, v: toml::Value) -> Result<(), String> {
     let mut parts: Vec<&str> = path.split('.').collect();
-    let last = parts.pop().filter(|s| !s.is_empty()).ok_or("an empty key")?;
+    let last = parts
+        .pop()
+        .filter(|s| !s.is_empty())
+        .ok_or("an empty key")?;
     let mut t = root;
     for p in parts {
         let e = t
@@ -124,7 +127,9 @@ impl Grid {
         for (i, a) in grid.cells.iter().enumerate() {
             c.require(
                 !a.name.is_empty()
-                    && a.name.chars().all(|ch| ch.is_ascii_alphanumeric() || "-_.".contains(ch))
+                    && a.name
+                        .chars()
+                        .all(|ch| ch.is_ascii_alphanumeric() || "-_.".contains(ch))
                     && !grid.cells[..i].iter().any(|b| b.name == a.name),
                 &format!("cell[{i}].name"),
                 i as f64,
@@ -151,10 +156,12 @@ impl Grid {
                 })?;
             }
             let cfg: LongFlightConfig =
-                toml::Value::Table(t).try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
-                    path: path.to_path_buf(),
-                    message: format!("cell `{}` (cell[{i}]): {}", cell.name, e.message()),
-                })?;
+                toml::Value::Table(t)
+                    .try_into()
+                    .map_err(|e: toml::de::Error| ConfigError::Parse {
+                        path: path.to_path_buf(),
+                        message: format!("cell `{}` (cell[{i}]): {}", cell.name, e.message()),
+                    })?;
             // Relative paths in the cell are the base's: validate against the base file.
             cfg.validate(&base_path).map_err(|e| match e {
                 ConfigError::Invalid {
@@ -208,7 +215,10 @@ impl LoadedGrid {
 
     /// Every training seed range of every cell (for the suite-overlap check).
     pub fn training_seeds(&self) -> Vec<[u64; 2]> {
-        self.configs.iter().flat_map(|c| c.training_seeds()).collect()
+        self.configs
+            .iter()
+            .flat_map(|c| c.training_seeds())
+            .collect()
     }
 
     /// Where a task's files go under `dir`.
@@ -255,9 +265,16 @@ impl LoadedGrid {
             };
             let f = fly_world(&rep.table, world, &mut pilot, &o)?;
             out.extend(
-                rows(&sw.name, sw.min_gap_m, "table", &f.flights, &suite.budgets, min_m)
-                    .iter()
-                    .map(ResultRow::from),
+                rows(
+                    &sw.name,
+                    sw.min_gap_m,
+                    "table",
+                    &f.flights,
+                    &suite.budgets,
+                    min_m,
+                )
+                .iter()
+                .map(ResultRow::from),
             );
         }
         let r = TaskResult {
@@ -270,7 +287,8 @@ impl LoadedGrid {
         };
         qavoid_sitl::config::write_atomic(
             &d.join("result.json"),
-            (serde_json::to_string_pretty(&r).expect("plain numbers and strings") + "\n").as_bytes(),
+            (serde_json::to_string_pretty(&r).expect("plain numbers and strings") + "\n")
+                .as_bytes(),
         )?;
         Ok(r)
     }
@@ -301,10 +319,13 @@ pub fn collect(dirs: &[PathBuf]) -> Result<Vec<TaskResult>, ConfigError> {
                     continue;
                 }
                 let text = qavoid_sitl::config::read_text(&p)?;
-                let r: TaskResult = serde_json::from_str(&text).map_err(|e| ConfigError::Parse {
-                    path: p.clone(),
-                    message: format!("not a sweep result ({e}): delete it to run the task again"),
-                })?;
+                let r: TaskResult =
+                    serde_json::from_str(&text).map_err(|e| ConfigError::Parse {
+                        path: p.clone(),
+                        message: format!(
+                            "not a sweep result ({e}): delete it to run the task again"
+                        ),
+                    })?;
                 out.push(r);
             }
         }
@@ -378,14 +399,21 @@ pub fn standings(results: &[TaskResult]) -> Vec<Standing> {
                             v.iter().sum::<f64>() / v.len().max(1) as f64
                         })
                         .collect();
-                    let mut worlds: Vec<&str> = rs[0].rows.iter().filter(|x| x.budget == b && x.min_gap_m >= 4.0).map(|x| x.world.as_str()).collect();
+                    let mut worlds: Vec<&str> = rs[0]
+                        .rows
+                        .iter()
+                        .filter(|x| x.budget == b && x.min_gap_m >= 4.0)
+                        .map(|x| x.world.as_str())
+                        .collect();
                     worlds.dedup();
                     let (worst, wv) = worlds
                         .iter()
                         .map(|w| {
                             let v: Vec<f64> = rs
                                 .iter()
-                                .flat_map(|r| r.rows.iter().filter(|x| x.budget == b && x.world == *w))
+                                .flat_map(|r| {
+                                    r.rows.iter().filter(|x| x.budget == b && x.world == *w)
+                                })
                                 .map(|x| x.success_rate)
                                 .collect();
                             (w.to_string(), v.iter().sum::<f64>() / v.len().max(1) as f64)
@@ -414,10 +442,14 @@ pub fn standings(results: &[TaskResult]) -> Vec<Standing> {
 /// `leaderboard.md`.
 pub fn leaderboard(results: &[TaskResult]) -> String {
     let st = standings(results);
-    let budgets: Vec<u32> = st.first().map_or(vec![], |s| s.budgets.iter().map(|b| b.0).collect());
+    let budgets: Vec<u32> = st
+        .first()
+        .map_or(vec![], |s| s.budgets.iter().map(|b| b.0).collect());
     let mut s = String::from("| rank | cell | seeds |");
     for b in &budgets {
-        s.push_str(&format!(" {b} decisions: mean ± std (min) | worst world at {b} |"));
+        s.push_str(&format!(
+            " {b} decisions: mean ± std (min) | worst world at {b} |"
+        ));
     }
     s.push_str(" contacts | design |\n|---|---|---|");
     for _ in &budgets {
@@ -455,16 +487,49 @@ mod tests {
     }
 
     #[test]
-    fn shards_cover_every_task_exactly_once() {
-        let tasks: Vec<usize> = (0..23).collect();
-        for n in 1..6 {
-            let mut seen = vec![0; tasks.len()];
+    fn the_shipped_grid_loads_and_its_shards_cover_every_task_exactly_once() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/grids/ablation.toml");
+        let g = Grid::load(&p).unwrap_or_else(|e| panic!("{e}"));
+        let all = g.tasks();
+        assert_eq!(all.len(), g.grid.cells.len() * g.grid.seeds.len());
+        for n in [1, 2, 5, 8] {
+            let mut seen = vec![0; all.len()];
             for k in 1..=n {
-                for &i in tasks.iter().filter(|i| *i % n == k - 1) {
-                    seen[i] += 1;
+                for t in g.shard(k, n) {
+                    seen[t.index] += 1;
                 }
             }
             assert!(seen.iter().all(|&c| c == 1), "n = {n}");
         }
+        // each cell is its own design: the paper cells really are the paper's
+        let paper = g
+            .grid
+            .cells
+            .iter()
+            .position(|c| c.name == "paper-original")
+            .unwrap();
+        assert_eq!(g.configs[paper].design, crate::design::Design::default());
+        assert_eq!(
+            g.configs[paper].training,
+            crate::config::TrainingConfig::default()
+        );
+    }
+
+    #[test]
+    fn a_cell_with_a_bad_override_names_the_cell_and_field() {
+        let d = tempfile::tempdir().unwrap();
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let grid = format!(
+            "base = \"{}\"\nsuite = \"{}\"\nseeds = [1]\n[[cell]]\nname = \"bad\"\n[cell.set]\n\"design.state.zones\" = 0\n",
+            repo.join("configs/long-flight.toml").display(),
+            repo.join("configs/suites/unseen.toml").display()
+        );
+        let p = d.path().join("g.toml");
+        std::fs::write(&p, grid).unwrap();
+        let e = Grid::load(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("cell[0] (bad)") && e.contains("design.state.zones"),
+            "{e}"
+        );
     }
 }

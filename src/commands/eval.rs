@@ -153,7 +153,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
             (true, Some(m)) => Some(m),
-            (true, None) => Some(crate::design::DesignTable::load(&args.qtable)?.meta.config.reward.d_collision_m),
+            (true, None) => Some(
+                crate::design::DesignTable::load(&args.qtable)?
+                    .meta
+                    .config
+                    .reward
+                    .d_collision_m,
+            ),
             (false, Some(m)) => {
                 return Err(crate::cli::InputError(format!(
                     "--shield-distance-m {m}: the shield is off; add --shield on"

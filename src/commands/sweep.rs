@@ -33,9 +33,16 @@ pub struct Args {
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize), InputError> {
-    let bad = || InputError(format!("--shard {s}: expected K/N with 1 <= K <= N (e.g. 2/8)"));
+    let bad = || {
+        InputError(format!(
+            "--shard {s}: expected K/N with 1 <= K <= N (e.g. 2/8)"
+        ))
+    };
     let (k, n) = s.split_once('/').ok_or_else(bad)?;
-    let (k, n): (usize, usize) = (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    let (k, n): (usize, usize) = (
+        k.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
     if k == 0 || n == 0 || k > n {
         return Err(bad());
     }
@@ -46,11 +53,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     qavoid_sitl::config::check_output_file(&args.out.join("leaderboard.md"))?;
     if !args.merge.is_empty() {
         if args.grid.is_some() || args.shard.is_some() {
-            return Err(InputError("--merge joins finished results: drop --grid and --shard".into()).into());
+            return Err(InputError(
+                "--merge joins finished results: drop --grid and --shard".into(),
+            )
+            .into());
         }
         return write_outputs(&args.merge, &args.out);
     }
-    let grid = Grid::load(args.grid.as_ref().expect("clap requires --grid without --merge"))?;
+    let grid = Grid::load(
+        args.grid
+            .as_ref()
+            .expect("clap requires --grid without --merge"),
+    )?;
     let tasks = match &args.shard {
         Some(s) => {
             let (k, n) = parse_shard(s)?;
@@ -74,8 +88,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let bar = std::io::stderr().is_terminal().then(|| {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} tasks {msg} [{elapsed} / eta {eta}]")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} tasks {msg} [{elapsed} / eta {eta}]",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         b
     });
@@ -93,7 +109,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let Some(t) = todo.get(i) else { break };
                 match grid.run_task(&args.out, t) {
                     Ok(r) => {
-                        let msg = format!("{} seed {} ({:.1} s training)", r.cell, r.seed, r.train_wall_s);
+                        let msg = format!(
+                            "{} seed {} ({:.1} s training)",
+                            r.cell, r.seed, r.train_wall_s
+                        );
                         match &bar {
                             Some(b) => {
                                 b.set_message(msg);
@@ -103,12 +122,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         }
                     }
                     Err(e) => {
-                        *failure.lock().unwrap_or_else(|p| p.into_inner()) = Some(
-                            anyhow::Error::new(e).context(format!(
+                        *failure.lock().unwrap_or_else(|p| p.into_inner()) =
+                            Some(anyhow::Error::new(e).context(format!(
                                 "task {} ({} seed {})",
                                 t.index, grid.grid.cells[t.cell].name, t.seed
-                            )),
-                        );
+                            )));
                         next.store(todo.len(), Ordering::Relaxed);
                     }
                 }
@@ -121,7 +139,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(e) = failure.into_inner().unwrap_or_else(|p| p.into_inner()) {
         return Err(e.context("the finished tasks are kept: run the same command again to resume"));
     }
-    eprintln!("{} task(s) in {:.1} s", todo.len(), t0.elapsed().as_secs_f64());
+    eprintln!(
+        "{} task(s) in {:.1} s",
+        todo.len(),
+        t0.elapsed().as_secs_f64()
+    );
     write_outputs(std::slice::from_ref(&args.out), &args.out)
 }
 
@@ -130,7 +152,10 @@ fn write_outputs(dirs: &[PathBuf], out: &std::path::Path) -> anyhow::Result<()> 
     if results.is_empty() {
         return Err(InputError(format!(
             "no finished sweep results (<cell>/seed-N/result.json) under {}",
-            dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")
+            dirs.iter()
+                .map(|d| d.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         ))
         .into());
     }
@@ -138,7 +163,11 @@ fn write_outputs(dirs: &[PathBuf], out: &std::path::Path) -> anyhow::Result<()> 
     let lb = leaderboard(&results);
     qavoid_sitl::config::write_atomic(&out.join("leaderboard.md"), lb.as_bytes())?;
     print!("{lb}");
-    println!("wrote {} and {}", out.join("results.csv").display(), out.join("leaderboard.md").display());
+    println!(
+        "wrote {} and {}",
+        out.join("results.csv").display(),
+        out.join("leaderboard.md").display()
+    );
     Ok(())
 }
 

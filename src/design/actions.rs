@@ -65,7 +65,11 @@ impl ActionDesign {
 
     /// The columns, in order.
     pub fn moves(&self) -> Vec<Move> {
-        let mut m: Vec<Move> = self.headings_deg.iter().map(|&h| Move::Heading(h)).collect();
+        let mut m: Vec<Move> = self
+            .headings_deg
+            .iter()
+            .map(|&h| Move::Heading(h))
+            .collect();
         m.extend(self.turns_in_place_deg.iter().map(|&t| Move::Turn(t)));
         if self.hold {
             m.push(Move::Hold);
@@ -97,7 +101,12 @@ impl ActionDesign {
             c.range(&format!("{prefix}.headings_deg[{i}]"), h, -180.0, 180.0)?;
         }
         for (i, &t) in self.turns_in_place_deg.iter().enumerate() {
-            c.range(&format!("{prefix}.turns_in_place_deg[{i}]"), t, -180.0, 180.0)?;
+            c.range(
+                &format!("{prefix}.turns_in_place_deg[{i}]"),
+                t,
+                -180.0,
+                180.0,
+            )?;
             c.require(
                 t != 0.0,
                 &format!("{prefix}.turns_in_place_deg[{i}]"),
@@ -185,7 +194,10 @@ mod tests {
             assert_eq!(d.reward_class(a.index()), a);
         }
         assert_eq!(d.forward(), Some(0));
-        assert_eq!((d.name(0).as_str(), d.name(1).as_str()), ("forward", "left"));
+        assert_eq!(
+            (d.name(0).as_str(), d.name(1).as_str()),
+            ("forward", "left")
+        );
     }
 
     #[test]

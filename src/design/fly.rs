@@ -47,7 +47,12 @@ pub fn fly(
             col,
             next,
             overridden,
-        } => (Some(col), next, overridden as u32, actions.reward_class(col)),
+        } => (
+            Some(col),
+            next,
+            overridden as u32,
+            actions.reward_class(col),
+        ),
         // The reward sees a left turn; the move is the flight's turn in place.
         Choice::TurnInPlace(next) => (None, next, 1, Action::Left),
     };

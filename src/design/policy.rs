@@ -127,8 +127,9 @@ impl Policy for DesignPolicy {
         Proposal {
             // eq. 6 for the paper design; the row number for other designs
             state_id: match &self.table.design().state {
-                crate::design::StateDesign::Paper(_) => crate::perception::State::from_index(d.row)
-                    .map_or(d.row as u32, |s| s.id()),
+                crate::design::StateDesign::Paper(_) => {
+                    crate::perception::State::from_index(d.row).map_or(d.row as u32, |s| s.id())
+                }
                 _ => d.row as u32,
             },
             candidates: d
@@ -158,7 +159,11 @@ mod tests {
         let mut old = crate::agent::QTable::new(crate::agent::qtable::tests::meta());
         for i in 0..144 {
             let s = crate::perception::State::from_index(i).unwrap();
-            old.set(s, crate::agent::Action::ALL[(i * 7) % 3], ((i * 13) % 5) as f64);
+            old.set(
+                s,
+                crate::agent::Action::ALL[(i * 7) % 3],
+                ((i * 13) % 5) as f64,
+            );
         }
         let mut q = QPolicy::new(old.clone());
         let mut d = DesignPolicy::new(DesignTable::from_paper(&old));
@@ -210,11 +215,19 @@ mod tests {
         };
         assert!(matches!(
             choose(&moves, &scan, &pose, Some(1.5)),
-            Choice::Move { col: 1, overridden: true, .. }
+            Choice::Move {
+                col: 1,
+                overridden: true,
+                ..
+            }
         ));
         assert!(matches!(
             choose(&moves, &scan, &pose, None),
-            Choice::Move { col: 0, overridden: false, .. }
+            Choice::Move {
+                col: 0,
+                overridden: false,
+                ..
+            }
         ));
         let boxed = Scan {
             beams: vec![beam(0.0, 1.0), beam(90.0, 1.0), beam(-90.0, 1.0)],

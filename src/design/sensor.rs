@@ -130,7 +130,10 @@ mod tests {
         assert_eq!(b.angle_deg, 12.5);
         assert_eq!(b.range_m, Some(2.35));
         assert_eq!(s.beams.iter().filter(|b| b.range_m.is_some()).count(), 1);
-        assert_eq!(SensorLayout::of_beam_count(s.beams.len()), Some(SensorLayout::ObstacleDistance72));
+        assert_eq!(
+            SensorLayout::of_beam_count(s.beams.len()),
+            Some(SensorLayout::ObstacleDistance72)
+        );
     }
 
     #[test]

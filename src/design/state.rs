@@ -102,9 +102,7 @@ impl StateDesign {
                     n <= MAX_STATES as u128,
                     &format!("{prefix}.zones"),
                     s.zones as f64,
-                    &format!(
-                        "gives {n} states; at most {MAX_STATES} (fewer zones or bin edges)"
-                    ),
+                    &format!("gives {n} states; at most {MAX_STATES} (fewer zones or bin edges)"),
                 )
             }
         }
@@ -251,12 +249,13 @@ pub fn describe_row(design: &StateDesign, row: usize) -> String {
             } else {
                 None
             };
-            let mut digits: Vec<usize> = (0..s.digits()).map(|_| {
-                let v = r % values;
-                r /= values;
-                v
-            })
-            .collect();
+            let mut digits: Vec<usize> = (0..s.digits())
+                .map(|_| {
+                    let v = r % values;
+                    r /= values;
+                    v
+                })
+                .collect();
             digits.reverse();
             let zones: String = digits[..s.zones as usize]
                 .iter()
@@ -314,7 +313,10 @@ mod tests {
             let s = scan(&returns);
             let want = state_of(&s, &PerceptionConfig::default()).index();
             assert_eq!(e.encode(&s), want);
-            assert_eq!(describe_row(&d, want), state_of(&s, &PerceptionConfig::default()).to_string());
+            assert_eq!(
+                describe_row(&d, want),
+                state_of(&s, &PerceptionConfig::default()).to_string()
+            );
         }
     }
 
@@ -330,7 +332,10 @@ mod tests {
         let r = e.encode(&scan(&[(80.0, 1.0), (-50.0, 3.0)]));
         assert_eq!(describe_row(&d, r), "z:1220");
         // an edge itself belongs to the upper bin; behind is outside the field of view
-        assert_eq!(describe_row(&d, e.encode(&scan(&[(-10.0, 2.0), (180.0, 0.5)]))), "z:2122");
+        assert_eq!(
+            describe_row(&d, e.encode(&scan(&[(-10.0, 2.0), (180.0, 0.5)]))),
+            "z:2122"
+        );
     }
 
     #[test]

@@ -104,7 +104,10 @@ impl DesignTable {
         self.visits[s * self.actions + a] += 1;
     }
     pub fn max_q(&self, s: usize) -> f64 {
-        self.row(s).iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        self.row(s)
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
     }
     /// Rows visited at least once.
     pub fn visited_states(&self) -> usize {
@@ -215,7 +218,10 @@ impl DesignTable {
             )
         })?;
         if f.format != FORMAT {
-            return Err(invalid(path, format!("`format` is {:?}, expected {FORMAT:?}", f.format)));
+            return Err(invalid(
+                path,
+                format!("`format` is {:?}, expected {FORMAT:?}", f.format),
+            ));
         }
         f.meta
             .config
@@ -246,7 +252,10 @@ impl DesignTable {
             }
             for (a, (q, v)) in r.q.iter().zip(&r.visits).enumerate() {
                 let Some(q) = q.filter(|q| q.is_finite()) else {
-                    return Err(invalid(path, format!("row {}: q[{a}] is not a finite number", r.row)));
+                    return Err(invalid(
+                        path,
+                        format!("row {}: q[{a}] is not a finite number", r.row),
+                    ));
                 };
                 t.set(r.row, a, q);
                 t.visits[r.row * t.actions + a] = *v;
@@ -313,7 +322,11 @@ mod tests {
         for i in 0..144 {
             let s = crate::perception::State::from_index(i).unwrap();
             old.set(s, crate::agent::Action::ALL[i % 3], (i % 7) as f64 - 3.0);
-            old.set(s, crate::agent::Action::ALL[(i + 1) % 3], (i % 5) as f64 - 2.0);
+            old.set(
+                s,
+                crate::agent::Action::ALL[(i + 1) % 3],
+                (i % 5) as f64 - 2.0,
+            );
         }
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("old.json");
@@ -341,6 +354,9 @@ mod tests {
         assert!(err(&good.replace("\"row\": 2", "\"row\": 99999")).contains("row 99999"));
         let e = err(&good.replace("\"zones\": 6", "\"zones\": 0"));
         assert!(e.contains("design.state.zones"), "{e}");
-        assert!(err(&good.replace("\"format_version\": 2", "\"format_version\": 7")).contains("format_version"));
+        assert!(
+            err(&good.replace("\"format_version\": 2", "\"format_version\": 7"))
+                .contains("format_version")
+        );
     }
 }

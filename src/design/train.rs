@@ -109,7 +109,12 @@ impl<'a> WorldPool<'a> {
             self.names.push(world.name.clone());
             let cfg = self.opts.config.paper_config();
             let sim = env_sim_config(&cfg, self.opts.sim.clone());
-            let mut env = Env::new(&cfg, sim, Arc::new(world), mix_seed(self.opts.seed, i as u64))?;
+            let mut env = Env::new(
+                &cfg,
+                sim,
+                Arc::new(world),
+                mix_seed(self.opts.seed, i as u64),
+            )?;
             env.set_max_steps(cfg.training.max_steps);
             self.envs.insert(i, env);
         }
@@ -164,7 +169,11 @@ pub fn train(
     let mut interrupted = false;
     let t0 = Instant::now();
     for ep in 0..episodes {
-        if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+        if opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+        {
             interrupted = true;
             break;
         }
@@ -205,12 +214,26 @@ pub fn train(
                     choose(&moves, view.deliver(env.scan()), &pose, Some(d))
                 }
             };
-            let flown = fly(env, &design.actions, choice, fidelity, cfg.training_shield_m, &mut view);
+            let flown = fly(
+                env,
+                &design.actions,
+                choice,
+                fidelity,
+                cfg.training_shield_m,
+                &mut view,
+            );
             let st = flown.step;
             let s2 = policy.row(view.deliver(env.scan()));
             if let Some(a) = flown.col {
                 let tab = &mut policy.table;
-                let q = updated_q(tab.q(s, a), st.reward, tab.max_q(s2), st.terminated, t.alpha, t.gamma);
+                let q = updated_q(
+                    tab.q(s, a),
+                    st.reward,
+                    tab.max_q(s2),
+                    st.terminated,
+                    t.alpha,
+                    t.gamma,
+                );
                 tab.set(s, a, q);
                 tab.visit(s, a);
             }
@@ -358,7 +381,11 @@ mod tests {
         let b = train(&o, &mut |_| {}).unwrap();
         assert_eq!(a.table, b.table);
         assert_eq!(a.log.len(), 200);
-        assert!(a.table.visited_states() > 20, "{}", a.table.visited_states());
+        assert!(
+            a.table.visited_states() > 20,
+            "{}",
+            a.table.visited_states()
+        );
         assert!(a.table.meta.worlds.len() > 5, "{:?}", a.table.meta.worlds);
         assert!(a.agent_steps > 200 * 10, "{}", a.agent_steps);
         // and another seed trains another table

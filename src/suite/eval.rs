@@ -153,7 +153,11 @@ impl Flight {
     fn within(&self, b: u32) -> (bool, bool, bool, f64) {
         let failed = (self.eq12 || self.contact) && self.decisions <= b;
         let n = self.decisions.min(b) as usize;
-        let path = if n == 0 { 0.0 } else { self.path_m[n - 1] as f64 };
+        let path = if n == 0 {
+            0.0
+        } else {
+            self.path_m[n - 1] as f64
+        };
         (failed, failed && self.eq12, failed && self.contact, path)
     }
 
@@ -211,7 +215,14 @@ pub fn fly_world(
             let scan = view.deliver(env.scan()).clone();
             let moves = pilot.moves(&scan, &pose, actions, &world);
             let choice: Choice = choose(&moves, &scan, &pose, opts.shield_m);
-            let flown = fly(&mut env, actions, choice, cfg.sim.fidelity, opts.shield_m, &mut view);
+            let flown = fly(
+                &mut env,
+                actions,
+                choice,
+                cfg.sim.fidelity,
+                opts.shield_m,
+                &mut view,
+            );
             let st = flown.step;
             let p = st.info.pos_ned_m;
             path += (p - last).xy().norm();
@@ -377,7 +388,14 @@ mod tests {
         let col = lookahead_col(&w, &a, Vec3::new(0.0, 0.0, -2.0), 0.0, 4, 1.25);
         assert_eq!(col, 1);
         // facing south (away from the wall) forward is the first of the best
-        let col = lookahead_col(&w, &a, Vec3::new(0.0, 0.0, -2.0), std::f64::consts::PI, 4, 1.25);
+        let col = lookahead_col(
+            &w,
+            &a,
+            Vec3::new(0.0, 0.0, -2.0),
+            std::f64::consts::PI,
+            4,
+            1.25,
+        );
         assert_eq!(col, 0);
     }
 }

@@ -114,7 +114,9 @@ mod tests {
             let s = Suite::load(&p).unwrap_or_else(|e| panic!("{e}"));
             for w in &s.suite.worlds {
                 let world = w.build(&p).unwrap_or_else(|e| panic!("{}: {e}", w.name));
-                world.validate(&p).unwrap_or_else(|e| panic!("{}: {e}", w.name));
+                world
+                    .validate(&p)
+                    .unwrap_or_else(|e| panic!("{}: {e}", w.name));
                 assert!(!world.obstacles.is_empty(), "{}", w.name);
             }
         }
@@ -131,6 +133,10 @@ mod tests {
             }
             let c = crate::design::LongFlightConfig::load(&p).unwrap_or_else(|e| panic!("{e}"));
             ranges.extend(c.training_seeds().into_iter().map(|r| (p.clone(), r)));
+        }
+        for p in files("configs/grids") {
+            let g = crate::sweep::Grid::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            ranges.extend(g.training_seeds().into_iter().map(|r| (p.clone(), r)));
         }
         assert!(!ranges.is_empty(), "no training config found");
         for s in files("configs/suites") {

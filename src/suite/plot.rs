@@ -27,7 +27,12 @@ const COLOURS: [RGBColor; 8] = [
 
 /// Draws `curves` into `png` (and the `.svg` beside it).
 pub fn survival_curves(png: &Path, curves: &[Curve], title: &str) -> Result<(), FigureError> {
-    let n = curves.iter().map(|c| c.survival.len()).max().unwrap_or(1).max(2) as f64;
+    let n = curves
+        .iter()
+        .map(|c| c.survival.len())
+        .max()
+        .unwrap_or(1)
+        .max(2) as f64;
     macro_rules! draw {
         ($root:expr) => {{
             let root = $root;
@@ -57,7 +62,9 @@ pub fn survival_curves(png: &Path, curves: &[Curve], title: &str) -> Result<(), 
                     col.stroke_width(3),
                 ))?
                 .label(curve.label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3))
+                });
             }
             c.configure_series_labels()
                 .position(SeriesLabelPosition::LowerLeft)

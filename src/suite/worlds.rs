@@ -75,7 +75,12 @@ impl Generator {
                 c.int_range(&f("rows"), s.rows as u64, 1, 1000)?;
                 c.int_range(&f("cols"), s.cols as u64, 1, 1000)?;
                 c.range(&f("radius_m"), s.radius_m, 0.01, 100.0)?;
-                c.range(&f("spacing_m"), s.spacing_m, 2.0 * s.radius_m + 0.01, 1000.0)?;
+                c.range(
+                    &f("spacing_m"),
+                    s.spacing_m,
+                    2.0 * s.radius_m + 0.01,
+                    1000.0,
+                )?;
                 c.range(&f("jitter_m"), s.jitter_m, 0.0, s.spacing_m / 4.0)?;
                 c.range(&f("margin_m"), s.margin_m, 0.5, 1000.0)?;
                 c.range(&f("altitude_m"), s.altitude_m, 0.1, 1000.0)?;
@@ -88,7 +93,12 @@ impl Generator {
                 c.range(&f("radius_min_m"), s.radius_min_m, 0.01, 100.0)?;
                 c.range(&f("radius_max_m"), s.radius_max_m, s.radius_min_m, 100.0)?;
                 c.range(&f("box_half_min_m"), s.box_half_min_m, 0.01, 100.0)?;
-                c.range(&f("box_half_max_m"), s.box_half_max_m, s.box_half_min_m, 100.0)?;
+                c.range(
+                    &f("box_half_max_m"),
+                    s.box_half_max_m,
+                    s.box_half_min_m,
+                    100.0,
+                )?;
                 c.range(&f("min_gap_m"), s.min_gap_m, 0.0, 1000.0)?;
                 c.range(&f("height_m"), s.height_m, 0.1, 1e4)?;
                 let probe = World::new("-", s.altitude_m, s.bounds, s.spawn, vec![]);
@@ -159,7 +169,13 @@ fn orchard(s: &OrchardSpec, seed: u64) -> World {
         s.height_m,
     ));
     let spawn = bounds.inset(0.5);
-    World::new(format!("orchard-{seed}"), s.altitude_m, bounds, spawn, obstacles)
+    World::new(
+        format!("orchard-{seed}"),
+        s.altitude_m,
+        bounds,
+        spawn,
+        obstacles,
+    )
 }
 
 fn mm(v: f64) -> f64 {
@@ -170,7 +186,9 @@ fn field(s: &FieldSpec, seed: u64) -> World {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let count = ((s.density_per_100m2 * s.bounds.area_m2() / 100.0).round() as usize)
         .min(MAX_GENERATED_OBSTACLES);
-    let r_max = s.radius_max_m.max(s.box_half_max_m * std::f64::consts::SQRT_2);
+    let r_max = s
+        .radius_max_m
+        .max(s.box_half_max_m * std::f64::consts::SQRT_2);
     let wall_margin = if s.walls { s.min_gap_m } else { 0.0 };
     let area = s.bounds.inset(r_max + wall_margin);
     // A hash grid of placed bounding circles, cell = the largest possible centre distance
@@ -186,7 +204,9 @@ fn field(s: &FieldSpec, seed: u64) -> World {
         let n = mm(area.north_min_m + (area.north_max_m - area.north_min_m) * rng.random::<f64>());
         let e = mm(area.east_min_m + (area.east_max_m - area.east_min_m) * rng.random::<f64>());
         let is_box = rng.random::<f64>() < s.box_fraction;
-        let u = |rng: &mut rand_chacha::ChaCha8Rng, lo: f64, hi: f64| mm(lo + (hi - lo) * rng.random::<f64>());
+        let u = |rng: &mut rand_chacha::ChaCha8Rng, lo: f64, hi: f64| {
+            mm(lo + (hi - lo) * rng.random::<f64>())
+        };
         let (ob, r) = if is_box {
             let hl = u(&mut rng, s.box_half_min_m, s.box_half_max_m);
             let hw = u(&mut rng, s.box_half_min_m, s.box_half_max_m);
@@ -232,7 +252,13 @@ fn field(s: &FieldSpec, seed: u64) -> World {
             s.height_m,
         ));
     }
-    World::new(format!("field-{seed}"), s.altitude_m, s.bounds, s.spawn, obstacles)
+    World::new(
+        format!("field-{seed}"),
+        s.altitude_m,
+        s.bounds,
+        s.spawn,
+        obstacles,
+    )
 }
 
 /// One world of a suite: a file, or a generator with one seed.
@@ -315,7 +341,14 @@ fn file_or_generator(
 impl SuiteWorld {
     pub fn validate(&self, path: &Path, field: &str) -> Result<(), ConfigError> {
         Check::new(path).range(&format!("{field}.min_gap_m"), self.min_gap_m, 0.0, 1e4)?;
-        file_or_generator(path, field, &self.file, &self.generator, self.seed.is_some(), "seed")
+        file_or_generator(
+            path,
+            field,
+            &self.file,
+            &self.generator,
+            self.seed.is_some(),
+            "seed",
+        )
     }
 
     /// The world (`suite_path`: the suite file, for relative world files).
@@ -335,10 +368,22 @@ impl SuiteWorld {
 
 impl TrainingWorlds {
     pub fn validate(&self, path: &Path, field: &str) -> Result<(), ConfigError> {
-        file_or_generator(path, field, &self.file, &self.generator, self.seeds.is_some(), "seeds")?;
+        file_or_generator(
+            path,
+            field,
+            &self.file,
+            &self.generator,
+            self.seeds.is_some(),
+            "seeds",
+        )?;
         if let Some([a, b]) = self.seeds {
             let c = Check::new(path);
-            c.require(b >= a, &format!("{field}.seeds"), b as f64, "must be [first, last] with last >= first")?;
+            c.require(
+                b >= a,
+                &format!("{field}.seeds"),
+                b as f64,
+                "must be [first, last] with last >= first",
+            )?;
             c.require(
                 b - a < MAX_TRAINING_SEEDS,
                 &format!("{field}.seeds"),
@@ -424,16 +469,28 @@ mod tests {
                 .filter(|o| !matches!(o, Obstacle::Wall { .. }))
                 .collect();
             assert!(inner.len() > 10, "{bf}: {}", inner.len());
-            let boxes = inner.iter().filter(|o| matches!(o, Obstacle::Box { .. })).count();
+            let boxes = inner
+                .iter()
+                .filter(|o| matches!(o, Obstacle::Box { .. }))
+                .count();
             assert_eq!(boxes == 0, bf == 0.0);
             assert_eq!(boxes == inner.len(), bf == 1.0);
             // every obstacle's centre is at least its bounding radius + gap from the others
             for o in &inner {
                 let (n, e, r) = match o {
-                    Obstacle::Cylinder { north_m, east_m, radius_m, .. } => (*north_m, *east_m, *radius_m),
-                    Obstacle::Box { north_m, east_m, half_length_m, half_width_m, .. } => {
-                        (*north_m, *east_m, half_length_m.hypot(*half_width_m))
-                    }
+                    Obstacle::Cylinder {
+                        north_m,
+                        east_m,
+                        radius_m,
+                        ..
+                    } => (*north_m, *east_m, *radius_m),
+                    Obstacle::Box {
+                        north_m,
+                        east_m,
+                        half_length_m,
+                        half_width_m,
+                        ..
+                    } => (*north_m, *east_m, half_length_m.hypot(*half_width_m)),
                     Obstacle::Wall { .. } => unreachable!(),
                 };
                 let alone = World::new(
@@ -441,7 +498,11 @@ mod tests {
                     2.0,
                     w.bounds,
                     w.spawn,
-                    inner.iter().filter(|p| **p != *o).map(|p| (*p).clone()).collect(),
+                    inner
+                        .iter()
+                        .filter(|p| **p != *o)
+                        .map(|p| (*p).clone())
+                        .collect(),
                 );
                 let d = alone.distance_to_obstacles(&qavoid_sitl::math::Vec3::new(n, e, -2.0));
                 assert!(d >= r + s.min_gap_m - 1e-6, "{bf}: {d} < {r} + gap");

@@ -65,9 +65,10 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         .map(|p| DesignTable::load(p))
         .collect::<Result<_, _>>()?;
     let first = &tables[0];
-    let fig = a.figure.clone().unwrap_or_else(|| {
-        a.tables[0].with_file_name(format!("survival-{}.png", suite.name))
-    });
+    let fig = a
+        .figure
+        .clone()
+        .unwrap_or_else(|| a.tables[0].with_file_name(format!("survival-{}.png", suite.name)));
     qavoid_sitl::config::check_output_file(&fig)?;
     let worlds: Vec<Arc<World>> = suite
         .worlds
@@ -83,7 +84,11 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         keep: 6,
     };
     let clearance_m = first.meta.config.reward.d_collision_m + 0.05;
-    let depth = if first.design().actions.count() <= 3 { 5 } else { 3 };
+    let depth = if first.design().actions.count() <= 3 {
+        5
+    } else {
+        3
+    };
     let mut pilots: Vec<(String, usize, Pilot)> = tables
         .iter()
         .enumerate()
@@ -115,7 +120,9 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
     let next = std::sync::atomic::AtomicUsize::new(0);
     let done = std::sync::Mutex::new(Vec::<(usize, usize, WorldFlights)>::new());
     let failure = std::sync::Mutex::new(None::<crate::env::EnvError>);
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(2);
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(2);
     std::thread::scope(|sc| {
         for _ in 0..threads {
             sc.spawn(|| loop {
@@ -130,7 +137,9 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
                 match fly_world(&tables[*t], worlds[w].clone(), &mut pilot, &o) {
                     Ok(f) => {
                         eprintln!("  {} in {}: done", pilots[p].0, suite.worlds[w].name);
-                        done.lock().unwrap_or_else(|e| e.into_inner()).push((p, w, f))
+                        done.lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .push((p, w, f))
                     }
                     Err(e) => {
                         *failure.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
@@ -150,7 +159,14 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
     let mut all_rows = Vec::new();
     for (p, w, f) in &done {
         let sw = &suite.worlds[*w];
-        all_rows.extend(rows(&sw.name, sw.min_gap_m, &pilots[*p].0, &f.flights, &suite.budgets, min_m));
+        all_rows.extend(rows(
+            &sw.name,
+            sw.min_gap_m,
+            &pilots[*p].0,
+            &f.flights,
+            &suite.budgets,
+            min_m,
+        ));
     }
     let aggregate = aggregate(&all_rows, tables.len(), &suite.budgets);
     let report = SuiteReport {
@@ -194,18 +210,27 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
             suite.name,
             opts.starts,
             worlds.len(),
-            a.shield_m.map_or(String::new(), |m| format!(", shield {m} m"))
+            a.shield_m
+                .map_or(String::new(), |m| format!(", shield {m} m"))
         ),
     )?;
     if let Some(name) = &a.map_world {
         let Some(w) = suite.worlds.iter().position(|w| &w.name == name) else {
             return Err(crate::cli::InputError(format!(
                 "--map-world {name}: the suite has no such world (it has: {})",
-                suite.worlds.iter().map(|w| w.name.as_str()).collect::<Vec<_>>().join(", ")
+                suite
+                    .worlds
+                    .iter()
+                    .map(|w| w.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ))
             .into());
         };
-        let (_, _, f) = done.iter().find(|(p, q, _)| *p == 0 && *q == w).expect("flown");
+        let (_, _, f) = done
+            .iter()
+            .find(|(p, q, _)| *p == 0 && *q == w)
+            .expect("flown");
         let png = fig.with_file_name(format!("flights-{name}.png"));
         crate::figures::world_map(
             &png,
@@ -271,7 +296,8 @@ fn text(r: &SuiteReport) -> String {
         r.starts,
         r.seed,
         r.fidelity,
-        r.shield_m.map_or(", shield off".into(), |m| format!(", shield on at {m} m"))
+        r.shield_m
+            .map_or(", shield off".into(), |m| format!(", shield on at {m} m"))
     );
     s.push_str("| world | gap m | budget | policy | success | eq. 12 | contacts | too short | m / decision |\n|---|---|---|---|---|---|---|---|---|\n");
     for x in &r.rows {
