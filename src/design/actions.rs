@@ -137,15 +137,18 @@ impl ActionDesign {
     /// heading) move `step_m` along the new heading; altitude held. Columns out of range hold.
     pub fn next_pose(&self, i: usize, pos_ned: Vec3, yaw_rad: f64) -> (Vec3, f64) {
         match self.moves().get(i).copied().unwrap_or(Move::Hold) {
+            // One geometry for every heading: the paper's next pose, with the turn set to |h|.
             Move::Heading(h) => {
-                let yaw = wrap_pi(yaw_rad + ned_yaw_delta(h.to_radians()));
-                let (s, c) = yaw.sin_cos();
-                let p = Vec3::new(
-                    pos_ned.x + self.step_m * c,
-                    pos_ned.y + self.step_m * s,
-                    pos_ned.z,
-                );
-                (p, yaw)
+                let a = match h {
+                    h if h > 0.0 => Action::Left,
+                    h if h < 0.0 => Action::Right,
+                    _ => Action::Forward,
+                };
+                let cfg = ActionConfig {
+                    step_m: self.step_m,
+                    turn_deg: h.abs(),
+                };
+                a.next_pose(pos_ned, yaw_rad, &cfg)
             }
             Move::Turn(t) => (pos_ned, wrap_pi(yaw_rad + ned_yaw_delta(t.to_radians()))),
             Move::Hold => (pos_ned, yaw_rad),

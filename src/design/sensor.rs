@@ -101,23 +101,8 @@ impl SensorView {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use qavoid_sitl::lidar::Beam;
 
-    fn truth(returns: &[(f64, f64)]) -> Scan {
-        let mut beams: Vec<Beam> = (0..360)
-            .map(|i| Beam {
-                angle_deg: qavoid_sitl::math::wrap_180(i as f64),
-                range_m: None,
-            })
-            .collect();
-        for &(g, d) in returns {
-            beams[(g.rem_euclid(360.0)).round() as usize % 360].range_m = Some(d);
-        }
-        Scan {
-            beams,
-            max_range_m: 8.0,
-        }
-    }
+    use crate::perception::tests::sim_scan as truth;
 
     #[test]
     fn obstacle_distance_gives_72_sector_centres_in_cm_left_positive() {

@@ -278,21 +278,7 @@ mod tests {
     use super::*;
     use qavoid_sitl::lidar::Beam;
 
-    fn scan(returns: &[(f64, f64)]) -> Scan {
-        let mut beams: Vec<Beam> = (0..360)
-            .map(|i| Beam {
-                angle_deg: qavoid_sitl::math::wrap_180(i as f64),
-                range_m: None,
-            })
-            .collect();
-        for &(g, d) in returns {
-            beams[(g.rem_euclid(360.0)).round() as usize % 360].range_m = Some(d);
-        }
-        Scan {
-            beams,
-            max_range_m: 8.0,
-        }
-    }
+    use crate::perception::tests::sim_scan as scan;
 
     fn sectors(zones: u32, fov: f64, rear: bool, side: bool) -> StateDesign {
         StateDesign::Sectors(SectorState {
