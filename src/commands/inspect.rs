@@ -125,10 +125,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // A version-1 table is printed the paper's way; a design table (version 2) row by row.
     match QTable::load(&args.qtable) {
         Ok(t) => print!("{}", render(&t)),
-        Err(e) => match crate::design::DesignTable::load(&args.qtable) {
-            Ok(t) => print!("{}", render_design(&t)),
-            _ => return Err(e.into()),
-        },
+        // The design loader reads both versions and words the problem of either.
+        Err(_) => print!(
+            "{}",
+            render_design(&crate::design::DesignTable::load(&args.qtable)?)
+        ),
     }
     Ok(())
 }
