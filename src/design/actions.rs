@@ -171,7 +171,7 @@ impl ActionDesign {
         let h = &self.headings_deg;
         let paper = h.len() == 3 && h[0] == 0.0 && h[1] > 0.0 && h[2] == -h[1];
         match self.moves().get(i).copied() {
-            Some(Move::Heading(h)) if h == 0.0 => "forward".into(),
+            Some(Move::Heading(0.0)) => "forward".into(),
             Some(Move::Heading(h)) if paper => (if h > 0.0 { "left" } else { "right" }).into(),
             Some(Move::Heading(h)) => format!("h{h:+}"),
             Some(Move::Turn(t)) => format!("turn{t:+}"),

@@ -26,7 +26,7 @@ pub enum Pilot {
     /// A table's greedy policy.
     Table(Box<DesignPolicy>),
     /// A uniformly random column, seeded.
-    Random(ChaCha8Rng),
+    Random(Box<ChaCha8Rng>),
     /// The straight-ahead column (the first column if the design has none).
     Forward,
     /// The map-aware search: `depth` decisions ahead, keeping `clearance_m` from obstacles.

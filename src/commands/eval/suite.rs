@@ -104,7 +104,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         pilots.push((
             "random".into(),
             0,
-            Pilot::Random(rand_chacha::ChaCha8Rng::seed_from_u64(suite.seed)),
+            Pilot::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(suite.seed))),
         ));
         pilots.push(("forward".into(), 0, Pilot::Forward));
         pilots.push((
