@@ -212,8 +212,9 @@ impl DesignTable {
             invalid(
                 path,
                 format!(
-                    "not a valid version-2 Q-table ({e}): the file is corrupted or edited; \
-                     train a new table with `qavoid train-design`"
+                    "`format_version` is 2 but this is not a valid version-2 Q-table ({e}): \
+                     the file is corrupted or edited; train a new table with `qavoid \
+                     train-design`"
                 ),
             )
         })?;
