@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 
 use crate::commands;
+use crate::commands::common::InputError;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -61,17 +62,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-/// Marks an error as the user's input being wrong (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct InputError(pub String);
-
 /// 2 for bad input (config, files, arguments), 1 for a failure while running.
 pub fn exit_code(e: &anyhow::Error) -> i32 {
     for cause in e.chain() {
         if cause.is::<InputError>()
-            || cause.is::<qavoid_sitl::config::ConfigError>()
-            || cause.is::<crate::agent::qtable::QTableError>()
+            || cause.is::<qavoid_sitl::contract::config::ConfigError>()
+            || cause.is::<qavoid::agent::qtable::QTableError>()
         {
             return 2;
         }
@@ -116,4 +112,27 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
         .with_target(false)
         .without_time()
         .try_init();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_error_chain_is_printed_once_without_repeating_its_causes() {
+        // GIVEN an error whose message already quotes its source, under a context
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let e = anyhow::Error::new(qavoid_sitl::contract::config::ConfigError::Read {
+            path: "q.json".into(),
+            source: io,
+        })
+        .context("loading the table");
+        // THEN each piece appears once
+        let t = error_text(&e);
+        assert_eq!(t.matches("No such file").count(), 1, "{t}");
+        assert!(
+            t.starts_with("loading the table: cannot read q.json: No such file"),
+            "{t}"
+        );
+    }
 }

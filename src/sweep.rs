@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use qavoid_sitl::config::{Check, ConfigError};
+use qavoid_sitl::contract::config::{Check, ConfigError};
 
 use crate::design::train::{train, DesignTrainOptions};
 use crate::design::{DesignPolicy, LongFlightConfig};
@@ -120,7 +120,7 @@ fn set_path(root: &mut toml::Table, path: &str, v: toml::Value) -> Result<(), St
 
 impl Grid {
     pub fn load(path: &Path) -> Result<LoadedGrid, ConfigError> {
-        let grid: Grid = qavoid_sitl::config::load_toml(path)?;
+        let grid: Grid = qavoid_sitl::contract::config::load_toml(path)?;
         let c = Check::new(path);
         c.int_range("seeds", grid.seeds.len() as u64, 1, 1000)?;
         c.int_range("cell", grid.cells.len() as u64, 1, 10_000)?;
@@ -139,7 +139,7 @@ impl Grid {
         let base_path = crate::suite::worlds::resolve(path, &grid.base);
         let suite_path = crate::suite::worlds::resolve(path, &grid.suite);
         Suite::load(&suite_path)?;
-        let base_text = qavoid_sitl::config::read_text(&base_path)?;
+        let base_text = qavoid_sitl::contract::config::read_text(&base_path)?;
         let base: toml::Table = toml::from_str(&base_text).map_err(|e| ConfigError::Parse {
             path: base_path.clone(),
             message: e.to_string(),
@@ -285,7 +285,7 @@ impl LoadedGrid {
             agent_steps: rep.agent_steps,
             rows: out,
         };
-        qavoid_sitl::config::write_atomic(
+        qavoid_sitl::contract::config::write_atomic(
             &d.join("result.json"),
             (serde_json::to_string_pretty(&r).expect("plain numbers and strings") + "\n")
                 .as_bytes(),
@@ -318,7 +318,7 @@ pub fn collect(dirs: &[PathBuf]) -> Result<Vec<TaskResult>, ConfigError> {
                 if !p.is_file() {
                     continue;
                 }
-                let text = qavoid_sitl::config::read_text(&p)?;
+                let text = qavoid_sitl::contract::config::read_text(&p)?;
                 let r: TaskResult =
                     serde_json::from_str(&text).map_err(|e| ConfigError::Parse {
                         path: p.clone(),

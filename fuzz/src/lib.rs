@@ -14,7 +14,7 @@ use mavlink::dialects::ardupilotmega::{
     self as mav, MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavState,
     MavType, PositionTargetTypemask,
 };
-use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkReader, MavlinkVersion, Message};
+use mavlink::{MavHeader, MavlinkReader, MavlinkVersion, Message};
 use qavoid::link::lidar::{obstacle_distance_beams, ScanAssembler, UNKNOWN_CM};
 use qavoid::link::telemetry::Telemetry;
 use qavoid_sitl::autopilot::codec::Framer;
@@ -26,8 +26,8 @@ use qavoid_sitl::autopilot::offboard::MAX_SETPOINT_POS_M;
 use qavoid_sitl::autopilot::params::Params;
 use qavoid_sitl::autopilot::streams::{Stream, StreamTable};
 use qavoid_sitl::autopilot::Profile;
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::scan::Scan;
+use qavoid_sitl::contract::geometry::Vec3;
 
 /// Reads little-endian pieces off the front of the fuzzer's bytes; runs dry into zeros.
 struct Bytes<'a>(&'a [u8]);
@@ -424,17 +424,9 @@ pub fn sitl_setpoint_and_command(data: &[u8]) {
 // ---------------------------------------------------------------------------------------------
 // mavlink_frame_parse
 
+/// A MAVLink 2 frame from `system_id`, component 1 (the simulator crate's fixture).
 fn frame(system_id: u8, msg: &MavMessage) -> Vec<u8> {
-    let mut raw = MAVLinkV2MessageRaw::new();
-    raw.serialize_message(
-        MavHeader {
-            system_id: system_id.into(),
-            component_id: 1,
-            sequence: 0,
-        },
-        msg,
-    );
-    raw.raw_bytes().to_vec()
+    qavoid_sitl::fixtures::frame(system_id, 1, 0, msg)
 }
 
 /// Good PX4 HEARTBEATs and OBSTACLE_DISTANCEs (our SITL's layout, one return at 2 m).
@@ -601,7 +593,7 @@ pub fn file_parse(data: &[u8]) {
         assert!(e.to_string().contains("fuzz-q.json"), "{e}");
     }
     let c = Path::new("fuzz-config.toml");
-    match qavoid_sitl::config::parse_toml::<qavoid::config::PaperConfig>(&text, c) {
+    match qavoid_sitl::contract::config::parse_toml::<qavoid::config::PaperConfig>(&text, c) {
         Ok(cfg) => {
             if let Err(e) = cfg.validate(c) {
                 assert!(e.to_string().contains("fuzz-config.toml"), "{e}");
@@ -610,7 +602,7 @@ pub fn file_parse(data: &[u8]) {
         Err(e) => assert!(e.to_string().contains("fuzz-config.toml"), "{e}"),
     }
     let w = Path::new("fuzz-world.toml");
-    match qavoid_sitl::config::parse_toml::<qavoid_sitl::world::World>(&text, w) {
+    match qavoid_sitl::contract::config::parse_toml::<qavoid_sitl::world::World>(&text, w) {
         Ok(world) => {
             if let Err(e) = world.validate(w) {
                 assert!(e.to_string().contains("fuzz-world.toml"), "{e}");

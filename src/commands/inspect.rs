@@ -3,8 +3,8 @@
 
 use std::path::PathBuf;
 
-use crate::agent::{Action, QTable};
-use crate::perception::State;
+use qavoid::agent::{Action, QTable};
+use qavoid::perception::State;
 
 /// Arguments of `qavoid inspect`.
 #[derive(clap::Args, Debug)]
@@ -78,8 +78,8 @@ pub fn render(t: &QTable) -> String {
 }
 
 /// A version-2 table (a design, issue 11) as text: its design, then every visited row decoded
-/// ([`crate::design::state::describe_row`]) with its values, visits and greedy column.
-pub fn render_design(t: &crate::design::DesignTable) -> String {
+/// ([`qavoid::design::state::describe_row`]) with its values, visits and greedy column.
+pub fn render_design(t: &qavoid::design::DesignTable) -> String {
     let d = t.design();
     let m = &t.meta;
     let mut s = format!(
@@ -108,7 +108,7 @@ pub fn render_design(t: &crate::design::DesignTable) -> String {
             .collect();
         s.push_str(&format!(
             "{r} {} | {} | greedy {}\n",
-            crate::design::state::describe_row(&d.state, r),
+            qavoid::design::state::describe_row(&d.state, r),
             cells.join(" | "),
             d.actions.name(t.ranked(r)[0])
         ));
@@ -128,7 +128,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         // The design loader reads both versions and words the problem of either.
         Err(_) => print!(
             "{}",
-            render_design(&crate::design::DesignTable::load(&args.qtable)?)
+            render_design(&qavoid::design::DesignTable::load(&args.qtable)?)
         ),
     }
     Ok(())

@@ -8,8 +8,8 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use crate::cli::InputError;
-use crate::sweep::{collect, csv, leaderboard, Grid};
+use crate::commands::common::InputError;
+use qavoid::sweep::{collect, csv, leaderboard, Grid};
 
 /// Arguments of `qavoid sweep`.
 #[derive(clap::Args, Debug)]
@@ -50,7 +50,7 @@ fn parse_shard(s: &str) -> Result<(usize, usize), InputError> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    qavoid_sitl::config::check_output_file(&args.out.join("leaderboard.md"))?;
+    qavoid_sitl::contract::config::check_output_file(&args.out.join("leaderboard.md"))?;
     if !args.merge.is_empty() {
         if args.grid.is_some() || args.shard.is_some() {
             return Err(InputError(
@@ -159,9 +159,9 @@ fn write_outputs(dirs: &[PathBuf], out: &std::path::Path) -> anyhow::Result<()> 
         ))
         .into());
     }
-    qavoid_sitl::config::write_atomic(&out.join("results.csv"), csv(&results).as_bytes())?;
+    qavoid_sitl::contract::config::write_atomic(&out.join("results.csv"), csv(&results).as_bytes())?;
     let lb = leaderboard(&results);
-    qavoid_sitl::config::write_atomic(&out.join("leaderboard.md"), lb.as_bytes())?;
+    qavoid_sitl::contract::config::write_atomic(&out.join("leaderboard.md"), lb.as_bytes())?;
     print!("{lb}");
     println!(
         "wrote {} and {}",

@@ -4,9 +4,10 @@
 
 use std::path::PathBuf;
 
-use crate::cli::InputError;
-use crate::commands::train::{default_run_dir, stop_on_ctrl_c, FidelityArg};
-use crate::design::train::{train_seeds, DesignTrainOptions};
+use crate::commands::common::InputError;
+use crate::commands::common::FidelityArg;
+use crate::commands::train::{default_run_dir, stop_on_ctrl_c};
+use qavoid::design::train::{train_seeds, DesignTrainOptions};
 
 /// Arguments of `qavoid train-design`.
 #[derive(clap::Args, Debug)]
@@ -48,8 +49,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
     let seeds: Vec<u64> = (0..args.seeds as u64).map(|i| args.seed + i).collect();
     for s in &seeds {
-        qavoid_sitl::config::check_output_file(
-            &crate::train::seed_dir(&dir, *s).join("qtable.json"),
+        qavoid_sitl::contract::config::check_output_file(
+            &qavoid::train::seed_dir(&dir, *s).join("qtable.json"),
         )?;
     }
     let threads = args
@@ -76,7 +77,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     })
     .map_err(|e| match e {
-        crate::train::RunError::Env(e) => crate::commands::train::classify_env_error(e),
+        qavoid::train::RunError::Env(e) => crate::commands::common::classify_env_error(e),
         other => other.into(),
     })?;
     for r in &runs {

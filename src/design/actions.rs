@@ -8,8 +8,8 @@
 
 use std::path::Path;
 
-use qavoid_sitl::config::{Check, ConfigError};
-use qavoid_sitl::math::{wrap_pi, Vec3};
+use qavoid_sitl::contract::config::{Check, ConfigError};
+use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
 
 use crate::agent::actions::ned_yaw_delta;
 use crate::agent::{Action, ActionConfig};

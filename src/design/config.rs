@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use qavoid_sitl::config::{Check, ConfigError};
+use qavoid_sitl::contract::config::{Check, ConfigError};
 
 use crate::config::{EnvSimConfig, PaperConfig, RewardConfig, TrainingConfig};
 use crate::design::{ActionDesign, SensorLayout, StateDesign};
@@ -123,7 +123,7 @@ impl LongFlightConfig {
     }
 
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let c: Self = qavoid_sitl::config::load_toml(path)?;
+        let c: Self = qavoid_sitl::contract::config::load_toml(path)?;
         c.validate(path)?;
         Ok(c)
     }
@@ -182,7 +182,7 @@ mod tests {
     fn a_config_with_only_a_world_is_the_paper_design() {
         let p = Path::new("lf.toml");
         let c: LongFlightConfig =
-            qavoid_sitl::config::parse_toml("[[worlds]]\nfile = \"w.toml\"\n", p).unwrap();
+            qavoid_sitl::contract::config::parse_toml("[[worlds]]\nfile = \"w.toml\"\n", p).unwrap();
         c.validate(p).unwrap();
         assert_eq!(c, LongFlightConfig::paper("w.toml"));
         assert_eq!(c.design.state.count(), 144);
@@ -195,21 +195,21 @@ mod tests {
         let text = "[design.state]\nkind = \"sectors\"\nfov_deg = 360.0\nzones = 8\nbins_m = [2.0, 3.5]\n\
                     [design.actions]\nheadings_deg = [0.0, 45.0, -45.0, 90.0, -90.0]\nstep_m = 1.0\n\
                     [[worlds]]\nfile = \"w.toml\"\n";
-        let c: LongFlightConfig = qavoid_sitl::config::parse_toml(text, p).unwrap();
+        let c: LongFlightConfig = qavoid_sitl::contract::config::parse_toml(text, p).unwrap();
         c.validate(p).unwrap();
         assert_eq!(c.design.state.count(), 3usize.pow(8));
         let bad = text.replace("zones = 8", "zones = 0");
-        let c: LongFlightConfig = qavoid_sitl::config::parse_toml(&bad, p).unwrap();
+        let c: LongFlightConfig = qavoid_sitl::contract::config::parse_toml(&bad, p).unwrap();
         let e = c.validate(p).unwrap_err().to_string();
         assert!(e.contains("design.state.zones"), "{e}");
-        let e = qavoid_sitl::config::parse_toml::<LongFlightConfig>(
+        let e = qavoid_sitl::contract::config::parse_toml::<LongFlightConfig>(
             &text.replace("zones = 8", "zones = 8\nzonez = 1"),
             p,
         )
         .unwrap_err()
         .to_string();
         assert!(e.contains("zonez"), "{e}");
-        let c: LongFlightConfig = qavoid_sitl::config::parse_toml("worlds = []", p).unwrap();
+        let c: LongFlightConfig = qavoid_sitl::contract::config::parse_toml("worlds = []", p).unwrap();
         assert!(c.validate(p).unwrap_err().to_string().contains("worlds"));
     }
 }

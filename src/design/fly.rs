@@ -1,17 +1,18 @@
 //! One decision of a design in the environment, shared by training and evaluation: the pose
-//! the agent knows, the scan as the vehicle delivers it, and flying a [`Choice`] (with the
-//! shield also watching during a physics move, at the lidar's rate, as flight does).
+//! the agent knows, the scan as the vehicle delivers it, and flying a [`Decision`] of
+//! [`crate::safety::choose`] (with the shield also watching during a physics move, at the
+//! lidar's rate, as flight does).
 
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::scan::Scan;
+use qavoid_sitl::contract::geometry::Vec3;
 
 use crate::agent::Action;
 use crate::config::Fidelity;
-use crate::design::policy::Choice;
 use crate::design::{ActionDesign, SensorView};
 use crate::env::{Env, MoveWatch, Step};
 use crate::faults::LIDAR_PERIOD_S;
-use crate::mission::{shield_blocked, Pose};
+use crate::pose::Pose;
+use crate::safety::{Decision, SafetyRules};
 
 /// The pose the agent plans from: the estimate, at the world's altitude.
 pub fn agent_pose(env: &Env) -> Pose {
@@ -32,32 +33,26 @@ pub struct Flown {
     pub interventions: u32,
 }
 
-/// Flies `choice` (`fidelity`: the environment's, for the watch); with `shield_m`, a physics
-/// move is also watched and stopped when the way ahead closes (on the delivered scan).
+/// Flies `decision` (`fidelity`: the environment's, for the watch); with a shield in `rules`,
+/// a physics move is also watched and stopped when the way ahead closes (on the delivered
+/// scan).
 pub fn fly(
     env: &mut Env,
     actions: &ActionDesign,
-    choice: Choice,
+    decision: &Decision,
     fidelity: Fidelity,
-    shield_m: Option<f64>,
+    rules: &SafetyRules,
     view: &mut SensorView,
 ) -> Flown {
-    let (col, next, mut interventions, class) = match choice {
-        Choice::Move {
-            col,
-            next,
-            overridden,
-        } => (
-            Some(col),
-            next,
-            overridden as u32,
-            actions.reward_class(col),
-        ),
-        // The reward sees a left turn; the move is the flight's turn in place.
-        Choice::TurnInPlace(next) => (None, next, 1, Action::Left),
-    };
-    let step = match (shield_m, fidelity) {
-        (Some(d), Fidelity::Physics) => {
+    let next = decision.next;
+    let col = decision.action.map(|a| a.index);
+    // A changed choice (or the turn in place) is one intervention.
+    let mut interventions =
+        (col.is_none() || decision.shield_override() || decision.fence_override()) as u32;
+    // The reward sees a left turn for the turn in place (the move is the flight's).
+    let class = col.map_or(Action::Left, |c| actions.reward_class(c));
+    let step = match (rules.shield_distance_m, fidelity) {
+        (Some(_), Fidelity::Physics) => {
             let alt = env.world().altitude_m;
             let stops = &mut interventions;
             let mut on_sample = |_t_s: f64, truth: &Scan, (p, yaw_rad): (Vec3, f64)| {
@@ -65,7 +60,7 @@ pub fn fly(
                     pos_ned_m: Vec3::new(p.x, p.y, -alt),
                     yaw_rad,
                 };
-                let stop = shield_blocked(view.deliver(truth), &now, &next, d).is_some();
+                let stop = rules.stop_during_move(view.deliver(truth), &now, &next).is_some();
                 *stops += stop as u32;
                 stop
             };

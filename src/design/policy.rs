@@ -1,54 +1,50 @@
-//! The decision rule of a [`DesignTable`], the one flight, evaluation and (with the shield)
-//! training fly: scan (as delivered) -> row -> columns best first (greedy, ties in column order)
-//! -> next poses; then [`choose`]: the first move the shield lets through
-//! ([`crate::mission::shield_blocked`], the flight's rule), or the flight's turn in place when
-//! every move is blocked.
+//! A [`DesignTable`] as a [`Policy`]: scan (as delivered) -> row -> columns best first (greedy,
+//! ties in column order) -> next poses, each an [`ActionId`] (the column and its name). Which
+//! move is flown is NOT decided here: flight, evaluation, the sweep and training with the shield
+//! all hand the proposal to the one decision rule, [`crate::safety::choose`].
 
 use std::collections::HashSet;
 use std::sync::{Mutex, OnceLock};
 
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::scan::Scan;
 
-use crate::design::{DesignTable, StateEncoder};
-use crate::mission::{shield_blocked, turn_in_place, Candidate, Policy, Pose, Proposal};
+use crate::agent::policy::{ActionId, Candidate, Policy, Proposal};
+use crate::design::{ActionDesign, DesignTable, StateEncoder};
+use crate::pose::Pose;
 
-/// One decision: the row seen and the moves, best first (column, next pose).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Decision {
-    pub row: usize,
-    pub moves: Vec<(usize, Pose)>,
-}
-
-/// What is flown after the shield looked.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Choice {
-    /// A column of the table and its next pose (`overridden`: not the policy's first choice).
-    Move {
-        col: usize,
-        next: Pose,
-        overridden: bool,
-    },
-    /// Every move was blocked: the flight's turn in place.
-    TurnInPlace(Pose),
-}
-
-/// The shield's pick among `moves` (best first) on `scan` from `pose`; `shield_m = None` takes
-/// the first.
-pub fn choose(moves: &[(usize, Pose)], scan: &Scan, pose: &Pose, shield_m: Option<f64>) -> Choice {
-    let pick = match shield_m {
-        None => moves.first(),
-        Some(d) => moves
-            .iter()
-            .find(|(_, next)| shield_blocked(scan, pose, next, d).is_none()),
-    };
-    match pick {
-        Some(&(col, next)) => Choice::Move {
-            col,
-            next,
-            overridden: moves.first().map(|m| m.0) != Some(col),
-        },
-        None => Choice::TurnInPlace(turn_in_place(pose)),
+/// The proposal of `cols` (best first) from `pose` under `actions` (names from `names`, one
+/// per column), with `state_id` as the state the decision log shows.
+pub fn proposal_of(
+    state_id: u32,
+    cols: impl IntoIterator<Item = usize>,
+    pose: &Pose,
+    actions: &ActionDesign,
+    names: &[&'static str],
+) -> Proposal {
+    Proposal {
+        state_id,
+        candidates: cols
+            .into_iter()
+            .map(|col| {
+                let (p, yaw) = actions.next_pose(col, pose.pos_ned_m, pose.yaw_rad);
+                Candidate {
+                    action: ActionId {
+                        index: col,
+                        name: names[col],
+                    },
+                    next: Pose {
+                        pos_ned_m: p,
+                        yaw_rad: yaw,
+                    },
+                }
+            })
+            .collect(),
     }
+}
+
+/// The decision-log names of a design's columns, in column order.
+pub fn action_names(actions: &ActionDesign) -> Vec<&'static str> {
+    (0..actions.count()).map(|i| interned(actions.name(i))).collect()
 }
 
 /// A table's greedy policy.
@@ -78,8 +74,7 @@ fn interned(name: String) -> &'static str {
 impl DesignPolicy {
     pub fn new(table: DesignTable) -> Self {
         let encoder = StateEncoder::new(&table.design().state);
-        let a = &table.design().actions;
-        let names = (0..a.count()).map(|i| interned(a.name(i))).collect();
+        let names = action_names(&table.design().actions);
         Self {
             table,
             encoder,
@@ -92,55 +87,44 @@ impl DesignPolicy {
         self.encoder.encode(scan)
     }
 
-    /// The moves of row `row` from `pose`, best first.
-    pub fn moves(&self, row: usize, pose: &Pose) -> Vec<(usize, Pose)> {
-        let a = &self.table.design().actions;
-        self.table
-            .ranked(row)
-            .into_iter()
-            .map(|col| {
-                let (p, yaw) = a.next_pose(col, pose.pos_ned_m, pose.yaw_rad);
-                (
-                    col,
-                    Pose {
-                        pos_ned_m: p,
-                        yaw_rad: yaw,
-                    },
-                )
-            })
-            .collect()
+    /// The decision-log names of the table's columns.
+    pub fn names(&self) -> &[&'static str] {
+        &self.names
     }
 
-    /// Scan -> row -> moves best first.
-    pub fn decide(&mut self, scan: &Scan, pose: &Pose) -> Decision {
-        let row = self.row(scan);
-        Decision {
-            row,
-            moves: self.moves(row, pose),
+    /// The state id the decision log shows for `row`: eq. 6 for the paper design, the row
+    /// number for other designs.
+    pub fn state_id(&self, row: usize) -> u32 {
+        match &self.table.design().state {
+            crate::design::StateDesign::Paper(_) => {
+                crate::perception::State::from_index(row).map_or(row as u32, |s| s.id())
+            }
+            _ => row as u32,
         }
+    }
+
+    /// The proposal of row `row` from `pose`: `first` (the explorer's pick, in training) if
+    /// given, then the other columns best first; without `first`, all columns best first.
+    pub fn proposal(&self, row: usize, pose: &Pose, first: Option<usize>) -> Proposal {
+        let mut cols = self.table.ranked(row);
+        if let Some(i) = first.and_then(|a| cols.iter().position(|c| *c == a)) {
+            let c = cols.remove(i);
+            cols.insert(0, c);
+        }
+        proposal_of(
+            self.state_id(row),
+            cols,
+            pose,
+            &self.table.design().actions,
+            &self.names,
+        )
     }
 }
 
 impl Policy for DesignPolicy {
     fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
-        let d = self.decide(scan, pose);
-        Proposal {
-            // eq. 6 for the paper design; the row number for other designs
-            state_id: match &self.table.design().state {
-                crate::design::StateDesign::Paper(_) => {
-                    crate::perception::State::from_index(d.row).map_or(d.row as u32, |s| s.id())
-                }
-                _ => d.row as u32,
-            },
-            candidates: d
-                .moves
-                .into_iter()
-                .map(|(col, next)| Candidate {
-                    action: self.names[col],
-                    next,
-                })
-                .collect(),
-        }
+        let row = self.row(scan);
+        self.proposal(row, pose, None)
     }
 }
 
@@ -149,9 +133,10 @@ mod tests {
     use super::*;
     use crate::design::table::DesignMeta;
     use crate::design::LongFlightConfig;
-    use crate::mission::qpolicy::QPolicy;
-    use qavoid_sitl::lidar::Beam;
-    use qavoid_sitl::math::Vec3;
+    use crate::agent::QPolicy;
+    use crate::safety::{choose, turn_in_place, SafetyRules};
+    use qavoid_sitl::contract::scan::Beam;
+    use qavoid_sitl::contract::geometry::Vec3;
 
     #[test]
     fn the_paper_design_proposes_exactly_what_qpolicy_proposes() {
@@ -175,7 +160,7 @@ mod tests {
             let scan = Scan {
                 beams: (0..72)
                     .map(|i| Beam {
-                        angle_deg: qavoid_sitl::math::wrap_180(2.5 + 5.0 * i as f64),
+                        angle_deg: qavoid_sitl::contract::geometry::wrap_180(2.5 + 5.0 * i as f64),
                         range_m: ((i * 31 + k * 17) % 11 < 3).then_some(1.0 + ((i + k) % 7) as f64),
                     })
                     .collect(),
@@ -203,39 +188,38 @@ mod tests {
             pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
             yaw_rad: 0.0,
         };
-        let moves = p.moves(0, &pose);
+        let proposal = p.proposal(0, &pose, None);
         let beam = |g: f64, r: f64| Beam {
             angle_deg: g,
             range_m: Some(r),
+        };
+        let shield = SafetyRules {
+            shield_distance_m: Some(1.5),
+            fence: None,
         };
         // something 1 m dead ahead: forward is blocked at 1.5 m, +90 (left) is next
         let scan = Scan {
             beams: vec![beam(0.0, 1.0)],
             max_range_m: 8.0,
         };
-        assert!(matches!(
-            choose(&moves, &scan, &pose, Some(1.5)),
-            Choice::Move {
-                col: 1,
-                overridden: true,
-                ..
-            }
-        ));
-        assert!(matches!(
-            choose(&moves, &scan, &pose, None),
-            Choice::Move {
-                col: 0,
-                overridden: false,
-                ..
-            }
-        ));
+        let d = choose(&proposal, &scan, &pose, &shield);
+        assert_eq!(d.action.map(|a| a.index), Some(1));
+        assert_eq!(d.greedy.map(|a| a.index), Some(0));
+        assert!(d.shield_override());
+        let d = choose(&proposal, &scan, &pose, &SafetyRules::NONE);
+        assert_eq!(d.action.map(|a| a.index), Some(0));
+        assert!(!d.shield_override());
+        // the explorer's pick goes first in training
+        let explored = p.proposal(0, &pose, Some(2));
+        assert_eq!(explored.candidates[0].action.index, 2);
+        assert_eq!(explored.candidates.len(), 3);
         let boxed = Scan {
             beams: vec![beam(0.0, 1.0), beam(90.0, 1.0), beam(-90.0, 1.0)],
             max_range_m: 8.0,
         };
-        assert_eq!(
-            choose(&moves, &boxed, &pose, Some(1.5)),
-            Choice::TurnInPlace(turn_in_place(&pose))
-        );
+        let d = choose(&proposal, &boxed, &pose, &shield);
+        assert_eq!(d.action, None);
+        assert_eq!(d.next, turn_in_place(&pose));
+        assert_eq!(d.action_name(), "turn_in_place");
     }
 }

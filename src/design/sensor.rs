@@ -8,7 +8,7 @@
 //! - `distance_sensor8`: ArduPilot-style proximity, 8 DISTANCE_SENSOR sectors of 45°, cm.
 
 use qavoid_sitl::autopilot::codec;
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::scan::Scan;
 
 use crate::link::lidar::ScanAssembler;
 

@@ -11,8 +11,8 @@
 
 use std::path::Path;
 
-use qavoid_sitl::config::{Check, ConfigError};
-use qavoid_sitl::lidar::Scan;
+use qavoid_sitl::contract::config::{Check, ConfigError};
+use qavoid_sitl::contract::scan::Scan;
 
 use crate::perception::{state_of, PerceptionConfig};
 
@@ -276,7 +276,7 @@ pub fn describe_row(design: &StateDesign, row: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use qavoid_sitl::lidar::Beam;
+    use qavoid_sitl::contract::scan::Beam;
 
     use crate::perception::tests::sim_scan as scan;
 
@@ -346,7 +346,7 @@ mod tests {
         let eight = Scan {
             beams: (0..8)
                 .map(|k| Beam {
-                    angle_deg: qavoid_sitl::math::wrap_180(-45.0 * k as f64),
+                    angle_deg: qavoid_sitl::contract::geometry::wrap_180(-45.0 * k as f64),
                     range_m: (k == 4).then_some(1.0),
                 })
                 .collect(),

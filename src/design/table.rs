@@ -183,7 +183,7 @@ impl DesignTable {
 
     /// Writes the file atomically (temp file, synced, renamed): never half-written.
     pub fn save(&self, path: &Path) -> Result<(), QTableError> {
-        Ok(qavoid_sitl::config::write_atomic(
+        Ok(qavoid_sitl::contract::config::write_atomic(
             path,
             self.to_json().as_bytes(),
         )?)
@@ -191,7 +191,7 @@ impl DesignTable {
 
     /// Reads a table file of either version.
     pub fn load(path: &Path) -> Result<Self, QTableError> {
-        let text = qavoid_sitl::config::read_text(path)?;
+        let text = qavoid_sitl::contract::config::read_text(path)?;
         Self::from_json(&text, path)
     }
 

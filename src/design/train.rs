@@ -13,16 +13,17 @@ use std::time::Instant;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use qavoid_sitl::config::ConfigError;
+use qavoid_sitl::contract::config::ConfigError;
 use qavoid_sitl::sim::SimConfig;
 
 use crate::agent::qlearning::{next_epsilon, updated_q};
 use crate::design::fly::{agent_pose, fly};
-use crate::design::policy::{choose, Choice, DesignPolicy};
+use crate::design::policy::DesignPolicy;
 use crate::design::table::DesignMeta;
 use crate::design::{DesignTable, LongFlightConfig, SensorView};
 use crate::env::{env_sim_config, mix_seed, Env, EnvError};
-use crate::train::EpisodeLog;
+use crate::safety::{choose, SafetyRules};
+use crate::record::EpisodeLog;
 
 /// Training could not start or go on.
 #[derive(Debug, thiserror::Error)]
@@ -167,6 +168,10 @@ pub fn train(
     let mut log = Vec::with_capacity((episodes as usize).min(1 << 16));
     let mut agent_steps = 0u64;
     let mut interrupted = false;
+    let rules = SafetyRules {
+        shield_distance_m: cfg.training_shield_m,
+        fence: None,
+    };
     let t0 = Instant::now();
     for ep in 0..episodes {
         if opts
@@ -192,36 +197,11 @@ pub fn train(
         loop {
             let pose = agent_pose(env);
             let a = select(policy.table.row(s), epsilon, &mut rng);
-            let choice = match cfg.training_shield_m {
-                None => {
-                    let (p, yaw_rad) = design.actions.next_pose(a, pose.pos_ned_m, pose.yaw_rad);
-                    Choice::Move {
-                        col: a,
-                        next: crate::mission::Pose {
-                            pos_ned_m: p,
-                            yaw_rad,
-                        },
-                        overridden: false,
-                    }
-                }
-                Some(d) => {
-                    // the chosen column first, then the rest best first: the shield's pick
-                    let mut moves = policy.moves(s, &pose);
-                    if let Some(i) = moves.iter().position(|m| m.0 == a) {
-                        let m = moves.remove(i);
-                        moves.insert(0, m);
-                    }
-                    choose(&moves, view.deliver(env.scan()), &pose, Some(d))
-                }
-            };
-            let flown = fly(
-                env,
-                &design.actions,
-                choice,
-                fidelity,
-                cfg.training_shield_m,
-                &mut view,
-            );
+            // The explorer's pick first, then the rest best first; the one decision rule
+            // (with the shield, or with no rules: the pick itself) decides what is flown.
+            let proposal = policy.proposal(s, &pose, Some(a));
+            let d = choose(&proposal, view.deliver(env.scan()), &pose, &rules);
+            let flown = fly(env, &design.actions, &d, fidelity, &rules, &mut view);
             let st = flown.step;
             let s2 = policy.row(view.deliver(env.scan()));
             if let Some(a) = flown.col {
@@ -325,7 +305,7 @@ fn train_one(
     })?;
     let d = crate::train::seed_dir(dir, seed);
     r.table.save(&d.join("qtable.json"))?;
-    qavoid_sitl::config::write_atomic(
+    qavoid_sitl::contract::config::write_atomic(
         &d.join("training.csv"),
         crate::train::training_csv(&r.log).as_bytes(),
     )?;
@@ -346,7 +326,7 @@ mod tests {
 
     fn opts(text: &str) -> DesignTrainOptions {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/x.toml");
-        let config: LongFlightConfig = qavoid_sitl::config::parse_toml(text, &p).unwrap();
+        let config: LongFlightConfig = qavoid_sitl::contract::config::parse_toml(text, &p).unwrap();
         config.validate(&p).unwrap();
         DesignTrainOptions {
             config,

@@ -11,14 +11,16 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
-use qavoid_sitl::math::{Vec2, Vec3};
+use qavoid_sitl::contract::geometry::{Vec2, Vec3};
 
 use super::codec;
 use super::connection::{Link, LinkError};
 use super::telemetry::AutopilotId;
+use crate::agent::policy::Policy;
 use crate::mission::{
-    DecisionRecord, Event, Mission, MissionConfig, MissionStats, Outcome, Output, Policy, Pose,
+    DecisionRecord, Event, Mission, MissionConfig, MissionStats, Outcome, Output,
 };
+use crate::pose::Pose;
 
 /// How often the pilot steps the mission without lidar, seconds.
 pub const TICK_PERIOD_S: f64 = 0.025;
@@ -41,7 +43,7 @@ pub struct FlightReport {
     pub tlog_records: Option<u64>,
     /// Signed link: frames the signature check accepted and rejected, by reason (rejected
     /// telemetry was ignored). `None`: unsigned link.
-    pub signing: Option<qavoid_sitl::signing::VerifyCounts>,
+    pub signing: Option<qavoid_sitl::contract::signing::VerifyCounts>,
     /// Messages ignored because they did not come from the autopilot (another system or
     /// component).
     pub ignored_foreign: u64,
@@ -226,7 +228,7 @@ impl FlightReport {
     }
 }
 
-fn push_returns(scan: &qavoid_sitl::lidar::Scan, pose: &Pose, out: &mut Vec<Vec2>) {
+fn push_returns(scan: &qavoid_sitl::contract::scan::Scan, pose: &Pose, out: &mut Vec<Vec2>) {
     for b in &scan.beams {
         if let Some(r) = b.range_m {
             // Left-positive body angle -> NED bearing (clockwise from north).

@@ -10,12 +10,13 @@
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
-use qavoid_sitl::lidar::Scan;
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::geometry::Vec3;
+use qavoid_sitl::contract::scan::Scan;
 
 use super::codec::{self, AUTOPILOT_COMPONENT_ID};
 use super::lidar::ScanAssembler;
-use crate::mission::{AutopilotKind, Inputs, Pose, VehicleStatus};
+use crate::mission::{AutopilotKind, Inputs, VehicleStatus};
+use crate::pose::Pose;
 
 /// The autopilot's identity, from its first HEARTBEAT.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,5 +1,5 @@
-//! Flying a suite: a table's greedy policy (the flight's decision rule, [`DesignPolicy`] and
-//! [`choose`]) or a baseline, from the same starts in every world, to the largest budget; then
+//! Flying a suite: a table's greedy policy ([`DesignPolicy`], through the flight's decision
+//! rule [`choose`]) or a baseline, from the same starts in every world, to the largest budget; then
 //! per world and budget the success, eq. 12 events, contacts and path per decision, and the
 //! survival curve. Baselines fly the table's own moves: `random` (uniform, seeded), `forward`,
 //! and `lookahead`, an upper bound that sees the true map (not learnable from a scan).
@@ -9,16 +9,18 @@ use std::sync::Arc;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use qavoid_sitl::math::Vec3;
+use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::world::World;
 
 use crate::config::Fidelity;
 use crate::design::fly::{agent_pose, fly};
-use crate::design::policy::{choose, Choice};
+use crate::agent::policy::{Policy, Proposal};
+use crate::design::policy::{action_names, proposal_of};
 use crate::design::{ActionDesign, DesignPolicy, DesignTable, SensorView};
 use crate::env::{env_sim_config, mix_seed, Env, EnvError};
-use crate::figures::Trajectory;
-use crate::mission::Pose;
+use crate::pose::Pose;
+use crate::record::Trajectory;
+use crate::safety::{choose, SafetyRules};
 
 /// Who decides.
 #[derive(Debug, Clone)]
@@ -44,26 +46,19 @@ impl Pilot {
         }
     }
 
-    /// The moves, best first.
-    fn moves(
+    /// The proposal, best first (a baseline proposes its one column); `names`: the
+    /// design's column names for the decision log.
+    fn propose(
         &mut self,
-        scan: &qavoid_sitl::lidar::Scan,
+        scan: &qavoid_sitl::contract::scan::Scan,
         pose: &Pose,
         actions: &ActionDesign,
+        names: &[&'static str],
         world: &World,
-    ) -> Vec<(usize, Pose)> {
-        let one = |col: usize| {
-            let (p, yaw_rad) = actions.next_pose(col, pose.pos_ned_m, pose.yaw_rad);
-            vec![(
-                col,
-                Pose {
-                    pos_ned_m: p,
-                    yaw_rad,
-                },
-            )]
-        };
+    ) -> Proposal {
+        let one = |col: usize| proposal_of(0, [col], pose, actions, names);
         match self {
-            Pilot::Table(p) => p.decide(scan, pose).moves,
+            Pilot::Table(p) => p.propose(scan, pose),
             Pilot::Random(rng) => one(rng.random_range(0..actions.count())),
             Pilot::Forward => one(actions.forward().unwrap_or(0)),
             Pilot::Lookahead { depth, clearance_m } => one(lookahead_col(
@@ -193,6 +188,11 @@ pub fn fly_world(
     env.set_max_steps(opts.max_budget);
     let actions = &lf.design.actions;
     let mut view = SensorView::new(lf.design.sensor);
+    let names = action_names(actions);
+    let rules = SafetyRules {
+        shield_distance_m: opts.shield_m,
+        fence: None,
+    };
     let mut out = WorldFlights {
         flights: Vec::with_capacity(opts.starts as usize),
         trajectories: Vec::new(),
@@ -213,14 +213,14 @@ pub fn fly_world(
         loop {
             let pose = agent_pose(&env);
             let scan = view.deliver(env.scan()).clone();
-            let moves = pilot.moves(&scan, &pose, actions, &world);
-            let choice: Choice = choose(&moves, &scan, &pose, opts.shield_m);
+            let proposal = pilot.propose(&scan, &pose, actions, &names, &world);
+            let d = choose(&proposal, &scan, &pose, &rules);
             let flown = fly(
                 &mut env,
                 actions,
-                choice,
+                &d,
                 cfg.sim.fidelity,
-                opts.shield_m,
+                &rules,
                 &mut view,
             );
             let st = flown.step;

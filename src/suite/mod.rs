@@ -11,7 +11,7 @@ pub mod worlds;
 
 use std::path::{Path, PathBuf};
 
-use qavoid_sitl::config::{Check, ConfigError};
+use qavoid_sitl::contract::config::{Check, ConfigError};
 
 pub use worlds::{Generator, SuiteWorld, TrainingWorlds};
 
@@ -46,7 +46,7 @@ pub struct SuiteFile {
 
 impl Suite {
     pub fn load(path: &Path) -> Result<SuiteFile, ConfigError> {
-        let suite: Suite = qavoid_sitl::config::load_toml(path)?;
+        let suite: Suite = qavoid_sitl::contract::config::load_toml(path)?;
         suite.validate(path)?;
         Ok(SuiteFile {
             suite,
@@ -167,7 +167,7 @@ mod tests {
                 if text.starts_with("budgets") { text } else { "budgets = [10]" },
                 if text.starts_with("starts") { text } else { "starts = 5" },
             );
-            let s: Suite = qavoid_sitl::config::parse_toml(&base, p).unwrap();
+            let s: Suite = qavoid_sitl::contract::config::parse_toml(&base, p).unwrap();
             let e = s.validate(p).unwrap_err().to_string();
             assert!(e.contains(field), "{field}: {e}");
         }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use rand::{Rng, SeedableRng};
 
-use qavoid_sitl::config::{Check, ConfigError};
+use qavoid_sitl::contract::config::{Check, ConfigError};
 use qavoid_sitl::world::{
     CorridorSpec, ForestSpec, Obstacle, Rect, World, GENERATED_WALL_THICKNESS_M,
     MAX_GENERATED_OBSTACLES,
@@ -504,7 +504,7 @@ mod tests {
                         .map(|p| (*p).clone())
                         .collect(),
                 );
-                let d = alone.distance_to_obstacles(&qavoid_sitl::math::Vec3::new(n, e, -2.0));
+                let d = alone.distance_to_obstacles(&qavoid_sitl::contract::geometry::Vec3::new(n, e, -2.0));
                 assert!(d >= r + s.min_gap_m - 1e-6, "{bf}: {d} < {r} + gap");
             }
             w.validate(Path::new("gen")).unwrap();

@@ -2,8 +2,9 @@
 //! trait lets a benchmark or a test stand in a cheaper model (say, a kinematic point) without
 //! touching the protocol layer.
 
-use crate::lidar::Scan;
-use crate::sim::{Estimate, Setpoint, Sim};
+use crate::contract::scan::Scan;
+use crate::sim::Sim;
+use crate::state::{Estimate, Setpoint};
 
 pub trait Vehicle: Send {
     /// Landed, disarmed, at rest on the floor at (north, east), heading `yaw_rad`.

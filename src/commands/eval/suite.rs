@@ -10,12 +10,12 @@ use rand::SeedableRng;
 
 use qavoid_sitl::world::World;
 
-use crate::design::DesignTable;
-use crate::env::mix_seed;
-use crate::suite::eval::{fly_world, rows, survival, Pilot, SuiteOptions, SuiteRow, WorldFlights};
-use crate::suite::plot::{survival_curves, Curve};
-use crate::suite::Suite;
-use crate::train::Stats;
+use qavoid::design::DesignTable;
+use qavoid::env::mix_seed;
+use qavoid::suite::eval::{fly_world, rows, survival, Pilot, SuiteOptions, SuiteRow, WorldFlights};
+use qavoid::suite::plot::{survival_curves, Curve};
+use qavoid::suite::Suite;
+use qavoid::train::Stats;
 
 /// What `--suite` needs from the command line.
 pub struct SuiteArgs<'a> {
@@ -24,7 +24,7 @@ pub struct SuiteArgs<'a> {
     pub baselines: bool,
     pub starts: Option<u32>,
     pub shield_m: Option<f64>,
-    pub fidelity: Option<crate::config::Fidelity>,
+    pub fidelity: Option<qavoid::config::Fidelity>,
     pub json: bool,
     pub figure: Option<PathBuf>,
     pub map_world: Option<String>,
@@ -50,7 +50,7 @@ pub struct SuiteReport {
     pub starts: u32,
     pub seed: u64,
     pub shield_m: Option<f64>,
-    pub fidelity: crate::config::Fidelity,
+    pub fidelity: qavoid::config::Fidelity,
     pub tables: Vec<String>,
     pub rows: Vec<SuiteRow>,
     pub aggregate: Vec<Aggregate>,
@@ -69,7 +69,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         .figure
         .clone()
         .unwrap_or_else(|| a.tables[0].with_file_name(format!("survival-{}.png", suite.name)));
-    qavoid_sitl::config::check_output_file(&fig)?;
+    qavoid_sitl::contract::config::check_output_file(&fig)?;
     let worlds: Vec<Arc<World>> = suite
         .worlds
         .iter()
@@ -96,7 +96,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
             (
                 format!("table {}", a.tables[i].display()),
                 i,
-                Pilot::Table(Box::new(crate::design::DesignPolicy::new(t.clone()))),
+                Pilot::Table(Box::new(qavoid::design::DesignPolicy::new(t.clone()))),
             )
         })
         .collect();
@@ -119,7 +119,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         .collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let done = std::sync::Mutex::new(Vec::<(usize, usize, WorldFlights)>::new());
-    let failure = std::sync::Mutex::new(None::<crate::env::EnvError>);
+    let failure = std::sync::Mutex::new(None::<qavoid::env::EnvError>);
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .min(2);
@@ -150,7 +150,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         }
     });
     if let Some(e) = failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
-        return Err(crate::commands::train::classify_env_error(e));
+        return Err(crate::commands::common::classify_env_error(e));
     }
     let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
     done.sort_by_key(|(p, w, _)| (*w, *p));
@@ -216,7 +216,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
     )?;
     if let Some(name) = &a.map_world {
         let Some(w) = suite.worlds.iter().position(|w| &w.name == name) else {
-            return Err(crate::cli::InputError(format!(
+            return Err(crate::commands::common::InputError(format!(
                 "--map-world {name}: the suite has no such world (it has: {})",
                 suite
                     .worlds
@@ -232,7 +232,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
             .find(|(p, q, _)| *p == 0 && *q == w)
             .expect("flown");
         let png = fig.with_file_name(format!("flights-{name}.png"));
-        crate::figures::world_map(
+        qavoid::figures::world_map(
             &png,
             &worlds[w],
             &f.trajectories,

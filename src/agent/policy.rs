@@ -1,0 +1,144 @@
+//! The policy step of the data flow (scan -> state -> **policy** -> safety -> setpoint): the
+//! [`Policy`] trait flight and evaluation decide through, its answer ([`Proposal`]: moves best
+//! first, each a [`Candidate`]) and the Q-table as a policy ([`QPolicy`]). Perception and
+//! action geometry come from the table's own training config (the SAME perception as
+//! training, whatever `configs/paper.toml` says today). Which candidate is flown is the safety
+//! rule's choice (`safety::choose`), not the policy's.
+
+use std::path::Path;
+
+use qavoid_sitl::contract::scan::Scan;
+
+use crate::agent::actions::{Action, ActionConfig};
+use crate::agent::qtable::{QTable, QTableError};
+use crate::config::{PaperConfig, PerceptionConfig};
+use crate::perception::state_of;
+use crate::pose::Pose;
+
+/// Which action a candidate is: its column in the policy's table and its name in the decision
+/// log. The paper's three actions are columns 0..3 with their own names ([`From<Action>`]); a
+/// design of the study (`crate::design`) has its own columns and names, and flies through the
+/// same decision rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ActionId {
+    /// The column of the table (for the paper: [`Action::index`]).
+    pub index: usize,
+    /// The name the decision log writes.
+    pub name: &'static str,
+}
+
+impl From<Action> for ActionId {
+    fn from(a: Action) -> Self {
+        ActionId {
+            index: a.index(),
+            name: a.name(),
+        }
+    }
+}
+
+impl ActionId {
+    /// The paper's action of this column, if it is one of the paper's (by index and name).
+    pub fn paper(self) -> Option<Action> {
+        Action::from_index(self.index).filter(|a| a.name() == self.name)
+    }
+}
+
+/// One move the policy proposes: an action and the pose it leads to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    pub action: ActionId,
+    pub next: Pose,
+}
+
+/// The policy's answer for one decision: the state it saw and its moves, best first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Proposal {
+    /// eq. 6 state_id.
+    pub state_id: u32,
+    /// Best first; the mission takes the first one the shield and the fence allow.
+    pub candidates: Vec<Candidate>,
+}
+
+/// Decides a move from a scan and a pose (the Q-table, in flight).
+pub trait Policy {
+    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal;
+}
+
+/// The greedy Q-policy (forward first on ties), with the other actions as fallbacks in
+/// order of value for the shield and the geofence.
+#[derive(Debug, Clone)]
+pub struct QPolicy {
+    pub table: QTable,
+    perception: PerceptionConfig,
+    actions: ActionConfig,
+}
+
+impl QPolicy {
+    pub fn new(table: QTable) -> Self {
+        let perception = table.meta.config.perception.clone();
+        let actions = table.meta.config.actions.clone();
+        Self {
+            table,
+            perception,
+            actions,
+        }
+    }
+
+    pub fn load(path: &Path) -> Result<Self, QTableError> {
+        Ok(Self::new(QTable::load(path)?))
+    }
+
+    /// The training config the table carries.
+    pub fn config(&self) -> &PaperConfig {
+        &self.table.meta.config
+    }
+
+    /// Actions best first: the greedy one (forward first on ties), then by value.
+    pub fn ranked(row: &[f64; 3]) -> [Action; 3] {
+        let greedy_first = |a: &Action, b: &Action| {
+            row[b.index()]
+                .total_cmp(&row[a.index()])
+                .then(a.index().cmp(&b.index()))
+        };
+        let mut all = Action::ALL;
+        all.sort_by(greedy_first);
+        all
+    }
+}
+
+impl Policy for QPolicy {
+    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
+        let s = state_of(scan, &self.perception);
+        let ranked = Self::ranked(self.table.row(s));
+        debug_assert_eq!(ranked[0], self.table.greedy(s));
+        Proposal {
+            state_id: s.id(),
+            candidates: ranked
+                .iter()
+                .map(|a| {
+                    let (pos, yaw) = a.next_pose(pose.pos_ned_m, pose.yaw_rad, &self.actions);
+                    Candidate {
+                        action: (*a).into(),
+                        next: Pose {
+                            pos_ned_m: pos,
+                            yaw_rad: yaw,
+                        },
+                    }
+                })
+                .collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranking_is_greedy_first_and_forward_first_on_ties() {
+        use Action::*;
+        assert_eq!(QPolicy::ranked(&[0.0, 0.0, 0.0]), [Forward, Left, Right]);
+        assert_eq!(QPolicy::ranked(&[0.1, 0.5, 0.5]), [Left, Right, Forward]);
+        assert_eq!(QPolicy::ranked(&[-1.0, -2.0, 3.0]), [Right, Forward, Left]);
+    }
+}
