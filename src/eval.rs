@@ -257,7 +257,10 @@ pub fn evaluate_shielded(
             }
             interventions += d.shield_override() as u64;
             // The reward sees a left turn for the turn in place (the move is the flight's).
-            let (a, next) = (d.action.and_then(|a| a.paper()).unwrap_or(Action::Left), d.next);
+            let (a, next) = (
+                d.action.and_then(|a| a.paper()).unwrap_or(Action::Left),
+                d.next,
+            );
             let st = if watch {
                 let lidar = &mut lidar;
                 let interventions = &mut interventions;

@@ -159,7 +159,10 @@ fn write_outputs(dirs: &[PathBuf], out: &std::path::Path) -> anyhow::Result<()> 
         ))
         .into());
     }
-    qavoid_sitl::contract::config::write_atomic(&out.join("results.csv"), csv(&results).as_bytes())?;
+    qavoid_sitl::contract::config::write_atomic(
+        &out.join("results.csv"),
+        csv(&results).as_bytes(),
+    )?;
     let lb = leaderboard(&results);
     qavoid_sitl::contract::config::write_atomic(&out.join("leaderboard.md"), lb.as_bytes())?;
     print!("{lb}");

@@ -4,8 +4,8 @@
 
 use std::path::PathBuf;
 
-use crate::commands::common::InputError;
 use crate::commands::common::FidelityArg;
+use crate::commands::common::InputError;
 use crate::commands::train::{default_run_dir, stop_on_ctrl_c};
 use qavoid::design::train::{train_seeds, DesignTrainOptions};
 

@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 use qavoid_sitl::contract::config::{Check, ConfigError};
 
 use crate::config::{EnvSimConfig, PaperConfig, RewardConfig, TrainingConfig};
-use crate::design::{ActionDesign, SensorLayout, StateDesign};
+use crate::design::actions::ActionDesign;
+use crate::design::sensor::SensorLayout;
+use crate::design::state::StateDesign;
 use crate::suite::worlds::TrainingWorlds;
 
 /// What a table's rows, columns and inputs mean.
@@ -182,7 +184,8 @@ mod tests {
     fn a_config_with_only_a_world_is_the_paper_design() {
         let p = Path::new("lf.toml");
         let c: LongFlightConfig =
-            qavoid_sitl::contract::config::parse_toml("[[worlds]]\nfile = \"w.toml\"\n", p).unwrap();
+            qavoid_sitl::contract::config::parse_toml("[[worlds]]\nfile = \"w.toml\"\n", p)
+                .unwrap();
         c.validate(p).unwrap();
         assert_eq!(c, LongFlightConfig::paper("w.toml"));
         assert_eq!(c.design.state.count(), 144);
@@ -209,7 +212,8 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("zonez"), "{e}");
-        let c: LongFlightConfig = qavoid_sitl::contract::config::parse_toml("worlds = []", p).unwrap();
+        let c: LongFlightConfig =
+            qavoid_sitl::contract::config::parse_toml("worlds = []", p).unwrap();
         assert!(c.validate(p).unwrap_err().to_string().contains("worlds"));
     }
 }

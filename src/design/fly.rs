@@ -3,12 +3,13 @@
 //! [`crate::safety::choose`] (with the shield also watching during a physics move, at the
 //! lidar's rate, as flight does).
 
-use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::contract::geometry::Vec3;
+use qavoid_sitl::contract::scan::Scan;
 
 use crate::agent::Action;
 use crate::config::Fidelity;
-use crate::design::{ActionDesign, SensorView};
+use crate::design::actions::ActionDesign;
+use crate::design::sensor::SensorView;
 use crate::env::{Env, MoveWatch, Step};
 use crate::faults::LIDAR_PERIOD_S;
 use crate::pose::Pose;
@@ -60,7 +61,9 @@ pub fn fly(
                     pos_ned_m: Vec3::new(p.x, p.y, -alt),
                     yaw_rad,
                 };
-                let stop = rules.stop_during_move(view.deliver(truth), &now, &next).is_some();
+                let stop = rules
+                    .stop_during_move(view.deliver(truth), &now, &next)
+                    .is_some();
                 *stops += stop as u32;
                 stop
             };

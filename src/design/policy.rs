@@ -9,7 +9,9 @@ use std::sync::{Mutex, OnceLock};
 use qavoid_sitl::contract::scan::Scan;
 
 use crate::agent::policy::{ActionId, Candidate, Policy, Proposal};
-use crate::design::{ActionDesign, DesignTable, StateEncoder};
+use crate::design::actions::ActionDesign;
+use crate::design::state::{StateDesign, StateEncoder};
+use crate::design::table::DesignTable;
 use crate::pose::Pose;
 
 /// The proposal of `cols` (best first) from `pose` under `actions` (names from `names`, one
@@ -44,7 +46,9 @@ pub fn proposal_of(
 
 /// The decision-log names of a design's columns, in column order.
 pub fn action_names(actions: &ActionDesign) -> Vec<&'static str> {
-    (0..actions.count()).map(|i| interned(actions.name(i))).collect()
+    (0..actions.count())
+        .map(|i| interned(actions.name(i)))
+        .collect()
 }
 
 /// A table's greedy policy.
@@ -96,7 +100,7 @@ impl DesignPolicy {
     /// number for other designs.
     pub fn state_id(&self, row: usize) -> u32 {
         match &self.table.design().state {
-            crate::design::StateDesign::Paper(_) => {
+            StateDesign::Paper(_) => {
                 crate::perception::State::from_index(row).map_or(row as u32, |s| s.id())
             }
             _ => row as u32,
@@ -131,12 +135,12 @@ impl Policy for DesignPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::design::table::DesignMeta;
-    use crate::design::LongFlightConfig;
     use crate::agent::QPolicy;
+    use crate::design::config::LongFlightConfig;
+    use crate::design::table::DesignMeta;
     use crate::safety::{choose, turn_in_place, SafetyRules};
-    use qavoid_sitl::contract::scan::Beam;
     use qavoid_sitl::contract::geometry::Vec3;
+    use qavoid_sitl::contract::scan::Beam;
 
     #[test]
     fn the_paper_design_proposes_exactly_what_qpolicy_proposes() {

@@ -8,7 +8,10 @@ use std::path::Path;
 
 use crate::agent::qtable::{FORMAT, FORMAT_VERSION};
 use crate::agent::{QTable, QTableError};
-use crate::design::{ActionDesign, Design, LongFlightConfig, SensorLayout, StateDesign};
+use crate::design::actions::ActionDesign;
+use crate::design::config::{Design, LongFlightConfig};
+use crate::design::sensor::SensorLayout;
+use crate::design::state::StateDesign;
 
 /// The format version this module writes.
 pub const DESIGN_FORMAT_VERSION: u32 = 2;

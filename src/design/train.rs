@@ -17,13 +17,15 @@ use qavoid_sitl::contract::config::ConfigError;
 use qavoid_sitl::sim::SimConfig;
 
 use crate::agent::qlearning::{next_epsilon, updated_q};
+use crate::design::config::LongFlightConfig;
 use crate::design::fly::{agent_pose, fly};
 use crate::design::policy::DesignPolicy;
+use crate::design::sensor::SensorView;
 use crate::design::table::DesignMeta;
-use crate::design::{DesignTable, LongFlightConfig, SensorView};
+use crate::design::table::DesignTable;
 use crate::env::{env_sim_config, mix_seed, Env, EnvError};
-use crate::safety::{choose, SafetyRules};
 use crate::record::EpisodeLog;
+use crate::safety::{choose, SafetyRules};
 
 /// Training could not start or go on.
 #[derive(Debug, thiserror::Error)]

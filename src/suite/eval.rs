@@ -12,9 +12,9 @@ use rand_chacha::ChaCha8Rng;
 use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::world::World;
 
+use crate::agent::policy::{Policy, Proposal};
 use crate::config::Fidelity;
 use crate::design::fly::{agent_pose, fly};
-use crate::agent::policy::{Policy, Proposal};
 use crate::design::policy::{action_names, proposal_of};
 use crate::design::{ActionDesign, DesignPolicy, DesignTable, SensorView};
 use crate::env::{env_sim_config, mix_seed, Env, EnvError};
@@ -215,14 +215,7 @@ pub fn fly_world(
             let scan = view.deliver(env.scan()).clone();
             let proposal = pilot.propose(&scan, &pose, actions, &names, &world);
             let d = choose(&proposal, &scan, &pose, &rules);
-            let flown = fly(
-                &mut env,
-                actions,
-                &d,
-                cfg.sim.fidelity,
-                &rules,
-                &mut view,
-            );
+            let flown = fly(&mut env, actions, &d, cfg.sim.fidelity, &rules, &mut view);
             let st = flown.step;
             let p = st.info.pos_ned_m;
             path += (p - last).xy().norm();

@@ -504,7 +504,8 @@ mod tests {
                         .map(|p| (*p).clone())
                         .collect(),
                 );
-                let d = alone.distance_to_obstacles(&qavoid_sitl::contract::geometry::Vec3::new(n, e, -2.0));
+                let d = alone
+                    .distance_to_obstacles(&qavoid_sitl::contract::geometry::Vec3::new(n, e, -2.0));
                 assert!(d >= r + s.min_gap_m - 1e-6, "{bf}: {d} < {r} + gap");
             }
             w.validate(Path::new("gen")).unwrap();

@@ -234,7 +234,10 @@ fn home_position_is_the_home_point_local_and_geodetic() {
     // (Compared as text: the approach fields are NaN, and NaN != NaN.)
     assert_eq!(
         format!("{:?}", one(Stream::HomePosition, &snap)),
-        format!("{:?}", home_position(&home, &Vec3::new(0.0, 0.0, -2.0), 1.5))
+        format!(
+            "{:?}",
+            home_position(&home, &Vec3::new(0.0, 0.0, -2.0), 1.5)
+        )
     );
 }
 
