@@ -20,9 +20,11 @@ use crate::train::Stats;
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Grid {
-    /// The long-flight config every cell starts from (relative to the grid file).
+    /// The long-flight config every cell starts from (beside the grid file, else from the
+    /// working directory: `suite::worlds::resolve_existing`).
     pub base: PathBuf,
-    /// The suite every cell is evaluated on (relative to the grid file).
+    /// The suite every cell is evaluated on (beside the grid file, else from the working
+    /// directory: `suite::worlds::resolve_existing`).
     pub suite: PathBuf,
     /// Training seeds of every cell.
     pub seeds: Vec<u64>,
@@ -136,8 +138,11 @@ impl Grid {
                 "a unique name of letters, digits, `-`, `_`, `.` (it names a directory)",
             )?;
         }
-        let base_path = crate::suite::worlds::resolve(path, &grid.base);
-        let suite_path = crate::suite::worlds::resolve(path, &grid.suite);
+        for (i, &seed) in grid.seeds.iter().enumerate() {
+            c.int_range(&format!("seeds[{i}]"), seed, 0, crate::suite::worlds::MAX_SEED)?;
+        }
+        let base_path = crate::suite::worlds::resolve_existing(path, &grid.base);
+        let suite_path = crate::suite::worlds::resolve_existing(path, &grid.suite);
         Suite::load(&suite_path)?;
         let base_text = qavoid_sitl::contract::config::read_text(&base_path)?;
         let base: toml::Table = toml::from_str(&base_text).map_err(|e| ConfigError::Parse {

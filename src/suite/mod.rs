@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use qavoid_sitl::contract::config::{Check, ConfigError};
 
-pub use worlds::{Generator, SuiteWorld, TrainingWorlds};
+pub use worlds::{Generator, SuiteWorld, TrainingWorlds, MAX_SEED};
 
 /// A suite file.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -69,6 +69,7 @@ impl Suite {
             c.int_range(&format!("budgets[{i}]"), b as u64, 1, 1_000_000)?;
         }
         c.int_range("starts", self.starts as u64, 1, 1_000_000)?;
+        c.int_range("seed", self.seed, 0, MAX_SEED)?;
         c.range("min_step_share", self.min_step_share, 0.0, 1.0)?;
         c.int_range("world", self.worlds.len() as u64, 1, 1000)?;
         for (i, w) in self.worlds.iter().enumerate() {

@@ -305,6 +305,24 @@ pub fn resolve(base_file: &Path, p: &Path) -> PathBuf {
     }
 }
 
+/// The largest seed a config may name: 2^53 - 1, the largest integer every JSON reader (the
+/// reports, the tables' metadata, plotting scripts) reads back exactly.
+pub const MAX_SEED: u64 = (1 << 53) - 1;
+
+/// [`resolve`], for a file a config must read at load time (a grid's `base` and `suite`):
+/// beside `base_file` if there is such a file there, else `p` from the working directory
+/// (the project's root, where the documented commands run), so a copy of the file elsewhere
+/// still names the project's files. When neither exists, the path beside `base_file` (the
+/// read error names it).
+pub fn resolve_existing(base_file: &Path, p: &Path) -> PathBuf {
+    let beside = resolve(base_file, p);
+    if beside.exists() || p.is_absolute() || !p.exists() {
+        beside
+    } else {
+        p.to_path_buf()
+    }
+}
+
 fn file_or_generator(
     path: &Path,
     field: &str,
