@@ -139,7 +139,12 @@ impl Grid {
             )?;
         }
         for (i, &seed) in grid.seeds.iter().enumerate() {
-            c.int_range(&format!("seeds[{i}]"), seed, 0, crate::suite::worlds::MAX_SEED)?;
+            c.int_range(
+                &format!("seeds[{i}]"),
+                seed,
+                0,
+                crate::suite::worlds::MAX_SEED,
+            )?;
         }
         let base_path = crate::suite::worlds::resolve_existing(path, &grid.base);
         let suite_path = crate::suite::worlds::resolve_existing(path, &grid.suite);

@@ -20,13 +20,53 @@ use crate::perception::{state_of, PerceptionConfig};
 pub const MAX_STATES: usize = 1_000_000;
 
 /// How a scan becomes a state.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+///
+/// Read by hand ([`serde::Deserialize`] below), not by serde's internally tagged enum: that
+/// buffers the table and its errors lose the field's name.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum StateDesign {
     /// The paper's eqs. 4-6 (144 states) with its borders.
     Paper(PerceptionConfig),
     /// Equal zones across a field of view, each binned by distance.
     Sectors(SectorState),
+}
+
+impl<'de> serde::Deserialize<'de> for StateDesign {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut t = toml::Table::deserialize(d)?;
+        let kind = match t.remove("kind") {
+            Some(toml::Value::String(k)) => k,
+            Some(v) => {
+                return Err(D::Error::custom(format!(
+                    "`kind` = {v}: must be \"paper\" or \"sectors\""
+                )))
+            }
+            None => {
+                return Err(D::Error::custom(
+                    "missing field `kind` (\"paper\" or \"sectors\")",
+                ))
+            }
+        };
+        // The rest read again as TOML text, so an error shows the offending line (its field).
+        let text = toml::to_string(&t).map_err(D::Error::custom)?;
+        let inner = |e: toml::de::Error| {
+            D::Error::custom(format!(
+                "state `kind = \"{kind}\"`: {}",
+                e.to_string().trim_end()
+            ))
+        };
+        match kind.as_str() {
+            "paper" => toml::from_str(&text).map(StateDesign::Paper).map_err(inner),
+            "sectors" => toml::from_str(&text)
+                .map(StateDesign::Sectors)
+                .map_err(inner),
+            other => Err(D::Error::custom(format!(
+                "`kind` = \"{other}\": must be \"paper\" or \"sectors\""
+            ))),
+        }
+    }
 }
 
 impl Default for StateDesign {
