@@ -165,13 +165,15 @@ impl Grid {
                     allowed: m,
                 })?;
             }
-            let cfg: LongFlightConfig =
-                toml::Value::Table(t)
-                    .try_into()
-                    .map_err(|e: toml::de::Error| ConfigError::Parse {
-                        path: path.to_path_buf(),
-                        message: format!("cell `{}` (cell[{i}]): {}", cell.name, e.message()),
-                    })?;
+            // Read as TOML text (not from the value), so an error shows the offending line and
+            // with it the field's name.
+            let cell_err = |message: String| ConfigError::Parse {
+                path: path.to_path_buf(),
+                message: format!("cell `{}` (cell[{i}]): {message}", cell.name),
+            };
+            let text = toml::to_string(&t).map_err(|e| cell_err(e.to_string()))?;
+            let cfg: LongFlightConfig = toml::from_str(&text)
+                .map_err(|e: toml::de::Error| cell_err(e.to_string().trim_end().to_string()))?;
             // Relative paths in the cell are the base's: validate against the base file.
             cfg.validate(&base_path).map_err(|e| match e {
                 ConfigError::Invalid {

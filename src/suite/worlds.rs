@@ -359,6 +359,9 @@ fn file_or_generator(
 impl SuiteWorld {
     pub fn validate(&self, path: &Path, field: &str) -> Result<(), ConfigError> {
         Check::new(path).range(&format!("{field}.min_gap_m"), self.min_gap_m, 0.0, 1e4)?;
+        if let Some(seed) = self.seed {
+            Check::new(path).int_range(&format!("{field}.seed"), seed, 0, MAX_SEED)?;
+        }
         file_or_generator(
             path,
             field,
