@@ -12,6 +12,8 @@
 //! - [`faults`]: sensor faults (lidar noise, dropout, stale, frozen; drift) for `qavoid eval`.
 //! - [`link`]: MAVLink address strings, connection, codec (OBSTACLE_DISTANCE -> scan), heartbeat.
 //! - [`mission`]: take-off -> avoid -> hold/land, failsafes with named timeouts.
+//! - [`monitor`]: the live flight monitor in the browser (and for `qavoid replay`).
+//! - [`summary`]: running summaries that stay bounded (thinned series, latency histogram).
 
 pub mod agent;
 pub mod cli;
@@ -23,6 +25,8 @@ pub mod faults;
 pub mod figures;
 pub mod link;
 pub mod mission;
+pub mod monitor;
 pub mod perception;
 pub mod reward;
+pub mod summary;
 pub mod train;

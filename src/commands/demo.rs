@@ -43,6 +43,9 @@ pub struct Args {
     /// characters, or a passphrase): the SITL and the companion each ignore unsigned frames.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Serve the live monitor page here (default 127.0.0.1:8080 when given alone; read-only).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::monitor::DEFAULT_ADDR)]
+    pub monitor: Option<String>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -50,6 +53,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     qavoid_sitl::config::check_output_dir(&args.out)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let monitor = match &args.monitor {
+        Some(a) => Some(
+            crate::monitor::parse_addr(a)
+                .map_err(|e| crate::cli::InputError(e.to_string()))?,
+        ),
+        None => None,
+    };
     let signing_key = match &args.signing_key {
         Some(p) => Some(crate::commands::sitl::load_signing_key(p)?),
         None => None,
@@ -132,6 +142,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         picture: Some(args.out.join("flight.png")),
         world: Some((*world).clone()),
         signing_key,
+        monitor,
         mission: settings.mission_in(&world, Some(args.decisions)),
     };
     let rt = tokio::runtime::Builder::new_current_thread()

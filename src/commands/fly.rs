@@ -69,7 +69,8 @@ pub struct Args {
     /// The world file, for the geofence and to draw its obstacles in the picture.
     #[arg(long)]
     pub world: Option<PathBuf>,
-    /// Where to draw the flight (PNG). Default: next to --log, else flight.png.
+    /// Where to draw the flight (PNG). Default: beside --log (same name, .png), else beside
+    /// --tlog; with neither, no picture (nothing is written unasked).
     #[arg(long)]
     pub picture: Option<PathBuf>,
     /// MAVLink 2 signing key file (32 raw bytes, 64 hex characters, or a passphrase hashed
@@ -77,6 +78,9 @@ pub struct Args {
     /// telemetry without a good signature. The autopilot must hold the same key.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Serve the live monitor page here (default 127.0.0.1:8080 when given alone; read-only).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::monitor::DEFAULT_ADDR)]
+    pub monitor: Option<String>,
 }
 
 /// A validated flight plan.
@@ -93,6 +97,8 @@ pub struct FlyPlan {
     pub signing_key: Option<qavoid_sitl::signing::SigningKey>,
     /// The mission, with `autopilot` filled in once the HEARTBEAT says which one it is.
     pub mission: MissionConfig,
+    /// Serve the monitor page here during the flight.
+    pub monitor: Option<std::net::SocketAddr>,
 }
 
 impl Args {
@@ -147,6 +153,10 @@ impl Args {
             Some(p) => Some(crate::commands::sitl::load_signing_key(p)?),
             None => None,
         };
+        let monitor = match &self.monitor {
+            Some(a) => Some(crate::monitor::parse_addr(a).map_err(|e| InputError(e.to_string()))?),
+            None => None,
+        };
         let policy = QPolicy::load(&self.qtable)?;
         // Output paths are checked before connecting: a bad one is refused on the ground.
         for p in [&self.tlog, &self.log, &self.picture].into_iter().flatten() {
@@ -173,15 +183,14 @@ impl Args {
             tlog: self.tlog.clone(),
             log: self.log.clone(),
             picture: self.picture.clone().or_else(|| {
-                Some(
-                    self.log
-                        .as_ref()
-                        .map(|l| l.with_extension("png"))
-                        .unwrap_or_else(|| PathBuf::from("flight.png")),
-                )
+                self.log
+                    .as_ref()
+                    .or(self.tlog.as_ref())
+                    .map(|l| l.with_extension("png"))
             }),
             world,
             signing_key,
+            monitor,
             mission: MissionConfig {
                 autopilot: AutopilotKind::Px4,
                 altitude_m: self.altitude,
@@ -242,6 +251,11 @@ pub async fn fly_plan(
     policy: &mut (dyn Policy + Send),
     shutdown: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<FlightReport> {
+    // Up before the link: the page can be opened while the autopilot is awaited.
+    let mut monitor = match plan.monitor {
+        Some(addr) => Some(start_monitor(addr, plan, &plan.address.to_string())?),
+        None => None,
+    };
     let link = Link::open_signed(
         &plan.address,
         plan.target_system.unwrap_or(1),
@@ -297,17 +311,40 @@ pub async fn fly_plan(
     } else {
         tracing::warn!("shield off (--no-shield)");
     }
-    let report = pilot::fly(
+    let report = pilot::fly_monitored(
         link.clone(),
         id,
         mission,
         policy,
         plan.log.as_deref(),
+        monitor.as_mut().map(|(_, p)| p),
         shutdown,
     )
     .await?;
     hb.abort();
+    if let Some((m, _)) = monitor {
+        m.stop();
+    }
     Ok(report)
+}
+
+/// The monitor of a flight: the world and fence of the plan, the table's Q-values (the
+/// table is read again from `plan.qtable`, the file the policy came from).
+fn start_monitor(
+    addr: std::net::SocketAddr,
+    plan: &FlyPlan,
+    title: &str,
+) -> anyhow::Result<(crate::monitor::Monitor, crate::monitor::Publisher)> {
+    use crate::monitor::{Decoder, Monitor, Scene, Source, WorldView};
+    let table = crate::agent::QTable::load(&plan.qtable)?;
+    let decoder = Decoder::new(Some(table));
+    let mut scene = Scene::new(Source::Fly, title);
+    scene.world = plan.world.as_ref().map(WorldView::of);
+    let mission = &plan.mission;
+    scene.fence = mission.fence;
+    scene.shield_distance_m = mission.shield.then_some(mission.shield_distance_m);
+    scene.perception = decoder.perception().clone();
+    Ok(Monitor::start(addr, &scene, decoder)?)
 }
 
 /// The end-of-flight summary on stdout.
@@ -350,7 +387,7 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
     ) {
         println!(
             "  sense-to-act (lidar read -> setpoint sent, {} decisions): p50 {p50:.0} µs, p99 {p99:.0} µs, max {max:.0} µs",
-            r.sense_to_act_us.len()
+            r.sense_to_act_us.count
         );
     }
     if let Some(w) = &plan.world {
@@ -472,10 +509,9 @@ fn draw_flight_into(
         .label("path flown")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
     chart.draw_series(
-        r.decisions
+        r.shield_overrides_ne_m
             .iter()
-            .filter(|d| d.shield_override)
-            .map(|d| Cross::new((d.pose.pos_ned_m.y, d.pose.pos_ned_m.x), 5, RED)),
+            .map(|p| Cross::new((p.y, p.x), 5, RED)),
     )?;
     chart
         .configure_series_labels()
