@@ -402,7 +402,8 @@ fn sse_client(addr: SocketAddr, read: bool, stop: Arc<AtomicU32>) -> u64 {
     use std::io::{Read, Write};
     let mut s = std::net::TcpStream::connect(addr).unwrap();
     write!(s, "GET /events HTTP/1.1\r\nHost: {addr}\r\n\r\n").unwrap();
-    s.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
+    s.set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
     let mut buf = vec![0u8; 65536];
     let mut total = 0u64;
     while stop.load(Ordering::Relaxed) == 0 {
@@ -551,7 +552,9 @@ fn long_flight(name: &str, monitor: bool) {
     let after_warmup: Vec<f64> = rss.iter().skip(2).map(|r| r.1).collect();
     let (lo, hi) = after_warmup
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
     println!(
         "  after warm-up (from {} decisions): {lo:.2} .. {hi:.2} MB, spread {:.2} MB",
         rss.get(2).map_or(0, |r| r.0),

@@ -216,7 +216,10 @@ mod tests {
         for i in 0..50 {
             s.push(i);
         }
-        assert_eq!(s.iter().copied().collect::<Vec<_>>(), (0..50).collect::<Vec<_>>());
+        assert_eq!(
+            s.iter().copied().collect::<Vec<_>>(),
+            (0..50).collect::<Vec<_>>()
+        );
         assert_eq!(s.stride(), 1);
     }
 

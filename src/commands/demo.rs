@@ -54,10 +54,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let monitor = match &args.monitor {
-        Some(a) => Some(
-            crate::monitor::parse_addr(a)
-                .map_err(|e| crate::cli::InputError(e.to_string()))?,
-        ),
+        Some(a) => {
+            Some(crate::monitor::parse_addr(a).map_err(|e| crate::cli::InputError(e.to_string()))?)
+        }
         None => None,
     };
     let signing_key = match &args.signing_key {

@@ -15,8 +15,8 @@ use qavoid_sitl::tlog::{TlogError, TlogReader};
 
 use crate::agent::QTable;
 use crate::cli::InputError;
-use crate::monitor::{self, Decoder, EventView, Monitor, Publisher, Scene, Source, WorldView};
 use crate::monitor::tap::Tap;
+use crate::monitor::{self, Decoder, EventView, Monitor, Publisher, Scene, Source, WorldView};
 
 /// Arguments of `qavoid replay`.
 #[derive(clap::Args, Debug)]
@@ -104,7 +104,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         played.scans,
         played.distance_m,
         if played.bad_packets > 0 {
-            format!(", {} packets skipped (bad CRC or framing)", played.bad_packets)
+            format!(
+                ", {} packets skipped (bad CRC or framing)",
+                played.bad_packets
+            )
         } else {
             String::new()
         }

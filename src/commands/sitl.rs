@@ -321,9 +321,16 @@ fn watch(
     cfg.udp_links.push(UdpLinkConfig {
         name: "monitor".into(),
         bind: "127.0.0.1:0".parse().expect("a literal socket address"),
-        send_to: Some(socket.local_addr().context("the monitor socket has no address")?),
+        send_to: Some(
+            socket
+                .local_addr()
+                .context("the monitor socket has no address")?,
+        ),
     });
-    let mut scene = Scene::new(Source::Sitl, format!("{} profile, world {world_name}", cfg.profile));
+    let mut scene = Scene::new(
+        Source::Sitl,
+        format!("{} profile, world {world_name}", cfg.profile),
+    );
     scene.world = Some(WorldView::of(world));
     let (monitor, mut publisher) = Monitor::start(addr, &scene, Decoder::new(None))?;
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));

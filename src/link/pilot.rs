@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use qavoid_sitl::math::{Vec2, Vec3};
 
-use crate::monitor::{EventView, Publisher, Sample};
+use crate::monitor::{EventView, Publisher};
 use crate::summary::{LatencyHistogram, Thinned};
 
 use super::codec;
@@ -37,14 +37,17 @@ pub const PATH_POINTS: usize = 4096;
 pub const RETURN_POINTS: usize = 16384;
 /// Places where the shield overrode the table, kept for the picture.
 pub const SHIELD_MARKS: usize = 512;
+/// The newest decisions kept in the report (all of them are in the decision log).
+pub const RECENT_DECISIONS: usize = 100;
 
 /// What a flight produced.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct FlightReport {
     pub outcome: Outcome,
     pub stats: MissionStats,
-    /// The last decision (all of them are in the decision log).
-    pub last_decision: Option<DecisionRecord>,
+    /// The newest [`RECENT_DECISIONS`] decisions, oldest first (all of them are in the
+    /// decision log).
+    pub recent_decisions: std::collections::VecDeque<DecisionRecord>,
     /// Where the shield overrode the table's choice (north, east), metres, thinned.
     pub shield_overrides_ne_m: Thinned<Vec2>,
     /// The path flown (local NED), sampled every 0.1 s, thinned to [`PATH_POINTS`].
@@ -115,7 +118,7 @@ pub async fn fly_monitored(
             reason: "not flown".into(),
         },
         stats: MissionStats::default(),
-        last_decision: None,
+        recent_decisions: std::collections::VecDeque::with_capacity(RECENT_DECISIONS),
         shield_overrides_ne_m: Thinned::new(SHIELD_MARKS),
         path_ned_m: Thinned::new(PATH_POINTS),
         returns_ne_m: Thinned::new(RETURN_POINTS),
@@ -240,7 +243,10 @@ pub async fn fly_monitored(
                         });
                     }
                 }
-                report.last_decision = Some((**d).clone());
+                if report.recent_decisions.len() >= RECENT_DECISIONS {
+                    report.recent_decisions.pop_front();
+                }
+                report.recent_decisions.push_back((**d).clone());
             } else {
                 say(e);
                 if let (Some(p), Some((kind, text, _))) = (monitor.as_deref_mut(), describe(e)) {
@@ -257,7 +263,13 @@ pub async fn fly_monitored(
         }
         if let Some(p) = monitor.as_deref_mut() {
             if p.due(now) || decided {
-                p.publish(sample(&shared.telemetry(), now, &mission, &report));
+                p.publish(crate::monitor::tap::sample_of(
+                    &shared.telemetry(),
+                    now,
+                    mission.phase_name(),
+                    report.recent_decisions.back().cloned(),
+                    Some(mission.stats.clone()),
+                ));
             }
         }
         if let Some(outcome) = mission.outcome() {
@@ -279,31 +291,6 @@ impl FlightReport {
     /// (exact at 0 and 1); `None`: no lidar-triggered decision was made.
     pub fn sense_to_act_quantile_us(&self, q: f64) -> Option<f64> {
         self.sense_to_act_us.quantile_us(q)
-    }
-}
-
-/// What the monitor is shown of the flight now (the telemetry the mission just stepped on).
-pub fn sample(
-    t: &super::telemetry::Telemetry,
-    now_s: f64,
-    mission: &Mission,
-    report: &FlightReport,
-) -> Sample {
-    Sample {
-        t_s: now_s,
-        pose: t.pose(now_s).map(|(p, _)| p),
-        scan: t.scan.clone(),
-        lidar_age_s: t.lidar.age_s(now_s),
-        heartbeat_age_s: t.heartbeat_s.map(|h| now_s - h),
-        mode: t.status.mode_name.clone(),
-        armed: t.status.armed,
-        phase: mission.phase_name().to_string(),
-        decision: report.last_decision.clone(),
-        stats: Some(mission.stats.clone()),
-        ignored_foreign: t.ignored_foreign,
-        lidar_rejected: t.lidar.rejected,
-        sense_to_act_us: Vec::new(),
-        events: Vec::new(),
     }
 }
 

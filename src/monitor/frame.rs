@@ -413,7 +413,10 @@ mod tests {
         assert_eq!(v["source"], "replay");
         assert_eq!(v["goals_ne_m"], serde_json::json!([]));
         assert_eq!(v["fence"]["east_max_m"], 2.0);
-        assert_eq!(v["actions"], serde_json::json!(["forward", "left", "right"]));
+        assert_eq!(
+            v["actions"],
+            serde_json::json!(["forward", "left", "right"])
+        );
         assert_eq!(v["perception"]["fov_deg"], 75.0);
     }
 }

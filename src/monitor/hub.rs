@@ -232,8 +232,8 @@ impl Hub {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use super::super::frame::Source;
+    use super::*;
 
     fn sample(t_s: f64) -> Sample {
         Sample {

@@ -231,7 +231,10 @@ impl Drop for Monitor {
 
 fn router(state: AppState) -> Router {
     Router::new()
-        .route("/", get(|| async { page(INDEX_HTML, "text/html; charset=utf-8") }))
+        .route(
+            "/",
+            get(|| async { page(INDEX_HTML, "text/html; charset=utf-8") }),
+        )
         .route(
             "/monitor.js",
             get(|| async { page(MONITOR_JS, "text/javascript; charset=utf-8") }),
@@ -328,8 +331,10 @@ async fn client(s: AppState, mut socket: WebSocket) {
     let mut rx = s.tx.subscribe();
     let timeout = Duration::from_secs_f64(SEND_TIMEOUT_S);
     for m in opening(&s) {
-        if !matches!(tokio::time::timeout(timeout, socket.send(Message::Text(m.into()))).await, Ok(Ok(())))
-        {
+        if !matches!(
+            tokio::time::timeout(timeout, socket.send(Message::Text(m.into()))).await,
+            Ok(Ok(()))
+        ) {
             return;
         }
     }
@@ -436,6 +441,9 @@ mod tests {
             .err()
             .expect("the port is taken");
         let text = e.to_string();
-        assert!(text.contains(&addr.to_string()) && text.contains("another"), "{text}");
+        assert!(
+            text.contains(&addr.to_string()) && text.contains("another"),
+            "{text}"
+        );
     }
 }

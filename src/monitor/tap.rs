@@ -100,20 +100,35 @@ impl Tap {
         let events = std::mem::take(&mut self.events);
         let t = self.telemetry(now_s);
         Sample {
-            t_s: now_s,
-            pose: t.pose(now_s).map(|(p, _)| p),
-            scan: t.scan.clone(),
-            lidar_age_s: t.lidar.age_s(now_s),
-            heartbeat_age_s: t.heartbeat_s.map(|h| now_s - h),
-            mode: t.status.mode_name.clone(),
-            armed: t.status.armed,
-            phase: phase.to_string(),
-            decision,
-            stats,
-            ignored_foreign: t.ignored_foreign,
-            lidar_rejected: t.lidar.rejected,
-            sense_to_act_us: Vec::new(),
             events,
+            ..sample_of(t, now_s, phase, decision, stats)
         }
+    }
+}
+
+/// The monitor's view of the telemetry at `now_s` (after its scan was refreshed): what the
+/// pilot publishes in flight and the tap in a replay.
+pub fn sample_of(
+    t: &Telemetry,
+    now_s: f64,
+    phase: &str,
+    decision: Option<DecisionRecord>,
+    stats: Option<MissionStats>,
+) -> Sample {
+    Sample {
+        t_s: now_s,
+        pose: t.pose(now_s).map(|(p, _)| p),
+        scan: t.scan.clone(),
+        lidar_age_s: t.lidar.age_s(now_s),
+        heartbeat_age_s: t.heartbeat_s.map(|h| now_s - h),
+        mode: t.status.mode_name.clone(),
+        armed: t.status.armed,
+        phase: phase.to_string(),
+        decision,
+        stats,
+        ignored_foreign: t.ignored_foreign,
+        lidar_rejected: t.lidar.rejected,
+        sense_to_act_us: Vec::new(),
+        events: Vec::new(),
     }
 }

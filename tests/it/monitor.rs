@@ -137,8 +137,13 @@ fn http_get(addr: SocketAddr, path: &str, headers: &str, wait: Duration) -> Stri
 /// Reads server-sent events from `/events` for `dur`: (event name, data) in order.
 fn read_events(addr: SocketAddr, dur: Duration) -> Vec<(String, String)> {
     let mut s = TcpStream::connect(addr).unwrap();
-    s.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
-    write!(s, "GET /events HTTP/1.1\r\nHost: {addr}\r\nAccept: text/event-stream\r\n\r\n").unwrap();
+    s.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    write!(
+        s,
+        "GET /events HTTP/1.1\r\nHost: {addr}\r\nAccept: text/event-stream\r\n\r\n"
+    )
+    .unwrap();
     let mut r = BufReader::new(s);
     let (mut events, mut name, mut data) = (Vec::new(), String::new(), String::new());
     let t0 = Instant::now();
@@ -184,11 +189,19 @@ async fn the_event_stream_reads_with_plain_http_at_10_hz_for_10_clients_and_comm
     let streams: Vec<_> = readers.into_iter().map(|r| r.join().unwrap()).collect();
     // THEN every client got the scene, the history and then frames at 10 Hz or more
     for ev in &streams {
-        assert_eq!(ev.first().map(|e| e.0.as_str()), Some("scene"), "{:?}", ev.first());
+        assert_eq!(
+            ev.first().map(|e| e.0.as_str()),
+            Some("scene"),
+            "{:?}",
+            ev.first()
+        );
         assert_eq!(ev.get(1).map(|e| e.0.as_str()), Some("history"));
         let scene: serde_json::Value = serde_json::from_str(&ev[0].1).unwrap();
         assert_eq!(scene["scene"]["source"], "fly");
-        assert!(!scene["scene"]["world"]["obstacles"].as_array().unwrap().is_empty());
+        assert!(!scene["scene"]["world"]["obstacles"]
+            .as_array()
+            .unwrap()
+            .is_empty());
         assert_eq!(scene["scene"]["goals_ne_m"], serde_json::json!([]));
         let frames: Vec<serde_json::Value> = ev
             .iter()
@@ -196,17 +209,40 @@ async fn the_event_stream_reads_with_plain_http_at_10_hz_for_10_clients_and_comm
             .map(|e| serde_json::from_str(&e.1).unwrap())
             .collect();
         assert!(frames.len() >= 50, "{} frames in 6 s", frames.len());
-        let seqs: Vec<u64> = frames.iter().map(|f| f["frame"]["seq"].as_u64().unwrap()).collect();
+        let seqs: Vec<u64> = frames
+            .iter()
+            .map(|f| f["frame"]["seq"].as_u64().unwrap())
+            .collect();
         assert!(seqs.windows(2).all(|w| w[1] > w[0]), "frames in order");
         let f = &frames.last().unwrap()["frame"];
-        assert!(f["pose"]["n_m"].is_number() && f["beams"].as_u64().unwrap() > 0, "{f}");
-        assert!(f["mode"].is_string() && f["link"]["heartbeat_age_s"].is_number(), "{f}");
+        assert!(
+            f["pose"]["n_m"].is_number() && f["beams"].as_u64().unwrap() > 0,
+            "{f}"
+        );
+        assert!(
+            f["mode"].is_string() && f["link"]["heartbeat_age_s"].is_number(),
+            "{f}"
+        );
     }
     // AND the stream is for our own page only, and there is nothing to POST to
-    let foreign = http_get(addr, "/ws", "Origin: http://evil.example\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n", Duration::from_secs(2));
+    let mut s = TcpStream::connect(addr).unwrap();
+    write!(
+        s,
+        "GET /ws HTTP/1.1\r\nHost: {addr}\r\nOrigin: http://evil.example\r\nUpgrade: websocket\r\n\
+         Connection: Upgrade\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n"
+    )
+    .unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+    let mut foreign = vec![0u8; 512];
+    let n = s.read(&mut foreign).unwrap();
+    let foreign = String::from_utf8_lossy(&foreign[..n]);
     assert!(foreign.starts_with("HTTP/1.1 403"), "{foreign}");
     let mut s = TcpStream::connect(addr).unwrap();
-    write!(s, "POST / HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n").unwrap();
+    write!(
+        s,
+        "POST / HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
     let mut post = String::new();
     let _ = s.read_to_string(&mut post);
     assert!(post.starts_with("HTTP/1.1 405"), "{post}");
@@ -271,7 +307,10 @@ fn base64_decode(s: &str) -> Vec<u8> {
         b'+' => 62,
         _ => 63,
     };
-    let bytes: Vec<u8> = s.bytes().filter(|c| *c != b'=' && !c.is_ascii_whitespace()).collect();
+    let bytes: Vec<u8> = s
+        .bytes()
+        .filter(|c| *c != b'=' && !c.is_ascii_whitespace())
+        .collect();
     let mut out = Vec::with_capacity(bytes.len() * 3 / 4);
     for chunk in bytes.chunks(4) {
         let mut n = 0u32;
@@ -323,7 +362,10 @@ async fn the_page_in_a_real_browser_shows_the_vehicle_moving_the_q_values_and_a_
     let mut err = BufReader::new(browser.stderr.take().unwrap());
     let devtools_port = loop {
         let mut line = String::new();
-        assert!(err.read_line(&mut line).unwrap() > 0, "chromium ended early");
+        assert!(
+            err.read_line(&mut line).unwrap() > 0,
+            "chromium ended early"
+        );
         if let Some(i) = line.find("ws://127.0.0.1:") {
             let rest = &line[i + "ws://127.0.0.1:".len()..];
             break rest[..rest.find('/').unwrap()].parse::<u16>().unwrap();
@@ -357,11 +399,18 @@ async fn the_page_in_a_real_browser_shows_the_vehicle_moving_the_q_values_and_a_
     let facts = loop {
         let f = dt.eval("JSON.stringify(document.getElementById('facts').dataset)");
         let f: serde_json::Value = serde_json::from_str(f.as_str().unwrap_or("{}")).unwrap();
-        let num = |k: &str| f[k].as_str().and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+        let num = |k: &str| {
+            f[k].as_str()
+                .and_then(|v| v.parse::<f64>().ok())
+                .unwrap_or(0.0)
+        };
         if num("movedM") > 2.0 && num("qChanges") >= 2.0 && num("shieldEvents") >= 1.0 {
             break f;
         }
-        assert!(t0.elapsed() < Duration::from_secs(150), "the page never showed it all: {f}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(150),
+            "the page never showed it all: {f}"
+        );
         std::thread::sleep(Duration::from_millis(500));
     };
     let shield_items = dt.eval("document.querySelectorAll('#events li.shield').length");
@@ -371,7 +420,10 @@ async fn the_page_in_a_real_browser_shows_the_vehicle_moving_the_q_values_and_a_
     let conn = dt.eval("document.getElementById('conn').textContent");
     assert_eq!(conn, "live");
     // AND a screenshot is taken (and looked at: docs/FLYING.md shows one)
-    let shot = dt.call("Page.captureScreenshot", serde_json::json!({"format": "png"}));
+    let shot = dt.call(
+        "Page.captureScreenshot",
+        serde_json::json!({"format": "png"}),
+    );
     let png = base64_decode(shot["result"]["data"].as_str().unwrap());
     assert_eq!(&png[..4], b"\x89PNG");
     let path = Path::new(env!("CARGO_TARGET_TMPDIR")).join("monitor-screenshot.png");
@@ -384,4 +436,121 @@ async fn the_page_in_a_real_browser_shows_the_vehicle_moving_the_q_values_and_a_
         .unwrap();
     assert!(ok, "{out}\n{err}");
     sitl.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn replay_of_a_flights_tlog_shows_the_same_flight_and_a_truncated_one_says_where_it_stopped()
+{
+    // GIVEN a flight's tlog and decision log (`qavoid fly` against the SITL)
+    let dir = tempfile::tempdir().unwrap();
+    let (sitl, args) = sitl_and_fly_args(dir.path(), 15).await;
+    let out = tokio::task::spawn_blocking(move || {
+        Command::new(env!("CARGO_BIN_EXE_qavoid"))
+            .args(&args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    sitl.stop().await;
+    let tlog = dir.path().join("flight.tlog");
+    let decisions: Vec<serde_json::Value> =
+        std::fs::read_to_string(dir.path().join("decisions.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .filter(|v: &serde_json::Value| v["event"] == "decision")
+            .collect();
+    assert_eq!(decisions.len(), 15);
+    // WHEN it is replayed on the monitor at 20x
+    let t = tlog.display().to_string();
+    let replay = tokio::task::spawn_blocking(move || {
+        Flying::start(&[
+            "replay",
+            &t,
+            "--speed",
+            "20",
+            "--world",
+            "configs/worlds/paper.toml",
+        ])
+    })
+    .await
+    .unwrap();
+    let addr = replay.addr();
+    let t0 = Instant::now();
+    let frames = loop {
+        let h = http_get(addr, "/history.json", "", Duration::from_secs(5));
+        let body = &h[h.find("\r\n\r\n").unwrap() + 4..];
+        let v: serde_json::Value = serde_json::from_str(body).unwrap();
+        let frames: Vec<serde_json::Value> = v["frames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["frame"].clone())
+            .collect();
+        if frames.last().is_some_and(|f| f["phase"] == "replay done") {
+            break frames;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the replay never ended"
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    };
+    let (_, stdout, _) = tokio::task::spawn_blocking(move || replay.finish(Duration::ZERO))
+        .await
+        .unwrap();
+    // THEN every decision's pose is on the replayed path, with the vehicle's heading
+    for d in &decisions {
+        let (n, e) = (
+            d["pose"]["pos_ned_m"][0].as_f64().unwrap(),
+            d["pose"]["pos_ned_m"][1].as_f64().unwrap(),
+        );
+        let nearest = frames
+            .iter()
+            .filter_map(|f| Some((f["pose"]["n_m"].as_f64()?, f["pose"]["e_m"].as_f64()?)))
+            .map(|(fn_, fe)| ((fn_ - n).powi(2) + (fe - e).powi(2)).sqrt())
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            nearest < 0.3,
+            "decision at ({n:.2}, {e:.2}): nearest replayed pose {nearest:.2} m"
+        );
+    }
+    assert!(frames
+        .iter()
+        .any(|f| f["mode"] == "OFFBOARD" && f["armed"] == true));
+    assert!(frames
+        .iter()
+        .any(|f| f["returns"].as_array().is_some_and(|r| !r.is_empty())));
+    assert!(stdout.contains("replayed "), "{stdout}");
+    // GIVEN the same tlog cut in the middle of its last record
+    let recs = qavoid_sitl::tlog::read_checked(&tlog).unwrap();
+    let whole: u64 = recs.iter().map(|r| 8 + r.packet.len() as u64).sum();
+    let last_start = whole - 8 - recs.last().unwrap().packet.len() as u64;
+    let cut = dir.path().join("cut.tlog");
+    let bytes = std::fs::read(&tlog).unwrap();
+    std::fs::write(&cut, &bytes[..(last_start + 12) as usize]).unwrap();
+    // WHEN it is replayed
+    let o = crate::support::qavoid(&["replay", cut.to_str().unwrap()]);
+    // THEN it plays every whole record and names the record and the byte where it stopped
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        crate::support::stderr(&o),
+    );
+    assert!(o.status.success(), "{out}\n{err}");
+    assert!(
+        out.contains(&format!("replayed {} records", recs.len() - 1)),
+        "{out}"
+    );
+    assert!(
+        err.contains(&format!("stopped at record {}", recs.len()))
+            && err.contains(&format!("truncated record at byte {last_start}")),
+        "{err}"
+    );
 }
