@@ -326,29 +326,7 @@ fn sense_to_act(c: &mut Criterion) {
     let mut buf = vec![0u8; 2048];
     let mut seq = 200u8;
     let mut k = 1_000_000u64;
-    // Wait until the companion streams setpoints (it is in the avoidance loop).
-    rt.block_on(async {
-        let mut s = 150u8;
-        for i in 0..20 {
-            let _ = peer.send_to(&enc(&mut s, &scan_msg(1000 + i)), to).await;
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-    });
-    let mut samples = Vec::with_capacity(2000);
-    rt.block_on(async {
-        for _ in 0..2000 {
-            // Space the samples so the setpoints of the previous one are drained.
-            tokio::time::sleep(Duration::from_millis(2)).await;
-            drain(&peer, &mut buf);
-            k += 10_000;
-            samples.push(
-                one_sample(&peer, to, &mut seq, k, &mut buf)
-                    .await
-                    .as_secs_f64()
-                    * 1e6,
-            );
-        }
-    });
+    let mut samples = round_trips(&rt, &flight, &mut k);
     let (p50, p99, max) = quantiles_us(&mut samples);
     println!(
         "round trip over loopback UDP (peer sends a scan -> peer has the setpoint): p50 {p50:.1} us, p99 {p99:.1} us, max {max:.1} us ({} samples)",
@@ -369,6 +347,35 @@ fn sense_to_act(c: &mut Criterion) {
         })
     });
     print_companion_latency(rt.block_on(flight.finish()), "");
+}
+
+/// Waits until the companion streams setpoints (it is in the avoidance loop), then times
+/// 2000 round trips, 2 ms apart, microseconds.
+fn round_trips(rt: &tokio::runtime::Runtime, flight: &Flight, k: &mut u64) -> Vec<f64> {
+    let (peer, to) = (flight.peer.clone(), flight.companion);
+    let mut buf = vec![0u8; 2048];
+    let mut seq = 100u8;
+    rt.block_on(async {
+        let mut s = 150u8;
+        for i in 0..20 {
+            let _ = peer.send_to(&enc(&mut s, &scan_msg(1000 + i)), to).await;
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let mut samples = Vec::with_capacity(2000);
+        for _ in 0..2000 {
+            // Space the samples so the setpoints of the previous one are drained.
+            tokio::time::sleep(Duration::from_millis(2)).await;
+            drain(&peer, &mut buf);
+            *k += 10_000;
+            samples.push(
+                one_sample(&peer, to, &mut seq, *k, &mut buf)
+                    .await
+                    .as_secs_f64()
+                    * 1e6,
+            );
+        }
+        samples
+    })
 }
 
 fn print_companion_latency(r: Option<FlightReport>, with: &str) {
@@ -436,29 +443,8 @@ fn sense_to_act_with_10_monitor_clients(_c: &mut Criterion) {
             std::thread::spawn(move || sse_client(addr, i < 10, stop))
         })
         .collect();
-    let (peer, to) = (flight.peer.clone(), flight.companion);
-    let mut buf = vec![0u8; 2048];
-    let mut seq = 200u8;
     let mut k = 1_000_000u64;
-    let mut samples = Vec::with_capacity(2000);
-    rt.block_on(async {
-        let mut s = 150u8;
-        for i in 0..20 {
-            let _ = peer.send_to(&enc(&mut s, &scan_msg(1000 + i)), to).await;
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-        for _ in 0..2000 {
-            tokio::time::sleep(Duration::from_millis(2)).await;
-            drain(&peer, &mut buf);
-            k += 10_000;
-            samples.push(
-                one_sample(&peer, to, &mut seq, k, &mut buf)
-                    .await
-                    .as_secs_f64()
-                    * 1e6,
-            );
-        }
-    });
+    let mut samples = round_trips(&rt, &flight, &mut k);
     let (p50, p99, max) = quantiles_us(&mut samples);
     println!(
         "with 10 monitor clients reading and 1 stuck: round trip over loopback UDP p50 {p50:.1} us, p99 {p99:.1} us, max {max:.1} us ({} samples)",
