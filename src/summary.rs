@@ -124,7 +124,8 @@ impl Default for LatencyHistogram {
 
 impl LatencyHistogram {
     fn bin_of(us: f64) -> usize {
-        if !(us > 1.0) {
+        // Under 1 µs (and NaN, which `record` never passes) in the first bin.
+        if us.is_nan() || us <= 1.0 {
             return 0;
         }
         ((us.log10() * BINS_PER_DECADE as f64) as usize).min(BINS - 1)

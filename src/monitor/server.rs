@@ -380,7 +380,7 @@ async fn sse(
                     } else {
                         "frame"
                     };
-                    let ev = SseEvent::default().event(kind).data(m.to_string());
+                    let ev = SseEvent::default().event(kind).data(&*m);
                     return Some((Ok(ev), (rx, s, g)));
                 }
                 Err(RecvError::Lagged(n)) => {
