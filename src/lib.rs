@@ -11,6 +11,8 @@
 //! - [`train`], [`eval`], [`figures`]: episode loops, seeds, metrics, the paper's figures.
 //! - [`faults`]: sensor faults (lidar noise, dropout, stale, frozen; drift) for `qavoid eval`.
 //! - [`link`]: MAVLink address strings, connection, codec (OBSTACLE_DISTANCE -> scan), heartbeat.
+//! - [`goal`]: goals, waypoints and missions as data, pre-flight goal checks, the progress
+//!   watchdog, goal state/reward pieces, the goal baselines (straight, VFH, A*).
 //! - [`mission`]: take-off -> avoid -> hold/land, failsafes with named timeouts.
 
 pub mod agent;
@@ -21,6 +23,7 @@ pub mod env;
 pub mod eval;
 pub mod faults;
 pub mod figures;
+pub mod goal;
 pub mod link;
 pub mod mission;
 pub mod perception;
