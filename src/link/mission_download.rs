@@ -167,7 +167,7 @@ impl MissionDownload {
             (MavMessage::MISSION_ITEM_INT(it), Waiting::Item(seq))
                 if it.seq == seq && it.mission_type == MISSION =>
             {
-                self.items.push(*it);
+                self.items.push(it.clone());
                 if seq + 1 == self.count {
                     self.advance(Waiting::Done, now_s)
                 } else {
@@ -286,7 +286,7 @@ mod tests {
                 opaque_id: 0,
             })),
             MavMessage::MISSION_REQUEST_INT(r) => {
-                items.get(r.seq as usize).map(|it| MavMessage::MISSION_ITEM_INT(*it))
+                items.get(r.seq as usize).map(|it| MavMessage::MISSION_ITEM_INT(it.clone()))
             }
             _ => None,
         }
@@ -386,11 +386,11 @@ mod tests {
         let out = d.on_message(1, &count, 0.1);
         assert!(matches!(out[0], MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { seq: 0, .. })));
         assert!(d.on_message(1, &count, 0.2).is_empty(), "a second COUNT is a late duplicate");
-        let mut fence = items[0];
+        let mut fence = items[0].clone();
         fence.mission_type = MavMissionType::MAV_MISSION_TYPE_FENCE;
         assert!(d.on_message(1, &MavMessage::MISSION_ITEM_INT(fence), 0.2).is_empty());
-        assert!(d.on_message(1, &MavMessage::MISSION_ITEM_INT(items[3]), 0.2).is_empty(), "wrong seq");
-        let out = d.on_message(1, &MavMessage::MISSION_ITEM_INT(items[0]), 0.3);
+        assert!(d.on_message(1, &MavMessage::MISSION_ITEM_INT(items[3].clone()), 0.2).is_empty(), "wrong seq");
+        let out = d.on_message(1, &MavMessage::MISSION_ITEM_INT(items[0].clone()), 0.3);
         assert!(matches!(out[0], MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { seq: 1, .. })));
     }
 
