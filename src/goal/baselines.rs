@@ -206,7 +206,13 @@ mod tests {
         let lidar = Lidar::new(LidarConfig::default());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let mut out = Scan::default();
-        lidar.scan_into(world, &p.pos_ned_m, &quat_from_rpy(0.0, 0.0, p.yaw_rad), &mut rng, &mut out);
+        lidar.scan_into(
+            world,
+            &p.pos_ned_m,
+            &quat_from_rpy(0.0, 0.0, p.yaw_rad),
+            &mut rng,
+            &mut out,
+        );
         out
     }
 
@@ -219,7 +225,10 @@ mod tests {
         let p = pose(0.0, 0.0, 0.0);
         let next = s.propose(&Scan::default(), &p).candidates[0].next;
         assert!((next.pos_ned_m - Vec3::new(0.0, 1.0, -2.0)).norm() < 1e-9);
-        assert!((next.yaw_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-9, "faces east");
+        assert!(
+            (next.yaw_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-9,
+            "faces east"
+        );
         let near = pose(0.0, 9.6, 90.0);
         let last = s.propose(&Scan::default(), &near).candidates[0].next;
         assert!((last.pos_ned_m - Vec3::new(0.0, 10.0, -2.0)).norm() < 1e-9);
@@ -261,8 +270,14 @@ mod tests {
             nearest = nearest.min(world.distance_to_obstacles(&p.pos_ned_m));
             steps += 1;
         }
-        assert!(goal_distance_m(&p, &goal) <= 0.5, "reached in {steps} steps, at {p:?}");
-        assert!(nearest > 1.2, "kept the collision distance: nearest {nearest:.2} m");
+        assert!(
+            goal_distance_m(&p, &goal) <= 0.5,
+            "reached in {steps} steps, at {p:?}"
+        );
+        assert!(
+            nearest > 1.2,
+            "kept the collision distance: nearest {nearest:.2} m"
+        );
         // Straight to the goal would have flown through the post.
         let mut q = pose(0.0, 0.0, 0.0);
         let mut hit = false;

@@ -79,10 +79,7 @@ pub enum Progress {
     /// Still getting closer (or within the window).
     Ok,
     /// No gain of `min_gain_m` on the best distance for `window_s`: hold and say so.
-    Stalled {
-        best_m: f64,
-        since_s: f64,
-    },
+    Stalled { best_m: f64, since_s: f64 },
 }
 
 /// "Best distance to the goal not improved by `min_gain_m` within `window_s`".
@@ -172,10 +169,20 @@ mod tests {
         let fence = Fence::of_bounds(&w.bounds);
         assert!(check_route(&goal(10.0, 5.0), Some(&w), Some(&fence), 1.2).is_ok());
         let e = check_route(&goal(10.0, 0.5), Some(&w), Some(&fence), 1.2).unwrap_err();
-        assert!(e.problem.contains("inside an obstacle") && e.problem.contains("one post"), "{e}");
-        assert!(e.to_string().starts_with("the goal (north 10.00 m, east 0.50 m) refused"), "{e}");
+        assert!(
+            e.problem.contains("inside an obstacle") && e.problem.contains("one post"),
+            "{e}"
+        );
+        assert!(
+            e.to_string()
+                .starts_with("the goal (north 10.00 m, east 0.50 m) refused"),
+            "{e}"
+        );
         let e = check_route(&goal(10.0, 1.5), Some(&w), Some(&fence), 1.2).unwrap_err();
-        assert!(e.problem.contains("nearer than the collision distance"), "{e}");
+        assert!(
+            e.problem.contains("nearer than the collision distance"),
+            "{e}"
+        );
         let e = check_route(&goal(25.0, 0.0), Some(&w), Some(&fence), 1.2).unwrap_err();
         assert!(e.problem.contains("outside the geofence"), "{e}");
         // Without a world or fence, only the position itself is checked.
@@ -189,7 +196,11 @@ mod tests {
         assert_eq!(w.update(0.0, 20.0), Progress::Ok);
         // Steady progress: never stalls.
         for k in 1..40 {
-            assert_eq!(w.update(k as f64, 20.0 - 0.3 * k as f64), Progress::Ok, "t={k}");
+            assert_eq!(
+                w.update(k as f64, 20.0 - 0.3 * k as f64),
+                Progress::Ok,
+                "t={k}"
+            );
         }
         // Circling at the same distance: stalls 10 s after the last real gain.
         let mut w = ProgressWatchdog::new(10.0, 0.5, 0.0);
@@ -218,12 +229,18 @@ mod tests {
         let world = World::load(&dir.join("configs/worlds/paper.toml")).unwrap();
         let fence = Fence::of_bounds(&world.bounds);
         let toml_path = dir.join("configs/waypoints/paper-cross.toml");
-        let t = WaypointFile::load(&toml_path).unwrap().route(&toml_path, None).unwrap();
+        let t = WaypointFile::load(&toml_path)
+            .unwrap()
+            .route(&toml_path, None)
+            .unwrap();
         let p = load_plan(&dir.join("configs/waypoints/paper-cross.plan"), None).unwrap();
         assert_eq!(t.waypoints.len(), 4);
         assert_eq!((t.end, p.end), (EndAction::Land, EndAction::Rtl));
         assert_eq!(p.takeoff_altitude_m, Some(2.0));
-        assert!(p.warnings.iter().any(|w| w.contains("MAV_CMD 178") && w.contains("skipped")));
+        assert!(p
+            .warnings
+            .iter()
+            .any(|w| w.contains("MAV_CMD 178") && w.contains("skipped")));
         for (a, b) in t.waypoints.iter().zip(&p.waypoints) {
             assert!(a.at.distance_m(&b.at) < 0.01, "{:?} vs {:?}", a.at, b.at);
             assert_eq!(a.hold_s, b.hold_s);

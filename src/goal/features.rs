@@ -139,9 +139,23 @@ impl Default for GoalRewardConfig {
 impl GoalRewardConfig {
     pub fn validate(&self, path: &Path, prefix: &str) -> Result<(), ConfigError> {
         let c = Check::new(path);
-        c.range(&format!("{prefix}.progress_per_m"), self.progress_per_m, 0.0, 100.0)?;
-        c.range(&format!("{prefix}.arrival_bonus"), self.arrival_bonus, 0.0, 1000.0)?;
-        c.positive_max(&format!("{prefix}.arrival_radius_m"), self.arrival_radius_m, 100.0)
+        c.range(
+            &format!("{prefix}.progress_per_m"),
+            self.progress_per_m,
+            0.0,
+            100.0,
+        )?;
+        c.range(
+            &format!("{prefix}.arrival_bonus"),
+            self.arrival_bonus,
+            0.0,
+            1000.0,
+        )?;
+        c.positive_max(
+            &format!("{prefix}.arrival_radius_m"),
+            self.arrival_radius_m,
+            100.0,
+        )
     }
 }
 
@@ -232,7 +246,10 @@ mod tests {
         for k in 0..720 {
             let a = (k as f64 * 0.5).to_radians();
             for r in [1.0, 5.0, 20.0] {
-                seen[d.encode(&pose(0.0, 0.0, 0.0), &PointNe::new(r * a.cos(), r * a.sin()))] = true;
+                seen[d.encode(
+                    &pose(0.0, 0.0, 0.0),
+                    &PointNe::new(r * a.cos(), r * a.sin()),
+                )] = true;
             }
         }
         assert!(seen.iter().all(|s| *s));
@@ -246,18 +263,29 @@ mod tests {
             sectors: 0,
             distance_bins_m: vec![3.0],
         };
-        assert!(bad.validate(p, "goal.state").unwrap_err().to_string().contains("goal.state.sectors"));
+        assert!(bad
+            .validate(p, "goal.state")
+            .unwrap_err()
+            .to_string()
+            .contains("goal.state.sectors"));
         let bad = GoalStateDesign {
             sectors: 8,
             distance_bins_m: vec![3.0, 2.0],
         };
         let m = bad.validate(p, "goal.state").unwrap_err().to_string();
-        assert!(m.contains("distance_bins_m[1]") && m.contains("increasing"), "{m}");
+        assert!(
+            m.contains("distance_bins_m[1]") && m.contains("increasing"),
+            "{m}"
+        );
         let bad = GoalRewardConfig {
             arrival_radius_m: 0.0,
             ..Default::default()
         };
-        assert!(bad.validate(p, "goal.reward").unwrap_err().to_string().contains("arrival_radius_m"));
+        assert!(bad
+            .validate(p, "goal.reward")
+            .unwrap_err()
+            .to_string()
+            .contains("arrival_radius_m"));
     }
 
     #[test]

@@ -110,7 +110,8 @@ pub fn parse_goal_ne(value: &str) -> Result<PointNe, ArgError> {
 
 /// `--goal-geo LAT,LON`: degrees.
 pub fn parse_goal_geo(value: &str) -> Result<LatLon, ArgError> {
-    let (lat_deg, lon_deg) = parse_pair("--goal-geo", value, "latitude degrees, longitude degrees")?;
+    let (lat_deg, lon_deg) =
+        parse_pair("--goal-geo", value, "latitude degrees, longitude degrees")?;
     let p = LatLon { lat_deg, lon_deg };
     match p.problem() {
         Some(problem) => Err(ArgError {
@@ -156,8 +157,8 @@ impl MapProjection {
         let d_lon = p.lon_deg.to_radians() - self.ref_lon_rad;
         let (sin_lat, cos_lat) = lat_rad.sin_cos();
         let cos_d_lon = d_lon.cos();
-        let arg = (self.ref_sin_lat * sin_lat + self.ref_cos_lat * cos_lat * cos_d_lon)
-            .clamp(-1.0, 1.0);
+        let arg =
+            (self.ref_sin_lat * sin_lat + self.ref_cos_lat * cos_lat * cos_d_lon).clamp(-1.0, 1.0);
         let c = arg.acos();
         let k = if c.abs() > 0.0 { c / c.sin() } else { 1.0 };
         PointNe {
@@ -245,7 +246,11 @@ mod tests {
         // ArduPilot: north = dlat_e7 * LATLON_TO_M, east = dlon_e7 * LATLON_TO_M * cos(lat).
         const LATLON_TO_M: f64 = 0.011_131_95;
         let m = MapProjection::new(ZURICH);
-        for p in [PointNe::new(40.0, 0.0), PointNe::new(-28.3, 28.3), PointNe::new(0.0, -40.0)] {
+        for p in [
+            PointNe::new(40.0, 0.0),
+            PointNe::new(-28.3, 28.3),
+            PointNe::new(0.0, -40.0),
+        ] {
             let g = m.reproject(&p);
             let n = (g.lat_deg - ZURICH.lat_deg) * 1e7 * LATLON_TO_M;
             let e = (g.lon_deg - ZURICH.lon_deg)

@@ -83,7 +83,8 @@ impl OccupancyGrid {
         for r in 0..rows {
             for c in 0..cols {
                 let p = g.centre((r, c));
-                let d = world.distance_to_obstacles(&Vec3::new(p.north_m, p.east_m, -world.altitude_m));
+                let d =
+                    world.distance_to_obstacles(&Vec3::new(p.north_m, p.east_m, -world.altitude_m));
                 g.clearance_m.push(d.min(f32::MAX as f64) as f32);
             }
         }
@@ -145,7 +146,16 @@ impl OccupancyGrid {
             if cell == g {
                 break;
             }
-            for (dr, dc) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)] {
+            for (dr, dc) in [
+                (-1i64, 0i64),
+                (1, 0),
+                (0, -1),
+                (0, 1),
+                (-1, -1),
+                (-1, 1),
+                (1, -1),
+                (1, 1),
+            ] {
                 let (r, c) = (cell.0 as i64 + dr, cell.1 as i64 + dc);
                 if r < 0 || c < 0 || r >= self.rows as i64 || c >= self.cols as i64 {
                     continue;
@@ -161,7 +171,11 @@ impl OccupancyGrid {
                         continue;
                     }
                 }
-                let step = if dr != 0 && dc != 0 { std::f64::consts::SQRT_2 } else { 1.0 };
+                let step = if dr != 0 && dc != 0 {
+                    std::f64::consts::SQRT_2
+                } else {
+                    1.0
+                };
                 let c2 = cost[i] + step * self.cell_m;
                 if c2 < cost[idx(next)] {
                     cost[idx(next)] = c2;
@@ -251,8 +265,7 @@ impl Policy for MapPlanner {
                 candidates: Vec::new(),
             };
         };
-        while self.next + 1 < path.len() && here.distance_m(&path[self.next]) < self.step_m * 0.5
-        {
+        while self.next + 1 < path.len() && here.distance_m(&path[self.next]) < self.step_m * 0.5 {
             self.next += 1;
         }
         let target = path[self.next.min(path.len() - 1)];
@@ -305,7 +318,10 @@ mod tests {
     #[test]
     fn path_goes_through_the_gap_keeping_the_inflated_clearance() {
         // A wall across the field at north 10 with a 5 m gap at east 6..11.
-        let w = world(vec![wall([10.0, -15.0], [10.0, 6.0]), wall([10.0, 11.0], [10.0, 15.0])]);
+        let w = world(vec![
+            wall([10.0, -15.0], [10.0, 6.0]),
+            wall([10.0, 11.0], [10.0, 15.0]),
+        ]);
         let cfg = GridConfig::default();
         let (s, goal) = (PointNe::new(0.0, 0.0), PointNe::new(20.0, 0.0));
         let mut planner = MapPlanner::plan(&w, s, goal, &cfg);
@@ -329,9 +345,13 @@ mod tests {
     #[test]
     fn no_path_when_the_gap_is_narrower_than_the_inflation() {
         // Gap of 2 m: a 1.5 m clearance needs 3 m.
-        let w = world(vec![wall([10.0, -15.0], [10.0, -1.0]), wall([10.0, 1.0], [10.0, 15.0])]);
+        let w = world(vec![
+            wall([10.0, -15.0], [10.0, -1.0]),
+            wall([10.0, 1.0], [10.0, 15.0]),
+        ]);
         let cfg = GridConfig::default();
-        let mut planner = MapPlanner::plan(&w, PointNe::new(0.0, 0.0), PointNe::new(20.0, 0.0), &cfg);
+        let mut planner =
+            MapPlanner::plan(&w, PointNe::new(0.0, 0.0), PointNe::new(20.0, 0.0), &cfg);
         assert!(planner.path.is_none());
         let p = Pose {
             pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
@@ -340,7 +360,9 @@ mod tests {
         assert!(planner.propose(&Scan::default(), &p).candidates.is_empty());
         // A goal inside the inflation is no path either.
         let g = OccupancyGrid::around(&w, PointNe::new(0.0, 0.0), PointNe::new(10.5, 5.0), &cfg);
-        assert!(g.shortest_path(PointNe::new(0.0, 0.0), PointNe::new(10.5, 5.0), &cfg).is_none());
+        assert!(g
+            .shortest_path(PointNe::new(0.0, 0.0), PointNe::new(10.5, 5.0), &cfg)
+            .is_none());
     }
 
     #[test]

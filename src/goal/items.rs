@@ -158,8 +158,8 @@ pub struct ItemError {
 /// MAV_FRAME numbers with a latitude / longitude, and whether their altitude is above home.
 fn global_frame(frame: u32) -> Option<bool> {
     match frame {
-        0 | 5 => Some(false),  // GLOBAL, GLOBAL_INT: AMSL
-        3 | 6 => Some(true),   // GLOBAL_RELATIVE_ALT(_INT): above home
+        0 | 5 => Some(false),   // GLOBAL, GLOBAL_INT: AMSL
+        3 | 6 => Some(true),    // GLOBAL_RELATIVE_ALT(_INT): above home
         10 | 11 => Some(false), // GLOBAL_TERRAIN_ALT(_INT): above terrain
         _ => None,
     }
@@ -202,9 +202,10 @@ pub fn route_of_items(
             continue;
         }
         if let ItemKind::Skip(why) = kind {
-            route
-                .warnings
-                .push(format!("{} (MAV_CMD {}): skipped: {why}", it.label, it.command));
+            route.warnings.push(format!(
+                "{} (MAV_CMD {}): skipped: {why}",
+                it.label, it.command
+            ));
             continue;
         }
         if !it.autocontinue {
@@ -223,7 +224,9 @@ pub fn route_of_items(
                     it.label
                 )),
             },
-            ItemKind::Waypoint | ItemKind::SplineWaypoint | ItemKind::LoiterTime
+            ItemKind::Waypoint
+            | ItemKind::SplineWaypoint
+            | ItemKind::LoiterTime
             | ItemKind::LoiterUnlimited => {
                 let Some(at) = position else {
                     return Err(err(
@@ -335,6 +338,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(deprecated)] // the superseded commands are still sent by planners, so still classified
     fn command_numbers_are_the_mavlink_ones() {
         use cmd::*;
         for (ours, theirs) in [
@@ -362,7 +366,10 @@ mod tests {
             (DO_SET_SERVO, MavCmd::MAV_CMD_DO_SET_SERVO),
             (DO_LAND_START, MavCmd::MAV_CMD_DO_LAND_START),
             (DO_SET_ROI_LOCATION, MavCmd::MAV_CMD_DO_SET_ROI_LOCATION),
-            (DO_SET_ROI_WPNEXT_OFFSET, MavCmd::MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET),
+            (
+                DO_SET_ROI_WPNEXT_OFFSET,
+                MavCmd::MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET,
+            ),
             (DO_SET_ROI_NONE, MavCmd::MAV_CMD_DO_SET_ROI_NONE),
             (DO_SET_ROI, MavCmd::MAV_CMD_DO_SET_ROI),
             (DO_DIGICAM_CONFIGURE, MavCmd::MAV_CMD_DO_DIGICAM_CONFIGURE),
@@ -372,9 +379,18 @@ mod tests {
             (DO_SET_CAM_TRIGG_DIST, MavCmd::MAV_CMD_DO_SET_CAM_TRIGG_DIST),
             (DO_PARACHUTE, MavCmd::MAV_CMD_DO_PARACHUTE),
             (DO_GRIPPER, MavCmd::MAV_CMD_DO_GRIPPER),
-            (DO_SET_CAM_TRIGG_INTERVAL, MavCmd::MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL),
-            (DO_GIMBAL_MANAGER_PITCHYAW, MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW),
-            (DO_GIMBAL_MANAGER_CONFIGURE, MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE),
+            (
+                DO_SET_CAM_TRIGG_INTERVAL,
+                MavCmd::MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
+            ),
+            (
+                DO_GIMBAL_MANAGER_PITCHYAW,
+                MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+            ),
+            (
+                DO_GIMBAL_MANAGER_CONFIGURE,
+                MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
+            ),
             (IMAGE_START_CAPTURE, MavCmd::MAV_CMD_IMAGE_START_CAPTURE),
             (IMAGE_STOP_CAPTURE, MavCmd::MAV_CMD_IMAGE_STOP_CAPTURE),
             (VIDEO_START_CAPTURE, MavCmd::MAV_CMD_VIDEO_START_CAPTURE),
@@ -388,10 +404,18 @@ mod tests {
     #[test]
     fn each_kind_is_flown_skipped_or_refused() {
         assert_eq!(classify(cmd::NAV_WAYPOINT), ItemKind::Waypoint);
-        assert_eq!(classify(cmd::NAV_RETURN_TO_LAUNCH), ItemKind::ReturnToLaunch);
+        assert_eq!(
+            classify(cmd::NAV_RETURN_TO_LAUNCH),
+            ItemKind::ReturnToLaunch
+        );
         assert!(matches!(classify(cmd::DO_CHANGE_SPEED), ItemKind::Skip(_)));
-        assert!(matches!(classify(cmd::IMAGE_START_CAPTURE), ItemKind::Skip(_)));
-        assert!(matches!(classify(cmd::NAV_LOITER_TURNS), ItemKind::Refuse(w) if w.contains("circle")));
+        assert!(matches!(
+            classify(cmd::IMAGE_START_CAPTURE),
+            ItemKind::Skip(_)
+        ));
+        assert!(
+            matches!(classify(cmd::NAV_LOITER_TURNS), ItemKind::Refuse(w) if w.contains("circle"))
+        );
         assert!(matches!(classify(cmd::DO_JUMP), ItemKind::Refuse(w) if w.contains("unroll")));
         assert!(matches!(classify(54321), ItemKind::Refuse(w) if w.contains("does not know")));
     }
@@ -402,10 +426,30 @@ mod tests {
         let (la, lo) = at(&m, 10.0, 0.0);
         let (lb, lob) = at(&m, 10.0, 10.0);
         let items = vec![
-            item(cmd::NAV_TAKEOFF, 3, [0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0, 2.5], 0),
-            item(cmd::DO_CHANGE_SPEED, 2, [1.0, 3.0, -1.0, 0.0, 0.0, 0.0, 0.0], 1),
-            item(cmd::NAV_WAYPOINT, 3, [2.0, 0.8, 0.0, f64::NAN, la, lo, 2.5], 2),
-            item(cmd::NAV_WAYPOINT, 3, [0.0, 0.0, 0.0, f64::NAN, lb, lob, 2.5], 3),
+            item(
+                cmd::NAV_TAKEOFF,
+                3,
+                [0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0, 2.5],
+                0,
+            ),
+            item(
+                cmd::DO_CHANGE_SPEED,
+                2,
+                [1.0, 3.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+                1,
+            ),
+            item(
+                cmd::NAV_WAYPOINT,
+                3,
+                [2.0, 0.8, 0.0, f64::NAN, la, lo, 2.5],
+                2,
+            ),
+            item(
+                cmd::NAV_WAYPOINT,
+                3,
+                [0.0, 0.0, 0.0, f64::NAN, lb, lob, 2.5],
+                3,
+            ),
             item(cmd::NAV_RETURN_TO_LAUNCH, 2, [0.0; 7], 4),
             item(cmd::NAV_WAYPOINT, 3, [0.0, 0.0, 0.0, 0.0, la, lo, 2.5], 5),
         ];
@@ -417,8 +461,14 @@ mod tests {
         assert_eq!(r.waypoints[0].acceptance_radius_m, Some(0.8));
         assert_eq!(r.waypoints[0].hold_s, 2.0);
         assert_eq!(r.waypoints[1].acceptance_radius_m, Some(1.5));
-        assert!(r.warnings.iter().any(|w| w.contains("item 1") && w.contains("skipped")));
-        assert!(r.warnings.iter().any(|w| w.contains("item 5") && w.contains("never reached")));
+        assert!(r
+            .warnings
+            .iter()
+            .any(|w| w.contains("item 1") && w.contains("skipped")));
+        assert!(r
+            .warnings
+            .iter()
+            .any(|w| w.contains("item 5") && w.contains("never reached")));
     }
 
     #[test]
@@ -426,7 +476,12 @@ mod tests {
         let m = MapProjection::new(HOME);
         let (la, lo) = at(&m, 0.0, -8.0);
         let r = route_of_items(
-            &[item(cmd::NAV_LAND, 3, [0.0, 0.0, 0.0, f64::NAN, la, lo, 0.0], 0)],
+            &[item(
+                cmd::NAV_LAND,
+                3,
+                [0.0, 0.0, 0.0, f64::NAN, la, lo, 0.0],
+                0,
+            )],
             &m,
             "x",
             None,
@@ -444,8 +499,18 @@ mod tests {
         let m = MapProjection::new(HOME);
         let e = route_of_items(
             &[
-                item(cmd::NAV_WAYPOINT, 3, [0.0, 0.0, 0.0, 0.0, 47.3, 8.5, 2.0], 0),
-                item(cmd::NAV_LOITER_TURNS, 3, [2.0, 0.0, 5.0, 0.0, 47.3, 8.5, 2.0], 1),
+                item(
+                    cmd::NAV_WAYPOINT,
+                    3,
+                    [0.0, 0.0, 0.0, 0.0, 47.3, 8.5, 2.0],
+                    0,
+                ),
+                item(
+                    cmd::NAV_LOITER_TURNS,
+                    3,
+                    [2.0, 0.0, 5.0, 0.0, 47.3, 8.5, 2.0],
+                    1,
+                ),
             ],
             &m,
             "survey.plan",
@@ -453,9 +518,18 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(e.label, "item 1");
-        assert!(e.to_string().starts_with("survey.plan: item 1 (MAV_CMD 18)"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("survey.plan: item 1 (MAV_CMD 18)"),
+            "{e}"
+        );
         let local = route_of_items(
-            &[item(cmd::NAV_WAYPOINT, 1, [0.0, 0.0, 0.0, 0.0, 5.0, 5.0, 2.0], 0)],
+            &[item(
+                cmd::NAV_WAYPOINT,
+                1,
+                [0.0, 0.0, 0.0, 0.0, 5.0, 5.0, 2.0],
+                0,
+            )],
             &m,
             "x",
             None,
@@ -463,7 +537,12 @@ mod tests {
         .unwrap_err();
         assert!(local.problem.contains("global frames only"), "{local}");
         let nan = route_of_items(
-            &[item(cmd::NAV_WAYPOINT, 3, [0.0, 0.0, 0.0, 0.0, 95.0, 8.0, 2.0], 0)],
+            &[item(
+                cmd::NAV_WAYPOINT,
+                3,
+                [0.0, 0.0, 0.0, 0.0, 95.0, 8.0, 2.0],
+                0,
+            )],
             &m,
             "x",
             None,

@@ -154,8 +154,8 @@ pub fn parse_plan(
                 ))
             }
         }
-        let s: SimpleItem = serde_json::from_value(v.clone())
-            .map_err(|e| invalid(path, &field, "(item)", e))?;
+        let s: SimpleItem =
+            serde_json::from_value(v.clone()).map_err(|e| invalid(path, &field, "(item)", e))?;
         if s.params.len() != 7 {
             return Err(invalid(
                 path,
@@ -177,9 +177,8 @@ pub fn parse_plan(
         });
     }
     let place = path.display().to_string();
-    let mut route = route_of_items(&items, &MapProjection::new(origin), &place, None).map_err(
-        |e| invalid(path, &e.label, format!("MAV_CMD {}", e.command), e.problem),
-    )?;
+    let mut route = route_of_items(&items, &MapProjection::new(origin), &place, None)
+        .map_err(|e| invalid(path, &e.label, format!("MAV_CMD {}", e.command), e.problem))?;
     let has_fence = plan
         .geo_fence
         .as_ref()
@@ -214,7 +213,9 @@ mod tests {
     }
 
     fn err(text: &str) -> String {
-        parse_plan(text, Path::new("m.plan"), None).unwrap_err().to_string()
+        parse_plan(text, Path::new("m.plan"), None)
+            .unwrap_err()
+            .to_string()
     }
 
     #[test]
@@ -233,7 +234,11 @@ mod tests {
         assert_eq!(r.takeoff_altitude_m, Some(3.0));
         assert_eq!(r.end, EndAction::Rtl);
         assert_eq!(r.waypoints.len(), 1);
-        assert!((r.waypoints[0].at.north_m - 10.0).abs() < 0.01, "{:?}", r.waypoints);
+        assert!(
+            (r.waypoints[0].at.north_m - 10.0).abs() < 0.01,
+            "{:?}",
+            r.waypoints
+        );
         assert!(r.warnings.iter().any(|w| w.contains("planned home")));
     }
 
@@ -246,17 +251,31 @@ mod tests {
         let m = err(&plan_with(
             r#"{"type":"ComplexItem","complexItemType":"survey","version":5}"#,
         ));
-        assert!(m.contains("mission.items[0]") && m.contains("--mission"), "{m}");
+        assert!(
+            m.contains("mission.items[0]") && m.contains("--mission"),
+            "{m}"
+        );
         let m = err(&plan_with(
             r#"{"type":"SimpleItem","command":16,"frame":3,"params":[0,0,0]}"#,
         ));
-        assert!(m.contains("mission.items[0].params") && m.contains("7 values"), "{m}");
-        let m = err(&plan_with(r#"{"type":"SimpleItem","frame":3,"params":[0,0,0,0,0,0,0]}"#));
-        assert!(m.contains("mission.items[0]") && m.contains("command"), "{m}");
+        assert!(
+            m.contains("mission.items[0].params") && m.contains("7 values"),
+            "{m}"
+        );
+        let m = err(&plan_with(
+            r#"{"type":"SimpleItem","frame":3,"params":[0,0,0,0,0,0,0]}"#,
+        ));
+        assert!(
+            m.contains("mission.items[0]") && m.contains("command"),
+            "{m}"
+        );
         let m = err(&plan_with(
             r#"{"type":"SimpleItem","command":177,"frame":2,"params":[1,3,0,0,0,0,0]}"#,
         ));
-        assert!(m.contains("mission.items[0]") && m.contains("unroll"), "{m}");
+        assert!(
+            m.contains("mission.items[0]") && m.contains("unroll"),
+            "{m}"
+        );
         let m = err(&plan_with(r#"{"type":"Waypoint"}"#));
         assert!(m.contains("mission.items[0].type"), "{m}");
     }

@@ -143,11 +143,7 @@ impl WaypointFile {
 
     /// The route, with lat/lon waypoints projected about `vehicle_origin` when given (the
     /// vehicle's home), else about the file's `home`. Every problem names the field.
-    pub fn route(
-        &self,
-        path: &Path,
-        vehicle_origin: Option<LatLon>,
-    ) -> Result<Route, ConfigError> {
+    pub fn route(&self, path: &Path, vehicle_origin: Option<LatLon>) -> Result<Route, ConfigError> {
         let c = Check::new(path);
         c.require(
             !self.waypoints.is_empty(),
@@ -169,7 +165,12 @@ impl WaypointFile {
             let f = |name: &str| format!("waypoint[{i}].{name}");
             let at = match (w.north_m, w.east_m, w.lat_deg, w.lon_deg) {
                 (Some(n), Some(e), None, None) => {
-                    c.range(&f("north_m"), n, -MAX_WAYPOINT_RANGE_M, MAX_WAYPOINT_RANGE_M)?;
+                    c.range(
+                        &f("north_m"),
+                        n,
+                        -MAX_WAYPOINT_RANGE_M,
+                        MAX_WAYPOINT_RANGE_M,
+                    )?;
                     c.range(&f("east_m"), e, -MAX_WAYPOINT_RANGE_M, MAX_WAYPOINT_RANGE_M)?;
                     PointNe::new(n, e)
                 }
@@ -261,11 +262,18 @@ mod tests {
         assert_eq!(r.waypoints[0].at, PointNe::new(10.0, -2.0));
         assert_eq!(r.waypoints[0].acceptance_radius_m, Some(1.0));
         assert_eq!(r.waypoints[0].hold_s, 3.0);
-        assert!((r.waypoints[1].at.north_m - 11.12).abs() < 0.01, "{:?}", r.waypoints[1]);
+        assert!(
+            (r.waypoints[1].at.north_m - 11.12).abs() < 0.01,
+            "{:?}",
+            r.waypoints[1]
+        );
         assert_eq!(r.acceptance_m(1, 9.0), 0.4);
         assert_eq!(r.acceptance_m(7, 9.0), 9.0);
         let straight = r.straight_line_m(PointNe::new(0.0, 0.0));
-        assert!((straight - (104.0f64.sqrt() + r.waypoints[0].at.distance_m(&r.waypoints[1].at))).abs() < 1e-9);
+        assert!(
+            (straight - (104.0f64.sqrt() + r.waypoints[0].at.distance_m(&r.waypoints[1].at))).abs()
+                < 1e-9
+        );
     }
 
     #[test]
@@ -289,7 +297,10 @@ mod tests {
         let msg = |t: &str| parse(t).unwrap_err().to_string();
         assert!(msg("end = \"land\"\n").contains("no [[waypoint]]"));
         let m = msg("[[waypoint]]\nnorth_m = 1.0\n");
-        assert!(m.contains("waypoint[0]") && m.contains("either north_m and east_m"), "{m}");
+        assert!(
+            m.contains("waypoint[0]") && m.contains("either north_m and east_m"),
+            "{m}"
+        );
         let m = msg("[[waypoint]]\nlat_deg = 47.0\nlon_deg = 8.0\n");
         assert!(m.contains("waypoint[0]") && m.contains("no `home`"), "{m}");
         let m = msg("[[waypoint]]\nnorth_m = 1.0\neast_m = 1.0\n[[waypoint]]\nnorth_m = 1.0\neast_m = 1.0\nhold_s = -1\n");

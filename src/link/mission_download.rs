@@ -265,6 +265,9 @@ mod tests {
         MISSION_ITEM_INT_DATA {
             seq,
             command,
+            // What QGroundControl and MAVSDK send in MISSION_ITEM_INT (deprecated in favour of
+            // frame 3, still the common one on the wire).
+            #[allow(deprecated)]
             frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
             x: (g.lat_deg * 1e7).round() as i32,
             y: (g.lon_deg * 1e7).round() as i32,
@@ -278,16 +281,18 @@ mod tests {
     /// A scripted autopilot holding `items`: its answer to one of our messages.
     fn answer(items: &[MISSION_ITEM_INT_DATA], msg: &MavMessage) -> Option<MavMessage> {
         match msg {
-            MavMessage::MISSION_REQUEST_LIST(_) => Some(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-                count: items.len() as u16,
-                target_system: 255,
-                target_component: 191,
-                mission_type: MISSION,
-                opaque_id: 0,
-            })),
-            MavMessage::MISSION_REQUEST_INT(r) => {
-                items.get(r.seq as usize).map(|it| MavMessage::MISSION_ITEM_INT(it.clone()))
+            MavMessage::MISSION_REQUEST_LIST(_) => {
+                Some(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                    count: items.len() as u16,
+                    target_system: 255,
+                    target_component: 191,
+                    mission_type: MISSION,
+                    opaque_id: 0,
+                }))
             }
+            MavMessage::MISSION_REQUEST_INT(r) => items
+                .get(r.seq as usize)
+                .map(|it| MavMessage::MISSION_ITEM_INT(it.clone())),
             _ => None,
         }
     }
@@ -348,7 +353,9 @@ mod tests {
             })
             .collect();
         assert_eq!(seqs, vec![0, 1, 2, 3, 4]);
-        assert!(matches!(log.last(), Some(MavMessage::MISSION_ACK(a)) if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED));
+        assert!(
+            matches!(log.last(), Some(MavMessage::MISSION_ACK(a)) if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED)
+        );
         assert_eq!(d.re_requests, 0);
     }
 
@@ -357,9 +364,15 @@ mod tests {
         // Lose the first MISSION_COUNT and the first answers for seq 2 and seq 3.
         let (d, log) = run(&mission(), &[0, 3, 5]);
         let items = d.outcome().unwrap().as_ref().unwrap();
-        assert_eq!(items.iter().map(|i| i.seq).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
+        assert_eq!(
+            items.iter().map(|i| i.seq).collect::<Vec<_>>(),
+            vec![0, 1, 2, 3, 4]
+        );
         assert_eq!(d.re_requests, 3);
-        let lists = log.iter().filter(|m| matches!(m, MavMessage::MISSION_REQUEST_LIST(_))).count();
+        let lists = log
+            .iter()
+            .filter(|m| matches!(m, MavMessage::MISSION_REQUEST_LIST(_)))
+            .count();
         assert_eq!(lists, 2);
     }
 
@@ -373,7 +386,12 @@ mod tests {
         }
         assert_eq!(resent, 2);
         let e = d.outcome().unwrap().as_ref().unwrap_err().to_string();
-        assert!(e.contains("no MISSION_COUNT") && e.contains("3 requests") && e.contains("check the link"), "{e}");
+        assert!(
+            e.contains("no MISSION_COUNT")
+                && e.contains("3 requests")
+                && e.contains("check the link"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -384,14 +402,29 @@ mod tests {
         let count = answer(&items, &d.request()).unwrap();
         assert!(d.on_message(42, &count, 0.1).is_empty(), "another system");
         let out = d.on_message(1, &count, 0.1);
-        assert!(matches!(out[0], MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { seq: 0, .. })));
-        assert!(d.on_message(1, &count, 0.2).is_empty(), "a second COUNT is a late duplicate");
+        assert!(matches!(
+            out[0],
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { seq: 0, .. })
+        ));
+        assert!(
+            d.on_message(1, &count, 0.2).is_empty(),
+            "a second COUNT is a late duplicate"
+        );
         let mut fence = items[0].clone();
         fence.mission_type = MavMissionType::MAV_MISSION_TYPE_FENCE;
-        assert!(d.on_message(1, &MavMessage::MISSION_ITEM_INT(fence), 0.2).is_empty());
-        assert!(d.on_message(1, &MavMessage::MISSION_ITEM_INT(items[3].clone()), 0.2).is_empty(), "wrong seq");
+        assert!(d
+            .on_message(1, &MavMessage::MISSION_ITEM_INT(fence), 0.2)
+            .is_empty());
+        assert!(
+            d.on_message(1, &MavMessage::MISSION_ITEM_INT(items[3].clone()), 0.2)
+                .is_empty(),
+            "wrong seq"
+        );
         let out = d.on_message(1, &MavMessage::MISSION_ITEM_INT(items[0].clone()), 0.3);
-        assert!(matches!(out[0], MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { seq: 1, .. })));
+        assert!(matches!(
+            out[0],
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { seq: 1, .. })
+        ));
     }
 
     #[test]
@@ -408,7 +441,10 @@ mod tests {
         });
         d.on_message(1, &nak, 0.2);
         let e = d.outcome().unwrap().as_ref().unwrap_err().to_string();
-        assert!(e.contains("MAV_MISSION_DENIED") && e.contains("seq 0 of 5"), "{e}");
+        assert!(
+            e.contains("MAV_MISSION_DENIED") && e.contains("seq 0 of 5"),
+            "{e}"
+        );
         let (d, log) = run(&[], &[]);
         assert!(d.outcome().unwrap().as_ref().unwrap().is_empty());
         assert!(matches!(log.last(), Some(MavMessage::MISSION_ACK(_))));
@@ -419,9 +455,19 @@ mod tests {
         let (d, _) = run(&mission(), &[]);
         let items = d.outcome().unwrap().as_ref().unwrap().clone();
         let m = MapProjection::new(HOME);
-        let ap = route_of_items(&raw_items(&items, AutopilotKind::ArduPilot), &m, "the autopilot's mission", None).unwrap();
+        let ap = route_of_items(
+            &raw_items(&items, AutopilotKind::ArduPilot),
+            &m,
+            "the autopilot's mission",
+            None,
+        )
+        .unwrap();
         assert_eq!(ap.waypoints.len(), 2);
-        assert!(ap.waypoints[0].at.distance_m(&PointNe::new(20.0, 0.0)) < 0.02, "{:?}", ap.waypoints[0]);
+        assert!(
+            ap.waypoints[0].at.distance_m(&PointNe::new(20.0, 0.0)) < 0.02,
+            "{:?}",
+            ap.waypoints[0]
+        );
         assert_eq!(ap.waypoints[0].label, "mission item seq 2");
         assert_eq!(ap.end, EndAction::Land);
         let raw = raw_items(&items, AutopilotKind::Px4);
