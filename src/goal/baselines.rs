@@ -170,17 +170,11 @@ impl Policy for Vfh {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::goal::features::tests::pose;
     use qavoid_sitl::lidar::{Beam, Lidar, LidarConfig, Scan};
     use qavoid_sitl::math::quat_from_rpy;
     use qavoid_sitl::world::{Obstacle, Rect, World};
     use rand::SeedableRng;
-
-    fn pose(n: f64, e: f64, yaw_deg: f64) -> Pose {
-        Pose {
-            pos_ned_m: Vec3::new(n, e, -2.0),
-            yaw_rad: yaw_deg.to_radians(),
-        }
-    }
 
     fn post_world(posts: &[(f64, f64, f64)]) -> World {
         let bounds = Rect {

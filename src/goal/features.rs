@@ -197,11 +197,12 @@ pub fn goal_terms(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use qavoid_sitl::math::Vec3;
 
-    fn pose(n: f64, e: f64, yaw_deg: f64) -> Pose {
+    /// A pose at 2 m altitude, yaw in degrees (shared by the goal modules' tests).
+    pub(crate) fn pose(n: f64, e: f64, yaw_deg: f64) -> Pose {
         Pose {
             pos_ned_m: Vec3::new(n, e, -2.0),
             yaw_rad: yaw_deg.to_radians(),

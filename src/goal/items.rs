@@ -523,34 +523,16 @@ mod tests {
                 .starts_with("survey.plan: item 1 (MAV_CMD 18)"),
             "{e}"
         );
-        let local = route_of_items(
-            &[item(
-                cmd::NAV_WAYPOINT,
-                1,
-                [0.0, 0.0, 0.0, 0.0, 5.0, 5.0, 2.0],
-                0,
-            )],
-            &m,
-            "x",
-            None,
-        )
-        .unwrap_err();
-        assert!(local.problem.contains("global frames only"), "{local}");
-        let nan = route_of_items(
-            &[item(
-                cmd::NAV_WAYPOINT,
-                3,
-                [0.0, 0.0, 0.0, 0.0, 95.0, 8.0, 2.0],
-                0,
-            )],
-            &m,
-            "x",
-            None,
-        )
-        .unwrap_err();
-        assert!(nan.problem.contains("latitude 95"), "{nan}");
-        let nowhere =
-            route_of_items(&[item(cmd::NAV_WAYPOINT, 3, [0.0; 7], 0)], &m, "x", None).unwrap_err();
-        assert!(nowhere.problem.contains("no position"), "{nowhere}");
+        let one_wp = |frame: u32, lat: f64, lon: f64| {
+            let p = [0.0, 0.0, 0.0, 0.0, lat, lon, 2.0];
+            route_of_items(&[item(cmd::NAV_WAYPOINT, frame, p, 0)], &m, "x", None).unwrap_err()
+        };
+        for (e, needle) in [
+            (one_wp(1, 5.0, 5.0), "global frames only"),
+            (one_wp(3, 95.0, 8.0), "latitude 95"),
+            (one_wp(3, 0.0, 0.0), "no position"),
+        ] {
+            assert!(e.problem.contains(needle), "{e}");
+        }
     }
 }

@@ -248,35 +248,30 @@ mod tests {
         let m = err(r#"{"fileType":"Fence","mission":{"items":[]}}"#);
         assert!(m.contains("fileType") && m.contains("\"Plan\""), "{m}");
         assert!(err(&plan_with("")).contains("no mission items"));
-        let m = err(&plan_with(
-            r#"{"type":"ComplexItem","complexItemType":"survey","version":5}"#,
-        ));
-        assert!(
-            m.contains("mission.items[0]") && m.contains("--mission"),
-            "{m}"
-        );
-        let m = err(&plan_with(
-            r#"{"type":"SimpleItem","command":16,"frame":3,"params":[0,0,0]}"#,
-        ));
-        assert!(
-            m.contains("mission.items[0].params") && m.contains("7 values"),
-            "{m}"
-        );
-        let m = err(&plan_with(
-            r#"{"type":"SimpleItem","frame":3,"params":[0,0,0,0,0,0,0]}"#,
-        ));
-        assert!(
-            m.contains("mission.items[0]") && m.contains("command"),
-            "{m}"
-        );
-        let m = err(&plan_with(
-            r#"{"type":"SimpleItem","command":177,"frame":2,"params":[1,3,0,0,0,0,0]}"#,
-        ));
-        assert!(
-            m.contains("mission.items[0]") && m.contains("unroll"),
-            "{m}"
-        );
-        let m = err(&plan_with(r#"{"type":"Waypoint"}"#));
-        assert!(m.contains("mission.items[0].type"), "{m}");
+        for (item, needles) in [
+            (
+                r#"{"type":"ComplexItem","complexItemType":"survey","version":5}"#,
+                ["mission.items[0]", "--mission"],
+            ),
+            (
+                r#"{"type":"SimpleItem","command":16,"frame":3,"params":[0,0,0]}"#,
+                ["mission.items[0].params", "7 values"],
+            ),
+            (
+                r#"{"type":"SimpleItem","frame":3,"params":[0,0,0,0,0,0,0]}"#,
+                ["mission.items[0]", "command"],
+            ),
+            (
+                r#"{"type":"SimpleItem","command":177,"frame":2,"params":[1,3,0,0,0,0,0]}"#,
+                ["mission.items[0]", "unroll"],
+            ),
+            (
+                r#"{"type":"Waypoint"}"#,
+                ["mission.items[0].type", "SimpleItem"],
+            ),
+        ] {
+            let m = err(&plan_with(item));
+            assert!(needles.iter().all(|n| m.contains(n)), "{item}: {m}");
+        }
     }
 }
