@@ -19,8 +19,9 @@ use super::codec::Target;
 use crate::goal::items::RawItem;
 use crate::mission::AutopilotKind;
 
-/// Wait this long for an answer before asking again, seconds (QGroundControl and MAVSDK resend
-/// after about a second; the default leaves room for a 100 ms-jitter link).
+/// Wait this long for an answer before asking again, seconds. The mission protocol leaves the
+/// value to the client; 1.5 s leaves room for a 100 ms-jitter link (`qavoid proxy`) and is
+/// configurable ([`MissionDownload::new`]).
 pub const MISSION_REQUEST_TIMEOUT_S: f64 = 1.5;
 /// Ask this many times more for one message before giving up.
 pub const MISSION_MAX_RETRIES: u32 = 5;
