@@ -17,13 +17,53 @@ use qavoid_sitl::world::{
 };
 
 /// A world generator and its spec.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+///
+/// Read by hand ([`serde::Deserialize`] below): serde's externally tagged enum refuses a
+/// second key without naming it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Generator {
     Forest(ForestSpec),
     Corridor(CorridorSpec),
     Orchard(OrchardSpec),
     Field(FieldSpec),
+}
+
+impl<'de> serde::Deserialize<'de> for Generator {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        const KINDS: &str = "`forest`, `corridor`, `orchard` or `field`";
+        let t = toml::Table::deserialize(d)?;
+        let keys: Vec<&str> = t.keys().map(String::as_str).collect();
+        let [kind] = keys[..] else {
+            return Err(D::Error::custom(format!(
+                "a generator is exactly one of {KINDS}; found `{}`",
+                keys.join("`, `")
+            )));
+        };
+        let kind = kind.to_string();
+        let Some(toml::Value::Table(spec)) = t.get(&kind) else {
+            return Err(D::Error::custom(format!(
+                "generator `{kind}` must be a table of its settings"
+            )));
+        };
+        // The spec read again as TOML text, so an error shows the offending line.
+        let text = toml::to_string(spec).map_err(D::Error::custom)?;
+        let inner = |e: toml::de::Error| {
+            D::Error::custom(format!("generator `{kind}`: {}", e.to_string().trim_end()))
+        };
+        match kind.as_str() {
+            "forest" => toml::from_str(&text).map(Generator::Forest).map_err(inner),
+            "corridor" => toml::from_str(&text)
+                .map(Generator::Corridor)
+                .map_err(inner),
+            "orchard" => toml::from_str(&text).map(Generator::Orchard).map_err(inner),
+            "field" => toml::from_str(&text).map(Generator::Field).map_err(inner),
+            other => Err(D::Error::custom(format!(
+                "unknown generator `{other}`: one of {KINDS}"
+            ))),
+        }
+    }
 }
 
 /// Trees on a grid: `rows` x `cols` with `spacing_m` between centres, each moved by up to
