@@ -29,6 +29,17 @@ pub enum Generator {
     Field(FieldSpec),
 }
 
+/// The fields of `qavoid_sitl::world::CylinderField` (all numbers), which the forest and the
+/// corridor specs flatten in.
+const CYLINDER_FIELDS: [&str; 6] = [
+    "altitude_m",
+    "density_per_100m2",
+    "radius_min_m",
+    "radius_max_m",
+    "min_gap_m",
+    "height_m",
+];
+
 impl<'de> serde::Deserialize<'de> for Generator {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         use serde::de::Error;
@@ -50,7 +61,19 @@ impl<'de> serde::Deserialize<'de> for Generator {
         // The spec read again as TOML text, so an error shows the offending line.
         let text = toml::to_string(spec).map_err(D::Error::custom)?;
         let inner = |e: toml::de::Error| {
-            D::Error::custom(format!("generator `{kind}`: {}", e.to_string().trim_end()))
+            // The forest's and corridor's shared `CylinderField` is flattened into their specs,
+            // and serde's flatten loses the failing field's place: name a non-number among
+            // them here.
+            let bad = CYLINDER_FIELDS.iter().find_map(|k| {
+                spec.get(*k)
+                    .filter(|v| !matches!(v, toml::Value::Float(_) | toml::Value::Integer(_)))
+                    .map(|v| format!("`{k}` = {v}: must be a number; "))
+            });
+            D::Error::custom(format!(
+                "generator `{kind}`: {}{}",
+                bad.unwrap_or_default(),
+                e.to_string().trim_end()
+            ))
         };
         match kind.as_str() {
             "forest" => toml::from_str(&text).map(Generator::Forest).map_err(inner),
