@@ -50,7 +50,7 @@ impl Policy for Stay {
         Proposal {
             state_id: if nearest < 3.0 { 0 } else { 2233 },
             candidates: vec![Candidate {
-                action: Action::Forward,
+                action: Action::Forward.into(),
                 next: *pose,
             }],
         }

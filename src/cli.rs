@@ -27,6 +27,11 @@ pub struct Cli {
 pub enum Command {
     /// Train the Q-table offline in the built-in simulator (the paper's protocol).
     Train(commands::train::Args),
+    /// Train a state/action/sensor design for long flights over generated worlds
+    /// (configs/long-flight.toml).
+    TrainDesign(commands::train_design::Args),
+    /// Train and evaluate every design x seed of a grid on a suite (resumable, shardable).
+    Sweep(commands::sweep::Args),
     /// Evaluate a trained Q-table's greedy policy from many random starts.
     Eval(commands::eval::Args),
     /// Print a Q-table with each state decoded.
@@ -46,6 +51,8 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Train(a) => commands::train::run(a),
+        Command::TrainDesign(a) => commands::train_design::run(a),
+        Command::Sweep(a) => commands::sweep::run(a),
         Command::Eval(a) => commands::eval::run(a),
         Command::Inspect(a) => commands::inspect::run(a),
         Command::Sitl(a) => commands::sitl::run(*a),

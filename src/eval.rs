@@ -257,7 +257,10 @@ pub fn evaluate_shielded(
             }
             interventions += d.shield_override() as u64;
             // The reward sees a left turn for the turn in place (the move is the flight's).
-            let (a, next) = (d.action.unwrap_or(Action::Left), d.next);
+            let (a, next) = (
+                d.action.and_then(|a| a.paper()).unwrap_or(Action::Left),
+                d.next,
+            );
             let st = if watch {
                 let lidar = &mut lidar;
                 let interventions = &mut interventions;
@@ -453,10 +456,8 @@ impl Tally {
     }
 }
 
-/// An upper-bound baseline, not a learnable policy: it sees the true map. From the pose, it
-/// searches `depth` decisions ahead with the same next-pose geometry and takes the first action
-/// of the longest run of poses that all keep more than `clearance_m` from every obstacle
-/// (the map distance standing in for eq. 12's nearest lidar return); ties forward first.
+/// An upper-bound baseline, not a learnable policy: it sees the true map (the paper's three
+/// moves through [`crate::suite::eval::lookahead_col`], the one search for every design).
 pub fn lookahead_action(
     world: &World,
     cfg: &ActionConfig,
@@ -465,36 +466,10 @@ pub fn lookahead_action(
     depth: u32,
     clearance_m: f64,
 ) -> Action {
-    fn survive(w: &World, c: &ActionConfig, p: Vec3, yaw: f64, depth: u32, clear: f64) -> u32 {
-        if depth == 0 {
-            return 0;
-        }
-        let mut best = 0;
-        for a in Action::ALL {
-            let (q, y) = a.next_pose(p, yaw, c);
-            if w.distance_to_obstacles(&q) > clear {
-                best = best.max(1 + survive(w, c, q, y, depth - 1, clear));
-                if best == depth {
-                    break;
-                }
-            }
-        }
-        best
-    }
-    let p = Vec3::new(pos_ned_m.x, pos_ned_m.y, -world.altitude_m);
-    let mut pick = (Action::Forward, 0);
-    for a in Action::ALL {
-        let (q, y) = a.next_pose(p, yaw_rad, cfg);
-        let n = if world.distance_to_obstacles(&q) > clearance_m {
-            1 + survive(world, cfg, q, y, depth.saturating_sub(1), clearance_m)
-        } else {
-            0
-        };
-        if n > pick.1 {
-            pick = (a, n);
-        }
-    }
-    pick.0
+    let moves = crate::design::ActionDesign::paper(cfg);
+    let col =
+        crate::suite::eval::lookahead_col(world, &moves, pos_ned_m, yaw_rad, depth, clearance_m);
+    Action::from_index(col).unwrap_or(Action::Forward)
 }
 
 impl EvalReport {

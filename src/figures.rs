@@ -25,7 +25,7 @@ pub struct FigureError {
     pub message: String,
 }
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
@@ -40,10 +40,10 @@ fn register_font() {
     });
 }
 
-type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
+pub(crate) type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
 
 /// Draws with `draw` into `png` and into the `.svg` beside it, atomically.
-fn render(
+pub(crate) fn render(
     png: &Path,
     size: (u32, u32),
     draw_png: impl Fn(&DrawingArea<BitMapBackend, Shift>) -> DrawResult<()>,

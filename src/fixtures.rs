@@ -77,7 +77,7 @@ pub fn step(pose: &Pose, action: Action) -> Candidate {
     };
     let yaw = wrap_pi(pose.yaw_rad + f64::to_radians(turn_deg));
     Candidate {
-        action,
+        action: action.into(),
         next: Pose {
             pos_ned_m: pose.pos_ned_m + Vec3::new(yaw.cos(), yaw.sin(), 0.0),
             yaw_rad: yaw,

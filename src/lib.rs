@@ -24,12 +24,17 @@
 //! - [`train`] -> [`eval`] -> [`record`] <- [`figures`]: episode loops and seeds, evaluation
 //!   (flying `safety::choose`), the plain records they leave, the paper's figures.
 //! - [`faults`]: sensor faults (lidar noise, dropout, stale, frozen; drift) for `qavoid eval`.
+//! - [`design`]: the state / action / sensor design study (issue 11): designs, their tables,
+//!   the decision rule that flies them, long-flight training.
+//! - [`sweep`]: grids of designs x seeds, trained and evaluated on a suite, sharded, merged.
+//! - [`suite`]: generalization suites (worlds never trained on, budgets) and their evaluation.
 //!
 //! The command line (`cli`, one module per subcommand in `commands`) is the binary's, not the
 //! library's. `fixtures` (hidden) holds what the tests and benches build.
 
 pub mod agent;
 pub mod config;
+pub mod design;
 pub mod env;
 pub mod eval;
 pub mod faults;
@@ -43,4 +48,6 @@ pub mod pose;
 pub mod record;
 pub mod reward;
 pub mod safety;
+pub mod suite;
+pub mod sweep;
 pub mod train;

@@ -268,12 +268,12 @@ impl BeamLayout {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use qavoid_sitl::contract::scan::Beam;
 
     /// The simulator's layout: 360 beams at i degrees, wrapped to (-180, 180].
-    fn sim_scan(returns: &[(f64, f64)]) -> Scan {
+    pub(crate) fn sim_scan(returns: &[(f64, f64)]) -> Scan {
         let mut beams: Vec<Beam> = (0..360)
             .map(|i| Beam {
                 angle_deg: qavoid_sitl::contract::geometry::wrap_180(i as f64),

@@ -8,8 +8,7 @@
 use qavoid_sitl::contract::geometry::{wrap_180, wrap_pi, Vec3};
 use qavoid_sitl::contract::scan::Scan;
 
-use crate::agent::policy::Proposal;
-use crate::agent::Action;
+use crate::agent::policy::{ActionId, Proposal};
 use crate::pose::Pose;
 
 /// The shield looks this far either side of the direction of travel, degrees.
@@ -140,11 +139,11 @@ impl SafetyRules {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Decision {
     /// The action flown; `None`: every candidate was skipped and the move is [`turn_in_place`].
-    pub action: Option<Action>,
+    pub action: Option<ActionId>,
     /// The pose the move leads to.
     pub next: Pose,
     /// The policy's first (greedy) candidate; `None` when it proposed nothing.
-    pub greedy: Option<Action>,
+    pub greedy: Option<ActionId>,
     /// Candidates skipped because the shield blocked their way.
     pub shield_skipped: u32,
     /// Candidates skipped because they end outside the fence.
@@ -162,11 +161,11 @@ impl Decision {
     }
     /// The flown move's name in the decision log: the action's, or "turn_in_place".
     pub fn action_name(&self) -> &'static str {
-        self.action.map_or("turn_in_place", Action::name)
+        self.action.map_or("turn_in_place", |a| a.name)
     }
     /// The greedy move's name in the decision log: the action's, or "none".
     pub fn greedy_name(&self) -> &'static str {
-        self.greedy.map_or("none", Action::name)
+        self.greedy.map_or("none", |a| a.name)
     }
 }
 

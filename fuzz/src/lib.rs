@@ -328,6 +328,8 @@ fn sitl_handle(
             }
         }
         Request::RequestMessage { .. } => MavResult::MAV_RESULT_ACCEPTED,
+        // The server answers it from the stored mission (none in this harness): DENIED.
+        Request::SetMissionCurrent { .. } => MavResult::MAV_RESULT_DENIED,
         Request::Unsupported => MavResult::MAV_RESULT_UNSUPPORTED,
     };
     match msg {

@@ -8,6 +8,6 @@ pub mod qlearning;
 pub mod qtable;
 
 pub use actions::{Action, ActionConfig};
-pub use policy::{Candidate, Policy, Proposal, QPolicy};
+pub use policy::{ActionId, Candidate, Policy, Proposal, QPolicy};
 pub use qlearning::QLearner;
 pub use qtable::{QTable, QTableError};

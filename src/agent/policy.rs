@@ -15,10 +15,38 @@ use crate::config::{PaperConfig, PerceptionConfig};
 use crate::perception::state_of;
 use crate::pose::Pose;
 
-/// One move the policy proposes: one of the paper's actions and the pose it leads to.
+/// Which action a candidate is: its column in the policy's table and its name in the decision
+/// log. The paper's three actions are columns 0..3 with their own names ([`From<Action>`]); a
+/// design of the study (`crate::design`) has its own columns and names, and flies through the
+/// same decision rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ActionId {
+    /// The column of the table (for the paper: [`Action::index`]).
+    pub index: usize,
+    /// The name the decision log writes.
+    pub name: &'static str,
+}
+
+impl From<Action> for ActionId {
+    fn from(a: Action) -> Self {
+        ActionId {
+            index: a.index(),
+            name: a.name(),
+        }
+    }
+}
+
+impl ActionId {
+    /// The paper's action of this column, if it is one of the paper's (by index and name).
+    pub fn paper(self) -> Option<Action> {
+        Action::from_index(self.index).filter(|a| a.name() == self.name)
+    }
+}
+
+/// One move the policy proposes: an action and the pose it leads to.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Candidate {
-    pub action: Action,
+    pub action: ActionId,
     pub next: Pose,
 }
 
@@ -90,7 +118,7 @@ impl Policy for QPolicy {
                 .map(|a| {
                     let (pos, yaw) = a.next_pose(pose.pos_ned_m, pose.yaw_rad, &self.actions);
                     Candidate {
-                        action: *a,
+                        action: (*a).into(),
                         next: Pose {
                             pos_ned_m: pos,
                             yaw_rad: yaw,

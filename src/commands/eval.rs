@@ -8,6 +8,7 @@ use qavoid_sitl::world::World;
 
 use rand::{Rng, SeedableRng};
 
+mod suite;
 mod sweep;
 
 use super::common::{classify_env_error, FidelityArg, InputError};
@@ -80,6 +81,25 @@ pub struct Args {
     /// be below the lidar's range). Eq. 12 still judges at the collision distance.
     #[arg(long, value_name = "M")]
     pub shield_distance_m: Option<f64>,
+    /// Fly a generalization suite instead (configs/suites/*.toml): every world and budget,
+    /// the table(s) from the same starts; one row per world x budget x policy.
+    #[arg(long, value_name = "FILE")]
+    pub suite: Option<PathBuf>,
+    /// With --suite: more tables flown on the same starts (e.g. the other training seeds);
+    /// their mean ± std and min are reported.
+    #[arg(long, num_args = 1.., value_name = "QTABLES")]
+    pub more_qtables: Vec<PathBuf>,
+    /// With --suite: also fly the baselines (random, forward, lookahead) on the first table's
+    /// moves and environment.
+    #[arg(long)]
+    pub baselines: bool,
+    /// With --suite: starts per world (default: the suite's).
+    #[arg(long, value_name = "N")]
+    pub suite_starts: Option<u32>,
+    /// With --suite: draw the first table's first flights over this suite world
+    /// (flights-<NAME>.png beside the survival picture).
+    #[arg(long, value_name = "NAME")]
+    pub map_world: Option<String>,
     /// Run the sensor-fault sweep instead (each fault at a few levels, shield off and on) over
     /// --qtable and any more tables given here; prints a Markdown table (or JSON with --json).
     #[arg(long, num_args = 0.., value_name = "MORE_QTABLES")]
@@ -119,6 +139,46 @@ pub enum PolicyArg {
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.starts == 0 || args.steps == 0 {
         return Err(InputError("--starts and --steps must be at least 1".into()).into());
+    }
+    if let Some(suite_path) = &args.suite {
+        if args.faults().any() || args.policy != PolicyArg::Greedy || args.world.is_some() {
+            return Err(crate::commands::common::InputError(
+                "--suite flies the suite's worlds with the table's greedy policy (and \
+                 --baselines): drop --world, --policy and the fault flags"
+                    .into(),
+            )
+            .into());
+        }
+        let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
+            (true, Some(m)) => Some(m),
+            (true, None) => Some(
+                qavoid::design::DesignTable::load(&args.qtable)?
+                    .meta
+                    .config
+                    .reward
+                    .d_collision_m,
+            ),
+            (false, Some(m)) => {
+                return Err(crate::commands::common::InputError(format!(
+                    "--shield-distance-m {m}: the shield is off; add --shield on"
+                ))
+                .into())
+            }
+            (false, None) => None,
+        };
+        let mut tables = vec![args.qtable.clone()];
+        tables.extend(args.more_qtables.iter().cloned());
+        return suite::run(suite::SuiteArgs {
+            suite: suite_path,
+            tables: &tables,
+            baselines: args.baselines,
+            starts: args.suite_starts,
+            shield_m,
+            fidelity: args.fidelity.map(Into::into),
+            json: args.json,
+            figure: args.figure.clone(),
+            map_world: args.map_world.clone(),
+        });
     }
     let table = QTable::load(&args.qtable)?;
     let world = match &args.world {

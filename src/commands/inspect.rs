@@ -77,8 +77,59 @@ pub fn render(t: &QTable) -> String {
     s
 }
 
+/// A version-2 table (a design, issue 11) as text: its design, then every visited row decoded
+/// ([`qavoid::design::state::describe_row`]) with its values, visits and greedy column.
+pub fn render_design(t: &qavoid::design::DesignTable) -> String {
+    let d = t.design();
+    let m = &t.meta;
+    let mut s = format!(
+        "Q-table (design): {}
+{} states x {} actions, seed {}, {} episodes{}, {:?} fidelity, \
+         trained on {} world(s)\nrow state | {}\n",
+        d.summary(),
+        t.states(),
+        t.actions(),
+        m.seed,
+        m.episodes,
+        if m.interrupted { " (interrupted)" } else { "" },
+        m.config.sim.fidelity,
+        m.worlds.len(),
+        (0..t.actions())
+            .map(|a| format!("Q/visits {}", d.actions.name(a)))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    for r in (0..t.states()).filter(|&r| t.visits(r).iter().any(|v| *v > 0)) {
+        let cells: Vec<String> = t
+            .row(r)
+            .iter()
+            .zip(t.visits(r))
+            .map(|(q, v)| format!("{q:>9.3} {v:>6}"))
+            .collect();
+        s.push_str(&format!(
+            "{r} {} | {} | greedy {}\n",
+            qavoid::design::state::describe_row(&d.state, r),
+            cells.join(" | "),
+            d.actions.name(t.ranked(r)[0])
+        ));
+    }
+    s.push_str(&format!(
+        "\n{} of {} states visited\n",
+        t.visited_states(),
+        t.states()
+    ));
+    s
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let t = QTable::load(&args.qtable)?;
-    print!("{}", render(&t));
+    // A version-1 table is printed the paper's way; a design table (version 2) row by row.
+    match QTable::load(&args.qtable) {
+        Ok(t) => print!("{}", render(&t)),
+        // The design loader reads both versions and words the problem of either.
+        Err(_) => print!(
+            "{}",
+            render_design(&qavoid::design::DesignTable::load(&args.qtable)?)
+        ),
+    }
     Ok(())
 }

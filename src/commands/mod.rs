@@ -8,4 +8,6 @@ pub mod fly;
 pub mod inspect;
 pub mod proxy;
 pub mod sitl;
+pub mod sweep;
 pub mod train;
+pub mod train_design;

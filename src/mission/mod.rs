@@ -38,9 +38,10 @@ pub use record::{DecisionRecord, ScanSummary};
 pub const LIDAR_STALE_TIMEOUT_S: f64 = 0.5;
 /// No autopilot HEARTBEAT for this long: the link is lost, stop commanding, seconds (MAVSDK: 3 s).
 pub const HEARTBEAT_LOST_TIMEOUT_S: f64 = 3.0;
-/// PX4 needs a setpoint stream for about a second before OFFBOARD is accepted, seconds. We
-/// stream half a second longer so the first request is not refused at the edge (the SITL, like
-/// PX4, counts from the first setpoint it *received*, which is later than the first sent).
+/// How long setpoints stream before arming and asking for OFFBOARD, seconds. PX4 itself only
+/// needs one setpoint younger than COM_OF_LOSS_T (commander `offboardCheck.cpp`), and so does
+/// the SITL; PX4's offboard docs still advise streaming for a while first (a lost first packet
+/// or a slow link must not leave OFFBOARD refused), so the companion streams 1.5 s.
 pub const OFFBOARD_PRESTREAM_S: f64 = 1.5;
 /// Resend an unanswered mode / arm / take-off / land command after this long, seconds.
 pub const COMMAND_RETRY_S: f64 = 1.0;
@@ -470,7 +471,7 @@ impl Mission {
         }
         match self.cfg.autopilot {
             AutopilotKind::Px4 => {
-                // Stream first (PX4 refuses OFFBOARD without a setpoint stream), then arm,
+                // Stream first (PX4 refuses OFFBOARD without a fresh setpoint), then arm,
                 // then OFFBOARD.
                 self.stream(now, out);
                 if now - self.phase_since_s >= OFFBOARD_PRESTREAM_S {

@@ -25,6 +25,12 @@ enum Kind {
     Vehicle,
     /// `configs/autopilot/*.toml` (`ProfileFile`).
     Autopilot,
+    /// `configs/*.toml` with `[[worlds]]`: long-flight design configs (`LongFlightConfig`).
+    LongFlight,
+    /// `configs/suites/*.toml` (`Suite`).
+    Suite,
+    /// `configs/grids/*.toml` (`Grid`).
+    Grid,
 }
 
 fn configs_dir() -> PathBuf {
@@ -53,7 +59,12 @@ fn config_files() -> Vec<(PathBuf, Kind)> {
         .map(|p| {
             let rel = p.strip_prefix(&root).unwrap().to_path_buf();
             let kind = match rel.parent().and_then(|d| d.to_str()) {
+                Some("") if std::fs::read_to_string(&p).unwrap().contains("[[worlds]]") => {
+                    Kind::LongFlight
+                }
                 Some("") => Kind::Paper,
+                Some("suites") => Kind::Suite,
+                Some("grids") => Kind::Grid,
                 Some("worlds") => Kind::World,
                 Some("vehicle") => Kind::Vehicle,
                 Some("autopilot") => Kind::Autopilot,
@@ -71,6 +82,9 @@ fn load(kind: Kind, path: &Path) -> Result<(), String> {
         Kind::World => World::load(path).map(|_| ()),
         Kind::Vehicle => SimConfig::load(path).map(|_| ()),
         Kind::Autopilot => ProfileFile::load(path).map(|_| ()),
+        Kind::LongFlight => qavoid::design::LongFlightConfig::load(path).map(|_| ()),
+        Kind::Suite => qavoid::suite::Suite::load(path).map(|_| ()),
+        Kind::Grid => qavoid::sweep::Grid::load(path).map(|_| ()),
     };
     r.map_err(|e| e.to_string())
 }

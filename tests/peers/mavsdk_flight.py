@@ -62,10 +62,10 @@ async def main():
                          lambda p: p.position.down_m < -2.85, 30, "take-off to 3 m")
         print(f"took off to {-pv.position.down_m:.2f} m")
 
-        # PX4 (and this SITL) want setpoints streaming before OFFBOARD: MAVSDK streams at 20 Hz
-        # from the first set_position_ned; give it the ~1 s the autopilot asks for.
+        # MAVSDK's canonical offboard sequence: one setpoint, then start() at once (no sleep).
+        # PX4 accepts it: its commander only asks for a setpoint younger than COM_OF_LOSS_T
+        # (commander/HealthAndArmingChecks/checks/offboardCheck.cpp); so must the SITL.
         await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
-        await asyncio.sleep(1.5)
         await asyncio.wait_for(off.start(), 10)
         target = (5.0, 3.0, -3.0)
         await off.set_position_ned(PositionNedYaw(*target, 90.0))

@@ -83,17 +83,12 @@ def main():
                                                     *target, nan, nan, nan, nan, nan, nan,
                                                     0.0, nan)
 
-    # Offboard needs a > 2 Hz stream for about a second first.
+    # PX4 (offboardCheck.cpp): OFFBOARD needs one setpoint younger than COM_OF_LOSS_T, no more.
     if command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) != M.MAV_RESULT_DENIED:
-        fail("OFFBOARD accepted without a setpoint stream")
-    t_end = time.time() + 1.3
-    while time.time() < t_end:
-        setpoint()
-        time.sleep(0.05)
-        drain()
+        fail("OFFBOARD accepted without any setpoint")
     setpoint()
     if command(M.MAV_CMD_DO_SET_MODE, 129, 6, 0) != M.MAV_RESULT_ACCEPTED:
-        fail("OFFBOARD refused after streaming")
+        fail("OFFBOARD refused right after a setpoint")
     recv("HEARTBEAT", 3, lambda m: m.get_srcComponent() == 1 and m.custom_mode == 6 << 16)
     print("in OFFBOARD")
     converged = None

@@ -92,6 +92,12 @@ fi
 echo "mavlogdump.py: $(wc -l <"$WORK/dump.txt") messages, no BAD_DATA"
 run_peer tlog 120 tests/peers/check_tlog.py "$WORK/flight.tlog"
 
+say "pymavlink mission: upload, download, AUTO.MISSION flight (speedup 4)"
+port=$(free_port)
+start_sitl mission_pymavlink "$port" 4
+run_peer mission_pymavlink 240 tests/peers/mission_pymavlink.py --port "$port"
+stop_sitl mission_pymavlink
+
 say "MAVSDK flight (speedup 3: modest, MAVSDK keeps its own 3 s wall-clock timeouts)"
 port=$(free_port)
 start_sitl mavsdk "$port" 3

@@ -288,6 +288,16 @@ impl GeoPoint {
             + (ned_m.y / (EARTH_RADIUS_M * self.lat_deg.to_radians().cos())).to_degrees();
         (lat, lon, self.alt_m - ned_m.z)
     }
+
+    /// The inverse of [`GeoPoint::offset`] horizontally: metres north and east of this origin
+    /// of the point at (`lat_deg`, `lon_deg`) (mission items arrive in degrees).
+    pub fn north_east_of(&self, lat_deg: f64, lon_deg: f64) -> (f64, f64) {
+        let north_m = (lat_deg - self.lat_deg).to_radians() * EARTH_RADIUS_M;
+        let east_m = (lon_deg - self.lon_deg).to_radians()
+            * EARTH_RADIUS_M
+            * self.lat_deg.to_radians().cos();
+        (north_m, east_m)
+    }
 }
 
 /// Degrees to MAVLink's 1e7 integer degrees.

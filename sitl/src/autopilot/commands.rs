@@ -20,6 +20,10 @@ pub enum Request {
     RequestMessage {
         msg_id: u32,
     },
+    /// MAV_CMD_DO_SET_MISSION_CURRENT p1 = the item to fly next.
+    SetMissionCurrent {
+        seq: u16,
+    },
     /// Not supported here: ACK UNSUPPORTED.
     Unsupported,
 }
@@ -41,6 +45,10 @@ fn decode(cmd: MavCmd, p: [f32; 7]) -> Request {
         MavCmd::MAV_CMD_NAV_TAKEOFF => Request::Flight(F::Takeoff { param7: p[6] }),
         MavCmd::MAV_CMD_NAV_LAND => Request::Flight(F::Land),
         MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => Request::Flight(F::ReturnToLaunch),
+        MavCmd::MAV_CMD_MISSION_START => Request::Flight(F::MissionStart),
+        MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT if (0.0..65535.0).contains(&p[0]) => {
+            Request::SetMissionCurrent { seq: p[0] as u16 }
+        }
         MavCmd::MAV_CMD_DO_SET_MODE => Request::Flight(F::SetMode {
             base: p[0],
             custom: p[1],

@@ -47,8 +47,6 @@ fn default_tcp_step() -> u16 {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Behaviour {
-    /// OFFBOARD needs a > 2 Hz setpoint stream for this long first, wall seconds.
-    pub offboard_prime_s: f64,
     /// PX4's estimator warm-up, simulated seconds.
     pub ekf_ready_s: f64,
     /// Send OBSTACLE_DISTANCE (72 x 5°) from the lidar.
@@ -92,12 +90,6 @@ impl ProfileFile {
 
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
         let c = Check::new(path);
-        c.range(
-            "behaviour.offboard_prime_s",
-            self.behaviour.offboard_prime_s,
-            0.0,
-            10.0,
-        )?;
         c.range(
             "behaviour.ekf_ready_s",
             self.behaviour.ekf_ready_s,

@@ -1,12 +1,13 @@
 //! The server's dispatch: what each received packet means and what it is answered with.
 //! Signature check first ([`Server::admit`]), then "is it addressed to us"
 //! ([`addressed_to_us`]), then the message: commands to the flight logic, setpoints, modes,
-//! parameters, stream requests, time sync. Replies go through the transport; the messages they
+//! parameters, stream requests, time sync; mission messages to `mission_link`. Replies go through the transport; the messages they
 //! carry are built by `telemetry`.
 
 use super::codec::{self, Framer, Incoming};
 use super::commands::{self, Request};
 use super::flight::FlightCommand;
+use super::mission_link::mission_target;
 use super::server::{view_of, Server};
 use super::streams::Stream;
 use super::telemetry;
@@ -171,6 +172,12 @@ impl Server {
             return;
         };
         let clock = self.clock(wall_s);
+        if let Some((ts, tc)) = mission_target(&msg) {
+            if self.for_us(Addressed::Request, ts, tc) {
+                self.on_mission(link, p.system_id, p.component_id, &msg, wall_s);
+            }
+            return;
+        }
         match msg {
             MavMessage::COMMAND_LONG(c) => {
                 if self.for_us(
@@ -354,6 +361,7 @@ impl Server {
                 }
                 None => MavResult::MAV_RESULT_DENIED,
             },
+            Request::SetMissionCurrent { seq } => self.set_mission_current(seq, &mut follow_up),
             Request::Unsupported => MavResult::MAV_RESULT_UNSUPPORTED,
         };
         self.reply(link, &ack(cmd, result));

@@ -3,7 +3,7 @@
 //! ([`Clock`]: simulated and wall seconds) and says what the motors and the controller should do
 //! ([`Actuation`]) plus STATUSTEXT notices. The server (`server.rs`) owns the I/O and the `Sim`.
 //!
-//! The time rule (docs/SITL.md): whatever waits for the *client* (offboard stream priming and
+//! The time rule (docs/SITL.md): whatever waits for the *client* (offboard setpoint freshness and
 //! loss, ArduPilot's velocity-target timeout, the auto-disarm that waits for a take-off command)
 //! runs on the wall clock, so a client streaming at 20 Hz of its own clock flies at any speedup;
 //! whatever the *vehicle* does by itself (climb and descent speeds, EKF warm-up, disarm after
@@ -13,6 +13,7 @@ use mavlink::dialects::ardupilotmega::{
     MavLandedState, MavModeFlag, MavResult, MavSeverity, MavState,
 };
 
+use super::mission_exec::Leg;
 use super::offboard::{parse_setpoint, ParsedSetpoint, SetpointReject, StreamMonitor};
 use super::params::Params;
 use crate::contract::geometry::Vec3;
@@ -20,11 +21,13 @@ use crate::contract::modes::{Mode, ModeDecodeError};
 use crate::contract::Profile;
 use crate::state::Setpoint;
 
+mod guidance;
 mod types;
+use guidance::{external_lifts, Guidance};
 pub use types::{
     boot_mode, Actuation, Clock, FlightCommand, FlightCounters, FlightSettings, Notice, VehicleView,
 };
-use types::{boot_mode_after_land, notice, Guidance};
+use types::{boot_mode_after_land, notice};
 
 /// The autopilot's state machine.
 #[derive(Debug, Clone)]
@@ -38,7 +41,7 @@ pub struct FlightLogic {
     failsafe: bool,
     guidance: Guidance,
     stream: StreamMonitor,
-    /// The last accepted setpoint, whatever the mode (PX4 primes on it).
+    /// The last accepted setpoint, whatever the mode (OFFBOARD starts from it).
     last_setpoint: Option<ParsedSetpoint>,
     armed_at_wall_s: Option<f64>,
     took_off: bool,
@@ -61,8 +64,6 @@ pub const MAX_TAKEOFF_ALT_M: f64 = 1000.0;
 const TAKEOFF_REACHED_M: f64 = 0.15;
 /// Horizontal distance to home at which RTL starts descending, metres.
 const RTL_ARRIVED_M: f64 = 0.3;
-/// Below this altitude a hold / setpoint target on the ground means "stay idle", metres.
-const IDLE_ALT_M: f64 = 0.2;
 
 impl FlightLogic {
     /// A freshly booted autopilot (disarmed, in the profile's boot mode) at simulated time
@@ -81,7 +82,7 @@ impl FlightLogic {
                 pos: v.pos_ned_m,
                 yaw: v.yaw_rad,
             },
-            stream: StreamMonitor::new(settings.offboard_prime_s),
+            stream: StreamMonitor::new(),
             last_setpoint: None,
             armed_at_wall_s: None,
             took_off: false,
@@ -146,7 +147,10 @@ impl FlightLogic {
             // ArduCopter always reports stabilize + manual input; guided for autonomous modes.
             base |= MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
-            if matches!(self.mode, Mode::Guided | Mode::Rtl | Mode::Land) {
+            if matches!(
+                self.mode,
+                Mode::Guided | Mode::Rtl | Mode::Land | Mode::Mission
+            ) {
                 base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
             }
         }
@@ -201,8 +205,14 @@ impl FlightLogic {
             yaw: v.yaw_rad,
         };
         self.guidance = match mode {
-            Mode::Manual | Mode::Position | Mode::Hold | Mode::Brake | Mode::Guided => hold,
-            Mode::Takeoff => self.climb_to(v, self.params.takeoff_alt_m(), false),
+            // Mission: the server's sequencer sets each leg (`fly_mission_leg`).
+            Mode::Manual
+            | Mode::Position
+            | Mode::Hold
+            | Mode::Brake
+            | Mode::Guided
+            | Mode::Mission => hold,
+            Mode::Takeoff => Guidance::climb_to(v, self.params.takeoff_alt_m(), false),
             Mode::Land => Guidance::Descend {
                 xy: [v.pos_ned_m.x, v.pos_ned_m.y],
                 z_sp: v.pos_ned_m.z,
@@ -210,7 +220,7 @@ impl FlightLogic {
             },
             Mode::Rtl => {
                 let alt = self.params.rtl_alt_m().max(-v.pos_ned_m.z);
-                self.climb_to(v, alt, true)
+                Guidance::climb_to(v, alt, true)
             }
             Mode::Offboard => match self.last_setpoint {
                 Some(sp) => Guidance::External {
@@ -222,16 +232,6 @@ impl FlightLogic {
         };
     }
 
-    fn climb_to(&self, v: &VehicleView, alt_m: f64, then_return: bool) -> Guidance {
-        Guidance::Climb {
-            xy: [v.pos_ned_m.x, v.pos_ned_m.y],
-            z_sp: v.pos_ned_m.z,
-            z_goal: -alt_m,
-            yaw: v.yaw_rad,
-            then_return,
-        }
-    }
-
     fn needs_position(mode: Mode) -> bool {
         matches!(
             mode,
@@ -239,6 +239,7 @@ impl FlightLogic {
                 | Mode::Hold
                 | Mode::Brake
                 | Mode::Guided
+                | Mode::Mission
                 | Mode::Rtl
                 | Mode::Takeoff
                 | Mode::Offboard
@@ -278,7 +279,12 @@ impl FlightLogic {
             return MavResult::MAV_RESULT_DENIED;
         }
         match mode {
-            Mode::Offboard if !self.stream.primed(clock.wall_s) => {
+            // PX4 offboardCheck.cpp: one setpoint younger than COM_OF_LOSS_T is enough.
+            Mode::Offboard
+                if !self
+                    .stream
+                    .fresh(clock.wall_s, self.params.offboard_loss_s()) =>
+            {
                 self.notices.push(notice(
                     MavSeverity::MAV_SEVERITY_WARNING,
                     "Switching to Offboard is currently not available: no setpoint stream",
@@ -393,7 +399,7 @@ impl FlightLogic {
                 };
                 self.mode = Mode::Takeoff;
                 self.failsafe = false;
-                self.guidance = self.climb_to(v, alt, false);
+                self.guidance = Guidance::climb_to(v, alt, false);
                 self.notices
                     .push(notice(MavSeverity::MAV_SEVERITY_INFO, "Takeoff"));
                 MavResult::MAV_RESULT_ACCEPTED
@@ -422,7 +428,7 @@ impl FlightLogic {
                 } else {
                     self.params.takeoff_alt_m()
                 };
-                self.guidance = self.climb_to(v, alt, false);
+                self.guidance = Guidance::climb_to(v, alt, false);
                 self.notices
                     .push(notice(MavSeverity::MAV_SEVERITY_INFO, "Takeoff started"));
                 MavResult::MAV_RESULT_ACCEPTED
@@ -452,6 +458,7 @@ impl FlightLogic {
             FlightCommand::Takeoff { param7 } => self.takeoff(param7, clock, v),
             FlightCommand::Land => self.request_mode(Ok(Mode::Land), clock, v),
             FlightCommand::ReturnToLaunch => self.request_mode(Ok(Mode::Rtl), clock, v),
+            FlightCommand::MissionStart => self.request_mode(Ok(Mode::Mission), clock, v),
             FlightCommand::SetMode { base, custom, sub } => {
                 let m = Mode::from_set_mode(self.profile, base, custom, sub);
                 self.request_mode(m, clock, v)
@@ -507,6 +514,14 @@ impl FlightLogic {
             };
         }
         Ok(())
+    }
+
+    /// AUTO.MISSION / AUTO: fly `leg` of the mission (the sequencer in `mission_exec.rs` says
+    /// which; call it when the leg changes). Ignored in other modes, disarmed or crashed.
+    pub fn fly_mission_leg(&mut self, leg: Leg, v: &VehicleView) {
+        if self.mode == Mode::Mission && self.armed && !self.crashed {
+            self.guidance = Guidance::for_leg(leg, v, self.params.rtl_alt_m());
+        }
     }
 
     fn offboard_loss(&mut self, v: &VehicleView) {
@@ -572,7 +587,7 @@ impl FlightLogic {
         let climbing = matches!(self.guidance, Guidance::Climb { .. });
         if !self.took_off && !climbing && v.on_ground {
             let wants_up = matches!(self.guidance, Guidance::External { sp, .. }
-                if self.profile == Profile::Px4 && Self::external_lifts(&sp, v));
+                if self.profile == Profile::Px4 && external_lifts(&sp, v));
             if let (Some(limit), Some(at)) =
                 (self.params.disarm_preflight_s(), self.armed_at_wall_s)
             {
@@ -588,7 +603,10 @@ impl FlightLogic {
             if let Some(limit) = self.params.disarm_land_s() {
                 if clock.sim_s - since >= limit {
                     self.disarm(": landed");
-                    if matches!(self.mode, Mode::Land | Mode::Rtl | Mode::Takeoff) {
+                    if matches!(
+                        self.mode,
+                        Mode::Land | Mode::Rtl | Mode::Takeoff | Mode::Mission
+                    ) {
                         self.mode = boot_mode_after_land(self.profile);
                         self.guidance = Guidance::Hold {
                             pos: v.pos_ned_m,
@@ -613,35 +631,13 @@ impl FlightLogic {
 
         let act = self.guide(dt, clock, v);
         // Armed on the ground with nothing asking to lift: spool idle (motors stopped here).
-        if v.on_ground && !self.lifting(&act.setpoint, v) {
+        if v.on_ground && !self.guidance.lifting(self.profile, &act.setpoint, v) {
             return Actuation {
                 motors_on: false,
                 ..act
             };
         }
         act
-    }
-
-    fn external_lifts(sp: &ParsedSetpoint, v: &VehicleView) -> bool {
-        let s = &sp.setpoint;
-        s.pos_ned_m
-            .is_some_and(|p| -p.z > IDLE_ALT_M && p.z < v.pos_ned_m.z - 0.05)
-            || s.vel_ned_mps.is_some_and(|vel| vel.z < -0.05)
-            || s.acc_ned_mps2.is_some_and(|a| a.z < -0.05)
-    }
-
-    fn lifting(&self, sp: &Setpoint, v: &VehicleView) -> bool {
-        match self.guidance {
-            Guidance::Climb { .. } => true,
-            Guidance::External { sp: ext, .. } => {
-                // ArduPilot GUIDED does not take off on a setpoint: NAV_TAKEOFF first.
-                self.profile == Profile::Px4 && Self::external_lifts(&ext, v)
-            }
-            Guidance::Return { .. } => true,
-            Guidance::Hold { .. } | Guidance::Descend { .. } => sp
-                .pos_ned_m
-                .is_some_and(|p| -p.z > IDLE_ALT_M && p.z < v.pos_ned_m.z - 0.05),
-        }
     }
 
     fn guide(&mut self, dt: f64, clock: Clock, v: &VehicleView) -> Actuation {

@@ -5,6 +5,8 @@
 //!   are the contract's ([`crate::contract`]).
 //! - [`params`]: the parameter subset the logic reads, with its wire encoding (pure).
 //! - [`offboard`]: SET_POSITION_TARGET_LOCAL_NED rules and the setpoint-stream monitor (pure).
+//! - [`mission_items`], [`mission_protocol`], [`mission_exec`]: mission items and their checks,
+//!   the mission microservice per profile, the AUTO mission sequencer (pure).
 //! - [`flight`]: arming, modes, take-off / land / RTL, failsafes, collisions (pure, clocks as
 //!   arguments).
 //!
@@ -15,6 +17,8 @@
 //! - [`vehicle`]: what the server needs of the simulator ([`vehicle::Vehicle`]).
 //! - [`telemetry`]: every message sent, built from a snapshot of logic and vehicle (pure).
 //! - `dispatch`: what each received packet means (signature, addressing, message) and its reply.
+//! - `mission_link`: the server's side of the mission microservice (routes mission messages,
+//!   re-requests on the transfer's link, the AUTO run handed to the flight logic).
 //! - `transport`: the UDP links and TCP clients, reader and writer tasks, the tlog, signing.
 //! - [`server`]: the loop: binds, steps the vehicle in simulated time, sends what is due, stops.
 //!
@@ -27,6 +31,10 @@ pub mod config;
 mod dispatch;
 pub mod error;
 pub mod flight;
+pub mod mission_exec;
+pub mod mission_items;
+mod mission_link;
+pub mod mission_protocol;
 pub mod offboard;
 pub mod params;
 pub mod server;

@@ -224,37 +224,30 @@ pub fn type_mask_for(sp: &Setpoint) -> PositionTargetTypemask {
 }
 
 /// The offboard stream monitor: remembers when setpoints arrived (wall seconds) and answers
-/// "has the stream been above 2 Hz for the priming window?" and "is it lost?".
+/// "may OFFBOARD be entered?" and "is the stream lost?".
 ///
-/// Rule (PX4: "a stream of setpoints > 2 Hz before the switch"): OFFBOARD may be entered when
-/// setpoints have arrived for at least `prime_s` with no gap longer than `MAX_GAP_S`, the last
-/// one no older than `MAX_GAP_S`.
-#[derive(Debug, Clone)]
+/// Entry rule, as PX4's commander has it (`src/modules/commander/HealthAndArmingChecks/checks/
+/// offboardCheck.cpp`): offboard is available while the last setpoint is younger than
+/// COM_OF_LOSS_T (`now < timestamp + COM_OF_LOSS_T`) and the estimate it needs is valid. There
+/// is no priming period: one setpoint is enough, which is what MAVSDK's own offboard example
+/// relies on (one `set_position_ned`, then `offboard.start()` at once). The PX4 docs' "stream
+/// at > 2 Hz" advice exists because losing the stream for COM_OF_LOSS_T trips the failsafe
+/// (COM_OBL_RC_ACT), not because the switch demands it. ArduPilot's GUIDED has no such rule
+/// at all (`ArduCopter/mode_guided.cpp`: GUIDED is entered without any target; it holds).
+#[derive(Debug, Clone, Default)]
 pub struct StreamMonitor {
     arrivals_s: VecDeque<f64>,
-    /// Start of the current unbroken run (no gap > MAX_GAP_S), wall seconds.
-    run_start_s: Option<f64>,
-    prime_s: f64,
 }
 
 impl StreamMonitor {
-    /// 2 Hz: a longer gap breaks the run.
-    pub const MAX_GAP_S: f64 = 0.5;
-
-    pub fn new(prime_s: f64) -> Self {
+    pub fn new() -> Self {
         Self {
             arrivals_s: VecDeque::with_capacity(64),
-            run_start_s: None,
-            prime_s,
         }
     }
 
     /// A setpoint was accepted at `now_s`.
     pub fn record(&mut self, now_s: f64) {
-        match self.last_s() {
-            Some(last) if now_s - last <= Self::MAX_GAP_S => {}
-            _ => self.run_start_s = Some(now_s),
-        }
         self.arrivals_s.push_back(now_s);
         while self.arrivals_s.len() > 64 {
             self.arrivals_s.pop_front();
@@ -265,14 +258,11 @@ impl StreamMonitor {
         self.arrivals_s.back().copied()
     }
 
-    /// Whether OFFBOARD may be entered at `now_s`.
-    pub fn primed(&self, now_s: f64) -> bool {
-        match (self.run_start_s, self.last_s()) {
-            (Some(start), Some(last)) => {
-                now_s - last <= Self::MAX_GAP_S && last - start >= self.prime_s - 1e-9
-            }
-            _ => false,
-        }
+    /// Whether OFFBOARD may be entered at `now_s`: a setpoint arrived less than
+    /// `loss_timeout_s` (COM_OF_LOSS_T) ago (PX4 `offboardCheck.cpp`, `data_is_recent`).
+    pub fn fresh(&self, now_s: f64, loss_timeout_s: f64) -> bool {
+        self.last_s()
+            .is_some_and(|last| now_s < last + loss_timeout_s)
     }
 
     /// Whether the stream counts as lost at `now_s` after `timeout_s` without a setpoint.
@@ -491,32 +481,28 @@ mod tests {
     }
 
     #[test]
-    fn stream_primes_after_a_second_above_2hz() {
-        // GIVEN a 20 Hz stream starting at t = 10 s
-        let mut s = StreamMonitor::new(1.0);
-        assert!(!s.primed(10.0));
-        for k in 0..=10 {
-            s.record(10.0 + 0.05 * k as f64);
-        }
-        // THEN half a second in it is not primed
-        assert!(!s.primed(10.5));
-        for k in 11..=20 {
-            s.record(10.0 + 0.05 * k as f64);
-        }
-        // AND after a second it is
-        assert!(s.primed(11.0));
-        // AND a stream that stops is neither primed nor alive after the gap
-        assert!(!s.primed(11.6));
-        assert!(s.lost(12.1, 1.0));
-        assert!(!s.lost(11.9, 1.0));
+    fn a_single_setpoint_is_enough_for_offboard() {
+        // GIVEN no setpoint yet: OFFBOARD is not available
+        let mut s = StreamMonitor::new();
+        assert!(!s.fresh(10.0, 1.0));
+        // WHEN one setpoint arrives (MAVSDK's canonical sequence)
+        s.record(10.0);
+        // THEN OFFBOARD may be entered at once, with no priming period
+        assert!(s.fresh(10.0, 1.0));
+        assert!(s.fresh(10.9, 1.0));
     }
 
     #[test]
-    fn a_1hz_stream_never_primes() {
-        let mut s = StreamMonitor::new(1.0);
-        for k in 0..10 {
-            s.record(k as f64);
-            assert!(!s.primed(k as f64), "primed at {k}");
-        }
+    fn a_setpoint_older_than_com_of_loss_t_is_not_enough() {
+        let mut s = StreamMonitor::new();
+        s.record(10.0);
+        // COM_OF_LOSS_T = 1 s: at exactly 1 s PX4's `now < t + T` is false
+        assert!(!s.fresh(11.0, 1.0));
+        assert!(!s.fresh(12.5, 1.0));
+        // AND a longer COM_OF_LOSS_T (set over the parameter protocol) keeps it fresh
+        assert!(s.fresh(12.5, 3.0));
+        // AND the loss failsafe is unchanged: lost after more than the timeout
+        assert!(!s.lost(10.9, 1.0));
+        assert!(s.lost(11.1, 1.0));
     }
 }

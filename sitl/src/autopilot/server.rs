@@ -21,9 +21,11 @@ use super::codec;
 use super::config::{ServerConfig, Spawn};
 use super::error::AutopilotError;
 use super::flight::{Clock, FlightLogic, FlightSettings, VehicleView};
+use super::mission_exec::MissionRun;
+use super::mission_protocol::MissionProtocol;
 use super::streams::{Stream, StreamTable};
 use super::telemetry::{self, Snapshot};
-use super::transport::{accept, Inbound, Links};
+use super::transport::{accept, Inbound, LinkId, Links};
 use super::vehicle::{SimVehicle, Vehicle};
 use crate::contract::geometry::{yaw_of, Vec3};
 use crate::contract::mav::MavMessage;
@@ -88,6 +90,12 @@ pub struct Server {
     target: Setpoint,
     /// Checks every received frame (with a key).
     pub(super) verifier: Option<Verifier>,
+    /// The stored missions and the transfer in progress (`mission_link`).
+    pub(super) mission: MissionProtocol,
+    /// The link of the mission transfer in progress (re-requests go there).
+    pub(super) mission_link: Option<LinkId>,
+    /// The mission being flown in AUTO (`mission_link`).
+    pub(super) mission_run: Option<MissionRun>,
 }
 
 impl Server {
@@ -135,13 +143,17 @@ impl Server {
         let params = cfg.param_table();
         let settings = FlightSettings {
             home_alt_m: cfg.home.alt_m,
-            offboard_prime_s: cfg.behaviour.offboard_prime_s,
             px4_ekf_ready_s: cfg.behaviour.ekf_ready_s,
         };
         let view = view_of(vehicle.as_ref());
         let logic = FlightLogic::new(params, settings, vehicle.time_s(), &view);
         let streams = stream_table(&cfg);
+        let mut mission = MissionProtocol::new(cfg.profile);
+        mission.set_home(&cfg.home, logic.home_ned_m());
         Ok(Server {
+            mission,
+            mission_link: None,
+            mission_run: None,
             last_home: logic.home_ned_m(),
             vehicle,
             logic,
@@ -202,6 +214,7 @@ impl Server {
                         owed_sim_s = cap;
                     }
                     owed_sim_s = self.advance(owed_sim_s, wall_s);
+                    self.mission_tick(wall_s);
                     if let Err(e) = self.flush_notices(wall_s) {
                         break Err(e);
                     }
@@ -282,6 +295,7 @@ impl Server {
     }
 
     fn control(&mut self, wall_s: f64) {
+        self.mission_control();
         let clock = self.clock(wall_s);
         let view = view_of(self.vehicle.as_ref());
         let act = self.logic.update(clock, &view);
@@ -293,6 +307,7 @@ impl Server {
         let home = self.logic.home_ned_m();
         if home != self.last_home {
             self.last_home = home;
+            self.mission_home_moved();
             let m = self.home_position();
             self.broadcast(&m);
         }
@@ -386,7 +401,7 @@ impl Server {
     }
 
     /// Sends `msg` only on the link a request came from (and logs it).
-    pub(super) fn reply(&mut self, link: super::transport::LinkId, msg: &MavMessage) {
+    pub(super) fn reply(&mut self, link: LinkId, msg: &MavMessage) {
         let t = self.vehicle.time_s();
         self.links.reply(link, msg, t);
     }

@@ -26,6 +26,8 @@ pub enum Mode {
     Offboard,
     /// ArduPilot GUIDED: follows SET_POSITION_TARGET_LOCAL_NED and NAV_TAKEOFF.
     Guided,
+    /// PX4 AUTO.MISSION / ArduPilot AUTO: flies the uploaded mission (`mission_exec.rs`).
+    Mission,
 }
 
 /// PX4 main modes (`px4_custom_mode.h`).
@@ -93,6 +95,7 @@ impl Mode {
                 Mode::Land => custom_mode(MAIN_AUTO, SUB_AUTO_LAND),
                 Mode::Rtl => custom_mode(MAIN_AUTO, SUB_AUTO_RTL),
                 Mode::Offboard => custom_mode(MAIN_OFFBOARD, 0),
+                Mode::Mission => custom_mode(MAIN_AUTO, SUB_AUTO_MISSION),
             },
             Profile::ArduPilot => match self {
                 Mode::Manual => copter::STABILIZE,
@@ -102,6 +105,7 @@ impl Mode {
                 Mode::Takeoff | Mode::Guided | Mode::Offboard => copter::GUIDED,
                 Mode::Land => copter::LAND,
                 Mode::Rtl => copter::RTL,
+                Mode::Mission => copter::AUTO,
             },
         }
     }
@@ -116,7 +120,8 @@ impl Mode {
             (MAIN_AUTO, SUB_AUTO_LOITER) => Ok(Mode::Hold),
             (MAIN_AUTO, SUB_AUTO_LAND) => Ok(Mode::Land),
             (MAIN_AUTO, SUB_AUTO_RTL) => Ok(Mode::Rtl),
-            (MAIN_AUTO, SUB_AUTO_MISSION | SUB_AUTO_READY) => Err(ModeDecodeError::NotAvailable),
+            (MAIN_AUTO, SUB_AUTO_MISSION) => Ok(Mode::Mission),
+            (MAIN_AUTO, SUB_AUTO_READY) => Err(ModeDecodeError::NotAvailable),
             (MAIN_MANUAL | MAIN_ALTCTL | MAIN_ACRO | MAIN_STABILIZED, _) => {
                 Err(ModeDecodeError::NotAvailable)
             }
@@ -134,7 +139,8 @@ impl Mode {
             copter::LAND => Ok(Mode::Land),
             copter::RTL => Ok(Mode::Rtl),
             copter::STABILIZE => Ok(Mode::Manual),
-            copter::ALT_HOLD | copter::AUTO => Err(ModeDecodeError::NotAvailable),
+            copter::AUTO => Ok(Mode::Mission),
+            copter::ALT_HOLD => Err(ModeDecodeError::NotAvailable),
             1 | 7 | 8 | 10..=15 | 18..=28 => Err(ModeDecodeError::NotAvailable),
             _ => Err(ModeDecodeError::Unknown),
         }
@@ -187,6 +193,7 @@ impl Mode {
                 Mode::Land => "Land",
                 Mode::Rtl => "Return",
                 Mode::Offboard => "Offboard",
+                Mode::Mission => "Mission",
             },
             Profile::ArduPilot => match self {
                 Mode::Manual => "STABILIZE",
@@ -196,6 +203,7 @@ impl Mode {
                 Mode::Takeoff | Mode::Guided | Mode::Offboard => "GUIDED",
                 Mode::Land => "LAND",
                 Mode::Rtl => "RTL",
+                Mode::Mission => "AUTO",
             },
         }
     }
@@ -246,7 +254,9 @@ mod tests {
         assert_eq!(Mode::Land.custom_mode(Profile::ArduPilot), 9);
         assert_eq!(Mode::Brake.custom_mode(Profile::ArduPilot), 17);
         assert_eq!(Mode::from_copter(6), Ok(Mode::Rtl));
-        assert_eq!(Mode::from_copter(3), Err(ModeDecodeError::NotAvailable));
+        // AUTO flies the stored mission; ALT_HOLD is not flown here.
+        assert_eq!(Mode::from_copter(3), Ok(Mode::Mission));
+        assert_eq!(Mode::from_copter(2), Err(ModeDecodeError::NotAvailable));
         assert_eq!(Mode::from_copter(99), Err(ModeDecodeError::Unknown));
     }
 

@@ -44,9 +44,12 @@ impl CylinderField {
         c.range("altitude_m", self.altitude_m, 0.1, 1000.0)?;
         c.range("density_per_100m2", self.density_per_100m2, 0.0, 1000.0)?;
         c.positive("radius_min_m", self.radius_min_m)?;
+        // Its own bound first, so a huge minimum is named, not the maximum it exceeds.
+        c.range("radius_min_m", self.radius_min_m, 0.0, 1000.0)?;
         c.range("radius_max_m", self.radius_max_m, self.radius_min_m, 1000.0)?;
-        c.non_negative("min_gap_m", self.min_gap_m)?;
+        c.range("min_gap_m", self.min_gap_m, 0.0, 1000.0)?;
         c.positive("height_m", self.height_m)?;
+        c.range("height_m", self.height_m, 0.0, 1e4)?;
         let n = self.count(area_m2);
         c.require(
             n <= MAX_GENERATED_OBSTACLES,

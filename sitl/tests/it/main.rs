@@ -3,6 +3,7 @@ mod autopilot;
 mod clients;
 mod flight;
 mod lidar;
+mod mission;
 mod netem;
 mod robustness;
 mod signing;

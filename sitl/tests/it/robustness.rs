@@ -431,7 +431,7 @@ proptest! {
                     Err(_) => prop_assert_eq!(format!("{streams:?}"), streams_before),
                 }
             }
-            Request::RequestMessage { .. } | Request::Unsupported => {}
+            Request::RequestMessage { .. } | Request::SetMissionCurrent { .. } | Request::Unsupported => {}
         }
     }
 }

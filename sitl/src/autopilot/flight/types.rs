@@ -4,7 +4,6 @@
 
 use mavlink::dialects::ardupilotmega::MavSeverity;
 
-use crate::autopilot::offboard::ParsedSetpoint;
 use crate::autopilot::offboard::Pose;
 use crate::contract::geometry::Vec3;
 use crate::contract::modes::Mode;
@@ -77,6 +76,8 @@ pub enum FlightCommand {
     },
     /// PREFLIGHT_REBOOT_SHUTDOWN p1 = 1: restart on the spawn pose (only when disarmed).
     Reboot,
+    /// MAV_CMD_MISSION_START: switch to AUTO.MISSION / AUTO and fly the stored mission.
+    MissionStart,
 }
 
 /// A STATUSTEXT the server should send.
@@ -91,8 +92,6 @@ pub struct Notice {
 pub struct FlightSettings {
     /// Home altitude AMSL, metres (PX4's NAV_TAKEOFF altitude is AMSL).
     pub home_alt_m: f64,
-    /// How long setpoints must stream before OFFBOARD is allowed, wall seconds.
-    pub offboard_prime_s: f64,
     /// PX4's estimator warm-up, simulated seconds (ArduPilot's is the SIM_EKF_READY_S param).
     pub px4_ekf_ready_s: f64,
 }
@@ -101,7 +100,6 @@ impl Default for FlightSettings {
     fn default() -> Self {
         Self {
             home_alt_m: 0.0,
-            offboard_prime_s: 1.0,
             px4_ekf_ready_s: 1.0,
         }
     }
@@ -122,27 +120,6 @@ pub(super) fn notice(severity: MavSeverity, text: impl Into<String>) -> Notice {
         severity,
         text: text.into(),
     }
-}
-
-/// What the vehicle is tracking.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) enum Guidance {
-    /// Hold a point (on the ground: idle).
-    Hold { pos: Vec3, yaw: f64 },
-    /// Climb from `z_sp` towards `z_goal` at a ramp, above (x, y).
-    Climb {
-        xy: [f64; 2],
-        z_sp: f64,
-        z_goal: f64,
-        yaw: f64,
-        then_return: bool,
-    },
-    /// Fly horizontally to `goal` at a ramp, then land (RTL's return leg).
-    Return { sp: Vec3, goal: [f64; 2], yaw: f64 },
-    /// Descend to the ground at the landing speed.
-    Descend { xy: [f64; 2], z_sp: f64, yaw: f64 },
-    /// A client's setpoint (OFFBOARD / GUIDED), accepted at `at_wall_s`.
-    External { sp: ParsedSetpoint, at_wall_s: f64 },
 }
 
 /// The mode each firmware boots in: PX4 Hold (no RC: QGroundControl shows "Hold"), ArduCopter

@@ -253,18 +253,40 @@ async fn takeoff_nan_uses_mis_takeoff_alt_set_by_param() {
 }
 
 #[tokio::test]
-async fn offboard_needs_a_stream_flies_and_falls_back_on_loss() {
+async fn offboard_needs_a_fresh_setpoint_flies_and_falls_back_on_loss() {
     let (srv, mut c) = point_server(Profile::Px4, None, |_| {}).await;
     takeoff_px4(&mut c).await;
-    // GIVEN no setpoint stream: OFFBOARD is DENIED
+    // GIVEN no setpoint yet: OFFBOARD is DENIED (PX4 offboardCheck.cpp)
     assert_eq!(
         c.command(MavCmd::MAV_CMD_DO_SET_MODE, p(1.0, 6.0, 0.0))
             .await,
         MavResult::MAV_RESULT_DENIED
     );
-    // WHEN setpoints stream at 20 Hz for 1.2 s
-    c.stream(5.0, 2.0, -3.0, 1.2).await;
-    // THEN OFFBOARD is ACCEPTED and the heartbeat says so
+    // AND one setpoint older than COM_OF_LOSS_T (1 s wall) is not enough either
+    c.send(&Client::setpoint(
+        5.0,
+        2.0,
+        -3.0,
+        mav::MavFrame::MAV_FRAME_LOCAL_NED,
+        0x09F8,
+    ))
+    .await;
+    tokio::time::sleep(Duration::from_millis(1200)).await;
+    assert_eq!(
+        c.command(MavCmd::MAV_CMD_DO_SET_MODE, p(129.0, 6.0, 0.0))
+            .await,
+        MavResult::MAV_RESULT_DENIED
+    );
+    // WHEN a single fresh setpoint arrives (MAVSDK's canonical sequence, no priming)
+    c.send(&Client::setpoint(
+        5.0,
+        2.0,
+        -3.0,
+        mav::MavFrame::MAV_FRAME_LOCAL_NED,
+        0x09F8,
+    ))
+    .await;
+    // THEN OFFBOARD is ACCEPTED at once and the heartbeat says so
     assert_eq!(
         c.command(MavCmd::MAV_CMD_DO_SET_MODE, p(129.0, 6.0, 0.0))
             .await,
@@ -303,7 +325,8 @@ async fn offboard_needs_a_stream_flies_and_falls_back_on_loss() {
     .await;
     let stats = srv.stop().await;
     assert_eq!(stats.failsafes, 1);
-    assert!(stats.setpoints_accepted >= 40);
+    // the stale one, the fresh one, then 1 s at 20 Hz
+    assert_eq!(stats.setpoints_accepted, 2 + 20);
 }
 
 #[tokio::test]

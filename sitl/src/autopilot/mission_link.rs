@@ -1,0 +1,142 @@
+//! The server's side of the mission microservice: routes the mission messages of a link to the
+//! pure [`MissionProtocol`] and sends back what it answers (replies on the asking link;
+//! re-requests and timeouts on the link of the transfer), and flies the stored mission in AUTO
+//! (the [`MissionExec`] sequencer's legs handed to the flight logic). A sibling of `dispatch`
+//! (which routes mission messages here) so `server.rs` only carries the hooks.
+
+use super::mission_exec::{ExecView, MissionExec, MissionRun};
+use super::mission_protocol::{MissionProtocol, Peer};
+use super::server::{view_of, Server};
+use super::transport::LinkId;
+use crate::contract::mav::{MavMessage, MavResult, MissionState};
+use crate::contract::modes::Mode;
+
+/// Whether `msg` belongs to the mission microservice, and to whom it is addressed.
+#[allow(deprecated)] // MISSION_ITEM / MISSION_REQUEST / MISSION_SET_CURRENT: legacy, answered.
+pub(super) fn mission_target(msg: &MavMessage) -> Option<(u8, u8)> {
+    let t = match msg {
+        MavMessage::MISSION_COUNT(m) => (m.target_system, m.target_component),
+        MavMessage::MISSION_ITEM_INT(m) => (m.target_system, m.target_component),
+        MavMessage::MISSION_ITEM(m) => (m.target_system, m.target_component),
+        MavMessage::MISSION_REQUEST_LIST(m) => (m.target_system, m.target_component),
+        MavMessage::MISSION_REQUEST_INT(m) => (m.target_system, m.target_component),
+        MavMessage::MISSION_REQUEST(m) => (m.target_system, m.target_component),
+        MavMessage::MISSION_ACK(m) => (m.target_system, m.target_component),
+        MavMessage::MISSION_CLEAR_ALL(m) => (m.target_system, m.target_component),
+        MavMessage::MISSION_SET_CURRENT(m) => (m.target_system, m.target_component),
+        _ => return None,
+    };
+    Some(t)
+}
+
+impl Server {
+    /// A mission message from (`sysid`, `compid`) on `link`, already addressed to us.
+    pub(super) fn on_mission(
+        &mut self,
+        link: LinkId,
+        sysid: u8,
+        compid: u8,
+        msg: &MavMessage,
+        wall_s: f64,
+    ) {
+        let peer = Peer { sysid, compid };
+        let out = self.mission.handle(peer, msg, wall_s);
+        if self.mission.busy() {
+            self.mission_link = Some(link);
+        }
+        for m in out {
+            if matches!(m, MavMessage::STATUSTEXT(_)) {
+                self.broadcast(&m);
+            } else {
+                self.reply(link, &m);
+            }
+        }
+    }
+
+    /// Re-requests and timeouts of the transfer in progress.
+    pub(super) fn mission_tick(&mut self, wall_s: f64) {
+        let out = self.mission.tick(wall_s);
+        let link = self.mission_link;
+        for m in out {
+            match link {
+                Some(l) if !matches!(m, MavMessage::STATUSTEXT(_)) => self.reply(l, &m),
+                _ => self.broadcast(&m),
+            }
+        }
+    }
+
+    /// Home moved (arming): ArduPilot's mission item 0 follows it.
+    pub(super) fn mission_home_moved(&mut self) {
+        let home = self.logic.home_ned_m();
+        self.mission.set_home(&self.cfg.home, home);
+    }
+}
+
+impl Server {
+    /// Before each control step in AUTO.MISSION / AUTO (armed): steps the sequencer, hands a
+    /// new leg to the flight logic, sends MISSION_ITEM_REACHED for each reached item and
+    /// MISSION_CURRENT when the current item changes.
+    pub(super) fn mission_control(&mut self) {
+        if self.logic.mode() != Mode::Mission || !self.logic.armed() {
+            self.mission_run = None;
+            return;
+        }
+        let revision = self.mission.revision();
+        if self
+            .mission_run
+            .as_ref()
+            .is_none_or(|r| r.revision != revision)
+        {
+            self.mission_run = Some(MissionRun {
+                exec: MissionExec::new(self.cfg.profile, self.mission.current_seq()),
+                revision,
+                leg: None,
+            });
+        }
+        let items = self.mission.mission();
+        let view = view_of(self.vehicle.as_ref());
+        let ev = ExecView {
+            pos_ned_m: view.pos_ned_m,
+            on_ground: view.on_ground,
+        };
+        let home = self.logic.home_ned_m();
+        let now_s = self.vehicle.time_s();
+        let run = self.mission_run.as_mut().expect("set above");
+        let step = run.exec.step(&items, &self.cfg.home, home, &ev, now_s);
+        let new_leg = (run.leg != Some(step.leg)).then_some(step.leg);
+        run.leg = Some(step.leg);
+        if let Some(leg) = new_leg {
+            self.logic.fly_mission_leg(leg, &view);
+        }
+        for seq in step.reached {
+            self.broadcast(&MissionProtocol::item_reached(seq));
+        }
+        if step.current_seq != self.mission.current_seq()
+            && self.mission.set_current(step.current_seq)
+        {
+            let m = self
+                .mission
+                .mission_current(MissionState::MISSION_STATE_ACTIVE);
+            self.broadcast(&m);
+        }
+    }
+
+    /// MAV_CMD_DO_SET_MISSION_CURRENT: ACCEPTED (and MISSION_CURRENT) when `seq` is in the
+    /// mission; the AUTO run restarts there.
+    pub(super) fn set_mission_current(
+        &mut self,
+        seq: u16,
+        follow_up: &mut Vec<MavMessage>,
+    ) -> MavResult {
+        if self.mission.set_current(seq) {
+            self.mission_run = None;
+            follow_up.push(
+                self.mission
+                    .mission_current(MissionState::MISSION_STATE_NOT_STARTED),
+            );
+            MavResult::MAV_RESULT_ACCEPTED
+        } else {
+            MavResult::MAV_RESULT_DENIED
+        }
+    }
+}

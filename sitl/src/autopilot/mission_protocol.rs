@@ -1,0 +1,665 @@
+//! The MAVLink mission microservice as each profile's firmware runs it: upload
+//! (MISSION_COUNT -> MISSION_REQUEST(_INT) ... -> MISSION_ACK) with re-requests and a timeout,
+//! download (MISSION_REQUEST_LIST -> MISSION_COUNT -> REQUEST/ITEM ... -> ACK), clear, set
+//! current, the three lists (mission, fence, rally) and ArduPilot's item 0 = home. PURE: the
+//! inbound message, its sender and `now_s` are arguments; the messages to send are returned.
+//!
+//! Sources: PX4 `src/modules/mavlink/mavlink_mission.cpp` (+ `mavlink_mission.h`:
+//! MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT 250 ms, MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT 5 s);
+//! ArduPilot `libraries/GCS_MAVLink/MissionItemProtocol.cpp` (`update()`: re-request after
+//! 1000 ms + stream slow-down, cancel after `upload_timeout_ms` = 8 s with
+//! MAV_MISSION_OPERATION_CANCELLED) and `GCS_Common.cpp`. Time is the wall clock: these wait
+//! for the client. One deliberate difference: ArduPilot writes uploaded items into its live
+//! mission as they arrive; here (as on PX4, which fills its inactive dataman slot) an upload
+//! replaces the stored list only when it completes, so a failed upload leaves it unchanged.
+
+// The legacy float messages (MISSION_ITEM, MISSION_REQUEST, MISSION_SET_CURRENT) and the
+// *_INT frame names are deprecated in the spec but still sent and answered by both firmwares.
+#![allow(deprecated)]
+
+use super::codec::{statustext, GeoPoint};
+use super::mission_items::MissionItem;
+use crate::contract::geometry::Vec3;
+use crate::contract::mav::{
+    MavMessage, MavMissionResult, MavMissionType, MavSeverity, MissionState, MISSION_ACK_DATA,
+    MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MISSION_REQUEST_DATA,
+    MISSION_REQUEST_INT_DATA,
+};
+use crate::contract::Profile;
+
+/// Largest list accepted (MISSION_COUNT above it: MAV_MISSION_NO_SPACE).
+pub const MAX_ITEMS: u16 = 1000;
+
+/// Who sent a message (MAVLink header).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Peer {
+    pub sysid: u8,
+    pub compid: u8,
+}
+
+/// Re-request period and transfer timeout of a profile, wall seconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Timing {
+    pub retry_s: f64,
+    pub timeout_s: f64,
+}
+
+impl Timing {
+    pub fn of(profile: Profile) -> Timing {
+        match profile {
+            Profile::Px4 => Timing {
+                retry_s: 0.25,
+                timeout_s: 5.0,
+            },
+            Profile::ArduPilot => Timing {
+                retry_s: 1.0,
+                timeout_s: 8.0,
+            },
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Upload {
+    peer: Peer,
+    mission_type: MavMissionType,
+    count: u16,
+    items: Vec<MissionItem>,
+    current: Option<u16>,
+    /// Request with MISSION_REQUEST_INT (PX4 falls back to MISSION_REQUEST after a float item).
+    int_mode: bool,
+    last_recv_s: f64,
+    last_request_s: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Download {
+    peer: Peer,
+    mission_type: MavMissionType,
+    /// PX4's `_transfer_seq`: the next item it expects to be asked for.
+    next_seq: u16,
+    last_recv_s: f64,
+}
+
+/// The stored lists and the transfer in progress.
+#[derive(Debug, Clone)]
+pub struct MissionProtocol {
+    profile: Profile,
+    timing: Timing,
+    /// Mission, fence, rally, indexed by `MavMissionType as usize`. ArduPilot's mission keeps a
+    /// slot 0 that always reads back as home.
+    lists: [Vec<MissionItem>; 3],
+    ids: [u32; 3],
+    current_seq: u16,
+    home: Option<MissionItem>,
+    upload: Option<Upload>,
+    download: Option<Download>,
+    /// The last completed upload's partner and item count (PX4 re-acks a duplicate last item).
+    last_upload: Option<(Peer, u16, MavMissionType)>,
+    revision: u64,
+}
+
+fn slot(t: MavMissionType) -> Option<usize> {
+    match t {
+        MavMissionType::MAV_MISSION_TYPE_MISSION => Some(0),
+        MavMissionType::MAV_MISSION_TYPE_FENCE => Some(1),
+        MavMissionType::MAV_MISSION_TYPE_RALLY => Some(2),
+        MavMissionType::MAV_MISSION_TYPE_ALL => None,
+    }
+}
+
+/// An opaque id of a list (PX4 sends a CRC32 as `opaque_id` / `mission_id`; 0 = empty).
+fn list_id(items: &[MissionItem]) -> u32 {
+    if items.is_empty() {
+        return 0;
+    }
+    let mut h: u32 = 0x811c_9dc5;
+    let mut eat = |b: &[u8]| {
+        for x in b {
+            h = (h ^ u32::from(*x)).wrapping_mul(0x0100_0193);
+        }
+    };
+    for it in items {
+        eat(&(it.command as u32).to_le_bytes());
+        eat(&(it.frame as u32).to_le_bytes());
+        for p in it.params {
+            eat(&p.to_bits().to_le_bytes());
+        }
+        eat(&it.x.to_le_bytes());
+        eat(&it.y.to_le_bytes());
+        eat(&it.z.to_bits().to_le_bytes());
+    }
+    h.max(1)
+}
+
+fn ack(to: Peer, result: MavMissionResult, t: MavMissionType, opaque_id: u32) -> MavMessage {
+    MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: to.sysid,
+        target_component: to.compid,
+        mavtype: result,
+        mission_type: t,
+        opaque_id,
+    })
+}
+
+fn text(severity: MavSeverity, t: &str) -> MavMessage {
+    statustext(severity, t)
+}
+
+impl MissionProtocol {
+    pub fn new(profile: Profile) -> MissionProtocol {
+        MissionProtocol {
+            profile,
+            timing: Timing::of(profile),
+            lists: Default::default(),
+            ids: [0; 3],
+            current_seq: 0,
+            home: None,
+            upload: None,
+            download: None,
+            last_upload: None,
+            revision: 0,
+        }
+    }
+
+    /// Where home is (ArduPilot's item 0 reads back as it): the local frame's geodetic
+    /// `origin` and home in that frame.
+    pub fn set_home(&mut self, origin: &GeoPoint, home_ned_m: Vec3) {
+        self.home = Some(MissionItem::home(origin, home_ned_m));
+    }
+
+    /// The stored mission (mission_type 0) as the vehicle flies it: for ArduPilot item 0 is
+    /// home (and the list is never empty once home is known).
+    pub fn mission(&self) -> Vec<MissionItem> {
+        let mut v = self.lists[0].clone();
+        if self.profile == Profile::ArduPilot {
+            if let Some(h) = self.home {
+                if v.is_empty() {
+                    v.push(h);
+                } else {
+                    v[0] = h;
+                }
+            }
+        }
+        v
+    }
+
+    /// A stored list (any type) as a client downloads it.
+    pub fn list(&self, t: MavMissionType) -> Vec<MissionItem> {
+        match slot(t) {
+            Some(0) => self.mission(),
+            Some(i) => self.lists[i].clone(),
+            None => Vec::new(),
+        }
+    }
+
+    /// Bumped whenever the stored mission changes (the executor restarts on it).
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    pub fn current_seq(&self) -> u16 {
+        self.current_seq
+    }
+
+    /// Whether a transfer (upload or download) is in progress.
+    pub fn busy(&self) -> bool {
+        self.upload.is_some() || self.download.is_some()
+    }
+
+    /// MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: true if `seq` is in the mission.
+    pub fn set_current(&mut self, seq: u16) -> bool {
+        if usize::from(seq) < self.mission().len() {
+            self.current_seq = seq;
+            true
+        } else {
+            false
+        }
+    }
+
+    /// MISSION_CURRENT as the profile sends it. PX4: `total` = item count (UINT16_MAX when
+    /// empty), ids of the three lists; ArduPilot: `total` = items after home.
+    pub fn mission_current(&self, state: MissionState) -> MavMessage {
+        let n = self.mission().len() as u16;
+        let total = match self.profile {
+            Profile::Px4 if n == 0 => u16::MAX,
+            Profile::Px4 => n,
+            Profile::ArduPilot => n.saturating_sub(1),
+        };
+        let state = if n == 0 || (self.profile == Profile::ArduPilot && n <= 1) {
+            MissionState::MISSION_STATE_NO_MISSION
+        } else {
+            state
+        };
+        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+            seq: self.current_seq,
+            total,
+            mission_state: state,
+            mission_mode: 0,
+            mission_id: self.ids[0],
+            fence_id: self.ids[1],
+            rally_points_id: self.ids[2],
+        })
+    }
+
+    /// MISSION_ITEM_REACHED for `seq`.
+    pub fn item_reached(seq: u16) -> MavMessage {
+        MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq })
+    }
+
+    fn request(&self, u: &Upload, seq: u16) -> MavMessage {
+        // ArduPilot asks with MISSION_REQUEST (MissionItemProtocol::queued_request_send) and
+        // takes MISSION_ITEM_INT answers; PX4 with MISSION_REQUEST_INT in int mode.
+        if self.profile == Profile::Px4 && u.int_mode {
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system: u.peer.sysid,
+                target_component: u.peer.compid,
+                mission_type: u.mission_type,
+            })
+        } else {
+            MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                seq,
+                target_system: u.peer.sysid,
+                target_component: u.peer.compid,
+                mission_type: u.mission_type,
+            })
+        }
+    }
+
+    /// Re-requests and timeouts at `now_s`.
+    pub fn tick(&mut self, now_s: f64) -> Vec<MavMessage> {
+        let mut out = Vec::new();
+        if let Some(u) = &self.upload {
+            if now_s - u.last_recv_s > self.timing.timeout_s {
+                let u = self.upload.take().expect("checked above");
+                match self.profile {
+                    Profile::Px4 => out.push(text(
+                        MavSeverity::MAV_SEVERITY_CRITICAL,
+                        "Operation timeout",
+                    )),
+                    Profile::ArduPilot => out.push(ack(
+                        u.peer,
+                        MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
+                        u.mission_type,
+                        0,
+                    )),
+                }
+            } else if now_s - u.last_request_s > self.timing.retry_s {
+                out.push(self.request(u, u.items.len() as u16));
+                if let Some(u) = &mut self.upload {
+                    u.last_request_s = now_s;
+                }
+            }
+        }
+        if let Some(d) = &self.download {
+            if now_s - d.last_recv_s > Timing::of(Profile::Px4).timeout_s {
+                self.download = None;
+            }
+        }
+        out
+    }
+
+    /// Handles one inbound message from `from` at `now_s` (anything but the mission
+    /// microservice's messages is ignored) and returns what to send back.
+    pub fn handle(&mut self, from: Peer, msg: &MavMessage, now_s: f64) -> Vec<MavMessage> {
+        match msg {
+            MavMessage::MISSION_COUNT(m) => self.on_count(from, m, now_s),
+            MavMessage::MISSION_ITEM_INT(m) => self.on_item(
+                from,
+                m.seq,
+                m.mission_type,
+                MissionItem::from_int(m),
+                m.current,
+                true,
+                now_s,
+            ),
+            MavMessage::MISSION_ITEM(m) => self.on_item(
+                from,
+                m.seq,
+                m.mission_type,
+                MissionItem::from_float(m),
+                m.current,
+                false,
+                now_s,
+            ),
+            MavMessage::MISSION_REQUEST_LIST(m) => {
+                self.on_request_list(from, m.mission_type, now_s)
+            }
+            MavMessage::MISSION_REQUEST_INT(m) => {
+                self.on_request(from, m.seq, m.mission_type, true, now_s)
+            }
+            MavMessage::MISSION_REQUEST(m) => {
+                self.on_request(from, m.seq, m.mission_type, false, now_s)
+            }
+            MavMessage::MISSION_ACK(m) => {
+                self.on_ack(from, m.mavtype, m.mission_type);
+                Vec::new()
+            }
+            MavMessage::MISSION_CLEAR_ALL(m) => self.on_clear(from, m.mission_type),
+            MavMessage::MISSION_SET_CURRENT(m) => {
+                if self.busy() && self.profile == Profile::Px4 {
+                    return vec![text(
+                        MavSeverity::MAV_SEVERITY_CRITICAL,
+                        "WPM: IGN WP CURR CMD: Busy",
+                    )];
+                }
+                if self.set_current(m.seq) {
+                    vec![self.mission_current(MissionState::MISSION_STATE_NOT_STARTED)]
+                } else {
+                    vec![text(
+                        MavSeverity::MAV_SEVERITY_CRITICAL,
+                        "WPM: WP CURR CMD: Not in list",
+                    )]
+                }
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    fn on_count(&mut self, from: Peer, m: &MISSION_COUNT_DATA, now_s: f64) -> Vec<MavMessage> {
+        let t = m.mission_type;
+        if slot(t).is_none() {
+            // PX4: "mission type not handled" -> INVALID; ArduPilot: no protocol for the type.
+            let r = match self.profile {
+                Profile::Px4 => MavMissionResult::MAV_MISSION_INVALID,
+                Profile::ArduPilot => MavMissionResult::MAV_MISSION_UNSUPPORTED,
+            };
+            return vec![ack(from, r, t, 0)];
+        }
+        if let Some(u) = &mut self.upload {
+            let same = u.peer == from;
+            match self.profile {
+                // PX4: the same partner before any item = our request was lost: ask again.
+                Profile::Px4 if same && u.items.is_empty() && u.mission_type == t => {
+                    u.last_recv_s = now_s;
+                    u.last_request_s = now_s;
+                    let u = u.clone();
+                    return vec![self.request(&u, 0)];
+                }
+                Profile::Px4 => {
+                    return vec![
+                        text(MavSeverity::MAV_SEVERITY_CRITICAL, "WPM: REJ. CMD: Busy"),
+                        ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0),
+                    ];
+                }
+                // ArduPilot: the same partner may restart; anyone else is DENIED.
+                Profile::ArduPilot if same => self.upload = None,
+                Profile::ArduPilot => {
+                    return vec![ack(from, MavMissionResult::MAV_MISSION_DENIED, t, 0)]
+                }
+            }
+        }
+        if self.profile == Profile::Px4 && self.download.is_some() {
+            return vec![
+                text(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    "WPM: IGN MISSION_COUNT: Busy",
+                ),
+                ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0),
+            ];
+        }
+        if m.count > MAX_ITEMS {
+            return vec![ack(from, MavMissionResult::MAV_MISSION_NO_SPACE, t, 0)];
+        }
+        if m.count == 0 {
+            self.store(t, Vec::new(), None);
+            return vec![ack(from, MavMissionResult::MAV_MISSION_ACCEPTED, t, 0)];
+        }
+        let u = Upload {
+            peer: from,
+            mission_type: t,
+            count: m.count,
+            items: Vec::with_capacity(usize::from(m.count)),
+            current: None,
+            int_mode: true,
+            last_recv_s: now_s,
+            last_request_s: now_s,
+        };
+        let out = vec![self.request(&u, 0)];
+        self.upload = Some(u);
+        out
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn on_item(
+        &mut self,
+        from: Peer,
+        seq: u16,
+        t: MavMissionType,
+        item: MissionItem,
+        current: u8,
+        int: bool,
+        now_s: f64,
+    ) -> Vec<MavMessage> {
+        let profile = self.profile;
+        let Some(u) = &mut self.upload else {
+            // PX4 re-acks a duplicate of the last item of the upload it just completed (its
+            // ACK was lost); otherwise "no transfer".
+            if let Some((peer, n, lt)) = self.last_upload {
+                if profile == Profile::Px4 && peer == from && lt == t && seq + 1 == n {
+                    return vec![ack(
+                        from,
+                        MavMissionResult::MAV_MISSION_ACCEPTED,
+                        t,
+                        self.id_of(t),
+                    )];
+                }
+            }
+            return vec![ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0)];
+        };
+        if u.peer != from {
+            return match profile {
+                Profile::Px4 => vec![text(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    "REJ. MIS ITEM: partner id mismatch",
+                )],
+                Profile::ArduPilot => vec![ack(from, MavMissionResult::MAV_MISSION_DENIED, t, 0)],
+            };
+        }
+        if t != u.mission_type {
+            // PX4: "Unexpected mission type" -> ERROR, the transfer goes on.
+            return vec![ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0)];
+        }
+        u.last_recv_s = now_s;
+        if usize::from(seq) != u.items.len() {
+            // PX4 ignores it (its re-request asks again); ArduPilot answers INVALID_SEQUENCE.
+            return match profile {
+                Profile::Px4 => Vec::new(),
+                Profile::ArduPilot => {
+                    vec![ack(
+                        from,
+                        MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                        t,
+                        0,
+                    )]
+                }
+            };
+        }
+        if !int {
+            u.int_mode = false;
+        }
+        // ArduPilot's item 0 is home: whatever is uploaded there is not checked or flown.
+        let is_home = profile == Profile::ArduPilot
+            && t == MavMissionType::MAV_MISSION_TYPE_MISSION
+            && seq == 0;
+        if !is_home {
+            if let Err(r) = item.check(t) {
+                let peer = u.peer;
+                self.upload = None;
+                return vec![ack(peer, r, t, 0)];
+            }
+        }
+        if current != 0 {
+            u.current = Some(seq);
+        }
+        u.items.push(item);
+        if u.items.len() == usize::from(u.count) {
+            let u = self.upload.take().expect("checked above");
+            self.store(t, u.items, u.current);
+            self.last_upload = Some((u.peer, u.count, t));
+            return vec![ack(
+                u.peer,
+                MavMissionResult::MAV_MISSION_ACCEPTED,
+                t,
+                self.id_of(t),
+            )];
+        }
+        u.last_request_s = now_s;
+        let next = u.items.len() as u16;
+        let u = u.clone();
+        vec![self.request(&u, next)]
+    }
+
+    fn id_of(&self, t: MavMissionType) -> u32 {
+        slot(t).map_or(0, |i| self.ids[i])
+    }
+
+    fn store(&mut self, t: MavMissionType, items: Vec<MissionItem>, current: Option<u16>) {
+        let Some(i) = slot(t) else { return };
+        self.ids[i] = list_id(&items);
+        self.lists[i] = items;
+        if i == 0 {
+            // A new mission starts from its first item (ArduPilot: 1, after home) unless an
+            // item was marked current.
+            let first = u16::from(self.profile == Profile::ArduPilot);
+            self.current_seq = current.unwrap_or(first);
+            self.revision += 1;
+        }
+    }
+
+    fn on_request_list(&mut self, from: Peer, t: MavMissionType, now_s: f64) -> Vec<MavMessage> {
+        if self.upload.is_some() {
+            return match self.profile {
+                Profile::Px4 => vec![text(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "Mission download request ignored, already active",
+                )],
+                Profile::ArduPilot => vec![ack(from, MavMissionResult::MAV_MISSION_DENIED, t, 0)],
+            };
+        }
+        if slot(t).is_none() {
+            return vec![ack(from, MavMissionResult::MAV_MISSION_UNSUPPORTED, t, 0)];
+        }
+        let count = self.list(t).len() as u16;
+        self.download = Some(Download {
+            peer: from,
+            mission_type: t,
+            next_seq: 0,
+            last_recv_s: now_s,
+        });
+        vec![MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count,
+            target_system: from.sysid,
+            target_component: from.compid,
+            mission_type: t,
+            opaque_id: self.id_of(t),
+        })]
+    }
+
+    fn on_request(
+        &mut self,
+        from: Peer,
+        seq: u16,
+        t: MavMissionType,
+        int: bool,
+        now_s: f64,
+    ) -> Vec<MavMessage> {
+        if self.upload.is_some() {
+            return match self.profile {
+                Profile::Px4 => vec![text(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    "WPM: REJ. CMD: Busy",
+                )],
+                Profile::ArduPilot => vec![ack(from, MavMissionResult::MAV_MISSION_DENIED, t, 0)],
+            };
+        }
+        let items = self.list(t);
+        match self.profile {
+            Profile::Px4 => {
+                // PX4 serves requests only inside a download it started, in order (the same
+                // seq again is a retry); anything else ends it with ERROR.
+                let Some(d) = &mut self.download else {
+                    return Vec::new();
+                };
+                if d.peer != from || d.mission_type != t {
+                    return Vec::new();
+                }
+                d.last_recv_s = now_s;
+                if seq == d.next_seq && usize::from(seq) < items.len() {
+                    d.next_seq += 1;
+                } else if seq + 1 != d.next_seq {
+                    self.download = None;
+                    return vec![
+                        ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0),
+                        text(
+                            MavSeverity::MAV_SEVERITY_CRITICAL,
+                            "WPM: REJ. CMD: Req. WP was unexpected",
+                        ),
+                    ];
+                }
+            }
+            // ArduPilot answers any in-range request, in any order.
+            Profile::ArduPilot if usize::from(seq) >= items.len() => {
+                return vec![ack(
+                    from,
+                    MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                    t,
+                    0,
+                )];
+            }
+            Profile::ArduPilot => {}
+        }
+        let item = items[usize::from(seq)];
+        let current = t == MavMissionType::MAV_MISSION_TYPE_MISSION && seq == self.current_seq;
+        let to = (from.sysid, from.compid);
+        vec![if int {
+            MavMessage::MISSION_ITEM_INT(item.to_int(seq, current, t, to))
+        } else {
+            MavMessage::MISSION_ITEM(item.to_float(seq, current, t, to))
+        }]
+    }
+
+    fn on_ack(&mut self, from: Peer, result: MavMissionResult, t: MavMissionType) {
+        if self
+            .download
+            .as_ref()
+            .is_some_and(|d| d.peer == from && d.mission_type == t)
+        {
+            self.download = None;
+        }
+        if result == MavMissionResult::MAV_MISSION_OPERATION_CANCELLED
+            && self.upload.as_ref().is_some_and(|u| u.peer == from)
+        {
+            self.upload = None;
+        }
+    }
+
+    fn on_clear(&mut self, from: Peer, t: MavMissionType) -> Vec<MavMessage> {
+        if self.busy() {
+            return match self.profile {
+                Profile::Px4 => vec![text(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    "WPM: IGN CLEAR CMD: Busy",
+                )],
+                Profile::ArduPilot => vec![ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0)],
+            };
+        }
+        match t {
+            MavMissionType::MAV_MISSION_TYPE_ALL => {
+                for lt in [
+                    MavMissionType::MAV_MISSION_TYPE_MISSION,
+                    MavMissionType::MAV_MISSION_TYPE_FENCE,
+                    MavMissionType::MAV_MISSION_TYPE_RALLY,
+                ] {
+                    self.store(lt, Vec::new(), None);
+                }
+            }
+            _ => self.store(t, Vec::new(), None),
+        }
+        vec![ack(from, MavMissionResult::MAV_MISSION_ACCEPTED, t, 0)]
+    }
+}
+
+#[cfg(test)]
+mod tests;

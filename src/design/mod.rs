@@ -1,0 +1,24 @@
+//! The state and action design study (issue 11): a table's state, actions and sensor layout
+//! as config choices ([`Design`]), the long-flight training config ([`LongFlightConfig`],
+//! `configs/long-flight.toml`), the table of a design ([`DesignTable`], `qtable.json` format
+//! version 2, which also reads the paper's version 1), the policy that flies it through
+//! `safety::choose` ([`DesignPolicy`]) and the trainer ([`train`]).
+//!
+//! Every default is the paper's: the default [`Design`] is the paper's 144 states x 3 moves.
+//! Pure code apart from reading and writing the table file; time and randomness are arguments.
+
+pub mod actions;
+pub mod config;
+pub mod fly;
+pub mod policy;
+pub mod sensor;
+pub mod state;
+pub mod table;
+pub mod train;
+
+pub use actions::ActionDesign;
+pub use config::{Design, LongFlightConfig};
+pub use policy::DesignPolicy;
+pub use sensor::{SensorLayout, SensorView};
+pub use state::{StateDesign, StateEncoder};
+pub use table::DesignTable;

@@ -1,0 +1,229 @@
+//! A [`DesignTable`] as a [`Policy`]: scan (as delivered) -> row -> columns best first (greedy,
+//! ties in column order) -> next poses, each an [`ActionId`] (the column and its name). Which
+//! move is flown is NOT decided here: flight, evaluation, the sweep and training with the shield
+//! all hand the proposal to the one decision rule, [`crate::safety::choose`].
+
+use std::collections::HashSet;
+use std::sync::{Mutex, OnceLock};
+
+use qavoid_sitl::contract::scan::Scan;
+
+use crate::agent::policy::{ActionId, Candidate, Policy, Proposal};
+use crate::design::actions::ActionDesign;
+use crate::design::state::{StateDesign, StateEncoder};
+use crate::design::table::DesignTable;
+use crate::pose::Pose;
+
+/// The proposal of `cols` (best first) from `pose` under `actions` (names from `names`, one
+/// per column), with `state_id` as the state the decision log shows.
+pub fn proposal_of(
+    state_id: u32,
+    cols: impl IntoIterator<Item = usize>,
+    pose: &Pose,
+    actions: &ActionDesign,
+    names: &[&'static str],
+) -> Proposal {
+    Proposal {
+        state_id,
+        candidates: cols
+            .into_iter()
+            .map(|col| {
+                let (p, yaw) = actions.next_pose(col, pose.pos_ned_m, pose.yaw_rad);
+                Candidate {
+                    action: ActionId {
+                        index: col,
+                        name: names[col],
+                    },
+                    next: Pose {
+                        pos_ned_m: p,
+                        yaw_rad: yaw,
+                    },
+                }
+            })
+            .collect(),
+    }
+}
+
+/// The decision-log names of a design's columns, in column order.
+pub fn action_names(actions: &ActionDesign) -> Vec<&'static str> {
+    (0..actions.count())
+        .map(|i| interned(actions.name(i)))
+        .collect()
+}
+
+/// A table's greedy policy.
+#[derive(Debug, Clone)]
+pub struct DesignPolicy {
+    pub table: DesignTable,
+    encoder: StateEncoder,
+    names: Vec<&'static str>,
+}
+
+/// Column names as `&'static str` for [`Candidate`]: each distinct name is stored once for
+/// the life of the process (a handful of names: a bounded set, not a leak per decision).
+fn interned(name: String) -> &'static str {
+    static NAMES: OnceLock<Mutex<HashSet<&'static str>>> = OnceLock::new();
+    let mut set = NAMES
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|p| p.into_inner());
+    if let Some(s) = set.get(name.as_str()) {
+        return s;
+    }
+    let s: &'static str = Box::leak(name.into_boxed_str());
+    set.insert(s);
+    s
+}
+
+impl DesignPolicy {
+    pub fn new(table: DesignTable) -> Self {
+        let encoder = StateEncoder::new(&table.design().state);
+        let names = action_names(&table.design().actions);
+        Self {
+            table,
+            encoder,
+            names,
+        }
+    }
+
+    /// The row of a (delivered) scan.
+    pub fn row(&mut self, scan: &Scan) -> usize {
+        self.encoder.encode(scan)
+    }
+
+    /// The decision-log names of the table's columns.
+    pub fn names(&self) -> &[&'static str] {
+        &self.names
+    }
+
+    /// The state id the decision log shows for `row`: eq. 6 for the paper design, the row
+    /// number for other designs.
+    pub fn state_id(&self, row: usize) -> u32 {
+        match &self.table.design().state {
+            StateDesign::Paper(_) => {
+                crate::perception::State::from_index(row).map_or(row as u32, |s| s.id())
+            }
+            _ => row as u32,
+        }
+    }
+
+    /// The proposal of row `row` from `pose`: `first` (the explorer's pick, in training) if
+    /// given, then the other columns best first; without `first`, all columns best first.
+    pub fn proposal(&self, row: usize, pose: &Pose, first: Option<usize>) -> Proposal {
+        let mut cols = self.table.ranked(row);
+        if let Some(i) = first.and_then(|a| cols.iter().position(|c| *c == a)) {
+            let c = cols.remove(i);
+            cols.insert(0, c);
+        }
+        proposal_of(
+            self.state_id(row),
+            cols,
+            pose,
+            &self.table.design().actions,
+            &self.names,
+        )
+    }
+}
+
+impl Policy for DesignPolicy {
+    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
+        let row = self.row(scan);
+        self.proposal(row, pose, None)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::QPolicy;
+    use crate::design::config::LongFlightConfig;
+    use crate::design::table::DesignMeta;
+    use crate::safety::{choose, turn_in_place, SafetyRules};
+    use qavoid_sitl::contract::geometry::Vec3;
+    use qavoid_sitl::contract::scan::Beam;
+
+    #[test]
+    fn the_paper_design_proposes_exactly_what_qpolicy_proposes() {
+        // GIVEN a paper table with values, as a v1 QTable and as the paper design
+        let mut old = crate::agent::QTable::new(crate::agent::qtable::tests::meta());
+        for i in 0..144 {
+            let s = crate::perception::State::from_index(i).unwrap();
+            old.set(
+                s,
+                crate::agent::Action::ALL[(i * 7) % 3],
+                ((i * 13) % 5) as f64,
+            );
+        }
+        let mut q = QPolicy::new(old.clone());
+        let mut d = DesignPolicy::new(DesignTable::from_paper(&old));
+        let pose = Pose {
+            pos_ned_m: Vec3::new(1.0, 2.0, -2.0),
+            yaw_rad: 0.7,
+        };
+        for k in 0..40 {
+            let scan = Scan {
+                beams: (0..72)
+                    .map(|i| Beam {
+                        angle_deg: qavoid_sitl::contract::geometry::wrap_180(2.5 + 5.0 * i as f64),
+                        range_m: ((i * 31 + k * 17) % 11 < 3).then_some(1.0 + ((i + k) % 7) as f64),
+                    })
+                    .collect(),
+                max_range_m: 8.0,
+            };
+            // THEN both give the same state, the same moves in the same order, same names
+            assert_eq!(d.propose(&scan, &pose), q.propose(&scan, &pose), "scan {k}");
+        }
+    }
+
+    #[test]
+    fn the_shield_takes_the_first_clear_move_and_turns_when_none_is() {
+        let mut config = LongFlightConfig::paper("w.toml");
+        config.design.actions.headings_deg = vec![0.0, 90.0, -90.0];
+        let t = DesignTable::new(DesignMeta {
+            config,
+            sim: Default::default(),
+            seed: 1,
+            episodes: 0,
+            interrupted: false,
+            worlds: vec![],
+        });
+        let p = DesignPolicy::new(t);
+        let pose = Pose {
+            pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
+            yaw_rad: 0.0,
+        };
+        let proposal = p.proposal(0, &pose, None);
+        let beam = |g: f64, r: f64| Beam {
+            angle_deg: g,
+            range_m: Some(r),
+        };
+        let shield = SafetyRules {
+            shield_distance_m: Some(1.5),
+            fence: None,
+        };
+        // something 1 m dead ahead: forward is blocked at 1.5 m, +90 (left) is next
+        let scan = Scan {
+            beams: vec![beam(0.0, 1.0)],
+            max_range_m: 8.0,
+        };
+        let d = choose(&proposal, &scan, &pose, &shield);
+        assert_eq!(d.action.map(|a| a.index), Some(1));
+        assert_eq!(d.greedy.map(|a| a.index), Some(0));
+        assert!(d.shield_override());
+        let d = choose(&proposal, &scan, &pose, &SafetyRules::NONE);
+        assert_eq!(d.action.map(|a| a.index), Some(0));
+        assert!(!d.shield_override());
+        // the explorer's pick goes first in training
+        let explored = p.proposal(0, &pose, Some(2));
+        assert_eq!(explored.candidates[0].action.index, 2);
+        assert_eq!(explored.candidates.len(), 3);
+        let boxed = Scan {
+            beams: vec![beam(0.0, 1.0), beam(90.0, 1.0), beam(-90.0, 1.0)],
+            max_range_m: 8.0,
+        };
+        let d = choose(&proposal, &boxed, &pose, &shield);
+        assert_eq!(d.action, None);
+        assert_eq!(d.next, turn_in_place(&pose));
+        assert_eq!(d.action_name(), "turn_in_place");
+    }
+}

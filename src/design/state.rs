@@ -1,0 +1,428 @@
+//! Designable state (issue 11): how a scan becomes a row of the Q-table, as a config choice.
+//!
+//! Two kinds, both validated and recorded in the table file:
+//! - [`StateDesign::Paper`]: eqs. 4-6, the paper's 144 states ([`crate::perception`] computes
+//!   them; the row is [`crate::perception::State::index`]), the default;
+//! - [`StateDesign::Sectors`]: `zones` equal zones across a field of view up to 360°, each
+//!   binned by its nearest return against `bins_m`; optionally a rear zone for everything
+//!   outside the field of view and "which side the nearest return is on".
+//!
+//! Angles are degrees from the heading, **left positive** (SPEC "Frames"). Pure code.
+
+use std::path::Path;
+
+use qavoid_sitl::contract::config::{Check, ConfigError};
+use qavoid_sitl::contract::scan::Scan;
+
+use crate::perception::{state_of, PerceptionConfig};
+
+/// The most states a design may have (a dense table of this many rows stays a few MB).
+pub const MAX_STATES: usize = 1_000_000;
+
+/// How a scan becomes a state.
+///
+/// Read by hand ([`serde::Deserialize`] below), not by serde's internally tagged enum: that
+/// buffers the table and its errors lose the field's name.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum StateDesign {
+    /// The paper's eqs. 4-6 (144 states) with its borders.
+    Paper(PerceptionConfig),
+    /// Equal zones across a field of view, each binned by distance.
+    Sectors(SectorState),
+}
+
+impl<'de> serde::Deserialize<'de> for StateDesign {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut t = toml::Table::deserialize(d)?;
+        let kind = match t.remove("kind") {
+            Some(toml::Value::String(k)) => k,
+            Some(v) => {
+                return Err(D::Error::custom(format!(
+                    "`kind` = {v}: must be \"paper\" or \"sectors\""
+                )))
+            }
+            None => {
+                return Err(D::Error::custom(
+                    "missing field `kind` (\"paper\" or \"sectors\")",
+                ))
+            }
+        };
+        // The rest read again as TOML text, so an error shows the offending line (its field).
+        let text = toml::to_string(&t).map_err(D::Error::custom)?;
+        let inner = |e: toml::de::Error| {
+            D::Error::custom(format!(
+                "state `kind = \"{kind}\"`: {}",
+                e.to_string().trim_end()
+            ))
+        };
+        match kind.as_str() {
+            "paper" => toml::from_str(&text).map(StateDesign::Paper).map_err(inner),
+            "sectors" => toml::from_str(&text)
+                .map(StateDesign::Sectors)
+                .map_err(inner),
+            other => Err(D::Error::custom(format!(
+                "`kind` = \"{other}\": must be \"paper\" or \"sectors\""
+            ))),
+        }
+    }
+}
+
+impl Default for StateDesign {
+    fn default() -> Self {
+        StateDesign::Paper(PerceptionConfig::default())
+    }
+}
+
+/// [`StateDesign::Sectors`]: zone `k` (0 = the rightmost) covers left-positive angles
+/// `[-fov/2 + k*w, -fov/2 + (k+1)*w)` with `w = fov/zones` (the last zone includes its upper
+/// edge); its value is the number of `bins_m` edges at or below its nearest return (0 = nearer
+/// than the first edge), and `bins_m.len()` when nothing returns within the last edge.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SectorState {
+    /// Full width of the field of view, degrees, centred on the heading (up to 360).
+    pub fov_deg: f64,
+    /// Zones across the field of view (equal widths).
+    pub zones: u32,
+    /// Distance bin edges, metres, strictly increasing.
+    pub bins_m: Vec<f64>,
+    /// One more zone for every beam outside the field of view (the rear), binned alike.
+    #[serde(default)]
+    pub rear: bool,
+    /// One more digit: the nearest return in the field of view (within the last edge) is on the
+    /// left (angle >= 0) or the right, or there is none. Tells a symmetric scene's way out.
+    #[serde(default)]
+    pub nearest_side: bool,
+}
+
+impl StateDesign {
+    /// Number of states (rows of the table).
+    pub fn count(&self) -> usize {
+        match self {
+            StateDesign::Paper(_) => crate::perception::State::COUNT,
+            StateDesign::Sectors(s) => s.count(),
+        }
+    }
+
+    /// Checks every field; `path` names the file, `prefix` the table holding the design.
+    pub fn validate(&self, path: &Path, prefix: &str) -> Result<(), ConfigError> {
+        let c = Check::new(path);
+        match self {
+            StateDesign::Paper(p) => {
+                // The paper's borders are validated where they live: as a PaperConfig section.
+                let mut cfg = crate::config::PaperConfig::with_world("-");
+                cfg.perception = p.clone();
+                cfg.validate(path).map_err(|e| prefixed(e, prefix))
+            }
+            StateDesign::Sectors(s) => {
+                c.range(&format!("{prefix}.fov_deg"), s.fov_deg, 1.0, 360.0)?;
+                c.int_range(&format!("{prefix}.zones"), s.zones as u64, 1, 36)?;
+                c.int_range(&format!("{prefix}.bins_m"), s.bins_m.len() as u64, 1, 9)?;
+                for (i, w) in s.bins_m.windows(2).enumerate() {
+                    c.require(
+                        w[1] > w[0],
+                        &format!("{prefix}.bins_m[{}]", i + 1),
+                        w[1],
+                        &format!("bin edges must be increasing: must be > {}", w[0]),
+                    )?;
+                }
+                for (i, &e) in s.bins_m.iter().enumerate() {
+                    c.range(&format!("{prefix}.bins_m[{i}]"), e, 0.01, 1000.0)?;
+                }
+                c.require(
+                    !(s.rear && s.fov_deg >= 360.0),
+                    &format!("{prefix}.rear"),
+                    1.0,
+                    "a 360° field of view has no rear: set rear = false or narrow fov_deg",
+                )?;
+                let n = s.count_wide();
+                c.require(
+                    n <= MAX_STATES as u128,
+                    &format!("{prefix}.zones"),
+                    s.zones as f64,
+                    &format!("gives {n} states; at most {MAX_STATES} (fewer zones or bin edges)"),
+                )
+            }
+        }
+    }
+}
+
+/// A ConfigError from a PaperConfig check, its field renamed into the design's table.
+fn prefixed(e: ConfigError, prefix: &str) -> ConfigError {
+    match e {
+        ConfigError::Invalid {
+            path,
+            field,
+            value,
+            allowed,
+        } => ConfigError::Invalid {
+            path,
+            field: field.replacen("perception", prefix, 1),
+            value,
+            allowed,
+        },
+        other => other,
+    }
+}
+
+impl SectorState {
+    fn values(&self) -> u128 {
+        self.bins_m.len() as u128 + 1
+    }
+    fn digits(&self) -> u32 {
+        self.zones + self.rear as u32
+    }
+    fn count_wide(&self) -> u128 {
+        let mut n: u128 = 1;
+        for _ in 0..self.digits() {
+            n = n.saturating_mul(self.values());
+        }
+        n.saturating_mul(if self.nearest_side { 3 } else { 1 })
+    }
+    /// Number of states: `(bins + 1)^(zones + rear) * (3 if nearest_side)`.
+    pub fn count(&self) -> usize {
+        self.count_wide().min(usize::MAX as u128) as usize
+    }
+
+    /// The zone of a beam at `g_deg`: `Some(k)` in the field of view, `Some(zones)` for the
+    /// rear zone, `None` when the beam is outside and there is no rear zone.
+    pub fn zone_of(&self, g_deg: f64) -> Option<u32> {
+        let half = self.fov_deg / 2.0;
+        if g_deg.abs() <= half {
+            let w = self.fov_deg / self.zones as f64;
+            let k = ((g_deg + half) / w).floor().max(0.0) as u32;
+            Some(k.min(self.zones - 1))
+        } else if self.rear {
+            Some(self.zones)
+        } else {
+            None
+        }
+    }
+
+    /// The bin value of a nearest return (`None`: nothing in range).
+    pub fn bin(&self, d_m: Option<f64>) -> u32 {
+        match d_m {
+            Some(d) => self.bins_m.iter().take_while(|&&e| e <= d).count() as u32,
+            None => self.bins_m.len() as u32,
+        }
+    }
+}
+
+/// Turns scans into rows for one design, caching the zone of each beam of the last layout
+/// seen (the simulator's 360 beams, 72 OBSTACLE_DISTANCE sectors, 8 DISTANCE_SENSOR ones).
+#[derive(Debug, Clone)]
+pub struct StateEncoder {
+    design: StateDesign,
+    angles_deg: Vec<f64>,
+    zone_of_beam: Vec<Option<u32>>,
+}
+
+impl StateEncoder {
+    pub fn new(design: &StateDesign) -> Self {
+        Self {
+            design: design.clone(),
+            angles_deg: Vec::new(),
+            zone_of_beam: Vec::new(),
+        }
+    }
+
+    pub fn design(&self) -> &StateDesign {
+        &self.design
+    }
+
+    /// The row of `scan`.
+    pub fn encode(&mut self, scan: &Scan) -> usize {
+        let s = match &self.design {
+            StateDesign::Paper(p) => return state_of(scan, p).index(),
+            StateDesign::Sectors(s) => s,
+        };
+        let same = scan.beams.len() == self.angles_deg.len()
+            && scan
+                .beams
+                .iter()
+                .zip(&self.angles_deg)
+                .all(|(b, &g)| b.angle_deg == g);
+        if !same {
+            self.angles_deg = scan.beams.iter().map(|b| b.angle_deg).collect();
+            self.zone_of_beam = self.angles_deg.iter().map(|&g| s.zone_of(g)).collect();
+        }
+        let mut nearest = [f64::INFINITY; 37];
+        let mut side = (f64::INFINITY, 0u32);
+        for (b, z) in scan.beams.iter().zip(&self.zone_of_beam) {
+            let (Some(d), Some(z)) = (b.range_m.filter(|d| d.is_finite()), *z) else {
+                continue;
+            };
+            let z = z as usize;
+            nearest[z] = nearest[z].min(d);
+            if z < s.zones as usize && d < side.0 {
+                side = (d, if b.angle_deg >= 0.0 { 1 } else { 2 });
+            }
+        }
+        let values = s.bins_m.len() + 1;
+        let mut row = 0usize;
+        for &d in nearest.iter().take(s.digits() as usize) {
+            row = row * values + s.bin(d.is_finite().then_some(d)) as usize;
+        }
+        if s.nearest_side {
+            let last = s.bins_m.last().copied().unwrap_or(0.0);
+            row = row * 3 + if side.0 < last { side.1 as usize } else { 0 };
+        }
+        row
+    }
+}
+
+/// A row in words, for `qavoid inspect` and logs: the paper's eq. 6 `state_id` (`0120`), or the
+/// zone bins right to left, the rear bin and the side (`z:0123 r:2 s:L`).
+pub fn describe_row(design: &StateDesign, row: usize) -> String {
+    match design {
+        StateDesign::Paper(_) => crate::perception::State::from_index(row)
+            .map_or_else(|| format!("row {row}?"), |s| s.to_string()),
+        StateDesign::Sectors(s) => {
+            let values = s.bins_m.len() + 1;
+            let mut r = row;
+            let side = if s.nearest_side {
+                let v = r % 3;
+                r /= 3;
+                Some(["-", "L", "R"][v])
+            } else {
+                None
+            };
+            let mut digits: Vec<usize> = (0..s.digits())
+                .map(|_| {
+                    let v = r % values;
+                    r /= values;
+                    v
+                })
+                .collect();
+            digits.reverse();
+            let zones: String = digits[..s.zones as usize]
+                .iter()
+                .map(|d| char::from_digit(*d as u32, 10).unwrap_or('?'))
+                .collect();
+            let mut out = format!("z:{zones}");
+            if s.rear {
+                out.push_str(&format!(" r:{}", digits[s.zones as usize]));
+            }
+            if let Some(side) = side {
+                out.push_str(&format!(" s:{side}"));
+            }
+            out
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use qavoid_sitl::contract::scan::Beam;
+
+    use crate::perception::tests::sim_scan as scan;
+
+    fn sectors(zones: u32, fov: f64, rear: bool, side: bool) -> StateDesign {
+        StateDesign::Sectors(SectorState {
+            fov_deg: fov,
+            zones,
+            bins_m: vec![2.0, 4.0],
+            rear,
+            nearest_side: side,
+        })
+    }
+
+    #[test]
+    fn the_paper_design_is_the_paper_state_index() {
+        let d = StateDesign::default();
+        assert_eq!(d.count(), 144);
+        let mut e = StateEncoder::new(&d);
+        for returns in [vec![], vec![(10.0, 2.0)], vec![(-30.0, 4.0), (5.0, 6.0)]] {
+            let s = scan(&returns);
+            let want = state_of(&s, &PerceptionConfig::default()).index();
+            assert_eq!(e.encode(&s), want);
+            assert_eq!(
+                describe_row(&d, want),
+                state_of(&s, &PerceptionConfig::default()).to_string()
+            );
+        }
+    }
+
+    #[test]
+    fn zones_are_counted_from_the_right_and_binned_by_edges() {
+        // GIVEN 4 zones over 180° (45° each, zone 0 = [-90, -45)), edges 2 and 4 m
+        let d = sectors(4, 180.0, false, false);
+        assert_eq!(d.count(), 81);
+        let mut e = StateEncoder::new(&d);
+        // nothing: every zone is "beyond the last edge" (2): 2222 in base 3
+        assert_eq!(describe_row(&d, e.encode(&scan(&[]))), "z:2222");
+        // a return at 1.0 m, 80° left -> zone 3 value 0; 3.0 m at -50° -> zone 0 value 1
+        let r = e.encode(&scan(&[(80.0, 1.0), (-50.0, 3.0)]));
+        assert_eq!(describe_row(&d, r), "z:1220");
+        // an edge itself belongs to the upper bin; behind is outside the field of view
+        assert_eq!(
+            describe_row(&d, e.encode(&scan(&[(-10.0, 2.0), (180.0, 0.5)]))),
+            "z:2122"
+        );
+    }
+
+    #[test]
+    fn rear_zone_and_nearest_side_are_extra_digits() {
+        let d = sectors(2, 150.0, true, true);
+        assert_eq!(d.count(), 27 * 3);
+        let mut e = StateEncoder::new(&d);
+        let r = e.encode(&scan(&[(170.0, 1.0), (20.0, 3.0)]));
+        assert_eq!(describe_row(&d, r), "z:21 r:0 s:L");
+        let r = e.encode(&scan(&[(-20.0, 1.5), (20.0, 3.0)]));
+        assert_eq!(describe_row(&d, r), "z:01 r:2 s:R");
+        assert_eq!(describe_row(&d, e.encode(&scan(&[]))), "z:22 r:2 s:-");
+    }
+
+    #[test]
+    fn a_360_field_of_view_sees_behind_and_the_layout_cache_follows_the_scan() {
+        let d = sectors(8, 360.0, false, false);
+        let mut e = StateEncoder::new(&d);
+        let a = e.encode(&scan(&[(180.0, 1.0)]));
+        assert_eq!(describe_row(&d, a), "z:22222220");
+        // an 8-beam layout (ArduPilot's sectors) right after: the cache is rebuilt
+        let eight = Scan {
+            beams: (0..8)
+                .map(|k| Beam {
+                    angle_deg: qavoid_sitl::contract::geometry::wrap_180(-45.0 * k as f64),
+                    range_m: (k == 4).then_some(1.0),
+                })
+                .collect(),
+            max_range_m: 8.0,
+        };
+        assert_eq!(e.encode(&eight), a);
+    }
+
+    #[test]
+    fn bad_designs_name_the_field() {
+        let p = Path::new("lf.toml");
+        for (d, field) in [
+            (sectors(0, 180.0, false, false), "state.zones"),
+            (sectors(2, 400.0, false, false), "state.fov_deg"),
+            (sectors(2, 360.0, true, false), "state.rear"),
+            (sectors(36, 360.0, false, false), "state.zones"),
+            (
+                StateDesign::Sectors(SectorState {
+                    fov_deg: 90.0,
+                    zones: 2,
+                    bins_m: vec![3.0, 2.0],
+                    rear: false,
+                    nearest_side: false,
+                }),
+                "state.bins_m[1]",
+            ),
+            (
+                StateDesign::Paper(PerceptionConfig {
+                    fov_deg: 0.0,
+                    ..PerceptionConfig::default()
+                }),
+                "state.fov_deg",
+            ),
+        ] {
+            let e = d.validate(p, "state").unwrap_err().to_string();
+            assert!(e.contains(field) && e.contains("lf.toml"), "{field}: {e}");
+        }
+    }
+}
