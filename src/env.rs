@@ -53,6 +53,9 @@ pub enum EnvError {
         clearance_m: f64,
         attempts: u32,
     },
+    /// The table's training record (its world or simulator) cannot be read back.
+    #[error(transparent)]
+    Provenance(#[from] crate::provenance::ProvenanceError),
 }
 
 /// What happened in one step, beyond the reward.
@@ -388,6 +391,30 @@ pub fn swept_contact(world: &World, a: &Vec3, b: &Vec3, radius_m: f64) -> bool {
     }
     let n = (len / 0.05).ceil().max(1.0) as usize;
     (1..=n).any(|i| world.contact(&(a + (b - a) * (i as f64 / n as f64)), radius_m))
+}
+
+/// The fence of a world's bounds: what `qavoid fly --world` and the demo fly inside.
+pub fn fence_of(bounds: &qavoid_sitl::world::Rect) -> crate::safety::Fence {
+    crate::safety::Fence {
+        north_min_m: bounds.north_min_m,
+        north_max_m: bounds.north_max_m,
+        east_min_m: bounds.east_min_m,
+        east_max_m: bounds.east_max_m,
+    }
+}
+
+/// The mission of flying `world` with `settings`, as the demo does: take off to the world's
+/// altitude, `max_decisions` decisions with the shield on inside the world's bounds, land.
+pub fn mission_in(
+    settings: &crate::mission::settings::FlightSettings,
+    world: &World,
+    max_decisions: Option<u32>,
+) -> crate::mission::config::MissionConfig {
+    settings.mission_at(
+        world.altitude_m,
+        Some(fence_of(&world.bounds)),
+        max_decisions,
+    )
 }
 
 #[cfg(test)]

@@ -130,10 +130,13 @@ pub fn evaluate(
     world: Option<Arc<World>>,
     opts: &EvalOptions,
 ) -> Result<EvalReport, EnvError> {
-    let world = world.unwrap_or_else(|| Arc::new(table.meta.world.clone()));
+    let world = match world {
+        Some(w) => w,
+        None => Arc::new(crate::provenance::world(&table.meta)?),
+    };
     evaluate_policy(
         &table.meta.config,
-        table.meta.sim.clone(),
+        crate::provenance::sim(&table.meta)?,
         world,
         opts,
         &mut |s, _| table.greedy(s),
@@ -216,12 +219,15 @@ pub fn evaluate_shielded(
         shield_distance_m,
         fence: None,
     };
-    let world = world.unwrap_or_else(|| Arc::new(table.meta.world.clone()));
+    let world = match world {
+        Some(w) => w,
+        None => Arc::new(crate::provenance::world(&table.meta)?),
+    };
     let mut cfg = table.meta.config.clone();
     if let Some(f) = opts.fidelity {
         cfg.sim.fidelity = f;
     }
-    let mut sim = table.meta.sim.clone();
+    let mut sim = crate::provenance::sim(&table.meta)?;
     sim.estimator.pos_drift_speed_mps = faults.drift_mps;
     let mut env = Env::new(&cfg, sim, world.clone(), opts.seed)?;
     env.set_max_steps(opts.steps);

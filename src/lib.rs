@@ -23,6 +23,8 @@
 //! - [`env`]: reset/step over the simulator, for training and evaluation.
 //! - [`train`] -> [`eval`] -> [`record`] <- [`figures`]: episode loops and seeds, evaluation
 //!   (flying `safety::choose`), the plain records they leave, the paper's figures.
+//! - [`provenance`]: a table's training record (world, simulator, training config) read back
+//!   typed and checked; the agent keeps it as recorded and flies without it.
 //! - [`faults`]: sensor faults (lidar noise, dropout, stale, frozen; drift) for `qavoid eval`.
 //! - [`design`]: the state / action / sensor design study (issue 11): designs, their tables,
 //!   the decision rule that flies them, long-flight training.
@@ -45,6 +47,7 @@ pub mod link;
 pub mod mission;
 pub mod perception;
 pub mod pose;
+pub mod provenance;
 pub mod record;
 pub mod reward;
 pub mod safety;

@@ -26,16 +26,6 @@ pub struct Fence {
 }
 
 impl Fence {
-    /// The fence of a world's bounds (what `qavoid fly --world` and the demo fly inside).
-    pub fn of_bounds(b: &qavoid_sitl::world::Rect) -> Fence {
-        Fence {
-            north_min_m: b.north_min_m,
-            north_max_m: b.north_max_m,
-            east_min_m: b.east_min_m,
-            east_max_m: b.east_max_m,
-        }
-    }
-
     pub fn contains(&self, p: &Vec3) -> bool {
         p.x >= self.north_min_m
             && p.x <= self.north_max_m

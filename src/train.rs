@@ -129,8 +129,8 @@ pub fn train(
         seed: opts.seed,
         world_name: opts.world.name.clone(),
         world_path: opts.world_path.clone(),
-        world: (*opts.world).clone(),
-        sim,
+        world: crate::provenance::record(&*opts.world),
+        sim: crate::provenance::record(&sim),
         episodes: 0,
         interrupted: false,
     };

@@ -5,10 +5,12 @@
 //! the path it was loaded from, and the world itself, so evaluation reproduces the training
 //! world even if the file moved), and the episodes trained. Loading checks all of it and never
 //! panics: every problem is a [`QTableError`] naming the file and what is wrong.
+//!
+//! The training environment (the world and the simulator config) is kept as the trainer
+//! recorded it, a JSON object: the agent flies without reading it, so it names no simulator
+//! type. [`crate::provenance`] reads it back, typed and checked, for evaluation.
 
 use std::path::Path;
-
-use qavoid_sitl::world::World;
 
 use crate::agent::actions::{Action, ActionConfig};
 use crate::config::PaperConfig;
@@ -95,10 +97,12 @@ pub struct TableMeta {
     pub world_name: String,
     /// The world file as it was given to the trainer.
     pub world_path: String,
-    /// The world itself, as trained on.
-    pub world: World,
-    /// The simulator config the environment ran (physics step and lidar noise applied).
-    pub sim: qavoid_sitl::sim::SimConfig,
+    /// The world itself, as trained on (a world file's fields, as JSON; typed by
+    /// [`crate::provenance::world`]).
+    pub world: serde_json::Value,
+    /// The simulator config the environment ran (physics step and lidar noise applied; typed
+    /// by [`crate::provenance::sim`]).
+    pub sim: serde_json::Value,
     /// Episodes actually trained (fewer than configured if interrupted).
     pub episodes: u32,
     /// Training was stopped early (Ctrl-C).
@@ -293,14 +297,14 @@ impl QTable {
                 ),
             ));
         }
-        f.meta
-            .world
-            .validate(path)
-            .map_err(|e| invalid(path, format!("recorded world (`meta.world`): {e}")))?;
-        f.meta
-            .sim
-            .validate(path)
-            .map_err(|e| invalid(path, format!("recorded simulator (`meta.sim`): {e}")))?;
+        for (field, v) in [("meta.world", &f.meta.world), ("meta.sim", &f.meta.sim)] {
+            if !v.is_object() {
+                return Err(invalid(
+                    path,
+                    format!("`{field}` is {v}, expected an object (the training record); {REMEDY}"),
+                ));
+            }
+        }
         if f.rows.len() != State::COUNT {
             return Err(invalid(
                 path,
@@ -381,7 +385,7 @@ fn state_space_difference(got: &StateSpace, want: &StateSpace) -> Option<&'stati
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use qavoid_sitl::world::Rect;
+    use qavoid_sitl::world::{Rect, World};
 
     pub(crate) fn meta() -> TableMeta {
         let r = Rect {
@@ -395,8 +399,8 @@ pub(crate) mod tests {
             seed: 7,
             world_name: "test".into(),
             world_path: "w.toml".into(),
-            world: World::new("test", 2.0, r, r, vec![]),
-            sim: qavoid_sitl::sim::SimConfig::default(),
+            world: crate::provenance::record(&World::new("test", 2.0, r, r, vec![])),
+            sim: crate::provenance::record(&qavoid_sitl::sim::SimConfig::default()),
             episodes: 3,
             interrupted: false,
         }
@@ -554,7 +558,7 @@ pub(crate) mod tests {
                         assert!(t.row(s).iter().all(|v| v.is_finite()));
                     }
                     assert!(t.meta.config.validate(Path::new("x")).is_ok());
-                    assert!(t.meta.world.validate(Path::new("x")).is_ok());
+                    assert!(t.meta.world.is_object() && t.meta.sim.is_object());
                 }
             }
         }
@@ -671,10 +675,11 @@ pub(crate) mod tests {
             j["meta"]["config"]["training"]["alpha"] = 7.into()
         });
         assert_refused(&t, "alpha", "training.alpha");
-        let t = edited(&good, |j| j["meta"]["world"]["altitude_m"] = (-2.0).into());
-        assert_refused(&t, "world altitude", "`meta.world`");
-        let t = edited(&good, |j| j["meta"]["sim"]["physics_dt_s"] = 0.5.into());
-        assert_refused(&t, "physics step", "`meta.sim`");
+        // the training record must be one (its values are `provenance`'s to check)
+        let t = edited(&good, |j| j["meta"]["world"] = 3.into());
+        assert_refused(&t, "world not an object", "`meta.world`");
+        let t = edited(&good, |j| j["meta"]["sim"] = "x".into());
+        assert_refused(&t, "sim not an object", "`meta.sim`");
         // bins changed in both places alike are a valid other state space, caught only by
         // `load_expecting` (tested above); changed in one place they are refused
         let t = edited(&good, |j| {

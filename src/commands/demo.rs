@@ -133,7 +133,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         picture: Some(args.out.join("flight.png")),
         world: Some((*world).clone()),
         signing_key,
-        mission: settings.mission_in(&world, Some(args.decisions)),
+        mission: qavoid::env::mission_in(&settings, &world, Some(args.decisions)),
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -12,7 +12,7 @@ mod suite;
 mod sweep;
 
 use super::common::{classify_env_error, FidelityArg, InputError};
-use qavoid::agent::{Action, QTable};
+use qavoid::agent::Action;
 use qavoid::eval::{
     evaluate, evaluate_policy, evaluate_shielded, lookahead_action, EvalOptions, EVAL_SEED,
 };
@@ -152,11 +152,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
             (true, Some(m)) => Some(m),
             (true, None) => Some(
-                qavoid::design::DesignTable::load(&args.qtable)?
-                    .meta
-                    .config
-                    .reward
-                    .d_collision_m,
+                qavoid::provenance::design_config(
+                    &qavoid::provenance::load_design_table(&args.qtable)?.meta,
+                )?
+                .reward
+                .d_collision_m,
             ),
             (false, Some(m)) => {
                 return Err(crate::commands::common::InputError(format!(
@@ -180,7 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             map_world: args.map_world.clone(),
         });
     }
-    let table = QTable::load(&args.qtable)?;
+    let table = qavoid::provenance::load_table(&args.qtable)?;
     let world = match &args.world {
         Some(w) => Some(Arc::new(World::load(w)?)),
         None => None,
@@ -215,7 +215,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         qavoid::safety::check_shield_distance_m(
             "--shield-distance-m",
             m,
-            table.meta.sim.lidar.range_m,
+            qavoid::provenance::sim(&table.meta)?.lidar.range_m,
         )
         .map_err(InputError)?;
     }
@@ -230,7 +230,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         let mut tables = vec![(args.qtable.clone(), table)];
         for p in more {
-            tables.push((p.clone(), QTable::load(p)?));
+            tables.push((p.clone(), qavoid::provenance::load_table(p)?));
         }
         return sweep::run(&tables, world, &opts, args.json);
     }
@@ -258,9 +258,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
         PolicyArg::Random | PolicyArg::Forward | PolicyArg::Lookahead => {
-            let w = world
-                .clone()
-                .unwrap_or_else(|| Arc::new(table.meta.world.clone()));
+            let w = match world.clone() {
+                Some(w) => w,
+                None => Arc::new(qavoid::provenance::world(&table.meta)?),
+            };
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
             let policy = args.policy;
             let actions = table.meta.config.actions.clone();
@@ -269,7 +270,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let clearance = table.meta.config.reward.d_collision_m + 0.05;
             evaluate_policy(
                 &table.meta.config,
-                table.meta.sim.clone(),
+                qavoid::provenance::sim(&table.meta)?,
                 w,
                 &opts,
                 &mut |_, env| match policy {
@@ -284,7 +285,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map_err(classify_env_error)?
         }
     };
-    let w = world.unwrap_or_else(|| Arc::new(table.meta.world.clone()));
+    let w = match world {
+        Some(w) => w,
+        None => Arc::new(qavoid::provenance::world(&table.meta)?),
+    };
     figures::world_map(
         &fig,
         &w,

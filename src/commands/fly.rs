@@ -125,7 +125,7 @@ impl Args {
                 }
                 Some(f)
             }
-            (None, Some(w)) => Some(Fence::of_bounds(&w.bounds)),
+            (None, Some(w)) => Some(qavoid::env::fence_of(&w.bounds)),
             (None, None) => None,
         };
         let signing_key = match &self.signing_key {
@@ -146,7 +146,7 @@ impl Args {
             qavoid::safety::check_shield_distance_m(
                 "--shield-distance-m",
                 m,
-                policy.table.meta.sim.lidar.range_m,
+                qavoid::provenance::sim(&policy.table.meta)?.lidar.range_m,
             )
             .map_err(InputError)?;
             settings.shield_distance_m = m;

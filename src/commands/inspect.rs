@@ -84,7 +84,7 @@ pub fn render_design(t: &qavoid::design::DesignTable) -> String {
     let m = &t.meta;
     let mut s = format!(
         "Q-table (design): {}
-{} states x {} actions, seed {}, {} episodes{}, {:?} fidelity, \
+{} states x {} actions, seed {}, {} episodes{}, {} fidelity, \
          trained on {} world(s)\nrow state | {}\n",
         d.summary(),
         t.states(),
@@ -92,7 +92,9 @@ pub fn render_design(t: &qavoid::design::DesignTable) -> String {
         m.seed,
         m.episodes,
         if m.interrupted { " (interrupted)" } else { "" },
-        m.config.sim.fidelity,
+        qavoid::provenance::design_config(m)
+            .map(|c| format!("{:?}", c.sim.fidelity))
+            .unwrap_or_else(|e| e.to_string()),
         m.worlds.len(),
         (0..t.actions())
             .map(|a| format!("Q/visits {}", d.actions.name(a)))
@@ -123,12 +125,12 @@ pub fn render_design(t: &qavoid::design::DesignTable) -> String {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     // A version-1 table is printed the paper's way; a design table (version 2) row by row.
-    match QTable::load(&args.qtable) {
+    match qavoid::provenance::load_table(&args.qtable) {
         Ok(t) => print!("{}", render(&t)),
         // The design loader reads both versions and words the problem of either.
         Err(_) => print!(
             "{}",
-            render_design(&qavoid::design::DesignTable::load(&args.qtable)?)
+            render_design(&qavoid::provenance::load_design_table(&args.qtable)?)
         ),
     }
     Ok(())

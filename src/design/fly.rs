@@ -9,7 +9,7 @@ use qavoid_sitl::contract::scan::Scan;
 use crate::agent::Action;
 use crate::config::Fidelity;
 use crate::design::actions::ActionDesign;
-use crate::design::sensor::SensorView;
+use crate::design::view::SensorView;
 use crate::env::{Env, MoveWatch, Step};
 use crate::faults::LIDAR_PERIOD_S;
 use crate::pose::Pose;

@@ -6,19 +6,27 @@
 //!
 //! Every default is the paper's: the default [`Design`] is the paper's 144 states x 3 moves.
 //! Pure code apart from reading and writing the table file; time and randomness are arguments.
+//!
+//! What flies (`actions`, `policy`, `sensor`, `spec`, `state`, `table`) imports from the
+//! simulator crate only its contract; the offline side (`fly`: one decision in the
+//! environment, `train`, `view`: the scan as the vehicle would deliver it) uses the simulator.
 
 pub mod actions;
 pub mod config;
 pub mod fly;
 pub mod policy;
 pub mod sensor;
+pub mod spec;
 pub mod state;
 pub mod table;
 pub mod train;
+pub mod view;
 
 pub use actions::ActionDesign;
-pub use config::{Design, LongFlightConfig};
+pub use config::LongFlightConfig;
 pub use policy::DesignPolicy;
-pub use sensor::{SensorLayout, SensorView};
+pub use sensor::SensorLayout;
+pub use spec::Design;
 pub use state::{StateDesign, StateEncoder};
 pub use table::DesignTable;
+pub use view::SensorView;

@@ -180,8 +180,9 @@ mod tests {
         let mut config = LongFlightConfig::paper("w.toml");
         config.design.actions.headings_deg = vec![0.0, 90.0, -90.0];
         let t = DesignTable::new(DesignMeta {
-            config,
-            sim: Default::default(),
+            design: config.design.clone(),
+            config: crate::provenance::record_training(&config),
+            sim: serde_json::json!({}),
             seed: 1,
             episodes: 0,
             interrupted: false,

@@ -9,8 +9,8 @@ use std::path::Path;
 use crate::agent::qtable::{FORMAT, FORMAT_VERSION};
 use crate::agent::{QTable, QTableError};
 use crate::design::actions::ActionDesign;
-use crate::design::config::{Design, LongFlightConfig};
 use crate::design::sensor::SensorLayout;
+use crate::design::spec::Design;
 use crate::design::state::StateDesign;
 
 /// The format version this module writes.
@@ -20,10 +20,14 @@ pub const DESIGN_FORMAT_VERSION: u32 = 2;
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DesignMeta {
-    /// The training config (its design is the table's).
-    pub config: LongFlightConfig,
-    /// The vehicle / simulator config the environment ran.
-    pub sim: qavoid_sitl::sim::SimConfig,
+    /// What the rows, columns and inputs mean: all that flight reads of the record.
+    pub design: Design,
+    /// The rest of the training config (no `design`: that is the field above), as the
+    /// trainer recorded it; typed by [`crate::provenance::design_config`].
+    pub config: serde_json::Value,
+    /// The vehicle / simulator config the environment ran, as recorded; typed by
+    /// [`crate::provenance::design_sim`].
+    pub sim: serde_json::Value,
     pub seed: u64,
     /// Episodes trained.
     pub episodes: u32,
@@ -70,10 +74,10 @@ fn invalid(path: &Path, message: impl Into<String>) -> QTableError {
 }
 
 impl DesignTable {
-    /// Zeros for the design in `meta.config`.
+    /// Zeros for the design in `meta.design`.
     pub fn new(meta: DesignMeta) -> Self {
-        let states = meta.config.design.state.count();
-        let actions = meta.config.design.actions.count();
+        let states = meta.design.state.count();
+        let actions = meta.design.actions.count();
         Self {
             q: vec![0.0; states * actions],
             visits: vec![0; states * actions],
@@ -83,7 +87,7 @@ impl DesignTable {
     }
 
     pub fn design(&self) -> &Design {
-        &self.meta.config.design
+        &self.meta.design
     }
     pub fn states(&self) -> usize {
         self.q.len() / self.actions.max(1)
@@ -128,19 +132,24 @@ impl DesignTable {
         cols
     }
 
-    /// The paper's table as the paper design (same rows, same columns, same decisions).
+    /// The paper's table as the paper design (same rows, same columns, same decisions). Its
+    /// training record is the paper table's, in the long-flight config's layout (the paper's
+    /// training, reward and environment settings on its one world file).
     pub fn from_paper(t: &QTable) -> Self {
         let c = &t.meta.config;
-        let mut config = LongFlightConfig::paper(t.meta.world_path.clone());
-        config.design = Design {
+        let design = Design {
             state: StateDesign::Paper(c.perception.clone()),
             actions: ActionDesign::paper(&c.actions),
             sensor: SensorLayout::Beams360,
         };
-        config.training = c.training.clone();
-        config.reward = c.reward.clone();
-        config.sim = c.sim.clone();
+        let config = serde_json::json!({
+            "training": c.training,
+            "reward": c.reward,
+            "sim": c.sim,
+            "worlds": [{ "file": t.meta.world_path }],
+        });
         let mut d = DesignTable::new(DesignMeta {
+            design,
             config,
             sim: t.meta.sim.clone(),
             seed: t.meta.seed,
@@ -228,9 +237,20 @@ impl DesignTable {
             ));
         }
         f.meta
-            .config
+            .design
             .validate(path)
-            .map_err(|e| invalid(path, format!("recorded config (`meta.config`): {e}")))?;
+            .map_err(|e| invalid(path, format!("recorded design (`meta.design`): {e}")))?;
+        for (field, v) in [("meta.config", &f.meta.config), ("meta.sim", &f.meta.sim)] {
+            if !v.is_object() {
+                return Err(invalid(
+                    path,
+                    format!(
+                        "`{field}` is {v}, expected an object (the training record): the file \
+                         is corrupted or edited; train a new table with `qavoid train-design`"
+                    ),
+                ));
+            }
+        }
         let mut t = DesignTable::new(f.meta);
         if f.states != t.states() || f.actions.len() != t.actions {
             return Err(invalid(
@@ -275,11 +295,12 @@ mod tests {
     use crate::design::state::SectorState;
 
     fn meta(design: Design) -> DesignMeta {
-        let mut config = LongFlightConfig::paper("w.toml");
-        config.design = design;
         DesignMeta {
-            config,
-            sim: qavoid_sitl::sim::SimConfig::default(),
+            design,
+            config: crate::provenance::record_training(
+                &crate::design::config::LongFlightConfig::paper("w.toml"),
+            ),
+            sim: crate::provenance::record(&qavoid_sitl::sim::SimConfig::default()),
             seed: 3,
             episodes: 10,
             interrupted: false,

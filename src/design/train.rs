@@ -20,9 +20,9 @@ use crate::agent::qlearning::{next_epsilon, updated_q};
 use crate::design::config::LongFlightConfig;
 use crate::design::fly::{agent_pose, fly};
 use crate::design::policy::DesignPolicy;
-use crate::design::sensor::SensorView;
 use crate::design::table::DesignMeta;
 use crate::design::table::DesignTable;
+use crate::design::view::SensorView;
 use crate::env::{env_sim_config, mix_seed, Env, EnvError};
 use crate::record::EpisodeLog;
 use crate::safety::{choose, SafetyRules};
@@ -157,8 +157,9 @@ pub fn train(
     let fidelity = cfg.sim.fidelity;
     let mut pool = WorldPool::new(opts);
     let mut policy = DesignPolicy::new(DesignTable::new(DesignMeta {
-        config: cfg.clone(),
-        sim: env_sim_config(&cfg.paper_config(), opts.sim.clone()),
+        design: design.clone(),
+        config: crate::provenance::record_training(cfg),
+        sim: crate::provenance::record(&env_sim_config(&cfg.paper_config(), opts.sim.clone())),
         seed: opts.seed,
         episodes: 0,
         interrupted: false,

@@ -4,7 +4,6 @@
 use std::path::Path;
 
 use qavoid_sitl::contract::config::ConfigError;
-use qavoid_sitl::world::World;
 
 use super::config::{AutopilotKind, MissionConfig};
 use crate::config::PaperConfig;
@@ -38,13 +37,19 @@ impl FlightSettings {
         Ok(Self::of(&PaperConfig::load(path)?))
     }
 
-    /// The mission of flying `world` with these settings, as the demo does: take off to the
-    /// world's altitude, `max_decisions` decisions with the shield on inside the world's bounds,
-    /// then land. The autopilot kind is a placeholder until the HEARTBEAT says which it is.
-    pub fn mission_in(&self, world: &World, max_decisions: Option<u32>) -> MissionConfig {
+    /// The mission of flying with these settings, as the demo does: take off to `altitude_m`,
+    /// `max_decisions` decisions with the shield on inside `fence`, then land. The autopilot
+    /// kind is a placeholder until the HEARTBEAT says which it is. (A world's mission:
+    /// [`crate::env::mission_in`].)
+    pub fn mission_at(
+        &self,
+        altitude_m: f64,
+        fence: Option<Fence>,
+        max_decisions: Option<u32>,
+    ) -> MissionConfig {
         MissionConfig {
             autopilot: AutopilotKind::Px4,
-            altitude_m: world.altitude_m,
+            altitude_m,
             max_decisions,
             max_duration_s: None,
             arm: true,
@@ -52,7 +57,7 @@ impl FlightSettings {
             shield: true,
             collision_distance_m: self.collision_distance_m,
             shield_distance_m: self.shield_distance_m,
-            fence: Some(Fence::of_bounds(&world.bounds)),
+            fence,
             reach_pos_m: self.reach_pos_m,
             reach_yaw_deg: self.reach_yaw_deg,
             move_timeout_s: self.move_timeout_s,

@@ -178,12 +178,12 @@ pub fn fly_world(
     pilot: &mut Pilot,
     opts: &SuiteOptions,
 ) -> Result<WorldFlights, EnvError> {
-    let lf = &table.meta.config;
+    let lf = crate::provenance::design_config(&table.meta)?;
     let mut cfg = lf.paper_config();
     if let Some(f) = opts.fidelity {
         cfg.sim.fidelity = f;
     }
-    let sim = env_sim_config(&cfg, table.meta.sim.clone());
+    let sim = env_sim_config(&cfg, crate::provenance::design_sim(&table.meta)?);
     let mut env = Env::new(&cfg, sim, world.clone(), opts.seed)?;
     env.set_max_steps(opts.max_budget);
     let actions = &lf.design.actions;

@@ -324,7 +324,11 @@ fn evaluation_and_the_mission_take_the_same_decisions_on_the_same_starts() {
     let cfg = MissionConfig {
         shield_distance_m: 3.0,
         fence: None,
-        ..FlightSettings::of(&t.meta.config).mission_in(&t.meta.world, None)
+        ..qavoid::env::mission_in(
+            &FlightSettings::of(&t.meta.config),
+            &qavoid::provenance::world(&t.meta).unwrap(),
+            None,
+        )
     };
     let mut policy = QPolicy::new(t.clone());
     let mut overrides = 0;

@@ -342,8 +342,8 @@ fn good_table(dir: &Path, name: &str) -> PathBuf {
         seed: 1,
         world_name: world.name.clone(),
         world_path: "configs/worlds/paper.toml".into(),
-        world,
-        sim,
+        world: qavoid::provenance::record(&world),
+        sim: qavoid::provenance::record(&sim),
         episodes: 1,
         interrupted: false,
     });

@@ -567,7 +567,11 @@ mod sitl {
     fn paper_mission(kind: AutopilotKind, opts: &TrainOptions, decisions: u32) -> MissionConfig {
         MissionConfig {
             autopilot: kind,
-            ..FlightSettings::of(&opts.config).mission_in(&opts.world, Some(decisions))
+            ..qavoid::env::mission_in(
+                &FlightSettings::of(&opts.config),
+                &opts.world,
+                Some(decisions),
+            )
         }
     }
 

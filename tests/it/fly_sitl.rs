@@ -81,7 +81,11 @@ async fn client(to: SocketAddr, system_id: u8) -> (Arc<Link>, tokio::task::JoinH
 fn paper_mission(opts: &TrainOptions, decisions: u32) -> MissionConfig {
     MissionConfig {
         land_at_end: false,
-        ..FlightSettings::of(&opts.config).mission_in(&opts.world, Some(decisions))
+        ..qavoid::env::mission_in(
+            &FlightSettings::of(&opts.config),
+            &opts.world,
+            Some(decisions),
+        )
     }
 }
 
@@ -426,7 +430,7 @@ fn wall_mission(world: &World, decisions: u32, shield: bool) -> MissionConfig {
     MissionConfig {
         land_at_end: false,
         shield,
-        ..FlightSettings::of(&opts.config).mission_in(world, Some(decisions))
+        ..qavoid::env::mission_in(&FlightSettings::of(&opts.config), world, Some(decisions))
     }
 }
 

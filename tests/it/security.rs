@@ -296,7 +296,7 @@ async fn a_signed_companion_flies_a_signed_sitl_with_zero_rejections() {
     let (link, hb, id) = open_link(&address, 1, None, Some(&key()), 10.0).await;
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
-    let cfg = FlightSettings::of(&opts.config).mission_in(&opts.world, Some(5));
+    let cfg = qavoid::env::mission_in(&FlightSettings::of(&opts.config), &opts.world, Some(5));
     let report = tokio::time::timeout(
         Duration::from_secs(90),
         fly(

@@ -169,10 +169,10 @@ pub fn raw_command_number(msg_id: u32, payload: &[u8]) -> Option<u16> {
     Some(u16::from_le_bytes([lo, hi]))
 }
 
-/// OBSTACLE_DISTANCE's sector layout (agreed with the companion): 72 sectors of 5°, element i
-/// covers clockwise angles [5i, 5i + 5) from forward, its direction is the centre 2.5 + 5i.
-pub const SECTORS: usize = 72;
-pub const SECTOR_DEG: f64 = 5.0;
+/// OBSTACLE_DISTANCE's sector layout: the contract's (72 sectors of 5°, clockwise from forward).
+pub use crate::contract::wire::{
+    OBSTACLE_DISTANCE_SECTORS as SECTORS, OBSTACLE_DISTANCE_SECTOR_DEG as SECTOR_DEG,
+};
 pub const MIN_DISTANCE_CM: u16 = 10;
 
 /// The scan as OBSTACLE_DISTANCE: body FRD frame, clockwise, cm, nearest return per sector,

@@ -11,6 +11,13 @@ pub const STX_V2: u8 = 0xFD;
 /// MAVLink 2 incompatibility flag: the packet carries a 13-byte signature.
 pub const IFLAG_SIGNED: u8 = 0x01;
 
+/// OBSTACLE_DISTANCE's sector layout, agreed between the autopilot and the companion: 72
+/// sectors of 5°, element i covers clockwise angles [5i, 5i + 5) from forward, its direction is
+/// the centre 2.5 + 5i.
+pub const OBSTACLE_DISTANCE_SECTORS: usize = 72;
+/// The width of one OBSTACLE_DISTANCE sector, degrees.
+pub const OBSTACLE_DISTANCE_SECTOR_DEG: f64 = 5.0;
+
 /// The total length of the packet starting at `buf[0]`, if `buf` holds enough of its header to
 /// tell (`None`: need more bytes, or `buf[0]` is not a start byte).
 pub fn packet_len(buf: &[u8]) -> Option<usize> {

@@ -62,9 +62,10 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
     let tables: Vec<DesignTable> = a
         .tables
         .iter()
-        .map(|p| DesignTable::load(p))
+        .map(|p| qavoid::provenance::load_design_table(p))
         .collect::<Result<_, _>>()?;
     let first = &tables[0];
+    let first_config = qavoid::provenance::design_config(&first.meta)?;
     let fig = a
         .figure
         .clone()
@@ -83,7 +84,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         fidelity: a.fidelity,
         keep: 6,
     };
-    let clearance_m = first.meta.config.reward.d_collision_m + 0.05;
+    let clearance_m = first_config.reward.d_collision_m + 0.05;
     let depth = if first.design().actions.count() <= 3 {
         5
     } else {
@@ -174,7 +175,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         starts: opts.starts,
         seed: suite.seed,
         shield_m: a.shield_m,
-        fidelity: a.fidelity.unwrap_or(first.meta.config.sim.fidelity),
+        fidelity: a.fidelity.unwrap_or(first_config.sim.fidelity),
         tables: a.tables.iter().map(|p| p.display().to_string()).collect(),
         rows: all_rows,
         aggregate,

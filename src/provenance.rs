@@ -1,0 +1,173 @@
+//! A table's training record, read back typed: the world it was trained in, the simulator
+//! config the trainer ran and (for a design table) the whole long-flight training config.
+//!
+//! The agent keeps these as the trainer wrote them, JSON objects inside `qtable.json`
+//! ([`crate::agent::qtable::TableMeta`], [`crate::design::table::DesignMeta`]), so flying a
+//! table needs no simulator type and a table still flies when the simulator's config schema
+//! has moved on. Evaluation, `inspect` and the demo rebuild the training environment from here;
+//! [`load_table`] and [`load_design_table`] load a table for them and check its record whole.
+
+use std::path::Path;
+
+use qavoid_sitl::contract::config::ConfigError;
+use qavoid_sitl::sim::SimConfig;
+use qavoid_sitl::world::World;
+
+use crate::agent::qtable::{QTable, QTableError, TableMeta};
+use crate::design::config::LongFlightConfig;
+use crate::design::table::{DesignMeta, DesignTable};
+
+/// What to do about a record that cannot be used.
+const REMEDY: &str = "train a new table, or restore this one from a copy";
+
+/// A table's training record cannot be read back.
+#[derive(Debug, thiserror::Error)]
+#[error("the table's recorded {what} (`{field}`) cannot be used: {message}; {REMEDY}")]
+pub struct ProvenanceError {
+    /// The field of the table file, e.g. `meta.world`.
+    pub field: &'static str,
+    /// What it records, in words.
+    pub what: &'static str,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+/// A value as a table records it.
+pub fn record<T: serde::Serialize>(value: &T) -> serde_json::Value {
+    serde_json::to_value(value)
+        .expect("worlds and configs serialise: numbers, strings, arrays and string-keyed maps")
+}
+
+/// A long-flight training config as a design table records it: without its `design`, which
+/// the table keeps typed beside it ([`DesignMeta::design`]).
+pub fn record_training(config: &LongFlightConfig) -> serde_json::Value {
+    let mut v = record(config);
+    if let Some(o) = v.as_object_mut() {
+        o.remove("design");
+    }
+    v
+}
+
+/// The world a paper table was trained in, checked as a world file would be.
+pub fn world(meta: &TableMeta) -> Result<World, ProvenanceError> {
+    decode(&meta.world, "meta.world", "world", World::validate)
+}
+
+/// The simulator config a paper table was trained with, checked.
+pub fn sim(meta: &TableMeta) -> Result<SimConfig, ProvenanceError> {
+    decode(&meta.sim, "meta.sim", "simulator", SimConfig::validate)
+}
+
+/// The simulator config a design table was trained with, checked.
+pub fn design_sim(meta: &DesignMeta) -> Result<SimConfig, ProvenanceError> {
+    decode(&meta.sim, "meta.sim", "simulator", SimConfig::validate)
+}
+
+/// The long-flight training config a design table was trained with, checked (its design is
+/// the table's own, [`DesignMeta::design`]).
+pub fn design_config(meta: &DesignMeta) -> Result<LongFlightConfig, ProvenanceError> {
+    let mut c: LongFlightConfig = decode(
+        &meta.config,
+        "meta.config",
+        "training config",
+        LongFlightConfig::validate,
+    )?;
+    c.design = meta.design.clone();
+    Ok(c)
+}
+
+/// [`QTable::load`], then the training record checked too: what evaluation loads.
+pub fn load_table(path: &Path) -> Result<QTable, QTableError> {
+    let t = QTable::load(path)?;
+    world(&t.meta).map_err(|e| at(path, e))?;
+    sim(&t.meta).map_err(|e| at(path, e))?;
+    Ok(t)
+}
+
+/// [`DesignTable::load`], then the training record checked too (for a paper table read as the
+/// paper design, the paper table's record).
+pub fn load_design_table(path: &Path) -> Result<DesignTable, QTableError> {
+    let t = DesignTable::load(path)?;
+    design_config(&t.meta).map_err(|e| at(path, e))?;
+    design_sim(&t.meta).map_err(|e| at(path, e))?;
+    Ok(t)
+}
+
+fn at(path: &Path, e: ProvenanceError) -> QTableError {
+    QTableError::Invalid {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+fn decode<T: serde::de::DeserializeOwned>(
+    value: &serde_json::Value,
+    field: &'static str,
+    what: &'static str,
+    check: impl Fn(&T, &Path) -> Result<(), ConfigError>,
+) -> Result<T, ProvenanceError> {
+    let err = |message: String| ProvenanceError {
+        field,
+        what,
+        message,
+    };
+    let t: T = serde_json::from_value(value.clone()).map_err(|e| err(e.to_string()))?;
+    check(&t, Path::new(field)).map_err(|e| err(e.to_string()))?;
+    Ok(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn saved(edit: impl FnOnce(&mut serde_json::Value)) -> (tempfile::TempDir, std::path::PathBuf) {
+        let t = QTable::new(crate::agent::qtable::tests::meta());
+        let mut j: serde_json::Value = serde_json::from_str(&t.to_json()).unwrap();
+        edit(&mut j);
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("t.json");
+        std::fs::write(&p, j.to_string()).unwrap();
+        (d, p)
+    }
+
+    #[test]
+    fn a_good_record_reads_back_as_it_was_written() {
+        let (_d, p) = saved(|_| {});
+        let t = load_table(&p).unwrap();
+        assert_eq!(world(&t.meta).unwrap().name, "test");
+        assert_eq!(sim(&t.meta).unwrap(), SimConfig::default());
+    }
+
+    #[test]
+    fn a_recorded_world_or_simulator_out_of_range_is_refused_naming_the_field() {
+        let (_d, p) = saved(|j| j["meta"]["world"]["altitude_m"] = (-2.0).into());
+        let e = load_table(&p).unwrap_err().to_string();
+        assert!(e.contains("t.json") && e.contains("`meta.world`"), "{e}");
+        assert!(e.contains("altitude"), "{e}");
+        let (_d, p) = saved(|j| j["meta"]["sim"]["physics_dt_s"] = 0.5.into());
+        let e = load_table(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("`meta.sim`") && e.contains("physics_dt_s"),
+            "{e}"
+        );
+        let (_d, p) = saved(|j| j["meta"]["sim"]["no_such_field"] = 1.into());
+        let e = load_table(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("`meta.sim`") && e.contains("no_such_field"),
+            "{e}"
+        );
+        // the agent alone still loads it: flight never reads the record
+        assert!(QTable::load(&p).is_ok());
+    }
+
+    #[test]
+    fn a_paper_table_read_as_a_design_keeps_its_record_readable() {
+        let t = QTable::new(crate::agent::qtable::tests::meta());
+        let d = DesignTable::from_paper(&t);
+        let c = design_config(&d.meta).unwrap();
+        assert_eq!(c.training, t.meta.config.training);
+        assert_eq!(c.reward, t.meta.config.reward);
+        assert_eq!(c.design, d.meta.design);
+        assert_eq!(design_sim(&d.meta).unwrap(), sim(&t.meta).unwrap());
+    }
+}
