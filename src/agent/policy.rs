@@ -62,6 +62,12 @@ pub struct Proposal {
 /// Decides a move from a scan and a pose (the Q-table, in flight).
 pub trait Policy {
     fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal;
+
+    /// Whether this policy can read scans like `scan` (the sensor layout the vehicle sends),
+    /// asked before take-off; `Err` says why not and what to do. Default: any scan.
+    fn check_scan(&self, _scan: &Scan) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 /// The greedy Q-policy (forward first on ties), with the other actions as fallbacks in

@@ -10,7 +10,9 @@ use anyhow::Context;
 
 use super::common::{ctrl_c, load_signing_key, InputError};
 use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
-use qavoid::agent::policy::QPolicy;
+use qavoid::agent::policy::{Policy, QPolicy};
+use qavoid::config::PaperConfig;
+use qavoid::design::{DesignPolicy, DesignTable};
 use qavoid::link::address::Address;
 use qavoid::mission::settings::FlightSettings;
 use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
@@ -23,7 +25,10 @@ pub struct Args {
     /// tcpout:127.0.0.1:5760 (ArduPilot SITL), serial:/dev/ttyACM0:921600.
     #[arg(long, default_value = "udpin:0.0.0.0:14540")]
     pub connect: String,
-    /// The trained Q-table (from `qavoid train`).
+    /// The trained Q-table: the paper's (`qavoid train`) or a design's (`qavoid
+    /// train-design`, e.g. configs/long-flight.toml). A design table trained on coarser
+    /// sectors than the vehicle sends reduces the scan to its own; one trained on finer
+    /// sectors is refused before take-off.
     #[arg(long)]
     pub qtable: PathBuf,
     /// Flight settings (collision distance, reach tolerances, move timeout) from this paper
@@ -82,7 +87,7 @@ pub struct Args {
 
 impl Args {
     /// Validates everything (and loads the table) before anything is opened.
-    pub fn plan(&self) -> anyhow::Result<(FlyPlan, QPolicy)> {
+    pub fn plan(&self) -> anyhow::Result<(FlyPlan, Box<dyn Policy + Send>)> {
         let address: Address = self
             .connect
             .parse()
@@ -132,21 +137,21 @@ impl Args {
             Some(p) => Some(load_signing_key(p)?),
             None => None,
         };
-        let policy = QPolicy::load(&self.qtable)?;
+        let (policy, trained) = load_policy(&self.qtable)?;
         // Output paths are checked before connecting: a bad one is refused on the ground.
         for p in [&self.tlog, &self.log, &self.picture].into_iter().flatten() {
             qavoid_sitl::contract::config::check_output_file(p)?;
         }
         let mut settings = match &self.config {
             Some(p) => FlightSettings::load(p)?,
-            None => FlightSettings::of(policy.config()),
+            None => FlightSettings::of(&trained.config),
         };
         if let Some(m) = self.shield_distance_m {
             // The lidar the table was trained with: the only range known before the link is up.
             qavoid::safety::check_shield_distance_m(
                 "--shield-distance-m",
                 m,
-                qavoid::provenance::sim(&policy.table.meta)?.lidar.range_m,
+                (trained.lidar_range_m)()?,
             )
             .map_err(InputError)?;
             settings.shield_distance_m = m;
@@ -190,6 +195,45 @@ impl Args {
     }
 }
 
+/// What flight takes from a table besides its policy.
+struct Trained {
+    /// The training config (flight settings: collision distance, tolerances, move timeout).
+    config: PaperConfig,
+    /// The lidar range trained with, read from the training record only when asked.
+    lidar_range_m: Box<dyn Fn() -> anyhow::Result<f64>>,
+}
+
+/// The table at `path` as the policy to fly: a paper table (version 1) as [`QPolicy`], a
+/// design table (version 2) as [`DesignPolicy`].
+fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>, Trained)> {
+    if let Ok(t) = qavoid::agent::QTable::load(path) {
+        let config = t.meta.config.clone();
+        let meta = t.meta.clone();
+        let lidar_range_m =
+            Box::new(move || Ok(qavoid::provenance::sim(&meta)?.lidar.range_m)) as Box<_>;
+        return Ok((
+            Box::new(QPolicy::new(t)),
+            Trained {
+                config,
+                lidar_range_m,
+            },
+        ));
+    }
+    // The design loader reads both versions and words the problem of either.
+    let t = DesignTable::load(path)?;
+    let config = qavoid::provenance::design_config(&t.meta)?.paper_config();
+    let meta = t.meta.clone();
+    let lidar_range_m =
+        Box::new(move || Ok(qavoid::provenance::design_sim(&meta)?.lidar.range_m)) as Box<_>;
+    Ok((
+        Box::new(DesignPolicy::new(t)),
+        Trained {
+            config,
+            lidar_range_m,
+        },
+    ))
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (plan, mut policy) = args.plan()?;
     // One thread: receiving, deciding and sending are microseconds of work each; on one thread
@@ -198,7 +242,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    let report = rt.block_on(async { fly_plan(&plan, &mut policy, ctrl_c()).await })?;
+    let report = rt.block_on(async { fly_plan(&plan, policy.as_mut(), ctrl_c()).await })?;
     print_summary(&report, &plan);
     if let Some(p) = &plan.picture {
         match draw_flight(p, &report, plan.world.as_ref()) {

@@ -10,6 +10,7 @@ use qavoid_sitl::contract::scan::Scan;
 
 use crate::agent::policy::{ActionId, Candidate, Policy, Proposal};
 use crate::design::actions::ActionDesign;
+use crate::design::sensor::{reduce, ScanFit, SensorLayout};
 use crate::design::state::{StateDesign, StateEncoder};
 use crate::design::table::DesignTable;
 use crate::pose::Pose;
@@ -57,6 +58,8 @@ pub struct DesignPolicy {
     pub table: DesignTable,
     encoder: StateEncoder,
     names: Vec<&'static str>,
+    /// A flown scan reduced to the table's sectors (kept between decisions: no allocation).
+    reduced: Scan,
 }
 
 /// Column names as `&'static str` for [`Candidate`]: each distinct name is stored once for
@@ -83,12 +86,26 @@ impl DesignPolicy {
             table,
             encoder,
             names,
+            reduced: Scan::default(),
         }
     }
 
     /// The row of a (delivered) scan.
     pub fn row(&mut self, scan: &Scan) -> usize {
         self.encoder.encode(scan)
+    }
+
+    /// The row of a scan as the vehicle sends it: reduced first to the table's sectors when it
+    /// is finer than what the table was trained on ([`SensorLayout::fit`]), else as it is.
+    pub fn row_of_flown(&mut self, scan: &Scan) -> usize {
+        let trained = self.table.design().sensor;
+        match SensorLayout::of_scan(scan).map(|flown| trained.fit(flown)) {
+            Some(ScanFit::Reduce) => {
+                reduce(scan, trained, &mut self.reduced);
+                self.encoder.encode(&self.reduced)
+            }
+            _ => self.encoder.encode(scan),
+        }
     }
 
     /// The decision-log names of the table's columns.
@@ -127,8 +144,27 @@ impl DesignPolicy {
 
 impl Policy for DesignPolicy {
     fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
-        let row = self.row(scan);
+        let row = self.row_of_flown(scan);
         self.proposal(row, pose, None)
+    }
+
+    fn check_scan(&self, scan: &Scan) -> Result<(), String> {
+        let trained = self.table.design().sensor;
+        match SensorLayout::of_scan(scan) {
+            Some(flown) if trained.fit(flown) == ScanFit::Refuse => Err(format!(
+                "the table was trained on {} scans ({}) but the vehicle sends {} ({}, {} \
+                 beams): a coarser scan, from which the table's inputs cannot be read. Fly a \
+                 table trained for this vehicle (`design.sensor = \"{}\"` in the long-flight \
+                 config, then `qavoid train-design`)",
+                trained.name(),
+                trained.describe(),
+                flown.name(),
+                flown.describe(),
+                scan.beams.len(),
+                flown.name()
+            )),
+            _ => Ok(()),
+        }
     }
 }
 

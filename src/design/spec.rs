@@ -43,12 +43,10 @@ impl Design {
         self.actions.validate(path, "design.actions")
     }
 
-    /// Whether a table of this design may fly with scans of `flown`: the same layout, or the
-    /// simulator's 360 beams trained and 72 OBSTACLE_DISTANCE sectors flown (what the project
-    /// has always done: SPEC puts the paper's borders on sector borders).
+    /// Whether a table of this design may fly with scans of `flown`: as they are, or reduced
+    /// to its sectors ([`SensorLayout::fit`]); never a coarser scan than it was trained on.
     pub fn accepts(&self, flown: SensorLayout) -> bool {
-        self.sensor == flown
-            || (self.sensor == SensorLayout::Beams360 && flown == SensorLayout::ObstacleDistance72)
+        self.sensor.fit(flown) != crate::design::sensor::ScanFit::Refuse
     }
 
     /// `design.name`, short, for tables and plots.

@@ -58,6 +58,7 @@ impl SensorView {
 mod tests {
     use super::*;
 
+    use crate::design::sensor::reduce;
     use crate::perception::tests::sim_scan as truth;
 
     #[test]
@@ -95,5 +96,93 @@ mod tests {
         let t = truth(&[(3.0, 1.0)]);
         let mut v = SensorView::new(SensorLayout::Beams360);
         assert_eq!(v.deliver(&t), &t);
+    }
+
+    /// Seeded truth scans: a few returns at whole degrees, away from the 8 sectors' borders
+    /// (22.5° + 45k) by more than one 5° sector, where 72 sectors cannot be split exactly.
+    fn truths() -> Vec<Scan> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        (0..200)
+            .map(|_| {
+                let returns: Vec<(f64, f64)> = (0..rng.random_range(0..12))
+                    .map(|_| {
+                        (
+                            rng.random_range(-179..=180) as f64,
+                            rng.random_range(0.3..7.9),
+                        )
+                    })
+                    .filter(|(g, _)| {
+                        let cw = (-g).rem_euclid(360.0);
+                        let off = (cw - 22.5).rem_euclid(45.0);
+                        off > 5.0 && off < 40.0
+                    })
+                    .collect();
+                truth(&returns)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn each_delivered_layout_is_recognised_from_where_its_beams_point() {
+        for t in truths() {
+            for l in [
+                SensorLayout::Beams360,
+                SensorLayout::ObstacleDistance72,
+                SensorLayout::DistanceSensor8,
+            ] {
+                let s = SensorView::new(l).deliver(&t).clone();
+                assert_eq!(SensorLayout::of_scan(&s), Some(l));
+                // a partial scan (sectors not yet heard) is still its layout
+                let part = Scan {
+                    beams: s.beams.iter().step_by(3).copied().collect(),
+                    ..s.clone()
+                };
+                if l != SensorLayout::Beams360 {
+                    assert_eq!(SensorLayout::of_scan(&part), Some(l));
+                }
+            }
+        }
+        assert_eq!(SensorLayout::of_scan(&Scan::default()), None);
+    }
+
+    #[test]
+    fn a_finer_scan_reduced_to_the_tables_sectors_is_what_the_vehicle_would_send() {
+        let mut out = Scan::default();
+        for t in truths() {
+            // 72 OBSTACLE_DISTANCE sectors -> 8: ArduPilot's proximity sectors of the same scene
+            let s72 = SensorView::new(SensorLayout::ObstacleDistance72)
+                .deliver(&t)
+                .clone();
+            let s8 = SensorView::new(SensorLayout::DistanceSensor8)
+                .deliver(&t)
+                .clone();
+            reduce(&s72, SensorLayout::DistanceSensor8, &mut out);
+            assert_eq!(out, s8);
+            // 360 beams -> 72 sectors: the SITL's OBSTACLE_DISTANCE (to its cm)
+            reduce(&t, SensorLayout::ObstacleDistance72, &mut out);
+            assert_eq!(out.beams.len(), 72);
+            for (a, b) in out.beams.iter().zip(&s72.beams) {
+                assert_eq!(a.angle_deg, b.angle_deg);
+                match (a.range_m, b.range_m) {
+                    (Some(x), Some(y)) => assert!((x - y).abs() <= 0.005 + 1e-9, "{x} {y}"),
+                    (x, y) => assert_eq!(x, y),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_table_reads_its_own_layout_or_a_finer_one_never_a_coarser_one() {
+        use crate::design::sensor::ScanFit::*;
+        use SensorLayout::*;
+        let fit = |a: SensorLayout, b| a.fit(b);
+        assert_eq!(fit(Beams360, Beams360), AsIs);
+        assert_eq!(fit(Beams360, ObstacleDistance72), AsIs);
+        assert_eq!(fit(Beams360, DistanceSensor8), Refuse);
+        assert_eq!(fit(ObstacleDistance72, Beams360), Reduce);
+        assert_eq!(fit(ObstacleDistance72, DistanceSensor8), Refuse);
+        assert_eq!(fit(DistanceSensor8, ObstacleDistance72), Reduce);
+        assert_eq!(fit(DistanceSensor8, Beams360), Reduce);
     }
 }

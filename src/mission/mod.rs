@@ -356,7 +356,7 @@ impl Mission {
             }
         }
         match self.phase {
-            Phase::Preflight => self.preflight(inp, out),
+            Phase::Preflight => self.preflight(inp, policy, out),
             Phase::Takeoff => self.takeoff(inp, out),
             Phase::Avoid => self.avoid(inp, policy, out),
             Phase::LidarWait => self.lidar_wait(inp, out),
@@ -416,10 +416,22 @@ impl Mission {
         matches!(inp.scan, Some((_, age)) if age <= LIDAR_STALE_TIMEOUT_S)
     }
 
-    fn preflight(&mut self, inp: &Inputs, out: &mut Vec<Output>) {
+    fn preflight(&mut self, inp: &Inputs, policy: &mut dyn Policy, out: &mut Vec<Output>) {
         let now = inp.now_s;
         let pose_ok = matches!(inp.pose, Some((_, age)) if age <= LIDAR_STALE_TIMEOUT_S * 2.0);
         if pose_ok && Self::lidar_fresh(inp) {
+            // The sensor the vehicle sends must be one the table can read: refused on the
+            // ground, before arming (a table trained on finer sectors than these).
+            let (scan, _) = inp.scan.expect("lidar_fresh checked it is Some");
+            if let Err(why) = policy.check_scan(scan) {
+                self.finish(
+                    Outcome::Failed {
+                        reason: format!("pre-flight: {why}"),
+                    },
+                    out,
+                );
+                return;
+            }
             let (pose, _) = inp.pose.expect("pose_ok checked it is Some");
             self.origin = Some(pose);
             let alt_target = Pose {

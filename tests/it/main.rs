@@ -3,6 +3,7 @@ mod cli;
 mod faults;
 mod files;
 mod fly;
+mod fly_design;
 mod fly_sitl;
 mod link;
 mod proxy;
