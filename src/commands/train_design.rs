@@ -27,6 +27,11 @@ pub struct Args {
     /// Override the config's fidelity.
     #[arg(long, value_enum)]
     pub fidelity: Option<FidelityArg>,
+    /// Override the config's sensor layout (`design.sensor`): the lidar as the vehicle sends
+    /// it. beams360 (the simulator's), obstacle_distance72 (PX4's OBSTACLE_DISTANCE),
+    /// distance_sensor8 (ArduPilot's 8 proximity sectors).
+    #[arg(long, value_name = "LAYOUT", value_parser = parse_sensor)]
+    pub sensor: Option<qavoid::design::SensorLayout>,
     /// Output directory (default runs/<UTC timestamp>/); seeds go to DIR/seed-N/.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -42,6 +47,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut opts = DesignTrainOptions::from_file(&args.config, args.seed)?;
     if let Some(f) = args.fidelity {
         opts.config.sim.fidelity = f.into();
+    }
+    if let Some(l) = args.sensor {
+        opts.config.design.sensor = l;
     }
     opts.episodes = args.episodes;
     let stop = stop_on_ctrl_c();
@@ -95,4 +103,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     println!("wrote {}", dir.display());
     Ok(())
+}
+
+/// A sensor layout by its file name (`beams360`, `obstacle_distance72`, `distance_sensor8`).
+fn parse_sensor(s: &str) -> Result<qavoid::design::SensorLayout, String> {
+    use qavoid::design::SensorLayout::*;
+    [Beams360, ObstacleDistance72, DistanceSensor8]
+        .into_iter()
+        .find(|l| l.name() == s)
+        .ok_or_else(|| format!("`{s}`: expected beams360, obstacle_distance72 or distance_sensor8"))
 }

@@ -65,7 +65,19 @@ async fn flight(
     profile: Profile,
     decisions: u32,
 ) -> (FlightReport, RunStats) {
-    let cfg = loopback_config(profile, &["offboard"], SPEEDUP);
+    flight_logged(table, world, profile, decisions, SPEEDUP, None).await
+}
+
+/// [`flight`] at `speedup`, writing the decision log to `log`.
+async fn flight_logged(
+    table: &DesignTable,
+    world: Arc<World>,
+    profile: Profile,
+    decisions: u32,
+    speedup: f64,
+    log: Option<&Path>,
+) -> (FlightReport, RunStats) {
+    let cfg = loopback_config(profile, &["offboard"], speedup);
     let server = Server::bind(cfg, world.clone(), SimConfig::default())
         .await
         .unwrap();
@@ -88,21 +100,21 @@ async fn flight(
     mission.land_at_end = false;
     let mut policy = DesignPolicy::new(table.clone());
     let policy: &mut (dyn Policy + Send) = &mut policy;
-    let report = fly(link, id, mission, policy, None, std::future::pending())
+    let report = fly(link, id, mission, policy, log, std::future::pending())
         .await
         .unwrap();
     hb.abort();
     (report, running.stop().await)
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_long_flight_table_flies_an_unseen_forest_over_mavlink_without_contact() {
-    // GIVEN the shipped long-flight table (72 sectors) and a forest it never trained on
-    let (px4, _) = tables();
-    // WHEN qavoid's flight loop flies it against the SITL's PX4 profile (OBSTACLE_DISTANCE)
-    let (r, sitl) = flight(px4, unseen_forest(), Profile::Px4, DECISIONS).await;
-    // THEN every decision was flown, nothing was touched, and it got somewhere: at least 0.7
-    // of the step length per decision on average (not circling in place)
+/// Every one of `decisions` flown, no contact in the SITL, and at least `min_m_per_decision`
+/// flown per decision on average (not circling in place).
+fn flew_without_contact(
+    r: &FlightReport,
+    sitl: &RunStats,
+    decisions: u32,
+    min_m_per_decision: f64,
+) {
     assert!(
         matches!(
             r.outcome,
@@ -114,14 +126,24 @@ async fn the_long_flight_table_flies_an_unseen_forest_over_mavlink_without_conta
         "{:?}",
         r.outcome
     );
-    assert_eq!(r.stats.decisions, DECISIONS);
+    assert_eq!(r.stats.decisions, decisions);
     assert_eq!(sitl.collisions, 0, "{sitl:?}");
-    let step_m = px4.design().actions.step_m;
     assert!(
-        r.stats.distance_m >= 0.7 * step_m * DECISIONS as f64,
-        "{:.1} m in {DECISIONS} decisions",
+        r.stats.distance_m >= min_m_per_decision * decisions as f64,
+        "{:.1} m in {decisions} decisions",
         r.stats.distance_m
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_long_flight_table_flies_an_unseen_forest_over_mavlink_without_contact() {
+    // GIVEN the shipped long-flight table (72 sectors) and a forest it never trained on
+    let (px4, _) = tables();
+    // WHEN qavoid's flight loop flies it against the SITL's PX4 profile (OBSTACLE_DISTANCE)
+    let (r, sitl) = flight(px4, unseen_forest(), Profile::Px4, DECISIONS).await;
+    // THEN every decision was flown, nothing was touched, and it got somewhere: at least 0.7
+    // of the step length per decision on average (not circling in place)
+    flew_without_contact(&r, &sitl, DECISIONS, 0.7 * px4.design().actions.step_m);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -146,23 +168,47 @@ async fn an_8_sector_table_flies_the_ardupilot_profile_and_a_72_sector_one_is_re
     assert_eq!(sitl.setpoints_accepted, 0, "{sitl:?}");
     // WHEN the table trained for the 8 sectors is flown there
     let (r, sitl) = flight(ap, unseen_forest(), Profile::ArduPilot, DECISIONS).await;
-    // THEN it flies every decision without contact, and moves
-    assert!(
-        matches!(
-            r.outcome,
-            Outcome::Completed {
-                interrupted: false,
-                ..
-            }
-        ),
-        "{:?}",
-        r.outcome
+    // THEN it flies every decision without contact, and moves (at least 0.7 of the step
+    // length per decision)
+    flew_without_contact(&r, &sitl, DECISIONS, 0.7 * ap.design().actions.step_m);
+}
+
+/// The recorded run of docs/RESULTS.md ("Over MAVLink"): 1000 decisions of the long-flight
+/// table in the unseen sparse forest, against the SITL's PX4 profile at 10x. Prints what it
+/// measured. `cargo test --release --test it -- --ignored --nocapture one_thousand`
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "about 15 minutes of flight (2-3 min at 10x): the recorded run of docs/RESULTS.md"]
+async fn one_thousand_decisions_in_an_unseen_forest_over_mavlink() {
+    const N: u32 = 1000;
+    let (px4, _) = tables();
+    let d = tempfile::tempdir().unwrap();
+    let log = d.path().join("decisions.jsonl");
+    let (r, sitl) = flight_logged(px4, unseen_forest(), Profile::Px4, N, 10.0, Some(&log)).await;
+    // eq. 12 on the scans the decisions saw: the nearest return under the collision distance
+    let d_collision_m = qavoid::provenance::design_config(&px4.meta)
+        .unwrap()
+        .reward
+        .d_collision_m;
+    let text = std::fs::read_to_string(&log).unwrap();
+    let nearest: Vec<f64> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|j| j["scan"]["nearest_m"].as_f64())
+        .collect();
+    let under = nearest.iter().filter(|m| **m < d_collision_m).count();
+    let min = nearest.iter().copied().fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "{N} decisions: outcome {:?}; {:.0} m flown ({:.2} m per decision); SITL contacts {}; \
+         decisions with a return under {d_collision_m} m: {under}; nearest return {min:.2} m; \
+         shield interventions {}, fence {}; {:.0} s simulated in {:.0} s",
+        r.outcome,
+        r.stats.distance_m,
+        r.stats.distance_m / N as f64,
+        sitl.collisions,
+        r.stats.shield_interventions,
+        r.stats.fence_interventions,
+        sitl.sim_time_s,
+        sitl.wall_time_s
     );
-    assert_eq!(r.stats.decisions, DECISIONS);
-    assert_eq!(sitl.collisions, 0, "{sitl:?}");
-    assert!(
-        r.stats.distance_m >= 0.5 * ap.design().actions.step_m * DECISIONS as f64,
-        "{:.1} m",
-        r.stats.distance_m
-    );
+    flew_without_contact(&r, &sitl, N, 0.7 * px4.design().actions.step_m);
 }
