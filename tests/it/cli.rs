@@ -217,3 +217,46 @@ fn a_world_without_room_to_start_is_bad_input() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("full") && stderr(&o).contains("clearance"));
 }
+
+#[test]
+fn train_design_takes_the_sensor_layout_from_the_command_line() {
+    // GIVEN the long-flight config (72 OBSTACLE_DISTANCE sectors)
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().to_str().unwrap();
+    // WHEN trained for ArduPilot's 8 proximity sectors from the command line
+    let o = qavoid(&[
+        "train-design",
+        "--config",
+        "configs/long-flight.toml",
+        "--sensor",
+        "distance_sensor8",
+        "--episodes",
+        "20",
+        "-q",
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // THEN the table records that layout (what `qavoid fly` checks against the vehicle)
+    let t = qavoid::design::DesignTable::load(&d.path().join("seed-1/qtable.json")).unwrap();
+    assert_eq!(
+        t.design().sensor,
+        qavoid::design::SensorLayout::DistanceSensor8
+    );
+    // AND an unknown layout is bad input naming the ones there are
+    let o = qavoid(&[
+        "train-design",
+        "--config",
+        "configs/long-flight.toml",
+        "--sensor",
+        "lidar9",
+        "--out",
+        out,
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("lidar9") && stderr(&o).contains("distance_sensor8"),
+        "{}",
+        stderr(&o)
+    );
+}
