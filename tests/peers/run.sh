@@ -38,9 +38,10 @@ free_port() {
 }
 
 # start_sitl NAME PORT SPEEDUP [extra args]: the SITL sends its offboard link to 127.0.0.1:PORT.
+# The world is tests/peers/open.toml unless WORLD names another.
 start_sitl() {
   local name=$1 port=$2 speedup=$3; shift 3
-  "$BIN" sitl --profile px4 --world tests/peers/open.toml --no-gcs --offboard-bind 127.0.0.1:0 --offboard-send "127.0.0.1:$port" \
+  "$BIN" sitl --profile px4 --world "${WORLD:-tests/peers/open.toml}" --no-gcs --offboard-bind 127.0.0.1:0 --offboard-send "127.0.0.1:$port" \
     --speedup "$speedup" "$@" >"$WORK/$name.log" 2>&1 &
   SITL_PID=$!
   for _ in $(seq 50); do
@@ -103,5 +104,11 @@ port=$(free_port)
 start_sitl mavsdk "$port" 3
 run_peer mavsdk 300 tests/peers/mavsdk_flight.py --port "$port"
 stop_sitl mavsdk
+
+say "MAVSDK mission plugin: the canonical mission example (speedup 4, the 100 x 100 m probe world)"
+port=$(free_port)
+WORLD=tests/peers/probe_world.toml start_sitl mission_mavsdk "$port" 4
+run_peer mission_mavsdk 300 tests/peers/mission_mavsdk.py --port "$port"
+stop_sitl mission_mavsdk
 
 say "all peers passed"

@@ -299,11 +299,14 @@ impl Server {
                 GlobalPositionInt,
                 Attitude,
                 Altitude,
+                MissionCurrent,
                 EkfStatusReport,
                 DistanceSensor,
                 ObstacleDistance,
             ],
-            1 | 2 => &[SysStatus, ExtendedSysState, GpsRawInt],
+            // EXTENDED_STATUS carries MISSION_CURRENT (MSG_CURRENT_WAYPOINT) on ArduCopter
+            // (`ArduCopter/GCS_MAVLink_Copter.cpp`, STREAM_EXTENDED_STATUS_msgs).
+            1 | 2 => &[SysStatus, ExtendedSysState, GpsRawInt, MissionCurrent],
             6 => &[LocalPositionNed, GlobalPositionInt],
             10 => &[Attitude],
             11 => &[Altitude],

@@ -74,6 +74,12 @@ enum Phase {
     Flying {
         leg: Leg,
     },
+    /// PX4, landed, a waypoint current: climbing above `xy_ned_m` to its altitude `down_m`
+    /// first; the waypoint itself starts once up there.
+    TakingOffFirst {
+        xy_ned_m: [f64; 2],
+        down_m: f64,
+    },
     /// Arrived at a waypoint at `since_s`, holding.
     Holding {
         leg: Leg,
@@ -106,6 +112,11 @@ impl MissionExec {
 
     pub fn current_seq(&self) -> u16 {
         self.seq
+    }
+
+    /// The last item is done (MISSION_CURRENT then says MISSION_STATE_COMPLETE).
+    pub fn finished(&self) -> bool {
+        self.phase == Phase::Finished
     }
 
     fn advance(&mut self) {
@@ -163,12 +174,31 @@ impl MissionExec {
             match self.phase {
                 Phase::Finished => break,
                 Phase::Start => match Self::leg_of(item, origin, home_ned_m, v) {
+                    // PX4 takes off vertically before a first waypoint flown from the ground
+                    // (navigator `mission.cpp`, `do_need_vertical_takeoff`): a mission of
+                    // waypoints alone, as MAVSDK's mission plugin uploads, starts with a climb.
+                    Some(Leg::GoTo { pos_ned_m })
+                        if self.profile == Profile::Px4 && v.on_ground =>
+                    {
+                        self.phase = Phase::TakingOffFirst {
+                            xy_ned_m: [v.pos_ned_m.x, v.pos_ned_m.y],
+                            down_m: pos_ned_m.z,
+                        };
+                        break;
+                    }
                     Some(leg) => {
                         self.phase = Phase::Flying { leg };
                         break;
                     }
                     None => self.advance(),
                 },
+                Phase::TakingOffFirst { down_m, .. } => {
+                    if (v.pos_ned_m.z - down_m).abs() >= TAKEOFF_REACHED_M {
+                        break;
+                    }
+                    // Up: the waypoint itself now (no MISSION_ITEM_REACHED for the climb).
+                    self.phase = Phase::Start;
+                }
                 Phase::Flying { leg } => {
                     let done = match leg {
                         Leg::Takeoff { down_m, .. } => {
@@ -217,6 +247,7 @@ impl MissionExec {
         }
         let leg = match self.phase {
             Phase::Flying { leg } | Phase::Holding { leg, .. } => leg,
+            Phase::TakingOffFirst { xy_ned_m, down_m } => Leg::Takeoff { xy_ned_m, down_m },
             Phase::Start | Phase::Finished => Leg::Hold,
         };
         ExecStep {
@@ -361,6 +392,44 @@ mod tests {
         let s = MissionExec::new(Profile::Px4, 0).step(&[], &ORIGIN, Vec3::zeros(), &v, 0.0);
         assert_eq!(s.leg, Leg::Hold);
         assert!(s.finished);
+    }
+
+    #[test]
+    fn px4_climbs_first_when_a_mission_of_waypoints_starts_on_the_ground() {
+        // GIVEN waypoints only (no NAV_TAKEOFF), as MAVSDK's mission plugin uploads them
+        let items = [
+            item(MavCmd::MAV_CMD_NAV_WAYPOINT, 5.0, 0.0, 3.0, 0.0),
+            item(MavCmd::MAV_CMD_NAV_WAYPOINT, 5.0, 5.0, 3.0, 0.0),
+        ];
+        let ground = ExecView {
+            pos_ned_m: Vec3::new(1.0, 2.0, 0.0),
+            on_ground: true,
+        };
+        // WHEN PX4 starts it on the ground THEN it climbs where it stands to the first altitude
+        let mut ex = MissionExec::new(Profile::Px4, 0);
+        let s = ex.step(&items, &ORIGIN, Vec3::zeros(), &ground, 0.0);
+        assert_eq!(
+            s.leg,
+            Leg::Takeoff {
+                xy_ned_m: [1.0, 2.0],
+                down_m: -3.0
+            }
+        );
+        assert!(s.reached.is_empty() && s.current_seq == 0);
+        // AND once up there it flies the waypoint, and every waypoint is reached once
+        let up = ExecView {
+            pos_ned_m: Vec3::new(1.0, 2.0, -3.0),
+            on_ground: false,
+        };
+        let s = ex.step(&items, &ORIGIN, Vec3::zeros(), &up, 1.0);
+        assert!(matches!(s.leg, Leg::GoTo { .. }), "{s:?}");
+        assert_eq!(fly(Profile::Px4, &items).0, vec![0, 1]);
+        // AND ArduPilot inserts no climb (AUTO needs a NAV_TAKEOFF first, mode_auto.cpp)
+        let mut ex = MissionExec::new(Profile::ArduPilot, 0);
+        let mut ap_items = vec![MissionItem::home(&ORIGIN, Vec3::zeros())];
+        ap_items.extend(items);
+        let s = ex.step(&ap_items, &ORIGIN, Vec3::zeros(), &ground, 0.0);
+        assert!(matches!(s.leg, Leg::GoTo { .. }), "{s:?}");
     }
 
     #[test]

@@ -4,12 +4,14 @@
 //! (the [`MissionExec`] sequencer's legs handed to the flight logic). A sibling of `dispatch`
 //! (which routes mission messages here) so `server.rs` only carries the hooks.
 
-use super::mission_exec::{ExecView, MissionExec, MissionRun};
-use super::mission_protocol::{MissionProtocol, Peer};
+use super::flight::FlightCommand;
+use super::mission_exec::{ExecView, Leg, MissionExec, MissionRun};
+use super::mission_protocol::{MissionProtocol, MissionStatus, Peer};
 use super::server::{view_of, Server};
 use super::transport::LinkId;
 use crate::contract::mav::{MavMessage, MavResult, MissionState};
 use crate::contract::modes::Mode;
+use crate::contract::Profile;
 
 /// Whether `msg` belongs to the mission microservice, and to whom it is addressed.
 #[allow(deprecated)] // MISSION_ITEM / MISSION_REQUEST / MISSION_SET_CURRENT: legacy, answered.
@@ -73,10 +75,21 @@ impl Server {
 }
 
 impl Server {
+    /// What MISSION_CURRENT says now: ACTIVE while a mission is flown in AUTO, COMPLETE once
+    /// its last item is done, else NOT_STARTED (NO_MISSION when empty).
+    pub(super) fn mission_status(&self) -> MissionStatus {
+        let state = match &self.mission_run {
+            Some(r) if r.exec.finished() => MissionState::MISSION_STATE_COMPLETE,
+            Some(_) => MissionState::MISSION_STATE_ACTIVE,
+            None => MissionState::MISSION_STATE_NOT_STARTED,
+        };
+        self.mission.status(state)
+    }
+
     /// Before each control step in AUTO.MISSION / AUTO (armed): steps the sequencer, hands a
     /// new leg to the flight logic, sends MISSION_ITEM_REACHED for each reached item and
-    /// MISSION_CURRENT when the current item changes.
-    pub(super) fn mission_control(&mut self) {
+    /// MISSION_CURRENT when the current item changes (the stream sends it periodically too).
+    pub(super) fn mission_control(&mut self, wall_s: f64) {
         if self.logic.mode() != Mode::Mission || !self.logic.armed() {
             self.mission_run = None;
             return;
@@ -105,8 +118,19 @@ impl Server {
         let step = run.exec.step(&items, &self.cfg.home, home, &ev, now_s);
         let new_leg = (run.leg != Some(step.leg)).then_some(step.leg);
         run.leg = Some(step.leg);
-        if let Some(leg) = new_leg {
-            self.logic.fly_mission_leg(leg, &view);
+        match new_leg {
+            // PX4 hands an RTL item to its RTL mode (AUTO.RTL in the HEARTBEAT), so no
+            // MISSION_ITEM_REACHED comes for it: MAVSDK's mission plugin counts on that
+            // (`mission_impl.cpp`, is_mission_finished: "we never receive a reached when RTL is
+            // initiated after a mission").
+            Some(Leg::ReturnToLaunch) if self.cfg.profile == Profile::Px4 => {
+                let clock = self.clock(wall_s);
+                self.logic
+                    .command(FlightCommand::ReturnToLaunch, clock, &view);
+                self.after_mode_change();
+            }
+            Some(leg) => self.logic.fly_mission_leg(leg, &view),
+            None => {}
         }
         for seq in step.reached {
             self.broadcast(&MissionProtocol::item_reached(seq));

@@ -30,6 +30,31 @@ use crate::contract::Profile;
 /// Largest list accepted (MISSION_COUNT above it: MAV_MISSION_NO_SPACE).
 pub const MAX_ITEMS: u16 = 1000;
 
+/// What MISSION_CURRENT says: the current item, the count as the profile counts it, the
+/// mission's state and the ids of the mission, fence and rally lists. Plain data, so the
+/// telemetry snapshot carries it and the stream is built like every other one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MissionStatus {
+    pub seq: u16,
+    pub total: u16,
+    pub state: MissionState,
+    pub ids: [u32; 3],
+}
+
+impl MissionStatus {
+    pub fn message(&self) -> MavMessage {
+        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+            seq: self.seq,
+            total: self.total,
+            mission_state: self.state,
+            mission_mode: 0,
+            mission_id: self.ids[0],
+            fence_id: self.ids[1],
+            rally_points_id: self.ids[2],
+        })
+    }
+}
+
 /// Who sent a message (MAVLink header).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Peer {
@@ -217,9 +242,9 @@ impl MissionProtocol {
         }
     }
 
-    /// MISSION_CURRENT as the profile sends it. PX4: `total` = item count (UINT16_MAX when
-    /// empty), ids of the three lists; ArduPilot: `total` = items after home.
-    pub fn mission_current(&self, state: MissionState) -> MavMessage {
+    /// What MISSION_CURRENT reports now, as the profile counts. PX4: `total` = item count
+    /// (UINT16_MAX when empty), ids of the three lists; ArduPilot: `total` = items after home.
+    pub fn status(&self, state: MissionState) -> MissionStatus {
         let n = self.mission().len() as u16;
         let total = match self.profile {
             Profile::Px4 if n == 0 => u16::MAX,
@@ -231,15 +256,17 @@ impl MissionProtocol {
         } else {
             state
         };
-        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+        MissionStatus {
             seq: self.current_seq,
             total,
-            mission_state: state,
-            mission_mode: 0,
-            mission_id: self.ids[0],
-            fence_id: self.ids[1],
-            rally_points_id: self.ids[2],
-        })
+            state,
+            ids: self.ids,
+        }
+    }
+
+    /// MISSION_CURRENT as the profile sends it ([`MissionProtocol::status`]).
+    pub fn mission_current(&self, state: MissionState) -> MavMessage {
+        self.status(state).message()
     }
 
     /// MISSION_ITEM_REACHED for `seq`.

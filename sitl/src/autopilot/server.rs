@@ -295,7 +295,7 @@ impl Server {
     }
 
     fn control(&mut self, wall_s: f64) {
-        self.mission_control();
+        self.mission_control(wall_s);
         let clock = self.clock(wall_s);
         let view = view_of(self.vehicle.as_ref());
         let act = self.logic.update(clock, &view);
@@ -381,6 +381,7 @@ impl Server {
             prearm_ok: self.logic.armable(clock) || (self.logic.armed() && !self.logic.crashed()),
             landed_state: self.logic.landed_state(&view),
             target: self.target,
+            mission: self.mission_status(),
         }
     }
 

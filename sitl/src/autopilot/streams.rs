@@ -18,10 +18,12 @@ pub enum Stream {
     DistanceSensor,
     EkfStatusReport,
     PositionTargetLocalNed,
+    /// The current mission item (built by the server from its mission state, not a snapshot).
+    MissionCurrent,
 }
 
 impl Stream {
-    pub const ALL: [Stream; 14] = [
+    pub const ALL: [Stream; 15] = [
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::ExtendedSysState,
@@ -36,6 +38,7 @@ impl Stream {
         Stream::DistanceSensor,
         Stream::EkfStatusReport,
         Stream::PositionTargetLocalNed,
+        Stream::MissionCurrent,
     ];
 
     /// The MAVLink message id.
@@ -55,6 +58,7 @@ impl Stream {
             Stream::DistanceSensor => 132,
             Stream::EkfStatusReport => 193,
             Stream::PositionTargetLocalNed => 85,
+            Stream::MissionCurrent => 42,
         }
     }
 
@@ -79,6 +83,7 @@ impl Stream {
             Stream::DistanceSensor => "DISTANCE_SENSOR",
             Stream::EkfStatusReport => "EKF_STATUS_REPORT",
             Stream::PositionTargetLocalNed => "POSITION_TARGET_LOCAL_NED",
+            Stream::MissionCurrent => "MISSION_CURRENT",
         }
     }
 

@@ -10,6 +10,7 @@ use crate::contract::Profile;
 use crate::state::{Estimate, Setpoint};
 
 use super::codec::{self, GeoPoint};
+use super::mission_protocol::MissionStatus;
 use super::offboard::type_mask_for;
 use super::params::Params;
 use super::streams::Stream;
@@ -35,6 +36,8 @@ pub struct Snapshot {
     pub landed_state: MavLandedState,
     /// What the controller tracks now (POSITION_TARGET_LOCAL_NED).
     pub target: Setpoint,
+    /// The mission's current item and state (MISSION_CURRENT).
+    pub mission: MissionStatus,
 }
 
 impl Snapshot {
@@ -303,6 +306,7 @@ pub fn stream<'s>(s: Stream, snap: &Snapshot, scan: impl FnOnce() -> &'s Scan) -
                 airspeed_variance: 0.0,
             })]
         }
+        Stream::MissionCurrent => vec![snap.mission.message()],
         Stream::PositionTargetLocalNed => {
             let sp = snap.target;
             let f = |v: Option<Vec3>, i: usize| v.map_or(f32::NAN, |v| v[i] as f32);

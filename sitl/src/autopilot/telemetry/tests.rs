@@ -32,6 +32,12 @@ fn snapshot() -> Snapshot {
         prearm_ok: true,
         landed_state: MavLandedState::MAV_LANDED_STATE_IN_AIR,
         target: Setpoint::default(),
+        mission: MissionStatus {
+            seq: 1,
+            total: 3,
+            state: mav::MissionState::MISSION_STATE_ACTIVE,
+            ids: [7, 0, 0],
+        },
     }
 }
 
