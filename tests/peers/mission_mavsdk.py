@@ -9,7 +9,7 @@ print the mission progress, and stop once the vehicle was in the air and is back
 On top of the example, it checks what the example only prints: the upload is downloaded back
 unchanged, the progress counts up to `current == total`, `is_mission_finished` is true, the
 vehicle disarms and ends within 2 m of where it took off, and each waypoint was passed within
-its acceptance. Every wait has a timeout; exit code 0 = pass.
+its acceptance (3 m). Every wait has a timeout; exit code 0 = pass.
 """
 import argparse
 import asyncio
@@ -140,9 +140,10 @@ async def main():
         currents = [c for c, _ in progress]
         if currents != sorted(currents):
             fail(f"mission progress went backwards: {progress}")
-        # Fly-through waypoints: passed within the 2 m default acceptance radius.
+        # Fly-through waypoints: passed within the 2 m default acceptance radius (+ 1 m for the
+        # 10 Hz position samples and the estimate's noise).
         for i, d in enumerate(nearest_m):
-            if d > 2.5:
+            if d > 3.0:
                 fail(f"waypoint {i} passed {d:.1f} m away")
         d_home = metres_between(home.latitude_deg, home.longitude_deg,
                                 pos.latitude_deg, pos.longitude_deg)

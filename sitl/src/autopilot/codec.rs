@@ -319,10 +319,76 @@ pub fn statustext(severity: mav::MavSeverity, text: &str) -> MavMessage {
     })
 }
 
+/// A text of any length as PX4 and ArduPilot send it: one STATUSTEXT (id 0) when it fits the
+/// 50-byte field, else 50-byte chunks sharing the nonzero `id`, `chunk_seq` 0, 1, ..., the last
+/// one shorter than 50 bytes (an empty one follows a text that fills its last chunk exactly),
+/// so a client reassembles the whole text (`libraries/GCS_MAVLink/GCS_Common.cpp`,
+/// `GCS::send_textv`; PX4 `src/modules/mavlink/streams/STATUSTEXT.hpp`). At most 20 chunks
+/// (1000 bytes) go out: a runaway text is cut there.
+pub fn statustext_chunks(severity: mav::MavSeverity, text: &str, id: u16) -> Vec<MavMessage> {
+    const MAX_CHUNKS: usize = 20;
+    let t = text.as_bytes();
+    if t.len() <= 50 {
+        return vec![statustext(severity, text)];
+    }
+    let id = id.max(1);
+    let mut out = Vec::new();
+    for (i, start) in (0..=t.len()).step_by(50).take(MAX_CHUNKS).enumerate() {
+        let end = (start + 50).min(t.len());
+        let mut bytes = [0u8; 50];
+        bytes[..end - start].copy_from_slice(&t[start..end]);
+        out.push(MavMessage::STATUSTEXT(mav::STATUSTEXT_DATA {
+            severity,
+            text: bytes.into(),
+            id,
+            chunk_seq: i as u8,
+        }));
+        if end - start < 50 {
+            break;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::contract::scan::Beam;
+
+    #[test]
+    fn long_texts_go_out_in_chunks_a_client_can_join() {
+        let sev = mav::MavSeverity::MAV_SEVERITY_WARNING;
+        let join = |ms: &[MavMessage]| {
+            let mut all = Vec::new();
+            for (i, m) in ms.iter().enumerate() {
+                let MavMessage::STATUSTEXT(t) = m else {
+                    panic!("not STATUSTEXT")
+                };
+                assert_eq!(usize::from(t.chunk_seq), i);
+                all.extend(t.text.iter().take_while(|b| **b != 0));
+            }
+            String::from_utf8(all).unwrap()
+        };
+        // GIVEN a short text THEN one message, id 0
+        let one = statustext_chunks(sev, "Armed", 7);
+        assert_eq!(one.len(), 1);
+        assert!(matches!(&one[0], MavMessage::STATUSTEXT(t) if t.id == 0));
+        // GIVEN 68 characters THEN two chunks with the same nonzero id that join to the text
+        let long = "Switching to Offboard is currently not available: no setpoint stream";
+        let two = statustext_chunks(sev, long, 7);
+        assert_eq!(two.len(), 2);
+        assert!(two
+            .iter()
+            .all(|m| matches!(m, MavMessage::STATUSTEXT(t) if t.id == 7)));
+        assert_eq!(join(&two), long);
+        // GIVEN exactly 100 bytes THEN an empty third chunk ends it
+        let hundred = "x".repeat(100);
+        let three = statustext_chunks(sev, &hundred, 0);
+        assert_eq!(three.len(), 3);
+        assert_eq!(join(&three), hundred);
+        // AND a runaway text stops at 20 chunks
+        assert_eq!(statustext_chunks(sev, &"y".repeat(5000), 1).len(), 20);
+    }
 
     fn scan_with(hits: &[(f64, f64)]) -> Scan {
         // 360 one-degree beams, left-positive, wrapped to (-180, 180]

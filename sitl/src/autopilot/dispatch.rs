@@ -8,6 +8,7 @@ use super::codec::{self, Framer, Incoming};
 use super::commands::{self, Request};
 use super::flight::FlightCommand;
 use super::mission_link::mission_target;
+use super::offboard;
 use super::server::{view_of, Server};
 use super::streams::Stream;
 use super::telemetry;
@@ -205,6 +206,18 @@ impl Server {
                     let _ = self.logic.setpoint(&s, clock, &view);
                 }
             }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(g) => {
+                if self.for_us(Addressed::Setpoint, g.target_system, g.target_component) {
+                    let home = self.logic.home_ned_m();
+                    match offboard::global_to_local(&g, &self.cfg.home, home) {
+                        Ok(s) => {
+                            let view = view_of(self.vehicle.as_ref());
+                            let _ = self.logic.setpoint(&s, clock, &view);
+                        }
+                        Err(_) => self.logic.counters.setpoints_rejected += 1,
+                    }
+                }
+            }
             MavMessage::SET_MODE(s) => {
                 if self.for_us(Addressed::SetMode, s.target_system, 0) {
                     let view = view_of(self.vehicle.as_ref());
@@ -300,6 +313,9 @@ impl Server {
                 Attitude,
                 Altitude,
                 MissionCurrent,
+                VfrHud,
+                SystemTime,
+                BatteryStatus,
                 EkfStatusReport,
                 DistanceSensor,
                 ObstacleDistance,
@@ -309,8 +325,9 @@ impl Server {
             1 | 2 => &[SysStatus, ExtendedSysState, GpsRawInt, MissionCurrent],
             6 => &[LocalPositionNed, GlobalPositionInt],
             10 => &[Attitude],
-            11 => &[Altitude],
-            12 => &[EkfStatusReport, DistanceSensor],
+            // EXTRA2 / EXTRA3 as ArduCopter groups them (STREAM_EXTRA2_msgs, STREAM_EXTRA3_msgs).
+            11 => &[VfrHud, Altitude],
+            12 => &[EkfStatusReport, DistanceSensor, SystemTime, BatteryStatus],
             _ => &[],
         };
         let now = self.vehicle.time_s();

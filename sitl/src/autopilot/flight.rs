@@ -22,6 +22,7 @@ use crate::contract::Profile;
 use crate::state::Setpoint;
 
 mod guidance;
+mod takeoff;
 mod types;
 use guidance::{external_lifts, Guidance};
 pub use types::{
@@ -44,6 +45,10 @@ pub struct FlightLogic {
     /// The last accepted setpoint, whatever the mode (OFFBOARD starts from it).
     last_setpoint: Option<ParsedSetpoint>,
     armed_at_wall_s: Option<f64>,
+    /// Simulated time of arming (ArduCopter's auto-disarm counts on its own clock).
+    armed_at_sim_s: Option<f64>,
+    /// The vehicle was on the ground at the last update (ArduCopter's land_complete).
+    landed: bool,
     took_off: bool,
     touched_down_sim_s: Option<f64>,
     boot_sim_s: f64,
@@ -85,6 +90,8 @@ impl FlightLogic {
             stream: StreamMonitor::new(),
             last_setpoint: None,
             armed_at_wall_s: None,
+            armed_at_sim_s: None,
+            landed: true,
             took_off: false,
             touched_down_sim_s: None,
             boot_sim_s,
@@ -157,9 +164,12 @@ impl FlightLogic {
         if self.armed {
             base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
         }
+        // ArduCopter: STANDBY until it leaves the ground, armed or not (`vehicle_system_status`
+        // in `ArduCopter/GCS_MAVLink_Copter.cpp`: land_complete ? STANDBY : ACTIVE).
+        let airborne = self.profile == Profile::Px4 || !self.landed;
         let status = if self.crashed || self.failsafe {
             MavState::MAV_STATE_CRITICAL
-        } else if self.armed {
+        } else if self.armed && airborne {
             MavState::MAV_STATE_ACTIVE
         } else {
             MavState::MAV_STATE_STANDBY
@@ -232,6 +242,16 @@ impl FlightLogic {
         };
     }
 
+    /// The answer to a command whose precondition fails: PX4 DENIED; ArduCopter FAILED (its
+    /// arming, take-off, disarm and mode handlers answer MAV_RESULT_FAILED,
+    /// `ArduCopter/GCS_MAVLink_Copter.cpp`, `libraries/GCS_MAVLink/GCS_Common.cpp`).
+    pub(super) fn refused(&self) -> MavResult {
+        match self.profile {
+            Profile::Px4 => MavResult::MAV_RESULT_DENIED,
+            Profile::ArduPilot => MavResult::MAV_RESULT_FAILED,
+        }
+    }
+
     fn needs_position(mode: Mode) -> bool {
         matches!(
             mode,
@@ -259,16 +279,19 @@ impl FlightLogic {
                     MavSeverity::MAV_SEVERITY_WARNING,
                     "Mode not available",
                 ));
-                return MavResult::MAV_RESULT_DENIED;
+                return self.refused();
             }
         };
         if mode == self.mode && !self.failsafe {
             return MavResult::MAV_RESULT_ACCEPTED;
         }
         if self.crashed {
-            return MavResult::MAV_RESULT_DENIED;
+            return self.refused();
         }
-        if Self::needs_position(mode) && !self.ekf_ready(clock) {
+        // ArduCopter checks a mode's position needs only when armed (`Copter::set_mode` in
+        // `ArduCopter/mode.cpp`: ignore_checks = !armed); the check bites at arming instead.
+        let checked = self.profile == Profile::Px4 || self.armed;
+        if checked && Self::needs_position(mode) && !self.ekf_ready(clock) {
             self.notices.push(notice(
                 MavSeverity::MAV_SEVERITY_WARNING,
                 format!(
@@ -276,7 +299,7 @@ impl FlightLogic {
                     mode.name(self.profile)
                 ),
             ));
-            return MavResult::MAV_RESULT_DENIED;
+            return self.refused();
         }
         match mode {
             // PX4 offboardCheck.cpp: one setpoint younger than COM_OF_LOSS_T is enough.
@@ -308,22 +331,27 @@ impl FlightLogic {
         } else if !v.on_ground {
             Some("vehicle not landed")
         } else if self.profile == Profile::Px4 && !self.ekf_ready(clock) {
-            // ArduPilot arms before its EKF has an absolute position (seen on a real SITL);
-            // the trap is that NAV_TAKEOFF then fails.
             Some("estimator not ready")
+        } else if Self::needs_position(self.mode) && !self.ekf_ready(clock) {
+            // ArduCopter arms early only in a mode without position (STABILIZE); in GUIDED,
+            // LOITER, ... "PreArm: Need Position Estimate" (`ArduCopter/AP_Arming.cpp`).
+            Some("Need Position Estimate")
         } else {
             None
         };
         if let Some(r) = reason {
-            self.notices.push(notice(
-                MavSeverity::MAV_SEVERITY_CRITICAL,
-                format!("Arming denied: {r}"),
-            ));
-            return MavResult::MAV_RESULT_DENIED;
+            let text = match self.profile {
+                Profile::Px4 => format!("Arming denied: {r}"),
+                Profile::ArduPilot => format!("PreArm: {r}"),
+            };
+            self.notices
+                .push(notice(MavSeverity::MAV_SEVERITY_CRITICAL, text));
+            return self.refused();
         }
         self.armed = true;
         self.home_ned_m = v.pos_ned_m;
         self.armed_at_wall_s = Some(clock.wall_s);
+        self.armed_at_sim_s = Some(clock.sim_s);
         self.took_off = false;
         self.touched_down_sim_s = None;
         self.guidance = Guidance::Hold {
@@ -347,92 +375,12 @@ impl FlightLogic {
         if self.armed {
             self.armed = false;
             self.armed_at_wall_s = None;
+            self.armed_at_sim_s = None;
             self.touched_down_sim_s = None;
             self.notices.push(notice(
                 MavSeverity::MAV_SEVERITY_INFO,
                 format!("Disarmed{why}"),
             ));
-        }
-    }
-
-    fn takeoff(&mut self, param7: f32, clock: Clock, v: &VehicleView) -> MavResult {
-        if !self.armed || self.crashed {
-            self.notices.push(notice(
-                MavSeverity::MAV_SEVERITY_WARNING,
-                "Takeoff denied: disarmed",
-            ));
-            return MavResult::MAV_RESULT_DENIED;
-        }
-        let rel_m = match self.profile {
-            Profile::Px4 => param7 as f64 - self.settings.home_alt_m,
-            Profile::ArduPilot => param7 as f64,
-        };
-        if param7.is_infinite() || (param7.is_finite() && rel_m.abs() > MAX_TAKEOFF_ALT_M) {
-            self.notices.push(notice(
-                MavSeverity::MAV_SEVERITY_WARNING,
-                format!("Takeoff denied: altitude {param7} out of range"),
-            ));
-            return match self.profile {
-                Profile::Px4 => MavResult::MAV_RESULT_DENIED,
-                Profile::ArduPilot => MavResult::MAV_RESULT_FAILED,
-            };
-        }
-        match self.profile {
-            Profile::Px4 => {
-                if !self.ekf_ready(clock) {
-                    return MavResult::MAV_RESULT_DENIED;
-                }
-                let min_alt = self.params.takeoff_alt_m();
-                let alt = if param7.is_finite() {
-                    let rel = param7 as f64 - self.settings.home_alt_m;
-                    if rel < min_alt {
-                        self.notices.push(notice(
-                            MavSeverity::MAV_SEVERITY_WARNING,
-                            format!("Using minimum takeoff altitude: {min_alt:.2} m"),
-                        ));
-                        min_alt
-                    } else {
-                        rel
-                    }
-                } else {
-                    min_alt
-                };
-                self.mode = Mode::Takeoff;
-                self.failsafe = false;
-                self.guidance = Guidance::climb_to(v, alt, false);
-                self.notices
-                    .push(notice(MavSeverity::MAV_SEVERITY_INFO, "Takeoff"));
-                MavResult::MAV_RESULT_ACCEPTED
-            }
-            Profile::ArduPilot => {
-                let fail = |s: &mut Self, why: &str| {
-                    s.notices.push(notice(
-                        MavSeverity::MAV_SEVERITY_WARNING,
-                        format!("Takeoff failed: {why}"),
-                    ));
-                    MavResult::MAV_RESULT_FAILED
-                };
-                if self.mode != Mode::Guided {
-                    return fail(self, "not in GUIDED");
-                }
-                if !self.ekf_ready(clock) {
-                    return fail(self, "need position estimate");
-                }
-                if !v.on_ground || self.took_off {
-                    return fail(self, "already flying");
-                }
-                let alt = if param7.is_finite() && param7 > 0.0 {
-                    param7 as f64
-                } else if param7.is_finite() {
-                    return fail(self, "altitude must be > 0");
-                } else {
-                    self.params.takeoff_alt_m()
-                };
-                self.guidance = Guidance::climb_to(v, alt, false);
-                self.notices
-                    .push(notice(MavSeverity::MAV_SEVERITY_INFO, "Takeoff started"));
-                MavResult::MAV_RESULT_ACCEPTED
-            }
         }
     }
 
@@ -449,7 +397,7 @@ impl FlightLogic {
                         MavSeverity::MAV_SEVERITY_CRITICAL,
                         "Disarming denied: not landed",
                     ));
-                    MavResult::MAV_RESULT_DENIED
+                    self.refused()
                 } else {
                     self.disarm(if force { " (forced)" } else { "" });
                     MavResult::MAV_RESULT_ACCEPTED
@@ -553,6 +501,7 @@ impl FlightLogic {
             .map(|t| (clock.sim_s - t).clamp(0.0, 0.1))
             .unwrap_or(0.0);
         self.last_sim_s = Some(clock.sim_s);
+        self.landed = v.on_ground;
 
         if v.crashed && !self.crashed {
             self.crashed = true;
@@ -583,15 +532,19 @@ impl FlightLogic {
             self.took_off = true;
             self.touched_down_sim_s = None;
         }
-        // Auto-disarm: armed but never took off (waits for the client: wall clock).
+        // Auto-disarm: armed but never took off. PX4's waits for the client (wall clock);
+        // ArduCopter counts DISARM_DELAY on its own clock (`ArduCopter/motors.cpp`,
+        // auto_disarm_check: millis() is simulated time in its SITL).
         let climbing = matches!(self.guidance, Guidance::Climb { .. });
         if !self.took_off && !climbing && v.on_ground {
             let wants_up = matches!(self.guidance, Guidance::External { sp, .. }
                 if self.profile == Profile::Px4 && external_lifts(&sp, v));
-            if let (Some(limit), Some(at)) =
-                (self.params.disarm_preflight_s(), self.armed_at_wall_s)
-            {
-                if !wants_up && clock.wall_s - at > limit {
+            let (now_s, armed_at) = match self.profile {
+                Profile::Px4 => (clock.wall_s, self.armed_at_wall_s),
+                Profile::ArduPilot => (clock.sim_s, self.armed_at_sim_s),
+            };
+            if let (Some(limit), Some(at)) = (self.params.disarm_preflight_s(), armed_at) {
+                if !wants_up && now_s - at > limit {
                     self.disarm(": not taken off");
                     return idle;
                 }

@@ -21,9 +21,9 @@ use super::codec::{statustext, GeoPoint};
 use super::mission_items::MissionItem;
 use crate::contract::geometry::Vec3;
 use crate::contract::mav::{
-    MavMessage, MavMissionResult, MavMissionType, MavSeverity, MissionState, MISSION_ACK_DATA,
-    MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MISSION_REQUEST_DATA,
-    MISSION_REQUEST_INT_DATA,
+    MavFrame, MavMessage, MavMissionResult, MavMissionType, MavSeverity, MissionState,
+    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA,
+    MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
 };
 use crate::contract::Profile;
 
@@ -155,6 +155,16 @@ fn list_id(items: &[MissionItem]) -> u32 {
         eat(&it.z.to_bits().to_le_bytes());
     }
     h.max(1)
+}
+
+/// MAV_FRAME_GLOBAL*_INT -> the same frame's float name (ArduPilot's downloads).
+fn float_frame_name(f: MavFrame) -> MavFrame {
+    match f {
+        MavFrame::MAV_FRAME_GLOBAL_INT => MavFrame::MAV_FRAME_GLOBAL,
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT => MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT => MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT,
+        other => other,
+    }
 }
 
 fn ack(to: Peer, result: MavMissionResult, t: MavMissionType, opaque_id: u32) -> MavMessage {
@@ -641,7 +651,14 @@ impl MissionProtocol {
         let current = t == MavMissionType::MAV_MISSION_TYPE_MISSION && seq == self.current_seq;
         let to = (from.sysid, from.compid);
         vec![if int {
-            MavMessage::MISSION_ITEM_INT(item.to_int(seq, current, t, to))
+            let mut m = item.to_int(seq, current, t, to);
+            if self.profile == Profile::ArduPilot {
+                // ArduPilot stores the altitude frame, not the message kind: a MISSION_ITEM_INT
+                // comes back in the float frame names (`AP_Mission::mission_cmd_to_mavlink_int`,
+                // `libraries/AP_Mission/AP_Mission.cpp`; seen on ArduCopter 4.7).
+                m.frame = float_frame_name(m.frame);
+            }
+            MavMessage::MISSION_ITEM_INT(m)
         } else {
             MavMessage::MISSION_ITEM(item.to_float(seq, current, t, to))
         }]

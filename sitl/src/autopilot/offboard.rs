@@ -6,8 +6,11 @@
 use std::collections::VecDeque;
 
 use mavlink::dialects::ardupilotmega::{
-    MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
+
+use super::codec::GeoPoint;
 
 use crate::contract::geometry::Vec3;
 use crate::contract::Profile;
@@ -76,6 +79,52 @@ const FORCE_BIT: u16 = 1 << 9;
 const YAW_BIT: u16 = 1 << 10;
 const YAW_RATE_BIT: u16 = 1 << 11;
 
+/// SET_POSITION_TARGET_GLOBAL_INT as the SET_POSITION_TARGET_LOCAL_NED it means, so one
+/// parser ([`parse_setpoint`]) judges both: latitude / longitude (1e7 degrees) become north /
+/// east of the local frame's geodetic `origin`; the altitude is AMSL in MAV_FRAME_GLOBAL_INT and
+/// above home (`home_ned_m`) in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (terrain frames: above home,
+/// the worlds are flat); velocity, acceleration, yaw, yaw rate and the type mask pass as sent
+/// (they are NED already). Both firmwares fly it (ArduCopter `GCS_MAVLink_Copter.cpp`
+/// `handle_message_set_position_target_global_int`; PX4 `mavlink_receiver.cpp`). Another frame:
+/// [`SetpointReject::Frame`].
+#[allow(deprecated)] // The *_INT frame names: deprecated in the spec, still what clients send.
+pub fn global_to_local(
+    m: &SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    origin: &GeoPoint,
+    home_ned_m: Vec3,
+) -> Result<SET_POSITION_TARGET_LOCAL_NED_DATA, SetpointReject> {
+    let down_m = match m.coordinate_frame {
+        MavFrame::MAV_FRAME_GLOBAL_INT | MavFrame::MAV_FRAME_GLOBAL => {
+            origin.alt_m - f64::from(m.alt)
+        }
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+        | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
+        | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT => home_ned_m.z - f64::from(m.alt),
+        other => return Err(SetpointReject::Frame(other as u8)),
+    };
+    let (north_m, east_m) =
+        origin.north_east_of(f64::from(m.lat_int) * 1e-7, f64::from(m.lon_int) * 1e-7);
+    Ok(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: m.time_boot_ms,
+        x: north_m as f32,
+        y: east_m as f32,
+        z: down_m as f32,
+        vx: m.vx,
+        vy: m.vy,
+        vz: m.vz,
+        afx: m.afx,
+        afy: m.afy,
+        afz: m.afz,
+        yaw: m.yaw,
+        yaw_rate: m.yaw_rate,
+        type_mask: m.type_mask,
+        target_system: m.target_system,
+        target_component: m.target_component,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
 /// The three components selected by `bits` (one per axis, bit set = ignore), `None` if all three
 /// are ignored. An ignored axis among used ones takes `fill`'s value for that axis.
 fn pick(mask: u16, bits: u16, v: [f32; 3], fill: Vec3) -> Result<Option<Vec3>, SetpointReject> {
@@ -110,7 +159,7 @@ fn rotate_yaw(v: Vec3, yaw_rad: f64) -> Vec3 {
 ///   relative to the vehicle), 8 (BODY_NED: velocity rotated by yaw, position relative to the
 ///   vehicle and rotated) and 9 (BODY_OFFSET_NED: as 8).
 ///
-/// Both: FORCE_SET rejected, a non-finite used field rejected, a finite but absurd one (beyond
+/// Both: FORCE_SET rejected on PX4 (ignored on ArduPilot), a non-finite used field rejected, a finite but absurd one (beyond
 /// the `MAX_SETPOINT_*` limits) rejected; yaw (bit 10) and yaw rate (bit 11) honoured. An
 /// ignored position axis among used ones is held at the vehicle's current value. A rejected
 /// setpoint is a pure `Err`: the caller's state is untouched.
@@ -132,7 +181,10 @@ pub fn parse_setpoint(
         ) => (true, true),
         (_, other) => return Err(SetpointReject::Frame(other as u8)),
     };
-    if mask & FORCE_BIT != 0 {
+    // PX4 drops a force setpoint; ArduCopter ignores the bit and flies the rest (seen on
+    // ArduCopter 4.7; `handle_message_set_position_target_local_ned` in
+    // `ArduCopter/GCS_MAVLink_Copter.cpp` never reads it).
+    if profile == Profile::Px4 && mask & FORCE_BIT != 0 {
         return Err(SetpointReject::Force);
     }
     // PX4 BODY_NED: position is never used.
@@ -400,6 +452,44 @@ mod tests {
     }
 
     #[test]
+    #[allow(deprecated)]
+    fn a_global_int_target_is_the_local_point_it_names() {
+        let origin = GeoPoint {
+            lat_deg: 47.0,
+            lon_deg: 8.0,
+            alt_m: 500.0,
+        };
+        let (lat, lon, _) = origin.offset(&Vec3::new(10.0, -4.0, 0.0));
+        let mut g = SET_POSITION_TARGET_GLOBAL_INT_DATA {
+            lat_int: (lat * 1e7).round() as i32,
+            lon_int: (lon * 1e7).round() as i32,
+            alt: 3.0,
+            type_mask: PositionTargetTypemask::from_bits_retain(0x0DF8),
+            coordinate_frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            ..Default::default()
+        };
+        // GIVEN home 1 m above the origin: 3 m above home is 4 m up
+        let l = global_to_local(&g, &origin, Vec3::new(0.0, 0.0, -1.0)).unwrap();
+        assert!(
+            (l.x - 10.0).abs() < 0.02 && (l.y + 4.0).abs() < 0.02,
+            "{l:?}"
+        );
+        assert!((l.z + 4.0).abs() < 1e-4, "{l:?}");
+        assert_eq!(l.coordinate_frame, MavFrame::MAV_FRAME_LOCAL_NED);
+        // AND AMSL 503 m is 3 m above the origin
+        g.coordinate_frame = MavFrame::MAV_FRAME_GLOBAL_INT;
+        g.alt = 503.0;
+        let l = global_to_local(&g, &origin, Vec3::zeros()).unwrap();
+        assert!((l.z + 3.0).abs() < 1e-4, "{l:?}");
+        // AND a local frame in the global message is refused
+        g.coordinate_frame = MavFrame::MAV_FRAME_LOCAL_NED;
+        assert_eq!(
+            global_to_local(&g, &origin, Vec3::zeros()),
+            Err(SetpointReject::Frame(1))
+        );
+    }
+
+    #[test]
     fn force_nan_and_empty_are_rejected() {
         let f = msg(
             MavFrame::MAV_FRAME_LOCAL_NED,
@@ -412,6 +502,9 @@ mod tests {
             parse_setpoint(Profile::Px4, &f, &POSE),
             Err(SetpointReject::Force)
         );
+        // ArduCopter ignores the bit and flies the position
+        let p = parse_setpoint(Profile::ArduPilot, &f, &POSE).expect("ArduPilot flies it");
+        assert_eq!(p.setpoint.pos_ned_m, Some(Vec3::new(1.0, 1.0, 1.0)));
         let n = msg(
             MavFrame::MAV_FRAME_LOCAL_NED,
             0x09F8,

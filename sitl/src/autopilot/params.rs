@@ -9,11 +9,16 @@ use mavlink::dialects::ardupilotmega::MavParamType;
 
 use crate::contract::Profile;
 
-/// How a parameter is typed on the wire.
+/// How a parameter is typed on the wire. ArduPilot keeps each parameter in its own width
+/// (AP_Int8 / AP_Int16 / AP_Int32, `libraries/AP_Param/AP_Param.h`) and says so in PARAM_VALUE;
+/// clients (QGC, MAVSDK) write back with the type they read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ParamKind {
     Float,
+    /// INT32 (every PX4 integer parameter).
     Int,
+    Int8,
+    Int16,
 }
 
 impl ParamKind {
@@ -21,7 +26,13 @@ impl ParamKind {
         match self {
             ParamKind::Float => MavParamType::MAV_PARAM_TYPE_REAL32,
             ParamKind::Int => MavParamType::MAV_PARAM_TYPE_INT32,
+            ParamKind::Int8 => MavParamType::MAV_PARAM_TYPE_INT8,
+            ParamKind::Int16 => MavParamType::MAV_PARAM_TYPE_INT16,
         }
+    }
+
+    fn is_int(self) -> bool {
+        self != ParamKind::Float
     }
 }
 
@@ -74,7 +85,8 @@ pub mod names {
     /// Our own (real ArduPilot has no such parameter; its EKF takes ~40 s of simulated time).
     pub const AP_SIM_EKF_READY: &str = "SIM_EKF_READY_S";
     pub const SYSID: &str = "MAV_SYS_ID";
-    pub const AP_SYSID: &str = "SYSID_THISMAV";
+    /// ArduPilot 4.7 renamed SYSID_THISMAV to MAV_SYSID (its MAV_ parameter series).
+    pub const AP_SYSID: &str = "MAV_SYSID";
 }
 
 /// The session's parameter table (PARAM_SET persists until the server stops).
@@ -98,7 +110,7 @@ impl Params {
     /// The defaults for a profile (the values of the real firmware unless the doc says why not).
     pub fn defaults(profile: Profile) -> Params {
         use names::*;
-        use ParamKind::{Float, Int};
+        use ParamKind::{Float, Int, Int16, Int8};
         let list = match profile {
             Profile::Px4 => vec![
                 p(SYSID, 1.0, Int, 1.0, 1.0),
@@ -114,14 +126,16 @@ impl Params {
                 p(PX4_DISARM_PRFLT, 10.0, Float, -1.0, 20.0),
                 p(PX4_DISARM_LAND, 2.0, Float, -1.0, 20.0),
             ],
+            // Types as ArduCopter 4.7 reports them (fidelity probe): MAV_SYSID INT16,
+            // PILOT_SPEED_UP / LAND_SPEED INT16, RTL_ALT INT32, DISARM_DELAY INT8.
             Profile::ArduPilot => vec![
-                p(AP_SYSID, 1.0, Int, 1.0, 1.0),
+                p(AP_SYSID, 1.0, Int16, 1.0, 1.0),
                 p(AP_WPNAV_SPEED, 1000.0, Float, 10.0, 2000.0),
                 p(AP_WPNAV_SPEED_UP, 250.0, Float, 10.0, 1000.0),
-                p(AP_PILOT_SPEED_UP, 250.0, Float, 50.0, 500.0),
-                p(AP_LAND_SPEED, 50.0, Float, 30.0, 200.0),
-                p(AP_RTL_ALT, 1500.0, Float, 0.0, 8000.0),
-                p(AP_DISARM_DELAY, 10.0, Int, 0.0, 127.0),
+                p(AP_PILOT_SPEED_UP, 250.0, Int16, 50.0, 500.0),
+                p(AP_LAND_SPEED, 50.0, Int16, 30.0, 200.0),
+                p(AP_RTL_ALT, 1500.0, Int, 0.0, 8000.0),
+                p(AP_DISARM_DELAY, 10.0, Int8, 0.0, 127.0),
                 p(AP_GUID_TIMEOUT, 3.0, Float, 0.1, 5.0),
                 p(AP_PILOT_TKOFF_ALT, 0.0, Float, 0.0, 1000.0),
                 p(AP_SIM_EKF_READY, 5.0, Float, 0.0, 120.0),
@@ -171,9 +185,10 @@ impl Params {
             .index_of(name)
             .ok_or_else(|| ParamError::Unknown(name.to_string()))?;
         let p = &mut self.list[i];
-        let v = match p.kind {
-            ParamKind::Int => value.round(),
-            ParamKind::Float => value,
+        let v = if p.kind.is_int() {
+            value.round()
+        } else {
+            value
         };
         if !(v.is_finite() && v >= p.min && v <= p.max) {
             return Err(ParamError::OutOfRange {
@@ -191,8 +206,8 @@ impl Params {
     pub fn encode(&self, p: &Param) -> f32 {
         match (p.kind, self.profile) {
             (ParamKind::Float, _) => p.value as f32,
-            (ParamKind::Int, Profile::Px4) => f32::from_bits((p.value as i32) as u32),
-            (ParamKind::Int, Profile::ArduPilot) => p.value as f32,
+            (_, Profile::Px4) => f32::from_bits((p.value as i32) as u32),
+            (_, Profile::ArduPilot) => p.value as f32,
         }
     }
 
@@ -201,8 +216,8 @@ impl Params {
         let p = self.list.iter().find(|p| p.name == name)?;
         Some(match (p.kind, self.profile) {
             (ParamKind::Float, _) => wire as f64,
-            (ParamKind::Int, Profile::Px4) => wire.to_bits() as i32 as f64,
-            (ParamKind::Int, Profile::ArduPilot) => wire as f64,
+            (_, Profile::Px4) => wire.to_bits() as i32 as f64,
+            (_, Profile::ArduPilot) => wire as f64,
         })
     }
 

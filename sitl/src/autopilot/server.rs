@@ -96,6 +96,8 @@ pub struct Server {
     pub(super) mission_link: Option<LinkId>,
     /// The mission being flown in AUTO (`mission_link`).
     pub(super) mission_run: Option<MissionRun>,
+    /// The id of the last chunked STATUSTEXT (1.., wrapping past 0).
+    text_id: u16,
 }
 
 impl Server {
@@ -154,6 +156,7 @@ impl Server {
             mission,
             mission_link: None,
             mission_run: None,
+            text_id: 0,
             last_home: logic.home_ned_m(),
             vehicle,
             logic,
@@ -316,8 +319,13 @@ impl Server {
     fn flush_notices(&mut self, _wall_s: f64) -> Result<(), AutopilotError> {
         for n in self.logic.take_notices() {
             tracing::info!("{}", n.text);
-            let m = codec::statustext(n.severity, &n.text);
-            self.broadcast(&m);
+            // A text longer than one STATUSTEXT goes out in chunks sharing a nonzero id.
+            if n.text.len() > 50 {
+                self.text_id = self.text_id.wrapping_add(1).max(1);
+            }
+            for m in codec::statustext_chunks(n.severity, &n.text, self.text_id) {
+                self.broadcast(&m);
+            }
         }
         Ok(())
     }
@@ -382,6 +390,8 @@ impl Server {
             landed_state: self.logic.landed_state(&view),
             target: self.target,
             mission: self.mission_status(),
+            unix_time_us: crate::contract::signing::unix_now_us(),
+            armed: self.logic.armed(),
         }
     }
 
@@ -435,9 +445,11 @@ fn stream_table(cfg: &ServerConfig) -> StreamTable {
     if !cfg.behaviour.distance_sensor {
         unavailable.push(Stream::DistanceSensor);
     }
-    if cfg.profile == Profile::Px4 {
+    match cfg.profile {
         // PX4 has no EKF_STATUS_REPORT (it is ArduPilot's).
-        unavailable.push(Stream::EkfStatusReport);
+        Profile::Px4 => unavailable.push(Stream::EkfStatusReport),
+        // ArduCopter has no ALTITUDE stream (SET_MESSAGE_INTERVAL DENIED, fidelity probe).
+        Profile::ArduPilot => unavailable.push(Stream::Altitude),
     }
     StreamTable::new(&rates, &unavailable)
 }

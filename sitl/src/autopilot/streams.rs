@@ -18,12 +18,16 @@ pub enum Stream {
     DistanceSensor,
     EkfStatusReport,
     PositionTargetLocalNed,
-    /// The current mission item (built by the server from its mission state, not a snapshot).
+    /// The current mission item (the snapshot carries the mission's state).
     MissionCurrent,
+    /// Ground stations ask for these three (MAVProxy, QGC); both firmwares send them.
+    BatteryStatus,
+    SystemTime,
+    VfrHud,
 }
 
 impl Stream {
-    pub const ALL: [Stream; 15] = [
+    pub const ALL: [Stream; 18] = [
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::ExtendedSysState,
@@ -39,6 +43,9 @@ impl Stream {
         Stream::EkfStatusReport,
         Stream::PositionTargetLocalNed,
         Stream::MissionCurrent,
+        Stream::BatteryStatus,
+        Stream::SystemTime,
+        Stream::VfrHud,
     ];
 
     /// The MAVLink message id.
@@ -59,6 +66,9 @@ impl Stream {
             Stream::EkfStatusReport => 193,
             Stream::PositionTargetLocalNed => 85,
             Stream::MissionCurrent => 42,
+            Stream::BatteryStatus => 147,
+            Stream::SystemTime => 2,
+            Stream::VfrHud => 74,
         }
     }
 
@@ -84,6 +94,9 @@ impl Stream {
             Stream::EkfStatusReport => "EKF_STATUS_REPORT",
             Stream::PositionTargetLocalNed => "POSITION_TARGET_LOCAL_NED",
             Stream::MissionCurrent => "MISSION_CURRENT",
+            Stream::BatteryStatus => "BATTERY_STATUS",
+            Stream::SystemTime => "SYSTEM_TIME",
+            Stream::VfrHud => "VFR_HUD",
         }
     }
 

@@ -38,6 +38,10 @@ pub struct Snapshot {
     pub target: Setpoint,
     /// The mission's current item and state (MISSION_CURRENT).
     pub mission: MissionStatus,
+    /// The wall clock as UNIX microseconds (SYSTEM_TIME), read by the server.
+    pub unix_time_us: u64,
+    /// The motors run (VFR_HUD throttle).
+    pub armed: bool,
 }
 
 impl Snapshot {
@@ -69,17 +73,29 @@ pub fn heartbeat(
 /// AUTOPILOT_VERSION: the capabilities and firmware version of the profile, a uid per instance.
 pub fn autopilot_version(profile: Profile, instance: u16) -> MavMessage {
     use mav::MavProtocolCapability as C;
+    // What both firmwares advertise and this SITL implements (MAVSDK's mission plugin refuses
+    // to upload without MISSION_INT). Left out, as not implemented here: FTP,
+    // SET_ATTITUDE_TARGET, FLIGHT_TERMINATION, TERRAIN, COMPASS_CALIBRATION.
     let mut caps = C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
         | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-        | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED;
+        | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+        | C::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        | C::MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+        | C::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        | C::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY;
     let version = match profile {
+        // `src/modules/mavlink/streams/AUTOPILOT_VERSION.hpp`
         Profile::Px4 => {
             caps |= C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE;
             // v1.15.0 release (major << 24 | minor << 16 | patch << 8 | 255 = release)
             0x010F_00FF
         }
+        // `GCS_MAVLINK_Copter::capabilities` (ArduCopter/GCS_MAVLink_Copter.cpp) and
+        // `GCS_MAVLINK::capabilities` (GCS_Common.cpp): PARAM_FLOAT, and no PARAM_ENCODE_*
+        // bit (clients know ArduPilot casts).
         Profile::ArduPilot => {
-            caps |= C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST;
+            caps |= C::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT;
             0x0405_00FF
         }
     };
@@ -154,8 +170,30 @@ pub fn stream<'s>(s: Stream, snap: &Snapshot, scan: impl FnOnce() -> &'s Scan) -
                 | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
                 | S::MAV_SYS_STATUS_AHRS
                 | S::MAV_SYS_STATUS_SENSOR_PROXIMITY;
-            let present = base | S::MAV_SYS_STATUS_SENSOR_GPS | S::MAV_SYS_STATUS_PREARM_CHECK;
+            let mut present = base | S::MAV_SYS_STATUS_SENSOR_GPS | S::MAV_SYS_STATUS_PREARM_CHECK;
+            let mut enabled = present;
             let mut health = base;
+            if snap.profile == Profile::ArduPilot {
+                // What ArduCopter SITL reports besides (fidelity probe): battery, RC, logging,
+                // terrain, propulsion, geofence present and healthy; geofence never enabled (the
+                // fence is off), logging enabled while armed (`GCS_MAVLINK::get_sensor_status_flags`
+                // in `libraries/GCS_MAVLink/GCS_Common.cpp`, `ArduCopter/GCS_MAVLink_Copter.cpp`).
+                let extra = S::MAV_SYS_STATUS_SENSOR_BATTERY
+                    | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+                    | S::MAV_SYS_STATUS_LOGGING
+                    | S::MAV_SYS_STATUS_TERRAIN
+                    | S::MAV_SYS_STATUS_SENSOR_PROPULSION
+                    | S::MAV_SYS_STATUS_GEOFENCE;
+                present |= extra;
+                health |= extra;
+                enabled |= S::MAV_SYS_STATUS_SENSOR_BATTERY
+                    | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+                    | S::MAV_SYS_STATUS_TERRAIN
+                    | S::MAV_SYS_STATUS_SENSOR_PROPULSION;
+                if snap.armed {
+                    enabled |= S::MAV_SYS_STATUS_LOGGING;
+                }
+            }
             if ready {
                 health |= S::MAV_SYS_STATUS_SENSOR_GPS;
             }
@@ -164,7 +202,7 @@ pub fn stream<'s>(s: Stream, snap: &Snapshot, scan: impl FnOnce() -> &'s Scan) -
             }
             vec![MavMessage::SYS_STATUS(mav::SYS_STATUS_DATA {
                 onboard_control_sensors_present: present,
-                onboard_control_sensors_enabled: present,
+                onboard_control_sensors_enabled: enabled,
                 onboard_control_sensors_health: health,
                 load: 100,
                 voltage_battery: 16_200,
@@ -307,6 +345,38 @@ pub fn stream<'s>(s: Stream, snap: &Snapshot, scan: impl FnOnce() -> &'s Scan) -
             })]
         }
         Stream::MissionCurrent => vec![snap.mission.message()],
+        // A full, healthy 4S pack that never drains: the sim models no battery.
+        Stream::BatteryStatus => {
+            let mut voltages = [u16::MAX; 10];
+            voltages[0] = 16_200;
+            vec![MavMessage::BATTERY_STATUS(mav::BATTERY_STATUS_DATA {
+                current_consumed: -1,
+                energy_consumed: -1,
+                temperature: i16::MAX,
+                voltages,
+                current_battery: -1,
+                id: 0,
+                battery_function: mav::MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+                mavtype: mav::MavBatteryType::MAV_BATTERY_TYPE_LIPO,
+                battery_remaining: 100,
+                ..Default::default()
+            })]
+        }
+        Stream::SystemTime => vec![MavMessage::SYSTEM_TIME(mav::SYSTEM_TIME_DATA {
+            time_unix_usec: snap.unix_time_us,
+            time_boot_ms: t_ms,
+        })],
+        Stream::VfrHud => {
+            let speed = (v.x * v.x + v.y * v.y).sqrt() as f32;
+            vec![MavMessage::VFR_HUD(mav::VFR_HUD_DATA {
+                airspeed: speed,
+                groundspeed: speed,
+                alt: alt_amsl as f32,
+                climb: -v.z as f32,
+                heading: (yaw.to_degrees().rem_euclid(360.0).round() as i16) % 360,
+                throttle: if snap.armed { 50 } else { 0 },
+            })]
+        }
         Stream::PositionTargetLocalNed => {
             let sp = snap.target;
             let f = |v: Option<Vec3>, i: usize| v.map_or(f32::NAN, |v| v[i] as f32);

@@ -219,10 +219,19 @@ async fn ardupilot_download_returns_home_as_item_zero() {
         upload(&mut c, &items, Duration::from_secs(10)).await,
         MavMissionResult::MAV_MISSION_ACCEPTED
     );
-    // THEN item 0 reads back as home, the waypoints as sent
+    // THEN item 0 reads back as home, the waypoints as sent, in the float frame names
+    // (AP_Mission::mission_cmd_to_mavlink_int, as ArduCopter answers)
     let got = download(&mut c).await;
     assert_eq!(got[0], before[0]);
-    assert_eq!(&got[1..], &items[1..]);
+    #[allow(deprecated)]
+    let sent: Vec<MissionItem> = items[1..]
+        .iter()
+        .map(|i| MissionItem {
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            ..*i
+        })
+        .collect();
+    assert_eq!(&got[1..], &sent[..]);
     srv.stop().await;
 }
 
@@ -350,4 +359,240 @@ async fn px4_auto_mission_takes_off_reaches_three_waypoints_and_lands() {
     assert!(pos.z.abs() < 0.3, "on the ground: {pos:?}");
     let stats = srv.stop().await;
     assert_eq!(stats.collisions, 0);
+}
+
+/// The next MISSION_REQUEST(_INT) seq or MISSION_ACK result within `wait` (other traffic is
+/// skipped); `None` if neither came.
+#[allow(deprecated)] // MISSION_REQUEST: ArduPilot asks with it.
+async fn next_request_or_ack(
+    c: &Client,
+    framer: &mut Framer,
+    wait: Duration,
+) -> Option<Result<u16, MavMissionResult>> {
+    let end = Instant::now() + wait;
+    loop {
+        let left = end.saturating_duration_since(Instant::now());
+        match recv(&c.sock, framer, left).await? {
+            MavMessage::MISSION_REQUEST_INT(r) => return Some(Ok(r.seq)),
+            MavMessage::MISSION_REQUEST(r) => return Some(Ok(r.seq)),
+            MavMessage::MISSION_ACK(a) => return Some(Err(a.mavtype)),
+            _ => {}
+        }
+    }
+}
+
+#[tokio::test]
+async fn the_autopilots_re_requests_complete_an_upload_through_loss_and_jitter() {
+    // GIVEN the PX4 server behind the impairment proxy both ways: 20% loss, 100 ± 100 ms delay
+    let probe = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let proxy_addr: SocketAddr = probe.local_addr().unwrap();
+    drop(probe);
+    let client = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let cfg = ServerConfig::loopback_udp(Profile::Px4, proxy_addr);
+    let world = support::square_world("mission-rerequest", "obstacles = []");
+    let s = Server::bind(cfg, world, qavoid_sitl::sim::SimConfig::default())
+        .await
+        .unwrap();
+    let srv = support::start(s).await;
+    let imp = Impairment {
+        loss: 0.2,
+        delay_ms: 100.0,
+        jitter_ms: 100.0,
+        ..Impairment::default()
+    };
+    let mut pcfg = ProxyConfig::new(proxy_addr, srv.offboard()).with_both(imp);
+    pcfg.seed = 29;
+    let proxy = LinkProxy::bind(pcfg).await.unwrap().spawn();
+    let mut c = Client::new(client, proxy_addr);
+    let mut items = waypoints();
+    while items.len() < 15 {
+        items.extend(waypoints());
+    }
+    // WHEN a client that never repeats an item on its own (it only answers requests; the count
+    // is repeated until the first request, the last item until the ACK) uploads 15 items
+    let mut framer = Framer::new();
+    let mut requests = Vec::new();
+    let mut result = None;
+    let mut count_answered = false;
+    let end = Instant::now() + Duration::from_secs(60);
+    c.send(&count(items.len() as u16)).await;
+    while result.is_none() && Instant::now() < end {
+        match next_request_or_ack(&c, &mut framer, Duration::from_millis(1500)).await {
+            Some(Ok(seq)) => {
+                count_answered = true;
+                requests.push(seq);
+                let it = items[usize::from(seq)].to_int(seq, false, MISSION, (1, 1));
+                c.send(&MavMessage::MISSION_ITEM_INT(it)).await;
+            }
+            Some(Err(r)) => result = Some(r),
+            None if !count_answered => c.send(&count(items.len() as u16)).await,
+            None => {
+                let last = (items.len() - 1) as u16;
+                let it = items[usize::from(last)].to_int(last, false, MISSION, (1, 1));
+                c.send(&MavMessage::MISSION_ITEM_INT(it)).await;
+            }
+        }
+    }
+    let stats = proxy.stop().await;
+    // THEN it is ACCEPTED, packets were lost both ways, and the autopilot asked for some item
+    // again (its 250 ms re-request, PX4 mavlink_mission.cpp) instead of waiting for the client
+    assert_eq!(
+        result,
+        Some(MavMissionResult::MAV_MISSION_ACCEPTED),
+        "{stats}"
+    );
+    assert!(
+        stats.a_to_b.dropped_loss > 0 && stats.b_to_a.dropped_loss > 0,
+        "{stats}"
+    );
+    let mut seen = std::collections::BTreeSet::new();
+    let repeats = requests.iter().filter(|s| !seen.insert(**s)).count();
+    assert!(repeats > 0, "no re-request in {requests:?} ({stats})");
+    assert_eq!(
+        seen.len(),
+        items.len(),
+        "every item was asked for: {requests:?}"
+    );
+    srv.stop().await;
+}
+
+/// MISSION_COUNT `n`, then the items `send(seq)` returns for each request until it returns
+/// `None`; the answer that ends it (an ACK result), or `None` if nothing came within `wait`.
+async fn scripted_upload(
+    c: &mut Client,
+    n: u16,
+    mut send: impl FnMut(u16) -> Option<MavMessage>,
+    wait: Duration,
+) -> Option<MavMissionResult> {
+    let mut framer = Framer::new();
+    c.send(&count(n)).await;
+    loop {
+        match next_request_or_ack(c, &mut framer, wait).await? {
+            Ok(seq) => match send(seq) {
+                Some(m) => c.send(&m).await,
+                None => return None,
+            },
+            Err(r) => return Some(r),
+        }
+    }
+}
+
+#[tokio::test]
+#[allow(deprecated)] // MISSION_ITEM (float): still sent by older ground stations.
+async fn malformed_uploads_get_the_right_result_and_leave_the_stored_mission_unchanged() {
+    for profile in [Profile::Px4, Profile::ArduPilot] {
+        // GIVEN a stored mission (ArduPilot: home first)
+        let (srv, mut c) = server(profile).await;
+        let mut good = waypoints();
+        if profile == Profile::ArduPilot {
+            good.insert(0, good[0]);
+        }
+        assert_eq!(
+            upload(&mut c, &good, Duration::from_secs(10)).await,
+            MavMissionResult::MAV_MISSION_ACCEPTED
+        );
+        let stored = download(&mut c).await;
+        let int_item = |it: &MissionItem, seq: u16| {
+            MavMessage::MISSION_ITEM_INT(it.to_int(seq, false, MISSION, (1, 1)))
+        };
+        // The bad item goes at seq 1: ArduPilot never checks item 0 (home).
+        let bad_at = |bad: MavMessage| {
+            let good = good.clone();
+            move |seq: u16| {
+                if seq == 1 {
+                    Some(bad.clone())
+                } else {
+                    Some(int_item(&good[usize::from(seq)], seq))
+                }
+            }
+        };
+        let short = Duration::from_secs(2);
+
+        // WHEN an item comes with NaN altitude THEN INVALID_PARAM7
+        let nan_alt = MissionItem {
+            z: f32::NAN,
+            ..good[1]
+        };
+        let r = scripted_upload(&mut c, 3, bad_at(int_item(&nan_alt, 1)), short).await;
+        assert_eq!(
+            r,
+            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM7),
+            "{profile}"
+        );
+        // WHEN a float MISSION_ITEM comes with a NaN latitude THEN INVALID_PARAM5_X
+        let mut float = good[1].to_float(1, false, MISSION, (1, 1));
+        float.x = f32::NAN;
+        let r = scripted_upload(&mut c, 3, bad_at(MavMessage::MISSION_ITEM(float)), short).await;
+        assert_eq!(
+            r,
+            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X),
+            "{profile}"
+        );
+        // WHEN the count is more than the autopilot stores THEN NO_SPACE at once
+        let r = scripted_upload(&mut c, 1001, |_| None, short).await;
+        assert_eq!(r, Some(MavMissionResult::MAV_MISSION_NO_SPACE), "{profile}");
+        // WHEN item 2 is sent when 1 is asked for THEN ArduPilot answers INVALID_SEQUENCE; PX4
+        // ignores it and asks for 1 again (mavlink_mission.cpp); the client then cancels
+        let wrong_seq = int_item(&good[2], 2);
+        let mut asked = Vec::new();
+        let r = scripted_upload(
+            &mut c,
+            3,
+            |seq| {
+                asked.push(seq);
+                match (seq, asked.len()) {
+                    (1, n) if n <= 3 => Some(wrong_seq.clone()),
+                    (1, _) => None,
+                    (s, _) => Some(int_item(&good[usize::from(s)], s)),
+                }
+            },
+            short,
+        )
+        .await;
+        match profile {
+            Profile::ArduPilot => {
+                assert_eq!(r, Some(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE))
+            }
+            Profile::Px4 => {
+                assert_eq!(r, None, "PX4 never acks an out-of-order item");
+                assert!(asked.iter().filter(|s| **s == 1).count() > 1, "{asked:?}");
+                c.send(&MavMessage::MISSION_ACK(mav::MISSION_ACK_DATA {
+                    target_system: 1,
+                    target_component: 1,
+                    mavtype: MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
+                    mission_type: MISSION,
+                    opaque_id: 0,
+                }))
+                .await;
+            }
+        }
+        // WHEN the client sends fewer items than it counted and goes quiet THEN the autopilot
+        // gives up: PX4 after 5 s ("Operation timeout"), ArduPilot after 8 s (CANCELLED)
+        let r = scripted_upload(
+            &mut c,
+            3,
+            |seq| (seq < 2).then(|| int_item(&good[usize::from(seq)], seq)),
+            short,
+        )
+        .await;
+        assert_eq!(r, None);
+        match profile {
+            Profile::Px4 => {
+                c.wait_text("Operation timeout", Duration::from_secs(8))
+                    .await;
+            }
+            Profile::ArduPilot => {
+                let r = c
+                    .until("MISSION_ACK", Duration::from_secs(11), |m| match m {
+                        MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+                        _ => None,
+                    })
+                    .await;
+                assert_eq!(r, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED);
+            }
+        }
+        // THEN after all of it the stored mission is exactly what it was
+        assert_eq!(download(&mut c).await, stored, "{profile}");
+        srv.stop().await;
+    }
 }

@@ -190,26 +190,36 @@ fn setpoints_do_not_act_outside_offboard() {
 
 #[test]
 fn ardupilot_takeoff_refused_before_ekf_ready_and_disarms_if_idle() {
-    // GIVEN ArduPilot with a 5 s EKF warm-up, armed in GUIDED at t = 1 s... GUIDED needs
-    // position, so it is refused first
+    let mode = |custom: f32| FlightCommand::SetMode {
+        base: 1.0,
+        custom,
+        sub: 0.0,
+    };
+    let arm = FlightCommand::Arm { force: false };
+    // GIVEN ArduPilot with a 5 s EKF warm-up: disarmed, GUIDED is accepted before the EKF
+    // has a position (ArduCopter checks a mode's needs only when armed, mode.cpp)
     let mut f = ap();
     assert_eq!(
-        f.command(
-            FlightCommand::SetMode {
-                base: 1.0,
-                custom: 4.0,
-                sub: 0.0
-            },
-            at(1.0, 1.0),
-            &ground()
-        ),
-        MavResult::MAV_RESULT_DENIED
-    );
-    assert_eq!(
-        f.command(FlightCommand::Arm { force: false }, at(1.0, 1.0), &ground()),
+        f.command(mode(4.0), at(1.0, 1.0), &ground()),
         MavResult::MAV_RESULT_ACCEPTED
     );
-    // WHEN take-off is asked in STABILIZE: FAILED
+    // BUT arming in GUIDED is refused: FAILED, "PreArm: Need Position Estimate"
+    assert_eq!(
+        f.command(arm, at(1.0, 1.0), &ground()),
+        MavResult::MAV_RESULT_FAILED
+    );
+    assert!(f
+        .take_notices()
+        .iter()
+        .any(|n| n.text == "PreArm: Need Position Estimate"));
+    // WHEN back in STABILIZE it arms (no position needed) and take-off is FAILED there
+    f.command(mode(0.0), at(1.0, 1.0), &ground());
+    assert_eq!(
+        f.command(arm, at(1.0, 1.0), &ground()),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    // AND armed on the ground it still says STANDBY (land_complete), as ArduCopter
+    assert_eq!(f.heartbeat().2, MavState::MAV_STATE_STANDBY);
     assert_eq!(
         f.command(
             FlightCommand::Takeoff { param7: 3.0 },
@@ -218,26 +228,20 @@ fn ardupilot_takeoff_refused_before_ekf_ready_and_disarms_if_idle() {
         ),
         MavResult::MAV_RESULT_FAILED
     );
-    // AND after 10 s of wall time without taking off it disarms
-    f.update(at(11.5, 11.5), &ground());
+    // AND after DISARM_DELAY (10 s) of *vehicle* time without taking off it disarms, however
+    // little wall time passed (motors.cpp counts on its own clock)
+    f.update(at(10.5, 1.6), &ground());
+    assert!(f.armed(), "9.5 s of vehicle time: still armed");
+    f.update(at(11.5, 1.7), &ground());
     assert!(!f.armed());
     // WHEN the EKF is ready, GUIDED + arm + take-off works
     assert_eq!(
-        f.command(
-            FlightCommand::SetMode {
-                base: 1.0,
-                custom: 4.0,
-                sub: 0.0
-            },
-            at(12.0, 12.0),
-            &ground()
-        ),
+        f.command(mode(4.0), at(12.0, 12.0), &ground()),
         MavResult::MAV_RESULT_ACCEPTED
     );
-    f.command(
-        FlightCommand::Arm { force: false },
-        at(12.0, 12.0),
-        &ground(),
+    assert_eq!(
+        f.command(arm, at(12.0, 12.0), &ground()),
+        MavResult::MAV_RESULT_ACCEPTED
     );
     assert_eq!(
         f.command(
@@ -248,6 +252,26 @@ fn ardupilot_takeoff_refused_before_ekf_ready_and_disarms_if_idle() {
         MavResult::MAV_RESULT_ACCEPTED
     );
     assert_eq!(f.heartbeat().0, 4);
+    // AND refused preconditions answer FAILED on ArduPilot, DENIED on PX4
+    f.update(at(13.0, 13.0), &air(-2.0));
+    assert_eq!(
+        f.command(
+            FlightCommand::Disarm { force: false },
+            at(13.0, 13.0),
+            &air(-2.0)
+        ),
+        MavResult::MAV_RESULT_FAILED
+    );
+    assert_eq!(f.heartbeat().2, MavState::MAV_STATE_ACTIVE, "in the air");
+    let mut p = px4();
+    assert_eq!(
+        p.command(
+            FlightCommand::Takeoff { param7: 500.0 },
+            at(2.0, 2.0),
+            &ground()
+        ),
+        MavResult::MAV_RESULT_DENIED
+    );
 }
 
 #[test]

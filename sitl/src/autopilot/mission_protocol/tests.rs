@@ -152,8 +152,16 @@ fn ardupilot_item_zero_is_home() {
         upload(&mut p, &items, 0.0),
         MavMissionResult::MAV_MISSION_ACCEPTED
     );
-    // THEN item 0 reads back as home, the rest as sent, and the mission starts at item 1
-    assert_eq!(download(&mut p, 1.0), vec![home, wp(1), wp(2)]);
+    // THEN item 0 reads back as home, the rest as sent (in the float frame names, as
+    // AP_Mission::mission_cmd_to_mavlink_int answers), and the mission starts at item 1
+    let float = |it: MissionItem| MissionItem {
+        frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        ..it
+    };
+    assert_eq!(
+        download(&mut p, 1.0),
+        vec![home, float(wp(1)), float(wp(2))]
+    );
     assert_eq!(p.current_seq(), 1);
     // AND ArduPilot asks with the legacy MISSION_REQUEST
     let out = p.handle(GCS, &count_msg(1, MISSION), 2.0);

@@ -38,6 +38,8 @@ fn snapshot() -> Snapshot {
             state: mav::MissionState::MISSION_STATE_ACTIVE,
             ids: [7, 0, 0],
         },
+        unix_time_us: 1_700_000_000_000_000,
+        armed: true,
     }
 }
 
@@ -89,11 +91,19 @@ fn autopilot_version_advertises_each_profiles_parameter_encoding() {
     assert!(!px4
         .capabilities
         .contains(C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST));
-    assert!(apm
+    // ArduCopter advertises PARAM_FLOAT and no encoding bit (GCS_MAVLink_Copter.cpp)
+    assert!(!apm
         .capabilities
         .contains(C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST));
+    assert!(apm
+        .capabilities
+        .contains(C::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT));
     for v in [&px4, &apm] {
         assert!(v.capabilities.contains(C::MAV_PROTOCOL_CAPABILITY_MAVLINK2));
+        // MAVSDK's mission plugin uploads only to an autopilot that says MISSION_INT
+        assert!(v
+            .capabilities
+            .contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
         assert!(v
             .capabilities
             .contains(C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED));

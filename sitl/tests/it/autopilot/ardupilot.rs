@@ -51,11 +51,12 @@ async fn ardupilot_over_tcp_streams_only_on_request_and_guards_takeoff() {
         .unwrap();
     assert_eq!(hb.autopilot, mav::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
     assert_eq!(hb.custom_mode, 0);
-    // WHEN GUIDED is asked before the EKF is ready: DENIED; arming is allowed; takeoff FAILED
+    // WHEN GUIDED is asked before the EKF is ready: ACCEPTED on the ground disarmed (as
+    // ArduCopter: the position check bites at arming); arming there FAILED; take-off FAILED
     assert_eq!(
         t.command(&mut tcp, MavCmd::MAV_CMD_DO_SET_MODE, p(1.0, 4.0, 0.0))
             .await,
-        MavResult::MAV_RESULT_DENIED
+        MavResult::MAV_RESULT_ACCEPTED
     );
     assert_eq!(
         t.command(
@@ -64,7 +65,7 @@ async fn ardupilot_over_tcp_streams_only_on_request_and_guards_takeoff() {
             p(1.0, 0.0, 0.0)
         )
         .await,
-        MavResult::MAV_RESULT_ACCEPTED
+        MavResult::MAV_RESULT_FAILED
     );
     let mut tk = p(0.0, 0.0, 0.0);
     tk[6] = 3.0;
@@ -105,6 +106,15 @@ async fn ardupilot_over_tcp_streams_only_on_request_and_guards_takeoff() {
     assert_eq!(
         t.command(&mut tcp, MavCmd::MAV_CMD_DO_SET_MODE, p(1.0, 4.0, 0.0))
             .await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(
+        t.command(
+            &mut tcp,
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            p(1.0, 0.0, 0.0)
+        )
+        .await,
         MavResult::MAV_RESULT_ACCEPTED
     );
     assert_eq!(
