@@ -9,7 +9,7 @@ print the mission progress, and stop once the vehicle was in the air and is back
 On top of the example, it checks what the example only prints: the upload is downloaded back
 unchanged, the progress counts up to `current == total`, `is_mission_finished` is true, the
 vehicle disarms and ends within 2 m of where it took off, and each waypoint was passed within
-its acceptance (3 m). Every wait has a timeout; exit code 0 = pass.
+its acceptance (3 m, + 1 m for sampling). Every wait has a timeout; exit code 0 = pass.
 """
 import argparse
 import asyncio
@@ -107,10 +107,7 @@ async def main():
                 if h.is_global_position_ok and h.is_home_position_ok:
                     return
         await asyncio.wait_for(healthy(), 30)
-        home = None
-        async for h in tel.subscribe_home():
-            home = h
-            break
+        home = await asyncio.wait_for(tel.home(), 10)
         print("-- Arming")
         await asyncio.wait_for(action.arm(), 10)
         print("-- Starting mission")
@@ -126,10 +123,7 @@ async def main():
                 if not a:
                     return
         await asyncio.wait_for(disarmed(), 30)
-        pos = None
-        async for p in tel.subscribe_position():
-            pos = p
-            break
+        pos = await asyncio.wait_for(tel.position(), 10)
         for t in running:
             t.cancel()
 
@@ -140,10 +134,10 @@ async def main():
         currents = [c for c, _ in progress]
         if currents != sorted(currents):
             fail(f"mission progress went backwards: {progress}")
-        # Fly-through waypoints: passed within the 2 m default acceptance radius (+ 1 m for the
-        # 10 Hz position samples and the estimate's noise).
+        # Fly-through waypoints: passed within MAVSDK's 3 m fly-through acceptance radius (+ 1 m
+        # for the 10 Hz position samples and the estimate's noise).
         for i, d in enumerate(nearest_m):
-            if d > 3.0:
+            if d > 4.0:
                 fail(f"waypoint {i} passed {d:.1f} m away")
         d_home = metres_between(home.latitude_deg, home.longitude_deg,
                                 pos.latitude_deg, pos.longitude_deg)

@@ -215,9 +215,10 @@ pub fn obstacle_distance(scan: &Scan, time_usec: u64) -> OBSTACLE_DISTANCE_DATA 
 }
 
 /// ArduPilot-style proximity: one DISTANCE_SENSOR per 45° body sector (ids 10..=17, orientation
-/// 0..=7 = forward then clockwise; sector k covers clockwise [45k - 22.5, 45k + 22.5)), plus an
-/// upward one (id 18, PITCH_90) that sees nothing (the worlds have no ceiling). cm; nothing in
-/// range = `max_distance + 1`.
+/// 0..=7 = forward then clockwise; sector k covers clockwise [45k - 22.5, 45k + 22.5)), as
+/// ArduCopter sends its 360° lidar (`AP_Proximity` / `GCS_MAVLINK::send_proximity`): no upward
+/// sensor, horizontal_fov 0 (unset), as seen on ArduCopter 4.7. cm; nothing in range =
+/// `max_distance + 1`.
 pub fn distance_sensors(scan: &Scan, time_boot_ms: u32) -> Vec<DISTANCE_SENSOR_DATA> {
     let max_cm = (scan.max_range_m * 100.0).round().clamp(1.0, 65_533.0) as u16;
     let mut nearest: [Option<f64>; 8] = [None; 8];
@@ -251,20 +252,14 @@ pub fn distance_sensors(scan: &Scan, time_boot_ms: u32) -> Vec<DISTANCE_SENSOR_D
         id,
         orientation: o,
         covariance: 0,
-        horizontal_fov: 45f32.to_radians(),
+        horizontal_fov: 0.0,
         vertical_fov: 0.0,
         quaternion: [0.0; 4],
         signal_quality: 0,
     };
-    let mut out: Vec<_> = (0..8)
+    (0..8)
         .map(|k| one(10 + k as u8, orient[k], nearest[k]))
-        .collect();
-    out.push(one(
-        18,
-        MavSensorOrientation::MAV_SENSOR_ROTATION_PITCH_90,
-        None,
-    ));
-    out
+        .collect()
 }
 
 /// The geodetic position of the local NED origin (PX4's EKF origin).
@@ -456,7 +451,12 @@ mod tests {
     fn distance_sensor_sectors_are_clockwise() {
         // left (+90 left) = clockwise 270 = orientation 6 (YAW_270), id 16
         let ds = distance_sensors(&scan_with(&[(90.0, 2.0)]), 0);
-        assert_eq!(ds.len(), 9);
+        assert_eq!(
+            ds.len(),
+            8,
+            "the eight sectors, no upward sensor (as ArduCopter)"
+        );
+        assert!(ds.iter().all(|d| d.horizontal_fov == 0.0));
         assert_eq!(ds[6].current_distance, 200);
         assert_eq!(
             ds[6].orientation,

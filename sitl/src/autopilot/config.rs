@@ -51,7 +51,7 @@ pub struct Behaviour {
     pub ekf_ready_s: f64,
     /// Send OBSTACLE_DISTANCE (72 x 5°) from the lidar.
     pub obstacle_distance: bool,
-    /// Send eight 45° DISTANCE_SENSOR messages (+ an upward one) from the lidar.
+    /// Send eight 45° DISTANCE_SENSOR messages (ArduPilot's proximity sectors) from the lidar.
     pub distance_sensor: bool,
 }
 

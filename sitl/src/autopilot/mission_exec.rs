@@ -6,7 +6,8 @@
 //! Flown: NAV_TAKEOFF (climb above the current point to the item's altitude), NAV_WAYPOINT
 //! (param1 hold time, param2 acceptance radius), NAV_LAND (at the item's lat/lon, or here when
 //! both are 0), NAV_RETURN_TO_LAUNCH. Every other stored item (DO_*, CONDITION_*, loiters) is
-//! passed over without a MISSION_ITEM_REACHED; both firmwares would run them, this SITL cannot.
+//! passed over as done at once, with its MISSION_ITEM_REACHED (both firmwares report a DO item
+//! as it completes); both would run them, this SITL cannot.
 //! After the last item the vehicle holds where it is (PX4 loiters, ArduPilot holds in AUTO).
 //!
 //! When an item counts as reached: PX4 `src/modules/navigator/mission_block.cpp`
@@ -190,7 +191,14 @@ impl MissionExec {
                         self.phase = Phase::Flying { leg };
                         break;
                     }
-                    None => self.advance(),
+                    // Done at once, and reported: both firmwares send MISSION_ITEM_REACHED for
+                    // a DO item as it completes (PX4 `mission_block.cpp` reached-or-completed,
+                    // ArduCopter `verify_command_callback`), and MAVSDK's is_mission_finished
+                    // counts on the last one.
+                    None => {
+                        reached.push(self.seq);
+                        self.advance();
+                    }
                 },
                 Phase::TakingOffFirst { down_m, .. } => {
                     if (v.pos_ned_m.z - down_m).abs() >= TAKEOFF_REACHED_M {
@@ -353,8 +361,8 @@ mod tests {
     #[test]
     fn px4_flies_takeoff_waypoints_and_land_skipping_do_items() {
         let (reached, log) = fly(Profile::Px4, &mission());
-        // THEN every flown item is reached once, in order; the DO_CHANGE_SPEED is passed over
-        assert_eq!(reached, vec![0, 1, 3, 4]);
+        // THEN every item is reached once, in order; the DO_CHANGE_SPEED is passed over at once
+        assert_eq!(reached, vec![0, 1, 2, 3, 4]);
         // AND the 2 s hold at item 3 delays its MISSION_ITEM_REACHED (PX4: after the hold)
         let t1 = log.iter().find(|(_, s)| *s == 1).unwrap().0;
         let t3 = log.iter().find(|(_, s)| *s == 3).unwrap().0;
@@ -366,7 +374,7 @@ mod tests {
         let mut items = mission();
         items.insert(0, MissionItem::home(&ORIGIN, Vec3::zeros()));
         let (reached, log) = fly(Profile::ArduPilot, &items);
-        assert_eq!(reached, vec![1, 2, 4, 5]);
+        assert_eq!(reached, vec![1, 2, 3, 4, 5]);
         let t2 = log.iter().find(|(_, s)| *s == 2).unwrap().0;
         let t4 = log.iter().find(|(_, s)| *s == 4).unwrap().0;
         assert!(

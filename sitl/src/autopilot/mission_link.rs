@@ -42,6 +42,10 @@ impl Server {
         wall_s: f64,
     ) {
         let peer = Peer { sysid, compid };
+        #[allow(deprecated)] // MISSION_SET_CURRENT: legacy, still sent by ground stations.
+        if matches!(msg, MavMessage::MISSION_SET_CURRENT(_)) {
+            self.mission_done = None;
+        }
         let out = self.mission.handle(peer, msg, wall_s);
         if self.mission.busy() {
             self.mission_link = Some(link);
@@ -75,12 +79,16 @@ impl Server {
 }
 
 impl Server {
-    /// What MISSION_CURRENT says now: ACTIVE while a mission is flown in AUTO, COMPLETE once
-    /// its last item is done, else NOT_STARTED (NO_MISSION when empty).
+    /// What MISSION_CURRENT says now: ACTIVE while a mission is flown in AUTO; COMPLETE once
+    /// its last item is done (or, PX4, handed to RTL), and on after the mode changed, until a
+    /// new upload, a new current item or a new start; else NOT_STARTED (NO_MISSION when
+    /// empty). MAVSDK's `is_mission_finished` reads this state when it is not UNKNOWN.
     pub(super) fn mission_status(&self) -> MissionStatus {
+        let complete = self.mission_done == Some(self.mission.revision());
         let state = match &self.mission_run {
             Some(r) if r.exec.finished() => MissionState::MISSION_STATE_COMPLETE,
             Some(_) => MissionState::MISSION_STATE_ACTIVE,
+            None if complete => MissionState::MISSION_STATE_COMPLETE,
             None => MissionState::MISSION_STATE_NOT_STARTED,
         };
         self.mission.status(state)
@@ -105,6 +113,7 @@ impl Server {
                 revision,
                 leg: None,
             });
+            self.mission_done = None;
         }
         let items = self.mission.mission();
         let view = view_of(self.vehicle.as_ref());
@@ -124,6 +133,7 @@ impl Server {
             // (`mission_impl.cpp`, is_mission_finished: "we never receive a reached when RTL is
             // initiated after a mission").
             Some(Leg::ReturnToLaunch) if self.cfg.profile == Profile::Px4 => {
+                self.mission_done = Some(revision);
                 let clock = self.clock(wall_s);
                 self.logic
                     .command(FlightCommand::ReturnToLaunch, clock, &view);
@@ -134,6 +144,9 @@ impl Server {
         }
         for seq in step.reached {
             self.broadcast(&MissionProtocol::item_reached(seq));
+        }
+        if step.finished {
+            self.mission_done = Some(revision);
         }
         if step.current_seq != self.mission.current_seq()
             && self.mission.set_current(step.current_seq)
@@ -154,6 +167,7 @@ impl Server {
     ) -> MavResult {
         if self.mission.set_current(seq) {
             self.mission_run = None;
+            self.mission_done = None;
             follow_up.push(
                 self.mission
                     .mission_current(MissionState::MISSION_STATE_NOT_STARTED),

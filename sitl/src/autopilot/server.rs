@@ -96,6 +96,8 @@ pub struct Server {
     pub(super) mission_link: Option<LinkId>,
     /// The mission being flown in AUTO (`mission_link`).
     pub(super) mission_run: Option<MissionRun>,
+    /// The revision of the stored mission whose run finished (MISSION_CURRENT: COMPLETE).
+    pub(super) mission_done: Option<u64>,
     /// The id of the last chunked STATUSTEXT (1.., wrapping past 0).
     text_id: u16,
 }
@@ -156,6 +158,7 @@ impl Server {
             mission,
             mission_link: None,
             mission_run: None,
+            mission_done: None,
             text_id: 0,
             last_home: logic.home_ned_m(),
             vehicle,

@@ -71,6 +71,9 @@ pub fn heartbeat(
 }
 
 /// AUTOPILOT_VERSION: the capabilities and firmware version of the profile, a uid per instance.
+// PARAM_FLOAT is deprecated in the spec (for PARAM_ENCODE_C_CAST), but it is what ArduCopter 4.7
+// advertises.
+#[allow(deprecated)]
 pub fn autopilot_version(profile: Profile, instance: u16) -> MavMessage {
     use mav::MavProtocolCapability as C;
     // What both firmwares advertise and this SITL implements (MAVSDK's mission plugin refuses

@@ -78,6 +78,7 @@ fn heartbeat_names_the_profiles_autopilot_and_carries_the_logics_mode() {
 }
 
 #[test]
+#[allow(deprecated)] // PARAM_FLOAT: deprecated in the spec, advertised by ArduCopter.
 fn autopilot_version_advertises_each_profiles_parameter_encoding() {
     let MavMessage::AUTOPILOT_VERSION(px4) = autopilot_version(Profile::Px4, 0) else {
         panic!("not AUTOPILOT_VERSION");
