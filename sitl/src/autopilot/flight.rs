@@ -60,10 +60,7 @@ pub struct FlightLogic {
     pub counters: FlightCounters,
 }
 
-/// Largest take-off altitude above home a NAV_TAKEOFF may ask for, metres. Beyond it (or at
-/// ±infinity) the command is refused with the vehicle untouched: 1e9 m is garbage, not a goal.
-/// (A finite PX4 altitude *below* home is not garbage: PX4 flies its minimum instead.)
-pub const MAX_TAKEOFF_ALT_M: f64 = 1000.0;
+pub use takeoff::MAX_TAKEOFF_ALT_M;
 
 /// Within this of the take-off altitude counts as reached, metres.
 const TAKEOFF_REACHED_M: f64 = 0.15;
@@ -245,7 +242,7 @@ impl FlightLogic {
     /// The answer to a command whose precondition fails: PX4 DENIED; ArduCopter FAILED (its
     /// arming, take-off, disarm and mode handlers answer MAV_RESULT_FAILED,
     /// `ArduCopter/GCS_MAVLink_Copter.cpp`, `libraries/GCS_MAVLink/GCS_Common.cpp`).
-    pub(super) fn refused(&self) -> MavResult {
+    fn refused(&self) -> MavResult {
         match self.profile {
             Profile::Px4 => MavResult::MAV_RESULT_DENIED,
             Profile::ArduPilot => MavResult::MAV_RESULT_FAILED,
@@ -381,6 +378,33 @@ impl FlightLogic {
                 MavSeverity::MAV_SEVERITY_INFO,
                 format!("Disarmed{why}"),
             ));
+        }
+    }
+
+    /// NAV_TAKEOFF: judged by `takeoff::judge`, applied here.
+    fn takeoff(&mut self, param7: f32, clock: Clock, v: &VehicleView) -> MavResult {
+        let ask = takeoff::TakeoffAsk {
+            profile: self.profile,
+            params: &self.params,
+            home_alt_m: self.settings.home_alt_m,
+            armed: self.armed,
+            crashed: self.crashed,
+            mode: self.mode,
+            ekf_ready: self.ekf_ready(clock),
+            on_ground: v.on_ground,
+            took_off: self.took_off,
+            param7,
+        };
+        match takeoff::judge(&ask, &mut self.notices) {
+            takeoff::Takeoff::Refused(r) => r,
+            takeoff::Takeoff::Climb { alt_m } => {
+                if self.profile == Profile::Px4 {
+                    self.mode = Mode::Takeoff;
+                    self.failsafe = false;
+                }
+                self.guidance = Guidance::climb_to(v, alt_m, false);
+                MavResult::MAV_RESULT_ACCEPTED
+            }
         }
     }
 
