@@ -7,16 +7,16 @@ position ok, armable), sets the take-off altitude (parameter protocol), arms, ta
 OFFBOARD with set_position_ned and flies to a point, returns to Hold and lands. Every wait has a
 timeout; exit code 0 = pass.
 """
-import argparse
 import asyncio
 import math
 import sys
 
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.offboard import PositionNedYaw
+
+from mavsdk_common import autopilot, parse_port
 
 
 def fail(msg):
@@ -36,15 +36,7 @@ async def first(gen, cond, timeout, what):
 
 
 async def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--port", type=int, required=True)
-    args = ap.parse_args()
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(f"udpin://0.0.0.0:{args.port}")
-        system = await mavsdk.first_autopilot(timeout_s=15.0)
-        if system is None:
-            fail("no autopilot found within 15 s")
+    async with autopilot(parse_port(), fail) as system:
         action, tel, off = ActionAsync(system), TelemetryAsync(system), OffboardAsync(system)
         print("connected")
         await first(tel.subscribe_health(),

@@ -11,16 +11,16 @@ unchanged, the progress counts up to `current == total`, `is_mission_finished` i
 vehicle disarms and ends within 2 m of where it took off, and each waypoint was passed within
 its acceptance (3 m, + 1 m for sampling). Every wait has a timeout; exit code 0 = pass.
 """
-import argparse
 import asyncio
 import math
 import sys
 
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mission import MissionItem, MissionPlan
+
+from mavsdk_common import autopilot, parse_port
 
 NAN = float("nan")
 
@@ -50,15 +50,7 @@ def metres_between(lat1, lon1, lat2, lon2):
 
 
 async def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--port", type=int, required=True)
-    args = ap.parse_args()
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(f"udpin://0.0.0.0:{args.port}")
-        system = await mavsdk.first_autopilot(timeout_s=15.0)
-        if system is None:
-            fail("no autopilot found within 15 s")
+    async with autopilot(parse_port(), fail) as system:
         action, tel, mission = ActionAsync(system), TelemetryAsync(system), MissionAsync(system)
         print("-- Connected to drone!")
 

@@ -10,7 +10,7 @@ use mavlink::dialects::ardupilotmega as mav;
 use qavoid_sitl::autopilot::codec::Framer;
 use qavoid_sitl::autopilot::mission_items::MissionItem;
 use qavoid_sitl::autopilot::{Profile, Server, ServerConfig};
-use qavoid_sitl::netem::{Impairment, LinkProxy, ProxyConfig};
+use qavoid_sitl::netem::{Impairment, LinkProxy, ProxyConfig, RunningProxy};
 use tokio::net::UdpSocket;
 use tokio::time::{timeout, Instant};
 
@@ -38,6 +38,20 @@ fn waypoints() -> Vec<MissionItem> {
             }
         })
         .collect()
+}
+
+/// The result of the next MISSION_ACK within `wait` (the test fails without one).
+async fn mission_ack(c: &mut Client, wait: Duration) -> MavMissionResult {
+    c.until("MISSION_ACK", wait, |m| match m {
+        MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+        _ => None,
+    })
+    .await
+}
+
+/// [`waypoints`] repeated to `n` items.
+fn many_waypoints(n: usize) -> Vec<MissionItem> {
+    waypoints().into_iter().cycle().take(n).collect()
 }
 
 /// Receives the next decodable message within `wait`, or `None`.
@@ -70,22 +84,22 @@ fn count(n: u16) -> MavMessage {
 
 /// A client's upload as MAVSDK runs it: MISSION_COUNT (resent until the first request), each
 /// requested item, the last one resent if its ACK does not come; gives up after `limit`.
-#[allow(deprecated)] // MISSION_REQUEST: ArduPilot asks with it.
 async fn upload(c: &mut Client, items: &[MissionItem], limit: Duration) -> MavMissionResult {
     let mut framer = Framer::new();
     let end = Instant::now() + limit;
     let mut last_sent: MavMessage = count(items.len() as u16);
     c.send(&last_sent).await;
     while Instant::now() < end {
-        let Some(m) = recv(&c.sock, &mut framer, Duration::from_millis(1000)).await else {
+        // A second without a mission answer (telemetry does not count: it streams all the
+        // time) and the last message is sent again: a lost request or a lost final ACK.
+        let Some(answer) = next_request_or_ack(c, &mut framer, Duration::from_millis(1000)).await
+        else {
             c.send(&last_sent).await;
             continue;
         };
-        let seq = match m {
-            MavMessage::MISSION_REQUEST_INT(r) => r.seq,
-            MavMessage::MISSION_REQUEST(r) => r.seq,
-            MavMessage::MISSION_ACK(a) => return a.mavtype,
-            _ => continue,
+        let seq = match answer {
+            Ok(seq) => seq,
+            Err(result) => return result,
         };
         let it = items[usize::from(seq)].to_int(seq, false, MISSION, (1, 1));
         last_sent = MavMessage::MISSION_ITEM_INT(it);
@@ -193,12 +207,7 @@ async fn px4_upload_download_identical_set_current_and_clear() {
         },
     ))
     .await;
-    let r = c
-        .until("MISSION_ACK", Duration::from_secs(2), |m| match m {
-            MavMessage::MISSION_ACK(a) => Some(a.mavtype),
-            _ => None,
-        })
-        .await;
+    let r = mission_ack(&mut c, Duration::from_secs(2)).await;
     assert_eq!(r, MavMissionResult::MAV_MISSION_ACCEPTED);
     assert!(download(&mut c).await.is_empty());
     srv.stop().await;
@@ -235,15 +244,15 @@ async fn ardupilot_download_returns_home_as_item_zero() {
     srv.stop().await;
 }
 
-#[tokio::test]
-async fn upload_completes_through_20_percent_loss_and_100ms_jitter() {
-    // GIVEN the server behind the impairment proxy both ways: 20% loss, 100 ± 100 ms delay
+/// A PX4 server whose offboard link goes through the impairment proxy both ways (20% loss,
+/// delay 100 ± 100 ms, the proxy's randomness seeded with `seed`), and a client of the proxy.
+async fn behind_lossy_proxy(name: &str, seed: u64) -> (support::Running, RunningProxy, Client) {
     let probe = UdpSocket::bind("127.0.0.1:0").await.unwrap();
     let proxy_addr: SocketAddr = probe.local_addr().unwrap();
     drop(probe);
     let client = UdpSocket::bind("127.0.0.1:0").await.unwrap();
     let cfg = ServerConfig::loopback_udp(Profile::Px4, proxy_addr);
-    let world = support::square_world("mission-lossy", "obstacles = []");
+    let world = support::square_world(name, "obstacles = []");
     let s = Server::bind(cfg, world, qavoid_sitl::sim::SimConfig::default())
         .await
         .unwrap();
@@ -255,14 +264,17 @@ async fn upload_completes_through_20_percent_loss_and_100ms_jitter() {
         ..Impairment::default()
     };
     let mut pcfg = ProxyConfig::new(proxy_addr, srv.offboard()).with_both(imp);
-    pcfg.seed = 13;
+    pcfg.seed = seed;
     let proxy = LinkProxy::bind(pcfg).await.unwrap().spawn();
-    let mut c = Client::new(client, proxy_addr);
+    (srv, proxy, Client::new(client, proxy_addr))
+}
+
+#[tokio::test]
+async fn upload_completes_through_20_percent_loss_and_100ms_jitter() {
+    // GIVEN the server behind the impairment proxy both ways: 20% loss, 100 ± 100 ms delay
+    let (srv, proxy, mut c) = behind_lossy_proxy("mission-lossy", 13).await;
     // WHEN a 12-item mission is uploaded
-    let mut items = waypoints();
-    while items.len() < 12 {
-        items.extend(waypoints());
-    }
+    let items = many_waypoints(12);
     let r = upload(&mut c, &items, Duration::from_secs(60)).await;
     let stats = proxy.stop().await;
     // THEN it is ACCEPTED although the proxy dropped packets both ways
@@ -384,30 +396,8 @@ async fn next_request_or_ack(
 #[tokio::test]
 async fn the_autopilots_re_requests_complete_an_upload_through_loss_and_jitter() {
     // GIVEN the PX4 server behind the impairment proxy both ways: 20% loss, 100 ± 100 ms delay
-    let probe = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    let proxy_addr: SocketAddr = probe.local_addr().unwrap();
-    drop(probe);
-    let client = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    let cfg = ServerConfig::loopback_udp(Profile::Px4, proxy_addr);
-    let world = support::square_world("mission-rerequest", "obstacles = []");
-    let s = Server::bind(cfg, world, qavoid_sitl::sim::SimConfig::default())
-        .await
-        .unwrap();
-    let srv = support::start(s).await;
-    let imp = Impairment {
-        loss: 0.2,
-        delay_ms: 100.0,
-        jitter_ms: 100.0,
-        ..Impairment::default()
-    };
-    let mut pcfg = ProxyConfig::new(proxy_addr, srv.offboard()).with_both(imp);
-    pcfg.seed = 29;
-    let proxy = LinkProxy::bind(pcfg).await.unwrap().spawn();
-    let mut c = Client::new(client, proxy_addr);
-    let mut items = waypoints();
-    while items.len() < 15 {
-        items.extend(waypoints());
-    }
+    let (srv, proxy, mut c) = behind_lossy_proxy("mission-rerequest", 29).await;
+    let items = many_waypoints(15);
     // WHEN a client that never repeats an item on its own (it only answers requests; the count
     // is repeated until the first request, the last item until the ACK) uploads 15 items
     let mut framer = Framer::new();
@@ -582,12 +572,7 @@ async fn malformed_uploads_get_the_right_result_and_leave_the_stored_mission_unc
                     .await;
             }
             Profile::ArduPilot => {
-                let r = c
-                    .until("MISSION_ACK", Duration::from_secs(11), |m| match m {
-                        MavMessage::MISSION_ACK(a) => Some(a.mavtype),
-                        _ => None,
-                    })
-                    .await;
+                let r = mission_ack(&mut c, Duration::from_secs(11)).await;
                 assert_eq!(r, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED);
             }
         }

@@ -51,28 +51,29 @@ async fn ardupilot_over_tcp_streams_only_on_request_and_guards_takeoff() {
         .unwrap();
     assert_eq!(hb.autopilot, mav::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
     assert_eq!(hb.custom_mode, 0);
-    // WHEN GUIDED is asked before the EKF is ready: ACCEPTED on the ground disarmed (as
-    // ArduCopter: the position check bites at arming); arming there FAILED; take-off FAILED
-    assert_eq!(
-        t.command(&mut tcp, MavCmd::MAV_CMD_DO_SET_MODE, p(1.0, 4.0, 0.0))
-            .await,
-        MavResult::MAV_RESULT_ACCEPTED
-    );
-    assert_eq!(
-        t.command(
-            &mut tcp,
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            p(1.0, 0.0, 0.0)
-        )
-        .await,
-        MavResult::MAV_RESULT_FAILED
-    );
+    // The three commands of a GUIDED take-off, asked before and after the EKF is ready.
     let mut tk = p(0.0, 0.0, 0.0);
     tk[6] = 3.0;
-    assert_eq!(
-        t.command(&mut tcp, MavCmd::MAV_CMD_NAV_TAKEOFF, tk).await,
-        MavResult::MAV_RESULT_FAILED
-    );
+    let sequence = [
+        ("GUIDED", MavCmd::MAV_CMD_DO_SET_MODE, p(1.0, 4.0, 0.0)),
+        (
+            "arm",
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            p(1.0, 0.0, 0.0),
+        ),
+        ("take-off", MavCmd::MAV_CMD_NAV_TAKEOFF, tk),
+    ];
+    // WHEN they are asked before the EKF is ready THEN GUIDED is ACCEPTED on the ground
+    // disarmed (as ArduCopter: the position check bites at arming), arming there FAILED,
+    // take-off FAILED
+    let before = [
+        MavResult::MAV_RESULT_ACCEPTED,
+        MavResult::MAV_RESULT_FAILED,
+        MavResult::MAV_RESULT_FAILED,
+    ];
+    for ((what, cmd, params), want) in sequence.iter().zip(before) {
+        assert_eq!(t.command(&mut tcp, *cmd, *params).await, want, "{what}");
+    }
     // AND EKF_STATUS_REPORT, once requested, gains POS_HORIZ_ABS
     assert_eq!(
         t.command(
@@ -102,25 +103,14 @@ async fn ardupilot_over_tcp_streams_only_on_request_and_guards_takeoff() {
         },
     )
     .await;
-    // THEN GUIDED + take-off works and it climbs
-    assert_eq!(
-        t.command(&mut tcp, MavCmd::MAV_CMD_DO_SET_MODE, p(1.0, 4.0, 0.0))
-            .await,
-        MavResult::MAV_RESULT_ACCEPTED
-    );
-    assert_eq!(
-        t.command(
-            &mut tcp,
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            p(1.0, 0.0, 0.0)
-        )
-        .await,
-        MavResult::MAV_RESULT_ACCEPTED
-    );
-    assert_eq!(
-        t.command(&mut tcp, MavCmd::MAV_CMD_NAV_TAKEOFF, tk).await,
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    // THEN GUIDED + arm + take-off works and it climbs
+    for (what, cmd, params) in &sequence {
+        assert_eq!(
+            t.command(&mut tcp, *cmd, *params).await,
+            MavResult::MAV_RESULT_ACCEPTED,
+            "{what} once the EKF is ready"
+        );
+    }
     t.until(&mut tcp, "3 m", Duration::from_secs(5), |m| match m {
         MavMessage::LOCAL_POSITION_NED(p) if (p.z + 3.0).abs() < 0.1 => Some(()),
         _ => None,
