@@ -39,6 +39,8 @@ pub use super::transport::{Endpoints, LinkEndpoint};
 
 /// The flight logic runs at this simulated rate (the sim's own cascade runs inside `step`).
 const CONTROL_DT_S: f64 = 0.01;
+/// ArduPilot asks its peers for a TIMESYNC this often, simulated seconds (`GCS_Common.cpp`).
+const TIMESYNC_REQUEST_S: f64 = 10.0;
 /// At most this much wall time of backlog is caught up; beyond, the sim runs slower than asked
 /// (reported in [`RunStats::achieved_speedup`]) instead of spiralling.
 const MAX_BACKLOG_WALL_S: f64 = 0.1;
@@ -100,6 +102,8 @@ pub struct Server {
     pub(super) mission_done: Option<u64>,
     /// The id of the last chunked STATUSTEXT (1.., wrapping past 0).
     text_id: u16,
+    /// When ArduPilot's next TIMESYNC request is due (simulated seconds).
+    next_timesync_s: f64,
 }
 
 impl Server {
@@ -160,6 +164,7 @@ impl Server {
             mission_run: None,
             mission_done: None,
             text_id: 0,
+            next_timesync_s: TIMESYNC_REQUEST_S,
             last_home: logic.home_ned_m(),
             vehicle,
             logic,
@@ -292,6 +297,11 @@ impl Server {
             if self.vehicle.time_s() + 1e-9 >= self.streams.next_due_s() {
                 self.emit_due(wall_s);
             }
+        }
+        let now_s = self.vehicle.time_s();
+        if self.cfg.profile == Profile::ArduPilot && now_s >= self.next_timesync_s {
+            self.next_timesync_s = now_s + TIMESYNC_REQUEST_S;
+            self.broadcast(&telemetry::timesync_request(now_s));
         }
         // A heartbeat at least once per wall second too (a slow or paused sim stays visible).
         if wall_s - self.last_heartbeat_wall_s >= 1.0 {

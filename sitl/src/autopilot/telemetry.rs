@@ -129,6 +129,17 @@ pub fn home_position(home_geo: &GeoPoint, home_ned_m: &Vec3, time_s: f64) -> Mav
     })
 }
 
+/// A TIMESYNC request (tc1 = 0, ts1 = our simulated time in ns, to everyone), as ArduPilot sends
+/// one about every 10 s of its time (`GCS_MAVLINK::send_timesync`, `GCS_Common.cpp`).
+pub fn timesync_request(time_s: f64) -> MavMessage {
+    MavMessage::TIMESYNC(mav::TIMESYNC_DATA {
+        tc1: 0,
+        ts1: (time_s * 1e9) as i64,
+        target_system: 0,
+        target_component: 0,
+    })
+}
+
 /// PARAM_VALUE for parameter `i` (callers pass an index below `params.len()`).
 pub fn param_value(params: &Params, i: usize) -> MavMessage {
     let p = params

@@ -299,3 +299,13 @@ fn param_value_names_the_parameter_and_the_table() {
     assert_eq!(&v.param_id[..p.name.len()], p.name.as_bytes());
     assert_eq!(v.param_value, params.encode(p));
 }
+
+#[test]
+fn a_timesync_request_carries_our_time_and_asks_everyone() {
+    let MavMessage::TIMESYNC(t) = timesync_request(12.5) else {
+        panic!("not TIMESYNC");
+    };
+    // tc1 = 0 is what makes it a request (the peer answers with its own clock in tc1)
+    assert_eq!((t.tc1, t.ts1), (0, 12_500_000_000));
+    assert_eq!((t.target_system, t.target_component), (0, 0));
+}
