@@ -7,6 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 VENV=.venv
 PY="$VENV/bin/python"
+# The MAVSDK peers import tests/peers/mavsdk_common.py: keep its bytecode out of the tree.
+export PYTHONDONTWRITEBYTECODE=1
 BIN=target/debug/qavoid
 WORK=$(mktemp -d)
 SITL_PID=""
