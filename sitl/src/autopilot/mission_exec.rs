@@ -6,7 +6,8 @@
 //! Flown: NAV_TAKEOFF (climb above the current point to the item's altitude), NAV_WAYPOINT
 //! (param1 hold time, param2 acceptance radius), NAV_LAND (at the item's lat/lon, or here when
 //! both are 0), NAV_RETURN_TO_LAUNCH. Every other stored item (DO_*, CONDITION_*, loiters) is
-//! passed over without a MISSION_ITEM_REACHED; both firmwares would run them, this SITL cannot.
+//! passed over as done at once, with its MISSION_ITEM_REACHED (both firmwares report a DO item
+//! as it completes); both would run them, this SITL cannot.
 //! After the last item the vehicle holds where it is (PX4 loiters, ArduPilot holds in AUTO).
 //!
 //! When an item counts as reached: PX4 `src/modules/navigator/mission_block.cpp`
@@ -74,6 +75,12 @@ enum Phase {
     Flying {
         leg: Leg,
     },
+    /// PX4, landed, a waypoint current: climbing above `xy_ned_m` to its altitude `down_m`
+    /// first; the waypoint itself starts once up there.
+    TakingOffFirst {
+        xy_ned_m: [f64; 2],
+        down_m: f64,
+    },
     /// Arrived at a waypoint at `since_s`, holding.
     Holding {
         leg: Leg,
@@ -106,6 +113,11 @@ impl MissionExec {
 
     pub fn current_seq(&self) -> u16 {
         self.seq
+    }
+
+    /// The last item is done (MISSION_CURRENT then says MISSION_STATE_COMPLETE).
+    pub fn finished(&self) -> bool {
+        self.phase == Phase::Finished
     }
 
     fn advance(&mut self) {
@@ -163,12 +175,38 @@ impl MissionExec {
             match self.phase {
                 Phase::Finished => break,
                 Phase::Start => match Self::leg_of(item, origin, home_ned_m, v) {
+                    // PX4 takes off vertically before a first waypoint flown from the ground
+                    // (navigator `mission.cpp`, `do_need_vertical_takeoff`): a mission of
+                    // waypoints alone, as MAVSDK's mission plugin uploads, starts with a climb.
+                    Some(Leg::GoTo { pos_ned_m })
+                        if self.profile == Profile::Px4 && v.on_ground =>
+                    {
+                        self.phase = Phase::TakingOffFirst {
+                            xy_ned_m: [v.pos_ned_m.x, v.pos_ned_m.y],
+                            down_m: pos_ned_m.z,
+                        };
+                        break;
+                    }
                     Some(leg) => {
                         self.phase = Phase::Flying { leg };
                         break;
                     }
-                    None => self.advance(),
+                    // Done at once, and reported: both firmwares send MISSION_ITEM_REACHED for
+                    // a DO item as it completes (PX4 `mission_block.cpp` reached-or-completed,
+                    // ArduCopter `verify_command_callback`), and MAVSDK's is_mission_finished
+                    // counts on the last one.
+                    None => {
+                        reached.push(self.seq);
+                        self.advance();
+                    }
                 },
+                Phase::TakingOffFirst { down_m, .. } => {
+                    if (v.pos_ned_m.z - down_m).abs() >= TAKEOFF_REACHED_M {
+                        break;
+                    }
+                    // Up: the waypoint itself now (no MISSION_ITEM_REACHED for the climb).
+                    self.phase = Phase::Start;
+                }
                 Phase::Flying { leg } => {
                     let done = match leg {
                         Leg::Takeoff { down_m, .. } => {
@@ -217,6 +255,7 @@ impl MissionExec {
         }
         let leg = match self.phase {
             Phase::Flying { leg } | Phase::Holding { leg, .. } => leg,
+            Phase::TakingOffFirst { xy_ned_m, down_m } => Leg::Takeoff { xy_ned_m, down_m },
             Phase::Start | Phase::Finished => Leg::Hold,
         };
         ExecStep {
@@ -322,8 +361,8 @@ mod tests {
     #[test]
     fn px4_flies_takeoff_waypoints_and_land_skipping_do_items() {
         let (reached, log) = fly(Profile::Px4, &mission());
-        // THEN every flown item is reached once, in order; the DO_CHANGE_SPEED is passed over
-        assert_eq!(reached, vec![0, 1, 3, 4]);
+        // THEN every item is reached once, in order; the DO_CHANGE_SPEED is passed over at once
+        assert_eq!(reached, vec![0, 1, 2, 3, 4]);
         // AND the 2 s hold at item 3 delays its MISSION_ITEM_REACHED (PX4: after the hold)
         let t1 = log.iter().find(|(_, s)| *s == 1).unwrap().0;
         let t3 = log.iter().find(|(_, s)| *s == 3).unwrap().0;
@@ -335,7 +374,7 @@ mod tests {
         let mut items = mission();
         items.insert(0, MissionItem::home(&ORIGIN, Vec3::zeros()));
         let (reached, log) = fly(Profile::ArduPilot, &items);
-        assert_eq!(reached, vec![1, 2, 4, 5]);
+        assert_eq!(reached, vec![1, 2, 3, 4, 5]);
         let t2 = log.iter().find(|(_, s)| *s == 2).unwrap().0;
         let t4 = log.iter().find(|(_, s)| *s == 4).unwrap().0;
         assert!(
@@ -361,6 +400,44 @@ mod tests {
         let s = MissionExec::new(Profile::Px4, 0).step(&[], &ORIGIN, Vec3::zeros(), &v, 0.0);
         assert_eq!(s.leg, Leg::Hold);
         assert!(s.finished);
+    }
+
+    #[test]
+    fn px4_climbs_first_when_a_mission_of_waypoints_starts_on_the_ground() {
+        // GIVEN waypoints only (no NAV_TAKEOFF), as MAVSDK's mission plugin uploads them
+        let items = [
+            item(MavCmd::MAV_CMD_NAV_WAYPOINT, 5.0, 0.0, 3.0, 0.0),
+            item(MavCmd::MAV_CMD_NAV_WAYPOINT, 5.0, 5.0, 3.0, 0.0),
+        ];
+        let ground = ExecView {
+            pos_ned_m: Vec3::new(1.0, 2.0, 0.0),
+            on_ground: true,
+        };
+        // WHEN PX4 starts it on the ground THEN it climbs where it stands to the first altitude
+        let mut ex = MissionExec::new(Profile::Px4, 0);
+        let s = ex.step(&items, &ORIGIN, Vec3::zeros(), &ground, 0.0);
+        assert_eq!(
+            s.leg,
+            Leg::Takeoff {
+                xy_ned_m: [1.0, 2.0],
+                down_m: -3.0
+            }
+        );
+        assert!(s.reached.is_empty() && s.current_seq == 0);
+        // AND once up there it flies the waypoint, and every waypoint is reached once
+        let up = ExecView {
+            pos_ned_m: Vec3::new(1.0, 2.0, -3.0),
+            on_ground: false,
+        };
+        let s = ex.step(&items, &ORIGIN, Vec3::zeros(), &up, 1.0);
+        assert!(matches!(s.leg, Leg::GoTo { .. }), "{s:?}");
+        assert_eq!(fly(Profile::Px4, &items).0, vec![0, 1]);
+        // AND ArduPilot inserts no climb (AUTO needs a NAV_TAKEOFF first, mode_auto.cpp)
+        let mut ex = MissionExec::new(Profile::ArduPilot, 0);
+        let mut ap_items = vec![MissionItem::home(&ORIGIN, Vec3::zeros())];
+        ap_items.extend(items);
+        let s = ex.step(&ap_items, &ORIGIN, Vec3::zeros(), &ground, 0.0);
+        assert!(matches!(s.leg, Leg::GoTo { .. }), "{s:?}");
     }
 
     #[test]

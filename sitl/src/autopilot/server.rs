@@ -39,6 +39,8 @@ pub use super::transport::{Endpoints, LinkEndpoint};
 
 /// The flight logic runs at this simulated rate (the sim's own cascade runs inside `step`).
 const CONTROL_DT_S: f64 = 0.01;
+/// ArduPilot asks its peers for a TIMESYNC this often, simulated seconds (`GCS_Common.cpp`).
+const TIMESYNC_REQUEST_S: f64 = 10.0;
 /// At most this much wall time of backlog is caught up; beyond, the sim runs slower than asked
 /// (reported in [`RunStats::achieved_speedup`]) instead of spiralling.
 const MAX_BACKLOG_WALL_S: f64 = 0.1;
@@ -96,6 +98,12 @@ pub struct Server {
     pub(super) mission_link: Option<LinkId>,
     /// The mission being flown in AUTO (`mission_link`).
     pub(super) mission_run: Option<MissionRun>,
+    /// The revision of the stored mission whose run finished (MISSION_CURRENT: COMPLETE).
+    pub(super) mission_done: Option<u64>,
+    /// The id of the last chunked STATUSTEXT (1.., wrapping past 0).
+    text_id: u16,
+    /// When ArduPilot's next TIMESYNC request is due (simulated seconds).
+    next_timesync_s: f64,
 }
 
 impl Server {
@@ -154,6 +162,9 @@ impl Server {
             mission,
             mission_link: None,
             mission_run: None,
+            mission_done: None,
+            text_id: 0,
+            next_timesync_s: TIMESYNC_REQUEST_S,
             last_home: logic.home_ned_m(),
             vehicle,
             logic,
@@ -287,6 +298,11 @@ impl Server {
                 self.emit_due(wall_s);
             }
         }
+        let now_s = self.vehicle.time_s();
+        if self.cfg.profile == Profile::ArduPilot && now_s >= self.next_timesync_s {
+            self.next_timesync_s = now_s + TIMESYNC_REQUEST_S;
+            self.broadcast(&telemetry::timesync_request(now_s));
+        }
         // A heartbeat at least once per wall second too (a slow or paused sim stays visible).
         if wall_s - self.last_heartbeat_wall_s >= 1.0 {
             self.send_heartbeat(wall_s);
@@ -295,7 +311,7 @@ impl Server {
     }
 
     fn control(&mut self, wall_s: f64) {
-        self.mission_control();
+        self.mission_control(wall_s);
         let clock = self.clock(wall_s);
         let view = view_of(self.vehicle.as_ref());
         let act = self.logic.update(clock, &view);
@@ -316,8 +332,13 @@ impl Server {
     fn flush_notices(&mut self, _wall_s: f64) -> Result<(), AutopilotError> {
         for n in self.logic.take_notices() {
             tracing::info!("{}", n.text);
-            let m = codec::statustext(n.severity, &n.text);
-            self.broadcast(&m);
+            // A text longer than one STATUSTEXT goes out in chunks sharing a nonzero id.
+            if n.text.len() > 50 {
+                self.text_id = self.text_id.wrapping_add(1).max(1);
+            }
+            for m in codec::statustext_chunks(n.severity, &n.text, self.text_id) {
+                self.broadcast(&m);
+            }
         }
         Ok(())
     }
@@ -381,6 +402,9 @@ impl Server {
             prearm_ok: self.logic.armable(clock) || (self.logic.armed() && !self.logic.crashed()),
             landed_state: self.logic.landed_state(&view),
             target: self.target,
+            mission: self.mission_status(),
+            unix_time_us: crate::contract::signing::unix_now_us(),
+            armed: self.logic.armed(),
         }
     }
 
@@ -434,9 +458,11 @@ fn stream_table(cfg: &ServerConfig) -> StreamTable {
     if !cfg.behaviour.distance_sensor {
         unavailable.push(Stream::DistanceSensor);
     }
-    if cfg.profile == Profile::Px4 {
+    match cfg.profile {
         // PX4 has no EKF_STATUS_REPORT (it is ArduPilot's).
-        unavailable.push(Stream::EkfStatusReport);
+        Profile::Px4 => unavailable.push(Stream::EkfStatusReport),
+        // ArduCopter has no ALTITUDE stream (SET_MESSAGE_INTERVAL DENIED, fidelity probe).
+        Profile::ArduPilot => unavailable.push(Stream::Altitude),
     }
     StreamTable::new(&rates, &unavailable)
 }
