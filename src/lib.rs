@@ -16,6 +16,9 @@
 //! - [`mission`]: the setpoints and commands of a flight: take-off -> avoid -> hold/land,
 //!   failsafes as named timeouts; pure (it takes `now`), driven by `link::pilot`.
 //! - [`pose`]: the pose type all of the above share.
+//! - [`goal`]: getting somewhere (issue 12): goals, waypoints and missions as data, pre-flight
+//!   goal checks, the progress watchdog, the goal-aware policy, goal state/reward pieces, the
+//!   goal baselines (straight, VFH, A*).
 //!
 //! Offline, over the in-process simulator:
 //! - [`config`]: the paper's settings (`configs/paper.toml`), validated once.
@@ -41,6 +44,7 @@ pub mod faults;
 pub mod figures;
 #[doc(hidden)]
 pub mod fixtures;
+pub mod goal;
 pub mod link;
 pub mod mission;
 pub mod perception;

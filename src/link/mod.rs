@@ -3,6 +3,7 @@
 //! - [`address`]: address strings (`udpin:0.0.0.0:14540`, `tcpout:...`, `serial:...`), validated.
 //! - [`lidar`]: OBSTACLE_DISTANCE / DISTANCE_SENSOR -> the left-positive scan (pure).
 //! - [`codec`]: setpoints, commands, modes, stream requests <-> MAVLink messages (pure).
+//! - [`mission_download`]: the mission protocol's download, as a pure client (what to send next).
 //! - [`telemetry`]: the latest pose / attitude / mode / armed / lidar with receive times (pure).
 //! - [`connection`]: the tokio side: connect, receive task, 1 Hz HEARTBEAT, tlog tap.
 //! - tlogs (MAVProxy format) are written and read back by `qavoid_sitl::contract::tlog`, stamped with
@@ -13,5 +14,6 @@ pub mod address;
 pub mod codec;
 pub mod connection;
 pub mod lidar;
+pub mod mission_download;
 pub mod pilot;
 pub mod telemetry;

@@ -1,0 +1,36 @@
+//! Getting somewhere (issue 12): goals, waypoint lists and missions as data, the checks made
+//! before take-off, the progress watchdog, the goal-conditioned state and reward pieces, and
+//! the baseline planners goal evaluation compares the learned policy with.
+//!
+//! Everything here is pure: no tokio, no sockets, no clock; time (`now_s`) is an argument.
+//! The wiring into `qavoid fly` / `eval` / `demo` comes later: these modules are the parts it
+//! will call.
+//!
+//! # Layout
+//! - [`geo`]: `--goal N,E` / `--goal-geo LAT,LON` parsing and PX4's map projection
+//!   (geodetic -> local NED for short ranges).
+//! - [`items`]: what each MAV_CMD mission item becomes (flown, skipped with a warning, refused)
+//!   and the route built from a list of items, one rule for `.plan` files and downloaded missions.
+//! - [`route`]: the route (waypoints, acceptance radii, holds, end action) and the small TOML
+//!   waypoint format.
+//! - [`plan`]: QGroundControl `.plan` files.
+//! - [`check`]: a goal inside an obstacle or outside the geofence is refused before take-off;
+//!   the progress watchdog ("unreachable for T s: hold and say so").
+//! - [`features`]: the goal's bearing sector and distance bin for the state, the progress and
+//!   arrival reward terms added to the paper's.
+//! - [`baselines`]: straight to the goal (with or without the shield), a vector field histogram.
+//! - [`grid`]: the map-aware upper bound: A* on an inflated occupancy grid, then followed.
+
+pub mod baselines;
+pub mod check;
+pub mod features;
+pub mod geo;
+pub mod grid;
+pub mod items;
+pub mod plan;
+pub mod route;
+
+pub use check::{check_route, GoalRefused, Progress, ProgressWatchdog};
+pub use geo::{LatLon, MapProjection, PointNe};
+pub use items::{classify, ItemKind, RawItem};
+pub use route::{EndAction, Route, Waypoint, WaypointFile};
