@@ -59,9 +59,34 @@ pub struct Proposal {
     pub candidates: Vec<Candidate>,
 }
 
+/// What a policy with somewhere to go (`crate::goal::follow`) tells the mission before a
+/// decision: lines for the ground station, and whether the flight is over. The paper's
+/// goal-free policy has nothing to say and never ends a flight ([`Policy::report`]'s default).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PolicyReport {
+    /// Progress worth telling the ground station (STATUSTEXT) and the log.
+    pub messages: Vec<String>,
+    /// The flight is over: why, and whether to land (`false`: hold).
+    pub end: Option<PolicyEnd>,
+}
+
+/// See [`PolicyReport::end`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyEnd {
+    pub reason: String,
+    pub land: bool,
+}
+
 /// Decides a move from a scan and a pose (the Q-table, in flight).
 pub trait Policy {
     fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal;
+
+    /// Called by the mission at each decision point, before [`Policy::propose`], with the time
+    /// (the mission's clock, seconds): a goal-following policy reports arrivals and ends the
+    /// flight at the last waypoint or when the goal stays unreachable. Default: nothing.
+    fn report(&mut self, _pose: &Pose, _now_s: f64) -> PolicyReport {
+        PolicyReport::default()
+    }
 }
 
 /// The greedy Q-policy (forward first on ties), with the other actions as fallbacks in

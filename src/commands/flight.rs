@@ -8,6 +8,7 @@ use qavoid::agent::policy::Policy;
 use qavoid::link::address::Address;
 use qavoid::link::connection::{Link, HEARTBEAT_WAIT_TIMEOUT_S};
 use qavoid::link::pilot::{self, FlightReport};
+use qavoid::link::telemetry::AutopilotId;
 use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
 
 /// A validated flight plan.
@@ -31,6 +32,20 @@ pub async fn fly_plan(
     policy: &mut (dyn Policy + Send),
     shutdown: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<FlightReport> {
+    let c = connect(plan).await?;
+    fly_connected(c, plan, policy, shutdown).await
+}
+
+/// An open link to an identified autopilot with its streams requested, sending HEARTBEATs:
+/// what a goal flight needs to fetch the home and the mission before it flies.
+pub struct Connected {
+    pub link: std::sync::Arc<Link>,
+    pub id: AutopilotId,
+    heartbeat: tokio::task::JoinHandle<()>,
+}
+
+/// Connects, identifies the autopilot and requests its streams.
+pub async fn connect(plan: &FlyPlan) -> anyhow::Result<Connected> {
     let link = Link::open_signed(
         &plan.address,
         plan.target_system.unwrap_or(1),
@@ -73,6 +88,25 @@ pub async fn fly_plan(
             missing.join(", ")
         );
     }
+    Ok(Connected {
+        link,
+        id,
+        heartbeat: hb,
+    })
+}
+
+/// Flies the plan over a connection from [`connect`].
+pub async fn fly_connected(
+    c: Connected,
+    plan: &FlyPlan,
+    policy: &mut (dyn Policy + Send),
+    shutdown: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<FlightReport> {
+    let Connected {
+        link,
+        id,
+        heartbeat: hb,
+    } = c;
     let mut mission = plan.mission.clone();
     mission.autopilot = id.kind;
     if mission.shield {
@@ -161,7 +195,20 @@ pub fn draw_flight(
     r: &FlightReport,
     world: Option<&qavoid_sitl::world::World>,
 ) -> anyhow::Result<()> {
-    qavoid_sitl::contract::config::write_atomic_with(path, |tmp| draw_flight_into(tmp, r, world))?;
+    draw_flight_to_goals(path, r, world, &[])
+}
+
+/// As [`draw_flight`], with the waypoints (north, east metres; the last one is the goal)
+/// numbered on the picture.
+pub fn draw_flight_to_goals(
+    path: &Path,
+    r: &FlightReport,
+    world: Option<&qavoid_sitl::world::World>,
+    waypoints_ne_m: &[(f64, f64)],
+) -> anyhow::Result<()> {
+    qavoid_sitl::contract::config::write_atomic_with(path, |tmp| {
+        draw_flight_into(tmp, r, world, waypoints_ne_m)
+    })?;
     Ok(())
 }
 
@@ -169,6 +216,7 @@ fn draw_flight_into(
     path: &Path,
     r: &FlightReport,
     world: Option<&qavoid_sitl::world::World>,
+    waypoints_ne_m: &[(f64, f64)],
 ) -> anyhow::Result<()> {
     use plotters::prelude::*;
     register_font();
@@ -192,6 +240,7 @@ fn draw_flight_into(
         .iter()
         .map(|p| (p.x, p.y))
         .chain(r.returns_ne_m.iter().map(|p| (p.x, p.y)))
+        .chain(waypoints_ne_m.iter().copied())
     {
         n0 = n0.min(n);
         n1 = n1.max(n);
@@ -266,6 +315,24 @@ fn draw_flight_into(
             .filter(|d| d.shield_override)
             .map(|d| Cross::new((d.pose.pos_ned_m.y, d.pose.pos_ned_m.x), 5, RED)),
     )?;
+    if !waypoints_ne_m.is_empty() {
+        let green = RGBColor(20, 150, 60);
+        chart
+            .draw_series(LineSeries::new(
+                waypoints_ne_m.iter().map(|&(n, e)| (e, n)),
+                ShapeStyle::from(&green.mix(0.5)).stroke_width(1),
+            ))?
+            .label("route (waypoints, goal last)")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], green));
+        for (i, &(n, e)) in waypoints_ne_m.iter().enumerate() {
+            chart.draw_series(std::iter::once(Circle::new((e, n), 7, green.filled())))?;
+            chart.draw_series(std::iter::once(Text::new(
+                format!("{}", i + 1),
+                (e, n),
+                ("sans-serif", 18).into_font().color(&BLACK),
+            )))?;
+        }
+    }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))

@@ -10,6 +10,7 @@ use anyhow::Context;
 
 use super::common::{ctrl_c, load_signing_key, InputError};
 use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
+use super::goal_flight::GoalArgs;
 use qavoid::agent::policy::QPolicy;
 use qavoid::link::address::Address;
 use qavoid::mission::settings::FlightSettings;
@@ -78,6 +79,9 @@ pub struct Args {
     /// telemetry without a good signature. The autopilot must hold the same key.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Where to go: --goal, --goal-geo, --waypoints, --mission (`commands::goal_flight`).
+    #[command(flatten)]
+    pub goal: GoalArgs,
 }
 
 impl Args {
@@ -169,7 +173,10 @@ impl Args {
             mission: MissionConfig {
                 autopilot: AutopilotKind::Px4,
                 altitude_m: self.altitude,
-                max_decisions: if self.duration.is_some() {
+                // A flight to goals ends at its route's end (or a give-up), not at a budget.
+                max_decisions: if self.duration.is_some()
+                    || (self.goal.any() && self.steps.is_none())
+                {
                     None
                 } else {
                     Some(self.steps.unwrap_or(50))
@@ -192,6 +199,11 @@ impl Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (plan, mut policy) = args.plan()?;
+    if args.goal.any() {
+        // The table's move length; the goal-aware planner proposes, the safety rule decides.
+        let step_m = policy.config().actions.step_m;
+        return super::goal_flight::run(plan, &args.goal, step_m);
+    }
     // One thread: receiving, deciding and sending are microseconds of work each; on one thread
     // a scan's wake-up reaches the pilot without crossing threads (benches/latency.rs).
     let rt = tokio::runtime::Builder::new_current_thread()

@@ -1,10 +1,11 @@
-//! One module per subcommand, plus what they share (`common`, `flight`): no command module
+//! One module per subcommand, plus what they share (`common`, `flight`, `goal_flight`): no command module
 //! imports another.
 pub mod common;
 pub mod demo;
 pub mod eval;
 pub mod flight;
 pub mod fly;
+pub mod goal_flight;
 pub mod inspect;
 pub mod proxy;
 pub mod sitl;

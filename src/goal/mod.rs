@@ -3,8 +3,6 @@
 //! the baseline planners goal evaluation compares the learned policy with.
 //!
 //! Everything here is pure: no tokio, no sockets, no clock; time (`now_s`) is an argument.
-//! The wiring into `qavoid fly` / `eval` / `demo` comes later: these modules are the parts it
-//! will call.
 //!
 //! # Layout
 //! - [`geo`]: `--goal N,E` / `--goal-geo LAT,LON` parsing and PX4's map projection
@@ -16,6 +14,8 @@
 //! - [`plan`]: QGroundControl `.plan` files.
 //! - [`check`]: a goal inside an obstacle or outside the geofence is refused before take-off;
 //!   the progress watchdog ("unreachable for T s: hold and say so").
+//! - [`follow`]: the policy a goal flight flies: the route's next waypoint, arrivals, holds, the
+//!   end, the unreachable give-up; moves from a goal-aware [`follow::Seeker`].
 //! - [`features`]: the goal's bearing sector and distance bin for the state, the progress and
 //!   arrival reward terms added to the paper's.
 //! - [`baselines`]: straight to the goal (with or without the shield), a vector field histogram.
@@ -24,6 +24,7 @@
 pub mod baselines;
 pub mod check;
 pub mod features;
+pub mod follow;
 pub mod geo;
 pub mod grid;
 pub mod items;

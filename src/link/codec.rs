@@ -110,6 +110,23 @@ pub struct Target {
     pub component: u8,
 }
 
+/// A STATUSTEXT for the ground station (severity INFO), cut to the 50-byte field at a
+/// character boundary.
+pub fn status_text(text: &str) -> MavMessage {
+    let mut bytes = [0u8; 50];
+    let mut n = text.len().min(50);
+    while !text.is_char_boundary(n) {
+        n -= 1;
+    }
+    bytes[..n].copy_from_slice(&text.as_bytes()[..n]);
+    MavMessage::STATUSTEXT(mavlink::dialects::ardupilotmega::STATUSTEXT_DATA {
+        severity: mavlink::dialects::ardupilotmega::MavSeverity::MAV_SEVERITY_INFO,
+        text: bytes.into(),
+        id: 0,
+        chunk_seq: 0,
+    })
+}
+
 /// A position + yaw setpoint in LOCAL_NED (frame 1), mask [`POSITION_YAW_TYPE_MASK`].
 pub fn position_target(pose: &Pose, time_boot_ms: u32, target: Target) -> MavMessage {
     let nan = f32::NAN;
@@ -208,6 +225,15 @@ pub fn set_message_interval(target: Target, message_id: u32, interval_us: f32) -
         target,
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         [message_id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+}
+
+/// MAV_CMD_REQUEST_MESSAGE: send message `message_id` once (HOME_POSITION for goals).
+pub fn request_message(target: Target, message_id: u32) -> MavMessage {
+    command_long(
+        target,
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        [message_id as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     )
 }
 

@@ -4,6 +4,7 @@
 //! - [`lidar`]: OBSTACLE_DISTANCE / DISTANCE_SENSOR -> the left-positive scan (pure).
 //! - [`codec`]: setpoints, commands, modes, stream requests <-> MAVLink messages (pure).
 //! - [`mission_download`]: the mission protocol's download, as a pure client (what to send next).
+//! - [`mission_fetch`]: the tokio side of it: the home (HOME_POSITION) and the mission, over a link.
 //! - [`telemetry`]: the latest pose / attitude / mode / armed / lidar with receive times (pure).
 //! - [`connection`]: the tokio side: connect, receive task, 1 Hz HEARTBEAT, tlog tap.
 //! - tlogs (MAVProxy format) are written and read back by `qavoid_sitl::contract::tlog`, stamped with
@@ -15,5 +16,6 @@ pub mod codec;
 pub mod connection;
 pub mod lidar;
 pub mod mission_download;
+pub mod mission_fetch;
 pub mod pilot;
 pub mod telemetry;

@@ -173,6 +173,9 @@ pub async fn fly(
                     link.send(&codec::encode_command(c, id.kind, armed, target))
                         .await?;
                 }
+                Output::Event(Event::Progress { message }) => {
+                    link.send(&codec::status_text(message)).await?;
+                }
                 Output::Event(_) => {}
             }
         }
@@ -257,6 +260,7 @@ fn say(e: &Event) {
         ),
         Event::LinkBack => tracing::info!("autopilot HEARTBEAT is back"),
         Event::Warning { message } => tracing::warn!("{message}"),
+        Event::Progress { message } => tracing::info!("goal: {message}"),
         Event::Decision(_) => {}
     }
 }

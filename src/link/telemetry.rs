@@ -56,6 +56,25 @@ pub struct Telemetry {
     /// seconds): where the sense-to-act time of the decision it triggers starts.
     pub lidar_rx_s: Option<f64>,
     pub scan: Scan,
+    /// The mission protocol's answers (MISSION_COUNT, MISSION_ITEM_INT, MISSION_ACK), oldest
+    /// first, for the mission download to take (at most [`MISSION_INBOX_MAX`]: a download
+    /// that is not running must not grow it).
+    pub mission_inbox: Vec<MavMessage>,
+    /// The last HOME_POSITION: (latitude, longitude) degrees and the home's local NED (north,
+    /// east) metres, to place geodetic goals and mission items in the local frame.
+    pub home: Option<HomeFix>,
+}
+
+/// Keep at most this many mission-protocol messages waiting.
+pub const MISSION_INBOX_MAX: usize = 64;
+
+/// See [`Telemetry::home`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HomeFix {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub north_m: f64,
+    pub east_m: f64,
 }
 
 impl Telemetry {
@@ -141,6 +160,22 @@ impl Telemetry {
             MavMessage::COMMAND_ACK(ack) => {
                 self.acks
                     .insert(ack.command as u32, (ack.result as u32, now_s));
+            }
+            MavMessage::MISSION_COUNT(_)
+            | MavMessage::MISSION_ITEM_INT(_)
+            | MavMessage::MISSION_ACK(_) => {
+                if self.mission_inbox.len() >= MISSION_INBOX_MAX {
+                    self.mission_inbox.remove(0);
+                }
+                self.mission_inbox.push(msg.clone());
+            }
+            MavMessage::HOME_POSITION(h) if h.x.is_finite() && h.y.is_finite() => {
+                self.home = Some(HomeFix {
+                    lat_deg: h.latitude as f64 * 1e-7,
+                    lon_deg: h.longitude as f64 * 1e-7,
+                    north_m: h.x as f64,
+                    east_m: h.y as f64,
+                });
             }
             MavMessage::STATUSTEXT(t) => {
                 let bytes: Vec<u8> = t.text.iter().copied().take_while(|&b| b != 0).collect();

@@ -127,6 +127,11 @@ pub enum Event {
     Warning {
         message: String,
     },
+    /// Goal progress from the policy (a waypoint reached, the route done, unreachable): the
+    /// driver also sends it to the ground station as STATUSTEXT.
+    Progress {
+        message: String,
+    },
 }
 
 /// What the mission asks the driver to do.
@@ -343,7 +348,7 @@ impl Mission {
                 message: "interrupted: ending the flight".into(),
             }));
             if self.in_control || self.phase == Phase::Takeoff {
-                self.begin_end(true, inp, out);
+                self.begin_end(true, self.cfg.land_at_end, inp, out);
             } else {
                 self.finish(
                     Outcome::Completed {
@@ -577,7 +582,19 @@ impl Mission {
                 .max_duration_s
                 .is_some_and(|d| now - self.avoid_since_s >= d);
             if done_steps || done_time {
-                self.begin_end(false, inp, out);
+                self.begin_end(false, self.cfg.land_at_end, inp, out);
+                return;
+            }
+            // A policy with a goal: its progress, and the end of the route (or a give-up).
+            let report = policy.report(&pose, now);
+            for message in report.messages {
+                out.push(Output::Event(Event::Progress { message }));
+            }
+            if let Some(end) = report.end {
+                out.push(Output::Event(Event::Progress {
+                    message: end.reason,
+                }));
+                self.begin_end(false, end.land, inp, out);
                 return;
             }
             self.decide(scan, &pose, now, policy, out);
@@ -633,9 +650,8 @@ impl Mission {
         self.stream(now, out);
     }
 
-    fn begin_end(&mut self, interrupted: bool, inp: &Inputs, out: &mut Vec<Output>) {
+    fn begin_end(&mut self, interrupted: bool, land: bool, inp: &Inputs, out: &mut Vec<Output>) {
         let now = inp.now_s;
-        let land = self.cfg.land_at_end;
         if let Some((pose, _)) = inp.pose {
             if self.in_control {
                 // Stop where we are before handing over.
