@@ -1,7 +1,8 @@
 //! Flying to goals (issue 12), shared by `qavoid fly` (and the demo): the goal options
 //! ([`GoalArgs`]), the route they make (a goal, a waypoint file, or the autopilot's mission
 //! downloaded over the link), the checks before take-off, the flight (a
-//! `goal::follow::RouteFollower` steering the reactive planner through the one decision rule)
+//! `goal::follow::RouteFollower` steering `goal::mapping::SeenMap` through the one decision
+//! rule)
 //! and the goal summary.
 
 use std::path::{Path, PathBuf};
@@ -10,11 +11,12 @@ use anyhow::Context;
 
 use super::common::InputError;
 use super::flight::{connect, draw_flight_to_goals, fly_connected, print_summary, FlyPlan};
-use qavoid::goal::baselines::{Vfh, VfhConfig};
+use qavoid::goal::baselines::VfhConfig;
 use qavoid::goal::check_route;
 use qavoid::goal::follow::{FollowConfig, RouteFollower};
 use qavoid::goal::geo::{parse_goal_geo, parse_goal_ne, LatLon, MapProjection, PointNe};
 use qavoid::goal::items::route_of_items;
+use qavoid::goal::mapping::SeenMap;
 use qavoid::goal::plan::load_plan;
 use qavoid::goal::route::{EndAction, Route, Waypoint, WaypointFile};
 use qavoid::link::mission_download::raw_items;
@@ -22,6 +24,7 @@ use qavoid::link::mission_fetch;
 use qavoid::link::pilot::FlightReport;
 use qavoid::link::telemetry::HomeFix;
 use qavoid::mission::Outcome;
+use qavoid::safety::Fence;
 
 /// Wait this long for HOME_POSITION when a goal or waypoint is geodetic, seconds.
 const HOME_TIMEOUT_S: f64 = 10.0;
@@ -227,15 +230,14 @@ pub async fn fly_to_goals(
             route.acceptance_m(i, g.acceptance_radius_m)
         );
     }
-    let seeker = Vfh {
-        goal: route.waypoints[0].at,
-        cfg: VfhConfig {
-            // A margin over the shield's threshold: the planner turns before the shield stops.
-            safety_radius_m: plan.mission.shield_distance_m + 0.3,
-            step_m,
-            ..VfhConfig::default()
-        },
+    let vfh = VfhConfig {
+        // A margin over the shield's threshold: the planner turns before the shield stops.
+        safety_radius_m: plan.mission.shield_distance_m + 0.3,
+        step_m,
+        ..VfhConfig::default()
     };
+    let (north_m, east_m) = map_box(fence.as_ref(), &route);
+    let seeker = SeenMap::new(north_m, east_m, route.waypoints[0].at, clearance_m, vfh);
     let cfg = FollowConfig {
         default_acceptance_m: g.acceptance_radius_m,
         unreachable_after_s: g.unreachable_after_s,
@@ -278,6 +280,22 @@ impl GoalFlight {
             .map(|w| (w.at.north_m, w.at.east_m))
             .collect()
     }
+}
+
+/// The box the flight's map covers: the fence, else the route and the origin with 20 m round.
+fn map_box(fence: Option<&Fence>, route: &Route) -> ((f64, f64), (f64, f64)) {
+    if let Some(f) = fence {
+        return ((f.north_min_m, f.north_max_m), (f.east_min_m, f.east_max_m));
+    }
+    let pad_m = 20.0;
+    let (mut n0, mut n1, mut e0, mut e1) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for w in &route.waypoints {
+        n0 = n0.min(w.at.north_m);
+        n1 = n1.max(w.at.north_m);
+        e0 = e0.min(w.at.east_m);
+        e1 = e1.max(w.at.east_m);
+    }
+    ((n0 - pad_m, n1 + pad_m), (e0 - pad_m, e1 + pad_m))
 }
 
 /// "waypoints reached 2/3, 41.2 s, path 37.0 m vs straight line 30.0 m (1.23 x)".

@@ -295,7 +295,7 @@ mod tests {
     #[test]
     fn no_progress_for_the_window_ends_in_a_hold_with_a_message() {
         let mut f = follower(route(&[(20.0, 0.0)], EndAction::Land, 0.0));
-        let mut t = 0.0;
+        let mut t = 0.0f64;
         let mut end = None;
         while t < 100.0 && end.is_none() {
             // Stuck 10 m short, wobbling 0.1 m.

@@ -20,13 +20,13 @@ use qavoid_sitl::world::World;
 use super::baselines::step_towards;
 use super::geo::PointNe;
 use crate::agent::policy::{ActionId, Candidate, Policy, Proposal};
+use crate::pose::Pose;
 
 /// The A* follower's move in the decision log (no table: column 0).
 pub const ASTAR: ActionId = ActionId {
     index: 0,
     name: "astar",
 };
-use crate::pose::Pose;
 
 /// The planner's settings.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -96,6 +96,41 @@ impl OccupancyGrid {
             }
         }
         g
+    }
+
+    /// A grid over the box `north_m` x `east_m` (min, max) with nothing in it (every
+    /// clearance infinite): the map a flight builds from what its lidar saw
+    /// ([`OccupancyGrid::add_point`], `goal::mapping`).
+    pub fn empty(north_m: (f64, f64), east_m: (f64, f64), cell_m: f64) -> OccupancyGrid {
+        let rows = (((north_m.1 - north_m.0) / cell_m).ceil() as usize).max(1);
+        let cols = (((east_m.1 - east_m.0) / cell_m).ceil() as usize).max(1);
+        OccupancyGrid {
+            north_min_m: north_m.0,
+            east_min_m: east_m.0,
+            cell_m,
+            rows,
+            cols,
+            clearance_m: vec![f32::MAX; rows * cols],
+        }
+    }
+
+    /// An obstacle point at `p`: the clearance of every cell within `reach_m` of it becomes at
+    /// most its distance to `p` (farther cells are not needed: a path only asks whether the
+    /// clearance reaches the inflation).
+    pub fn add_point(&mut self, p: &PointNe, reach_m: f64) {
+        let k = (reach_m / self.cell_m).ceil() as i64;
+        let r0 = ((p.north_m - self.north_min_m) / self.cell_m).floor() as i64;
+        let c0 = ((p.east_m - self.east_min_m) / self.cell_m).floor() as i64;
+        for r in (r0 - k).max(0)..=(r0 + k).min(self.rows as i64 - 1) {
+            for c in (c0 - k).max(0)..=(c0 + k).min(self.cols as i64 - 1) {
+                let cell = (r as usize, c as usize);
+                let d = self.centre(cell).distance_m(p);
+                if d <= reach_m {
+                    let v = &mut self.clearance_m[cell.0 * self.cols + cell.1];
+                    *v = v.min(d as f32);
+                }
+            }
+        }
     }
 
     pub fn centre(&self, (r, c): Cell) -> PointNe {

@@ -19,6 +19,8 @@
 //! - [`features`]: the goal's bearing sector and distance bin for the state, the progress and
 //!   arrival reward terms added to the paper's.
 //! - [`baselines`]: straight to the goal (with or without the shield), a vector field histogram.
+//! - [`mapping`]: the seeker a flight flies: remembered lidar returns, A* over them, VFH towards
+//!   the path's next vertex.
 //! - [`grid`]: the map-aware upper bound: A* on an inflated occupancy grid, then followed.
 
 pub mod baselines;
@@ -28,6 +30,7 @@ pub mod follow;
 pub mod geo;
 pub mod grid;
 pub mod items;
+pub mod mapping;
 pub mod plan;
 pub mod route;
 

@@ -4,6 +4,7 @@ mod faults;
 mod files;
 mod fly;
 mod fly_sitl;
+mod goals;
 mod link;
 mod proxy;
 mod robustness;

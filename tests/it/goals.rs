@@ -1,0 +1,193 @@
+//! Flying to goals (issue 12) with the `qavoid fly` binary over real MAVLink (loopback UDP, a
+//! free port) against the built-in SITL (PX4 profile, 4x) in small worlds written here: a goal
+//! behind a wall reached through its 4 m gap with 0 contacts, a goal inside an obstacle refused
+//! before take-off, and a goal behind a closed wall ending in a hold with a message. The
+//! mission download (`--mission`, a mission uploaded by pymavlink) is flown by
+//! `tests/peers/goal_mission.sh`.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use qavoid_sitl::autopilot::{Profile, Server};
+use qavoid_sitl::world::World;
+
+use crate::support::{loopback_config, start};
+
+/// A walled field 26 x 18 m, spawn at the origin facing north, and a wall across at north
+/// 5 m: with `gap_m` > 0 a gap of that width centred at east 0, else closed.
+fn wall_world(gap_m: f64) -> String {
+    let mut s = String::from(
+        "name = \"goal-wall\"\naltitude_m = 2.0\n\
+         [bounds]\nnorth_min_m = -4.0\nnorth_max_m = 14.0\neast_min_m = -13.0\neast_max_m = 13.0\n\
+         [spawn]\nnorth_min_m = -0.5\nnorth_max_m = 0.5\neast_min_m = -0.5\neast_max_m = 0.5\n",
+    );
+    let wall = |from: (f64, f64), to: (f64, f64)| {
+        format!(
+            "[[obstacles]]\ntype = \"wall\"\nfrom = [{}, {}]\nto = [{}, {}]\nthickness_m = 0.2\nheight_m = 4.0\n",
+            from.0, from.1, to.0, to.1
+        )
+    };
+    if gap_m > 0.0 {
+        s += &wall((5.0, -13.0), (5.0, -gap_m / 2.0));
+        s += &wall((5.0, gap_m / 2.0), (5.0, 13.0));
+    } else {
+        s += &wall((5.0, -13.0), (5.0, 13.0));
+    }
+    s
+}
+
+/// Serves the PX4 profile at 4x in `world`; the companion's address.
+async fn serve(world: &Path) -> (String, crate::support::Running) {
+    let (opts, _) = crate::support::trained();
+    let w = World::load(world).unwrap();
+    let cfg = loopback_config(Profile::Px4, &["offboard"], 4.0);
+    let server = Server::bind(cfg, Arc::new(w), opts.sim.clone())
+        .await
+        .unwrap();
+    let running = start(server);
+    let addr = format!("udpout:{}", running.local("offboard"));
+    (addr, running)
+}
+
+/// A table the fly command loads for its settings (the goal planner steers).
+fn table(dir: &Path) -> std::path::PathBuf {
+    let p = dir.join("qtable.json");
+    crate::support::trained().1.table.save(&p).unwrap();
+    p
+}
+
+async fn fly(args: Vec<String>) -> std::process::Output {
+    tokio::task::spawn_blocking(move || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_qavoid"))
+            .args(&args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap()
+}
+
+fn args(addr: &str, qtable: &Path, world: &Path, extra: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = ["fly", "--connect", addr, "--qtable"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    v.push(qtable.display().to_string());
+    v.push("--world".into());
+    v.push(world.display().to_string());
+    v.extend(extra.iter().map(|s| s.to_string()));
+    v
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_goal_behind_a_wall_is_reached_through_its_gap_without_contact() {
+    // GIVEN a wall across the way with a 4 m gap, and a goal behind it off the gap's line
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("gap.toml");
+    std::fs::write(&world, wall_world(4.0)).unwrap();
+    let qtable = table(dir.path());
+    let (addr, sitl) = serve(&world).await;
+    // WHEN `qavoid fly --goal 10,8` flies it
+    let out = fly(args(
+        &addr,
+        &qtable,
+        &world,
+        &["--goal", "10,8", "--land-at-end", "--picture"],
+    )
+    .into_iter()
+    .chain([dir.path().join("gap.png").display().to_string()])
+    .collect())
+    .await;
+    let stats = sitl.stop().await;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // THEN the goal is reached, the vehicle lands, nothing was touched (the SITL's own
+    // contact count and the companion's path check agree)
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("flight completed, landed"), "{stdout}");
+    assert!(stdout.contains("waypoints reached 1/1"), "{stdout}");
+    assert!(
+        stdout.contains("collisions (path samples touching the world's obstacles): 0"),
+        "{stdout}"
+    );
+    assert_eq!(stats.collisions, 0, "{stats:?}");
+    assert!(stderr.contains("goal: waypoint 1/1 reached"), "{stderr}");
+    assert!(std::fs::metadata(dir.path().join("gap.png")).unwrap().len() > 1000);
+}
+
+#[test]
+fn a_goal_inside_an_obstacle_is_refused_before_connecting() {
+    // GIVEN a goal on the wall itself (no autopilot is even listening)
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("closed.toml");
+    std::fs::write(&world, wall_world(0.0)).unwrap();
+    let qtable = table(dir.path());
+    // WHEN `qavoid fly --goal 5,3` starts
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args(args(
+            "udpout:127.0.0.1:9",
+            &qtable,
+            &world,
+            &["--goal", "5,3"],
+        ))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // THEN it refuses at once, saying which goal, why and what to do
+    assert!(!out.status.success());
+    assert!(stderr.contains("the goal"), "{stderr}");
+    assert!(stderr.contains("inside an obstacle"), "{stderr}");
+    assert!(stderr.contains("refused before take-off"), "{stderr}");
+    assert!(!stderr.contains("waiting for an autopilot"), "{stderr}");
+    // AND a goal outside the fence likewise
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args(args(
+            "udpout:127.0.0.1:9",
+            &qtable,
+            &world,
+            &["--goal", "30,0"],
+        ))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("outside the geofence"), "{stderr}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_unreachable_goal_ends_in_a_hold_with_a_message() {
+    // GIVEN a goal behind a closed wall
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("closed.toml");
+    std::fs::write(&world, wall_world(0.0)).unwrap();
+    let qtable = table(dir.path());
+    let (addr, sitl) = serve(&world).await;
+    // WHEN `qavoid fly --goal 10,0` flies with a short give-up time
+    let out = fly(args(
+        &addr,
+        &qtable,
+        &world,
+        &[
+            "--goal",
+            "10,0",
+            "--land-at-end",
+            "--unreachable-after-s",
+            "6",
+        ],
+    ))
+    .await;
+    let stats = sitl.stop().await;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // THEN it holds (not lands, although asked to land at the end), says why, exits 1, and
+    // touched nothing
+    assert!(!out.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("flight completed, holding"), "{stdout}");
+    assert!(stdout.contains("unreachable"), "{stdout}");
+    assert!(stdout.contains("waypoints reached 0/1"), "{stdout}");
+    assert!(
+        stderr.contains("route was not flown to its end"),
+        "{stderr}"
+    );
+    assert_eq!(stats.collisions, 0, "{stats:?}");
+}
