@@ -298,7 +298,7 @@ fn map_box(fence: Option<&Fence>, route: &Route) -> ((f64, f64), (f64, f64)) {
     ((n0 - pad_m, n1 + pad_m), (e0 - pad_m, e1 + pad_m))
 }
 
-/// "waypoints reached 2/3, 41.2 s, path 37.0 m vs straight line 30.0 m (1.23 x)".
+/// "waypoints reached 2/3, 41.2 s (wall clock), path 37.0 m vs straight line 30.0 m (1.23 x)".
 fn goal_summary(r: &FlightReport, route: &Route, reached_at_s: &[f64], reached: usize) -> String {
     let start = r.decisions.first();
     let start_ne = start.map_or(PointNe::new(0.0, 0.0), |d| {
@@ -311,7 +311,7 @@ fn goal_summary(r: &FlightReport, route: &Route, reached_at_s: &[f64], reached: 
         _ => 0.0,
     };
     format!(
-        "waypoints reached {reached}/{}, {time:.1} s, path {:.1} m vs straight line {straight:.1} m ({:.2} x)",
+        "waypoints reached {reached}/{}, {time:.1} s (wall clock), path {:.1} m vs straight line {straight:.1} m ({:.2} x)",
         route.waypoints.len(),
         r.stats.distance_m,
         if straight > 0.0 { r.stats.distance_m / straight } else { f64::NAN }
