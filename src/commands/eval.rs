@@ -8,6 +8,7 @@ use qavoid_sitl::world::World;
 
 use rand::{Rng, SeedableRng};
 
+mod goals;
 mod suite;
 mod sweep;
 
@@ -100,6 +101,11 @@ pub struct Args {
     /// (flights-<NAME>.png beside the survival picture).
     #[arg(long, value_name = "NAME")]
     pub map_world: Option<String>,
+    /// With --suite: fly N random start/goal pairs per suite world (goals 10-40 m away)
+    /// with every goal pilot instead (straight, straight + shield, VFH, the flight's seen-map
+    /// planner, A* on the known map), in the table's environment.
+    #[arg(long, value_name = "N", requires = "suite")]
+    pub goals: Option<u32>,
     /// Run the sensor-fault sweep instead (each fault at a few levels, shield off and on) over
     /// --qtable and any more tables given here; prints a Markdown table (or JSON with --json).
     #[arg(long, num_args = 0.., value_name = "MORE_QTABLES")]
@@ -148,6 +154,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     .into(),
             )
             .into());
+        }
+        if let Some(n) = args.goals {
+            return goals::run(suite_path, &args.qtable, n, args.seed, args.json);
         }
         let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
             (true, Some(m)) => Some(m),

@@ -13,6 +13,7 @@ use super::common::InputError;
 use super::flight::{connect, draw_flight_to_goals, fly_connected, print_summary, FlyPlan};
 use qavoid::goal::baselines::VfhConfig;
 use qavoid::goal::check_route;
+use qavoid::goal::eval::around;
 use qavoid::goal::follow::{FollowConfig, RouteFollower};
 use qavoid::goal::geo::{parse_goal_geo, parse_goal_ne, LatLon, MapProjection, PointNe};
 use qavoid::goal::items::route_of_items;
@@ -282,20 +283,22 @@ impl GoalFlight {
     }
 }
 
-/// The box the flight's map covers: the fence, else the route and the origin with 20 m round.
+/// The box the flight's map covers: the origin and the route with
+/// `goal::eval::MAP_MARGIN_M` round, inside the fence when there is one.
 fn map_box(fence: Option<&Fence>, route: &Route) -> ((f64, f64), (f64, f64)) {
-    if let Some(f) = fence {
-        return ((f.north_min_m, f.north_max_m), (f.east_min_m, f.east_max_m));
-    }
-    let pad_m = 20.0;
-    let (mut n0, mut n1, mut e0, mut e1) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let inf = f64::INFINITY;
+    let (n_lim, e_lim) = fence.map_or(((-inf, inf), (-inf, inf)), |f| {
+        ((f.north_min_m, f.north_max_m), (f.east_min_m, f.east_max_m))
+    });
+    let (mut n, mut e) = ((0.0f64, 0.0f64), (0.0f64, 0.0f64));
     for w in &route.waypoints {
-        n0 = n0.min(w.at.north_m);
-        n1 = n1.max(w.at.north_m);
-        e0 = e0.min(w.at.east_m);
-        e1 = e1.max(w.at.east_m);
+        n = (n.0.min(w.at.north_m), n.1.max(w.at.north_m));
+        e = (e.0.min(w.at.east_m), e.1.max(w.at.east_m));
     }
-    ((n0 - pad_m, n1 + pad_m), (e0 - pad_m, e1 + pad_m))
+    (
+        around(n_lim.0, n_lim.1, n.0, n.1),
+        around(e_lim.0, e_lim.1, e.0, e.1),
+    )
 }
 
 /// "waypoints reached 2/3, 41.2 s (wall clock), path 37.0 m vs straight line 30.0 m (1.23 x)".

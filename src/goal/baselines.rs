@@ -103,10 +103,16 @@ impl Default for VfhConfig {
     }
 }
 
-/// Distance from point `p` to the segment from the origin to `d * len` (unit `d`), metres.
-fn dist_to_ray_segment(p: (f64, f64), d: (f64, f64), len: f64) -> f64 {
-    let t = (p.0 * d.0 + p.1 * d.1).clamp(0.0, len);
-    (p.0 - t * d.0).hypot(p.1 - t * d.1)
+/// Distance from point `p` to the segment from the origin to `d * len` (unit `d`), metres;
+/// `None` for a point not ahead along `d` (moving that way does not bring it nearer: a post
+/// 1.3 m to the side must not block the ways away from it).
+fn dist_to_ray_segment(p: (f64, f64), d: (f64, f64), len: f64) -> Option<f64> {
+    let along = p.0 * d.0 + p.1 * d.1;
+    if along <= 0.0 {
+        return None;
+    }
+    let t = along.min(len);
+    Some((p.0 - t * d.0).hypot(p.1 - t * d.1))
 }
 
 /// The binary polar histogram: `blocked[k]` for the direction `k * 360 / sectors` degrees left
@@ -128,9 +134,9 @@ pub fn blocked_directions(scan: &Scan, cfg: &VfhConfig, look_m: f64) -> Vec<bool
         .map(|k| {
             let a = (k as f64 * 360.0 / n as f64).to_radians();
             let d = (a.cos(), a.sin());
-            points
-                .iter()
-                .any(|&p| dist_to_ray_segment(p, d, look_m) < cfg.safety_radius_m)
+            points.iter().any(|&p| {
+                dist_to_ray_segment(p, d, look_m).is_some_and(|x| x < cfg.safety_radius_m)
+            })
         })
         .collect()
 }
@@ -221,6 +227,21 @@ mod tests {
             &mut out,
         );
         out
+    }
+
+    #[test]
+    fn a_post_nearer_than_the_radius_blocks_only_the_ways_towards_it() {
+        // GIVEN a post whose surface is 1.3 m north of the vehicle (inside VFH's 1.5 m radius)
+        let w = post_world(&[(1.6, 0.0, 0.3)]);
+        let here = pose(0.0, 0.0, 0.0);
+        let cfg = VfhConfig::default();
+        let blocked = blocked_directions(&scan_at(&w, &here), &cfg, cfg.window_m);
+        let at = |deg: f64| blocked[(deg / 5.0).round() as usize % 72];
+        // THEN ahead and the sides that graze it are blocked, the ways away from it are not (an
+        // earlier version blocked every direction here: the vehicle turned in place until it
+        // gave up)
+        assert!(at(0.0) && at(90.0) && at(270.0));
+        assert!(!at(180.0) && !at(135.0) && !at(225.0), "{blocked:?}");
     }
 
     #[test]

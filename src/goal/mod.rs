@@ -21,10 +21,13 @@
 //! - [`baselines`]: straight to the goal (with or without the shield), a vector field histogram.
 //! - [`mapping`]: the seeker a flight flies: remembered lidar returns, A* over them, VFH towards
 //!   the path's next vertex.
+//! - [`eval`]: `qavoid eval --goals`: random start/goal pairs flown by each pilot through the
+//!   follower and the one decision rule in the simulator.
 //! - [`grid`]: the map-aware upper bound: A* on an inflated occupancy grid, then followed.
 
 pub mod baselines;
 pub mod check;
+pub mod eval;
 pub mod features;
 pub mod follow;
 pub mod geo;

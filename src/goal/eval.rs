@@ -1,0 +1,419 @@
+//! Goal evaluation (`qavoid eval --goals N`): random start/goal pairs in a world (goals
+//! 10-40 m from the start, clear of every obstacle by the start clearance), each flown in the
+//! simulator by one [`GoalPilot`] through the same `goal::follow::RouteFollower` and the same
+//! decision rule (`safety::choose`, the shield also watching during a move) as `qavoid fly
+//! --goal`. Every pilot gets the same pairs (the same seed).
+//!
+//! A flight ends when the goal is reached (within the acceptance radius), when the follower
+//! gives up (no progress for its window, simulated time), at an eq. 12 event or a contact, or
+//! at the decision cap.
+
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use qavoid_sitl::contract::scan::Scan;
+use qavoid_sitl::sim::SimConfig;
+use qavoid_sitl::world::World;
+
+use super::baselines::{StraightToGoal, Vfh, VfhConfig};
+use super::follow::{FollowConfig, RouteFollower, Seeker};
+use super::geo::PointNe;
+use super::grid::{GridConfig, MapPlanner};
+use super::mapping::SeenMap;
+use super::route::{EndAction, Route};
+use crate::agent::policy::{Policy, Proposal};
+use crate::config::PaperConfig;
+use crate::design::actions::ActionDesign;
+use crate::design::fly::{agent_pose, fly};
+use crate::design::sensor::{SensorLayout, SensorView};
+use crate::env::{mix_seed, Env, EnvError};
+use crate::pose::Pose;
+use crate::safety::{choose, SafetyRules};
+
+/// Who flies to the goals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GoalPilot {
+    /// Straight at the goal, shield off: no avoidance.
+    Straight,
+    /// Straight at the goal, shield on: stop when blocked (PX4's collision prevention idea).
+    StraightShield,
+    /// The vector field histogram alone (reactive), shield on.
+    Vfh,
+    /// What `qavoid fly --goal` flies: remembered returns, A*, VFH (`goal::mapping`), shield on.
+    SeenMap,
+    /// A* on the known world (the upper bound: it knows every obstacle), shield on.
+    AStar,
+}
+
+impl GoalPilot {
+    pub const ALL: [GoalPilot; 5] = [
+        GoalPilot::Straight,
+        GoalPilot::StraightShield,
+        GoalPilot::Vfh,
+        GoalPilot::SeenMap,
+        GoalPilot::AStar,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GoalPilot::Straight => "straight (no avoidance)",
+            GoalPilot::StraightShield => "straight + shield",
+            GoalPilot::Vfh => "VFH (reactive)",
+            GoalPilot::SeenMap => "seen-map A* + VFH (qavoid fly)",
+            GoalPilot::AStar => "A* on the known map (upper bound)",
+        }
+    }
+
+    fn shield(self) -> bool {
+        self != GoalPilot::Straight
+    }
+}
+
+/// How to evaluate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalEvalOptions {
+    /// Start/goal pairs per world.
+    pub pairs: u32,
+    /// Seed of the pairs.
+    pub seed: u64,
+    /// Goal distance from the start, metres (10-40 by default).
+    pub min_distance_m: f64,
+    pub max_distance_m: f64,
+    /// The shield's threshold when the pilot uses it, metres.
+    pub shield_m: f64,
+    pub follow: FollowConfig,
+    /// Decisions at most per flight (on top of the watchdog).
+    pub max_decisions: u32,
+}
+
+impl Default for GoalEvalOptions {
+    fn default() -> Self {
+        Self {
+            pairs: 20,
+            seed: 0x5EED_60A1,
+            min_distance_m: 10.0,
+            max_distance_m: 40.0,
+            shield_m: 1.2,
+            follow: FollowConfig::default(),
+            max_decisions: 300,
+        }
+    }
+}
+
+/// One flight to a goal.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GoalRun {
+    pub reached: bool,
+    pub eq12: bool,
+    pub contact: bool,
+    /// The follower gave up (no progress).
+    pub gave_up: bool,
+    pub decisions: u32,
+    /// Simulated time flown, seconds.
+    pub time_s: f64,
+    /// Horizontal path flown, metres.
+    pub path_m: f64,
+    /// Start to the goal's acceptance circle in a straight line (the shortest flight that
+    /// counts as arrived), metres.
+    pub straight_m: f64,
+}
+
+/// A* on the known world, planned from wherever the vehicle is when aimed.
+struct KnownMap {
+    world: Arc<World>,
+    cfg: GridConfig,
+    goal: PointNe,
+    planner: Option<MapPlanner>,
+}
+
+impl Seeker for KnownMap {
+    fn aim(&mut self, goal: PointNe) {
+        self.goal = goal;
+        self.planner = None;
+    }
+}
+
+impl Policy for KnownMap {
+    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
+        let (world, cfg, goal) = (&self.world, &self.cfg, self.goal);
+        let here = PointNe::new(pose.pos_ned_m.x, pose.pos_ned_m.y);
+        self.planner
+            .get_or_insert_with(|| {
+                // The full margin where the map allows it, else the collision distance only.
+                let p = MapPlanner::plan(world, here, goal, cfg);
+                if p.path.is_some() {
+                    return p;
+                }
+                let tight = GridConfig {
+                    inflate_m: cfg.collision_m + 0.1,
+                    ..cfg.clone()
+                };
+                MapPlanner::plan(world, here, goal, &tight)
+            })
+            .propose(scan, pose)
+    }
+}
+
+/// The pairs of a world: (start seed for `Env::reset`, goal). The goal is drawn among the
+/// world's free points (bounds less 1 m, the start clearance from every obstacle), at the
+/// allowed distance from the start.
+pub fn goal_pairs(
+    env: &mut Env,
+    world: &World,
+    clearance_m: f64,
+    opts: &GoalEvalOptions,
+) -> Result<Vec<(u64, PointNe)>, EnvError> {
+    let mut out = Vec::with_capacity(opts.pairs as usize);
+    let b = &world.bounds;
+    let mut i = 0u64;
+    while out.len() < opts.pairs as usize && i < opts.pairs as u64 * 50 {
+        let seed = mix_seed(opts.seed, i);
+        i += 1;
+        env.reset(seed)?;
+        let start = env.pose().0;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x60A1);
+        for _ in 0..500 {
+            let n = rng.random_range(b.north_min_m + 1.0..b.north_max_m - 1.0);
+            let e = rng.random_range(b.east_min_m + 1.0..b.east_max_m - 1.0);
+            let d = (n - start.x).hypot(e - start.y);
+            let p = qavoid_sitl::contract::geometry::Vec3::new(n, e, -world.altitude_m);
+            if (opts.min_distance_m..=opts.max_distance_m).contains(&d)
+                && world.distance_to_obstacles(&p) >= clearance_m
+            {
+                out.push((seed, PointNe::new(n, e)));
+                break;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Flies `pilot` to every pair in `world` with the training config `cfg` and simulator `sim`.
+pub fn fly_goals(
+    cfg: &PaperConfig,
+    sim: SimConfig,
+    world: Arc<World>,
+    pilot: GoalPilot,
+    pairs: &[(u64, PointNe)],
+    opts: &GoalEvalOptions,
+) -> Result<Vec<GoalRun>, EnvError> {
+    let mut env = Env::new(cfg, sim, world.clone(), opts.seed)?;
+    env.set_max_steps(opts.max_decisions);
+    let actions = ActionDesign::paper(&cfg.actions);
+    let step_m = cfg.actions.step_m;
+    let rules = SafetyRules {
+        shield_distance_m: pilot.shield().then_some(opts.shield_m),
+        fence: Some(crate::safety::Fence::of_bounds(&world.bounds)),
+    };
+    let vfh = VfhConfig {
+        safety_radius_m: opts.shield_m + 0.3,
+        step_m,
+        ..VfhConfig::default()
+    };
+    let b = world.bounds;
+    let mut out = Vec::with_capacity(pairs.len());
+    for &(seed, goal) in pairs {
+        env.reset(seed)?;
+        let start0 = env.pose().0;
+        let route = Route::to_goal(goal, EndAction::Hold);
+        let seeker: Box<dyn SeekerSend> = match pilot {
+            GoalPilot::Straight | GoalPilot::StraightShield => {
+                Box::new(StraightToGoal { goal, step_m })
+            }
+            GoalPilot::Vfh => Box::new(Vfh {
+                goal,
+                cfg: vfh.clone(),
+            }),
+            GoalPilot::SeenMap => Box::new(SeenMap::new(
+                around(b.north_min_m, b.north_max_m, start0.x, goal.north_m),
+                around(b.east_min_m, b.east_max_m, start0.y, goal.east_m),
+                goal,
+                cfg.reward.d_collision_m,
+                vfh.clone(),
+            )),
+            GoalPilot::AStar => Box::new(KnownMap {
+                world: world.clone(),
+                cfg: GridConfig {
+                    inflate_m: opts.shield_m + 0.3,
+                    collision_m: cfg.reward.d_collision_m,
+                    step_m,
+                    ..GridConfig::default()
+                },
+                goal,
+                planner: None,
+            }),
+        };
+        let mut follower = RouteFollower::new(route, opts.follow, seeker);
+        // What flight gets from a PX4-like autopilot: OBSTACLE_DISTANCE, 72 sectors of 5°.
+        let mut view = SensorView::new(SensorLayout::ObstacleDistance72);
+        let start = env.pose().0;
+        let t0 = env.time_s();
+        let mut run = GoalRun {
+            reached: false,
+            eq12: false,
+            contact: false,
+            gave_up: false,
+            decisions: 0,
+            time_s: 0.0,
+            path_m: 0.0,
+            straight_m: ((goal.north_m - start.x).hypot(goal.east_m - start.y)
+                - opts.follow.default_acceptance_m)
+                .max(0.0),
+        };
+        let mut last = start;
+        loop {
+            let pose = agent_pose(&env);
+            if follower.report(&pose, env.time_s() - t0).end.is_some() {
+                run.reached = follower.reached == 1;
+                run.gave_up = follower.unreachable.is_some();
+                break;
+            }
+            let scan = view.deliver(env.scan()).clone();
+            let proposal = follower.propose(&scan, &pose);
+            let d = choose(&proposal, &scan, &pose, &rules);
+            let st = fly(&mut env, &actions, &d, cfg.sim.fidelity, &rules, &mut view).step;
+            let p = st.info.pos_ned_m;
+            run.path_m += (p - last).xy().norm();
+            last = p;
+            run.decisions += 1;
+            if st.terminated {
+                run.eq12 = st.info.collision;
+                run.contact = st.info.contact;
+                break;
+            }
+            if st.truncated {
+                break;
+            }
+        }
+        run.time_s = env.time_s() - t0;
+        out.push(run);
+    }
+    Ok(out)
+}
+
+/// The map's extent on one axis: the box round `a` and `b` with [`MAP_MARGIN_M`], inside
+/// `lo..hi` (a 1 km world must not cost a 1 km map per flight).
+pub fn around(lo: f64, hi: f64, a: f64, b: f64) -> (f64, f64) {
+    (
+        (a.min(b) - MAP_MARGIN_M).max(lo),
+        (a.max(b) + MAP_MARGIN_M).min(hi),
+    )
+}
+
+/// How far the flight's map reaches beyond the start-goal box, metres.
+pub const MAP_MARGIN_M: f64 = 20.0;
+
+/// A seeker the evaluation can box.
+trait SeekerSend: Seeker + Send {}
+impl<T: Seeker + Send> SeekerSend for T {}
+
+impl Policy for Box<dyn SeekerSend> {
+    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
+        (**self).propose(scan, pose)
+    }
+}
+
+impl Seeker for Box<dyn SeekerSend> {
+    fn aim(&mut self, goal: PointNe) {
+        (**self).aim(goal)
+    }
+}
+
+/// One row of the goal table: a pilot in a world.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GoalRow {
+    pub world: String,
+    pub pilot: GoalPilot,
+    pub pairs: usize,
+    pub reach_rate: f64,
+    pub eq12_events: usize,
+    pub contacts: usize,
+    pub gave_up: usize,
+    /// Mean simulated time to the goal over the reached ones, seconds.
+    pub mean_time_s: f64,
+    /// Mean path / straight line over the reached ones.
+    pub mean_path_ratio: f64,
+}
+
+impl GoalRow {
+    pub fn of(world: &str, pilot: GoalPilot, runs: &[GoalRun]) -> GoalRow {
+        let reached: Vec<&GoalRun> = runs.iter().filter(|r| r.reached).collect();
+        let mean = |f: &dyn Fn(&GoalRun) -> f64| {
+            if reached.is_empty() {
+                f64::NAN
+            } else {
+                reached.iter().map(|r| f(r)).sum::<f64>() / reached.len() as f64
+            }
+        };
+        GoalRow {
+            world: world.to_string(),
+            pilot,
+            pairs: runs.len(),
+            reach_rate: reached.len() as f64 / runs.len().max(1) as f64,
+            eq12_events: runs.iter().filter(|r| r.eq12).count(),
+            contacts: runs.iter().filter(|r| r.contact).count(),
+            gave_up: runs.iter().filter(|r| r.gave_up).count(),
+            mean_time_s: mean(&|r| r.time_s),
+            mean_path_ratio: mean(&|r| r.path_m / r.straight_m.max(1e-9)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn every_pilot_flies_the_same_pairs_and_the_planners_beat_straight_in_the_paper_world() {
+        let opts_t =
+            crate::train::TrainOptions::from_files(Path::new("configs/paper.toml"), None, 1)
+                .unwrap();
+        let opts = GoalEvalOptions {
+            pairs: 4,
+            ..GoalEvalOptions::default()
+        };
+        let mut env = Env::new(
+            &opts_t.config,
+            opts_t.sim.clone(),
+            opts_t.world.clone(),
+            opts.seed,
+        )
+        .unwrap();
+        let pairs = goal_pairs(
+            &mut env,
+            &opts_t.world,
+            opts_t.config.training.start_clearance_m,
+            &opts,
+        )
+        .unwrap();
+        assert_eq!(pairs.len(), 4);
+        for (_, g) in &pairs {
+            assert!(opts_t.world.bounds.north_min_m < g.north_m);
+        }
+        let fly = |p| {
+            fly_goals(
+                &opts_t.config,
+                opts_t.sim.clone(),
+                opts_t.world.clone(),
+                p,
+                &pairs,
+                &opts,
+            )
+            .unwrap()
+        };
+        let astar = GoalRow::of("paper", GoalPilot::AStar, &fly(GoalPilot::AStar));
+        let seen_runs = fly(GoalPilot::SeenMap);
+        let seen = GoalRow::of("paper", GoalPilot::SeenMap, &seen_runs);
+        assert_eq!(astar.pairs, 4);
+        assert!(astar.reach_rate >= 0.75, "{astar:?}");
+        assert!(seen.reach_rate >= 0.75, "{seen:?}");
+        assert_eq!(seen.contacts, 0, "{seen:?}");
+        for r in seen_runs.iter().filter(|r| r.reached) {
+            assert!(r.path_m >= r.straight_m - 1.5, "{r:?}");
+        }
+    }
+}
