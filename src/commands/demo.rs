@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use super::common::{ctrl_c, load_signing_key};
-use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
+use super::flight::{draw_flight_to_goals, fly_plan, print_summary, FlyPlan};
+use super::goal_flight::{fly_to_goals, GoalArgs};
 use qavoid::agent::policy::QPolicy;
 use qavoid::agent::QTable;
 use qavoid::link::address::Address;
@@ -45,6 +46,10 @@ pub struct Args {
     /// characters, or a passphrase): the SITL and the companion each ignore unsigned frames.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Fly to a goal or through waypoints instead of a number of decisions (e.g.
+    /// `--waypoints configs/waypoints/paper-cross.toml`); the picture shows them.
+    #[command(flatten)]
+    pub goal: GoalArgs,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -123,7 +128,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "built-in SITL ({} profile, x{} speed) on udp 127.0.0.1:{port}; flying {} decisions over MAVLink",
         args.profile, args.speedup, args.decisions
     );
-    let plan = FlyPlan {
+    let mut plan = FlyPlan {
         address: format!("udpout:127.0.0.1:{port}")
             .parse::<Address>()
             .expect("a well-formed loopback address"),
@@ -139,20 +144,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    let report = rt.block_on(async { fly_plan(&plan, &mut policy, ctrl_c()).await });
+    let step_m = policy.config().actions.step_m;
+    let report = rt.block_on(async {
+        if args.goal.any() {
+            // The route ends the flight, not the decision count.
+            plan.mission.max_decisions = None;
+            let f = fly_to_goals(&mut plan, &args.goal, step_m, ctrl_c()).await?;
+            Ok((f.marks(), Some(f.summary), f.report))
+        } else {
+            let r = fly_plan(&plan, &mut policy, ctrl_c()).await?;
+            anyhow::Ok((Vec::new(), None, r))
+        }
+    });
     let _ = stop_tx.send(());
     let stats = match sitl.join() {
         Ok(r) => r.context("the built-in SITL failed")?,
         Err(_) => anyhow::bail!("the SITL thread panicked"),
     };
-    let report = report?;
+    let (marks, goal_summary, report) = report?;
     print_summary(&report, &plan);
+    if let Some(g) = goal_summary {
+        println!("  goal: {g}");
+    }
     println!(
         "  SITL: {:.1} s simulated in {:.1} s, physical contacts {}",
         stats.sim_time_s, stats.wall_time_s, stats.collisions
     );
     let png = args.out.join("flight.png");
-    draw_flight(&png, &report, plan.world.as_ref())?;
+    draw_flight_to_goals(&png, &report, plan.world.as_ref(), &marks)?;
     println!("  picture: {}", png.display());
     println!(
         "demo done in {:.1} s; everything is in {}",
