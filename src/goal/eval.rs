@@ -5,8 +5,9 @@
 //! --goal`. Every pilot gets the same pairs (the same seed).
 //!
 //! A flight ends when the goal is reached (within the acceptance radius), when the follower
-//! gives up (no progress for its window, simulated time), at an eq. 12 event or a contact, or
-//! at the decision cap.
+//! gives up (no progress for its window, simulated time), at a contact, or at the decision cap.
+//! An eq. 12 event (a return nearer than the collision distance) is counted, and the flight goes
+//! on: it is the shield's job to keep it from becoming a contact.
 
 use std::sync::Arc;
 
@@ -107,6 +108,7 @@ impl Default for GoalEvalOptions {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct GoalRun {
     pub reached: bool,
+    /// At least one eq. 12 event during the flight.
     pub eq12: bool,
     pub contact: bool,
     /// The follower gave up (no progress).
@@ -279,9 +281,11 @@ pub fn fly_goals(
             run.path_m += (p - last).xy().norm();
             last = p;
             run.decisions += 1;
-            if st.terminated {
-                run.eq12 = st.info.collision;
-                run.contact = st.info.contact;
+            // An eq. 12 event is counted and the flight goes on (the shield, when on, keeps
+            // it off the obstacle); a contact ends it.
+            run.eq12 |= st.info.collision;
+            if st.info.contact {
+                run.contact = true;
                 break;
             }
             if st.truncated {
