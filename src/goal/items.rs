@@ -9,7 +9,8 @@
 //!   waypoint held param1 s), NAV_SPLINE_WAYPOINT (flown as a plain waypoint, with a warning:
 //!   avoidance decides the path anyway), NAV_TAKEOFF (its altitude is the take-off altitude;
 //!   the vehicle takes off where it stands), NAV_LAND (fly to it when it has a position, then
-//!   land: the route ends), NAV_RETURN_TO_LAUNCH (the route ends with RTL), NAV_LOITER_UNLIM
+//!   land: the route ends), NAV_RETURN_TO_LAUNCH (the route ends with a flight home, with
+//!   avoidance, and a landing there), NAV_LOITER_UNLIM
 //!   (fly to it and hold: the route ends there, later items are never reached);
 //! - **skipped with a warning**: what changes neither where the vehicle goes nor how high:
 //!   speed (DO_CHANGE_SPEED: the step length sets the speed), camera, gimbal, ROI, servo,

@@ -36,7 +36,8 @@ use super::geo::{LatLon, MapProjection, PointNe};
 pub enum EndAction {
     /// PX4 AUTO.LAND / ArduPilot LAND where it is.
     Land,
-    /// PX4 AUTO.RTL / ArduPilot RTL: the autopilot flies home itself.
+    /// Return to launch: the companion flies home itself, with avoidance, and lands there
+    /// (the autopilot's own RTL would fly straight home over whatever is in the way).
     Rtl,
     /// Stay at the last waypoint (PX4 AUTO.LOITER / ArduPilot holds its GUIDED target).
     #[default]
