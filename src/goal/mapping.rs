@@ -157,16 +157,21 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_seen_wall_is_planned_round_and_the_first_move_heads_for_its_end() {
-        // GIVEN a wall seen ahead ending at east +2 m, the goal straight behind it
-        let mut m = SeenMap::new(
+    /// A map over 20 x 24 m, the goal 10 m north of the origin.
+    fn map_to_10_north() -> SeenMap {
+        SeenMap::new(
             (-5.0, 15.0),
             (-12.0, 12.0),
             PointNe::new(10.0, 0.0),
             1.2,
             VfhConfig::default(),
-        );
+        )
+    }
+
+    #[test]
+    fn a_seen_wall_is_planned_round_and_the_first_move_heads_for_its_end() {
+        // GIVEN a wall seen ahead ending at east +2 m, the goal straight behind it
+        let mut m = map_to_10_north();
         let p = m.propose(&wall_scan(2.0), &pose(0.0, 0.0, 0.0));
         // THEN the plan passes east of the wall's end with the margin
         let path = m.path.clone().expect("a path round the wall");
@@ -185,13 +190,7 @@ mod tests {
 
     #[test]
     fn nothing_seen_means_straight_to_the_goal() {
-        let mut m = SeenMap::new(
-            (-5.0, 15.0),
-            (-12.0, 12.0),
-            PointNe::new(10.0, 0.0),
-            1.2,
-            VfhConfig::default(),
-        );
+        let mut m = map_to_10_north();
         let p = m.propose(&Scan::default(), &pose(0.0, 0.0, 0.0));
         let next = p.candidates[0].next.pos_ned_m;
         assert!(

@@ -49,6 +49,28 @@ async fn serve(world: &Path) -> (String, crate::support::Running) {
     (addr, running)
 }
 
+/// Flies `qavoid fly EXTRA` against the SITL in `wall_world(gap_m)`: its output, the SITL's
+/// counters, and the directory (the world, the table, the picture).
+async fn fly_wall(
+    gap_m: f64,
+    extra: &[&str],
+) -> (
+    std::process::Output,
+    qavoid_sitl::autopilot::RunStats,
+    tempfile::TempDir,
+) {
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("wall.toml");
+    std::fs::write(&world, wall_world(gap_m)).unwrap();
+    let qtable = table(dir.path());
+    let (addr, sitl) = serve(&world).await;
+    let mut a = args(&addr, &qtable, &world, extra);
+    a.push("--picture".into());
+    a.push(dir.path().join("wall.png").display().to_string());
+    let out = fly(a).await;
+    (out, sitl.stop().await, dir)
+}
+
 /// A table the fly command loads for its settings (the goal planner steers).
 fn table(dir: &Path) -> std::path::PathBuf {
     let p = dir.join("qtable.json");
@@ -83,23 +105,8 @@ fn args(addr: &str, qtable: &Path, world: &Path, extra: &[&str]) -> Vec<String> 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_goal_behind_a_wall_is_reached_through_its_gap_without_contact() {
     // GIVEN a wall across the way with a 4 m gap, and a goal behind it off the gap's line
-    let dir = tempfile::tempdir().unwrap();
-    let world = dir.path().join("gap.toml");
-    std::fs::write(&world, wall_world(4.0)).unwrap();
-    let qtable = table(dir.path());
-    let (addr, sitl) = serve(&world).await;
     // WHEN `qavoid fly --goal 10,8` flies it
-    let out = fly(args(
-        &addr,
-        &qtable,
-        &world,
-        &["--goal", "10,8", "--land-at-end", "--picture"],
-    )
-    .into_iter()
-    .chain([dir.path().join("gap.png").display().to_string()])
-    .collect())
-    .await;
-    let stats = sitl.stop().await;
+    let (out, stats, dir) = fly_wall(4.0, &["--goal", "10,8", "--land-at-end"]).await;
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     // THEN the goal is reached, the vehicle lands, nothing was touched (the SITL's own
@@ -113,7 +120,12 @@ async fn a_goal_behind_a_wall_is_reached_through_its_gap_without_contact() {
     );
     assert_eq!(stats.collisions, 0, "{stats:?}");
     assert!(stderr.contains("goal: waypoint 1/1 reached"), "{stderr}");
-    assert!(std::fs::metadata(dir.path().join("gap.png")).unwrap().len() > 1000);
+    assert!(
+        std::fs::metadata(dir.path().join("wall.png"))
+            .unwrap()
+            .len()
+            > 1000
+    );
 }
 
 #[test]
@@ -157,16 +169,9 @@ fn a_goal_inside_an_obstacle_is_refused_before_connecting() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_unreachable_goal_ends_in_a_hold_with_a_message() {
     // GIVEN a goal behind a closed wall
-    let dir = tempfile::tempdir().unwrap();
-    let world = dir.path().join("closed.toml");
-    std::fs::write(&world, wall_world(0.0)).unwrap();
-    let qtable = table(dir.path());
-    let (addr, sitl) = serve(&world).await;
     // WHEN `qavoid fly --goal 10,0` flies with a short give-up time
-    let out = fly(args(
-        &addr,
-        &qtable,
-        &world,
+    let (out, stats, _dir) = fly_wall(
+        0.0,
         &[
             "--goal",
             "10,0",
@@ -174,9 +179,8 @@ async fn an_unreachable_goal_ends_in_a_hold_with_a_message() {
             "--unreachable-after-s",
             "6",
         ],
-    ))
+    )
     .await;
-    let stats = sitl.stop().await;
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     // THEN it holds (not lands, although asked to land at the end), says why, exits 1, and

@@ -8,14 +8,9 @@ timeout; exit code 0 = uploaded and accepted.
 """
 import argparse
 import math
-import os
 import sys
-import time
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
-
-M = mavutil.mavlink
+from gcs import M, connect, recv as recv_on, upload
 EARTH_M = 6378137.0
 
 
@@ -29,16 +24,10 @@ def main():
     ap.add_argument("--port", type=int, required=True, help="UDP port the SITL sends to")
     ap.add_argument("--profile", choices=["px4", "ardupilot"], required=True)
     args = ap.parse_args()
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{args.port}", source_system=245,
-                                      source_component=190, dialect="ardupilotmega")
+    conn = connect(args.port)
 
     def recv(types, timeout, cond=lambda m: True):
-        end = time.time() + timeout
-        while time.time() < end:
-            m = conn.recv_match(type=types, blocking=True, timeout=0.2)
-            if m is not None and m.get_type() != "BAD_DATA" and cond(m):
-                return m
-        return None
+        return recv_on(conn, types, timeout, cond)
 
     if recv("HEARTBEAT", 10, lambda m: m.get_srcSystem() == 1) is None:
         fail("no HEARTBEAT")
@@ -77,17 +66,7 @@ def main():
         conn.mav.mission_item_int_send(1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, nan, x, y, z,
                                        M.MAV_MISSION_TYPE_MISSION)
 
-    conn.mav.mission_count_send(1, 1, len(items), M.MAV_MISSION_TYPE_MISSION)
-    end = time.time() + 20
-    result = None
-    while time.time() < end and result is None:
-        m = recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 1.0)
-        if m is None:
-            conn.mav.mission_count_send(1, 1, len(items), M.MAV_MISSION_TYPE_MISSION)
-        elif m.get_type() == "MISSION_ACK":
-            result = m.type
-        else:
-            send_item(m.seq)
+    result = upload(conn, len(items), send_item)
     if result != M.MAV_MISSION_ACCEPTED:
         fail(f"upload ended with {result}")
     print(f"goal mission upload: PASS ({len(items)} items, {args.profile})")

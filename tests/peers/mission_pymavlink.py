@@ -6,14 +6,10 @@ MAV_CMD_MISSION_START and waits for a MISSION_ITEM_REACHED of every item (take-o
 waypoints, land) and the disarm after landing. Every wait has a timeout; exit code 0 = pass.
 """
 import argparse
-import os
 import sys
 import time
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
-
-M = mavutil.mavlink
+from gcs import M, connect, recv as recv_on, upload
 # The SITL's default home (qavoid sitl prints it; HOME_POSITION says it too).
 HOME_WAIT_S = 10
 
@@ -27,16 +23,10 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--port", type=int, required=True, help="UDP port the SITL sends to")
     args = ap.parse_args()
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{args.port}", source_system=245,
-                                      source_component=190, dialect="ardupilotmega")
+    conn = connect(args.port)
 
     def recv(types, timeout, cond=lambda m: True):
-        end = time.time() + timeout
-        while time.time() < end:
-            m = conn.recv_match(type=types, blocking=True, timeout=0.2)
-            if m is not None and m.get_type() != "BAD_DATA" and cond(m):
-                return m
-        return None
+        return recv_on(conn, types, timeout, cond)
 
     hb = recv("HEARTBEAT", 5, lambda m: m.get_srcSystem() == 1)
     if hb is None:
@@ -64,17 +54,7 @@ def main():
                                        M.MAV_MISSION_TYPE_MISSION)
 
     # Upload, answering each request; the count is resent if nothing comes back.
-    conn.mav.mission_count_send(1, 1, len(items), M.MAV_MISSION_TYPE_MISSION)
-    end = time.time() + 20
-    result = None
-    while time.time() < end and result is None:
-        m = recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 1.0)
-        if m is None:
-            conn.mav.mission_count_send(1, 1, len(items), M.MAV_MISSION_TYPE_MISSION)
-        elif m.get_type() == "MISSION_ACK":
-            result = m.type
-        else:
-            send_item(m.seq)
+    result = upload(conn, len(items), send_item)
     if result != M.MAV_MISSION_ACCEPTED:
         fail(f"upload ended with {result}")
     print(f"uploaded {len(items)} items")
