@@ -11,6 +11,7 @@ import math
 import sys
 
 from gcs import M, connect, recv as recv_on, upload
+
 EARTH_M = 6378137.0
 
 

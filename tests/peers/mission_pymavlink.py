@@ -10,6 +10,7 @@ import sys
 import time
 
 from gcs import M, connect, recv as recv_on, upload
+
 # The SITL's default home (qavoid sitl prints it; HOME_POSITION says it too).
 HOME_WAIT_S = 10
 
