@@ -25,6 +25,8 @@ struct Harness {
     climbing_to: Option<f64>,
     landing: bool,
     log: Vec<(f64, Output)>,
+    /// What decides (the scripted forward/left/right unless a test sets another).
+    policy: Box<dyn Policy>,
 }
 
 impl Harness {
@@ -53,6 +55,7 @@ impl Harness {
             climbing_to: None,
             landing: false,
             log: Vec::new(),
+            policy: Box::new(Scripted::default()),
         }
     }
 
@@ -75,7 +78,7 @@ impl Harness {
             scan: Some((&self.scan, self.t - self.scan_t)),
             interrupt: self.interrupt,
         };
-        self.m.step(&inp, &mut Scripted::default(), &mut out);
+        self.m.step(&inp, self.policy.as_mut(), &mut out);
         for o in out {
             self.apply(&o);
             self.log.push((self.t, o));
@@ -546,4 +549,102 @@ fn preflight_fails_clearly_without_lidar() {
         matches!(h.m.outcome(), Some(Outcome::Failed { reason }) if reason.contains("no lidar"))
     );
     assert!(h.commands().is_empty());
+}
+
+/// A route follower flying straight (no obstacles here) to the waypoints given.
+fn follower(points: &[(f64, f64)], end: crate::goal::route::EndAction) -> Box<dyn Policy> {
+    use crate::goal::baselines::StraightToGoal;
+    use crate::goal::follow::{FollowConfig, RouteFollower};
+    use crate::goal::geo::PointNe;
+    use crate::goal::route::{Route, Waypoint};
+    let route = Route {
+        waypoints: points
+            .iter()
+            .map(|&(n, e)| Waypoint {
+                at: PointNe::new(n, e),
+                acceptance_radius_m: None,
+                hold_s: 0.0,
+                label: format!("({n}, {e})"),
+            })
+            .collect(),
+        end,
+        takeoff_altitude_m: None,
+        warnings: Vec::new(),
+    };
+    let seeker = StraightToGoal {
+        goal: PointNe::new(0.0, 0.0),
+        step_m: 1.0,
+    };
+    let cfg = FollowConfig {
+        unreachable_after_s: 5.0,
+        ..FollowConfig::default()
+    };
+    Box::new(RouteFollower::new(route, cfg, seeker))
+}
+
+fn progress(h: &Harness) -> Vec<String> {
+    h.log
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::Event(Event::Progress { message }) => Some(message.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_goal_policy_ends_the_flight_at_its_last_waypoint_with_the_routes_end() {
+    // GIVEN a PX4, no decision budget, and a route of two waypoints ending in a landing
+    let mut c = cfg(AutopilotKind::Px4);
+    c.max_decisions = None;
+    let mut h = Harness::new(c);
+    h.policy = follower(
+        &[(3.0, 0.0), (3.0, 3.0)],
+        crate::goal::route::EndAction::Land,
+    );
+    // WHEN the mission runs
+    h.run(40.0);
+    // THEN both arrivals and the end were reported, in order, and it landed
+    let p = progress(&h);
+    assert_eq!(p.len(), 3, "{p:?}");
+    assert!(p[0].starts_with("waypoint 1/2 reached"), "{p:?}");
+    assert!(p[1].starts_with("waypoint 2/2 reached"), "{p:?}");
+    assert!(p[2].contains("route done: 2/2 waypoints, landing"), "{p:?}");
+    assert_eq!(h.commands().last().unwrap().1, Command::Land);
+    assert_eq!(
+        h.m.outcome(),
+        Some(&Outcome::Completed {
+            interrupted: false,
+            landed: true
+        })
+    );
+}
+
+#[test]
+fn a_goal_policy_that_gives_up_holds_even_when_asked_to_land() {
+    // GIVEN land-at-end, and a waypoint outside the fence (every step towards it is skipped)
+    let mut c = cfg(AutopilotKind::Px4);
+    c.max_decisions = None;
+    c.land_at_end = true;
+    c.fence = Some(Fence {
+        north_min_m: -1.0,
+        north_max_m: 1.0,
+        east_min_m: -1.0,
+        east_max_m: 1.0,
+    });
+    let mut h = Harness::new(c);
+    h.policy = follower(&[(10.0, 0.0)], crate::goal::route::EndAction::Land);
+    // WHEN the mission runs past the 5 s give-up window
+    h.run(30.0);
+    // THEN it says why and holds instead of landing
+    let p = progress(&h);
+    assert!(p.last().unwrap().contains("unreachable"), "{p:?}");
+    assert_eq!(h.commands().last().unwrap().1, Command::Hold);
+    assert_eq!(
+        h.m.outcome(),
+        Some(&Outcome::Completed {
+            interrupted: false,
+            landed: false
+        })
+    );
 }
