@@ -31,6 +31,8 @@ enum Kind {
     Suite,
     /// `configs/grids/*.toml` (`Grid`).
     Grid,
+    /// `configs/waypoints/*.toml` (`WaypointFile`, then its route).
+    Waypoints,
 }
 
 fn configs_dir() -> PathBuf {
@@ -65,6 +67,7 @@ fn config_files() -> Vec<(PathBuf, Kind)> {
                 Some("") => Kind::Paper,
                 Some("suites") => Kind::Suite,
                 Some("grids") => Kind::Grid,
+                Some("waypoints") => Kind::Waypoints,
                 Some("worlds") => Kind::World,
                 Some("vehicle") => Kind::Vehicle,
                 Some("autopilot") => Kind::Autopilot,
@@ -85,6 +88,9 @@ fn load(kind: Kind, path: &Path) -> Result<(), String> {
         Kind::LongFlight => qavoid::design::LongFlightConfig::load(path).map(|_| ()),
         Kind::Suite => qavoid::suite::Suite::load(path).map(|_| ()),
         Kind::Grid => qavoid::sweep::Grid::load(path).map(|_| ()),
+        Kind::Waypoints => qavoid::goal::route::WaypointFile::load(path)
+            .and_then(|w| w.route(path, None))
+            .map(|_| ()),
     };
     r.map_err(|e| e.to_string())
 }
