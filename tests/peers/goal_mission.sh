@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # `qavoid fly --mission` against `qavoid sitl`, with the mission uploaded by an independent
-# ground station (pymavlink, tests/peers/goal_mission_upload.py) on a second link: the PX4
-# profile (mission ends with LAND) and the ArduPilot profile (seq 0 home, ends with RTL). A post
+# ground station on a second link: pymavlink (tests/peers/goal_mission_upload.py) to the PX4
+# profile (mission ends with LAND) and to the ArduPilot profile (seq 0 home, ends with RTL), and
+# MAVSDK's mission plugin (tests/peers/goal_mission_mavsdk.py) to the PX4 profile (RTL after). A post
 # stands on the straight line between the two waypoints (tests/peers/goal_world.toml); each run
 # must reach every waypoint, land, and touch nothing. Uses the .venv of tests/peers/run.sh
 # (created there on first use). Usage: tests/peers/goal_mission.sh (exit code 0 = pass)
@@ -26,9 +27,10 @@ free_port() {
 "$BIN" train --config configs/paper.toml --episodes 100 --eval-starts 0 --out "$WORK/table" -q \
   || fail "training the table failed"
 
-# fly_mission PROFILE: SITL up, mission uploaded by pymavlink, flown by qavoid, checked.
+# fly_mission PROFILE UPLOADER: SITL up, mission uploaded by UPLOADER (pymavlink or mavsdk),
+# flown by qavoid, checked.
 fly_mission() {
-  local profile=$1 gcs companion out="$WORK/$1.out"
+  local profile=$1 uploader=$2 gcs companion out="$WORK/$1-$2.out"
   gcs=$(free_port)
   if [ "$profile" = px4 ]; then
     local off; off=$(free_port)
@@ -47,10 +49,16 @@ fly_mission() {
     kill -0 "$SITL_PID" 2>/dev/null || { cat "$WORK/sitl-$profile.log" >&2; fail "$profile: qavoid sitl exited at start"; }
     sleep 0.1
   done
-  timeout 60 "$PY" tests/peers/goal_mission_upload.py --port "$gcs" --profile "$profile" \
-    || { cat "$WORK/sitl-$profile.log" >&2; fail "$profile: the upload failed"; }
+  if [ "$uploader" = mavsdk ]; then
+    timeout 90 "$PY" tests/peers/goal_mission_mavsdk.py --port "$gcs" >"$WORK/mavsdk.log" 2>&1 \
+      || { cat "$WORK/mavsdk.log" "$WORK/sitl-$profile.log" >&2; fail "$profile: the MAVSDK upload failed"; }
+    grep "PASS" "$WORK/mavsdk.log"
+  else
+    timeout 60 "$PY" tests/peers/goal_mission_upload.py --port "$gcs" --profile "$profile" \
+      || { cat "$WORK/sitl-$profile.log" >&2; fail "$profile: the upload failed"; }
+  fi
   timeout 300 "$BIN" fly --connect "$companion" --qtable "$WORK/table/qtable.json" \
-    --world tests/peers/goal_world.toml --mission --picture "$WORK/$profile.png" >"$out" 2>"$WORK/$profile.err" \
+    --world tests/peers/goal_world.toml --mission --picture "$WORK/$profile-$uploader.png" >"$out" 2>"$WORK/$profile.err" \
     || { cat "$out" "$WORK/$profile.err" >&2; fail "$profile: qavoid fly --mission failed"; }
   cat "$out"
   grep -q "flight completed, landed" "$out" || fail "$profile: did not land"
@@ -62,8 +70,10 @@ fly_mission() {
   SITL_PID=""
 }
 
-say "PX4 profile: LAND at the end"
-fly_mission px4
-say "ArduPilot profile: seq 0 home, RTL at the end"
-fly_mission ardupilot
+say "PX4 profile, pymavlink: LAND at the end"
+fly_mission px4 pymavlink
+say "ArduPilot profile, pymavlink: seq 0 home, RTL at the end"
+fly_mission ardupilot pymavlink
+say "PX4 profile, MAVSDK's mission plugin: RTL after the mission"
+fly_mission px4 mavsdk
 say "goal peers passed"

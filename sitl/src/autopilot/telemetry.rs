@@ -66,7 +66,10 @@ pub fn heartbeat(
 /// AUTOPILOT_VERSION: the capabilities and firmware version of the profile, a uid per instance.
 pub fn autopilot_version(profile: Profile, instance: u16) -> MavMessage {
     use mav::MavProtocolCapability as C;
+    // MISSION_INT: both serve the mission protocol with MISSION_ITEM_INT (PX4 `mavlink_main.cpp`,
+    // ArduPilot `GCS_Common.cpp` set it); MAVSDK's mission plugin refuses to upload without it.
     let mut caps = C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        | C::MAV_PROTOCOL_CAPABILITY_MISSION_INT
         | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
         | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED;
     let version = match profile {
