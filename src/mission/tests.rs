@@ -582,6 +582,16 @@ fn follower(points: &[(f64, f64)], end: crate::goal::route::EndAction) -> Box<dy
     Box::new(RouteFollower::new(route, cfg, seeker))
 }
 
+/// The last command was `last` and the flight completed, uninterrupted, `landed` or not.
+fn assert_ended(h: &Harness, last: Command, landed: bool) {
+    assert_eq!(h.commands().last().unwrap().1, last);
+    let done = Outcome::Completed {
+        interrupted: false,
+        landed,
+    };
+    assert_eq!(h.m.outcome(), Some(&done));
+}
+
 fn progress(h: &Harness) -> Vec<String> {
     h.log
         .iter()
@@ -610,14 +620,7 @@ fn a_goal_policy_ends_the_flight_at_its_last_waypoint_with_the_routes_end() {
     assert!(p[0].starts_with("waypoint 1/2 reached"), "{p:?}");
     assert!(p[1].starts_with("waypoint 2/2 reached"), "{p:?}");
     assert!(p[2].contains("route done: 2/2 waypoints, landing"), "{p:?}");
-    assert_eq!(h.commands().last().unwrap().1, Command::Land);
-    assert_eq!(
-        h.m.outcome(),
-        Some(&Outcome::Completed {
-            interrupted: false,
-            landed: true
-        })
-    );
+    assert_ended(&h, Command::Land, true);
 }
 
 #[test]
@@ -639,12 +642,5 @@ fn a_goal_policy_that_gives_up_holds_even_when_asked_to_land() {
     // THEN it says why and holds instead of landing
     let p = progress(&h);
     assert!(p.last().unwrap().contains("unreachable"), "{p:?}");
-    assert_eq!(h.commands().last().unwrap().1, Command::Hold);
-    assert_eq!(
-        h.m.outcome(),
-        Some(&Outcome::Completed {
-            interrupted: false,
-            landed: false
-        })
-    );
+    assert_ended(&h, Command::Hold, false);
 }

@@ -88,7 +88,9 @@ fn autopilot_version_advertises_each_profiles_parameter_encoding() {
         .contains(C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST));
     for v in [&px4, &apm] {
         assert!(v.capabilities.contains(C::MAV_PROTOCOL_CAPABILITY_MAVLINK2));
-        assert!(v.capabilities.contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
+        assert!(v
+            .capabilities
+            .contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
         assert!(v
             .capabilities
             .contains(C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED));
