@@ -21,8 +21,22 @@ cleanup() {
 trap cleanup EXIT
 "$PY" -c "import pymavlink" 2>/dev/null || fail "no pymavlink in .venv: run tests/peers/run.sh once (it installs it)"
 timeout 1800 cargo build --quiet --bin qavoid || fail "cargo build --bin qavoid failed"
+# A free UDP port below Linux's ephemeral range (32768-60999): the SITL binds its extra links
+# to port 0, and an ephemeral port just released by this check could be handed to it before the
+# peer that was meant to listen there binds it.
 free_port() {
-  "$PY" -c 'import socket; s=socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
+  "$PY" -c '
+import random, socket
+for _ in range(200):
+    p = random.randint(20000, 32000)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", p))
+    except OSError:
+        continue
+    print(p)
+    break
+'
 }
 "$BIN" train --config configs/paper.toml --episodes 100 --eval-starts 0 --out "$WORK/table" -q \
   || fail "training the table failed"

@@ -104,7 +104,7 @@ start_sitl mavsdk "$port" 3
 run_peer mavsdk 300 tests/peers/mavsdk_flight.py --port "$port"
 stop_sitl mavsdk
 
-say "qavoid fly --mission after a pymavlink upload (PX4 and ArduPilot profiles)"
+say "qavoid fly --mission after pymavlink (PX4, ArduPilot) and MAVSDK (PX4) uploads"
 timeout 900 tests/peers/goal_mission.sh || fail "goal_mission.sh"
 
 say "all peers passed"
