@@ -10,6 +10,7 @@ use anyhow::Context;
 
 use super::common::{ctrl_c, load_signing_key, InputError};
 use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
+use super::goal_flight::GoalArgs;
 use qavoid::agent::policy::{Policy, QPolicy};
 use qavoid::config::PaperConfig;
 use qavoid::design::{DesignPolicy, DesignTable};
@@ -83,11 +84,14 @@ pub struct Args {
     /// telemetry without a good signature. The autopilot must hold the same key.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Where to go: --goal, --goal-geo, --waypoints, --mission (`commands::goal_flight`).
+    #[command(flatten)]
+    pub goal: GoalArgs,
 }
 
 impl Args {
     /// Validates everything (and loads the table) before anything is opened.
-    pub fn plan(&self) -> anyhow::Result<(FlyPlan, Box<dyn Policy + Send>)> {
+    pub fn plan(&self) -> anyhow::Result<(FlyPlan, Box<dyn Policy + Send>, f64)> {
         let address: Address = self
             .connect
             .parse()
@@ -174,7 +178,10 @@ impl Args {
             mission: MissionConfig {
                 autopilot: AutopilotKind::Px4,
                 altitude_m: self.altitude,
-                max_decisions: if self.duration.is_some() {
+                // A flight to goals ends at its route's end (or a give-up), not at a budget.
+                max_decisions: if self.duration.is_some()
+                    || (self.goal.any() && self.steps.is_none())
+                {
                     None
                 } else {
                     Some(self.steps.unwrap_or(50))
@@ -191,7 +198,7 @@ impl Args {
                 move_timeout_s: settings.move_timeout_s,
             },
         };
-        Ok((plan, policy))
+        Ok((plan, policy, trained.step_m))
     }
 }
 
@@ -201,6 +208,8 @@ struct Trained {
     config: PaperConfig,
     /// The lidar range trained with, read from the training record only when asked.
     lidar_range_m: Box<dyn Fn() -> anyhow::Result<f64>>,
+    /// The table's move length, metres.
+    step_m: f64,
 }
 
 /// The table at `path` as the policy to fly: a paper table (version 1) as [`QPolicy`], a
@@ -208,6 +217,7 @@ struct Trained {
 fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>, Trained)> {
     if let Ok(t) = qavoid::agent::QTable::load(path) {
         let config = t.meta.config.clone();
+        let step_m = config.actions.step_m;
         let meta = t.meta.clone();
         let lidar_range_m =
             Box::new(move || Ok(qavoid::provenance::sim(&meta)?.lidar.range_m)) as Box<_>;
@@ -216,12 +226,14 @@ fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>
             Trained {
                 config,
                 lidar_range_m,
+                step_m,
             },
         ));
     }
     // The design loader reads both versions and words the problem of either.
     let t = DesignTable::load(path)?;
     let config = qavoid::provenance::design_config(&t.meta)?.paper_config();
+    let step_m = t.design().actions.step_m;
     let meta = t.meta.clone();
     let lidar_range_m =
         Box::new(move || Ok(qavoid::provenance::design_sim(&meta)?.lidar.range_m)) as Box<_>;
@@ -230,12 +242,17 @@ fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>
         Trained {
             config,
             lidar_range_m,
+            step_m,
         },
     ))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (plan, mut policy) = args.plan()?;
+    let (plan, mut policy, step_m) = args.plan()?;
+    if args.goal.any() {
+        // The table's move length; the goal-aware planner proposes, the safety rule decides.
+        return super::goal_flight::run(plan, &args.goal, step_m);
+    }
     // One thread: receiving, deciding and sending are microseconds of work each; on one thread
     // a scan's wake-up reaches the pilot without crossing threads (benches/latency.rs).
     let rt = tokio::runtime::Builder::new_current_thread()

@@ -113,4 +113,7 @@ WORLD=tests/peers/probe_world.toml start_sitl mission_mavsdk "$port" 4
 run_peer mission_mavsdk 300 tests/peers/mission_mavsdk.py --port "$port"
 stop_sitl mission_mavsdk
 
+say "qavoid fly --mission after pymavlink (PX4, ArduPilot) and MAVSDK (PX4) uploads"
+timeout 900 tests/peers/goal_mission.sh || fail "goal_mission.sh"
+
 say "all peers passed"

@@ -107,6 +107,9 @@ fn autopilot_version_advertises_each_profiles_parameter_encoding() {
             .contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
         assert!(v
             .capabilities
+            .contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
+        assert!(v
+            .capabilities
             .contains(C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED));
     }
     assert_eq!(px4.flight_sw_version, 0x010F_00FF);
