@@ -12,13 +12,20 @@
 //! - `flight_cpu`: 10 Hz lidar, 50 Hz pose for 10 s: CPU time of the process (companion and the
 //!   tiny peer together, an upper bound for the companion) and resident memory.
 //!
+//! - `sense_to_act_with_10_monitor_clients`: the same, with the monitor serving 10 clients
+//!   that read the event stream (plain HTTP) and one that never reads: the companion's own
+//!   sense-to-act quantiles, and what the monitor dropped or skipped.
+//! - `long_flight_memory` / `long_flight_memory_monitored`: 100,000 decisions as fast as the
+//!   peer can answer, the decision log streamed to a file, the resident memory every 10,000
+//!   (run each alone: `cargo bench --bench latency -- long_flight_memory`).
+//!
 //! The companion runs on its own thread with a current-thread runtime, as `qavoid fly` does;
 //! the peer on the bench's thread.
 //!
-//! Run: `cargo bench --bench latency`.
+//! Run: `cargo bench --bench latency` (all), or name one (`-- sense_to_act_with`).
 
 use std::net::SocketAddr;
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -36,10 +43,11 @@ use qavoid::pose::Pose;
 use qavoid_sitl::contract::scan::Scan;
 use tokio::net::UdpSocket;
 
-/// Proposes staying where it is: every step is a decision point.
-struct Stay;
+/// Proposes staying where it is: every step is a decision point. Counts its decisions.
+struct Stay(Arc<AtomicU64>);
 impl Policy for Stay {
     fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
+        self.0.fetch_add(1, Ordering::Relaxed);
         // Touch the scan as perception would (nearest in the field of view).
         let nearest = scan
             .beams
@@ -118,6 +126,10 @@ struct Flight {
     mode: Arc<AtomicU32>,
     report: std::sync::mpsc::Receiver<FlightReport>,
     tasks: Vec<tokio::task::JoinHandle<()>>,
+    /// Decisions made so far.
+    decisions: Arc<AtomicU64>,
+    /// The monitor's address and counters, when one is attached.
+    monitor: Option<(SocketAddr, Arc<qavoid::monitor::Counters>)>,
 }
 
 impl Flight {
@@ -148,6 +160,14 @@ impl Flight {
 /// current-thread runtime (as `qavoid fly` runs: receive, decide and send on one thread, no
 /// cross-thread wake-ups).
 async fn start() -> Flight {
+    start_with(false, None).await
+}
+
+/// [`start`], with a monitor on a free loopback port and / or a decision log.
+async fn start_with(monitor: bool, log: Option<std::path::PathBuf>) -> Flight {
+    let decisions = Arc::new(AtomicU64::new(0));
+    let counted = decisions.clone();
+    let (mon_tx, mon_rx) = std::sync::mpsc::channel();
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let (report_tx, report_rx) = std::sync::mpsc::channel::<FlightReport>();
     let peer = Arc::new(UdpSocket::bind("127.0.0.1:0").await.unwrap());
@@ -167,11 +187,34 @@ async fn start() -> Flight {
                 max_decisions: None,
                 ..mission_config(AutopilotKind::Px4)
             };
-            let mut policy = Stay;
+            let mut policy = Stay(counted);
             let stopped = async {
                 let _ = stop_rx.await;
             };
-            if let Ok(r) = qavoid::link::pilot::fly(link, id, cfg, &mut policy, None, stopped).await
+            let mut served = monitor.then(|| {
+                let scene = qavoid::monitor::Scene::new(qavoid::monitor::Source::Fly, "bench");
+                qavoid::monitor::Monitor::start(
+                    "127.0.0.1:0".parse().unwrap(),
+                    &scene,
+                    qavoid::monitor::Decoder::new(None),
+                )
+                .unwrap()
+            });
+            let _ = mon_tx.send(
+                served
+                    .as_ref()
+                    .map(|(m, _)| (m.addr(), m.counters().clone())),
+            );
+            if let Ok(r) = qavoid::link::pilot::fly_monitored(
+                link,
+                id,
+                cfg,
+                &mut policy,
+                log.as_deref(),
+                served.as_mut().map(|(_, p)| p),
+                stopped,
+            )
+            .await
             {
                 let _ = report_tx.send(r);
             }
@@ -216,6 +259,8 @@ async fn start() -> Flight {
         mode,
         report: report_rx,
         tasks,
+        decisions,
+        monitor: mon_rx.recv().unwrap(),
     }
 }
 
@@ -252,6 +297,9 @@ fn drain(peer: &UdpSocket, buf: &mut [u8]) {
 }
 
 fn sense_to_act(c: &mut Criterion) {
+    if !wanted("sense_to_act_udp_round_trip") {
+        return;
+    }
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -261,29 +309,7 @@ fn sense_to_act(c: &mut Criterion) {
     let mut buf = vec![0u8; 2048];
     let mut seq = 200u8;
     let mut k = 1_000_000u64;
-    // Wait until the companion streams setpoints (it is in the avoidance loop).
-    rt.block_on(async {
-        let mut s = 150u8;
-        for i in 0..20 {
-            let _ = peer.send_to(&enc(&mut s, &scan_msg(1000 + i)), to).await;
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-    });
-    let mut samples = Vec::with_capacity(2000);
-    rt.block_on(async {
-        for _ in 0..2000 {
-            // Space the samples so the setpoints of the previous one are drained.
-            tokio::time::sleep(Duration::from_millis(2)).await;
-            drain(&peer, &mut buf);
-            k += 10_000;
-            samples.push(
-                one_sample(&peer, to, &mut seq, k, &mut buf)
-                    .await
-                    .as_secs_f64()
-                    * 1e6,
-            );
-        }
-    });
+    let mut samples = round_trips(&rt, &flight, &mut k);
     let (p50, p99, max) = quantiles_us(&mut samples);
     println!(
         "round trip over loopback UDP (peer sends a scan -> peer has the setpoint): p50 {p50:.1} us, p99 {p99:.1} us, max {max:.1} us ({} samples)",
@@ -303,16 +329,207 @@ fn sense_to_act(c: &mut Criterion) {
             })
         })
     });
-    match rt.block_on(flight.finish()) {
-        Some(mut r) if !r.sense_to_act_us.is_empty() => {
-            let (p50, p99, max) = quantiles_us(&mut r.sense_to_act_us);
-            println!(
-                "sense_to_act in the companion (lidar frame read -> setpoint handed to the socket): p50 {p50:.1} us, p99 {p99:.1} us, max {max:.1} us ({} decisions)",
-                r.sense_to_act_us.len()
+    print_companion_latency(rt.block_on(flight.finish()), "");
+}
+
+/// Waits until the companion streams setpoints (it is in the avoidance loop), then times
+/// 2000 round trips, 2 ms apart, microseconds.
+fn round_trips(rt: &tokio::runtime::Runtime, flight: &Flight, k: &mut u64) -> Vec<f64> {
+    let (peer, to) = (flight.peer.clone(), flight.companion);
+    let mut buf = vec![0u8; 2048];
+    let mut seq = 100u8;
+    rt.block_on(async {
+        let mut s = 150u8;
+        for i in 0..20 {
+            let _ = peer.send_to(&enc(&mut s, &scan_msg(1000 + i)), to).await;
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let mut samples = Vec::with_capacity(2000);
+        for _ in 0..2000 {
+            // Space the samples so the setpoints of the previous one are drained.
+            tokio::time::sleep(Duration::from_millis(2)).await;
+            drain(&peer, &mut buf);
+            *k += 10_000;
+            samples.push(
+                one_sample(&peer, to, &mut seq, *k, &mut buf)
+                    .await
+                    .as_secs_f64()
+                    * 1e6,
             );
         }
-        _ => println!("sense_to_act in the companion: no report (the flight did not end)"),
+        samples
+    })
+}
+
+fn print_companion_latency(r: Option<FlightReport>, with: &str) {
+    match r {
+        Some(r) if r.sense_to_act_us.count > 0 => {
+            let h = &r.sense_to_act_us;
+            let q = |q: f64| h.quantile_us(q).unwrap_or(f64::NAN);
+            println!(
+                "sense_to_act in the companion{with} (lidar frame read -> setpoint handed to the socket): p50 {:.1} us, p99 {:.1} us, max {:.1} us ({} decisions; quantiles to a 12 % bin)",
+                q(0.5),
+                q(0.99),
+                q(1.0),
+                h.count
+            );
+        }
+        _ => println!("sense_to_act in the companion{with}: no report (the flight did not end)"),
     }
+}
+
+/// Is this bench asked for (`cargo bench --bench latency -- NAME`; none named: all)?
+fn wanted(name: &str) -> bool {
+    let filters: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    filters.is_empty() || filters.iter().any(|f| name.contains(f.as_str()))
+}
+
+/// Reads the monitor's event stream (plain HTTP) until `stop`; returns the bytes read.
+fn sse_client(addr: SocketAddr, read: bool, stop: Arc<AtomicU32>) -> u64 {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    write!(s, "GET /events HTTP/1.1\r\nHost: {addr}\r\n\r\n").unwrap();
+    s.set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
+    let mut buf = vec![0u8; 65536];
+    let mut total = 0u64;
+    while stop.load(Ordering::Relaxed) == 0 {
+        if read {
+            if let Ok(n) = s.read(&mut buf) {
+                total += n as u64;
+            }
+        } else {
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+    total
+}
+
+fn sense_to_act_with_10_monitor_clients(_c: &mut Criterion) {
+    if !wanted("sense_to_act_with_10_monitor_clients") {
+        return;
+    }
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let flight = rt.block_on(start_with(true, None));
+    let (addr, counters) = flight.monitor.clone().expect("a monitor");
+    let stop = Arc::new(AtomicU32::new(0));
+    let clients: Vec<_> = (0..11)
+        .map(|i| {
+            let stop = stop.clone();
+            // Client 10 never reads: its socket fills and it must not slow anyone.
+            std::thread::spawn(move || sse_client(addr, i < 10, stop))
+        })
+        .collect();
+    let mut k = 1_000_000u64;
+    let mut samples = round_trips(&rt, &flight, &mut k);
+    let (p50, p99, max) = quantiles_us(&mut samples);
+    println!(
+        "with 10 monitor clients reading and 1 stuck: round trip over loopback UDP p50 {p50:.1} us, p99 {p99:.1} us, max {max:.1} us ({} samples)",
+        samples.len()
+    );
+    print_companion_latency(rt.block_on(flight.finish()), " with 10 monitor clients");
+    stop.store(1, Ordering::Relaxed);
+    let bytes: Vec<u64> = clients.into_iter().map(|c| c.join().unwrap()).collect();
+    let get = qavoid::monitor::Counters::get;
+    println!(
+        "monitor: {} samples published, {} dropped at the queue, {} frames sent to {} clients, {} skipped by lagging clients; bytes read per reading client: min {} max {}",
+        get(&counters.published),
+        get(&counters.dropped_queue),
+        get(&counters.frames),
+        get(&counters.clients_total),
+        get(&counters.skipped_lag),
+        bytes[..10].iter().min().unwrap(),
+        bytes[..10].iter().max().unwrap()
+    );
+}
+
+fn long_flight_memory(_c: &mut Criterion) {
+    long_flight("long_flight_memory", false);
+}
+
+fn long_flight_memory_monitored(_c: &mut Criterion) {
+    long_flight("long_flight_memory_monitored", true);
+}
+
+/// 100,000 decisions as fast as the peer answers, the decision log streamed to a temporary
+/// file; the process's resident memory every 10,000 decisions.
+fn long_flight(name: &str, monitor: bool) {
+    // Only when named: two long flights in one process would share one allocator's memory.
+    if !std::env::args().skip(1).any(|a| a == name) {
+        return;
+    }
+    const DECISIONS: u64 = 100_000;
+    const EVERY: u64 = 10_000;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let dir = std::env::temp_dir().join(format!("qavoid-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("decisions.jsonl");
+    let flight = rt.block_on(start_with(monitor, Some(log.clone())));
+    let stop = Arc::new(AtomicU32::new(0));
+    let client = flight.monitor.clone().map(|(addr, _)| {
+        let stop = stop.clone();
+        std::thread::spawn(move || sse_client(addr, true, stop))
+    });
+    let (peer, to) = (flight.peer.clone(), flight.companion);
+    let decisions = flight.decisions.clone();
+    let t0 = Instant::now();
+    let mut rss = vec![(decisions.load(Ordering::Relaxed), rss_mb())];
+    rt.block_on(async {
+        let mut buf = vec![0u8; 2048];
+        let mut seq = 0u8;
+        let mut k = 10_000_000u64;
+        let mut next = EVERY;
+        while decisions.load(Ordering::Relaxed) < DECISIONS {
+            k += 1_000;
+            // A lost datagram must not stall the flight: wait at most 50 ms for the setpoint.
+            let _ = tokio::time::timeout(
+                Duration::from_millis(50),
+                one_sample(&peer, to, &mut seq, k, &mut buf),
+            )
+            .await;
+            let n = decisions.load(Ordering::Relaxed);
+            if n >= next {
+                rss.push((n, rss_mb()));
+                next += EVERY;
+            }
+        }
+    });
+    let wall = t0.elapsed().as_secs_f64();
+    let r = rt.block_on(flight.finish());
+    stop.store(1, Ordering::Relaxed);
+    if let Some(c) = client {
+        let _ = c.join();
+    }
+    let log_mb = std::fs::metadata(&log).map_or(0.0, |m| m.len() as f64 / 1e6);
+    let _ = std::fs::remove_dir_all(&dir);
+    println!(
+        "{name}: {} decisions in {wall:.1} s, decision log {log_mb:.1} MB; resident memory (MB) by decisions:",
+        decisions.load(Ordering::Relaxed)
+    );
+    for (n, mb) in &rss {
+        println!("  {n:>7}  {mb:6.2}");
+    }
+    let after_warmup: Vec<f64> = rss.iter().skip(2).map(|r| r.1).collect();
+    let (lo, hi) = after_warmup
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    println!(
+        "  after warm-up (from {} decisions): {lo:.2} .. {hi:.2} MB, spread {:.2} MB",
+        rss.get(2).map_or(0, |r| r.0),
+        hi - lo
+    );
+    print_companion_latency(r, if monitor { " (monitored)" } else { "" });
 }
 
 fn proc_cpu_s() -> f64 {
@@ -334,6 +551,9 @@ fn rss_mb() -> f64 {
 }
 
 fn flight_cpu(_c: &mut Criterion) {
+    if !wanted("flight_cpu") {
+        return;
+    }
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -367,6 +587,6 @@ fn flight_cpu(_c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(50).measurement_time(Duration::from_secs(5));
-    targets = sense_to_act, flight_cpu
+    targets = sense_to_act, flight_cpu, sense_to_act_with_10_monitor_clients, long_flight_memory, long_flight_memory_monitored
 }
 criterion_main!(benches);

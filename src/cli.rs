@@ -45,6 +45,8 @@ pub enum Command {
     /// Relay UDP between two endpoints through a bad link (loss, delay, jitter, duplication,
     /// reordering), for testing a setup; prints the counters at Ctrl-C.
     Proxy(commands::proxy::Args),
+    /// Play a tlog back (ours, PX4's or ArduPilot's) on the monitor page or the terminal.
+    Replay(commands::replay::Args),
 }
 
 /// Runs the chosen command.
@@ -59,6 +61,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Fly(a) => commands::fly::run(a),
         Command::Demo(a) => commands::demo::run(a),
         Command::Proxy(a) => commands::proxy::run(a),
+        Command::Replay(a) => commands::replay::run(a),
     }
 }
 

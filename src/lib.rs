@@ -16,6 +16,10 @@
 //! - [`mission`]: the setpoints and commands of a flight: take-off -> avoid -> hold/land,
 //!   failsafes as named timeouts; pure (it takes `now`), driven by `link::pilot`.
 //! - [`pose`]: the pose type all of the above share.
+//! - [`monitor`]: the live flight monitor in the browser (fed by `link::pilot` or by
+//!   `qavoid replay`): frames, a bounded drop-oldest hub, the read-only axum server.
+//! - [`summary`]: running summaries that stay bounded however long a flight is (thinned
+//!   series, latency histogram), so the flight report does not grow with the flight.
 //!
 //! Offline, over the in-process simulator:
 //! - [`config`]: the paper's settings (`configs/paper.toml`), validated once.
@@ -43,11 +47,13 @@ pub mod figures;
 pub mod fixtures;
 pub mod link;
 pub mod mission;
+pub mod monitor;
 pub mod perception;
 pub mod pose;
 pub mod record;
 pub mod reward;
 pub mod safety;
 pub mod suite;
+pub mod summary;
 pub mod sweep;
 pub mod train;

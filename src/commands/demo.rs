@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use super::common::{ctrl_c, load_signing_key};
-use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
+use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use qavoid::agent::policy::QPolicy;
 use qavoid::agent::QTable;
 use qavoid::link::address::Address;
@@ -45,6 +45,9 @@ pub struct Args {
     /// characters, or a passphrase): the SITL and the companion each ignore unsigned frames.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Serve the live monitor page here (default 127.0.0.1:8080 when given alone; read-only).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = qavoid::monitor::DEFAULT_ADDR)]
+    pub monitor: Option<String>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -52,6 +55,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     qavoid_sitl::contract::config::check_output_dir(&args.out)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let monitor_addr = match &args.monitor {
+        Some(a) => Some(
+            qavoid::monitor::parse_addr(a)
+                .map_err(|e| crate::commands::common::InputError(e.to_string()))?,
+        ),
+        None => None,
+    };
     let signing_key = match &args.signing_key {
         Some(p) => Some(load_signing_key(p)?),
         None => None,
@@ -68,6 +78,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let world = opts.world.clone();
     let settings = FlightSettings::of(&opts.config);
+    let monitor = monitor_addr.map(|addr| MonitorPlan {
+        addr,
+        table: qavoid::design::DesignTable::from_paper(&table),
+    });
     let mut policy = QPolicy::new(table);
     // The SITL on a thread of its own and the companion on this one, each on a current-thread
     // runtime: the companion runs as `qavoid fly` does (receive, decide and send on one
@@ -133,6 +147,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         picture: Some(args.out.join("flight.png")),
         world: Some((*world).clone()),
         signing_key,
+        monitor,
         mission: settings.mission_in(&world, Some(args.decisions)),
     };
     let rt = tokio::runtime::Builder::new_current_thread()

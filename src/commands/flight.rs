@@ -1,6 +1,6 @@
 //! One flight over MAVLink, shared by `qavoid fly` and `qavoid demo`: the validated plan
 //! ([`FlyPlan`]), the async body that connects and flies it ([`fly_plan`]), the end-of-flight
-//! summary and the picture of the flight.
+//! summary and the picture of the flight; with `--monitor`, the live page beside it.
 
 use std::path::{Path, PathBuf};
 
@@ -23,6 +23,15 @@ pub struct FlyPlan {
     pub signing_key: Option<qavoid_sitl::contract::signing::SigningKey>,
     /// The mission, with `autopilot` filled in once the HEARTBEAT says which one it is.
     pub mission: MissionConfig,
+    /// Serve the live monitor page during the flight (`None`: no monitor).
+    pub monitor: Option<MonitorPlan>,
+}
+
+/// Where the monitor listens and the table whose Q-values it shows (the one flown).
+#[derive(Debug, Clone)]
+pub struct MonitorPlan {
+    pub addr: std::net::SocketAddr,
+    pub table: qavoid::design::DesignTable,
 }
 
 /// Connects, identifies the autopilot, requests streams, and flies the plan.
@@ -31,6 +40,11 @@ pub async fn fly_plan(
     policy: &mut (dyn Policy + Send),
     shutdown: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<FlightReport> {
+    // Up before the link: the page can be opened while the autopilot is awaited.
+    let mut monitor = match &plan.monitor {
+        Some(m) => Some(start_monitor(m, plan)?),
+        None => None,
+    };
     let link = Link::open_signed(
         &plan.address,
         plan.target_system.unwrap_or(1),
@@ -86,17 +100,42 @@ pub async fn fly_plan(
     } else {
         tracing::warn!("shield off (--no-shield)");
     }
-    let report = pilot::fly(
+    let report = pilot::fly_monitored(
         link.clone(),
         id,
         mission,
         policy,
         plan.log.as_deref(),
+        monitor.as_mut().map(|(_, p)| p),
         shutdown,
     )
     .await?;
     hb.abort();
+    if let Some((m, _)) = monitor {
+        m.stop();
+    }
     Ok(report)
+}
+
+/// The monitor of a flight: the plan's world and fence, the shield's threshold, the table's
+/// Q-values.
+fn start_monitor(
+    m: &MonitorPlan,
+    plan: &FlyPlan,
+) -> anyhow::Result<(qavoid::monitor::Monitor, qavoid::monitor::Publisher)> {
+    use qavoid::monitor::{Decoder, Monitor, Scene, Source, WorldView};
+    let mut scene = Scene::new(Source::Fly, plan.address.to_string());
+    scene.world = plan.world.as_ref().map(WorldView::of);
+    scene.fence = plan.mission.fence;
+    scene.shield_distance_m = plan
+        .mission
+        .shield
+        .then_some(plan.mission.shield_distance_m);
+    Ok(Monitor::start(
+        m.addr,
+        &scene,
+        Decoder::new(Some(m.table.clone())),
+    )?)
 }
 
 /// The end-of-flight summary on stdout.
@@ -139,7 +178,7 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
     ) {
         println!(
             "  sense-to-act (lidar read -> setpoint sent, {} decisions): p50 {p50:.0} µs, p99 {p99:.0} µs, max {max:.0} µs",
-            r.sense_to_act_us.len()
+            r.sense_to_act_us.count
         );
     }
     if let Some(w) = &plan.world {
@@ -261,10 +300,9 @@ fn draw_flight_into(
         .label("path flown")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
     chart.draw_series(
-        r.decisions
+        r.shield_overrides_ne_m
             .iter()
-            .filter(|d| d.shield_override)
-            .map(|d| Cross::new((d.pose.pos_ned_m.y, d.pose.pos_ned_m.x), 5, RED)),
+            .map(|p| Cross::new((p.y, p.x), 5, RED)),
     )?;
     chart
         .configure_series_labels()

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 
 use super::common::{ctrl_c, load_signing_key, InputError};
-use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
+use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use qavoid::agent::policy::QPolicy;
 use qavoid::link::address::Address;
 use qavoid::mission::settings::FlightSettings;
@@ -70,7 +70,8 @@ pub struct Args {
     /// The world file, for the geofence and to draw its obstacles in the picture.
     #[arg(long)]
     pub world: Option<PathBuf>,
-    /// Where to draw the flight (PNG). Default: next to --log, else flight.png.
+    /// Where to draw the flight (PNG). Default: beside --log (same name, .png), else beside
+    /// --tlog; with neither, no picture (nothing is written unasked).
     #[arg(long)]
     pub picture: Option<PathBuf>,
     /// MAVLink 2 signing key file (32 raw bytes, 64 hex characters, or a passphrase hashed
@@ -78,6 +79,9 @@ pub struct Args {
     /// telemetry without a good signature. The autopilot must hold the same key.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Serve the live monitor page here (default 127.0.0.1:8080 when given alone; read-only).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = qavoid::monitor::DEFAULT_ADDR)]
+    pub monitor: Option<String>,
 }
 
 impl Args {
@@ -133,6 +137,13 @@ impl Args {
             None => None,
         };
         let policy = QPolicy::load(&self.qtable)?;
+        let monitor = match &self.monitor {
+            Some(a) => Some(MonitorPlan {
+                addr: qavoid::monitor::parse_addr(a).map_err(|e| InputError(e.to_string()))?,
+                table: qavoid::design::DesignTable::from_paper(&policy.table),
+            }),
+            None => None,
+        };
         // Output paths are checked before connecting: a bad one is refused on the ground.
         for p in [&self.tlog, &self.log, &self.picture].into_iter().flatten() {
             qavoid_sitl::contract::config::check_output_file(p)?;
@@ -157,15 +168,14 @@ impl Args {
             tlog: self.tlog.clone(),
             log: self.log.clone(),
             picture: self.picture.clone().or_else(|| {
-                Some(
-                    self.log
-                        .as_ref()
-                        .map(|l| l.with_extension("png"))
-                        .unwrap_or_else(|| PathBuf::from("flight.png")),
-                )
+                self.log
+                    .as_ref()
+                    .or(self.tlog.as_ref())
+                    .map(|l| l.with_extension("png"))
             }),
             world,
             signing_key,
+            monitor,
             mission: MissionConfig {
                 autopilot: AutopilotKind::Px4,
                 altitude_m: self.altitude,

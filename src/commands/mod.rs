@@ -7,6 +7,7 @@ pub mod flight;
 pub mod fly;
 pub mod inspect;
 pub mod proxy;
+pub mod replay;
 pub mod sitl;
 pub mod sweep;
 pub mod train;

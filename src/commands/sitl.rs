@@ -73,6 +73,10 @@ pub struct Args {
     /// frame without a good signature. MAVSDK cannot sign: leave it off for MAVSDK clients.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Serve the monitor page here (default 127.0.0.1:8080 when given alone): the world and
+    /// what the SITL streams (pose, scan, mode); it has no Q-values. Read-only.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = qavoid::monitor::DEFAULT_ADDR)]
+    pub monitor: Option<String>,
 }
 
 fn parse_floats(s: &str, what: &str, n_min: usize, n_max: usize) -> anyhow::Result<Vec<f64>> {
@@ -209,7 +213,14 @@ pub fn resolve(args: &Args) -> anyhow::Result<(ServerConfig, Arc<World>, SimConf
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (cfg, world, sim, world_name) = resolve(&args)?;
+    let (mut cfg, world, sim, world_name) = resolve(&args)?;
+    let _monitor = match &args.monitor {
+        Some(a) => {
+            let addr = qavoid::monitor::parse_addr(a).map_err(|e| InputError(e.to_string()))?;
+            Some(watch(addr, &mut cfg, &world, &world_name)?)
+        }
+        None => None,
+    };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -262,5 +273,76 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         Ok(())
+    })
+}
+
+/// The monitor of `qavoid sitl`: one more UDP link whose streams go to a loopback socket read
+/// by a thread of its own, through the companion's telemetry ([`qavoid::monitor::tap`]), so the
+/// page shows exactly what the SITL puts on the wire. It never sends on that link.
+struct Watch {
+    _monitor: qavoid::monitor::Monitor,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Drop for Watch {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn watch(
+    addr: SocketAddr,
+    cfg: &mut ServerConfig,
+    world: &World,
+    world_name: &str,
+) -> anyhow::Result<Watch> {
+    use qavoid::monitor::{tap::Tap, Decoder, Monitor, Scene, Source, WorldView};
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0")
+        .context("cannot open the monitor's loopback socket")?;
+    socket
+        .set_read_timeout(Some(std::time::Duration::from_millis(50)))
+        .context("cannot set the monitor socket's timeout")?;
+    cfg.udp_links.push(UdpLinkConfig {
+        name: "monitor".into(),
+        bind: "127.0.0.1:0".parse().expect("a literal socket address"),
+        send_to: Some(
+            socket
+                .local_addr()
+                .context("the monitor socket has no address")?,
+        ),
+    });
+    let mut scene = Scene::new(
+        Source::Sitl,
+        format!("{} profile, world {world_name}", cfg.profile),
+    );
+    scene.world = Some(WorldView::of(world));
+    let (monitor, mut publisher) = Monitor::start(addr, &scene, Decoder::new(None))?;
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stopped = stop.clone();
+    let thread = std::thread::Builder::new()
+        .name("sitl-monitor".into())
+        .spawn(move || {
+            let mut tap = Tap::new(None);
+            let t0 = std::time::Instant::now();
+            let mut buf = vec![0u8; 65536];
+            while !stopped.load(std::sync::atomic::Ordering::Relaxed) {
+                if let Ok((n, _)) = socket.recv_from(&mut buf) {
+                    tap.on_packet(&buf[..n], t0.elapsed().as_secs_f64());
+                }
+                let now_s = t0.elapsed().as_secs_f64();
+                if publisher.due(now_s) {
+                    publisher.publish(tap.sample(now_s, "sitl", None, None));
+                }
+            }
+        })
+        .context("cannot start the monitor thread")?;
+    Ok(Watch {
+        _monitor: monitor,
+        stop,
+        thread: Some(thread),
     })
 }

@@ -2,8 +2,12 @@
 //! the moment a lidar message arrives (a decision may be due: that is the sense-to-act path)
 //! and on a 40 Hz tick (so the 20 Hz setpoint stream and the timeouts run without lidar).
 //!
-//! It also records what a user wants after a flight: the decision log (JSON lines), the path
-//! flown and the lidar returns seen (for the picture), and the summary.
+//! It also records what a user wants after a flight: the decision log (JSON lines, streamed:
+//! every decision goes to the file, none stays in memory), the path flown and the lidar
+//! returns seen (thinned, for the picture), the sense-to-act histogram and the summary. Its
+//! memory is the same after an hour as after a minute. With a monitor attached it hands a
+//! [`Sample`] to the monitor's [`Publisher`] after the setpoints are on the wire (never on
+//! the sense-to-act path; the publisher never blocks).
 
 use std::future::Future;
 use std::io::Write;
@@ -12,6 +16,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use qavoid_sitl::contract::geometry::{Vec2, Vec3};
+
+use crate::monitor::{EventView, Publisher};
+use crate::summary::{LatencyHistogram, Thinned};
 
 use super::codec;
 use super::connection::{Link, LinkError};
@@ -26,17 +33,30 @@ use crate::pose::Pose;
 pub const TICK_PERIOD_S: f64 = 0.025;
 /// How often the path is sampled for the picture, seconds.
 const PATH_SAMPLE_S: f64 = 0.1;
+/// Path points kept for the picture (thinned over the whole flight).
+pub const PATH_POINTS: usize = 4096;
+/// Lidar returns kept for the picture (thinned over the whole flight).
+pub const RETURN_POINTS: usize = 16384;
+/// Places where the shield overrode the table, kept for the picture.
+pub const SHIELD_MARKS: usize = 512;
+/// The newest decisions kept in the report (all of them are in the decision log).
+pub const RECENT_DECISIONS: usize = 100;
 
 /// What a flight produced.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct FlightReport {
     pub outcome: Outcome,
     pub stats: MissionStats,
-    pub decisions: Vec<DecisionRecord>,
-    /// The path flown (local NED), sampled every 0.1 s.
-    pub path_ned_m: Vec<Vec3>,
-    /// Lidar returns seen at the decisions, in the world (north, east), metres.
-    pub returns_ne_m: Vec<Vec2>,
+    /// The newest [`RECENT_DECISIONS`] decisions, oldest first (all of them are in the
+    /// decision log).
+    pub recent_decisions: std::collections::VecDeque<DecisionRecord>,
+    /// Where the shield overrode the table's choice (north, east), metres, thinned.
+    pub shield_overrides_ne_m: Thinned<Vec2>,
+    /// The path flown (local NED), sampled every 0.1 s, thinned to [`PATH_POINTS`].
+    pub path_ned_m: Thinned<Vec3>,
+    /// Lidar returns seen at the decisions, in the world (north, east), metres, thinned to
+    /// [`RETURN_POINTS`].
+    pub returns_ne_m: Thinned<Vec2>,
     /// Lidar messages refused (invalid fields).
     pub lidar_rejected: u64,
     /// tlog records written (in and out).
@@ -47,9 +67,9 @@ pub struct FlightReport {
     /// Messages ignored because they did not come from the autopilot (another system or
     /// component).
     pub ignored_foreign: u64,
-    /// Sense-to-act time of each decision a lidar message triggered, microseconds: from the
+    /// Sense-to-act times of the decisions a lidar message triggered, microseconds: from the
     /// lidar frame read off the link to the setpoint it caused handed to the socket.
-    pub sense_to_act_us: Vec<f64>,
+    pub sense_to_act_us: LatencyHistogram,
 }
 
 /// Flies `mission` over `link` with `policy` until it ends; `shutdown` resolving is Ctrl-C
@@ -60,6 +80,19 @@ pub async fn fly(
     cfg: MissionConfig,
     policy: &mut (dyn Policy + Send),
     decision_log: Option<&Path>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<FlightReport, LinkError> {
+    fly_monitored(link, id, cfg, policy, decision_log, None, shutdown).await
+}
+
+/// [`fly`], publishing to a monitor.
+pub async fn fly_monitored(
+    link: Arc<Link>,
+    id: AutopilotId,
+    cfg: MissionConfig,
+    policy: &mut (dyn Policy + Send),
+    decision_log: Option<&Path>,
+    mut monitor: Option<&mut Publisher>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<FlightReport, LinkError> {
     let target = Link::target_of(&id);
@@ -87,14 +120,15 @@ pub async fn fly(
             reason: "not flown".into(),
         },
         stats: MissionStats::default(),
-        decisions: Vec::new(),
-        path_ned_m: Vec::new(),
-        returns_ne_m: Vec::new(),
+        recent_decisions: std::collections::VecDeque::with_capacity(RECENT_DECISIONS),
+        shield_overrides_ne_m: Thinned::new(SHIELD_MARKS),
+        path_ned_m: Thinned::new(PATH_POINTS),
+        returns_ne_m: Thinned::new(RETURN_POINTS),
         lidar_rejected: 0,
         tlog_records: None,
         signing: None,
         ignored_foreign: 0,
-        sense_to_act_us: Vec::new(),
+        sense_to_act_us: LatencyHistogram::default(),
     };
     let mut tick = tokio::time::interval(Duration::from_secs_f64(TICK_PERIOD_S));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
@@ -164,7 +198,11 @@ pub async fn fly(
                     link.send(&codec::position_target(p, ms, target)).await?;
                     if let (true, true, false, Some(rx_s)) = (decided, by_lidar, timed, lidar_rx_s)
                     {
-                        report.sense_to_act_us.push((shared.now_s() - rx_s) * 1e6);
+                        let us = (shared.now_s() - rx_s) * 1e6;
+                        report.sense_to_act_us.record(us);
+                        if let Some(p) = monitor.as_deref_mut() {
+                            p.latency(us);
+                        }
                         timed = true;
                     }
                 }
@@ -192,12 +230,48 @@ pub async fn fly(
                         .nearest_m
                         .map_or("-".to_string(), |r| format!("{r:.2} m"))
                 );
-                report.decisions.push((**d).clone());
+                if d.shield_override {
+                    report
+                        .shield_overrides_ne_m
+                        .push(Vec2::new(d.pose.pos_ned_m.x, d.pose.pos_ned_m.y));
+                    if let Some(p) = monitor.as_deref_mut() {
+                        p.event(EventView {
+                            t_s: now,
+                            kind: "shield",
+                            text: format!(
+                                "shield: decision {} flew {} instead of the table's {}",
+                                d.decision, d.action, d.greedy_action
+                            ),
+                        });
+                    }
+                }
+                if report.recent_decisions.len() >= RECENT_DECISIONS {
+                    report.recent_decisions.pop_front();
+                }
+                report.recent_decisions.push_back((**d).clone());
             } else {
                 say(e);
+                if let (Some(p), Some((kind, text, _))) = (monitor.as_deref_mut(), describe(e)) {
+                    p.event(EventView {
+                        t_s: now,
+                        kind,
+                        text,
+                    });
+                }
             }
             if let Some(w) = log.as_mut() {
                 write_event(w, now, e);
+            }
+        }
+        if let Some(p) = monitor.as_deref_mut() {
+            if p.due(now) || decided {
+                p.publish(crate::monitor::tap::sample_of(
+                    &shared.telemetry(),
+                    now,
+                    mission.phase_name(),
+                    report.recent_decisions.back().cloned(),
+                    Some(mission.stats.clone()),
+                ));
             }
         }
         if let Some(outcome) = mission.outcome() {
@@ -215,20 +289,14 @@ pub async fn fly(
 }
 
 impl FlightReport {
-    /// The `q` quantile (0..=1) of the sense-to-act times, microseconds (`None`: no
-    /// lidar-triggered decision was made).
+    /// The `q` quantile (0..=1) of the sense-to-act times, microseconds, good to 12 %
+    /// (exact at 0 and 1); `None`: no lidar-triggered decision was made.
     pub fn sense_to_act_quantile_us(&self, q: f64) -> Option<f64> {
-        let mut v = self.sense_to_act_us.clone();
-        if v.is_empty() {
-            return None;
-        }
-        v.sort_by(f64::total_cmp);
-        let i = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
-        Some(v[i])
+        self.sense_to_act_us.quantile_us(q)
     }
 }
 
-fn push_returns(scan: &qavoid_sitl::contract::scan::Scan, pose: &Pose, out: &mut Vec<Vec2>) {
+fn push_returns(scan: &qavoid_sitl::contract::scan::Scan, pose: &Pose, out: &mut Thinned<Vec2>) {
     for b in &scan.beams {
         if let Some(r) = b.range_m {
             // Left-positive body angle -> NED bearing (clockwise from north).
@@ -241,23 +309,46 @@ fn push_returns(scan: &qavoid_sitl::contract::scan::Scan, pose: &Pose, out: &mut
     }
 }
 
+/// An event in words: its kind for the monitor ("shield", "fence", "lidar", "link",
+/// "phase", "warning"), the text, and whether it is a warning. `None` for a decision (it has
+/// its own line).
+pub fn describe(e: &Event) -> Option<(&'static str, String, bool)> {
+    Some(match e {
+        Event::Phase { phase } => ("phase", format!("phase: {phase}"), false),
+        Event::ShieldStop { nearest_m, angle_deg } => (
+            "shield",
+            format!(
+                "shield: return at {nearest_m:.2} m, {angle_deg:.0}° in the direction of travel: stop and hold"
+            ),
+            true,
+        ),
+        Event::FenceStop => (
+            "fence",
+            "geofence: a setpoint would have left the fence".into(),
+            true,
+        ),
+        Event::LidarStale { age_s } => (
+            "lidar",
+            format!("no fresh lidar for {age_s:.2} s: holding position until it returns"),
+            true,
+        ),
+        Event::LidarBack => ("lidar", "lidar is back: deciding again".into(), false),
+        Event::LinkLost { age_s } => (
+            "link",
+            format!("no autopilot HEARTBEAT for {age_s:.1} s: link lost, not commanding"),
+            true,
+        ),
+        Event::LinkBack => ("link", "autopilot HEARTBEAT is back".into(), false),
+        Event::Warning { message } => ("warning", message.clone(), true),
+        Event::Decision(_) => return None,
+    })
+}
+
 fn say(e: &Event) {
-    match e {
-        Event::Phase { phase } => tracing::info!("phase: {phase}"),
-        Event::ShieldStop { nearest_m, angle_deg } => tracing::warn!(
-            "shield: return at {nearest_m:.2} m, {angle_deg:.0}° in the direction of travel: stop and hold"
-        ),
-        Event::FenceStop => tracing::warn!("geofence: a setpoint would have left the fence"),
-        Event::LidarStale { age_s } => tracing::warn!(
-            "no fresh lidar for {age_s:.2} s: holding position until it returns"
-        ),
-        Event::LidarBack => tracing::info!("lidar is back: deciding again"),
-        Event::LinkLost { age_s } => tracing::warn!(
-            "no autopilot HEARTBEAT for {age_s:.1} s: link lost, not commanding"
-        ),
-        Event::LinkBack => tracing::info!("autopilot HEARTBEAT is back"),
-        Event::Warning { message } => tracing::warn!("{message}"),
-        Event::Decision(_) => {}
+    match describe(e) {
+        Some((_, text, true)) => tracing::warn!("{text}"),
+        Some((_, text, false)) => tracing::info!("{text}"),
+        None => {}
     }
 }
 

@@ -29,7 +29,7 @@ use qavoid_sitl::contract::scan::Scan;
 
 use crate::agent::policy::Policy;
 use crate::pose::Pose;
-use crate::safety::choose;
+use crate::safety::{choose, SafetyRules};
 
 pub use config::{AutopilotKind, MissionConfig};
 pub use record::{DecisionRecord, ScanSummary};
@@ -184,6 +184,41 @@ pub struct MissionStats {
     pub move_timeouts: u32,
     /// Horizontal distance flown in the avoidance loop, metres.
     pub distance_m: f64,
+}
+
+/// One decision: the policy's proposal for `scan` at `pose`, handed to the ONE decision rule
+/// ([`choose`]) under `rules`; counts it (and what the rules overrode) in `stats` and returns
+/// the decision log's record. The mission flies it; `qavoid replay --qtable` shows it.
+pub fn decide_once(
+    policy: &mut dyn Policy,
+    scan: &Scan,
+    pose: &Pose,
+    rules: &SafetyRules,
+    now_s: f64,
+    stats: &mut MissionStats,
+) -> DecisionRecord {
+        let proposal = policy.propose(scan, pose);
+        let d = choose(&proposal, scan, pose, rules);
+        if d.shield_override() {
+            stats.shield_interventions += 1;
+        }
+        if d.fence_override() {
+            stats.fence_interventions += 1;
+        }
+        stats.decisions += 1;
+        DecisionRecord {
+            decision: stats.decisions,
+            t_s: now_s,
+            pose: *pose,
+            scan: ScanSummary::of(scan),
+            state_id: proposal.state_id,
+            greedy_action: d.greedy_name(),
+            action: d.action_name(),
+            next: d.next,
+            shield_override: d.shield_override(),
+            fence_override: d.fence_override(),
+            shield_interventions: stats.shield_interventions,
+        }
 }
 
 /// The state machine.
@@ -593,30 +628,10 @@ impl Mission {
         policy: &mut dyn Policy,
         out: &mut Vec<Output>,
     ) {
-        let proposal = policy.propose(scan, pose);
-        let d = choose(&proposal, scan, pose, &self.cfg.safety_rules());
-        if d.shield_override() {
-            self.stats.shield_interventions += 1;
-        }
-        if d.fence_override() {
-            self.stats.fence_interventions += 1;
-        }
-        self.stats.decisions += 1;
-        let rec = DecisionRecord {
-            decision: self.stats.decisions,
-            t_s: now,
-            pose: *pose,
-            scan: ScanSummary::of(scan),
-            state_id: proposal.state_id,
-            greedy_action: d.greedy_name(),
-            action: d.action_name(),
-            next: d.next,
-            shield_override: d.shield_override(),
-            fence_override: d.fence_override(),
-            shield_interventions: self.stats.shield_interventions,
-        };
+        let rec = decide_once(policy, scan, pose, &self.cfg.safety_rules(), now, &mut self.stats);
+        let next = rec.next;
         out.push(Output::Event(Event::Decision(Box::new(rec))));
-        self.set_target(d.next, now);
+        self.set_target(next, now);
     }
 
     fn lidar_wait(&mut self, inp: &Inputs, out: &mut Vec<Output>) {

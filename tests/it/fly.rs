@@ -125,12 +125,10 @@ async fn px4_takes_off_flies_decisions_without_contact_and_lands() {
     assert!(!v.armed && v.pos[2] >= -1e-6, "{v:?}");
     assert!(r.stats.distance_m > 20.0, "{}", r.stats.distance_m);
     // and the decisions lidar triggered were timed (read -> setpoint sent), at most one each
-    assert!(!r.sense_to_act_us.is_empty());
-    assert!(r.sense_to_act_us.len() <= 30, "{}", r.sense_to_act_us.len());
-    assert!(r
-        .sense_to_act_us
-        .iter()
-        .all(|us| us.is_finite() && *us > 0.0 && *us < 1e6));
+    let h = &r.sense_to_act_us;
+    assert!(h.count > 0);
+    assert!(h.count <= 30, "{}", h.count);
+    assert!(h.min_us.unwrap() > 0.0 && h.max_us.unwrap() < 1e6, "{h:?}");
     let (p50, max) = (
         r.sense_to_act_quantile_us(0.5).unwrap(),
         r.sense_to_act_quantile_us(1.0).unwrap(),
@@ -397,7 +395,7 @@ async fn the_shield_prevents_the_crash_a_forward_only_policy_would_make() {
     assert!(r.stats.shield_interventions > 0);
     assert_eq!(contacts, 0);
     assert!(clearance > 0.5, "{clearance}");
-    assert!(r.decisions.iter().any(|d| d.shield_override));
+    assert!(!r.shield_overrides_ne_m.is_empty());
     // WHEN it is off THEN the forward-only policy hits the pole
     let (r, _, contacts) = run(false).await;
     assert_eq!(r.stats.shield_interventions, 0);

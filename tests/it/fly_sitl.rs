@@ -218,7 +218,7 @@ async fn sitl_stopped_lidar_holds_without_deciding_then_resumes() {
     let moved_m = (p1 - p0).xy().norm();
     assert!(moved_m < 0.3, "moved {moved_m:.2} m without lidar");
     let stale: Vec<_> = r
-        .decisions
+        .recent_decisions
         .iter()
         .filter(|d| d.t_s > stopped_s + 0.6 && d.t_s < held_to_s)
         .map(|d| d.decision)
@@ -239,7 +239,7 @@ async fn sitl_stopped_lidar_holds_without_deciding_then_resumes() {
         r.stats
     );
     assert_eq!(r.stats.decisions, 30);
-    assert!(r.decisions.iter().any(|d| d.t_s > held_to_s));
+    assert!(r.recent_decisions.iter().any(|d| d.t_s > held_to_s));
     assert_eq!(stats.collisions, 0, "{stats:?}");
 }
 
@@ -460,7 +460,7 @@ async fn sitl_shield_on_stops_a_forward_only_policy_short_of_the_obstacle() {
     assert_eq!(r.stats.decisions, 10);
     assert_eq!(stats.collisions, 0, "{stats:?}");
     assert!(r.stats.shield_interventions >= 1, "{:?}", r.stats);
-    assert!(r.decisions.iter().any(|d| d.shield_override));
+    assert!(r.recent_decisions.iter().any(|d| d.shield_override));
     let reached_n_m = r
         .path_ned_m
         .iter()
@@ -554,7 +554,7 @@ async fn sitl_geofence_keeps_every_setpoint_inside_where_the_shield_is_off() {
     // THEN it flew its decisions, the fence stepped in, nothing was touched
     assert_eq!(r.stats.decisions, 8, "{:?}", r.outcome);
     assert!(r.stats.fence_interventions >= 1, "{:?}", r.stats);
-    assert!(r.decisions.iter().any(|d| d.fence_override));
+    assert!(r.recent_decisions.iter().any(|d| d.fence_override));
     assert_eq!(stats.collisions, 0, "{stats:?}");
     // AND every position setpoint the companion put on the wire is inside the fence
     let mut setpoints = 0;

@@ -5,6 +5,7 @@ mod files;
 mod fly;
 mod fly_sitl;
 mod link;
+mod monitor;
 mod proxy;
 mod robustness;
 mod security;

@@ -1,0 +1,269 @@
+//! `qavoid replay FILE.tlog`: a recorded flight played back through the companion's own
+//! telemetry (the same filtering and lidar assembly as in flight), on the monitor page with
+//! `--monitor`, summarised on the terminal either way. Any tlog that carries
+//! LOCAL_POSITION_NED + ATTITUDE and OBSTACLE_DISTANCE or DISTANCE_SENSOR plays: a qavoid
+//! tlog, PX4's or ArduPilot's. With `--qtable` (the paper's table or a design table) the page
+//! shows that table's Q-values at every scan and what it would have decided there: its
+//! proposal through the mission's own decision step (`qavoid::mission::decide_once`, the ONE
+//! decision rule `qavoid::safety::choose`), with the shield and, with `--world`, the fence.
+//!
+//! A damaged tlog plays up to the damage, then says where it stopped (byte offset, record
+//! number); a record whose CRC fails is skipped and counted, as a link would.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use qavoid_sitl::contract::tlog::{TlogError, TlogReader};
+
+use crate::commands::common::InputError;
+use qavoid::design::DesignTable;
+use qavoid::mission::{DecisionRecord, MissionStats};
+use qavoid::monitor::tap::{Tap, WhatIf};
+use qavoid::monitor::{self, Decoder, EventView, Monitor, Publisher, Scene, Source, WorldView};
+use qavoid::safety::{Fence, SafetyRules};
+
+/// Arguments of `qavoid replay`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The tlog (MAVProxy format: 8-byte big-endian µs timestamp + packet per record).
+    pub tlog: PathBuf,
+    /// Playback speed: 1 real time, 10 ten times faster (> 0).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Serve the monitor page at this address (default 127.0.0.1:8080 when given alone).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = monitor::DEFAULT_ADDR)]
+    pub monitor: Option<String>,
+    /// Show what this Q-table (the paper's or a design table) would decide at each scan: its
+    /// state, Q-values and the move the decision rule picks (shield and fence applied).
+    #[arg(long)]
+    pub qtable: Option<PathBuf>,
+    /// With --qtable: the shield's threshold, metres (default: the table's collision
+    /// distance).
+    #[arg(long, value_name = "M", requires = "qtable", conflicts_with = "no_shield")]
+    pub shield_distance_m: Option<f64>,
+    /// With --qtable: decide without the shield.
+    #[arg(long, requires = "qtable")]
+    pub no_shield: bool,
+    /// The world flown in, to draw its obstacles (and, with --qtable, its bounds as the fence).
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Only this autopilot system id (default: the first autopilot heard).
+    #[arg(long)]
+    pub target_system: Option<u8>,
+    /// With --monitor: exit at the end instead of serving the page until Ctrl-C.
+    #[arg(long)]
+    pub exit_at_end: bool,
+}
+
+/// How a replay ended.
+#[derive(Debug)]
+pub struct Played {
+    pub records: u64,
+    pub duration_s: f64,
+    pub scans: u64,
+    pub bad_packets: u64,
+    /// Where the tlog was damaged: the error (it names the byte offset) and the record number.
+    pub damage: Option<(TlogError, u64)>,
+    pub distance_m: f64,
+    /// With a table: what it would have decided (decisions, shield and fence interventions).
+    pub what_if: Option<MissionStats>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(InputError(format!(
+            "--speed {}: must be a finite number > 0 (1 = real time)",
+            args.speed
+        ))
+        .into());
+    }
+    let world = match &args.world {
+        Some(p) => Some(qavoid_sitl::world::World::load(p)?),
+        None => None,
+    };
+    let fence = world.as_ref().map(|w| Fence::of_bounds(&w.bounds));
+    let table = match &args.qtable {
+        Some(p) => Some(DesignTable::load(p)?),
+        None => None,
+    };
+    let what_if = match &table {
+        Some(t) => {
+            let shield_distance_m = match (args.no_shield, args.shield_distance_m) {
+                (true, _) => None,
+                (false, Some(m)) => {
+                    qavoid::safety::check_shield_distance_m(
+                        "--shield-distance-m",
+                        m,
+                        t.meta.sim.lidar.range_m,
+                    )
+                    .map_err(InputError)?;
+                    Some(m)
+                }
+                (false, None) => Some(t.meta.config.reward.d_collision_m),
+            };
+            let rules = SafetyRules {
+                shield_distance_m,
+                fence,
+            };
+            Some(WhatIf::new(t.clone(), rules))
+        }
+        None => None,
+    };
+    let addr = match &args.monitor {
+        Some(a) => Some(monitor::parse_addr(a).map_err(|e| InputError(e.to_string()))?),
+        None => None,
+    };
+    let reader = TlogReader::open(&args.tlog).map_err(|e| InputError(e.to_string()))?;
+    let mut scene = Scene::new(Source::Replay, args.tlog.display().to_string());
+    scene.world = world.as_ref().map(WorldView::of);
+    scene.fence = fence;
+    scene.shield_distance_m = what_if.as_ref().and_then(|w| w.rules().shield_distance_m);
+    let decoder = Decoder::new(table);
+    let mut what_if = what_if;
+    let mut served = match addr {
+        Some(a) => {
+            let (m, p) = Monitor::start(a, &scene, decoder)?;
+            println!("monitor: http://{}/", m.addr());
+            Some((m, p))
+        }
+        None => None,
+    };
+    let played = play(
+        reader,
+        args.speed,
+        args.target_system,
+        what_if.as_mut(),
+        served.as_mut().map(|(_, p)| p),
+    );
+    println!(
+        "replayed {} records ({:.1} s of flight, {} scans, {:.1} m flown){}",
+        played.records,
+        played.duration_s,
+        played.scans,
+        played.distance_m,
+        if played.bad_packets > 0 {
+            format!(
+                ", {} packets skipped (bad CRC or framing)",
+                played.bad_packets
+            )
+        } else {
+            String::new()
+        }
+    );
+    if let (Some(w), Some(path)) = (&played.what_if, &args.qtable) {
+        println!(
+            "{}: would have decided {} times (at each scan with a pose); the shield overrode it \
+             {} times, the fence {} times",
+            path.display(),
+            w.decisions,
+            w.shield_interventions,
+            w.fence_interventions
+        );
+    }
+    if let Some((e, n)) = &played.damage {
+        eprintln!(
+            "warning: stopped at record {n}: {e}; the {} records before it were played",
+            played.records
+        );
+    }
+    if let Some((m, _)) = served {
+        if args.exit_at_end {
+            m.stop();
+        } else {
+            println!("the page stays up at http://{}/ until Ctrl-C", m.addr());
+            loop {
+                std::thread::sleep(Duration::from_secs(3600));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Plays `reader` at `speed` into `publisher` (if any): the tlog's own timestamps pace it.
+/// With `what_if`, the table decides at every fresh scan that has a pose.
+pub fn play(
+    mut reader: TlogReader,
+    speed: f64,
+    target_system: Option<u8>,
+    mut what_if: Option<&mut WhatIf>,
+    mut publisher: Option<&mut Publisher>,
+) -> Played {
+    let mut tap = Tap::new(target_system);
+    let start = Instant::now();
+    let mut t0_us: Option<u64> = None;
+    let mut t_s = 0.0f64;
+    let mut records = 0u64;
+    let mut last_pos: Option<qavoid_sitl::contract::geometry::Vec3> = None;
+    let mut distance_m = 0.0;
+    let mut decision: Option<DecisionRecord> = None;
+    let damage = loop {
+        let r = match reader.next_record() {
+            Ok(Some(r)) => r,
+            Ok(None) => break None,
+            Err(e) => break Some((e, records + 1)),
+        };
+        records += 1;
+        let t0 = *t0_us.get_or_insert(r.timestamp_us);
+        // The tlog's clock, never backwards (a stamp before the first counts as the first).
+        t_s = t_s.max(r.timestamp_us.saturating_sub(t0) as f64 / 1e6);
+        if publisher.is_some() {
+            let due = Duration::from_secs_f64(t_s / speed);
+            let elapsed = start.elapsed();
+            if due > elapsed {
+                // A long gap in the log plays as at most a second.
+                std::thread::sleep((due - elapsed).min(Duration::from_secs(1)));
+            }
+        }
+        let fresh_scan = tap.on_packet(&r.packet, t_s);
+        if let (true, Some(w)) = (fresh_scan, what_if.as_deref_mut()) {
+            let t = tap.telemetry(t_s);
+            if let Some((pose, _)) = t.pose(t_s) {
+                let d = w.decide(&t.scan, &pose, t_s);
+                if let (true, Some(p)) = (d.shield_override, publisher.as_deref_mut()) {
+                    p.event(EventView {
+                        t_s,
+                        kind: "shield",
+                        text: format!(
+                            "shield: decision {} would fly {} instead of the table's {}",
+                            d.decision, d.action, d.greedy_action
+                        ),
+                    });
+                }
+                decision = Some(d);
+            }
+        }
+        if let Some(p) = publisher.as_deref_mut() {
+            if p.due(t_s) {
+                let stats = what_if.as_ref().map(|w| w.stats.clone());
+                p.publish(tap.sample(t_s, "replay", decision.clone(), stats));
+            }
+        }
+        if let Some((pose, _)) = tap.telemetry(t_s).pose(t_s) {
+            if let Some(l) = last_pos {
+                distance_m += (pose.pos_ned_m - l).xy().norm();
+            }
+            last_pos = Some(pose.pos_ned_m);
+        }
+    };
+    if let Some(p) = publisher {
+        p.event(EventView {
+            t_s,
+            kind: "replay",
+            text: match &damage {
+                None => format!("end of the tlog: {records} records"),
+                Some((e, n)) => format!("stopped at record {n}: {e}"),
+            },
+        });
+        let stats = what_if.as_ref().map(|w| w.stats.clone());
+        p.publish(tap.sample(t_s, "replay done", decision, stats));
+    }
+    Played {
+        records,
+        duration_s: t_s,
+        scans: tap.scans,
+        bad_packets: tap.bad_packets,
+        damage,
+        distance_m,
+        what_if: what_if.map(|w| w.stats.clone()),
+    }
+}

@@ -1,0 +1,350 @@
+//! The hub between a flying loop and the browsers. The loop holds a [`Publisher`]: a
+//! non-blocking push into a bounded queue that drops the oldest sample when full, thinned to
+//! [`PUBLISH_PERIOD_S`], with no tokio and no I/O, so a slow or vanished browser can never
+//! slow the loop. The monitor thread's [`Hub::pump`] drains it: decodes, encodes JSON, keeps a
+//! bounded thinned history (a new tab can scrub back over the whole flight) and broadcasts each
+//! frame; a client that lags more than [`CLIENT_BACKLOG`] frames skips to the newest.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use super::frame::{Decoder, EventView, Sample, Scene};
+use crate::summary::Thinned;
+
+/// The publisher hands on at most one sample per this period (20 Hz), seconds.
+pub const PUBLISH_PERIOD_S: f64 = 0.05;
+/// Samples waiting for the monitor thread; past this the oldest is dropped.
+pub const QUEUE_CAPACITY: usize = 64;
+/// Frames a client may fall behind before it skips to the newest.
+pub const CLIENT_BACKLOG: usize = 32;
+/// Frames kept for the time slider, thinned over the whole flight.
+pub const HISTORY_FRAMES: usize = 1200;
+/// Events kept for a new tab (the newest).
+pub const HISTORY_EVENTS: usize = 200;
+/// Events and latencies a publisher holds between two samples (a burst past this keeps the
+/// newest).
+const PENDING_MAX: usize = 256;
+
+/// What the monitor counts (all tabs together), for the page, the tests and the bench.
+#[derive(Debug, Default)]
+pub struct Counters {
+    /// Samples the publisher handed on.
+    pub published: AtomicU64,
+    /// Samples dropped because the queue was full (the monitor thread fell behind).
+    pub dropped_queue: AtomicU64,
+    /// Frames encoded and broadcast.
+    pub frames: AtomicU64,
+    /// Frames clients skipped because they lagged (slow tab, stuck socket).
+    pub skipped_lag: AtomicU64,
+    /// Clients connected now, and ever.
+    pub clients_now: AtomicU64,
+    pub clients_total: AtomicU64,
+}
+
+impl Counters {
+    pub fn get(c: &AtomicU64) -> u64 {
+        c.load(Ordering::Relaxed)
+    }
+    fn add(c: &AtomicU64, n: u64) {
+        c.fetch_add(n, Ordering::Relaxed);
+    }
+}
+
+#[derive(Debug, Default)]
+struct Queue {
+    samples: VecDeque<Sample>,
+}
+
+/// A poisoned lock only means another thread panicked while holding it; the queue is still
+/// consistent (every operation on it is a push or a pop), so carry on with it.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The flying loop's end: cheap to call every loop; never blocks on a browser.
+#[derive(Debug)]
+pub struct Publisher {
+    queue: Arc<Mutex<Queue>>,
+    counters: Arc<Counters>,
+    last_s: f64,
+    events: Vec<EventView>,
+    latency_us: Vec<f64>,
+}
+
+impl Publisher {
+    /// Is a sample due at `now_s` (or is there an event to tell)? Build the sample only then.
+    pub fn due(&self, now_s: f64) -> bool {
+        now_s - self.last_s >= PUBLISH_PERIOD_S || !self.events.is_empty()
+    }
+
+    /// Notes an event for the next sample.
+    pub fn event(&mut self, e: EventView) {
+        if self.events.len() >= PENDING_MAX {
+            self.events.remove(0);
+        }
+        self.events.push(e);
+    }
+
+    /// Notes a sense-to-act time for the next sample, microseconds.
+    pub fn latency(&mut self, us: f64) {
+        if self.latency_us.len() >= PENDING_MAX {
+            self.latency_us.remove(0);
+        }
+        self.latency_us.push(us);
+    }
+
+    /// Hands `s` on (with the events and latencies noted since the last one); drops the
+    /// oldest queued sample if the monitor thread is behind. Never waits for a browser.
+    pub fn publish(&mut self, mut s: Sample) {
+        self.last_s = s.t_s;
+        s.events.append(&mut self.events);
+        s.sense_to_act_us.append(&mut self.latency_us);
+        let mut q = lock(&self.queue);
+        if q.samples.len() >= QUEUE_CAPACITY {
+            q.samples.pop_front();
+            Counters::add(&self.counters.dropped_queue, 1);
+        }
+        q.samples.push_back(s);
+        drop(q);
+        Counters::add(&self.counters.published, 1);
+    }
+
+    pub fn counters(&self) -> &Arc<Counters> {
+        &self.counters
+    }
+}
+
+/// What a new tab is sent before the live frames: the scene, the thinned history, the
+/// newest events. Shared between the pump and the connections (the monitor thread only).
+#[derive(Debug)]
+pub struct Snapshot {
+    /// `{"type":"scene",...}`.
+    pub scene: Arc<str>,
+    pub history: Thinned<Arc<str>>,
+    pub events: VecDeque<EventView>,
+}
+
+impl Snapshot {
+    /// `{"type":"history","frames":[...],"events":[...]}`.
+    pub fn history_message(&self) -> String {
+        let mut out = String::from(r#"{"type":"history","frames":["#);
+        for (i, f) in self.history.iter().enumerate() {
+            if i > 0 {
+                out.push(',');
+            }
+            out.push_str(f);
+        }
+        out.push_str(r#"],"events":"#);
+        out.push_str(&serde_json::to_string(&self.events).unwrap_or_else(|_| "[]".into()));
+        out.push('}');
+        out
+    }
+}
+
+/// The scene as the message a tab is sent.
+pub fn scene_message(scene: &Scene) -> Arc<str> {
+    let json = serde_json::to_string(scene).unwrap_or_else(|_| "null".into());
+    format!(r#"{{"type":"scene","scene":{json}}}"#).into()
+}
+
+/// The monitor thread's end.
+pub struct Hub {
+    queue: Arc<Mutex<Queue>>,
+    pub counters: Arc<Counters>,
+    decoder: Decoder,
+    pub snapshot: Arc<Mutex<Snapshot>>,
+    /// Frame JSON (`{"type":"frame","frame":{...}}`) to every connected tab.
+    pub tx: tokio::sync::broadcast::Sender<Arc<str>>,
+}
+
+impl Hub {
+    pub fn new(scene: &Scene, decoder: Decoder) -> Self {
+        let (tx, _) = tokio::sync::broadcast::channel(CLIENT_BACKLOG);
+        Self {
+            queue: Arc::default(),
+            counters: Arc::default(),
+            decoder,
+            snapshot: Arc::new(Mutex::new(Snapshot {
+                scene: scene_message(scene),
+                history: Thinned::new(HISTORY_FRAMES),
+                events: VecDeque::new(),
+            })),
+            tx,
+        }
+    }
+
+    /// A publisher for the flying loop (one per loop).
+    pub fn publisher(&self) -> Publisher {
+        Publisher {
+            queue: self.queue.clone(),
+            counters: self.counters.clone(),
+            last_s: f64::NEG_INFINITY,
+            events: Vec::new(),
+            latency_us: Vec::new(),
+        }
+    }
+
+    /// Samples waiting.
+    pub fn queued(&self) -> usize {
+        lock(&self.queue).samples.len()
+    }
+
+    /// Turns every waiting sample into a frame: history, events, broadcast. Returns how
+    /// many. Sending never waits: tabs that lag skip frames (broadcast drops their oldest).
+    pub fn pump(&mut self) -> usize {
+        let samples = std::mem::take(&mut lock(&self.queue).samples);
+        let n = samples.len();
+        for s in samples {
+            let frame = self.decoder.frame(s);
+            let json = match serde_json::to_string(&frame) {
+                Ok(j) => j,
+                Err(e) => {
+                    tracing::warn!("monitor: frame {} not encoded: {e}", frame.seq);
+                    continue;
+                }
+            };
+            let msg: Arc<str> = format!(r#"{{"type":"frame","frame":{json}}}"#).into();
+            {
+                let mut snap = lock(&self.snapshot);
+                snap.history.push(msg.clone());
+                for e in &frame.events {
+                    if snap.events.len() >= HISTORY_EVENTS {
+                        snap.events.pop_front();
+                    }
+                    snap.events.push_back(e.clone());
+                }
+            }
+            // No receiver (no tab open) is fine: the frame is in the history.
+            let _ = self.tx.send(msg);
+            Counters::add(&self.counters.frames, 1);
+        }
+        n
+    }
+
+    /// Replaces the scene (tabs connecting from now on get the new one; open tabs get it now).
+    pub fn set_scene(&mut self, scene: &Scene) {
+        let msg = scene_message(scene);
+        lock(&self.snapshot).scene = msg.clone();
+        let _ = self.tx.send(msg);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::frame::Source;
+    use super::*;
+
+    fn sample(t_s: f64) -> Sample {
+        Sample {
+            t_s,
+            mode: "OFFBOARD".into(),
+            ..Sample::default()
+        }
+    }
+
+    fn hub() -> Hub {
+        Hub::new(&Scene::new(Source::Fly, "test"), Decoder::new(None))
+    }
+
+    #[test]
+    fn the_queue_is_bounded_and_drops_the_oldest() {
+        // GIVEN a hub whose thread is not pumping
+        let hub = hub();
+        let mut p = hub.publisher();
+        // WHEN 1000 samples are published
+        for i in 0..1000 {
+            p.publish(sample(i as f64));
+        }
+        // THEN only the newest QUEUE_CAPACITY wait, and the rest are counted as dropped
+        assert_eq!(hub.queued(), QUEUE_CAPACITY);
+        assert_eq!(Counters::get(&hub.counters.published), 1000);
+        assert_eq!(
+            Counters::get(&hub.counters.dropped_queue),
+            (1000 - QUEUE_CAPACITY) as u64
+        );
+        let oldest = lock(&hub.queue).samples.front().map(|s| s.t_s);
+        assert_eq!(oldest, Some((1000 - QUEUE_CAPACITY) as f64));
+    }
+
+    #[test]
+    fn a_lagging_client_skips_to_the_newest_and_a_vanished_one_blocks_nothing() {
+        // GIVEN two tabs: one that reads nothing, one that is dropped at once
+        let mut hub = hub();
+        let mut p = hub.publisher();
+        let mut slow = hub.tx.subscribe();
+        drop(hub.tx.subscribe());
+        // WHEN 10 times the backlog of frames are published and pumped
+        let n = CLIENT_BACKLOG * 10;
+        for i in 0..n {
+            p.publish(sample(i as f64));
+            assert_eq!(hub.pump(), 1);
+        }
+        // THEN the slow tab is told it lagged, then gets the newest CLIENT_BACKLOG frames
+        match slow.try_recv() {
+            Err(tokio::sync::broadcast::error::TryRecvError::Lagged(k)) => {
+                assert_eq!(k as usize, n - CLIENT_BACKLOG)
+            }
+            other => panic!("expected a lag, got {other:?}"),
+        }
+        let mut got = Vec::new();
+        while let Ok(m) = slow.try_recv() {
+            got.push(m);
+        }
+        assert_eq!(got.len(), CLIENT_BACKLOG);
+        let last: serde_json::Value = serde_json::from_str(got.last().unwrap()).unwrap();
+        assert_eq!(last["frame"]["seq"], n as u64);
+        assert_eq!(Counters::get(&hub.counters.frames), n as u64);
+    }
+
+    #[test]
+    fn the_history_is_bounded_and_keeps_events_and_the_newest_frame() {
+        // GIVEN a long flight with an event every 100 samples
+        let mut hub = hub();
+        let mut p = hub.publisher();
+        let n = HISTORY_FRAMES * 5;
+        for i in 0..n {
+            if i % 100 == 0 {
+                p.event(EventView {
+                    t_s: i as f64,
+                    kind: "shield",
+                    text: format!("stop {i}"),
+                });
+            }
+            p.publish(sample(i as f64));
+            hub.pump();
+        }
+        // THEN the history holds at most its capacity, spread from the first frame to the last
+        let snap = lock(&hub.snapshot);
+        assert!(snap.history.len() <= HISTORY_FRAMES + 1);
+        let msg: serde_json::Value = serde_json::from_str(&snap.history_message()).unwrap();
+        let frames = msg["frames"].as_array().unwrap();
+        assert_eq!(frames.first().unwrap()["frame"]["seq"], 1);
+        assert_eq!(frames.last().unwrap()["frame"]["seq"], n as u64);
+        // AND the events are all there (fewer than HISTORY_EVENTS), each once
+        assert_eq!(msg["events"].as_array().unwrap().len(), n / 100);
+        assert_eq!(msg["events"][0]["kind"], "shield");
+    }
+
+    #[test]
+    fn the_publisher_thins_to_its_period_but_never_holds_back_an_event() {
+        let hub = hub();
+        let mut p = hub.publisher();
+        assert!(p.due(0.0));
+        p.publish(sample(0.0));
+        assert!(!p.due(0.01));
+        assert!(p.due(PUBLISH_PERIOD_S));
+        p.event(EventView {
+            t_s: 0.02,
+            kind: "shield",
+            text: "stop".into(),
+        });
+        assert!(p.due(0.02));
+        p.latency(42.0);
+        p.publish(sample(0.02));
+        let q = lock(&hub.queue);
+        let s = q.samples.back().unwrap();
+        assert_eq!(s.events.len(), 1);
+        assert_eq!(s.sense_to_act_us, vec![42.0]);
+    }
+}

@@ -1,0 +1,181 @@
+//! MAVLink packets -> monitor samples, for what is not the companion deciding: `qavoid replay`
+//! (a tlog: ours, PX4's or ArduPilot's) and `qavoid sitl --monitor` (the SITL's own stream);
+//! and [`WhatIf`]: what a table would have decided at each scan of a replay, through the same
+//! decision rule as flight.
+//! The packets go through the companion's own [`Telemetry`]: the same source filtering, the
+//! same lidar assembly (OBSTACLE_DISTANCE or DISTANCE_SENSOR) and the same pose as in flight,
+//! so the page shows what the companion would have seen.
+//!
+//! Pure: no I/O, no clock (times are arguments).
+
+use mavlink::MavHeader;
+use qavoid_sitl::autopilot::codec::Framer;
+use qavoid_sitl::contract::scan::Scan;
+
+use super::frame::{EventView, Sample};
+use crate::design::policy::DesignPolicy;
+use crate::design::table::DesignTable;
+use crate::link::telemetry::Telemetry;
+use crate::mission::{decide_once, DecisionRecord, MissionStats};
+use crate::pose::Pose;
+use crate::safety::SafetyRules;
+
+/// What a table would have decided (`qavoid replay --qtable`): at each scan, its proposal
+/// goes through [`decide_once`], the mission's own step (the ONE decision rule,
+/// `safety::choose`, under the same shield and fence rules), and is counted as in flight. A
+/// paper table and a design table are both read as a [`DesignTable`] (the paper's proposes
+/// exactly what `QPolicy` does).
+#[derive(Debug, Clone)]
+pub struct WhatIf {
+    policy: DesignPolicy,
+    rules: SafetyRules,
+    /// Decisions and the shield's and the fence's interventions so far.
+    pub stats: MissionStats,
+}
+
+impl WhatIf {
+    pub fn new(table: DesignTable, rules: SafetyRules) -> Self {
+        Self {
+            policy: DesignPolicy::new(table),
+            rules,
+            stats: MissionStats::default(),
+        }
+    }
+
+    /// The shield and fence it decides under.
+    pub fn rules(&self) -> &SafetyRules {
+        &self.rules
+    }
+
+    /// The decision at `now_s` on `scan` (as delivered) from `pose`.
+    pub fn decide(&mut self, scan: &Scan, pose: &Pose, now_s: f64) -> DecisionRecord {
+        decide_once(
+            &mut self.policy,
+            scan,
+            pose,
+            &self.rules,
+            now_s,
+            &mut self.stats,
+        )
+    }
+}
+
+/// Turns packets into the monitor's view.
+#[derive(Debug)]
+pub struct Tap {
+    telemetry: Telemetry,
+    framer: Framer,
+    /// Packets whose framing or CRC failed (skipped).
+    pub bad_packets: u64,
+    /// Packets read, lidar messages accepted.
+    pub packets: u64,
+    pub scans: u64,
+    last_mode: Option<(String, bool)>,
+    events: Vec<EventView>,
+}
+
+impl Tap {
+    /// Listens to `want_system`'s autopilot (`None`: the first autopilot heard), as
+    /// `qavoid fly --target-system` does.
+    pub fn new(want_system: Option<u8>) -> Self {
+        Self {
+            telemetry: Telemetry::new(want_system),
+            framer: Framer::new(),
+            bad_packets: 0,
+            packets: 0,
+            scans: 0,
+            last_mode: None,
+            events: Vec::new(),
+        }
+    }
+
+    /// Takes one whole packet (a tlog record, a UDP datagram) seen at `now_s`. Returns true
+    /// when it was a lidar message the companion would have accepted (a fresh scan).
+    pub fn on_packet(&mut self, packet: &[u8], now_s: f64) -> bool {
+        self.framer.push(packet);
+        let mut lidar = false;
+        while let Some(inc) = self.framer.next_packet() {
+            self.packets += 1;
+            let Some(msg) = inc.message else { continue };
+            let h = MavHeader {
+                system_id: inc.system_id.into(),
+                component_id: inc.component_id,
+                sequence: 0,
+            };
+            if self.telemetry.on_message(&h, &msg, now_s) {
+                self.scans += 1;
+                lidar = true;
+            }
+        }
+        // A datagram or record never continues in the next one.
+        self.framer.clear_partial();
+        self.bad_packets = self.framer.bad_packets;
+        let now = (
+            self.telemetry.status.mode_name.clone(),
+            self.telemetry.status.armed,
+        );
+        if self.telemetry.heartbeat_s.is_some() && self.last_mode.as_ref() != Some(&now) {
+            self.events.push(EventView {
+                t_s: now_s,
+                kind: "phase",
+                text: format!(
+                    "vehicle: mode {}, {}",
+                    now.0,
+                    if now.1 { "armed" } else { "disarmed" }
+                ),
+            });
+            self.last_mode = Some(now);
+        }
+        lidar
+    }
+
+    /// The telemetry as the companion would hold it (refreshes the merged scan).
+    pub fn telemetry(&mut self, now_s: f64) -> &Telemetry {
+        self.telemetry.refresh_scan(now_s);
+        &self.telemetry
+    }
+
+    /// What the page is shown at `now_s`; `decision` is what a table would have decided
+    /// (replay `--qtable`), `stats` its running counts.
+    pub fn sample(
+        &mut self,
+        now_s: f64,
+        phase: &str,
+        decision: Option<DecisionRecord>,
+        stats: Option<MissionStats>,
+    ) -> Sample {
+        let events = std::mem::take(&mut self.events);
+        let t = self.telemetry(now_s);
+        Sample {
+            events,
+            ..sample_of(t, now_s, phase, decision, stats)
+        }
+    }
+}
+
+/// The monitor's view of the telemetry at `now_s` (after its scan was refreshed): what the
+/// pilot publishes in flight and the tap in a replay.
+pub fn sample_of(
+    t: &Telemetry,
+    now_s: f64,
+    phase: &str,
+    decision: Option<DecisionRecord>,
+    stats: Option<MissionStats>,
+) -> Sample {
+    Sample {
+        t_s: now_s,
+        pose: t.pose(now_s).map(|(p, _)| p),
+        scan: t.scan.clone(),
+        lidar_age_s: t.lidar.age_s(now_s),
+        heartbeat_age_s: t.heartbeat_s.map(|h| now_s - h),
+        mode: t.status.mode_name.clone(),
+        armed: t.status.armed,
+        phase: phase.to_string(),
+        decision,
+        stats,
+        ignored_foreign: t.ignored_foreign,
+        lidar_rejected: t.lidar.rejected,
+        sense_to_act_us: Vec::new(),
+        events: Vec::new(),
+    }
+}
