@@ -29,6 +29,7 @@ class Thinned {
 const $ = (id) => document.getElementById(id);
 const st = {
   scene: null,
+  latency: null, // the newest sense-to-act histogram (live frames carry it, history frames not)
   frames: new Thinned(MAX_FRAMES),
   path: new Thinned(MAX_PATH),
   marks: new Thinned(MAX_MARKS), // shield stops: {t, n, e}
@@ -55,6 +56,7 @@ function onFrame(f, fromHistory) {
   if (f.seq <= st.lastSeq) return; // already have it (history and live overlap)
   st.lastSeq = f.seq;
   st.frames.push(f);
+  if (f.latency) st.latency = f.latency;
   const fa = st.facts;
   fa.frames += 1;
   if (f.pose) {
@@ -87,9 +89,25 @@ function addEvent(e) {
   if (st.events.length > MAX_EVENTS) st.events.splice(0, st.events.length - MAX_EVENTS);
 }
 
+/** One row of the Q panel per column of the table (the paper's three, or a design's own). */
+function buildQRows(actions) {
+  const body = document.querySelector('#qtable tbody');
+  if (body.children.length === actions.length && [...body.children].every((tr, i) => tr.dataset.action === actions[i])) return;
+  body.replaceChildren(...actions.map((a) => {
+    const tr = document.createElement('tr');
+    tr.dataset.action = a;
+    const th = document.createElement('th'); th.textContent = a;
+    const bar = document.createElement('td'); bar.className = 'bar'; bar.appendChild(document.createElement('span'));
+    const val = document.createElement('td'); val.className = 'val'; val.textContent = '-';
+    tr.append(th, bar, val);
+    return tr;
+  }));
+}
+
 function onMessage(m) {
   if (m.type === 'scene') {
     st.scene = m.scene;
+    buildQRows(m.scene.actions || []);
     $('title').textContent = (m.scene.source === 'sitl' ? 'SITL truth' : m.scene.source) + (m.scene.title ? ' - ' + m.scene.title : '');
   } else if (m.type === 'history') {
     const frames = m.frames.map((x) => x.frame);
@@ -202,24 +220,28 @@ function zonesOf(v) { return [v === 0 || v === 2, v === 1 || v === 2]; }
 function drawPolar(f) {
   const c = $('polar'), g = c.getContext('2d'), W = c.width, H = c.height;
   g.clearRect(0, 0, W, H);
+  // No perception: a design table reads its state its own way; no paper zones are drawn.
   const s = st.scene, pc = s ? s.perception : { fov_deg: 75, bins_m: [3, 5.5], zone_split_deg: 25, zone_outer_deg: 50 };
   const maxR = f && f.max_range_m > 0 ? f.max_range_m : 8, cx = W / 2, cy = H / 2 + 5, R = Math.min(W / 2, H / 2) - 8, k = R / maxR;
   // body angle g (left positive, degrees) -> canvas: forward up, left to the left
   const A = (deg) => -Math.PI / 2 - deg * Math.PI / 180;
   const wedge = (a0, a1, fill) => { g.fillStyle = fill; g.beginPath(); g.moveTo(cx, cy); g.arc(cx, cy, R, A(a1), A(a0)); g.closePath(); g.fill(); };
-  const occ = f && f.state ? { right: zonesOf(f.state.x[2]), left: zonesOf(f.state.x[3]) } : { right: [false, false], left: [false, false] };
+  const occ = f && f.state && f.state.x ? { right: zonesOf(f.state.x[2]), left: zonesOf(f.state.x[3]) } : { right: [false, false], left: [false, false] };
   const on = 'rgba(220,90,40,0.22)', off = 'rgba(47,109,179,0.07)';
-  wedge(0, pc.zone_split_deg, occ.left[0] ? on : off); // h1
-  wedge(pc.zone_split_deg, pc.zone_outer_deg, occ.left[1] ? on : off); // h2
-  wedge(-pc.zone_split_deg, 0, occ.right[0] ? on : off); // h3
-  wedge(-pc.zone_outer_deg, -pc.zone_split_deg, occ.right[1] ? on : off); // h4
   g.strokeStyle = '#c3c9d1'; g.lineWidth = 1;
-  for (const b of pc.bins_m.concat([maxR])) { g.beginPath(); g.arc(cx, cy, b * k, 0, 7); g.stroke(); }
-  g.fillStyle = '#6b7580'; g.font = '10px sans-serif';
-  for (const b of pc.bins_m) g.fillText(b + ' m', cx + 3, cy - b * k - 2);
-  for (const a of [pc.fov_deg, -pc.fov_deg, pc.zone_split_deg, -pc.zone_split_deg, pc.zone_outer_deg, -pc.zone_outer_deg]) {
-    g.strokeStyle = Math.abs(a) === pc.fov_deg ? '#6b7580' : '#c3c9d1'; g.beginPath(); g.moveTo(cx, cy); g.lineTo(cx + Math.cos(A(a)) * R, cy + Math.sin(A(a)) * R); g.stroke();
+  if (pc) {
+    wedge(0, pc.zone_split_deg, occ.left[0] ? on : off); // h1
+    wedge(pc.zone_split_deg, pc.zone_outer_deg, occ.left[1] ? on : off); // h2
+    wedge(-pc.zone_split_deg, 0, occ.right[0] ? on : off); // h3
+    wedge(-pc.zone_outer_deg, -pc.zone_split_deg, occ.right[1] ? on : off); // h4
+    for (const b of pc.bins_m) { g.beginPath(); g.arc(cx, cy, b * k, 0, 7); g.stroke(); }
+    g.fillStyle = '#6b7580'; g.font = '10px sans-serif';
+    for (const b of pc.bins_m) g.fillText(b + ' m', cx + 3, cy - b * k - 2);
+    for (const a of [pc.fov_deg, -pc.fov_deg, pc.zone_split_deg, -pc.zone_split_deg, pc.zone_outer_deg, -pc.zone_outer_deg]) {
+      g.strokeStyle = Math.abs(a) === pc.fov_deg ? '#6b7580' : '#c3c9d1'; g.beginPath(); g.moveTo(cx, cy); g.lineTo(cx + Math.cos(A(a)) * R, cy + Math.sin(A(a)) * R); g.stroke();
+    }
   }
+  g.strokeStyle = '#c3c9d1'; g.beginPath(); g.arc(cx, cy, maxR * k, 0, 7); g.stroke();
   g.fillStyle = '#12355b'; g.beginPath(); g.moveTo(cx, cy - 8); g.lineTo(cx - 5, cy + 5); g.lineTo(cx + 5, cy + 5); g.closePath(); g.fill();
   if (!f) return;
   g.fillStyle = '#dc5a28';
@@ -229,7 +251,8 @@ function drawPolar(f) {
 
 function stateText(f) {
   if (!f || !f.state) return 'state - (no scan)';
-  const pc = st.scene ? st.scene.perception : { bins_m: [3, 5.5] };
+  if (!f.state.x) return 'state (row) ' + f.state.id + '\n(the table\'s own state design)';
+  const pc = (st.scene && st.scene.perception) || { bins_m: [3, 5.5] };
   const [x1, x2, x3, x4] = f.state.x;
   const bin = (x) => (x === 0 ? '< ' + pc.bins_m[0] + ' m' : x === 1 ? '< ' + pc.bins_m[1] + ' m' : 'far or none');
   const zone = (x) => ['inner only', 'outer only', 'both', 'neither'][x];
@@ -261,7 +284,9 @@ function drawLatency(f) {
   const c = $('latency'), g = c.getContext('2d'), W = c.width, H = c.height;
   g.clearRect(0, 0, W, H);
   if (!f) return;
-  const L = f.latency, lo = 0, hi = 4; // log10 µs: 1 µs .. 10 ms
+  // History frames carry no histogram (it is cumulative): show the newest one seen.
+  const L = f.latency || st.latency, lo = 0, hi = 4; // log10 µs: 1 µs .. 10 ms
+  if (!L) return;
   const X = (us) => 4 + (Math.log10(Math.max(1, us)) - lo) / (hi - lo) * (W - 8);
   const mx = Math.max(1, ...L.bins.map((b) => b[2]));
   g.fillStyle = '#2f6db3';

@@ -10,8 +10,11 @@
 //! A damaged tlog plays up to the damage, then says where it stopped (byte offset, record
 //! number); a record whose CRC fails is skipped and counted, as a link would.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+use anyhow::Context;
 
 use qavoid_sitl::contract::tlog::{TlogError, TlogReader};
 
@@ -44,6 +47,10 @@ pub struct Args {
     /// With --qtable: decide without the shield.
     #[arg(long, requires = "qtable")]
     pub no_shield: bool,
+    /// With --qtable: write what the table would have decided, one JSON line per decision, as
+    /// `qavoid fly --log` does.
+    #[arg(long, value_name = "FILE", requires = "qtable")]
+    pub log: Option<PathBuf>,
     /// The world flown in, to draw its obstacles (and, with --qtable, its bounds as the fence).
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -113,6 +120,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(a) => Some(monitor::parse_addr(a).map_err(|e| InputError(e.to_string()))?),
         None => None,
     };
+    let mut log = match &args.log {
+        Some(p) => {
+            qavoid_sitl::contract::config::check_output_file(p)?;
+            let f = std::fs::File::create(p)
+                .with_context(|| format!("--log {}: cannot create the file", p.display()))?;
+            Some(std::io::BufWriter::new(f))
+        }
+        None => None,
+    };
     let reader = TlogReader::open(&args.tlog).map_err(|e| InputError(e.to_string()))?;
     let mut scene = Scene::new(Source::Replay, args.tlog.display().to_string());
     scene.world = world.as_ref().map(WorldView::of);
@@ -133,8 +149,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.speed,
         args.target_system,
         what_if.as_mut(),
+        log.as_mut().map(|w| w as &mut dyn std::io::Write),
         served.as_mut().map(|(_, p)| p),
     );
+    if let (Some(mut w), Some(p)) = (log, &args.log) {
+        w.flush()
+            .with_context(|| format!("--log {}: cannot write the file", p.display()))?;
+    }
     println!(
         "replayed {} records ({:.1} s of flight, {} scans, {:.1} m flown){}",
         played.records,
@@ -180,12 +201,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// Plays `reader` at `speed` into `publisher` (if any): the tlog's own timestamps pace it.
-/// With `what_if`, the table decides at every fresh scan that has a pose.
+/// With `what_if`, the table decides at every fresh scan that has a pose (each decision a line
+/// of `log`, if given).
 pub fn play(
     mut reader: TlogReader,
     speed: f64,
     target_system: Option<u8>,
     mut what_if: Option<&mut WhatIf>,
+    mut log: Option<&mut dyn std::io::Write>,
     mut publisher: Option<&mut Publisher>,
 ) -> Played {
     let mut tap = Tap::new(target_system);
@@ -228,6 +251,10 @@ pub fn play(
                             d.decision, d.action, d.greedy_action
                         ),
                     });
+                }
+                if let Some(w) = log.as_deref_mut() {
+                    let e = qavoid::mission::Event::Decision(Box::new(d.clone()));
+                    qavoid::link::pilot::write_event(w, t_s, &e);
                 }
                 decision = Some(d);
             }

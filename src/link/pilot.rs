@@ -352,7 +352,9 @@ fn say(e: &Event) {
     }
 }
 
-fn write_event(w: &mut impl Write, now_s: f64, e: &Event) {
+/// One line of the decision log: the event as JSON with its time (`t_s`) when it has none
+/// (`qavoid replay --log` writes the same lines).
+pub fn write_event(w: &mut dyn Write, now_s: f64, e: &Event) {
     let mut v = serde_json::to_value(e).unwrap_or_default();
     if let Some(obj) = v.as_object_mut() {
         obj.entry("t_s").or_insert(serde_json::json!(now_s));

@@ -216,7 +216,10 @@ pub struct Frame {
     pub link: LinkView,
     pub lidar_age_s: Option<f64>,
     pub stats: Option<MissionStats>,
-    pub latency: LatencyView,
+    /// The sense-to-act histogram so far. Live frames carry it; the history's frames do not
+    /// (it is cumulative: one per frame would make the history grow with the histogram).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency: Option<LatencyView>,
     pub events: Vec<EventView>,
 }
 
@@ -358,7 +361,7 @@ impl Decoder {
             },
             lidar_age_s: s.lidar_age_s.map(|a| round_to(a, 1e3)),
             stats: s.stats,
-            latency: LatencyView::of(&self.latency),
+            latency: Some(LatencyView::of(&self.latency)),
             events: s.events,
         }
     }

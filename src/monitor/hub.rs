@@ -148,6 +148,17 @@ pub fn scene_message(scene: &Scene) -> Arc<str> {
     format!(r#"{{"type":"scene","scene":{json}}}"#).into()
 }
 
+/// `{"type":"frame","frame":{...}}` (`None`, logged: the frame would not encode).
+fn frame_message(frame: &super::frame::Frame) -> Option<Arc<str>> {
+    match serde_json::to_string(frame) {
+        Ok(json) => Some(format!(r#"{{"type":"frame","frame":{json}}}"#).into()),
+        Err(e) => {
+            tracing::warn!("monitor: frame {} not encoded: {e}", frame.seq);
+            None
+        }
+    }
+}
+
 /// The monitor thread's end.
 pub struct Hub {
     queue: Arc<Mutex<Queue>>,
@@ -196,18 +207,19 @@ impl Hub {
         let samples = std::mem::take(&mut lock(&self.queue).samples);
         let n = samples.len();
         for s in samples {
-            let frame = self.decoder.frame(s);
-            let json = match serde_json::to_string(&frame) {
-                Ok(j) => j,
-                Err(e) => {
-                    tracing::warn!("monitor: frame {} not encoded: {e}", frame.seq);
-                    continue;
-                }
+            let mut frame = self.decoder.frame(s);
+            let Some(msg) = frame_message(&frame) else {
+                continue;
             };
-            let msg: Arc<str> = format!(r#"{{"type":"frame","frame":{json}}}"#).into();
+            // The history's copy without the (cumulative) histogram: its size stays that of
+            // a frame however long the flight.
+            frame.latency = None;
+            let Some(kept) = frame_message(&frame) else {
+                continue;
+            };
             {
                 let mut snap = lock(&self.snapshot);
-                snap.history.push(msg.clone());
+                snap.history.push(kept);
                 for e in &frame.events {
                     if snap.events.len() >= HISTORY_EVENTS {
                         snap.events.pop_front();
@@ -294,6 +306,7 @@ mod tests {
         assert_eq!(got.len(), CLIENT_BACKLOG);
         let last: serde_json::Value = serde_json::from_str(got.last().unwrap()).unwrap();
         assert_eq!(last["frame"]["seq"], n as u64);
+        assert!(last["frame"]["latency"].is_object(), "live frames carry the histogram");
         assert_eq!(Counters::get(&hub.counters.frames), n as u64);
     }
 
@@ -321,6 +334,8 @@ mod tests {
         let frames = msg["frames"].as_array().unwrap();
         assert_eq!(frames.first().unwrap()["frame"]["seq"], 1);
         assert_eq!(frames.last().unwrap()["frame"]["seq"], n as u64);
+        // AND its frames carry no histogram (cumulative: it would grow with the flight)
+        assert!(frames.iter().all(|f| f["frame"].get("latency").is_none()));
         // AND the events are all there (fewer than HISTORY_EVENTS), each once
         assert_eq!(msg["events"].as_array().unwrap().len(), n / 100);
         assert_eq!(msg["events"][0]["kind"], "shield");

@@ -529,8 +529,60 @@ async fn replay_of_a_flights_tlog_shows_the_same_flight_and_a_truncated_one_says
         .iter()
         .any(|f| f["returns"].as_array().is_some_and(|r| !r.is_empty())));
     assert!(stdout.contains("replayed "), "{stdout}");
+    // WHEN it is replayed with the flown table, as the paper's file and as a design table
+    // (qtable v2), each writing what it would have decided
+    let v2 = dir.path().join("qtable-v2.json");
+    let paper = qavoid::agent::QTable::load(&dir.path().join("qtable.json")).unwrap();
+    qavoid::design::DesignTable::from_paper(&paper)
+        .save(&v2)
+        .unwrap();
+    let mut what_ifs = Vec::new();
+    for (name, table) in [("v1", dir.path().join("qtable.json")), ("v2", v2)] {
+        let log = dir.path().join(format!("what-if-{name}.jsonl"));
+        let o = crate::support::qavoid(&[
+            "replay",
+            tlog.to_str().unwrap(),
+            "--qtable",
+            table.to_str().unwrap(),
+            "--shield-distance-m",
+            "2.5",
+            "--world",
+            "configs/worlds/paper.toml",
+            "--log",
+            log.to_str().unwrap(),
+        ]);
+        let out = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(o.status.success(), "{out}\n{}", crate::support::stderr(&o));
+        assert!(out.contains("would have decided"), "{out}");
+        let lines: Vec<serde_json::Value> = std::fs::read_to_string(&log)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        what_ifs.push(lines);
+    }
+    // THEN both formats decide alike, at every scan (more often than the flight decided)
+    let strip = |v: &serde_json::Value| {
+        let mut v = v.clone();
+        v.as_object_mut().unwrap().remove("t_s");
+        v
+    };
+    assert_eq!(what_ifs[0].len(), what_ifs[1].len());
+    assert!(what_ifs[0].iter().map(strip).eq(what_ifs[1].iter().map(strip)));
+    assert!(what_ifs[0].len() > decisions.len(), "{} decisions", what_ifs[0].len());
+    // AND at each scan the flight decided on, the replay decided what the flight did: the
+    // same decision rule on the same scan and pose (matched by pose and scan summary)
+    for d in &decisions {
+        let same = what_ifs[0].iter().find(|w| {
+            w["pose"] == d["pose"] && w["scan"] == d["scan"]
+        });
+        let w = same.unwrap_or_else(|| panic!("no replayed decision at the flight's {d}"));
+        for k in ["state_id", "greedy_action", "action", "next", "shield_override", "fence_override"] {
+            assert_eq!(w[k], d[k], "{k}: replay {w} vs flight {d}");
+        }
+    }
     // GIVEN the same tlog cut in the middle of its last record
-    let recs = qavoid_sitl::tlog::read_checked(&tlog).unwrap();
+    let recs = qavoid_sitl::contract::tlog::read_checked(&tlog).unwrap();
     let whole: u64 = recs.iter().map(|r| 8 + r.packet.len() as u64).sum();
     let last_start = whole - 8 - recs.last().unwrap().packet.len() as u64;
     let cut = dir.path().join("cut.tlog");
