@@ -42,7 +42,12 @@ pub struct Args {
     pub qtable: Option<PathBuf>,
     /// With --qtable: the shield's threshold, metres (default: the table's collision
     /// distance).
-    #[arg(long, value_name = "M", requires = "qtable", conflicts_with = "no_shield")]
+    #[arg(
+        long,
+        value_name = "M",
+        requires = "qtable",
+        conflicts_with = "no_shield"
+    )]
     pub shield_distance_m: Option<f64>,
     /// With --qtable: decide without the shield.
     #[arg(long, requires = "qtable")]
@@ -173,7 +178,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     if let (Some(w), Some(path)) = (&played.what_if, &args.qtable) {
         println!(
-            "{}: would have decided {} times (at each scan with a pose); the shield overrode it \
+            "{}: would have decided {} times (at each scan with a pose, armed); the shield overrode it \
              {} times, the fence {} times",
             path.display(),
             w.decisions,
@@ -201,8 +206,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// Plays `reader` at `speed` into `publisher` (if any): the tlog's own timestamps pace it.
-/// With `what_if`, the table decides at every fresh scan that has a pose (each decision a line
-/// of `log`, if given).
+/// With `what_if`, the table decides at every fresh scan that has a pose while the vehicle is
+/// armed (each decision a line of `log`, if given).
 pub fn play(
     mut reader: TlogReader,
     speed: f64,
@@ -240,7 +245,8 @@ pub fn play(
         let fresh_scan = tap.on_packet(&r.packet, t_s);
         if let (true, Some(w)) = (fresh_scan, what_if.as_deref_mut()) {
             let t = tap.telemetry(t_s);
-            if let Some((pose, _)) = t.pose(t_s) {
+            // Armed only: the table decides in the air (and on the way up), not on the ground.
+            if let (true, Some((pose, _))) = (t.status.armed, t.pose(t_s)) {
                 let d = w.decide(&t.scan, &pose, t_s);
                 if let (true, Some(p)) = (d.shield_override, publisher.as_deref_mut()) {
                     p.event(EventView {

@@ -197,28 +197,28 @@ pub fn decide_once(
     now_s: f64,
     stats: &mut MissionStats,
 ) -> DecisionRecord {
-        let proposal = policy.propose(scan, pose);
-        let d = choose(&proposal, scan, pose, rules);
-        if d.shield_override() {
-            stats.shield_interventions += 1;
-        }
-        if d.fence_override() {
-            stats.fence_interventions += 1;
-        }
-        stats.decisions += 1;
-        DecisionRecord {
-            decision: stats.decisions,
-            t_s: now_s,
-            pose: *pose,
-            scan: ScanSummary::of(scan),
-            state_id: proposal.state_id,
-            greedy_action: d.greedy_name(),
-            action: d.action_name(),
-            next: d.next,
-            shield_override: d.shield_override(),
-            fence_override: d.fence_override(),
-            shield_interventions: stats.shield_interventions,
-        }
+    let proposal = policy.propose(scan, pose);
+    let d = choose(&proposal, scan, pose, rules);
+    if d.shield_override() {
+        stats.shield_interventions += 1;
+    }
+    if d.fence_override() {
+        stats.fence_interventions += 1;
+    }
+    stats.decisions += 1;
+    DecisionRecord {
+        decision: stats.decisions,
+        t_s: now_s,
+        pose: *pose,
+        scan: ScanSummary::of(scan),
+        state_id: proposal.state_id,
+        greedy_action: d.greedy_name(),
+        action: d.action_name(),
+        next: d.next,
+        shield_override: d.shield_override(),
+        fence_override: d.fence_override(),
+        shield_interventions: stats.shield_interventions,
+    }
 }
 
 /// The state machine.
@@ -628,7 +628,14 @@ impl Mission {
         policy: &mut dyn Policy,
         out: &mut Vec<Output>,
     ) {
-        let rec = decide_once(policy, scan, pose, &self.cfg.safety_rules(), now, &mut self.stats);
+        let rec = decide_once(
+            policy,
+            scan,
+            pose,
+            &self.cfg.safety_rules(),
+            now,
+            &mut self.stats,
+        );
         let next = rec.next;
         out.push(Output::Event(Event::Decision(Box::new(rec))));
         self.set_target(next, now);

@@ -298,7 +298,11 @@ impl Decoder {
             .and_then(|_| State::from_index(row))
             .map(|st| [st.x1, st.x2, st.x3, st.x4]);
         let q = p.table.row(row).iter().map(|v| round_to(*v, 1e4)).collect();
-        let greedy = p.table.ranked(row).first().map_or("none", |c| p.names()[*c]);
+        let greedy = p
+            .table
+            .ranked(row)
+            .first()
+            .map_or("none", |c| p.names()[*c]);
         (
             StateView {
                 id: p.state_id(row),

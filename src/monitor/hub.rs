@@ -306,7 +306,10 @@ mod tests {
         assert_eq!(got.len(), CLIENT_BACKLOG);
         let last: serde_json::Value = serde_json::from_str(got.last().unwrap()).unwrap();
         assert_eq!(last["frame"]["seq"], n as u64);
-        assert!(last["frame"]["latency"].is_object(), "live frames carry the histogram");
+        assert!(
+            last["frame"]["latency"].is_object(),
+            "live frames carry the histogram"
+        );
         assert_eq!(Counters::get(&hub.counters.frames), n as u64);
     }
 
