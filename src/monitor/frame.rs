@@ -436,6 +436,49 @@ mod tests {
     }
 
     #[test]
+    fn a_design_table_gives_its_own_columns_its_row_and_no_paper_digits() {
+        // GIVEN a design table: 4 sectors x 2 bins, five headings, a value in one column
+        use crate::design::config::LongFlightConfig;
+        use crate::design::state::SectorState;
+        use crate::design::table::DesignMeta;
+        let mut config = LongFlightConfig::paper("w.toml");
+        config.design.state = StateDesign::Sectors(SectorState {
+            fov_deg: 180.0,
+            zones: 4,
+            bins_m: vec![2.0, 5.0],
+            rear: false,
+            nearest_side: false,
+        });
+        config.design.actions.headings_deg = vec![0.0, 45.0, -45.0, 90.0, -90.0];
+        let mut table = DesignTable::new(DesignMeta {
+            config,
+            sim: Default::default(),
+            seed: 1,
+            episodes: 0,
+            interrupted: false,
+            worlds: vec![],
+        });
+        let scan = scan_with_return_ahead(1.0);
+        let mut policy = DesignPolicy::new(table.clone());
+        let row = policy.row(&scan);
+        table.set(row, 3, 0.5);
+        let names = policy.names().to_vec();
+        // WHEN a sample with that scan is decoded
+        let mut d = Decoder::new(Some(table));
+        let f = d.frame(Sample {
+            scan,
+            ..Sample::default()
+        });
+        // THEN the frame carries the table's five values, its choice by name, the row as the
+        // state and no paper digits; the scene gets the five names and no paper zones
+        assert_eq!(f.q, Some(vec![0.0, 0.0, 0.0, 0.5, 0.0]));
+        assert_eq!(f.greedy_now, Some(names[3]));
+        assert_eq!(f.state, Some(StateView { id: row as u32, x: None }));
+        assert_eq!(d.actions(), names);
+        assert!(d.perception().is_none());
+    }
+
+    #[test]
     fn without_a_table_or_a_scan_there_is_no_state_and_no_q() {
         let mut d = Decoder::new(None);
         let f = d.frame(Sample::default());
