@@ -473,7 +473,13 @@ mod tests {
         // state and no paper digits; the scene gets the five names and no paper zones
         assert_eq!(f.q, Some(vec![0.0, 0.0, 0.0, 0.5, 0.0]));
         assert_eq!(f.greedy_now, Some(names[3]));
-        assert_eq!(f.state, Some(StateView { id: row as u32, x: None }));
+        assert_eq!(
+            f.state,
+            Some(StateView {
+                id: row as u32,
+                x: None
+            })
+        );
         assert_eq!(d.actions(), names);
         assert!(d.perception().is_none());
     }

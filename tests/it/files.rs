@@ -431,13 +431,16 @@ fn bad_q_tables_exit_2_naming_the_file_from_every_command_that_reads_one() {
         let name = p.file_name().unwrap().to_str().unwrap();
         assert_bad_input(&o, &format!("inspect {name}"), &[name, needle]);
     }
-    // AND eval and fly (before connecting to anything) too
+    // AND eval, fly (before connecting to anything) and replay too
     for (p, needle) in [&paths[0], &paths[3], &paths[5]] {
         let name = p.file_name().unwrap().to_str().unwrap();
         let o = qavoid(&["eval", "--qtable", s(p), "--starts", "1"]);
         assert_bad_input(&o, &format!("eval {name}"), &[name, needle]);
         let o = qavoid(&["fly", "--qtable", s(p), "--connect", "udpout:127.0.0.1:9"]);
         assert_bad_input(&o, &format!("fly {name}"), &[name, needle]);
+        // (replay reads the table before the tlog: the tlog need not exist)
+        let o = qavoid(&["replay", "no.tlog", "--qtable", s(p)]);
+        assert_bad_input(&o, &format!("replay {name}"), &[name, needle]);
     }
     // AND demo, finding a broken table where it keeps its own, says how to replace it
     let demo = d.path().join("demo");

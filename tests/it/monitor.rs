@@ -459,6 +459,8 @@ async fn replay_of_a_flights_tlog_shows_the_same_flight_and_a_truncated_one_says
         String::from_utf8_lossy(&out.stderr)
     );
     sitl.stop().await;
+    // (its picture, not asked for, went beside the decision log, not into the working directory)
+    assert!(dir.path().join("decisions.png").is_file());
     let tlog = dir.path().join("flight.tlog");
     let decisions: Vec<serde_json::Value> =
         std::fs::read_to_string(dir.path().join("decisions.jsonl"))
