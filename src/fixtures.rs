@@ -1,7 +1,7 @@
 //! Test fixtures of the companion, one home for what its unit tests, integration tests and
 //! benches build again and again: a lidar frame in our SITL's OBSTACLE_DISTANCE layout, an
-//! all-clear scan, the test mission's settings, a scripted policy, and a [`Mission`] brought
-//! to its avoidance loop to take one decision. Not part of the API (`#[doc(hidden)]`): it
+//! all-clear scan, the test mission's settings, a scripted policy, a [`Mission`] brought
+//! to its avoidance loop to take one decision, and an empty design table of a config. Not part of the API (`#[doc(hidden)]`): it
 //! sits in the library because tests, benches and the library's own unit tests all see it.
 //!
 //! Pure helpers: no clock, no sockets, no randomness.
@@ -12,6 +12,8 @@ use qavoid_sitl::contract::scan::{Beam, Scan};
 
 use crate::agent::policy::{Candidate, Policy, Proposal};
 use crate::agent::Action;
+use crate::design::config::LongFlightConfig;
+use crate::design::table::{DesignMeta, DesignTable};
 use crate::mission::{
     AutopilotKind, DecisionRecord, Event, Inputs, Mission, MissionConfig, Output, VehicleStatus,
 };
@@ -161,5 +163,17 @@ pub fn decide_once(
     out.into_iter().find_map(|o| match o {
         Output::Event(Event::Decision(d)) => Some(*d),
         _ => None,
+    })
+}
+
+/// An empty (all-zero) design table of `config`: seed 1, no episodes, no worlds.
+pub fn design_table(config: LongFlightConfig) -> DesignTable {
+    DesignTable::new(DesignMeta {
+        config,
+        sim: Default::default(),
+        seed: 1,
+        episodes: 0,
+        interrupted: false,
+        worlds: vec![],
     })
 }

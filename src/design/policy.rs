@@ -137,7 +137,6 @@ mod tests {
     use super::*;
     use crate::agent::QPolicy;
     use crate::design::config::LongFlightConfig;
-    use crate::design::table::DesignMeta;
     use crate::safety::{choose, turn_in_place, SafetyRules};
     use qavoid_sitl::contract::geometry::Vec3;
     use qavoid_sitl::contract::scan::Beam;
@@ -179,15 +178,7 @@ mod tests {
     fn the_shield_takes_the_first_clear_move_and_turns_when_none_is() {
         let mut config = LongFlightConfig::paper("w.toml");
         config.design.actions.headings_deg = vec![0.0, 90.0, -90.0];
-        let t = DesignTable::new(DesignMeta {
-            config,
-            sim: Default::default(),
-            seed: 1,
-            episodes: 0,
-            interrupted: false,
-            worlds: vec![],
-        });
-        let p = DesignPolicy::new(t);
+        let p = DesignPolicy::new(crate::fixtures::design_table(config));
         let pose = Pose {
             pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
             yaw_rad: 0.0,

@@ -440,7 +440,6 @@ mod tests {
         // GIVEN a design table: 4 sectors x 2 bins, five headings, a value in one column
         use crate::design::config::LongFlightConfig;
         use crate::design::state::SectorState;
-        use crate::design::table::DesignMeta;
         let mut config = LongFlightConfig::paper("w.toml");
         config.design.state = StateDesign::Sectors(SectorState {
             fov_deg: 180.0,
@@ -450,14 +449,7 @@ mod tests {
             nearest_side: false,
         });
         config.design.actions.headings_deg = vec![0.0, 45.0, -45.0, 90.0, -90.0];
-        let mut table = DesignTable::new(DesignMeta {
-            config,
-            sim: Default::default(),
-            seed: 1,
-            episodes: 0,
-            interrupted: false,
-            worlds: vec![],
-        });
+        let mut table = crate::fixtures::design_table(config);
         let scan = scan_with_return_ahead(1.0);
         let mut policy = DesignPolicy::new(table.clone());
         let row = policy.row(&scan);
