@@ -169,8 +169,9 @@ pub fn decide_once(
 /// An empty (all-zero) design table of `config`: seed 1, no episodes, no worlds.
 pub fn design_table(config: LongFlightConfig) -> DesignTable {
     DesignTable::new(DesignMeta {
-        config,
-        sim: Default::default(),
+        design: config.design.clone(),
+        config: crate::provenance::record_training(&config),
+        sim: serde_json::json!({}),
         seed: 1,
         episodes: 0,
         interrupted: false,

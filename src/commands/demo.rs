@@ -148,7 +148,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         world: Some((*world).clone()),
         signing_key,
         monitor,
-        mission: settings.mission_in(&world, Some(args.decisions)),
+        mission: qavoid::env::mission_in(&settings, &world, Some(args.decisions)),
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

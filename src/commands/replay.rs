@@ -19,11 +19,10 @@ use anyhow::Context;
 use qavoid_sitl::contract::tlog::{TlogError, TlogReader};
 
 use crate::commands::common::InputError;
-use qavoid::design::DesignTable;
 use qavoid::mission::{DecisionRecord, MissionStats};
 use qavoid::monitor::tap::{Tap, WhatIf};
 use qavoid::monitor::{self, Decoder, EventView, Monitor, Publisher, Scene, Source, WorldView};
-use qavoid::safety::{Fence, SafetyRules};
+use qavoid::safety::SafetyRules;
 
 /// Arguments of `qavoid replay`.
 #[derive(clap::Args, Debug)]
@@ -93,9 +92,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => Some(qavoid_sitl::world::World::load(p)?),
         None => None,
     };
-    let fence = world.as_ref().map(|w| Fence::of_bounds(&w.bounds));
+    let fence = world.as_ref().map(|w| qavoid::env::fence_of(&w.bounds));
     let table = match &args.qtable {
-        Some(p) => Some(DesignTable::load(p)?),
+        // The training record checked too (as evaluation loads a table): the shield reads it.
+        Some(p) => Some(qavoid::provenance::load_design_table(p)?),
         None => None,
     };
     let what_if = match &table {
@@ -106,12 +106,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     qavoid::safety::check_shield_distance_m(
                         "--shield-distance-m",
                         m,
-                        t.meta.sim.lidar.range_m,
+                        qavoid::provenance::design_sim(&t.meta)?.lidar.range_m,
                     )
                     .map_err(InputError)?;
                     Some(m)
                 }
-                (false, None) => Some(t.meta.config.reward.d_collision_m),
+                (false, None) => Some(
+                    qavoid::provenance::design_config(&t.meta)?
+                        .reward
+                        .d_collision_m,
+                ),
             };
             let rules = SafetyRules {
                 shield_distance_m,

@@ -1,16 +1,14 @@
 //! Designable sensor (issue 11): the lidar as the vehicle delivers it. A table records the
-//! layout it was trained on; training and evaluation see the scan exactly as flight does, by
-//! encoding the simulator's scan with the SITL's own encoder and decoding it with the
-//! companion's [`ScanAssembler`] (the wire path, without the socket).
+//! layout it was trained on, and flight checks the vehicle sends that layout. (Training and
+//! evaluation see the scan exactly as flight does through
+//! [`SensorView`](crate::design::view::SensorView).)
 //!
 //! - `beams360`: the simulator's 1° beams as they are (no vehicle sends this);
 //! - `obstacle_distance72`: PX4-style OBSTACLE_DISTANCE, 72 sectors of 5°, cm;
 //! - `distance_sensor8`: ArduPilot-style proximity, 8 DISTANCE_SENSOR sectors of 45°, cm.
 
-use qavoid_sitl::autopilot::codec;
-use qavoid_sitl::contract::scan::Scan;
-
-use crate::link::lidar::ScanAssembler;
+use qavoid_sitl::contract::scan::{Beam, Scan};
+use qavoid_sitl::contract::wire::{OBSTACLE_DISTANCE_SECTORS, OBSTACLE_DISTANCE_SECTOR_DEG};
 
 /// A lidar layout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -26,7 +24,7 @@ impl SensorLayout {
     pub fn beams(self) -> usize {
         match self {
             SensorLayout::Beams360 => 360,
-            SensorLayout::ObstacleDistance72 => codec::SECTORS,
+            SensorLayout::ObstacleDistance72 => OBSTACLE_DISTANCE_SECTORS,
             SensorLayout::DistanceSensor8 => 8,
         }
     }
@@ -43,6 +41,15 @@ impl SensorLayout {
         .find(|l| l.beams() == n)
     }
 
+    /// The layout in words.
+    pub fn describe(self) -> &'static str {
+        match self {
+            SensorLayout::Beams360 => "the simulator's 360 beams of 1°",
+            SensorLayout::ObstacleDistance72 => "OBSTACLE_DISTANCE, 72 sectors of 5°",
+            SensorLayout::DistanceSensor8 => "DISTANCE_SENSOR proximity, 8 sectors of 45°",
+        }
+    }
+
     /// The name used in files and on the command line.
     pub fn name(self) -> &'static str {
         match self {
@@ -53,91 +60,116 @@ impl SensorLayout {
     }
 }
 
-/// Turns true (simulator) scans into delivered ones; keeps its buffers between calls.
-#[derive(Debug, Clone)]
-pub struct SensorView {
-    layout: SensorLayout,
-    assembler: ScanAssembler,
-    out: Scan,
-}
+/// Width of one ArduPilot proximity sector (DISTANCE_SENSOR orientations 0..7), degrees.
+const PROXIMITY_SECTOR_DEG: f64 = 45.0;
+/// Angles closer than this are the same direction, degrees (the decoder writes exact centres).
+const ANGLE_EPS_DEG: f64 = 1e-6;
 
-impl SensorView {
-    pub fn new(layout: SensorLayout) -> Self {
-        Self {
-            layout,
-            assembler: ScanAssembler::new(),
-            out: Scan::default(),
-        }
-    }
-
-    pub fn layout(&self) -> SensorLayout {
-        self.layout
-    }
-
-    /// `truth` as the vehicle would send it and the companion would read it.
-    pub fn deliver<'a>(&'a mut self, truth: &'a Scan) -> &'a Scan {
-        // Each call is a fresh scan at "time 0" of a fresh assembler clock: no ageing.
-        match self.layout {
-            SensorLayout::Beams360 => return truth,
-            SensorLayout::ObstacleDistance72 => {
-                self.assembler = ScanAssembler::new();
-                let m = codec::obstacle_distance(truth, 1);
-                // The SITL's message is always valid: a refusal would leave the scan empty,
-                // which perception reads as "nothing seen" (and eq. 12 still judges the truth).
-                let _ = self.assembler.add_obstacle_distance(&m, 0.0, 0.0);
-            }
-            SensorLayout::DistanceSensor8 => {
-                self.assembler = ScanAssembler::new();
-                for m in codec::distance_sensors(truth, 1) {
-                    let _ = self.assembler.add_distance_sensor(&m, 0.0);
-                }
-            }
-        }
-        self.assembler.scan(0.0, &mut self.out);
-        &self.out
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    use crate::perception::tests::sim_scan as truth;
-
-    #[test]
-    fn obstacle_distance_gives_72_sector_centres_in_cm_left_positive() {
-        let mut v = SensorView::new(SensorLayout::ObstacleDistance72);
-        let t = truth(&[(12.0, 2.345)]);
-        let s = v.deliver(&t);
-        assert_eq!(s.beams.len(), 72);
-        // 12° left lies in the sector centred on +12.5° (cw [345, 350))
-        let b = s.beams.iter().find(|b| b.range_m.is_some()).unwrap();
-        assert_eq!(b.angle_deg, 12.5);
-        assert_eq!(b.range_m, Some(2.35));
-        assert_eq!(s.beams.iter().filter(|b| b.range_m.is_some()).count(), 1);
-        assert_eq!(
-            SensorLayout::of_beam_count(s.beams.len()),
+impl SensorLayout {
+    /// The layout a flight scan is in, read from where its beams point (not their count: a
+    /// sector may be unknown or not yet heard): beams only at multiples of 45° and at most 8
+    /// are ArduPilot's proximity sectors; only at 5° sector centres (2.5 + 5k, clockwise) and at
+    /// most 72, OBSTACLE_DISTANCE; more than 72 beams, the simulator's. `None`: an empty scan,
+    /// or another sensor.
+    pub fn of_scan(scan: &Scan) -> Option<SensorLayout> {
+        let n = scan.beams.len();
+        let on_grid = |step: f64, offset: f64| {
+            scan.beams.iter().all(|b| {
+                let cw = (-b.angle_deg).rem_euclid(360.0);
+                let k = ((cw - offset) / step).round();
+                ((cw - offset) - k * step).abs() < ANGLE_EPS_DEG
+            })
+        };
+        if n == 0 {
+            None
+        } else if n <= 8 && on_grid(PROXIMITY_SECTOR_DEG, 0.0) {
+            Some(SensorLayout::DistanceSensor8)
+        } else if n <= OBSTACLE_DISTANCE_SECTORS
+            && on_grid(
+                OBSTACLE_DISTANCE_SECTOR_DEG,
+                OBSTACLE_DISTANCE_SECTOR_DEG / 2.0,
+            )
+        {
             Some(SensorLayout::ObstacleDistance72)
-        );
+        } else if n > OBSTACLE_DISTANCE_SECTORS {
+            Some(SensorLayout::Beams360)
+        } else {
+            None
+        }
     }
 
-    #[test]
-    fn distance_sensors_give_8_beams_the_nearest_of_each_45_degree_sector() {
-        let mut v = SensorView::new(SensorLayout::DistanceSensor8);
-        // 100° left and 80° left are both in the left sector (centre +90°): nearest wins
-        let t = truth(&[(100.0, 3.0), (80.0, 2.0), (-170.0, 5.0)]);
-        let s = v.deliver(&t);
-        assert_eq!(s.beams.len(), 8);
-        let at = |g: f64| s.beams.iter().find(|b| b.angle_deg == g).unwrap().range_m;
-        assert_eq!(at(90.0), Some(2.0));
-        assert_eq!(at(180.0), Some(5.0));
-        assert_eq!(at(0.0), None);
+    /// How a table trained on this layout reads scans of `flown`.
+    pub fn fit(self, flown: SensorLayout) -> ScanFit {
+        use SensorLayout::*;
+        match (self, flown) {
+            (a, b) if a == b => ScanFit::AsIs,
+            // What the project has always done: SPEC puts the paper's borders on 5° sector
+            // borders, so 72 sectors read like the 360 beams trained on.
+            (Beams360, ObstacleDistance72) => ScanFit::AsIs,
+            // A finer scan reduced to the trained sectors: the nearest return in each, as the
+            // autopilot itself reduces its lidar (ArduPilot's AP_Proximity boundaries).
+            (DistanceSensor8, ObstacleDistance72 | Beams360) | (ObstacleDistance72, Beams360) => {
+                ScanFit::Reduce
+            }
+            // A coarser scan cannot be refined: the table's inputs would be made up.
+            _ => ScanFit::Refuse,
+        }
     }
+}
 
-    #[test]
-    fn beams360_is_the_truth() {
-        let t = truth(&[(3.0, 1.0)]);
-        let mut v = SensorView::new(SensorLayout::Beams360);
-        assert_eq!(v.deliver(&t), &t);
+/// What flight does with a scan of another layout than the table's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScanFit {
+    /// Read it as it is.
+    AsIs,
+    /// Reduce it to the table's sectors first ([`reduce`]).
+    Reduce,
+    /// It cannot be read: coarser than what the table was trained on.
+    Refuse,
+}
+
+/// `scan` reduced to `to`'s sectors into `out` (in angle order): each sector's nearest return (none if nothing
+/// of the sector is in range; the sector left out if no beam of it was known). 8 sectors are
+/// centred on 0°, 45°, ... (boundaries at ±22.5°, as ArduPilot's proximity and the SITL's
+/// DISTANCE_SENSOR encoder), 72 on 2.5° + 5k clockwise (OBSTACLE_DISTANCE's). `to` =
+/// [`SensorLayout::Beams360`] copies.
+pub fn reduce(scan: &Scan, to: SensorLayout, out: &mut Scan) {
+    out.max_range_m = scan.max_range_m;
+    out.beams.clear();
+    let (n, width, first_centre) = match to {
+        SensorLayout::Beams360 => {
+            out.beams.extend_from_slice(&scan.beams);
+            return;
+        }
+        SensorLayout::DistanceSensor8 => (8, PROXIMITY_SECTOR_DEG, 0.0),
+        SensorLayout::ObstacleDistance72 => (
+            OBSTACLE_DISTANCE_SECTORS,
+            OBSTACLE_DISTANCE_SECTOR_DEG,
+            OBSTACLE_DISTANCE_SECTOR_DEG / 2.0,
+        ),
+    };
+    // per sector: known at all, nearest return
+    let mut known = [false; OBSTACLE_DISTANCE_SECTORS];
+    let mut nearest: [Option<f64>; OBSTACLE_DISTANCE_SECTORS] = [None; OBSTACLE_DISTANCE_SECTORS];
+    for b in &scan.beams {
+        let cw = (-b.angle_deg - first_centre + width / 2.0).rem_euclid(360.0);
+        let k = ((cw / width).floor() as usize).min(n - 1);
+        known[k] = true;
+        if let Some(r) = b.range_m.filter(|r| r.is_finite() && *r < scan.max_range_m) {
+            nearest[k] = Some(nearest[k].map_or(r, |m: f64| m.min(r)));
+        }
     }
+    for k in 0..n {
+        if known[k] {
+            let cw = first_centre + k as f64 * width;
+            let left = -cw;
+            out.beams.push(Beam {
+                angle_deg: if left <= -180.0 { left + 360.0 } else { left },
+                range_m: nearest[k],
+            });
+        }
+    }
+    // In angle order, as the companion's scan assembler gives them.
+    out.beams
+        .sort_unstable_by(|a, b| a.angle_deg.total_cmp(&b.angle_deg));
 }

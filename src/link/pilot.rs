@@ -6,8 +6,8 @@
 //! every decision goes to the file, none stays in memory), the path flown and the lidar
 //! returns seen (thinned, for the picture), the sense-to-act histogram and the summary. Its
 //! memory is the same after an hour as after a minute. With a monitor attached it hands a
-//! [`Sample`] to the monitor's [`Publisher`] after the setpoints are on the wire (never on
-//! the sense-to-act path; the publisher never blocks).
+//! sample (`crate::monitor::sample`) to the monitor's [`Publisher`] after the setpoints are on
+//! the wire (never on the sense-to-act path; the publisher never blocks).
 
 use std::future::Future;
 use std::io::Write;
@@ -17,7 +17,8 @@ use std::time::Duration;
 
 use qavoid_sitl::contract::geometry::{Vec2, Vec3};
 
-use crate::monitor::{EventView, Publisher};
+use crate::monitor::publish::Publisher;
+use crate::monitor::sample::{sample_of, EventView};
 use crate::summary::{LatencyHistogram, Thinned};
 
 use super::codec;
@@ -265,7 +266,7 @@ pub async fn fly_monitored(
         }
         if let Some(p) = monitor.as_deref_mut() {
             if p.due(now) || decided {
-                p.publish(crate::monitor::tap::sample_of(
+                p.publish(sample_of(
                     &shared.telemetry(),
                     now,
                     mission.phase_name(),

@@ -3,21 +3,22 @@
 //! pose, the lidar returns, the state they give and its Q-values, the last decision, mode,
 //! link health, lidar age, the sense-to-act histogram, events). JSON, serde.
 //!
-//! The flying side publishes a [`Sample`]: plain data it already holds (the scan, the pose,
-//! the last decision), copied in microseconds. Turning it into a frame (perception's decode,
-//! the Q-row, the histogram, JSON) is the monitor thread's work, off the sense-to-act path.
+//! The flying side publishes a [`Sample`] (`super::sample`): plain data it already holds,
+//! copied in microseconds. Turning it into a frame (perception's decode, the Q-row, the
+//! histogram, JSON) is the monitor thread's work here, off the sense-to-act path.
 //!
 //! Pure: no I/O, no clock, no tokio.
 
 use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::world::{Obstacle, Rect, World};
 
+use super::sample::{EventView, Sample};
 use crate::agent::actions::Action;
 use crate::config::PerceptionConfig;
 use crate::design::policy::DesignPolicy;
 use crate::design::state::StateDesign;
 use crate::design::table::DesignTable;
-use crate::mission::{DecisionRecord, MissionStats};
+use crate::mission::MissionStats;
 use crate::perception::{state_of, State};
 use crate::pose::Pose;
 use crate::safety::Fence;
@@ -33,44 +34,6 @@ pub enum Source {
     Sitl,
     /// A tlog played back (`qavoid replay`).
     Replay,
-}
-
-/// What a flying (or replaying, or simulating) loop hands the monitor, as often as it likes;
-/// the publisher thins it to the monitor's rate.
-#[derive(Debug, Clone, Default)]
-pub struct Sample {
-    /// The loop's clock, seconds.
-    pub t_s: f64,
-    pub pose: Option<Pose>,
-    /// The current merged scan, body frame (angles left positive).
-    pub scan: Scan,
-    /// Age of the newest lidar message, seconds (`None`: none yet).
-    pub lidar_age_s: Option<f64>,
-    /// Age of the newest autopilot HEARTBEAT, seconds (`None`: none yet).
-    pub heartbeat_age_s: Option<f64>,
-    pub mode: String,
-    pub armed: bool,
-    /// The mission's phase ("takeoff", "avoid", ...; the SITL: its flight state).
-    pub phase: String,
-    /// The latest decision, if any was made yet.
-    pub decision: Option<DecisionRecord>,
-    pub stats: Option<MissionStats>,
-    /// Messages ignored from other systems/components, lidar messages refused.
-    pub ignored_foreign: u64,
-    pub lidar_rejected: u64,
-    /// Sense-to-act times measured since the previous sample, microseconds.
-    pub sense_to_act_us: Vec<f64>,
-    /// Things worth a line that happened since the previous sample.
-    pub events: Vec<EventView>,
-}
-
-/// One line of the page's event list.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct EventView {
-    pub t_s: f64,
-    /// "shield", "fence", "lidar", "link", "phase", "warning", "replay".
-    pub kind: &'static str,
-    pub text: String,
 }
 
 /// Sent once per connection (and again if it changes).

@@ -1,120 +1,23 @@
-//! The hub between a flying loop and the browsers. The loop holds a [`Publisher`]: a
-//! non-blocking push into a bounded queue that drops the oldest sample when full, thinned to
-//! [`PUBLISH_PERIOD_S`], with no tokio and no I/O, so a slow or vanished browser can never
-//! slow the loop. The monitor thread's [`Hub::pump`] drains it: decodes, encodes JSON, keeps a
+//! The hub between a flying loop and the browsers. The loop holds a [`Publisher`]
+//! (`super::publish`: a non-blocking, bounded, drop-oldest push). The monitor thread's
+//! [`Hub::pump`] drains it: decodes, encodes JSON, keeps a
 //! bounded thinned history (a new tab can scrub back over the whole flight) and broadcasts each
 //! frame; a client that lags more than [`CLIENT_BACKLOG`] frames skips to the newest.
 
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex};
 
-use super::frame::{Decoder, EventView, Sample, Scene};
+use super::frame::{Decoder, Scene};
+use super::publish::{lock, Counters, Publisher, Queue};
+use super::sample::EventView;
 use crate::summary::Thinned;
 
-/// The publisher hands on at most one sample per this period (20 Hz), seconds.
-pub const PUBLISH_PERIOD_S: f64 = 0.05;
-/// Samples waiting for the monitor thread; past this the oldest is dropped.
-pub const QUEUE_CAPACITY: usize = 64;
 /// Frames a client may fall behind before it skips to the newest.
 pub const CLIENT_BACKLOG: usize = 32;
 /// Frames kept for the time slider, thinned over the whole flight.
 pub const HISTORY_FRAMES: usize = 1200;
 /// Events kept for a new tab (the newest).
 pub const HISTORY_EVENTS: usize = 200;
-/// Events and latencies a publisher holds between two samples (a burst past this keeps the
-/// newest).
-const PENDING_MAX: usize = 256;
-
-/// What the monitor counts (all tabs together), for the page, the tests and the bench.
-#[derive(Debug, Default)]
-pub struct Counters {
-    /// Samples the publisher handed on.
-    pub published: AtomicU64,
-    /// Samples dropped because the queue was full (the monitor thread fell behind).
-    pub dropped_queue: AtomicU64,
-    /// Frames encoded and broadcast.
-    pub frames: AtomicU64,
-    /// Frames clients skipped because they lagged (slow tab, stuck socket).
-    pub skipped_lag: AtomicU64,
-    /// Clients connected now, and ever.
-    pub clients_now: AtomicU64,
-    pub clients_total: AtomicU64,
-}
-
-impl Counters {
-    pub fn get(c: &AtomicU64) -> u64 {
-        c.load(Ordering::Relaxed)
-    }
-    fn add(c: &AtomicU64, n: u64) {
-        c.fetch_add(n, Ordering::Relaxed);
-    }
-}
-
-#[derive(Debug, Default)]
-struct Queue {
-    samples: VecDeque<Sample>,
-}
-
-/// A poisoned lock only means another thread panicked while holding it; the queue is still
-/// consistent (every operation on it is a push or a pop), so carry on with it.
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-/// The flying loop's end: cheap to call every loop; never blocks on a browser.
-#[derive(Debug)]
-pub struct Publisher {
-    queue: Arc<Mutex<Queue>>,
-    counters: Arc<Counters>,
-    last_s: f64,
-    events: Vec<EventView>,
-    latency_us: Vec<f64>,
-}
-
-impl Publisher {
-    /// Is a sample due at `now_s` (or is there an event to tell)? Build the sample only then.
-    pub fn due(&self, now_s: f64) -> bool {
-        now_s - self.last_s >= PUBLISH_PERIOD_S || !self.events.is_empty()
-    }
-
-    /// Notes an event for the next sample.
-    pub fn event(&mut self, e: EventView) {
-        if self.events.len() >= PENDING_MAX {
-            self.events.remove(0);
-        }
-        self.events.push(e);
-    }
-
-    /// Notes a sense-to-act time for the next sample, microseconds.
-    pub fn latency(&mut self, us: f64) {
-        if self.latency_us.len() >= PENDING_MAX {
-            self.latency_us.remove(0);
-        }
-        self.latency_us.push(us);
-    }
-
-    /// Hands `s` on (with the events and latencies noted since the last one); drops the
-    /// oldest queued sample if the monitor thread is behind. Never waits for a browser.
-    pub fn publish(&mut self, mut s: Sample) {
-        self.last_s = s.t_s;
-        s.events.append(&mut self.events);
-        s.sense_to_act_us.append(&mut self.latency_us);
-        let mut q = lock(&self.queue);
-        if q.samples.len() >= QUEUE_CAPACITY {
-            q.samples.pop_front();
-            Counters::add(&self.counters.dropped_queue, 1);
-        }
-        q.samples.push_back(s);
-        drop(q);
-        Counters::add(&self.counters.published, 1);
-    }
-
-    pub fn counters(&self) -> &Arc<Counters> {
-        &self.counters
-    }
-}
-
 /// What a new tab is sent before the live frames: the scene, the thinned history, the
 /// newest events. Shared between the pump and the connections (the monitor thread only).
 #[derive(Debug)]
@@ -187,13 +90,7 @@ impl Hub {
 
     /// A publisher for the flying loop (one per loop).
     pub fn publisher(&self) -> Publisher {
-        Publisher {
-            queue: self.queue.clone(),
-            counters: self.counters.clone(),
-            last_s: f64::NEG_INFINITY,
-            events: Vec::new(),
-            latency_us: Vec::new(),
-        }
+        Publisher::new(self.queue.clone(), self.counters.clone())
     }
 
     /// Samples waiting.
@@ -245,6 +142,8 @@ impl Hub {
 #[cfg(test)]
 mod tests {
     use super::super::frame::Source;
+    use super::super::publish::{PUBLISH_PERIOD_S, QUEUE_CAPACITY};
+    use super::super::sample::Sample;
     use super::*;
 
     fn sample(t_s: f64) -> Sample {

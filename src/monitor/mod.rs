@@ -3,9 +3,11 @@
 //! geofence), the scan with the paper's zones and bins, the state's Q-values and the action
 //! chosen (and overridden), mode, link, lidar age, sense-to-act times, and a time slider.
 //!
-//! - [`frame`]: what the loop publishes ([`Sample`]) and what the page is sent ([`Frame`],
-//!   [`Scene`]); pure.
-//! - [`hub`]: the bounded, drop-oldest path from the loop to the tabs, and the history.
+//! - [`sample`]: what the loop publishes ([`Sample`], [`EventView`]; the flight side: it
+//!   names nothing of the simulator beyond its contract); pure.
+//! - [`publish`]: the loop's end, [`Publisher`]: a bounded, drop-oldest, non-blocking push.
+//! - [`frame`]: what the page is sent ([`Frame`], [`Scene`]) and the [`Decoder`]; pure.
+//! - [`hub`]: the monitor thread's end: frames, the thinned history, the broadcast to tabs.
 //! - [`server`]: the HTTP/WebSocket server on its own thread ([`Monitor`]).
 //! - [`tap`]: MAVLink packets (a tlog, the SITL's stream) -> samples, through the companion's
 //!   own telemetry.
@@ -14,9 +16,12 @@
 
 pub mod frame;
 pub mod hub;
+pub mod publish;
+pub mod sample;
 pub mod server;
 pub mod tap;
 
-pub use frame::{Decoder, EventView, Frame, Sample, Scene, Source, WorldView};
-pub use hub::{Counters, Publisher};
+pub use frame::{Decoder, Frame, Scene, Source, WorldView};
+pub use publish::{Counters, Publisher};
+pub use sample::{EventView, Sample};
 pub use server::{parse_addr, Monitor, MonitorError, DEFAULT_ADDR};

@@ -28,7 +28,8 @@ use axum::Router;
 use tokio::sync::broadcast::error::RecvError;
 
 use super::frame::{Decoder, Scene};
-use super::hub::{Counters, Hub, Publisher, Snapshot, PUBLISH_PERIOD_S};
+use super::hub::{Hub, Snapshot};
+use super::publish::{Counters, Publisher, PUBLISH_PERIOD_S};
 
 /// `--monitor` without a value.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";

@@ -21,14 +21,39 @@ use super::codec::{statustext, GeoPoint};
 use super::mission_items::MissionItem;
 use crate::contract::geometry::Vec3;
 use crate::contract::mav::{
-    MavMessage, MavMissionResult, MavMissionType, MavSeverity, MissionState, MISSION_ACK_DATA,
-    MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MISSION_REQUEST_DATA,
-    MISSION_REQUEST_INT_DATA,
+    MavFrame, MavMessage, MavMissionResult, MavMissionType, MavSeverity, MissionState,
+    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA,
+    MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
 };
 use crate::contract::Profile;
 
 /// Largest list accepted (MISSION_COUNT above it: MAV_MISSION_NO_SPACE).
 pub const MAX_ITEMS: u16 = 1000;
+
+/// What MISSION_CURRENT says: the current item, the count as the profile counts it, the
+/// mission's state and the ids of the mission, fence and rally lists. Plain data, so the
+/// telemetry snapshot carries it and the stream is built like every other one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MissionStatus {
+    pub seq: u16,
+    pub total: u16,
+    pub state: MissionState,
+    pub ids: [u32; 3],
+}
+
+impl MissionStatus {
+    pub fn message(&self) -> MavMessage {
+        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+            seq: self.seq,
+            total: self.total,
+            mission_state: self.state,
+            mission_mode: 0,
+            mission_id: self.ids[0],
+            fence_id: self.ids[1],
+            rally_points_id: self.ids[2],
+        })
+    }
+}
 
 /// Who sent a message (MAVLink header).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -132,6 +157,16 @@ fn list_id(items: &[MissionItem]) -> u32 {
     h.max(1)
 }
 
+/// MAV_FRAME_GLOBAL*_INT -> the same frame's float name (ArduPilot's downloads).
+fn float_frame_name(f: MavFrame) -> MavFrame {
+    match f {
+        MavFrame::MAV_FRAME_GLOBAL_INT => MavFrame::MAV_FRAME_GLOBAL,
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT => MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT => MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT,
+        other => other,
+    }
+}
+
 fn ack(to: Peer, result: MavMissionResult, t: MavMissionType, opaque_id: u32) -> MavMessage {
     MavMessage::MISSION_ACK(MISSION_ACK_DATA {
         target_system: to.sysid,
@@ -217,9 +252,9 @@ impl MissionProtocol {
         }
     }
 
-    /// MISSION_CURRENT as the profile sends it. PX4: `total` = item count (UINT16_MAX when
-    /// empty), ids of the three lists; ArduPilot: `total` = items after home.
-    pub fn mission_current(&self, state: MissionState) -> MavMessage {
+    /// What MISSION_CURRENT reports now, as the profile counts. PX4: `total` = item count
+    /// (UINT16_MAX when empty), ids of the three lists; ArduPilot: `total` = items after home.
+    pub fn status(&self, state: MissionState) -> MissionStatus {
         let n = self.mission().len() as u16;
         let total = match self.profile {
             Profile::Px4 if n == 0 => u16::MAX,
@@ -231,15 +266,17 @@ impl MissionProtocol {
         } else {
             state
         };
-        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+        MissionStatus {
             seq: self.current_seq,
             total,
-            mission_state: state,
-            mission_mode: 0,
-            mission_id: self.ids[0],
-            fence_id: self.ids[1],
-            rally_points_id: self.ids[2],
-        })
+            state,
+            ids: self.ids,
+        }
+    }
+
+    /// MISSION_CURRENT as the profile sends it ([`MissionProtocol::status`]).
+    pub fn mission_current(&self, state: MissionState) -> MavMessage {
+        self.status(state).message()
     }
 
     /// MISSION_ITEM_REACHED for `seq`.
@@ -614,7 +651,14 @@ impl MissionProtocol {
         let current = t == MavMissionType::MAV_MISSION_TYPE_MISSION && seq == self.current_seq;
         let to = (from.sysid, from.compid);
         vec![if int {
-            MavMessage::MISSION_ITEM_INT(item.to_int(seq, current, t, to))
+            let mut m = item.to_int(seq, current, t, to);
+            if self.profile == Profile::ArduPilot {
+                // ArduPilot stores the altitude frame, not the message kind: a MISSION_ITEM_INT
+                // comes back in the float frame names (`AP_Mission::mission_cmd_to_mavlink_int`,
+                // `libraries/AP_Mission/AP_Mission.cpp`; seen on ArduCopter 4.7).
+                m.frame = float_frame_name(m.frame);
+            }
+            MavMessage::MISSION_ITEM_INT(m)
         } else {
             MavMessage::MISSION_ITEM(item.to_float(seq, current, t, to))
         }]

@@ -18,10 +18,16 @@ pub enum Stream {
     DistanceSensor,
     EkfStatusReport,
     PositionTargetLocalNed,
+    /// The current mission item (the snapshot carries the mission's state).
+    MissionCurrent,
+    /// Ground stations ask for these three (MAVProxy, QGC); both firmwares send them.
+    BatteryStatus,
+    SystemTime,
+    VfrHud,
 }
 
 impl Stream {
-    pub const ALL: [Stream; 14] = [
+    pub const ALL: [Stream; 18] = [
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::ExtendedSysState,
@@ -36,6 +42,10 @@ impl Stream {
         Stream::DistanceSensor,
         Stream::EkfStatusReport,
         Stream::PositionTargetLocalNed,
+        Stream::MissionCurrent,
+        Stream::BatteryStatus,
+        Stream::SystemTime,
+        Stream::VfrHud,
     ];
 
     /// The MAVLink message id.
@@ -55,6 +65,10 @@ impl Stream {
             Stream::DistanceSensor => 132,
             Stream::EkfStatusReport => 193,
             Stream::PositionTargetLocalNed => 85,
+            Stream::MissionCurrent => 42,
+            Stream::BatteryStatus => 147,
+            Stream::SystemTime => 2,
+            Stream::VfrHud => 74,
         }
     }
 
@@ -79,6 +93,10 @@ impl Stream {
             Stream::DistanceSensor => "DISTANCE_SENSOR",
             Stream::EkfStatusReport => "EKF_STATUS_REPORT",
             Stream::PositionTargetLocalNed => "POSITION_TARGET_LOCAL_NED",
+            Stream::MissionCurrent => "MISSION_CURRENT",
+            Stream::BatteryStatus => "BATTERY_STATUS",
+            Stream::SystemTime => "SYSTEM_TIME",
+            Stream::VfrHud => "VFR_HUD",
         }
     }
 

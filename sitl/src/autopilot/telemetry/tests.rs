@@ -32,6 +32,14 @@ fn snapshot() -> Snapshot {
         prearm_ok: true,
         landed_state: MavLandedState::MAV_LANDED_STATE_IN_AIR,
         target: Setpoint::default(),
+        mission: MissionStatus {
+            seq: 1,
+            total: 3,
+            state: mav::MissionState::MISSION_STATE_ACTIVE,
+            ids: [7, 0, 0],
+        },
+        unix_time_us: 1_700_000_000_000_000,
+        armed: true,
     }
 }
 
@@ -70,6 +78,7 @@ fn heartbeat_names_the_profiles_autopilot_and_carries_the_logics_mode() {
 }
 
 #[test]
+#[allow(deprecated)] // PARAM_FLOAT: deprecated in the spec, advertised by ArduCopter.
 fn autopilot_version_advertises_each_profiles_parameter_encoding() {
     let MavMessage::AUTOPILOT_VERSION(px4) = autopilot_version(Profile::Px4, 0) else {
         panic!("not AUTOPILOT_VERSION");
@@ -83,11 +92,19 @@ fn autopilot_version_advertises_each_profiles_parameter_encoding() {
     assert!(!px4
         .capabilities
         .contains(C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST));
-    assert!(apm
+    // ArduCopter advertises PARAM_FLOAT and no encoding bit (GCS_MAVLink_Copter.cpp)
+    assert!(!apm
         .capabilities
         .contains(C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST));
+    assert!(apm
+        .capabilities
+        .contains(C::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT));
     for v in [&px4, &apm] {
         assert!(v.capabilities.contains(C::MAV_PROTOCOL_CAPABILITY_MAVLINK2));
+        // MAVSDK's mission plugin uploads only to an autopilot that says MISSION_INT
+        assert!(v
+            .capabilities
+            .contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
         assert!(v
             .capabilities
             .contains(C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED));
@@ -281,4 +298,14 @@ fn param_value_names_the_parameter_and_the_table() {
     assert_eq!(v.param_count as usize, params.len());
     assert_eq!(&v.param_id[..p.name.len()], p.name.as_bytes());
     assert_eq!(v.param_value, params.encode(p));
+}
+
+#[test]
+fn a_timesync_request_carries_our_time_and_asks_everyone() {
+    let MavMessage::TIMESYNC(t) = timesync_request(12.5) else {
+        panic!("not TIMESYNC");
+    };
+    // tc1 = 0 is what makes it a request (the peer answers with its own clock in tc1)
+    assert_eq!((t.tc1, t.ts1), (0, 12_500_000_000));
+    assert_eq!((t.target_system, t.target_component), (0, 0));
 }
