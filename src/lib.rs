@@ -19,6 +19,10 @@
 //! - [`goal`]: getting somewhere (issue 12): goals, waypoints and missions as data, pre-flight
 //!   goal checks, the progress watchdog, the goal-aware policy, goal state/reward pieces, the
 //!   goal baselines (straight, VFH, A*).
+//! - [`monitor`]: the live flight monitor in the browser (fed by `link::pilot` or by
+//!   `qavoid replay`): frames, a bounded drop-oldest hub, the read-only axum server.
+//! - [`summary`]: running summaries that stay bounded however long a flight is (thinned
+//!   series, latency histogram), so the flight report does not grow with the flight.
 //!
 //! Offline, over the in-process simulator:
 //! - [`config`]: the paper's settings (`configs/paper.toml`), validated once.
@@ -49,6 +53,7 @@ pub mod fixtures;
 pub mod goal;
 pub mod link;
 pub mod mission;
+pub mod monitor;
 pub mod perception;
 pub mod pose;
 pub mod provenance;
@@ -56,5 +61,6 @@ pub mod record;
 pub mod reward;
 pub mod safety;
 pub mod suite;
+pub mod summary;
 pub mod sweep;
 pub mod train;

@@ -1,6 +1,6 @@
 //! One flight over MAVLink, shared by `qavoid fly` and `qavoid demo`: the validated plan
 //! ([`FlyPlan`]), the async body that connects and flies it ([`fly_plan`]), the end-of-flight
-//! summary and the picture of the flight.
+//! summary and the picture of the flight; with `--monitor`, the live page beside it.
 
 use std::path::{Path, PathBuf};
 
@@ -24,6 +24,15 @@ pub struct FlyPlan {
     pub signing_key: Option<qavoid_sitl::contract::signing::SigningKey>,
     /// The mission, with `autopilot` filled in once the HEARTBEAT says which one it is.
     pub mission: MissionConfig,
+    /// Serve the live monitor page during the flight (`None`: no monitor).
+    pub monitor: Option<MonitorPlan>,
+}
+
+/// Where the monitor listens and the table whose Q-values it shows (the one flown).
+#[derive(Debug, Clone)]
+pub struct MonitorPlan {
+    pub addr: std::net::SocketAddr,
+    pub table: qavoid::design::DesignTable,
 }
 
 /// Connects, identifies the autopilot, requests streams, and flies the plan.
@@ -107,6 +116,10 @@ pub async fn fly_connected(
         id,
         heartbeat: hb,
     } = c;
+    let mut monitor = match &plan.monitor {
+        Some(m) => Some(start_monitor(m, plan)?),
+        None => None,
+    };
     let mut mission = plan.mission.clone();
     mission.autopilot = id.kind;
     if mission.shield {
@@ -120,17 +133,42 @@ pub async fn fly_connected(
     } else {
         tracing::warn!("shield off (--no-shield)");
     }
-    let report = pilot::fly(
+    let report = pilot::fly_monitored(
         link.clone(),
         id,
         mission,
         policy,
         plan.log.as_deref(),
+        monitor.as_mut().map(|(_, p)| p),
         shutdown,
     )
     .await?;
     hb.abort();
+    if let Some((m, _)) = monitor {
+        m.stop();
+    }
     Ok(report)
+}
+
+/// The monitor of a flight: the plan's world and fence, the shield's threshold, the table's
+/// Q-values.
+fn start_monitor(
+    m: &MonitorPlan,
+    plan: &FlyPlan,
+) -> anyhow::Result<(qavoid::monitor::Monitor, qavoid::monitor::Publisher)> {
+    use qavoid::monitor::{Decoder, Monitor, Scene, Source, WorldView};
+    let mut scene = Scene::new(Source::Fly, plan.address.to_string());
+    scene.world = plan.world.as_ref().map(WorldView::of);
+    scene.fence = plan.mission.fence;
+    scene.shield_distance_m = plan
+        .mission
+        .shield
+        .then_some(plan.mission.shield_distance_m);
+    Ok(Monitor::start(
+        m.addr,
+        &scene,
+        Decoder::new(Some(m.table.clone())),
+    )?)
 }
 
 /// The end-of-flight summary on stdout.
@@ -173,7 +211,7 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
     ) {
         println!(
             "  sense-to-act (lidar read -> setpoint sent, {} decisions): p50 {p50:.0} µs, p99 {p99:.0} µs, max {max:.0} µs",
-            r.sense_to_act_us.len()
+            r.sense_to_act_us.count
         );
     }
     if let Some(w) = &plan.world {
@@ -310,10 +348,9 @@ fn draw_flight_into(
         .label("path flown")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
     chart.draw_series(
-        r.decisions
+        r.shield_overrides_ne_m
             .iter()
-            .filter(|d| d.shield_override)
-            .map(|d| Cross::new((d.pose.pos_ned_m.y, d.pose.pos_ned_m.x), 5, RED)),
+            .map(|p| Cross::new((p.y, p.x), 5, RED)),
     )?;
     if !waypoints_ne_m.is_empty() {
         let green = RGBColor(20, 150, 60);

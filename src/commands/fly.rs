@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 
 use super::common::{ctrl_c, load_signing_key, InputError};
-use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan};
+use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::GoalArgs;
 use qavoid::agent::policy::{Policy, QPolicy};
 use qavoid::config::PaperConfig;
@@ -76,7 +76,8 @@ pub struct Args {
     /// The world file, for the geofence and to draw its obstacles in the picture.
     #[arg(long)]
     pub world: Option<PathBuf>,
-    /// Where to draw the flight (PNG). Default: next to --log, else flight.png.
+    /// Where to draw the flight (PNG). Default: beside --log (same name, .png), else beside
+    /// --tlog; with neither, no picture (nothing is written unasked).
     #[arg(long)]
     pub picture: Option<PathBuf>,
     /// MAVLink 2 signing key file (32 raw bytes, 64 hex characters, or a passphrase hashed
@@ -87,6 +88,9 @@ pub struct Args {
     /// Where to go: --goal, --goal-geo, --waypoints, --mission (`commands::goal_flight`).
     #[command(flatten)]
     pub goal: GoalArgs,
+    /// Serve the live monitor page here (default 127.0.0.1:8080 when given alone; read-only).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = qavoid::monitor::DEFAULT_ADDR)]
+    pub monitor: Option<String>,
 }
 
 impl Args {
@@ -142,6 +146,14 @@ impl Args {
             None => None,
         };
         let (policy, trained) = load_policy(&self.qtable)?;
+        let monitor = match &self.monitor {
+            Some(a) => Some(MonitorPlan {
+                addr: qavoid::monitor::parse_addr(a).map_err(|e| InputError(e.to_string()))?,
+                // The monitor reads the table as a design table (either version).
+                table: DesignTable::load(&self.qtable)?,
+            }),
+            None => None,
+        };
         // Output paths are checked before connecting: a bad one is refused on the ground.
         for p in [&self.tlog, &self.log, &self.picture].into_iter().flatten() {
             qavoid_sitl::contract::config::check_output_file(p)?;
@@ -166,15 +178,14 @@ impl Args {
             tlog: self.tlog.clone(),
             log: self.log.clone(),
             picture: self.picture.clone().or_else(|| {
-                Some(
-                    self.log
-                        .as_ref()
-                        .map(|l| l.with_extension("png"))
-                        .unwrap_or_else(|| PathBuf::from("flight.png")),
-                )
+                self.log
+                    .as_ref()
+                    .or(self.tlog.as_ref())
+                    .map(|l| l.with_extension("png"))
             }),
             world,
             signing_key,
+            monitor,
             mission: MissionConfig {
                 autopilot: AutopilotKind::Px4,
                 altitude_m: self.altitude,

@@ -303,12 +303,12 @@ fn map_box(fence: Option<&Fence>, route: &Route) -> ((f64, f64), (f64, f64)) {
 
 /// "waypoints reached 2/3, 41.2 s (wall clock), path 37.0 m vs straight line 30.0 m (1.23 x)".
 fn goal_summary(r: &FlightReport, route: &Route, reached_at_s: &[f64], reached: usize) -> String {
-    let start = r.decisions.first();
+    let start = r.first_decision.as_ref();
     let start_ne = start.map_or(PointNe::new(0.0, 0.0), |d| {
         PointNe::new(d.pose.pos_ned_m.x, d.pose.pos_ned_m.y)
     });
     let straight = route.straight_line_m(start_ne);
-    let time = match (start, reached_at_s.last(), r.decisions.last()) {
+    let time = match (start, reached_at_s.last(), r.recent_decisions.back()) {
         (Some(s), Some(t), _) if reached == route.waypoints.len() => t - s.t_s,
         (Some(s), _, Some(l)) => l.t_s - s.t_s,
         _ => 0.0,

@@ -8,6 +8,7 @@ pub mod fly;
 pub mod goal_flight;
 pub mod inspect;
 pub mod proxy;
+pub mod replay;
 pub mod sitl;
 pub mod sweep;
 pub mod train;

@@ -7,6 +7,7 @@ mod fly_design;
 mod fly_sitl;
 mod goals;
 mod link;
+mod monitor;
 mod proxy;
 mod robustness;
 mod security;
