@@ -111,7 +111,8 @@ fn decode<T: serde::de::DeserializeOwned>(
         what,
         message,
     };
-    let t: T = serde_json::from_value(value.clone()).map_err(|e| err(e.to_string()))?;
+    // Read in place: `&Value` is a deserializer, no copy of the record.
+    let t = T::deserialize(value).map_err(|e| err(e.to_string()))?;
     check(&t, Path::new(field)).map_err(|e| err(e.to_string()))?;
     Ok(t)
 }

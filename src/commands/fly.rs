@@ -167,7 +167,7 @@ impl Args {
             qavoid::safety::check_shield_distance_m(
                 "--shield-distance-m",
                 m,
-                (trained.lidar_range_m)()?,
+                trained.lidar_range_m?,
             )
             .map_err(InputError)?;
             settings.shield_distance_m = m;
@@ -217,8 +217,9 @@ impl Args {
 struct Trained {
     /// The training config (flight settings: collision distance, tolerances, move timeout).
     config: PaperConfig,
-    /// The lidar range trained with, read from the training record only when asked.
-    lidar_range_m: Box<dyn Fn() -> anyhow::Result<f64>>,
+    /// The lidar range trained with, from the training record; its error counts only when
+    /// the range is needed (--shield-distance-m): flight itself never reads the record.
+    lidar_range_m: Result<f64, qavoid::provenance::ProvenanceError>,
     /// The table's move length, metres.
     step_m: f64,
 }
@@ -229,9 +230,7 @@ fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>
     if let Ok(t) = qavoid::agent::QTable::load(path) {
         let config = t.meta.config.clone();
         let step_m = config.actions.step_m;
-        let meta = t.meta.clone();
-        let lidar_range_m =
-            Box::new(move || Ok(qavoid::provenance::sim(&meta)?.lidar.range_m)) as Box<_>;
+        let lidar_range_m = qavoid::provenance::sim(&t.meta).map(|s| s.lidar.range_m);
         return Ok((
             Box::new(QPolicy::new(t)),
             Trained {
@@ -245,9 +244,7 @@ fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>
     let t = DesignTable::load(path)?;
     let config = qavoid::provenance::design_config(&t.meta)?.paper_config();
     let step_m = t.design().actions.step_m;
-    let meta = t.meta.clone();
-    let lidar_range_m =
-        Box::new(move || Ok(qavoid::provenance::design_sim(&meta)?.lidar.range_m)) as Box<_>;
+    let lidar_range_m = qavoid::provenance::design_sim(&t.meta).map(|s| s.lidar.range_m);
     Ok((
         Box::new(DesignPolicy::new(t)),
         Trained {

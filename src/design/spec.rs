@@ -43,12 +43,6 @@ impl Design {
         self.actions.validate(path, "design.actions")
     }
 
-    /// Whether a table of this design may fly with scans of `flown`: as they are, or reduced
-    /// to its sectors ([`SensorLayout::fit`]); never a coarser scan than it was trained on.
-    pub fn accepts(&self, flown: SensorLayout) -> bool {
-        self.sensor.fit(flown) != crate::design::sensor::ScanFit::Refuse
-    }
-
     /// `design.name`, short, for tables and plots.
     pub fn summary(&self) -> String {
         let st = match &self.state {
