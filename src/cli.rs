@@ -52,7 +52,7 @@ pub enum Command {
 /// Runs the chosen command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Train(a) => commands::train::run(a),
+        Command::Train(a) => commands::train_design::run_train(a),
         Command::TrainDesign(a) => commands::train_design::run(a),
         Command::Sweep(a) => commands::sweep::run(a),
         Command::Eval(a) => commands::eval::run(a),

@@ -409,6 +409,7 @@ impl Tally {
                 collision: run.collided,
                 contact: run.touched,
                 label: format!("start {i}"),
+                goal_ne_m: None,
             });
         }
     }

@@ -564,6 +564,11 @@ pub fn world_map(
                     .legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
                     });
+                if let Some([n, e]) = t.goal_ne_m {
+                    // The goal: a ring in the flight's colour with a dot in the middle.
+                    c.draw_series(std::iter::once(Circle::new((e, n), 9, col.stroke_width(3))))?;
+                    c.draw_series(std::iter::once(Circle::new((e, n), 3, BLACK.filled())))?;
+                }
                 if let (Some(first), Some(last)) = (pts.first(), pts.last()) {
                     c.draw_series(std::iter::once(Circle::new(*first, 5, col.filled())))?;
                     if t.collision {
@@ -622,12 +627,17 @@ pub fn world_map(
                 y += 20;
             }
             y += 10;
+            let goals = trajectories.iter().any(|t| t.goal_ne_m.is_some());
             for line in [
                 "circle: start",
+                if goals { "ring: goal" } else { "" },
                 "triangle: flight completed",
                 "red X: collision (eq. 12)",
                 "black dot: physical contact",
             ] {
+                if line.is_empty() {
+                    continue;
+                }
                 root.draw(&Text::new(line, (x, y), font.clone()))?;
                 y += 18;
             }
@@ -750,12 +760,14 @@ mod render_tests {
                 collision: true,
                 contact: false,
                 label: "start 0".into(),
+                goal_ne_m: None,
             },
             Trajectory {
                 points_ne_m: vec![[-1.0, 5.0], [-1.0, 6.0], [-1.0, 7.0]],
                 collision: false,
                 contact: false,
                 label: "start 1".into(),
+                goal_ne_m: Some([-1.0, 9.0]),
             },
         ];
         let p = dir.join("world.png");

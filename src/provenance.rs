@@ -66,14 +66,18 @@ pub fn design_sim(meta: &DesignMeta) -> Result<SimConfig, ProvenanceError> {
 /// The long-flight training config a design table was trained with, checked (its design is
 /// the table's own, [`DesignMeta::design`]).
 pub fn design_config(meta: &DesignMeta) -> Result<LongFlightConfig, ProvenanceError> {
-    let mut c: LongFlightConfig = decode(
-        &meta.config,
+    // The design is recorded once, beside the config: put back before the config is checked
+    // (a goal config's [goal] needs its design's goal digit).
+    let mut v = meta.config.clone();
+    if let Some(o) = v.as_object_mut() {
+        o.insert("design".into(), record(&meta.design));
+    }
+    decode(
+        &v,
         "meta.config",
         "training config",
         LongFlightConfig::validate,
-    )?;
-    c.design = meta.design.clone();
-    Ok(c)
+    )
 }
 
 /// [`QTable::load`], then the training record checked too: what evaluation loads.

@@ -29,4 +29,6 @@ pub struct Trajectory {
     /// Ended in physical contact.
     pub contact: bool,
     pub label: String,
+    /// Where a flight to a goal was going, `[north_m, east_m]` (marked on the map).
+    pub goal_ne_m: Option<[f64; 2]>,
 }

@@ -254,10 +254,7 @@ impl LoadedGrid {
             episodes: None,
             stop: None,
         };
-        let rep = train(&opts, &mut |_| {}).map_err(|e| match e {
-            crate::design::train::DesignTrainError::Config(c) => crate::train::RunError::Write(c),
-            crate::design::train::DesignTrainError::Env(e) => crate::train::RunError::Env(e),
-        })?;
+        let rep = train(&opts, &mut |_| {})?;
         let d = self.task_dir(dir, t);
         rep.table.save(&d.join("qtable.json"))?;
         let sf = Suite::load(&self.suite_path)?;

@@ -222,6 +222,9 @@ pub enum RunError {
     Table(#[from] QTableError),
     #[error(transparent)]
     Figure(#[from] FigureError),
+    /// The config cannot be trained as it is (what and what to do, in words).
+    #[error("{0}")]
+    Input(String),
 }
 
 /// `summary.json` of one seed.

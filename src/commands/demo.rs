@@ -164,7 +164,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if args.goal.any() {
             // The route ends the flight, not the decision count.
             plan.mission.max_decisions = None;
-            let f = fly_to_goals(&mut plan, &args.goal, step_m, ctrl_c()).await?;
+            let f = fly_to_goals(&mut plan, &args.goal, step_m, None, ctrl_c()).await?;
             Ok((f.marks(), Some(f.summary), f.report))
         } else {
             let r = fly_plan(&plan, &mut policy, ctrl_c()).await?;

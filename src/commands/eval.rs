@@ -106,6 +106,10 @@ pub struct Args {
     /// planner, A* on the known map), in the table's environment.
     #[arg(long, value_name = "N", requires = "suite")]
     pub goals: Option<u32>,
+    /// With --goals: draw the first flights of each world into DIR/goals-<WORLD>.png (the
+    /// goal-conditioned table's when the table is one, else the seen-map planner's).
+    #[arg(long, value_name = "DIR", requires = "goals")]
+    pub goal_pictures: Option<PathBuf>,
     /// Run the sensor-fault sweep instead (each fault at a few levels, shield off and on) over
     /// --qtable and any more tables given here; prints a Markdown table (or JSON with --json).
     #[arg(long, num_args = 0.., value_name = "MORE_QTABLES")]
@@ -156,7 +160,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .into());
         }
         if let Some(n) = args.goals {
-            return goals::run(suite_path, &args.qtable, n, args.seed, args.json);
+            return goals::run(
+                suite_path,
+                &args.qtable,
+                n,
+                args.seed,
+                args.json,
+                args.goal_pictures.as_deref(),
+            );
         }
         let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
             (true, Some(m)) => Some(m),

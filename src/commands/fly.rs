@@ -258,8 +258,11 @@ fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (plan, mut policy, step_m) = args.plan()?;
     if args.goal.any() {
-        // The table's move length; the goal-aware planner proposes, the safety rule decides.
-        return super::goal_flight::run(plan, &args.goal, step_m);
+        // A goal-conditioned table steers; a goal-free one lends its move length to the
+        // seen-map planner. Either proposes, the safety rule decides.
+        let table = DesignTable::load(&args.qtable)?;
+        let table = table.design().goal.is_some().then_some(table);
+        return super::goal_flight::run(plan, &args.goal, step_m, table);
     }
     // One thread: receiving, deciding and sending are microseconds of work each; on one thread
     // a scan's wake-up reaches the pilot without crossing threads (benches/latency.rs).

@@ -1,9 +1,8 @@
 //! Flying to goals (issue 12), shared by `qavoid fly` (and the demo): the goal options
 //! ([`GoalArgs`]), the route they make (a goal, a waypoint file, or the autopilot's mission
 //! downloaded over the link), the checks before take-off, the flight (a
-//! `goal::follow::RouteFollower` steering `goal::mapping::SeenMap` through the one decision
-//! rule)
-//! and the goal summary.
+//! `goal::follow::RouteFollower` steering a goal-conditioned table, or without one the
+//! `goal::mapping::SeenMap` planner, through the one decision rule) and the goal summary.
 
 use std::path::{Path, PathBuf};
 
@@ -11,10 +10,11 @@ use anyhow::Context;
 
 use super::common::InputError;
 use super::flight::{connect, draw_flight_to_goals, fly_connected, print_summary, FlyPlan};
+use qavoid::design::{policy::DesignPolicy, DesignTable};
 use qavoid::goal::baselines::VfhConfig;
 use qavoid::goal::check_route;
 use qavoid::goal::eval::around;
-use qavoid::goal::follow::{FollowConfig, RouteFollower};
+use qavoid::goal::follow::{FollowConfig, RouteFollower, SeekerSend};
 use qavoid::goal::geo::{parse_goal_geo, parse_goal_ne, LatLon, MapProjection, PointNe};
 use qavoid::goal::items::route_of_items;
 use qavoid::goal::mapping::SeenMap;
@@ -133,10 +133,13 @@ fn local_origin(h: &HomeFix) -> LatLon {
 
 /// Flies `plan` to the goals of `g`: refused before take-off when a waypoint is inside an
 /// obstacle or outside the geofence; ends at the route's end, or holds when unreachable.
+/// `table`: a goal-conditioned table steers (`configs/goal.toml`); `None`: the seen-map
+/// planner does.
 pub async fn fly_to_goals(
     plan: &mut FlyPlan,
     g: &GoalArgs,
     step_m: f64,
+    table: Option<DesignTable>,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<GoalFlight> {
     let source = read_source(g, plan.mission.land_at_end)?;
@@ -238,7 +241,25 @@ pub async fn fly_to_goals(
         ..VfhConfig::default()
     };
     let (north_m, east_m) = map_box(fence.as_ref(), &route);
-    let seeker = SeenMap::new(north_m, east_m, route.waypoints[0].at, clearance_m, vfh);
+    let seeker: Box<dyn SeekerSend> = match table {
+        Some(t) => {
+            tracing::info!(
+                "steering: the goal-conditioned table ({})",
+                t.design().summary()
+            );
+            Box::new(DesignPolicy::new(t))
+        }
+        None => {
+            tracing::info!("steering: the seen-map planner (remembered returns, A*, VFH)");
+            Box::new(SeenMap::new(
+                north_m,
+                east_m,
+                route.waypoints[0].at,
+                clearance_m,
+                vfh,
+            ))
+        }
+    };
     let cfg = FollowConfig {
         default_acceptance_m: g.acceptance_radius_m,
         unreachable_after_s: g.unreachable_after_s,
@@ -323,13 +344,19 @@ fn goal_summary(r: &FlightReport, route: &Route, reached_at_s: &[f64], reached: 
 
 /// `qavoid fly` with a goal option: fly, print both summaries, draw the route, and fail
 /// (exit 1) when the route was not flown to its end.
-pub fn run(mut plan: FlyPlan, g: &GoalArgs, step_m: f64) -> anyhow::Result<()> {
+pub fn run(
+    mut plan: FlyPlan,
+    g: &GoalArgs,
+    step_m: f64,
+    table: Option<DesignTable>,
+) -> anyhow::Result<()> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    let f =
-        rt.block_on(async { fly_to_goals(&mut plan, g, step_m, super::common::ctrl_c()).await })?;
+    let f = rt.block_on(async {
+        fly_to_goals(&mut plan, g, step_m, table, super::common::ctrl_c()).await
+    })?;
     print_summary(&f.report, &plan);
     println!("  goal: {}", f.summary);
     if let Some(why) = &f.unreachable {

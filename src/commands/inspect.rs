@@ -110,7 +110,7 @@ pub fn render_design(t: &qavoid::design::DesignTable) -> String {
             .collect();
         s.push_str(&format!(
             "{r} {} | {} | greedy {}\n",
-            qavoid::design::state::describe_row(&d.state, r),
+            d.describe_row(r),
             cells.join(" | "),
             d.actions.name(t.ranked(r)[0])
         ));

@@ -45,6 +45,10 @@ pub struct Args {
     /// Parallel training threads for --seeds (default: the cores).
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
+    /// A design config only (`configs/goal.toml`, `configs/long-flight.toml`): the sensor
+    /// layout to train for (beams360, obstacle_distance72, distance_sensor8).
+    #[arg(long, value_name = "LAYOUT", value_parser = qavoid::design::SensorLayout::parse)]
+    pub sensor: Option<qavoid::design::SensorLayout>,
 }
 
 fn classify_run_error(e: qavoid::train::RunError) -> anyhow::Error {
@@ -128,6 +132,14 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.sensor.is_some() {
+        return Err(InputError(
+            "--sensor is for design configs (configs/goal.toml, configs/long-flight.toml): the \
+             paper's table reads the simulator's 360 beams"
+                .into(),
+        )
+        .into());
+    }
     let mut opts = TrainOptions::from_files(&args.config, args.world.as_deref(), args.seed)?;
     if let Some(f) = args.fidelity {
         opts.config.sim.fidelity = f.into();

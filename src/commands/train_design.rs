@@ -30,7 +30,7 @@ pub struct Args {
     /// Override the config's sensor layout (`design.sensor`): the lidar as the vehicle sends
     /// it. beams360 (the simulator's), obstacle_distance72 (PX4's OBSTACLE_DISTANCE),
     /// distance_sensor8 (ArduPilot's 8 proximity sectors).
-    #[arg(long, value_name = "LAYOUT", value_parser = parse_sensor)]
+    #[arg(long, value_name = "LAYOUT", value_parser = qavoid::design::SensorLayout::parse)]
     pub sensor: Option<qavoid::design::SensorLayout>,
     /// Output directory (default runs/<UTC timestamp>/); seeds go to DIR/seed-N/.
     #[arg(long, value_name = "DIR")]
@@ -38,6 +38,51 @@ pub struct Args {
     /// Parallel threads (default: the cores).
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
+}
+
+/// `qavoid train`: a design config (`configs/goal.toml`, `configs/long-flight.toml`) is
+/// trained here, with the options that mean the same; the paper's config by
+/// [`crate::commands::train::run`]. The paper-only options are refused by name for a design.
+pub fn run_train(a: crate::commands::train::Args) -> anyhow::Result<()> {
+    if !is_design_config(&a.config) {
+        return crate::commands::train::run(a);
+    }
+    let paper_only = [
+        (a.world.is_some(), "--world"),
+        (a.forbid_collided_actions, "--forbid-collided-actions"),
+    ];
+    if let Some((_, flag)) = paper_only.iter().find(|(set, _)| *set) {
+        return Err(InputError(format!(
+            "{flag} is for the paper's config (configs/paper.toml); {} is a design config that \
+             draws its own training worlds ([[worlds]])",
+            a.config.display()
+        ))
+        .into());
+    }
+    run(Args {
+        config: a.config,
+        seed: a.seed,
+        seeds: a.seeds.unwrap_or(1),
+        episodes: a.episodes,
+        fidelity: a.fidelity,
+        sensor: a.sensor,
+        out: a.out,
+        jobs: a.jobs,
+    })
+}
+
+/// A design config (its `[[worlds]]`, `[design]` or `[goal]`) rather than the paper's (which
+/// names one `world`): read as TOML only to tell them apart; the trainer reads it properly
+/// (and a file that cannot be read goes to the paper's loader, whose error names it).
+fn is_design_config(path: &std::path::Path) -> bool {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .is_some_and(|t| {
+            ["worlds", "design", "goal"]
+                .iter()
+                .any(|k| t.contains_key(*k))
+        })
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -67,7 +112,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     eprintln!(
         "training design `{}` ({} states x {} actions), {} seed(s) from {}, {:?} fidelity, into {}",
         opts.config.design.summary(),
-        opts.config.design.state.count(),
+        opts.config.design.rows(),
         opts.config.design.actions.count(),
         seeds.len(),
         args.seed,
@@ -103,13 +148,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     println!("wrote {}", dir.display());
     Ok(())
-}
-
-/// A sensor layout by its file name (`beams360`, `obstacle_distance72`, `distance_sensor8`).
-fn parse_sensor(s: &str) -> Result<qavoid::design::SensorLayout, String> {
-    use qavoid::design::SensorLayout::*;
-    [Beams360, ObstacleDistance72, DistanceSensor8]
-        .into_iter()
-        .find(|l| l.name() == s)
-        .ok_or_else(|| format!("`{s}`: expected beams360, obstacle_distance72 or distance_sensor8"))
 }

@@ -1,5 +1,7 @@
 //! `configs/long-flight.toml`: a [`Design`] plus how to train it for long flights (decisions
-//! per episode, the ε schedule, training worlds drawn per episode, the shield during training).
+//! per episode, the ε schedule, training worlds drawn per episode, the shield during training);
+//! `configs/goal.toml` is the same file with a `[goal]` section ([`GoalTraining`]: random
+//! start/goal pairs, the progress and arrival reward) and `[design.goal]` in the state.
 //! Paths inside are relative to the config file's directory. Every default is the paper's.
 
 use std::path::{Path, PathBuf};
@@ -9,6 +11,7 @@ use qavoid_sitl::contract::config::{Check, ConfigError};
 use crate::config::{EnvSimConfig, PaperConfig, RewardConfig, TrainingConfig};
 pub use crate::design::spec::Design;
 use crate::design::state::StateDesign;
+use crate::goal::features::GoalRewardConfig;
 use crate::suite::worlds::TrainingWorlds;
 
 /// The long-flight training file.
@@ -33,6 +36,48 @@ pub struct LongFlightConfig {
     /// The vehicle file; `None` = the simulator's defaults.
     #[serde(default)]
     pub vehicle: Option<PathBuf>,
+    /// Goal-conditioned training (issue 12); needs `[design.goal]`. `None`: goal-free.
+    #[serde(default)]
+    pub goal: Option<GoalTraining>,
+}
+
+/// `[goal]`: how goals are drawn in training and what reaching them is worth.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalTraining {
+    /// Goals are drawn this far from the vehicle (horizontal), metres.
+    #[serde(default = "default_min_goal_m")]
+    pub min_distance_m: f64,
+    #[serde(default = "default_max_goal_m")]
+    pub max_distance_m: f64,
+    /// A goal is at least this far from every obstacle surface, metres (never inside one).
+    #[serde(default = "default_goal_clearance_m")]
+    pub clearance_m: f64,
+    /// Progress and arrival, added to the paper's terms.
+    #[serde(default)]
+    pub reward: GoalRewardConfig,
+}
+
+fn default_min_goal_m() -> f64 {
+    10.0
+}
+fn default_max_goal_m() -> f64 {
+    40.0
+}
+fn default_goal_clearance_m() -> f64 {
+    2.0
+}
+
+impl Default for GoalTraining {
+    /// The issue's pairs: goals 10-40 m away, 2 m clear of every surface.
+    fn default() -> Self {
+        Self {
+            min_distance_m: default_min_goal_m(),
+            max_distance_m: default_max_goal_m(),
+            clearance_m: default_goal_clearance_m(),
+            reward: GoalRewardConfig::default(),
+        }
+    }
 }
 
 impl LongFlightConfig {
@@ -50,6 +95,7 @@ impl LongFlightConfig {
             reward: RewardConfig::default(),
             sim: EnvSimConfig::default(),
             vehicle: None,
+            goal: None,
         }
     }
 
@@ -75,6 +121,34 @@ impl LongFlightConfig {
         }
         if let Some(m) = self.training_shield_m {
             c.range("training_shield_m", m, 0.01, 100.0)?;
+        }
+        match (&self.goal, &self.design.goal) {
+            (Some(g), Some(_)) => {
+                c.range("goal.min_distance_m", g.min_distance_m, 0.5, 10_000.0)?;
+                c.range(
+                    "goal.max_distance_m",
+                    g.max_distance_m,
+                    g.min_distance_m,
+                    10_000.0,
+                )?;
+                c.range("goal.clearance_m", g.clearance_m, 0.0, 100.0)?;
+                g.reward.validate(path, "goal.reward")?;
+            }
+            (None, None) => {}
+            (Some(_), None) => c.require(
+                false,
+                "design.goal",
+                0.0,
+                "[goal] trains towards goals, so the table's state needs them: add \
+                 [design.goal] (e.g. sectors = 8, distance_bins_m = [3.0, 10.0])",
+            )?,
+            (None, Some(_)) => c.require(
+                false,
+                "goal",
+                0.0,
+                "[design.goal] puts the goal in the state, so training needs goals: add a \
+                 [goal] section (defaults: goals 10-40 m away, 2 m clear)",
+            )?,
         }
         Ok(())
     }
@@ -144,5 +218,46 @@ mod tests {
         let c: LongFlightConfig =
             qavoid_sitl::contract::config::parse_toml("worlds = []", p).unwrap();
         assert!(c.validate(p).unwrap_err().to_string().contains("worlds"));
+    }
+
+    #[test]
+    fn a_goal_section_needs_the_goal_in_the_state_and_the_other_way_round() {
+        let p = Path::new("goal.toml");
+        let base = "[[worlds]]\nfile = \"w.toml\"\n";
+        let parse = |t: &str| -> LongFlightConfig {
+            qavoid_sitl::contract::config::parse_toml(t, p).unwrap()
+        };
+        let both = parse(&format!(
+            "[design.goal]\nsectors = 8\ndistance_bins_m = [3.0]\n[goal]\n{base}"
+        ));
+        both.validate(p).unwrap();
+        assert_eq!(both.goal, Some(GoalTraining::default()));
+        assert_eq!(both.design.rows(), 144 * 16);
+        let e = parse(&format!("[goal]\n{base}"))
+            .validate(p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("design.goal") && e.contains("goal.toml"), "{e}");
+        let e = parse(&format!(
+            "[design.goal]\nsectors = 8\ndistance_bins_m = []\n{base}"
+        ))
+        .validate(p)
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("add a [goal] section"), "{e}");
+        let e = parse(&format!(
+            "[design.goal]\nsectors = 8\ndistance_bins_m = [3.0]\n[goal]\nmax_distance_m = 5.0\n{base}"
+        ))
+        .validate(p)
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("goal.max_distance_m"), "{e}");
+        let e = parse(&format!(
+            "[design.goal]\nsectors = 8\ndistance_bins_m = [3.0]\n[goal.reward]\nprogress_per_m = 1.0\narrival_bonus = 1.0\narrival_radius_m = 1.0\nstep_cost = -1.0\n{base}"
+        ))
+        .validate(p)
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("goal.reward.step_cost"), "{e}");
     }
 }

@@ -13,6 +13,7 @@ use crate::design::actions::ActionDesign;
 use crate::design::sensor::{reduce, ScanFit, SensorLayout};
 use crate::design::state::{StateDesign, StateEncoder};
 use crate::design::table::DesignTable;
+use crate::goal::geo::PointNe;
 use crate::pose::Pose;
 
 /// The proposal of `cols` (best first) from `pose` under `actions` (names from `names`, one
@@ -60,6 +61,8 @@ pub struct DesignPolicy {
     names: Vec<&'static str>,
     /// A flown scan reduced to the table's sectors (kept between decisions: no allocation).
     reduced: Scan,
+    /// Where a goal-conditioned table is flying to (`goal::follow::Seeker::aim` sets it).
+    goal: Option<PointNe>,
 }
 
 /// Column names as `&'static str` for [`Candidate`]: each distinct name is stored once for
@@ -87,12 +90,34 @@ impl DesignPolicy {
             encoder,
             names,
             reduced: Scan::default(),
+            goal: None,
         }
     }
 
-    /// The row of a (delivered) scan.
+    /// The row of a (delivered) scan: the obstacle state's row. A goal-conditioned table's row
+    /// adds where the goal lies ([`DesignPolicy::row_at`]).
     pub fn row(&mut self, scan: &Scan) -> usize {
         self.encoder.encode(scan)
+    }
+
+    /// Aims a goal-conditioned table (ignored by a goal-free one).
+    pub fn set_goal(&mut self, goal: Option<PointNe>) {
+        self.goal = goal;
+    }
+
+    pub fn goal(&self) -> Option<PointNe> {
+        self.goal
+    }
+
+    /// The table row of an obstacle row seen from `pose`: the obstacle row itself for a
+    /// goal-free design; with the goal's digit (bearing sector, distance bin) for a
+    /// goal-conditioned one (digit 0, the goal dead ahead and near, while no goal is set: flight
+    /// refuses that before take-off, [`Policy::check_scan`]).
+    pub fn row_at(&self, obstacle_row: usize, pose: &Pose) -> usize {
+        match &self.table.design().goal {
+            None => obstacle_row,
+            Some(g) => g.row(obstacle_row, self.goal.map_or(0, |at| g.encode(pose, &at))),
+        }
     }
 
     /// The row of a scan as the vehicle sends it: reduced first to the table's sectors when it
@@ -114,8 +139,11 @@ impl DesignPolicy {
     }
 
     /// The state id the decision log shows for `row`: eq. 6 for the paper design, the row
-    /// number for other designs.
+    /// number for other designs (and every goal-conditioned one).
     pub fn state_id(&self, row: usize) -> u32 {
+        if self.table.design().goal.is_some() {
+            return row as u32;
+        }
         match &self.table.design().state {
             StateDesign::Paper(_) => {
                 crate::perception::State::from_index(row).map_or(row as u32, |s| s.id())
@@ -144,11 +172,20 @@ impl DesignPolicy {
 
 impl Policy for DesignPolicy {
     fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
-        let row = self.row_of_flown(scan);
+        let obstacle_row = self.row_of_flown(scan);
+        let row = self.row_at(obstacle_row, pose);
         self.proposal(row, pose, None)
     }
 
     fn check_scan(&self, scan: &Scan) -> Result<(), String> {
+        if self.table.design().goal.is_some() && self.goal.is_none() {
+            return Err(
+                "the table was trained to fly to goals (its state holds where the goal lies): \
+                 give --goal N,E, --goal-geo LAT,LON, --waypoints FILE or --mission, or fly a \
+                 goal-free table"
+                    .into(),
+            );
+        }
         let trained = self.table.design().sensor;
         match SensorLayout::of_scan(scan) {
             Some(flown) if trained.fit(flown) == ScanFit::Refuse => Err(format!(
@@ -252,5 +289,44 @@ mod tests {
         assert_eq!(d.action, None);
         assert_eq!(d.next, turn_in_place(&pose));
         assert_eq!(d.action_name(), "turn_in_place");
+    }
+
+    #[test]
+    fn a_goal_table_reads_the_goal_into_its_row_and_refuses_to_fly_without_one() {
+        use crate::goal::features::GoalStateDesign;
+        let mut config = LongFlightConfig::paper("w.toml");
+        config.design.goal = Some(GoalStateDesign::default());
+        let mut p = DesignPolicy::new(crate::fixtures::design_table(config));
+        assert_eq!(p.table.states(), 144 * 24);
+        // The simulator's 360 beams, nothing in range (what the paper design trained on).
+        let scan = Scan {
+            beams: (0..360)
+                .map(|i| Beam {
+                    angle_deg: qavoid_sitl::contract::geometry::wrap_180(i as f64),
+                    range_m: None,
+                })
+                .collect(),
+            max_range_m: 8.0,
+        };
+        let pose = Pose {
+            pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
+            yaw_rad: 0.0,
+        };
+        let e = p.check_scan(&scan).unwrap_err();
+        assert!(e.contains("--goal") && e.contains("goals"), "{e}");
+        // A goal 20 m east of a north-facing vehicle: sector 6 (right), far -> digit 20.
+        p.set_goal(Some(PointNe::new(0.0, 20.0)));
+        assert!(p.check_scan(&scan).is_ok());
+        let obstacle = p.row(&scan);
+        assert_eq!(p.row_at(obstacle, &pose), obstacle * 24 + 20);
+        assert_eq!(
+            p.propose(&scan, &pose).state_id as usize,
+            obstacle * 24 + 20
+        );
+        assert!(p
+            .table
+            .design()
+            .describe_row(obstacle * 24 + 20)
+            .ends_with("g:6/2"));
     }
 }

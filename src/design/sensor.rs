@@ -58,6 +58,18 @@ impl SensorLayout {
             SensorLayout::DistanceSensor8 => "distance_sensor8",
         }
     }
+
+    /// The layout of a [`SensorLayout::name`] (the command line's `--sensor`); `Err` lists
+    /// the names.
+    pub fn parse(s: &str) -> Result<SensorLayout, String> {
+        use SensorLayout::*;
+        [Beams360, ObstacleDistance72, DistanceSensor8]
+            .into_iter()
+            .find(|l| l.name() == s)
+            .ok_or_else(|| {
+                format!("`{s}`: expected beams360, obstacle_distance72 or distance_sensor8")
+            })
+    }
 }
 
 /// Width of one ArduPilot proximity sector (DISTANCE_SENSOR orientations 0..7), degrees.

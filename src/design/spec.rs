@@ -1,6 +1,6 @@
-//! A design: what a table's rows, columns and inputs mean (state, actions, sensor layout).
-//! All that flight needs of a table's record; the training config around it is
-//! [`crate::design::config::LongFlightConfig`].
+//! A design: what a table's rows, columns and inputs mean (state, actions, sensor layout, and
+//! for a goal-conditioned table where the goal lies). All that flight needs of a table's
+//! record; the training config around it is [`crate::design::config::LongFlightConfig`].
 
 use std::path::Path;
 
@@ -8,7 +8,8 @@ use qavoid_sitl::contract::config::ConfigError;
 
 use crate::design::actions::ActionDesign;
 use crate::design::sensor::SensorLayout;
-use crate::design::state::StateDesign;
+use crate::design::state::{StateDesign, MAX_STATES};
+use crate::goal::features::GoalStateDesign;
 
 /// What a table's rows, columns and inputs mean.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -21,6 +22,10 @@ pub struct Design {
     /// The lidar layout trained on (the paper trained on the simulator's 360 beams).
     #[serde(default = "default_sensor")]
     pub sensor: SensorLayout,
+    /// Goal-conditioned (issue 12): the goal's bearing sector and distance bin are one more
+    /// digit of the row ([`GoalStateDesign::row`]). `None`: the paper's goal-free agent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<GoalStateDesign>,
 }
 
 fn default_sensor() -> SensorLayout {
@@ -33,6 +38,7 @@ impl Default for Design {
             state: StateDesign::default(),
             actions: ActionDesign::default(),
             sensor: default_sensor(),
+            goal: None,
         }
     }
 }
@@ -40,7 +46,47 @@ impl Default for Design {
 impl Design {
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
         self.state.validate(path, "design.state")?;
-        self.actions.validate(path, "design.actions")
+        self.actions.validate(path, "design.actions")?;
+        if let Some(g) = &self.goal {
+            g.validate(path, "design.goal")?;
+            let n = self.state.count() as u128 * g.count() as u128;
+            qavoid_sitl::contract::config::Check::new(path).require(
+                n <= MAX_STATES as u128,
+                "design.goal.sectors",
+                g.sectors as f64,
+                &format!(
+                    "the obstacle state's {} rows x {} goal digits = {n} rows; at most \
+                     {MAX_STATES} (fewer goal sectors or bins, or a smaller obstacle state)",
+                    self.state.count(),
+                    g.count()
+                ),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// A row in words: the obstacle state's ([`crate::design::state::describe_row`]) and, for a
+    /// goal-conditioned table, the goal's bearing sector and distance bin (`g:2/1`).
+    pub fn describe_row(&self, row: usize) -> String {
+        match &self.goal {
+            None => crate::design::state::describe_row(&self.state, row),
+            Some(g) => {
+                let n = g.count().max(1);
+                let (obstacle, digit) = (row / n, row % n);
+                let bins = g.distance_bins_m.len() + 1;
+                format!(
+                    "{} g:{}/{}",
+                    crate::design::state::describe_row(&self.state, obstacle),
+                    digit / bins,
+                    digit % bins
+                )
+            }
+        }
+    }
+
+    /// Rows of the table: the obstacle state's, times the goal digits when goal-conditioned.
+    pub fn rows(&self) -> usize {
+        self.state.count() * self.goal.as_ref().map_or(1, |g| g.count())
     }
 
     /// `design.name`, short, for tables and plots.
@@ -57,8 +103,14 @@ impl Design {
             ),
         };
         let a = &self.actions;
+        let goal = self.goal.as_ref().map_or(String::new(), |g| {
+            format!(
+                " + goal {} sectors, bins {:?}",
+                g.sectors, g.distance_bins_m
+            )
+        });
         format!(
-            "{st}; {} moves {:?}° L {} m{}; {}",
+            "{st}{goal}; {} moves {:?}° L {} m{}; {}",
             a.count(),
             a.headings_deg,
             a.step_m,

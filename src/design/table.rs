@@ -76,7 +76,7 @@ fn invalid(path: &Path, message: impl Into<String>) -> QTableError {
 impl DesignTable {
     /// Zeros for the design in `meta.design`.
     pub fn new(meta: DesignMeta) -> Self {
-        let states = meta.design.state.count();
+        let states = meta.design.rows();
         let actions = meta.design.actions.count();
         Self {
             q: vec![0.0; states * actions],
@@ -141,6 +141,7 @@ impl DesignTable {
             state: StateDesign::Paper(c.perception.clone()),
             actions: ActionDesign::paper(&c.actions),
             sensor: SensorLayout::Beams360,
+            goal: None,
         };
         let config = serde_json::json!({
             "training": c.training,
@@ -176,7 +177,7 @@ impl DesignTable {
             })
             .map(|s| FileRow {
                 row: s,
-                state: crate::design::state::describe_row(&design.state, s),
+                state: design.describe_row(s),
                 q: self.row(s).iter().map(|v| Some(*v)).collect(),
                 visits: self.visits(s).to_vec(),
             })
@@ -322,6 +323,7 @@ mod tests {
                 ..ActionDesign::default()
             },
             sensor: SensorLayout::ObstacleDistance72,
+            goal: None,
         }
     }
 

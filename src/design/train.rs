@@ -24,6 +24,9 @@ use crate::design::table::DesignMeta;
 use crate::design::table::DesignTable;
 use crate::design::view::SensorView;
 use crate::env::{env_sim_config, mix_seed, Env, EnvError};
+use crate::goal::eval::draw_goal;
+use crate::goal::features::{goal_distance_m, goal_terms};
+use crate::goal::geo::PointNe;
 use crate::record::EpisodeLog;
 use crate::safety::{choose, SafetyRules};
 
@@ -34,6 +37,29 @@ pub enum DesignTrainError {
     Config(#[from] ConfigError),
     #[error(transparent)]
     Env(#[from] EnvError),
+    #[error(
+        "training world `{world}` has no goal {min_m}-{max_m} m from its starts and {clearance_m} m \
+         clear of every obstacle (21 starts tried): give [goal] a shorter min_distance_m or \
+         max_distance_m that fits the world, or a smaller clearance_m"
+    )]
+    NoGoal {
+        world: String,
+        min_m: f64,
+        max_m: f64,
+        clearance_m: f64,
+    },
+}
+
+impl From<DesignTrainError> for crate::train::RunError {
+    fn from(e: DesignTrainError) -> Self {
+        match e {
+            DesignTrainError::Config(c) => crate::train::RunError::Write(c),
+            DesignTrainError::Env(e) => crate::train::RunError::Env(e),
+            other @ DesignTrainError::NoGoal { .. } => {
+                crate::train::RunError::Input(other.to_string())
+            }
+        }
+    }
 }
 
 /// What to train.
@@ -188,7 +214,34 @@ pub fn train(
         let w = rng.random_range(0..pool.index.len());
         let env = pool.env(w)?;
         env.reset(mix_seed(opts.seed, ep as u64))?;
-        let mut s = policy.row(view.deliver(env.scan()));
+        if let Some(g) = &cfg.goal {
+            // A goal 10-40 m from the start (the issue's pairs); a start with none around it
+            // (a small world, a crowded corner) is drawn again.
+            let mut k = 0u64;
+            let goal = loop {
+                let from = agent_pose(env).pos_ned_m;
+                let range = (g.min_distance_m, g.max_distance_m);
+                let from = PointNe::new(from.x, from.y);
+                if let Some(at) = draw_goal(env.world(), from, range, g.clearance_m, &mut rng) {
+                    break at;
+                }
+                k += 1;
+                if k > 20 {
+                    return Err(DesignTrainError::NoGoal {
+                        world: env.world().name.clone(),
+                        min_m: g.min_distance_m,
+                        max_m: g.max_distance_m,
+                        clearance_m: g.clearance_m,
+                    });
+                }
+                env.reset(mix_seed(mix_seed(opts.seed, ep as u64), k))?;
+            };
+            policy.set_goal(Some(goal));
+        }
+        let pose0 = agent_pose(env);
+        let row0 = policy.row(view.deliver(env.scan()));
+        let mut s = policy.row_at(row0, &pose0);
+        let mut goal_m = policy.goal().map(|g| goal_distance_m(&pose0, &g));
         let mut e = EpisodeLog {
             episode: ep,
             reward: 0.0,
@@ -206,21 +259,34 @@ pub fn train(
             let d = choose(&proposal, view.deliver(env.scan()), &pose, &rules);
             let flown = fly(env, &design.actions, &d, fidelity, &rules, &mut view);
             let st = flown.step;
-            let s2 = policy.row(view.deliver(env.scan()));
+            let pose2 = agent_pose(env);
+            let obstacle_row = policy.row(view.deliver(env.scan()));
+            let s2 = policy.row_at(obstacle_row, &pose2);
+            // The goal's terms are added to the paper's (a collision keeps its -100 alone);
+            // arriving ends the step's value like a terminal state.
+            let (reward, arrived) = match (&cfg.goal, policy.goal(), goal_m) {
+                (Some(g), Some(at), Some(before_m)) => {
+                    let after_m = goal_distance_m(&pose2, &at);
+                    goal_m = Some(after_m);
+                    let t = goal_terms(&st.info.terms, before_m, after_m, &g.reward);
+                    (t.total, t.arrived)
+                }
+                _ => (st.reward, false),
+            };
             if let Some(a) = flown.col {
                 let tab = &mut policy.table;
                 let q = updated_q(
                     tab.q(s, a),
-                    st.reward,
+                    reward,
                     tab.max_q(s2),
-                    st.terminated,
+                    st.terminated || arrived,
                     t.alpha,
                     t.gamma,
                 );
                 tab.set(s, a, q);
                 tab.visit(s, a);
             }
-            e.reward += st.reward;
+            e.reward += reward;
             e.steps += 1;
             if st.terminated {
                 e.collided = st.info.collision;
@@ -231,6 +297,19 @@ pub fn train(
                 break;
             }
             s = s2;
+            if arrived {
+                // The next goal from here: one episode flies several legs, as a mission does.
+                let g = cfg.goal.as_ref().expect("arrival needs goals");
+                let from = PointNe::new(pose2.pos_ned_m.x, pose2.pos_ned_m.y);
+                let range = (g.min_distance_m, g.max_distance_m);
+                let Some(next) = draw_goal(env.world(), from, range, g.clearance_m, &mut rng)
+                else {
+                    break;
+                };
+                policy.set_goal(Some(next));
+                goal_m = Some(goal_distance_m(&pose2, &next));
+                s = policy.row_at(obstacle_row, &pose2);
+            }
         }
         agent_steps += e.steps as u64;
         epsilon = next_epsilon(epsilon, t);
@@ -302,10 +381,7 @@ fn train_one(
 ) -> Result<SeedRun, crate::train::RunError> {
     let mut o = opts.clone();
     o.seed = seed;
-    let r = train(&o, &mut |e| on_episode(seed, e)).map_err(|e| match e {
-        DesignTrainError::Config(c) => crate::train::RunError::Write(c),
-        DesignTrainError::Env(e) => crate::train::RunError::Env(e),
-    })?;
+    let r = train(&o, &mut |e| on_episode(seed, e))?;
     let d = crate::train::seed_dir(dir, seed);
     r.table.save(&d.join("qtable.json"))?;
     qavoid_sitl::contract::config::write_atomic(
@@ -375,5 +451,75 @@ mod tests {
         let mut o2 = o.clone();
         o2.seed = 6;
         assert_ne!(train(&o2, &mut |_| {}).unwrap().table, a.table);
+    }
+
+    #[test]
+    fn goal_training_learns_to_reach_goals_it_never_trained_on() {
+        // GIVEN the shipped goal design (configs/goal.toml) trained over its worlds, seed 1
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/goal.toml");
+        let mut o = DesignTrainOptions::from_file(&p, 1).unwrap();
+        o.episodes = Some(2000);
+        let rep = train(&o, &mut |_| {}).unwrap();
+        let design = rep.table.design().clone();
+        let g = design.goal.clone().expect("a goal design");
+        assert_eq!(rep.table.states(), design.state.count() * g.count());
+        assert!(rep.agent_steps > 20_000, "{}", rep.agent_steps);
+        // WHEN it flies 6 goals in a development world of the training generators at a seed
+        // training never draws, in physics with the shield, through the evaluation's follower
+        let suite = crate::suite::Suite::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/suites/goal-dev.toml"),
+        )
+        .unwrap();
+        let world = Arc::new(suite.suite.worlds[0].build(&suite.path).unwrap());
+        let mut cfg = o.config.paper_config();
+        cfg.sim.fidelity = crate::config::Fidelity::Physics;
+        let sim = env_sim_config(&cfg, o.sim.clone());
+        let opts = crate::goal::eval::GoalEvalOptions {
+            pairs: 6,
+            ..Default::default()
+        };
+        let mut env = Env::new(&cfg, sim.clone(), world.clone(), opts.seed).unwrap();
+        let pairs = crate::goal::eval::goal_pairs(&mut env, &world, 2.0, &opts).unwrap();
+        let policy = DesignPolicy::new(rep.table);
+        let runs = crate::goal::eval::fly_goals(
+            &cfg,
+            sim,
+            world,
+            crate::goal::eval::Pilot::Learned(&policy),
+            &pairs,
+            &opts,
+        )
+        .unwrap();
+        // THEN most are reached, none touches anything, and the reached ones went somewhere
+        // near the straight line (not round and round)
+        let reached: Vec<_> = runs.iter().filter(|r| r.reached).collect();
+        assert!(reached.len() >= 5, "{runs:?}");
+        assert!(runs.iter().all(|r| !r.contact), "{runs:?}");
+        for r in &reached {
+            assert!(r.path_m < 2.0 * r.straight_m + 3.0, "{r:?}");
+        }
+    }
+
+    #[test]
+    fn goal_training_is_seeded_and_a_world_without_goals_says_so() {
+        let goal = "[design.goal]\nsectors = 8\ndistance_bins_m = [3.0]\n[goal]\n";
+        let text = format!(
+            "[design.state]\nkind = \"sectors\"\nfov_deg = 180.0\nzones = 3\nbins_m = [2.0]\n\
+             {goal}[training]\nepisodes = 30\nmax_steps = 40\n[sim]\nfidelity = \"kinematic\"\n{FOREST}"
+        );
+        let o = opts(&text);
+        let a = train(&o, &mut |_| {}).unwrap();
+        assert_eq!(a.table, train(&o, &mut |_| {}).unwrap().table);
+        assert_eq!(a.table.states(), 8 * 8 * 2);
+        // A 30 m world cannot hold a goal 40-50 m from its starts: refused by name.
+        let far = opts(&text.replace(
+            "[goal]\n",
+            "[goal]\nmin_distance_m = 45.0\nmax_distance_m = 50.0\n",
+        ));
+        let e = train(&far, &mut |_| {}).unwrap_err().to_string();
+        assert!(
+            e.contains("no goal 45-50 m") && e.contains("min_distance_m"),
+            "{e}"
+        );
     }
 }

@@ -20,7 +20,7 @@ use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
 
 use super::baselines::{StraightToGoal, Vfh, VfhConfig};
-use super::follow::{FollowConfig, RouteFollower, Seeker};
+use super::follow::{FollowConfig, RouteFollower, Seeker, SeekerSend};
 use super::geo::PointNe;
 use super::grid::{GridConfig, MapPlanner};
 use super::mapping::SeenMap;
@@ -29,6 +29,7 @@ use crate::agent::policy::{Policy, Proposal};
 use crate::config::PaperConfig;
 use crate::design::actions::ActionDesign;
 use crate::design::fly::{agent_pose, fly};
+use crate::design::policy::DesignPolicy;
 use crate::design::sensor::SensorLayout;
 use crate::design::view::SensorView;
 use crate::env::{mix_seed, Env, EnvError};
@@ -49,17 +50,45 @@ pub enum GoalPilot {
     SeenMap,
     /// A* on the known world (the upper bound: it knows every obstacle), shield on.
     AStar,
+    /// A goal-conditioned Q-table (`configs/goal.toml`), shield on: what issue 12 is about.
+    Learned,
+}
+
+/// Who flies ([`GoalPilot`] names them), with the table when it is the learned pilot.
+#[derive(Debug, Clone, Copy)]
+pub enum Pilot<'a> {
+    Straight,
+    StraightShield,
+    Vfh,
+    SeenMap,
+    AStar,
+    /// A goal-conditioned table (flown with its own moves and sensor layout).
+    Learned(&'a DesignPolicy),
+}
+
+impl Pilot<'_> {
+    /// The baselines and the upper bound, in table order.
+    pub const BASELINES: [Pilot<'static>; 5] = [
+        Pilot::Straight,
+        Pilot::StraightShield,
+        Pilot::Vfh,
+        Pilot::SeenMap,
+        Pilot::AStar,
+    ];
+
+    pub fn kind(&self) -> GoalPilot {
+        match self {
+            Pilot::Straight => GoalPilot::Straight,
+            Pilot::StraightShield => GoalPilot::StraightShield,
+            Pilot::Vfh => GoalPilot::Vfh,
+            Pilot::SeenMap => GoalPilot::SeenMap,
+            Pilot::AStar => GoalPilot::AStar,
+            Pilot::Learned(_) => GoalPilot::Learned,
+        }
+    }
 }
 
 impl GoalPilot {
-    pub const ALL: [GoalPilot; 5] = [
-        GoalPilot::Straight,
-        GoalPilot::StraightShield,
-        GoalPilot::Vfh,
-        GoalPilot::SeenMap,
-        GoalPilot::AStar,
-    ];
-
     pub fn name(self) -> &'static str {
         match self {
             GoalPilot::Straight => "straight (no avoidance)",
@@ -67,6 +96,7 @@ impl GoalPilot {
             GoalPilot::Vfh => "VFH (reactive)",
             GoalPilot::SeenMap => "seen-map A* + VFH (qavoid fly)",
             GoalPilot::AStar => "A* on the known map (upper bound)",
+            GoalPilot::Learned => "goal-conditioned Q-table + shield",
         }
     }
 
@@ -123,6 +153,12 @@ pub struct GoalRun {
     /// Start to the goal's acceptance circle in a straight line (the shortest flight that
     /// counts as arrived), metres.
     pub straight_m: f64,
+    /// The path flown, `[north_m, east_m]` after each decision (first: the start), for
+    /// pictures.
+    #[serde(skip)]
+    pub path_ne_m: Vec<[f64; 2]>,
+    #[serde(skip)]
+    pub goal_ne_m: [f64; 2],
 }
 
 /// A* on the known world, planned from wherever the vehicle is when aimed.
@@ -161,8 +197,34 @@ impl Policy for KnownMap {
     }
 }
 
-/// The pairs of a world: (start seed for `Env::reset`, goal). The goal is drawn among the
-/// world's free points (bounds less 1 m, the start clearance from every obstacle), at the
+/// A goal for a vehicle at `from`: a point among the world's free points (bounds less 1 m, at
+/// least `clearance_m` from every obstacle surface) `min_m..=max_m` away horizontally, drawn
+/// by `rng` (500 tries; `None` when the world has no such point near `from`). The one rule
+/// training, evaluation and their tests draw goals by.
+pub fn draw_goal(
+    world: &World,
+    from: PointNe,
+    (min_m, max_m): (f64, f64),
+    clearance_m: f64,
+    rng: &mut impl Rng,
+) -> Option<PointNe> {
+    let b = &world.bounds;
+    if b.north_max_m - b.north_min_m <= 2.0 || b.east_max_m - b.east_min_m <= 2.0 {
+        return None;
+    }
+    for _ in 0..500 {
+        let n = rng.random_range(b.north_min_m + 1.0..b.north_max_m - 1.0);
+        let e = rng.random_range(b.east_min_m + 1.0..b.east_max_m - 1.0);
+        let d = (n - from.north_m).hypot(e - from.east_m);
+        let p = Vec3::new(n, e, -world.altitude_m);
+        if (min_m..=max_m).contains(&d) && world.distance_to_obstacles(&p) >= clearance_m {
+            return Some(PointNe::new(n, e));
+        }
+    }
+    None
+}
+
+/// The pairs of a world: (start seed for `Env::reset`, goal), the goal by [`draw_goal`] at the
 /// allowed distance from the start.
 pub fn goal_pairs(
     env: &mut Env,
@@ -171,7 +233,6 @@ pub fn goal_pairs(
     opts: &GoalEvalOptions,
 ) -> Result<Vec<(u64, PointNe)>, EnvError> {
     let mut out = Vec::with_capacity(opts.pairs as usize);
-    let b = &world.bounds;
     let mut i = 0u64;
     while out.len() < opts.pairs as usize && i < opts.pairs as u64 * 50 {
         let seed = mix_seed(opts.seed, i);
@@ -179,37 +240,39 @@ pub fn goal_pairs(
         env.reset(seed)?;
         let start = env.pose().0;
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x60A1);
-        for _ in 0..500 {
-            let n = rng.random_range(b.north_min_m + 1.0..b.north_max_m - 1.0);
-            let e = rng.random_range(b.east_min_m + 1.0..b.east_max_m - 1.0);
-            let d = (n - start.x).hypot(e - start.y);
-            let p = qavoid_sitl::contract::geometry::Vec3::new(n, e, -world.altitude_m);
-            if (opts.min_distance_m..=opts.max_distance_m).contains(&d)
-                && world.distance_to_obstacles(&p) >= clearance_m
-            {
-                out.push((seed, PointNe::new(n, e)));
-                break;
-            }
+        let range = (opts.min_distance_m, opts.max_distance_m);
+        let from = PointNe::new(start.x, start.y);
+        if let Some(g) = draw_goal(world, from, range, clearance_m, &mut rng) {
+            out.push((seed, g));
         }
     }
     Ok(out)
 }
 
 /// Flies `pilot` to every pair in `world` with the training config `cfg` and simulator `sim`.
+/// The baselines fly the paper's moves on the 72-sector OBSTACLE_DISTANCE a PX4-like
+/// autopilot sends; the learned table flies its own moves on the layout it was trained for.
 pub fn fly_goals(
     cfg: &PaperConfig,
     sim: SimConfig,
     world: Arc<World>,
-    pilot: GoalPilot,
+    pilot: Pilot<'_>,
     pairs: &[(u64, PointNe)],
     opts: &GoalEvalOptions,
 ) -> Result<Vec<GoalRun>, EnvError> {
     let mut env = Env::new(cfg, sim, world.clone(), opts.seed)?;
     env.set_max_steps(opts.max_decisions);
-    let actions = ActionDesign::paper(&cfg.actions);
-    let step_m = cfg.actions.step_m;
+    let (actions, layout) = match pilot {
+        Pilot::Learned(p) => (p.table.design().actions.clone(), p.table.design().sensor),
+        _ => (
+            ActionDesign::paper(&cfg.actions),
+            SensorLayout::ObstacleDistance72,
+        ),
+    };
+    let step_m = actions.step_m;
+    let kind = pilot.kind();
     let rules = SafetyRules {
-        shield_distance_m: pilot.shield().then_some(opts.shield_m),
+        shield_distance_m: kind.shield().then_some(opts.shield_m),
         fence: Some(crate::env::fence_of(&world.bounds)),
     };
     let vfh = VfhConfig {
@@ -224,21 +287,20 @@ pub fn fly_goals(
         let start0 = env.pose().0;
         let route = Route::to_goal(goal, EndAction::Hold);
         let seeker: Box<dyn SeekerSend> = match pilot {
-            GoalPilot::Straight | GoalPilot::StraightShield => {
-                Box::new(StraightToGoal { goal, step_m })
-            }
-            GoalPilot::Vfh => Box::new(Vfh {
+            Pilot::Learned(p) => Box::new(p.clone()),
+            Pilot::Straight | Pilot::StraightShield => Box::new(StraightToGoal { goal, step_m }),
+            Pilot::Vfh => Box::new(Vfh {
                 goal,
                 cfg: vfh.clone(),
             }),
-            GoalPilot::SeenMap => Box::new(SeenMap::new(
+            Pilot::SeenMap => Box::new(SeenMap::new(
                 around(b.north_min_m, b.north_max_m, start0.x, goal.north_m),
                 around(b.east_min_m, b.east_max_m, start0.y, goal.east_m),
                 goal,
                 cfg.reward.d_collision_m,
                 vfh.clone(),
             )),
-            GoalPilot::AStar => Box::new(KnownMap {
+            Pilot::AStar => Box::new(KnownMap {
                 world: world.clone(),
                 cfg: GridConfig {
                     inflate_m: opts.shield_m + 0.3,
@@ -251,8 +313,7 @@ pub fn fly_goals(
             }),
         };
         let mut follower = RouteFollower::new(route, opts.follow, seeker);
-        // What flight gets from a PX4-like autopilot: OBSTACLE_DISTANCE, 72 sectors of 5°.
-        let mut view = SensorView::new(SensorLayout::ObstacleDistance72);
+        let mut view = SensorView::new(layout);
         let start = env.pose().0;
         let t0 = env.time_s();
         let mut run = GoalRun {
@@ -266,6 +327,8 @@ pub fn fly_goals(
             straight_m: ((goal.north_m - start.x).hypot(goal.east_m - start.y)
                 - opts.follow.default_acceptance_m)
                 .max(0.0),
+            path_ne_m: vec![[start.x, start.y]],
+            goal_ne_m: [goal.north_m, goal.east_m],
         };
         let mut last = start;
         loop {
@@ -281,6 +344,7 @@ pub fn fly_goals(
             let st = fly(&mut env, &actions, &d, cfg.sim.fidelity, &rules, &mut view).step;
             let p = st.info.pos_ned_m;
             run.path_m += (p - last).xy().norm();
+            run.path_ne_m.push([p.x, p.y]);
             last = p;
             run.decisions += 1;
             // An eq. 12 event is counted and the flight goes on (the shield, when on, keeps
@@ -311,22 +375,6 @@ pub fn around(lo: f64, hi: f64, a: f64, b: f64) -> (f64, f64) {
 
 /// How far the flight's map reaches beyond the start-goal box, metres.
 pub const MAP_MARGIN_M: f64 = 20.0;
-
-/// A seeker the evaluation can box.
-trait SeekerSend: Seeker + Send {}
-impl<T: Seeker + Send> SeekerSend for T {}
-
-impl Policy for Box<dyn SeekerSend> {
-    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
-        (**self).propose(scan, pose)
-    }
-}
-
-impl Seeker for Box<dyn SeekerSend> {
-    fn aim(&mut self, goal: PointNe) {
-        (**self).aim(goal)
-    }
-}
 
 /// One row of the goal table: a pilot in a world.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -422,8 +470,8 @@ mod tests {
             )
             .unwrap()
         };
-        let astar = GoalRow::of("paper", GoalPilot::AStar, &fly(GoalPilot::AStar));
-        let seen_runs = fly(GoalPilot::SeenMap);
+        let astar = GoalRow::of("paper", GoalPilot::AStar, &fly(Pilot::AStar));
+        let seen_runs = fly(Pilot::SeenMap);
         let seen = GoalRow::of("paper", GoalPilot::SeenMap, &seen_runs);
         assert_eq!(astar.pairs, 4);
         assert!(astar.reach_rate >= 0.75, "{astar:?}");

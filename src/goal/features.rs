@@ -121,6 +121,11 @@ pub struct GoalRewardConfig {
     pub arrival_bonus: f64,
     /// Arrived within this horizontal distance, metres.
     pub arrival_radius_m: f64,
+    /// Taken from every decision that does not arrive. Progress alone telescopes (any path
+    /// to the goal earns the same sum), while the paper's r1 pays +0.2 for each step ahead:
+    /// without a price on time the longest forward path to the goal would pay best.
+    #[serde(default)]
+    pub step_cost: f64,
 }
 
 impl Default for GoalRewardConfig {
@@ -132,6 +137,7 @@ impl Default for GoalRewardConfig {
             progress_per_m: 0.5,
             arrival_bonus: 10.0,
             arrival_radius_m: 1.0,
+            step_cost: 0.0,
         }
     }
 }
@@ -151,6 +157,7 @@ impl GoalRewardConfig {
             0.0,
             1000.0,
         )?;
+        c.range(&format!("{prefix}.step_cost"), self.step_cost, 0.0, 100.0)?;
         c.positive_max(
             &format!("{prefix}.arrival_radius_m"),
             self.arrival_radius_m,
@@ -164,6 +171,8 @@ impl GoalRewardConfig {
 pub struct GoalTerms {
     pub progress: f64,
     pub arrival: f64,
+    /// `-step_cost`, or 0 on arrival.
+    pub time: f64,
     /// Within the arrival radius after this step: the episode ends.
     pub arrived: bool,
     /// The paper's total plus the goal's terms; the collision value alone on a collision.
@@ -188,11 +197,13 @@ pub fn goal_terms(
     let progress = cfg.progress_per_m * (prev_distance_m - distance_m);
     let arrived = distance_m <= cfg.arrival_radius_m;
     let arrival = if arrived { cfg.arrival_bonus } else { 0.0 };
+    let time = if arrived { 0.0 } else { -cfg.step_cost };
     GoalTerms {
         progress,
         arrival,
+        time,
         arrived,
-        total: paper.total + progress + arrival,
+        total: paper.total + progress + arrival + time,
     }
 }
 
@@ -311,5 +322,16 @@ pub(crate) mod tests {
         };
         let c = goal_terms(&crash, 1.8, 0.8, &cfg);
         assert_eq!((c.total, c.arrived), (-100.0, false));
+        // time has a price on every step but the arriving one
+        let priced = GoalRewardConfig {
+            step_cost: 0.3,
+            ..cfg.clone()
+        };
+        let t = goal_terms(&paper, 10.0, 9.0, &priced);
+        assert!(
+            (t.total - 0.2).abs() < 1e-12 && (t.time + 0.3).abs() < 1e-12,
+            "{t:?}"
+        );
+        assert_eq!(goal_terms(&paper, 1.8, 0.8, &priced).time, 0.0);
     }
 }

@@ -29,9 +29,34 @@ impl Seeker for Vfh {
     }
 }
 
+impl Seeker for crate::design::policy::DesignPolicy {
+    fn aim(&mut self, goal: PointNe) {
+        self.set_goal(Some(goal));
+    }
+}
+
 impl Seeker for StraightToGoal {
     fn aim(&mut self, goal: PointNe) {
         self.goal = goal;
+    }
+}
+
+/// A seeker chosen at run time (the planner or a goal-conditioned table), boxed.
+pub trait SeekerSend: Seeker + Send {}
+impl<T: Seeker + Send> SeekerSend for T {}
+
+impl Policy for Box<dyn SeekerSend> {
+    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
+        (**self).propose(scan, pose)
+    }
+    fn check_scan(&self, scan: &Scan) -> Result<(), String> {
+        (**self).check_scan(scan)
+    }
+}
+
+impl Seeker for Box<dyn SeekerSend> {
+    fn aim(&mut self, goal: PointNe) {
+        (**self).aim(goal)
     }
 }
 
@@ -159,6 +184,11 @@ impl<S: Seeker + Send> Policy for RouteFollower<S> {
             },
             Leg::To(_) => self.seeker.propose(scan, pose),
         }
+    }
+
+    /// The seeker's own check (a table's sensor layout), asked before take-off.
+    fn check_scan(&self, scan: &Scan) -> Result<(), String> {
+        self.seeker.check_scan(scan)
     }
 
     fn report(&mut self, pose: &Pose, now_s: f64) -> PolicyReport {

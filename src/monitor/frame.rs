@@ -255,6 +255,17 @@ impl Decoder {
             );
         };
         let row = p.row(scan);
+        if p.table.design().goal.is_some() {
+            // A goal-conditioned row also needs where the goal lies, which samples do not
+            // carry: the obstacle row is shown, no values (rather than another goal's).
+            return (
+                StateView {
+                    id: row as u32,
+                    x: None,
+                },
+                None,
+            );
+        }
         let digits = self
             .perception
             .as_ref()

@@ -241,6 +241,7 @@ pub fn fly_world(
                 collision: f.eq12,
                 contact: f.contact,
                 label: format!("start {i}"),
+                goal_ne_m: None,
             });
         }
         out.flights.push(f);

@@ -10,8 +10,10 @@ use std::sync::Arc;
 use qavoid_sitl::world::World;
 
 use super::super::common::InputError;
+use qavoid::design::policy::DesignPolicy;
 use qavoid::env::Env;
-use qavoid::goal::eval::{fly_goals, goal_pairs, GoalEvalOptions, GoalPilot, GoalRow};
+use qavoid::goal::eval::{fly_goals, goal_pairs, GoalEvalOptions, GoalRow, GoalRun, Pilot};
+use qavoid::record::Trajectory;
 use qavoid::suite::Suite;
 
 /// A goal's clearance from every obstacle surface, metres.
@@ -23,14 +25,33 @@ pub fn run(
     pairs: u32,
     seed: u64,
     json: bool,
+    pictures: Option<&Path>,
 ) -> anyhow::Result<()> {
     if pairs == 0 {
         return Err(InputError("--goals 0: give at least 1 pair per world".into()).into());
     }
+    if let Some(d) = pictures {
+        qavoid_sitl::contract::config::check_output_dir(d)?;
+        std::fs::create_dir_all(d)
+            .map_err(|e| InputError(format!("cannot create {}: {e}", d.display())))?;
+    }
     let sf = Suite::load(suite_path)?;
     let t = qavoid::provenance::load_design_table(table)?;
-    let cfg = qavoid::provenance::design_config(&t.meta)?.paper_config();
+    let mut cfg = qavoid::provenance::design_config(&t.meta)?.paper_config();
+    // Goals are flown in physics, as flight flies them, whatever the table trained in.
+    cfg.sim.fidelity = qavoid::config::Fidelity::Physics;
     let sim = qavoid::provenance::design_sim(&t.meta)?;
+    // A goal-conditioned table flies too, on the same pairs; a goal-free one only lends its
+    // environment (the baselines are not trained).
+    let learned = t
+        .design()
+        .goal
+        .is_some()
+        .then(|| DesignPolicy::new(t.clone()));
+    let pilots: Vec<Pilot> = Pilot::BASELINES
+        .into_iter()
+        .chain(learned.as_ref().map(Pilot::Learned))
+        .collect();
     let opts = GoalEvalOptions {
         pairs,
         seed,
@@ -45,9 +66,15 @@ pub fn run(
         // obstacle surface: a goal 1.3 m from a post can only be reached by grazing it.
         let clearance_m = GOAL_CLEARANCE_M.max(cfg.training.start_clearance_m);
         let pairs = goal_pairs(&mut env, &world, clearance_m, &opts)?;
-        for pilot in GoalPilot::ALL {
-            let runs = fly_goals(&cfg, sim.clone(), world.clone(), pilot, &pairs, &opts)?;
-            rows.push(GoalRow::of(&w.name, pilot, &runs));
+        let drawn = pilots.last().map(Pilot::kind);
+        for pilot in &pilots {
+            let runs = fly_goals(&cfg, sim.clone(), world.clone(), *pilot, &pairs, &opts)?;
+            rows.push(GoalRow::of(&w.name, pilot.kind(), &runs));
+            if let (Some(dir), true) = (pictures, Some(pilot.kind()) == drawn) {
+                let png = dir.join(format!("goals-{}.png", w.name));
+                draw(&png, &world, &runs, pilot.kind().name())?;
+                eprintln!("picture: {}", png.display());
+            }
         }
     }
     if json {
@@ -76,3 +103,35 @@ pub fn run(
     }
     Ok(())
 }
+
+/// The first flights of a pilot over the world, each with its goal.
+fn draw(png: &Path, world: &World, runs: &[GoalRun], pilot: &str) -> anyhow::Result<()> {
+    let trajectories: Vec<Trajectory> = runs
+        .iter()
+        .take(PICTURE_FLIGHTS)
+        .enumerate()
+        .map(|(i, r)| Trajectory {
+            points_ne_m: r.path_ne_m.clone(),
+            collision: false,
+            contact: r.contact,
+            label: format!(
+                "pair {}: {}",
+                i + 1,
+                if r.reached {
+                    format!("reached, {:.2} x", r.path_m / r.straight_m.max(1e-9))
+                } else if r.gave_up {
+                    "gave up".into()
+                } else {
+                    "not reached".into()
+                }
+            ),
+            goal_ne_m: Some(r.goal_ne_m),
+        })
+        .collect();
+    let title = format!("goals in {} ({pilot}, physics, shield on)", world.name);
+    qavoid::figures::world_map(png, world, &trajectories, &[], &title)?;
+    Ok(())
+}
+
+/// Flights drawn per world picture (more hide each other).
+const PICTURE_FLIGHTS: usize = 8;
