@@ -12,6 +12,8 @@ use super::flight::{draw_flight_to_goals, fly_plan, print_summary, FlyPlan, Moni
 use super::goal_flight::{fly_to_goals, GoalArgs};
 use qavoid::agent::policy::QPolicy;
 use qavoid::agent::QTable;
+use qavoid::design::train::{train_seeds, DesignTrainOptions};
+use qavoid::design::DesignTable;
 use qavoid::link::address::Address;
 use qavoid::mission::settings::FlightSettings;
 use qavoid::mission::Outcome;
@@ -47,9 +49,16 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
     /// Fly to a goal or through waypoints instead of a number of decisions (e.g.
-    /// `--waypoints configs/waypoints/paper-cross.toml`); the picture shows them.
+    /// `--waypoints configs/waypoints/paper-cross.toml`) with the goal-conditioned table of
+    /// --goal-config (trained into OUT/goal/ the first time); the picture shows them.
     #[command(flatten)]
     pub goal: GoalArgs,
+    /// The goal-conditioned design trained for a goal flight.
+    #[arg(long, value_name = "FILE", default_value = "configs/goal.toml")]
+    pub goal_config: PathBuf,
+    /// Steer a goal flight with the seen-map planner instead of the goal-conditioned table.
+    #[arg(long)]
+    pub planner: bool,
     /// Serve the live monitor page here (default 127.0.0.1:8080 when given alone; read-only).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = qavoid::monitor::DEFAULT_ADDR)]
     pub monitor: Option<String>,
@@ -159,12 +168,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    let step_m = policy.config().actions.step_m;
+    let mut step_m = policy.config().actions.step_m;
+    let goal_table = if args.goal.any() && !args.planner {
+        let t = goal_table(&args)?;
+        step_m = t.design().actions.step_m;
+        Some(t)
+    } else {
+        None
+    };
     let report = rt.block_on(async {
         if args.goal.any() {
             // The route ends the flight, not the decision count.
             plan.mission.max_decisions = None;
-            let f = fly_to_goals(&mut plan, &args.goal, step_m, None, ctrl_c()).await?;
+            let f = fly_to_goals(&mut plan, &args.goal, step_m, goal_table, ctrl_c()).await?;
             Ok((f.marks(), Some(f.summary), f.report))
         } else {
             let r = fly_plan(&plan, &mut policy, ctrl_c()).await?;
@@ -197,6 +213,43 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Outcome::Failed { reason } => anyhow::bail!("demo flight failed: {reason}"),
         _ => Ok(()),
     }
+}
+
+/// The goal-conditioned table of a goal flight: OUT/goal/seed-N/qtable.json when present (and
+/// not --retrain), else trained from --goal-config (seconds).
+fn goal_table(args: &Args) -> anyhow::Result<DesignTable> {
+    let dir = args.out.join("goal");
+    let path = qavoid::train::seed_dir(&dir, args.seed).join("qtable.json");
+    if path.exists() && !args.retrain {
+        println!("using the trained goal table {}", path.display());
+        return DesignTable::load(&path).context(
+            "the demo's goal table cannot be used: run `qavoid demo --retrain` to train a new one",
+        );
+    }
+    let opts = DesignTrainOptions::from_file(&args.goal_config, args.seed)?;
+    if opts.config.design.goal.is_none() {
+        return Err(crate::commands::common::InputError(format!(
+            "{}: not a goal-conditioned design (no [design.goal]); give --goal-config \
+             configs/goal.toml, or --planner to fly the seen-map planner",
+            args.goal_config.display()
+        ))
+        .into());
+    }
+    println!(
+        "training the goal table ({}, {} episodes)...",
+        args.goal_config.display(),
+        opts.config.training.episodes
+    );
+    let runs = train_seeds(&opts, &[args.seed], &dir, 1, &|_, _| {})?;
+    if let Some(r) = runs.first() {
+        println!(
+            "trained in {:.1} s: {} decisions, table {}",
+            r.wall_s,
+            r.agent_steps,
+            path.display()
+        );
+    }
+    Ok(DesignTable::load(&path)?)
 }
 
 fn train_table(opts: &TrainOptions, table_path: &Path, out: &Path) -> anyhow::Result<QTable> {

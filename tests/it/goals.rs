@@ -37,7 +37,7 @@ fn wall_world(gap_m: f64) -> String {
 }
 
 /// Serves the PX4 profile at 4x in `world`; the companion's address.
-async fn serve(world: &Path) -> (String, crate::support::Running) {
+pub(crate) async fn serve(world: &Path) -> (String, crate::support::Running) {
     let (opts, _) = crate::support::trained();
     let w = World::load(world).unwrap();
     let cfg = loopback_config(Profile::Px4, &["offboard"], 4.0);
@@ -78,7 +78,7 @@ fn table(dir: &Path) -> std::path::PathBuf {
     p
 }
 
-async fn fly(args: Vec<String>) -> std::process::Output {
+pub(crate) async fn fly(args: Vec<String>) -> std::process::Output {
     tokio::task::spawn_blocking(move || {
         std::process::Command::new(env!("CARGO_BIN_EXE_qavoid"))
             .args(&args)
@@ -90,7 +90,7 @@ async fn fly(args: Vec<String>) -> std::process::Output {
     .unwrap()
 }
 
-fn args(addr: &str, qtable: &Path, world: &Path, extra: &[&str]) -> Vec<String> {
+pub(crate) fn args(addr: &str, qtable: &Path, world: &Path, extra: &[&str]) -> Vec<String> {
     let mut v: Vec<String> = ["fly", "--connect", addr, "--qtable"]
         .iter()
         .map(|s| s.to_string())

@@ -5,6 +5,7 @@ mod files;
 mod fly;
 mod fly_design;
 mod fly_sitl;
+mod goal_table;
 mod goals;
 mod link;
 mod monitor;
