@@ -40,11 +40,15 @@ for _ in range(200):
 }
 "$BIN" train --config configs/paper.toml --episodes 100 --eval-starts 0 --out "$WORK/table" -q \
   || fail "training the table failed"
+# The goal-conditioned table (configs/goal.toml, seed 1): the learned policy flies one mission.
+"$BIN" train --config configs/goal.toml --out "$WORK/goal" -q >"$WORK/goal-train.log" 2>&1 \
+  || { cat "$WORK/goal-train.log" >&2; fail "training the goal table failed"; }
 
-# fly_mission PROFILE UPLOADER: SITL up, mission uploaded by UPLOADER (pymavlink or mavsdk),
-# flown by qavoid, checked.
+# fly_mission PROFILE UPLOADER [TABLE]: SITL up, mission uploaded by UPLOADER (pymavlink or
+# mavsdk), flown by qavoid (TABLE: the paper's, so the seen-map planner steers, or a goal
+# table), checked.
 fly_mission() {
-  local profile=$1 uploader=$2 gcs companion out="$WORK/$1-$2.out"
+  local profile=$1 uploader=$2 table=${3:-$WORK/table/qtable.json} gcs companion out="$WORK/$1-$2.out"
   gcs=$(free_port)
   if [ "$profile" = px4 ]; then
     local off; off=$(free_port)
@@ -71,7 +75,7 @@ fly_mission() {
     timeout 60 "$PY" tests/peers/goal_mission_upload.py --port "$gcs" --profile "$profile" \
       || { cat "$WORK/sitl-$profile.log" >&2; fail "$profile: the upload failed"; }
   fi
-  timeout 300 "$BIN" fly --connect "$companion" --qtable "$WORK/table/qtable.json" \
+  timeout 300 "$BIN" fly --connect "$companion" --qtable "$table" \
     --world tests/peers/goal_world.toml --mission --picture "$WORK/$profile-$uploader.png" >"$out" 2>"$WORK/$profile.err" \
     || { cat "$out" "$WORK/$profile.err" >&2; fail "$profile: qavoid fly --mission failed"; }
   cat "$out"
@@ -88,6 +92,7 @@ say "PX4 profile, pymavlink: LAND at the end"
 fly_mission px4 pymavlink
 say "ArduPilot profile, pymavlink: seq 0 home, RTL at the end"
 fly_mission ardupilot pymavlink
-say "PX4 profile, MAVSDK's mission plugin: RTL after the mission"
-fly_mission px4 mavsdk
+say "PX4 profile, MAVSDK's mission plugin: RTL after the mission, flown by the goal-conditioned table"
+fly_mission px4 mavsdk "$WORK/goal/seed-1/qtable.json"
+grep -q "steering: the goal-conditioned table" "$WORK/px4.err" || fail "px4 mavsdk: the goal table did not steer"
 say "goal peers passed"
