@@ -242,8 +242,14 @@ impl Decoder {
         }
     }
 
-    /// The state of `scan` and, with a table, its Q-row and greedy column's name.
-    fn read(&mut self, scan: &Scan) -> (StateView, Option<(Vec<f64>, &'static str)>) {
+    /// The state of `scan` and, with a table, its Q-row and greedy column's name. A
+    /// goal-conditioned row also needs where the goal lies, which the scan does not tell: its
+    /// row is the latest decision's (`decided_row`, the state id the decision logged).
+    fn read(
+        &mut self,
+        scan: &Scan,
+        decided_row: Option<u32>,
+    ) -> (StateView, Option<(Vec<f64>, &'static str)>) {
         let Some(p) = self.policy.as_mut() else {
             let st = state_of(scan, &self.perception.clone().unwrap_or_default());
             return (
@@ -254,17 +260,24 @@ impl Decoder {
                 None,
             );
         };
-        let row = p.row(scan);
+        let mut row = p.row(scan);
         if p.table.design().goal.is_some() {
-            // A goal-conditioned row also needs where the goal lies, which samples do not
-            // carry: the obstacle row is shown, no values (rather than another goal's).
-            return (
-                StateView {
-                    id: row as u32,
-                    x: None,
-                },
-                None,
-            );
+            match decided_row
+                .map(|r| r as usize)
+                .filter(|r| *r < p.table.states())
+            {
+                Some(r) => row = r,
+                // No decision yet: the obstacle row is shown, no values (not another goal's).
+                None => {
+                    return (
+                        StateView {
+                            id: row as u32,
+                            x: None,
+                        },
+                        None,
+                    )
+                }
+            }
         }
         let digits = self
             .perception
@@ -291,7 +304,8 @@ impl Decoder {
             self.latency.record(*us);
         }
         self.seq += 1;
-        let read = (!s.scan.beams.is_empty()).then(|| self.read(&s.scan));
+        let decided = s.decision.as_ref().map(|d| d.state_id);
+        let read = (!s.scan.beams.is_empty()).then(|| self.read(&s.scan, decided));
         let (state, q, greedy_now) = match read {
             Some((st, Some((q, g)))) => (Some(st), Some(q), Some(g)),
             Some((st, None)) => (Some(st), None, None),
@@ -448,6 +462,52 @@ mod tests {
         );
         assert_eq!(d.actions(), names);
         assert!(d.perception().is_none());
+    }
+
+    #[test]
+    fn a_goal_table_shows_the_row_its_last_decision_read_with_the_goal() {
+        // GIVEN a goal-conditioned table, aimed at a goal 20 m east, with a value in the row
+        // its decision reads (the obstacle row times the goal digits, plus the goal's digit)
+        use crate::design::config::LongFlightConfig;
+        use crate::goal::features::GoalStateDesign;
+        let mut config = LongFlightConfig::paper("w.toml");
+        config.design.goal = Some(GoalStateDesign::default());
+        let mut table = crate::fixtures::design_table(config);
+        let scan = scan_with_return_ahead(1.0);
+        let pose = Pose {
+            pos_ned_m: qavoid_sitl::contract::geometry::Vec3::new(0.0, 0.0, -2.0),
+            yaw_rad: 0.0,
+        };
+        let mut policy = DesignPolicy::new(table.clone());
+        policy.set_goal(Some(crate::goal::geo::PointNe::new(0.0, 20.0)));
+        let obstacle_row = policy.row(&scan);
+        let row = policy.row_at(obstacle_row, &pose);
+        table.set(row, 2, 0.7);
+        policy.table = table.clone();
+        let decision = crate::mission::decide_once(
+            &mut policy,
+            &scan,
+            &pose,
+            &crate::safety::SafetyRules::NONE,
+            1.0,
+            &mut Default::default(),
+        );
+        assert_eq!(decision.state_id as usize, row);
+        let mut d = Decoder::new(Some(table));
+        // WHEN a sample comes before any decision, and one with the decision
+        let before = d.frame(Sample {
+            scan: scan.clone(),
+            ..Sample::default()
+        });
+        let after = d.frame(Sample {
+            scan,
+            decision: Some(decision),
+            ..Sample::default()
+        });
+        // THEN the first shows no values (they depend on the goal), the second the decided row's
+        assert_eq!(before.q, None);
+        assert_eq!(after.q, Some(vec![0.0, 0.0, 0.7]));
+        assert_eq!(after.state.map(|s| s.id as usize), Some(row));
     }
 
     #[test]
