@@ -107,9 +107,10 @@ async fn sitl_and_fly_args(dir: &Path, steps: u32) -> (Running, Vec<String>) {
         "configs/worlds/paper.toml".into(),
         "--steps".into(),
         steps.to_string(),
-        // A wide shield threshold so that it steps in during a short flight.
+        // A wide shield threshold so that it steps in during a short flight (at 2.5 m, 3 runs
+        // of 3 on a loaded 2-core machine flew 40 decisions without one).
         "--shield-distance-m".into(),
-        "2.5".into(),
+        "3.5".into(),
         "--land-at-end".into(),
         "--log".into(),
         dir.join("decisions.jsonl").display().to_string(),
@@ -547,7 +548,7 @@ async fn replay_of_a_flights_tlog_shows_the_same_flight_and_a_truncated_one_says
             "--qtable",
             table.to_str().unwrap(),
             "--shield-distance-m",
-            "2.5",
+            "3.5",
             "--world",
             "configs/worlds/paper.toml",
             "--log",
