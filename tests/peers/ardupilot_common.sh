@@ -102,13 +102,17 @@ sys.exit(1)
 PY
 }
 
-# start_arducopter: real ArduCopter at speed-up 10 with its posts; sets AP_INST, AP_PORT, AP_PID.
+# start_arducopter [PARAMS]: real ArduCopter at speed-up AP_SPEEDUP (default 10) with its posts,
+# PARAMS extra parameter files (comma separated, as run-arducopter -P); sets AP_INST, AP_PORT,
+# AP_PID.
 start_arducopter() {
+  local extra=()
+  [ -z "${1:-}" ] || extra=(-P "$1")
   AP_INST=$(free_instance)
   [ -n "$AP_INST" ] || fail "no free ArduPilot instance (ports 5790-6360 all taken)"
   AP_PORT=$((5760 + 10 * AP_INST))
   mkdir -p "$WORK/arducopter"
-  "$AP_DIR/run-arducopter" -I "$AP_INST" -s 10 -p posts -d "$WORK/arducopter" >"$WORK/arducopter.log" 2>&1 &
+  "$AP_DIR/run-arducopter" -I "$AP_INST" -s "${AP_SPEEDUP:-10}" -p posts "${extra[@]}" -d "$WORK/arducopter" >"$WORK/arducopter.log" 2>&1 &
   AP_PID=$!
   for _ in $(seq 100); do
     listening "$AP_PORT" && { say "ArduCopter instance $AP_INST on tcp 127.0.0.1:$AP_PORT (pid $AP_PID)"; return 0; }
