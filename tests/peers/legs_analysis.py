@@ -56,14 +56,15 @@ def ne_of_latlon(lat_deg, lon_deg):
 
 def nearest_post_surface_m(n_m, e_m):
     """Distance from (n, e) north/east of the post origin to the nearest post's surface, metres
-    (negative: inside a post). Only the four posts around the point can be nearest."""
+    (negative: inside a post). Only the four posts around the point can be nearest (outside
+    the field: those of its nearest edge, hence the clamping)."""
+    def around(v_m, offset_m):
+        i = math.floor((v_m - offset_m) / POST_SPACING_M)
+        lo, hi = POST_INDEX_RANGE[0], POST_INDEX_RANGE[-1]
+        return {min(max(i, lo), hi), min(max(i + 1, lo), hi)}
     best = math.inf
-    bx = math.floor((n_m - POST_OFFSET_NE_M[0]) / POST_SPACING_M)
-    by = math.floor((e_m - POST_OFFSET_NE_M[1]) / POST_SPACING_M)
-    for x in (bx, bx + 1):
-        for y in (by, by + 1):
-            if x not in POST_INDEX_RANGE or y not in POST_INDEX_RANGE:
-                continue
+    for x in around(n_m, POST_OFFSET_NE_M[0]):
+        for y in around(e_m, POST_OFFSET_NE_M[1]):
             pn = x * POST_SPACING_M + POST_OFFSET_NE_M[0]
             pe = y * POST_SPACING_M + POST_OFFSET_NE_M[1]
             best = min(best, math.hypot(n_m - pn, e_m - pe) - POST_RADIUS_M)

@@ -95,6 +95,9 @@ fi
 echo "mavlogdump.py: $(wc -l <"$WORK/dump.txt") messages, no BAD_DATA"
 run_peer tlog 120 tests/peers/check_tlog.py "$WORK/flight.tlog"
 
+say "the leg analysis of scripts/bendyruler-compare (synthetic track and tlog, about 1 s)"
+timeout 60 "$PY" tests/peers/test_legs_analysis.py || fail "tests/peers/test_legs_analysis.py (above)"
+
 say "pymavlink mission: upload, download, AUTO.MISSION flight (speedup 4)"
 port=$(free_port)
 start_sitl mission_pymavlink "$port" 4
