@@ -159,8 +159,9 @@ def airborne_end(local, start):
     return i
 
 
-def measure(local, legs, altitude_m, offset_ne):
-    """Per-leg measures: reached, time_s, path_m, straight_m, nearest post surface (m)."""
+def measure(local, legs, altitude_m, offset_ne, prox=()):
+    """Per-leg measures: reached, time_s, path_m, straight_m, nearest post surface (m) and
+    ArduPilot's nearest proximity reading in the leg (m, None without readings)."""
     rows = []
     for k, (s, e) in enumerate(segment_legs(local, legs, altitude_m)):
         n, ea, _ = legs[k]
@@ -172,8 +173,11 @@ def measure(local, legs, altitude_m, offset_ne):
                    for i in range(s, last))
         near = min(nearest_post_surface_m(local[i][1] + offset_ne[0], local[i][2] + offset_ne[1])
                    for i in range(s, last + 1))
+        t0, t1 = local[s][0], local[last][0]
+        lidar = [d for (t, _, d) in prox if t0 <= t <= t1]
         rows.append({
             "leg": k, "reached": e is not None, "flown": True,
+            "nearest_lidar_m": min(lidar) if lidar else None,
             "time_s": local[e][0] - local[s][0] if e is not None else None,
             "path_m": path, "straight_m": math.hypot(n - local[s][1], ea - local[s][2]),
             "nearest_surface_m": near,
@@ -211,6 +215,8 @@ def run_summary(rows, collision_m):
         "total_time_s": sum(r["time_s"] for r in reached) if reached else None,
         "mean_path_ratio": statistics.mean(ratios) if ratios else None,
         "nearest_surface_m": min((r["nearest_surface_m"] for r in flown), default=None),
+        "nearest_lidar_m": min((r["nearest_lidar_m"] for r in flown
+                                if r.get("nearest_lidar_m") is not None), default=None),
         "legs_within_collision": sum(r["nearest_surface_m"] < collision_m for r in flown),
         "legs_inside_post": sum(r["nearest_surface_m"] < 0.0 for r in flown),
     }
@@ -225,7 +231,7 @@ def cmd_flight(a):
     if offset is None:
         sys.exit(f"legs_analysis: {a.tlog}: no GPS_GLOBAL_ORIGIN from the vehicle: cannot place "
                  "the track on the post grid (was the log started before the EKF had its origin?)")
-    rows = measure(local, legs, a.altitude_m, offset)
+    rows = measure(local, legs, a.altitude_m, offset, prox)
     out = {"pilot": a.pilot, "run": a.run, "tlog": os.path.basename(a.tlog),
            "origin_on_grid_ne_m": offset, "origin_from_global_position_ne_m": cross,
            "legs": rows,
@@ -237,7 +243,8 @@ def cmd_flight(a):
             continue
         t = f"{r['time_s']:.1f} s" if r["reached"] else "not reached"
         print(f"{a.pilot} run {a.run} leg {r['leg']}: {t}, path {r['path_m']:.1f} m / straight "
-              f"{r['straight_m']:.1f} m, nearest post surface {r['nearest_surface_m']:.2f} m")
+              f"{r['straight_m']:.1f} m, nearest post surface {r['nearest_surface_m']:.2f} m, "
+              f"nearest lidar reading {r['nearest_lidar_m']} m")
     lc = out["lidar_check"]
     print(f"{a.pilot} run {a.run}: EKF origin on the post grid at N {offset[0]:.2f} m, "
           f"E {offset[1]:.2f} m (GLOBAL_POSITION_INT: " +
@@ -264,8 +271,9 @@ def cmd_table(a):
         with open(p) as f:
             runs.append(json.load(f))
     print("| pilot | run | legs reached | total time (sim s) | mean path / straight | "
-          "nearest post surface (m) | legs < 1.2 m | legs inside a post |")
-    print("|---|---|---|---|---|---|---|---|")
+          "nearest post surface (m) | nearest lidar reading (m) | legs < 1.2 m | "
+          "legs inside a post |")
+    print("|---|---|---|---|---|---|---|---|---|")
     pilots = []
     for r in runs:
         if r["pilot"] not in pilots:
@@ -274,16 +282,18 @@ def cmd_table(a):
         t += "" if r["reached"] == r["legs"] else f" ({r['reached']} legs)"
         pr = "-" if r["mean_path_ratio"] is None else f"{r['mean_path_ratio']:.2f}"
         ns = "-" if r["nearest_surface_m"] is None else f"{r['nearest_surface_m']:.2f}"
+        nl = "-" if r.get("nearest_lidar_m") is None else f"{r['nearest_lidar_m']:.2f}"
         print(f"| {r['pilot']} | {r['run']} | {r['reached']}/{r['legs']} | {t} | {pr} | {ns} | "
-              f"{r['legs_within_collision']} | {r['legs_inside_post']} |")
+              f"{nl} | {r['legs_within_collision']} | {r['legs_inside_post']} |")
     for p in pilots:
         rs = [r for r in runs if r["pilot"] == p]
         full = [r["total_time_s"] for r in rs if r["reached"] == r["legs"]]
+        near = [r["nearest_surface_m"] for r in rs if r["nearest_surface_m"] is not None]
+        low = f" (min {min(near):.2f})" if near else ""
         print(f"| **{p}** | mean ± std ({len(rs)}) | {fmt([r['reached'] for r in rs], '.1f')} | "
               f"{fmt(full, '.1f')} (full runs: {len(full)}) | "
-              f"{fmt([r['mean_path_ratio'] for r in rs], '.2f')} | "
-              f"{fmt([r['nearest_surface_m'] for r in rs], '.2f')} (min "
-              f"{min((r['nearest_surface_m'] for r in rs if r['nearest_surface_m'] is not None), default=float('nan')):.2f}) | "
+              f"{fmt([r['mean_path_ratio'] for r in rs], '.2f')} | {fmt(near, '.2f')}{low} | "
+              f"{fmt([r.get('nearest_lidar_m') for r in rs], '.2f')} | "
               f"{fmt([r['legs_within_collision'] for r in rs], '.1f')} | "
               f"{fmt([r['legs_inside_post'] for r in rs], '.1f')} |")
 

@@ -58,8 +58,11 @@ class Geometry(unittest.TestCase):
 class Legs(unittest.TestCase):
     def test_segmentation_and_measures(self):
         track = track_north_and_back()
-        rows = la.measure(track, LEGS, 3.0, (0.0, 0.0))
+        prox = [(5.0, 0, 1.5), (20.0, 3, 0.7), (100.0, 0, 0.1)]  # (t_s, sector, m)
+        rows = la.measure(track, LEGS, 3.0, (0.0, 0.0), prox)
         self.assertEqual([r["reached"] for r in rows], [True, True, False])
+        # Each leg's nearest reading is from its own time span; none after the landing.
+        self.assertEqual([r["nearest_lidar_m"] for r in rows], [1.5, 0.7, None])
         # Leg 0 starts at 2.6 m (altitude - 0.5 m, t 0.3 s), ends at 39 N (1 m off, t 16 s).
         self.assertAlmostEqual(rows[0]["time_s"], 15.7, places=6)
         self.assertAlmostEqual(rows[0]["path_m"], 39.0, places=6)
