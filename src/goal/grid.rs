@@ -140,6 +140,19 @@ impl OccupancyGrid {
         }
     }
 
+    /// Forgets what was added near `p`: every cell within `reach_m` of it back to infinite
+    /// clearance (the caller adds again the points it still remembers there; `goal::mapping`).
+    pub fn clear_around(&mut self, p: &PointNe, reach_m: f64) {
+        let k = (reach_m / self.cell_m).ceil() as i64;
+        let r0 = ((p.north_m - self.north_min_m) / self.cell_m).floor() as i64;
+        let c0 = ((p.east_m - self.east_min_m) / self.cell_m).floor() as i64;
+        for r in (r0 - k).max(0)..=(r0 + k).min(self.rows as i64 - 1) {
+            for c in (c0 - k).max(0)..=(c0 + k).min(self.cols as i64 - 1) {
+                self.clearance_m[r as usize * self.cols + c as usize] = f32::MAX;
+            }
+        }
+    }
+
     pub fn centre(&self, (r, c): Cell) -> PointNe {
         PointNe::new(
             self.north_min_m + (r as f64 + 0.5) * self.cell_m,

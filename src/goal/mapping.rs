@@ -10,9 +10,18 @@
 //! local planner (`PX4-Avoidance`: a histogram built from remembered points) and of ArduPilot's
 //! BendyRuler keeping an eye on the destination, written small.
 //!
+//! What was seen is forgotten when a later beam contradicts it: a beam reads the nearest return
+//! in its sector, so a remembered point inside the sector and nearer than the reading (by
+//! [`FORGET_MARGIN_M`]) is not there. Why: ArduPilot's proximity (8 DISTANCE_SENSOR sectors of
+//! 45°) gives one beam per sector at the sector's centre, so a post at the sector's edge is
+//! remembered up to 22.5° beside where it stands; without forgetting, these ghosts piled up
+//! among ArduCopter SITL's posts until the way home was walled off (scripts/bendyruler-compare:
+//! 1 of 8 legs in 3 of 3 runs). With a 1° lidar the sectors are 1° wide and nothing real is
+//! forgotten: a real point always lies at or beyond the nearest return of its sector.
+//!
 //! Pure: the scan and pose come in as arguments; no clock.
 
-use std::collections::HashSet;
+use std::collections::HashMap;
 
 use qavoid_sitl::contract::scan::Scan;
 
@@ -26,14 +35,18 @@ use crate::pose::Pose;
 /// Returns are remembered one per cell of this size, metres (the grid's own cell).
 const CELL_M: f64 = 0.25;
 
+/// A remembered point is forgotten when a beam whose sector holds it reads farther than it by
+/// more than this, metres (two cells: a point is remembered up to a cell off).
+const FORGET_MARGIN_M: f64 = 2.0 * CELL_M;
+
 /// See the module doc.
 #[derive(Debug, Clone)]
 pub struct SeenMap {
     goal: PointNe,
     grid: OccupancyGrid,
     cfg: GridConfig,
-    /// Cells that already hold a remembered return.
-    seen: HashSet<(i64, i64)>,
+    /// The remembered returns, one per cell (the first seen there).
+    points: HashMap<(i64, i64), PointNe>,
     vfh: Vfh,
     /// The path planned at the last decision (`None`: none through what was seen).
     pub path: Option<Vec<PointNe>>,
@@ -61,15 +74,16 @@ impl SeenMap {
             goal,
             grid: OccupancyGrid::empty(north_m, east_m, CELL_M),
             cfg,
-            seen: HashSet::new(),
+            points: HashMap::new(),
             vfh: Vfh { goal, cfg: vfh },
             path: None,
         }
     }
 
-    /// Remembers the returns of `scan` seen from `pose`.
+    /// Forgets what `scan` contradicts (the module doc), then remembers its returns.
     fn observe(&mut self, scan: &Scan, pose: &Pose) {
         let reach_m = self.cfg.inflate_m + CELL_M;
+        self.forget_contradicted(scan, pose, reach_m);
         for b in &scan.beams {
             let Some(r) = b.range_m else { continue };
             // Left-positive body angle -> NED bearing (yaw grows clockwise).
@@ -78,12 +92,43 @@ impl SeenMap {
                 pose.pos_ned_m.x + r * bearing.cos(),
                 pose.pos_ned_m.y + r * bearing.sin(),
             );
-            let key = (
-                (p.north_m / CELL_M).floor() as i64,
-                (p.east_m / CELL_M).floor() as i64,
-            );
-            if self.seen.insert(key) {
+            if let std::collections::hash_map::Entry::Vacant(v) = self.points.entry(cell_key(&p)) {
                 self.grid.add_point(&p, reach_m);
+                v.insert(p);
+            }
+        }
+    }
+
+    /// Drops the remembered points a beam of `scan` reads beyond, and redraws the grid around
+    /// each (its cells cleared, the points left near it added again).
+    fn forget_contradicted(&mut self, scan: &Scan, pose: &Pose, reach_m: f64) {
+        let sectors = Sectors::of(scan);
+        let (n0, e0) = (pose.pos_ned_m.x, pose.pos_ned_m.y);
+        let mut gone = Vec::new();
+        self.points.retain(|_, p| {
+            let (dn, de) = (p.north_m - n0, p.east_m - e0);
+            // NED bearing -> left-positive body angle (as `observe`, inverted).
+            let angle_deg = (pose.yaw_rad - de.atan2(dn)).to_degrees();
+            let keep = !sectors
+                .holding(angle_deg)
+                .is_some_and(|r| dn.hypot(de) < r - FORGET_MARGIN_M);
+            if !keep {
+                gone.push(*p);
+            }
+            keep
+        });
+        // Cleared cells (a square of half side `reach_m`) took their clearance from points
+        // within `reach_m` of them: within 2.5 `reach_m` of `p`.
+        let k = (2.5 * reach_m / CELL_M).ceil() as i64;
+        for p in &gone {
+            self.grid.clear_around(p, reach_m);
+            let (r0, c0) = cell_key(p);
+            for r in r0 - k..=r0 + k {
+                for c in c0 - k..=c0 + k {
+                    if let Some(q) = self.points.get(&(r, c)) {
+                        self.grid.add_point(q, reach_m);
+                    }
+                }
             }
         }
     }
@@ -100,6 +145,68 @@ impl SeenMap {
                 self.grid.shortest_path(here, self.goal, &tight)
             })
     }
+}
+
+/// The remembered-point key of `p`: its cell.
+fn cell_key(p: &PointNe) -> (i64, i64) {
+    (
+        (p.north_m / CELL_M).floor() as i64,
+        (p.east_m / CELL_M).floor() as i64,
+    )
+}
+
+/// A scan's beams by angle, each standing for half the gap to its nearer neighbour either
+/// side (8 sectors: 22.5°; a 1° lidar: 0.5°; a lone beam: its own line only).
+struct Sectors {
+    /// (angle in [0, 360), half width, range), degrees and metres, sorted by angle.
+    beams: Vec<(f64, f64, Option<f64>)>,
+}
+
+impl Sectors {
+    fn of(scan: &Scan) -> Sectors {
+        let mut beams: Vec<(f64, f64, Option<f64>)> = scan
+            .beams
+            .iter()
+            .map(|b| (b.angle_deg.rem_euclid(360.0), 0.0, b.range_m))
+            .collect();
+        beams.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let n = beams.len();
+        if n > 1 {
+            for i in 0..n {
+                let prev = beams[(i + n - 1) % n].0;
+                let next = beams[(i + 1) % n].0;
+                let a = beams[i].0;
+                beams[i].1 = angle_between_deg(a, prev).min(angle_between_deg(a, next)) / 2.0;
+            }
+        }
+        Sectors { beams }
+    }
+
+    /// The range of the beam whose sector holds `angle_deg` (left-positive body angle), if
+    /// one does and it has a return.
+    fn holding(&self, angle_deg: f64) -> Option<f64> {
+        let n = self.beams.len();
+        if n == 0 {
+            return None;
+        }
+        let a = angle_deg.rem_euclid(360.0);
+        // The nearest beam is one of the two around `a` (the circle wraps): only it can hold
+        // `a`, since no sector reaches past half the gap to its neighbour.
+        let i = self.beams.partition_point(|b| b.0 < a);
+        let (lo, hi) = (&self.beams[(i + n - 1) % n], &self.beams[i % n]);
+        let b = if angle_between_deg(a, lo.0) <= angle_between_deg(a, hi.0) {
+            lo
+        } else {
+            hi
+        };
+        (angle_between_deg(a, b.0) <= b.1).then_some(b.2).flatten()
+    }
+}
+
+/// The angle between two directions, degrees in [0, 180].
+fn angle_between_deg(a_deg: f64, b_deg: f64) -> f64 {
+    let d = (a_deg - b_deg).rem_euclid(360.0);
+    d.min(360.0 - d)
 }
 
 impl Seeker for SeenMap {
@@ -186,6 +293,65 @@ mod tests {
             "{:?}",
             p.candidates[0]
         );
+    }
+
+    /// ArduPilot's 8 proximity sectors from one pose: `front_m` in the forward sector, the
+    /// others nothing within range.
+    fn sectors8(front_m: f64) -> Scan {
+        Scan {
+            beams: (0..8)
+                .map(|k| Beam {
+                    angle_deg: -45.0 * k as f64,
+                    range_m: (k == 0).then_some(front_m),
+                })
+                .collect(),
+            max_range_m: 40.0,
+        }
+    }
+
+    #[test]
+    fn a_wide_sector_reading_farther_forgets_what_was_seen_nearer_in_it() {
+        // GIVEN a return 3 m ahead through the 45° forward sector: the plan goes round it
+        let mut m = map_to_10_north();
+        m.propose(&sectors8(3.0), &pose(0.0, 0.0, 0.0));
+        assert!(m.path.as_ref().is_some_and(|p| p.len() > 2), "{:?}", m.path);
+        // WHEN, turned 10° right, the same sector (it still holds that point) reads 12 m
+        m.propose(&sectors8(12.0), &pose(0.0, 0.0, 10.0));
+        // THEN the point 3 m ahead is forgotten and the way to the goal is straight again
+        assert_eq!(m.points.len(), 1, "{:?}", m.points);
+        assert_eq!(m.path.as_ref().map(Vec::len), Some(2), "{:?}", m.path);
+    }
+
+    #[test]
+    fn a_reading_nearer_or_from_another_sector_forgets_nothing() {
+        let mut m = map_to_10_north();
+        m.propose(&sectors8(5.0), &pose(0.0, 0.0, 0.0));
+        // Nearer in the same sector: the point 5 m ahead may still be there, behind.
+        m.propose(&sectors8(3.0), &pose(0.0, 0.0, 0.0));
+        assert_eq!(m.points.len(), 2);
+        // Turned 60°: the forward sector no longer holds the points; nothing is forgotten.
+        m.propose(&sectors8(9.0), &pose(0.0, 0.0, 60.0));
+        assert_eq!(m.points.len(), 3);
+        // A 1° lidar's beams stand for 0.5° each: 0.6° beside a beam is no beam's sector.
+        let wall = Sectors::of(&wall_scan(2.0));
+        assert!(wall.beams.iter().all(|b| (b.1 - 0.5).abs() < 1e-9));
+        assert_eq!(wall.holding(0.3), Some(5.0));
+        // Two beams 10° apart stand for 5° each, across the wrap at 0° too.
+        let two = Scan {
+            beams: [0.0, 10.0]
+                .map(|a| Beam {
+                    angle_deg: a,
+                    range_m: Some(a + 1.0),
+                })
+                .to_vec(),
+            max_range_m: 40.0,
+        };
+        let two = Sectors::of(&two);
+        assert_eq!(
+            (two.holding(-4.0), two.holding(6.0)),
+            (Some(1.0), Some(11.0))
+        );
+        assert_eq!((two.holding(-6.0), two.holding(16.0)), (None, None));
     }
 
     #[test]
