@@ -213,6 +213,7 @@ def run_summary(rows, collision_m):
         "legs": len(rows),
         "reached": len(reached),
         "total_time_s": sum(r["time_s"] for r in reached) if reached else None,
+        "mean_leg_time_s": statistics.mean(r["time_s"] for r in reached) if reached else None,
         "mean_path_ratio": statistics.mean(ratios) if ratios else None,
         "nearest_surface_m": min((r["nearest_surface_m"] for r in flown), default=None),
         "nearest_lidar_m": min((r["nearest_lidar_m"] for r in flown
@@ -270,10 +271,11 @@ def cmd_table(a):
     for p in a.runs:
         with open(p) as f:
             runs.append(json.load(f))
-    print("| pilot | run | legs reached | total time (sim s) | mean path / straight | "
+    print("| pilot | run | legs reached | total time (sim s) | time per leg (sim s) | "
+          "mean path / straight | "
           "nearest post surface (m) | nearest lidar reading (m) | legs < 1.2 m | "
           "legs inside a post |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     pilots = []
     for r in runs:
         if r["pilot"] not in pilots:
@@ -283,7 +285,8 @@ def cmd_table(a):
         pr = "-" if r["mean_path_ratio"] is None else f"{r['mean_path_ratio']:.2f}"
         ns = "-" if r["nearest_surface_m"] is None else f"{r['nearest_surface_m']:.2f}"
         nl = "-" if r.get("nearest_lidar_m") is None else f"{r['nearest_lidar_m']:.2f}"
-        print(f"| {r['pilot']} | {r['run']} | {r['reached']}/{r['legs']} | {t} | {pr} | {ns} | "
+        lt = "-" if r.get("mean_leg_time_s") is None else f"{r['mean_leg_time_s']:.1f}"
+        print(f"| {r['pilot']} | {r['run']} | {r['reached']}/{r['legs']} | {t} | {lt} | {pr} | {ns} | "
               f"{nl} | {r['legs_within_collision']} | {r['legs_inside_post']} |")
     for p in pilots:
         rs = [r for r in runs if r["pilot"] == p]
@@ -292,6 +295,7 @@ def cmd_table(a):
         low = f" (min {min(near):.2f})" if near else ""
         print(f"| **{p}** | mean ± std ({len(rs)}) | {fmt([r['reached'] for r in rs], '.1f')} | "
               f"{fmt(full, '.1f')} (full runs: {len(full)}) | "
+              f"{fmt([r.get('mean_leg_time_s') for r in rs], '.1f')} | "
               f"{fmt([r['mean_path_ratio'] for r in rs], '.2f')} | {fmt(near, '.2f')}{low} | "
               f"{fmt([r.get('nearest_lidar_m') for r in rs], '.2f')} | "
               f"{fmt([r['legs_within_collision'] for r in rs], '.1f')} | "

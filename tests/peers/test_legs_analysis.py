@@ -81,6 +81,7 @@ class Legs(unittest.TestCase):
         self.assertEqual((s["reached"], s["legs_within_collision"], s["legs_inside_post"]),
                          (2, 2, 0))
         self.assertAlmostEqual(s["total_time_s"], 31.7, places=6)
+        self.assertAlmostEqual(s["mean_leg_time_s"], 31.7 / 2, places=6)
 
     def test_later_legs_are_not_flown_and_offset_moves_the_track(self):
         rows = la.measure(track_north_and_back(), LEGS + [(0.0, 0.0, 1.0)], 3.0, (3.0, 2.0))
