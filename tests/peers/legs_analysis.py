@@ -235,7 +235,7 @@ def cmd_flight(a):
     rows = measure(local, legs, a.altitude_m, offset, prox)
     out = {"pilot": a.pilot, "run": a.run, "tlog": os.path.basename(a.tlog),
            "origin_on_grid_ne_m": offset, "origin_from_global_position_ne_m": cross,
-           "legs": rows,
+           "per_leg": rows,
            "lidar_check": lidar_check(local, prox, offset),
            **run_summary(rows, a.collision_m)}
     for r in rows:
