@@ -125,11 +125,9 @@ impl OccupancyGrid {
     /// most its distance to `p` (farther cells are not needed: a path only asks whether the
     /// clearance reaches the inflation).
     pub fn add_point(&mut self, p: &PointNe, reach_m: f64) {
-        let k = (reach_m / self.cell_m).ceil() as i64;
-        let r0 = ((p.north_m - self.north_min_m) / self.cell_m).floor() as i64;
-        let c0 = ((p.east_m - self.east_min_m) / self.cell_m).floor() as i64;
-        for r in (r0 - k).max(0)..=(r0 + k).min(self.rows as i64 - 1) {
-            for c in (c0 - k).max(0)..=(c0 + k).min(self.cols as i64 - 1) {
+        let (rows, cols) = self.square_around(p, reach_m);
+        for r in rows {
+            for c in cols.clone() {
                 let cell = (r as usize, c as usize);
                 let d = self.centre(cell).distance_m(p);
                 if d <= reach_m {
@@ -140,17 +138,35 @@ impl OccupancyGrid {
         }
     }
 
-    /// Forgets what was added near `p`: every cell within `reach_m` of it back to infinite
-    /// clearance (the caller adds again the points it still remembers there; `goal::mapping`).
+    /// Forgets what was added near `p`: every cell of the square of half side `reach_m`
+    /// around it back to infinite clearance (the caller adds again the points it still
+    /// remembers there; `goal::mapping`).
     pub fn clear_around(&mut self, p: &PointNe, reach_m: f64) {
+        let (rows, cols) = self.square_around(p, reach_m);
+        if cols.is_empty() {
+            return; // the square misses the grid
+        }
+        for r in rows {
+            let row = r as usize * self.cols;
+            self.clearance_m[row + *cols.start() as usize..=row + *cols.end() as usize]
+                .fill(f32::MAX);
+        }
+    }
+
+    /// The rows and columns of the square of half side `reach_m` (whole cells) around `p`,
+    /// clipped to the grid (empty ranges when the square misses it).
+    fn square_around(
+        &self,
+        p: &PointNe,
+        reach_m: f64,
+    ) -> (std::ops::RangeInclusive<i64>, std::ops::RangeInclusive<i64>) {
         let k = (reach_m / self.cell_m).ceil() as i64;
         let r0 = ((p.north_m - self.north_min_m) / self.cell_m).floor() as i64;
         let c0 = ((p.east_m - self.east_min_m) / self.cell_m).floor() as i64;
-        for r in (r0 - k).max(0)..=(r0 + k).min(self.rows as i64 - 1) {
-            for c in (c0 - k).max(0)..=(c0 + k).min(self.cols as i64 - 1) {
-                self.clearance_m[r as usize * self.cols + c as usize] = f32::MAX;
-            }
-        }
+        (
+            (r0 - k).max(0)..=(r0 + k).min(self.rows as i64 - 1),
+            (c0 - k).max(0)..=(c0 + k).min(self.cols as i64 - 1),
+        )
     }
 
     pub fn centre(&self, (r, c): Cell) -> PointNe {
@@ -346,6 +362,22 @@ mod tests {
     use super::*;
     use qavoid_sitl::contract::geometry::Vec3;
     use qavoid_sitl::world::{Obstacle, Rect, World};
+
+    #[test]
+    fn a_cleared_square_is_free_again_and_one_off_the_grid_is_ignored() {
+        let mut g = OccupancyGrid::empty((0.0, 10.0), (0.0, 10.0), 0.25);
+        let p = PointNe::new(5.0, 5.0);
+        g.add_point(&p, 1.0);
+        let cell = g.cell_of(&p).unwrap();
+        assert!(g.clearance_m(cell) < 0.25);
+        // Squares beside, across an edge, and wholly off the grid: no panic, nothing lost.
+        g.clear_around(&PointNe::new(-30.0, 5.0), 1.0);
+        g.clear_around(&PointNe::new(5.0, 40.0), 1.0);
+        assert!(g.clearance_m(cell) < 0.25);
+        g.clear_around(&PointNe::new(5.0, 9.9), 1.0);
+        g.clear_around(&p, 1.0);
+        assert!(g.clearance_m(cell) > 1e6);
+    }
 
     fn world(obstacles: Vec<Obstacle>) -> World {
         let bounds = Rect {
