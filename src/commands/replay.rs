@@ -98,6 +98,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => Some(qavoid::provenance::load_design_table(p)?),
         None => None,
     };
+    if let (Some(t), Some(p)) = (&table, &args.qtable) {
+        if t.design().goal.is_some() {
+            // Its decisions depend on where the goal lay, which a tlog does not say.
+            return Err(super::common::InputError(format!(
+                "{}: a goal-conditioned table decides from where the goal lies, which the tlog \
+                 does not record: replay without --qtable (the flight as flown), or with a \
+                 goal-free table",
+                p.display()
+            ))
+            .into());
+        }
+    }
     let what_if = match &table {
         Some(t) => {
             let shield_distance_m = match (args.no_shield, args.shield_distance_m) {

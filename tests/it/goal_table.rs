@@ -82,3 +82,30 @@ async fn a_goal_table_flies_round_a_post_to_its_goal_and_refuses_to_fly_without_
         "path / straight {ratio}: {stdout}"
     );
 }
+
+#[test]
+fn replaying_with_a_goal_table_is_refused_naming_why() {
+    // GIVEN a goal-conditioned table (untrained: only its design matters) and a tlog
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = qavoid::design::LongFlightConfig::paper("w.toml");
+    config.design.goal = Some(qavoid::goal::features::GoalStateDesign::default());
+    config.goal = Some(Default::default());
+    let table = dir.path().join("goal.json");
+    qavoid::fixtures::design_table(config).save(&table).unwrap();
+    let tlog = dir.path().join("empty.tlog");
+    std::fs::write(&tlog, b"").unwrap();
+    // WHEN `qavoid replay --qtable` is asked what that table would have decided
+    let o = crate::support::qavoid(&[
+        "replay",
+        tlog.to_str().unwrap(),
+        "--qtable",
+        table.to_str().unwrap(),
+    ]);
+    // THEN it refuses: the tlog does not say where the goal lay
+    let err = crate::support::stderr(&o);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("goal-conditioned") && err.contains("goal.json"),
+        "{err}"
+    );
+}
