@@ -97,6 +97,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         table: qavoid::design::DesignTable::from_paper(&table),
     });
     let mut policy = QPolicy::new(table);
+    // A goal flight's table is trained before the SITL starts, so the SITL never waits on it.
+    let mut step_m = policy.config().actions.step_m;
+    let goal_table = if args.goal.any() && !args.planner {
+        let t = goal_table(&args)?;
+        step_m = t.design().actions.step_m;
+        Some(t)
+    } else {
+        None
+    };
     // The SITL on a thread of its own and the companion on this one, each on a current-thread
     // runtime: the companion runs as `qavoid fly` does (receive, decide and send on one
     // thread), and its sense-to-act figure is not the SITL's scheduling.
@@ -148,8 +157,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
     };
     println!(
-        "built-in SITL ({} profile, x{} speed) on udp 127.0.0.1:{port}; flying {} decisions over MAVLink",
-        args.profile, args.speedup, args.decisions
+        "built-in SITL ({} profile, x{} speed) on udp 127.0.0.1:{port}; flying {} over MAVLink",
+        args.profile,
+        args.speedup,
+        if args.goal.any() {
+            "to the goals".to_string()
+        } else {
+            format!("{} decisions", args.decisions)
+        }
     );
     let mut plan = FlyPlan {
         address: format!("udpout:127.0.0.1:{port}")
@@ -168,14 +183,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    let mut step_m = policy.config().actions.step_m;
-    let goal_table = if args.goal.any() && !args.planner {
-        let t = goal_table(&args)?;
-        step_m = t.design().actions.step_m;
-        Some(t)
-    } else {
-        None
-    };
     let report = rt.block_on(async {
         if args.goal.any() {
             // The route ends the flight, not the decision count.
