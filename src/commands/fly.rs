@@ -94,8 +94,10 @@ pub struct Args {
 }
 
 impl Args {
-    /// Validates everything (and loads the table) before anything is opened.
-    pub fn plan(&self) -> anyhow::Result<(FlyPlan, Box<dyn Policy + Send>, f64)> {
+    /// Validates everything (and loads the table, once) before anything is opened: the flight
+    /// plan, the policy, the table's move length and, for a goal-conditioned table, the table
+    /// (a goal flight steers with it).
+    pub fn plan(&self) -> anyhow::Result<Planned> {
         let address: Address = self
             .connect
             .parse()
@@ -209,8 +211,23 @@ impl Args {
                 move_timeout_s: settings.move_timeout_s,
             },
         };
-        Ok((plan, policy, trained.step_m))
+        Ok(Planned {
+            plan,
+            policy,
+            step_m: trained.step_m,
+            goal_table: trained.goal_table,
+        })
     }
+}
+
+/// What [`Args::plan`] makes ready.
+pub struct Planned {
+    pub plan: FlyPlan,
+    pub policy: Box<dyn Policy + Send>,
+    /// The table's move length, metres.
+    pub step_m: f64,
+    /// The table when it is goal-conditioned: a goal flight steers with it.
+    pub goal_table: Option<DesignTable>,
 }
 
 /// What flight takes from a table besides its policy.
@@ -222,6 +239,8 @@ struct Trained {
     lidar_range_m: Result<f64, qavoid::provenance::ProvenanceError>,
     /// The table's move length, metres.
     step_m: f64,
+    /// The table itself when it is goal-conditioned: a goal flight steers with it.
+    goal_table: Option<DesignTable>,
 }
 
 /// The table at `path` as the policy to fly: a paper table (version 1) as [`QPolicy`], a
@@ -237,6 +256,7 @@ fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>
                 config,
                 lidar_range_m,
                 step_m,
+                goal_table: None,
             },
         ));
     }
@@ -245,24 +265,29 @@ fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>
     let config = qavoid::provenance::design_config(&t.meta)?.paper_config();
     let step_m = t.design().actions.step_m;
     let lidar_range_m = qavoid::provenance::design_sim(&t.meta).map(|s| s.lidar.range_m);
+    let goal_table = t.design().goal.is_some().then(|| t.clone());
     Ok((
         Box::new(DesignPolicy::new(t)),
         Trained {
             config,
             lidar_range_m,
             step_m,
+            goal_table,
         },
     ))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (plan, mut policy, step_m) = args.plan()?;
+    let Planned {
+        plan,
+        mut policy,
+        step_m,
+        goal_table,
+    } = args.plan()?;
     if args.goal.any() {
         // A goal-conditioned table steers; a goal-free one lends its move length to the
         // seen-map planner. Either proposes, the safety rule decides.
-        let table = DesignTable::load(&args.qtable)?;
-        let table = table.design().goal.is_some().then_some(table);
-        return super::goal_flight::run(plan, &args.goal, step_m, table);
+        return super::goal_flight::run(plan, &args.goal, step_m, goal_table);
     }
     // One thread: receiving, deciding and sending are microseconds of work each; on one thread
     // a scan's wake-up reaches the pilot without crossing threads (benches/latency.rs).

@@ -17,7 +17,7 @@ use qavoid_sitl::contract::config::ConfigError;
 use qavoid_sitl::sim::SimConfig;
 
 use crate::agent::qlearning::{next_epsilon, updated_q};
-use crate::design::config::LongFlightConfig;
+use crate::design::config::{GoalTraining, LongFlightConfig};
 use crate::design::fly::{agent_pose, fly};
 use crate::design::policy::DesignPolicy;
 use crate::design::table::DesignMeta;
@@ -27,6 +27,7 @@ use crate::env::{env_sim_config, mix_seed, Env, EnvError};
 use crate::goal::eval::draw_goal;
 use crate::goal::features::{goal_distance_m, goal_terms};
 use crate::goal::geo::PointNe;
+use crate::pose::Pose;
 use crate::record::EpisodeLog;
 use crate::safety::{choose, SafetyRules};
 
@@ -171,6 +172,14 @@ fn select(row: &[f64], epsilon: f64, rng: &mut ChaCha8Rng) -> usize {
     0
 }
 
+/// A training goal for a vehicle at `pose` in `env`'s world, by the one rule goals are drawn
+/// by ([`draw_goal`]) with `[goal]`'s distances and clearance.
+fn goal_from(g: &GoalTraining, env: &Env, pose: &Pose, rng: &mut ChaCha8Rng) -> Option<PointNe> {
+    let from = PointNe::new(pose.pos_ned_m.x, pose.pos_ned_m.y);
+    let range = (g.min_distance_m, g.max_distance_m);
+    draw_goal(env.world(), from, range, g.clearance_m, rng)
+}
+
 /// Trains one seed. `on_episode` sees every finished episode.
 pub fn train(
     opts: &DesignTrainOptions,
@@ -219,10 +228,7 @@ pub fn train(
             // (a small world, a crowded corner) is drawn again.
             let mut k = 0u64;
             let goal = loop {
-                let from = agent_pose(env).pos_ned_m;
-                let range = (g.min_distance_m, g.max_distance_m);
-                let from = PointNe::new(from.x, from.y);
-                if let Some(at) = draw_goal(env.world(), from, range, g.clearance_m, &mut rng) {
+                if let Some(at) = goal_from(g, env, &agent_pose(env), &mut rng) {
                     break at;
                 }
                 k += 1;
@@ -238,10 +244,11 @@ pub fn train(
             };
             policy.set_goal(Some(goal));
         }
-        let pose0 = agent_pose(env);
+        // The pose the agent plans from; after each move, the pose the move ended at.
+        let mut pose = agent_pose(env);
         let row0 = policy.row(view.deliver(env.scan()));
-        let mut s = policy.row_at(row0, &pose0);
-        let mut goal_m = policy.goal().map(|g| goal_distance_m(&pose0, &g));
+        let mut s = policy.row_at(row0, &pose);
+        let mut goal_m = policy.goal().map(|g| goal_distance_m(&pose, &g));
         let mut e = EpisodeLog {
             episode: ep,
             reward: 0.0,
@@ -251,7 +258,6 @@ pub fn train(
             contact: false,
         };
         loop {
-            let pose = agent_pose(env);
             let a = select(policy.table.row(s), epsilon, &mut rng);
             // The explorer's pick first, then the rest best first; the one decision rule
             // (with the shield, or with no rules: the pick itself) decides what is flown.
@@ -297,18 +303,16 @@ pub fn train(
                 break;
             }
             s = s2;
+            pose = pose2;
             if arrived {
                 // The next goal from here: one episode flies several legs, as a mission does.
                 let g = cfg.goal.as_ref().expect("arrival needs goals");
-                let from = PointNe::new(pose2.pos_ned_m.x, pose2.pos_ned_m.y);
-                let range = (g.min_distance_m, g.max_distance_m);
-                let Some(next) = draw_goal(env.world(), from, range, g.clearance_m, &mut rng)
-                else {
+                let Some(next) = goal_from(g, env, &pose, &mut rng) else {
                     break;
                 };
                 policy.set_goal(Some(next));
-                goal_m = Some(goal_distance_m(&pose2, &next));
-                s = policy.row_at(obstacle_row, &pose2);
+                goal_m = Some(goal_distance_m(&pose, &next));
+                s = policy.row_at(obstacle_row, &pose);
             }
         }
         agent_steps += e.steps as u64;

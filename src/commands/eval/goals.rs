@@ -43,11 +43,7 @@ pub fn run(
     let sim = qavoid::provenance::design_sim(&t.meta)?;
     // A goal-conditioned table flies too, on the same pairs; a goal-free one only lends its
     // environment (the baselines are not trained).
-    let learned = t
-        .design()
-        .goal
-        .is_some()
-        .then(|| DesignPolicy::new(t.clone()));
+    let learned = t.design().goal.is_some().then(|| DesignPolicy::new(t));
     let pilots: Vec<Pilot> = Pilot::BASELINES
         .into_iter()
         .chain(learned.as_ref().map(Pilot::Learned))
