@@ -12,12 +12,20 @@
 //!
 //! What was seen is forgotten when a later beam contradicts it: a beam reads the nearest return
 //! in its sector, so a remembered point inside the sector and nearer than the reading (by
-//! [`FORGET_MARGIN_M`]) is not there. Why: ArduPilot's proximity (8 DISTANCE_SENSOR sectors of
-//! 45°) gives one beam per sector at the sector's centre, so a post at the sector's edge is
-//! remembered up to 22.5° beside where it stands; without forgetting, these ghosts piled up
-//! among ArduCopter SITL's posts until the way home was walled off (scripts/bendyruler-compare:
-//! 1 of 8 legs in 3 of 3 runs). With a 1° lidar the sectors are 1° wide and nothing real is
-//! forgotten: a real point always lies at or beyond the nearest return of its sector.
+//! [`FORGET_MARGIN_M`]) is not there. A beam that reads nothing says nothing is within its
+//! maximum range, and contradicts every point nearer than that.
+//!
+//! Why the first: ArduPilot's proximity (8 DISTANCE_SENSOR sectors of 45°) gives one beam per
+//! sector at the sector's centre, so a post at the sector's edge is remembered up to 22.5°
+//! beside where it stands; without forgetting, these ghosts piled up among ArduCopter SITL's
+//! posts until the way home was walled off (scripts/bendyruler-compare: 1 of 8 legs in 3 of 3
+//! runs). Why the second: a 2D lidar tilts with the vehicle, and a beam pitched down while the
+//! vehicle brakes returns from the floor; such a return, remembered in a gap with open space
+//! behind it, closed the gap for good (the beams through it read nothing, which forgot
+//! nothing), and the flight stalled at the wall (tests/it/goals.rs: 2 of 15 flights beside two
+//! busy cores). With a 1° lidar the sectors are 1° wide and nothing real is forgotten: a real
+//! point always lies at or beyond the nearest return of its sector (unless the tilted beam
+//! passed over or under what it saw: the next scan that sees it brings it back).
 //!
 //! Pure: the scan and pose come in as arguments; no clock.
 
@@ -160,6 +168,8 @@ fn cell_key(p: &PointNe) -> (i64, i64) {
 struct Sectors {
     /// (angle in [0, 360), half width, range), degrees and metres, sorted by angle.
     beams: Vec<(f64, f64, Option<f64>)>,
+    /// The sensor's maximum range, metres: what a beam with no return reads at least.
+    max_range_m: f64,
 }
 
 impl Sectors {
@@ -179,11 +189,15 @@ impl Sectors {
                 beams[i].1 = angle_between_deg(a, prev).min(angle_between_deg(a, next)) / 2.0;
             }
         }
-        Sectors { beams }
+        Sectors {
+            beams,
+            max_range_m: scan.max_range_m,
+        }
     }
 
-    /// The range of the beam whose sector holds `angle_deg` (left-positive body angle), if
-    /// one does and it has a return.
+    /// How far the beam whose sector holds `angle_deg` (left-positive body angle) sees free
+    /// space, metres: its return, or the maximum range when it has none; `None` when no
+    /// beam's sector holds the angle (a beam left out as unknown leaves a hole).
     fn holding(&self, angle_deg: f64) -> Option<f64> {
         let n = self.beams.len();
         if n == 0 {
@@ -199,7 +213,7 @@ impl Sectors {
         } else {
             hi
         };
-        (angle_between_deg(a, b.0) <= b.1).then_some(b.2).flatten()
+        (angle_between_deg(a, b.0) <= b.1).then(|| b.2.unwrap_or(self.max_range_m))
     }
 }
 
@@ -295,14 +309,14 @@ mod tests {
         );
     }
 
-    /// ArduPilot's 8 proximity sectors from one pose: `front_m` in the forward sector, the
-    /// others nothing within range.
-    fn sectors8(front_m: f64) -> Scan {
+    /// ArduPilot's 8 proximity sectors from one pose: `front_m` in the forward sector (`None`:
+    /// nothing within the 40 m range), the others nothing within range.
+    fn sectors8(front_m: Option<f64>) -> Scan {
         Scan {
             beams: (0..8)
                 .map(|k| Beam {
                     angle_deg: -45.0 * k as f64,
-                    range_m: (k == 0).then_some(front_m),
+                    range_m: if k == 0 { front_m } else { None },
                 })
                 .collect(),
             max_range_m: 40.0,
@@ -313,31 +327,68 @@ mod tests {
     fn a_wide_sector_reading_farther_forgets_what_was_seen_nearer_in_it() {
         // GIVEN a return 3 m ahead through the 45° forward sector: the plan goes round it
         let mut m = map_to_10_north();
-        m.propose(&sectors8(3.0), &pose(0.0, 0.0, 0.0));
+        m.propose(&sectors8(Some(3.0)), &pose(0.0, 0.0, 0.0));
         assert!(m.path.as_ref().is_some_and(|p| p.len() > 2), "{:?}", m.path);
         // WHEN, turned 10° right, the same sector (it still holds that point) reads 12 m
-        m.propose(&sectors8(12.0), &pose(0.0, 0.0, 10.0));
+        m.propose(&sectors8(Some(12.0)), &pose(0.0, 0.0, 10.0));
         // THEN the point 3 m ahead is forgotten and the way to the goal is straight again
         assert_eq!(m.points.len(), 1, "{:?}", m.points);
         assert_eq!(m.path.as_ref().map(Vec::len), Some(2), "{:?}", m.path);
     }
 
     #[test]
-    fn a_reading_nearer_or_from_another_sector_forgets_nothing() {
+    fn a_beam_reading_nothing_forgets_what_it_holds_within_its_range() {
+        // GIVEN a return 3 m ahead (a floor return of a pitched lidar, say): it blocks the way
         let mut m = map_to_10_north();
-        m.propose(&sectors8(5.0), &pose(0.0, 0.0, 0.0));
+        m.propose(&sectors8(Some(3.0)), &pose(0.0, 0.0, 0.0));
+        assert_eq!(m.points.len(), 1);
+        // WHEN the forward sector then reads nothing within 40 m
+        m.propose(&sectors8(None), &pose(0.0, 0.0, 0.0));
+        // THEN the point is gone and the way is straight
+        assert!(m.points.is_empty(), "{:?}", m.points);
+        assert_eq!(m.path.as_ref().map(Vec::len), Some(2), "{:?}", m.path);
+        // AND a sensor whose range ends short of a point says nothing about it
+        m.propose(&sectors8(Some(5.0)), &pose(0.0, 0.0, 0.0));
+        let short = Scan {
+            max_range_m: 4.0,
+            ..sectors8(None)
+        };
+        m.propose(&short, &pose(0.0, 0.0, 0.0));
+        assert_eq!(m.points.len(), 1, "{:?}", m.points);
+    }
+
+    #[test]
+    fn a_reading_nearer_or_an_unknown_sector_forgets_nothing() {
+        let mut m = map_to_10_north();
+        m.propose(&sectors8(Some(5.0)), &pose(0.0, 0.0, 0.0));
         // Nearer in the same sector: the point 5 m ahead may still be there, behind.
-        m.propose(&sectors8(3.0), &pose(0.0, 0.0, 0.0));
+        m.propose(&sectors8(Some(3.0)), &pose(0.0, 0.0, 0.0));
         assert_eq!(m.points.len(), 2);
-        // Turned 60°: the forward sector no longer holds the points; nothing is forgotten.
-        m.propose(&sectors8(9.0), &pose(0.0, 0.0, 60.0));
-        assert_eq!(m.points.len(), 3);
+        // The forward sector left out (UINT16_MAX, unknown): no beam holds the points.
+        let mut unknown = sectors8(None);
+        unknown.beams.remove(0);
+        m.propose(&unknown, &pose(0.0, 0.0, 0.0));
+        assert_eq!(m.points.len(), 2);
         // A 1° lidar's beams stand for 0.5° each: 0.6° beside a beam is no beam's sector.
         let wall = Sectors::of(&wall_scan(2.0));
         assert!(wall.beams.iter().all(|b| (b.1 - 0.5).abs() < 1e-9));
         assert_eq!(wall.holding(0.3), Some(5.0));
         // Two beams 10° apart stand for 5° each, across the wrap at 0° too.
-        let two = Scan {
+        let two = Sectors::of(&two_beams_scan());
+        assert_eq!(
+            (two.holding(-4.0), two.holding(6.0)),
+            (Some(1.0), Some(11.0))
+        );
+        assert_eq!((two.holding(-6.0), two.holding(16.0)), (None, None));
+        // A beam with no return sees free space to the maximum range.
+        let mut none = two_beams_scan();
+        none.beams[1].range_m = None;
+        assert_eq!(Sectors::of(&none).holding(6.0), Some(40.0));
+    }
+
+    /// Beams at 0° and 10°, reading 1 m and 11 m, in a 40 m sensor.
+    fn two_beams_scan() -> Scan {
+        Scan {
             beams: [0.0, 10.0]
                 .map(|a| Beam {
                     angle_deg: a,
@@ -345,13 +396,7 @@ mod tests {
                 })
                 .to_vec(),
             max_range_m: 40.0,
-        };
-        let two = Sectors::of(&two);
-        assert_eq!(
-            (two.holding(-4.0), two.holding(6.0)),
-            (Some(1.0), Some(11.0))
-        );
-        assert_eq!((two.holding(-6.0), two.holding(16.0)), (None, None));
+        }
     }
 
     #[test]
