@@ -233,6 +233,28 @@ impl Env {
         }
     }
 
+    /// The lidar's tilt as flight knows it (ATTITUDE's roll and pitch, the height from the
+    /// local position): the estimate's in physics fidelity; level at the world's altitude in
+    /// kinematic fidelity (a teleported vehicle does not tilt, nor does its scan).
+    pub fn tilt(&self) -> crate::ground::Tilt {
+        match self.cfg.sim.fidelity {
+            Fidelity::Physics => {
+                let e = self.sim.estimate();
+                let (roll_rad, pitch_rad, _) = e.att.euler_angles();
+                crate::ground::Tilt {
+                    roll_rad,
+                    pitch_rad,
+                    height_m: -e.pos_ned_m.z,
+                }
+            }
+            Fidelity::Kinematic => crate::ground::Tilt {
+                roll_rad: 0.0,
+                pitch_rad: 0.0,
+                height_m: self.world.altitude_m,
+            },
+        }
+    }
+
     /// Takes an action: flies (or places) the vehicle to its next pose, computed from the
     /// pose the agent knows ([`Env::estimate_pose`]), perceives, rewards.
     pub fn step(&mut self, a: Action) -> Step {

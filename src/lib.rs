@@ -51,6 +51,7 @@ pub mod figures;
 #[doc(hidden)]
 pub mod fixtures;
 pub mod goal;
+pub mod ground;
 pub mod link;
 pub mod mission;
 pub mod monitor;

@@ -110,6 +110,10 @@ pub struct Args {
     /// goal-conditioned table's when the table is one, else the seen-map planner's).
     #[arg(long, value_name = "DIR", requires = "goals")]
     pub goal_pictures: Option<PathBuf>,
+    /// With --goals: `qavoid fly`'s ground rule on what every pilot sees, metres (a return of
+    /// the tilted lidar within this of the ground is left out); 0 keeps every return.
+    #[arg(long, value_name = "M", requires = "goals", default_value_t = qavoid::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
+    pub ground_clearance_m: f64,
     /// Run the sensor-fault sweep instead (each fault at a few levels, shield off and on) over
     /// --qtable and any more tables given here; prints a Markdown table (or JSON with --json).
     #[arg(long, num_args = 0.., value_name = "MORE_QTABLES")]
@@ -167,6 +171,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 args.seed,
                 args.json,
                 args.goal_pictures.as_deref(),
+                args.ground_clearance_m,
             );
         }
         let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {

@@ -26,6 +26,8 @@ pub struct FlyPlan {
     pub mission: MissionConfig,
     /// Serve the live monitor page during the flight (`None`: no monitor).
     pub monitor: Option<MonitorPlan>,
+    /// Leave out ground returns of the tilted lidar (`None`: keep every return).
+    pub ground: Option<qavoid::ground::GroundFilter>,
 }
 
 /// Where the monitor listens and the table whose Q-values it shows (the one flown).
@@ -68,6 +70,15 @@ pub async fn connect(plan: &FlyPlan) -> anyhow::Result<Connected> {
             "MAVLink 2 signing on (key fingerprint {}): unsigned or badly signed telemetry is ignored",
             k.fingerprint()
         );
+    }
+    link.shared.telemetry().ground = plan.ground;
+    match plan.ground {
+        Some(g) => tracing::info!(
+            "ground returns: a return whose point lies within {} m of the ground (ATTITUDE's \
+             roll and pitch, the height above the local origin) is left out",
+            g.clearance_m
+        ),
+        None => tracing::info!("ground returns: kept (--ground-clearance-m 0)"),
     }
     let hb = link.start_heartbeat();
     tracing::info!(
@@ -191,8 +202,13 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
         r.stats.decisions, r.stats.distance_m, r.stats.shield_interventions, r.stats.fence_interventions
     );
     println!(
-        "  lidar stale {} times, link lost {} times, move timeouts {}, lidar messages rejected {}",
-        r.stats.lidar_stale_events, r.stats.link_losses, r.stats.move_timeouts, r.lidar_rejected
+        "  lidar stale {} times, link lost {} times, move timeouts {}, lidar messages rejected {}, \
+         ground returns left out {}",
+        r.stats.lidar_stale_events,
+        r.stats.link_losses,
+        r.stats.move_timeouts,
+        r.lidar_rejected,
+        r.ground_dropped
     );
     match &r.signing {
         Some(c) => println!(

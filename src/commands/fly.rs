@@ -73,6 +73,11 @@ pub struct Args {
     /// lidar's range). Eq. 12's collision distance is unchanged.
     #[arg(long, value_name = "M")]
     pub shield_distance_m: Option<f64>,
+    /// Ground returns: a return of the tilted lidar whose point lies within this of the
+    /// ground (by ATTITUDE's roll and pitch and the height above the local origin) is left
+    /// out, metres (ArduPilot's PRX_IGN_GND / PRX_ALT_MIN); 0 keeps every return.
+    #[arg(long, value_name = "M", default_value_t = qavoid::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
+    pub ground_clearance_m: f64,
     /// The world file, for the geofence and to draw its obstacles in the picture.
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -174,6 +179,12 @@ impl Args {
             .map_err(InputError)?;
             settings.shield_distance_m = m;
         }
+        let ground = qavoid::ground::GroundFilter::from_flag(
+            "--ground-clearance-m",
+            self.ground_clearance_m,
+            Some(self.altitude),
+        )
+        .map_err(InputError)?;
         let plan = FlyPlan {
             address,
             target_system: self.target_system,
@@ -188,6 +199,7 @@ impl Args {
             world,
             signing_key,
             monitor,
+            ground,
             mission: MissionConfig {
                 autopilot: AutopilotKind::Px4,
                 altitude_m: self.altitude,

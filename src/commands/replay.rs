@@ -64,6 +64,10 @@ pub struct Args {
     /// With --monitor: exit at the end instead of serving the page until Ctrl-C.
     #[arg(long)]
     pub exit_at_end: bool,
+    /// The ground rule the flight flew with (`qavoid fly --ground-clearance-m`, the same
+    /// default): the scans are rebuilt as the companion saw them. 0 keeps every return.
+    #[arg(long, value_name = "M", default_value_t = qavoid::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
+    pub ground_clearance_m: f64,
 }
 
 /// How a replay ended.
@@ -150,6 +154,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
+    let ground = qavoid::ground::GroundFilter::from_flag(
+        "--ground-clearance-m",
+        args.ground_clearance_m,
+        None,
+    )
+    .map_err(InputError)?;
     let reader = TlogReader::open(&args.tlog).map_err(|e| InputError(e.to_string()))?;
     let mut scene = Scene::new(Source::Replay, args.tlog.display().to_string());
     scene.world = world.as_ref().map(WorldView::of);
@@ -169,6 +179,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         reader,
         args.speed,
         args.target_system,
+        ground,
         what_if.as_mut(),
         log.as_mut().map(|w| w as &mut dyn std::io::Write),
         served.as_mut().map(|(_, p)| p),
@@ -228,11 +239,12 @@ pub fn play(
     mut reader: TlogReader,
     speed: f64,
     target_system: Option<u8>,
+    ground: Option<qavoid::ground::GroundFilter>,
     mut what_if: Option<&mut WhatIf>,
     mut log: Option<&mut dyn std::io::Write>,
     mut publisher: Option<&mut Publisher>,
 ) -> Played {
-    let mut tap = Tap::new(target_system);
+    let mut tap = Tap::new(target_system).with_ground(ground);
     let start = Instant::now();
     let mut t0_us: Option<u64> = None;
     let mut t_s = 0.0f64;

@@ -7,6 +7,7 @@ use qavoid_sitl::autopilot::codec;
 use qavoid_sitl::contract::scan::Scan;
 
 use crate::design::sensor::SensorLayout;
+use crate::ground::{GroundFilter, Tilt};
 use crate::link::lidar::ScanAssembler;
 
 /// Turns true (simulator) scans into delivered ones; keeps its buffers between calls.
@@ -15,6 +16,10 @@ pub struct SensorView {
     layout: SensorLayout,
     assembler: ScanAssembler,
     out: Scan,
+    /// Flight's ground rule, applied by [`Self::deliver_tilted`] (`None`: keep every return).
+    ground: Option<GroundFilter>,
+    /// Returns [`Self::ground`] left out since the start.
+    pub ground_dropped: u64,
 }
 
 impl SensorView {
@@ -23,7 +28,15 @@ impl SensorView {
             layout,
             assembler: ScanAssembler::new(),
             out: Scan::default(),
+            ground: None,
+            ground_dropped: 0,
         }
+    }
+
+    /// The same view with flight's ground rule (`qavoid fly --ground-clearance-m`).
+    pub fn with_ground(mut self, ground: Option<GroundFilter>) -> Self {
+        self.ground = ground;
+        self
     }
 
     pub fn layout(&self) -> SensorLayout {
@@ -50,6 +63,21 @@ impl SensorView {
             }
         }
         self.assembler.scan(0.0, &mut self.out);
+        &self.out
+    }
+
+    /// [`Self::deliver`], then the ground rule for the vehicle's `tilt`, as flight applies it
+    /// to the assembled scan (`link::telemetry`).
+    pub fn deliver_tilted<'a>(&'a mut self, truth: &'a Scan, tilt: &Tilt) -> &'a Scan {
+        let Some(g) = self.ground else {
+            return self.deliver(truth);
+        };
+        if self.layout == SensorLayout::Beams360 {
+            self.out.clone_from(truth);
+        } else {
+            self.deliver(truth);
+        }
+        self.ground_dropped += g.apply(&mut self.out, tilt) as u64;
         &self.out
     }
 }
@@ -89,6 +117,36 @@ mod tests {
         assert_eq!(at(90.0), Some(2.0));
         assert_eq!(at(180.0), Some(5.0));
         assert_eq!(at(0.0), None);
+    }
+
+    #[test]
+    fn with_the_ground_rule_a_floor_return_of_the_pitched_fan_is_left_out_in_every_layout() {
+        // GIVEN 2 m up, pitched 20° nose down: 5.85 m ahead is the floor, 3 m ahead a post
+        let tilt = crate::ground::Tilt {
+            roll_rad: 0.0,
+            pitch_rad: (-20f64).to_radians(),
+            height_m: 2.0,
+        };
+        let t = truth(&[(0.0, 5.85), (90.0, 3.0)]);
+        let rule = Some(GroundFilter { clearance_m: 0.5 });
+        for layout in [
+            SensorLayout::Beams360,
+            SensorLayout::ObstacleDistance72,
+            SensorLayout::DistanceSensor8,
+        ] {
+            // WHEN the view delivers it with and without the rule
+            let mut v = SensorView::new(layout).with_ground(rule);
+            let s = v.deliver_tilted(&t, &tilt).clone();
+            let plain = SensorView::new(layout).deliver(&t).clone();
+            // THEN the floor return is an unknown beam (one fewer), the post is still seen
+            let returns = |s: &Scan| s.beams.iter().filter(|b| b.range_m.is_some()).count();
+            assert_eq!(s.beams.len() + 1, plain.beams.len(), "{layout:?}");
+            assert_eq!((returns(&s), returns(&plain)), (1, 2), "{layout:?}");
+            assert_eq!(v.ground_dropped, 1);
+            // AND without the rule deliver_tilted is deliver
+            let mut off = SensorView::new(layout);
+            assert_eq!(off.deliver_tilted(&t, &tilt), &plain);
+        }
     }
 
     #[test]

@@ -33,6 +33,7 @@ use crate::design::policy::DesignPolicy;
 use crate::design::sensor::SensorLayout;
 use crate::design::view::SensorView;
 use crate::env::{mix_seed, Env, EnvError};
+use crate::ground::GroundFilter;
 use crate::pose::Pose;
 use crate::safety::{choose, SafetyRules};
 
@@ -120,6 +121,8 @@ pub struct GoalEvalOptions {
     pub follow: FollowConfig,
     /// Decisions at most per flight (on top of the watchdog).
     pub max_decisions: u32,
+    /// Flight's ground rule on the scans seen at decisions (`None`: keep every return).
+    pub ground: Option<GroundFilter>,
 }
 
 impl Default for GoalEvalOptions {
@@ -132,6 +135,9 @@ impl Default for GoalEvalOptions {
             shield_m: 1.2,
             follow: FollowConfig::default(),
             max_decisions: 300,
+            ground: Some(GroundFilter {
+                clearance_m: GroundFilter::DEFAULT_CLEARANCE_M,
+            }),
         }
     }
 }
@@ -313,7 +319,7 @@ pub fn fly_goals(
             }),
         };
         let mut follower = RouteFollower::new(route, opts.follow, seeker);
-        let mut view = SensorView::new(layout);
+        let mut view = SensorView::new(layout).with_ground(opts.ground);
         let start = env.pose().0;
         let t0 = env.time_s();
         let mut run = GoalRun {
@@ -338,7 +344,7 @@ pub fn fly_goals(
                 run.gave_up = follower.unreachable.is_some();
                 break;
             }
-            let scan = view.deliver(env.scan()).clone();
+            let scan = view.deliver_tilted(env.scan(), &env.tilt()).clone();
             let proposal = follower.propose(&scan, &pose);
             let d = choose(&proposal, &scan, &pose, &rules);
             let st = fly(&mut env, &actions, &d, cfg.sim.fidelity, &rules, &mut view).step;

@@ -63,6 +63,8 @@ pub struct FlightReport {
     pub returns_ne_m: Thinned<Vec2>,
     /// Lidar messages refused (invalid fields).
     pub lidar_rejected: u64,
+    /// Returns left out as ground returns (`crate::ground`; 0 when the rule is off).
+    pub ground_dropped: u64,
     /// tlog records written (in and out).
     pub tlog_records: Option<u64>,
     /// Signed link: frames the signature check accepted and rejected, by reason (rejected
@@ -130,6 +132,7 @@ pub async fn fly_monitored(
         path_ned_m: Thinned::new(PATH_POINTS),
         returns_ne_m: Thinned::new(RETURN_POINTS),
         lidar_rejected: 0,
+        ground_dropped: 0,
         tlog_records: None,
         signing: None,
         ignored_foreign: 0,
@@ -179,6 +182,7 @@ pub async fn fly_monitored(
                 }
             }
             report.lidar_rejected = t.lidar.rejected;
+            report.ground_dropped = t.ground_dropped;
             report.ignored_foreign = t.ignored_foreign;
             // The returns seen at each decision, placed in the world.
             if outputs

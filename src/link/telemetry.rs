@@ -15,6 +15,7 @@ use qavoid_sitl::contract::scan::Scan;
 
 use super::codec::{self, AUTOPILOT_COMPONENT_ID};
 use super::lidar::ScanAssembler;
+use crate::ground::{GroundFilter, Tilt};
 use crate::mission::{AutopilotKind, Inputs, VehicleStatus};
 use crate::pose::Pose;
 
@@ -39,7 +40,16 @@ pub struct Telemetry {
     pub vel_ned_mps: Option<Vec3>,
     pub position_s: Option<f64>,
     pub yaw_rad: Option<f64>,
+    /// Roll and pitch from ATTITUDE, radians (the lidar's tilt, for [`Self::ground`]).
+    pub roll_pitch_rad: Option<(f64, f64)>,
     pub attitude_s: Option<f64>,
+    /// Leave out the returns of the tilted lidar that hit the ground (`crate::ground`;
+    /// `None`: keep every return).
+    pub ground: Option<GroundFilter>,
+    /// Returns left out by [`Self::ground`] since the start, counted once per lidar message.
+    pub ground_dropped: u64,
+    /// The vehicle's tilt when the newest lidar message arrived (the scan's own).
+    lidar_tilt: Option<Tilt>,
     pub lidar: ScanAssembler,
     /// Messages by id seen since the start (for the stream check).
     pub counts: std::collections::BTreeMap<u32, u64>,
@@ -138,6 +148,7 @@ impl Telemetry {
             }
             MavMessage::ATTITUDE(a) if a.yaw.is_finite() => {
                 self.yaw_rad = Some(f64::from(a.yaw));
+                self.roll_pitch_rad = Some((f64::from(a.roll), f64::from(a.pitch)));
                 self.attitude_s = Some(now_s);
             }
             MavMessage::OBSTACLE_DISTANCE(od) => {
@@ -145,6 +156,7 @@ impl Telemetry {
                 match self.lidar.add_obstacle_distance(od, yaw, now_s) {
                     Ok(()) => {
                         self.lidar_dirty = true;
+                        self.lidar_tilt = self.tilt_now();
                         return true;
                     }
                     Err(e) => warn_rejected(&self.lidar, &e),
@@ -153,6 +165,7 @@ impl Telemetry {
             MavMessage::DISTANCE_SENSOR(ds) => match self.lidar.add_distance_sensor(ds, now_s) {
                 Ok(()) => {
                     self.lidar_dirty = true;
+                    self.lidar_tilt = self.tilt_now();
                     return true;
                 }
                 Err(e) => warn_rejected(&self.lidar, &e),
@@ -222,13 +235,30 @@ impl Telemetry {
         ))
     }
 
-    /// Rebuilds the merged scan (call before [`Self::inputs`]).
+    /// Rebuilds the merged scan (call before [`Self::inputs`]), without the ground returns
+    /// when [`Self::ground`] is on (judged by the tilt the newest lidar message came with).
     pub fn refresh_scan(&mut self, now_s: f64) -> bool {
-        self.lidar_dirty = false;
+        let fresh = std::mem::take(&mut self.lidar_dirty);
         let mut s = std::mem::take(&mut self.scan);
         let ok = self.lidar.scan(now_s, &mut s);
+        if let (Some(g), Some(tilt)) = (self.ground, self.lidar_tilt) {
+            let dropped = g.apply(&mut s, &tilt) as u64;
+            if fresh {
+                self.ground_dropped += dropped;
+            }
+        }
         self.scan = s;
         ok
+    }
+
+    /// The tilt now (latest ATTITUDE and position), if both are known.
+    fn tilt_now(&self) -> Option<Tilt> {
+        let ((roll_rad, pitch_rad), p) = (self.roll_pitch_rad?, self.pos_ned_m?);
+        Some(Tilt {
+            roll_rad,
+            pitch_rad,
+            height_m: -p.z,
+        })
     }
 
     /// The mission's view at `now_s` (after [`Self::refresh_scan`]).
@@ -321,6 +351,53 @@ mod tests {
         assert_eq!(t.pos_ned_m.map(|p| p.x), Some(1.0));
         assert_eq!(t.autopilot.map(|a| a.system), Some(1));
         assert_eq!(t.ignored_foreign, 4);
+    }
+
+    #[test]
+    fn a_return_of_the_pitched_lidar_from_the_floor_is_left_out_when_the_rule_is_on() {
+        // GIVEN 2 m up, pitched 20° nose down (the floor is 5.85 m along the forward beam),
+        // a return there ahead (sector 0, 2.5° right) and one as far behind (sector 36)
+        let frame = |t: &mut Telemetry| {
+            t.on_message(&h(1, 1), &px4_heartbeat(), 0.0);
+            t.on_message(
+                &h(1, 1),
+                &MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
+                    z: -2.0,
+                    ..Default::default()
+                }),
+                0.0,
+            );
+            t.on_message(
+                &h(1, 1),
+                &MavMessage::ATTITUDE(mav::ATTITUDE_DATA {
+                    pitch: (-20f32).to_radians(),
+                    ..Default::default()
+                }),
+                0.0,
+            );
+            let mut d = [801u16; 72];
+            d[0] = 585;
+            d[36] = 585;
+            let od = crate::fixtures::sitl_obstacle_distance(1, d);
+            t.on_message(&h(1, 1), &MavMessage::OBSTACLE_DISTANCE(od), 0.0);
+            t.refresh_scan(0.0);
+            t.scan
+                .beams
+                .iter()
+                .filter_map(|b| b.range_m.map(|r| (b.angle_deg, r)))
+                .collect::<Vec<_>>()
+        };
+        // WHEN the rule is off, both returns are seen
+        let mut off = Telemetry::new(None);
+        assert_eq!(frame(&mut off).len(), 2);
+        // WHEN it is on at 0.5 m, the one ahead is left out (unknown: 71 beams), the one
+        // behind (the beam points up) stays, and the drop is counted
+        let mut on = Telemetry::new(None);
+        on.ground = Some(GroundFilter { clearance_m: 0.5 });
+        let seen = frame(&mut on);
+        assert_eq!(seen, vec![(177.5, 5.85)], "{seen:?}");
+        assert_eq!(on.scan.beams.len(), 71);
+        assert_eq!(on.ground_dropped, 1);
     }
 
     #[test]

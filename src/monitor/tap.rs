@@ -89,6 +89,13 @@ impl Tap {
         }
     }
 
+    /// The same tap with flight's ground rule (`qavoid fly --ground-clearance-m`): the scans
+    /// it shows and decides on are the ones the flight decided on.
+    pub fn with_ground(mut self, ground: Option<crate::ground::GroundFilter>) -> Self {
+        self.telemetry.ground = ground;
+        self
+    }
+
     /// Takes one whole packet (a tlog record, a UDP datagram) seen at `now_s`. Returns true
     /// when it was a lidar message the companion would have accepted (a fresh scan).
     pub fn on_packet(&mut self, packet: &[u8], now_s: f64) -> bool {

@@ -277,6 +277,36 @@ fn fly_refuses_a_bad_shield_distance_before_connecting() {
 }
 
 #[test]
+fn fly_refuses_a_ground_clearance_it_cannot_fly_before_connecting() {
+    // GIVEN a ground clearance at the flight's altitude, or not a distance
+    let (_, p) = paper_table();
+    for (value, needle) in [
+        ("2", "--altitude"),
+        ("-0.5", "must be 0"),
+        ("NaN", "must be 0"),
+    ] {
+        // WHEN fly plans a flight at 2 m
+        let o = qavoid(&[
+            "fly",
+            "--connect",
+            "udpout:127.0.0.1:9",
+            "--qtable",
+            p.to_str().unwrap(),
+            "--altitude",
+            "2",
+            &format!("--ground-clearance-m={value}"),
+        ]);
+        // THEN it refuses on the ground with exit code 2, naming the flag and the fix
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{value}: {e}");
+        assert!(
+            e.contains("--ground-clearance-m") && e.contains(needle),
+            "{value}: {e}"
+        );
+    }
+}
+
+#[test]
 fn a_larger_shield_distance_intervenes_more_on_the_same_starts() {
     // GIVEN a paper table and no faults, the same 200 starts
     let (t, _) = paper_table();

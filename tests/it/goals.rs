@@ -120,6 +120,15 @@ async fn a_goal_behind_a_wall_is_reached_through_its_gap_without_contact() {
     );
     assert_eq!(stats.collisions, 0, "{stats:?}");
     assert!(stderr.contains("goal: waypoint 1/1 reached"), "{stderr}");
+    // AND the floor returns of the SITL's tilting lidar were left out (the ground rule is on
+    // by default; braking pitches the fan into the floor every few moves)
+    let dropped: u64 = stdout
+        .split("ground returns left out ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no ground count in the summary: {stdout}"));
+    assert!(dropped > 0, "{stdout}");
     assert!(
         std::fs::metadata(dir.path().join("wall.png"))
             .unwrap()

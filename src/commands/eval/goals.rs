@@ -26,6 +26,7 @@ pub fn run(
     seed: u64,
     json: bool,
     pictures: Option<&Path>,
+    ground_clearance_m: f64,
 ) -> anyhow::Result<()> {
     if pairs == 0 {
         return Err(InputError("--goals 0: give at least 1 pair per world".into()).into());
@@ -48,10 +49,15 @@ pub fn run(
         .into_iter()
         .chain(learned.as_ref().map(Pilot::Learned))
         .collect();
+    // (A world flown below the clearance keeps every return: the rule is off below it.)
+    let ground =
+        qavoid::ground::GroundFilter::from_flag("--ground-clearance-m", ground_clearance_m, None)
+            .map_err(InputError)?;
     let opts = GoalEvalOptions {
         pairs,
         seed,
         shield_m: cfg.reward.d_collision_m,
+        ground,
         ..GoalEvalOptions::default()
     };
     let mut rows = Vec::new();
