@@ -182,9 +182,7 @@ async fn start_with(monitor: bool, log: Option<std::path::PathBuf>) -> Flight {
         rt.block_on(async move {
             let link = Link::open(&addr, 1, None, None).await.unwrap();
             // `qavoid fly`'s default ground rule: every scan pays for it, as in flight.
-            link.shared.telemetry().ground = Some(qavoid::ground::GroundFilter {
-                clearance_m: qavoid::ground::GroundFilter::DEFAULT_CLEARANCE_M,
-            });
+            link.shared.telemetry().ground = Some(qavoid::ground::GroundFilter::default());
             let _hb = link.start_heartbeat();
             let id = link.wait_autopilot(30.0).await.unwrap();
             let cfg = MissionConfig {

@@ -15,8 +15,9 @@
 //! ignores every return, its documented caveat; a vehicle taking off or landing keeps what it
 //! sees).
 //!
-//! One implementation for flight (`link::telemetry`, on the assembled scan with the latest
-//! ATTITUDE) and evaluation in physics (`design::view`, with the simulator's attitude).
+//! One implementation for flight (`link::telemetry`, on the assembled scan, with the tilt the
+//! newest lidar message arrived with), replay (the same telemetry) and evaluation in physics
+//! (`design::view`, with the simulator's estimate).
 //! Pure: no clock, no I/O.
 
 use qavoid_sitl::contract::scan::Scan;
@@ -46,6 +47,12 @@ impl GroundFilter {
     /// below the bottom half of what is ahead.
     pub const DEFAULT_CLEARANCE_M: f64 = 0.5;
 
+    /// The default rule for a flight at `altitude_m`: none below the clearance (the rule would
+    /// be off the whole flight).
+    pub fn default_at(altitude_m: f64) -> Option<Self> {
+        (altitude_m > Self::DEFAULT_CLEARANCE_M).then(Self::default)
+    }
+
     /// The rule a `flag` asks for: `clearance_m` 0 is off; else it must be finite, positive
     /// and, when the flight's altitude is known, below it (at or above it the rule would be
     /// off the whole flight: refused, so nobody believes it on).
@@ -73,13 +80,7 @@ impl GroundFilter {
     /// How far below the sensor a return at `range_m` along the left-positive body angle
     /// `angle_deg` lies, metres (NED down; negative: above).
     pub fn drop_m(tilt: &Tilt, angle_deg: f64, range_m: f64) -> f64 {
-        // Body FRD direction of a level beam: x forward, y right (left-positive angle).
-        let a = angle_deg.to_radians();
-        let (x, y) = (a.cos(), -a.sin());
-        // The z row of R = Rz(yaw) Ry(pitch) Rx(roll) (body -> NED) for z_body = 0.
-        let (sp, cp) = tilt.pitch_rad.sin_cos();
-        let sr = tilt.roll_rad.sin();
-        range_m * (-sp * x + sr * cp * y)
+        DownRow::of(tilt).drop_m(angle_deg, range_m)
     }
 
     /// Leaves out the returns of `scan` that point down and whose point lies within the
@@ -93,15 +94,48 @@ impl GroundFilter {
         {
             return 0;
         }
+        let row = DownRow::of(tilt);
         let before = scan.beams.len();
         scan.beams.retain(|b| match b.range_m {
             Some(r) => {
-                let drop_m = Self::drop_m(tilt, b.angle_deg, r);
+                let drop_m = row.drop_m(b.angle_deg, r);
                 drop_m <= 0.0 || tilt.height_m - drop_m >= self.clearance_m
             }
             None => true,
         });
         before - scan.beams.len()
+    }
+}
+
+impl Default for GroundFilter {
+    fn default() -> Self {
+        Self {
+            clearance_m: Self::DEFAULT_CLEARANCE_M,
+        }
+    }
+}
+
+/// The z row of R = Rz(yaw) Ry(pitch) Rx(roll) (body FRD -> NED) for a beam in the body x-y
+/// plane, taken once per scan: (-sin pitch, sin roll cos pitch).
+struct DownRow {
+    x: f64,
+    y: f64,
+}
+
+impl DownRow {
+    fn of(tilt: &Tilt) -> Self {
+        let (sp, cp) = tilt.pitch_rad.sin_cos();
+        Self {
+            x: -sp,
+            y: tilt.roll_rad.sin() * cp,
+        }
+    }
+
+    /// [`GroundFilter::drop_m`] for this tilt.
+    fn drop_m(&self, angle_deg: f64, range_m: f64) -> f64 {
+        // Body FRD direction of a level beam: x forward, y right (left-positive angle).
+        let (sa, ca) = angle_deg.to_radians().sin_cos();
+        range_m * (self.x * ca - self.y * sa)
     }
 }
 

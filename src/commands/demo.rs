@@ -3,7 +3,6 @@
 //! free loopback UDP port, sped up), flies the companion against it over real UDP MAVLink for
 //! a few dozen decisions, and writes the figures and logs to `runs/demo/`.
 
-use qavoid::ground::GroundFilter;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -178,11 +177,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         world: Some((*world).clone()),
         signing_key,
         monitor,
-        // `qavoid fly`'s default (a world flown below the clearance keeps every return: the
-        // rule would be off all flight anyway).
-        ground: (world.altitude_m > GroundFilter::DEFAULT_CLEARANCE_M).then_some(GroundFilter {
-            clearance_m: GroundFilter::DEFAULT_CLEARANCE_M,
-        }),
+        // `qavoid fly`'s default.
+        ground: qavoid::ground::GroundFilter::default_at(world.altitude_m),
         mission: qavoid::env::mission_in(&settings, &world, Some(args.decisions)),
     };
     let rt = tokio::runtime::Builder::new_current_thread()

@@ -135,9 +135,7 @@ impl Default for GoalEvalOptions {
             shield_m: 1.2,
             follow: FollowConfig::default(),
             max_decisions: 300,
-            ground: Some(GroundFilter {
-                clearance_m: GroundFilter::DEFAULT_CLEARANCE_M,
-            }),
+            ground: Some(GroundFilter::default()),
         }
     }
 }

@@ -254,22 +254,29 @@ fn a_bad_shield_distance_exits_2_naming_the_flag() {
     );
 }
 
-#[test]
-fn fly_refuses_a_bad_shield_distance_before_connecting() {
-    // GIVEN a threshold past the table's 8 m lidar range WHEN fly plans the flight
+/// `qavoid fly EXTRA` with the paper table towards a port nobody answers: its stderr, after
+/// checking it refused on the ground with exit code 2.
+fn fly_refusal(extra: &[&str]) -> String {
     let (_, p) = paper_table();
-    let o = qavoid(&[
+    let mut args = vec![
         "fly",
         "--connect",
         "udpout:127.0.0.1:9",
         "--qtable",
         p.to_str().unwrap(),
-        "--shield-distance-m",
-        "9",
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let o = qavoid(&args);
+    let e = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "{extra:?}: {e}");
+    e
+}
+
+#[test]
+fn fly_refuses_a_bad_shield_distance_before_connecting() {
+    // GIVEN a threshold past the table's 8 m lidar range WHEN fly plans the flight
     // THEN it refuses on the ground with exit code 2, naming the flag
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{e}");
+    let e = fly_refusal(&["--shield-distance-m", "9"]);
     assert!(
         e.contains("--shield-distance-m") && e.contains("lidar"),
         "{e}"
@@ -279,26 +286,15 @@ fn fly_refuses_a_bad_shield_distance_before_connecting() {
 #[test]
 fn fly_refuses_a_ground_clearance_it_cannot_fly_before_connecting() {
     // GIVEN a ground clearance at the flight's altitude, or not a distance
-    let (_, p) = paper_table();
     for (value, needle) in [
         ("2", "--altitude"),
         ("-0.5", "must be 0"),
         ("NaN", "must be 0"),
     ] {
         // WHEN fly plans a flight at 2 m
-        let o = qavoid(&[
-            "fly",
-            "--connect",
-            "udpout:127.0.0.1:9",
-            "--qtable",
-            p.to_str().unwrap(),
-            "--altitude",
-            "2",
-            &format!("--ground-clearance-m={value}"),
-        ]);
         // THEN it refuses on the ground with exit code 2, naming the flag and the fix
-        let e = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{value}: {e}");
+        let flag = format!("--ground-clearance-m={value}");
+        let e = fly_refusal(&["--altitude", "2", &flag]);
         assert!(
             e.contains("--ground-clearance-m") && e.contains(needle),
             "{value}: {e}"
