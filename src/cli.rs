@@ -25,11 +25,11 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Train the Q-table offline in the built-in simulator (the paper's protocol).
+    /// Train a Q-table offline in the built-in simulator: the paper's protocol
+    /// (configs/paper.toml) or a design for long flights or goals over generated worlds
+    /// (configs/long-flight.toml, configs/goal.toml). `train-design` is an old name of it.
+    #[command(alias = "train-design")]
     Train(commands::train::Args),
-    /// Train a state/action/sensor design for long flights over generated worlds
-    /// (configs/long-flight.toml).
-    TrainDesign(commands::train_design::Args),
     /// Train and evaluate every design x seed of a grid on a suite (resumable, shardable).
     Sweep(commands::sweep::Args),
     /// Evaluate a trained Q-table's greedy policy from many random starts.
@@ -52,8 +52,7 @@ pub enum Command {
 /// Runs the chosen command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Train(a) => commands::train_design::run_train(a),
-        Command::TrainDesign(a) => commands::train_design::run(a),
+        Command::Train(a) => commands::train::run(a),
         Command::Sweep(a) => commands::sweep::run(a),
         Command::Eval(a) => commands::eval::run(a),
         Command::Inspect(a) => commands::inspect::run(a),

@@ -25,7 +25,7 @@ use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::sim::{MoveResult, Sim, SimConfig, Tolerance};
 use qavoid_sitl::world::World;
 
-use crate::agent::Action;
+use crate::agent::actions::Action;
 use crate::config::RewardConfig;
 use crate::config::{Fidelity, PaperConfig};
 use crate::perception::{BeamLayout, Observation, State};
@@ -53,6 +53,12 @@ pub enum EnvError {
         clearance_m: f64,
         attempts: u32,
     },
+    /// A table trained over generated worlds records no world to evaluate in.
+    #[error(
+        "the table was trained over {worlds} generated world(s) and records no single world to \
+         fly in: give one (`--world FILE`), or fly a suite of worlds (`--suite FILE`)"
+    )]
+    NoWorld { worlds: usize },
     /// The table's training record (its world or simulator) cannot be read back.
     #[error(transparent)]
     Provenance(#[from] crate::provenance::ProvenanceError),

@@ -3,7 +3,8 @@
 //! flights). Success = no paper collision and no physical contact over all decisions.
 //!
 //! The environment is the one the table was trained in: its recorded config, simulator config
-//! and (unless another is given) world.
+//! and (unless another is given) world. Every table evaluates here (the paper's, a design's);
+//! a goal-conditioned table flies goals instead (`crate::goal::eval`).
 
 use std::sync::Arc;
 
@@ -15,12 +16,13 @@ use qavoid_sitl::contract::geometry::Vec3;
 
 use qavoid_sitl::contract::scan::Scan;
 
-use crate::agent::policy::{Policy, QPolicy};
-use crate::agent::{Action, ActionConfig, QTable};
+use crate::agent::actions::Action;
+use crate::agent::policy::Policy;
 use crate::config::{Fidelity, PaperConfig};
+use crate::design::fly::agent_pose;
+use crate::design::{ActionDesign, DesignPolicy, DesignTable, SensorView};
 use crate::env::{mix_seed, Env, EnvError, MoveWatch, Step};
 use crate::faults::{LidarFaults, SensorFaults, LIDAR_PERIOD_S};
-use crate::perception::State;
 use crate::pose::Pose;
 use crate::record::Trajectory;
 use crate::safety::{choose, Decision, SafetyRules};
@@ -124,33 +126,26 @@ pub struct EvalDecision {
 /// Grid size of the per-region breakdown.
 const GRID: usize = 3;
 
-/// Evaluates `table`'s greedy policy in `world` (default: the world recorded in the table).
+/// Evaluates `table`'s greedy policy in `world` (default: the world recorded in the table):
+/// [`evaluate_shielded`] without faults and without the shield.
 pub fn evaluate(
-    table: &QTable,
+    table: &DesignTable,
     world: Option<Arc<World>>,
     opts: &EvalOptions,
 ) -> Result<EvalReport, EnvError> {
-    let world = match world {
-        Some(w) => w,
-        None => Arc::new(crate::provenance::world(&table.meta)?),
-    };
-    evaluate_policy(
-        &table.meta.config,
-        crate::provenance::sim(&table.meta)?,
-        world,
-        opts,
-        &mut |s, _| table.greedy(s),
-    )
+    evaluate_shielded(table, world, opts, &SensorFaults::default(), None)
 }
 
-/// Evaluates any policy (a table's greedy one, a random baseline...) in the environment of
-/// `cfg` and `sim`.
+/// Evaluates any pilot that picks a column of `actions` (a baseline: random, forward, the
+/// map lookahead...) in the environment of `cfg` and `sim`; each column is flown from the
+/// pose the agent knows, as a table's is.
 pub fn evaluate_policy(
     cfg: &PaperConfig,
     sim: SimConfig,
     world: Arc<World>,
     opts: &EvalOptions,
-    policy: &mut dyn FnMut(State, &Env) -> Action,
+    actions: &ActionDesign,
+    policy: &mut dyn FnMut(&Env) -> usize,
 ) -> Result<EvalReport, EnvError> {
     let mut cfg = cfg.clone();
     if let Some(f) = opts.fidelity {
@@ -160,28 +155,44 @@ pub fn evaluate_policy(
     env.set_max_steps(opts.steps);
     let mut tally = Tally::new(&world, opts);
     for i in 0..opts.starts {
-        let mut s = env.reset(mix_seed(opts.seed, i as u64))?;
+        env.reset(mix_seed(opts.seed, i as u64))?;
         let mut run = tally.begin(&env);
         loop {
-            let a = policy(s, &env);
-            let st = env.step(a);
-            tracing::debug!(start = i, state = %s, action = %a, next = %st.state, "decision");
+            let col = policy(&env);
+            let pose = agent_pose(&env);
+            let (p, yaw_rad) = actions.next_pose(col, pose.pos_ned_m, pose.yaw_rad);
+            let st = env.step_to(p, yaw_rad, actions.reward_class(col), None);
+            tracing::debug!(start = i, col, "decision");
             if run.record(&st) {
                 break;
             }
-            s = st.state;
         }
         tally.end(run, i);
     }
     Ok(tally.report(&world, cfg.sim.fidelity, opts))
 }
 
+/// The world a table evaluates in: `world` if given, else the one it recorded (a table
+/// trained over generated worlds records none: the error says to give one).
+pub fn world_of(table: &DesignTable, world: Option<Arc<World>>) -> Result<Arc<World>, EnvError> {
+    match world {
+        Some(w) => Ok(w),
+        None => match crate::provenance::world(&table.meta)? {
+            Some(w) => Ok(Arc::new(w)),
+            None => Err(EnvError::NoWorld {
+                worlds: table.meta.worlds.len(),
+            }),
+        },
+    }
+}
+
 /// Salt of the per-start seeds of the lidar faults (apart from the starts' own seeds).
 const FAULT_SEED_SALT: u64 = 0xFA17_5EED_0000_0001;
 
 /// Evaluates `table`'s greedy policy as the companion flies it, under sensor `faults`, with
-/// the safety shield on or off. The agent decides on the faulty scan (perception as in
-/// flight, [`crate::perception::state_of`] through [`QPolicy`]) from its estimated pose; the
+/// the safety shield on or off. The agent decides on the faulty scan (as the vehicle delivers
+/// it, the table's sensor layout; perception as in flight, through [`DesignPolicy`]) from its
+/// estimated pose; the
 /// move is the flight's own decision rule ([`choose`]: moves the shield blocks are skipped,
 /// best first; all blocked: [`crate::safety::turn_in_place`]; in physics fidelity also a stop
 /// during a move, looked at every [`LIDAR_PERIOD_S`]) on the same faulty scan. The world judges on the truth: eq. 12 on the
@@ -191,13 +202,15 @@ const FAULT_SEED_SALT: u64 = 0xFA17_5EED_0000_0001;
 /// The shield's threshold is the table's collision distance ([`evaluate_shielded`] takes
 /// another).
 pub fn evaluate_faulted(
-    table: &QTable,
+    table: &DesignTable,
     world: Option<Arc<World>>,
     opts: &EvalOptions,
     faults: &SensorFaults,
     shield: bool,
 ) -> Result<EvalReport, EnvError> {
-    let d_col = table.meta.config.reward.d_collision_m;
+    let d_col = crate::provenance::paper_config(&table.meta)?
+        .reward
+        .d_collision_m;
     evaluate_shielded(table, world, opts, faults, shield.then_some(d_col))
 }
 
@@ -207,7 +220,7 @@ pub fn evaluate_faulted(
 /// distance whatever the shield uses. Starts and fault draws do not depend on it, so two
 /// thresholds are compared on the same starts.
 pub fn evaluate_shielded(
-    table: &QTable,
+    table: &DesignTable,
     world: Option<Arc<World>>,
     opts: &EvalOptions,
     faults: &SensorFaults,
@@ -219,11 +232,8 @@ pub fn evaluate_shielded(
         shield_distance_m,
         fence: None,
     };
-    let world = match world {
-        Some(w) => w,
-        None => Arc::new(crate::provenance::world(&table.meta)?),
-    };
-    let mut cfg = table.meta.config.clone();
+    let world = world_of(table, world)?;
+    let mut cfg = crate::provenance::paper_config(&table.meta)?;
     if let Some(f) = opts.fidelity {
         cfg.sim.fidelity = f;
     }
@@ -231,7 +241,9 @@ pub fn evaluate_shielded(
     sim.estimator.pos_drift_speed_mps = faults.drift_mps;
     let mut env = Env::new(&cfg, sim, world.clone(), opts.seed)?;
     env.set_max_steps(opts.steps);
-    let mut policy = QPolicy::new(table.clone());
+    let mut policy = DesignPolicy::new(table.clone());
+    let actions = table.design().actions.clone();
+    let mut sensor = SensorView::new(table.design().sensor);
     let mut lidar = LidarFaults::new(faults, opts.seed);
     let alt = world.altitude_m;
     let watch = cfg.sim.fidelity == Fidelity::Physics && (shield || faults.needs_move_captures());
@@ -241,14 +253,11 @@ pub fn evaluate_shielded(
     for i in 0..opts.starts {
         env.reset(mix_seed(opts.seed, i as u64))?;
         lidar.reset(mix_seed(opts.seed ^ FAULT_SEED_SALT, i as u64));
-        let mut view = lidar.at_decision(env.scan(), env.time_s()).clone();
+        let t_s = env.time_s();
+        let mut view = lidar.at_decision(sensor.deliver(env.scan()), t_s).clone();
         let mut run = tally.begin(&env);
         loop {
-            let (p, yaw_rad) = env.estimate_pose();
-            let pose = Pose {
-                pos_ned_m: Vec3::new(p.x, p.y, -alt),
-                yaw_rad,
-            };
+            let pose = agent_pose(&env);
             let proposal = policy.propose(&view, &pose);
             // The flight's own decision rule, on the faulty scan.
             let d = choose(&proposal, &view, &pose, &rules);
@@ -264,14 +273,16 @@ pub fn evaluate_shielded(
             interventions += d.shield_override() as u64;
             // The reward sees a left turn for the turn in place (the move is the flight's).
             let (a, next) = (
-                d.action.and_then(|a| a.paper()).unwrap_or(Action::Left),
+                d.action
+                    .map_or(Action::Left, |a| actions.reward_class(a.index)),
                 d.next,
             );
             let st = if watch {
                 let lidar = &mut lidar;
+                let sensor = &mut sensor;
                 let interventions = &mut interventions;
                 let mut on_sample = |t_s: f64, truth: &Scan, (p, yaw_rad): (Vec3, f64)| {
-                    let seen = lidar.during_move(truth, t_s);
+                    let seen = lidar.during_move(sensor.deliver(truth), t_s);
                     let now = Pose {
                         pos_ned_m: Vec3::new(p.x, p.y, -alt),
                         yaw_rad,
@@ -296,7 +307,8 @@ pub fn evaluate_shielded(
             if run.record(&st) {
                 break;
             }
-            view.clone_from(lidar.at_decision(env.scan(), env.time_s()));
+            let t_s = env.time_s();
+            view.clone_from(lidar.at_decision(sensor.deliver(env.scan()), t_s));
         }
         tally.end(run, i);
     }
@@ -461,22 +473,6 @@ impl Tally {
             decisions: Vec::new(),
         }
     }
-}
-
-/// An upper-bound baseline, not a learnable policy: it sees the true map (the paper's three
-/// moves through [`crate::suite::eval::lookahead_col`], the one search for every design).
-pub fn lookahead_action(
-    world: &World,
-    cfg: &ActionConfig,
-    pos_ned_m: Vec3,
-    yaw_rad: f64,
-    depth: u32,
-    clearance_m: f64,
-) -> Action {
-    let moves = crate::design::ActionDesign::paper(cfg);
-    let col =
-        crate::suite::eval::lookahead_col(world, &moves, pos_ned_m, yaw_rad, depth, clearance_m);
-    Action::from_index(col).unwrap_or(Action::Forward)
 }
 
 impl EvalReport {

@@ -13,7 +13,8 @@ use plotters::prelude::*;
 
 use qavoid_sitl::world::{Obstacle, World};
 
-use crate::agent::{Action, QTable};
+use crate::agent::actions::Action;
+use crate::design::DesignTable;
 use crate::perception::State;
 use crate::record::{EpisodeLog, Trajectory};
 
@@ -319,12 +320,24 @@ fn q_colour(q: f64, pos: f64, neg: f64) -> RGBColor {
     }
 }
 
-/// Fig. 9: the Q-table as a heatmap, 144 states (four columns of 36, each row labelled with its
-/// state_id) x 3 actions; each cell shows Q and the visit count; the greedy action (flight
-/// tie-break) is outlined; never-visited pairs are grey.
-pub fn qtable_heatmap(png: &Path, table: &QTable, title: &str) -> Result<(), FigureError> {
+/// Fig. 9: the Q-table of the paper design as a heatmap, 144 states (four columns of 36, each
+/// row labelled with its state_id) x 3 actions; each cell shows Q and the visit count; the
+/// greedy action (flight tie-break) is outlined; never-visited pairs are grey. A table of
+/// another shape is refused (the figure is the paper's).
+pub fn qtable_heatmap(png: &Path, table: &DesignTable, title: &str) -> Result<(), FigureError> {
+    if table.states() != State::COUNT || table.actions() != Action::ALL.len() {
+        return Err(FigureError {
+            path: png.display().to_string(),
+            message: format!(
+                "Fig. 9 draws the paper design's 144 states x 3 actions; this table is {} x {} \
+                 (`qavoid inspect --qtable FILE` prints any table)",
+                table.states(),
+                table.actions()
+            ),
+        });
+    }
     let all: Vec<f64> = (0..State::COUNT)
-        .flat_map(|i| *table.row(State::from_index(i).expect("i < 144")))
+        .flat_map(|i| table.row(i).to_vec())
         .collect();
     let pos = all.iter().copied().fold(0.0, f64::max);
     let neg = -all.iter().copied().fold(0.0, f64::min);
@@ -370,11 +383,11 @@ pub fn qtable_heatmap(png: &Path, table: &QTable, title: &str) -> Result<(), Fig
                         (x0 + 6, y + 5),
                         (FONT, 14).into_font(),
                     ))?;
-                    let greedy = table.greedy(s);
+                    let greedy = table.ranked(i)[0];
                     for a in Action::ALL {
                         let x = x0 + label_w + a.index() as i32 * cell_w;
-                        let q = table.q(s, a);
-                        let v = table.visits(s)[a.index()];
+                        let q = table.q(i, a.index());
+                        let v = table.visits(i)[a.index()];
                         let fill = if v == 0 {
                             RGBColor(215, 215, 215)
                         } else {
@@ -384,7 +397,7 @@ pub fn qtable_heatmap(png: &Path, table: &QTable, title: &str) -> Result<(), Fig
                             [(x, y), (x + cell_w - 2, y + row_h - 2)],
                             fill.filled(),
                         ))?;
-                        if v > 0 && a == greedy {
+                        if v > 0 && a.index() == greedy {
                             root.draw(&Rectangle::new(
                                 [(x, y), (x + cell_w - 2, y + row_h - 2)],
                                 BLACK.stroke_width(2),
@@ -663,7 +676,6 @@ mod tests {
 #[cfg(test)]
 mod render_tests {
     use super::*;
-    use crate::agent::qtable::tests::meta;
     use qavoid_sitl::world::Rect;
 
     /// Where to write: a temp dir, or `QAVOID_FIG_DIR` to keep the pictures for a look.
@@ -703,13 +715,13 @@ mod render_tests {
         training_curves(&p, &log, "synthetic").unwrap();
         assert_written(&p);
         // Fig. 9 from a table with a few values
-        let mut t = QTable::new(meta());
+        let mut t =
+            crate::fixtures::design_table(crate::design::config::LongFlightConfig::paper("w"));
         for i in (0..144).step_by(3) {
-            let s = State::from_index(i).unwrap();
-            t.set(s, Action::Forward, (i as f64 - 70.0) / 10.0);
-            t.set(s, Action::Left, if i % 2 == 0 { -60.0 } else { 1.0 });
-            t.visit(s, Action::Forward);
-            t.visit(s, Action::Left);
+            t.set(i, 0, (i as f64 - 70.0) / 10.0);
+            t.set(i, 1, if i % 2 == 0 { -60.0 } else { 1.0 });
+            t.visit(i, 0);
+            t.visit(i, 1);
         }
         let p = dir.join("qtable.png");
         qtable_heatmap(&p, &t, "synthetic").unwrap();

@@ -10,8 +10,8 @@ use mavlink::dialects::ardupilotmega::{MavFrame, OBSTACLE_DISTANCE_DATA};
 use qavoid_sitl::contract::geometry::{wrap_180, wrap_pi, Vec3};
 use qavoid_sitl::contract::scan::{Beam, Scan};
 
+use crate::agent::actions::Action;
 use crate::agent::policy::{Candidate, Policy, Proposal};
-use crate::agent::Action;
 use crate::design::config::LongFlightConfig;
 use crate::design::table::{DesignMeta, DesignTable};
 use crate::mission::{
@@ -176,5 +176,6 @@ pub fn design_table(config: LongFlightConfig) -> DesignTable {
         episodes: 0,
         interrupted: false,
         worlds: vec![],
+        world: None,
     })
 }

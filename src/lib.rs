@@ -9,8 +9,10 @@
 //!   codec, OBSTACLE_DISTANCE / DISTANCE_SENSOR -> the merged scan, the telemetry, and the
 //!   pilot loop that feeds the mission what the link saw and sends what it answers.
 //! - [`perception`]: the scan -> the paper's state (x1..x4, state_id).
-//! - [`agent`]: the policy ([`agent::policy`]: `Policy`, `QPolicy`, `Proposal`), the actions
-//!   (next poses), the Q-table and its file format, Q-learning.
+//! - [`agent`]: the policy ([`agent::policy`]: `Policy`, `Proposal`), the actions (next
+//!   poses), Q-learning and the one training loop ([`agent::episode`]), the version-1 table
+//!   file's reader; THE table and its policy are [`design::DesignTable`] and
+//!   [`design::DesignPolicy`] (the paper's 144 x 3 is the default design).
 //! - [`safety`]: the shield, the geofence, and the ONE decision rule ([`safety::choose`]) that
 //!   picks the move to fly from the policy's proposal, in flight and in evaluation alike.
 //! - [`mission`]: the setpoints and commands of a flight: take-off -> avoid -> hold/land,
@@ -36,6 +38,7 @@
 //! - [`design`]: the state / action / sensor design study (issue 11): designs, their tables,
 //!   the decision rule that flies them, long-flight training.
 //! - [`sweep`]: grids of designs x seeds, trained and evaluated on a suite, sharded, merged.
+//! - [`seeds`]: seeds in parallel and what each seed of a training run writes.
 //! - [`suite`]: generalization suites (worlds never trained on, budgets) and their evaluation.
 //!
 //! The command line (`cli`, one module per subcommand in `commands`) is the binary's, not the
@@ -61,6 +64,7 @@ pub mod provenance;
 pub mod record;
 pub mod reward;
 pub mod safety;
+pub mod seeds;
 pub mod suite;
 pub mod summary;
 pub mod sweep;

@@ -1,11 +1,12 @@
-//! A table's training record, read back typed: the world it was trained in, the simulator
-//! config the trainer ran and (for a design table) the whole long-flight training config.
+//! A table's training record, read back typed: the world it was trained in (when it was one
+//! world file), the simulator config the trainer ran and the whole training config (for a
+//! paper table, the paper's config as the preset design it is).
 //!
-//! The agent keeps these as the trainer wrote them, JSON objects inside `qtable.json`
-//! ([`crate::agent::qtable::TableMeta`], [`crate::design::table::DesignMeta`]), so flying a
-//! table needs no simulator type and a table still flies when the simulator's config schema
-//! has moved on. Evaluation, `inspect` and the demo rebuild the training environment from here;
-//! [`load_table`] and [`load_design_table`] load a table for them and check its record whole.
+//! The table keeps these as the trainer wrote them, JSON objects inside `qtable.json`
+//! ([`crate::design::table::DesignMeta`]), so flying a table needs no simulator type and a
+//! table still flies when the simulator's config schema has moved on. Evaluation, `inspect`
+//! and the demo rebuild the training environment from here; [`load_table`] loads a table of
+//! either file version for them and checks its record whole.
 
 use std::path::Path;
 
@@ -13,7 +14,8 @@ use qavoid_sitl::contract::config::ConfigError;
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
 
-use crate::agent::qtable::{QTable, QTableError, TableMeta};
+use crate::agent::qtable::QTableError;
+use crate::config::PaperConfig;
 use crate::design::config::LongFlightConfig;
 use crate::design::table::{DesignMeta, DesignTable};
 
@@ -48,19 +50,28 @@ pub fn record_training(config: &LongFlightConfig) -> serde_json::Value {
     v
 }
 
-/// The world a paper table was trained in, checked as a world file would be.
-pub fn world(meta: &TableMeta) -> Result<World, ProvenanceError> {
-    decode(&meta.world, "meta.world", "world", World::validate)
+/// The one world a table was trained in, checked as a world file would be; `Ok(None)` for a
+/// table trained over generated worlds (it records their names only).
+pub fn world(meta: &DesignMeta) -> Result<Option<World>, ProvenanceError> {
+    meta.world
+        .as_ref()
+        .map(|w| decode(w, "meta.world", "world", World::validate))
+        .transpose()
 }
 
-/// The simulator config a paper table was trained with, checked.
-pub fn sim(meta: &TableMeta) -> Result<SimConfig, ProvenanceError> {
+/// The simulator config a table was trained with, checked.
+pub fn sim(meta: &DesignMeta) -> Result<SimConfig, ProvenanceError> {
     decode(&meta.sim, "meta.sim", "simulator", SimConfig::validate)
 }
 
-/// The simulator config a design table was trained with, checked.
-pub fn design_sim(meta: &DesignMeta) -> Result<SimConfig, ProvenanceError> {
-    decode(&meta.sim, "meta.sim", "simulator", SimConfig::validate)
+/// [`sim`] under the name it had while two table types existed (kept so that code written
+/// then still builds).
+pub use self::sim as design_sim;
+
+/// The environment's config of a table's training: [`design_config`] as the environment
+/// reads it ([`LongFlightConfig::paper_config`]).
+pub fn paper_config(meta: &DesignMeta) -> Result<PaperConfig, ProvenanceError> {
+    Ok(design_config(meta)?.paper_config())
 }
 
 /// The long-flight training config a design table was trained with, checked (its design is
@@ -80,22 +91,18 @@ pub fn design_config(meta: &DesignMeta) -> Result<LongFlightConfig, ProvenanceEr
     )
 }
 
-/// [`QTable::load`], then the training record checked too: what evaluation loads.
-pub fn load_table(path: &Path) -> Result<QTable, QTableError> {
-    let t = QTable::load(path)?;
-    world(&t.meta).map_err(|e| at(path, e))?;
+/// [`DesignTable::load`] (either file version), then the training record checked too: what
+/// evaluation, `inspect` and replay load.
+pub fn load_table(path: &Path) -> Result<DesignTable, QTableError> {
+    let t = DesignTable::load(path)?;
+    design_config(&t.meta).map_err(|e| at(path, e))?;
     sim(&t.meta).map_err(|e| at(path, e))?;
+    world(&t.meta).map_err(|e| at(path, e))?;
     Ok(t)
 }
 
-/// [`DesignTable::load`], then the training record checked too (for a paper table read as the
-/// paper design, the paper table's record).
-pub fn load_design_table(path: &Path) -> Result<DesignTable, QTableError> {
-    let t = DesignTable::load(path)?;
-    design_config(&t.meta).map_err(|e| at(path, e))?;
-    design_sim(&t.meta).map_err(|e| at(path, e))?;
-    Ok(t)
-}
+/// [`load_table`] under the name it had while two table types existed.
+pub use self::load_table as load_design_table;
 
 fn at(path: &Path, e: ProvenanceError) -> QTableError {
     QTableError::Invalid {
@@ -124,9 +131,10 @@ fn decode<T: serde::de::DeserializeOwned>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::agent::qtable::V1Table;
 
     fn saved(edit: impl FnOnce(&mut serde_json::Value)) -> (tempfile::TempDir, std::path::PathBuf) {
-        let t = QTable::new(crate::agent::qtable::tests::meta());
+        let t = V1Table::new(crate::agent::qtable::tests::meta());
         let mut j: serde_json::Value = serde_json::from_str(&t.to_json()).unwrap();
         edit(&mut j);
         let d = tempfile::tempdir().unwrap();
@@ -139,8 +147,12 @@ mod tests {
     fn a_good_record_reads_back_as_it_was_written() {
         let (_d, p) = saved(|_| {});
         let t = load_table(&p).unwrap();
-        assert_eq!(world(&t.meta).unwrap().name, "test");
+        assert_eq!(world(&t.meta).unwrap().unwrap().name, "test");
         assert_eq!(sim(&t.meta).unwrap(), SimConfig::default());
+        // saved as version 2 and read back: the same record
+        let d = tempfile::tempdir().unwrap();
+        t.save(&d.path().join("v2.json")).unwrap();
+        assert_eq!(load_table(&d.path().join("v2.json")).unwrap(), t);
     }
 
     #[test]
@@ -161,18 +173,28 @@ mod tests {
             e.contains("`meta.sim`") && e.contains("no_such_field"),
             "{e}"
         );
-        // the agent alone still loads it: flight never reads the record
-        assert!(QTable::load(&p).is_ok());
+        // the table alone still loads it: flight never reads the record
+        assert!(DesignTable::load(&p).is_ok());
     }
 
     #[test]
     fn a_paper_table_read_as_a_design_keeps_its_record_readable() {
-        let t = QTable::new(crate::agent::qtable::tests::meta());
-        let d = DesignTable::from_paper(&t);
+        let t = V1Table::new(crate::agent::qtable::tests::meta());
+        let d = DesignTable::from_v1(&t);
         let c = design_config(&d.meta).unwrap();
         assert_eq!(c.training, t.meta.config.training);
         assert_eq!(c.reward, t.meta.config.reward);
         assert_eq!(c.design, d.meta.design);
-        assert_eq!(design_sim(&d.meta).unwrap(), sim(&t.meta).unwrap());
+        let p = paper_config(&d.meta).unwrap();
+        assert_eq!(
+            (&p.perception, &p.actions, &p.sim),
+            (
+                &t.meta.config.perception,
+                &t.meta.config.actions,
+                &t.meta.config.sim
+            )
+        );
+        assert_eq!(sim(&d.meta).unwrap(), SimConfig::default());
+        assert_eq!(world(&d.meta).unwrap().unwrap().name, "test");
     }
 }

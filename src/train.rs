@@ -1,28 +1,32 @@
-//! Offline training (the paper's protocol): episodes of ε-greedy Q-learning in the environment,
-//! one seed or many in parallel, and the run directory they leave behind (`qtable.json`,
-//! `training.csv`, `summary.json`, Figs. 8-10).
+//! Offline training (the paper's protocol): the paper's config as the preset design it is,
+//! trained in its one world by the one training loop ([`crate::agent::episode::run`] over
+//! [`DecisionEpisodes`]), one seed or many in parallel ([`for_each_seed`], also the long
+//! flights'), and the run directory it leaves behind (`qtable.json`, `training.csv`,
+//! `summary.json`, Figs. 8-10).
 //!
 //! Reproducible: every random stream derives from the seed (start poses per episode, the agent's
 //! exploration and tie-breaking, the simulator's noise), so the same seed gives the same table,
 //! bit for bit, whatever the thread count.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::Instant;
 
 use qavoid_sitl::contract::config::{write_atomic, ConfigError};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
 
-use crate::agent::qtable::{QTable, QTableError, TableMeta};
-use crate::agent::QLearner;
+use crate::agent::qtable::QTableError;
 use crate::config::PaperConfig;
+use crate::design::config::LongFlightConfig;
+use crate::design::table::{DesignMeta, DesignTable};
+use crate::design::train::{train_source, DecisionEpisodes, DesignTrainError, Worlds};
 use crate::env::{env_sim_config, mix_seed, Env, EnvError};
 use crate::eval::{evaluate, EvalOptions, EvalReport};
 use crate::figures::{self, FigureError};
-use crate::perception::State;
 use crate::record::EpisodeLog;
+pub use crate::seeds::{for_each_seed, seed_dir, training_csv, Stats};
 
 /// What to train.
 #[derive(Debug, Clone)]
@@ -97,7 +101,7 @@ impl TrainOptions {
 /// The result of [`train`].
 #[derive(Debug, Clone)]
 pub struct TrainReport {
-    pub table: QTable,
+    pub table: DesignTable,
     pub log: Vec<EpisodeLog>,
     pub interrupted: bool,
     /// Agent decisions taken.
@@ -118,96 +122,44 @@ pub fn train(
     let cfg = &opts.config;
     let episodes = opts.episodes.unwrap_or(cfg.training.episodes);
     let sim = env_sim_config(cfg, opts.sim.clone());
-    let mut env = Env::new(
+    let env = Env::new(
         cfg,
         sim.clone(),
         opts.world.clone(),
         mix_seed(opts.seed, u64::MAX),
     )?;
-    let meta = TableMeta {
-        config: cfg.clone(),
-        seed: opts.seed,
-        world_name: opts.world.name.clone(),
-        world_path: opts.world_path.clone(),
-        world: crate::provenance::record(&*opts.world),
+    let sim_t0 = env.time_s();
+    // The paper is a preset design: its table is the paper design's, trained in one world.
+    let preset = LongFlightConfig::of_paper(cfg, opts.world_path.as_str());
+    let table = DesignTable::new(DesignMeta {
+        design: preset.design.clone(),
+        config: crate::provenance::record_training(&preset),
         sim: crate::provenance::record(&sim),
+        seed: opts.seed,
         episodes: 0,
         interrupted: false,
-    };
-    let mut agent = QLearner::new(
-        QTable::new(meta),
-        &cfg.training,
-        mix_seed(opts.seed, u64::MAX - 1),
-    );
-    let mut log = Vec::with_capacity((episodes as usize).min(1 << 16));
-    let mut agent_steps = 0u64;
-    let t0 = Instant::now();
-    let sim_t0 = env.time_s();
-    let mut interrupted = false;
-    for ep in 0..episodes {
-        if opts
-            .stop
-            .as_ref()
-            .is_some_and(|s| s.load(Ordering::Relaxed))
-        {
-            interrupted = true;
-            break;
-        }
-        let epsilon = agent.epsilon();
-        let mut s = env.reset(mix_seed(opts.seed, ep as u64))?;
-        let mut e = EpisodeLog {
-            episode: ep,
-            reward: 0.0,
-            steps: 0,
-            epsilon,
-            collided: false,
-            contact: false,
-        };
-        loop {
-            let a = agent.select(s);
-            let st = env.step(a);
-            tracing::debug!(
-                episode = ep,
-                state = %s,
-                action = %a,
-                reward = st.reward,
-                next = %st.state,
-                collision = st.info.collision,
-                contact = st.info.contact,
-                "decision"
-            );
-            agent.update(s, a, st.reward, st.state, st.terminated);
-            e.reward += st.reward;
-            e.steps += 1;
-            if st.terminated {
-                agent.record_collision(s, a);
-                e.collided = st.info.collision;
-                e.contact = st.info.contact;
-                break;
-            }
-            if st.truncated {
-                break;
-            }
-            s = st.state;
-        }
-        agent_steps += e.steps as u64;
-        agent.end_episode();
-        on_episode(&e);
-        log.push(e);
-    }
-    let wall_s = t0.elapsed().as_secs_f64();
-    let collided_pairs = agent.collided_pairs();
-    let mut table = agent.table;
-    table.meta.episodes = log.len() as u32;
-    table.meta.interrupted = interrupted;
+        worlds: vec![opts.world.name.clone()],
+        world: Some(crate::provenance::record(&*opts.world)),
+    });
+    let source = DecisionEpisodes::new(Worlds::One(Box::new(env)), table, &preset, opts.seed);
+    let stop = opts.stop.as_deref();
+    let (source, r, learner, wall_s) =
+        train_source(source, &cfg.training, opts.seed, episodes, stop, on_episode).map_err(
+            |e| match e {
+                DesignTrainError::Env(e) => e,
+                DesignTrainError::Config(c) => EnvError::Config(c),
+                // One world file, no goals: nothing else can fail.
+                other => unreachable!("the paper's training draws no goals: {other}"),
+            },
+        )?;
     Ok(TrainReport {
-        table,
-        log,
-        interrupted,
-        agent_steps,
-        sim_time_s: env.time_s() - sim_t0,
+        sim_time_s: source.sim_time_s() - sim_t0,
+        table: source.into_table(),
+        log: r.log,
+        interrupted: r.interrupted,
+        agent_steps: r.agent_steps,
         wall_s,
-        collided_pairs,
+        collided_pairs: learner.collided_pairs(),
     })
 }
 
@@ -225,6 +177,17 @@ pub enum RunError {
     /// The config cannot be trained as it is (what and what to do, in words).
     #[error("{0}")]
     Input(String),
+}
+
+impl From<DesignTrainError> for RunError {
+    fn from(e: DesignTrainError) -> Self {
+        match e {
+            DesignTrainError::Config(c) => RunError::Write(c),
+            DesignTrainError::Env(e) => RunError::Env(e),
+            DesignTrainError::Table(t) => RunError::Table(t),
+            other @ DesignTrainError::NoGoal { .. } => RunError::Input(other.to_string()),
+        }
+    }
 }
 
 /// `summary.json` of one seed.
@@ -257,18 +220,9 @@ impl RunSummary {
         let n = r.log.len();
         let tail = &r.log[n.saturating_sub(50)..];
         let m = tail.len().max(1) as f64;
-        let mut visited_states = 0;
-        let mut visited_pairs = 0;
-        for i in 0..State::COUNT {
-            let v = r
-                .table
-                .visits(State::from_index(i).expect("i < State::COUNT"));
-            visited_states += v.iter().any(|x| *x > 0) as usize;
-            visited_pairs += v.iter().filter(|x| **x > 0).count();
-        }
         RunSummary {
             seed: r.table.meta.seed,
-            world: r.table.meta.world_name.clone(),
+            world: r.table.meta.worlds.join(", "),
             episodes: n as u32,
             interrupted: r.interrupted,
             agent_steps: r.agent_steps,
@@ -279,24 +233,12 @@ impl RunSummary {
             training_contacts: r.log.iter().filter(|e| e.contact).count() as u32,
             last50_mean_reward: tail.iter().map(|e| e.reward).sum::<f64>() / m,
             last50_mean_steps: tail.iter().map(|e| e.steps as f64).sum::<f64>() / m,
-            visited_states,
-            visited_pairs,
+            visited_states: r.table.visited_states(),
+            visited_pairs: r.table.visited_pairs(),
             collided_pairs: r.collided_pairs,
             eval,
         }
     }
-}
-
-/// `training.csv`: episode,reward,steps,epsilon,collided,contact.
-pub fn training_csv(log: &[EpisodeLog]) -> String {
-    let mut s = String::from("episode,reward,steps,epsilon,collided,contact\n");
-    for e in log {
-        s.push_str(&format!(
-            "{},{},{},{},{},{}\n",
-            e.episode, e.reward, e.steps, e.epsilon, e.collided as u8, e.contact as u8
-        ));
-    }
-    s
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, v: &T) -> Result<(), ConfigError> {
@@ -363,33 +305,6 @@ fn run_seed_with_log(
     Ok((summary, report.log))
 }
 
-/// Mean, standard deviation (sample, n - 1), min and max.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Stats {
-    pub mean: f64,
-    pub std: f64,
-    pub min: f64,
-    pub max: f64,
-}
-
-impl Stats {
-    pub fn of(xs: &[f64]) -> Stats {
-        let n = xs.len().max(1) as f64;
-        let mean = xs.iter().sum::<f64>() / n;
-        let var = if xs.len() > 1 {
-            xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
-        } else {
-            0.0
-        };
-        Stats {
-            mean,
-            std: var.sqrt(),
-            min: xs.iter().copied().fold(f64::INFINITY, f64::min),
-            max: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-        }
-    }
-}
-
 /// `summary.json` of a multi-seed run.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SeedsSummary {
@@ -415,37 +330,16 @@ pub fn run_seeds(
     on_episode: &(dyn Fn(u64, &EpisodeLog) + Sync),
 ) -> Result<SeedsSummary, RunError> {
     let t0 = Instant::now();
-    let next = AtomicUsize::new(0);
-    type SeedResult = Result<(RunSummary, Vec<EpisodeLog>), RunError>;
-    let results: Mutex<Vec<(usize, SeedResult)>> = Mutex::new(Vec::new());
-    std::thread::scope(|scope| {
-        for _ in 0..threads.clamp(1, seeds.len().max(1)) {
-            scope.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&seed) = seeds.get(k) else { break };
-                let o = TrainOptions {
-                    seed,
-                    ..opts.clone()
-                };
-                let r =
-                    run_seed_with_log(&o, &seed_dir(dir, seed), eval, &mut |e| on_episode(seed, e));
-                let failed = r.is_err();
-                results
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .push((k, r));
-                if failed {
-                    break;
-                }
-            });
-        }
-    });
-    let mut results = results.into_inner().unwrap_or_else(|p| p.into_inner());
-    results.sort_by_key(|(k, _)| *k);
+    let results = for_each_seed(seeds, threads, |seed| {
+        let o = TrainOptions {
+            seed,
+            ..opts.clone()
+        };
+        run_seed_with_log(&o, &seed_dir(dir, seed), eval, &mut |e| on_episode(seed, e))
+    })?;
     let mut runs = Vec::new();
     let mut logs = Vec::new();
-    for (_, r) in results {
-        let (s, log) = r?;
+    for (s, log) in results {
         logs.push((s.seed, log));
         runs.push(s);
     }
@@ -470,7 +364,6 @@ pub fn run_seeds(
     Ok(s)
 }
 
-/// `dir/seed-N`.
 /// The files [`run_seed`] writes into its directory.
 pub const RUN_FILES: &[&str] = &[
     "qtable.json",
@@ -508,10 +401,6 @@ pub fn check_run_dir(dir: &Path, seeds: &[u64]) -> Result<(), ConfigError> {
     Ok(())
 }
 
-pub fn seed_dir(dir: &Path, seed: u64) -> PathBuf {
-    dir.join(format!("seed-{seed}"))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -544,30 +433,5 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["qtable.png", "seed-2"]);
-    }
-
-    #[test]
-    fn stats_of_a_known_sample() {
-        let s = Stats::of(&[0.9, 1.0, 0.95]);
-        assert!((s.mean - 0.95).abs() < 1e-12);
-        assert!((s.std - 0.05).abs() < 1e-12);
-        assert_eq!((s.min, s.max), (0.9, 1.0));
-        assert_eq!(Stats::of(&[0.5]).std, 0.0);
-    }
-
-    #[test]
-    fn csv_has_the_issue_columns() {
-        let e = EpisodeLog {
-            episode: 3,
-            reward: -1.5,
-            steps: 10,
-            epsilon: 0.5,
-            collided: true,
-            contact: false,
-        };
-        assert_eq!(
-            training_csv(&[e]),
-            "episode,reward,steps,epsilon,collided,contact\n3,-1.5,10,0.5,1,0\n"
-        );
     }
 }

@@ -591,7 +591,7 @@ pub fn mavlink_frame_parse(data: &[u8]) {
 pub fn file_parse(data: &[u8]) {
     let text = String::from_utf8_lossy(data);
     let q = Path::new("fuzz-q.json");
-    if let Err(e) = qavoid::agent::qtable::QTable::from_json(&text, q) {
+    if let Err(e) = qavoid::design::DesignTable::from_json(&text, q) {
         assert!(e.to_string().contains("fuzz-q.json"), "{e}");
     }
     let c = Path::new("fuzz-config.toml");

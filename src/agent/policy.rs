@@ -1,18 +1,14 @@
 //! The policy step of the data flow (scan -> state -> **policy** -> safety -> setpoint): the
-//! [`Policy`] trait flight and evaluation decide through, its answer ([`Proposal`]: moves best
-//! first, each a [`Candidate`]) and the Q-table as a policy ([`QPolicy`]). Perception and
-//! action geometry come from the table's own training config (the SAME perception as
-//! training, whatever `configs/paper.toml` says today). Which candidate is flown is the safety
-//! rule's choice (`safety::choose`), not the policy's.
-
-use std::path::Path;
+//! [`Policy`] trait flight and evaluation decide through and its answer ([`Proposal`]: moves
+//! best first, each a [`Candidate`]). The table as a policy is
+//! [`crate::design::DesignPolicy`] (every table, the paper's 144 x 3 included: its perception
+//! and action geometry come from the table's own record, the SAME as training, whatever
+//! `configs/paper.toml` says today). Which candidate is flown is the safety rule's choice
+//! (`safety::choose`), not the policy's.
 
 use qavoid_sitl::contract::scan::Scan;
 
-use crate::agent::actions::{Action, ActionConfig};
-use crate::agent::qtable::{QTable, QTableError};
-use crate::config::{PaperConfig, PerceptionConfig};
-use crate::perception::state_of;
+use crate::agent::actions::Action;
 use crate::pose::Pose;
 
 /// Which action a candidate is: its column in the policy's table and its name in the decision
@@ -92,84 +88,5 @@ pub trait Policy {
     /// flight at the last waypoint or when the goal stays unreachable. Default: nothing.
     fn report(&mut self, _pose: &Pose, _now_s: f64) -> PolicyReport {
         PolicyReport::default()
-    }
-}
-
-/// The greedy Q-policy (forward first on ties), with the other actions as fallbacks in
-/// order of value for the shield and the geofence.
-#[derive(Debug, Clone)]
-pub struct QPolicy {
-    pub table: QTable,
-    perception: PerceptionConfig,
-    actions: ActionConfig,
-}
-
-impl QPolicy {
-    pub fn new(table: QTable) -> Self {
-        let perception = table.meta.config.perception.clone();
-        let actions = table.meta.config.actions.clone();
-        Self {
-            table,
-            perception,
-            actions,
-        }
-    }
-
-    pub fn load(path: &Path) -> Result<Self, QTableError> {
-        Ok(Self::new(QTable::load(path)?))
-    }
-
-    /// The training config the table carries.
-    pub fn config(&self) -> &PaperConfig {
-        &self.table.meta.config
-    }
-
-    /// Actions best first: the greedy one (forward first on ties), then by value.
-    pub fn ranked(row: &[f64; 3]) -> [Action; 3] {
-        let greedy_first = |a: &Action, b: &Action| {
-            row[b.index()]
-                .total_cmp(&row[a.index()])
-                .then(a.index().cmp(&b.index()))
-        };
-        let mut all = Action::ALL;
-        all.sort_by(greedy_first);
-        all
-    }
-}
-
-impl Policy for QPolicy {
-    fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
-        let s = state_of(scan, &self.perception);
-        let ranked = Self::ranked(self.table.row(s));
-        debug_assert_eq!(ranked[0], self.table.greedy(s));
-        Proposal {
-            state_id: s.id(),
-            candidates: ranked
-                .iter()
-                .map(|a| {
-                    let (pos, yaw) = a.next_pose(pose.pos_ned_m, pose.yaw_rad, &self.actions);
-                    Candidate {
-                        action: (*a).into(),
-                        next: Pose {
-                            pos_ned_m: pos,
-                            yaw_rad: yaw,
-                        },
-                    }
-                })
-                .collect(),
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn ranking_is_greedy_first_and_forward_first_on_ties() {
-        use Action::*;
-        assert_eq!(QPolicy::ranked(&[0.0, 0.0, 0.0]), [Forward, Left, Right]);
-        assert_eq!(QPolicy::ranked(&[0.1, 0.5, 0.5]), [Left, Right, Forward]);
-        assert_eq!(QPolicy::ranked(&[-1.0, -2.0, 3.0]), [Right, Forward, Left]);
     }
 }

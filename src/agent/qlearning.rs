@@ -1,14 +1,15 @@
-//! Tabular Q-learning (Section II): ε-greedy selection (eq. 2) with seeded random tie-breaking,
-//! the ε schedule (eq. 3), the update (eq. 1) with terminal vs time-limit handling, and the
-//! Section V option `forbid_collided_actions`.
+//! Tabular Q-learning (Section II) over any table ([`DesignTable`]: the paper's 144 x 3 is its
+//! default design): ε-greedy selection (eq. 2) with seeded random tie-breaking, the ε schedule
+//! (eq. 3), the update (eq. 1) with terminal vs time-limit handling, and the Section V option
+//! `forbid_collided_actions`. The one learner of every trainer; the random stream is an
+//! argument (the episode loop, [`crate::agent::episode`], owns it and shares it with the
+//! environment's own draws, so one seed fixes everything).
 
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::agent::actions::Action;
-use crate::agent::qtable::QTable;
 use crate::config::TrainingConfig;
-use crate::perception::State;
+use crate::design::table::DesignTable;
 
 /// Eq. 3: ε for the next episode.
 pub fn next_epsilon(epsilon: f64, cfg: &TrainingConfig) -> f64 {
@@ -26,27 +27,32 @@ pub fn updated_q(q: f64, r: f64, max_next: f64, terminal: bool, alpha: f64, gamm
     (1.0 - alpha) * q + alpha * target
 }
 
-/// The learning agent: its table, ε, its own seeded random stream, and the Section V memory.
+/// The learner: ε, the training config and the Section V memory. The table it learns is the
+/// episode source's (the policy being trained flies it), handed in at each call.
+#[derive(Debug, Clone)]
 pub struct QLearner {
-    pub table: QTable,
     epsilon: f64,
-    rng: ChaCha8Rng,
     cfg: TrainingConfig,
-    /// `forbidden[s][a]`: `a` led to a collision from `s` (kept even when the option is off, so
-    /// reports can count it).
-    forbidden: Vec<[bool; 3]>,
+    cols: usize,
+    /// `forbidden[s * cols + a]`: `a` led to a collision from `s` (kept even when the option is
+    /// off, so reports can count it).
+    forbidden: Vec<bool>,
 }
 
 impl QLearner {
-    /// A learner starting from `table` with ε0, seeded.
-    pub fn new(table: QTable, cfg: &TrainingConfig, seed: u64) -> Self {
+    /// A learner for tables of `rows` x `cols`, starting at ε0.
+    pub fn new(cfg: &TrainingConfig, rows: usize, cols: usize) -> Self {
         Self {
-            table,
             epsilon: cfg.epsilon0,
-            rng: ChaCha8Rng::seed_from_u64(seed),
             cfg: cfg.clone(),
-            forbidden: vec![[false; 3]; State::COUNT],
+            cols,
+            forbidden: vec![false; rows * cols],
         }
+    }
+
+    /// A learner for `table`'s shape.
+    pub fn for_table(cfg: &TrainingConfig, table: &DesignTable) -> Self {
+        Self::new(cfg, table.states(), table.actions())
     }
 
     /// ε for the current episode.
@@ -54,70 +60,76 @@ impl QLearner {
         self.epsilon
     }
 
-    /// The actions exploration may pick in `s`: all, or (with `forbid_collided_actions`) those
-    /// that never crashed from `s` unless every action there has.
-    fn allowed(&self, s: State) -> [bool; 3] {
-        let f = self.forbidden[s.index()];
-        if self.cfg.forbid_collided_actions && !f.iter().all(|x| *x) {
-            [!f[0], !f[1], !f[2]]
-        } else {
-            [true; 3]
-        }
+    /// Whether exploration may pick column `a` in row `s`: always, or (with
+    /// `forbid_collided_actions`) if it never crashed from `s` unless every column there has.
+    fn allowed(&self, s: usize) -> impl Fn(usize) -> bool + '_ {
+        let f = &self.forbidden[s * self.cols..(s + 1) * self.cols];
+        let restrict = self.cfg.forbid_collided_actions && !f.iter().all(|x| *x);
+        move |a| !restrict || !f[a]
     }
 
-    fn pick<F: Fn(usize) -> bool>(&mut self, ok: F) -> Action {
-        let n = (0..3).filter(|&i| ok(i)).count();
+    /// The `k`-th (0-based, uniform) column among those `ok` accepts.
+    fn pick(&self, ok: impl Fn(usize) -> bool, rng: &mut ChaCha8Rng) -> usize {
+        let n = (0..self.cols).filter(|&i| ok(i)).count();
         debug_assert!(n > 0);
-        let mut k = self.rng.random_range(0..n.max(1));
-        for a in Action::ALL {
-            if ok(a.index()) {
+        let mut k = rng.random_range(0..n.max(1));
+        for a in 0..self.cols {
+            if ok(a) {
                 if k == 0 {
                     return a;
                 }
                 k -= 1;
             }
         }
-        Action::Forward
+        0
     }
 
-    /// Eq. 2: with probability ε a random (allowed) action, otherwise a greedy one; ties among
+    /// Eq. 2: with probability ε a random (allowed) column, otherwise a greedy one; ties among
     /// the best are broken at random (seeded), as SPEC asks for training.
-    pub fn select(&mut self, s: State) -> Action {
+    pub fn select(&self, table: &DesignTable, s: usize, rng: &mut ChaCha8Rng) -> usize {
         let allowed = self.allowed(s);
-        if self.rng.random::<f64>() < self.epsilon {
-            return self.pick(|i| allowed[i]);
+        if rng.random::<f64>() < self.epsilon {
+            return self.pick(&allowed, rng);
         }
-        let row = *self.table.row(s);
-        let best = (0..3)
-            .filter(|&i| allowed[i])
+        let row = table.row(s);
+        let best = (0..self.cols)
+            .filter(|&i| allowed(i))
             .map(|i| row[i])
             .fold(f64::NEG_INFINITY, f64::max);
-        self.pick(|i| allowed[i] && row[i] == best)
+        self.pick(|i| allowed(i) && row[i] == best, rng)
     }
 
-    /// Eq. 1 for one transition; counts the visit; remembers a collision for Section V.
-    pub fn update(&mut self, s: State, a: Action, r: f64, s_next: State, terminal: bool) {
-        let max_next = self.table.max_q(s_next);
+    /// Eq. 1 for one transition of `table`; counts the visit.
+    pub fn update(
+        &self,
+        table: &mut DesignTable,
+        s: usize,
+        a: usize,
+        r: f64,
+        s_next: usize,
+        terminal: bool,
+    ) {
+        let max_next = table.max_q(s_next);
         let q = updated_q(
-            self.table.q(s, a),
+            table.q(s, a),
             r,
             max_next,
             terminal,
             self.cfg.alpha,
             self.cfg.gamma,
         );
-        self.table.set(s, a, q);
-        self.table.visit(s, a);
+        table.set(s, a, q);
+        table.visit(s, a);
     }
 
     /// Marks `a` as having crashed from `s` (Section V).
-    pub fn record_collision(&mut self, s: State, a: Action) {
-        self.forbidden[s.index()][a.index()] = true;
+    pub fn record_collision(&mut self, s: usize, a: usize) {
+        self.forbidden[s * self.cols + a] = true;
     }
 
     /// Number of (state, action) pairs that crashed at least once.
     pub fn collided_pairs(&self) -> usize {
-        self.forbidden.iter().flatten().filter(|x| **x).count()
+        self.forbidden.iter().filter(|x| **x).count()
     }
 
     /// Eq. 3, after each episode.
@@ -129,7 +141,11 @@ impl QLearner {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agent::qtable::tests::meta;
+    use rand::SeedableRng;
+
+    fn table() -> DesignTable {
+        crate::fixtures::design_table(crate::design::config::LongFlightConfig::paper("w.toml"))
+    }
 
     #[test]
     fn update_matches_a_hand_computed_example() {
@@ -143,15 +159,15 @@ mod tests {
     #[test]
     fn learner_update_reads_the_next_state_row() {
         let cfg = TrainingConfig::default();
-        let mut l = QLearner::new(QTable::new(meta()), &cfg, 1);
-        let (s, s2) = (State::from_index(5).unwrap(), State::from_index(9).unwrap());
-        l.table.set(s2, Action::Right, 4.0);
-        l.update(s, Action::Left, 0.2, s2, false);
+        let mut t = table();
+        let l = QLearner::for_table(&cfg, &t);
+        t.set(9, 2, 4.0);
+        l.update(&mut t, 5, 1, 0.2, 9, false);
         // 0.5 * (0.2 + 0.95 * 4) = 2.0
-        assert!((l.table.q(s, Action::Left) - 2.0).abs() < 1e-12);
-        assert_eq!(l.table.visits(s), &[0, 1, 0]);
-        l.update(s, Action::Forward, -100.0, s2, true);
-        assert_eq!(l.table.q(s, Action::Forward), -50.0);
+        assert!((t.q(5, 1) - 2.0).abs() < 1e-12);
+        assert_eq!(t.visits(5), &[0, 1, 0]);
+        l.update(&mut t, 5, 0, -100.0, 9, true);
+        assert_eq!(t.q(5, 0), -50.0);
     }
 
     #[test]
@@ -181,20 +197,22 @@ mod tests {
             epsilon_min: 0.0,
             ..TrainingConfig::default()
         };
-        let s = State::from_index(0).unwrap();
-        let picks = |seed| {
-            let mut l = QLearner::new(QTable::new(meta()), &cfg, seed);
-            (0..60).map(|_| l.select(s)).collect::<Vec<_>>()
+        let mut t = table();
+        let l = QLearner::for_table(&cfg, &t);
+        let picks = |t: &DesignTable, seed| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            (0..60)
+                .map(|_| l.select(t, 0, &mut rng))
+                .collect::<Vec<_>>()
         };
-        let a = picks(3);
-        assert_eq!(a, picks(3), "same seed, same choices");
-        for act in Action::ALL {
-            assert!(a.contains(&act), "ties reach every action");
+        let a = picks(&t, 3);
+        assert_eq!(a, picks(&t, 3), "same seed, same choices");
+        for col in 0..3 {
+            assert!(a.contains(&col), "ties reach every action");
         }
         // a strict best is always taken with ε = 0
-        let mut l = QLearner::new(QTable::new(meta()), &cfg, 3);
-        l.table.set(s, Action::Right, 0.1);
-        assert!((0..50).all(|_| l.select(s) == Action::Right));
+        t.set(0, 2, 0.1);
+        assert!(picks(&t, 3).iter().all(|&c| c == 2));
     }
 
     #[test]
@@ -203,14 +221,15 @@ mod tests {
             forbid_collided_actions: true,
             ..TrainingConfig::default()
         };
-        let s = State::from_index(7).unwrap();
-        let mut l = QLearner::new(QTable::new(meta()), &cfg, 9);
-        l.record_collision(s, Action::Forward);
-        l.record_collision(s, Action::Left);
-        assert!((0..100).all(|_| l.select(s) == Action::Right));
-        l.record_collision(s, Action::Right);
-        let picks: Vec<_> = (0..100).map(|_| l.select(s)).collect();
-        assert!(Action::ALL.iter().all(|a| picks.contains(a)));
+        let t = table();
+        let mut l = QLearner::for_table(&cfg, &t);
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        l.record_collision(7, 0);
+        l.record_collision(7, 1);
+        assert!((0..100).all(|_| l.select(&t, 7, &mut rng) == 2));
+        l.record_collision(7, 2);
+        let picks: Vec<_> = (0..100).map(|_| l.select(&t, 7, &mut rng)).collect();
+        assert!((0..3).all(|a| picks.contains(&a)));
         assert_eq!(l.collided_pairs(), 3);
     }
 }

@@ -1,14 +1,18 @@
-//! The Q-table (144 states x 3 actions, with visit counts) and its file format, `qtable.json`.
+//! The version-1 table file (`qtable.json` of the paper's 144 x 3, as qavoid wrote it before
+//! the one table, [`crate::design::table::DesignTable`], took over): its reader, which the
+//! table's loader calls for a version-1 file ([`DesignTable::from_json`]), and its writer, which
+//! keeps old files reproducible for the reader's tests and tools. Nothing flies or trains a
+//! [`V1Table`]: it becomes the paper design's table on load ([`DesignTable::from_v1`]).
 //!
 //! The file is versioned and self-describing: it carries the state-space definition it was
 //! trained for (bins, areas, zones, actions), the whole config, the seed, the world (its name,
 //! the path it was loaded from, and the world itself, so evaluation reproduces the training
 //! world even if the file moved), and the episodes trained. Loading checks all of it and never
-//! panics: every problem is a [`QTableError`] naming the file and what is wrong.
+//! panics: every problem is a [`QTableError`] naming the file and what is wrong. The error
+//! type is every table file's.
 //!
-//! The training environment (the world and the simulator config) is kept as the trainer
-//! recorded it, a JSON object: the agent flies without reading it, so it names no simulator
-//! type. [`crate::provenance`] reads it back, typed and checked, for evaluation.
+//! [`DesignTable::from_json`]: crate::design::table::DesignTable::from_json
+//! [`DesignTable::from_v1`]: crate::design::table::DesignTable::from_v1
 
 use std::path::Path;
 
@@ -18,7 +22,7 @@ use crate::perception::{PerceptionConfig, State};
 
 /// The `format` field of a Q-table file.
 pub const FORMAT: &str = "qavoid-qtable";
-/// The current (and only) format version.
+/// The version this module reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
 
 /// A Q-table file could not be used.
@@ -33,10 +37,11 @@ pub enum QTableError {
 }
 
 /// What to do about a file that is not a table we can use.
-const REMEDY: &str = "train a new table with `qavoid train`, or restore this one from a copy";
+pub(crate) const REMEDY: &str =
+    "train a new table with `qavoid train`, or restore this one from a copy";
 
 /// A JSON error in words: where, and whether the file looks cut short or damaged.
-fn json_problem(e: &serde_json::Error) -> String {
+pub(crate) fn json_problem(e: &serde_json::Error) -> String {
     use serde_json::error::Category;
     match e.classify() {
         Category::Eof => {
@@ -111,7 +116,7 @@ pub struct TableMeta {
 
 /// The Q-table: 144 x 3 values and visit counts, plus where it came from.
 #[derive(Debug, Clone, PartialEq)]
-pub struct QTable {
+pub struct V1Table {
     q: Vec<[f64; 3]>,
     visits: Vec<[u64; 3]>,
     /// Provenance, written into the file.
@@ -139,7 +144,7 @@ struct File {
     rows: Vec<FileRow>,
 }
 
-impl QTable {
+impl V1Table {
     /// A table of zeros (eq. 1: Q starts at 0).
     pub fn new(meta: TableMeta) -> Self {
         Self {
@@ -223,14 +228,14 @@ impl QTable {
 
     /// Reads and checks a file: format, version, state space (against the config it records),
     /// shape 144 x 3, finite values.
-    pub fn load(path: &Path) -> Result<QTable, QTableError> {
+    pub fn load(path: &Path) -> Result<V1Table, QTableError> {
         let text = qavoid_sitl::contract::config::read_text(path)?;
         Self::from_json(&text, path)
     }
 
-    /// [`QTable::load`], then also checks the table's state space is `expected` (the one the
+    /// [`V1Table::load`], then also checks the table's state space is `expected` (the one the
     /// caller perceives with).
-    pub fn load_expecting(path: &Path, expected: &StateSpace) -> Result<QTable, QTableError> {
+    pub fn load_expecting(path: &Path, expected: &StateSpace) -> Result<V1Table, QTableError> {
         let t = Self::load(path)?;
         let got = t.state_space();
         if &got != expected {
@@ -247,7 +252,7 @@ impl QTable {
     }
 
     /// Parses file text; `path` names the file in errors.
-    pub fn from_json(text: &str, path: &Path) -> Result<QTable, QTableError> {
+    pub fn from_json(text: &str, path: &Path) -> Result<V1Table, QTableError> {
         // The header first, so that a file of another version gets a version error rather than
         // a field error.
         let h: serde_json::Value =
@@ -357,7 +362,7 @@ impl QTable {
                 visits[i][k] = r.visits[k];
             }
         }
-        Ok(QTable {
+        Ok(V1Table {
             q,
             visits,
             meta: f.meta,
@@ -406,8 +411,8 @@ pub(crate) mod tests {
         }
     }
 
-    fn table() -> QTable {
-        let mut t = QTable::new(meta());
+    fn table() -> V1Table {
+        let mut t = V1Table::new(meta());
         let s = State::from_id(1023).unwrap();
         t.set(s, Action::Left, 0.1 + 0.2);
         t.set(s, Action::Right, -1e-300);
@@ -421,14 +426,14 @@ pub(crate) mod tests {
         let p = d.path().join("q.json");
         let t = table();
         t.save(&p).unwrap();
-        let u = QTable::load(&p).unwrap();
+        let u = V1Table::load(&p).unwrap();
         assert_eq!(t, u);
         assert_eq!(u.visits(State::from_id(1023).unwrap()), &[0, 1, 0]);
     }
 
     #[test]
     fn greedy_breaks_ties_forward_first() {
-        let mut t = QTable::new(meta());
+        let mut t = V1Table::new(meta());
         let s = State::from_index(0).unwrap();
         assert_eq!(t.greedy(s), Action::Forward);
         t.set(s, Action::Left, 1.0);
@@ -439,7 +444,7 @@ pub(crate) mod tests {
     }
 
     fn err_of(text: &str) -> String {
-        QTable::from_json(text, Path::new("bad.json"))
+        V1Table::from_json(text, Path::new("bad.json"))
             .unwrap_err()
             .to_string()
     }
@@ -478,13 +483,13 @@ pub(crate) mod tests {
             bins_m: [2.0, 4.0],
             ..PerceptionConfig::default()
         };
-        let e = QTable::load_expecting(&p, &StateSpace::new(&other, &ActionConfig::default()))
+        let e = V1Table::load_expecting(&p, &StateSpace::new(&other, &ActionConfig::default()))
             .unwrap_err()
             .to_string();
         assert!(e.contains("different state space"), "{e}");
         let same = StateSpace::new(&PerceptionConfig::default(), &ActionConfig::default());
-        assert!(QTable::load_expecting(&p, &same).is_ok());
-        let e = QTable::load(&d.path().join("missing.json"))
+        assert!(V1Table::load_expecting(&p, &same).is_ok());
+        let e = V1Table::load(&d.path().join("missing.json"))
             .unwrap_err()
             .to_string();
         assert!(
@@ -495,7 +500,7 @@ pub(crate) mod tests {
 
     /// Every problem a bad table file has must come back as an error naming the file.
     fn assert_refused(text: &str, what: &str, needle: &str) {
-        match QTable::from_json(text, Path::new("bad.json")) {
+        match V1Table::from_json(text, Path::new("bad.json")) {
             Ok(_) => panic!("{what}: accepted"),
             Err(e) => {
                 let e = e.to_string();
@@ -547,7 +552,7 @@ pub(crate) mod tests {
             let text = String::from_utf8(b).unwrap();
             // THEN it is refused naming the file, or (a digit changed into a digit) loads as a
             // valid table: finite values, the state space its config defines
-            match QTable::from_json(&text, Path::new("bad.json")) {
+            match V1Table::from_json(&text, Path::new("bad.json")) {
                 Err(e) => {
                     refused += 1;
                     assert!(e.to_string().starts_with("bad.json: "), "{e}");
@@ -691,11 +696,11 @@ pub(crate) mod tests {
     #[test]
     fn unreadable_table_paths_name_the_file() {
         let d = tempfile::tempdir().unwrap();
-        let e = QTable::load(d.path()).unwrap_err().to_string();
+        let e = V1Table::load(d.path()).unwrap_err().to_string();
         assert!(e.contains("is a directory"), "{e}");
         let p = d.path().join("bin.json");
         std::fs::write(&p, [0x7b, 0xff, 0x00, 0x7d]).unwrap();
-        let e = QTable::load(&p).unwrap_err().to_string();
+        let e = V1Table::load(&p).unwrap_err().to_string();
         assert!(e.contains("bin.json") && e.contains("not UTF-8"), "{e}");
     }
 
@@ -707,7 +712,7 @@ pub(crate) mod tests {
         table().save(&p).unwrap();
         let before = std::fs::read(&p).unwrap();
         // WHEN a save to a path under that file fails (a file is in the way of the directory)
-        let e = QTable::new(meta())
+        let e = V1Table::new(meta())
             .save(&p.join("nested.json"))
             .unwrap_err()
             .to_string();
@@ -720,7 +725,7 @@ pub(crate) mod tests {
         assert!(r.is_err());
         // THEN the good table is still there, whole, and nothing else is left beside it
         assert_eq!(std::fs::read(&p).unwrap(), before);
-        assert!(QTable::load(&p).is_ok());
+        assert!(V1Table::load(&p).is_ok());
         assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
     }
 }

@@ -10,10 +10,8 @@ use anyhow::Context;
 use super::common::{ctrl_c, load_signing_key};
 use super::flight::{draw_flight_to_goals, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::{fly_to_goals, GoalArgs};
-use qavoid::agent::policy::QPolicy;
-use qavoid::agent::QTable;
 use qavoid::design::train::{train_seeds, DesignTrainOptions};
-use qavoid::design::DesignTable;
+use qavoid::design::{DesignPolicy, DesignTable};
 use qavoid::link::address::Address;
 use qavoid::mission::settings::FlightSettings;
 use qavoid::mission::Outcome;
@@ -84,7 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let table_path = args.out.join("qtable.json");
     let table = if table_path.exists() && !args.retrain {
         println!("using the trained table {}", table_path.display());
-        QTable::load(&table_path).context(
+        DesignTable::load(&table_path).context(
             "the demo's table cannot be used: run `qavoid demo --retrain` to train a new one",
         )?
     } else {
@@ -94,11 +92,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let settings = FlightSettings::of(&opts.config);
     let monitor = monitor_addr.map(|addr| MonitorPlan {
         addr,
-        table: qavoid::design::DesignTable::from_paper(&table),
+        table: table.clone(),
     });
-    let mut policy = QPolicy::new(table);
     // A goal flight's table is trained before the SITL starts, so the SITL never waits on it.
-    let mut step_m = policy.config().actions.step_m;
+    let mut step_m = table.design().actions.step_m;
+    let mut policy = DesignPolicy::new(table);
     let goal_table = if args.goal.any() && !args.planner {
         let t = goal_table(&args)?;
         step_m = t.design().actions.step_m;
@@ -261,7 +259,7 @@ fn goal_table(args: &Args) -> anyhow::Result<DesignTable> {
     Ok(DesignTable::load(&path)?)
 }
 
-fn train_table(opts: &TrainOptions, table_path: &Path, out: &Path) -> anyhow::Result<QTable> {
+fn train_table(opts: &TrainOptions, table_path: &Path, out: &Path) -> anyhow::Result<DesignTable> {
     println!(
         "training on {} ({} episodes of {} steps)...",
         opts.world_path, opts.config.training.episodes, opts.config.training.max_steps

@@ -13,9 +13,8 @@ mod suite;
 mod sweep;
 
 use super::common::{classify_env_error, FidelityArg, InputError};
-use qavoid::agent::Action;
 use qavoid::eval::{
-    evaluate, evaluate_policy, evaluate_shielded, lookahead_action, EvalOptions, EVAL_SEED,
+    evaluate, evaluate_policy, evaluate_shielded, world_of, EvalOptions, EVAL_SEED,
 };
 use qavoid::faults::SensorFaults;
 use qavoid::figures;
@@ -177,8 +176,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
             (true, Some(m)) => Some(m),
             (true, None) => Some(
-                qavoid::provenance::design_config(
-                    &qavoid::provenance::load_design_table(&args.qtable)?.meta,
+                qavoid::provenance::paper_config(
+                    &qavoid::provenance::load_table(&args.qtable)?.meta,
                 )?
                 .reward
                 .d_collision_m,
@@ -206,6 +205,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
     }
     let table = qavoid::provenance::load_table(&args.qtable)?;
+    if table.design().goal.is_some() {
+        return Err(InputError(format!(
+            "{} is a goal-conditioned table (its state holds where the goal lies), and flights \
+             from random starts have no goal: fly it to goals with `qavoid eval --suite FILE \
+             --qtable {} --goals N` (e.g. --suite configs/suites/goal-dev.toml)",
+            args.qtable.display(),
+            args.qtable.display()
+        ))
+        .into());
+    }
+    let cfg = qavoid::provenance::paper_config(&table.meta)?;
     let world = match &args.world {
         Some(w) => Some(Arc::new(World::load(w)?)),
         None => None,
@@ -224,7 +234,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         keep_trajectories: 8,
         fidelity: args.fidelity.map(Into::into),
     };
-    let fidelity = opts.fidelity.unwrap_or(table.meta.config.sim.fidelity);
+    let fidelity = opts.fidelity.unwrap_or(cfg.sim.fidelity);
     let faults = args.faults();
     faults
         .validate(fidelity)
@@ -269,9 +279,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let report = match args.policy {
         PolicyArg::Greedy if faults.any() || shield => {
-            let d_shield = args
-                .shield_distance_m
-                .unwrap_or(table.meta.config.reward.d_collision_m);
+            let d_shield = args.shield_distance_m.unwrap_or(cfg.reward.d_collision_m);
             evaluate_shielded(
                 &table,
                 world.clone(),
@@ -283,37 +291,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
         PolicyArg::Random | PolicyArg::Forward | PolicyArg::Lookahead => {
-            let w = match world.clone() {
-                Some(w) => w,
-                None => Arc::new(qavoid::provenance::world(&table.meta)?),
-            };
+            let w = world_of(&table, world.clone()).map_err(classify_env_error)?;
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
             let policy = args.policy;
-            let actions = table.meta.config.actions.clone();
+            let actions = table.design().actions.clone();
             // a small margin over d_collision: the map distance is to the surface at flight
             // height, the lidar's nearest return can be a little shorter when the body tilts
-            let clearance = table.meta.config.reward.d_collision_m + 0.05;
+            let clearance = cfg.reward.d_collision_m + 0.05;
             evaluate_policy(
-                &table.meta.config,
+                &cfg,
                 qavoid::provenance::sim(&table.meta)?,
                 w,
                 &opts,
-                &mut |_, env| match policy {
-                    PolicyArg::Random => Action::ALL[rng.random_range(0..3)],
+                &actions.clone(),
+                &mut |env| match policy {
+                    PolicyArg::Random => rng.random_range(0..actions.count()),
                     PolicyArg::Lookahead => {
                         let (p, yaw) = env.pose();
-                        lookahead_action(env.world(), &actions, p, yaw, 5, clearance)
+                        qavoid::suite::eval::lookahead_col(
+                            env.world(),
+                            &actions,
+                            p,
+                            yaw,
+                            5,
+                            clearance,
+                        )
                     }
-                    _ => Action::Forward,
+                    _ => actions.forward().unwrap_or(0),
                 },
             )
             .map_err(classify_env_error)?
         }
     };
-    let w = match world {
-        Some(w) => w,
-        None => Arc::new(qavoid::provenance::world(&table.meta)?),
-    };
+    let w = world_of(&table, world).map_err(classify_env_error)?;
     figures::world_map(
         &fig,
         &w,

@@ -11,7 +11,7 @@ use anyhow::Context;
 use super::common::{ctrl_c, load_signing_key, InputError};
 use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::GoalArgs;
-use qavoid::agent::policy::{Policy, QPolicy};
+use qavoid::agent::policy::Policy;
 use qavoid::config::PaperConfig;
 use qavoid::design::{DesignPolicy, DesignTable};
 use qavoid::link::address::Address;
@@ -26,8 +26,8 @@ pub struct Args {
     /// tcpout:127.0.0.1:5760 (ArduPilot SITL), serial:/dev/ttyACM0:921600.
     #[arg(long, default_value = "udpin:0.0.0.0:14540")]
     pub connect: String,
-    /// The trained Q-table: the paper's (`qavoid train`) or a design's (`qavoid
-    /// train-design`, e.g. configs/long-flight.toml). A design table trained on coarser
+    /// The trained Q-table (`qavoid train`): the paper's or a design's (e.g.
+    /// configs/long-flight.toml, configs/goal.toml). A design table trained on coarser
     /// sectors than the vehicle sends reduces the scan to its own; one trained on finer
     /// sectors is refused before take-off.
     #[arg(long)]
@@ -255,28 +255,14 @@ struct Trained {
     goal_table: Option<DesignTable>,
 }
 
-/// The table at `path` as the policy to fly: a paper table (version 1) as [`QPolicy`], a
-/// design table (version 2) as [`DesignPolicy`].
+/// The table at `path` (either file version: the paper's or any design's) as the policy to
+/// fly, [`DesignPolicy`].
 fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>, Trained)> {
-    if let Ok(t) = qavoid::agent::QTable::load(path) {
-        let config = t.meta.config.clone();
-        let step_m = config.actions.step_m;
-        let lidar_range_m = qavoid::provenance::sim(&t.meta).map(|s| s.lidar.range_m);
-        return Ok((
-            Box::new(QPolicy::new(t)),
-            Trained {
-                config,
-                lidar_range_m,
-                step_m,
-                goal_table: None,
-            },
-        ));
-    }
     // The design loader reads both versions and words the problem of either.
     let t = DesignTable::load(path)?;
     let config = qavoid::provenance::design_config(&t.meta)?.paper_config();
     let step_m = t.design().actions.step_m;
-    let lidar_range_m = qavoid::provenance::design_sim(&t.meta).map(|s| s.lidar.range_m);
+    let lidar_range_m = qavoid::provenance::sim(&t.meta).map(|s| s.lidar.range_m);
     let goal_table = t.design().goal.is_some().then(|| t.clone());
     Ok((
         Box::new(DesignPolicy::new(t)),

@@ -1,9 +1,12 @@
-//! `qavoid inspect`: a Q-table file in words: where it came from, then every state decoded
-//! (x1..x4, state_id), its Q values, visits and greedy action.
+//! `qavoid inspect`: a Q-table file (either version, any design) in words: where it came from,
+//! then every state decoded (for the paper design x1..x4 and state_id, the paper's way; for
+//! any other design its row in words), its Q values, visits and greedy action.
 
 use std::path::PathBuf;
 
-use qavoid::agent::{Action, QTable};
+use qavoid::agent::Action;
+use qavoid::design::state::StateDesign;
+use qavoid::design::DesignTable;
 use qavoid::perception::State;
 
 /// Arguments of `qavoid inspect`.
@@ -14,23 +17,38 @@ pub struct Args {
     pub qtable: PathBuf,
 }
 
-/// The table as text.
-pub fn render(t: &QTable) -> String {
+/// A table of the paper design (144 x 3, no goal) as the paper's text; `None` for any other.
+pub fn render_paper(t: &DesignTable) -> Option<String> {
+    let d = t.design();
+    let StateDesign::Paper(perception) = &d.state else {
+        return None;
+    };
+    let geometry = d.actions.paper_geometry()?;
+    if d.goal.is_some() || t.states() != State::COUNT {
+        return None;
+    }
     let m = &t.meta;
+    let fidelity = qavoid::provenance::paper_config(m)
+        .map(|c| format!("{:?}", c.sim.fidelity))
+        .unwrap_or_else(|e| e.to_string());
+    let world_path = qavoid::provenance::design_config(m)
+        .ok()
+        .and_then(|c| c.worlds.first().and_then(|w| w.file.clone()))
+        .map_or("-".to_string(), |p| p.display().to_string());
     let mut s = format!(
-        "Q-table: world `{}` ({}), seed {}, {} episodes{}, {:?} fidelity, L = {} m, turn = {}°\n\
+        "Q-table: world `{}` ({}), seed {}, {} episodes{}, {} fidelity, L = {} m, turn = {}°\n\
          x1/x2: nearest return left/right: 0 < {} m, 1 < {} m, 2 farther or none; x3/x4: zones \
          right/left: 0 inner, 1 outer, 2 both, 3 none\n\n",
-        m.world_name,
-        m.world_path,
+        m.worlds.join(", "),
+        world_path,
         m.seed,
         m.episodes,
         if m.interrupted { " (interrupted)" } else { "" },
-        m.config.sim.fidelity,
-        m.config.actions.step_m,
-        m.config.actions.turn_deg,
-        m.config.perception.bins_m[0],
-        m.config.perception.bins_m[1],
+        fidelity,
+        geometry.step_m,
+        geometry.turn_deg,
+        perception.bins_m[0],
+        perception.bins_m[1],
     );
     s.push_str(
         "state  x1 x2 x3 x4 |  Q forward     Q left    Q right | visits F/L/R     | greedy\n",
@@ -38,8 +56,8 @@ pub fn render(t: &QTable) -> String {
     let mut visited = 0;
     for i in 0..State::COUNT {
         let st = State::from_index(i).expect("i < State::COUNT");
-        let q = t.row(st);
-        let v = t.visits(st);
+        let q = t.row(i);
+        let v = t.visits(i);
         let any = v.iter().any(|x| *x > 0);
         visited += any as usize;
         s.push_str(&format!(
@@ -56,7 +74,7 @@ pub fn render(t: &QTable) -> String {
             v[1],
             v[2],
             if any {
-                t.greedy(st).name()
+                Action::ALL[t.ranked(i)[0]].name()
             } else {
                 "(never visited)"
             }
@@ -64,22 +82,19 @@ pub fn render(t: &QTable) -> String {
     }
     let counts = Action::ALL.map(|a| {
         (0..State::COUNT)
-            .filter(|&i| {
-                let st = State::from_index(i).expect("i < State::COUNT");
-                t.visits(st).iter().any(|x| *x > 0) && t.greedy(st) == a
-            })
+            .filter(|&i| t.visits(i).iter().any(|x| *x > 0) && t.ranked(i)[0] == a.index())
             .count()
     });
     s.push_str(&format!(
         "\n{visited} of 144 states visited; greedy: forward {}, left {}, right {}\n",
         counts[0], counts[1], counts[2]
     ));
-    s
+    Some(s)
 }
 
-/// A version-2 table (a design, issue 11) as text: its design, then every visited row decoded
+/// Any table as text: its design, then every visited row decoded
 /// ([`qavoid::design::state::describe_row`]) with its values, visits and greedy column.
-pub fn render_design(t: &qavoid::design::DesignTable) -> String {
+pub fn render_design(t: &DesignTable) -> String {
     let d = t.design();
     let m = &t.meta;
     let mut s = format!(
@@ -124,14 +139,8 @@ pub fn render_design(t: &qavoid::design::DesignTable) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    // A version-1 table is printed the paper's way; a design table (version 2) row by row.
-    match qavoid::provenance::load_table(&args.qtable) {
-        Ok(t) => print!("{}", render(&t)),
-        // The design loader reads both versions and words the problem of either.
-        Err(_) => print!(
-            "{}",
-            render_design(&qavoid::provenance::load_design_table(&args.qtable)?)
-        ),
-    }
+    // A table of the paper design is printed the paper's way; any other row by row.
+    let t = qavoid::provenance::load_table(&args.qtable)?;
+    print!("{}", render_paper(&t).unwrap_or_else(|| render_design(&t)));
     Ok(())
 }

@@ -1,5 +1,5 @@
-//! One module per subcommand, plus what they share (`common`, `flight`, `goal_flight`): no command module
-//! imports another.
+//! One module per subcommand, plus what they share (`common`; `flight` and `goal_flight`, the
+//! flight sessions `fly` and `demo` both run): no command module imports another command's.
 pub mod common;
 pub mod demo;
 pub mod eval;
@@ -12,4 +12,3 @@ pub mod replay;
 pub mod sitl;
 pub mod sweep;
 pub mod train;
-pub mod train_design;

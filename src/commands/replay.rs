@@ -99,7 +99,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let fence = world.as_ref().map(|w| qavoid::env::fence_of(&w.bounds));
     let table = match &args.qtable {
         // The training record checked too (as evaluation loads a table): the shield reads it.
-        Some(p) => Some(qavoid::provenance::load_design_table(p)?),
+        Some(p) => Some(qavoid::provenance::load_table(p)?),
         None => None,
     };
     if let (Some(t), Some(p)) = (&table, &args.qtable) {
@@ -122,7 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     qavoid::safety::check_shield_distance_m(
                         "--shield-distance-m",
                         m,
-                        qavoid::provenance::design_sim(&t.meta)?.lidar.range_m,
+                        qavoid::provenance::sim(&t.meta)?.lidar.range_m,
                     )
                     .map_err(InputError)?;
                     Some(m)

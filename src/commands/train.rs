@@ -1,6 +1,8 @@
-//! `qavoid train`: the paper's offline training, one seed or many in parallel, into a run
-//! directory (table, CSV, summary, figures). Ctrl-C stops after the current episode and keeps
-//! the table trained so far.
+//! `qavoid train` (also `qavoid train-design`, its old name for design configs): the offline
+//! training of any config, one seed or many in parallel. The paper's config (one `world`) into
+//! a run directory (table, CSV, summary, figures); a design config (`configs/long-flight.toml`,
+//! `configs/goal.toml`: `[[worlds]]`, `[design]`, `[goal]`) into DIR/seed-N/. Ctrl-C stops
+//! after the current episode and keeps the tables trained so far.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -8,6 +10,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 
 use super::common::{classify_env_error, FidelityArg, InputError};
+use qavoid::design::train::{train_seeds, DesignTrainOptions};
 use qavoid::eval::EvalOptions;
 use qavoid::record::EpisodeLog;
 use qavoid::train::{run_seed, run_seeds, seed_dir, TrainOptions};
@@ -46,7 +49,9 @@ pub struct Args {
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
     /// A design config only (`configs/goal.toml`, `configs/long-flight.toml`): the sensor
-    /// layout to train for (beams360, obstacle_distance72, distance_sensor8).
+    /// layout to train for (`design.sensor`: the lidar as the vehicle sends it): beams360 (the
+    /// simulator's), obstacle_distance72 (PX4's OBSTACLE_DISTANCE), distance_sensor8
+    /// (ArduPilot's 8 proximity sectors).
     #[arg(long, value_name = "LAYOUT", value_parser = qavoid::design::SensorLayout::parse)]
     pub sensor: Option<qavoid::design::SensorLayout>,
 }
@@ -132,6 +137,9 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if is_design_config(&args.config) {
+        return run_design(args);
+    }
     if args.sensor.is_some() {
         return Err(InputError(
             "--sensor is for design configs (configs/goal.toml, configs/long-flight.toml): the \
@@ -230,6 +238,101 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if stop.load(Ordering::SeqCst) {
         eprintln!("interrupted: the tables trained so far are saved");
+    }
+    println!("wrote {}", dir.display());
+    Ok(())
+}
+
+/// A design config (its `[[worlds]]`, `[design]` or `[goal]`) rather than the paper's (which
+/// names one `world`): read as TOML only to tell them apart; the trainer reads it properly
+/// (and a file that cannot be read goes to the paper's loader, whose error names it).
+fn is_design_config(path: &std::path::Path) -> bool {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .is_some_and(|t| {
+            ["worlds", "design", "goal"]
+                .iter()
+                .any(|k| t.contains_key(*k))
+        })
+}
+
+/// `qavoid train` of a design config: one or more seeds, in parallel, into DIR/seed-N/
+/// (`qtable.json`, `training.csv`), by the same training loop as the paper's. The paper-only
+/// options are refused by name.
+fn run_design(args: Args) -> anyhow::Result<()> {
+    let paper_only = [
+        (args.world.is_some(), "--world"),
+        (args.forbid_collided_actions, "--forbid-collided-actions"),
+    ];
+    if let Some((_, flag)) = paper_only.iter().find(|(set, _)| *set) {
+        return Err(InputError(format!(
+            "{flag} is for the paper's config (configs/paper.toml); {} is a design config that \
+             draws its own training worlds ([[worlds]])",
+            args.config.display()
+        ))
+        .into());
+    }
+    let k = args.seeds.unwrap_or(1);
+    if k == 0 || args.episodes == Some(0) {
+        return Err(InputError("--seeds and --episodes must be at least 1".into()).into());
+    }
+    let mut opts = DesignTrainOptions::from_file(&args.config, args.seed)?;
+    if let Some(f) = args.fidelity {
+        opts.config.sim.fidelity = f.into();
+    }
+    if let Some(l) = args.sensor {
+        opts.config.design.sensor = l;
+    }
+    opts.episodes = args.episodes;
+    let stop = stop_on_ctrl_c();
+    opts.stop = Some(stop.clone());
+    let dir = args.out.clone().unwrap_or_else(default_run_dir);
+    let seeds: Vec<u64> = (0..k as u64).map(|i| args.seed + i).collect();
+    for s in &seeds {
+        qavoid_sitl::contract::config::check_output_file(
+            &qavoid::train::seed_dir(&dir, *s).join("qtable.json"),
+        )?;
+    }
+    let threads = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    eprintln!(
+        "training design `{}` ({} states x {} actions), {} seed(s) from {}, {:?} fidelity, into {}",
+        opts.config.design.summary(),
+        opts.config.design.rows(),
+        opts.config.design.actions.count(),
+        seeds.len(),
+        args.seed,
+        opts.config.sim.fidelity,
+        dir.display()
+    );
+    let runs = train_seeds(&opts, &seeds, &dir, threads, &|seed, e| {
+        if (e.episode + 1).is_multiple_of(1000) {
+            eprintln!(
+                "seed {seed} episode {}: ε {:.3}, {} decisions",
+                e.episode + 1,
+                e.epsilon,
+                e.steps
+            );
+        }
+    })
+    .map_err(|e| match e {
+        qavoid::design::train::DesignTrainError::Env(e) => classify_env_error(e),
+        other => other.into(),
+    })?;
+    for r in &runs {
+        println!(
+            "seed {:>3}: {} episodes, {} decisions in {:.2} s ({:.0} agent steps/s), {} states \
+             visited{}",
+            r.seed,
+            r.episodes,
+            r.agent_steps,
+            r.wall_s,
+            r.agent_steps as f64 / r.wall_s.max(1e-9),
+            r.visited_states,
+            if r.interrupted { " (interrupted)" } else { "" }
+        );
     }
     println!("wrote {}", dir.display());
     Ok(())

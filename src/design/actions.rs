@@ -12,7 +12,7 @@ use qavoid_sitl::contract::config::{Check, ConfigError};
 use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
 
 use crate::agent::actions::ned_yaw_delta;
-use crate::agent::{Action, ActionConfig};
+use crate::agent::actions::{Action, ActionConfig};
 
 /// The most columns a design may have.
 pub const MAX_ACTIONS: usize = 16;
@@ -61,6 +61,17 @@ impl ActionDesign {
             step_m: a.step_m,
             ..Self::default()
         }
+    }
+
+    /// The paper's geometry (L, turn) if these are the paper's three moves (forward, then a
+    /// turn left and the same turn right, nothing else); `None` for any other design.
+    pub fn paper_geometry(&self) -> Option<ActionConfig> {
+        let h = &self.headings_deg;
+        let paper = h.len() == 3 && h[0] == 0.0 && h[1] > 0.0 && h[2] == -h[1];
+        (paper && self.turns_in_place_deg.is_empty() && !self.hold).then(|| ActionConfig {
+            step_m: self.step_m,
+            turn_deg: h[1],
+        })
     }
 
     /// The columns, in order.

@@ -99,6 +99,23 @@ impl LongFlightConfig {
         }
     }
 
+    /// The paper's config (`configs/paper.toml`) as the preset it is: the paper design (its
+    /// perception and action geometry) trained on its one world file `world`, with its Table I,
+    /// reward and environment settings. What a paper-trained table records.
+    pub fn of_paper(c: &PaperConfig, world: impl Into<PathBuf>) -> Self {
+        Self {
+            design: Design {
+                state: StateDesign::Paper(c.perception.clone()),
+                actions: crate::design::actions::ActionDesign::paper(&c.actions),
+                ..Design::default()
+            },
+            training: c.training.clone(),
+            reward: c.reward.clone(),
+            sim: c.sim.clone(),
+            ..Self::paper(world)
+        }
+    }
+
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let c: Self = qavoid_sitl::contract::config::load_toml(path)?;
         c.validate(path)?;
@@ -162,6 +179,9 @@ impl LongFlightConfig {
         c.sim = self.sim.clone();
         if let StateDesign::Paper(p) = &self.design.state {
             c.perception = p.clone();
+        }
+        if let Some(a) = self.design.actions.paper_geometry() {
+            c.actions = a;
         }
         c
     }

@@ -6,7 +6,7 @@
 use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::contract::scan::Scan;
 
-use crate::agent::Action;
+use crate::agent::actions::Action;
 use crate::config::Fidelity;
 use crate::design::actions::ActionDesign;
 use crate::design::view::SensorView;

@@ -192,7 +192,7 @@ impl Policy for DesignPolicy {
                 "the table was trained on {} scans ({}) but the vehicle sends {} ({}, {} \
                  beams): a coarser scan, from which the table's inputs cannot be read. Fly a \
                  table trained for this vehicle (`design.sensor = \"{}\"` in the long-flight \
-                 config, then `qavoid train-design`)",
+                 config, then `qavoid train`)",
                 trained.name(),
                 trained.describe(),
                 flown.name(),
@@ -208,26 +208,24 @@ impl Policy for DesignPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agent::QPolicy;
+    use crate::agent::qtable::V1Table;
+    use crate::agent::Action;
     use crate::design::config::LongFlightConfig;
     use crate::safety::{choose, turn_in_place, SafetyRules};
     use qavoid_sitl::contract::geometry::Vec3;
     use qavoid_sitl::contract::scan::Beam;
 
     #[test]
-    fn the_paper_design_proposes_exactly_what_qpolicy_proposes() {
-        // GIVEN a paper table with values, as a v1 QTable and as the paper design
-        let mut old = crate::agent::QTable::new(crate::agent::qtable::tests::meta());
+    fn the_paper_design_proposes_exactly_the_papers_rule() {
+        // GIVEN a version-1 paper table with values, read as the paper design
+        let mut old = V1Table::new(crate::agent::qtable::tests::meta());
         for i in 0..144 {
             let s = crate::perception::State::from_index(i).unwrap();
-            old.set(
-                s,
-                crate::agent::Action::ALL[(i * 7) % 3],
-                ((i * 13) % 5) as f64,
-            );
+            old.set(s, Action::ALL[(i * 7) % 3], ((i * 13) % 5) as f64);
         }
-        let mut q = QPolicy::new(old.clone());
-        let mut d = DesignPolicy::new(DesignTable::from_paper(&old));
+        let perception = old.meta.config.perception.clone();
+        let geometry = old.meta.config.actions.clone();
+        let mut d = DesignPolicy::new(DesignTable::from_v1(&old));
         let pose = Pose {
             pos_ned_m: Vec3::new(1.0, 2.0, -2.0),
             yaw_rad: 0.7,
@@ -242,8 +240,24 @@ mod tests {
                     .collect(),
                 max_range_m: 8.0,
             };
-            // THEN both give the same state, the same moves in the same order, same names
-            assert_eq!(d.propose(&scan, &pose), q.propose(&scan, &pose), "scan {k}");
+            // THEN the state is eq. 6's, the moves are the paper's greedy action first (ties
+            // forward first), then by value, with the paper's next poses and names
+            let s = crate::perception::state_of(&scan, &perception);
+            let p = d.propose(&scan, &pose);
+            assert_eq!(p.state_id, s.id(), "scan {k}");
+            let row = old.row(s);
+            let mut want = Action::ALL;
+            want.sort_by(|a, b| {
+                row[b.index()]
+                    .total_cmp(&row[a.index()])
+                    .then(a.index().cmp(&b.index()))
+            });
+            assert_eq!(want[0], old.greedy(s));
+            for (c, a) in p.candidates.iter().zip(want) {
+                let (pos, yaw) = a.next_pose(pose.pos_ned_m, pose.yaw_rad, &geometry);
+                assert_eq!(c.action, ActionId::from(a), "scan {k}");
+                assert_eq!((c.next.pos_ned_m, c.next.yaw_rad), (pos, yaw), "scan {k}");
+            }
         }
     }
 

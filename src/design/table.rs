@@ -1,13 +1,16 @@
-//! The table of a [`Design`]: states x actions values and visit counts, and its file,
-//! `qtable.json` format version 2 (self-describing: the design, the training config, the seed,
-//! the worlds; only visited rows are written). Version 1 files (the paper's
-//! [`crate::agent::QTable`]) load too, as the paper design with the same decisions.
-//! Loading never panics: every problem is a [`QTableError`] naming the file.
+//! THE table: the values and visit counts of a [`Design`]'s states x actions (the paper's
+//! 144 x 3 is the default design), and its file, `qtable.json` format version 2
+//! (self-describing: the design, the training config, the seed, the worlds, and the world
+//! itself when trained on one world file; only visited rows are written). Every trainer writes
+//! it and everything that flies or evaluates reads it. Version 1 files (the paper's table as
+//! qavoid wrote it before, [`crate::agent::qtable`]) load too, as the paper design with the
+//! same decisions and the same record. Loading never panics: every problem is a
+//! [`QTableError`] naming the file.
 
 use std::path::Path;
 
-use crate::agent::qtable::{FORMAT, FORMAT_VERSION};
-use crate::agent::{QTable, QTableError};
+use crate::agent::qtable::QTableError;
+use crate::agent::qtable::{V1Table, FORMAT, FORMAT_VERSION};
 use crate::design::actions::ActionDesign;
 use crate::design::sensor::SensorLayout;
 use crate::design::spec::Design;
@@ -26,7 +29,7 @@ pub struct DesignMeta {
     /// trainer recorded it; typed by [`crate::provenance::design_config`].
     pub config: serde_json::Value,
     /// The vehicle / simulator config the environment ran, as recorded; typed by
-    /// [`crate::provenance::design_sim`].
+    /// [`crate::provenance::sim`].
     pub sim: serde_json::Value,
     pub seed: u64,
     /// Episodes trained.
@@ -34,6 +37,11 @@ pub struct DesignMeta {
     pub interrupted: bool,
     /// Names of the training worlds (for provenance; the config names how to rebuild them).
     pub worlds: Vec<String>,
+    /// The world itself, when the table was trained on one world file (the paper's protocol:
+    /// evaluation then flies that world even if the file has moved or changed); typed by
+    /// [`crate::provenance::world`]. `None` for tables trained over generated worlds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world: Option<serde_json::Value>,
 }
 
 /// The table.
@@ -123,6 +131,11 @@ impl DesignTable {
             .count()
     }
 
+    /// (row, column) pairs visited at least once.
+    pub fn visited_pairs(&self) -> usize {
+        self.visits.iter().filter(|&&v| v > 0).count()
+    }
+
     /// Columns best first: the greedy one, ties in column order (the paper's "forward first
     /// when flying" for the default design). The one ranking flight and evaluation use.
     pub fn ranked(&self, s: usize) -> Vec<usize> {
@@ -132,10 +145,10 @@ impl DesignTable {
         cols
     }
 
-    /// The paper's table as the paper design (same rows, same columns, same decisions). Its
-    /// training record is the paper table's, in the long-flight config's layout (the paper's
-    /// training, reward and environment settings on its one world file).
-    pub fn from_paper(t: &QTable) -> Self {
+    /// A version-1 table as the paper design (same rows, same columns, same decisions). Its
+    /// training record is the version-1 table's, in the long-flight config's layout (the
+    /// paper's training, reward and environment settings on its one world file, and that world).
+    pub fn from_v1(t: &V1Table) -> Self {
         let c = &t.meta.config;
         let design = Design {
             state: StateDesign::Paper(c.perception.clone()),
@@ -157,10 +170,11 @@ impl DesignTable {
             episodes: t.meta.episodes,
             interrupted: t.meta.interrupted,
             worlds: vec![t.meta.world_name.clone()],
+            world: Some(t.meta.world.clone()),
         });
         for i in 0..crate::perception::State::COUNT {
             let s = crate::perception::State::from_index(i).expect("i < State::COUNT");
-            for a in crate::agent::Action::ALL {
+            for a in crate::agent::actions::Action::ALL {
                 d.set(i, a.index(), t.q(s, a));
                 d.visits[i * d.actions + a.index()] = t.visits(s)[a.index()];
             }
@@ -210,16 +224,29 @@ impl DesignTable {
 
     /// Parses either version; `path` names the file in errors.
     pub fn from_json(text: &str, path: &Path) -> Result<Self, QTableError> {
-        let version = serde_json::from_str::<serde_json::Value>(text)
-            .ok()
-            .and_then(|v| v.get("format_version").and_then(|v| v.as_u64()));
-        if version == Some(FORMAT_VERSION as u64) {
-            return Ok(Self::from_paper(&QTable::from_json(text, path)?));
-        }
-        if version != Some(DESIGN_FORMAT_VERSION as u64) {
-            // The paper's loader words every other problem (not JSON, truncated, wrong format).
-            QTable::from_json(text, path)?;
-            return Err(invalid(path, "not a Q-table of a known version"));
+        let header = serde_json::from_str::<serde_json::Value>(text).ok();
+        let version = header.as_ref().and_then(|v| v.get("format_version"));
+        match version.and_then(|v| v.as_u64()) {
+            Some(v) if v == FORMAT_VERSION as u64 => {
+                return Ok(Self::from_v1(&V1Table::from_json(text, path)?))
+            }
+            Some(v) if v == DESIGN_FORMAT_VERSION as u64 => {}
+            Some(v) if header.as_ref().and_then(|h| h.get("format")) == Some(&FORMAT.into()) => {
+                return Err(invalid(
+                    path,
+                    format!(
+                        "`format_version` is {v}; this qavoid reads versions {FORMAT_VERSION} \
+                         and {DESIGN_FORMAT_VERSION} (a table written by another qavoid \
+                         version: train it again with this one, `qavoid train`)"
+                    ),
+                ))
+            }
+            _ => {
+                // The version-1 reader words every other problem (not JSON, truncated, wrong
+                // format, no or a mistyped version).
+                V1Table::from_json(text, path)?;
+                return Err(invalid(path, "not a Q-table of a known version"));
+            }
         }
         let f: File = serde_json::from_str(text).map_err(|e| {
             invalid(
@@ -227,7 +254,7 @@ impl DesignTable {
                 format!(
                     "`format_version` is 2 but this is not a valid version-2 Q-table ({e}): \
                      the file is corrupted or edited; train a new table with `qavoid \
-                     train-design`"
+                     train`"
                 ),
             )
         })?;
@@ -247,7 +274,7 @@ impl DesignTable {
                     path,
                     format!(
                         "`{field}` is {v}, expected an object (the training record): the file \
-                         is corrupted or edited; train a new table with `qavoid train-design`"
+                         is corrupted or edited; train a new table with `qavoid train`"
                     ),
                 ));
             }
@@ -306,6 +333,7 @@ mod tests {
             episodes: 10,
             interrupted: false,
             worlds: vec!["forest-1".into()],
+            world: None,
         }
     }
 
@@ -345,7 +373,7 @@ mod tests {
 
     #[test]
     fn a_version_1_table_loads_as_the_paper_design_with_the_same_decisions() {
-        let mut old = QTable::new(crate::agent::qtable::tests::meta());
+        let mut old = V1Table::new(crate::agent::qtable::tests::meta());
         for i in 0..144 {
             let s = crate::perception::State::from_index(i).unwrap();
             old.set(s, crate::agent::Action::ALL[i % 3], (i % 7) as f64 - 3.0);
@@ -360,6 +388,7 @@ mod tests {
         old.save(&p).unwrap();
         let t = DesignTable::load(&p).unwrap();
         assert_eq!(t.design(), &Design::default());
+        assert_eq!(t.meta.world.as_ref(), Some(&old.meta.world));
         for i in 0..144 {
             let s = crate::perception::State::from_index(i).unwrap();
             assert_eq!(t.ranked(i)[0], old.greedy(s).index(), "row {i}");
@@ -381,9 +410,21 @@ mod tests {
         assert!(err(&good.replace("\"row\": 2", "\"row\": 99999")).contains("row 99999"));
         let e = err(&good.replace("\"zones\": 6", "\"zones\": 0"));
         assert!(e.contains("design.state.zones"), "{e}");
+        let e = err(&good.replace("\"format_version\": 2", "\"format_version\": 7"));
         assert!(
-            err(&good.replace("\"format_version\": 2", "\"format_version\": 7"))
-                .contains("format_version")
+            e.contains("`format_version` is 7") && e.contains("versions 1 and 2"),
+            "{e}"
         );
+    }
+
+    #[test]
+    fn a_one_world_table_keeps_its_world_and_a_pool_table_writes_none() {
+        let mut m = meta(Design::default());
+        let pool = DesignTable::new(m.clone()).to_json();
+        assert!(!pool.contains("\"world\""), "no field for generated worlds");
+        m.world = Some(serde_json::json!({ "name": "w" }));
+        let t = DesignTable::new(m);
+        let back = DesignTable::from_json(&t.to_json(), Path::new("q.json")).unwrap();
+        assert_eq!(back, t);
     }
 }

@@ -1,12 +1,13 @@
-//! Training a [`Design`](crate::design::Design) for long flights: Q-learning (eqs. 1-3, the
-//! paper's [`updated_q`] and [`next_epsilon`]) over the design's rows and columns, with the
-//! training world drawn per episode from the config's worlds (domain randomization), episodes
-//! of `training.max_steps` decisions, and optionally the shield active (the agent then learns
-//! from the moves the shield lets through). Randomness comes from the seed only.
+//! The stop-and-go training episodes ([`DecisionEpisodes`], an [`Episodes`] source of the one
+//! training loop, [`episode::run`]): the paper's protocol in one world (`crate::train`) and
+//! long flights of a [`Design`](crate::design::Design) with the training world drawn per
+//! episode from the config's worlds (domain randomization), episodes of `training.max_steps`
+//! decisions, goals when the design has them, and optionally the shield active (the agent then
+//! learns from the moves the shield lets through). Randomness comes from the seed only.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -16,7 +17,8 @@ use rand_chacha::ChaCha8Rng;
 use qavoid_sitl::contract::config::ConfigError;
 use qavoid_sitl::sim::SimConfig;
 
-use crate::agent::qlearning::{next_epsilon, updated_q};
+use crate::agent::episode::{self, Episodes, Trained, Transition};
+use crate::agent::qlearning::QLearner;
 use crate::design::config::{GoalTraining, LongFlightConfig};
 use crate::design::fly::{agent_pose, fly};
 use crate::design::policy::DesignPolicy;
@@ -38,6 +40,8 @@ pub enum DesignTrainError {
     Config(#[from] ConfigError),
     #[error(transparent)]
     Env(#[from] EnvError),
+    #[error(transparent)]
+    Table(#[from] crate::agent::qtable::QTableError),
     #[error(
         "training world `{world}` has no goal {min_m}-{max_m} m from its starts and {clearance_m} m \
          clear of every obstacle (21 starts tried): give [goal] a shorter min_distance_m or \
@@ -49,18 +53,6 @@ pub enum DesignTrainError {
         max_m: f64,
         clearance_m: f64,
     },
-}
-
-impl From<DesignTrainError> for crate::train::RunError {
-    fn from(e: DesignTrainError) -> Self {
-        match e {
-            DesignTrainError::Config(c) => crate::train::RunError::Write(c),
-            DesignTrainError::Env(e) => crate::train::RunError::Env(e),
-            other @ DesignTrainError::NoGoal { .. } => {
-                crate::train::RunError::Input(other.to_string())
-            }
-        }
-    }
 }
 
 /// What to train.
@@ -106,8 +98,9 @@ pub struct DesignTrainReport {
     pub wall_s: f64,
 }
 
-/// The training worlds, built (with their environments) the first time they are drawn.
-struct WorldPool<'a> {
+/// The training worlds of a long-flight config, built (with their environments) the first time
+/// they are drawn.
+pub struct WorldPool<'a> {
     opts: &'a DesignTrainOptions,
     /// (entry, k) for every world.
     index: Vec<(usize, usize)>,
@@ -116,7 +109,7 @@ struct WorldPool<'a> {
 }
 
 impl<'a> WorldPool<'a> {
-    fn new(opts: &'a DesignTrainOptions) -> Self {
+    pub fn new(opts: &'a DesignTrainOptions) -> Self {
         let index = opts
             .config
             .worlds
@@ -152,24 +145,225 @@ impl<'a> WorldPool<'a> {
     }
 }
 
-/// ε-greedy over the columns (eq. 2): uniform with probability ε, else the best value with
-/// ties broken at random (seeded), as the paper's learner.
-fn select(row: &[f64], epsilon: f64, rng: &mut ChaCha8Rng) -> usize {
-    if rng.random::<f64>() < epsilon {
-        return rng.random_range(0..row.len());
-    }
-    let best = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let ties = row.iter().filter(|&&v| v == best).count();
-    let mut k = rng.random_range(0..ties);
-    for (i, &v) in row.iter().enumerate() {
-        if v == best {
-            if k == 0 {
-                return i;
-            }
-            k -= 1;
+/// Where the episodes of [`DecisionEpisodes`] fly.
+pub enum Worlds<'a> {
+    /// One world and its environment (the paper's protocol: nothing is drawn).
+    One(Box<Env>),
+    /// The config's worlds, one drawn per episode from the training stream.
+    Pool(WorldPool<'a>),
+}
+
+/// Training episodes of decisions taken when the last move's pose is reached (the paper's
+/// event-based protocol, Section IV), in one world or over drawn worlds, with goals when the
+/// design has them; each decision goes through the one decision rule ([`choose`]: with the
+/// training shield, or with no rules, the explorer's pick itself) and is flown by
+/// [`fly`], as evaluation flies it.
+pub struct DecisionEpisodes<'a> {
+    worlds: Worlds<'a>,
+    /// The world of the current episode (its index in the pool).
+    current: usize,
+    policy: DesignPolicy,
+    view: SensorView,
+    rules: SafetyRules,
+    fidelity: crate::config::Fidelity,
+    goal: Option<GoalTraining>,
+    seed: u64,
+    /// The pose the agent plans from: where the last move ended.
+    pose: Pose,
+    /// The distance to the goal at `pose`.
+    goal_m: Option<f64>,
+}
+
+impl<'a> DecisionEpisodes<'a> {
+    /// Episodes of `table` (its design) in `worlds`, trained by `config` (its shield, fidelity
+    /// and goals); episode `k` starts from the start drawn by `mix_seed(seed, k)`.
+    pub fn new(
+        worlds: Worlds<'a>,
+        table: DesignTable,
+        config: &LongFlightConfig,
+        seed: u64,
+    ) -> Self {
+        Self {
+            worlds,
+            current: 0,
+            view: SensorView::new(table.design().sensor),
+            policy: DesignPolicy::new(table),
+            rules: SafetyRules {
+                shield_distance_m: config.training_shield_m,
+                fence: None,
+            },
+            fidelity: config.sim.fidelity,
+            goal: config.goal.clone(),
+            seed,
+            pose: Pose {
+                pos_ned_m: qavoid_sitl::contract::geometry::Vec3::zeros(),
+                yaw_rad: 0.0,
+            },
+            goal_m: None,
         }
     }
-    0
+
+    fn env(&mut self) -> Result<&mut Env, DesignTrainError> {
+        match &mut self.worlds {
+            Worlds::One(env) => Ok(&mut **env),
+            Worlds::Pool(p) => p.env(self.current),
+        }
+    }
+
+    /// The names of the worlds flown so far, in the order first flown.
+    pub fn world_names(&self) -> Vec<String> {
+        match &self.worlds {
+            Worlds::One(env) => vec![env.world().name.clone()],
+            Worlds::Pool(p) => p.names.clone(),
+        }
+    }
+
+    /// Simulated time flown, seconds (every environment starts at 0).
+    pub fn sim_time_s(&self) -> f64 {
+        match &self.worlds {
+            Worlds::One(env) => env.time_s(),
+            Worlds::Pool(p) => p.envs.values().map(|e| e.time_s()).sum(),
+        }
+    }
+
+    pub fn into_table(self) -> DesignTable {
+        self.policy.table
+    }
+
+    /// A goal for the episode from the start (a start with none around it, a small world or
+    /// a crowded corner, is drawn again, 20 times).
+    fn draw_first_goal(&mut self, ep: u32, rng: &mut ChaCha8Rng) -> Result<(), DesignTrainError> {
+        let Some(g) = self.goal.clone() else {
+            return Ok(());
+        };
+        let seed = self.seed;
+        let env = self.env()?;
+        let mut k = 0u64;
+        let goal = loop {
+            if let Some(at) = goal_from(&g, env, &agent_pose(env), rng) {
+                break at;
+            }
+            k += 1;
+            if k > 20 {
+                return Err(DesignTrainError::NoGoal {
+                    world: env.world().name.clone(),
+                    min_m: g.min_distance_m,
+                    max_m: g.max_distance_m,
+                    clearance_m: g.clearance_m,
+                });
+            }
+            env.reset(mix_seed(mix_seed(seed, ep as u64), k))?;
+        };
+        self.policy.set_goal(Some(goal));
+        Ok(())
+    }
+}
+
+impl Episodes for DecisionEpisodes<'_> {
+    type Error = DesignTrainError;
+
+    fn table(&self) -> &DesignTable {
+        &self.policy.table
+    }
+    fn table_mut(&mut self) -> &mut DesignTable {
+        &mut self.policy.table
+    }
+
+    fn reset(&mut self, ep: u32, rng: &mut ChaCha8Rng) -> Result<usize, DesignTrainError> {
+        if let Worlds::Pool(p) = &self.worlds {
+            self.current = rng.random_range(0..p.index.len());
+        }
+        let seed = self.seed;
+        self.env()?.reset(mix_seed(seed, ep as u64))?;
+        self.draw_first_goal(ep, rng)?;
+        let Self {
+            worlds,
+            current,
+            policy,
+            view,
+            pose,
+            goal_m,
+            ..
+        } = self;
+        let env = match worlds {
+            Worlds::One(env) => &mut **env,
+            Worlds::Pool(p) => p.env(*current)?,
+        };
+        *pose = agent_pose(env);
+        let row0 = policy.row(view.deliver(env.scan()));
+        *goal_m = policy.goal().map(|g| goal_distance_m(pose, &g));
+        Ok(policy.row_at(row0, pose))
+    }
+
+    fn step(
+        &mut self,
+        s: usize,
+        a: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Transition, DesignTrainError> {
+        let Self {
+            worlds,
+            current,
+            policy,
+            view,
+            rules,
+            fidelity,
+            goal,
+            pose,
+            goal_m,
+            ..
+        } = self;
+        let env = match worlds {
+            Worlds::One(env) => &mut **env,
+            Worlds::Pool(p) => p.env(*current)?,
+        };
+        // The explorer's pick first, then the rest best first; the one decision rule
+        // (with the shield, or with no rules: the pick itself) decides what is flown.
+        let proposal = policy.proposal(s, pose, Some(a));
+        let d = choose(&proposal, view.deliver(env.scan()), pose, rules);
+        let actions = &policy.table.design().actions;
+        let flown = fly(env, actions, &d, *fidelity, rules, view);
+        let st = flown.step;
+        let pose2 = agent_pose(env);
+        let obstacle_row = policy.row(view.deliver(env.scan()));
+        let s2 = policy.row_at(obstacle_row, &pose2);
+        // The goal's terms are added to the paper's (a collision keeps its -100 alone);
+        // arriving ends the step's value like a terminal state.
+        let (reward, arrived) = match (&*goal, policy.goal(), *goal_m) {
+            (Some(g), Some(at), Some(before_m)) => {
+                let after_m = goal_distance_m(&pose2, &at);
+                *goal_m = Some(after_m);
+                let t = goal_terms(&st.info.terms, before_m, after_m, &g.reward);
+                (t.total, t.arrived)
+            }
+            _ => (st.reward, false),
+        };
+        *pose = pose2;
+        let mut over = st.terminated || st.truncated;
+        let mut continue_row = s2;
+        if arrived && !over {
+            // The next goal from here: one episode flies several legs, as a mission does.
+            let g = goal.as_ref().expect("arrival needs goals");
+            match goal_from(g, env, pose, rng) {
+                Some(next) => {
+                    policy.set_goal(Some(next));
+                    *goal_m = Some(goal_distance_m(pose, &next));
+                    continue_row = policy.row_at(obstacle_row, pose);
+                }
+                None => over = true,
+            }
+        }
+        Ok(Transition {
+            flown: flown.col,
+            reward,
+            next_row: s2,
+            terminal: st.terminated || arrived,
+            collision: st.terminated && st.info.collision,
+            contact: st.terminated && st.info.contact,
+            over,
+            continue_row,
+        })
+    }
 }
 
 /// A training goal for a vehicle at `pose` in `env`'s world, by the one rule goals are drawn
@@ -180,155 +374,68 @@ fn goal_from(g: &GoalTraining, env: &Env, pose: &Pose, rng: &mut ChaCha8Rng) -> 
     draw_goal(env.world(), from, range, g.clearance_m, rng)
 }
 
+/// The record of a table about to be trained by `config` with `sim` (before its worlds are
+/// known).
+pub fn meta_of(config: &LongFlightConfig, sim: &SimConfig, seed: u64) -> DesignMeta {
+    DesignMeta {
+        design: config.design.clone(),
+        config: crate::provenance::record_training(config),
+        sim: crate::provenance::record(&env_sim_config(&config.paper_config(), sim.clone())),
+        seed,
+        episodes: 0,
+        interrupted: false,
+        worlds: Vec::new(),
+        world: None,
+    }
+}
+
+/// Trains `source`'s table by the one loop ([`episode::run`]), seeded by `seed` (the
+/// explorer's stream and the source's draws), and writes what was trained into its record.
+pub fn train_source<E: Episodes>(
+    mut source: E,
+    training: &crate::config::TrainingConfig,
+    seed: u64,
+    episodes: u32,
+    stop: Option<&AtomicBool>,
+    on_episode: &mut dyn FnMut(&EpisodeLog),
+) -> Result<(E, Trained, QLearner, f64), E::Error> {
+    let mut learner = QLearner::for_table(training, source.table());
+    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, u64::MAX - 1));
+    let t0 = Instant::now();
+    let r = episode::run(
+        &mut source,
+        &mut learner,
+        &mut rng,
+        episodes,
+        stop,
+        on_episode,
+    )?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let m = &mut source.table_mut().meta;
+    m.episodes = r.log.len() as u32;
+    m.interrupted = r.interrupted;
+    Ok((source, r, learner, wall_s))
+}
+
 /// Trains one seed. `on_episode` sees every finished episode.
 pub fn train(
     opts: &DesignTrainOptions,
     on_episode: &mut dyn FnMut(&EpisodeLog),
 ) -> Result<DesignTrainReport, DesignTrainError> {
     let cfg = &opts.config;
-    let t = &cfg.training;
-    let episodes = opts.episodes.unwrap_or(t.episodes);
-    let design = cfg.design.clone();
-    let fidelity = cfg.sim.fidelity;
-    let mut pool = WorldPool::new(opts);
-    let mut policy = DesignPolicy::new(DesignTable::new(DesignMeta {
-        design: design.clone(),
-        config: crate::provenance::record_training(cfg),
-        sim: crate::provenance::record(&env_sim_config(&cfg.paper_config(), opts.sim.clone())),
-        seed: opts.seed,
-        episodes: 0,
-        interrupted: false,
-        worlds: Vec::new(),
-    }));
-    let mut view = SensorView::new(design.sensor);
-    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(opts.seed, u64::MAX - 1));
-    let mut epsilon = t.epsilon0;
-    let mut log = Vec::with_capacity((episodes as usize).min(1 << 16));
-    let mut agent_steps = 0u64;
-    let mut interrupted = false;
-    let rules = SafetyRules {
-        shield_distance_m: cfg.training_shield_m,
-        fence: None,
-    };
-    let t0 = Instant::now();
-    for ep in 0..episodes {
-        if opts
-            .stop
-            .as_ref()
-            .is_some_and(|s| s.load(Ordering::Relaxed))
-        {
-            interrupted = true;
-            break;
-        }
-        let w = rng.random_range(0..pool.index.len());
-        let env = pool.env(w)?;
-        env.reset(mix_seed(opts.seed, ep as u64))?;
-        if let Some(g) = &cfg.goal {
-            // A goal 10-40 m from the start (the issue's pairs); a start with none around it
-            // (a small world, a crowded corner) is drawn again.
-            let mut k = 0u64;
-            let goal = loop {
-                if let Some(at) = goal_from(g, env, &agent_pose(env), &mut rng) {
-                    break at;
-                }
-                k += 1;
-                if k > 20 {
-                    return Err(DesignTrainError::NoGoal {
-                        world: env.world().name.clone(),
-                        min_m: g.min_distance_m,
-                        max_m: g.max_distance_m,
-                        clearance_m: g.clearance_m,
-                    });
-                }
-                env.reset(mix_seed(mix_seed(opts.seed, ep as u64), k))?;
-            };
-            policy.set_goal(Some(goal));
-        }
-        // The pose the agent plans from; after each move, the pose the move ended at.
-        let mut pose = agent_pose(env);
-        let row0 = policy.row(view.deliver(env.scan()));
-        let mut s = policy.row_at(row0, &pose);
-        let mut goal_m = policy.goal().map(|g| goal_distance_m(&pose, &g));
-        let mut e = EpisodeLog {
-            episode: ep,
-            reward: 0.0,
-            steps: 0,
-            epsilon,
-            collided: false,
-            contact: false,
-        };
-        loop {
-            let a = select(policy.table.row(s), epsilon, &mut rng);
-            // The explorer's pick first, then the rest best first; the one decision rule
-            // (with the shield, or with no rules: the pick itself) decides what is flown.
-            let proposal = policy.proposal(s, &pose, Some(a));
-            let d = choose(&proposal, view.deliver(env.scan()), &pose, &rules);
-            let flown = fly(env, &design.actions, &d, fidelity, &rules, &mut view);
-            let st = flown.step;
-            let pose2 = agent_pose(env);
-            let obstacle_row = policy.row(view.deliver(env.scan()));
-            let s2 = policy.row_at(obstacle_row, &pose2);
-            // The goal's terms are added to the paper's (a collision keeps its -100 alone);
-            // arriving ends the step's value like a terminal state.
-            let (reward, arrived) = match (&cfg.goal, policy.goal(), goal_m) {
-                (Some(g), Some(at), Some(before_m)) => {
-                    let after_m = goal_distance_m(&pose2, &at);
-                    goal_m = Some(after_m);
-                    let t = goal_terms(&st.info.terms, before_m, after_m, &g.reward);
-                    (t.total, t.arrived)
-                }
-                _ => (st.reward, false),
-            };
-            if let Some(a) = flown.col {
-                let tab = &mut policy.table;
-                let q = updated_q(
-                    tab.q(s, a),
-                    reward,
-                    tab.max_q(s2),
-                    st.terminated || arrived,
-                    t.alpha,
-                    t.gamma,
-                );
-                tab.set(s, a, q);
-                tab.visit(s, a);
-            }
-            e.reward += reward;
-            e.steps += 1;
-            if st.terminated {
-                e.collided = st.info.collision;
-                e.contact = st.info.contact;
-                break;
-            }
-            if st.truncated {
-                break;
-            }
-            s = s2;
-            pose = pose2;
-            if arrived {
-                // The next goal from here: one episode flies several legs, as a mission does.
-                let g = cfg.goal.as_ref().expect("arrival needs goals");
-                let Some(next) = goal_from(g, env, &pose, &mut rng) else {
-                    break;
-                };
-                policy.set_goal(Some(next));
-                goal_m = Some(goal_distance_m(&pose, &next));
-                s = policy.row_at(obstacle_row, &pose);
-            }
-        }
-        agent_steps += e.steps as u64;
-        epsilon = next_epsilon(epsilon, t);
-        on_episode(&e);
-        log.push(e);
-    }
-    let wall_s = t0.elapsed().as_secs_f64();
-    let mut table = policy.table;
-    table.meta.episodes = log.len() as u32;
-    table.meta.interrupted = interrupted;
-    table.meta.worlds = pool.names;
+    let table = DesignTable::new(meta_of(cfg, &opts.sim, opts.seed));
+    let source = DecisionEpisodes::new(Worlds::Pool(WorldPool::new(opts)), table, cfg, opts.seed);
+    let episodes = opts.episodes.unwrap_or(cfg.training.episodes);
+    let stop = opts.stop.as_deref();
+    let (source, r, _, wall_s) =
+        train_source(source, &cfg.training, opts.seed, episodes, stop, on_episode)?;
+    let worlds = source.world_names();
+    let mut table = source.into_table();
+    table.meta.worlds = worlds;
     Ok(DesignTrainReport {
         table,
-        log,
-        agent_steps,
+        log: r.log,
+        agent_steps: r.agent_steps,
         wall_s,
     })
 }
@@ -352,29 +459,10 @@ pub fn train_seeds(
     dir: &Path,
     threads: usize,
     on_episode: &(dyn Fn(u64, &EpisodeLog) + Sync),
-) -> Result<Vec<SeedRun>, crate::train::RunError> {
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results = std::sync::Mutex::new(Vec::new());
-    std::thread::scope(|sc| {
-        for _ in 0..threads.clamp(1, seeds.len().max(1)) {
-            sc.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&seed) = seeds.get(i) else { break };
-                let r = train_one(opts, seed, dir, on_episode);
-                let failed = r.is_err();
-                results.lock().unwrap_or_else(|p| p.into_inner()).push(r);
-                if failed {
-                    next.store(seeds.len(), Ordering::Relaxed);
-                }
-            });
-        }
-    });
-    let mut runs = Vec::new();
-    for r in results.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        runs.push(r?);
-    }
-    runs.sort_by_key(|r| r.seed);
-    Ok(runs)
+) -> Result<Vec<SeedRun>, DesignTrainError> {
+    crate::seeds::for_each_seed(seeds, threads, |seed| {
+        train_one(opts, seed, dir, on_episode)
+    })
 }
 
 fn train_one(
@@ -382,15 +470,15 @@ fn train_one(
     seed: u64,
     dir: &Path,
     on_episode: &(dyn Fn(u64, &EpisodeLog) + Sync),
-) -> Result<SeedRun, crate::train::RunError> {
+) -> Result<SeedRun, DesignTrainError> {
     let mut o = opts.clone();
     o.seed = seed;
     let r = train(&o, &mut |e| on_episode(seed, e))?;
-    let d = crate::train::seed_dir(dir, seed);
+    let d = crate::seeds::seed_dir(dir, seed);
     r.table.save(&d.join("qtable.json"))?;
     qavoid_sitl::contract::config::write_atomic(
         &d.join("training.csv"),
-        crate::train::training_csv(&r.log).as_bytes(),
+        crate::seeds::training_csv(&r.log).as_bytes(),
     )?;
     Ok(SeedRun {
         seed,

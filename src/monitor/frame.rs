@@ -381,11 +381,11 @@ mod tests {
     fn a_frame_encodes_the_pose_returns_state_and_q_row() {
         // GIVEN a table whose row for "near ahead" prefers left, and a sample with a return
         // 1.0 m dead ahead
-        let mut table = crate::agent::QTable::new(crate::agent::qtable::tests::meta());
+        let mut table = crate::agent::qtable::V1Table::new(crate::agent::qtable::tests::meta());
         let scan = scan_with_return_ahead(1.0);
         let st = state_of(&scan, &table.meta.config.perception);
         table.set(st, Action::Left, 0.75);
-        let mut d = Decoder::new(Some(DesignTable::from_paper(&table)));
+        let mut d = Decoder::new(Some(DesignTable::from_v1(&table)));
         let sample = Sample {
             t_s: 12.3456,
             pose: Some(Pose {

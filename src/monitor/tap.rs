@@ -23,8 +23,8 @@ use crate::safety::SafetyRules;
 /// What a table would have decided (`qavoid replay --qtable`): at each scan, its proposal
 /// goes through [`decide_once`], the mission's own step (the ONE decision rule,
 /// `safety::choose`, under the same shield and fence rules), and is counted as in flight. A
-/// paper table and a design table are both read as a [`DesignTable`] (the paper's proposes
-/// exactly what `QPolicy` does).
+/// paper table and a design table are both a [`DesignTable`] (the paper's is the paper
+/// design's, proposing exactly the paper's moves).
 #[derive(Debug, Clone)]
 pub struct WhatIf {
     policy: DesignPolicy,

@@ -183,7 +183,7 @@ pub fn fly_world(
     if let Some(f) = opts.fidelity {
         cfg.sim.fidelity = f;
     }
-    let sim = env_sim_config(&cfg, crate::provenance::design_sim(&table.meta)?);
+    let sim = env_sim_config(&cfg, crate::provenance::sim(&table.meta)?);
     let mut env = Env::new(&cfg, sim, world.clone(), opts.seed)?;
     env.set_max_steps(opts.max_budget);
     let actions = &lf.design.actions;

@@ -182,7 +182,7 @@ fn ctrl_c_stops_training_cleanly_and_keeps_the_table() {
     // THEN it exits cleanly, and the table trained so far is on disk, marked interrupted
     assert!(o.status.success(), "{rest}");
     assert!(rest.contains("Ctrl-C"), "{rest}");
-    let t = qavoid::agent::QTable::load(&out.join("qtable.json")).unwrap();
+    let t = qavoid::design::DesignTable::load(&out.join("qtable.json")).unwrap();
     assert!(t.meta.interrupted);
     assert!(t.meta.episodes > 0 && t.meta.episodes < 100_000_000);
     let csv = std::fs::read_to_string(out.join("training.csv")).unwrap();

@@ -5,9 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::{Arc, OnceLock};
 
-use qavoid::agent::policy::QPolicy;
-use qavoid::agent::QTable;
 use qavoid::config::{Fidelity, PaperConfig};
+use qavoid::design::{DesignPolicy, DesignTable};
 use qavoid::eval::{evaluate, evaluate_faulted, evaluate_shielded, EvalOptions, EvalReport};
 use qavoid::faults::SensorFaults;
 use qavoid::fixtures::decide_once;
@@ -24,8 +23,8 @@ fn repo() -> PathBuf {
 /// A table trained with the paper's defaults (physics, 600 episodes, seed 1) in the paper
 /// world, trained once per test binary and saved (for the CLI tests) under the target's
 /// temporary directory.
-fn paper_table() -> (&'static QTable, &'static Path) {
-    static T: OnceLock<(QTable, PathBuf)> = OnceLock::new();
+fn paper_table() -> (&'static DesignTable, &'static Path) {
+    static T: OnceLock<(DesignTable, PathBuf)> = OnceLock::new();
     let (t, p) = T.get_or_init(|| {
         let config = PaperConfig::load(&repo().join("configs/paper.toml")).unwrap();
         assert_eq!(config.sim.fidelity, Fidelity::Physics);
@@ -351,12 +350,12 @@ fn evaluation_and_the_mission_take_the_same_decisions_on_the_same_starts() {
         shield_distance_m: 3.0,
         fence: None,
         ..qavoid::env::mission_in(
-            &FlightSettings::of(&t.meta.config),
-            &qavoid::provenance::world(&t.meta).unwrap(),
+            &FlightSettings::of(&qavoid::provenance::paper_config(&t.meta).unwrap()),
+            &qavoid::provenance::world(&t.meta).unwrap().unwrap(),
             None,
         )
     };
-    let mut policy = QPolicy::new(t.clone());
+    let mut policy = DesignPolicy::new(t.clone());
     let mut overrides = 0;
     for e in &r.decisions {
         let d = decide_once(&cfg, &mut policy, &e.scan, &e.pose).expect("the mission decides");

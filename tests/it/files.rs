@@ -333,8 +333,8 @@ fn assert_bad_input(o: &Output, what: &str, needles: &[&str]) {
 
 /// A good table (the paper config and world, a few values set) saved as `dir/name`.
 fn good_table(dir: &Path, name: &str) -> PathBuf {
-    use qavoid::agent::qtable::TableMeta;
-    use qavoid::agent::{Action, QTable};
+    use qavoid::agent::qtable::{TableMeta, V1Table};
+    use qavoid::agent::Action;
     use qavoid::perception::State;
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let config = PaperConfig::load(&root.join("configs/paper.toml")).unwrap();
@@ -343,7 +343,7 @@ fn good_table(dir: &Path, name: &str) -> PathBuf {
         physics_dt_s: config.sim.physics_dt_s,
         ..SimConfig::default()
     };
-    let mut t = QTable::new(TableMeta {
+    let mut t = V1Table::new(TableMeta {
         config,
         seed: 1,
         world_name: world.name.clone(),
@@ -392,7 +392,7 @@ fn bad_q_tables_exit_2_naming_the_file_from_every_command_that_reads_one() {
         ),
         (
             "version.json",
-            Some(json_edit(&good, |j| j["format_version"] = 2.into())),
+            Some(json_edit(&good, |j| j["format_version"] = 3.into())),
             "format_version",
         ),
         (

@@ -12,8 +12,9 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use qavoid::agent::policy::{Policy, Proposal, QPolicy};
+use qavoid::agent::policy::{Policy, Proposal};
 use qavoid::agent::Action;
+use qavoid::design::DesignPolicy;
 use qavoid::fixtures::step;
 use qavoid::link::address::Address;
 use qavoid::link::codec;
@@ -93,7 +94,7 @@ fn paper_mission(opts: &TrainOptions, decisions: u32) -> MissionConfig {
 async fn companion_flight(
     to: SocketAddr,
     cfg: MissionConfig,
-    policy: QPolicy,
+    policy: DesignPolicy,
 ) -> (Arc<Link>, tokio::task::JoinHandle<FlightReport>) {
     let (link, flight) = companion_flight_with(to, cfg, policy).await;
     let flight = tokio::spawn(async move { flight.await.unwrap().unwrap() });

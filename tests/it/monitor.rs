@@ -532,11 +532,11 @@ async fn replay_of_a_flights_tlog_shows_the_same_flight_and_a_truncated_one_says
         .iter()
         .any(|f| f["returns"].as_array().is_some_and(|r| !r.is_empty())));
     assert!(stdout.contains("replayed "), "{stdout}");
-    // WHEN it is replayed with the flown table, as the paper's file and as a design table
-    // (qtable v2), each writing what it would have decided
+    // WHEN it is replayed with the flown table, as trained and as loaded and saved again,
+    // each writing what it would have decided
     let v2 = dir.path().join("qtable-v2.json");
-    let paper = qavoid::agent::QTable::load(&dir.path().join("qtable.json")).unwrap();
-    qavoid::design::DesignTable::from_paper(&paper)
+    qavoid::design::DesignTable::load(&dir.path().join("qtable.json"))
+        .unwrap()
         .save(&v2)
         .unwrap();
     let mut what_ifs = Vec::new();

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
-use qavoid::agent::policy::QPolicy;
+use qavoid::design::DesignPolicy;
 use qavoid::link::address::Address;
 use qavoid::link::connection::Link;
 use qavoid::link::telemetry::AutopilotId;
@@ -23,10 +23,10 @@ use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
 /// A table trained on the paper world (the demo's recipe: seed 1, Table I).
-pub fn trained() -> (TrainOptions, QPolicy) {
+pub fn trained() -> (TrainOptions, DesignPolicy) {
     let opts = TrainOptions::from_files(Path::new("configs/paper.toml"), None, 1).unwrap();
     let r = train(&opts, &mut |_| {}).unwrap();
-    (opts, QPolicy::new(r.table))
+    (opts, DesignPolicy::new(r.table))
 }
 
 /// A `profile` server config with one UDP link per name in `links`, each bound to a free

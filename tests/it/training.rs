@@ -7,8 +7,9 @@ use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
 
-use qavoid::agent::{Action, QTable};
+use qavoid::agent::Action;
 use qavoid::config::{Fidelity, PaperConfig};
+use qavoid::design::{ActionDesign, DesignTable};
 use qavoid::env::Env;
 use qavoid::eval::{evaluate, evaluate_policy, EvalOptions};
 use qavoid::train::{run_seed, run_seeds, train, TrainOptions};
@@ -65,9 +66,15 @@ fn random_baseline(world: Arc<World>, opts: &EvalOptions) -> f64 {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
     let mut cfg = paper_config();
     cfg.sim.fidelity = Fidelity::Kinematic;
-    evaluate_policy(&cfg, SimConfig::default(), world, opts, &mut |_, _| {
-        Action::ALL[rng.random_range(0..3)]
-    })
+    let actions = ActionDesign::paper(&cfg.actions);
+    evaluate_policy(
+        &cfg,
+        SimConfig::default(),
+        world,
+        opts,
+        &actions,
+        &mut |_| rng.random_range(0..3),
+    )
     .unwrap()
     .success_rate
 }
@@ -119,7 +126,7 @@ fn stopping_keeps_the_table_trained_so_far() {
     // THEN training ends there, and the saved table says so and holds the 25 episodes' visits
     assert!(summary.interrupted);
     assert_eq!(summary.episodes, 25);
-    let t = QTable::load(&d.path().join("qtable.json")).unwrap();
+    let t = DesignTable::load(&d.path().join("qtable.json")).unwrap();
     assert!(t.meta.interrupted);
     assert_eq!(t.meta.episodes, 25);
     assert!(summary.visited_pairs > 0);
@@ -165,7 +172,7 @@ fn seeds_train_in_parallel_into_their_own_directories() {
     assert!(j["success_rate"]["std"].is_number());
     // AND a seed trained alone gives the same table as within the parallel run
     let alone = train(&options(Fidelity::Kinematic, 21, 100), &mut |_| {}).unwrap();
-    let par = QTable::load(&d.path().join("seed-21/qtable.json")).unwrap();
+    let par = DesignTable::load(&d.path().join("seed-21/qtable.json")).unwrap();
     assert_eq!(alone.table, par);
 }
 
@@ -259,16 +266,17 @@ fn the_map_aware_lookahead_bounds_the_learned_policy_from_above() {
     };
     let learned = evaluate(&r.table, None, &opts).unwrap().success_rate;
     // WHEN a planner that sees the true map flies the same starts
-    let cfg = r.table.meta.config.clone();
-    let actions = cfg.actions.clone();
+    let cfg = qavoid::provenance::paper_config(&r.table.meta).unwrap();
+    let actions = r.table.design().actions.clone();
     let bound = evaluate_policy(
         &cfg,
         SimConfig::default(),
         crowded_world(),
         &opts,
-        &mut |_, env| {
+        &actions,
+        &mut |env| {
             let (p, yaw) = env.pose();
-            qavoid::eval::lookahead_action(env.world(), &actions, p, yaw, 5, 1.25)
+            qavoid::suite::eval::lookahead_col(env.world(), &actions, p, yaw, 5, 1.25)
         },
     )
     .unwrap()

@@ -37,11 +37,11 @@ pub fn run(
             .map_err(|e| InputError(format!("cannot create {}: {e}", d.display())))?;
     }
     let sf = Suite::load(suite_path)?;
-    let t = qavoid::provenance::load_design_table(table)?;
+    let t = qavoid::provenance::load_table(table)?;
     let mut cfg = qavoid::provenance::design_config(&t.meta)?.paper_config();
     // Goals are flown in physics, as flight flies them, whatever the table trained in.
     cfg.sim.fidelity = qavoid::config::Fidelity::Physics;
-    let sim = qavoid::provenance::design_sim(&t.meta)?;
+    let sim = qavoid::provenance::sim(&t.meta)?;
     // A goal-conditioned table flies too, on the same pairs; a goal-free one only lends its
     // environment (the baselines are not trained).
     let learned = t.design().goal.is_some().then(|| DesignPolicy::new(t));

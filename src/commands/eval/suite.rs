@@ -62,7 +62,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
     let tables: Vec<DesignTable> = a
         .tables
         .iter()
-        .map(|p| qavoid::provenance::load_design_table(p))
+        .map(|p| qavoid::provenance::load_table(p))
         .collect::<Result<_, _>>()?;
     let first = &tables[0];
     let first_config = qavoid::provenance::design_config(&first.meta)?;

@@ -9,7 +9,7 @@ use std::time::Instant;
 use qavoid_sitl::world::World;
 
 use crate::commands::common::classify_env_error;
-use qavoid::agent::QTable;
+use qavoid::design::DesignTable;
 use qavoid::eval::{evaluate_faulted, EvalOptions, EvalReport};
 use qavoid::faults::SensorFaults;
 
@@ -157,7 +157,7 @@ fn cell(reports: &[&EvalReport], shield: bool) -> Cell {
 /// Runs every (table, level, shield) evaluation on up to two threads (the machines this runs
 /// on are small and shared), then prints the table.
 pub fn run(
-    tables: &[(PathBuf, QTable)],
+    tables: &[(PathBuf, DesignTable)],
     world: Option<Arc<World>>,
     opts: &EvalOptions,
     json: bool,
@@ -167,9 +167,14 @@ pub fn run(
         keep_trajectories: 0,
         ..opts.clone()
     };
-    let fidelity = opts
-        .fidelity
-        .unwrap_or(tables[0].1.meta.config.sim.fidelity);
+    let fidelity = match opts.fidelity {
+        Some(f) => f,
+        None => {
+            qavoid::provenance::paper_config(&tables[0].1.meta)?
+                .sim
+                .fidelity
+        }
+    };
     // Kinematic moves take no time: the levels in seconds or m/s cannot be flown there.
     let (levels, skipped): (Vec<Level>, Vec<Level>) = levels
         .into_iter()
