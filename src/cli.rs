@@ -13,7 +13,7 @@ use crate::commands::common::InputError;
     about = "Q-learning collision avoidance for a quadrotor: train in the built-in SITL, fly over MAVLink"
 )]
 pub struct Cli {
-    /// More output (-v: each decision; -vv: debug).
+    /// More output: -v debug messages (for `fly` and `demo`, a line per decision), -vv trace.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     pub verbose: u8,
     /// Only warnings and errors.
@@ -95,7 +95,9 @@ pub fn error_text(e: &anyhow::Error) -> String {
     text
 }
 
-/// Logging to stderr; `RUST_LOG` overrides the level chosen by -v/-q.
+/// Logging to stderr; `RUST_LOG` overrides the level chosen by -v/-q. Colour only on a
+/// terminal (and not with `NO_COLOR` set): a log written to a file or a pipe holds no escape
+/// codes.
 pub fn init_tracing(verbose: u8, quiet: bool) {
     let level = if quiet {
         "warn"
@@ -112,9 +114,17 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(colour_on_stderr())
         .with_target(false)
         .without_time()
         .try_init();
+}
+
+/// Whether stderr is a terminal that may take colour (<https://no-color.org>: a set,
+/// non-empty `NO_COLOR` turns it off).
+fn colour_on_stderr() -> bool {
+    use std::io::IsTerminal;
+    std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty())
 }
 
 #[cfg(test)]

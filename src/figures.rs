@@ -565,9 +565,10 @@ pub fn world_map(
                         PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
                     });
                 if let Some([n, e]) = t.goal_ne_m {
-                    // The goal: a ring in the flight's colour with a dot in the middle.
+                    // The goal: a ring in the flight's colour with a white centre (the black
+                    // dot is a physical contact).
                     c.draw_series(std::iter::once(Circle::new((e, n), 9, col.stroke_width(3))))?;
-                    c.draw_series(std::iter::once(Circle::new((e, n), 3, BLACK.filled())))?;
+                    c.draw_series(std::iter::once(Circle::new((e, n), 4, WHITE.filled())))?;
                 }
                 if let (Some(first), Some(last)) = (pts.first(), pts.last()) {
                     c.draw_series(std::iter::once(Circle::new(*first, 5, col.filled())))?;
@@ -630,7 +631,11 @@ pub fn world_map(
             let goals = trajectories.iter().any(|t| t.goal_ne_m.is_some());
             for line in [
                 "circle: start",
-                if goals { "ring: goal" } else { "" },
+                if goals {
+                    "ring, white centre: goal"
+                } else {
+                    ""
+                },
                 "triangle: flight completed",
                 "red X: collision (eq. 12)",
                 "black dot: physical contact",

@@ -161,6 +161,10 @@ function drawMap(f) {
   g.lineWidth = 1;
   for (let e = Math.ceil(x.e0); e <= x.e1; e++) { g.strokeStyle = e % 5 ? '#eef0f3' : '#d6dae0'; const [a] = P(0, e); g.beginPath(); g.moveTo(a, 0); g.lineTo(a, H); g.stroke(); }
   for (let n = Math.ceil(x.n0); n <= x.n1; n++) { g.strokeStyle = n % 5 ? '#eef0f3' : '#d6dae0'; const [, b] = P(n, 0); g.beginPath(); g.moveTo(0, b); g.lineTo(W, b); g.stroke(); }
+  // axis numbers on the 5 m lines: east along the bottom, north along the left edge
+  g.fillStyle = '#6b7280'; g.font = '11px sans-serif';
+  for (let e = Math.ceil(x.e0 / 5) * 5; e <= x.e1; e += 5) { const [a] = P(0, e); g.fillText(e + (e === Math.ceil(x.e0 / 5) * 5 ? ' m E' : ''), a + 2, H - 3); }
+  for (let n = Math.ceil(x.n0 / 5) * 5; n <= x.n1; n += 5) { const [, b] = P(n, 0); g.fillText(n + (n === Math.ceil(x.n0 / 5) * 5 ? ' m N' : ''), 2, b - 2); }
   const s = st.scene;
   if (s && s.world) {
     g.fillStyle = '#8d939b'; g.strokeStyle = '#8d939b';
@@ -316,7 +320,7 @@ function drawEvents() {
   const ol = $('events');
   const want = st.events.slice(-60).reverse();
   ol.textContent = '';
-  for (const e of want) { const li = document.createElement('li'); li.className = e.kind; li.textContent = fmt(e.t_s, 2) + ' s  ' + e.kind + ': ' + e.text; ol.appendChild(li); }
+  for (const e of want) { const li = document.createElement('li'); li.className = e.kind; li.textContent = fmt(e.t_s, 2) + ' s  ' + (e.text.startsWith(e.kind + ':') ? e.text : e.kind + ': ' + e.text); ol.appendChild(li); }
 }
 
 function render() {

@@ -87,6 +87,12 @@ pub trait Policy {
         Ok(())
     }
 
+    /// What this policy loses reading scans like `scan` although it can ([`Policy::check_scan`]
+    /// passed), said before arming; `None`: nothing. Default: nothing.
+    fn scan_warning(&self, _scan: &Scan) -> Option<String> {
+        None
+    }
+
     /// Called by the mission at each decision point, before [`Policy::propose`], with the time
     /// (the mission's clock, seconds): a goal-following policy reports arrivals and ends the
     /// flight at the last waypoint or when the goal stays unreachable. Default: nothing.
@@ -159,6 +165,44 @@ impl Policy for QPolicy {
                 .collect(),
         }
     }
+
+    /// The paper's state reads zones 25° wide (Eq. 5) from a 1°-beam lidar; a sensor whose
+    /// beams lie further apart than the narrowest zone (ArduPilot's 8
+    /// DISTANCE_SENSOR sectors, 45° apart) leaves a zone read from one sector or none, so an
+    /// obstacle between sectors is seen late or not at all.
+    fn scan_warning(&self, scan: &Scan) -> Option<String> {
+        let p = &self.perception;
+        let zone_deg = p.zone_split_deg.min(p.zone_outer_deg - p.zone_split_deg);
+        let gap_deg = beam_spacing_deg(scan)?;
+        (gap_deg > zone_deg).then(|| {
+            format!(
+                "the paper's table reads zones {zone_deg:.0}° wide from a 1°-beam lidar, but the \
+                 vehicle sends {} beams {gap_deg:.0}° apart: a zone is read from one \
+                 sector or none, so an obstacle between sectors is seen late or not at all (on \
+                 ArduCopter's 8 proximity sectors the paper's table passed a post nearer than \
+                 1.2 m in 3 of 8 runs). A table trained for this sensor: `qavoid train-design \
+                 --config configs/long-flight.toml --sensor distance_sensor8`",
+                scan.beams.len()
+            )
+        })
+    }
+}
+
+/// The sensor's resolution: the narrowest angle between neighbouring beams of `scan` round the
+/// circle, degrees (a sector not heard yet only widens the other gaps); `None`: fewer than two
+/// beams.
+fn beam_spacing_deg(scan: &Scan) -> Option<f64> {
+    let mut a: Vec<f64> = scan
+        .beams
+        .iter()
+        .map(|b| b.angle_deg.rem_euclid(360.0))
+        .collect();
+    if a.len() < 2 {
+        return None;
+    }
+    a.sort_by(f64::total_cmp);
+    let wrap = a[0] + 360.0 - a[a.len() - 1];
+    Some(a.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::min))
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use super::common::{ctrl_c, load_signing_key};
+use super::common::{load_signing_key, require_repo_file, stop_signal};
 use super::flight::{draw_flight_to_goals, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::{fly_to_goals, GoalArgs};
 use qavoid::agent::policy::QPolicy;
@@ -29,8 +29,13 @@ pub struct Args {
     /// The paper config to train with (its world is the demo's world).
     #[arg(long, default_value = "configs/paper.toml")]
     pub config: PathBuf,
-    /// Decisions to fly.
-    #[arg(long, default_value_t = 40)]
+    /// Decisions to fly (`fly --steps`; `--decisions` is the old name, still taken).
+    #[arg(
+        long = "steps",
+        visible_alias = "decisions",
+        value_name = "N",
+        default_value_t = 40
+    )]
     pub decisions: u32,
     /// Autopilot profile of the built-in SITL: px4 or ardupilot.
     #[arg(long, default_value = "px4")]
@@ -67,8 +72,6 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     qavoid_sitl::contract::config::check_output_dir(&args.out)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let monitor_addr = match &args.monitor {
         Some(a) => Some(
             qavoid::monitor::parse_addr(a)
@@ -80,7 +83,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => Some(load_signing_key(p)?),
         None => None,
     };
-    let opts = TrainOptions::from_files(&args.config, None, args.seed)?;
+    // Every input is read before anything is created: a bad one leaves no empty OUT behind.
+    let config = require_repo_file(&args.config, "--config")?;
+    let goal_config = if args.goal.any() && !args.planner {
+        Some(require_repo_file(&args.goal_config, "--goal-config")?)
+    } else {
+        None
+    };
+    let opts = TrainOptions::from_files(&config, None, args.seed)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let table_path = args.out.join("qtable.json");
     let table = if table_path.exists() && !args.retrain {
         println!("using the trained table {}", table_path.display());
@@ -99,8 +111,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut policy = QPolicy::new(table);
     // A goal flight's table is trained before the SITL starts, so the SITL never waits on it.
     let mut step_m = policy.config().actions.step_m;
-    let goal_table = if args.goal.any() && !args.planner {
-        let t = goal_table(&args)?;
+    let goal_table = if let Some(goal_config) = &goal_config {
+        let t = goal_table(&args, goal_config)?;
         step_m = t.design().actions.step_m;
         Some(t)
     } else {
@@ -189,10 +201,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if args.goal.any() {
             // The route ends the flight, not the decision count.
             plan.mission.max_decisions = None;
-            let f = fly_to_goals(&mut plan, &args.goal, step_m, goal_table, ctrl_c()).await?;
+            let f = fly_to_goals(&mut plan, &args.goal, step_m, goal_table, stop_signal()).await?;
             Ok((f.marks(), Some(f.summary), f.report))
         } else {
-            let r = fly_plan(&plan, &mut policy, ctrl_c()).await?;
+            let r = fly_plan(&plan, &mut policy, stop_signal()).await?;
             anyhow::Ok((Vec::new(), None, r))
         }
     });
@@ -226,7 +238,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// The goal-conditioned table of a goal flight: OUT/goal/seed-N/qtable.json when present (and
 /// not --retrain), else trained from --goal-config (seconds).
-fn goal_table(args: &Args) -> anyhow::Result<DesignTable> {
+fn goal_table(args: &Args, goal_config: &Path) -> anyhow::Result<DesignTable> {
     let dir = args.out.join("goal");
     let path = qavoid::train::seed_dir(&dir, args.seed).join("qtable.json");
     if path.exists() && !args.retrain {
@@ -235,18 +247,18 @@ fn goal_table(args: &Args) -> anyhow::Result<DesignTable> {
             "the demo's goal table cannot be used: run `qavoid demo --retrain` to train a new one",
         );
     }
-    let opts = DesignTrainOptions::from_file(&args.goal_config, args.seed)?;
+    let opts = DesignTrainOptions::from_file(goal_config, args.seed)?;
     if opts.config.design.goal.is_none() {
         return Err(crate::commands::common::InputError(format!(
             "{}: not a goal-conditioned design (no [design.goal]); give --goal-config \
              configs/goal.toml, or --planner to fly the seen-map planner",
-            args.goal_config.display()
+            goal_config.display()
         ))
         .into());
     }
     println!(
         "training the goal table ({}, {} episodes)...",
-        args.goal_config.display(),
+        goal_config.display(),
         opts.config.training.episodes
     );
     let runs = train_seeds(&opts, &[args.seed], &dir, 1, &|_, _| {})?;

@@ -49,7 +49,8 @@ pub struct Args {
     /// Print one JSON object on stdout instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Where to write the Fig. 10 picture (default: beside the table, eval-<steps>.png).
+    /// Where to write the Fig. 10 picture (default: beside the table, eval-<steps>.png; with
+    /// --json, only when this is given: --json writes nothing but its JSON).
     #[arg(long, value_name = "FILE")]
     pub figure: Option<PathBuf>,
     /// Sensor fault: Gaussian noise on every lidar return, standard deviation in metres
@@ -210,13 +211,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(w) => Some(Arc::new(World::load(w)?)),
         None => None,
     };
-    let fig = args.figure.clone().unwrap_or_else(|| {
-        args.qtable
-            .with_file_name(format!("eval-{}.png", args.steps))
-    });
+    let fig = match (&args.figure, args.json) {
+        (Some(f), _) => Some(f.clone()),
+        (None, false) => Some(
+            args.qtable
+                .with_file_name(format!("eval-{}.png", args.steps)),
+        ),
+        (None, true) => None,
+    };
     // Before the evaluation: a figure path that cannot be written is bad input.
-    qavoid_sitl::contract::config::check_output_file(&fig)?;
-    qavoid_sitl::contract::config::check_output_file(&fig.with_extension("svg"))?;
+    if let Some(fig) = &fig {
+        qavoid_sitl::contract::config::check_output_file(fig)?;
+        qavoid_sitl::contract::config::check_output_file(&fig.with_extension("svg"))?;
+    }
     let opts = EvalOptions {
         starts: args.starts,
         steps: args.steps,
@@ -314,24 +321,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(w) => w,
         None => Arc::new(qavoid::provenance::world(&table.meta)?),
     };
-    figures::world_map(
-        &fig,
-        &w,
-        &report.trajectories,
-        &[],
-        &format!(
-            "{} policy: {:.1}% of {} starts survive {} decisions",
-            format!("{:?}", args.policy).to_lowercase(),
-            100.0 * report.success_rate,
-            report.starts,
-            report.steps
-        ),
-    )?;
+    if let Some(fig) = &fig {
+        figures::world_map(
+            fig,
+            &w,
+            &report.trajectories,
+            &[],
+            &format!(
+                "{} policy: {:.1}% of {} starts survive {} decisions",
+                format!("{:?}", args.policy).to_lowercase(),
+                100.0 * report.success_rate,
+                report.starts,
+                report.steps
+            ),
+        )?;
+    }
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         print!("{}", report.text());
-        println!("wrote {}", fig.display());
+        if let Some(fig) = &fig {
+            println!("wrote {}", fig.display());
+        }
     }
     Ok(())
 }

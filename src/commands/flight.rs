@@ -194,7 +194,8 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
             if *landed { "landed" } else { "holding" }
         ),
         Outcome::Yielded { reason } => format!("yielded: {reason}"),
-        Outcome::Failed { reason } => format!("failed: {reason}"),
+        // The reason is the command's error, printed once after the summary.
+        Outcome::Failed { .. } => "failed (why: the error below)".to_string(),
     };
     println!("flight {outcome}");
     println!(
@@ -209,6 +210,14 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
         r.stats.move_timeouts,
         r.lidar_rejected,
         r.ground_dropped
+    );
+    println!(
+        "  closest return {} (collision distance {} m)",
+        r.closest_return_m
+            .map_or("none within the lidar's range".to_string(), |m| format!(
+                "{m:.2} m"
+            )),
+        plan.mission.collision_distance_m
     );
     match &r.signing {
         Some(c) => println!(
@@ -305,7 +314,9 @@ fn draw_flight_into(
         (n0, n1, e0, e1) = (-5.0, 5.0, -5.0, 5.0);
     }
     let pad = 1.0;
-    let root = BitMapBackend::new(path, (900, 900)).into_drawing_area();
+    // The map on the left, the legend in a column of its own right of it: never over the
+    // path, an obstacle or a waypoint.
+    let root = BitMapBackend::new(path, (900 + LEGEND_W as u32, 900)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(
@@ -316,6 +327,7 @@ fn draw_flight_into(
             ("sans-serif", 22),
         )
         .margin(15)
+        .margin_right(LEGEND_W + 15)
         .x_label_area_size(40)
         .y_label_area_size(50)
         .build_cartesian_2d((e0 - pad)..(e1 + pad), (n0 - pad)..(n1 + pad))?;
@@ -324,6 +336,9 @@ fn draw_flight_into(
         .x_desc("east (m)")
         .y_desc("north (m)")
         .draw()?;
+    let grey = RGBColor(120, 120, 120);
+    let orange = RGBColor(220, 90, 40);
+    let green = RGBColor(20, 150, 60);
     if let Some(w) = world {
         // Obstacles as filled dots sampled over their footprint (exact for any shape).
         let step = 0.1;
@@ -341,57 +356,107 @@ fn draw_flight_into(
             }
             n += step;
         }
-        chart.draw_series(pts.into_iter().map(|p| {
-            Rectangle::new(
-                [p, (p.0 + step, p.1 + step)],
-                RGBColor(120, 120, 120).filled(),
-            )
-        }))?;
+        chart.draw_series(
+            pts.into_iter()
+                .map(|p| Rectangle::new([p, (p.0 + step, p.1 + step)], grey.filled())),
+        )?;
     }
-    chart
-        .draw_series(
-            r.returns_ne_m
-                .iter()
-                .map(|p| Circle::new((p.y, p.x), 1, RGBColor(220, 90, 40).filled())),
-        )?
-        .label("lidar returns")
-        .legend(|(x, y)| Circle::new((x, y), 3, RGBColor(220, 90, 40).filled()));
-    chart
-        .draw_series(LineSeries::new(
-            r.path_ned_m.iter().map(|p| (p.y, p.x)),
-            ShapeStyle::from(&BLUE).stroke_width(2),
-        ))?
-        .label("path flown")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart.draw_series(
+        r.returns_ne_m
+            .iter()
+            .map(|p| Circle::new((p.y, p.x), 1, orange.filled())),
+    )?;
+    chart.draw_series(LineSeries::new(
+        r.path_ned_m.iter().map(|p| (p.y, p.x)),
+        ShapeStyle::from(&BLUE).stroke_width(2),
+    ))?;
     chart.draw_series(
         r.shield_overrides_ne_m
             .iter()
             .map(|p| Cross::new((p.y, p.x), 5, RED)),
     )?;
     if !waypoints_ne_m.is_empty() {
-        let green = RGBColor(20, 150, 60);
-        chart
-            .draw_series(LineSeries::new(
-                waypoints_ne_m.iter().map(|&(n, e)| (e, n)),
-                ShapeStyle::from(&green.mix(0.5)).stroke_width(1),
-            ))?
-            .label("route (waypoints, goal last)")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], green));
+        chart.draw_series(LineSeries::new(
+            waypoints_ne_m.iter().map(|&(n, e)| (e, n)),
+            ShapeStyle::from(&green.mix(0.5)).stroke_width(1),
+        ))?;
+        // Each number beside its marker (up and right), on white, so it reads over anything.
+        let font = ("sans-serif", 17).into_font().color(&BLACK);
         for (i, &(n, e)) in waypoints_ne_m.iter().enumerate() {
-            chart.draw_series(std::iter::once(Circle::new((e, n), 7, green.filled())))?;
-            chart.draw_series(std::iter::once(Text::new(
-                format!("{}", i + 1),
-                (e, n),
-                ("sans-serif", 18).into_font().color(&BLACK),
-            )))?;
+            let mark = EmptyElement::at((e, n))
+                + Circle::new((0, 0), 7, green.filled())
+                + Rectangle::new([(9, -27), (31, -7)], WHITE.mix(0.85).filled())
+                + Text::new(format!("{}", i + 1), (12, -25), font.clone());
+            chart.draw_series(std::iter::once(mark))?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    // Start and end of the path flown.
+    let (first, last) = (r.path_ned_m.iter().next(), r.path_ned_m.iter().last());
+    if let (Some(a), Some(b)) = (first, last) {
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((a.y, a.x)) + Circle::new((0, 0), 7, BLUE.filled()),
+        ))?;
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((b.y, b.x))
+                + Rectangle::new([(-6, -6), (6, 6)], WHITE.filled())
+                + Rectangle::new([(-6, -6), (6, 6)], BLUE.stroke_width(3)),
+        ))?;
+    }
+    draw_flight_legend(&root, 900, world.is_some(), !waypoints_ne_m.is_empty())?;
     root.present()?;
+    Ok(())
+}
+
+/// Width of the legend column right of the flight's map, pixels.
+const LEGEND_W: i32 = 250;
+
+/// The flight picture's legend, in its own column starting at `x0` pixels: one row per mark
+/// drawn, in the map's own colours and shapes.
+fn draw_flight_legend(
+    root: &plotters::prelude::DrawingArea<
+        plotters::prelude::BitMapBackend<'_>,
+        plotters::coord::Shift,
+    >,
+    x0: i32,
+    obstacles: bool,
+    waypoints: bool,
+) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    let font = ("sans-serif", 15).into_font().color(&BLACK);
+    let x = x0 + 20;
+    let mut y = 70;
+    let label = |y: &mut i32, text: &str| -> anyhow::Result<()> {
+        root.draw(&Text::new(text.to_string(), (x + 20, *y - 8), font.clone()))?;
+        *y += 24;
+        Ok(())
+    };
+    root.draw(&PathElement::new(
+        vec![(x - 10, y), (x + 10, y)],
+        BLUE.stroke_width(2),
+    ))?;
+    label(&mut y, "path flown")?;
+    root.draw(&Circle::new((x, y), 7, BLUE.filled()))?;
+    label(&mut y, "start")?;
+    root.draw(&Rectangle::new(
+        [(x - 6, y - 6), (x + 6, y + 6)],
+        BLUE.stroke_width(3),
+    ))?;
+    label(&mut y, "end")?;
+    root.draw(&Circle::new((x, y), 3, RGBColor(220, 90, 40).filled()))?;
+    label(&mut y, "lidar returns")?;
+    root.draw(&Cross::new((x, y), 5, RED))?;
+    label(&mut y, "shield override")?;
+    if obstacles {
+        root.draw(&Rectangle::new(
+            [(x - 8, y - 6), (x + 8, y + 6)],
+            RGBColor(120, 120, 120).filled(),
+        ))?;
+        label(&mut y, "obstacle")?;
+    }
+    if waypoints {
+        root.draw(&Circle::new((x, y), 7, RGBColor(20, 150, 60).filled()))?;
+        label(&mut y, "waypoint N (goal last)")?;
+    }
     Ok(())
 }
 

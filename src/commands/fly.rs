@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use super::common::{ctrl_c, load_signing_key, InputError};
+use super::common::{load_signing_key, stop_signal, InputError};
 use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::GoalArgs;
 use qavoid::agent::policy::{Policy, QPolicy};
@@ -40,8 +40,9 @@ pub struct Args {
     /// Take-off altitude above the local origin, metres.
     #[arg(long, default_value_t = 2.0)]
     pub altitude: f64,
-    /// Stop after this many decisions.
-    #[arg(long, conflicts_with = "duration")]
+    /// Stop after this many decisions [default: 50; a flight to goals ends at its route's end
+    /// instead] (`demo --steps` is the same option).
+    #[arg(long, value_name = "N", conflicts_with = "duration")]
     pub steps: Option<u32>,
     /// Stop after this many seconds in the avoidance loop.
     #[arg(long)]
@@ -61,10 +62,11 @@ pub struct Args {
     /// Land at the end (default: hold).
     #[arg(long)]
     pub land_at_end: bool,
-    /// Geofence N_MIN,N_MAX,E_MIN,E_MAX in local NED metres (default: the world's bounds when
-    /// --world is given, else none).
-    #[arg(long, value_delimiter = ',', num_args = 4)]
-    pub fence: Option<Vec<f64>>,
+    /// Geofence in local NED metres, e.g. -10,10,-10,10 around the take-off point (default:
+    /// the world's bounds when --world is given, else none).
+    #[arg(long, value_name = "N_MIN,N_MAX,E_MIN,E_MAX", allow_hyphen_values = true,
+          value_parser = super::values::fence)]
+    pub fence: Option<Fence>,
     /// Turn the safety shield off (research runs only).
     #[arg(long)]
     pub no_shield: bool,
@@ -126,25 +128,8 @@ impl Args {
             Some(p) => Some(qavoid_sitl::world::World::load(p)?),
             None => None,
         };
-        let fence = match (&self.fence, &world) {
-            (Some(v), _) => {
-                let f = Fence {
-                    north_min_m: v[0],
-                    north_max_m: v[1],
-                    east_min_m: v[2],
-                    east_max_m: v[3],
-                };
-                if !(v.iter().all(|x| x.is_finite())
-                    && f.north_min_m < f.north_max_m
-                    && f.east_min_m < f.east_max_m)
-                {
-                    return Err(InputError(format!(
-                        "--fence {v:?}: expected N_MIN,N_MAX,E_MIN,E_MAX with N_MIN < N_MAX and E_MIN < E_MAX"
-                    ))
-                    .into());
-                }
-                Some(f)
-            }
+        let fence = match (self.fence, &world) {
+            (Some(f), _) => Some(f),
             (None, Some(w)) => Some(qavoid::env::fence_of(&w.bounds)),
             (None, None) => None,
         };
@@ -307,7 +292,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    let report = rt.block_on(async { fly_plan(&plan, policy.as_mut(), ctrl_c()).await })?;
+    let report = rt.block_on(async { fly_plan(&plan, policy.as_mut(), stop_signal()).await })?;
     print_summary(&report, &plan);
     if let Some(p) = &plan.picture {
         match draw_flight(p, &report, plan.world.as_ref()) {

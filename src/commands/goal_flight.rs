@@ -15,7 +15,7 @@ use qavoid::goal::baselines::VfhConfig;
 use qavoid::goal::check_route;
 use qavoid::goal::eval::around;
 use qavoid::goal::follow::{FollowConfig, RouteFollower, SeekerSend};
-use qavoid::goal::geo::{parse_goal_geo, parse_goal_ne, LatLon, MapProjection, PointNe};
+use qavoid::goal::geo::{LatLon, MapProjection, PointNe};
 use qavoid::goal::items::route_of_items;
 use qavoid::goal::mapping::SeenMap;
 use qavoid::goal::plan::load_plan;
@@ -33,15 +33,18 @@ const HOME_TIMEOUT_S: f64 = 10.0;
 /// Where to go (at most one of `--goal`, `--goal-geo`, `--waypoints`, `--mission`).
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct GoalArgs {
-    /// Fly to this point, N,E metres (local NED from the arming point), around what is in
-    /// the way; then hold (or land with --land-at-end).
+    /// Fly to this point, N,E metres (local NED from the arming point; negatives as they
+    /// are: -5,3), around what is in the way; then the flight's end (`fly`: hold, or land
+    /// with --land-at-end; `demo`: land).
     #[arg(long, value_name = "N,E", allow_hyphen_values = true,
+          value_parser = super::values::north_east,
           conflicts_with_all = ["goal_geo", "waypoints", "mission"])]
-    pub goal: Option<String>,
+    pub goal: Option<PointNe>,
     /// Fly to this point, LAT,LON degrees (placed about the vehicle's HOME_POSITION).
     #[arg(long, value_name = "LAT,LON", allow_hyphen_values = true,
+          value_parser = super::values::lat_lon,
           conflicts_with_all = ["waypoints", "mission"])]
-    pub goal_geo: Option<String>,
+    pub goal_geo: Option<LatLon>,
     /// Fly these waypoints in order: a TOML waypoint file or a QGroundControl `.plan`.
     #[arg(long, value_name = "FILE", conflicts_with = "mission")]
     pub waypoints: Option<PathBuf>,
@@ -97,14 +100,11 @@ fn read_source(g: &GoalArgs, land_at_end: bool) -> anyhow::Result<Source> {
     } else {
         EndAction::Hold
     };
-    if let Some(v) = &g.goal {
-        let at = parse_goal_ne(v).map_err(|e| InputError(e.to_string()))?;
+    if let Some(at) = g.goal {
         return Ok(Source::Local(Route::to_goal(at, end)));
     }
-    if let Some(v) = &g.goal_geo {
-        return Ok(Source::Geo(
-            parse_goal_geo(v).map_err(|e| InputError(e.to_string()))?,
-        ));
+    if let Some(ll) = g.goal_geo {
+        return Ok(Source::Geo(ll));
     }
     if let Some(p) = &g.waypoints {
         return Ok(Source::File(p.clone(), load_route_file(p, None)?));
@@ -355,7 +355,7 @@ pub fn run(
         .build()
         .context("cannot start the async runtime")?;
     let f = rt.block_on(async {
-        fly_to_goals(&mut plan, g, step_m, table, super::common::ctrl_c()).await
+        fly_to_goals(&mut plan, g, step_m, table, super::common::stop_signal()).await
     })?;
     print_summary(&f.report, &plan);
     println!("  goal: {}", f.summary);

@@ -124,6 +124,9 @@ pub fn render_design(t: &qavoid::design::DesignTable) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(why) = super::common::not_a_table(&args.qtable) {
+        return Err(super::common::InputError(why).into());
+    }
     // A version-1 table is printed the paper's way; a design table (version 2) row by row.
     match qavoid::provenance::load_table(&args.qtable) {
         Ok(t) => print!("{}", render(&t)),

@@ -13,3 +13,4 @@ pub mod sitl;
 pub mod sweep;
 pub mod train;
 pub mod train_design;
+pub mod values;

@@ -7,7 +7,7 @@ use std::net::SocketAddr;
 use anyhow::Context;
 use qavoid_sitl::netem::{Impairment, JitterDist, LinkProxy, NetemError, ProxyConfig};
 
-use super::common::{ctrl_c, InputError};
+use super::common::{stop_signal, InputError};
 
 /// Which way the impairments apply.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -155,7 +155,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             cfg.forward
         );
         let stats = proxy
-            .run(ctrl_c())
+            .run(stop_signal())
             .await;
         println!("{stats}");
         anyhow::Ok(())

@@ -188,6 +188,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         w.flush()
             .with_context(|| format!("--log {}: cannot write the file", p.display()))?;
     }
+    if played.records == 0 {
+        let bytes = std::fs::metadata(&args.tlog).map_or(0, |m| m.len());
+        return Err(InputError(format!(
+            "{}: no MAVLink record in its {bytes} bytes{}: not a tlog. `qavoid replay` plays a \
+             MAVProxy-format .tlog (an 8-byte timestamp before each MAVLink frame), as `qavoid \
+             fly --tlog FILE`, `qavoid sitl --tlog FILE`, `qavoid demo` (OUT/flight.tlog) and \
+             MAVProxy write; a PX4 .ulg log is not one",
+            args.tlog.display(),
+            if played.bad_packets > 0 {
+                format!(" ({} bad packets)", played.bad_packets)
+            } else {
+                String::new()
+            }
+        ))
+        .into());
+    }
     println!(
         "replayed {} records ({:.1} s of flight, {} scans, {:.1} m flown){}",
         played.records,
@@ -295,7 +311,8 @@ pub fn play(
         }
         if let Some(p) = publisher.as_deref_mut() {
             if p.due(t_s) {
-                let stats = what_if.as_ref().map(|w| w.stats.clone());
+                // The what-if never flies: the distance is the tlog's own.
+                let stats = what_if.as_ref().map(|w| flown_stats(w, distance_m));
                 p.publish(tap.sample(t_s, "replay", decision.clone(), stats));
             }
         }
@@ -315,7 +332,7 @@ pub fn play(
                 Some((e, n)) => format!("stopped at record {n}: {e}"),
             },
         });
-        let stats = what_if.as_ref().map(|w| w.stats.clone());
+        let stats = what_if.as_ref().map(|w| flown_stats(w, distance_m));
         p.publish(tap.sample(t_s, "replay done", decision, stats));
     }
     Played {
@@ -325,6 +342,15 @@ pub fn play(
         bad_packets: tap.bad_packets,
         damage,
         distance_m,
-        what_if: what_if.map(|w| w.stats.clone()),
+        what_if: what_if.map(|w| flown_stats(w, distance_m)),
+    }
+}
+
+/// The what-if's counts with the distance the recorded flight flew (the what-if never moves
+/// the vehicle, so its own distance stays 0), for the page's header and the summary.
+fn flown_stats(w: &WhatIf, distance_m: f64) -> MissionStats {
+    MissionStats {
+        distance_m,
+        ..w.stats.clone()
     }
 }

@@ -10,12 +10,16 @@ use qavoid_sitl::autopilot::{GeoPoint, Profile, Server, ServerConfig, Spawn, Udp
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::{Obstacle, Rect, World};
 
-use super::common::{ctrl_c, load_signing_key, InputError};
+use super::common::{load_signing_key, stop_signal, InputError};
+
+/// The world served without --world (from the repository root, or beside the binary).
+const DEFAULT_WORLD: &str = "configs/worlds/paper.toml";
 
 /// Arguments of `qavoid sitl`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// World file (default: configs/worlds/paper.toml if present, else an empty walled world).
+    /// World file (default: configs/worlds/paper.toml, from the working directory or beside
+    /// the binary; if neither has it, an empty walled world, with a warning).
     #[arg(long)]
     pub world: Option<PathBuf>,
     /// Vehicle / simulator file (default: the built-in quadrotor).
@@ -42,11 +46,13 @@ pub struct Args {
     pub tlog: Option<PathBuf>,
     /// Start pose on the floor: NORTH,EAST[,YAW_DEG] (default: the free spot nearest the centre
     /// of the world's spawn region).
-    #[arg(long, value_name = "N,E[,YAW]")]
-    pub spawn: Option<String>,
+    #[arg(long, value_name = "N,E[,YAW]", allow_hyphen_values = true,
+          value_parser = super::values::spawn)]
+    pub spawn: Option<Spawn>,
     /// Geodetic position of the local origin: LAT,LON,ALT_M.
-    #[arg(long, value_name = "LAT,LON,ALT")]
-    pub home: Option<String>,
+    #[arg(long, value_name = "LAT,LON,ALT", allow_hyphen_values = true,
+          value_parser = super::values::lat_lon_alt)]
+    pub home: Option<GeoPoint>,
     /// px4: bind address of the offboard link (default 127.0.0.1:14580+N).
     #[arg(long)]
     pub offboard_bind: Option<SocketAddr>,
@@ -79,17 +85,6 @@ pub struct Args {
     pub monitor: Option<String>,
 }
 
-fn parse_floats(s: &str, what: &str, n_min: usize, n_max: usize) -> anyhow::Result<Vec<f64>> {
-    let v: Result<Vec<f64>, _> = s.split(',').map(|x| x.trim().parse::<f64>()).collect();
-    match v {
-        Ok(v) if (n_min..=n_max).contains(&v.len()) && v.iter().all(|x| x.is_finite()) => Ok(v),
-        _ => Err(InputError(format!(
-            "--{what} `{s}`: expected {n_min} to {n_max} comma-separated numbers"
-        ))
-        .into()),
-    }
-}
-
 /// An empty walled 40 m x 40 m world, when there is no world file.
 fn walled_world() -> anyhow::Result<World> {
     let bounds = Rect {
@@ -114,14 +109,17 @@ fn walled_world() -> anyhow::Result<World> {
 pub fn resolve(args: &Args) -> anyhow::Result<(ServerConfig, Arc<World>, SimConfig, String)> {
     let (world, world_name) = match &args.world {
         Some(p) => (World::load(p)?, p.display().to_string()),
-        None => {
-            let p = Path::new("configs/worlds/paper.toml");
-            if p.exists() {
-                (World::load(p)?, p.display().to_string())
-            } else {
-                (walled_world()?, "built-in empty walled world".to_string())
+        None => match super::common::find_repo_file(Path::new(DEFAULT_WORLD)) {
+            Some(p) => (World::load(&p)?, p.display().to_string()),
+            None => {
+                eprintln!(
+                    "warning: {DEFAULT_WORLD} is not in the working directory nor beside the \
+                     qavoid binary: serving an EMPTY walled 40 m x 40 m world (no obstacles); \
+                     give --world FILE, or run from the repository root"
+                );
+                (walled_world()?, "built-in EMPTY walled world".to_string())
             }
-        }
+        },
     };
     let sim = match &args.vehicle {
         Some(p) => SimConfig::load(p)?,
@@ -152,21 +150,11 @@ pub fn resolve(args: &Args) -> anyhow::Result<(ServerConfig, Arc<World>, SimConf
         cfg.signing_key = Some(load_signing_key(p)?);
     }
     cfg.tlog = args.tlog.clone();
-    if let Some(s) = &args.spawn {
-        let v = parse_floats(s, "spawn", 2, 3)?;
-        cfg.spawn = Some(Spawn {
-            north_m: v[0],
-            east_m: v[1],
-            yaw_deg: v.get(2).copied().unwrap_or(0.0),
-        });
+    if let Some(s) = args.spawn {
+        cfg.spawn = Some(s);
     }
-    if let Some(h) = &args.home {
-        let v = parse_floats(h, "home", 3, 3)?;
-        cfg.home = GeoPoint {
-            lat_deg: v[0],
-            lon_deg: v[1],
-            alt_m: v[2],
-        };
+    if let Some(h) = args.home {
+        cfg.home = h;
     }
     let link =
         |cfg: &mut ServerConfig, name: &str| cfg.udp_links.iter().position(|l| l.name == name);
@@ -226,6 +214,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .build()
         .context("cannot start the async runtime")?;
     rt.block_on(async move {
+        // Before anything is printed: a stop signal from then on ends the SITL cleanly.
+        let stop = stop_signal();
         let profile = cfg.profile;
         let speedup = cfg.speedup;
         let tlog = cfg.tlog.clone();
@@ -251,9 +241,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "  signing   MAVLink 2, key fingerprint {k}: unsigned or badly signed frames are ignored"
             );
         }
-        println!("Ctrl-C to stop.");
+        println!("Ctrl-C (or SIGTERM, SIGHUP) to stop.");
         let stats = server
-            .run(ctrl_c())
+            .run(stop)
             .await?;
         println!(
             "stopped: {:.1} s simulated in {:.1} s ({:.1}x), {} packets out, {} in ({} bad), {} collisions",

@@ -231,7 +231,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if stop.load(Ordering::SeqCst) {
         eprintln!("interrupted: the tables trained so far are saved");
     }
-    println!("wrote {}", dir.display());
+    if k == 1 {
+        println!(
+            "wrote {}; table: {}",
+            dir.display(),
+            dir.join("qtable.json").display()
+        );
+    } else {
+        println!(
+            "wrote {}; tables: {} (one per seed)",
+            dir.display(),
+            seed_dir(&dir, args.seed).join("qtable.json").display()
+        );
+    }
     Ok(())
 }
 

@@ -89,6 +89,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.seeds == 0 || args.episodes == Some(0) {
         return Err(InputError("--seeds and --episodes must be at least 1".into()).into());
     }
+    if !is_design_config(&args.config) && args.config.is_file() {
+        // A paper config (one `world`, [perception], [actions]) would fail on its first
+        // paper-only field: say what the file is and which command trains it.
+        return Err(InputError(format!(
+            "{} is the paper's kind of config (one `world`, [perception], [actions]); \
+             `train-design` trains a design config with [design] and [[worlds]] (e.g. \
+             configs/long-flight.toml or configs/goal.toml). To train this one: `qavoid train \
+             --config {}`",
+            args.config.display(),
+            args.config.display()
+        ))
+        .into());
+    }
     let mut opts = DesignTrainOptions::from_file(&args.config, args.seed)?;
     if let Some(f) = args.fidelity {
         opts.config.sim.fidelity = f.into();
@@ -146,6 +159,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             if r.interrupted { " (interrupted)" } else { "" }
         );
     }
-    println!("wrote {}", dir.display());
+    println!(
+        "wrote {}; table{}: {}",
+        dir.display(),
+        if seeds.len() > 1 {
+            "s (one per seed)"
+        } else {
+            ""
+        },
+        qavoid::train::seed_dir(&dir, args.seed)
+            .join("qtable.json")
+            .display()
+    );
     Ok(())
 }

@@ -188,18 +188,25 @@ impl Policy for DesignPolicy {
         }
         let trained = self.table.design().sensor;
         match SensorLayout::of_scan(scan) {
-            Some(flown) if trained.fit(flown) == ScanFit::Refuse => Err(format!(
-                "the table was trained on {} scans ({}) but the vehicle sends {} ({}, {} \
-                 beams): a coarser scan, from which the table's inputs cannot be read. Fly a \
-                 table trained for this vehicle (`design.sensor = \"{}\"` in the long-flight \
-                 config, then `qavoid train-design`)",
+            Some(flown) if trained.fit(flown) == ScanFit::Refuse => {
+                Err(format!(
+                "the table was trained on {} scans ({}) but the vehicle sends {} ({} beams): a \
+                 coarser scan, from which the table's inputs cannot be read. Train a table for \
+                 this vehicle: `{}`",
                 trained.name(),
                 trained.describe(),
-                flown.name(),
                 flown.describe(),
                 scan.beams.len(),
-                flown.name()
-            )),
+                if self.table.design().goal.is_some() {
+                    format!("qavoid train --config configs/goal.toml --sensor {}", flown.name())
+                } else {
+                    format!(
+                        "qavoid train-design --config configs/long-flight.toml --sensor {}",
+                        flown.name()
+                    )
+                }
+            ))
+            }
             _ => Ok(()),
         }
     }

@@ -9,8 +9,6 @@
 //! tens of metres a companion's goals span, the two agree within a few centimetres (a test
 //! measures it), far below the acceptance radius.
 
-use thiserror::Error;
-
 /// PX4's `CONSTANTS_RADIUS_OF_EARTH`, metres.
 pub const EARTH_RADIUS_M: f64 = 6_371_000.0;
 
@@ -67,59 +65,6 @@ impl LatLon {
 impl std::fmt::Display for LatLon {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{:.7}, {:.7}", self.lat_deg, self.lon_deg)
-    }
-}
-
-/// A command-line value that is not what its option asks for.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[error("{option} `{value}`: {problem}")]
-pub struct ArgError {
-    pub option: &'static str,
-    pub value: String,
-    pub problem: String,
-}
-
-/// Two comma-separated finite numbers (`"10,-3.5"`, spaces allowed).
-fn parse_pair(option: &'static str, value: &str, names: &str) -> Result<(f64, f64), ArgError> {
-    let err = |problem: String| ArgError {
-        option,
-        value: value.to_string(),
-        problem,
-    };
-    let parts: Vec<&str> = value.split(',').map(str::trim).collect();
-    if parts.len() != 2 {
-        return Err(err(format!(
-            "expected two numbers separated by a comma ({names}), found {} part(s)",
-            parts.len()
-        )));
-    }
-    let num = |s: &str| {
-        s.parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| err(format!("`{s}` is not a finite number ({names})")))
-    };
-    Ok((num(parts[0])?, num(parts[1])?))
-}
-
-/// `--goal N,E`: metres north and east of the local origin.
-pub fn parse_goal_ne(value: &str) -> Result<PointNe, ArgError> {
-    let (n, e) = parse_pair("--goal", value, "north metres, east metres")?;
-    Ok(PointNe::new(n, e))
-}
-
-/// `--goal-geo LAT,LON`: degrees.
-pub fn parse_goal_geo(value: &str) -> Result<LatLon, ArgError> {
-    let (lat_deg, lon_deg) =
-        parse_pair("--goal-geo", value, "latitude degrees, longitude degrees")?;
-    let p = LatLon { lat_deg, lon_deg };
-    match p.problem() {
-        Some(problem) => Err(ArgError {
-            option: "--goal-geo",
-            value: value.to_string(),
-            problem,
-        }),
-        None => Ok(p),
     }
 }
 
@@ -197,23 +142,6 @@ mod tests {
         lat_deg: 47.397742,
         lon_deg: 8.545594,
     };
-
-    #[test]
-    fn goal_options_parse_and_bad_values_say_what_is_wrong() {
-        assert_eq!(parse_goal_ne("10, -3.5").unwrap(), PointNe::new(10.0, -3.5));
-        let e = parse_goal_ne("10").unwrap_err();
-        assert!(e.to_string().contains("--goal `10`") && e.problem.contains("two numbers"));
-        let e = parse_goal_ne("10,nan").unwrap_err();
-        assert!(e.problem.contains("`nan` is not a finite number"), "{e}");
-        let e = parse_goal_ne("1,2,3").unwrap_err();
-        assert!(e.problem.contains("3 part(s)"), "{e}");
-        let g = parse_goal_geo("47.3977, 8.5456").unwrap();
-        assert_eq!((g.lat_deg, g.lon_deg), (47.3977, 8.5456));
-        let e = parse_goal_geo("97.0,8.0").unwrap_err();
-        assert!(e.problem.contains("latitude 97"), "{e}");
-        let e = parse_goal_geo("47.0,181").unwrap_err();
-        assert!(e.problem.contains("longitude 181"), "{e}");
-    }
 
     #[test]
     fn projection_round_trips_and_measures_metres() {

@@ -76,6 +76,9 @@ pub struct FlightReport {
     /// Sense-to-act times of the decisions a lidar message triggered, microseconds: from the
     /// lidar frame read off the link to the setpoint it caused handed to the socket.
     pub sense_to_act_us: LatencyHistogram,
+    /// The nearest lidar return of the whole flight in the companion's control (every scan,
+    /// not only the decisions'), metres; `None`: nothing within range.
+    pub closest_return_m: Option<f64>,
 }
 
 /// Flies `mission` over `link` with `policy` until it ends; `shutdown` resolving is Ctrl-C
@@ -137,6 +140,7 @@ pub async fn fly_monitored(
         signing: None,
         ignored_foreign: 0,
         sense_to_act_us: LatencyHistogram::default(),
+        closest_return_m: None,
     };
     let mut tick = tokio::time::interval(Duration::from_secs_f64(TICK_PERIOD_S));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
@@ -225,6 +229,13 @@ pub async fn fly_monitored(
                 }
                 Output::Event(_) => {}
             }
+        }
+        if by_lidar && mission.in_control() {
+            let nearest = crate::reward::min_range(&shared.telemetry().scan);
+            report.closest_return_m = match (report.closest_return_m, nearest) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            };
         }
         for o in &outputs {
             let Output::Event(e) = o else { continue };
@@ -330,10 +341,14 @@ fn push_returns(scan: &qavoid_sitl::contract::scan::Scan, pose: &Pose, out: &mut
 pub fn describe(e: &Event) -> Option<(&'static str, String, bool)> {
     Some(match e {
         Event::Phase { phase } => ("phase", format!("phase: {phase}"), false),
-        Event::ShieldStop { nearest_m, angle_deg } => (
+        Event::ShieldStop {
+            nearest_m,
+            angle_deg,
+        } => (
             "shield",
             format!(
-                "shield: return at {nearest_m:.2} m, {angle_deg:.0}° in the direction of travel: stop and hold"
+                "shield: return at {nearest_m:.2} m, {}: stop and hold",
+                relative_to_travel(*angle_deg)
             ),
             true,
         ),
@@ -358,6 +373,21 @@ pub fn describe(e: &Event) -> Option<(&'static str, String, bool)> {
         Event::Progress { message } => ("goal", format!("goal: {message}"), false),
         Event::Decision(_) => return None,
     })
+}
+
+/// An angle from the direction of travel (left positive, degrees) in words: "ahead",
+/// "40° left of the direction of travel", "108° right of the direction of travel".
+pub fn relative_to_travel(angle_deg: f64) -> String {
+    let a = (angle_deg + 180.0).rem_euclid(360.0) - 180.0;
+    if a.abs() < 0.5 {
+        "straight ahead".into()
+    } else {
+        format!(
+            "{:.0}° {} of the direction of travel",
+            a.abs(),
+            if a > 0.0 { "left" } else { "right" }
+        )
+    }
 }
 
 fn say(e: &Event) {

@@ -419,8 +419,23 @@ impl Mission {
         out.push(Output::Event(Event::Phase { phase: "done" }));
     }
 
+    /// `pose` at the asked altitude once airborne (avoiding, waiting for the lidar, ending
+    /// from there): every move and every hold is flown at `altitude_m`, not at the height the
+    /// vehicle had when take-off was judged complete (within [`TAKEOFF_ALT_TOL_M`]) or when a
+    /// hold began, which would keep a whole flight up to that much low. During take-off (an
+    /// interrupt then stops where the vehicle is) the pose is kept as it is.
+    fn at_altitude(&self, mut pose: Pose) -> Pose {
+        if matches!(
+            self.phase,
+            Phase::Avoid | Phase::LidarWait | Phase::Ending { .. }
+        ) {
+            pose.pos_ned_m.z = -self.cfg.altitude_m;
+        }
+        pose
+    }
+
     fn set_target(&mut self, pose: Pose, now: f64) {
-        self.target = Some(pose);
+        self.target = Some(self.at_altitude(pose));
         self.target_since_s = now;
         self.last_setpoint_s = f64::NEG_INFINITY; // send the new one at once
     }
@@ -471,6 +486,11 @@ impl Mission {
                     out,
                 );
                 return;
+            }
+            if let Some(message) = policy.scan_warning(scan) {
+                out.push(Output::Event(Event::Warning {
+                    message: format!("pre-flight: {message}"),
+                }));
             }
             let (pose, _) = inp.pose.expect("pose_ok checked it is Some");
             self.origin = Some(pose);
@@ -657,7 +677,7 @@ impl Mission {
         policy: &mut dyn Policy,
         out: &mut Vec<Output>,
     ) {
-        let rec = decide_once(
+        let mut rec = decide_once(
             policy,
             scan,
             pose,
@@ -665,6 +685,8 @@ impl Mission {
             now,
             &mut self.stats,
         );
+        // The decision log says the setpoint that is flown.
+        rec.next = self.at_altitude(rec.next);
         let next = rec.next;
         out.push(Output::Event(Event::Decision(Box::new(rec))));
         self.set_target(next, now);

@@ -260,3 +260,216 @@ fn train_design_takes_the_sensor_layout_from_the_command_line() {
         stderr(&o)
     );
 }
+
+/// `qavoid ARGS` run from `dir` (not the repository root).
+fn qavoid_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the qavoid binary runs")
+}
+
+#[test]
+fn every_north_east_and_lat_lon_flag_takes_comma_separated_negatives() {
+    // GIVEN the documented forms with negatives, each with an input that fails after parsing
+    // (so the command stops on the ground)
+    for args in [
+        vec![
+            "fly",
+            "--fence",
+            "-10,10,-10,10",
+            "--qtable",
+            "nothing.json",
+        ],
+        vec!["fly", "--goal", "-5,3", "--qtable", "nothing.json"],
+        vec![
+            "fly",
+            "--goal-geo",
+            "-33.9,151.2",
+            "--qtable",
+            "nothing.json",
+        ],
+        vec!["sitl", "--spawn", "-5,3", "--world", "nothing.toml"],
+        vec!["sitl", "--spawn", "-5,3,-90", "--world", "nothing.toml"],
+        vec![
+            "sitl",
+            "--home",
+            "-33.9,151.2,10",
+            "--world",
+            "nothing.toml",
+        ],
+        vec!["demo", "--goal", "-5,3", "--config", "nothing.toml"],
+    ] {
+        let o = qavoid(&args);
+        // THEN each parses: the error is the missing file's, not the flag's
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains("nothing."), "{args:?}: {e}");
+        assert!(!e.contains("unexpected argument"), "{args:?}: {e}");
+    }
+    // AND a bad value is refused by the flag's own parser, saying the form
+    for (args, needle) in [
+        (vec!["fly", "--fence", "10,-10,-10,10"], "N_MIN < N_MAX"),
+        (
+            vec!["fly", "--fence", "0,10,0"],
+            "expected 4 comma-separated numbers",
+        ),
+        (vec!["sitl", "--spawn", "-5"], "expected 2 or 3"),
+        (vec!["sitl", "--home", "-95,151.2,10"], "latitude -95"),
+        (
+            vec!["fly", "--goal", "-5,x"],
+            "E `x` is not a finite number",
+        ),
+    ] {
+        let o = qavoid(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
+    }
+}
+
+#[test]
+fn help_shows_the_forms_and_defaults_and_one_name_per_idea() {
+    let help = |cmd: &str| String::from_utf8_lossy(&qavoid(&[cmd, "--help"]).stdout).into_owned();
+    let fly = help("fly");
+    assert!(fly.contains("--fence <N_MIN,N_MAX,E_MIN,E_MAX>"), "{fly}");
+    assert!(fly.contains("default: 50"), "{fly}");
+    let demo = help("demo");
+    assert!(
+        demo.contains("--steps <N>") && demo.contains("[aliases: --decisions]"),
+        "{demo}"
+    );
+    assert!(
+        !demo.contains("hold (or land with --land-at-end)"),
+        "{demo}"
+    );
+    for cmd in ["proxy", "sweep"] {
+        assert!(!help(cmd).contains("-v: each decision"), "{cmd}");
+    }
+    // AND the old name still works (a bad config makes it stop before flying)
+    let o = qavoid(&["demo", "--decisions", "5", "--config", "nothing.toml"]);
+    assert!(stderr(&o).contains("nothing.toml"), "{}", stderr(&o));
+}
+
+#[test]
+fn outside_the_repository_the_defaults_are_found_or_the_error_says_what_to_do() {
+    // GIVEN a directory that is not the repository
+    let d = tempfile::tempdir().unwrap();
+    // WHEN the demo is given a config that is not there
+    let o = qavoid_in(
+        d.path(),
+        &["demo", "--config", "configs/none.toml", "--out", "runs/x"],
+    );
+    // THEN it says where it looked and what to do, and created nothing
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("run from the repository root") && stderr(&o).contains("--config"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!d.path().join("runs").exists());
+    // AND `qavoid sitl` there serves the paper world found beside the binary, not an empty one
+    let mut child = Command::new(env!("CARGO_BIN_EXE_qavoid"))
+        .args(["sitl", "--no-gcs", "--offboard-bind", "127.0.0.1:0"])
+        .args(["--offboard-send", "127.0.0.1:9"])
+        .current_dir(d.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut first = String::new();
+    std::io::BufRead::read_line(&mut out, &mut first).unwrap();
+    let mut line = String::new();
+    while std::io::BufRead::read_line(&mut out, &mut line).unwrap() > 0 && !line.contains("to stop")
+    {
+        line.clear();
+    }
+    let _ = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    let o = child.wait_with_output().unwrap();
+    assert!(first.contains("configs/worlds/paper.toml"), "{first}");
+    assert!(o.status.success(), "SIGTERM stops the SITL cleanly");
+}
+
+#[test]
+fn a_file_of_the_wrong_kind_is_named_with_what_to_run_instead() {
+    // GIVEN the paper's config where a design config, a table or a tlog is expected
+    let o = qavoid(&["train-design", "--config", "configs/paper.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("paper's kind of config")
+            && e.contains("configs/long-flight.toml")
+            && e.contains("qavoid train --config configs/paper.toml")
+            && !e.contains("unknown field"),
+        "{e}"
+    );
+    let o = qavoid(&["inspect", "--qtable", "configs/paper.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("a TOML file") && e.contains("not a Q-table") && !e.contains("corrupted"),
+        "{e}"
+    );
+    let o = qavoid(&["replay", "configs/paper.toml"]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "a non-tlog is an error: {}",
+        stderr(&o)
+    );
+    let e = stderr(&o);
+    assert!(e.contains("not a tlog") && e.contains("--tlog FILE"), "{e}");
+}
+
+#[test]
+fn training_names_its_table_and_eval_json_writes_nothing_else() {
+    // GIVEN a short training
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    let o = qavoid(&[
+        "train",
+        "--config",
+        "configs/paper.toml",
+        "--episodes",
+        "30",
+        "--fidelity",
+        "kinematic",
+        "--eval-starts",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // THEN its last line names the table
+    let table = out.join("qtable.json");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("table: {}", table.display())),
+        "{stdout}"
+    );
+    // AND `eval --json` prints its JSON and writes no picture
+    let before: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    let o = qavoid(&[
+        "eval",
+        "--qtable",
+        table.to_str().unwrap(),
+        "--json",
+        "--starts",
+        "10",
+        "--fidelity",
+        "kinematic",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    json_of(&o);
+    let after: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(before.len(), after.len(), "{after:?}");
+}

@@ -4,6 +4,7 @@ mod faults;
 mod files;
 mod fly;
 mod fly_design;
+mod fly_process;
 mod fly_sitl;
 mod goal_table;
 mod goals;

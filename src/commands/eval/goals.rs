@@ -74,7 +74,7 @@ pub fn run(
             rows.push(GoalRow::of(&w.name, pilot.kind(), &runs));
             if let (Some(dir), true) = (pictures, Some(pilot.kind()) == drawn) {
                 let png = dir.join(format!("goals-{}.png", w.name));
-                draw(&png, &world, &runs, pilot.kind().name())?;
+                draw(&png, &w.name, &world, &runs, pilot.kind().name())?;
                 eprintln!("picture: {}", png.display());
             }
         }
@@ -91,7 +91,7 @@ pub fn run(
     println!("|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {} | {} | {:.0}% | {} | {} | {} | {:.1} | {:.2} |",
+            "| {} | {} | {} | {:.0}% | {} | {} | {} | {} | {} |",
             r.world,
             r.pilot.name(),
             r.pairs,
@@ -99,15 +99,31 @@ pub fn run(
             r.eq12_events,
             r.contacts,
             r.gave_up,
-            r.mean_time_s,
-            r.mean_path_ratio
+            or_dash(r.mean_time_s, 1),
+            or_dash(r.mean_path_ratio, 2)
         );
     }
     Ok(())
 }
 
+/// A mean with `decimals`, or "-" when there is nothing to average (a pilot that reached no
+/// goal has no time or path ratio).
+fn or_dash(v: f64, decimals: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.decimals$}")
+    } else {
+        "-".into()
+    }
+}
+
 /// The first flights of a pilot over the world, each with its goal.
-fn draw(png: &Path, world: &World, runs: &[GoalRun], pilot: &str) -> anyhow::Result<()> {
+fn draw(
+    png: &Path,
+    name: &str,
+    world: &World,
+    runs: &[GoalRun],
+    pilot: &str,
+) -> anyhow::Result<()> {
     let trajectories: Vec<Trajectory> = runs
         .iter()
         .take(PICTURE_FLIGHTS)
@@ -130,7 +146,15 @@ fn draw(png: &Path, world: &World, runs: &[GoalRun], pilot: &str) -> anyhow::Res
             goal_ne_m: Some(r.goal_ne_m),
         })
         .collect();
-    let title = format!("goals in {} ({pilot}, physics, shield on)", world.name);
+    // The suite's name for the world (its generated world's own name is a seed's).
+    let title = if name == world.name {
+        format!("goals in {name} ({pilot}, physics, shield on)")
+    } else {
+        format!(
+            "goals in {name} (world {}, {pilot}, physics, shield on)",
+            world.name
+        )
+    };
     qavoid::figures::world_map(png, world, &trajectories, &[], &title)?;
     Ok(())
 }
