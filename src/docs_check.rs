@@ -1,9 +1,10 @@
 //! The docs' command lines against the binary's own argument definitions: every `qavoid ...`
 //! (or `cargo run --release -- ...`, `target/*/qavoid ...`) in README.md and docs/*.md.
 //!
-//! - A concrete line (no placeholder: no `...`, `[..]`, `a | b`, `FILE`, `<dir>`) is parsed
-//!   whole with clap's `try_parse_from` on the real [`Cli`]: flags, values, required options
-//!   and conflicts, exactly as the binary would.
+//! - A concrete line (no placeholder: no `...`, `[..]`, `a | b`, `FILE`, `<dir>`, `$VAR`) is
+//!   parsed whole with clap's `try_parse_from` on the real [`Cli`]: flags, values, required
+//!   options and conflicts, exactly as the binary would (in prose, where a sentence names a
+//!   command with only the options it is about, a missing required option is let pass).
 //! - A synopsis (a line with placeholders, as the README's command table writes them) must
 //!   name a real subcommand, and every `--flag` in it must be one of that subcommand's (or a
 //!   global one).
@@ -29,6 +30,9 @@ struct Found {
     words: Vec<String>,
     /// As written (for the failure message).
     text: String,
+    /// In prose (an inline code span), where a command is often named with only the options
+    /// the sentence is about: a missing required option is not a fault there.
+    inline: bool,
 }
 
 /// Splits a shell line into words (quotes and backslashes as a shell reads them; `$VAR` kept
@@ -99,7 +103,8 @@ fn command_lines(file: &str, text: &str) -> Vec<Found> {
     let mut in_block = false;
     let mut pending = String::new();
     let mut pending_line = 0;
-    for (i, raw) in text.lines().enumerate() {
+    let lines: Vec<&str> = text.lines().collect();
+    for (i, raw) in lines.iter().enumerate() {
         let line = raw.trim();
         if line.starts_with("```") {
             in_block = !in_block;
@@ -109,8 +114,18 @@ fn command_lines(file: &str, text: &str) -> Vec<Found> {
             if pending.is_empty() {
                 pending_line = i + 1;
             }
+            // A line continues with a trailing backslash, or (a YAML folded block) when the
+            // next line goes on with an option.
+            let next_is_option = lines
+                .get(i + 1)
+                .is_some_and(|n| n.trim_start().starts_with("--"));
             if let Some(cont) = line.strip_suffix('\\') {
                 pending.push_str(cont);
+                pending.push(' ');
+                continue;
+            }
+            if next_is_option && !line.starts_with('#') {
+                pending.push_str(line);
                 pending.push(' ');
                 continue;
             }
@@ -123,6 +138,7 @@ fn command_lines(file: &str, text: &str) -> Vec<Found> {
                     line: pending_line,
                     words: w,
                     text: whole.trim().into(),
+                    inline: false,
                 });
             }
             continue;
@@ -141,6 +157,7 @@ fn command_lines(file: &str, text: &str) -> Vec<Found> {
                     line: i + 1,
                     words: w,
                     text: t.into(),
+                    inline: true,
                 });
             }
         }
@@ -159,6 +176,7 @@ fn is_placeholder(w: &str) -> bool {
     let bare = w.trim_matches(|c| c == '[' || c == ']' || c == ',');
     w.contains('[')
         || w.contains(']')
+        || w.contains('$')
         || w == "|"
         || w.contains("...")
         || w.contains('<')
@@ -192,13 +210,18 @@ fn flags_of(sub: &str) -> Option<Vec<String>> {
 /// What is wrong with one found line, if anything; `outs`: the directories documented
 /// commands write into.
 fn problem(f: &Found, outs: &[String]) -> Option<String> {
-    let concrete = !f.words.iter().any(|w| is_placeholder(w));
+    // In prose a span ending in an option names that option ("`qavoid fly --log` writes").
+    let names_an_option = f.inline && f.words.last().is_some_and(|w| w.starts_with("--"));
+    let concrete = !names_an_option && !f.words.iter().any(|w| is_placeholder(w));
     if concrete {
         let argv = std::iter::once("qavoid".to_string()).chain(f.words.iter().cloned());
         return match Cli::try_parse_from(argv) {
             Ok(_) => table_problem(&f.words, outs),
             Err(e) if e.kind() == clap::error::ErrorKind::DisplayHelp => None,
             Err(e) if e.kind() == clap::error::ErrorKind::DisplayVersion => None,
+            Err(e) if f.inline && e.kind() == clap::error::ErrorKind::MissingRequiredArgument => {
+                None
+            }
             Err(e) => Some(e.render().to_string()),
         };
     }
@@ -215,7 +238,35 @@ fn problem(f: &Found, outs: &[String]) -> Option<String> {
         .map(|w| w.split('=').next().unwrap_or(w))
         .filter(|w| !flags.iter().any(|f| f == w))
         .collect();
-    (!unknown.is_empty()).then(|| format!("`{sub}` has no {}", unknown.join(", ")))
+    if !unknown.is_empty() {
+        return Some(format!("`{sub}` has no {}", unknown.join(", ")));
+    }
+    // A synopsis of a whole command (a code block's, or a table's with no `...` standing for
+    // the rest) names every option the command requires.
+    if f.inline && (f.words.iter().any(|w| w.contains("...")) || f.words.len() < 3) {
+        return None;
+    }
+    let missing: Vec<String> = required_of(sub)
+        .into_iter()
+        .filter(|r| {
+            !f.words
+                .iter()
+                .any(|w| w.trim_start_matches('[') == r.as_str())
+        })
+        .collect();
+    (!missing.is_empty()).then(|| format!("`{sub}` requires {}", missing.join(", ")))
+}
+
+/// The required long options of subcommand `sub`.
+fn required_of(sub: &str) -> Vec<String> {
+    let cli = Cli::command();
+    let Some(s) = cli.get_subcommands().find(|s| s.get_name() == sub) else {
+        return Vec::new();
+    };
+    s.get_arguments()
+        .filter(|a| a.is_required_set())
+        .filter_map(|a| a.get_long().map(|l| format!("--{l}")))
+        .collect()
 }
 
 /// A `--qtable runs/...` that no documented command writes; `outs`: what they write.
@@ -312,14 +363,16 @@ fn the_check_itself_catches_what_it_should() {
     let doc = "```sh\nqavoid fly --qtable q.json --fence -10,10,-10,10 # ok\n\
                qavoid sweep --grid g.toml\nqavoid fly --connect x --nope 1 \\\n  --qtable q.json\n```\n\
                Run `qavoid eval --qtable FILE [--json]` or `qavoid eval --qtabel FILE`; \
+               `qavoid sweep --grid FILE [--shard K/N]`; \
                `qavoid fly --qtable runs/paper/qtable.json`.\n\
                ```sh\nqavoid train --config configs/paper.toml --seeds 3 --out runs/paper\n\
                qavoid fly --qtable runs/paper/seed-1/qtable.json\n```\n";
     let found = command_lines("t.md", doc);
     let probs: Vec<Option<String>> = found.iter().map(|f| problem(f, &outputs(&found))).collect();
     // THEN the good line passes, a missing required flag, an unknown flag (joined across a
-    // continuation), a misspelt flag in a synopsis, and a table no command writes fail
-    assert_eq!(found.len(), 8, "{found:?}");
+    // continuation), a misspelt flag in a synopsis, a synopsis without a required option and
+    // a table no command writes fail
+    assert_eq!(found.len(), 9, "{found:?}");
     assert!(probs[0].is_none(), "{:?}", probs[0]);
     assert!(
         probs[1].as_deref().is_some_and(|p| p.contains("--out")),
@@ -338,13 +391,9 @@ fn the_check_itself_catches_what_it_should() {
         "{:?}",
         probs[4]
     );
-    assert!(
-        probs[5]
-            .as_deref()
-            .is_some_and(|p| p.contains("runs/paper")),
-        "{:?}",
-        probs[5]
-    );
+    let says = |i: usize, needle: &str| probs[i].as_deref().is_some_and(|p| p.contains(needle));
+    assert!(says(5, "requires --out"), "{:?}", probs[5]);
+    assert!(says(6, "runs/paper"), "{:?}", probs[6]);
     // AND a table a documented training writes passes
-    assert!(probs[6].is_none() && probs[7].is_none(), "{probs:?}");
+    assert!(probs[7].is_none() && probs[8].is_none(), "{probs:?}");
 }
