@@ -102,7 +102,8 @@ fn train_then_eval_then_inspect_the_paper_config() {
     ] {
         assert!(j[k].is_number(), "{k}: {j}");
     }
-    assert!(Path::new(&out.join("eval-10.png")).is_file());
+    // (--json writes nothing but its JSON: no picture unless --figure asks for one)
+    assert!(!out.join("eval-10.png").exists());
     // AND inspect prints all 144 states decoded
     let o = qavoid(&["inspect", "--qtable", q.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -336,7 +337,7 @@ fn help_shows_the_forms_and_defaults_and_one_name_per_idea() {
     assert!(fly.contains("default: 50"), "{fly}");
     let demo = help("demo");
     assert!(
-        demo.contains("--steps <N>") && demo.contains("[aliases: --decisions]"),
+        demo.contains("--steps <N>") && demo.contains("[alias: --decisions]"),
         "{demo}"
     );
     assert!(
