@@ -83,6 +83,12 @@ pub trait Policy {
         Ok(())
     }
 
+    /// What this policy loses reading scans like `scan` although it can ([`Policy::check_scan`]
+    /// passed), said before arming; `None`: nothing. Default: nothing.
+    fn scan_warning(&self, _scan: &Scan) -> Option<String> {
+        None
+    }
+
     /// Called by the mission at each decision point, before [`Policy::propose`], with the time
     /// (the mission's clock, seconds): a goal-following policy reports arrivals and ends the
     /// flight at the last waypoint or when the goal stays unreachable. Default: nothing.

@@ -139,6 +139,9 @@ pub fn render_design(t: &DesignTable) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(why) = super::common::not_a_table(&args.qtable) {
+        return Err(super::common::InputError(why).into());
+    }
     // A table of the paper design is printed the paper's way; any other row by row.
     let t = qavoid::provenance::load_table(&args.qtable)?;
     print!("{}", render_paper(&t).unwrap_or_else(|| render_design(&t)));

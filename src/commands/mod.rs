@@ -12,3 +12,4 @@ pub mod replay;
 pub mod sitl;
 pub mod sweep;
 pub mod train;
+pub mod values;

@@ -133,6 +133,13 @@ impl DesignPolicy {
         }
     }
 
+    /// The paper's state (eqs. 4-6) without a goal: the table the project has always flown
+    /// on any scan, warned about (not refused) where the scan is coarser than its zones.
+    fn is_paper(&self) -> bool {
+        let d = self.table.design();
+        matches!(d.state, StateDesign::Paper(_)) && d.goal.is_none()
+    }
+
     /// The decision-log names of the table's columns.
     pub fn names(&self) -> &[&'static str] {
         &self.names
@@ -188,21 +195,71 @@ impl Policy for DesignPolicy {
         }
         let trained = self.table.design().sensor;
         match SensorLayout::of_scan(scan) {
-            Some(flown) if trained.fit(flown) == ScanFit::Refuse => Err(format!(
-                "the table was trained on {} scans ({}) but the vehicle sends {} ({}, {} \
-                 beams): a coarser scan, from which the table's inputs cannot be read. Fly a \
-                 table trained for this vehicle (`design.sensor = \"{}\"` in the long-flight \
-                 config, then `qavoid train`)",
+            // The paper's table has always flown whatever the vehicle sends; what it loses on
+            // a coarse scan is said before arming instead ([`Policy::scan_warning`]).
+            _ if self.is_paper() => Ok(()),
+            Some(flown) if trained.fit(flown) == ScanFit::Refuse => {
+                Err(format!(
+                "the table was trained on {} scans ({}) but the vehicle sends {} ({} beams): a \
+                 coarser scan, from which the table's inputs cannot be read. Train a table for \
+                 this vehicle: `{}`",
                 trained.name(),
                 trained.describe(),
-                flown.name(),
                 flown.describe(),
                 scan.beams.len(),
-                flown.name()
-            )),
+                if self.table.design().goal.is_some() {
+                    format!("qavoid train --config configs/goal.toml --sensor {}", flown.name())
+                } else {
+                    format!(
+                        "qavoid train --config configs/long-flight.toml --sensor {}",
+                        flown.name()
+                    )
+                }
+            ))
+            }
             _ => Ok(()),
         }
     }
+
+    /// The paper's state reads zones 25° wide (eq. 5) from a 1°-beam lidar; a sensor whose
+    /// beams lie further apart than the narrowest zone (ArduPilot's 8 DISTANCE_SENSOR sectors,
+    /// 45° apart) leaves a zone read from one sector or none, so an obstacle between sectors
+    /// is seen late or not at all.
+    fn scan_warning(&self, scan: &Scan) -> Option<String> {
+        let StateDesign::Paper(p) = &self.table.design().state else {
+            return None;
+        };
+        let zone_deg = p.zone_split_deg.min(p.zone_outer_deg - p.zone_split_deg);
+        let gap_deg = beam_spacing_deg(scan)?;
+        (gap_deg > zone_deg).then(|| {
+            format!(
+                "the paper's table reads zones {zone_deg:.0}° wide from a 1°-beam lidar, but the \
+                 vehicle sends {} beams {gap_deg:.0}° apart: a zone is read from one sector or \
+                 none, so an obstacle between sectors is seen late or not at all (on \
+                 ArduCopter's 8 proximity sectors the paper's table passed a post nearer than \
+                 1.2 m in 3 of 8 runs). A table trained for this sensor: `qavoid train \
+                 --config configs/long-flight.toml --sensor distance_sensor8`",
+                scan.beams.len()
+            )
+        })
+    }
+}
+
+/// The sensor's resolution: the narrowest angle between neighbouring beams of `scan` round the
+/// circle, degrees (a sector not heard yet only widens the other gaps); `None`: fewer than two
+/// beams.
+fn beam_spacing_deg(scan: &Scan) -> Option<f64> {
+    let mut a: Vec<f64> = scan
+        .beams
+        .iter()
+        .map(|b| b.angle_deg.rem_euclid(360.0))
+        .collect();
+    if a.len() < 2 {
+        return None;
+    }
+    a.sort_by(f64::total_cmp);
+    let wrap = a[0] + 360.0 - a[a.len() - 1];
+    Some(a.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::min))
 }
 
 #[cfg(test)]
