@@ -40,6 +40,9 @@ pub enum Command {
     Sitl(Box<commands::sitl::Args>),
     /// Fly the Q-policy on a vehicle (or a SITL) over MAVLink.
     Fly(commands::fly::Args),
+    /// A simulated lidar for a real autopilot (PX4 / ArduPilot SITL): a world file's obstacles
+    /// seen from the pose it reports, sent into it as the vehicle's lidar.
+    LidarSim(commands::lidar_sim::Args),
     /// Train if needed, start the built-in SITL, fly over MAVLink, write the pictures.
     Demo(commands::demo::Args),
     /// Relay UDP between two endpoints through a bad link (loss, delay, jitter, duplication,
@@ -59,6 +62,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Inspect(a) => commands::inspect::run(a),
         Command::Sitl(a) => commands::sitl::run(*a),
         Command::Fly(a) => commands::fly::run(a),
+        Command::LidarSim(a) => commands::lidar_sim::run(a),
         Command::Demo(a) => commands::demo::run(a),
         Command::Proxy(a) => commands::proxy::run(a),
         Command::Replay(a) => commands::replay::run(a),

@@ -20,6 +20,9 @@
 //! - [`world`]: obstacles, bounds, spawn region, seeded generators; contact (crash ground truth).
 //! - [`lidar`]: the body-fixed planar scan cast against the world (left-positive angles,
 //!   `Option` ranges), filling the contract's scan.
+//! - [`lidar_sim`]: that lidar for a *real* autopilot (PX4, ArduPilot SITL): it follows the
+//!   vehicle's pose off the autopilot's telemetry and sends the scan back as the vehicle's
+//!   sensor (`qavoid lidar-sim`).
 //! - [`sim`]: the simulator facade over state, control, dynamics, estimator, wind, world and
 //!   lidar; event-based moves for the trainer. None of its parts imports it.
 //! - [`netem`]: a loopback UDP link impairment proxy (loss, delay, jitter, duplication,
@@ -38,6 +41,7 @@ pub mod control;
 pub mod dynamics;
 pub mod estimator;
 pub mod lidar;
+pub mod lidar_sim;
 pub mod netem;
 pub mod sim;
 pub mod state;

@@ -7,6 +7,7 @@ pub mod flight;
 pub mod fly;
 pub mod goal_flight;
 pub mod inspect;
+pub mod lidar_sim;
 pub mod proxy;
 pub mod replay;
 pub mod sitl;

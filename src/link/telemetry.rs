@@ -201,9 +201,17 @@ impl Telemetry {
 
     /// Who sent a message: the autopilot (the wanted system's component 1), someone else, or
     /// possibly the autopilot before its HEARTBEAT identified it (then only the HEARTBEAT is
-    /// looked at; the rest waits, uncounted, for the system to be known).
+    /// looked at; the rest waits, uncounted, for the system to be known). A lidar message
+    /// (OBSTACLE_DISTANCE, DISTANCE_SENSOR) counts as the vehicle's from any component of the
+    /// autopilot's system: a sensor of the vehicle that talks MAVLink itself (a peripheral,
+    /// compid 158, such as `qavoid lidar-sim`) reaches the companion through the autopilot's
+    /// forwarding with its own component id. Everything else must come from component 1.
     fn source(&self, h: &MavHeader, msg: &MavMessage) -> Source {
-        if h.component_id != AUTOPILOT_COMPONENT_ID {
+        let sensor = matches!(
+            msg,
+            MavMessage::OBSTACLE_DISTANCE(_) | MavMessage::DISTANCE_SENSOR(_)
+        );
+        if h.component_id != AUTOPILOT_COMPONENT_ID && !sensor {
             return Source::Foreign;
         }
         if let Some(s) = self.want_system {
@@ -351,6 +359,34 @@ mod tests {
         assert_eq!(t.pos_ned_m.map(|p| p.x), Some(1.0));
         assert_eq!(t.autopilot.map(|a| a.system), Some(1));
         assert_eq!(t.ignored_foreign, 4);
+    }
+
+    #[test]
+    fn a_lidar_of_the_autopilots_system_is_taken_from_any_component_and_nothing_else_is() {
+        // GIVEN PX4 system 4 identified
+        let mut t = Telemetry::new(None);
+        t.on_message(&h(4, 1), &px4_heartbeat(), 0.0);
+        let od = |near_cm: u16| {
+            let mut d = [801u16; 72];
+            d[0] = near_cm;
+            MavMessage::OBSTACLE_DISTANCE(crate::fixtures::sitl_obstacle_distance(1, d))
+        };
+        // WHEN a peripheral of system 4 (compid 158, `qavoid lidar-sim` forwarded by PX4)
+        // sends a scan, and the same from system 5 and a position from component 158
+        assert!(t.on_message(&h(4, 158), &od(300), 0.1));
+        assert!(!t.on_message(&h(5, 158), &od(100), 0.1));
+        t.on_message(&h(4, 158), &position(9.0), 0.1);
+        // THEN system 4's scan is the lidar's, the rest is foreign
+        t.refresh_scan(0.1);
+        let nearest = t
+            .scan
+            .beams
+            .iter()
+            .filter_map(|b| b.range_m)
+            .fold(f64::MAX, f64::min);
+        assert!((nearest - 3.0).abs() < 1e-9, "{nearest}");
+        assert_eq!(t.pos_ned_m, None);
+        assert_eq!(t.ignored_foreign, 2);
     }
 
     #[test]

@@ -7,6 +7,7 @@ mod fly_design;
 mod fly_sitl;
 mod goal_table;
 mod goals;
+mod lidar_sim;
 mod link;
 mod monitor;
 mod proxy;
