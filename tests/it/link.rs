@@ -554,3 +554,37 @@ fn an_obstacle_on_the_left_over_mavlink_is_seen_in_x1_and_x4() {
     let s = state_of(&scan, &PerceptionConfig::default());
     assert_eq!((s.x1, s.x2, s.x3, s.x4), (2, 0, 1, 3), "{s:?}");
 }
+
+#[test]
+fn fly_takes_the_mavsdk_and_pymavlink_address_forms_and_names_a_missing_scheme() {
+    // GIVEN addresses as MAVSDK and pymavlink users write them, and a table that does not exist
+    // (so a flight that got past the address stops at the table, on the ground)
+    for addr in [
+        "udpin://0.0.0.0:14540",
+        "udpout://127.0.0.1:14580",
+        "tcpout://127.0.0.1:5760",
+        "udp://:14540",
+        "udp://[::1]:14540",
+        "udp:127.0.0.1:14540",
+        "tcp:127.0.0.1:5760",
+        "serial:///dev/ttyACM0:57600",
+    ] {
+        // WHEN fly is started with it
+        let o = crate::support::qavoid(&["fly", "--connect", addr, "--qtable", "no/such/q.json"]);
+        let e = crate::support::stderr(&o);
+        // THEN the address is taken and the table is what stops it
+        assert_eq!(o.status.code(), Some(2), "{addr}: {e}");
+        assert!(!e.contains("bad MAVLink address"), "{addr}: {e}");
+        assert!(e.contains("q.json"), "{addr}: {e}");
+    }
+    // AND an address without a scheme is named as such, with both meanings offered
+    let o = crate::support::qavoid(&["fly", "--connect", "127.0.0.1:14540", "--qtable", "q.json"]);
+    let e = crate::support::stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("missing the scheme")
+            && e.contains("udpin:127.0.0.1:14540")
+            && e.contains("udpout:127.0.0.1:14540"),
+        "{e}"
+    );
+}
