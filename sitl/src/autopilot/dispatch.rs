@@ -372,6 +372,9 @@ impl Server {
                 interval_us,
             } => match self.streams.set_interval(msg_id, interval_us, clock.sim_s) {
                 Ok(_) => MavResult::MAV_RESULT_ACCEPTED,
+                // What each answers for a message it cannot stream (the fidelity probes):
+                // PX4 FAILED (its stream lookup fails), ArduCopter DENIED.
+                Err(_) if self.cfg.profile == Profile::Px4 => MavResult::MAV_RESULT_FAILED,
                 Err(_) => MavResult::MAV_RESULT_DENIED,
             },
             Request::RequestMessage { msg_id } => match self.one_shot(msg_id, wall_s) {

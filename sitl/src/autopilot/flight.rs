@@ -147,6 +147,9 @@ impl FlightLogic {
     /// HEARTBEAT custom_mode, base_mode, system_status.
     pub fn heartbeat(&self) -> (u32, MavModeFlag, MavState) {
         let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.profile == Profile::Px4 {
+            base |= self.mode.px4_base_mode();
+        }
         if self.profile == Profile::ArduPilot {
             // ArduCopter always reports stabilize + manual input; guided for autonomous modes.
             base |= MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED

@@ -83,6 +83,36 @@ pub enum ModeDecodeError {
 }
 
 impl Mode {
+    /// PX4's base_mode flags besides CUSTOM_MODE_ENABLED and SAFETY_ARMED, per mode, as the real
+    /// PX4 SITL sends them (tests/peers/px4_fidelity_probe.py: Hold disarmed and armed, OFFBOARD):
+    /// the AUTO modes say auto + guided + stabilize, OFFBOARD only stabilize; the manual modes
+    /// manual input + stabilize (a multicopter), POSCTL guided too.
+    pub fn px4_base_mode(self) -> crate::contract::mav::MavModeFlag {
+        use crate::contract::mav::MavModeFlag as F;
+        match self {
+            Mode::Offboard => F::MAV_MODE_FLAG_STABILIZE_ENABLED,
+            Mode::Manual => {
+                F::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | F::MAV_MODE_FLAG_STABILIZE_ENABLED
+            }
+            Mode::Position => {
+                F::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+                    | F::MAV_MODE_FLAG_STABILIZE_ENABLED
+                    | F::MAV_MODE_FLAG_GUIDED_ENABLED
+            }
+            Mode::Hold
+            | Mode::Brake
+            | Mode::Takeoff
+            | Mode::Land
+            | Mode::Rtl
+            | Mode::Guided
+            | Mode::Mission => {
+                F::MAV_MODE_FLAG_AUTO_ENABLED
+                    | F::MAV_MODE_FLAG_GUIDED_ENABLED
+                    | F::MAV_MODE_FLAG_STABILIZE_ENABLED
+            }
+        }
+    }
+
     /// HEARTBEAT.custom_mode for this mode under `profile`.
     pub fn custom_mode(self, profile: Profile) -> u32 {
         use px4::*;

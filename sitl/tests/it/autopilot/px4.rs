@@ -22,7 +22,8 @@ async fn px4_heartbeat_encoding_and_ids() {
     assert_eq!(h.autopilot, mav::MavAutopilot::MAV_AUTOPILOT_PX4);
     assert_eq!(h.mavtype, mav::MavType::MAV_TYPE_QUADROTOR);
     assert_eq!(h.custom_mode, 0x0304_0000);
-    assert_eq!(h.base_mode.bits(), 1);
+    // custom mode + auto + guided + stabilize, as the real PX4 in Hold
+    assert_eq!(h.base_mode.bits(), 1 | 4 | 8 | 16);
     assert_eq!(h.system_status, mav::MavState::MAV_STATE_STANDBY);
     let hb = c.seen.iter().find(|p| p.msg_id == 0).unwrap();
     assert_eq!((hb.system_id, hb.component_id), (1, 1));
@@ -48,8 +49,8 @@ async fn px4_streams_every_default_message_at_its_simulated_rate() {
         },
     )
     .await;
-    // THEN LOCAL_POSITION_NED came at ~50 Hz of simulated time
-    assert!((95..=106).contains(&n_local), "{n_local}");
+    // THEN LOCAL_POSITION_NED came at ~30 Hz of simulated time (the real PX4's offboard link)
+    assert!((57..=64).contains(&n_local), "{n_local}");
     // AND every default stream was seen
     for id in [0u32, 1, 245, 32, 30, 31, 33, 24, 141, 330] {
         assert!(
@@ -236,7 +237,7 @@ async fn takeoff_nan_uses_mis_takeoff_alt_set_by_param() {
     );
     let h = c.heartbeat().await;
     assert_eq!(h.custom_mode, 0x0204_0000, "AUTO.TAKEOFF");
-    assert_eq!(h.base_mode.bits(), 129);
+    assert_eq!(h.base_mode.bits(), 128 | 1 | 4 | 8 | 16);
     assert_eq!(h.system_status, mav::MavState::MAV_STATE_ACTIVE);
     // THEN it climbs to 4 m and switches to Hold
     c.until("4 m", Duration::from_secs(5), |m| match m {
@@ -384,11 +385,11 @@ async fn set_message_interval_and_request_message() {
     })
     .await;
     assert!((9..=11).contains(&n), "{n}");
-    // AND a message we do not stream: DENIED
+    // AND a message we do not stream: FAILED, as the real PX4 answers
     assert_eq!(
         c.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p(9999.0, 1e5, 0.0))
             .await,
-        MavResult::MAV_RESULT_DENIED
+        MavResult::MAV_RESULT_FAILED
     );
     // WHEN HOME_POSITION and AUTOPILOT_VERSION are requested
     assert_eq!(
