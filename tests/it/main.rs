@@ -8,6 +8,7 @@ mod fly_process;
 mod fly_sitl;
 mod goal_table;
 mod goals;
+mod lidar_sim;
 mod link;
 mod monitor;
 mod proxy;
