@@ -14,7 +14,7 @@ use qavoid_sitl::lidar_sim::{self, LidarSim, LidarSimConfig, LidarSimError};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
 
-use super::common::{ctrl_c, InputError};
+use super::common::{stop_signal, InputError};
 
 /// Arguments of `qavoid lidar-sim`.
 #[derive(clap::Args, Debug)]
@@ -150,7 +150,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
         tokio::select! {
             r = &mut work => r,
-            _ = ctrl_c() => {
+            _ = stop_signal() => {
                 stop.store(true, Ordering::Relaxed);
                 work.await
             }
