@@ -216,4 +216,42 @@ mod tests {
         assert_eq!(QPolicy::ranked(&[0.1, 0.5, 0.5]), [Left, Right, Forward]);
         assert_eq!(QPolicy::ranked(&[-1.0, -2.0, 3.0]), [Right, Forward, Left]);
     }
+
+    #[test]
+    fn the_paper_table_warns_about_a_sensor_coarser_than_its_zones_only() {
+        use qavoid_sitl::contract::scan::Beam;
+        let p = QPolicy::new(QTable::new(crate::agent::qtable::tests::meta()));
+        let scan = |angles: &[f64]| Scan {
+            beams: angles
+                .iter()
+                .map(|&angle_deg| Beam {
+                    angle_deg,
+                    range_m: Some(4.0),
+                })
+                .collect(),
+            max_range_m: 8.0,
+        };
+        // GIVEN ArduPilot's 8 proximity sectors (45° apart), some not heard yet
+        let eight: Vec<f64> = (0..8).map(|k| 45.0 * k as f64 - 135.0).collect();
+        // THEN a warning says what is lost and what to train
+        let w = p.scan_warning(&scan(&eight)).expect("a warning");
+        assert!(
+            w.contains("8 beams 45° apart") && w.contains("distance_sensor8"),
+            "{w}"
+        );
+        assert!(p.scan_warning(&scan(&eight[..5])).is_some());
+        // AND 72 OBSTACLE_DISTANCE sectors, even with gaps of unknown sectors, or 360 beams:
+        // nothing
+        let seventy_two: Vec<f64> = (0..72).map(|k| 2.5 + 5.0 * k as f64 - 180.0).collect();
+        assert_eq!(p.scan_warning(&scan(&seventy_two)), None);
+        let gappy: Vec<f64> = seventy_two
+            .iter()
+            .copied()
+            .step_by(9)
+            .chain([7.5])
+            .collect();
+        assert_eq!(p.scan_warning(&scan(&gappy[..])), None, "{gappy:?}");
+        let all: Vec<f64> = (0..360).map(|k| k as f64 - 179.0).collect();
+        assert_eq!(p.scan_warning(&scan(&all)), None);
+    }
 }

@@ -407,3 +407,29 @@ pub fn write_event(w: &mut dyn Write, now_s: f64, e: &Event) {
     }
     let _ = writeln!(w, "{v}");
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_shield_stop_says_its_angle_relative_to_the_travel_in_words() {
+        // GIVEN returns behind-right, ahead-left and dead ahead of the direction of travel
+        let text = |angle_deg: f64| {
+            describe(&Event::ShieldStop {
+                nearest_m: 0.91,
+                angle_deg,
+            })
+            .unwrap()
+            .1
+        };
+        // THEN each is said as left or right of the travel, never a bare signed angle
+        assert_eq!(
+            text(-108.0),
+            "shield: return at 0.91 m, 108° right of the direction of travel: stop and hold"
+        );
+        assert!(text(20.0).contains("20° left of the direction of travel"));
+        assert!(text(0.0).contains("straight ahead"));
+        assert!(text(350.0).contains("10° right of"));
+    }
+}
