@@ -84,13 +84,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => None,
     };
     // Every input is read before anything is created: a bad one leaves no empty OUT behind.
-    let config = require_repo_file(&args.config, "--config")?;
-    let goal_config = if args.goal.any() && !args.planner {
-        Some(require_repo_file(&args.goal_config, "--goal-config")?)
-    } else {
-        None
-    };
-    let opts = TrainOptions::from_files(&config, None, args.seed)?;
+    let (opts, goal_config) = read_configs(&args)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let table_path = args.out.join("qtable.json");
@@ -234,6 +228,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Outcome::Failed { reason } => anyhow::bail!("demo flight failed: {reason}"),
         _ => Ok(()),
     }
+}
+
+/// The paper config's training options and, for a goal flight steered by a table, the goal
+/// config's path: found from the working directory or beside the binary, or an error saying
+/// what to do.
+fn read_configs(args: &Args) -> anyhow::Result<(TrainOptions, Option<PathBuf>)> {
+    let config = require_repo_file(&args.config, "--config")?;
+    let goal_config = if args.goal.any() && !args.planner {
+        Some(require_repo_file(&args.goal_config, "--goal-config")?)
+    } else {
+        None
+    };
+    Ok((
+        TrainOptions::from_files(&config, None, args.seed)?,
+        goal_config,
+    ))
 }
 
 /// The goal-conditioned table of a goal flight: OUT/goal/seed-N/qtable.json when present (and

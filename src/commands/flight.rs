@@ -340,25 +340,10 @@ fn draw_flight_into(
     let orange = RGBColor(220, 90, 40);
     let green = RGBColor(20, 150, 60);
     if let Some(w) = world {
-        // Obstacles as filled dots sampled over their footprint (exact for any shape).
-        let step = 0.1;
-        let mut pts = Vec::new();
-        // One metre past the bounds: boundary walls stand on them.
-        let mut n = w.bounds.north_min_m - 1.0;
-        while n <= w.bounds.north_max_m + 1.0 {
-            let mut e = w.bounds.east_min_m - 1.0;
-            while e <= w.bounds.east_max_m + 1.0 {
-                let p = qavoid_sitl::contract::geometry::Vec3::new(n, e, -w.altitude_m);
-                if w.distance_to_obstacles(&p) <= 0.0 {
-                    pts.push((e, n));
-                }
-                e += step;
-            }
-            n += step;
-        }
         chart.draw_series(
-            pts.into_iter()
-                .map(|p| Rectangle::new([p, (p.0 + step, p.1 + step)], grey.filled())),
+            obstacle_cells(w, 0.1)
+                .into_iter()
+                .map(|p| Rectangle::new([p, (p.0 + 0.1, p.1 + 0.1)], grey.filled())),
         )?;
     }
     chart.draw_series(
@@ -405,6 +390,26 @@ fn draw_flight_into(
     draw_flight_legend(&root, 900, world.is_some(), !waypoints_ne_m.is_empty())?;
     root.present()?;
     Ok(())
+}
+
+/// The world's obstacles as the (east, north) corners of `step_m` cells inside them, sampled
+/// over their footprint at flight height (exact for any shape), one metre past the bounds
+/// (boundary walls stand on them).
+fn obstacle_cells(w: &qavoid_sitl::world::World, step_m: f64) -> Vec<(f64, f64)> {
+    let mut cells = Vec::new();
+    let mut n = w.bounds.north_min_m - 1.0;
+    while n <= w.bounds.north_max_m + 1.0 {
+        let mut e = w.bounds.east_min_m - 1.0;
+        while e <= w.bounds.east_max_m + 1.0 {
+            let p = qavoid_sitl::contract::geometry::Vec3::new(n, e, -w.altitude_m);
+            if w.distance_to_obstacles(&p) <= 0.0 {
+                cells.push((e, n));
+            }
+            e += step_m;
+        }
+        n += step_m;
+    }
+    cells
 }
 
 /// Width of the legend column right of the flight's map, pixels.

@@ -189,20 +189,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .with_context(|| format!("--log {}: cannot write the file", p.display()))?;
     }
     if played.records == 0 {
-        let bytes = std::fs::metadata(&args.tlog).map_or(0, |m| m.len());
-        return Err(InputError(format!(
-            "{}: no MAVLink record in its {bytes} bytes{}: not a tlog. `qavoid replay` plays a \
-             MAVProxy-format .tlog (an 8-byte timestamp before each MAVLink frame), as `qavoid \
-             fly --tlog FILE`, `qavoid sitl --tlog FILE`, `qavoid demo` (OUT/flight.tlog) and \
-             MAVProxy write; a PX4 .ulg log is not one",
-            args.tlog.display(),
-            if played.bad_packets > 0 {
-                format!(" ({} bad packets)", played.bad_packets)
-            } else {
-                String::new()
-            }
-        ))
-        .into());
+        return Err(not_a_tlog(&args.tlog, played.bad_packets));
     }
     println!(
         "replayed {} records ({:.1} s of flight, {} scans, {:.1} m flown){}",
@@ -353,4 +340,22 @@ fn flown_stats(w: &WhatIf, distance_m: f64) -> MissionStats {
         distance_m,
         ..w.stats.clone()
     }
+}
+
+/// The error for a file with no MAVLink record in it: what it is not, and what is.
+fn not_a_tlog(path: &std::path::Path, bad_packets: u64) -> anyhow::Error {
+    let bytes = std::fs::metadata(path).map_or(0, |m| m.len());
+    InputError(format!(
+        "{}: no MAVLink record in its {bytes} bytes{}: not a tlog. `qavoid replay` plays a \
+         MAVProxy-format .tlog (an 8-byte timestamp before each MAVLink frame), as `qavoid \
+         fly --tlog FILE`, `qavoid sitl --tlog FILE`, `qavoid demo` (OUT/flight.tlog) and \
+         MAVProxy write; a PX4 .ulg log is not one",
+        path.display(),
+        if bad_packets > 0 {
+            format!(" ({bad_packets} bad packets)")
+        } else {
+            String::new()
+        }
+    ))
+    .into()
 }
