@@ -81,6 +81,12 @@ fn train_then_eval_then_inspect_the_paper_config() {
     let csv = std::fs::read_to_string(out.join("training.csv")).unwrap();
     assert_eq!(csv.lines().count(), 61);
     let q = out.join("qtable.json");
+    // (its last line names the table to fly)
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("table: {}", q.display())),
+        "{stdout}"
+    );
     // WHEN evaluated with --json THEN one object with the promised fields
     let o = qavoid(&[
         "eval",
@@ -423,54 +429,4 @@ fn a_file_of_the_wrong_kind_is_named_with_what_to_run_instead() {
     );
     let e = stderr(&o);
     assert!(e.contains("not a tlog") && e.contains("--tlog FILE"), "{e}");
-}
-
-#[test]
-fn training_names_its_table_and_eval_json_writes_nothing_else() {
-    // GIVEN a short training
-    let d = tempfile::tempdir().unwrap();
-    let out = d.path().join("run");
-    let o = qavoid(&[
-        "train",
-        "--config",
-        "configs/paper.toml",
-        "--episodes",
-        "30",
-        "--fidelity",
-        "kinematic",
-        "--eval-starts",
-        "0",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    // THEN its last line names the table
-    let table = out.join("qtable.json");
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        stdout.contains(&format!("table: {}", table.display())),
-        "{stdout}"
-    );
-    // AND `eval --json` prints its JSON and writes no picture
-    let before: Vec<_> = std::fs::read_dir(&out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name())
-        .collect();
-    let o = qavoid(&[
-        "eval",
-        "--qtable",
-        table.to_str().unwrap(),
-        "--json",
-        "--starts",
-        "10",
-        "--fidelity",
-        "kinematic",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    json_of(&o);
-    let after: Vec<_> = std::fs::read_dir(&out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name())
-        .collect();
-    assert_eq!(before.len(), after.len(), "{after:?}");
 }
