@@ -16,16 +16,20 @@ use qavoid_sitl::contract::geometry::Vec3;
 
 use qavoid_sitl::contract::scan::Scan;
 
-use crate::agent::actions::Action;
 use crate::agent::policy::Policy;
 use crate::config::{Fidelity, PaperConfig};
-use crate::design::fly::agent_pose;
-use crate::design::{ActionDesign, DesignPolicy, DesignTable, SensorView};
-use crate::env::{mix_seed, Env, EnvError, MoveWatch, Step};
-use crate::faults::{LidarFaults, SensorFaults, LIDAR_PERIOD_S};
+use crate::design::actions::ActionDesign;
+use crate::design::fly::{agent_pose, fly, Faulted};
+use crate::design::policy::{action_names, DesignPolicy};
+use crate::design::sensor::SensorLayout;
+use crate::design::table::DesignTable;
+use crate::design::view::SensorView;
+use crate::env::{mix_seed, Env, EnvError, Step};
+use crate::faults::{LidarFaults, SensorFaults};
 use crate::pose::Pose;
 use crate::record::Trajectory;
 use crate::safety::{choose, Decision, SafetyRules};
+use crate::suite::eval::Pilot;
 
 /// How to evaluate.
 #[derive(Debug, Clone, PartialEq)]
@@ -136,16 +140,17 @@ pub fn evaluate(
     evaluate_shielded(table, world, opts, &SensorFaults::default(), None)
 }
 
-/// Evaluates any pilot that picks a column of `actions` (a baseline: random, forward, the
-/// map lookahead...) in the environment of `cfg` and `sim`; each column is flown from the
-/// pose the agent knows, as a table's is.
+/// Evaluates a baseline ([`Pilot`]: random, forward, the map lookahead: the one registry of
+/// baselines from random starts, the suites' too) over the columns of `actions` in the
+/// environment of `cfg` and `sim`; each pick goes through the decision rule with no rules and
+/// is flown from the pose the agent knows, as a table's is.
 pub fn evaluate_policy(
     cfg: &PaperConfig,
     sim: SimConfig,
     world: Arc<World>,
     opts: &EvalOptions,
     actions: &ActionDesign,
-    policy: &mut dyn FnMut(&Env) -> usize,
+    pilot: &mut Pilot,
 ) -> Result<EvalReport, EnvError> {
     let mut cfg = cfg.clone();
     if let Some(f) = opts.fidelity {
@@ -153,16 +158,19 @@ pub fn evaluate_policy(
     }
     let mut env = Env::new(&cfg, sim, world.clone(), opts.seed)?;
     env.set_max_steps(opts.steps);
+    let names = action_names(actions);
+    let mut view = SensorView::new(SensorLayout::Beams360);
     let mut tally = Tally::new(&world, opts);
     for i in 0..opts.starts {
         env.reset(mix_seed(opts.seed, i as u64))?;
         let mut run = tally.begin(&env);
         loop {
-            let col = policy(&env);
             let pose = agent_pose(&env);
-            let (p, yaw_rad) = actions.next_pose(col, pose.pos_ned_m, pose.yaw_rad);
-            let st = env.step_to(p, yaw_rad, actions.reward_class(col), None);
-            tracing::debug!(start = i, col, "decision");
+            let proposal = pilot.propose(env.scan(), &pose, actions, &names, &world);
+            let d = choose(&proposal, env.scan(), &pose, &SafetyRules::NONE);
+            let rules = SafetyRules::NONE;
+            let st = fly(&mut env, actions, &d, cfg.sim.fidelity, &rules, &mut view).step;
+            tracing::debug!(start = i, action = d.action_name(), "decision");
             if run.record(&st) {
                 break;
             }
@@ -245,8 +253,6 @@ pub fn evaluate_shielded(
     let actions = table.design().actions.clone();
     let mut sensor = SensorView::new(table.design().sensor);
     let mut lidar = LidarFaults::new(faults, opts.seed);
-    let alt = world.altitude_m;
-    let watch = cfg.sim.fidelity == Fidelity::Physics && (shield || faults.needs_move_captures());
     let mut tally = Tally::new(&world, opts);
     let mut interventions = 0u64;
     let mut decisions = Vec::new();
@@ -270,40 +276,19 @@ pub fn evaluate_shielded(
                     decision: d,
                 });
             }
-            interventions += d.shield_override() as u64;
-            // The reward sees a left turn for the turn in place (the move is the flight's).
-            let (a, next) = (
-                d.action
-                    .map_or(Action::Left, |a| actions.reward_class(a.index)),
-                d.next,
-            );
-            let st = if watch {
-                let lidar = &mut lidar;
-                let sensor = &mut sensor;
-                let interventions = &mut interventions;
-                let mut on_sample = |t_s: f64, truth: &Scan, (p, yaw_rad): (Vec3, f64)| {
-                    let seen = lidar.during_move(sensor.deliver(truth), t_s);
-                    let now = Pose {
-                        pos_ned_m: Vec3::new(p.x, p.y, -alt),
-                        yaw_rad,
-                    };
-                    let stop = rules.stop_during_move(seen, &now, &next).is_some();
-                    *interventions += stop as u64;
-                    stop
-                };
-                env.step_to(
-                    next.pos_ned_m,
-                    next.yaw_rad,
-                    a,
-                    Some(MoveWatch {
-                        period_s: LIDAR_PERIOD_S,
-                        on_sample: &mut on_sample,
-                    }),
-                )
-            } else {
-                env.step_to(next.pos_ned_m, next.yaw_rad, a, None)
+            let mut seen = Faulted {
+                view: &mut sensor,
+                lidar: &mut lidar,
             };
-            tracing::debug!(start = i, state = proposal.state_id, action = %a, "decision");
+            let flown = fly(&mut env, &actions, &d, cfg.sim.fidelity, &rules, &mut seen);
+            interventions += flown.interventions as u64;
+            let st = flown.step;
+            tracing::debug!(
+                start = i,
+                state = proposal.state_id,
+                action = d.action_name(),
+                "decision"
+            );
             if run.record(&st) {
                 break;
             }

@@ -244,6 +244,12 @@ impl LidarFaults {
         self.view(t_s)
     }
 
+    /// Whether the scans during a move must be captured even with the shield off (a view
+    /// stale by seconds needs them).
+    pub fn needs_move_captures(&self) -> bool {
+        self.cfg.needs_move_captures()
+    }
+
     /// A true scan during the move after the latest decision, at `t_s`: returns what the
     /// companion (its shield) sees now.
     pub fn during_move(&mut self, truth: &Scan, t_s: f64) -> &Scan {

@@ -9,3 +9,15 @@ pub struct Pose {
     pub pos_ned_m: Vec3,
     pub yaw_rad: f64,
 }
+
+impl Pose {
+    /// The pose the agent plans from: the horizontal position of `p` (its own height left
+    /// out) at `altitude_m` above the local origin, NED yaw `yaw_rad`. Offline, every
+    /// decision and every look during a move holds the world's altitude this way.
+    pub fn at_altitude(p: Vec3, yaw_rad: f64, altitude_m: f64) -> Pose {
+        Pose {
+            pos_ned_m: Vec3::new(p.x, p.y, -altitude_m),
+            yaw_rad,
+        }
+    }
+}

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use qavoid_sitl::world::World;
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 
 mod goals;
 mod suite;
@@ -18,6 +18,7 @@ use qavoid::eval::{
 };
 use qavoid::faults::SensorFaults;
 use qavoid::figures;
+use qavoid::suite::eval::Pilot;
 
 /// Arguments of `qavoid eval`.
 #[derive(clap::Args, Debug)]
@@ -292,33 +293,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
         PolicyArg::Random | PolicyArg::Forward | PolicyArg::Lookahead => {
             let w = world_of(&table, world.clone()).map_err(classify_env_error)?;
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
-            let policy = args.policy;
-            let actions = table.design().actions.clone();
             // a small margin over d_collision: the map distance is to the surface at flight
             // height, the lidar's nearest return can be a little shorter when the body tilts
-            let clearance = cfg.reward.d_collision_m + 0.05;
+            let mut pilot = match args.policy {
+                PolicyArg::Random => {
+                    Pilot::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed)))
+                }
+                PolicyArg::Lookahead => Pilot::Lookahead {
+                    depth: 5,
+                    clearance_m: cfg.reward.d_collision_m + 0.05,
+                },
+                _ => Pilot::Forward,
+            };
             evaluate_policy(
                 &cfg,
                 qavoid::provenance::sim(&table.meta)?,
                 w,
                 &opts,
-                &actions.clone(),
-                &mut |env| match policy {
-                    PolicyArg::Random => rng.random_range(0..actions.count()),
-                    PolicyArg::Lookahead => {
-                        let (p, yaw) = env.pose();
-                        qavoid::suite::eval::lookahead_col(
-                            env.world(),
-                            &actions,
-                            p,
-                            yaw,
-                            5,
-                            clearance,
-                        )
-                    }
-                    _ => actions.forward().unwrap_or(0),
-                },
+                &table.design().actions,
+                &mut pilot,
             )
             .map_err(classify_env_error)?
         }

@@ -153,6 +153,16 @@ pub enum Worlds<'a> {
     Pool(WorldPool<'a>),
 }
 
+impl Worlds<'_> {
+    /// The environment of world `current` (the pool's index; the one world's whatever it is).
+    fn env(&mut self, current: usize) -> Result<&mut Env, DesignTrainError> {
+        match self {
+            Worlds::One(env) => Ok(&mut **env),
+            Worlds::Pool(p) => p.env(current),
+        }
+    }
+}
+
 /// Training episodes of decisions taken when the last move's pose is reached (the paper's
 /// event-based protocol, Section IV), in one world or over drawn worlds, with goals when the
 /// design has them; each decision goes through the one decision rule ([`choose`]: with the
@@ -203,13 +213,6 @@ impl<'a> DecisionEpisodes<'a> {
         }
     }
 
-    fn env(&mut self) -> Result<&mut Env, DesignTrainError> {
-        match &mut self.worlds {
-            Worlds::One(env) => Ok(&mut **env),
-            Worlds::Pool(p) => p.env(self.current),
-        }
-    }
-
     /// The names of the worlds flown so far, in the order first flown.
     pub fn world_names(&self) -> Vec<String> {
         match &self.worlds {
@@ -237,7 +240,7 @@ impl<'a> DecisionEpisodes<'a> {
             return Ok(());
         };
         let seed = self.seed;
-        let env = self.env()?;
+        let env = self.worlds.env(self.current)?;
         let mut k = 0u64;
         let goal = loop {
             if let Some(at) = goal_from(&g, env, &agent_pose(env), rng) {
@@ -274,7 +277,9 @@ impl Episodes for DecisionEpisodes<'_> {
             self.current = rng.random_range(0..p.index.len());
         }
         let seed = self.seed;
-        self.env()?.reset(mix_seed(seed, ep as u64))?;
+        self.worlds
+            .env(self.current)?
+            .reset(mix_seed(seed, ep as u64))?;
         self.draw_first_goal(ep, rng)?;
         let Self {
             worlds,
@@ -285,10 +290,7 @@ impl Episodes for DecisionEpisodes<'_> {
             goal_m,
             ..
         } = self;
-        let env = match worlds {
-            Worlds::One(env) => &mut **env,
-            Worlds::Pool(p) => p.env(*current)?,
-        };
+        let env = worlds.env(*current)?;
         *pose = agent_pose(env);
         let row0 = policy.row(view.deliver(env.scan()));
         *goal_m = policy.goal().map(|g| goal_distance_m(pose, &g));
@@ -313,10 +315,7 @@ impl Episodes for DecisionEpisodes<'_> {
             goal_m,
             ..
         } = self;
-        let env = match worlds {
-            Worlds::One(env) => &mut **env,
-            Worlds::Pool(p) => p.env(*current)?,
-        };
+        let env = worlds.env(*current)?;
         // The explorer's pick first, then the rest best first; the one decision rule
         // (with the shield, or with no rules: the pick itself) decides what is flown.
         let proposal = policy.proposal(s, pose, Some(a));
@@ -543,53 +542,6 @@ mod tests {
         let mut o2 = o.clone();
         o2.seed = 6;
         assert_ne!(train(&o2, &mut |_| {}).unwrap().table, a.table);
-    }
-
-    #[test]
-    fn goal_training_learns_to_reach_goals_it_never_trained_on() {
-        // GIVEN the shipped goal design (configs/goal.toml) trained over its worlds, seed 1
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/goal.toml");
-        let mut o = DesignTrainOptions::from_file(&p, 1).unwrap();
-        o.episodes = Some(2000);
-        let rep = train(&o, &mut |_| {}).unwrap();
-        let design = rep.table.design().clone();
-        let g = design.goal.clone().expect("a goal design");
-        assert_eq!(rep.table.states(), design.state.count() * g.count());
-        assert!(rep.agent_steps > 20_000, "{}", rep.agent_steps);
-        // WHEN it flies 6 goals in a development world of the training generators at a seed
-        // training never draws, in physics with the shield, through the evaluation's follower
-        let suite = crate::suite::Suite::load(
-            &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/suites/goal-dev.toml"),
-        )
-        .unwrap();
-        let world = Arc::new(suite.suite.worlds[0].build(&suite.path).unwrap());
-        let mut cfg = o.config.paper_config();
-        cfg.sim.fidelity = crate::config::Fidelity::Physics;
-        let sim = env_sim_config(&cfg, o.sim.clone());
-        let opts = crate::goal::eval::GoalEvalOptions {
-            pairs: 6,
-            ..Default::default()
-        };
-        let mut env = Env::new(&cfg, sim.clone(), world.clone(), opts.seed).unwrap();
-        let pairs = crate::goal::eval::goal_pairs(&mut env, &world, 2.0, &opts).unwrap();
-        let policy = DesignPolicy::new(rep.table);
-        let runs = crate::goal::eval::fly_goals(
-            &cfg,
-            sim,
-            world,
-            crate::goal::eval::Pilot::Learned(&policy),
-            &pairs,
-            &opts,
-        )
-        .unwrap();
-        // THEN most are reached, none touches anything, and the reached ones went somewhere
-        // near the straight line (not round and round)
-        let reached: Vec<_> = runs.iter().filter(|r| r.reached).collect();
-        assert!(reached.len() >= 5, "{runs:?}");
-        assert!(runs.iter().all(|r| !r.contact), "{runs:?}");
-        for r in &reached {
-            assert!(r.path_m < 2.0 * r.straight_m + 3.0, "{r:?}");
-        }
     }
 
     #[test]

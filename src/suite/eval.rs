@@ -1,5 +1,6 @@
 //! Flying a suite: a table's greedy policy ([`DesignPolicy`], through the flight's decision
-//! rule [`choose`]) or a baseline, from the same starts in every world, to the largest budget; then
+//! rule [`choose`]) or a baseline ([`Pilot`], the one registry of baselines from random
+//! starts, also `qavoid eval --policy`), from the same starts in every world, to the largest budget; then
 //! per world and budget the success, eq. 12 events, contacts and path per decision, and the
 //! survival curve. Baselines fly the table's own moves: `random` (uniform, seeded), `forward`,
 //! and `lookahead`, an upper bound that sees the true map (not learnable from a scan).
@@ -48,7 +49,7 @@ impl Pilot {
 
     /// The proposal, best first (a baseline proposes its one column); `names`: the
     /// design's column names for the decision log.
-    fn propose(
+    pub fn propose(
         &mut self,
         scan: &qavoid_sitl::contract::scan::Scan,
         pose: &Pose,

@@ -109,3 +109,50 @@ fn replaying_with_a_goal_table_is_refused_naming_why() {
         "{err}"
     );
 }
+
+#[test]
+fn goal_training_learns_to_reach_goals_it_never_trained_on() {
+    // GIVEN the shipped goal design (configs/goal.toml) trained over its worlds, seed 1
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/goal.toml");
+    let mut o = DesignTrainOptions::from_file(&p, 1).unwrap();
+    o.episodes = Some(2000);
+    let rep = train(&o, &mut |_| {}).unwrap();
+    let design = rep.table.design().clone();
+    let g = design.goal.clone().expect("a goal design");
+    assert_eq!(rep.table.states(), design.state.count() * g.count());
+    assert!(rep.agent_steps > 20_000, "{}", rep.agent_steps);
+    // WHEN it flies 6 goals in a development world of the training generators at a seed
+    // training never draws, in physics with the shield, through the evaluation's follower
+    let suite = qavoid::suite::Suite::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/suites/goal-dev.toml"),
+    )
+    .unwrap();
+    let world = std::sync::Arc::new(suite.suite.worlds[0].build(&suite.path).unwrap());
+    let mut cfg = o.config.paper_config();
+    cfg.sim.fidelity = qavoid::config::Fidelity::Physics;
+    let sim = qavoid::env::env_sim_config(&cfg, o.sim.clone());
+    let opts = qavoid::goal::eval::GoalEvalOptions {
+        pairs: 6,
+        ..Default::default()
+    };
+    let mut env = qavoid::env::Env::new(&cfg, sim.clone(), world.clone(), opts.seed).unwrap();
+    let pairs = qavoid::goal::eval::goal_pairs(&mut env, &world, 2.0, &opts).unwrap();
+    let policy = qavoid::design::DesignPolicy::new(rep.table);
+    let runs = qavoid::goal::eval::fly_goals(
+        &cfg,
+        sim,
+        world,
+        qavoid::goal::eval::Pilot::Learned(&policy),
+        &pairs,
+        &opts,
+    )
+    .unwrap();
+    // THEN most are reached, none touches anything, and the reached ones went somewhere
+    // near the straight line (not round and round)
+    let reached: Vec<_> = runs.iter().filter(|r| r.reached).collect();
+    assert!(reached.len() >= 5, "{runs:?}");
+    assert!(runs.iter().all(|r| !r.contact), "{runs:?}");
+    for r in &reached {
+        assert!(r.path_m < 2.0 * r.straight_m + 3.0, "{r:?}");
+    }
+}

@@ -5,13 +5,14 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 
 use qavoid::agent::Action;
 use qavoid::config::{Fidelity, PaperConfig};
 use qavoid::design::{ActionDesign, DesignTable};
 use qavoid::env::Env;
 use qavoid::eval::{evaluate, evaluate_policy, EvalOptions};
+use qavoid::suite::eval::Pilot;
 use qavoid::train::{run_seed, run_seeds, train, TrainOptions};
 use qavoid_sitl::sim::{MoveResult, SimConfig};
 use qavoid_sitl::world::World;
@@ -63,7 +64,7 @@ fn same_seed_gives_the_same_table_bit_for_bit() {
 }
 
 fn random_baseline(world: Arc<World>, opts: &EvalOptions) -> f64 {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+    let rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
     let mut cfg = paper_config();
     cfg.sim.fidelity = Fidelity::Kinematic;
     let actions = ActionDesign::paper(&cfg.actions);
@@ -73,7 +74,7 @@ fn random_baseline(world: Arc<World>, opts: &EvalOptions) -> f64 {
         world,
         opts,
         &actions,
-        &mut |_| rng.random_range(0..3),
+        &mut Pilot::Random(Box::new(rng)),
     )
     .unwrap()
     .success_rate
@@ -274,9 +275,9 @@ fn the_map_aware_lookahead_bounds_the_learned_policy_from_above() {
         crowded_world(),
         &opts,
         &actions,
-        &mut |env| {
-            let (p, yaw) = env.pose();
-            qavoid::suite::eval::lookahead_col(env.world(), &actions, p, yaw, 5, 1.25)
+        &mut Pilot::Lookahead {
+            depth: 5,
+            clearance_m: 1.25,
         },
     )
     .unwrap()
