@@ -6,7 +6,8 @@
 //! policy and safety sit on the other side of the wire):
 //! ... setpoint -> autopilot -> cascade -> dynamics -> world -> scan -> (the wire) ...
 //!
-//! - [`contract`]: what the companion and the simulator share, naming no simulator part:
+//! - [`contract`]: the `qavoid-contract` crate (`sitl/contract/`), what the companion and the
+//!   simulator share, naming no simulator part (it cannot: it does not depend on this crate):
 //!   geometry aliases and angle wrapping, the scan ([`contract::Scan`], [`contract::Beam`]),
 //!   the MAVLink dialect and frame facts, the PX4/ArduPilot profile and mode tables, signing,
 //!   the tlog format, TOML/file-IO helpers.
@@ -31,7 +32,9 @@
 //! `scripts/check-imports --crate sitl` checks that the files import each other without
 //! circles and that no part imports the facade built on it.
 
-pub mod contract;
+/// The contract, its own crate (`sitl/contract`, `qavoid-contract`), so that the compiler
+/// holds what it may name; re-exported here so every `qavoid_sitl::contract::...` path stays.
+pub use qavoid_contract as contract;
 
 pub mod autopilot;
 pub mod control;

@@ -9,7 +9,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
-use crate::contract::wire::{packet_len, STX_V2};
+use crate::wire::{packet_len, STX_V2};
 
 /// A tlog error: which file, what happened.
 #[derive(Debug, thiserror::Error)]
@@ -145,7 +145,7 @@ impl TlogRecord {
         use mavlink::Message;
         let id = self.msg_id();
         // The dialect answers 0 for ids it does not know; no known message has extra 0 in use.
-        let extra = crate::contract::wire::mav::MavMessage::extra_crc(id);
+        let extra = crate::wire::mav::MavMessage::extra_crc(id);
         if extra == 0 {
             return None;
         }
@@ -275,7 +275,7 @@ fn read_full<R: Read>(r: &mut R, buf: &mut [u8]) -> std::io::Result<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::contract::wire::STX_V1;
+    use crate::wire::STX_V1;
 
     #[test]
     fn write_then_read_round_trips() {
@@ -304,7 +304,7 @@ mod tests {
 
     #[test]
     fn read_checked_accepts_real_packets_and_names_a_bad_crc() {
-        use crate::contract::wire::mav::{MavMessage, HEARTBEAT_DATA};
+        use crate::wire::mav::{MavMessage, HEARTBEAT_DATA};
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("crc.tlog");
         // A real MAVLink 2 packet from system 1, component 1, as the autopilot sends.

@@ -1,7 +1,9 @@
-//! The contract the companion and the simulator share: everything on the wire or in a file that
-//! both sides read, and nothing of the simulator itself. No module here names a simulator part
-//! (world, lidar, dynamics, control, estimator, wind, state, sim, autopilot, netem); those import
-//! from the contract, never the other way round, so the companion can depend on this alone.
+//! The contract the companion and the simulator share (`qavoid-contract`, also reached as
+//! `qavoid_sitl::contract`): everything on the wire or in a file that both sides read, and
+//! nothing of the simulator itself. This crate does not depend on the simulator crate, so the
+//! compiler keeps any module here from naming a simulator part (world, lidar, dynamics,
+//! control, estimator, wind, state, sim, autopilot, netem); those import from the contract,
+//! never the other way round, so the companion's flight side can depend on this alone.
 //!
 //! # Layout
 //! - [`geometry`]: vector and angle types (nalgebra, f64, NED) and angle wrapping.

@@ -28,7 +28,7 @@ use mavlink::{MAVLinkV2MessageRaw, MavHeader, Message};
 use sha2::{Digest, Sha256};
 
 // MAVLink 1 frames (STX_V1) cannot be signed.
-use crate::contract::wire::{IFLAG_SIGNED, STX_V1, STX_V2};
+use crate::wire::{IFLAG_SIGNED, STX_V1, STX_V2};
 
 /// Start byte + 9 header bytes.
 const V2_HEADER_LEN: usize = 10;
