@@ -150,60 +150,78 @@ pub enum PolicyArg {
     Lookahead,
 }
 
+/// The baseline pilot of `--policy` (the suites' registry, [`Pilot`]), seeded by `seed`.
+fn baseline(policy: PolicyArg, seed: u64, cfg: &qavoid::config::PaperConfig) -> Pilot {
+    match policy {
+        PolicyArg::Random => Pilot::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(seed))),
+        // a small margin over d_collision: the map distance is to the surface at flight
+        // height, the lidar's nearest return can be a little shorter when the body tilts
+        PolicyArg::Lookahead => Pilot::Lookahead {
+            depth: 5,
+            clearance_m: cfg.reward.d_collision_m + 0.05,
+        },
+        PolicyArg::Forward | PolicyArg::Greedy => Pilot::Forward,
+    }
+}
+
+/// `qavoid eval --suite FILE`: the suite's worlds (or, with --goals, its start/goal pairs)
+/// with the table(s) and the baselines.
+fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
+    if args.faults().any() || args.policy != PolicyArg::Greedy || args.world.is_some() {
+        return Err(crate::commands::common::InputError(
+            "--suite flies the suite's worlds with the table's greedy policy (and \
+             --baselines): drop --world, --policy and the fault flags"
+                .into(),
+        )
+        .into());
+    }
+    if let Some(n) = args.goals {
+        return goals::run(
+            suite_path,
+            &args.qtable,
+            n,
+            args.seed,
+            args.json,
+            args.goal_pictures.as_deref(),
+            args.ground_clearance_m,
+        );
+    }
+    let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
+        (true, Some(m)) => Some(m),
+        (true, None) => Some(
+            qavoid::provenance::paper_config(&qavoid::provenance::load_table(&args.qtable)?.meta)?
+                .reward
+                .d_collision_m,
+        ),
+        (false, Some(m)) => {
+            return Err(crate::commands::common::InputError(format!(
+                "--shield-distance-m {m}: the shield is off; add --shield on"
+            ))
+            .into())
+        }
+        (false, None) => None,
+    };
+    let mut tables = vec![args.qtable.clone()];
+    tables.extend(args.more_qtables.iter().cloned());
+    suite::run(suite::SuiteArgs {
+        suite: suite_path,
+        tables: &tables,
+        baselines: args.baselines,
+        starts: args.suite_starts,
+        shield_m,
+        fidelity: args.fidelity.map(Into::into),
+        json: args.json,
+        figure: args.figure.clone(),
+        map_world: args.map_world.clone(),
+    })
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.starts == 0 || args.steps == 0 {
         return Err(InputError("--starts and --steps must be at least 1".into()).into());
     }
     if let Some(suite_path) = &args.suite {
-        if args.faults().any() || args.policy != PolicyArg::Greedy || args.world.is_some() {
-            return Err(crate::commands::common::InputError(
-                "--suite flies the suite's worlds with the table's greedy policy (and \
-                 --baselines): drop --world, --policy and the fault flags"
-                    .into(),
-            )
-            .into());
-        }
-        if let Some(n) = args.goals {
-            return goals::run(
-                suite_path,
-                &args.qtable,
-                n,
-                args.seed,
-                args.json,
-                args.goal_pictures.as_deref(),
-                args.ground_clearance_m,
-            );
-        }
-        let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
-            (true, Some(m)) => Some(m),
-            (true, None) => Some(
-                qavoid::provenance::paper_config(
-                    &qavoid::provenance::load_table(&args.qtable)?.meta,
-                )?
-                .reward
-                .d_collision_m,
-            ),
-            (false, Some(m)) => {
-                return Err(crate::commands::common::InputError(format!(
-                    "--shield-distance-m {m}: the shield is off; add --shield on"
-                ))
-                .into())
-            }
-            (false, None) => None,
-        };
-        let mut tables = vec![args.qtable.clone()];
-        tables.extend(args.more_qtables.iter().cloned());
-        return suite::run(suite::SuiteArgs {
-            suite: suite_path,
-            tables: &tables,
-            baselines: args.baselines,
-            starts: args.suite_starts,
-            shield_m,
-            fidelity: args.fidelity.map(Into::into),
-            json: args.json,
-            figure: args.figure.clone(),
-            map_world: args.map_world.clone(),
-        });
+        return run_suite(&args, suite_path);
     }
     let table = qavoid::provenance::load_table(&args.qtable)?;
     if table.design().goal.is_some() {
@@ -293,33 +311,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
         PolicyArg::Random | PolicyArg::Forward | PolicyArg::Lookahead => {
             let w = world_of(&table, world.clone()).map_err(classify_env_error)?;
-            // a small margin over d_collision: the map distance is to the surface at flight
-            // height, the lidar's nearest return can be a little shorter when the body tilts
-            let mut pilot = match args.policy {
-                PolicyArg::Random => {
-                    Pilot::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed)))
-                }
-                PolicyArg::Lookahead => Pilot::Lookahead {
-                    depth: 5,
-                    clearance_m: cfg.reward.d_collision_m + 0.05,
-                },
-                _ => Pilot::Forward,
-            };
-            evaluate_policy(
-                &cfg,
-                qavoid::provenance::sim(&table.meta)?,
-                w,
-                &opts,
-                &table.design().actions,
-                &mut pilot,
-            )
-            .map_err(classify_env_error)?
+            let sim = qavoid::provenance::sim(&table.meta)?;
+            let mut pilot = baseline(args.policy, args.seed, &cfg);
+            evaluate_policy(&cfg, sim, w, &opts, &table.design().actions, &mut pilot)
+                .map_err(classify_env_error)?
         }
     };
     let w = world_of(&table, world).map_err(classify_env_error)?;
+    write_report(&args, &fig, &w, &report)
+}
+
+/// The Fig. 10 picture of an evaluation at `fig`, and the report on stdout (text or JSON).
+fn write_report(
+    args: &Args,
+    fig: &std::path::Path,
+    world: &World,
+    report: &qavoid::eval::EvalReport,
+) -> anyhow::Result<()> {
     figures::world_map(
-        &fig,
-        &w,
+        fig,
+        world,
         &report.trajectories,
         &[],
         &format!(
@@ -331,7 +342,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ),
     )?;
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        println!("{}", serde_json::to_string(report)?);
     } else {
         print!("{}", report.text());
         println!("wrote {}", fig.display());
