@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The PX4 fidelity probe: px4_fidelity_probe.py observes `qavoid sitl --profile px4` and the real
-# PX4 SITL (../shared/px4/, SIH, speed 10) with the same script on the offboard link, then diffs
+# PX4 SITL (../shared/px4/, SIH, speed 2) with the same script on the offboard link, then diffs
 # the two records against tests/peers/px4_fidelity_known.toml and fails on a difference that is
 # not listed there. Skips (exit 0, SKIPPED) where PX4 is not beside the clone.
 # Usage: tests/peers/px4_fidelity.sh   (QAVOID_BIN=path to use a built qavoid; KEEP_DIR=dir keeps
@@ -22,8 +22,10 @@ timeout 170 "$PY" "$PROBE" observe --connect "udpin:127.0.0.1:$port" --out "$WOR
   || { tail -30 "$WORK/qavoid-sitl.log" >&2; fail "the probe against qavoid sitl"; }
 stop_child "$SITL_PID"; SITL_PID=""
 
+# PX4 at speed 2 (PX4_SPEED overrides): at 5-10 on a busy 2-core machine its MAVLink thread
+# drops stream samples and replies, and the record compares the machine's load.
 say "real PX4"
-start_px4
+PX4_SPEED=${PX4_SPEED:-2} start_px4
 timeout 170 "$PY" "$PROBE" observe --connect "udpin:127.0.0.1:$((14540 + PX4_INST))" --out "$WORK/px4.json" \
   || { tail -30 "$PX4_RUN.log" >&2; fail "the probe against PX4"; }
 stop_px4

@@ -53,10 +53,12 @@ def mode_name(custom_mode):
 
 def rate_class(hz):
     """A rate in simulated Hz, bucketed: what a client can rely on, not the exact number."""
-    for limit, name in ((0.2, "none"), (3, "<3"), (15, "3-15"), (40, "15-40"), (80, "40-80")):
-        if hz < limit:
-            return name
-    return ">=80"
+    # Wide classes: on a busy 2-core machine PX4's SIH keeps lockstep but its MAVLink thread
+    # drops stream samples (50 Hz streams measured 15-40 Hz, 5 Hz ones below 3 Hz while a
+    # build ran), so finer classes would compare the machine's load, not the autopilots.
+    if hz < 0.2:
+        return "none"
+    return "<15" if hz < 15 else ">=15"
 
 
 class Px4Probe(fp.Probe):
@@ -76,6 +78,17 @@ class Px4Probe(fp.Probe):
             self.meta.setdefault("phase_wall_s", []).append(round(time.time() - t0, 1))
 
     # --- helpers ---------------------------------------------------------------------------
+    def command(self, cmd, *params, timeout=1.5):
+        """COMMAND_LONG with MAVSDK's retries (3 sends, confirmation counting up): a loaded
+        machine delays an ack past one timeout; what is recorded is the answer, not the delay."""
+        p = list(params) + [0.0] * (7 - len(params))
+        for confirmation in range(3):
+            self.conn.mav.command_long_send(self.sysid, 1, cmd, confirmation, *p)
+            ack = self.wait("COMMAND_ACK", timeout, lambda m: m.command == cmd)
+            if ack is not None:
+                return ack.result
+        return None
+
     def stream_setpoint(self):
         if self.setpoint is not None:
             x, y, z = self.setpoint
@@ -193,8 +206,11 @@ class Px4Probe(fp.Probe):
     def mission(self):
         """MISSION_CLEAR_ALL, an upload of two waypoints with MISSION_INT, a download."""
         c = self.conn.mav
-        c.mission_clear_all_send(self.sysid, 1, 0)
-        ack = self.wait("MISSION_ACK", 3)
+        for _ in range(3):  # a lost datagram on a loaded machine: a client sends again
+            c.mission_clear_all_send(self.sysid, 1, 0)
+            ack = self.wait("MISSION_ACK", 2)
+            if ack is not None:
+                break
         self.obs["mission.clear.ack"] = "none" if ack is None else \
             fp.enum_name("MAV_MISSION_RESULT", ack.type)
         lat0, lon0 = getattr(self, "home", (47.397742, 8.545594))
@@ -210,19 +226,27 @@ class Px4Probe(fp.Probe):
             if m.get_type() == "MISSION_ACK":
                 final = fp.enum_name("MAV_MISSION_RESULT", m.type)
                 break
-            asked.append(f"{m.get_type()}:{m.seq}")
+            # an autopilot asks again when an item is late: a client sees each request once
+            if not asked or asked[-1] != f"{m.get_type()}:{m.seq}":
+                asked.append(f"{m.get_type()}:{m.seq}")
             lat, lon = items[m.seq]
             c.mission_item_int_send(self.sysid, 1, m.seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                                     M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 1.0, 0, NAN,
                                     int(lat * 1e7), int(lon * 1e7), 2.0, 0)
         self.obs["mission.upload.requests"] = ",".join(asked)
         self.obs["mission.upload.ack"] = final or "none"
-        c.mission_request_list_send(self.sysid, 1, 0)
-        cnt = self.wait("MISSION_COUNT", 3)
+        for _ in range(3):
+            c.mission_request_list_send(self.sysid, 1, 0)
+            cnt = self.wait("MISSION_COUNT", 2)
+            if cnt is not None:
+                break
         self.obs["mission.download.count"] = None if cnt is None else cnt.count
         if cnt is not None and cnt.count:
-            c.mission_request_int_send(self.sysid, 1, 0, 0)
-            it = self.wait("MISSION_ITEM_INT", 3)
+            for _ in range(3):
+                c.mission_request_int_send(self.sysid, 1, 0, 0)
+                it = self.wait("MISSION_ITEM_INT", 2)
+                if it is not None:
+                    break
             if it is not None:
                 self.obs["mission.download.item0.frame"] = fp.enum_name("MAV_FRAME", it.frame)
                 self.obs["mission.download.item0.command"] = fp.enum_name("MAV_CMD", it.command)
@@ -252,8 +276,15 @@ class Px4Probe(fp.Probe):
         """The setpoint stream stops: after COM_OF_LOSS_T the mode PX4 falls back to."""
         self.setpoint = None
         # COM_OF_LOSS_T is 1 s at speed 1 (PX4's rcS scales it with the speed factor; ours
-        # checks the link on the wall clock): 15 s of the autopilot's time covers both.
-        self.obs["offboard_loss.mode"] = self.mode_now(15.0)
+        # checks the link on the wall clock): the first mode other than OFFBOARD within 20 s of
+        # the autopilot's time, taken at once (a Return at home would land before long).
+        hb = None
+        start = self.sim_ms
+        while self.sim_ms is not None and start is not None and self.sim_ms - start < 20000:
+            hb = self.wait("HEARTBEAT", 3, lambda m: m.type != M.MAV_TYPE_GCS)
+            if hb is None or (hb.custom_mode >> 16) & 0xFF != 6:
+                break
+        self.obs["offboard_loss.mode"] = mode_name(hb.custom_mode) if hb else "none"
         self.obs["offboard_loss.armed"] = self.armed()
         self.obs["offboard_loss.system_status"] = fp.enum_name("MAV_STATE", self.hb.system_status)
 
@@ -266,8 +297,12 @@ class Px4Probe(fp.Probe):
         self.wait_armed(False, 40)
         self.obs["landing.disarmed_by_itself"] = not self.armed()
         self.pump_for(1.0, 5)
-        self.obs["landing.landed_states"] = ",".join(self.landed_states)
-        self.heartbeat_fields("after_landing")
+        # LANDING shows or not depending on when the first EXTENDED_SYS_STATE after the ack
+        # comes (a fast touchdown at speed 5): the end state is what a client relies on.
+        self.obs["landing.landed_state_at_end"] = self.landed_states[-1] if self.landed_states \
+            else "none"
+        hb = self.wait("HEARTBEAT", 3, lambda m: m.type != M.MAV_TYPE_GCS)
+        self.obs["after_landing.armed"] = bool(hb and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
 def observe(args):

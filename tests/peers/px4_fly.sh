@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# `qavoid fly` on the real PX4 SITL (../shared/px4/, SIH quad, speed 5) among obstacles that
+# only `qavoid lidar-sim` knows: it puts PX4's local origin at north -6, east 6 of
+# tests/peers/px4_world.toml, follows PX4's pose on its GCS link (udpout 18570+N) and sends the
+# scan in as OBSTACLE_DISTANCE (sysid N+1, compid 158), which PX4 forwards to its offboard link
+# where the companion listens (udpin 14540+N). Three flights, each on a fresh PX4:
+#   1. goal: take-off, the goal-conditioned table (configs/goal.toml, seed 1) to local (14, 0)
+#      around the post on the straight line, land;
+#   2. wander: the long-flight design (configs/long-flight.toml, seed 1), 30 decisions, land;
+#   3. mission: two waypoints uploaded by MAVSDK's mission plugin (px4_mission_upload.py, on the
+#      offboard port before the companion takes it; the last one lands), flown by
+#      `qavoid fly --mission`.
+# Each is judged from PX4's own flight log (.ulg, pyulog; check_px4_flight.py): no obstacle
+# surface of the world nearer than 0.9 m while airborne, it climbed and moved, (goal) reached the
+# goal, disarmed on the ground. Skips (exit 0, SKIPPED) where PX4 is not beside the clone.
+# Usage: tests/peers/px4_fly.sh   (QAVOID_BIN=path to use a built qavoid; KEEP_DIR=dir keeps the
+# tables, PX4 logs and flight logs; PX4_SPEED=X another speed factor)
+NAME="px4 flights"
+source "$(dirname "$0")/px4_common.sh"
+WORLD=tests/peers/px4_world.toml
+SPAWN=-6,6
+CLEARANCE_M=0.9
+
+say "training the goal table (configs/goal.toml, seed 1) and the long-flight design (seed 1)"
+timeout 300 "$BIN" train --config configs/goal.toml --out "$WORK/goal" -q >"$WORK/goal-train.log" 2>&1 \
+  || { tail -20 "$WORK/goal-train.log" >&2; fail "training the goal table"; }
+timeout 300 "$BIN" train-design --config configs/long-flight.toml --seed 1 --out "$WORK/long" -q \
+  >"$WORK/long-train.log" 2>&1 || { tail -20 "$WORK/long-train.log" >&2; fail "training the long-flight design"; }
+
+# flight NAME [fly args...]: a fresh PX4 and lidar-sim, `qavoid fly` on the offboard link, land;
+# leaves PX4's flight log in ULG.
+flight() {
+  local name=$1
+  shift
+  start_px4
+  if [ -n "${BEFORE_FLY:-}" ]; then "$BEFORE_FLY"; fi
+  start_lidar "$WORLD" "$SPAWN"
+  say "$name: qavoid fly ${*}"
+  timeout 150 "$BIN" fly --connect "udpin:127.0.0.1:$((14540 + PX4_INST))" --altitude 2 --land-at-end \
+    --tlog "$WORK/$name.tlog" --log "$WORK/$name.jsonl" "$@" >"$WORK/$name.out" 2>"$WORK/$name.err" \
+    || { cat "$WORK/$name.out" "$WORK/$name.err" "$PX4_RUN-lidar.log" >&2; tail -30 "$PX4_RUN.log" >&2; fail "$name: qavoid fly on PX4"; }
+  grep -E "flight completed|decisions|waypoints reached|goal" "$WORK/$name.out" || true
+  kill -0 "$LIDAR_PID" 2>/dev/null || { cat "$PX4_RUN-lidar.log" >&2; fail "$name: lidar-sim stopped during the flight"; }
+  stop_lidar
+  grep -q "scans sent" "$PX4_RUN-lidar.log" || true
+  stop_px4
+  ULG=$(newest_ulg)
+  [ -n "$ULG" ] || fail "$name: PX4 wrote no flight log under $PX4_RUN"
+}
+
+judge() { # judge NAME [check args...]
+  local name=$1
+  shift
+  say "$name: judged from PX4's flight log ($(basename "$ULG"))"
+  timeout 120 "$PY" tests/peers/check_px4_flight.py "$ULG" --world "$WORLD" "--spawn=$SPAWN" \
+    --clearance-m "$CLEARANCE_M" "$@" || fail "$name: the flight check (above)"
+}
+
+flight goal --qtable "$WORK/goal/seed-1/qtable.json" --goal 14,0
+judge goal --goal=14,0 --min-path-m 10
+flight wander --qtable "$WORK/long/seed-1/qtable.json" --steps 30
+judge wander --min-path-m 5
+
+upload_mission() {
+  say "mission: MAVSDK uploads two waypoints on the offboard port $((14540 + PX4_INST))"
+  timeout 90 "$PY" tests/peers/px4_mission_upload.py --port "$((14540 + PX4_INST))" \
+    --waypoint 5,-1 --waypoint 14,0 >"$WORK/mavsdk.log" 2>&1 \
+    || { cat "$WORK/mavsdk.log" >&2; tail -30 "$PX4_RUN.log" >&2; fail "mission: the MAVSDK upload failed"; }
+  grep PASS "$WORK/mavsdk.log"
+}
+BEFORE_FLY=upload_mission flight mission --qtable "$WORK/goal/seed-1/qtable.json" --mission
+grep -q "downloaded the autopilot's mission" "$WORK/mission.err" || fail "mission: the companion did not download PX4's mission"
+grep -Eq "waypoints reached ([0-9]+)/\1," "$WORK/mission.out" || fail "mission: not every waypoint reached"
+judge mission --goal=14,0 --min-path-m 10
+say "passed: goal, wander and MAVSDK mission flights on the real PX4, judged from its own logs"
