@@ -112,7 +112,20 @@ start_arducopter() {
   [ -n "$AP_INST" ] || fail "no free ArduPilot instance (ports 5790-6360 all taken)"
   AP_PORT=$((5760 + 10 * AP_INST))
   mkdir -p "$WORK/arducopter"
-  "$AP_DIR/run-arducopter" -I "$AP_INST" -s "${AP_SPEEDUP:-10}" -p posts "${extra[@]}" -d "$WORK/arducopter" >"$WORK/arducopter.log" 2>&1 &
+  if [ -n "${AP_UDP_PORT:-}" ]; then
+    # MAVLink over UDP as well: ArduPilot SITL's own `--serial1 udpclient:HOST:PORT` (SERIAL1
+    # sends to the companion's udpin socket). run-arducopter takes no extra arguments, so its
+    # command line for `-p posts` is spelled out here (keep it in step with run-arducopter).
+    [ -z "${1:-}" ] || fail "AP_UDP_PORT with extra parameter files is not supported here"
+    local ap; ap=$(cd "$AP_DIR" && pwd)
+    (cd "$WORK/arducopter" && exec "$ap/arducopter" --model + --speedup "${AP_SPEEDUP:-10}" -I "$AP_INST" \
+      --sysid 1 -w --serial0 tcp:0 --serial5 sim:rplidara2: --serial1 "udpclient:127.0.0.1:$AP_UDP_PORT" \
+      --home 51.8752066,14.6487840,54.15,0 \
+      --defaults "$ap/params/copter.parm,$ap/params/guided_default.parm,$ap/params/prx_posts.parm") \
+      >"$WORK/arducopter.log" 2>&1 &
+  else
+    "$AP_DIR/run-arducopter" -I "$AP_INST" -s "${AP_SPEEDUP:-10}" -p posts "${extra[@]}" -d "$WORK/arducopter" >"$WORK/arducopter.log" 2>&1 &
+  fi
   AP_PID=$!
   for _ in $(seq 100); do
     listening "$AP_PORT" && { say "ArduCopter instance $AP_INST on tcp 127.0.0.1:$AP_PORT (pid $AP_PID)"; return 0; }

@@ -7,7 +7,8 @@
 # the flight from ArduPilot's own data in the tlog (check_ardupilot_flight.py): no post nearer
 # than the collision distance (d_collision_m of configs/paper.toml), it moved, landed, disarmed.
 # Skips (exit 0, SKIPPED) where ArduPilot is not beside the clone. Every step is bounded.
-# Usage: tests/peers/ardupilot_fly.sh   (QAVOID_BIN=path to use a built qavoid; KEEP_DIR=dir keeps
+# Usage: tests/peers/ardupilot_fly.sh   (LINK=udp: over UDP, ArduPilot's --serial1 udpclient: to
+# the companion's udpin port; QAVOID_BIN=path to use a built qavoid; KEEP_DIR=dir keeps
 # the table, tlog, decision log, picture and logs)
 NAME="ardupilot flight"
 source "$(dirname "$0")/ardupilot_common.sh"
@@ -29,9 +30,16 @@ else
   TABLE_FILE="$WORK/table/seed-${SEED:-1}/qtable.json"
 fi
 
+CONNECT=""
+if [ "${LINK:-tcp}" = udp ]; then
+  # LINK=udp: over UDP, ArduPilot's SERIAL1 sending to the companion's udpin port
+  AP_UDP_PORT=$("$PY" -c 'import socket; s=socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+  CONNECT="udpin:127.0.0.1:$AP_UDP_PORT"
+fi
 start_arducopter
-say "qavoid fly: take-off to 3 m, $DECISIONS decisions, land"
-timeout 150 "$BIN" fly --connect "tcpout:127.0.0.1:$AP_PORT" --qtable "$TABLE_FILE" --altitude 3 \
+CONNECT=${CONNECT:-tcpout:127.0.0.1:$AP_PORT}
+say "qavoid fly on $CONNECT: take-off to 3 m, $DECISIONS decisions, land"
+timeout 150 "$BIN" fly --connect "$CONNECT" --qtable "$TABLE_FILE" --altitude 3 \
   --steps "$DECISIONS" --land-at-end --tlog "$WORK/flight.tlog" --log "$WORK/decisions.jsonl" \
   --picture "$WORK/flight.png" >"$WORK/fly.log" 2>&1 \
   || { cat "$WORK/fly.log" >&2; tail -20 "$WORK/arducopter.log" >&2; fail "qavoid fly against ArduCopter"; }
