@@ -77,7 +77,8 @@ fn px4_arming_waits_for_the_estimator_and_ground() {
         MavResult::MAV_RESULT_ACCEPTED
     );
     assert!(f.armed());
-    assert_eq!(f.heartbeat().1.bits(), 129);
+    // armed + custom mode + PX4's Hold flags (auto, guided, stabilize)
+    assert_eq!(f.heartbeat().1.bits(), 128 | 1 | 4 | 8 | 16);
 }
 
 #[test]
