@@ -91,6 +91,7 @@ impl LongFlightConfig {
                 file: Some(world.into()),
                 generator: None,
                 seeds: None,
+                family: None,
             }],
             reward: RewardConfig::default(),
             sim: EnvSimConfig::default(),

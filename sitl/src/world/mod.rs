@@ -12,7 +12,8 @@
 //! - [`queries`]: distances, contact (the crash ground truth), start sampling for the trainer,
 //!   and the parry3d shapes ([`World::parry_compound`]) the analytic fast paths are tested
 //!   against.
-//! - [`generators`]: seeded forests and corridors, both built on one [`CylinderField`].
+//! - [`generators`]: every seeded generator ([`Generator`]): forests and corridors (one
+//!   [`CylinderField`]), orchards, fields of trees and boxes.
 //!
 //! No I/O except [`World::load`]; randomness is always an argument.
 
@@ -22,7 +23,10 @@ pub mod map;
 pub mod queries;
 pub mod shapes;
 
-pub use generators::{CorridorSpec, CylinderField, ForestSpec, GENERATED_WALL_THICKNESS_M};
+pub use generators::{
+    CorridorSpec, CylinderField, FieldSpec, ForestSpec, Generator, OrchardSpec,
+    GENERATED_WALL_THICKNESS_M,
+};
 pub use index::{Prim, WorldIndex};
 pub use map::{World, SAMPLE_START_MAX_TRIES};
 pub use shapes::{Obstacle, Rect, MAX_COORD_M, MAX_GENERATED_OBSTACLES, MAX_HEIGHT_M};

@@ -201,7 +201,7 @@ impl World {
 }
 
 /// Signed distance from a point to one obstacle (exact for these extrusions).
-fn obstacle_distance(o: &Obstacle, p: &Vec3) -> f64 {
+pub(crate) fn obstacle_distance(o: &Obstacle, p: &Vec3) -> f64 {
     let (n, e, up) = (p.x, p.y, -p.z);
     let (d2, h) = match o {
         Obstacle::Cylinder {

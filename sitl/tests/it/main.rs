@@ -2,6 +2,7 @@
 mod autopilot;
 mod clients;
 mod flight;
+mod generators;
 mod lidar;
 mod mission;
 mod netem;

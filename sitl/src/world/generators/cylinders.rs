@@ -6,9 +6,10 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 
-use super::map::World;
-use super::shapes::{check_rect, Obstacle, Rect, MAX_GENERATED_OBSTACLES};
+use super::mm;
 use crate::contract::config::{Check, ConfigError};
+use crate::world::map::World;
+use crate::world::shapes::{check_rect, Obstacle, Rect, MAX_GENERATED_OBSTACLES};
 
 /// A field of vertical cylinders ("trees", "pillars") with a minimum surface gap: what both
 /// generators place. Its fields sit at the top level of a generator's file (serde `flatten`):
@@ -111,14 +112,6 @@ impl CorridorSpec {
     }
 }
 
-/// Thickness of generated boundary walls, metres.
-pub const GENERATED_WALL_THICKNESS_M: f64 = 0.2;
-
-/// Rounds to a millimetre so generated files read well (and round-trip exactly).
-fn mm(v: f64) -> f64 {
-    (v * 1000.0).round() / 1000.0
-}
-
 /// Places up to `count` cylinders with centres in `area` (already inset for radius and walls),
 /// uniform radii in [r_min, r_max], every surface gap >= `gap`. Rejection sampling with a
 /// bucket grid: deterministic for a given rng state.
@@ -199,7 +192,7 @@ impl World {
         if spec.walls {
             obstacles.extend(Obstacle::boundary_walls(
                 &spec.bounds,
-                GENERATED_WALL_THICKNESS_M,
+                super::GENERATED_WALL_THICKNESS_M,
                 f.height_m,
             ));
         }
