@@ -80,7 +80,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     eprintln!(
         "sweep {}: {} cells x {} seeds; {} task(s) in this run, {} already finished",
         grid.path.display(),
-        grid.grid.cells.len(),
+        grid.cells.len(),
         grid.grid.seeds.len(),
         todo.len(),
         tasks.len() - todo.len()
@@ -125,7 +125,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         *failure.lock().unwrap_or_else(|p| p.into_inner()) =
                             Some(anyhow::Error::new(e).context(format!(
                                 "task {} ({} seed {})",
-                                t.index, grid.grid.cells[t.cell].name, t.seed
+                                t.index, grid.cells[t.cell].name, t.seed
                             )));
                         next.store(todo.len(), Ordering::Relaxed);
                     }

@@ -14,7 +14,9 @@ use crate::design::{DesignPolicy, LongFlightConfig};
 use crate::env::mix_seed;
 use crate::suite::eval::{fly_world, rows, Pilot, SuiteOptions, SuiteRow};
 use crate::suite::Suite;
-use crate::train::Stats;
+
+mod report;
+pub use report::{collect, csv, leaderboard, lofo_table, standings, Standing};
 
 /// A grid file.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -31,6 +33,12 @@ pub struct Grid {
     /// Starts per suite world (default: the suite's).
     #[serde(default)]
     pub suite_starts: Option<u32>,
+    /// Leave one family out: besides each cell as written (trained on every family, flown on
+    /// the whole suite: the in-family number), train it once per `family` of the suite's worlds
+    /// with that family's training worlds left out, and fly it only on that family's worlds
+    /// (`<cell>.without-<family>`): worlds of a generator it never saw.
+    #[serde(default)]
+    pub leave_one_family_out: bool,
     #[serde(rename = "cell")]
     pub cells: Vec<Cell>,
 }
@@ -52,8 +60,22 @@ pub struct LoadedGrid {
     pub path: PathBuf,
     pub base_path: PathBuf,
     pub suite_path: PathBuf,
+    /// The cells as run: the grid's, and with `leave_one_family_out` one more per family
+    /// after each; `configs[i]` is `cells[i]`'s config.
+    pub cells: Vec<PlannedCell>,
     pub configs: Vec<LongFlightConfig>,
 }
+
+/// A cell as run: its directory name, and the only family of suite worlds it flies (`None`:
+/// every world).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedCell {
+    pub name: String,
+    pub family: Option<String>,
+}
+
+/// The separator of a left-out family in a cell's name: `long-flight.without-rooms`.
+pub const WITHOUT: &str = ".without-";
 
 /// One (cell, seed) of a grid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -148,7 +170,7 @@ impl Grid {
         }
         let base_path = crate::suite::worlds::resolve_existing(path, &grid.base);
         let suite_path = crate::suite::worlds::resolve_existing(path, &grid.suite);
-        Suite::load(&suite_path)?;
+        let suite = Suite::load(&suite_path)?.suite;
         let base_text = qavoid_sitl::contract::config::read_text(&base_path)?;
         let base: toml::Table = toml::from_str(&base_text).map_err(|e| ConfigError::Parse {
             path: base_path.clone(),
@@ -191,21 +213,94 @@ impl Grid {
             })?;
             configs.push(cfg);
         }
+        let (cells, configs) = plan(&grid, configs, &suite, path)?;
         Ok(LoadedGrid {
             grid,
             path: path.to_path_buf(),
             base_path,
             suite_path,
+            cells,
             configs,
         })
     }
+}
+
+/// The families of `suite`'s worlds, in order of first appearance.
+pub fn families(suite: &Suite) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for f in suite.worlds.iter().filter_map(|w| w.family.as_ref()) {
+        if !out.contains(f) {
+            out.push(f.clone());
+        }
+    }
+    out
+}
+
+/// The cells as run (see [`Grid::leave_one_family_out`]): each grid cell, then, when leaving
+/// families out, one per family of the suite, its config without that family's worlds. Every
+/// family must be trained on by every cell (else nothing is left out) and never be all of it.
+fn plan(
+    grid: &Grid,
+    configs: Vec<LongFlightConfig>,
+    suite: &Suite,
+    path: &Path,
+) -> Result<(Vec<PlannedCell>, Vec<LongFlightConfig>), ConfigError> {
+    let c = Check::new(path);
+    let fams = if grid.leave_one_family_out {
+        families(suite)
+    } else {
+        Vec::new()
+    };
+    c.require(
+        !grid.leave_one_family_out || !fams.is_empty(),
+        "leave_one_family_out",
+        1.0,
+        "the suite's worlds name no `family`: tag them (and the training worlds) to leave one out",
+    )?;
+    let mut cells = Vec::new();
+    let mut out = Vec::new();
+    for (i, (cell, cfg)) in grid.cells.iter().zip(configs).enumerate() {
+        cells.push(PlannedCell {
+            name: cell.name.clone(),
+            family: None,
+        });
+        out.push(cfg.clone());
+        for f in &fams {
+            c.require(
+                f.chars()
+                    .all(|ch| ch.is_ascii_alphanumeric() || "-_".contains(ch)),
+                "leave_one_family_out",
+                1.0,
+                &format!(
+                    "family `{f}` of the suite: letters, digits, `-`, `_` (it names a directory)"
+                ),
+            )?;
+            let mut without = cfg.clone();
+            without.worlds.retain(|w| w.family.as_ref() != Some(f));
+            let dropped = cfg.worlds.len() - without.worlds.len();
+            c.require(
+                dropped > 0 && !without.worlds.is_empty(),
+                &format!("cell[{i}] ({})", cell.name),
+                dropped as f64,
+                &format!(
+                    "leaving family `{f}` out must drop some but not all training worlds: tag                      the training worlds with `family`"
+                ),
+            )?;
+            cells.push(PlannedCell {
+                name: format!("{}{WITHOUT}{f}", cell.name),
+                family: Some(f.clone()),
+            });
+            out.push(without);
+        }
+    }
+    Ok((cells, out))
 }
 
 impl LoadedGrid {
     /// Every task, in order (cell-major).
     pub fn tasks(&self) -> Vec<Task> {
         let mut v = Vec::new();
-        for cell in 0..self.grid.cells.len() {
+        for cell in 0..self.cells.len() {
             for &seed in &self.grid.seeds {
                 v.push(Task {
                     index: v.len(),
@@ -235,7 +330,7 @@ impl LoadedGrid {
 
     /// Where a task's files go under `dir`.
     pub fn task_dir(&self, dir: &Path, t: &Task) -> PathBuf {
-        dir.join(&self.grid.cells[t.cell].name)
+        dir.join(&self.cells[t.cell].name)
             .join(format!("seed-{}", t.seed))
     }
 
@@ -261,7 +356,11 @@ impl LoadedGrid {
         let suite = &sf.suite;
         let min_m = suite.min_step_share * cfg.design.actions.step_m;
         let mut out = Vec::new();
+        let only = self.cells[t.cell].family.as_ref();
         for (w, sw) in suite.worlds.iter().enumerate() {
+            if only.is_some_and(|f| sw.family.as_ref() != Some(f)) {
+                continue;
+            }
             let world = std::sync::Arc::new(sw.build(&sf.path)?);
             let mut pilot = Pilot::Table(Box::new(DesignPolicy::new(rep.table.clone())));
             let o = SuiteOptions {
@@ -287,7 +386,7 @@ impl LoadedGrid {
             );
         }
         let r = TaskResult {
-            cell: self.grid.cells[t.cell].name.clone(),
+            cell: self.cells[t.cell].name.clone(),
             design: cfg.design.summary(),
             seed: t.seed,
             train_wall_s: rep.wall_s,
@@ -309,178 +408,6 @@ impl LoadedGrid {
     }
 }
 
-/// Every `result.json` under `dirs` (cell/seed-N/result.json), sorted by cell and seed. A
-/// damaged file is an error naming it.
-pub fn collect(dirs: &[PathBuf]) -> Result<Vec<TaskResult>, ConfigError> {
-    let mut out = Vec::new();
-    for d in dirs {
-        let cells = std::fs::read_dir(d).map_err(|source| ConfigError::Read {
-            path: d.clone(),
-            source,
-        })?;
-        for cell in cells.flatten() {
-            let Ok(seeds) = std::fs::read_dir(cell.path()) else {
-                continue;
-            };
-            for s in seeds.flatten() {
-                let p = s.path().join("result.json");
-                if !p.is_file() {
-                    continue;
-                }
-                let text = qavoid_sitl::contract::config::read_text(&p)?;
-                let r: TaskResult =
-                    serde_json::from_str(&text).map_err(|e| ConfigError::Parse {
-                        path: p.clone(),
-                        message: format!(
-                            "not a sweep result ({e}): delete it to run the task again"
-                        ),
-                    })?;
-                out.push(r);
-            }
-        }
-    }
-    out.sort_by(|a, b| a.cell.cmp(&b.cell).then(a.seed.cmp(&b.seed)));
-    out.dedup_by(|a, b| a.cell == b.cell && a.seed == b.seed);
-    Ok(out)
-}
-
-/// `results.csv`: one line per cell x seed x world x budget.
-pub fn csv(results: &[TaskResult]) -> String {
-    let mut s = String::from(
-        "cell,seed,world,min_gap_m,budget,success_rate,eq12_events,contacts,path_per_decision_m,train_wall_s\n",
-    );
-    for r in results {
-        for x in &r.rows {
-            s.push_str(&format!(
-                "{},{},{},{},{},{:.4},{},{},{:.4},{:.3}\n",
-                r.cell,
-                r.seed,
-                x.world,
-                x.min_gap_m,
-                x.budget,
-                x.success_rate,
-                x.eq12_events,
-                x.contacts,
-                x.path_per_decision_m,
-                r.train_wall_s
-            ));
-        }
-    }
-    s
-}
-
-/// One line of the leaderboard: a cell's success on the worlds with gaps >= 4 m, per budget,
-/// mean ± std and min over its seeds (each seed's value: the mean over those worlds), and its
-/// worst world.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct Standing {
-    pub cell: String,
-    pub design: String,
-    pub seeds: usize,
-    /// Per budget: (budget, stats over seeds of the mean over worlds, worst world's mean).
-    pub budgets: Vec<(u32, Stats, String, f64)>,
-    pub contacts: u32,
-}
-
-/// The leaderboard, best first by the largest budget's mean.
-pub fn standings(results: &[TaskResult]) -> Vec<Standing> {
-    let mut cells: Vec<&str> = results.iter().map(|r| r.cell.as_str()).collect();
-    cells.dedup();
-    let mut out: Vec<Standing> = cells
-        .into_iter()
-        .map(|c| {
-            let rs: Vec<&TaskResult> = results.iter().filter(|r| r.cell == c).collect();
-            let mut budgets: Vec<u32> = rs[0].rows.iter().map(|x| x.budget).collect();
-            budgets.sort();
-            budgets.dedup();
-            let per = budgets
-                .iter()
-                .map(|&b| {
-                    let means: Vec<f64> = rs
-                        .iter()
-                        .map(|r| {
-                            let v: Vec<f64> = r
-                                .rows
-                                .iter()
-                                .filter(|x| x.budget == b && x.min_gap_m >= 4.0)
-                                .map(|x| x.success_rate)
-                                .collect();
-                            v.iter().sum::<f64>() / v.len().max(1) as f64
-                        })
-                        .collect();
-                    let mut worlds: Vec<&str> = rs[0]
-                        .rows
-                        .iter()
-                        .filter(|x| x.budget == b && x.min_gap_m >= 4.0)
-                        .map(|x| x.world.as_str())
-                        .collect();
-                    worlds.dedup();
-                    let (worst, wv) = worlds
-                        .iter()
-                        .map(|w| {
-                            let v: Vec<f64> = rs
-                                .iter()
-                                .flat_map(|r| {
-                                    r.rows.iter().filter(|x| x.budget == b && x.world == *w)
-                                })
-                                .map(|x| x.success_rate)
-                                .collect();
-                            (w.to_string(), v.iter().sum::<f64>() / v.len().max(1) as f64)
-                        })
-                        .min_by(|a, b| a.1.total_cmp(&b.1))
-                        .unwrap_or_default();
-                    (b, Stats::of(&means), worst, wv)
-                })
-                .collect();
-            Standing {
-                cell: c.to_string(),
-                design: rs[0].design.clone(),
-                seeds: rs.len(),
-                budgets: per,
-                contacts: rs.iter().flat_map(|r| &r.rows).map(|x| x.contacts).sum(),
-            }
-        })
-        .collect();
-    out.sort_by(|a, b| {
-        let key = |s: &Standing| s.budgets.last().map_or(0.0, |x| x.1.mean);
-        key(b).total_cmp(&key(a))
-    });
-    out
-}
-
-/// `leaderboard.md`.
-pub fn leaderboard(results: &[TaskResult]) -> String {
-    let st = standings(results);
-    let budgets: Vec<u32> = st
-        .first()
-        .map_or(vec![], |s| s.budgets.iter().map(|b| b.0).collect());
-    let mut s = String::from("| rank | cell | seeds |");
-    for b in &budgets {
-        s.push_str(&format!(
-            " {b} decisions: mean ± std (min) | worst world at {b} |"
-        ));
-    }
-    s.push_str(" contacts | design |\n|---|---|---|");
-    for _ in &budgets {
-        s.push_str("---|---|");
-    }
-    s.push_str("---|---|\n");
-    for (i, x) in st.iter().enumerate() {
-        s.push_str(&format!("| {} | {} | {} |", i + 1, x.cell, x.seeds));
-        for (_, stats, worst, wv) in &x.budgets {
-            s.push_str(&format!(
-                " {:.1}% ± {:.1} ({:.1}%) | {worst} {:.0}% |",
-                100.0 * stats.mean,
-                100.0 * stats.std,
-                100.0 * stats.min,
-                100.0 * wv
-            ));
-        }
-        s.push_str(&format!(" {} | {} |\n", x.contacts, x.design));
-    }
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -500,7 +427,7 @@ mod tests {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/grids/ablation.toml");
         let g = Grid::load(&p).unwrap_or_else(|e| panic!("{e}"));
         let all = g.tasks();
-        assert_eq!(all.len(), g.grid.cells.len() * g.grid.seeds.len());
+        assert_eq!(all.len(), g.cells.len() * g.grid.seeds.len());
         for n in [1, 2, 5, 8] {
             let mut seen = vec![0; all.len()];
             for k in 1..=n {
@@ -522,6 +449,93 @@ mod tests {
             g.configs[paper].training,
             crate::config::TrainingConfig::default()
         );
+    }
+
+    #[test]
+    fn leaving_one_family_out_trains_without_it_and_flies_only_it() {
+        // GIVEN the shipped leave-one-family-out grid over the eight families
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/grids/lofo.toml");
+        let g = Grid::load(&p).unwrap_or_else(|e| panic!("{e}"));
+        let suite = Suite::load(&g.suite_path).unwrap().suite;
+        let fams = families(&suite);
+        assert_eq!(fams.len(), 8);
+        // THEN each cell comes with one cell per family, trained on every other family only
+        assert_eq!(g.cells.len(), g.grid.cells.len() * (fams.len() + 1));
+        assert_eq!(g.cells[0].family, None);
+        let all = &g.configs[0];
+        for (k, f) in fams.iter().enumerate() {
+            let (cell, cfg) = (&g.cells[k + 1], &g.configs[k + 1]);
+            assert_eq!(cell.name, format!("long-flight{WITHOUT}{f}"));
+            assert_eq!(cell.family.as_ref(), Some(f));
+            assert!(cfg.worlds.iter().all(|w| w.family.as_ref() != Some(f)));
+            assert_eq!(cfg.worlds.len(), all.worlds.len() - 1);
+            assert_eq!(cfg.design, all.design);
+        }
+        // and the tasks still split into shards that cover each exactly once
+        let mut seen = vec![0; g.tasks().len()];
+        for k in 1..=4 {
+            for t in g.shard(k, 4) {
+                seen[t.index] += 1;
+            }
+        }
+        assert!(seen.iter().all(|&c| c == 1));
+        // a grid that leaves families out of a suite without families is refused
+        let d = tempfile::tempdir().unwrap();
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let bad = d.path().join("g.toml");
+        std::fs::write(
+            &bad,
+            format!(
+                "base = \"{}\"\nsuite = \"{}\"\nseeds = [1]\nleave_one_family_out = true\n[[cell]]\nname = \"x\"\n",
+                repo.join("configs/broad.toml").display(),
+                repo.join("configs/suites/unseen.toml").display()
+            ),
+        )
+        .unwrap();
+        let e = Grid::load(&bad).unwrap_err().to_string();
+        assert!(e.contains("leave_one_family_out"), "{e}");
+    }
+
+    #[test]
+    fn the_lofo_table_pools_left_out_families_per_seed() {
+        let row = |world: &str, gap: f64, budget: u32, s: f64| ResultRow {
+            world: world.into(),
+            min_gap_m: gap,
+            budget,
+            success_rate: s,
+            eq12_events: 0,
+            contacts: 0,
+            path_per_decision_m: 1.0,
+        };
+        let task = |cell: &str, seed: u64, rows: Vec<ResultRow>| TaskResult {
+            cell: cell.into(),
+            design: "d".into(),
+            seed,
+            train_wall_s: 1.0,
+            agent_steps: 1,
+            rows,
+        };
+        let rs = vec![
+            task(
+                "a",
+                1,
+                vec![row("f-1", 4.0, 100, 1.0), row("g-1", 4.0, 100, 1.0)],
+            ),
+            task("a.without-f", 1, vec![row("f-1", 4.0, 100, 0.5)]),
+            task("a.without-g", 1, vec![row("g-1", 4.0, 100, 0.7)]),
+            task("a.without-n", 1, vec![row("n-1", 2.5, 100, 0.1)]),
+        ];
+        let t = lofo_table(&rs);
+        assert!(
+            t.contains("| a | f (gaps >= 4 m) | 100 | 50.0% ± 0.0 (50%) | 100.0%"),
+            "{t}"
+        );
+        // the headline pools f and g (0.6), not the 2.5 m family n
+        assert!(
+            t.contains("every family, gaps >= 4 m** | 100 | **60.0% ± 0.0 (60%)**"),
+            "{t}"
+        );
+        assert!(lofo_table(&rs[..1]).is_empty());
     }
 
     #[test]
