@@ -95,6 +95,20 @@ pub struct SectorState {
     /// left (angle >= 0) or the right, or there is none. Tells a symmetric scene's way out.
     #[serde(default)]
     pub nearest_side: bool,
+    /// One more digit when > 0 (issue 21): which of this many equal sectors all around (sector
+    /// 0 centred on the heading, counted to the left) holds the nearest return of every beam
+    /// within the last edge, or none: where the danger is, finer than its side.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub nearest_bearing: u32,
+    /// One more digit when not empty (issue 21): the nearest return of every beam binned by
+    /// these edges, metres, increasing: finer steps near the collision distance than the zones'.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub near_bins_m: Vec<f64>,
+}
+
+/// Off features are left out of files, so a design without them reads and writes as before.
+fn is_zero(v: &u32) -> bool {
+    *v == 0
 }
 
 impl StateDesign {
@@ -119,24 +133,20 @@ impl StateDesign {
             StateDesign::Sectors(s) => {
                 c.range(&format!("{prefix}.fov_deg"), s.fov_deg, 1.0, 360.0)?;
                 c.int_range(&format!("{prefix}.zones"), s.zones as u64, 1, 36)?;
-                c.int_range(&format!("{prefix}.bins_m"), s.bins_m.len() as u64, 1, 9)?;
-                for (i, w) in s.bins_m.windows(2).enumerate() {
-                    c.require(
-                        w[1] > w[0],
-                        &format!("{prefix}.bins_m[{}]", i + 1),
-                        w[1],
-                        &format!("bin edges must be increasing: must be > {}", w[0]),
-                    )?;
-                }
-                for (i, &e) in s.bins_m.iter().enumerate() {
-                    c.range(&format!("{prefix}.bins_m[{i}]"), e, 0.01, 1000.0)?;
-                }
+                check_edges(&c, &format!("{prefix}.bins_m"), &s.bins_m, 1)?;
                 c.require(
                     !(s.rear && s.fov_deg >= 360.0),
                     &format!("{prefix}.rear"),
                     1.0,
                     "a 360° field of view has no rear: set rear = false or narrow fov_deg",
                 )?;
+                c.int_range(
+                    &format!("{prefix}.nearest_bearing"),
+                    s.nearest_bearing as u64,
+                    0,
+                    36,
+                )?;
+                check_edges(&c, &format!("{prefix}.near_bins_m"), &s.near_bins_m, 0)?;
                 let n = s.count_wide();
                 c.require(
                     n <= MAX_STATES as u128,
@@ -147,6 +157,23 @@ impl StateDesign {
             }
         }
     }
+}
+
+/// Bin edges: `min_len`-9 of them, each 0.01-1000 m, strictly increasing.
+fn check_edges(c: &Check, field: &str, edges: &[f64], min_len: u64) -> Result<(), ConfigError> {
+    c.int_range(field, edges.len() as u64, min_len, 9)?;
+    for (i, w) in edges.windows(2).enumerate() {
+        c.require(
+            w[1] > w[0],
+            &format!("{field}[{}]", i + 1),
+            w[1],
+            &format!("bin edges must be increasing: must be > {}", w[0]),
+        )?;
+    }
+    for (i, &e) in edges.iter().enumerate() {
+        c.range(&format!("{field}[{i}]"), e, 0.01, 1000.0)?;
+    }
+    Ok(())
 }
 
 /// A ConfigError from a PaperConfig check, its field renamed into the design's table.
@@ -180,8 +207,11 @@ impl SectorState {
             n = n.saturating_mul(self.values());
         }
         n.saturating_mul(if self.nearest_side { 3 } else { 1 })
+            .saturating_mul(self.nearest_bearing as u128 + 1)
+            .saturating_mul(self.near_bins_m.len() as u128 + 1)
     }
-    /// Number of states: `(bins + 1)^(zones + rear) * (3 if nearest_side)`.
+    /// Number of states: `(bins + 1)^(zones + rear) * (3 if nearest_side) * (bearing sectors
+    /// + 1) * (near bins + 1)`.
     pub fn count(&self) -> usize {
         self.count_wide().min(usize::MAX as u128) as usize
     }
@@ -250,8 +280,16 @@ impl StateEncoder {
         }
         let mut nearest = [f64::INFINITY; 37];
         let mut side = (f64::INFINITY, 0u32);
+        // the nearest return of every beam, and its angle
+        let mut all = (f64::INFINITY, 0.0);
         for (b, z) in scan.beams.iter().zip(&self.zone_of_beam) {
-            let (Some(d), Some(z)) = (b.range_m.filter(|d| d.is_finite()), *z) else {
+            let Some(d) = b.range_m.filter(|d| d.is_finite()) else {
+                continue;
+            };
+            if d < all.0 {
+                all = (d, b.angle_deg);
+            }
+            let Some(z) = *z else {
                 continue;
             };
             let z = z as usize;
@@ -269,7 +307,31 @@ impl StateEncoder {
             let last = s.bins_m.last().copied().unwrap_or(0.0);
             row = row * 3 + if side.0 < last { side.1 as usize } else { 0 };
         }
+        if s.nearest_bearing > 0 {
+            let last = s.bins_m.last().copied().unwrap_or(0.0);
+            row = row * (s.nearest_bearing as usize + 1)
+                + if all.0 < last {
+                    1 + s.bearing_sector(all.1) as usize
+                } else {
+                    0
+                };
+        }
+        if !s.near_bins_m.is_empty() {
+            let v = s.near_bins_m.iter().take_while(|&&e| e <= all.0).count();
+            row = row * (s.near_bins_m.len() + 1) + v;
+        }
         row
+    }
+}
+
+impl SectorState {
+    /// The sector (of [`SectorState::nearest_bearing`]) of a left-positive angle: sector 0
+    /// centred on the heading, counted to the left.
+    pub fn bearing_sector(&self, g_deg: f64) -> u32 {
+        let n = self.nearest_bearing.max(1);
+        let w = 360.0 / n as f64;
+        let a = (g_deg + w / 2.0).rem_euclid(360.0);
+        ((a / w).floor() as u32).min(n - 1)
     }
 }
 
@@ -282,6 +344,16 @@ pub fn describe_row(design: &StateDesign, row: usize) -> String {
         StateDesign::Sectors(s) => {
             let values = s.bins_m.len() + 1;
             let mut r = row;
+            let near = (!s.near_bins_m.is_empty()).then(|| {
+                let v = r % (s.near_bins_m.len() + 1);
+                r /= s.near_bins_m.len() + 1;
+                v
+            });
+            let bearing = (s.nearest_bearing > 0).then(|| {
+                let v = r % (s.nearest_bearing as usize + 1);
+                r /= s.nearest_bearing as usize + 1;
+                v
+            });
             let side = if s.nearest_side {
                 let v = r % 3;
                 r /= 3;
@@ -308,6 +380,14 @@ pub fn describe_row(design: &StateDesign, row: usize) -> String {
             if let Some(side) = side {
                 out.push_str(&format!(" s:{side}"));
             }
+            match bearing {
+                Some(0) => out.push_str(" b:-"),
+                Some(v) => out.push_str(&format!(" b:{}", v - 1)),
+                None => {}
+            }
+            if let Some(v) = near {
+                out.push_str(&format!(" n:{v}"));
+            }
             out
         }
     }
@@ -327,6 +407,8 @@ mod tests {
             bins_m: vec![2.0, 4.0],
             rear,
             nearest_side: side,
+            nearest_bearing: 0,
+            near_bins_m: vec![],
         })
     }
 
@@ -377,6 +459,40 @@ mod tests {
     }
 
     #[test]
+    fn nearest_bearing_and_near_bins_are_two_more_digits() {
+        // GIVEN 2 zones over the front 180°, the nearest return's bearing in 4 sectors (0 ahead,
+        // 1 left, 2 behind, 3 right) and the nearest return binned at 1.4 / 1.6 m
+        let mut s = SectorState {
+            fov_deg: 180.0,
+            zones: 2,
+            bins_m: vec![2.0, 4.0],
+            rear: false,
+            nearest_side: false,
+            nearest_bearing: 4,
+            near_bins_m: vec![1.4, 1.6],
+        };
+        let d = StateDesign::Sectors(s.clone());
+        assert_eq!(d.count(), 9 * 5 * 3);
+        let mut e = StateEncoder::new(&d);
+        // the nearest return behind (outside the zones) still sets both digits
+        let r = e.encode(&scan(&[(175.0, 1.5), (30.0, 3.0)]));
+        assert_eq!(describe_row(&d, r), "z:12 b:2 n:1");
+        let r = e.encode(&scan(&[(-80.0, 1.3)]));
+        assert_eq!(describe_row(&d, r), "z:02 b:3 n:0");
+        // nothing within the last zone edge: no bearing; the near bin is the far one
+        assert_eq!(
+            describe_row(&d, e.encode(&scan(&[(0.0, 5.0)]))),
+            "z:22 b:- n:2"
+        );
+        assert_eq!(s.bearing_sector(44.0), 0);
+        assert_eq!(s.bearing_sector(46.0), 1);
+        assert_eq!(s.bearing_sector(-180.0), 2);
+        s.near_bins_m = vec![1.6, 1.4];
+        let e = StateDesign::Sectors(s).validate(Path::new("x.toml"), "state");
+        assert!(e.unwrap_err().to_string().contains("state.near_bins_m[1]"));
+    }
+
+    #[test]
     fn a_360_field_of_view_sees_behind_and_the_layout_cache_follows_the_scan() {
         let d = sectors(8, 360.0, false, false);
         let mut e = StateEncoder::new(&d);
@@ -410,6 +526,8 @@ mod tests {
                     bins_m: vec![3.0, 2.0],
                     rear: false,
                     nearest_side: false,
+                    nearest_bearing: 0,
+                    near_bins_m: vec![],
                 }),
                 "state.bins_m[1]",
             ),

@@ -317,6 +317,8 @@ mod tests {
                 bins_m: vec![2.0, 3.5],
                 rear: false,
                 nearest_side: true,
+                nearest_bearing: 0,
+                near_bins_m: vec![],
             }),
             actions: ActionDesign {
                 headings_deg: vec![0.0, 45.0, -45.0, 90.0, -90.0],

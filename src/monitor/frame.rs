@@ -435,6 +435,8 @@ mod tests {
             bins_m: vec![2.0, 5.0],
             rear: false,
             nearest_side: false,
+            nearest_bearing: 0,
+            near_bins_m: vec![],
         });
         config.design.actions.headings_deg = vec![0.0, 45.0, -45.0, 90.0, -90.0];
         let mut table = crate::fixtures::design_table(config);
