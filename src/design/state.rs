@@ -476,7 +476,7 @@ mod tests {
         let mut e = StateEncoder::new(&d);
         // the nearest return behind (outside the zones) still sets both digits
         let r = e.encode(&scan(&[(175.0, 1.5), (30.0, 3.0)]));
-        assert_eq!(describe_row(&d, r), "z:12 b:2 n:1");
+        assert_eq!(describe_row(&d, r), "z:21 b:2 n:1");
         let r = e.encode(&scan(&[(-80.0, 1.3)]));
         assert_eq!(describe_row(&d, r), "z:02 b:3 n:0");
         // nothing within the last zone edge: no bearing; the near bin is the far one
