@@ -68,7 +68,7 @@ fn config_files() -> Vec<(PathBuf, Kind)> {
                 Some("suites") => Kind::Suite,
                 Some("grids") => Kind::Grid,
                 Some("waypoints") => Kind::Waypoints,
-                Some("worlds") => Kind::World,
+                Some("worlds" | "worlds/foreign") => Kind::World,
                 Some("vehicle") => Kind::Vehicle,
                 Some("autopilot") => Kind::Autopilot,
                 other => panic!("{}: no loader known for configs/{other:?}", p.display()),
