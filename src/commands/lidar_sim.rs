@@ -54,7 +54,8 @@ pub struct Args {
     /// Seconds to wait for the pose (LOCAL_POSITION_NED and ATTITUDE) before giving up.
     #[arg(long, default_value_t = 5.0)]
     pub pose_timeout_s: f64,
-    /// Component id the scan is sent as (158: MAV_COMP_ID_PERIPHERAL).
+    /// Component id the scan is sent as (158: MAV_COMP_ID_PERIPHERAL, the one `qavoid fly`
+    /// takes lidar messages from besides the autopilot's own).
     #[arg(long, default_value_t = lidar_sim::PERIPHERAL_COMPONENT_ID)]
     pub component_id: u8,
 }

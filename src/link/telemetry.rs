@@ -202,15 +202,17 @@ impl Telemetry {
     /// Who sent a message: the autopilot (the wanted system's component 1), someone else, or
     /// possibly the autopilot before its HEARTBEAT identified it (then only the HEARTBEAT is
     /// looked at; the rest waits, uncounted, for the system to be known). A lidar message
-    /// (OBSTACLE_DISTANCE, DISTANCE_SENSOR) counts as the vehicle's from any component of the
-    /// autopilot's system: a sensor of the vehicle that talks MAVLink itself (a peripheral,
-    /// compid 158, such as `qavoid lidar-sim`) reaches the companion through the autopilot's
-    /// forwarding with its own component id. Everything else must come from component 1.
+    /// (OBSTACLE_DISTANCE, DISTANCE_SENSOR) also counts as the vehicle's from the autopilot's
+    /// system's peripheral component (MAV_COMP_ID_PERIPHERAL, 158): a sensor of the vehicle
+    /// that talks MAVLink itself (such as `qavoid lidar-sim`) reaches the companion through the
+    /// autopilot's forwarding with its own component id. Any other component stays foreign
+    /// (a rogue component 2 of the same system is not believed).
     fn source(&self, h: &MavHeader, msg: &MavMessage) -> Source {
-        let sensor = matches!(
-            msg,
-            MavMessage::OBSTACLE_DISTANCE(_) | MavMessage::DISTANCE_SENSOR(_)
-        );
+        let sensor = h.component_id == PERIPHERAL_COMPONENT_ID
+            && matches!(
+                msg,
+                MavMessage::OBSTACLE_DISTANCE(_) | MavMessage::DISTANCE_SENSOR(_)
+            );
         if h.component_id != AUTOPILOT_COMPONENT_ID && !sensor {
             return Source::Foreign;
         }
@@ -293,6 +295,9 @@ enum Source {
     NotYetIdentified,
 }
 
+/// MAV_COMP_ID_PERIPHERAL: the component a vehicle's own MAVLink sensor speaks as.
+const PERIPHERAL_COMPONENT_ID: u8 = 158;
+
 fn warn_rejected(asm: &ScanAssembler, e: &super::lidar::LidarReject) {
     // The first and then every 100th, so a bad sensor cannot flood the terminal.
     if asm.rejected == 1 || asm.rejected.is_multiple_of(100) {
@@ -362,7 +367,7 @@ mod tests {
     }
 
     #[test]
-    fn a_lidar_of_the_autopilots_system_is_taken_from_any_component_and_nothing_else_is() {
+    fn a_lidar_of_the_autopilots_peripheral_component_is_taken_and_nothing_else_is() {
         // GIVEN PX4 system 4 identified
         let mut t = Telemetry::new(None);
         t.on_message(&h(4, 1), &px4_heartbeat(), 0.0);
@@ -372,11 +377,13 @@ mod tests {
             MavMessage::OBSTACLE_DISTANCE(crate::fixtures::sitl_obstacle_distance(1, d))
         };
         // WHEN a peripheral of system 4 (compid 158, `qavoid lidar-sim` forwarded by PX4)
-        // sends a scan, and the same from system 5 and a position from component 158
+        // sends a scan, and the same from system 5 and from component 2 of system 4, and a
+        // position from component 158
         assert!(t.on_message(&h(4, 158), &od(300), 0.1));
         assert!(!t.on_message(&h(5, 158), &od(100), 0.1));
+        assert!(!t.on_message(&h(4, 2), &od(100), 0.1));
         t.on_message(&h(4, 158), &position(9.0), 0.1);
-        // THEN system 4's scan is the lidar's, the rest is foreign
+        // THEN system 4's peripheral scan is the lidar's, the rest is foreign
         t.refresh_scan(0.1);
         let nearest = t
             .scan
@@ -386,7 +393,7 @@ mod tests {
             .fold(f64::MAX, f64::min);
         assert!((nearest - 3.0).abs() < 1e-9, "{nearest}");
         assert_eq!(t.pos_ned_m, None);
-        assert_eq!(t.ignored_foreign, 2);
+        assert_eq!(t.ignored_foreign, 3);
     }
 
     #[test]
