@@ -234,8 +234,9 @@ impl Policy for DesignPolicy {
         (gap_deg > zone_deg).then(|| {
             format!(
                 "the paper's table reads zones {zone_deg:.0}° wide from a 1°-beam lidar, but the \
-                 vehicle sends {} beams {gap_deg:.0}° apart: a zone is read from one sector or \
-                 none, so an obstacle between sectors is seen late or not at all (on \
+                 vehicle's sensor sends beams {gap_deg:.0}° apart ({} heard so far): a zone is \
+                 read from one sector or none, so an obstacle between sectors is seen late or \
+                 not at all (on \
                  ArduCopter's 8 proximity sectors the paper's table passed a post nearer than \
                  1.2 m in 3 of 8 runs). A table trained for this sensor: `qavoid train \
                  --config configs/long-flight.toml --sensor distance_sensor8`",
@@ -422,7 +423,7 @@ mod tests {
         assert_eq!(p.check_scan(&scan(&eight)), Ok(()));
         let w = p.scan_warning(&scan(&eight)).expect("a warning");
         assert!(
-            w.contains("8 beams 45° apart") && w.contains("distance_sensor8"),
+            w.contains("beams 45° apart") && w.contains("distance_sensor8"),
             "{w}"
         );
         assert!(p.scan_warning(&scan(&eight[..5])).is_some());

@@ -159,7 +159,7 @@ async fn an_8_sector_table_flies_the_ardupilot_profile_and_a_72_sector_one_is_re
     for needle in [
         "pre-flight",
         "obstacle_distance72",
-        "qavoid train-design --config configs/long-flight.toml --sensor distance_sensor8",
+        "qavoid train --config configs/long-flight.toml --sensor distance_sensor8",
     ] {
         assert!(reason.contains(needle), "{needle:?} in {reason}");
     }

@@ -272,7 +272,7 @@ fn a_paper_table_on_ardupilots_8_proximity_sectors_is_warned_about_before_arming
     );
     let warning = seen.lines().last().unwrap();
     assert!(
-        warning.contains("8 beams 45° apart")
+        warning.contains("beams 45° apart")
             && warning.contains("seen late or not at all")
             && warning.contains("--sensor distance_sensor8"),
         "{warning}"
