@@ -66,6 +66,7 @@ pub fn mission_config(autopilot: AutopilotKind) -> MissionConfig {
         reach_pos_m: 0.15,
         reach_yaw_deg: 5.0,
         move_timeout_s: 5.0,
+        cruise: None,
     }
 }
 
@@ -155,6 +156,7 @@ pub fn decide_once(
             heartbeat_age_s: Some(0.1),
             vehicle,
             pose: Some((*at, 0.0)),
+            vel_ned_mps: None,
             scan: Some((scan, 0.0)),
             interrupt: false,
         };

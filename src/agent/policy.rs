@@ -12,6 +12,7 @@ use qavoid_sitl::contract::scan::Scan;
 use crate::agent::actions::{Action, ActionConfig};
 use crate::agent::qtable::{QTable, QTableError};
 use crate::config::{PaperConfig, PerceptionConfig};
+use crate::mission::cruise::{CruiseDecision, CruiseSpec, CruiseView};
 use crate::perception::state_of;
 use crate::pose::Pose;
 
@@ -92,6 +93,20 @@ pub trait Policy {
     /// flight at the last waypoint or when the goal stays unreachable. Default: nothing.
     fn report(&mut self, _pose: &Pose, _now_s: f64) -> PolicyReport {
         PolicyReport::default()
+    }
+
+    /// A cruise table's training (decision period, cruise speed); `None`: a stop-and-go
+    /// policy (the paper's, the goal tables), which [`Policy::cruise`] never asks.
+    fn cruise_spec(&self) -> Option<CruiseSpec> {
+        None
+    }
+
+    /// Cruise flight: the heading and speed to fly from `view`, through the one decision rule
+    /// (`safety::choose`, with its speed-aware shield, under the rules the policy was built
+    /// with). Called at the fixed decision rate only for a policy with a
+    /// [`Policy::cruise_spec`]. Default: `None`.
+    fn cruise(&mut self, _view: &CruiseView) -> Option<CruiseDecision> {
+        None
     }
 }
 

@@ -7,8 +7,10 @@ use std::path::{Path, PathBuf};
 use qavoid::agent::policy::Policy;
 use qavoid::link::address::Address;
 use qavoid::link::connection::{Link, HEARTBEAT_WAIT_TIMEOUT_S};
+use qavoid::link::limits::{cruise_speed_for, read_limits};
 use qavoid::link::pilot::{self, FlightReport};
 use qavoid::link::telemetry::AutopilotId;
+use qavoid::mission::cruise::CruiseSettings;
 use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
 
 /// A validated flight plan.
@@ -133,6 +135,7 @@ pub async fn fly_connected(
     };
     let mut mission = plan.mission.clone();
     mission.autopilot = id.kind;
+    mission.cruise = cruise_settings(&link, id.kind, policy).await?;
     if mission.shield {
         tracing::info!(
             "shield on: a return nearer than {} m within {}° of the way ahead blocks a move \
@@ -159,6 +162,36 @@ pub async fn fly_connected(
         m.stop();
     }
     Ok(report)
+}
+
+/// A cruise table's settings on this vehicle: its decision period, and its speed under the
+/// autopilot's own limit (read now, before arming; refused with what to change when the
+/// vehicle allows far less than the table was trained for). `None`: a stop-and-go policy.
+async fn cruise_settings(
+    link: &Link,
+    kind: AutopilotKind,
+    policy: &(dyn Policy + Send),
+) -> anyhow::Result<Option<CruiseSettings>> {
+    let Some(spec) = policy.cruise_spec() else {
+        return Ok(None);
+    };
+    let limits = read_limits(link, kind).await?;
+    let (speed_mps, warning) =
+        cruise_speed_for(spec.cruise_speed_mps, &limits).map_err(|why| anyhow::anyhow!("{why}"))?;
+    if let Some(w) = warning {
+        tracing::warn!("{w}");
+    }
+    tracing::info!(
+        "cruise: a decision every {:.2} s of the vehicle's clock, at most {speed_mps:.1} m/s          (the vehicle allows {:.1} m/s: {}; acceleration limit {:.1} m/s²)",
+        spec.decision_period_s,
+        limits.max_speed_mps,
+        limits.said,
+        limits.max_accel_mps2
+    );
+    Ok(Some(CruiseSettings {
+        decision_period_s: spec.decision_period_s,
+        vehicle_max_mps: speed_mps,
+    }))
 }
 
 /// The monitor of a flight: the plan's world and fence, the shield's threshold, the table's
@@ -201,6 +234,21 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
         "  decisions {}, distance flown {:.1} m, shield interventions {}, geofence interventions {}",
         r.stats.decisions, r.stats.distance_m, r.stats.shield_interventions, r.stats.fence_interventions
     );
+    if let Some(v) = r.stats.mean_speed_mps() {
+        println!(
+            "  mean speed {v:.2} m/s ({:.1} m in {:.1} s of the vehicle's clock){}",
+            r.stats.distance_m,
+            r.stats.avoid_time_s,
+            if r.recent_decisions.iter().any(|d| d.speed_mps.is_some()) {
+                format!(
+                    ", cruise; slowed for a lagging vehicle at {} decisions",
+                    r.stats.lag_slowdowns
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
     println!(
         "  lidar stale {} times, link lost {} times, move timeouts {}, lidar messages rejected {}, \
          ground returns left out {}",

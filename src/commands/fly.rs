@@ -221,6 +221,7 @@ impl Args {
                 reach_pos_m: settings.reach_pos_m,
                 reach_yaw_deg: settings.reach_yaw_deg,
                 move_timeout_s: settings.move_timeout_s,
+                cruise: None,
             },
         };
         Ok(Planned {

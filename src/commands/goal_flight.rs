@@ -322,7 +322,8 @@ fn map_box(fence: Option<&Fence>, route: &Route) -> ((f64, f64), (f64, f64)) {
     )
 }
 
-/// "waypoints reached 2/3, 41.2 s (wall clock), path 37.0 m vs straight line 30.0 m (1.23 x)".
+/// "waypoints reached 2/3, 41.2 s (vehicle clock), path 37.0 m vs straight line 30.0 m (1.23 x),
+/// mean speed 0.90 m/s".
 fn goal_summary(r: &FlightReport, route: &Route, reached_at_s: &[f64], reached: usize) -> String {
     let start = r.first_decision.as_ref();
     let start_ne = start.map_or(PointNe::new(0.0, 0.0), |d| {
@@ -334,8 +335,12 @@ fn goal_summary(r: &FlightReport, route: &Route, reached_at_s: &[f64], reached: 
         (Some(s), _, Some(l)) => l.t_s - s.t_s,
         _ => 0.0,
     };
+    let speed = r
+        .stats
+        .mean_speed_mps()
+        .map_or("-".to_string(), |v| format!("{v:.2} m/s"));
     format!(
-        "waypoints reached {reached}/{}, {time:.1} s (wall clock), path {:.1} m vs straight line {straight:.1} m ({:.2} x)",
+        "waypoints reached {reached}/{}, {time:.1} s (vehicle clock), path {:.1} m vs straight line {straight:.1} m ({:.2} x), mean speed {speed}",
         route.waypoints.len(),
         r.stats.distance_m,
         if straight > 0.0 { r.stats.distance_m / straight } else { f64::NAN }

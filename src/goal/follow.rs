@@ -16,6 +16,7 @@ use super::geo::PointNe;
 use super::progress::{Progress, ProgressWatchdog};
 use super::route::{EndAction, Route};
 use crate::agent::policy::{Policy, PolicyEnd, PolicyReport, Proposal};
+use crate::mission::cruise::{CruiseCommand, CruiseDecision, CruiseSpec, CruiseView};
 use crate::pose::Pose;
 
 /// A policy that can be aimed at a point: what [`RouteFollower`] steers with.
@@ -51,6 +52,12 @@ impl Policy for Box<dyn SeekerSend> {
     }
     fn check_scan(&self, scan: &Scan) -> Result<(), String> {
         (**self).check_scan(scan)
+    }
+    fn cruise_spec(&self) -> Option<CruiseSpec> {
+        (**self).cruise_spec()
+    }
+    fn cruise(&mut self, view: &CruiseView) -> Option<CruiseDecision> {
+        (**self).cruise(view)
     }
 }
 
@@ -189,6 +196,29 @@ impl<S: Seeker + Send> Policy for RouteFollower<S> {
     /// The seeker's own check (a table's sensor layout), asked before take-off.
     fn check_scan(&self, scan: &Scan) -> Result<(), String> {
         self.seeker.check_scan(scan)
+    }
+
+    /// A cruise seeker cruises the route.
+    fn cruise_spec(&self) -> Option<CruiseSpec> {
+        self.seeker.cruise_spec()
+    }
+
+    /// The seeker's cruise command toward the waypoint; holding at a waypoint (or over): stop.
+    fn cruise(&mut self, view: &CruiseView) -> Option<CruiseDecision> {
+        match self.leg {
+            Leg::Holding { .. } | Leg::Over => Some(CruiseDecision {
+                command: CruiseCommand {
+                    heading_rad: view.pose.yaw_rad,
+                    speed_mps: 0.0,
+                },
+                state_id: 0,
+                greedy_action: HOLD.name,
+                action: HOLD.name,
+                shield_override: false,
+                fence_override: false,
+            }),
+            Leg::To(_) => self.seeker.cruise(view),
+        }
     }
 
     fn report(&mut self, pose: &Pose, now_s: f64) -> PolicyReport {

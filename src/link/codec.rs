@@ -6,6 +6,7 @@ use mavlink::dialects::ardupilotmega::{
     PositionTargetTypemask, COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 
+use crate::mission::cruise::CruiseSetpoint;
 use crate::mission::{AutopilotKind, Command};
 use crate::pose::Pose;
 
@@ -19,6 +20,10 @@ pub const AUTOPILOT_COMPONENT_ID: u8 = 1;
 /// Position + yaw, everything else ignored: MAVSDK's `set_position_ned` mask (vx, vy, vz,
 /// ax, ay, az and yaw rate ignored). PX4 and ArduPilot both take it in GUIDED/OFFBOARD.
 pub const POSITION_YAW_TYPE_MASK: u16 = 0x09F8;
+/// Position + velocity + yaw, acceleration and yaw rate ignored: cruise flight's target that
+/// moves along the heading with its velocity as feed-forward (`mission::cruise`). PX4 OFFBOARD
+/// and ArduPilot GUIDED both fly it (docs/FLYING.md, "Cruise setpoints").
+pub const POSITION_VELOCITY_YAW_TYPE_MASK: u16 = 0x09C0;
 
 /// The mode numbers are wire facts shared with the built-in SITL: one table for both sides.
 /// PX4 main modes / AUTO sub-modes (`custom_mode = main << 16 | sub << 24`) and ArduCopter's.
@@ -144,6 +149,34 @@ pub fn position_target(pose: &Pose, time_boot_ms: u32, target: Target) -> MavMes
         yaw: pose.yaw_rad as f32,
         yaw_rate: nan,
         type_mask: PositionTargetTypemask::from_bits_truncate(POSITION_YAW_TYPE_MASK),
+        target_system: target.system,
+        target_component: target.component,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+/// A cruise setpoint in LOCAL_NED (frame 1): position, velocity feed-forward and yaw, mask
+/// [`POSITION_VELOCITY_YAW_TYPE_MASK`].
+pub fn position_velocity_target(
+    sp: &CruiseSetpoint,
+    time_boot_ms: u32,
+    target: Target,
+) -> MavMessage {
+    let nan = f32::NAN;
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms,
+        x: sp.pos_ned_m.x as f32,
+        y: sp.pos_ned_m.y as f32,
+        z: sp.pos_ned_m.z as f32,
+        vx: sp.vel_ned_mps.x as f32,
+        vy: sp.vel_ned_mps.y as f32,
+        vz: sp.vel_ned_mps.z as f32,
+        afx: nan,
+        afy: nan,
+        afz: nan,
+        yaw: sp.yaw_rad as f32,
+        yaw_rate: nan,
+        type_mask: PositionTargetTypemask::from_bits_truncate(POSITION_VELOCITY_YAW_TYPE_MASK),
         target_system: target.system,
         target_component: target.component,
         coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
@@ -288,6 +321,32 @@ mod tests {
         assert_eq!(d.type_mask.bits(), 0x09F8);
         assert_eq!((d.x, d.y, d.z, d.yaw), (1.0, -2.0, -3.0, 0.5));
         assert!(d.vx.is_nan() && d.yaw_rate.is_nan());
+    }
+
+    #[test]
+    fn a_cruise_setpoint_is_local_ned_position_velocity_and_yaw() {
+        let t = Target {
+            system: 1,
+            component: 1,
+        };
+        let sp = CruiseSetpoint {
+            pos_ned_m: Vec3::new(1.0, 2.0, -2.5),
+            vel_ned_mps: Vec3::new(3.0, -1.0, 0.0),
+            yaw_rad: -0.3,
+        };
+        let MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) = position_velocity_target(&sp, 9, t)
+        else {
+            panic!()
+        };
+        assert_eq!(d.coordinate_frame, MavFrame::MAV_FRAME_LOCAL_NED);
+        // Bits 0-5 (position, velocity) and 10 (yaw) used; 6-8 (acceleration), 11 ignored.
+        assert_eq!(d.type_mask.bits(), 0b1001_1100_0000);
+        assert_eq!(
+            (d.x, d.y, d.z, d.vx, d.vy, d.vz),
+            (1.0, 2.0, -2.5, 3.0, -1.0, 0.0)
+        );
+        assert_eq!((d.yaw, d.time_boot_ms), (-0.3, 9));
+        assert!(d.afx.is_nan() && d.yaw_rate.is_nan());
     }
 
     #[test]

@@ -27,6 +27,7 @@ use tokio::task::JoinHandle;
 use tokio::time::Instant;
 
 use super::address::Address;
+use super::clock::VehicleClock;
 use super::codec::{self, Target, AUTOPILOT_COMPONENT_ID, COMPANION_COMPONENT_ID};
 use super::telemetry::{AutopilotId, Telemetry};
 use qavoid_sitl::contract::signing::{unix_now_us, Signer, SigningKey, Verifier, VerifyCounts};
@@ -62,6 +63,8 @@ pub enum LinkError {
         #[source]
         source: qavoid_sitl::contract::tlog::TlogError,
     },
+    #[error("the vehicle's limits: {message}")]
+    Limits { message: String },
     #[error("cannot create the decision log {path}: {source}")]
     DecisionLog {
         path: String,
@@ -77,6 +80,9 @@ pub struct Shared {
     pub lidar_notify: Notify,
     /// Woken on every message.
     pub any_notify: Notify,
+    /// Woken when the vehicle's clock moves forward (`link::clock`): the pilot steps the
+    /// mission then, so its timers keep the vehicle's time at any SITL speed-up.
+    pub clock_notify: Notify,
     tlog: Mutex<Option<TlogWriter>>,
     /// Checks received frames (with a key).
     verifier: Mutex<Option<Verifier>>,
@@ -84,7 +90,8 @@ pub struct Shared {
 }
 
 impl Shared {
-    /// Seconds since the link opened (the mission's clock).
+    /// Seconds since the link opened: the WALL clock (the telemetry turns it into the
+    /// vehicle's, `Telemetry::vehicle_now_s`).
     pub fn now_s(&self) -> f64 {
         self.t0.elapsed().as_secs_f64()
     }
@@ -189,10 +196,13 @@ impl Link {
             }
             None => None,
         };
+        let mut telemetry = Telemetry::new(want_system);
+        telemetry.clock = VehicleClock::vehicle();
         let shared = Arc::new(Shared {
-            telemetry: Mutex::new(Telemetry::new(want_system)),
+            telemetry: Mutex::new(telemetry),
             lidar_notify: Notify::new(),
             any_notify: Notify::new(),
+            clock_notify: Notify::new(),
             tlog: Mutex::new(tlog),
             verifier: Mutex::new(signing.map(|k| Verifier::new(k, false))),
             t0: Instant::now(),
@@ -398,16 +408,19 @@ async fn receive_task(conn: Arc<AsyncConnection<MavMessage>>, shared: Arc<Shared
             component_id: raw.component_id(),
             sequence: raw.sequence(),
         };
-        let lidar = {
+        let (lidar, ticked) = {
             let mut t = shared.telemetry();
             let lidar = t.on_message(&header, &msg, rx_s);
             if lidar {
                 t.lidar_rx_s = Some(rx_s);
             }
-            lidar
+            (lidar, std::mem::take(&mut t.clock_moved))
         };
         if lidar {
             shared.lidar_notify.notify_one();
+        }
+        if ticked {
+            shared.clock_notify.notify_one();
         }
         shared.any_notify.notify_waiters();
     }

@@ -1,6 +1,8 @@
 //! The pilot: drives the pure [`Mission`] over a [`Link`]. Event-based: it steps the mission
-//! the moment a lidar message arrives (a decision may be due: that is the sense-to-act path)
-//! and on a 40 Hz tick (so the 20 Hz setpoint stream and the timeouts run without lidar).
+//! the moment a lidar message arrives (a decision may be due: that is the sense-to-act path),
+//! whenever the vehicle's clock moves (`super::clock`: the setpoint stream and the timers keep
+//! the vehicle's time at any SITL speed-up) and on a 40 Hz wall tick (so link loss is noticed
+//! when the vehicle falls silent).
 //!
 //! It also records what a user wants after a flight: the decision log (JSON lines, streamed:
 //! every decision goes to the file, none stays in memory), the path flown and the lidar
@@ -150,18 +152,22 @@ pub async fn fly_monitored(
         let mut by_lidar = false;
         tokio::select! {
             _ = shared.lidar_notify.notified() => by_lidar = true,
+            _ = shared.clock_notify.notified() => {}
             _ = tick.tick() => {}
             _ = &mut shutdown, if !interrupted => interrupted = true,
         }
-        let now = shared.now_s();
+        // The wall clock (link loss, the monitor's rate) and the vehicle's (everything else).
+        let wall = shared.now_s();
+        let now;
         outputs.clear();
         let armed;
         let lidar_rx_s;
         {
             let mut t = shared.telemetry();
+            now = t.vehicle_now_s(wall);
             lidar_rx_s = t.lidar_rx_s;
-            t.refresh_scan(now);
-            let inp = t.inputs(now, interrupted);
+            t.refresh_scan(wall);
+            let inp = t.inputs(wall, interrupted);
             mission.step(&inp, policy, &mut outputs);
             armed = t.status.armed;
             if t.status.mode_name != last_mode || last_armed != Some(armed) {
@@ -175,7 +181,7 @@ pub async fn fly_monitored(
                 last_mode = t.status.mode_name.clone();
                 last_armed = Some(armed);
             }
-            if let Some((pose, _)) = t.pose(now) {
+            if let Some((pose, _)) = t.pose(wall) {
                 if now - last_path_s >= PATH_SAMPLE_S && mission.in_control() {
                     report.path_ned_m.push(pose.pos_ned_m);
                     last_path_s = now;
@@ -189,7 +195,7 @@ pub async fn fly_monitored(
                 .iter()
                 .any(|o| matches!(o, Output::Event(Event::Decision(_))))
             {
-                if let Some((pose, _)) = t.pose(now) {
+                if let Some((pose, _)) = t.pose(wall) {
                     push_returns(&t.scan, &pose, &mut report.returns_ne_m);
                 }
             }
@@ -200,11 +206,18 @@ pub async fn fly_monitored(
             .iter()
             .any(|o| matches!(o, Output::Event(Event::Decision(_))));
         let mut timed = false;
+        let ms = (now * 1000.0) as u32;
         for o in &outputs {
+            let setpoint = match o {
+                Output::Setpoint(p) => Some(codec::position_target(p, ms, target)),
+                Output::Cruise(sp) => Some(codec::position_velocity_target(sp, ms, target)),
+                _ => None,
+            };
             match o {
-                Output::Setpoint(p) => {
-                    let ms = (now * 1000.0) as u32;
-                    link.send(&codec::position_target(p, ms, target)).await?;
+                Output::Setpoint(_) | Output::Cruise(_) => {
+                    if let Some(msg) = &setpoint {
+                        link.send(msg).await?;
+                    }
                     if let (true, true, false, Some(rx_s)) = (decided, by_lidar, timed, lidar_rx_s)
                     {
                         let us = (shared.now_s() - rx_s) * 1e6;
@@ -279,10 +292,10 @@ pub async fn fly_monitored(
             }
         }
         if let Some(p) = monitor.as_deref_mut() {
-            if p.due(now) || decided {
+            if p.due(wall) || decided {
                 p.publish(sample_of(
                     &shared.telemetry(),
-                    now,
+                    wall,
                     mission.phase_name(),
                     report.recent_decisions.back().cloned(),
                     Some(mission.stats.clone()),

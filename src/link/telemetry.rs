@@ -1,5 +1,10 @@
-//! The latest of everything the autopilot said, with receive times (our clock, seconds).
-//! Pure: `on_message(header, msg, now_s)`; the connection task calls it, the pilot reads it.
+//! The latest of everything the autopilot said, with receive times. Pure: `on_message(header,
+//! msg, wall_s)`; the connection task calls it, the pilot reads it.
+//!
+//! Times: every method takes the wall clock (`wall_s`, the link's seconds) and keeps receive
+//! times on the vehicle's clock ([`VehicleClock`], from the `time_boot_ms` the autopilot
+//! streams; the wall clock while it is off or before the first stamp), except the HEARTBEAT's,
+//! which stays on the wall clock: link loss is judged there (a dead vehicle's clock stops).
 //!
 //! Source filtering: only the autopilot counts — the system of the first autopilot HEARTBEAT
 //! from component 1 (or the `--target-system` one), and only its component 1
@@ -13,6 +18,7 @@ use mavlink::MavHeader;
 use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::contract::scan::Scan;
 
+use super::clock::VehicleClock;
 use super::codec::{self, AUTOPILOT_COMPONENT_ID};
 use super::lidar::ScanAssembler;
 use crate::ground::{GroundFilter, Tilt};
@@ -35,7 +41,12 @@ pub struct Telemetry {
     pub autopilot: Option<AutopilotId>,
     pub status: VehicleStatus,
     pub custom_mode: u32,
+    /// When the last autopilot HEARTBEAT arrived, seconds of the WALL clock (link loss).
     pub heartbeat_s: Option<f64>,
+    /// The vehicle's clock (see the module doc); off until the flight turns it on.
+    pub clock: VehicleClock,
+    /// The vehicle's clock moved forward since the connection task last looked.
+    pub clock_moved: bool,
     pub pos_ned_m: Option<Vec3>,
     pub vel_ned_mps: Option<Vec3>,
     pub position_s: Option<f64>,
@@ -57,12 +68,15 @@ pub struct Telemetry {
     pub acks: std::collections::BTreeMap<u32, (u32, f64)>,
     /// The last STATUSTEXT.
     pub last_text: Option<String>,
+    /// Parameters the autopilot sent (PARAM_VALUE) by name, at most [`PARAMS_MAX`] (a ground
+    /// station's full list must not grow it; `link::limits` asks for the few it needs).
+    pub params: std::collections::BTreeMap<String, f32>,
     /// A new lidar message arrived since the pilot last looked (a decision point may be due).
     pub lidar_dirty: bool,
     /// Messages ignored because they came from another system or component than the
     /// autopilot's.
     pub ignored_foreign: u64,
-    /// When the newest accepted lidar message was read off the link (the mission's clock,
+    /// When the newest accepted lidar message was read off the link (the link's WALL clock,
     /// seconds): where the sense-to-act time of the decision it triggers starts.
     pub lidar_rx_s: Option<f64>,
     pub scan: Scan,
@@ -74,6 +88,9 @@ pub struct Telemetry {
     /// east) metres, to place geodetic goals and mission items in the local frame.
     pub home: Option<HomeFix>,
 }
+
+/// Keep at most this many parameter values.
+pub const PARAMS_MAX: usize = 64;
 
 /// Keep at most this many mission-protocol messages waiting.
 pub const MISSION_INBOX_MAX: usize = 64;
@@ -96,7 +113,7 @@ impl Telemetry {
     }
 
     /// Takes one message. Returns true when it was a lidar message that was accepted.
-    pub fn on_message(&mut self, h: &MavHeader, msg: &MavMessage, now_s: f64) -> bool {
+    pub fn on_message(&mut self, h: &MavHeader, msg: &MavMessage, wall_s: f64) -> bool {
         match self.source(h, msg) {
             Source::Autopilot => {}
             Source::Foreign => {
@@ -106,6 +123,15 @@ impl Telemetry {
             Source::NotYetIdentified => return false,
         }
         *self.counts.entry(msg_id(msg)).or_default() += 1;
+        let stamp_ms = match msg {
+            MavMessage::LOCAL_POSITION_NED(p) => Some(p.time_boot_ms),
+            MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
+            _ => None,
+        };
+        if let Some(ms) = stamp_ms {
+            self.clock_moved |= self.clock.observe(ms, wall_s);
+        }
+        let now_s = self.clock.now_s(wall_s);
         match msg {
             MavMessage::HEARTBEAT(hb) => {
                 let Some(kind) = codec::autopilot_kind(hb.autopilot) else {
@@ -135,7 +161,7 @@ impl Telemetry {
                     armed: codec::is_armed(hb),
                     mode_name: codec::mode_name(kind, hb.custom_mode),
                 };
-                self.heartbeat_s = Some(now_s);
+                self.heartbeat_s = Some(wall_s);
             }
             MavMessage::LOCAL_POSITION_NED(p) => {
                 let pos = Vec3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
@@ -190,6 +216,13 @@ impl Telemetry {
                     east_m: h.y as f64,
                 });
             }
+            MavMessage::PARAM_VALUE(p) => {
+                let bytes: Vec<u8> = p.param_id.iter().copied().take_while(|&b| b != 0).collect();
+                let name = String::from_utf8_lossy(&bytes).into_owned();
+                if self.params.len() < PARAMS_MAX || self.params.contains_key(&name) {
+                    self.params.insert(name, p.param_value);
+                }
+            }
             MavMessage::STATUSTEXT(t) => {
                 let bytes: Vec<u8> = t.text.iter().copied().take_while(|&b| b != 0).collect();
                 self.last_text = Some(String::from_utf8_lossy(&bytes).into_owned());
@@ -218,8 +251,15 @@ impl Telemetry {
         }
     }
 
-    /// The pose (LOCAL_POSITION_NED + ATTITUDE yaw) and the age of its older half, seconds.
-    pub fn pose(&self, now_s: f64) -> Option<(Pose, f64)> {
+    /// The time now on the vehicle's clock (the wall clock while it is off), seconds.
+    pub fn vehicle_now_s(&self, wall_s: f64) -> f64 {
+        self.clock.now_s(wall_s)
+    }
+
+    /// The pose (LOCAL_POSITION_NED + ATTITUDE yaw) and the age of its older half, seconds of
+    /// the vehicle's clock.
+    pub fn pose(&self, wall_s: f64) -> Option<(Pose, f64)> {
+        let now_s = self.vehicle_now_s(wall_s);
         let (p, tp, y, ty) = (
             self.pos_ned_m?,
             self.position_s?,
@@ -237,7 +277,8 @@ impl Telemetry {
 
     /// Rebuilds the merged scan (call before [`Self::inputs`]), without the ground returns
     /// when [`Self::ground`] is on (judged by the tilt the newest lidar message came with).
-    pub fn refresh_scan(&mut self, now_s: f64) -> bool {
+    pub fn refresh_scan(&mut self, wall_s: f64) -> bool {
+        let now_s = self.vehicle_now_s(wall_s);
         let fresh = std::mem::take(&mut self.lidar_dirty);
         let mut s = std::mem::take(&mut self.scan);
         let ok = self.lidar.scan(now_s, &mut s);
@@ -261,14 +302,17 @@ impl Telemetry {
         })
     }
 
-    /// The mission's view at `now_s` (after [`Self::refresh_scan`]).
-    pub fn inputs(&self, now_s: f64, interrupt: bool) -> Inputs<'_> {
+    /// The mission's view at `wall_s` (after [`Self::refresh_scan`]): times on the vehicle's
+    /// clock, the HEARTBEAT's age on the wall clock.
+    pub fn inputs(&self, wall_s: f64, interrupt: bool) -> Inputs<'_> {
+        let now_s = self.vehicle_now_s(wall_s);
         let scan_age = self.lidar.age_s(now_s);
         Inputs {
             now_s,
-            heartbeat_age_s: self.heartbeat_s.map(|t| now_s - t),
+            heartbeat_age_s: self.heartbeat_s.map(|t| wall_s - t),
             vehicle: &self.status,
-            pose: self.pose(now_s),
+            pose: self.pose(wall_s),
+            vel_ned_mps: self.vel_ned_mps,
             scan: match scan_age {
                 Some(age) if !self.scan.beams.is_empty() => Some((&self.scan, age)),
                 _ => None,

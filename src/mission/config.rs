@@ -2,6 +2,7 @@
 //! (validated by the command before). Apart from the state machine so that the settings
 //! builder (`settings`) and the machine (`mod.rs`) both read it without importing each other.
 
+use super::cruise::CruiseSettings;
 use crate::safety::{Fence, SafetyRules};
 
 /// Which autopilot is on the other end (from its HEARTBEAT).
@@ -37,6 +38,9 @@ pub struct MissionConfig {
     pub reach_yaw_deg: f64,
     /// Decide again after this long even if the pose is not reached, seconds (5).
     pub move_timeout_s: f64,
+    /// Cruise flight (a cruise table): decisions at a fixed rate while moving. `None`: the
+    /// paper's stop-and-go (decide, reach the pose, decide again).
+    pub cruise: Option<CruiseSettings>,
 }
 
 impl MissionConfig {

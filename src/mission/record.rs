@@ -44,7 +44,8 @@ impl ScanSummary {
     }
 }
 
-/// One decision of the avoidance loop.
+/// One decision of the avoidance loop (stop-and-go: `next` is the pose to reach; cruise: the
+/// point one decision period ahead along the commanded heading, and `speed_mps`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct DecisionRecord {
     /// 1, 2, ...
@@ -64,4 +65,8 @@ pub struct DecisionRecord {
     pub fence_override: bool,
     /// Shield interventions so far in the flight.
     pub shield_interventions: u32,
+    /// Cruise flight: the speed commanded, m/s (after the vehicle's cap); absent in
+    /// stop-and-go flight.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_mps: Option<f64>,
 }

@@ -61,6 +61,7 @@ impl FlightSettings {
             reach_pos_m: self.reach_pos_m,
             reach_yaw_deg: self.reach_yaw_deg,
             move_timeout_s: self.move_timeout_s,
+            cruise: None,
         }
     }
 }

@@ -1,8 +1,12 @@
 //! The mission's rules with a fake clock and a scripted vehicle (no sockets).
 
 use super::*;
+use crate::agent::policy::Policy;
 use crate::fixtures::{mission_config as cfg, open_scan, Scripted};
+use crate::pose::Pose;
 use crate::safety::{check_shield_distance_m, shield_blocked, Fence};
+use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
+use qavoid_sitl::contract::scan::Scan;
 
 /// A scripted vehicle: flies to setpoints at 4 m/s and 180°/s, obeys commands like the real
 /// autopilots (PX4 OFFBOARD only while streamed; ArduPilot refuses take-off for a while).
@@ -75,6 +79,7 @@ impl Harness {
             heartbeat_age_s: Some(self.t - self.hb_t),
             vehicle: &self.v,
             pose: Some((self.pose, self.t - self.pose_t)),
+            vel_ned_mps: None,
             scan: Some((&self.scan, self.t - self.scan_t)),
             interrupt: self.interrupt,
         };
@@ -125,6 +130,12 @@ impl Harness {
         let px4 = self.m.config().autopilot == AutopilotKind::Px4;
         match o {
             Output::Setpoint(p) => self.setpoint = Some(*p),
+            Output::Cruise(sp) => {
+                self.setpoint = Some(Pose {
+                    pos_ned_m: sp.pos_ned_m,
+                    yaw_rad: sp.yaw_rad,
+                })
+            }
             Output::Command(Command::Arm) => self.v.armed = true,
             Output::Command(Command::SetCompanionMode) => {
                 // PX4 accepts OFFBOARD only with a setpoint stream.
@@ -643,4 +654,151 @@ fn a_goal_policy_that_gives_up_holds_even_when_asked_to_land() {
     let p = progress(&h);
     assert!(p.last().unwrap().contains("unreachable"), "{p:?}");
     assert_ended(&h, Command::Hold, false);
+}
+
+/// A cruise rule for the machine's tests: north at `speed_mps`.
+struct CruiseNorth {
+    speed_mps: f64,
+}
+
+impl Policy for CruiseNorth {
+    fn propose(&mut self, _scan: &Scan, _pose: &Pose) -> crate::agent::policy::Proposal {
+        crate::agent::policy::Proposal {
+            state_id: 0,
+            candidates: vec![],
+        }
+    }
+    fn cruise(&mut self, _view: &cruise::CruiseView) -> Option<cruise::CruiseDecision> {
+        Some(cruise::CruiseDecision {
+            command: cruise::CruiseCommand {
+                heading_rad: 0.0,
+                speed_mps: self.speed_mps,
+            },
+            state_id: 7,
+            greedy_action: "north",
+            action: "north",
+            shield_override: false,
+            fence_override: false,
+        })
+    }
+}
+
+fn cruising(decisions: u32) -> MissionConfig {
+    MissionConfig {
+        max_decisions: Some(decisions),
+        shield: false,
+        cruise: Some(cruise::CruiseSettings {
+            decision_period_s: 0.1,
+            vehicle_max_mps: 10.0,
+        }),
+        ..cfg(AutopilotKind::Px4)
+    }
+}
+
+fn cruise_setpoints(h: &Harness) -> Vec<(f64, cruise::CruiseSetpoint)> {
+    h.log
+        .iter()
+        .filter_map(|(t, o)| match o {
+            Output::Cruise(sp) => Some((*t, *sp)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn cruise_decides_at_a_fixed_rate_while_moving_and_streams_position_and_velocity() {
+    // GIVEN a cruise mission of 30 decisions at 10 Hz and a rule flying north at 3 m/s
+    let mut h = Harness::new(cruising(30));
+    h.policy = Box::new(CruiseNorth { speed_mps: 3.0 });
+    // WHEN the mission runs
+    h.run(20.0);
+    // THEN it made 30 decisions 0.1 s apart (the vehicle never stopped to reach a pose)
+    let d = h.decisions();
+    assert_eq!(d.len(), 30);
+    for w in d.windows(2) {
+        assert!(
+            (w[1].t_s - w[0].t_s - 0.1).abs() < 0.011,
+            "{} -> {}",
+            w[0].t_s,
+            w[1].t_s
+        );
+    }
+    assert!(d.iter().all(|r| r.speed_mps == Some(3.0)));
+    // AND the setpoints streamed at 20 Hz with a 3 m/s northward feed-forward, yaw north
+    let sp = cruise_setpoints(&h);
+    let moving: Vec<_> = sp.iter().filter(|(_, s)| s.vel_ned_mps.x > 0.0).collect();
+    assert!(moving.len() >= 55, "{} moving setpoints", moving.len());
+    for w in moving.windows(2) {
+        assert!(
+            w[1].0 - w[0].0 <= 0.05 + 0.011,
+            "gap {} -> {}",
+            w[0].0,
+            w[1].0
+        );
+    }
+    assert!(moving
+        .iter()
+        .all(|(_, s)| (s.vel_ned_mps.x - 3.0).abs() < 1e-9 && s.yaw_rad == 0.0));
+    // AND the vehicle covered about 3 m/s x 3 s, then held (PX4: Hold)
+    let d_m = h.m.stats.distance_m;
+    assert!((7.5..=9.5).contains(&d_m), "{d_m} m");
+    let v = h.m.stats.mean_speed_mps().unwrap();
+    assert!((2.5..=3.1).contains(&v), "{v} m/s");
+    assert_eq!(h.commands().last().unwrap().1, Command::Hold);
+}
+
+#[test]
+fn cruise_never_asks_more_than_the_vehicle_allows() {
+    // GIVEN a vehicle limited to 1.5 m/s and a rule asking 3 m/s
+    let mut c = cruising(10);
+    c.cruise.as_mut().unwrap().vehicle_max_mps = 1.5;
+    let mut h = Harness::new(c);
+    h.policy = Box::new(CruiseNorth { speed_mps: 3.0 });
+    h.run(10.0);
+    // THEN every setpoint's feed-forward and every logged speed is 1.5 m/s at most
+    assert!(cruise_setpoints(&h)
+        .iter()
+        .all(|(_, s)| s.vel_ned_mps.norm() <= 1.5 + 1e-9));
+    assert!(h.decisions().iter().all(|r| r.speed_mps == Some(1.5)));
+}
+
+#[test]
+fn stale_lidar_in_cruise_holds_where_the_vehicle_is_and_cruises_on_when_it_returns() {
+    // GIVEN a cruise flight in progress
+    let mut h = Harness::new(cruising(200));
+    h.policy = Box::new(CruiseNorth { speed_mps: 3.0 });
+    h.run(8.0);
+    let before = h.decisions().len();
+    assert!(before > 5);
+    // WHEN the lidar stops for 2 s
+    h.lidar = false;
+    let t_stop = h.t;
+    h.run(2.0);
+    // THEN a hold at the vehicle's position streamed and no decision was made
+    assert_eq!(h.m.stats.lidar_stale_events, 1);
+    let after_stop: Vec<_> = h
+        .log
+        .iter()
+        .filter(|(t, _)| *t > t_stop + LIDAR_STALE_TIMEOUT_S + 0.05)
+        .collect();
+    assert!(after_stop
+        .iter()
+        .all(|(_, o)| !matches!(o, Output::Event(Event::Decision(_)) | Output::Cruise(_))));
+    assert!(after_stop
+        .iter()
+        .any(|(_, o)| matches!(o, Output::Setpoint(_))));
+    // WHEN it returns THEN the cruise goes on
+    h.lidar = true;
+    h.run(1.0);
+    assert!(h.decisions().len() > before + 5);
+}
+
+#[test]
+fn a_cruise_mission_with_a_stop_and_go_policy_fails_and_says_what_to_fly() {
+    let mut h = Harness::new(cruising(10));
+    h.run(10.0);
+    match h.m.outcome() {
+        Some(Outcome::Failed { reason }) => assert!(reason.contains("cruise table"), "{reason}"),
+        o => panic!("{o:?}"),
+    }
 }

@@ -49,21 +49,23 @@ pub struct EventView {
     pub text: String,
 }
 
-/// The monitor's view of the telemetry at `now_s` (after its scan was refreshed): what the
-/// pilot publishes in flight and the tap in a replay.
+/// The monitor's view of the telemetry at `wall_s` (after its scan was refreshed): what the
+/// pilot publishes in flight and the tap in a replay. Times on the vehicle's clock (as the
+/// decision log's), the HEARTBEAT's age on the wall clock (`link::telemetry`).
 pub fn sample_of(
     t: &Telemetry,
-    now_s: f64,
+    wall_s: f64,
     phase: &str,
     decision: Option<DecisionRecord>,
     stats: Option<MissionStats>,
 ) -> Sample {
+    let now_s = t.vehicle_now_s(wall_s);
     Sample {
         t_s: now_s,
-        pose: t.pose(now_s).map(|(p, _)| p),
+        pose: t.pose(wall_s).map(|(p, _)| p),
         scan: t.scan.clone(),
         lidar_age_s: t.lidar.age_s(now_s),
-        heartbeat_age_s: t.heartbeat_s.map(|h| now_s - h),
+        heartbeat_age_s: t.heartbeat_s.map(|h| wall_s - h),
         mode: t.status.mode_name.clone(),
         armed: t.status.armed,
         phase: phase.to_string(),

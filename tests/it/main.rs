@@ -1,5 +1,6 @@
 //! The companion's integration tests: one binary, one module per area.
 mod cli;
+mod cruise_flight;
 mod faults;
 mod files;
 mod fly;

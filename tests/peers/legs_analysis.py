@@ -24,6 +24,7 @@ Times are ArduCopter's time_boot_ms: simulated seconds.
 
 Usage:
   legs_analysis.py flight FLIGHT.tlog --legs LEGS.toml --pilot NAME --run N --out RUN.json
+                   [--origin-on-grid N E]   (no GPS_GLOBAL_ORIGIN: the built-in SITL, 0 0)
   legs_analysis.py table RUN.json...      (prints the Markdown table)
 """
 import argparse
@@ -229,6 +230,9 @@ def cmd_flight(a):
     if not local:
         sys.exit(f"legs_analysis: {a.tlog}: no LOCAL_POSITION_NED from the vehicle")
     cross = grid_offset(local, glob)
+    if a.origin_on_grid is not None:
+        # The built-in SITL's world frame is the post grid's (tests/peers/posts_world.toml).
+        offset = tuple(a.origin_on_grid)
     if offset is None:
         sys.exit(f"legs_analysis: {a.tlog}: no GPS_GLOBAL_ORIGIN from the vehicle: cannot place "
                  "the track on the post grid (was the log started before the EKF had its origin?)")
@@ -313,6 +317,9 @@ def main():
     f.add_argument("--out", required=True)
     f.add_argument("--altitude-m", type=float, default=3.0)
     f.add_argument("--collision-m", type=float, default=1.2)
+    f.add_argument("--origin-on-grid", type=float, nargs=2, metavar=("N", "E"),
+                   help="the local origin on the post grid, metres (a vehicle without "
+                        "GPS_GLOBAL_ORIGIN: the built-in SITL in tests/peers/posts_world.toml, 0 0)")
     t = sub.add_parser("table", help="the Markdown table of several runs")
     t.add_argument("runs", nargs="+")
     a = ap.parse_args()

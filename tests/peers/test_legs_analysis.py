@@ -55,6 +55,27 @@ class Geometry(unittest.TestCase):
         self.assertAlmostEqual(e, 0.0688, places=3)
 
 
+class LegsFile(unittest.TestCase):
+    # Where run-arducopter's home sits on the post grid (see test_latlon_to_grid).
+    HOME_ON_GRID_NE_M = (0.0, 0.0688)
+    CLEARANCE_M = 2.0
+
+    def test_every_point_of_the_compared_legs_is_2_m_from_a_post(self):
+        # A point nearer a post than the pilots' margin (1.2 m) plus the acceptance radius
+        # (1 m) cannot be reached without going nearer than the margin: the legs must not ask it.
+        legs = la.load_legs(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                         "bendyruler_legs.toml"))
+        points = [(0.0, 0.0)] + [(n, e) for n, e, _ in legs]
+        for n, e in points:
+            at = (n + self.HOME_ON_GRID_NE_M[0], e + self.HOME_ON_GRID_NE_M[1])
+            clear = la.nearest_post_surface_m(*at)
+            self.assertGreaterEqual(clear, self.CLEARANCE_M,
+                                    f"leg point {n} N, {e} E lies {clear:.2f} m from a post")
+
+    def test_the_rule_catches_the_old_south_west_point(self):
+        self.assertLess(la.nearest_post_surface_m(-28.28, -28.28 + 0.0688), self.CLEARANCE_M)
+
+
 class Legs(unittest.TestCase):
     def test_segmentation_and_measures(self):
         track = track_north_and_back()

@@ -68,6 +68,7 @@ pub mod names {
     pub const PX4_OBL_ACT: &str = "COM_OBL_RC_ACT";
     pub const PX4_XY_VEL_MAX: &str = "MPC_XY_VEL_MAX";
     pub const PX4_XY_CRUISE: &str = "MPC_XY_CRUISE";
+    pub const PX4_ACC_HOR: &str = "MPC_ACC_HOR";
     pub const PX4_Z_VEL_UP: &str = "MPC_Z_VEL_MAX_UP";
     pub const PX4_TKO_SPEED: &str = "MPC_TKO_SPEED";
     pub const PX4_LAND_SPEED: &str = "MPC_LAND_SPEED";
@@ -76,6 +77,7 @@ pub mod names {
     pub const PX4_DISARM_LAND: &str = "COM_DISARM_LAND";
     pub const AP_WPNAV_SPEED: &str = "WPNAV_SPEED";
     pub const AP_WPNAV_SPEED_UP: &str = "WPNAV_SPEED_UP";
+    pub const AP_WPNAV_ACCEL: &str = "WPNAV_ACCEL";
     pub const AP_LAND_SPEED: &str = "LAND_SPEED";
     pub const AP_RTL_ALT: &str = "RTL_ALT";
     pub const AP_DISARM_DELAY: &str = "DISARM_DELAY";
@@ -119,6 +121,7 @@ impl Params {
                 p(PX4_OBL_ACT, 0.0, Int, 0.0, 7.0),
                 p(PX4_XY_VEL_MAX, 12.0, Float, 0.5, 20.0),
                 p(PX4_XY_CRUISE, 5.0, Float, 0.5, 20.0),
+                p(PX4_ACC_HOR, 3.0, Float, 2.0, 15.0),
                 p(PX4_Z_VEL_UP, 3.0, Float, 0.5, 8.0),
                 p(PX4_TKO_SPEED, 1.5, Float, 0.1, 5.0),
                 p(PX4_LAND_SPEED, 0.7, Float, 0.1, 3.0),
@@ -132,6 +135,7 @@ impl Params {
                 p(AP_SYSID, 1.0, Int16, 1.0, 1.0),
                 p(AP_WPNAV_SPEED, 1000.0, Float, 10.0, 2000.0),
                 p(AP_WPNAV_SPEED_UP, 250.0, Float, 10.0, 1000.0),
+                p(AP_WPNAV_ACCEL, 250.0, Float, 50.0, 500.0),
                 p(AP_PILOT_SPEED_UP, 250.0, Int16, 50.0, 500.0),
                 p(AP_LAND_SPEED, 50.0, Int16, 30.0, 200.0),
                 p(AP_RTL_ALT, 1500.0, Int, 0.0, 8000.0),
