@@ -191,6 +191,7 @@ async fn cruise_settings(
     Ok(Some(CruiseSettings {
         decision_period_s: spec.decision_period_s,
         vehicle_max_mps: speed_mps,
+        vehicle_accel_mps2: limits.max_accel_mps2,
     }))
 }
 

@@ -73,6 +73,10 @@ pub struct CruiseSettings {
     /// The fastest the vehicle may be asked to fly, m/s: its own limit (ArduPilot
     /// WPNAV_SPEED, PX4 MPC_XY_VEL_MAX), read before arming (`link::limits`).
     pub vehicle_max_mps: f64,
+    /// How fast the target may speed up, m/s²: the vehicle's own limit (ArduPilot
+    /// WPNAV_ACCEL, PX4 MPC_ACC_HOR), so the target never runs ahead of a vehicle that
+    /// accelerates as fast as it may.
+    pub vehicle_accel_mps2: f64,
 }
 
 /// A position + velocity + yaw target (local NED) for SET_POSITION_TARGET_LOCAL_NED.
@@ -90,6 +94,9 @@ pub struct Carrot {
     heading_rad: f64,
     /// The speed asked for (capped at the vehicle's limit), m/s.
     speed_mps: f64,
+    /// The vehicle's limits (see [`CruiseSettings`]).
+    max_mps: f64,
+    accel_mps2: f64,
     /// The vehicle time of the last [`Carrot::advance`], seconds.
     last_s: f64,
     /// The speed flown after the lag rule, m/s.
@@ -99,24 +106,28 @@ pub struct Carrot {
 }
 
 impl Carrot {
-    /// A target holding at `pose` (at `altitude_m` above the local origin), at `now_s`.
-    pub fn hold_at(pose: &Pose, altitude_m: f64, now_s: f64) -> Self {
+    /// A target holding at `pose` (at `altitude_m` above the local origin), at `now_s`, for a
+    /// vehicle with the limits of `settings`.
+    pub fn hold_at(pose: &Pose, altitude_m: f64, now_s: f64, settings: &CruiseSettings) -> Self {
         Self {
             pos_ned_m: Vec3::new(pose.pos_ned_m.x, pose.pos_ned_m.y, -altitude_m),
             heading_rad: pose.yaw_rad,
             speed_mps: 0.0,
+            max_mps: settings.vehicle_max_mps.max(0.0),
+            accel_mps2: settings.vehicle_accel_mps2.max(0.0),
             last_s: now_s,
             flown_mps: 0.0,
             lag_m: 0.0,
         }
     }
 
-    /// Steers to `cmd`, its speed capped at `max_mps`. A stop (speed 0) puts the target where
-    /// the vehicle is, so it brakes there.
-    pub fn steer(&mut self, cmd: &CruiseCommand, max_mps: f64, pose: &Pose) {
+    /// Steers to `cmd`, its speed capped at the vehicle's limit. A stop (speed 0) puts the
+    /// target where the vehicle is, so it brakes there.
+    pub fn steer(&mut self, cmd: &CruiseCommand, pose: &Pose) {
         self.heading_rad = wrap_pi(cmd.heading_rad);
-        self.speed_mps = cmd.speed_mps.clamp(0.0, max_mps.max(0.0));
+        self.speed_mps = cmd.speed_mps.clamp(0.0, self.max_mps);
         if self.speed_mps == 0.0 {
+            self.flown_mps = 0.0;
             self.pos_ned_m.x = pose.pos_ned_m.x;
             self.pos_ned_m.y = pose.pos_ned_m.y;
         }
@@ -128,7 +139,8 @@ impl Carrot {
     }
 
     /// Moves the target along the heading to `now_s` at the speed the lag rule allows for a
-    /// vehicle at `pose`, keeps it on the leash, and returns the setpoint to send.
+    /// vehicle at `pose` (speeding up no faster than the vehicle may), keeps it on the leash,
+    /// and returns the setpoint to send.
     pub fn advance(&mut self, pose: &Pose, now_s: f64) -> CruiseSetpoint {
         let dt = (now_s - self.last_s).clamp(0.0, 0.5);
         self.last_s = now_s;
@@ -140,7 +152,8 @@ impl Carrot {
         } else {
             1.0
         };
-        self.flown_mps = self.speed_mps * fraction;
+        let want_mps = self.speed_mps * fraction;
+        self.flown_mps = want_mps.min(self.flown_mps + self.accel_mps2 * dt);
         self.pos_ned_m += dir * (self.flown_mps * dt);
         let off = Vec3::new(
             self.pos_ned_m.x - pose.pos_ned_m.x,
@@ -199,6 +212,14 @@ pub struct CruiseView<'a> {
 mod tests {
     use super::*;
 
+    fn limits(max_mps: f64) -> CruiseSettings {
+        CruiseSettings {
+            decision_period_s: 0.1,
+            vehicle_max_mps: max_mps,
+            vehicle_accel_mps2: 100.0,
+        }
+    }
+
     fn pose(n: f64, e: f64) -> Pose {
         Pose {
             pos_ned_m: Vec3::new(n, e, -2.0),
@@ -209,14 +230,13 @@ mod tests {
     #[test]
     fn the_target_moves_along_the_heading_at_the_capped_speed_with_the_same_feed_forward() {
         // GIVEN a target holding at the origin, steered east at 8 m/s on a 5 m/s vehicle
-        let mut c = Carrot::hold_at(&pose(0.0, 0.0), 2.0, 0.0);
+        let mut c = Carrot::hold_at(&pose(0.0, 0.0), 2.0, 0.0, &limits(5.0));
         let east = std::f64::consts::FRAC_PI_2;
         c.steer(
             &CruiseCommand {
                 heading_rad: east,
                 speed_mps: 8.0,
             },
-            5.0,
             &pose(0.0, 0.0),
         );
         // WHEN 0.1 s passes with the vehicle keeping up (at the target)
@@ -231,12 +251,12 @@ mod tests {
     #[test]
     fn a_vehicle_that_lags_slows_the_target_down_and_the_leash_holds_it() {
         // GIVEN a target flying north at 4 m/s
-        let mut c = Carrot::hold_at(&pose(0.0, 0.0), 2.0, 0.0);
+        let mut c = Carrot::hold_at(&pose(0.0, 0.0), 2.0, 0.0, &limits(10.0));
         let cmd = CruiseCommand {
             heading_rad: 0.0,
             speed_mps: 4.0,
         };
-        c.steer(&cmd, 10.0, &pose(0.0, 0.0));
+        c.steer(&cmd, &pose(0.0, 0.0));
         // WHEN the vehicle does not move for 2 s (advanced at 20 Hz)
         let mut last = None;
         for k in 1..=40 {
@@ -255,14 +275,41 @@ mod tests {
     }
 
     #[test]
+    fn the_target_speeds_up_no_faster_than_the_vehicle_may() {
+        // GIVEN a vehicle that may accelerate at 2 m/s², a target steered to 4 m/s
+        let mut c = Carrot::hold_at(
+            &pose(0.0, 0.0),
+            2.0,
+            0.0,
+            &CruiseSettings {
+                vehicle_accel_mps2: 2.0,
+                ..limits(10.0)
+            },
+        );
+        let cmd = CruiseCommand {
+            heading_rad: 0.0,
+            speed_mps: 4.0,
+        };
+        c.steer(&cmd, &pose(0.0, 0.0));
+        // WHEN it advances at 20 Hz with the vehicle on it
+        let mut speeds = vec![];
+        for k in 1..=50 {
+            let sp = c.advance(&pose(c.pose().pos_ned_m.x, 0.0), 0.05 * k as f64);
+            speeds.push(sp.vel_ned_mps.x);
+        }
+        // THEN its speed ramps at 2 m/s² (0.1 m/s per setpoint) to 4 m/s and stays there
+        assert!((speeds[0] - 0.1).abs() < 1e-9 && (speeds[9] - 1.0).abs() < 1e-9);
+        assert!((speeds[49] - 4.0).abs() < 1e-9, "{speeds:?}");
+    }
+
+    #[test]
     fn a_stop_puts_the_target_at_the_vehicle() {
-        let mut c = Carrot::hold_at(&pose(0.0, 0.0), 2.0, 0.0);
+        let mut c = Carrot::hold_at(&pose(0.0, 0.0), 2.0, 0.0, &limits(10.0));
         c.steer(
             &CruiseCommand {
                 heading_rad: 0.0,
                 speed_mps: 3.0,
             },
-            10.0,
             &pose(0.0, 0.0),
         );
         c.advance(&pose(0.0, 0.0), 0.5);
@@ -271,7 +318,6 @@ mod tests {
                 heading_rad: 0.0,
                 speed_mps: 0.0,
             },
-            10.0,
             &pose(1.0, 0.2),
         );
         let sp = c.advance(&pose(1.0, 0.2), 0.55);

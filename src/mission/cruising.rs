@@ -35,7 +35,7 @@ impl Mission {
         let (scan, _) = inp.scan.expect("lidar_fresh checked it is Some");
         let mut carrot = self
             .carrot
-            .unwrap_or_else(|| Carrot::hold_at(&pose, self.cfg.altitude_m, now));
+            .unwrap_or_else(|| Carrot::hold_at(&pose, self.cfg.altitude_m, now, &settings));
         if carrot.speed_mps() > 0.0 {
             self.shield_between_decisions(scan, &pose, &mut carrot, out);
         }
@@ -71,7 +71,7 @@ impl Mission {
             if carrot.lag_m > LAG_SLOW_M {
                 self.stats.lag_slowdowns += 1;
             }
-            carrot.steer(&d.command, settings.vehicle_max_mps, &pose);
+            carrot.steer(&d.command, &pose);
             self.stats.decisions += 1;
             self.stats.shield_interventions += u32::from(d.shield_override);
             self.stats.fence_interventions += u32::from(d.fence_override);
@@ -125,7 +125,6 @@ impl Mission {
                     heading_rad: heading,
                     speed_mps: 0.0,
                 },
-                0.0,
                 pose,
             );
             self.last_setpoint_s = f64::NEG_INFINITY;

@@ -100,9 +100,10 @@ async fn flight(
     tlog: &Path,
 ) -> (FlightReport, RunStats, f64) {
     let cfg = loopback_config(profile, &["offboard"], SPEEDUP);
-    let server = Server::bind(cfg, world, SimConfig::default())
-        .await
-        .unwrap();
+    // The simulated airframe's own cap (configs/vehicle/quad.toml: 2.5 m/s) above the cruise.
+    let mut sim = SimConfig::default();
+    sim.limits.max_horizontal_speed_mps = 2.0 * CRUISE_MPS;
+    let server = Server::bind(cfg, world, sim).await.unwrap();
     let running = start(server);
     let addr: Address = format!("udpout:{}", running.local("offboard"))
         .parse()
@@ -114,6 +115,7 @@ async fn flight(
     let limits = read_limits(&link, id.kind).await.unwrap();
     if let Some(c) = mission.cruise.as_mut() {
         c.vehicle_max_mps = limits.max_speed_mps;
+        c.vehicle_accel_mps2 = limits.max_accel_mps2;
     }
     let report = fly(link, id, mission, policy, None, std::future::pending())
         .await
@@ -223,6 +225,7 @@ fn cruise_mission(world: &World, decisions: u32) -> MissionConfig {
     m.cruise = Some(CruiseSettings {
         decision_period_s: CRUISE_DECISION_PERIOD_S,
         vehicle_max_mps: f64::INFINITY,
+        vehicle_accel_mps2: f64::INFINITY,
     });
     m
 }
