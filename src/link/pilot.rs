@@ -1,8 +1,8 @@
 //! The pilot: drives the pure [`Mission`] over a [`Link`]. Event-based: it steps the mission
 //! the moment a lidar message arrives (a decision may be due: that is the sense-to-act path),
-//! whenever the vehicle's clock moves (`super::clock`: the setpoint stream and the timers keep
-//! the vehicle's time at any SITL speed-up) and on a 40 Hz wall tick (so link loss is noticed
-//! when the vehicle falls silent).
+//! and at 40 Hz of whichever clock runs faster: the vehicle's (`super::clock`: the setpoint
+//! stream and the timers keep the vehicle's time at any SITL speed-up) or the wall's (so link
+//! loss is noticed when the vehicle falls silent).
 //!
 //! It also records what a user wants after a flight: the decision log (JSON lines, streamed:
 //! every decision goes to the file, none stays in memory), the path flown and the lidar
@@ -148,13 +148,19 @@ pub async fn fly_monitored(
     let mut last_mode = String::new();
     let mut last_armed = None;
     let shared = link.shared.clone();
+    // When the mission was last stepped: (wall, vehicle) seconds.
+    let mut stepped = (f64::NEG_INFINITY, f64::NEG_INFINITY);
     loop {
         let mut by_lidar = false;
+        let mut forced = false;
         tokio::select! {
             _ = shared.lidar_notify.notified() => by_lidar = true,
             _ = shared.clock_notify.notified() => {}
             _ = tick.tick() => {}
-            _ = &mut shutdown, if !interrupted => interrupted = true,
+            _ = &mut shutdown, if !interrupted => {
+                interrupted = true;
+                forced = true;
+            }
         }
         // The wall clock (link loss, the monitor's rate) and the vehicle's (everything else).
         let wall = shared.now_s();
@@ -165,6 +171,13 @@ pub async fn fly_monitored(
         {
             let mut t = shared.telemetry();
             now = t.vehicle_now_s(wall);
+            // Besides every lidar message, a step per tick of either clock: 40 Hz of the
+            // vehicle's time at any speed-up, and of the wall's when the vehicle falls silent.
+            let due = |last: f64, at: f64| at - last >= TICK_PERIOD_S - 1e-9;
+            if !(by_lidar || forced || due(stepped.0, wall) || due(stepped.1, now)) {
+                continue;
+            }
+            stepped = (wall, now);
             lidar_rx_s = t.lidar_rx_s;
             t.refresh_scan(wall);
             let inp = t.inputs(wall, interrupted);

@@ -8,7 +8,6 @@
 use super::cruise::{ahead_of, Carrot, CruiseSetpoint, CruiseView, LAG_SLOW_M};
 use super::machine::Mission;
 use super::record::{DecisionRecord, ScanSummary};
-use super::rules::SETPOINT_PERIOD_S;
 use super::types::{Event, Inputs, Outcome, Output};
 use crate::agent::policy::Policy;
 use crate::pose::Pose;
@@ -94,7 +93,7 @@ impl Mission {
                 speed_mps: Some(carrot.speed_mps()),
             };
             out.push(Output::Event(Event::Decision(Box::new(rec))));
-            self.last_setpoint_s = f64::NEG_INFINITY; // the new command goes out at once
+            self.next_setpoint_s = f64::NEG_INFINITY; // the new command goes out at once
         }
         self.stream_cruise(&pose, now, &mut carrot, out);
         self.carrot = Some(carrot);
@@ -127,14 +126,14 @@ impl Mission {
                 },
                 pose,
             );
-            self.last_setpoint_s = f64::NEG_INFINITY;
+            self.next_setpoint_s = f64::NEG_INFINITY;
         }
     }
 
-    /// Streams the moving target at [`SETPOINT_PERIOD_S`]; never outside the fence (a target
+    /// Streams the moving target at `SETPOINT_PERIOD_S`; never outside the fence (a target
     /// that would leave it stops at its edge).
     fn stream_cruise(&mut self, pose: &Pose, now: f64, carrot: &mut Carrot, out: &mut Vec<Output>) {
-        if now - self.last_setpoint_s < SETPOINT_PERIOD_S - 1e-9 {
+        if !self.setpoint_due(now) {
             return;
         }
         let mut sp = carrot.advance(pose, now);
@@ -151,7 +150,6 @@ impl Mission {
                 out.push(Output::Event(Event::FenceStop));
             }
         }
-        self.last_setpoint_s = now;
         out.push(Output::Cruise(sp));
     }
 }

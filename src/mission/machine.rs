@@ -91,7 +91,9 @@ pub struct Mission {
     pub(super) target_since_s: f64,
     /// The take-off point (altitude reference for "airborne").
     pub(super) origin: Option<Pose>,
-    pub(super) last_setpoint_s: f64,
+    /// When the next setpoint of the stream is due (vehicle clock; a schedule, so the stream
+    /// averages [`SETPOINT_PERIOD_S`] whatever the clock's step).
+    pub(super) next_setpoint_s: f64,
     pub(super) last_command_s: [f64; 5],
     pub(super) avoid_since_s: f64,
     pub(super) last_pos: Option<Vec3>,
@@ -124,7 +126,7 @@ impl Mission {
             target: None,
             target_since_s: 0.0,
             origin: None,
-            last_setpoint_s: f64::NEG_INFINITY,
+            next_setpoint_s: f64::NEG_INFINITY,
             last_command_s: [f64::NEG_INFINITY; 5],
             avoid_since_s: 0.0,
             last_pos: None,
@@ -285,7 +287,7 @@ impl Mission {
     pub(super) fn set_target(&mut self, pose: Pose, now: f64) {
         self.target = Some(pose);
         self.target_since_s = now;
-        self.last_setpoint_s = f64::NEG_INFINITY; // send the new one at once
+        self.next_setpoint_s = f64::NEG_INFINITY; // send the new one at once
     }
 
     /// Sends a command unless the same one was sent less than [`COMMAND_RETRY_S`] ago.
@@ -300,7 +302,7 @@ impl Mission {
     /// Streams the target at [`SETPOINT_PERIOD_S`]; never outside the fence.
     pub(super) fn stream(&mut self, now: f64, out: &mut Vec<Output>) {
         let Some(mut t) = self.target else { return };
-        if now - self.last_setpoint_s < SETPOINT_PERIOD_S - 1e-9 {
+        if !self.setpoint_due(now) {
             return;
         }
         if let Some(f) = self.cfg.fence {
@@ -311,8 +313,21 @@ impl Mission {
                 out.push(Output::Event(Event::FenceStop));
             }
         }
-        self.last_setpoint_s = now;
         out.push(Output::Setpoint(t));
+    }
+
+    /// Whether a setpoint of the stream is due at `now` (then the next one is booked a
+    /// period later; after a pause, a period from now).
+    pub(super) fn setpoint_due(&mut self, now: f64) -> bool {
+        if now + 1e-9 < self.next_setpoint_s {
+            return false;
+        }
+        self.next_setpoint_s = if now - self.next_setpoint_s < SETPOINT_PERIOD_S {
+            self.next_setpoint_s + SETPOINT_PERIOD_S
+        } else {
+            now + SETPOINT_PERIOD_S
+        };
+        true
     }
 
     pub(super) fn lidar_fresh(inp: &Inputs) -> bool {

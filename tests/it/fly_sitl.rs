@@ -197,14 +197,16 @@ async fn sitl_stopped_lidar_holds_without_deciding_then_resumes() {
     // WHEN the ground station stops OBSTACLE_DISTANCE (SET_MESSAGE_INTERVAL 330, -1) for 2.5 s
     let off = codec::set_message_interval(target(), OBSTACLE_DISTANCE, -1.0);
     assert_eq!(command_acked(&gcs, &off, SET_MESSAGE_INTERVAL).await, 0);
-    let stopped_s = link.shared.now_s();
+    // (times on the companion's clock: the vehicle's, as the decision log's)
+    let vehicle_now = || link.shared.telemetry().vehicle_now_s(link.shared.now_s());
+    let stopped_s = vehicle_now();
     // (the stale timeout is 0.5 s; at 4x the vehicle has 3 s of simulated time to stop)
     tokio::time::sleep(Duration::from_millis(800)).await;
     let (_, scans0) = gcs_view(&gcs);
     let p0 = gcs.shared.telemetry().pos_ned_m.unwrap();
-    let held_from_s = link.shared.now_s();
+    let held_from_s = vehicle_now();
     tokio::time::sleep(Duration::from_millis(1700)).await;
-    let held_to_s = link.shared.now_s();
+    let held_to_s = vehicle_now();
     let p1 = gcs.shared.telemetry().pos_ned_m.unwrap();
     let (mode_stale, scans1) = gcs_view(&gcs);
     let on = codec::set_message_interval(target(), OBSTACLE_DISTANCE, 100_000.0);
