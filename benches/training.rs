@@ -3,6 +3,9 @@
 //! scan. A plain timing harness (`harness = false`): each protocol run takes about a second, so
 //! criterion's sampling would add minutes without adding information.
 //!
+//! And one seed of cruise training (`configs/cruise.toml`, issue 19: physics, decisions on the
+//! move): wall time and cruise decisions per second on one core.
+//!
 //! Run: `cargo bench --bench training` (release build). Figures go in docs/PERFORMANCE.md.
 
 use std::path::PathBuf;
@@ -89,8 +92,28 @@ fn perception_and_reward() {
     );
 }
 
+/// One seed of `configs/cruise.toml` as `qavoid train` runs it (on this thread: one core).
+fn cruise_seed() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let o =
+        qavoid::design::train::DesignTrainOptions::from_file(&root.join("configs/cruise.toml"), 1)
+            .expect("configs/cruise.toml");
+    let t0 = Instant::now();
+    let r = qavoid::design::cruise_train::train(&o, &mut |_| {}).expect("cruise training runs");
+    let wall_s = t0.elapsed().as_secs_f64();
+    println!(
+        "cruise training, seed 1 of configs/cruise.toml ({} episodes, physics): {wall_s:.1} s, \
+         {} decisions, {:.0} cruise decisions/s on one core, {} rows visited",
+        r.log.len(),
+        r.agent_steps,
+        r.agent_steps as f64 / wall_s,
+        r.table.visited_states()
+    );
+}
+
 fn main() {
     // `cargo bench` passes --bench; nothing else to parse.
+    cruise_seed();
     perception_and_reward();
     protocol(Fidelity::Kinematic, 10);
     protocol(Fidelity::Physics, 5);

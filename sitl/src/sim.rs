@@ -32,7 +32,8 @@ use rand_chacha::ChaCha8Rng;
 use crate::contract::config::{Check, ConfigError};
 use crate::contract::geometry::{wrap_pi, yaw_of, Vec3};
 use crate::contract::scan::Scan;
-use crate::control::{Cascade, ControlConfig, Limits, Target};
+use crate::control::response::SetpointDelay;
+use crate::control::{Cascade, ControlConfig, Limits, Response, Target};
 use crate::dynamics::{Quadrotor, VehicleConfig};
 use crate::estimator::{Estimator, EstimatorConfig};
 use crate::lidar::{Lidar, LidarConfig};
@@ -224,6 +225,8 @@ pub struct Sim {
     local_steps: u64,
     est_decim: u64,
     est_dt_s: f64,
+    /// Setpoints given by [`Sim::command`], waiting out the response's latency.
+    delay: SetpointDelay,
 }
 
 impl Sim {
@@ -253,6 +256,7 @@ impl Sim {
             local_steps: 0,
             est_decim,
             est_dt_s: est_decim as f64 * dt,
+            delay: SetpointDelay::default(),
             world,
             config,
         };
@@ -273,6 +277,33 @@ impl Sim {
         self.estimator.reset();
         self.wind.reset();
         self.local_steps = 0;
+        self.delay.clear();
+    }
+
+    /// Another vehicle response (issue 19's domain randomization): the position gain and the
+    /// acceleration limit of the cascade (rebuilt, keeping its target) and the latency with
+    /// which [`Sim::command`] setpoints take effect. Setpoints still waiting are dropped.
+    pub fn set_response(&mut self, r: &Response) {
+        let c = &mut self.config.control;
+        r.apply(&mut c.position, &mut c.velocity);
+        let target = self.cascade.target;
+        self.cascade = Cascade::new(
+            &self.config.control,
+            &self.config.limits,
+            &self.config.vehicle,
+            self.config.physics_dt_s,
+        );
+        self.cascade.target = target;
+        self.cascade.reset();
+        self.delay = SetpointDelay::new(r.latency_s, self.config.physics_dt_s);
+    }
+
+    /// A setpoint as a link delivers it: tracked after the response's latency
+    /// ([`Sim::set_response`]; at once without one), in the order given.
+    pub fn command(&mut self, sp: Setpoint) {
+        if let Some(now) = self.delay.hold(self.steps, sp) {
+            self.set_setpoint(now);
+        }
     }
 
     /// Places the vehicle hovering at rest at a pose (armed, motors at hover speed, holding
@@ -396,6 +427,9 @@ impl Sim {
 
     /// One physics step (controllers run at their own rates inside).
     pub fn step(&mut self) {
+        while let Some(sp) = self.delay.due(self.steps) {
+            self.set_setpoint(sp);
+        }
         let k = self.local_steps;
         if k.is_multiple_of(self.est_decim) {
             self.estimator.advance(self.est_dt_s);

@@ -167,6 +167,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             return goals::run(
                 suite_path,
                 &args.qtable,
+                &args.more_qtables,
                 n,
                 args.seed,
                 args.json,

@@ -97,7 +97,7 @@ pub fn render_design(t: &qavoid::design::DesignTable) -> String {
             .unwrap_or_else(|e| e.to_string()),
         m.worlds.len(),
         (0..t.actions())
-            .map(|a| format!("Q/visits {}", d.actions.name(a)))
+            .map(|a| format!("Q/visits {}", d.column_name(a)))
             .collect::<Vec<_>>()
             .join(" | ")
     );
@@ -112,7 +112,7 @@ pub fn render_design(t: &qavoid::design::DesignTable) -> String {
             "{r} {} | {} | greedy {}\n",
             d.describe_row(r),
             cells.join(" | "),
-            d.actions.name(t.ranked(r)[0])
+            d.column_name(t.ranked(r)[0])
         ));
     }
     s.push_str(&format!(

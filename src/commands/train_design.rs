@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use crate::commands::common::FidelityArg;
 use crate::commands::common::InputError;
 use crate::commands::train::{default_run_dir, stop_on_ctrl_c};
-use qavoid::design::train::{train_seeds, DesignTrainOptions};
+use qavoid::design::train::{train_seeds_with, DesignTrainOptions, Trainer};
 
 /// Arguments of `qavoid train-design`.
 #[derive(clap::Args, Debug)]
@@ -113,13 +113,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "training design `{}` ({} states x {} actions), {} seed(s) from {}, {:?} fidelity, into {}",
         opts.config.design.summary(),
         opts.config.design.rows(),
-        opts.config.design.actions.count(),
+        opts.config.design.columns(),
         seeds.len(),
         args.seed,
         opts.config.sim.fidelity,
         dir.display()
     );
-    let runs = train_seeds(&opts, &seeds, &dir, threads, &|seed, e| {
+    // A cruise design (issue 19) flies its own environment, by the same Q-learning.
+    let trainer: Trainer = if opts.config.design.cruise.is_some() {
+        qavoid::design::cruise_train::train
+    } else {
+        qavoid::design::train::train
+    };
+    let runs = train_seeds_with(trainer, &opts, &seeds, &dir, threads, &|seed, e| {
         if (e.episode + 1).is_multiple_of(1000) {
             eprintln!(
                 "seed {seed} episode {}: ε {:.3}, {} decisions",

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use qavoid_sitl::contract::config::{Check, ConfigError};
 
 use crate::config::{EnvSimConfig, PaperConfig, RewardConfig, TrainingConfig};
+use crate::design::cruise_reward::CruiseTraining;
 pub use crate::design::spec::Design;
 use crate::design::state::StateDesign;
 use crate::goal::features::GoalRewardConfig;
@@ -39,6 +40,10 @@ pub struct LongFlightConfig {
     /// Goal-conditioned training (issue 12); needs `[design.goal]`. `None`: goal-free.
     #[serde(default)]
     pub goal: Option<GoalTraining>,
+    /// Cruise training (issue 19): the reward of a decision on the move and the vehicle
+    /// responses drawn per episode; for a `[design.cruise]` table (defaults when left out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cruise: Option<CruiseTraining>,
 }
 
 /// `[goal]`: how goals are drawn in training and what reaching them is worth.
@@ -96,6 +101,7 @@ impl LongFlightConfig {
             sim: EnvSimConfig::default(),
             vehicle: None,
             goal: None,
+            cruise: None,
         }
     }
 
@@ -121,6 +127,16 @@ impl LongFlightConfig {
         }
         if let Some(m) = self.training_shield_m {
             c.range("training_shield_m", m, 0.01, 100.0)?;
+        }
+        if let Some(t) = &self.cruise {
+            t.validate(path, "cruise")?;
+            c.require(
+                self.design.cruise.is_some(),
+                "cruise",
+                0.0,
+                "[cruise] trains a cruise table, so the design needs [design.cruise] (its \
+                 decision rate, headings, speeds and brake): add it, or drop [cruise]",
+            )?;
         }
         match (&self.goal, &self.design.goal) {
             (Some(g), Some(_)) => {

@@ -13,6 +13,13 @@
 
 pub mod actions;
 pub mod config;
+pub mod cruise;
+pub mod cruise_env;
+pub mod cruise_eval;
+pub mod cruise_plot;
+pub mod cruise_policy;
+pub mod cruise_reward;
+pub mod cruise_train;
 pub mod fly;
 pub mod policy;
 pub mod sensor;

@@ -67,7 +67,7 @@ pub struct DesignPolicy {
 
 /// Column names as `&'static str` for [`Candidate`]: each distinct name is stored once for
 /// the life of the process (a handful of names: a bounded set, not a leak per decision).
-fn interned(name: String) -> &'static str {
+pub(crate) fn interned(name: String) -> &'static str {
     static NAMES: OnceLock<Mutex<HashSet<&'static str>>> = OnceLock::new();
     let mut set = NAMES
         .get_or_init(Default::default)

@@ -7,6 +7,7 @@ use std::path::Path;
 use qavoid_sitl::contract::config::ConfigError;
 
 use crate::design::actions::ActionDesign;
+use crate::design::cruise::CruiseDesign;
 use crate::design::sensor::SensorLayout;
 use crate::design::state::{StateDesign, MAX_STATES};
 use crate::goal::features::GoalStateDesign;
@@ -26,6 +27,11 @@ pub struct Design {
     /// digit of the row ([`GoalStateDesign::row`]). `None`: the paper's goal-free agent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<GoalStateDesign>,
+    /// Cruise mode (issue 19): decisions on the move at a fixed rate, the columns are
+    /// [`CruiseDesign`]'s headings x speeds (`[design.actions]` is then not flown), the state
+    /// reads the room beyond the stopping distance. `None`: the paper's stop-and-go moves.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cruise: Option<CruiseDesign>,
 }
 
 fn default_sensor() -> SensorLayout {
@@ -39,6 +45,7 @@ impl Default for Design {
             actions: ActionDesign::default(),
             sensor: default_sensor(),
             goal: None,
+            cruise: None,
         }
     }
 }
@@ -47,6 +54,9 @@ impl Design {
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
         self.state.validate(path, "design.state")?;
         self.actions.validate(path, "design.actions")?;
+        if let Some(c) = &self.cruise {
+            c.validate(path, "design.cruise")?;
+        }
         if let Some(g) = &self.goal {
             g.validate(path, "design.goal")?;
             let n = self.state.count() as u128 * g.count() as u128;
@@ -89,6 +99,20 @@ impl Design {
         self.state.count() * self.goal.as_ref().map_or(1, |g| g.count())
     }
 
+    /// Columns of the table: the cruise design's when it is one, else the moves'.
+    pub fn columns(&self) -> usize {
+        self.cruise
+            .as_ref()
+            .map_or(self.actions.count(), |c| c.count())
+    }
+
+    /// Column `i`'s name in files and logs (see [`Design::columns`]).
+    pub fn column_name(&self, i: usize) -> String {
+        self.cruise
+            .as_ref()
+            .map_or_else(|| self.actions.name(i), |c| c.name(i))
+    }
+
     /// `design.name`, short, for tables and plots.
     pub fn summary(&self) -> String {
         let st = match &self.state {
@@ -103,6 +127,25 @@ impl Design {
             ),
         };
         let a = &self.actions;
+        if let Some(c) = &self.cruise {
+            let goal = self.goal.as_ref().map_or(String::new(), |g| {
+                format!(
+                    " + goal {} sectors, bins {:?}",
+                    g.sectors, g.distance_bins_m
+                )
+            });
+            return format!(
+                "{st}{goal}; cruise {} Hz, headings {:?}° x speeds {:?} m/s, brake {} m/s² \
+                 after {} s + {} m; {}",
+                c.decision_hz,
+                c.headings_deg,
+                c.speeds_mps,
+                c.brake.decel_mps2,
+                c.brake.latency_s,
+                c.brake.margin_m,
+                self.sensor.name()
+            );
+        }
         let goal = self.goal.as_ref().map_or(String::new(), |g| {
             format!(
                 " + goal {} sectors, bins {:?}",

@@ -77,7 +77,7 @@ impl DesignTable {
     /// Zeros for the design in `meta.design`.
     pub fn new(meta: DesignMeta) -> Self {
         let states = meta.design.rows();
-        let actions = meta.design.actions.count();
+        let actions = meta.design.columns();
         Self {
             q: vec![0.0; states * actions],
             visits: vec![0; states * actions],
@@ -142,6 +142,7 @@ impl DesignTable {
             actions: ActionDesign::paper(&c.actions),
             sensor: SensorLayout::Beams360,
             goal: None,
+            cruise: None,
         };
         let config = serde_json::json!({
             "training": c.training,
@@ -186,7 +187,7 @@ impl DesignTable {
             format: FORMAT.into(),
             format_version: DESIGN_FORMAT_VERSION,
             states: self.states(),
-            actions: (0..self.actions).map(|a| design.actions.name(a)).collect(),
+            actions: (0..self.actions).map(|a| design.column_name(a)).collect(),
             meta: self.meta.clone(),
             rows,
         };
@@ -324,6 +325,7 @@ mod tests {
             },
             sensor: SensorLayout::ObstacleDistance72,
             goal: None,
+            cruise: None,
         }
     }
 

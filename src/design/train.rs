@@ -154,7 +154,7 @@ impl<'a> WorldPool<'a> {
 
 /// ε-greedy over the columns (eq. 2): uniform with probability ε, else the best value with
 /// ties broken at random (seeded), as the paper's learner.
-fn select(row: &[f64], epsilon: f64, rng: &mut ChaCha8Rng) -> usize {
+pub(crate) fn select(row: &[f64], epsilon: f64, rng: &mut ChaCha8Rng) -> usize {
     if rng.random::<f64>() < epsilon {
         return rng.random_range(0..row.len());
     }
@@ -344,9 +344,28 @@ pub struct SeedRun {
     pub interrupted: bool,
 }
 
+/// One seed's trainer: [`train`], or another environment's on the same options and report
+/// (the cruise trainer, `crate::design::cruise_train::train`).
+pub type Trainer = fn(
+    &DesignTrainOptions,
+    &mut dyn FnMut(&EpisodeLog),
+) -> Result<DesignTrainReport, DesignTrainError>;
+
 /// Trains `seeds` on `threads` threads, each into `dir/seed-N/` (`qtable.json`,
 /// `training.csv`); `on_episode(seed, log)` sees every episode of every seed.
 pub fn train_seeds(
+    opts: &DesignTrainOptions,
+    seeds: &[u64],
+    dir: &Path,
+    threads: usize,
+    on_episode: &(dyn Fn(u64, &EpisodeLog) + Sync),
+) -> Result<Vec<SeedRun>, crate::train::RunError> {
+    train_seeds_with(train, opts, seeds, dir, threads, on_episode)
+}
+
+/// [`train_seeds`] with another seed trainer.
+pub fn train_seeds_with(
+    trainer: Trainer,
     opts: &DesignTrainOptions,
     seeds: &[u64],
     dir: &Path,
@@ -360,7 +379,7 @@ pub fn train_seeds(
             sc.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&seed) = seeds.get(i) else { break };
-                let r = train_one(opts, seed, dir, on_episode);
+                let r = train_one(trainer, opts, seed, dir, on_episode);
                 let failed = r.is_err();
                 results.lock().unwrap_or_else(|p| p.into_inner()).push(r);
                 if failed {
@@ -378,6 +397,7 @@ pub fn train_seeds(
 }
 
 fn train_one(
+    trainer: Trainer,
     opts: &DesignTrainOptions,
     seed: u64,
     dir: &Path,
@@ -385,7 +405,7 @@ fn train_one(
 ) -> Result<SeedRun, crate::train::RunError> {
     let mut o = opts.clone();
     o.seed = seed;
-    let r = train(&o, &mut |e| on_episode(seed, e))?;
+    let r = trainer(&o, &mut |e| on_episode(seed, e))?;
     let d = crate::train::seed_dir(dir, seed);
     r.table.save(&d.join("qtable.json"))?;
     qavoid_sitl::contract::config::write_atomic(

@@ -53,6 +53,9 @@ pub enum GoalPilot {
     AStar,
     /// A goal-conditioned Q-table (`configs/goal.toml`), shield on: what issue 12 is about.
     Learned,
+    /// A cruise table (`configs/cruise.toml`): decisions on the move, the speed-aware shield
+    /// (`crate::design::cruise_eval`; issue 19).
+    Cruise,
 }
 
 /// Who flies ([`GoalPilot`] names them), with the table when it is the learned pilot.
@@ -98,6 +101,7 @@ impl GoalPilot {
             GoalPilot::SeenMap => "seen-map A* + VFH (qavoid fly)",
             GoalPilot::AStar => "A* on the known map (upper bound)",
             GoalPilot::Learned => "goal-conditioned Q-table + shield",
+            GoalPilot::Cruise => "cruise Q-table + speed-aware shield",
         }
     }
 
@@ -394,6 +398,8 @@ pub struct GoalRow {
     pub mean_time_s: f64,
     /// Mean path / straight line over the reached ones.
     pub mean_path_ratio: f64,
+    /// Ground speed over every flight, reached or not: path flown over time flown, m/s.
+    pub mean_speed_mps: f64,
 }
 
 impl GoalRow {
@@ -416,6 +422,8 @@ impl GoalRow {
             gave_up: runs.iter().filter(|r| r.gave_up).count(),
             mean_time_s: mean(&|r| r.time_s),
             mean_path_ratio: mean(&|r| r.path_m / r.straight_m.max(1e-9)),
+            mean_speed_mps: runs.iter().map(|r| r.path_m).sum::<f64>()
+                / runs.iter().map(|r| r.time_s).sum::<f64>().max(1e-9),
         }
     }
 }

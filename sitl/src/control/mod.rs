@@ -14,6 +14,7 @@ pub mod limits;
 pub mod mixer;
 pub mod position;
 pub mod rate;
+pub mod response;
 pub mod velocity;
 
 use std::path::Path;
@@ -32,6 +33,7 @@ use rate::{RateController, RateGains};
 use velocity::{VelocityController, VelocityGains};
 
 pub use limits::Limits;
+pub use response::{Response, ResponseRanges};
 
 /// `[control]`: gains and rates of every loop.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]

@@ -2,7 +2,9 @@
 //! 10-40 m away), flown by every goal pilot (`qavoid::goal::eval::GoalPilot`) on the same
 //! pairs, in the environment of the table given (its config and simulator); one Markdown row
 //! (or JSON) per world x pilot: reach rate, eq. 12 events, contacts, give-ups, time and path
-//! against the straight line. `--seed` draws the pairs (the same seed, the same pairs).
+//! against the straight line, mean ground speed. `--seed` draws the pairs (the same seed, the
+//! same pairs). Tables after the first (`--more-qtables`) fly the same pairs: a goal table
+//! stop-and-go, a cruise table (issue 19) on the move, with a speed figure per world.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -10,18 +12,47 @@ use std::sync::Arc;
 use qavoid_sitl::world::World;
 
 use super::super::common::InputError;
+use qavoid::design::cruise_eval::{fly_goals_cruise, CruiseRun};
+use qavoid::design::cruise_policy::CruisePolicy;
 use qavoid::design::policy::DesignPolicy;
 use qavoid::env::Env;
-use qavoid::goal::eval::{fly_goals, goal_pairs, GoalEvalOptions, GoalRow, GoalRun, Pilot};
+use qavoid::goal::eval::{
+    fly_goals, goal_pairs, GoalEvalOptions, GoalPilot, GoalRow, GoalRun, Pilot,
+};
 use qavoid::record::Trajectory;
 use qavoid::suite::Suite;
 
 /// A goal's clearance from every obstacle surface, metres.
 pub const GOAL_CLEARANCE_M: f64 = 2.0;
 
+/// A learned pilot of the evaluation: a goal table (stop-and-go) or a cruise table.
+enum Learned {
+    Goal(DesignPolicy),
+    Cruise(CruisePolicy, Option<qavoid_sitl::control::ResponseRanges>),
+}
+
+/// The learned pilot of a table, `None` for a goal-free stop-and-go table (it only lends the
+/// first table's environment).
+fn learned(t: qavoid::design::DesignTable) -> anyhow::Result<Option<Learned>> {
+    if t.design().cruise.is_some() {
+        let ranges = qavoid::provenance::design_config(&t.meta)?
+            .cruise
+            .unwrap_or_default()
+            .response;
+        let p = CruisePolicy::new(t).map_err(InputError)?;
+        return Ok(Some(Learned::Cruise(p, Some(ranges))));
+    }
+    Ok(t.design()
+        .goal
+        .is_some()
+        .then(|| Learned::Goal(DesignPolicy::new(t))))
+}
+
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     suite_path: &Path,
     table: &Path,
+    more_tables: &[std::path::PathBuf],
     pairs: u32,
     seed: u64,
     json: bool,
@@ -42,12 +73,19 @@ pub fn run(
     // Goals are flown in physics, as flight flies them, whatever the table trained in.
     cfg.sim.fidelity = qavoid::config::Fidelity::Physics;
     let sim = qavoid::provenance::design_sim(&t.meta)?;
-    // A goal-conditioned table flies too, on the same pairs; a goal-free one only lends its
-    // environment (the baselines are not trained).
-    let learned = t.design().goal.is_some().then(|| DesignPolicy::new(t));
+    // A goal-conditioned or cruise table flies too, on the same pairs; a goal-free one only
+    // lends its environment (the baselines are not trained).
+    let mut tables = vec![learned(t)?];
+    for p in more_tables {
+        tables.push(learned(qavoid::provenance::load_design_table(p)?)?);
+    }
+    let tables: Vec<Learned> = tables.into_iter().flatten().collect();
     let pilots: Vec<Pilot> = Pilot::BASELINES
         .into_iter()
-        .chain(learned.as_ref().map(Pilot::Learned))
+        .chain(tables.iter().filter_map(|l| match l {
+            Learned::Goal(p) => Some(Pilot::Learned(p)),
+            Learned::Cruise(..) => None,
+        }))
         .collect();
     // (A world flown below the clearance keeps every return: the rule is off below it.)
     let ground =
@@ -78,6 +116,29 @@ pub fn run(
                 eprintln!("picture: {}", png.display());
             }
         }
+        for l in &tables {
+            let Learned::Cruise(p, ranges) = l else {
+                continue;
+            };
+            let runs = fly_goals_cruise(
+                &cfg,
+                sim.clone(),
+                world.clone(),
+                p,
+                ranges.clone(),
+                &pairs,
+                &opts,
+            )?;
+            let goal_runs: Vec<GoalRun> = runs.iter().map(|r| r.run.clone()).collect();
+            rows.push(GoalRow::of(&w.name, GoalPilot::Cruise, &goal_runs));
+            if let Some(dir) = pictures {
+                let png = dir.join(format!("cruise-{}.png", w.name));
+                draw(&png, &world, &goal_runs, GoalPilot::Cruise.name())?;
+                let speed = dir.join(format!("speed-{}.png", w.name));
+                draw_speed(&speed, &w.name, &runs)?;
+                eprintln!("pictures: {}, {}", png.display(), speed.display());
+            }
+        }
     }
     if json {
         println!("{}", serde_json::to_string_pretty(&rows)?);
@@ -87,11 +148,11 @@ pub fn run(
         "goals: suite `{}`, {pairs} pairs per world (seed {:#x}), goals {}-{} m away and {GOAL_CLEARANCE_M} m clear, shield {} m",
         sf.suite.name, opts.seed, opts.min_distance_m, opts.max_distance_m, opts.shield_m
     );
-    println!("| world | pilot | pairs | reached | eq. 12 | contacts | gave up | time (s) | path / straight |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("| world | pilot | pairs | reached | eq. 12 | contacts | gave up | time (s) | path / straight | speed (m/s) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {} | {} | {:.0}% | {} | {} | {} | {:.1} | {:.2} |",
+            "| {} | {} | {} | {:.0}% | {} | {} | {} | {:.1} | {:.2} | {:.2} |",
             r.world,
             r.pilot.name(),
             r.pairs,
@@ -100,7 +161,8 @@ pub fn run(
             r.contacts,
             r.gave_up,
             r.mean_time_s,
-            r.mean_path_ratio
+            r.mean_path_ratio,
+            r.mean_speed_mps
         );
     }
     Ok(())
@@ -137,3 +199,32 @@ fn draw(png: &Path, world: &World, runs: &[GoalRun], pilot: &str) -> anyhow::Res
 
 /// Flights drawn per world picture (more hide each other).
 const PICTURE_FLIGHTS: usize = 8;
+
+/// Speed along the path of the first cruise flights of a world: what a user wants to see of a
+/// flight at cruise (where it slowed, where it braked).
+fn draw_speed(png: &Path, world: &str, runs: &[CruiseRun]) -> anyhow::Result<()> {
+    let series: Vec<(String, Vec<(f64, f64)>)> = runs
+        .iter()
+        .take(SPEED_FLIGHTS)
+        .enumerate()
+        .map(|(i, r)| {
+            let outcome = if r.run.reached {
+                format!("reached in {:.1} s", r.run.time_s)
+            } else if r.run.contact {
+                "contact".into()
+            } else {
+                "not reached".into()
+            };
+            (
+                format!("pair {}: {outcome}", i + 1),
+                r.trace.iter().map(|t| (t[1], t[2])).collect(),
+            )
+        })
+        .collect();
+    let title = format!("cruise speed along the path in {world} (physics)");
+    qavoid::design::cruise_plot::speed_along_path(png, &title, &series)?;
+    Ok(())
+}
+
+/// Flights in a speed figure.
+const SPEED_FLIGHTS: usize = 5;

@@ -1,0 +1,313 @@
+//! Training a cruise table (issue 19): Q-learning (eqs. 1-3, the paper's [`updated_q`] and
+//! [`next_epsilon`], the design trainer's ε-greedy [`select`]) over decisions on the move in
+//! the physics [`CruiseEnv`], one training world and one vehicle response drawn per episode,
+//! random goals as in goal training, every command flown through the one cruise decision rule
+//! ([`choose_cruise`], the speed-aware shield on). A pick the rules override is also learned
+//! from, with the override's cost (the table learns not to ask for what the brake refuses).
+//! Randomness comes from the seed only.
+
+use std::collections::HashMap;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use qavoid_sitl::contract::scan::Scan;
+
+use crate::agent::qlearning::{next_epsilon, updated_q};
+use crate::design::cruise::Motion;
+use crate::design::cruise_env::CruiseEnv;
+use crate::design::cruise_policy::CruisePolicy;
+use crate::design::cruise_reward::{CruiseTraining, PeriodOutcome};
+use crate::design::table::{DesignMeta, DesignTable};
+use crate::design::train::{select, DesignTrainError, DesignTrainOptions, DesignTrainReport};
+use crate::design::view::SensorView;
+use crate::env::{env_sim_config, mix_seed};
+use crate::goal::eval::draw_goal;
+use crate::goal::features::goal_distance_m;
+use crate::goal::geo::PointNe;
+use crate::ground::GroundFilter;
+use crate::record::EpisodeLog;
+use crate::safety::{choose_cruise, CruiseRules};
+
+/// A decision point: the scan as delivered, the motion, the obstacle row and the table row.
+#[derive(Debug, Clone)]
+pub struct Observed {
+    pub scan: Scan,
+    pub motion: Motion,
+    pub obstacle_row: usize,
+    pub row: usize,
+}
+
+/// Looks at the vehicle as flight does: the scan delivered in the table's layout with flight's
+/// ground rule for the lidar's tilt, the motion, the rows.
+pub fn observe(env: &mut CruiseEnv, policy: &mut CruisePolicy, view: &mut SensorView) -> Observed {
+    let motion = env.motion();
+    let tilt = env.tilt();
+    let scan = view.deliver_tilted(env.scan(), &tilt).clone();
+    let obstacle_row = policy.obstacle_row(&scan, motion.ground_speed_mps());
+    let row = policy.row_at(obstacle_row, &motion.pose);
+    Observed {
+        scan,
+        motion,
+        obstacle_row,
+        row,
+    }
+}
+
+/// The rules a cruise table flies by: its brake, no fence (flight adds the vehicle's).
+pub fn cruise_rules(policy: &CruisePolicy) -> CruiseRules {
+    CruiseRules {
+        brake: Some(policy.cruise().brake),
+        fence: None,
+    }
+}
+
+/// The flight's ground rule, as goal evaluation uses it.
+fn ground_view(policy: &CruisePolicy) -> SensorView {
+    SensorView::new(policy.table.design().sensor).with_ground(Some(GroundFilter::default()))
+}
+
+/// Trains one seed of a cruise design. `on_episode` sees every finished episode.
+pub fn train(
+    opts: &DesignTrainOptions,
+    on_episode: &mut dyn FnMut(&EpisodeLog),
+) -> Result<DesignTrainReport, DesignTrainError> {
+    let cfg = &opts.config;
+    let t = &cfg.training;
+    let episodes = opts.episodes.unwrap_or(t.episodes);
+    let ct = cfg.cruise.clone().unwrap_or_default();
+    let design = cfg.design.clone();
+    let not_cruise = |allowed: String| {
+        DesignTrainError::Config(qavoid_sitl::contract::config::ConfigError::Invalid {
+            path: opts.config_path.clone(),
+            field: "design.cruise".into(),
+            value: "missing".into(),
+            allowed,
+        })
+    };
+    let cruise = design
+        .cruise
+        .clone()
+        .ok_or_else(|| not_cruise("a cruise table needs [design.cruise]".into()))?;
+    let sim_cfg = env_sim_config(&cfg.paper_config(), opts.sim.clone());
+    let table = DesignTable::new(DesignMeta {
+        design: design.clone(),
+        config: crate::provenance::record_training(cfg),
+        sim: crate::provenance::record(&sim_cfg),
+        seed: opts.seed,
+        episodes: 0,
+        interrupted: false,
+        worlds: Vec::new(),
+    });
+    let mut policy = CruisePolicy::new(table).map_err(not_cruise)?;
+    let index: Vec<(usize, usize)> = cfg
+        .worlds
+        .iter()
+        .enumerate()
+        .flat_map(|(e, w)| (0..w.len()).map(move |k| (e, k)))
+        .collect();
+    let mut envs: HashMap<usize, CruiseEnv> = HashMap::new();
+    let mut names = Vec::new();
+    let mut view = ground_view(&policy);
+    let rules = cruise_rules(&policy);
+    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(opts.seed, u64::MAX - 2));
+    let mut epsilon = t.epsilon0;
+    let mut log = Vec::with_capacity((episodes as usize).min(1 << 16));
+    let mut agent_steps = 0u64;
+    let mut interrupted = false;
+    let t0 = Instant::now();
+    for ep in 0..episodes {
+        if opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+        {
+            interrupted = true;
+            break;
+        }
+        let w = rng.random_range(0..index.len());
+        if let std::collections::hash_map::Entry::Vacant(v) = envs.entry(w) {
+            let (e, k) = index[w];
+            let world = cfg.worlds[e].build(k, &opts.config_path)?;
+            names.push(world.name.clone());
+            let env = CruiseEnv::new(
+                sim_cfg.clone(),
+                Arc::new(world),
+                &cruise,
+                Some(ct.response.clone()),
+                mix_seed(opts.seed, w as u64),
+            )?;
+            v.insert(env);
+        }
+        let env = envs.get_mut(&w).expect("inserted above");
+        let e = episode(
+            env,
+            &mut policy,
+            &mut view,
+            &rules,
+            &ct,
+            opts,
+            EpisodeArgs {
+                ep,
+                epsilon,
+                max_steps: t.max_steps,
+            },
+            &mut rng,
+        )?;
+        agent_steps += e.steps as u64;
+        epsilon = next_epsilon(epsilon, t);
+        on_episode(&e);
+        log.push(e);
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    let mut table = policy.table;
+    table.meta.episodes = log.len() as u32;
+    table.meta.interrupted = interrupted;
+    table.meta.worlds = names;
+    Ok(DesignTrainReport {
+        table,
+        log,
+        agent_steps,
+        wall_s,
+    })
+}
+
+/// Which episode, at which ε, for how many decisions.
+struct EpisodeArgs {
+    ep: u32,
+    epsilon: f64,
+    max_steps: u32,
+}
+
+/// A training goal from `at` in `env`'s world by the one rule goals are drawn by.
+fn goal_from(
+    cfg: &crate::design::config::GoalTraining,
+    env: &CruiseEnv,
+    at: &Motion,
+    rng: &mut ChaCha8Rng,
+) -> Option<PointNe> {
+    let from = PointNe::new(at.pose.pos_ned_m.x, at.pose.pos_ned_m.y);
+    let range = (cfg.min_distance_m, cfg.max_distance_m);
+    draw_goal(env.world(), from, range, cfg.clearance_m, rng)
+}
+
+/// One training episode: a start and a response, goals one after another, Q-learning on
+/// every decision until a contact or the decision cap.
+#[allow(clippy::too_many_arguments)]
+fn episode(
+    env: &mut CruiseEnv,
+    policy: &mut CruisePolicy,
+    view: &mut SensorView,
+    rules: &CruiseRules,
+    ct: &CruiseTraining,
+    opts: &DesignTrainOptions,
+    a: EpisodeArgs,
+    rng: &mut ChaCha8Rng,
+) -> Result<EpisodeLog, DesignTrainError> {
+    let cfg = &opts.config;
+    let (t, r) = (&cfg.training, &ct.reward);
+    let clearance_m = t.start_clearance_m;
+    env.reset(mix_seed(opts.seed, a.ep as u64), clearance_m)?;
+    let mut now = observe(env, policy, view);
+    if let Some(g) = &cfg.goal {
+        let mut k = 0u64;
+        let goal = loop {
+            if let Some(at) = goal_from(g, env, &now.motion, rng) {
+                break at;
+            }
+            k += 1;
+            if k > 20 {
+                return Err(DesignTrainError::NoGoal {
+                    world: env.world().name.clone(),
+                    min_m: g.min_distance_m,
+                    max_m: g.max_distance_m,
+                    clearance_m: g.clearance_m,
+                });
+            }
+            env.reset(mix_seed(mix_seed(opts.seed, a.ep as u64), k), clearance_m)?;
+            now = observe(env, policy, view);
+        };
+        policy.set_goal(Some(goal));
+        now.row = policy.row_at(now.obstacle_row, &now.motion.pose);
+    }
+    let mut e = EpisodeLog {
+        episode: a.ep,
+        reward: 0.0,
+        steps: 0,
+        epsilon: a.epsilon,
+        collided: false,
+        contact: false,
+    };
+    let reward_cfg = &cfg.reward;
+    while e.steps < a.max_steps {
+        let s = now.row;
+        let pick = select(policy.table.row(s), a.epsilon, rng);
+        let proposal = policy.proposal(s, &now.motion, Some(pick));
+        let d = choose_cruise(&proposal, &now.scan, &now.motion, rules);
+        let goal = policy.goal();
+        let before_m = goal.map(|g| goal_distance_m(&now.motion.pose, &g));
+        let st = env.step(
+            &d.command,
+            goal.map(|g| (g, r.arrival_radius_m)),
+            &mut |_, _| {},
+        );
+        let next = observe(env, policy, view);
+        let progress_m = match (goal, before_m) {
+            (Some(g), Some(b)) => b - goal_distance_m(&next.motion.pose, &g),
+            _ => st.path_m,
+        };
+        let eq12 = st
+            .min_range_m
+            .is_some_and(|m| reward_cfg.w_t * m < reward_cfg.d_collision_m);
+        let outcome = PeriodOutcome {
+            progress_m,
+            time_s: st.time_s,
+            arrived: st.arrived,
+            overridden: false,
+            eq12,
+        };
+        // What was flown earns the period's reward; a pick the rules refused, that less the
+        // override's cost (it would have needed the brake).
+        let reward = if st.contact {
+            reward_cfg.collision
+        } else {
+            r.of(&outcome)
+        };
+        let terminal = st.contact || st.arrived;
+        let tab = &mut policy.table;
+        let target = tab.max_q(next.row);
+        let learn = |tab: &mut DesignTable, col: usize, reward: f64| {
+            let q = updated_q(tab.q(s, col), reward, target, terminal, t.alpha, t.gamma);
+            tab.set(s, col, q);
+            tab.visit(s, col);
+        };
+        let flown = d.action.map(|c| c.index);
+        if let Some(col) = flown {
+            learn(tab, col, reward);
+        }
+        if flown != Some(pick) {
+            learn(tab, pick, reward - r.override_cost);
+        }
+        e.reward += reward;
+        e.steps += 1;
+        if st.contact {
+            e.contact = true;
+            e.collided = true;
+            break;
+        }
+        now = next;
+        if st.arrived {
+            // The next goal from here: one episode flies several legs, as a mission does.
+            let g = cfg.goal.as_ref().expect("arrival needs goals");
+            let Some(goal) = goal_from(g, env, &now.motion, rng) else {
+                break;
+            };
+            policy.set_goal(Some(goal));
+            now.row = policy.row_at(now.obstacle_row, &now.motion.pose);
+        }
+    }
+    Ok(e)
+}
