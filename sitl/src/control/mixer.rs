@@ -59,9 +59,10 @@ impl Mixer {
             saturated = true;
         }
         let (lo, hi) = min_max(&rp);
-        // Shift the collective so roll/pitch fit.
+        // Shift the collective so roll/pitch fit. After the scaling above hi - lo may exceed
+        // fmax by a rounding error: the upper bound never goes below the lower one.
         let c_want = thrust_n / 4.0;
-        let c = c_want.clamp(-lo, fmax - hi);
+        let c = c_want.clamp(-lo, (fmax - hi).max(-lo));
         // Yaw scaled to the headroom left.
         let mut s_yaw: f64 = 1.0;
         for i in 0..4 {
@@ -141,5 +142,22 @@ mod tests {
             .iter()
             .all(|&x| (-1e-9..=v.max_motor_thrust_n() + 1e-9).contains(&x)));
         assert!((tx - 0.8).abs() < 1e-6, "{tx}");
+    }
+
+    #[test]
+    fn a_roll_and_pitch_demand_past_the_motors_never_panics_at_the_rounding_edge() {
+        // GIVEN roll/pitch torques far past what the motors can give (scaled down to fit),
+        // over many magnitudes and thrusts (a cruise flight's hard braking met one whose
+        // scaled spread exceeded the motors' range by a rounding error)
+        let v = VehicleConfig::default();
+        let m = Mixer::new(&v);
+        for k in 1..400 {
+            let t = 0.37 * k as f64;
+            for thrust in [0.0, 5.0, 15.0, 33.0, 40.0] {
+                let o = m.mix(thrust, &Vec3::new(t, -0.71 * t, 0.3));
+                // THEN every motor command is finite and in range
+                assert!(o.motor_radps.iter().all(|w| w.is_finite() && *w >= 0.0));
+            }
+        }
     }
 }
