@@ -178,6 +178,17 @@ async fn cruise_settings(
     let limits = read_limits(link, kind).await?;
     let (speed_mps, warning) =
         cruise_speed_for(spec.cruise_speed_mps, &limits).map_err(|why| anyhow::anyhow!("{why}"))?;
+    if spec.brake_decel_mps2 > limits.max_accel_mps2 + 1e-9 {
+        anyhow::bail!(
+            "the table's brake trusts the vehicle to decelerate at {:.1} m/s² but the vehicle \
+             allows {:.1} m/s² ({}): raise the autopilot's acceleration limit, or train a table \
+             whose [design.cruise.brake] decel_mps2 is at most {:.1} (refused before arming)",
+            spec.brake_decel_mps2,
+            limits.max_accel_mps2,
+            limits.said,
+            limits.max_accel_mps2
+        );
+    }
     if let Some(w) = warning {
         tracing::warn!("{w}");
     }

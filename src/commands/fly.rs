@@ -13,6 +13,7 @@ use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::GoalArgs;
 use qavoid::agent::policy::{Policy, QPolicy};
 use qavoid::config::PaperConfig;
+use qavoid::design::cruise_flight::CruiseFlyer;
 use qavoid::design::{DesignPolicy, DesignTable};
 use qavoid::link::address::Address;
 use qavoid::mission::settings::FlightSettings;
@@ -152,7 +153,7 @@ impl Args {
             Some(p) => Some(load_signing_key(p)?),
             None => None,
         };
-        let (policy, trained) = load_policy(&self.qtable)?;
+        let (policy, trained) = load_policy(&self.qtable, fence, !self.no_shield)?;
         let monitor = match &self.monitor {
             Some(a) => Some(MonitorPlan {
                 addr: qavoid::monitor::parse_addr(a).map_err(|e| InputError(e.to_string()))?,
@@ -257,8 +258,13 @@ struct Trained {
 }
 
 /// The table at `path` as the policy to fly: a paper table (version 1) as [`QPolicy`], a
-/// design table (version 2) as [`DesignPolicy`].
-fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>, Trained)> {
+/// design table (version 2) as [`DesignPolicy`], a cruise table as [`CruiseFlyer`] (inside
+/// `fence`, its brake on with `shield`).
+fn load_policy(
+    path: &std::path::Path,
+    fence: Option<Fence>,
+    shield: bool,
+) -> anyhow::Result<(Box<dyn Policy + Send>, Trained)> {
     if let Ok(t) = qavoid::agent::QTable::load(path) {
         let config = t.meta.config.clone();
         let step_m = config.actions.step_m;
@@ -279,8 +285,13 @@ fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>
     let step_m = t.design().actions.step_m;
     let lidar_range_m = qavoid::provenance::design_sim(&t.meta).map(|s| s.lidar.range_m);
     let goal_table = t.design().goal.is_some().then(|| t.clone());
+    let policy: Box<dyn Policy + Send> = if t.design().cruise.is_some() {
+        Box::new(CruiseFlyer::new(t, fence, shield).map_err(InputError)?)
+    } else {
+        Box::new(DesignPolicy::new(t))
+    };
     Ok((
-        Box::new(DesignPolicy::new(t)),
+        policy,
         Trained {
             config,
             lidar_range_m,

@@ -10,6 +10,7 @@ use anyhow::Context;
 
 use super::common::InputError;
 use super::flight::{connect, draw_flight_to_goals, fly_connected, print_summary, FlyPlan};
+use qavoid::design::cruise_flight::CruiseFlyer;
 use qavoid::design::{policy::DesignPolicy, DesignTable};
 use qavoid::goal::baselines::VfhConfig;
 use qavoid::goal::check_route;
@@ -242,6 +243,13 @@ pub async fn fly_to_goals(
     };
     let (north_m, east_m) = map_box(fence.as_ref(), &route);
     let seeker: Box<dyn SeekerSend> = match table {
+        Some(t) if t.design().cruise.is_some() => {
+            tracing::info!(
+                "steering: the goal-conditioned cruise table ({})",
+                t.design().summary()
+            );
+            Box::new(CruiseFlyer::new(t, fence, plan.mission.shield).map_err(InputError)?)
+        }
         Some(t) => {
             tracing::info!(
                 "steering: the goal-conditioned table ({})",

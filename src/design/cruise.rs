@@ -102,6 +102,10 @@ impl Brake {
     }
 }
 
+/// How far ahead of the vehicle's estimate, in time, the moving target is placed: the
+/// command's latency flight assumes, seconds (training, evaluation and flight alike).
+pub const LEAD_S: f64 = 0.1;
+
 /// What a cruise decision flies until the next one: a travel heading and a speed.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct CruiseCommand {

@@ -26,9 +26,7 @@ use crate::pose::Pose;
 
 /// Setpoints per second of vehicle time while a command is flown (what flight streams too).
 pub const SETPOINT_HZ: f64 = 50.0;
-/// How far ahead of the vehicle's estimate, in time, the moving target is placed: the
-/// command's latency flight assumes, seconds.
-pub const LEAD_S: f64 = 0.1;
+pub use super::cruise::LEAD_S;
 /// Draws of a start before giving up.
 const START_ATTEMPTS: u32 = 1_000;
 

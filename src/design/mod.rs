@@ -16,6 +16,7 @@ pub mod config;
 pub mod cruise;
 pub mod cruise_env;
 pub mod cruise_eval;
+pub mod cruise_flight;
 pub mod cruise_plot;
 pub mod cruise_policy;
 pub mod cruise_reward;

@@ -16,7 +16,8 @@ use super::geo::PointNe;
 use super::progress::{Progress, ProgressWatchdog};
 use super::route::{EndAction, Route};
 use crate::agent::policy::{Policy, PolicyEnd, PolicyReport, Proposal};
-use crate::mission::cruise::{CruiseCommand, CruiseDecision, CruiseSpec, CruiseView};
+use crate::design::cruise_flight::CruiseFlyer;
+use crate::mission::cruise::{CruiseDecision, CruiseSpec, CruiseView};
 use crate::pose::Pose;
 
 /// A policy that can be aimed at a point: what [`RouteFollower`] steers with.
@@ -33,6 +34,12 @@ impl Seeker for Vfh {
 impl Seeker for crate::design::policy::DesignPolicy {
     fn aim(&mut self, goal: PointNe) {
         self.set_goal(Some(goal));
+    }
+}
+
+impl Seeker for crate::design::cruise_flight::CruiseFlyer {
+    fn aim(&mut self, goal: PointNe) {
+        CruiseFlyer::aim(self, goal);
     }
 }
 
@@ -207,10 +214,8 @@ impl<S: Seeker + Send> Policy for RouteFollower<S> {
     fn cruise(&mut self, view: &CruiseView) -> Option<CruiseDecision> {
         match self.leg {
             Leg::Holding { .. } | Leg::Over => Some(CruiseDecision {
-                command: CruiseCommand {
-                    heading_rad: view.pose.yaw_rad,
-                    speed_mps: 0.0,
-                },
+                heading_rad: view.pose.yaw_rad,
+                speed_mps: 0.0,
                 state_id: 0,
                 greedy_action: HOLD.name,
                 action: HOLD.name,

@@ -6,7 +6,7 @@ use mavlink::dialects::ardupilotmega::{
     PositionTargetTypemask, COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 
-use crate::mission::cruise::CruiseSetpoint;
+use crate::design::cruise::CruiseSetpoint;
 use crate::mission::{AutopilotKind, Command};
 use crate::pose::Pose;
 

@@ -1,15 +1,17 @@
 //! The cruise loop of the state machine (a cruise table): a decision every
 //! `CruiseSettings::decision_period_s` of the vehicle's clock from the latest scan, pose and
 //! velocity, while the vehicle keeps moving; between decisions the moving target
-//! ([`Carrot`]) streams at 20 Hz and the shield watches the way ahead. The rules the
+//! ([`CruiseTarget`]) streams at 20 Hz and the shield watches the way ahead. The rules the
 //! stop-and-go loop keeps hold here too: stale lidar holds, the fence clamps every setpoint,
 //! the asked decisions / duration / route end the flight.
 
-use super::cruise::{ahead_of, Carrot, CruiseSetpoint, CruiseView, LAG_SLOW_M};
+use super::cruise::CruiseView;
 use super::machine::Mission;
 use super::record::{DecisionRecord, ScanSummary};
+use super::target::CruiseTarget;
 use super::types::{Event, Inputs, Outcome, Output};
 use crate::agent::policy::Policy;
+use crate::design::cruise::CruiseSetpoint;
 use crate::pose::Pose;
 use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::contract::scan::Scan;
@@ -34,9 +36,9 @@ impl Mission {
         let (scan, _) = inp.scan.expect("lidar_fresh checked it is Some");
         let mut carrot = self
             .carrot
-            .unwrap_or_else(|| Carrot::hold_at(&pose, self.cfg.altitude_m, now, &settings));
-        if carrot.speed_mps() > 0.0 {
-            self.shield_between_decisions(scan, &pose, &mut carrot, out);
+            .unwrap_or_else(|| CruiseTarget::hold_at(&pose, self.cfg.altitude_m, now, &settings));
+        if carrot.command().speed_mps > 0.0 {
+            self.shield_between_decisions(scan, &pose, now, &mut carrot, out);
         }
         if now >= self.next_decision_s {
             // A fixed rate of the vehicle's clock; after a pause (lidar wait) it starts anew.
@@ -67,10 +69,9 @@ impl Mission {
                 );
                 return;
             };
-            if carrot.lag_m > LAG_SLOW_M {
+            if carrot.steer(d.heading_rad, d.speed_mps, &pose, inp.vel_ned_mps, now) {
                 self.stats.lag_slowdowns += 1;
             }
-            carrot.steer(&d.command, &pose);
             self.stats.decisions += 1;
             self.stats.shield_interventions += u32::from(d.shield_override);
             self.stats.fence_interventions += u32::from(d.fence_override);
@@ -82,15 +83,14 @@ impl Mission {
                 state_id: d.state_id,
                 greedy_action: d.greedy_action,
                 action: d.action,
-                next: ahead_of(
+                next: carrot.ahead_of(
                     &pose,
-                    d.command.heading_rad,
-                    carrot.speed_mps() * settings.decision_period_s,
+                    carrot.command().speed_mps * settings.decision_period_s,
                 ),
                 shield_override: d.shield_override,
                 fence_override: d.fence_override,
                 shield_interventions: self.stats.shield_interventions,
-                speed_mps: Some(carrot.speed_mps()),
+                speed_mps: Some(carrot.command().speed_mps),
             };
             out.push(Output::Event(Event::Decision(Box::new(rec))));
             self.next_setpoint_s = f64::NEG_INFINITY; // the new command goes out at once
@@ -106,11 +106,11 @@ impl Mission {
         &mut self,
         scan: &Scan,
         pose: &Pose,
-        carrot: &mut Carrot,
+        now: f64,
+        carrot: &mut CruiseTarget,
         out: &mut Vec<Output>,
     ) {
-        let heading = carrot.pose().yaw_rad;
-        let way = ahead_of(pose, heading, SHIELD_LOOK_M);
+        let way = carrot.ahead_of(pose, SHIELD_LOOK_M);
         if let Some((nearest_m, angle_deg)) =
             self.cfg.safety_rules().stop_during_move(scan, pose, &way)
         {
@@ -119,30 +119,31 @@ impl Mission {
                 nearest_m,
                 angle_deg,
             }));
-            carrot.steer(
-                &super::cruise::CruiseCommand {
-                    heading_rad: heading,
-                    speed_mps: 0.0,
-                },
-                pose,
-            );
+            carrot.brake(pose, now);
             self.next_setpoint_s = f64::NEG_INFINITY;
         }
     }
 
     /// Streams the moving target at `SETPOINT_PERIOD_S`; never outside the fence (a target
     /// that would leave it stops at its edge).
-    fn stream_cruise(&mut self, pose: &Pose, now: f64, carrot: &mut Carrot, out: &mut Vec<Output>) {
+    fn stream_cruise(
+        &mut self,
+        pose: &Pose,
+        now: f64,
+        carrot: &mut CruiseTarget,
+        out: &mut Vec<Output>,
+    ) {
         if !self.setpoint_due(now) {
             return;
         }
-        let mut sp = carrot.advance(pose, now);
+        let mut sp = carrot.setpoint(now);
         if let Some(f) = self.cfg.fence {
             if !f.contains(&sp.pos_ned_m) {
-                let clamped = f.clamp(&sp.pos_ned_m);
-                carrot.clamp_to(clamped);
+                // Stop at the vehicle: the decision rule keeps stopping points inside the
+                // fence, so only a vehicle already at its edge gets here.
+                carrot.brake(pose, now);
                 sp = CruiseSetpoint {
-                    pos_ned_m: clamped,
+                    pos_ned_m: f.clamp(&carrot.setpoint(now).pos_ned_m),
                     vel_ned_mps: Vec3::zeros(),
                     yaw_rad: sp.yaw_rad,
                 };

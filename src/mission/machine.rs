@@ -7,9 +7,9 @@ use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
 use qavoid_sitl::contract::scan::Scan;
 
 use super::config::MissionConfig;
-use super::cruise::Carrot;
 use super::record::{DecisionRecord, ScanSummary};
 use super::rules::*;
+use super::target::CruiseTarget;
 use super::types::{Command, Event, Inputs, MissionStats, Outcome, Output};
 use crate::agent::policy::Policy;
 use crate::pose::Pose;
@@ -98,7 +98,7 @@ pub struct Mission {
     pub(super) avoid_since_s: f64,
     pub(super) last_pos: Option<Vec3>,
     /// Cruise flight's moving target (`None` until the first cruise decision).
-    pub(super) carrot: Option<Carrot>,
+    pub(super) carrot: Option<CruiseTarget>,
     /// When the next cruise decision is due, seconds of the vehicle's clock.
     pub(super) next_decision_s: f64,
     pub stats: MissionStats,

@@ -21,8 +21,8 @@
 //! - interrupt (Ctrl-C): hold, or land when asked.
 //!
 //! Files: [`machine`] (the machine, its stop-and-go avoidance loop), `takeoff` (pre-flight and
-//! take-off), `ending` (hold / land), `cruising` (the cruise loop, [`cruise`] its moving
-//! target), [`types`] (what goes in and out), [`rules`] (the named timeouts).
+//! take-off), `ending` (hold / land), `cruising` (the cruise loop; [`cruise`] what it
+//! exchanges with a cruise rule, [`target`] its moving target), [`types`] (what goes in and out), [`rules`] (the named timeouts).
 
 pub mod config;
 pub mod cruise;
@@ -33,6 +33,7 @@ pub mod record;
 pub mod rules;
 pub mod settings;
 mod takeoff;
+pub mod target;
 pub mod types;
 
 pub use config::{AutopilotKind, MissionConfig};

@@ -670,10 +670,8 @@ impl Policy for CruiseNorth {
     }
     fn cruise(&mut self, _view: &cruise::CruiseView) -> Option<cruise::CruiseDecision> {
         Some(cruise::CruiseDecision {
-            command: cruise::CruiseCommand {
-                heading_rad: 0.0,
-                speed_mps: self.speed_mps,
-            },
+            heading_rad: 0.0,
+            speed_mps: self.speed_mps,
             state_id: 7,
             greedy_action: "north",
             action: "north",
@@ -696,7 +694,7 @@ fn cruising(decisions: u32) -> MissionConfig {
     }
 }
 
-fn cruise_setpoints(h: &Harness) -> Vec<(f64, cruise::CruiseSetpoint)> {
+fn cruise_setpoints(h: &Harness) -> Vec<(f64, crate::design::cruise::CruiseSetpoint)> {
     h.log
         .iter()
         .filter_map(|(t, o)| match o {
@@ -740,11 +738,12 @@ fn cruise_decides_at_a_fixed_rate_while_moving_and_streams_position_and_velocity
     assert!(moving
         .iter()
         .all(|(_, s)| (s.vel_ned_mps.x - 3.0).abs() < 1e-9 && s.yaw_rad == 0.0));
-    // AND the vehicle covered about 3 m/s x 3 s, then held (PX4: Hold)
+    // AND the vehicle covered about 3 m/s x 3 s (this scripted vehicle chases the target's
+    // position at up to 4 m/s, the target LEAD_S ahead of it), then held (PX4: Hold)
     let d_m = h.m.stats.distance_m;
-    assert!((7.5..=9.5).contains(&d_m), "{d_m} m");
+    assert!((8.0..=12.5).contains(&d_m), "{d_m} m");
     let v = h.m.stats.mean_speed_mps().unwrap();
-    assert!((2.5..=3.1).contains(&v), "{v} m/s");
+    assert!((2.5..=4.0).contains(&v), "{v} m/s");
     assert_eq!(h.commands().last().unwrap().1, Command::Hold);
 }
 

@@ -5,8 +5,8 @@
 use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::contract::scan::Scan;
 
-use super::cruise::CruiseSetpoint;
 use super::record::DecisionRecord;
+use crate::design::cruise::CruiseSetpoint;
 use crate::pose::Pose;
 
 /// What the autopilot's last HEARTBEAT said.
@@ -124,7 +124,7 @@ pub struct MissionStats {
     /// [`MissionStats::mean_speed_mps`]).
     pub avoid_time_s: f64,
     /// Cruise decisions at which the vehicle lagged so far behind its target that the flight
-    /// was slowed down (`mission::cruise::LAG_SLOW_M`).
+    /// was slowed down (`mission::cruise::LAG_DECISIONS`).
     pub lag_slowdowns: u32,
 }
 

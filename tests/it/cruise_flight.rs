@@ -14,7 +14,7 @@ use qavoid::link::connection::Link;
 use qavoid::link::limits::read_limits;
 use qavoid::link::pilot::{fly, FlightReport};
 use qavoid::mission::cruise::{
-    CruiseCommand, CruiseDecision, CruiseSettings, CruiseSpec, CruiseView, CRUISE_DECISION_PERIOD_S,
+    CruiseDecision, CruiseSettings, CruiseSpec, CruiseView, CRUISE_DECISION_PERIOD_S,
 };
 use qavoid::mission::settings::FlightSettings;
 use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
@@ -64,15 +64,14 @@ impl Policy for HeadNorthEast {
         Some(CruiseSpec {
             decision_period_s: CRUISE_DECISION_PERIOD_S,
             cruise_speed_mps: CRUISE_MPS,
+            brake_decel_mps2: 2.0,
         })
     }
 
     fn cruise(&mut self, _view: &CruiseView) -> Option<CruiseDecision> {
         Some(CruiseDecision {
-            command: CruiseCommand {
-                heading_rad: std::f64::consts::FRAC_PI_4,
-                speed_mps: CRUISE_MPS,
-            },
+            heading_rad: std::f64::consts::FRAC_PI_4,
+            speed_mps: CRUISE_MPS,
             state_id: 0,
             greedy_action: "north_east",
             action: "north_east",
