@@ -193,7 +193,7 @@ async fn cruise_settings(
         tracing::warn!("{w}");
     }
     tracing::info!(
-        "cruise: a decision every {:.2} s of the vehicle's clock, at most {speed_mps:.1} m/s          (the vehicle allows {:.1} m/s: {}; acceleration limit {:.1} m/s²)",
+        "cruise: a decision every {:.2} s of the vehicle's clock, at most {speed_mps:.1} m/s (the vehicle allows {:.1} m/s: {}; acceleration limit {:.1} m/s²)",
         spec.decision_period_s,
         limits.max_speed_mps,
         limits.said,
