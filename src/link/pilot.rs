@@ -305,7 +305,7 @@ pub async fn fly_monitored(
             }
         }
         if let Some(p) = monitor.as_deref_mut() {
-            if p.due(wall) || decided {
+            if p.due(now) || decided {
                 p.publish(sample_of(
                     &shared.telemetry(),
                     wall,
