@@ -27,6 +27,42 @@ pub fn updated_q(q: f64, r: f64, max_next: f64, terminal: bool, alpha: f64, gamm
     (1.0 - alpha) * q + alpha * target
 }
 
+/// The `k`-th (0-based, uniform) column of `row` among those `ok` accepts.
+fn pick(cols: usize, ok: impl Fn(usize) -> bool, rng: &mut ChaCha8Rng) -> usize {
+    let n = (0..cols).filter(|&i| ok(i)).count();
+    debug_assert!(n > 0);
+    let mut k = rng.random_range(0..n.max(1));
+    for a in 0..cols {
+        if ok(a) {
+            if k == 0 {
+                return a;
+            }
+            k -= 1;
+        }
+    }
+    0
+}
+
+/// Eq. 2, THE ε-greedy of every trainer: with probability `epsilon` a random column that
+/// `allowed` accepts, otherwise a greedy one among them; ties among the best are broken at
+/// random (seeded), as SPEC asks for training.
+pub fn epsilon_greedy(
+    row: &[f64],
+    epsilon: f64,
+    allowed: impl Fn(usize) -> bool,
+    rng: &mut ChaCha8Rng,
+) -> usize {
+    let cols = row.len();
+    if rng.random::<f64>() < epsilon {
+        return pick(cols, &allowed, rng);
+    }
+    let best = (0..cols)
+        .filter(|&i| allowed(i))
+        .map(|i| row[i])
+        .fold(f64::NEG_INFINITY, f64::max);
+    pick(cols, |i| allowed(i) && row[i] == best, rng)
+}
+
 /// The learner: ε, the training config and the Section V memory. The table it learns is the
 /// episode source's (the policy being trained flies it), handed in at each call.
 #[derive(Debug, Clone)]
@@ -68,35 +104,10 @@ impl QLearner {
         move |a| !restrict || !f[a]
     }
 
-    /// The `k`-th (0-based, uniform) column among those `ok` accepts.
-    fn pick(&self, ok: impl Fn(usize) -> bool, rng: &mut ChaCha8Rng) -> usize {
-        let n = (0..self.cols).filter(|&i| ok(i)).count();
-        debug_assert!(n > 0);
-        let mut k = rng.random_range(0..n.max(1));
-        for a in 0..self.cols {
-            if ok(a) {
-                if k == 0 {
-                    return a;
-                }
-                k -= 1;
-            }
-        }
-        0
-    }
-
     /// Eq. 2: with probability ε a random (allowed) column, otherwise a greedy one; ties among
     /// the best are broken at random (seeded), as SPEC asks for training.
     pub fn select(&self, table: &DesignTable, s: usize, rng: &mut ChaCha8Rng) -> usize {
-        let allowed = self.allowed(s);
-        if rng.random::<f64>() < self.epsilon {
-            return self.pick(&allowed, rng);
-        }
-        let row = table.row(s);
-        let best = (0..self.cols)
-            .filter(|&i| allowed(i))
-            .map(|i| row[i])
-            .fold(f64::NEG_INFINITY, f64::max);
-        self.pick(|i| allowed(i) && row[i] == best, rng)
+        epsilon_greedy(table.row(s), self.epsilon, self.allowed(s), rng)
     }
 
     /// Eq. 1 for one transition of `table`; counts the visit.

@@ -180,6 +180,7 @@ fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
         return goals::run(
             suite_path,
             &args.qtable,
+            &args.more_qtables,
             n,
             args.seed,
             args.json,

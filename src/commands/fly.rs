@@ -13,6 +13,7 @@ use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::GoalArgs;
 use qavoid::agent::policy::Policy;
 use qavoid::config::PaperConfig;
+use qavoid::design::cruise_flight::CruiseFlyer;
 use qavoid::design::{DesignPolicy, DesignTable};
 use qavoid::link::address::Address;
 use qavoid::mission::settings::FlightSettings;
@@ -137,7 +138,7 @@ impl Args {
             Some(p) => Some(load_signing_key(p)?),
             None => None,
         };
-        let (policy, trained) = load_policy(&self.qtable)?;
+        let (policy, trained) = load_policy(&self.qtable, fence, !self.no_shield)?;
         let monitor = match &self.monitor {
             Some(a) => Some(MonitorPlan {
                 addr: qavoid::monitor::parse_addr(a).map_err(|e| InputError(e.to_string()))?,
@@ -206,6 +207,7 @@ impl Args {
                 reach_pos_m: settings.reach_pos_m,
                 reach_yaw_deg: settings.reach_yaw_deg,
                 move_timeout_s: settings.move_timeout_s,
+                cruise: None,
             },
         };
         Ok(Planned {
@@ -241,16 +243,26 @@ struct Trained {
 }
 
 /// The table at `path` (either file version: the paper's or any design's) as the policy to
-/// fly, [`DesignPolicy`].
-fn load_policy(path: &std::path::Path) -> anyhow::Result<(Box<dyn Policy + Send>, Trained)> {
+/// fly: [`DesignPolicy`], or a cruise table as [`CruiseFlyer`] (inside `fence`, its brake on
+/// with `shield`).
+fn load_policy(
+    path: &std::path::Path,
+    fence: Option<Fence>,
+    shield: bool,
+) -> anyhow::Result<(Box<dyn Policy + Send>, Trained)> {
     // The design loader reads both versions and words the problem of either.
     let t = DesignTable::load(path)?;
     let config = qavoid::provenance::design_config(&t.meta)?.paper_config();
     let step_m = t.design().actions.step_m;
     let lidar_range_m = qavoid::provenance::sim(&t.meta).map(|s| s.lidar.range_m);
     let goal_table = t.design().goal.is_some().then(|| t.clone());
+    let policy: Box<dyn Policy + Send> = if t.design().cruise.is_some() {
+        Box::new(CruiseFlyer::new(t, fence, shield).map_err(InputError)?)
+    } else {
+        Box::new(DesignPolicy::new(t))
+    };
     Ok((
-        Box::new(DesignPolicy::new(t)),
+        policy,
         Trained {
             config,
             lidar_range_m,

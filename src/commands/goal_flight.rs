@@ -10,6 +10,7 @@ use anyhow::Context;
 
 use super::common::InputError;
 use super::flight::{connect, draw_flight_to_goals, fly_connected, print_summary, FlyPlan};
+use qavoid::design::cruise_flight::CruiseFlyer;
 use qavoid::design::{policy::DesignPolicy, DesignTable};
 use qavoid::goal::baselines::VfhConfig;
 use qavoid::goal::check_route;
@@ -242,6 +243,13 @@ pub async fn fly_to_goals(
     };
     let (north_m, east_m) = map_box(fence.as_ref(), &route);
     let seeker: Box<dyn SeekerSend> = match table {
+        Some(t) if t.design().cruise.is_some() => {
+            tracing::info!(
+                "steering: the goal-conditioned cruise table ({})",
+                t.design().summary()
+            );
+            Box::new(CruiseFlyer::new(t, fence, plan.mission.shield).map_err(InputError)?)
+        }
         Some(t) => {
             tracing::info!(
                 "steering: the goal-conditioned table ({})",
@@ -322,7 +330,8 @@ fn map_box(fence: Option<&Fence>, route: &Route) -> ((f64, f64), (f64, f64)) {
     )
 }
 
-/// "waypoints reached 2/3, 41.2 s (wall clock), path 37.0 m vs straight line 30.0 m (1.23 x)".
+/// "waypoints reached 2/3, 41.2 s (vehicle clock), path 37.0 m vs straight line 30.0 m (1.23 x),
+/// mean speed 0.90 m/s".
 fn goal_summary(r: &FlightReport, route: &Route, reached_at_s: &[f64], reached: usize) -> String {
     let start = r.first_decision.as_ref();
     let start_ne = start.map_or(PointNe::new(0.0, 0.0), |d| {
@@ -334,8 +343,12 @@ fn goal_summary(r: &FlightReport, route: &Route, reached_at_s: &[f64], reached: 
         (Some(s), _, Some(l)) => l.t_s - s.t_s,
         _ => 0.0,
     };
+    let speed = r
+        .stats
+        .mean_speed_mps()
+        .map_or("-".to_string(), |v| format!("{v:.2} m/s"));
     format!(
-        "waypoints reached {reached}/{}, {time:.1} s (wall clock), path {:.1} m vs straight line {straight:.1} m ({:.2} x)",
+        "waypoints reached {reached}/{}, {time:.1} s (vehicle clock), path {:.1} m vs straight line {straight:.1} m ({:.2} x), mean speed {speed}",
         route.waypoints.len(),
         r.stats.distance_m,
         if straight > 0.0 { r.stats.distance_m / straight } else { f64::NAN }

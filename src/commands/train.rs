@@ -313,7 +313,7 @@ fn run_design(args: Args) -> anyhow::Result<()> {
         "training design `{}` ({} states x {} actions), {} seed(s) from {}, {:?} fidelity, into {}",
         opts.config.design.summary(),
         opts.config.design.rows(),
-        opts.config.design.actions.count(),
+        opts.config.design.columns(),
         seeds.len(),
         args.seed,
         opts.config.sim.fidelity,

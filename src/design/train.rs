@@ -472,7 +472,12 @@ fn train_one(
 ) -> Result<SeedRun, DesignTrainError> {
     let mut o = opts.clone();
     o.seed = seed;
-    let r = train(&o, &mut |e| on_episode(seed, e))?;
+    // A cruise design (issue 19) flies its own environment, by the same Q-learning.
+    let r = if o.config.design.cruise.is_some() {
+        crate::design::cruise_train::train(&o, &mut |e| on_episode(seed, e))?
+    } else {
+        train(&o, &mut |e| on_episode(seed, e))?
+    };
     let d = crate::seeds::seed_dir(dir, seed);
     r.table.save(&d.join("qtable.json"))?;
     qavoid_sitl::contract::config::write_atomic(
