@@ -10,7 +10,8 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 
 use super::common::{classify_env_error, FidelityArg, InputError};
-use qavoid::design::train::{train_seeds, DesignTrainOptions};
+use qavoid::design::train::DesignTrainOptions;
+use qavoid::design::train_seeds::train_seeds;
 use qavoid::eval::EvalOptions;
 use qavoid::record::EpisodeLog;
 use qavoid::train::{run_seed, run_seeds, seed_dir, TrainOptions};

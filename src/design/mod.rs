@@ -28,6 +28,7 @@ pub mod spec;
 pub mod state;
 pub mod table;
 pub mod train;
+pub mod train_seeds;
 pub mod view;
 
 pub use actions::ActionDesign;

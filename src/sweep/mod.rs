@@ -12,11 +12,13 @@ use qavoid_sitl::contract::config::{Check, ConfigError};
 use crate::design::train::{train, DesignTrainOptions};
 use crate::design::{DesignPolicy, LongFlightConfig};
 use crate::env::mix_seed;
-use crate::suite::eval::{fly_world, rows, Pilot, SuiteOptions, SuiteRow};
+use crate::suite::eval::{fly_world, rows, Pilot, SuiteOptions};
 use crate::suite::Suite;
 
 mod report;
+mod result;
 pub use report::{collect, csv, leaderboard, lofo_table, standings, Standing};
+pub use result::{ResultRow, TaskResult, WITHOUT};
 
 /// A grid file.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -74,52 +76,12 @@ pub struct PlannedCell {
     pub family: Option<String>,
 }
 
-/// The separator of a left-out family in a cell's name: `long-flight.without-rooms`.
-pub const WITHOUT: &str = ".without-";
-
 /// One (cell, seed) of a grid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Task {
     pub index: usize,
     pub cell: usize,
     pub seed: u64,
-}
-
-/// What a task left behind (`result.json`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TaskResult {
-    pub cell: String,
-    pub design: String,
-    pub seed: u64,
-    pub train_wall_s: f64,
-    pub agent_steps: u64,
-    pub rows: Vec<ResultRow>,
-}
-
-/// One suite row of a task.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ResultRow {
-    pub world: String,
-    pub min_gap_m: f64,
-    pub budget: u32,
-    pub success_rate: f64,
-    pub eq12_events: u32,
-    pub contacts: u32,
-    pub path_per_decision_m: f64,
-}
-
-impl From<&SuiteRow> for ResultRow {
-    fn from(r: &SuiteRow) -> Self {
-        Self {
-            world: r.world.clone(),
-            min_gap_m: r.min_gap_m,
-            budget: r.budget,
-            success_rate: r.success_rate,
-            eq12_events: r.eq12_events,
-            contacts: r.contacts,
-            path_per_decision_m: r.path_per_decision_m,
-        }
-    }
 }
 
 /// Sets `path` (dotted) in `root` to `v`, creating tables on the way.

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use qavoid_sitl::contract::config::ConfigError;
 
-use super::{TaskResult, WITHOUT};
+use super::result::{ResultRow, TaskResult, WITHOUT};
 use crate::train::Stats;
 
 /// Every `result.json` under `dirs` (cell/seed-N/result.json), sorted by cell and seed. A
@@ -201,7 +201,7 @@ fn pct(s: &Stats) -> String {
 
 /// Per seed of `rs`, the mean success at `budget` over the rows `keep` accepts (seeds with
 /// no such row are left out).
-fn per_seed(rs: &[&TaskResult], budget: u32, keep: &dyn Fn(&super::ResultRow) -> bool) -> Vec<f64> {
+fn per_seed(rs: &[&TaskResult], budget: u32, keep: &dyn Fn(&ResultRow) -> bool) -> Vec<f64> {
     rs.iter()
         .filter_map(|r| {
             let v: Vec<f64> = r

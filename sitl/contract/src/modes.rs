@@ -87,8 +87,8 @@ impl Mode {
     /// PX4 SITL sends them (tests/peers/px4_fidelity_probe.py: Hold disarmed and armed, OFFBOARD):
     /// the AUTO modes say auto + guided + stabilize, OFFBOARD only stabilize; the manual modes
     /// manual input + stabilize (a multicopter), POSCTL guided too.
-    pub fn px4_base_mode(self) -> crate::mav::MavModeFlag {
-        use crate::mav::MavModeFlag as F;
+    pub fn px4_base_mode(self) -> crate::wire::mav::MavModeFlag {
+        use crate::wire::mav::MavModeFlag as F;
         match self {
             Mode::Offboard => F::MAV_MODE_FLAG_STABILIZE_ENABLED,
             Mode::Manual => {

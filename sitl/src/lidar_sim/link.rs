@@ -12,7 +12,8 @@ use std::time::{Duration, Instant};
 use mavlink::error::MessageReadError;
 use mavlink::{MavConnection, MavHeader, MavlinkVersion};
 
-use super::{Crossing, LidarSim, LidarSimError, PoseTracker};
+use super::caster::{Crossing, LidarSim, LidarSimError};
+use super::pose::PoseTracker;
 use crate::contract::mav::{self, MavMessage};
 use crate::contract::Profile;
 

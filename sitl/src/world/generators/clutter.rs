@@ -6,8 +6,8 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 
+use super::common::GENERATED_WALL_THICKNESS_M;
 use super::place::{piece, uniform, PieceKind, Placed};
-use super::GENERATED_WALL_THICKNESS_M;
 use crate::contract::config::{Check, ConfigError};
 use crate::world::map::World;
 use crate::world::shapes::{check_rect, Obstacle, Rect, MAX_GENERATED_OBSTACLES};

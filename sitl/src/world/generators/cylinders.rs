@@ -6,7 +6,7 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 
-use super::mm;
+use super::common::mm;
 use crate::contract::config::{Check, ConfigError};
 use crate::world::map::World;
 use crate::world::shapes::{check_rect, Obstacle, Rect, MAX_GENERATED_OBSTACLES};
@@ -192,7 +192,7 @@ impl World {
         if spec.walls {
             obstacles.extend(Obstacle::boundary_walls(
                 &spec.bounds,
-                super::GENERATED_WALL_THICKNESS_M,
+                super::common::GENERATED_WALL_THICKNESS_M,
                 f.height_m,
             ));
         }

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 
-use super::{mm, renamed, GENERATED_WALL_THICKNESS_M};
+use super::common::{mm, renamed, GENERATED_WALL_THICKNESS_M};
 use crate::contract::config::{Check, ConfigError};
 use crate::world::map::World;
 use crate::world::shapes::{Obstacle, Rect, MAX_GENERATED_OBSTACLES};

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 
-use super::{mm, GENERATED_WALL_THICKNESS_M};
+use super::common::{mm, GENERATED_WALL_THICKNESS_M};
 use crate::contract::config::{Check, ConfigError};
 use crate::world::map::World;
 use crate::world::shapes::{Obstacle, Rect};

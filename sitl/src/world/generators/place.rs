@@ -4,7 +4,7 @@
 
 use rand::Rng;
 
-use super::mm;
+use super::common::mm;
 use crate::contract::geometry::Vec3;
 use crate::world::queries::obstacle_distance;
 use crate::world::shapes::{Obstacle, Rect};

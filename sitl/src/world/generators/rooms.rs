@@ -7,8 +7,8 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 
 use super::clutter::{scatter, Scatter};
+use super::common::{mm, GENERATED_WALL_THICKNESS_M};
 use super::place::{beside, uniform, Beside, Placed, BESIDE_TRIES};
-use super::{mm, GENERATED_WALL_THICKNESS_M};
 use crate::contract::config::{Check, ConfigError};
 use crate::world::map::World;
 use crate::world::shapes::{Obstacle, Rect};

@@ -6,8 +6,8 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 
+use super::common::GENERATED_WALL_THICKNESS_M;
 use super::place::{beside, uniform, Beside, Placed, BESIDE_TRIES};
-use super::GENERATED_WALL_THICKNESS_M;
 use crate::contract::config::{Check, ConfigError};
 use crate::world::map::World;
 use crate::world::shapes::{check_rect, Obstacle, Rect, MAX_GENERATED_OBSTACLES};
@@ -85,8 +85,8 @@ fn wall_legs<R: Rng>(rng: &mut R, s: &WallsSpec, area: &Rect) -> Vec<([f64; 2], 
     let yaw = std::f64::consts::PI * rng.random::<f64>();
     let len = uniform(rng, s.wall_length_min_m, s.wall_length_max_m);
     let b = [
-        super::mm(a[0] + len * yaw.cos()),
-        super::mm(a[1] + len * yaw.sin()),
+        super::common::mm(a[0] + len * yaw.cos()),
+        super::common::mm(a[1] + len * yaw.sin()),
     ];
     let mut legs = vec![(a, b)];
     if rng.random::<f64>() < s.l_share {
@@ -94,8 +94,8 @@ fn wall_legs<R: Rng>(rng: &mut R, s: &WallsSpec, area: &Rect) -> Vec<([f64; 2], 
             yaw + std::f64::consts::FRAC_PI_2 * if rng.random::<bool>() { 1.0 } else { -1.0 };
         let len2 = uniform(rng, s.wall_length_min_m, s.wall_length_max_m);
         let c = [
-            super::mm(b[0] + len2 * turn.cos()),
-            super::mm(b[1] + len2 * turn.sin()),
+            super::common::mm(b[0] + len2 * turn.cos()),
+            super::common::mm(b[1] + len2 * turn.sin()),
         ];
         legs.push((b, c));
     }
