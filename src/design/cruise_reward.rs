@@ -40,15 +40,16 @@ pub struct CruiseReward {
 
 impl Default for CruiseReward {
     /// A metre closer is worth 1; a second costs 1, so only flights faster than 1 m/s towards
-    /// the goal gain; arrival 10; an override 0.5, an eq. 12 event 5.
+    /// the goal gain; arrival 10; a refused pick 0.2; eq. 12 left to the brake (0: at 5 it
+    /// swamped progress on the development suite, docs/RESULTS.md "Cruise").
     fn default() -> Self {
         Self {
             progress_per_m: 1.0,
             time_cost_per_s: 1.0,
             arrival_bonus: 10.0,
             arrival_radius_m: 1.0,
-            override_cost: 0.5,
-            eq12_cost: 5.0,
+            override_cost: 0.2,
+            eq12_cost: 0.0,
         }
     }
 }

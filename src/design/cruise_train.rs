@@ -311,3 +311,42 @@ fn episode(
     }
     Ok(e)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn cruise_training_is_seeded_learns_on_the_move_and_its_table_round_trips() {
+        // GIVEN the shipped cruise config, a few short episodes in physics
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/cruise.toml");
+        let mut o = DesignTrainOptions::from_file(&p, 3).unwrap();
+        o.episodes = Some(12);
+        o.config.training.max_steps = 60;
+        // WHEN trained twice with the same seed
+        let a = train(&o, &mut |_| {}).unwrap();
+        let b = train(&o, &mut |_| {}).unwrap();
+        // THEN the tables are the same, the columns are the cruise design's, rows were learned
+        assert_eq!(a.table, b.table);
+        assert_eq!(a.table.actions(), 14);
+        assert!(a.agent_steps > 12 * 10, "{}", a.agent_steps);
+        assert!(
+            a.table.visited_states() > 20,
+            "{}",
+            a.table.visited_states()
+        );
+        assert!(!a.table.meta.worlds.is_empty());
+        // and the file keeps the cruise design and the column names
+        let dir = std::env::temp_dir().join(format!("qavoid-cruise-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("qtable.json");
+        a.table.save(&f).unwrap();
+        let back = DesignTable::load(&f).unwrap();
+        assert_eq!(back, a.table);
+        assert!(std::fs::read_to_string(&f).unwrap().contains("\"h+15@4\""));
+        let policy = CruisePolicy::new(back).unwrap();
+        assert_eq!(policy.cruise().top_speed_mps(), 4.0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
