@@ -15,6 +15,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use qavoid_sitl::contract::scan::Scan;
+use qavoid_sitl::sim::SimConfig;
 
 use crate::agent::qlearning::{next_epsilon, updated_q};
 use crate::design::cruise::Motion;
@@ -70,6 +71,31 @@ fn ground_view(policy: &CruisePolicy) -> SensorView {
     SensorView::new(policy.table.design().sensor).with_ground(Some(GroundFilter::default()))
 }
 
+/// A cruise table of zeros for the options' design, with its training record.
+fn new_policy(
+    opts: &DesignTrainOptions,
+    sim_cfg: &SimConfig,
+) -> Result<CruisePolicy, DesignTrainError> {
+    let cfg = &opts.config;
+    let table = DesignTable::new(DesignMeta {
+        design: cfg.design.clone(),
+        config: crate::provenance::record_training(cfg),
+        sim: crate::provenance::record(sim_cfg),
+        seed: opts.seed,
+        episodes: 0,
+        interrupted: false,
+        worlds: Vec::new(),
+    });
+    CruisePolicy::new(table).map_err(|allowed| {
+        DesignTrainError::Config(qavoid_sitl::contract::config::ConfigError::Invalid {
+            path: opts.config_path.clone(),
+            field: "design.cruise".into(),
+            value: "missing".into(),
+            allowed,
+        })
+    })
+}
+
 /// Trains one seed of a cruise design. `on_episode` sees every finished episode.
 pub fn train(
     opts: &DesignTrainOptions,
@@ -79,30 +105,9 @@ pub fn train(
     let t = &cfg.training;
     let episodes = opts.episodes.unwrap_or(t.episodes);
     let ct = cfg.cruise.clone().unwrap_or_default();
-    let design = cfg.design.clone();
-    let not_cruise = |allowed: String| {
-        DesignTrainError::Config(qavoid_sitl::contract::config::ConfigError::Invalid {
-            path: opts.config_path.clone(),
-            field: "design.cruise".into(),
-            value: "missing".into(),
-            allowed,
-        })
-    };
-    let cruise = design
-        .cruise
-        .clone()
-        .ok_or_else(|| not_cruise("a cruise table needs [design.cruise]".into()))?;
     let sim_cfg = env_sim_config(&cfg.paper_config(), opts.sim.clone());
-    let table = DesignTable::new(DesignMeta {
-        design: design.clone(),
-        config: crate::provenance::record_training(cfg),
-        sim: crate::provenance::record(&sim_cfg),
-        seed: opts.seed,
-        episodes: 0,
-        interrupted: false,
-        worlds: Vec::new(),
-    });
-    let mut policy = CruisePolicy::new(table).map_err(not_cruise)?;
+    let mut policy = new_policy(opts, &sim_cfg)?;
+    let cruise = policy.cruise().clone();
     let index: Vec<(usize, usize)> = cfg
         .worlds
         .iter()
@@ -117,14 +122,15 @@ pub fn train(
     let mut epsilon = t.epsilon0;
     let mut log = Vec::with_capacity((episodes as usize).min(1 << 16));
     let mut agent_steps = 0u64;
-    let mut interrupted = false;
     let t0 = Instant::now();
-    for ep in 0..episodes {
-        if opts
-            .stop
+    let stopped = || {
+        opts.stop
             .as_ref()
             .is_some_and(|s| s.load(Ordering::Relaxed))
-        {
+    };
+    let mut interrupted = false;
+    for ep in 0..episodes {
+        if stopped() {
             interrupted = true;
             break;
         }
@@ -133,14 +139,15 @@ pub fn train(
             let (e, k) = index[w];
             let world = cfg.worlds[e].build(k, &opts.config_path)?;
             names.push(world.name.clone());
-            let env = CruiseEnv::new(
+            let response = Some(ct.response.clone());
+            let seed = mix_seed(opts.seed, w as u64);
+            v.insert(CruiseEnv::new(
                 sim_cfg.clone(),
                 Arc::new(world),
                 &cruise,
-                Some(ct.response.clone()),
-                mix_seed(opts.seed, w as u64),
-            )?;
-            v.insert(env);
+                response,
+                seed,
+            )?);
         }
         let env = envs.get_mut(&w).expect("inserted above");
         let e = episode(
@@ -194,6 +201,45 @@ fn goal_from(
     draw_goal(env.world(), from, range, cfg.clearance_m, rng)
 }
 
+/// The episode's start (drawn from its seed, a response with it) and, for a goal design, its
+/// first goal (a start with none around it is drawn again, 20 times); the first decision point.
+fn start(
+    env: &mut CruiseEnv,
+    policy: &mut CruisePolicy,
+    view: &mut SensorView,
+    opts: &DesignTrainOptions,
+    ep: u32,
+    rng: &mut ChaCha8Rng,
+) -> Result<Observed, DesignTrainError> {
+    let cfg = &opts.config;
+    let clearance_m = cfg.training.start_clearance_m;
+    env.reset(mix_seed(opts.seed, ep as u64), clearance_m)?;
+    let mut now = observe(env, policy, view);
+    let Some(g) = &cfg.goal else {
+        return Ok(now);
+    };
+    let mut k = 0u64;
+    let goal = loop {
+        if let Some(at) = goal_from(g, env, &now.motion, rng) {
+            break at;
+        }
+        k += 1;
+        if k > 20 {
+            return Err(DesignTrainError::NoGoal {
+                world: env.world().name.clone(),
+                min_m: g.min_distance_m,
+                max_m: g.max_distance_m,
+                clearance_m: g.clearance_m,
+            });
+        }
+        env.reset(mix_seed(mix_seed(opts.seed, ep as u64), k), clearance_m)?;
+        now = observe(env, policy, view);
+    };
+    policy.set_goal(Some(goal));
+    now.row = policy.row_at(now.obstacle_row, &now.motion.pose);
+    Ok(now)
+}
+
 /// One training episode: a start and a response, goals one after another, Q-learning on
 /// every decision until a contact or the decision cap.
 #[allow(clippy::too_many_arguments)]
@@ -209,30 +255,7 @@ fn episode(
 ) -> Result<EpisodeLog, DesignTrainError> {
     let cfg = &opts.config;
     let (t, r) = (&cfg.training, &ct.reward);
-    let clearance_m = t.start_clearance_m;
-    env.reset(mix_seed(opts.seed, a.ep as u64), clearance_m)?;
-    let mut now = observe(env, policy, view);
-    if let Some(g) = &cfg.goal {
-        let mut k = 0u64;
-        let goal = loop {
-            if let Some(at) = goal_from(g, env, &now.motion, rng) {
-                break at;
-            }
-            k += 1;
-            if k > 20 {
-                return Err(DesignTrainError::NoGoal {
-                    world: env.world().name.clone(),
-                    min_m: g.min_distance_m,
-                    max_m: g.max_distance_m,
-                    clearance_m: g.clearance_m,
-                });
-            }
-            env.reset(mix_seed(mix_seed(opts.seed, a.ep as u64), k), clearance_m)?;
-            now = observe(env, policy, view);
-        };
-        policy.set_goal(Some(goal));
-        now.row = policy.row_at(now.obstacle_row, &now.motion.pose);
-    }
+    let mut now = start(env, policy, view, opts, a.ep, rng)?;
     let mut e = EpisodeLog {
         episode: a.ep,
         reward: 0.0,

@@ -48,6 +48,18 @@ fn learned(t: qavoid::design::DesignTable) -> anyhow::Result<Option<Learned>> {
         .then(|| Learned::Goal(DesignPolicy::new(t))))
 }
 
+/// The learned pilots of the first table and `more_tables`, in order.
+fn learned_pilots(
+    first: qavoid::design::DesignTable,
+    more_tables: &[std::path::PathBuf],
+) -> anyhow::Result<Vec<Learned>> {
+    let mut tables = vec![learned(first)?];
+    for p in more_tables {
+        tables.push(learned(qavoid::provenance::load_design_table(p)?)?);
+    }
+    Ok(tables.into_iter().flatten().collect())
+}
+
 #[allow(clippy::too_many_arguments)]
 pub fn run(
     suite_path: &Path,
@@ -75,11 +87,7 @@ pub fn run(
     let sim = qavoid::provenance::design_sim(&t.meta)?;
     // A goal-conditioned or cruise table flies too, on the same pairs; a goal-free one only
     // lends its environment (the baselines are not trained).
-    let mut tables = vec![learned(t)?];
-    for p in more_tables {
-        tables.push(learned(qavoid::provenance::load_design_table(p)?)?);
-    }
-    let tables: Vec<Learned> = tables.into_iter().flatten().collect();
+    let tables = learned_pilots(t, more_tables)?;
     let pilots: Vec<Pilot> = Pilot::BASELINES
         .into_iter()
         .chain(tables.iter().filter_map(|l| match l {
@@ -117,26 +125,11 @@ pub fn run(
             }
         }
         for l in &tables {
-            let Learned::Cruise(p, ranges) = l else {
-                continue;
-            };
-            let runs = fly_goals_cruise(
-                &cfg,
-                sim.clone(),
-                world.clone(),
-                p,
-                ranges.clone(),
-                &pairs,
-                &opts,
-            )?;
-            let goal_runs: Vec<GoalRun> = runs.iter().map(|r| r.run.clone()).collect();
-            rows.push(GoalRow::of(&w.name, GoalPilot::Cruise, &goal_runs));
-            if let Some(dir) = pictures {
-                let png = dir.join(format!("cruise-{}.png", w.name));
-                draw(&png, &world, &goal_runs, GoalPilot::Cruise.name())?;
-                let speed = dir.join(format!("speed-{}.png", w.name));
-                draw_speed(&speed, &w.name, &runs)?;
-                eprintln!("pictures: {}, {}", png.display(), speed.display());
+            if let Learned::Cruise(p, ranges) = l {
+                let flown = (w.name.as_str(), p, ranges);
+                rows.push(fly_cruise(
+                    &cfg, &sim, &world, flown, &pairs, &opts, pictures,
+                )?);
             }
         }
     }
@@ -166,6 +159,41 @@ pub fn run(
         );
     }
     Ok(())
+}
+
+/// A cruise table on the world's pairs: its row, and with `pictures` its paths and its speed
+/// figure (`cruise-W.png`, `speed-W.png`).
+fn fly_cruise(
+    cfg: &qavoid::config::PaperConfig,
+    sim: &qavoid_sitl::sim::SimConfig,
+    world: &Arc<World>,
+    (name, p, ranges): (
+        &str,
+        &CruisePolicy,
+        &Option<qavoid_sitl::control::ResponseRanges>,
+    ),
+    pairs: &[(u64, qavoid::goal::geo::PointNe)],
+    opts: &GoalEvalOptions,
+    pictures: Option<&Path>,
+) -> anyhow::Result<GoalRow> {
+    let runs = fly_goals_cruise(
+        cfg,
+        sim.clone(),
+        world.clone(),
+        p,
+        ranges.clone(),
+        pairs,
+        opts,
+    )?;
+    let goal_runs: Vec<GoalRun> = runs.iter().map(|r| r.run.clone()).collect();
+    if let Some(dir) = pictures {
+        let png = dir.join(format!("cruise-{name}.png"));
+        draw(&png, world, &goal_runs, GoalPilot::Cruise.name())?;
+        let speed = dir.join(format!("speed-{name}.png"));
+        draw_speed(&speed, name, &runs)?;
+        eprintln!("pictures: {}, {}", png.display(), speed.display());
+    }
+    Ok(GoalRow::of(name, GoalPilot::Cruise, &goal_runs))
 }
 
 /// The first flights of a pilot over the world, each with its goal.
