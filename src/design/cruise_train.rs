@@ -15,6 +15,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use qavoid_sitl::contract::scan::Scan;
+use qavoid_sitl::sim::SimConfig;
 
 use crate::agent::qlearning::{epsilon_greedy, next_epsilon, updated_q};
 use crate::design::cruise::Motion;
@@ -70,6 +71,32 @@ fn ground_view(policy: &CruisePolicy) -> SensorView {
     SensorView::new(policy.table.design().sensor).with_ground(Some(GroundFilter::default()))
 }
 
+/// A cruise table of zeros for the options' design, with its training record.
+fn new_policy(
+    opts: &DesignTrainOptions,
+    sim_cfg: &SimConfig,
+) -> Result<CruisePolicy, DesignTrainError> {
+    let cfg = &opts.config;
+    let table = DesignTable::new(DesignMeta {
+        design: cfg.design.clone(),
+        config: crate::provenance::record_training(cfg),
+        sim: crate::provenance::record(sim_cfg),
+        seed: opts.seed,
+        episodes: 0,
+        interrupted: false,
+        worlds: Vec::new(),
+        world: None,
+    });
+    CruisePolicy::new(table).map_err(|allowed| {
+        DesignTrainError::Config(qavoid_sitl::contract::config::ConfigError::Invalid {
+            path: opts.config_path.clone(),
+            field: "design.cruise".into(),
+            value: "missing".into(),
+            allowed,
+        })
+    })
+}
+
 /// Trains one seed of a cruise design. `on_episode` sees every finished episode.
 pub fn train(
     opts: &DesignTrainOptions,
@@ -79,31 +106,9 @@ pub fn train(
     let t = &cfg.training;
     let episodes = opts.episodes.unwrap_or(t.episodes);
     let ct = cfg.cruise.clone().unwrap_or_default();
-    let design = cfg.design.clone();
-    let not_cruise = |allowed: String| {
-        DesignTrainError::Config(qavoid_sitl::contract::config::ConfigError::Invalid {
-            path: opts.config_path.clone(),
-            field: "design.cruise".into(),
-            value: "missing".into(),
-            allowed,
-        })
-    };
-    let cruise = design
-        .cruise
-        .clone()
-        .ok_or_else(|| not_cruise("a cruise table needs [design.cruise]".into()))?;
     let sim_cfg = env_sim_config(&cfg.paper_config(), opts.sim.clone());
-    let table = DesignTable::new(DesignMeta {
-        design: design.clone(),
-        config: crate::provenance::record_training(cfg),
-        sim: crate::provenance::record(&sim_cfg),
-        seed: opts.seed,
-        episodes: 0,
-        interrupted: false,
-        worlds: Vec::new(),
-        world: None,
-    });
-    let mut policy = CruisePolicy::new(table).map_err(not_cruise)?;
+    let mut policy = new_policy(opts, &sim_cfg)?;
+    let cruise = policy.cruise().clone();
     let index: Vec<(usize, usize)> = cfg
         .worlds
         .iter()
@@ -118,14 +123,15 @@ pub fn train(
     let mut epsilon = t.epsilon0;
     let mut log = Vec::with_capacity((episodes as usize).min(1 << 16));
     let mut agent_steps = 0u64;
-    let mut interrupted = false;
     let t0 = Instant::now();
-    for ep in 0..episodes {
-        if opts
-            .stop
+    let stopped = || {
+        opts.stop
             .as_ref()
             .is_some_and(|s| s.load(Ordering::Relaxed))
-        {
+    };
+    let mut interrupted = false;
+    for ep in 0..episodes {
+        if stopped() {
             interrupted = true;
             break;
         }
@@ -134,14 +140,15 @@ pub fn train(
             let (e, k) = index[w];
             let world = cfg.worlds[e].build(k, &opts.config_path)?;
             names.push(world.name.clone());
-            let env = CruiseEnv::new(
+            let response = Some(ct.response.clone());
+            let seed = mix_seed(opts.seed, w as u64);
+            v.insert(CruiseEnv::new(
                 sim_cfg.clone(),
                 Arc::new(world),
                 &cruise,
-                Some(ct.response.clone()),
-                mix_seed(opts.seed, w as u64),
-            )?;
-            v.insert(env);
+                response,
+                seed,
+            )?);
         }
         let env = envs.get_mut(&w).expect("inserted above");
         let e = episode(
@@ -195,6 +202,45 @@ fn goal_from(
     draw_goal(env.world(), from, range, cfg.clearance_m, rng)
 }
 
+/// The episode's start (drawn from its seed, a response with it) and, for a goal design, its
+/// first goal (a start with none around it is drawn again, 20 times); the first decision point.
+fn start(
+    env: &mut CruiseEnv,
+    policy: &mut CruisePolicy,
+    view: &mut SensorView,
+    opts: &DesignTrainOptions,
+    ep: u32,
+    rng: &mut ChaCha8Rng,
+) -> Result<Observed, DesignTrainError> {
+    let cfg = &opts.config;
+    let clearance_m = cfg.training.start_clearance_m;
+    env.reset(mix_seed(opts.seed, ep as u64), clearance_m)?;
+    let mut now = observe(env, policy, view);
+    let Some(g) = &cfg.goal else {
+        return Ok(now);
+    };
+    let mut k = 0u64;
+    let goal = loop {
+        if let Some(at) = goal_from(g, env, &now.motion, rng) {
+            break at;
+        }
+        k += 1;
+        if k > 20 {
+            return Err(DesignTrainError::NoGoal {
+                world: env.world().name.clone(),
+                min_m: g.min_distance_m,
+                max_m: g.max_distance_m,
+                clearance_m: g.clearance_m,
+            });
+        }
+        env.reset(mix_seed(mix_seed(opts.seed, ep as u64), k), clearance_m)?;
+        now = observe(env, policy, view);
+    };
+    policy.set_goal(Some(goal));
+    now.row = policy.row_at(now.obstacle_row, &now.motion.pose);
+    Ok(now)
+}
+
 /// One training episode: a start and a response, goals one after another, Q-learning on
 /// every decision until a contact or the decision cap.
 #[allow(clippy::too_many_arguments)]
@@ -210,30 +256,7 @@ fn episode(
 ) -> Result<EpisodeLog, DesignTrainError> {
     let cfg = &opts.config;
     let (t, r) = (&cfg.training, &ct.reward);
-    let clearance_m = t.start_clearance_m;
-    env.reset(mix_seed(opts.seed, a.ep as u64), clearance_m)?;
-    let mut now = observe(env, policy, view);
-    if let Some(g) = &cfg.goal {
-        let mut k = 0u64;
-        let goal = loop {
-            if let Some(at) = goal_from(g, env, &now.motion, rng) {
-                break at;
-            }
-            k += 1;
-            if k > 20 {
-                return Err(DesignTrainError::NoGoal {
-                    world: env.world().name.clone(),
-                    min_m: g.min_distance_m,
-                    max_m: g.max_distance_m,
-                    clearance_m: g.clearance_m,
-                });
-            }
-            env.reset(mix_seed(mix_seed(opts.seed, a.ep as u64), k), clearance_m)?;
-            now = observe(env, policy, view);
-        };
-        policy.set_goal(Some(goal));
-        now.row = policy.row_at(now.obstacle_row, &now.motion.pose);
-    }
+    let mut now = start(env, policy, view, opts, a.ep, rng)?;
     let mut e = EpisodeLog {
         episode: a.ep,
         reward: 0.0,
@@ -311,4 +334,43 @@ fn episode(
         }
     }
     Ok(e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn cruise_training_is_seeded_learns_on_the_move_and_its_table_round_trips() {
+        // GIVEN the shipped cruise config, a few short episodes in physics
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/cruise.toml");
+        let mut o = DesignTrainOptions::from_file(&p, 3).unwrap();
+        o.episodes = Some(12);
+        o.config.training.max_steps = 60;
+        // WHEN trained twice with the same seed
+        let a = train(&o, &mut |_| {}).unwrap();
+        let b = train(&o, &mut |_| {}).unwrap();
+        // THEN the tables are the same, the columns are the cruise design's, rows were learned
+        assert_eq!(a.table, b.table);
+        assert_eq!(a.table.actions(), 14);
+        assert!(a.agent_steps > 12 * 10, "{}", a.agent_steps);
+        assert!(
+            a.table.visited_states() > 20,
+            "{}",
+            a.table.visited_states()
+        );
+        assert!(!a.table.meta.worlds.is_empty());
+        // and the file keeps the cruise design and the column names
+        let dir = std::env::temp_dir().join(format!("qavoid-cruise-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("qtable.json");
+        a.table.save(&f).unwrap();
+        let back = DesignTable::load(&f).unwrap();
+        assert_eq!(back, a.table);
+        assert!(std::fs::read_to_string(&f).unwrap().contains("\"h+15@4\""));
+        let policy = CruisePolicy::new(back).unwrap();
+        assert_eq!(policy.cruise().top_speed_mps(), 4.0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
