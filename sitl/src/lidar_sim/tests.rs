@@ -1,6 +1,16 @@
 use super::*;
+use std::sync::Arc;
+
+use crate::contract::geometry::Vec3;
 use crate::contract::geometry::{quat_from_rpy, yaw_of};
+use crate::contract::mav::MavMessage;
+use crate::contract::scan::Scan;
+use crate::contract::Profile;
 use crate::fixtures::square_world;
+use crate::lidar::{Lidar, LidarConfig};
+use crate::world::World;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 /// A post of radius 1 m at north 5, east 3 (world coordinates) in the 30 x 30 m square.
 fn post_world() -> Arc<World> {
