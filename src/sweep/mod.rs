@@ -151,9 +151,16 @@ impl Grid {
             }
             // Read as TOML text (not from the value), so an error shows the offending line and
             // with it the field's name.
+            // The keys the cell sets are named too: a nested spec's parser (a state design,
+            // a generator) reports its own line, not the cell's dotted key.
+            let sets: Vec<String> = cell.set.keys().map(|k| format!("`{k}`")).collect();
             let cell_err = |message: String| ConfigError::Parse {
                 path: path.to_path_buf(),
-                message: format!("cell `{}` (cell[{i}]): {message}", cell.name),
+                message: format!(
+                    "cell `{}` (cell[{i}], which sets {}): {message}",
+                    cell.name,
+                    sets.join(", ")
+                ),
             };
             let text = toml::to_string(&t).map_err(|e| cell_err(e.to_string()))?;
             let cfg: LongFlightConfig = toml::from_str(&text)

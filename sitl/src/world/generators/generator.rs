@@ -225,7 +225,7 @@ impl VarySpec {
                 r[0].is_finite() && r[1].is_finite(),
                 &f,
                 r[0],
-                "finite numbers",
+                "must be finite numbers",
             )?;
             c.range(&f, r[1], r[0], f64::MAX)?;
         }
