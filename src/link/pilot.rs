@@ -154,6 +154,8 @@ pub async fn fly_monitored(
     let shared = link.shared.clone();
     // When the mission was last stepped: (wall, vehicle) seconds.
     let mut stepped = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+    // The receipt time of the scan the last timed decision read (sense-to-act once per scan).
+    let mut last_timed_rx_s: Option<f64> = None;
     loop {
         let mut by_lidar = false;
         let mut forced = false;
@@ -235,8 +237,11 @@ pub async fn fly_monitored(
                     if let Some(msg) = &setpoint {
                         link.send(msg).await?;
                     }
-                    if let (true, true, false, Some(rx_s)) = (decided, by_lidar, timed, lidar_rx_s)
-                    {
+                    // Timed from the scan the decision read to its setpoint, whichever step
+                    // took it (the lidar's own, or a clock tick that came first): once per scan.
+                    let fresh = lidar_rx_s.is_some() && lidar_rx_s != last_timed_rx_s;
+                    if let (true, true, false, Some(rx_s)) = (decided, fresh, timed, lidar_rx_s) {
+                        last_timed_rx_s = lidar_rx_s;
                         let us = (shared.now_s() - rx_s) * 1e6;
                         report.sense_to_act_us.record(us);
                         if let Some(p) = monitor.as_deref_mut() {
