@@ -154,8 +154,8 @@ pub async fn fly_monitored(
     let shared = link.shared.clone();
     // When the mission was last stepped: (wall, vehicle) seconds.
     let mut stepped = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-    // The receipt time of the scan the last timed decision read (sense-to-act once per scan).
-    let mut last_timed_rx_s: Option<f64> = None;
+    // The receipt time of the newest scan the previous step saw (a scan is fresh once).
+    let mut last_seen_rx_s: Option<f64> = None;
     loop {
         let mut by_lidar = false;
         let mut forced = false;
@@ -174,6 +174,7 @@ pub async fn fly_monitored(
         outputs.clear();
         let armed;
         let lidar_rx_s;
+        let fresh;
         {
             let mut t = shared.telemetry();
             now = t.vehicle_now_s(wall);
@@ -185,6 +186,8 @@ pub async fn fly_monitored(
             }
             stepped = (wall, now);
             lidar_rx_s = t.lidar_rx_s;
+            fresh = lidar_rx_s.is_some() && lidar_rx_s != last_seen_rx_s;
+            last_seen_rx_s = lidar_rx_s;
             t.refresh_scan(wall);
             let inp = t.inputs(wall, interrupted);
             mission.step(&inp, policy, &mut outputs);
@@ -237,11 +240,10 @@ pub async fn fly_monitored(
                     if let Some(msg) = &setpoint {
                         link.send(msg).await?;
                     }
-                    // Timed from the scan the decision read to its setpoint, whichever step
-                    // took it (the lidar's own, or a clock tick that came first): once per scan.
-                    let fresh = lidar_rx_s.is_some() && lidar_rx_s != last_timed_rx_s;
+                    // Timed when the decision read a scan this very step is the first to see
+                    // (the lidar's own step, or a clock tick that came just before it): the
+                    // path from the lidar message to the setpoint, not a wait for a pose.
                     if let (true, true, false, Some(rx_s)) = (decided, fresh, timed, lidar_rx_s) {
-                        last_timed_rx_s = lidar_rx_s;
                         let us = (shared.now_s() - rx_s) * 1e6;
                         report.sense_to_act_us.record(us);
                         if let Some(p) = monitor.as_deref_mut() {
