@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use qavoid_sitl::autopilot::{Profile, Server};
+use qavoid_sitl::autopilot::{Profile, Server, Spawn};
 
 use crate::support::{loopback_config, start, trained, Running};
 
@@ -92,7 +92,17 @@ async fn sitl_and_fly_args(dir: &Path, steps: u32) -> (Running, Vec<String>) {
     let (opts, policy) = trained();
     let table = dir.join("qtable.json");
     policy.table.save(&table).unwrap();
-    let cfg = loopback_config(Profile::Px4, &["offboard"], 4.0);
+    let mut cfg = loopback_config(Profile::Px4, &["offboard"], 4.0);
+    // Spawned 2.2 m short of the north wall's inner face (north 16 m), facing it: every move
+    // of the first decision (ahead, 45 deg left, 45 deg right) has a return closer than the
+    // shield's 3.5 m in its cone, so the shield steps in whatever the table learned and however
+    // the machine's load times the flight (a flight left to find an obstacle by itself met none
+    // within 3.5 m in one CI run of 40 decisions).
+    cfg.spawn = Some(Spawn {
+        north_m: 13.8,
+        east_m: 2.0,
+        yaw_deg: 0.0,
+    });
     let server = Server::bind(cfg, opts.world.clone(), opts.sim.clone())
         .await
         .unwrap();
@@ -107,8 +117,7 @@ async fn sitl_and_fly_args(dir: &Path, steps: u32) -> (Running, Vec<String>) {
         "configs/worlds/paper.toml".into(),
         "--steps".into(),
         steps.to_string(),
-        // A wide shield threshold so that it steps in during a short flight (at 2.5 m, 3 runs
-        // of 3 on a loaded 2-core machine flew 40 decisions without one).
+        // A wide shield threshold (with the spawn above, the first decision is shielded).
         "--shield-distance-m".into(),
         "3.5".into(),
         "--land-at-end".into(),
