@@ -32,14 +32,14 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use mavlink::dialects::ardupilotmega::*;
 use mavlink::{MavHeader, MavlinkReader};
-use qavoid::agent::policy::{Candidate, Policy, Proposal};
-use qavoid::agent::Action;
-use qavoid::fixtures::{mission_config, sitl_obstacle_distance};
-use qavoid::link::address::Address;
-use qavoid::link::connection::Link;
-use qavoid::link::pilot::FlightReport;
-use qavoid::mission::{AutopilotKind, MissionConfig};
-use qavoid::pose::Pose;
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::connection::Link;
+use qavoid::flight::link::pilot::FlightReport;
+use qavoid::flight::mission::{AutopilotKind, MissionConfig};
+use qavoid::flight::policy::actions::Action;
+use qavoid::flight::policy::proposal::{Candidate, Policy, Proposal};
+use qavoid::flight::pose::Pose;
+use qavoid::offline::fixtures::{mission_config, sitl_obstacle_distance};
 use qavoid_sitl::contract::scan::Scan;
 use tokio::net::UdpSocket;
 
@@ -129,7 +129,7 @@ struct Flight {
     /// Decisions made so far.
     decisions: Arc<AtomicU64>,
     /// The monitor's address and counters, when one is attached.
-    monitor: Option<(SocketAddr, Arc<qavoid::monitor::Counters>)>,
+    monitor: Option<(SocketAddr, Arc<qavoid::flight::feed::publish::Counters>)>,
 }
 
 impl Flight {
@@ -182,7 +182,7 @@ async fn start_with(monitor: bool, log: Option<std::path::PathBuf>) -> Flight {
         rt.block_on(async move {
             let link = Link::open(&addr, 1, None, None).await.unwrap();
             // `qavoid fly`'s default ground rule: every scan pays for it, as in flight.
-            link.shared.telemetry().ground = Some(qavoid::ground::GroundFilter::default());
+            link.shared.telemetry().ground = Some(qavoid::flight::ground::GroundFilter::default());
             let _hb = link.start_heartbeat();
             let id = link.wait_autopilot(30.0).await.unwrap();
             let cfg = MissionConfig {
@@ -207,7 +207,7 @@ async fn start_with(monitor: bool, log: Option<std::path::PathBuf>) -> Flight {
                     .as_ref()
                     .map(|(m, _)| (m.addr(), m.counters().clone())),
             );
-            if let Ok(r) = qavoid::link::pilot::fly_monitored(
+            if let Ok(r) = qavoid::flight::link::pilot::fly_monitored(
                 link,
                 id,
                 cfg,
@@ -438,7 +438,7 @@ fn sense_to_act_with_10_monitor_clients(_c: &mut Criterion) {
     print_companion_latency(rt.block_on(flight.finish()), " with 10 monitor clients");
     stop.store(1, Ordering::Relaxed);
     let bytes: Vec<u64> = clients.into_iter().map(|c| c.join().unwrap()).collect();
-    let get = qavoid::monitor::Counters::get;
+    let get = qavoid::flight::feed::publish::Counters::get;
     println!(
         "monitor: {} samples published, {} dropped at the queue, {} frames sent to {} clients, {} skipped by lagging clients; bytes read per reading client: min {} max {}",
         get(&counters.published),

@@ -13,8 +13,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use qavoid::config::{Fidelity, PaperConfig, W2};
-use qavoid::perception::{BeamLayout, PerceptionConfig};
-use qavoid::train::{train, TrainOptions};
+use qavoid::flight::sense::perception::{BeamLayout, PerceptionConfig};
+use qavoid::offline::train::paper::{train, TrainOptions};
 use qavoid_sitl::contract::scan::{Beam, Scan};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
@@ -95,11 +95,13 @@ fn perception_and_reward() {
 /// One seed of `configs/cruise.toml` as `qavoid train` runs it (on this thread: one core).
 fn cruise_seed() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let o =
-        qavoid::design::train::DesignTrainOptions::from_file(&root.join("configs/cruise.toml"), 1)
-            .expect("configs/cruise.toml");
+    let o = qavoid::offline::train::design::DesignTrainOptions::from_file(
+        &root.join("configs/cruise.toml"),
+        1,
+    )
+    .expect("configs/cruise.toml");
     let t0 = Instant::now();
-    let r = qavoid::design::cruise_train::train(&o, &mut |_| {}).expect("cruise training runs");
+    let r = qavoid::offline::train::cruise::train(&o, &mut |_| {}).expect("cruise training runs");
     let wall_s = t0.elapsed().as_secs_f64();
     println!(
         "cruise training, seed 1 of configs/cruise.toml ({} episodes, physics): {wall_s:.1} s, \

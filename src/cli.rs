@@ -73,7 +73,7 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
     for cause in e.chain() {
         if cause.is::<InputError>()
             || cause.is::<qavoid_sitl::contract::config::ConfigError>()
-            || cause.is::<qavoid::agent::qtable::QTableError>()
+            || cause.is::<qavoid::flight::policy::qtable::QTableError>()
         {
             return 2;
         }

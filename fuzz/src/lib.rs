@@ -15,8 +15,8 @@ use mavlink::dialects::ardupilotmega::{
     MavType, PositionTargetTypemask,
 };
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion, Message};
-use qavoid::link::lidar::{obstacle_distance_beams, ScanAssembler, UNKNOWN_CM};
-use qavoid::link::telemetry::Telemetry;
+use qavoid::flight::link::lidar::{obstacle_distance_beams, ScanAssembler, UNKNOWN_CM};
+use qavoid::flight::link::telemetry::Telemetry;
 use qavoid_sitl::autopilot::codec::Framer;
 use qavoid_sitl::autopilot::commands::{decode_int, decode_long, Request};
 use qavoid_sitl::autopilot::flight::{
@@ -26,8 +26,8 @@ use qavoid_sitl::autopilot::offboard::MAX_SETPOINT_POS_M;
 use qavoid_sitl::autopilot::params::Params;
 use qavoid_sitl::autopilot::streams::{Stream, StreamTable};
 use qavoid_sitl::autopilot::Profile;
-use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::contract::geometry::Vec3;
+use qavoid_sitl::contract::scan::Scan;
 
 /// Reads little-endian pieces off the front of the fuzzer's bytes; runs dry into zeros.
 struct Bytes<'a>(&'a [u8]);
@@ -591,7 +591,7 @@ pub fn mavlink_frame_parse(data: &[u8]) {
 pub fn file_parse(data: &[u8]) {
     let text = String::from_utf8_lossy(data);
     let q = Path::new("fuzz-q.json");
-    if let Err(e) = qavoid::design::DesignTable::from_json(&text, q) {
+    if let Err(e) = qavoid::flight::policy::table::DesignTable::from_json(&text, q) {
         assert!(e.to_string().contains("fuzz-q.json"), "{e}");
     }
     let c = Path::new("fuzz-config.toml");

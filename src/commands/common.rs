@@ -29,9 +29,9 @@ impl From<FidelityArg> for Fidelity {
 
 /// An impossible start region is the user's input being wrong (exit code 2); anything else is
 /// a failure while running.
-pub fn classify_env_error(e: qavoid::env::EnvError) -> anyhow::Error {
+pub fn classify_env_error(e: qavoid::offline::env::EnvError) -> anyhow::Error {
     match e {
-        qavoid::env::EnvError::NoStart { .. } => InputError(e.to_string()).into(),
+        qavoid::offline::env::EnvError::NoStart { .. } => InputError(e.to_string()).into(),
         other => other.into(),
     }
 }

@@ -10,13 +10,14 @@ use anyhow::Context;
 use super::common::{load_signing_key, require_repo_file, stop_signal};
 use super::flight::{draw_flight_to_goals, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::{fly_to_goals, GoalArgs};
-use qavoid::design::train::DesignTrainOptions;
-use qavoid::design::train_seeds::train_seeds;
-use qavoid::design::{DesignPolicy, DesignTable};
-use qavoid::link::address::Address;
-use qavoid::mission::settings::FlightSettings;
-use qavoid::mission::Outcome;
-use qavoid::train::{train, TrainOptions};
+use qavoid::flight::link::address::Address;
+use qavoid::flight::mission::settings::FlightSettings;
+use qavoid::flight::mission::Outcome;
+use qavoid::flight::policy::design_policy::DesignPolicy;
+use qavoid::flight::policy::table::DesignTable;
+use qavoid::offline::train::design::DesignTrainOptions;
+use qavoid::offline::train::design_seeds::train_seeds;
+use qavoid::offline::train::paper::{train, TrainOptions};
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, ServerConfig, UdpLinkConfig};
 
 /// Arguments of `qavoid demo` (all optional: `qavoid demo` alone does everything).
@@ -183,8 +184,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         signing_key,
         monitor,
         // `qavoid fly`'s default.
-        ground: qavoid::ground::GroundFilter::default_at(world.altitude_m),
-        mission: qavoid::env::mission_in(&settings, &world, Some(args.decisions)),
+        ground: qavoid::flight::ground::GroundFilter::default_at(world.altitude_m),
+        mission: qavoid::offline::env::mission_in(&settings, &world, Some(args.decisions)),
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -249,7 +250,7 @@ fn read_configs(args: &Args) -> anyhow::Result<(TrainOptions, Option<PathBuf>)> 
 /// not --retrain), else trained from --goal-config (seconds).
 fn goal_table(args: &Args, goal_config: &Path) -> anyhow::Result<DesignTable> {
     let dir = args.out.join("goal");
-    let path = qavoid::train::seed_dir(&dir, args.seed).join("qtable.json");
+    let path = qavoid::offline::train::paper::seed_dir(&dir, args.seed).join("qtable.json");
     if path.exists() && !args.retrain {
         println!("using the trained goal table {}", path.display());
         return DesignTable::load(&path).context(
@@ -289,8 +290,13 @@ fn train_table(opts: &TrainOptions, table_path: &Path, out: &Path) -> anyhow::Re
     );
     let r = train(opts, &mut |_| {})?;
     r.table.save(table_path)?;
-    let _ = qavoid::figures::training_curves(&out.join("training.png"), &r.log, "demo training");
-    let _ = qavoid::figures::qtable_heatmap(&out.join("qtable.png"), &r.table, "demo Q-table");
+    let _ = qavoid::offline::figures::training_curves(
+        &out.join("training.png"),
+        &r.log,
+        "demo training",
+    );
+    let _ =
+        qavoid::offline::figures::qtable_heatmap(&out.join("qtable.png"), &r.table, "demo Q-table");
     println!(
         "trained in {:.1} s: {} decisions, table {}",
         r.wall_s,

@@ -13,12 +13,12 @@ mod suite;
 mod sweep;
 
 use super::common::{classify_env_error, FidelityArg, InputError};
-use qavoid::eval::{
+use qavoid::offline::eval::paper::{
     evaluate, evaluate_policy, evaluate_shielded, world_of, EvalOptions, EVAL_SEED,
 };
-use qavoid::faults::SensorFaults;
-use qavoid::figures;
-use qavoid::suite::eval::Pilot;
+use qavoid::offline::faults::SensorFaults;
+use qavoid::offline::figures;
+use qavoid::offline::suite::eval::Pilot;
 
 /// Arguments of `qavoid eval`.
 #[derive(clap::Args, Debug)]
@@ -113,7 +113,7 @@ pub struct Args {
     pub goal_pictures: Option<PathBuf>,
     /// With --goals: `qavoid fly`'s ground rule on what every pilot sees, metres (a return of
     /// the tilted lidar within this of the ground is left out); 0 keeps every return.
-    #[arg(long, value_name = "M", requires = "goals", default_value_t = qavoid::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
+    #[arg(long, value_name = "M", requires = "goals", default_value_t = qavoid::flight::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
     pub ground_clearance_m: f64,
     /// Run the sensor-fault sweep instead (each fault at a few levels, shield off and on) over
     /// --qtable and any more tables given here; prints a Markdown table (or JSON with --json).
@@ -191,9 +191,11 @@ fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
     let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
         (true, Some(m)) => Some(m),
         (true, None) => Some(
-            qavoid::provenance::paper_config(&qavoid::provenance::load_table(&args.qtable)?.meta)?
-                .reward
-                .d_collision_m,
+            qavoid::offline::provenance::paper_config(
+                &qavoid::offline::provenance::load_table(&args.qtable)?.meta,
+            )?
+            .reward
+            .d_collision_m,
         ),
         (false, Some(m)) => {
             return Err(crate::commands::common::InputError(format!(
@@ -225,7 +227,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(suite_path) = &args.suite {
         return run_suite(&args, suite_path);
     }
-    let table = qavoid::provenance::load_table(&args.qtable)?;
+    let table = qavoid::offline::provenance::load_table(&args.qtable)?;
     if table.design().goal.is_some() {
         return Err(InputError(format!(
             "{} is a goal-conditioned table (its state holds where the goal lies), and flights \
@@ -236,7 +238,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ))
         .into());
     }
-    let cfg = qavoid::provenance::paper_config(&table.meta)?;
+    let cfg = qavoid::offline::provenance::paper_config(&table.meta)?;
     let world = match &args.world {
         Some(w) => Some(Arc::new(World::load(w)?)),
         None => None,
@@ -274,10 +276,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ))
             .into());
         }
-        qavoid::safety::check_shield_distance_m(
+        qavoid::flight::safety::check_shield_distance_m(
             "--shield-distance-m",
             m,
-            qavoid::provenance::sim(&table.meta)?.lidar.range_m,
+            qavoid::offline::provenance::sim(&table.meta)?.lidar.range_m,
         )
         .map_err(InputError)?;
     }
@@ -292,7 +294,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         let mut tables = vec![(args.qtable.clone(), table)];
         for p in more {
-            tables.push((p.clone(), qavoid::provenance::load_table(p)?));
+            tables.push((p.clone(), qavoid::offline::provenance::load_table(p)?));
         }
         return sweep::run(&tables, world, &opts, args.json);
     }
@@ -319,7 +321,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
         PolicyArg::Random | PolicyArg::Forward | PolicyArg::Lookahead => {
             let w = world_of(&table, world.clone()).map_err(classify_env_error)?;
-            let sim = qavoid::provenance::sim(&table.meta)?;
+            let sim = qavoid::offline::provenance::sim(&table.meta)?;
             let mut pilot = baseline(args.policy, args.seed, &cfg);
             evaluate_policy(&cfg, sim, w, &opts, &table.design().actions, &mut pilot)
                 .map_err(classify_env_error)?
@@ -335,7 +337,7 @@ fn write_report(
     args: &Args,
     fig: Option<&std::path::Path>,
     world: &World,
-    report: &qavoid::eval::EvalReport,
+    report: &qavoid::offline::eval::paper::EvalReport,
 ) -> anyhow::Result<()> {
     if let Some(fig) = fig {
         figures::world_map(

@@ -4,14 +4,14 @@
 
 use std::path::{Path, PathBuf};
 
-use qavoid::agent::policy::Policy;
-use qavoid::link::address::Address;
-use qavoid::link::connection::{Link, HEARTBEAT_WAIT_TIMEOUT_S};
-use qavoid::link::limits::{cruise_speed_for, read_limits};
-use qavoid::link::pilot::{self, FlightReport};
-use qavoid::link::telemetry::AutopilotId;
-use qavoid::mission::cruise::CruiseSettings;
-use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::connection::{Link, HEARTBEAT_WAIT_TIMEOUT_S};
+use qavoid::flight::link::limits::{cruise_speed_for, read_limits};
+use qavoid::flight::link::pilot::{self, FlightReport};
+use qavoid::flight::link::telemetry::AutopilotId;
+use qavoid::flight::mission::cruise::CruiseSettings;
+use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::policy::proposal::Policy;
 
 /// A validated flight plan.
 #[derive(Debug, Clone)]
@@ -29,14 +29,14 @@ pub struct FlyPlan {
     /// Serve the live monitor page during the flight (`None`: no monitor).
     pub monitor: Option<MonitorPlan>,
     /// Leave out ground returns of the tilted lidar (`None`: keep every return).
-    pub ground: Option<qavoid::ground::GroundFilter>,
+    pub ground: Option<qavoid::flight::ground::GroundFilter>,
 }
 
 /// Where the monitor listens and the table whose Q-values it shows (the one flown).
 #[derive(Debug, Clone)]
 pub struct MonitorPlan {
     pub addr: std::net::SocketAddr,
-    pub table: qavoid::design::DesignTable,
+    pub table: qavoid::flight::policy::table::DesignTable,
 }
 
 /// Connects, identifies the autopilot, requests streams, and flies the plan.
@@ -141,7 +141,7 @@ pub async fn fly_connected(
             "shield on: a return nearer than {} m within {}° of the way ahead blocks a move \
              (collision distance {} m)",
             mission.shield_distance_m,
-            qavoid::safety::SHIELD_CONE_HALF_DEG,
+            qavoid::flight::safety::SHIELD_CONE_HALF_DEG,
             mission.collision_distance_m
         );
     } else {
@@ -211,7 +211,10 @@ async fn cruise_settings(
 fn start_monitor(
     m: &MonitorPlan,
     plan: &FlyPlan,
-) -> anyhow::Result<(qavoid::monitor::Monitor, qavoid::monitor::Publisher)> {
+) -> anyhow::Result<(
+    qavoid::monitor::Monitor,
+    qavoid::flight::feed::publish::Publisher,
+)> {
     use qavoid::monitor::{Decoder, Monitor, Scene, Source, WorldView};
     let mut scene = Scene::new(Source::Fly, plan.address.to_string());
     scene.world = plan.world.as_ref().map(WorldView::of);

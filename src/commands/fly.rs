@@ -11,14 +11,15 @@ use anyhow::Context;
 use super::common::{load_signing_key, stop_signal, InputError};
 use super::flight::{draw_flight, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::GoalArgs;
-use qavoid::agent::policy::Policy;
 use qavoid::config::PaperConfig;
-use qavoid::design::cruise_flight::CruiseFlyer;
-use qavoid::design::{DesignPolicy, DesignTable};
-use qavoid::link::address::Address;
-use qavoid::mission::settings::FlightSettings;
-use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
-use qavoid::safety::Fence;
+use qavoid::flight::link::address::Address;
+use qavoid::flight::mission::settings::FlightSettings;
+use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::policy::cruise_flight::CruiseFlyer;
+use qavoid::flight::policy::design_policy::DesignPolicy;
+use qavoid::flight::policy::proposal::Policy;
+use qavoid::flight::policy::table::DesignTable;
+use qavoid::flight::safety::Fence;
 
 /// Arguments of `qavoid fly`.
 #[derive(clap::Args, Debug, Clone)]
@@ -79,7 +80,7 @@ pub struct Args {
     /// Ground returns: a return of the tilted lidar whose point lies within this of the
     /// ground (by ATTITUDE's roll and pitch and the height above the local origin) is left
     /// out, metres (ArduPilot's PRX_IGN_GND / PRX_ALT_MIN); 0 keeps every return.
-    #[arg(long, value_name = "M", default_value_t = qavoid::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
+    #[arg(long, value_name = "M", default_value_t = qavoid::flight::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
     pub ground_clearance_m: f64,
     /// The world file, for the geofence and to draw its obstacles in the picture.
     #[arg(long)]
@@ -109,7 +110,7 @@ impl Args {
         let address: Address = self
             .connect
             .parse()
-            .map_err(|e: qavoid::link::address::AddressError| InputError(e.to_string()))?;
+            .map_err(|e: qavoid::flight::link::address::AddressError| InputError(e.to_string()))?;
         if !(self.altitude.is_finite() && self.altitude > 0.3 && self.altitude < 120.0) {
             return Err(InputError(format!(
                 "--altitude {} m: must be in (0.3, 120) m",
@@ -131,7 +132,7 @@ impl Args {
         };
         let fence = match (self.fence, &world) {
             (Some(f), _) => Some(f),
-            (None, Some(w)) => Some(qavoid::env::fence_of(&w.bounds)),
+            (None, Some(w)) => Some(qavoid::offline::env::fence_of(&w.bounds)),
             (None, None) => None,
         };
         let signing_key = match &self.signing_key {
@@ -157,7 +158,7 @@ impl Args {
         };
         if let Some(m) = self.shield_distance_m {
             // The lidar the table was trained with: the only range known before the link is up.
-            qavoid::safety::check_shield_distance_m(
+            qavoid::flight::safety::check_shield_distance_m(
                 "--shield-distance-m",
                 m,
                 trained.lidar_range_m?,
@@ -165,7 +166,7 @@ impl Args {
             .map_err(InputError)?;
             settings.shield_distance_m = m;
         }
-        let ground = qavoid::ground::GroundFilter::from_flag(
+        let ground = qavoid::flight::ground::GroundFilter::from_flag(
             "--ground-clearance-m",
             self.ground_clearance_m,
             Some(self.altitude),
@@ -235,7 +236,7 @@ struct Trained {
     config: PaperConfig,
     /// The lidar range trained with, from the training record; its error counts only when
     /// the range is needed (--shield-distance-m): flight itself never reads the record.
-    lidar_range_m: Result<f64, qavoid::provenance::ProvenanceError>,
+    lidar_range_m: Result<f64, qavoid::offline::provenance::ProvenanceError>,
     /// The table's move length, metres.
     step_m: f64,
     /// The table itself when it is goal-conditioned: a goal flight steers with it.
@@ -252,9 +253,9 @@ fn load_policy(
 ) -> anyhow::Result<(Box<dyn Policy + Send>, Trained)> {
     // The design loader reads both versions and words the problem of either.
     let t = DesignTable::load(path)?;
-    let config = qavoid::provenance::design_config(&t.meta)?.paper_config();
+    let config = qavoid::offline::provenance::design_config(&t.meta)?.paper_config();
     let step_m = t.design().actions.step_m;
-    let lidar_range_m = qavoid::provenance::sim(&t.meta).map(|s| s.lidar.range_m);
+    let lidar_range_m = qavoid::offline::provenance::sim(&t.meta).map(|s| s.lidar.range_m);
     let goal_table = t.design().goal.is_some().then(|| t.clone());
     let policy: Box<dyn Policy + Send> = if t.design().cruise.is_some() {
         Box::new(CruiseFlyer::new(t, fence, shield).map_err(InputError)?)

@@ -4,10 +4,10 @@
 
 use std::path::PathBuf;
 
-use qavoid::agent::Action;
-use qavoid::design::state::StateDesign;
-use qavoid::design::DesignTable;
-use qavoid::perception::State;
+use qavoid::flight::policy::actions::Action;
+use qavoid::flight::policy::table::DesignTable;
+use qavoid::flight::sense::perception::State;
+use qavoid::flight::sense::state::StateDesign;
 
 /// Arguments of `qavoid inspect`.
 #[derive(clap::Args, Debug)]
@@ -28,10 +28,10 @@ pub fn render_paper(t: &DesignTable) -> Option<String> {
         return None;
     }
     let m = &t.meta;
-    let fidelity = qavoid::provenance::paper_config(m)
+    let fidelity = qavoid::offline::provenance::paper_config(m)
         .map(|c| format!("{:?}", c.sim.fidelity))
         .unwrap_or_else(|e| e.to_string());
-    let world_path = qavoid::provenance::design_config(m)
+    let world_path = qavoid::offline::provenance::design_config(m)
         .ok()
         .and_then(|c| c.worlds.first().and_then(|w| w.file.clone()))
         .map_or("-".to_string(), |p| p.display().to_string());
@@ -93,7 +93,7 @@ pub fn render_paper(t: &DesignTable) -> Option<String> {
 }
 
 /// Any table as text: its design, then every visited row decoded
-/// ([`qavoid::design::state::describe_row`]) with its values, visits and greedy column.
+/// ([`qavoid::flight::sense::state::describe_row`]) with its values, visits and greedy column.
 pub fn render_design(t: &DesignTable) -> String {
     let d = t.design();
     let m = &t.meta;
@@ -107,7 +107,7 @@ pub fn render_design(t: &DesignTable) -> String {
         m.seed,
         m.episodes,
         if m.interrupted { " (interrupted)" } else { "" },
-        qavoid::provenance::design_config(m)
+        qavoid::offline::provenance::design_config(m)
             .map(|c| format!("{:?}", c.sim.fidelity))
             .unwrap_or_else(|e| e.to_string()),
         m.worlds.len(),
@@ -143,7 +143,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Err(super::common::InputError(why).into());
     }
     // A table of the paper design is printed the paper's way; any other row by row.
-    let t = qavoid::provenance::load_table(&args.qtable)?;
+    let t = qavoid::offline::provenance::load_table(&args.qtable)?;
     print!("{}", render_paper(&t).unwrap_or_else(|| render_design(&t)));
     Ok(())
 }

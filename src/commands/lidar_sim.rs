@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use anyhow::Context;
-use qavoid::link::address::Address;
+use qavoid::flight::link::address::Address;
 use qavoid_sitl::autopilot::{Profile, ServerConfig};
 use qavoid_sitl::lidar_sim::{self, LidarSim, LidarSimConfig, LidarSimError};
 use qavoid_sitl::sim::SimConfig;
@@ -77,10 +77,12 @@ fn parse_spawn(s: &str) -> Result<(f64, f64), InputError> {
 
 /// Checks every argument and the files into the lidar, and the address to connect to.
 fn resolve(args: &Args) -> anyhow::Result<(LidarSim, String)> {
-    let address: Address = args
-        .connect
-        .parse()
-        .map_err(|e: qavoid::link::address::AddressError| InputError(format!("--connect: {e}")))?;
+    let address: Address =
+        args.connect
+            .parse()
+            .map_err(|e: qavoid::flight::link::address::AddressError| {
+                InputError(format!("--connect: {e}"))
+            })?;
     if !(args.speedup.is_finite() && (0.01..=1000.0).contains(&args.speedup)) {
         return Err(
             InputError(format!("--speedup {}: expected 0.01 to 1000", args.speedup)).into(),

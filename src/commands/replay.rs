@@ -4,8 +4,8 @@
 //! LOCAL_POSITION_NED + ATTITUDE and OBSTACLE_DISTANCE or DISTANCE_SENSOR plays: a qavoid
 //! tlog, PX4's or ArduPilot's. With `--qtable` (the paper's table or a design table) the page
 //! shows that table's Q-values at every scan and what it would have decided there: its
-//! proposal through the mission's own decision step (`qavoid::mission::decide_once`, the ONE
-//! decision rule `qavoid::safety::choose`), with the shield and, with `--world`, the fence.
+//! proposal through the mission's own decision step (`qavoid::flight::mission::decide_once`, the ONE
+//! decision rule `qavoid::flight::safety::choose`), with the shield and, with `--world`, the fence.
 //!
 //! A damaged tlog plays up to the damage, then says where it stopped (byte offset, record
 //! number); a record whose CRC fails is skipped and counted, as a link would.
@@ -19,10 +19,12 @@ use anyhow::Context;
 use qavoid_sitl::contract::tlog::{TlogError, TlogReader};
 
 use crate::commands::common::InputError;
-use qavoid::mission::{DecisionRecord, MissionStats};
+use qavoid::flight::feed::publish::Publisher;
+use qavoid::flight::feed::sample::EventView;
+use qavoid::flight::mission::{DecisionRecord, MissionStats};
+use qavoid::flight::safety::SafetyRules;
 use qavoid::monitor::tap::{Tap, WhatIf};
-use qavoid::monitor::{self, Decoder, EventView, Monitor, Publisher, Scene, Source, WorldView};
-use qavoid::safety::SafetyRules;
+use qavoid::monitor::{self, Decoder, Monitor, Scene, Source, WorldView};
 
 /// Arguments of `qavoid replay`.
 #[derive(clap::Args, Debug)]
@@ -66,7 +68,7 @@ pub struct Args {
     pub exit_at_end: bool,
     /// The ground rule the flight flew with (`qavoid fly --ground-clearance-m`, the same
     /// default): the scans are rebuilt as the companion saw them. 0 keeps every return.
-    #[arg(long, value_name = "M", default_value_t = qavoid::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
+    #[arg(long, value_name = "M", default_value_t = qavoid::flight::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
     pub ground_clearance_m: f64,
 }
 
@@ -96,10 +98,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => Some(qavoid_sitl::world::World::load(p)?),
         None => None,
     };
-    let fence = world.as_ref().map(|w| qavoid::env::fence_of(&w.bounds));
+    let fence = world
+        .as_ref()
+        .map(|w| qavoid::offline::env::fence_of(&w.bounds));
     let table = match &args.qtable {
         // The training record checked too (as evaluation loads a table): the shield reads it.
-        Some(p) => Some(qavoid::provenance::load_table(p)?),
+        Some(p) => Some(qavoid::offline::provenance::load_table(p)?),
         None => None,
     };
     if let (Some(t), Some(p)) = (&table, &args.qtable) {
@@ -119,16 +123,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let shield_distance_m = match (args.no_shield, args.shield_distance_m) {
                 (true, _) => None,
                 (false, Some(m)) => {
-                    qavoid::safety::check_shield_distance_m(
+                    qavoid::flight::safety::check_shield_distance_m(
                         "--shield-distance-m",
                         m,
-                        qavoid::provenance::sim(&t.meta)?.lidar.range_m,
+                        qavoid::offline::provenance::sim(&t.meta)?.lidar.range_m,
                     )
                     .map_err(InputError)?;
                     Some(m)
                 }
                 (false, None) => Some(
-                    qavoid::provenance::design_config(&t.meta)?
+                    qavoid::offline::provenance::design_config(&t.meta)?
                         .reward
                         .d_collision_m,
                 ),
@@ -154,7 +158,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let ground = qavoid::ground::GroundFilter::from_flag(
+    let ground = qavoid::flight::ground::GroundFilter::from_flag(
         "--ground-clearance-m",
         args.ground_clearance_m,
         None,
@@ -242,7 +246,7 @@ pub fn play(
     mut reader: TlogReader,
     speed: f64,
     target_system: Option<u8>,
-    ground: Option<qavoid::ground::GroundFilter>,
+    ground: Option<qavoid::flight::ground::GroundFilter>,
     mut what_if: Option<&mut WhatIf>,
     mut log: Option<&mut dyn std::io::Write>,
     mut publisher: Option<&mut Publisher>,
@@ -290,8 +294,8 @@ pub fn play(
                     });
                 }
                 if let Some(w) = log.as_deref_mut() {
-                    let e = qavoid::mission::Event::Decision(Box::new(d.clone()));
-                    qavoid::link::pilot::write_event(w, t_s, &e);
+                    let e = qavoid::flight::mission::Event::Decision(Box::new(d.clone()));
+                    qavoid::flight::link::pilot::write_event(w, t_s, &e);
                 }
                 decision = Some(d);
             }

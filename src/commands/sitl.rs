@@ -290,7 +290,8 @@ fn watch(
     world: &World,
     world_name: &str,
 ) -> anyhow::Result<Watch> {
-    use qavoid::monitor::{tap::Tap, Decoder, Monitor, Scene, Source, WorldView};
+    use qavoid::monitor::tap::Tap;
+    use qavoid::monitor::{Decoder, Monitor, Scene, Source, WorldView};
     let socket = std::net::UdpSocket::bind("127.0.0.1:0")
         .context("cannot open the monitor's loopback socket")?;
     socket

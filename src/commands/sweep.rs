@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use crate::commands::common::InputError;
-use qavoid::sweep::{collect, csv, leaderboard, Grid};
+use qavoid::offline::sweep::{collect, csv, leaderboard, Grid};
 
 /// Arguments of `qavoid sweep`.
 #[derive(clap::Args, Debug)]

@@ -10,11 +10,11 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 
 use super::common::{classify_env_error, FidelityArg, InputError};
-use qavoid::design::train::DesignTrainOptions;
-use qavoid::design::train_seeds::train_seeds;
-use qavoid::eval::EvalOptions;
-use qavoid::record::EpisodeLog;
-use qavoid::train::{run_seed, run_seeds, seed_dir, TrainOptions};
+use qavoid::offline::eval::paper::EvalOptions;
+use qavoid::offline::record::EpisodeLog;
+use qavoid::offline::train::design::DesignTrainOptions;
+use qavoid::offline::train::design_seeds::train_seeds;
+use qavoid::offline::train::paper::{run_seed, run_seeds, seed_dir, TrainOptions};
 
 /// Arguments of `qavoid train`.
 #[derive(clap::Args, Debug)]
@@ -53,13 +53,13 @@ pub struct Args {
     /// layout to train for (`design.sensor`: the lidar as the vehicle sends it): beams360 (the
     /// simulator's), obstacle_distance72 (PX4's OBSTACLE_DISTANCE), distance_sensor8
     /// (ArduPilot's 8 proximity sectors).
-    #[arg(long, value_name = "LAYOUT", value_parser = qavoid::design::SensorLayout::parse)]
-    pub sensor: Option<qavoid::design::SensorLayout>,
+    #[arg(long, value_name = "LAYOUT", value_parser = qavoid::flight::sense::sensor::SensorLayout::parse)]
+    pub sensor: Option<qavoid::flight::sense::sensor::SensorLayout>,
 }
 
-fn classify_run_error(e: qavoid::train::RunError) -> anyhow::Error {
+fn classify_run_error(e: qavoid::offline::train::paper::RunError) -> anyhow::Error {
     match e {
-        qavoid::train::RunError::Env(e) => classify_env_error(e),
+        qavoid::offline::train::paper::RunError::Env(e) => classify_env_error(e),
         other => other.into(),
     }
 }
@@ -166,7 +166,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
     let k = args.seeds.unwrap_or(1);
     let seeds: Vec<u64> = (0..k as u64).map(|i| args.seed + i).collect();
-    qavoid::train::check_run_dir(&dir, &seeds)?;
+    qavoid::offline::train::paper::check_run_dir(&dir, &seeds)?;
     let stop = stop_on_ctrl_c();
     opts.episodes = Some(episodes);
     opts.stop = Some(stop.clone());
@@ -304,7 +304,7 @@ fn run_design(args: Args) -> anyhow::Result<()> {
     let seeds: Vec<u64> = (0..k as u64).map(|i| args.seed + i).collect();
     for s in &seeds {
         qavoid_sitl::contract::config::check_output_file(
-            &qavoid::train::seed_dir(&dir, *s).join("qtable.json"),
+            &qavoid::offline::train::paper::seed_dir(&dir, *s).join("qtable.json"),
         )?;
     }
     let threads = args
@@ -331,7 +331,7 @@ fn run_design(args: Args) -> anyhow::Result<()> {
         }
     })
     .map_err(|e| match e {
-        qavoid::design::train::DesignTrainError::Env(e) => classify_env_error(e),
+        qavoid::offline::train::design::DesignTrainError::Env(e) => classify_env_error(e),
         other => other.into(),
     })?;
     for r in &runs {

@@ -7,8 +7,8 @@
 //! Every flag using these must also say `allow_hyphen_values = true`: without it clap reads
 //! `-10,10` as an unknown short option.
 
-use qavoid::goal::geo::{LatLon, PointNe};
-use qavoid::safety::Fence;
+use qavoid::flight::goal::geo::{LatLon, PointNe};
+use qavoid::flight::safety::Fence;
 use qavoid_sitl::autopilot::{GeoPoint, Spawn};
 
 /// `value` as `names.len()` comma-separated finite numbers, the last `optional` of which may be

@@ -3,7 +3,7 @@
 //! pose, the lidar returns, the state they give and its Q-values, the last decision, mode,
 //! link health, lidar age, the sense-to-act histogram, events). JSON, serde.
 //!
-//! The flying side publishes a [`Sample`] (`super::sample`): plain data it already holds,
+//! The flying side publishes a [`Sample`] (`crate::flight::feed::sample`): plain data it already holds,
 //! copied in microseconds. Turning it into a frame (perception's decode, the Q-row, the
 //! histogram, JSON) is the monitor thread's work here, off the sense-to-act path.
 //!
@@ -12,17 +12,17 @@
 use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::world::{Obstacle, Rect, World};
 
-use super::sample::{EventView, Sample};
-use crate::agent::actions::Action;
 use crate::config::PerceptionConfig;
-use crate::design::policy::DesignPolicy;
-use crate::design::state::StateDesign;
-use crate::design::table::DesignTable;
-use crate::mission::MissionStats;
-use crate::perception::{state_of, State};
-use crate::pose::Pose;
-use crate::safety::Fence;
-use crate::summary::LatencyHistogram;
+use crate::flight::feed::sample::{EventView, Sample};
+use crate::flight::mission::MissionStats;
+use crate::flight::policy::actions::Action;
+use crate::flight::policy::design_policy::DesignPolicy;
+use crate::flight::policy::table::DesignTable;
+use crate::flight::pose::Pose;
+use crate::flight::safety::Fence;
+use crate::flight::sense::perception::{state_of, State};
+use crate::flight::sense::state::StateDesign;
+use crate::flight::summary::LatencyHistogram;
 
 /// Where the frames come from (the page says it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -127,7 +127,7 @@ pub struct DecisionView {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct LinkView {
     pub heartbeat_age_s: Option<f64>,
-    /// No HEARTBEAT for [`crate::mission::HEARTBEAT_LOST_TIMEOUT_S`].
+    /// No HEARTBEAT for [`crate::flight::mission::HEARTBEAT_LOST_TIMEOUT_S`].
     pub lost: bool,
     pub ignored_foreign: u64,
     pub lidar_rejected: u64,
@@ -347,7 +347,7 @@ impl Decoder {
                 heartbeat_age_s: s.heartbeat_age_s.map(|a| round_to(a, 1e3)),
                 lost: s
                     .heartbeat_age_s
-                    .is_none_or(|a| a > crate::mission::HEARTBEAT_LOST_TIMEOUT_S),
+                    .is_none_or(|a| a > crate::flight::mission::HEARTBEAT_LOST_TIMEOUT_S),
                 ignored_foreign: s.ignored_foreign,
                 lidar_rejected: s.lidar_rejected,
             },
@@ -381,7 +381,9 @@ mod tests {
     fn a_frame_encodes_the_pose_returns_state_and_q_row() {
         // GIVEN a table whose row for "near ahead" prefers left, and a sample with a return
         // 1.0 m dead ahead
-        let mut table = crate::agent::qtable::V1Table::new(crate::agent::qtable::tests::meta());
+        let mut table = crate::flight::policy::qtable::V1Table::new(
+            crate::flight::policy::qtable::tests::meta(),
+        );
         let scan = scan_with_return_ahead(1.0);
         let st = state_of(&scan, &table.meta.config.perception);
         table.set(st, Action::Left, 0.75);
@@ -426,8 +428,8 @@ mod tests {
     #[test]
     fn a_design_table_gives_its_own_columns_its_row_and_no_paper_digits() {
         // GIVEN a design table: 4 sectors x 2 bins, five headings, a value in one column
-        use crate::design::config::LongFlightConfig;
-        use crate::design::state::SectorState;
+        use crate::flight::sense::state::SectorState;
+        use crate::offline::train::long_flight::LongFlightConfig;
         let mut config = LongFlightConfig::paper("w.toml");
         config.design.state = StateDesign::Sectors(SectorState {
             fov_deg: 180.0,
@@ -439,7 +441,7 @@ mod tests {
             near_bins_m: vec![],
         });
         config.design.actions.headings_deg = vec![0.0, 45.0, -45.0, 90.0, -90.0];
-        let mut table = crate::fixtures::design_table(config);
+        let mut table = crate::offline::fixtures::design_table(config);
         let scan = scan_with_return_ahead(1.0);
         let mut policy = DesignPolicy::new(table.clone());
         let row = policy.row(&scan);
@@ -470,27 +472,27 @@ mod tests {
     fn a_goal_table_shows_the_row_its_last_decision_read_with_the_goal() {
         // GIVEN a goal-conditioned table, aimed at a goal 20 m east, with a value in the row
         // its decision reads (the obstacle row times the goal digits, plus the goal's digit)
-        use crate::design::config::LongFlightConfig;
-        use crate::goal::features::GoalStateDesign;
+        use crate::flight::goal::features::GoalStateDesign;
+        use crate::offline::train::long_flight::LongFlightConfig;
         let mut config = LongFlightConfig::paper("w.toml");
         config.design.goal = Some(GoalStateDesign::default());
-        let mut table = crate::fixtures::design_table(config);
+        let mut table = crate::offline::fixtures::design_table(config);
         let scan = scan_with_return_ahead(1.0);
         let pose = Pose {
             pos_ned_m: qavoid_sitl::contract::geometry::Vec3::new(0.0, 0.0, -2.0),
             yaw_rad: 0.0,
         };
         let mut policy = DesignPolicy::new(table.clone());
-        policy.set_goal(Some(crate::goal::geo::PointNe::new(0.0, 20.0)));
+        policy.set_goal(Some(crate::flight::goal::geo::PointNe::new(0.0, 20.0)));
         let obstacle_row = policy.row(&scan);
         let row = policy.row_at(obstacle_row, &pose);
         table.set(row, 2, 0.7);
         policy.table = table.clone();
-        let decision = crate::mission::decide_once(
+        let decision = crate::flight::mission::decide_once(
             &mut policy,
             &scan,
             &pose,
-            &crate::safety::SafetyRules::NONE,
+            &crate::flight::safety::SafetyRules::NONE,
             1.0,
             &mut Default::default(),
         );

@@ -1,5 +1,5 @@
 //! The hub between a flying loop and the browsers. The loop holds a [`Publisher`]
-//! (`super::publish`: a non-blocking, bounded, drop-oldest push). The monitor thread's
+//! (`crate::flight::feed::publish`: a non-blocking, bounded, drop-oldest push). The monitor thread's
 //! [`Hub::pump`] drains it: decodes, encodes JSON, keeps a
 //! bounded thinned history (a new tab can scrub back over the whole flight) and broadcasts each
 //! frame; a client that lags more than [`CLIENT_BACKLOG`] frames skips to the newest.
@@ -8,9 +8,9 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
 use super::frame::{Decoder, Scene};
-use super::publish::{lock, Counters, Publisher, Queue};
-use super::sample::EventView;
-use crate::summary::Thinned;
+use crate::flight::feed::publish::{lock, Counters, Publisher, Queue};
+use crate::flight::feed::sample::EventView;
+use crate::flight::summary::Thinned;
 
 /// Frames a client may fall behind before it skips to the newest.
 pub const CLIENT_BACKLOG: usize = 32;
@@ -142,9 +142,9 @@ impl Hub {
 #[cfg(test)]
 mod tests {
     use super::super::frame::Source;
-    use super::super::publish::{PUBLISH_PERIOD_S, QUEUE_CAPACITY};
-    use super::super::sample::Sample;
     use super::*;
+    use crate::flight::feed::publish::{PUBLISH_PERIOD_S, QUEUE_CAPACITY};
+    use crate::flight::feed::sample::Sample;
 
     fn sample(t_s: f64) -> Sample {
         Sample {

@@ -29,7 +29,7 @@ use tokio::sync::broadcast::error::RecvError;
 
 use super::frame::{Decoder, Scene};
 use super::hub::{Hub, Snapshot};
-use super::publish::{Counters, Publisher, PUBLISH_PERIOD_S};
+use crate::flight::feed::publish::{Counters, Publisher, PUBLISH_PERIOD_S};
 
 /// `--monitor` without a value.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";

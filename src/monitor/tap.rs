@@ -12,13 +12,13 @@ use mavlink::MavHeader;
 use qavoid_sitl::autopilot::codec::Framer;
 use qavoid_sitl::contract::scan::Scan;
 
-use super::sample::{sample_of, EventView, Sample};
-use crate::design::policy::DesignPolicy;
-use crate::design::table::DesignTable;
-use crate::link::telemetry::Telemetry;
-use crate::mission::{decide_once, DecisionRecord, MissionStats};
-use crate::pose::Pose;
-use crate::safety::SafetyRules;
+use crate::flight::feed::sample::{sample_of, EventView, Sample};
+use crate::flight::link::telemetry::Telemetry;
+use crate::flight::mission::{decide_once, DecisionRecord, MissionStats};
+use crate::flight::policy::design_policy::DesignPolicy;
+use crate::flight::policy::table::DesignTable;
+use crate::flight::pose::Pose;
+use crate::flight::safety::SafetyRules;
 
 /// What a table would have decided (`qavoid replay --qtable`): at each scan, its proposal
 /// goes through [`decide_once`], the mission's own step (the ONE decision rule,
@@ -91,7 +91,7 @@ impl Tap {
 
     /// The same tap with flight's ground rule (`qavoid fly --ground-clearance-m`): the scans
     /// it shows and decides on are the ones the flight decided on.
-    pub fn with_ground(mut self, ground: Option<crate::ground::GroundFilter>) -> Self {
+    pub fn with_ground(mut self, ground: Option<crate::flight::ground::GroundFilter>) -> Self {
         self.telemetry.ground = ground;
         self
     }

@@ -189,7 +189,7 @@ fn ctrl_c_stops_training_cleanly_and_keeps_the_table() {
     // THEN it exits cleanly, and the table trained so far is on disk, marked interrupted
     assert!(o.status.success(), "{rest}");
     assert!(rest.contains("Ctrl-C"), "{rest}");
-    let t = qavoid::design::DesignTable::load(&out.join("qtable.json")).unwrap();
+    let t = qavoid::flight::policy::table::DesignTable::load(&out.join("qtable.json")).unwrap();
     assert!(t.meta.interrupted);
     assert!(t.meta.episodes > 0 && t.meta.episodes < 100_000_000);
     let csv = std::fs::read_to_string(out.join("training.csv")).unwrap();
@@ -245,10 +245,11 @@ fn train_design_takes_the_sensor_layout_from_the_command_line() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     // THEN the table records that layout (what `qavoid fly` checks against the vehicle)
-    let t = qavoid::design::DesignTable::load(&d.path().join("seed-1/qtable.json")).unwrap();
+    let t = qavoid::flight::policy::table::DesignTable::load(&d.path().join("seed-1/qtable.json"))
+        .unwrap();
     assert_eq!(
         t.design().sensor,
-        qavoid::design::SensorLayout::DistanceSensor8
+        qavoid::flight::sense::sensor::SensorLayout::DistanceSensor8
     );
     // AND an unknown layout is bad input naming the ones there are
     let o = qavoid(&[

@@ -8,17 +8,17 @@ use std::path::Path;
 use std::sync::Arc;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
-use qavoid::agent::policy::{Policy, Proposal};
-use qavoid::link::address::Address;
-use qavoid::link::connection::Link;
-use qavoid::link::limits::read_limits;
-use qavoid::link::pilot::{fly, FlightReport};
-use qavoid::mission::cruise::{
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::connection::Link;
+use qavoid::flight::link::limits::read_limits;
+use qavoid::flight::link::pilot::{fly, FlightReport};
+use qavoid::flight::mission::cruise::{
     CruiseDecision, CruiseSettings, CruiseSpec, CruiseView, CRUISE_DECISION_PERIOD_S,
 };
-use qavoid::mission::settings::FlightSettings;
-use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
-use qavoid::pose::Pose;
+use qavoid::flight::mission::settings::FlightSettings;
+use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::policy::proposal::{Policy, Proposal};
+use qavoid::flight::pose::Pose;
 use qavoid_sitl::autopilot::{Profile, RunStats, Server};
 use qavoid_sitl::contract::scan::Scan;
 use qavoid_sitl::sim::SimConfig;
@@ -174,7 +174,7 @@ async fn at_speed_up_10_the_companion_streams_at_20_hz_of_the_vehicles_time() {
     let dir = tempfile::tempdir().unwrap();
     let tlog = dir.path().join("flight.tlog");
     let mut mission =
-        qavoid::env::mission_in(&FlightSettings::of(&opts.config), &opts.world, Some(12));
+        qavoid::offline::env::mission_in(&FlightSettings::of(&opts.config), &opts.world, Some(12));
     mission.land_at_end = false;
     // WHEN the companion flies 12 stop-and-go decisions
     let (r, sitl, _) = flight(
@@ -218,7 +218,7 @@ async fn at_speed_up_10_the_companion_streams_at_20_hz_of_the_vehicles_time() {
 /// A cruise mission: `decisions` at the default rate, no shield (the scripted rule has none).
 fn cruise_mission(world: &World, decisions: u32) -> MissionConfig {
     let settings = FlightSettings::load(Path::new("configs/paper.toml")).unwrap();
-    let mut m = qavoid::env::mission_in(&settings, world, Some(decisions));
+    let mut m = qavoid::offline::env::mission_in(&settings, world, Some(decisions));
     m.shield = false;
     m.land_at_end = false;
     m.cruise = Some(CruiseSettings {

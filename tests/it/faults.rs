@@ -6,13 +6,16 @@ use std::process::{Command, Output};
 use std::sync::{Arc, OnceLock};
 
 use qavoid::config::{Fidelity, PaperConfig};
-use qavoid::design::{DesignPolicy, DesignTable};
-use qavoid::eval::{evaluate, evaluate_faulted, evaluate_shielded, EvalOptions, EvalReport};
-use qavoid::faults::SensorFaults;
-use qavoid::fixtures::decide_once;
-use qavoid::mission::settings::FlightSettings;
-use qavoid::mission::MissionConfig;
-use qavoid::train::{train, TrainOptions};
+use qavoid::flight::mission::settings::FlightSettings;
+use qavoid::flight::mission::MissionConfig;
+use qavoid::flight::policy::design_policy::DesignPolicy;
+use qavoid::flight::policy::table::DesignTable;
+use qavoid::offline::eval::paper::{
+    evaluate, evaluate_faulted, evaluate_shielded, EvalOptions, EvalReport,
+};
+use qavoid::offline::faults::SensorFaults;
+use qavoid::offline::fixtures::decide_once;
+use qavoid::offline::train::paper::{train, TrainOptions};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
 
@@ -349,9 +352,11 @@ fn evaluation_and_the_mission_take_the_same_decisions_on_the_same_starts() {
     let cfg = MissionConfig {
         shield_distance_m: 3.0,
         fence: None,
-        ..qavoid::env::mission_in(
-            &FlightSettings::of(&qavoid::provenance::paper_config(&t.meta).unwrap()),
-            &qavoid::provenance::world(&t.meta).unwrap().unwrap(),
+        ..qavoid::offline::env::mission_in(
+            &FlightSettings::of(&qavoid::offline::provenance::paper_config(&t.meta).unwrap()),
+            &qavoid::offline::provenance::world(&t.meta)
+                .unwrap()
+                .unwrap(),
             None,
         )
     };

@@ -85,10 +85,12 @@ fn load(kind: Kind, path: &Path) -> Result<(), String> {
         Kind::World => World::load(path).map(|_| ()),
         Kind::Vehicle => SimConfig::load(path).map(|_| ()),
         Kind::Autopilot => ProfileFile::load(path).map(|_| ()),
-        Kind::LongFlight => qavoid::design::LongFlightConfig::load(path).map(|_| ()),
-        Kind::Suite => qavoid::suite::Suite::load(path).map(|_| ()),
-        Kind::Grid => qavoid::sweep::Grid::load(path).map(|_| ()),
-        Kind::Waypoints => qavoid::goal::route::WaypointFile::load(path)
+        Kind::LongFlight => {
+            qavoid::offline::train::long_flight::LongFlightConfig::load(path).map(|_| ())
+        }
+        Kind::Suite => qavoid::offline::suite::Suite::load(path).map(|_| ()),
+        Kind::Grid => qavoid::offline::sweep::Grid::load(path).map(|_| ()),
+        Kind::Waypoints => qavoid::flight::goal::route::WaypointFile::load(path)
             .and_then(|w| w.route(path, None))
             .map(|_| ()),
     };
@@ -333,9 +335,9 @@ fn assert_bad_input(o: &Output, what: &str, needles: &[&str]) {
 
 /// A good table (the paper config and world, a few values set) saved as `dir/name`.
 fn good_table(dir: &Path, name: &str) -> PathBuf {
-    use qavoid::agent::qtable::{TableMeta, V1Table};
-    use qavoid::agent::Action;
-    use qavoid::perception::State;
+    use qavoid::flight::policy::actions::Action;
+    use qavoid::flight::policy::qtable::{TableMeta, V1Table};
+    use qavoid::flight::sense::perception::State;
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let config = PaperConfig::load(&root.join("configs/paper.toml")).unwrap();
     let world = World::load(&root.join("configs/worlds/paper.toml")).unwrap();
@@ -348,8 +350,8 @@ fn good_table(dir: &Path, name: &str) -> PathBuf {
         seed: 1,
         world_name: world.name.clone(),
         world_path: "configs/worlds/paper.toml".into(),
-        world: qavoid::provenance::record(&world),
-        sim: qavoid::provenance::record(&sim),
+        world: qavoid::offline::provenance::record(&world),
+        sim: qavoid::offline::provenance::record(&sim),
         episodes: 1,
         interrupted: false,
     });

@@ -5,15 +5,15 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
-use qavoid::agent::policy::{Policy, Proposal};
-use qavoid::agent::Action;
-use qavoid::fixtures::{mission_config, step};
-use qavoid::link::address::Address;
-use qavoid::link::connection::Link;
-use qavoid::link::pilot::{fly, FlightReport};
-use qavoid::mission::{AutopilotKind, MissionConfig, Outcome};
-use qavoid::pose::Pose;
-use qavoid::safety::Fence;
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::connection::Link;
+use qavoid::flight::link::pilot::{fly, FlightReport};
+use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::policy::actions::Action;
+use qavoid::flight::policy::proposal::{Policy, Proposal};
+use qavoid::flight::pose::Pose;
+use qavoid::flight::safety::Fence;
+use qavoid::offline::fixtures::{mission_config, step};
 use qavoid_sitl::contract::geometry::{wrap_180, Vec3};
 use qavoid_sitl::contract::scan::Scan;
 
@@ -466,13 +466,13 @@ async fn the_fly_command_flies_a_trained_table_and_writes_its_outputs() {
     // GIVEN a table trained with the library and a PX4-like peer
     let dir = tempfile::tempdir().unwrap();
     let table = dir.path().join("qtable.json");
-    let opts = qavoid::train::TrainOptions::from_files(
+    let opts = qavoid::offline::train::paper::TrainOptions::from_files(
         std::path::Path::new("configs/paper.toml"),
         None,
         3,
     )
     .unwrap();
-    qavoid::train::train(&opts, &mut |_| {})
+    qavoid::offline::train::paper::train(&opts, &mut |_| {})
         .unwrap()
         .table
         .save(&table)
@@ -533,8 +533,8 @@ async fn the_fly_command_flies_a_trained_table_and_writes_its_outputs() {
 /// test with the library's own trainer, the paper world, the PX4 and ArduPilot profiles.
 mod sitl {
     use super::*;
-    use qavoid::mission::settings::FlightSettings;
-    use qavoid::train::TrainOptions;
+    use qavoid::flight::mission::settings::FlightSettings;
+    use qavoid::offline::train::paper::TrainOptions;
     use qavoid_sitl::autopilot::{Profile as ApProfile, RunStats, Server};
 
     use crate::support::{loopback_config, start, trained, Running};
@@ -565,7 +565,7 @@ mod sitl {
     fn paper_mission(kind: AutopilotKind, opts: &TrainOptions, decisions: u32) -> MissionConfig {
         MissionConfig {
             autopilot: kind,
-            ..qavoid::env::mission_in(
+            ..qavoid::offline::env::mission_in(
                 &FlightSettings::of(&opts.config),
                 &opts.world,
                 Some(decisions),

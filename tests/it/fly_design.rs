@@ -8,16 +8,17 @@
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
 
-use qavoid::agent::policy::Policy;
-use qavoid::design::sensor::SensorLayout;
-use qavoid::design::train::{train, DesignTrainOptions};
-use qavoid::design::{DesignPolicy, DesignTable};
-use qavoid::link::address::Address;
-use qavoid::link::connection::Link;
-use qavoid::link::pilot::{fly, FlightReport};
-use qavoid::mission::settings::FlightSettings;
-use qavoid::mission::{AutopilotKind, Outcome};
-use qavoid::suite::Suite;
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::connection::Link;
+use qavoid::flight::link::pilot::{fly, FlightReport};
+use qavoid::flight::mission::settings::FlightSettings;
+use qavoid::flight::mission::{AutopilotKind, Outcome};
+use qavoid::flight::policy::design_policy::DesignPolicy;
+use qavoid::flight::policy::proposal::Policy;
+use qavoid::flight::policy::table::DesignTable;
+use qavoid::flight::sense::sensor::SensorLayout;
+use qavoid::offline::suite::Suite;
+use qavoid::offline::train::design::{train, DesignTrainOptions};
 use qavoid_sitl::autopilot::{Profile, RunStats, Server};
 use qavoid_sitl::sim::SimConfig;
 use qavoid_sitl::world::World;
@@ -88,11 +89,11 @@ async fn flight_logged(
     let (link, hb, id) = open_link(&addr, 1, None, None, 10.0).await;
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
-    let trained = qavoid::provenance::design_config(&table.meta)
+    let trained = qavoid::offline::provenance::design_config(&table.meta)
         .unwrap()
         .paper_config();
     let mut mission =
-        qavoid::env::mission_in(&FlightSettings::of(&trained), &world, Some(decisions));
+        qavoid::offline::env::mission_in(&FlightSettings::of(&trained), &world, Some(decisions));
     mission.autopilot = match profile {
         Profile::Px4 => AutopilotKind::Px4,
         Profile::ArduPilot => AutopilotKind::ArduPilot,
@@ -184,7 +185,7 @@ async fn one_thousand_decisions_in_an_unseen_forest_over_mavlink() {
     let log = d.path().join("decisions.jsonl");
     let (r, sitl) = flight_logged(px4, unseen_forest(), Profile::Px4, N, 10.0, Some(&log)).await;
     // eq. 12 on the scans the decisions saw: the nearest return under the collision distance
-    let d_collision_m = qavoid::provenance::design_config(&px4.meta)
+    let d_collision_m = qavoid::offline::provenance::design_config(&px4.meta)
         .unwrap()
         .reward
         .d_collision_m;

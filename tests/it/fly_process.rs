@@ -291,10 +291,10 @@ fn a_goal_table_for_other_sectors_is_refused_once_naming_the_command_that_trains
     // matters) and the ArduPilot-profile SITL, which sends 8 proximity sectors
     let d = tempfile::tempdir().unwrap();
     let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/goal.toml");
-    let mut o = qavoid::design::train::DesignTrainOptions::from_file(&config, 1).unwrap();
+    let mut o = qavoid::offline::train::design::DesignTrainOptions::from_file(&config, 1).unwrap();
     o.episodes = Some(50);
     let table = d.path().join("goal.json");
-    qavoid::design::train::train(&o, &mut |_| {})
+    qavoid::offline::train::design::train(&o, &mut |_| {})
         .unwrap()
         .table
         .save(&table)

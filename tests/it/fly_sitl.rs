@@ -12,19 +12,19 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use qavoid::agent::policy::{Policy, Proposal};
-use qavoid::agent::Action;
-use qavoid::design::DesignPolicy;
-use qavoid::fixtures::step;
-use qavoid::link::address::Address;
-use qavoid::link::codec;
-use qavoid::link::connection::{Link, LinkError};
-use qavoid::link::pilot::{fly, FlightReport};
-use qavoid::mission::settings::FlightSettings;
-use qavoid::mission::{AutopilotKind, Command, MissionConfig, Outcome};
-use qavoid::pose::Pose;
-use qavoid::safety::Fence;
-use qavoid::train::TrainOptions;
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::codec;
+use qavoid::flight::link::connection::{Link, LinkError};
+use qavoid::flight::link::pilot::{fly, FlightReport};
+use qavoid::flight::mission::settings::FlightSettings;
+use qavoid::flight::mission::{AutopilotKind, Command, MissionConfig, Outcome};
+use qavoid::flight::policy::actions::Action;
+use qavoid::flight::policy::design_policy::DesignPolicy;
+use qavoid::flight::policy::proposal::{Policy, Proposal};
+use qavoid::flight::pose::Pose;
+use qavoid::flight::safety::Fence;
+use qavoid::offline::fixtures::step;
+use qavoid::offline::train::paper::TrainOptions;
 use qavoid_sitl::autopilot::{Profile, RunStats, Server, Spawn};
 use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::contract::scan::Scan;
@@ -82,7 +82,7 @@ async fn client(to: SocketAddr, system_id: u8) -> (Arc<Link>, tokio::task::JoinH
 fn paper_mission(opts: &TrainOptions, decisions: u32) -> MissionConfig {
     MissionConfig {
         land_at_end: false,
-        ..qavoid::env::mission_in(
+        ..qavoid::offline::env::mission_in(
             &FlightSettings::of(&opts.config),
             &opts.world,
             Some(decisions),
@@ -433,7 +433,11 @@ fn wall_mission(world: &World, decisions: u32, shield: bool) -> MissionConfig {
     MissionConfig {
         land_at_end: false,
         shield,
-        ..qavoid::env::mission_in(&FlightSettings::of(&opts.config), world, Some(decisions))
+        ..qavoid::offline::env::mission_in(
+            &FlightSettings::of(&opts.config),
+            world,
+            Some(decisions),
+        )
     }
 }
 

@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use qavoid::design::train::{train, DesignTrainOptions};
+use qavoid::offline::train::design::{train, DesignTrainOptions};
 
 use crate::goals::{args, fly, serve};
 
@@ -87,11 +87,13 @@ async fn a_goal_table_flies_round_a_post_to_its_goal_and_refuses_to_fly_without_
 fn replaying_with_a_goal_table_is_refused_naming_why() {
     // GIVEN a goal-conditioned table (untrained: only its design matters) and a tlog
     let dir = tempfile::tempdir().unwrap();
-    let mut config = qavoid::design::LongFlightConfig::paper("w.toml");
-    config.design.goal = Some(qavoid::goal::features::GoalStateDesign::default());
+    let mut config = qavoid::offline::train::long_flight::LongFlightConfig::paper("w.toml");
+    config.design.goal = Some(qavoid::flight::goal::features::GoalStateDesign::default());
     config.goal = Some(Default::default());
     let table = dir.path().join("goal.json");
-    qavoid::fixtures::design_table(config).save(&table).unwrap();
+    qavoid::offline::fixtures::design_table(config)
+        .save(&table)
+        .unwrap();
     let tlog = dir.path().join("empty.tlog");
     std::fs::write(&tlog, b"").unwrap();
     // WHEN `qavoid replay --qtable` is asked what that table would have decided
@@ -123,26 +125,27 @@ fn goal_training_learns_to_reach_goals_it_never_trained_on() {
     assert!(rep.agent_steps > 20_000, "{}", rep.agent_steps);
     // WHEN it flies 6 goals in a development world of the training generators at a seed
     // training never draws, in physics with the shield, through the evaluation's follower
-    let suite = qavoid::suite::Suite::load(
+    let suite = qavoid::offline::suite::Suite::load(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/suites/goal-dev.toml"),
     )
     .unwrap();
     let world = std::sync::Arc::new(suite.suite.worlds[0].build(&suite.path).unwrap());
     let mut cfg = o.config.paper_config();
     cfg.sim.fidelity = qavoid::config::Fidelity::Physics;
-    let sim = qavoid::env::env_sim_config(&cfg, o.sim.clone());
-    let opts = qavoid::goal::eval::GoalEvalOptions {
+    let sim = qavoid::offline::env::env_sim_config(&cfg, o.sim.clone());
+    let opts = qavoid::offline::eval::goals::GoalEvalOptions {
         pairs: 6,
         ..Default::default()
     };
-    let mut env = qavoid::env::Env::new(&cfg, sim.clone(), world.clone(), opts.seed).unwrap();
-    let pairs = qavoid::goal::eval::goal_pairs(&mut env, &world, 2.0, &opts).unwrap();
-    let policy = qavoid::design::DesignPolicy::new(rep.table);
-    let runs = qavoid::goal::eval::fly_goals(
+    let mut env =
+        qavoid::offline::env::Env::new(&cfg, sim.clone(), world.clone(), opts.seed).unwrap();
+    let pairs = qavoid::offline::eval::goals::goal_pairs(&mut env, &world, 2.0, &opts).unwrap();
+    let policy = qavoid::flight::policy::design_policy::DesignPolicy::new(rep.table);
+    let runs = qavoid::offline::eval::goals::fly_goals(
         &cfg,
         sim,
         world,
-        qavoid::goal::eval::Pilot::Learned(&policy),
+        qavoid::offline::eval::goals::Pilot::Learned(&policy),
         &pairs,
         &opts,
     )

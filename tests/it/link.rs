@@ -407,7 +407,7 @@ pub mod fake {
                         *x = ray_range(cfg, p, v.yaw + cw, 8.0).map_or(801, |r| (r * 100.0) as u16);
                     }
                     out.push(MavMessage::OBSTACLE_DISTANCE(
-                        qavoid::fixtures::sitl_obstacle_distance((now * 1e6) as u64, d),
+                        qavoid::offline::fixtures::sitl_obstacle_distance((now * 1e6) as u64, d),
                     ));
                 }
                 Profile::ArduPilot => {
@@ -453,8 +453,8 @@ pub mod fake {
 use std::time::Duration;
 
 use fake::{FakeAutopilot, FakeConfig, Profile};
-use qavoid::link::address::Address;
-use qavoid::link::connection::Link;
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::connection::Link;
 
 #[tokio::test]
 async fn connects_detects_the_autopilot_sends_heartbeats_and_gets_streams() {
@@ -466,7 +466,7 @@ async fn connects_detects_the_autopilot_sends_heartbeats_and_gets_streams() {
     // WHEN the companion connects
     let (link, hb, id) = crate::support::open_link(&addr, 1, Some(&tlog), None, 5.0).await;
     // THEN it detects ArduPilot and its streams arrive once requested
-    assert_eq!(id.kind, qavoid::mission::AutopilotKind::ArduPilot);
+    assert_eq!(id.kind, qavoid::flight::mission::AutopilotKind::ArduPilot);
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
     tokio::time::sleep(Duration::from_millis(1200)).await;
@@ -531,12 +531,12 @@ async fn a_bad_address_is_a_clear_error() {
 
 #[test]
 fn an_obstacle_on_the_left_over_mavlink_is_seen_in_x1_and_x4() {
-    use qavoid::perception::{state_of, PerceptionConfig};
+    use qavoid::flight::sense::perception::{state_of, PerceptionConfig};
     // GIVEN our SITL's OBSTACLE_DISTANCE layout with a return 2 m away at 330° clockwise
     // (= 30° to the LEFT: element 65, centre 327.5°)
-    let mut m = qavoid::fixtures::sitl_obstacle_distance(1, [801; 72]);
+    let mut m = qavoid::offline::fixtures::sitl_obstacle_distance(1, [801; 72]);
     m.distances[65] = 200;
-    let mut asm = qavoid::link::lidar::ScanAssembler::new();
+    let mut asm = qavoid::flight::link::lidar::ScanAssembler::new();
     asm.add_obstacle_distance(&m, 0.0, 0.0).unwrap();
     let mut scan = qavoid_sitl::contract::scan::Scan::default();
     assert!(asm.scan(0.0, &mut scan));

@@ -544,7 +544,7 @@ async fn replay_of_a_flights_tlog_shows_the_same_flight_and_a_truncated_one_says
     // WHEN it is replayed with the flown table, as trained and as loaded and saved again,
     // each writing what it would have decided
     let v2 = dir.path().join("qtable-v2.json");
-    qavoid::design::DesignTable::load(&dir.path().join("qtable.json"))
+    qavoid::flight::policy::table::DesignTable::load(&dir.path().join("qtable.json"))
         .unwrap()
         .save(&v2)
         .unwrap();

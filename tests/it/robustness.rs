@@ -1,7 +1,7 @@
 //! Bad input never panics (issue 6), companion side: random bytes, truncated and garbled
 //! frames and CRC-valid frames with absurd fields into the companion's UDP receive path over
 //! loopback; afterwards it still accepts a good autopilot HEARTBEAT and OBSTACLE_DISTANCE.
-//! (The OBSTACLE_DISTANCE converter's own property tests live in `src/link/lidar.rs`.)
+//! (The OBSTACLE_DISTANCE converter's own property tests live in `src/flight/link/lidar.rs`.)
 
 use std::time::Duration;
 
@@ -9,14 +9,14 @@ use mavlink::dialects::ardupilotmega::{
     self as mav, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
 };
 use mavlink::{MAVLinkV2MessageRaw, MavHeader};
-use qavoid::link::address::Address;
-use qavoid::link::connection::Link;
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::connection::Link;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tokio::net::UdpSocket;
 use tokio::time::{timeout, Instant};
 
-use qavoid::fixtures::sitl_obstacle_distance;
+use qavoid::offline::fixtures::sitl_obstacle_distance;
 use qavoid_sitl::fixtures::bad_datagram;
 
 fn frame(seq: u8, msg: &MavMessage) -> Vec<u8> {

@@ -9,12 +9,12 @@ use std::time::Duration;
 
 use mav::MavMessage;
 use mavlink::dialects::ardupilotmega as mav;
-use qavoid::link::address::Address;
-use qavoid::link::connection::Link;
-use qavoid::link::pilot::fly;
-use qavoid::mission::settings::FlightSettings;
-use qavoid::mission::Outcome;
-use qavoid::train::TrainOptions;
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::connection::Link;
+use qavoid::flight::link::pilot::fly;
+use qavoid::flight::mission::settings::FlightSettings;
+use qavoid::flight::mission::Outcome;
+use qavoid::offline::train::paper::TrainOptions;
 use qavoid_sitl::autopilot::codec::Framer;
 use qavoid_sitl::autopilot::{Profile, Server};
 use qavoid_sitl::contract::scan::{Beam, Scan};
@@ -296,7 +296,8 @@ async fn a_signed_companion_flies_a_signed_sitl_with_zero_rejections() {
     let (link, hb, id) = open_link(&address, 1, None, Some(&key()), 10.0).await;
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
-    let cfg = qavoid::env::mission_in(&FlightSettings::of(&opts.config), &opts.world, Some(5));
+    let cfg =
+        qavoid::offline::env::mission_in(&FlightSettings::of(&opts.config), &opts.world, Some(5));
     let report = tokio::time::timeout(
         Duration::from_secs(90),
         fly(

@@ -10,11 +10,11 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
-use qavoid::design::DesignPolicy;
-use qavoid::link::address::Address;
-use qavoid::link::connection::Link;
-use qavoid::link::telemetry::AutopilotId;
-use qavoid::train::{train, TrainOptions};
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::connection::Link;
+use qavoid::flight::link::telemetry::AutopilotId;
+use qavoid::flight::policy::design_policy::DesignPolicy;
+use qavoid::offline::train::paper::{train, TrainOptions};
 use qavoid_sitl::autopilot::{
     AutopilotError, Endpoints, Profile, RunStats, Server, ServerConfig, UdpLinkConfig,
 };

@@ -9,12 +9,12 @@ use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::*;
 use mavlink::{MavHeader, MavlinkReader};
-use qavoid::fixtures::{mission_config, sitl_obstacle_distance, Scripted};
-use qavoid::link::address::Address;
-use qavoid::link::pilot::{fly, FlightReport, TICK_PERIOD_S};
-use qavoid::mission::{
+use qavoid::flight::link::address::Address;
+use qavoid::flight::link::pilot::{fly, FlightReport, TICK_PERIOD_S};
+use qavoid::flight::mission::{
     AutopilotKind, MissionConfig, Outcome, HEARTBEAT_LOST_TIMEOUT_S, LIDAR_STALE_TIMEOUT_S,
 };
+use qavoid::offline::fixtures::{mission_config, sitl_obstacle_distance, Scripted};
 use tokio::net::UdpSocket;
 use tokio::time::{sleep, Instant};
 

@@ -7,13 +7,14 @@ use std::sync::Arc;
 
 use rand::SeedableRng;
 
-use qavoid::agent::Action;
 use qavoid::config::{Fidelity, PaperConfig};
-use qavoid::design::{ActionDesign, DesignTable};
-use qavoid::env::Env;
-use qavoid::eval::{evaluate, evaluate_policy, EvalOptions};
-use qavoid::suite::eval::Pilot;
-use qavoid::train::{run_seed, run_seeds, train, TrainOptions};
+use qavoid::flight::policy::action_design::ActionDesign;
+use qavoid::flight::policy::actions::Action;
+use qavoid::flight::policy::table::DesignTable;
+use qavoid::offline::env::Env;
+use qavoid::offline::eval::paper::{evaluate, evaluate_policy, EvalOptions};
+use qavoid::offline::suite::eval::Pilot;
+use qavoid::offline::train::paper::{run_seed, run_seeds, train, TrainOptions};
 use qavoid_sitl::sim::{MoveResult, SimConfig};
 use qavoid_sitl::world::World;
 
@@ -267,7 +268,7 @@ fn the_map_aware_lookahead_bounds_the_learned_policy_from_above() {
     };
     let learned = evaluate(&r.table, None, &opts).unwrap().success_rate;
     // WHEN a planner that sees the true map flies the same starts
-    let cfg = qavoid::provenance::paper_config(&r.table.meta).unwrap();
+    let cfg = qavoid::offline::provenance::paper_config(&r.table.meta).unwrap();
     let actions = r.table.design().actions.clone();
     let bound = evaluate_policy(
         &cfg,

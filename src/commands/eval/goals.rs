@@ -1,5 +1,5 @@
 //! `qavoid eval --suite FILE --goals N`: N random start/goal pairs per suite world (goals
-//! 10-40 m away), flown by every goal pilot (`qavoid::goal::eval::GoalPilot`) on the same
+//! 10-40 m away), flown by every goal pilot (`qavoid::offline::eval::goals::GoalPilot`) on the same
 //! pairs, in the environment of the table given (its config and simulator); one Markdown row
 //! (or JSON) per world x pilot: reach rate, eq. 12 events, contacts, give-ups, time and path
 //! against the straight line, mean ground speed. `--seed` draws the pairs (the same seed, the
@@ -12,15 +12,15 @@ use std::sync::Arc;
 use qavoid_sitl::world::World;
 
 use super::super::common::InputError;
-use qavoid::design::cruise_eval::{fly_goals_cruise, CruiseRun};
-use qavoid::design::cruise_policy::CruisePolicy;
-use qavoid::design::policy::DesignPolicy;
-use qavoid::env::Env;
-use qavoid::goal::eval::{
+use qavoid::flight::policy::cruise_policy::CruisePolicy;
+use qavoid::flight::policy::design_policy::DesignPolicy;
+use qavoid::offline::env::Env;
+use qavoid::offline::eval::cruise::{fly_goals_cruise, CruiseRun};
+use qavoid::offline::eval::goals::{
     fly_goals, goal_pairs, GoalEvalOptions, GoalPilot, GoalRow, GoalRun, Pilot,
 };
-use qavoid::record::Trajectory;
-use qavoid::suite::Suite;
+use qavoid::offline::record::Trajectory;
+use qavoid::offline::suite::Suite;
 
 /// A goal's clearance from every obstacle surface, metres.
 pub const GOAL_CLEARANCE_M: f64 = 2.0;
@@ -33,9 +33,9 @@ enum Learned {
 
 /// The learned pilot of a table, `None` for a goal-free stop-and-go table (it only lends the
 /// first table's environment).
-fn learned(t: qavoid::design::DesignTable) -> anyhow::Result<Option<Learned>> {
+fn learned(t: qavoid::flight::policy::table::DesignTable) -> anyhow::Result<Option<Learned>> {
     if t.design().cruise.is_some() {
-        let ranges = qavoid::provenance::design_config(&t.meta)?
+        let ranges = qavoid::offline::provenance::design_config(&t.meta)?
             .cruise
             .unwrap_or_default()
             .response;
@@ -50,12 +50,12 @@ fn learned(t: qavoid::design::DesignTable) -> anyhow::Result<Option<Learned>> {
 
 /// The learned pilots of the first table and `more_tables`, in order.
 fn learned_pilots(
-    first: qavoid::design::DesignTable,
+    first: qavoid::flight::policy::table::DesignTable,
     more_tables: &[std::path::PathBuf],
 ) -> anyhow::Result<Vec<Learned>> {
     let mut tables = vec![learned(first)?];
     for p in more_tables {
-        tables.push(learned(qavoid::provenance::load_design_table(p)?)?);
+        tables.push(learned(qavoid::offline::provenance::load_design_table(p)?)?);
     }
     Ok(tables.into_iter().flatten().collect())
 }
@@ -80,11 +80,11 @@ pub fn run(
             .map_err(|e| InputError(format!("cannot create {}: {e}", d.display())))?;
     }
     let sf = Suite::load(suite_path)?;
-    let t = qavoid::provenance::load_table(table)?;
-    let mut cfg = qavoid::provenance::design_config(&t.meta)?.paper_config();
+    let t = qavoid::offline::provenance::load_table(table)?;
+    let mut cfg = qavoid::offline::provenance::design_config(&t.meta)?.paper_config();
     // Goals are flown in physics, as flight flies them, whatever the table trained in.
     cfg.sim.fidelity = qavoid::config::Fidelity::Physics;
-    let sim = qavoid::provenance::sim(&t.meta)?;
+    let sim = qavoid::offline::provenance::sim(&t.meta)?;
     // A goal-conditioned or cruise table flies too, on the same pairs; a goal-free one only
     // lends its environment (the baselines are not trained).
     let tables = learned_pilots(t, more_tables)?;
@@ -96,9 +96,12 @@ pub fn run(
         }))
         .collect();
     // (A world flown below the clearance keeps every return: the rule is off below it.)
-    let ground =
-        qavoid::ground::GroundFilter::from_flag("--ground-clearance-m", ground_clearance_m, None)
-            .map_err(InputError)?;
+    let ground = qavoid::flight::ground::GroundFilter::from_flag(
+        "--ground-clearance-m",
+        ground_clearance_m,
+        None,
+    )
+    .map_err(InputError)?;
     let opts = GoalEvalOptions {
         pairs,
         seed,
@@ -172,7 +175,7 @@ fn fly_cruise(
         &CruisePolicy,
         &Option<qavoid_sitl::control::ResponseRanges>,
     ),
-    pairs: &[(u64, qavoid::goal::geo::PointNe)],
+    pairs: &[(u64, qavoid::flight::goal::geo::PointNe)],
     opts: &GoalEvalOptions,
     pictures: Option<&Path>,
 ) -> anyhow::Result<GoalRow> {
@@ -235,7 +238,7 @@ fn draw(
             world.name
         )
     };
-    qavoid::figures::world_map(png, world, &trajectories, &[], &title)?;
+    qavoid::offline::figures::world_map(png, world, &trajectories, &[], &title)?;
     Ok(())
 }
 
@@ -264,7 +267,7 @@ fn draw_speed(png: &Path, world: &str, runs: &[CruiseRun]) -> anyhow::Result<()>
         })
         .collect();
     let title = format!("cruise speed along the path in {world} (physics)");
-    qavoid::design::cruise_plot::speed_along_path(png, &title, &series)?;
+    qavoid::offline::cruise_plot::speed_along_path(png, &title, &series)?;
     Ok(())
 }
 

@@ -10,12 +10,14 @@ use rand::SeedableRng;
 
 use qavoid_sitl::world::World;
 
-use qavoid::design::DesignTable;
-use qavoid::env::mix_seed;
-use qavoid::suite::eval::{fly_world, rows, survival, Pilot, SuiteOptions, SuiteRow, WorldFlights};
-use qavoid::suite::plot::{survival_curves, Curve};
-use qavoid::suite::Suite;
-use qavoid::train::Stats;
+use qavoid::flight::policy::table::DesignTable;
+use qavoid::offline::env::mix_seed;
+use qavoid::offline::suite::eval::{
+    fly_world, rows, survival, Pilot, SuiteOptions, SuiteRow, WorldFlights,
+};
+use qavoid::offline::suite::plot::{survival_curves, Curve};
+use qavoid::offline::suite::Suite;
+use qavoid::offline::train::paper::Stats;
 
 /// What `--suite` needs from the command line.
 pub struct SuiteArgs<'a> {
@@ -62,10 +64,10 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
     let tables: Vec<DesignTable> = a
         .tables
         .iter()
-        .map(|p| qavoid::provenance::load_table(p))
+        .map(|p| qavoid::offline::provenance::load_table(p))
         .collect::<Result<_, _>>()?;
     let first = &tables[0];
-    let first_config = qavoid::provenance::design_config(&first.meta)?;
+    let first_config = qavoid::offline::provenance::design_config(&first.meta)?;
     let fig = a
         .figure
         .clone()
@@ -97,7 +99,9 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
             (
                 format!("table {}", a.tables[i].display()),
                 i,
-                Pilot::Table(Box::new(qavoid::design::DesignPolicy::new(t.clone()))),
+                Pilot::Table(Box::new(
+                    qavoid::flight::policy::design_policy::DesignPolicy::new(t.clone()),
+                )),
             )
         })
         .collect();
@@ -120,7 +124,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         .collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let done = std::sync::Mutex::new(Vec::<(usize, usize, WorldFlights)>::new());
-    let failure = std::sync::Mutex::new(None::<qavoid::env::EnvError>);
+    let failure = std::sync::Mutex::new(None::<qavoid::offline::env::EnvError>);
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .min(2);
@@ -233,7 +237,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
             .find(|(p, q, _)| *p == 0 && *q == w)
             .expect("flown");
         let png = fig.with_file_name(format!("flights-{name}.png"));
-        qavoid::figures::world_map(
+        qavoid::offline::figures::world_map(
             &png,
             &worlds[w],
             &f.trajectories,

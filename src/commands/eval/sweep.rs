@@ -9,9 +9,9 @@ use std::time::Instant;
 use qavoid_sitl::world::World;
 
 use crate::commands::common::classify_env_error;
-use qavoid::design::DesignTable;
-use qavoid::eval::{evaluate_faulted, EvalOptions, EvalReport};
-use qavoid::faults::SensorFaults;
+use qavoid::flight::policy::table::DesignTable;
+use qavoid::offline::eval::paper::{evaluate_faulted, EvalOptions, EvalReport};
+use qavoid::offline::faults::SensorFaults;
 
 /// One fault level of the sweep.
 #[derive(Debug, Clone)]
@@ -170,7 +170,7 @@ pub fn run(
     let fidelity = match opts.fidelity {
         Some(f) => f,
         None => {
-            qavoid::provenance::paper_config(&tables[0].1.meta)?
+            qavoid::offline::provenance::paper_config(&tables[0].1.meta)?
                 .sim
                 .fidelity
         }

@@ -1,0 +1,393 @@
+//! Cruise mode (issue 19): decisions on the move. A cruise table decides at a fixed rate of
+//! vehicle time (`decision_hz`) from the latest scan, pose and velocity; a column is a heading
+//! change relative to the vehicle's heading and a speed level, and the answer is a
+//! [`CruiseCommand`] (a travel heading and a speed) that flight turns into a position target
+//! moving along the heading with a velocity feed-forward and the yaw along the travel
+//! ([`CruiseCommand::setpoint_at`]). The one decision rule that picks the command flown is
+//! [`crate::flight::safety::choose_cruise`], with the speed-aware brake of [`Brake`].
+//!
+//! The state knows the speed: every return is read as the room left beyond the vehicle's
+//! stopping distance at its current speed ([`Brake::stopping_m`]), then binned by the design's
+//! sector state, so one row means "this much room to spare" at any speed.
+//!
+//! `[design.cruise]` is one section because its parts only mean something together: a column
+//! is a speed flown for one decision period, the state's scaling is the brake's, and the shield
+//! brakes by the same model. Angles are degrees **left positive** relative to the heading (SPEC
+//! "Frames"); headings and yaw are NED (from north, clockwise). Pure code.
+
+use std::path::Path;
+
+use qavoid_sitl::contract::config::{Check, ConfigError};
+use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
+use qavoid_sitl::contract::scan::Scan;
+
+use crate::flight::policy::actions::ned_yaw_delta;
+use crate::flight::policy::proposal::ActionId;
+use crate::flight::pose::Pose;
+
+/// `[design.cruise]`: what a cruise table's columns fly and how fast it decides.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CruiseDesign {
+    /// Decisions per second of vehicle time (5-10 Hz: a decision per 0.1-0.2 s of travel).
+    pub decision_hz: f64,
+    /// Heading changes relative to the vehicle's heading, degrees, left positive.
+    pub headings_deg: Vec<f64>,
+    /// Speed levels, m/s, fastest first (e.g. cruise and slow; the brake is the stop).
+    pub speeds_mps: Vec<f64>,
+    /// The braking the shield and the state count on.
+    pub brake: Brake,
+}
+
+/// The stopping model of the speed-aware shield: how far the vehicle travels before it stands
+/// still once a decision brakes. Its latency includes the decision period: a way judged clear
+/// now is flown until the next decision can brake.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Brake {
+    /// Deceleration the vehicle is trusted to brake with, m/s² (at or below the autopilot's
+    /// acceleration limit: ArduPilot WPNAV_ACCEL 2.5, PX4 MPC_ACC_HOR 3).
+    pub decel_mps2: f64,
+    /// Time at full speed before braking starts, seconds: the command's latency plus one
+    /// decision period.
+    pub latency_s: f64,
+    /// Room kept beyond the stopping point to the nearest return, metres (body radius included).
+    pub margin_m: f64,
+    /// Half the width of the corridor the shield keeps clear along a heading, metres.
+    pub half_width_m: f64,
+}
+
+impl Brake {
+    /// Distance flown from speed `speed_mps` until standing still: the latency's travel plus
+    /// v²/2a. Metres.
+    pub fn stopping_m(&self, speed_mps: f64) -> f64 {
+        let v = speed_mps.max(0.0);
+        v * self.latency_s + v * v / (2.0 * self.decel_mps2)
+    }
+
+    /// The nearest return `(range_m, angle_deg)` inside the corridor along `travel_left_deg`
+    /// (body frame, left positive) that lies nearer ahead than the stopping distance at
+    /// `speed_mps` plus the margin, or `None` when the way is clear. Beams without a return
+    /// never block (the shield trusts only what the lidar saw).
+    pub fn blocking(
+        &self,
+        scan: &Scan,
+        travel_left_deg: f64,
+        speed_mps: f64,
+    ) -> Option<(f64, f64)> {
+        let need_m = self.stopping_m(speed_mps) + self.margin_m;
+        let t = travel_left_deg.to_radians();
+        scan.beams
+            .iter()
+            .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
+            .filter(|&(r, g)| {
+                let rel = g.to_radians() - t;
+                let ahead_m = r * rel.cos();
+                let side_m = (r * rel.sin()).abs();
+                ahead_m > 1e-6 && ahead_m < need_m && side_m < self.half_width_m
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
+    fn validate(&self, c: &Check, prefix: &str) -> Result<(), ConfigError> {
+        c.range(&format!("{prefix}.decel_mps2"), self.decel_mps2, 0.2, 20.0)?;
+        c.range(&format!("{prefix}.latency_s"), self.latency_s, 0.0, 5.0)?;
+        c.range(&format!("{prefix}.margin_m"), self.margin_m, 0.0, 20.0)?;
+        c.range(
+            &format!("{prefix}.half_width_m"),
+            self.half_width_m,
+            0.05,
+            10.0,
+        )
+    }
+}
+
+/// How far ahead of the vehicle's estimate, in time, the moving target is placed: the
+/// command's latency flight assumes, seconds (training, evaluation and flight alike).
+pub const LEAD_S: f64 = 0.1;
+
+/// What a cruise decision flies until the next one: a travel heading and a speed.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CruiseCommand {
+    /// Travel heading, NED (from north, clockwise), radians; the yaw follows it.
+    pub heading_rad: f64,
+    /// Ground speed along the heading, m/s (0: brake and hold where the decision was taken).
+    pub speed_mps: f64,
+}
+
+/// A pos + vel + yaw setpoint (local NED), what flight sends as SET_POSITION_TARGET_LOCAL_NED.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CruiseSetpoint {
+    pub pos_ned_m: Vec3,
+    pub vel_ned_mps: Vec3,
+    pub yaw_rad: f64,
+}
+
+impl CruiseCommand {
+    /// The unit travel direction, NED.
+    pub fn direction_ned(&self) -> Vec3 {
+        Vec3::new(self.heading_rad.cos(), self.heading_rad.sin(), 0.0)
+    }
+
+    /// The setpoint `elapsed_s` after the decision taken at `origin_ned_m` (the estimated
+    /// position then, at the flight altitude): a target moving along the heading at the speed,
+    /// `lead_s` ahead (the command's latency, so the vehicle does not lag its own target), with
+    /// the speed as velocity feed-forward and the yaw along the travel. Flight sends it at its
+    /// setpoint rate; training and evaluation send the same.
+    pub fn setpoint_at(&self, origin_ned_m: Vec3, elapsed_s: f64, lead_s: f64) -> CruiseSetpoint {
+        let d = self.direction_ned();
+        let v = self.speed_mps.max(0.0);
+        CruiseSetpoint {
+            pos_ned_m: origin_ned_m + d * (v * (elapsed_s + lead_s)),
+            vel_ned_mps: d * v,
+            yaw_rad: self.heading_rad,
+        }
+    }
+}
+
+/// One command the policy proposes: the column and the command it flies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CruiseCandidate {
+    pub action: ActionId,
+    pub command: CruiseCommand,
+}
+
+/// The policy's answer for one cruise decision: the row it saw and its commands, best first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CruiseProposal {
+    pub state_id: u32,
+    pub candidates: Vec<CruiseCandidate>,
+}
+
+/// What the vehicle is doing at a decision: the pose (estimate, at the flight altitude) and
+/// the estimated velocity (NED).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    pub pose: Pose,
+    pub vel_ned_mps: Vec3,
+}
+
+impl Motion {
+    pub fn ground_speed_mps(&self) -> f64 {
+        self.vel_ned_mps.xy().norm()
+    }
+    /// The direction of travel in the body frame (left positive, degrees), `None` when
+    /// hovering (below 0.3 m/s the velocity's direction is noise).
+    pub fn travel_left_deg(&self) -> Option<f64> {
+        (self.ground_speed_mps() >= 0.3).then(|| {
+            let bearing = self.vel_ned_mps.y.atan2(self.vel_ned_mps.x);
+            qavoid_sitl::contract::geometry::wrap_180(-(bearing - self.pose.yaw_rad).to_degrees())
+        })
+    }
+}
+
+impl CruiseDesign {
+    /// The decision period, seconds of vehicle time.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.decision_hz
+    }
+
+    /// Columns: every heading at every speed, speed-major (`speed * headings + heading`).
+    pub fn count(&self) -> usize {
+        self.headings_deg.len() * self.speeds_mps.len()
+    }
+
+    /// `(heading change left-positive degrees, speed m/s)` of column `i` (out of range: the
+    /// first heading at the slowest speed).
+    pub fn column(&self, i: usize) -> (f64, f64) {
+        let h = self.headings_deg.len().max(1);
+        let s = (i / h).min(self.speeds_mps.len().saturating_sub(1));
+        (
+            self.headings_deg.get(i % h).copied().unwrap_or(0.0),
+            self.speeds_mps.get(s).copied().unwrap_or(0.0),
+        )
+    }
+
+    /// Column `i`'s command from a vehicle heading `yaw_rad` (NED).
+    pub fn command(&self, i: usize, yaw_rad: f64) -> CruiseCommand {
+        let (h, v) = self.column(i);
+        CruiseCommand {
+            heading_rad: wrap_pi(yaw_rad + ned_yaw_delta(h.to_radians())),
+            speed_mps: v,
+        }
+    }
+
+    /// A column's name for files and logs: `h+20@4` (heading change, speed).
+    pub fn name(&self, i: usize) -> String {
+        let (h, v) = self.column(i);
+        format!("h{h:+}@{v}")
+    }
+
+    /// The fastest speed a column asks for, m/s (what the vehicle must allow).
+    pub fn top_speed_mps(&self) -> f64 {
+        self.speeds_mps.iter().copied().fold(0.0, f64::max)
+    }
+
+    /// `scan` as the state reads it at ground speed `speed_mps`: every range less the stopping
+    /// distance (at least 0), into `out` (reused between decisions).
+    pub fn room_scan(&self, scan: &Scan, speed_mps: f64, out: &mut Scan) {
+        let stop_m = self.brake.stopping_m(speed_mps);
+        out.max_range_m = scan.max_range_m;
+        out.beams.clear();
+        out.beams.extend(scan.beams.iter().map(|b| {
+            let mut b = *b;
+            b.range_m = b.range_m.map(|r| (r - stop_m).max(0.0));
+            b
+        }));
+    }
+
+    pub fn validate(&self, path: &Path, prefix: &str) -> Result<(), ConfigError> {
+        let c = Check::new(path);
+        c.range(
+            &format!("{prefix}.decision_hz"),
+            self.decision_hz,
+            1.0,
+            50.0,
+        )?;
+        c.int_range(
+            &format!("{prefix}.headings_deg"),
+            self.headings_deg.len() as u64,
+            1,
+            crate::flight::policy::action_design::MAX_ACTIONS as u64,
+        )?;
+        c.int_range(
+            &format!("{prefix}.speeds_mps"),
+            self.speeds_mps.len() as u64,
+            1,
+            4,
+        )?;
+        c.require(
+            self.count() <= crate::flight::policy::action_design::MAX_ACTIONS,
+            &format!("{prefix}.speeds_mps"),
+            self.count() as f64,
+            &format!(
+                "headings x speeds = {} columns; at most {}",
+                self.count(),
+                crate::flight::policy::action_design::MAX_ACTIONS
+            ),
+        )?;
+        for (i, &h) in self.headings_deg.iter().enumerate() {
+            c.range(&format!("{prefix}.headings_deg[{i}]"), h, -180.0, 180.0)?;
+            c.require(
+                !self.headings_deg[..i].contains(&h),
+                &format!("{prefix}.headings_deg[{i}]"),
+                h,
+                "appears twice: each heading is one column",
+            )?;
+        }
+        for (i, &v) in self.speeds_mps.iter().enumerate() {
+            c.range(&format!("{prefix}.speeds_mps[{i}]"), v, 0.1, 30.0)?;
+            c.require(
+                !self.speeds_mps[..i].contains(&v),
+                &format!("{prefix}.speeds_mps[{i}]"),
+                v,
+                "appears twice: each speed is one level",
+            )?;
+        }
+        self.brake.validate(&c, &format!("{prefix}.brake"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use qavoid_sitl::contract::scan::Beam;
+
+    pub(crate) fn design() -> CruiseDesign {
+        CruiseDesign {
+            decision_hz: 5.0,
+            headings_deg: vec![0.0, 20.0, -20.0],
+            speeds_mps: vec![4.0, 1.5],
+            brake: Brake {
+                decel_mps2: 2.5,
+                latency_s: 0.35,
+                margin_m: 0.8,
+                half_width_m: 0.7,
+            },
+        }
+    }
+
+    #[test]
+    fn columns_are_headings_at_each_speed_and_commands_turn_left_positive() {
+        let d = design();
+        assert_eq!(d.count(), 6);
+        assert_eq!(d.column(4), (20.0, 1.5));
+        assert_eq!(d.name(2), "h-20@4");
+        // heading north, +20 left: NED heading -20°
+        let c = d.command(1, 0.0);
+        assert!((c.heading_rad + 20f64.to_radians()).abs() < 1e-12);
+        assert_eq!(c.speed_mps, 4.0);
+        let sp = c.setpoint_at(Vec3::new(0.0, 0.0, -2.0), 0.5, 0.1);
+        assert!(((sp.pos_ned_m - Vec3::new(0.0, 0.0, -2.0)).norm() - 2.4).abs() < 1e-12);
+        assert!((sp.vel_ned_mps.norm() - 4.0).abs() < 1e-12);
+        assert!(sp.pos_ned_m.y < 0.0 && sp.pos_ned_m.z == -2.0);
+    }
+
+    #[test]
+    fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
+        let b = design().brake;
+        // 4 m/s: 1.4 m of latency + 3.2 m of braking
+        assert!((b.stopping_m(4.0) - 4.6).abs() < 1e-12);
+        let scan = |g: f64, r: f64| Scan {
+            beams: vec![Beam {
+                angle_deg: g,
+                range_m: Some(r),
+            }],
+            max_range_m: 8.0,
+        };
+        assert!(b.blocking(&scan(0.0, 5.0), 0.0, 4.0).is_some());
+        assert!(b.blocking(&scan(0.0, 5.0), 0.0, 1.5).is_none());
+        assert!(b.blocking(&scan(0.0, 5.5), 0.0, 4.0).is_none());
+        // 3 m off to the side at 30°: outside the 0.7 m corridor
+        assert!(b.blocking(&scan(30.0, 3.0), 0.0, 4.0).is_none());
+        // ... but in the way of a 30° left travel
+        assert!(b.blocking(&scan(30.0, 3.0), 30.0, 4.0).is_some());
+        // hovering, a post nearer ahead than the margin blocks; one beside the body does not
+        assert!(b.blocking(&scan(0.0, 0.5), 0.0, 0.0).is_some());
+        assert!(b.blocking(&scan(90.0, 0.5), 0.0, 0.0).is_none());
+    }
+
+    #[test]
+    fn the_room_scan_subtracts_the_stopping_distance() {
+        let d = design();
+        let s = Scan {
+            beams: vec![
+                Beam {
+                    angle_deg: 0.0,
+                    range_m: Some(6.0),
+                },
+                Beam {
+                    angle_deg: 90.0,
+                    range_m: None,
+                },
+            ],
+            max_range_m: 8.0,
+        };
+        let mut out = Scan::default();
+        d.room_scan(&s, 4.0, &mut out);
+        assert!((out.beams[0].range_m.unwrap() - 1.4).abs() < 1e-12);
+        assert_eq!(out.beams[1].range_m, None);
+        d.room_scan(&s, 0.0, &mut out);
+        assert_eq!(out.beams[0].range_m, Some(6.0));
+    }
+
+    #[test]
+    fn bad_cruise_designs_name_the_field() {
+        let p = Path::new("cruise.toml");
+        let mut d = design();
+        d.speeds_mps = vec![4.0, 4.0];
+        let e = d.validate(p, "design.cruise").unwrap_err().to_string();
+        assert!(e.contains("design.cruise.speeds_mps[1]"), "{e}");
+        let mut d = design();
+        d.brake.decel_mps2 = 0.0;
+        let e = d.validate(p, "design.cruise").unwrap_err().to_string();
+        assert!(e.contains("design.cruise.brake.decel_mps2"), "{e}");
+        let mut d = design();
+        d.decision_hz = 0.0;
+        assert!(d
+            .validate(p, "design.cruise")
+            .unwrap_err()
+            .to_string()
+            .contains("decision_hz"));
+    }
+}

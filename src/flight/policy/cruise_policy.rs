@@ -1,0 +1,155 @@
+//! A cruise table as a policy: scan (as delivered) and motion -> row (the room beyond the
+//! stopping distance per zone, and for a goal-conditioned table where the goal lies) ->
+//! columns best first -> [`CruiseCommand`]s. Which command is flown is decided by the one
+//! cruise decision rule, [`crate::flight::safety::choose_cruise`], in flight, evaluation and training.
+//!
+//! Flight calls, at each decision tick (every `1 / decision_hz` s of vehicle time):
+//! `policy.propose(&scan, &motion)` then `safety::choose_cruise(&proposal, &scan, &motion,
+//! &rules)`, and streams `decision.command.setpoint_at(origin, elapsed_s, lead_s)` until the
+//! next tick.
+
+use qavoid_sitl::contract::scan::Scan;
+
+use crate::flight::goal::geo::PointNe;
+use crate::flight::policy::cruise::{CruiseCandidate, CruiseDesign, CruiseProposal, Motion};
+use crate::flight::policy::design_policy::interned;
+use crate::flight::policy::proposal::ActionId;
+use crate::flight::policy::table::DesignTable;
+use crate::flight::pose::Pose;
+use crate::flight::sense::sensor::{reduce, ScanFit, SensorLayout};
+use crate::flight::sense::state::StateEncoder;
+
+/// A cruise table's greedy policy (and, with `first`, the explorer's in training).
+#[derive(Debug, Clone)]
+pub struct CruisePolicy {
+    pub table: DesignTable,
+    cruise: CruiseDesign,
+    encoder: StateEncoder,
+    names: Vec<&'static str>,
+    /// The flown scan reduced to the table's sectors, and read as room (buffers reused).
+    reduced: Scan,
+    room: Scan,
+    goal: Option<PointNe>,
+}
+
+impl CruisePolicy {
+    /// The policy of a cruise table; `Err` (what to do) for a stop-and-go table.
+    pub fn new(table: DesignTable) -> Result<Self, String> {
+        let design = table.design().clone();
+        let Some(cruise) = design.cruise.clone() else {
+            return Err(
+                "not a cruise table (its design has no [design.cruise]): train one with \
+                 `qavoid train --config configs/cruise.toml`, or fly this table stop-and-go"
+                    .into(),
+            );
+        };
+        let names = (0..design.columns())
+            .map(|i| interned(design.column_name(i)))
+            .collect();
+        Ok(Self {
+            encoder: StateEncoder::new(&design.state),
+            table,
+            cruise,
+            names,
+            reduced: Scan::default(),
+            room: Scan::default(),
+            goal: None,
+        })
+    }
+
+    pub fn cruise(&self) -> &CruiseDesign {
+        &self.cruise
+    }
+
+    /// Aims a goal-conditioned table (a goal-free one ignores it).
+    pub fn set_goal(&mut self, goal: Option<PointNe>) {
+        self.goal = goal;
+    }
+
+    pub fn goal(&self) -> Option<PointNe> {
+        self.goal
+    }
+
+    /// The obstacle row of a delivered scan at ground speed `speed_mps`: reduced to the
+    /// trained layout when finer, each return less the stopping distance, then binned.
+    pub fn obstacle_row(&mut self, scan: &Scan, speed_mps: f64) -> usize {
+        let trained = self.table.design().sensor;
+        let fit = SensorLayout::of_scan(scan).map(|flown| trained.fit(flown));
+        if fit == Some(ScanFit::Reduce) {
+            reduce(scan, trained, &mut self.reduced);
+            self.cruise
+                .room_scan(&self.reduced, speed_mps, &mut self.room);
+        } else {
+            self.cruise.room_scan(scan, speed_mps, &mut self.room);
+        }
+        self.encoder.encode(&self.room)
+    }
+
+    /// The table row of an obstacle row seen from `pose` (the goal's digit added for a
+    /// goal-conditioned table; digit 0 while no goal is set, which flight refuses).
+    pub fn row_at(&self, obstacle_row: usize, pose: &Pose) -> usize {
+        match &self.table.design().goal {
+            None => obstacle_row,
+            Some(g) => g.row(obstacle_row, self.goal.map_or(0, |at| g.encode(pose, &at))),
+        }
+    }
+
+    /// The row of a delivered scan for the vehicle in `motion`.
+    pub fn row(&mut self, scan: &Scan, motion: &Motion) -> usize {
+        let o = self.obstacle_row(scan, motion.ground_speed_mps());
+        self.row_at(o, &motion.pose)
+    }
+
+    /// The commands of row `row` for the vehicle in `motion`, best first; `first` (the
+    /// explorer's pick in training) goes first when given.
+    pub fn proposal(&self, row: usize, motion: &Motion, first: Option<usize>) -> CruiseProposal {
+        let mut cols = self.table.ranked(row);
+        if let Some(i) = first.and_then(|a| cols.iter().position(|c| *c == a)) {
+            let c = cols.remove(i);
+            cols.insert(0, c);
+        }
+        CruiseProposal {
+            state_id: row as u32,
+            candidates: cols
+                .into_iter()
+                .map(|col| CruiseCandidate {
+                    action: ActionId {
+                        index: col,
+                        name: self.names[col],
+                    },
+                    command: self.cruise.command(col, motion.pose.yaw_rad),
+                })
+                .collect(),
+        }
+    }
+
+    /// The greedy proposal for a delivered scan.
+    pub fn propose(&mut self, scan: &Scan, motion: &Motion) -> CruiseProposal {
+        let row = self.row(scan, motion);
+        self.proposal(row, motion, None)
+    }
+
+    /// Whether this table can fly scans like `scan` and has what its state needs; `Err` says
+    /// what to change (asked before take-off).
+    pub fn check_scan(&self, scan: &Scan) -> Result<(), String> {
+        if self.table.design().goal.is_some() && self.goal.is_none() {
+            return Err(
+                "the cruise table was trained to fly to goals: give --goal N,E, --goal-geo \
+                 LAT,LON, --waypoints FILE or --mission, or fly a goal-free cruise table"
+                    .into(),
+            );
+        }
+        let trained = self.table.design().sensor;
+        match SensorLayout::of_scan(scan) {
+            Some(flown) if trained.fit(flown) == ScanFit::Refuse => Err(format!(
+                "the cruise table was trained on {} scans but the vehicle sends {} ({} beams), \
+                 which is coarser: train it with `--sensor {}`",
+                trained.name(),
+                flown.name(),
+                scan.beams.len(),
+                flown.name()
+            )),
+            _ => Ok(()),
+        }
+    }
+}

@@ -1,0 +1,168 @@
+//! A design: what a table's rows, columns and inputs mean (state, actions, sensor layout, and
+//! for a goal-conditioned table where the goal lies). All that flight needs of a table's
+//! record; the training config around it is [`crate::offline::train::long_flight::LongFlightConfig`].
+
+use std::path::Path;
+
+use qavoid_sitl::contract::config::ConfigError;
+
+use crate::flight::goal::features::GoalStateDesign;
+use crate::flight::policy::action_design::ActionDesign;
+use crate::flight::policy::cruise::CruiseDesign;
+use crate::flight::sense::sensor::SensorLayout;
+use crate::flight::sense::state::{StateDesign, MAX_STATES};
+
+/// What a table's rows, columns and inputs mean.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Design {
+    #[serde(default)]
+    pub state: StateDesign,
+    #[serde(default)]
+    pub actions: ActionDesign,
+    /// The lidar layout trained on (the paper trained on the simulator's 360 beams).
+    #[serde(default = "default_sensor")]
+    pub sensor: SensorLayout,
+    /// Goal-conditioned (issue 12): the goal's bearing sector and distance bin are one more
+    /// digit of the row ([`GoalStateDesign::row`]). `None`: the paper's goal-free agent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<GoalStateDesign>,
+    /// Cruise mode (issue 19): decisions on the move at a fixed rate, the columns are
+    /// [`CruiseDesign`]'s headings x speeds (`[design.actions]` is then not flown), the state
+    /// reads the room beyond the stopping distance. `None`: the paper's stop-and-go moves.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cruise: Option<CruiseDesign>,
+}
+
+fn default_sensor() -> SensorLayout {
+    SensorLayout::Beams360
+}
+
+impl Default for Design {
+    fn default() -> Self {
+        Self {
+            state: StateDesign::default(),
+            actions: ActionDesign::default(),
+            sensor: default_sensor(),
+            goal: None,
+            cruise: None,
+        }
+    }
+}
+
+impl Design {
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        self.state.validate(path, "design.state")?;
+        self.actions.validate(path, "design.actions")?;
+        if let Some(c) = &self.cruise {
+            c.validate(path, "design.cruise")?;
+        }
+        if let Some(g) = &self.goal {
+            g.validate(path, "design.goal")?;
+            let n = self.state.count() as u128 * g.count() as u128;
+            qavoid_sitl::contract::config::Check::new(path).require(
+                n <= MAX_STATES as u128,
+                "design.goal.sectors",
+                g.sectors as f64,
+                &format!(
+                    "the obstacle state's {} rows x {} goal digits = {n} rows; at most \
+                     {MAX_STATES} (fewer goal sectors or bins, or a smaller obstacle state)",
+                    self.state.count(),
+                    g.count()
+                ),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// A row in words: the obstacle state's ([`crate::flight::sense::state::describe_row`]) and, for a
+    /// goal-conditioned table, the goal's bearing sector and distance bin (`g:2/1`).
+    pub fn describe_row(&self, row: usize) -> String {
+        match &self.goal {
+            None => crate::flight::sense::state::describe_row(&self.state, row),
+            Some(g) => {
+                let n = g.count().max(1);
+                let (obstacle, digit) = (row / n, row % n);
+                let bins = g.distance_bins_m.len() + 1;
+                format!(
+                    "{} g:{}/{}",
+                    crate::flight::sense::state::describe_row(&self.state, obstacle),
+                    digit / bins,
+                    digit % bins
+                )
+            }
+        }
+    }
+
+    /// Rows of the table: the obstacle state's, times the goal digits when goal-conditioned.
+    pub fn rows(&self) -> usize {
+        self.state.count() * self.goal.as_ref().map_or(1, |g| g.count())
+    }
+
+    /// Columns of the table: the cruise design's when it is one, else the moves'.
+    pub fn columns(&self) -> usize {
+        self.cruise
+            .as_ref()
+            .map_or(self.actions.count(), |c| c.count())
+    }
+
+    /// Column `i`'s name in files and logs (see [`Design::columns`]).
+    pub fn column_name(&self, i: usize) -> String {
+        self.cruise
+            .as_ref()
+            .map_or_else(|| self.actions.name(i), |c| c.name(i))
+    }
+
+    /// `design.name`, short, for tables and plots.
+    pub fn summary(&self) -> String {
+        let st = match &self.state {
+            StateDesign::Paper(_) => "paper 144".to_string(),
+            StateDesign::Sectors(s) => format!(
+                "{}z/{}°{}{} bins {:?}",
+                s.zones,
+                s.fov_deg,
+                if s.rear { "+rear" } else { "" },
+                if s.nearest_side { "+side" } else { "" },
+                s.bins_m
+            ),
+        };
+        let a = &self.actions;
+        if let Some(c) = &self.cruise {
+            let goal = self.goal.as_ref().map_or(String::new(), |g| {
+                format!(
+                    " + goal {} sectors, bins {:?}",
+                    g.sectors, g.distance_bins_m
+                )
+            });
+            return format!(
+                "{st}{goal}; cruise {} Hz, headings {:?}° x speeds {:?} m/s, brake {} m/s² \
+                 after {} s + {} m; {}",
+                c.decision_hz,
+                c.headings_deg,
+                c.speeds_mps,
+                c.brake.decel_mps2,
+                c.brake.latency_s,
+                c.brake.margin_m,
+                self.sensor.name()
+            );
+        }
+        let goal = self.goal.as_ref().map_or(String::new(), |g| {
+            format!(
+                " + goal {} sectors, bins {:?}",
+                g.sectors, g.distance_bins_m
+            )
+        });
+        format!(
+            "{st}{goal}; {} moves {:?}° L {} m{}; {}",
+            a.count(),
+            a.headings_deg,
+            a.step_m,
+            if a.turns_in_place_deg.is_empty() {
+                String::new()
+            } else {
+                format!(" turns {:?}", a.turns_in_place_deg)
+            },
+            self.sensor.name()
+        )
+    }
+}

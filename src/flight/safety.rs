@@ -1,0 +1,479 @@
+//! The safety step of the data flow (scan -> state -> policy -> **safety** -> setpoint): the
+//! shield (a return ahead blocks a move), the geofence, and the ONE decision rule that picks
+//! the move to fly from the policy's proposal, [`choose`]. Flight (`Mission::decide`) and every
+//! evaluation path call it, so evaluation flies exactly the rule that flight flies.
+//!
+//! Cruise tables (issue 19) decide on the move by [`choose_cruise`]: the same skeleton
+//! ([`first_allowed`]) with a speed-aware shield, braking when the stopping distance plus a
+//! margin reaches the nearest return in the way.
+//!
+//! Pure: no clock, no I/O; the scan and pose come in as arguments.
+
+use qavoid_sitl::contract::geometry::{wrap_180, wrap_pi, Vec3};
+use qavoid_sitl::contract::scan::Scan;
+
+use crate::flight::policy::cruise::{
+    Brake, CruiseCandidate, CruiseCommand, CruiseProposal, Motion,
+};
+use crate::flight::policy::proposal::{ActionId, Proposal};
+use crate::flight::pose::Pose;
+
+/// The shield looks this far either side of the direction of travel, degrees.
+pub const SHIELD_CONE_HALF_DEG: f64 = 30.0;
+/// A target nearer than this is a turn in place (no direction of travel), metres.
+const IN_PLACE_M: f64 = 0.05;
+
+/// A rectangle the setpoints must stay in (local NED), metres.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Fence {
+    pub north_min_m: f64,
+    pub north_max_m: f64,
+    pub east_min_m: f64,
+    pub east_max_m: f64,
+}
+
+impl Fence {
+    pub fn contains(&self, p: &Vec3) -> bool {
+        p.x >= self.north_min_m
+            && p.x <= self.north_max_m
+            && p.y >= self.east_min_m
+            && p.y <= self.east_max_m
+    }
+    pub fn clamp(&self, p: &Vec3) -> Vec3 {
+        Vec3::new(
+            p.x.clamp(self.north_min_m, self.north_max_m),
+            p.y.clamp(self.east_min_m, self.east_max_m),
+            p.z,
+        )
+    }
+}
+
+/// The direction of travel from `pose` to `target` in the body frame (left positive,
+/// degrees), `None` for a turn in place.
+pub fn travel_deg(pose: &Pose, target: &Pose) -> Option<f64> {
+    let d = target.pos_ned_m - pose.pos_ned_m;
+    if d.xy().norm() < IN_PLACE_M {
+        return None;
+    }
+    let bearing_ned = d.y.atan2(d.x);
+    // NED yaw grows clockwise; left-positive body angle = -(bearing - yaw).
+    Some(wrap_180(-(bearing_ned - pose.yaw_rad).to_degrees()))
+}
+
+/// The shield's rule, the one function flight and `qavoid eval` both use: the nearest return
+/// `(range_m, angle_deg)` nearer than `collision_distance_m` (the shield's threshold,
+/// [`crate::flight::mission::MissionConfig::shield_distance_m`] in flight) within [`SHIELD_CONE_HALF_DEG`] of
+/// the direction of travel from `pose` to `target`, or `None` when the way is clear (or the
+/// move is a turn in place). Beams with no return (nothing in range, or unknown and so left
+/// out of the scan) never block: the shield trusts only what the lidar saw.
+pub fn shield_blocked(
+    scan: &Scan,
+    pose: &Pose,
+    target: &Pose,
+    collision_distance_m: f64,
+) -> Option<(f64, f64)> {
+    let travel = travel_deg(pose, target)?;
+    scan.beams
+        .iter()
+        .filter(|b| wrap_180(b.angle_deg - travel).abs() <= SHIELD_CONE_HALF_DEG)
+        .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
+        .filter(|(r, _)| *r < collision_distance_m)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+}
+
+/// Checks a shield threshold given on the command line as `flag`: finite, above 0 and below
+/// the lidar's range `lidar_range_m` (at or past the range every return ahead would block,
+/// so the shield would stop at anything the lidar sees). The error names the flag.
+pub fn check_shield_distance_m(
+    flag: &str,
+    shield_distance_m: f64,
+    lidar_range_m: f64,
+) -> Result<(), String> {
+    if shield_distance_m.is_finite() && shield_distance_m > 0.0 && shield_distance_m < lidar_range_m
+    {
+        Ok(())
+    } else {
+        Err(format!(
+            "{flag} {shield_distance_m} m: must be a finite distance in (0, {lidar_range_m}) m \
+             (above 0 and below the lidar's range)"
+        ))
+    }
+}
+
+/// What the shield flies when every proposed move is blocked: a 90° turn left in place, so
+/// the view changes.
+pub fn turn_in_place(pose: &Pose) -> Pose {
+    Pose {
+        pos_ned_m: pose.pos_ned_m,
+        yaw_rad: wrap_pi(pose.yaw_rad - std::f64::consts::FRAC_PI_2),
+    }
+}
+
+/// What [`choose`] obeys: the shield (its threshold, or off) and the geofence (or none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyRules {
+    /// The shield's threshold, metres ([`shield_blocked`]); `None`: the shield is off.
+    pub shield_distance_m: Option<f64>,
+    /// No move may end outside it; `None`: no fence.
+    pub fence: Option<Fence>,
+}
+
+impl SafetyRules {
+    /// No shield, no fence: the policy's first candidate is flown.
+    pub const NONE: SafetyRules = SafetyRules {
+        shield_distance_m: None,
+        fence: None,
+    };
+
+    /// The shield during a move: the nearest return `(range_m, angle_deg)` that blocks the way
+    /// from `pose` to `target`, or `None` (also when the shield is off).
+    pub fn stop_during_move(&self, scan: &Scan, pose: &Pose, target: &Pose) -> Option<(f64, f64)> {
+        shield_blocked(scan, pose, target, self.shield_distance_m?)
+    }
+}
+
+/// The outcome of one decision: what is flown, what the policy wanted, what the rules skipped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// The action flown; `None`: every candidate was skipped and the move is [`turn_in_place`].
+    pub action: Option<ActionId>,
+    /// The pose the move leads to.
+    pub next: Pose,
+    /// The policy's first (greedy) candidate; `None` when it proposed nothing.
+    pub greedy: Option<ActionId>,
+    /// Candidates skipped because the shield blocked their way.
+    pub shield_skipped: u32,
+    /// Candidates skipped because they end outside the fence.
+    pub fence_skipped: u32,
+}
+
+impl Decision {
+    /// The shield overrode the policy (skipped at least one of its moves).
+    pub fn shield_override(&self) -> bool {
+        self.shield_skipped > 0
+    }
+    /// The fence overrode the policy.
+    pub fn fence_override(&self) -> bool {
+        self.fence_skipped > 0
+    }
+    /// The flown move's name in the decision log: the action's, or "turn_in_place".
+    pub fn action_name(&self) -> &'static str {
+        self.action.map_or("turn_in_place", |a| a.name)
+    }
+    /// The greedy move's name in the decision log: the action's, or "none".
+    pub fn greedy_name(&self) -> &'static str {
+        self.greedy.map_or("none", |a| a.name)
+    }
+}
+
+/// The decision rule: the first candidate of `proposal` (best first) whose pose is inside the
+/// fence and whose way from `pose` the shield does not block on `scan`; if every candidate is
+/// skipped, a [`turn_in_place`] so the view changes. Counts what each rule skipped.
+pub fn choose(proposal: &Proposal, scan: &Scan, pose: &Pose, rules: &SafetyRules) -> Decision {
+    let (chosen, shield_skipped, fence_skipped) = first_allowed(
+        &proposal.candidates,
+        |c| rules.fence.is_some_and(|f| !f.contains(&c.next.pos_ned_m)),
+        |c| rules.stop_during_move(scan, pose, &c.next).is_some(),
+    );
+    Decision {
+        action: chosen.map(|c| c.action),
+        next: chosen.map_or_else(|| turn_in_place(pose), |c| c.next),
+        greedy: proposal.candidates.first().map(|c| c.action),
+        shield_skipped,
+        fence_skipped,
+    }
+}
+
+/// The skeleton of both decision rules: the first of `candidates` (best first) that is neither
+/// outside the fence nor blocked by the shield (the fence is asked first), with the counts of
+/// what each skipped.
+fn first_allowed<C>(
+    candidates: &[C],
+    outside_fence: impl Fn(&C) -> bool,
+    shield_blocks: impl Fn(&C) -> bool,
+) -> (Option<&C>, u32, u32) {
+    let (mut shield_skipped, mut fence_skipped) = (0u32, 0u32);
+    for c in candidates {
+        if outside_fence(c) {
+            fence_skipped += 1;
+        } else if shield_blocks(c) {
+            shield_skipped += 1;
+        } else {
+            return (Some(c), shield_skipped, fence_skipped);
+        }
+    }
+    (None, shield_skipped, fence_skipped)
+}
+
+/// What [`choose_cruise`] obeys: the speed-aware brake (its model, or off) and the geofence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CruiseRules {
+    /// The shield: `None` flies the policy's first command whatever is ahead.
+    pub brake: Option<Brake>,
+    /// No command may stop outside it; `None`: no fence.
+    pub fence: Option<Fence>,
+}
+
+/// The outcome of one cruise decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CruiseDecision {
+    /// The column flown; `None`: the rules braked ([`brake_command`]).
+    pub action: Option<ActionId>,
+    /// What is flown until the next decision.
+    pub command: CruiseCommand,
+    /// The policy's first candidate.
+    pub greedy: Option<ActionId>,
+    /// Candidates skipped because the brake found their corridor too short at their speed.
+    pub shield_skipped: u32,
+    /// Candidates skipped because their stopping point lies outside the fence.
+    pub fence_skipped: u32,
+    /// The way the vehicle is already moving is blocked at its speed: it brakes, whatever
+    /// was proposed.
+    pub braking: bool,
+}
+
+impl CruiseDecision {
+    /// The rules changed what the policy wanted (a skipped candidate or a brake).
+    pub fn overridden(&self) -> bool {
+        self.shield_skipped > 0 || self.fence_skipped > 0 || self.action.is_none()
+    }
+    /// The flown command's name in the decision log: the column's, or "brake".
+    pub fn action_name(&self) -> &'static str {
+        self.action.map_or("brake", |a| a.name)
+    }
+}
+
+/// What the rules fly when no candidate may be flown: speed 0 (the setpoint holds where the
+/// decision was taken, so the vehicle brakes at its acceleration limit) along the current
+/// heading; once hovering, with the heading turned 90° left so the view changes.
+pub fn brake_command(motion: &Motion) -> CruiseCommand {
+    let hovering = motion.travel_left_deg().is_none();
+    CruiseCommand {
+        heading_rad: if hovering {
+            turn_in_place(&motion.pose).yaw_rad
+        } else {
+            motion.pose.yaw_rad
+        },
+        speed_mps: 0.0,
+    }
+}
+
+/// The cruise decision rule, the one flight and every evaluation fly for a cruise table: the
+/// first command of `proposal` (best first) whose stopping point lies inside the fence and
+/// whose corridor is clear on `scan` for the stopping distance at its speed (or at the speed
+/// flown now, if faster) plus the margin ([`Brake::blocking`]). When the way the vehicle is
+/// moving is itself blocked at its current speed, or every command is skipped, it brakes
+/// ([`brake_command`]). So no command the table allows can carry the vehicle into a return the
+/// lidar sees, at any speed, as long as the vehicle brakes as the model says.
+pub fn choose_cruise(
+    proposal: &CruiseProposal,
+    scan: &Scan,
+    motion: &Motion,
+    rules: &CruiseRules,
+) -> CruiseDecision {
+    let v_now = motion.ground_speed_mps();
+    let greedy = proposal.candidates.first().map(|c| c.action);
+    let braking = rules.brake.is_some_and(|b| {
+        motion
+            .travel_left_deg()
+            .is_some_and(|t| b.blocking(scan, t, v_now).is_some())
+    });
+    let stop_m = |c: &CruiseCandidate| {
+        rules
+            .brake
+            .map_or(0.0, |b| b.stopping_m(c.command.speed_mps.max(v_now)))
+    };
+    let (chosen, shield_skipped, fence_skipped) = if braking {
+        (None, proposal.candidates.len() as u32, 0)
+    } else {
+        first_allowed(
+            &proposal.candidates,
+            |c| {
+                let end = motion.pose.pos_ned_m + c.command.direction_ned() * stop_m(c);
+                rules.fence.is_some_and(|f| !f.contains(&end))
+            },
+            |c| {
+                rules.brake.is_some_and(|b| {
+                    let rel = -(c.command.heading_rad - motion.pose.yaw_rad).to_degrees();
+                    b.blocking(scan, wrap_180(rel), c.command.speed_mps.max(v_now))
+                        .is_some()
+                })
+            },
+        )
+    };
+    CruiseDecision {
+        action: chosen.map(|c| c.action),
+        command: chosen.map_or_else(|| brake_command(motion), |c| c.command),
+        greedy,
+        shield_skipped,
+        fence_skipped,
+        braking,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use qavoid_sitl::contract::scan::Beam;
+
+    fn brake() -> Brake {
+        Brake {
+            decel_mps2: 2.5,
+            latency_s: 0.35,
+            margin_m: 0.8,
+            half_width_m: 0.7,
+        }
+    }
+
+    fn scan(returns: &[(f64, f64)]) -> Scan {
+        Scan {
+            beams: returns
+                .iter()
+                .map(|&(g, r)| Beam {
+                    angle_deg: g,
+                    range_m: Some(r),
+                })
+                .collect(),
+            max_range_m: 8.0,
+        }
+    }
+
+    fn candidate(index: usize, heading_deg: f64, speed_mps: f64) -> CruiseCandidate {
+        CruiseCandidate {
+            action: ActionId { index, name: "c" },
+            command: CruiseCommand {
+                heading_rad: heading_deg.to_radians(),
+                speed_mps,
+            },
+        }
+    }
+
+    /// Heading north at `v` m/s from the origin.
+    fn moving(v: f64) -> Motion {
+        Motion {
+            pose: Pose {
+                pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
+                yaw_rad: 0.0,
+            },
+            vel_ned_mps: Vec3::new(v, 0.0, 0.0),
+        }
+    }
+
+    fn rules() -> CruiseRules {
+        CruiseRules {
+            brake: Some(brake()),
+            fence: None,
+        }
+    }
+
+    #[test]
+    fn a_clear_way_flies_the_first_command() {
+        let p = CruiseProposal {
+            state_id: 0,
+            candidates: vec![candidate(0, 0.0, 4.0), candidate(1, 30.0, 4.0)],
+        };
+        let d = choose_cruise(&p, &scan(&[(0.0, 7.0)]), &moving(4.0), &rules());
+        assert_eq!(d.action.map(|a| a.index), Some(0));
+        assert!(!d.overridden() && !d.braking);
+    }
+
+    #[test]
+    fn a_return_within_the_stopping_distance_skips_to_a_clear_heading_or_a_slower_speed() {
+        // a post 4 m ahead: at 4 m/s the vehicle needs 4.6 + 0.8 m, at 1.5 m/s 1.0 + 0.8 m
+        let ahead = scan(&[(0.0, 4.0)]);
+        let p = CruiseProposal {
+            state_id: 0,
+            // NED heading +30° is to the right (east of north)
+            candidates: vec![
+                candidate(0, 0.0, 4.0),
+                candidate(1, 0.0, 1.5),
+                candidate(2, 30.0, 4.0),
+            ],
+        };
+        // hovering: the slow command straight ahead is the first one allowed
+        let d = choose_cruise(&p, &ahead, &moving(0.0), &rules());
+        assert_eq!(d.action.map(|a| a.index), Some(1));
+        assert_eq!(d.shield_skipped, 1);
+        // at 4 m/s the way it moves is blocked already: it brakes whatever was proposed
+        let d = choose_cruise(&p, &ahead, &moving(4.0), &rules());
+        assert!(d.braking && d.action.is_none());
+        assert_eq!(d.command.speed_mps, 0.0);
+        assert_eq!(d.action_name(), "brake");
+        // the shield off flies the first command
+        let off = CruiseRules {
+            brake: None,
+            fence: None,
+        };
+        let d = choose_cruise(&p, &ahead, &moving(4.0), &off);
+        assert_eq!(d.action.map(|a| a.index), Some(0));
+    }
+
+    #[test]
+    fn a_post_off_to_the_side_does_not_brake_and_a_fence_skips_a_stop_outside() {
+        // 2.5 m away at 40° right: outside the corridor straight ahead
+        let p = CruiseProposal {
+            state_id: 0,
+            candidates: vec![candidate(0, 0.0, 4.0)],
+        };
+        let d = choose_cruise(&p, &scan(&[(-40.0, 2.5)]), &moving(4.0), &rules());
+        assert_eq!(d.action.map(|a| a.index), Some(0));
+        let fenced = CruiseRules {
+            fence: Some(Fence {
+                north_min_m: -10.0,
+                north_max_m: 3.0,
+                east_min_m: -10.0,
+                east_max_m: 10.0,
+            }),
+            ..rules()
+        };
+        let d = choose_cruise(&p, &scan(&[]), &moving(4.0), &fenced);
+        assert_eq!((d.action, d.fence_skipped), (None, 1));
+    }
+
+    #[test]
+    fn hovering_with_nothing_allowed_turns_the_view_left() {
+        let p = CruiseProposal {
+            state_id: 0,
+            candidates: vec![candidate(0, 0.0, 1.5)],
+        };
+        let d = choose_cruise(&p, &scan(&[(0.0, 0.6)]), &moving(0.0), &rules());
+        assert_eq!(d.action, None);
+        assert!(!d.braking);
+        assert!((d.command.heading_rad + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn no_command_allowed_can_reach_a_seen_return_before_the_brake_stops_it() {
+        // Property over a grid of speeds, headings and post positions: a command allowed at
+        // speed v along h leaves at least the stopping distance at v plus the margin to every
+        // return in its corridor.
+        let b = brake();
+        for v in [0.0, 1.0, 2.5, 4.0, 6.0] {
+            for h in [-60.0, -20.0, 0.0, 20.0, 60.0] {
+                for g in (-180..180).step_by(15) {
+                    for r in [0.5, 1.5, 3.0, 5.0, 7.5] {
+                        let s = scan(&[(g as f64, r)]);
+                        let p = CruiseProposal {
+                            state_id: 0,
+                            candidates: vec![candidate(0, -h, v)],
+                        };
+                        let m = Motion {
+                            vel_ned_mps: Vec3::zeros(),
+                            ..moving(0.0)
+                        };
+                        if choose_cruise(&p, &s, &m, &rules()).action.is_some() {
+                            let rel = (g as f64 - h).to_radians();
+                            let (ahead, side) = (r * rel.cos(), (r * rel.sin()).abs());
+                            assert!(
+                                ahead <= 1e-6
+                                    || side >= b.half_width_m
+                                    || ahead >= b.stopping_m(v) + b.margin_m,
+                                "v {v} h {h} g {g} r {r}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,151 @@
+//! A cruise table on goal evaluation's pairs (`qavoid eval --goals`): each pair flown in the
+//! physics [`CruiseEnv`] from the very start the other pilots fly from (`Env::reset` of the
+//! pair's seed), decision after decision through the one cruise decision rule
+//! ([`choose_cruise`]), until the goal is reached (within the follower's acceptance radius),
+//! a contact, no progress for the follower's window, or the time cap. The vehicle's response
+//! is drawn per pair from the table's training ranges (seeded by the pair), so the numbers hold
+//! over the controllers the table was trained for, not one. Offline only.
+
+use std::sync::Arc;
+
+use qavoid_sitl::sim::SimConfig;
+use qavoid_sitl::world::World;
+
+use crate::config::PaperConfig;
+use crate::flight::goal::geo::PointNe;
+use crate::flight::policy::cruise_policy::CruisePolicy;
+use crate::flight::safety::choose_cruise;
+use crate::offline::cruise_env::CruiseEnv;
+use crate::offline::env::{mix_seed, Env, EnvError};
+use crate::offline::eval::goals::{GoalEvalOptions, GoalRun};
+use crate::offline::train::cruise::{cruise_rules, observe};
+use crate::offline::view::SensorView;
+
+/// The longest a cruise flight to one goal may take, seconds of vehicle time (a 40 m leg at
+/// walking pace fits three times over).
+pub const CRUISE_TIME_CAP_S: f64 = 120.0;
+
+/// One flight: the run as every pilot reports it, and the speed along the path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CruiseRun {
+    pub run: GoalRun,
+    /// `(time_s, path_m, speed_mps)` at every setpoint period (truth), for the speed figure.
+    pub trace: Vec<[f64; 3]>,
+}
+
+/// Flies `policy` to every pair in `world`; `ranges` from the table's training config (`None`:
+/// the simulator's own cascade, no latency).
+pub fn fly_goals_cruise(
+    cfg: &PaperConfig,
+    sim: SimConfig,
+    world: Arc<World>,
+    policy: &CruisePolicy,
+    ranges: Option<qavoid_sitl::control::ResponseRanges>,
+    pairs: &[(u64, PointNe)],
+    opts: &GoalEvalOptions,
+) -> Result<Vec<CruiseRun>, EnvError> {
+    let mut starts = Env::new(cfg, sim.clone(), world.clone(), opts.seed)?;
+    let mut out = Vec::with_capacity(pairs.len());
+    for &(seed, goal) in pairs {
+        starts.reset(seed)?;
+        let (start, yaw) = starts.pose();
+        let mut env = CruiseEnv::new(
+            crate::offline::env::env_sim_config(cfg, sim.clone()),
+            world.clone(),
+            policy.cruise(),
+            ranges.clone(),
+            mix_seed(seed, 0xC2),
+        )?;
+        env.reset_at(start, yaw);
+        let mut p = policy.clone();
+        p.set_goal(Some(goal));
+        out.push(fly_one(&mut env, &mut p, goal, opts));
+    }
+    Ok(out)
+}
+
+/// One pair, from where `env` was reset.
+fn fly_one(
+    env: &mut CruiseEnv,
+    policy: &mut CruisePolicy,
+    goal: PointNe,
+    opts: &GoalEvalOptions,
+) -> CruiseRun {
+    let rules = cruise_rules(policy);
+    let mut view = SensorView::new(policy.table.design().sensor).with_ground(opts.ground);
+    let reward = PaperConfig::with_world("-").reward;
+    let start = env.truth_ne_m();
+    let radius_m = opts.follow.default_acceptance_m;
+    let t0 = env.time_s();
+    let mut run = GoalRun {
+        reached: false,
+        eq12: false,
+        contact: false,
+        gave_up: false,
+        decisions: 0,
+        time_s: 0.0,
+        path_m: 0.0,
+        straight_m: ((goal.north_m - start[0]).hypot(goal.east_m - start[1]) - radius_m).max(0.0),
+        path_ne_m: vec![start],
+        goal_ne_m: [goal.north_m, goal.east_m],
+    };
+    let mut trace = vec![[0.0, 0.0, 0.0]];
+    let (mut best_m, mut best_t) = (f64::INFINITY, 0.0);
+    loop {
+        let now = observe(env, policy, &mut view);
+        let t = env.time_s() - t0;
+        let here = now.motion.pose.pos_ned_m;
+        let d_m = (goal.north_m - here.x).hypot(goal.east_m - here.y);
+        if d_m < best_m - opts.follow.min_gain_m {
+            (best_m, best_t) = (d_m, t);
+        }
+        if t - best_t > opts.follow.unreachable_after_s {
+            run.gave_up = true;
+            break;
+        }
+        if t >= CRUISE_TIME_CAP_S {
+            break;
+        }
+        let proposal = policy.proposal(now.row, &now.motion, None);
+        let d = choose_cruise(&proposal, &now.scan, &now.motion, &rules);
+        // Every setpoint period: the position (the path drawn) and the speed (the trace's
+        // time and path are filled in from the positions at the end).
+        let path_ne_m = &mut run.path_ne_m;
+        let st = env.step(&d.command, Some((goal, radius_m)), &mut |p, v| {
+            trace.push([0.0, 0.0, v]);
+            path_ne_m.push(p);
+        });
+        run.path_m += st.path_m;
+        run.decisions += 1;
+        run.eq12 |= st
+            .min_range_m
+            .is_some_and(|m| reward.w_t * m < reward.d_collision_m);
+        if st.contact {
+            run.contact = true;
+            break;
+        }
+        if st.arrived {
+            run.reached = true;
+            break;
+        }
+    }
+    run.time_s = env.time_s() - t0;
+    fill_trace(
+        &mut trace,
+        &run.path_ne_m,
+        crate::offline::cruise_env::SETPOINT_HZ,
+    );
+    CruiseRun { run, trace }
+}
+
+/// Time and path of every trace sample from the positions flown (one per setpoint period).
+fn fill_trace(trace: &mut [[f64; 3]], path_ne_m: &[[f64; 2]], hz: f64) {
+    let mut s = 0.0;
+    for (i, t) in trace.iter_mut().enumerate().skip(1) {
+        if let (Some(a), Some(b)) = (path_ne_m.get(i - 1), path_ne_m.get(i)) {
+            s += (b[0] - a[0]).hypot(b[1] - a[1]);
+        }
+        t[0] = i as f64 / hz;
+        t[1] = s;
+    }
+}

@@ -1,0 +1,7 @@
+//! Evaluation, flying `safety::choose` as flight does: the paper's ([`paper`]), goal
+//! evaluation ([`goals`]: random start/goal pairs flown by each pilot through the follower) and
+//! cruise evaluation ([`cruise`]).
+
+pub mod cruise;
+pub mod goals;
+pub mod paper;

@@ -1,0 +1,79 @@
+//! The survival-curve picture of a suite: for each series (a table, a baseline), the share of
+//! flights still successful against decisions flown, log-scaled decisions. PNG and SVG.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::offline::figures::{render, FigureError, FONT};
+
+/// One curve: its label and the share still successful after decisions `1..=n`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    pub label: String,
+    pub survival: Vec<f64>,
+}
+
+const COLOURS: [RGBColor; 8] = [
+    RGBColor(0, 90, 200),
+    RGBColor(220, 60, 20),
+    RGBColor(0, 150, 60),
+    RGBColor(140, 60, 170),
+    RGBColor(120, 120, 120),
+    RGBColor(200, 150, 0),
+    RGBColor(0, 170, 190),
+    RGBColor(0, 0, 0),
+];
+
+/// Draws `curves` into `png` (and the `.svg` beside it).
+pub fn survival_curves(png: &Path, curves: &[Curve], title: &str) -> Result<(), FigureError> {
+    let n = curves
+        .iter()
+        .map(|c| c.survival.len())
+        .max()
+        .unwrap_or(1)
+        .max(2) as f64;
+    macro_rules! draw {
+        ($root:expr) => {{
+            let root = $root;
+            root.fill(&WHITE)?;
+            let root = root.titled(title, (FONT, 20).into_font())?;
+            let mut c = ChartBuilder::on(&root)
+                .margin(14)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d((1f64..n).log_scale(), 0f64..100.0)?;
+            c.configure_mesh()
+                .x_desc("decisions flown")
+                .y_desc("flights still successful (%)")
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .y_label_formatter(&|y| format!("{y:.0}"))
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 16))
+                .draw()?;
+            for (i, curve) in curves.iter().enumerate() {
+                let col = COLOURS[i % COLOURS.len()];
+                c.draw_series(LineSeries::new(
+                    curve
+                        .survival
+                        .iter()
+                        .enumerate()
+                        .map(|(k, s)| ((k + 1) as f64, 100.0 * s)),
+                    col.stroke_width(3),
+                ))?
+                .label(curve.label.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3))
+                });
+            }
+            c.configure_series_labels()
+                .position(SeriesLabelPosition::LowerLeft)
+                .label_font((FONT, 14))
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
+            Ok(())
+        }};
+    }
+    render(png, (1100, 700), |r| draw!(r), |r| draw!(r))
+}
