@@ -6,7 +6,7 @@
 
 use super::codec::{self, Framer, Incoming};
 use super::commands::{self, Request};
-use super::flight::FlightCommand;
+use super::flight::{Clock, FlightCommand};
 use super::mission_link::mission_target;
 use super::offboard;
 use super::server::{view_of, Server};
@@ -208,30 +208,12 @@ impl Server {
             }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(g) => {
                 if self.for_us(Addressed::Setpoint, g.target_system, g.target_component) {
-                    let home = self.logic.home_ned_m();
-                    match offboard::global_to_local(&g, &self.cfg.home, home) {
-                        Ok(s) => {
-                            let view = view_of(self.vehicle.as_ref());
-                            let _ = self.logic.setpoint(&s, clock, &view);
-                        }
-                        Err(_) => self.logic.counters.setpoints_rejected += 1,
-                    }
+                    self.on_global_setpoint(&g, clock);
                 }
             }
             MavMessage::SET_MODE(s) => {
                 if self.for_us(Addressed::SetMode, s.target_system, 0) {
-                    let view = view_of(self.vehicle.as_ref());
-                    let r = self.logic.command(
-                        FlightCommand::SetModePacked {
-                            custom_mode: s.custom_mode,
-                        },
-                        clock,
-                        &view,
-                    );
-                    if self.cfg.profile == Profile::ArduPilot {
-                        self.reply(link, &ack(mav::MavCmd::MAV_CMD_DO_SET_MODE, r));
-                    }
-                    self.after_mode_change();
+                    self.on_set_mode(link, s.custom_mode, clock);
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(r) => {
@@ -244,35 +226,12 @@ impl Server {
             }
             MavMessage::PARAM_REQUEST_READ(r) => {
                 if self.for_us(Addressed::Request, r.target_system, r.target_component) {
-                    let idx = if r.param_index >= 0 {
-                        Some(r.param_index as usize).filter(|i| *i < self.logic.params.len())
-                    } else {
-                        self.logic.params.index_of(&param_name(&r.param_id))
-                    };
-                    if let Some(i) = idx {
-                        let m = telemetry::param_value(&self.logic.params, i);
-                        self.reply(link, &m);
-                    }
+                    self.on_param_read(link, &r);
                 }
             }
             MavMessage::PARAM_SET(s) => {
                 if self.for_us(Addressed::Request, s.target_system, s.target_component) {
-                    let name = param_name(&s.param_id);
-                    if let Some(v) = self.logic.params.decode(&name, s.param_value) {
-                        let res = self.logic.params.set(&name, v);
-                        if let Err(e) = &res {
-                            let t = codec::statustext(
-                                mav::MavSeverity::MAV_SEVERITY_WARNING,
-                                &e.to_string(),
-                            );
-                            self.reply(link, &t);
-                        }
-                        // PARAM_VALUE with the value now in force (the old one on failure).
-                        if let Some(i) = self.logic.params.index_of(&name) {
-                            let m = telemetry::param_value(&self.logic.params, i);
-                            self.reply(link, &m);
-                        }
-                    }
+                    self.on_param_set(link, &s);
                 }
             }
             MavMessage::TIMESYNC(t) => {
@@ -297,6 +256,60 @@ impl Server {
                 }
             }
             _ => {}
+        }
+    }
+
+    /// SET_POSITION_TARGET_GLOBAL_INT: the local point it names, handed on as a local setpoint.
+    fn on_global_setpoint(&mut self, g: &mav::SET_POSITION_TARGET_GLOBAL_INT_DATA, clock: Clock) {
+        let home = self.logic.home_ned_m();
+        match offboard::global_to_local(g, &self.cfg.home, home) {
+            Ok(s) => {
+                let view = view_of(self.vehicle.as_ref());
+                let _ = self.logic.setpoint(&s, clock, &view);
+            }
+            Err(_) => self.logic.counters.setpoints_rejected += 1,
+        }
+    }
+
+    /// SET_MODE (packed custom mode): ArduPilot answers it with a DO_SET_MODE ACK, PX4 does not.
+    fn on_set_mode(&mut self, link: LinkId, custom_mode: u32, clock: Clock) {
+        let view = view_of(self.vehicle.as_ref());
+        let r = self
+            .logic
+            .command(FlightCommand::SetModePacked { custom_mode }, clock, &view);
+        if self.cfg.profile == Profile::ArduPilot {
+            self.reply(link, &ack(mav::MavCmd::MAV_CMD_DO_SET_MODE, r));
+        }
+        self.after_mode_change();
+    }
+
+    /// PARAM_REQUEST_READ by index (>= 0) or by name: the PARAM_VALUE, or nothing if unknown.
+    fn on_param_read(&mut self, link: LinkId, r: &mav::PARAM_REQUEST_READ_DATA) {
+        let idx = if r.param_index >= 0 {
+            Some(r.param_index as usize).filter(|i| *i < self.logic.params.len())
+        } else {
+            self.logic.params.index_of(&param_name(&r.param_id))
+        };
+        if let Some(i) = idx {
+            let m = telemetry::param_value(&self.logic.params, i);
+            self.reply(link, &m);
+        }
+    }
+
+    /// PARAM_SET: a refusal gets a STATUSTEXT; either way the PARAM_VALUE now in force answers.
+    fn on_param_set(&mut self, link: LinkId, s: &mav::PARAM_SET_DATA) {
+        let name = param_name(&s.param_id);
+        if let Some(v) = self.logic.params.decode(&name, s.param_value) {
+            let res = self.logic.params.set(&name, v);
+            if let Err(e) = &res {
+                let t = codec::statustext(mav::MavSeverity::MAV_SEVERITY_WARNING, &e.to_string());
+                self.reply(link, &t);
+            }
+            // PARAM_VALUE with the value now in force (the old one on failure).
+            if let Some(i) = self.logic.params.index_of(&name) {
+                let m = telemetry::param_value(&self.logic.params, i);
+                self.reply(link, &m);
+            }
         }
     }
 

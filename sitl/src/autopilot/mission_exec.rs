@@ -152,6 +152,55 @@ impl MissionExec {
         }
     }
 
+    /// Whether `leg` of the current `item` is complete with the vehicle at `v`.
+    fn leg_done(leg: Leg, item: &MissionItem, v: &ExecView) -> bool {
+        match leg {
+            Leg::Takeoff { down_m, .. } => (v.pos_ned_m.z - down_m).abs() < TAKEOFF_REACHED_M,
+            Leg::GoTo { pos_ned_m } => {
+                let d = v.pos_ned_m - pos_ned_m;
+                let r = item.acceptance_radius_m(DEFAULT_ACCEPTANCE_RADIUS_M);
+                d.xy().norm() <= r && d.z.abs() <= ALT_ACCEPTANCE_M
+            }
+            Leg::Land { .. } | Leg::ReturnToLaunch => v.on_ground,
+            Leg::Hold => false,
+        }
+    }
+
+    /// The current item is being flown: on arrival hold (a waypoint with a hold time) or move
+    /// on, pushing what was reached. True when this step is over (still flying, holding, or
+    /// the mission finished); false to go on to the next item at once.
+    fn fly(
+        &mut self,
+        leg: Leg,
+        item: &MissionItem,
+        v: &ExecView,
+        now_s: f64,
+        reached: &mut Vec<u16>,
+    ) -> bool {
+        if !Self::leg_done(leg, item, v) {
+            return true;
+        }
+        if matches!(leg, Leg::GoTo { .. }) && item.hold_s() > 0.0 {
+            self.phase = Phase::Holding {
+                leg,
+                since_s: now_s,
+            };
+            if self.profile == Profile::ArduPilot {
+                reached.push(self.seq);
+                self.reached_sent = true;
+            }
+            return true;
+        }
+        reached.push(self.seq);
+        let last = matches!(leg, Leg::Land { .. } | Leg::ReturnToLaunch);
+        self.advance();
+        if last {
+            self.phase = Phase::Finished;
+            return true;
+        }
+        false
+    }
+
     /// One step at simulated time `now_s`: the items (as stored: for ArduPilot item 0 is home
     /// and is never flown), the local frame's geodetic `origin`, home and the vehicle.
     pub fn step(
@@ -208,37 +257,7 @@ impl MissionExec {
                     self.phase = Phase::Start;
                 }
                 Phase::Flying { leg } => {
-                    let done = match leg {
-                        Leg::Takeoff { down_m, .. } => {
-                            (v.pos_ned_m.z - down_m).abs() < TAKEOFF_REACHED_M
-                        }
-                        Leg::GoTo { pos_ned_m } => {
-                            let d = v.pos_ned_m - pos_ned_m;
-                            let r = item.acceptance_radius_m(DEFAULT_ACCEPTANCE_RADIUS_M);
-                            d.xy().norm() <= r && d.z.abs() <= ALT_ACCEPTANCE_M
-                        }
-                        Leg::Land { .. } | Leg::ReturnToLaunch => v.on_ground,
-                        Leg::Hold => false,
-                    };
-                    if !done {
-                        break;
-                    }
-                    if matches!(leg, Leg::GoTo { .. }) && item.hold_s() > 0.0 {
-                        self.phase = Phase::Holding {
-                            leg,
-                            since_s: now_s,
-                        };
-                        if self.profile == Profile::ArduPilot {
-                            reached.push(self.seq);
-                            self.reached_sent = true;
-                        }
-                        break;
-                    }
-                    reached.push(self.seq);
-                    let last = matches!(leg, Leg::Land { .. } | Leg::ReturnToLaunch);
-                    self.advance();
-                    if last {
-                        self.phase = Phase::Finished;
+                    if self.fly(leg, item, v, now_s, &mut reached) {
                         break;
                     }
                 }

@@ -21,11 +21,15 @@ use super::codec::{statustext, GeoPoint};
 use super::mission_items::MissionItem;
 use crate::contract::geometry::Vec3;
 use crate::contract::mav::{
-    MavFrame, MavMessage, MavMissionResult, MavMissionType, MavSeverity, MissionState,
-    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA,
-    MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
+    MavMessage, MavMissionResult, MavMissionType, MavSeverity, MissionState, MISSION_ACK_DATA,
+    MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA,
 };
 use crate::contract::Profile;
+
+mod download;
+mod upload;
+use download::Download;
+use upload::Upload;
 
 /// Largest list accepted (MISSION_COUNT above it: MAV_MISSION_NO_SPACE).
 pub const MAX_ITEMS: u16 = 1000;
@@ -84,28 +88,6 @@ impl Timing {
     }
 }
 
-#[derive(Debug, Clone)]
-struct Upload {
-    peer: Peer,
-    mission_type: MavMissionType,
-    count: u16,
-    items: Vec<MissionItem>,
-    current: Option<u16>,
-    /// Request with MISSION_REQUEST_INT (PX4 falls back to MISSION_REQUEST after a float item).
-    int_mode: bool,
-    last_recv_s: f64,
-    last_request_s: f64,
-}
-
-#[derive(Debug, Clone)]
-struct Download {
-    peer: Peer,
-    mission_type: MavMissionType,
-    /// PX4's `_transfer_seq`: the next item it expects to be asked for.
-    next_seq: u16,
-    last_recv_s: f64,
-}
-
 /// The stored lists and the transfer in progress.
 #[derive(Debug, Clone)]
 pub struct MissionProtocol {
@@ -155,16 +137,6 @@ fn list_id(items: &[MissionItem]) -> u32 {
         eat(&it.z.to_bits().to_le_bytes());
     }
     h.max(1)
-}
-
-/// MAV_FRAME_GLOBAL*_INT -> the same frame's float name (ArduPilot's downloads).
-fn float_frame_name(f: MavFrame) -> MavFrame {
-    match f {
-        MavFrame::MAV_FRAME_GLOBAL_INT => MavFrame::MAV_FRAME_GLOBAL,
-        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT => MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
-        MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT => MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT,
-        other => other,
-    }
 }
 
 fn ack(to: Peer, result: MavMissionResult, t: MavMissionType, opaque_id: u32) -> MavMessage {
@@ -284,26 +256,6 @@ impl MissionProtocol {
         MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq })
     }
 
-    fn request(&self, u: &Upload, seq: u16) -> MavMessage {
-        // ArduPilot asks with MISSION_REQUEST (MissionItemProtocol::queued_request_send) and
-        // takes MISSION_ITEM_INT answers; PX4 with MISSION_REQUEST_INT in int mode.
-        if self.profile == Profile::Px4 && u.int_mode {
-            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-                seq,
-                target_system: u.peer.sysid,
-                target_component: u.peer.compid,
-                mission_type: u.mission_type,
-            })
-        } else {
-            MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
-                seq,
-                target_system: u.peer.sysid,
-                target_component: u.peer.compid,
-                mission_type: u.mission_type,
-            })
-        }
-    }
-
     /// Re-requests and timeouts at `now_s`.
     pub fn tick(&mut self, now_s: f64) -> Vec<MavMessage> {
         let mut out = Vec::new();
@@ -394,160 +346,6 @@ impl MissionProtocol {
         }
     }
 
-    fn on_count(&mut self, from: Peer, m: &MISSION_COUNT_DATA, now_s: f64) -> Vec<MavMessage> {
-        let t = m.mission_type;
-        if slot(t).is_none() {
-            // PX4: "mission type not handled" -> INVALID; ArduPilot: no protocol for the type.
-            let r = match self.profile {
-                Profile::Px4 => MavMissionResult::MAV_MISSION_INVALID,
-                Profile::ArduPilot => MavMissionResult::MAV_MISSION_UNSUPPORTED,
-            };
-            return vec![ack(from, r, t, 0)];
-        }
-        if let Some(u) = &mut self.upload {
-            let same = u.peer == from;
-            match self.profile {
-                // PX4: the same partner before any item = our request was lost: ask again.
-                Profile::Px4 if same && u.items.is_empty() && u.mission_type == t => {
-                    u.last_recv_s = now_s;
-                    u.last_request_s = now_s;
-                    let u = u.clone();
-                    return vec![self.request(&u, 0)];
-                }
-                Profile::Px4 => {
-                    return vec![
-                        text(MavSeverity::MAV_SEVERITY_CRITICAL, "WPM: REJ. CMD: Busy"),
-                        ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0),
-                    ];
-                }
-                // ArduPilot: the same partner may restart; anyone else is DENIED.
-                Profile::ArduPilot if same => self.upload = None,
-                Profile::ArduPilot => {
-                    return vec![ack(from, MavMissionResult::MAV_MISSION_DENIED, t, 0)]
-                }
-            }
-        }
-        if self.profile == Profile::Px4 && self.download.is_some() {
-            return vec![
-                text(
-                    MavSeverity::MAV_SEVERITY_CRITICAL,
-                    "WPM: IGN MISSION_COUNT: Busy",
-                ),
-                ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0),
-            ];
-        }
-        if m.count > MAX_ITEMS {
-            return vec![ack(from, MavMissionResult::MAV_MISSION_NO_SPACE, t, 0)];
-        }
-        if m.count == 0 {
-            self.store(t, Vec::new(), None);
-            return vec![ack(from, MavMissionResult::MAV_MISSION_ACCEPTED, t, 0)];
-        }
-        let u = Upload {
-            peer: from,
-            mission_type: t,
-            count: m.count,
-            items: Vec::with_capacity(usize::from(m.count)),
-            current: None,
-            int_mode: true,
-            last_recv_s: now_s,
-            last_request_s: now_s,
-        };
-        let out = vec![self.request(&u, 0)];
-        self.upload = Some(u);
-        out
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn on_item(
-        &mut self,
-        from: Peer,
-        seq: u16,
-        t: MavMissionType,
-        item: MissionItem,
-        current: u8,
-        int: bool,
-        now_s: f64,
-    ) -> Vec<MavMessage> {
-        let profile = self.profile;
-        let Some(u) = &mut self.upload else {
-            // PX4 re-acks a duplicate of the last item of the upload it just completed (its
-            // ACK was lost); otherwise "no transfer".
-            if let Some((peer, n, lt)) = self.last_upload {
-                if profile == Profile::Px4 && peer == from && lt == t && seq + 1 == n {
-                    return vec![ack(
-                        from,
-                        MavMissionResult::MAV_MISSION_ACCEPTED,
-                        t,
-                        self.id_of(t),
-                    )];
-                }
-            }
-            return vec![ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0)];
-        };
-        if u.peer != from {
-            return match profile {
-                Profile::Px4 => vec![text(
-                    MavSeverity::MAV_SEVERITY_CRITICAL,
-                    "REJ. MIS ITEM: partner id mismatch",
-                )],
-                Profile::ArduPilot => vec![ack(from, MavMissionResult::MAV_MISSION_DENIED, t, 0)],
-            };
-        }
-        if t != u.mission_type {
-            // PX4: "Unexpected mission type" -> ERROR, the transfer goes on.
-            return vec![ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0)];
-        }
-        u.last_recv_s = now_s;
-        if usize::from(seq) != u.items.len() {
-            // PX4 ignores it (its re-request asks again); ArduPilot answers INVALID_SEQUENCE.
-            return match profile {
-                Profile::Px4 => Vec::new(),
-                Profile::ArduPilot => {
-                    vec![ack(
-                        from,
-                        MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                        t,
-                        0,
-                    )]
-                }
-            };
-        }
-        if !int {
-            u.int_mode = false;
-        }
-        // ArduPilot's item 0 is home: whatever is uploaded there is not checked or flown.
-        let is_home = profile == Profile::ArduPilot
-            && t == MavMissionType::MAV_MISSION_TYPE_MISSION
-            && seq == 0;
-        if !is_home {
-            if let Err(r) = item.check(t) {
-                let peer = u.peer;
-                self.upload = None;
-                return vec![ack(peer, r, t, 0)];
-            }
-        }
-        if current != 0 {
-            u.current = Some(seq);
-        }
-        u.items.push(item);
-        if u.items.len() == usize::from(u.count) {
-            let u = self.upload.take().expect("checked above");
-            self.store(t, u.items, u.current);
-            self.last_upload = Some((u.peer, u.count, t));
-            return vec![ack(
-                u.peer,
-                MavMissionResult::MAV_MISSION_ACCEPTED,
-                t,
-                self.id_of(t),
-            )];
-        }
-        u.last_request_s = now_s;
-        let next = u.items.len() as u16;
-        let u = u.clone();
-        vec![self.request(&u, next)]
-    }
-
     fn id_of(&self, t: MavMissionType) -> u32 {
         slot(t).map_or(0, |i| self.ids[i])
     }
@@ -562,120 +360,6 @@ impl MissionProtocol {
             let first = u16::from(self.profile == Profile::ArduPilot);
             self.current_seq = current.unwrap_or(first);
             self.revision += 1;
-        }
-    }
-
-    fn on_request_list(&mut self, from: Peer, t: MavMissionType, now_s: f64) -> Vec<MavMessage> {
-        if self.upload.is_some() {
-            return match self.profile {
-                Profile::Px4 => vec![text(
-                    MavSeverity::MAV_SEVERITY_INFO,
-                    "Mission download request ignored, already active",
-                )],
-                Profile::ArduPilot => vec![ack(from, MavMissionResult::MAV_MISSION_DENIED, t, 0)],
-            };
-        }
-        if slot(t).is_none() {
-            return vec![ack(from, MavMissionResult::MAV_MISSION_UNSUPPORTED, t, 0)];
-        }
-        let count = self.list(t).len() as u16;
-        self.download = Some(Download {
-            peer: from,
-            mission_type: t,
-            next_seq: 0,
-            last_recv_s: now_s,
-        });
-        vec![MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count,
-            target_system: from.sysid,
-            target_component: from.compid,
-            mission_type: t,
-            opaque_id: self.id_of(t),
-        })]
-    }
-
-    fn on_request(
-        &mut self,
-        from: Peer,
-        seq: u16,
-        t: MavMissionType,
-        int: bool,
-        now_s: f64,
-    ) -> Vec<MavMessage> {
-        if self.upload.is_some() {
-            return match self.profile {
-                Profile::Px4 => vec![text(
-                    MavSeverity::MAV_SEVERITY_CRITICAL,
-                    "WPM: REJ. CMD: Busy",
-                )],
-                Profile::ArduPilot => vec![ack(from, MavMissionResult::MAV_MISSION_DENIED, t, 0)],
-            };
-        }
-        let items = self.list(t);
-        match self.profile {
-            Profile::Px4 => {
-                // PX4 serves requests only inside a download it started, in order (the same
-                // seq again is a retry); anything else ends it with ERROR.
-                let Some(d) = &mut self.download else {
-                    return Vec::new();
-                };
-                if d.peer != from || d.mission_type != t {
-                    return Vec::new();
-                }
-                d.last_recv_s = now_s;
-                if seq == d.next_seq && usize::from(seq) < items.len() {
-                    d.next_seq += 1;
-                } else if seq + 1 != d.next_seq {
-                    self.download = None;
-                    return vec![
-                        ack(from, MavMissionResult::MAV_MISSION_ERROR, t, 0),
-                        text(
-                            MavSeverity::MAV_SEVERITY_CRITICAL,
-                            "WPM: REJ. CMD: Req. WP was unexpected",
-                        ),
-                    ];
-                }
-            }
-            // ArduPilot answers any in-range request, in any order.
-            Profile::ArduPilot if usize::from(seq) >= items.len() => {
-                return vec![ack(
-                    from,
-                    MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                    t,
-                    0,
-                )];
-            }
-            Profile::ArduPilot => {}
-        }
-        let item = items[usize::from(seq)];
-        let current = t == MavMissionType::MAV_MISSION_TYPE_MISSION && seq == self.current_seq;
-        let to = (from.sysid, from.compid);
-        vec![if int {
-            let mut m = item.to_int(seq, current, t, to);
-            if self.profile == Profile::ArduPilot {
-                // ArduPilot stores the altitude frame, not the message kind: a MISSION_ITEM_INT
-                // comes back in the float frame names (`AP_Mission::mission_cmd_to_mavlink_int`,
-                // `libraries/AP_Mission/AP_Mission.cpp`; seen on ArduCopter 4.7).
-                m.frame = float_frame_name(m.frame);
-            }
-            MavMessage::MISSION_ITEM_INT(m)
-        } else {
-            MavMessage::MISSION_ITEM(item.to_float(seq, current, t, to))
-        }]
-    }
-
-    fn on_ack(&mut self, from: Peer, result: MavMissionResult, t: MavMissionType) {
-        if self
-            .download
-            .as_ref()
-            .is_some_and(|d| d.peer == from && d.mission_type == t)
-        {
-            self.download = None;
-        }
-        if result == MavMissionResult::MAV_MISSION_OPERATION_CANCELLED
-            && self.upload.as_ref().is_some_and(|u| u.peer == from)
-        {
-            self.upload = None;
         }
     }
 

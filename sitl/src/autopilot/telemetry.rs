@@ -156,75 +156,60 @@ pub fn param_value(params: &Params, i: usize) -> MavMessage {
     })
 }
 
-/// The message(s) of one stream now. `scan` is called only by the two scan streams
-/// (OBSTACLE_DISTANCE, DISTANCE_SENSOR), so a scan is cast only when one is sent.
+/// The values several streams share, computed once from a snapshot.
+#[derive(Debug, Clone, Copy)]
+struct Derived {
+    t_ms: u32,
+    t_us: u64,
+    est: Estimate,
+    roll: f64,
+    pitch: f64,
+    yaw: f64,
+    lat: f64,
+    lon: f64,
+    alt_amsl: f64,
+    rel_alt_m: f64,
+    v: Vec3,
+}
+
+impl Derived {
+    fn of(snap: &Snapshot) -> Derived {
+        let est = snap.estimate;
+        let (roll, pitch, yaw) = est.att.euler_angles();
+        let (lat, lon, alt_amsl) = snap.home_geo.offset(&est.pos_ned_m);
+        Derived {
+            t_ms: snap.time_boot_ms(),
+            t_us: (snap.time_s * 1e6) as u64,
+            est,
+            roll,
+            pitch,
+            yaw,
+            lat,
+            lon,
+            alt_amsl,
+            rel_alt_m: snap.home_ned_m.z - est.pos_ned_m.z,
+            v: est.vel_ned_mps,
+        }
+    }
+}
+
 pub fn stream<'s>(s: Stream, snap: &Snapshot, scan: impl FnOnce() -> &'s Scan) -> Vec<MavMessage> {
-    let t_ms = snap.time_boot_ms();
-    let t_us = (snap.time_s * 1e6) as u64;
-    let est = snap.estimate;
-    let (roll, pitch, yaw) = est.att.euler_angles();
-    let (lat, lon, alt_amsl) = snap.home_geo.offset(&est.pos_ned_m);
-    let home = snap.home_ned_m;
-    let rel_alt_m = home.z - est.pos_ned_m.z;
-    let v = est.vel_ned_mps;
+    let d = Derived::of(snap);
+    let Derived {
+        t_ms,
+        t_us,
+        est,
+        roll,
+        pitch,
+        yaw,
+        alt_amsl,
+        rel_alt_m,
+        v,
+        ..
+    } = d;
     match s {
         Stream::Heartbeat => vec![heartbeat(snap.profile, snap.heartbeat)],
-        Stream::SysStatus => {
-            use mav::MavSysStatusSensor as S;
-            let ready = snap.ekf_ready;
-            let base = S::MAV_SYS_STATUS_SENSOR_3D_GYRO
-                | S::MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                | S::MAV_SYS_STATUS_SENSOR_3D_MAG
-                | S::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                | S::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-                | S::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-                | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION
-                | S::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-                | S::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-                | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-                | S::MAV_SYS_STATUS_AHRS
-                | S::MAV_SYS_STATUS_SENSOR_PROXIMITY;
-            let mut present = base | S::MAV_SYS_STATUS_SENSOR_GPS | S::MAV_SYS_STATUS_PREARM_CHECK;
-            let mut enabled = present;
-            let mut health = base;
-            if snap.profile == Profile::ArduPilot {
-                // What ArduCopter SITL reports besides (fidelity probe): battery, RC, logging,
-                // terrain, propulsion, geofence present and healthy; geofence never enabled (the
-                // fence is off), logging enabled while armed (`GCS_MAVLINK::get_sensor_status_flags`
-                // in `libraries/GCS_MAVLink/GCS_Common.cpp`, `ArduCopter/GCS_MAVLink_Copter.cpp`).
-                let extra = S::MAV_SYS_STATUS_SENSOR_BATTERY
-                    | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
-                    | S::MAV_SYS_STATUS_LOGGING
-                    | S::MAV_SYS_STATUS_TERRAIN
-                    | S::MAV_SYS_STATUS_SENSOR_PROPULSION
-                    | S::MAV_SYS_STATUS_GEOFENCE;
-                present |= extra;
-                health |= extra;
-                enabled |= S::MAV_SYS_STATUS_SENSOR_BATTERY
-                    | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
-                    | S::MAV_SYS_STATUS_TERRAIN
-                    | S::MAV_SYS_STATUS_SENSOR_PROPULSION;
-                if snap.armed {
-                    enabled |= S::MAV_SYS_STATUS_LOGGING;
-                }
-            }
-            if ready {
-                health |= S::MAV_SYS_STATUS_SENSOR_GPS;
-            }
-            if snap.prearm_ok {
-                health |= S::MAV_SYS_STATUS_PREARM_CHECK;
-            }
-            vec![MavMessage::SYS_STATUS(mav::SYS_STATUS_DATA {
-                onboard_control_sensors_present: present,
-                onboard_control_sensors_enabled: enabled,
-                onboard_control_sensors_health: health,
-                load: 100,
-                voltage_battery: 16_200,
-                current_battery: -1,
-                battery_remaining: 100,
-                ..Default::default()
-            })]
-        }
+        Stream::SysStatus => vec![sys_status(snap)],
         Stream::ExtendedSysState => vec![MavMessage::EXTENDED_SYS_STATE(
             mav::EXTENDED_SYS_STATE_DATA {
                 vtol_state: mav::MavVtolState::MAV_VTOL_STATE_UNDEFINED,
@@ -251,69 +236,9 @@ pub fn stream<'s>(s: Stream, snap: &Snapshot, scan: impl FnOnce() -> &'s Scan) -
             pitchspeed: est.rate_frd_radps.y as f32,
             yawspeed: est.rate_frd_radps.z as f32,
         })],
-        Stream::AttitudeQuaternion => {
-            let q = est.att.quaternion();
-            vec![MavMessage::ATTITUDE_QUATERNION(
-                mav::ATTITUDE_QUATERNION_DATA {
-                    time_boot_ms: t_ms,
-                    q1: q.w as f32,
-                    q2: q.i as f32,
-                    q3: q.j as f32,
-                    q4: q.k as f32,
-                    rollspeed: est.rate_frd_radps.x as f32,
-                    pitchspeed: est.rate_frd_radps.y as f32,
-                    yawspeed: est.rate_frd_radps.z as f32,
-                    repr_offset_q: [0.0; 4],
-                },
-            )]
-        }
-        Stream::GlobalPositionInt => {
-            let hdg = (yaw.to_degrees().rem_euclid(360.0) * 100.0).round() as u16 % 36000;
-            vec![MavMessage::GLOBAL_POSITION_INT(
-                mav::GLOBAL_POSITION_INT_DATA {
-                    time_boot_ms: t_ms,
-                    lat: codec::deg_e7(lat),
-                    lon: codec::deg_e7(lon),
-                    alt: (alt_amsl * 1000.0).round() as i32,
-                    relative_alt: (rel_alt_m * 1000.0).round() as i32,
-                    vx: (v.x * 100.0).round() as i16,
-                    vy: (v.y * 100.0).round() as i16,
-                    vz: (v.z * 100.0).round() as i16,
-                    hdg,
-                },
-            )]
-        }
-        Stream::GpsRawInt => {
-            let ground_speed = (v.x * v.x + v.y * v.y).sqrt();
-            let cog = if ground_speed > 0.1 {
-                (v.y.atan2(v.x).to_degrees().rem_euclid(360.0) * 100.0) as u16
-            } else {
-                u16::MAX
-            };
-            let ready = snap.ekf_ready;
-            vec![MavMessage::GPS_RAW_INT(mav::GPS_RAW_INT_DATA {
-                time_usec: t_us,
-                lat: codec::deg_e7(lat),
-                lon: codec::deg_e7(lon),
-                alt: (alt_amsl * 1000.0).round() as i32,
-                eph: 90,
-                epv: 120,
-                vel: (ground_speed * 100.0) as u16,
-                cog,
-                fix_type: if ready {
-                    mav::GpsFixType::GPS_FIX_TYPE_3D_FIX
-                } else {
-                    mav::GpsFixType::GPS_FIX_TYPE_NO_FIX
-                },
-                satellites_visible: if ready { 12 } else { 3 },
-                alt_ellipsoid: (alt_amsl * 1000.0).round() as i32,
-                h_acc: 500,
-                v_acc: 800,
-                vel_acc: 200,
-                hdg_acc: 0,
-                yaw: 0,
-            })]
-        }
+        Stream::AttitudeQuaternion => vec![attitude_quaternion(&d)],
+        Stream::GlobalPositionInt => vec![global_position_int(&d)],
+        Stream::GpsRawInt => vec![gps_raw_int(snap, &d)],
         Stream::Altitude => vec![MavMessage::ALTITUDE(mav::ALTITUDE_DATA {
             time_usec: t_us,
             altitude_monotonic: alt_amsl as f32,
@@ -335,85 +260,240 @@ pub fn stream<'s>(s: Stream, snap: &Snapshot, scan: impl FnOnce() -> &'s Scan) -
             .into_iter()
             .map(MavMessage::DISTANCE_SENSOR)
             .collect(),
-        Stream::EkfStatusReport => {
-            use mav::EkfStatusFlags as F;
-            let mut flags = F::EKF_ATTITUDE
-                | F::EKF_VELOCITY_HORIZ
-                | F::EKF_VELOCITY_VERT
-                | F::EKF_POS_HORIZ_REL
-                | F::EKF_POS_VERT_ABS
-                | F::EKF_PRED_POS_HORIZ_REL;
-            if snap.ekf_ready {
-                flags |= F::EKF_POS_HORIZ_ABS | F::EKF_PRED_POS_HORIZ_ABS;
-            } else {
-                flags |= F::EKF_CONST_POS_MODE;
-            }
-            vec![MavMessage::EKF_STATUS_REPORT(mav::EKF_STATUS_REPORT_DATA {
-                velocity_variance: 0.05,
-                pos_horiz_variance: 0.05,
-                pos_vert_variance: 0.05,
-                compass_variance: 0.05,
-                terrain_alt_variance: 0.0,
-                flags,
-                airspeed_variance: 0.0,
-            })]
-        }
+        Stream::EkfStatusReport => vec![ekf_status_report(snap)],
         Stream::MissionCurrent => vec![snap.mission.message()],
-        // A full, healthy 4S pack that never drains: the sim models no battery.
-        Stream::BatteryStatus => {
-            let mut voltages = [u16::MAX; 10];
-            voltages[0] = 16_200;
-            vec![MavMessage::BATTERY_STATUS(mav::BATTERY_STATUS_DATA {
-                current_consumed: -1,
-                energy_consumed: -1,
-                temperature: i16::MAX,
-                voltages,
-                current_battery: -1,
-                id: 0,
-                battery_function: mav::MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
-                mavtype: mav::MavBatteryType::MAV_BATTERY_TYPE_LIPO,
-                battery_remaining: 100,
-                ..Default::default()
-            })]
-        }
+        Stream::BatteryStatus => vec![battery_status()],
         Stream::SystemTime => vec![MavMessage::SYSTEM_TIME(mav::SYSTEM_TIME_DATA {
             time_unix_usec: snap.unix_time_us,
             time_boot_ms: t_ms,
         })],
-        Stream::VfrHud => {
-            let speed = (v.x * v.x + v.y * v.y).sqrt() as f32;
-            vec![MavMessage::VFR_HUD(mav::VFR_HUD_DATA {
-                airspeed: speed,
-                groundspeed: speed,
-                alt: alt_amsl as f32,
-                climb: -v.z as f32,
-                heading: (yaw.to_degrees().rem_euclid(360.0).round() as i16) % 360,
-                throttle: if snap.armed { 50 } else { 0 },
-            })]
-        }
-        Stream::PositionTargetLocalNed => {
-            let sp = snap.target;
-            let f = |v: Option<Vec3>, i: usize| v.map_or(f32::NAN, |v| v[i] as f32);
-            vec![MavMessage::POSITION_TARGET_LOCAL_NED(
-                mav::POSITION_TARGET_LOCAL_NED_DATA {
-                    time_boot_ms: t_ms,
-                    x: f(sp.pos_ned_m, 0),
-                    y: f(sp.pos_ned_m, 1),
-                    z: f(sp.pos_ned_m, 2),
-                    vx: f(sp.vel_ned_mps, 0),
-                    vy: f(sp.vel_ned_mps, 1),
-                    vz: f(sp.vel_ned_mps, 2),
-                    afx: f(sp.acc_ned_mps2, 0),
-                    afy: f(sp.acc_ned_mps2, 1),
-                    afz: f(sp.acc_ned_mps2, 2),
-                    yaw: sp.yaw_rad.map_or(f32::NAN, |y| y as f32),
-                    yaw_rate: sp.yaw_rate_radps.map_or(f32::NAN, |y| y as f32),
-                    type_mask: type_mask_for(&sp),
-                    coordinate_frame: mav::MavFrame::MAV_FRAME_LOCAL_NED,
-                },
-            )]
+        Stream::VfrHud => vec![vfr_hud(snap, &d)],
+        Stream::PositionTargetLocalNed => vec![position_target_local_ned(snap, &d)],
+    }
+}
+
+/// SYS_STATUS: the sensors present, enabled and healthy (per profile) and a full battery.
+fn sys_status(snap: &Snapshot) -> MavMessage {
+    use mav::MavSysStatusSensor as S;
+    let ready = snap.ekf_ready;
+    let base = S::MAV_SYS_STATUS_SENSOR_3D_GYRO
+        | S::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+        | S::MAV_SYS_STATUS_SENSOR_3D_MAG
+        | S::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+        | S::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+        | S::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+        | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION
+        | S::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+        | S::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+        | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        | S::MAV_SYS_STATUS_AHRS
+        | S::MAV_SYS_STATUS_SENSOR_PROXIMITY;
+    let mut present = base | S::MAV_SYS_STATUS_SENSOR_GPS | S::MAV_SYS_STATUS_PREARM_CHECK;
+    let mut enabled = present;
+    let mut health = base;
+    if snap.profile == Profile::ArduPilot {
+        // What ArduCopter SITL reports besides (fidelity probe): battery, RC, logging,
+        // terrain, propulsion, geofence present and healthy; geofence never enabled (the
+        // fence is off), logging enabled while armed (`GCS_MAVLINK::get_sensor_status_flags`
+        // in `libraries/GCS_MAVLink/GCS_Common.cpp`, `ArduCopter/GCS_MAVLink_Copter.cpp`).
+        let extra = S::MAV_SYS_STATUS_SENSOR_BATTERY
+            | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+            | S::MAV_SYS_STATUS_LOGGING
+            | S::MAV_SYS_STATUS_TERRAIN
+            | S::MAV_SYS_STATUS_SENSOR_PROPULSION
+            | S::MAV_SYS_STATUS_GEOFENCE;
+        present |= extra;
+        health |= extra;
+        enabled |= S::MAV_SYS_STATUS_SENSOR_BATTERY
+            | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+            | S::MAV_SYS_STATUS_TERRAIN
+            | S::MAV_SYS_STATUS_SENSOR_PROPULSION;
+        if snap.armed {
+            enabled |= S::MAV_SYS_STATUS_LOGGING;
         }
     }
+    if ready {
+        health |= S::MAV_SYS_STATUS_SENSOR_GPS;
+    }
+    if snap.prearm_ok {
+        health |= S::MAV_SYS_STATUS_PREARM_CHECK;
+    }
+    MavMessage::SYS_STATUS(mav::SYS_STATUS_DATA {
+        onboard_control_sensors_present: present,
+        onboard_control_sensors_enabled: enabled,
+        onboard_control_sensors_health: health,
+        load: 100,
+        voltage_battery: 16_200,
+        current_battery: -1,
+        battery_remaining: 100,
+        ..Default::default()
+    })
+}
+
+/// ATTITUDE_QUATERNION of the estimate.
+fn attitude_quaternion(d: &Derived) -> MavMessage {
+    let Derived { t_ms, est, .. } = *d;
+    let q = est.att.quaternion();
+    MavMessage::ATTITUDE_QUATERNION(mav::ATTITUDE_QUATERNION_DATA {
+        time_boot_ms: t_ms,
+        q1: q.w as f32,
+        q2: q.i as f32,
+        q3: q.j as f32,
+        q4: q.k as f32,
+        rollspeed: est.rate_frd_radps.x as f32,
+        pitchspeed: est.rate_frd_radps.y as f32,
+        yawspeed: est.rate_frd_radps.z as f32,
+        repr_offset_q: [0.0; 4],
+    })
+}
+
+/// GLOBAL_POSITION_INT: the estimate, geodetic (offset from the origin).
+fn global_position_int(d: &Derived) -> MavMessage {
+    let Derived {
+        t_ms,
+        yaw,
+        lat,
+        lon,
+        alt_amsl,
+        rel_alt_m,
+        v,
+        ..
+    } = *d;
+    let hdg = (yaw.to_degrees().rem_euclid(360.0) * 100.0).round() as u16 % 36000;
+    MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
+        time_boot_ms: t_ms,
+        lat: codec::deg_e7(lat),
+        lon: codec::deg_e7(lon),
+        alt: (alt_amsl * 1000.0).round() as i32,
+        relative_alt: (rel_alt_m * 1000.0).round() as i32,
+        vx: (v.x * 100.0).round() as i16,
+        vy: (v.y * 100.0).round() as i16,
+        vz: (v.z * 100.0).round() as i16,
+        hdg,
+    })
+}
+
+/// GPS_RAW_INT: the estimate as a fix (3D once the estimator is ready).
+fn gps_raw_int(snap: &Snapshot, d: &Derived) -> MavMessage {
+    let Derived {
+        t_us,
+        lat,
+        lon,
+        alt_amsl,
+        v,
+        ..
+    } = *d;
+    let ground_speed = (v.x * v.x + v.y * v.y).sqrt();
+    let cog = if ground_speed > 0.1 {
+        (v.y.atan2(v.x).to_degrees().rem_euclid(360.0) * 100.0) as u16
+    } else {
+        u16::MAX
+    };
+    let ready = snap.ekf_ready;
+    MavMessage::GPS_RAW_INT(mav::GPS_RAW_INT_DATA {
+        time_usec: t_us,
+        lat: codec::deg_e7(lat),
+        lon: codec::deg_e7(lon),
+        alt: (alt_amsl * 1000.0).round() as i32,
+        eph: 90,
+        epv: 120,
+        vel: (ground_speed * 100.0) as u16,
+        cog,
+        fix_type: if ready {
+            mav::GpsFixType::GPS_FIX_TYPE_3D_FIX
+        } else {
+            mav::GpsFixType::GPS_FIX_TYPE_NO_FIX
+        },
+        satellites_visible: if ready { 12 } else { 3 },
+        alt_ellipsoid: (alt_amsl * 1000.0).round() as i32,
+        h_acc: 500,
+        v_acc: 800,
+        vel_acc: 200,
+        hdg_acc: 0,
+        yaw: 0,
+    })
+}
+
+/// EKF_STATUS_REPORT: absolute horizontal position once ready, constant-position mode before.
+fn ekf_status_report(snap: &Snapshot) -> MavMessage {
+    use mav::EkfStatusFlags as F;
+    let mut flags = F::EKF_ATTITUDE
+        | F::EKF_VELOCITY_HORIZ
+        | F::EKF_VELOCITY_VERT
+        | F::EKF_POS_HORIZ_REL
+        | F::EKF_POS_VERT_ABS
+        | F::EKF_PRED_POS_HORIZ_REL;
+    if snap.ekf_ready {
+        flags |= F::EKF_POS_HORIZ_ABS | F::EKF_PRED_POS_HORIZ_ABS;
+    } else {
+        flags |= F::EKF_CONST_POS_MODE;
+    }
+    MavMessage::EKF_STATUS_REPORT(mav::EKF_STATUS_REPORT_DATA {
+        velocity_variance: 0.05,
+        pos_horiz_variance: 0.05,
+        pos_vert_variance: 0.05,
+        compass_variance: 0.05,
+        terrain_alt_variance: 0.0,
+        flags,
+        airspeed_variance: 0.0,
+    })
+}
+
+/// BATTERY_STATUS: a full, healthy 4S pack that never drains (the sim models no battery).
+fn battery_status() -> MavMessage {
+    let mut voltages = [u16::MAX; 10];
+    voltages[0] = 16_200;
+    MavMessage::BATTERY_STATUS(mav::BATTERY_STATUS_DATA {
+        current_consumed: -1,
+        energy_consumed: -1,
+        temperature: i16::MAX,
+        voltages,
+        current_battery: -1,
+        id: 0,
+        battery_function: mav::MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+        mavtype: mav::MavBatteryType::MAV_BATTERY_TYPE_LIPO,
+        battery_remaining: 100,
+        ..Default::default()
+    })
+}
+
+/// VFR_HUD of the estimate.
+fn vfr_hud(snap: &Snapshot, d: &Derived) -> MavMessage {
+    let Derived {
+        yaw, alt_amsl, v, ..
+    } = *d;
+    let speed = (v.x * v.x + v.y * v.y).sqrt() as f32;
+    MavMessage::VFR_HUD(mav::VFR_HUD_DATA {
+        airspeed: speed,
+        groundspeed: speed,
+        alt: alt_amsl as f32,
+        climb: -v.z as f32,
+        heading: (yaw.to_degrees().rem_euclid(360.0).round() as i16) % 360,
+        throttle: if snap.armed { 50 } else { 0 },
+    })
+}
+
+/// POSITION_TARGET_LOCAL_NED: what the controller tracks now.
+fn position_target_local_ned(snap: &Snapshot, d: &Derived) -> MavMessage {
+    let Derived { t_ms, .. } = *d;
+    let sp = snap.target;
+    let f = |v: Option<Vec3>, i: usize| v.map_or(f32::NAN, |v| v[i] as f32);
+    MavMessage::POSITION_TARGET_LOCAL_NED(mav::POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: t_ms,
+        x: f(sp.pos_ned_m, 0),
+        y: f(sp.pos_ned_m, 1),
+        z: f(sp.pos_ned_m, 2),
+        vx: f(sp.vel_ned_mps, 0),
+        vy: f(sp.vel_ned_mps, 1),
+        vz: f(sp.vel_ned_mps, 2),
+        afx: f(sp.acc_ned_mps2, 0),
+        afy: f(sp.acc_ned_mps2, 1),
+        afz: f(sp.acc_ned_mps2, 2),
+        yaw: sp.yaw_rad.map_or(f32::NAN, |y| y as f32),
+        yaw_rate: sp.yaw_rate_radps.map_or(f32::NAN, |y| y as f32),
+        type_mask: type_mask_for(&sp),
+        coordinate_frame: mav::MavFrame::MAV_FRAME_LOCAL_NED,
+    })
 }
 
 #[cfg(test)]
