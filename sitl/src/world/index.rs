@@ -3,7 +3,7 @@
 //! horizontal grid (big pieces kept apart), so that the lidar and the contact test look only at
 //! what is near.
 
-use super::shapes::Obstacle;
+use super::shapes::{wall_rect, Obstacle};
 use crate::contract::geometry::Vec3;
 
 /// One convex piece of an obstacle's footprint, extruded from the floor to `height_m`: a circle
@@ -372,14 +372,12 @@ fn push_prims(o: &Obstacle, k: u32, out: &mut Vec<Prim>) {
             thickness_m,
             height_m,
         } => {
-            let (vn, ve) = (to[0] - from[0], to[1] - from[1]);
-            let len = (vn * vn + ve * ve).sqrt();
-            let mid = [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0];
+            let w = wall_rect(*from, *to, *thickness_m);
             out.push(rect(
-                mid,
-                ve.atan2(vn),
-                len / 2.0,
-                thickness_m / 2.0,
+                w.centre_ne_m,
+                w.yaw_rad,
+                w.half_length_m,
+                w.half_width_m,
                 *height_m,
             ));
             out.push(circle(*from, thickness_m / 2.0, *height_m));

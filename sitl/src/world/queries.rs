@@ -9,7 +9,7 @@ use rand::Rng;
 
 use super::index::WorldIndex;
 use super::map::{World, SAMPLE_START_MAX_TRIES};
-use super::shapes::Obstacle;
+use super::shapes::{wall_rect, Obstacle};
 use crate::contract::geometry::Vec3;
 
 impl World {
@@ -172,16 +172,11 @@ impl World {
                     thickness_m,
                     height_m,
                 } => {
-                    let (vn, ve) = (to[0] - from[0], to[1] - from[1]);
-                    let len = (vn * vn + ve * ve).sqrt();
-                    let mid = Vector::new(
-                        (from[0] + to[0]) / 2.0,
-                        (from[1] + to[1]) / 2.0,
-                        -height_m / 2.0,
-                    );
+                    let w = wall_rect(*from, *to, *thickness_m);
+                    let mid = Vector::new(w.centre_ne_m[0], w.centre_ne_m[1], -height_m / 2.0);
                     parts.push((
-                        Isometry::new(mid, Vector::z() * ve.atan2(vn)),
-                        SharedShape::cuboid(len / 2.0, thickness_m / 2.0, height_m / 2.0),
+                        Isometry::new(mid, Vector::z() * w.yaw_rad),
+                        SharedShape::cuboid(w.half_length_m, w.half_width_m, height_m / 2.0),
                     ));
                     for end in [from, to] {
                         parts.push((

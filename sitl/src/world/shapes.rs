@@ -207,6 +207,49 @@ impl Obstacle {
     }
 }
 
+/// A wall's straight part as a yawed rectangle in the horizontal plane (its rounded ends are
+/// circles of radius `half_width_m` at `from` and `to`). Every user of a wall's footprint (the
+/// world index, the collision shape, the figures) reads it from here: [`wall_rect`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WallRect {
+    /// The segment's midpoint, `[north_m, east_m]`.
+    pub centre_ne_m: [f64; 2],
+    /// Direction from `from` to `to`, radians clockwise from north (NED yaw).
+    pub yaw_rad: f64,
+    /// Half the segment's length, metres.
+    pub half_length_m: f64,
+    /// Half the thickness, metres.
+    pub half_width_m: f64,
+    /// The four corners, `[north_m, east_m]`, in order around the rectangle: `from` and `to`
+    /// on one side, then `to` and `from` on the other.
+    pub corners_ne_m: [[f64; 2]; 4],
+}
+
+/// The rectangle of a wall from `from` to `to` (each `[north_m, east_m]`), `thickness_m` thick.
+pub fn wall_rect(from: [f64; 2], to: [f64; 2], thickness_m: f64) -> WallRect {
+    let (vn, ve) = (to[0] - from[0], to[1] - from[1]);
+    let len = (vn * vn + ve * ve).sqrt();
+    // The side offset: a unit normal to the segment times the half thickness (a zero-length
+    // wall, refused by validation, still gives finite corners).
+    let unit = len.max(1e-9);
+    let (pn, pe) = (
+        -ve / unit * thickness_m / 2.0,
+        vn / unit * thickness_m / 2.0,
+    );
+    WallRect {
+        centre_ne_m: [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0],
+        yaw_rad: ve.atan2(vn),
+        half_length_m: len / 2.0,
+        half_width_m: thickness_m / 2.0,
+        corners_ne_m: [
+            [from[0] + pn, from[1] + pe],
+            [to[0] + pn, to[1] + pe],
+            [to[0] - pn, to[1] - pe],
+            [from[0] - pn, from[1] - pe],
+        ],
+    }
+}
+
 /// The most obstacles a generator places (keeps a typo in a density from eating the machine).
 pub const MAX_GENERATED_OBSTACLES: usize = 1_000_000;
 

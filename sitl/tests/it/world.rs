@@ -697,3 +697,37 @@ fn generator_specs_read_their_flat_toml_and_refuse_unknown_fields() {
         .to_string();
     assert!(e.contains("extra.toml") && e.contains("walls"), "{e}");
 }
+
+/// A wall's rectangle: its centre, yaw and half length give back the two end points, and each
+/// corner lies half the thickness to the side of an end, for walls in every direction.
+#[test]
+fn a_wall_rect_spans_the_wall_and_its_thickness() {
+    use qavoid_sitl::world::wall_rect;
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    for _ in 0..200 {
+        let from = [rng.random_range(-50.0..50.0), rng.random_range(-50.0..50.0)];
+        let to = [rng.random_range(-50.0..50.0), rng.random_range(-50.0..50.0)];
+        let thickness_m = rng.random_range(0.05..2.0);
+        let w = wall_rect(from, to, thickness_m);
+        let (s, c) = w.yaw_rad.sin_cos();
+        for (end, sign) in [(from, -1.0), (to, 1.0)] {
+            let back = [
+                w.centre_ne_m[0] + sign * w.half_length_m * c,
+                w.centre_ne_m[1] + sign * w.half_length_m * s,
+            ];
+            assert!((back[0] - end[0]).abs() < 1e-9 && (back[1] - end[1]).abs() < 1e-9);
+        }
+        assert_eq!(w.half_width_m, thickness_m / 2.0);
+        for (k, end) in [from, to, to, from].iter().enumerate() {
+            let q = w.corners_ne_m[k];
+            let d = ((q[0] - end[0]).powi(2) + (q[1] - end[1]).powi(2)).sqrt();
+            assert!(
+                (d - w.half_width_m).abs() < 1e-9,
+                "corner {k} is {d} m from its end"
+            );
+            // Square to the segment: the offset has no component along the wall.
+            let along = (q[0] - end[0]) * c + (q[1] - end[1]) * s;
+            assert!(along.abs() < 1e-9, "corner {k} is {along} m along the wall");
+        }
+    }
+}
