@@ -29,139 +29,25 @@ use std::sync::Arc;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::contract::config::{Check, ConfigError};
+use crate::contract::config::ConfigError;
 use crate::contract::geometry::{wrap_pi, yaw_of, Vec3};
 use crate::contract::scan::Scan;
 use crate::control::response::SetpointDelay;
-use crate::control::{Cascade, ControlConfig, Limits, Response, Target};
-use crate::dynamics::{Quadrotor, VehicleConfig};
-use crate::estimator::{Estimator, EstimatorConfig};
-use crate::lidar::{Lidar, LidarConfig};
+use crate::control::{Cascade, Response, Target};
+use crate::dynamics::Quadrotor;
+use crate::estimator::Estimator;
+use crate::lidar::Lidar;
 use crate::wind::{Wind, WindConfig};
 use crate::world::World;
 
 /// The state types the parts share live in [`crate::state`]; the facade's API names them here.
 pub use crate::state::{BodyState, Estimate, Setpoint};
 
-/// Smallest and largest physics step accepted, seconds.
-pub const PHYSICS_DT_RANGE_S: (f64, f64) = (1e-4, 0.02);
-
-/// Full simulator configuration (`configs/vehicle/quad.toml`). Every section and field has a
-/// default (the values of that file), so a file only needs what it changes.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SimConfig {
-    /// Physics integration step, seconds (default 0.001; the paper's trainer used 0.01).
-    pub physics_dt_s: f64,
-    /// Radius of the vehicle's body sphere for contact, metres (default 0.25).
-    pub body_radius_m: f64,
-    /// The lidar.
-    pub lidar: LidarConfig,
-    /// The airframe.
-    pub vehicle: VehicleConfig,
-    /// Gains and rates of the control cascade.
-    pub control: ControlConfig,
-    /// Speed and yaw-rate limits.
-    pub limits: Limits,
-    /// Estimate error model (default exact).
-    pub estimator: EstimatorConfig,
-    /// Wind (default none).
-    pub wind: WindConfig,
-}
-
-impl SimConfig {
-    /// Loads and validates a vehicle/sim config file.
-    pub fn load(path: &Path) -> Result<SimConfig, ConfigError> {
-        let c: SimConfig = crate::contract::config::load_toml(path)?;
-        c.validate(path)?;
-        Ok(c)
-    }
-
-    /// The config as TOML text (round-trips through [`SimConfig::load`]); recorded next to
-    /// training results so a run can be repeated.
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a SimConfig always serialises: plain numbers and arrays")
-    }
-
-    /// Checks every field; `path` names the file in errors.
-    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let c = Check::new(path);
-        let (lo, hi) = PHYSICS_DT_RANGE_S;
-        c.require(
-            self.physics_dt_s.is_finite() && self.physics_dt_s >= lo && self.physics_dt_s <= hi,
-            "physics_dt_s",
-            self.physics_dt_s,
-            &format!(
-                "must be in [{lo}, {hi}] s. The paper (Section IV) flew its low-level control at \
-                 0.001 s (recommended) and 0.01 s (still accurate); at 0.1 s the vehicle missed \
-                 its poses, lost stability and fell, so coarser steps are refused rather than \
-                 flown. Use 0.001 for fidelity or 0.01 for fast training"
-            ),
-        )?;
-        c.range("body_radius_m", self.body_radius_m, 0.01, 5.0)?;
-        // The lidar's own ranges, named with their section so the message points at the line.
-        c.int_range("lidar.beams", self.lidar.beams as u64, 1, 3600)?;
-        c.range("lidar.range_m", self.lidar.range_m, 1e-3, 1e4)?;
-        c.range("lidar.noise_std_m", self.lidar.noise_std_m, 0.0, 1e3)?;
-        c.range("lidar.dropout_prob", self.lidar.dropout_prob, 0.0, 1.0)?;
-        self.vehicle.validate(path)?;
-        self.control.validate(path, self.physics_dt_s)?;
-        self.limits.validate(path)?;
-        self.estimator.validate(path)?;
-        self.wind.validate(path)
-    }
-}
-
-impl Default for SimConfig {
-    fn default() -> Self {
-        Self {
-            physics_dt_s: 0.001,
-            body_radius_m: 0.25,
-            lidar: LidarConfig::default(),
-            vehicle: VehicleConfig::default(),
-            control: ControlConfig::default(),
-            limits: Limits::default(),
-            estimator: EstimatorConfig::default(),
-            wind: WindConfig::default(),
-        }
-    }
-}
-
-/// When a next pose counts as reached (SPEC: 0.15 m and 5°).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Tolerance {
-    pub pos_m: f64,
-    pub yaw_deg: f64,
-}
-
-impl Default for Tolerance {
-    fn default() -> Self {
-        Self {
-            pos_m: 0.15,
-            yaw_deg: 5.0,
-        }
-    }
-}
-
-/// How an event-based move ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MoveResult {
-    Reached,
-    TimedOut,
-    Contact,
-}
-
-/// The outcome of [`Sim::fly_to`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MoveOutcome {
-    pub result: MoveResult,
-    /// Simulated time the move took, seconds.
-    pub time_s: f64,
-}
-
-fn finite_pose(p: &Vec3, yaw_rad: f64) -> bool {
-    p.iter().all(|v| v.is_finite()) && yaw_rad.is_finite()
-}
+mod config;
+mod moves;
+pub use config::{SimConfig, PHYSICS_DT_RANGE_S};
+use moves::finite_pose;
+pub use moves::{MoveOutcome, MoveResult, Tolerance};
 
 /// RNG stream ids: one seed, independent streams per consumer, so enabling noise in one place
 /// does not change the random numbers another sees.
@@ -496,88 +382,6 @@ impl Sim {
         for _ in 0..n {
             self.step();
         }
-    }
-
-    /// Event-based move for the trainer: track the pose until reached (`tol`, judged on the
-    /// estimate as a real vehicle would), `timeout_s` elapsed, or physical contact. The vehicle
-    /// must be armed (a disarmed vehicle simply times out); a crashed one returns `Contact` at
-    /// once.
-    pub fn fly_to(
-        &mut self,
-        pos_ned_m: Vec3,
-        yaw_rad: f64,
-        tol: &Tolerance,
-        timeout_s: f64,
-    ) -> MoveOutcome {
-        if self.crashed {
-            return MoveOutcome {
-                result: MoveResult::Contact,
-                time_s: 0.0,
-            };
-        }
-        if !finite_pose(&pos_ned_m, yaw_rad) {
-            // Cannot be reached; flying towards it would poison the controller.
-            return MoveOutcome {
-                result: MoveResult::TimedOut,
-                time_s: 0.0,
-            };
-        }
-        self.set_setpoint(Setpoint {
-            pos_ned_m: Some(pos_ned_m),
-            yaw_rad: Some(yaw_rad),
-            ..Setpoint::default()
-        });
-        let dt = self.config.physics_dt_s;
-        let max_steps = (timeout_s / dt).ceil().max(0.0) as u64;
-        let tol_yaw = tol.yaw_deg.to_radians();
-        let contacts0 = self.contacts;
-        let mut n = 0u64;
-        loop {
-            let est = self.estimate();
-            // Position first: the heading (trigonometry) is only worked out once close.
-            if (est.pos_ned_m - pos_ned_m).norm_squared() <= tol.pos_m * tol.pos_m
-                && wrap_pi(yaw_of(&est.att) - yaw_rad).abs() <= tol_yaw
-            {
-                return MoveOutcome {
-                    result: MoveResult::Reached,
-                    time_s: n as f64 * dt,
-                };
-            }
-            if n >= max_steps {
-                return MoveOutcome {
-                    result: MoveResult::TimedOut,
-                    time_s: n as f64 * dt,
-                };
-            }
-            self.step();
-            n += 1;
-            if self.contacts > contacts0 {
-                return MoveOutcome {
-                    result: MoveResult::Contact,
-                    time_s: n as f64 * dt,
-                };
-            }
-        }
-    }
-
-    /// Puts the vehicle at a pose, level and at rest, hovering and holding it (kinematic
-    /// fidelity: an ideal controller). The path is not swept: contact is judged at the new
-    /// pose only (a teleport into an obstacle is a crash). Keeps the armed state.
-    pub fn teleport(&mut self, pos_ned_m: Vec3, yaw_rad: f64) {
-        if !finite_pose(&pos_ned_m, yaw_rad) {
-            tracing::warn!(?pos_ned_m, yaw_rad, "teleport to a non-finite pose ignored");
-            return;
-        }
-        let w = if self.armed {
-            self.config.vehicle.hover_motor_speed_radps()
-        } else {
-            0.0
-        };
-        self.quad.place(pos_ned_m, yaw_rad, w);
-        self.local_steps = 0;
-        self.hold_here();
-        self.contact_margin_m = f64::NEG_INFINITY;
-        self.update_contact();
     }
 
     /// Ground truth.

@@ -1,5 +1,10 @@
 //! Unit tests of `netem`.
 
+use std::time::Duration;
+
+use tokio::time::Instant;
+
+use super::proxy::{DelayLine, Shared};
 use super::*;
 
 fn fates(imp: Impairment, seed: u64, n: usize) -> Vec<Fate> {
