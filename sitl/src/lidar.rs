@@ -101,6 +101,36 @@ type Sector = ([f64; 2], [f64; 2]);
 /// Best range per beam, and the candidate pieces of a beam-major scan.
 type Scratch = (Vec<f64>, Vec<(f64, u32)>);
 
+/// Level, a circle `q` seen from `p2`: the run of beams (nearest possible range, first beam,
+/// count) from one atan2 for the centre's beam and a bound on the half-width, tan(asin x) =
+/// x / sqrt(1 - x^2) >= asin x (a beam or two more, never fewer). None when the sensor is so
+/// close that the bound fails (the sector rule then decides).
+#[inline]
+fn level_circle_run(
+    q: &Prim,
+    p2: [f64; 2],
+    chir: f64,
+    psi: f64,
+    step: f64,
+    n: usize,
+) -> Option<(f64, usize, usize)> {
+    let (dn, de) = (q.c[0] - p2[0], q.c[1] - p2[1]);
+    let dc = (dn * dn + de * de).sqrt();
+    let x = q.hx / dc;
+    if x < 0.9 {
+        let g_c = chir * (psi - de.atan2(dn));
+        let half = x / (1.0 - x * x).sqrt();
+        let k0 = (((g_c - half) / step).floor() as i64 - 1).rem_euclid(n as i64);
+        Some((
+            dc - q.hx,
+            k0 as usize,
+            ((2.0 * half / step).ceil() as usize + 3).min(n),
+        ))
+    } else {
+        None
+    }
+}
+
 /// Seen from the horizontal point `p`: the nearest horizontal distance to the piece's
 /// footprint, and the sector of bearings it covers as two unit vectors (lowest bearing, highest
 /// bearing), or `None` when `p` is inside the footprint (every bearing).
@@ -377,24 +407,8 @@ impl Lidar {
                     break; // sorted: no later piece can be nearer than any beam's return
                 }
             }
-            // Level, a circle: one atan2 for the centre's beam and a bound on the half-width,
-            // tan(asin x) = x / sqrt(1 - x^2) >= asin x (a beam or two more, never fewer).
             let circle_run = if level && q.is_circle {
-                let (dn, de) = (q.c[0] - p2[0], q.c[1] - p2[1]);
-                let dc = (dn * dn + de * de).sqrt();
-                let x = q.hx / dc;
-                if x < 0.9 {
-                    let g_c = chir * (psi - de.atan2(dn));
-                    let half = x / (1.0 - x * x).sqrt();
-                    let k0 = (((g_c - half) / step).floor() as i64 - 1).rem_euclid(n as i64);
-                    Some((
-                        dc - q.hx,
-                        k0 as usize,
-                        ((2.0 * half / step).ceil() as usize + 3).min(n),
-                    ))
-                } else {
-                    None
-                }
+                level_circle_run(q, p2, chir, psi, step, n)
             } else {
                 None
             };
@@ -408,35 +422,54 @@ impl Lidar {
             if near >= range {
                 continue;
             }
-            let mut i = k0;
-            for _ in 0..count {
-                if best[i] > near {
-                    let [c, s] = self.trig[i];
-                    if level {
-                        let u = [c * x2[0] - s * y2[0], c * x2[1] - s * y2[1]];
-                        if let Some((a, b)) = q.interval2(p2, u) {
-                            let t = a.max(0.0);
-                            if b >= t && t < best[i] {
-                                best[i] = t;
-                            }
+            self.cast_run(q, pos, [bx, by], level, (k0, count, near), best);
+        }
+    }
+
+    /// Casts the beams of one run (`k0`, `count`, wrapping round the fan) against piece `q`,
+    /// keeping each beam's nearest return in `best`; beams whose return is already nearer
+    /// than `near` (the piece's nearest possible) are skipped.
+    #[inline]
+    fn cast_run(
+        &self,
+        q: &Prim,
+        pos: &Vec3,
+        [bx, by]: [&Vec3; 2],
+        level: bool,
+        (k0, count, near): (usize, usize, f64),
+        best: &mut [f64],
+    ) {
+        let n = best.len();
+        let p2 = [pos.x, pos.y];
+        let (x2, y2) = ([bx.x, bx.y], [by.x, by.y]);
+        let mut i = k0;
+        for _ in 0..count {
+            if best[i] > near {
+                let [c, s] = self.trig[i];
+                if level {
+                    let u = [c * x2[0] - s * y2[0], c * x2[1] - s * y2[1]];
+                    if let Some((a, b)) = q.interval2(p2, u) {
+                        let t = a.max(0.0);
+                        if b >= t && t < best[i] {
+                            best[i] = t;
                         }
-                    } else {
-                        let d = Vec3::new(
-                            c * bx.x - s * by.x,
-                            c * bx.y - s * by.y,
-                            c * bx.z - s * by.z,
-                        );
-                        if let Some(t) = q.ray_hit(pos, &d, best[i]) {
-                            if t < best[i] {
-                                best[i] = t;
-                            }
+                    }
+                } else {
+                    let d = Vec3::new(
+                        c * bx.x - s * by.x,
+                        c * bx.y - s * by.y,
+                        c * bx.z - s * by.z,
+                    );
+                    if let Some(t) = q.ray_hit(pos, &d, best[i]) {
+                        if t < best[i] {
+                            best[i] = t;
                         }
                     }
                 }
-                i += 1;
-                if i == n {
-                    i = 0;
-                }
+            }
+            i += 1;
+            if i == n {
+                i = 0;
             }
         }
     }
