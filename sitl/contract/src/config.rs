@@ -170,16 +170,8 @@ pub fn write_atomic_with<E: std::fmt::Display>(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<(), E>,
 ) -> Result<(), ConfigError> {
-    let err = |source| ConfigError::Write {
-        path: path.to_path_buf(),
-        source,
-    };
-    if path.is_dir() {
-        return Err(err(std::io::Error::new(
-            std::io::ErrorKind::IsADirectory,
-            "is a directory",
-        )));
-    }
+    let err = write_error(path);
+    refuse_dir(path)?;
     let dir = parent_dir(path);
     std::fs::create_dir_all(dir).map_err(err)?;
     let tmp = temp_path(path);
@@ -191,6 +183,25 @@ pub fn write_atomic_with<E: std::fmt::Display>(
         let _ = std::fs::remove_file(&tmp);
         err(e)
     })
+}
+
+/// A write error naming `path`, from the I/O error that stopped it.
+fn write_error(path: &Path) -> impl Fn(std::io::Error) -> ConfigError + Copy + '_ {
+    move |source| ConfigError::Write {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// A file cannot be written where a directory stands: refused before anything is created.
+fn refuse_dir(path: &Path) -> Result<(), ConfigError> {
+    if path.is_dir() {
+        return Err(write_error(path)(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory",
+        )));
+    }
+    Ok(())
 }
 
 /// The directory a file path lives in (`.` for a bare file name).
@@ -221,17 +232,8 @@ fn temp_path(path: &Path) -> PathBuf {
 /// and removed in the nearest directory that exists; nothing else is created). Commands call this for every output path first, so a bad path is
 /// refused in milliseconds, not after a long training run or a flight.
 pub fn check_output_file(path: &Path) -> Result<(), ConfigError> {
-    let err = |source| ConfigError::Write {
-        path: path.to_path_buf(),
-        source,
-    };
-    if path.is_dir() {
-        return Err(err(std::io::Error::new(
-            std::io::ErrorKind::IsADirectory,
-            "is a directory",
-        )));
-    }
-    probe_dir(parent_dir(path)).map_err(err)
+    refuse_dir(path)?;
+    probe_dir(parent_dir(path)).map_err(write_error(path))
 }
 
 /// Checks that `dir` is (or can be created as) a directory that accepts new files, without

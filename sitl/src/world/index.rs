@@ -3,7 +3,7 @@
 //! horizontal grid (big pieces kept apart), so that the lidar and the contact test look only at
 //! what is near.
 
-use super::shapes::{wall_rect, Obstacle};
+use super::shapes::{wall_rect, Footprint, Obstacle};
 use crate::contract::geometry::Vec3;
 
 /// One convex piece of an obstacle's footprint, extruded from the floor to `height_m`: a circle
@@ -345,43 +345,34 @@ fn push_prims(o: &Obstacle, k: u32, out: &mut Vec<Prim>) {
             obstacle: k,
         }
     };
-    match o {
-        Obstacle::Cylinder {
-            north_m,
-            east_m,
+    let h = o.height_m();
+    match o.footprint() {
+        Footprint::Circle {
+            centre_ne_m,
             radius_m,
-            height_m,
-        } => out.push(circle([*north_m, *east_m], *radius_m, *height_m)),
-        Obstacle::Box {
-            north_m,
-            east_m,
-            half_length_m,
-            half_width_m,
-            yaw_deg,
-            height_m,
-        } => out.push(rect(
-            [*north_m, *east_m],
-            yaw_deg.to_radians(),
-            *half_length_m,
-            *half_width_m,
-            *height_m,
+        } => out.push(circle(centre_ne_m, radius_m, h)),
+        Footprint::Rect(r) => out.push(rect(
+            r.centre_ne_m,
+            r.yaw_rad,
+            r.half_length_m,
+            r.half_width_m,
+            h,
         )),
-        Obstacle::Wall {
+        Footprint::Stadium {
             from,
             to,
             thickness_m,
-            height_m,
         } => {
-            let w = wall_rect(*from, *to, *thickness_m);
+            let w = wall_rect(from, to, thickness_m);
             out.push(rect(
                 w.centre_ne_m,
                 w.yaw_rad,
                 w.half_length_m,
                 w.half_width_m,
-                *height_m,
+                h,
             ));
-            out.push(circle(*from, thickness_m / 2.0, *height_m));
-            out.push(circle(*to, thickness_m / 2.0, *height_m));
+            out.push(circle(from, thickness_m / 2.0, h));
+            out.push(circle(to, thickness_m / 2.0, h));
         }
     }
 }

@@ -30,5 +30,6 @@ pub use generators::{
 pub use index::{Prim, WorldIndex};
 pub use map::{World, SAMPLE_START_MAX_TRIES};
 pub use shapes::{
-    wall_rect, Obstacle, Rect, WallRect, MAX_COORD_M, MAX_GENERATED_OBSTACLES, MAX_HEIGHT_M,
+    wall_rect, Footprint, Obstacle, Rect, WallRect, YawedRect, MAX_COORD_M,
+    MAX_GENERATED_OBSTACLES, MAX_HEIGHT_M,
 };

@@ -9,7 +9,7 @@ use rand::Rng;
 
 use super::index::WorldIndex;
 use super::map::{World, SAMPLE_START_MAX_TRIES};
-use super::shapes::{wall_rect, Obstacle};
+use super::shapes::{wall_rect, Footprint, Obstacle};
 use crate::contract::geometry::Vec3;
 
 impl World {
@@ -142,37 +142,28 @@ impl World {
         // parry's cylinder axis is its local y; a +90 degree turn about x puts it along z.
         let upright = Vector::x() * std::f64::consts::FRAC_PI_2;
         for o in &self.obstacles {
-            match o {
-                Obstacle::Cylinder {
-                    north_m,
-                    east_m,
+            let height_m = o.height_m();
+            match o.footprint() {
+                Footprint::Circle {
+                    centre_ne_m: [north_m, east_m],
                     radius_m,
-                    height_m,
                 } => parts.push((
-                    Isometry::new(Vector::new(*north_m, *east_m, -height_m / 2.0), upright),
-                    SharedShape::cylinder(height_m / 2.0, *radius_m),
+                    Isometry::new(Vector::new(north_m, east_m, -height_m / 2.0), upright),
+                    SharedShape::cylinder(height_m / 2.0, radius_m),
                 )),
-                Obstacle::Box {
-                    north_m,
-                    east_m,
-                    half_length_m,
-                    half_width_m,
-                    yaw_deg,
-                    height_m,
-                } => parts.push((
+                Footprint::Rect(r) => parts.push((
                     Isometry::new(
-                        Vector::new(*north_m, *east_m, -height_m / 2.0),
-                        Vector::z() * yaw_deg.to_radians(),
+                        Vector::new(r.centre_ne_m[0], r.centre_ne_m[1], -height_m / 2.0),
+                        Vector::z() * r.yaw_rad,
                     ),
-                    SharedShape::cuboid(*half_length_m, *half_width_m, height_m / 2.0),
+                    SharedShape::cuboid(r.half_length_m, r.half_width_m, height_m / 2.0),
                 )),
-                Obstacle::Wall {
+                Footprint::Stadium {
                     from,
                     to,
                     thickness_m,
-                    height_m,
                 } => {
-                    let w = wall_rect(*from, *to, *thickness_m);
+                    let w = wall_rect(from, to, thickness_m);
                     let mid = Vector::new(w.centre_ne_m[0], w.centre_ne_m[1], -height_m / 2.0);
                     parts.push((
                         Isometry::new(mid, Vector::z() * w.yaw_rad),
@@ -198,46 +189,31 @@ impl World {
 /// Signed distance from a point to one obstacle (exact for these extrusions).
 pub(crate) fn obstacle_distance(o: &Obstacle, p: &Vec3) -> f64 {
     let (n, e, up) = (p.x, p.y, -p.z);
-    let (d2, h) = match o {
-        Obstacle::Cylinder {
-            north_m,
-            east_m,
+    let h = o.height_m();
+    let d2 = match o.footprint() {
+        Footprint::Circle {
+            centre_ne_m: [north_m, east_m],
             radius_m,
-            height_m,
-        } => (
-            ((n - north_m).powi(2) + (e - east_m).powi(2)).sqrt() - radius_m,
-            *height_m,
-        ),
-        Obstacle::Box {
-            north_m,
-            east_m,
-            half_length_m,
-            half_width_m,
-            yaw_deg,
-            height_m,
-        } => {
-            let (s, c) = yaw_deg.to_radians().sin_cos();
-            let (dn, de) = (n - north_m, e - east_m);
+        } => ((n - north_m).powi(2) + (e - east_m).powi(2)).sqrt() - radius_m,
+        Footprint::Rect(r) => {
+            let (s, c) = r.yaw_rad.sin_cos();
+            let (dn, de) = (n - r.centre_ne_m[0], e - r.centre_ne_m[1]);
             // Into the box frame: x along its length (yaw from north, clockwise).
             let x = c * dn + s * de;
             let y = -s * dn + c * de;
-            (box2(x, y, *half_length_m, *half_width_m), *height_m)
+            box2(x, y, r.half_length_m, r.half_width_m)
         }
-        Obstacle::Wall {
+        Footprint::Stadium {
             from,
             to,
             thickness_m,
-            height_m,
         } => {
             let (an, ae, bn, be) = (from[0], from[1], to[0], to[1]);
             let (vn, ve) = (bn - an, be - ae);
             let len2 = vn * vn + ve * ve;
             let t = (((n - an) * vn + (e - ae) * ve) / len2).clamp(0.0, 1.0);
             let (qn, qe) = (an + t * vn, ae + t * ve);
-            (
-                ((n - qn).powi(2) + (e - qe).powi(2)).sqrt() - thickness_m / 2.0,
-                *height_m,
-            )
+            ((n - qn).powi(2) + (e - qe).powi(2)).sqrt() - thickness_m / 2.0
         }
     };
     // Vertical extent [0, h].

@@ -197,6 +197,45 @@ impl Obstacle {
             .collect()
     }
 
+    /// The horizontal footprint (every obstacle stands on the floor up to
+    /// [`Obstacle::height_m`]): read by the world index, the collision shape and the distance.
+    pub fn footprint(&self) -> Footprint {
+        match *self {
+            Obstacle::Cylinder {
+                north_m,
+                east_m,
+                radius_m,
+                ..
+            } => Footprint::Circle {
+                centre_ne_m: [north_m, east_m],
+                radius_m,
+            },
+            Obstacle::Box {
+                north_m,
+                east_m,
+                half_length_m,
+                half_width_m,
+                yaw_deg,
+                ..
+            } => Footprint::Rect(YawedRect {
+                centre_ne_m: [north_m, east_m],
+                yaw_rad: yaw_deg.to_radians(),
+                half_length_m,
+                half_width_m,
+            }),
+            Obstacle::Wall {
+                from,
+                to,
+                thickness_m,
+                ..
+            } => Footprint::Stadium {
+                from,
+                to,
+                thickness_m,
+            },
+        }
+    }
+
     /// Height of the obstacle's top above the floor, metres.
     pub fn height_m(&self) -> f64 {
         match self {
@@ -205,6 +244,31 @@ impl Obstacle {
             | Obstacle::Wall { height_m, .. } => *height_m,
         }
     }
+}
+
+/// An obstacle's horizontal footprint ([`Obstacle::footprint`]), metres, `[north_m, east_m]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Footprint {
+    Circle {
+        centre_ne_m: [f64; 2],
+        radius_m: f64,
+    },
+    Rect(YawedRect),
+    /// Every point within `thickness_m / 2` of the segment `from`-`to` (a wall).
+    Stadium {
+        from: [f64; 2],
+        to: [f64; 2],
+        thickness_m: f64,
+    },
+}
+
+/// A rectangle yawed about the vertical (NED yaw: clockwise from north), its length along yaw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct YawedRect {
+    pub centre_ne_m: [f64; 2],
+    pub yaw_rad: f64,
+    pub half_length_m: f64,
+    pub half_width_m: f64,
 }
 
 /// A wall's straight part as a yawed rectangle in the horizontal plane (its rounded ends are

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 
-use super::common::GENERATED_WALL_THICKNESS_M;
+use super::common::{check_flight_layer, GENERATED_WALL_THICKNESS_M};
 use super::place::{piece, uniform, PieceKind, Placed};
 use crate::contract::config::{Check, ConfigError};
 use crate::world::map::World;
@@ -41,8 +41,7 @@ impl ClutterSpec {
     pub fn validate(&self, path: &Path, f: &dyn Fn(&str) -> String) -> Result<(), ConfigError> {
         let c = Check::new(path);
         check_rect(&c, &f("bounds"), &self.bounds)?;
-        c.range(&f("altitude_m"), self.altitude_m, 0.1, 1000.0)?;
-        c.range(&f("height_m"), self.height_m, self.altitude_m + 0.1, 1e4)?;
+        check_flight_layer(&c, f, self.altitude_m, self.height_m)?;
         c.range(&f("density_per_100m2"), self.density_per_100m2, 0.0, 1000.0)?;
         c.range(&f("size_min_m"), self.size_min_m, 0.02, 100.0)?;
         c.range(&f("size_max_m"), self.size_max_m, self.size_min_m, 100.0)?;

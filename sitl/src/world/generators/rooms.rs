@@ -7,7 +7,7 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 
 use super::clutter::{scatter, Scatter};
-use super::common::{mm, GENERATED_WALL_THICKNESS_M};
+use super::common::{check_flight_layer, mm, GENERATED_WALL_THICKNESS_M};
 use super::place::{beside, uniform, Beside, Placed, BESIDE_TRIES};
 use crate::contract::config::{Check, ConfigError};
 use crate::world::map::World;
@@ -49,8 +49,7 @@ impl RoomsSpec {
         c.range(&f("door_m"), self.door_m, 0.5, 100.0)?;
         c.range(&f("room_m"), self.room_m, self.door_m + 1.0, 1000.0)?;
         c.range(&f("open_share"), self.open_share, 0.0, 1.0)?;
-        c.range(&f("altitude_m"), self.altitude_m, 0.1, 1000.0)?;
-        c.range(&f("height_m"), self.height_m, self.altitude_m + 0.1, 1e4)?;
+        check_flight_layer(&c, f, self.altitude_m, self.height_m)?;
         c.range(
             &f("furniture_per_room"),
             self.furniture_per_room,

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 
-use super::common::GENERATED_WALL_THICKNESS_M;
+use super::common::{check_flight_layer, GENERATED_WALL_THICKNESS_M};
 use super::place::{beside, uniform, Beside, Placed, BESIDE_TRIES};
 use crate::contract::config::{Check, ConfigError};
 use crate::world::map::World;
@@ -47,8 +47,7 @@ impl WallsSpec {
     pub fn validate(&self, path: &Path, f: &dyn Fn(&str) -> String) -> Result<(), ConfigError> {
         let c = Check::new(path);
         check_rect(&c, &f("bounds"), &self.bounds)?;
-        c.range(&f("altitude_m"), self.altitude_m, 0.1, 1000.0)?;
-        c.range(&f("height_m"), self.height_m, self.altitude_m + 0.1, 1e4)?;
+        check_flight_layer(&c, f, self.altitude_m, self.height_m)?;
         c.int_range(&f("walls"), self.walls as u64, 0, 1000)?;
         c.range(&f("wall_length_min_m"), self.wall_length_min_m, 0.5, 1e4)?;
         c.range(
