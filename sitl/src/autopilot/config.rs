@@ -12,10 +12,6 @@ use super::streams::Stream;
 use crate::contract::config::{Check, ConfigError};
 use crate::contract::Profile;
 
-/// The built-in profile files (the same text as in `configs/autopilot/`).
-const PX4_TOML: &str = include_str!("../../../configs/autopilot/px4.toml");
-const ARDUPILOT_TOML: &str = include_str!("../../../configs/autopilot/ardupilot.toml");
-
 /// One UDP link as written in a profile file (ports before the instance offset).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -73,10 +69,7 @@ pub struct ProfileFile {
 impl ProfileFile {
     /// The built-in file of a profile.
     pub fn builtin(profile: Profile) -> ProfileFile {
-        let (text, name) = match profile {
-            Profile::Px4 => (PX4_TOML, "configs/autopilot/px4.toml"),
-            Profile::ArduPilot => (ARDUPILOT_TOML, "configs/autopilot/ardupilot.toml"),
-        };
+        let (text, name) = super::profiles::rules(profile).builtin_file();
         let f: ProfileFile = crate::contract::config::parse_toml(text, Path::new(name))
             .expect("the built-in profile files parse (unit-tested)");
         f

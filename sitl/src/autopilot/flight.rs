@@ -16,6 +16,7 @@ use mavlink::dialects::ardupilotmega::{
 use super::mission_exec::Leg;
 use super::offboard::{parse_setpoint, ParsedSetpoint, SetpointReject, StreamMonitor};
 use super::params::Params;
+use super::profiles::rules;
 use crate::contract::geometry::Vec3;
 use crate::contract::modes::{Mode, ModeDecodeError};
 use crate::contract::Profile;
@@ -246,10 +247,7 @@ impl FlightLogic {
     /// arming, take-off, disarm and mode handlers answer MAV_RESULT_FAILED,
     /// `ArduCopter/GCS_MAVLink_Copter.cpp`, `libraries/GCS_MAVLink/GCS_Common.cpp`).
     fn refused(&self) -> MavResult {
-        match self.profile {
-            Profile::Px4 => MavResult::MAV_RESULT_DENIED,
-            Profile::ArduPilot => MavResult::MAV_RESULT_FAILED,
-        }
+        rules(self.profile).refused()
     }
 
     fn needs_position(mode: Mode) -> bool {
@@ -340,10 +338,7 @@ impl FlightLogic {
             None
         };
         if let Some(r) = reason {
-            let text = match self.profile {
-                Profile::Px4 => format!("Arming denied: {r}"),
-                Profile::ArduPilot => format!("PreArm: {r}"),
-            };
+            let text = rules(self.profile).arming_denied(r);
             self.notices
                 .push(notice(MavSeverity::MAV_SEVERITY_CRITICAL, text));
             return self.refused();

@@ -75,16 +75,7 @@ pub struct Timing {
 
 impl Timing {
     pub fn of(profile: Profile) -> Timing {
-        match profile {
-            Profile::Px4 => Timing {
-                retry_s: 0.25,
-                timeout_s: 5.0,
-            },
-            Profile::ArduPilot => Timing {
-                retry_s: 1.0,
-                timeout_s: 8.0,
-            },
-        }
+        super::profiles::rules(profile).mission_timing()
     }
 }
 

@@ -10,6 +10,7 @@
 //! - [`flight`]: arming, modes, take-off / land / RTL, failsafes, collisions (pure, clocks as
 //!   arguments).
 //!
+//! - [`profiles`]: each firmware's identity and fixed answers, one file per profile.
 //! - [`streams`]: which telemetry is due when, on simulated time (pure).
 //! - [`commands`]: COMMAND_LONG / COMMAND_INT -> requests (pure).
 //! - [`codec`]: framing, packets, OBSTACLE_DISTANCE / DISTANCE_SENSOR from a scan, geodesy.
@@ -37,6 +38,7 @@ mod mission_link;
 pub mod mission_protocol;
 pub mod offboard;
 pub mod params;
+pub mod profiles;
 pub mod server;
 pub mod streams;
 pub mod telemetry;

@@ -98,7 +98,7 @@ pub struct Params {
     list: Vec<Param>,
 }
 
-fn p(name: &'static str, value: f64, kind: ParamKind, min: f64, max: f64) -> Param {
+pub(super) fn p(name: &'static str, value: f64, kind: ParamKind, min: f64, max: f64) -> Param {
     Param {
         name,
         value,
@@ -111,40 +111,7 @@ fn p(name: &'static str, value: f64, kind: ParamKind, min: f64, max: f64) -> Par
 impl Params {
     /// The defaults for a profile (the values of the real firmware unless the doc says why not).
     pub fn defaults(profile: Profile) -> Params {
-        use names::*;
-        use ParamKind::{Float, Int, Int16, Int8};
-        let list = match profile {
-            Profile::Px4 => vec![
-                p(SYSID, 1.0, Int, 1.0, 1.0),
-                p(PX4_TAKEOFF_ALT, 2.5, Float, 0.5, 100.0),
-                p(PX4_OF_LOSS_T, 1.0, Float, 0.0, 60.0),
-                p(PX4_OBL_ACT, 0.0, Int, 0.0, 7.0),
-                p(PX4_XY_VEL_MAX, 12.0, Float, 0.5, 20.0),
-                p(PX4_XY_CRUISE, 5.0, Float, 0.5, 20.0),
-                p(PX4_ACC_HOR, 3.0, Float, 2.0, 15.0),
-                p(PX4_Z_VEL_UP, 3.0, Float, 0.5, 8.0),
-                p(PX4_TKO_SPEED, 1.5, Float, 0.1, 5.0),
-                p(PX4_LAND_SPEED, 0.7, Float, 0.1, 3.0),
-                p(PX4_RTL_ALT, 30.0, Float, 0.0, 150.0),
-                p(PX4_DISARM_PRFLT, 10.0, Float, -1.0, 20.0),
-                p(PX4_DISARM_LAND, 2.0, Float, -1.0, 20.0),
-            ],
-            // Types as ArduCopter 4.7 reports them (fidelity probe): MAV_SYSID INT16,
-            // PILOT_SPEED_UP / LAND_SPEED INT16, RTL_ALT INT32, DISARM_DELAY INT8.
-            Profile::ArduPilot => vec![
-                p(AP_SYSID, 1.0, Int16, 1.0, 1.0),
-                p(AP_WPNAV_SPEED, 1000.0, Float, 10.0, 2000.0),
-                p(AP_WPNAV_SPEED_UP, 250.0, Float, 10.0, 1000.0),
-                p(AP_WPNAV_ACCEL, 250.0, Float, 50.0, 500.0),
-                p(AP_PILOT_SPEED_UP, 250.0, Int16, 50.0, 500.0),
-                p(AP_LAND_SPEED, 50.0, Int16, 30.0, 200.0),
-                p(AP_RTL_ALT, 1500.0, Int, 0.0, 8000.0),
-                p(AP_DISARM_DELAY, 10.0, Int8, 0.0, 127.0),
-                p(AP_GUID_TIMEOUT, 3.0, Float, 0.1, 5.0),
-                p(AP_PILOT_TKOFF_ALT, 0.0, Float, 0.0, 1000.0),
-                p(AP_SIM_EKF_READY, 5.0, Float, 0.0, 120.0),
-            ],
-        };
+        let list = super::profiles::rules(profile).default_params();
         Params { profile, list }
     }
 

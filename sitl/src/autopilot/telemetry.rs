@@ -13,6 +13,7 @@ use super::codec::{self, GeoPoint};
 use super::mission_protocol::MissionStatus;
 use super::offboard::type_mask_for;
 use super::params::Params;
+use super::profiles::rules;
 use super::streams::Stream;
 
 /// What the telemetry reports, read from the flight logic and the vehicle at one instant.
@@ -60,10 +61,7 @@ pub fn heartbeat(
     MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
         custom_mode,
         mavtype: mav::MavType::MAV_TYPE_QUADROTOR,
-        autopilot: match profile {
-            Profile::Px4 => mav::MavAutopilot::MAV_AUTOPILOT_PX4,
-            Profile::ArduPilot => mav::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
-        },
+        autopilot: rules(profile).mav_autopilot(),
         base_mode,
         system_status,
         mavlink_version: 3,
@@ -87,21 +85,9 @@ pub fn autopilot_version(profile: Profile, instance: u16) -> MavMessage {
         | C::MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
         | C::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
         | C::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY;
-    let version = match profile {
-        // `src/modules/mavlink/streams/AUTOPILOT_VERSION.hpp`
-        Profile::Px4 => {
-            caps |= C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE;
-            // v1.15.0 release (major << 24 | minor << 16 | patch << 8 | 255 = release)
-            0x010F_00FF
-        }
-        // `GCS_MAVLINK_Copter::capabilities` (ArduCopter/GCS_MAVLink_Copter.cpp) and
-        // `GCS_MAVLINK::capabilities` (GCS_Common.cpp): PARAM_FLOAT, and no PARAM_ENCODE_*
-        // bit (clients know ArduPilot casts).
-        Profile::ArduPilot => {
-            caps |= C::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT;
-            0x0405_00FF
-        }
-    };
+    // Per profile (`profiles/`): the firmware's version and its parameter-encoding bit.
+    let (version, own_caps) = rules(profile).version();
+    caps |= own_caps;
     MavMessage::AUTOPILOT_VERSION(mav::AUTOPILOT_VERSION_DATA {
         capabilities: caps,
         uid: 0x5157_4F49_4400_0000 + instance as u64,

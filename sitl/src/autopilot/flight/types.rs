@@ -125,17 +125,11 @@ pub(super) fn notice(severity: MavSeverity, text: impl Into<String>) -> Notice {
 /// The mode each firmware boots in: PX4 Hold (no RC: QGroundControl shows "Hold"), ArduCopter
 /// STABILIZE.
 pub fn boot_mode(profile: Profile) -> Mode {
-    match profile {
-        Profile::Px4 => Mode::Hold,
-        Profile::ArduPilot => Mode::Manual,
-    }
+    crate::autopilot::profiles::rules(profile).boot_mode()
 }
 
 /// The mode after an automatic landing disarms: PX4 stays in its land mode family (Hold);
 /// ArduPilot stays in LAND.
 pub(super) fn boot_mode_after_land(profile: Profile) -> Mode {
-    match profile {
-        Profile::Px4 => Mode::Hold,
-        Profile::ArduPilot => Mode::Land,
-    }
+    crate::autopilot::profiles::rules(profile).mode_after_land()
 }
