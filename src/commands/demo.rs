@@ -11,6 +11,7 @@ use super::common::{load_signing_key, require_repo_file, stop_signal};
 use super::flight::{draw_flight_to_goals, fly_plan, print_summary, FlyPlan, MonitorPlan};
 use super::goal_flight::{fly_to_goals, GoalArgs};
 use qavoid::flight::link::address::Address;
+use qavoid::flight::link::pilot::FlightReport;
 use qavoid::flight::mission::settings::FlightSettings;
 use qavoid::flight::mission::Outcome;
 use qavoid::flight::policy::design_policy::DesignPolicy;
@@ -87,15 +88,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (opts, goal_config) = read_configs(&args)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let table_path = args.out.join("qtable.json");
-    let table = if table_path.exists() && !args.retrain {
-        println!("using the trained table {}", table_path.display());
-        DesignTable::load(&table_path).context(
-            "the demo's table cannot be used: run `qavoid demo --retrain` to train a new one",
-        )?
-    } else {
-        train_table(&opts, &table_path, &args.out)?
-    };
+    let table = demo_table(&args, &opts)?;
     let world = opts.world.clone();
     let settings = FlightSettings::of(&opts.config);
     let monitor = monitor_addr.map(|addr| MonitorPlan {
@@ -115,53 +108,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // The SITL on a thread of its own and the companion on this one, each on a current-thread
     // runtime: the companion runs as `qavoid fly` does (receive, decide and send on one
     // thread), and its sense-to-act figure is not the SITL's scheduling.
-    let mut cfg = ServerConfig::new(args.profile, 0);
-    cfg.udp_links = vec![UdpLinkConfig {
-        name: "offboard".into(),
-        bind: "127.0.0.1:0".parse().expect("a literal socket address"),
-        send_to: None,
-    }];
-    cfg.tcp_listen = None;
-    cfg.speedup = args.speedup;
-    cfg.seed = args.seed;
-    cfg.signing_key = signing_key.clone();
-    let (port_tx, port_rx) = std::sync::mpsc::channel::<anyhow::Result<u16>>();
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let (sitl_world, sitl_sim) = (world.clone(), opts.sim.clone());
-    let sitl = std::thread::Builder::new()
-        .name("sitl".into())
-        .spawn(move || -> anyhow::Result<RunStats> {
-            let rt = tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
-                .context("cannot start the SITL's async runtime")?;
-            rt.block_on(async move {
-                let server = match Server::bind(cfg, sitl_world, sitl_sim).await {
-                    Ok(s) => s,
-                    Err(e) => {
-                        let _ = port_tx.send(Err(e.into()));
-                        return Ok(RunStats::default());
-                    }
-                };
-                let port = server.endpoints().local("offboard").map(|a| a.port());
-                let _ = port_tx.send(Ok(port.unwrap_or(0)));
-                Ok(server
-                    .run(async {
-                        let _ = stop_rx.await;
-                    })
-                    .await?)
-            })
-        })
-        .context("cannot start the SITL thread")?;
-    let port = match port_rx.recv() {
-        Ok(Ok(p)) if p != 0 => p,
-        Ok(Ok(_)) => anyhow::bail!("the SITL bound no UDP link"),
-        Ok(Err(e)) => return Err(e.context("cannot start the built-in SITL")),
-        Err(_) => match sitl.join() {
-            Ok(Err(e)) => return Err(e.context("cannot start the built-in SITL")),
-            _ => anyhow::bail!("the SITL thread ended before it was ready"),
-        },
-    };
+    let (port, sitl, stop_tx) =
+        start_sitl(&args, world.clone(), opts.sim.clone(), signing_key.clone())?;
     println!(
         "built-in SITL ({} profile, x{} speed) on udp 127.0.0.1:{port}; flying {} over MAVLink",
         args.profile,
@@ -208,7 +156,37 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Err(_) => anyhow::bail!("the SITL thread panicked"),
     };
     let (marks, goal_summary, report) = report?;
-    print_summary(&report, &plan);
+    print_results(&args, &plan, &report, goal_summary, &stats, &marks, t0)?;
+    match &report.outcome {
+        Outcome::Failed { reason } => anyhow::bail!("demo flight failed: {reason}"),
+        _ => Ok(()),
+    }
+}
+
+/// OUT/qtable.json when it is there (and `--retrain` is not given), else a table trained now.
+fn demo_table(args: &Args, opts: &TrainOptions) -> anyhow::Result<DesignTable> {
+    let table_path = args.out.join("qtable.json");
+    Ok(if table_path.exists() && !args.retrain {
+        println!("using the trained table {}", table_path.display());
+        DesignTable::load(&table_path).context(
+            "the demo's table cannot be used: run `qavoid demo --retrain` to train a new one",
+        )?
+    } else {
+        train_table(opts, &table_path, &args.out)?
+    })
+}
+
+/// The flight's summary, the SITL's, the picture (with the goals' marks) and the total time.
+fn print_results(
+    args: &Args,
+    plan: &FlyPlan,
+    report: &FlightReport,
+    goal_summary: Option<String>,
+    stats: &RunStats,
+    marks: &[(f64, f64)],
+    t0: std::time::Instant,
+) -> anyhow::Result<()> {
+    print_summary(report, plan);
     if let Some(g) = goal_summary {
         println!("  goal: {g}");
     }
@@ -217,17 +195,75 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         stats.sim_time_s, stats.wall_time_s, stats.collisions
     );
     let png = args.out.join("flight.png");
-    draw_flight_to_goals(&png, &report, plan.world.as_ref(), &marks)?;
+    draw_flight_to_goals(&png, report, plan.world.as_ref(), marks)?;
     println!("  picture: {}", png.display());
     println!(
         "demo done in {:.1} s; everything is in {}",
         t0.elapsed().as_secs_f64(),
         args.out.display()
     );
-    match &report.outcome {
-        Outcome::Failed { reason } => anyhow::bail!("demo flight failed: {reason}"),
-        _ => Ok(()),
-    }
+    Ok(())
+}
+
+/// The built-in SITL's thread: it returns the run's statistics.
+type SitlThread = std::thread::JoinHandle<anyhow::Result<RunStats>>;
+
+/// The built-in SITL, started on a thread of its own with its own current-thread runtime, on
+/// a free loopback UDP port: that port, the thread (it returns the run's statistics) and the
+/// sender that stops it.
+fn start_sitl(
+    args: &Args,
+    world: std::sync::Arc<qavoid_sitl::world::World>,
+    sim: qavoid_sitl::sim::SimConfig,
+    signing_key: Option<qavoid_sitl::contract::signing::SigningKey>,
+) -> anyhow::Result<(u16, SitlThread, tokio::sync::oneshot::Sender<()>)> {
+    let mut cfg = ServerConfig::new(args.profile, 0);
+    cfg.udp_links = vec![UdpLinkConfig {
+        name: "offboard".into(),
+        bind: "127.0.0.1:0".parse().expect("a literal socket address"),
+        send_to: None,
+    }];
+    cfg.tcp_listen = None;
+    cfg.speedup = args.speedup;
+    cfg.seed = args.seed;
+    cfg.signing_key = signing_key;
+    let (port_tx, port_rx) = std::sync::mpsc::channel::<anyhow::Result<u16>>();
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let sitl = std::thread::Builder::new()
+        .name("sitl".into())
+        .spawn(move || -> anyhow::Result<RunStats> {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .context("cannot start the SITL's async runtime")?;
+            rt.block_on(async move {
+                let server = match Server::bind(cfg, world, sim).await {
+                    Ok(s) => s,
+                    Err(e) => {
+                        let _ = port_tx.send(Err(e.into()));
+                        return Ok(RunStats::default());
+                    }
+                };
+                let port = server.endpoints().local("offboard").map(|a| a.port());
+                let _ = port_tx.send(Ok(port.unwrap_or(0)));
+                Ok(server
+                    .run(async {
+                        let _ = stop_rx.await;
+                    })
+                    .await?)
+            })
+        })
+        .context("cannot start the SITL thread")?;
+    let port = match port_rx.recv() {
+        Ok(Ok(p)) if p != 0 => p,
+        Ok(Ok(_)) => anyhow::bail!("the SITL bound no UDP link"),
+        Ok(Err(e)) => return Err(e.context("cannot start the built-in SITL")),
+        Err(_) => match sitl.join() {
+            Ok(Err(e)) => return Err(e.context("cannot start the built-in SITL")),
+            _ => anyhow::bail!("the SITL thread ended before it was ready"),
+        },
+    };
+    Ok((port, sitl, stop_tx))
 }
 
 /// The paper config's training options and, for a goal flight steered by a table, the goal

@@ -13,6 +13,8 @@ mod suite;
 mod sweep;
 
 use super::common::{classify_env_error, FidelityArg, InputError};
+use qavoid::config::PaperConfig;
+use qavoid::flight::policy::table::DesignTable;
 use qavoid::offline::eval::paper::{
     evaluate, evaluate_policy, evaluate_shielded, world_of, EvalOptions, EVAL_SEED,
 };
@@ -269,20 +271,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .validate(fidelity)
         .map_err(|e| InputError(e.to_string()))?;
     let shield = args.shield == OnOff::On;
-    if let Some(m) = args.shield_distance_m {
-        if !shield {
-            return Err(InputError(format!(
-                "--shield-distance-m {m}: the shield is off; add --shield on (or drop the flag)"
-            ))
-            .into());
-        }
-        qavoid::flight::safety::check_shield_distance_m(
-            "--shield-distance-m",
-            m,
-            qavoid::offline::provenance::sim(&table.meta)?.lidar.range_m,
-        )
-        .map_err(InputError)?;
-    }
+    check_shield_flags(&args, &table, shield)?;
     if let Some(more) = &args.fault_sweep {
         if faults.any() || shield || args.policy != PolicyArg::Greedy {
             return Err(InputError(
@@ -306,29 +295,62 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ))
         .into());
     }
-    let report = match args.policy {
+    let report = fly(&args, &table, world.clone(), &opts, &faults, shield, &cfg)?;
+    let w = world_of(&table, world).map_err(classify_env_error)?;
+    write_report(&args, fig.as_deref(), &w, &report)
+}
+
+/// `--shield-distance-m` needs the shield on and a distance the table's lidar can see.
+fn check_shield_flags(args: &Args, table: &DesignTable, shield: bool) -> anyhow::Result<()> {
+    if let Some(m) = args.shield_distance_m {
+        if !shield {
+            return Err(InputError(format!(
+                "--shield-distance-m {m}: the shield is off; add --shield on (or drop the flag)"
+            ))
+            .into());
+        }
+        qavoid::flight::safety::check_shield_distance_m(
+            "--shield-distance-m",
+            m,
+            qavoid::offline::provenance::sim(&table.meta)?.lidar.range_m,
+        )
+        .map_err(InputError)?;
+    }
+    Ok(())
+}
+
+/// Flies the evaluation the flags ask for: the greedy table (shielded or faulted, or plain)
+/// or a baseline pilot on the table's moves.
+fn fly(
+    args: &Args,
+    table: &DesignTable,
+    world: Option<Arc<World>>,
+    opts: &EvalOptions,
+    faults: &SensorFaults,
+    shield: bool,
+    cfg: &PaperConfig,
+) -> anyhow::Result<qavoid::offline::eval::paper::EvalReport> {
+    Ok(match args.policy {
         PolicyArg::Greedy if faults.any() || shield => {
             let d_shield = args.shield_distance_m.unwrap_or(cfg.reward.d_collision_m);
             evaluate_shielded(
-                &table,
+                table,
                 world.clone(),
-                &opts,
-                &faults,
+                opts,
+                faults,
                 shield.then_some(d_shield),
             )
             .map_err(classify_env_error)?
         }
-        PolicyArg::Greedy => evaluate(&table, world.clone(), &opts).map_err(classify_env_error)?,
+        PolicyArg::Greedy => evaluate(table, world.clone(), opts).map_err(classify_env_error)?,
         PolicyArg::Random | PolicyArg::Forward | PolicyArg::Lookahead => {
-            let w = world_of(&table, world.clone()).map_err(classify_env_error)?;
+            let w = world_of(table, world.clone()).map_err(classify_env_error)?;
             let sim = qavoid::offline::provenance::sim(&table.meta)?;
-            let mut pilot = baseline(args.policy, args.seed, &cfg);
-            evaluate_policy(&cfg, sim, w, &opts, &table.design().actions, &mut pilot)
+            let mut pilot = baseline(args.policy, args.seed, cfg);
+            evaluate_policy(cfg, sim, w, opts, &table.design().actions, &mut pilot)
                 .map_err(classify_env_error)?
         }
-    };
-    let w = world_of(&table, world).map_err(classify_env_error)?;
-    write_report(&args, fig.as_deref(), &w, &report)
+    })
 }
 
 /// The Fig. 10 picture of an evaluation at `fig` (when one is asked for), and the report on

@@ -106,45 +106,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => Some(qavoid::offline::provenance::load_table(p)?),
         None => None,
     };
-    if let (Some(t), Some(p)) = (&table, &args.qtable) {
-        if t.design().goal.is_some() {
-            // Its decisions depend on where the goal lay, which a tlog does not say.
-            return Err(super::common::InputError(format!(
-                "{}: a goal-conditioned table decides from where the goal lies, which the tlog \
-                 does not record: replay without --qtable (the flight as flown), or with a \
-                 goal-free table",
-                p.display()
-            ))
-            .into());
-        }
-    }
-    let what_if = match &table {
-        Some(t) => {
-            let shield_distance_m = match (args.no_shield, args.shield_distance_m) {
-                (true, _) => None,
-                (false, Some(m)) => {
-                    qavoid::flight::safety::check_shield_distance_m(
-                        "--shield-distance-m",
-                        m,
-                        qavoid::offline::provenance::sim(&t.meta)?.lidar.range_m,
-                    )
-                    .map_err(InputError)?;
-                    Some(m)
-                }
-                (false, None) => Some(
-                    qavoid::offline::provenance::design_config(&t.meta)?
-                        .reward
-                        .d_collision_m,
-                ),
-            };
-            let rules = SafetyRules {
-                shield_distance_m,
-                fence,
-            };
-            Some(WhatIf::new(t.clone(), rules))
-        }
-        None => None,
-    };
+    let what_if = what_if_of(&args, table.as_ref(), fence)?;
     let addr = match &args.monitor {
         Some(a) => Some(monitor::parse_addr(a).map_err(|e| InputError(e.to_string()))?),
         None => None,
@@ -195,6 +157,70 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if played.records == 0 {
         return Err(not_a_tlog(&args.tlog, played.bad_packets));
     }
+    print_played(&played, &args);
+    if let Some((m, _)) = served {
+        if args.exit_at_end {
+            m.stop();
+        } else {
+            println!("the page stays up at http://{}/ until Ctrl-C", m.addr());
+            loop {
+                std::thread::sleep(Duration::from_secs(3600));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// With `--qtable`: the what-if decider (the table, its shield distance and the fence). A
+/// goal-conditioned table is refused: the tlog does not say where the goal lay.
+fn what_if_of(
+    args: &Args,
+    table: Option<&qavoid::flight::policy::table::DesignTable>,
+    fence: Option<qavoid::flight::safety::Fence>,
+) -> anyhow::Result<Option<WhatIf>> {
+    if let (Some(t), Some(p)) = (table, &args.qtable) {
+        if t.design().goal.is_some() {
+            // Its decisions depend on where the goal lay, which a tlog does not say.
+            return Err(super::common::InputError(format!(
+                "{}: a goal-conditioned table decides from where the goal lies, which the tlog \
+                 does not record: replay without --qtable (the flight as flown), or with a \
+                 goal-free table",
+                p.display()
+            ))
+            .into());
+        }
+    }
+    Ok(match table {
+        Some(t) => {
+            let shield_distance_m = match (args.no_shield, args.shield_distance_m) {
+                (true, _) => None,
+                (false, Some(m)) => {
+                    qavoid::flight::safety::check_shield_distance_m(
+                        "--shield-distance-m",
+                        m,
+                        qavoid::offline::provenance::sim(&t.meta)?.lidar.range_m,
+                    )
+                    .map_err(InputError)?;
+                    Some(m)
+                }
+                (false, None) => Some(
+                    qavoid::offline::provenance::design_config(&t.meta)?
+                        .reward
+                        .d_collision_m,
+                ),
+            };
+            let rules = SafetyRules {
+                shield_distance_m,
+                fence,
+            };
+            Some(WhatIf::new(t.clone(), rules))
+        }
+        None => None,
+    })
+}
+
+/// What was replayed, what the table would have done, and where a damaged tlog stopped.
+fn print_played(played: &Played, args: &Args) {
     println!(
         "replayed {} records ({:.1} s of flight, {} scans, {:.1} m flown){}",
         played.records,
@@ -226,17 +252,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             played.records
         );
     }
-    if let Some((m, _)) = served {
-        if args.exit_at_end {
-            m.stop();
-        } else {
-            println!("the page stays up at http://{}/ until Ctrl-C", m.addr());
-            loop {
-                std::thread::sleep(Duration::from_secs(3600));
-            }
-        }
-    }
-    Ok(())
 }
 
 /// Plays `reader` at `speed` into `publisher` (if any): the tlog's own timestamps pace it.

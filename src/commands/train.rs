@@ -185,57 +185,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         dir.display()
     );
     if k == 1 {
-        let s = run_seed(&opts, &dir, eval.as_ref(), &mut |e| {
-            progress.episode(args.seed, e)
-        })
-        .map_err(classify_run_error)?;
-        progress.finish();
-        println!(
-            "seed {}: {} episodes in {:.2} s ({:.0} agent steps/s), {} training collisions{}",
-            s.seed,
-            s.episodes,
-            s.wall_s,
-            s.agent_steps_per_s,
-            s.training_collisions,
-            if s.interrupted { " (interrupted)" } else { "" }
-        );
-        if let Some(e) = &s.eval {
-            print!("{}", e.text());
-        }
+        train_one(&opts, &dir, eval.as_ref(), args.seed, &progress)?;
     } else {
         let threads = args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        let s = run_seeds(&opts, &seeds, &dir, eval.as_ref(), threads, &|seed, e| {
-            progress.episode(seed, e)
-        })
-        .map_err(classify_run_error)?;
-        progress.finish();
-        for r in &s.runs {
-            println!(
-                "seed {:>3}: {:.2} s, success {}{}",
-                r.seed,
-                r.wall_s,
-                r.eval
-                    .as_ref()
-                    .map_or("-".into(), |e| format!("{:.1}%", 100.0 * e.success_rate)),
-                if r.interrupted { " (interrupted)" } else { "" }
-            );
-            let _ = seed_dir(&dir, r.seed);
-        }
-        if let Some(st) = s.success_rate {
-            println!(
-                "success over {} seeds ({} starts x {} decisions): mean {:.1}%, std {:.1}, min \
-                 {:.1}%, max {:.1}%",
-                s.runs.len(),
-                s.eval_starts,
-                s.eval_steps,
-                100.0 * st.mean,
-                100.0 * st.std,
-                100.0 * st.min,
-                100.0 * st.max
-            );
-        }
+        train_many(&opts, &seeds, &dir, eval.as_ref(), threads, &progress)?;
     }
     if stop.load(Ordering::SeqCst) {
         eprintln!("interrupted: the tables trained so far are saved");
@@ -251,6 +206,75 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "wrote {}; tables: {} (one per seed)",
             dir.display(),
             seed_dir(&dir, args.seed).join("qtable.json").display()
+        );
+    }
+    Ok(())
+}
+
+/// One seed: trains it into `dir` and prints its line (and its evaluation, if any).
+fn train_one(
+    opts: &TrainOptions,
+    dir: &std::path::Path,
+    eval: Option<&EvalOptions>,
+    seed: u64,
+    progress: &Progress,
+) -> anyhow::Result<()> {
+    let s = run_seed(opts, dir, eval, &mut |e| progress.episode(seed, e))
+        .map_err(classify_run_error)?;
+    progress.finish();
+    println!(
+        "seed {}: {} episodes in {:.2} s ({:.0} agent steps/s), {} training collisions{}",
+        s.seed,
+        s.episodes,
+        s.wall_s,
+        s.agent_steps_per_s,
+        s.training_collisions,
+        if s.interrupted { " (interrupted)" } else { "" }
+    );
+    if let Some(e) = &s.eval {
+        print!("{}", e.text());
+    }
+    Ok(())
+}
+
+/// Several seeds on `threads` workers, one directory each under `dir`: a line per seed and
+/// the success over the seeds.
+fn train_many(
+    opts: &TrainOptions,
+    seeds: &[u64],
+    dir: &std::path::Path,
+    eval: Option<&EvalOptions>,
+    threads: usize,
+    progress: &Progress,
+) -> anyhow::Result<()> {
+    let s = run_seeds(opts, seeds, dir, eval, threads, &|seed, e| {
+        progress.episode(seed, e)
+    })
+    .map_err(classify_run_error)?;
+    progress.finish();
+    for r in &s.runs {
+        println!(
+            "seed {:>3}: {:.2} s, success {}{}",
+            r.seed,
+            r.wall_s,
+            r.eval
+                .as_ref()
+                .map_or("-".into(), |e| format!("{:.1}%", 100.0 * e.success_rate)),
+            if r.interrupted { " (interrupted)" } else { "" }
+        );
+        let _ = seed_dir(dir, r.seed);
+    }
+    if let Some(st) = s.success_rate {
+        println!(
+            "success over {} seeds ({} starts x {} decisions): mean {:.1}%, std {:.1}, min \
+             {:.1}%, max {:.1}%",
+            s.runs.len(),
+            s.eval_starts,
+            s.eval_steps,
+            100.0 * st.mean,
+            100.0 * st.std,
+            100.0 * st.min,
+            100.0 * st.max
         );
     }
     Ok(())

@@ -16,7 +16,7 @@ use qavoid::offline::suite::eval::{
     fly_world, rows, survival, Pilot, SuiteOptions, SuiteRow, WorldFlights,
 };
 use qavoid::offline::suite::plot::{survival_curves, Curve};
-use qavoid::offline::suite::Suite;
+use qavoid::offline::suite::{Suite, SuiteFile};
 use qavoid::offline::train::paper::Stats;
 
 /// What `--suite` needs from the command line.
@@ -58,7 +58,67 @@ pub struct SuiteReport {
     pub aggregate: Vec<Aggregate>,
 }
 
+/// What a suite run flies, resolved from the arguments before anything is flown: the suite,
+/// the tables and the first one's config, the figure's path (checked writable), the worlds,
+/// the options and every pilot (a name, the table whose moves it flies, the pilot).
+struct Plan {
+    sf: SuiteFile,
+    tables: Vec<DesignTable>,
+    first_config: qavoid::offline::train::long_flight::LongFlightConfig,
+    fig: PathBuf,
+    worlds: Vec<Arc<World>>,
+    opts: SuiteOptions,
+    pilots: Vec<(String, usize, Pilot)>,
+}
+
+/// Every (pilot, world)'s flights, sorted by world then pilot.
+type Flown = Vec<(usize, usize, WorldFlights)>;
+
 pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
+    let plan = plan(&a)?;
+    let done = fly_all(&plan)?;
+    let suite = &plan.sf.suite;
+    let first = &plan.tables[0];
+    let step_m = first.design().actions.step_m;
+    let min_m = suite.min_step_share * step_m;
+    let mut all_rows = Vec::new();
+    for (p, w, f) in &done {
+        let sw = &suite.worlds[*w];
+        all_rows.extend(rows(
+            &sw.name,
+            sw.min_gap_m,
+            &plan.pilots[*p].0,
+            &f.flights,
+            &suite.budgets,
+            min_m,
+        ));
+    }
+    let aggregate = aggregate(&all_rows, plan.tables.len(), &suite.budgets);
+    let report = SuiteReport {
+        suite: suite.name.clone(),
+        starts: plan.opts.starts,
+        seed: suite.seed,
+        shield_m: a.shield_m,
+        fidelity: a.fidelity.unwrap_or(plan.first_config.sim.fidelity),
+        tables: a.tables.iter().map(|p| p.display().to_string()).collect(),
+        rows: all_rows,
+        aggregate,
+    };
+    draw_survival(&plan, &done, min_m, a.shield_m)?;
+    if let Some(name) = &a.map_world {
+        draw_world_map(&plan, &done, name)?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", text(&report));
+        println!("wrote {}", plan.fig.display());
+    }
+    Ok(())
+}
+
+/// Loads the suite and the tables, checks the figure's path, builds the worlds and the pilots.
+fn plan(a: &SuiteArgs) -> anyhow::Result<Plan> {
     let sf = Suite::load(a.suite)?;
     let suite = &sf.suite;
     let tables: Vec<DesignTable> = a
@@ -118,7 +178,29 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
             Pilot::Lookahead { depth, clearance_m },
         ));
     }
-    // Every (pilot, world) on both cores; each task owns its pilot copy and its environment.
+    Ok(Plan {
+        sf,
+        tables,
+        first_config,
+        fig,
+        worlds,
+        opts,
+        pilots,
+    })
+}
+
+/// Every (pilot, world) on both cores; each task owns its pilot copy and its environment. The
+/// first failure stops the rest and is returned.
+fn fly_all(plan: &Plan) -> anyhow::Result<Flown> {
+    let Plan {
+        sf,
+        tables,
+        worlds,
+        opts,
+        pilots,
+        ..
+    } = plan;
+    let suite = &sf.suite;
     let tasks: Vec<(usize, usize)> = (0..pilots.len())
         .flat_map(|p| (0..worlds.len()).map(move |w| (p, w)))
         .collect();
@@ -159,32 +241,18 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
     }
     let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
     done.sort_by_key(|(p, w, _)| (*w, *p));
-    let step_m = first.design().actions.step_m;
-    let min_m = suite.min_step_share * step_m;
-    let mut all_rows = Vec::new();
-    for (p, w, f) in &done {
-        let sw = &suite.worlds[*w];
-        all_rows.extend(rows(
-            &sw.name,
-            sw.min_gap_m,
-            &pilots[*p].0,
-            &f.flights,
-            &suite.budgets,
-            min_m,
-        ));
-    }
-    let aggregate = aggregate(&all_rows, tables.len(), &suite.budgets);
-    let report = SuiteReport {
-        suite: suite.name.clone(),
-        starts: opts.starts,
-        seed: suite.seed,
-        shield_m: a.shield_m,
-        fidelity: a.fidelity.unwrap_or(first_config.sim.fidelity),
-        tables: a.tables.iter().map(|p| p.display().to_string()).collect(),
-        rows: all_rows,
-        aggregate,
-    };
-    // Survival: every flight in every world, per pilot (tables pooled into one curve).
+    Ok(done)
+}
+
+/// Survival: every flight in every world, per pilot (tables pooled into one curve).
+fn draw_survival(
+    plan: &Plan,
+    done: &Flown,
+    min_m: f64,
+    shield_m: Option<f64>,
+) -> anyhow::Result<()> {
+    let (suite, tables, pilots, opts) = (&plan.sf.suite, &plan.tables, &plan.pilots, &plan.opts);
+    let first = &tables[0];
     let mut curves: Vec<Curve> = Vec::new();
     let label_of = |p: usize| {
         if p < tables.len() {
@@ -208,54 +276,51 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
         });
     }
     survival_curves(
-        &fig,
+        &plan.fig,
         &curves,
         &format!(
             "suite {}: share of flights still successful ({} starts per world, {} worlds{})",
             suite.name,
             opts.starts,
-            worlds.len(),
-            a.shield_m
-                .map_or(String::new(), |m| format!(", shield {m} m"))
+            plan.worlds.len(),
+            shield_m.map_or(String::new(), |m| format!(", shield {m} m"))
         ),
     )?;
-    if let Some(name) = &a.map_world {
-        let Some(w) = suite.worlds.iter().position(|w| &w.name == name) else {
-            return Err(crate::commands::common::InputError(format!(
-                "--map-world {name}: the suite has no such world (it has: {})",
-                suite
-                    .worlds
-                    .iter()
-                    .map(|w| w.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ))
-            .into());
-        };
-        let (_, _, f) = done
-            .iter()
-            .find(|(p, q, _)| *p == 0 && *q == w)
-            .expect("flown");
-        let png = fig.with_file_name(format!("flights-{name}.png"));
-        qavoid::offline::figures::world_map(
-            &png,
-            &worlds[w],
-            &f.trajectories,
-            &[],
-            &format!(
-                "{} decisions in unseen `{name}`: {}",
-                opts.max_budget,
-                first.design().summary()
-            ),
-        )?;
-        eprintln!("wrote {}", png.display());
-    }
-    if a.json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        print!("{}", text(&report));
-        println!("wrote {}", fig.display());
-    }
+    Ok(())
+}
+
+/// `--map-world NAME`: the first table's flights drawn over that world's map.
+fn draw_world_map(plan: &Plan, done: &Flown, name: &str) -> anyhow::Result<()> {
+    let suite = &plan.sf.suite;
+    let Some(w) = suite.worlds.iter().position(|w| w.name == name) else {
+        return Err(crate::commands::common::InputError(format!(
+            "--map-world {name}: the suite has no such world (it has: {})",
+            suite
+                .worlds
+                .iter()
+                .map(|w| w.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
+        .into());
+    };
+    let (_, _, f) = done
+        .iter()
+        .find(|(p, q, _)| *p == 0 && *q == w)
+        .expect("flown");
+    let png = plan.fig.with_file_name(format!("flights-{name}.png"));
+    qavoid::offline::figures::world_map(
+        &png,
+        &plan.worlds[w],
+        &f.trajectories,
+        &[],
+        &format!(
+            "{} decisions in unseen `{name}`: {}",
+            plan.opts.max_budget,
+            plan.tables[0].design().summary()
+        ),
+    )?;
+    eprintln!("wrote {}", png.display());
     Ok(())
 }
 

@@ -9,6 +9,7 @@ use std::time::Instant;
 use qavoid_sitl::world::World;
 
 use crate::commands::common::classify_env_error;
+use qavoid::config::Fidelity;
 use qavoid::flight::policy::table::DesignTable;
 use qavoid::offline::eval::paper::{evaluate_faulted, EvalOptions, EvalReport};
 use qavoid::offline::faults::SensorFaults;
@@ -154,6 +155,89 @@ fn cell(reports: &[&EvalReport], shield: bool) -> Cell {
     }
 }
 
+/// Every job (table, level, shield) on `threads` workers; each report lands at its job's
+/// index. The first error stops the workers and is returned.
+fn evaluate_jobs(
+    tables: &[(PathBuf, DesignTable)],
+    world: Option<Arc<World>>,
+    opts: &EvalOptions,
+    levels: &[Level],
+    jobs: &[(usize, usize, bool)],
+    threads: usize,
+) -> anyhow::Result<Vec<Option<EvalReport>>> {
+    let results: Mutex<Vec<Option<EvalReport>>> = Mutex::new(vec![None; jobs.len()]);
+    let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    let next = AtomicUsize::new(0);
+    std::thread::scope(|sc| {
+        for _ in 0..threads {
+            sc.spawn(|| loop {
+                let j = next.fetch_add(1, Ordering::Relaxed);
+                let Some(&(t, l, shield)) = jobs.get(j) else {
+                    return;
+                };
+                let r =
+                    evaluate_faulted(&tables[t].1, world.clone(), opts, &levels[l].faults, shield);
+                match r {
+                    // A poisoned lock means another worker panicked: its panic is re-raised
+                    // when the scope joins, so carrying on with the data is safe.
+                    Ok(rep) => results.lock().unwrap_or_else(|e| e.into_inner())[j] = Some(rep),
+                    Err(e) => {
+                        first_error
+                            .lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .get_or_insert(classify_env_error(e));
+                        return;
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        return Err(e);
+    }
+    Ok(results.into_inner().unwrap_or_else(|e| e.into_inner()))
+}
+
+/// The sweep as a markdown table, with the line saying what was flown.
+fn print_markdown(rows: &[Row], n_tables: usize, opts: &EvalOptions, fidelity: Fidelity) {
+    println!(
+        "{} table(s) x {} starts x {} decisions (seed {}, {:?}); success mean over the tables \
+         (min-max)\n",
+        n_tables, opts.starts, opts.steps, opts.seed, fidelity
+    );
+    println!(
+        "| fault | level | success, shield off | success, shield on | contacts / 1000 starts, \
+         off | on | eq. 12 (true scan) / 1000, off | on | shield interventions / start | \
+         move timeouts / start, off |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let pct = |c: &Cell| {
+        if n_tables > 1 {
+            format!(
+                "{:.1}% ({:.1}-{:.1})",
+                c.success_pct, c.success_min_pct, c.success_max_pct
+            )
+        } else {
+            format!("{:.1}%", c.success_pct)
+        }
+    };
+    for r in rows {
+        println!(
+            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} |",
+            r.fault,
+            r.level,
+            pct(&r.off),
+            pct(&r.on),
+            r.off.contacts_per_1000,
+            r.on.contacts_per_1000,
+            r.off.collisions_per_1000,
+            r.on.collisions_per_1000,
+            r.on.interventions_per_start,
+            r.off.move_timeouts_per_start
+        );
+    }
+}
+
 /// Runs every (table, level, shield) evaluation on up to two threads (the machines this runs
 /// on are small and shared), then prints the table.
 pub fn run(
@@ -188,48 +272,13 @@ pub fn run(
     let jobs: Vec<(usize, usize, bool)> = (0..tables.len())
         .flat_map(|t| (0..levels.len()).flat_map(move |l| [(t, l, false), (t, l, true)]))
         .collect();
-    let results: Mutex<Vec<Option<EvalReport>>> = Mutex::new(vec![None; jobs.len()]);
-    let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
-    let next = AtomicUsize::new(0);
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .clamp(1, 2)
         .min(jobs.len());
     let t0 = Instant::now();
-    std::thread::scope(|sc| {
-        for _ in 0..threads {
-            sc.spawn(|| loop {
-                let j = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&(t, l, shield)) = jobs.get(j) else {
-                    return;
-                };
-                let r = evaluate_faulted(
-                    &tables[t].1,
-                    world.clone(),
-                    &opts,
-                    &levels[l].faults,
-                    shield,
-                );
-                match r {
-                    // A poisoned lock means another worker panicked: its panic is re-raised
-                    // when the scope joins, so carrying on with the data is safe.
-                    Ok(rep) => results.lock().unwrap_or_else(|e| e.into_inner())[j] = Some(rep),
-                    Err(e) => {
-                        first_error
-                            .lock()
-                            .unwrap_or_else(|e| e.into_inner())
-                            .get_or_insert(classify_env_error(e));
-                        return;
-                    }
-                }
-            });
-        }
-    });
-    if let Some(e) = first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
-        return Err(e);
-    }
+    let results = evaluate_jobs(tables, world, &opts, &levels, &jobs, threads)?;
     let elapsed_s = t0.elapsed().as_secs_f64();
-    let results = results.into_inner().unwrap_or_else(|e| e.into_inner());
     let mut rows = Vec::new();
     for (li, l) in levels.iter().enumerate() {
         let pick = |shield: bool| -> Vec<&EvalReport> {
@@ -264,46 +313,7 @@ pub fn run(
         );
         return Ok(());
     }
-    println!(
-        "{} table(s) x {} starts x {} decisions (seed {}, {:?}); success mean over the tables \
-         (min-max)\n",
-        tables.len(),
-        opts.starts,
-        opts.steps,
-        opts.seed,
-        fidelity
-    );
-    println!(
-        "| fault | level | success, shield off | success, shield on | contacts / 1000 starts, \
-         off | on | eq. 12 (true scan) / 1000, off | on | shield interventions / start | \
-         move timeouts / start, off |"
-    );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
-    let pct = |c: &Cell| {
-        if tables.len() > 1 {
-            format!(
-                "{:.1}% ({:.1}-{:.1})",
-                c.success_pct, c.success_min_pct, c.success_max_pct
-            )
-        } else {
-            format!("{:.1}%", c.success_pct)
-        }
-    };
-    for r in &rows {
-        println!(
-            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} |",
-            r.fault,
-            r.level,
-            pct(&r.off),
-            pct(&r.on),
-            r.off.contacts_per_1000,
-            r.on.contacts_per_1000,
-            r.off.collisions_per_1000,
-            r.on.collisions_per_1000,
-            r.on.interventions_per_start,
-            r.off.move_timeouts_per_start
-        );
-    }
+    print_markdown(&rows, tables.len(), &opts, fidelity);
     println!(
         "\n{} evaluations on {} thread(s) in {:.1} s",
         jobs.len(),
