@@ -7,6 +7,7 @@
 
 use mavlink::dialects::ardupilotmega::MavParamType;
 
+use super::profiles::{rules, Quantity, Source};
 use crate::contract::Profile;
 
 /// How a parameter is typed on the wire. ArduPilot keeps each parameter in its own width
@@ -175,24 +176,36 @@ impl Params {
 
     /// The float that goes into PARAM_VALUE.param_value for parameter `p`.
     pub fn encode(&self, p: &Param) -> f32 {
-        match (p.kind, self.profile) {
-            (ParamKind::Float, _) => p.value as f32,
-            (_, Profile::Px4) => f32::from_bits((p.value as i32) as u32),
-            (_, Profile::ArduPilot) => p.value as f32,
+        match p.kind {
+            ParamKind::Float => p.value as f32,
+            _ if rules(self.profile).params_bytewise() => f32::from_bits((p.value as i32) as u32),
+            _ => p.value as f32,
         }
     }
 
     /// The value a PARAM_SET carries, decoded by the parameter's own kind.
     pub fn decode(&self, name: &str, wire: f32) -> Option<f64> {
         let p = self.list.iter().find(|p| p.name == name)?;
-        Some(match (p.kind, self.profile) {
-            (ParamKind::Float, _) => wire as f64,
-            (_, Profile::Px4) => wire.to_bits() as i32 as f64,
-            (_, Profile::ArduPilot) => wire as f64,
+        Some(match p.kind {
+            ParamKind::Float => wire as f64,
+            _ if rules(self.profile).params_bytewise() => wire.to_bits() as i32 as f64,
+            _ => wire as f64,
         })
     }
 
     // --- What the logic reads, in SI units, whatever the profile. ---
+
+    /// A quantity from where this profile keeps it ([`ProfileRules::source`]).
+    fn read(&self, q: Quantity) -> f64 {
+        match rules(self.profile).source(q) {
+            Source::Param {
+                name,
+                default,
+                per_si,
+            } => self.need(name, default) / per_si,
+            Source::Fixed(v) => v,
+        }
+    }
 
     /// Take-off altitude above home when the command gives none, metres.
     pub fn takeoff_alt_m(&self) -> f64 {
@@ -222,61 +235,36 @@ impl Params {
     }
     /// Maximum horizontal speed accepted in a velocity setpoint, m/s.
     pub fn xy_vel_max_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_XY_VEL_MAX, 12.0),
-            Profile::ArduPilot => self.need(names::AP_WPNAV_SPEED, 1000.0) / 100.0,
-        }
+        self.read(Quantity::XyVelMax)
     }
     /// Horizontal cruise speed of autonomous legs (RTL), m/s.
     pub fn cruise_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_XY_CRUISE, 5.0),
-            Profile::ArduPilot => self.need(names::AP_WPNAV_SPEED, 1000.0) / 100.0,
-        }
+        self.read(Quantity::Cruise)
     }
     /// Climb speed of a take-off, m/s.
     pub fn takeoff_speed_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_TKO_SPEED, 1.5),
-            Profile::ArduPilot => self.need(names::AP_PILOT_SPEED_UP, 250.0) / 100.0,
-        }
+        self.read(Quantity::TakeoffSpeed)
     }
     /// Climb speed of autonomous legs, m/s.
     pub fn climb_speed_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_Z_VEL_UP, 3.0),
-            Profile::ArduPilot => self.need(names::AP_WPNAV_SPEED_UP, 250.0) / 100.0,
-        }
+        self.read(Quantity::ClimbSpeed)
     }
     /// Final descent speed of a landing, m/s.
     pub fn land_speed_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_LAND_SPEED, 0.7),
-            Profile::ArduPilot => self.need(names::AP_LAND_SPEED, 50.0) / 100.0,
-        }
+        self.read(Quantity::LandSpeed)
     }
     /// RTL return altitude above home, metres.
     pub fn rtl_alt_m(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_RTL_ALT, 30.0),
-            Profile::ArduPilot => self.need(names::AP_RTL_ALT, 1500.0) / 100.0,
-        }
+        self.read(Quantity::RtlAlt)
     }
     /// Disarm when armed but not taken off for this long, seconds (`None` = never).
     pub fn disarm_preflight_s(&self) -> Option<f64> {
-        let v = match self.profile {
-            Profile::Px4 => self.need(names::PX4_DISARM_PRFLT, 10.0),
-            Profile::ArduPilot => self.need(names::AP_DISARM_DELAY, 10.0),
-        };
+        let v = self.read(Quantity::DisarmPreflight);
         (v > 0.0).then_some(v)
     }
     /// Disarm this long after touching down, seconds (`None` = never).
     pub fn disarm_land_s(&self) -> Option<f64> {
-        let v = match self.profile {
-            Profile::Px4 => self.need(names::PX4_DISARM_LAND, 2.0),
-            // ArduPilot disarms right after the land detector fires (about a second).
-            Profile::ArduPilot => 1.0,
-        };
+        let v = self.read(Quantity::DisarmLand);
         (v > 0.0).then_some(v)
     }
     /// How long the estimator takes to have an absolute horizontal position, simulated seconds.

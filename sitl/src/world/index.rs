@@ -3,7 +3,7 @@
 //! horizontal grid (big pieces kept apart), so that the lidar and the contact test look only at
 //! what is near.
 
-use super::shapes::{wall_rect, Footprint, Obstacle};
+use super::shapes::{wall_rect, Footprint, Obstacle, YawedRect};
 use crate::contract::geometry::Vec3;
 
 /// One convex piece of an obstacle's footprint, extruded from the floor to `height_m`: a circle
@@ -346,31 +346,19 @@ fn push_prims(o: &Obstacle, k: u32, out: &mut Vec<Prim>) {
         }
     };
     let h = o.height_m();
+    let yawed = |r: YawedRect| rect(r.centre_ne_m, r.yaw_rad, r.half_length_m, r.half_width_m, h);
     match o.footprint() {
         Footprint::Circle {
             centre_ne_m,
             radius_m,
         } => out.push(circle(centre_ne_m, radius_m, h)),
-        Footprint::Rect(r) => out.push(rect(
-            r.centre_ne_m,
-            r.yaw_rad,
-            r.half_length_m,
-            r.half_width_m,
-            h,
-        )),
+        Footprint::Rect(r) => out.push(yawed(r)),
         Footprint::Stadium {
             from,
             to,
             thickness_m,
         } => {
-            let w = wall_rect(from, to, thickness_m);
-            out.push(rect(
-                w.centre_ne_m,
-                w.yaw_rad,
-                w.half_length_m,
-                w.half_width_m,
-                h,
-            ));
+            out.push(yawed(wall_rect(from, to, thickness_m).rect()));
             out.push(circle(from, thickness_m / 2.0, h));
             out.push(circle(to, thickness_m / 2.0, h));
         }

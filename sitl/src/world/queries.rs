@@ -9,7 +9,7 @@ use rand::Rng;
 
 use super::index::WorldIndex;
 use super::map::{World, SAMPLE_START_MAX_TRIES};
-use super::shapes::{wall_rect, Footprint, Obstacle};
+use super::shapes::{wall_rect, Footprint, Obstacle, YawedRect};
 use crate::contract::geometry::Vec3;
 
 impl World {
@@ -143,6 +143,16 @@ impl World {
         let upright = Vector::x() * std::f64::consts::FRAC_PI_2;
         for o in &self.obstacles {
             let height_m = o.height_m();
+            // A yawed rectangle, extruded from the floor to the obstacle's top.
+            let cuboid = |r: YawedRect| {
+                (
+                    Isometry::new(
+                        Vector::new(r.centre_ne_m[0], r.centre_ne_m[1], -height_m / 2.0),
+                        Vector::z() * r.yaw_rad,
+                    ),
+                    SharedShape::cuboid(r.half_length_m, r.half_width_m, height_m / 2.0),
+                )
+            };
             match o.footprint() {
                 Footprint::Circle {
                     centre_ne_m: [north_m, east_m],
@@ -151,24 +161,13 @@ impl World {
                     Isometry::new(Vector::new(north_m, east_m, -height_m / 2.0), upright),
                     SharedShape::cylinder(height_m / 2.0, radius_m),
                 )),
-                Footprint::Rect(r) => parts.push((
-                    Isometry::new(
-                        Vector::new(r.centre_ne_m[0], r.centre_ne_m[1], -height_m / 2.0),
-                        Vector::z() * r.yaw_rad,
-                    ),
-                    SharedShape::cuboid(r.half_length_m, r.half_width_m, height_m / 2.0),
-                )),
+                Footprint::Rect(r) => parts.push(cuboid(r)),
                 Footprint::Stadium {
                     from,
                     to,
                     thickness_m,
                 } => {
-                    let w = wall_rect(from, to, thickness_m);
-                    let mid = Vector::new(w.centre_ne_m[0], w.centre_ne_m[1], -height_m / 2.0);
-                    parts.push((
-                        Isometry::new(mid, Vector::z() * w.yaw_rad),
-                        SharedShape::cuboid(w.half_length_m, w.half_width_m, height_m / 2.0),
-                    ));
+                    parts.push(cuboid(wall_rect(from, to, thickness_m).rect()));
                     for end in [from, to] {
                         parts.push((
                             Isometry::new(Vector::new(end[0], end[1], -height_m / 2.0), upright),

@@ -289,6 +289,18 @@ pub struct WallRect {
     pub corners_ne_m: [[f64; 2]; 4],
 }
 
+impl WallRect {
+    /// The straight part as a plain yawed rectangle (what a box's footprint is).
+    pub fn rect(&self) -> YawedRect {
+        YawedRect {
+            centre_ne_m: self.centre_ne_m,
+            yaw_rad: self.yaw_rad,
+            half_length_m: self.half_length_m,
+            half_width_m: self.half_width_m,
+        }
+    }
+}
+
 /// The rectangle of a wall from `from` to `to` (each `[north_m, east_m]`), `thickness_m` thick.
 pub fn wall_rect(from: [f64; 2], to: [f64; 2], thickness_m: f64) -> WallRect {
     let (vn, ve) = (to[0] - from[0], to[1] - from[1]);

@@ -3,7 +3,7 @@
 use crate::contract::mav::{MavAutopilot, MavProtocolCapability, MavResult};
 use crate::contract::modes::Mode;
 
-use super::ProfileRules;
+use super::{ProfileRules, Quantity, Source};
 use crate::autopilot::mission_protocol::Timing;
 use crate::autopilot::params::{names::*, p, Param, ParamKind::*};
 
@@ -80,5 +80,33 @@ impl ProfileRules for ArduPilot {
 
     fn arming_denied(&self, reason: &str) -> String {
         format!("PreArm: {reason}")
+    }
+
+    /// Integers are cast to the float (clients know ArduPilot casts).
+    fn params_bytewise(&self) -> bool {
+        false
+    }
+
+    /// WPNAV_* / PILOT_* / LAND_* / RTL_* in cm/s and cm; DISARM_DELAY in seconds; no landing
+    /// disarm delay parameter (it disarms right after the land detector fires, about a second).
+    fn source(&self, q: Quantity) -> Source {
+        let cm = |name, default| Source::Param {
+            name,
+            default,
+            per_si: 100.0,
+        };
+        match q {
+            Quantity::XyVelMax | Quantity::Cruise => cm(AP_WPNAV_SPEED, 1000.0),
+            Quantity::TakeoffSpeed => cm(AP_PILOT_SPEED_UP, 250.0),
+            Quantity::ClimbSpeed => cm(AP_WPNAV_SPEED_UP, 250.0),
+            Quantity::LandSpeed => cm(AP_LAND_SPEED, 50.0),
+            Quantity::RtlAlt => cm(AP_RTL_ALT, 1500.0),
+            Quantity::DisarmPreflight => Source::Param {
+                name: AP_DISARM_DELAY,
+                default: 10.0,
+                per_si: 1.0,
+            },
+            Quantity::DisarmLand => Source::Fixed(1.0),
+        }
     }
 }

@@ -39,6 +39,46 @@ pub trait ProfileRules: Sync {
     fn mission_timing(&self) -> Timing;
     /// The STATUSTEXT for an arming refused for `reason`.
     fn arming_denied(&self, reason: &str) -> String;
+    /// Integer parameters travel bytewise in PARAM_VALUE / PARAM_SET's float (PX4), rather than
+    /// cast to a float (ArduPilot).
+    fn params_bytewise(&self) -> bool;
+    /// Where the firmware keeps a speed, altitude or delay the flight logic reads.
+    fn source(&self, q: Quantity) -> Source;
+}
+
+/// A speed, altitude or delay the flight logic reads, in SI units, whatever the profile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// Maximum horizontal speed accepted in a velocity setpoint, m/s.
+    XyVelMax,
+    /// Horizontal cruise speed of autonomous legs (RTL), m/s.
+    Cruise,
+    /// Climb speed of a take-off, m/s.
+    TakeoffSpeed,
+    /// Climb speed of autonomous legs, m/s.
+    ClimbSpeed,
+    /// Final descent speed of a landing, m/s.
+    LandSpeed,
+    /// RTL return altitude above home, metres.
+    RtlAlt,
+    /// Disarm when armed but not taken off for this long, seconds (<= 0: never).
+    DisarmPreflight,
+    /// Disarm this long after touching down, seconds (<= 0: never).
+    DisarmLand,
+}
+
+/// Where a profile keeps a [`Quantity`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Source {
+    /// A parameter: its name, the value when it is missing, and how many of its units make
+    /// one SI unit (ArduPilot's cm/s and cm: 100).
+    Param {
+        name: &'static str,
+        default: f64,
+        per_si: f64,
+    },
+    /// Not a parameter on this firmware: a fixed value.
+    Fixed(f64),
 }
 
 /// The rules of `profile`.

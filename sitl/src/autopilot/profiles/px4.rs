@@ -3,7 +3,7 @@
 use crate::contract::mav::{MavAutopilot, MavProtocolCapability, MavResult};
 use crate::contract::modes::Mode;
 
-use super::ProfileRules;
+use super::{ProfileRules, Quantity, Source};
 use crate::autopilot::mission_protocol::Timing;
 use crate::autopilot::params::{names::*, p, Param, ParamKind::*};
 
@@ -74,5 +74,29 @@ impl ProfileRules for Px4 {
 
     fn arming_denied(&self, reason: &str) -> String {
         format!("Arming denied: {reason}")
+    }
+
+    /// `PARAM_ENCODE_BYTEWISE`.
+    fn params_bytewise(&self) -> bool {
+        true
+    }
+
+    /// MPC_* / MIS_* / RTL_* / COM_* in SI units already.
+    fn source(&self, q: Quantity) -> Source {
+        let (name, default) = match q {
+            Quantity::XyVelMax => (PX4_XY_VEL_MAX, 12.0),
+            Quantity::Cruise => (PX4_XY_CRUISE, 5.0),
+            Quantity::TakeoffSpeed => (PX4_TKO_SPEED, 1.5),
+            Quantity::ClimbSpeed => (PX4_Z_VEL_UP, 3.0),
+            Quantity::LandSpeed => (PX4_LAND_SPEED, 0.7),
+            Quantity::RtlAlt => (PX4_RTL_ALT, 30.0),
+            Quantity::DisarmPreflight => (PX4_DISARM_PRFLT, 10.0),
+            Quantity::DisarmLand => (PX4_DISARM_LAND, 2.0),
+        };
+        Source::Param {
+            name,
+            default,
+            per_si: 1.0,
+        }
     }
 }
