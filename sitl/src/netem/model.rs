@@ -7,7 +7,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{Impairment, JitterDist};
+use super::config::{Impairment, JitterDist};
 
 /// One copy of a datagram to send, `delay` after it arrived.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -11,10 +11,10 @@ use std::sync::Arc;
 use tokio::net::UdpSocket;
 use tokio::time::Instant;
 
-use super::{
-    DirStats, Direction, Fate, Impairment, LinkModel, NetemError, ProxyConfig, ProxyStats,
-    DATAGRAM_MAX,
+use super::config::{
+    DirStats, Direction, Impairment, NetemError, ProxyConfig, ProxyStats, DATAGRAM_MAX,
 };
+use super::model::{Fate, LinkModel};
 
 #[derive(Debug, Default)]
 struct DirCounters {

@@ -5,8 +5,8 @@
 use mavlink::dialects::ardupilotmega::MavSeverity;
 
 use super::guidance::{external_lifts, Guidance};
+use super::logic::{FlightLogic, RTL_ARRIVED_M, TAKEOFF_REACHED_M};
 use super::types::{boot_mode_after_land, notice, Actuation, Clock, VehicleView};
-use super::{FlightLogic, RTL_ARRIVED_M, TAKEOFF_REACHED_M};
 use crate::contract::geometry::Vec3;
 use crate::contract::modes::Mode;
 use crate::contract::Profile;

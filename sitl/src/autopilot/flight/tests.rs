@@ -2,9 +2,14 @@
 //! collisions, driven with hand-made vehicle views and clocks.
 
 use super::*;
+use crate::autopilot::params::Params;
+use crate::contract::geometry::Vec3;
+use crate::contract::modes::Mode;
+use crate::contract::Profile;
 use mavlink::dialects::ardupilotmega::{
     MavFrame, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
+use mavlink::dialects::ardupilotmega::{MavLandedState, MavResult, MavState};
 
 fn ground() -> VehicleView {
     VehicleView {

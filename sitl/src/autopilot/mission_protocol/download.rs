@@ -6,21 +6,11 @@
 // sent and answered by both firmwares.
 #![allow(deprecated)]
 
-use super::{ack, slot, text, MissionProtocol, Peer};
+use super::state::{ack, slot, text, Download, MissionProtocol, Peer};
 use crate::contract::mav::{
     MavFrame, MavMessage, MavMissionResult, MavMissionType, MavSeverity, MISSION_COUNT_DATA,
 };
 use crate::contract::Profile;
-
-/// A download in progress.
-#[derive(Debug, Clone)]
-pub(super) struct Download {
-    pub(super) peer: Peer,
-    pub(super) mission_type: MavMissionType,
-    /// PX4's `_transfer_seq`: the next item it expects to be asked for.
-    pub(super) next_seq: u16,
-    pub(super) last_recv_s: f64,
-}
 
 /// MAV_FRAME_GLOBAL*_INT -> the same frame's float name (ArduPilot's downloads).
 fn float_frame_name(f: MavFrame) -> MavFrame {

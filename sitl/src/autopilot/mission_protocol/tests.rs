@@ -6,10 +6,17 @@
 #![allow(deprecated)]
 
 use super::*;
+use crate::autopilot::codec::GeoPoint;
+use crate::autopilot::mission_items::MissionItem;
+use crate::contract::geometry::Vec3;
 use crate::contract::mav::{
     MavCmd, MavFrame, MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
     MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
 };
+use crate::contract::mav::{
+    MavMessage, MavMissionResult, MavMissionType, MissionState, MISSION_ACK_DATA,
+};
+use crate::contract::Profile;
 use proptest::prelude::*;
 
 const GCS: Peer = Peer {

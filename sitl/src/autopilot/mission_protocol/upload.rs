@@ -5,27 +5,13 @@
 // The legacy float MISSION_REQUEST is deprecated in the spec but still sent by both firmwares.
 #![allow(deprecated)]
 
-use super::{ack, slot, text, MissionProtocol, Peer, MAX_ITEMS};
+use super::state::{ack, slot, text, MissionProtocol, Peer, Upload, MAX_ITEMS};
 use crate::autopilot::mission_items::MissionItem;
 use crate::contract::mav::{
     MavMessage, MavMissionResult, MavMissionType, MavSeverity, MISSION_COUNT_DATA,
     MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
 };
 use crate::contract::Profile;
-
-/// An upload in progress.
-#[derive(Debug, Clone)]
-pub(super) struct Upload {
-    pub(super) peer: Peer,
-    pub(super) mission_type: MavMissionType,
-    pub(super) count: u16,
-    pub(super) items: Vec<MissionItem>,
-    pub(super) current: Option<u16>,
-    /// Request with MISSION_REQUEST_INT (PX4 falls back to MISSION_REQUEST after a float item).
-    pub(super) int_mode: bool,
-    pub(super) last_recv_s: f64,
-    pub(super) last_request_s: f64,
-}
 
 impl MissionProtocol {
     pub(super) fn request(&self, u: &Upload, seq: u16) -> MavMessage {

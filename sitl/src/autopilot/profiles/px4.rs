@@ -3,9 +3,8 @@
 use crate::contract::mav::{MavAutopilot, MavProtocolCapability, MavResult};
 use crate::contract::modes::Mode;
 
-use super::{ProfileRules, Quantity, Source};
-use crate::autopilot::mission_protocol::Timing;
-use crate::autopilot::params::{names::*, p, Param, ParamKind::*};
+use super::traits::{ProfileRules, Quantity, Source, Timing};
+use crate::autopilot::params::table::{names::*, p, Param, ParamKind::*};
 
 /// PX4's rules.
 pub(super) struct Px4;
