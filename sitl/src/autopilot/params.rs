@@ -5,46 +5,11 @@
 //! MAVSDK and QGroundControl expect from a PX4 (AUTOPILOT_VERSION advertises
 //! PARAM_ENCODE_BYTEWISE); ArduPilot casts them (C cast, PARAM_ENCODE_C_CAST).
 
-use mavlink::dialects::ardupilotmega::MavParamType;
+pub(crate) mod table;
+pub use table::{names, Param, ParamKind};
 
+use super::profiles::{rules, Quantity, Source};
 use crate::contract::Profile;
-
-/// How a parameter is typed on the wire. ArduPilot keeps each parameter in its own width
-/// (AP_Int8 / AP_Int16 / AP_Int32, `libraries/AP_Param/AP_Param.h`) and says so in PARAM_VALUE;
-/// clients (QGC, MAVSDK) write back with the type they read.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ParamKind {
-    Float,
-    /// INT32 (every PX4 integer parameter).
-    Int,
-    Int8,
-    Int16,
-}
-
-impl ParamKind {
-    pub fn mav_type(self) -> MavParamType {
-        match self {
-            ParamKind::Float => MavParamType::MAV_PARAM_TYPE_REAL32,
-            ParamKind::Int => MavParamType::MAV_PARAM_TYPE_INT32,
-            ParamKind::Int8 => MavParamType::MAV_PARAM_TYPE_INT8,
-            ParamKind::Int16 => MavParamType::MAV_PARAM_TYPE_INT16,
-        }
-    }
-
-    fn is_int(self) -> bool {
-        self != ParamKind::Float
-    }
-}
-
-/// One parameter: name (<= 16 chars), value, allowed range.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Param {
-    pub name: &'static str,
-    pub value: f64,
-    pub kind: ParamKind,
-    pub min: f64,
-    pub max: f64,
-}
 
 /// Why a PARAM_SET was not applied.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -60,37 +25,6 @@ pub enum ParamError {
     },
 }
 
-/// The names the logic reads, per profile (PX4 name, ArduPilot name). ArduPilot stores some in
-/// centimetres; [`Params`] converts so the logic always reads SI units.
-pub mod names {
-    pub const PX4_TAKEOFF_ALT: &str = "MIS_TAKEOFF_ALT";
-    pub const PX4_OF_LOSS_T: &str = "COM_OF_LOSS_T";
-    pub const PX4_OBL_ACT: &str = "COM_OBL_RC_ACT";
-    pub const PX4_XY_VEL_MAX: &str = "MPC_XY_VEL_MAX";
-    pub const PX4_XY_CRUISE: &str = "MPC_XY_CRUISE";
-    pub const PX4_ACC_HOR: &str = "MPC_ACC_HOR";
-    pub const PX4_Z_VEL_UP: &str = "MPC_Z_VEL_MAX_UP";
-    pub const PX4_TKO_SPEED: &str = "MPC_TKO_SPEED";
-    pub const PX4_LAND_SPEED: &str = "MPC_LAND_SPEED";
-    pub const PX4_RTL_ALT: &str = "RTL_RETURN_ALT";
-    pub const PX4_DISARM_PRFLT: &str = "COM_DISARM_PRFLT";
-    pub const PX4_DISARM_LAND: &str = "COM_DISARM_LAND";
-    pub const AP_WPNAV_SPEED: &str = "WPNAV_SPEED";
-    pub const AP_WPNAV_SPEED_UP: &str = "WPNAV_SPEED_UP";
-    pub const AP_WPNAV_ACCEL: &str = "WPNAV_ACCEL";
-    pub const AP_LAND_SPEED: &str = "LAND_SPEED";
-    pub const AP_RTL_ALT: &str = "RTL_ALT";
-    pub const AP_DISARM_DELAY: &str = "DISARM_DELAY";
-    pub const AP_GUID_TIMEOUT: &str = "GUID_TIMEOUT";
-    pub const AP_PILOT_TKOFF_ALT: &str = "PILOT_TKOFF_ALT";
-    pub const AP_PILOT_SPEED_UP: &str = "PILOT_SPEED_UP";
-    /// Our own (real ArduPilot has no such parameter; its EKF takes ~40 s of simulated time).
-    pub const AP_SIM_EKF_READY: &str = "SIM_EKF_READY_S";
-    pub const SYSID: &str = "MAV_SYS_ID";
-    /// ArduPilot 4.7 renamed SYSID_THISMAV to MAV_SYSID (its MAV_ parameter series).
-    pub const AP_SYSID: &str = "MAV_SYSID";
-}
-
 /// The session's parameter table (PARAM_SET persists until the server stops).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params {
@@ -98,53 +32,10 @@ pub struct Params {
     list: Vec<Param>,
 }
 
-fn p(name: &'static str, value: f64, kind: ParamKind, min: f64, max: f64) -> Param {
-    Param {
-        name,
-        value,
-        kind,
-        min,
-        max,
-    }
-}
-
 impl Params {
     /// The defaults for a profile (the values of the real firmware unless the doc says why not).
     pub fn defaults(profile: Profile) -> Params {
-        use names::*;
-        use ParamKind::{Float, Int, Int16, Int8};
-        let list = match profile {
-            Profile::Px4 => vec![
-                p(SYSID, 1.0, Int, 1.0, 1.0),
-                p(PX4_TAKEOFF_ALT, 2.5, Float, 0.5, 100.0),
-                p(PX4_OF_LOSS_T, 1.0, Float, 0.0, 60.0),
-                p(PX4_OBL_ACT, 0.0, Int, 0.0, 7.0),
-                p(PX4_XY_VEL_MAX, 12.0, Float, 0.5, 20.0),
-                p(PX4_XY_CRUISE, 5.0, Float, 0.5, 20.0),
-                p(PX4_ACC_HOR, 3.0, Float, 2.0, 15.0),
-                p(PX4_Z_VEL_UP, 3.0, Float, 0.5, 8.0),
-                p(PX4_TKO_SPEED, 1.5, Float, 0.1, 5.0),
-                p(PX4_LAND_SPEED, 0.7, Float, 0.1, 3.0),
-                p(PX4_RTL_ALT, 30.0, Float, 0.0, 150.0),
-                p(PX4_DISARM_PRFLT, 10.0, Float, -1.0, 20.0),
-                p(PX4_DISARM_LAND, 2.0, Float, -1.0, 20.0),
-            ],
-            // Types as ArduCopter 4.7 reports them (fidelity probe): MAV_SYSID INT16,
-            // PILOT_SPEED_UP / LAND_SPEED INT16, RTL_ALT INT32, DISARM_DELAY INT8.
-            Profile::ArduPilot => vec![
-                p(AP_SYSID, 1.0, Int16, 1.0, 1.0),
-                p(AP_WPNAV_SPEED, 1000.0, Float, 10.0, 2000.0),
-                p(AP_WPNAV_SPEED_UP, 250.0, Float, 10.0, 1000.0),
-                p(AP_WPNAV_ACCEL, 250.0, Float, 50.0, 500.0),
-                p(AP_PILOT_SPEED_UP, 250.0, Int16, 50.0, 500.0),
-                p(AP_LAND_SPEED, 50.0, Int16, 30.0, 200.0),
-                p(AP_RTL_ALT, 1500.0, Int, 0.0, 8000.0),
-                p(AP_DISARM_DELAY, 10.0, Int8, 0.0, 127.0),
-                p(AP_GUID_TIMEOUT, 3.0, Float, 0.1, 5.0),
-                p(AP_PILOT_TKOFF_ALT, 0.0, Float, 0.0, 1000.0),
-                p(AP_SIM_EKF_READY, 5.0, Float, 0.0, 120.0),
-            ],
-        };
+        let list = super::profiles::rules(profile).default_params();
         Params { profile, list }
     }
 
@@ -208,24 +99,36 @@ impl Params {
 
     /// The float that goes into PARAM_VALUE.param_value for parameter `p`.
     pub fn encode(&self, p: &Param) -> f32 {
-        match (p.kind, self.profile) {
-            (ParamKind::Float, _) => p.value as f32,
-            (_, Profile::Px4) => f32::from_bits((p.value as i32) as u32),
-            (_, Profile::ArduPilot) => p.value as f32,
+        match p.kind {
+            ParamKind::Float => p.value as f32,
+            _ if rules(self.profile).params_bytewise() => f32::from_bits((p.value as i32) as u32),
+            _ => p.value as f32,
         }
     }
 
     /// The value a PARAM_SET carries, decoded by the parameter's own kind.
     pub fn decode(&self, name: &str, wire: f32) -> Option<f64> {
         let p = self.list.iter().find(|p| p.name == name)?;
-        Some(match (p.kind, self.profile) {
-            (ParamKind::Float, _) => wire as f64,
-            (_, Profile::Px4) => wire.to_bits() as i32 as f64,
-            (_, Profile::ArduPilot) => wire as f64,
+        Some(match p.kind {
+            ParamKind::Float => wire as f64,
+            _ if rules(self.profile).params_bytewise() => wire.to_bits() as i32 as f64,
+            _ => wire as f64,
         })
     }
 
     // --- What the logic reads, in SI units, whatever the profile. ---
+
+    /// A quantity from where this profile keeps it ([`ProfileRules::source`]).
+    fn read(&self, q: Quantity) -> f64 {
+        match rules(self.profile).source(q) {
+            Source::Param {
+                name,
+                default,
+                per_si,
+            } => self.need(name, default) / per_si,
+            Source::Fixed(v) => v,
+        }
+    }
 
     /// Take-off altitude above home when the command gives none, metres.
     pub fn takeoff_alt_m(&self) -> f64 {
@@ -255,61 +158,36 @@ impl Params {
     }
     /// Maximum horizontal speed accepted in a velocity setpoint, m/s.
     pub fn xy_vel_max_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_XY_VEL_MAX, 12.0),
-            Profile::ArduPilot => self.need(names::AP_WPNAV_SPEED, 1000.0) / 100.0,
-        }
+        self.read(Quantity::XyVelMax)
     }
     /// Horizontal cruise speed of autonomous legs (RTL), m/s.
     pub fn cruise_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_XY_CRUISE, 5.0),
-            Profile::ArduPilot => self.need(names::AP_WPNAV_SPEED, 1000.0) / 100.0,
-        }
+        self.read(Quantity::Cruise)
     }
     /// Climb speed of a take-off, m/s.
     pub fn takeoff_speed_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_TKO_SPEED, 1.5),
-            Profile::ArduPilot => self.need(names::AP_PILOT_SPEED_UP, 250.0) / 100.0,
-        }
+        self.read(Quantity::TakeoffSpeed)
     }
     /// Climb speed of autonomous legs, m/s.
     pub fn climb_speed_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_Z_VEL_UP, 3.0),
-            Profile::ArduPilot => self.need(names::AP_WPNAV_SPEED_UP, 250.0) / 100.0,
-        }
+        self.read(Quantity::ClimbSpeed)
     }
     /// Final descent speed of a landing, m/s.
     pub fn land_speed_mps(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_LAND_SPEED, 0.7),
-            Profile::ArduPilot => self.need(names::AP_LAND_SPEED, 50.0) / 100.0,
-        }
+        self.read(Quantity::LandSpeed)
     }
     /// RTL return altitude above home, metres.
     pub fn rtl_alt_m(&self) -> f64 {
-        match self.profile {
-            Profile::Px4 => self.need(names::PX4_RTL_ALT, 30.0),
-            Profile::ArduPilot => self.need(names::AP_RTL_ALT, 1500.0) / 100.0,
-        }
+        self.read(Quantity::RtlAlt)
     }
     /// Disarm when armed but not taken off for this long, seconds (`None` = never).
     pub fn disarm_preflight_s(&self) -> Option<f64> {
-        let v = match self.profile {
-            Profile::Px4 => self.need(names::PX4_DISARM_PRFLT, 10.0),
-            Profile::ArduPilot => self.need(names::AP_DISARM_DELAY, 10.0),
-        };
+        let v = self.read(Quantity::DisarmPreflight);
         (v > 0.0).then_some(v)
     }
     /// Disarm this long after touching down, seconds (`None` = never).
     pub fn disarm_land_s(&self) -> Option<f64> {
-        let v = match self.profile {
-            Profile::Px4 => self.need(names::PX4_DISARM_LAND, 2.0),
-            // ArduPilot disarms right after the land detector fires (about a second).
-            Profile::ArduPilot => 1.0,
-        };
+        let v = self.read(Quantity::DisarmLand);
         (v > 0.0).then_some(v)
     }
     /// How long the estimator takes to have an absolute horizontal position, simulated seconds.
