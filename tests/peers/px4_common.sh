@@ -1,42 +1,17 @@
-# Shared by the drivers that run the real PX4 SITL (px4_fly.sh): sourced, never run. Finds PX4
-# beside the clone (../shared/px4/, relative to the repository root) or skips loudly; installs
-# `bc` (run-px4 needs it to scale PX4's link-loss timeouts with -s) with apt when missing, and
-# pymavlink, MAVSDK and pyulog into .venv/; finds or builds qavoid (QAVOID_BIN overrides
-# target/debug/qavoid); picks a PX4 instance no other run holds; starts and stops the children.
-# Every child is killed on exit, also on failure.
-set -euo pipefail
-cd "$(dirname "${BASH_SOURCE[0]}")/../.."
+# Shared by the drivers that run the real PX4 SITL (px4_fly.sh, px4_fidelity.sh, faults_real.sh,
+# run.sh with PEER_TARGET=px4-real): sourced, never run. On top of real_sitl_common.sh (strict
+# mode, scratch folder, messages, children killed on exit, .venv, qavoid): finds PX4 beside the
+# clone (../shared/px4/, relative to the repository root) or skips loudly; installs `bc`
+# (run-px4 needs it to scale PX4's link-loss timeouts with -s) with apt when missing, and
+# pymavlink, MAVSDK and pyulog into .venv/; picks a PX4 instance no other run holds; starts and
+# stops PX4 and lidar-sim.
 NAME=${NAME:-px4 peers}
+source "$(dirname "${BASH_SOURCE[0]}")/real_sitl_common.sh"
 PX4_DIR=../shared/px4
-VENV=.venv
-PY="$VENV/bin/python"
-WORK=$(mktemp -d)
 PX4_PID=""
 LIDAR_PID=""
 
-say() { echo "== $NAME: $*"; }
-fail() { echo "$NAME: FAILED: $*" >&2; exit 1; }
-stop_child() { # stop_child PID: TERM, then KILL after 5 s
-  local pid=$1
-  [ -n "$pid" ] || return 0
-  kill -0 "$pid" 2>/dev/null || return 0
-  kill -TERM "$pid" 2>/dev/null || true
-  for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
-  kill -KILL "$pid" 2>/dev/null || true
-  wait "$pid" 2>/dev/null || true
-}
-cleanup() {
-  stop_child "$LIDAR_PID"
-  stop_child "$PX4_PID"
-  if [ -n "${KEEP_DIR:-}" ]; then mkdir -p "$KEEP_DIR" && cp -r "$WORK"/. "$KEEP_DIR"/; fi
-  rm -rf "$WORK"
-}
-trap cleanup EXIT
-
-if [ ! -x "$PX4_DIR/run-px4" ]; then
-  echo "$NAME: SKIPPED: no PX4 SITL at $PX4_DIR/run-px4 (the shared folder beside the clone); nothing was tested"
-  exit 0
-fi
+skip_unless_present "$PX4_DIR/run-px4" "PX4 SITL"
 if ! command -v bc >/dev/null; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     say "installing bc (run-px4 scales PX4's link-loss timeouts with it)"
@@ -46,27 +21,8 @@ if ! command -v bc >/dev/null; then
     fail "bc is not installed and cannot be installed here (not root, or no apt-get): install bc"
   fi
 fi
-command -v python3 >/dev/null || fail "python3 not found: install Python 3.11 or newer"
-if [ ! -x "$PY" ]; then
-  say "creating $VENV"
-  python3 -m venv "$VENV" || fail "python3 -m venv failed (Debian/Ubuntu: apt install python3-venv)"
-fi
-"$PY" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || fail "$PY is older than Python 3.11 (tomllib needed)"
-if ! "$PY" -c "import pymavlink, mavsdk, pyulog" 2>/dev/null; then
-  say "installing pymavlink, mavsdk and pyulog into $VENV"
-  timeout 600 "$VENV/bin/pip" install --quiet --disable-pip-version-check pymavlink mavsdk pyulog \
-    || fail "pip install pymavlink mavsdk pyulog failed (is the package registry reachable?)"
-fi
-if [ -n "${QAVOID_BIN:-}" ]; then
-  BIN=$QAVOID_BIN
-  [ -x "$BIN" ] || fail "QAVOID_BIN=$BIN is not an executable"
-else
-  BIN=target/debug/qavoid
-  say "building qavoid"
-  rc=0; timeout 1800 cargo build --quiet --bin qavoid || rc=$?
-  [ "$rc" -ne 124 ] || fail "cargo build --bin qavoid did not finish within 30 min (a loaded machine? build first, or set QAVOID_BIN)"
-  [ "$rc" -eq 0 ] || fail "cargo build --bin qavoid failed (exit $rc, messages above)"
-fi
+python_peers pymavlink=pymavlink mavsdk=mavsdk pyulog=pyulog
+find_qavoid
 
 # PX4's module commands (`px4-param`, `px4-commander`, ...) are symlinks to `bin/px4` in a PX4
 # build; a copy that turned them into small files holding the text `px4` fails at boot with
@@ -123,6 +79,7 @@ start_px4() {
   mkdir -p "$PX4_RUN"
   "$RUN_PX4" -i "$PX4_INST" -s "${PX4_SPEED:-5}" -d "$PX4_RUN" >"$PX4_RUN.log" 2>&1 &
   PX4_PID=$!
+  watch_child "$PX4_PID"
   for _ in $(seq 150); do
     grep -q "Startup script returned successfully" "$PX4_RUN.log" 2>/dev/null && {
       say "PX4 instance $PX4_INST (system $((PX4_INST + 1)), pid $PX4_PID): offboard udp 14580+$PX4_INST -> 14540+$PX4_INST, GCS 18570+$PX4_INST"
@@ -145,6 +102,7 @@ start_lidar() {
   "$BIN" lidar-sim --world "$1" --spawn "$2" --connect "udpout:127.0.0.1:$((18570 + PX4_INST))" \
     --speedup "${PX4_SPEED:-5}" >"$PX4_RUN-lidar.log" 2>&1 &
   LIDAR_PID=$!
+  watch_child "$LIDAR_PID"
 }
 
 stop_lidar() {

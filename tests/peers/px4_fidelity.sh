@@ -8,14 +8,13 @@
 NAME="px4 fidelity probe"
 source "$(dirname "$0")/px4_common.sh"
 PROBE=tests/peers/px4_fidelity_probe.py
-SITL_PID=""
-trap 'stop_child "$SITL_PID"; cleanup' EXIT
 
 say "qavoid sitl --profile px4 (speedup 10)"
 port=$("$PY" -c 'import socket; s=socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 "$BIN" sitl --profile px4 --world tests/peers/probe_world.toml --no-gcs --offboard-bind 127.0.0.1:0 \
   --offboard-send "127.0.0.1:$port" --speedup 10 >"$WORK/qavoid-sitl.log" 2>&1 &
 SITL_PID=$!
+watch_child "$SITL_PID"
 for _ in $(seq 50); do grep -q "Ctrl-C" "$WORK/qavoid-sitl.log" 2>/dev/null && break; sleep 0.1; done
 grep -q "Ctrl-C" "$WORK/qavoid-sitl.log" || { cat "$WORK/qavoid-sitl.log" >&2; fail "qavoid sitl did not start within 5 s"; }
 timeout 170 "$PY" "$PROBE" observe --connect "udpin:127.0.0.1:$port" --out "$WORK/qavoid.json" \

@@ -13,6 +13,12 @@
 # Each is judged from PX4's own flight log (.ulg, pyulog; check_px4_flight.py): no obstacle
 # surface of the world nearer than 0.9 m while airborne, it climbed and moved, (goal) reached the
 # goal, disarmed on the ground. Skips (exit 0, SKIPPED) where PX4 is not beside the clone.
+# The shield's threshold is 2.0 m (--shield-distance-m), not the 1.2 m collision distance: PX4 on
+# SIH strays from the straight line between two position setpoints by 0.20-0.30 m (median) and
+# 0.6-0.8 m (95th percentile) by its own log, because its EKF's velocity errs by 0.17-0.22 m/s
+# (std) against SIH's truth while SIH's GPS velocity errs by 0.06-0.08 m/s (docs/SITL.md,
+# "Against real PX4"); with the 1.2 m threshold the goal table's moves end 1.0-1.1 m from a
+# post and PX4's straying took it to 0.57 m of one.
 # Usage: tests/peers/px4_fly.sh   (QAVOID_BIN=path to use a built qavoid; KEEP_DIR=dir keeps the
 # tables, PX4 logs and flight logs; PX4_SPEED=X another speed factor)
 NAME="px4 flights"
@@ -20,6 +26,7 @@ source "$(dirname "$0")/px4_common.sh"
 WORLD=tests/peers/px4_world.toml
 SPAWN=-6,6
 CLEARANCE_M=0.9
+SHIELD_M=${SHIELD_M:-2.0}
 
 say "training the goal table (configs/goal.toml, seed 1) and the long-flight design (seed 1)"
 timeout 300 "$BIN" train --config configs/goal.toml --out "$WORK/goal" -q >"$WORK/goal-train.log" 2>&1 \
@@ -30,14 +37,14 @@ timeout 300 "$BIN" train-design --config configs/long-flight.toml --seed 1 --out
 # flight NAME [fly args...]: a fresh PX4 and lidar-sim, `qavoid fly` on the offboard link, land;
 # leaves PX4's flight log in ULG.
 flight() {
-  local name=$1
+  local name=$1 t0=$SECONDS
   shift
   start_px4
   if [ -n "${BEFORE_FLY:-}" ]; then "$BEFORE_FLY"; fi
   start_lidar "$WORLD" "$SPAWN"
   say "$name: qavoid fly ${*}"
   timeout 150 "$BIN" fly --connect "udpin:127.0.0.1:$((14540 + PX4_INST))" --altitude 2 --land-at-end \
-    --tlog "$WORK/$name.tlog" --log "$WORK/$name.jsonl" "$@" >"$WORK/$name.out" 2>"$WORK/$name.err" \
+    --shield-distance-m "$SHIELD_M" --tlog "$WORK/$name.tlog" --log "$WORK/$name.jsonl" "$@" >"$WORK/$name.out" 2>"$WORK/$name.err" \
     || { cat "$WORK/$name.out" "$WORK/$name.err" "$PX4_RUN-lidar.log" >&2; tail -30 "$PX4_RUN.log" >&2; fail "$name: qavoid fly on PX4"; }
   grep -E "flight completed|decisions|waypoints reached|goal" "$WORK/$name.out" || true
   kill -0 "$LIDAR_PID" 2>/dev/null || { cat "$PX4_RUN-lidar.log" >&2; fail "$name: lidar-sim stopped during the flight"; }
@@ -46,6 +53,7 @@ flight() {
   stop_px4
   ULG=$(newest_ulg)
   [ -n "$ULG" ] || fail "$name: PX4 wrote no flight log under $PX4_RUN"
+  say "$name: $((SECONDS - t0)) s from PX4's start to its stop"
 }
 
 judge() { # judge NAME [check args...]
