@@ -1,67 +1,17 @@
-# Shared by the drivers that run real ArduCopter SITL (ardupilot_fly.sh, fidelity.sh): sourced,
-# never run. Finds ArduPilot beside the clone (../shared/ardupilot/, relative to the repository
-# root) or skips loudly, makes the Python peer ready (.venv/, like run.sh), finds or builds
-# qavoid (QAVOID_BIN overrides target/debug/qavoid), picks an ArduPilot instance whose ports are
-# free, and starts / stops the children. Every child is killed on exit, also on failure.
-set -euo pipefail
-cd "$(dirname "${BASH_SOURCE[0]}")/../.."
+# Shared by the drivers that run real ArduCopter SITL (ardupilot_fly.sh, fidelity.sh,
+# faults_real.sh): sourced, never run. On top of real_sitl_common.sh (strict mode, scratch folder,
+# messages, children killed on exit, .venv, qavoid): finds ArduPilot beside the clone
+# (../shared/ardupilot/, relative to the repository root) or skips loudly, picks an ArduPilot
+# instance whose ports are free, and starts / stops it.
 NAME=${NAME:-ardupilot peers}
+source "$(dirname "${BASH_SOURCE[0]}")/real_sitl_common.sh"
 AP_DIR=../shared/ardupilot
-VENV=.venv
-PY="$VENV/bin/python"
-WORK=$(mktemp -d)
 AP_PID=""
 SITL_PID=""
 
-say() { echo "== $NAME: $*"; }
-fail() { echo "$NAME: FAILED: $*" >&2; exit 1; }
-stop_child() { # stop_child PID: TERM, then KILL after 5 s
-  local pid=$1
-  [ -n "$pid" ] || return 0
-  kill -0 "$pid" 2>/dev/null || return 0
-  kill -TERM "$pid" 2>/dev/null || true
-  for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
-  kill -KILL "$pid" 2>/dev/null || true
-  wait "$pid" 2>/dev/null || true
-}
-cleanup() {
-  stop_child "$AP_PID"
-  if [ -n "$SITL_PID" ] && kill -0 "$SITL_PID" 2>/dev/null; then kill -INT "$SITL_PID" 2>/dev/null || true; fi
-  stop_child "$SITL_PID"
-  if [ -n "${KEEP_DIR:-}" ]; then mkdir -p "$KEEP_DIR" && cp -r "$WORK"/. "$KEEP_DIR"/; fi
-  rm -rf "$WORK"
-}
-trap cleanup EXIT
-
-if [ ! -x "$AP_DIR/run-arducopter" ]; then
-  echo "$NAME: SKIPPED: no ArduCopter SITL at $AP_DIR/run-arducopter (the shared folder beside the clone); nothing was tested"
-  exit 0
-fi
-command -v python3 >/dev/null || fail "python3 not found: install Python 3.11 or newer"
-if [ ! -x "$PY" ]; then
-  say "creating $VENV"
-  python3 -m venv "$VENV" || fail "python3 -m venv failed (Debian/Ubuntu: apt install python3-venv)"
-fi
-"$PY" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || fail "$PY is older than Python 3.11 (tomllib needed)"
-if ! "$PY" -c "import pymavlink" 2>/dev/null; then
-  say "installing pymavlink into $VENV"
-  timeout 600 "$VENV/bin/pip" install --quiet --disable-pip-version-check pymavlink \
-    || fail "pip install pymavlink failed (is the package registry reachable?)"
-fi
-if [ -n "${QAVOID_BIN:-}" ]; then
-  BIN=$QAVOID_BIN
-  [ -x "$BIN" ] || fail "QAVOID_BIN=$BIN is not an executable"
-else
-  BIN=target/debug/qavoid
-  say "building qavoid"
-  rc=0; timeout 1800 cargo build --quiet --bin qavoid || rc=$?
-  [ "$rc" -ne 124 ] || fail "cargo build --bin qavoid did not finish within 30 min (a loaded machine? build first, or set QAVOID_BIN)"
-  [ "$rc" -eq 0 ] || fail "cargo build --bin qavoid failed (exit $rc, messages above)"
-fi
-
-free_tcp_port() {
-  "$PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
-}
+skip_unless_present "$AP_DIR/run-arducopter" "ArduCopter SITL"
+python_peers pymavlink=pymavlink
+find_qavoid
 
 # An ArduPilot instance N whose TCP 5760+10N, 5762+10N, 5763+10N and UDP 5501+10N are all free on
 # every interface (ArduPilot binds 0.0.0.0). Starts at a random N so parallel runs rarely meet.
@@ -127,6 +77,7 @@ start_arducopter() {
     "$AP_DIR/run-arducopter" -I "$AP_INST" -s "${AP_SPEEDUP:-10}" -p posts "${extra[@]}" -d "$WORK/arducopter" >"$WORK/arducopter.log" 2>&1 &
   fi
   AP_PID=$!
+  watch_child "$AP_PID"
   for _ in $(seq 100); do
     listening "$AP_PORT" && { say "ArduCopter instance $AP_INST on tcp 127.0.0.1:$AP_PORT (pid $AP_PID)"; return 0; }
     kill -0 "$AP_PID" 2>/dev/null || { tail -20 "$WORK/arducopter.log" >&2; fail "ArduCopter exited at start"; }

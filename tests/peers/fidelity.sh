@@ -20,6 +20,7 @@ port=$(free_tcp_port)
 "$BIN" sitl --profile ardupilot --profile-file "$WORK/ardupilot-ekf40.toml" --world tests/peers/probe_world.toml \
   --tcp "127.0.0.1:$port" --speedup 10 >"$WORK/qavoid-sitl.log" 2>&1 &
 SITL_PID=$!
+watch_child "$SITL_PID"
 for _ in $(seq 50); do grep -q "Ctrl-C" "$WORK/qavoid-sitl.log" 2>/dev/null && break; sleep 0.1; done
 grep -q "Ctrl-C" "$WORK/qavoid-sitl.log" || { cat "$WORK/qavoid-sitl.log" >&2; fail "qavoid sitl did not start within 5 s"; }
 timeout 170 "$PY" "$PROBE" observe --connect "tcp:127.0.0.1:$port" --out "$WORK/qavoid.json" \
