@@ -10,6 +10,12 @@ pub enum Mode {
     /// PX4 MANUAL / ArduPilot STABILIZE: needs a pilot; the boot mode of ArduCopter. Without RC
     /// the vehicle just sits (armed: idle on the ground).
     Manual,
+    /// PX4 ALTCTL / ArduPilot ALT_HOLD: without sticks, holds its height (and here, with no
+    /// wind and no pilot, where it is).
+    Altitude,
+    /// PX4 STABILIZED (no ArduCopter mode: its STABILIZE is [`Mode::Manual`]): like MANUAL,
+    /// needs a pilot; without RC the vehicle just sits.
+    Stabilized,
     /// PX4 POSCTL / ArduPilot POSHOLD: without sticks, holds position.
     Position,
     /// PX4 AUTO.LOITER ("Hold") / ArduPilot LOITER: holds the position where it was entered.
@@ -91,7 +97,7 @@ impl Mode {
         use crate::wire::mav::MavModeFlag as F;
         match self {
             Mode::Offboard => F::MAV_MODE_FLAG_STABILIZE_ENABLED,
-            Mode::Manual => {
+            Mode::Manual | Mode::Altitude | Mode::Stabilized => {
                 F::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | F::MAV_MODE_FLAG_STABILIZE_ENABLED
             }
             Mode::Position => {
@@ -119,6 +125,8 @@ impl Mode {
         match profile {
             Profile::Px4 => match self {
                 Mode::Manual => custom_mode(MAIN_MANUAL, 0),
+                Mode::Altitude => custom_mode(MAIN_ALTCTL, 0),
+                Mode::Stabilized => custom_mode(MAIN_STABILIZED, 0),
                 Mode::Position => custom_mode(MAIN_POSCTL, 0),
                 Mode::Hold | Mode::Brake | Mode::Guided => custom_mode(MAIN_AUTO, SUB_AUTO_LOITER),
                 Mode::Takeoff => custom_mode(MAIN_AUTO, SUB_AUTO_TAKEOFF),
@@ -128,7 +136,8 @@ impl Mode {
                 Mode::Mission => custom_mode(MAIN_AUTO, SUB_AUTO_MISSION),
             },
             Profile::ArduPilot => match self {
-                Mode::Manual => copter::STABILIZE,
+                Mode::Manual | Mode::Stabilized => copter::STABILIZE,
+                Mode::Altitude => copter::ALT_HOLD,
                 Mode::Position => copter::POSHOLD,
                 Mode::Hold => copter::LOITER,
                 Mode::Brake => copter::BRAKE,
@@ -152,9 +161,12 @@ impl Mode {
             (MAIN_AUTO, SUB_AUTO_RTL) => Ok(Mode::Rtl),
             (MAIN_AUTO, SUB_AUTO_MISSION) => Ok(Mode::Mission),
             (MAIN_AUTO, SUB_AUTO_READY) => Err(ModeDecodeError::NotAvailable),
-            (MAIN_MANUAL | MAIN_ALTCTL | MAIN_ACRO | MAIN_STABILIZED, _) => {
-                Err(ModeDecodeError::NotAvailable)
-            }
+            // Selectable on the ground without RC (COM_RC_IN_MODE 1 in PX4's SITL rcS), as the
+            // real PX4 SITL accepts them (tests/peers/px4_fidelity_probe.py); ACRO needs sticks.
+            (MAIN_MANUAL, _) => Ok(Mode::Manual),
+            (MAIN_ALTCTL, _) => Ok(Mode::Altitude),
+            (MAIN_STABILIZED, _) => Ok(Mode::Stabilized),
+            (MAIN_ACRO, _) => Err(ModeDecodeError::NotAvailable),
             _ => Err(ModeDecodeError::Unknown),
         }
     }
@@ -217,6 +229,8 @@ impl Mode {
         match profile {
             Profile::Px4 => match self {
                 Mode::Manual => "Manual",
+                Mode::Altitude => "Altitude",
+                Mode::Stabilized => "Stabilized",
                 Mode::Position => "Position",
                 Mode::Hold | Mode::Brake | Mode::Guided => "Hold",
                 Mode::Takeoff => "Takeoff",
@@ -226,7 +240,8 @@ impl Mode {
                 Mode::Mission => "Mission",
             },
             Profile::ArduPilot => match self {
-                Mode::Manual => "STABILIZE",
+                Mode::Manual | Mode::Stabilized => "STABILIZE",
+                Mode::Altitude => "ALT_HOLD",
                 Mode::Position => "POSHOLD",
                 Mode::Hold => "LOITER",
                 Mode::Brake => "BRAKE",
@@ -243,7 +258,7 @@ impl Mode {
     pub fn exists_in(self, profile: Profile) -> bool {
         match profile {
             Profile::Px4 => !matches!(self, Mode::Guided | Mode::Brake),
-            Profile::ArduPilot => !matches!(self, Mode::Offboard | Mode::Takeoff),
+            Profile::ArduPilot => !matches!(self, Mode::Offboard | Mode::Takeoff | Mode::Stabilized),
         }
     }
 }
@@ -260,6 +275,13 @@ mod tests {
         assert_eq!(Mode::Takeoff.custom_mode(Profile::Px4), 0x0204_0000);
         assert_eq!(Mode::Rtl.custom_mode(Profile::Px4), 0x0504_0000);
         assert_eq!(Mode::Position.custom_mode(Profile::Px4), 0x0003_0000);
+        assert_eq!(Mode::Altitude.custom_mode(Profile::Px4), 0x0002_0000);
+        assert_eq!(Mode::Stabilized.custom_mode(Profile::Px4), 0x0007_0000);
+        assert_eq!(Mode::from_px4(1, 0), Ok(Mode::Manual));
+        assert_eq!(Mode::from_px4(2, 0), Ok(Mode::Altitude));
+        assert_eq!(Mode::from_px4(7, 0), Ok(Mode::Stabilized));
+        assert_eq!(Mode::from_px4(5, 0), Err(ModeDecodeError::NotAvailable));
+        assert!(!Mode::Stabilized.exists_in(Profile::ArduPilot));
     }
 
     #[test]

@@ -217,6 +217,8 @@ impl FlightLogic {
         self.guidance = match mode {
             // Mission: the server's sequencer sets each leg (`fly_mission_leg`).
             Mode::Manual
+            | Mode::Altitude
+            | Mode::Stabilized
             | Mode::Position
             | Mode::Hold
             | Mode::Brake
@@ -314,7 +316,9 @@ impl FlightLogic {
                 ));
                 return MavResult::MAV_RESULT_DENIED;
             }
-            Mode::Manual if self.armed && !v.on_ground => return MavResult::MAV_RESULT_DENIED,
+            Mode::Manual | Mode::Stabilized if self.armed && !v.on_ground => {
+                return MavResult::MAV_RESULT_DENIED
+            }
             Mode::Takeoff if !self.armed => return MavResult::MAV_RESULT_DENIED,
             _ => {}
         }
@@ -354,10 +358,13 @@ impl FlightLogic {
         self.armed_at_sim_s = Some(clock.sim_s);
         self.took_off = false;
         self.touched_down_sim_s = None;
-        self.guidance = Guidance::Hold {
-            pos: v.pos_ned_m,
-            yaw: v.yaw_rad,
-        };
+        // PX4 in AUTO.TAKEOFF (a NAV_TAKEOFF accepted while disarmed) climbs once armed.
+        if self.mode != Mode::Takeoff {
+            self.guidance = Guidance::Hold {
+                pos: v.pos_ned_m,
+                yaw: v.yaw_rad,
+            };
+        }
         if self.mode == Mode::Offboard {
             if let Some(sp) = self.last_setpoint {
                 self.guidance = Guidance::External {

@@ -41,6 +41,9 @@ pub use super::transport::{Endpoints, LinkEndpoint};
 const CONTROL_DT_S: f64 = 0.01;
 /// ArduPilot asks its peers for a TIMESYNC this often, simulated seconds (`GCS_Common.cpp`).
 const TIMESYNC_REQUEST_S: f64 = 10.0;
+/// PX4 streams TIMESYNC requests at 10 Hz on its onboard (offboard) link
+/// (`configure_stream_local("TIMESYNC", 10.0f)`, MAVLINK_MODE_ONBOARD, `mavlink_main.cpp`).
+const PX4_TIMESYNC_REQUEST_S: f64 = 0.1;
 /// At most this much wall time of backlog is caught up; beyond, the sim runs slower than asked
 /// (reported in [`RunStats::achieved_speedup`]) instead of spiralling.
 const MAX_BACKLOG_WALL_S: f64 = 0.1;
@@ -102,7 +105,7 @@ pub struct Server {
     pub(super) mission_done: Option<u64>,
     /// The id of the last chunked STATUSTEXT (1.., wrapping past 0).
     text_id: u16,
-    /// When ArduPilot's next TIMESYNC request is due (simulated seconds).
+    /// When the next TIMESYNC request is due (simulated seconds).
     next_timesync_s: f64,
 }
 
@@ -164,7 +167,7 @@ impl Server {
             mission_run: None,
             mission_done: None,
             text_id: 0,
-            next_timesync_s: TIMESYNC_REQUEST_S,
+            next_timesync_s: timesync_period_s(cfg.profile),
             last_home: logic.home_ned_m(),
             vehicle,
             logic,
@@ -299,8 +302,8 @@ impl Server {
             }
         }
         let now_s = self.vehicle.time_s();
-        if self.cfg.profile == Profile::ArduPilot && now_s >= self.next_timesync_s {
-            self.next_timesync_s = now_s + TIMESYNC_REQUEST_S;
+        if now_s >= self.next_timesync_s {
+            self.next_timesync_s = now_s + timesync_period_s(self.cfg.profile);
             self.broadcast(&telemetry::timesync_request(now_s));
         }
         // A heartbeat at least once per wall second too (a slow or paused sim stays visible).
@@ -428,6 +431,14 @@ impl Server {
     pub(super) fn reply(&mut self, link: LinkId, msg: &MavMessage) {
         let t = self.vehicle.time_s();
         self.links.reply(link, msg, t);
+    }
+}
+
+/// How often the autopilot asks its peers for a TIMESYNC, simulated seconds.
+fn timesync_period_s(profile: Profile) -> f64 {
+    match profile {
+        Profile::ArduPilot => TIMESYNC_REQUEST_S,
+        Profile::Px4 => PX4_TIMESYNC_REQUEST_S,
     }
 }
 

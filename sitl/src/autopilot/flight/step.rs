@@ -15,12 +15,14 @@ use crate::state::Setpoint;
 impl FlightLogic {
     fn offboard_loss(&mut self, v: &VehicleView) {
         let action = self.params.offboard_loss_action();
+        // Position, Altitude and Manual (0-2) need RC, which this SITL never has: PX4's mode
+        // fallback then takes Return (commander `failsafe/failsafe.cpp`, checkModeFallback;
+        // seen on PX4's SITL with COM_OBL_RC_ACT 0: AUTO.RTL).
         let (mode, name) = match action {
-            3 => (Some(Mode::Rtl), "Return"),
             4 => (Some(Mode::Land), "Land"),
             5 => (Some(Mode::Hold), "Hold"),
             6 | 7 => (None, "Disarm"),
-            _ => (Some(Mode::Position), "Position"),
+            _ => (Some(Mode::Rtl), "Return"),
         };
         self.counters.failsafes += 1;
         self.notices.push(notice(

@@ -1,5 +1,5 @@
 //! NAV_TAKEOFF as each firmware answers it: PX4 (AMSL altitude, MIS_TAKEOFF_ALT minimum,
-//! AUTO.TAKEOFF then Hold; DENIED otherwise) and ArduCopter (GUIDED only, armed, landed, EKF
+//! AUTO.TAKEOFF then Hold, also selected while disarmed; DENIED otherwise) and ArduCopter (GUIDED only, armed, landed, EKF
 //! ready; metres above home; FAILED otherwise, `ArduCopter/GCS_MAVLink_Copter.cpp` /
 //! `mode_guided.cpp`). PURE: what the flight logic knows goes in ([`TakeoffAsk`]), the answer
 //! comes out ([`Takeoff`]); `FlightLogic::takeoff` applies it.
@@ -46,7 +46,9 @@ pub(super) fn judge(a: &TakeoffAsk, notices: &mut Vec<Notice>) -> Takeoff {
         Profile::Px4 => MavResult::MAV_RESULT_DENIED,
         Profile::ArduPilot => MavResult::MAV_RESULT_FAILED,
     };
-    if !a.armed || a.crashed {
+    // PX4 accepts it disarmed too: it selects AUTO.TAKEOFF and climbs once armed (seen on its
+    // SITL, tests/peers/px4_fidelity_probe.py); ArduCopter refuses.
+    if a.crashed || (!a.armed && a.profile == Profile::ArduPilot) {
         notices.push(notice(
             MavSeverity::MAV_SEVERITY_WARNING,
             "Takeoff denied: disarmed",

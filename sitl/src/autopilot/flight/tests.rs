@@ -133,6 +133,51 @@ fn px4_takeoff_nan_uses_mis_takeoff_alt_and_ends_in_hold() {
 }
 
 #[test]
+fn px4_takeoff_while_disarmed_selects_auto_takeoff_and_climbs_once_armed() {
+    // GIVEN a disarmed PX4 on the ground
+    let mut f = px4();
+    // WHEN NAV_TAKEOFF comes with NaN altitude (the real PX4 SITL accepts it so)
+    let r = f.command(
+        FlightCommand::Takeoff { param7: f32::NAN },
+        at(2.0, 2.0),
+        &ground(),
+    );
+    // THEN it is ACCEPTED, AUTO.TAKEOFF selected, the motors stay off while disarmed
+    assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(f.mode(), Mode::Takeoff);
+    assert!(!f.update(at(2.5, 2.5), &ground()).motors_on);
+    // AND arming climbs
+    let r = f.command(FlightCommand::Arm { force: false }, at(3.0, 3.0), &ground());
+    assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
+    let mut z_sp = 0.0;
+    for k in 1..=300 {
+        let t = 3.0 + 0.01 * k as f64;
+        let a = f.update(at(t, t), &ground());
+        assert!(a.motors_on);
+        z_sp = a.setpoint.pos_ned_m.unwrap().z;
+    }
+    assert!(z_sp < -0.5, "climbing: {z_sp}");
+}
+
+#[test]
+fn px4_manual_altitude_and_stabilized_are_selectable_on_the_ground() {
+    let mut f = px4();
+    for (main, mode) in [(1.0, Mode::Manual), (2.0, Mode::Altitude), (7.0, Mode::Stabilized)] {
+        let r = f.command(
+            FlightCommand::SetMode {
+                base: 1.0,
+                custom: main,
+                sub: 0.0,
+            },
+            at(2.0, 2.0),
+            &ground(),
+        );
+        assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED, "{mode:?}");
+        assert_eq!(f.mode(), mode);
+    }
+}
+
+#[test]
 fn offboard_is_refused_without_a_stream_and_accepted_after() {
     let mut f = px4();
     f.command(FlightCommand::Arm { force: false }, at(2.0, 2.0), &ground());
@@ -267,7 +312,9 @@ fn ardupilot_takeoff_refused_before_ekf_ready_and_disarms_if_idle() {
     let mut p = px4();
     assert_eq!(
         p.command(
-            FlightCommand::Takeoff { param7: 500.0 },
+            FlightCommand::Takeoff {
+                param7: f32::INFINITY
+            },
             at(2.0, 2.0),
             &ground()
         ),

@@ -316,11 +316,12 @@ async fn offboard_needs_a_fresh_setpoint_flies_and_falls_back_on_loss() {
     )
     .await;
     // WHEN the stream stops for more than COM_OF_LOSS_T (1 s wall)
-    // THEN a failsafe STATUSTEXT and Position mode (COM_OBL_RC_ACT = 0)
+    // THEN a failsafe STATUSTEXT and Return (COM_OBL_RC_ACT = 0 asks for Position, which needs
+    // RC: without one PX4 falls back to AUTO.RTL, as its SITL does)
     c.wait_text("offboard signal lost", Duration::from_secs(3))
         .await;
-    c.until("POSCTL heartbeat", Duration::from_secs(2), |m| match m {
-        MavMessage::HEARTBEAT(h) if h.custom_mode == 0x0003_0000 => Some(h.system_status),
+    c.until("AUTO.RTL heartbeat", Duration::from_secs(2), |m| match m {
+        MavMessage::HEARTBEAT(h) if h.custom_mode == 0x0504_0000 => Some(h.system_status),
         _ => None,
     })
     .await;
