@@ -90,6 +90,10 @@ fault_run() {
       2>"$RUN/monitor.err" &
     monitor=$!
     watch_child "$monitor"
+    # ArduPilot streams no position until its EKF has one (~40 s of its time): at speed 1 longer
+    # than the companion's 30 s pre-flight wait, so the companion starts once the monitor saw one
+    for _ in $(seq 900); do grep -q '"pos"' "$RUN/autopilot.jsonl" 2>/dev/null && break; sleep 0.1; done
+    grep -q '"pos"' "$RUN/autopilot.jsonl" 2>/dev/null || fail "$fault: ArduCopter gave no position within 90 s"
   fi
   companion 1
   local first=$FLY_PID
@@ -138,7 +142,7 @@ fault_run() {
     logarg=(--monitor "$RUN/autopilot.jsonl")
   fi
   timeout 120 "$PY" tests/peers/faults_report.py --autopilot "$AUTOPILOT" --fault "$fault" --dir "$RUN" \
-    --exit1 "$rc1" --exit2 "$rc2" --seconds $((SECONDS - t0)) "${logarg[@]}" | tee -a "$WORK/rows.md" \
+    --exit1 "$rc1" --exit2 "$rc2" --speed "$SPEED" --seconds $((SECONDS - t0)) "${logarg[@]}" | tee -a "$WORK/rows.md" \
     || fail "$fault: the report (above)"
 }
 

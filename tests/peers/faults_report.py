@@ -15,6 +15,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -27,29 +28,38 @@ AP_MODE = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
-def gap(ts, after, min_s=0.3):
-    """(start, end) in s of the longest gap between samples after `after`, or None."""
+def gap(ts, near, min_s=0.3):
+    """(start, end) in s of the gap of at least `min_s` between samples that starts nearest to
+    `near` (within 3 s), or None."""
     best = None
     for a, b in zip(ts, ts[1:]):
-        if a < after:
-            continue
-        if b - a >= min_s and (best is None or b - a > best[1] - best[0]):
+        if b - a >= min_s and abs(a - near) <= 3.0 and (best is None or abs(a - near) < abs(best[0] - near)):
             best = (a, b)
     return best
 
 
-def px4_part(ulg, fault):
+def ulg_wall_start(ulg):
+    """The wall time (epoch s) PX4 started this log: its file name, .../YYYY-MM-DD/HH_MM_SS.ulg,
+    is the host's UTC clock at the arming that opened it (1 s resolution)."""
+    import calendar
+    day, name = os.path.basename(os.path.dirname(ulg)), os.path.basename(ulg)[:-4]
+    return calendar.timegm(time.strptime(f"{day} {name}", "%Y-%m-%d %H_%M_%S"))
+
+
+def px4_part(ulg, fault, t_fault, speed):
     from pyulog import ULog
     u = ULog(ulg, ["vehicle_status", "offboard_control_mode", "obstacle_distance"])
     data = {d.name: d.data for d in u.data_list if d.multi_id == 0}
     st = data["vehicle_status"]
     ts = [t / 1e6 for t in st["timestamp"]]
-    armed_at = next((t for t, a in zip(ts, st["arming_state"]) if a == 2), ts[0])
+    # where the fault should be in PX4's time: the log opened at u.start_timestamp, at the wall
+    # time its name gives; PX4's clock runs `speed` times the wall's
+    near = u.start_timestamp / 1e6 + (t_fault - ulg_wall_start(ulg)) * speed
     topic = "obstacle_distance" if fault == "lidar" else "offboard_control_mode"
     # PX4 logs while armed: a fault it ended with a disarm leaves no sample after the gap, so the
     # log's end closes it.
     samples = [t / 1e6 for t in data[topic]["timestamp"]] + [ts[-1]] if topic in data else []
-    g = gap(samples, armed_at + 5) if samples else None
+    g = gap(samples, near) if samples else None
     if g is None:
         return f"no gap in {topic} found in the .ulg", True, ""
     start = g[0]
@@ -129,14 +139,15 @@ def companion_part(d, n):
 
 def main():
     ap = argparse.ArgumentParser()
-    for a in ("--autopilot", "--fault", "--dir", "--exit1", "--exit2", "--seconds", "--ulg", "--monitor"):
+    for a in ("--autopilot", "--fault", "--dir", "--exit1", "--exit2", "--seconds", "--ulg", "--monitor",
+              "--speed"):
         ap.add_argument(a)
     args = ap.parse_args()
     d = args.dir
     t_fault = float(open(os.path.join(d, "fault.start")).read())
     t_end = float(open(os.path.join(d, "fault.end")).read())
     if args.autopilot == "px4":
-        did, ended_armed, own = px4_part(args.ulg, args.fault)
+        did, ended_armed, own = px4_part(args.ulg, args.fault, t_fault, float(args.speed or 1))
         near = subprocess.run([sys.executable, os.path.join(HERE, "check_px4_flight.py"), args.ulg,
                                "--world", os.path.join(HERE, "px4_world.toml"), "--spawn=-6,6",
                                "--min-path-m", "0"], capture_output=True, text=True).stdout

@@ -1,17 +1,33 @@
 #!/usr/bin/env bash
-# Independent MAVLink peers against `qavoid sitl`: pymavlink and MAVSDK-Python fly the built-in
-# SITL over loopback UDP on free ports, and pymavlink's mavlogdump.py reads the tlog it wrote.
+# Independent MAVLink peers (pymavlink, MAVSDK-Python) against a PX4: by default `qavoid sitl
+# --profile px4` over loopback UDP on free ports (and pymavlink's mavlogdump.py reads the tlog
+# it wrote); with PEER_TARGET=px4-real the same peer scripts fly the real PX4 SITL
+# (../shared/px4, SIH, a fresh instance per peer, its offboard link 14540+N; skips loudly where
+# it is absent), so a difference between our PX4 profile and PX4 shows at once. What only our
+# SITL has (its own tlog) or only our worlds give (goal_mission.sh's posts) is run against ours
+# only; on the real PX4 those are tests/peers/px4_fly.sh's.
 # Installs pymavlink and mavsdk into .venv/ (repo root, gitignored) on first use; every step is
-# bounded in time. Usage: tests/peers/run.sh   (from anywhere; exit code 0 = all peers pass)
+# bounded in time. Usage: tests/peers/run.sh, PEER_TARGET=px4-real tests/peers/run.sh
+# (from anywhere; exit code 0 = all peers pass; PEER_ONLY="pymavlink mavsdk" runs only those)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-VENV=.venv
-PY="$VENV/bin/python"
+PEER_TARGET=${PEER_TARGET:-sitl}
 # The MAVSDK peers import tests/peers/mavsdk_common.py: keep its bytecode out of the tree.
 export PYTHONDONTWRITEBYTECODE=1
+case "$PEER_TARGET" in
+  sitl) ;;
+  px4-real)
+    NAME="peers (real PX4)"
+    source tests/peers/px4_common.sh
+    ;;
+  *) echo "peers: FAILED: PEER_TARGET=$PEER_TARGET: expected sitl or px4-real" >&2; exit 2 ;;
+esac
+SITL_PID=""
+if [ "$PEER_TARGET" = sitl ]; then
+VENV=.venv
+PY="$VENV/bin/python"
 BIN=target/debug/qavoid
 WORK=$(mktemp -d)
-SITL_PID=""
 
 say() { echo "== peers: $*"; }
 fail() { echo "peers: FAILED: $*" >&2; exit 1; }
@@ -34,6 +50,7 @@ fi
 
 say "building qavoid"
 timeout 1800 cargo build --quiet --bin qavoid || fail "cargo build --bin qavoid failed"
+fi
 
 free_port() {
   "$PY" -c 'import socket; s=socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
@@ -70,53 +87,88 @@ stop_sitl() {
   SITL_PID=""
 }
 
+# start_target NAME SPEEDUP [sitl args]: the PX4 under test, sending its offboard link to PORT
+# (set here: a free port for our SITL, 14540+N for the real PX4, whose speed factor is SPEEDUP).
+start_target() {
+  local name=$1 speedup=$2; shift 2
+  if [ "$PEER_TARGET" = px4-real ]; then
+    PX4_SPEED=$speedup start_px4
+    port=$((14540 + PX4_INST))
+    TARGET_LOG="$PX4_RUN.log"
+  else
+    port=$(free_port)
+    start_sitl "$name" "$port" "$speedup" "$@"
+    TARGET_LOG="$WORK/$name.log"
+  fi
+}
+stop_target() {
+  if [ "$PEER_TARGET" = px4-real ]; then stop_px4; else stop_sitl "$1"; fi
+}
+# wanted NAME: is this peer in PEER_ONLY (all when unset)?
+wanted() { [ -z "${PEER_ONLY:-}" ] || [[ " $PEER_ONLY " == *" $1 "* ]]; }
+
 run_peer() {
   local name=$1 limit=$2; shift 2
   if ! timeout "$limit" "$PY" "$@"; then
-    echo "--- qavoid sitl log ($name) ---" >&2
-    cat "$WORK/$name.log" >&2
+    echo "--- the autopilot's log ($name) ---" >&2
+    tail -60 "${TARGET_LOG:-$WORK/$name.log}" >&2
     fail "$name (limit ${limit}s)"
   fi
 }
 
-say "pymavlink flight (speedup 4, with --tlog)"
-port=$(free_port)
-start_sitl pymavlink "$port" 4 --tlog "$WORK/flight.tlog"
-run_peer pymavlink 180 tests/peers/pymavlink_flight.py --port "$port"
-stop_sitl pymavlink
-
-say "tlog read by mavlogdump.py"
-timeout 120 "$PY" "$VENV/bin/mavlogdump.py" "$WORK/flight.tlog" >"$WORK/dump.txt" 2>&1 \
-  || { tail -20 "$WORK/dump.txt" >&2; fail "mavlogdump.py could not read the tlog"; }
-if grep -q "BAD_DATA" "$WORK/dump.txt"; then
-  grep -m 5 "BAD_DATA" "$WORK/dump.txt" >&2
-  fail "mavlogdump.py found bad packets in the tlog"
+if wanted pymavlink; then
+  if [ "$PEER_TARGET" = px4-real ]; then
+    say "pymavlink flight (PX4 speed 4)"
+    start_target pymavlink 4
+  else
+    say "pymavlink flight (speedup 4, with --tlog)"
+    start_target pymavlink 4 --tlog "$WORK/flight.tlog"
+  fi
+  run_peer pymavlink 180 tests/peers/pymavlink_flight.py --port "$port"
+  stop_target pymavlink
 fi
-echo "mavlogdump.py: $(wc -l <"$WORK/dump.txt") messages, no BAD_DATA"
-run_peer tlog 120 tests/peers/check_tlog.py "$WORK/flight.tlog"
 
-say "the leg analysis of scripts/bendyruler-compare (synthetic track and tlog, about 1 s)"
-timeout 60 "$PY" tests/peers/test_legs_analysis.py || fail "tests/peers/test_legs_analysis.py (above)"
+if [ "$PEER_TARGET" = sitl ] && wanted pymavlink; then
+  say "tlog read by mavlogdump.py"
+  timeout 120 "$PY" "$VENV/bin/mavlogdump.py" "$WORK/flight.tlog" >"$WORK/dump.txt" 2>&1 \
+    || { tail -20 "$WORK/dump.txt" >&2; fail "mavlogdump.py could not read the tlog"; }
+  if grep -q "BAD_DATA" "$WORK/dump.txt"; then
+    grep -m 5 "BAD_DATA" "$WORK/dump.txt" >&2
+    fail "mavlogdump.py found bad packets in the tlog"
+  fi
+  echo "mavlogdump.py: $(wc -l <"$WORK/dump.txt") messages, no BAD_DATA"
+  run_peer tlog 120 tests/peers/check_tlog.py "$WORK/flight.tlog"
+fi
 
-say "pymavlink mission: upload, download, AUTO.MISSION flight (speedup 4)"
-port=$(free_port)
-start_sitl mission_pymavlink "$port" 4
-run_peer mission_pymavlink 240 tests/peers/mission_pymavlink.py --port "$port"
-stop_sitl mission_pymavlink
+if wanted legs; then
+  say "the leg analysis of scripts/bendyruler-compare (synthetic track and tlog, about 1 s)"
+  timeout 60 "$PY" tests/peers/test_legs_analysis.py || fail "tests/peers/test_legs_analysis.py (above)"
+fi
 
-say "MAVSDK flight (speedup 3: modest, MAVSDK keeps its own 3 s wall-clock timeouts)"
-port=$(free_port)
-start_sitl mavsdk "$port" 3
-run_peer mavsdk 300 tests/peers/mavsdk_flight.py --port "$port"
-stop_sitl mavsdk
+if wanted mission_pymavlink; then
+  say "pymavlink mission: upload, download, AUTO.MISSION flight (speedup 4)"
+  start_target mission_pymavlink 4
+  run_peer mission_pymavlink 240 tests/peers/mission_pymavlink.py --port "$port"
+  stop_target mission_pymavlink
+fi
 
-say "MAVSDK mission plugin: the canonical mission example (speedup 4, the 100 x 100 m probe world)"
-port=$(free_port)
-WORLD=tests/peers/probe_world.toml start_sitl mission_mavsdk "$port" 4
-run_peer mission_mavsdk 300 tests/peers/mission_mavsdk.py --port "$port"
-stop_sitl mission_mavsdk
+if wanted mavsdk; then
+  say "MAVSDK flight (speedup 3: modest, MAVSDK keeps its own 3 s wall-clock timeouts)"
+  start_target mavsdk 3
+  run_peer mavsdk 300 tests/peers/mavsdk_flight.py --port "$port"
+  stop_target mavsdk
+fi
 
-say "qavoid fly --mission after pymavlink (PX4, ArduPilot) and MAVSDK (PX4) uploads"
-timeout 900 tests/peers/goal_mission.sh || fail "goal_mission.sh"
+if wanted mission_mavsdk; then
+  say "MAVSDK mission plugin: the canonical mission example (speedup 4, the 100 x 100 m probe world)"
+  WORLD=tests/peers/probe_world.toml start_target mission_mavsdk 4
+  run_peer mission_mavsdk 300 tests/peers/mission_mavsdk.py --port "$port"
+  stop_target mission_mavsdk
+fi
 
-say "all peers passed"
+if [ "$PEER_TARGET" = sitl ] && wanted goal_mission; then
+  say "qavoid fly --mission after pymavlink (PX4, ArduPilot) and MAVSDK (PX4) uploads"
+  timeout 900 tests/peers/goal_mission.sh || fail "goal_mission.sh"
+fi
+
+say "all peers passed ($PEER_TARGET)"

@@ -258,7 +258,9 @@ impl Mode {
     pub fn exists_in(self, profile: Profile) -> bool {
         match profile {
             Profile::Px4 => !matches!(self, Mode::Guided | Mode::Brake),
-            Profile::ArduPilot => !matches!(self, Mode::Offboard | Mode::Takeoff | Mode::Stabilized),
+            Profile::ArduPilot => {
+                !matches!(self, Mode::Offboard | Mode::Takeoff | Mode::Stabilized)
+            }
         }
     }
 }

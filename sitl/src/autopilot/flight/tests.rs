@@ -162,7 +162,11 @@ fn px4_takeoff_while_disarmed_selects_auto_takeoff_and_climbs_once_armed() {
 #[test]
 fn px4_manual_altitude_and_stabilized_are_selectable_on_the_ground() {
     let mut f = px4();
-    for (main, mode) in [(1.0, Mode::Manual), (2.0, Mode::Altitude), (7.0, Mode::Stabilized)] {
+    for (main, mode) in [
+        (1.0, Mode::Manual),
+        (2.0, Mode::Altitude),
+        (7.0, Mode::Stabilized),
+    ] {
         let r = f.command(
             FlightCommand::SetMode {
                 base: 1.0,
