@@ -68,7 +68,8 @@ PY
 }
 
 # start_px4: the real PX4 (SIH quad) at speed PX4_SPEED (default 5) writing its flight log
-# under $WORK/px4-K; sets PX4_INST, PX4_PID, PX4_RUN (its directory). Returns once PX4 has
+# under $WORK/px4-K (PX4_PARAMS: a file of `param set NAME VALUE` lines, run-px4 -P); sets
+# PX4_INST, PX4_PID, PX4_RUN (its directory). Returns once PX4 has
 # started its MAVLink links (its console says so).
 PX4_RUNS=0
 start_px4() {
@@ -77,7 +78,9 @@ start_px4() {
   PX4_RUNS=$((PX4_RUNS + 1))
   PX4_RUN="$WORK/px4-$PX4_RUNS"
   mkdir -p "$PX4_RUN"
-  "$RUN_PX4" -i "$PX4_INST" -s "${PX4_SPEED:-5}" -d "$PX4_RUN" >"$PX4_RUN.log" 2>&1 &
+  local params=()
+  [ -z "${PX4_PARAMS:-}" ] || params=(-P "$PX4_PARAMS")
+  "$RUN_PX4" -i "$PX4_INST" -s "${PX4_SPEED:-5}" -d "$PX4_RUN" "${params[@]}" >"$PX4_RUN.log" 2>&1 &
   PX4_PID=$!
   watch_child "$PX4_PID"
   for _ in $(seq 150); do

@@ -19,6 +19,10 @@ case "$PEER_TARGET" in
   px4-real)
     NAME="peers (real PX4)"
     source tests/peers/px4_common.sh
+    # The peers address system 1, our SITL's id; PX4 instance N is N+1 unless told (rcS applies
+    # PX4_PARAM_* after its own MAV_SYS_ID): the same vehicle id, every other port its own.
+    echo "param set MAV_SYS_ID 1" >"$WORK/sysid1.params"
+    export PX4_PARAMS="$WORK/sysid1.params"
     ;;
   *) echo "peers: FAILED: PEER_TARGET=$PEER_TARGET: expected sitl or px4-real" >&2; exit 2 ;;
 esac
@@ -107,12 +111,18 @@ stop_target() {
 # wanted NAME: is this peer in PEER_ONLY (all when unset)?
 wanted() { [ -z "${PEER_ONLY:-}" ] || [[ " $PEER_ONLY " == *" $1 "* ]]; }
 
+# run_peer NAME LIMIT SCRIPT ARGS: against our SITL a failure ends the run; against the real PX4
+# every peer runs and the summary lists which failed (a failure there is a difference between
+# the peer's expectations, written against our SITL, and PX4: PX4 is right).
+FAILED_PEERS=""
 run_peer() {
   local name=$1 limit=$2; shift 2
   if ! timeout "$limit" "$PY" "$@"; then
     echo "--- the autopilot's log ($name) ---" >&2
     tail -60 "${TARGET_LOG:-$WORK/$name.log}" >&2
-    fail "$name (limit ${limit}s)"
+    [ "$PEER_TARGET" = px4-real ] || fail "$name (limit ${limit}s)"
+    echo "peers: $name FAILED against the real PX4 (above)" >&2
+    FAILED_PEERS="$FAILED_PEERS $name"
   fi
 }
 
@@ -171,4 +181,5 @@ if [ "$PEER_TARGET" = sitl ] && wanted goal_mission; then
   timeout 900 tests/peers/goal_mission.sh || fail "goal_mission.sh"
 fi
 
+[ -z "$FAILED_PEERS" ] || fail "against the real PX4:$FAILED_PEERS failed (the others passed)"
 say "all peers passed ($PEER_TARGET)"
