@@ -49,10 +49,14 @@ async def main():
             fail(f"take-off altitude parameter reads back {alt}")
         await asyncio.wait_for(action.arm(), 10)
         await first(tel.subscribe_armed(), lambda a: a, 5, "armed")
+        # The climb is measured from where it stood: the real PX4's local origin (its EKF's)
+        # lies decimetres off the ground (PEER_TARGET=px4-real: 3 m up read as down -2.5 m).
+        ground = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5, "a position")
+        ground_down_m = ground.position.down_m
         await asyncio.wait_for(action.takeoff(), 10)
         pv = await first(tel.subscribe_position_velocity_ned(),
-                         lambda p: p.position.down_m < -2.85, 30, "take-off to 3 m")
-        print(f"took off to {-pv.position.down_m:.2f} m")
+                         lambda p: p.position.down_m < ground_down_m - 2.85, 30, "take-off to 3 m")
+        print(f"took off to {ground_down_m - pv.position.down_m:.2f} m above where it stood")
 
         # MAVSDK's canonical offboard sequence: one setpoint, then start() at once (no sleep).
         # PX4 accepts it: its commander only asks for a setpoint younger than COM_OF_LOSS_T

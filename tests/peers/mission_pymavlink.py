@@ -32,10 +32,14 @@ def main():
     hb = recv("HEARTBEAT", 5, lambda m: m.get_srcSystem() == 1)
     if hb is None:
         fail("no HEARTBEAT")
-    conn.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 242, 0, 0, 0, 0, 0, 0)
-    home = recv("HOME_POSITION", HOME_WAIT_S)
+    # A home of 0, 0 is no home yet: the real PX4 answers before its GPS has set one (seen with
+    # PEER_TARGET=px4-real: waypoints 5335 km away); ask again until it has one.
+    home, end = None, time.time() + HOME_WAIT_S
+    while home is None and time.time() < end:
+        conn.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 242, 0, 0, 0, 0, 0, 0)
+        home = recv("HOME_POSITION", 1.0, lambda m: m.latitude != 0 or m.longitude != 0)
     if home is None:
-        fail("no HOME_POSITION")
+        fail(f"no HOME_POSITION with a position within {HOME_WAIT_S} s")
     lat0, lon0 = home.latitude, home.longitude
     # ~1.1e-5 deg latitude is 1.2 m; 4.5e-5 deg = 5 m north.
     dlat, dlon = 450, 665
