@@ -85,7 +85,7 @@ start_px4() {
   watch_child "$PX4_PID"
   for _ in $(seq 150); do
     grep -q "Startup script returned successfully" "$PX4_RUN.log" 2>/dev/null && {
-      say "PX4 instance $PX4_INST (system $((PX4_INST + 1)), pid $PX4_PID): offboard udp 14580+$PX4_INST -> 14540+$PX4_INST, GCS 18570+$PX4_INST"
+      say "PX4 instance $PX4_INST (pid $PX4_PID${PX4_PARAMS:+, parameters from $PX4_PARAMS}): offboard udp 14580+$PX4_INST -> 14540+$PX4_INST, GCS 18570+$PX4_INST"
       return 0
     }
     kill -0 "$PX4_PID" 2>/dev/null || { tail -20 "$PX4_RUN.log" >&2; fail "PX4 exited at start"; }
