@@ -293,7 +293,8 @@ pub fn choose_cruise(
             |c| {
                 rules.brake.is_some_and(|b| {
                     let rel = -(c.command.heading_rad - motion.pose.yaw_rad).to_degrees();
-                    b.blocking(scan, wrap_180(rel), c.command.speed_mps.max(v_now))
+                    let need_m = b.need_m(c.command.speed_mps, v_now);
+                    b.blocking_turn(scan, motion.travel_left_deg(), wrap_180(rel), need_m)
                         .is_some()
                 })
             },
@@ -320,6 +321,8 @@ mod tests {
             latency_s: 0.35,
             margin_m: 0.8,
             half_width_m: 0.7,
+            turn_step_deg: 0.0,
+            lookahead_s: 0.0,
         }
     }
 

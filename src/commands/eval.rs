@@ -107,6 +107,10 @@ pub struct Args {
     /// planner, A* on the known map), in the table's environment.
     #[arg(long, value_name = "N", requires = "suite")]
     pub goals: Option<u32>,
+    /// With --goals: fly only the tables given, not the baseline pilots (quicker, for
+    /// development runs of a table).
+    #[arg(long, requires = "goals")]
+    pub no_baselines: bool,
     /// With --goals: draw the first flights of each world into DIR/goals-<WORLD>.png (the
     /// goal-conditioned table's when the table is one, else the seen-map planner's).
     #[arg(long, value_name = "DIR", requires = "goals")]
@@ -186,6 +190,7 @@ fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
             args.json,
             args.goal_pictures.as_deref(),
             args.ground_clearance_m,
+            !args.no_baselines,
         );
     }
     let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {

@@ -37,6 +37,38 @@ pub struct CruiseDesign {
     pub speeds_mps: Vec<f64>,
     /// The braking the shield and the state count on.
     pub brake: Brake,
+    /// What a column's heading change is relative to: the vehicle's heading (default) or the
+    /// bearing to the goal (a goal table: column 0 flies straight at the goal whatever the
+    /// heading, so the table only learns the way around what is in the way).
+    #[serde(default)]
+    pub heading_from: HeadingFrom,
+    /// Who picks the speed: the table (a column per heading and speed, default) or the
+    /// clearance (a column per heading, flown at the fastest level the brake allows along it).
+    #[serde(default)]
+    pub speed: SpeedChoice,
+}
+
+/// What a cruise column's heading change is measured from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingFrom {
+    /// The vehicle's heading (its yaw, which follows the travel).
+    #[default]
+    Vehicle,
+    /// The bearing from the vehicle to the goal (the vehicle's heading while no goal is set).
+    Goal,
+}
+
+/// Who picks a cruise command's speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedChoice {
+    /// Each column is a heading at one speed level.
+    #[default]
+    Table,
+    /// Each column is a heading; the decision rule flies the fastest level whose corridor
+    /// the brake finds clear ([`CruiseDesign::commands`] offers them fastest first).
+    Clearance,
 }
 
 /// The stopping model of the speed-aware shield: how far the vehicle travels before it stands
@@ -55,6 +87,16 @@ pub struct Brake {
     pub margin_m: f64,
     /// Half the width of the corridor the shield keeps clear along a heading, metres.
     pub half_width_m: f64,
+    /// A turn is checked along the curve too: every heading between the travel and the new
+    /// heading, this many degrees apart, must have its corridor clear (0: only the new heading
+    /// and the travel; a turning vehicle sweeps the wedge between them).
+    #[serde(default)]
+    pub turn_step_deg: f64,
+    /// A command faster than the vehicle flies now must also leave this much more travel
+    /// clear, seconds at its speed: the next decisions can then slow down a level instead of
+    /// braking to a stop (0: no anticipation).
+    #[serde(default)]
+    pub lookahead_s: f64,
 }
 
 impl Brake {
@@ -63,6 +105,19 @@ impl Brake {
     pub fn stopping_m(&self, speed_mps: f64) -> f64 {
         let v = speed_mps.max(0.0);
         v * self.latency_s + v * v / (2.0 * self.decel_mps2)
+    }
+
+    /// The corridor needed ahead, metres, to fly `command_mps` from `now_mps`: the stopping
+    /// distance from the faster of the two plus the margin, and for a command at or above
+    /// the speed flown the anticipation's travel beyond its own stopping distance.
+    pub fn need_m(&self, command_mps: f64, now_mps: f64) -> f64 {
+        let stop_now = self.stopping_m(now_mps.max(command_mps)) + self.margin_m;
+        let ahead = self.stopping_m(command_mps) + self.margin_m + command_mps * self.lookahead_s;
+        if command_mps + 0.25 >= now_mps {
+            stop_now.max(ahead)
+        } else {
+            stop_now
+        }
     }
 
     /// The nearest return `(range_m, angle_deg)` inside the corridor along `travel_left_deg`
@@ -75,7 +130,17 @@ impl Brake {
         travel_left_deg: f64,
         speed_mps: f64,
     ) -> Option<(f64, f64)> {
-        let need_m = self.stopping_m(speed_mps) + self.margin_m;
+        self.blocking_within(scan, travel_left_deg, self.stopping_m(speed_mps) + self.margin_m)
+    }
+
+    /// The nearest return inside the corridor along `travel_left_deg` nearer ahead than
+    /// `need_m`.
+    pub fn blocking_within(
+        &self,
+        scan: &Scan,
+        travel_left_deg: f64,
+        need_m: f64,
+    ) -> Option<(f64, f64)> {
         let t = travel_left_deg.to_radians();
         scan.beams
             .iter()
@@ -89,8 +154,36 @@ impl Brake {
             .min_by(|a, b| a.0.total_cmp(&b.0))
     }
 
+    /// Like [`Brake::blocking_within`] along `to_left_deg`, and (with `turn_step_deg`) along
+    /// every heading between `from_left_deg` (the travel) and it: the curve a turning vehicle
+    /// flies.
+    pub fn blocking_turn(
+        &self,
+        scan: &Scan,
+        from_left_deg: Option<f64>,
+        to_left_deg: f64,
+        need_m: f64,
+    ) -> Option<(f64, f64)> {
+        let end = self.blocking_within(scan, to_left_deg, need_m);
+        let (Some(from), true, None) = (from_left_deg, self.turn_step_deg > 0.0, end) else {
+            return end;
+        };
+        let turn = qavoid_sitl::contract::geometry::wrap_180(to_left_deg - from);
+        let steps = (turn.abs() / self.turn_step_deg).ceil() as u32;
+        (1..steps)
+            .map(|k| from + turn * k as f64 / steps as f64)
+            .find_map(|h| self.blocking_within(scan, h, need_m))
+    }
+
     fn validate(&self, c: &Check, prefix: &str) -> Result<(), ConfigError> {
         c.range(&format!("{prefix}.decel_mps2"), self.decel_mps2, 0.2, 20.0)?;
+        c.range(&format!("{prefix}.lookahead_s"), self.lookahead_s, 0.0, 5.0)?;
+        c.range(
+            &format!("{prefix}.turn_step_deg"),
+            self.turn_step_deg,
+            0.0,
+            90.0,
+        )?;
         c.range(&format!("{prefix}.latency_s"), self.latency_s, 0.0, 5.0)?;
         c.range(&format!("{prefix}.margin_m"), self.margin_m, 0.0, 20.0)?;
         c.range(
@@ -187,35 +280,69 @@ impl CruiseDesign {
         1.0 / self.decision_hz
     }
 
-    /// Columns: every heading at every speed, speed-major (`speed * headings + heading`).
+    /// Columns: every heading at every speed, speed-major (`speed * headings + heading`); a
+    /// heading each when the clearance picks the speed.
     pub fn count(&self) -> usize {
-        self.headings_deg.len() * self.speeds_mps.len()
+        match self.speed {
+            SpeedChoice::Table => self.headings_deg.len() * self.speeds_mps.len(),
+            SpeedChoice::Clearance => self.headings_deg.len(),
+        }
     }
 
     /// `(heading change left-positive degrees, speed m/s)` of column `i` (out of range: the
-    /// first heading at the slowest speed).
+    /// first heading at the slowest speed; the clearance's columns: at the top speed).
     pub fn column(&self, i: usize) -> (f64, f64) {
         let h = self.headings_deg.len().max(1);
-        let s = (i / h).min(self.speeds_mps.len().saturating_sub(1));
-        (
-            self.headings_deg.get(i % h).copied().unwrap_or(0.0),
-            self.speeds_mps.get(s).copied().unwrap_or(0.0),
-        )
+        let s = match self.speed {
+            SpeedChoice::Table => (i / h).min(self.speeds_mps.len().saturating_sub(1)),
+            SpeedChoice::Clearance => 0,
+        };
+        let v = match self.speed {
+            SpeedChoice::Table => self.speeds_mps.get(s).copied().unwrap_or(0.0),
+            SpeedChoice::Clearance => self.top_speed_mps(),
+        };
+        (self.headings_deg.get(i % h).copied().unwrap_or(0.0), v)
     }
 
-    /// Column `i`'s command from a vehicle heading `yaw_rad` (NED).
-    pub fn command(&self, i: usize, yaw_rad: f64) -> CruiseCommand {
+    /// Column `i`'s command from a base heading `base_rad` (NED: the vehicle's yaw, or the
+    /// bearing to the goal, [`HeadingFrom`]).
+    pub fn command(&self, i: usize, base_rad: f64) -> CruiseCommand {
         let (h, v) = self.column(i);
         CruiseCommand {
-            heading_rad: wrap_pi(yaw_rad + ned_yaw_delta(h.to_radians())),
+            heading_rad: wrap_pi(base_rad + ned_yaw_delta(h.to_radians())),
             speed_mps: v,
         }
     }
 
-    /// A column's name for files and logs: `h+20@4` (heading change, speed).
+    /// What column `i` may fly, in the order the decision rule tries them: its one command,
+    /// or (the clearance picks the speed) its heading at every level, fastest first.
+    pub fn commands(&self, i: usize, base_rad: f64) -> Vec<CruiseCommand> {
+        let c = self.command(i, base_rad);
+        match self.speed {
+            SpeedChoice::Table => vec![c],
+            SpeedChoice::Clearance => {
+                let mut v = self.speeds_mps.clone();
+                v.sort_by(|a, b| b.total_cmp(a));
+                v.into_iter()
+                    .map(|speed_mps| CruiseCommand { speed_mps, ..c })
+                    .collect()
+            }
+        }
+    }
+
+    /// A column's name for files and logs: `h+20@4` (heading change from the vehicle's
+    /// heading, speed), `g+20` (from the goal's bearing) and `@fit` when the clearance picks
+    /// the speed.
     pub fn name(&self, i: usize) -> String {
         let (h, v) = self.column(i);
-        format!("h{h:+}@{v}")
+        let from = match self.heading_from {
+            HeadingFrom::Vehicle => "h",
+            HeadingFrom::Goal => "g",
+        };
+        match self.speed {
+            SpeedChoice::Table => format!("{from}{h:+}@{v}"),
+            SpeedChoice::Clearance => format!("{from}{h:+}@fit"),
+        }
     }
 
     /// The fastest speed a column asks for, m/s (what the vehicle must allow).
@@ -303,8 +430,29 @@ mod tests {
                 latency_s: 0.35,
                 margin_m: 0.8,
                 half_width_m: 0.7,
+                turn_step_deg: 0.0,
+                lookahead_s: 0.0,
             },
+            heading_from: HeadingFrom::Vehicle,
+            speed: SpeedChoice::Table,
         }
+    }
+
+    #[test]
+    fn clearance_columns_are_headings_offered_fastest_first() {
+        let mut d = design();
+        d.speed = SpeedChoice::Clearance;
+        d.heading_from = HeadingFrom::Goal;
+        d.speeds_mps = vec![2.0, 4.0, 3.0];
+        assert_eq!(d.count(), 3);
+        assert_eq!(d.name(1), "g+20@fit");
+        let speeds: Vec<f64> = d.commands(1, 0.0).iter().map(|c| c.speed_mps).collect();
+        assert_eq!(speeds, vec![4.0, 3.0, 2.0]);
+        assert!(d.commands(1, 0.0).iter().all(|c| (c.heading_rad
+            + 20f64.to_radians())
+        .abs()
+            < 1e-12));
+        assert_eq!(design().commands(4, 0.0).len(), 1);
     }
 
     #[test]
@@ -345,6 +493,26 @@ mod tests {
         // hovering, a post nearer ahead than the margin blocks; one beside the body does not
         assert!(b.blocking(&scan(0.0, 0.5), 0.0, 0.0).is_some());
         assert!(b.blocking(&scan(90.0, 0.5), 0.0, 0.0).is_none());
+        // a turn from 0 to 60° left at 4 m/s past a post at 30°, 3 m: the straight corridors
+        // are clear, the curve between them is not
+        let turn = Brake {
+            turn_step_deg: 15.0,
+            ..b
+        };
+        let need = b.need_m(4.0, 4.0);
+        assert!(b.blocking_turn(&scan(30.0, 3.0), Some(0.0), 60.0, need).is_none());
+        assert!(turn
+            .blocking_turn(&scan(30.0, 3.0), Some(0.0), 60.0, need)
+            .is_some());
+        assert!(turn.blocking_turn(&scan(30.0, 3.0), None, 60.0, need).is_none());
+        // anticipation: speeding up or holding the speed needs more room, slowing down does not
+        let ahead = Brake {
+            lookahead_s: 0.4,
+            ..b
+        };
+        assert!((ahead.need_m(4.0, 4.0) - (4.6 + 0.8 + 1.6)).abs() < 1e-12);
+        assert!((ahead.need_m(2.0, 4.0) - b.need_m(2.0, 4.0)).abs() < 1e-12);
+        assert!((b.need_m(2.0, 4.0) - 5.4).abs() < 1e-12);
     }
 
     #[test]

@@ -264,7 +264,11 @@ mod tests {
                 latency_s: 0.45,
                 margin_m: 0.8,
                 half_width_m: 0.8,
+                turn_step_deg: 0.0,
+                lookahead_s: 0.0,
             },
+            heading_from: Default::default(),
+            speed: Default::default(),
         });
         CruisePolicy::new(crate::fixtures::design_table(c)).unwrap()
     }

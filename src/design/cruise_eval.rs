@@ -14,6 +14,7 @@ use qavoid_sitl::world::World;
 use crate::config::PaperConfig;
 use crate::design::cruise_env::CruiseEnv;
 use crate::design::cruise_policy::CruisePolicy;
+use crate::design::cruise_stats::{ContactNote, CruiseStats};
 use crate::design::cruise_train::{cruise_rules, observe};
 use crate::design::view::SensorView;
 use crate::env::{mix_seed, Env, EnvError};
@@ -31,6 +32,8 @@ pub struct CruiseRun {
     pub run: GoalRun,
     /// `(time_s, path_m, speed_mps)` at every setpoint period (truth), for the speed figure.
     pub trace: Vec<[f64; 3]>,
+    /// What limited the flight, counted.
+    pub stats: CruiseStats,
 }
 
 /// Flies `policy` to every pair in `world`; `ranges` from the table's training config (`None`:
@@ -64,6 +67,9 @@ pub fn fly_goals_cruise(
     Ok(out)
 }
 
+/// Decisions kept before a contact, for [`CruiseStats::contacts`].
+const CONTACT_HISTORY: usize = 8;
+
 /// One pair, from where `env` was reset.
 fn fly_one(
     env: &mut CruiseEnv,
@@ -90,7 +96,11 @@ fn fly_one(
         goal_ne_m: [goal.north_m, goal.east_m],
     };
     let mut trace = vec![[0.0, 0.0, 0.0]];
+    let mut stats = CruiseStats::new(policy.cruise().speeds_mps.len());
+    stats.flights = 1;
+    let slice_s = 1.0 / crate::design::cruise_env::SETPOINT_HZ;
     let (mut best_m, mut best_t) = (f64::INFINITY, 0.0);
+    let mut recent: Vec<ContactNote> = Vec::with_capacity(CONTACT_HISTORY);
     loop {
         let now = observe(env, policy, &mut view);
         let t = env.time_s() - t0;
@@ -108,11 +118,17 @@ fn fly_one(
         }
         let proposal = policy.proposal(now.row, &now.motion, None);
         let d = choose_cruise(&proposal, &now.scan, &now.motion, &rules);
+        let note = count_decision(&mut stats, policy, env, &now, &proposal, &d);
+        if recent.len() == CONTACT_HISTORY {
+            recent.remove(0);
+        }
+        recent.push(note);
         // Every setpoint period: the position (the path drawn) and the speed (the trace's
         // time and path are filled in from the positions at the end).
         let path_ne_m = &mut run.path_ne_m;
         let st = env.step(&d.command, Some((goal, radius_m)), &mut |p, v| {
             trace.push([0.0, 0.0, v]);
+            stats.sample(v, slice_s);
             path_ne_m.push(p);
         });
         run.path_m += st.path_m;
@@ -122,6 +138,10 @@ fn fly_one(
             .is_some_and(|m| reward.w_t * m < reward.d_collision_m);
         if st.contact {
             run.contact = true;
+            if let Some(last) = recent.last_mut() {
+                last.speed_mps = env.speed_mps();
+            }
+            stats.contacts.push(std::mem::take(&mut recent));
             break;
         }
         if st.arrived {
@@ -130,12 +150,65 @@ fn fly_one(
         }
     }
     run.time_s = env.time_s() - t0;
+    stats.path(&run.path_ne_m, slice_s, run.straight_m);
     fill_trace(
         &mut trace,
         &run.path_ne_m,
         crate::design::cruise_env::SETPOINT_HZ,
     );
-    CruiseRun { run, trace }
+    CruiseRun { run, trace, stats }
+}
+
+/// Counts one decision into `stats`; what a contact after it would be noted with.
+fn count_decision(
+    stats: &mut CruiseStats,
+    policy: &CruisePolicy,
+    env: &CruiseEnv,
+    now: &crate::design::cruise_train::Observed,
+    proposal: &crate::design::cruise::CruiseProposal,
+    d: &crate::safety::CruiseDecision,
+) -> ContactNote {
+    let level = |v: f64| policy.cruise().speeds_mps.iter().position(|&s| s == v);
+    stats.decisions += 1;
+    stats.braking += u32::from(d.braking);
+    stats.all_refused += u32::from(d.action.is_none() && !d.braking);
+    stats.overridden += u32::from(d.overridden());
+    if d.action.is_some() {
+        if let Some(n) = level(d.command.speed_mps).and_then(|i| stats.level_flown.get_mut(i)) {
+            *n += 1;
+        }
+    }
+    let picked = proposal.candidates.first().map(|c| c.command.speed_mps);
+    if let Some(n) = picked
+        .and_then(level)
+        .and_then(|i| stats.level_picked.get_mut(i))
+    {
+        *n += 1;
+    }
+    let travel = now.motion.travel_left_deg().unwrap_or(0.0);
+    let heading_left_deg = -(d.command.heading_rad - now.motion.pose.yaw_rad).to_degrees();
+    let turn_deg = qavoid_sitl::contract::geometry::wrap_180(heading_left_deg - travel);
+    stats.turned_deg += turn_deg.abs();
+    let [n, e] = env.truth_ne_m();
+    let at = qavoid_sitl::contract::geometry::Vec3::new(n, e, -env.world().altitude_m);
+    let tilt = env.tilt();
+    ContactNote {
+        speed_mps: 0.0,
+        decision_speed_mps: now.motion.ground_speed_mps(),
+        travel_deg: now.motion.travel_left_deg(),
+        tilt_deg: tilt.roll_rad.hypot(tilt.pitch_rad).to_degrees(),
+        returns: now.scan.beams.iter().filter(|b| b.range_m.is_some()).count() as u32,
+        braking: d.braking,
+        turn_deg,
+        command_mps: d.command.speed_mps,
+        nearest: now
+            .scan
+            .beams
+            .iter()
+            .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
+            .min_by(|a, b| a.0.total_cmp(&b.0)),
+        clearance_m: env.world().distance_to_obstacles(&at),
+    }
 }
 
 /// Time and path of every trace sample from the positions flown (one per setpoint period).

@@ -11,7 +11,7 @@
 use qavoid_sitl::contract::scan::Scan;
 
 use crate::agent::policy::ActionId;
-use crate::design::cruise::{CruiseCandidate, CruiseDesign, CruiseProposal, Motion};
+use crate::design::cruise::{CruiseCandidate, CruiseDesign, CruiseProposal, HeadingFrom, Motion};
 use crate::design::policy::interned;
 use crate::design::sensor::{reduce, ScanFit, SensorLayout};
 use crate::design::state::StateEncoder;
@@ -100,26 +100,47 @@ impl CruisePolicy {
         self.row_at(o, &motion.pose)
     }
 
-    /// The commands of row `row` for the vehicle in `motion`, best first; `first` (the
-    /// explorer's pick in training) goes first when given.
+    /// The commands of row `row` for the vehicle in `motion`, best first (a column that lets
+    /// the clearance pick its speed offers its heading at every level, fastest first); `first`
+    /// (the explorer's pick in training) goes first when given.
     pub fn proposal(&self, row: usize, motion: &Motion, first: Option<usize>) -> CruiseProposal {
         let mut cols = self.table.ranked(row);
         if let Some(i) = first.and_then(|a| cols.iter().position(|c| *c == a)) {
             let c = cols.remove(i);
             cols.insert(0, c);
         }
+        let base_rad = self.base_heading_rad(&motion.pose);
         CruiseProposal {
             state_id: row as u32,
             candidates: cols
                 .into_iter()
-                .map(|col| CruiseCandidate {
-                    action: ActionId {
+                .flat_map(|col| {
+                    let action = ActionId {
                         index: col,
                         name: self.names[col],
-                    },
-                    command: self.cruise.command(col, motion.pose.yaw_rad),
+                    };
+                    self.cruise
+                        .commands(col, base_rad)
+                        .into_iter()
+                        .map(move |command| CruiseCandidate { action, command })
                 })
                 .collect(),
+        }
+    }
+
+    /// What the columns' heading changes start from at `pose` (NED, radians): the vehicle's
+    /// yaw, or the bearing to the goal when the design says so and a goal is set.
+    pub fn base_heading_rad(&self, pose: &Pose) -> f64 {
+        match (self.cruise.heading_from, self.goal) {
+            (HeadingFrom::Goal, Some(g)) => {
+                let (dn, de) = (g.north_m - pose.pos_ned_m.x, g.east_m - pose.pos_ned_m.y);
+                if dn.hypot(de) > 1e-6 {
+                    de.atan2(dn)
+                } else {
+                    pose.yaw_rad
+                }
+            }
+            _ => pose.yaw_rad,
         }
     }
 

@@ -36,6 +36,10 @@ pub struct CruiseReward {
     pub arrival_radius_m: f64,
     pub override_cost: f64,
     pub eq12_cost: f64,
+    /// A price per metre flown, whatever its direction: a detour costs its length even when
+    /// it is fast (0: only time and progress count).
+    #[serde(default)]
+    pub path_cost_per_m: f64,
 }
 
 impl Default for CruiseReward {
@@ -50,6 +54,7 @@ impl Default for CruiseReward {
             arrival_radius_m: 1.0,
             override_cost: 0.2,
             eq12_cost: 0.0,
+            path_cost_per_m: 0.0,
         }
     }
 }
@@ -59,6 +64,8 @@ impl Default for CruiseReward {
 pub struct PeriodOutcome {
     /// Metres flown closer to the goal (goal-free: metres flown).
     pub progress_m: f64,
+    /// Metres flown (any direction).
+    pub path_m: f64,
     pub time_s: f64,
     pub arrived: bool,
     pub overridden: bool,
@@ -69,6 +76,7 @@ impl CruiseReward {
     /// The reward of a period without contact.
     pub fn of(&self, o: &PeriodOutcome) -> f64 {
         self.progress_per_m * o.progress_m - self.time_cost_per_s * o.time_s
+            - self.path_cost_per_m * o.path_m
             + if o.arrived { self.arrival_bonus } else { 0.0 }
             - if o.overridden {
                 self.override_cost
@@ -90,6 +98,7 @@ impl CruiseTraining {
             ("arrival_radius_m", r.arrival_radius_m, 0.05, 100.0),
             ("override_cost", r.override_cost, 0.0, 1000.0),
             ("eq12_cost", r.eq12_cost, 0.0, 1000.0),
+            ("path_cost_per_m", r.path_cost_per_m, 0.0, 1000.0),
         ] {
             c.range(&format!("{prefix}.reward.{name}"), v, lo, hi)?;
         }
@@ -106,6 +115,7 @@ mod tests {
         let r = CruiseReward::default();
         let o = |progress_m: f64| PeriodOutcome {
             progress_m,
+            path_m: progress_m,
             time_s: 0.2,
             arrived: false,
             overridden: false,

@@ -288,6 +288,7 @@ fn episode(
             .is_some_and(|m| reward_cfg.w_t * m < reward_cfg.d_collision_m);
         let outcome = PeriodOutcome {
             progress_m,
+            path_m: st.path_m,
             time_s: st.time_s,
             arrived: st.arrived,
             overridden: false,

@@ -20,6 +20,7 @@ pub mod cruise_flight;
 pub mod cruise_plot;
 pub mod cruise_policy;
 pub mod cruise_reward;
+pub mod cruise_stats;
 pub mod cruise_train;
 pub mod fly;
 pub mod policy;

@@ -135,11 +135,19 @@ impl Design {
                 )
             });
             return format!(
-                "{st}{goal}; cruise {} Hz, headings {:?}° x speeds {:?} m/s, brake {} m/s² \
-                 after {} s + {} m; {}",
+                "{st}{goal}; cruise {} Hz, headings {:?}° from the {} x speeds {:?} m/s{}, \
+                 brake {} m/s² after {} s + {} m; {}",
                 c.decision_hz,
                 c.headings_deg,
+                match c.heading_from {
+                    crate::design::cruise::HeadingFrom::Vehicle => "heading",
+                    crate::design::cruise::HeadingFrom::Goal => "goal",
+                },
                 c.speeds_mps,
+                match c.speed {
+                    crate::design::cruise::SpeedChoice::Table => "",
+                    crate::design::cruise::SpeedChoice::Clearance => " by clearance",
+                },
                 c.brake.decel_mps2,
                 c.brake.latency_s,
                 c.brake.margin_m,

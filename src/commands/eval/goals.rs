@@ -14,6 +14,7 @@ use qavoid_sitl::world::World;
 use super::super::common::InputError;
 use qavoid::design::cruise_eval::{fly_goals_cruise, CruiseRun};
 use qavoid::design::cruise_policy::CruisePolicy;
+use qavoid::design::cruise_stats::CruiseStats;
 use qavoid::design::policy::DesignPolicy;
 use qavoid::env::Env;
 use qavoid::goal::eval::{
@@ -60,6 +61,15 @@ fn learned_pilots(
     Ok(tables.into_iter().flatten().collect())
 }
 
+/// One row of the output: a pilot in a world, and for a cruise table what limited it.
+#[derive(serde::Serialize)]
+struct Row {
+    #[serde(flatten)]
+    row: GoalRow,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    cruise: Option<CruiseStats>,
+}
+
 #[allow(clippy::too_many_arguments)]
 pub fn run(
     suite_path: &Path,
@@ -70,6 +80,7 @@ pub fn run(
     json: bool,
     pictures: Option<&Path>,
     ground_clearance_m: f64,
+    baselines: bool,
 ) -> anyhow::Result<()> {
     if pairs == 0 {
         return Err(InputError("--goals 0: give at least 1 pair per world".into()).into());
@@ -90,6 +101,7 @@ pub fn run(
     let tables = learned_pilots(t, more_tables)?;
     let pilots: Vec<Pilot> = Pilot::BASELINES
         .into_iter()
+        .filter(|_| baselines)
         .chain(tables.iter().filter_map(|l| match l {
             Learned::Goal(p) => Some(Pilot::Learned(p)),
             Learned::Cruise(..) => None,
@@ -117,7 +129,10 @@ pub fn run(
         let drawn = pilots.last().map(Pilot::kind);
         for pilot in &pilots {
             let runs = fly_goals(&cfg, sim.clone(), world.clone(), *pilot, &pairs, &opts)?;
-            rows.push(GoalRow::of(&w.name, pilot.kind(), &runs));
+            rows.push(Row {
+                row: GoalRow::of(&w.name, pilot.kind(), &runs),
+                cruise: None,
+            });
             if let (Some(dir), true) = (pictures, Some(pilot.kind()) == drawn) {
                 let png = dir.join(format!("goals-{}.png", w.name));
                 draw(&png, &w.name, &world, &runs, pilot.kind().name())?;
@@ -143,7 +158,7 @@ pub fn run(
     );
     println!("| world | pilot | pairs | reached | eq. 12 | contacts | gave up | time (s) | path / straight | speed (m/s) |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for r in &rows {
+    for Row { row: r, .. } in &rows {
         println!(
             "| {} | {} | {} | {:.0}% | {} | {} | {} | {} | {} | {} |",
             r.world,
@@ -157,6 +172,11 @@ pub fn run(
             or_dash(r.mean_path_ratio, 2),
             or_dash(r.mean_speed_mps, 2)
         );
+    }
+    for r in &rows {
+        if let Some(c) = &r.cruise {
+            println!("\n{} (cruise table): {}", r.row.world, c.summary());
+        }
     }
     Ok(())
 }
@@ -175,7 +195,7 @@ fn fly_cruise(
     pairs: &[(u64, qavoid::goal::geo::PointNe)],
     opts: &GoalEvalOptions,
     pictures: Option<&Path>,
-) -> anyhow::Result<GoalRow> {
+) -> anyhow::Result<Row> {
     let runs = fly_goals_cruise(
         cfg,
         sim.clone(),
@@ -193,7 +213,14 @@ fn fly_cruise(
         draw_speed(&speed, name, &runs)?;
         eprintln!("pictures: {}, {}", png.display(), speed.display());
     }
-    Ok(GoalRow::of(name, GoalPilot::Cruise, &goal_runs))
+    let mut stats = CruiseStats::new(p.cruise().speeds_mps.len());
+    for r in &runs {
+        stats.add(&r.stats);
+    }
+    Ok(Row {
+        row: GoalRow::of(name, GoalPilot::Cruise, &goal_runs),
+        cruise: Some(stats),
+    })
 }
 
 /// The first flights of a pilot over the world, each with its goal.
