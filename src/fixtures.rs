@@ -157,6 +157,7 @@ pub fn decide_once(
             vehicle,
             pose: Some((*at, 0.0)),
             vel_ned_mps: None,
+            tilt: None,
             scan: Some((scan, 0.0)),
             interrupt: false,
         };

@@ -272,9 +272,10 @@ pub fn choose_cruise(
     let v_now = motion.ground_speed_mps();
     let greedy = proposal.candidates.first().map(|c| c.action);
     let braking = rules.brake.is_some_and(|b| {
-        motion
-            .travel_left_deg()
-            .is_some_and(|t| b.blocking(scan, t, v_now).is_some())
+        motion.travel_left_deg().is_some_and(|t| {
+            let need_m = b.stopping_m(v_now) + b.margin_m;
+            b.blocking_seen(scan, motion, t, need_m).is_some()
+        })
     });
     let stop_m = |c: &CruiseCandidate| {
         rules
@@ -294,7 +295,7 @@ pub fn choose_cruise(
                 rules.brake.is_some_and(|b| {
                     let rel = -(c.command.heading_rad - motion.pose.yaw_rad).to_degrees();
                     let need_m = b.need_m(c.command.speed_mps, v_now);
-                    b.blocking_turn(scan, motion.travel_left_deg(), wrap_180(rel), need_m)
+                    b.blocking_turn(scan, motion, wrap_180(rel), need_m)
                         .is_some()
                 })
             },
@@ -357,6 +358,7 @@ mod tests {
                 yaw_rad: 0.0,
             },
             vel_ned_mps: Vec3::new(v, 0.0, 0.0),
+            tilt: None,
         }
     }
 

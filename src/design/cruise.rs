@@ -23,6 +23,7 @@ use qavoid_sitl::contract::scan::Scan;
 
 use crate::agent::actions::ned_yaw_delta;
 use crate::agent::policy::ActionId;
+use crate::ground::{GroundFilter, Tilt};
 use crate::pose::Pose;
 
 /// `[design.cruise]`: what a cruise table's columns fly and how fast it decides.
@@ -133,6 +134,23 @@ impl Brake {
         self.blocking_within(scan, travel_left_deg, self.stopping_m(speed_mps) + self.margin_m)
     }
 
+    /// [`Brake::blocking_within`] for a vehicle in `motion`: a corridor longer than the
+    /// lidar's sight along it (a tilted lidar, [`Motion::sight_m`]) blocks at the sight, since
+    /// what lies beyond was not seen.
+    pub fn blocking_seen(
+        &self,
+        scan: &Scan,
+        motion: &Motion,
+        travel_left_deg: f64,
+        need_m: f64,
+    ) -> Option<(f64, f64)> {
+        let sight_m = motion.sight_m(travel_left_deg);
+        if need_m > sight_m {
+            return Some((sight_m, travel_left_deg));
+        }
+        self.blocking_within(scan, travel_left_deg, need_m)
+    }
+
     /// The nearest return inside the corridor along `travel_left_deg` nearer ahead than
     /// `need_m`.
     pub fn blocking_within(
@@ -160,11 +178,12 @@ impl Brake {
     pub fn blocking_turn(
         &self,
         scan: &Scan,
-        from_left_deg: Option<f64>,
+        motion: &Motion,
         to_left_deg: f64,
         need_m: f64,
     ) -> Option<(f64, f64)> {
-        let end = self.blocking_within(scan, to_left_deg, need_m);
+        let end = self.blocking_seen(scan, motion, to_left_deg, need_m);
+        let from_left_deg = motion.travel_left_deg();
         let (Some(from), true, None) = (from_left_deg, self.turn_step_deg > 0.0, end) else {
             return end;
         };
@@ -172,7 +191,7 @@ impl Brake {
         let steps = (turn.abs() / self.turn_step_deg).ceil() as u32;
         (1..steps)
             .map(|k| from + turn * k as f64 / steps as f64)
-            .find_map(|h| self.blocking_within(scan, h, need_m))
+            .find_map(|h| self.blocking_seen(scan, motion, h, need_m))
     }
 
     fn validate(&self, c: &Check, prefix: &str) -> Result<(), ConfigError> {
@@ -258,11 +277,30 @@ pub struct CruiseProposal {
 pub struct Motion {
     pub pose: Pose,
     pub vel_ned_mps: Vec3,
+    /// The lidar's tilt, when known: a vehicle leaning into its acceleration sees the ground
+    /// (whose returns flight leaves out) nearer ahead than the lidar's range, so the brake
+    /// vouches for no more than [`Motion::sight_m`].
+    pub tilt: Option<Tilt>,
 }
 
 impl Motion {
     pub fn ground_speed_mps(&self) -> f64 {
         self.vel_ned_mps.xy().norm()
+    }
+
+    /// How far along the body angle `left_deg` the lidar sees before its beam comes within
+    /// the ground rule's clearance of the ground, metres (infinite when level, tilted up, or
+    /// the tilt is unknown): beyond it a missing return proves nothing.
+    pub fn sight_m(&self, left_deg: f64) -> f64 {
+        self.tilt.map_or(f64::INFINITY, |t| {
+            let drop_per_m = GroundFilter::drop_m(&t, left_deg, 1.0);
+            let above_m = t.height_m - GroundFilter::DEFAULT_CLEARANCE_M;
+            if drop_per_m > 1e-9 && above_m.is_finite() {
+                (above_m / drop_per_m).max(0.0)
+            } else {
+                f64::INFINITY
+            }
+        })
     }
     /// The direction of travel in the body frame (left positive, degrees), `None` when
     /// hovering (below 0.3 m/s the velocity's direction is noise).
@@ -500,11 +538,32 @@ mod tests {
             ..b
         };
         let need = b.need_m(4.0, 4.0);
-        assert!(b.blocking_turn(&scan(30.0, 3.0), Some(0.0), 60.0, need).is_none());
-        assert!(turn
-            .blocking_turn(&scan(30.0, 3.0), Some(0.0), 60.0, need)
-            .is_some());
-        assert!(turn.blocking_turn(&scan(30.0, 3.0), None, 60.0, need).is_none());
+        let north = |v: f64| Motion {
+            pose: Pose {
+                pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
+                yaw_rad: 0.0,
+            },
+            vel_ned_mps: Vec3::new(v, 0.0, 0.0),
+            tilt: None,
+        };
+        let s = scan(30.0, 3.0);
+        assert!(b.blocking_turn(&s, &north(4.0), 60.0, need).is_none());
+        assert!(turn.blocking_turn(&s, &north(4.0), 60.0, need).is_some());
+        assert!(turn.blocking_turn(&s, &north(0.0), 60.0, need).is_none());
+        // pitched 20° nose down 2 m up: the ground comes within 0.5 m of the beam ahead at
+        // 1.5 / tan 20° = 4.1 m, so an empty scan vouches for no corridor longer than that
+        let mut tilted = north(4.0);
+        tilted.tilt = Some(Tilt {
+            roll_rad: 0.0,
+            pitch_rad: -20f64.to_radians(),
+            height_m: 2.0,
+        });
+        let sight = tilted.sight_m(0.0);
+        assert!((sight - 1.5 / 20f64.to_radians().tan()).abs() < 1e-9, "{sight}");
+        assert!(b.blocking_seen(&scan(90.0, 5.0), &tilted, 0.0, 5.0).is_some());
+        assert!(b.blocking_seen(&scan(90.0, 5.0), &tilted, 0.0, 3.5).is_none());
+        assert!(b.blocking_seen(&scan(90.0, 5.0), &north(4.0), 0.0, 5.0).is_none());
+        assert!(tilted.sight_m(180.0).is_infinite());
         // anticipation: speeding up or holding the speed needs more room, slowing down does not
         let ahead = Brake {
             lookahead_s: 0.4,

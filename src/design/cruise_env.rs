@@ -142,6 +142,7 @@ impl CruiseEnv {
                 yaw_rad: yaw_of(&e.att),
             },
             vel_ned_mps: e.vel_ned_mps,
+            tilt: Some(self.tilt()),
         }
     }
 

@@ -66,6 +66,7 @@ impl Policy for CruiseFlyer {
         let motion = Motion {
             pose: *view.pose,
             vel_ned_mps: view.vel_ned_mps,
+            tilt: view.tilt,
         };
         let proposal = self.policy.propose(view.scan, &motion);
         let d = choose_cruise(&proposal, view.scan, &motion, &self.rules);

@@ -323,6 +323,7 @@ impl Telemetry {
             vehicle: &self.status,
             pose: self.pose(wall_s),
             vel_ned_mps: self.vel_ned_mps,
+            tilt: self.tilt_now(),
             scan: match scan_age {
                 Some(age) if !self.scan.beams.is_empty() => Some((&self.scan, age)),
                 _ => None,

@@ -71,6 +71,8 @@ pub struct CruiseView<'a> {
     pub pose: &'a Pose,
     /// The vehicle's velocity (LOCAL_POSITION_NED), m/s; zero when the vehicle sent none.
     pub vel_ned_mps: Vec3,
+    /// The lidar's tilt, when known (what the brake can see ahead).
+    pub tilt: Option<crate::ground::Tilt>,
     /// The vehicle's clock, seconds.
     pub now_s: f64,
 }

@@ -55,6 +55,7 @@ impl Mission {
                 scan,
                 pose: &pose,
                 vel_ned_mps: inp.vel_ned_mps.unwrap_or_else(Vec3::zeros),
+                tilt: inp.tilt,
                 now_s: now,
             };
             let Some(d) = policy.cruise(&view) else {

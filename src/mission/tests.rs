@@ -80,6 +80,7 @@ impl Harness {
             vehicle: &self.v,
             pose: Some((self.pose, self.t - self.pose_t)),
             vel_ned_mps: None,
+            tilt: None,
             scan: Some((&self.scan, self.t - self.scan_t)),
             interrupt: self.interrupt,
         };

@@ -32,6 +32,9 @@ pub struct Inputs<'a> {
     pub pose: Option<(Pose, f64)>,
     /// The velocity of LOCAL_POSITION_NED (north, east, down), m/s.
     pub vel_ned_mps: Option<Vec3>,
+    /// The lidar's tilt (ATTITUDE's roll and pitch, the height), when both are known: what
+    /// the cruise brake can see ahead of a tilted vehicle.
+    pub tilt: Option<crate::ground::Tilt>,
     /// The merged lidar scan and the age of its newest message, seconds.
     pub scan: Option<(&'a Scan, f64)>,
     /// Ctrl-C was pressed.
