@@ -1,0 +1,633 @@
+//! Cruise mode (issue 19): decisions on the move. A cruise table decides at a fixed rate of
+//! vehicle time (`decision_hz`) from the latest scan, pose and velocity; a column is a heading
+//! change relative to the vehicle's heading and a speed level, and the answer is a
+//! [`CruiseCommand`] (a travel heading and a speed) that flight turns into a position target
+//! moving along the heading with a velocity feed-forward and the yaw along the travel
+//! ([`CruiseCommand::setpoint_at`]). The one decision rule that picks the command flown is
+//! [`crate::flight::safety::choose_cruise`], with the speed-aware brake of [`Brake`].
+//!
+//! The state knows the speed: every return is read as the room left beyond the vehicle's
+//! stopping distance at its current speed ([`Brake::stopping_m`]), then binned by the design's
+//! sector state, so one row means "this much room to spare" at any speed.
+//!
+//! `[design.cruise]` is one section because its parts only mean something together: a column
+//! is a speed flown for one decision period, the state's scaling is the brake's, and the shield
+//! brakes by the same model. Angles are degrees **left positive** relative to the heading (SPEC
+//! "Frames"); headings and yaw are NED (from north, clockwise). Pure code.
+
+use std::path::Path;
+
+use qavoid_sitl::contract::config::{Check, ConfigError};
+use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
+use qavoid_sitl::contract::scan::Scan;
+
+use crate::flight::ground::{GroundFilter, Tilt};
+use crate::flight::policy::actions::ned_yaw_delta;
+use crate::flight::policy::proposal::ActionId;
+use crate::flight::pose::Pose;
+
+/// `[design.cruise]`: what a cruise table's columns fly and how fast it decides.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CruiseDesign {
+    /// Decisions per second of vehicle time (5-10 Hz: a decision per 0.1-0.2 s of travel).
+    pub decision_hz: f64,
+    /// Heading changes relative to the vehicle's heading, degrees, left positive.
+    pub headings_deg: Vec<f64>,
+    /// Speed levels, m/s, fastest first (e.g. cruise and slow; the brake is the stop).
+    pub speeds_mps: Vec<f64>,
+    /// The braking the shield and the state count on.
+    pub brake: Brake,
+    /// What a column's heading change is relative to: the vehicle's heading (default) or the
+    /// bearing to the goal (a goal table: column 0 flies straight at the goal whatever the
+    /// heading, so the table only learns the way around what is in the way).
+    #[serde(default)]
+    pub heading_from: HeadingFrom,
+    /// Who picks the speed: the table (a column per heading and speed, default) or the
+    /// clearance (a column per heading, flown at the fastest level the brake allows along it).
+    #[serde(default)]
+    pub speed: SpeedChoice,
+}
+
+/// What a cruise column's heading change is measured from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingFrom {
+    /// The vehicle's heading (its yaw, which follows the travel).
+    #[default]
+    Vehicle,
+    /// The bearing from the vehicle to the goal (the vehicle's heading while no goal is set).
+    Goal,
+}
+
+/// Who picks a cruise command's speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedChoice {
+    /// Each column is a heading at one speed level.
+    #[default]
+    Table,
+    /// Each column is a heading; the decision rule flies the fastest level whose corridor
+    /// the brake finds clear ([`CruiseDesign::commands`] offers them fastest first).
+    Clearance,
+}
+
+/// The stopping model of the speed-aware shield: how far the vehicle travels before it stands
+/// still once a decision brakes. Its latency includes the decision period: a way judged clear
+/// now is flown until the next decision can brake.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Brake {
+    /// Deceleration the vehicle is trusted to brake with, m/s² (at or below the autopilot's
+    /// acceleration limit: ArduPilot WPNAV_ACCEL 2.5, PX4 MPC_ACC_HOR 3).
+    pub decel_mps2: f64,
+    /// Time at full speed before braking starts, seconds: the command's latency plus one
+    /// decision period.
+    pub latency_s: f64,
+    /// Room kept beyond the stopping point to the nearest return, metres (body radius included).
+    pub margin_m: f64,
+    /// Half the width of the corridor the shield keeps clear along a heading, metres.
+    pub half_width_m: f64,
+    /// A turn is checked along the curve too: every heading between the travel and the new
+    /// heading, this many degrees apart, must have its corridor clear (0: only the new heading
+    /// and the travel; a turning vehicle sweeps the wedge between them).
+    #[serde(default)]
+    pub turn_step_deg: f64,
+    /// A command faster than the vehicle flies now must also leave this much more travel
+    /// clear, seconds at its speed: the next decisions can then slow down a level instead of
+    /// braking to a stop (0: no anticipation).
+    #[serde(default)]
+    pub lookahead_s: f64,
+}
+
+impl Brake {
+    /// Distance flown from speed `speed_mps` until standing still: the latency's travel plus
+    /// v²/2a. Metres.
+    pub fn stopping_m(&self, speed_mps: f64) -> f64 {
+        let v = speed_mps.max(0.0);
+        v * self.latency_s + v * v / (2.0 * self.decel_mps2)
+    }
+
+    /// The corridor needed ahead, metres, to fly `command_mps` from `now_mps`: the stopping
+    /// distance from the faster of the two plus the margin, and for a command at or above
+    /// the speed flown the anticipation's travel beyond its own stopping distance.
+    pub fn need_m(&self, command_mps: f64, now_mps: f64) -> f64 {
+        let stop_now = self.stopping_m(now_mps.max(command_mps)) + self.margin_m;
+        let ahead = self.stopping_m(command_mps) + self.margin_m + command_mps * self.lookahead_s;
+        if command_mps + 0.25 >= now_mps {
+            stop_now.max(ahead)
+        } else {
+            stop_now
+        }
+    }
+
+    /// The nearest return `(range_m, angle_deg)` inside the corridor along `travel_left_deg`
+    /// (body frame, left positive) that lies nearer ahead than the stopping distance at
+    /// `speed_mps` plus the margin, or `None` when the way is clear. Beams without a return
+    /// never block (the shield trusts only what the lidar saw).
+    pub fn blocking(
+        &self,
+        scan: &Scan,
+        travel_left_deg: f64,
+        speed_mps: f64,
+    ) -> Option<(f64, f64)> {
+        self.blocking_within(
+            scan,
+            travel_left_deg,
+            self.stopping_m(speed_mps) + self.margin_m,
+        )
+    }
+
+    /// [`Brake::blocking_within`] for a vehicle in `motion`: a corridor longer than the
+    /// lidar's sight along it (a tilted lidar, [`Motion::sight_m`]) blocks at the sight, since
+    /// what lies beyond was not seen.
+    pub fn blocking_seen(
+        &self,
+        scan: &Scan,
+        motion: &Motion,
+        travel_left_deg: f64,
+        need_m: f64,
+    ) -> Option<(f64, f64)> {
+        let sight_m = motion.sight_m(travel_left_deg);
+        if need_m > sight_m {
+            return Some((sight_m, travel_left_deg));
+        }
+        self.blocking_within(scan, travel_left_deg, need_m)
+    }
+
+    /// The nearest return inside the corridor along `travel_left_deg` nearer ahead than
+    /// `need_m`.
+    pub fn blocking_within(
+        &self,
+        scan: &Scan,
+        travel_left_deg: f64,
+        need_m: f64,
+    ) -> Option<(f64, f64)> {
+        let t = travel_left_deg.to_radians();
+        scan.beams
+            .iter()
+            .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
+            .filter(|&(r, g)| {
+                let rel = g.to_radians() - t;
+                let ahead_m = r * rel.cos();
+                let side_m = (r * rel.sin()).abs();
+                ahead_m > 1e-6 && ahead_m < need_m && side_m < self.half_width_m
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
+    /// Like [`Brake::blocking_within`] along `to_left_deg`, and (with `turn_step_deg`) along
+    /// every heading between `from_left_deg` (the travel) and it: the curve a turning vehicle
+    /// flies.
+    pub fn blocking_turn(
+        &self,
+        scan: &Scan,
+        motion: &Motion,
+        to_left_deg: f64,
+        need_m: f64,
+    ) -> Option<(f64, f64)> {
+        let end = self.blocking_seen(scan, motion, to_left_deg, need_m);
+        let from_left_deg = motion.travel_left_deg();
+        let (Some(from), true, None) = (from_left_deg, self.turn_step_deg > 0.0, end) else {
+            return end;
+        };
+        let turn = qavoid_sitl::contract::geometry::wrap_180(to_left_deg - from);
+        let steps = (turn.abs() / self.turn_step_deg).ceil() as u32;
+        (1..steps)
+            .map(|k| from + turn * k as f64 / steps as f64)
+            .find_map(|h| self.blocking_seen(scan, motion, h, need_m))
+    }
+
+    fn validate(&self, c: &Check, prefix: &str) -> Result<(), ConfigError> {
+        c.range(&format!("{prefix}.decel_mps2"), self.decel_mps2, 0.2, 20.0)?;
+        c.range(&format!("{prefix}.lookahead_s"), self.lookahead_s, 0.0, 5.0)?;
+        c.range(
+            &format!("{prefix}.turn_step_deg"),
+            self.turn_step_deg,
+            0.0,
+            90.0,
+        )?;
+        c.range(&format!("{prefix}.latency_s"), self.latency_s, 0.0, 5.0)?;
+        c.range(&format!("{prefix}.margin_m"), self.margin_m, 0.0, 20.0)?;
+        c.range(
+            &format!("{prefix}.half_width_m"),
+            self.half_width_m,
+            0.05,
+            10.0,
+        )
+    }
+}
+
+/// How far ahead of the vehicle's estimate, in time, the moving target is placed: the
+/// command's latency flight assumes, seconds (training, evaluation and flight alike).
+pub const LEAD_S: f64 = 0.1;
+
+/// What a cruise decision flies until the next one: a travel heading and a speed.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CruiseCommand {
+    /// Travel heading, NED (from north, clockwise), radians; the yaw follows it.
+    pub heading_rad: f64,
+    /// Ground speed along the heading, m/s (0: brake and hold where the decision was taken).
+    pub speed_mps: f64,
+}
+
+/// A pos + vel + yaw setpoint (local NED), what flight sends as SET_POSITION_TARGET_LOCAL_NED.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CruiseSetpoint {
+    pub pos_ned_m: Vec3,
+    pub vel_ned_mps: Vec3,
+    pub yaw_rad: f64,
+}
+
+impl CruiseCommand {
+    /// The unit travel direction, NED.
+    pub fn direction_ned(&self) -> Vec3 {
+        Vec3::new(self.heading_rad.cos(), self.heading_rad.sin(), 0.0)
+    }
+
+    /// The setpoint `elapsed_s` after the decision taken at `origin_ned_m` (the estimated
+    /// position then, at the flight altitude): a target moving along the heading at the speed,
+    /// `lead_s` ahead (the command's latency, so the vehicle does not lag its own target), with
+    /// the speed as velocity feed-forward and the yaw along the travel. Flight sends it at its
+    /// setpoint rate; training and evaluation send the same.
+    pub fn setpoint_at(&self, origin_ned_m: Vec3, elapsed_s: f64, lead_s: f64) -> CruiseSetpoint {
+        let d = self.direction_ned();
+        let v = self.speed_mps.max(0.0);
+        CruiseSetpoint {
+            pos_ned_m: origin_ned_m + d * (v * (elapsed_s + lead_s)),
+            vel_ned_mps: d * v,
+            yaw_rad: self.heading_rad,
+        }
+    }
+}
+
+/// One command the policy proposes: the column and the command it flies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CruiseCandidate {
+    pub action: ActionId,
+    pub command: CruiseCommand,
+}
+
+/// The policy's answer for one cruise decision: the row it saw and its commands, best first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CruiseProposal {
+    pub state_id: u32,
+    pub candidates: Vec<CruiseCandidate>,
+}
+
+/// What the vehicle is doing at a decision: the pose (estimate, at the flight altitude) and
+/// the estimated velocity (NED).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    pub pose: Pose,
+    pub vel_ned_mps: Vec3,
+    /// The lidar's tilt, when known: a vehicle leaning into its acceleration sees the ground
+    /// (whose returns flight leaves out) nearer ahead than the lidar's range, so the brake
+    /// vouches for no more than [`Motion::sight_m`].
+    pub tilt: Option<Tilt>,
+}
+
+impl Motion {
+    pub fn ground_speed_mps(&self) -> f64 {
+        self.vel_ned_mps.xy().norm()
+    }
+
+    /// How far along the body angle `left_deg` the lidar sees before its beam comes within
+    /// the ground rule's clearance of the ground, metres (infinite when level, tilted up, or
+    /// the tilt is unknown): beyond it a missing return proves nothing.
+    pub fn sight_m(&self, left_deg: f64) -> f64 {
+        self.tilt.map_or(f64::INFINITY, |t| {
+            let drop_per_m = GroundFilter::drop_m(&t, left_deg, 1.0);
+            let above_m = t.height_m - GroundFilter::DEFAULT_CLEARANCE_M;
+            if drop_per_m > 1e-9 && above_m.is_finite() {
+                (above_m / drop_per_m).max(0.0)
+            } else {
+                f64::INFINITY
+            }
+        })
+    }
+    /// The direction of travel in the body frame (left positive, degrees), `None` when
+    /// hovering (below 0.3 m/s the velocity's direction is noise).
+    pub fn travel_left_deg(&self) -> Option<f64> {
+        (self.ground_speed_mps() >= 0.3).then(|| {
+            let bearing = self.vel_ned_mps.y.atan2(self.vel_ned_mps.x);
+            qavoid_sitl::contract::geometry::wrap_180(-(bearing - self.pose.yaw_rad).to_degrees())
+        })
+    }
+}
+
+impl CruiseDesign {
+    /// The decision period, seconds of vehicle time.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.decision_hz
+    }
+
+    /// Columns: every heading at every speed, speed-major (`speed * headings + heading`); a
+    /// heading each when the clearance picks the speed.
+    pub fn count(&self) -> usize {
+        match self.speed {
+            SpeedChoice::Table => self.headings_deg.len() * self.speeds_mps.len(),
+            SpeedChoice::Clearance => self.headings_deg.len(),
+        }
+    }
+
+    /// `(heading change left-positive degrees, speed m/s)` of column `i` (out of range: the
+    /// first heading at the slowest speed; the clearance's columns: at the top speed).
+    pub fn column(&self, i: usize) -> (f64, f64) {
+        let h = self.headings_deg.len().max(1);
+        let s = match self.speed {
+            SpeedChoice::Table => (i / h).min(self.speeds_mps.len().saturating_sub(1)),
+            SpeedChoice::Clearance => 0,
+        };
+        let v = match self.speed {
+            SpeedChoice::Table => self.speeds_mps.get(s).copied().unwrap_or(0.0),
+            SpeedChoice::Clearance => self.top_speed_mps(),
+        };
+        (self.headings_deg.get(i % h).copied().unwrap_or(0.0), v)
+    }
+
+    /// Column `i`'s command from a base heading `base_rad` (NED: the vehicle's yaw, or the
+    /// bearing to the goal, [`HeadingFrom`]).
+    pub fn command(&self, i: usize, base_rad: f64) -> CruiseCommand {
+        let (h, v) = self.column(i);
+        CruiseCommand {
+            heading_rad: wrap_pi(base_rad + ned_yaw_delta(h.to_radians())),
+            speed_mps: v,
+        }
+    }
+
+    /// What column `i` may fly, in the order the decision rule tries them: its one command,
+    /// or (the clearance picks the speed) its heading at every level, fastest first.
+    pub fn commands(&self, i: usize, base_rad: f64) -> Vec<CruiseCommand> {
+        let c = self.command(i, base_rad);
+        match self.speed {
+            SpeedChoice::Table => vec![c],
+            SpeedChoice::Clearance => {
+                let mut v = self.speeds_mps.clone();
+                v.sort_by(|a, b| b.total_cmp(a));
+                v.into_iter()
+                    .map(|speed_mps| CruiseCommand { speed_mps, ..c })
+                    .collect()
+            }
+        }
+    }
+
+    /// A column's name for files and logs: `h+20@4` (heading change from the vehicle's
+    /// heading, speed), `g+20` (from the goal's bearing) and `@fit` when the clearance picks
+    /// the speed.
+    pub fn name(&self, i: usize) -> String {
+        let (h, v) = self.column(i);
+        let from = match self.heading_from {
+            HeadingFrom::Vehicle => "h",
+            HeadingFrom::Goal => "g",
+        };
+        match self.speed {
+            SpeedChoice::Table => format!("{from}{h:+}@{v}"),
+            SpeedChoice::Clearance => format!("{from}{h:+}@fit"),
+        }
+    }
+
+    /// The fastest speed a column asks for, m/s (what the vehicle must allow).
+    pub fn top_speed_mps(&self) -> f64 {
+        self.speeds_mps.iter().copied().fold(0.0, f64::max)
+    }
+
+    /// `scan` as the state reads it at ground speed `speed_mps`: every range less the stopping
+    /// distance (at least 0), into `out` (reused between decisions).
+    pub fn room_scan(&self, scan: &Scan, speed_mps: f64, out: &mut Scan) {
+        let stop_m = self.brake.stopping_m(speed_mps);
+        out.max_range_m = scan.max_range_m;
+        out.beams.clear();
+        out.beams.extend(scan.beams.iter().map(|b| {
+            let mut b = *b;
+            b.range_m = b.range_m.map(|r| (r - stop_m).max(0.0));
+            b
+        }));
+    }
+
+    pub fn validate(&self, path: &Path, prefix: &str) -> Result<(), ConfigError> {
+        let c = Check::new(path);
+        c.range(
+            &format!("{prefix}.decision_hz"),
+            self.decision_hz,
+            1.0,
+            50.0,
+        )?;
+        c.int_range(
+            &format!("{prefix}.headings_deg"),
+            self.headings_deg.len() as u64,
+            1,
+            crate::flight::policy::action_design::MAX_ACTIONS as u64,
+        )?;
+        c.int_range(
+            &format!("{prefix}.speeds_mps"),
+            self.speeds_mps.len() as u64,
+            1,
+            4,
+        )?;
+        c.require(
+            self.count() <= crate::flight::policy::action_design::MAX_ACTIONS,
+            &format!("{prefix}.speeds_mps"),
+            self.count() as f64,
+            &format!(
+                "headings x speeds = {} columns; at most {}",
+                self.count(),
+                crate::flight::policy::action_design::MAX_ACTIONS
+            ),
+        )?;
+        for (i, &h) in self.headings_deg.iter().enumerate() {
+            c.range(&format!("{prefix}.headings_deg[{i}]"), h, -180.0, 180.0)?;
+            c.require(
+                !self.headings_deg[..i].contains(&h),
+                &format!("{prefix}.headings_deg[{i}]"),
+                h,
+                "appears twice: each heading is one column",
+            )?;
+        }
+        for (i, &v) in self.speeds_mps.iter().enumerate() {
+            c.range(&format!("{prefix}.speeds_mps[{i}]"), v, 0.1, 30.0)?;
+            c.require(
+                !self.speeds_mps[..i].contains(&v),
+                &format!("{prefix}.speeds_mps[{i}]"),
+                v,
+                "appears twice: each speed is one level",
+            )?;
+        }
+        self.brake.validate(&c, &format!("{prefix}.brake"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use qavoid_sitl::contract::scan::Beam;
+
+    pub(crate) fn design() -> CruiseDesign {
+        CruiseDesign {
+            decision_hz: 5.0,
+            headings_deg: vec![0.0, 20.0, -20.0],
+            speeds_mps: vec![4.0, 1.5],
+            brake: Brake {
+                decel_mps2: 2.5,
+                latency_s: 0.35,
+                margin_m: 0.8,
+                half_width_m: 0.7,
+                turn_step_deg: 0.0,
+                lookahead_s: 0.0,
+            },
+            heading_from: HeadingFrom::Vehicle,
+            speed: SpeedChoice::Table,
+        }
+    }
+
+    #[test]
+    fn clearance_columns_are_headings_offered_fastest_first() {
+        let mut d = design();
+        d.speed = SpeedChoice::Clearance;
+        d.heading_from = HeadingFrom::Goal;
+        d.speeds_mps = vec![2.0, 4.0, 3.0];
+        assert_eq!(d.count(), 3);
+        assert_eq!(d.name(1), "g+20@fit");
+        let speeds: Vec<f64> = d.commands(1, 0.0).iter().map(|c| c.speed_mps).collect();
+        assert_eq!(speeds, vec![4.0, 3.0, 2.0]);
+        assert!(d
+            .commands(1, 0.0)
+            .iter()
+            .all(|c| (c.heading_rad + 20f64.to_radians()).abs() < 1e-12));
+        assert_eq!(design().commands(4, 0.0).len(), 1);
+    }
+
+    #[test]
+    fn columns_are_headings_at_each_speed_and_commands_turn_left_positive() {
+        let d = design();
+        assert_eq!(d.count(), 6);
+        assert_eq!(d.column(4), (20.0, 1.5));
+        assert_eq!(d.name(2), "h-20@4");
+        // heading north, +20 left: NED heading -20°
+        let c = d.command(1, 0.0);
+        assert!((c.heading_rad + 20f64.to_radians()).abs() < 1e-12);
+        assert_eq!(c.speed_mps, 4.0);
+        let sp = c.setpoint_at(Vec3::new(0.0, 0.0, -2.0), 0.5, 0.1);
+        assert!(((sp.pos_ned_m - Vec3::new(0.0, 0.0, -2.0)).norm() - 2.4).abs() < 1e-12);
+        assert!((sp.vel_ned_mps.norm() - 4.0).abs() < 1e-12);
+        assert!(sp.pos_ned_m.y < 0.0 && sp.pos_ned_m.z == -2.0);
+    }
+
+    #[test]
+    fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
+        let b = design().brake;
+        // 4 m/s: 1.4 m of latency + 3.2 m of braking
+        assert!((b.stopping_m(4.0) - 4.6).abs() < 1e-12);
+        let scan = |g: f64, r: f64| Scan {
+            beams: vec![Beam {
+                angle_deg: g,
+                range_m: Some(r),
+            }],
+            max_range_m: 8.0,
+        };
+        assert!(b.blocking(&scan(0.0, 5.0), 0.0, 4.0).is_some());
+        assert!(b.blocking(&scan(0.0, 5.0), 0.0, 1.5).is_none());
+        assert!(b.blocking(&scan(0.0, 5.5), 0.0, 4.0).is_none());
+        // 3 m off to the side at 30°: outside the 0.7 m corridor
+        assert!(b.blocking(&scan(30.0, 3.0), 0.0, 4.0).is_none());
+        // ... but in the way of a 30° left travel
+        assert!(b.blocking(&scan(30.0, 3.0), 30.0, 4.0).is_some());
+        // hovering, a post nearer ahead than the margin blocks; one beside the body does not
+        assert!(b.blocking(&scan(0.0, 0.5), 0.0, 0.0).is_some());
+        assert!(b.blocking(&scan(90.0, 0.5), 0.0, 0.0).is_none());
+        // a turn from 0 to 60° left at 4 m/s past a post at 30°, 3 m: the straight corridors
+        // are clear, the curve between them is not
+        let turn = Brake {
+            turn_step_deg: 15.0,
+            ..b
+        };
+        let need = b.need_m(4.0, 4.0);
+        let north = |v: f64| Motion {
+            pose: Pose {
+                pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
+                yaw_rad: 0.0,
+            },
+            vel_ned_mps: Vec3::new(v, 0.0, 0.0),
+            tilt: None,
+        };
+        let s = scan(30.0, 3.0);
+        assert!(b.blocking_turn(&s, &north(4.0), 60.0, need).is_none());
+        assert!(turn.blocking_turn(&s, &north(4.0), 60.0, need).is_some());
+        assert!(turn.blocking_turn(&s, &north(0.0), 60.0, need).is_none());
+        // pitched 20° nose down 2 m up: the ground comes within 0.5 m of the beam ahead at
+        // 1.5 / tan 20° = 4.1 m, so an empty scan vouches for no corridor longer than that
+        let mut tilted = north(4.0);
+        tilted.tilt = Some(Tilt {
+            roll_rad: 0.0,
+            pitch_rad: -20f64.to_radians(),
+            height_m: 2.0,
+        });
+        let sight = tilted.sight_m(0.0);
+        assert!(
+            (sight - 1.5 / 20f64.to_radians().tan()).abs() < 1e-9,
+            "{sight}"
+        );
+        assert!(b
+            .blocking_seen(&scan(90.0, 5.0), &tilted, 0.0, 5.0)
+            .is_some());
+        assert!(b
+            .blocking_seen(&scan(90.0, 5.0), &tilted, 0.0, 3.5)
+            .is_none());
+        assert!(b
+            .blocking_seen(&scan(90.0, 5.0), &north(4.0), 0.0, 5.0)
+            .is_none());
+        assert!(tilted.sight_m(180.0).is_infinite());
+        // anticipation: speeding up or holding the speed needs more room, slowing down does not
+        let ahead = Brake {
+            lookahead_s: 0.4,
+            ..b
+        };
+        assert!((ahead.need_m(4.0, 4.0) - (4.6 + 0.8 + 1.6)).abs() < 1e-12);
+        assert!((ahead.need_m(2.0, 4.0) - b.need_m(2.0, 4.0)).abs() < 1e-12);
+        assert!((b.need_m(2.0, 4.0) - 5.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_room_scan_subtracts_the_stopping_distance() {
+        let d = design();
+        let s = Scan {
+            beams: vec![
+                Beam {
+                    angle_deg: 0.0,
+                    range_m: Some(6.0),
+                },
+                Beam {
+                    angle_deg: 90.0,
+                    range_m: None,
+                },
+            ],
+            max_range_m: 8.0,
+        };
+        let mut out = Scan::default();
+        d.room_scan(&s, 4.0, &mut out);
+        assert!((out.beams[0].range_m.unwrap() - 1.4).abs() < 1e-12);
+        assert_eq!(out.beams[1].range_m, None);
+        d.room_scan(&s, 0.0, &mut out);
+        assert_eq!(out.beams[0].range_m, Some(6.0));
+    }
+
+    #[test]
+    fn bad_cruise_designs_name_the_field() {
+        let p = Path::new("cruise.toml");
+        let mut d = design();
+        d.speeds_mps = vec![4.0, 4.0];
+        let e = d.validate(p, "design.cruise").unwrap_err().to_string();
+        assert!(e.contains("design.cruise.speeds_mps[1]"), "{e}");
+        let mut d = design();
+        d.brake.decel_mps2 = 0.0;
+        let e = d.validate(p, "design.cruise").unwrap_err().to_string();
+        assert!(e.contains("design.cruise.brake.decel_mps2"), "{e}");
+        let mut d = design();
+        d.decision_hz = 0.0;
+        assert!(d
+            .validate(p, "design.cruise")
+            .unwrap_err()
+            .to_string()
+            .contains("decision_hz"));
+    }
+}
