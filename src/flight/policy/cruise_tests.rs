@@ -1,0 +1,172 @@
+//! Tests of the cruise design: columns, the brake, the room scan, validation.
+use super::*;
+use qavoid_sitl::contract::scan::Beam;
+
+pub(crate) fn design() -> CruiseDesign {
+    CruiseDesign {
+        decision_hz: 5.0,
+        headings_deg: vec![0.0, 20.0, -20.0],
+        speeds_mps: vec![4.0, 1.5],
+        brake: Brake {
+            decel_mps2: 2.5,
+            latency_s: 0.35,
+            margin_m: 0.8,
+            half_width_m: 0.7,
+            turn_step_deg: 0.0,
+            lookahead_s: 0.0,
+        },
+        heading_from: HeadingFrom::Vehicle,
+        speed: SpeedChoice::Table,
+    }
+}
+
+#[test]
+fn clearance_columns_are_headings_offered_fastest_first() {
+    let mut d = design();
+    d.speed = SpeedChoice::Clearance;
+    d.heading_from = HeadingFrom::Goal;
+    d.speeds_mps = vec![2.0, 4.0, 3.0];
+    assert_eq!(d.count(), 3);
+    assert_eq!(d.name(1), "g+20@fit");
+    let speeds: Vec<f64> = d.commands(1, 0.0).iter().map(|c| c.speed_mps).collect();
+    assert_eq!(speeds, vec![4.0, 3.0, 2.0]);
+    assert!(d
+        .commands(1, 0.0)
+        .iter()
+        .all(|c| (c.heading_rad + 20f64.to_radians()).abs() < 1e-12));
+    assert_eq!(design().commands(4, 0.0).len(), 1);
+}
+
+#[test]
+fn columns_are_headings_at_each_speed_and_commands_turn_left_positive() {
+    let d = design();
+    assert_eq!(d.count(), 6);
+    assert_eq!(d.column(4), (20.0, 1.5));
+    assert_eq!(d.name(2), "h-20@4");
+    // heading north, +20 left: NED heading -20°
+    let c = d.command(1, 0.0);
+    assert!((c.heading_rad + 20f64.to_radians()).abs() < 1e-12);
+    assert_eq!(c.speed_mps, 4.0);
+    let sp = c.setpoint_at(Vec3::new(0.0, 0.0, -2.0), 0.5, 0.1);
+    assert!(((sp.pos_ned_m - Vec3::new(0.0, 0.0, -2.0)).norm() - 2.4).abs() < 1e-12);
+    assert!((sp.vel_ned_mps.norm() - 4.0).abs() < 1e-12);
+    assert!(sp.pos_ned_m.y < 0.0 && sp.pos_ned_m.z == -2.0);
+}
+
+#[test]
+fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
+    let b = design().brake;
+    // 4 m/s: 1.4 m of latency + 3.2 m of braking
+    assert!((b.stopping_m(4.0) - 4.6).abs() < 1e-12);
+    let scan = |g: f64, r: f64| Scan {
+        beams: vec![Beam {
+            angle_deg: g,
+            range_m: Some(r),
+        }],
+        max_range_m: 8.0,
+    };
+    assert!(b.blocking(&scan(0.0, 5.0), 0.0, 4.0).is_some());
+    assert!(b.blocking(&scan(0.0, 5.0), 0.0, 1.5).is_none());
+    assert!(b.blocking(&scan(0.0, 5.5), 0.0, 4.0).is_none());
+    // 3 m off to the side at 30°: outside the 0.7 m corridor
+    assert!(b.blocking(&scan(30.0, 3.0), 0.0, 4.0).is_none());
+    // ... but in the way of a 30° left travel
+    assert!(b.blocking(&scan(30.0, 3.0), 30.0, 4.0).is_some());
+    // hovering, a post nearer ahead than the margin blocks; one beside the body does not
+    assert!(b.blocking(&scan(0.0, 0.5), 0.0, 0.0).is_some());
+    assert!(b.blocking(&scan(90.0, 0.5), 0.0, 0.0).is_none());
+    // a turn from 0 to 60° left at 4 m/s past a post at 30°, 3 m: the straight corridors
+    // are clear, the curve between them is not
+    let turn = Brake {
+        turn_step_deg: 15.0,
+        ..b
+    };
+    let need = b.need_m(4.0, 4.0);
+    let north = |v: f64| Motion {
+        pose: Pose {
+            pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
+            yaw_rad: 0.0,
+        },
+        vel_ned_mps: Vec3::new(v, 0.0, 0.0),
+        tilt: None,
+    };
+    let s = scan(30.0, 3.0);
+    assert!(b.blocking_turn(&s, &north(4.0), 60.0, need).is_none());
+    assert!(turn.blocking_turn(&s, &north(4.0), 60.0, need).is_some());
+    assert!(turn.blocking_turn(&s, &north(0.0), 60.0, need).is_none());
+    // pitched 20° nose down 2 m up: the ground comes within 0.5 m of the beam ahead at
+    // 1.5 / tan 20° = 4.1 m, so an empty scan vouches for no corridor longer than that
+    let mut tilted = north(4.0);
+    tilted.tilt = Some(Tilt {
+        roll_rad: 0.0,
+        pitch_rad: -20f64.to_radians(),
+        height_m: 2.0,
+    });
+    let sight = tilted.sight_m(0.0);
+    assert!(
+        (sight - 1.5 / 20f64.to_radians().tan()).abs() < 1e-9,
+        "{sight}"
+    );
+    assert!(b
+        .blocking_seen(&scan(90.0, 5.0), &tilted, 0.0, 5.0)
+        .is_some());
+    assert!(b
+        .blocking_seen(&scan(90.0, 5.0), &tilted, 0.0, 3.5)
+        .is_none());
+    assert!(b
+        .blocking_seen(&scan(90.0, 5.0), &north(4.0), 0.0, 5.0)
+        .is_none());
+    assert!(tilted.sight_m(180.0).is_infinite());
+    // anticipation: speeding up or holding the speed needs more room, slowing down does not
+    let ahead = Brake {
+        lookahead_s: 0.4,
+        ..b
+    };
+    assert!((ahead.need_m(4.0, 4.0) - (4.6 + 0.8 + 1.6)).abs() < 1e-12);
+    assert!((ahead.need_m(2.0, 4.0) - b.need_m(2.0, 4.0)).abs() < 1e-12);
+    assert!((b.need_m(2.0, 4.0) - 5.4).abs() < 1e-12);
+}
+
+#[test]
+fn the_room_scan_subtracts_the_stopping_distance() {
+    let d = design();
+    let s = Scan {
+        beams: vec![
+            Beam {
+                angle_deg: 0.0,
+                range_m: Some(6.0),
+            },
+            Beam {
+                angle_deg: 90.0,
+                range_m: None,
+            },
+        ],
+        max_range_m: 8.0,
+    };
+    let mut out = Scan::default();
+    d.room_scan(&s, 4.0, &mut out);
+    assert!((out.beams[0].range_m.unwrap() - 1.4).abs() < 1e-12);
+    assert_eq!(out.beams[1].range_m, None);
+    d.room_scan(&s, 0.0, &mut out);
+    assert_eq!(out.beams[0].range_m, Some(6.0));
+}
+
+#[test]
+fn bad_cruise_designs_name_the_field() {
+    let p = Path::new("cruise.toml");
+    let mut d = design();
+    d.speeds_mps = vec![4.0, 4.0];
+    let e = d.validate(p, "design.cruise").unwrap_err().to_string();
+    assert!(e.contains("design.cruise.speeds_mps[1]"), "{e}");
+    let mut d = design();
+    d.brake.decel_mps2 = 0.0;
+    let e = d.validate(p, "design.cruise").unwrap_err().to_string();
+    assert!(e.contains("design.cruise.brake.decel_mps2"), "{e}");
+    let mut d = design();
+    d.decision_hz = 0.0;
+    assert!(d
+        .validate(p, "design.cruise")
+        .unwrap_err()
+        .to_string()
+        .contains("decision_hz"));
+}
