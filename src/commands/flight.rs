@@ -203,6 +203,7 @@ async fn cruise_settings(
         decision_period_s: spec.decision_period_s,
         vehicle_max_mps: speed_mps,
         vehicle_accel_mps2: limits.max_accel_mps2,
+        ramp_mps2: spec.ramp_mps2,
     }))
 }
 

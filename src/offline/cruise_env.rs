@@ -20,7 +20,7 @@ use qavoid_sitl::sim::{Setpoint, Sim, SimConfig};
 use qavoid_sitl::world::World;
 
 use crate::flight::goal::geo::PointNe;
-use crate::flight::policy::cruise::{CruiseCommand, CruiseDesign, Motion};
+use crate::flight::policy::cruise::{CruiseCommand, CruiseDesign, Motion, Ramp};
 use crate::flight::pose::Pose;
 use crate::offline::env::EnvError;
 
@@ -54,6 +54,8 @@ pub struct CruiseEnv {
     nominal: Response,
     response: Response,
     rng: ChaCha8Rng,
+    /// The velocity of the last setpoint sent (the next decision's ramp goes on from it).
+    last_vel_sp: Vec3,
 }
 
 impl CruiseEnv {
@@ -84,6 +86,7 @@ impl CruiseEnv {
             nominal,
             response: nominal,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            last_vel_sp: Vec3::zeros(),
         })
     }
 
@@ -126,6 +129,7 @@ impl CruiseEnv {
     /// from the environment's random stream.
     pub fn reset_at(&mut self, pos_ned_m: Vec3, yaw_rad: f64) {
         self.sim.reset_hover(pos_ned_m, yaw_rad);
+        self.last_vel_sp = Vec3::zeros();
         self.response = match &self.ranges {
             Some(r) => r.draw(&mut self.rng),
             None => self.nominal,
@@ -183,7 +187,14 @@ impl CruiseEnv {
         goal: Option<(PointNe, f64)>,
         on_slice: &mut dyn FnMut([f64; 2], f64),
     ) -> CruiseStep {
-        let origin = self.motion().pose.pos_ned_m;
+        let motion = self.motion();
+        let origin = motion.pose.pos_ned_m;
+        let ramp = Ramp::onto(
+            cmd,
+            motion.vel_ned_mps,
+            self.last_vel_sp,
+            self.design.ramp_mps2,
+        );
         let slices = (self.design.period_s() * SETPOINT_HZ).round().max(1.0) as u32;
         let slice_s = 1.0 / SETPOINT_HZ;
         let t0 = self.sim.time_s();
@@ -196,7 +207,8 @@ impl CruiseEnv {
             arrived: false,
         };
         for k in 0..slices {
-            let sp = cmd.setpoint_at(origin, k as f64 * slice_s, LEAD_S);
+            let sp = cmd.setpoint_ramped(origin, ramp, k as f64 * slice_s, LEAD_S);
+            self.last_vel_sp = sp.vel_ned_mps;
             self.sim.command(Setpoint {
                 pos_ned_m: Some(sp.pos_ned_m),
                 vel_ned_mps: Some(sp.vel_ned_mps),
@@ -270,6 +282,7 @@ mod tests {
             },
             heading_from: Default::default(),
             speed: Default::default(),
+            ramp_mps2: 0.0,
         });
         CruisePolicy::new(crate::offline::fixtures::design_table(c)).unwrap()
     }

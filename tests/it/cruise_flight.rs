@@ -65,6 +65,7 @@ impl Policy for HeadNorthEast {
             decision_period_s: CRUISE_DECISION_PERIOD_S,
             cruise_speed_mps: CRUISE_MPS,
             brake_decel_mps2: 2.0,
+            ramp_mps2: 0.0,
         })
     }
 
@@ -225,6 +226,7 @@ fn cruise_mission(world: &World, decisions: u32) -> MissionConfig {
         decision_period_s: CRUISE_DECISION_PERIOD_S,
         vehicle_max_mps: f64::INFINITY,
         vehicle_accel_mps2: f64::INFINITY,
+        ramp_mps2: 0.0,
     });
     m
 }

@@ -49,6 +49,8 @@ pub struct CruiseSpec {
     pub cruise_speed_mps: f64,
     /// The deceleration its brake model trusts the vehicle with, m/s².
     pub brake_decel_mps2: f64,
+    /// The ramp it speeds up along, m/s² (0: a step; `CruiseDesign::ramp_mps2`).
+    pub ramp_mps2: f64,
 }
 
 /// How a mission cruises (`None` in [`super::MissionConfig::cruise`]: stop-and-go).
@@ -62,6 +64,8 @@ pub struct CruiseSettings {
     /// The vehicle's horizontal acceleration limit, m/s² (ArduPilot WPNAV_ACCEL, PX4
     /// MPC_ACC_HOR): a table whose brake trusts more is refused before arming.
     pub vehicle_accel_mps2: f64,
+    /// The table's speed-up ramp, m/s² (0: a step), flown as trained.
+    pub ramp_mps2: f64,
 }
 
 /// What a cruise rule needs each decision: the latest scan, pose and velocity, the time.

@@ -11,7 +11,7 @@
 use qavoid_sitl::contract::geometry::Vec3;
 
 use super::cruise::{CruiseSettings, LAG_DECISIONS, LAG_FRACTION, LAG_MIN_MPS};
-use crate::flight::policy::cruise::{CruiseCommand, CruiseSetpoint, LEAD_S};
+use crate::flight::policy::cruise::{CruiseCommand, CruiseSetpoint, Ramp, LEAD_S};
 use crate::flight::pose::Pose;
 
 /// See the module doc.
@@ -22,6 +22,9 @@ pub struct CruiseTarget {
     origin_ned_m: Vec3,
     decided_s: f64,
     max_mps: f64,
+    /// How the command's speed is reached from the vehicle's at the decision.
+    ramp: Ramp,
+    ramp_mps2: f64,
     /// Lagging decisions in a row, and the lag rule's cap now (m/s; infinite: none).
     lagging: u32,
     lag_cap_mps: f64,
@@ -38,6 +41,8 @@ impl CruiseTarget {
             origin_ned_m: Vec3::new(pose.pos_ned_m.x, pose.pos_ned_m.y, -altitude_m),
             decided_s: now_s,
             max_mps: settings.vehicle_max_mps.max(0.0),
+            ramp: Ramp::STEP,
+            ramp_mps2: settings.ramp_mps2,
             lagging: 0,
             lag_cap_mps: f64::INFINITY,
         }
@@ -67,6 +72,7 @@ impl CruiseTarget {
         if self.lagging >= LAG_DECISIONS {
             self.lag_cap_mps = (achieved_mps / LAG_FRACTION).max(LAG_MIN_MPS);
         }
+        let last_sp = self.setpoint(now_s);
         let capped = speed_mps.clamp(0.0, self.max_mps);
         let flown = capped.min(self.lag_cap_mps);
         self.command = CruiseCommand {
@@ -75,6 +81,9 @@ impl CruiseTarget {
         };
         self.origin_ned_m = Vec3::new(pose.pos_ned_m.x, pose.pos_ned_m.y, self.origin_ned_m.z);
         self.decided_s = now_s;
+        self.ramp = vel_ned_mps.map_or(Ramp::STEP, |v| {
+            Ramp::onto(&self.command, v, last_sp.vel_ned_mps, self.ramp_mps2)
+        });
         flown < capped
     }
 
@@ -85,13 +94,15 @@ impl CruiseTarget {
 
     /// The setpoint to send at `now_s`.
     pub fn setpoint(&self, now_s: f64) -> CruiseSetpoint {
+        let elapsed_s = (now_s - self.decided_s).max(0.0);
         self.command
-            .setpoint_at(self.origin_ned_m, (now_s - self.decided_s).max(0.0), LEAD_S)
+            .setpoint_ramped(self.origin_ned_m, self.ramp, elapsed_s, LEAD_S)
     }
 
     /// Brake now: speed 0 from where the vehicle is (the rules' brake between decisions).
     pub fn brake(&mut self, pose: &Pose, now_s: f64) {
         self.command.speed_mps = 0.0;
+        self.ramp = Ramp::STEP;
         self.origin_ned_m = Vec3::new(pose.pos_ned_m.x, pose.pos_ned_m.y, self.origin_ned_m.z);
         self.decided_s = now_s;
     }
@@ -115,6 +126,7 @@ mod tests {
             decision_period_s: 0.1,
             vehicle_max_mps: max_mps,
             vehicle_accel_mps2: 3.0,
+            ramp_mps2: 0.0,
         }
     }
 

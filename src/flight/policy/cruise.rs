@@ -47,6 +47,11 @@ pub struct CruiseDesign {
     /// clearance (a column per heading, flown at the fastest level the brake allows along it).
     #[serde(default)]
     pub speed: SpeedChoice,
+    /// Speeding up along a heading follows a ramp at this acceleration, m/s² (0: a step, the
+    /// autopilot accelerates at its limit): a vehicle that accelerates gently leans less, so
+    /// its lidar sees farther ahead ([`Motion::sight_m`]). Slowing down is never ramped.
+    #[serde(default)]
+    pub ramp_mps2: f64,
 }
 
 /// What a cruise column's heading change is measured from.
@@ -251,12 +256,74 @@ impl CruiseCommand {
     /// the speed as velocity feed-forward and the yaw along the travel. Flight sends it at its
     /// setpoint rate; training and evaluation send the same.
     pub fn setpoint_at(&self, origin_ned_m: Vec3, elapsed_s: f64, lead_s: f64) -> CruiseSetpoint {
+        self.setpoint_ramped(origin_ned_m, Ramp::STEP, elapsed_s, lead_s)
+    }
+
+    /// [`CruiseCommand::setpoint_at`] with the speed ramped up from `ramp.from_mps` (the
+    /// vehicle's speed along the heading at the decision) at `ramp.accel_mps2`; a command
+    /// slower than that, or a ramp of 0, steps as `setpoint_at` does.
+    pub fn setpoint_ramped(
+        &self,
+        origin_ned_m: Vec3,
+        ramp: Ramp,
+        elapsed_s: f64,
+        lead_s: f64,
+    ) -> CruiseSetpoint {
         let d = self.direction_ned();
         let v = self.speed_mps.max(0.0);
+        let (from, a) = (ramp.from_mps.max(0.0), ramp.accel_mps2);
+        if a <= 0.0 || from >= v {
+            return CruiseSetpoint {
+                pos_ned_m: origin_ned_m + d * (v * (elapsed_s + lead_s)),
+                vel_ned_mps: d * v,
+                yaw_rad: self.heading_rad,
+            };
+        }
+        let ramp_s = (v - from) / a;
+        let along_m = |t: f64| {
+            let r = t.min(ramp_s);
+            from * r + 0.5 * a * r * r + v * (t - r)
+        };
         CruiseSetpoint {
-            pos_ned_m: origin_ned_m + d * (v * (elapsed_s + lead_s)),
-            vel_ned_mps: d * v,
+            pos_ned_m: origin_ned_m + d * along_m(elapsed_s + lead_s),
+            vel_ned_mps: d * (from + a * elapsed_s).min(v),
             yaw_rad: self.heading_rad,
+        }
+    }
+}
+
+/// How a command's speed is reached: from the speed along the heading at the decision, at an
+/// acceleration (0: a step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ramp {
+    pub from_mps: f64,
+    pub accel_mps2: f64,
+}
+
+impl Ramp {
+    /// No ramp: the speed steps to the command.
+    pub const STEP: Ramp = Ramp {
+        from_mps: 0.0,
+        accel_mps2: 0.0,
+    };
+
+    /// The ramp of `accel_mps2` onto `command` for a vehicle moving at `vel_ned_mps` whose
+    /// last setpoint asked `setpoint_vel_ned_mps`: from the faster of the two along the new
+    /// heading, so a vehicle lagging its ramp is not held back by it (each decision goes on
+    /// where the last one's ramp was).
+    pub fn onto(
+        command: &CruiseCommand,
+        vel_ned_mps: Vec3,
+        setpoint_vel_ned_mps: Vec3,
+        accel_mps2: f64,
+    ) -> Ramp {
+        let d = command.direction_ned();
+        Ramp {
+            from_mps: vel_ned_mps
+                .dot(&d)
+                .max(setpoint_vel_ned_mps.dot(&d))
+                .max(0.0),
+            accel_mps2,
         }
     }
 }

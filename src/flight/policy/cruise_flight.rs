@@ -59,6 +59,7 @@ impl Policy for CruiseFlyer {
             decision_period_s: c.period_s(),
             cruise_speed_mps: c.top_speed_mps(),
             brake_decel_mps2: c.brake.decel_mps2,
+            ramp_mps2: c.ramp_mps2,
         })
     }
 

@@ -17,6 +17,7 @@ pub(crate) fn design() -> CruiseDesign {
         },
         heading_from: HeadingFrom::Vehicle,
         speed: SpeedChoice::Table,
+        ramp_mps2: 0.0,
     }
 }
 
@@ -169,4 +170,42 @@ fn bad_cruise_designs_name_the_field() {
         .unwrap_err()
         .to_string()
         .contains("decision_hz"));
+}
+
+#[test]
+fn a_ramped_setpoint_speeds_up_at_the_ramp_and_slows_down_at_once() {
+    let c = CruiseCommand {
+        heading_rad: 0.0,
+        speed_mps: 4.0,
+    };
+    let o = Vec3::new(0.0, 0.0, -2.0);
+    let ramp = Ramp {
+        from_mps: 2.0,
+        accel_mps2: 2.0,
+    };
+    // 0.5 s in: 3 m/s; the target 0.6 s along (the lead): 2 * 0.6 + 0.6² = 1.56 m
+    let sp = c.setpoint_ramped(o, ramp, 0.5, 0.1);
+    assert!((sp.vel_ned_mps.x - 3.0).abs() < 1e-12);
+    assert!((sp.pos_ned_m.x - (2.0 * 0.6 + 0.6 * 0.6)).abs() < 1e-12);
+    // past the ramp (1 s): at the command, 3 m in the first second then 4 m/s
+    let sp = c.setpoint_ramped(o, ramp, 1.9, 0.1);
+    assert!((sp.vel_ned_mps.x - 4.0).abs() < 1e-12);
+    assert!((sp.pos_ned_m.x - (3.0 + 4.0)).abs() < 1e-12);
+    // slowing down, or no ramp: the step of setpoint_at
+    let slow = CruiseCommand {
+        speed_mps: 1.0,
+        ..c
+    };
+    assert_eq!(
+        slow.setpoint_ramped(o, ramp, 0.5, 0.1),
+        slow.setpoint_at(o, 0.5, 0.1)
+    );
+    assert_eq!(
+        c.setpoint_ramped(o, Ramp::STEP, 0.5, 0.1),
+        c.setpoint_at(o, 0.5, 0.1)
+    );
+    let r = Ramp::onto(&c, Vec3::new(-1.0, 3.0, 0.0), Vec3::zeros(), 2.0);
+    assert_eq!(r.from_mps, 0.0);
+    let r = Ramp::onto(&c, Vec3::new(1.0, 0.0, 0.0), Vec3::new(2.5, 0.0, 0.0), 2.0);
+    assert_eq!(r.from_mps, 2.5);
 }

@@ -178,6 +178,21 @@ fn count_decision(
             *n += 1;
         }
     }
+    if let Some(c) = proposal.candidates.first() {
+        let b = policy.cruise().brake;
+        let rel = qavoid_sitl::contract::geometry::wrap_180(
+            -(c.command.heading_rad - now.motion.pose.yaw_rad).to_degrees(),
+        );
+        let need_m = b.need_m(
+            policy.cruise().top_speed_mps(),
+            now.motion.ground_speed_mps(),
+        );
+        if need_m > now.motion.sight_m(rel) {
+            stats.top_refused_sight += 1;
+        } else if b.blocking_within(&now.scan, rel, need_m).is_some() {
+            stats.top_refused_return += 1;
+        }
+    }
     let picked = proposal.candidates.first().map(|c| c.command.speed_mps);
     if let Some(n) = picked
         .and_then(level)

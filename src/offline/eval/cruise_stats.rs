@@ -24,6 +24,10 @@ pub struct CruiseStats {
     pub all_refused: u32,
     /// Decisions where the rules flew something other than the table's pick.
     pub overridden: u32,
+    /// Decisions where the table's pick at the top speed was refused because the lidar could
+    /// not see its corridor's length (a tilted vehicle), and because a return lay in it.
+    pub top_refused_sight: u32,
+    pub top_refused_return: u32,
     /// Decisions flying each speed level (fastest first; the brake not counted).
     pub level_flown: Vec<u32>,
     /// Decisions where the table's pick was each speed level.
@@ -106,6 +110,8 @@ impl CruiseStats {
         self.braking += o.braking;
         self.all_refused += o.all_refused;
         self.overridden += o.overridden;
+        self.top_refused_sight += o.top_refused_sight;
+        self.top_refused_return += o.top_refused_return;
         add_counts(&mut self.level_flown, &o.level_flown);
         add_counts(&mut self.level_picked, &o.level_picked);
         for (a, b) in self.time_at_speed_s.iter_mut().zip(o.time_at_speed_s) {
@@ -130,13 +136,16 @@ impl CruiseStats {
                 .join("/")
         };
         format!(
-            "{} decisions: braking {}, all refused {}, overridden {}; levels picked {}, flown {}; \
+            "{} decisions: braking {}, all refused {}, overridden {}; top speed refused: unseen {}, \
+             a return {}; levels picked {}, flown {}; \
              time <0.5|<1.5|<2.5|<3.5|more m/s: {}; path {:.2} x straight = detour {:.2} + weave \
              {:.2}; turned {:.0} deg/m; contacts {}",
             self.decisions,
             share(self.braking as f64, d),
             share(self.all_refused as f64, d),
             share(self.overridden as f64, d),
+            share(self.top_refused_sight as f64, d),
+            share(self.top_refused_return as f64, d),
             levels(&self.level_picked),
             levels(&self.level_flown),
             self.time_at_speed_s
