@@ -1,6 +1,7 @@
 //! The companion's integration tests: one binary, one module per area.
 mod cli;
 mod cruise_flight;
+mod cruise_legs;
 mod faults;
 mod files;
 mod fly;

@@ -96,7 +96,7 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
     assert!(turn.blocking_turn(&s, &north(4.0), 60.0, need).is_some());
     assert!(turn.blocking_turn(&s, &north(0.0), 60.0, need).is_none());
     // pitched 20° nose down 2 m up: the ground comes within 0.5 m of the beam ahead at
-    // 1.5 / tan 20° = 4.1 m, so an empty scan vouches for no corridor longer than that
+    // 1.5 / sin 20° = 4.4 m (the drop per metre of range), so an empty scan vouches for no corridor longer than that
     let mut tilted = north(4.0);
     tilted.tilt = Some(Tilt {
         roll_rad: 0.0,
@@ -105,7 +105,7 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
     });
     let sight = tilted.sight_m(0.0);
     assert!(
-        (sight - 1.5 / 20f64.to_radians().tan()).abs() < 1e-9,
+        (sight - 1.5 / 20f64.to_radians().sin()).abs() < 1e-9,
         "{sight}"
     );
     assert!(b

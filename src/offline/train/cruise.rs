@@ -354,7 +354,7 @@ mod tests {
         let b = train(&o, &mut |_| {}).unwrap();
         // THEN the tables are the same, the columns are the cruise design's, rows were learned
         assert_eq!(a.table, b.table);
-        assert_eq!(a.table.actions(), 14);
+        assert_eq!(a.table.actions(), 7);
         assert!(a.agent_steps > 12 * 10, "{}", a.agent_steps);
         assert!(
             a.table.visited_states() > 20,
@@ -369,7 +369,9 @@ mod tests {
         a.table.save(&f).unwrap();
         let back = DesignTable::load(&f).unwrap();
         assert_eq!(back, a.table);
-        assert!(std::fs::read_to_string(&f).unwrap().contains("\"h+15@4\""));
+        assert!(std::fs::read_to_string(&f)
+            .unwrap()
+            .contains("\"g+15@fit\""));
         let policy = CruisePolicy::new(back).unwrap();
         assert_eq!(policy.cruise().top_speed_mps(), 4.0);
         std::fs::remove_dir_all(&dir).unwrap();
