@@ -28,8 +28,11 @@ pub const GOAL_CLEARANCE_M: f64 = 2.0;
 
 /// A learned pilot of the evaluation: a goal table (stop-and-go) or a cruise table.
 enum Learned {
-    Goal(DesignPolicy),
-    Cruise(CruisePolicy, Option<qavoid_sitl::control::ResponseRanges>),
+    Goal(Box<DesignPolicy>),
+    Cruise(
+        Box<CruisePolicy>,
+        Option<qavoid_sitl::control::ResponseRanges>,
+    ),
 }
 
 /// The learned pilot of a table, `None` for a goal-free stop-and-go table (it only lends the
@@ -41,12 +44,12 @@ fn learned(t: qavoid::flight::policy::table::DesignTable) -> anyhow::Result<Opti
             .unwrap_or_default()
             .response;
         let p = CruisePolicy::new(t).map_err(InputError)?;
-        return Ok(Some(Learned::Cruise(p, Some(ranges))));
+        return Ok(Some(Learned::Cruise(Box::new(p), Some(ranges))));
     }
     Ok(t.design()
         .goal
         .is_some()
-        .then(|| Learned::Goal(DesignPolicy::new(t))))
+        .then(|| Learned::Goal(Box::new(DesignPolicy::new(t)))))
 }
 
 /// The learned pilots of the first table and `more_tables`, in order.
@@ -103,7 +106,7 @@ pub fn run(
         .into_iter()
         .filter(|_| baselines)
         .chain(tables.iter().filter_map(|l| match l {
-            Learned::Goal(p) => Some(Pilot::Learned(p)),
+            Learned::Goal(p) => Some(Pilot::Learned(p.as_ref())),
             Learned::Cruise(..) => None,
         }))
         .collect();
@@ -144,7 +147,7 @@ pub fn run(
         }
         for l in &tables {
             if let Learned::Cruise(p, ranges) = l {
-                let flown = (w.name.as_str(), p, ranges);
+                let flown = (w.name.as_str(), &**p, ranges);
                 rows.push(fly_cruise(
                     &cfg, &sim, &world, flown, &pairs, &opts, pictures,
                 )?);
