@@ -1,6 +1,12 @@
 //! Tests of the cruise design: columns, the brake, the room scan, validation.
-use super::*;
-use qavoid_sitl::contract::scan::Beam;
+use std::path::Path;
+
+use qavoid_sitl::contract::geometry::Vec3;
+use qavoid_sitl::contract::scan::{Beam, Scan};
+
+use crate::flight::ground::Tilt;
+use crate::flight::policy::cruise::*;
+use crate::flight::pose::Pose;
 
 pub(crate) fn design() -> CruiseDesign {
     CruiseDesign {
