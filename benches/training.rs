@@ -4,7 +4,10 @@
 //! criterion's sampling would add minutes without adding information.
 //!
 //! And one seed of cruise training (`configs/cruise.toml`, issue 19: physics, decisions on the
-//! move): wall time and cruise decisions per second on one core.
+//! move): wall time and cruise decisions per second on one core; and one cruise decision in
+//! process (the policy's row and proposal on a 72-sector scan, then the one rule
+//! `choose_cruise` with its tilt-aware brake): the compute a decision adds to sense-to-act at
+//! the cruise rate (5 Hz: 200 ms between decisions).
 //!
 //! Run: `cargo bench --bench training` (release build). Figures go in docs/PERFORMANCE.md.
 
@@ -113,8 +116,72 @@ fn cruise_seed() {
     );
 }
 
+/// One cruise decision of the shipped design, in process, on one thread: p50 / p99 of
+/// 20,000 (a table of zeros: the cost does not depend on what was learned).
+fn cruise_decision() {
+    use qavoid::flight::policy::cruise::Motion;
+    use qavoid::flight::policy::cruise_policy::CruisePolicy;
+    use qavoid::flight::safety::{choose_cruise, CruiseRules};
+    use qavoid_sitl::contract::geometry::Vec3;
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let o = qavoid::offline::train::design::DesignTrainOptions::from_file(
+        &root.join("configs/cruise.toml"),
+        1,
+    )
+    .expect("configs/cruise.toml");
+    let mut policy = CruisePolicy::new(qavoid::offline::fixtures::design_table(o.config))
+        .expect("a cruise design");
+    policy.set_goal(Some(qavoid::flight::goal::geo::PointNe::new(30.0, 10.0)));
+    let rules = CruiseRules {
+        brake: Some(policy.cruise().brake),
+        fence: None,
+    };
+    let scan = |k: usize| Scan {
+        beams: (0..72)
+            .map(|i| Beam {
+                angle_deg: -180.0 + 5.0 * i as f64,
+                range_m: (!(i + k).is_multiple_of(7))
+                    .then(|| 1.0 + ((i * 13 + k) % 70) as f64 / 10.0),
+            })
+            .collect(),
+        max_range_m: 8.0,
+    };
+    let scans: Vec<Scan> = (0..16).map(scan).collect();
+    let motion = |k: usize| Motion {
+        pose: qavoid::flight::pose::Pose {
+            pos_ned_m: Vec3::new(k as f64 * 0.01, 0.0, -2.0),
+            yaw_rad: 0.1,
+        },
+        vel_ned_mps: Vec3::new(3.0, 0.5, 0.0),
+        tilt: Some(qavoid::flight::ground::Tilt {
+            roll_rad: 0.02,
+            pitch_rad: -0.15,
+            height_m: 2.0,
+        }),
+    };
+    let mut took = Vec::with_capacity(20_000);
+    let mut flown = 0u32;
+    for k in 0..20_000 {
+        let (s, m) = (&scans[k % scans.len()], motion(k));
+        let t0 = Instant::now();
+        let p = policy.propose(s, &m);
+        let d = choose_cruise(&p, s, &m, &rules);
+        took.push(t0.elapsed().as_secs_f64());
+        flown += u32::from(d.action.is_some());
+    }
+    took.sort_by(|a, b| a.total_cmp(b));
+    println!(
+        "cruise decision (row + proposal + choose_cruise, 72 sectors, configs/cruise.toml): \
+         p50 {:.1} us, p99 {:.1} us over {} decisions ({flown} flew a column)",
+        took[took.len() / 2] * 1e6,
+        took[took.len() * 99 / 100] * 1e6,
+        took.len()
+    );
+}
+
 fn main() {
     // `cargo bench` passes --bench; nothing else to parse.
+    cruise_decision();
     cruise_seed();
     perception_and_reward();
     protocol(Fidelity::Kinematic, 10);
