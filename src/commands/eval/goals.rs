@@ -16,6 +16,7 @@ use qavoid::flight::policy::cruise_policy::CruisePolicy;
 use qavoid::flight::policy::design_policy::DesignPolicy;
 use qavoid::offline::env::Env;
 use qavoid::offline::eval::cruise::{fly_goals_cruise, CruiseRun};
+use qavoid::offline::eval::cruise_stats::CruiseStats;
 use qavoid::offline::eval::goals::{
     fly_goals, goal_pairs, GoalEvalOptions, GoalPilot, GoalRow, GoalRun, Pilot,
 };
@@ -27,8 +28,11 @@ pub const GOAL_CLEARANCE_M: f64 = 2.0;
 
 /// A learned pilot of the evaluation: a goal table (stop-and-go) or a cruise table.
 enum Learned {
-    Goal(DesignPolicy),
-    Cruise(CruisePolicy, Option<qavoid_sitl::control::ResponseRanges>),
+    Goal(Box<DesignPolicy>),
+    Cruise(
+        Box<CruisePolicy>,
+        Option<qavoid_sitl::control::ResponseRanges>,
+    ),
 }
 
 /// The learned pilot of a table, `None` for a goal-free stop-and-go table (it only lends the
@@ -40,12 +44,12 @@ fn learned(t: qavoid::flight::policy::table::DesignTable) -> anyhow::Result<Opti
             .unwrap_or_default()
             .response;
         let p = CruisePolicy::new(t).map_err(InputError)?;
-        return Ok(Some(Learned::Cruise(p, Some(ranges))));
+        return Ok(Some(Learned::Cruise(Box::new(p), Some(ranges))));
     }
     Ok(t.design()
         .goal
         .is_some()
-        .then(|| Learned::Goal(DesignPolicy::new(t))))
+        .then(|| Learned::Goal(Box::new(DesignPolicy::new(t)))))
 }
 
 /// The learned pilots of the first table and `more_tables`, in order.
@@ -60,6 +64,15 @@ fn learned_pilots(
     Ok(tables.into_iter().flatten().collect())
 }
 
+/// One row of the output: a pilot in a world, and for a cruise table what limited it.
+#[derive(serde::Serialize)]
+struct Row {
+    #[serde(flatten)]
+    row: GoalRow,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    cruise: Option<CruiseStats>,
+}
+
 #[allow(clippy::too_many_arguments)]
 pub fn run(
     suite_path: &Path,
@@ -70,6 +83,7 @@ pub fn run(
     json: bool,
     pictures: Option<&Path>,
     ground_clearance_m: f64,
+    baselines: bool,
 ) -> anyhow::Result<()> {
     if pairs == 0 {
         return Err(InputError("--goals 0: give at least 1 pair per world".into()).into());
@@ -90,8 +104,9 @@ pub fn run(
     let tables = learned_pilots(t, more_tables)?;
     let pilots: Vec<Pilot> = Pilot::BASELINES
         .into_iter()
+        .filter(|_| baselines)
         .chain(tables.iter().filter_map(|l| match l {
-            Learned::Goal(p) => Some(Pilot::Learned(p)),
+            Learned::Goal(p) => Some(Pilot::Learned(p.as_ref())),
             Learned::Cruise(..) => None,
         }))
         .collect();
@@ -120,7 +135,10 @@ pub fn run(
         let drawn = pilots.last().map(Pilot::kind);
         for pilot in &pilots {
             let runs = fly_goals(&cfg, sim.clone(), world.clone(), *pilot, &pairs, &opts)?;
-            rows.push(GoalRow::of(&w.name, pilot.kind(), &runs));
+            rows.push(Row {
+                row: GoalRow::of(&w.name, pilot.kind(), &runs),
+                cruise: None,
+            });
             if let (Some(dir), true) = (pictures, Some(pilot.kind()) == drawn) {
                 let png = dir.join(format!("goals-{}.png", w.name));
                 draw(&png, &w.name, &world, &runs, pilot.kind().name())?;
@@ -129,7 +147,7 @@ pub fn run(
         }
         for l in &tables {
             if let Learned::Cruise(p, ranges) = l {
-                let flown = (w.name.as_str(), p, ranges);
+                let flown = (w.name.as_str(), &**p, ranges);
                 rows.push(fly_cruise(
                     &cfg, &sim, &world, flown, &pairs, &opts, pictures,
                 )?);
@@ -146,7 +164,7 @@ pub fn run(
     );
     println!("| world | pilot | pairs | reached | eq. 12 | contacts | gave up | time (s) | path / straight | speed (m/s) |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for r in &rows {
+    for Row { row: r, .. } in &rows {
         println!(
             "| {} | {} | {} | {:.0}% | {} | {} | {} | {} | {} | {} |",
             r.world,
@@ -160,6 +178,11 @@ pub fn run(
             or_dash(r.mean_path_ratio, 2),
             or_dash(r.mean_speed_mps, 2)
         );
+    }
+    for r in &rows {
+        if let Some(c) = &r.cruise {
+            println!("\n{} (cruise table): {}", r.row.world, c.summary());
+        }
     }
     Ok(())
 }
@@ -178,7 +201,7 @@ fn fly_cruise(
     pairs: &[(u64, qavoid::flight::goal::geo::PointNe)],
     opts: &GoalEvalOptions,
     pictures: Option<&Path>,
-) -> anyhow::Result<GoalRow> {
+) -> anyhow::Result<Row> {
     let runs = fly_goals_cruise(
         cfg,
         sim.clone(),
@@ -196,7 +219,14 @@ fn fly_cruise(
         draw_speed(&speed, name, &runs)?;
         eprintln!("pictures: {}, {}", png.display(), speed.display());
     }
-    Ok(GoalRow::of(name, GoalPilot::Cruise, &goal_runs))
+    let mut stats = CruiseStats::new(p.cruise().speeds_mps.len());
+    for r in &runs {
+        stats.add(&r.stats);
+    }
+    Ok(Row {
+        row: GoalRow::of(name, GoalPilot::Cruise, &goal_runs),
+        cruise: Some(stats),
+    })
 }
 
 /// The first flights of a pilot over the world, each with its goal.

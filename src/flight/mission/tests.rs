@@ -80,6 +80,7 @@ impl Harness {
             vehicle: &self.v,
             pose: Some((self.pose, self.t - self.pose_t)),
             vel_ned_mps: None,
+            tilt: None,
             scan: Some((&self.scan, self.t - self.scan_t)),
             interrupt: self.interrupt,
         };
@@ -689,6 +690,7 @@ fn cruising(decisions: u32) -> MissionConfig {
             decision_period_s: 0.1,
             vehicle_max_mps: 10.0,
             vehicle_accel_mps2: 100.0,
+            ramp_mps2: 0.0,
         }),
         ..cfg(AutopilotKind::Px4)
     }

@@ -21,6 +21,7 @@ use qavoid_sitl::contract::config::{Check, ConfigError};
 use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
 use qavoid_sitl::contract::scan::Scan;
 
+use crate::flight::ground::{GroundFilter, Tilt};
 use crate::flight::policy::actions::ned_yaw_delta;
 use crate::flight::policy::proposal::ActionId;
 use crate::flight::pose::Pose;
@@ -37,6 +38,43 @@ pub struct CruiseDesign {
     pub speeds_mps: Vec<f64>,
     /// The braking the shield and the state count on.
     pub brake: Brake,
+    /// What a column's heading change is relative to: the vehicle's heading (default) or the
+    /// bearing to the goal (a goal table: column 0 flies straight at the goal whatever the
+    /// heading, so the table only learns the way around what is in the way).
+    #[serde(default)]
+    pub heading_from: HeadingFrom,
+    /// Who picks the speed: the table (a column per heading and speed, default) or the
+    /// clearance (a column per heading, flown at the fastest level the brake allows along it).
+    #[serde(default)]
+    pub speed: SpeedChoice,
+    /// Speeding up along a heading follows a ramp at this acceleration, m/s² (0: a step, the
+    /// autopilot accelerates at its limit): a vehicle that accelerates gently leans less, so
+    /// its lidar sees farther ahead ([`Motion::sight_m`]). Slowing down is never ramped.
+    #[serde(default)]
+    pub ramp_mps2: f64,
+}
+
+/// What a cruise column's heading change is measured from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingFrom {
+    /// The vehicle's heading (its yaw, which follows the travel).
+    #[default]
+    Vehicle,
+    /// The bearing from the vehicle to the goal (the vehicle's heading while no goal is set).
+    Goal,
+}
+
+/// Who picks a cruise command's speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedChoice {
+    /// Each column is a heading at one speed level.
+    #[default]
+    Table,
+    /// Each column is a heading; the decision rule flies the fastest level whose corridor
+    /// the brake finds clear ([`CruiseDesign::commands`] offers them fastest first).
+    Clearance,
 }
 
 /// The stopping model of the speed-aware shield: how far the vehicle travels before it stands
@@ -55,6 +93,16 @@ pub struct Brake {
     pub margin_m: f64,
     /// Half the width of the corridor the shield keeps clear along a heading, metres.
     pub half_width_m: f64,
+    /// A turn is checked along the curve too: every heading between the travel and the new
+    /// heading, this many degrees apart, must have its corridor clear (0: only the new heading
+    /// and the travel; a turning vehicle sweeps the wedge between them).
+    #[serde(default)]
+    pub turn_step_deg: f64,
+    /// A command faster than the vehicle flies now must also leave this much more travel
+    /// clear, seconds at its speed: the next decisions can then slow down a level instead of
+    /// braking to a stop (0: no anticipation).
+    #[serde(default)]
+    pub lookahead_s: f64,
 }
 
 impl Brake {
@@ -63,6 +111,19 @@ impl Brake {
     pub fn stopping_m(&self, speed_mps: f64) -> f64 {
         let v = speed_mps.max(0.0);
         v * self.latency_s + v * v / (2.0 * self.decel_mps2)
+    }
+
+    /// The corridor needed ahead, metres, to fly `command_mps` from `now_mps`: the stopping
+    /// distance from the faster of the two plus the margin, and for a command at or above
+    /// the speed flown the anticipation's travel beyond its own stopping distance.
+    pub fn need_m(&self, command_mps: f64, now_mps: f64) -> f64 {
+        let stop_now = self.stopping_m(now_mps.max(command_mps)) + self.margin_m;
+        let ahead = self.stopping_m(command_mps) + self.margin_m + command_mps * self.lookahead_s;
+        if command_mps + 0.25 >= now_mps {
+            stop_now.max(ahead)
+        } else {
+            stop_now
+        }
     }
 
     /// The nearest return `(range_m, angle_deg)` inside the corridor along `travel_left_deg`
@@ -75,7 +136,38 @@ impl Brake {
         travel_left_deg: f64,
         speed_mps: f64,
     ) -> Option<(f64, f64)> {
-        let need_m = self.stopping_m(speed_mps) + self.margin_m;
+        self.blocking_within(
+            scan,
+            travel_left_deg,
+            self.stopping_m(speed_mps) + self.margin_m,
+        )
+    }
+
+    /// [`Brake::blocking_within`] for a vehicle in `motion`: a corridor longer than the
+    /// lidar's sight along it (a tilted lidar, [`Motion::sight_m`]) blocks at the sight, since
+    /// what lies beyond was not seen.
+    pub fn blocking_seen(
+        &self,
+        scan: &Scan,
+        motion: &Motion,
+        travel_left_deg: f64,
+        need_m: f64,
+    ) -> Option<(f64, f64)> {
+        let sight_m = motion.sight_m(travel_left_deg);
+        if need_m > sight_m {
+            return Some((sight_m, travel_left_deg));
+        }
+        self.blocking_within(scan, travel_left_deg, need_m)
+    }
+
+    /// The nearest return inside the corridor along `travel_left_deg` nearer ahead than
+    /// `need_m`.
+    pub fn blocking_within(
+        &self,
+        scan: &Scan,
+        travel_left_deg: f64,
+        need_m: f64,
+    ) -> Option<(f64, f64)> {
         let t = travel_left_deg.to_radians();
         scan.beams
             .iter()
@@ -89,8 +181,37 @@ impl Brake {
             .min_by(|a, b| a.0.total_cmp(&b.0))
     }
 
+    /// Like [`Brake::blocking_within`] along `to_left_deg`, and (with `turn_step_deg`) along
+    /// every heading between `from_left_deg` (the travel) and it: the curve a turning vehicle
+    /// flies.
+    pub fn blocking_turn(
+        &self,
+        scan: &Scan,
+        motion: &Motion,
+        to_left_deg: f64,
+        need_m: f64,
+    ) -> Option<(f64, f64)> {
+        let end = self.blocking_seen(scan, motion, to_left_deg, need_m);
+        let from_left_deg = motion.travel_left_deg();
+        let (Some(from), true, None) = (from_left_deg, self.turn_step_deg > 0.0, end) else {
+            return end;
+        };
+        let turn = qavoid_sitl::contract::geometry::wrap_180(to_left_deg - from);
+        let steps = (turn.abs() / self.turn_step_deg).ceil() as u32;
+        (1..steps)
+            .map(|k| from + turn * k as f64 / steps as f64)
+            .find_map(|h| self.blocking_seen(scan, motion, h, need_m))
+    }
+
     fn validate(&self, c: &Check, prefix: &str) -> Result<(), ConfigError> {
         c.range(&format!("{prefix}.decel_mps2"), self.decel_mps2, 0.2, 20.0)?;
+        c.range(&format!("{prefix}.lookahead_s"), self.lookahead_s, 0.0, 5.0)?;
+        c.range(
+            &format!("{prefix}.turn_step_deg"),
+            self.turn_step_deg,
+            0.0,
+            90.0,
+        )?;
         c.range(&format!("{prefix}.latency_s"), self.latency_s, 0.0, 5.0)?;
         c.range(&format!("{prefix}.margin_m"), self.margin_m, 0.0, 20.0)?;
         c.range(
@@ -135,12 +256,74 @@ impl CruiseCommand {
     /// the speed as velocity feed-forward and the yaw along the travel. Flight sends it at its
     /// setpoint rate; training and evaluation send the same.
     pub fn setpoint_at(&self, origin_ned_m: Vec3, elapsed_s: f64, lead_s: f64) -> CruiseSetpoint {
+        self.setpoint_ramped(origin_ned_m, Ramp::STEP, elapsed_s, lead_s)
+    }
+
+    /// [`CruiseCommand::setpoint_at`] with the speed ramped up from `ramp.from_mps` (the
+    /// vehicle's speed along the heading at the decision) at `ramp.accel_mps2`; a command
+    /// slower than that, or a ramp of 0, steps as `setpoint_at` does.
+    pub fn setpoint_ramped(
+        &self,
+        origin_ned_m: Vec3,
+        ramp: Ramp,
+        elapsed_s: f64,
+        lead_s: f64,
+    ) -> CruiseSetpoint {
         let d = self.direction_ned();
         let v = self.speed_mps.max(0.0);
+        let (from, a) = (ramp.from_mps.max(0.0), ramp.accel_mps2);
+        if a <= 0.0 || from >= v {
+            return CruiseSetpoint {
+                pos_ned_m: origin_ned_m + d * (v * (elapsed_s + lead_s)),
+                vel_ned_mps: d * v,
+                yaw_rad: self.heading_rad,
+            };
+        }
+        let ramp_s = (v - from) / a;
+        let along_m = |t: f64| {
+            let r = t.min(ramp_s);
+            from * r + 0.5 * a * r * r + v * (t - r)
+        };
         CruiseSetpoint {
-            pos_ned_m: origin_ned_m + d * (v * (elapsed_s + lead_s)),
-            vel_ned_mps: d * v,
+            pos_ned_m: origin_ned_m + d * along_m(elapsed_s + lead_s),
+            vel_ned_mps: d * (from + a * elapsed_s).min(v),
             yaw_rad: self.heading_rad,
+        }
+    }
+}
+
+/// How a command's speed is reached: from the speed along the heading at the decision, at an
+/// acceleration (0: a step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ramp {
+    pub from_mps: f64,
+    pub accel_mps2: f64,
+}
+
+impl Ramp {
+    /// No ramp: the speed steps to the command.
+    pub const STEP: Ramp = Ramp {
+        from_mps: 0.0,
+        accel_mps2: 0.0,
+    };
+
+    /// The ramp of `accel_mps2` onto `command` for a vehicle moving at `vel_ned_mps` whose
+    /// last setpoint asked `setpoint_vel_ned_mps`: from the faster of the two along the new
+    /// heading, so a vehicle lagging its ramp is not held back by it (each decision goes on
+    /// where the last one's ramp was).
+    pub fn onto(
+        command: &CruiseCommand,
+        vel_ned_mps: Vec3,
+        setpoint_vel_ned_mps: Vec3,
+        accel_mps2: f64,
+    ) -> Ramp {
+        let d = command.direction_ned();
+        Ramp {
+            from_mps: vel_ned_mps
+                .dot(&d)
+                .max(setpoint_vel_ned_mps.dot(&d))
+                .max(0.0),
+            accel_mps2,
         }
     }
 }
@@ -165,11 +348,30 @@ pub struct CruiseProposal {
 pub struct Motion {
     pub pose: Pose,
     pub vel_ned_mps: Vec3,
+    /// The lidar's tilt, when known: a vehicle leaning into its acceleration sees the ground
+    /// (whose returns flight leaves out) nearer ahead than the lidar's range, so the brake
+    /// vouches for no more than [`Motion::sight_m`].
+    pub tilt: Option<Tilt>,
 }
 
 impl Motion {
     pub fn ground_speed_mps(&self) -> f64 {
         self.vel_ned_mps.xy().norm()
+    }
+
+    /// How far along the body angle `left_deg` the lidar sees before its beam comes within
+    /// the ground rule's clearance of the ground, metres (infinite when level, tilted up, or
+    /// the tilt is unknown): beyond it a missing return proves nothing.
+    pub fn sight_m(&self, left_deg: f64) -> f64 {
+        self.tilt.map_or(f64::INFINITY, |t| {
+            let drop_per_m = GroundFilter::drop_m(&t, left_deg, 1.0);
+            let above_m = t.height_m - GroundFilter::DEFAULT_CLEARANCE_M;
+            if drop_per_m > 1e-9 && above_m.is_finite() {
+                (above_m / drop_per_m).max(0.0)
+            } else {
+                f64::INFINITY
+            }
+        })
     }
     /// The direction of travel in the body frame (left positive, degrees), `None` when
     /// hovering (below 0.3 m/s the velocity's direction is noise).
@@ -187,35 +389,69 @@ impl CruiseDesign {
         1.0 / self.decision_hz
     }
 
-    /// Columns: every heading at every speed, speed-major (`speed * headings + heading`).
+    /// Columns: every heading at every speed, speed-major (`speed * headings + heading`); a
+    /// heading each when the clearance picks the speed.
     pub fn count(&self) -> usize {
-        self.headings_deg.len() * self.speeds_mps.len()
+        match self.speed {
+            SpeedChoice::Table => self.headings_deg.len() * self.speeds_mps.len(),
+            SpeedChoice::Clearance => self.headings_deg.len(),
+        }
     }
 
     /// `(heading change left-positive degrees, speed m/s)` of column `i` (out of range: the
-    /// first heading at the slowest speed).
+    /// first heading at the slowest speed; the clearance's columns: at the top speed).
     pub fn column(&self, i: usize) -> (f64, f64) {
         let h = self.headings_deg.len().max(1);
-        let s = (i / h).min(self.speeds_mps.len().saturating_sub(1));
-        (
-            self.headings_deg.get(i % h).copied().unwrap_or(0.0),
-            self.speeds_mps.get(s).copied().unwrap_or(0.0),
-        )
+        let s = match self.speed {
+            SpeedChoice::Table => (i / h).min(self.speeds_mps.len().saturating_sub(1)),
+            SpeedChoice::Clearance => 0,
+        };
+        let v = match self.speed {
+            SpeedChoice::Table => self.speeds_mps.get(s).copied().unwrap_or(0.0),
+            SpeedChoice::Clearance => self.top_speed_mps(),
+        };
+        (self.headings_deg.get(i % h).copied().unwrap_or(0.0), v)
     }
 
-    /// Column `i`'s command from a vehicle heading `yaw_rad` (NED).
-    pub fn command(&self, i: usize, yaw_rad: f64) -> CruiseCommand {
+    /// Column `i`'s command from a base heading `base_rad` (NED: the vehicle's yaw, or the
+    /// bearing to the goal, [`HeadingFrom`]).
+    pub fn command(&self, i: usize, base_rad: f64) -> CruiseCommand {
         let (h, v) = self.column(i);
         CruiseCommand {
-            heading_rad: wrap_pi(yaw_rad + ned_yaw_delta(h.to_radians())),
+            heading_rad: wrap_pi(base_rad + ned_yaw_delta(h.to_radians())),
             speed_mps: v,
         }
     }
 
-    /// A column's name for files and logs: `h+20@4` (heading change, speed).
+    /// What column `i` may fly, in the order the decision rule tries them: its one command,
+    /// or (the clearance picks the speed) its heading at every level, fastest first.
+    pub fn commands(&self, i: usize, base_rad: f64) -> Vec<CruiseCommand> {
+        let c = self.command(i, base_rad);
+        match self.speed {
+            SpeedChoice::Table => vec![c],
+            SpeedChoice::Clearance => {
+                let mut v = self.speeds_mps.clone();
+                v.sort_by(|a, b| b.total_cmp(a));
+                v.into_iter()
+                    .map(|speed_mps| CruiseCommand { speed_mps, ..c })
+                    .collect()
+            }
+        }
+    }
+
+    /// A column's name for files and logs: `h+20@4` (heading change from the vehicle's
+    /// heading, speed), `g+20` (from the goal's bearing) and `@fit` when the clearance picks
+    /// the speed.
     pub fn name(&self, i: usize) -> String {
         let (h, v) = self.column(i);
-        format!("h{h:+}@{v}")
+        let from = match self.heading_from {
+            HeadingFrom::Vehicle => "h",
+            HeadingFrom::Goal => "g",
+        };
+        match self.speed {
+            SpeedChoice::Table => format!("{from}{h:+}@{v}"),
+            SpeedChoice::Clearance => format!("{from}{h:+}@fit"),
+        }
     }
 
     /// The fastest speed a column asks for, m/s (what the vehicle must allow).
@@ -289,105 +525,5 @@ impl CruiseDesign {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use qavoid_sitl::contract::scan::Beam;
-
-    pub(crate) fn design() -> CruiseDesign {
-        CruiseDesign {
-            decision_hz: 5.0,
-            headings_deg: vec![0.0, 20.0, -20.0],
-            speeds_mps: vec![4.0, 1.5],
-            brake: Brake {
-                decel_mps2: 2.5,
-                latency_s: 0.35,
-                margin_m: 0.8,
-                half_width_m: 0.7,
-            },
-        }
-    }
-
-    #[test]
-    fn columns_are_headings_at_each_speed_and_commands_turn_left_positive() {
-        let d = design();
-        assert_eq!(d.count(), 6);
-        assert_eq!(d.column(4), (20.0, 1.5));
-        assert_eq!(d.name(2), "h-20@4");
-        // heading north, +20 left: NED heading -20°
-        let c = d.command(1, 0.0);
-        assert!((c.heading_rad + 20f64.to_radians()).abs() < 1e-12);
-        assert_eq!(c.speed_mps, 4.0);
-        let sp = c.setpoint_at(Vec3::new(0.0, 0.0, -2.0), 0.5, 0.1);
-        assert!(((sp.pos_ned_m - Vec3::new(0.0, 0.0, -2.0)).norm() - 2.4).abs() < 1e-12);
-        assert!((sp.vel_ned_mps.norm() - 4.0).abs() < 1e-12);
-        assert!(sp.pos_ned_m.y < 0.0 && sp.pos_ned_m.z == -2.0);
-    }
-
-    #[test]
-    fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
-        let b = design().brake;
-        // 4 m/s: 1.4 m of latency + 3.2 m of braking
-        assert!((b.stopping_m(4.0) - 4.6).abs() < 1e-12);
-        let scan = |g: f64, r: f64| Scan {
-            beams: vec![Beam {
-                angle_deg: g,
-                range_m: Some(r),
-            }],
-            max_range_m: 8.0,
-        };
-        assert!(b.blocking(&scan(0.0, 5.0), 0.0, 4.0).is_some());
-        assert!(b.blocking(&scan(0.0, 5.0), 0.0, 1.5).is_none());
-        assert!(b.blocking(&scan(0.0, 5.5), 0.0, 4.0).is_none());
-        // 3 m off to the side at 30°: outside the 0.7 m corridor
-        assert!(b.blocking(&scan(30.0, 3.0), 0.0, 4.0).is_none());
-        // ... but in the way of a 30° left travel
-        assert!(b.blocking(&scan(30.0, 3.0), 30.0, 4.0).is_some());
-        // hovering, a post nearer ahead than the margin blocks; one beside the body does not
-        assert!(b.blocking(&scan(0.0, 0.5), 0.0, 0.0).is_some());
-        assert!(b.blocking(&scan(90.0, 0.5), 0.0, 0.0).is_none());
-    }
-
-    #[test]
-    fn the_room_scan_subtracts_the_stopping_distance() {
-        let d = design();
-        let s = Scan {
-            beams: vec![
-                Beam {
-                    angle_deg: 0.0,
-                    range_m: Some(6.0),
-                },
-                Beam {
-                    angle_deg: 90.0,
-                    range_m: None,
-                },
-            ],
-            max_range_m: 8.0,
-        };
-        let mut out = Scan::default();
-        d.room_scan(&s, 4.0, &mut out);
-        assert!((out.beams[0].range_m.unwrap() - 1.4).abs() < 1e-12);
-        assert_eq!(out.beams[1].range_m, None);
-        d.room_scan(&s, 0.0, &mut out);
-        assert_eq!(out.beams[0].range_m, Some(6.0));
-    }
-
-    #[test]
-    fn bad_cruise_designs_name_the_field() {
-        let p = Path::new("cruise.toml");
-        let mut d = design();
-        d.speeds_mps = vec![4.0, 4.0];
-        let e = d.validate(p, "design.cruise").unwrap_err().to_string();
-        assert!(e.contains("design.cruise.speeds_mps[1]"), "{e}");
-        let mut d = design();
-        d.brake.decel_mps2 = 0.0;
-        let e = d.validate(p, "design.cruise").unwrap_err().to_string();
-        assert!(e.contains("design.cruise.brake.decel_mps2"), "{e}");
-        let mut d = design();
-        d.decision_hz = 0.0;
-        assert!(d
-            .validate(p, "design.cruise")
-            .unwrap_err()
-            .to_string()
-            .contains("decision_hz"));
-    }
-}
+#[path = "cruise_tests.rs"]
+mod tests;
