@@ -23,7 +23,7 @@ use crate::flight::feed::publish::Publisher;
 use crate::flight::feed::sample::{sample_of, EventView};
 use crate::flight::summary::{LatencyHistogram, Thinned};
 
-use super::codec;
+use super::codec::{self, Target};
 use super::connection::{Link, LinkError};
 use super::telemetry::AutopilotId;
 use crate::flight::mission::{
@@ -103,59 +103,29 @@ pub async fn fly_monitored(
     cfg: MissionConfig,
     policy: &mut (dyn Policy + Send),
     decision_log: Option<&Path>,
-    mut monitor: Option<&mut Publisher>,
+    monitor: Option<&mut Publisher>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<FlightReport, LinkError> {
-    let target = Link::target_of(&id);
-    let mut log = match decision_log {
-        Some(p) => {
-            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir).map_err(|source| LinkError::DecisionLog {
-                    path: dir.display().to_string(),
-                    source,
-                })?;
-            }
-            Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(
-                |source| LinkError::DecisionLog {
-                    path: p.display().to_string(),
-                    source,
-                },
-            )?))
-        }
-        None => None,
-    };
-    let mut mission = Mission::new(cfg);
-    let mut outputs = Vec::with_capacity(16);
-    let mut report = FlightReport {
-        outcome: Outcome::Failed {
-            reason: "not flown".into(),
-        },
-        stats: MissionStats::default(),
-        recent_decisions: std::collections::VecDeque::with_capacity(RECENT_DECISIONS),
-        first_decision: None,
-        shield_overrides_ne_m: Thinned::new(SHIELD_MARKS),
-        path_ned_m: Thinned::new(PATH_POINTS),
-        returns_ne_m: Thinned::new(RETURN_POINTS),
-        lidar_rejected: 0,
-        ground_dropped: 0,
-        tlog_records: None,
-        signing: None,
-        ignored_foreign: 0,
-        sense_to_act_us: LatencyHistogram::default(),
-        closest_return_m: None,
+    let mut run = FlightLoop {
+        target: Link::target_of(&id),
+        log: open_decision_log(decision_log)?,
+        mission: Mission::new(cfg),
+        outputs: Vec::with_capacity(16),
+        report: FlightReport::not_flown(),
+        monitor,
+        interrupted: false,
+        last_path_s: f64::NEG_INFINITY,
+        last_mode: String::new(),
+        last_armed: None,
+        stepped: (f64::NEG_INFINITY, f64::NEG_INFINITY),
+        last_seen_rx_s: None,
+        link,
+        id,
     };
     let mut tick = tokio::time::interval(Duration::from_secs_f64(TICK_PERIOD_S));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     tokio::pin!(shutdown);
-    let mut interrupted = false;
-    let mut last_path_s = f64::NEG_INFINITY;
-    let mut last_mode = String::new();
-    let mut last_armed = None;
-    let shared = link.shared.clone();
-    // When the mission was last stepped: (wall, vehicle) seconds.
-    let mut stepped = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-    // The receipt time of the newest scan the previous step saw (a scan is fresh once).
-    let mut last_seen_rx_s: Option<f64> = None;
+    let shared = run.link.shared.clone();
     loop {
         let mut by_lidar = false;
         let mut forced = false;
@@ -163,90 +133,175 @@ pub async fn fly_monitored(
             _ = shared.lidar_notify.notified() => by_lidar = true,
             _ = shared.clock_notify.notified() => {}
             _ = tick.tick() => {}
-            _ = &mut shutdown, if !interrupted => {
-                interrupted = true;
+            _ = &mut shutdown, if !run.interrupted => {
+                run.interrupted = true;
                 forced = true;
             }
         }
-        // The wall clock (link loss, the monitor's rate) and the vehicle's (everything else).
-        let wall = shared.now_s();
-        let now;
-        outputs.clear();
-        let armed;
-        let lidar_rx_s;
-        let fresh;
-        {
-            let mut t = shared.telemetry();
-            now = t.vehicle_now_s(wall);
-            // Besides every lidar message, a step per tick of either clock: 40 Hz of the
-            // vehicle's time at any speed-up, and of the wall's when the vehicle falls silent.
-            let due = |last: f64, at: f64| at - last >= TICK_PERIOD_S - 1e-9;
-            if !(by_lidar || forced || due(stepped.0, wall) || due(stepped.1, now)) {
-                continue;
-            }
-            stepped = (wall, now);
-            lidar_rx_s = t.lidar_rx_s;
-            fresh = lidar_rx_s.is_some() && lidar_rx_s != last_seen_rx_s;
-            last_seen_rx_s = lidar_rx_s;
-            t.refresh_scan(wall);
-            let inp = t.inputs(wall, interrupted);
-            mission.step(&inp, policy, &mut outputs);
-            armed = t.status.armed;
-            if t.status.mode_name != last_mode || last_armed != Some(armed) {
-                if t.heartbeat_s.is_some() {
-                    tracing::info!(
-                        "vehicle: mode {}, {}",
-                        t.status.mode_name,
-                        if armed { "armed" } else { "disarmed" }
-                    );
-                }
-                last_mode = t.status.mode_name.clone();
-                last_armed = Some(armed);
-            }
-            if let Some((pose, _)) = t.pose(wall) {
-                if now - last_path_s >= PATH_SAMPLE_S && mission.in_control() {
-                    report.path_ned_m.push(pose.pos_ned_m);
-                    last_path_s = now;
-                }
-            }
-            report.lidar_rejected = t.lidar.rejected;
-            report.ground_dropped = t.ground_dropped;
-            report.ignored_foreign = t.ignored_foreign;
-            // The returns seen at each decision, placed in the world.
-            if outputs
-                .iter()
-                .any(|o| matches!(o, Output::Event(Event::Decision(_))))
-            {
-                if let Some((pose, _)) = t.pose(wall) {
-                    push_returns(&t.scan, &pose, &mut report.returns_ne_m);
-                }
-            }
-        }
+        let Some(step) = run.step_mission(by_lidar || forced, policy) else {
+            continue;
+        };
         // Setpoints and commands go on the wire first: logging a decision is not on the
         // sense-to-act path.
-        let decided = outputs
+        run.send_outputs(&step).await?;
+        if by_lidar && run.mission.in_control() {
+            run.note_closest_return();
+        }
+        run.record_events(step.now);
+        run.publish(&step);
+        if let Some(outcome) = run.mission.outcome() {
+            run.report.outcome = outcome.clone();
+            break;
+        }
+    }
+    run.report.stats = run.mission.stats.clone();
+    if let Some(mut w) = run.log {
+        let _ = w.flush();
+    }
+    run.report.tlog_records = run.link.flush_tlog();
+    run.report.signing = run.link.signing_counts();
+    Ok(run.report)
+}
+
+/// The decision log's file, its folder made (`None`: no log asked for).
+fn open_decision_log(
+    path: Option<&Path>,
+) -> Result<Option<std::io::BufWriter<std::fs::File>>, LinkError> {
+    let Some(p) = path else { return Ok(None) };
+    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| LinkError::DecisionLog {
+            path: dir.display().to_string(),
+            source,
+        })?;
+    }
+    let file = std::fs::File::create(p).map_err(|source| LinkError::DecisionLog {
+        path: p.display().to_string(),
+        source,
+    })?;
+    Ok(Some(std::io::BufWriter::new(file)))
+}
+
+/// What one step of the mission saw: the clocks, the arming, and the scan it read.
+struct Step {
+    /// The wall clock (link loss, the monitor's rate), seconds.
+    wall: f64,
+    /// The vehicle's clock (everything else), seconds.
+    now: f64,
+    armed: bool,
+    /// The receipt time of the newest scan, seconds of the wall clock.
+    lidar_rx_s: Option<f64>,
+    /// This step is the first to see that scan.
+    fresh: bool,
+    /// The step made a decision.
+    decided: bool,
+}
+
+/// The pilot's state between the steps of one flight.
+struct FlightLoop<'m> {
+    link: Arc<Link>,
+    id: AutopilotId,
+    target: Target,
+    log: Option<std::io::BufWriter<std::fs::File>>,
+    mission: Mission,
+    outputs: Vec<Output>,
+    report: FlightReport,
+    monitor: Option<&'m mut Publisher>,
+    /// Ctrl-C was pressed: the mission holds or lands.
+    interrupted: bool,
+    last_path_s: f64,
+    last_mode: String,
+    last_armed: Option<bool>,
+    /// When the mission was last stepped: (wall, vehicle) seconds.
+    stepped: (f64, f64),
+    /// The receipt time of the newest scan the previous step saw (a scan is fresh once).
+    last_seen_rx_s: Option<f64>,
+}
+
+impl FlightLoop<'_> {
+    /// Steps the mission if it is due (`woken`: a lidar message or Ctrl-C, always due) and
+    /// records what the telemetry showed; `None`: not due yet.
+    fn step_mission(&mut self, woken: bool, policy: &mut (dyn Policy + Send)) -> Option<Step> {
+        let wall = self.link.shared.now_s();
+        self.outputs.clear();
+        let mut t = self.link.shared.telemetry();
+        let now = t.vehicle_now_s(wall);
+        // Besides every lidar message, a step per tick of either clock: 40 Hz of the
+        // vehicle's time at any speed-up, and of the wall's when the vehicle falls silent.
+        let due = |last: f64, at: f64| at - last >= TICK_PERIOD_S - 1e-9;
+        if !(woken || due(self.stepped.0, wall) || due(self.stepped.1, now)) {
+            return None;
+        }
+        self.stepped = (wall, now);
+        let lidar_rx_s = t.lidar_rx_s;
+        let fresh = lidar_rx_s.is_some() && lidar_rx_s != self.last_seen_rx_s;
+        self.last_seen_rx_s = lidar_rx_s;
+        t.refresh_scan(wall);
+        let inp = t.inputs(wall, self.interrupted);
+        self.mission.step(&inp, policy, &mut self.outputs);
+        let armed = t.status.armed;
+        if t.status.mode_name != self.last_mode || self.last_armed != Some(armed) {
+            if t.heartbeat_s.is_some() {
+                tracing::info!(
+                    "vehicle: mode {}, {}",
+                    t.status.mode_name,
+                    if armed { "armed" } else { "disarmed" }
+                );
+            }
+            self.last_mode = t.status.mode_name.clone();
+            self.last_armed = Some(armed);
+        }
+        if let Some((pose, _)) = t.pose(wall) {
+            if now - self.last_path_s >= PATH_SAMPLE_S && self.mission.in_control() {
+                self.report.path_ned_m.push(pose.pos_ned_m);
+                self.last_path_s = now;
+            }
+        }
+        self.report.lidar_rejected = t.lidar.rejected;
+        self.report.ground_dropped = t.ground_dropped;
+        self.report.ignored_foreign = t.ignored_foreign;
+        let decided = self
+            .outputs
             .iter()
             .any(|o| matches!(o, Output::Event(Event::Decision(_))));
+        // The returns seen at each decision, placed in the world.
+        if decided {
+            if let Some((pose, _)) = t.pose(wall) {
+                push_returns(&t.scan, &pose, &mut self.report.returns_ne_m);
+            }
+        }
+        Some(Step {
+            wall,
+            now,
+            armed,
+            lidar_rx_s,
+            fresh,
+            decided,
+        })
+    }
+
+    /// Puts the step's setpoints and commands on the wire, timing sense-to-act.
+    async fn send_outputs(&mut self, step: &Step) -> Result<(), LinkError> {
         let mut timed = false;
-        let ms = (now * 1000.0) as u32;
-        for o in &outputs {
-            let setpoint = match o {
-                Output::Setpoint(p) => Some(codec::position_target(p, ms, target)),
-                Output::Cruise(sp) => Some(codec::position_velocity_target(sp, ms, target)),
-                _ => None,
-            };
+        let ms = (step.now * 1000.0) as u32;
+        let target = self.target;
+        for o in &self.outputs {
             match o {
                 Output::Setpoint(_) | Output::Cruise(_) => {
-                    if let Some(msg) = &setpoint {
-                        link.send(msg).await?;
-                    }
+                    let msg = match o {
+                        Output::Setpoint(p) => codec::position_target(p, ms, target),
+                        Output::Cruise(sp) => codec::position_velocity_target(sp, ms, target),
+                        _ => unreachable!("matched as a setpoint"),
+                    };
+                    self.link.send(&msg).await?;
                     // Timed when the decision read a scan this very step is the first to see
                     // (the lidar's own step, or a clock tick that came just before it): the
                     // path from the lidar message to the setpoint, not a wait for a pose.
-                    if let (true, true, false, Some(rx_s)) = (decided, fresh, timed, lidar_rx_s) {
-                        let us = (shared.now_s() - rx_s) * 1e6;
-                        report.sense_to_act_us.record(us);
-                        if let Some(p) = monitor.as_deref_mut() {
+                    if let (true, true, false, Some(rx_s)) =
+                        (step.decided, step.fresh, timed, step.lidar_rx_s)
+                    {
+                        let us = (self.link.shared.now_s() - rx_s) * 1e6;
+                        self.report.sense_to_act_us.record(us);
+                        if let Some(p) = self.monitor.as_deref_mut() {
                             p.latency(us);
                         }
                         timed = true;
@@ -254,63 +309,38 @@ pub async fn fly_monitored(
                 }
                 Output::Command(c) => {
                     tracing::debug!("command: {c:?}");
-                    link.send(&codec::encode_command(c, id.kind, armed, target))
-                        .await?;
+                    let msg = codec::encode_command(c, self.id.kind, step.armed, target);
+                    self.link.send(&msg).await?;
                 }
                 Output::Event(Event::Progress { message }) => {
-                    link.send(&codec::status_text(message)).await?;
+                    self.link.send(&codec::status_text(message)).await?;
                 }
                 Output::Event(_) => {}
             }
         }
-        if by_lidar && mission.in_control() {
-            let nearest = crate::flight::sense::perception::min_range(&shared.telemetry().scan);
-            report.closest_return_m = match (report.closest_return_m, nearest) {
-                (Some(a), Some(b)) => Some(a.min(b)),
-                (a, b) => a.or(b),
-            };
-        }
-        for o in &outputs {
+        Ok(())
+    }
+
+    /// The nearest return of the flight so far, from the scan a lidar message just made.
+    fn note_closest_return(&mut self) {
+        let nearest =
+            crate::flight::sense::perception::min_range(&self.link.shared.telemetry().scan);
+        self.report.closest_return_m = match (self.report.closest_return_m, nearest) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+    }
+
+    /// The step's events: said, kept in the report, shown on the monitor, logged.
+    fn record_events(&mut self, now: f64) {
+        for o in &self.outputs {
             let Output::Event(e) = o else { continue };
             if let Event::Decision(d) = e {
-                tracing::debug!(
-                    "decision {:>3}: pos ({:6.2}, {:6.2}) yaw {:6.1}° state {:04} {:>7} -> {:<13} nearest {}",
-                    d.decision,
-                    d.pose.pos_ned_m.x,
-                    d.pose.pos_ned_m.y,
-                    d.pose.yaw_rad.to_degrees(),
-                    d.state_id,
-                    d.greedy_action,
-                    d.action,
-                    d.scan
-                        .nearest_m
-                        .map_or("-".to_string(), |r| format!("{r:.2} m"))
-                );
-                if d.shield_override {
-                    report
-                        .shield_overrides_ne_m
-                        .push(Vec2::new(d.pose.pos_ned_m.x, d.pose.pos_ned_m.y));
-                    if let Some(p) = monitor.as_deref_mut() {
-                        p.event(EventView {
-                            t_s: now,
-                            kind: "shield",
-                            text: format!(
-                                "shield: decision {} flew {} instead of the table's {}",
-                                d.decision, d.action, d.greedy_action
-                            ),
-                        });
-                    }
-                }
-                if report.first_decision.is_none() {
-                    report.first_decision = Some((**d).clone());
-                }
-                if report.recent_decisions.len() >= RECENT_DECISIONS {
-                    report.recent_decisions.pop_front();
-                }
-                report.recent_decisions.push_back((**d).clone());
+                record_decision(&mut self.report, self.monitor.as_deref_mut(), now, d);
             } else {
                 say(e);
-                if let (Some(p), Some((kind, text, _))) = (monitor.as_deref_mut(), describe(e)) {
+                if let (Some(p), Some((kind, text, _))) = (self.monitor.as_deref_mut(), describe(e))
+                {
                     p.event(EventView {
                         t_s: now,
                         kind,
@@ -318,36 +348,96 @@ pub async fn fly_monitored(
                     });
                 }
             }
-            if let Some(w) = log.as_mut() {
+            if let Some(w) = self.log.as_mut() {
                 write_event(w, now, e);
             }
         }
-        if let Some(p) = monitor.as_deref_mut() {
-            if p.due(now) || decided {
+    }
+
+    /// A sample for the monitor when one is due (and at every decision).
+    fn publish(&mut self, step: &Step) {
+        if let Some(p) = self.monitor.as_deref_mut() {
+            if p.due(step.now) || step.decided {
                 p.publish(sample_of(
-                    &shared.telemetry(),
-                    wall,
-                    mission.phase_name(),
-                    report.recent_decisions.back().cloned(),
-                    Some(mission.stats.clone()),
+                    &self.link.shared.telemetry(),
+                    step.wall,
+                    self.mission.phase_name(),
+                    self.report.recent_decisions.back().cloned(),
+                    Some(self.mission.stats.clone()),
                 ));
             }
         }
-        if let Some(outcome) = mission.outcome() {
-            report.outcome = outcome.clone();
-            break;
+    }
+}
+
+/// One decision: its debug line, a shield mark (and a monitor event) where the shield
+/// overrode the table, the first and the recent decisions of the report.
+fn record_decision(
+    report: &mut FlightReport,
+    monitor: Option<&mut Publisher>,
+    now: f64,
+    d: &DecisionRecord,
+) {
+    tracing::debug!(
+        "decision {:>3}: pos ({:6.2}, {:6.2}) yaw {:6.1}° state {:04} {:>7} -> {:<13} nearest {}",
+        d.decision,
+        d.pose.pos_ned_m.x,
+        d.pose.pos_ned_m.y,
+        d.pose.yaw_rad.to_degrees(),
+        d.state_id,
+        d.greedy_action,
+        d.action,
+        d.scan
+            .nearest_m
+            .map_or("-".to_string(), |r| format!("{r:.2} m"))
+    );
+    if d.shield_override {
+        report
+            .shield_overrides_ne_m
+            .push(Vec2::new(d.pose.pos_ned_m.x, d.pose.pos_ned_m.y));
+        if let Some(p) = monitor {
+            p.event(EventView {
+                t_s: now,
+                kind: "shield",
+                text: format!(
+                    "shield: decision {} flew {} instead of the table's {}",
+                    d.decision, d.action, d.greedy_action
+                ),
+            });
         }
     }
-    report.stats = mission.stats.clone();
-    if let Some(mut w) = log {
-        let _ = w.flush();
+    if report.first_decision.is_none() {
+        report.first_decision = Some(d.clone());
     }
-    report.tlog_records = link.flush_tlog();
-    report.signing = link.signing_counts();
-    Ok(report)
+    if report.recent_decisions.len() >= RECENT_DECISIONS {
+        report.recent_decisions.pop_front();
+    }
+    report.recent_decisions.push_back(d.clone());
 }
 
 impl FlightReport {
+    /// The report before the flight: nothing flown, nothing seen.
+    fn not_flown() -> Self {
+        FlightReport {
+            outcome: Outcome::Failed {
+                reason: "not flown".into(),
+            },
+            stats: MissionStats::default(),
+            recent_decisions: std::collections::VecDeque::with_capacity(RECENT_DECISIONS),
+            first_decision: None,
+            shield_overrides_ne_m: Thinned::new(SHIELD_MARKS),
+            path_ned_m: Thinned::new(PATH_POINTS),
+            returns_ne_m: Thinned::new(RETURN_POINTS),
+            lidar_rejected: 0,
+            ground_dropped: 0,
+            tlog_records: None,
+            signing: None,
+            ignored_foreign: 0,
+            sense_to_act_us: LatencyHistogram::default(),
+            closest_return_m: None,
+        }
+    }
+
     /// The `q` quantile (0..=1) of the sense-to-act times, microseconds, good to 12 %
     /// (exact at 0 and 1); `None`: no lidar-triggered decision was made.
     pub fn sense_to_act_quantile_us(&self, q: f64) -> Option<f64> {

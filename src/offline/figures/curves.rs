@@ -2,9 +2,12 @@
 
 use std::path::Path;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::draw::{render, FigureError, FONT};
+use super::draw::{
+    episode_chart, line_swatch, render, series_legend, DrawResult, FigureError, FONT,
+};
 use crate::offline::record::EpisodeLog;
 
 /// Trailing moving average over `w` values.
@@ -29,99 +32,83 @@ const MA_WINDOW: usize = 20;
 pub fn training_curves(png: &Path, log: &[EpisodeLog], title: &str) -> Result<(), FigureError> {
     let rewards: Vec<f64> = log.iter().map(|e| e.reward).collect();
     let steps: Vec<f64> = log.iter().map(|e| e.steps as f64).collect();
-    let ra = moving_average(&rewards, MA_WINDOW);
-    let sa = moving_average(&steps, MA_WINDOW);
-    let n = log.len().max(1) as f64;
-    let rmin = rewards.iter().copied().fold(0.0, f64::min);
-    let rmax = rewards.iter().copied().fold(1.0, f64::max);
-    let smax = steps.iter().copied().fold(1.0, f64::max);
-    macro_rules! draw {
-        ($root:expr) => {{
-            let root = $root;
-            root.fill(&WHITE)?;
-            let root = root.titled(
-                &format!("Fig. 8 - training: {title}"),
-                (FONT, 22).into_font(),
-            )?;
-            let (top, bottom) = root.split_vertically((50).percent());
-            let mut c = ChartBuilder::on(&top)
-                .margin(12)
-                .x_label_area_size(36)
-                .y_label_area_size(60)
-                .build_cartesian_2d(0f64..n, (rmin - 2.0)..(rmax + 1.0))?;
-            c.configure_mesh()
-                .x_desc("episode")
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .y_label_formatter(&|y| format!("{y:.0}"))
-                .y_desc("episode reward")
-                .label_style((FONT, 14))
-                .axis_desc_style((FONT, 16))
-                .draw()?;
-            c.draw_series(LineSeries::new(
-                rewards.iter().enumerate().map(|(i, r)| (i as f64, *r)),
-                RGBColor(150, 180, 230).stroke_width(1),
-            ))?
-            .label("episode reward")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(150, 180, 230)));
-            c.draw_series(LineSeries::new(
-                ra.iter().enumerate().map(|(i, r)| (i as f64, *r)),
-                BLUE.stroke_width(3),
-            ))?
+    let curves = Training {
+        ra: moving_average(&rewards, MA_WINDOW),
+        sa: moving_average(&steps, MA_WINDOW),
+        n: log.len().max(1) as f64,
+        rmin: rewards.iter().copied().fold(0.0, f64::min),
+        rmax: rewards.iter().copied().fold(1.0, f64::max),
+        smax: steps.iter().copied().fold(1.0, f64::max),
+        rewards,
+        steps,
+        log,
+        title,
+    };
+    render(png, (1200, 800), |r| curves.draw(r), |r| curves.draw(r))
+}
+
+/// What Fig. 8 shows: the per-episode series, their moving averages and ranges.
+struct Training<'a> {
+    log: &'a [EpisodeLog],
+    title: &'a str,
+    rewards: Vec<f64>,
+    steps: Vec<f64>,
+    ra: Vec<f64>,
+    sa: Vec<f64>,
+    n: f64,
+    rmin: f64,
+    rmax: f64,
+    smax: f64,
+}
+
+/// `ys` against their index, as chart points.
+fn indexed(ys: &[f64]) -> impl Iterator<Item = (f64, f64)> + '_ {
+    ys.iter().enumerate().map(|(i, y)| (i as f64, *y))
+}
+
+impl Training<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE)?;
+        let root = root.titled(
+            &format!("Fig. 8 - training: {}", self.title),
+            (FONT, 22).into_font(),
+        )?;
+        let (top, bottom) = root.split_vertically((50).percent());
+        let y = (self.rmin - 2.0)..(self.rmax + 1.0);
+        let mut c = episode_chart(&top, self.n, y, "episode reward", 16)?;
+        let light = RGBColor(150, 180, 230);
+        c.draw_series(LineSeries::new(
+            indexed(&self.rewards),
+            light.stroke_width(1),
+        ))?
+        .label("episode reward")
+        .legend(line_swatch(light));
+        c.draw_series(LineSeries::new(indexed(&self.ra), BLUE.stroke_width(3)))?
             .label(format!("moving average ({MA_WINDOW})"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(3)));
-            c.configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .label_font((FONT, 14))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()?;
-            let mut c = ChartBuilder::on(&bottom)
-                .margin(12)
-                .x_label_area_size(36)
-                .y_label_area_size(60)
-                .build_cartesian_2d(0f64..n, 0f64..(smax + 1.0))?;
-            c.configure_mesh()
-                .x_desc("episode")
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .y_label_formatter(&|y| format!("{y:.0}"))
-                .y_desc("steps per episode")
-                .label_style((FONT, 14))
-                .axis_desc_style((FONT, 16))
-                .draw()?;
-            c.draw_series(LineSeries::new(
-                steps.iter().enumerate().map(|(i, r)| (i as f64, *r)),
-                RGBColor(150, 210, 150).stroke_width(1),
-            ))?
+            .legend(line_swatch(BLUE.stroke_width(3)));
+        series_legend(&mut c, SeriesLabelPosition::LowerRight)?;
+        let y = 0f64..(self.smax + 1.0);
+        let mut c = episode_chart(&bottom, self.n, y, "steps per episode", 16)?;
+        let (light, dark) = (RGBColor(150, 210, 150), RGBColor(0, 120, 0));
+        c.draw_series(LineSeries::new(indexed(&self.steps), light.stroke_width(1)))?
             .label("steps")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(150, 210, 150)));
-            c.draw_series(LineSeries::new(
-                sa.iter().enumerate().map(|(i, r)| (i as f64, *r)),
-                RGBColor(0, 120, 0).stroke_width(3),
-            ))?
+            .legend(line_swatch(light));
+        c.draw_series(LineSeries::new(indexed(&self.sa), dark.stroke_width(3)))?
             .label(format!("moving average ({MA_WINDOW})"))
-            .legend(|(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 20, y)],
-                    RGBColor(0, 120, 0).stroke_width(3),
-                )
-            });
-            c.draw_series(
-                log.iter()
-                    .filter(|e| e.collided || e.contact)
-                    .map(|e| Cross::new((e.episode as f64, e.steps as f64), 3, RED)),
-            )?
-            .label("ended in a collision")
-            .legend(|(x, y)| Cross::new((x + 10, y), 3, RED));
-            c.configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .label_font((FONT, 14))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()?;
-            Ok(())
-        }};
+            .legend(line_swatch(dark.stroke_width(3)));
+        c.draw_series(
+            self.log
+                .iter()
+                .filter(|e| e.collided || e.contact)
+                .map(|e| Cross::new((e.episode as f64, e.steps as f64), 3, RED)),
+        )?
+        .label("ended in a collision")
+        .legend(|(x, y)| Cross::new((x + 10, y), 3, RED));
+        series_legend(&mut c, SeriesLabelPosition::LowerRight)
     }
-    render(png, (1200, 800), |r| draw!(r), |r| draw!(r))
 }
 
 /// Fig. 8 over several seeds: each seed's 20-episode moving average of the episode reward (top)
@@ -152,89 +139,74 @@ pub fn seeds_curves(
             .collect();
         v.iter().sum::<f64>() / v.len().max(1) as f64
     };
-    let mean_r: Vec<f64> = (0..n).map(|k| mean(k, false)).collect();
-    let mean_s: Vec<f64> = (0..n).map(|k| mean(k, true)).collect();
     let smax = ma
         .iter()
         .flat_map(|m| m.2.iter().copied())
         .fold(1.0, f64::max);
-    macro_rules! draw {
-        ($root:expr) => {{
-            let root = $root;
-            root.fill(&WHITE)?;
-            let root = root.titled(
-                &format!("Fig. 8 over seeds - training: {title}"),
-                (FONT, 22).into_font(),
-            )?;
-            let (top, bottom) = root.split_vertically((50).percent());
-            for (area, series, mean, ylo, yhi, ydesc, col) in [
-                (
-                    &top,
-                    1usize,
-                    &mean_r,
-                    -101.0,
-                    5.0,
-                    "episode reward (moving average 20)",
-                    BLUE,
-                ),
-                (
-                    &bottom,
-                    2usize,
-                    &mean_s,
-                    0.0,
-                    smax + 1.0,
-                    "steps per episode (moving average 20)",
-                    RGBColor(0, 120, 0),
-                ),
-            ] {
-                let mut c = ChartBuilder::on(area)
-                    .margin(12)
-                    .x_label_area_size(36)
-                    .y_label_area_size(60)
-                    .build_cartesian_2d(0f64..n as f64, ylo..yhi)?;
-                c.configure_mesh()
-                    .x_desc("episode")
-                    .y_desc(ydesc)
-                    .x_label_formatter(&|x| format!("{x:.0}"))
-                    .y_label_formatter(&|y| format!("{y:.0}"))
-                    .label_style((FONT, 14))
-                    .axis_desc_style((FONT, 15))
-                    .draw()?;
-                for m in &ma {
-                    let v = if series == 1 { &m.1 } else { &m.2 };
-                    c.draw_series(LineSeries::new(
-                        v.iter().enumerate().map(|(i, y)| (i as f64, *y)),
-                        col.mix(0.25).stroke_width(1),
-                    ))?;
-                }
-                c.draw_series(LineSeries::new(
-                    mean.iter().enumerate().map(|(i, y)| (i as f64, *y)),
-                    col.stroke_width(3),
-                ))?
-                .label(format!("mean of {} seeds", ma.len()))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3))
-                });
-                c.draw_series(std::iter::once(PathElement::new(
-                    vec![(0.0, ylo), (0.0, ylo)],
-                    col.mix(0.25),
-                )))?
-                .label("one seed")
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.mix(0.25)));
-                c.configure_series_labels()
-                    .position(SeriesLabelPosition::LowerRight)
-                    .label_font((FONT, 14))
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .draw()?;
-            }
-            Ok(())
-        }};
-    }
-    render(png, (1200, 800), |r| draw!(r), |r| draw!(r))
+    let reward = SeedsPanel {
+        seeds: ma.iter().map(|m| m.1.as_slice()).collect(),
+        mean: (0..n).map(|k| mean(k, false)).collect(),
+        y: -101.0..5.0,
+        y_desc: "episode reward (moving average 20)",
+        colour: BLUE,
+    };
+    let steps = SeedsPanel {
+        seeds: ma.iter().map(|m| m.2.as_slice()).collect(),
+        mean: (0..n).map(|k| mean(k, true)).collect(),
+        y: 0.0..smax + 1.0,
+        y_desc: "steps per episode (moving average 20)",
+        colour: RGBColor(0, 120, 0),
+    };
+    let title = format!("Fig. 8 over seeds - training: {title}");
+    let n = n as f64;
+    render(
+        png,
+        (1200, 800),
+        |r| seeds_figure(r, &title, n, [&reward, &steps]),
+        |r| seeds_figure(r, &title, n, [&reward, &steps]),
+    )
 }
 
-/// A diverging colour for a Q value: red for negative (scaled by `neg`), green for positive
+/// One panel of the seeds figure: each seed's curve, their mean, the range and the colour.
+struct SeedsPanel<'a> {
+    seeds: Vec<&'a [f64]>,
+    mean: Vec<f64>,
+    y: std::ops::Range<f64>,
+    y_desc: &'static str,
+    colour: RGBColor,
+}
+
+fn seeds_figure<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    n: f64,
+    panels: [&SeedsPanel<'_>; 2],
+) -> DrawResult<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let root = root.titled(title, (FONT, 22).into_font())?;
+    let (top, bottom) = root.split_vertically((50).percent());
+    for (area, p) in [(&top, panels[0]), (&bottom, panels[1])] {
+        let col = p.colour;
+        let mut c = episode_chart(area, n, p.y.clone(), p.y_desc, 15)?;
+        for v in &p.seeds {
+            c.draw_series(LineSeries::new(indexed(v), col.mix(0.25).stroke_width(1)))?;
+        }
+        c.draw_series(LineSeries::new(indexed(&p.mean), col.stroke_width(3)))?
+            .label(format!("mean of {} seeds", p.seeds.len()))
+            .legend(line_swatch(col.stroke_width(3)));
+        c.draw_series(std::iter::once(PathElement::new(
+            vec![(0.0, p.y.start), (0.0, p.y.start)],
+            col.mix(0.25),
+        )))?
+        .label("one seed")
+        .legend(line_swatch(col.mix(0.25)));
+        series_legend(&mut c, SeriesLabelPosition::LowerRight)?;
+    }
+    Ok(())
+}
 
 #[cfg(test)]
 mod tests {

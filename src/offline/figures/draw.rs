@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -60,4 +61,59 @@ pub(crate) fn render(
     }
     qavoid_sitl::contract::config::write_atomic(&svg_path, svg.as_bytes())
         .map_err(|e| err(&svg_path, &e))
+}
+
+/// A chart over plain metres/episodes/seconds (`f64` on both axes).
+pub(crate) type Chart<'c, DB> = ChartContext<'c, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The series legend every figure draws: the font, a white box with a black border, at `pos`.
+pub(crate) fn series_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    c: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+) -> DrawResult<()>
+where
+    DB::ErrorType: 'static,
+{
+    c.configure_series_labels()
+        .position(pos)
+        .label_font((FONT, 14))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
+/// A line swatch for a legend entry: 20 pixels of `style`.
+pub(crate) fn line_swatch<S: Into<ShapeStyle> + Copy>(
+    style: S,
+) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style)
+}
+
+/// A chart of a value per episode on `area`: episodes `0..n` across, `y` up, the mesh
+/// labelled as whole numbers (`desc_size`: the axis descriptions' font size).
+pub(crate) fn episode_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    n: f64,
+    y: std::ops::Range<f64>,
+    y_desc: &str,
+    desc_size: u32,
+) -> DrawResult<Chart<'a, DB>>
+where
+    DB::ErrorType: 'static,
+{
+    let mut c = ChartBuilder::on(area)
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..n, y)?;
+    c.configure_mesh()
+        .x_desc("episode")
+        .y_desc(y_desc)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.0}"))
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, desc_size))
+        .draw()?;
+    Ok(c)
 }

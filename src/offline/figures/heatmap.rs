@@ -9,6 +9,8 @@ use crate::flight::policy::actions::Action;
 use crate::flight::policy::table::DesignTable;
 use crate::flight::sense::perception::State;
 
+/// A diverging colour for a Q value: red for negative (scaled by `neg`), green for positive
+/// (scaled by `pos`), white at 0.
 fn q_colour(q: f64, pos: f64, neg: f64) -> RGBColor {
     let mix = |t: f64, c: (f64, f64, f64)| {
         let t = t.clamp(0.0, 1.0);

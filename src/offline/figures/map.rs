@@ -3,13 +3,16 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use qavoid_sitl::world::{Obstacle, World};
 
-use super::draw::{render, FigureError, FONT};
+use super::draw::{render, DrawResult, FigureError, FONT};
 use crate::offline::record::Trajectory;
 
+/// The outline of an obstacle at flight height, as `(east, north)` points (plot x, y).
 fn obstacle_outline(o: &Obstacle) -> Vec<(f64, f64)> {
     match o {
         Obstacle::Cylinder {
@@ -85,173 +88,215 @@ pub fn world_map(
 ) -> Result<(), FigureError> {
     let b = world.bounds;
     let pad = 1.0;
-    let (e0, e1, n0, n1) = (
-        b.east_min_m - pad,
-        b.east_max_m + pad,
-        b.north_min_m - pad,
-        b.north_max_m + pad,
-    );
+    let map = Map {
+        world,
+        trajectories,
+        lidar_points_ne_m,
+        title,
+        east_m: (b.east_min_m - pad)..(b.east_max_m + pad),
+        north_m: (b.north_min_m - pad)..(b.north_max_m + pad),
+    };
     // Equal scale on both axes: size the plot area to the world's aspect ratio.
     let plot_w = 900.0;
-    let plot_h = (plot_w * (n1 - n0) / (e1 - e0)).clamp(300.0, 1400.0);
+    let plot_h = (plot_w * (map.north_m.end - map.north_m.start)
+        / (map.east_m.end - map.east_m.start))
+        .clamp(300.0, 1400.0);
     let size = (plot_w as u32 + 300, plot_h as u32 + 110);
-    let sp = world.spawn;
-    macro_rules! draw {
-        ($root:expr) => {{
-            let root = $root;
-            root.fill(&WHITE)?;
-            let root = root.titled(&format!("Fig. 10 - {title}"), (FONT, 20).into_font())?;
-            let mut c = ChartBuilder::on(&root)
-                .margin(10)
-                .margin_right(240)
-                .x_label_area_size(40)
-                .y_label_area_size(50)
-                .build_cartesian_2d(e0..e1, n0..n1)?;
-            c.configure_mesh()
-                .x_desc("east (m)")
-                .y_desc("north (m)")
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .y_label_formatter(&|y| format!("{y:.0}"))
-                .label_style((FONT, 14))
-                .axis_desc_style((FONT, 16))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()?;
-            c.draw_series(std::iter::once(Rectangle::new(
-                [
-                    (sp.east_min_m, sp.north_min_m),
-                    (sp.east_max_m, sp.north_max_m),
-                ],
-                RGBColor(255, 235, 150).mix(0.5).filled(),
-            )))?
-            .label("spawn region")
-            .legend(|(x, y)| {
-                Rectangle::new(
-                    [(x, y - 5), (x + 20, y + 5)],
-                    RGBColor(255, 235, 150).filled(),
-                )
-            });
-            c.draw_series(std::iter::once(Rectangle::new(
-                [(b.east_min_m, b.north_min_m), (b.east_max_m, b.north_max_m)],
-                BLACK.stroke_width(1),
-            )))?;
-            c.draw_series(
-                world
-                    .obstacles
-                    .iter()
-                    .map(|o| Polygon::new(obstacle_outline(o), RGBColor(90, 90, 90).filled())),
-            )?
-            .label("obstacle")
-            .legend(|(x, y)| {
-                Rectangle::new([(x, y - 5), (x + 20, y + 5)], RGBColor(90, 90, 90).filled())
-            });
-            if !lidar_points_ne_m.is_empty() {
-                c.draw_series(
-                    lidar_points_ne_m
-                        .iter()
-                        .map(|p| Circle::new((p[1], p[0]), 2, RGBColor(230, 0, 0).filled())),
-                )?
-                .label("lidar returns")
-                .legend(|(x, y)| Circle::new((x + 10, y), 2, RGBColor(230, 0, 0).filled()));
-            }
-            for (k, t) in trajectories.iter().enumerate() {
-                let col = TRAJ_COLOURS[k % TRAJ_COLOURS.len()];
-                let pts: Vec<(f64, f64)> = t.points_ne_m.iter().map(|p| (p[1], p[0])).collect();
-                let end = if t.collision {
-                    "collision"
-                } else if t.contact {
-                    "contact"
-                } else {
-                    "ok"
-                };
-                c.draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))?
-                    .label(format!("{} ({end})", t.label))
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
-                    });
-                if let Some([n, e]) = t.goal_ne_m {
-                    // The goal: a ring in the flight's colour with a white centre (the black
-                    // dot is a physical contact).
-                    c.draw_series(std::iter::once(Circle::new((e, n), 9, col.stroke_width(3))))?;
-                    c.draw_series(std::iter::once(Circle::new((e, n), 4, WHITE.filled())))?;
-                }
-                if let (Some(first), Some(last)) = (pts.first(), pts.last()) {
-                    c.draw_series(std::iter::once(Circle::new(*first, 5, col.filled())))?;
-                    if t.collision {
-                        c.draw_series(std::iter::once(Cross::new(*last, 8, RED.stroke_width(3))))?;
-                    } else if t.contact {
-                        c.draw_series(std::iter::once(Rectangle::new(
-                            [*last, *last],
-                            BLACK.stroke_width(6),
-                        )))?;
-                    } else {
-                        c.draw_series(std::iter::once(TriangleMarker::new(
-                            *last,
-                            7,
-                            col.filled(),
-                        )))?;
-                    }
-                }
-            }
-            // The legend sits right of the plot (in margin_right), never over the world.
-            let x = size.0 as i32 - 225;
-            let mut y = 60;
-            let font = (FONT, 13).into_font();
-            let swatch = |c: RGBColor| Rectangle::new([(x, y - 6), (x + 20, y + 6)], c.filled());
-            root.draw(&swatch(RGBColor(255, 235, 150)))?;
-            root.draw(&Text::new("spawn region", (x + 28, y - 7), font.clone()))?;
-            y += 20;
-            root.draw(&Rectangle::new(
-                [(x, y - 6), (x + 20, y + 6)],
-                RGBColor(90, 90, 90).filled(),
-            ))?;
-            root.draw(&Text::new("obstacle", (x + 28, y - 7), font.clone()))?;
-            y += 20;
-            if !lidar_points_ne_m.is_empty() {
-                root.draw(&Circle::new((x + 10, y), 3, RGBColor(230, 0, 0).filled()))?;
-                root.draw(&Text::new("lidar returns", (x + 28, y - 7), font.clone()))?;
-                y += 20;
-            }
-            for (k, t) in trajectories.iter().enumerate().take(24) {
-                let col = TRAJ_COLOURS[k % TRAJ_COLOURS.len()];
-                let end = if t.collision {
-                    "collision"
-                } else if t.contact {
-                    "contact"
-                } else {
-                    "ok"
-                };
-                root.draw(&PathElement::new(
-                    vec![(x, y), (x + 20, y)],
-                    col.stroke_width(3),
-                ))?;
-                root.draw(&Text::new(
-                    format!("{} ({end})", t.label),
-                    (x + 28, y - 7),
-                    font.clone(),
-                ))?;
-                y += 20;
-            }
-            y += 10;
-            let goals = trajectories.iter().any(|t| t.goal_ne_m.is_some());
-            for line in [
-                "circle: start",
-                if goals {
-                    "ring, white centre: goal"
-                } else {
-                    ""
-                },
-                "triangle: flight completed",
-                "red X: collision (eq. 12)",
-                "black dot: physical contact",
-            ] {
-                if line.is_empty() {
-                    continue;
-                }
-                root.draw(&Text::new(line, (x, y), font.clone()))?;
-                y += 18;
-            }
-            Ok(())
-        }};
+    render(png, size, |r| map.draw(r, size.0), |r| map.draw(r, size.0))
+}
+
+/// What Fig. 10 shows, and the plotted ranges (metres, padded around the world's bounds).
+struct Map<'a> {
+    world: &'a World,
+    trajectories: &'a [Trajectory],
+    lidar_points_ne_m: &'a [[f64; 2]],
+    title: &'a str,
+    east_m: std::ops::Range<f64>,
+    north_m: std::ops::Range<f64>,
+}
+
+type MapChart<'c, DB> = ChartContext<'c, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// How a trajectory ended, in the legend's words.
+fn end_of(t: &Trajectory) -> &'static str {
+    if t.collision {
+        "collision"
+    } else if t.contact {
+        "contact"
+    } else {
+        "ok"
     }
-    render(png, size, |r| draw!(r), |r| draw!(r))
+}
+
+impl Map<'_> {
+    /// The whole figure on `root` (`width`: its width in pixels; the legend sits in the
+    /// right margin).
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, width: u32) -> DrawResult<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE)?;
+        let root = root.titled(&format!("Fig. 10 - {}", self.title), (FONT, 20).into_font())?;
+        let mut c = ChartBuilder::on(&root)
+            .margin(10)
+            .margin_right(240)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(self.east_m.clone(), self.north_m.clone())?;
+        c.configure_mesh()
+            .x_desc("east (m)")
+            .y_desc("north (m)")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.0}"))
+            .label_style((FONT, 14))
+            .axis_desc_style((FONT, 16))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()?;
+        self.draw_world(&mut c)?;
+        for (k, t) in self.trajectories.iter().enumerate() {
+            draw_trajectory(&mut c, t, TRAJ_COLOURS[k % TRAJ_COLOURS.len()])?;
+        }
+        self.draw_legend(&root, width as i32 - 225)
+    }
+
+    /// The spawn region, the bounds, the obstacles and the lidar returns.
+    fn draw_world<DB: DrawingBackend>(&self, c: &mut MapChart<'_, DB>) -> DrawResult<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let (sp, b) = (self.world.spawn, self.world.bounds);
+        c.draw_series(std::iter::once(Rectangle::new(
+            [
+                (sp.east_min_m, sp.north_min_m),
+                (sp.east_max_m, sp.north_max_m),
+            ],
+            RGBColor(255, 235, 150).mix(0.5).filled(),
+        )))?
+        .label("spawn region")
+        .legend(|(x, y)| {
+            Rectangle::new(
+                [(x, y - 5), (x + 20, y + 5)],
+                RGBColor(255, 235, 150).filled(),
+            )
+        });
+        c.draw_series(std::iter::once(Rectangle::new(
+            [(b.east_min_m, b.north_min_m), (b.east_max_m, b.north_max_m)],
+            BLACK.stroke_width(1),
+        )))?;
+        c.draw_series(
+            self.world
+                .obstacles
+                .iter()
+                .map(|o| Polygon::new(obstacle_outline(o), RGBColor(90, 90, 90).filled())),
+        )?
+        .label("obstacle")
+        .legend(|(x, y)| {
+            Rectangle::new([(x, y - 5), (x + 20, y + 5)], RGBColor(90, 90, 90).filled())
+        });
+        if !self.lidar_points_ne_m.is_empty() {
+            c.draw_series(
+                self.lidar_points_ne_m
+                    .iter()
+                    .map(|p| Circle::new((p[1], p[0]), 2, RGBColor(230, 0, 0).filled())),
+            )?
+            .label("lidar returns")
+            .legend(|(x, y)| Circle::new((x + 10, y), 2, RGBColor(230, 0, 0).filled()));
+        }
+        Ok(())
+    }
+
+    /// The legend right of the plot (in the right margin, from pixel column `x`), never over
+    /// the world: the swatches, the first 24 flights, what the markers mean.
+    fn draw_legend<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        x: i32,
+    ) -> DrawResult<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let mut y = 60;
+        let font = (FONT, 13).into_font();
+        let swatch =
+            |c: RGBColor, y: i32| Rectangle::new([(x, y - 6), (x + 20, y + 6)], c.filled());
+        root.draw(&swatch(RGBColor(255, 235, 150), y))?;
+        root.draw(&Text::new("spawn region", (x + 28, y - 7), font.clone()))?;
+        y += 20;
+        root.draw(&swatch(RGBColor(90, 90, 90), y))?;
+        root.draw(&Text::new("obstacle", (x + 28, y - 7), font.clone()))?;
+        y += 20;
+        if !self.lidar_points_ne_m.is_empty() {
+            root.draw(&Circle::new((x + 10, y), 3, RGBColor(230, 0, 0).filled()))?;
+            root.draw(&Text::new("lidar returns", (x + 28, y - 7), font.clone()))?;
+            y += 20;
+        }
+        for (k, t) in self.trajectories.iter().enumerate().take(24) {
+            let col = TRAJ_COLOURS[k % TRAJ_COLOURS.len()];
+            root.draw(&PathElement::new(
+                vec![(x, y), (x + 20, y)],
+                col.stroke_width(3),
+            ))?;
+            root.draw(&Text::new(
+                format!("{} ({})", t.label, end_of(t)),
+                (x + 28, y - 7),
+                font.clone(),
+            ))?;
+            y += 20;
+        }
+        y += 10;
+        let goals = self.trajectories.iter().any(|t| t.goal_ne_m.is_some());
+        for line in [
+            "circle: start",
+            if goals {
+                "ring, white centre: goal"
+            } else {
+                ""
+            },
+            "triangle: flight completed",
+            "red X: collision (eq. 12)",
+            "black dot: physical contact",
+        ] {
+            if line.is_empty() {
+                continue;
+            }
+            root.draw(&Text::new(line, (x, y), font.clone()))?;
+            y += 18;
+        }
+        Ok(())
+    }
+}
+
+/// One flight: its line in `col`, its goal, its start and how it ended.
+fn draw_trajectory<DB: DrawingBackend>(
+    c: &mut MapChart<'_, DB>,
+    t: &Trajectory,
+    col: RGBColor,
+) -> DrawResult<()>
+where
+    DB::ErrorType: 'static,
+{
+    let pts: Vec<(f64, f64)> = t.points_ne_m.iter().map(|p| (p[1], p[0])).collect();
+    c.draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))?
+        .label(format!("{} ({})", t.label, end_of(t)))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+    if let Some([n, e]) = t.goal_ne_m {
+        // The goal: a ring in the flight's colour with a white centre (the black
+        // dot is a physical contact).
+        c.draw_series(std::iter::once(Circle::new((e, n), 9, col.stroke_width(3))))?;
+        c.draw_series(std::iter::once(Circle::new((e, n), 4, WHITE.filled())))?;
+    }
+    if let (Some(first), Some(last)) = (pts.first(), pts.last()) {
+        c.draw_series(std::iter::once(Circle::new(*first, 5, col.filled())))?;
+        if t.collision {
+            c.draw_series(std::iter::once(Cross::new(*last, 8, RED.stroke_width(3))))?;
+        } else if t.contact {
+            c.draw_series(std::iter::once(Rectangle::new(
+                [*last, *last],
+                BLACK.stroke_width(6),
+            )))?;
+        } else {
+            c.draw_series(std::iter::once(TriangleMarker::new(*last, 7, col.filled())))?;
+        }
+    }
+    Ok(())
 }

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::offline::figures::{render, FigureError, FONT};
+use crate::offline::figures::draw::{line_swatch, render, series_legend, FigureError, FONT};
 
 /// One curve: its label and the share still successful after decisions `1..=n`.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,17 +62,9 @@ pub fn survival_curves(png: &Path, curves: &[Curve], title: &str) -> Result<(), 
                     col.stroke_width(3),
                 ))?
                 .label(curve.label.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3))
-                });
+                .legend(line_swatch(col.stroke_width(3)));
             }
-            c.configure_series_labels()
-                .position(SeriesLabelPosition::LowerLeft)
-                .label_font((FONT, 14))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()?;
-            Ok(())
+            series_legend(&mut c, SeriesLabelPosition::LowerLeft)
         }};
     }
     render(png, (1100, 700), |r| draw!(r), |r| draw!(r))
