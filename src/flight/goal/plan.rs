@@ -91,91 +91,17 @@ pub fn parse_plan(
         ));
     }
     let mut warnings = Vec::new();
-    let origin = match (vehicle_origin, &plan.mission.planned_home) {
-        (Some(o), _) => o,
-        (None, Some(h)) => {
-            let (Some(Some(lat_deg)), Some(Some(lon_deg))) = (h.first(), h.get(1)) else {
-                return Err(invalid(
-                    path,
-                    "mission.plannedHomePosition",
-                    format!("{h:?}"),
-                    "must be [latitude, longitude, altitude]",
-                ));
-            };
-            let ll = LatLon {
-                lat_deg: *lat_deg,
-                lon_deg: *lon_deg,
-            };
-            if let Some(problem) = ll.problem() {
-                return Err(invalid(path, "mission.plannedHomePosition", ll, problem));
-            }
-            warnings.push(format!(
-                "{}: positions are taken relative to the plan's planned home ({ll}), not the \
-                 vehicle's: connect to the vehicle to use its home",
-                path.display()
-            ));
-            ll
-        }
-        (None, None) => {
-            return Err(invalid(
-                path,
-                "mission.plannedHomePosition",
-                "missing",
-                "needed to place the items when the vehicle's home is not known",
-            ))
-        }
+    let origin = match vehicle_origin {
+        Some(o) => o,
+        None => planned_home(&plan, path, &mut warnings)?,
     };
-    let mut items = Vec::with_capacity(plan.mission.items.len());
-    for (i, v) in plan.mission.items.iter().enumerate() {
-        let field = format!("mission.items[{i}]");
-        let kind = v.get("type").and_then(Value::as_str).unwrap_or("");
-        match kind {
-            "SimpleItem" => {}
-            "ComplexItem" => {
-                let what = v
-                    .get("complexItemType")
-                    .and_then(Value::as_str)
-                    .unwrap_or("complex item");
-                return Err(invalid(
-                    path,
-                    &field,
-                    what,
-                    "a ComplexItem (survey, corridor or structure scan) is expanded into \
-                     waypoints only when QGroundControl uploads it: upload the plan to the \
-                     vehicle and fly it with --mission",
-                ));
-            }
-            other => {
-                return Err(invalid(
-                    path,
-                    &format!("{field}.type"),
-                    format!("{other:?}"),
-                    "must be \"SimpleItem\" or \"ComplexItem\"",
-                ))
-            }
-        }
-        let s: SimpleItem =
-            serde_json::from_value(v.clone()).map_err(|e| invalid(path, &field, "(item)", e))?;
-        if s.params.len() != 7 {
-            return Err(invalid(
-                path,
-                &format!("{field}.params"),
-                format!("{} values", s.params.len()),
-                "must hold 7 values (param1..param7, null for unset)",
-            ));
-        }
-        let mut params = [f64::NAN; 7];
-        for (p, v) in params.iter_mut().zip(&s.params) {
-            *p = v.unwrap_or(f64::NAN);
-        }
-        items.push(RawItem {
-            command: s.command,
-            frame: s.frame,
-            params,
-            autocontinue: s.auto_continue,
-            label: field,
-        });
-    }
+    let items = plan
+        .mission
+        .items
+        .iter()
+        .enumerate()
+        .map(|(i, v)| raw_item(v, &format!("mission.items[{i}]"), path))
+        .collect::<Result<Vec<_>, _>>()?;
     let place = path.display().to_string();
     let mut route = route_of_items(&items, &MapProjection::new(origin), &place, None)
         .map_err(|e| invalid(path, &e.label, format!("MAV_CMD {}", e.command), e.problem))?;
@@ -195,6 +121,97 @@ pub fn parse_plan(
     warnings.append(&mut route.warnings);
     route.warnings = warnings;
     Ok(route)
+}
+
+/// Where the plan's items are placed from when the vehicle's home is not known: the plan's
+/// `plannedHomePosition` (said in `warnings`: the vehicle's own home is what its local frame
+/// starts from).
+fn planned_home(
+    plan: &PlanFile,
+    path: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<LatLon, ConfigError> {
+    let Some(h) = &plan.mission.planned_home else {
+        return Err(invalid(
+            path,
+            "mission.plannedHomePosition",
+            "missing",
+            "needed to place the items when the vehicle's home is not known",
+        ));
+    };
+    let (Some(Some(lat_deg)), Some(Some(lon_deg))) = (h.first(), h.get(1)) else {
+        return Err(invalid(
+            path,
+            "mission.plannedHomePosition",
+            format!("{h:?}"),
+            "must be [latitude, longitude, altitude]",
+        ));
+    };
+    let ll = LatLon {
+        lat_deg: *lat_deg,
+        lon_deg: *lon_deg,
+    };
+    if let Some(problem) = ll.problem() {
+        return Err(invalid(path, "mission.plannedHomePosition", ll, problem));
+    }
+    warnings.push(format!(
+        "{}: positions are taken relative to the plan's planned home ({ll}), not the \
+         vehicle's: connect to the vehicle to use its home",
+        path.display()
+    ));
+    Ok(ll)
+}
+
+/// One item of the plan (`field`: where it is, `mission.items[i]`) as a raw mission item: a
+/// SimpleItem with its 7 parameters (null: unset, NaN); a ComplexItem is refused.
+fn raw_item(v: &Value, field: &str, path: &Path) -> Result<RawItem, ConfigError> {
+    let kind = v.get("type").and_then(Value::as_str).unwrap_or("");
+    match kind {
+        "SimpleItem" => {}
+        "ComplexItem" => {
+            let what = v
+                .get("complexItemType")
+                .and_then(Value::as_str)
+                .unwrap_or("complex item");
+            return Err(invalid(
+                path,
+                field,
+                what,
+                "a ComplexItem (survey, corridor or structure scan) is expanded into \
+                 waypoints only when QGroundControl uploads it: upload the plan to the \
+                 vehicle and fly it with --mission",
+            ));
+        }
+        other => {
+            return Err(invalid(
+                path,
+                &format!("{field}.type"),
+                format!("{other:?}"),
+                "must be \"SimpleItem\" or \"ComplexItem\"",
+            ))
+        }
+    }
+    let s: SimpleItem =
+        serde_json::from_value(v.clone()).map_err(|e| invalid(path, field, "(item)", e))?;
+    if s.params.len() != 7 {
+        return Err(invalid(
+            path,
+            &format!("{field}.params"),
+            format!("{} values", s.params.len()),
+            "must hold 7 values (param1..param7, null for unset)",
+        ));
+    }
+    let mut params = [f64::NAN; 7];
+    for (p, v) in params.iter_mut().zip(&s.params) {
+        *p = v.unwrap_or(f64::NAN);
+    }
+    Ok(RawItem {
+        command: s.command,
+        frame: s.frame,
+        params,
+        autocontinue: s.auto_continue,
+        label: field.to_string(),
+    })
 }
 
 #[cfg(test)]

@@ -134,36 +134,7 @@ impl Telemetry {
         }
         let now_s = self.clock.now_s(wall_s);
         match msg {
-            MavMessage::HEARTBEAT(hb) => {
-                let Some(kind) = codec::autopilot_kind(hb.autopilot) else {
-                    return false; // a GCS or another companion
-                };
-                if h.component_id != AUTOPILOT_COMPONENT_ID {
-                    return false;
-                }
-                match self.autopilot {
-                    None => {
-                        let Ok(system) = u8::try_from(h.system_id) else {
-                            return false; // MAVLink 1 ids are u8; nobody flies > 255 here
-                        };
-                        self.autopilot = Some(AutopilotId {
-                            system,
-                            component: h.component_id,
-                            kind,
-                        });
-                        self.want_system = Some(system);
-                    }
-                    Some(a) if u32::from(a.system) != h.system_id => return false,
-                    Some(_) => {}
-                }
-                self.custom_mode = hb.custom_mode;
-                self.status = VehicleStatus {
-                    companion_mode: codec::is_companion_mode(kind, hb.custom_mode),
-                    armed: codec::is_armed(hb),
-                    mode_name: codec::mode_name(kind, hb.custom_mode),
-                };
-                self.heartbeat_s = Some(wall_s);
-            }
+            MavMessage::HEARTBEAT(hb) => self.on_heartbeat(h, hb, wall_s),
             MavMessage::LOCAL_POSITION_NED(p) => {
                 let pos = Vec3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
                 if pos.iter().all(|v| v.is_finite()) {
@@ -180,23 +151,13 @@ impl Telemetry {
             }
             MavMessage::OBSTACLE_DISTANCE(od) => {
                 let yaw = self.yaw_rad.unwrap_or(0.0);
-                match self.lidar.add_obstacle_distance(od, yaw, now_s) {
-                    Ok(()) => {
-                        self.lidar_dirty = true;
-                        self.lidar_tilt = self.tilt_now();
-                        return true;
-                    }
-                    Err(e) => warn_rejected(&self.lidar, &e),
-                }
+                let added = self.lidar.add_obstacle_distance(od, yaw, now_s);
+                return self.on_lidar(added);
             }
-            MavMessage::DISTANCE_SENSOR(ds) => match self.lidar.add_distance_sensor(ds, now_s) {
-                Ok(()) => {
-                    self.lidar_dirty = true;
-                    self.lidar_tilt = self.tilt_now();
-                    return true;
-                }
-                Err(e) => warn_rejected(&self.lidar, &e),
-            },
+            MavMessage::DISTANCE_SENSOR(ds) => {
+                let added = self.lidar.add_distance_sensor(ds, now_s);
+                return self.on_lidar(added);
+            }
             MavMessage::COMMAND_ACK(ack) => {
                 self.acks
                     .insert(ack.command as u32, (ack.result as u32, now_s));
@@ -231,6 +192,59 @@ impl Telemetry {
             _ => {}
         }
         false
+    }
+
+    /// A HEARTBEAT: the first autopilot's identifies it (its system is then the only one
+    /// listened to); the autopilot's sets the mode, the arming and the link's last sign of life.
+    fn on_heartbeat(
+        &mut self,
+        h: &MavHeader,
+        hb: &mavlink::dialects::ardupilotmega::HEARTBEAT_DATA,
+        wall_s: f64,
+    ) {
+        let Some(kind) = codec::autopilot_kind(hb.autopilot) else {
+            return; // a GCS or another companion
+        };
+        if h.component_id != AUTOPILOT_COMPONENT_ID {
+            return;
+        }
+        match self.autopilot {
+            None => {
+                let Ok(system) = u8::try_from(h.system_id) else {
+                    return; // MAVLink 1 ids are u8; nobody flies > 255 here
+                };
+                self.autopilot = Some(AutopilotId {
+                    system,
+                    component: h.component_id,
+                    kind,
+                });
+                self.want_system = Some(system);
+            }
+            Some(a) if u32::from(a.system) != h.system_id => return,
+            Some(_) => {}
+        }
+        self.custom_mode = hb.custom_mode;
+        self.status = VehicleStatus {
+            companion_mode: codec::is_companion_mode(kind, hb.custom_mode),
+            armed: codec::is_armed(hb),
+            mode_name: codec::mode_name(kind, hb.custom_mode),
+        };
+        self.heartbeat_s = Some(wall_s);
+    }
+
+    /// A lidar message added to the scan (`true`: a decision may be due) or refused (warned).
+    fn on_lidar(&mut self, added: Result<(), super::lidar::LidarReject>) -> bool {
+        match added {
+            Ok(()) => {
+                self.lidar_dirty = true;
+                self.lidar_tilt = self.tilt_now();
+                true
+            }
+            Err(e) => {
+                warn_rejected(&self.lidar, &e);
+                false
+            }
+        }
     }
 
     /// Who sent a message: the autopilot (the wanted system's component 1), someone else, or

@@ -253,121 +253,143 @@ impl V1Table {
 
     /// Parses file text; `path` names the file in errors.
     pub fn from_json(text: &str, path: &Path) -> Result<V1Table, QTableError> {
-        // The header first, so that a file of another version gets a version error rather than
-        // a field error.
-        let h: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| invalid(path, json_problem(&e)))?;
-        let Some(h) = h.as_object() else {
-            return Err(invalid(
-                path,
-                format!("not a Q-table: the file is JSON but not an object; {REMEDY}"),
-            ));
-        };
-        let format = h.get("format");
-        if format.and_then(|v| v.as_str()) != Some(FORMAT) {
-            return Err(invalid(
-                path,
-                format!(
-                    "`format` is {}, expected {FORMAT:?}: not a qavoid Q-table file",
-                    format.map_or("missing".to_string(), |v| v.to_string())
-                ),
-            ));
-        }
-        let version = h.get("format_version");
-        if version.and_then(|v| v.as_u64()) != Some(FORMAT_VERSION as u64) {
-            return Err(invalid(
-                path,
-                format!(
-                    "`format_version` is {}; this qavoid reads version {FORMAT_VERSION} \
-                     (a table written by another qavoid version: train it again with this one)",
-                    version.map_or("missing".to_string(), |v| v.to_string())
-                ),
-            ));
-        }
+        check_header(text, path)?;
         let f: File = serde_json::from_str(text).map_err(|e| invalid(path, json_problem(&e)))?;
-        f.meta
-            .config
-            .validate(path)
-            .map_err(|e| invalid(path, format!("recorded config (`meta.config`): {e}")))?;
-        let expected = StateSpace::new(&f.meta.config.perception, &f.meta.config.actions);
-        if let Some(field) = state_space_difference(&f.state_space, &expected) {
-            return Err(invalid(
-                path,
-                format!(
-                    "`state_space.{field}` does not match the config recorded in `meta.config` \
-                     (this qavoid defines {} states x {} actions from it; edited by hand?); \
-                     {REMEDY}",
-                    expected.states,
-                    expected.actions.len()
-                ),
-            ));
-        }
-        for (field, v) in [("meta.world", &f.meta.world), ("meta.sim", &f.meta.sim)] {
-            if !v.is_object() {
-                return Err(invalid(
-                    path,
-                    format!("`{field}` is {v}, expected an object (the training record); {REMEDY}"),
-                ));
-            }
-        }
-        if f.rows.len() != State::COUNT {
-            return Err(invalid(
-                path,
-                format!(
-                    "has {} rows, expected {} (a table is 144 states x 3 actions); {REMEDY}",
-                    f.rows.len(),
-                    State::COUNT
-                ),
-            ));
-        }
-        let mut q = vec![[0.0; 3]; State::COUNT];
-        let mut visits = vec![[0; 3]; State::COUNT];
-        for (i, r) in f.rows.iter().enumerate() {
-            let s = State::from_index(i).expect("i < State::COUNT");
-            if r.state_id != s.id() || r.x != [s.x1, s.x2, s.x3, s.x4] {
-                return Err(invalid(
-                    path,
-                    format!(
-                        "row {i}: state_id {} / x {:?}, expected {} (rows are in index order)",
-                        r.state_id,
-                        r.x,
-                        s.id()
-                    ),
-                ));
-            }
-            if r.q.len() != 3 || r.visits.len() != 3 {
-                return Err(invalid(
-                    path,
-                    format!(
-                        "row {i} (state {s}): {} q values and {} visit counts, expected 3 each \
-                         (a table is 144 states x 3 actions)",
-                        r.q.len(),
-                        r.visits.len()
-                    ),
-                ));
-            }
-            for (k, v) in r.q.iter().enumerate() {
-                match v {
-                    Some(v) if v.is_finite() => q[i][k] = *v,
-                    _ => {
-                        return Err(invalid(
-                            path,
-                            format!(
-                                "row {i} (state {s}): q[{k}] is not a finite number \
-                                 (NaN or infinite); {REMEDY}"
-                            ),
-                        ))
-                    }
-                }
-                visits[i][k] = r.visits[k];
-            }
-        }
+        check_record(&f, path)?;
+        let (q, visits) = read_rows(&f.rows, path)?;
         Ok(V1Table {
             q,
             visits,
             meta: f.meta,
         })
     }
+}
+
+/// The header first, so that a file of another version gets a version error rather than a
+/// field error: a JSON object of this format and version.
+fn check_header(text: &str, path: &Path) -> Result<(), QTableError> {
+    let h: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| invalid(path, json_problem(&e)))?;
+    let Some(h) = h.as_object() else {
+        return Err(invalid(
+            path,
+            format!("not a Q-table: the file is JSON but not an object; {REMEDY}"),
+        ));
+    };
+    let format = h.get("format");
+    if format.and_then(|v| v.as_str()) != Some(FORMAT) {
+        return Err(invalid(
+            path,
+            format!(
+                "`format` is {}, expected {FORMAT:?}: not a qavoid Q-table file",
+                format.map_or("missing".to_string(), |v| v.to_string())
+            ),
+        ));
+    }
+    let version = h.get("format_version");
+    if version.and_then(|v| v.as_u64()) != Some(FORMAT_VERSION as u64) {
+        return Err(invalid(
+            path,
+            format!(
+                "`format_version` is {}; this qavoid reads version {FORMAT_VERSION} \
+                 (a table written by another qavoid version: train it again with this one)",
+                version.map_or("missing".to_string(), |v| v.to_string())
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The recorded training config is valid and defines the file's state space; the world and
+/// simulator records are objects.
+fn check_record(f: &File, path: &Path) -> Result<(), QTableError> {
+    f.meta
+        .config
+        .validate(path)
+        .map_err(|e| invalid(path, format!("recorded config (`meta.config`): {e}")))?;
+    let expected = StateSpace::new(&f.meta.config.perception, &f.meta.config.actions);
+    if let Some(field) = state_space_difference(&f.state_space, &expected) {
+        return Err(invalid(
+            path,
+            format!(
+                "`state_space.{field}` does not match the config recorded in `meta.config` \
+                 (this qavoid defines {} states x {} actions from it; edited by hand?); \
+                 {REMEDY}",
+                expected.states,
+                expected.actions.len()
+            ),
+        ));
+    }
+    for (field, v) in [("meta.world", &f.meta.world), ("meta.sim", &f.meta.sim)] {
+        if !v.is_object() {
+            return Err(invalid(
+                path,
+                format!("`{field}` is {v}, expected an object (the training record); {REMEDY}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// One state's q values and visit counts, one per action.
+type QRow = [f64; 3];
+type VisitRow = [u64; 3];
+
+/// The 144 rows in index order, each 3 finite q values and 3 visit counts.
+fn read_rows(rows: &[FileRow], path: &Path) -> Result<(Vec<QRow>, Vec<VisitRow>), QTableError> {
+    if rows.len() != State::COUNT {
+        return Err(invalid(
+            path,
+            format!(
+                "has {} rows, expected {} (a table is 144 states x 3 actions); {REMEDY}",
+                rows.len(),
+                State::COUNT
+            ),
+        ));
+    }
+    let mut q = vec![[0.0; 3]; State::COUNT];
+    let mut visits = vec![[0; 3]; State::COUNT];
+    for (i, r) in rows.iter().enumerate() {
+        let s = State::from_index(i).expect("i < State::COUNT");
+        if r.state_id != s.id() || r.x != [s.x1, s.x2, s.x3, s.x4] {
+            return Err(invalid(
+                path,
+                format!(
+                    "row {i}: state_id {} / x {:?}, expected {} (rows are in index order)",
+                    r.state_id,
+                    r.x,
+                    s.id()
+                ),
+            ));
+        }
+        if r.q.len() != 3 || r.visits.len() != 3 {
+            return Err(invalid(
+                path,
+                format!(
+                    "row {i} (state {s}): {} q values and {} visit counts, expected 3 each \
+                     (a table is 144 states x 3 actions)",
+                    r.q.len(),
+                    r.visits.len()
+                ),
+            ));
+        }
+        for (k, v) in r.q.iter().enumerate() {
+            match v {
+                Some(v) if v.is_finite() => q[i][k] = *v,
+                _ => {
+                    return Err(invalid(
+                        path,
+                        format!(
+                            "row {i} (state {s}): q[{k}] is not a finite number \
+                             (NaN or infinite); {REMEDY}"
+                        ),
+                    ))
+                }
+            }
+            visits[i][k] = r.visits[k];
+        }
+    }
+    Ok((q, visits))
 }
 
 /// The first field in which two state spaces differ (`None`: equal).
