@@ -35,11 +35,12 @@ use mavlink::{MavHeader, MavlinkReader};
 use qavoid::flight::link::address::Address;
 use qavoid::flight::link::connection::Link;
 use qavoid::flight::link::pilot::FlightReport;
-use qavoid::flight::mission::{AutopilotKind, MissionConfig};
+use qavoid::flight::mission::MissionConfig;
 use qavoid::flight::policy::actions::Action;
 use qavoid::flight::policy::proposal::{Candidate, Policy, Proposal};
 use qavoid::flight::pose::Pose;
 use qavoid::offline::fixtures::{mission_config, sitl_obstacle_distance};
+use qavoid_sitl::contract::profile::Profile;
 use qavoid_sitl::contract::scan::Scan;
 use tokio::net::UdpSocket;
 
@@ -187,7 +188,7 @@ async fn start_with(monitor: bool, log: Option<std::path::PathBuf>) -> Flight {
             let id = link.wait_autopilot(30.0).await.unwrap();
             let cfg = MissionConfig {
                 max_decisions: None,
-                ..mission_config(AutopilotKind::Px4)
+                ..mission_config(Profile::Px4)
             };
             let mut policy = Stay(counted);
             let stopped = async {

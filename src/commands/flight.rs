@@ -10,8 +10,9 @@ use qavoid::flight::link::limits::{cruise_speed_for, read_limits};
 use qavoid::flight::link::pilot::{self, FlightReport};
 use qavoid::flight::link::telemetry::AutopilotId;
 use qavoid::flight::mission::cruise::CruiseSettings;
-use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::mission::{MissionConfig, Outcome};
 use qavoid::flight::policy::proposal::Policy;
+use qavoid_sitl::contract::profile::Profile;
 
 /// A validated flight plan.
 #[derive(Debug, Clone)]
@@ -95,8 +96,8 @@ pub async fn connect(plan: &FlyPlan) -> anyhow::Result<Connected> {
     tracing::info!(
         "connected to {} (system {}, component {}) on {}: mode {mode}, {}",
         match id.kind {
-            AutopilotKind::Px4 => "PX4",
-            AutopilotKind::ArduPilot => "ArduPilot",
+            Profile::Px4 => "PX4",
+            Profile::ArduPilot => "ArduPilot",
         },
         id.system,
         id.component,
@@ -169,7 +170,7 @@ pub async fn fly_connected(
 /// vehicle allows far less than the table was trained for). `None`: a stop-and-go policy.
 async fn cruise_settings(
     link: &Link,
-    kind: AutopilotKind,
+    kind: Profile,
     policy: &(dyn Policy + Send),
 ) -> anyhow::Result<Option<CruiseSettings>> {
     let Some(spec) = policy.cruise_spec() else {

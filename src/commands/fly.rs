@@ -14,12 +14,13 @@ use super::goal_flight::GoalArgs;
 use qavoid::config::PaperConfig;
 use qavoid::flight::link::address::Address;
 use qavoid::flight::mission::settings::FlightSettings;
-use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::mission::{MissionConfig, Outcome};
 use qavoid::flight::policy::cruise_flight::CruiseFlyer;
 use qavoid::flight::policy::design_policy::DesignPolicy;
 use qavoid::flight::policy::proposal::Policy;
 use qavoid::flight::policy::table::DesignTable;
 use qavoid::flight::safety::Fence;
+use qavoid_sitl::contract::profile::Profile;
 
 /// Arguments of `qavoid fly`.
 #[derive(clap::Args, Debug, Clone)]
@@ -188,7 +189,7 @@ impl Args {
             monitor,
             ground,
             mission: MissionConfig {
-                autopilot: AutopilotKind::Px4,
+                autopilot: Profile::Px4,
                 altitude_m: self.altitude,
                 // A flight to goals ends at its route's end (or a give-up), not at a budget.
                 max_decisions: if self.duration.is_some()

@@ -8,10 +8,11 @@
 
 use mavlink::dialects::ardupilotmega::{MavFrame, OBSTACLE_DISTANCE_DATA};
 use qavoid_sitl::contract::geometry::{wrap_180, wrap_pi, Vec3};
+use qavoid_sitl::contract::profile::Profile;
 use qavoid_sitl::contract::scan::{Beam, Scan};
 
 use crate::flight::mission::{
-    AutopilotKind, DecisionRecord, Event, Inputs, Mission, MissionConfig, Output, VehicleStatus,
+    DecisionRecord, Event, Inputs, Mission, MissionConfig, Output, VehicleStatus,
 };
 use crate::flight::policy::actions::Action;
 use crate::flight::policy::proposal::{Candidate, Policy, Proposal};
@@ -51,7 +52,7 @@ pub fn open_scan() -> Scan {
 /// The test mission: `autopilot`, 2 m altitude, 5 decisions then hold, shield on at the
 /// paper's 1.2 m, no fence, the paper's reach tolerances (0.15 m, 5°) and 5 s move timeout.
 /// Tests change what they need with `MissionConfig { .., ..mission_config(kind) }`.
-pub fn mission_config(autopilot: AutopilotKind) -> MissionConfig {
+pub fn mission_config(autopilot: Profile) -> MissionConfig {
     MissionConfig {
         autopilot,
         altitude_m: 2.0,
@@ -126,7 +127,7 @@ pub fn decide_once(
     pose: &Pose,
 ) -> Option<DecisionRecord> {
     let cfg = MissionConfig {
-        autopilot: AutopilotKind::ArduPilot,
+        autopilot: Profile::ArduPilot,
         max_decisions: None,
         max_duration_s: None,
         ..cfg.clone()

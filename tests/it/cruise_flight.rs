@@ -16,7 +16,7 @@ use qavoid::flight::mission::cruise::{
     CruiseDecision, CruiseSettings, CruiseSpec, CruiseView, CRUISE_DECISION_PERIOD_S,
 };
 use qavoid::flight::mission::settings::FlightSettings;
-use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::mission::{MissionConfig, Outcome};
 use qavoid::flight::policy::proposal::{Policy, Proposal};
 use qavoid::flight::pose::Pose;
 use qavoid_sitl::autopilot::{Profile, RunStats, Server};
@@ -81,10 +81,10 @@ impl Policy for HeadNorthEast {
     }
 }
 
-fn kind(profile: Profile) -> AutopilotKind {
+fn kind(profile: Profile) -> Profile {
     match profile {
-        Profile::Px4 => AutopilotKind::Px4,
-        Profile::ArduPilot => AutopilotKind::ArduPilot,
+        Profile::Px4 => Profile::Px4,
+        Profile::ArduPilot => Profile::ArduPilot,
     }
 }
 

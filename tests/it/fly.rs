@@ -8,7 +8,7 @@ use std::time::Duration;
 use qavoid::flight::link::address::Address;
 use qavoid::flight::link::connection::Link;
 use qavoid::flight::link::pilot::{fly, FlightReport};
-use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::mission::{MissionConfig, Outcome};
 use qavoid::flight::policy::actions::Action;
 use qavoid::flight::policy::proposal::{Policy, Proposal};
 use qavoid::flight::pose::Pose;
@@ -53,7 +53,7 @@ impl Policy for Clearance {
     }
 }
 
-pub fn mission(kind: AutopilotKind, decisions: u32) -> MissionConfig {
+pub fn mission(kind: Profile, decisions: u32) -> MissionConfig {
     MissionConfig {
         max_decisions: Some(decisions),
         land_at_end: true,
@@ -103,7 +103,7 @@ async fn px4_takes_off_flies_decisions_without_contact_and_lands() {
     // WHEN the companion flies 30 decisions and lands
     let r = fly_against(
         &ap,
-        mission(AutopilotKind::Px4, 30),
+        mission(Profile::Px4, 30),
         &mut Clearance {
             always_forward: false,
         },
@@ -151,7 +151,7 @@ async fn ardupilot_guided_takeoff_retried_until_ekf_ready_over_distance_sensors(
     let ap = FakeAutopilot::start(c).await;
     let r = fly_against(
         &ap,
-        mission(AutopilotKind::ArduPilot, 20),
+        mission(Profile::ArduPilot, 20),
         &mut Clearance {
             always_forward: false,
         },
@@ -192,7 +192,7 @@ async fn stopped_lidar_holds_then_resumes() {
     });
     let r = fly_against(
         &ap,
-        mission(AutopilotKind::Px4, 40),
+        mission(Profile::Px4, 40),
         &mut Clearance {
             always_forward: true,
         },
@@ -280,7 +280,7 @@ async fn a_cut_link_stops_commanding_and_does_not_resume_after_the_failsafe() {
     let r = fly(
         link.clone(),
         id,
-        mission(AutopilotKind::Px4, 200),
+        mission(Profile::Px4, 200),
         &mut Clearance {
             always_forward: true,
         },
@@ -332,9 +332,9 @@ async fn a_pilot_mode_change_is_yielded_to() {
             )
         });
         let kind = if profile == Profile::Px4 {
-            AutopilotKind::Px4
+            Profile::Px4
         } else {
-            AutopilotKind::ArduPilot
+            Profile::ArduPilot
         };
         let r = fly_against(
             &ap,
@@ -372,7 +372,7 @@ async fn the_shield_prevents_the_crash_a_forward_only_policy_would_make() {
         let mut c = FakeConfig::new(Profile::Px4);
         c.obstacles = vec![(5.0, 0.0, 0.5)];
         let ap = FakeAutopilot::start(c).await;
-        let mut m = mission(AutopilotKind::Px4, 10);
+        let mut m = mission(Profile::Px4, 10);
         m.shield = shield;
         let r = fly_against(
             &ap,
@@ -406,7 +406,7 @@ async fn the_shield_prevents_the_crash_a_forward_only_policy_would_make() {
 async fn no_setpoint_leaves_the_fence_and_ctrl_c_holds() {
     // GIVEN a fence 3 m ahead and a Ctrl-C after 4 s
     let ap = FakeAutopilot::start(FakeConfig::new(Profile::Px4)).await;
-    let mut m = mission(AutopilotKind::Px4, 1000);
+    let mut m = mission(Profile::Px4, 1000);
     m.land_at_end = false;
     let fence = Fence {
         north_min_m: -4.0,
@@ -562,7 +562,7 @@ mod sitl {
         (addr, running)
     }
 
-    fn paper_mission(kind: AutopilotKind, opts: &TrainOptions, decisions: u32) -> MissionConfig {
+    fn paper_mission(kind: Profile, opts: &TrainOptions, decisions: u32) -> MissionConfig {
         MissionConfig {
             autopilot: kind,
             ..qavoid::offline::env::mission_in(
@@ -585,9 +585,9 @@ mod sitl {
         let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
         assert!(missing.is_empty(), "{missing:?}");
         let kind = if profile == ApProfile::Px4 {
-            AutopilotKind::Px4
+            Profile::Px4
         } else {
-            AutopilotKind::ArduPilot
+            Profile::ArduPilot
         };
         assert_eq!(id.kind, kind);
         let r = fly(

@@ -12,7 +12,7 @@ use qavoid::flight::link::address::Address;
 use qavoid::flight::link::connection::Link;
 use qavoid::flight::link::pilot::{fly, FlightReport};
 use qavoid::flight::mission::settings::FlightSettings;
-use qavoid::flight::mission::{AutopilotKind, Outcome};
+use qavoid::flight::mission::Outcome;
 use qavoid::flight::policy::design_policy::DesignPolicy;
 use qavoid::flight::policy::proposal::Policy;
 use qavoid::flight::policy::table::DesignTable;
@@ -95,8 +95,8 @@ async fn flight_logged(
     let mut mission =
         qavoid::offline::env::mission_in(&FlightSettings::of(&trained), &world, Some(decisions));
     mission.autopilot = match profile {
-        Profile::Px4 => AutopilotKind::Px4,
-        Profile::ArduPilot => AutopilotKind::ArduPilot,
+        Profile::Px4 => Profile::Px4,
+        Profile::ArduPilot => Profile::ArduPilot,
     };
     mission.land_at_end = false;
     let mut policy = DesignPolicy::new(table.clone());

@@ -17,7 +17,7 @@ use qavoid::flight::link::codec;
 use qavoid::flight::link::connection::{Link, LinkError};
 use qavoid::flight::link::pilot::{fly, FlightReport};
 use qavoid::flight::mission::settings::FlightSettings;
-use qavoid::flight::mission::{AutopilotKind, Command, MissionConfig, Outcome};
+use qavoid::flight::mission::{Command, MissionConfig, Outcome};
 use qavoid::flight::policy::actions::Action;
 use qavoid::flight::policy::design_policy::DesignPolicy;
 use qavoid::flight::policy::proposal::{Policy, Proposal};
@@ -259,7 +259,7 @@ async fn sitl_pilot_switching_to_hold_is_yielded_to_at_once() {
     let (_link, flight) = companion_flight(sitl.offboard, paper_mission(&opts, 200), policy).await;
     wait_companion_in_control(&gcs, Duration::from_secs(2), Duration::from_secs(20)).await;
     // WHEN the pilot switches to AUTO.LOITER (DO_SET_MODE p1 = 1|128, p2 = 4 AUTO, p3 = 3)
-    let hold = codec::encode_command(&Command::Hold, AutopilotKind::Px4, true, target());
+    let hold = codec::encode_command(&Command::Hold, Profile::Px4, true, target());
     let sent = Instant::now();
     assert_eq!(command_acked(&gcs, &hold, 176).await, 0);
     let r = tokio::time::timeout(Duration::from_secs(5), flight)

@@ -17,11 +17,8 @@ pub mod fake {
     use mavlink::{MavHeader, MavlinkReader};
     use tokio::net::UdpSocket;
 
-    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-    pub enum Profile {
-        Px4,
-        ArduPilot,
-    }
+    /// The firmware the fake imitates: the contract's profile, as the companion reads it.
+    pub use qavoid_sitl::contract::profile::Profile;
 
     /// A vertical cylinder: (north, east, radius), metres.
     pub type Cylinder = (f64, f64, f64);
@@ -466,7 +463,7 @@ async fn connects_detects_the_autopilot_sends_heartbeats_and_gets_streams() {
     // WHEN the companion connects
     let (link, hb, id) = crate::support::open_link(&addr, 1, Some(&tlog), None, 5.0).await;
     // THEN it detects ArduPilot and its streams arrive once requested
-    assert_eq!(id.kind, qavoid::flight::mission::AutopilotKind::ArduPilot);
+    assert_eq!(id.kind, qavoid_sitl::contract::profile::Profile::ArduPilot);
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
     tokio::time::sleep(Duration::from_millis(1200)).await;

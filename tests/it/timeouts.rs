@@ -12,9 +12,10 @@ use mavlink::{MavHeader, MavlinkReader};
 use qavoid::flight::link::address::Address;
 use qavoid::flight::link::pilot::{fly, FlightReport, TICK_PERIOD_S};
 use qavoid::flight::mission::{
-    AutopilotKind, MissionConfig, Outcome, HEARTBEAT_LOST_TIMEOUT_S, LIDAR_STALE_TIMEOUT_S,
+    MissionConfig, Outcome, HEARTBEAT_LOST_TIMEOUT_S, LIDAR_STALE_TIMEOUT_S,
 };
 use qavoid::offline::fixtures::{mission_config, sitl_obstacle_distance, Scripted};
+use qavoid_sitl::contract::profile::Profile;
 use tokio::net::UdpSocket;
 use tokio::time::{sleep, Instant};
 
@@ -129,10 +130,10 @@ where
     let (link, hb, id) = open_link(&addr, 1, None, None, 5.0).await;
     // Where the companion's clock started (on a paused clock nothing moves between the reads).
     let t0 = Instant::now() - Duration::from_secs_f64(link.shared.now_s());
-    assert_eq!(id.kind, AutopilotKind::Px4);
+    assert_eq!(id.kind, Profile::Px4);
     let cfg = MissionConfig {
         max_decisions: None,
-        ..mission_config(AutopilotKind::Px4)
+        ..mission_config(Profile::Px4)
     };
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let shutdown = async {

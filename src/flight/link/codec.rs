@@ -5,8 +5,9 @@ use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavState, MavType,
     PositionTargetTypemask, COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
+use qavoid_sitl::contract::profile::Profile;
 
-use crate::flight::mission::{AutopilotKind, Command};
+use crate::flight::mission::Command;
 use crate::flight::policy::cruise::CruiseSetpoint;
 use crate::flight::pose::Pose;
 
@@ -31,26 +32,26 @@ pub use qavoid_sitl::contract::modes::{copter as ardupilot, px4};
 
 /// The autopilot from a HEARTBEAT's `autopilot` field; `None` for anything else (a GCS,
 /// another companion).
-pub fn autopilot_kind(a: MavAutopilot) -> Option<AutopilotKind> {
+pub fn autopilot_kind(a: MavAutopilot) -> Option<Profile> {
     match a {
-        MavAutopilot::MAV_AUTOPILOT_PX4 => Some(AutopilotKind::Px4),
-        MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => Some(AutopilotKind::ArduPilot),
+        MavAutopilot::MAV_AUTOPILOT_PX4 => Some(Profile::Px4),
+        MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => Some(Profile::ArduPilot),
         _ => None,
     }
 }
 
 /// Is `custom_mode` the mode a companion commands in (PX4 OFFBOARD, ArduPilot GUIDED)?
-pub fn is_companion_mode(kind: AutopilotKind, custom_mode: u32) -> bool {
+pub fn is_companion_mode(kind: Profile, custom_mode: u32) -> bool {
     match kind {
-        AutopilotKind::Px4 => px4::main_of(custom_mode) == px4::MAIN_OFFBOARD,
-        AutopilotKind::ArduPilot => custom_mode == ardupilot::GUIDED,
+        Profile::Px4 => px4::main_of(custom_mode) == px4::MAIN_OFFBOARD,
+        Profile::ArduPilot => custom_mode == ardupilot::GUIDED,
     }
 }
 
 /// A readable mode name ("OFFBOARD", "AUTO.LOITER", "GUIDED", "mode 42").
-pub fn mode_name(kind: AutopilotKind, custom_mode: u32) -> String {
+pub fn mode_name(kind: Profile, custom_mode: u32) -> String {
     match kind {
-        AutopilotKind::Px4 => {
+        Profile::Px4 => {
             let main = match px4::main_of(custom_mode) {
                 px4::MAIN_MANUAL => "MANUAL",
                 px4::MAIN_ALTCTL => "ALTCTL",
@@ -75,7 +76,7 @@ pub fn mode_name(kind: AutopilotKind, custom_mode: u32) -> String {
             };
             format!("AUTO.{sub}")
         }
-        AutopilotKind::ArduPilot => match custom_mode {
+        Profile::ArduPilot => match custom_mode {
             ardupilot::STABILIZE => "STABILIZE".into(),
             ardupilot::ALT_HOLD => "ALT_HOLD".into(),
             ardupilot::AUTO => "AUTO".into(),
@@ -210,8 +211,8 @@ fn set_mode(target: Target, armed: bool, p2: f32, p3: f32) -> MavMessage {
 }
 
 /// A mission command as the autopilot on the other end wants it.
-pub fn encode_command(c: &Command, kind: AutopilotKind, armed: bool, target: Target) -> MavMessage {
-    use AutopilotKind::*;
+pub fn encode_command(c: &Command, kind: Profile, armed: bool, target: Target) -> MavMessage {
+    use Profile::*;
     match (c, kind) {
         (Command::Arm, _) => command_long(
             target,
@@ -296,12 +297,12 @@ mod tests {
             px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND),
             0x0604_0000
         );
-        assert!(is_companion_mode(AutopilotKind::Px4, offboard));
-        assert!(!is_companion_mode(AutopilotKind::Px4, 0x0304_0000));
-        assert_eq!(mode_name(AutopilotKind::Px4, 0x0304_0000), "AUTO.LOITER");
-        assert_eq!(mode_name(AutopilotKind::Px4, offboard), "OFFBOARD");
-        assert!(is_companion_mode(AutopilotKind::ArduPilot, 4));
-        assert_eq!(mode_name(AutopilotKind::ArduPilot, 9), "LAND");
+        assert!(is_companion_mode(Profile::Px4, offboard));
+        assert!(!is_companion_mode(Profile::Px4, 0x0304_0000));
+        assert_eq!(mode_name(Profile::Px4, 0x0304_0000), "AUTO.LOITER");
+        assert_eq!(mode_name(Profile::Px4, offboard), "OFFBOARD");
+        assert!(is_companion_mode(Profile::ArduPilot, 4));
+        assert_eq!(mode_name(Profile::ArduPilot, 9), "LAND");
     }
 
     #[test]
@@ -356,30 +357,26 @@ mod tests {
             component: 1,
         };
         let MavMessage::COMMAND_LONG(c) =
-            encode_command(&Command::SetCompanionMode, AutopilotKind::Px4, true, t)
+            encode_command(&Command::SetCompanionMode, Profile::Px4, true, t)
         else {
             panic!()
         };
         assert_eq!(c.command, MavCmd::MAV_CMD_DO_SET_MODE);
         assert_eq!((c.param1, c.param2, c.param3), (129.0, 6.0, 0.0));
-        let MavMessage::COMMAND_LONG(c) =
-            encode_command(&Command::Land, AutopilotKind::Px4, true, t)
+        let MavMessage::COMMAND_LONG(c) = encode_command(&Command::Land, Profile::Px4, true, t)
         else {
             panic!()
         };
         assert_eq!((c.param2, c.param3), (4.0, 6.0));
-        let MavMessage::COMMAND_LONG(c) = encode_command(
-            &Command::SetCompanionMode,
-            AutopilotKind::ArduPilot,
-            false,
-            t,
-        ) else {
+        let MavMessage::COMMAND_LONG(c) =
+            encode_command(&Command::SetCompanionMode, Profile::ArduPilot, false, t)
+        else {
             panic!()
         };
         assert_eq!((c.param1, c.param2), (1.0, 4.0));
         let MavMessage::COMMAND_LONG(c) = encode_command(
             &Command::Takeoff { altitude_m: 2.5 },
-            AutopilotKind::ArduPilot,
+            Profile::ArduPilot,
             true,
             t,
         ) else {

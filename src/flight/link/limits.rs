@@ -15,7 +15,7 @@ use mavlink::dialects::ardupilotmega::{MavMessage, PARAM_REQUEST_READ_DATA};
 
 use super::codec::Target;
 use super::connection::{Link, LinkError};
-use crate::flight::mission::AutopilotKind;
+use qavoid_sitl::contract::profile::Profile;
 
 /// Wait this long for the autopilot to answer, seconds.
 pub const PARAM_TIMEOUT_S: f64 = 5.0;
@@ -34,16 +34,16 @@ pub struct VehicleLimits {
 }
 
 /// The parameter names of the speed and the acceleration limit, and their unit's size in SI.
-fn names(kind: AutopilotKind) -> ([&'static str; 2], f64, [&'static str; 2]) {
+fn names(kind: Profile) -> ([&'static str; 2], f64, [&'static str; 2]) {
     match kind {
-        AutopilotKind::ArduPilot => (["WPNAV_SPEED", "WPNAV_ACCEL"], 0.01, ["cm/s", "cm/s²"]),
-        AutopilotKind::Px4 => (["MPC_XY_VEL_MAX", "MPC_ACC_HOR"], 1.0, ["m/s", "m/s²"]),
+        Profile::ArduPilot => (["WPNAV_SPEED", "WPNAV_ACCEL"], 0.01, ["cm/s", "cm/s²"]),
+        Profile::Px4 => (["MPC_XY_VEL_MAX", "MPC_ACC_HOR"], 1.0, ["m/s", "m/s²"]),
     }
 }
 
 /// The limits from the parameter values the autopilot sent (`get(name)`), or what is missing.
 pub fn limits_of(
-    kind: AutopilotKind,
+    kind: Profile,
     get: impl Fn(&str) -> Option<f32>,
 ) -> Result<VehicleLimits, String> {
     let (n, scale, units) = names(kind);
@@ -116,7 +116,7 @@ pub fn param_request(target: Target, name: &str) -> MavMessage {
 }
 
 /// Asks the autopilot for its limits and waits for the answers ([`PARAM_TIMEOUT_S`]).
-pub async fn read_limits(link: &Link, kind: AutopilotKind) -> Result<VehicleLimits, LinkError> {
+pub async fn read_limits(link: &Link, kind: Profile) -> Result<VehicleLimits, LinkError> {
     let target = Target {
         system: link.shared.telemetry().autopilot.map_or(1, |a| a.system),
         component: super::codec::AUTOPILOT_COMPONENT_ID,
@@ -162,7 +162,7 @@ mod tests {
     use super::*;
 
     fn ardupilot(speed_cms: f32) -> VehicleLimits {
-        limits_of(AutopilotKind::ArduPilot, |n| match n {
+        limits_of(Profile::ArduPilot, |n| match n {
             "WPNAV_SPEED" => Some(speed_cms),
             "WPNAV_ACCEL" => Some(250.0),
             _ => None,
@@ -175,7 +175,7 @@ mod tests {
         let l = ardupilot(1000.0);
         assert_eq!((l.max_speed_mps, l.max_accel_mps2), (10.0, 2.5));
         assert!(l.said.contains("WPNAV_SPEED 1000 cm/s"), "{}", l.said);
-        let px4 = limits_of(AutopilotKind::Px4, |n| match n {
+        let px4 = limits_of(Profile::Px4, |n| match n {
             "MPC_XY_VEL_MAX" => Some(12.0),
             "MPC_ACC_HOR" => Some(3.0),
             _ => None,
@@ -186,11 +186,9 @@ mod tests {
 
     #[test]
     fn a_missing_or_absurd_limit_is_named() {
-        let e = limits_of(AutopilotKind::Px4, |n| {
-            (n == "MPC_XY_VEL_MAX").then_some(5.0)
-        });
+        let e = limits_of(Profile::Px4, |n| (n == "MPC_XY_VEL_MAX").then_some(5.0));
         assert!(e.unwrap_err().contains("MPC_ACC_HOR"));
-        let e = limits_of(AutopilotKind::ArduPilot, |_| Some(-1.0));
+        let e = limits_of(Profile::ArduPilot, |_| Some(-1.0));
         assert!(e.unwrap_err().contains("WPNAV_SPEED is -1"));
     }
 

@@ -17,7 +17,7 @@ use mavlink::dialects::ardupilotmega::{
 
 use super::codec::Target;
 use crate::flight::goal::items::RawItem;
-use crate::flight::mission::AutopilotKind;
+use qavoid_sitl::contract::profile::Profile;
 
 /// Wait this long for an answer before asking again, seconds. The mission protocol leaves the
 /// value to the client; 1.5 s leaves room for a 100 ms-jitter link (`qavoid proxy`) and is
@@ -212,10 +212,10 @@ impl MissionDownload {
 
 /// The downloaded items as route input: positions in degrees, labelled by seq; ArduPilot's
 /// seq 0 (home) left out.
-pub fn raw_items(items: &[MISSION_ITEM_INT_DATA], kind: AutopilotKind) -> Vec<RawItem> {
+pub fn raw_items(items: &[MISSION_ITEM_INT_DATA], kind: Profile) -> Vec<RawItem> {
     items
         .iter()
-        .filter(|it| !(kind == AutopilotKind::ArduPilot && it.seq == 0))
+        .filter(|it| !(kind == Profile::ArduPilot && it.seq == 0))
         .map(|it| {
             let frame = it.frame as u32;
             // Global frames carry 1e-7 degrees; local frames 1e-4 m; the MISSION frame plain
@@ -457,7 +457,7 @@ mod tests {
         let items = d.outcome().unwrap().as_ref().unwrap().clone();
         let m = MapProjection::new(HOME);
         let ap = route_of_items(
-            &raw_items(&items, AutopilotKind::ArduPilot),
+            &raw_items(&items, Profile::ArduPilot),
             &m,
             "the autopilot's mission",
             None,
@@ -471,7 +471,7 @@ mod tests {
         );
         assert_eq!(ap.waypoints[0].label, "mission item seq 2");
         assert_eq!(ap.end, EndAction::Land);
-        let raw = raw_items(&items, AutopilotKind::Px4);
+        let raw = raw_items(&items, Profile::Px4);
         assert_eq!(raw.len(), 5);
         assert!((raw[2].params[4] - m.reproject(&PointNe::new(20.0, 0.0)).lat_deg).abs() < 1e-7);
     }

@@ -16,6 +16,7 @@
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use qavoid_sitl::contract::geometry::Vec3;
+use qavoid_sitl::contract::profile::Profile;
 use qavoid_sitl::contract::scan::Scan;
 
 use super::clock::VehicleClock;
@@ -23,7 +24,7 @@ use super::codec::AUTOPILOT_COMPONENT_ID;
 use super::lidar::ScanAssembler;
 use crate::flight::ground::{GroundFilter, Tilt};
 use crate::flight::link::codec;
-use crate::flight::mission::{AutopilotKind, Inputs, VehicleStatus};
+use crate::flight::mission::{Inputs, VehicleStatus};
 use crate::flight::pose::Pose;
 
 /// The autopilot's identity, from its first HEARTBEAT.
@@ -31,7 +32,7 @@ use crate::flight::pose::Pose;
 pub struct AutopilotId {
     pub system: u8,
     pub component: u8,
-    pub kind: AutopilotKind,
+    pub kind: Profile,
 }
 
 /// Everything the pilot needs, latest first.

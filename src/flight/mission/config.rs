@@ -2,20 +2,16 @@
 //! (validated by the command before). Apart from the state machine so that the settings
 //! builder (`settings`) and the machine (`mod.rs`) both read it without importing each other.
 
+use qavoid_sitl::contract::profile::Profile;
+
 use super::cruise::CruiseSettings;
 use crate::flight::safety::{Fence, SafetyRules};
-
-/// Which autopilot is on the other end (from its HEARTBEAT).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-pub enum AutopilotKind {
-    Px4,
-    ArduPilot,
-}
 
 /// The mission's settings (validated by the command before).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MissionConfig {
-    pub autopilot: AutopilotKind,
+    /// Which autopilot is on the other end (from its HEARTBEAT): the contract's profile.
+    pub autopilot: Profile,
     /// Take-off altitude above the local origin, metres.
     pub altitude_m: f64,
     /// Stop after this many decisions.

@@ -1,10 +1,10 @@
 //! The end of a flight: stop where the vehicle is, then hold (PX4: AUTO.LOITER; ArduPilot
 //! holds its last GUIDED target) or land and wait for touchdown.
 
-use super::config::AutopilotKind;
 use super::machine::{Mission, Phase};
 use super::rules::*;
 use super::types::{Command, Event, Inputs, Outcome, Output};
+use qavoid_sitl::contract::profile::Profile;
 
 impl Mission {
     pub(super) fn begin_end(
@@ -38,7 +38,7 @@ impl Mission {
         let waited = now - self.phase_since_s;
         if !land {
             match self.cfg.autopilot {
-                AutopilotKind::ArduPilot => {
+                Profile::ArduPilot => {
                     // GUIDED holds the last position target without a stream.
                     self.in_control = false;
                     self.finish(
@@ -49,7 +49,7 @@ impl Mission {
                         out,
                     );
                 }
-                AutopilotKind::Px4 => {
+                Profile::Px4 => {
                     // OFFBOARD would fail over 1 s after our stream stops: hand over to Hold.
                     if v.companion_mode && waited < END_CONFIRM_TIMEOUT_S {
                         self.in_control = false;
@@ -89,7 +89,7 @@ impl Mission {
                 );
                 return;
             }
-            if self.cfg.autopilot == AutopilotKind::Px4 {
+            if self.cfg.autopilot == Profile::Px4 {
                 self.stream(now, out);
             }
             self.command(Command::Land, now, out);

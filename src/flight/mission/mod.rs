@@ -36,7 +36,7 @@ mod takeoff;
 pub mod target;
 pub mod types;
 
-pub use config::{AutopilotKind, MissionConfig};
+pub use config::MissionConfig;
 pub use machine::{decide_once, Mission};
 pub use record::{DecisionRecord, ScanSummary};
 pub use rules::*;

@@ -4,8 +4,9 @@
 use std::path::Path;
 
 use qavoid_sitl::contract::config::ConfigError;
+use qavoid_sitl::contract::profile::Profile;
 
-use super::config::{AutopilotKind, MissionConfig};
+use super::config::MissionConfig;
 use crate::config::PaperConfig;
 use crate::flight::safety::Fence;
 
@@ -48,7 +49,7 @@ impl FlightSettings {
         max_decisions: Option<u32>,
     ) -> MissionConfig {
         MissionConfig {
-            autopilot: AutopilotKind::Px4,
+            autopilot: Profile::Px4,
             altitude_m,
             max_decisions,
             max_duration_s: None,

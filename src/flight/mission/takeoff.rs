@@ -3,12 +3,12 @@
 
 use qavoid_sitl::contract::geometry::Vec3;
 
-use super::config::AutopilotKind;
 use super::machine::{Mission, Phase};
 use super::rules::*;
 use super::types::{Command, Event, Inputs, Outcome, Output};
 use crate::flight::policy::proposal::Policy;
 use crate::flight::pose::Pose;
+use qavoid_sitl::contract::profile::Profile;
 
 impl Mission {
     pub(super) fn preflight(
@@ -43,7 +43,7 @@ impl Mission {
                 pos_ned_m: Vec3::new(pose.pos_ned_m.x, pose.pos_ned_m.y, -self.cfg.altitude_m),
                 yaw_rad: pose.yaw_rad,
             };
-            if self.cfg.autopilot == AutopilotKind::Px4 {
+            if self.cfg.autopilot == Profile::Px4 {
                 self.set_target(alt_target, now);
             } else {
                 self.target = Some(alt_target);
@@ -87,7 +87,7 @@ impl Mission {
             return;
         }
         match self.cfg.autopilot {
-            AutopilotKind::Px4 => {
+            Profile::Px4 => {
                 // Stream first (PX4 refuses OFFBOARD without a fresh setpoint), then arm,
                 // then OFFBOARD.
                 self.stream(now, out);
@@ -103,7 +103,7 @@ impl Mission {
                     self.in_control = true;
                 }
             }
-            AutopilotKind::ArduPilot => {
+            Profile::ArduPilot => {
                 // GUIDED first (and again if the RC mode switch overrode it), arm, then
                 // NAV_TAKEOFF until the vehicle climbs: it is refused until the EKF is ready,
                 // and ArduPilot disarms itself ~10 s after arming on the ground.

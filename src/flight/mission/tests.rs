@@ -6,6 +6,7 @@ use crate::flight::pose::Pose;
 use crate::flight::safety::{check_shield_distance_m, shield_blocked, Fence};
 use crate::offline::fixtures::{mission_config as cfg, open_scan, Scripted};
 use qavoid_sitl::contract::geometry::{wrap_pi, Vec3};
+use qavoid_sitl::contract::profile::Profile;
 use qavoid_sitl::contract::scan::Scan;
 
 /// A scripted vehicle: flies to setpoints at 4 m/s and 180°/s, obeys commands like the real
@@ -127,7 +128,7 @@ impl Harness {
     }
 
     fn apply(&mut self, o: &Output) {
-        let px4 = self.m.config().autopilot == AutopilotKind::Px4;
+        let px4 = self.m.config().autopilot == Profile::Px4;
         match o {
             Output::Setpoint(p) => self.setpoint = Some(*p),
             Output::Cruise(sp) => {
@@ -195,7 +196,7 @@ impl Harness {
 #[test]
 fn px4_streams_before_offboard_then_flies_and_holds() {
     // GIVEN a PX4 on the ground
-    let mut h = Harness::new(cfg(AutopilotKind::Px4));
+    let mut h = Harness::new(cfg(Profile::Px4));
     // WHEN the mission runs
     h.run(30.0);
     // THEN it armed and switched to OFFBOARD only after streaming setpoints for 1 s
@@ -247,7 +248,7 @@ fn px4_streams_before_offboard_then_flies_and_holds() {
 #[test]
 fn ardupilot_retries_takeoff_until_the_ekf_is_ready_and_lands() {
     // GIVEN an ArduPilot that refuses NAV_TAKEOFF for the first 4 s
-    let mut c = cfg(AutopilotKind::ArduPilot);
+    let mut c = cfg(Profile::ArduPilot);
     c.land_at_end = true;
     let mut h = Harness::new(c);
     h.v.mode_name = "STABILIZE".into();
@@ -277,7 +278,7 @@ fn ardupilot_retries_takeoff_until_the_ekf_is_ready_and_lands() {
 
 #[test]
 fn stale_lidar_holds_position_until_it_returns() {
-    let mut c = cfg(AutopilotKind::Px4);
+    let mut c = cfg(Profile::Px4);
     c.max_decisions = Some(50);
     let mut h = Harness::new(c);
     h.run(6.0);
@@ -319,7 +320,7 @@ fn stale_lidar_holds_position_until_it_returns() {
 
 #[test]
 fn lost_heartbeat_stops_commanding_and_resumes_only_in_offboard_armed() {
-    let mut c = cfg(AutopilotKind::Px4);
+    let mut c = cfg(Profile::Px4);
     c.max_decisions = Some(100);
     let mut h = Harness::new(c.clone());
     h.run(6.0);
@@ -357,7 +358,7 @@ fn lost_heartbeat_stops_commanding_and_resumes_only_in_offboard_armed() {
 
 #[test]
 fn a_mode_change_by_the_pilot_is_yielded_to_at_once() {
-    let mut c = cfg(AutopilotKind::ArduPilot);
+    let mut c = cfg(Profile::ArduPilot);
     c.max_decisions = Some(100);
     let mut h = Harness::new(c);
     h.run(8.0);
@@ -378,7 +379,7 @@ fn a_mode_change_by_the_pilot_is_yielded_to_at_once() {
 fn the_shield_skips_a_blocked_forward_move_and_can_be_turned_off() {
     // GIVEN an obstacle 1.0 m dead ahead (nearer than 1.2 m)
     let blocked = |shield: bool| {
-        let mut c = cfg(AutopilotKind::Px4);
+        let mut c = cfg(Profile::Px4);
         c.shield = shield;
         c.max_decisions = Some(1);
         let mut h = Harness::new(c);
@@ -407,7 +408,7 @@ fn the_shield_skips_a_blocked_forward_move_and_can_be_turned_off() {
 fn the_shield_threshold_is_the_missions_shield_distance_not_the_collision_distance() {
     // GIVEN an obstacle 1.4 m dead ahead: farther than the paper's 1.2 m collision distance
     let decide = |shield_distance_m: f64| {
-        let mut c = cfg(AutopilotKind::Px4);
+        let mut c = cfg(Profile::Px4);
         c.shield_distance_m = shield_distance_m;
         c.max_decisions = Some(1);
         let mut h = Harness::new(c);
@@ -462,7 +463,7 @@ fn a_shield_distance_must_be_finite_positive_and_inside_the_lidar_range() {
 
 #[test]
 fn the_shield_stops_a_move_when_something_appears_ahead() {
-    let mut c = cfg(AutopilotKind::Px4);
+    let mut c = cfg(Profile::Px4);
     c.max_decisions = Some(100);
     let mut h = Harness::new(c);
     h.run(5.5);
@@ -507,7 +508,7 @@ fn the_shield_stops_a_move_when_something_appears_ahead() {
 #[test]
 fn no_setpoint_ever_leaves_the_fence() {
     // GIVEN a fence 2.5 m ahead of the start
-    let mut c = cfg(AutopilotKind::Px4);
+    let mut c = cfg(Profile::Px4);
     c.max_decisions = Some(20);
     c.fence = Some(Fence {
         north_min_m: -3.0,
@@ -531,7 +532,7 @@ fn no_setpoint_ever_leaves_the_fence() {
 #[test]
 fn ctrl_c_holds_or_lands() {
     for land in [false, true] {
-        let mut c = cfg(AutopilotKind::Px4);
+        let mut c = cfg(Profile::Px4);
         c.max_decisions = None;
         c.land_at_end = land;
         let mut h = Harness::new(c);
@@ -552,7 +553,7 @@ fn ctrl_c_holds_or_lands() {
 
 #[test]
 fn preflight_fails_clearly_without_lidar() {
-    let mut h = Harness::new(cfg(AutopilotKind::Px4));
+    let mut h = Harness::new(cfg(Profile::Px4));
     h.lidar = false;
     h.scan_t = -100.0;
     h.run(PREFLIGHT_TIMEOUT_S + 1.0);
@@ -616,7 +617,7 @@ fn progress(h: &Harness) -> Vec<String> {
 #[test]
 fn a_goal_policy_ends_the_flight_at_its_last_waypoint_with_the_routes_end() {
     // GIVEN a PX4, no decision budget, and a route of two waypoints ending in a landing
-    let mut c = cfg(AutopilotKind::Px4);
+    let mut c = cfg(Profile::Px4);
     c.max_decisions = None;
     let mut h = Harness::new(c);
     h.policy = follower(
@@ -637,7 +638,7 @@ fn a_goal_policy_ends_the_flight_at_its_last_waypoint_with_the_routes_end() {
 #[test]
 fn a_goal_policy_that_gives_up_holds_even_when_asked_to_land() {
     // GIVEN land-at-end, and a waypoint outside the fence (every step towards it is skipped)
-    let mut c = cfg(AutopilotKind::Px4);
+    let mut c = cfg(Profile::Px4);
     c.max_decisions = None;
     c.land_at_end = true;
     c.fence = Some(Fence {
@@ -690,7 +691,7 @@ fn cruising(decisions: u32) -> MissionConfig {
             vehicle_max_mps: 10.0,
             vehicle_accel_mps2: 100.0,
         }),
-        ..cfg(AutopilotKind::Px4)
+        ..cfg(Profile::Px4)
     }
 }
 
