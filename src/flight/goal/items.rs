@@ -229,34 +229,9 @@ pub fn route_of_items(
             | ItemKind::SplineWaypoint
             | ItemKind::LoiterTime
             | ItemKind::LoiterUnlimited => {
-                let Some(at) = position else {
-                    return Err(err(
-                        "has no position (latitude and longitude 0 or unset): give it one".into(),
-                    ));
-                };
-                if kind == ItemKind::SplineWaypoint {
-                    route.warnings.push(format!(
-                        "{}: a spline waypoint is flown as a plain waypoint",
-                        it.label
-                    ));
-                }
-                let hold_s = match kind {
-                    ItemKind::Waypoint | ItemKind::LoiterTime => p(0).unwrap_or(0.0),
-                    _ => 0.0,
-                };
-                if hold_s < 0.0 {
-                    return Err(err(format!("hold time param1 = {hold_s} s: must be >= 0")));
-                }
-                let acceptance_radius_m = match kind {
-                    ItemKind::Waypoint => p(1).filter(|r| *r > 0.0).or(default_acceptance_m),
-                    _ => default_acceptance_m,
-                };
-                route.waypoints.push(Waypoint {
-                    at,
-                    acceptance_radius_m,
-                    hold_s,
-                    label: it.label.clone(),
-                });
+                let wp = waypoint_of(it, kind, position, default_acceptance_m, &mut route)
+                    .map_err(err)?;
+                route.waypoints.push(wp);
                 if kind == ItemKind::LoiterUnlimited {
                     route.end = EndAction::Hold;
                     ended_by = Some("an unlimited loiter");
@@ -282,6 +257,44 @@ pub fn route_of_items(
         }
     }
     Ok(route)
+}
+
+/// The waypoint a waypoint or loiter item becomes (its hold time and acceptance radius from its
+/// parameters); a spline is flown as a plain waypoint (said in the route's warnings).
+fn waypoint_of(
+    it: &RawItem,
+    kind: ItemKind,
+    position: Option<PointNe>,
+    default_acceptance_m: Option<f64>,
+    route: &mut Route,
+) -> Result<Waypoint, String> {
+    let p = |i: usize| Some(it.params[i]).filter(|v| v.is_finite());
+    let Some(at) = position else {
+        return Err("has no position (latitude and longitude 0 or unset): give it one".into());
+    };
+    if kind == ItemKind::SplineWaypoint {
+        route.warnings.push(format!(
+            "{}: a spline waypoint is flown as a plain waypoint",
+            it.label
+        ));
+    }
+    let hold_s = match kind {
+        ItemKind::Waypoint | ItemKind::LoiterTime => p(0).unwrap_or(0.0),
+        _ => 0.0,
+    };
+    if hold_s < 0.0 {
+        return Err(format!("hold time param1 = {hold_s} s: must be >= 0"));
+    }
+    let acceptance_radius_m = match kind {
+        ItemKind::Waypoint => p(1).filter(|r| *r > 0.0).or(default_acceptance_m),
+        _ => default_acceptance_m,
+    };
+    Ok(Waypoint {
+        at,
+        acceptance_radius_m,
+        hold_s,
+        label: it.label.clone(),
+    })
 }
 
 /// The local position of an item, `None` when it has none (lat and lon both 0 or unset: "here"

@@ -164,73 +164,8 @@ impl Mission {
         if self.phase == Phase::Preflight && self.phase_since_s == 0.0 {
             self.phase_since_s = now;
         }
-        // Link loss: stop commanding entirely.
-        let hb_age = inp.heartbeat_age_s.unwrap_or(f64::INFINITY);
-        if hb_age > HEARTBEAT_LOST_TIMEOUT_S {
-            if !self.link_lost && inp.heartbeat_age_s.is_some() {
-                self.link_lost = true;
-                self.stats.link_losses += 1;
-                out.push(Output::Event(Event::LinkLost { age_s: hb_age }));
-            }
-            // The vehicle's clock stops with the vehicle: the HEARTBEAT's own (wall) age counts.
-            if self.phase == Phase::Preflight
-                && (now - self.phase_since_s > PREFLIGHT_TIMEOUT_S
-                    || inp.heartbeat_age_s.is_some_and(|a| a > PREFLIGHT_TIMEOUT_S))
-            {
-                self.finish(
-                    Outcome::Failed {
-                        reason: format!(
-                            "no autopilot HEARTBEAT for {PREFLIGHT_TIMEOUT_S} s before take-off"
-                        ),
-                    },
-                    out,
-                );
-            }
-            return;
-        }
-        if self.link_lost {
-            self.link_lost = false;
-            out.push(Output::Event(Event::LinkBack));
-            if self.in_control && !(inp.vehicle.companion_mode && inp.vehicle.armed) {
-                self.in_control = false;
-                self.finish(
-                    Outcome::Yielded {
-                        reason: format!(
-                            "the link came back with the vehicle in {} ({}): not resuming",
-                            inp.vehicle.mode_name,
-                            if inp.vehicle.armed {
-                                "armed"
-                            } else {
-                                "disarmed"
-                            }
-                        ),
-                    },
-                    out,
-                );
-                return;
-            }
-            if self.in_control {
-                // Resume from where the vehicle is now: hold there, then decide anew (a
-                // cruise's moving target starts again at the vehicle).
-                if let Some((pose, _)) = inp.pose {
-                    self.set_target(pose, now);
-                }
-                self.carrot = None;
-            }
-        }
-        // Someone else took control.
-        if self.in_control && !(inp.vehicle.companion_mode && inp.vehicle.armed) {
-            self.in_control = false;
-            self.finish(
-                Outcome::Yielded {
-                    reason: format!(
-                        "someone else took control: the vehicle is in {} ({}); not commanding any more",
-                        inp.vehicle.mode_name,
-                        if inp.vehicle.armed { "armed" } else { "disarmed" }
-                    ),
-                },
-                out,
-            );
+        // Link loss: stop commanding entirely; a vehicle taken over: yield.
+        if !self.link_holds(inp, out) {
             return;
         }
         if let Some((pose, _)) = inp.pose {
@@ -268,6 +203,83 @@ impl Mission {
             Phase::Ending { land, interrupted } => self.ending(land, interrupted, inp, out),
             Phase::Done => {}
         }
+    }
+
+    /// The link and control checks of a step: `false` when the step ends here (the link is
+    /// lost, with the pre-flight timeout; the link came back or stands with someone else in
+    /// control, and the mission yields). A link that came back to a vehicle still in the
+    /// companion's hands resumes from where the vehicle is.
+    fn link_holds(&mut self, inp: &Inputs, out: &mut Vec<Output>) -> bool {
+        let now = inp.now_s;
+        let hb_age = inp.heartbeat_age_s.unwrap_or(f64::INFINITY);
+        if hb_age > HEARTBEAT_LOST_TIMEOUT_S {
+            if !self.link_lost && inp.heartbeat_age_s.is_some() {
+                self.link_lost = true;
+                self.stats.link_losses += 1;
+                out.push(Output::Event(Event::LinkLost { age_s: hb_age }));
+            }
+            // The vehicle's clock stops with the vehicle: the HEARTBEAT's own (wall) age counts.
+            if self.phase == Phase::Preflight
+                && (now - self.phase_since_s > PREFLIGHT_TIMEOUT_S
+                    || inp.heartbeat_age_s.is_some_and(|a| a > PREFLIGHT_TIMEOUT_S))
+            {
+                self.finish(
+                    Outcome::Failed {
+                        reason: format!(
+                            "no autopilot HEARTBEAT for {PREFLIGHT_TIMEOUT_S} s before take-off"
+                        ),
+                    },
+                    out,
+                );
+            }
+            return false;
+        }
+        if self.link_lost {
+            self.link_lost = false;
+            out.push(Output::Event(Event::LinkBack));
+            if self.in_control && !(inp.vehicle.companion_mode && inp.vehicle.armed) {
+                self.in_control = false;
+                self.finish(
+                    Outcome::Yielded {
+                        reason: format!(
+                            "the link came back with the vehicle in {} ({}): not resuming",
+                            inp.vehicle.mode_name,
+                            if inp.vehicle.armed {
+                                "armed"
+                            } else {
+                                "disarmed"
+                            }
+                        ),
+                    },
+                    out,
+                );
+                return false;
+            }
+            if self.in_control {
+                // Resume from where the vehicle is now: hold there, then decide anew (a
+                // cruise's moving target starts again at the vehicle).
+                if let Some((pose, _)) = inp.pose {
+                    self.set_target(pose, now);
+                }
+                self.carrot = None;
+            }
+        }
+        // Someone else took control.
+        if self.in_control && !(inp.vehicle.companion_mode && inp.vehicle.armed) {
+            self.in_control = false;
+            self.finish(
+                Outcome::Yielded {
+                    reason: format!(
+                    "someone else took control: the vehicle is in {} ({}); not commanding any more",
+                    inp.vehicle.mode_name,
+                    if inp.vehicle.armed { "armed" } else { "disarmed" }
+                ),
+                },
+                out,
+            );
+            return false;
+        }
+        true
     }
 
     pub(super) fn enter(&mut self, phase: Phase, now: f64, out: &mut Vec<Output>) {

@@ -288,22 +288,114 @@ pub fn fly_goals(
         step_m,
         ..VfhConfig::default()
     };
-    let b = world.bounds;
     let mut out = Vec::with_capacity(pairs.len());
     for &(seed, goal) in pairs {
         env.reset(seed)?;
         let start0 = env.pose().0;
         let route = Route::to_goal(goal, EndAction::Hold);
-        let seeker: Box<dyn SeekerSend> = match pilot {
-            Pilot::Learned(p) => Box::new(p.clone()),
+        let seeker = pilot.seeker(goal, start0, &world, cfg, opts, &vfh, step_m);
+        let mut follower = RouteFollower::new(route, opts.follow, seeker);
+        let mut view = SensorView::new(layout).with_ground(opts.ground);
+        let run = fly_to_goal(
+            &mut env,
+            &mut follower,
+            &mut view,
+            goal,
+            cfg,
+            opts,
+            &actions,
+            &rules,
+        );
+        out.push(run);
+    }
+    Ok(out)
+}
+
+/// One flight to `goal` from where `env` stands, through `follower` and the one decision rule,
+/// until the follower ends it, a contact, or the decision budget.
+#[allow(clippy::too_many_arguments)]
+fn fly_to_goal(
+    env: &mut Env,
+    follower: &mut RouteFollower<Box<dyn SeekerSend>>,
+    view: &mut SensorView,
+    goal: PointNe,
+    cfg: &PaperConfig,
+    opts: &GoalEvalOptions,
+    actions: &ActionDesign,
+    rules: &SafetyRules,
+) -> GoalRun {
+    let start = env.pose().0;
+    let t0 = env.time_s();
+    let mut run = GoalRun {
+        reached: false,
+        eq12: false,
+        contact: false,
+        gave_up: false,
+        decisions: 0,
+        time_s: 0.0,
+        path_m: 0.0,
+        straight_m: ((goal.north_m - start.x).hypot(goal.east_m - start.y)
+            - opts.follow.default_acceptance_m)
+            .max(0.0),
+        path_ne_m: vec![[start.x, start.y]],
+        goal_ne_m: [goal.north_m, goal.east_m],
+    };
+    let mut last = start;
+    loop {
+        let pose = agent_pose(env);
+        if follower.report(&pose, env.time_s() - t0).end.is_some() {
+            run.reached = follower.reached == 1;
+            run.gave_up = follower.unreachable.is_some();
+            break;
+        }
+        let scan = view.deliver_tilted(env.scan(), &env.tilt()).clone();
+        let proposal = follower.propose(&scan, &pose);
+        let d = choose(&proposal, &scan, &pose, rules);
+        let st = fly(env, actions, &d, cfg.sim.fidelity, rules, view).step;
+        let p = st.info.pos_ned_m;
+        run.path_m += (p - last).xy().norm();
+        run.path_ne_m.push([p.x, p.y]);
+        last = p;
+        run.decisions += 1;
+        // An eq. 12 event is counted and the flight goes on (the shield, when on, keeps
+        // it off the obstacle); a contact ends it.
+        run.eq12 |= st.info.collision;
+        if st.info.contact {
+            run.contact = true;
+            break;
+        }
+        if st.truncated {
+            break;
+        }
+    }
+    run.time_s = env.time_s() - t0;
+    run
+}
+
+impl Pilot<'_> {
+    /// The seeker this pilot flies to `goal` from `start` (the seen map sized round both).
+    #[allow(clippy::too_many_arguments)]
+    fn seeker(
+        &self,
+        goal: PointNe,
+        start: Vec3,
+        world: &Arc<World>,
+        cfg: &PaperConfig,
+        opts: &GoalEvalOptions,
+        vfh: &VfhConfig,
+        step_m: f64,
+    ) -> Box<dyn SeekerSend> {
+        let b = world.bounds;
+        match self {
+            Pilot::Learned(p) => Box::new((*p).clone()),
             Pilot::Straight | Pilot::StraightShield => Box::new(StraightToGoal { goal, step_m }),
             Pilot::Vfh => Box::new(Vfh {
                 goal,
                 cfg: vfh.clone(),
             }),
             Pilot::SeenMap => Box::new(SeenMap::new(
-                around(b.north_min_m, b.north_max_m, start0.x, goal.north_m),
-                around(b.east_min_m, b.east_max_m, start0.y, goal.east_m),
+                around(b.north_min_m, b.north_max_m, start.x, goal.north_m),
+                around(b.east_min_m, b.east_max_m, start.y, goal.east_m),
                 goal,
                 cfg.reward.d_collision_m,
                 vfh.clone(),
@@ -319,57 +411,8 @@ pub fn fly_goals(
                 goal,
                 planner: None,
             }),
-        };
-        let mut follower = RouteFollower::new(route, opts.follow, seeker);
-        let mut view = SensorView::new(layout).with_ground(opts.ground);
-        let start = env.pose().0;
-        let t0 = env.time_s();
-        let mut run = GoalRun {
-            reached: false,
-            eq12: false,
-            contact: false,
-            gave_up: false,
-            decisions: 0,
-            time_s: 0.0,
-            path_m: 0.0,
-            straight_m: ((goal.north_m - start.x).hypot(goal.east_m - start.y)
-                - opts.follow.default_acceptance_m)
-                .max(0.0),
-            path_ne_m: vec![[start.x, start.y]],
-            goal_ne_m: [goal.north_m, goal.east_m],
-        };
-        let mut last = start;
-        loop {
-            let pose = agent_pose(&env);
-            if follower.report(&pose, env.time_s() - t0).end.is_some() {
-                run.reached = follower.reached == 1;
-                run.gave_up = follower.unreachable.is_some();
-                break;
-            }
-            let scan = view.deliver_tilted(env.scan(), &env.tilt()).clone();
-            let proposal = follower.propose(&scan, &pose);
-            let d = choose(&proposal, &scan, &pose, &rules);
-            let st = fly(&mut env, &actions, &d, cfg.sim.fidelity, &rules, &mut view).step;
-            let p = st.info.pos_ned_m;
-            run.path_m += (p - last).xy().norm();
-            run.path_ne_m.push([p.x, p.y]);
-            last = p;
-            run.decisions += 1;
-            // An eq. 12 event is counted and the flight goes on (the shield, when on, keeps
-            // it off the obstacle); a contact ends it.
-            run.eq12 |= st.info.collision;
-            if st.info.contact {
-                run.contact = true;
-                break;
-            }
-            if st.truncated {
-                break;
-            }
         }
-        run.time_s = env.time_s() - t0;
-        out.push(run);
     }
-    Ok(out)
 }
 
 /// The map's extent on one axis: the box round `a` and `b` with [`MAP_MARGIN_M`], inside
