@@ -12,6 +12,7 @@ use qavoid::flight::link::telemetry::AutopilotId;
 use qavoid::flight::mission::cruise::CruiseSettings;
 use qavoid::flight::mission::{MissionConfig, Outcome};
 use qavoid::flight::policy::proposal::Policy;
+use qavoid::offline::figures::draw::FONT;
 use qavoid_sitl::contract::profile::Profile;
 
 /// A validated flight plan.
@@ -346,7 +347,7 @@ fn draw_flight_into(
     waypoints_ne_m: &[(f64, f64)],
 ) -> anyhow::Result<()> {
     use plotters::prelude::*;
-    register_font();
+    qavoid::offline::figures::draw::register_font();
     // Extent: the world's bounds, else what was seen, with a margin.
     let (mut n0, mut n1, mut e0, mut e1) = match world {
         Some(w) => (
@@ -388,7 +389,7 @@ fn draw_flight_into(
                 "flight: {} decisions, {:.0} m, {} shield interventions",
                 r.stats.decisions, r.stats.distance_m, r.stats.shield_interventions
             ),
-            ("sans-serif", 22),
+            (FONT, 22),
         )
         .margin(15)
         .margin_right(LEGEND_W + 15)
@@ -430,7 +431,7 @@ fn draw_flight_into(
             ShapeStyle::from(&green.mix(0.5)).stroke_width(1),
         ))?;
         // Each number beside its marker (up and right), on white, so it reads over anything.
-        let font = ("sans-serif", 17).into_font().color(&BLACK);
+        let font = (FONT, 17).into_font().color(&BLACK);
         for (i, &(n, e)) in waypoints_ne_m.iter().enumerate() {
             let mark = EmptyElement::at((e, n))
                 + Circle::new((0, 0), 7, green.filled())
@@ -491,7 +492,7 @@ fn draw_flight_legend(
     waypoints: bool,
 ) -> anyhow::Result<()> {
     use plotters::prelude::*;
-    let font = ("sans-serif", 15).into_font().color(&BLACK);
+    let font = (FONT, 15).into_font().color(&BLACK);
     let x = x0 + 20;
     let mut y = 70;
     let label = |y: &mut i32, text: &str| -> anyhow::Result<()> {
@@ -527,16 +528,4 @@ fn draw_flight_legend(
         label(&mut y, "waypoint N (goal last)")?;
     }
     Ok(())
-}
-
-/// The bundled font, registered once (plotters' ab_glyph text has no system fonts).
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            plotters::style::FontStyle::Normal,
-            include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
-        );
-    });
 }

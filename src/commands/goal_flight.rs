@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use super::common::InputError;
-use super::flight::{connect, draw_flight_to_goals, fly_connected, print_summary, FlyPlan};
+use super::flight::{
+    connect, draw_flight_to_goals, fly_connected, print_summary, Connected, FlyPlan,
+};
 use qavoid::flight::goal::baselines::VfhConfig;
 use qavoid::flight::goal::follow::{FollowConfig, RouteFollower, SeekerSend};
 use qavoid::flight::goal::geo::{LatLon, MapProjection, PointNe};
@@ -154,7 +156,50 @@ pub async fn fly_to_goals(
             .map_err(|e| InputError(format!("{e} (refused before take-off)")))?;
     }
     let c = connect(plan).await?;
-    let home = match &source {
+    let home = fetch_home(&source, &c).await?;
+    let origin = home.as_ref().map(local_origin);
+    let mut route = route_of_source(source, origin, &c, plan.mission.land_at_end).await?;
+    finish_route(&mut route, home.as_ref(), plan)?;
+    for (i, w) in route.waypoints.iter().enumerate() {
+        tracing::info!(
+            "waypoint {}/{}: north {:.1} m, east {:.1} m ({}), within {:.1} m",
+            i + 1,
+            route.waypoints.len(),
+            w.at.north_m,
+            w.at.east_m,
+            w.label,
+            route.acceptance_m(i, g.acceptance_radius_m)
+        );
+    }
+    let vfh = VfhConfig {
+        // A margin over the shield's threshold: the planner turns before the shield stops.
+        safety_radius_m: plan.mission.shield_distance_m + 0.3,
+        step_m,
+        ..VfhConfig::default()
+    };
+    let (north_m, east_m) = map_box(fence.as_ref(), &route);
+    let seeker = seeker_of(table, fence, plan, &route, north_m, east_m, vfh)?;
+    let cfg = FollowConfig {
+        default_acceptance_m: g.acceptance_radius_m,
+        unreachable_after_s: g.unreachable_after_s,
+        ..FollowConfig::default()
+    };
+    let mut follower = RouteFollower::new(route.clone(), cfg, seeker);
+    let report = fly_connected(c, plan, &mut follower, shutdown).await?;
+    let summary = goal_summary(&report, &route, &follower.reached_at_s, follower.reached);
+    Ok(GoalFlight {
+        reached: follower.reached,
+        unreachable: follower.unreachable.clone(),
+        summary,
+        report,
+        route,
+    })
+}
+
+/// The vehicle's home when the source needs it (geodetic goals, the autopilot's mission) or can
+/// use it (a route file's geodetic waypoints, placed about the file's home without it).
+async fn fetch_home(source: &Source, c: &Connected) -> anyhow::Result<Option<HomeFix>> {
+    Ok(match source {
         Source::Local(_) => None,
         Source::Geo(_) | Source::Mission => {
             Some(mission_fetch::home(&c.link, &c.id, HOME_TIMEOUT_S).await?)
@@ -166,13 +211,21 @@ pub async fn fly_to_goals(
                 None
             }
         },
-    };
-    let origin = home.as_ref().map(local_origin);
-    let mut route = match source {
+    })
+}
+
+/// The route the source names, placed about `origin` (the vehicle's home) when it has one.
+async fn route_of_source(
+    source: Source,
+    origin: Option<LatLon>,
+    c: &Connected,
+    land_at_end: bool,
+) -> anyhow::Result<Route> {
+    Ok(match source {
         Source::Local(r) => r,
         Source::Geo(ll) => {
             let o = origin.expect("fetched above");
-            let end = if plan.mission.land_at_end {
+            let end = if land_at_end {
                 EndAction::Land
             } else {
                 EndAction::Hold
@@ -195,14 +248,24 @@ pub async fn fly_to_goals(
                 None,
             )?
         }
-    };
+    })
+}
+
+/// The route made flyable: its warnings said, a waypoint at least, the mission's RTL flown home
+/// by the companion, checked against the world and fence before take-off, its take-off
+/// altitude taken.
+fn finish_route(
+    route: &mut Route,
+    home: Option<&HomeFix>,
+    plan: &mut FlyPlan,
+) -> anyhow::Result<()> {
     for w in &route.warnings {
         tracing::warn!("{w}");
     }
     if route.waypoints.is_empty() {
         return Err(InputError(
             "the route has no waypoint to fly (a mission needs at least one NAV_WAYPOINT): \
-             upload one, or give --goal N,E"
+         upload one, or give --goal N,E"
                 .into(),
         )
         .into());
@@ -218,32 +281,33 @@ pub async fn fly_to_goals(
             label: "home (the mission's RTL)".into(),
         });
     }
-    check_route(&route, world.as_ref(), fence.as_ref(), clearance_m)
-        .map_err(|e| InputError(format!("{e} (refused before take-off)")))?;
+    check_route(
+        route,
+        plan.world.as_ref(),
+        plan.mission.fence.as_ref(),
+        plan.mission.collision_distance_m,
+    )
+    .map_err(|e| InputError(format!("{e} (refused before take-off)")))?;
     if let Some(alt) = route.takeoff_altitude_m {
         if alt.is_finite() && alt > 0.3 && alt < 120.0 {
             plan.mission.altitude_m = alt;
         }
     }
-    for (i, w) in route.waypoints.iter().enumerate() {
-        tracing::info!(
-            "waypoint {}/{}: north {:.1} m, east {:.1} m ({}), within {:.1} m",
-            i + 1,
-            route.waypoints.len(),
-            w.at.north_m,
-            w.at.east_m,
-            w.label,
-            route.acceptance_m(i, g.acceptance_radius_m)
-        );
-    }
-    let vfh = VfhConfig {
-        // A margin over the shield's threshold: the planner turns before the shield stops.
-        safety_radius_m: plan.mission.shield_distance_m + 0.3,
-        step_m,
-        ..VfhConfig::default()
-    };
-    let (north_m, east_m) = map_box(fence.as_ref(), &route);
-    let seeker: Box<dyn SeekerSend> = match table {
+    Ok(())
+}
+
+/// What steers between waypoints: the table given (cruise or stop-and-go) or the seen-map
+/// planner.
+fn seeker_of(
+    table: Option<DesignTable>,
+    fence: Option<Fence>,
+    plan: &FlyPlan,
+    route: &Route,
+    north_m: (f64, f64),
+    east_m: (f64, f64),
+    vfh: VfhConfig,
+) -> anyhow::Result<Box<dyn SeekerSend>> {
+    Ok(match table {
         Some(t) if t.design().cruise.is_some() => {
             tracing::info!(
                 "steering: the goal-conditioned cruise table ({})",
@@ -264,25 +328,10 @@ pub async fn fly_to_goals(
                 north_m,
                 east_m,
                 route.waypoints[0].at,
-                clearance_m,
+                plan.mission.collision_distance_m,
                 vfh,
             ))
         }
-    };
-    let cfg = FollowConfig {
-        default_acceptance_m: g.acceptance_radius_m,
-        unreachable_after_s: g.unreachable_after_s,
-        ..FollowConfig::default()
-    };
-    let mut follower = RouteFollower::new(route.clone(), cfg, seeker);
-    let report = fly_connected(c, plan, &mut follower, shutdown).await?;
-    let summary = goal_summary(&report, &route, &follower.reached_at_s, follower.reached);
-    Ok(GoalFlight {
-        reached: follower.reached,
-        unreachable: follower.unreachable.clone(),
-        summary,
-        report,
-        route,
     })
 }
 

@@ -15,9 +15,12 @@ pub struct FigureError {
     pub message: String,
 }
 
-pub(crate) const FONT: &str = "sans-serif";
+/// The family name the bundled font is registered under.
+pub const FONT: &str = "sans-serif";
 
-fn register_font() {
+/// The bundled font under [`FONT`], registered once per process (plotters' text has no
+/// system fonts): every picture the crate or the binary draws calls this first.
+pub fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The bundled font is a valid TrueType file; if registration failed, text would be
