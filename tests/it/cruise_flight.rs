@@ -81,13 +81,6 @@ impl Policy for HeadNorthEast {
     }
 }
 
-fn kind(profile: Profile) -> Profile {
-    match profile {
-        Profile::Px4 => Profile::Px4,
-        Profile::ArduPilot => Profile::ArduPilot,
-    }
-}
-
 /// Flies `policy` under `mission` in `world` against the SITL's `profile` at [`SPEEDUP`],
 /// recording the companion's tlog; with `read_speed_limit` the vehicle's limits are read
 /// first and the mission cruises under them. The flight, the SITL's counters, the limit.
@@ -110,7 +103,7 @@ async fn flight(
     let (link, hb, id) = open_link(&addr, 1, Some(tlog), None, 10.0).await;
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
-    mission.autopilot = kind(profile);
+    mission.autopilot = profile;
     let limits = read_limits(&link, id.kind).await.unwrap();
     if let Some(c) = mission.cruise.as_mut() {
         c.vehicle_max_mps = limits.max_speed_mps;

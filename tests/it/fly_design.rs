@@ -94,10 +94,7 @@ async fn flight_logged(
         .paper_config();
     let mut mission =
         qavoid::offline::env::mission_in(&FlightSettings::of(&trained), &world, Some(decisions));
-    mission.autopilot = match profile {
-        Profile::Px4 => Profile::Px4,
-        Profile::ArduPilot => Profile::ArduPilot,
-    };
+    mission.autopilot = profile;
     mission.land_at_end = false;
     let mut policy = DesignPolicy::new(table.clone());
     let policy: &mut (dyn Policy + Send) = &mut policy;
