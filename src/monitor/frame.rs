@@ -46,7 +46,7 @@ pub struct Scene {
     /// Goals / waypoints (north, east), metres: none yet, a field for the mission to come.
     pub goals_ne_m: Vec<[f64; 2]>,
     /// The paper's zones and bins the state is read with (`None`: the table reads its state
-    /// another way, a design of `crate::design`; the page then draws no zones).
+    /// another way, a design of `crate::flight::policy::spec`; the page then draws no zones).
     pub perception: Option<PerceptionConfig>,
     /// The Q-table's columns, in order (the paper's three, or a design table's own).
     pub actions: Vec<&'static str>,

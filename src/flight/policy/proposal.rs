@@ -14,7 +14,7 @@ use crate::flight::pose::Pose;
 
 /// Which action a candidate is: its column in the policy's table and its name in the decision
 /// log. The paper's three actions are columns 0..3 with their own names ([`From<Action>`]); a
-/// design of the study (`crate::design`) has its own columns and names, and flies through the
+/// design of the study (`crate::flight::policy::spec`) has its own columns and names, and flies through the
 /// same decision rule.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ActionId {
