@@ -10,8 +10,10 @@ use qavoid::flight::link::limits::{cruise_speed_for, read_limits};
 use qavoid::flight::link::pilot::{self, FlightReport};
 use qavoid::flight::link::telemetry::AutopilotId;
 use qavoid::flight::mission::cruise::CruiseSettings;
-use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::mission::{MissionConfig, Outcome};
 use qavoid::flight::policy::proposal::Policy;
+use qavoid::offline::figures::draw::FONT;
+use qavoid_sitl::contract::profile::Profile;
 
 /// A validated flight plan.
 #[derive(Debug, Clone)]
@@ -95,8 +97,8 @@ pub async fn connect(plan: &FlyPlan) -> anyhow::Result<Connected> {
     tracing::info!(
         "connected to {} (system {}, component {}) on {}: mode {mode}, {}",
         match id.kind {
-            AutopilotKind::Px4 => "PX4",
-            AutopilotKind::ArduPilot => "ArduPilot",
+            Profile::Px4 => "PX4",
+            Profile::ArduPilot => "ArduPilot",
         },
         id.system,
         id.component,
@@ -169,7 +171,7 @@ pub async fn fly_connected(
 /// vehicle allows far less than the table was trained for). `None`: a stop-and-go policy.
 async fn cruise_settings(
     link: &Link,
-    kind: AutopilotKind,
+    kind: Profile,
     policy: &(dyn Policy + Send),
 ) -> anyhow::Result<Option<CruiseSettings>> {
     let Some(spec) = policy.cruise_spec() else {
@@ -346,7 +348,7 @@ fn draw_flight_into(
     waypoints_ne_m: &[(f64, f64)],
 ) -> anyhow::Result<()> {
     use plotters::prelude::*;
-    register_font();
+    qavoid::offline::figures::draw::register_font();
     // Extent: the world's bounds, else what was seen, with a margin.
     let (mut n0, mut n1, mut e0, mut e1) = match world {
         Some(w) => (
@@ -388,7 +390,7 @@ fn draw_flight_into(
                 "flight: {} decisions, {:.0} m, {} shield interventions",
                 r.stats.decisions, r.stats.distance_m, r.stats.shield_interventions
             ),
-            ("sans-serif", 22),
+            (FONT, 22),
         )
         .margin(15)
         .margin_right(LEGEND_W + 15)
@@ -430,7 +432,7 @@ fn draw_flight_into(
             ShapeStyle::from(&green.mix(0.5)).stroke_width(1),
         ))?;
         // Each number beside its marker (up and right), on white, so it reads over anything.
-        let font = ("sans-serif", 17).into_font().color(&BLACK);
+        let font = (FONT, 17).into_font().color(&BLACK);
         for (i, &(n, e)) in waypoints_ne_m.iter().enumerate() {
             let mark = EmptyElement::at((e, n))
                 + Circle::new((0, 0), 7, green.filled())
@@ -491,7 +493,7 @@ fn draw_flight_legend(
     waypoints: bool,
 ) -> anyhow::Result<()> {
     use plotters::prelude::*;
-    let font = ("sans-serif", 15).into_font().color(&BLACK);
+    let font = (FONT, 15).into_font().color(&BLACK);
     let x = x0 + 20;
     let mut y = 70;
     let label = |y: &mut i32, text: &str| -> anyhow::Result<()> {
@@ -527,16 +529,4 @@ fn draw_flight_legend(
         label(&mut y, "waypoint N (goal last)")?;
     }
     Ok(())
-}
-
-/// The bundled font, registered once (plotters' ab_glyph text has no system fonts).
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            plotters::style::FontStyle::Normal,
-            include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
-        );
-    });
 }

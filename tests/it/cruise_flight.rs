@@ -16,7 +16,7 @@ use qavoid::flight::mission::cruise::{
     CruiseDecision, CruiseSettings, CruiseSpec, CruiseView, CRUISE_DECISION_PERIOD_S,
 };
 use qavoid::flight::mission::settings::FlightSettings;
-use qavoid::flight::mission::{AutopilotKind, MissionConfig, Outcome};
+use qavoid::flight::mission::{MissionConfig, Outcome};
 use qavoid::flight::policy::proposal::{Policy, Proposal};
 use qavoid::flight::pose::Pose;
 use qavoid_sitl::autopilot::{Profile, RunStats, Server};
@@ -82,13 +82,6 @@ impl Policy for HeadNorthEast {
     }
 }
 
-fn kind(profile: Profile) -> AutopilotKind {
-    match profile {
-        Profile::Px4 => AutopilotKind::Px4,
-        Profile::ArduPilot => AutopilotKind::ArduPilot,
-    }
-}
-
 /// Flies `policy` under `mission` in `world` against the SITL's `profile` at [`SPEEDUP`],
 /// recording the companion's tlog; with `read_speed_limit` the vehicle's limits are read
 /// first and the mission cruises under them. The flight, the SITL's counters, the limit.
@@ -111,7 +104,7 @@ async fn flight(
     let (link, hb, id) = open_link(&addr, 1, Some(tlog), None, 10.0).await;
     let missing = link.request_streams(Link::target_of(&id)).await.unwrap();
     assert!(missing.is_empty(), "{missing:?}");
-    mission.autopilot = kind(profile);
+    mission.autopilot = profile;
     let limits = read_limits(&link, id.kind).await.unwrap();
     if let Some(c) = mission.cruise.as_mut() {
         c.vehicle_max_mps = limits.max_speed_mps;
