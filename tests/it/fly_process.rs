@@ -188,6 +188,36 @@ fn sigterm_and_sighup_end_a_flight_as_ctrl_c_does() {
 }
 
 #[test]
+fn a_companion_killed_with_sigkill_keeps_every_decision_it_logged() {
+    // GIVEN a long flight against `qavoid sitl`, logging its decisions
+    let d = tempfile::tempdir().unwrap();
+    let table = paper_table(d.path());
+    let (_sitl, connect) = px4_sitl();
+    let log = d.path().join("killed.jsonl");
+    let mut child = fly(&[
+        "--connect",
+        &connect,
+        "--qtable",
+        table.to_str().unwrap(),
+        "--steps",
+        "100000",
+        "--log",
+        log.to_str().unwrap(),
+        "-v",
+    ]);
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    // (decision 3 is logged before decision 4 is printed)
+    read_until(&mut err, "decision   4", Duration::from_secs(90));
+    // WHEN it is killed outright (kill -9, the OOM killer, a power cut of the computer alone)
+    child.kill().unwrap();
+    let _ = child.wait();
+    // THEN the decision log holds every decision it printed, each line whole JSON (nothing
+    // was left in a buffer)
+    let n = decisions(&log).len();
+    assert!(n >= 3, "{n} decisions in the log of a killed companion");
+}
+
+#[test]
 fn the_asked_altitude_is_held_within_the_autopilots_tolerance() {
     // GIVEN the paper's table and `qavoid sitl`
     let d = tempfile::tempdir().unwrap();

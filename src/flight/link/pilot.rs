@@ -350,6 +350,10 @@ impl FlightLoop<'_> {
             }
             if let Some(w) = self.log.as_mut() {
                 write_event(w, now, e);
+                // Each line reaches the file as it is written: a companion killed (kill -9, a
+                // power cut) keeps every decision up to its last (one write per event, a few
+                // per second).
+                let _ = w.flush();
             }
         }
     }

@@ -107,7 +107,13 @@ impl Mission {
                 // GUIDED first (and again if the RC mode switch overrode it), arm, then
                 // NAV_TAKEOFF until the vehicle climbs: it is refused until the EKF is ready,
                 // and ArduPilot disarms itself ~10 s after arming on the ground.
-                let airborne = climbed_m > AIRBORNE_M;
+                // A vehicle found armed, in GUIDED and already up (a companion restarted in
+                // flight) counts as airborne: ArduCopter refuses NAV_TAKEOFF in the air, and the
+                // climb from the origin (taken where it hovers) would never come.
+                let found_flying = v.armed
+                    && v.companion_mode
+                    && -origin.pos_ned_m.z > AIRBORNE_M + TAKEOFF_ALT_TOL_M;
+                let airborne = climbed_m > AIRBORNE_M || found_flying;
                 if !v.companion_mode && !self.in_control {
                     self.command(Command::SetCompanionMode, now, out);
                 } else if !v.armed && !airborne && self.cfg.arm && !self.in_control {
@@ -122,6 +128,21 @@ impl Mission {
                     );
                 }
                 if v.companion_mode && v.armed && airborne {
+                    if found_flying {
+                        // Take it over where it hovers and fly to the flight's altitude.
+                        if !self.in_control {
+                            let here = Pose {
+                                pos_ned_m: Vec3::new(
+                                    pose.pos_ned_m.x,
+                                    pose.pos_ned_m.y,
+                                    -self.cfg.altitude_m,
+                                ),
+                                yaw_rad: pose.yaw_rad,
+                            };
+                            self.set_target(here, now);
+                        }
+                        self.stream(now, out);
+                    }
                     self.in_control = true;
                 }
             }

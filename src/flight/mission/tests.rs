@@ -278,6 +278,49 @@ fn ardupilot_retries_takeoff_until_the_ekf_is_ready_and_lands() {
 }
 
 #[test]
+fn a_companion_restarted_over_a_hovering_ardupilot_takes_it_over_without_a_take_off() {
+    for hover_m in [2.0, 4.5] {
+        // GIVEN an ArduPilot armed in GUIDED and hovering (the companion was killed and
+        // restarted mid-flight), at the flight's altitude and above it
+        let mut c = cfg(Profile::ArduPilot);
+        c.land_at_end = true;
+        let altitude_m = c.altitude_m;
+        let mut h = Harness::new(c);
+        h.v = VehicleStatus {
+            companion_mode: true,
+            armed: true,
+            mode_name: "GUIDED".into(),
+        };
+        h.pose.pos_ned_m.z = -hover_m;
+        // WHEN the mission runs
+        h.run(40.0);
+        // THEN it neither arms nor asks for a take-off (ArduCopter refuses it in the air), flies
+        // its decisions at the flight's altitude and lands
+        let cmds = h.commands();
+        assert!(
+            !cmds
+                .iter()
+                .any(|(_, c)| matches!(c, Command::Takeoff { .. } | Command::Arm)),
+            "hovering at {hover_m} m: {cmds:?}"
+        );
+        let decisions = h.decisions();
+        assert_eq!(decisions.len(), 5, "hovering at {hover_m} m");
+        assert!(
+            (-decisions[0].pose.pos_ned_m.z - altitude_m).abs() < 0.35,
+            "hovering at {hover_m} m: first decision at {} m",
+            -decisions[0].pose.pos_ned_m.z
+        );
+        assert_eq!(
+            h.m.outcome(),
+            Some(&Outcome::Completed {
+                interrupted: false,
+                landed: true
+            })
+        );
+    }
+}
+
+#[test]
 fn stale_lidar_holds_position_until_it_returns() {
     let mut c = cfg(Profile::Px4);
     c.max_decisions = Some(50);
