@@ -7,7 +7,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use qavoid_sitl::world::{Obstacle, World};
+use qavoid_sitl::world::{wall_rect, Obstacle, World};
 
 use super::draw::{render, DrawResult, FigureError, FONT};
 use crate::offline::record::Trajectory;
@@ -50,17 +50,11 @@ fn obstacle_outline(o: &Obstacle) -> Vec<(f64, f64)> {
             to,
             thickness_m,
             ..
-        } => {
-            let (dn, de) = (to[0] - from[0], to[1] - from[1]);
-            let len = (dn * dn + de * de).sqrt().max(1e-9);
-            let (pn, pe) = (-de / len * thickness_m / 2.0, dn / len * thickness_m / 2.0);
-            vec![
-                (from[1] + pe, from[0] + pn),
-                (to[1] + pe, to[0] + pn),
-                (to[1] - pe, to[0] - pn),
-                (from[1] - pe, from[0] - pn),
-            ]
-        }
+        } => wall_rect(*from, *to, *thickness_m)
+            .corners_ne_m
+            .iter()
+            .map(|c| (c[1], c[0]))
+            .collect(),
     }
 }
 
