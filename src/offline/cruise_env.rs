@@ -153,13 +153,7 @@ impl CruiseEnv {
     /// The lidar's tilt as flight knows it (the estimate's roll and pitch, its height): at
     /// cruise the vehicle leans into its acceleration, and a tilted lidar sees the ground.
     pub fn tilt(&self) -> crate::flight::ground::Tilt {
-        let e = self.sim.estimate();
-        let (roll_rad, pitch_rad, _) = e.att.euler_angles();
-        crate::flight::ground::Tilt {
-            roll_rad,
-            pitch_rad,
-            height_m: -e.pos_ned_m.z,
-        }
+        crate::offline::env::estimate_tilt(&self.sim)
     }
 
     /// The true scan now (deliver it through a `SensorView` as the vehicle would).
@@ -254,7 +248,6 @@ mod tests {
     use crate::offline::train::cruise::{cruise_rules, observe};
     use crate::offline::train::long_flight::LongFlightConfig;
     use crate::offline::view::SensorView;
-    use qavoid_sitl::world::{Obstacle, Rect};
 
     /// A cruise table of zeros: every row flies column 0, straight ahead at 4 m/s.
     fn straight_ahead() -> CruisePolicy {
@@ -289,23 +282,14 @@ mod tests {
 
     /// A wall across the way 20 m north of the start.
     fn walled() -> Arc<World> {
-        let r = Rect {
-            north_min_m: -10.0,
-            north_max_m: 40.0,
-            east_min_m: -20.0,
-            east_max_m: 20.0,
-        };
-        Arc::new(World::new(
+        Arc::new(crate::offline::fixtures::wall_world(
             "wall ahead",
-            2.0,
-            r,
-            r,
-            vec![Obstacle::Wall {
-                from: [20.0, -15.0],
-                to: [20.0, 15.0],
-                thickness_m: 0.2,
-                height_m: 5.0,
-            }],
+            [-10.0, 40.0],
+            [-20.0, 20.0],
+            20.0,
+            [-15.0, 15.0],
+            0.2,
+            5.0,
         ))
     }
 

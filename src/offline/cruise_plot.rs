@@ -5,15 +5,9 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::offline::figures::{render, FigureError, FONT};
-
-const COLOURS: [RGBColor; 5] = [
-    RGBColor(0, 90, 200),
-    RGBColor(220, 60, 20),
-    RGBColor(0, 150, 60),
-    RGBColor(140, 60, 170),
-    RGBColor(200, 150, 0),
-];
+use crate::offline::figures::draw::{
+    line_chart, line_swatch, render, series_colour, series_legend, titled, FigureError, FONT,
+};
 
 /// Draws `series` (`label`, `(path_m, speed_mps)` points) into `png` and the `.svg` beside it.
 pub fn speed_along_path(
@@ -32,14 +26,8 @@ pub fn speed_along_path(
         * 1.15;
     macro_rules! draw {
         ($root:expr) => {{
-            let root = $root;
-            root.fill(&WHITE)?;
-            let root = root.titled(title, (FONT, 20).into_font())?;
-            let mut c = ChartBuilder::on(&root)
-                .margin(14)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d(0f64..max_path_m, 0f64..max_speed)?;
+            let root = titled($root, title, 20)?;
+            let mut c = line_chart(&root).build_cartesian_2d(0f64..max_path_m, 0f64..max_speed)?;
             c.configure_mesh()
                 .x_desc("path flown (m)")
                 .y_desc("ground speed (m/s)")
@@ -47,20 +35,12 @@ pub fn speed_along_path(
                 .axis_desc_style((FONT, 16))
                 .draw()?;
             for (i, (label, points)) in series.iter().enumerate() {
-                let col = COLOURS[i % COLOURS.len()];
+                let col = series_colour(i);
                 c.draw_series(LineSeries::new(points.iter().copied(), col.stroke_width(2)))?
                     .label(label.as_str())
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3))
-                    });
+                    .legend(line_swatch(col.stroke_width(3)));
             }
-            c.configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .label_font((FONT, 14))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()?;
-            Ok(())
+            series_legend(&mut c, SeriesLabelPosition::LowerRight)
         }};
     }
     render(png, (1100, 600), |r| draw!(r), |r| draw!(r))

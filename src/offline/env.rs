@@ -244,15 +244,7 @@ impl Env {
     /// kinematic fidelity (a teleported vehicle does not tilt, nor does its scan).
     pub fn tilt(&self) -> crate::flight::ground::Tilt {
         match self.cfg.sim.fidelity {
-            Fidelity::Physics => {
-                let e = self.sim.estimate();
-                let (roll_rad, pitch_rad, _) = e.att.euler_angles();
-                crate::flight::ground::Tilt {
-                    roll_rad,
-                    pitch_rad,
-                    height_m: -e.pos_ned_m.z,
-                }
-            }
+            Fidelity::Physics => estimate_tilt(&self.sim),
             Fidelity::Kinematic => crate::flight::ground::Tilt {
                 roll_rad: 0.0,
                 pitch_rad: 0.0,
@@ -445,29 +437,32 @@ pub fn mission_in(
     )
 }
 
+/// The lidar's tilt off the simulator's estimate (its roll, pitch and height), as flight reads
+/// it off ATTITUDE and LOCAL_POSITION_NED: both environments' physics fidelity.
+pub(crate) fn estimate_tilt(sim: &Sim) -> crate::flight::ground::Tilt {
+    let e = sim.estimate();
+    let (roll_rad, pitch_rad, _) = e.att.euler_angles();
+    crate::flight::ground::Tilt {
+        roll_rad,
+        pitch_rad,
+        height_m: -e.pos_ned_m.z,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use qavoid_sitl::world::{Obstacle, Rect};
+    use qavoid_sitl::world::Rect;
 
     fn world_with_wall() -> World {
-        let r = Rect {
-            north_min_m: -10.0,
-            north_max_m: 10.0,
-            east_min_m: -10.0,
-            east_max_m: 10.0,
-        };
-        World::new(
+        crate::offline::fixtures::wall_world(
             "wall",
-            2.0,
-            r,
-            r,
-            vec![Obstacle::Wall {
-                from: [1.0, -5.0],
-                to: [1.0, 5.0],
-                thickness_m: 0.1,
-                height_m: 5.0,
-            }],
+            [-10.0, 10.0],
+            [-10.0, 10.0],
+            1.0,
+            [-5.0, 5.0],
+            0.1,
+            5.0,
         )
     }
 

@@ -10,6 +10,7 @@ use mavlink::dialects::ardupilotmega::{MavFrame, OBSTACLE_DISTANCE_DATA};
 use qavoid_sitl::contract::geometry::{wrap_180, wrap_pi, Vec3};
 use qavoid_sitl::contract::profile::Profile;
 use qavoid_sitl::contract::scan::{Beam, Scan};
+use qavoid_sitl::world::{Obstacle, Rect, World};
 
 use crate::flight::mission::{
     DecisionRecord, Event, Inputs, Mission, MissionConfig, Output, VehicleStatus,
@@ -182,4 +183,36 @@ pub fn design_table(config: LongFlightConfig) -> DesignTable {
         worlds: vec![],
         world: None,
     })
+}
+
+/// A world of bounds (and spawn) `north_m` x `east_m` (each `[min, max]`) at 2 m altitude with
+/// one wall straight across it, the east-west line `north = wall_north_m` from east
+/// `wall_east_m[0]` to `wall_east_m[1]`: the one scene the avoidance tests fly into.
+pub fn wall_world(
+    name: &str,
+    north_m: [f64; 2],
+    east_m: [f64; 2],
+    wall_north_m: f64,
+    wall_east_m: [f64; 2],
+    thickness_m: f64,
+    height_m: f64,
+) -> World {
+    let r = Rect {
+        north_min_m: north_m[0],
+        north_max_m: north_m[1],
+        east_min_m: east_m[0],
+        east_max_m: east_m[1],
+    };
+    World::new(
+        name,
+        2.0,
+        r,
+        r,
+        vec![Obstacle::Wall {
+            from: [wall_north_m, wall_east_m[0]],
+            to: [wall_north_m, wall_east_m[1]],
+            thickness_m,
+            height_m,
+        }],
+    )
 }

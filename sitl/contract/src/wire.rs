@@ -45,3 +45,28 @@ mod tests {
         assert_eq!(packet_len(&[0x00, 9, 0]), None);
     }
 }
+
+/// A COMMAND_LONG payload: `command` with its seven parameters `p` (MAVLink's param1..param7,
+/// in order) to `target_system` / `target_component`, confirmation 0. One builder for the
+/// companion, the simulator's tests and the peers' fixtures, so the parameter order is written
+/// once.
+pub fn command_long_data(
+    command: mav::MavCmd,
+    p: [f32; 7],
+    target_system: u8,
+    target_component: u8,
+) -> mav::COMMAND_LONG_DATA {
+    mav::COMMAND_LONG_DATA {
+        command,
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        target_system,
+        target_component,
+        confirmation: 0,
+    }
+}

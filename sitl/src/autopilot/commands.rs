@@ -96,17 +96,7 @@ mod tests {
     use super::*;
 
     fn long(cmd: MavCmd, p: [f32; 7]) -> COMMAND_LONG_DATA {
-        COMMAND_LONG_DATA {
-            command: cmd,
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            ..Default::default()
-        }
+        crate::contract::wire::command_long_data(cmd, p, 0, 0)
     }
 
     #[test]

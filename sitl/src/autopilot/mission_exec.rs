@@ -302,11 +302,8 @@ mod tests {
     use crate::autopilot::codec::deg_e7;
     use crate::contract::mav::{MavCmd, MavFrame};
 
-    const ORIGIN: GeoPoint = GeoPoint {
-        lat_deg: 47.397742,
-        lon_deg: 8.545594,
-        alt_m: 488.0,
-    };
+    /// The default home, as every SITL flight starts.
+    const ORIGIN: GeoPoint = crate::autopilot::config::DEFAULT_HOME;
 
     fn item(cmd: MavCmd, north_m: f64, east_m: f64, alt_m: f32, hold_s: f32) -> MissionItem {
         let (lat, lon, _) = ORIGIN.offset(&Vec3::new(north_m, east_m, 0.0));

@@ -357,11 +357,8 @@ impl MissionItem {
 mod tests {
     use super::*;
 
-    const ORIGIN: GeoPoint = GeoPoint {
-        lat_deg: 47.397742,
-        lon_deg: 8.545594,
-        alt_m: 488.0,
-    };
+    /// The default home, as every SITL flight starts.
+    const ORIGIN: GeoPoint = crate::autopilot::config::DEFAULT_HOME;
 
     fn wp(frame: MavFrame, ned: Vec3, alt: f32) -> MissionItem {
         let (lat, lon, _) = ORIGIN.offset(&ned);

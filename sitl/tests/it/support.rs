@@ -120,19 +120,7 @@ pub fn command_long_data(
     target_system: u8,
     target_component: u8,
 ) -> mav::COMMAND_LONG_DATA {
-    mav::COMMAND_LONG_DATA {
-        command,
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
-        target_system,
-        target_component,
-        confirmation: 0,
-    }
+    qavoid_sitl::contract::wire::command_long_data(command, p, target_system, target_component)
 }
 
 /// A SET_POSITION_TARGET_LOCAL_NED to (x, y, z) in `frame`, yaw 0, the rest NaN, `mask` as the

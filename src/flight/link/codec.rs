@@ -3,9 +3,11 @@
 
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavState, MavType,
-    PositionTargetTypemask, COMMAND_LONG_DATA, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    PositionTargetTypemask, HEARTBEAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
+use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::contract::profile::Profile;
+use qavoid_sitl::contract::wire::command_long_data;
 
 use crate::flight::mission::Command;
 use crate::flight::policy::cruise::CruiseSetpoint;
@@ -135,25 +137,13 @@ pub fn status_text(text: &str) -> MavMessage {
 
 /// A position + yaw setpoint in LOCAL_NED (frame 1), mask [`POSITION_YAW_TYPE_MASK`].
 pub fn position_target(pose: &Pose, time_boot_ms: u32, target: Target) -> MavMessage {
-    let nan = f32::NAN;
-    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+    let nan = Vec3::new(f64::NAN, f64::NAN, f64::NAN);
+    local_ned_target(
+        (&pose.pos_ned_m, &nan, pose.yaw_rad),
+        POSITION_YAW_TYPE_MASK,
         time_boot_ms,
-        x: pose.pos_ned_m.x as f32,
-        y: pose.pos_ned_m.y as f32,
-        z: pose.pos_ned_m.z as f32,
-        vx: nan,
-        vy: nan,
-        vz: nan,
-        afx: nan,
-        afy: nan,
-        afz: nan,
-        yaw: pose.yaw_rad as f32,
-        yaw_rate: nan,
-        type_mask: PositionTargetTypemask::from_bits_truncate(POSITION_YAW_TYPE_MASK),
-        target_system: target.system,
-        target_component: target.component,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-    })
+        target,
+    )
 }
 
 /// A cruise setpoint in LOCAL_NED (frame 1): position, velocity feed-forward and yaw, mask
@@ -163,21 +153,37 @@ pub fn position_velocity_target(
     time_boot_ms: u32,
     target: Target,
 ) -> MavMessage {
+    local_ned_target(
+        (&sp.pos_ned_m, &sp.vel_ned_mps, sp.yaw_rad),
+        POSITION_VELOCITY_YAW_TYPE_MASK,
+        time_boot_ms,
+        target,
+    )
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED of (position, velocity, yaw) under `type_mask`; the
+/// acceleration and yaw rate fields NaN (ignored by both autopilots under these masks).
+fn local_ned_target(
+    (pos_ned_m, vel_ned_mps, yaw_rad): (&Vec3, &Vec3, f64),
+    type_mask: u16,
+    time_boot_ms: u32,
+    target: Target,
+) -> MavMessage {
     let nan = f32::NAN;
     MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
         time_boot_ms,
-        x: sp.pos_ned_m.x as f32,
-        y: sp.pos_ned_m.y as f32,
-        z: sp.pos_ned_m.z as f32,
-        vx: sp.vel_ned_mps.x as f32,
-        vy: sp.vel_ned_mps.y as f32,
-        vz: sp.vel_ned_mps.z as f32,
+        x: pos_ned_m.x as f32,
+        y: pos_ned_m.y as f32,
+        z: pos_ned_m.z as f32,
+        vx: vel_ned_mps.x as f32,
+        vy: vel_ned_mps.y as f32,
+        vz: vel_ned_mps.z as f32,
         afx: nan,
         afy: nan,
         afz: nan,
-        yaw: sp.yaw_rad as f32,
+        yaw: yaw_rad as f32,
         yaw_rate: nan,
-        type_mask: PositionTargetTypemask::from_bits_truncate(POSITION_VELOCITY_YAW_TYPE_MASK),
+        type_mask: PositionTargetTypemask::from_bits_truncate(type_mask),
         target_system: target.system,
         target_component: target.component,
         coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
@@ -185,19 +191,12 @@ pub fn position_velocity_target(
 }
 
 fn command_long(target: Target, command: MavCmd, p: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
+    MavMessage::COMMAND_LONG(command_long_data(
         command,
-        target_system: target.system,
-        target_component: target.component,
-        confirmation: 0,
-    })
+        p,
+        target.system,
+        target.component,
+    ))
 }
 
 /// DO_SET_MODE with a custom mode: p1 = CUSTOM_MODE_ENABLED (| SAFETY_ARMED when armed).

@@ -83,18 +83,7 @@ fn fly_one(
     let start = env.truth_ne_m();
     let radius_m = opts.follow.default_acceptance_m;
     let t0 = env.time_s();
-    let mut run = GoalRun {
-        reached: false,
-        eq12: false,
-        contact: false,
-        gave_up: false,
-        decisions: 0,
-        time_s: 0.0,
-        path_m: 0.0,
-        straight_m: ((goal.north_m - start[0]).hypot(goal.east_m - start[1]) - radius_m).max(0.0),
-        path_ne_m: vec![start],
-        goal_ne_m: [goal.north_m, goal.east_m],
-    };
+    let mut run = GoalRun::start(start, goal, radius_m);
     let mut trace = vec![[0.0, 0.0, 0.0]];
     let mut stats = CruiseStats::new(policy.cruise().speeds_mps.len());
     stats.flights = 1;

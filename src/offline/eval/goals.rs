@@ -169,6 +169,27 @@ pub struct GoalRun {
     pub goal_ne_m: [f64; 2],
 }
 
+impl GoalRun {
+    /// A flight about to leave `start_ne_m` for `goal`, arrived within `acceptance_m`: nothing
+    /// flown yet, the path only the start.
+    pub fn start(start_ne_m: [f64; 2], goal: PointNe, acceptance_m: f64) -> GoalRun {
+        GoalRun {
+            reached: false,
+            eq12: false,
+            contact: false,
+            gave_up: false,
+            decisions: 0,
+            time_s: 0.0,
+            path_m: 0.0,
+            straight_m: ((goal.north_m - start_ne_m[0]).hypot(goal.east_m - start_ne_m[1])
+                - acceptance_m)
+                .max(0.0),
+            path_ne_m: vec![start_ne_m],
+            goal_ne_m: [goal.north_m, goal.east_m],
+        }
+    }
+}
+
 /// A* on the known world, planned from wherever the vehicle is when aimed.
 struct KnownMap {
     world: Arc<World>,
@@ -326,20 +347,7 @@ fn fly_to_goal(
 ) -> GoalRun {
     let start = env.pose().0;
     let t0 = env.time_s();
-    let mut run = GoalRun {
-        reached: false,
-        eq12: false,
-        contact: false,
-        gave_up: false,
-        decisions: 0,
-        time_s: 0.0,
-        path_m: 0.0,
-        straight_m: ((goal.north_m - start.x).hypot(goal.east_m - start.y)
-            - opts.follow.default_acceptance_m)
-            .max(0.0),
-        path_ne_m: vec![[start.x, start.y]],
-        goal_ne_m: [goal.north_m, goal.east_m],
-    };
+    let mut run = GoalRun::start([start.x, start.y], goal, opts.follow.default_acceptance_m);
     let mut last = start;
     loop {
         let pose = agent_pose(env);

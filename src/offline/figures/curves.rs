@@ -6,7 +6,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::draw::{
-    episode_chart, line_swatch, render, series_legend, DrawResult, FigureError, FONT,
+    episode_chart, line_swatch, render, series_legend, titled, DrawResult, FigureError,
 };
 use crate::offline::record::EpisodeLog;
 
@@ -71,11 +71,7 @@ impl Training<'_> {
     where
         DB::ErrorType: 'static,
     {
-        root.fill(&WHITE)?;
-        let root = root.titled(
-            &format!("Fig. 8 - training: {}", self.title),
-            (FONT, 22).into_font(),
-        )?;
+        let root = titled(root, &format!("Fig. 8 - training: {}", self.title), 22)?;
         let (top, bottom) = root.split_vertically((50).percent());
         let y = (self.rmin - 2.0)..(self.rmax + 1.0);
         let mut c = episode_chart(&top, self.n, y, "episode reward", 16)?;
@@ -185,8 +181,7 @@ fn seeds_figure<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE)?;
-    let root = root.titled(title, (FONT, 22).into_font())?;
+    let root = titled(root, title, 22)?;
     let (top, bottom) = root.split_vertically((50).percent());
     for (area, p) in [(&top, panels[0]), (&bottom, panels[1])] {
         let col = p.colour;

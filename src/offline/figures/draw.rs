@@ -120,3 +120,43 @@ where
         .draw()?;
     Ok(c)
 }
+
+/// The start of every figure: `root` filled white and titled `title` in the figures' font at
+/// `size` points; the area below the title.
+pub(crate) fn titled<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    size: u32,
+) -> DrawResult<DrawingArea<DB, Shift>>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    Ok(root.titled(title, (FONT, size).into_font())?)
+}
+
+/// The frame of a one-panel line chart (the cruise speeds, the survival curves): 14 pixels of
+/// margin, 40 below for the x labels, 60 left for the y labels. Build its axes on it.
+pub(crate) fn line_chart<'a, 'b, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut b = ChartBuilder::on(area);
+    b.margin(14).x_label_area_size(40).y_label_area_size(60);
+    b
+}
+
+/// One colour per series (a line, a trajectory), cycled: the same eight in every figure, so a
+/// reader who learnt "blue is the first table" on one picture reads the next the same way.
+pub(crate) fn series_colour(i: usize) -> RGBColor {
+    const PALETTE: [RGBColor; 8] = [
+        RGBColor(0, 90, 200),
+        RGBColor(220, 60, 20),
+        RGBColor(0, 150, 60),
+        RGBColor(140, 60, 170),
+        RGBColor(200, 150, 0),
+        RGBColor(0, 170, 190),
+        RGBColor(120, 120, 120),
+        RGBColor(0, 0, 0),
+    ];
+    PALETTE[i % PALETTE.len()]
+}

@@ -7,67 +7,48 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use qavoid_sitl::world::{wall_rect, Obstacle, World};
+use qavoid_sitl::world::{wall_rect, Footprint, Obstacle, World};
 
-use super::draw::{render, DrawResult, FigureError, FONT};
+use super::draw::{render, series_colour, titled, DrawResult, FigureError, FONT};
 use crate::offline::record::Trajectory;
 
-/// The outline of an obstacle at flight height, as `(east, north)` points (plot x, y).
+/// The outline of an obstacle at flight height, as `(east, north)` points (plot x, y), drawn
+/// from the obstacle's one footprint ([`Obstacle::footprint`]).
 fn obstacle_outline(o: &Obstacle) -> Vec<(f64, f64)> {
-    match o {
-        Obstacle::Cylinder {
-            north_m,
-            east_m,
+    match o.footprint() {
+        Footprint::Circle {
+            centre_ne_m: [north_m, east_m],
             radius_m,
-            ..
         } => (0..40)
             .map(|k| {
                 let t = k as f64 / 40.0 * std::f64::consts::TAU;
                 (east_m + radius_m * t.sin(), north_m + radius_m * t.cos())
             })
             .collect(),
-        Obstacle::Box {
-            north_m,
-            east_m,
-            half_length_m,
-            half_width_m,
-            yaw_deg,
-            ..
-        } => {
-            let (s, c) = yaw_deg.to_radians().sin_cos();
+        Footprint::Rect(r) => {
+            let [north_m, east_m] = r.centre_ne_m;
+            let (s, c) = r.yaw_rad.sin_cos();
             [(1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0)]
                 .iter()
                 .map(|(a, b)| {
-                    let (x, y) = (a * half_length_m, b * half_width_m);
+                    let (x, y) = (a * r.half_length_m, b * r.half_width_m);
                     // box frame x along yaw (clockwise from north): north = c x - s y,
                     // east = s x + c y
                     (east_m + s * x + c * y, north_m + c * x - s * y)
                 })
                 .collect()
         }
-        Obstacle::Wall {
+        Footprint::Stadium {
             from,
             to,
             thickness_m,
-            ..
-        } => wall_rect(*from, *to, *thickness_m)
+        } => wall_rect(from, to, thickness_m)
             .corners_ne_m
             .iter()
             .map(|c| (c[1], c[0]))
             .collect(),
     }
 }
-
-const TRAJ_COLOURS: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(23, 190, 207),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(188, 189, 34),
-];
 
 /// Fig. 10: the world seen from above (north up, east right) with its obstacles, bounds and
 /// spawn region, `trajectories` (start: circle; end: red X for the paper's collision, black
@@ -129,8 +110,7 @@ impl Map<'_> {
     where
         DB::ErrorType: 'static,
     {
-        root.fill(&WHITE)?;
-        let root = root.titled(&format!("Fig. 10 - {}", self.title), (FONT, 20).into_font())?;
+        let root = titled(root, &format!("Fig. 10 - {}", self.title), 20)?;
         let mut c = ChartBuilder::on(&root)
             .margin(10)
             .margin_right(240)
@@ -148,7 +128,7 @@ impl Map<'_> {
             .draw()?;
         self.draw_world(&mut c)?;
         for (k, t) in self.trajectories.iter().enumerate() {
-            draw_trajectory(&mut c, t, TRAJ_COLOURS[k % TRAJ_COLOURS.len()])?;
+            draw_trajectory(&mut c, t, series_colour(k))?;
         }
         self.draw_legend(&root, width as i32 - 225)
     }
@@ -225,7 +205,7 @@ impl Map<'_> {
             y += 20;
         }
         for (k, t) in self.trajectories.iter().enumerate().take(24) {
-            let col = TRAJ_COLOURS[k % TRAJ_COLOURS.len()];
+            let col = series_colour(k);
             root.draw(&PathElement::new(
                 vec![(x, y), (x + 20, y)],
                 col.stroke_width(3),

@@ -15,7 +15,6 @@ pub mod map;
 
 pub use curves::{moving_average, seeds_curves, training_curves};
 pub use draw::FigureError;
-pub(crate) use draw::{render, FONT};
 pub use heatmap::qtable_heatmap;
 pub use map::world_map;
 

@@ -5,7 +5,9 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::offline::figures::draw::{line_swatch, render, series_legend, FigureError, FONT};
+use crate::offline::figures::draw::{
+    line_chart, line_swatch, render, series_colour, series_legend, titled, FigureError, FONT,
+};
 
 /// One curve: its label and the share still successful after decisions `1..=n`.
 #[derive(Debug, Clone, PartialEq)]
@@ -13,17 +15,6 @@ pub struct Curve {
     pub label: String,
     pub survival: Vec<f64>,
 }
-
-const COLOURS: [RGBColor; 8] = [
-    RGBColor(0, 90, 200),
-    RGBColor(220, 60, 20),
-    RGBColor(0, 150, 60),
-    RGBColor(140, 60, 170),
-    RGBColor(120, 120, 120),
-    RGBColor(200, 150, 0),
-    RGBColor(0, 170, 190),
-    RGBColor(0, 0, 0),
-];
 
 /// Draws `curves` into `png` (and the `.svg` beside it).
 pub fn survival_curves(png: &Path, curves: &[Curve], title: &str) -> Result<(), FigureError> {
@@ -35,14 +26,8 @@ pub fn survival_curves(png: &Path, curves: &[Curve], title: &str) -> Result<(), 
         .max(2) as f64;
     macro_rules! draw {
         ($root:expr) => {{
-            let root = $root;
-            root.fill(&WHITE)?;
-            let root = root.titled(title, (FONT, 20).into_font())?;
-            let mut c = ChartBuilder::on(&root)
-                .margin(14)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d((1f64..n).log_scale(), 0f64..100.0)?;
+            let root = titled($root, title, 20)?;
+            let mut c = line_chart(&root).build_cartesian_2d((1f64..n).log_scale(), 0f64..100.0)?;
             c.configure_mesh()
                 .x_desc("decisions flown")
                 .y_desc("flights still successful (%)")
@@ -52,7 +37,7 @@ pub fn survival_curves(png: &Path, curves: &[Curve], title: &str) -> Result<(), 
                 .axis_desc_style((FONT, 16))
                 .draw()?;
             for (i, curve) in curves.iter().enumerate() {
-                let col = COLOURS[i % COLOURS.len()];
+                let col = series_colour(i);
                 c.draw_series(LineSeries::new(
                     curve
                         .survival

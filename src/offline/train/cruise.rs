@@ -29,7 +29,9 @@ use crate::offline::cruise_reward::{CruiseTraining, PeriodOutcome};
 use crate::offline::env::{env_sim_config, mix_seed};
 use crate::offline::eval::goals::draw_goal;
 use crate::offline::record::EpisodeLog;
-use crate::offline::train::design::{DesignTrainError, DesignTrainOptions, DesignTrainReport};
+use crate::offline::train::design::{
+    first_goal, DesignTrainError, DesignTrainOptions, DesignTrainReport,
+};
 use crate::offline::train::qlearning::{epsilon_greedy, next_epsilon, updated_q};
 use crate::offline::view::SensorView;
 
@@ -215,27 +217,24 @@ fn start(
     let cfg = &opts.config;
     let clearance_m = cfg.training.start_clearance_m;
     env.reset(mix_seed(opts.seed, ep as u64), clearance_m)?;
-    let mut now = observe(env, policy, view);
+    let now = observe(env, policy, view);
     let Some(g) = &cfg.goal else {
         return Ok(now);
     };
-    let mut k = 0u64;
-    let goal = loop {
-        if let Some(at) = goal_from(g, env, &now.motion, rng) {
-            break at;
-        }
-        k += 1;
-        if k > 20 {
-            return Err(DesignTrainError::NoGoal {
-                world: env.world().name.clone(),
-                min_m: g.min_distance_m,
-                max_m: g.max_distance_m,
-                clearance_m: g.clearance_m,
-            });
-        }
-        env.reset(mix_seed(mix_seed(opts.seed, ep as u64), k), clearance_m)?;
-        now = observe(env, policy, view);
-    };
+    let mut at = (env, policy, view, now);
+    let goal = first_goal(
+        &mut at,
+        g,
+        rng,
+        |(env, _, _, now), rng| goal_from(g, env, &now.motion, rng),
+        |(env, policy, view, now), k| {
+            env.reset(mix_seed(mix_seed(opts.seed, ep as u64), k), clearance_m)?;
+            *now = observe(env, policy, view);
+            Ok(())
+        },
+        |(env, _, _, _)| env.world().name.clone(),
+    )?;
+    let (_, policy, _, mut now) = at;
     policy.set_goal(Some(goal));
     now.row = policy.row_at(now.obstacle_row, &now.motion.pose);
     Ok(now)

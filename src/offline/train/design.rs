@@ -242,22 +242,17 @@ impl<'a> DecisionEpisodes<'a> {
         };
         let seed = self.seed;
         let env = self.worlds.env(self.current)?;
-        let mut k = 0u64;
-        let goal = loop {
-            if let Some(at) = goal_from(&g, env, &agent_pose(env), rng) {
-                break at;
-            }
-            k += 1;
-            if k > 20 {
-                return Err(DesignTrainError::NoGoal {
-                    world: env.world().name.clone(),
-                    min_m: g.min_distance_m,
-                    max_m: g.max_distance_m,
-                    clearance_m: g.clearance_m,
-                });
-            }
-            env.reset(mix_seed(mix_seed(seed, ep as u64), k))?;
-        };
+        let goal = first_goal(
+            env,
+            &g,
+            rng,
+            |env, rng| goal_from(&g, env, &agent_pose(env), rng),
+            |env, k| {
+                env.reset(mix_seed(mix_seed(seed, ep as u64), k))?;
+                Ok(())
+            },
+            |env| env.world().name.clone(),
+        )?;
         self.policy.set_goal(Some(goal));
         Ok(())
     }
@@ -364,6 +359,34 @@ impl Episodes for DecisionEpisodes<'_> {
             continue_row,
         })
     }
+}
+
+/// The episode's first goal: `draw` from the start, and where the start has none around it (a
+/// small world, a crowded corner) `redraw` the start (attempt `k`, 1..=20) and try again; after
+/// 20 a [`DesignTrainError::NoGoal`] naming the world `name` gives. `at` is whatever `draw`
+/// reads and `redraw` resets (the environment, and what observes it).
+pub(crate) fn first_goal<S>(
+    at: &mut S,
+    g: &GoalTraining,
+    rng: &mut ChaCha8Rng,
+    draw: impl Fn(&S, &mut ChaCha8Rng) -> Option<PointNe>,
+    mut redraw: impl FnMut(&mut S, u64) -> Result<(), DesignTrainError>,
+    name: impl Fn(&S) -> String,
+) -> Result<PointNe, DesignTrainError> {
+    for k in 1..=21u64 {
+        if let Some(goal) = draw(at, rng) {
+            return Ok(goal);
+        }
+        if k <= 20 {
+            redraw(at, k)?;
+        }
+    }
+    Err(DesignTrainError::NoGoal {
+        world: name(at),
+        min_m: g.min_distance_m,
+        max_m: g.max_distance_m,
+        clearance_m: g.clearance_m,
+    })
 }
 
 /// A training goal for a vehicle at `pose` in `env`'s world, by the one rule goals are drawn
