@@ -34,9 +34,11 @@ pub struct Args {
     /// Random valid starts.
     #[arg(long, default_value_t = 1000, value_name = "N")]
     pub starts: u32,
-    /// Decisions per start (10 = the paper's episode; 100 for long flights).
-    #[arg(long, default_value_t = 10, value_name = "N")]
-    pub steps: u32,
+    /// Decisions per start (default 10, the paper's episode; 100 for long flights). With
+    /// --goals, the decisions at most per start/goal pair of the stop-and-go pilots (default
+    /// 300; a cruise table's flights end after 120 s instead).
+    #[arg(long, value_name = "N")]
+    pub steps: Option<u32>,
     /// Seed of the starts.
     #[arg(long, default_value_t = EVAL_SEED)]
     pub seed: u64,
@@ -104,10 +106,11 @@ pub struct Args {
     /// (flights-<NAME>.png beside the survival picture).
     #[arg(long, value_name = "NAME")]
     pub map_world: Option<String>,
-    /// With --suite: fly N random start/goal pairs per suite world (goals 10-40 m away)
-    /// with every goal pilot instead (straight, straight + shield, VFH, the flight's seen-map
-    /// planner, A* on the known map), in the table's environment.
-    #[arg(long, value_name = "N", requires = "suite")]
+    /// Fly N random start/goal pairs per suite world (with --suite) or in --world (goals
+    /// 10-40 m away) with every goal pilot instead (straight, straight + shield, VFH, the
+    /// flight's seen-map planner, A* on the known map), in the table's environment. A
+    /// goal-conditioned or cruise table given --world alone flies 20 pairs.
+    #[arg(long, value_name = "N")]
     pub goals: Option<u32>,
     /// With --goals: fly only the tables given, not the baseline pilots (quicker, for
     /// development runs of a table).
@@ -174,6 +177,12 @@ fn baseline(policy: PolicyArg, seed: u64, cfg: &qavoid::config::PaperConfig) -> 
 /// `qavoid eval --suite FILE`: the suite's worlds (or, with --goals, its start/goal pairs)
 /// with the table(s) and the baselines.
 fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
+    if args.goals.is_none() && args.steps.is_some() {
+        return Err(crate::commands::common::InputError(
+            "--suite flies each suite world's own decision budgets: drop --steps".into(),
+        )
+        .into());
+    }
     if args.faults().any() || args.policy != PolicyArg::Greedy || args.world.is_some() {
         return Err(crate::commands::common::InputError(
             "--suite flies the suite's worlds with the table's greedy policy (and \
@@ -183,17 +192,7 @@ fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
         .into());
     }
     if let Some(n) = args.goals {
-        return goals::run(
-            suite_path,
-            &args.qtable,
-            &args.more_qtables,
-            n,
-            args.seed,
-            args.json,
-            args.goal_pictures.as_deref(),
-            args.ground_clearance_m,
-            !args.no_baselines,
-        );
+        return goals::run(goals_args(args, goals::Worlds::Suite(suite_path), n));
     }
     let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
         (true, Some(m)) => Some(m),
@@ -227,24 +226,58 @@ fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
     })
 }
 
+/// The goal evaluation's arguments from `eval`'s: `n` pairs per world of `worlds`.
+fn goals_args<'a>(args: &'a Args, worlds: goals::Worlds<'a>, n: u32) -> goals::GoalsArgs<'a> {
+    goals::GoalsArgs {
+        worlds,
+        table: &args.qtable,
+        more_tables: &args.more_qtables,
+        pairs: n,
+        seed: args.seed,
+        max_decisions: args.steps,
+        json: args.json,
+        pictures: args.goal_pictures.as_deref(),
+        ground_clearance_m: args.ground_clearance_m,
+        baselines: !args.no_baselines,
+    }
+}
+
+/// Pairs per world when a goal table is given a world without --goals.
+const DEFAULT_GOAL_PAIRS: u32 = 20;
+
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if args.starts == 0 || args.steps == 0 {
+    if args.starts == 0 || args.steps == Some(0) {
         return Err(InputError("--starts and --steps must be at least 1".into()).into());
     }
     if let Some(suite_path) = &args.suite {
         return run_suite(&args, suite_path);
     }
     let table = qavoid::offline::provenance::load_table(&args.qtable)?;
-    if table.design().goal.is_some() {
-        return Err(InputError(format!(
-            "{} is a goal-conditioned table (its state holds where the goal lies), and flights \
-             from random starts have no goal: fly it to goals with `qavoid eval --suite FILE \
-             --qtable {} --goals N` (e.g. --suite configs/suites/goal-dev.toml)",
-            args.qtable.display(),
-            args.qtable.display()
-        ))
-        .into());
+    let goal_table = table.design().goal.is_some() || table.design().cruise.is_some();
+    if goal_table || args.goals.is_some() {
+        // A goal-conditioned (or cruise) table's state holds where the goal lies: it flies
+        // start/goal pairs, not the paper's random starts without a goal.
+        let Some(world) = &args.world else {
+            return Err(InputError(format!(
+                "{} is a goal-conditioned table, trained over many worlds: give it one to fly \
+                 start/goal pairs in (--world FILE, e.g. configs/worlds/paper.toml) or a suite \
+                 (--suite FILE --goals N, e.g. configs/suites/goal-dev.toml)",
+                args.qtable.display()
+            ))
+            .into());
+        };
+        if args.faults().any() || args.policy != PolicyArg::Greedy || args.fault_sweep.is_some() {
+            return Err(InputError(
+                "start/goal pairs are flown by the table's greedy policy and the baselines: \
+                 drop --policy and the fault flags"
+                    .into(),
+            )
+            .into());
+        }
+        let n = args.goals.unwrap_or(DEFAULT_GOAL_PAIRS);
+        return goals::run(goals_args(&args, goals::Worlds::One(world), n));
     }
+    let steps = args.steps.unwrap_or(10);
     let cfg = qavoid::offline::provenance::paper_config(&table.meta)?;
     let world = match &args.world {
         Some(w) => Some(Arc::new(World::load(w)?)),
@@ -252,10 +285,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let fig = match (&args.figure, args.json) {
         (Some(f), _) => Some(f.clone()),
-        (None, false) => Some(
-            args.qtable
-                .with_file_name(format!("eval-{}.png", args.steps)),
-        ),
+        (None, false) => Some(args.qtable.with_file_name(format!("eval-{steps}.png"))),
         (None, true) => None,
     };
     // Before the evaluation: a figure path that cannot be written is bad input.
@@ -265,7 +295,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let opts = EvalOptions {
         starts: args.starts,
-        steps: args.steps,
+        steps,
         seed: args.seed,
         keep_trajectories: 8,
         fidelity: args.fidelity.map(Into::into),

@@ -422,3 +422,83 @@ fn a_file_of_the_wrong_kind_is_named_with_what_to_run_instead() {
     let e = stderr(&o);
     assert!(e.contains("not a tlog") && e.contains("--tlog FILE"), "{e}");
 }
+
+/// The table `qavoid train` wrote under `out` (one seed: `out/qtable.json` or
+/// `out/seed-1/qtable.json`).
+fn trained_table(out: &Path) -> std::path::PathBuf {
+    [out.join("qtable.json"), out.join("seed-1/qtable.json")]
+        .into_iter()
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| panic!("no qtable.json under {}", out.display()))
+}
+
+#[test]
+fn eval_flies_a_paper_a_design_and_a_goal_table_in_one_world_with_json() {
+    let d = tempfile::tempdir().unwrap();
+    // GIVEN a paper, a long-flight design and a goal table, each trained briefly by `train`
+    let mut tables = Vec::new();
+    for (name, config, episodes) in [
+        ("paper", "configs/paper.toml", "60"),
+        ("design", "configs/long-flight.toml", "20"),
+        ("goal", "configs/goal.toml", "20"),
+    ] {
+        let out = d.path().join(name);
+        let o = qavoid(&[
+            "train",
+            "--config",
+            config,
+            "--episodes",
+            episodes,
+            "-q",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        tables.push((name, trained_table(&out)));
+    }
+    for (name, table) in &tables {
+        // WHEN each is evaluated in one world file for 100 decisions, as JSON (the goal
+        // table on 2 start/goal pairs, without the baseline pilots)
+        let mut args = vec![
+            "eval",
+            "--qtable",
+            table.to_str().unwrap(),
+            "--world",
+            "configs/worlds/paper.toml",
+            "--steps",
+            "100",
+            "--json",
+        ];
+        if *name == "goal" {
+            args.extend(["--goals", "2", "--no-baselines"]);
+        } else {
+            args.extend(["--starts", "10"]);
+        }
+        let o = qavoid(&args);
+        // THEN it flew and printed its figures: random starts for the wander tables, start/goal
+        // pairs for the goal table, each flight capped at 100 decisions
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout)
+            .unwrap_or_else(|e| panic!("{name}: {e}: {}", String::from_utf8_lossy(&o.stdout)));
+        if *name == "goal" {
+            let rows = j.as_array().unwrap_or_else(|| panic!("goal: {j}"));
+            assert_eq!(rows.len(), 1, "one world, the table only: {j}");
+            assert_eq!(rows[0]["pairs"], 2, "{j}");
+            assert!(rows[0]["reach_rate"].is_number(), "{j}");
+        } else {
+            assert_eq!(j["starts"], 10, "{name}: {j}");
+            assert_eq!(j["steps"], 100, "{name}: {j}");
+            assert!(j["mean_steps"].as_f64().unwrap() <= 100.0, "{name}: {j}");
+            assert!(j["success_rate"].is_number(), "{name}: {j}");
+        }
+    }
+    // AND a goal table without a world says what to give it
+    let goal = &tables[2].1;
+    let o = qavoid(&["eval", "--qtable", goal.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--world FILE") && stderr(&o).contains("--suite FILE --goals N"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -73,27 +73,75 @@ struct Row {
     cruise: Option<CruiseStats>,
 }
 
-#[allow(clippy::too_many_arguments)]
-pub fn run(
-    suite_path: &Path,
-    table: &Path,
-    more_tables: &[std::path::PathBuf],
-    pairs: u32,
-    seed: u64,
-    json: bool,
-    pictures: Option<&Path>,
-    ground_clearance_m: f64,
-    baselines: bool,
-) -> anyhow::Result<()> {
+/// Where the pairs are flown: every world of a suite file, or one world file.
+pub enum Worlds<'a> {
+    Suite(&'a Path),
+    One(&'a Path),
+}
+
+impl Worlds<'_> {
+    /// The worlds (name, built world) and the name the report goes under.
+    fn load(&self) -> anyhow::Result<(String, Vec<(String, Arc<World>)>)> {
+        match self {
+            Worlds::Suite(path) => {
+                let sf = Suite::load(path)?;
+                let mut worlds = Vec::new();
+                for w in &sf.suite.worlds {
+                    worlds.push((w.name.clone(), Arc::new(w.build(&sf.path)?)));
+                }
+                Ok((format!("suite `{}`", sf.suite.name), worlds))
+            }
+            Worlds::One(path) => {
+                let w = World::load(path)?;
+                Ok((
+                    format!("world `{}`", path.display()),
+                    vec![(w.name.clone(), Arc::new(w))],
+                ))
+            }
+        }
+    }
+}
+
+/// `qavoid eval ... --goals N`: what to fly, with what, how many pairs, how it is reported.
+pub struct GoalsArgs<'a> {
+    pub worlds: Worlds<'a>,
+    pub table: &'a Path,
+    pub more_tables: &'a [std::path::PathBuf],
+    pub pairs: u32,
+    pub seed: u64,
+    /// Decisions at most per pair (`None`: the evaluation's default, 300).
+    pub max_decisions: Option<u32>,
+    pub json: bool,
+    pub pictures: Option<&'a Path>,
+    pub ground_clearance_m: f64,
+    pub baselines: bool,
+}
+
+pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
+    let GoalsArgs {
+        worlds,
+        table,
+        more_tables,
+        pairs,
+        seed,
+        max_decisions,
+        json,
+        pictures,
+        ground_clearance_m,
+        baselines,
+    } = a;
     if pairs == 0 {
         return Err(InputError("--goals 0: give at least 1 pair per world".into()).into());
+    }
+    if max_decisions == Some(0) {
+        return Err(InputError("--steps 0: give at least 1 decision per pair".into()).into());
     }
     if let Some(d) = pictures {
         qavoid_sitl::contract::config::check_output_dir(d)?;
         std::fs::create_dir_all(d)
             .map_err(|e| InputError(format!("cannot create {}: {e}", d.display())))?;
     }
-    let sf = Suite::load(suite_path)?;
+    let (title, worlds) = worlds.load()?;
     let t = qavoid::offline::provenance::load_table(table)?;
     let mut cfg = qavoid::offline::provenance::design_config(&t.meta)?.paper_config();
     // Goals are flown in physics, as flight flies them, whatever the table trained in.
@@ -117,16 +165,17 @@ pub fn run(
         None,
     )
     .map_err(InputError)?;
+    let defaults = GoalEvalOptions::default();
     let opts = GoalEvalOptions {
         pairs,
         seed,
         shield_m: cfg.reward.d_collision_m,
         ground,
-        ..GoalEvalOptions::default()
+        max_decisions: max_decisions.unwrap_or(defaults.max_decisions),
+        ..defaults
     };
     let mut rows = Vec::new();
-    for w in &sf.suite.worlds {
-        let world: Arc<World> = Arc::new(w.build(&sf.path)?);
+    for (name, world) in &worlds {
         let mut env = Env::new(&cfg, sim.clone(), world.clone(), opts.seed)?;
         // Goals keep the planners' margin (shield + 0.3 m) and a little more from every
         // obstacle surface: a goal 1.3 m from a post can only be reached by grazing it.
@@ -136,18 +185,18 @@ pub fn run(
         for pilot in &pilots {
             let runs = fly_goals(&cfg, sim.clone(), world.clone(), *pilot, &pairs, &opts)?;
             rows.push(Row {
-                row: GoalRow::of(&w.name, pilot.kind(), &runs),
+                row: GoalRow::of(name, pilot.kind(), &runs),
                 cruise: None,
             });
             if let (Some(dir), true) = (pictures, Some(pilot.kind()) == drawn) {
-                let png = dir.join(format!("goals-{}.png", w.name));
-                draw(&png, &w.name, &world, &runs, pilot.kind().name())?;
+                let png = dir.join(format!("goals-{name}.png"));
+                draw(&png, name, world, &runs, pilot.kind().name())?;
                 eprintln!("picture: {}", png.display());
             }
         }
         for l in &tables {
             if let Learned::Cruise(p, ranges) = l {
-                let flown = (w.name.as_str(), &**p, ranges);
+                let flown = (name.as_str(), &**p, ranges);
                 rows.push(fly_cruise(
                     &cfg, &sim, &world, flown, &pairs, &opts, pictures,
                 )?);
@@ -159,8 +208,8 @@ pub fn run(
         return Ok(());
     }
     println!(
-        "goals: suite `{}`, {pairs} pairs per world (seed {:#x}), goals {}-{} m away and {GOAL_CLEARANCE_M} m clear, shield {} m",
-        sf.suite.name, opts.seed, opts.min_distance_m, opts.max_distance_m, opts.shield_m
+        "goals: {title}, {pairs} pairs per world (seed {:#x}), goals {}-{} m away and {GOAL_CLEARANCE_M} m clear, shield {} m, {} decisions at most",
+        opts.seed, opts.min_distance_m, opts.max_distance_m, opts.shield_m, opts.max_decisions
     );
     println!("| world | pilot | pairs | reached | eq. 12 | contacts | gave up | time (s) | path / straight | speed (m/s) |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
