@@ -73,6 +73,9 @@ struct Row {
     cruise: Option<CruiseStats>,
 }
 
+/// A world and the name its rows go under.
+type NamedWorld = (String, Arc<World>);
+
 /// Where the pairs are flown: every world of a suite file, or one world file.
 pub enum Worlds<'a> {
     Suite(&'a Path),
@@ -81,7 +84,7 @@ pub enum Worlds<'a> {
 
 impl Worlds<'_> {
     /// The worlds (name, built world) and the name the report goes under.
-    fn load(&self) -> anyhow::Result<(String, Vec<(String, Arc<World>)>)> {
+    fn load(&self) -> anyhow::Result<(String, Vec<NamedWorld>)> {
         match self {
             Worlds::Suite(path) => {
                 let sf = Suite::load(path)?;
@@ -180,7 +183,7 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
         // Goals keep the planners' margin (shield + 0.3 m) and a little more from every
         // obstacle surface: a goal 1.3 m from a post can only be reached by grazing it.
         let clearance_m = GOAL_CLEARANCE_M.max(cfg.training.start_clearance_m);
-        let pairs = goal_pairs(&mut env, &world, clearance_m, &opts)?;
+        let pairs = goal_pairs(&mut env, world, clearance_m, &opts)?;
         let drawn = pilots.last().map(Pilot::kind);
         for pilot in &pilots {
             let runs = fly_goals(&cfg, sim.clone(), world.clone(), *pilot, &pairs, &opts)?;
@@ -198,7 +201,7 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
             if let Learned::Cruise(p, ranges) = l {
                 let flown = (name.as_str(), &**p, ranges);
                 rows.push(fly_cruise(
-                    &cfg, &sim, &world, flown, &pairs, &opts, pictures,
+                    &cfg, &sim, world, flown, &pairs, &opts, pictures,
                 )?);
             }
         }
