@@ -288,11 +288,15 @@ impl FlightLogic {
             return self.refused();
         }
         match mode {
-            // PX4 offboardCheck.cpp: one setpoint younger than COM_OF_LOSS_T is enough.
+            // PX4 offboardCheck.cpp: one setpoint younger than COM_OF_LOSS_T is enough. Only
+            // an armed vehicle is held to it: "Always allow mode change while disarmed"
+            // (`src/modules/commander/UserModeIntention.cpp`); disarmed, the missing signal
+            // bites at arming instead (`modeCheck.cpp`, "No offboard signal").
             Mode::Offboard
-                if !self
-                    .stream
-                    .fresh(clock.wall_s, self.params.offboard_loss_s()) =>
+                if self.armed
+                    && !self
+                        .stream
+                        .fresh(clock.wall_s, self.params.offboard_loss_s()) =>
             {
                 self.notices.push(notice(
                     MavSeverity::MAV_SEVERITY_WARNING,
@@ -320,6 +324,14 @@ impl FlightLogic {
             Some("vehicle not landed")
         } else if self.profile == Profile::Px4 && !self.ekf_ready(clock) {
             Some("estimator not ready")
+        } else if self.mode == Mode::Offboard
+            && !self
+                .stream
+                .fresh(clock.wall_s, self.params.offboard_loss_s())
+        {
+            // PX4 `HealthAndArmingChecks/checks/modeCheck.cpp`: OFFBOARD without a setpoint
+            // younger than COM_OF_LOSS_T is an arming check failure.
+            Some("No offboard signal")
         } else if Self::needs_position(self.mode) && !self.ekf_ready(clock) {
             // ArduCopter arms early only in a mode without position (STABILIZE); in GUIDED,
             // LOITER, ... "PreArm: Need Position Estimate" (`ArduCopter/AP_Arming.cpp`).

@@ -209,6 +209,38 @@ fn offboard_is_refused_without_a_stream_and_accepted_after() {
 }
 
 #[test]
+fn disarmed_offboard_is_selectable_without_a_stream_and_arming_there_needs_one() {
+    // GIVEN a disarmed PX4 that has never had a setpoint
+    let mut f = px4();
+    // WHEN OFFBOARD is asked THEN it is accepted and held ("Always allow mode change while
+    // disarmed", PX4 `src/modules/commander/UserModeIntention.cpp`)
+    assert_eq!(
+        f.command(OFFBOARD, at(2.0, 2.0), &ground()),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(f.mode(), Mode::Offboard);
+    f.take_notices();
+    // AND arming there is refused for want of the signal, saying so (modeCheck.cpp)
+    assert_ne!(
+        f.command(FlightCommand::Arm { force: false }, at(2.1, 2.1), &ground()),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert!(!f.armed());
+    let texts: Vec<String> = f.take_notices().into_iter().map(|n| n.text).collect();
+    assert!(
+        texts.iter().any(|t| t.contains("No offboard signal")),
+        "{texts:?}"
+    );
+    // WHEN a setpoint arrives THEN arming in OFFBOARD is accepted
+    f.setpoint(&sp(0.0, 0.0, -2.0), at(2.2, 2.2), &ground())
+        .unwrap();
+    assert_eq!(
+        f.command(FlightCommand::Arm { force: false }, at(2.25, 2.25), &ground()),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+}
+
+#[test]
 fn offboard_loss_falls_back_per_com_obl_rc_act_on_the_wall_clock() {
     let mut f = px4();
     f.params.set("COM_OBL_RC_ACT", 4.0).unwrap(); // Land
