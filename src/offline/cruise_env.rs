@@ -276,6 +276,7 @@ mod tests {
             heading_from: Default::default(),
             speed: Default::default(),
             ramp_mps2: 0.0,
+            slow_to_arrive: false,
         });
         CruisePolicy::new(crate::offline::fixtures::design_table(c)).unwrap()
     }

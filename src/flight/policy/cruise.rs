@@ -25,6 +25,7 @@ use crate::flight::ground::{GroundFilter, Tilt};
 use crate::flight::policy::actions::ned_yaw_delta;
 use crate::flight::policy::proposal::ActionId;
 use crate::flight::pose::Pose;
+use crate::flight::sense::sensor::SensorLayout;
 
 /// `[design.cruise]`: what a cruise table's columns fly and how fast it decides.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -52,6 +53,12 @@ pub struct CruiseDesign {
     /// its lidar sees farther ahead ([`Motion::sight_m`]). Slowing down is never ramped.
     #[serde(default)]
     pub ramp_mps2: f64,
+    /// A goal nearer than a level's stopping distance caps the speed at the fastest level
+    /// that can stop at the goal (the slowest level always flies), as an autopilot slows into
+    /// its waypoint: at full speed a vehicle overshoots a goal it cannot turn onto and circles
+    /// it (off: the clearance flies the top level up to the goal).
+    #[serde(default)]
+    pub slow_to_arrive: bool,
 }
 
 /// What a cruise column's heading change is measured from.
@@ -161,7 +168,12 @@ impl Brake {
     }
 
     /// The nearest return inside the corridor along `travel_left_deg` nearer ahead than
-    /// `need_m`.
+    /// `need_m`. A beam of a sector scan (ArduPilot's 8 sectors of 45°, OBSTACLE_DISTANCE's
+    /// 72 of 5°) is the nearest return anywhere in its sector, so it blocks when any point of
+    /// its arc lies in the corridor ([`sector_width_deg`]); a ray (the simulator's 1° beams)
+    /// is its own point. Read at the sector's centre, a post 25° off the travel in ArduPilot's
+    /// front-left sector sat 45° off, outside the corridor it was in (0.45 m from a post on
+    /// the north-east leg through ArduPilot's post field).
     pub fn blocking_within(
         &self,
         scan: &Scan,
@@ -169,16 +181,35 @@ impl Brake {
         need_m: f64,
     ) -> Option<(f64, f64)> {
         let t = travel_left_deg.to_radians();
+        let half_rad = sector_width_deg(scan).to_radians() / 2.0;
         scan.beams
             .iter()
             .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
             .filter(|&(r, g)| {
-                let rel = g.to_radians() - t;
-                let ahead_m = r * rel.cos();
-                let side_m = (r * rel.sin()).abs();
-                ahead_m > 1e-6 && ahead_m < need_m && side_m < self.half_width_m
+                self.arc_in_corridor(r, wrap_pi(g.to_radians() - t), half_rad, need_m)
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
+    /// Whether a return at `range_m` somewhere within `half_rad` of `centre_rad` (relative to
+    /// the travel, left positive) can lie in the corridor: ahead of the vehicle, nearer ahead
+    /// than `need_m` and within the half width either side. The corridor holds the
+    /// directions whose angle off the travel lies between `lo` (nearer than acos(need / r)
+    /// lies beyond `need_m`) and `hi` (beyond asin(half width / r) lies outside the side).
+    fn arc_in_corridor(&self, range_m: f64, centre_rad: f64, half_rad: f64, need_m: f64) -> bool {
+        const AHEAD_RAD: f64 = std::f64::consts::FRAC_PI_2 - 1e-6;
+        let hi = if range_m <= self.half_width_m {
+            AHEAD_RAD
+        } else {
+            (self.half_width_m / range_m).asin()
+        };
+        let lo = if range_m < need_m {
+            0.0
+        } else {
+            (need_m / range_m).acos()
+        };
+        let (a, b) = (centre_rad - half_rad, centre_rad + half_rad);
+        lo < hi && (a.max(lo) <= b.min(hi) || a.max(-hi) <= b.min(-lo))
     }
 
     /// Like [`Brake::blocking_within`] along `to_left_deg`, and (with `turn_step_deg`) along
@@ -220,6 +251,19 @@ impl Brake {
             0.05,
             10.0,
         )
+    }
+}
+
+/// The width of the sector each beam of `scan` stands for, degrees: 45 for ArduPilot's 8
+/// proximity sectors, 5 for OBSTACLE_DISTANCE's 72, 0 for rays (the simulator's 1° beams, or
+/// a scan of no known layout).
+pub fn sector_width_deg(scan: &Scan) -> f64 {
+    match SensorLayout::of_scan(scan) {
+        Some(SensorLayout::DistanceSensor8) => 360.0 / 8.0,
+        Some(SensorLayout::ObstacleDistance72) => {
+            qavoid_sitl::contract::wire::OBSTACLE_DISTANCE_SECTOR_DEG
+        }
+        Some(SensorLayout::Beams360) | None => 0.0,
     }
 }
 
@@ -452,6 +496,20 @@ impl CruiseDesign {
             SpeedChoice::Table => format!("{from}{h:+}@{v}"),
             SpeedChoice::Clearance => format!("{from}{h:+}@fit"),
         }
+    }
+
+    /// The fastest speed level that stops within `goal_m` of the goal (the slowest level when
+    /// none does), m/s; infinite without [`CruiseDesign::slow_to_arrive`].
+    pub fn arrival_cap_mps(&self, goal_m: f64) -> f64 {
+        if !self.slow_to_arrive {
+            return f64::INFINITY;
+        }
+        let slowest = self.speeds_mps.iter().copied().fold(f64::INFINITY, f64::min);
+        self.speeds_mps
+            .iter()
+            .copied()
+            .filter(|&v| self.brake.stopping_m(v) <= goal_m)
+            .fold(slowest, f64::max)
     }
 
     /// The fastest speed a column asks for, m/s (what the vehicle must allow).

@@ -112,21 +112,28 @@ impl CruisePolicy {
             cols.insert(0, c);
         }
         let base_rad = self.base_heading_rad(&motion.pose);
+        let cap_mps = self.goal.map_or(f64::INFINITY, |g| {
+            let p = motion.pose.pos_ned_m;
+            self.cruise
+                .arrival_cap_mps((g.north_m - p.x).hypot(g.east_m - p.y))
+        });
+        let mut candidates: Vec<CruiseCandidate> = Vec::with_capacity(cols.len() * 4);
+        for col in cols {
+            let action = ActionId {
+                index: col,
+                name: self.names[col],
+            };
+            for mut command in self.cruise.commands(col, base_rad) {
+                command.speed_mps = command.speed_mps.min(cap_mps);
+                // levels capped to the same speed are one candidate
+                if candidates.last() != Some(&CruiseCandidate { action, command }) {
+                    candidates.push(CruiseCandidate { action, command });
+                }
+            }
+        }
         CruiseProposal {
             state_id: row as u32,
-            candidates: cols
-                .into_iter()
-                .flat_map(|col| {
-                    let action = ActionId {
-                        index: col,
-                        name: self.names[col],
-                    };
-                    self.cruise
-                        .commands(col, base_rad)
-                        .into_iter()
-                        .map(move |command| CruiseCandidate { action, command })
-                })
-                .collect(),
+            candidates,
         }
     }
 

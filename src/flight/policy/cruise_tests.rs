@@ -24,6 +24,7 @@ pub(crate) fn design() -> CruiseDesign {
         heading_from: HeadingFrom::Vehicle,
         speed: SpeedChoice::Table,
         ramp_mps2: 0.0,
+        slow_to_arrive: false,
     }
 }
 
@@ -65,13 +66,7 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
     let b = design().brake;
     // 4 m/s: 1.4 m of latency + 3.2 m of braking
     assert!((b.stopping_m(4.0) - 4.6).abs() < 1e-12);
-    let scan = |g: f64, r: f64| Scan {
-        beams: vec![Beam {
-            angle_deg: g,
-            range_m: Some(r),
-        }],
-        max_range_m: 8.0,
-    };
+    let scan = ray_scan;
     assert!(b.blocking(&scan(0.0, 5.0), 0.0, 4.0).is_some());
     assert!(b.blocking(&scan(0.0, 5.0), 0.0, 1.5).is_none());
     assert!(b.blocking(&scan(0.0, 5.5), 0.0, 4.0).is_none());
@@ -132,6 +127,61 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
     assert!((ahead.need_m(4.0, 4.0) - (4.6 + 0.8 + 1.6)).abs() < 1e-12);
     assert!((ahead.need_m(2.0, 4.0) - b.need_m(2.0, 4.0)).abs() < 1e-12);
     assert!((b.need_m(2.0, 4.0) - 5.4).abs() < 1e-12);
+}
+
+/// The simulator's 360 rays of 1°, one return at integer `angle_deg`.
+fn ray_scan(angle_deg: f64, range_m: f64) -> Scan {
+    Scan {
+        beams: (0..360)
+            .map(|k| {
+                let a = k as f64 - 179.0;
+                Beam {
+                    angle_deg: a,
+                    range_m: (a == angle_deg).then_some(range_m),
+                }
+            })
+            .collect(),
+        max_range_m: 8.0,
+    }
+}
+
+#[test]
+fn a_sector_return_blocks_wherever_in_its_sector_it_may_lie() {
+    // GIVEN ArduPilot's 8 sectors, a return at 1.5 m in the front-left one (22.5-67.5° left)
+    let b = design().brake;
+    let eight = |left_deg: f64, r: f64| Scan {
+        beams: (0..8)
+            .map(|k| {
+                let a = wrap_deg(k as f64 * 45.0);
+                Beam {
+                    angle_deg: a,
+                    range_m: (a == left_deg).then_some(r),
+                }
+            })
+            .collect(),
+        max_range_m: 8.0,
+    };
+    assert_eq!(sector_width_deg(&eight(45.0, 1.5)), 45.0);
+    // WHEN the brake judges the way straight ahead at 4 m/s
+    // THEN it blocks: the return may lie 22.5° off, 0.57 m beside the travel, inside the
+    // 0.7 m corridor (at the sector's centre, 1.06 m beside, it would not)
+    assert!(b.blocking(&eight(45.0, 1.5), 0.0, 4.0).is_some());
+    assert!(b.blocking(&ray_scan(45.0, 1.5), 0.0, 4.0).is_none());
+    // AND a return of the side sector (67.5-112.5°) does not
+    assert!(b.blocking(&eight(90.0, 1.5), 0.0, 4.0).is_none());
+    // AND OBSTACLE_DISTANCE's 5° sectors are arcs too
+    let mut od = ray_scan(0.0, 1.0);
+    od.beams = (0..72)
+        .map(|k| Beam {
+            angle_deg: -(2.5 + 5.0 * k as f64),
+            range_m: None,
+        })
+        .collect();
+    assert_eq!(sector_width_deg(&od), 5.0);
+}
+
+fn wrap_deg(a: f64) -> f64 {
+    qavoid_sitl::contract::geometry::wrap_180(a)
 }
 
 #[test]
