@@ -20,7 +20,7 @@ use qavoid_sitl::sim::{Setpoint, Sim, SimConfig};
 use qavoid_sitl::world::World;
 
 use crate::flight::goal::geo::PointNe;
-use crate::flight::policy::cruise::{CruiseCommand, CruiseDesign, Motion, Ramp};
+use crate::flight::policy::cruise::{target_origin, CruiseCommand, CruiseDesign, Motion, Ramp};
 use crate::flight::pose::Pose;
 use crate::offline::env::EnvError;
 
@@ -56,6 +56,10 @@ pub struct CruiseEnv {
     rng: ChaCha8Rng,
     /// The velocity of the last setpoint sent (the next decision's ramp goes on from it).
     last_vel_sp: Vec3,
+    /// The last command's speed and where its target started (a stop after a stop keeps
+    /// holding there: `policy::cruise::target_origin`).
+    last_speed_mps: f64,
+    last_origin_ned_m: Vec3,
 }
 
 impl CruiseEnv {
@@ -87,6 +91,8 @@ impl CruiseEnv {
             response: nominal,
             rng: ChaCha8Rng::seed_from_u64(seed),
             last_vel_sp: Vec3::zeros(),
+            last_speed_mps: 0.0,
+            last_origin_ned_m: Vec3::zeros(),
         })
     }
 
@@ -130,6 +136,8 @@ impl CruiseEnv {
     pub fn reset_at(&mut self, pos_ned_m: Vec3, yaw_rad: f64) {
         self.sim.reset_hover(pos_ned_m, yaw_rad);
         self.last_vel_sp = Vec3::zeros();
+        // a fresh start holds where it is
+        self.last_speed_mps = 1.0;
         self.response = match &self.ranges {
             Some(r) => r.draw(&mut self.rng),
             None => self.nominal,
@@ -182,7 +190,13 @@ impl CruiseEnv {
         on_slice: &mut dyn FnMut([f64; 2], f64),
     ) -> CruiseStep {
         let motion = self.motion();
-        let origin = motion.pose.pos_ned_m;
+        let origin = target_origin(
+            cmd.speed_mps,
+            self.last_speed_mps,
+            self.last_origin_ned_m,
+            motion.pose.pos_ned_m,
+        );
+        (self.last_speed_mps, self.last_origin_ned_m) = (cmd.speed_mps, origin);
         let ramp = Ramp::onto(
             cmd,
             motion.vel_ned_mps,

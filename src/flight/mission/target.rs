@@ -11,7 +11,7 @@
 use qavoid_sitl::contract::geometry::Vec3;
 
 use super::cruise::{CruiseSettings, LAG_DECISIONS, LAG_FRACTION, LAG_MIN_MPS};
-use crate::flight::policy::cruise::{CruiseCommand, CruiseSetpoint, Ramp, LEAD_S};
+use crate::flight::policy::cruise::{target_origin, CruiseCommand, CruiseSetpoint, Ramp, LEAD_S};
 use crate::flight::pose::Pose;
 
 /// See the module doc.
@@ -75,11 +75,17 @@ impl CruiseTarget {
         let last_sp = self.setpoint(now_s);
         let capped = speed_mps.clamp(0.0, self.max_mps);
         let flown = capped.min(self.lag_cap_mps);
+        let last_speed_mps = self.command.speed_mps;
         self.command = CruiseCommand {
             heading_rad,
             speed_mps: flown,
         };
-        self.origin_ned_m = Vec3::new(pose.pos_ned_m.x, pose.pos_ned_m.y, self.origin_ned_m.z);
+        self.origin_ned_m = target_origin(
+            flown,
+            last_speed_mps,
+            self.origin_ned_m,
+            Vec3::new(pose.pos_ned_m.x, pose.pos_ned_m.y, self.origin_ned_m.z),
+        );
         self.decided_s = now_s;
         self.ramp = vel_ned_mps.map_or(Ramp::STEP, |v| {
             Ramp::onto(&self.command, v, last_sp.vel_ned_mps, self.ramp_mps2)
@@ -101,9 +107,15 @@ impl CruiseTarget {
 
     /// Brake now: speed 0 from where the vehicle is (the rules' brake between decisions).
     pub fn brake(&mut self, pose: &Pose, now_s: f64) {
+        let last_speed_mps = self.command.speed_mps;
         self.command.speed_mps = 0.0;
         self.ramp = Ramp::STEP;
-        self.origin_ned_m = Vec3::new(pose.pos_ned_m.x, pose.pos_ned_m.y, self.origin_ned_m.z);
+        self.origin_ned_m = target_origin(
+            0.0,
+            last_speed_mps,
+            self.origin_ned_m,
+            Vec3::new(pose.pos_ned_m.x, pose.pos_ned_m.y, self.origin_ned_m.z),
+        );
         self.decided_s = now_s;
     }
 

@@ -267,6 +267,26 @@ pub fn sector_width_deg(scan: &Scan) -> f64 {
     }
 }
 
+/// Where a command's moving target starts: at the vehicle (`at_ned_m`, its position at the
+/// decision), except that a stop following a stop (`last_speed_mps` 0) keeps holding at
+/// `last_origin_ned_m`, where braking began. Re-anchored at every decision, the hold point
+/// crept along with a braking vehicle, the position error stayed near zero and the real
+/// ArduCopter's position controller braked at about 1.5 m/s², not its 2.5 (a 3 m/s brake
+/// in its post field ran 3.4 m on, to 0.3 m from a post). Training, evaluation and flight
+/// place targets by this one rule.
+pub fn target_origin(
+    speed_mps: f64,
+    last_speed_mps: f64,
+    last_origin_ned_m: Vec3,
+    at_ned_m: Vec3,
+) -> Vec3 {
+    if speed_mps <= 0.0 && last_speed_mps <= 0.0 {
+        last_origin_ned_m
+    } else {
+        at_ned_m
+    }
+}
+
 /// How far ahead of the vehicle's estimate, in time, the moving target is placed: the
 /// command's latency flight assumes, seconds (training, evaluation and flight alike).
 pub const LEAD_S: f64 = 0.1;
@@ -504,7 +524,11 @@ impl CruiseDesign {
         if !self.slow_to_arrive {
             return f64::INFINITY;
         }
-        let slowest = self.speeds_mps.iter().copied().fold(f64::INFINITY, f64::min);
+        let slowest = self
+            .speeds_mps
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
         self.speeds_mps
             .iter()
             .copied()
