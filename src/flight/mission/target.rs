@@ -198,5 +198,13 @@ mod tests {
         t.brake(&at(1.0), 0.4);
         let sp = t.setpoint(0.6);
         assert_eq!((sp.pos_ned_m.x, sp.vel_ned_mps), (1.0, Vec3::zeros()));
+        // AND braking on (a stop decision, another brake) keeps holding there while the
+        // vehicle runs on, so the autopilot pulls it back instead of following it
+        t.steer(0.5, 0.0, &at(1.8), None, 0.6);
+        t.brake(&at(2.2), 0.7);
+        assert_eq!(t.setpoint(0.8).pos_ned_m.x, 1.0);
+        // AND a move re-anchors at the vehicle
+        t.steer(0.0, 1.0, &at(2.3), None, 0.8);
+        assert!(t.setpoint(0.8).pos_ned_m.x > 2.3);
     }
 }

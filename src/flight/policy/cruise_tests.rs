@@ -185,6 +185,18 @@ fn wrap_deg(a: f64) -> f64 {
 }
 
 #[test]
+fn near_the_goal_the_speed_is_the_fastest_level_that_stops_there() {
+    // GIVEN levels 4 and 1.5 m/s (stopping 4.6 m and 1.425 m)
+    let mut d = design();
+    assert!(d.arrival_cap_mps(2.0).is_infinite());
+    d.slow_to_arrive = true;
+    // THEN far away 4, nearer than 4.6 m 1.5, and nearer than every stop still the slowest
+    assert_eq!(d.arrival_cap_mps(10.0), 4.0);
+    assert_eq!(d.arrival_cap_mps(3.0), 1.5);
+    assert_eq!(d.arrival_cap_mps(0.5), 1.5);
+}
+
+#[test]
 fn the_room_scan_subtracts_the_stopping_distance() {
     let d = design();
     let s = Scan {
