@@ -32,20 +32,6 @@ pub fn packet_len(buf: &[u8]) -> Option<usize> {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn packet_len_v1_v2_signed() {
-        assert_eq!(packet_len(&[STX_V1, 9]), Some(17));
-        assert_eq!(packet_len(&[STX_V2, 9, 0]), Some(21));
-        assert_eq!(packet_len(&[STX_V2, 9, 1]), Some(34));
-        assert_eq!(packet_len(&[STX_V2, 9]), None);
-        assert_eq!(packet_len(&[0x00, 9, 0]), None);
-    }
-}
-
 /// A COMMAND_LONG payload: `command` with its seven parameters `p` (MAVLink's param1..param7,
 /// in order) to `target_system` / `target_component`, confirmation 0. One builder for the
 /// companion, the simulator's tests and the peers' fixtures, so the parameter order is written
@@ -68,5 +54,19 @@ pub fn command_long_data(
         target_system,
         target_component,
         confirmation: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn packet_len_v1_v2_signed() {
+        assert_eq!(packet_len(&[STX_V1, 9]), Some(17));
+        assert_eq!(packet_len(&[STX_V2, 9, 0]), Some(21));
+        assert_eq!(packet_len(&[STX_V2, 9, 1]), Some(34));
+        assert_eq!(packet_len(&[STX_V2, 9]), None);
+        assert_eq!(packet_len(&[0x00, 9, 0]), None);
     }
 }

@@ -23,9 +23,10 @@ use qavoid_sitl::contract::scan::Scan;
 
 use crate::flight::ground::{GroundFilter, Tilt};
 use crate::flight::policy::actions::ned_yaw_delta;
+use crate::flight::policy::cruise_corridor::arc_in_corridor;
+pub use crate::flight::policy::cruise_corridor::sector_width_deg;
 use crate::flight::policy::proposal::ActionId;
 use crate::flight::pose::Pose;
-use crate::flight::sense::sensor::SensorLayout;
 
 /// `[design.cruise]`: what a cruise table's columns fly and how fast it decides.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -186,30 +187,10 @@ impl Brake {
             .iter()
             .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
             .filter(|&(r, g)| {
-                self.arc_in_corridor(r, wrap_pi(g.to_radians() - t), half_rad, need_m)
+                let centre_rad = wrap_pi(g.to_radians() - t);
+                arc_in_corridor(r, centre_rad, half_rad, need_m, self.half_width_m)
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
-    }
-
-    /// Whether a return at `range_m` somewhere within `half_rad` of `centre_rad` (relative to
-    /// the travel, left positive) can lie in the corridor: ahead of the vehicle, nearer ahead
-    /// than `need_m` and within the half width either side. The corridor holds the
-    /// directions whose angle off the travel lies between `lo` (nearer than acos(need / r)
-    /// lies beyond `need_m`) and `hi` (beyond asin(half width / r) lies outside the side).
-    fn arc_in_corridor(&self, range_m: f64, centre_rad: f64, half_rad: f64, need_m: f64) -> bool {
-        const AHEAD_RAD: f64 = std::f64::consts::FRAC_PI_2 - 1e-6;
-        let hi = if range_m <= self.half_width_m {
-            AHEAD_RAD
-        } else {
-            (self.half_width_m / range_m).asin()
-        };
-        let lo = if range_m < need_m {
-            0.0
-        } else {
-            (need_m / range_m).acos()
-        };
-        let (a, b) = (centre_rad - half_rad, centre_rad + half_rad);
-        lo < hi && (a.max(lo) <= b.min(hi) || a.max(-hi) <= b.min(-lo))
     }
 
     /// Like [`Brake::blocking_within`] along `to_left_deg`, and (with `turn_step_deg`) along
@@ -251,19 +232,6 @@ impl Brake {
             0.05,
             10.0,
         )
-    }
-}
-
-/// The width of the sector each beam of `scan` stands for, degrees: 45 for ArduPilot's 8
-/// proximity sectors, 5 for OBSTACLE_DISTANCE's 72, 0 for rays (the simulator's 1° beams, or
-/// a scan of no known layout).
-pub fn sector_width_deg(scan: &Scan) -> f64 {
-    match SensorLayout::of_scan(scan) {
-        Some(SensorLayout::DistanceSensor8) => 360.0 / 8.0,
-        Some(SensorLayout::ObstacleDistance72) => {
-            qavoid_sitl::contract::wire::OBSTACLE_DISTANCE_SECTOR_DEG
-        }
-        Some(SensorLayout::Beams360) | None => 0.0,
     }
 }
 
