@@ -23,6 +23,8 @@ use qavoid_sitl::contract::scan::Scan;
 
 use crate::flight::ground::{GroundFilter, Tilt};
 use crate::flight::policy::actions::ned_yaw_delta;
+use crate::flight::policy::cruise_corridor::arc_in_corridor;
+pub use crate::flight::policy::cruise_corridor::sector_width_deg;
 use crate::flight::policy::proposal::ActionId;
 use crate::flight::pose::Pose;
 
@@ -52,6 +54,12 @@ pub struct CruiseDesign {
     /// its lidar sees farther ahead ([`Motion::sight_m`]). Slowing down is never ramped.
     #[serde(default)]
     pub ramp_mps2: f64,
+    /// A goal nearer than a level's stopping distance caps the speed at the fastest level
+    /// that can stop at the goal (the slowest level always flies), as an autopilot slows into
+    /// its waypoint: at full speed a vehicle overshoots a goal it cannot turn onto and circles
+    /// it (off: the clearance flies the top level up to the goal).
+    #[serde(default)]
+    pub slow_to_arrive: bool,
 }
 
 /// What a cruise column's heading change is measured from.
@@ -161,7 +169,12 @@ impl Brake {
     }
 
     /// The nearest return inside the corridor along `travel_left_deg` nearer ahead than
-    /// `need_m`.
+    /// `need_m`. A beam of a sector scan (ArduPilot's 8 sectors of 45°, OBSTACLE_DISTANCE's
+    /// 72 of 5°) is the nearest return anywhere in its sector, so it blocks when any point of
+    /// its arc lies in the corridor ([`sector_width_deg`]); a ray (the simulator's 1° beams)
+    /// is its own point. Read at the sector's centre, a post 25° off the travel in ArduPilot's
+    /// front-left sector sat 45° off, outside the corridor it was in (0.45 m from a post on
+    /// the north-east leg through ArduPilot's post field).
     pub fn blocking_within(
         &self,
         scan: &Scan,
@@ -169,14 +182,13 @@ impl Brake {
         need_m: f64,
     ) -> Option<(f64, f64)> {
         let t = travel_left_deg.to_radians();
+        let half_rad = sector_width_deg(scan).to_radians() / 2.0;
         scan.beams
             .iter()
             .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
             .filter(|&(r, g)| {
-                let rel = g.to_radians() - t;
-                let ahead_m = r * rel.cos();
-                let side_m = (r * rel.sin()).abs();
-                ahead_m > 1e-6 && ahead_m < need_m && side_m < self.half_width_m
+                let centre_rad = wrap_pi(g.to_radians() - t);
+                arc_in_corridor(r, centre_rad, half_rad, need_m, self.half_width_m)
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
     }
@@ -220,6 +232,26 @@ impl Brake {
             0.05,
             10.0,
         )
+    }
+}
+
+/// Where a command's moving target starts: at the vehicle (`at_ned_m`, its position at the
+/// decision), except that a stop following a stop (`last_speed_mps` 0) keeps holding at
+/// `last_origin_ned_m`, where braking began. Re-anchored at every decision, the hold point
+/// crept along with a braking vehicle, the position error stayed near zero and the real
+/// ArduCopter's position controller braked at about 1.5 m/s², not its 2.5 (a 3 m/s brake
+/// in its post field ran 3.4 m on, to 0.3 m from a post). Training, evaluation and flight
+/// place targets by this one rule.
+pub fn target_origin(
+    speed_mps: f64,
+    last_speed_mps: f64,
+    last_origin_ned_m: Vec3,
+    at_ned_m: Vec3,
+) -> Vec3 {
+    if speed_mps <= 0.0 && last_speed_mps <= 0.0 {
+        last_origin_ned_m
+    } else {
+        at_ned_m
     }
 }
 
@@ -452,6 +484,24 @@ impl CruiseDesign {
             SpeedChoice::Table => format!("{from}{h:+}@{v}"),
             SpeedChoice::Clearance => format!("{from}{h:+}@fit"),
         }
+    }
+
+    /// The fastest speed level that stops within `goal_m` of the goal (the slowest level when
+    /// none does), m/s; infinite without [`CruiseDesign::slow_to_arrive`].
+    pub fn arrival_cap_mps(&self, goal_m: f64) -> f64 {
+        if !self.slow_to_arrive {
+            return f64::INFINITY;
+        }
+        let slowest = self
+            .speeds_mps
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        self.speeds_mps
+            .iter()
+            .copied()
+            .filter(|&v| self.brake.stopping_m(v) <= goal_m)
+            .fold(slowest, f64::max)
     }
 
     /// The fastest speed a column asks for, m/s (what the vehicle must allow).
