@@ -210,13 +210,19 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&rows)?);
         return Ok(());
     }
+    print_rows(&title, &opts, &rows);
+    Ok(())
+}
+
+/// The Markdown table of `rows` under a line saying what was flown (`title`, the options).
+fn print_rows(title: &str, opts: &GoalEvalOptions, rows: &[Row]) {
     println!(
-        "goals: {title}, {pairs} pairs per world (seed {:#x}), goals {}-{} m away and {GOAL_CLEARANCE_M} m clear, shield {} m, {} decisions at most",
-        opts.seed, opts.min_distance_m, opts.max_distance_m, opts.shield_m, opts.max_decisions
+        "goals: {title}, {} pairs per world (seed {:#x}), goals {}-{} m away and {GOAL_CLEARANCE_M} m clear, shield {} m, {} decisions at most",
+        opts.pairs, opts.seed, opts.min_distance_m, opts.max_distance_m, opts.shield_m, opts.max_decisions
     );
     println!("| world | pilot | pairs | reached | eq. 12 | contacts | gave up | time (s) | path / straight | speed (m/s) |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for Row { row: r, .. } in &rows {
+    for Row { row: r, .. } in rows {
         println!(
             "| {} | {} | {} | {:.0}% | {} | {} | {} | {} | {} | {} |",
             r.world,
@@ -231,12 +237,11 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
             or_dash(r.mean_speed_mps, 2)
         );
     }
-    for r in &rows {
+    for r in rows {
         if let Some(c) = &r.cruise {
             println!("\n{} (cruise table): {}", r.row.world, c.summary());
         }
     }
-    Ok(())
 }
 
 /// A cruise table on the world's pairs: its row, and with `pictures` its paths and its speed

@@ -235,7 +235,11 @@ fn disarmed_offboard_is_selectable_without_a_stream_and_arming_there_needs_one()
     f.setpoint(&sp(0.0, 0.0, -2.0), at(2.2, 2.2), &ground())
         .unwrap();
     assert_eq!(
-        f.command(FlightCommand::Arm { force: false }, at(2.25, 2.25), &ground()),
+        f.command(
+            FlightCommand::Arm { force: false },
+            at(2.25, 2.25),
+            &ground()
+        ),
         MavResult::MAV_RESULT_ACCEPTED
     );
 }
