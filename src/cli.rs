@@ -36,6 +36,8 @@ pub enum Command {
     Eval(commands::eval::Args),
     /// Print a Q-table with each state decoded.
     Inspect(commands::inspect::Args),
+    /// Combine tables of one design trained on different seeds into one (mean or vote).
+    Ensemble(commands::ensemble::Args),
     /// Run the built-in simulator as a MAVLink autopilot (PX4 or ArduPilot profile).
     Sitl(Box<commands::sitl::Args>),
     /// Fly the Q-policy on a vehicle (or a SITL) over MAVLink.
@@ -59,6 +61,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sweep(a) => commands::sweep::run(a),
         Command::Eval(a) => commands::eval::run(a),
         Command::Inspect(a) => commands::inspect::run(a),
+        Command::Ensemble(a) => commands::ensemble::run(a),
         Command::Sitl(a) => commands::sitl::run(*a),
         Command::Fly(a) => commands::fly::run(a),
         Command::LidarSim(a) => commands::lidar_sim::run(a),

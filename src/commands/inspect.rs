@@ -138,12 +138,35 @@ pub fn render_design(t: &DesignTable) -> String {
     s
 }
 
+/// An ensemble's rule and members (`qavoid ensemble`), one line each; empty for a table of
+/// one seed.
+pub fn render_ensemble(t: &DesignTable) -> String {
+    let Some(e) = &t.meta.ensemble else {
+        return String::new();
+    };
+    let mut s = format!(
+        "Ensemble: the {} of {} tables (values below are the combined ones)
+",
+        e.rule.name(),
+        e.members.len()
+    );
+    for m in &e.members {
+        s.push_str(&format!(
+            "  member seed {} ({} states visited): {}
+",
+            m.seed, m.visited_states, m.file
+        ));
+    }
+    s
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(why) = super::common::not_a_table(&args.qtable) {
         return Err(super::common::InputError(why).into());
     }
     // A table of the paper design is printed the paper's way; any other row by row.
     let t = qavoid::offline::provenance::load_table(&args.qtable)?;
+    print!("{}", render_ensemble(&t));
     print!("{}", render_paper(&t).unwrap_or_else(|| render_design(&t)));
     Ok(())
 }

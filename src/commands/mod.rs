@@ -2,6 +2,7 @@
 //! flight sessions `fly` and `demo` both run): no command module imports another command's.
 pub mod common;
 pub mod demo;
+pub mod ensemble;
 pub mod eval;
 pub mod flight;
 pub mod fly;

@@ -243,8 +243,8 @@ impl Decoder {
     }
 
     /// The state of `scan` and, with a table, its Q-row and greedy column's name. A
-    /// goal-conditioned row also needs where the goal lies, which the scan does not tell: its
-    /// row is the latest decision's (`decided_row`, the state id the decision logged).
+    /// goal-conditioned row also needs where the goal lies, and a row with memory digits the
+    /// decision before, which the scan does not tell: its row is the latest decision's (`decided_row`, the state id the decision logged).
     fn read(
         &mut self,
         scan: &Scan,
@@ -260,8 +260,9 @@ impl Decoder {
                 None,
             );
         };
-        let mut row = p.row(scan);
-        if p.table.design().goal.is_some() {
+        let mut row = p.scan_row(scan);
+        let d = p.table.design();
+        if d.goal.is_some() || !d.memory.is_off() {
             match decided_row
                 .map(|r| r as usize)
                 .filter(|r| *r < p.table.states())
@@ -444,7 +445,7 @@ mod tests {
         let mut table = crate::offline::fixtures::design_table(config);
         let scan = scan_with_return_ahead(1.0);
         let mut policy = DesignPolicy::new(table.clone());
-        let row = policy.row(&scan);
+        let row = policy.scan_row(&scan);
         table.set(row, 3, 0.5);
         let names = policy.names().to_vec();
         // WHEN a sample with that scan is decoded
@@ -484,7 +485,7 @@ mod tests {
         };
         let mut policy = DesignPolicy::new(table.clone());
         policy.set_goal(Some(crate::flight::goal::geo::PointNe::new(0.0, 20.0)));
-        let obstacle_row = policy.row(&scan);
+        let obstacle_row = policy.row(&scan, &pose);
         let row = policy.row_at(obstacle_row, &pose);
         table.set(row, 2, 0.7);
         policy.table = table.clone();

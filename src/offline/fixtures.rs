@@ -182,6 +182,7 @@ pub fn design_table(config: LongFlightConfig) -> DesignTable {
         interrupted: false,
         worlds: vec![],
         world: None,
+        ensemble: None,
     })
 }
 

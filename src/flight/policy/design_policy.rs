@@ -13,6 +13,7 @@ use crate::flight::policy::action_design::ActionDesign;
 use crate::flight::policy::proposal::{ActionId, Candidate, Policy, Proposal};
 use crate::flight::policy::table::DesignTable;
 use crate::flight::pose::Pose;
+use crate::flight::sense::memory::Recall;
 use crate::flight::sense::sensor::{reduce, ScanFit, SensorLayout};
 use crate::flight::sense::state::{StateDesign, StateEncoder};
 
@@ -63,6 +64,8 @@ pub struct DesignPolicy {
     reduced: Scan,
     /// Where a goal-conditioned table is flying to (`goal::follow::Seeker::aim` sets it).
     goal: Option<PointNe>,
+    /// The previous decision, for a design with memory digits ([`Recall`]).
+    recall: Recall,
 }
 
 /// Column names as `&'static str` for [`Candidate`]: each distinct name is stored once for
@@ -91,13 +94,35 @@ impl DesignPolicy {
             names,
             reduced: Scan::default(),
             goal: None,
+            recall: Recall::default(),
         }
     }
 
-    /// The row of a (delivered) scan: the obstacle state's row. A goal-conditioned table's row
-    /// adds where the goal lies ([`DesignPolicy::row_at`]).
-    pub fn row(&mut self, scan: &Scan) -> usize {
+    /// The row of a (delivered) scan seen from `pose`: the obstacle state's row with its
+    /// memory digits (which remember this decision for the next: call once per decision). A
+    /// goal-conditioned table's row adds where the goal lies ([`DesignPolicy::row_at`]).
+    pub fn row(&mut self, scan: &Scan, pose: &Pose) -> usize {
+        let r = self.encoder.encode(scan);
+        self.remember(r, scan, pose)
+    }
+
+    /// The obstacle state's row of a scan alone (no memory digits, no goal; remembers nothing).
+    pub fn scan_row(&mut self, scan: &Scan) -> usize {
         self.encoder.encode(scan)
+    }
+
+    /// A new flight or episode: the memory digits remember nothing of the one before.
+    pub fn forget(&mut self) {
+        self.recall.forget();
+    }
+
+    fn remember(&mut self, obstacle_row: usize, scan: &Scan, pose: &Pose) -> usize {
+        let m = &self.table.design().memory;
+        if m.is_off() {
+            return obstacle_row;
+        }
+        let digit = self.recall.digit(m, scan, pose);
+        m.row(obstacle_row, digit)
     }
 
     /// Aims a goal-conditioned table (ignored by a goal-free one).
@@ -122,14 +147,18 @@ impl DesignPolicy {
 
     /// The row of a scan as the vehicle sends it: reduced first to the table's sectors when it
     /// is finer than what the table was trained on ([`SensorLayout::fit`]), else as it is.
-    pub fn row_of_flown(&mut self, scan: &Scan) -> usize {
+    pub fn row_of_flown(&mut self, scan: &Scan, pose: &Pose) -> usize {
         let trained = self.table.design().sensor;
         match SensorLayout::of_scan(scan).map(|flown| trained.fit(flown)) {
             Some(ScanFit::Reduce) => {
                 reduce(scan, trained, &mut self.reduced);
-                self.encoder.encode(&self.reduced)
+                let r = self.encoder.encode(&self.reduced);
+                let reduced = std::mem::take(&mut self.reduced);
+                let row = self.remember(r, &reduced, pose);
+                self.reduced = reduced;
+                row
             }
-            _ => self.encoder.encode(scan),
+            _ => self.row(scan, pose),
         }
     }
 
@@ -178,7 +207,7 @@ impl DesignPolicy {
 
 impl Policy for DesignPolicy {
     fn propose(&mut self, scan: &Scan, pose: &Pose) -> Proposal {
-        let obstacle_row = self.row_of_flown(scan);
+        let obstacle_row = self.row_of_flown(scan, pose);
         let row = self.row_at(obstacle_row, pose);
         self.proposal(row, pose, None)
     }
@@ -388,7 +417,7 @@ mod tests {
         // A goal 20 m east of a north-facing vehicle: sector 6 (right), far -> digit 20.
         p.set_goal(Some(PointNe::new(0.0, 20.0)));
         assert!(p.check_scan(&scan).is_ok());
-        let obstacle = p.row(&scan);
+        let obstacle = p.row(&scan, &pose);
         assert_eq!(p.row_at(obstacle, &pose), obstacle * 24 + 20);
         assert_eq!(
             p.propose(&scan, &pose).state_id as usize,

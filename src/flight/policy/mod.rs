@@ -14,6 +14,7 @@ pub mod cruise;
 pub mod cruise_flight;
 pub mod cruise_policy;
 pub mod design_policy;
+pub mod ensemble;
 pub mod proposal;
 pub mod qtable;
 pub mod spec;

@@ -9,6 +9,7 @@ use qavoid_sitl::contract::config::ConfigError;
 use crate::flight::goal::features::GoalStateDesign;
 use crate::flight::policy::action_design::ActionDesign;
 use crate::flight::policy::cruise::CruiseDesign;
+use crate::flight::sense::memory::MemoryDesign;
 use crate::flight::sense::sensor::SensorLayout;
 use crate::flight::sense::state::{StateDesign, MAX_STATES};
 
@@ -32,6 +33,10 @@ pub struct Design {
     /// reads the room beyond the stopping distance. `None`: the paper's stop-and-go moves.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cruise: Option<CruiseDesign>,
+    /// What the row remembers of the previous decision (issue 21): more digits after the
+    /// obstacle state's ([`MemoryDesign`]); off (and not written) by default.
+    #[serde(default, skip_serializing_if = "MemoryDesign::is_off")]
+    pub memory: MemoryDesign,
 }
 
 fn default_sensor() -> SensorLayout {
@@ -46,6 +51,7 @@ impl Default for Design {
             sensor: default_sensor(),
             goal: None,
             cruise: None,
+            memory: MemoryDesign::default(),
         }
     }
 }
@@ -54,12 +60,20 @@ impl Design {
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
         self.state.validate(path, "design.state")?;
         self.actions.validate(path, "design.actions")?;
+        self.memory.validate(path, "design.memory")?;
         if let Some(c) = &self.cruise {
             c.validate(path, "design.cruise")?;
+            // The cruise policy reads no memory: a design asking for it would fly without.
+            qavoid_sitl::contract::config::Check::new(path).require(
+                self.memory.is_off(),
+                "design.memory",
+                self.memory.count() as f64,
+                "a cruise table remembers nothing between decisions: leave `[design.memory]` out",
+            )?;
         }
         if let Some(g) = &self.goal {
             g.validate(path, "design.goal")?;
-            let n = self.state.count() as u128 * g.count() as u128;
+            let n = self.obstacle_rows() as u128 * g.count() as u128;
             qavoid_sitl::contract::config::Check::new(path).require(
                 n <= MAX_STATES as u128,
                 "design.goal.sectors",
@@ -67,36 +81,52 @@ impl Design {
                 &format!(
                     "the obstacle state's {} rows x {} goal digits = {n} rows; at most \
                      {MAX_STATES} (fewer goal sectors or bins, or a smaller obstacle state)",
-                    self.state.count(),
+                    self.obstacle_rows(),
                     g.count()
                 ),
             )?;
         }
+        let n = self.obstacle_rows() as u128;
+        qavoid_sitl::contract::config::Check::new(path).require(
+            n <= MAX_STATES as u128,
+            "design.memory",
+            self.memory.count() as f64,
+            &format!("the state with its memory digits has {n} rows; at most {MAX_STATES}"),
+        )?;
         Ok(())
     }
 
     /// A row in words: the obstacle state's ([`crate::flight::sense::state::describe_row`]) and, for a
     /// goal-conditioned table, the goal's bearing sector and distance bin (`g:2/1`).
     pub fn describe_row(&self, row: usize) -> String {
+        let obstacle = |r: usize| {
+            let m = self.memory.count();
+            format!(
+                "{}{}",
+                crate::flight::sense::state::describe_row(&self.state, r / m),
+                self.memory.describe(r % m)
+            )
+        };
         match &self.goal {
-            None => crate::flight::sense::state::describe_row(&self.state, row),
+            None => obstacle(row),
             Some(g) => {
                 let n = g.count().max(1);
-                let (obstacle, digit) = (row / n, row % n);
+                let (o, digit) = (row / n, row % n);
                 let bins = g.distance_bins_m.len() + 1;
-                format!(
-                    "{} g:{}/{}",
-                    crate::flight::sense::state::describe_row(&self.state, obstacle),
-                    digit / bins,
-                    digit % bins
-                )
+                format!("{} g:{}/{}", obstacle(o), digit / bins, digit % bins)
             }
         }
     }
 
-    /// Rows of the table: the obstacle state's, times the goal digits when goal-conditioned.
+    /// Rows before a goal's digit: the obstacle state's times its memory digits.
+    pub fn obstacle_rows(&self) -> usize {
+        self.state.count() * self.memory.count()
+    }
+
+    /// Rows of the table: [`Design::obstacle_rows`], times the goal digits when
+    /// goal-conditioned.
     pub fn rows(&self) -> usize {
-        self.state.count() * self.goal.as_ref().map_or(1, |g| g.count())
+        self.obstacle_rows() * self.goal.as_ref().map_or(1, |g| g.count())
     }
 
     /// Columns of the table: the cruise design's when it is one, else the moves'.
@@ -160,8 +190,21 @@ impl Design {
                 g.sectors, g.distance_bins_m
             )
         });
+        let m = &self.memory;
+        let memory = match (m.previous_turn, m.nearest_trend_m > 0.0) {
+            (false, false) => String::new(),
+            (turn, trend) => format!(
+                " + memory{}{}",
+                if turn { " turn" } else { "" },
+                if trend {
+                    format!(" trend {} m within {} m", m.nearest_trend_m, m.trend_within_m)
+                } else {
+                    String::new()
+                }
+            ),
+        };
         format!(
-            "{st}{goal}; {} moves {:?}° L {} m{}; {}",
+            "{st}{memory}{goal}; {} moves {:?}° L {} m{}; {}",
             a.count(),
             a.headings_deg,
             a.step_m,

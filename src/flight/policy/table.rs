@@ -10,6 +10,7 @@
 use std::path::Path;
 
 use crate::flight::policy::action_design::ActionDesign;
+use crate::flight::policy::ensemble::EnsembleRecord;
 use crate::flight::policy::qtable::QTableError;
 use crate::flight::policy::qtable::{V1Table, FORMAT, FORMAT_VERSION};
 use crate::flight::policy::spec::Design;
@@ -42,6 +43,10 @@ pub struct DesignMeta {
     /// [`crate::offline::provenance::world`]. `None` for tables trained over generated worlds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world: Option<serde_json::Value>,
+    /// Set when the table combines tables of several seeds (issue 21,
+    /// [`crate::flight::policy::ensemble`]): its rule and members.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ensemble: Option<EnsembleRecord>,
 }
 
 /// The table.
@@ -118,6 +123,9 @@ impl DesignTable {
     pub fn visit(&mut self, s: usize, a: usize) {
         self.visits[s * self.actions + a] += 1;
     }
+    pub fn add_visits(&mut self, s: usize, a: usize, n: u64) {
+        self.visits[s * self.actions + a] += n;
+    }
     pub fn max_q(&self, s: usize) -> f64 {
         self.row(s)
             .iter()
@@ -156,6 +164,7 @@ impl DesignTable {
             sensor: SensorLayout::Beams360,
             goal: None,
             cruise: None,
+            memory: Default::default(),
         };
         let config = serde_json::json!({
             "training": c.training,
@@ -172,6 +181,7 @@ impl DesignTable {
             interrupted: t.meta.interrupted,
             worlds: vec![t.meta.world_name.clone()],
             world: Some(t.meta.world.clone()),
+            ensemble: None,
         });
         for i in 0..crate::flight::sense::perception::State::COUNT {
             let s =
@@ -336,6 +346,7 @@ mod tests {
             interrupted: false,
             worlds: vec!["forest-1".into()],
             world: None,
+            ensemble: None,
         }
     }
 
@@ -357,6 +368,7 @@ mod tests {
             sensor: SensorLayout::ObstacleDistance72,
             goal: None,
             cruise: None,
+            memory: Default::default(),
         }
     }
 

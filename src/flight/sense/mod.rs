@@ -2,6 +2,7 @@
 //! state designs ([`state`]) and the sensor layouts ([`sensor`]). Pure code. (The scan as a
 //! layout's sensor would deliver it in the simulator is `crate::offline::view`.)
 
+pub mod memory;
 pub mod perception;
 pub mod sensor;
 pub mod state;

@@ -88,6 +88,7 @@ fn new_policy(
         interrupted: false,
         worlds: Vec::new(),
         world: None,
+        ensemble: None,
     });
     CruisePolicy::new(table).map_err(|allowed| {
         DesignTrainError::Config(qavoid_sitl::contract::config::ConfigError::Invalid {

@@ -288,7 +288,8 @@ impl Episodes for DecisionEpisodes<'_> {
         } = self;
         let env = worlds.env(*current)?;
         *pose = agent_pose(env);
-        let row0 = policy.row(view.deliver(env.scan()));
+        policy.forget();
+        let row0 = policy.row(view.deliver(env.scan()), pose);
         *goal_m = policy.goal().map(|g| goal_distance_m(pose, &g));
         Ok(policy.row_at(row0, pose))
     }
@@ -320,7 +321,7 @@ impl Episodes for DecisionEpisodes<'_> {
         let flown = fly(env, actions, &d, *fidelity, rules, view);
         let st = flown.step;
         let pose2 = agent_pose(env);
-        let obstacle_row = policy.row(view.deliver(env.scan()));
+        let obstacle_row = policy.row(view.deliver(env.scan()), &pose2);
         let s2 = policy.row_at(obstacle_row, &pose2);
         // The goal's terms are added to the paper's (a collision keeps its -100 alone);
         // arriving ends the step's value like a terminal state.
@@ -412,6 +413,7 @@ pub fn meta_of(config: &LongFlightConfig, sim: &SimConfig, seed: u64) -> DesignM
         interrupted: false,
         worlds: Vec::new(),
         world: None,
+        ensemble: None,
     }
 }
 

@@ -140,6 +140,7 @@ pub fn train(
         interrupted: false,
         worlds: vec![opts.world.name.clone()],
         world: Some(crate::offline::provenance::record(&*opts.world)),
+        ensemble: None,
     });
     let source = DecisionEpisodes::new(Worlds::One(Box::new(env)), table, &preset, opts.seed);
     let stop = opts.stop.as_deref();
