@@ -10,7 +10,6 @@ use std::sync::Arc;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::world::World;
 
 use crate::config::Fidelity;
@@ -24,6 +23,8 @@ use crate::flight::safety::{choose, SafetyRules};
 use crate::offline::env::{env_sim_config, mix_seed, Env, EnvError};
 use crate::offline::fly::{agent_pose, fly};
 use crate::offline::record::Trajectory;
+use crate::offline::suite::lookahead::lookahead_col;
+use crate::offline::suite::why::{classify, Why, WhyCounts};
 use crate::offline::view::SensorView;
 
 /// Who decides.
@@ -77,50 +78,6 @@ impl Pilot {
     }
 }
 
-/// The map-aware upper bound: from the pose, search `depth` decisions ahead with the design's
-/// moves and take the first column of the longest run of poses that all keep more than
-/// `clearance_m` from every obstacle (the map distance standing in for eq. 12's nearest return);
-/// ties in column order.
-pub fn lookahead_col(
-    world: &World,
-    actions: &ActionDesign,
-    pos_ned_m: Vec3,
-    yaw_rad: f64,
-    depth: u32,
-    clearance_m: f64,
-) -> usize {
-    fn survive(w: &World, a: &ActionDesign, p: Vec3, yaw: f64, depth: u32, clear: f64) -> u32 {
-        if depth == 0 {
-            return 0;
-        }
-        let mut best = 0;
-        for col in 0..a.count() {
-            let (q, y) = a.next_pose(col, p, yaw);
-            if w.distance_to_obstacles(&q) > clear {
-                best = best.max(1 + survive(w, a, q, y, depth - 1, clear));
-                if best == depth {
-                    break;
-                }
-            }
-        }
-        best
-    }
-    let p = Vec3::new(pos_ned_m.x, pos_ned_m.y, -world.altitude_m);
-    let mut pick = (0, 0);
-    for col in 0..actions.count() {
-        let (q, y) = actions.next_pose(col, p, yaw_rad);
-        let n = if world.distance_to_obstacles(&q) > clearance_m {
-            1 + survive(world, actions, q, y, depth.saturating_sub(1), clearance_m)
-        } else {
-            0
-        };
-        if n > pick.1 {
-            pick = (col, n);
-        }
-    }
-    pick.0
-}
-
 /// How to fly a suite.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SuiteOptions {
@@ -145,6 +102,8 @@ pub struct Flight {
     /// Horizontal path after each decision, metres (cumulative).
     pub path_m: Vec<f32>,
     pub interventions: u32,
+    /// Where the failure came from, on the map ([`crate::offline::suite::why`]).
+    pub why: Option<Why>,
 }
 
 impl Flight {
@@ -203,6 +162,9 @@ pub fn fly_world(
     };
     for i in 0..opts.starts {
         env.reset(mix_seed(opts.seed, i as u64))?;
+        if let Pilot::Table(p) = pilot {
+            p.forget();
+        }
         let keep = out.trajectories.len() < opts.keep;
         let mut pts = vec![[env.pose().0.x, env.pose().0.y]];
         let mut last = env.pose().0;
@@ -212,10 +174,16 @@ pub fn fly_world(
             contact: false,
             path_m: Vec::with_capacity(opts.max_budget as usize),
             interventions: 0,
+            why: None,
         };
         let mut path = 0.0;
+        let mut recent: Vec<Pose> = Vec::with_capacity(4);
         loop {
             let pose = agent_pose(&env);
+            if recent.len() == 3 {
+                recent.remove(0);
+            }
+            recent.push(pose);
             let scan = view.deliver(env.scan()).clone();
             let proposal = pilot.propose(&scan, &pose, actions, &names, &world);
             let d = choose(&proposal, &scan, &pose, &rules);
@@ -233,6 +201,10 @@ pub fn fly_world(
             if st.terminated {
                 f.eq12 = st.info.collision;
                 f.contact = st.info.contact;
+                let clearance_m = lf.reward.d_collision_m + 0.05;
+                let mut why = classify(&world, actions, clearance_m, &recent, p);
+                why.move_visits = move_visits(pilot, proposal.state_id, d.action);
+                f.why = Some(why);
                 break;
             }
             if st.truncated {
@@ -251,6 +223,23 @@ pub fn fly_world(
         out.flights.push(f);
     }
     Ok(out)
+}
+
+/// How often training tried the move a table flew in the row it flew it from (`None`: not a
+/// table, or the paper design, whose decision log shows eq. 6's id, not the row).
+fn move_visits(
+    pilot: &Pilot,
+    state_id: u32,
+    action: Option<crate::flight::policy::proposal::ActionId>,
+) -> Option<u64> {
+    let (Pilot::Table(p), Some(a)) = (pilot, action) else {
+        return None;
+    };
+    let t = &p.table;
+    let paper = matches!(t.design().state, crate::flight::sense::state::StateDesign::Paper(_))
+        && t.design().goal.is_none();
+    let row = state_id as usize;
+    (!paper && row < t.states()).then(|| t.visits(row)[a.index])
 }
 
 /// One row of a suite report.
@@ -272,6 +261,8 @@ pub struct SuiteRow {
     /// Mean horizontal path per decision flown, metres.
     pub path_per_decision_m: f64,
     pub shield_interventions: u64,
+    /// The failures within the budget, classified ([`crate::offline::suite::why`]).
+    pub why: WhyCounts,
 }
 
 /// The rows of one pilot in one world, one per budget (`min_m`: the path per decision success
@@ -288,8 +279,12 @@ pub fn rows(
         .iter()
         .map(|&b| {
             let (mut ok, mut eq12, mut contacts, mut short, mut per) = (0, 0, 0, 0, 0.0);
+            let mut why = WhyCounts::default();
             for f in flights {
                 let (failed, e, c, path) = f.within(b);
+                if let Some(w) = f.why.as_ref().filter(|_| failed) {
+                    why.add(w);
+                }
                 let s = f.success(b, min_m);
                 ok += s as u32;
                 eq12 += e as u32;
@@ -311,6 +306,7 @@ pub fn rows(
                 too_short: short,
                 path_per_decision_m: per / n,
                 shield_interventions: flights.iter().map(|f| f.interventions as u64).sum(),
+                why,
             }
         })
         .collect()
@@ -327,6 +323,7 @@ pub fn survival(flights: &[Flight], max: u32, min_m: f64) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use qavoid_sitl::contract::geometry::Vec3;
 
     fn flight(decisions: u32, eq12: bool, per_m: f32) -> Flight {
         Flight {
@@ -335,6 +332,7 @@ mod tests {
             contact: false,
             path_m: (1..=decisions).map(|k| k as f32 * per_m).collect(),
             interventions: 0,
+            why: None,
         }
     }
 

@@ -6,7 +6,9 @@
 //! and path per decision, and the survival curve.
 
 pub mod eval;
+pub mod lookahead;
 pub mod plot;
+pub mod why;
 pub mod worlds;
 
 use std::path::{Path, PathBuf};

@@ -483,6 +483,7 @@ mod tests {
             eq12_events: 0,
             contacts: 0,
             path_per_decision_m: 1.0,
+            why: Default::default(),
         };
         let task = |cell: &str, seed: u64, rows: Vec<ResultRow>| TaskResult {
             cell: cell.into(),

@@ -2,6 +2,7 @@
 //! by the sweep that writes them and by the report that pools them.
 
 use crate::offline::suite::eval::SuiteRow;
+use crate::offline::suite::why::WhyCounts;
 
 /// The separator of a left-out family in a cell's name: `long-flight.without-rooms`.
 pub const WITHOUT: &str = ".without-";
@@ -27,6 +28,9 @@ pub struct ResultRow {
     pub eq12_events: u32,
     pub contacts: u32,
     pub path_per_decision_m: f64,
+    /// The failures classified ([`crate::offline::suite::why`]; absent in older results).
+    #[serde(default)]
+    pub why: WhyCounts,
 }
 
 impl From<&SuiteRow> for ResultRow {
@@ -39,6 +43,7 @@ impl From<&SuiteRow> for ResultRow {
             eq12_events: r.eq12_events,
             contacts: r.contacts,
             path_per_decision_m: r.path_per_decision_m,
+            why: r.why,
         }
     }
 }
