@@ -289,8 +289,8 @@ fn value_of<'a>(words: &'a [String], flag: &str) -> Option<&'a str> {
 }
 
 /// Where the concrete documented commands write their tables, as path prefixes: a one-seed
-/// paper training `OUT/qtable.json`, several seeds or a design `OUT/seed-N/qtable.json`, a
-/// sweep or a demo under `OUT/`; and the demo's default `runs/demo/`.
+/// paper training `OUT/qtable.json`, several seeds or a design `OUT/seed-N/qtable.json`, an
+/// ensemble `OUT` itself, a sweep or a demo under `OUT/`; and the demo's default `runs/demo/`.
 fn outputs(found: &[Found]) -> Vec<String> {
     let mut outs = vec!["runs/demo/".to_string()];
     for f in found
@@ -306,6 +306,7 @@ fn outputs(found: &[Found]) -> Vec<String> {
         outs.push(match f.words[0].as_str() {
             "train" if paper && seeds.unwrap_or(1) == 1 => format!("{out}/qtable.json"),
             "train" | "train-design" => format!("{out}/seed-"),
+            "ensemble" => out.to_string(),
             _ => format!("{out}/"),
         });
     }

@@ -1,10 +1,11 @@
 //! `qavoid ensemble --qtables A B ... --out FILE`: tables of one design trained on different
-//! seeds combined into one table (issue 21, [`qavoid::flight::policy::ensemble`]), which every
+//! seeds combined into one table (issue 21, [`qavoid::offline::ensemble`]), which every
 //! command then flies, evaluates and inspects like any other table.
 
 use std::path::PathBuf;
 
-use qavoid::flight::policy::ensemble::{combine, EnsembleRule};
+use qavoid::flight::policy::ensemble::EnsembleRule;
+use qavoid::offline::ensemble::combine;
 
 use crate::commands::common::InputError;
 

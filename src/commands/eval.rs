@@ -104,6 +104,16 @@ pub struct Args {
     /// (flights-<NAME>.png beside the survival picture).
     #[arg(long, value_name = "NAME")]
     pub map_world: Option<String>,
+    /// With --suite: fly only the worlds of this `family` (each from its own starts, as in the
+    /// whole suite: a table left out of a family flown as the leave-one-family-out sweep
+    /// flies it, e.g. an ensemble of its seeds).
+    #[arg(
+        long,
+        value_name = "FAMILY",
+        requires = "suite",
+        conflicts_with = "goals"
+    )]
+    pub family: Option<String>,
     /// With --suite: fly N random start/goal pairs per suite world (goals 10-40 m away)
     /// with every goal pilot instead (straight, straight + shield, VFH, the flight's seen-map
     /// planner, A* on the known map), in the table's environment.
@@ -224,6 +234,7 @@ fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
         json: args.json,
         figure: args.figure.clone(),
         map_world: args.map_world.clone(),
+        family: args.family.clone(),
     })
 }
 

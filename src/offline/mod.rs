@@ -23,6 +23,7 @@
 pub mod cruise_env;
 pub mod cruise_plot;
 pub mod cruise_reward;
+pub mod ensemble;
 pub mod env;
 pub mod eval;
 pub mod faults;

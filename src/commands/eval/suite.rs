@@ -30,6 +30,8 @@ pub struct SuiteArgs<'a> {
     pub json: bool,
     pub figure: Option<PathBuf>,
     pub map_world: Option<String>,
+    /// Only the worlds of this family (their starts as in the whole suite).
+    pub family: Option<String>,
 }
 
 /// Mean ± std and min over the tables, per world and budget.
@@ -69,6 +71,7 @@ struct Plan {
     worlds: Vec<Arc<World>>,
     opts: SuiteOptions,
     pilots: Vec<(String, usize, Pilot)>,
+    family: Option<String>,
 }
 
 /// Every (pilot, world)'s flights, sorted by world then pilot.
@@ -178,6 +181,15 @@ fn plan(a: &SuiteArgs) -> anyhow::Result<Plan> {
             Pilot::Lookahead { depth, clearance_m },
         ));
     }
+    if let Some(f) = &a.family {
+        if !suite.worlds.iter().any(|w| w.family.as_ref() == Some(f)) {
+            return Err(crate::commands::common::InputError(format!(
+                "--family {f}: no world of suite `{}` is of that family",
+                suite.name
+            ))
+            .into());
+        }
+    }
     Ok(Plan {
         sf,
         tables,
@@ -186,6 +198,7 @@ fn plan(a: &SuiteArgs) -> anyhow::Result<Plan> {
         worlds,
         opts,
         pilots,
+        family: a.family.clone(),
     })
 }
 
@@ -201,8 +214,12 @@ fn fly_all(plan: &Plan) -> anyhow::Result<Flown> {
         ..
     } = plan;
     let suite = &sf.suite;
+    let only = plan.family.as_ref();
+    let flown: Vec<usize> = (0..worlds.len())
+        .filter(|&w| only.is_none_or(|f| suite.worlds[w].family.as_ref() == Some(f)))
+        .collect();
     let tasks: Vec<(usize, usize)> = (0..pilots.len())
-        .flat_map(|p| (0..worlds.len()).map(move |w| (p, w)))
+        .flat_map(|p| flown.iter().map(move |&w| (p, w)))
         .collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let done = std::sync::Mutex::new(Vec::<(usize, usize, WorldFlights)>::new());

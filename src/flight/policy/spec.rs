@@ -37,6 +37,17 @@ pub struct Design {
     /// obstacle state's ([`MemoryDesign`]); off (and not written) by default.
     #[serde(default, skip_serializing_if = "MemoryDesign::is_off")]
     pub memory: MemoryDesign,
+    /// Flying, rank the moves training never tried in a row after every move it tried there
+    /// ([`crate::flight::policy::table::DesignTable::ranked`]; issue 21): an untried move keeps
+    /// the table's initial 0, which beats every tried move of negative value, so in a rare
+    /// row the greedy move is the one nothing is known of. Training is unchanged (its
+    /// ε-greedy still tries them first). Off (the paper's rule) by default.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub untried_last: bool,
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
 }
 
 fn default_sensor() -> SensorLayout {
@@ -52,6 +63,7 @@ impl Default for Design {
             goal: None,
             cruise: None,
             memory: MemoryDesign::default(),
+            untried_last: false,
         }
     }
 }
@@ -197,14 +209,22 @@ impl Design {
                 " + memory{}{}",
                 if turn { " turn" } else { "" },
                 if trend {
-                    format!(" trend {} m within {} m", m.nearest_trend_m, m.trend_within_m)
+                    format!(
+                        " trend {} m within {} m",
+                        m.nearest_trend_m, m.trend_within_m
+                    )
                 } else {
                     String::new()
                 }
             ),
         };
+        let untried = if self.untried_last {
+            " (untried moves last)"
+        } else {
+            ""
+        };
         format!(
-            "{st}{memory}{goal}; {} moves {:?}° L {} m{}; {}",
+            "{st}{memory}{goal}; {} moves {:?}° L {} m{}{untried}; {}",
             a.count(),
             a.headings_deg,
             a.step_m,

@@ -145,11 +145,20 @@ impl DesignTable {
     }
 
     /// Columns best first: the greedy one, ties in column order (the paper's "forward first
-    /// when flying" for the default design). The one ranking flight and evaluation use.
+    /// when flying" for the default design); with [`Design::untried_last`], the columns never
+    /// visited in the row after the visited ones. The one ranking flight and evaluation use.
     pub fn ranked(&self, s: usize) -> Vec<usize> {
         let r = self.row(s);
+        let v = self.visits(s);
+        let last = self.meta.design.untried_last;
         let mut cols: Vec<usize> = (0..self.actions).collect();
-        cols.sort_by(|&a, &b| r[b].total_cmp(&r[a]).then(a.cmp(&b)));
+        cols.sort_by(|&a, &b| {
+            let untried = |c: usize| last && v[c] == 0;
+            untried(a)
+                .cmp(&untried(b))
+                .then(r[b].total_cmp(&r[a]))
+                .then(a.cmp(&b))
+        });
         cols
     }
 
@@ -165,6 +174,7 @@ impl DesignTable {
             goal: None,
             cruise: None,
             memory: Default::default(),
+            untried_last: false,
         };
         let config = serde_json::json!({
             "training": c.training,
@@ -369,6 +379,7 @@ mod tests {
             goal: None,
             cruise: None,
             memory: Default::default(),
+            untried_last: false,
         }
     }
 
@@ -386,6 +397,15 @@ mod tests {
         t.save(&p).unwrap();
         assert_eq!(DesignTable::load(&p).unwrap(), t);
         assert!(std::fs::read_to_string(&p).unwrap().contains("\"h+90\""));
+        // untried moves last: 4 (1.5, never tried) drops behind every tried move, even one of
+        // negative value (0: -2); the untried ones keep their order among themselves
+        t.set(7, 0, -2.0);
+        t.visit(7, 0);
+        t.meta.design.untried_last = true;
+        assert_eq!(t.ranked(7), vec![3, 0, 4, 1, 2]);
+        assert!(t.design().summary().contains("untried moves last"));
+        let back = DesignTable::from_json(&t.to_json(), &p).unwrap();
+        assert_eq!(back.ranked(7), vec![3, 0, 4, 1, 2]);
     }
 
     #[test]

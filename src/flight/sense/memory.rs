@@ -134,13 +134,16 @@ impl Recall {
         }
         let turn = match last {
             Some((p, _)) if design.previous_turn => {
-                let left_deg = (wrap_pi(pose.yaw_rad - p.yaw_rad) / ned_yaw_delta(1.0)).to_degrees();
+                let left_deg =
+                    (wrap_pi(pose.yaw_rad - p.yaw_rad) / ned_yaw_delta(1.0)).to_degrees();
                 ((left_deg / TURN_STEP_DEG).round().clamp(-2.0, 2.0) + 2.0) as usize
             }
             _ => design.turns() / 2,
         };
         let trend = match (last.and_then(|(_, d)| d), nearest) {
-            (Some(before), Some(now)) if design.nearest_trend_m > 0.0 && now < design.trend_within_m => {
+            (Some(before), Some(now))
+                if design.nearest_trend_m > 0.0 && now < design.trend_within_m =>
+            {
                 if now < before - design.nearest_trend_m {
                     1
                 } else if now > before + design.nearest_trend_m {
@@ -188,11 +191,20 @@ mod tests {
         // the first decision: straight
         assert_eq!(d.describe(r.digit(&d, &s, &pose(0.0, 0.0, 0.0))), " t:0");
         // NED yaw grows to the right: -45° is a left turn of 45°
-        assert_eq!(d.describe(r.digit(&d, &s, &pose(1.0, 0.0, -45.0))), " t:L45");
+        assert_eq!(
+            d.describe(r.digit(&d, &s, &pose(1.0, 0.0, -45.0))),
+            " t:L45"
+        );
         assert_eq!(d.describe(r.digit(&d, &s, &pose(1.5, 0.5, 45.0))), " t:R90");
         // across ±180°
-        assert_eq!(d.describe(r.digit(&d, &s, &pose(2.0, 0.5, 170.0))), " t:R90");
-        assert_eq!(d.describe(r.digit(&d, &s, &pose(2.5, 0.5, -145.0))), " t:R45");
+        assert_eq!(
+            d.describe(r.digit(&d, &s, &pose(2.0, 0.5, 170.0))),
+            " t:R90"
+        );
+        assert_eq!(
+            d.describe(r.digit(&d, &s, &pose(2.5, 0.5, -145.0))),
+            " t:R45"
+        );
         // a new start far away, or a forget: nothing remembered
         assert_eq!(d.describe(r.digit(&d, &s, &pose(20.0, 0.5, 0.0))), " t:0");
         r.forget();
@@ -209,12 +221,27 @@ mod tests {
         assert_eq!(d.count(), 15);
         let mut r = Recall::default();
         let p = pose(0.0, 0.0, 0.0);
-        assert_eq!(d.describe(r.digit(&d, &scan(&[(10.0, 2.5)]), &p)), " t:0 n:steady");
-        assert_eq!(d.describe(r.digit(&d, &scan(&[(-80.0, 2.0)]), &p)), " t:0 n:nearer");
-        assert_eq!(d.describe(r.digit(&d, &scan(&[(170.0, 2.9)]), &p)), " t:0 n:away");
-        assert_eq!(d.describe(r.digit(&d, &scan(&[(0.0, 2.8)]), &p)), " t:0 n:steady");
+        assert_eq!(
+            d.describe(r.digit(&d, &scan(&[(10.0, 2.5)]), &p)),
+            " t:0 n:steady"
+        );
+        assert_eq!(
+            d.describe(r.digit(&d, &scan(&[(-80.0, 2.0)]), &p)),
+            " t:0 n:nearer"
+        );
+        assert_eq!(
+            d.describe(r.digit(&d, &scan(&[(170.0, 2.9)]), &p)),
+            " t:0 n:away"
+        );
+        assert_eq!(
+            d.describe(r.digit(&d, &scan(&[(0.0, 2.8)]), &p)),
+            " t:0 n:steady"
+        );
         // beyond trend_within_m: steady
-        assert_eq!(d.describe(r.digit(&d, &scan(&[(0.0, 5.0)]), &p)), " t:0 n:steady");
+        assert_eq!(
+            d.describe(r.digit(&d, &scan(&[(0.0, 5.0)]), &p)),
+            " t:0 n:steady"
+        );
         assert_eq!(d.row(7, 4), 7 * 15 + 4);
         let off = MemoryDesign::default();
         assert!(off.is_off());

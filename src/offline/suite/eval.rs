@@ -236,8 +236,10 @@ fn move_visits(
         return None;
     };
     let t = &p.table;
-    let paper = matches!(t.design().state, crate::flight::sense::state::StateDesign::Paper(_))
-        && t.design().goal.is_none();
+    let paper = matches!(
+        t.design().state,
+        crate::flight::sense::state::StateDesign::Paper(_)
+    ) && t.design().goal.is_none();
     let row = state_id as usize;
     (!paper && row < t.states()).then(|| t.visits(row)[a.index])
 }

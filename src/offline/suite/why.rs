@@ -138,8 +138,14 @@ fn scene(world: &World, at: Vec3) -> Scene {
         .obstacles
         .iter()
         .filter(|o| {
-            World::new("one", world.altitude_m, world.bounds, world.spawn, vec![(*o).clone()])
-                .distance_to_obstacles(&p)
+            World::new(
+                "one",
+                world.altitude_m,
+                world.bounds,
+                world.spawn,
+                vec![(*o).clone()],
+            )
+            .distance_to_obstacles(&p)
                 < NEAR_M
         })
         .collect();
