@@ -175,9 +175,10 @@ impl DesignPolicy {
     }
 
     /// The state id the decision log shows for `row`: eq. 6 for the paper design, the row
-    /// number for other designs (and every goal-conditioned one).
+    /// number for other designs (and every goal-conditioned one or one with memory digits).
     pub fn state_id(&self, row: usize) -> u32 {
-        if self.table.design().goal.is_some() {
+        let d = self.table.design();
+        if d.goal.is_some() || !d.memory.is_off() {
             return row as u32;
         }
         match &self.table.design().state {
@@ -389,6 +390,37 @@ mod tests {
         assert_eq!(d.action, None);
         assert_eq!(d.next, turn_in_place(&pose));
         assert_eq!(d.action_name(), "turn_in_place");
+    }
+
+    #[test]
+    fn a_table_with_memory_reads_the_turn_flown_into_its_row_and_forgets_between_flights() {
+        let mut config = LongFlightConfig::paper("w.toml");
+        config.design.memory.previous_turn = true;
+        let mut p = DesignPolicy::new(crate::offline::fixtures::design_table(config));
+        assert_eq!(p.table.states(), 144 * 5);
+        let scan = Scan {
+            beams: (0..360)
+                .map(|i| Beam {
+                    angle_deg: qavoid_sitl::contract::geometry::wrap_180(i as f64),
+                    range_m: None,
+                })
+                .collect(),
+            max_range_m: 8.0,
+        };
+        let at = |n: f64, yaw_deg: f64| Pose {
+            pos_ned_m: Vec3::new(n, 0.0, -2.0),
+            yaw_rad: yaw_deg.to_radians(),
+        };
+        // the first decision remembers nothing (straight: digit 2); then a 45° left turn
+        // (NED yaw -45°) is digit 3 of the same obstacle row
+        let first = p.propose(&scan, &at(0.0, 0.0)).state_id as usize;
+        assert_eq!(first % 5, 2);
+        let turned = p.propose(&scan, &at(1.0, -45.0)).state_id as usize;
+        assert_eq!((turned / 5, turned % 5), (first / 5, 3));
+        assert!(p.table.design().describe_row(turned).ends_with("t:L45"));
+        // a new flight starts from nothing again
+        p.forget();
+        assert_eq!(p.propose(&scan, &at(1.5, 90.0)).state_id as usize, first);
     }
 
     #[test]
