@@ -15,6 +15,7 @@ pub mod cruise_corridor;
 pub mod cruise_flight;
 pub mod cruise_policy;
 pub mod design_policy;
+pub mod ensemble;
 pub mod proposal;
 pub mod qtable;
 pub mod spec;

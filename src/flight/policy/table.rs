@@ -10,6 +10,7 @@
 use std::path::Path;
 
 use crate::flight::policy::action_design::ActionDesign;
+use crate::flight::policy::ensemble::EnsembleRecord;
 use crate::flight::policy::qtable::QTableError;
 use crate::flight::policy::qtable::{V1Table, FORMAT, FORMAT_VERSION};
 use crate::flight::policy::spec::Design;
@@ -42,6 +43,10 @@ pub struct DesignMeta {
     /// [`crate::offline::provenance::world`]. `None` for tables trained over generated worlds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world: Option<serde_json::Value>,
+    /// Set when the table combines tables of several seeds (issue 21,
+    /// [`crate::flight::policy::ensemble`]): its rule and members.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ensemble: Option<EnsembleRecord>,
 }
 
 /// The table.
@@ -118,6 +123,9 @@ impl DesignTable {
     pub fn visit(&mut self, s: usize, a: usize) {
         self.visits[s * self.actions + a] += 1;
     }
+    pub fn add_visits(&mut self, s: usize, a: usize, n: u64) {
+        self.visits[s * self.actions + a] += n;
+    }
     pub fn max_q(&self, s: usize) -> f64 {
         self.row(s)
             .iter()
@@ -137,11 +145,20 @@ impl DesignTable {
     }
 
     /// Columns best first: the greedy one, ties in column order (the paper's "forward first
-    /// when flying" for the default design). The one ranking flight and evaluation use.
+    /// when flying" for the default design); with [`Design::untried_last`], the columns never
+    /// visited in the row after the visited ones. The one ranking flight and evaluation use.
     pub fn ranked(&self, s: usize) -> Vec<usize> {
         let r = self.row(s);
+        let v = self.visits(s);
+        let last = self.meta.design.untried_last;
         let mut cols: Vec<usize> = (0..self.actions).collect();
-        cols.sort_by(|&a, &b| r[b].total_cmp(&r[a]).then(a.cmp(&b)));
+        cols.sort_by(|&a, &b| {
+            let untried = |c: usize| last && v[c] == 0;
+            untried(a)
+                .cmp(&untried(b))
+                .then(r[b].total_cmp(&r[a]))
+                .then(a.cmp(&b))
+        });
         cols
     }
 
@@ -156,6 +173,8 @@ impl DesignTable {
             sensor: SensorLayout::Beams360,
             goal: None,
             cruise: None,
+            memory: Default::default(),
+            untried_last: false,
         };
         let config = serde_json::json!({
             "training": c.training,
@@ -172,6 +191,7 @@ impl DesignTable {
             interrupted: t.meta.interrupted,
             worlds: vec![t.meta.world_name.clone()],
             world: Some(t.meta.world.clone()),
+            ensemble: None,
         });
         for i in 0..crate::flight::sense::perception::State::COUNT {
             let s =
@@ -336,6 +356,7 @@ mod tests {
             interrupted: false,
             worlds: vec!["forest-1".into()],
             world: None,
+            ensemble: None,
         }
     }
 
@@ -357,6 +378,8 @@ mod tests {
             sensor: SensorLayout::ObstacleDistance72,
             goal: None,
             cruise: None,
+            memory: Default::default(),
+            untried_last: false,
         }
     }
 
@@ -374,6 +397,15 @@ mod tests {
         t.save(&p).unwrap();
         assert_eq!(DesignTable::load(&p).unwrap(), t);
         assert!(std::fs::read_to_string(&p).unwrap().contains("\"h+90\""));
+        // untried moves last: 4 (1.5, never tried) drops behind every tried move, even one of
+        // negative value (0: -2); the untried ones keep their order among themselves
+        t.set(7, 0, -2.0);
+        t.visit(7, 0);
+        t.meta.design.untried_last = true;
+        assert_eq!(t.ranked(7), vec![3, 0, 4, 1, 2]);
+        assert!(t.design().summary().contains("untried moves last"));
+        let back = DesignTable::from_json(&t.to_json(), &p).unwrap();
+        assert_eq!(back.ranked(7), vec![3, 0, 4, 1, 2]);
     }
 
     #[test]
