@@ -23,7 +23,7 @@ use crate::flight::safety::{choose, SafetyRules};
 use crate::offline::env::{env_sim_config, mix_seed, Env, EnvError};
 use crate::offline::fly::{agent_pose, fly};
 use crate::offline::record::Trajectory;
-use crate::offline::suite::lookahead::lookahead_col;
+use crate::offline::suite::lookahead::lookahead;
 use crate::offline::suite::why::{classify, Why, WhyCounts};
 use crate::offline::view::SensorView;
 
@@ -66,14 +66,15 @@ impl Pilot {
             Pilot::Table(p) => p.propose(scan, pose),
             Pilot::Random(rng) => one(rng.random_range(0..actions.count())),
             Pilot::Forward => one(actions.forward().unwrap_or(0)),
-            Pilot::Lookahead { depth, clearance_m } => one(lookahead_col(
+            Pilot::Lookahead { depth, clearance_m } => one(lookahead(
                 world,
                 actions,
                 pose.pos_ned_m,
                 pose.yaw_rad,
                 *depth,
                 *clearance_m,
-            )),
+            )
+            .0),
         }
     }
 }
@@ -383,10 +384,10 @@ mod tests {
         };
         // heading north at the origin, a wall 1.8 m ahead: forward ends 0.7 m from it; left
         // and right are both open, and ties go in column order (left first)
-        let col = lookahead_col(&w, &a, Vec3::new(0.0, 0.0, -2.0), 0.0, 4, 1.25);
+        let (col, _) = lookahead(&w, &a, Vec3::new(0.0, 0.0, -2.0), 0.0, 4, 1.25);
         assert_eq!(col, 1);
         // facing south (away from the wall) forward is the first of the best
-        let col = lookahead_col(
+        let (col, _) = lookahead(
             &w,
             &a,
             Vec3::new(0.0, 0.0, -2.0),

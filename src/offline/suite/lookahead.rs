@@ -10,20 +10,8 @@ use crate::flight::policy::action_design::ActionDesign;
 /// The map-aware upper bound: from the pose, search `depth` decisions ahead with the design's
 /// moves and take the first column of the longest run of poses that all keep more than
 /// `clearance_m` from every obstacle (the map distance standing in for eq. 12's nearest return);
-/// ties in column order.
-pub fn lookahead_col(
-    world: &World,
-    actions: &ActionDesign,
-    pos_ned_m: Vec3,
-    yaw_rad: f64,
-    depth: u32,
-    clearance_m: f64,
-) -> usize {
-    lookahead(world, actions, pos_ned_m, yaw_rad, depth, clearance_m).0
-}
-
-/// [`lookahead_col`]'s column and the length of its run (`depth`: a clear way on for as far
-/// as it looks; 0: every move ends too near).
+/// ties in column order. With the column, the length of its run (`depth`: a clear way on for as
+/// far as it looks; 0: every move ends too near).
 pub fn lookahead(
     world: &World,
     actions: &ActionDesign,

@@ -77,6 +77,46 @@ pub(crate) struct Scatter {
     pub height_m: f64,
 }
 
+/// What the structured generators (walls, rooms) scatter between the structure they built:
+/// free-standing cylinders and boxes, no polygons, one gap.
+pub(crate) struct FreeStanding {
+    pub count: usize,
+    pub size_m: [f64; 2],
+    pub box_fraction: f64,
+    pub gap_m: f64,
+    pub height_m: f64,
+}
+
+/// Scatters `free` over `bounds` among what is `placed`, and closes the world: `name` at
+/// `altitude_m`, walled by `bounds`, spawning 1 m inside them.
+pub(crate) fn free_standing_world<R: Rng>(
+    rng: &mut R,
+    mut placed: Placed,
+    free: FreeStanding,
+    (name, altitude_m, bounds): (String, f64, Rect),
+) -> World {
+    scatter(
+        rng,
+        &mut placed,
+        &Scatter {
+            area: bounds,
+            count: free.count,
+            size_m: free.size_m,
+            box_fraction: free.box_fraction,
+            polygon_fraction: 0.0,
+            gap_m: [free.gap_m, free.gap_m],
+            height_m: free.height_m,
+        },
+    );
+    World::new(
+        name,
+        altitude_m,
+        bounds,
+        bounds.inset(1.0),
+        placed.into_obstacles(),
+    )
+}
+
 /// Places free pieces by rejection sampling, each keeping its gap from everything placed
 /// (the shared rule of [`Placed::fits`]).
 pub(crate) fn scatter<R: Rng>(rng: &mut R, placed: &mut Placed, s: &Scatter) {

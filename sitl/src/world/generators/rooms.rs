@@ -6,7 +6,7 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 
-use super::clutter::{scatter, Scatter};
+use super::clutter::{free_standing_world, FreeStanding};
 use super::common::{check_flight_layer, mm, GENERATED_WALL_THICKNESS_M};
 use super::place::{beside, uniform, Beside, Placed, BESIDE_TRIES};
 use crate::contract::config::{Check, ConfigError};
@@ -148,25 +148,17 @@ impl World {
                 }
             }
         }
-        scatter(
+        free_standing_world(
             &mut rng,
-            &mut placed,
-            &Scatter {
-                area: bounds,
+            placed,
+            FreeStanding {
                 count: (s.free_per_room * rooms).round() as usize,
                 size_m: [s.size_min_m, s.size_max_m],
                 box_fraction: s.box_fraction,
-                polygon_fraction: 0.0,
-                gap_m: [s.min_gap_m, s.min_gap_m],
+                gap_m: s.min_gap_m,
                 height_m: s.height_m,
             },
-        );
-        World::new(
-            format!("rooms-{seed}"),
-            s.altitude_m,
-            bounds,
-            bounds.inset(1.0),
-            placed.into_obstacles(),
+            (format!("rooms-{seed}"), s.altitude_m, bounds),
         )
     }
 }

@@ -178,25 +178,17 @@ impl World {
             }
         }
         let free = (s.density_per_100m2 * s.bounds.area_m2() / 100.0).round() as usize;
-        super::clutter::scatter(
+        super::clutter::free_standing_world(
             &mut rng,
-            &mut placed,
-            &super::clutter::Scatter {
-                area: s.bounds,
+            placed,
+            super::clutter::FreeStanding {
                 count: free.min(MAX_GENERATED_OBSTACLES),
                 size_m: [s.size_min_m, s.size_max_m],
                 box_fraction: s.box_fraction,
-                polygon_fraction: 0.0,
-                gap_m: [s.min_gap_m, s.min_gap_m],
+                gap_m: s.min_gap_m,
                 height_m: s.height_m,
             },
-        );
-        World::new(
-            format!("walls-{seed}"),
-            s.altitude_m,
-            s.bounds,
-            s.bounds.inset(1.0),
-            placed.into_obstacles(),
+            (format!("walls-{seed}"), s.altitude_m, s.bounds),
         )
     }
 }
