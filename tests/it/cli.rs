@@ -502,3 +502,50 @@ fn eval_flies_a_paper_a_design_and_a_goal_table_in_one_world_with_json() {
         stderr(&o)
     );
 }
+
+#[test]
+fn eval_suite_family_flies_only_that_familys_worlds_and_names_an_unknown_one() {
+    // GIVEN a briefly trained long-flight table and the families suite
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("design");
+    let o = qavoid(&[
+        "train",
+        "--config",
+        "configs/long-flight.toml",
+        "--episodes",
+        "20",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = trained_table(&out);
+    let suite = |family: &str| {
+        qavoid(&[
+            "eval",
+            "--suite",
+            "configs/suites/families.toml",
+            "--family",
+            family,
+            "--qtable",
+            table.to_str().unwrap(),
+            "--suite-starts",
+            "2",
+            "--json",
+        ])
+    };
+    // WHEN one family is asked for THEN every row is one of that family's worlds
+    let o = suite("walls");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = j["rows"].as_array().unwrap_or_else(|| panic!("{j}"));
+    assert!(!rows.is_empty(), "{j}");
+    for r in rows {
+        let w = r["world"].as_str().unwrap();
+        assert!(w.starts_with("walls"), "a world of another family: {w}");
+    }
+    // AND a family the suite does not have is bad input naming it
+    let o = suite("volcanoes");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--family volcanoes"), "{}", stderr(&o));
+}
