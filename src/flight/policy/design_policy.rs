@@ -14,7 +14,7 @@ use crate::flight::policy::proposal::{ActionId, Candidate, Policy, Proposal};
 use crate::flight::policy::table::DesignTable;
 use crate::flight::pose::Pose;
 use crate::flight::sense::memory::Recall;
-use crate::flight::sense::sensor::{reduce, ScanFit, SensorLayout};
+use crate::flight::sense::sensor::{reduce, ScanFit, SensorLayout, PROXIMITY_SECTOR_DEG};
 use crate::flight::sense::state::{StateDesign, StateEncoder};
 
 /// The proposal of `cols` (best first) from `pose` under `actions` (names from `names`, one
@@ -259,7 +259,12 @@ impl Policy for DesignPolicy {
             return None;
         };
         let zone_deg = p.zone_split_deg.min(p.zone_outer_deg - p.zone_split_deg);
-        let gap_deg = beam_spacing_deg(scan)?;
+        // ArduPilot's proximity sectors arrive one DISTANCE_SENSOR at a time: before two are
+        // heard the spacing cannot be measured, but their orientations are 45° steps.
+        let gap_deg = match SensorLayout::of_scan(scan) {
+            Some(SensorLayout::DistanceSensor8) => PROXIMITY_SECTOR_DEG,
+            _ => beam_spacing_deg(scan)?,
+        };
         (gap_deg > zone_deg).then(|| {
             format!(
                 "the paper's table reads zones {zone_deg:.0}° wide from a 1°-beam lidar, but the \
@@ -487,6 +492,12 @@ mod tests {
             "{w}"
         );
         assert!(p.scan_warning(&scan(&eight[..5])).is_some());
+        // (also when only one sector has been heard before arming: the pre-flight scan of a
+        // loaded machine; its spacing is the sectors' 45°, not unmeasurable)
+        let one = p
+            .scan_warning(&scan(&eight[3..4]))
+            .expect("a warning on one sector");
+        assert!(one.contains("beams 45° apart"), "{one}");
         // AND 72 OBSTACLE_DISTANCE sectors, even with gaps of unknown sectors, or 360 beams:
         // nothing
         let seventy_two: Vec<f64> = (0..72).map(|k| 2.5 + 5.0 * k as f64 - 180.0).collect();

@@ -73,7 +73,7 @@ impl SensorLayout {
 }
 
 /// Width of one ArduPilot proximity sector (DISTANCE_SENSOR orientations 0..7), degrees.
-const PROXIMITY_SECTOR_DEG: f64 = 45.0;
+pub const PROXIMITY_SECTOR_DEG: f64 = 45.0;
 /// Angles closer than this are the same direction, degrees (the decoder writes exact centres).
 const ANGLE_EPS_DEG: f64 = 1e-6;
 
