@@ -13,12 +13,13 @@
 # Each is judged from PX4's own flight log (.ulg, pyulog; check_px4_flight.py): no obstacle
 # surface of the world nearer than 0.9 m while airborne, it climbed and moved, (goal) reached the
 # goal, disarmed on the ground. Skips (exit 0, SKIPPED) where PX4 is not beside the clone.
-# The shield's threshold is 2.0 m (--shield-distance-m), not the 1.2 m collision distance: PX4 on
+# The shield's threshold is 2.5 m (--shield-distance-m), not the 1.2 m collision distance: PX4 on
 # SIH strays from the straight line between two position setpoints by 0.20-0.30 m (median) and
 # 0.6-0.8 m (95th percentile) by its own log, because its EKF's velocity errs by 0.17-0.22 m/s
 # (std) against SIH's truth while SIH's GPS velocity errs by 0.06-0.08 m/s (docs/SITL.md,
 # "Against real PX4"); with the 1.2 m threshold the goal table's moves end 1.0-1.1 m from a
-# post and PX4's straying took it to 0.57 m of one.
+# post and PX4's straying took it to 0.57 m of one; with 2.0 m three of four goal flights in one
+# session passed the first post at 0.85-0.92 m (docs/SITL.md).
 # Usage: tests/peers/px4_fly.sh   (QAVOID_BIN=path to use a built qavoid; KEEP_DIR=dir keeps the
 # tables, PX4 logs and flight logs; PX4_SPEED=X another speed factor)
 NAME="px4 flights"
@@ -26,7 +27,7 @@ source "$(dirname "$0")/px4_common.sh"
 WORLD=tests/peers/px4_world.toml
 SPAWN=-6,6
 CLEARANCE_M=0.9
-SHIELD_M=${SHIELD_M:-2.0}
+SHIELD_M=${SHIELD_M:-2.5}
 
 say "training the goal table (configs/goal.toml, seed 1) and the long-flight design (seed 1)"
 timeout 300 "$BIN" train --config configs/goal.toml --out "$WORK/goal" -q >"$WORK/goal-train.log" 2>&1 \
