@@ -269,10 +269,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         // A goal-conditioned (or cruise) table's state holds where the goal lies: it flies
         // start/goal pairs, not the paper's random starts without a goal.
         let Some(world) = &args.world else {
+            let what = if goal_table {
+                "is a goal-conditioned table, trained over many worlds"
+            } else {
+                "lends its environment to the goal baselines (--goals)"
+            };
             return Err(InputError(format!(
-                "{} is a goal-conditioned table, trained over many worlds: give it one to fly \
-                 start/goal pairs in (--world FILE, e.g. configs/worlds/paper.toml) or a suite \
-                 (--suite FILE --goals N, e.g. configs/suites/goal-dev.toml)",
+                "{} {what}: give it a world to fly start/goal pairs in (--world FILE, e.g. \
+                 configs/worlds/paper.toml) or a suite (--suite FILE --goals N, e.g. \
+                 configs/suites/goal-dev.toml)",
                 args.qtable.display()
             ))
             .into());

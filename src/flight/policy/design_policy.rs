@@ -397,13 +397,9 @@ mod tests {
         assert_eq!(d.action_name(), "turn_in_place");
     }
 
-    #[test]
-    fn a_table_with_memory_reads_the_turn_flown_into_its_row_and_forgets_between_flights() {
-        let mut config = LongFlightConfig::paper("w.toml");
-        config.design.memory.previous_turn = true;
-        let mut p = DesignPolicy::new(crate::offline::fixtures::design_table(config));
-        assert_eq!(p.table.states(), 144 * 5);
-        let scan = Scan {
+    /// The simulator's 360 beams, nothing in range (what the paper design trained on).
+    fn open_scan() -> Scan {
+        Scan {
             beams: (0..360)
                 .map(|i| Beam {
                     angle_deg: qavoid_sitl::contract::geometry::wrap_180(i as f64),
@@ -411,7 +407,16 @@ mod tests {
                 })
                 .collect(),
             max_range_m: 8.0,
-        };
+        }
+    }
+
+    #[test]
+    fn a_table_with_memory_reads_the_turn_flown_into_its_row_and_forgets_between_flights() {
+        let mut config = LongFlightConfig::paper("w.toml");
+        config.design.memory.previous_turn = true;
+        let mut p = DesignPolicy::new(crate::offline::fixtures::design_table(config));
+        assert_eq!(p.table.states(), 144 * 5);
+        let scan = open_scan();
         let at = |n: f64, yaw_deg: f64| Pose {
             pos_ned_m: Vec3::new(n, 0.0, -2.0),
             yaw_rad: yaw_deg.to_radians(),
@@ -435,16 +440,7 @@ mod tests {
         config.design.goal = Some(GoalStateDesign::default());
         let mut p = DesignPolicy::new(crate::offline::fixtures::design_table(config));
         assert_eq!(p.table.states(), 144 * 24);
-        // The simulator's 360 beams, nothing in range (what the paper design trained on).
-        let scan = Scan {
-            beams: (0..360)
-                .map(|i| Beam {
-                    angle_deg: qavoid_sitl::contract::geometry::wrap_180(i as f64),
-                    range_m: None,
-                })
-                .collect(),
-            max_range_m: 8.0,
-        };
+        let scan = open_scan();
         let pose = Pose {
             pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
             yaw_rad: 0.0,
