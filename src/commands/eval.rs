@@ -134,6 +134,11 @@ pub struct Args {
     /// the tilted lidar within this of the ground is left out); 0 keeps every return.
     #[arg(long, value_name = "M", requires = "goals", default_value_t = qavoid::flight::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
     pub ground_clearance_m: f64,
+    /// With --goals: deliver a cruise table the scans of this layout (`distance_sensor8`:
+    /// ArduPilot's 8 proximity sectors) instead of the one it was trained on; coarser scans
+    /// are read through the table's sector map, as `qavoid fly` reads them, or refused.
+    #[arg(long, value_name = "LAYOUT", requires = "goals")]
+    pub sensor: Option<String>,
     /// Run the sensor-fault sweep instead (each fault at a few levels, shield off and on) over
     /// --qtable and any more tables given here; prints a Markdown table (or JSON with --json).
     #[arg(long, num_args = 0.., value_name = "MORE_QTABLES")]
@@ -250,6 +255,7 @@ fn goals_args<'a>(args: &'a Args, worlds: goals::Worlds<'a>, n: u32) -> goals::G
         pictures: args.goal_pictures.as_deref(),
         ground_clearance_m: args.ground_clearance_m,
         baselines: !args.no_baselines,
+        sensor: args.sensor.as_deref(),
     }
 }
 

@@ -8,6 +8,7 @@
 //!
 //! Written as reset/step so it plugs into one episode loop beside the stop-and-go environment.
 
+use crate::flight::sense::sector_map::YawSweep;
 use std::sync::Arc;
 
 use rand::SeedableRng;
@@ -60,6 +61,8 @@ pub struct CruiseEnv {
     /// holding there: `policy::cruise::target_origin`).
     last_speed_mps: f64,
     last_origin_ned_m: Vec3,
+    /// The yaw's swing about the travel ([`CruiseEnv::sweep`]).
+    sweep: YawSweep,
 }
 
 impl CruiseEnv {
@@ -93,6 +96,7 @@ impl CruiseEnv {
             last_vel_sp: Vec3::zeros(),
             last_speed_mps: 0.0,
             last_origin_ned_m: Vec3::zeros(),
+            sweep: YawSweep::default(),
         })
     }
 
@@ -180,6 +184,12 @@ impl CruiseEnv {
         self.sim.truth().vel_ned_mps.xy().norm()
     }
 
+    /// How the yaw swings about the travel from the next step on (a table reading coarse
+    /// sectors through its sector map sweeps them, as in flight).
+    pub fn sweep(&mut self, sweep: YawSweep) {
+        self.sweep = sweep;
+    }
+
     /// Flies `cmd` for one decision period (ends early at a contact, or when `goal` comes
     /// within its radius `(goal, radius_m)` by the estimate, as the follower judges arrival);
     /// `on_slice(truth_ne_m, speed_mps)` sees every setpoint period.
@@ -220,7 +230,7 @@ impl CruiseEnv {
             self.sim.command(Setpoint {
                 pos_ned_m: Some(sp.pos_ned_m),
                 vel_ned_mps: Some(sp.vel_ned_mps),
-                yaw_rad: Some(sp.yaw_rad),
+                yaw_rad: Some(sp.yaw_rad + self.sweep.offset_rad(self.sim.time_s())),
                 ..Setpoint::default()
             });
             self.sim.run_for(slice_s);
@@ -258,10 +268,13 @@ mod tests {
     use crate::flight::policy::cruise::Brake;
     use crate::flight::policy::cruise_policy::CruisePolicy;
     use crate::flight::safety::{choose_cruise, CruiseRules};
+    use crate::flight::sense::sector_map::SectorMapDesign;
+    use crate::flight::sense::sensor::SensorLayout;
     use crate::flight::sense::state::{SectorState, StateDesign};
     use crate::offline::train::cruise::{cruise_rules, observe};
     use crate::offline::train::long_flight::LongFlightConfig;
     use crate::offline::view::SensorView;
+    use qavoid_sitl::contract::scan::{Beam, Scan};
 
     /// A cruise table of zeros: every row flies column 0, straight ahead at 4 m/s.
     fn straight_ahead() -> CruisePolicy {
@@ -291,6 +304,7 @@ mod tests {
             speed: Default::default(),
             ramp_mps2: 0.0,
             slow_to_arrive: false,
+            sector_map: None,
         });
         CruisePolicy::new(crate::offline::fixtures::design_table(c)).unwrap()
     }
@@ -311,6 +325,17 @@ mod tests {
     /// Flies `policy` from the origin heading north for 60 decisions: (contact, nearest north
     /// reached, top speed).
     fn fly(policy: &mut CruisePolicy, rules: &CruiseRules, seed: u64) -> (bool, f64, f64) {
+        let trained = policy.table.design().sensor;
+        fly_on(policy, rules, seed, trained)
+    }
+
+    /// [`fly`] with the scans delivered in the `flown` layout.
+    fn fly_on(
+        policy: &mut CruisePolicy,
+        rules: &CruiseRules,
+        seed: u64,
+        flown: SensorLayout,
+    ) -> (bool, f64, f64) {
         let sim = SimConfig {
             physics_dt_s: 0.01,
             ..SimConfig::default()
@@ -318,13 +343,14 @@ mod tests {
         let ranges = ResponseRanges::default();
         let mut env = CruiseEnv::new(sim, walled(), policy.cruise(), Some(ranges), seed).unwrap();
         env.reset_at(Vec3::new(0.0, 0.0, -2.0), 0.0);
-        let mut view = SensorView::new(policy.table.design().sensor)
+        let mut view = SensorView::new(flown)
             .with_ground(Some(crate::flight::ground::GroundFilter::default()));
         let (mut north, mut top) = (0.0f64, 0.0f64);
         for _ in 0..60 {
             let now = observe(&mut env, policy, &mut view);
             let p = policy.proposal(now.row, &now.motion, None);
             let d = choose_cruise(&p, &now.scan, &now.motion, rules);
+            policy.flew(d.command.heading_rad);
             let st = env.step(&d.command, None, &mut |ne, v| {
                 north = north.max(ne[0]);
                 top = top.max(v);
@@ -358,6 +384,61 @@ mod tests {
             fence: None,
         };
         assert!(fly(&mut policy, &off, 0).0);
+    }
+
+    #[test]
+    fn a_72_sector_table_flies_8_sectors_through_its_sector_map_and_is_refused_them_without() {
+        // GIVEN the straight-ahead table trained on 72 sectors, and ArduPilot's 8 sectors
+        let mut policy = straight_ahead();
+        let mut c = policy.table.design().clone();
+        c.sensor = SensorLayout::ObstacleDistance72;
+        let eight = Scan {
+            beams: (0..8)
+                .map(|k| Beam {
+                    angle_deg: if k <= 4 {
+                        45.0 * k as f64
+                    } else {
+                        45.0 * k as f64 - 360.0
+                    },
+                    range_m: Some(10.0),
+                })
+                .collect(),
+            max_range_m: 16.0,
+        };
+        let without = {
+            let mut cfg = crate::offline::train::long_flight::LongFlightConfig::paper("w.toml");
+            cfg.design = c.clone();
+            CruisePolicy::new(crate::offline::fixtures::design_table(cfg)).unwrap()
+        };
+        // THEN without a sector map they are refused before take-off, saying what to add
+        let why = without.check_scan(&eight).unwrap_err();
+        assert!(why.contains("[design.cruise.sector_map]"), "{why}");
+        // AND with one they are read through it, the yaw swept
+        let map = SectorMapDesign {
+            cell_m: 0.25,
+            forget_s: 4.0,
+            window_m: 60.0,
+            sweep_deg: 20.0,
+            sweep_period_s: 1.2,
+        };
+        c.cruise.as_mut().unwrap().sector_map = Some(map);
+        let mut cfg = crate::offline::train::long_flight::LongFlightConfig::paper("w.toml");
+        cfg.design = c;
+        policy = CruisePolicy::new(crate::offline::fixtures::design_table(cfg)).unwrap();
+        assert!(policy.check_scan(&eight).is_ok());
+        assert!(policy.sight_note(&eight).unwrap().contains("sector map"));
+        assert_eq!(policy.sweep_for(&eight).amplitude_deg, 20.0);
+        // AND WHEN it cruises at the wall on 8-sector scans, over vehicles drawn as in training
+        let rules = cruise_rules(&policy);
+        for seed in 0..3 {
+            policy.forget_sight();
+            let (contact, north, top) =
+                fly_on(&mut policy, &rules, seed, SensorLayout::DistanceSensor8);
+            // THEN it cruises, then stops short of the wall
+            assert!(!contact, "seed {seed}: contact at north {north}");
+            assert!(north < 20.0 - 0.1 - 0.25, "seed {seed}: {north}");
+            assert!(top > 2.0, "seed {seed}: top speed {top}");
+        }
     }
 
     #[test]

@@ -78,6 +78,7 @@ impl Policy for HeadNorthEast {
             action: "north_east",
             shield_override: false,
             fence_override: false,
+            yaw_sweep: Default::default(),
         })
     }
 }

@@ -4,7 +4,9 @@
 //! with the `qavoid fly` binary over real MAVLink (loopback UDP, a free port) against
 //! `qavoid sitl`'s PX4 profile (72-sector OBSTACLE_DISTANCE) and ArduPilot profile (8
 //! DISTANCE_SENSOR sectors) at speed-up 10, in `tests/peers/posts_world.toml`: every waypoint
-//! reached, no contact, on the move (faster than the stop-and-go tables' 1 m/s).
+//! reached, no contact, on the move (faster than the stop-and-go tables' 1 m/s). And
+//! `configs/cruise-arducopter.toml`'s table of 72 sectors on the ArduPilot profile's 8, read
+//! through its sector map.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -35,9 +37,9 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A cruise table for `sensor`, seed 1, 400 episodes.
-fn cruise_table(dir: &Path, sensor: SensorLayout) -> PathBuf {
-    let mut o = DesignTrainOptions::from_file(&root().join("configs/cruise.toml"), 1).unwrap();
+/// A cruise table of `config` for `sensor`, seed 1, 400 episodes.
+fn cruise_table(dir: &Path, config: &str, sensor: SensorLayout) -> PathBuf {
+    let mut o = DesignTrainOptions::from_file(&root().join(config), 1).unwrap();
     o.config.design.sensor = sensor;
     o.episodes = Some(400);
     let rep = qavoid::offline::train::cruise::train(&o, &mut |_| {}).unwrap();
@@ -47,13 +49,13 @@ fn cruise_table(dir: &Path, sensor: SensorLayout) -> PathBuf {
     p
 }
 
-async fn flies_the_leg(profile: Profile, sensor: SensorLayout) {
+async fn flies_the_leg(profile: Profile, config: &str, sensor: SensorLayout) -> String {
     // GIVEN ArduPilot's post field, a cruise table for the profile's lidar, the first leg
     let dir = tempfile::tempdir().unwrap();
     let legs = dir.path().join("legs.toml");
     std::fs::write(&legs, first_leg()).unwrap();
     let world_file = root().join("tests/peers/posts_world.toml");
-    let qtable = cruise_table(dir.path(), sensor);
+    let qtable = cruise_table(dir.path(), config, sensor);
     // the airframe's speed cap above the table's 4 m/s (tests/peers/cruise_vehicle.toml)
     let mut sim = SimConfig::default();
     sim.limits.max_horizontal_speed_mps = 6.0;
@@ -91,14 +93,38 @@ async fn flies_the_leg(profile: Profile, sensor: SensorLayout) {
         .and_then(|s| s.parse().ok())
         .unwrap_or_else(|| panic!("no mean speed in {stdout}"));
     assert!(speed > 1.2, "mean speed {speed} m/s: {stdout}");
+    format!("{stdout}\n{stderr}")
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn px4_cruises_the_first_bendyruler_leg_through_the_posts() {
-    flies_the_leg(Profile::Px4, SensorLayout::ObstacleDistance72).await;
+    flies_the_leg(
+        Profile::Px4,
+        "configs/cruise.toml",
+        SensorLayout::ObstacleDistance72,
+    )
+    .await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ardupilot_cruises_the_first_bendyruler_leg_through_the_posts() {
-    flies_the_leg(Profile::ArduPilot, SensorLayout::DistanceSensor8).await;
+    flies_the_leg(
+        Profile::ArduPilot,
+        "configs/cruise.toml",
+        SensorLayout::DistanceSensor8,
+    )
+    .await;
+}
+
+/// configs/cruise-arducopter.toml: a table of 72 sectors flying ArduPilot's 8 through its
+/// sector map (the sweep and the map in flight, over MAVLink).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ardupilot_cruises_the_first_bendyruler_leg_through_its_sector_map() {
+    let out = flies_the_leg(
+        Profile::ArduPilot,
+        "configs/cruise-arducopter.toml",
+        SensorLayout::ObstacleDistance72,
+    )
+    .await;
+    assert!(out.contains("through its sector map"), "{out}");
 }

@@ -118,6 +118,8 @@ pub struct GoalsArgs<'a> {
     pub pictures: Option<&'a Path>,
     pub ground_clearance_m: f64,
     pub baselines: bool,
+    /// The layout delivered to cruise tables (`None`: the one each was trained on).
+    pub sensor: Option<&'a str>,
 }
 
 pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
@@ -132,7 +134,12 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
         pictures,
         ground_clearance_m,
         baselines,
+        sensor,
     } = a;
+    let sensor = sensor
+        .map(qavoid::flight::sense::sensor::SensorLayout::parse)
+        .transpose()
+        .map_err(|e| InputError(format!("--sensor: {e}")))?;
     if pairs == 0 {
         return Err(InputError("--goals 0: give at least 1 pair per world".into()).into());
     }
@@ -153,6 +160,24 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
     // A goal-conditioned or cruise table flies too, on the same pairs; a goal-free one only
     // lends its environment (the baselines are not trained).
     let tables = learned_pilots(t, more_tables)?;
+    if let Some(flown) = sensor {
+        for l in &tables {
+            if let Learned::Cruise(p, _) = l {
+                let trained = p.table.design().sensor;
+                let coarse = trained.fit(flown) == qavoid::flight::sense::sensor::ScanFit::Refuse;
+                if coarse && p.cruise().sector_map.is_none() {
+                    return Err(InputError(format!(
+                        "--sensor {}: the cruise table was trained on {} and has no \
+                         [design.cruise.sector_map] to read coarser scans through: give its own \
+                         layout, or train a design with one (configs/cruise-arducopter.toml)",
+                        flown.name(),
+                        trained.name()
+                    ))
+                    .into());
+                }
+            }
+        }
+    }
     let pilots: Vec<Pilot> = Pilot::BASELINES
         .into_iter()
         .filter(|_| baselines)
@@ -175,6 +200,7 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
         shield_m: cfg.reward.d_collision_m,
         ground,
         max_decisions: max_decisions.unwrap_or(defaults.max_decisions),
+        sensor,
         ..defaults
     };
     let mut rows = Vec::new();

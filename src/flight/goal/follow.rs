@@ -60,6 +60,9 @@ impl Policy for Box<dyn SeekerSend> {
     fn check_scan(&self, scan: &Scan) -> Result<(), String> {
         (**self).check_scan(scan)
     }
+    fn scan_warning(&self, scan: &Scan) -> Option<String> {
+        (**self).scan_warning(scan)
+    }
     fn cruise_spec(&self) -> Option<CruiseSpec> {
         (**self).cruise_spec()
     }
@@ -205,6 +208,11 @@ impl<S: Seeker + Send> Policy for RouteFollower<S> {
         self.seeker.check_scan(scan)
     }
 
+    /// The seeker's own pre-flight note (what it loses, or how it reads, such scans).
+    fn scan_warning(&self, scan: &Scan) -> Option<String> {
+        self.seeker.scan_warning(scan)
+    }
+
     /// A cruise seeker cruises the route.
     fn cruise_spec(&self) -> Option<CruiseSpec> {
         self.seeker.cruise_spec()
@@ -221,6 +229,7 @@ impl<S: Seeker + Send> Policy for RouteFollower<S> {
                 action: HOLD.name,
                 shield_override: false,
                 fence_override: false,
+                yaw_sweep: Default::default(),
             }),
             Leg::To(_) => self.seeker.cruise(view),
         }

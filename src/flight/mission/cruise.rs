@@ -9,6 +9,7 @@
 //! commanded speed is capped there; a vehicle that keeps flying far below the commanded speed
 //! (wind, a slow controller) slows the flight down ([`LAG_FRACTION`], [`LAG_DECISIONS`]).
 
+use crate::flight::sense::sector_map::YawSweep;
 use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::contract::scan::Scan;
 
@@ -38,6 +39,9 @@ pub struct CruiseDecision {
     pub action: &'static str,
     pub shield_override: bool,
     pub fence_override: bool,
+    /// How the yaw swings about the travel until the next decision (zero: yaw along it; a
+    /// table reading coarse sectors through its sector map sweeps them).
+    pub yaw_sweep: YawSweep,
 }
 
 /// What a cruise table was trained for (from the table: `Policy::cruise_spec`).

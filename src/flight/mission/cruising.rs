@@ -70,6 +70,7 @@ impl Mission {
                 );
                 return;
             };
+            carrot.sweep(d.yaw_sweep);
             if carrot.steer(d.heading_rad, d.speed_mps, &pose, inp.vel_ned_mps, now) {
                 self.stats.lag_slowdowns += 1;
             }

@@ -13,6 +13,7 @@ use qavoid_sitl::contract::geometry::Vec3;
 use super::cruise::{CruiseSettings, LAG_DECISIONS, LAG_FRACTION, LAG_MIN_MPS};
 use crate::flight::policy::cruise::{target_origin, CruiseCommand, CruiseSetpoint, Ramp, LEAD_S};
 use crate::flight::pose::Pose;
+use crate::flight::sense::sector_map::YawSweep;
 
 /// See the module doc.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,6 +26,7 @@ pub struct CruiseTarget {
     /// How the command's speed is reached from the vehicle's at the decision.
     ramp: Ramp,
     ramp_mps2: f64,
+    yaw_sweep: YawSweep,
     /// Lagging decisions in a row, and the lag rule's cap now (m/s; infinite: none).
     lagging: u32,
     lag_cap_mps: f64,
@@ -43,6 +45,7 @@ impl CruiseTarget {
             max_mps: settings.vehicle_max_mps.max(0.0),
             ramp: Ramp::STEP,
             ramp_mps2: settings.ramp_mps2,
+            yaw_sweep: YawSweep::default(),
             lagging: 0,
             lag_cap_mps: f64::INFINITY,
         }
@@ -93,6 +96,11 @@ impl CruiseTarget {
         flown < capped
     }
 
+    /// How the yaw swings about the travel from now on.
+    pub fn sweep(&mut self, yaw_sweep: YawSweep) {
+        self.yaw_sweep = yaw_sweep;
+    }
+
     /// The command flown now (after the caps).
     pub fn command(&self) -> CruiseCommand {
         self.command
@@ -101,8 +109,11 @@ impl CruiseTarget {
     /// The setpoint to send at `now_s`.
     pub fn setpoint(&self, now_s: f64) -> CruiseSetpoint {
         let elapsed_s = (now_s - self.decided_s).max(0.0);
-        self.command
-            .setpoint_ramped(self.origin_ned_m, self.ramp, elapsed_s, LEAD_S)
+        let mut sp = self
+            .command
+            .setpoint_ramped(self.origin_ned_m, self.ramp, elapsed_s, LEAD_S);
+        sp.yaw_rad += self.yaw_sweep.offset_rad(now_s);
+        sp
     }
 
     /// Brake now: speed 0 from where the vehicle is (the rules' brake between decisions).
@@ -169,6 +180,29 @@ mod tests {
         );
         assert_eq!(sp.vel_ned_mps, want.vel_ned_mps);
         assert!((sp.vel_ned_mps.y - 5.0).abs() < 1e-9 && sp.yaw_rad == east);
+    }
+
+    #[test]
+    fn a_swept_yaw_swings_about_the_travel_and_leaves_the_path_alone() {
+        let mut t = CruiseTarget::hold_at(&at(0.0), 2.0, 0.0, &settings(5.0));
+        let east = std::f64::consts::FRAC_PI_2;
+        t.steer(east, 4.0, &at(0.0), Some(Vec3::zeros()), 0.0);
+        let straight = t.setpoint(0.3);
+        t.sweep(YawSweep {
+            amplitude_deg: 20.0,
+            period_s: 1.2,
+        });
+        // a quarter period on: the full swing to one side; three quarters: the other
+        let a = t.setpoint(0.3);
+        assert!(
+            (a.yaw_rad - east - 20f64.to_radians()).abs() < 1e-9,
+            "{a:?}"
+        );
+        assert!((t.setpoint(0.9).yaw_rad - east + 20f64.to_radians()).abs() < 1e-9);
+        assert_eq!(
+            (a.pos_ned_m, a.vel_ned_mps),
+            (straight.pos_ned_m, straight.vel_ned_mps)
+        );
     }
 
     #[test]

@@ -722,6 +722,7 @@ impl Policy for CruiseNorth {
             action: "north",
             shield_override: false,
             fence_override: false,
+            yaw_sweep: Default::default(),
         })
     }
 }

@@ -27,6 +27,9 @@ use crate::flight::policy::cruise_corridor::arc_in_corridor;
 pub use crate::flight::policy::cruise_corridor::sector_width_deg;
 use crate::flight::policy::proposal::ActionId;
 use crate::flight::pose::Pose;
+#[cfg(doc)]
+use crate::flight::sense::sector_map::SectorMap;
+use crate::flight::sense::sector_map::SectorMapDesign;
 
 /// `[design.cruise]`: what a cruise table's columns fly and how fast it decides.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -60,6 +63,12 @@ pub struct CruiseDesign {
     /// it (off: the clearance flies the top level up to the goal).
     #[serde(default)]
     pub slow_to_arrive: bool,
+    /// Flying scans coarser than trained (ArduPilot's 8 proximity sectors under a table of
+    /// OBSTACLE_DISTANCE's 72): the table reads the free space the sectors proved, remembered
+    /// in a map, with the yaw swept to narrow it down ([`SectorMap`]). Absent: a coarser scan
+    /// is refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sector_map: Option<SectorMapDesign>,
 }
 
 /// What a cruise column's heading change is measured from.
@@ -569,6 +578,9 @@ impl CruiseDesign {
                 v,
                 "appears twice: each speed is one level",
             )?;
+        }
+        if let Some(m) = &self.sector_map {
+            m.validate(&c, &format!("{prefix}.sector_map"))?;
         }
         self.brake.validate(&c, &format!("{prefix}.brake"))
     }

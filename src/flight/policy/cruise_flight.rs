@@ -53,6 +53,10 @@ impl Policy for CruiseFlyer {
         self.policy.check_scan(scan)
     }
 
+    fn scan_warning(&self, scan: &Scan) -> Option<String> {
+        self.policy.sight_note(scan)
+    }
+
     fn cruise_spec(&self) -> Option<CruiseSpec> {
         let c = self.policy.cruise();
         Some(CruiseSpec {
@@ -64,13 +68,20 @@ impl Policy for CruiseFlyer {
     }
 
     fn cruise(&mut self, view: &CruiseView) -> Option<CruiseDecision> {
-        let motion = Motion {
+        let mut motion = Motion {
             pose: *view.pose,
             vel_ned_mps: view.vel_ned_mps,
             tilt: view.tilt,
         };
-        let proposal = self.policy.propose(view.scan, &motion);
-        let d = choose_cruise(&proposal, view.scan, &motion, &self.rules);
+        let yaw_sweep = self.policy.sweep_for(view.scan);
+        let synthetic = self
+            .policy
+            .perceive(view.scan, &mut motion, view.now_s)
+            .cloned();
+        let scan = synthetic.as_ref().unwrap_or(view.scan);
+        let proposal = self.policy.propose(scan, &motion);
+        let d = choose_cruise(&proposal, scan, &motion, &self.rules);
+        self.policy.flew(d.command.heading_rad);
         Some(CruiseDecision {
             heading_rad: d.command.heading_rad,
             speed_mps: d.command.speed_mps,
@@ -79,6 +90,7 @@ impl Policy for CruiseFlyer {
             action: d.action_name(),
             shield_override: d.shield_skipped > 0 || d.braking,
             fence_override: d.fence_skipped > 0,
+            yaw_sweep,
         })
     }
 }

@@ -18,6 +18,7 @@ use crate::flight::policy::design_policy::interned;
 use crate::flight::policy::proposal::ActionId;
 use crate::flight::policy::table::DesignTable;
 use crate::flight::pose::Pose;
+use crate::flight::sense::sector_map::{SectorMap, YawSweep};
 use crate::flight::sense::sensor::{reduce, ScanFit, SensorLayout};
 use crate::flight::sense::state::StateEncoder;
 
@@ -32,6 +33,17 @@ pub struct CruisePolicy {
     reduced: Scan,
     room: Scan,
     goal: Option<PointNe>,
+    /// Scans coarser than trained, read through the design's sector map (`None`: refused).
+    sight: Option<CoarseSight>,
+}
+
+/// A sector map in use: the map, its synthetic scan (buffer reused), and the heading last
+/// flown (NED, radians), the frame the synthetic scan is read in while the yaw sweeps.
+#[derive(Debug, Clone)]
+struct CoarseSight {
+    map: SectorMap,
+    synthetic: Scan,
+    travel_rad: Option<f64>,
 }
 
 impl CruisePolicy {
@@ -51,11 +63,16 @@ impl CruisePolicy {
         Ok(Self {
             encoder: StateEncoder::new(&design.state),
             table,
-            cruise,
+            cruise: cruise.clone(),
             names,
             reduced: Scan::default(),
             room: Scan::default(),
             goal: None,
+            sight: cruise.sector_map.map(|d| CoarseSight {
+                map: SectorMap::new(d),
+                synthetic: Scan::default(),
+                travel_rad: None,
+            }),
         })
     }
 
@@ -159,8 +176,80 @@ impl CruisePolicy {
         self.proposal(row, motion, None)
     }
 
+    /// Whether `scan` is coarser than the layout the table was trained on.
+    pub fn coarser(&self, scan: &Scan) -> bool {
+        let trained = self.table.design().sensor;
+        SensorLayout::of_scan(scan).is_some_and(|flown| trained.fit(flown) == ScanFit::Refuse)
+    }
+
+    /// The scan the table reads of the delivered `scan` at `now_s` (vehicle seconds): `None`,
+    /// read it as delivered; for a scan coarser than trained and a design with a sector map,
+    /// the map's 72 sectors, read in the frame of the travel (the heading last flown,
+    /// [`CruisePolicy::flew`]), with `motion.pose.yaw_rad` set to that frame. One rule for
+    /// flight and evaluation.
+    pub fn perceive(&mut self, scan: &Scan, motion: &mut Motion, now_s: f64) -> Option<&Scan> {
+        if !self.coarser(scan) {
+            return None;
+        }
+        let sight = self.sight.as_mut()?;
+        sight.map.observe(scan, &motion.pose, now_s);
+        motion.pose.yaw_rad = sight.travel_rad.unwrap_or(motion.pose.yaw_rad);
+        sight
+            .map
+            .scan_into(&motion.pose, now_s, &mut sight.synthetic);
+        Some(&sight.synthetic)
+    }
+
+    /// The heading flown after a decision, NED radians (the frame of the next synthetic scan).
+    pub fn flew(&mut self, heading_rad: f64) {
+        if let Some(s) = self.sight.as_mut() {
+            s.travel_rad = Some(heading_rad);
+        }
+    }
+
+    /// How the yaw swings about the travel while flying scans like `scan`: the sector map's
+    /// sweep for a coarser scan read through it, else none.
+    pub fn sweep_for(&self, scan: &Scan) -> YawSweep {
+        match &self.sight {
+            Some(s) if self.coarser(scan) => s.map.design().sweep(),
+            _ => YawSweep::default(),
+        }
+    }
+
+    /// Forgets what the sector map remembers (a new start).
+    pub fn forget_sight(&mut self) {
+        if let Some(s) = self.sight.as_mut() {
+            s.map.forget();
+            s.travel_rad = None;
+        }
+    }
+
+    /// What flying scans like `scan` through the sector map means, said before arming; `None`
+    /// when the map is not used.
+    pub fn sight_note(&self, scan: &Scan) -> Option<String> {
+        let m = self
+            .sight
+            .as_ref()
+            .filter(|_| self.coarser(scan))?
+            .map
+            .design();
+        Some(format!(
+            "the vehicle sends {} sectors of {:.0}° and the table was trained on {}: it reads \
+             them through its sector map (free space remembered {:.1} s, cells of {:.2} m), the \
+             yaw swept {:.0}° either side of the travel every {:.1} s",
+            scan.beams.len(),
+            crate::flight::policy::cruise::sector_width_deg(scan),
+            self.table.design().sensor.describe(),
+            m.forget_s,
+            m.cell_m,
+            m.sweep_deg,
+            m.sweep_period_s
+        ))
+    }
+
     /// Whether this table can fly scans like `scan` and has what its state needs; `Err` says
-    /// what to change (asked before take-off).
+    /// what to change (asked before take-off). A coarser scan is read through the sector map
+    /// when the design has one.
     pub fn check_scan(&self, scan: &Scan) -> Result<(), String> {
         if self.table.design().goal.is_some() && self.goal.is_none() {
             return Err(
@@ -169,11 +258,15 @@ impl CruisePolicy {
                     .into(),
             );
         }
+        if self.sight.is_some() {
+            return Ok(());
+        }
         let trained = self.table.design().sensor;
         match SensorLayout::of_scan(scan) {
             Some(flown) if trained.fit(flown) == ScanFit::Refuse => Err(format!(
                 "the cruise table was trained on {} scans but the vehicle sends {} ({} beams), \
-                 which is coarser: train it with `--sensor {}`",
+                 which is coarser: train it with `--sensor {}`, or give its design a \
+                 [design.cruise.sector_map] (configs/cruise-arducopter.toml)",
                 trained.name(),
                 flown.name(),
                 scan.beams.len(),

@@ -25,6 +25,7 @@ pub(crate) fn design() -> CruiseDesign {
         speed: SpeedChoice::Table,
         ramp_mps2: 0.0,
         slow_to_arrive: false,
+        sector_map: None,
     }
 }
 

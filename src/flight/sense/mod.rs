@@ -4,5 +4,6 @@
 
 pub mod memory;
 pub mod perception;
+pub mod sector_map;
 pub mod sensor;
 pub mod state;

@@ -78,7 +78,8 @@ fn fly_one(
     opts: &GoalEvalOptions,
 ) -> CruiseRun {
     let rules = cruise_rules(policy);
-    let mut view = SensorView::new(policy.table.design().sensor).with_ground(opts.ground);
+    let flown = opts.sensor.unwrap_or(policy.table.design().sensor);
+    let mut view = SensorView::new(flown).with_ground(opts.ground);
     let reward = PaperConfig::with_world("-").reward;
     let start = env.truth_ne_m();
     let radius_m = opts.follow.default_acceptance_m;
@@ -107,6 +108,7 @@ fn fly_one(
         }
         let proposal = policy.proposal(now.row, &now.motion, None);
         let d = choose_cruise(&proposal, &now.scan, &now.motion, &rules);
+        policy.flew(d.command.heading_rad);
         let note = count_decision(&mut stats, policy, env, &now, &proposal, &d);
         if recent.len() == CONTACT_HISTORY {
             recent.remove(0);

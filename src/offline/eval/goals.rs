@@ -127,6 +127,9 @@ pub struct GoalEvalOptions {
     pub max_decisions: u32,
     /// Flight's ground rule on the scans seen at decisions (`None`: keep every return).
     pub ground: Option<GroundFilter>,
+    /// The layout a cruise table is delivered (`None`: the one it was trained on; coarser:
+    /// read through its sector map, or refused).
+    pub sensor: Option<SensorLayout>,
 }
 
 impl Default for GoalEvalOptions {
@@ -140,6 +143,7 @@ impl Default for GoalEvalOptions {
             follow: FollowConfig::default(),
             max_decisions: 300,
             ground: Some(GroundFilter::default()),
+            sensor: None,
         }
     }
 }

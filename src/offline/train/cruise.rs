@@ -47,9 +47,17 @@ pub struct Observed {
 /// Looks at the vehicle as flight does: the scan delivered in the table's layout with flight's
 /// ground rule for the lidar's tilt, the motion, the rows.
 pub fn observe(env: &mut CruiseEnv, policy: &mut CruisePolicy, view: &mut SensorView) -> Observed {
-    let motion = env.motion();
+    let mut motion = env.motion();
     let tilt = env.tilt();
-    let scan = view.deliver_tilted(env.scan(), &tilt).clone();
+    let delivered = view.deliver_tilted(env.scan(), &tilt).clone();
+    // A coarser layout than trained is read through the sector map, the yaw swept, as
+    // `CruiseFlyer` flies it (`CruisePolicy::perceive`).
+    env.sweep(policy.sweep_for(&delivered));
+    let now_s = env.time_s();
+    let scan = match policy.perceive(&delivered, &mut motion, now_s) {
+        Some(s) => s.clone(),
+        None => delivered,
+    };
     let obstacle_row = policy.obstacle_row(&scan, motion.ground_speed_mps());
     let row = policy.row_at(obstacle_row, &motion.pose);
     Observed {
