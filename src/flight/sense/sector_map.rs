@@ -41,6 +41,10 @@ const CARVE_MARGIN_M: f64 = 0.35;
 /// belong to either.
 const CARVE_GUARD_DEG: f64 = 4.0;
 
+/// How long a fresh "nothing in range" proves its sector free, seconds: less than a decision
+/// period (0.2 s), so it counts at the decision it is read at and is not remembered.
+const NOTHING_NOW_S: f64 = 0.05;
+
 /// A beam that has read nothing in range this long, seconds, proves its sector free for
 /// `forget_s` like a return (the dropouts of ArduPilot's faces seen lasted 0.3-0.5 s).
 const NOTHING_TRUSTED_AFTER_S: f64 = 1.0;
@@ -193,14 +197,32 @@ impl SectorMap {
         (0..s).contains(&q).then(|| (r * s + q) as usize)
     }
 
-    /// Recentres the window on the vehicle (forgetting it) when the vehicle is past half way
-    /// to its edge: what lies behind a window's width is not needed to fly on.
+    /// Recentres the window on the vehicle when the vehicle is past half way to its edge,
+    /// keeping what the old and the new window share (what falls out lies more than a quarter
+    /// window behind: not needed to fly on). A jump far outside the window forgets it all.
     fn follow(&mut self, pose: &Pose) {
         let here = self.cell_of(pose.pos_ned_m.x, pose.pos_ned_m.y);
         let quarter = (self.side / 4) as i64;
-        if (here.0 - self.centre.0).abs() > quarter || (here.1 - self.centre.1).abs() > quarter {
-            self.centre = here;
-            self.forget();
+        if (here.0 - self.centre.0).abs() <= quarter && (here.1 - self.centre.1).abs() <= quarter {
+            return;
+        }
+        let old = std::mem::replace(
+            &mut self.free_until_s,
+            vec![f64::NEG_INFINITY; self.side * self.side],
+        );
+        let old_centre = std::mem::replace(&mut self.centre, here);
+        let (s, h) = (self.side as i64, (self.side / 2) as i64);
+        for r in 0..s {
+            for q in 0..s {
+                let t = old[(r * s + q) as usize];
+                if t == f64::NEG_INFINITY {
+                    continue;
+                }
+                let cell = (old_centre.0 + r - h, old_centre.1 + q - h);
+                if let Some(k) = self.slot(cell) {
+                    self.free_until_s[k] = t;
+                }
+            }
         }
     }
 
@@ -285,11 +307,12 @@ impl SectorMap {
     /// - a return repeated exactly while the vehicle moved on is a held value, not a
     ///   measurement (ArduPilot resends a sector's last distance until its face updates): 0;
     /// - a fresh return: `forget_s`;
-    /// - "nothing in range": nothing until the beam has read nothing for
+    /// - "nothing in range": only for the decision it is read at ([`NOTHING_NOW_S`], as the
+    ///   raw sectors are read), until the beam has read nothing for
     ///   [`NOTHING_TRUSTED_AFTER_S`], then `forget_s`. ArduPilot sends its maximum range for a
     ///   sector it has no valid face for: on the real ArduCopter front sectors read nothing for
-    ///   0.3-0.5 s while a post stood 5-7 m ahead, and trusting that for even 0.3 s flew
-    ///   the vehicle to 0.15 m from the post (what was remembered of it is kept instead).
+    ///   0.3-0.5 s while a post stood 5-7 m ahead, and remembering that for 0.3 s flew the
+    ///   vehicle to 0.15 m from the post; for 4 s, into it.
     fn proves_for_s(
         &mut self,
         angle_deg: f64,
@@ -337,7 +360,7 @@ impl SectorMap {
                 if now_s - since >= NOTHING_TRUSTED_AFTER_S {
                     forget_s
                 } else {
-                    0.0
+                    NOTHING_NOW_S
                 }
             }
         }

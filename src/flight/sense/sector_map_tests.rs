@@ -142,7 +142,31 @@ fn free_space_is_forgotten_after_forget_s_and_when_the_window_moves_on() {
 }
 
 #[test]
-fn nothing_in_range_proves_nothing_at_first_and_a_return_on_a_freed_arc_comes_back() {
+fn recentring_the_window_keeps_what_the_old_and_new_windows_share() {
+    // GIVEN free space proved all round the origin (a post 10 m east, a backdrop 18 m away)
+    let mut m = SectorMap::new(design(0.0));
+    let p = pose(0.0, 0.0, 0.0);
+    m.observe(&sectors_of_post(&p, (0.0, 10.0)), &p, 0.0);
+    // WHEN the vehicle flies 16 m north (past a quarter window: it recentres)
+    let on = pose(16.0, 0.0, 0.0);
+    let empty = Scan {
+        beams: vec![],
+        max_range_m: 20.0,
+    };
+    m.observe(&empty, &on, 1.0);
+    let mut s = Scan::default();
+    m.scan_into(&on, 1.0, &mut s);
+    // THEN looking back south it still knows the way it came is free (16 m back to the
+    // origin, and on)
+    assert!(
+        beam_at(&s, 180.0).is_none_or(|x| x > 19.0),
+        "{:?}",
+        beam_at(&s, 180.0)
+    );
+}
+
+#[test]
+fn nothing_in_range_counts_for_its_decision_only_and_a_return_on_a_freed_arc_comes_back() {
     // GIVEN a post 6 m ahead, seen, then the front sector reading nothing (a dropout)
     let mut m = SectorMap::new(design(0.0));
     let p = pose(0.0, 0.0, 0.0);
@@ -152,8 +176,15 @@ fn nothing_in_range_proves_nothing_at_first_and_a_return_on_a_freed_arc_comes_ba
     let p1 = pose(0.3, 0.0, 0.0);
     m.observe(&dropout, &p1, 0.1);
     let mut s = Scan::default();
-    // THEN the post is still where it was seen
+    // THEN it reads free at that decision only, as the sector itself says
     m.scan_into(&p1, 0.1, &mut s);
+    assert!(
+        beam_at(&s, 0.0).is_none_or(|x| x > 5.7),
+        "{:?}",
+        beam_at(&s, 0.0)
+    );
+    // AND at the next decision the post is where it was seen
+    m.scan_into(&p1, 0.3, &mut s);
     assert!(
         beam_at(&s, 0.0).unwrap() <= 5.7 + 0.01,
         "{:?}",
