@@ -549,3 +549,60 @@ fn eval_suite_family_flies_only_that_familys_worlds_and_names_an_unknown_one() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--family volcanoes"), "{}", stderr(&o));
 }
+
+#[test]
+fn eval_delivers_8_sectors_through_a_sector_map_and_refuses_them_to_a_table_without_one() {
+    let d = tempfile::tempdir().unwrap();
+    // GIVEN two cruise tables of 72 sectors, trained briefly: configs/cruise-arducopter.toml
+    // (a sector map) and configs/cruise.toml (none)
+    let mut tables = Vec::new();
+    for (name, config) in [
+        ("map", "configs/cruise-arducopter.toml"),
+        ("plain", "configs/cruise.toml"),
+    ] {
+        let out = d.path().join(name);
+        let o = qavoid(&[
+            "train",
+            "--config",
+            config,
+            "--episodes",
+            "5",
+            "-q",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        tables.push(trained_table(&out));
+    }
+    let eval = |table: &std::path::Path| {
+        qavoid(&[
+            "eval",
+            "--qtable",
+            table.to_str().unwrap(),
+            "--world",
+            "configs/worlds/paper.toml",
+            "--goals",
+            "1",
+            "--steps",
+            "40",
+            "--no-baselines",
+            "--json",
+            "--sensor",
+            "distance_sensor8",
+        ])
+    };
+    // WHEN each is evaluated on ArduPilot's 8 sectors
+    // THEN the one with a sector map flies its pair
+    let o = eval(&tables[0]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j[0]["pairs"], 1, "{j}");
+    // AND the other is refused, saying what it lacks
+    let o = eval(&tables[1]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("[design.cruise.sector_map]"),
+        "{}",
+        stderr(&o)
+    );
+}
