@@ -1,5 +1,5 @@
 //! Tests of the sector map: carving, the sweep, what is forgotten and what is not trusted.
-use super::*;
+use crate::flight::sense::sector_map::*;
 use qavoid_sitl::contract::geometry::Vec3;
 
 fn design(sweep_deg: f64) -> SectorMapDesign {
