@@ -85,8 +85,68 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         todo.len(),
         tasks.len() - todo.len()
     );
+    let threads = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let t0 = std::time::Instant::now();
+    run_pool(&todo, threads, |t| {
+        let r = grid.run_task(&args.out, t).map_err(|e| {
+            anyhow::Error::new(e).context(format!(
+                "task {} ({} seed {})",
+                t.index, grid.cells[t.cell].name, t.seed
+            ))
+        })?;
+        Ok(format!(
+            "{} seed {} ({:.1} s training)",
+            r.cell, r.seed, r.train_wall_s
+        ))
+    })?;
+    eprintln!(
+        "{} task(s) in {:.1} s",
+        todo.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    // The grid's ensembles, once their members are finished here (a shard holds no whole
+    // group: join the shards' directories and run the grid again without --shard).
+    let ensembles: Vec<_> = if args.shard.is_some() {
+        Vec::new()
+    } else {
+        grid.ensemble_tasks()
+            .into_iter()
+            .filter(|e| !grid.ensemble_finished(&args.out, e))
+            .collect()
+    };
+    if !ensembles.is_empty() {
+        eprintln!("{} ensemble(s) to combine and fly", ensembles.len());
+        run_pool(&ensembles, threads, |e| {
+            let r = grid.run_ensemble(&args.out, e).map_err(|err| {
+                anyhow::Error::new(err).context(format!(
+                    "the ensemble of {} seeds {:?}",
+                    grid.cells[e.cell].name, e.seeds
+                ))
+            })?;
+            Ok(match r {
+                Some(r) => format!("{} seed {} (an ensemble)", r.cell, r.seed),
+                None => format!(
+                    "{} seeds {:?}: a member is not finished",
+                    grid.cells[e.cell].name, e.seeds
+                ),
+            })
+        })?;
+    }
+    write_outputs(std::slice::from_ref(&args.out), &args.out)
+}
+
+/// Runs `work` on every item on `threads` threads (a progress bar on a terminal, else a line
+/// per item); the first failure stops the rest, and is returned.
+fn run_pool<T: Sync>(
+    items: &[T],
+    threads: usize,
+    work: impl Fn(&T) -> anyhow::Result<String> + Sync,
+) -> anyhow::Result<()> {
     let bar = std::io::stderr().is_terminal().then(|| {
-        let b = indicatif::ProgressBar::new(todo.len() as u64);
+        let b = indicatif::ProgressBar::new(items.len() as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template(
                 "{bar:40} {pos}/{len} tasks {msg} [{elapsed} / eta {eta}]",
@@ -97,37 +157,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     });
     let next = AtomicUsize::new(0);
     let failure = Mutex::new(None::<anyhow::Error>);
-    let threads = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
-    let t0 = std::time::Instant::now();
     std::thread::scope(|sc| {
-        for _ in 0..threads.min(todo.len().max(1)) {
+        for _ in 0..threads.min(items.len().max(1)) {
             sc.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(t) = todo.get(i) else { break };
-                match grid.run_task(&args.out, t) {
-                    Ok(r) => {
-                        let msg = format!(
-                            "{} seed {} ({:.1} s training)",
-                            r.cell, r.seed, r.train_wall_s
-                        );
-                        match &bar {
-                            Some(b) => {
-                                b.set_message(msg);
-                                b.inc(1);
-                            }
-                            None => eprintln!("done: {msg}"),
+                let Some(t) = items.get(i) else { break };
+                match work(t) {
+                    Ok(msg) => match &bar {
+                        Some(b) => {
+                            b.set_message(msg);
+                            b.inc(1);
                         }
-                    }
+                        None => eprintln!("done: {msg}"),
+                    },
                     Err(e) => {
-                        *failure.lock().unwrap_or_else(|p| p.into_inner()) =
-                            Some(anyhow::Error::new(e).context(format!(
-                                "task {} ({} seed {})",
-                                t.index, grid.cells[t.cell].name, t.seed
-                            )));
-                        next.store(todo.len(), Ordering::Relaxed);
+                        *failure.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                        next.store(items.len(), Ordering::Relaxed);
                     }
                 }
             });
@@ -136,15 +181,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    if let Some(e) = failure.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        return Err(e.context("the finished tasks are kept: run the same command again to resume"));
+    match failure.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        Some(e) => {
+            Err(e.context("the finished tasks are kept: run the same command again to resume"))
+        }
+        None => Ok(()),
     }
-    eprintln!(
-        "{} task(s) in {:.1} s",
-        todo.len(),
-        t0.elapsed().as_secs_f64()
-    );
-    write_outputs(std::slice::from_ref(&args.out), &args.out)
 }
 
 fn write_outputs(dirs: &[PathBuf], out: &std::path::Path) -> anyhow::Result<()> {

@@ -10,14 +10,19 @@ use std::path::{Path, PathBuf};
 use qavoid_sitl::contract::config::{Check, ConfigError};
 
 use crate::flight::policy::design_policy::DesignPolicy;
+use crate::flight::policy::ensemble::EnsembleRule;
+use crate::flight::policy::table::DesignTable;
 use crate::offline::env::mix_seed;
 use crate::offline::suite::eval::{fly_world, rows, Pilot, SuiteOptions};
 use crate::offline::suite::Suite;
 use crate::offline::train::design::{train, DesignTrainOptions};
 use crate::offline::train::long_flight::LongFlightConfig;
+use crate::offline::train::paper::RunError;
 
+mod ensemble;
 mod report;
 mod result;
+pub use ensemble::{ensemble_cell, EnsembleGrid, EnsembleTask};
 pub use report::{collect, csv, leaderboard, lofo_table, standings, Standing};
 pub use result::{ResultRow, TaskResult, WITHOUT};
 
@@ -42,8 +47,23 @@ pub struct Grid {
     /// (`<cell>.without-<family>`): worlds of a generator it never saw.
     #[serde(default)]
     pub leave_one_family_out: bool,
+    /// With `leave_one_family_out`: only these families are left out (default: every family
+    /// of the suite), e.g. only the ones a headline pools.
+    #[serde(default)]
+    pub families: Option<Vec<String>>,
+    /// `false`: run only the left-out cells, not the cells as written (trained on every
+    /// family, flown on the whole suite).
+    #[serde(default = "yes")]
+    pub in_family: bool,
+    /// Ensembles of each cell's seed tables as designs of their own ([`ensemble`]).
+    #[serde(default)]
+    pub ensemble: Option<EnsembleGrid>,
     #[serde(rename = "cell")]
     pub cells: Vec<Cell>,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// One design: a name and the values it changes, by dotted path into the base config
@@ -183,6 +203,7 @@ impl Grid {
             })?;
             configs.push(cfg);
         }
+        ensemble::check(grid.ensemble.as_ref(), grid.seeds.len(), &c)?;
         let (cells, configs) = plan(&grid, configs, &suite, path)?;
         Ok(LoadedGrid {
             grid,
@@ -216,10 +237,11 @@ fn plan(
     path: &Path,
 ) -> Result<(Vec<PlannedCell>, Vec<LongFlightConfig>), ConfigError> {
     let c = Check::new(path);
-    let fams = if grid.leave_one_family_out {
-        families(suite)
-    } else {
-        Vec::new()
+    let all = families(suite);
+    let fams = match (&grid.families, grid.leave_one_family_out) {
+        (_, false) => Vec::new(),
+        (None, true) => all.clone(),
+        (Some(only), true) => only.clone(),
     };
     c.require(
         !grid.leave_one_family_out || !fams.is_empty(),
@@ -227,14 +249,33 @@ fn plan(
         1.0,
         "the suite's worlds name no `family`: tag them (and the training worlds) to leave one out",
     )?;
+    for (i, f) in grid.families.iter().flatten().enumerate() {
+        c.require(
+            grid.leave_one_family_out && all.contains(f),
+            &format!("families[{i}]"),
+            i as f64,
+            &format!(
+                "a family of the suite's worlds ({}), with leave_one_family_out = true",
+                all.join(", ")
+            ),
+        )?;
+    }
+    c.require(
+        grid.in_family || grid.leave_one_family_out,
+        "in_family",
+        0.0,
+        "true, unless leave_one_family_out = true (else no cell is left to run)",
+    )?;
     let mut cells = Vec::new();
     let mut out = Vec::new();
     for (i, (cell, cfg)) in grid.cells.iter().zip(configs).enumerate() {
-        cells.push(PlannedCell {
-            name: cell.name.clone(),
-            family: None,
-        });
-        out.push(cfg.clone());
+        if grid.in_family {
+            cells.push(PlannedCell {
+                name: cell.name.clone(),
+                family: None,
+            });
+            out.push(cfg.clone());
+        }
         for f in &fams {
             c.require(
                 f.chars()
@@ -326,17 +367,36 @@ impl LoadedGrid {
         let rep = train(&opts, &mut |_| {})?;
         let d = self.task_dir(dir, t);
         rep.table.save(&d.join("qtable.json"))?;
+        let r = TaskResult {
+            cell: self.cells[t.cell].name.clone(),
+            design: cfg.design.summary(),
+            seed: t.seed,
+            train_wall_s: rep.wall_s,
+            agent_steps: rep.agent_steps,
+            rows: self.fly_cell(t.cell, &rep.table)?,
+        };
+        write_result(&d, &r)?;
+        Ok(r)
+    }
+
+    /// `table` flown on the suite worlds of cell `cell` (its family's, or all), one thread.
+    pub fn fly_cell(
+        &self,
+        cell: usize,
+        table: &crate::flight::policy::table::DesignTable,
+    ) -> Result<Vec<ResultRow>, crate::offline::train::paper::RunError> {
+        let cfg = &self.configs[cell];
         let sf = Suite::load(&self.suite_path)?;
         let suite = &sf.suite;
         let min_m = suite.min_step_share * cfg.design.actions.step_m;
         let mut out = Vec::new();
-        let only = self.cells[t.cell].family.as_ref();
+        let only = self.cells[cell].family.as_ref();
         for (w, sw) in suite.worlds.iter().enumerate() {
             if only.is_some_and(|f| sw.family.as_ref() != Some(f)) {
                 continue;
             }
             let world = std::sync::Arc::new(sw.build(&sf.path)?);
-            let mut pilot = Pilot::Table(Box::new(DesignPolicy::new(rep.table.clone())));
+            let mut pilot = Pilot::Table(Box::new(DesignPolicy::new(table.clone())));
             let o = SuiteOptions {
                 starts: self.grid.suite_starts.unwrap_or(suite.starts),
                 max_budget: suite.max_budget(),
@@ -345,7 +405,7 @@ impl LoadedGrid {
                 fidelity: None,
                 keep: 0,
             };
-            let f = fly_world(&rep.table, world, &mut pilot, &o)?;
+            let f = fly_world(table, world, &mut pilot, &o)?;
             out.extend(
                 rows(
                     &sw.name,
@@ -359,20 +419,7 @@ impl LoadedGrid {
                 .map(ResultRow::from),
             );
         }
-        let r = TaskResult {
-            cell: self.cells[t.cell].name.clone(),
-            design: cfg.design.summary(),
-            seed: t.seed,
-            train_wall_s: rep.wall_s,
-            agent_steps: rep.agent_steps,
-            rows: out,
-        };
-        qavoid_sitl::contract::config::write_atomic(
-            &d.join("result.json"),
-            (serde_json::to_string_pretty(&r).expect("plain numbers and strings") + "\n")
-                .as_bytes(),
-        )?;
-        Ok(r)
+        Ok(out)
     }
 
     /// The finished result of a task, if `dir` has one.
@@ -382,155 +429,104 @@ impl LoadedGrid {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+/// Writes `r` as `dir/result.json` (what marks a task finished).
+fn write_result(dir: &Path, r: &TaskResult) -> Result<(), ConfigError> {
+    qavoid_sitl::contract::config::write_atomic(
+        &dir.join("result.json"),
+        (serde_json::to_string_pretty(r).expect("plain numbers and strings") + "\n").as_bytes(),
+    )
+}
 
-    #[test]
-    fn dotted_paths_set_nested_values() {
-        let mut t: toml::Table = toml::from_str("[design.state]\nzones = 6\n").unwrap();
-        set_path(&mut t, "design.state.zones", 8.into()).unwrap();
-        set_path(&mut t, "training.episodes", 5.into()).unwrap();
-        assert_eq!(t["design"]["state"]["zones"].as_integer(), Some(8));
-        assert_eq!(t["training"]["episodes"].as_integer(), Some(5));
-        assert!(set_path(&mut t, "design.state.zones.x", 1.into()).is_err());
-    }
-
-    #[test]
-    fn the_shipped_grid_loads_and_its_shards_cover_every_task_exactly_once() {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/grids/ablation.toml");
-        let g = Grid::load(&p).unwrap_or_else(|e| panic!("{e}"));
-        let all = g.tasks();
-        assert_eq!(all.len(), g.cells.len() * g.grid.seeds.len());
-        for n in [1, 2, 5, 8] {
-            let mut seen = vec![0; all.len()];
-            for k in 1..=n {
-                for t in g.shard(k, n) {
-                    seen[t.index] += 1;
+/// The grid's ensembles ([`ensemble`]).
+impl LoadedGrid {
+    /// Every ensemble of every cell (none without `[ensemble]`), in cell order.
+    pub fn ensemble_tasks(&self) -> Vec<EnsembleTask> {
+        let Some(e) = &self.grid.ensemble else {
+            return Vec::new();
+        };
+        let mut v = Vec::new();
+        for cell in 0..self.cells.len() {
+            for &size in &e.sizes {
+                for seeds in self.grid.seeds.chunks_exact(size) {
+                    v.push(EnsembleTask {
+                        cell,
+                        size,
+                        seeds: seeds.to_vec(),
+                    });
                 }
             }
-            assert!(seen.iter().all(|&c| c == 1), "n = {n}");
         }
-        // each cell is its own design: the paper cells really are the paper's
-        let paper = g
+        v
+    }
+
+    /// Where an ensemble's files go: `<ensemble cell>/seed-<first member>`.
+    pub fn ensemble_dir(&self, dir: &Path, e: &EnsembleTask) -> PathBuf {
+        let rule = self
             .grid
-            .cells
-            .iter()
-            .position(|c| c.name == "paper-original")
-            .unwrap();
-        assert_eq!(
-            g.configs[paper].design,
-            crate::flight::policy::spec::Design::default()
-        );
-        assert_eq!(
-            g.configs[paper].training,
-            crate::config::TrainingConfig::default()
-        );
+            .ensemble
+            .as_ref()
+            .map_or(EnsembleRule::Mean, |g| g.rule);
+        dir.join(ensemble_cell(&self.cells[e.cell].name, rule, e.size))
+            .join(format!("seed-{}", e.seeds[0]))
     }
 
-    #[test]
-    fn leaving_one_family_out_trains_without_it_and_flies_only_it() {
-        // GIVEN the shipped leave-one-family-out grid over the eight families
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/grids/lofo.toml");
-        let g = Grid::load(&p).unwrap_or_else(|e| panic!("{e}"));
-        let suite = Suite::load(&g.suite_path).unwrap().suite;
-        let fams = families(&suite);
-        assert_eq!(fams.len(), 8);
-        // THEN each cell comes with one cell per family, trained on every other family only
-        assert_eq!(g.cells.len(), g.grid.cells.len() * (fams.len() + 1));
-        assert_eq!(g.cells[0].family, None);
-        let all = &g.configs[0];
-        for (k, f) in fams.iter().enumerate() {
-            let (cell, cfg) = (&g.cells[k + 1], &g.configs[k + 1]);
-            assert_eq!(cell.name, format!("long-flight{WITHOUT}{f}"));
-            assert_eq!(cell.family.as_ref(), Some(f));
-            assert!(cfg.worlds.iter().all(|w| w.family.as_ref() != Some(f)));
-            assert_eq!(cfg.worlds.len(), all.worlds.len() - 1);
-            assert_eq!(cfg.design, all.design);
+    /// Whether the ensemble has its `result.json`.
+    pub fn ensemble_finished(&self, dir: &Path, e: &EnsembleTask) -> bool {
+        self.ensemble_dir(dir, e).join("result.json").is_file()
+    }
+
+    /// Combines the members' tables (finished tasks under `dir`) and flies the ensemble on the
+    /// cell's worlds, writing `qtable.json` and `result.json`; `None` while a member is not
+    /// finished (e.g. in another shard's directory).
+    pub fn run_ensemble(
+        &self,
+        dir: &Path,
+        e: &EnsembleTask,
+    ) -> Result<Option<TaskResult>, RunError> {
+        let rule = self
+            .grid
+            .ensemble
+            .as_ref()
+            .map_or(EnsembleRule::Mean, |g| g.rule);
+        let mut members = Vec::new();
+        let (mut wall_s, mut steps) = (0.0, 0);
+        for &seed in &e.seeds {
+            let t = Task {
+                index: 0,
+                cell: e.cell,
+                seed,
+            };
+            let Some(r) = self.finished(dir, &t) else {
+                return Ok(None);
+            };
+            wall_s += r.train_wall_s;
+            steps += r.agent_steps;
+            let p = self.task_dir(dir, &t).join("qtable.json");
+            members.push((DesignTable::load(&p)?, p.display().to_string()));
         }
-        // and the tasks still split into shards that cover each exactly once
-        let mut seen = vec![0; g.tasks().len()];
-        for k in 1..=4 {
-            for t in g.shard(k, 4) {
-                seen[t.index] += 1;
-            }
-        }
-        assert!(seen.iter().all(|&c| c == 1));
-        // a grid that leaves families out of a suite without families is refused
-        let d = tempfile::tempdir().unwrap();
-        let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let bad = d.path().join("g.toml");
-        std::fs::write(
-            &bad,
-            format!(
-                "base = \"{}\"\nsuite = \"{}\"\nseeds = [1]\nleave_one_family_out = true\n[[cell]]\nname = \"x\"\n",
-                repo.join("configs/broad.toml").display(),
-                repo.join("configs/suites/unseen.toml").display()
+        let table = crate::offline::ensemble::combine(&members, rule).map_err(RunError::Input)?;
+        let d = self.ensemble_dir(dir, e);
+        table.save(&d.join("qtable.json"))?;
+        let cfg = &self.configs[e.cell];
+        let r = TaskResult {
+            cell: ensemble_cell(&self.cells[e.cell].name, rule, e.size),
+            // The design's, not the group's (the members are in the table's record): the
+            // leaderboard shows one group's label for all of them.
+            design: format!(
+                "{}, the {} of {} seeds",
+                cfg.design.summary(),
+                rule.name(),
+                e.size
             ),
-        )
-        .unwrap();
-        let e = Grid::load(&bad).unwrap_err().to_string();
-        assert!(e.contains("leave_one_family_out"), "{e}");
-    }
-
-    #[test]
-    fn the_lofo_table_pools_left_out_families_per_seed() {
-        let row = |world: &str, gap: f64, budget: u32, s: f64| ResultRow {
-            world: world.into(),
-            min_gap_m: gap,
-            budget,
-            success_rate: s,
-            eq12_events: 0,
-            contacts: 0,
-            path_per_decision_m: 1.0,
-            why: Default::default(),
+            seed: e.seeds[0],
+            train_wall_s: wall_s,
+            agent_steps: steps,
+            rows: self.fly_cell(e.cell, &table)?,
         };
-        let task = |cell: &str, seed: u64, rows: Vec<ResultRow>| TaskResult {
-            cell: cell.into(),
-            design: "d".into(),
-            seed,
-            train_wall_s: 1.0,
-            agent_steps: 1,
-            rows,
-        };
-        let rs = vec![
-            task(
-                "a",
-                1,
-                vec![row("f-1", 4.0, 100, 1.0), row("g-1", 4.0, 100, 1.0)],
-            ),
-            task("a.without-f", 1, vec![row("f-1", 4.0, 100, 0.5)]),
-            task("a.without-g", 1, vec![row("g-1", 4.0, 100, 0.7)]),
-            task("a.without-n", 1, vec![row("n-1", 2.5, 100, 0.1)]),
-        ];
-        let t = lofo_table(&rs);
-        assert!(
-            t.contains("| a | f (gaps >= 4 m) | 100 | 50.0% ± 0.0 (50%) | 100.0%"),
-            "{t}"
-        );
-        // the headline pools f and g (0.6), not the 2.5 m family n
-        assert!(
-            t.contains("every family, gaps >= 4 m** | 100 | **60.0% ± 0.0 (60%)**"),
-            "{t}"
-        );
-        assert!(lofo_table(&rs[..1]).is_empty());
-    }
-
-    #[test]
-    fn a_cell_with_a_bad_override_names_the_cell_and_field() {
-        let d = tempfile::tempdir().unwrap();
-        let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let grid = format!(
-            "base = \"{}\"\nsuite = \"{}\"\nseeds = [1]\n[[cell]]\nname = \"bad\"\n[cell.set]\n\"design.state.zones\" = 0\n",
-            repo.join("configs/long-flight.toml").display(),
-            repo.join("configs/suites/unseen.toml").display()
-        );
-        let p = d.path().join("g.toml");
-        std::fs::write(&p, grid).unwrap();
-        let e = Grid::load(&p).unwrap_err().to_string();
-        assert!(
-            e.contains("cell[0] (bad)") && e.contains("design.state.zones"),
-            "{e}"
-        );
+        write_result(&d, &r)?;
+        Ok(Some(r))
     }
 }
+
+#[cfg(test)]
+mod tests;
