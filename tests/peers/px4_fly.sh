@@ -36,17 +36,31 @@ timeout 300 "$BIN" train-design --config configs/long-flight.toml --seed 1 --out
   >"$WORK/long-train.log" 2>&1 || { tail -20 "$WORK/long-train.log" >&2; fail "training the long-flight design"; }
 
 # flight NAME [fly args...]: a fresh PX4 and lidar-sim, `qavoid fly` on the offboard link, land;
-# leaves PX4's flight log in ULG.
+# leaves PX4's flight log in ULG. PX4 SIH sometimes fails its own sensors right after boot
+# ("MAG #0 failed: TIMEOUT", then a failsafe to ALTCTL before the companion decided anything):
+# such a start is not the companion's flight, and is retried once on a fresh PX4, saying so.
 flight() {
-  local name=$1 t0=$SECONDS
+  local name=$1 t0=$SECONDS try
   shift
-  start_px4
-  if [ -n "${BEFORE_FLY:-}" ]; then "$BEFORE_FLY"; fi
-  start_lidar "$WORLD" "$SPAWN"
-  say "$name: qavoid fly ${*}"
-  timeout 150 "$BIN" fly --connect "udpin:127.0.0.1:$((14540 + PX4_INST))" --altitude 2 --land-at-end \
-    --shield-distance-m "$SHIELD_M" --tlog "$WORK/$name.tlog" --log "$WORK/$name.jsonl" "$@" >"$WORK/$name.out" 2>"$WORK/$name.err" \
-    || { cat "$WORK/$name.out" "$WORK/$name.err" "$PX4_RUN-lidar.log" >&2; tail -30 "$PX4_RUN.log" >&2; fail "$name: qavoid fly on PX4"; }
+  for try in 1 2; do
+    start_px4
+    if [ -n "${BEFORE_FLY:-}" ]; then "$BEFORE_FLY"; fi
+    start_lidar "$WORLD" "$SPAWN"
+    say "$name: qavoid fly ${*}"
+    if timeout 150 "$BIN" fly --connect "udpin:127.0.0.1:$((14540 + PX4_INST))" --altitude 2 --land-at-end \
+      --shield-distance-m "$SHIELD_M" --tlog "$WORK/$name.tlog" --log "$WORK/$name.jsonl" "$@" >"$WORK/$name.out" 2>"$WORK/$name.err"; then
+      break
+    fi
+    if [ "$try" = 1 ] && grep -q "someone else took control" "$WORK/$name.out" \
+      && grep -q "^  decisions 0," "$WORK/$name.out" && grep -q "failed:  TIMEOUT" "$PX4_RUN.log"; then
+      say "$name: PX4 failed its own sensors at start and left OFFBOARD before any decision: retrying once on a fresh PX4"
+      grep -E "TIMEOUT|[Ff]ailsafe" "$PX4_RUN.log" | head -5 >&2 || true
+      stop_lidar
+      stop_px4
+      continue
+    fi
+    cat "$WORK/$name.out" "$WORK/$name.err" "$PX4_RUN-lidar.log" >&2; tail -30 "$PX4_RUN.log" >&2; fail "$name: qavoid fly on PX4"
+  done
   grep -E "flight completed|decisions|waypoints reached|goal" "$WORK/$name.out" || true
   kill -0 "$LIDAR_PID" 2>/dev/null || { cat "$PX4_RUN-lidar.log" >&2; fail "$name: lidar-sim stopped during the flight"; }
   stop_lidar
