@@ -234,11 +234,10 @@ impl CruisePolicy {
             .map
             .design();
         Some(format!(
-            "the vehicle sends {} sectors of {:.0}° and the table was trained on {}: it reads \
-             them through its sector map (free space remembered {:.1} s, cells of {:.2} m), the \
-             yaw swept {:.0}° either side of the travel every {:.1} s",
-            scan.beams.len(),
-            crate::flight::policy::cruise::sector_width_deg(scan),
+            "the vehicle sends {} and the table was trained on {}: it reads them through its \
+             sector map (free space remembered {:.1} s, cells of {:.2} m), the yaw swept {:.0}° \
+             either side of the travel every {:.1} s",
+            SensorLayout::of_scan(scan).map_or("its own sectors", SensorLayout::describe),
             self.table.design().sensor.describe(),
             m.forget_s,
             m.cell_m,

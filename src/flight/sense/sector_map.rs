@@ -17,10 +17,12 @@
 //! reads the distance to the first cell of its 5° that is not proved free, so it never reads
 //! farther than the world allows; where nothing was proved it reads the sector's own arc.
 //!
-//! The grid is a square window of `window_m` about the vehicle, recentred (and forgotten)
-//! when the vehicle nears its edge. Pure: time (`now_s`) is an argument.
+//! The grid is a square window of `window_m` about the vehicle, recentred when the vehicle
+//! passes a quarter of it, keeping what the old and the new window share. Pure: time
+//! (`now_s`) is an argument.
 
 use qavoid_sitl::contract::config::{Check, ConfigError};
+use qavoid_sitl::contract::geometry::wrap_pi;
 use qavoid_sitl::contract::scan::{Beam, Scan};
 use qavoid_sitl::contract::wire::{OBSTACLE_DISTANCE_SECTORS, OBSTACLE_DISTANCE_SECTOR_DEG};
 
@@ -439,9 +441,7 @@ fn wedge_box(
     add(bearing_rad);
     for k in 0..4 {
         let axis = k as f64 * std::f64::consts::FRAC_PI_2;
-        let off = (axis - bearing_rad + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-            - std::f64::consts::PI;
-        if off.abs() <= half {
+        if wrap_pi(axis - bearing_rad).abs() <= half {
             add(axis);
         }
     }
