@@ -165,7 +165,7 @@ fn cruise_decision() {
         let (s, m) = (&scans[k % scans.len()], motion(k));
         let t0 = Instant::now();
         let p = policy.propose(s, &m);
-        let d = choose_cruise(&p, s, &m, &rules);
+        let d = choose_cruise(&p, policy.seen(s), &m, &rules);
         took.push(t0.elapsed().as_secs_f64());
         flown += u32::from(d.action.is_some());
     }

@@ -13,7 +13,7 @@ use qavoid_sitl::contract::geometry::{wrap_180, wrap_pi, Vec3};
 use qavoid_sitl::contract::scan::Scan;
 
 use crate::flight::policy::cruise::{
-    Brake, CruiseCandidate, CruiseCommand, CruiseProposal, Motion,
+    Brake, CruiseCandidate, CruiseCommand, CruiseProposal, Motion, Seen,
 };
 use crate::flight::policy::proposal::{ActionId, Proposal};
 use crate::flight::pose::Pose;
@@ -214,6 +214,17 @@ pub struct CruiseRules {
     pub fence: Option<Fence>,
 }
 
+impl CruiseRules {
+    /// These rules with their brake (when on) replaced by `brake`: the policy's brake fitted
+    /// to the vehicle flown (`CruisePolicy::fit_vehicle`).
+    pub fn braking_as(&self, brake: Brake) -> CruiseRules {
+        CruiseRules {
+            brake: self.brake.map(|_| brake),
+            ..*self
+        }
+    }
+}
+
 /// The outcome of one cruise decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CruiseDecision {
@@ -260,14 +271,15 @@ pub fn brake_command(motion: &Motion) -> CruiseCommand {
 
 /// The cruise decision rule, the one flight and every evaluation fly for a cruise table: the
 /// first command of `proposal` (best first) whose stopping point lies inside the fence and
-/// whose corridor is clear on `scan` for the stopping distance at its speed (or at the speed
+/// whose corridor is clear on what is `seen` (the scan, and the looks remembered past a
+/// tilted lidar's sight) for the stopping distance at its speed (or at the speed
 /// flown now, if faster) plus the margin ([`Brake::blocking`]). When the way the vehicle is
 /// moving is itself blocked at its current speed, or every command is skipped, it brakes
 /// ([`brake_command`]). So no command the table allows can carry the vehicle into a return the
 /// lidar sees, at any speed, as long as the vehicle brakes as the model says.
 pub fn choose_cruise(
     proposal: &CruiseProposal,
-    scan: &Scan,
+    seen: Seen,
     motion: &Motion,
     rules: &CruiseRules,
 ) -> CruiseDecision {
@@ -276,7 +288,7 @@ pub fn choose_cruise(
     let braking = rules.brake.is_some_and(|b| {
         motion.travel_left_deg().is_some_and(|t| {
             let need_m = b.stopping_m(v_now) + b.margin_m;
-            b.blocking_seen(scan, motion, t, need_m).is_some()
+            b.blocking_seen(seen, motion, t, need_m).is_some()
         })
     });
     let stop_m = |c: &CruiseCandidate| {
@@ -297,7 +309,7 @@ pub fn choose_cruise(
                 rules.brake.is_some_and(|b| {
                     let rel = -(c.command.heading_rad - motion.pose.yaw_rad).to_degrees();
                     let need_m = b.need_m(c.command.speed_mps, v_now);
-                    b.blocking_turn(scan, motion, wrap_180(rel), need_m)
+                    b.blocking_turn(seen, motion, wrap_180(rel), need_m)
                         .is_some()
                 })
             },
@@ -326,6 +338,8 @@ mod tests {
             half_width_m: 0.7,
             turn_step_deg: 0.0,
             lookahead_s: 0.0,
+            sight_memory_s: 0.0,
+            vehicle_decel_fraction: 0.0,
         }
     }
 
@@ -377,7 +391,7 @@ mod tests {
             state_id: 0,
             candidates: vec![candidate(0, 0.0, 4.0), candidate(1, 30.0, 4.0)],
         };
-        let d = choose_cruise(&p, &scan(&[(0.0, 7.0)]), &moving(4.0), &rules());
+        let d = choose_cruise(&p, Seen::now(&scan(&[(0.0, 7.0)])), &moving(4.0), &rules());
         assert_eq!(d.action.map(|a| a.index), Some(0));
         assert!(!d.overridden() && !d.braking);
     }
@@ -396,11 +410,11 @@ mod tests {
             ],
         };
         // hovering: the slow command straight ahead is the first one allowed
-        let d = choose_cruise(&p, &ahead, &moving(0.0), &rules());
+        let d = choose_cruise(&p, Seen::now(&ahead), &moving(0.0), &rules());
         assert_eq!(d.action.map(|a| a.index), Some(1));
         assert_eq!(d.shield_skipped, 1);
         // at 4 m/s the way it moves is blocked already: it brakes whatever was proposed
-        let d = choose_cruise(&p, &ahead, &moving(4.0), &rules());
+        let d = choose_cruise(&p, Seen::now(&ahead), &moving(4.0), &rules());
         assert!(d.braking && d.action.is_none());
         assert_eq!(d.command.speed_mps, 0.0);
         assert_eq!(d.action_name(), "brake");
@@ -409,7 +423,7 @@ mod tests {
             brake: None,
             fence: None,
         };
-        let d = choose_cruise(&p, &ahead, &moving(4.0), &off);
+        let d = choose_cruise(&p, Seen::now(&ahead), &moving(4.0), &off);
         assert_eq!(d.action.map(|a| a.index), Some(0));
     }
 
@@ -420,7 +434,12 @@ mod tests {
             state_id: 0,
             candidates: vec![candidate(0, 0.0, 4.0)],
         };
-        let d = choose_cruise(&p, &scan(&[(-40.0, 2.5)]), &moving(4.0), &rules());
+        let d = choose_cruise(
+            &p,
+            Seen::now(&scan(&[(-40.0, 2.5)])),
+            &moving(4.0),
+            &rules(),
+        );
         assert_eq!(d.action.map(|a| a.index), Some(0));
         let fenced = CruiseRules {
             fence: Some(Fence {
@@ -431,7 +450,7 @@ mod tests {
             }),
             ..rules()
         };
-        let d = choose_cruise(&p, &scan(&[]), &moving(4.0), &fenced);
+        let d = choose_cruise(&p, Seen::now(&scan(&[])), &moving(4.0), &fenced);
         assert_eq!((d.action, d.fence_skipped), (None, 1));
     }
 
@@ -441,7 +460,7 @@ mod tests {
             state_id: 0,
             candidates: vec![candidate(0, 0.0, 1.5)],
         };
-        let d = choose_cruise(&p, &scan(&[(0.0, 0.6)]), &moving(0.0), &rules());
+        let d = choose_cruise(&p, Seen::now(&scan(&[(0.0, 0.6)])), &moving(0.0), &rules());
         assert_eq!(d.action, None);
         assert!(!d.braking);
         assert!((d.command.heading_rad + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
@@ -466,7 +485,10 @@ mod tests {
                             vel_ned_mps: Vec3::zeros(),
                             ..moving(0.0)
                         };
-                        if choose_cruise(&p, &s, &m, &rules()).action.is_some() {
+                        if choose_cruise(&p, Seen::now(&s), &m, &rules())
+                            .action
+                            .is_some()
+                        {
                             let rel = (g as f64 - h).to_radians();
                             let (ahead, side) = (r * rel.cos(), (r * rel.sin()).abs());
                             assert!(

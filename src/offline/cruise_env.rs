@@ -299,6 +299,8 @@ mod tests {
                 half_width_m: 0.8,
                 turn_step_deg: 0.0,
                 lookahead_s: 0.0,
+                sight_memory_s: 0.0,
+                vehicle_decel_fraction: 0.0,
             },
             heading_from: Default::default(),
             speed: Default::default(),
@@ -349,7 +351,8 @@ mod tests {
         for _ in 0..60 {
             let now = observe(&mut env, policy, &mut view);
             let p = policy.proposal(now.row, &now.motion, None);
-            let d = choose_cruise(&p, &now.scan, &now.motion, rules);
+            let rules = rules.braking_as(policy.cruise().brake);
+            let d = choose_cruise(&p, policy.seen(&now.scan), &now.motion, &rules);
             policy.flew(d.command.heading_rad);
             let st = env.step(&d.command, None, &mut |ne, v| {
                 north = north.max(ne[0]);

@@ -83,4 +83,7 @@ pub struct CruiseView<'a> {
     pub tilt: Option<crate::flight::ground::Tilt>,
     /// The vehicle's clock, seconds.
     pub now_s: f64,
+    /// The vehicle's horizontal acceleration limit, m/s², as read before arming
+    /// ([`CruiseSettings::vehicle_accel_mps2`]); `None`: unknown.
+    pub vehicle_accel_mps2: Option<f64>,
 }

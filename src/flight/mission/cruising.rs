@@ -57,6 +57,7 @@ impl Mission {
                 vel_ned_mps: inp.vel_ned_mps.unwrap_or_else(Vec3::zeros),
                 tilt: inp.tilt,
                 now_s: now,
+                vehicle_accel_mps2: Some(settings.vehicle_accel_mps2),
             };
             let Some(d) = policy.cruise(&view) else {
                 self.in_control = false;

@@ -30,6 +30,7 @@ use crate::flight::pose::Pose;
 #[cfg(doc)]
 use crate::flight::sense::sector_map::SectorMap;
 use crate::flight::sense::sector_map::SectorMapDesign;
+use crate::flight::sense::sight_memory::SightMemory;
 
 /// `[design.cruise]`: what a cruise table's columns fly and how fast it decides.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -120,9 +121,54 @@ pub struct Brake {
     /// braking to a stop (0: no anticipation).
     #[serde(default)]
     pub lookahead_s: f64,
+    /// The brake vouches for a corridor past the lidar's sight (a vehicle leaning into its
+    /// acceleration sees the ground a few metres ahead) where looks of the last this many
+    /// seconds proved it free ([`SightMemory`]; 0: never past the sight).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub sight_memory_s: f64,
+    /// The brake trusts this fraction of the vehicle's own horizontal acceleration limit
+    /// (read from the autopilot before arming: ArduPilot WPNAV_ACCEL, PX4 MPC_ACC_HOR; in
+    /// training the response drawn) when that is more than `decel_mps2`, which stays the
+    /// floor and what is trusted while the limit is unknown (0: `decel_mps2` always). A
+    /// vehicle allowed 5 m/s² stops from 4 m/s in 1.6 m, not the 3.2 m of the 2.5 m/s² worst
+    /// case, and the state, read as room beyond the stopping distance, stays the same row.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub vehicle_decel_fraction: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// What the brake sees at a decision: the scan, and the free space the last looks proved
+/// (`None`: the scan alone).
+#[derive(Debug, Clone, Copy)]
+pub struct Seen<'a> {
+    pub scan: &'a Scan,
+    pub memory: Option<&'a SightMemory>,
+}
+
+impl<'a> Seen<'a> {
+    /// The scan alone.
+    pub fn now(scan: &'a Scan) -> Self {
+        Self { scan, memory: None }
+    }
 }
 
 impl Brake {
+    /// This brake on a vehicle whose horizontal acceleration limit is `accel_limit_mps2`
+    /// (`None`: unknown): the deceleration trusted is the larger of `decel_mps2` and
+    /// `vehicle_decel_fraction` of the limit.
+    pub fn for_vehicle(&self, accel_limit_mps2: Option<f64>) -> Brake {
+        let fitted = accel_limit_mps2
+            .filter(|a| a.is_finite() && *a > 0.0)
+            .map_or(0.0, |a| self.vehicle_decel_fraction * a);
+        Brake {
+            decel_mps2: self.decel_mps2.max(fitted),
+            ..*self
+        }
+    }
+
     /// Distance flown from speed `speed_mps` until standing still: the latency's travel plus
     /// v²/2a. Metres.
     pub fn stopping_m(&self, speed_mps: f64) -> f64 {
@@ -160,21 +206,47 @@ impl Brake {
         )
     }
 
-    /// [`Brake::blocking_within`] for a vehicle in `motion`: a corridor longer than the
-    /// lidar's sight along it (a tilted lidar, [`Motion::sight_m`]) blocks at the sight, since
-    /// what lies beyond was not seen.
+    /// Where the corridor of `need_m` along `travel_left_deg` runs past what the brake can
+    /// vouch for: the lidar's sight along it (a tilted lidar, [`Motion::sight_m`]) when the
+    /// corridor is longer and the remembered looks do not prove the rest free; `None` when
+    /// it is all seen.
+    pub fn unseen_at(
+        &self,
+        seen: Seen,
+        motion: &Motion,
+        travel_left_deg: f64,
+        need_m: f64,
+    ) -> Option<f64> {
+        let sight_m = motion.sight_m(travel_left_deg);
+        let remembered = || {
+            self.sight_memory_s > 0.0
+                && seen.memory.is_some_and(|m| {
+                    m.proves_corridor(
+                        &motion.pose,
+                        travel_left_deg,
+                        sight_m,
+                        need_m,
+                        self.half_width_m,
+                    )
+                })
+        };
+        (need_m > sight_m && !remembered()).then_some(sight_m)
+    }
+
+    /// [`Brake::blocking_within`] for a vehicle in `motion`: a corridor longer than what the
+    /// brake can vouch for ([`Brake::unseen_at`]) blocks at the sight, since what lies beyond
+    /// was not seen.
     pub fn blocking_seen(
         &self,
-        scan: &Scan,
+        seen: Seen,
         motion: &Motion,
         travel_left_deg: f64,
         need_m: f64,
     ) -> Option<(f64, f64)> {
-        let sight_m = motion.sight_m(travel_left_deg);
-        if need_m > sight_m {
+        if let Some(sight_m) = self.unseen_at(seen, motion, travel_left_deg, need_m) {
             return Some((sight_m, travel_left_deg));
         }
-        self.blocking_within(scan, travel_left_deg, need_m)
+        self.blocking_within(seen.scan, travel_left_deg, need_m)
     }
 
     /// The nearest return inside the corridor along `travel_left_deg` nearer ahead than
@@ -207,12 +279,12 @@ impl Brake {
     /// flies.
     pub fn blocking_turn(
         &self,
-        scan: &Scan,
+        seen: Seen,
         motion: &Motion,
         to_left_deg: f64,
         need_m: f64,
     ) -> Option<(f64, f64)> {
-        let end = self.blocking_seen(scan, motion, to_left_deg, need_m);
+        let end = self.blocking_seen(seen, motion, to_left_deg, need_m);
         let from_left_deg = motion.travel_left_deg();
         let (Some(from), true, None) = (from_left_deg, self.turn_step_deg > 0.0, end) else {
             return end;
@@ -221,7 +293,7 @@ impl Brake {
         let steps = (turn.abs() / self.turn_step_deg).ceil() as u32;
         (1..steps)
             .map(|k| from + turn * k as f64 / steps as f64)
-            .find_map(|h| self.blocking_seen(scan, motion, h, need_m))
+            .find_map(|h| self.blocking_seen(seen, motion, h, need_m))
     }
 
     fn validate(&self, c: &Check, prefix: &str) -> Result<(), ConfigError> {
@@ -234,6 +306,18 @@ impl Brake {
             90.0,
         )?;
         c.range(&format!("{prefix}.latency_s"), self.latency_s, 0.0, 5.0)?;
+        c.range(
+            &format!("{prefix}.vehicle_decel_fraction"),
+            self.vehicle_decel_fraction,
+            0.0,
+            1.0,
+        )?;
+        c.range(
+            &format!("{prefix}.sight_memory_s"),
+            self.sight_memory_s,
+            0.0,
+            5.0,
+        )?;
         c.range(&format!("{prefix}.margin_m"), self.margin_m, 0.0, 20.0)?;
         c.range(
             &format!("{prefix}.half_width_m"),

@@ -73,6 +73,8 @@ impl Policy for CruiseFlyer {
             vel_ned_mps: view.vel_ned_mps,
             tilt: view.tilt,
         };
+        self.policy.fit_vehicle(view.vehicle_accel_mps2);
+        let rules = self.rules.braking_as(self.policy.cruise().brake);
         let yaw_sweep = self.policy.sweep_for(view.scan);
         let synthetic = self
             .policy
@@ -80,7 +82,7 @@ impl Policy for CruiseFlyer {
             .cloned();
         let scan = synthetic.as_ref().unwrap_or(view.scan);
         let proposal = self.policy.propose(scan, &motion);
-        let d = choose_cruise(&proposal, scan, &motion, &self.rules);
+        let d = choose_cruise(&proposal, self.policy.seen(scan), &motion, &rules);
         self.policy.flew(d.command.heading_rad);
         Some(CruiseDecision {
             heading_rad: d.command.heading_rad,

@@ -12,7 +12,7 @@ use qavoid_sitl::contract::scan::Scan;
 
 use crate::flight::goal::geo::PointNe;
 use crate::flight::policy::cruise::{
-    CruiseCandidate, CruiseDesign, CruiseProposal, HeadingFrom, Motion,
+    CruiseCandidate, CruiseDesign, CruiseProposal, HeadingFrom, Motion, Seen,
 };
 use crate::flight::policy::design_policy::interned;
 use crate::flight::policy::proposal::ActionId;
@@ -20,6 +20,7 @@ use crate::flight::policy::table::DesignTable;
 use crate::flight::pose::Pose;
 use crate::flight::sense::sector_map::{SectorMap, YawSweep};
 use crate::flight::sense::sensor::{reduce, ScanFit, SensorLayout};
+use crate::flight::sense::sight_memory::SightMemory;
 use crate::flight::sense::state::StateEncoder;
 
 /// A cruise table's greedy policy (and, with `first`, the explorer's in training).
@@ -35,6 +36,9 @@ pub struct CruisePolicy {
     goal: Option<PointNe>,
     /// Scans coarser than trained, read through the design's sector map (`None`: refused).
     sight: Option<CoarseSight>,
+    /// The looks the brake remembers past a tilted lidar's sight (`None`: the design's brake
+    /// has no `sight_memory_s`).
+    memory: Option<SightMemory>,
 }
 
 /// A sector map in use: the map, its synthetic scan (buffer reused), and the heading last
@@ -73,11 +77,23 @@ impl CruisePolicy {
                 synthetic: Scan::default(),
                 travel_rad: None,
             }),
+            memory: (cruise.brake.sight_memory_s > 0.0)
+                .then(|| SightMemory::new(cruise.brake.sight_memory_s)),
         })
     }
 
     pub fn cruise(&self) -> &CruiseDesign {
         &self.cruise
+    }
+
+    /// Fits the brake to the vehicle flown, whose horizontal acceleration limit is
+    /// `accel_limit_mps2` (`None`: unknown; [`crate::flight::policy::cruise::Brake::for_vehicle`]):
+    /// the state, the arrival cap and the decision rule all count on it from now on. Training
+    /// and evaluation fit it to the response drawn, flight to the limit the autopilot reports.
+    pub fn fit_vehicle(&mut self, accel_limit_mps2: Option<f64>) {
+        if let Some(c) = &self.table.design().cruise {
+            self.cruise.brake = c.brake.for_vehicle(accel_limit_mps2);
+        }
     }
 
     /// Aims a goal-conditioned table (a goal-free one ignores it).
@@ -186,8 +202,13 @@ impl CruisePolicy {
     /// read it as delivered; for a scan coarser than trained and a design with a sector map,
     /// the map's 72 sectors, read in the frame of the travel (the heading last flown,
     /// [`CruisePolicy::flew`]), with `motion.pose.yaw_rad` set to that frame. One rule for
-    /// flight and evaluation.
+    /// flight and evaluation. The delivered scan is also what the brake's sight memory keeps
+    /// ([`CruisePolicy::seen`]).
     pub fn perceive(&mut self, scan: &Scan, motion: &mut Motion, now_s: f64) -> Option<&Scan> {
+        if let Some(m) = self.memory.as_mut() {
+            let at = *motion;
+            m.record(scan, &motion.pose, |a| at.sight_m(a), now_s);
+        }
         if !self.coarser(scan) {
             return None;
         }
@@ -216,8 +237,20 @@ impl CruisePolicy {
         }
     }
 
-    /// Forgets what the sector map remembers (a new start).
+    /// What the brake sees of `scan` (the scan the table read at this decision): it, and the
+    /// looks remembered since [`CruisePolicy::perceive`] kept them.
+    pub fn seen<'a>(&'a self, scan: &'a Scan) -> Seen<'a> {
+        Seen {
+            scan,
+            memory: self.memory.as_ref(),
+        }
+    }
+
+    /// Forgets what the sector map and the sight memory remember (a new start).
     pub fn forget_sight(&mut self) {
+        if let Some(m) = self.memory.as_mut() {
+            m.forget();
+        }
         if let Some(s) = self.sight.as_mut() {
             s.map.forget();
             s.travel_rad = None;

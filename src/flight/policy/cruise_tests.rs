@@ -20,6 +20,8 @@ pub(crate) fn design() -> CruiseDesign {
             half_width_m: 0.7,
             turn_step_deg: 0.0,
             lookahead_s: 0.0,
+            sight_memory_s: 0.0,
+            vehicle_decel_fraction: 0.0,
         },
         heading_from: HeadingFrom::Vehicle,
         speed: SpeedChoice::Table,
@@ -94,9 +96,15 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
         tilt: None,
     };
     let s = scan(30.0, 3.0);
-    assert!(b.blocking_turn(&s, &north(4.0), 60.0, need).is_none());
-    assert!(turn.blocking_turn(&s, &north(4.0), 60.0, need).is_some());
-    assert!(turn.blocking_turn(&s, &north(0.0), 60.0, need).is_none());
+    assert!(b
+        .blocking_turn(Seen::now(&s), &north(4.0), 60.0, need)
+        .is_none());
+    assert!(turn
+        .blocking_turn(Seen::now(&s), &north(4.0), 60.0, need)
+        .is_some());
+    assert!(turn
+        .blocking_turn(Seen::now(&s), &north(0.0), 60.0, need)
+        .is_none());
     // pitched 20° nose down 2 m up: the ground comes within 0.5 m of the beam ahead at
     // 1.5 / sin 20° = 4.4 m (the drop per metre of range), so an empty scan vouches for no corridor longer than that
     let mut tilted = north(4.0);
@@ -111,15 +119,60 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
         "{sight}"
     );
     assert!(b
-        .blocking_seen(&scan(90.0, 5.0), &tilted, 0.0, 5.0)
+        .blocking_seen(Seen::now(&scan(90.0, 5.0)), &tilted, 0.0, 5.0)
         .is_some());
     assert!(b
-        .blocking_seen(&scan(90.0, 5.0), &tilted, 0.0, 3.5)
+        .blocking_seen(Seen::now(&scan(90.0, 5.0)), &tilted, 0.0, 3.5)
         .is_none());
     assert!(b
-        .blocking_seen(&scan(90.0, 5.0), &north(4.0), 0.0, 5.0)
+        .blocking_seen(Seen::now(&scan(90.0, 5.0)), &north(4.0), 0.0, 5.0)
         .is_none());
     assert!(tilted.sight_m(180.0).is_infinite());
+    // a level look 0.2 s earlier proved the corridor free past the tilted sight: a brake
+    // with a sight memory vouches for it, one without does not
+    let open = Scan {
+        beams: (0..72)
+            .map(|i| Beam {
+                angle_deg: qavoid_sitl::contract::geometry::wrap_180(-(2.5 + 5.0 * i as f64)),
+                range_m: None,
+            })
+            .collect(),
+        max_range_m: 8.0,
+    };
+    let mut memory = crate::flight::sense::sight_memory::SightMemory::new(1.0);
+    memory.record(&open, &north(4.0).pose, |_| f64::INFINITY, 0.0);
+    memory.record(&open, &tilted.pose, |a| tilted.sight_m(a), 0.2);
+    let remembered = Seen {
+        scan: &open,
+        memory: Some(&memory),
+    };
+    let recalls = Brake {
+        sight_memory_s: 1.0,
+        ..b
+    };
+    assert!(recalls
+        .blocking_seen(remembered, &tilted, 0.0, 5.0)
+        .is_none());
+    assert!(b.blocking_seen(remembered, &tilted, 0.0, 5.0).is_some());
+    // fitted to the vehicle: the larger of the floor and the fraction of its limit
+    let fits = Brake {
+        vehicle_decel_fraction: 0.8,
+        ..b
+    };
+    assert_eq!(fits.for_vehicle(Some(5.0)).decel_mps2, 4.0);
+    assert_eq!(fits.for_vehicle(Some(2.5)).decel_mps2, b.decel_mps2);
+    assert_eq!(fits.for_vehicle(None).decel_mps2, b.decel_mps2);
+    assert_eq!(fits.for_vehicle(Some(f64::NAN)).decel_mps2, b.decel_mps2);
+    assert_eq!(
+        b.for_vehicle(Some(5.0)),
+        b,
+        "fraction 0: the design's brake always"
+    );
+    assert!(fits.for_vehicle(Some(5.0)).stopping_m(4.0) < b.stopping_m(4.0) - 1.0);
+    // but not past what the level look saw (7.8 m)
+    assert!(recalls
+        .blocking_seen(remembered, &tilted, 0.0, 7.9)
+        .is_some());
     // anticipation: speeding up or holding the speed needs more room, slowing down does not
     let ahead = Brake {
         lookahead_s: 0.4,

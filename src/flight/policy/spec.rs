@@ -178,7 +178,7 @@ impl Design {
             });
             return format!(
                 "{st}{goal}; cruise {} Hz, headings {:?}° from the {} x speeds {:?} m/s{}, \
-                 brake {} m/s² after {} s + {} m; {}",
+                 brake {} m/s²{} after {} s + {} m{}; {}",
                 c.decision_hz,
                 c.headings_deg,
                 match c.heading_from {
@@ -191,8 +191,21 @@ impl Design {
                     crate::flight::policy::cruise::SpeedChoice::Clearance => " by clearance",
                 },
                 c.brake.decel_mps2,
+                if c.brake.vehicle_decel_fraction > 0.0 {
+                    format!(
+                        " (or {:.0}% of the vehicle's limit)",
+                        100.0 * c.brake.vehicle_decel_fraction
+                    )
+                } else {
+                    String::new()
+                },
                 c.brake.latency_s,
                 c.brake.margin_m,
+                if c.brake.sight_memory_s > 0.0 {
+                    format!(", sight remembered {} s", c.brake.sight_memory_s)
+                } else {
+                    String::new()
+                },
                 self.sensor.name()
             );
         }

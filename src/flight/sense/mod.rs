@@ -6,4 +6,5 @@ pub mod memory;
 pub mod perception;
 pub mod sector_map;
 pub mod sensor;
+pub mod sight_memory;
 pub mod state;

@@ -107,7 +107,8 @@ fn fly_one(
             break;
         }
         let proposal = policy.proposal(now.row, &now.motion, None);
-        let d = choose_cruise(&proposal, &now.scan, &now.motion, &rules);
+        let rules = rules.braking_as(policy.cruise().brake);
+        let d = choose_cruise(&proposal, policy.seen(&now.scan), &now.motion, &rules);
         policy.flew(d.command.heading_rad);
         let note = count_decision(&mut stats, policy, env, &now, &proposal, &d);
         if recent.len() == CONTACT_HISTORY {
@@ -178,7 +179,9 @@ fn count_decision(
             policy.cruise().top_speed_mps(),
             now.motion.ground_speed_mps(),
         );
-        if need_m > now.motion.sight_m(rel) {
+        if b.unseen_at(policy.seen(&now.scan), &now.motion, rel, need_m)
+            .is_some()
+        {
             stats.top_refused_sight += 1;
         } else if b.blocking_within(&now.scan, rel, need_m).is_some() {
             stats.top_refused_return += 1;

@@ -47,6 +47,8 @@ pub struct Observed {
 /// Looks at the vehicle as flight does: the scan delivered in the table's layout with flight's
 /// ground rule for the lidar's tilt, the motion, the rows.
 pub fn observe(env: &mut CruiseEnv, policy: &mut CruisePolicy, view: &mut SensorView) -> Observed {
+    // the brake counts on the vehicle flown, as flight fits it to the autopilot's limit
+    policy.fit_vehicle(Some(env.response().max_horizontal_accel_mps2));
     let mut motion = env.motion();
     let tilt = env.tilt();
     let delivered = view.deliver_tilted(env.scan(), &tilt).clone();
@@ -226,6 +228,8 @@ fn start(
     let cfg = &opts.config;
     let clearance_m = cfg.training.start_clearance_m;
     env.reset(mix_seed(opts.seed, ep as u64), clearance_m)?;
+    // what the last episode saw was another place (or world)
+    policy.forget_sight();
     let now = observe(env, policy, view);
     let Some(g) = &cfg.goal else {
         return Ok(now);
@@ -238,6 +242,7 @@ fn start(
         |(env, _, _, now), rng| goal_from(g, env, &now.motion, rng),
         |(env, policy, view, now), k| {
             env.reset(mix_seed(mix_seed(opts.seed, ep as u64), k), clearance_m)?;
+            policy.forget_sight();
             *now = observe(env, policy, view);
             Ok(())
         },
@@ -278,7 +283,8 @@ fn episode(
         let s = now.row;
         let pick = epsilon_greedy(policy.table.row(s), a.epsilon, |_| true, rng);
         let proposal = policy.proposal(s, &now.motion, Some(pick));
-        let d = choose_cruise(&proposal, &now.scan, &now.motion, rules);
+        let rules = rules.braking_as(policy.cruise().brake);
+        let d = choose_cruise(&proposal, policy.seen(&now.scan), &now.motion, &rules);
         let goal = policy.goal();
         let before_m = goal.map(|g| goal_distance_m(&now.motion.pose, &g));
         let st = env.step(
