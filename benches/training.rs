@@ -139,7 +139,8 @@ fn cruise_decision() {
     let scan = |k: usize| Scan {
         beams: (0..72)
             .map(|i| Beam {
-                angle_deg: -180.0 + 5.0 * i as f64,
+                // OBSTACLE_DISTANCE's sector centres, 2.5° + 5k clockwise
+                angle_deg: qavoid_sitl::contract::geometry::wrap_180(-(2.5 + 5.0 * i as f64)),
                 range_m: (!(i + k).is_multiple_of(7))
                     .then(|| 1.0 + ((i * 13 + k) % 70) as f64 / 10.0),
             })
@@ -155,15 +156,18 @@ fn cruise_decision() {
         vel_ned_mps: Vec3::new(3.0, 0.5, 0.0),
         tilt: Some(qavoid::flight::ground::Tilt {
             roll_rad: 0.02,
-            pitch_rad: -0.15,
+            // leaning 17°: the sight (5 m) is shorter than the top level's corridor, so the
+            // brake asks its sight memory
+            pitch_rad: -0.3,
             height_m: 2.0,
         }),
     };
     let mut took = Vec::with_capacity(20_000);
     let mut flown = 0u32;
     for k in 0..20_000 {
-        let (s, m) = (&scans[k % scans.len()], motion(k));
+        let (s, mut m) = (&scans[k % scans.len()], motion(k));
         let t0 = Instant::now();
+        policy.perceive(s, &mut m, k as f64 * 0.2);
         let p = policy.propose(s, &m);
         let d = choose_cruise(&p, policy.seen(s), &m, &rules);
         took.push(t0.elapsed().as_secs_f64());
@@ -171,7 +175,7 @@ fn cruise_decision() {
     }
     took.sort_by(|a, b| a.total_cmp(b));
     println!(
-        "cruise decision (row + proposal + choose_cruise, 72 sectors, configs/cruise.toml): \
+        "cruise decision (sight memory + row + proposal + choose_cruise, 72 sectors, leaning 17°, configs/cruise.toml): \
          p50 {:.1} us, p99 {:.1} us over {} decisions ({flown} flew a column)",
         took[took.len() / 2] * 1e6,
         took[took.len() * 99 / 100] * 1e6,

@@ -498,6 +498,27 @@ impl Motion {
             }
         })
     }
+    /// How far along the body angle `left_deg` a beam proves free space to remember
+    /// ([`SightMemory`]), metres: its sight ([`Motion::sight_m`]), and never past where a beam
+    /// pointing up has risen [`Motion::PROOF_RISE_M`] above the lidar. Braking leans the lidar
+    /// back, and a beam tilted up 25° passes over a 4 m post 5 m ahead of a vehicle 2 m up:
+    /// "nothing in range" then says nothing about the height the vehicle flies at.
+    pub fn proof_sight_m(&self, left_deg: f64) -> f64 {
+        let rise_limit_m = self.tilt.map_or(f64::INFINITY, |t| {
+            let rise_per_m = -GroundFilter::drop_m(&t, left_deg, 1.0);
+            if rise_per_m > 1e-9 {
+                Self::PROOF_RISE_M / rise_per_m
+            } else {
+                f64::INFINITY
+            }
+        });
+        self.sight_m(left_deg).min(rise_limit_m)
+    }
+
+    /// How far above the lidar a rising beam still proves what the vehicle would fly into,
+    /// metres (the worlds' posts and boxes stand 2 m above a vehicle flying 2 m up).
+    pub const PROOF_RISE_M: f64 = 1.0;
+
     /// The direction of travel in the body frame (left positive, degrees), `None` when
     /// hovering (below 0.3 m/s the velocity's direction is noise).
     pub fn travel_left_deg(&self) -> Option<f64> {

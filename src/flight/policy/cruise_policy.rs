@@ -207,7 +207,7 @@ impl CruisePolicy {
     pub fn perceive(&mut self, scan: &Scan, motion: &mut Motion, now_s: f64) -> Option<&Scan> {
         if let Some(m) = self.memory.as_mut() {
             let at = *motion;
-            m.record(scan, &motion.pose, |a| at.sight_m(a), now_s);
+            m.record(scan, &motion.pose, |a| at.proof_sight_m(a), now_s);
         }
         if !self.coarser(scan) {
             return None;

@@ -128,6 +128,12 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
         .blocking_seen(Seen::now(&scan(90.0, 5.0)), &north(4.0), 0.0, 5.0)
         .is_none());
     assert!(tilted.sight_m(180.0).is_infinite());
+    // what a beam proves to remember: ahead, as far as it sees; behind, where the tilted beam
+    // rises, only until it is 1 m above the lidar (1 / sin 20° = 2.9 m)
+    assert_eq!(tilted.proof_sight_m(0.0), sight);
+    let behind = tilted.proof_sight_m(180.0);
+    assert!((behind - 1.0 / 20f64.to_radians().sin()).abs() < 1e-9, "{behind}");
+    assert!(north(4.0).proof_sight_m(180.0).is_infinite());
     // a level look 0.2 s earlier proved the corridor free past the tilted sight: a brake
     // with a sight memory vouches for it, one without does not
     let open = Scan {

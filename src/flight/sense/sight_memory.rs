@@ -11,8 +11,10 @@
 //!
 //! Each look keeps, per sector, how far its sector was proved free: a return at r says
 //! nothing in its sector (OBSTACLE_DISTANCE's 5°, ArduPilot's 45°) is nearer than r; nothing
-//! in range proves the sector up to the range, and either only as far as that beam's own
-//! sight (a tilted beam proves nothing past where it meets the ground). A point is proved free
+//! in range proves the sector up to the range, and either only as far as the caller's sight
+//! for that beam (flight's `Motion::proof_sight_m`: a beam tilted down proves nothing past
+//! where it meets the ground, one tilted up nothing past 1 m above the lidar, where it may pass
+//! over what the vehicle would fly into). A point is proved free
 //! while some look younger than `keep_s` proves it. Rays (no sector layout) are not kept: a
 //! ray proves its line, not the space between rays. A sensor that reports "no data" as
 //! "nothing in range" (ArduPilot's faces, see `sector_map`) must not use it.
