@@ -132,7 +132,10 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
     // rises, only until it is 1 m above the lidar (1 / sin 20° = 2.9 m)
     assert_eq!(tilted.proof_sight_m(0.0), sight);
     let behind = tilted.proof_sight_m(180.0);
-    assert!((behind - 1.0 / 20f64.to_radians().sin()).abs() < 1e-9, "{behind}");
+    assert!(
+        (behind - 1.0 / 20f64.to_radians().sin()).abs() < 1e-9,
+        "{behind}"
+    );
     assert!(north(4.0).proof_sight_m(180.0).is_infinite());
     // a level look 0.2 s earlier proved the corridor free past the tilted sight: a brake
     // with a sight memory vouches for it, one without does not

@@ -138,7 +138,7 @@ impl SightMemory {
 
     /// Whether the remembered looks prove free the corridor along the body angle `left_deg`
     /// from the vehicle at `pose`, between `from_m` and `to_m` ahead and `half_width_m` either
-    /// side: every point of it, sampled every [`SAMPLE_STEP_M`], proved by some look.
+    /// side: every point of it, sampled every 0.2 m, proved by some look.
     pub fn proves_corridor(
         &self,
         pose: &Pose,
