@@ -390,6 +390,76 @@ mod tests {
     }
 
     #[test]
+    fn a_sight_memory_flies_the_top_level_through_the_lean_and_still_stops_at_the_wall() {
+        // GIVEN the straight-ahead table, and the same with the brake's sight memory: the
+        // vehicle leans into its acceleration and its lidar sees the ground a few metres ahead
+        // (72 sectors: the memory keeps sector scans, not rays)
+        let mut c = straight_ahead().table.design().clone();
+        c.sensor = SensorLayout::ObstacleDistance72;
+        let table = |c: &crate::flight::policy::spec::Design| {
+            CruisePolicy::new(crate::offline::fixtures::design_table(LongFlightConfig {
+                design: c.clone(),
+                ..LongFlightConfig::paper("w.toml")
+            }))
+            .unwrap()
+        };
+        let plain = table(&c);
+        if let Some(cruise) = c.cruise.as_mut() {
+            cruise.brake.sight_memory_s = 1.0;
+        }
+        let mut remembers = table(&c);
+        let mut plain = plain;
+        let rules = cruise_rules(&plain);
+        let (mut gained, mut ahead_m) = (0, 0.0);
+        for seed in 0..6 {
+            // WHEN both fly from a hover for 2 s, then on to the wall
+            let early = |p: &mut CruisePolicy| {
+                p.forget_sight();
+                fly_for(p, &rules, seed, 10)
+            };
+            let (a, b) = (early(&mut plain), early(&mut remembers));
+            // THEN the one that remembers what it saw level is as far or further on ...
+            assert!(
+                b >= a - 0.05,
+                "seed {seed}: {b} m with the memory, {a} m without"
+            );
+            gained += u32::from(b > a + 0.2);
+            ahead_m += b - a;
+            // ... and still stops short of the wall
+            remembers.forget_sight();
+            let (contact, north, _) = fly(&mut remembers, &rules, seed);
+            assert!(!contact && north < 20.0 - 0.35, "seed {seed}: {north}");
+        }
+        assert!(
+            gained >= 3,
+            "further on in {gained} of 6 starts ({ahead_m:.2} m in all)"
+        );
+    }
+
+    /// North reached after `decisions` decisions of [`fly`]'s flight.
+    fn fly_for(policy: &mut CruisePolicy, rules: &CruiseRules, seed: u64, decisions: u32) -> f64 {
+        let sim = SimConfig {
+            physics_dt_s: 0.01,
+            ..SimConfig::default()
+        };
+        let ranges = ResponseRanges::default();
+        let mut env = CruiseEnv::new(sim, walled(), policy.cruise(), Some(ranges), seed).unwrap();
+        env.reset_at(Vec3::new(0.0, 0.0, -2.0), 0.0);
+        let trained = policy.table.design().sensor;
+        let mut view = SensorView::new(trained)
+            .with_ground(Some(crate::flight::ground::GroundFilter::default()));
+        for _ in 0..decisions {
+            let now = observe(&mut env, policy, &mut view);
+            let p = policy.proposal(now.row, &now.motion, None);
+            let rules = rules.braking_as(policy.cruise().brake);
+            let d = choose_cruise(&p, policy.seen(&now.scan), &now.motion, &rules);
+            policy.flew(d.command.heading_rad);
+            env.step(&d.command, None, &mut |_, _| {});
+        }
+        env.truth_ne_m()[0]
+    }
+
+    #[test]
     fn a_72_sector_table_flies_8_sectors_through_its_sector_map_and_is_refused_them_without() {
         // GIVEN the straight-ahead table trained on 72 sectors, and ArduPilot's 8 sectors
         let mut policy = straight_ahead();
