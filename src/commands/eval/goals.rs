@@ -163,18 +163,9 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
     if let Some(flown) = sensor {
         for l in &tables {
             if let Learned::Cruise(p, _) = l {
-                let trained = p.table.design().sensor;
-                let coarse = trained.fit(flown) == qavoid::flight::sense::sensor::ScanFit::Refuse;
-                if coarse && p.cruise().sector_map.is_none() {
-                    return Err(InputError(format!(
-                        "--sensor {}: the cruise table was trained on {} and has no \
-                         [design.cruise.sector_map] to read coarser scans through: give its own \
-                         layout, or train a design with one (configs/cruise-arducopter.toml)",
-                        flown.name(),
-                        trained.name()
-                    ))
-                    .into());
-                }
+                // the same check flight makes of the vehicle's first scan
+                p.check_layout(flown)
+                    .map_err(|why| InputError(format!("--sensor {}: {why}", flown.name())))?;
             }
         }
     }

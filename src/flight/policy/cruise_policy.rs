@@ -290,21 +290,30 @@ impl CruisePolicy {
                     .into(),
             );
         }
-        if self.sight.is_some() {
+        match SensorLayout::of_scan(scan) {
+            Some(flown) => self
+                .check_layout(flown)
+                .map_err(|why| format!("{why} (the vehicle sends {} beams)", scan.beams.len())),
+            None => Ok(()),
+        }
+    }
+
+    /// Whether this table can fly scans of the `flown` layout: a finer one is reduced, a
+    /// coarser one is read through the sector map when the design has one; `Err` says what
+    /// to change. Flight asks it of the first scan ([`CruisePolicy::check_scan`]), evaluation
+    /// of `--sensor`.
+    pub fn check_layout(&self, flown: SensorLayout) -> Result<(), String> {
+        let trained = self.table.design().sensor;
+        if self.sight.is_some() || trained.fit(flown) != ScanFit::Refuse {
             return Ok(());
         }
-        let trained = self.table.design().sensor;
-        match SensorLayout::of_scan(scan) {
-            Some(flown) if trained.fit(flown) == ScanFit::Refuse => Err(format!(
-                "the cruise table was trained on {} scans but the vehicle sends {} ({} beams), \
-                 which is coarser: train it with `--sensor {}`, or give its design a \
-                 [design.cruise.sector_map] (configs/cruise-arducopter.toml)",
-                trained.name(),
-                flown.name(),
-                scan.beams.len(),
-                flown.name()
-            )),
-            _ => Ok(()),
-        }
+        Err(format!(
+            "the cruise table was trained on {} scans but is given {}, which is coarser: train \
+             it with `--sensor {}`, or give its design a [design.cruise.sector_map] \
+             (configs/cruise-arducopter.toml)",
+            trained.name(),
+            flown.name(),
+            flown.name()
+        ))
     }
 }
