@@ -433,6 +433,57 @@ fn trained_table(out: &Path) -> std::path::PathBuf {
 }
 
 #[test]
+fn goal_pictures_draw_the_flights_that_failed_first() {
+    let d = tempfile::tempdir().unwrap();
+    // GIVEN a goal table trained for 20 episodes only, so that most of its flights fail
+    let out = d.path().join("goal");
+    let o = qavoid(&[
+        "train",
+        "--config",
+        "configs/goal.toml",
+        "--episodes",
+        "20",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = trained_table(&out);
+    // WHEN 12 pairs are flown for 30 decisions each, with pictures
+    let pics = d.path().join("pics");
+    let o = qavoid(&[
+        "eval",
+        "--qtable",
+        table.to_str().unwrap(),
+        "--world",
+        "configs/worlds/paper.toml",
+        "--steps",
+        "30",
+        "--goals",
+        "12",
+        "--no-baselines",
+        "--json",
+        "--goal-pictures",
+        pics.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let reached = (j[0]["reach_rate"].as_f64().unwrap() * 12.0).round() as usize;
+    // THEN the world's picture (PNG and SVG) shows 8 flights, the failed ones first
+    let svg = std::fs::read_dir(&pics)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "svg"))
+        .expect("an svg picture");
+    assert!(svg.with_extension("png").is_file());
+    let text = std::fs::read_to_string(&svg).unwrap();
+    let failed = text.matches("not reached").count() + text.matches("gave up").count();
+    assert_eq!(failed, (12 - reached).min(8), "{reached} of 12 reached");
+    let labels = text.lines().filter(|l| l.starts_with("pair ")).count();
+    assert_eq!(labels, 8, "{text}");
+}
+
+#[test]
 fn eval_flies_a_paper_a_design_and_a_goal_table_in_one_world_with_json() {
     let d = tempfile::tempdir().unwrap();
     // GIVEN a paper, a long-flight design and a goal table, each trained briefly by `train`

@@ -303,7 +303,9 @@ fn fly_cruise(
     })
 }
 
-/// The first flights of a pilot over the world, each with its goal.
+/// A pilot's flights over the world, each with its goal: every flight that ended in a contact
+/// or did not arrive first (they are what a reader looks for), then the first others, up to
+/// [`PICTURE_FLIGHTS`]; each labelled with its pair's number.
 fn draw(
     png: &Path,
     name: &str,
@@ -311,10 +313,9 @@ fn draw(
     runs: &[GoalRun],
     pilot: &str,
 ) -> anyhow::Result<()> {
-    let trajectories: Vec<Trajectory> = runs
-        .iter()
-        .take(PICTURE_FLIGHTS)
-        .enumerate()
+    let trajectories: Vec<Trajectory> = shown_flights(runs)
+        .into_iter()
+        .map(|i| (i, &runs[i]))
         .map(|(i, r)| Trajectory {
             points_ne_m: r.path_ne_m.clone(),
             collision: false,
@@ -348,6 +349,38 @@ fn draw(
 
 /// Flights drawn per world picture (more hide each other).
 const PICTURE_FLIGHTS: usize = 8;
+
+/// Which flights a world's picture draws, by index: those that ended in a contact or did not
+/// arrive, then the others, in order, at most [`PICTURE_FLIGHTS`].
+fn shown_flights(runs: &[GoalRun]) -> Vec<usize> {
+    let failed = |r: &GoalRun| r.contact || !r.reached;
+    let (bad, good): (Vec<usize>, Vec<usize>) = (0..runs.len()).partition(|&i| failed(&runs[i]));
+    bad.into_iter().chain(good).take(PICTURE_FLIGHTS).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_picture_draws_the_failed_flights_first_then_the_first_others() {
+        let run = |reached: bool, contact: bool| {
+            let mut r = GoalRun::start(
+                [0.0, 0.0],
+                qavoid::flight::goal::geo::PointNe::new(10.0, 0.0),
+                1.0,
+            );
+            (r.reached, r.contact) = (reached, contact);
+            r
+        };
+        // 12 flights: 10 reached, pair 10 ended in a contact and pair 12 did not arrive
+        let mut runs: Vec<GoalRun> = (0..12).map(|_| run(true, false)).collect();
+        runs[9] = run(false, true);
+        runs[11] = run(false, false);
+        assert_eq!(shown_flights(&runs), vec![9, 11, 0, 1, 2, 3, 4, 5]);
+        assert_eq!(shown_flights(&runs[..3]), vec![0, 1, 2]);
+    }
+}
 
 /// Speed along the path of the first cruise flights of a world: what a user wants to see of a
 /// flight at cruise (where it slowed, where it braked).
