@@ -358,30 +358,6 @@ fn shown_flights(runs: &[GoalRun]) -> Vec<usize> {
     bad.into_iter().chain(good).take(PICTURE_FLIGHTS).collect()
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_picture_draws_the_failed_flights_first_then_the_first_others() {
-        let run = |reached: bool, contact: bool| {
-            let mut r = GoalRun::start(
-                [0.0, 0.0],
-                qavoid::flight::goal::geo::PointNe::new(10.0, 0.0),
-                1.0,
-            );
-            (r.reached, r.contact) = (reached, contact);
-            r
-        };
-        // 12 flights: 10 reached, pair 10 ended in a contact and pair 12 did not arrive
-        let mut runs: Vec<GoalRun> = (0..12).map(|_| run(true, false)).collect();
-        runs[9] = run(false, true);
-        runs[11] = run(false, false);
-        assert_eq!(shown_flights(&runs), vec![9, 11, 0, 1, 2, 3, 4, 5]);
-        assert_eq!(shown_flights(&runs[..3]), vec![0, 1, 2]);
-    }
-}
-
 /// Speed along the path of the first cruise flights of a world: what a user wants to see of a
 /// flight at cruise (where it slowed, where it braked).
 fn draw_speed(png: &Path, world: &str, runs: &[CruiseRun]) -> anyhow::Result<()> {
@@ -418,5 +394,29 @@ fn or_dash(v: f64, decimals: usize) -> String {
         format!("{v:.decimals$}")
     } else {
         "-".into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_picture_draws_the_failed_flights_first_then_the_first_others() {
+        let run = |reached: bool, contact: bool| {
+            let mut r = GoalRun::start(
+                [0.0, 0.0],
+                qavoid::flight::goal::geo::PointNe::new(10.0, 0.0),
+                1.0,
+            );
+            (r.reached, r.contact) = (reached, contact);
+            r
+        };
+        // 12 flights: 10 reached, pair 10 ended in a contact and pair 12 did not arrive
+        let mut runs: Vec<GoalRun> = (0..12).map(|_| run(true, false)).collect();
+        runs[9] = run(false, true);
+        runs[11] = run(false, false);
+        assert_eq!(shown_flights(&runs), vec![9, 11, 0, 1, 2, 3, 4, 5]);
+        assert_eq!(shown_flights(&runs[..3]), vec![0, 1, 2]);
     }
 }
