@@ -3,11 +3,13 @@
 # only `qavoid lidar-sim` knows: it puts PX4's local origin at north -6, east 6 of
 # tests/peers/px4_world.toml, follows PX4's pose on its GCS link (udpout 18570+N) and sends the
 # scan in as OBSTACLE_DISTANCE (sysid N+1, compid 158), which PX4 forwards to its offboard link
-# where the companion listens (udpin 14540+N). Three flights, each on a fresh PX4:
+# where the companion listens (udpin 14540+N). Four flights, each on a fresh PX4:
 #   1. goal: take-off, the goal-conditioned table (configs/goal.toml, seed 1) to local (14, 0)
 #      around the post on the straight line, land;
-#   2. wander: the long-flight design (configs/long-flight.toml, seed 1), 30 decisions, land;
-#   3. mission: two waypoints uploaded by MAVSDK's mission plugin (px4_mission_upload.py, on the
+#   2. cruise: the cruise table (configs/cruise.toml, seed 1) to the same goal, on the move
+#      (position + velocity targets at 20 Hz, decisions at 5 Hz of PX4's clock), land;
+#   3. wander: the long-flight design (configs/long-flight.toml, seed 1), 30 decisions, land;
+#   4. mission: two waypoints uploaded by MAVSDK's mission plugin (px4_mission_upload.py, on the
 #      offboard port before the companion takes it; the last one lands), flown by
 #      `qavoid fly --mission`.
 # Each is judged from PX4's own flight log (.ulg, pyulog; check_px4_flight.py): no obstacle
@@ -29,9 +31,11 @@ SPAWN=-6,6
 CLEARANCE_M=0.9
 SHIELD_M=${SHIELD_M:-2.5}
 
-say "training the goal table (configs/goal.toml, seed 1) and the long-flight design (seed 1)"
+say "training the goal table (configs/goal.toml, seed 1), the cruise table (configs/cruise.toml, seed 1) and the long-flight design (seed 1)"
 timeout 300 "$BIN" train --config configs/goal.toml --out "$WORK/goal" -q >"$WORK/goal-train.log" 2>&1 \
   || { tail -20 "$WORK/goal-train.log" >&2; fail "training the goal table"; }
+timeout 300 "$BIN" train --config configs/cruise.toml --out "$WORK/cruise" -q >"$WORK/cruise-train.log" 2>&1 \
+  || { tail -20 "$WORK/cruise-train.log" >&2; fail "training the cruise table"; }
 timeout 300 "$BIN" train-design --config configs/long-flight.toml --seed 1 --out "$WORK/long" -q \
   >"$WORK/long-train.log" 2>&1 || { tail -20 "$WORK/long-train.log" >&2; fail "training the long-flight design"; }
 
@@ -81,6 +85,8 @@ judge() { # judge NAME [check args...]
 
 flight goal --qtable "$WORK/goal/seed-1/qtable.json" --goal 14,0
 judge goal --goal=14,0 --min-path-m 10
+flight cruise --qtable "$WORK/cruise/seed-1/qtable.json" --goal 14,0
+judge cruise --goal=14,0 --min-path-m 10
 flight wander --qtable "$WORK/long/seed-1/qtable.json" --steps 30
 judge wander --min-path-m 5
 
@@ -95,4 +101,4 @@ BEFORE_FLY=upload_mission flight mission --qtable "$WORK/goal/seed-1/qtable.json
 grep -q "downloaded the autopilot's mission" "$WORK/mission.err" || fail "mission: the companion did not download PX4's mission"
 grep -Eq "waypoints reached ([0-9]+)/\1," "$WORK/mission.out" || fail "mission: not every waypoint reached"
 judge mission --goal=14,0 --min-path-m 10
-say "passed: goal, wander and MAVSDK mission flights on the real PX4, judged from its own logs"
+say "passed: goal, cruise, wander and MAVSDK mission flights on the real PX4, judged from its own logs"
