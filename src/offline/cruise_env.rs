@@ -328,15 +328,16 @@ mod tests {
     /// reached, top speed).
     fn fly(policy: &mut CruisePolicy, rules: &CruiseRules, seed: u64) -> (bool, f64, f64) {
         let trained = policy.table.design().sensor;
-        fly_on(policy, rules, seed, trained)
+        fly_on(policy, rules, seed, trained, 60)
     }
 
-    /// [`fly`] with the scans delivered in the `flown` layout.
+    /// [`fly`] with the scans delivered in the `flown` layout, for `decisions` decisions.
     fn fly_on(
         policy: &mut CruisePolicy,
         rules: &CruiseRules,
         seed: u64,
         flown: SensorLayout,
+        decisions: u32,
     ) -> (bool, f64, f64) {
         let sim = SimConfig {
             physics_dt_s: 0.01,
@@ -348,7 +349,7 @@ mod tests {
         let mut view = SensorView::new(flown)
             .with_ground(Some(crate::flight::ground::GroundFilter::default()));
         let (mut north, mut top) = (0.0f64, 0.0f64);
-        for _ in 0..60 {
+        for _ in 0..decisions {
             let now = observe(&mut env, policy, &mut view);
             let p = policy.proposal(now.row, &now.motion, None);
             let rules = rules.braking_as(policy.cruise().brake);
@@ -436,27 +437,10 @@ mod tests {
         );
     }
 
-    /// North reached after `decisions` decisions of [`fly`]'s flight.
+    /// The farthest north reached in the first `decisions` decisions of [`fly`]'s flight.
     fn fly_for(policy: &mut CruisePolicy, rules: &CruiseRules, seed: u64, decisions: u32) -> f64 {
-        let sim = SimConfig {
-            physics_dt_s: 0.01,
-            ..SimConfig::default()
-        };
-        let ranges = ResponseRanges::default();
-        let mut env = CruiseEnv::new(sim, walled(), policy.cruise(), Some(ranges), seed).unwrap();
-        env.reset_at(Vec3::new(0.0, 0.0, -2.0), 0.0);
         let trained = policy.table.design().sensor;
-        let mut view = SensorView::new(trained)
-            .with_ground(Some(crate::flight::ground::GroundFilter::default()));
-        for _ in 0..decisions {
-            let now = observe(&mut env, policy, &mut view);
-            let p = policy.proposal(now.row, &now.motion, None);
-            let rules = rules.braking_as(policy.cruise().brake);
-            let d = choose_cruise(&p, policy.seen(&now.scan), &now.motion, &rules);
-            policy.flew(d.command.heading_rad);
-            env.step(&d.command, None, &mut |_, _| {});
-        }
-        env.truth_ne_m()[0]
+        fly_on(policy, rules, seed, trained, decisions).1
     }
 
     #[test]
@@ -506,7 +490,7 @@ mod tests {
         for seed in 0..3 {
             policy.forget_sight();
             let (contact, north, top) =
-                fly_on(&mut policy, &rules, seed, SensorLayout::DistanceSensor8);
+                fly_on(&mut policy, &rules, seed, SensorLayout::DistanceSensor8, 60);
             // THEN it cruises, then stops short of the wall
             assert!(!contact, "seed {seed}: contact at north {north}");
             assert!(north < 20.0 - 0.1 - 0.25, "seed {seed}: {north}");

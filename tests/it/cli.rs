@@ -423,6 +423,24 @@ fn a_file_of_the_wrong_kind_is_named_with_what_to_run_instead() {
     assert!(e.contains("not a tlog") && e.contains("--tlog FILE"), "{e}");
 }
 
+/// `qavoid train --config CONFIG --episodes N -q --out DIR/NAME` (a brief training), asserted to
+/// succeed: the table it wrote.
+fn train_briefly(dir: &Path, name: &str, config: &str, episodes: &str) -> std::path::PathBuf {
+    let out = dir.join(name);
+    let o = qavoid(&[
+        "train",
+        "--config",
+        config,
+        "--episodes",
+        episodes,
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{name}: {}", stderr(&o));
+    trained_table(&out)
+}
+
 /// The table `qavoid train` wrote under `out` (one seed: `out/qtable.json` or
 /// `out/seed-1/qtable.json`).
 fn trained_table(out: &Path) -> std::path::PathBuf {
@@ -436,19 +454,7 @@ fn trained_table(out: &Path) -> std::path::PathBuf {
 fn goal_pictures_draw_the_flights_that_failed_first() {
     let d = tempfile::tempdir().unwrap();
     // GIVEN a goal table trained for 20 episodes only, so that most of its flights fail
-    let out = d.path().join("goal");
-    let o = qavoid(&[
-        "train",
-        "--config",
-        "configs/goal.toml",
-        "--episodes",
-        "20",
-        "-q",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let table = trained_table(&out);
+    let table = train_briefly(d.path(), "goal", "configs/goal.toml", "20");
     // WHEN 12 pairs are flown for 30 decisions each, with pictures
     let pics = d.path().join("pics");
     let o = qavoid(&[
@@ -493,19 +499,7 @@ fn eval_flies_a_paper_a_design_and_a_goal_table_in_one_world_with_json() {
         ("design", "configs/long-flight.toml", "20"),
         ("goal", "configs/goal.toml", "20"),
     ] {
-        let out = d.path().join(name);
-        let o = qavoid(&[
-            "train",
-            "--config",
-            config,
-            "--episodes",
-            episodes,
-            "-q",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert!(o.status.success(), "{name}: {}", stderr(&o));
-        tables.push((name, trained_table(&out)));
+        tables.push((name, train_briefly(d.path(), name, config, episodes)));
     }
     for (name, table) in &tables {
         // WHEN each is evaluated in one world file for 100 decisions, as JSON (the goal
@@ -558,19 +552,7 @@ fn eval_flies_a_paper_a_design_and_a_goal_table_in_one_world_with_json() {
 fn eval_suite_family_flies_only_that_familys_worlds_and_names_an_unknown_one() {
     // GIVEN a briefly trained long-flight table and the families suite
     let d = tempfile::tempdir().unwrap();
-    let out = d.path().join("design");
-    let o = qavoid(&[
-        "train",
-        "--config",
-        "configs/long-flight.toml",
-        "--episodes",
-        "20",
-        "-q",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let table = trained_table(&out);
+    let table = train_briefly(d.path(), "design", "configs/long-flight.toml", "20");
     let suite = |family: &str| {
         qavoid(&[
             "eval",
@@ -611,19 +593,7 @@ fn eval_delivers_8_sectors_through_a_sector_map_and_refuses_them_to_a_table_with
         ("map", "configs/cruise-arducopter.toml"),
         ("plain", "configs/cruise.toml"),
     ] {
-        let out = d.path().join(name);
-        let o = qavoid(&[
-            "train",
-            "--config",
-            config,
-            "--episodes",
-            "5",
-            "-q",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert!(o.status.success(), "{name}: {}", stderr(&o));
-        tables.push(trained_table(&out));
+        tables.push(train_briefly(d.path(), name, config, "5"));
     }
     let eval = |table: &std::path::Path| {
         qavoid(&[

@@ -104,12 +104,14 @@ impl SightMemory {
         if self.looks.back().is_some_and(|l| l.at_s > now_s) {
             self.looks.clear();
         }
+        // a forgotten look's buffer holds the new one (a look is kept every decision)
+        let mut free_m = Vec::new();
         while self
             .looks
             .front()
             .is_some_and(|l| now_s - l.at_s > self.keep_s)
         {
-            self.looks.pop_front();
+            free_m = self.looks.pop_front().map_or(free_m, |l| l.free_m);
         }
         let (step_deg, offset_deg) = match SensorLayout::of_scan(scan) {
             Some(SensorLayout::DistanceSensor8) => (sector_width_deg(scan), 0.0),
@@ -125,8 +127,11 @@ impl SightMemory {
             yaw_rad: pose.yaw_rad,
             step_deg,
             offset_deg,
-            free_m: vec![-1.0; (360.0 / step_deg).round() as usize],
+            free_m,
         };
+        look.free_m.clear();
+        look.free_m
+            .resize((360.0 / step_deg).round() as usize, -1.0);
         for b in &scan.beams {
             let reach_m = b.range_m.unwrap_or(scan.max_range_m);
             let free_m = (reach_m - PROOF_MARGIN_M).min(sight_m(b.angle_deg));
