@@ -56,6 +56,16 @@ pub struct TrainingConfig {
     pub forbid_collided_actions: bool,
     /// SPEC: starts are collision-free with clearance > this (default d_collision, 1.2 m).
     pub start_clearance_m: f64,
+    /// Issue 21: learn every transition twice, as flown and as its left-right mirror image
+    /// (the mirrored row, the mirrored move, the same reward): a scene and its mirror image
+    /// are the same problem, so each flight fills two rows. Training only; the table flies as
+    /// any other. Off (the paper's learner) by default, and then not written.
+    #[serde(skip_serializing_if = "is_false")]
+    pub mirror: bool,
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
 }
 
 impl Default for TrainingConfig {
@@ -70,6 +80,7 @@ impl Default for TrainingConfig {
             epsilon_min: 0.01,
             forbid_collided_actions: false,
             start_clearance_m: 1.2,
+            mirror: false,
         }
     }
 }

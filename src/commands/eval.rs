@@ -87,6 +87,11 @@ pub struct Args {
     /// be below the lidar's range). Eq. 12 still judges at the collision distance.
     #[arg(long, value_name = "M")]
     pub shield_distance_m: Option<f64>,
+    /// The shield's side rule, metres: no move may pass a return nearer than this in any
+    /// direction, unless it is that near already (the threshold's cone sees only ahead). With
+    /// --suite (and --shield on) or --goals; off by default.
+    #[arg(long, value_name = "M")]
+    pub shield_side_m: Option<f64>,
     /// Fly a generalization suite instead (configs/suites/*.toml): every world and budget,
     /// the table(s) from the same starts; one row per world x budget x policy.
     #[arg(long, value_name = "FILE")]
@@ -234,6 +239,7 @@ fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
         baselines: args.baselines,
         starts: args.suite_starts,
         shield_m,
+        side_m: args.shield_side_m,
         fidelity: args.fidelity.map(Into::into),
         json: args.json,
         figure: args.figure.clone(),
@@ -256,7 +262,37 @@ fn goals_args<'a>(args: &'a Args, worlds: goals::Worlds<'a>, n: u32) -> goals::G
         ground_clearance_m: args.ground_clearance_m,
         baselines: !args.no_baselines,
         sensor: args.sensor.as_deref(),
+        side_m: args.shield_side_m,
     }
+}
+
+/// `--shield-side-m`: a distance the table's lidar can see, flown by a suite with the shield
+/// on or by start/goal pairs (whose table pilots always fly the shield).
+fn check_side_flag(args: &Args) -> anyhow::Result<()> {
+    let Some(m) = args.shield_side_m else {
+        return Ok(());
+    };
+    let table = qavoid::offline::provenance::load_table(&args.qtable)?;
+    let pairs = args.goals.is_some() || table.design().goal.is_some();
+    let why = if args.suite.is_some() && args.shield != OnOff::On && args.goals.is_none() {
+        Some("the shield is off: add --shield on")
+    } else if table.design().cruise.is_some() {
+        Some("a cruise table's brake keeps its own corridor clear: drop the flag")
+    } else if args.suite.is_none() && !pairs {
+        Some("the side rule is flown by --suite or --goals evaluations only")
+    } else {
+        None
+    };
+    if let Some(why) = why {
+        return Err(InputError(format!("--shield-side-m {m}: {why}")).into());
+    }
+    qavoid::flight::safety::check_shield_distance_m(
+        "--shield-side-m",
+        m,
+        qavoid::offline::provenance::sim(&table.meta)?.lidar.range_m,
+    )
+    .map_err(InputError)?;
+    Ok(())
 }
 
 /// Pairs per world when a goal table is given a world without --goals.
@@ -266,6 +302,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.starts == 0 || args.steps == Some(0) {
         return Err(InputError("--starts and --steps must be at least 1".into()).into());
     }
+    check_side_flag(&args)?;
     if let Some(suite_path) = &args.suite {
         return run_suite(&args, suite_path);
     }

@@ -78,6 +78,13 @@ pub struct Args {
     /// lidar's range). Eq. 12's collision distance is unchanged.
     #[arg(long, value_name = "M")]
     pub shield_distance_m: Option<f64>,
+    /// The shield's side rule, metres: no move may pass a return nearer than this in any
+    /// direction, unless it is that near already (the threshold's cone sees only ahead; an
+    /// autopilot that strays from the line between its setpoints passes a post beside the
+    /// track nearer than planned). Off by default; stop-and-go tables only (a cruise table's
+    /// brake keeps its own corridor).
+    #[arg(long, value_name = "M", conflicts_with = "no_shield")]
+    pub shield_side_m: Option<f64>,
     /// Ground returns: a return of the tilted lidar whose point lies within this of the
     /// ground (by ATTITUDE's roll and pitch and the height above the local origin) is left
     /// out, metres (ArduPilot's PRX_IGN_GND / PRX_ALT_MIN); 0 keeps every return.
@@ -157,14 +164,30 @@ impl Args {
             Some(p) => FlightSettings::load(p)?,
             None => FlightSettings::of(&trained.config),
         };
-        if let Some(m) = self.shield_distance_m {
-            // The lidar the table was trained with: the only range known before the link is up.
-            qavoid::flight::safety::check_shield_distance_m(
-                "--shield-distance-m",
-                m,
-                trained.lidar_range_m?,
+        let flags = [
+            ("--shield-distance-m", self.shield_distance_m),
+            ("--shield-side-m", self.shield_side_m),
+        ];
+        if self.shield_side_m.is_some() && trained.cruise {
+            return Err(InputError(
+                "--shield-side-m: the table is a cruise table, whose brake keeps its own \
+                 corridor clear ([design.cruise.brake] half_width_m); the side rule is for \
+                 stop-and-go tables: drop the flag"
+                    .into(),
             )
-            .map_err(InputError)?;
+            .into());
+        }
+        if flags.iter().any(|(_, m)| m.is_some()) {
+            // The lidar the table was trained with: the only range known before the link is up.
+            let range_m = trained.lidar_range_m?;
+            for (flag, m) in flags {
+                if let Some(m) = m {
+                    qavoid::flight::safety::check_shield_distance_m(flag, m, range_m)
+                        .map_err(InputError)?;
+                }
+            }
+        }
+        if let Some(m) = self.shield_distance_m {
             settings.shield_distance_m = m;
         }
         let ground = qavoid::flight::ground::GroundFilter::from_flag(
@@ -205,6 +228,7 @@ impl Args {
                 shield: !self.no_shield,
                 collision_distance_m: settings.collision_distance_m,
                 shield_distance_m: settings.shield_distance_m,
+                side_clearance_m: self.shield_side_m,
                 fence,
                 reach_pos_m: settings.reach_pos_m,
                 reach_yaw_deg: settings.reach_yaw_deg,
@@ -242,6 +266,8 @@ struct Trained {
     step_m: f64,
     /// The table itself when it is goal-conditioned: a goal flight steers with it.
     goal_table: Option<DesignTable>,
+    /// A cruise table (its brake, not the stop-and-go shield, decides what is safe).
+    cruise: bool,
 }
 
 /// The table at `path` (either file version: the paper's or any design's) as the policy to
@@ -258,6 +284,7 @@ fn load_policy(
     let step_m = t.design().actions.step_m;
     let lidar_range_m = qavoid::offline::provenance::sim(&t.meta).map(|s| s.lidar.range_m);
     let goal_table = t.design().goal.is_some().then(|| t.clone());
+    let cruise = t.design().cruise.is_some();
     let policy: Box<dyn Policy + Send> = if t.design().cruise.is_some() {
         Box::new(CruiseFlyer::new(t, fence, shield).map_err(InputError)?)
     } else {
@@ -270,6 +297,7 @@ fn load_policy(
             lidar_range_m,
             step_m,
             goal_table,
+            cruise,
         },
     ))
 }

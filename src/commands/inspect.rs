@@ -97,6 +97,7 @@ pub fn render_paper(t: &DesignTable) -> Option<String> {
 pub fn render_design(t: &DesignTable) -> String {
     let d = t.design();
     let m = &t.meta;
+    let mirrored = qavoid::offline::provenance::design_config(m).is_ok_and(|c| c.training.mirror);
     let mut s = format!(
         "Q-table (design): {}
 {} states x {} actions, seed {}, {} episodes{}, {} fidelity, \
@@ -106,7 +107,11 @@ pub fn render_design(t: &DesignTable) -> String {
         t.actions(),
         m.seed,
         m.episodes,
-        if m.interrupted { " (interrupted)" } else { "" },
+        match (m.interrupted, mirrored) {
+            (true, _) => " (interrupted)",
+            (false, true) => " (each move learned with its mirror image too)",
+            (false, false) => "",
+        },
         qavoid::offline::provenance::design_config(m)
             .map(|c| format!("{:?}", c.sim.fidelity))
             .unwrap_or_else(|e| e.to_string()),

@@ -50,6 +50,14 @@ pub struct Args {
         conflicts_with = "no_shield"
     )]
     pub shield_distance_m: Option<f64>,
+    /// With --qtable: the shield's side rule, metres (as `qavoid fly --shield-side-m`).
+    #[arg(
+        long,
+        value_name = "M",
+        requires = "qtable",
+        conflicts_with = "no_shield"
+    )]
+    pub shield_side_m: Option<f64>,
     /// With --qtable: decide without the shield.
     #[arg(long, requires = "qtable")]
     pub no_shield: bool,
@@ -209,9 +217,18 @@ fn what_if_of(
                         .d_collision_m,
                 ),
             };
+            if let Some(m) = args.shield_side_m {
+                qavoid::flight::safety::check_shield_distance_m(
+                    "--shield-side-m",
+                    m,
+                    qavoid::offline::provenance::sim(&t.meta)?.lidar.range_m,
+                )
+                .map_err(InputError)?;
+            }
             let rules = SafetyRules {
                 shield_distance_m,
                 fence,
+                side_clearance_m: args.shield_side_m,
             };
             Some(WhatIf::new(t.clone(), rules))
         }

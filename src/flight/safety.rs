@@ -81,6 +81,44 @@ pub fn shield_blocked(
         .min_by(|a, b| a.0.total_cmp(&b.0))
 }
 
+/// The shield's side rule (`--shield-side-m`): the return `(range_m, angle_deg)`, in any
+/// direction, that the straight way from `pose` to `target` passes nearest, when it passes
+/// it nearer than `clearance_m` **and nearer than the nearest return is now**; else `None`.
+/// The cone of [`shield_blocked`] sees only ahead, so a post beside the track is the table's
+/// to avoid; an autopilot that strays from the line between its setpoints (PX4 on SIH: up to
+/// 0.6-1.0 m, docs/SITL.md) then passes it nearer than planned. A vehicle already nearer than
+/// `clearance_m` to something may still fly any way that comes no nearer to anything (along a
+/// wall, or away from it), so the rule never traps it.
+pub fn side_blocked(
+    scan: &Scan,
+    pose: &Pose,
+    target: &Pose,
+    clearance_m: f64,
+) -> Option<(f64, f64)> {
+    let travel_rad = travel_deg(pose, target)?.to_radians();
+    let length_m = (target.pos_ned_m - pose.pos_ned_m).xy().norm();
+    // body frame, left positive: the way is (length cos t, length sin t)
+    let (wx, wy) = (length_m * travel_rad.cos(), length_m * travel_rad.sin());
+    let mut now_m = f64::INFINITY;
+    let mut nearest: Option<(f64, (f64, f64))> = None;
+    for (r, g) in scan
+        .beams
+        .iter()
+        .filter_map(|b| b.range_m.map(|r| (r, b.angle_deg)))
+    {
+        now_m = now_m.min(r);
+        let (px, py) = (r * g.to_radians().cos(), r * g.to_radians().sin());
+        let along = ((px * wx + py * wy) / (length_m * length_m)).clamp(0.0, 1.0);
+        let pass_m = (px - along * wx).hypot(py - along * wy);
+        if nearest.is_none_or(|(m, _)| pass_m < m) {
+            nearest = Some((pass_m, (r, g)));
+        }
+    }
+    nearest
+        .filter(|&(pass_m, _)| pass_m < clearance_m && pass_m < now_m - 1e-6)
+        .map(|(_, hit)| hit)
+}
+
 /// Checks a shield threshold given on the command line as `flag`: finite, above 0 and below
 /// the lidar's range `lidar_range_m` (at or past the range every return ahead would block,
 /// so the shield would stop at anything the lidar sees). The error names the flag.
@@ -116,6 +154,10 @@ pub struct SafetyRules {
     pub shield_distance_m: Option<f64>,
     /// No move may end outside it; `None`: no fence.
     pub fence: Option<Fence>,
+    /// The shield's side rule ([`side_blocked`]): no move's way may pass a return nearer than
+    /// this, in any direction, unless it is that near already; `None`: off (the paper's shield
+    /// looks ahead only).
+    pub side_clearance_m: Option<f64>,
 }
 
 impl SafetyRules {
@@ -123,7 +165,17 @@ impl SafetyRules {
     pub const NONE: SafetyRules = SafetyRules {
         shield_distance_m: None,
         fence: None,
+        side_clearance_m: None,
     };
+
+    /// Whether the shield refuses the way from `pose` to `target` at a decision: blocked
+    /// ahead ([`shield_blocked`]) or passing a return beside it ([`side_blocked`]).
+    pub fn refuses(&self, scan: &Scan, pose: &Pose, target: &Pose) -> bool {
+        self.stop_during_move(scan, pose, target).is_some()
+            || self
+                .side_clearance_m
+                .is_some_and(|m| side_blocked(scan, pose, target, m).is_some())
+    }
 
     /// The shield during a move: the nearest return `(range_m, angle_deg)` that blocks the way
     /// from `pose` to `target`, or `None` (also when the shield is off).
@@ -173,7 +225,7 @@ pub fn choose(proposal: &Proposal, scan: &Scan, pose: &Pose, rules: &SafetyRules
     let (chosen, shield_skipped, fence_skipped) = first_allowed(
         &proposal.candidates,
         |c| rules.fence.is_some_and(|f| !f.contains(&c.next.pos_ned_m)),
-        |c| rules.stop_during_move(scan, pose, &c.next).is_some(),
+        |c| rules.refuses(scan, pose, &c.next),
     );
     Decision {
         action: chosen.map(|c| c.action),
@@ -383,6 +435,60 @@ mod tests {
             brake: Some(brake()),
             fence: None,
         }
+    }
+
+    #[test]
+    fn the_side_rule_refuses_a_way_that_passes_a_return_nearer_than_it_is() {
+        use qavoid_sitl::contract::geometry::Vec3;
+        // GIVEN a vehicle facing north, a post 1.5 m ahead-left at 60° (outside the 30° cone)
+        let pose = Pose {
+            pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
+            yaw_rad: 0.0,
+        };
+        let to = |n: f64, e: f64| Pose {
+            pos_ned_m: Vec3::new(n, e, -2.0),
+            yaw_rad: 0.0,
+        };
+        let post = scan(&[(60.0, 1.5)]);
+        let ahead = to(1.0, 0.0);
+        // THEN the cone lets the move 1 m north pass, the side rule at 1.5 m does not: the way
+        // passes the post at 1.5 sin 60° = 1.30 m
+        assert_eq!(shield_blocked(&post, &pose, &ahead, 1.2), None);
+        assert_eq!(side_blocked(&post, &pose, &ahead, 1.5), Some((1.5, 60.0)));
+        assert_eq!(side_blocked(&post, &pose, &ahead, 1.2), None);
+        // moving away (east, to the right) or turning in place is never refused
+        assert_eq!(side_blocked(&post, &pose, &to(0.0, 1.0), 1.5), None);
+        assert_eq!(side_blocked(&post, &pose, &turn_in_place(&pose), 1.5), None);
+        // a wall 1.0 m to the left, already nearer than the rule: along it (no nearer to it)
+        // is allowed, into it is not, and neither is passing a post on the way nearer than
+        // the wall is
+        let wall: Vec<(f64, f64)> = (-4..=4)
+            .map(|k| {
+                let north_m = k as f64 * 0.5;
+                (1f64.atan2(north_m).to_degrees(), north_m.hypot(1.0))
+            })
+            .collect();
+        let along = scan(&wall);
+        assert_eq!(side_blocked(&along, &pose, &ahead, 1.5), None);
+        assert!(side_blocked(&along, &pose, &to(0.7, -0.7), 1.5).is_some());
+        let mut with_post = wall.clone();
+        with_post.push((-30.0, 1.6));
+        assert_eq!(
+            side_blocked(&scan(&with_post), &pose, &ahead, 1.5),
+            Some((1.6, -30.0))
+        );
+        // and the decision rule skips the refused move for the next one
+        let rules = SafetyRules {
+            shield_distance_m: Some(1.2),
+            side_clearance_m: Some(1.5),
+            fence: None,
+        };
+        assert!(rules.refuses(&post, &pose, &ahead));
+        assert!(!SafetyRules {
+            side_clearance_m: None,
+            ..rules
+        }
+        .refuses(&post, &pose, &ahead));
     }
 
     #[test]

@@ -64,6 +64,7 @@ pub fn mission_config(autopilot: Profile) -> MissionConfig {
         shield: true,
         collision_distance_m: 1.2,
         shield_distance_m: 1.2,
+        side_clearance_m: None,
         fence: None,
         reach_pos_m: 0.15,
         reach_yaw_deg: 5.0,

@@ -490,6 +490,43 @@ fn goal_pictures_draw_the_flights_that_failed_first() {
 }
 
 #[test]
+fn the_shields_side_rule_keeps_goal_flights_out_of_the_collision_distance() {
+    let d = tempfile::tempdir().unwrap();
+    // GIVEN a goal table trained for 200 episodes, whose flights pass obstacles near
+    let table = train_briefly(d.path(), "goal", "configs/goal.toml", "200");
+    let fly = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--qtable",
+            table.to_str().unwrap(),
+            "--world",
+            "configs/worlds/paper.toml",
+            "--steps",
+            "100",
+            "--goals",
+            "12",
+            "--no-baselines",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let o = qavoid(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        (
+            j[0]["eq12_events"].as_u64().unwrap(),
+            j[0]["contacts"].as_u64().unwrap(),
+        )
+    };
+    // WHEN the same 12 pairs are flown with the shield's cone alone, and with its side rule
+    let (cone_eq12, _) = fly(&[]);
+    let (side_eq12, side_contacts) = fly(&["--shield-side-m", "1.5"]);
+    // THEN the cone lets some flights pass a return nearer than 1.2 m (eq. 12) beside the
+    // track, and the side rule none
+    assert!(cone_eq12 > 0, "the brief table should pass something near");
+    assert_eq!((side_eq12, side_contacts), (0, 0));
+}
+
+#[test]
 fn eval_flies_a_paper_a_design_and_a_goal_table_in_one_world_with_json() {
     let d = tempfile::tempdir().unwrap();
     // GIVEN a paper, a long-flight design and a goal table, each trained briefly by `train`

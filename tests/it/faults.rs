@@ -286,6 +286,40 @@ fn fly_refuses_a_bad_shield_distance_before_connecting() {
 }
 
 #[test]
+fn the_side_rule_is_refused_where_it_cannot_be_flown_naming_the_flag() {
+    // GIVEN side clearances that are no distance inside the 8 m lidar, or the shield off
+    for (extra, needle) in [
+        (vec!["--shield-side-m", "9"], "lidar"),
+        (vec!["--shield-side-m=-1"], "must be a finite distance"),
+        (vec!["--shield-side-m", "1.5", "--no-shield"], "--no-shield"),
+    ] {
+        // WHEN fly plans the flight THEN it refuses on the ground, naming the flag
+        let e = fly_refusal(&extra);
+        assert!(e.contains("--shield-side-m") && e.contains(needle), "{e}");
+    }
+    // GIVEN the paper table WHEN eval flies its random starts (not a suite, not goals) with
+    // the side rule THEN it says where the rule is flown
+    let (_, p) = paper_table();
+    let o = qavoid(&[
+        "eval",
+        "--qtable",
+        p.to_str().unwrap(),
+        "--starts",
+        "1",
+        "--shield",
+        "on",
+        "--shield-side-m",
+        "1.5",
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("--shield-side-m 1.5") && e.contains("--suite or --goals"),
+        "{e}"
+    );
+}
+
+#[test]
 fn fly_refuses_a_ground_clearance_it_cannot_fly_before_connecting() {
     // GIVEN a ground clearance at the flight's altitude, or not a distance
     for (value, needle) in [

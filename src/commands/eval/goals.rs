@@ -120,6 +120,8 @@ pub struct GoalsArgs<'a> {
     pub baselines: bool,
     /// The layout delivered to cruise tables (`None`: the one each was trained on).
     pub sensor: Option<&'a str>,
+    /// The shield's side rule for the pilots that fly the shield (`--shield-side-m`).
+    pub side_m: Option<f64>,
 }
 
 pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
@@ -135,6 +137,7 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
         ground_clearance_m,
         baselines,
         sensor,
+        side_m,
     } = a;
     let sensor = sensor
         .map(qavoid::flight::sense::sensor::SensorLayout::parse)
@@ -189,6 +192,7 @@ pub fn run(a: GoalsArgs) -> anyhow::Result<()> {
         pairs,
         seed,
         shield_m: cfg.reward.d_collision_m,
+        side_m,
         ground,
         max_decisions: max_decisions.unwrap_or(defaults.max_decisions),
         sensor,

@@ -26,6 +26,8 @@ pub struct SuiteArgs<'a> {
     pub baselines: bool,
     pub starts: Option<u32>,
     pub shield_m: Option<f64>,
+    /// The shield's side rule (`--shield-side-m`), with the shield on.
+    pub side_m: Option<f64>,
     pub fidelity: Option<qavoid::config::Fidelity>,
     pub json: bool,
     pub figure: Option<PathBuf>,
@@ -146,6 +148,7 @@ fn plan(a: &SuiteArgs) -> anyhow::Result<Plan> {
         max_budget: suite.max_budget(),
         seed: suite.seed,
         shield_m: a.shield_m,
+        side_m: a.side_m,
         fidelity: a.fidelity,
         keep: 6,
     };

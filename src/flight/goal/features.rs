@@ -102,6 +102,15 @@ impl GoalStateDesign {
     }
 
     /// The table row of an obstacle row and a goal digit.
+    /// The digit of the goal seen in a left-right mirror image: the bearing sector the other
+    /// way round (sector 0, ahead, stays), the distance bin the same (`training.mirror`).
+    pub fn mirror_digit(&self, digit: usize) -> usize {
+        let bins = self.distance_bins_m.len() + 1;
+        let (s, b) = (digit / bins, digit % bins);
+        let n = self.sectors as usize;
+        ((n - s % n) % n) * bins + b
+    }
+
     pub fn row(&self, obstacle_row: usize, goal_digit: usize) -> usize {
         obstacle_row * self.count() + goal_digit
     }
@@ -165,6 +174,35 @@ pub(crate) mod tests {
             }
         }
         assert!(seen.iter().all(|s| *s));
+    }
+
+    #[test]
+    fn a_mirrored_goal_digit_is_the_digit_of_the_mirrored_goal() {
+        // GIVEN goals all round a vehicle facing north-east, and their mirror images across
+        // its heading (the bearing's sign flipped)
+        for d in [
+            GoalStateDesign::default(),
+            GoalStateDesign {
+                sectors: 5,
+                distance_bins_m: vec![],
+            },
+        ] {
+            let p = pose(3.0, -2.0, 45.0);
+            for k in 0..72 {
+                let left = 1.3 + 5.0 * k as f64;
+                let mirror_of = |bearing_left_deg: f64, r: f64| {
+                    let ned = p.yaw_rad - bearing_left_deg.to_radians();
+                    PointNe::new(p.pos_ned_m.x + r * ned.cos(), p.pos_ned_m.y + r * ned.sin())
+                };
+                for r in [1.0, 5.0, 20.0] {
+                    let a = d.encode(&p, &mirror_of(left, r));
+                    let b = d.encode(&p, &mirror_of(-left, r));
+                    // THEN each is the other's mirror
+                    assert_eq!(d.mirror_digit(a), b, "{d:?} {left} {r}");
+                    assert_eq!(d.mirror_digit(b), a);
+                }
+            }
+        }
     }
 
     #[test]

@@ -28,6 +28,9 @@ pub struct MissionConfig {
     /// paper's collision distance by default; larger keeps a margin (docs/RESULTS.md, "Shield
     /// threshold"). Only the shield reads it; eq. 12 stays at `collision_distance_m`.
     pub shield_distance_m: f64,
+    /// The shield's side rule (`--shield-side-m`, [`crate::flight::safety::side_blocked`]): no
+    /// move may pass a return nearer than this in any direction; `None`: off.
+    pub side_clearance_m: Option<f64>,
     pub fence: Option<Fence>,
     /// A pose counts as reached within this, metres / degrees (0.15 m, 5°).
     pub reach_pos_m: f64,
@@ -45,6 +48,7 @@ impl MissionConfig {
         SafetyRules {
             shield_distance_m: self.shield.then_some(self.shield_distance_m),
             fence: self.fence,
+            side_clearance_m: self.side_clearance_m.filter(|_| self.shield),
         }
     }
 }

@@ -58,6 +58,7 @@ impl FlightSettings {
             shield: true,
             collision_distance_m: self.collision_distance_m,
             shield_distance_m: self.shield_distance_m,
+            side_clearance_m: None,
             fence,
             reach_pos_m: self.reach_pos_m,
             reach_yaw_deg: self.reach_yaw_deg,

@@ -88,6 +88,22 @@ impl ActionDesign {
         m
     }
 
+    /// The column a left-right mirror image of column `i` flies (the heading or turn the
+    /// other way; hold is hold), `None` when the design has no such column
+    /// ([`crate::flight::policy::spec::Design::mirror_check`]).
+    pub fn mirror_column(&self, i: usize) -> Option<usize> {
+        let same = |a: f64, b: f64| (a + b).abs() < 1e-9;
+        match *self.moves().get(i)? {
+            Move::Heading(h) => self.headings_deg.iter().position(|&g| same(g, h)),
+            Move::Turn(t) => self
+                .turns_in_place_deg
+                .iter()
+                .position(|&g| same(g, t))
+                .map(|k| self.headings_deg.len() + k),
+            Move::Hold => Some(i),
+        }
+    }
+
     /// Number of columns.
     pub fn count(&self) -> usize {
         self.headings_deg.len() + self.turns_in_place_deg.len() + self.hold as usize
@@ -195,6 +211,24 @@ impl ActionDesign {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mirror_columns_turn_the_other_way() {
+        let d = ActionDesign {
+            headings_deg: vec![0.0, 45.0, -45.0, 90.0, -90.0],
+            turns_in_place_deg: vec![-30.0, 30.0],
+            hold: true,
+            ..ActionDesign::default()
+        };
+        let m: Vec<_> = (0..d.count()).map(|i| d.mirror_column(i)).collect();
+        assert_eq!(m, [0, 2, 1, 4, 3, 6, 5, 7].map(Some));
+        assert_eq!(d.mirror_column(8), None);
+        let lopsided = ActionDesign {
+            headings_deg: vec![0.0, 30.0],
+            ..ActionDesign::default()
+        };
+        assert_eq!(lopsided.mirror_column(1), None);
+    }
 
     #[test]
     fn the_default_moves_exactly_as_the_papers_three_actions() {

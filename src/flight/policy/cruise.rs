@@ -246,6 +246,21 @@ impl CruiseDesign {
         }
     }
 
+    /// The column a left-right mirror image of column `i` flies: the heading change the other
+    /// way at the same speed; `None` when the design has no such heading.
+    pub fn mirror_column(&self, i: usize) -> Option<usize> {
+        let h = self.headings_deg.len();
+        if i >= self.count() || h == 0 {
+            return None;
+        }
+        let want = -self.headings_deg[i % h];
+        let j = self
+            .headings_deg
+            .iter()
+            .position(|&g| (g - want).abs() < 1e-9)?;
+        Some(i - i % h + j)
+    }
+
     /// `(heading change left-positive degrees, speed m/s)` of column `i` (out of range: the
     /// first heading at the slowest speed; the clearance's columns: at the top speed).
     pub fn column(&self, i: usize) -> (f64, f64) {

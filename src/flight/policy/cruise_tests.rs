@@ -49,6 +49,21 @@ fn clearance_columns_are_headings_offered_fastest_first() {
 }
 
 #[test]
+fn a_mirror_column_turns_the_other_way_at_the_same_speed() {
+    let d = design();
+    let m: Vec<_> = (0..d.count()).map(|i| d.mirror_column(i)).collect();
+    assert_eq!(m, [0, 2, 1, 3, 5, 4].map(Some));
+    for (i, mirror) in m.iter().enumerate() {
+        let (h, v) = d.column(i);
+        assert_eq!(d.column(mirror.unwrap()), (-h, v));
+    }
+    assert_eq!(d.mirror_column(6), None);
+    let mut lopsided = design();
+    lopsided.headings_deg = vec![0.0, 20.0];
+    assert_eq!(lopsided.mirror_column(3), None);
+}
+
+#[test]
 fn columns_are_headings_at_each_speed_and_commands_turn_left_positive() {
     let d = design();
     assert_eq!(d.count(), 6);

@@ -369,7 +369,7 @@ mod tests {
         };
         let shield = SafetyRules {
             shield_distance_m: Some(1.5),
-            fence: None,
+            ..SafetyRules::NONE
         };
         // something 1 m dead ahead: forward is blocked at 1.5 m, +90 (left) is next
         let scan = Scan {

@@ -130,6 +130,50 @@ impl Design {
         }
     }
 
+    /// The row of the left-right mirror image of the scene behind `row` (`training.mirror`,
+    /// issue 21): the obstacle state's, the memory's and the goal's digits each mirrored
+    /// ([`StateDesign::mirror_row`]).
+    pub fn mirror_row(&self, row: usize) -> usize {
+        let g = self.goal.as_ref().map_or(1, |g| g.count());
+        let (obstacle, goal) = (row / g, row % g);
+        let m = self.memory.count();
+        let (state, memory) = (obstacle / m, obstacle % m);
+        let obstacle = self.memory.row(
+            self.state.mirror_row(state),
+            self.memory.mirror_digit(memory),
+        );
+        match &self.goal {
+            None => obstacle,
+            Some(d) => d.row(obstacle, d.mirror_digit(goal)),
+        }
+    }
+
+    /// The column flying the mirror image of column `i`; `None` if there is none.
+    pub fn mirror_column(&self, i: usize) -> Option<usize> {
+        match &self.cruise {
+            Some(c) => c.mirror_column(i),
+            None => self.actions.mirror_column(i),
+        }
+    }
+
+    /// Whether the design can learn from mirror images: every column has its mirror (a
+    /// heading of +30° needs one of -30°). The error names the first that has not.
+    pub fn mirror_check(&self, path: &Path, field: &str) -> Result<(), ConfigError> {
+        let missing = (0..self.columns()).find(|&i| self.mirror_column(i).is_none());
+        qavoid_sitl::contract::config::Check::new(path).require(
+            missing.is_none(),
+            field,
+            true,
+            &format!(
+                "learning from mirror images needs every move's mirror image, but column {} \
+                 (`{}`) has none: add the heading the other way to the design's headings, or \
+                 set {field} = false",
+                missing.unwrap_or(0),
+                self.column_name(missing.unwrap_or(0))
+            ),
+        )
+    }
+
     /// Rows before a goal's digit: the obstacle state's times its memory digits.
     pub fn obstacle_rows(&self) -> usize {
         self.state.count() * self.memory.count()

@@ -96,6 +96,18 @@ impl MemoryDesign {
         obstacle_row * self.count() + digit
     }
 
+    /// The digit a left-right mirror image of the previous decision would leave: the turn the
+    /// other way, the trend the same (`training.mirror`, [`crate::flight::sense::state::StateDesign::mirror_row`]).
+    pub fn mirror_digit(&self, digit: usize) -> usize {
+        let (turn, trend) = (digit / self.trends(), digit % self.trends());
+        let turn = if self.previous_turn {
+            4 - turn.min(4)
+        } else {
+            turn
+        };
+        turn * self.trends() + trend
+    }
+
     /// A memory digit in words (` t:L45 n:nearer`), empty when off.
     pub fn describe(&self, digit: usize) -> String {
         let mut out = String::new();
@@ -209,6 +221,26 @@ mod tests {
         assert_eq!(d.describe(r.digit(&d, &s, &pose(20.0, 0.5, 0.0))), " t:0");
         r.forget();
         assert_eq!(d.describe(r.digit(&d, &s, &pose(20.0, 0.5, 90.0))), " t:0");
+    }
+
+    #[test]
+    fn a_mirrored_memory_turns_the_other_way_and_keeps_its_trend() {
+        let d = MemoryDesign {
+            previous_turn: true,
+            nearest_trend_m: 0.25,
+            trend_within_m: 3.0,
+        };
+        let words = |digit| d.describe(d.mirror_digit(digit));
+        for digit in 0..d.count() {
+            let w = d.describe(digit);
+            let want = w.replace('L', "x").replace('R', "L").replace('x', "R");
+            assert_eq!(words(digit), want);
+        }
+        let trend_only = MemoryDesign {
+            nearest_trend_m: 0.25,
+            ..MemoryDesign::default()
+        };
+        assert!((0..3).all(|g| trend_only.mirror_digit(g) == g));
     }
 
     #[test]

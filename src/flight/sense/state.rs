@@ -240,6 +240,70 @@ impl SectorState {
     }
 }
 
+impl StateDesign {
+    /// The row a left-right mirror image of the scene behind `row` would be read as (issue
+    /// 21: training learns each transition and its mirror image, `training.mirror`). The
+    /// paper's state swaps its left and right digits; a sector state reverses its zones
+    /// (the rear stays), swaps the nearest return's side and mirrors its bearing sector. Exact
+    /// up to a beam on a zone edge, which mirrors into the neighbouring zone's edge.
+    pub fn mirror_row(&self, row: usize) -> usize {
+        match self {
+            StateDesign::Paper(_) => {
+                let Some(s) = crate::flight::sense::perception::State::from_index(row) else {
+                    return row;
+                };
+                crate::flight::sense::perception::State {
+                    x1: s.x2,
+                    x2: s.x1,
+                    x3: s.x4,
+                    x4: s.x3,
+                }
+                .index()
+            }
+            StateDesign::Sectors(s) => s.mirror_row(row),
+        }
+    }
+}
+
+impl SectorState {
+    /// [`StateDesign::mirror_row`] of a sector state (the layout of [`StateEncoder::encode`]).
+    fn mirror_row(&self, row: usize) -> usize {
+        let mut r = row;
+        let near_n = self.near_bins_m.len() + 1;
+        let near = r % near_n;
+        r /= near_n;
+        let bearing_n = self.nearest_bearing as usize + 1;
+        let mut bearing = r % bearing_n;
+        r /= bearing_n;
+        if bearing > 0 {
+            let n = self.nearest_bearing as usize;
+            bearing = 1 + (n - (bearing - 1)) % n;
+        }
+        let mut side = 0;
+        if self.nearest_side {
+            side = [0, 2, 1][r % 3];
+            r /= 3;
+        }
+        let values = self.bins_m.len() + 1;
+        // digits most significant first: zones 0..zones (0 = the rightmost), then the rear
+        let mut digits: Vec<usize> = (0..self.digits())
+            .map(|_| {
+                let v = r % values;
+                r /= values;
+                v
+            })
+            .collect();
+        digits.reverse();
+        digits[..self.zones as usize].reverse();
+        let mut out = digits.iter().fold(0, |acc, d| acc * values + d);
+        if self.nearest_side {
+            out = out * 3 + side;
+        }
+        out = out * bearing_n + bearing;
+        out * near_n + near
+    }
+}
+
 /// Turns scans into rows for one design, caching the zone of each beam of the last layout
 /// seen (the simulator's 360 beams, 72 OBSTACLE_DISTANCE sectors, 8 DISTANCE_SENSOR ones).
 #[derive(Debug, Clone)]
@@ -509,6 +573,48 @@ mod tests {
             max_range_m: 8.0,
         };
         assert_eq!(e.encode(&eight), a);
+    }
+
+    #[test]
+    fn a_mirrored_row_is_the_row_of_the_mirrored_scan() {
+        // GIVEN scans with returns off every zone edge, and their left-right mirror images
+        let mirrored = |r: &[(f64, f64)]| r.iter().map(|&(g, d)| (-g, d)).collect::<Vec<_>>();
+        let scenes: [&[(f64, f64)]; 5] = [
+            &[],
+            &[(80.0, 1.0), (-50.0, 3.5)],
+            &[(12.0, 1.5), (170.0, 2.5)],
+            &[(-100.0, 0.8), (33.0, 2.9), (-7.0, 4.5)],
+            &[(-160.0, 1.3), (62.0, 1.9)],
+        ];
+        let mut full = SectorState {
+            fov_deg: 180.0,
+            zones: 6,
+            bins_m: vec![1.8, 3.0],
+            rear: true,
+            nearest_side: true,
+            nearest_bearing: 8,
+            near_bins_m: vec![1.4],
+        };
+        for d in [
+            StateDesign::default(),
+            sectors(6, 180.0, true, true),
+            StateDesign::Sectors(full.clone()),
+            {
+                full.nearest_bearing = 0;
+                full.rear = false;
+                StateDesign::Sectors(full.clone())
+            },
+        ] {
+            let mut e = StateEncoder::new(&d);
+            for r in scenes {
+                let (a, b) = (e.encode(&scan(r)), e.encode(&scan(&mirrored(r))));
+                // THEN each is the other's mirror, and mirroring twice is the row itself
+                assert_eq!(d.mirror_row(a), b, "{d:?} {r:?}");
+                assert_eq!(d.mirror_row(b), a);
+                assert_eq!(d.mirror_row(d.mirror_row(a)), a);
+            }
+            assert!((0..d.count()).all(|r| d.mirror_row(r) < d.count()));
+        }
     }
 
     #[test]

@@ -122,6 +122,8 @@ pub struct GoalEvalOptions {
     pub max_distance_m: f64,
     /// The shield's threshold when the pilot uses it, metres.
     pub shield_m: f64,
+    /// The shield's side rule when the pilot uses the shield (`--shield-side-m`), metres.
+    pub side_m: Option<f64>,
     pub follow: FollowConfig,
     /// Decisions at most per flight (on top of the watchdog).
     pub max_decisions: u32,
@@ -140,6 +142,7 @@ impl Default for GoalEvalOptions {
             min_distance_m: 10.0,
             max_distance_m: 40.0,
             shield_m: 1.2,
+            side_m: None,
             follow: FollowConfig::default(),
             max_decisions: 300,
             ground: Some(GroundFilter::default()),
@@ -307,6 +310,7 @@ pub fn fly_goals(
     let rules = SafetyRules {
         shield_distance_m: kind.shield().then_some(opts.shield_m),
         fence: Some(crate::offline::env::fence_of(&world.bounds)),
+        side_clearance_m: opts.side_m.filter(|_| kind.shield()),
     };
     let vfh = VfhConfig {
         safety_radius_m: opts.shield_m + 0.3,

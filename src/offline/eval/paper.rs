@@ -238,7 +238,7 @@ pub fn evaluate_shielded(
     // No fence: the world's bounds are left to eq. 12 and contact, as in training.
     let rules = SafetyRules {
         shield_distance_m,
-        fence: None,
+        ..SafetyRules::NONE
     };
     let world = world_of(table, world)?;
     let mut cfg = crate::offline::provenance::paper_config(&table.meta)?;

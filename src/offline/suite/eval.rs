@@ -87,6 +87,8 @@ pub struct SuiteOptions {
     pub seed: u64,
     /// The shield's threshold (`None`: off).
     pub shield_m: Option<f64>,
+    /// The shield's side rule while the shield is on (`--shield-side-m`), metres.
+    pub side_m: Option<f64>,
     /// Override the table's fidelity.
     pub fidelity: Option<Fidelity>,
     /// Trajectories kept per world for pictures.
@@ -156,6 +158,7 @@ pub fn fly_world(
     let rules = SafetyRules {
         shield_distance_m: opts.shield_m,
         fence: None,
+        side_clearance_m: opts.side_m.filter(|_| opts.shield_m.is_some()),
     };
     let mut out = WorldFlights {
         flights: Vec::with_capacity(opts.starts as usize),

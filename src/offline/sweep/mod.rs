@@ -402,6 +402,7 @@ impl LoadedGrid {
                 max_budget: suite.max_budget(),
                 seed: mix_seed(suite.seed, w as u64),
                 shield_m: None,
+                side_m: None,
                 fidelity: None,
                 keep: 0,
             };

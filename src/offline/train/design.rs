@@ -201,7 +201,7 @@ impl<'a> DecisionEpisodes<'a> {
             policy: DesignPolicy::new(table),
             rules: SafetyRules {
                 shield_distance_m: config.training_shield_m,
-                fence: None,
+                ..SafetyRules::NONE
             },
             fidelity: config.sim.fidelity,
             goal: config.goal.clone(),
@@ -521,6 +521,51 @@ mod tests {
         let mut o2 = o.clone();
         o2.seed = 6;
         assert_ne!(train(&o2, &mut |_| {}).unwrap().table, a.table);
+    }
+
+    #[test]
+    fn mirror_training_learns_each_move_as_its_mirror_image_too() {
+        // GIVEN a goal design with every mirrored digit (zones, side, turn memory, goal)
+        let text = format!(
+            "[design.state]\nkind = \"sectors\"\nfov_deg = 180.0\nzones = 4\nbins_m = [2.0]\n\
+             nearest_side = true\n[design.memory]\nprevious_turn = true\n\
+             [design.actions]\nheadings_deg = [0.0, 45.0, -45.0]\n\
+             [design.goal]\nsectors = 8\ndistance_bins_m = [3.0]\n[goal]\n\
+             [training]\nepisodes = 40\nmax_steps = 40\nmirror = true\n\
+             [sim]\nfidelity = \"kinematic\"\n{FOREST}"
+        );
+        let mirrored = train(&opts(&text), &mut |_| {}).unwrap().table;
+        let flown = train(&opts(&text.replace("mirror = true", "")), &mut |_| {})
+            .unwrap()
+            .table;
+        // THEN every (row, move) was learned as often as its mirror image, and more rows hold
+        // values than flying alone filled
+        let d = mirrored.design().clone();
+        for r in 0..mirrored.states() {
+            for a in 0..mirrored.actions() {
+                let m = d.mirror_column(a).unwrap();
+                assert_eq!(
+                    mirrored.visits(r)[a],
+                    mirrored.visits(d.mirror_row(r))[m],
+                    "row {r} col {a}"
+                );
+            }
+        }
+        assert!(
+            mirrored.visited_states() > flown.visited_states(),
+            "{} vs {}",
+            mirrored.visited_states(),
+            flown.visited_states()
+        );
+        // and a design whose moves are not symmetric is refused by the field's name
+        let p = Path::new("lopsided.toml");
+        let text = text.replace("[0.0, 45.0, -45.0]", "[0.0, 45.0, -30.0]");
+        let config: LongFlightConfig = qavoid_sitl::contract::config::parse_toml(&text, p).unwrap();
+        let e = config.validate(p).unwrap_err().to_string();
+        assert!(
+            e.contains("training.mirror") && e.contains("h+45") && e.contains("lopsided.toml"),
+            "{e}"
+        );
     }
 
     #[test]

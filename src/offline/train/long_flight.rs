@@ -146,6 +146,9 @@ impl LongFlightConfig {
         if let Some(m) = self.training_shield_m {
             c.range("training_shield_m", m, 0.01, 100.0)?;
         }
+        if self.training.mirror {
+            self.design.mirror_check(path, "training.mirror")?;
+        }
         if let Some(t) = &self.cruise {
             t.validate(path, "cruise")?;
             c.require(

@@ -63,6 +63,39 @@ pub fn epsilon_greedy(
     pick(cols, |i| allowed(i) && row[i] == best, rng)
 }
 
+/// Each row's and column's left-right mirror image in one design (`training.mirror`), read
+/// once from [`crate::flight::policy::spec::Design::mirror_row`] and `mirror_column`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mirror {
+    rows: Vec<u32>,
+    cols: Vec<usize>,
+}
+
+impl Mirror {
+    /// The mirror of `design`; `None` when a column has no mirror image (config validation
+    /// refuses `training.mirror` then: [`crate::flight::policy::spec::Design::mirror_check`]).
+    pub fn of(design: &crate::flight::policy::spec::Design) -> Option<Self> {
+        let cols = (0..design.columns())
+            .map(|i| design.mirror_column(i))
+            .collect::<Option<Vec<_>>>()?;
+        let rows = (0..design.rows())
+            .map(|r| design.mirror_row(r) as u32)
+            .collect();
+        Some(Self { rows, cols })
+    }
+
+    /// The mirror image of the transition `(s, a) -> s_next`; `None` when it is the
+    /// transition itself (a symmetric scene flown straight: learned once, not twice).
+    fn of_transition(&self, s: usize, a: usize, s_next: usize) -> Option<(usize, usize, usize)> {
+        let m = (
+            *self.rows.get(s)? as usize,
+            *self.cols.get(a)?,
+            *self.rows.get(s_next)? as usize,
+        );
+        (m != (s, a, s_next)).then_some(m)
+    }
+}
+
 /// The learner: ε, the training config and the Section V memory. The table it learns is the
 /// episode source's (the policy being trained flies it), handed in at each call.
 #[derive(Debug, Clone)]
@@ -73,6 +106,8 @@ pub struct QLearner {
     /// `forbidden[s * cols + a]`: `a` led to a collision from `s` (kept even when the option is
     /// off, so reports can count it).
     forbidden: Vec<bool>,
+    /// With `training.mirror`: every update and collision is learned again mirrored.
+    mirror: Option<Mirror>,
 }
 
 impl QLearner {
@@ -83,12 +118,23 @@ impl QLearner {
             cfg: cfg.clone(),
             cols,
             forbidden: vec![false; rows * cols],
+            mirror: None,
         }
     }
 
-    /// A learner for `table`'s shape.
+    /// A learner for `table`'s shape (and, with `training.mirror`, its design's mirror).
     pub fn for_table(cfg: &TrainingConfig, table: &DesignTable) -> Self {
-        Self::new(cfg, table.states(), table.actions())
+        let mut l = Self::new(cfg, table.states(), table.actions());
+        if cfg.mirror {
+            l.mirror = Mirror::of(table.design());
+            if l.mirror.is_none() {
+                tracing::warn!(
+                    "training.mirror: a column of the design has no mirror image; learning \
+                     from the flown transitions only"
+                );
+            }
+        }
+        l
     }
 
     /// ε for the current episode.
@@ -110,8 +156,28 @@ impl QLearner {
         epsilon_greedy(table.row(s), self.epsilon, self.allowed(s), rng)
     }
 
-    /// Eq. 1 for one transition of `table`; counts the visit.
+    /// Eq. 1 for one transition of `table` (and its mirror image, with `training.mirror`);
+    /// counts the visit.
     pub fn update(
+        &self,
+        table: &mut DesignTable,
+        s: usize,
+        a: usize,
+        r: f64,
+        s_next: usize,
+        terminal: bool,
+    ) {
+        self.update_one(table, s, a, r, s_next, terminal);
+        if let Some((ms, ma, mn)) = self
+            .mirror
+            .as_ref()
+            .and_then(|m| m.of_transition(s, a, s_next))
+        {
+            self.update_one(table, ms, ma, r, mn, terminal);
+        }
+    }
+
+    fn update_one(
         &self,
         table: &mut DesignTable,
         s: usize,
@@ -136,6 +202,9 @@ impl QLearner {
     /// Marks `a` as having crashed from `s` (Section V).
     pub fn record_collision(&mut self, s: usize, a: usize) {
         self.forbidden[s * self.cols + a] = true;
+        if let Some((ms, ma, _)) = self.mirror.as_ref().and_then(|m| m.of_transition(s, a, s)) {
+            self.forbidden[ms * self.cols + ma] = true;
+        }
     }
 
     /// Number of (state, action) pairs that crashed at least once.
@@ -181,6 +250,51 @@ mod tests {
         assert_eq!(t.visits(5), &[0, 1, 0]);
         l.update(&mut t, 5, 0, -100.0, 9, true);
         assert_eq!(t.q(5, 0), -50.0);
+    }
+
+    #[test]
+    fn a_mirror_learner_learns_the_mirror_image_once_and_its_collisions_too() {
+        // GIVEN the paper design (its left and right digits and turns swap) and a mirror learner
+        use crate::flight::sense::perception::State;
+        let cfg = TrainingConfig {
+            mirror: true,
+            ..TrainingConfig::default()
+        };
+        let mut t = table();
+        let mut l = QLearner::for_table(&cfg, &t);
+        let s = State {
+            x1: 0,
+            x2: 2,
+            x3: 3,
+            x4: 1,
+        };
+        let m = State {
+            x1: 2,
+            x2: 0,
+            x3: 1,
+            x4: 3,
+        };
+        let (s, m) = (s.index(), m.index());
+        // WHEN the left turn (column 1) is learned from s
+        l.update(&mut t, s, 1, 0.2, s, false);
+        // THEN the right turn (column 2) is learned from the mirror row, bootstrapping there
+        assert!((t.q(s, 1) - 0.1).abs() < 1e-12);
+        assert!((t.q(m, 2) - 0.1).abs() < 1e-12);
+        assert_eq!((t.visits(s), t.visits(m)), (&[0, 1, 0][..], &[0, 0, 1][..]));
+        // a symmetric row flown straight to itself is learned once, not twice
+        let sym = State {
+            x1: 1,
+            x2: 1,
+            x3: 2,
+            x4: 2,
+        }
+        .index();
+        l.update(&mut t, sym, 0, 0.2, sym, false);
+        assert_eq!(t.visits(sym), &[1, 0, 0]);
+        // and a crash is forbidden in the mirror image as well
+        l.record_collision(s, 1);
+        assert_eq!(l.collided_pairs(), 2);
+        assert!(l.forbidden[m * 3 + 2]);
     }
 
     #[test]
