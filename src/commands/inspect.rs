@@ -100,17 +100,18 @@ pub fn render_design(t: &DesignTable) -> String {
     let mirrored = qavoid::offline::provenance::design_config(m).is_ok_and(|c| c.training.mirror);
     let mut s = format!(
         "Q-table (design): {}
-{} states x {} actions, seed {}, {} episodes{}, {} fidelity, \
+{} states x {} actions, seed {}, {} episodes{}{}, {} fidelity, \
          trained on {} world(s)\nrow state | {}\n",
         d.summary(),
         t.states(),
         t.actions(),
         m.seed,
         m.episodes,
-        match (m.interrupted, mirrored) {
-            (true, _) => " (interrupted)",
-            (false, true) => " (each move learned with its mirror image too)",
-            (false, false) => "",
+        if m.interrupted { " (interrupted)" } else { "" },
+        if mirrored {
+            " (each move learned with its mirror image too)"
+        } else {
+            ""
         },
         qavoid::offline::provenance::design_config(m)
             .map(|c| format!("{:?}", c.sim.fidelity))

@@ -490,6 +490,45 @@ fn goal_pictures_draw_the_flights_that_failed_first() {
 }
 
 #[test]
+fn a_table_trained_with_mirror_images_says_so_and_a_lopsided_design_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    // GIVEN the long-flight config (generated worlds only) with `mirror = true` in [training]
+    let text = std::fs::read_to_string("configs/long-flight.toml").unwrap();
+    assert!(text.contains("\n[training]\n"));
+    let mirrored = text.replace("\n[training]\n", "\n[training]\nmirror = true\n");
+    let cfg = d.path().join("mirror.toml");
+    std::fs::write(&cfg, &mirrored).unwrap();
+    // WHEN it trains and the table is inspected THEN inspect says how it learned
+    let table = train_briefly(d.path(), "mirror", cfg.to_str().unwrap(), "5");
+    let o = qavoid(&["inspect", "--qtable", table.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("learned with its mirror image too"), "{out}");
+    // AND a design whose moves have no mirror image is refused, naming the file, the field
+    // and the move
+    let lopsided = d.path().join("lopsided.toml");
+    let one_sided = mirrored.replace(
+        "[0.0, 45.0, -45.0, 90.0, -90.0]",
+        "[0.0, 45.0, -45.0, 90.0]",
+    );
+    assert_ne!(one_sided, mirrored);
+    std::fs::write(&lopsided, one_sided).unwrap();
+    let o = qavoid(&[
+        "train",
+        "--config",
+        lopsided.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("training.mirror") && e.contains("h+90") && e.contains("lopsided.toml"),
+        "{e}"
+    );
+}
+
+#[test]
 fn the_shields_side_rule_keeps_goal_flights_out_of_the_collision_distance() {
     let d = tempfile::tempdir().unwrap();
     // GIVEN a goal table trained for 200 episodes, whose flights pass obstacles near

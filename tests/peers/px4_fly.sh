@@ -21,7 +21,11 @@
 # (std) against SIH's truth while SIH's GPS velocity errs by 0.06-0.08 m/s (docs/SITL.md,
 # "Against real PX4"); with the 1.2 m threshold the goal table's moves end 1.0-1.1 m from a
 # post and PX4's straying took it to 0.57 m of one; with 2.0 m three of four goal flights in one
-# session passed the first post at 0.85-0.92 m (docs/SITL.md).
+# session passed the first post at 0.85-0.92 m (docs/SITL.md). The threshold's cone looks only
+# ±30° ahead: with it alone one goal flight at 2.5 m passed a post beside its track at 0.71 m,
+# so the stop-and-go flights also fly the shield's side rule (--shield-side-m 1.5: no move's way
+# passes any return nearer than that unless it is that near already; the cruise table's brake
+# keeps its own corridor).
 # Usage: tests/peers/px4_fly.sh   (QAVOID_BIN=path to use a built qavoid; KEEP_DIR=dir keeps the
 # tables, PX4 logs and flight logs; PX4_SPEED=X another speed factor)
 NAME="px4 flights"
@@ -30,6 +34,7 @@ WORLD=tests/peers/px4_world.toml
 SPAWN=-6,6
 CLEARANCE_M=0.9
 SHIELD_M=${SHIELD_M:-2.5}
+SIDE_M=${SIDE_M:-1.5}
 
 say "training the goal table (configs/goal.toml, seed 1), the cruise table (configs/cruise.toml, seed 1) and the long-flight design (seed 1)"
 timeout 300 "$BIN" train --config configs/goal.toml --out "$WORK/goal" -q >"$WORK/goal-train.log" 2>&1 \
@@ -83,11 +88,11 @@ judge() { # judge NAME [check args...]
     --clearance-m "$CLEARANCE_M" "$@" || fail "$name: the flight check (above)"
 }
 
-flight goal --qtable "$WORK/goal/seed-1/qtable.json" --goal 14,0
+flight goal --qtable "$WORK/goal/seed-1/qtable.json" --goal 14,0 --shield-side-m "$SIDE_M"
 judge goal --goal=14,0 --min-path-m 10
 flight cruise --qtable "$WORK/cruise/seed-1/qtable.json" --goal 14,0
 judge cruise --goal=14,0 --min-path-m 10
-flight wander --qtable "$WORK/long/seed-1/qtable.json" --steps 30
+flight wander --qtable "$WORK/long/seed-1/qtable.json" --steps 30 --shield-side-m "$SIDE_M"
 judge wander --min-path-m 5
 
 upload_mission() {
@@ -97,7 +102,7 @@ upload_mission() {
     || { cat "$WORK/mavsdk.log" >&2; tail -30 "$PX4_RUN.log" >&2; fail "mission: the MAVSDK upload failed"; }
   grep PASS "$WORK/mavsdk.log"
 }
-BEFORE_FLY=upload_mission flight mission --qtable "$WORK/goal/seed-1/qtable.json" --mission
+BEFORE_FLY=upload_mission flight mission --qtable "$WORK/goal/seed-1/qtable.json" --mission --shield-side-m "$SIDE_M"
 grep -q "downloaded the autopilot's mission" "$WORK/mission.err" || fail "mission: the companion did not download PX4's mission"
 grep -Eq "waypoints reached ([0-9]+)/\1," "$WORK/mission.out" || fail "mission: not every waypoint reached"
 judge mission --goal=14,0 --min-path-m 10
