@@ -111,15 +111,10 @@ pub struct Args {
     /// (flights-<NAME>.png beside the survival picture).
     #[arg(long, value_name = "NAME")]
     pub map_world: Option<String>,
-    /// With --suite: fly only the worlds of this `family` (each from its own starts, as in the
-    /// whole suite: a table left out of a family flown as the leave-one-family-out sweep
-    /// flies it, e.g. an ensemble of its seeds).
-    #[arg(
-        long,
-        value_name = "FAMILY",
-        requires = "suite",
-        conflicts_with = "goals"
-    )]
+    /// With --suite: fly only the worlds of this `family` (each from its own starts, or with
+    /// --goals its own pairs, as in the whole suite: a table left out of a family flown as the
+    /// leave-one-family-out sweep flies it, e.g. an ensemble of its seeds).
+    #[arg(long, value_name = "FAMILY", requires = "suite")]
     pub family: Option<String>,
     /// Fly N random start/goal pairs per suite world (with --suite) or in --world (goals
     /// 10-40 m away) with every goal pilot instead (straight, straight + shield, VFH, the
@@ -212,7 +207,12 @@ fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
         .into());
     }
     if let Some(n) = args.goals {
-        return goals::run(goals_args(args, goals::Worlds::Suite(suite_path), n));
+        let family = args.family.as_deref();
+        return goals::run(goals_args(
+            args,
+            goals::Worlds::Suite(suite_path, family),
+            n,
+        ));
     }
     let shield_m = match (args.shield == OnOff::On, args.shield_distance_m) {
         (true, Some(m)) => Some(m),

@@ -529,6 +529,49 @@ fn a_table_trained_with_mirror_images_says_so_and_a_lopsided_design_is_refused()
 }
 
 #[test]
+fn goal_pairs_of_one_family_are_the_pairs_the_whole_suite_flies_there() {
+    let d = tempfile::tempdir().unwrap();
+    // GIVEN a goal table trained briefly, and the families suite
+    let table = train_briefly(d.path(), "goal", "configs/goal.toml", "20");
+    let fly = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--qtable",
+            table.to_str().unwrap(),
+            "--suite",
+            "configs/suites/families.toml",
+            "--steps",
+            "40",
+            "--goals",
+            "2",
+            "--no-baselines",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let o = qavoid(&args);
+        (o.status.code(), stderr(&o), o.stdout)
+    };
+    // WHEN the walls family alone is flown, and the whole suite
+    let (code, e, walls) = fly(&["--family", "walls"]);
+    assert_eq!(code, Some(0), "{e}");
+    let (code, e, all) = fly(&[]);
+    assert_eq!(code, Some(0), "{e}");
+    // THEN the family's rows are the whole suite's rows of its worlds, and only those
+    let rows = |b: &[u8]| serde_json::from_slice::<Vec<serde_json::Value>>(b).unwrap();
+    let walls = rows(&walls);
+    let of_walls: Vec<_> = rows(&all)
+        .into_iter()
+        .filter(|r| r["world"].as_str().unwrap().starts_with("walls-"))
+        .collect();
+    assert_eq!(walls.len(), 2, "{walls:?}");
+    assert_eq!(walls, of_walls);
+    // AND a family the suite does not hold is refused by name
+    let (code, e, _) = fly(&["--family", "moon"]);
+    assert_eq!(code, Some(2), "{e}");
+    assert!(e.contains("--family moon"), "{e}");
+}
+
+#[test]
 fn the_shields_side_rule_keeps_goal_flights_out_of_the_collision_distance() {
     let d = tempfile::tempdir().unwrap();
     // GIVEN a goal table trained for 200 episodes, whose flights pass obstacles near

@@ -78,7 +78,9 @@ type NamedWorld = (String, Arc<World>);
 
 /// Where the pairs are flown: every world of a suite file, or one world file.
 pub enum Worlds<'a> {
-    Suite(&'a Path),
+    /// A suite's worlds, or only those of one family (`--family`; each world's pairs are drawn
+    /// from the seed and the world alone, so they are the pairs the whole suite flies there).
+    Suite(&'a Path, Option<&'a str>),
     One(&'a Path),
 }
 
@@ -86,13 +88,24 @@ impl Worlds<'_> {
     /// The worlds (name, built world) and the name the report goes under.
     fn load(&self) -> anyhow::Result<(String, Vec<NamedWorld>)> {
         match self {
-            Worlds::Suite(path) => {
+            Worlds::Suite(path, family) => {
                 let sf = Suite::load(path)?;
                 let mut worlds = Vec::new();
                 for w in &sf.suite.worlds {
-                    worlds.push((w.name.clone(), Arc::new(w.build(&sf.path)?)));
+                    if family.is_none_or(|f| w.family.as_deref() == Some(f)) {
+                        worlds.push((w.name.clone(), Arc::new(w.build(&sf.path)?)));
+                    }
                 }
-                Ok((format!("suite `{}`", sf.suite.name), worlds))
+                if let (Some(f), true) = (family, worlds.is_empty()) {
+                    return Err(InputError(format!(
+                        "--family {f}: no world of suite `{}` ({}) is of that family",
+                        sf.suite.name,
+                        path.display()
+                    ))
+                    .into());
+                }
+                let only = family.map_or(String::new(), |f| format!(", family `{f}`"));
+                Ok((format!("suite `{}`{only}", sf.suite.name), worlds))
             }
             Worlds::One(path) => {
                 let w = World::load(path)?;
