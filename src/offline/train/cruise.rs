@@ -32,6 +32,7 @@ use crate::offline::record::EpisodeLog;
 use crate::offline::train::design::{
     first_goal, DesignTrainError, DesignTrainOptions, DesignTrainReport,
 };
+use crate::offline::train::qlearning::Mirror;
 use crate::offline::train::qlearning::{epsilon_greedy, next_epsilon, updated_q};
 use crate::offline::view::SensorView;
 
@@ -132,6 +133,10 @@ pub fn train(
     let mut names = Vec::new();
     let mut view = ground_view(&policy);
     let rules = cruise_rules(&policy);
+    let mirror = t
+        .mirror
+        .then(|| Mirror::of(policy.table.design()))
+        .flatten();
     let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(opts.seed, u64::MAX - 2));
     let mut epsilon = t.epsilon0;
     let mut log = Vec::with_capacity((episodes as usize).min(1 << 16));
@@ -175,6 +180,7 @@ pub fn train(
                 ep,
                 epsilon,
                 max_steps: t.max_steps,
+                mirror: mirror.as_ref(),
             },
             &mut rng,
         )?;
@@ -197,10 +203,12 @@ pub fn train(
 }
 
 /// Which episode, at which ε, for how many decisions.
-struct EpisodeArgs {
+struct EpisodeArgs<'a> {
     ep: u32,
     epsilon: f64,
     max_steps: u32,
+    /// With `training.mirror`: each update is learned again as its mirror image.
+    mirror: Option<&'a Mirror>,
 }
 
 /// A training goal from `at` in `env`'s world by the one rule goals are drawn by.
@@ -317,18 +325,33 @@ fn episode(
         };
         let terminal = st.contact || st.arrived;
         let tab = &mut policy.table;
-        let target = tab.max_q(next.row);
-        let learn = |tab: &mut DesignTable, col: usize, reward: f64| {
-            let q = updated_q(tab.q(s, col), reward, target, terminal, t.alpha, t.gamma);
-            tab.set(s, col, q);
-            tab.visit(s, col);
-        };
         let flown = d.action.map(|c| c.index);
-        if let Some(col) = flown {
-            learn(tab, col, reward);
-        }
-        if flown != Some(pick) {
-            learn(tab, pick, reward - r.override_cost);
+        // (column, reward) learned from this period: what was flown, and a refused pick less
+        // the override's cost
+        let lessons = [
+            flown.map(|col| (col, reward)),
+            (flown != Some(pick)).then_some((pick, reward - r.override_cost)),
+        ];
+        let learn = |tab: &mut DesignTable, s: usize, next_row: usize, mirrored: bool| {
+            let target = tab.max_q(next_row);
+            for (col, reward) in lessons.into_iter().flatten() {
+                let col = match (mirrored, a.mirror) {
+                    (false, _) => col,
+                    (true, Some(m)) => match m.of_transition(now.row, col, next.row) {
+                        Some((_, mc, _)) => mc,
+                        None => continue,
+                    },
+                    (true, None) => continue,
+                };
+                let q = updated_q(tab.q(s, col), reward, target, terminal, t.alpha, t.gamma);
+                tab.set(s, col, q);
+                tab.visit(s, col);
+            }
+        };
+        learn(tab, s, next.row, false);
+        if let Some(m) = a.mirror {
+            let (ms, mn) = (m.row(s), m.row(next.row));
+            learn(tab, ms, mn, true);
         }
         e.reward += reward;
         e.steps += 1;
@@ -389,5 +412,27 @@ mod tests {
         let policy = CruisePolicy::new(back).unwrap();
         assert_eq!(policy.cruise().top_speed_mps(), 4.0);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn mirror_training_learns_each_cruise_command_as_its_mirror_image_too() {
+        // GIVEN the shipped cruise config with `training.mirror`, a few short episodes
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/cruise.toml");
+        let mut o = DesignTrainOptions::from_file(&p, 3).unwrap();
+        o.episodes = Some(12);
+        o.config.training.max_steps = 60;
+        let flown = train(&o, &mut |_| {}).unwrap().table;
+        o.config.training.mirror = true;
+        let t = train(&o, &mut |_| {}).unwrap().table;
+        // THEN each (row, column) was learned as often as its mirror image, and more rows
+        // hold values than flying alone filled
+        let d = t.design().clone();
+        for r in 0..t.states() {
+            for a in 0..t.actions() {
+                let m = d.mirror_column(a).unwrap();
+                assert_eq!(t.visits(r)[a], t.visits(d.mirror_row(r))[m], "{r} {a}");
+            }
+        }
+        assert!(t.visited_states() > flown.visited_states());
     }
 }

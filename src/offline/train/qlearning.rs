@@ -84,9 +84,19 @@ impl Mirror {
         Some(Self { rows, cols })
     }
 
+    /// The mirror image of row `r` (itself when out of range).
+    pub fn row(&self, r: usize) -> usize {
+        self.rows.get(r).map_or(r, |m| *m as usize)
+    }
+
     /// The mirror image of the transition `(s, a) -> s_next`; `None` when it is the
     /// transition itself (a symmetric scene flown straight: learned once, not twice).
-    fn of_transition(&self, s: usize, a: usize, s_next: usize) -> Option<(usize, usize, usize)> {
+    pub fn of_transition(
+        &self,
+        s: usize,
+        a: usize,
+        s_next: usize,
+    ) -> Option<(usize, usize, usize)> {
         let m = (
             *self.rows.get(s)? as usize,
             *self.cols.get(a)?,
