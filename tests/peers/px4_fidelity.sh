@@ -23,12 +23,27 @@ stop_child "$SITL_PID"; SITL_PID=""
 
 # PX4 at speed 2 (PX4_SPEED overrides): at 5-10 on a busy 2-core machine its MAVLink thread
 # drops stream samples and replies, and the record compares the machine's load.
+KNOWN=${PX4_KNOWN:-tests/peers/px4_fidelity_known.toml}
+observe_px4() {
+  PX4_SPEED=${PX4_SPEED:-2} start_px4
+  timeout 170 "$PY" "$PROBE" observe --connect "udpin:127.0.0.1:$((14540 + PX4_INST))" --out "$WORK/px4.json" \
+    || { tail -30 "$PX4_RUN.log" >&2; fail "the probe against PX4"; }
+  stop_px4
+}
+diff_px4() {
+  "$PY" "$PROBE" diff "$WORK/px4.json" "$WORK/qavoid.json" --known "$KNOWN" --out "$WORK/differences.txt"
+}
 say "real PX4"
-PX4_SPEED=${PX4_SPEED:-2} start_px4
-timeout 170 "$PY" "$PROBE" observe --connect "udpin:127.0.0.1:$((14540 + PX4_INST))" --out "$WORK/px4.json" \
-  || { tail -30 "$PX4_RUN.log" >&2; fail "the probe against PX4"; }
-stop_px4
-
+observe_px4
 say "differences (reference: PX4; candidate: qavoid sitl)"
-"$PY" "$PROBE" diff "$WORK/px4.json" "$WORK/qavoid.json" --known tests/peers/px4_fidelity_known.toml \
-  --out "$WORK/differences.txt" || fail "a difference not in tests/peers/px4_fidelity_known.toml (above)"
+if ! diff_px4; then
+  # Even at speed 2, PX4 on this shared machine now and then loses a reply (one run recorded
+  # an empty mission download after an upload it had taken). A difference of PX4's own shows
+  # in a second record too; one the load made does not. Said, and kept beside the second.
+  cp "$WORK/differences.txt" "$WORK/differences-first.txt"
+  say "a difference not in $KNOWN (above): observing PX4 once more, on a fresh instance"
+  observe_px4
+  say "differences, second record of PX4"
+  diff_px4 || fail "a difference not in $KNOWN (above), in both records of PX4"
+  say "the second record of PX4 has no new difference: the first one's (kept in differences-first.txt) was the load's"
+fi
