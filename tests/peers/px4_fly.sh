@@ -98,7 +98,7 @@ judge wander --min-path-m 5
 upload_mission() {
   say "mission: MAVSDK uploads two waypoints on the offboard port $((14540 + PX4_INST))"
   timeout 90 "$PY" tests/peers/px4_mission_upload.py --port "$((14540 + PX4_INST))" \
-    --waypoint 5,-1 --waypoint 14,0 >"$WORK/mavsdk.log" 2>&1 \
+    --waypoint 3,-2 --waypoint 14,0 >"$WORK/mavsdk.log" 2>&1 \
     || { cat "$WORK/mavsdk.log" >&2; tail -30 "$PX4_RUN.log" >&2; fail "mission: the MAVSDK upload failed"; }
   grep PASS "$WORK/mavsdk.log"
 }
