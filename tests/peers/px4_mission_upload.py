@@ -5,7 +5,7 @@ waits for the home, uploads waypoints given as local north,east metres from the 
 tests/peers/px4_world.toml stands on the second leg; the last one lands), reads the mission
 back, and exits so
 that the companion can take the port. Every wait has a timeout; exit code 0 = uploaded.
-Usage: px4_mission_upload.py --port 14543 --waypoint 5,-1 --waypoint 14,0
+Usage: px4_mission_upload.py --port 14543 --waypoint 3,-2 --waypoint 14,0
 """
 import argparse
 import asyncio
