@@ -203,6 +203,9 @@ pub fn train(
 }
 
 /// Which episode, at which ε, for how many decisions.
+/// A column learned from one period and its reward.
+type Lesson = Option<(usize, f64)>;
+
 struct EpisodeArgs<'a> {
     ep: u32,
     epsilon: f64,
@@ -332,26 +335,24 @@ fn episode(
             flown.map(|col| (col, reward)),
             (flown != Some(pick)).then_some((pick, reward - r.override_cost)),
         ];
-        let learn = |tab: &mut DesignTable, s: usize, next_row: usize, mirrored: bool| {
+        let learn = |tab: &mut DesignTable, s: usize, next_row: usize, lessons: [Lesson; 2]| {
             let target = tab.max_q(next_row);
             for (col, reward) in lessons.into_iter().flatten() {
-                let col = match (mirrored, a.mirror) {
-                    (false, _) => col,
-                    (true, Some(m)) => match m.of_transition(now.row, col, next.row) {
-                        Some((_, mc, _)) => mc,
-                        None => continue,
-                    },
-                    (true, None) => continue,
-                };
                 let q = updated_q(tab.q(s, col), reward, target, terminal, t.alpha, t.gamma);
                 tab.set(s, col, q);
                 tab.visit(s, col);
             }
         };
-        learn(tab, s, next.row, false);
+        learn(tab, s, next.row, lessons);
         if let Some(m) = a.mirror {
-            let (ms, mn) = (m.row(s), m.row(next.row));
-            learn(tab, ms, mn, true);
+            // each lesson's mirror image, unless it is the lesson itself
+            let mirrored = lessons.map(|l| {
+                l.and_then(|(col, reward)| {
+                    m.of_transition(s, col, next.row)
+                        .map(|(_, mc, _)| (mc, reward))
+                })
+            });
+            learn(tab, m.row(s), m.row(next.row), mirrored);
         }
         e.reward += reward;
         e.steps += 1;
