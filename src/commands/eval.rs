@@ -104,6 +104,11 @@ pub struct Args {
     /// moves and environment.
     #[arg(long)]
     pub baselines: bool,
+    /// With --baselines: how many decisions ahead the map lookahead searches (default 5 for
+    /// three moves, 3 for more). A deeper search is a tighter upper bound, and slower: it
+    /// grows as moves^depth where every branch stays clear.
+    #[arg(long, value_name = "N", requires = "baselines", value_parser = clap::value_parser!(u32).range(1..=8))]
+    pub lookahead_depth: Option<u32>,
     /// With --suite: starts per world (default: the suite's).
     #[arg(long, value_name = "N")]
     pub suite_starts: Option<u32>,
@@ -237,6 +242,7 @@ fn run_suite(args: &Args, suite_path: &std::path::Path) -> anyhow::Result<()> {
         suite: suite_path,
         tables: &tables,
         baselines: args.baselines,
+        lookahead_depth: args.lookahead_depth,
         starts: args.suite_starts,
         shield_m,
         side_m: args.shield_side_m,

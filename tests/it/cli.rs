@@ -746,3 +746,58 @@ fn eval_delivers_8_sectors_through_a_sector_map_and_refuses_them_to_a_table_with
         stderr(&o)
     );
 }
+
+#[test]
+fn eval_suite_lookahead_depth_names_the_bound_and_counts_failures_in_pockets() {
+    // GIVEN a briefly trained long-flight table and the foreign suite, whose garage has a
+    // 3.6 m pocket in each corner (the only place the map lookahead fails there)
+    let d = tempfile::tempdir().unwrap();
+    let table = train_briefly(d.path(), "design", "configs/long-flight.toml", "20");
+    let eval = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--suite",
+            "configs/suites/foreign.toml",
+            "--qtable",
+            table.to_str().unwrap(),
+            "--suite-starts",
+            "4",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        qavoid(&args)
+    };
+    // WHEN the baselines fly with a deeper lookahead
+    let o = eval(&["--baselines", "--lookahead-depth", "4"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = j["rows"].as_array().unwrap_or_else(|| panic!("{j}"));
+    // THEN the bound's rows name the depth flown
+    let bound: Vec<_> = rows
+        .iter()
+        .filter(|r| r["policy"] == "lookahead (map, depth 4)")
+        .collect();
+    assert_eq!(bound.len(), 15, "5 worlds x 3 budgets: {j}");
+    // AND every failure of the bound in the garage is counted in a pocket, and none in the
+    // warehouse or courtyard, which have none
+    for r in bound {
+        let failed = r["starts"].as_u64().unwrap()
+            - r["successes"].as_u64().unwrap()
+            - r["too_short"].as_u64().unwrap();
+        let in_pocket = r["why"]["in_pocket"].as_u64().unwrap();
+        match r["world"].as_str().unwrap() {
+            "garage" => assert_eq!(in_pocket, failed, "{r}"),
+            "warehouse" | "courtyard" => assert_eq!(in_pocket, 0, "{r}"),
+            _ => assert!(in_pocket <= failed, "{r}"),
+        }
+    }
+    // AND a depth without the baselines, or out of range, is a usage error naming the flag
+    for extra in [
+        &["--lookahead-depth", "4"][..],
+        &["--baselines", "--lookahead-depth", "9"],
+    ] {
+        let o = eval(extra);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--lookahead-depth"), "{}", stderr(&o));
+    }
+}

@@ -12,17 +12,21 @@
 //! - [`queries`]: distances, contact (the crash ground truth), start sampling for the trainer,
 //!   and the parry3d shapes ([`World::parry_compound`]) the analytic fast paths are tested
 //!   against.
+//! - [`gaps`]: the free gaps between obstacles ([`World::gaps_below`]), what a suite world's
+//!   stated narrowest gap is checked against.
 //! - [`generators`]: every seeded generator ([`Generator`]): forests and corridors (one
 //!   [`CylinderField`]), orchards, fields of trees and boxes.
 //!
 //! No I/O except [`World::load`]; randomness is always an argument.
 
+pub mod gaps;
 pub mod generators;
 pub mod index;
 pub mod map;
 pub mod queries;
 pub mod shapes;
 
+pub use gaps::Gap;
 pub use generators::{
     CorridorSpec, CylinderField, FieldSpec, ForestSpec, Generator, OrchardSpec,
     GENERATED_WALL_THICKNESS_M,

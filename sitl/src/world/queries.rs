@@ -138,49 +138,60 @@ impl World {
     /// cuboid plus two end cylinders), in NED. `None` for a world without obstacles. This is
     /// the reference geometry for the lidar's and the contact test's analytic fast paths.
     pub fn parry_compound(&self) -> Option<Compound> {
-        let mut parts: Vec<(Isometry<f64>, SharedShape)> = Vec::new();
-        // parry's cylinder axis is its local y; a +90 degree turn about x puts it along z.
-        let upright = Vector::x() * std::f64::consts::FRAC_PI_2;
-        for o in &self.obstacles {
-            let height_m = o.height_m();
-            // A yawed rectangle, extruded from the floor to the obstacle's top.
-            let cuboid = |r: YawedRect| {
-                (
-                    Isometry::new(
-                        Vector::new(r.centre_ne_m[0], r.centre_ne_m[1], -height_m / 2.0),
-                        Vector::z() * r.yaw_rad,
-                    ),
-                    SharedShape::cuboid(r.half_length_m, r.half_width_m, height_m / 2.0),
-                )
-            };
-            match o.footprint() {
-                Footprint::Circle {
-                    centre_ne_m: [north_m, east_m],
-                    radius_m,
-                } => parts.push((
-                    Isometry::new(Vector::new(north_m, east_m, -height_m / 2.0), upright),
-                    SharedShape::cylinder(height_m / 2.0, radius_m),
-                )),
-                Footprint::Rect(r) => parts.push(cuboid(r)),
-                Footprint::Stadium {
-                    from,
-                    to,
-                    thickness_m,
-                } => {
-                    parts.push(cuboid(wall_rect(from, to, thickness_m).rect()));
-                    for end in [from, to] {
-                        parts.push((
-                            Isometry::new(Vector::new(end[0], end[1], -height_m / 2.0), upright),
-                            SharedShape::cylinder(height_m / 2.0, thickness_m / 2.0),
-                        ));
-                    }
-                }
-            }
-        }
+        let parts: Vec<(Isometry<f64>, SharedShape)> =
+            self.obstacles.iter().flat_map(parry_parts).collect();
         if parts.is_empty() {
             None
         } else {
             Some(Compound::new(parts))
+        }
+    }
+}
+
+impl Obstacle {
+    /// Signed distance (metres) from a point (NED) to this obstacle's surface; negative inside.
+    pub fn distance_to(&self, p_ned: &Vec3) -> f64 {
+        obstacle_distance(self, p_ned)
+    }
+}
+
+/// One obstacle as parry3d shapes in NED (a cylinder, a yawed cuboid, or a wall's cuboid and
+/// its two end cylinders), extruded from the floor to the obstacle's top.
+pub(crate) fn parry_parts(o: &Obstacle) -> Vec<(Isometry<f64>, SharedShape)> {
+    // parry's cylinder axis is its local y; a +90 degree turn about x puts it along z.
+    let upright = Vector::x() * std::f64::consts::FRAC_PI_2;
+    let height_m = o.height_m();
+    let cuboid = |r: YawedRect| {
+        (
+            Isometry::new(
+                Vector::new(r.centre_ne_m[0], r.centre_ne_m[1], -height_m / 2.0),
+                Vector::z() * r.yaw_rad,
+            ),
+            SharedShape::cuboid(r.half_length_m, r.half_width_m, height_m / 2.0),
+        )
+    };
+    match o.footprint() {
+        Footprint::Circle {
+            centre_ne_m: [north_m, east_m],
+            radius_m,
+        } => vec![(
+            Isometry::new(Vector::new(north_m, east_m, -height_m / 2.0), upright),
+            SharedShape::cylinder(height_m / 2.0, radius_m),
+        )],
+        Footprint::Rect(r) => vec![cuboid(r)],
+        Footprint::Stadium {
+            from,
+            to,
+            thickness_m,
+        } => {
+            let mut v = vec![cuboid(wall_rect(from, to, thickness_m).rect())];
+            for end in [from, to] {
+                v.push((
+                    Isometry::new(Vector::new(end[0], end[1], -height_m / 2.0), upright),
+                    SharedShape::cylinder(height_m / 2.0, thickness_m / 2.0),
+                ));
+            }
+            v
         }
     }
 }

@@ -24,6 +24,8 @@ pub struct SuiteArgs<'a> {
     pub suite: &'a Path,
     pub tables: &'a [PathBuf],
     pub baselines: bool,
+    /// The map lookahead's depth (`--lookahead-depth`); `None`: by the number of moves.
+    pub lookahead_depth: Option<u32>,
     pub starts: Option<u32>,
     pub shield_m: Option<f64>,
     /// The shield's side rule (`--shield-side-m`), with the shield on.
@@ -153,11 +155,13 @@ fn plan(a: &SuiteArgs) -> anyhow::Result<Plan> {
         keep: 6,
     };
     let clearance_m = first_config.reward.d_collision_m + 0.05;
-    let depth = if first.design().actions.count() <= 3 {
-        5
-    } else {
-        3
-    };
+    let depth = a
+        .lookahead_depth
+        .unwrap_or(if first.design().actions.count() <= 3 {
+            5
+        } else {
+            3
+        });
     let mut pilots: Vec<(String, usize, Pilot)> = tables
         .iter()
         .enumerate()

@@ -24,7 +24,7 @@ use crate::offline::env::{env_sim_config, mix_seed, Env, EnvError};
 use crate::offline::fly::{agent_pose, fly};
 use crate::offline::record::Trajectory;
 use crate::offline::suite::lookahead::lookahead;
-use crate::offline::suite::why::{classify, Why, WhyCounts};
+use crate::offline::suite::why::{self, classify, Why, WhyCounts};
 use crate::offline::view::SensorView;
 
 /// Who decides.
@@ -160,6 +160,8 @@ pub fn fly_world(
         fence: None,
         side_clearance_m: opts.side_m.filter(|_| opts.shield_m.is_some()),
     };
+    // Measured at the first failure only: a world's gaps cost a pass over its obstacle pairs.
+    let pockets = std::cell::OnceCell::new();
     let mut out = WorldFlights {
         flights: Vec::with_capacity(opts.starts as usize),
         trajectories: Vec::new(),
@@ -206,7 +208,8 @@ pub fn fly_world(
                 f.eq12 = st.info.collision;
                 f.contact = st.info.contact;
                 let clearance_m = lf.reward.d_collision_m + 0.05;
-                let mut why = classify(&world, actions, clearance_m, &recent, p);
+                let pockets = pockets.get_or_init(|| why::pockets(&world, lf.reward.d_collision_m));
+                let mut why = classify(&world, actions, clearance_m, &recent, p, pockets);
                 why.move_visits = move_visits(pilot, proposal.state_id, d.action);
                 f.why = Some(why);
                 break;

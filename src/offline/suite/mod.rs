@@ -126,6 +126,41 @@ mod tests {
     }
 
     #[test]
+    fn generalization_suites_state_their_narrowest_gap_as_measured() {
+        // The targets of issue 21 apply to worlds whose gaps are at least 4 m, so the two suites
+        // judged by them (the families' held-out worlds and the foreign ones) must not claim
+        // more than their geometry gives. A gap narrower than twice the 1.2 m collision distance
+        // cannot be entered (a slot the table must keep out of) and does not count; walls are
+        // obstacles like any other (a corner pocket is a gap). The other suites state their
+        // generator's gap parameter (an orchard's aisles, not the spacing along a row).
+        let enterable_m = 2.0 * 1.2;
+        for name in [
+            "configs/suites/foreign.toml",
+            "configs/suites/families.toml",
+        ] {
+            let p = repo(name);
+            let s = Suite::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            for w in &s.suite.worlds {
+                let world = w.build(&p).unwrap_or_else(|e| panic!("{}: {e}", w.name));
+                let too_narrow: Vec<_> = world
+                    .gaps_below(w.min_gap_m - 0.005)
+                    .into_iter()
+                    .filter(|g| g.width_m >= enterable_m)
+                    .collect();
+                assert!(
+                    too_narrow.is_empty(),
+                    "{name}: world `{}` states min_gap_m = {} but has {} narrower gaps, the first {:.3} m at {:?}",
+                    w.name,
+                    w.min_gap_m,
+                    too_narrow.len(),
+                    too_narrow[0].width_m,
+                    too_narrow[0].mid_ne_m
+                );
+            }
+        }
+    }
+
+    #[test]
     fn suite_seeds_never_overlap_training_seeds() {
         // GIVEN every shipped long-flight training config (and grid) and every suite
         let mut ranges: Vec<(PathBuf, [u64; 2])> = Vec::new();

@@ -10,9 +10,13 @@
 //!   or along it, or a short one.
 //! - **What the table knew** (a table's failures): how often training tried the failing move
 //!   in the row it was flown from.
+//! - **A pocket** (counted beside the scene): between the two sides ([`POCKET_SLACK_M`]) of a
+//!   gap the vehicle can enter (at least twice the collision distance) but narrower than the targets'
+//!   [`TARGET_GAP_M`], walls included ([`World::gaps_below`]): a corner pocket a wander flight
+//!   must turn round in. A world whose gaps are all 4 m has none.
 
 use qavoid_sitl::contract::geometry::Vec3;
-use qavoid_sitl::world::{Footprint, Obstacle, World};
+use qavoid_sitl::world::{Footprint, Gap, Obstacle, World};
 
 use crate::flight::policy::action_design::ActionDesign;
 use crate::flight::pose::Pose;
@@ -24,6 +28,11 @@ pub const NEAR_M: f64 = 2.0;
 pub const WALL_M: f64 = 5.0;
 /// A wall's point within this of its end is its end.
 pub const END_M: f64 = 1.0;
+/// Worlds with gaps at least this wide are the ones the targets apply to, metres.
+pub const TARGET_GAP_M: f64 = 4.0;
+/// A failure is in a pocket when its distances to the pocket's two sides add up to at most the
+/// pocket's width and this, metres: between the two surfaces, or at the pocket's mouth.
+pub const POCKET_SLACK_M: f64 = 0.5;
 /// The lookahead's depth when judging escapes.
 const DEPTH: u32 = 3;
 
@@ -64,6 +73,9 @@ pub struct WhyCounts {
     /// ... tried 100 times or more.
     #[serde(default)]
     pub move_common: u32,
+    /// In a pocket (an enterable gap narrower than [`TARGET_GAP_M`], [`POCKET_SLACK_M`]).
+    #[serde(default)]
+    pub in_pocket: u32,
 }
 
 /// One failure's classes.
@@ -74,6 +86,8 @@ pub struct Why {
     pub scene: Scene,
     /// A table's failing move: how often training tried it in that row (`None`: no table).
     pub move_visits: Option<u64>,
+    /// In a pocket ([`pockets`], [`POCKET_SLACK_M`]).
+    pub in_pocket: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -104,17 +118,30 @@ impl WhyCounts {
             Some(_) => self.move_common += 1,
             None => {}
         }
+        self.in_pocket += w.in_pocket as u32;
     }
 }
 
+/// The world's pockets: free gaps at least `2 x d_collision_m` wide (narrower ones cannot be
+/// entered) and narrower than [`TARGET_GAP_M`], walls included.
+pub fn pockets(world: &World, d_collision_m: f64) -> Vec<Gap> {
+    world
+        .gaps_below(TARGET_GAP_M)
+        .into_iter()
+        .filter(|g| g.width_m >= 2.0 * d_collision_m)
+        .collect()
+}
+
 /// Classifies a failure at `at` (where eq. 12 or the contact happened), `recent` the poses of
-/// the last decisions, the failing one last; `clearance_m` the lookahead's.
+/// the last decisions, the failing one last; `clearance_m` the lookahead's; `pockets` the
+/// world's ([`pockets`]).
 pub fn classify(
     world: &World,
     actions: &ActionDesign,
     clearance_m: f64,
     recent: &[Pose],
     at: Vec3,
+    pockets: &[Gap],
 ) -> Why {
     let trapped_for = recent
         .iter()
@@ -124,10 +151,16 @@ pub fn classify(
             lookahead(world, actions, p.pos_ned_m, p.yaw_rad, DEPTH, clearance_m).1 >= DEPTH
         })
         .unwrap_or(DEPTH as usize) as u8;
+    let p = Vec3::new(at.x, at.y, -world.altitude_m);
+    let in_pocket = pockets.iter().any(|g| {
+        let [a, b] = g.between.map(|i| world.obstacles[i].distance_to(&p));
+        a + b <= g.width_m + POCKET_SLACK_M
+    });
     Why {
         trapped_for,
         scene: scene(world, at),
         move_visits: None,
+        in_pocket,
     }
 }
 
@@ -232,10 +265,84 @@ mod tests {
         assert_eq!(scene(&w, at(19.0, 10.5)), Scene::WallEnd);
         assert_eq!(scene(&w, at(16.0, 25.0)), Scene::Small);
         // WHEN facing the wall 1.5 m before it: a turn still escapes (the last move was bad)
-        let why = classify(&w, &a, 1.25, &[pose(18.5, 15.0, 0.0)], at(19.0, 15.0));
+        let none = pockets(&w, 1.2);
+        assert!(
+            none.is_empty(),
+            "the wall's end and the post are 5.4 m apart: {none:?}"
+        );
+        let why = classify(
+            &w,
+            &a,
+            1.25,
+            &[pose(18.5, 15.0, 0.0)],
+            at(19.0, 15.0),
+            &none,
+        );
         assert_eq!(why.trapped_for, 0);
         let mut c = WhyCounts::default();
         c.add(&why);
-        assert_eq!((c.avoidable_last, c.wall_side), (1, 1));
+        assert_eq!((c.avoidable_last, c.wall_side, c.in_pocket), (1, 1, 0));
+    }
+
+    #[test]
+    fn a_failure_by_a_narrow_corner_pocket_is_counted_in_it() {
+        // GIVEN the north and east walls of a corner and a desk 1 m off the north wall whose
+        // east end lies 3.7 m from the east wall, and a post 1 m from a wall (a slot, 1 m)
+        let wall = |from, to| Obstacle::Wall {
+            from,
+            to,
+            thickness_m: 0.2,
+            height_m: 4.0,
+        };
+        let desk = Obstacle::Box {
+            north_m: 38.6,
+            east_m: 35.5,
+            half_length_m: 0.4,
+            half_width_m: 0.8,
+            yaw_deg: 0.0,
+            height_m: 4.0,
+        };
+        let post = Obstacle::Cylinder {
+            north_m: 20.0,
+            east_m: 38.7,
+            radius_m: 0.3,
+            height_m: 4.0,
+        };
+        let w = World::new(
+            "t",
+            2.0,
+            rect(),
+            rect(),
+            vec![
+                wall([40.1, 0.0], [40.1, 40.1]),
+                wall([40.1, 40.1], [0.0, 40.1]),
+                desk,
+                post,
+            ],
+        );
+        // THEN the pocket is the 3.7 m one; the 1 m slots cannot be entered and are none
+        let p = pockets(&w, 1.2);
+        assert_eq!(p.len(), 1, "{p:?}");
+        assert!((p[0].width_m - 3.7).abs() < 1e-6);
+        let a = ActionDesign::default();
+        let at = |n, e| Vec3::new(n, e, -2.0);
+        let mut c = WhyCounts::default();
+        c.add(&classify(
+            &w,
+            &a,
+            1.25,
+            &[pose(37.0, 38.0, 0.0)],
+            at(38.0, 38.5),
+            &p,
+        ));
+        c.add(&classify(
+            &w,
+            &a,
+            1.25,
+            &[pose(20.0, 36.0, 90.0)],
+            at(20.0, 37.0),
+            &p,
+        ));
+        assert_eq!(c.in_pocket, 1, "{c:?}");
     }
 }

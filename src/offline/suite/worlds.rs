@@ -19,7 +19,8 @@ pub struct SuiteWorld {
     /// The row's name in reports.
     pub name: String,
     /// The narrowest free gap between obstacles, metres, as designed (the targets apply to
-    /// worlds with gaps >= 4 m).
+    /// worlds with gaps >= 4 m). In the suites those targets judge (families, foreign) it is
+    /// also what the geometry gives, walls included (`World::gaps_below`; a test checks).
     pub min_gap_m: f64,
     /// A world file, relative to the suite file's directory ...
     #[serde(default)]

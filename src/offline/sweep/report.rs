@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use qavoid_sitl::contract::config::ConfigError;
 
 use super::result::{ResultRow, TaskResult, WITHOUT};
+use crate::offline::suite::why::TARGET_GAP_M;
 use crate::offline::train::paper::Stats;
 
 /// Every `result.json` under `dirs` (cell/seed-N/result.json), sorted by cell and seed. A
@@ -102,7 +103,7 @@ pub fn standings(results: &[TaskResult]) -> Vec<Standing> {
                             let v: Vec<f64> = r
                                 .rows
                                 .iter()
-                                .filter(|x| x.budget == b && x.min_gap_m >= 4.0)
+                                .filter(|x| x.budget == b && x.min_gap_m >= TARGET_GAP_M)
                                 .map(|x| x.success_rate)
                                 .collect();
                             v.iter().sum::<f64>() / v.len().max(1) as f64
@@ -111,7 +112,7 @@ pub fn standings(results: &[TaskResult]) -> Vec<Standing> {
                     let mut worlds: Vec<&str> = rs[0]
                         .rows
                         .iter()
-                        .filter(|x| x.budget == b && x.min_gap_m >= 4.0)
+                        .filter(|x| x.budget == b && x.min_gap_m >= TARGET_GAP_M)
                         .map(|x| x.world.as_str())
                         .collect();
                     worlds.dedup();
@@ -185,9 +186,6 @@ pub fn leaderboard(results: &[TaskResult]) -> String {
     }
     s
 }
-
-/// Worlds with gaps at least this wide are the ones the targets apply to, metres.
-const TARGET_GAP_M: f64 = 4.0;
 
 /// `mean ± std (min)` of shares, in percent.
 fn pct(s: &Stats) -> String {
