@@ -133,6 +133,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         monitor,
         // `qavoid fly`'s default.
         ground: qavoid::flight::ground::GroundFilter::default_at(world.altitude_m),
+        lidar_from: Default::default(),
         mission: qavoid::offline::env::mission_in(&settings, &world, Some(args.decisions)),
     };
     let rt = tokio::runtime::Builder::new_current_thread()

@@ -32,6 +32,8 @@ pub struct FlyPlan {
     pub monitor: Option<MonitorPlan>,
     /// Leave out ground returns of the tilted lidar (`None`: keep every return).
     pub ground: Option<qavoid::flight::ground::GroundFilter>,
+    /// Whose lidar messages count (`--lidar-from`).
+    pub lidar_from: qavoid::flight::link::telemetry::LidarFrom,
 }
 
 /// Where the monitor listens and the table whose Q-values it shows (the one flown).
@@ -76,6 +78,13 @@ pub async fn connect(plan: &FlyPlan) -> anyhow::Result<Connected> {
         );
     }
     link.shared.telemetry().ground = plan.ground;
+    link.shared.telemetry().lidar_from = plan.lidar_from;
+    if plan.lidar_from != Default::default() {
+        tracing::info!(
+            "lidar: only {:?}'s messages are read (--lidar-from)",
+            plan.lidar_from
+        );
+    }
     match plan.ground {
         Some(g) => tracing::info!(
             "ground returns: a return whose point lies within {} m of the ground (ATTITUDE's \

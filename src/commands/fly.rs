@@ -90,6 +90,11 @@ pub struct Args {
     /// out, metres (ArduPilot's PRX_IGN_GND / PRX_ALT_MIN); 0 keeps every return.
     #[arg(long, value_name = "M", default_value_t = qavoid::flight::ground::GroundFilter::DEFAULT_CLEARANCE_M)]
     pub ground_clearance_m: f64,
+    /// Whose lidar to read when the vehicle has two: `autopilot` (its proximity, e.g.
+    /// ArduPilot's 8 DISTANCE_SENSOR sectors), `sensor` (a lidar that speaks MAVLink itself as
+    /// component 158, e.g. `qavoid lidar-sim`, forwarded by the autopilot), or `any`.
+    #[arg(long, value_enum, default_value_t = LidarFromArg::Any)]
+    pub lidar_from: LidarFromArg,
     /// The world file, for the geofence and to draw its obstacles in the picture.
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -211,6 +216,7 @@ impl Args {
             signing_key,
             monitor,
             ground,
+            lidar_from: self.lidar_from.into(),
             mission: MissionConfig {
                 autopilot: Profile::Px4,
                 altitude_m: self.altitude,
@@ -331,5 +337,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match &report.outcome {
         Outcome::Failed { reason } => anyhow::bail!("flight failed: {reason}"),
         _ => Ok(()),
+    }
+}
+
+/// `--lidar-from` (the flight's [`qavoid::flight::link::telemetry::LidarFrom`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LidarFromArg {
+    Any,
+    Autopilot,
+    Sensor,
+}
+
+impl From<LidarFromArg> for qavoid::flight::link::telemetry::LidarFrom {
+    fn from(a: LidarFromArg) -> Self {
+        match a {
+            LidarFromArg::Any => Self::Any,
+            LidarFromArg::Autopilot => Self::Autopilot,
+            LidarFromArg::Sensor => Self::Sensor,
+        }
     }
 }

@@ -40,6 +40,11 @@ pub struct Args {
     /// default: the autopilot's, from its HEARTBEAT.
     #[arg(long)]
     pub profile: Option<Profile>,
+    /// Send OBSTACLE_DISTANCE (72 sectors of 5°) to an ArduPilot too: it reads it as a MAVLink
+    /// proximity sensor and forwards it, so `qavoid fly --lidar-from sensor` flies on it beside
+    /// ArduPilot's own 8 proximity sectors.
+    #[arg(long, conflicts_with = "profile")]
+    pub obstacle_distance: bool,
     /// Vehicle / simulator file whose [lidar] (beams, range, noise, dropout) and body radius
     /// apply (default: the built-in quadrotor, as `qavoid sitl`).
     #[arg(long)]
@@ -111,6 +116,7 @@ fn resolve(args: &Args) -> anyhow::Result<(LidarSim, String)> {
         .context("the built-in PX4 profile has no OBSTACLE_DISTANCE rate")?;
     let config = LidarSimConfig {
         profile: args.profile,
+        obstacle_distance: args.obstacle_distance,
         spawn_north_m,
         spawn_east_m,
         lidar: vehicle.lidar.clone(),

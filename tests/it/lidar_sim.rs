@@ -277,3 +277,66 @@ async fn against_the_built_in_sitl_it_sends_the_scan_the_sitl_itself_casts() {
         ours.distances
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn to_an_ardupilot_it_sends_obstacle_distance_when_asked_and_its_8_sectors_otherwise() {
+    // GIVEN the built-in ArduPilot-profile SITL among two posts and a wall, recording a tlog
+    let d = tempfile::tempdir().unwrap();
+    let (world, world_path) = world_file(d.path());
+    let run = |extra: &'static [&'static str], tlog: std::path::PathBuf| {
+        let world = world.clone();
+        let world_path = world_path.clone();
+        async move {
+            let mut cfg = loopback_config(Profile::ArduPilot, &["offboard", "gcs"], 1.0);
+            cfg.spawn = Some(Spawn {
+                north_m: -6.0,
+                east_m: 6.0,
+                yaw_deg: 30.0,
+            });
+            cfg.tlog = Some(tlog.clone());
+            let sitl = start(
+                Server::bind(cfg, world, SimConfig::default())
+                    .await
+                    .unwrap(),
+            );
+            let gcs = sitl.local("gcs");
+            let mut child = Command::new(env!("CARGO_BIN_EXE_qavoid"))
+                .args(["lidar-sim", "--world", &world_path, "--spawn", "0,0"])
+                .args(["--connect", &format!("udpout:{gcs}")])
+                .args(extra)
+                .current_dir(env!("CARGO_MANIFEST_DIR"))
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            tokio::time::sleep(Duration::from_secs(3)).await;
+            let alive = child.try_wait().unwrap().is_none();
+            child.kill().unwrap();
+            let out = child.wait_with_output().unwrap();
+            sitl.stop().await;
+            let e = String::from_utf8_lossy(&out.stderr).to_string();
+            assert!(alive, "lidar-sim exited early: {e}");
+            let (mut od, mut ds) = (0, 0);
+            for rec in qavoid_sitl::contract::tlog::read_checked(&tlog).unwrap() {
+                if rec.component_id() == 158 && rec.system_id() == 1 {
+                    od += (rec.msg_id() == 330) as u32;
+                    ds += (rec.msg_id() == 132) as u32;
+                }
+            }
+            (od, ds, e)
+        }
+    };
+    // WHEN lidar-sim runs with --obstacle-distance THEN the SITL receives OBSTACLE_DISTANCE from
+    // component 158 (72 sectors of 5°), and no DISTANCE_SENSOR
+    let (od, ds, e) = run(&["--obstacle-distance"], d.path().join("od.tlog")).await;
+    assert!(
+        od >= 15 && ds == 0,
+        "OBSTACLE_DISTANCE {od}, DISTANCE_SENSOR {ds}: {e}"
+    );
+    // AND without it, ArduPilot's own form: 8 DISTANCE_SENSOR sectors per scan
+    let (od, ds, e) = run(&[], d.path().join("ds.tlog")).await;
+    assert!(
+        od == 0 && ds >= 8 * 15,
+        "OBSTACLE_DISTANCE {od}, DISTANCE_SENSOR {ds}: {e}"
+    );
+}

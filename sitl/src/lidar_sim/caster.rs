@@ -29,8 +29,13 @@ const LOWEST_SENSOR_Z_M: f64 = -0.01;
 /// What the simulated lidar is and where its world lies.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LidarSimConfig {
-    /// Which wire form the scan takes (`None`: the one of the autopilot that answers).
+    /// Which autopilot to expect, and so the wire form the scan takes (`None`: the one of the
+    /// autopilot that answers).
     pub profile: Option<Profile>,
+    /// Send OBSTACLE_DISTANCE (PX4's form, 5° sectors) whatever the autopilot: ArduPilot reads
+    /// it as a MAVLink proximity sensor (`AP_Proximity_MAV`) and forwards it to its other
+    /// links, so a companion can read a finer lidar than ArduPilot's 8 proximity sectors.
+    pub obstacle_distance: bool,
     /// The world position of the autopilot's local origin, metres.
     pub spawn_north_m: f64,
     pub spawn_east_m: f64,

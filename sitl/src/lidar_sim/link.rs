@@ -130,7 +130,12 @@ pub fn run(
                     paused = false;
                 }
                 if now_s >= next_scan_s {
-                    let frame = sim.frame(&pose, p);
+                    let form = if cfg.obstacle_distance {
+                        Profile::Px4
+                    } else {
+                        p
+                    };
+                    let frame = sim.frame(&pose, form);
                     if stats.scans == 0 {
                         let w = frame.pos_world_ned_m;
                         tracing::info!(

@@ -29,6 +29,7 @@ height_m = 6.0
 
 fn config(spawn_north_m: f64, spawn_east_m: f64) -> LidarSimConfig {
     LidarSimConfig {
+        obstacle_distance: false,
         profile: None,
         spawn_north_m,
         spawn_east_m,

@@ -61,6 +61,8 @@ pub struct Telemetry {
     pub ground: Option<GroundFilter>,
     /// Returns left out by [`Self::ground`] since the start, counted once per lidar message.
     pub ground_dropped: u64,
+    /// Whose lidar messages count (`qavoid fly --lidar-from`).
+    pub lidar_from: LidarFrom,
     /// The vehicle's tilt when the newest lidar message arrived (the scan's own).
     lidar_tilt: Option<Tilt>,
     pub lidar: ScanAssembler,
@@ -257,12 +259,20 @@ impl Telemetry {
     /// autopilot's forwarding with its own component id. Any other component stays foreign
     /// (a rogue component 2 of the same system is not believed).
     fn source(&self, h: &MavHeader, msg: &MavMessage) -> Source {
-        let sensor = h.component_id == PERIPHERAL_COMPONENT_ID
-            && matches!(
-                msg,
-                MavMessage::OBSTACLE_DISTANCE(_) | MavMessage::DISTANCE_SENSOR(_)
-            );
+        let lidar = matches!(
+            msg,
+            MavMessage::OBSTACLE_DISTANCE(_) | MavMessage::DISTANCE_SENSOR(_)
+        );
+        let sensor = h.component_id == PERIPHERAL_COMPONENT_ID && lidar;
         if h.component_id != AUTOPILOT_COMPONENT_ID && !sensor {
+            return Source::Foreign;
+        }
+        let wanted = match self.lidar_from {
+            LidarFrom::Any => true,
+            LidarFrom::Autopilot => !sensor,
+            LidarFrom::Sensor => sensor,
+        };
+        if lidar && !wanted {
             return Source::Foreign;
         }
         if let Some(s) = self.want_system {
@@ -354,6 +364,21 @@ enum Source {
     Autopilot,
     Foreign,
     NotYetIdentified,
+}
+
+/// Whose lidar messages a flight reads. A vehicle can carry two: the autopilot's proximity
+/// (ArduPilot's 8 DISTANCE_SENSOR sectors from its own lidar) and a lidar that speaks MAVLink
+/// itself (OBSTACLE_DISTANCE from component 158, forwarded by the autopilot). Read together
+/// they would overwrite each other's sectors, so a flight with both names one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LidarFrom {
+    /// Either (a vehicle with one lidar).
+    #[default]
+    Any,
+    /// Only the autopilot's own (component 1).
+    Autopilot,
+    /// Only the vehicle's MAVLink sensor (component 158).
+    Sensor,
 }
 
 /// MAV_COMP_ID_PERIPHERAL: the component a vehicle's own MAVLink sensor speaks as.
@@ -455,6 +480,51 @@ mod tests {
         assert!((nearest - 3.0).abs() < 1e-9, "{nearest}");
         assert_eq!(t.pos_ned_m, None);
         assert_eq!(t.ignored_foreign, 3);
+    }
+
+    #[test]
+    fn lidar_from_keeps_one_of_two_lidars() {
+        // GIVEN ArduPilot system 1 whose proximity says 2 m ahead (DISTANCE_SENSOR, forward) and
+        // a MAVLink lidar of the same vehicle (component 158) that says 3 m ahead
+        let ds = MavMessage::DISTANCE_SENSOR(mav::DISTANCE_SENSOR_DATA {
+            min_distance: 20,
+            max_distance: 1600,
+            current_distance: 200,
+            orientation: mav::MavSensorOrientation::MAV_SENSOR_ROTATION_NONE,
+            ..Default::default()
+        });
+        let mut d = [801u16; 72];
+        d[0] = 300;
+        let od =
+            MavMessage::OBSTACLE_DISTANCE(crate::offline::fixtures::sitl_obstacle_distance(1, d));
+        let nearest = |from: LidarFrom| {
+            let mut t = Telemetry::new(None);
+            t.lidar_from = from;
+            t.on_message(&h(1, 1), &px4_heartbeat(), 0.0);
+            let taken = [
+                t.on_message(&h(1, 1), &ds, 0.1),
+                t.on_message(&h(1, 158), &od, 0.1),
+            ];
+            t.refresh_scan(0.1);
+            let m = t
+                .scan
+                .beams
+                .iter()
+                .filter_map(|b| b.range_m)
+                .fold(f64::MAX, f64::min);
+            (taken, m, t.ignored_foreign)
+        };
+        // WHEN only the sensor is read THEN the 2 m sector never enters the scan
+        let (taken, m, foreign) = nearest(LidarFrom::Sensor);
+        assert_eq!((taken, foreign), ([false, true], 1));
+        assert!((m - 3.0).abs() < 1e-9, "{m}");
+        // WHEN only the autopilot's THEN the 3 m scan never does
+        let (taken, m, foreign) = nearest(LidarFrom::Autopilot);
+        assert_eq!((taken, foreign), ([true, false], 1));
+        assert!((m - 2.0).abs() < 1e-9, "{m}");
+        // WHEN either (the default) THEN both are taken
+        let (taken, _, foreign) = nearest(LidarFrom::Any);
+        assert_eq!((taken, foreign), ([true, true], 0));
     }
 
     #[test]
