@@ -2,6 +2,7 @@
 mod cli;
 mod cruise_flight;
 mod cruise_legs;
+mod eval_cli;
 mod faults;
 mod files;
 mod fly;

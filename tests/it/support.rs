@@ -132,3 +132,35 @@ pub fn read_stderr_until(
     }
     err
 }
+
+/// `qavoid train --config CONFIG --episodes N -q --out DIR/NAME` (a brief training), asserted to
+/// succeed: the table it wrote.
+pub fn train_briefly(
+    dir: &std::path::Path,
+    name: &str,
+    config: &str,
+    episodes: &str,
+) -> std::path::PathBuf {
+    let out = dir.join(name);
+    let o = qavoid(&[
+        "train",
+        "--config",
+        config,
+        "--episodes",
+        episodes,
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{name}: {}", stderr(&o));
+    trained_table(&out)
+}
+
+/// The table `qavoid train` wrote under `out` (one seed: `out/qtable.json` or
+/// `out/seed-1/qtable.json`).
+pub fn trained_table(out: &std::path::Path) -> std::path::PathBuf {
+    [out.join("qtable.json"), out.join("seed-1/qtable.json")]
+        .into_iter()
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| panic!("no qtable.json under {}", out.display()))
+}
