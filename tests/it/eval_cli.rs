@@ -262,7 +262,7 @@ fn eval_delivers_8_sectors_through_a_sector_map_and_refuses_them_to_a_table_with
 }
 
 #[test]
-fn eval_suite_lookahead_depth_names_the_bound_and_counts_failures_in_pockets() {
+fn eval_suite_lookahead_depth_names_the_bound_and_counts_failures_in_narrow_gaps() {
     // GIVEN a briefly trained long-flight table and the foreign suite, whose garage has a
     // 3.6 m pocket in each corner (the only place the map lookahead fails there)
     let d = tempfile::tempdir().unwrap();
@@ -298,11 +298,11 @@ fn eval_suite_lookahead_depth_names_the_bound_and_counts_failures_in_pockets() {
         let failed = r["starts"].as_u64().unwrap()
             - r["successes"].as_u64().unwrap()
             - r["too_short"].as_u64().unwrap();
-        let in_pocket = r["why"]["in_pocket"].as_u64().unwrap();
+        let in_narrow_gap = r["why"]["in_narrow_gap"].as_u64().unwrap();
         match r["world"].as_str().unwrap() {
-            "garage" => assert_eq!(in_pocket, failed, "{r}"),
-            "warehouse" | "courtyard" => assert_eq!(in_pocket, 0, "{r}"),
-            _ => assert!(in_pocket <= failed, "{r}"),
+            "garage" => assert_eq!(in_narrow_gap, failed, "{r}"),
+            "warehouse" | "courtyard" => assert_eq!(in_narrow_gap, 0, "{r}"),
+            _ => assert!(in_narrow_gap <= failed, "{r}"),
         }
     }
     // AND a depth without the baselines, or out of range, is a usage error naming the flag

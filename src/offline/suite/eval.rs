@@ -161,7 +161,7 @@ pub fn fly_world(
         side_clearance_m: opts.side_m.filter(|_| opts.shield_m.is_some()),
     };
     // Measured at the first failure only: a world's gaps cost a pass over its obstacle pairs.
-    let pockets = std::cell::OnceCell::new();
+    let narrow = std::cell::OnceCell::new();
     let mut out = WorldFlights {
         flights: Vec::with_capacity(opts.starts as usize),
         trajectories: Vec::new(),
@@ -208,8 +208,9 @@ pub fn fly_world(
                 f.eq12 = st.info.collision;
                 f.contact = st.info.contact;
                 let clearance_m = lf.reward.d_collision_m + 0.05;
-                let pockets = pockets.get_or_init(|| why::pockets(&world, lf.reward.d_collision_m));
-                let mut why = classify(&world, actions, clearance_m, &recent, p, pockets);
+                let narrow =
+                    narrow.get_or_init(|| why::narrow_gaps(&world, lf.reward.d_collision_m));
+                let mut why = classify(&world, actions, clearance_m, &recent, p, narrow);
                 why.move_visits = move_visits(pilot, proposal.state_id, d.action);
                 f.why = Some(why);
                 break;

@@ -10,10 +10,11 @@
 //!   or along it, or a short one.
 //! - **What the table knew** (a table's failures): how often training tried the failing move
 //!   in the row it was flown from.
-//! - **A pocket** (counted beside the scene): between the two sides ([`POCKET_SLACK_M`]) of a
-//!   gap the vehicle can enter (at least twice the collision distance) but narrower than the targets'
+//! - **A narrow gap** (counted beside the scene): between the two sides ([`GAP_SLACK_M`]) of
+//!   a gap the vehicle can enter (at least twice the collision distance) but narrower than the targets'
 //!   [`TARGET_GAP_M`], walls included ([`World::gaps_below`]): a corner pocket a wander flight
-//!   must turn round in. A world whose gaps are all 4 m has none.
+//!   must turn round in, or two trees of an orchard's row. A world whose gaps are all 4 m has
+//!   none.
 
 use qavoid_sitl::contract::geometry::Vec3;
 use qavoid_sitl::world::{Footprint, Gap, Obstacle, World};
@@ -30,9 +31,9 @@ pub const WALL_M: f64 = 5.0;
 pub const END_M: f64 = 1.0;
 /// Worlds with gaps at least this wide are the ones the targets apply to, metres.
 pub const TARGET_GAP_M: f64 = 4.0;
-/// A failure is in a pocket when its distances to the pocket's two sides add up to at most the
-/// pocket's width and this, metres: between the two surfaces, or at the pocket's mouth.
-pub const POCKET_SLACK_M: f64 = 0.5;
+/// A failure is in a narrow gap when its distances to the gap's two sides add up to at most the
+/// gap's width and this, metres: between the two surfaces, or at the gap's mouth.
+pub const GAP_SLACK_M: f64 = 0.5;
 /// The lookahead's depth when judging escapes.
 const DEPTH: u32 = 3;
 
@@ -73,9 +74,9 @@ pub struct WhyCounts {
     /// ... tried 100 times or more.
     #[serde(default)]
     pub move_common: u32,
-    /// In a pocket (an enterable gap narrower than [`TARGET_GAP_M`], [`POCKET_SLACK_M`]).
+    /// In a narrow gap (one it can enter, narrower than [`TARGET_GAP_M`]; [`GAP_SLACK_M`]).
     #[serde(default)]
-    pub in_pocket: u32,
+    pub in_narrow_gap: u32,
 }
 
 /// One failure's classes.
@@ -86,8 +87,8 @@ pub struct Why {
     pub scene: Scene,
     /// A table's failing move: how often training tried it in that row (`None`: no table).
     pub move_visits: Option<u64>,
-    /// In a pocket ([`pockets`], [`POCKET_SLACK_M`]).
-    pub in_pocket: bool,
+    /// In a narrow gap ([`narrow_gaps`], [`GAP_SLACK_M`]).
+    pub in_narrow_gap: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,13 +119,13 @@ impl WhyCounts {
             Some(_) => self.move_common += 1,
             None => {}
         }
-        self.in_pocket += w.in_pocket as u32;
+        self.in_narrow_gap += w.in_narrow_gap as u32;
     }
 }
 
-/// The world's pockets: free gaps at least `2 x d_collision_m` wide (narrower ones cannot be
+/// The world's narrow gaps: free gaps at least `2 x d_collision_m` wide (narrower ones cannot be
 /// entered) and narrower than [`TARGET_GAP_M`], walls included.
-pub fn pockets(world: &World, d_collision_m: f64) -> Vec<Gap> {
+pub fn narrow_gaps(world: &World, d_collision_m: f64) -> Vec<Gap> {
     world
         .gaps_below(TARGET_GAP_M)
         .into_iter()
@@ -133,15 +134,15 @@ pub fn pockets(world: &World, d_collision_m: f64) -> Vec<Gap> {
 }
 
 /// Classifies a failure at `at` (where eq. 12 or the contact happened), `recent` the poses of
-/// the last decisions, the failing one last; `clearance_m` the lookahead's; `pockets` the
-/// world's ([`pockets`]).
+/// the last decisions, the failing one last; `clearance_m` the lookahead's; `narrow` the
+/// world's narrow gaps ([`narrow_gaps`]).
 pub fn classify(
     world: &World,
     actions: &ActionDesign,
     clearance_m: f64,
     recent: &[Pose],
     at: Vec3,
-    pockets: &[Gap],
+    narrow: &[Gap],
 ) -> Why {
     let trapped_for = recent
         .iter()
@@ -152,15 +153,15 @@ pub fn classify(
         })
         .unwrap_or(DEPTH as usize) as u8;
     let p = Vec3::new(at.x, at.y, -world.altitude_m);
-    let in_pocket = pockets.iter().any(|g| {
+    let in_narrow_gap = narrow.iter().any(|g| {
         let [a, b] = g.between.map(|i| world.obstacles[i].distance_to(&p));
-        a + b <= g.width_m + POCKET_SLACK_M
+        a + b <= g.width_m + GAP_SLACK_M
     });
     Why {
         trapped_for,
         scene: scene(world, at),
         move_visits: None,
-        in_pocket,
+        in_narrow_gap,
     }
 }
 
@@ -265,7 +266,7 @@ mod tests {
         assert_eq!(scene(&w, at(19.0, 10.5)), Scene::WallEnd);
         assert_eq!(scene(&w, at(16.0, 25.0)), Scene::Small);
         // WHEN facing the wall 1.5 m before it: a turn still escapes (the last move was bad)
-        let none = pockets(&w, 1.2);
+        let none = narrow_gaps(&w, 1.2);
         assert!(
             none.is_empty(),
             "the wall's end and the post are 5.4 m apart: {none:?}"
@@ -281,7 +282,7 @@ mod tests {
         assert_eq!(why.trapped_for, 0);
         let mut c = WhyCounts::default();
         c.add(&why);
-        assert_eq!((c.avoidable_last, c.wall_side, c.in_pocket), (1, 1, 0));
+        assert_eq!((c.avoidable_last, c.wall_side, c.in_narrow_gap), (1, 1, 0));
     }
 
     #[test]
@@ -321,7 +322,7 @@ mod tests {
             ],
         );
         // THEN the pocket is the 3.7 m one; the 1 m slots cannot be entered and are none
-        let p = pockets(&w, 1.2);
+        let p = narrow_gaps(&w, 1.2);
         assert_eq!(p.len(), 1, "{p:?}");
         assert!((p[0].width_m - 3.7).abs() < 1e-6);
         let a = ActionDesign::default();
@@ -343,6 +344,6 @@ mod tests {
             at(20.0, 37.0),
             &p,
         ));
-        assert_eq!(c.in_pocket, 1, "{c:?}");
+        assert_eq!(c.in_narrow_gap, 1, "{c:?}");
     }
 }
