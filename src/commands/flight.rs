@@ -79,11 +79,14 @@ pub async fn connect(plan: &FlyPlan) -> anyhow::Result<Connected> {
     }
     link.shared.telemetry().ground = plan.ground;
     link.shared.telemetry().lidar_from = plan.lidar_from;
-    if plan.lidar_from != Default::default() {
-        tracing::info!(
-            "lidar: only {:?}'s messages are read (--lidar-from)",
-            plan.lidar_from
-        );
+    match plan.lidar_from {
+        qavoid::flight::link::telemetry::LidarFrom::Any => {}
+        qavoid::flight::link::telemetry::LidarFrom::Autopilot => {
+            tracing::info!("lidar: only the autopilot's own is read (--lidar-from autopilot)")
+        }
+        qavoid::flight::link::telemetry::LidarFrom::Sensor => tracing::info!(
+            "lidar: only the vehicle's MAVLink lidar (component 158) is read (--lidar-from sensor)"
+        ),
     }
     match plan.ground {
         Some(g) => tracing::info!(
@@ -303,6 +306,16 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
             "  unsigned link: {} messages from other systems/components ignored",
             r.ignored_foreign
         ),
+    }
+    if plan.lidar_from != Default::default() {
+        println!(
+            "  lidar: {} messages of the vehicle's other lidar left out (--lidar-from {})",
+            r.lidar_unread,
+            match plan.lidar_from {
+                qavoid::flight::link::telemetry::LidarFrom::Autopilot => "autopilot",
+                _ => "sensor",
+            }
+        );
     }
     if let (Some(p50), Some(p99), Some(max)) = (
         r.sense_to_act_quantile_us(0.5),

@@ -75,6 +75,8 @@ pub struct FlightReport {
     /// Messages ignored because they did not come from the autopilot (another system or
     /// component).
     pub ignored_foreign: u64,
+    /// The vehicle's lidar messages left out by `--lidar-from` (the other lidar's).
+    pub lidar_unread: u64,
     /// Sense-to-act times of the decisions a lidar message triggered, microseconds: from the
     /// lidar frame read off the link to the setpoint it caused handed to the socket.
     pub sense_to_act_us: LatencyHistogram,
@@ -259,6 +261,7 @@ impl FlightLoop<'_> {
         self.report.lidar_rejected = t.lidar.rejected;
         self.report.ground_dropped = t.ground_dropped;
         self.report.ignored_foreign = t.ignored_foreign;
+        self.report.lidar_unread = t.lidar_unread;
         let decided = self
             .outputs
             .iter()
@@ -437,6 +440,7 @@ impl FlightReport {
             tlog_records: None,
             signing: None,
             ignored_foreign: 0,
+            lidar_unread: 0,
             sense_to_act_us: LatencyHistogram::default(),
             closest_return_m: None,
         }

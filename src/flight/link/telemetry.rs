@@ -63,6 +63,8 @@ pub struct Telemetry {
     pub ground_dropped: u64,
     /// Whose lidar messages count (`qavoid fly --lidar-from`).
     pub lidar_from: LidarFrom,
+    /// The vehicle's lidar messages left out by [`Self::lidar_from`] (the other lidar's).
+    pub lidar_unread: u64,
     /// The vehicle's tilt when the newest lidar message arrived (the scan's own).
     lidar_tilt: Option<Tilt>,
     pub lidar: ScanAssembler,
@@ -125,6 +127,10 @@ impl Telemetry {
                 return false;
             }
             Source::NotYetIdentified => return false,
+            Source::Unread => {
+                self.lidar_unread += 1;
+                return false;
+            }
         }
         *self.counts.entry(msg_id(msg)).or_default() += 1;
         let stamp_ms = match msg {
@@ -272,13 +278,13 @@ impl Telemetry {
             LidarFrom::Autopilot => !sensor,
             LidarFrom::Sensor => sensor,
         };
-        if lidar && !wanted {
-            return Source::Foreign;
-        }
         if let Some(s) = self.want_system {
             if h.system_id != u32::from(s) {
                 return Source::Foreign;
             }
+        }
+        if lidar && !wanted {
+            return Source::Unread;
         }
         if self.autopilot.is_some() || matches!(msg, MavMessage::HEARTBEAT(_)) {
             Source::Autopilot
@@ -364,6 +370,8 @@ enum Source {
     Autopilot,
     Foreign,
     NotYetIdentified,
+    /// The vehicle's, but a lidar [`Telemetry::lidar_from`] leaves out.
+    Unread,
 }
 
 /// Whose lidar messages a flight reads. A vehicle can carry two: the autopilot's proximity
@@ -512,19 +520,19 @@ mod tests {
                 .iter()
                 .filter_map(|b| b.range_m)
                 .fold(f64::MAX, f64::min);
-            (taken, m, t.ignored_foreign)
+            (taken, m, t.lidar_unread, t.ignored_foreign)
         };
         // WHEN only the sensor is read THEN the 2 m sector never enters the scan
-        let (taken, m, foreign) = nearest(LidarFrom::Sensor);
-        assert_eq!((taken, foreign), ([false, true], 1));
+        let (taken, m, unread, foreign) = nearest(LidarFrom::Sensor);
+        assert_eq!((taken, unread, foreign), ([false, true], 1, 0));
         assert!((m - 3.0).abs() < 1e-9, "{m}");
         // WHEN only the autopilot's THEN the 3 m scan never does
-        let (taken, m, foreign) = nearest(LidarFrom::Autopilot);
-        assert_eq!((taken, foreign), ([true, false], 1));
+        let (taken, m, unread, foreign) = nearest(LidarFrom::Autopilot);
+        assert_eq!((taken, unread, foreign), ([true, false], 1, 0));
         assert!((m - 2.0).abs() < 1e-9, "{m}");
         // WHEN either (the default) THEN both are taken
-        let (taken, _, foreign) = nearest(LidarFrom::Any);
-        assert_eq!((taken, foreign), ([true, true], 0));
+        let (taken, _, unread, foreign) = nearest(LidarFrom::Any);
+        assert_eq!((taken, unread, foreign), ([true, true], 0, 0));
     }
 
     #[test]
