@@ -199,21 +199,24 @@ fn newest_scan(tlog: &Path, component: u8) -> (usize, Option<mav::OBSTACLE_DISTA
     (n, last)
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn against_the_built_in_sitl_it_sends_the_scan_the_sitl_itself_casts() {
-    // GIVEN the built-in PX4-profile SITL landed at world (-6, 6) heading 30° among two posts
-    // and a wall, recording a tlog, and lidar-sim with the same world and the local origin at
-    // the world's origin (the built-in SITL's local frame is the world's), on its GCS link
-    let d = tempfile::tempdir().unwrap();
-    let (world, world_path) = world_file(d.path());
-    let tlog = d.path().join("sitl.tlog");
-    let mut cfg = loopback_config(Profile::Px4, &["offboard", "gcs"], 1.0);
+/// The built-in SITL of `profile` landed at world (-6, 6) heading 30° in the world of
+/// [`world_file`], recording its tlog to `tlog`, and `qavoid lidar-sim` (with `extra`) on its
+/// GCS link for 3 s, the local origin at the world's origin (the built-in SITL's local frame is
+/// the world's). Asserts lidar-sim was still running; returns its stderr.
+async fn lidar_sim_beside_the_sitl(
+    dir: &Path,
+    profile: Profile,
+    extra: &[&str],
+    tlog: &Path,
+) -> String {
+    let (world, world_path) = world_file(dir);
+    let mut cfg = loopback_config(profile, &["offboard", "gcs"], 1.0);
     cfg.spawn = Some(Spawn {
         north_m: -6.0,
         east_m: 6.0,
         yaw_deg: 30.0,
     });
-    cfg.tlog = Some(tlog.clone());
+    cfg.tlog = Some(tlog.to_path_buf());
     let sitl = start(
         Server::bind(cfg, world, SimConfig::default())
             .await
@@ -223,19 +226,29 @@ async fn against_the_built_in_sitl_it_sends_the_scan_the_sitl_itself_casts() {
     let mut child = Command::new(env!("CARGO_BIN_EXE_qavoid"))
         .args(["lidar-sim", "--world", &world_path, "--spawn", "0,0"])
         .args(["--connect", &format!("udpout:{gcs}")])
+        .args(extra)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // WHEN it runs for 3 s
     tokio::time::sleep(Duration::from_secs(3)).await;
     let alive = child.try_wait().unwrap().is_none();
     child.kill().unwrap();
     let out = child.wait_with_output().unwrap();
     sitl.stop().await;
-    let e = String::from_utf8_lossy(&out.stderr);
+    let e = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(alive, "lidar-sim exited early: {e}");
+    e
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn against_the_built_in_sitl_it_sends_the_scan_the_sitl_itself_casts() {
+    // GIVEN the built-in PX4-profile SITL among two posts and a wall, and lidar-sim with the
+    // same world on its GCS link WHEN it runs for 3 s
+    let d = tempfile::tempdir().unwrap();
+    let tlog = d.path().join("sitl.tlog");
+    let e = lidar_sim_beside_the_sitl(d.path(), Profile::Px4, &[], &tlog).await;
     // THEN the SITL received its scans as system 1, component 158, at about 10 Hz
     let (n_ours, ours) = newest_scan(&tlog, 158);
     let (n_sitl, sitl_scan) = newest_scan(&tlog, 1);
@@ -282,40 +295,11 @@ async fn against_the_built_in_sitl_it_sends_the_scan_the_sitl_itself_casts() {
 async fn to_an_ardupilot_it_sends_obstacle_distance_when_asked_and_its_8_sectors_otherwise() {
     // GIVEN the built-in ArduPilot-profile SITL among two posts and a wall, recording a tlog
     let d = tempfile::tempdir().unwrap();
-    let (world, world_path) = world_file(d.path());
-    let run = |extra: &'static [&'static str], tlog: std::path::PathBuf| {
-        let world = world.clone();
-        let world_path = world_path.clone();
+    let run = |extra: &'static [&'static str], name: &'static str| {
+        let d = d.path().to_path_buf();
         async move {
-            let mut cfg = loopback_config(Profile::ArduPilot, &["offboard", "gcs"], 1.0);
-            cfg.spawn = Some(Spawn {
-                north_m: -6.0,
-                east_m: 6.0,
-                yaw_deg: 30.0,
-            });
-            cfg.tlog = Some(tlog.clone());
-            let sitl = start(
-                Server::bind(cfg, world, SimConfig::default())
-                    .await
-                    .unwrap(),
-            );
-            let gcs = sitl.local("gcs");
-            let mut child = Command::new(env!("CARGO_BIN_EXE_qavoid"))
-                .args(["lidar-sim", "--world", &world_path, "--spawn", "0,0"])
-                .args(["--connect", &format!("udpout:{gcs}")])
-                .args(extra)
-                .current_dir(env!("CARGO_MANIFEST_DIR"))
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped())
-                .spawn()
-                .unwrap();
-            tokio::time::sleep(Duration::from_secs(3)).await;
-            let alive = child.try_wait().unwrap().is_none();
-            child.kill().unwrap();
-            let out = child.wait_with_output().unwrap();
-            sitl.stop().await;
-            let e = String::from_utf8_lossy(&out.stderr).to_string();
-            assert!(alive, "lidar-sim exited early: {e}");
+            let tlog = d.join(name);
+            let e = lidar_sim_beside_the_sitl(&d, Profile::ArduPilot, extra, &tlog).await;
             let (mut od, mut ds) = (0, 0);
             for rec in qavoid_sitl::contract::tlog::read_checked(&tlog).unwrap() {
                 if rec.component_id() == 158 && rec.system_id() == 1 {
@@ -328,13 +312,13 @@ async fn to_an_ardupilot_it_sends_obstacle_distance_when_asked_and_its_8_sectors
     };
     // WHEN lidar-sim runs with --obstacle-distance THEN the SITL receives OBSTACLE_DISTANCE from
     // component 158 (72 sectors of 5°), and no DISTANCE_SENSOR
-    let (od, ds, e) = run(&["--obstacle-distance"], d.path().join("od.tlog")).await;
+    let (od, ds, e) = run(&["--obstacle-distance"], "od.tlog").await;
     assert!(
         od >= 15 && ds == 0,
         "OBSTACLE_DISTANCE {od}, DISTANCE_SENSOR {ds}: {e}"
     );
     // AND without it, ArduPilot's own form: 8 DISTANCE_SENSOR sectors per scan
-    let (od, ds, e) = run(&[], d.path().join("ds.tlog")).await;
+    let (od, ds, e) = run(&[], "ds.tlog").await;
     assert!(
         od == 0 && ds >= 8 * 15,
         "OBSTACLE_DISTANCE {od}, DISTANCE_SENSOR {ds}: {e}"
