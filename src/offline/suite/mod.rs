@@ -161,6 +161,33 @@ mod tests {
     }
 
     #[test]
+    fn training_families_keep_4_m_gaps_with_the_walls_counted() {
+        // The same measure on the training worlds of configs/broad.toml (the eight families):
+        // only `narrow` (gaps down to 2.5 m by design) may have an enterable gap under 4 m, so
+        // no other family ever shows a corner pocket like the foreign garage's. A few worlds
+        // per family, spread over each seed range.
+        let p = repo("configs/broad.toml");
+        let c = crate::offline::train::long_flight::LongFlightConfig::load(&p)
+            .unwrap_or_else(|e| panic!("{e}"));
+        for tw in &c.worlds {
+            let narrow_family = tw.family.as_deref() == Some("narrow");
+            let n = tw.len();
+            for k in [0, n / 3, 2 * n / 3, n - 1] {
+                let w = tw.build(k, &p).unwrap_or_else(|e| panic!("{e}"));
+                let g = crate::offline::suite::why::narrow_gaps(&w, 1.2);
+                assert!(
+                    narrow_family || g.is_empty(),
+                    "{:?} world {k}: {} enterable gaps under 4 m, the first {:.2} m at {:?}",
+                    tw.family,
+                    g.len(),
+                    g[0].width_m,
+                    g[0].mid_ne_m
+                );
+            }
+        }
+    }
+
+    #[test]
     fn suite_seeds_never_overlap_training_seeds() {
         // GIVEN every shipped long-flight training config (and grid) and every suite
         let mut ranges: Vec<(PathBuf, [u64; 2])> = Vec::new();
