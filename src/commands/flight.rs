@@ -311,10 +311,7 @@ pub fn print_summary(r: &FlightReport, plan: &FlyPlan) {
         println!(
             "  lidar: {} messages of the vehicle's other lidar left out (--lidar-from {})",
             r.lidar_unread,
-            match plan.lidar_from {
-                qavoid::flight::link::telemetry::LidarFrom::Autopilot => "autopilot",
-                _ => "sensor",
-            }
+            plan.lidar_from.flag_value()
         );
     }
     if let (Some(p50), Some(p99), Some(max)) = (

@@ -114,7 +114,13 @@ pub fn run(
         }
         if profile.is_none() {
             if let Some(seen) = tracker.autopilot() {
-                profile = Some(identified(address, cfg.profile, seen, system)?);
+                let form = identified(address, cfg.profile, seen, system)?;
+                // `--obstacle-distance`: PX4's wire form to any autopilot.
+                profile = Some(if cfg.obstacle_distance {
+                    Profile::Px4
+                } else {
+                    form
+                });
                 if seen == Profile::ArduPilot {
                     for id in [32, 30] {
                         let m = set_interval(system, id, ARDUPILOT_POSE_HZ);
@@ -130,12 +136,7 @@ pub fn run(
                     paused = false;
                 }
                 if now_s >= next_scan_s {
-                    let form = if cfg.obstacle_distance {
-                        Profile::Px4
-                    } else {
-                        p
-                    };
-                    let frame = sim.frame(&pose, form);
+                    let frame = sim.frame(&pose, p);
                     if stats.scans == 0 {
                         let w = frame.pos_world_ned_m;
                         tracing::info!(

@@ -45,19 +45,19 @@ impl World {
         for i in 0..self.obstacles.len() {
             for j in i + 1..self.obstacles.len() {
                 let ((ci, ri), (cj, rj)) = (circles[i], circles[j]);
-                let centres_m = ((ci[0] - cj[0]).powi(2) + (ci[1] - cj[1]).powi(2)).sqrt();
+                let centres_m = (ci[0] - cj[0]).hypot(ci[1] - cj[1]);
                 if centres_m - ri - rj >= below_m {
                     continue;
                 }
                 let Some((a, b)) = nearest_points(&parts[i], &parts[j], below_m) else {
                     continue;
                 };
-                let width_m = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+                let width_m = (a[0] - b[0]).hypot(a[1] - b[1]);
                 if width_m <= 1e-6 || width_m >= below_m {
                     continue;
                 }
                 let mid_ne_m = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
-                if crossed(&parts, &circles, [i, j], a, b) {
+                if crossed(&parts, &circles, [i, j], (a, b), (mid_ne_m, width_m / 2.0)) {
                     continue;
                 }
                 out.push(Gap {
@@ -72,21 +72,20 @@ impl World {
     }
 }
 
-/// Does an obstacle other than `skip`'s stand on the segment from `a` to `b` (north, east)?
+/// Does an obstacle other than `skip`'s stand on the segment `(a, b)` (north, east), whose
+/// middle and half-length are `(mid, half_m)`?
 fn crossed(
     parts: &[Vec<(Isometry<f64>, SharedShape)>],
     circles: &[([f64; 2], f64)],
     skip: [usize; 2],
-    a: [f64; 2],
-    b: [f64; 2],
+    (a, b): ([f64; 2], [f64; 2]),
+    (mid, half_m): ([f64; 2], f64),
 ) -> bool {
     // Just above the floor, where every obstacle stands.
     let seg = Segment::new(Point::new(a[0], a[1], -0.01), Point::new(b[0], b[1], -0.01));
-    let mid = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
-    let half_m = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() / 2.0;
     (0..parts.len()).filter(|k| !skip.contains(k)).any(|k| {
         let (c, r) = circles[k];
-        ((c[0] - mid[0]).powi(2) + (c[1] - mid[1]).powi(2)).sqrt() <= r + half_m
+        (c[0] - mid[0]).hypot(c[1] - mid[1]) <= r + half_m
             && parts[k].iter().any(|(iso, s)| {
                 distance(&Isometry::identity(), &seg, iso, s.as_ref()).is_ok_and(|d| d <= 1e-9)
             })
@@ -132,7 +131,7 @@ fn bounding_circle(f: &Footprint) -> ([f64; 2], f64) {
             to,
             thickness_m,
         } => {
-            let half_m = ((from[0] - to[0]).powi(2) + (from[1] - to[1]).powi(2)).sqrt() / 2.0;
+            let half_m = (from[0] - to[0]).hypot(from[1] - to[1]) / 2.0;
             (
                 [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0],
                 half_m + thickness_m / 2.0,

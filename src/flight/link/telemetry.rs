@@ -389,6 +389,17 @@ pub enum LidarFrom {
     Sensor,
 }
 
+impl LidarFrom {
+    /// Its value of `qavoid fly --lidar-from`.
+    pub fn flag_value(self) -> &'static str {
+        match self {
+            LidarFrom::Any => "any",
+            LidarFrom::Autopilot => "autopilot",
+            LidarFrom::Sensor => "sensor",
+        }
+    }
+}
+
 /// MAV_COMP_ID_PERIPHERAL: the component a vehicle's own MAVLink sensor speaks as.
 const PERIPHERAL_COMPONENT_ID: u8 = 158;
 

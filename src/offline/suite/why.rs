@@ -171,17 +171,7 @@ fn scene(world: &World, at: Vec3) -> Scene {
     let near: Vec<&Obstacle> = world
         .obstacles
         .iter()
-        .filter(|o| {
-            World::new(
-                "one",
-                world.altitude_m,
-                world.bounds,
-                world.spawn,
-                vec![(*o).clone()],
-            )
-            .distance_to_obstacles(&p)
-                < NEAR_M
-        })
+        .filter(|o| o.distance_to(&p) < NEAR_M)
         .collect();
     match near.as_slice() {
         [one] => match wall_axis(one) {
