@@ -307,6 +307,7 @@ mod tests {
             ramp_mps2: 0.0,
             slow_to_arrive: false,
             sector_map: None,
+            bend: None,
         });
         CruisePolicy::new(crate::offline::fixtures::design_table(c)).unwrap()
     }

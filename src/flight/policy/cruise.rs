@@ -67,6 +67,59 @@ pub struct CruiseDesign {
     /// is refused.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sector_map: Option<SectorMapDesign>,
+    /// A column's heading may be bent a little when its own corridor is too short at a level
+    /// ([`Bend`]); absent: every column flies its heading exactly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bend: Option<Bend>,
+}
+
+/// `[design.cruise.bend]`: headings that follow the free lanes. A straight brake corridor 10 m
+/// long among posts a few metres apart is rarely clear along the one heading a column names,
+/// but often is a few degrees beside it (a lane between rows of posts). At each speed level,
+/// fastest first, the decision rule tries the column's heading, then the headings bent from it
+/// by `step_deg`, `2 step_deg`, ... up to `max_deg` either side, nearest to the travel first
+/// (so a vehicle in a lane keeps to it), before it tries a slower level. The table still
+/// learns the column; the bend is part of the one decision rule, so training, evaluation and
+/// flight fly it alike.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bend {
+    /// The largest bend either side of a column's heading, degrees.
+    pub max_deg: f64,
+    /// The bend's step, degrees.
+    pub step_deg: f64,
+}
+
+impl Bend {
+    /// The bends tried after the column's own heading (degrees, left positive), nearest to
+    /// `travel_off_deg` (the travel's heading less the column's, left positive; `None` while
+    /// hovering: smallest bend first, left before right).
+    pub fn offsets_deg(&self, travel_off_deg: Option<f64>) -> Vec<f64> {
+        let n = (self.max_deg / self.step_deg + 1e-9).floor() as i32;
+        let mut out: Vec<f64> = (1..=n)
+            .flat_map(|k| [k as f64 * self.step_deg, -(k as f64) * self.step_deg])
+            .collect();
+        if let Some(t) = travel_off_deg {
+            // stable: equal distances keep the smaller bend, left first
+            out.sort_by(|a, b| (a - t).abs().total_cmp(&(b - t).abs()));
+        }
+        out
+    }
+
+    pub fn validate(&self, c: &Check, prefix: &str) -> Result<(), ConfigError> {
+        c.range(&format!("{prefix}.max_deg"), self.max_deg, 0.0, 45.0)?;
+        c.range(&format!("{prefix}.step_deg"), self.step_deg, 0.5, 45.0)?;
+        c.require(
+            self.step_deg <= self.max_deg,
+            &format!("{prefix}.step_deg"),
+            self.step_deg,
+            &format!(
+                "larger than max_deg ({}): no bend would be tried; make the step smaller or \
+                 leave out [design.cruise.bend]",
+                self.max_deg
+            ),
+        )
+    }
 }
 
 /// What a cruise column's heading change is measured from.
@@ -287,19 +340,37 @@ impl CruiseDesign {
     }
 
     /// What column `i` may fly, in the order the decision rule tries them: its one command,
-    /// or (the clearance picks the speed) its heading at every level, fastest first.
-    pub fn commands(&self, i: usize, base_rad: f64) -> Vec<CruiseCommand> {
+    /// or (the clearance picks the speed) its heading at every level, fastest first; with a
+    /// [`Bend`], each level's heading is followed by its bends, nearest to `travel_rad` (the
+    /// vehicle's travel heading, NED; `None` while hovering) first.
+    pub fn commands(&self, i: usize, base_rad: f64, travel_rad: Option<f64>) -> Vec<CruiseCommand> {
         let c = self.command(i, base_rad);
-        match self.speed {
-            SpeedChoice::Table => vec![c],
+        let levels = match self.speed {
+            SpeedChoice::Table => vec![c.speed_mps],
             SpeedChoice::Clearance => {
                 let mut v = self.speeds_mps.clone();
                 v.sort_by(|a, b| b.total_cmp(a));
-                v.into_iter()
-                    .map(|speed_mps| CruiseCommand { speed_mps, ..c })
-                    .collect()
+                v
             }
-        }
+        };
+        // bends are left positive, NED headings clockwise
+        let headings: Vec<f64> = std::iter::once(c.heading_rad)
+            .chain(self.bend.iter().flat_map(|b| {
+                let off = travel_rad.map(|t| -wrap_pi(t - c.heading_rad).to_degrees());
+                b.offsets_deg(off)
+                    .into_iter()
+                    .map(|d| wrap_pi(c.heading_rad + ned_yaw_delta(d.to_radians())))
+            }))
+            .collect();
+        levels
+            .into_iter()
+            .flat_map(|speed_mps| {
+                headings.iter().map(move |&heading_rad| CruiseCommand {
+                    heading_rad,
+                    speed_mps,
+                })
+            })
+            .collect()
     }
 
     /// A column's name for files and logs: `h+20@4` (heading change from the vehicle's
@@ -403,6 +474,9 @@ impl CruiseDesign {
         }
         if let Some(m) = &self.sector_map {
             m.validate(&c, &format!("{prefix}.sector_map"))?;
+        }
+        if let Some(b) = &self.bend {
+            b.validate(&c, &format!("{prefix}.bend"))?;
         }
         self.brake.validate(&c, &format!("{prefix}.brake"))
     }

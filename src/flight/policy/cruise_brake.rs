@@ -126,9 +126,12 @@ impl Brake {
     }
 
     /// Where the corridor of `need_m` along `travel_left_deg` runs past what the brake can
-    /// vouch for: the lidar's sight along it (a tilted lidar, [`Motion::sight_m`]) when the
-    /// corridor is longer and the remembered looks do not prove the rest free; `None` when
-    /// it is all seen.
+    /// vouch for: the lidar's sight along it (a tilted lidar, [`Motion::sight_m`], and never
+    /// past the scan's range: a beam with nothing in range proves nothing beyond it) when the
+    /// corridor is longer and the remembered looks do not prove the rest free; `None` when it
+    /// is all seen. Without the range, a brake needing 8.8 m (ArduCopter's, at 4 m/s) flew
+    /// an 8 m lidar's empty beams as clear, met the post that came into range next, and
+    /// stopped 0.4 m from it on the real ArduCopter.
     pub fn unseen_at(
         &self,
         seen: Seen,
@@ -136,7 +139,12 @@ impl Brake {
         travel_left_deg: f64,
         need_m: f64,
     ) -> Option<f64> {
-        let sight_m = motion.sight_m(travel_left_deg);
+        let range_m = if seen.scan.max_range_m > 0.0 {
+            seen.scan.max_range_m
+        } else {
+            f64::INFINITY
+        };
+        let sight_m = motion.sight_m(travel_left_deg).min(range_m);
         let remembered = || {
             self.sight_memory_s > 0.0
                 && seen.memory.is_some_and(|m| {
@@ -302,9 +310,14 @@ impl Motion {
     /// The direction of travel in the body frame (left positive, degrees), `None` when
     /// hovering (below 0.3 m/s the velocity's direction is noise).
     pub fn travel_left_deg(&self) -> Option<f64> {
-        (self.ground_speed_mps() >= 0.3).then(|| {
-            let bearing = self.vel_ned_mps.y.atan2(self.vel_ned_mps.x);
+        self.travel_rad().map(|bearing| {
             qavoid_sitl::contract::geometry::wrap_180(-(bearing - self.pose.yaw_rad).to_degrees())
         })
+    }
+
+    /// The direction of travel, NED heading (radians), `None` when hovering (as
+    /// [`Motion::travel_left_deg`]).
+    pub fn travel_rad(&self) -> Option<f64> {
+        (self.ground_speed_mps() >= 0.3).then(|| self.vel_ned_mps.y.atan2(self.vel_ned_mps.x))
     }
 }

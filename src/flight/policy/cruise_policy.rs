@@ -150,17 +150,20 @@ impl CruisePolicy {
             self.cruise
                 .arrival_cap_mps((g.north_m - p.x).hypot(g.east_m - p.y))
         });
+        let travel_rad = motion.travel_rad();
         let mut candidates: Vec<CruiseCandidate> = Vec::with_capacity(cols.len() * 4);
         for col in cols {
             let action = ActionId {
                 index: col,
                 name: self.names[col],
             };
-            for mut command in self.cruise.commands(col, base_rad) {
+            let start = candidates.len();
+            for mut command in self.cruise.commands(col, base_rad, travel_rad) {
                 command.speed_mps = command.speed_mps.min(cap_mps);
                 // levels capped to the same speed are one candidate
-                if candidates.last() != Some(&CruiseCandidate { action, command }) {
-                    candidates.push(CruiseCandidate { action, command });
+                let c = CruiseCandidate { action, command };
+                if !candidates[start..].contains(&c) {
+                    candidates.push(c);
                 }
             }
         }

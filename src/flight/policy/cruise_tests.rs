@@ -27,6 +27,7 @@ pub(crate) fn design() -> CruiseDesign {
         speed: SpeedChoice::Table,
         ramp_mps2: 0.0,
         slow_to_arrive: false,
+        bend: None,
         sector_map: None,
     }
 }
@@ -39,13 +40,60 @@ fn clearance_columns_are_headings_offered_fastest_first() {
     d.speeds_mps = vec![2.0, 4.0, 3.0];
     assert_eq!(d.count(), 3);
     assert_eq!(d.name(1), "g+20@fit");
-    let speeds: Vec<f64> = d.commands(1, 0.0).iter().map(|c| c.speed_mps).collect();
+    let speeds: Vec<f64> = d
+        .commands(1, 0.0, None)
+        .iter()
+        .map(|c| c.speed_mps)
+        .collect();
     assert_eq!(speeds, vec![4.0, 3.0, 2.0]);
     assert!(d
-        .commands(1, 0.0)
+        .commands(1, 0.0, None)
         .iter()
         .all(|c| (c.heading_rad + 20f64.to_radians()).abs() < 1e-12));
-    assert_eq!(design().commands(4, 0.0).len(), 1);
+    assert_eq!(design().commands(4, 0.0, None).len(), 1);
+}
+
+#[test]
+fn a_bent_column_tries_its_heading_then_its_bends_nearest_the_travel_at_each_level() {
+    let mut d = design();
+    d.speed = SpeedChoice::Clearance;
+    d.speeds_mps = vec![4.0, 2.0];
+    d.bend = Some(Bend {
+        max_deg: 10.0,
+        step_deg: 5.0,
+    });
+    let ned_deg = |cs: &[CruiseCommand]| -> Vec<(i64, f64)> {
+        cs.iter()
+            .map(|c| (c.heading_rad.to_degrees().round() as i64, c.speed_mps))
+            .collect()
+    };
+    // column 0 (heading change 0) from a base heading of north, hovering: the heading, then
+    // the smallest bends, left (NED: counter-clockwise, negative) before right
+    let hovering = ned_deg(&d.commands(0, 0.0, None));
+    let at = |v: f64| [0, -5, 5, -10, 10].map(|h| (h, v));
+    assert_eq!(hovering, [at(4.0), at(2.0)].concat());
+    // travelling 8° right of it: the bends to the right come first, the nearest first
+    let right = ned_deg(&d.commands(0, 0.0, Some(8f64.to_radians())));
+    assert_eq!(
+        right[..5],
+        [(0, 4.0), (10, 4.0), (5, 4.0), (-5, 4.0), (-10, 4.0)]
+    );
+    // the offsets are mirror images of each other
+    let b = d.bend.unwrap();
+    assert_eq!(b.offsets_deg(None), vec![5.0, -5.0, 10.0, -10.0]);
+    assert_eq!(b.offsets_deg(Some(-8.0)), vec![-10.0, -5.0, 5.0, 10.0]);
+    assert_eq!(b.offsets_deg(Some(8.0)), vec![10.0, 5.0, -5.0, -10.0]);
+    // a step larger than the bend is refused by name
+    let mut bad = d.clone();
+    bad.bend = Some(Bend {
+        max_deg: 5.0,
+        step_deg: 10.0,
+    });
+    let e = bad
+        .validate(std::path::Path::new("c.toml"), "design.cruise")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("design.cruise.bend.step_deg"), "{e}");
 }
 
 #[test]
@@ -205,6 +253,46 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
     assert!((ahead.need_m(4.0, 4.0) - (4.6 + 0.8 + 1.6)).abs() < 1e-12);
     assert!((ahead.need_m(2.0, 4.0) - b.need_m(2.0, 4.0)).abs() < 1e-12);
     assert!((b.need_m(2.0, 4.0) - 5.4).abs() < 1e-12);
+}
+
+#[test]
+fn a_corridor_longer_than_the_lidar_s_range_is_not_vouched_for() {
+    // GIVEN an 8 m lidar with nothing in range, a level vehicle (no tilt) moving north
+    let b = design().brake;
+    let open = Scan {
+        beams: (0..72)
+            .map(|i| Beam {
+                angle_deg: qavoid_sitl::contract::geometry::wrap_180(-(2.5 + 5.0 * i as f64)),
+                range_m: None,
+            })
+            .collect(),
+        max_range_m: 8.0,
+    };
+    let level = Motion {
+        pose: Pose {
+            pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
+            yaw_rad: 0.0,
+        },
+        vel_ned_mps: Vec3::new(4.0, 0.0, 0.0),
+        tilt: None,
+    };
+    // THEN a corridor within the range is clear, and one of 8.8 m (ArduCopter's brake at
+    // 4 m/s) is blocked at the range: past 8 m an empty beam proves nothing
+    assert!(b
+        .blocking_seen(Seen::now(&open), &level, 0.0, 7.9)
+        .is_none());
+    assert_eq!(
+        b.blocking_seen(Seen::now(&open), &level, 0.0, 8.8),
+        Some((8.0, 0.0))
+    );
+    // a scan that states no range (0) is not cut
+    let unstated = Scan {
+        max_range_m: 0.0,
+        ..open.clone()
+    };
+    assert!(b
+        .blocking_seen(Seen::now(&unstated), &level, 0.0, 8.8)
+        .is_none());
 }
 
 /// The simulator's 360 rays of 1°, one return at integer `angle_deg`.

@@ -221,7 +221,7 @@ impl Design {
                 )
             });
             return format!(
-                "{st}{goal}; cruise {} Hz, headings {:?}° from the {} x speeds {:?} m/s{}, \
+                "{st}{goal}; cruise {} Hz, headings {:?}° from the {}{} x speeds {:?} m/s{}, \
                  brake {} m/s²{} after {} s + {} m{}; {}",
                 c.decision_hz,
                 c.headings_deg,
@@ -229,6 +229,10 @@ impl Design {
                     crate::flight::policy::cruise::HeadingFrom::Vehicle => "heading",
                     crate::flight::policy::cruise::HeadingFrom::Goal => "goal",
                 },
+                c.bend.map_or(String::new(), |b| format!(
+                    " (bent up to {}° in {}° steps)",
+                    b.max_deg, b.step_deg
+                )),
                 c.speeds_mps,
                 match c.speed {
                     crate::flight::policy::cruise::SpeedChoice::Table => "",
