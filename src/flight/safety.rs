@@ -241,8 +241,8 @@ pub fn choose(proposal: &Proposal, scan: &Scan, pose: &Pose, rules: &SafetyRules
 /// what each skipped.
 fn first_allowed<C>(
     candidates: &[C],
-    outside_fence: impl Fn(&C) -> bool,
-    shield_blocks: impl Fn(&C) -> bool,
+    mut outside_fence: impl FnMut(&C) -> bool,
+    mut shield_blocks: impl FnMut(&C) -> bool,
 ) -> (Option<&C>, u32, u32) {
     let (mut shield_skipped, mut fence_skipped) = (0u32, 0u32);
     for c in candidates {
@@ -348,6 +348,7 @@ pub fn choose_cruise(
             .brake
             .map_or(0.0, |b| b.stopping_m(c.command.speed_mps.max(v_now)))
     };
+    let mut asked: Vec<((i64, u64), bool)> = Vec::new();
     let (chosen, shield_skipped, fence_skipped) = if braking {
         (None, proposal.candidates.len() as u32, 0)
     } else {
@@ -359,10 +360,17 @@ pub fn choose_cruise(
             },
             |c| {
                 rules.brake.is_some_and(|b| {
-                    let rel = -(c.command.heading_rad - motion.pose.yaw_rad).to_degrees();
+                    let rel = wrap_180(-(c.command.heading_rad - motion.pose.yaw_rad).to_degrees());
                     let need_m = b.need_m(c.command.speed_mps, v_now);
-                    b.blocking_turn(seen, motion, wrap_180(rel), need_m)
-                        .is_some()
+                    // columns whose bends overlap ask for the same heading at the same level
+                    // again: the same answer, looked up (headings equal to 1e-6°)
+                    let key = ((rel * 1e6).round() as i64, need_m.to_bits());
+                    if let Some(&(_, blocked)) = asked.iter().find(|(k, _)| *k == key) {
+                        return blocked;
+                    }
+                    let blocked = b.blocking_turn(seen, motion, rel, need_m).is_some();
+                    asked.push((key, blocked));
+                    blocked
                 })
             },
         )

@@ -373,6 +373,12 @@ impl CruiseDesign {
             .collect()
     }
 
+    /// How many commands [`CruiseDesign::commands`] offers per speed level: the column's
+    /// heading and its bends.
+    pub fn headings_per_level(&self) -> usize {
+        1 + self.bend.map_or(0, |b| b.offsets_deg(None).len())
+    }
+
     /// A column's name for files and logs: `h+20@4` (heading change from the vehicle's
     /// heading, speed), `g+20` (from the goal's bearing) and `@fit` when the clearance picks
     /// the speed.

@@ -157,13 +157,24 @@ impl CruisePolicy {
                 index: col,
                 name: self.names[col],
             };
-            let start = candidates.len();
-            for mut command in self.cruise.commands(col, base_rad, travel_rad) {
+            // levels capped to the same speed are one level: every level offers the same
+            // headings (`per_level` of them), so a level is skipped whole
+            let per_level = self.cruise.headings_per_level();
+            let mut level_mps = f64::NAN;
+            let mut skip = false;
+            for (k, mut command) in self
+                .cruise
+                .commands(col, base_rad, travel_rad)
+                .into_iter()
+                .enumerate()
+            {
                 command.speed_mps = command.speed_mps.min(cap_mps);
-                // levels capped to the same speed are one candidate
-                let c = CruiseCandidate { action, command };
-                if !candidates[start..].contains(&c) {
-                    candidates.push(c);
+                if k % per_level == 0 {
+                    skip = command.speed_mps == level_mps;
+                    level_mps = command.speed_mps;
+                }
+                if !skip {
+                    candidates.push(CruiseCandidate { action, command });
                 }
             }
         }
