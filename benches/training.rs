@@ -161,6 +161,7 @@ fn cruise_decision() {
             pitch_rad: -0.3,
             height_m: 2.0,
         }),
+        commanded_mps: 3.0,
     };
     let mut took = Vec::with_capacity(20_000);
     let mut flown = 0u32;

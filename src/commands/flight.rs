@@ -44,6 +44,26 @@ pub struct MonitorPlan {
 }
 
 /// Connects, identifies the autopilot, requests streams, and flies the plan.
+/// Why a flight failed, as the error prints it: the mission's reason, and, when it found no
+/// lidar while `--lidar-from` left one of the vehicle's two lidars out, which flag did and what
+/// it left out (the mission logic does not know the flag).
+pub fn failure_reason(reason: &str, report: &FlightReport, plan: &FlyPlan) -> String {
+    use qavoid::flight::link::telemetry::LidarFrom;
+    if !reason.contains("no lidar") || plan.lidar_from == LidarFrom::Any {
+        return reason.to_string();
+    }
+    let other = match plan.lidar_from {
+        LidarFrom::Sensor => "the autopilot's own",
+        _ => "a MAVLink lidar's (component 158)",
+    };
+    format!(
+        "{reason}; --lidar-from {} reads one lidar only, and {} messages of {other} were left \
+         out: check that lidar is sending, or fly with --lidar-from any",
+        plan.lidar_from.flag_value(),
+        report.lidar_unread
+    )
+}
+
 pub async fn fly_plan(
     plan: &FlyPlan,
     policy: &mut (dyn Policy + Send),

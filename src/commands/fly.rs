@@ -335,7 +335,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     match &report.outcome {
-        Outcome::Failed { reason } => anyhow::bail!("flight failed: {reason}"),
+        Outcome::Failed { reason } => anyhow::bail!(
+            "flight failed: {}",
+            super::flight::failure_reason(reason, &report, &plan)
+        ),
         _ => Ok(()),
     }
 }

@@ -432,7 +432,10 @@ pub fn run(
         }
     }
     match &f.report.outcome {
-        Outcome::Failed { reason } => anyhow::bail!("flight failed: {reason}"),
+        Outcome::Failed { reason } => anyhow::bail!(
+            "flight failed: {}",
+            super::flight::failure_reason(reason, &f.report, &plan)
+        ),
         _ if !f.complete() => anyhow::bail!(
             "the route was not flown to its end: {}",
             f.unreachable.as_deref().unwrap_or(&f.summary)

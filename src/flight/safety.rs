@@ -335,7 +335,10 @@ pub fn choose_cruise(
     motion: &Motion,
     rules: &CruiseRules,
 ) -> CruiseDecision {
-    let v_now = motion.ground_speed_mps();
+    // the speed the brake counts from: flown now, or gained by the time a brake bites
+    let v_now = rules.brake.map_or(motion.ground_speed_mps(), |b| {
+        b.onset_mps(motion.ground_speed_mps(), motion.commanded_mps)
+    });
     let greedy = proposal.candidates.first().map(|c| c.action);
     let braking = rules.brake.is_some_and(|b| {
         motion.travel_left_deg().is_some_and(|t| {
@@ -400,6 +403,7 @@ mod tests {
             lookahead_s: 0.0,
             sight_memory_s: 0.0,
             vehicle_decel_fraction: 0.0,
+            latency_accel_mps2: 0.0,
         }
     }
 
@@ -435,6 +439,7 @@ mod tests {
             },
             vel_ned_mps: Vec3::new(v, 0.0, 0.0),
             tilt: None,
+            commanded_mps: v,
         }
     }
 
@@ -566,6 +571,41 @@ mod tests {
         };
         let d = choose_cruise(&p, Seen::now(&scan(&[])), &moving(4.0), &fenced);
         assert_eq!((d.action, d.fence_skipped), (None, 1));
+    }
+
+    #[test]
+    fn a_vehicle_still_speeding_up_brakes_from_the_speed_it_will_have_gained() {
+        // GIVEN a post 5.5 m ahead of a vehicle at 3.5 m/s that was asked for 5 m/s, and a
+        // slow command proposed
+        let ahead = scan(&[(0.0, 5.5)]);
+        let p = CruiseProposal {
+            state_id: 0,
+            candidates: vec![candidate(0, 0.0, 2.0)],
+        };
+        let m = Motion {
+            commanded_mps: 5.0,
+            ..moving(3.5)
+        };
+        // WHEN the brake counts from the speed flown now (3.5 m/s: 3.7 m + 0.8 m)
+        // THEN the slow command flies
+        let d = choose_cruise(&p, Seen::now(&ahead), &m, &rules());
+        assert!(!d.braking && d.action.is_some());
+        // WHEN it counts the 0.9 m/s the vehicle can gain during its 0.35 s latency at
+        // 2.5 m/s² (4.4 m/s: 5.4 m + 0.8 m) THEN it brakes
+        let gains = CruiseRules {
+            brake: Some(Brake {
+                latency_accel_mps2: 2.5,
+                ..brake()
+            }),
+            fence: None,
+        };
+        let d = choose_cruise(&p, Seen::now(&ahead), &m, &gains);
+        assert!(d.braking && d.action.is_none());
+        // AND a vehicle asked for no more than it flies is counted as it flies
+        let b = gains.brake.unwrap();
+        assert_eq!(b.onset_mps(3.5, 3.0), 3.5);
+        assert!((b.onset_mps(3.5, 5.0) - 4.375).abs() < 1e-12);
+        assert_eq!(b.onset_mps(3.5, 3.9), 3.9);
     }
 
     #[test]

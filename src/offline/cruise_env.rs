@@ -60,6 +60,8 @@ pub struct CruiseEnv {
     /// The last command's speed and where its target started (a stop after a stop keeps
     /// holding there: `policy::cruise::target_origin`).
     last_speed_mps: f64,
+    /// The speed of the command flown last (0 at a fresh start), m/s.
+    commanded_mps: f64,
     last_origin_ned_m: Vec3,
     /// The yaw's swing about the travel ([`CruiseEnv::sweep`]).
     sweep: YawSweep,
@@ -95,6 +97,7 @@ impl CruiseEnv {
             rng: ChaCha8Rng::seed_from_u64(seed),
             last_vel_sp: Vec3::zeros(),
             last_speed_mps: 0.0,
+            commanded_mps: 0.0,
             last_origin_ned_m: Vec3::zeros(),
             sweep: YawSweep::default(),
         })
@@ -142,6 +145,7 @@ impl CruiseEnv {
         self.last_vel_sp = Vec3::zeros();
         // a fresh start holds where it is
         self.last_speed_mps = 1.0;
+        self.commanded_mps = 0.0;
         self.response = match &self.ranges {
             Some(r) => r.draw(&mut self.rng),
             None => self.nominal,
@@ -159,6 +163,7 @@ impl CruiseEnv {
             },
             vel_ned_mps: e.vel_ned_mps,
             tilt: Some(self.tilt()),
+            commanded_mps: self.commanded_mps,
         }
     }
 
@@ -207,6 +212,7 @@ impl CruiseEnv {
             motion.pose.pos_ned_m,
         );
         (self.last_speed_mps, self.last_origin_ned_m) = (cmd.speed_mps, origin);
+        self.commanded_mps = cmd.speed_mps;
         let ramp = Ramp::onto(
             cmd,
             motion.vel_ned_mps,
@@ -301,6 +307,7 @@ mod tests {
                 lookahead_s: 0.0,
                 sight_memory_s: 0.0,
                 vehicle_decel_fraction: 0.0,
+                latency_accel_mps2: 0.0,
             },
             heading_from: Default::default(),
             speed: Default::default(),

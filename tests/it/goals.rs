@@ -204,3 +204,22 @@ async fn an_unreachable_goal_ends_in_a_hold_with_a_message() {
     );
     assert_eq!(stats.collisions, 0, "{stats:?}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reading_only_a_lidar_the_vehicle_lacks_fails_before_take_off_naming_the_flag() {
+    // GIVEN the SITL, whose only lidar is the autopilot's own, WHEN `qavoid fly` reads only a
+    // lidar of the vehicle's own MAVLink component (`--lidar-from sensor`)
+    let (out, stats, _dir) = fly_wall(4.0, &["--goal", "10,8", "--lidar-from", "sensor"]).await;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // THEN the flight fails pre-flight, and the error names the flag, what it left out and
+    // what to do; the vehicle never took off
+    assert!(!out.status.success(), "{stderr}");
+    assert!(stderr.contains("pre-flight: no lidar"), "{stderr}");
+    assert!(
+        stderr.contains("--lidar-from sensor reads one lidar only")
+            && stderr.contains("of the autopilot's own were left out")
+            && stderr.contains("--lidar-from any"),
+        "{stderr}"
+    );
+    assert_eq!(stats.collisions, 0);
+}

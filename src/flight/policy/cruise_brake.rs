@@ -53,6 +53,13 @@ pub struct Brake {
     /// case, and the state, read as room beyond the stopping distance, stays the same row.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub vehicle_decel_fraction: f64,
+    /// The vehicle may still be speeding up while the brake's latency runs: asked for more
+    /// than it flies, it gains up to this many m/s² for `latency_s` (towards the speed it was
+    /// asked for), and the brake counts from that speed (0: from the speed flown now). On the
+    /// real ArduCopter, asked for 5 m/s from 3.5, it went on to 4.1 m/s after a brake began,
+    /// and stopped 0.47 m from a post the model stopped 1.2 m short of.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub latency_accel_mps2: f64,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -85,6 +92,17 @@ impl Brake {
         Brake {
             decel_mps2: self.decel_mps2.max(fitted),
             ..*self
+        }
+    }
+
+    /// The speed the brake counts from for a vehicle flying `now_mps` and asked for
+    /// `commanded_mps`: `now_mps`, or with [`Brake::latency_accel_mps2`] what it can gain
+    /// towards the command during the latency. m/s.
+    pub fn onset_mps(&self, now_mps: f64, commanded_mps: f64) -> f64 {
+        if self.latency_accel_mps2 > 0.0 && commanded_mps > now_mps {
+            commanded_mps.min(now_mps + self.latency_accel_mps2 * self.latency_s)
+        } else {
+            now_mps
         }
     }
 
@@ -245,6 +263,12 @@ impl Brake {
             0.0,
             5.0,
         )?;
+        c.range(
+            &format!("{prefix}.latency_accel_mps2"),
+            self.latency_accel_mps2,
+            0.0,
+            20.0,
+        )?;
         c.range(&format!("{prefix}.margin_m"), self.margin_m, 0.0, 20.0)?;
         c.range(
             &format!("{prefix}.half_width_m"),
@@ -265,6 +289,9 @@ pub struct Motion {
     /// (whose returns flight leaves out) nearer ahead than the lidar's range, so the brake
     /// vouches for no more than [`Motion::sight_m`].
     pub tilt: Option<Tilt>,
+    /// The speed the vehicle was last asked for, m/s (0: none, or a stop): a vehicle asked
+    /// for more than it flies is still speeding up ([`Brake::onset_mps`]).
+    pub commanded_mps: f64,
 }
 
 impl Motion {

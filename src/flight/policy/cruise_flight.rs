@@ -20,6 +20,9 @@ use crate::flight::safety::{choose_cruise, CruiseRules, Fence};
 pub struct CruiseFlyer {
     policy: CruisePolicy,
     rules: CruiseRules,
+    /// The speed of the last decision (what the vehicle was asked for, or more: the mission
+    /// may cap it), m/s.
+    last_speed_mps: f64,
 }
 
 impl CruiseFlyer {
@@ -31,7 +34,11 @@ impl CruiseFlyer {
             brake: shield.then(|| policy.cruise().brake),
             fence,
         };
-        Ok(Self { policy, rules })
+        Ok(Self {
+            policy,
+            rules,
+            last_speed_mps: 0.0,
+        })
     }
 
     /// Aims a goal-conditioned table at `goal`.
@@ -72,6 +79,7 @@ impl Policy for CruiseFlyer {
             pose: *view.pose,
             vel_ned_mps: view.vel_ned_mps,
             tilt: view.tilt,
+            commanded_mps: self.last_speed_mps,
         };
         self.policy.fit_vehicle(view.vehicle_accel_mps2);
         let rules = self.rules.braking_as(self.policy.cruise().brake);
@@ -84,6 +92,7 @@ impl Policy for CruiseFlyer {
         let proposal = self.policy.propose(scan, &motion);
         let d = choose_cruise(&proposal, self.policy.seen(scan), &motion, &rules);
         self.policy.flew(d.command.heading_rad);
+        self.last_speed_mps = d.command.speed_mps;
         Some(CruiseDecision {
             heading_rad: d.command.heading_rad,
             speed_mps: d.command.speed_mps,

@@ -22,6 +22,7 @@ pub(crate) fn design() -> CruiseDesign {
             lookahead_s: 0.0,
             sight_memory_s: 0.0,
             vehicle_decel_fraction: 0.0,
+            latency_accel_mps2: 0.0,
         },
         heading_from: HeadingFrom::Vehicle,
         speed: SpeedChoice::Table,
@@ -157,6 +158,7 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
         },
         vel_ned_mps: Vec3::new(v, 0.0, 0.0),
         tilt: None,
+        commanded_mps: v,
     };
     let s = scan(30.0, 3.0);
     assert!(b
@@ -275,6 +277,7 @@ fn a_corridor_longer_than_the_lidar_s_range_is_not_vouched_for() {
         },
         vel_ned_mps: Vec3::new(4.0, 0.0, 0.0),
         tilt: None,
+        commanded_mps: 4.0,
     };
     // THEN a corridor within the range is clear, and one of 8.8 m (ArduCopter's brake at
     // 4 m/s) is blocked at the range: past 8 m an empty beam proves nothing

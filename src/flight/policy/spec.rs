@@ -253,6 +253,13 @@ impl Design {
                     format!(", sight remembered {} s", c.brake.sight_memory_s)
                 } else {
                     String::new()
+                } + &if c.brake.latency_accel_mps2 > 0.0 {
+                    format!(
+                        ", speeding up {} m/s² through the latency",
+                        c.brake.latency_accel_mps2
+                    )
+                } else {
+                    String::new()
                 },
                 self.sensor.name()
             );
