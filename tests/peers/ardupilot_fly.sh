@@ -24,9 +24,9 @@ if [ "${TABLE:-long-flight}" = paper ]; then
   TABLE_FILE="$WORK/table/qtable.json"
 else
   say "training the long-flight design for 8 proximity sectors (configs/long-flight.toml, seed ${SEED:-1})"
-  timeout 600 "$BIN" train-design --config configs/long-flight.toml --sensor distance_sensor8 --seed "${SEED:-1}" \
+  timeout 600 "$BIN" train --config configs/long-flight.toml --sensor distance_sensor8 --seed "${SEED:-1}" \
     --out "$WORK/table" >"$WORK/train.log" 2>&1 \
-    || { tail -20 "$WORK/train.log" >&2; fail "qavoid train-design"; }
+    || { tail -20 "$WORK/train.log" >&2; fail "qavoid train"; }
   TABLE_FILE="$WORK/table/seed-${SEED:-1}/qtable.json"
 fi
 

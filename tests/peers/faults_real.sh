@@ -43,8 +43,8 @@ if [ "$AUTOPILOT" = px4 ]; then
   FLY_ARGS=(--qtable "$WORK/table/seed-1/qtable.json" --goal 14,0 --altitude 2 --shield-distance-m 2.0)
 else
   say "training the long-flight design for 8 proximity sectors (seed 1)"
-  timeout 600 "$BIN" train-design --config configs/long-flight.toml --sensor distance_sensor8 --seed 1 \
-    --out "$WORK/table" >"$WORK/train.log" 2>&1 || { tail -20 "$WORK/train.log" >&2; fail "train-design"; }
+  timeout 600 "$BIN" train --config configs/long-flight.toml --sensor distance_sensor8 --seed 1 \
+    --out "$WORK/table" >"$WORK/train.log" 2>&1 || { tail -20 "$WORK/train.log" >&2; fail "qavoid train"; }
   FLY_ARGS=(--qtable "$WORK/table/seed-1/qtable.json" --steps 25 --altitude 3)
 fi
 

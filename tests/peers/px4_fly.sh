@@ -41,7 +41,7 @@ timeout 300 "$BIN" train --config configs/goal.toml --out "$WORK/goal" -q >"$WOR
   || { tail -20 "$WORK/goal-train.log" >&2; fail "training the goal table"; }
 timeout 300 "$BIN" train --config configs/cruise.toml --out "$WORK/cruise" -q >"$WORK/cruise-train.log" 2>&1 \
   || { tail -20 "$WORK/cruise-train.log" >&2; fail "training the cruise table"; }
-timeout 300 "$BIN" train-design --config configs/long-flight.toml --seed 1 --out "$WORK/long" -q \
+timeout 300 "$BIN" train --config configs/long-flight.toml --seed 1 --out "$WORK/long" -q \
   >"$WORK/long-train.log" 2>&1 || { tail -20 "$WORK/long-train.log" >&2; fail "training the long-flight design"; }
 
 # flight NAME [fly args...]: a fresh PX4 and lidar-sim, `qavoid fly` on the offboard link, land;
