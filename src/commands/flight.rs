@@ -43,13 +43,14 @@ pub struct MonitorPlan {
     pub table: qavoid::flight::policy::table::DesignTable,
 }
 
-/// Connects, identifies the autopilot, requests streams, and flies the plan.
 /// Why a flight failed, as the error prints it: the mission's reason, and, when it found no
 /// lidar while `--lidar-from` left one of the vehicle's two lidars out, which flag did and what
 /// it left out (the mission logic does not know the flag).
 pub fn failure_reason(reason: &str, report: &FlightReport, plan: &FlyPlan) -> String {
     use qavoid::flight::link::telemetry::LidarFrom;
-    if !reason.contains("no lidar") || plan.lidar_from == LidarFrom::Any {
+    if !reason.contains(qavoid::flight::mission::rules::NO_LIDAR)
+        || plan.lidar_from == LidarFrom::Any
+    {
         return reason.to_string();
     }
     let other = match plan.lidar_from {
@@ -64,6 +65,7 @@ pub fn failure_reason(reason: &str, report: &FlightReport, plan: &FlyPlan) -> St
     )
 }
 
+/// Connects, identifies the autopilot, requests streams, and flies the plan.
 pub async fn fly_plan(
     plan: &FlyPlan,
     policy: &mut (dyn Policy + Send),

@@ -16,6 +16,9 @@ pub const COMMAND_RETRY_S: f64 = 1.0;
 pub const SETPOINT_PERIOD_S: f64 = 0.05;
 /// Give up waiting for lidar + position before take-off after this long, seconds.
 pub const PREFLIGHT_TIMEOUT_S: f64 = 30.0;
+/// What a pre-flight failure says when no lidar arrived (the flight command adds what
+/// `--lidar-from` left out when it finds these words).
+pub const NO_LIDAR: &str = "no lidar (OBSTACLE_DISTANCE / DISTANCE_SENSOR)";
 /// Give up on take-off after this long (ArduPilot refuses NAV_TAKEOFF ~40 s after boot), seconds.
 pub const TAKEOFF_TIMEOUT_S: f64 = 90.0;
 /// Take-off is complete within this much of the target altitude, metres.

@@ -51,10 +51,11 @@ impl Mission {
             self.enter(Phase::Takeoff, now, out);
             self.takeoff(inp, out);
         } else if now - self.phase_since_s > PREFLIGHT_TIMEOUT_S {
+            const NO_POSITION: &str = "no position (LOCAL_POSITION_NED + ATTITUDE)";
             let what = match (pose_ok, Self::lidar_fresh(inp)) {
-                (false, false) => "no position (LOCAL_POSITION_NED + ATTITUDE) and no lidar (OBSTACLE_DISTANCE / DISTANCE_SENSOR)",
-                (false, true) => "no position (LOCAL_POSITION_NED + ATTITUDE)",
-                _ => "no lidar (OBSTACLE_DISTANCE / DISTANCE_SENSOR)",
+                (false, false) => format!("{NO_POSITION} and {NO_LIDAR}"),
+                (false, true) => NO_POSITION.to_string(),
+                _ => NO_LIDAR.to_string(),
             };
             self.finish(
                 Outcome::Failed {

@@ -95,7 +95,7 @@ impl Bend {
     /// `travel_off_deg` (the travel's heading less the column's, left positive; `None` while
     /// hovering: smallest bend first, left before right).
     pub fn offsets_deg(&self, travel_off_deg: Option<f64>) -> Vec<f64> {
-        let n = (self.max_deg / self.step_deg + 1e-9).floor() as i32;
+        let n = self.steps() as i32;
         let mut out: Vec<f64> = (1..=n)
             .flat_map(|k| [k as f64 * self.step_deg, -(k as f64) * self.step_deg])
             .collect();
@@ -104,6 +104,16 @@ impl Bend {
             out.sort_by(|a, b| (a - t).abs().total_cmp(&(b - t).abs()));
         }
         out
+    }
+
+    /// Bends either side: `max_deg / step_deg`, whole steps.
+    fn steps(&self) -> usize {
+        (self.max_deg / self.step_deg + 1e-9).floor() as usize
+    }
+
+    /// How many bends are tried after the column's heading (both sides).
+    pub fn count(&self) -> usize {
+        2 * self.steps()
     }
 
     pub fn validate(&self, c: &Check, prefix: &str) -> Result<(), ConfigError> {
@@ -376,7 +386,7 @@ impl CruiseDesign {
     /// How many commands [`CruiseDesign::commands`] offers per speed level: the column's
     /// heading and its bends.
     pub fn headings_per_level(&self) -> usize {
-        1 + self.bend.map_or(0, |b| b.offsets_deg(None).len())
+        1 + self.bend.map_or(0, |b| b.count())
     }
 
     /// A column's name for files and logs: `h+20@4` (heading change from the vehicle's

@@ -151,6 +151,7 @@ impl CruisePolicy {
                 .arrival_cap_mps((g.north_m - p.x).hypot(g.east_m - p.y))
         });
         let travel_rad = motion.travel_rad();
+        let per_level = self.cruise.headings_per_level();
         let mut candidates: Vec<CruiseCandidate> = Vec::with_capacity(cols.len() * 4);
         for col in cols {
             let action = ActionId {
@@ -159,7 +160,6 @@ impl CruisePolicy {
             };
             // levels capped to the same speed are one level: every level offers the same
             // headings (`per_level` of them), so a level is skipped whole
-            let per_level = self.cruise.headings_per_level();
             let mut level_mps = f64::NAN;
             let mut skip = false;
             for (k, mut command) in self

@@ -204,15 +204,7 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
     assert!(north(4.0).proof_sight_m(180.0).is_infinite());
     // a level look 0.2 s earlier proved the corridor free past the tilted sight: a brake
     // with a sight memory vouches for it, one without does not
-    let open = Scan {
-        beams: (0..72)
-            .map(|i| Beam {
-                angle_deg: qavoid_sitl::contract::geometry::wrap_180(-(2.5 + 5.0 * i as f64)),
-                range_m: None,
-            })
-            .collect(),
-        max_range_m: 8.0,
-    };
+    let open = open_72();
     let mut memory = crate::flight::sense::sight_memory::SightMemory::new(1.0);
     memory.record(&open, &north(4.0).pose, |_| f64::INFINITY, 0.0);
     memory.record(&open, &tilted.pose, |a| tilted.sight_m(a), 0.2);
@@ -261,15 +253,7 @@ fn the_brake_blocks_a_return_inside_the_stopping_corridor_only() {
 fn a_corridor_longer_than_the_lidar_s_range_is_not_vouched_for() {
     // GIVEN an 8 m lidar with nothing in range, a level vehicle (no tilt) moving north
     let b = design().brake;
-    let open = Scan {
-        beams: (0..72)
-            .map(|i| Beam {
-                angle_deg: qavoid_sitl::contract::geometry::wrap_180(-(2.5 + 5.0 * i as f64)),
-                range_m: None,
-            })
-            .collect(),
-        max_range_m: 8.0,
-    };
+    let open = open_72();
     let level = Motion {
         pose: Pose {
             pos_ned_m: Vec3::new(0.0, 0.0, -2.0),
@@ -296,6 +280,19 @@ fn a_corridor_longer_than_the_lidar_s_range_is_not_vouched_for() {
     assert!(b
         .blocking_seen(Seen::now(&unstated), &level, 0.0, 8.8)
         .is_none());
+}
+
+/// OBSTACLE_DISTANCE's 72 sectors of an 8 m lidar, nothing in range.
+fn open_72() -> Scan {
+    Scan {
+        beams: (0..72)
+            .map(|i| Beam {
+                angle_deg: qavoid_sitl::contract::geometry::wrap_180(-(2.5 + 5.0 * i as f64)),
+                range_m: None,
+            })
+            .collect(),
+        max_range_m: 8.0,
+    }
 }
 
 /// The simulator's 360 rays of 1°, one return at integer `angle_deg`.
